@@ -1,0 +1,60 @@
+cmake_minimum_required(VERSION 3.25)
+project(kiln VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_C_STANDARD 17)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(KILN_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+add_compile_options(-Wall -Wextra -Wshadow)
+add_compile_definitions(_GNU_SOURCE KILN_VERSION="${PROJECT_VERSION}")
+if(KILN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(draco REQUIRED)
+find_package(OpenSSL REQUIRED)
+pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
+pkg_check_modules(OPENEXR REQUIRED IMPORTED_TARGET OpenEXR)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
+
+# ---- formats/: readers and writers; includes nothing of pipeline/ ----
+set(KILN_FORMATS_SOURCES
+  formats/error.c
+  # formats: manifest
+  # formats: gltf
+  # formats: exr
+  # formats: volume files
+)
+
+# ---- pipeline/: the build engine and the bake stages ----
+set(KILN_PIPELINE_SOURCES
+  # pipeline: flatten
+  # pipeline: bake
+  # pipeline: build
+)
+
+add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
+target_include_directories(kilnlib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgConfig::ZSTD
+  PkgConfig::PNG OpenSSL::Crypto draco::draco Threads::Threads m)
+
+# ---- cmd/: the kiln executable ----
+add_executable(kiln
+  cmd/main.c
+  # cmd: sources
+)
+target_link_libraries(kiln PRIVATE kilnlib)
+
+enable_testing()
+add_subdirectory(tests)
+add_subdirectory(bench)

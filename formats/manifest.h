@@ -1,0 +1,118 @@
+/* manifest.h - wad manifests (*.wad.json): the schema is in manifests/README.md.
+ *
+ * kf_manifest_load parses one manifest file; it does not follow references (layers, refnodes,
+ * stacked wads are paths, resolved and loaded by pipeline/flatten). Every value keeps the
+ * source position it came from (kf_loc) so later stages can report "file:line:col".
+ * All strings and arrays are owned by the manifest and released by kf_manifest_free. */
+#ifndef KILN_MANIFEST_H
+#define KILN_MANIFEST_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "error.h"
+#include "linalg.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* A position in a source file, 1-based; line 0 means "no position" (e.g. glTF extras, which
+ * are named by their node instead). */
+typedef struct kf_loc {
+	const char *path; /* points into the owning manifest's path */
+	int line, col;
+} kf_loc;
+
+/* Flags that refnodes, nodes and volumes carry; "has_" says the value was authored, so an
+ * unset flag inherits from the parent instead of overriding it with false. */
+typedef struct kf_flags {
+	bool exclude_from_bake, two_sided, bake_only, do_not_bake;
+	bool has_exclude_from_bake, has_two_sided, has_bake_only, has_do_not_bake;
+} kf_flags;
+
+/* Bake settings; has_* marks the authored ones so per-volume overrides merge field by field
+ * over the wad's settings, which merge over kiln's defaults (kf_bake_settings_defaults). */
+typedef struct kf_bake_settings {
+	uint32_t rays;            /* ray directions, default 512 */
+	double surfel_spacing;    /* metres between surfels, default 0.1 */
+	double margin;            /* metres the influence region extends beyond the box, default 2 */
+	uint32_t bounces;         /* surfel-only bounce passes before the final gather, default 4 */
+	uint64_t seed;            /* for the direction rotation and jitter, default 1 */
+	char *sky;                /* sky EXR path, relative to the manifest; NULL = none */
+	kf_loc sky_loc;
+	char **exclude_categories; uint32_t exclude_category_count; /* light categories left out */
+	bool has_rays, has_surfel_spacing, has_margin, has_bounces, has_seed, has_sky,
+		has_exclude_categories;
+} kf_bake_settings;
+
+/* Fills *s with kiln's defaults and every has_ flag false. */
+void kf_bake_settings_defaults(kf_bake_settings *s);
+
+/* Copies every authored field of over into base (strings duplicated). */
+void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over);
+
+/* Releases the strings and arrays of a settings value. */
+void kf_bake_settings_free(kf_bake_settings *s);
+
+typedef struct kf_gi_volume {
+	char *name;
+	kf_loc loc;
+	kf_mat4 transform;        /* the box is this transform applied to the cube [-1,1]^3 */
+	int32_t priority;         /* higher wins where volumes overlap, default 0 */
+	double voxel_size;        /* metres per voxel, default 1.0 */
+	uint64_t memory_budget;   /* bytes for the SH textures, default 8 MiB */
+	bool variable_resolution; /* default false */
+	bool compression;         /* band 1 as 8-bit min/max, default true */
+	bool band0_full_float;    /* band 0 as 32-bit float instead of half, default false */
+	kf_bake_settings bake;    /* per-volume overrides (only has_ fields apply) */
+} kf_gi_volume;
+
+typedef struct kf_refnode {
+	char *name;
+	kf_loc loc;
+	char *ref;                /* path of a wad manifest or a .gltf/.glb, relative to the manifest */
+	kf_mat4 transform;
+	kf_flags flags;
+	char *category;           /* light category applied to the prefab's lights, or NULL */
+} kf_refnode;
+
+typedef struct kf_path_ref {
+	char *path;               /* as written, relative to the manifest */
+	kf_loc loc;
+} kf_path_ref;
+
+typedef struct kf_manifest {
+	char *path;               /* as given to kf_manifest_load */
+	char *name;
+	kf_loc name_loc;
+	kf_path_ref *layers; uint32_t layer_count;
+	kf_refnode *refnodes; uint32_t refnode_count;
+	kf_path_ref *wads; uint32_t wad_count;     /* stacked wads inside this one */
+	kf_gi_volume *volumes; uint32_t volume_count;
+	kf_bake_settings bake;
+	bool allow_outside_root;  /* "allow_outside_root": paths may leave the project root */
+} kf_manifest;
+
+/* Parses the manifest at path. On error returns -1 with err = "path:line:col: what"; *out is
+ * left empty but must still be passed to kf_manifest_free. */
+int kf_manifest_load(const char *path, kf_manifest *out, kf_error *err);
+
+/* Same, from a buffer (path used only for messages and relative paths). */
+int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifest *out,
+	kf_error *err);
+
+/* Parses a GI volume from a glTF node's extras ("gi_volume" object as JSON text), with the
+ * same keys and defaults as a manifest's gi_volumes entry except that the transform comes
+ * from the node (transform keys are an error there). what names the node for messages
+ * ("scene.glb: node 'hall_gi'"). */
+int kf_gi_volume_parse_extras(const char *what, const char *json, kf_gi_volume *out,
+	kf_error *err);
+
+void kf_gi_volume_free(kf_gi_volume *v);
+void kf_manifest_free(kf_manifest *m);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package kiln needs to build, test and bake. Idempotent: a package
+# already present is skipped, so a second run costs one dpkg query per package.
+set -euo pipefail
+pkgs=(
+  build-essential cmake pkg-config ninja-build
+  libjansson-dev libjsmn-dev                     # JSON: syntax errors with line:col, token offsets
+  libtinygltf-dev nlohmann-json3-dev libstb-dev  # glTF 2.0 / GLB (tinygltf needs json + stb)
+  libdraco-dev                                   # KHR_draco_mesh_compression
+  libopenexr-dev                                 # sky EXR input and EXR debug slices (C API)
+  libssl-dev                                     # SHA-256 (libcrypto) for keys and the cache
+  libzstd-dev                                    # compression of cache entries
+  libpng-dev                                     # PNG debug images
+  libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # Vulkan baker
+  libembree-dev                                  # the independent path tracer (tests, bench)
+)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "install-deps: installing ${missing[*]}" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q
+  apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi

@@ -1,0 +1,30 @@
+# Tests: unit tests per module (C programs linking kilnlib), scenario tests (shell scripts in
+# tup's style, tests/scenario/*.sh), oracle tests for the light. All run by ctest.
+set(KILN_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+# kiln_unit_test(NAME SOURCES...): one executable per test, run from the build dir with the
+# data folder and the kiln binary passed in the environment.
+function(kiln_unit_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE kilnlib)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT
+    "KILN_TEST_DATA=${KILN_TEST_DATA};KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>")
+endfunction()
+
+# kiln_scenario_test(NAME SCRIPT): a shell scenario test run with the kiln binary.
+function(kiln_scenario_test name script)
+  add_test(NAME ${name} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT
+    "KILN_TEST_DATA=${KILN_TEST_DATA};KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>")
+endfunction()
+
+# tests: manifest
+# tests: gltf
+# tests: flatten
+# tests: bake
+# tests: oracle
+# tests: exr
+# tests: volume files
+# tests: build
