@@ -32,13 +32,20 @@ set(KILN_FORMATS_SOURCES
   formats/error.c
   # formats: manifest
   # formats: gltf
+  formats/gltf.cpp
+  formats/scene.c
   # formats: exr
+  formats/exr.c
+  pipeline/sky.c
   # formats: volume files
 )
 
 # ---- pipeline/: the build engine and the bake stages ----
 set(KILN_PIPELINE_SOURCES
   # pipeline: flatten
+  pipeline/hash.c
+  pipeline/map.c
+  pipeline/flatten.c
   # pipeline: bake
   # pipeline: build
 )
