@@ -26,5 +26,6 @@ endfunction()
 # tests: bake
 # tests: oracle
 # tests: exr
+kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
 # tests: build
