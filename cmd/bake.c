@@ -1,0 +1,272 @@
+/* bake.c - `kiln bake`: bake GI volumes now (no cache; `kiln build` is the incremental one). */
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "cmd.h"
+#include "pipeline/bake.h"
+#include "pipeline/deps.h"
+#include "pipeline/gather.h"
+#include "pipeline/key.h"
+#include "pipeline/output.h"
+
+static const char help[] =
+	"usage: kiln bake [options] WAD...\n"
+	"\n"
+	"Bakes the GI volumes of the world (the wads and their stacked wads) with the CPU\n"
+	"reference baker and writes OUT/<wad>/<volume>.kvol, its KTX2 textures and EXR debug\n"
+	"slices, OUT/<wad>/index.json and OUT/<wad>/sky.json. Ctrl-C stops cleanly: files are\n"
+	"only written whole, after a volume's bake completes.\n"
+	"\n"
+	"  -o, --out DIR          output directory (default: out)\n"
+	"  --volume NAME          bake only this volume (wad/volume, or volume when unique);\n"
+	"                         repeatable\n"
+	"  --rays N               ray directions, overriding the settings\n"
+	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
+	"                         on it\n"
+	"  --root DIR, --allow-outside-root   as for kiln check\n"
+	"  -q, --quiet            no progress\n";
+
+static volatile sig_atomic_t g_cancel;
+static void on_sigint(int sig) { (void)sig; g_cancel = 1; }
+
+typedef struct progress {
+	const char *id;
+	uint32_t index, total;
+	bool tty, quiet;
+	struct timespec start, last;
+	int last_pct;
+} progress;
+
+static double since(const struct timespec *a)
+{
+	struct timespec b;
+	clock_gettime(CLOCK_MONOTONIC, &b);
+	return (double)(b.tv_sec - a->tv_sec) + 1e-9 * (double)(b.tv_nsec - a->tv_nsec);
+}
+
+/* Progress of one bake: the stage names from the baker; time left from the fraction of
+ * direction passes done, which is what the bake's time is proportional to. */
+static void on_progress(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+	progress *p = user;
+	if (p->quiet || total == 0)
+		return;
+	double el = since(&p->start);
+	double frac = (double)done / (double)total;
+	int pct = (int)(frac * 100);
+	if (p->tty) {
+		if (since(&p->last) < 0.1 && done != total)
+			return;
+		clock_gettime(CLOCK_MONOTONIC, &p->last);
+		char left[32] = "";
+		if (frac > 0.02 && done < total)
+			snprintf(left, sizeof left, "  %.0f s left", el / frac * (1 - frac));
+		fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu%s", p->index, p->total, p->id, stage,
+			(unsigned long long)done, (unsigned long long)total, left);
+	} else if (done > 0 && (pct / 25 != p->last_pct / 25 || done == total)) {
+		p->last_pct = pct;
+		fprintf(stderr, "[%u/%u] bake %s  %s %llu/%llu  %.1f s\n", p->index, p->total, p->id, stage,
+			(unsigned long long)done, (unsigned long long)total, el);
+	}
+}
+
+int kc_cmd_bake(int argc, char **argv)
+{
+	kc_world_args wa = {0};
+	wa.wads = calloc((size_t)argc, sizeof *wa.wads);
+	const char **only = calloc((size_t)argc, sizeof *only);
+	int only_count = 0, bad = 0;
+	const char *out_dir = "out";
+	uint32_t rays = 0, threads = 0;
+	bool quiet = false;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		if (kc_is_help(a)) {
+			fputs(help, stdout);
+			free(wa.wads);
+			free(only);
+			return KC_EXIT_OK;
+		}
+		if (kc_world_arg(argc, argv, &i, &wa, &bad))
+			continue;
+		if ((strcmp(a, "-o") == 0 || strcmp(a, "--out") == 0) && i + 1 < argc)
+			out_dir = argv[++i];
+		else if (strcmp(a, "--volume") == 0 && i + 1 < argc)
+			only[only_count++] = argv[++i];
+		else if ((strcmp(a, "--rays") == 0 || strcmp(a, "--threads") == 0) && i + 1 < argc) {
+			char *end;
+			long v = strtol(argv[i + 1], &end, 10);
+			if (*end || v < (strcmp(a, "--rays") == 0 ? 1 : 0) || v > 65536) {
+				fprintf(stderr, "kiln bake: %s needs a number, got '%s'\n", a, argv[i + 1]);
+				bad = 1;
+			}
+			if (strcmp(a, "--rays") == 0)
+				rays = (uint32_t)v;
+			else
+				threads = (uint32_t)v;
+			i++;
+		} else if (strcmp(a, "-q") == 0 || strcmp(a, "--quiet") == 0)
+			quiet = true;
+		else if (a[0] == '-') {
+			fprintf(stderr, "kiln bake: unknown option '%s' (kiln bake --help)\n", a);
+			bad = 1;
+		} else
+			wa.wads[wa.wad_count++] = a;
+	}
+	if (bad || wa.wad_count == 0) {
+		if (!bad)
+			fputs(help, stderr);
+		free(wa.wads);
+		free(only);
+		return KC_EXIT_USAGE;
+	}
+	kp_world w;
+	int rc = kc_load_world(&wa, &w);
+	free(wa.wads);
+	if (rc) {
+		free(only);
+		return rc;
+	}
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	/* selection */
+	bool *sel = calloc(w.volume_count + 1, sizeof *sel);
+	for (int k = 0; k < only_count; k++) {
+		int found = 0;
+		for (uint32_t v = 0; v < w.volume_count; v++) {
+			char id[1200];
+			kc_volume_id(&w, v, id, sizeof id);
+			if (strcmp(id, only[k]) == 0 || strcmp(w.volumes[v].name, only[k]) == 0) {
+				sel[v] = true;
+				found++;
+			}
+		}
+		if (found == 0 || (found > 1 && !strchr(only[k], '/'))) {
+			fprintf(stderr, "kiln bake: %s volume '%s'%s\n", found ? "ambiguous" : "no", only[k],
+				found ? ": name it as wad/volume" : " (kiln graph lists them)");
+			rc = KC_EXIT_USAGE;
+		}
+	}
+	free(only);
+	if (only_count == 0)
+		for (uint32_t v = 0; v < w.volume_count; v++)
+			sel[v] = true;
+	/* keys, higher priorities first (a lower one's key holds theirs) */
+	kp_hash *keys = calloc(w.volume_count + 1, sizeof *keys);
+	uint32_t *order = malloc((w.volume_count + 1) * sizeof *order);
+	for (uint32_t v = 0; v < w.volume_count; v++)
+		order[v] = v;
+	for (uint32_t i = 1; i < w.volume_count; i++)
+		for (uint32_t j = i; j > 0 && w.volumes[order[j - 1]].def.priority < w.volumes[order[j]].def.priority; j--) {
+			uint32_t t = order[j]; order[j] = order[j - 1]; order[j - 1] = t;
+		}
+	for (uint32_t i = 0; i < w.volume_count; i++) {
+		uint32_t v = order[i];
+		kp_volume_deps d;
+		kp_volume_deps_compute(&w, &ix, v, &d);
+		kp_hash *dk = malloc((d.volume_count + 1) * sizeof *dk);
+		for (uint32_t k = 0; k < d.volume_count; k++)
+			dk[k] = keys[d.volumes[k]];
+		kp_volume_key key;
+		kp_volume_key_compute(&w, &ix, v, "cpu", dk, d.volume_count, &key);
+		keys[v] = key.key;
+		free(dk);
+		kp_volume_deps_free(&d);
+	}
+	struct sigaction sa = {0};
+	sa.sa_handler = on_sigint;
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	uint32_t total = 0, done = 0;
+	for (uint32_t v = 0; v < w.volume_count; v++)
+		total += sel[v];
+	for (uint32_t i = 0; i < w.volume_count && rc == 0; i++) {
+		uint32_t v = order[i];
+		if (!sel[v])
+			continue;
+		char id[1200];
+		kc_volume_id(&w, v, id, sizeof id);
+		kf_error err = {0};
+		kp_bake_scene scene;
+		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0) {
+			rc = kc_report(&err);
+			break;
+		}
+		uint32_t dims[3];
+		kp_volume_grid(&w.volumes[v], dims);
+		double *pts = kp_volume_points(&w.volumes[v], dims);
+		uint32_t npts = dims[0] * dims[1] * dims[2];
+		float *sh = malloc((size_t)npts * KP_SH_FLOATS * sizeof *sh);
+		progress pr = {.id = id, .index = ++done, .total = total, .tty = isatty(2), .quiet = quiet,
+			.last_pct = -100};
+		clock_gettime(CLOCK_MONOTONIC, &pr.start);
+		const kp_volume *vol = &w.volumes[v];
+		kp_bake_options bo = {
+			.rays = rays ? rays : vol->bake.rays,
+			.surfel_spacing = vol->bake.surfel_spacing,
+			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE,
+			.seed = vol->bake.seed,
+			.threads = threads,
+			.progress = on_progress,
+			.progress_user = &pr,
+			.cancel = &g_cancel,
+		};
+		kp_bake_stats st = {0};
+		int brc = kp_bake_cpu(&scene, pts, npts, &bo, sh, &st, &err);
+		if (pr.tty && !quiet)
+			fprintf(stderr, "\r\033[K");
+		kp_bake_scene_free(&scene);
+		free(pts);
+		if (brc != 0) {
+			free(sh);
+			rc = kc_report(&err);
+			break;
+		}
+		kp_hash key = keys[v];
+		if (rays && rays != vol->bake.rays) {
+			/* an override makes a different bake: say so in the stored key */
+			kp_hasher h;
+			kp_hasher_init(&h);
+			kp_hasher_hash(&h, "key", &keys[v]);
+			kp_hasher_u64(&h, "rays", rays);
+			key = kp_hasher_final(&h);
+		}
+		kf_volume kv;
+		kf_volume_stats vs = {0};
+		int64_t bytes = -1;
+		if (kp_output_volume(&w, v, dims, sh, &key, &kv, &err) == 0)
+			bytes = kp_output_write_volume(&w, v, &kv, sh, out_dir, &vs, &err);
+		kf_volume_free(&kv);
+		free(sh);
+		if (bytes < 0) {
+			rc = kc_report(&err);
+			break;
+		}
+		printf("baked %s: %ux%ux%u voxels, %llu surfels, %llu directions, %.2f s; "
+			"SH %llu -> %llu bytes (%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)\n",
+			id, dims[0], dims[1], dims[2], (unsigned long long)st.surfels,
+			(unsigned long long)st.directions, st.seconds, (unsigned long long)vs.bytes_float,
+			(unsigned long long)vs.bytes_stored,
+			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
+			vs.max_error, vs.rms_error, vs.max_irradiance);
+		fflush(stdout);
+	}
+	if (rc == 0) {
+		for (uint32_t wi = 0; wi < w.wad_count && rc == 0; wi++) {
+			kf_error err = {0};
+			if (kp_output_write_wad(&w, wi, keys, out_dir, &err) != 0)
+				rc = kc_report(&err);
+		}
+	}
+	if (g_cancel && rc == 0)
+		rc = KC_EXIT_INTERRUPTED;
+	free(order);
+	free(keys);
+	free(sel);
+	kp_index_free(&ix);
+	kp_world_free(&w);
+	return rc;
+}

@@ -1,0 +1,72 @@
+/* check.c - `kiln check`: load, validate and flatten; print a summary. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "cmd.h"
+
+static const char help[] =
+	"usage: kiln check [--root DIR] [--allow-outside-root] WAD...\n"
+	"\n"
+	"Loads the wad manifests, their layers, refnodes and stacked wads, validates everything and\n"
+	"flattens prefab instancing. Prints a summary to stdout; errors (file:line:col) to stderr.\n"
+	"Exits 0 only when everything is valid, 3 when the input is invalid.\n"
+	"\n"
+	"  --root DIR             project root (default: nearest ancestor holding kiln.project,\n"
+	"                         else the first manifest's directory)\n"
+	"  --allow-outside-root   let paths leave the project root\n";
+
+int kc_cmd_check(int argc, char **argv)
+{
+	kc_world_args wa = {0};
+	wa.wads = calloc((size_t)argc, sizeof *wa.wads);
+	int bad = 0;
+	for (int i = 1; i < argc; i++) {
+		if (kc_is_help(argv[i])) {
+			fputs(help, stdout);
+			free(wa.wads);
+			return KC_EXIT_OK;
+		}
+		if (kc_world_arg(argc, argv, &i, &wa, &bad))
+			continue;
+		if (argv[i][0] == '-') {
+			fprintf(stderr, "kiln check: unknown option '%s'\n", argv[i]);
+			bad = 1;
+			continue;
+		}
+		wa.wads[wa.wad_count++] = argv[i];
+	}
+	if (bad || wa.wad_count == 0) {
+		if (!bad)
+			fputs(help, stderr);
+		free(wa.wads);
+		return KC_EXIT_USAGE;
+	}
+	kp_world w;
+	int rc = kc_load_world(&wa, &w);
+	free(wa.wads);
+	if (rc)
+		return rc;
+	uint32_t layers = 0, scenes = 0, manifests = 0;
+	for (uint32_t i = 0; i < w.edge_count; i++)
+		layers += w.edges[i].kind == KP_EDGE_LAYER;
+	for (uint32_t i = 0; i < w.file_count; i++) {
+		scenes += w.files[i].kind == KP_FILE_SCENE;
+		manifests += w.files[i].kind == KP_FILE_MANIFEST;
+	}
+	printf("root: %s\n", w.root);
+	printf("wads: %u (", w.wad_count);
+	for (uint32_t i = 0; i < w.wad_count; i++)
+		printf("%s%s", i ? ", " : "", w.wads[i].name);
+	printf(")\n");
+	printf("manifests: %u\n", manifests);
+	printf("layers: %u\n", layers);
+	printf("scene files: %u\n", scenes);
+	printf("unique meshes: %u\n", w.mesh_count);
+	printf("instances: %llu\n", (unsigned long long)w.instance_count);
+	printf("triangles: %llu\n", (unsigned long long)w.triangle_count);
+	printf("lights: %u\n", w.light_count);
+	printf("volumes: %u\n", w.volume_count);
+	printf("warnings: %u\n", w.warning_count);
+	kp_world_free(&w);
+	return KC_EXIT_OK;
+}

@@ -1,0 +1,55 @@
+/* cmd.h - shared pieces of the kiln subcommands: exit codes, option parsing, printing. Only
+ * cmd/ prints and exits. */
+#ifndef KILN_CMD_H
+#define KILN_CMD_H
+
+#include <stdbool.h>
+#include <stdio.h>
+
+#include "formats/error.h"
+#include "pipeline/world.h"
+
+/* Exit codes, documented in README.md; scripts depend on them. */
+enum {
+	KC_EXIT_OK = 0,
+	KC_EXIT_FAILED = 1,      /* a target failed to build (bake error) */
+	KC_EXIT_USAGE = 2,       /* bad command line */
+	KC_EXIT_INVALID = 3,     /* the input world is invalid (manifest, scene, cycle, path) */
+	KC_EXIT_IO = 4,          /* an output or cache could not be written or read */
+	KC_EXIT_LOCKED = 5,      /* another kiln holds the output directory */
+	KC_EXIT_INTERRUPTED = 130,
+};
+
+/* Options every world-reading command accepts. */
+typedef struct kc_world_args {
+	const char *root;
+	bool allow_outside_root;
+	const char **wads; int wad_count;
+} kc_world_args;
+
+/* Prints "kiln: <msg>" to stderr and returns the exit code that fits err->id. */
+int kc_report(const kf_error *err);
+
+/* The exit code for an error id. */
+int kc_exit_for(kf_error_id id);
+
+/* Handles --root/--allow-outside-root at argv[*i]; true when it consumed an argument. */
+bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
+
+/* Loads the world named by wa (default: every *.wad.json named, or manifests/world.wad.json
+ * is NOT assumed: at least one is required). Prints warnings. Returns 0 or an exit code. */
+int kc_load_world(const kc_world_args *wa, kp_world *w);
+
+/* True when s is "-h" or "--help". */
+bool kc_is_help(const char *s);
+
+int kc_cmd_check(int argc, char **argv);
+int kc_cmd_graph(int argc, char **argv);
+int kc_cmd_query(int argc, char **argv);
+int kc_cmd_bake(int argc, char **argv);
+int kc_cmd_sample(int argc, char **argv);
+
+/* A wad/volume target name "wad/volume" for a volume. */
+void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n);
+
+#endif

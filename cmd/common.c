@@ -1,0 +1,72 @@
+/* common.c - option parsing, error reporting and world loading shared by the subcommands. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "cmd.h"
+
+int kc_exit_for(kf_error_id id)
+{
+	switch (id) {
+	case KF_OK: return KC_EXIT_OK;
+	case KF_ERR_SYNTAX: case KF_ERR_SCHEMA: case KF_ERR_MISSING: case KF_ERR_TRANSFORM:
+	case KF_ERR_DUPLICATE: case KF_ERR_CYCLE: case KF_ERR_PATH:
+		return KC_EXIT_INVALID;
+	case KF_ERR_CANCELLED: return KC_EXIT_INTERRUPTED;
+	case KF_ERR_LOCKED: return KC_EXIT_LOCKED;
+	case KF_ERR_IO: case KF_ERR_CORRUPT: case KF_ERR_VERSION: return KC_EXIT_IO;
+	default: return KC_EXIT_FAILED;
+	}
+}
+
+int kc_report(const kf_error *err)
+{
+	fprintf(stderr, "kiln: error: %s\n", err->msg);
+	return kc_exit_for(err->id);
+}
+
+bool kc_is_help(const char *s)
+{
+	return strcmp(s, "-h") == 0 || strcmp(s, "--help") == 0;
+}
+
+bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad)
+{
+	const char *a = argv[*i];
+	if (strcmp(a, "--root") == 0) {
+		if (*i + 1 >= argc) {
+			fprintf(stderr, "kiln: --root needs a directory\n");
+			*bad = 1;
+			return true;
+		}
+		wa->root = argv[++*i];
+		return true;
+	}
+	if (strncmp(a, "--root=", 7) == 0) {
+		wa->root = a + 7;
+		return true;
+	}
+	if (strcmp(a, "--allow-outside-root") == 0) {
+		wa->allow_outside_root = true;
+		return true;
+	}
+	return false;
+}
+
+int kc_load_world(const kc_world_args *wa, kp_world *w)
+{
+	kf_error err = {0};
+	kp_world_options opt = {.root = wa->root, .allow_outside_root = wa->allow_outside_root};
+	if (kp_world_load((const char *const *)wa->wads, (uint32_t)wa->wad_count, &opt, w, &err) != 0) {
+		int rc = kc_report(&err);
+		kp_world_free(w);
+		return rc;
+	}
+	for (uint32_t i = 0; i < w->warning_count; i++)
+		fprintf(stderr, "kiln: warning: %s\n", w->warnings[i]);
+	return 0;
+}
+
+void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n)
+{
+	snprintf(out, n, "%s/%s", w->wads[w->volumes[vi].wad].name, w->volumes[vi].name);
+}

@@ -1,0 +1,155 @@
+/* sample.c - `kiln sample`: baked SH and irradiance at a world position, from the output files. */
+#define _XOPEN_SOURCE 700
+#include <ftw.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cmd.h"
+#include "formats/sampler.h"
+#include "pipeline/sky.h"
+
+static const char help[] =
+	"usage: kiln sample OUT_DIR X Y Z [--normal NX NY NZ] [--offset METRES] [--sky FILE]\n"
+	"\n"
+	"Loads every GI volume (*.kvol) under OUT_DIR and prints, for the world position, the volume\n"
+	"that serves it (the highest priority one containing it), the four L1 SH coefficients\n"
+	"(RGBA: bounce RGB and sky visibility A), and on lines of their own:\n"
+	"  bounce: R G B        irradiance of the bounce light for the normal\n"
+	"  sky_visibility: V    irradiance a white unit sky gives through the visibility\n"
+	"  irradiance: R G B    bounce plus the wad's sky (OUT_DIR/<wad>/sky.json, or --sky)\n"
+	"                       applied through the sky visibility (the SH product)\n"
+	"Irradiance uses the cosine-lobe convolution of the L1 SH, trilinearly filtered.\n"
+	"The normal defaults to +Y; --offset moves the sample point along the normal first (the\n"
+	"seed's normal offset against self-occlusion; default 0). Exits 1 when no volume\n"
+	"contains the point.\n";
+
+static char **g_paths;
+static size_t g_count, g_cap;
+
+static int collect(const char *path, const struct stat *st, int type, struct FTW *f)
+{
+	(void)st;
+	(void)f;
+	size_t n = strlen(path);
+	if (type == FTW_F && n > 5 && strcmp(path + n - 5, ".kvol") == 0) {
+		if (g_count == g_cap) {
+			g_cap = g_cap ? g_cap * 2 : 16;
+			g_paths = realloc(g_paths, g_cap * sizeof *g_paths);
+		}
+		g_paths[g_count++] = strdup(path);
+	}
+	return 0;
+}
+
+static int cmp_str(const void *a, const void *b)
+{
+	return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+static bool parse_num(const char *s, double *out)
+{
+	char *end;
+	*out = strtod(s, &end);
+	return end != s && *end == 0;
+}
+
+int kc_cmd_sample(int argc, char **argv)
+{
+	for (int i = 1; i < argc; i++)
+		if (kc_is_help(argv[i])) {
+			fputs(help, stdout);
+			return KC_EXIT_OK;
+		}
+	const char *dir = NULL, *sky_path = NULL;
+	double p[3], n[3] = {0, 1, 0}, offset = 0;
+	int np = 0;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		if (strcmp(a, "--normal") == 0 && i + 3 < argc) {
+			for (int k = 0; k < 3; k++)
+				if (!parse_num(argv[i + 1 + k], &n[k])) {
+					fprintf(stderr, "kiln sample: --normal needs three numbers\n");
+					return KC_EXIT_USAGE;
+				}
+			i += 3;
+		} else if (strcmp(a, "--offset") == 0 && i + 1 < argc) {
+			if (!parse_num(argv[++i], &offset)) {
+				fprintf(stderr, "kiln sample: --offset needs a number\n");
+				return KC_EXIT_USAGE;
+			}
+		} else if (strcmp(a, "--sky") == 0 && i + 1 < argc) {
+			sky_path = argv[++i];
+		} else if (!dir && a[0] != '-') {
+			dir = a;
+		} else if (np < 3 && parse_num(a, &p[np])) {
+			np++;
+		} else {
+			fprintf(stderr, "kiln sample: unexpected argument '%s' (kiln sample --help)\n", a);
+			return KC_EXIT_USAGE;
+		}
+	}
+	if (!dir || np != 3) {
+		fputs(help, stderr);
+		return KC_EXIT_USAGE;
+	}
+	g_count = 0;
+	if (nftw(dir, collect, 16, FTW_PHYS) != 0) {
+		fprintf(stderr, "kiln sample: cannot read %s\n", dir);
+		return KC_EXIT_IO;
+	}
+	if (g_count == 0) {
+		fprintf(stderr, "kiln sample: no GI volumes (*.kvol) under %s\n", dir);
+		return KC_EXIT_IO;
+	}
+	qsort(g_paths, g_count, sizeof *g_paths, cmp_str);
+	kf_sampler s;
+	kf_error err = {0};
+	int rc = kf_sampler_load(&s, (const char *const *)g_paths, (uint32_t)g_count, &err);
+	for (size_t i = 0; i < g_count; i++)
+		free(g_paths[i]);
+	free(g_paths);
+	g_paths = NULL;
+	g_cap = 0;
+	if (rc != 0)
+		return kc_report(&err);
+	kf_gi_sample out;
+	kf_vec3 P = kf_v3(p[0], p[1], p[2]), N = kf_v3(n[0], n[1], n[2]);
+	int32_t vi = kf_sampler_sample(&s, P, N, offset, NULL, &out);
+	if (vi == KF_SAMPLE_NONE) {
+		fprintf(stderr, "kiln sample: no GI volume contains (%g, %g, %g)\n", out.point.x, out.point.y,
+			out.point.z);
+		kf_sampler_free(&s);
+		return KC_EXIT_FAILED;
+	}
+	const kf_volume *v = &s.volumes[vi];
+	kp_sky_sh sky;
+	bool have_sky = false;
+	char sp[4096];
+	if (!sky_path) {
+		snprintf(sp, sizeof sp, "%s/%s/sky.json", dir, v->wad);
+		FILE *f = fopen(sp, "r");
+		if (f) {
+			fclose(f);
+			sky_path = sp;
+		}
+	}
+	if (sky_path) {
+		if (kp_sky_sh_read(sky_path, &sky, &err) != 0) {
+			kf_sampler_free(&s);
+			return kc_report(&err);
+		}
+		have_sky = true;
+		kf_sampler_sample(&s, P, N, offset, (const float(*)[3])sky.sh, &out);
+	}
+	printf("volume: %s/%s\n", v->wad, v->name);
+	printf("point: %.9g %.9g %.9g\n", out.point.x, out.point.y, out.point.z);
+	for (int c = 0; c < 4; c++)
+		printf("sh%d: %.9g %.9g %.9g %.9g\n", c, out.sh[c * 4], out.sh[c * 4 + 1], out.sh[c * 4 + 2],
+			out.sh[c * 4 + 3]);
+	printf("bounce: %.9g %.9g %.9g\n", out.bounce[0], out.bounce[1], out.bounce[2]);
+	printf("sky_visibility: %.9g\n", out.sky_vis);
+	printf("sky: %s\n", have_sky ? sky_path : "none");
+	printf("irradiance: %.9g %.9g %.9g\n", out.total[0], out.total[1], out.total[2]);
+	kf_sampler_free(&s);
+	return KC_EXIT_OK;
+}

@@ -1,0 +1,48 @@
+/* key.h - a GI volume's key: the hash of exactly what can change its bake (DESIGN.md, "What a
+ * GI volume's key covers").
+ *
+ * Entries (instances, lights) are hashed one by one and the entry hashes sorted before they
+ * are combined, so the key depends on the set of inputs, not on the order files list them;
+ * gather uses the same order so the bake's bytes depend on the set too. */
+#ifndef KILN_KEY_H
+#define KILN_KEY_H
+
+#include <stdint.h>
+
+#include "hash.h"
+#include "index.h"
+#include "world.h"
+
+/* Bumped whenever a change to the baker or the output format changes output bytes. */
+#define KP_BAKER_VERSION "kiln-bake-1"
+
+/* Hash of one instance as an input: its mesh's content hash, world transform and the flags
+ * that change surfels. */
+kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in);
+
+/* Hash of one light as an input (its world-space content and bake flags). */
+kp_hash kp_light_entry_hash(const kp_light *l);
+
+/* The reaching instances of volume vi (not excluded) in canonical order (by entry hash, then
+ * index): *out malloc'd, returns the count. */
+uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, uint64_t **out);
+
+typedef struct kp_key_part {
+	const char *what;   /* "settings", "instances", "lights", "volume <id>" */
+	kp_hash hash;
+} kp_key_part;
+
+/* The parts a key is made of, for --explain: settings, the instance set, the light set, each
+ * higher-priority volume's key. Filled into parts (at least 3 + dep count entries). */
+typedef struct kp_volume_key {
+	kp_hash key;
+	kp_hash settings, instances, lights;
+	uint64_t instance_count, light_count;
+} kp_volume_key;
+
+/* Computes volume vi's key; dep_keys are the keys of the higher-priority volumes it blends
+ * with (kp_volume_deps order), backend names the baker ("cpu", "vulkan"). */
+void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
+	const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out);
+
+#endif
