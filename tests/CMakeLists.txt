@@ -22,6 +22,7 @@ endfunction()
 
 # tests: manifest
 # tests: gltf
+kiln_unit_test(test_gltf test_gltf.c)
 # tests: flatten
 # tests: bake
 # tests: oracle
