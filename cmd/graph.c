@@ -333,14 +333,27 @@ int kc_cmd_query(int argc, char **argv)
 					}
 				free(files);
 			}
+			/* volumes whose inputs hold the file, then (offline blending) every lower-priority
+			 * volume that depends on an affected one, until nothing changes */
+			bool *hit = calloc(w->volume_count + 1, sizeof *hit);
 			for (uint32_t v = 0; v < w->volume_count; v++)
 				for (uint32_t k = 0; k < g.deps[v].file_count; k++)
-					if (g.deps[v].files[k] == (uint32_t)f) {
-						char id[1200];
-						kc_volume_id(w, v, id, sizeof id);
-						printf("volume %s\n", id);
-						break;
-					}
+					if (g.deps[v].files[k] == (uint32_t)f)
+						hit[v] = true;
+			for (bool grew = true; grew;) {
+				grew = false;
+				for (uint32_t v = 0; v < w->volume_count; v++)
+					for (uint32_t k = 0; k < g.deps[v].volume_count && !hit[v]; k++)
+						if (hit[g.deps[v].volumes[k]])
+							hit[v] = grew = true;
+			}
+			for (uint32_t v = 0; v < w->volume_count; v++)
+				if (hit[v]) {
+					char id[1200];
+					kc_volume_id(w, v, id, sizeof id);
+					printf("volume %s\n", id);
+				}
+			free(hit);
 		}
 	}
 	free_graph(&g);

@@ -1,0 +1,328 @@
+/* test_flatten.c - flattening: nested refnodes, layer overrides, stacked wads, rejects, and a
+ * million-instance explosion within a stated memory bound.
+ *
+ * The oracle for transforms is independent of linalg.h: points are moved level by level with
+ * the quaternion rotation formula v' = v + 2w(q x v) + 2 q x (q x v), never through matrices. */
+#include <math.h>
+#include <sys/resource.h>
+
+#include "pipeline/deps.h"
+#include "pipeline/index.h"
+#include "pipeline/world.h"
+#include "test.h"
+#include "world_fixture.h"
+
+typedef struct v3 { double x, y, z; } v3;
+
+static v3 cross(v3 a, v3 b) { return (v3){a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+
+/* p -> T + R(q) (S * p) with q = (x, y, z, w) normalised. */
+static v3 trs(v3 p, const double t[3], const double q0[4], const double s[3])
+{
+	double n = sqrt(q0[0] * q0[0] + q0[1] * q0[1] + q0[2] * q0[2] + q0[3] * q0[3]);
+	v3 q = {q0[0] / n, q0[1] / n, q0[2] / n};
+	double w = q0[3] / n;
+	v3 v = {p.x * s[0], p.y * s[1], p.z * s[2]};
+	v3 c1 = cross(q, v);
+	v3 c2 = cross(q, c1);
+	v3 r = {v.x + 2 * w * c1.x + 2 * c2.x, v.y + 2 * w * c1.y + 2 * c2.y, v.z + 2 * w * c1.z + 2 * c2.z};
+	return (v3){r.x + t[0], r.y + t[1], r.z + t[2]};
+}
+
+static v3 inst_point(const kp_instance *in, v3 p)
+{
+	const double *m = in->xf;
+	return (v3){m[0] * p.x + m[3] * p.y + m[6] * p.z + m[9], m[1] * p.x + m[4] * p.y + m[7] * p.z + m[10],
+		m[2] * p.x + m[5] * p.y + m[8] * p.z + m[11]};
+}
+
+static int load(const char *dir, const char *rel, kp_world *w, kf_error *err)
+{
+	char path[4096];
+	snprintf(path, sizeof path, "%s/%s", dir, rel);
+	const char *m[1] = {path};
+	kp_world_options o = {0};
+	return kp_world_load(m, 1, &o, w, err);
+}
+
+/* village -> house (TRS) -> table (TRS) -> cup.gltf (matrix) -> node TRS -> child node TRS */
+static void test_nesting(void)
+{
+	const char *d = fx_tmpdir();
+	fx_write(d, "kiln.project", "");
+	fx_write(d, "village.wad.json",
+		"{\"name\": \"village\", \"layers\": [],\n"
+		" \"refnodes\": [{\"name\": \"house1\", \"ref\": \"prefabs/house.wad.json\",\n"
+		"   \"translation\": [10, 0, -4], \"rotation\": [0, 0.3826834, 0, 0.9238795], \"scale\": [2, 2, 2]}]}\n");
+	fx_write(d, "prefabs/house.wad.json",
+		"{\"name\": \"house\", \"layers\": [],\n"
+		" \"refnodes\": [{\"name\": \"table1\", \"ref\": \"table.wad.json\",\n"
+		"   \"translation\": [1, 0.5, 2], \"rotation\": [0.2588190, 0, 0, 0.9659258]}]}\n");
+	/* matrix: translate (0, 0.8, 0), uniform scale 0.5, column-major */
+	fx_write(d, "prefabs/table.wad.json",
+		"{\"name\": \"table\", \"layers\": [],\n"
+		" \"refnodes\": [{\"name\": \"cup\", \"ref\": \"cup.gltf\",\n"
+		"   \"matrix\": [0.5,0,0,0, 0,0.5,0,0, 0,0,0.5,0, 0,0.8,0,1]}]}\n");
+	fx_gltf(d, "prefabs/cup.gltf",
+		"[{\"name\": \"cup\", \"translation\": [0.1, 0, 0], \"rotation\": [0, 0, 0.7071068, 0.7071068], \"children\": [1]},\n"
+		" {\"name\": \"body\", \"mesh\": 0, \"scale\": [1, 3, 1], \"translation\": [0, 0, 0.25]}]", "[0]");
+	kp_world w;
+	kf_error err = {0};
+	int rc = load(d, "village.wad.json", &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	REQUIRE(rc == 0);
+	CHECK(w.instance_count == 1);
+	CHECK(w.mesh_count == 1);
+	CHECK(w.wad_count == 1);
+	CHECK(w.chain_count >= 4);
+	REQUIRE(w.instance_count == 1);
+	const double t0[3] = {10, 0, -4}, q0[4] = {0, 0.3826834, 0, 0.9238795}, s0[3] = {2, 2, 2};
+	const double t1[3] = {1, 0.5, 2}, q1[4] = {0.2588190, 0, 0, 0.9659258}, s1[3] = {1, 1, 1};
+	const double t2[3] = {0, 0.8, 0}, q2[4] = {0, 0, 0, 1}, s2[3] = {0.5, 0.5, 0.5};
+	const double t3[3] = {0.1, 0, 0}, q3[4] = {0, 0, 0.7071068, 0.7071068}, s3[3] = {1, 1, 1};
+	const double t4[3] = {0, 0, 0.25}, q4[4] = {0, 0, 0, 1}, s4[3] = {1, 3, 1};
+	v3 verts[3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+	for (int i = 0; i < 3; i++) {
+		v3 p = verts[i];
+		p = trs(p, t4, q4, s4);
+		p = trs(p, t3, q3, s3);
+		p = trs(p, t2, q2, s2);
+		p = trs(p, t1, q1, s1);
+		p = trs(p, t0, q0, s0);
+		v3 k = inst_point(&w.instances[0], verts[i]);
+		CHECK_NEAR(k.x, p.x, 1e-6);
+		CHECK_NEAR(k.y, p.y, 1e-6);
+		CHECK_NEAR(k.z, p.z, 1e-6);
+	}
+	/* the chain of the instance runs village -> house -> table -> cup.gltf */
+	const kp_chain *ch = &w.chains[w.instances[0].chain];
+	CHECK(ch->file_count == 4);
+	if (ch->file_count == 4) {
+		CHECK(strcmp(w.files[ch->files[0]].path, "village.wad.json") == 0);
+		CHECK(strcmp(w.files[ch->files[3]].path, "prefabs/cup.gltf") == 0);
+	}
+	kp_world_free(&w);
+}
+
+/* A later layer overrides an earlier layer's node by path; new nodes add. */
+static void test_layers(void)
+{
+	const char *d = fx_tmpdir();
+	fx_gltf(d, "art.gltf",
+		"[{\"name\": \"house\", \"children\": [1, 2]},\n"
+		" {\"name\": \"door\", \"mesh\": 0, \"translation\": [1, 0, 0]},\n"
+		" {\"name\": \"wall\", \"mesh\": 0, \"translation\": [0, 0, 3]}]", "[0]");
+	fx_gltf(d, "design.gltf",
+		"[{\"name\": \"house\", \"children\": [1, 2]},\n"
+		" {\"name\": \"door\", \"translation\": [5, 0, 0], \"extras\": {\"kiln\": {\"exclude_from_bake\": true}}},\n"
+		" {\"name\": \"crate\", \"mesh\": 0, \"translation\": [0, 7, 0]}]", "[0]");
+	fx_write(d, "w.wad.json", "{\"name\": \"w\", \"layers\": [\"art.gltf\", \"design.gltf\"]}\n");
+	kp_world w;
+	kf_error err = {0};
+	int rc = load(d, "w.wad.json", &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	REQUIRE(rc == 0);
+	CHECK(w.instance_count == 3); /* door (overridden), wall, crate (added) */
+	int door = 0, wall = 0, crate = 0;
+	for (uint64_t i = 0; i < w.instance_count; i++) {
+		const kp_instance *in = &w.instances[i];
+		double tx = in->xf[9], ty = in->xf[10], tz = in->xf[11];
+		if (fabs(tx - 5) < 1e-12 && fabs(ty) < 1e-12) {
+			door++;
+			CHECK(in->flags & KP_INST_EXCLUDED);
+		}
+		if (fabs(tz - 3) < 1e-12) {
+			wall++;
+			CHECK(!(in->flags & KP_INST_EXCLUDED));
+		}
+		if (fabs(ty - 7) < 1e-12)
+			crate++;
+		CHECK(fabs(tx - 1) > 1e-9); /* the old door position is gone */
+	}
+	CHECK(door == 1 && wall == 1 && crate == 1);
+	/* the override layer reaches the graph as a layer edge */
+	uint32_t layer_edges = 0;
+	for (uint32_t e = 0; e < w.edge_count; e++)
+		layer_edges += w.edges[e].kind == KP_EDGE_LAYER;
+	CHECK(layer_edges == 2);
+	kp_world_free(&w);
+}
+
+/* A stacked wad loads as its own wad inside its parent; its volume sees the parent's geometry. */
+static void test_stacked(void)
+{
+	const char *d = fx_tmpdir();
+	fx_gltf(d, "forest.gltf", "[{\"name\": \"ground\", \"mesh\": 0, \"scale\": [20, 20, 1]}]", "[0]");
+	fx_gltf(d, "house/house.gltf", "[{\"name\": \"hut\", \"mesh\": 0, \"translation\": [1, 1, 0]}]", "[0]");
+	fx_write(d, "forest.wad.json",
+		"{\"name\": \"forest\", \"layers\": [\"forest.gltf\"], \"wads\": [\"house/house.wad.json\"],\n"
+		" \"gi_volumes\": [{\"name\": \"clearing\", \"scale\": [10, 10, 10]}]}\n");
+	fx_write(d, "house/house.wad.json",
+		"{\"name\": \"house\", \"layers\": [\"house.gltf\"],\n"
+		" \"gi_volumes\": [{\"name\": \"inside\", \"translation\": [1, 1, 0], \"priority\": 5}]}\n");
+	kp_world w;
+	kf_error err = {0};
+	int rc = load(d, "forest.wad.json", &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	REQUIRE(rc == 0);
+	CHECK(w.wad_count == 2);
+	REQUIRE(w.wad_count == 2);
+	CHECK(strcmp(w.wads[1].name, "house") == 0);
+	CHECK(w.wads[1].parent == 0);
+	CHECK(w.volume_count == 2);
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	int32_t forest_scene = kp_world_find_file(&w, "forest.gltf");
+	int32_t house_scene = kp_world_find_file(&w, "house/house.gltf");
+	CHECK(forest_scene >= 0 && house_scene >= 0);
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		kp_volume_deps dp;
+		kp_volume_deps_compute(&w, &ix, v, &dp);
+		bool has_forest = false, has_house = false;
+		for (uint32_t k = 0; k < dp.file_count; k++) {
+			has_forest |= (int32_t)dp.files[k] == forest_scene;
+			has_house |= (int32_t)dp.files[k] == house_scene;
+		}
+		/* each bakes in the other's context */
+		CHECK(has_forest && has_house);
+		if (strcmp(w.volumes[v].name, "clearing") == 0) {
+			CHECK(dp.volume_count == 1); /* the house's higher-priority volume blends into it */
+			CHECK(dp.instance_count == 2);
+		} else {
+			CHECK(dp.volume_count == 0);
+		}
+		kp_volume_deps_free(&dp);
+	}
+	kp_index_free(&ix);
+	kp_world_free(&w);
+}
+
+static void expect_fail(const char *d, const char *top, kf_error_id id, const char *needle, const char *needle2)
+{
+	kp_world w;
+	kf_error err = {0};
+	int rc = load(d, top, &w, &err);
+	CHECKF(rc != 0, "%s loaded but should fail with '%s'", top, needle);
+	CHECKF(err.id == id, "id %s, want %s: %s", kf_error_name(err.id), kf_error_name(id), err.msg);
+	CHECK_CONTAINS(err.msg, needle);
+	if (needle2)
+		CHECK_CONTAINS(err.msg, needle2);
+	kp_world_free(&w);
+}
+
+static void test_rejects(void)
+{
+	const char *d = fx_tmpdir();
+	fx_write(d, "kiln.project", "");
+	fx_gltf(d, "tri.gltf", "[{\"name\": \"t\", \"mesh\": 0}]", "[0]");
+	/* a missing layer: the message points at the path value */
+	fx_write(d, "missing_layer.wad.json", "{\"name\": \"a\",\n  \"layers\": [\"tri.gltf\", \"nope.glb\"]}\n");
+	expect_fail(d, "missing_layer.wad.json", KF_ERR_MISSING, "missing_layer.wad.json:2:26:", "'nope.glb' not found");
+	/* a missing refnode target */
+	fx_write(d, "missing_ref.wad.json",
+		"{\"name\": \"a\", \"layers\": [],\n \"refnodes\": [\n  {\"name\": \"r\", \"ref\": \"gone.wad.json\"}]}\n");
+	expect_fail(d, "missing_ref.wad.json", KF_ERR_MISSING, "missing_ref.wad.json:3:", "'gone.wad.json' not found");
+	/* a refnode cycle a -> b -> c -> a prints the whole chain */
+	fx_write(d, "cyc_a.wad.json", "{\"name\": \"a\", \"layers\": [],\n \"refnodes\": [{\"name\": \"b\", \"ref\": \"cyc_b.wad.json\"}]}\n");
+	fx_write(d, "cyc_b.wad.json", "{\"name\": \"b\", \"layers\": [],\n \"refnodes\": [{\"name\": \"c\", \"ref\": \"cyc_c.wad.json\"}]}\n");
+	fx_write(d, "cyc_c.wad.json", "{\"name\": \"c\", \"layers\": [],\n \"refnodes\": [{\"name\": \"a\", \"ref\": \"cyc_a.wad.json\"}]}\n");
+	expect_fail(d, "cyc_a.wad.json", KF_ERR_CYCLE, "refnode cycle: cyc_a.wad.json -> cyc_b.wad.json (",
+		"/cyc_a.wad.json:2:36) -> cyc_c.wad.json (");
+	expect_fail(d, "cyc_a.wad.json", KF_ERR_CYCLE, "/cyc_b.wad.json:2:36) -> cyc_a.wad.json (", "/cyc_c.wad.json:2:36)");
+	/* a cycle through glTF extras names the node */
+	fx_gltf(d, "self.gltf", "[{\"name\": \"loop\", \"extras\": {\"kiln\": {\"ref\": \"self_wad.wad.json\"}}}]", "[0]");
+	fx_write(d, "self_wad.wad.json", "{\"name\": \"s\", \"layers\": [\"self.gltf\"]}\n");
+	expect_fail(d, "self_wad.wad.json", KF_ERR_CYCLE, "self.gltf: node 'loop': kiln.ref", NULL);
+	/* a path leaving the project root */
+	const char *outside = fx_tmpdir();
+	fx_gltf(outside, "far.gltf", "[{\"name\": \"t\", \"mesh\": 0}]", "[0]");
+	char man[8192];
+	snprintf(man, sizeof man, "{\"name\": \"a\",\n \"layers\": [\"%s/far.gltf\"]}\n", outside);
+	fx_write(d, "escape.wad.json", "%s", man);
+	expect_fail(d, "escape.wad.json", KF_ERR_PATH, "escape.wad.json:2:13:", "leaves the project root");
+	/* ... unless the manifest allows it */
+	snprintf(man, sizeof man, "{\"name\": \"a\", \"allow_outside_root\": true,\n \"layers\": [\"%s/far.gltf\"]}\n", outside);
+	fx_write(d, "escape_ok.wad.json", "%s", man);
+	kp_world w;
+	kf_error err = {0};
+	CHECKF(load(d, "escape_ok.wad.json", &w, &err) == 0, "%s", err.msg);
+	kp_world_free(&w);
+	/* two stacked wads with one name */
+	fx_write(d, "dup_top.wad.json", "{\"name\": \"top\", \"layers\": [], \"wads\": [\"dup1.wad.json\", \"dup2.wad.json\"]}\n");
+	fx_write(d, "dup1.wad.json", "{\"name\": \"same\", \"layers\": []}\n");
+	fx_write(d, "dup2.wad.json", "{\n  \"name\": \"same\", \"layers\": []}\n");
+	expect_fail(d, "dup_top.wad.json", KF_ERR_DUPLICATE, "dup2.wad.json:2:11:", "wad name 'same' is already used");
+	/* a volume instanced twice under one name in a wad */
+	fx_write(d, "vol_prefab.wad.json", "{\"name\": \"p\", \"layers\": [], \"gi_volumes\": [{\"name\": \"v\"}]}\n");
+	fx_gltf(d, "vol_dup.gltf", "[{\"name\": \"r\", \"extras\": {\"kiln\": {\"ref\": \"vol_prefab.wad.json\"}}}]", "[0]");
+	fx_write(d, "vol_dup.wad.json",
+		"{\"name\": \"d\", \"layers\": [\"vol_dup.gltf\"],\n"
+		" \"refnodes\": [{\"name\": \"r\", \"ref\": \"vol_prefab.wad.json\"}]}\n");
+	expect_fail(d, "vol_dup.wad.json", KF_ERR_DUPLICATE, "GI volume 'r/v' is already defined in wad 'd'", NULL);
+	/* a refnode to a file of unknown kind */
+	fx_write(d, "notes.txt", "hello\n");
+	fx_write(d, "bad_kind.wad.json", "{\"name\": \"a\", \"layers\": [], \"refnodes\": [{\"name\": \"n\", \"ref\": \"notes.txt\"}]}\n");
+	expect_fail(d, "bad_kind.wad.json", KF_ERR_SCHEMA, "bad_kind.wad.json:1:", "must name a wad manifest");
+	/* a broken glTF layer names the file */
+	fx_write(d, "broken.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [ }");
+	fx_write(d, "broken_layer.wad.json", "{\"name\": \"a\", \"layers\": [\"broken.gltf\"]}\n");
+	expect_fail(d, "broken_layer.wad.json", KF_ERR_SYNTAX, "broken.gltf", NULL);
+}
+
+/* cup x table x house x village: n^3 cups (n = 100 -> 10^6) from four small files. */
+static void test_explosion(void)
+{
+	int n = getenv("KILN_ASAN") ? 40 : 100;
+	const char *d = fx_tmpdir();
+	fx_gltf(d, "cup.gltf", "[{\"name\": \"cup\", \"mesh\": 0}]", "[0]");
+	const char *names[3] = {"table", "house", "village"}, *refs[3] = {"cup.gltf", "table.wad.json", "house.wad.json"};
+	for (int lvl = 0; lvl < 3; lvl++) {
+		size_t cap = (size_t)n * 160 + 256, o = 0;
+		char *buf = malloc(cap);
+		o += (size_t)snprintf(buf + o, cap - o, "{\"name\": \"%s\", \"layers\": [], \"refnodes\": [\n", names[lvl]);
+		for (int i = 0; i < n; i++)
+			o += (size_t)snprintf(buf + o, cap - o, "%s{\"name\": \"r%d\", \"ref\": \"%s\", \"translation\": [%d, %d, 0]}\n",
+				i ? "," : "", i, refs[lvl], i * (lvl == 0 ? 1 : lvl == 1 ? 1000 : 1000000), lvl);
+		snprintf(buf + o, cap - o, "]}\n");
+		char rel[64];
+		snprintf(rel, sizeof rel, "%s.wad.json", names[lvl]);
+		fx_write(d, rel, "%s", buf);
+		free(buf);
+	}
+	struct rusage before, after;
+	getrusage(RUSAGE_SELF, &before);
+	kp_world w;
+	kf_error err = {0};
+	int rc = load(d, "village.wad.json", &w, &err);
+	getrusage(RUSAGE_SELF, &after);
+	CHECKF(rc == 0, "%s", err.msg);
+	REQUIRE(rc == 0);
+	uint64_t expect = (uint64_t)n * n * n;
+	CHECK(w.instance_count == expect);
+	CHECK(w.mesh_count == 1);  /* one mesh shared by every instance */
+	CHECK(w.file_count == 4);
+	CHECK(w.triangle_count == expect);
+	/* instance i of cup j of table k of house l sits at (j + 1000 k + 10^6 l, 0 + 1 + 2, 0) */
+	uint64_t last = w.instance_count - 1;
+	CHECK_NEAR(w.instances[last].xf[9], (n - 1) * (1.0 + 1000.0 + 1000000.0), 1e-6);
+	CHECK_NEAR(w.instances[last].xf[10], 3.0, 1e-12);
+	/* memory bound: 200 bytes per instance plus 64 MiB (ASan's shadow and redzones: x4) */
+	double growth_mib = (double)(after.ru_maxrss - before.ru_maxrss) / 1024.0;
+	double bound_mib = (200.0 * (double)expect) / (1024.0 * 1024.0) + 64.0;
+	if (getenv("KILN_ASAN"))
+		bound_mib *= 4;
+	printf("explosion: %llu instances, peak RSS growth %.1f MiB (bound %.1f MiB), %zu bytes per instance record\n",
+		(unsigned long long)expect, growth_mib, bound_mib, sizeof(kp_instance));
+	CHECK(growth_mib < bound_mib);
+	kp_world_free(&w);
+}
+
+int main(void)
+{
+	test_nesting();
+	test_layers();
+	test_stacked();
+	test_rejects();
+	test_explosion();
+	return test_finish();
+}
