@@ -1,0 +1,43 @@
+/* bake_cpu.h - the CPU reference baker's tuning knobs, for tests and experiments.
+ *
+ * kp_bake_cpu (pipeline/bake.h) is kp_bake_cpu_tuned with every knob at its default. The
+ * knobs change the discretisation, never the quantity baked: tests use them to measure what
+ * a choice costs (texel ratio: leaks against edge fattening) and to run the memory-bounded
+ * path on small scenes. */
+#ifndef KILN_BAKE_CPU_H
+#define KILN_BAKE_CPU_H
+
+#include <stdint.h>
+
+#include "bake.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct kp_bake_cpu_tuning {
+	double texel_ratio;     /* list texel / surfel spacing, 0 = KP_BAKE_TEXEL_RATIO */
+	double plane_eps;       /* own-plane skip distance / surfel spacing, 0 = KP_BAKE_PLANE_EPS */
+	double shadow_offset;   /* shadow ray origin offset / surfel spacing, 0 = KP_BAKE_SHADOW_OFFSET */
+	uint64_t link_budget;   /* bytes for neighbour links kept across passes, 0 = 512 MiB;
+	                           above it the lists are rebuilt each pass in chunks (same bytes) */
+} kp_bake_cpu_tuning;
+
+/* sqrt(3): the covering diameter of the sparsest grid a dominant-axis rasterizer leaves on a
+ * plane (a 45-degree plane: cells of spacing x spacing*sqrt(2)); any texel of that size that
+ * lies inside a surface's projection along any direction holds one of its surfels, so lists
+ * have no holes inside surfaces (no sky leaks). Edges fatten by (ratio - 1) / 2 spacing on
+ * average. */
+#define KP_BAKE_TEXEL_RATIO 1.7320508075688772
+#define KP_BAKE_PLANE_EPS 0.05
+#define KP_BAKE_SHADOW_OFFSET 0.1
+
+/* kp_bake_cpu with tuning (NULL = defaults). */
+int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
+	kp_bake_stats *stats, kf_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

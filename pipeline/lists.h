@@ -1,0 +1,88 @@
+/* lists.h - ray directions and the per-direction orthographic surfel lists (the seed: "for
+ * each ray we build an orthographic projection around the area we care about. We project each
+ * surfel to a texture where each texel is the head pointer of a linked list ... sort").
+ *
+ * On the CPU a texel's "linked list" is a run of a counting sort by texel, each run sorted by
+ * a 64-bit key: depth along the direction, then which way the surfel faces, then its index.
+ * The facing bit is the seed's "bit hacking to guarantee proper sort ordering" for a
+ * two-sided pair at one depth: the side facing -d sorts first, so each side's neighbour in the
+ * direction it faces lies in its own half-space. The key is a total order, so the lists do
+ * not depend on how they were filled. */
+#ifndef KILN_LISTS_H
+#define KILN_LISTS_H
+
+#include <stdint.h>
+
+#include "../formats/error.h"
+#include "../formats/linalg.h"
+#include "surfel.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* What a surfel or point sees along one direction, when not a surfel index. */
+enum { KP_LINK_SKY = -1, KP_LINK_BLACK = -2 };
+
+/* n unit directions (3 doubles each): a spherical Fibonacci set on the z >= 0 hemisphere
+ * (z = (i + 0.5) / n, golden-angle longitudes), so that with each direction's opposite the 2n
+ * samples are the equal-area Fibonacci set of 2n points; the whole set rotated by a uniform
+ * random rotation drawn from seed (splitmix64, so the same on every machine). */
+void kp_directions(uint32_t n, uint64_t seed, double *dirs);
+
+/* The orthographic grid of one direction. */
+typedef struct kp_list_grid {
+	double d[3], u[3], v[3]; /* direction and the texel axes, orthonormal */
+	double u0, v0;           /* grid origin along u and v: the bounds' minimum less a jitter */
+	double texel;            /* texel size, metres */
+	uint32_t w, h;
+} kp_list_grid;
+
+/* Upper bound of w * h over all directions for bounds and texel (the bounds' diameter). */
+uint64_t kp_list_grid_max_texels(const kf_aabb *bounds, double texel);
+
+/* Sets up the grid of direction d covering bounds, with a sub-texel jitter drawn from
+ * (seed, dir_index): different directions alias at different places, so texel aliasing
+ * averages out over directions instead of printing one grid into the result. */
+void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds, double texel,
+	uint64_t seed, uint32_t dir_index);
+
+/* One worker's list storage, reused for every direction it builds. */
+typedef struct kp_lists {
+	uint32_t *start;     /* texel t's run is keys[start[t] .. start[t + 1]) */
+	uint64_t *keys;      /* (depth key << 32) | (n.d > 0) << 31 | surfel index */
+	uint32_t *texel_of;  /* scratch: each surfel's texel */
+	uint64_t texel_cap;
+	uint32_t surfel_cap;
+} kp_lists;
+
+/* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */
+int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error *err);
+
+/* Releases a kp_lists and zeroes it. */
+void kp_lists_free(kp_lists *l);
+
+/* Projects every surfel into g, groups them by texel and sorts each list by key. */
+void kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
+
+/* For every surfel, what it sees along the direction its normal faces (+d when n.d > 0,
+ * else -d): the first list neighbour that way lying more than plane_eps metres in front of
+ * the surfel's plane (nearer ones are texel aliasing of its own surface: DESIGN.md's first
+ * pitfall) and whose own plane the ray crosses ahead (else it shares the texel only by
+ * aliasing, e.g. the other wall at a concave corner), as that surfel's index if it faces
+ * back, KP_LINK_BLACK if it shows its back (or n.d == 0: no weight), KP_LINK_SKY if none.
+ * out has s->count entries. */
+void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
+	double plane_eps, int32_t *out);
+
+/* For every point, what it sees towards +d (out[2i]) and towards -d (out[2i + 1]): the
+ * nearest surfel of its texel's list on that side whose plane the ray crosses ahead (more
+ * than plane_eps from the point), as its index if it faces the point, KP_LINK_BLACK if it
+ * shows its back, KP_LINK_SKY if there is none. */
+void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
+	const double *points, uint32_t count, double plane_eps, int32_t *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,62 @@
+/* surfel.h - the surfel cloud: every triangle of a bake scene sampled on a regular grid, the
+ * seed's "shrink-wrap all the geometry into a cloud of surfels" done on the CPU.
+ *
+ * Structure of arrays (the list stages touch only pos/normal; a GPU backend uploads the
+ * arrays as they are). Set by kp_surfelize, released by kp_surfels_free. */
+#ifndef KILN_SURFEL_H
+#define KILN_SURFEL_H
+
+#include <signal.h>
+#include <stdint.h>
+
+#include "../formats/error.h"
+#include "bake.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+enum {
+	KP_SURFEL_TWO_SIDED = 1u << 0, /* one of a pair at one place with opposite normals */
+	KP_SURFEL_BACK = 1u << 1,      /* the pair's second: normal against the vertex normals */
+	KP_SURFEL_CENTROID = 1u << 2,  /* the triangle held no grid point: one at its centroid */
+};
+
+typedef struct kp_surfels {
+	uint32_t count;
+	float *pos;      /* 3 per surfel, world metres, on the triangle's plane */
+	float *normal;   /* 3 per surfel, unit geometric normal of the side the surfel lights */
+	float *albedo;   /* 3 per surfel, linear RGB: base colour x vertex colour x base texture */
+	float *emission; /* 3 per surfel, emitted radiance (emissive x emissive texture) */
+	float *area;     /* m^2 the surfel stands for: a grid cell on its plane, spacing^2 / |n_dominant|
+	                    (the whole triangle for a KP_SURFEL_CENTROID one) */
+	uint32_t *tri;   /* source triangle index */
+	uint8_t *flags;  /* KP_SURFEL_* */
+} kp_surfels;
+
+/* Samples every triangle of scene on a grid of `spacing` metres in the plane of its normal's
+ * dominant axis (a rasterizer's pixel centres, fixed-point edge functions and a top-left fill
+ * rule so triangles sharing an edge neither double nor drop a sample); keeps the surfels
+ * inside scene->region. Output order is by triangle, then grid row, then column, so it does
+ * not depend on threads. Returns 0 (1 when *cancel was raised: out is then empty) or -1 with
+ * err (a bad material index, coordinates too large for the fixed-point grid, no memory). */
+int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
+	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err);
+
+/* Releases the arrays of a kp_surfels and zeroes it. */
+void kp_surfels_free(kp_surfels *s);
+
+/* Bilinear sample of an sRGB RGBA8 image at glTF uv (0,0 = top-left), repeat wrap, decoded
+ * to linear before filtering; alpha stays linear. A missing image samples white. */
+void kp_image_sample(const kf_image *img, double u, double v, float out[4]);
+
+/* Rec.709 luminance of a linear RGB colour: the monochrome albedo of the A channel. */
+static inline float kp_luminance(const float rgb[3])
+{
+	return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2];
+}
+
+#ifdef __cplusplus
+}
+#endif
+#endif
