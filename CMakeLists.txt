@@ -47,6 +47,13 @@ set(KILN_PIPELINE_SOURCES
   pipeline/map.c
   pipeline/flatten.c
   # pipeline: bake
+  pipeline/bake_threads.c
+  pipeline/sh.c
+  pipeline/surfel.c
+  pipeline/bvh.c
+  pipeline/direct.c
+  pipeline/lists.c
+  pipeline/bake_cpu.c
   # pipeline: build
 )
 

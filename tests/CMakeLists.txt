@@ -25,6 +25,7 @@ endfunction()
 kiln_unit_test(test_gltf test_gltf.c)
 # tests: flatten
 # tests: bake
+kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 # tests: oracle
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
