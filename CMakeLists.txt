@@ -38,6 +38,12 @@ set(KILN_FORMATS_SOURCES
   formats/exr.c
   pipeline/sky.c
   # formats: volume files
+  formats/crc32c.c
+  formats/atomic_write.c
+  formats/compress.c
+  formats/volume.c
+  formats/ktx2.c
+  formats/sampler.c
 )
 
 # ---- pipeline/: the build engine and the bake stages ----

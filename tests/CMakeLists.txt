@@ -30,4 +30,6 @@ kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
+kiln_unit_test(test_shmath test_shmath.c)
+kiln_unit_test(test_volume test_volume.c)
 # tests: build

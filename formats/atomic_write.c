@@ -1,0 +1,74 @@
+/* atomic_write.c - temp file + fsync + rename + directory fsync. */
+#include "atomic_write.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *err)
+{
+	size_t pl = strlen(path);
+	char *tmp = malloc(pl + 16);
+	if (!tmp)
+		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+	memcpy(tmp, path, pl);
+	memcpy(tmp + pl, ".tmp.XXXXXX", 12);
+	int fd = mkstemp(tmp);
+	if (fd < 0) {
+		int e = errno;
+		free(tmp);
+		return kf_fail(err, KF_ERR_IO, "%s: cannot create temporary file: %s", path, strerror(e));
+	}
+	const unsigned char *p = data;
+	size_t left = size;
+	while (left > 0) {
+		ssize_t w = write(fd, p, left);
+		if (w < 0 && errno == EINTR)
+			continue;
+		if (w <= 0) {
+			int e = w < 0 ? errno : EIO;
+			close(fd);
+			unlink(tmp);
+			free(tmp);
+			return kf_fail(err, KF_ERR_IO, "%s: write failed: %s", path, strerror(e));
+		}
+		p += w;
+		left -= (size_t)w;
+	}
+	/* mkstemp makes 0600; outputs are ordinary files others may read */
+	if (fchmod(fd, 0644) != 0 || fsync(fd) != 0) {
+		int e = errno;
+		close(fd);
+		unlink(tmp);
+		free(tmp);
+		return kf_fail(err, KF_ERR_IO, "%s: fsync failed: %s", path, strerror(e));
+	}
+	if (close(fd) != 0 || rename(tmp, path) != 0) {
+		int e = errno;
+		unlink(tmp);
+		free(tmp);
+		return kf_fail(err, KF_ERR_IO, "%s: cannot replace file: %s", path, strerror(e));
+	}
+	free(tmp);
+	/* make the rename durable; a failure to open the directory is not an error of the data */
+	char *dir = strdup(path);
+	if (dir) {
+		char *slash = strrchr(dir, '/');
+		const char *d = ".";
+		if (slash) {
+			*(slash == dir ? slash + 1 : slash) = 0;
+			d = dir;
+		}
+		int dfd = open(d, O_RDONLY | O_DIRECTORY);
+		if (dfd >= 0) {
+			fsync(dfd);
+			close(dfd);
+		}
+		free(dir);
+	}
+	return 0;
+}

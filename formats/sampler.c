@@ -1,0 +1,146 @@
+/* sampler.c - volume selection and trilinear filtering of decoded SH textures. */
+#include "sampler.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "compress.h"
+#include "shmath.h"
+
+/* Points on a face after a round trip through the inverse transform may land a few ulps
+ * outside; a containment test that flickers there would make adjacent boxes leave gaps. */
+#define CONTAIN_EPS 1e-9
+
+int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err)
+{
+	kf_mat4 inv;
+	if (!kf_mat4_inverse_affine(&v->transform, &inv))
+		return kf_fail(err, KF_ERR_TRANSFORM, "volume '%s': box transform is singular",
+			v->name ? v->name : "");
+	size_t n = kf_volume_voxels(v);
+	for (int c = 0; c < 4; c++)
+		if (!v->tex[c] || n == 0)
+			return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': not encoded",
+				v->name ? v->name : "");
+	float *dec = malloc(n * 16 * sizeof(float));
+	kf_volume *nv = realloc(s->volumes, (s->volume_count + 1) * sizeof *nv);
+	if (nv)
+		s->volumes = nv;
+	kf_mat4 *ni = realloc(s->world_to_local, (s->volume_count + 1) * sizeof *ni);
+	if (ni)
+		s->world_to_local = ni;
+	float **nd = realloc(s->decoded, (s->volume_count + 1) * sizeof *nd);
+	if (nd)
+		s->decoded = nd;
+	if (!dec || !nv || !ni || !nd) {
+		free(dec);
+		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", v->name ? v->name : "");
+	}
+	for (size_t i = 0; i < n; i++)
+		kf_volume_decode_voxel(v, i, dec + i * 16);
+	uint32_t k = s->volume_count++;
+	s->volumes[k] = *v;
+	s->world_to_local[k] = inv;
+	s->decoded[k] = dec;
+	memset(v, 0, sizeof *v);
+	return 0;
+}
+
+int kf_sampler_load(kf_sampler *s, const char *const *paths, uint32_t count, kf_error *err)
+{
+	memset(s, 0, sizeof *s);
+	for (uint32_t i = 0; i < count; i++) {
+		kf_volume v;
+		if (kf_volume_load(paths[i], &v, err) != 0)
+			return -1;
+		if (kf_sampler_add(s, &v, err) != 0) {
+			kf_error_prefix(err, "%s", paths[i]);
+			kf_volume_free(&v);
+			return -1;
+		}
+	}
+	return 0;
+}
+
+static bool contains(const kf_mat4 *w2l, kf_vec3 q, kf_vec3 *local)
+{
+	kf_vec3 u = kf_mat4_point(w2l, q);
+	*local = u;
+	return fabs(u.x) <= 1 + CONTAIN_EPS && fabs(u.y) <= 1 + CONTAIN_EPS &&
+		fabs(u.z) <= 1 + CONTAIN_EPS;
+}
+
+int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q)
+{
+	int32_t best = KF_SAMPLE_NONE;
+	for (uint32_t i = 0; i < s->volume_count; i++) {
+		kf_vec3 u;
+		if (!contains(&s->world_to_local[i], q, &u))
+			continue;
+		/* strictly greater: on a tie the earlier volume stays */
+		if (best < 0 || s->volumes[i].priority > s->volumes[best].priority)
+			best = (int32_t)i;
+	}
+	return best;
+}
+
+int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
+	const float sky_rgb[4][3], kf_gi_sample *out)
+{
+	memset(out, 0, sizeof *out);
+	kf_vec3 nn = kf_v3_norm(n);
+	kf_vec3 q = kf_v3_add(p, kf_v3_scale(nn, normal_offset));
+	out->point = q;
+	out->volume = kf_sampler_pick(s, q);
+	if (out->volume < 0)
+		return KF_SAMPLE_NONE;
+	const kf_volume *v = &s->volumes[out->volume];
+	const float *d = s->decoded[out->volume];
+	kf_vec3 u = kf_mat4_point(&s->world_to_local[out->volume], q);
+	out->local = u;
+	uint32_t i0[3], i1[3];
+	double f[3];
+	for (int a = 0; a < 3; a++) {
+		double x = (kf_v3_get(u, a) + 1) * 0.5 * v->dims[a] - 0.5;
+		double hi = (double)v->dims[a] - 1;
+		x = x < 0 ? 0 : x > hi ? hi : x;
+		double fl = floor(x);
+		i0[a] = (uint32_t)fl;
+		i1[a] = i0[a] + 1 < v->dims[a] ? i0[a] + 1 : i0[a];
+		f[a] = x - fl;
+	}
+	double acc[16] = {0};
+	for (int corner = 0; corner < 8; corner++) {
+		uint32_t ii = corner & 1 ? i1[0] : i0[0], jj = corner & 2 ? i1[1] : i0[1],
+			kk = corner & 4 ? i1[2] : i0[2];
+		double w = (corner & 1 ? f[0] : 1 - f[0]) * (corner & 2 ? f[1] : 1 - f[1]) *
+			(corner & 4 ? f[2] : 1 - f[2]);
+		if (w == 0)
+			continue;
+		const float *t = d + (((size_t)kk * v->dims[1] + jj) * v->dims[0] + ii) * 16;
+		for (int k = 0; k < 16; k++)
+			acc[k] += w * t[k];
+	}
+	for (int k = 0; k < 16; k++)
+		out->sh[k] = (float)acc[k];
+	/* a zero normal has no surface to integrate over; +Y (up) keeps the numbers defined */
+	kf_vec3 en = kf_v3_len(nn) > 0 ? nn : kf_v3(0, 1, 0);
+	kf_sh_irradiance_total(out->sh, sky_rgb, en.x, en.y, en.z, out->bounce, &out->sky_vis,
+		out->total);
+	return out->volume;
+}
+
+void kf_sampler_free(kf_sampler *s)
+{
+	if (!s)
+		return;
+	for (uint32_t i = 0; i < s->volume_count; i++) {
+		kf_volume_free(&s->volumes[i]);
+		free(s->decoded[i]);
+	}
+	free(s->volumes);
+	free(s->world_to_local);
+	free(s->decoded);
+	memset(s, 0, sizeof *s);
+}

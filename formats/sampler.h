@@ -1,0 +1,66 @@
+/* sampler.h - the runtime lookup of baked GI in C: what an engine's shader does with the
+ * textures (shaders/gi_sample.glsl is the same algorithm in GLSL), used by `kiln sample` and
+ * as the reference the GLSL include is tested against.
+ *
+ * Sampling at world point p with surface normal n and normal offset d:
+ *  1. q = p + normalize(n) * d (the seed: "offset the GI sample away from the receiving
+ *     surface along the normal", which inflates objects so they sample outside themselves
+ *     instead of their own occluded voxels);
+ *  2. among the volumes whose box contains q, the highest priority wins (ties: the lower
+ *     index, i.e. the earlier loaded), so the result is deterministic;
+ *  3. q goes to the box's local space u in [-1,1]^3; the continuous voxel coordinate is
+ *     x = (u + 1) / 2 * n - 1/2, clamped to [0, n - 1] (clamp to the edge voxel centres, which
+ *     is what CLAMP_TO_EDGE linear filtering of the texture does); trilinear interpolation of
+ *     the decoded texels (band 1 after scale and bias) gives the SH. */
+#ifndef KILN_SAMPLER_H
+#define KILN_SAMPLER_H
+
+#include <stdint.h>
+
+#include "error.h"
+#include "linalg.h"
+#include "volume.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define KF_SAMPLE_NONE (-1)
+
+typedef struct kf_sampler {
+	kf_volume *volumes; uint32_t volume_count; /* in load order */
+	kf_mat4 *world_to_local;                   /* inverse box transforms */
+	float **decoded;                           /* per volume, voxels x 16 floats (bake layout) */
+} kf_sampler;
+
+typedef struct kf_gi_sample {
+	int32_t volume;      /* index into kf_sampler.volumes, KF_SAMPLE_NONE: no volume contains
+	                        the offset point (then everything below is zero) */
+	kf_vec3 point;       /* the world point sampled: p + normalize(n) * offset */
+	kf_vec3 local;       /* point in the chosen box's [-1,1]^3 */
+	float sh[16];        /* [coef][RGBA], bake layout */
+	double bounce[3];    /* irradiance of RGB at the normal */
+	double sky_vis;      /* irradiance of A: what a white unit sky gives */
+	double total[3];     /* bounce + the sky term (shmath.h); = bounce when no sky is given */
+} kf_gi_sample;
+
+/* Loads count .kvol files into s (zeroed first) in order. -1 with err naming the file. */
+int kf_sampler_load(kf_sampler *s, const char *const *paths, uint32_t count, kf_error *err);
+
+/* Adds a volume already in memory (encoded): its contents move into s and *v is zeroed. */
+int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err);
+
+/* Index of the volume that serves world point q (no offset applied), or KF_SAMPLE_NONE. */
+int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q);
+
+/* Samples at p with normal n (need not be unit; zero = no offset and irradiance for +Y),
+ * offset by normal_offset metres; sky_rgb is the sky's radiance SH [coef][RGB] or NULL. Returns out->volume. */
+int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
+	const float sky_rgb[4][3], kf_gi_sample *out);
+
+void kf_sampler_free(kf_sampler *s);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
