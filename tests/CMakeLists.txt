@@ -27,6 +27,9 @@ kiln_unit_test(test_gltf test_gltf.c)
 # tests: bake
 kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 # tests: oracle
+find_package(embree 3 REQUIRED)
+kiln_unit_test(test_oracle test_oracle.c oracle/pathtracer.c oracle/scenes.c)
+target_link_libraries(test_oracle PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files

@@ -1,0 +1,67 @@
+/* pathtracer.h - the oracle: a brute-force Monte Carlo path tracer on Embree 3 that computes
+ * exactly what pipeline/bake.h defines as baked at a point, independently of the bakers.
+ *
+ * What it computes at a point x, per sample direction w (stratified uniform over the sphere):
+ *  - RGB: the radiance arriving at x from w: emission of surfaces seen along the path, plus
+ *    next-event estimation of the analytic lights at every surface hit (shadow rays), after
+ *    any number of diffuse bounces, sky black. The analytic lights seen DIRECTLY from x are
+ *    not included: they are delta lights, applied at runtime as direct light, and a volume
+ *    stores only what they (and emitters) give after at least one bounce.
+ *  - A:   the same path with the sky = 1 (white, uniform), no lights or emission, the
+ *    throughput multiplied by the Rec.709 luminance of each albedo.
+ * and projects it onto real L1 SH (Y0 = 0.282095, Y1..3 = 0.488603 (y, z, x)):
+ *    sh[c][ch] += L * Y_c(w) * 4 pi / samples.
+ *
+ * Conventions, matched to the bakers:
+ *  - the triangles given are the whole world: a ray that misses all of them reaches the sky
+ *    (scene->region is ignored; flatten already keeps only what reaches it);
+ *  - a triangle's front is the side its vertex normals point to: sign(dot(Ng, n0+n1+n2))
+ *    with Ng = (p1-p0) x (p2-p0); a ray hitting the back of a one-sided triangle gets
+ *    radiance 0 (for A too: it blocks the sky). KP_TRI_TWO_SIDED or a double-sided material
+ *    make both sides fronts;
+ *  - surfaces are Lambertian with the flat (geometric) normal of the side that was hit;
+ *  - albedo = base_color.rgb x vertex colour.rgb x base texture (sRGB decoded, bilinear,
+ *    repeat); emitted radiance = emissive x emissive texture (same sampling);
+ *  - lights: directional E = lux x colour x cos; point/spot E = cd / d^2 x
+ *    clamp(1 - (d/range)^4, 0, 1)^2 (range 0 = infinite) x cos, spot x t^2 with
+ *    t = clamp((dot(dir, -wi) - cos_outer) / max(1e-3, cos_inner - cos_outer), 0, 1)
+ *    (KHR_lights_punctual's recommended smooth falloff).
+ * Deterministic: each point has its own random stream seeded from (seed, point index), so the
+ * result does not depend on the thread count. */
+#ifndef KILN_ORACLE_PATHTRACER_H
+#define KILN_ORACLE_PATHTRACER_H
+
+#include <stdint.h>
+
+#include "../../formats/error.h"
+#include "../../pipeline/bake.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Options; zero means the default. */
+typedef struct kp_oracle_options {
+	uint32_t samples;     /* directions per point, 0 = 4096 (rounded down to a grid
+	                         of nz x nphi strata, nphi even, at least 1) */
+	uint32_t max_bounces; /* reflections along a path, 0 = 64 (Russian roulette ends most
+	                         paths long before; the truncation is below 1e-6 for albedo 0.8) */
+	uint32_t rr_start;    /* reflections before Russian roulette starts, 0 = 3 */
+	uint64_t seed;        /* 0 = 1 */
+	uint32_t threads;     /* 0 = all cores; the result does not depend on it */
+	float *std_error;     /* if not NULL, receives point_count * 16 standard errors of the
+	                         estimates in sh_out, from the spread within pairs of
+	                         neighbouring strata (slightly conservative) */
+} kp_oracle_options;
+
+/* Computes the L1 SH (definition above and in bake.h) at point_count world points (3 doubles
+ * each) into sh_out[point_count * 16], [point][coefficient][channel R,G,B,A]. Returns 0, or
+ * -1 with err (KF_ERR_SCHEMA: bad material index or non-finite vertex; KF_ERR_DEVICE:
+ * Embree failed; KF_ERR_LIMIT: out of memory). */
+int kp_oracle_sh(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_oracle_options *opt, float *sh_out, kf_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

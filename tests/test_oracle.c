@@ -1,0 +1,309 @@
+/* test_oracle.c - the oracle path tracer (tests/oracle) against analytic answers.
+ *
+ * Each check compares an estimate with a closed form (or a 1D quadrature done here) within a
+ * stated tolerance, and also checks that the oracle's own standard error is at most a quarter
+ * of that tolerance, so a pass is at least a 4-sigma statement and not luck. */
+#include <math.h>
+
+#include "oracle/pathtracer.h"
+#include "oracle/scenes.h"
+#include "test.h"
+
+#define PI 3.14159265358979323846
+#define Y0 0.282095
+#define Y1 0.488603
+#define LUM(r, g, b) (0.2126 * (r) + 0.7152 * (g) + 0.0722 * (b))
+
+enum { C0 = 0, C1Y = 1, C1Z = 2, C1X = 3 }; /* coefficient index */
+
+static float sh[16 * 8], se[16 * 8];
+
+/* Runs the oracle at the case's points with `samples` directions each. */
+static void run(kp_oracle_case *c, uint32_t samples, uint64_t seed)
+{
+	REQUIRE(!c->failed && c->point_count <= 8);
+	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se};
+	kf_error err = {0};
+	int r = kp_oracle_sh(&c->scene, c->points, c->point_count, &o, sh, &err);
+	CHECKF(r == 0, "%s", err.msg);
+	REQUIRE(r == 0);
+}
+
+/* value of coefficient coef, channel ch at point p */
+static double V(int p, int coef, int ch) { return sh[p * 16 + coef * 4 + ch]; }
+static double S(int p, int coef, int ch) { return se[p * 16 + coef * 4 + ch]; }
+
+/* |estimate - want| <= tol and the estimate's standard error <= tol / 4. */
+#define CHECK_EST(p, coef, ch, want, tol) do { \
+	double w_ = (want), t_ = (tol); \
+	CHECKF(fabs(V(p, coef, ch) - w_) <= t_, "point %d coef %d ch %d: %.6g, want %.6g, tol %.3g (se %.3g)", \
+		p, coef, ch, V(p, coef, ch), w_, t_, S(p, coef, ch)); \
+	CHECKF(S(p, coef, ch) <= t_ / 4, "point %d coef %d ch %d: se %.3g too large for tol %.3g", \
+		p, coef, ch, S(p, coef, ch), t_); \
+} while (0)
+
+/* Closed box, every wall emitting Le = 1 with albedo a: L = Le / (1 - a) everywhere. */
+static void test_furnace(void)
+{
+	kp_oracle_case c = {0};
+	float a[3] = {0.2f, 0.5f, 0.8f};
+	uint32_t m = kp_oracle_add_material(&c, a[0], a[1], a[2], 1, 1, 1, false);
+	kp_oracle_add_box(&c, (double[]){-1, -1, -1}, (double[]){1, 1, 1}, m, true);
+	kp_oracle_add_point(&c, 0, 0, 0);
+	kp_oracle_add_point(&c, 0.5, -0.3, 0.7);
+	run(&c, 262144, 7); /* RR noise of the albedo-0.8 channel needs this many */
+	for (int p = 0; p < 2; p++) {
+		for (int ch = 0; ch < 3; ch++) {
+			double want = 4 * PI * Y0 / (1 - a[ch]); /* 3.5449 Le / (1 - a) */
+			CHECK_EST(p, C0, ch, want, 0.01 * want);
+			for (int k = 1; k < 4; k++)
+				CHECK_EST(p, k, ch, 0, 0.01 * want);
+		}
+		for (int k = 0; k < 4; k++)
+			CHECK(V(p, k, 3) == 0); /* closed: no sky at all */
+	}
+	printf("furnace L0 (a = 0.2, 0.5, 0.8): %.4f %.4f %.4f (want %.4f %.4f %.4f), se %.2g %.2g %.2g\n",
+		V(0, 0, 0), V(0, 0, 1), V(0, 0, 2), 4 * PI * Y0 / 0.8, 4 * PI * Y0 / 0.5, 4 * PI * Y0 / 0.2,
+		S(0, 0, 0), S(0, 0, 1), S(0, 0, 2));
+	kp_oracle_case_free(&c);
+}
+
+/* A 2 km plane facing up, the probe 1 m above (and one below, behind its back). */
+static void plane_case(kp_oracle_case *c, float r, float g, float b)
+{
+	memset(c, 0, sizeof *c);
+	uint32_t m = kp_oracle_add_material(c, r, g, b, 0, 0, 0, false);
+	kp_oracle_add_quad(c, (double[]){-1000, 0, -1000}, (double[]){0, 0, 2000}, (double[]){2000, 0, 0}, m, 0);
+	kp_oracle_add_point(c, 0, 1, 0);
+	kp_oracle_add_point(c, 0.3, -1, 0.2);
+}
+
+static void test_sky_plane(void)
+{
+	kp_oracle_case c;
+	/* Black plane: A sees the upper hemisphere: L0 = Y0 2pi, L1y = Y1 pi. Below the one-sided
+	 * plane the upper half is its black back: L1y = -Y1 pi. The 1 mrad gap at the horizon
+	 * of a finite plane changes L0 by ~5e-4 relative. */
+	plane_case(&c, 0, 0, 0);
+	run(&c, 16384, 3);
+	CHECK_EST(0, C0, 3, Y0 * 2 * PI, 0.01 * Y0 * 2 * PI);
+	CHECK_EST(0, C1Y, 3, Y1 * PI, 0.01 * Y1 * PI);
+	CHECK_EST(0, C1X, 3, 0, 0.01 * Y1 * PI);
+	CHECK_EST(0, C1Z, 3, 0, 0.01 * Y1 * PI);
+	CHECK_EST(1, C0, 3, Y0 * 2 * PI, 0.01 * Y0 * 2 * PI);
+	CHECK_EST(1, C1Y, 3, -Y1 * PI, 0.01 * Y1 * PI);
+	for (int k = 0; k < 4; k++)
+		for (int ch = 0; ch < 3; ch++)
+			CHECK(V(0, k, ch) == 0 && V(1, k, ch) == 0); /* sky black, no lights */
+	kp_oracle_case_free(&c);
+
+	/* Coloured plane: every point of an infinite plane sees the whole sky (E = pi) and
+	 * nothing else, so it reflects radiance lum(a) exactly, and the bounced rays escape:
+	 * A L0 = Y0 2pi (1 + lum), L1y = Y1 pi (1 - lum), with the monochrome albedo. */
+	plane_case(&c, 0.2f, 0.5f, 0.8f);
+	run(&c, 16384, 4);
+	double lum = LUM(0.2f, 0.5f, 0.8f);
+	CHECK_EST(0, C0, 3, Y0 * 2 * PI * (1 + lum), 0.01 * Y0 * 2 * PI * (1 + lum));
+	CHECK_EST(0, C1Y, 3, Y1 * PI * (1 - lum), 0.01 * Y1 * PI);
+	printf("sky over plane lum %.4f: A L0 %.4f (want %.4f), L1y %.4f (want %.4f)\n", lum, V(0, 0, 3),
+		Y0 * 2 * PI * (1 + lum), V(0, 1, 3), Y1 * PI * (1 - lum));
+	kp_oracle_case_free(&c);
+}
+
+/* View factor from a point to a parallel a x b rectangle, the point at height h below one of
+ * its corners (Howell's catalogue, B-3): F = 1/(2pi) [A/sqrt(1+A^2) atan(B/sqrt(1+A^2)) +
+ * B/sqrt(1+B^2) atan(A/sqrt(1+B^2))], A = a/h, B = b/h. F = (1/pi) integral cos dw. */
+static double view_factor_corner(double a, double b, double h)
+{
+	double A = a / h, B = b / h;
+	return (A / sqrt(1 + A * A) * atan(B / sqrt(1 + A * A)) + B / sqrt(1 + B * B) * atan(A / sqrt(1 + B * B))) /
+		(2 * PI);
+}
+/* Solid angle of the same rectangle from the same point. */
+static double solid_angle_corner(double a, double b, double h)
+{
+	return atan(a * b / (h * sqrt(h * h + a * a + b * b)));
+}
+
+static void test_emissive_rectangle(void)
+{
+	for (int two = 0; two < 2; two++) {
+		kp_oracle_case c = {0};
+		float le[3] = {2.0f, 1.0f, 0.5f};
+		uint32_t m = kp_oracle_add_material(&c, 0, 0, 0, le[0], le[1], le[2], false);
+		/* 2 x 1 m, x in [-1, 1], z in [-0.5, 0.5], at y = 1, facing down */
+		kp_oracle_add_quad(&c, (double[]){-1, 1, -0.5}, (double[]){2, 0, 0}, (double[]){0, 0, 1}, m,
+			two ? KP_TRI_TWO_SIDED : 0);
+		kp_oracle_add_point(&c, 0, 0, 0);     /* below the centre, h = 1 */
+		kp_oracle_add_point(&c, -1, 0.5, -0.5); /* below a corner, h = 0.5 */
+		kp_oracle_add_point(&c, 0, 2, 0);     /* above: the back */
+		run(&c, 65536, 11 + two);
+		double om0 = 4 * solid_angle_corner(1, 0.5, 1), f0 = 4 * view_factor_corner(1, 0.5, 1);
+		double om1 = solid_angle_corner(2, 1, 0.5), f1 = view_factor_corner(2, 1, 0.5);
+		for (int ch = 0; ch < 3; ch++) {
+			CHECK_EST(0, C0, ch, Y0 * le[ch] * om0, 0.01 * Y0 * le[ch] * om0);
+			CHECK_EST(0, C1Y, ch, Y1 * le[ch] * PI * f0, 0.01 * Y1 * le[ch] * PI * f0);
+			CHECK_EST(1, C0, ch, Y0 * le[ch] * om1, 0.01 * Y0 * le[ch] * om1);
+			CHECK_EST(1, C1Y, ch, Y1 * le[ch] * PI * f1, 0.01 * Y1 * le[ch] * PI * f1);
+			if (two) { /* the mirror image from above: same L0, L1y flipped */
+				CHECK_EST(2, C0, ch, Y0 * le[ch] * om0, 0.01 * Y0 * le[ch] * om0);
+				CHECK_EST(2, C1Y, ch, -Y1 * le[ch] * PI * f0, 0.01 * Y1 * le[ch] * PI * f0);
+			} else {
+				for (int k = 0; k < 4; k++)
+					CHECK(V(2, k, ch) == 0);
+			}
+		}
+		if (!two)
+			printf("rectangle: L0 %.5f (want %.5f), L1y %.5f (want %.5f); corner L0 %.5f (want %.5f)\n",
+				V(0, 0, 0), Y0 * 2 * om0, V(0, 1, 0), Y1 * 2 * PI * f0, V(1, 0, 0), Y0 * 2 * om1);
+		kp_oracle_case_free(&c);
+	}
+}
+
+/* A sun on a coloured plane: the plane reflects a E cos / pi; from above, the lower hemisphere
+ * gives L0 = Y0 2 a E cos, L1y = -Y1 a E cos. The sun seen directly is not included. A roof
+ * (one-sided, facing up) that shadows the plane makes RGB exactly 0. */
+static void test_sun_plane(void)
+{
+	for (int roof = 0; roof < 2; roof++) {
+		kp_oracle_case c;
+		float a[3] = {0.2f, 0.5f, 0.8f};
+		plane_case(&c, a[0], a[1], a[2]);
+		if (roof) {
+			uint32_t m = kp_oracle_add_material(&c, 0.9f, 0.9f, 0.9f, 0, 0, 0, false);
+			kp_oracle_add_quad(&c, (double[]){-1000, 2, -1000}, (double[]){0, 0, 2000}, (double[]){2000, 0, 0}, m, 0);
+		}
+		double th = 60 * PI / 180, E = 5;
+		kp_bake_light sun = {.type = KF_LIGHT_DIRECTIONAL, .direction = {sin(th), -cos(th), 0},
+			.color = {1, 1, 1}, .intensity = (float)E};
+		kp_oracle_add_light(&c, &sun);
+		run(&c, 16384, 5 + roof);
+		for (int ch = 0; ch < 3; ch++) {
+			if (roof) {
+				for (int k = 0; k < 4; k++)
+					CHECK(V(0, k, ch) == 0);
+				continue;
+			}
+			double l = a[ch] * E * cos(th) / PI;
+			CHECK_EST(0, C0, ch, Y0 * 2 * PI * l, 0.01 * Y0 * 2 * PI * l);
+			CHECK_EST(0, C1Y, ch, -Y1 * PI * l, 0.01 * Y1 * PI * l);
+			CHECK_EST(0, C1X, ch, 0, 0.01 * Y1 * PI * l);
+		}
+		kp_oracle_case_free(&c);
+	}
+}
+
+/* Point and spot lights (glTF range window, spot falloff) at height hl over a grey plane, the
+ * probe on the axis at height hp: integrate the plane's radiance over the probe's view with
+ * a 1D quadrature in r (the radial distance on the plane), independent of the oracle. */
+static double spot_factor(double cd, double ci, double co)
+{
+	double t = (cd - co) / fmax(1e-3, ci - co);
+	t = t < 0 ? 0 : t > 1 ? 1 : t;
+	return t * t;
+}
+
+static void light_integrals(const kp_bake_light *l, double hl, double hp, double alb, double *l0, double *l1y)
+{
+	const int n = 200000;
+	const double rmax = 12;
+	double s0 = 0, s1 = 0;
+	for (int i = 0; i < n; i++) {
+		double r = (i + 0.5) * rmax / n, dr = rmax / n;
+		double d = sqrt(r * r + hl * hl);
+		double e = l->intensity * hl / (d * d * d); /* cos at the plane = hl / d */
+		if (l->range > 0) {
+			double q = d / l->range, w = 1 - q * q * q * q;
+			w = w < 0 ? 0 : w;
+			e *= w * w;
+		}
+		if (l->type == KF_LIGHT_SPOT)
+			e *= spot_factor(hl / d, l->cos_inner, l->cos_outer);
+		double rad = alb * e / PI;
+		double dp = sqrt(r * r + hp * hp);
+		double domega = hp / (dp * dp * dp) * 2 * PI * r * dr;
+		s0 += rad * domega;
+		s1 += rad * (hp / dp) * domega;
+	}
+	*l0 = Y0 * s0;
+	*l1y = -Y1 * s1;
+}
+
+static void test_point_spot(void)
+{
+	for (int spot = 0; spot < 2; spot++) {
+		kp_oracle_case c;
+		plane_case(&c, 0.5f, 0.5f, 0.5f);
+		kp_bake_light l = {.type = spot ? KF_LIGHT_SPOT : KF_LIGHT_POINT, .position = {0.3, 1.5, 0.2},
+			.direction = {0, -1, 0}, .color = {1.0f, 0.5f, 0.25f}, .intensity = 10, .range = 4,
+			.cos_inner = (float)cos(20 * PI / 180), .cos_outer = (float)cos(40 * PI / 180)};
+		kp_oracle_add_light(&c, &l);
+		c.points[0] = 0.3; c.points[1] = 0.5; c.points[2] = 0.2; /* on the light's axis */
+		run(&c, 65536, 9 + spot);
+		double l0, l1;
+		light_integrals(&l, 1.5, 0.5, 0.5, &l0, &l1);
+		for (int ch = 0; ch < 3; ch++) {
+			CHECK_EST(0, C0, ch, l0 * l.color[ch], 0.01 * l0 * l.color[ch]);
+			CHECK_EST(0, C1Y, ch, l1 * l.color[ch], 0.01 * fabs(l1) * l.color[ch]);
+		}
+		printf("%s: L0 %.5f (quadrature %.5f), L1y %.5f (%.5f)\n", spot ? "spot" : "point", V(0, 0, 0), l0,
+			V(0, 1, 0), l1);
+		kp_oracle_case_free(&c);
+	}
+}
+
+/* Same seed, different thread counts: the same bytes. */
+static void test_determinism(void)
+{
+	kp_oracle_case c;
+	REQUIRE(kp_oracle_scene_sun_court(&c) == 0);
+	uint32_t n = c.point_count < 6 ? c.point_count : 6;
+	float a[6 * 16], b[6 * 16];
+	kp_oracle_options o1 = {.samples = 256, .seed = 99, .threads = 1};
+	kp_oracle_options o2 = {.samples = 256, .seed = 99, .threads = 3};
+	kf_error err;
+	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o1, a, &err) == 0);
+	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o2, b, &err) == 0);
+	CHECK(memcmp(a, b, sizeof(float) * n * 16) == 0);
+	kp_oracle_case_free(&c);
+
+	/* a bad material index is refused */
+	kp_oracle_case bad = {0};
+	uint32_t m = kp_oracle_add_material(&bad, 1, 1, 1, 0, 0, 0, false);
+	kp_oracle_add_quad(&bad, (double[]){0, 0, 0}, (double[]){1, 0, 0}, (double[]){0, 0, 1}, m, 0);
+	bad.scene.tris[1].material = 5;
+	kp_oracle_add_point(&bad, 0, 1, 0);
+	CHECK(kp_oracle_sh(&bad.scene, bad.points, 1, NULL, a, &err) == -1 && err.id == KF_ERR_SCHEMA);
+	kp_oracle_case_free(&bad);
+}
+
+static void test_scene_builders(void)
+{
+	kp_oracle_case c;
+	REQUIRE(kp_oracle_scene_emissive_room(&c) == 0);
+	printf("emissive room: %u triangles, %u probes\n", c.scene.tri_count, c.point_count);
+	CHECK(c.point_count > 50);
+	for (uint32_t i = 0; i < c.point_count; i++) {
+		const double *p = c.points + i * 3;
+		/* inside the room, 0.3 m clear of floor, ceiling, side and back walls and the box */
+		CHECK(p[0] > -1.7 && p[0] < 1.7 && p[1] > 0.3 && p[1] < 2.68 && p[2] > -1.7 && p[2] < 2);
+		CHECK(p[0] < 0.0 || p[0] > 1.4 || p[1] > 1.1 || p[2] < -1.4 || p[2] > 0.0);
+	}
+	kp_oracle_case_free(&c);
+	REQUIRE(kp_oracle_scene_sun_court(&c) == 0);
+	printf("sun court: %u triangles, %u probes\n", c.scene.tri_count, c.point_count);
+	CHECK(c.point_count > 50 && c.scene.light_count == 2);
+	kp_oracle_case_free(&c);
+}
+
+int main(void)
+{
+	test_furnace();
+	test_sky_plane();
+	test_emissive_rectangle();
+	test_sun_plane();
+	test_point_spot();
+	test_determinism();
+	test_scene_builders();
+	return test_finish();
+}
