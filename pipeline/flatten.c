@@ -334,7 +334,7 @@ static int load_file(ctx *c, uint32_t fi)
 		if (kf_scene_load(f->abs, f->scene, c->err) != 0)
 			return -1;
 		for (uint32_t i = 0; i < f->scene->warning_count; i++)
-			warn(c, "%s: %s", f->path, f->scene->warnings[i]);
+			warn(c, "%s", f->scene->warnings[i]); /* the loader's warnings name the file */
 		/* material hashes of this scene, from its decoded images */
 		kf_scene *s = f->scene;
 		kp_hash *imgs = calloc(s->image_count + 1, sizeof *imgs);
@@ -746,9 +746,12 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 	if (build_template(c, fi) != 0)
 		return -1;
 	kp_world *w = c->w;
-	const tmpl *t = &c->tmpls[fi];
-	for (uint32_t i = 0; i < t->count; i++) {
-		const item *it = &t->items[i];
+	/* the template table grows as refs reach new files: hold the items array, which a built
+	 * template never reallocates, not a pointer into the table */
+	const item *items = c->tmpls[fi].items;
+	uint32_t count = c->tmpls[fi].count;
+	for (uint32_t i = 0; i < count; i++) {
+		const item *it = &items[i];
 		kf_mat4 W = kf_mat4_mul(M, &it->local);
 		kf_flags fl = flags_over(it->flags, outer);
 		switch (it->kind) {
