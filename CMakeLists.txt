@@ -31,6 +31,8 @@ pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
 set(KILN_FORMATS_SOURCES
   formats/error.c
   # formats: manifest
+  formats/json.c
+  formats/manifest.c
   # formats: gltf
   formats/gltf.cpp
   formats/scene.c

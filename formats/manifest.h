@@ -70,7 +70,7 @@ typedef struct kf_gi_volume {
 
 typedef struct kf_refnode {
 	char *name;
-	kf_loc loc;
+	kf_loc loc;               /* of its "ref" string: where a missing file or a cycle is reported */
 	char *ref;                /* path of a wad manifest or a .gltf/.glb, relative to the manifest */
 	kf_mat4 transform;
 	kf_flags flags;

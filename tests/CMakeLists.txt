@@ -21,6 +21,20 @@ function(kiln_scenario_test name script)
 endfunction()
 
 # tests: manifest
+kiln_unit_test(test_json test_json.c)
+kiln_unit_test(test_manifest test_manifest.c)
+option(KILN_FUZZ "Build the libFuzzer harnesses in tests/fuzz (clang only; not run by ctest)" OFF)
+if(KILN_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "KILN_FUZZ=ON needs clang (libFuzzer): configure with CC=clang")
+  endif()
+  # coverage instrumentation for the library under test, the fuzzer driver for the harness
+  target_compile_options(kilnlib PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+  add_executable(fuzz_manifest fuzz/fuzz_manifest.c)
+  target_compile_options(fuzz_manifest PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_manifest PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_manifest PRIVATE kilnlib)
+endif()
 # tests: gltf
 kiln_unit_test(test_gltf test_gltf.c)
 # tests: flatten
