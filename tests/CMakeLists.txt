@@ -49,4 +49,6 @@ kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
 kiln_unit_test(test_shmath test_shmath.c)
 kiln_unit_test(test_volume test_volume.c)
+kiln_unit_test(test_ktx2 test_ktx2.c)
+kiln_unit_test(test_sampler test_sampler.c)
 # tests: build
