@@ -48,6 +48,7 @@ int kc_cmd_graph(int argc, char **argv);
 int kc_cmd_query(int argc, char **argv);
 int kc_cmd_bake(int argc, char **argv);
 int kc_cmd_sample(int argc, char **argv);
+int kc_cmd_inspect(int argc, char **argv);
 
 /* A wad/volume target name "wad/volume" for a volume. */
 void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n);

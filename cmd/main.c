@@ -16,6 +16,7 @@ static const char usage[] =
 	"  query rdeps FILE      which wads and volumes a change to FILE can affect\n"
 	"  bake WAD              bake the GI volumes of a world now\n"
 	"  sample OUT X Y Z      print baked SH and irradiance at a world position\n"
+	"  inspect FILE.kvol     a volume file's header, sizes, savings and value ranges\n"
 	"\n"
 	"options:\n"
 	"  -h, --help            help (also after a command: kiln check --help)\n"
@@ -41,7 +42,7 @@ int main(int argc, char **argv)
 	}
 	static const struct { const char *name; int (*fn)(int, char **); } cmds[] = {
 		{"check", kc_cmd_check}, {"graph", kc_cmd_graph}, {"query", kc_cmd_query},
-		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample},
+		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"inspect", kc_cmd_inspect},
 	};
 	for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
 		if (strcmp(cmd, cmds[i].name) == 0)
