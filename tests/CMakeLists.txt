@@ -44,6 +44,8 @@ kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 find_package(embree 3 REQUIRED)
 kiln_unit_test(test_oracle test_oracle.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_oracle PRIVATE embree)
+kiln_unit_test(test_oracle_vs_bake test_oracle_vs_bake.c oracle/pathtracer.c oracle/scenes.c)
+target_link_libraries(test_oracle_vs_bake PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
