@@ -257,6 +257,30 @@ static void test_bake_sample(void)
 	CHECK_NEAR(down, want_down, 0.03 * M_PI);
 	/* no light: the bounce is black */
 	CHECK_NEAR(field3(r->out, "bounce: ", 0), 0.0, 1e-9);
+	/* inspect reads the header back; a flipped byte makes it exit 4 naming the section */
+	r = run(d, "inspect out/g/air.kvol");
+	CHECKF(r->code == 0, "inspect: %s", r->err);
+	CHECK_CONTAINS(r->out, "volume: g/air\n");
+	CHECK_CONTAINS(r->out, "grid: 4x4x4 voxels (64)");
+	CHECK_CONTAINS(r->out, "band 1: RGBA 8-bit UNORM");
+	/* stored: 64 voxels x (8 + 3 x 4) bytes; as float 64 x 64 */
+	CHECK_CONTAINS(r->out, "SH textures: 1280 bytes stored, 4096 as float32");
+	char cp[8192];
+	snprintf(cp, sizeof cp, "cp '%s/out/g/air.kvol' '%s/bad.kvol'", d, d);
+	CHECK(system(cp) == 0);
+	snprintf(p, sizeof p, "%s/bad.kvol", d);
+	FILE *f = fopen(p, "r+b");
+	CHECK(f != NULL);
+	if (f) {
+		fseek(f, -40, SEEK_END);
+		int c = fgetc(f);
+		fseek(f, -40, SEEK_END);
+		fputc(c ^ 0x10, f);
+		fclose(f);
+	}
+	r = run(d, "inspect bad.kvol");
+	CHECK(r->code == 4);
+	CHECK_CONTAINS(r->err, "bad.kvol: section");
 	r = run(d, "sample out 50 3 0");
 	CHECK(r->code == 1);
 	CHECK_CONTAINS(r->err, "no GI volume contains");
