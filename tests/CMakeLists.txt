@@ -40,6 +40,7 @@ kiln_unit_test(test_gltf test_gltf.c)
 # tests: flatten
 # tests: bake
 kiln_unit_test(test_bake_cpu test_bake_cpu.c)
+kiln_unit_test(test_bake_stages test_bake_stages.c)
 # tests: oracle
 find_package(embree 3 REQUIRED)
 kiln_unit_test(test_oracle test_oracle.c oracle/pathtracer.c oracle/scenes.c)

@@ -20,6 +20,11 @@ static float *bake(const kp_bake_scene *s, const double *pts, uint32_t n, const 
 {
 	float *sh = calloc((size_t)n * 16 + 1, sizeof(float));
 	kf_error err = { 0 };
+	kp_bake_cpu_tuning env_tune = { 0 };
+	if (!tune && getenv("KILN_TEST_TEXEL_RATIO")) { /* experiments only */
+		env_tune.texel_ratio = atof(getenv("KILN_TEST_TEXEL_RATIO"));
+		tune = &env_tune;
+	}
 	kp_bake_stats local;
 	int rc = kp_bake_cpu_tuned(s, pts, n, o, tune, sh, st ? st : &local, &err);
 	CHECKF(rc == 0, "bake failed: %s", err.msg);
@@ -73,10 +78,316 @@ static void furnace(double albedo, uint32_t bounces, double tol_rel)
 	kp_bake_scene_free(&s);
 }
 
+
+/* ---- ground plane under the unit sky ---- */
+
+/* The region clips the plane to a square of half-width R, and beyond the region rays escape
+ * to the sky (bake.h), so the exact answer at height h over its centre is the sky minus that
+ * square: A0 = Y0 (4 pi - Omega + a Omega), A_y = Y1 pi F (1 - a), where Omega and F are the
+ * square's solid angle and view factor and a the (grey) albedo whose surfels, lit by the
+ * full upper sky (irradiance pi), send sky radiance a. An infinite plane gives sqrt(pi) (1 + a)
+ * and Y1 pi (1 - a). Tolerance from the direction count: the set puts exactly N of its 2N
+ * samples in any hemisphere, so the upper sky is exact; what is left is which samples of the
+ * thin band between the horizon and the square's rim (atan(h / R) = 4.3 degrees, narrower
+ * than the 6-degree sample spacing at N = 512) escape: allow K = 10 samples of weight
+ * w = 4 pi / 2N there, i.e. Y0 K w on A0, Y1 K w on A_x and A_z, and Y1 K w sin(rim) on A_y
+ * (|w_y| <= sin(rim) in the band). */
+static void ground_plane(double albedo)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, (float)albedo, (float)albedo, (float)albedo, 0, 0, 0, false);
+	const double R = 20, h = 1.5;
+	double c[3] = { -2 * R, 0, -2 * R }, ez[3] = { 0, 0, 4 * R }, ex[3] = { 4 * R, 0, 0 };
+	bs_quad(&s, c, ez, ex, m, 0); /* z x x = +y */
+	bs_region(&s, -R, -0.5, -R, R, 4, R);
+	double pts[] = { 0, h, 0 };
+	kp_bake_options o = { .rays = 512, .surfel_spacing = 0.25, .bounces = 1, .threads = 2 };
+	kp_bake_stats st;
+	float *sh = bake(&s, pts, 1, &o, NULL, &st);
+	double om = bs_solid_angle_rect(-R, R, -R, R, 0, 0, h), f = bs_view_factor_rect(-R, R, -R, R, 0, 0, h);
+	double want0 = Y0 * (4 * M_PI - om + albedo * om), wanty = Y1 * M_PI * f * (1 - albedo);
+	double w = 4 * M_PI / (2.0 * o.rays), K = 10, rim = atan(h / R);
+	double tol0 = Y0 * K * w, tolxz = Y1 * K * w, toly = Y1 * K * w * sin(rim);
+	printf("ground plane a=%.2f (%llu surfels, %.2f s): A0 %.5f want %.5f (err %.3f%%; infinite plane "
+		"%.5f), A_y %.5f want %.5f (err %.3f%%), A_x %.5f A_z %.5f, RGB0 %.3g\n", albedo,
+		(unsigned long long)st.surfels, st.seconds, sh[3], want0, 100 * (sh[3] / want0 - 1),
+		sqrt(M_PI) * (1 + albedo), sh[4 + 3], wanty, 100 * (sh[4 + 3] / wanty - 1), sh[12 + 3],
+		sh[8 + 3], sh[0]);
+	CHECK_NEAR(sh[3], want0, tol0);
+	CHECK_NEAR(sh[4 + 3], wanty, toly);
+	CHECK_NEAR(sh[8 + 3], 0, tolxz);
+	CHECK_NEAR(sh[12 + 3], 0, tolxz);
+	for (int c2 = 0; c2 < 4; c2++)
+		CHECK(sh[c2 * 4] == 0 && sh[c2 * 4 + 1] == 0 && sh[c2 * 4 + 2] == 0); /* sky is black in RGB */
+	free(sh);
+	kp_bake_scene_free(&s);
+}
+
+/* ---- parallel emissive plates ---- */
+
+/* A red plate above (y = +c1, facing down) and a green one below (y = -c2, facing up), both
+ * 2 x 2 m and black, the point between them off-centre. Per channel only one plate shines, so
+ * the band-1 y coefficient is Y1 times the irradiance on a normal facing that plate,
+ * Le pi F (F the closed-form view factor summed over four corner rectangles), and band 0 is
+ * Y0 Le Omega. Tolerance 5%, measured +2.2..3.6% (F) and +4.1..4.7% (Omega) at 5 cm spacing
+ * and 2048 directions: free plate edges fatten in the lists. A ray counts as a hit when its
+ * texel holds a surfel, so an edge grows by (t - h cos(theta)) / 2 in the list plane, t the
+ * texel, h the spacing, theta the view angle off the plate normal; texel ratio 1 measured
+ * +0.8..2.4% but leaks sky inside closed rooms (see the furnace A figures). */
+static void parallel_plates(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t red = bs_material(&s, 0, 0, 0, 1, 0, 0, false), green = bs_material(&s, 0, 0, 0, 0, 1, 0, false);
+	const double c1 = 0.5, c2 = 0.8;
+	double top[3] = { -1, c1, -1 }, bot[3] = { -1, -c2, -1 }, ex[3] = { 2, 0, 0 }, ez[3] = { 0, 0, 2 };
+	bs_quad(&s, top, ex, ez, red, 0);   /* x x z = -y: faces down */
+	bs_quad(&s, bot, ez, ex, green, 0); /* z x x = +y: faces up */
+	bs_region(&s, -1.5, -1.5, -1.5, 1.5, 1.5, 1.5);
+	const double pts[] = { 0, 0, 0, 0.3, 0.1, -0.2 };
+	kp_bake_options o = { .rays = 2048, .surfel_spacing = 0.05, .threads = 2 };
+	float *sh = bake(&s, pts, 2, &o, NULL, NULL);
+	double worst_f = 0, worst_o = 0;
+	for (int p = 0; p < 2; p++) {
+		const double *q = pts + p * 3;
+		const float *v = sh + p * 16;
+		double hr = c1 - q[1], hg = q[1] + c2;
+		double fr = bs_view_factor_rect(-1, 1, -1, 1, q[0], q[2], hr);
+		double fg = bs_view_factor_rect(-1, 1, -1, 1, q[0], q[2], hg);
+		double orr = bs_solid_angle_rect(-1, 1, -1, 1, q[0], q[2], hr);
+		double og = bs_solid_angle_rect(-1, 1, -1, 1, q[0], q[2], hg);
+		double er = v[4 + 0] / Y1, eg = -v[4 + 1] / Y1; /* irradiance facing each plate */
+		printf("plates point %d: E_red %.5f want pi F %.5f (%.3f%%), E_green %.5f want %.5f (%.3f%%), "
+			"L0 red %.5f want %.5f (%.3f%%), green %.5f want %.5f (%.3f%%)\n", p, er, M_PI * fr,
+			100 * (er / (M_PI * fr) - 1), eg, M_PI * fg, 100 * (eg / (M_PI * fg) - 1), v[0], Y0 * orr,
+			100 * (v[0] / (Y0 * orr) - 1), v[1], Y0 * og, 100 * (v[1] / (Y0 * og) - 1));
+		worst_f = fmax(worst_f, fmax(fabs(er / (M_PI * fr) - 1), fabs(eg / (M_PI * fg) - 1)));
+		worst_o = fmax(worst_o, fmax(fabs(v[0] / (Y0 * orr) - 1), fabs(v[1] / (Y0 * og) - 1)));
+		CHECK(v[2] == 0 && v[6] == 0 && v[10] == 0 && v[14] == 0); /* nothing is blue */
+	}
+	CHECKF(worst_f <= 0.05, "plates irradiance error %.4f", worst_f);
+	CHECKF(worst_o <= 0.05, "plates solid angle error %.4f", worst_o);
+	free(sh);
+	kp_bake_scene_free(&s);
+}
+
+/* ---- sun on a plate: outgoing radiance albedo / pi * E through the whole chain ---- */
+
+/* A 2 x 2 m grey plate (albedo 0.6) under a sun of 2 lux tilted 36.87 degrees (so E = 1.6
+ * on the plate), direct light only: the point above sees a uniform plate of radiance
+ * L = 0.6 * 1.6 / pi, so RGB L0 = Y0 L Omega and L_y = -Y1 L pi F. Tolerance 5% as for the
+ * plates (free edges). */
+static void sun_plate(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.6f, 0.6f, 0.6f, 0, 0, 0, false);
+	double c[3] = { -1, 0, -1 }, ex[3] = { 2, 0, 0 }, ez[3] = { 0, 0, 2 };
+	bs_quad(&s, c, ez, ex, m, 0);
+	bs_region(&s, -1.5, -1, -1.5, 1.5, 1.5, 1.5);
+	kp_bake_light *l = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	l->direction[0] = 0.6; l->direction[1] = -0.8;
+	l->intensity = 2;
+	const double pts[] = { 0, 0.6, 0 };
+	kp_bake_options o = { .rays = 1024, .surfel_spacing = 0.05, .bounces = KP_BOUNCES_NONE, .threads = 2 };
+	float *sh = bake(&s, pts, 1, &o, NULL, NULL);
+	double L = 0.6 * 1.6 / M_PI;
+	double om = bs_solid_angle_rect(-1, 1, -1, 1, 0, 0, 0.6), f = bs_view_factor_rect(-1, 1, -1, 1, 0, 0, 0.6);
+	printf("sun plate: L0 %.5f want %.5f (%.3f%%), L_y %.5f want %.5f (%.3f%%)\n", sh[0], Y0 * L * om,
+		100 * (sh[0] / (Y0 * L * om) - 1), sh[4], -Y1 * L * M_PI * f, 100 * (sh[4] / (-Y1 * L * M_PI * f) - 1));
+	CHECK_NEAR(sh[0], Y0 * L * om, 0.05 * Y0 * L * om);
+	CHECK_NEAR(sh[4], -Y1 * L * M_PI * f, 0.05 * Y1 * L * M_PI * f);
+	free(sh);
+	kp_bake_scene_free(&s);
+}
+
+/* ---- a two-sided plate in the open: each side sees its own half-space ---- */
+
+/* Double-sided plate (albedo 0.5) lit from above by 2 lux, one bounce. Its top sends
+ * RGB 0.5 * 2 / pi, its bottom nothing, so the point below must bake exactly zero RGB (if a
+ * side saw its twin, light would cross the plate); each side sees the whole sky over its
+ * hemisphere, so both send sky radiance A = 0.5 and both points get A0 = Y0 (4 pi - Omega +
+ * 0.5 Omega). */
+static void two_sided_plate(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, true);
+	double c[3] = { -1, 0, -1 }, ex[3] = { 2, 0, 0 }, ez[3] = { 0, 0, 2 };
+	bs_quad(&s, c, ez, ex, m, 0);
+	bs_region(&s, -1.5, -1.5, -1.5, 1.5, 1.5, 1.5);
+	kp_bake_light *l = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	l->direction[1] = -1;
+	l->intensity = 2;
+	const double pts[] = { 0, 0.5, 0, 0, -0.5, 0 };
+	kp_bake_options o = { .rays = 1024, .surfel_spacing = 0.05, .bounces = 1, .threads = 2 };
+	kp_bake_stats st;
+	float *sh = bake(&s, pts, 2, &o, NULL, &st);
+	double L = 0.5 * 2 / M_PI;
+	double om = bs_solid_angle_rect(-1, 1, -1, 1, 0, 0, 0.5);
+	double wantA = Y0 * (4 * M_PI - om + 0.5 * om);
+	const float *up = sh, *dn = sh + 16;
+	double max_below = 0;
+	for (int c2 = 0; c2 < 4; c2++)
+		for (int ch = 0; ch < 3; ch++)
+			max_below = fmax(max_below, fabs(dn[c2 * 4 + ch]));
+	printf("two-sided plate (%llu surfels): above RGB0 %.5f want %.5f (%.3f%%); below max |RGB| %.3g; "
+		"A0 above %.5f below %.5f want %.5f (%.3f%%, %.3f%%)\n", (unsigned long long)st.surfels, up[0],
+		Y0 * L * om, 100 * (up[0] / (Y0 * L * om) - 1), max_below, up[3], dn[3], wantA,
+		100 * (up[3] / wantA - 1), 100 * (dn[3] / wantA - 1));
+	CHECK(st.surfels == 2 * 40 * 40);
+	CHECK_NEAR(up[0], Y0 * L * om, 0.05 * Y0 * L * om);
+	CHECK(max_below == 0);
+	CHECK_NEAR(up[3], wantA, 0.05 * Y0 * om * 0.5);
+	CHECK_NEAR(dn[3], wantA, 0.05 * Y0 * om * 0.5);
+	free(sh);
+	kp_bake_scene_free(&s);
+}
+
+/* ---- determinism ---- */
+
+static void busy_scene(kp_bake_scene *s)
+{
+	memset(s, 0, sizeof *s);
+	uint32_t wall = bs_material(s, 0.7f, 0.5f, 0.3f, 0, 0, 0, false);
+	uint32_t thin = bs_material(s, 0.2f, 0.8f, 0.4f, 0, 0, 0, true);
+	uint32_t lamp = bs_material(s, 0.1f, 0.1f, 0.1f, 3, 2, 1, false);
+	double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+	bs_box_inward(s, lo, hi, wall);
+	s->tri_count -= 2; /* open the +z face to the sky and the sun */
+	double c[3] = { -0.6, -0.3, -0.5 }, e1[3] = { 1.1, 0.3, 0.2 }, e2[3] = { 0.1, 0.9, 0.4 };
+	bs_quad(s, c, e1, e2, thin, 0);
+	double c2[3] = { -0.3, 0.98, -0.3 }, e3[3] = { 0.6, 0, 0 }, e4[3] = { 0, 0, 0.6 };
+	bs_quad(s, c2, e3, e4, lamp, 0); /* faces down from just under the ceiling */
+	kp_bake_light *p = bs_light(s, KF_LIGHT_POINT);
+	p->position[0] = 0.5; p->position[1] = 0.5; p->position[2] = 0.2;
+	p->intensity = 4; p->range = 3;
+	kp_bake_light *sp = bs_light(s, KF_LIGHT_SPOT);
+	sp->position[0] = -0.5; sp->position[1] = 0.8; sp->position[2] = 0.5;
+	sp->direction[1] = -1;
+	sp->intensity = 10; sp->cos_inner = 0.9f; sp->cos_outer = 0.7f;
+	kp_bake_light *sun = bs_light(s, KF_LIGHT_DIRECTIONAL);
+	sun->direction[0] = 0.3; sun->direction[1] = -0.5; sun->direction[2] = -0.81;
+	sun->intensity = 5;
+	bs_region(s, -1.2, -1.2, -1.2, 1.2, 1.2, 1.2);
+}
+
+static void determinism(void)
+{
+	kp_bake_scene s;
+	busy_scene(&s);
+	double pts[27 * 3];
+	for (int i = 0; i < 27; i++) {
+		pts[i * 3] = -0.6 + 0.6 * (i % 3);
+		pts[i * 3 + 1] = -0.6 + 0.6 * (i / 3 % 3);
+		pts[i * 3 + 2] = -0.6 + 0.6 * (i / 9);
+	}
+	kp_bake_options o = { .rays = 96, .surfel_spacing = 0.08, .bounces = 3, .seed = 7, .threads = 1 };
+	float *ref = bake(&s, pts, 27, &o, NULL, NULL);
+	int differ = 0;
+	for (uint32_t t = 2; t <= 3; t++) {
+		o.threads = t;
+		float *b = bake(&s, pts, 27, &o, NULL, NULL);
+		CHECKF(memcmp(ref, b, 27 * 16 * sizeof(float)) == 0, "threads=%u differs from threads=1", t);
+		free(b);
+	}
+	/* the memory-bounded path (lists rebuilt per pass, 5 directions at a time) */
+	kp_bake_cpu_tuning tight = { .link_budget = 5 * 4 * 6000 };
+	o.threads = 3;
+	float *b = bake(&s, pts, 27, &o, &tight, NULL);
+	CHECKF(memcmp(ref, b, 27 * 16 * sizeof(float)) == 0, "rebuilt-lists path differs");
+	free(b);
+	/* a different seed gives a different (but close) answer: the seed is used */
+	o.seed = 8;
+	b = bake(&s, pts, 27, &o, NULL, NULL);
+	for (int i = 0; i < 27 * 16; i++)
+		differ |= ref[i] != b[i];
+	CHECK(differ);
+	double e0 = 0, e1 = 0;
+	for (int i = 0; i < 27; i++) {
+		e0 += ref[i * 16];
+		e1 += b[i * 16];
+	}
+	printf("determinism: threads 1/2/3 and rebuilt lists identical; seed 7 vs 8 band-0 red sum %.4f vs %.4f\n", e0, e1);
+	CHECK(fabs(e0 / e1 - 1) < 0.05);
+	free(b);
+	free(ref);
+	kp_bake_scene_free(&s);
+}
+
+/* ---- cancellation ---- */
+
+static volatile sig_atomic_t cancel_flag;
+
+static void cancel_in_bounce(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+	(void)total;
+	int *seen = user;
+	if (strcmp(stage, "bounce 1") == 0 && done >= 32)
+		cancel_flag = 1;
+	if (strcmp(stage, "resolve") == 0)
+		*seen = 1;
+}
+
+static void cancellation(void)
+{
+	kp_bake_scene s;
+	busy_scene(&s);
+	double pts[3] = { 0, 0, 0 };
+	float sh[16];
+	int reached_resolve = 0;
+	kp_bake_options o = { .rays = 128, .surfel_spacing = 0.1, .bounces = 2, .threads = 2,
+		.progress = cancel_in_bounce, .progress_user = &reached_resolve, .cancel = &cancel_flag };
+	kf_error err = { 0 };
+	cancel_flag = 0;
+	CHECK(kp_bake_cpu(&s, pts, 1, &o, sh, NULL, &err) == -1);
+	CHECK(err.id == KF_ERR_CANCELLED);
+	CHECK(!reached_resolve);
+	cancel_flag = 1; /* raised before the bake starts */
+	memset(&err, 0, sizeof err);
+	o.progress = NULL;
+	CHECK(kp_bake_cpu(&s, pts, 1, &o, sh, NULL, &err) == -1);
+	CHECK(err.id == KF_ERR_CANCELLED);
+	cancel_flag = 0;
+	kp_bake_scene_free(&s);
+}
+
+/* ---- timing figure for the report (not asserted) ---- */
+
+static void furnace_timing(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1, 1, 1, false);
+	double lo[3] = { -2, -2, -2 }, hi[3] = { 2, 2, 2 };
+	bs_box_inward(&s, lo, hi, m);
+	bs_region(&s, -2.05, -2.05, -2.05, 2.05, 2.05, 2.05);
+	double pts[8 * 8 * 8 * 3];
+	for (int i = 0; i < 512; i++) {
+		pts[i * 3] = -1.75 + 0.5 * (i % 8);
+		pts[i * 3 + 1] = -1.75 + 0.5 * (i / 8 % 8);
+		pts[i * 3 + 2] = -1.75 + 0.5 * (i / 64);
+	}
+	kp_bake_options o = { .rays = 512, .surfel_spacing = 0.05, .threads = 2 };
+	kp_bake_stats st;
+	float *sh = bake(&s, pts, 512, &o, NULL, &st);
+	printf("timing: furnace 4 m box, 5 cm surfels, %llu surfels, %llu directions, %u bounces, %llu points, "
+		"2 threads: %.2f s (%.1f M surfel-direction updates/s)\n", (unsigned long long)st.surfels,
+		(unsigned long long)st.directions, 4u, (unsigned long long)st.points, st.seconds,
+		st.surfel_direction_updates / st.seconds * 1e-6);
+	free(sh);
+	kp_bake_scene_free(&s);
+}
+
 int main(void)
 {
 	furnace(0.0, KP_BOUNCES_NONE, 1e-5);
 	furnace(0.0, 2, 1e-5);
 	furnace(0.5, 8, 0.01);
+	ground_plane(0.0);
+	ground_plane(0.5);
+	parallel_plates();
+	sun_plate();
+	two_sided_plate();
+	determinism();
+	cancellation();
+	if (!bs_sanitized())
+		furnace_timing();
 	return test_finish();
 }

@@ -1,0 +1,214 @@
+/* test_bake_stages.c - the CPU baker's stages on their own: surfel rasterization (counts,
+ * fill rule, areas, two-sided pairs, centroid surfels, texture decode) and direct light
+ * (inverse square, range window, spot cone, directional, shadows) against closed forms. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bake_scenes.h"
+#include "pipeline/bvh.h"
+#include "pipeline/direct.h"
+#include "pipeline/surfel.h"
+#include "test.h"
+
+static void surfel_counts(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 1, 1, 1, 0, 0, 0, false);
+	/* a 1 x 1 m quad, 3 cm off the grid: exactly 100 samples at 0.1 m, none doubled or lost
+	 * on the diagonal the two triangles share */
+	double c[3] = { 0.03, 0.5, 0.03 }, ex[3] = { 1, 0, 0 }, ez[3] = { 0, 0, 1 };
+	bs_quad(&s, c, ez, ex, m, 0);
+	/* and one on the grid lines exactly (edges through sample points: the fill rule decides) */
+	double c2[3] = { 0.05, 1.5, 0.05 };
+	bs_quad(&s, c2, ez, ex, m, 0);
+	/* tilted 30 degrees about x: samples on the dominant (y) plane */
+	double c3[3] = { 0.03, 2.0, 0.03 }, et[3] = { 0, 0.5, 0.8660254 };
+	bs_quad(&s, c3, et, ex, m, 0);
+	/* a sliver between grid points: one centroid surfel */
+	double a[3] = { 0.11, 3, 0.11 }, b[3] = { 0.13, 3, 0.11 }, d[3] = { 0.11, 3, 0.13 }, n[3] = { 0, 1, 0 };
+	bs_tri(&s, a, d, b, n, m, 0);
+	bs_region(&s, -5, -5, -5, 5, 5, 5);
+	kp_surfels sf;
+	kf_error err;
+	REQUIRE(kp_surfelize(&s, 0.1, 2, NULL, &sf, &err) == 0);
+	uint32_t per[4] = { 0 };
+	double area[4] = { 0 };
+	for (uint32_t i = 0; i < sf.count; i++) {
+		per[sf.tri[i] / 2] += 1;
+		area[sf.tri[i] / 2] += sf.area[i];
+	}
+	printf("surfels: quad off-grid %u, on-grid %u, tilted %u (area %.4f), sliver %u\n", per[0], per[1],
+		per[2], area[2], per[3]);
+	CHECK(per[0] == 100);
+	CHECK(per[1] == 100);
+	CHECK_NEAR(area[0], 1.0, 1e-5);
+	/* tilted quad projects to 1 x 0.866 on y: 0.866 / 0.01 = 86.6 samples, +-1 row of 10 */
+	CHECK(per[2] >= 80 && per[2] <= 90);
+	CHECK_NEAR(area[2], 1.0, 0.1);
+	CHECK(per[3] == 1 && (sf.flags[sf.count - 1] & KP_SURFEL_CENTROID));
+	/* positions on the plane, normals the front (+y for the first quad) */
+	for (uint32_t i = 0; i < sf.count; i++)
+		if (sf.tri[i] < 2) {
+			CHECK_NEAR(sf.pos[i * 3 + 1], 0.5, 1e-6);
+			CHECK(sf.normal[i * 3 + 1] == 1.0f);
+		}
+	kp_surfels_free(&sf);
+	/* the region keeps only what lies inside it */
+	bs_region(&s, 0, 0, 0, 0.5, 1, 1.1);
+	REQUIRE(kp_surfelize(&s, 0.1, 1, NULL, &sf, &err) == 0);
+	CHECK(sf.count == 50); /* x in 0.08..0.48 of the first quad: 5 columns of 10 */
+	kp_surfels_free(&sf);
+	kp_bake_scene_free(&s);
+}
+
+static void surfel_two_sided_and_material(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 1.0f, 1.0f, 0.25f, 0, 0, false);
+	static uint8_t px[4 * 4] = { 188, 188, 188, 255, 188, 188, 188, 255, 188, 188, 188, 255, 188, 188, 188, 255 };
+	static kf_image img = { .name = "grey", .width = 2, .height = 2, .rgba = px };
+	s.materials[m].base_texture = &img;
+	double c[3] = { 0.03, 0, 0.03 }, ex[3] = { 1, 0, 0 }, ez[3] = { 0, 0, 1 };
+	bs_quad(&s, c, ez, ex, m, KP_TRI_TWO_SIDED);
+	for (uint32_t t = 0; t < s.tri_count; t++)
+		for (int v = 0; v < 3; v++) {
+			s.tris[t].color[v][1] = 0.5f;
+			s.tris[t].uv[v][0] = 0.3f;
+		}
+	bs_region(&s, -5, -5, -5, 5, 5, 5);
+	kp_surfels sf;
+	kf_error err;
+	REQUIRE(kp_surfelize(&s, 0.1, 3, NULL, &sf, &err) == 0);
+	CHECK(sf.count == 200);
+	/* pairs: same place, opposite normals, front first */
+	int pairs_ok = 1;
+	for (uint32_t i = 0; i + 1 < sf.count; i += 2) {
+		pairs_ok &= memcmp(sf.pos + i * 3, sf.pos + (i + 1) * 3, 12) == 0;
+		pairs_ok &= sf.normal[i * 3 + 1] == 1.0f && sf.normal[(i + 1) * 3 + 1] == -1.0f;
+		pairs_ok &= (sf.flags[i] & KP_SURFEL_BACK) == 0 && (sf.flags[i + 1] & KP_SURFEL_BACK);
+	}
+	CHECK(pairs_ok);
+	/* sRGB 188 = linear 0.5029; albedo = base x vertex colour x texture */
+	double lin = pow((188 / 255.0 + 0.055) / 1.055, 2.4);
+	CHECK_NEAR(sf.albedo[0], 0.5 * lin, 1e-5);
+	CHECK_NEAR(sf.albedo[1], 0.5 * lin, 1e-5);
+	CHECK_NEAR(sf.albedo[2], lin, 1e-5);
+	CHECK_NEAR(sf.emission[0], 0.25, 1e-7);
+	kp_surfels_free(&sf);
+	kp_bake_scene_free(&s);
+}
+
+/* One lit 4 x 4 m plate at y = 0 (5 cm surfels), a light, optionally a 1 x 1 m caster at
+ * y = 1; returns worst relative error of irradiance vs want(). */
+typedef double (*want_fn)(const kp_bake_light *l, const float p[3]);
+
+static double inv_square(const kp_bake_light *l, const float p[3])
+{
+	double d[3] = { l->position[0] - p[0], l->position[1] - p[1], l->position[2] - p[2] };
+	double d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2], dl = sqrt(d2);
+	double e = l->intensity * (d[1] / dl) / d2;
+	if (l->range > 0) {
+		double r = dl / l->range, w = fmax(0, fmin(1, 1 - r * r * r * r));
+		e *= w * w;
+	}
+	if (l->type == KF_LIGHT_SPOT) {
+		double cd = d[1] / dl; /* cosine off the spot axis (straight down) */
+		double sc = 1 / fmax(0.001, l->cos_inner - l->cos_outer), a = fmax(0, fmin(1, cd * sc - l->cos_outer * sc));
+		e *= a * a;
+	}
+	return e;
+}
+
+static double sun(const kp_bake_light *l, const float p[3])
+{
+	(void)p;
+	return l->intensity * -l->direction[1];
+}
+
+static void direct_case(const char *name, kp_bake_light light, want_fn want, int caster)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.8f, 0.8f, 0.8f, 0, 0, 0, false);
+	double c[3] = { -2, 0, -2 }, ex[3] = { 4, 0, 0 }, ez[3] = { 0, 0, 4 };
+	bs_quad(&s, c, ez, ex, m, 0);
+	if (caster) {
+		double cc[3] = { -0.5, 1, -0.5 }, cx[3] = { 1, 0, 0 }, cz[3] = { 0, 0, 1 };
+		bs_quad(&s, cc, cz, cx, m, 0);
+	}
+	s.lights = malloc(sizeof light);
+	s.lights[0] = light;
+	s.light_count = 1;
+	bs_region(&s, -3, -3, -3, 3, 3, 3);
+	kp_surfels sf;
+	kp_bvh bvh;
+	kf_error err;
+	REQUIRE(kp_surfelize(&s, 0.05, 2, NULL, &sf, &err) == 0);
+	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
+	float *e = malloc(sizeof(float) * 3 * sf.count);
+	REQUIRE(kp_direct_light(&s, &bvh, &sf, 0.005, 2, NULL, e) == 0);
+	double worst = 0;
+	uint32_t shadowed = 0, shadow_wrong = 0, lit = 0;
+	for (uint32_t i = 0; i < sf.count; i++) {
+		const float *p = sf.pos + i * 3;
+		if (p[1] != 0.0f)
+			continue; /* the caster's own surfels */
+		double w = want(&light, p);
+		/* the caster's shadow from a light at (0, 2, 0): [-1, 1]^2 on the floor */
+		if (caster && fabs(p[0]) < 1 && fabs(p[2]) < 1) {
+			if (!(fabs(p[0]) < 0.95 && fabs(p[2]) < 0.95))
+				continue; /* penumbra-free but keep clear of the float edge */
+			shadowed++;
+			shadow_wrong += e[i * 3] != 0;
+			continue;
+		}
+		lit += w > 0;
+		double err_rel = w > 1e-6 ? fabs(e[i * 3] / w - 1) : fabs(e[i * 3]);
+		worst = fmax(worst, err_rel);
+		worst = fmax(worst, fabs(e[i * 3 + 2] - e[i * 3]) / fmax(1e-9, w)); /* white light */
+	}
+	printf("direct %s: %u lit surfels, worst relative error %.2e; %u shadowed, %u of them lit\n", name,
+		lit, worst, shadowed, shadow_wrong);
+	CHECKF(worst < 1e-4, "%s: error %.3g", name, worst);
+	CHECK(lit > 1000);
+	if (caster)
+		CHECK(shadowed > 1000 && shadow_wrong == 0);
+	free(e);
+	kp_bvh_free(&bvh);
+	kp_surfels_free(&sf);
+	kp_bake_scene_free(&s);
+}
+
+static void direct_light(void)
+{
+	kp_bake_light pt = { .type = KF_LIGHT_POINT, .position = { 0, 2, 0 }, .color = { 1, 1, 1 }, .intensity = 100 };
+	direct_case("point", pt, inv_square, 0);
+	kp_bake_light rg = pt;
+	rg.range = 3; /* the window reaches zero at 3 m: the plate's corners (3.46 m) get none */
+	direct_case("point with range", rg, inv_square, 0);
+	kp_bake_light sp = pt;
+	sp.type = KF_LIGHT_SPOT;
+	sp.direction[1] = -1;
+	sp.cos_inner = (float)cos(20 * M_PI / 180);
+	sp.cos_outer = (float)cos(40 * M_PI / 180);
+	direct_case("spot", sp, inv_square, 0);
+	kp_bake_light dir = { .type = KF_LIGHT_DIRECTIONAL, .direction = { 0.6, -0.8, 0 }, .color = { 1, 1, 1 }, .intensity = 3 };
+	direct_case("directional", dir, sun, 0);
+	direct_case("point, caster", pt, inv_square, 1);
+	/* the arrival function on its own: a spot's axis gets full intensity, outside the cone 0 */
+	double to[3], dist;
+	double p0[3] = { 0, 0, 0 }, p1[3] = { 3, 0, 0 };
+	CHECK_NEAR(kp_light_arrival(&sp, p0, to, &dist), 100.0 / 4, 1e-9);
+	CHECK_NEAR(to[1], 1, 1e-12);
+	CHECK_NEAR(dist, 2, 1e-12);
+	CHECK(kp_light_arrival(&sp, p1, to, &dist) == 0);
+}
+
+int main(void)
+{
+	surfel_counts();
+	surfel_two_sided_and_material();
+	direct_light();
+	return test_finish();
+}
