@@ -1,0 +1,142 @@
+/* test_oracle_world.c - the CPU baker against the oracle path tracer on the sample world's GI
+ * volumes (manifests/), with each volume's own settings (512 directions) and the metric of
+ * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A.
+ *
+ * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
+ * every triangle of its bake scene (the oracle compares light in open air, where the runtime
+ * samples). */
+#include <math.h>
+
+#include "oracle/compare.h"
+#include "oracle/pathtracer.h"
+#include "pipeline/gather.h"
+#include "pipeline/index.h"
+#include "pipeline/world.h"
+#include "test.h"
+
+/* Squared distance from p to triangle t (Ericson's closest point on a triangle). */
+static double tri_dist2(const kp_bake_tri *t, const double p[3])
+{
+	double a[3], b[3], c[3];
+	for (int k = 0; k < 3; k++) {
+		a[k] = t->p[0][k];
+		b[k] = t->p[1][k];
+		c[k] = t->p[2][k];
+	}
+#define SUB(r, x, y) double r[3] = {x[0] - y[0], x[1] - y[1], x[2] - y[2]}
+#define DOT(x, y) (x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
+	SUB(ab, b, a); SUB(ac, c, a); SUB(ap, p, a);
+	double d1 = DOT(ab, ap), d2 = DOT(ac, ap), q[3];
+	if (d1 <= 0 && d2 <= 0) { q[0] = a[0]; q[1] = a[1]; q[2] = a[2]; goto out; }
+	SUB(bp, p, b);
+	double d3 = DOT(ab, bp), d4 = DOT(ac, bp);
+	if (d3 >= 0 && d4 <= d3) { q[0] = b[0]; q[1] = b[1]; q[2] = b[2]; goto out; }
+	double vc = d1 * d4 - d3 * d2;
+	if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+		double v = d1 / (d1 - d3);
+		for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
+		goto out;
+	}
+	SUB(cp, p, c);
+	double d5 = DOT(ab, cp), d6 = DOT(ac, cp);
+	if (d6 >= 0 && d5 <= d6) { q[0] = c[0]; q[1] = c[1]; q[2] = c[2]; goto out; }
+	double vb = d5 * d2 - d1 * d6;
+	if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+		double w = d2 / (d2 - d6);
+		for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
+		goto out;
+	}
+	double va = d3 * d6 - d5 * d4;
+	if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+		double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+		for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
+		goto out;
+	}
+	{
+		double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+		for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
+	}
+out:;
+	double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+	return dx * dx + dy * dy + dz * dz;
+#undef SUB
+#undef DOT
+}
+
+int main(void)
+{
+	const char *src = getenv("KILN_SOURCE_DIR");
+	char path[4096];
+	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
+	const char *m[1] = {path};
+	kp_world w;
+	kf_error err = {0};
+	int rc = kp_world_load(m, 1, NULL, &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	REQUIRE(rc == 0);
+	REQUIRE(w.volume_count == 4);
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	/* under ASan, the two house volumes only (the forest's are the slow ones) */
+	bool small = getenv("KILN_ASAN") != NULL;
+	const uint32_t max_probes = 120;
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		const kp_volume *vol = &w.volumes[v];
+		if (small && w.volumes[v].wad == 0)
+			continue;
+		kp_bake_scene scene;
+		REQUIRE(kp_gather_scene(&w, &ix, v, &scene, &err) == 0);
+		uint32_t dims[3];
+		kp_volume_grid(vol, dims);
+		double *all = kp_volume_points(vol, dims);
+		uint32_t total = dims[0] * dims[1] * dims[2];
+		double *pts = malloc(sizeof(double) * 3 * max_probes);
+		uint32_t n = 0;
+		/* a stride coprime with the grid's sizes walks the grid evenly */
+		uint32_t stride = 7919 % total ? 7919 % total : 1;
+		for (uint32_t k = 0, i = 0; k < total && n < max_probes; k++, i = (i + stride) % total) {
+			const double *p = all + 3 * (size_t)i;
+			bool ok = true;
+			for (uint32_t t = 0; t < scene.tri_count && ok; t++)
+				ok = tri_dist2(&scene.tris[t], p) >= 0.09;
+			if (ok) {
+				memcpy(pts + 3 * n, p, 3 * sizeof(double));
+				n++;
+			}
+		}
+		free(all);
+		float *kiln = calloc((size_t)n * 16, sizeof(float)), *ora = calloc((size_t)n * 16, sizeof(float));
+		float *se = calloc((size_t)n * 16, sizeof(float));
+		kp_bake_options bo = {.rays = vol->bake.rays, .surfel_spacing = vol->bake.surfel_spacing,
+			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+		kp_bake_stats st = {0};
+		rc = kp_bake_cpu(&scene, pts, n, &bo, kiln, &st, &err);
+		CHECKF(rc == 0, "bake: %s", err.msg);
+		kp_oracle_options oo = {.samples = 16384, .seed = 99, .std_error = se};
+		int ro = kp_oracle_sh(&scene, pts, n, &oo, ora, &err);
+		CHECKF(ro == 0, "oracle: %s", err.msg);
+		if (rc == 0 && ro == 0) {
+			kp_compare cmp;
+			kp_compare_sh(kiln, ora, se, n, &cmp);
+			printf("%s/%s: %u probes, %u triangles, %llu surfels, %u directions, bake %.2f s\n",
+				w.wads[vol->wad].name, vol->name, n, scene.tri_count, (unsigned long long)st.surfels,
+				bo.rays, st.seconds);
+			static const double bound[KP_CMP_COUNT] = {0.05, 0.10, 0.05, 0.10};
+			for (int k = 0; k < KP_CMP_COUNT; k++) {
+				printf("  %-10s rel RMS %6.2f%% (bound %4.1f%%, oracle noise %.2f%%)\n", kp_compare_label[k],
+					100 * cmp.rel[k], 100 * bound[k], 100 * cmp.noise[k]);
+				CHECKF(cmp.noise[k] <= bound[k] / 5, "%s: oracle noise %.2f%%", vol->name, 100 * cmp.noise[k]);
+				CHECKF(cmp.rel[k] <= bound[k], "%s/%s %s: %.2f%% > %.0f%%", w.wads[vol->wad].name, vol->name,
+					kp_compare_label[k], 100 * cmp.rel[k], 100 * bound[k]);
+			}
+		}
+		free(kiln);
+		free(ora);
+		free(se);
+		free(pts);
+		kp_bake_scene_free(&scene);
+	}
+	kp_index_free(&ix);
+	kp_world_free(&w);
+	return test_finish();
+}
