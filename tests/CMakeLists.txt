@@ -54,4 +54,19 @@ kiln_unit_test(test_shmath test_shmath.c)
 kiln_unit_test(test_volume test_volume.c)
 kiln_unit_test(test_ktx2 test_ktx2.c)
 kiln_unit_test(test_sampler test_sampler.c)
+find_package(Vulkan)
+find_program(KILN_GLSLANG glslangValidator)
+if(Vulkan_FOUND AND KILN_GLSLANG)
+  add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
+    COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1 -I${PROJECT_SOURCE_DIR}/shaders
+      --vn gi_sample_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
+      ${CMAKE_CURRENT_SOURCE_DIR}/glsl_sampler_test.comp
+    DEPENDS glsl_sampler_test.comp ${PROJECT_SOURCE_DIR}/shaders/gi_sample.glsl
+    COMMENT "SPIR-V of shaders/gi_sample.glsl's test")
+  kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h)
+  target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+  target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
+else()
+  add_test(NAME test_glsl_sampler COMMAND sh -c "echo 'test_glsl_sampler: Vulkan headers or glslangValidator not found'; exit 1")
+endif()
 # tests: build

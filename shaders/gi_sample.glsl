@@ -1,0 +1,89 @@
+// gi_sample.glsl - runtime lookup of kiln's baked GI volumes, for engines. The same algorithm
+// as formats/sampler.c (the reference it is tested against: tests/test_glsl_sampler.c).
+//
+// Per volume the engine binds its four SH textures (the .kvol sections SHC0..SHC3, or the
+// exported KTX2 files) as sampler3D with LINEAR filtering, CLAMP_TO_EDGE on all axes and one
+// mip level: band 0 as R16G16B16A16_SFLOAT (or R32G32B32A32_SFLOAT), band 1 as R8G8B8A8_UNORM
+// (or R32G32B32A32_SFLOAT, then scale 1 and bias 0), plus a GiVolume block (std140) with the
+// inverse box transform and the band-1 scale and bias from the file's HEAD section.
+//
+// Selection among volumes: sort them once on the CPU by priority, highest first, ties by
+// load order (a stable sort), then walk them in the shader and stop at the first whose box
+// contains the offset point (the seed: "shader walks in order, stops on first intersection").
+//
+// SH layout: sh[c] is coefficient c (0, y, z, x) with RGB = bounce radiance and A = sky
+// visibility (pipeline/bake.h); world axes, +Y up.
+#ifndef KILN_GI_SAMPLE_GLSL
+#define KILN_GI_SAMPLE_GLSL
+
+const float GI_SH_Y0 = 0.28209479177387814; // 1 / (2 sqrt(pi))
+const float GI_SH_Y1 = 0.48860251190291992; // sqrt(3 / (4 pi))
+const float GI_SH_A0 = 3.14159265358979324; // clamped cosine, band 0: pi
+const float GI_SH_A1 = 2.09439510239319549; // band 1: 2 pi / 3
+
+struct GiVolume {
+	mat4 world_to_local;  // inverse of the box transform: the box becomes [-1,1]^3
+	vec4 band1_scale[3];  // per band-1 coefficient (y, z, x), RGBA: value = bias + scale * t
+	vec4 band1_bias[3];
+	ivec4 dims;           // voxels per axis in xyz; w unused
+};
+
+// The point actually sampled: p pushed along the surface normal by offset metres, so
+// receivers sample outside themselves instead of their own occluded voxels (the seed's
+// normal offset). A zero normal gives p.
+vec3 gi_offset_point(vec3 p, vec3 n, float offset)
+{
+	float l = length(n);
+	return l > 0.0 ? p + n * (offset / l) : p;
+}
+
+// Local [-1,1]^3 coordinates of world point q in volume v; true when the box contains it.
+bool gi_volume_local(GiVolume v, vec3 q, out vec3 local)
+{
+	local = (v.world_to_local * vec4(q, 1.0)).xyz;
+	return all(lessThanEqual(abs(local), vec3(1.0 + 1e-6)));
+}
+
+// SH of volume v at local point u. Texture coordinate (u + 1) / 2 puts texel centres at
+// local -1 + (2i + 1) / n (kiln's cell-centred mapping); CLAMP_TO_EDGE clamps the filter to
+// the edge voxel centres, as the C sampler does. Band 1 is filtered as UNORM, then scaled:
+// the min/max mapping is affine, so this equals filtering the decoded values.
+void gi_sample_volume(GiVolume v, sampler3D sh0, sampler3D sh1, sampler3D sh2, sampler3D sh3,
+	vec3 u, out vec4 sh[4])
+{
+	vec3 t = u * 0.5 + 0.5;
+	sh[0] = textureLod(sh0, t, 0.0);
+	sh[1] = v.band1_bias[0] + v.band1_scale[0] * textureLod(sh1, t, 0.0);
+	sh[2] = v.band1_bias[1] + v.band1_scale[1] * textureLod(sh2, t, 0.0);
+	sh[3] = v.band1_bias[2] + v.band1_scale[2] * textureLod(sh3, t, 0.0);
+}
+
+// Irradiance (all four channels) at unit normal n: E = sum_c A_c L_c Y_c(n).
+vec4 gi_irradiance4(vec4 sh[4], vec3 n)
+{
+	return GI_SH_A0 * GI_SH_Y0 * sh[0] +
+		GI_SH_A1 * GI_SH_Y1 * (sh[1] * n.y + sh[2] * n.z + sh[3] * n.x);
+}
+
+// Irradiance of the bounce light (RGB) at unit normal n.
+vec3 gi_bounce_irradiance(vec4 sh[4], vec3 n) { return gi_irradiance4(sh, n).rgb; }
+
+// Irradiance that sky SH sky[c] (RGB radiance, same basis) gives through the baked sky
+// visibility (A): the L1 product (S*V)_0 = Y0 (S.V), (S*V)_m = Y0 (S_0 V_m + S_m V_0), then
+// the cosine convolution. A new sky needs no rebake.
+vec3 gi_sky_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
+{
+	vec3 p0 = GI_SH_Y0 * (sky[0] * sh[0].a + sky[1] * sh[1].a + sky[2] * sh[2].a + sky[3] * sh[3].a);
+	vec3 p1 = GI_SH_Y0 * (sky[0] * sh[1].a + sky[1] * sh[0].a);
+	vec3 p2 = GI_SH_Y0 * (sky[0] * sh[2].a + sky[2] * sh[0].a);
+	vec3 p3 = GI_SH_Y0 * (sky[0] * sh[3].a + sky[3] * sh[0].a);
+	return GI_SH_A0 * GI_SH_Y0 * p0 + GI_SH_A1 * GI_SH_Y1 * (p1 * n.y + p2 * n.z + p3 * n.x);
+}
+
+// What reaches the surface in total: bounce plus sky (what `kiln sample` prints as total).
+vec3 gi_total_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
+{
+	return gi_bounce_irradiance(sh, n) + gi_sky_irradiance(sh, sky, n);
+}
+
+#endif

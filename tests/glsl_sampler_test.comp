@@ -1,0 +1,39 @@
+#version 450
+// glsl_sampler_test.comp - runs shaders/gi_sample.glsl over a list of query points for
+// tests/test_glsl_sampler.c, which compares the results with formats/sampler.c.
+#extension GL_GOOGLE_include_directive : require
+#include "gi_sample.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(set = 0, binding = 0, std140) uniform Params {
+	GiVolume vol;
+	vec4 sky[4];          // sky radiance SH, RGB (w unused)
+	uint count;
+	float normal_offset;
+} P;
+layout(set = 0, binding = 1) uniform sampler3D tex_sh0;
+layout(set = 0, binding = 2) uniform sampler3D tex_sh1;
+layout(set = 0, binding = 3) uniform sampler3D tex_sh2;
+layout(set = 0, binding = 4) uniform sampler3D tex_sh3;
+layout(set = 0, binding = 5, std430) readonly buffer Queries { vec4 q[]; };  // point, normal
+layout(set = 0, binding = 6, std430) writeonly buffer Results { vec4 r[]; }; // 6 per query
+
+void main()
+{
+	uint i = gl_GlobalInvocationID.x;
+	if (i >= P.count)
+		return;
+	vec3 p = q[2 * i].xyz, n = q[2 * i + 1].xyz;
+	vec3 pt = gi_offset_point(p, n, P.normal_offset);
+	vec3 local;
+	bool inside = gi_volume_local(P.vol, pt, local);
+	vec4 sh[4];
+	gi_sample_volume(P.vol, tex_sh0, tex_sh1, tex_sh2, tex_sh3, local, sh);
+	vec3 nn = normalize(n);
+	vec3 sky[4] = vec3[4](P.sky[0].rgb, P.sky[1].rgb, P.sky[2].rgb, P.sky[3].rgb);
+	for (int c = 0; c < 4; c++)
+		r[6 * i + c] = sh[c];
+	r[6 * i + 4] = vec4(gi_bounce_irradiance(sh, nn), inside ? 1.0 : 0.0);
+	r[6 * i + 5] = vec4(gi_total_irradiance(sh, sky, nn), gi_irradiance4(sh, nn).a);
+}

@@ -1,0 +1,528 @@
+/* test_glsl_sampler.c - shaders/gi_sample.glsl run in a Vulkan compute shader (lavapipe here;
+ * any driver elsewhere) against formats/sampler.c at random points, for the default storage
+ * (half band 0, 8-bit band 1) and, where the device filters it, float storage.
+ *
+ * Tolerance, from the filtering precision the device reports: hardware trilinear filtering
+ * quantises each axis's weight to subTexelPrecisionBits (Vulkan requires >= 4; lavapipe has
+ * 8), so a component may differ from exact weights by up to 3 * 2^-bits times the spread of
+ * the 8 texels it blends; an 8-bit UNORM filter may also round to 8 bits after each of its
+ * three lerps (x, then y, then z: 3 x half a step, step = scale / 255). Everything else
+ * (float transforms, half decode) is ~1e-6 relative. The test prints the measured worst
+ * error as a fraction of this bound.
+ *
+ * Measured on lavapipe (Mesa 22.3.6, llvmpipe LLVM 15, 2048 queries): float and half
+ * textures filter at float precision (band 0 within 3.4e-7 relative, float band 1 within
+ * 5e-7); R8G8B8A8_UNORM band 1 differs by up to 1.43 steps, 0.72 of the bound: llvmpipe's
+ * 8-bit path quantises the weights and rounds between lerps, so a bound of one step would
+ * fail there.
+ *
+ * The Vulkan instance must come up: there is always lavapipe here, so no driver is a
+ * failure, not a skip. VK_LAYER_KHRONOS_validation is enabled when installed and any
+ * warning or error it reports fails the test. */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <vulkan/vulkan.h>
+
+#include "formats/compress.h"
+#include "formats/sampler.h"
+#include "formats/shmath.h"
+#include "gi_sample_test_spv.h"
+#include "test.h"
+#include "volume_fixture.h"
+
+static int validation_messages;
+
+static VKAPI_ATTR VkBool32 VKAPI_CALL on_debug(VkDebugUtilsMessageSeverityFlagBitsEXT sev,
+	VkDebugUtilsMessageTypeFlagsEXT type, const VkDebugUtilsMessengerCallbackDataEXT *data,
+	void *user)
+{
+	(void)type; (void)user;
+	if (sev & (VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT | VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)) {
+		validation_messages++;
+		fprintf(stderr, "validation: %s\n", data->pMessage);
+	}
+	return VK_FALSE;
+}
+
+#define VK(call) do { VkResult r_ = (call); if (r_ != VK_SUCCESS) { \
+	fprintf(stderr, "%s:%d: %s failed: %d\n", __FILE__, __LINE__, #call, (int)r_); \
+	REQUIRE(r_ == VK_SUCCESS); } } while (0)
+
+typedef struct gpu {
+	VkInstance instance;
+	VkDebugUtilsMessengerEXT messenger;
+	VkPhysicalDevice phys;
+	VkPhysicalDeviceProperties props;
+	VkPhysicalDeviceMemoryProperties mem;
+	VkDevice dev;
+	VkQueue queue;
+	uint32_t family;
+	VkCommandPool pool;
+} gpu;
+
+static uint32_t memory_type(const gpu *g, uint32_t bits, VkMemoryPropertyFlags want)
+{
+	for (uint32_t i = 0; i < g->mem.memoryTypeCount; i++)
+		if ((bits & (1u << i)) && (g->mem.memoryTypes[i].propertyFlags & want) == want)
+			return i;
+	REQUIRE(!"no suitable memory type");
+	return 0;
+}
+
+static void gpu_init(gpu *g)
+{
+	memset(g, 0, sizeof *g);
+	/* lavapipe is installed here; point the loader at it unless the caller chose a driver */
+	const char *lvp = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json";
+	if (!getenv("VK_ICD_FILENAMES") && !getenv("VK_DRIVER_FILES") && access(lvp, R_OK) == 0)
+		setenv("VK_ICD_FILENAMES", lvp, 0);
+	uint32_t nl = 0;
+	vkEnumerateInstanceLayerProperties(&nl, NULL);
+	VkLayerProperties *layers = calloc(nl + 1, sizeof *layers);
+	vkEnumerateInstanceLayerProperties(&nl, layers);
+	int have_validation = 0;
+	for (uint32_t i = 0; i < nl; i++)
+		have_validation |= strcmp(layers[i].layerName, "VK_LAYER_KHRONOS_validation") == 0;
+	free(layers);
+	uint32_t ne = 0;
+	vkEnumerateInstanceExtensionProperties(NULL, &ne, NULL);
+	VkExtensionProperties *exts = calloc(ne + 1, sizeof *exts);
+	vkEnumerateInstanceExtensionProperties(NULL, &ne, exts);
+	int have_debug = 0;
+	for (uint32_t i = 0; i < ne; i++)
+		have_debug |= strcmp(exts[i].extensionName, VK_EXT_DEBUG_UTILS_EXTENSION_NAME) == 0;
+	free(exts);
+	if (have_validation)
+		have_debug = 1; /* the layer provides it */
+	printf("validation layer: %s\n", have_validation ? "enabled" : "not installed");
+
+	VkDebugUtilsMessengerCreateInfoEXT dbg = {
+		.sType = VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CREATE_INFO_EXT,
+		.messageSeverity = VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT |
+			VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT,
+		.messageType = VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT |
+			VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT |
+			VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT,
+		.pfnUserCallback = on_debug,
+	};
+	const char *layer_names[1] = {"VK_LAYER_KHRONOS_validation"};
+	const char *ext_names[1] = {VK_EXT_DEBUG_UTILS_EXTENSION_NAME};
+	VkApplicationInfo app = {.sType = VK_STRUCTURE_TYPE_APPLICATION_INFO,
+		.pApplicationName = "kiln test_glsl_sampler", .apiVersion = VK_API_VERSION_1_1};
+	VkInstanceCreateInfo ici = {.sType = VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO,
+		.pNext = have_debug ? &dbg : NULL, .pApplicationInfo = &app,
+		.enabledLayerCount = have_validation ? 1 : 0, .ppEnabledLayerNames = layer_names,
+		.enabledExtensionCount = have_debug ? 1 : 0, .ppEnabledExtensionNames = ext_names};
+	VkResult r = vkCreateInstance(&ici, NULL, &g->instance);
+	CHECKF(r == VK_SUCCESS, "vkCreateInstance failed (%d): no Vulkan driver; lavapipe "
+		"(mesa-vulkan-drivers) is expected here", (int)r);
+	REQUIRE(r == VK_SUCCESS);
+	if (have_debug) {
+		PFN_vkCreateDebugUtilsMessengerEXT create = (PFN_vkCreateDebugUtilsMessengerEXT)
+			vkGetInstanceProcAddr(g->instance, "vkCreateDebugUtilsMessengerEXT");
+		REQUIRE(create);
+		VK(create(g->instance, &dbg, NULL, &g->messenger));
+	}
+	uint32_t nd = 0;
+	VK(vkEnumeratePhysicalDevices(g->instance, &nd, NULL));
+	CHECKF(nd > 0, "no Vulkan physical device");
+	REQUIRE(nd > 0);
+	VkPhysicalDevice *devs = calloc(nd, sizeof *devs);
+	VK(vkEnumeratePhysicalDevices(g->instance, &nd, devs));
+	g->phys = devs[0];
+	free(devs);
+	vkGetPhysicalDeviceProperties(g->phys, &g->props);
+	vkGetPhysicalDeviceMemoryProperties(g->phys, &g->mem);
+	printf("device: %s, subTexelPrecisionBits %u\n", g->props.deviceName,
+		g->props.limits.subTexelPrecisionBits);
+	uint32_t nq = 0;
+	vkGetPhysicalDeviceQueueFamilyProperties(g->phys, &nq, NULL);
+	VkQueueFamilyProperties *qf = calloc(nq, sizeof *qf);
+	vkGetPhysicalDeviceQueueFamilyProperties(g->phys, &nq, qf);
+	g->family = UINT32_MAX;
+	for (uint32_t i = 0; i < nq && g->family == UINT32_MAX; i++)
+		if (qf[i].queueFlags & VK_QUEUE_COMPUTE_BIT)
+			g->family = i;
+	free(qf);
+	REQUIRE(g->family != UINT32_MAX);
+	float prio = 1;
+	VkDeviceQueueCreateInfo qci = {.sType = VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO,
+		.queueFamilyIndex = g->family, .queueCount = 1, .pQueuePriorities = &prio};
+	VkDeviceCreateInfo dci = {.sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO,
+		.queueCreateInfoCount = 1, .pQueueCreateInfos = &qci};
+	VK(vkCreateDevice(g->phys, &dci, NULL, &g->dev));
+	vkGetDeviceQueue(g->dev, g->family, 0, &g->queue);
+	VkCommandPoolCreateInfo pci = {.sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO,
+		.queueFamilyIndex = g->family};
+	VK(vkCreateCommandPool(g->dev, &pci, NULL, &g->pool));
+}
+
+static void gpu_free(gpu *g)
+{
+	vkDestroyCommandPool(g->dev, g->pool, NULL);
+	vkDestroyDevice(g->dev, NULL);
+	if (g->messenger) {
+		PFN_vkDestroyDebugUtilsMessengerEXT destroy = (PFN_vkDestroyDebugUtilsMessengerEXT)
+			vkGetInstanceProcAddr(g->instance, "vkDestroyDebugUtilsMessengerEXT");
+		destroy(g->instance, g->messenger, NULL);
+	}
+	vkDestroyInstance(g->instance, NULL);
+}
+
+typedef struct buffer { VkBuffer buf; VkDeviceMemory mem; void *map; } buffer;
+
+static buffer make_buffer(const gpu *g, VkDeviceSize size, VkBufferUsageFlags usage)
+{
+	buffer b = {0};
+	VkBufferCreateInfo bci = {.sType = VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO, .size = size,
+		.usage = usage, .sharingMode = VK_SHARING_MODE_EXCLUSIVE};
+	VK(vkCreateBuffer(g->dev, &bci, NULL, &b.buf));
+	VkMemoryRequirements mr;
+	vkGetBufferMemoryRequirements(g->dev, b.buf, &mr);
+	VkMemoryAllocateInfo mai = {.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
+		.allocationSize = mr.size, .memoryTypeIndex = memory_type(g, mr.memoryTypeBits,
+			VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT | VK_MEMORY_PROPERTY_HOST_COHERENT_BIT)};
+	VK(vkAllocateMemory(g->dev, &mai, NULL, &b.mem));
+	VK(vkBindBufferMemory(g->dev, b.buf, b.mem, 0));
+	VK(vkMapMemory(g->dev, b.mem, 0, VK_WHOLE_SIZE, 0, &b.map));
+	return b;
+}
+
+static void free_buffer(const gpu *g, buffer *b)
+{
+	vkDestroyBuffer(g->dev, b->buf, NULL);
+	vkFreeMemory(g->dev, b->mem, NULL);
+}
+
+static VkFormat tex_format(const kf_volume *v, int c)
+{
+	if (c == 0)
+		return v->band0 == KF_BAND0_HALF ? VK_FORMAT_R16G16B16A16_SFLOAT : VK_FORMAT_R32G32B32A32_SFLOAT;
+	return v->band1 == KF_BAND1_UNORM8 ? VK_FORMAT_R8G8B8A8_UNORM : VK_FORMAT_R32G32B32A32_SFLOAT;
+}
+
+static int filterable(const gpu *g, VkFormat f)
+{
+	VkFormatProperties fp;
+	vkGetPhysicalDeviceFormatProperties(g->phys, f, &fp);
+	return (fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT) != 0;
+}
+
+enum { QUERIES = 2048, RESULT_VEC4 = 6 };
+
+/* std140 image of the shader's Params block */
+typedef struct params {
+	float world_to_local[16];
+	float scale[3][4], bias[3][4];
+	int32_t dims[4];
+	float sky[4][4];
+	uint32_t count;
+	float normal_offset;
+	float pad[2];
+} params;
+
+static uint64_t rng = 0x2545F4914F6CDD1Dull;
+static double urand(void)
+{
+	rng ^= rng << 13; rng ^= rng >> 7; rng ^= rng << 17;
+	return (double)(rng >> 11) / 9007199254740992.0;
+}
+
+/* Runs the shader over QUERIES points on volume v and compares with the C sampler. */
+static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
+{
+	kf_volume v;
+	kf_error err;
+	kf_mat4 box = fx_box();
+	REQUIRE(fx_make(&v, "glsl", 7, 5, 4, &box, b0, b1, fx_smooth, NULL, &err) == 0);
+	for (int c = 0; c < 4; c++)
+		if (!filterable(g, tex_format(&v, c))) {
+			printf("format %d not linearly filterable on this device: case skipped\n",
+				(int)tex_format(&v, c));
+			CHECK(b0 != KF_BAND0_HALF || b1 != KF_BAND1_UNORM8); /* the default must run */
+			kf_volume_free(&v);
+			return;
+		}
+	VkDevice dev = g->dev;
+	size_t n = kf_volume_voxels(&v);
+	VkImage img[4];
+	VkDeviceMemory img_mem[4];
+	VkImageView view[4];
+	buffer staging[4];
+	for (int c = 0; c < 4; c++) {
+		VkImageCreateInfo ici = {.sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
+			.imageType = VK_IMAGE_TYPE_3D, .format = tex_format(&v, c),
+			.extent = {v.dims[0], v.dims[1], v.dims[2]}, .mipLevels = 1, .arrayLayers = 1,
+			.samples = VK_SAMPLE_COUNT_1_BIT, .tiling = VK_IMAGE_TILING_OPTIMAL,
+			.usage = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
+			.sharingMode = VK_SHARING_MODE_EXCLUSIVE, .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED};
+		VK(vkCreateImage(dev, &ici, NULL, &img[c]));
+		VkMemoryRequirements mr;
+		vkGetImageMemoryRequirements(dev, img[c], &mr);
+		VkMemoryAllocateInfo mai = {.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
+			.allocationSize = mr.size, .memoryTypeIndex = memory_type(g, mr.memoryTypeBits, 0)};
+		VK(vkAllocateMemory(dev, &mai, NULL, &img_mem[c]));
+		VK(vkBindImageMemory(dev, img[c], img_mem[c], 0));
+		VkImageViewCreateInfo vci = {.sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
+			.image = img[c], .viewType = VK_IMAGE_VIEW_TYPE_3D, .format = ici.format,
+			.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1}};
+		VK(vkCreateImageView(dev, &vci, NULL, &view[c]));
+		size_t bytes = n * kf_volume_texel_bytes(&v, c);
+		staging[c] = make_buffer(g, bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT);
+		memcpy(staging[c].map, v.tex[c], bytes); /* host order = the device's on x86-64 */
+	}
+	VkSamplerCreateInfo sci = {.sType = VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO,
+		.magFilter = VK_FILTER_LINEAR, .minFilter = VK_FILTER_LINEAR,
+		.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST,
+		.addressModeU = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
+		.addressModeV = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
+		.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE, .maxLod = 0};
+	VkSampler sampler;
+	VK(vkCreateSampler(dev, &sci, NULL, &sampler));
+
+	/* parameters and queries */
+	kf_mat4 inv;
+	REQUIRE(kf_mat4_inverse_affine(&v.transform, &inv));
+	buffer ubo = make_buffer(g, sizeof(params), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT);
+	params *P = ubo.map;
+	memset(P, 0, sizeof *P);
+	for (int i = 0; i < 16; i++)
+		P->world_to_local[i] = (float)inv.m[i];
+	memcpy(P->scale, v.scale, sizeof P->scale);
+	memcpy(P->bias, v.bias, sizeof P->bias);
+	for (int a = 0; a < 3; a++)
+		P->dims[a] = (int32_t)v.dims[a];
+	float sky[4][3] = {{2.0f, 2.5f, 3.5f}, {1.0f, 1.2f, 1.6f}, {0.1f, 0.0f, -0.1f}, {0.3f, 0.2f, 0.1f}};
+	for (int c = 0; c < 4; c++)
+		for (int ch = 0; ch < 3; ch++)
+			P->sky[c][ch] = sky[c][ch];
+	P->count = QUERIES;
+	P->normal_offset = 0.25f;
+	buffer qb = make_buffer(g, QUERIES * 2 * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);
+	buffer rb = make_buffer(g, QUERIES * RESULT_VEC4 * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);
+	float *q = qb.map;
+	for (int i = 0; i < QUERIES; i++) {
+		/* mostly inside, some beyond the edge centres and some outside the box */
+		kf_vec3 u = kf_v3(urand() * 2.3 - 1.15, urand() * 2.3 - 1.15, urand() * 2.3 - 1.15);
+		kf_vec3 p = kf_mat4_point(&v.transform, u);
+		kf_vec3 nn = kf_v3_norm(kf_v3(urand() - 0.5, urand() - 0.5, urand() - 0.5));
+		float *e = q + i * 8;
+		e[0] = (float)p.x; e[1] = (float)p.y; e[2] = (float)p.z; e[3] = 1;
+		e[4] = (float)nn.x; e[5] = (float)nn.y; e[6] = (float)nn.z; e[7] = 0;
+	}
+
+	/* pipeline */
+	VkDescriptorSetLayoutBinding bind[7];
+	for (uint32_t i = 0; i < 7; i++)
+		bind[i] = (VkDescriptorSetLayoutBinding){.binding = i, .descriptorCount = 1,
+			.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT,
+			.descriptorType = i == 0 ? VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER : i < 5 ?
+				VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+	VkDescriptorSetLayoutCreateInfo dli = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
+		.bindingCount = 7, .pBindings = bind};
+	VkDescriptorSetLayout dsl;
+	VK(vkCreateDescriptorSetLayout(dev, &dli, NULL, &dsl));
+	VkPipelineLayoutCreateInfo pli = {.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO,
+		.setLayoutCount = 1, .pSetLayouts = &dsl};
+	VkPipelineLayout pl;
+	VK(vkCreatePipelineLayout(dev, &pli, NULL, &pl));
+	VkShaderModuleCreateInfo smi = {.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
+		.codeSize = sizeof gi_sample_test_spv, .pCode = gi_sample_test_spv};
+	VkShaderModule sm;
+	VK(vkCreateShaderModule(dev, &smi, NULL, &sm));
+	VkComputePipelineCreateInfo cpi = {.sType = VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO,
+		.stage = {.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
+			.stage = VK_SHADER_STAGE_COMPUTE_BIT, .module = sm, .pName = "main"},
+		.layout = pl};
+	VkPipeline pipe;
+	VK(vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &cpi, NULL, &pipe));
+	VkDescriptorPoolSize sizes[3] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
+		{VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4}, {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2}};
+	VkDescriptorPoolCreateInfo dpi = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO,
+		.maxSets = 1, .poolSizeCount = 3, .pPoolSizes = sizes};
+	VkDescriptorPool dp;
+	VK(vkCreateDescriptorPool(dev, &dpi, NULL, &dp));
+	VkDescriptorSetAllocateInfo dai = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO,
+		.descriptorPool = dp, .descriptorSetCount = 1, .pSetLayouts = &dsl};
+	VkDescriptorSet ds;
+	VK(vkAllocateDescriptorSets(dev, &dai, &ds));
+	VkDescriptorBufferInfo ub = {ubo.buf, 0, VK_WHOLE_SIZE}, qbi = {qb.buf, 0, VK_WHOLE_SIZE},
+		rbi = {rb.buf, 0, VK_WHOLE_SIZE};
+	VkDescriptorImageInfo ii[4];
+	for (int c = 0; c < 4; c++)
+		ii[c] = (VkDescriptorImageInfo){sampler, view[c], VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+	VkWriteDescriptorSet w[7];
+	for (uint32_t i = 0; i < 7; i++)
+		w[i] = (VkWriteDescriptorSet){.sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET,
+			.dstSet = ds, .dstBinding = i, .descriptorCount = 1,
+			.descriptorType = bind[i].descriptorType,
+			.pBufferInfo = i == 0 ? &ub : i == 5 ? &qbi : i == 6 ? &rbi : NULL,
+			.pImageInfo = i >= 1 && i <= 4 ? &ii[i - 1] : NULL};
+	vkUpdateDescriptorSets(dev, 7, w, 0, NULL);
+
+	/* upload, dispatch, read back */
+	VkCommandBufferAllocateInfo cai = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
+		.commandPool = g->pool, .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY, .commandBufferCount = 1};
+	VkCommandBuffer cb;
+	VK(vkAllocateCommandBuffers(dev, &cai, &cb));
+	VkCommandBufferBeginInfo cbi = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
+		.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT};
+	VK(vkBeginCommandBuffer(cb, &cbi));
+	for (int c = 0; c < 4; c++) {
+		VkImageMemoryBarrier to_dst = {.sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+			.srcAccessMask = 0, .dstAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+			.oldLayout = VK_IMAGE_LAYOUT_UNDEFINED, .newLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+			.srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED, .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+			.image = img[c], .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1}};
+		vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
+			0, 0, NULL, 0, NULL, 1, &to_dst);
+		VkBufferImageCopy region = {.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1},
+			.imageExtent = {v.dims[0], v.dims[1], v.dims[2]}};
+		vkCmdCopyBufferToImage(cb, staging[c].buf, img[c], VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+			1, &region);
+		VkImageMemoryBarrier to_read = to_dst;
+		to_read.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
+		to_read.dstAccessMask = VK_ACCESS_SHADER_READ_BIT;
+		to_read.oldLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL;
+		to_read.newLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
+		vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_TRANSFER_BIT,
+			VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, 0, 0, NULL, 0, NULL, 1, &to_read);
+	}
+	vkCmdBindPipeline(cb, VK_PIPELINE_BIND_POINT_COMPUTE, pipe);
+	vkCmdBindDescriptorSets(cb, VK_PIPELINE_BIND_POINT_COMPUTE, pl, 0, 1, &ds, 0, NULL);
+	vkCmdDispatch(cb, (QUERIES + 63) / 64, 1, 1);
+	VkMemoryBarrier to_host = {.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER,
+		.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT, .dstAccessMask = VK_ACCESS_HOST_READ_BIT};
+	vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_PIPELINE_STAGE_HOST_BIT,
+		0, 1, &to_host, 0, NULL, 0, NULL);
+	VK(vkEndCommandBuffer(cb));
+	VkFenceCreateInfo fci = {.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+	VkFence fence;
+	VK(vkCreateFence(dev, &fci, NULL, &fence));
+	VkSubmitInfo si = {.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO, .commandBufferCount = 1,
+		.pCommandBuffers = &cb};
+	VK(vkQueueSubmit(g->queue, 1, &si, fence));
+	VK(vkWaitForFences(dev, 1, &fence, VK_TRUE, UINT64_MAX));
+
+	/* compare with the C sampler */
+	double step[16] = {0};
+	for (int k = 4; k < 16; k++)
+		step[k] = v.band1 == KF_BAND1_UNORM8 ? v.scale[k / 4 - 1][k % 4] / 255.0 : 0;
+	kf_sampler s = {0};
+	REQUIRE(kf_sampler_add(&s, &v, &err) == 0);
+	const float *res = rb.map;
+	double wprec = ldexp(1.0, -(int)g->props.limits.subTexelPrecisionBits);
+	double worst_frac = 0, worst_b1_steps = 0, worst_b0_rel = 0, worst_irr_rel = 0;
+	int bad = 0, inside_count = 0, flag_mismatch = 0;
+	for (int i = 0; i < QUERIES; i++) {
+		const float *e = q + i * 8, *r = res + i * RESULT_VEC4 * 4;
+		kf_gi_sample out;
+		int32_t vi = kf_sampler_sample(&s, kf_v3(e[0], e[1], e[2]), kf_v3(e[4], e[5], e[6]),
+			0.25, sky, &out);
+		kf_vec3 u = out.local;
+		if (vi < 0) {
+			u = kf_mat4_point(&s.world_to_local[0], out.point);
+		}
+		double m = fmax(fabs(u.x), fmax(fabs(u.y), fabs(u.z)));
+		if (fabs(m - 1) < 1e-4)
+			continue; /* on a face, float and double may disagree on containment */
+		if ((vi == 0) != (r[19] == 1.0f)) {
+			flag_mismatch++;
+			continue;
+		}
+		if (vi < 0)
+			continue;
+		inside_count++;
+		/* the 8 texels the filter blends: their spread bounds the weight-precision error */
+		double lo[16], hi[16];
+		for (int k = 0; k < 16; k++) {
+			lo[k] = INFINITY;
+			hi[k] = -INFINITY;
+		}
+		int i0[3], i1[3];
+		for (int a = 0; a < 3; a++) {
+			double x = (kf_v3_get(u, a) + 1) * 0.5 * s.volumes[0].dims[a] - 0.5;
+			x = fmin(fmax(x, 0), s.volumes[0].dims[a] - 1);
+			i0[a] = (int)floor(x);
+			i1[a] = i0[a] + 1 < (int)s.volumes[0].dims[a] ? i0[a] + 1 : i0[a];
+		}
+		for (int corner = 0; corner < 8; corner++) {
+			int ci = corner & 1 ? i1[0] : i0[0], cj = corner & 2 ? i1[1] : i0[1],
+				ck = corner & 4 ? i1[2] : i0[2];
+			const float *t = s.decoded[0] + (((size_t)ck * s.volumes[0].dims[1] + cj) *
+				s.volumes[0].dims[0] + ci) * 16;
+			for (int k = 0; k < 16; k++) {
+				lo[k] = fmin(lo[k], t[k]);
+				hi[k] = fmax(hi[k], t[k]);
+			}
+		}
+		for (int k = 0; k < 16; k++) {
+			double diff = fabs(r[k] - out.sh[k]);
+			double tol = 3 * wprec * (hi[k] - lo[k]) + 1.5 * step[k] + 2e-6 * fabs(out.sh[k]) + 1e-6;
+			if (diff > tol && bad++ < 5)
+				fprintf(stderr, "query %d component %d: glsl %.7g c %.7g (tol %.3g)\n", i, k,
+					r[k], out.sh[k], tol);
+			worst_frac = fmax(worst_frac, diff / tol);
+			if (k >= 4 && step[k] > 0)
+				worst_b1_steps = fmax(worst_b1_steps, diff / step[k]);
+			if (k < 4)
+				worst_b0_rel = fmax(worst_b0_rel, diff / fabs(out.sh[k]));
+		}
+		/* irradiance from the GPU's own SH agrees with the C formulas on that SH */
+		float gsh[16];
+		memcpy(gsh, r, sizeof gsh);
+		double bounce[3], vis, total[3];
+		kf_vec3 nn = kf_v3_norm(kf_v3(e[4], e[5], e[6]));
+		kf_sh_irradiance_total(gsh, sky, nn.x, nn.y, nn.z, bounce, &vis, total);
+		for (int ch = 0; ch < 3; ch++) {
+			double d1 = fabs(r[16 + ch] - bounce[ch]) / fmax(fabs(bounce[ch]), 1e-3);
+			double d2 = fabs(r[20 + ch] - total[ch]) / fmax(fabs(total[ch]), 1e-3);
+			worst_irr_rel = fmax(worst_irr_rel, fmax(d1, d2));
+		}
+		worst_irr_rel = fmax(worst_irr_rel, fabs(r[23] - vis) / fmax(fabs(vis), 1e-3));
+	}
+	printf("case band0 %s band1 %s: %d inside of %d queries; worst error %.3f of the bound; "
+		"band 1 worst %.3f steps; band 0 worst %.2g relative; irradiance formulas %.2g\n",
+		b0 == KF_BAND0_HALF ? "half" : "float", b1 == KF_BAND1_UNORM8 ? "unorm8" : "float",
+		inside_count, QUERIES, worst_frac, worst_b1_steps, worst_b0_rel, worst_irr_rel);
+	CHECKF(bad == 0, "%d components outside the filtering tolerance", bad);
+	CHECKF(flag_mismatch == 0, "%d queries disagree on containment", flag_mismatch);
+	CHECK(inside_count > QUERIES / 2);
+	CHECK(worst_irr_rel < 1e-4);
+	kf_sampler_free(&s);
+
+	vkDestroyFence(dev, fence, NULL);
+	vkFreeCommandBuffers(dev, g->pool, 1, &cb);
+	vkDestroyDescriptorPool(dev, dp, NULL);
+	vkDestroyPipeline(dev, pipe, NULL);
+	vkDestroyShaderModule(dev, sm, NULL);
+	vkDestroyPipelineLayout(dev, pl, NULL);
+	vkDestroyDescriptorSetLayout(dev, dsl, NULL);
+	free_buffer(g, &ubo);
+	free_buffer(g, &qb);
+	free_buffer(g, &rb);
+	vkDestroySampler(dev, sampler, NULL);
+	for (int c = 0; c < 4; c++) {
+		vkDestroyImageView(dev, view[c], NULL);
+		vkDestroyImage(dev, img[c], NULL);
+		vkFreeMemory(dev, img_mem[c], NULL);
+		free_buffer(g, &staging[c]);
+	}
+	kf_volume_free(&v);
+}
+
+int main(void)
+{
+	gpu g;
+	gpu_init(&g);
+	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8);
+	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT);
+	gpu_free(&g);
+	CHECKF(validation_messages == 0, "%d validation messages", validation_messages);
+	return test_finish();
+}
