@@ -1,0 +1,492 @@
+/* build.c - `kiln build` (incremental, cached), `kiln clean`, `kiln gc`. The engine is
+ * pipeline/build.h; this file parses options, prints and chooses exit codes. */
+#include <dirent.h>
+#include <errno.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "cmd.h"
+#include "pipeline/build.h"
+#include "pipeline/cache.h"
+#include "pipeline/lock.h"
+
+static const char build_help[] =
+	"usage: kiln build [WAD...] [options]\n"
+	"\n"
+	"Brings the baked GI of the wads up to date in OUT: every GI volume is a target, rebuilt\n"
+	"when, and only when, its key (the content that reaches it, settings, baker version,\n"
+	"higher-priority overlapping volumes) changes; outputs made before come from the cache.\n"
+	"With no WAD, the wads of the last build in OUT.\n"
+	"\n"
+	"  -j N                 bake N volumes at a time (default 1); each bake gets\n"
+	"                       max(1, cores / N) threads; outputs do not depend on N\n"
+	"  -n, --dry-run        print what would be rebuilt and why; change nothing\n"
+	"  -k, --keep-going     keep building past a failed volume\n"
+	"  --explain            print, for each rebuilt volume, which inputs changed\n"
+	"  -C DIR               change to DIR first\n"
+	"  -o, --out DIR        output directory (default: out)\n"
+	"  --json               write events to stdout, one JSON object a line\n"
+	"  --cache DIR          the output cache (default: OUT/.kiln/cache)\n"
+	"  --cache-size BYTES   evict least recently used entries beyond this (K, M, G suffixes)\n"
+	"  --wait               wait for another kiln using OUT instead of failing (exit 5)\n"
+	"  --root DIR, --allow-outside-root   as for kiln check\n"
+	"\n"
+	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
+	"            5 OUT locked by another kiln, 130 interrupted\n";
+
+static volatile sig_atomic_t g_cancel;
+static void on_signal(int sig) { (void)sig; g_cancel = 1; }
+
+typedef struct printer {
+	bool json, tty, explain, dry;
+	double start, last_status;
+	uint32_t printed_status;
+} printer;
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void json_str(FILE *f, const char *s)
+{
+	fputc('"', f);
+	for (; s && *s; s++) {
+		unsigned char ch = (unsigned char)*s;
+		if (ch == '"' || ch == '\\')
+			fprintf(f, "\\%c", ch);
+		else if (ch == '\n')
+			fputs("\\n", f);
+		else if (ch < 0x20)
+			fprintf(f, "\\u%04x", ch);
+		else
+			fputc(ch, f);
+	}
+	fputc('"', f);
+}
+
+static void clear_status(printer *p)
+{
+	if (p->printed_status) {
+		fputs("\r\033[K", stderr);
+		p->printed_status = 0;
+	}
+}
+
+static void on_event(void *user, const kp_build_event *ev)
+{
+	printer *p = user;
+	static const char *names[] = {"planned", "started", "progress", "finished", "cached", "failed"};
+	double t = now_s() - p->start;
+	if (p->json && ev->kind != KP_BUILD_PROGRESS) {
+		printf("{\"event\":\"%s\",\"volume\":", names[ev->kind]);
+		json_str(stdout, ev->id);
+		printf(",\"key\":\"%s\",\"index\":%u,\"total\":%u,\"time\":%.3f", ev->key_hex, ev->index,
+			ev->total, t);
+		if (ev->kind == KP_BUILD_FINISHED || ev->kind == KP_BUILD_CACHED || ev->kind == KP_BUILD_FAILED)
+			printf(",\"seconds\":%.3f", ev->seconds);
+		if (ev->kind == KP_BUILD_PLANNED) {
+			printf(",\"reason\":");
+			json_str(stdout, ev->reason);
+			if (ev->explain) {
+				printf(",\"explain\":");
+				json_str(stdout, ev->explain);
+			}
+		}
+		if (ev->kind == KP_BUILD_STARTED && ev->cache_corrupt)
+			printf(",\"cache\":\"corrupt\"");
+		if (ev->err) {
+			printf(",\"error\":");
+			json_str(stdout, ev->err->msg);
+			printf(",\"error_id\":\"%s\"", kf_error_name(ev->err->id));
+		}
+		printf("}\n");
+		fflush(stdout);
+	}
+	FILE *o = p->json ? stderr : stdout;
+	switch (ev->kind) {
+	case KP_BUILD_PLANNED:
+		if (p->dry)
+			fprintf(o, "would build %s (%s)\n", ev->id, ev->reason);
+		else if (p->explain)
+			fprintf(o, "explain %s: %s\n", ev->id, ev->reason);
+		if ((p->dry || p->explain) && ev->explain)
+			fputs(ev->explain, o);
+		break;
+	case KP_BUILD_PROGRESS:
+		if (p->tty && !p->json) {
+			double n = now_s();
+			if (n - p->last_status < 0.1 && ev->done != ev->work)
+				break;
+			p->last_status = n;
+			fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu", ev->index, ev->total, ev->id,
+				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work);
+			p->printed_status = 1;
+		}
+		break;
+	case KP_BUILD_STARTED:
+		if (p->tty && !p->json) {
+			clear_status(p);
+			fprintf(stderr, "[%u/%u] bake %s", ev->index, ev->total, ev->id);
+			p->printed_status = 1;
+		}
+		if (ev->cache_corrupt)
+			fprintf(stderr, "%skiln: warning: cache entry of %s failed its hash; rebaking\n",
+				p->printed_status ? "\r\033[K" : "", ev->id), p->printed_status = 0;
+		break;
+	case KP_BUILD_FINISHED:
+		clear_status(p);
+		fprintf(o, "[%u/%u] baked %s (%.2f s)\n", ev->index, ev->total, ev->id, ev->seconds);
+		break;
+	case KP_BUILD_CACHED:
+		clear_status(p);
+		fprintf(o, "[%u/%u] cached %s\n", ev->index, ev->total, ev->id);
+		break;
+	case KP_BUILD_FAILED:
+		clear_status(p);
+		fprintf(stderr, "kiln: FAILED %s: %s\n", ev->id, ev->err ? ev->err->msg : "?");
+		break;
+	default:
+		break;
+	}
+	fflush(o);
+}
+
+/* Parses a byte count with an optional K/M/G suffix (powers of 1024); -1 when malformed. */
+static long long parse_bytes(const char *s)
+{
+	char *end;
+	errno = 0;
+	long long v = strtoll(s, &end, 10);
+	if (errno || v < 0 || end == s)
+		return -1;
+	long long mul = 1;
+	if (*end == 'K' || *end == 'k')
+		mul = 1024, end++;
+	else if (*end == 'M' || *end == 'm')
+		mul = 1024 * 1024, end++;
+	else if (*end == 'G' || *end == 'g')
+		mul = 1024LL * 1024 * 1024, end++;
+	if (*end)
+		return -1;
+	return v * mul;
+}
+
+int kc_cmd_build(int argc, char **argv)
+{
+	kc_world_args wa = {0};
+	wa.wads = calloc((size_t)argc + 1, sizeof *wa.wads);
+	const char *out_dir = "out", *cache_dir = NULL, *dir = NULL;
+	long long cache_size = 0;
+	long jobs = 1;
+	bool dry = false, keep = false, explain = false, json = false, wait = false;
+	int bad = 0;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		bool has = i + 1 < argc;
+		if (kc_is_help(a)) {
+			fputs(build_help, stdout);
+			free(wa.wads);
+			return KC_EXIT_OK;
+		}
+		if (kc_world_arg(argc, argv, &i, &wa, &bad))
+			continue;
+		if ((strcmp(a, "-o") == 0 || strcmp(a, "--out") == 0) && has)
+			out_dir = argv[++i];
+		else if (strcmp(a, "-C") == 0 && has)
+			dir = argv[++i];
+		else if (strcmp(a, "--cache") == 0 && has)
+			cache_dir = argv[++i];
+		else if (strcmp(a, "--cache-size") == 0 && has) {
+			cache_size = parse_bytes(argv[++i]);
+			if (cache_size <= 0) {
+				fprintf(stderr, "kiln build: --cache-size needs a byte count, got '%s'\n", argv[i]);
+				bad = 1;
+			}
+		} else if (strncmp(a, "-j", 2) == 0 && (a[2] || has)) {
+			const char *v = a[2] ? a + 2 : argv[++i];
+			char *end;
+			jobs = strtol(v, &end, 10);
+			if (*end || jobs < 1 || jobs > 1024) {
+				fprintf(stderr, "kiln build: -j needs a number from 1 to 1024, got '%s'\n", v);
+				bad = 1;
+			}
+		} else if (strcmp(a, "-n") == 0 || strcmp(a, "--dry-run") == 0)
+			dry = true;
+		else if (strcmp(a, "-k") == 0 || strcmp(a, "--keep-going") == 0)
+			keep = true;
+		else if (strcmp(a, "--explain") == 0)
+			explain = true;
+		else if (strcmp(a, "--json") == 0)
+			json = true;
+		else if (strcmp(a, "--wait") == 0)
+			wait = true;
+		else if (a[0] == '-') {
+			fprintf(stderr, "kiln build: unknown option or missing value '%s' (kiln build --help)\n", a);
+			bad = 1;
+		} else
+			wa.wads[wa.wad_count++] = a;
+	}
+	if (bad) {
+		free(wa.wads);
+		return KC_EXIT_USAGE;
+	}
+	if (dir && chdir(dir) != 0) {
+		fprintf(stderr, "kiln build: -C %s: %s\n", dir, strerror(errno));
+		free(wa.wads);
+		return KC_EXIT_USAGE;
+	}
+	kf_error err = {0};
+	int lock = -1;
+	{
+		struct stat st;
+		if (stat(out_dir, &st) == 0 && !S_ISDIR(st.st_mode)) {
+			fprintf(stderr, "kiln: error: %s: not a directory\n", out_dir);
+			free(wa.wads);
+			return KC_EXIT_IO;
+		}
+		if (!wait && kp_lock_busy(out_dir)) {
+			fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock); "
+				"pass --wait to wait for it\n", out_dir, out_dir);
+			free(wa.wads);
+			return KC_EXIT_LOCKED;
+		}
+		if (wait && kp_lock_busy(out_dir))
+			fprintf(stderr, "kiln: waiting for another kiln using %s\n", out_dir);
+		lock = kp_lock_acquire(out_dir, wait, &err);
+		if (lock < 0) {
+			free(wa.wads);
+			return kc_report(&err);
+		}
+	}
+	char **last = NULL;
+	uint32_t last_n = 0;
+	if (wa.wad_count == 0) {
+		last = kp_build_last_wads(out_dir, &last_n);
+		if (!last) {
+			fputs("kiln build: no WAD named and no previous build in this output directory\n", stderr);
+			kp_lock_release(lock);
+			free(wa.wads);
+			return KC_EXIT_USAGE;
+		}
+		for (uint32_t k = 0; k < last_n; k++)
+			wa.wads[wa.wad_count++] = last[k];
+	}
+	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .start = now_s()};
+	kp_build_options opt = {
+		.out_dir = out_dir,
+		.cache_dir = cache_dir,
+		.cache_size = (uint64_t)cache_size,
+		.jobs = (uint32_t)jobs,
+		.keep_going = keep,
+		.dry_run = dry,
+		.explain = explain,
+		.wads = wa.wads,
+		.wad_count = (uint32_t)wa.wad_count,
+		.root = wa.root,
+		.allow_outside_root = wa.allow_outside_root,
+		.event = on_event,
+		.user = &pr,
+		.cancel = &g_cancel,
+		.fail_volume = getenv("KILN_TEST_FAIL"),
+		.interrupt_volume = getenv("KILN_TEST_INTERRUPT"),
+	};
+	int rc = KC_EXIT_OK;
+	if (!dry && kp_build_is_noop(&opt)) {
+		/* the log says nothing changed: the world is not even loaded */
+		if (json)
+			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr.start);
+		else
+			puts("kiln: no work to do");
+		goto out;
+	}
+	struct sigaction sa = {0};
+	sa.sa_handler = on_signal;
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	kp_world w;
+	rc = kc_load_world(&wa, &w);
+	if (rc)
+		goto out;
+	kp_build_result res;
+	int brc = kp_build_run(&w, &opt, &res, &err);
+	clear_status(&pr);
+	kp_world_free(&w);
+	if (brc < 0)
+		rc = kc_report(&err);
+	else if (res.cancelled || g_cancel)
+		rc = KC_EXIT_INTERRUPTED;
+	else if (brc > 0)
+		rc = KC_EXIT_FAILED;
+	if (json)
+		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
+			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
+			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr.start);
+	else if (!dry)
+		printf("kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n", res.targets,
+			res.uptodate, res.cached, res.baked, res.failed, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+	if (rc == KC_EXIT_INTERRUPTED)
+		fputs("kiln: interrupted\n", stderr);
+out:
+	for (uint32_t k = 0; k < last_n; k++)
+		free(last[k]);
+	free(last);
+	free(wa.wads);
+	kp_lock_release(lock);
+	return rc;
+}
+
+/* rm -rf of one path; 0 or -1 with errno. */
+static int remove_tree(const char *path)
+{
+	struct stat st;
+	if (lstat(path, &st) != 0)
+		return errno == ENOENT ? 0 : -1;
+	if (S_ISDIR(st.st_mode)) {
+		DIR *d = opendir(path);
+		if (!d)
+			return -1;
+		struct dirent *de;
+		int rc = 0;
+		while ((de = readdir(d)) != NULL) {
+			if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0)
+				continue;
+			char p[4096];
+			snprintf(p, sizeof p, "%s/%s", path, de->d_name);
+			if (remove_tree(p) != 0)
+				rc = -1;
+		}
+		closedir(d);
+		if (rc == 0 && rmdir(path) != 0)
+			rc = -1;
+		return rc;
+	}
+	return unlink(path);
+}
+
+static const char clean_help[] =
+	"usage: kiln clean [-o OUT] [--cache]\n"
+	"\n"
+	"Removes the outputs in OUT and the build state (OUT/.kiln), keeping the cache in\n"
+	"OUT/.kiln/cache unless --cache is given.\n";
+
+int kc_cmd_clean(int argc, char **argv)
+{
+	const char *out_dir = "out";
+	bool cache = false;
+	for (int i = 1; i < argc; i++) {
+		if (kc_is_help(argv[i])) {
+			fputs(clean_help, stdout);
+			return KC_EXIT_OK;
+		}
+		if ((strcmp(argv[i], "-o") == 0 || strcmp(argv[i], "--out") == 0) && i + 1 < argc)
+			out_dir = argv[++i];
+		else if (strcmp(argv[i], "--cache") == 0)
+			cache = true;
+		else {
+			fprintf(stderr, "kiln clean: unknown argument '%s'\n", argv[i]);
+			return KC_EXIT_USAGE;
+		}
+	}
+	kf_error err = {0};
+	struct stat st;
+	if (stat(out_dir, &st) != 0)
+		return KC_EXIT_OK;
+	int lock = kp_lock_acquire(out_dir, false, &err);
+	if (lock < 0)
+		return kc_report(&err);
+	DIR *d = opendir(out_dir);
+	int rc = KC_EXIT_OK;
+	struct dirent *de;
+	while (d && (de = readdir(d)) != NULL) {
+		if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0 ||
+			strcmp(de->d_name, ".kiln") == 0)
+			continue;
+		char p[4096];
+		snprintf(p, sizeof p, "%s/%s", out_dir, de->d_name);
+		if (remove_tree(p) != 0) {
+			fprintf(stderr, "kiln: error: %s: cannot remove: %s\n", p, strerror(errno));
+			rc = KC_EXIT_IO;
+		}
+	}
+	if (d)
+		closedir(d);
+	/* the state goes too (the log would describe outputs that are gone); the lock file stays
+	 * while we hold it */
+	static const char *state[] = {"log", "stat", "entries"};
+	for (size_t k = 0; k < sizeof state / sizeof state[0]; k++) {
+		char p[4096];
+		snprintf(p, sizeof p, "%s/.kiln/%s", out_dir, state[k]);
+		if (remove_tree(p) != 0)
+			rc = KC_EXIT_IO;
+	}
+	if (cache) {
+		char p[4096];
+		snprintf(p, sizeof p, "%s/.kiln/cache", out_dir);
+		if (remove_tree(p) != 0)
+			rc = KC_EXIT_IO;
+	}
+	kp_lock_release(lock);
+	return rc;
+}
+
+static const char gc_help[] =
+	"usage: kiln gc [-o OUT] [--cache DIR] [--cache-size BYTES]\n"
+	"\n"
+	"Evicts least recently used entries from the cache (default OUT/.kiln/cache) until it\n"
+	"holds at most BYTES (K, M, G suffixes; default 10G).\n";
+
+int kc_cmd_gc(int argc, char **argv)
+{
+	const char *out_dir = "out", *cache_dir = NULL;
+	long long size = 10LL << 30;
+	for (int i = 1; i < argc; i++) {
+		if (kc_is_help(argv[i])) {
+			fputs(gc_help, stdout);
+			return KC_EXIT_OK;
+		}
+		if ((strcmp(argv[i], "-o") == 0 || strcmp(argv[i], "--out") == 0) && i + 1 < argc)
+			out_dir = argv[++i];
+		else if (strcmp(argv[i], "--cache") == 0 && i + 1 < argc)
+			cache_dir = argv[++i];
+		else if (strcmp(argv[i], "--cache-size") == 0 && i + 1 < argc) {
+			size = parse_bytes(argv[++i]);
+			if (size < 0) {
+				fprintf(stderr, "kiln gc: --cache-size needs a byte count, got '%s'\n", argv[i]);
+				return KC_EXIT_USAGE;
+			}
+		} else {
+			fprintf(stderr, "kiln gc: unknown argument '%s'\n", argv[i]);
+			return KC_EXIT_USAGE;
+		}
+	}
+	char cdir[4096];
+	if (!cache_dir) {
+		snprintf(cdir, sizeof cdir, "%s/.kiln/cache", out_dir);
+		cache_dir = cdir;
+	}
+	kf_error err = {0};
+	struct stat st;
+	if (stat(cache_dir, &st) != 0) {
+		printf("kiln gc: no cache at %s\n", cache_dir);
+		return KC_EXIT_OK;
+	}
+	kp_cache c;
+	if (kp_cache_open(&c, cache_dir, &err) != 0)
+		return kc_report(&err);
+	kp_cache_gc_stats gs;
+	int rc = kp_cache_gc(&c, (uint64_t)size, &gs, &err);
+	kp_cache_close(&c);
+	if (rc != 0)
+		return kc_report(&err);
+	printf("kiln gc: %s: %llu -> %llu bytes, %llu files removed\n", cache_dir,
+		(unsigned long long)gs.bytes_before, (unsigned long long)gs.bytes_after,
+		(unsigned long long)gs.files_removed);
+	return KC_EXIT_OK;
+}
