@@ -63,6 +63,13 @@ set(KILN_PIPELINE_SOURCES
   pipeline/lists.c
   pipeline/bake_cpu.c
   # pipeline: build
+  pipeline/statcache.c
+  pipeline/buildlog.c
+  pipeline/cache.c
+  pipeline/lock.c
+  pipeline/blend.c
+  pipeline/explain.c
+  pipeline/build.c
 )
 
 add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
@@ -74,6 +81,7 @@ target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgCo
 add_executable(kiln
   cmd/main.c
   # cmd: sources
+  cmd/build.c
 )
 target_link_libraries(kiln PRIVATE kilnlib)
 

@@ -48,6 +48,9 @@ int kc_cmd_graph(int argc, char **argv);
 int kc_cmd_query(int argc, char **argv);
 int kc_cmd_bake(int argc, char **argv);
 int kc_cmd_sample(int argc, char **argv);
+int kc_cmd_build(int argc, char **argv);
+int kc_cmd_clean(int argc, char **argv);
+int kc_cmd_gc(int argc, char **argv);
 int kc_cmd_inspect(int argc, char **argv);
 
 /* A wad/volume target name "wad/volume" for a volume. */

@@ -16,6 +16,9 @@ static const char usage[] =
 	"  query rdeps FILE      which wads and volumes a change to FILE can affect\n"
 	"  bake WAD              bake the GI volumes of a world now\n"
 	"  sample OUT X Y Z      print baked SH and irradiance at a world position\n"
+	"  build [WAD...]        bring baked GI up to date: only volumes whose key changed\n"
+	"  clean [--cache]       remove outputs (and the cache when asked)\n"
+	"  gc                    evict least recently used cache entries\n"
 	"  inspect FILE.kvol     a volume file's header, sizes, savings and value ranges\n"
 	"\n"
 	"options:\n"
@@ -42,7 +45,8 @@ int main(int argc, char **argv)
 	}
 	static const struct { const char *name; int (*fn)(int, char **); } cmds[] = {
 		{"check", kc_cmd_check}, {"graph", kc_cmd_graph}, {"query", kc_cmd_query},
-		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"inspect", kc_cmd_inspect},
+		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"build", kc_cmd_build},
+		{"clean", kc_cmd_clean}, {"gc", kc_cmd_gc}, {"inspect", kc_cmd_inspect},
 	};
 	for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
 		if (strcmp(cmd, cmds[i].name) == 0)

@@ -70,3 +70,9 @@ else()
   add_test(NAME test_glsl_sampler COMMAND sh -c "echo 'test_glsl_sampler: Vulkan headers or glslangValidator not found'; exit 1")
 endif()
 # tests: build
+file(GLOB KILN_SCENARIO_TESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/scenario/t[0-9][0-9][0-9][0-9]-*.sh)
+foreach(script ${KILN_SCENARIO_TESTS})
+  get_filename_component(tname ${script} NAME_WE)
+  kiln_scenario_test(scenario_${tname} ${script})
+endforeach()
