@@ -2,3 +2,6 @@
 # bench: targets
 add_executable(bench_flatten bench_flatten.c)
 target_link_libraries(bench_flatten PRIVATE kilnlib)
+find_package(embree 3 REQUIRED)
+add_executable(bench_bake bench_bake.c ../tests/oracle/pathtracer.c ../tests/oracle/compare.c)
+target_link_libraries(bench_bake PRIVATE kilnlib embree)

@@ -14,55 +14,6 @@
 #include "pipeline/world.h"
 #include "test.h"
 
-/* Squared distance from p to triangle t (Ericson's closest point on a triangle). */
-static double tri_dist2(const kp_bake_tri *t, const double p[3])
-{
-	double a[3], b[3], c[3];
-	for (int k = 0; k < 3; k++) {
-		a[k] = t->p[0][k];
-		b[k] = t->p[1][k];
-		c[k] = t->p[2][k];
-	}
-#define SUB(r, x, y) double r[3] = {x[0] - y[0], x[1] - y[1], x[2] - y[2]}
-#define DOT(x, y) (x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
-	SUB(ab, b, a); SUB(ac, c, a); SUB(ap, p, a);
-	double d1 = DOT(ab, ap), d2 = DOT(ac, ap), q[3];
-	if (d1 <= 0 && d2 <= 0) { q[0] = a[0]; q[1] = a[1]; q[2] = a[2]; goto out; }
-	SUB(bp, p, b);
-	double d3 = DOT(ab, bp), d4 = DOT(ac, bp);
-	if (d3 >= 0 && d4 <= d3) { q[0] = b[0]; q[1] = b[1]; q[2] = b[2]; goto out; }
-	double vc = d1 * d4 - d3 * d2;
-	if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-		double v = d1 / (d1 - d3);
-		for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
-		goto out;
-	}
-	SUB(cp, p, c);
-	double d5 = DOT(ab, cp), d6 = DOT(ac, cp);
-	if (d6 >= 0 && d5 <= d6) { q[0] = c[0]; q[1] = c[1]; q[2] = c[2]; goto out; }
-	double vb = d5 * d2 - d1 * d6;
-	if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-		double w = d2 / (d2 - d6);
-		for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
-		goto out;
-	}
-	double va = d3 * d6 - d5 * d4;
-	if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-		double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-		for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
-		goto out;
-	}
-	{
-		double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
-		for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
-	}
-out:;
-	double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-	return dx * dx + dy * dy + dz * dz;
-#undef SUB
-#undef DOT
-}
-
 int main(void)
 {
 	const char *src = getenv("KILN_SOURCE_DIR");
@@ -91,19 +42,7 @@ int main(void)
 		double *all = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
 		double *pts = malloc(sizeof(double) * 3 * max_probes);
-		uint32_t n = 0;
-		/* a stride coprime with the grid's sizes walks the grid evenly */
-		uint32_t stride = 7919 % total ? 7919 % total : 1;
-		for (uint32_t k = 0, i = 0; k < total && n < max_probes; k++, i = (i + stride) % total) {
-			const double *p = all + 3 * (size_t)i;
-			bool ok = true;
-			for (uint32_t t = 0; t < scene.tri_count && ok; t++)
-				ok = tri_dist2(&scene.tris[t], p) >= 0.09;
-			if (ok) {
-				memcpy(pts + 3 * n, p, 3 * sizeof(double));
-				n++;
-			}
-		}
+		uint32_t n = kp_pick_probes(&scene, all, total, max_probes, 0.3, pts, NULL);
 		free(all);
 		float *kiln = calloc((size_t)n * 16, sizeof(float)), *ora = calloc((size_t)n * 16, sizeof(float));
 		float *se = calloc((size_t)n * 16, sizeof(float));

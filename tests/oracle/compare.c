@@ -2,6 +2,7 @@
 #include "compare.h"
 
 #include <math.h>
+#include <string.h>
 
 const char *const kp_compare_label[KP_CMP_COUNT] = {"RGB band 0", "RGB band 1", "A band 0", "A band 1"};
 
@@ -23,4 +24,76 @@ void kp_compare_sh(const float *kiln, const float *ora, const float *se, uint32_
 		out->rel[k] = ref2[k] > 0 ? sqrt(err2[k] / ref2[k]) : INFINITY;
 		out->noise[k] = ref2[k] > 0 ? sqrt(noise2[k] / ref2[k]) : INFINITY;
 	}
+}
+
+/* Squared distance from p to triangle t (Ericson's closest point on a triangle). */
+double kp_point_tri_dist2(const kp_bake_tri *t, const double p[3])
+{
+	double a[3], b[3], c[3];
+	for (int k = 0; k < 3; k++) {
+		a[k] = t->p[0][k];
+		b[k] = t->p[1][k];
+		c[k] = t->p[2][k];
+	}
+#define SUB(r, x, y) double r[3] = {x[0] - y[0], x[1] - y[1], x[2] - y[2]}
+#define DOT(x, y) (x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
+	SUB(ab, b, a); SUB(ac, c, a); SUB(ap, p, a);
+	double d1 = DOT(ab, ap), d2 = DOT(ac, ap), q[3];
+	if (d1 <= 0 && d2 <= 0) { q[0] = a[0]; q[1] = a[1]; q[2] = a[2]; goto out; }
+	SUB(bp, p, b);
+	double d3 = DOT(ab, bp), d4 = DOT(ac, bp);
+	if (d3 >= 0 && d4 <= d3) { q[0] = b[0]; q[1] = b[1]; q[2] = b[2]; goto out; }
+	double vc = d1 * d4 - d3 * d2;
+	if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+		double v = d1 / (d1 - d3);
+		for (int k = 0; k < 3; k++) q[k] = a[k] + v * ab[k];
+		goto out;
+	}
+	SUB(cp, p, c);
+	double d5 = DOT(ab, cp), d6 = DOT(ac, cp);
+	if (d6 >= 0 && d5 <= d6) { q[0] = c[0]; q[1] = c[1]; q[2] = c[2]; goto out; }
+	double vb = d5 * d2 - d1 * d6;
+	if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+		double w = d2 / (d2 - d6);
+		for (int k = 0; k < 3; k++) q[k] = a[k] + w * ac[k];
+		goto out;
+	}
+	double va = d3 * d6 - d5 * d4;
+	if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+		double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+		for (int k = 0; k < 3; k++) q[k] = b[k] + w * (c[k] - b[k]);
+		goto out;
+	}
+	{
+		double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+		for (int k = 0; k < 3; k++) q[k] = a[k] + ab[k] * v + ac[k] * w;
+	}
+out:;
+	double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+	return dx * dx + dy * dy + dz * dz;
+#undef SUB
+#undef DOT
+}
+
+
+uint32_t kp_pick_probes(const kp_bake_scene *s, const double *points, uint32_t total, uint32_t max,
+	double min_dist, double *out, uint32_t *index_out)
+{
+	uint32_t n = 0;
+	if (total == 0)
+		return 0;
+	uint32_t stride = 7919 % total ? 7919 % total : 1;
+	for (uint32_t k = 0, i = 0; k < total && n < max; k++, i = (i + stride) % total) {
+		const double *p = points + 3 * (size_t)i;
+		bool ok = true;
+		for (uint32_t t = 0; t < s->tri_count && ok; t++)
+			ok = kp_point_tri_dist2(&s->tris[t], p) >= min_dist * min_dist;
+		if (ok) {
+			memcpy(out + 3 * (size_t)n, p, 3 * sizeof(double));
+			if (index_out)
+				index_out[n] = i;
+			n++;
+		}
+	}
+	return n;
 }

@@ -7,7 +7,10 @@
 #ifndef KILN_ORACLE_COMPARE_H
 #define KILN_ORACLE_COMPARE_H
 
+#include <stdbool.h>
 #include <stdint.h>
+
+#include "../../pipeline/bake.h"
 
 enum { KP_CMP_RGB0, KP_CMP_RGB1, KP_CMP_A0, KP_CMP_A1, KP_CMP_COUNT };
 
@@ -22,5 +25,15 @@ void kp_compare_sh(const float *kiln, const float *oracle, const float *std_erro
 	kp_compare *out);
 
 extern const char *const kp_compare_label[KP_CMP_COUNT];
+
+/* Squared distance from p to triangle t (Ericson's closest point on a triangle). */
+double kp_point_tri_dist2(const kp_bake_tri *t, const double p[3]);
+
+/* Picks up to max probe points among total candidates (3 doubles each) at least min_dist
+ * metres from every triangle of s, walking the candidates with a stride coprime to common
+ * grid sizes so the picks spread over the volume; writes them to out (and their candidate
+ * indices to index_out unless NULL), returns the count. */
+uint32_t kp_pick_probes(const kp_bake_scene *s, const double *points, uint32_t total, uint32_t max,
+	double min_dist, double *out, uint32_t *index_out);
 
 #endif

@@ -1,0 +1,119 @@
+/* bench_bake.c - for each sample-world volume: surfels, voxels, directions, bake seconds and
+ * surfel x direction updates per second of the CPU baker; and, in the same run, the time the
+ * Embree path tracer needs to reach the same error, with the ratio. Never pass/fail.
+ *
+ * Error is measured at up to 120 probe voxels (those at least 0.3 m from every triangle)
+ * against a reference path trace of 65536 samples per probe: kiln's band-0 relative RMS
+ * (RGB and A together) e_k; then the path tracer with 64, 128, ... samples (another seed)
+ * until its own error is <= e_k; its time per probe times the volume's voxel count is the
+ * time it would need for the whole volume.
+ *
+ * usage: bench_bake [SOURCE_DIR] */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "../tests/oracle/compare.h"
+#include "../tests/oracle/pathtracer.h"
+#include "pipeline/gather.h"
+#include "pipeline/index.h"
+#include "pipeline/world.h"
+
+static double now(void)
+{
+	struct timespec t;
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static double band0_err(const float *a, const float *ref, uint32_t n)
+{
+	double e = 0, r = 0;
+	for (uint32_t p = 0; p < n; p++)
+		for (int ch = 0; ch < 4; ch++) {
+			double d = (double)a[p * 16 + ch] - ref[p * 16 + ch];
+			e += d * d;
+			r += (double)ref[p * 16 + ch] * ref[p * 16 + ch];
+		}
+	return r > 0 ? sqrt(e / r) : 0;
+}
+
+int main(int argc, char **argv)
+{
+	const char *src = argc > 1 ? argv[1] : ".";
+	char path[4096];
+	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src);
+	const char *m[1] = {path};
+	kp_world w;
+	kf_error err = {0};
+	if (kp_world_load(m, 1, NULL, &w, &err) != 0) {
+		fprintf(stderr, "bench_bake: %s\n", err.msg);
+		return 1;
+	}
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs", "bake s",
+		"upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		const kp_volume *vol = &w.volumes[v];
+		kp_bake_scene scene;
+		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
+			return 1;
+		uint32_t dims[3];
+		kp_volume_grid(vol, dims);
+		double *pts = kp_volume_points(vol, dims);
+		uint32_t total = dims[0] * dims[1] * dims[2];
+		float *sh = malloc(sizeof(float) * 16 * total);
+		kp_bake_options bo = {.rays = vol->bake.rays, .surfel_spacing = vol->bake.surfel_spacing,
+			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+		kp_bake_stats st = {0};
+		double t0 = now();
+		if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {
+			fprintf(stderr, "bake: %s\n", err.msg);
+			return 1;
+		}
+		double tb = now() - t0;
+		/* probes */
+		uint32_t cap = 120;
+		double *pp = malloc(sizeof(double) * 3 * cap);
+		uint32_t *idx = malloc(sizeof(uint32_t) * cap);
+		uint32_t n = kp_pick_probes(&scene, pts, total, cap, 0.3, pp, idx);
+		float *ks = malloc(sizeof(float) * 16 * (n + 1)), *ref = malloc(sizeof(float) * 16 * (n + 1));
+		float *pt = malloc(sizeof(float) * 16 * (n + 1));
+		for (uint32_t i = 0; i < n; i++)
+			memcpy(ks + 16 * i, sh + 16 * (size_t)idx[i], 16 * sizeof(float));
+		kp_oracle_options ro = {.samples = 65536, .seed = 7};
+		kp_oracle_sh(&scene, pp, n, &ro, ref, &err);
+		double ek = band0_err(ks, ref, n);
+		uint32_t spp = 64;
+		double tpt = 0, ept = INFINITY;
+		for (; spp <= 65536; spp *= 2) {
+			kp_oracle_options oo = {.samples = spp, .seed = 1234};
+			double t1 = now();
+			kp_oracle_sh(&scene, pp, n, &oo, pt, &err);
+			tpt = (now() - t1) / n * total;
+			ept = band0_err(pt, ref, n);
+			if (ept <= ek)
+				break;
+		}
+		char id[256];
+		snprintf(id, sizeof id, "%s/%s", w.wads[vol->wad].name, vol->name);
+		printf("%-18s %8llu %8u %6u %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id, (unsigned long long)st.surfels,
+			total, bo.rays, tb, (double)st.surfel_direction_updates / tb, 100 * ek, spp, tpt, tpt / tb);
+		fflush(stdout);
+		free(idx);
+		free(pp);
+		free(ks);
+		free(ref);
+		free(pt);
+		free(sh);
+		free(pts);
+		kp_bake_scene_free(&scene);
+	}
+	printf("ratio = path tracer time to the same band-0 error (whole volume) / kiln bake time\n");
+	kp_index_free(&ix);
+	kp_world_free(&w);
+	return 0;
+}
