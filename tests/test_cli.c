@@ -4,6 +4,8 @@
  * irradiance on an upward normal is exactly pi, and L1 SH reproduces it exactly). */
 #include <jansson.h>
 #include <stdbool.h>
+#include <dirent.h>
+#include <signal.h>
 #include <sys/wait.h>
 
 #include "test.h"
@@ -286,6 +288,56 @@ static void test_bake_sample(void)
 	CHECK_CONTAINS(r->err, "no GI volume contains");
 }
 
+/* Ctrl-C: SIGINT sent when the bake reports its first bounce pass (an event, not a time) stops
+ * it with exit 130 and leaves no output and no temporary file behind. */
+static void test_interrupt(void)
+{
+	const char *d = fx_tmpdir();
+	fx_gltf(d, "box.gltf", "[{\"name\": \"g\", \"mesh\": 0, \"scale\": [6, 6, 6]}]", "[0]");
+	fx_write(d, "i.wad.json",
+		"{\"name\": \"i\", \"layers\": [\"box.gltf\"],\n"
+		" \"bake\": {\"rays\": 4096, \"surfel_spacing\": 0.02, \"bounces\": 8},\n"
+		" \"gi_volumes\": [{\"name\": \"v\", \"scale\": [3, 3, 3]}]}\n");
+	int errp[2];
+	REQUIRE(pipe(errp) == 0);
+	pid_t pid = fork();
+	if (pid == 0) {
+		if (chdir(d) != 0)
+			_exit(99);
+		dup2(errp[1], 2);
+		close(errp[0]);
+		const char *bin = getenv("KILN_BIN");
+		execl(bin ? bin : "kiln", "kiln", "bake", "i.wad.json", "-o", "out", (char *)NULL);
+		_exit(98);
+	}
+	close(errp[1]);
+	FILE *ef = fdopen(errp[0], "r");
+	char line[1024];
+	bool sent = false;
+	while (fgets(line, sizeof line, ef))
+		if (!sent && strstr(line, "bounce 1")) {
+			kill(pid, SIGINT);
+			sent = true;
+		}
+	fclose(ef);
+	int st;
+	waitpid(pid, &st, 0);
+	CHECK(sent);
+	CHECKF(WIFEXITED(st) && WEXITSTATUS(st) == 130, "exit status %d", WIFEXITED(st) ? WEXITSTATUS(st) : -1);
+	char p[4096];
+	snprintf(p, sizeof p, "%s/out/i/v.kvol", d);
+	CHECK(access(p, F_OK) != 0);
+	snprintf(p, sizeof p, "%s/out/i", d);
+	DIR *dir = opendir(p);
+	int entries = 0;
+	if (dir) {
+		for (struct dirent *e; (e = readdir(dir));)
+			entries += e->d_name[0] != '.';
+		closedir(dir);
+	}
+	CHECK(entries == 0);
+}
+
 /* The sample world: counts computed independently by scripts/gen_sample_world.py (WORLD.md). */
 static void test_sample_world(void)
 {
@@ -303,6 +355,7 @@ static void test_sample_world(void)
 int main(void)
 {
 	test_sample_world();
+	test_interrupt();
 	test_help();
 	test_check_graph_query();
 	test_bake_sample();
