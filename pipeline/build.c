@@ -58,7 +58,7 @@ bool kp_build_is_noop(const kp_build_options *opt)
 	if (!kp_buildlog_load(lp, &log))
 		return false;
 	kp_hash args = kp_build_args_hash(opt);
-	bool ok = kp_hash_eq(&args, &log.args) && log.target_count > 0;
+	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
 	/* outputs first: a stat each, the cheapest way to find a reason to build */
 	for (uint32_t i = 0; ok && i < log.output_count; i++) {
 		kp_stat st;
@@ -656,6 +656,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;
 	}
+	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled;
 	if (rc == 0 && kp_statcache_save(&sc, sp, err) != 0)
 		rc = -1;
 	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)

@@ -112,6 +112,9 @@ bool kp_buildlog_load(const char *file, kp_buildlog *log)
 			log->args = h;
 			have_args = true;
 			break;
+		case 'C':
+			log->complete = strcmp(q, "complete") == 0;
+			break;
 		case 'W':
 			log->wads = realloc(log->wads, (log->wad_count + 1) * sizeof *log->wads);
 			log->wads[log->wad_count++] = strdup(q);
@@ -200,6 +203,8 @@ int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 		puts_(&b, log->targets[i].id);
 		puts_(&b, "\n");
 	}
+	if (log->complete)
+		puts_(&b, "C complete\n");
 	int rc = kf_write_atomic(file, b.s, b.len, err);
 	free(b.s);
 	return rc;

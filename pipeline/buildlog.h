@@ -9,7 +9,8 @@
  *   "A <args sha256>"   "W <wad argument>"
  *   "I <sha256> <path>"                       input file
  *   "O <size> <mtime_ns> <inode> <path>"      output file
- *   "T <key sha256> <target>"                 a volume ("wad/volume") or a wad ("wad:<name>") */
+ *   "T <key sha256> <target>"                 a volume ("wad/volume") or a wad ("wad:<name>")
+ *   "C complete"                              last: no target failed or was skipped */
 #ifndef KILN_BUILDLOG_H
 #define KILN_BUILDLOG_H
 
@@ -27,6 +28,7 @@ typedef struct kp_log_target { char *id; kp_hash key; } kp_log_target;
 
 typedef struct kp_buildlog {
 	kp_hash args;
+	bool complete;      /* every target was built: the only log a no-op may trust */
 	char **wads; uint32_t wad_count;
 	kp_log_input *inputs; uint32_t input_count, input_cap;
 	kp_log_output *outputs; uint32_t output_count, output_cap;

@@ -82,9 +82,10 @@ snapshot()
 cmp_tree()
 {
 	local a=$1 b=$2
-	diff <(cd "$a" && find . -type f | grep -v '\.tmp\.' | sort) <(cd "$b" && find . -type f | grep -v '\.tmp\.' | sort) ||
+	local list='find . -path ./.kiln -prune -o -type f -print'
+	diff <(cd "$a" && eval "$list" | sort) <(cd "$b" && eval "$list" | sort) ||
 		fail "file sets of $a and $b differ"
-	(cd "$a" && find . -type f | grep -v '\.tmp\.') | while read -r f; do
+	(cd "$a" && eval "$list") | while read -r f; do
 		cmp -s "$a/$f" "$b/$f" || fail "$f differs between $a and $b"
 	done
 }

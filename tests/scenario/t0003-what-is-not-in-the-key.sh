@@ -1,0 +1,49 @@
+#!/bin/bash
+# What must not rebake: a light moved between places that do not reach a volume (only the
+# volume it leaves rebakes); a new sky (nothing rebakes, sky.json changes); a renamed file
+# with the same content. What must: a bake setting rebakes the volumes it applies to.
+. "$(dirname "$0")/lib.sh"
+make_world
+cp "$KILN_SOURCE_DIR/manifests/sky/sky_day.exr" day.exr
+cp "$KILN_SOURCE_DIR/manifests/sky/sky_dusk.exr" dusk.exr
+sed -i 's|"bake": {|"bake": {"sky": "day.exr", |' world.wad.json
+build_ok world.wad.json
+check_rebaked w/a w/b w/c
+check_exist out/w/sky.json
+cp out/w/sky.json "$TMP/sky1.json"
+
+# the lamp (range 3) leaves a for a place no volume reaches: a rebakes, b and c do not
+gltf light lamp.gltf --type point --at 0 40 0 --range 3 --intensity 20 --name lamp
+build_ok world.wad.json
+check_rebaked w/a
+# moved again, still reaching nothing: nothing rebakes
+gltf light lamp.gltf --type point --at 5 -40 0 --range 3 --intensity 20 --name lamp
+build_ok world.wad.json
+check_rebaked
+check_cached
+
+# the sky: no rebake, the sky's SH changes
+sed -i 's|"sky": "day.exr"|"sky": "dusk.exr"|' world.wad.json
+build_ok world.wad.json
+check_rebaked
+check_cached
+cmp -s out/w/sky.json "$TMP/sky1.json" && fail "sky.json did not change with the sky"
+
+# a file renamed, content unchanged, its reference updated: nothing rebakes
+mv rock.gltf stone.gltf
+sed -i 's|"rock.gltf"|"stone.gltf"|' world.wad.json
+build_ok world.wad.json
+check_rebaked
+check_cached
+
+# a bake setting of one volume rebakes that volume
+sed -i 's|{"name": "b", \(.*\)"voxel_size": 1.0}|{"name": "b", \1"voxel_size": 1.0, "bake": {"rays": 24}}|' world.wad.json
+grep -q '"rays": 24' world.wad.json || fail "test setup: sed did not apply"
+build_ok --explain world.wad.json
+check_rebaked w/b
+grep -q 'setting rays: 16 -> 24' "$EVENTS" || fail "--explain does not name the setting"
+# a wad-wide setting rebakes the others (b overrides rays, not bounces)
+sed -i 's|"bounces": 1|"bounces": 2|' world.wad.json
+build_ok world.wad.json
+check_rebaked w/a w/b w/c
+echo ok

@@ -1,0 +1,35 @@
+#!/bin/bash
+# -j 1 and -j 4 give byte-identical outputs, and both equal `kiln bake` (the non-incremental
+# path, which blends the same way). Volume lo overlaps hi (priority 1): lo bakes after hi and
+# a change that reaches only hi rebakes lo too (its key holds hi's).
+. "$(dirname "$0")/lib.sh"
+make_world
+gltf box side.gltf --size 0.5 --name side --at 31.6 0 0
+python3 - world.wad.json <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+m["layers"].append("side.gltf")
+m["gi_volumes"] += [
+    {"name": "hi", "translation": [31, 0, 0], "scale": [1, 1, 1], "priority": 1, "voxel_size": 0.5},
+    {"name": "lo", "translation": [30, 0, 0], "scale": [2, 1, 1], "voxel_size": 0.5,
+     "bake": {"margin": 0.1}}]
+json.dump(m, open(sys.argv[1], "w"), indent=1)
+PY
+build_ok -j 1 -o out1 world.wad.json
+build_ok -j 4 -o out4 world.wad.json
+cmp_tree out1 out4
+kiln bake -q -o outb world.wad.json > /dev/null
+for f in out1/w/*.kvol out1/w/*.ktx2 out1/w/*.exr; do
+	cmp -s "$f" "outb/w/$(basename "$f")" || fail "$f differs from kiln bake's"
+done
+# hi comes before lo in the event stream
+order=$(grep -o '"event":"started","volume":"w/\(hi\|lo\)"' "$EVENTS" | tr -d '\n')
+[ "$order" = '"event":"started","volume":"w/hi""event":"started","volume":"w/lo"' ] || fail "order: $order"
+# the side box is only within hi's reach (lo's margin is 0.1 and lo's box ends at x = 32):
+# moving it rebakes hi and lo, through lo's dependency on hi's output
+gltf box side.gltf --size 0.5 --name side --at 31.5 0.2 0
+build_ok -j 4 -o out4 --explain world.wad.json
+check_rebaked w/hi w/lo
+grep -q '"event":"planned","volume":"w/lo".*higher-priority volume w/hi changed' "$EVENTS" ||
+	fail "--explain of lo does not name hi"
+echo ok
