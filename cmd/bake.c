@@ -7,6 +7,7 @@
 
 #include "cmd.h"
 #include "pipeline/bake.h"
+#include "pipeline/blend.h"
 #include "pipeline/deps.h"
 #include "pipeline/gather.h"
 #include "pipeline/key.h"
@@ -221,6 +222,31 @@ int kc_cmd_bake(int argc, char **argv)
 		kp_bake_scene_free(&scene);
 		free(pts);
 		if (brc != 0) {
+			free(sh);
+			rc = kc_report(&err);
+			break;
+		}
+		/* offline blending: the overlap takes the higher-priority volumes' baked result (they
+		 * bake first: order is by priority) */
+		kp_volume_deps bd;
+		kp_volume_deps_compute(&w, &ix, v, &bd);
+		char (*bp)[4096] = malloc((bd.volume_count + 1) * sizeof *bp);
+		const char **bpp = malloc((bd.volume_count + 1) * sizeof *bpp);
+		uint32_t bn = 0;
+		for (uint32_t k = 0; k < bd.volume_count; k++) {
+			kp_output_path(&w, bd.volumes[k], out_dir, "kvol", bp[bn], sizeof bp[bn]);
+			if (access(bp[bn], R_OK) != 0) {
+				fprintf(stderr, "kiln: warning: %s: not blended with %s, which is not baked\n", id, bp[bn]);
+				continue;
+			}
+			bpp[bn] = bp[bn];
+			bn++;
+		}
+		int blrc = kp_blend_volume(&w, v, dims, sh, bpp, bn, NULL, &err);
+		free(bpp);
+		free(bp);
+		kp_volume_deps_free(&bd);
+		if (blrc != 0) {
 			free(sh);
 			rc = kc_report(&err);
 			break;
