@@ -2,6 +2,7 @@
 #include "output.h"
 
 #include <errno.h>
+#include <stdbool.h>
 #include <jansson.h>
 #include <stdlib.h>
 #include <string.h>
@@ -62,27 +63,26 @@ int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], con
 	return 0;
 }
 
-/* z-slices of one quantity side by side: width nx*nz, height ny, +y up (row 0 = top). */
-static int write_slices(const char *path, const uint32_t d[3], const float *sh, int channels,
-	kf_error *err)
+/* z-slices side by side: width nx*nz, height ny, +y up (row 0 = top). sky = false writes
+ * the bounce's L0 * Y0 (mean incident radiance) as RGB; sky = true the sky visibility's
+ * L0 * Y0 (the fraction of a white sky seen, with its bounce) as grey RGB, which every EXR
+ * viewer shows as it is. */
+static int write_slices(const char *path, const uint32_t d[3], const float *sh, bool sky, kf_error *err)
 {
 	uint32_t W = d[0] * d[2], H = d[1];
-	float *img = malloc((size_t)W * H * (size_t)channels * sizeof *img + 1);
+	float *img = malloc((size_t)W * H * 3 * sizeof *img + 1);
 	const double y0 = 0.282094791773878;
 	for (uint32_t k = 0; k < d[2]; k++)
 		for (uint32_t j = 0; j < d[1]; j++)
 			for (uint32_t i = 0; i < d[0]; i++) {
 				size_t vox = ((size_t)k * d[1] + j) * d[0] + i;
-				size_t px = ((size_t)(H - 1 - j) * W + k * d[0] + i) * (size_t)channels;
-				if (channels == 3)
-					for (int c = 0; c < 3; c++)
-						img[px + c] = (float)(sh[vox * 16 + c] * y0);
-				else
-					img[px] = (float)(sh[vox * 16 + 3] * y0);
+				size_t px = ((size_t)(H - 1 - j) * W + k * d[0] + i) * 3;
+				for (int c = 0; c < 3; c++)
+					img[px + c] = (float)(sh[vox * 16 + (sky ? 3 : c)] * y0);
 			}
-	static const char *rgb[] = {"R", "G", "B"}, *yy[] = {"Y"};
+	static const char *rgb[] = {"R", "G", "B"};
 	kf_exr_write_options o = {.half = true, .zip = true};
-	int rc = kf_exr_write(path, W, H, channels == 3 ? rgb : yy, (uint32_t)channels, img, &o, err);
+	int rc = kf_exr_write(path, W, H, rgb, 3, img, &o, err);
 	free(img);
 	return rc;
 }
@@ -109,10 +109,10 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 		total += n;
 	}
 	kp_output_path(w, vi, out_dir, "band0.exr", path, sizeof path);
-	if (write_slices(path, vol->dims, sh, 3, err) != 0)
+	if (write_slices(path, vol->dims, sh, false, err) != 0)
 		return -1;
 	kp_output_path(w, vi, out_dir, "skyvis.exr", path, sizeof path);
-	if (write_slices(path, vol->dims, sh, 1, err) != 0)
+	if (write_slices(path, vol->dims, sh, true, err) != 0)
 		return -1;
 	if (stats)
 		kf_volume_stats_compute(vol, sh, stats);

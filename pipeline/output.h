@@ -3,7 +3,7 @@
  *   OUT/<wad>/<volume>.sh<c>.ktx2     c = 0 (band 0), 1, 2, 3 (band-1 y, z, x): 3D textures
  *   OUT/<wad>/<volume>.band0.exr      debug: z-slices side by side, RGB = mean incident
  *                                     radiance of the bounce light (L0 * Y0)
- *   OUT/<wad>/<volume>.skyvis.exr     debug: same layout, Y = fraction of sky seen (A's L0*Y0)
+ *   OUT/<wad>/<volume>.skyvis.exr     debug: same layout, grey = fraction of sky seen (A's L0*Y0)
  *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys
  *   OUT/<wad>/sky.json                the wad's sky as L1 SH (pipeline/sky.h), when it has one
  * A volume named "a/b" (instanced from a prefab) writes under OUT/<wad>/a/. Every file is

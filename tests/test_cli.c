@@ -8,6 +8,9 @@
 #include <signal.h>
 #include <sys/wait.h>
 
+#include "formats/compress.h"
+#include "formats/exr.h"
+#include "formats/volume.h"
 #include "test.h"
 #include "world_fixture.h"
 
@@ -259,6 +262,42 @@ static void test_bake_sample(void)
 	CHECK_NEAR(down, want_down, 0.03 * M_PI);
 	/* no light: the bounce is black */
 	CHECK_NEAR(field3(r->out, "bounce: ", 0), 0.0, 1e-9);
+	/* the debug slices hold L0 * Y0 of each voxel: z-slices side by side, +y up; band0.exr
+	 * the bounce RGB (0 here: no lights), skyvis.exr the sky visibility as grey */
+	for (int which = 0; which < 2; which++) {
+		char ep[4096];
+		snprintf(ep, sizeof ep, "%s/out/g/air.%s.exr", d, which ? "skyvis" : "band0");
+		uint32_t ew = 0, eh = 0;
+		float *px = NULL;
+		kf_error e2 = {0};
+		CHECKF(kf_exr_read_rgba(ep, &ew, &eh, &px, &e2) == 0, "%s", e2.msg);
+		CHECK(ew == 16 && eh == 4);
+		kf_volume vv;
+		snprintf(ep, sizeof ep, "%s/out/g/air.kvol", d);
+		CHECKF(kf_volume_load(ep, &vv, &e2) == 0, "%s", e2.msg);
+		if (px && ew == 16 && eh == 4 && vv.dims[0] == 4) {
+			double worst = 0, lo = 1e30, hi = -1e30;
+			for (uint32_t k = 0; k < 4; k++)
+				for (uint32_t j = 0; j < 4; j++)
+					for (uint32_t i = 0; i < 4; i++) {
+						float sh[16];
+						kf_volume_decode_voxel(&vv, (k * 4 + j) * 4 + i, sh);
+						const float *q = px + ((size_t)(3 - j) * 16 + k * 4 + i) * 4;
+						for (int c = 0; c < 3; c++) {
+							double want = sh[which ? 3 : c] * 0.282094791773878;
+							double dd = fabs(q[c] - want) / (fabs(want) + 1e-3);
+							worst = dd > worst ? dd : worst;
+							lo = want < lo ? want : lo;
+							hi = want > hi ? want : hi;
+						}
+					}
+			CHECKF(worst <= 2e-3, "slice %d: worst relative difference %g", which, worst); /* half float */
+			if (which)
+				CHECK(hi > lo + 0.01 && lo > 0.4); /* visibility grows with height: the layout matters */
+		}
+		kf_volume_free(&vv);
+		free(px);
+	}
 	/* inspect reads the header back; a flipped byte makes it exit 4 naming the section */
 	r = run(d, "inspect out/g/air.kvol");
 	CHECKF(r->code == 0, "inspect: %s", r->err);
