@@ -150,20 +150,35 @@ bool kp_volumes_overlap(const kp_volume *va, const kp_volume *vb)
 
 uint32_t kp_files_reachable(const kp_world *w, uint32_t f, uint32_t **out)
 {
-	uint8_t *seen = calloc(w->file_count + 1, 1);
-	uint32_t *q = malloc((w->file_count + 1) * sizeof *q);
+	/* edges grouped by their source (counting sort), then a breadth-first walk: O(E + F) */
+	uint32_t F = w->file_count;
+	uint32_t *start = calloc((size_t)F + 2, sizeof *start);
+	uint32_t *adj = malloc(((size_t)w->edge_count + 1) * sizeof *adj);
+	for (uint32_t e = 0; e < w->edge_count; e++)
+		start[w->edges[e].from + 1]++;
+	for (uint32_t i = 0; i < F; i++)
+		start[i + 1] += start[i];
+	uint32_t *fill = malloc(((size_t)F + 1) * sizeof *fill);
+	memcpy(fill, start, (size_t)F * sizeof *fill);
+	for (uint32_t e = 0; e < w->edge_count; e++)
+		adj[fill[w->edges[e].from]++] = w->edges[e].to;
+	free(fill);
+	uint8_t *seen = calloc((size_t)F + 1, 1);
+	uint32_t *q = malloc(((size_t)F + 1) * sizeof *q);
 	uint32_t qn = 0, qi = 0;
 	q[qn++] = f;
 	seen[f] = 1;
 	while (qi < qn) {
 		uint32_t x = q[qi++];
-		for (uint32_t e = 0; e < w->edge_count; e++)
-			if (w->edges[e].from == x && !seen[w->edges[e].to]) {
-				seen[w->edges[e].to] = 1;
-				q[qn++] = w->edges[e].to;
+		for (uint32_t k = start[x]; k < start[x + 1]; k++)
+			if (!seen[adj[k]]) {
+				seen[adj[k]] = 1;
+				q[qn++] = adj[k];
 			}
 	}
 	free(seen);
+	free(start);
+	free(adj);
 	qn = uniq(q, qn);
 	*out = q;
 	return qn;
