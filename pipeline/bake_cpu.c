@@ -54,6 +54,7 @@ typedef struct bake {
 	                                  slot_base.. of the link arrays */
 	int want_s, want_p;
 	kp_lists *lists;       /* one per worker during a build */
+	uint8_t *list_failed;  /* one per worker: a direction's list entries did not fit */
 } bake;
 
 static double now_seconds(void)
@@ -80,7 +81,10 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 		uint64_t slot = b->slot_base + k;
 		kp_list_grid g;
 		kp_list_grid_init(&g, b->dirs + (size_t)d * 3, &b->bounds, b->texel, b->opt->seed, d);
-		kp_lists_build(l, &g, &b->s);
+		if (b->list_failed[worker] || kp_lists_build(l, &g, &b->s)) {
+			b->list_failed[worker] = 1;
+			continue;
+		}
 		if (b->want_s)
 			kp_lists_link_surfels(l, &g, &b->s, b->plane_eps, b->slinks + slot * b->s.count);
 		if (b->want_p)
@@ -95,24 +99,40 @@ static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base
 {
 	uint32_t workers = b->threads < span ? b->threads : span;
 	b->lists = calloc(workers, sizeof *b->lists);
-	if (!b->lists)
+	b->list_failed = calloc(workers, 1);
+	if (!b->lists || !b->list_failed) {
+		free(b->lists);
+		free(b->list_failed);
+		b->lists = NULL;
+		b->list_failed = NULL;
 		return kf_fail(err, KF_ERR_LIMIT, "out of memory for list workers");
+	}
 	for (uint32_t w = 0; w < workers; w++)
 		if (kp_lists_alloc(&b->lists[w], b->max_texels, b->s.count, err)) {
 			for (uint32_t v = 0; v < w; v++)
 				kp_lists_free(&b->lists[v]);
 			free(b->lists);
+			free(b->list_failed);
 			b->lists = NULL;
+			b->list_failed = NULL;
 			return -1;
 		}
 	b->base = base;
 	b->span = span;
 	b->slot_base = slot_base;
 	int rc = kp_parallel_for(workers, span, 1, build_run, b, b->cancel);
-	for (uint32_t w = 0; w < workers; w++)
+	int failed = 0;
+	for (uint32_t w = 0; w < workers; w++) {
+		failed |= b->list_failed[w];
 		kp_lists_free(&b->lists[w]);
+	}
 	free(b->lists);
+	free(b->list_failed);
 	b->lists = NULL;
+	b->list_failed = NULL;
+	if (failed && rc == 0)
+		return kf_fail(err, KF_ERR_LIMIT, "out of memory for the surfel lists of %u surfels",
+			b->s.count);
 	return rc;
 }
 

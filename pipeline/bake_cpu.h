@@ -23,12 +23,16 @@ typedef struct kp_bake_cpu_tuning {
 	                           above it the lists are rebuilt each pass in chunks (same bytes) */
 } kp_bake_cpu_tuning;
 
-/* sqrt(3): the covering diameter of the sparsest grid a dominant-axis rasterizer leaves on a
- * plane (a 45-degree plane: cells of spacing x spacing*sqrt(2)); any texel of that size that
- * lies inside a surface's projection along any direction holds one of its surfels, so lists
- * have no holes inside surfaces (no sky leaks). Edges fatten by (ratio - 1) / 2 spacing on
- * average. */
-#define KP_BAKE_TEXEL_RATIO 1.7320508075688772
+/* Lists hold each surfel in every texel its footprint touches and a walk accepts a surfel
+ * only where the ray passes through its footprint, so the texel size changes only the speed
+ * (entries per surfel against list length), never the result beyond rounding: no holes at
+ * any size, no edge fattening. 1: a footprint touches about 4 texels. */
+#define KP_BAKE_TEXEL_RATIO 1.0
+/* The ratio the earlier centre-only lists (each surfel in the one texel of its centre) need
+ * to have no holes: sqrt(3), the covering diameter of the sparsest grid a dominant-axis
+ * rasterizer leaves on a plane; edges fatten by (ratio - 1) / 2 spacing on average. Kept for
+ * the Vulkan baker until it follows the footprint lists. */
+#define KP_BAKE_CENTRE_TEXEL_RATIO 1.7320508075688772
 #define KP_BAKE_PLANE_EPS 0.05
 #define KP_BAKE_SHADOW_OFFSET 0.1
 

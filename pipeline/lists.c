@@ -93,15 +93,20 @@ void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *b, dou
 int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error *err)
 {
 	memset(l, 0, sizeof *l);
+	size_t sn = surfels ? surfels : 1;
+	/* a footprint touches about 4 texels at the default texel size; build grows this */
+	uint64_t keys = 4ull * sn;
 	l->start = malloc(sizeof *l->start * (size_t)(max_texels + 1));
-	l->keys = malloc(sizeof *l->keys * (size_t)(surfels ? surfels : 1));
-	l->texel_of = malloc(sizeof *l->texel_of * (size_t)(surfels ? surfels : 1));
-	if (!l->start || !l->keys || !l->texel_of) {
+	l->keys = malloc(sizeof *l->keys * (size_t)keys);
+	l->home = malloc(sizeof *l->home * sn);
+	l->box = malloc(sizeof *l->box * 4 * sn);
+	if (!l->start || !l->keys || !l->home || !l->box) {
 		kp_lists_free(l);
 		return kf_fail(err, KF_ERR_LIMIT, "out of memory for lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
 	}
 	l->texel_cap = max_texels;
+	l->key_cap = keys;
 	l->surfel_cap = surfels;
 	return 0;
 }
@@ -110,7 +115,8 @@ void kp_lists_free(kp_lists *l)
 {
 	free(l->start);
 	free(l->keys);
-	free(l->texel_of);
+	free(l->home);
+	free(l->box);
 	memset(l, 0, sizeof *l);
 }
 
@@ -137,19 +143,79 @@ static inline int64_t texel_at(const kp_list_grid *g, double pu, double pv)
 	return (int64_t)fy * g->w + (int64_t)fx;
 }
 
-void kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
+/* The two half-edge vectors of surfel i's footprint: the sampling cell's half-edges along the
+ * plane's two axes, lifted onto the surfel's plane (moving along axis a by h changes the
+ * dominant coordinate by -h n[a] / n[dom]). */
+static inline void footprint_edges(const kp_surfels *s, uint32_t i, double ea[3], double eb[3])
+{
+	const float *n = s->normal + (size_t)i * 3;
+	int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+	double h = s->half[i];
+	ea[0] = ea[1] = ea[2] = eb[0] = eb[1] = eb[2] = 0;
+	double nd = n[dom];
+	ea[a1] = h;
+	eb[a2] = h;
+	if (nd != 0) {
+		ea[dom] = -h * n[a1] / nd;
+		eb[dom] = -h * n[a2] / nd;
+	}
+}
+
+static inline double dot3(const double a[3], const double b[3])
+{
+	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static inline int64_t clamp64(int64_t x, int64_t lo, int64_t hi)
+{
+	return x < lo ? lo : x > hi ? hi : x;
+}
+
+int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 {
 	uint64_t nt = (uint64_t)g->w * g->h;
 	memset(l->start, 0, sizeof *l->start * (size_t)(nt + 1));
 	const double *u = g->u, *v = g->v, *d = g->d;
+	double reach = 0;
+	/* a hair of slack so a footprint edge that float rounding puts on a texel border still
+	 * lists the texel (the exact test at walk time decides) */
+	double slack = 1e-4 * g->texel;
+	uint64_t total = 0;
 	for (uint32_t i = 0; i < s->count; i++) {
 		const float *p = s->pos + (size_t)i * 3;
-		int64_t t = texel_at(g, p[0] * u[0] + p[1] * u[1] + p[2] * u[2],
-			p[0] * v[0] + p[1] * v[1] + p[2] * v[2]);
+		double pd[3] = { p[0], p[1], p[2] };
+		double pu = dot3(pd, u), pv = dot3(pd, v);
+		double ea[3], eb[3];
+		footprint_edges(s, i, ea, eb);
+		double ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
+		double rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
+		double rd = fabs(dot3(ea, d)) + fabs(dot3(eb, d));
+		reach = fmax(reach, rd);
+		int64_t t = texel_at(g, pu, pv);
 		if (t < 0)
 			t = 0; /* cannot happen for surfels inside the bounds; keep memory safe */
-		l->texel_of[i] = (uint32_t)t;
-		l->start[t + 1]++;
+		l->home[i] = (uint32_t)t;
+		int64_t x0 = clamp64((int64_t)floor((pu - ru - g->u0) / g->texel), 0, g->w - 1);
+		int64_t x1 = clamp64((int64_t)floor((pu + ru - g->u0) / g->texel), 0, g->w - 1);
+		int64_t y0 = clamp64((int64_t)floor((pv - rv - g->v0) / g->texel), 0, g->h - 1);
+		int64_t y1 = clamp64((int64_t)floor((pv + rv - g->v0) / g->texel), 0, g->h - 1);
+		uint32_t *bx = l->box + (size_t)i * 4;
+		bx[0] = (uint32_t)x0; bx[1] = (uint32_t)y0; bx[2] = (uint32_t)x1; bx[3] = (uint32_t)y1;
+		for (int64_t y = y0; y <= y1; y++)
+			for (int64_t x = x0; x <= x1; x++)
+				l->start[y * g->w + x + 1]++;
+		total += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
+	}
+	l->reach = reach;
+	if (total > 0xffffffffull)
+		return -1;
+	if (total > l->key_cap) {
+		uint64_t cap = total + total / 4;
+		uint64_t *k = realloc(l->keys, sizeof *k * (size_t)cap);
+		if (!k)
+			return -1;
+		l->keys = k;
+		l->key_cap = cap;
 	}
 	for (uint64_t t = 0; t < nt; t++)
 		l->start[t + 1] += l->start[t];
@@ -158,7 +224,10 @@ void kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		float depth = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
 		uint64_t facing = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0;
 		uint64_t key = ((uint64_t)depth_key(depth) << 32) | (facing << 31) | i;
-		l->keys[l->start[l->texel_of[i]]++] = key;
+		const uint32_t *bx = l->box + (size_t)i * 4;
+		for (uint32_t y = bx[1]; y <= bx[3]; y++)
+			for (uint32_t x = bx[0]; x <= bx[2]; x++)
+				l->keys[l->start[(uint64_t)y * g->w + x]++] = key;
 	}
 	/* the scatter advanced every start to its list's end: shift back */
 	for (uint64_t t = nt; t > 0; t--)
@@ -183,19 +252,66 @@ void kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 			k[j] = x;
 		}
 	}
+	return 0;
 }
 
 enum { IDX_MASK = 0x7fffffff, FACING_BIT = 0x80000000u };
 
-/* Whether a ray from p towards a list neighbour j (dp = p_j - p) can cross j's plane ahead of
- * p: p must lie in front of j's plane if j faces it, behind it if j shows its back, by more
- * than eps. A neighbour failing this shares the texel only by aliasing: at a concave corner
- * the other wall's last surfels sit deeper in the list of a floor surfel looking away from
- * that wall, and taking them as back faces darkens every corner by a texel-wide strip. */
-static inline int reaches(const float nj[3], const double dp[3], int faces, double eps)
+/* The first footprint hit by the ray o + t w, t > eps, among list entries [b, e) of one
+ * texel, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys).
+ * `self` is skipped (the receiver; UINT32_MAX for a point). Returns the link.
+ *
+ * The list is sorted by centre depth, but a tilted footprint reaches `reach` metres either
+ * side of its centre along d: the walk starts that far behind o's depth and stops once a
+ * centre lies further than the best hit plus reach. Ties at one distance (a two-sided pair:
+ * one place, opposite normals, exactly the same t) go to the side facing the ray's origin. */
+static int32_t first_hit(const kp_lists *l, const kp_surfels *s, const double o[3],
+	const double w[3], double od, int step, uint32_t b, uint32_t e, int64_t k0, uint32_t self,
+	double eps)
 {
-	double hj = -(nj[0] * dp[0] + nj[1] * dp[1] + nj[2] * dp[2]); /* p's height over j's plane */
-	return faces ? hj > eps : hj < -eps;
+	const double *dd = w; /* w = step * d */
+	double reach = l->reach;
+	int64_t m = k0;
+	/* back up over entries whose centres lie within reach behind the origin */
+	while (m - step >= (int64_t)b && m - step < (int64_t)e) {
+		uint32_t j = (uint32_t)l->keys[m - step] & IDX_MASK;
+		const float *pj = s->pos + (size_t)j * 3;
+		double tc = (pj[0] * dd[0] + pj[1] * dd[1] + pj[2] * dd[2]) - od;
+		if (tc < -reach)
+			break;
+		m -= step;
+	}
+	double best_t = INFINITY;
+	int32_t best = KP_LINK_SKY;
+	int best_faces = 0;
+	for (; m >= (int64_t)b && m < (int64_t)e; m += step) {
+		uint32_t j = (uint32_t)l->keys[m] & IDX_MASK;
+		if (j == self)
+			continue;
+		const float *pj = s->pos + (size_t)j * 3, *nj = s->normal + (size_t)j * 3;
+		double dp[3] = { pj[0] - o[0], pj[1] - o[1], pj[2] - o[2] };
+		double tc = dp[0] * dd[0] + dp[1] * dd[1] + dp[2] * dd[2];
+		if (tc - reach > best_t)
+			break;
+		double den = nj[0] * dd[0] + nj[1] * dd[1] + nj[2] * dd[2];
+		if (den == 0)
+			continue; /* the ray runs along j's plane: no area faces it */
+		double t = (nj[0] * dp[0] + nj[1] * dp[1] + nj[2] * dp[2]) / den;
+		if (!(t > eps))
+			continue; /* behind the origin, or the receiver's own surface */
+		int faces = den < 0;
+		if (t > best_t || (t == best_t && !(faces && !best_faces)))
+			continue;
+		int dom = KP_SURFEL_AXIS(s->flags[j]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+		double h = s->half[j];
+		double q1 = o[a1] + t * dd[a1] - pj[a1], q2 = o[a2] + t * dd[a2] - pj[a2];
+		if (fabs(q1) > h || fabs(q2) > h)
+			continue; /* through j's texel but beside its footprint */
+		best_t = t;
+		best_faces = faces;
+		best = faces ? (int32_t)j : KP_LINK_BLACK;
+	}
+	return best;
 }
 
 void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
@@ -207,42 +323,20 @@ void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_su
 		uint32_t b = l->start[t], e = l->start[t + 1];
 		for (uint32_t k = b; k < e; k++) {
 			uint32_t i = (uint32_t)l->keys[k] & IDX_MASK;
+			if (l->home[i] != t)
+				continue; /* linked from the texel its centre lies in */
 			const float *pi = s->pos + (size_t)i * 3, *ni = s->normal + (size_t)i * 3;
 			double nd = ni[0] * d[0] + ni[1] * d[1] + ni[2] * d[2];
-			int32_t link = KP_LINK_SKY;
 			if (nd == 0) {
-				link = KP_LINK_BLACK;
-			} else {
-				/* deeper (+d) when the normal faces +d; the neighbour faces back when its own
-				 * n.d has the other sign */
-				int step = nd > 0 ? 1 : -1;
-				uint32_t want_facing = nd > 0 ? 0 : FACING_BIT;
-				for (int64_t m = (int64_t)k + step; m >= (int64_t)b && m < (int64_t)e; m += step) {
-					uint32_t lo = (uint32_t)l->keys[m];
-					uint32_t j = lo & IDX_MASK;
-					const float *pj = s->pos + (size_t)j * 3;
-					double dp[3] = { (double)pj[0] - pi[0], (double)pj[1] - pi[1], (double)pj[2] - pi[2] };
-					double h = ni[0] * dp[0] + ni[1] * dp[1] + ni[2] * dp[2];
-					if (!(h > plane_eps))
-						continue; /* on (or behind) the surfel's own plane: aliasing, not a hit */
-					int faces = (lo & FACING_BIT) == want_facing;
-					if (!reaches(s->normal + (size_t)j * 3, dp, faces, plane_eps))
-						continue;
-					link = faces ? (int32_t)j : KP_LINK_BLACK;
-					break;
-				}
+				out[i] = KP_LINK_BLACK;
+				continue;
 			}
-			out[i] = link;
+			int step = nd > 0 ? 1 : -1;
+			double o[3] = { pi[0], pi[1], pi[2] };
+			double w[3] = { step * d[0], step * d[1], step * d[2] };
+			out[i] = first_hit(l, s, o, w, dot3(o, w), step, b, e, k, i, plane_eps);
 		}
 	}
-}
-
-static inline int point_reaches(const kp_surfels *s, uint32_t j, const double p[3], int faces,
-	double eps)
-{
-	const float *pj = s->pos + (size_t)j * 3;
-	double dp[3] = { pj[0] - p[0], pj[1] - p[1], pj[2] - p[2] };
-	return reaches(s->normal + (size_t)j * 3, dp, faces, eps);
 }
 
 void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
@@ -251,37 +345,30 @@ void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_sur
 	const double *u = g->u, *v = g->v, *d = g->d;
 	for (uint32_t i = 0; i < count; i++) {
 		const double *p = points + (size_t)i * 3;
-		int64_t t = texel_at(g, p[0] * u[0] + p[1] * u[1] + p[2] * u[2],
-			p[0] * v[0] + p[1] * v[1] + p[2] * v[2]);
+		int64_t t = texel_at(g, dot3(p, u), dot3(p, v));
 		out[2 * i] = out[2 * i + 1] = KP_LINK_SKY;
 		if (t < 0)
 			continue;
-		float depth = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
+		float depth = (float)dot3(p, d);
 		uint64_t pk = ((uint64_t)depth_key(depth) << 32) | 0xffffffffull;
 		uint32_t lo = l->start[t], hi = l->start[t + 1], b = lo, e = hi;
-		while (lo < hi) { /* first key above the point's: surfels at its depth count as behind */
+		while (lo < hi) { /* first key above the point's */
 			uint32_t mid = lo + (hi - lo) / 2;
 			if (l->keys[mid] <= pk)
 				lo = mid + 1;
 			else
 				hi = mid;
 		}
-		/* deeper neighbours face the point when their n.d <= 0, shallower ones when > 0 */
-		for (uint32_t m = lo; m < e; m++) {
-			uint32_t k = (uint32_t)l->keys[m], j = k & IDX_MASK;
-			int faces = !(k & FACING_BIT);
-			if (!point_reaches(s, j, p, faces, plane_eps))
-				continue;
-			out[2 * i] = faces ? (int32_t)j : KP_LINK_BLACK;
-			break;
-		}
-		for (uint32_t m = lo; m > b; m--) {
-			uint32_t k = (uint32_t)l->keys[m - 1], j = k & IDX_MASK;
-			int faces = (k & FACING_BIT) != 0;
-			if (!point_reaches(s, j, p, faces, plane_eps))
-				continue;
-			out[2 * i + 1] = faces ? (int32_t)j : KP_LINK_BLACK;
-			break;
-		}
+		double wp[3] = { d[0], d[1], d[2] }, wm[3] = { -d[0], -d[1], -d[2] };
+		double od = dot3(p, d);
+		if (lo < e)
+			out[2 * i] = first_hit(l, s, p, wp, od, 1, b, e, lo, UINT32_MAX, plane_eps);
+		else if (lo > b)
+			out[2 * i] = first_hit(l, s, p, wp, od, 1, b, e, (int64_t)e - 1, UINT32_MAX, plane_eps);
+		if (lo > b)
+			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, b, e, (int64_t)lo - 1, UINT32_MAX,
+				plane_eps);
+		else if (lo < e)
+			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, b, e, lo, UINT32_MAX, plane_eps);
 	}
 }

@@ -51,9 +51,12 @@ void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds
 typedef struct kp_lists {
 	uint32_t *start;     /* texel t's run is keys[start[t] .. start[t + 1]) */
 	uint64_t *keys;      /* (depth key << 32) | (n.d > 0) << 31 | surfel index */
-	uint32_t *texel_of;  /* scratch: each surfel's texel */
-	uint64_t texel_cap;
+	uint32_t *home;      /* each surfel's home texel: the one its centre projects into */
+	uint32_t *box;       /* scratch: each surfel's footprint texel box x0, y0, x1, y1 */
+	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
+	double reach;        /* largest depth extent (along d) of any footprint from its centre,
+	                        metres: how far a list walk must look behind a centre depth */
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */
@@ -62,23 +65,29 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 /* Releases a kp_lists and zeroes it. */
 void kp_lists_free(kp_lists *l);
 
-/* Projects every surfel into g, groups them by texel and sorts each list by key. */
-void kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
+/* Projects every surfel's footprint (surfel.h: a square cell of its sampling plane lifted
+ * onto its plane) into g: the surfel joins the list of every texel the footprint's projected
+ * bounding box touches, so a surface's lists have no holes at any texel size (no sky leaks).
+ * Each list is sorted by key (centre depth, facing, index). Returns 0, or -1 when the
+ * entries do not fit in memory (the lists are then unusable). */
+int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
 
-/* For every surfel, what it sees along the direction its normal faces (+d when n.d > 0,
- * else -d): the first list neighbour that way lying more than plane_eps metres in front of
- * the surfel's plane (nearer ones are texel aliasing of its own surface: DESIGN.md's first
- * pitfall) and whose own plane the ray crosses ahead (else it shares the texel only by
- * aliasing, e.g. the other wall at a concave corner), as that surfel's index if it faces
- * back, KP_LINK_BLACK if it shows its back (or n.d == 0: no weight), KP_LINK_SKY if none.
- * out has s->count entries. */
+/* For every surfel, what the ray from its centre along the direction its normal faces (+d
+ * when n.d > 0, else -d) hits first: among its home texel's list, the surfel whose plane the
+ * ray crosses nearest ahead (further than plane_eps metres: nearer is the receiver's own
+ * surface) at a point inside that surfel's footprint. Being in the list only means the
+ * footprints' boxes overlap the texel; the exact footprint test is what keeps edges from
+ * fattening (DESIGN.md's first pitfall) and corners from shadowing themselves. The hit is
+ * that surfel's index if it faces the receiver, KP_LINK_BLACK if it shows its back (or the
+ * receiver has n.d == 0: no weight), KP_LINK_SKY if the ray hits nothing. out has s->count
+ * entries. */
 void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
 	double plane_eps, int32_t *out);
 
-/* For every point, what it sees towards +d (out[2i]) and towards -d (out[2i + 1]): the
- * nearest surfel of its texel's list on that side whose plane the ray crosses ahead (more
- * than plane_eps from the point), as its index if it faces the point, KP_LINK_BLACK if it
- * shows its back, KP_LINK_SKY if there is none. */
+/* For every point, what the rays from it towards +d (out[2i]) and towards -d (out[2i + 1])
+ * hit first, by the same exact footprint test (hits nearer than plane_eps are ignored): a
+ * surfel index if it faces the point, KP_LINK_BLACK if it shows its back, KP_LINK_SKY if
+ * none. */
 void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
 	const double *points, uint32_t count, double plane_eps, int32_t *out);
 

@@ -68,6 +68,7 @@ void kp_surfels_free(kp_surfels *s)
 	free(s->albedo);
 	free(s->emission);
 	free(s->area);
+	free(s->half);
 	free(s->tri);
 	free(s->flags);
 	memset(s, 0, sizeof *s);
@@ -166,7 +167,7 @@ static bool in_region(const kf_aabb *r, const double q[3])
 /* Writes the surfel(s) at barycentrics lam (over original vertices) at index k (and k + 1 for
  * the back of a two-sided pair). */
 static void emit(const kp_bake_scene *scene, const kp_bake_tri *t, uint32_t ti,
-	const tri_setup *s, const double lam[3], const double q[3], double area,
+	const tri_setup *s, const double lam[3], const double q[3], double area, double half,
 	kp_surfels *out, uint32_t k, uint8_t extra_flags)
 {
 	const kp_bake_material *m = &scene->materials[t->material];
@@ -193,9 +194,11 @@ static void emit(const kp_bake_scene *scene, const kp_bake_tri *t, uint32_t ti,
 			out->emission[i * 3 + c] = (float)(m->emissive[c] * etex[c]);
 		}
 		out->area[i] = (float)area;
+		out->half[i] = (float)half;
 		out->tri[i] = ti;
+		int dom = 3 - s->ax - s->ay;
 		out->flags[i] = (uint8_t)(extra_flags | (s->two_sided ? KP_SURFEL_TWO_SIDED : 0) |
-			(sd ? KP_SURFEL_BACK : 0));
+			(sd ? KP_SURFEL_BACK : 0) | (dom << KP_SURFEL_AXIS_SHIFT));
 	}
 }
 
@@ -240,7 +243,7 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 				if (!in_region(&scene->region, q))
 					continue;
 				if (out)
-					emit(scene, t, ti, &s, lam, q, cell_area, out, base + n, 0);
+					emit(scene, t, ti, &s, lam, q, cell_area, 0.5 * spacing, out, base + n, 0);
 				n += sides;
 			}
 		}
@@ -252,8 +255,11 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 		for (int c = 0; c < 3; c++)
 			q[c] = (t->p[0][c] + (double)t->p[1][c] + t->p[2][c]) / 3.0;
 		if (in_region(&scene->region, q)) {
+			/* footprint: a square of the triangle's projected area, so it occludes about as
+			 * much as the triangle does */
 			if (out)
-				emit(scene, t, ti, &s, lam, q, s.area, out, base, KP_SURFEL_CENTROID);
+				emit(scene, t, ti, &s, lam, q, s.area, 0.5 * sqrt(s.area * dom), out, base,
+					KP_SURFEL_CENTROID);
 			n += sides;
 		}
 	}
@@ -334,9 +340,10 @@ int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	out->albedo = malloc(n * 3 * sizeof(float));
 	out->emission = malloc(n * 3 * sizeof(float));
 	out->area = malloc(n * sizeof(float));
+	out->half = malloc(n * sizeof(float));
 	out->tri = malloc(n * sizeof(uint32_t));
 	out->flags = malloc(n);
-	if (!out->pos || !out->normal || !out->albedo || !out->emission || !out->area || !out->tri ||
+	if (!out->pos || !out->normal || !out->albedo || !out->emission || !out->area || !out->half || !out->tri ||
 		!out->flags) {
 		kp_surfels_free(out);
 		free(c.counts);

@@ -20,7 +20,13 @@ enum {
 	KP_SURFEL_TWO_SIDED = 1u << 0, /* one of a pair at one place with opposite normals */
 	KP_SURFEL_BACK = 1u << 1,      /* the pair's second: normal against the vertex normals */
 	KP_SURFEL_CENTROID = 1u << 2,  /* the triangle held no grid point: one at its centroid */
+	KP_SURFEL_AXIS_SHIFT = 3,      /* bits 3-4: the world axis (0 x, 1 y, 2 z) normal to the
+	                                  sampling plane, i.e. the normal's dominant axis */
+	KP_SURFEL_AXIS_MASK = 3u << 3,
 };
+
+/* The world axis normal to surfel i's sampling plane. */
+#define KP_SURFEL_AXIS(flags) (((flags) & KP_SURFEL_AXIS_MASK) >> KP_SURFEL_AXIS_SHIFT)
 
 typedef struct kp_surfels {
 	uint32_t count;
@@ -30,6 +36,10 @@ typedef struct kp_surfels {
 	float *emission; /* 3 per surfel, emitted radiance (emissive x emissive texture) */
 	float *area;     /* m^2 the surfel stands for: a grid cell on its plane, spacing^2 / |n_dominant|
 	                    (the whole triangle for a KP_SURFEL_CENTROID one) */
+	float *half;     /* footprint: the surfel stands for the square |q[a] - pos[a]| <= half (a the
+	                    two axes of its sampling plane) lifted onto its plane; spacing / 2 for a
+	                    grid surfel, so one surface's footprints tile it without gaps or
+	                    overlaps (the list stage's exact ray test relies on that) */
 	uint32_t *tri;   /* source triangle index */
 	uint8_t *flags;  /* KP_SURFEL_* */
 } kp_surfels;
