@@ -46,6 +46,7 @@ set(KILN_FORMATS_SOURCES
   formats/volume.c
   formats/ktx2.c
   formats/sampler.c
+  formats/png.c
 )
 
 # ---- pipeline/: the build engine and the bake stages ----
@@ -62,6 +63,9 @@ set(KILN_PIPELINE_SOURCES
   pipeline/direct.c
   pipeline/lists.c
   pipeline/bake_cpu.c
+  pipeline/varres.c
+  pipeline/atlas.c
+  pipeline/seam.c
   # pipeline: build
   pipeline/statcache.c
   pipeline/buildlog.c

@@ -176,6 +176,78 @@ void kf_volume_decode_voxel(const kf_volume *v, size_t idx, float out[16])
 	}
 }
 
+/* Texel index of sample (i, j, l) of a layout-1 cell entry, and the block edge. */
+static size_t block_texel(const kf_volume *v, uint32_t e, uint32_t i, uint32_t j, uint32_t l)
+{
+	uint32_t x = (e & 1023u) + i, y = ((e >> 10) & 1023u) + j, z = ((e >> 20) & 1023u) + l;
+	return ((size_t)z * v->dims[1] + y) * v->dims[0] + x;
+}
+
+static size_t cell_count(const kf_volume *v)
+{
+	return v->indirection ? (size_t)v->indirection_dims[0] * v->indirection_dims[1] *
+		v->indirection_dims[2] : 0;
+}
+
+int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err)
+{
+	if (!v->indirection || v->layout != 1)
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': per-block encoding needs layout 1",
+			v->name ? v->name : "");
+	if (kf_volume_encode(v, sh, err) != 0)
+		return -1;
+	free(v->block_scale_bias);
+	v->block_scale_bias = NULL;
+	if (v->band1 != KF_BAND1_UNORM8)
+		return 0;
+	size_t cells = cell_count(v), n = kf_volume_voxels(v);
+	float *sb = malloc(cells * 24 * sizeof *sb + 1);
+	if (!sb)
+		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", v->name ? v->name : "");
+	for (int c = 1; c < 4; c++)
+		memset(v->tex[c], 0, n * 4);
+	for (size_t cell = 0; cell < cells; cell++) {
+		uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
+		float *scale = sb + cell * 24, *bias = scale + 12;
+		for (int c = 1; c < 4; c++)
+			for (int ch = 0; ch < 4; ch++) {
+				float lo = INFINITY, hi = -INFINITY;
+				for (uint32_t l = 0; l < k; l++)
+					for (uint32_t j = 0; j < k; j++)
+						for (uint32_t i = 0; i < k; i++) {
+							float x = sh[block_texel(v, e, i, j, l) * 16 + c * 4 + ch];
+							lo = fminf(lo, x);
+							hi = fmaxf(hi, x);
+						}
+				bias[(c - 1) * 4 + ch] = lo;
+				scale[(c - 1) * 4 + ch] = hi - lo;
+				uint8_t *q = v->tex[c];
+				for (uint32_t l = 0; l < k; l++)
+					for (uint32_t j = 0; j < k; j++)
+						for (uint32_t i = 0; i < k; i++) {
+							size_t t = block_texel(v, e, i, j, l);
+							q[t * 4 + ch] = quantize(sh[t * 16 + c * 4 + ch], lo, hi - lo);
+						}
+			}
+	}
+	v->block_scale_bias = sb;
+	return 0;
+}
+
+void kf_volume_decode_block_voxel(const kf_volume *v, uint32_t cell, size_t idx, float out[16])
+{
+	kf_volume_decode_voxel(v, idx, out);
+	if (!v->block_scale_bias)
+		return;
+	const float *scale = v->block_scale_bias + (size_t)cell * 24, *bias = scale + 12;
+	for (int c = 1; c < 4; c++) {
+		const uint8_t *q = v->tex[c];
+		for (int ch = 0; ch < 4; ch++)
+			out[c * 4 + ch] = bias[(c - 1) * 4 + ch] + scale[(c - 1) * 4 + ch] *
+				((float)q[idx * 4 + ch] / 255.0f);
+	}
+}
+
 void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stats *out)
 {
 	static const double dirs[14][3] = {
@@ -189,9 +261,27 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 	for (int c = 0; c < 4; c++)
 		out->bytes_stored += (uint64_t)n * kf_volume_texel_bytes(v, c);
 	double sum2 = 0;
+	/* layout 1 with per-block scale and bias: each texel's cell (unclaimed texels: none) */
+	uint32_t *cell_of = NULL;
+	if (v->block_scale_bias && (cell_of = malloc(n * sizeof *cell_of + 1)) != NULL) {
+		for (size_t i = 0; i < n; i++)
+			cell_of[i] = UINT32_MAX;
+		for (size_t cell = 0; cell < cell_count(v); cell++) {
+			uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
+			for (uint32_t l = 0; l < k; l++)
+				for (uint32_t j = 0; j < k; j++)
+					for (uint32_t i = 0; i < k; i++)
+						cell_of[block_texel(v, e, i, j, l)] = (uint32_t)cell;
+		}
+	}
 	for (size_t i = 0; i < n; i++) {
 		float d[16];
-		kf_volume_decode_voxel(v, i, d);
+		if (cell_of && cell_of[i] == UINT32_MAX)
+			continue;
+		if (cell_of)
+			kf_volume_decode_block_voxel(v, cell_of[i], i, d);
+		else
+			kf_volume_decode_voxel(v, i, d);
 		for (int ch = 0; ch < 4; ch++) {
 			double a[4], b[4];
 			for (int c = 0; c < 4; c++) {
@@ -209,5 +299,6 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 			}
 		}
 	}
+	free(cell_of);
 	out->rms_error = n ? sqrt(sum2 / ((double)n * 4 * 14)) : 0;
 }

@@ -34,6 +34,17 @@ float kf_half_to_float(uint16_t h);
  * value. */
 int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err);
 
+/* Layout 1 (variable resolution, v->indirection set): as kf_volume_encode over the atlas
+ * texels, then, with UNORM band 1, min/max per block: v->block_scale_bias gets each cell's
+ * scale and bias and its block's texels are quantised with them (a block's range is far
+ * tighter than the volume's, and filtering never leaves a block, so affine decode stays
+ * exact under hardware filtering). Texels no block claims store 0. */
+int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err);
+
+/* The 16 floats atlas texel idx of cell's block decodes to, with that block's scale and bias
+ * (= kf_volume_decode_voxel when v->block_scale_bias is NULL). */
+void kf_volume_decode_block_voxel(const kf_volume *v, uint32_t cell, size_t idx, float out[16]);
+
 /* The 16 floats (bake layout) that voxel index idx decodes to: what a GPU sampling the stored
  * textures at the voxel's centre returns after scale and bias. */
 void kf_volume_decode_voxel(const kf_volume *v, size_t idx, float out[16]);

@@ -39,6 +39,18 @@ int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err)
 	}
 	for (size_t i = 0; i < n; i++)
 		kf_volume_decode_voxel(v, i, dec + i * 16);
+	if (v->layout == 1 && v->block_scale_bias) /* min/max per block: decode block by block */
+		for (size_t c = 0; c < (size_t)v->indirection_dims[0] * v->indirection_dims[1] *
+			v->indirection_dims[2]; c++) {
+			uint32_t e = v->indirection[c], k = (1u << (e >> 30)) + 1;
+			for (uint32_t l = 0; l < k; l++)
+				for (uint32_t j = 0; j < k; j++)
+					for (uint32_t i = 0; i < k; i++) {
+						size_t t = ((size_t)(((e >> 20) & 1023u) + l) * v->dims[1] +
+							((e >> 10) & 1023u) + j) * v->dims[0] + (e & 1023u) + i;
+						kf_volume_decode_block_voxel(v, (uint32_t)c, t, dec + t * 16);
+					}
+		}
 	uint32_t k = s->volume_count++;
 	s->volumes[k] = *v;
 	s->world_to_local[k] = inv;
@@ -85,6 +97,33 @@ int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q)
 	return best;
 }
 
+/* Layout 1: the cell holding u (clamped into the box), then the continuous texel coordinate
+ * inside its block, offset + t (k - 1) with t the cell-local position in [0,1]: corner-placed
+ * samples, so the 8 texels blended always belong to this one block. */
+static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[3], double f[3])
+{
+	const uint32_t *nc = v->indirection_dims;
+	uint32_t ci[3];
+	double t[3];
+	for (int a = 0; a < 3; a++) {
+		double x = (kf_v3_get(u, a) + 1) * 0.5 * nc[a];
+		x = x < 0 ? 0 : x > nc[a] ? nc[a] : x;
+		double fl = floor(x);
+		ci[a] = fl >= nc[a] ? nc[a] - 1 : (uint32_t)fl;
+		t[a] = x - ci[a];
+	}
+	uint32_t e = v->indirection[((size_t)ci[2] * nc[1] + ci[1]) * nc[0] + ci[0]];
+	uint32_t k = (1u << (e >> 30)) + 1, off[3] = {e & 1023u, (e >> 10) & 1023u, (e >> 20) & 1023u};
+	for (int a = 0; a < 3; a++) {
+		double x = t[a] * (k - 1), fl = floor(x);
+		if (fl > k - 2)
+			fl = k - 2;
+		i0[a] = off[a] + (uint32_t)fl;
+		i1[a] = i0[a] + 1;
+		f[a] = x - fl;
+	}
+}
+
 int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
 	const float sky_rgb[4][3], kf_gi_sample *out)
 {
@@ -101,6 +140,9 @@ int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double norm
 	out->local = u;
 	uint32_t i0[3], i1[3];
 	double f[3];
+	if (v->layout == 1)
+		indirect(v, u, i0, i1, f);
+	else
 	for (int a = 0; a < 3; a++) {
 		double x = (kf_v3_get(u, a) + 1) * 0.5 * v->dims[a] - 0.5;
 		double hi = (double)v->dims[a] - 1;

@@ -29,6 +29,7 @@ enum {
 #define TAG_HEAD TAG('H', 'E', 'A', 'D')
 #define TAG_SHC0 TAG('S', 'H', 'C', '0')
 #define TAG_INDR TAG('I', 'N', 'D', 'R')
+#define TAG_BLKS TAG('B', 'L', 'K', 'S')
 
 static const char *const tex_names[4] = {
 	"band 0", "band 1 y", "band 1 z", "band 1 x",
@@ -79,6 +80,8 @@ static void section_name(uint32_t tag, char *buf, size_t cap)
 		what = "header";
 	else if (tag == TAG_INDR)
 		what = "indirection";
+	else if (tag == TAG_BLKS)
+		what = "block scale and bias";
 	else if (tag >= TAG_SHC0 && tag <= TAG_SHC0 + (3u << 24))
 		what = (tag - TAG_SHC0) % (1u << 24) == 0 ? tex_names[(tag - TAG_SHC0) >> 24] : "unknown";
 	snprintf(buf, cap, "section '%s' (%s)", t, what);
@@ -119,6 +122,10 @@ static int check_volume(const kf_volume *v, kf_error *err)
 		if (cells == 0 || cells > MAX_VOXELS)
 			return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': invalid indirection dims", nm);
 	}
+	if (v->layout > 1 || (v->layout == 1 && !v->indirection) || (v->block_scale_bias &&
+		v->layout != 1))
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': layout %u without its indirection",
+			nm, v->layout);
 	return 0;
 }
 
@@ -133,7 +140,10 @@ static uint32_t plan_sections(const kf_volume *v, section_plan *s, size_t *total
 	if (v->indirection) {
 		size_t cells = (size_t)v->indirection_dims[0] * v->indirection_dims[1] *
 			v->indirection_dims[2];
-		s[n++] = (section_plan){TAG_INDR, 0, 0, 12 + cells * 4};
+		/* required in layout 1: the textures mean nothing without it */
+		s[n++] = (section_plan){TAG_INDR, v->layout == 1 ? SECTION_REQUIRED : 0, 0, 12 + cells * 4};
+		if (v->block_scale_bias)
+			s[n++] = (section_plan){TAG_BLKS, SECTION_REQUIRED, 0, cells * 96};
 	}
 	size_t off = FILE_HEADER + (size_t)n * TABLE_ENTRY;
 	for (uint32_t i = 0; i < n; i++) {
@@ -167,8 +177,8 @@ static void write_head(const kf_volume *v, uint8_t *p)
 	put_u32(p + 152, 0); /* voxel mapping 0: cell-centred */
 	put_u32(p + 156, (uint32_t)v->band0);
 	put_u32(p + 160, (uint32_t)v->band1);
-	put_u32(p + 164, 0); /* layout 0: uniform grid */
-	for (int a = 0; a < 3; a++) /* atlas dims: the textures' size, = dims for a uniform grid */
+	put_u32(p + 164, v->layout); /* 0: uniform grid, 1: variable resolution (atlas) */
+	for (int a = 0; a < 3; a++) /* atlas dims: the textures' size, = dims in both layouts */
 		put_u32(p + 168 + 4 * a, v->dims[a]);
 	put_u32(p + 180, 0);
 	memcpy(p + 184, v->bake_key, 32);
@@ -222,6 +232,9 @@ int64_t kf_volume_serialize(const kf_volume *v, void *buf, size_t cap, kf_error 
 				put_u32(d + 4 * a, v->indirection_dims[a]);
 			for (size_t k = 0; k < (s[i].size - 12) / 4; k++)
 				put_u32(d + 12 + 4 * k, v->indirection[k]);
+		} else if (s[i].tag == TAG_BLKS) {
+			for (size_t k = 0; k < s[i].size / 4; k++)
+				put_f32(d + 4 * k, v->block_scale_bias[k]);
 		} else {
 			write_texture(v, (int)(s[i].tag >> 24) - '0', d);
 		}
@@ -274,6 +287,7 @@ void kf_volume_free(kf_volume *v)
 	for (int c = 0; c < 4; c++)
 		free(v->tex[c]);
 	free(v->indirection);
+	free(v->block_scale_bias);
 	memset(v, 0, sizeof *v);
 }
 
@@ -304,9 +318,10 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 	if (mapping != 0)
 		return kf_fail(err, KF_ERR_VERSION, "%s: %s: voxel mapping %u is unknown to this kiln "
 			"(reads 0, cell-centred)", what, sec, mapping);
-	if (layout != 0)
-		return kf_fail(err, KF_ERR_VERSION, "%s: %s: layout %u (variable resolution) needs a "
-			"newer kiln", what, sec, layout);
+	if (layout > 1)
+		return kf_fail(err, KF_ERR_VERSION, "%s: %s: layout %u is unknown to this kiln (reads 0, "
+			"uniform, and 1, variable resolution)", what, sec, layout);
+	v->layout = layout;
 	if (b0 >= KF_BAND0_FORMAT_COUNT || b1 >= KF_BAND1_FORMAT_COUNT)
 		return kf_fail(err, KF_ERR_VERSION, "%s: %s: texture format %u/%u is unknown to this "
 			"kiln", what, sec, b0, b1);
@@ -314,8 +329,7 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 	v->band1 = (kf_band1_format)b1;
 	for (int a = 0; a < 3; a++)
 		if (get_u32(p + 168 + 4 * a) != v->dims[a])
-			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: atlas dims differ from dims in a uniform "
-				"grid", what, sec);
+			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: atlas dims differ from dims", what, sec);
 	if (get_u32(p + 180) != 0)
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: reserved field not zero", what, sec);
 	memcpy(v->bake_key, p + 184, 32);
@@ -384,6 +398,36 @@ static int parse_indirection(const uint8_t *p, size_t size, const char *what, kf
 		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
 	for (size_t k = 0; k < cells; k++)
 		v->indirection[k] = get_u32(p + 12 + 4 * k);
+	return 0;
+}
+
+/* Layout 1: every cell's block lies inside the atlas; reads the per-block scale and bias. */
+static int check_atlas(kf_volume *v, const uint8_t *blks, size_t blks_size, const char *what,
+	kf_error *err)
+{
+	if (!v->indirection)
+		return kf_fail(err, KF_ERR_CORRUPT, "%s: layout 1 (variable resolution) without section "
+			"'INDR' (indirection)", what);
+	size_t cells = (size_t)v->indirection_dims[0] * v->indirection_dims[1] * v->indirection_dims[2];
+	for (size_t c = 0; c < cells; c++) {
+		uint32_t e = v->indirection[c], k = (1u << (e >> 30)) + 1;
+		uint32_t o[3] = {e & 1023u, (e >> 10) & 1023u, (e >> 20) & 1023u};
+		for (int a = 0; a < 3; a++)
+			if (k < 2 || o[a] + k > v->dims[a])
+				return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'INDR' (indirection): cell %zu's "
+					"block (%u^3 at %u,%u,%u) is outside the %ux%ux%u atlas", what, c, k, o[0],
+					o[1], o[2], v->dims[0], v->dims[1], v->dims[2]);
+	}
+	if (!blks)
+		return 0;
+	if (blks_size != cells * 96)
+		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'BLKS' (block scale and bias): %zu bytes, "
+			"%zu expected for %zu cells", what, blks_size, cells * 96, cells);
+	v->block_scale_bias = malloc(blks_size);
+	if (!v->block_scale_bias)
+		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
+	for (size_t k = 0; k < cells * 24; k++)
+		v->block_scale_bias[k] = get_f32(blks + 4 * k);
 	return 0;
 }
 
@@ -482,13 +526,15 @@ static int parse(const uint8_t *p, size_t size, const char *what, kf_volume *v, 
 				"computed %08x)", what, nm, s[i].crc, c);
 	}
 	/* HEAD first: the textures' sizes depend on it */
-	const section_entry *head = NULL, *tex[4] = {0}, *indr = NULL;
+	const section_entry *head = NULL, *tex[4] = {0}, *indr = NULL, *blks = NULL;
 	for (uint32_t i = 0; i < count; i++) {
 		uint32_t t = s[i].tag;
 		if (t == TAG_HEAD)
 			head = &s[i];
 		else if (t == TAG_INDR)
 			indr = &s[i];
+		else if (t == TAG_BLKS)
+			blks = &s[i];
 		else if ((t & 0x00ffffffu) == (TAG_SHC0 & 0x00ffffffu) && (t >> 24) >= '0' && (t >> 24) <= '3')
 			tex[(t >> 24) - '0'] = &s[i];
 		else if (s[i].flags & SECTION_REQUIRED) {
@@ -511,6 +557,12 @@ static int parse(const uint8_t *p, size_t size, const char *what, kf_volume *v, 
 	}
 	if (indr && parse_indirection(p + indr->offset, (size_t)indr->size, what, v, err) != 0)
 		return -1;
+	if (v->layout == 1 && check_atlas(v, blks ? p + blks->offset : NULL,
+		blks ? (size_t)blks->size : 0, what, err) != 0)
+		return -1;
+	if (v->layout != 1 && blks)
+		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'BLKS' (block scale and bias) in a "
+			"uniform volume", what);
 	return 0;
 }
 

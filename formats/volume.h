@@ -56,6 +56,14 @@ typedef struct kf_volume {
 	 * grid) kept and round-tripped opaquely until the variable-resolution baker defines it. */
 	uint32_t *indirection;    /* NULL = none */
 	uint32_t indirection_dims[3];
+	/* Variable resolution (formats/README.md, layout 1): layout 1 makes dims the atlas's size
+	 * and indirection (then required) the cells' blocks: entry = x | y << 10 | z << 20 |
+	 * log2(k - 1) << 30, a k^3 block (k = 2, 3, 5, 9) at atlas texel (x, y, z) whose samples sit on the cell's
+	 * corners (sample i at cell-local i / (k - 1)). */
+	uint32_t layout;          /* 0 = uniform grid, 1 = variable resolution */
+	float *block_scale_bias;  /* layout 1, UNORM band 1: per cell 24 floats, band-1 scale
+	                             [3][4] then bias [3][4] for its block's texels (min/max per
+	                             block); NULL = the per-volume scale and bias (malloc'd) */
 } kf_volume;
 
 /* Number of voxels (dims product), or 0 when a dimension is 0. */

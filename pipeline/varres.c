@@ -1,0 +1,534 @@
+/* varres.c - the nearest-distance pass, the greedy block-size allocation, sample positions
+ * and the debug slice image of variable-resolution volumes. */
+#include "varres.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../formats/png.h"
+#include "../formats/volume.h"
+#include "bvh.h"
+
+double kp_varres_error(double h, double d)
+{
+	/* a surface touching the centre (d = 0) is the worst case, a right angle */
+	return d > 0 ? atan(h / d) : M_PI / 2;
+}
+
+uint32_t kp_varres_next_k(uint32_t k)
+{
+	return k >= KP_VARRES_MAX_K ? 0 : k < 2 ? 2 : 2 * k - 1; /* 2, 3, 5, 9: intervals double */
+}
+
+void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3],
+	double cell_len[3])
+{
+	if (!(cell_size > 0))
+		cell_size = KP_VARRES_CELL;
+	for (int a = 0; a < 3; a++) {
+		const double *c = &transform->m[a * 4];
+		double len = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+		double n = ceil(len / cell_size - 1e-9);
+		cells[a] = n < 1 ? 1 : n > 1024 ? 1024 : (uint32_t)n;
+		cell_len[a] = len / cells[a];
+	}
+}
+
+/* ---- nearest hit (the shadow BVH answers any-hit only; the node layout is public) ---- */
+
+static float ray_box(const kp_bvh_node *n, const float o[3], const float inv[3], float tmax)
+{
+	float t0 = 0, t1 = tmax;
+	for (int c = 0; c < 3; c++) {
+		float a = (n->lo[c] - o[c]) * inv[c], b = (n->hi[c] - o[c]) * inv[c];
+		if (a > b) { float t = a; a = b; b = t; }
+		t0 = a > t0 ? a : t0;
+		t1 = b < t1 ? b : t1;
+		if (t0 > t1)
+			return -1;
+	}
+	return t0;
+}
+
+static float ray_tri(const float *tr, const float o[3], const float d[3])
+{
+	const float *e1 = tr + 3, *e2 = tr + 6;
+	float p[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
+	float det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
+	if (fabsf(det) < 1e-20f)
+		return -1;
+	float inv = 1.0f / det;
+	float s[3] = {o[0] - tr[0], o[1] - tr[1], o[2] - tr[2]};
+	float u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv;
+	if (u < 0 || u > 1)
+		return -1;
+	float q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
+	float v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
+	if (v < 0 || u + v > 1)
+		return -1;
+	return (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
+}
+
+/* Distance to the nearest triangle along unit dir, or tmax when none is nearer. */
+static float nearest_hit(const kp_bvh *bvh, const float o[3], const float d[3], float tmax)
+{
+	if (bvh->node_count == 0)
+		return tmax;
+	float inv[3] = {1.0f / d[0], 1.0f / d[1], 1.0f / d[2]};
+	uint32_t stack[256];
+	int sp = 0;
+	stack[sp++] = 0;
+	float best = tmax;
+	while (sp > 0) {
+		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
+		float tb = ray_box(n, o, inv, best);
+		if (tb < 0)
+			continue;
+		if (n->count) {
+			for (uint32_t i = 0; i < n->count; i++) {
+				float t = ray_tri(bvh->tri + (size_t)(n->first + i) * 9, o, d);
+				if (t > 0 && t < best)
+					best = t;
+			}
+		} else if (sp + 2 <= (int)(sizeof stack / sizeof stack[0])) {
+			stack[sp++] = n->first;
+			stack[sp++] = n->first + 1;
+		}
+	}
+	return best;
+}
+
+void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint32_t cells[3],
+	uint32_t rays, double max_distance, float *distance)
+{
+	if (rays == 0)
+		rays = 256;
+	/* a Fibonacci sphere: even coverage for any count, no randomness to seed */
+	float (*dirs)[3] = malloc(sizeof *dirs * rays);
+	if (!dirs) {
+		for (uint64_t c = 0; c < (uint64_t)cells[0] * cells[1] * cells[2]; c++)
+			distance[c] = (float)max_distance;
+		return;
+	}
+	const double golden = M_PI * (3.0 - sqrt(5.0));
+	for (uint32_t r = 0; r < rays; r++) {
+		double z = 1.0 - (2.0 * r + 1.0) / rays, s = sqrt(fmax(0.0, 1.0 - z * z));
+		dirs[r][0] = (float)(s * cos(golden * r));
+		dirs[r][1] = (float)(s * sin(golden * r));
+		dirs[r][2] = (float)z;
+	}
+	uint32_t c = 0;
+	for (uint32_t l = 0; l < cells[2]; l++)
+		for (uint32_t j = 0; j < cells[1]; j++)
+			for (uint32_t i = 0; i < cells[0]; i++, c++) {
+				kf_vec3 w = kf_mat4_point(transform, kf_v3(-1 + (2.0 * i + 1) / cells[0],
+					-1 + (2.0 * j + 1) / cells[1], -1 + (2.0 * l + 1) / cells[2]));
+				float o[3] = {(float)w.x, (float)w.y, (float)w.z};
+				/* the harmonic mean, 1 / mean(1 / t): parallax goes as 1 / t, and with the
+				 * arithmetic mean the misses (and far hits) drown the near surfaces that make
+				 * the error (a cell beside a cluster of boxes measured within 10% of one over
+				 * open ground) */
+				double sum = 0;
+				for (uint32_t r = 0; r < rays; r++)
+					sum += 1.0 / fmax(1e-3, nearest_hit(bvh, o, dirs[r], (float)max_distance));
+				distance[c] = (float)(rays / sum);
+			}
+	free(dirs);
+}
+
+/* ---- greedy allocation ---- */
+
+typedef struct heap_item {
+	double gain;   /* error cut per byte of the next promotion */
+	uint32_t cell;
+} heap_item;
+
+static int heap_less(const heap_item *a, const heap_item *b)
+{
+	/* max-heap on gain; equal gains: lower cell first (deterministic) */
+	return a->gain < b->gain || (a->gain == b->gain && a->cell > b->cell);
+}
+
+static void heap_push(heap_item *h, uint32_t *n, heap_item it)
+{
+	uint32_t i = (*n)++;
+	h[i] = it;
+	while (i > 0) {
+		uint32_t p = (i - 1) / 2;
+		if (!heap_less(&h[p], &h[i]))
+			break;
+		heap_item t = h[p]; h[p] = h[i]; h[i] = t;
+		i = p;
+	}
+}
+
+static heap_item heap_pop(heap_item *h, uint32_t *n)
+{
+	heap_item top = h[0];
+	h[0] = h[--(*n)];
+	uint32_t i = 0;
+	for (;;) {
+		uint32_t l = 2 * i + 1, r = l + 1, m = i;
+		if (l < *n && heap_less(&h[m], &h[l]))
+			m = l;
+		if (r < *n && heap_less(&h[m], &h[r]))
+			m = r;
+		if (m == i)
+			break;
+		heap_item t = h[m]; h[m] = h[i]; h[i] = t;
+		i = m;
+	}
+	return top;
+}
+
+static double spacing(const double cell_len[3], uint32_t k)
+{
+	double l = fmax(cell_len[0], fmax(cell_len[1], cell_len[2]));
+	return l / (k - 1);
+}
+
+static uint64_t cube(uint64_t k) { return k * k * k; }
+
+/* The section edge when not searched: the option (at least the largest block), else 32 as
+ * in the seed. */
+static uint32_t pick_section(const kp_varres_options *opt, uint32_t max_k, uint64_t budget_texels)
+{
+	(void)budget_texels;
+	if (opt && opt->section)
+		return opt->section < max_k ? max_k : opt->section > 32 ? 32 : opt->section;
+	return 32;
+}
+
+/* Packs the layout of the first m promotions of seq (cells in greedy order) into out->atlas;
+ * returns 1 when it fits vox_budget texels, 0 when not, -1 on error. */
+static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_varres_options *o,
+	uint64_t vox_budget, kf_error *err)
+{
+	uint32_t n = out->cell_count, kmax = KP_VARRES_MIN_K;
+	for (uint32_t c = 0; c < n; c++)
+		out->k[c] = KP_VARRES_MIN_K;
+	for (uint32_t i = 0; i < m; i++)
+		out->k[seq[i]] = (uint8_t)kp_varres_next_k(out->k[seq[i]]);
+	for (uint32_t c = 0; c < n; c++)
+		kmax = out->k[c] > kmax ? out->k[c] : kmax;
+	kp_atlas_free(&out->atlas);
+	if ((o && o->section) || vox_budget >= 8 * cube(32))
+		return kp_atlas_pack(out->k, n, pick_section(o, kmax, vox_budget), &out->atlas, err) != 0 ?
+			-1 : out->atlas.texels <= vox_budget;
+	/* a budget of fewer than 8 sections of 32^3: one partly filled 32^3 section would eat most
+	 * of it, so smaller section edges (each holding the largest block) are tried and the
+	 * smallest atlas kept */
+	static const uint32_t edges[] = {2, 3, 4, 6, 8, 9, 10, 12, 15, 16, 18, 20, 24, 27, 32};
+	for (size_t e = 0; e < sizeof edges / sizeof edges[0]; e++) {
+		if (edges[e] < kmax)
+			continue;
+		kp_atlas a;
+		if (kp_atlas_pack(out->k, n, edges[e], &a, err) != 0) {
+			kp_atlas_free(&out->atlas);
+			return -1;
+		}
+		if (out->atlas.texels == 0 || a.texels < out->atlas.texels) {
+			kp_atlas_free(&out->atlas);
+			out->atlas = a;
+		} else {
+			kp_atlas_free(&a);
+		}
+	}
+	return out->atlas.texels <= vox_budget;
+}
+
+/* One allocation at a given cell grid: returns 0 (fits), 1 (even all-2^3 blocks do not pack
+ * into the budget at this grid) or -1 (err).
+ *
+ * The greedy order is computed once, without the budget: the max-heap hands out promotions
+ * by error cut per byte until every cell is at its largest block. The layout is then the
+ * longest prefix of that order whose packed atlas fits the budget (a binary search over
+ * prefixes, each one packed: the section waste is known only after packing). */
+static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *distance,
+	const kp_varres_options *o, uint32_t max_k, kp_varres *out, kf_error *err)
+{
+	uint32_t *cells = out->cells;
+	for (int a = 0; a < 3; a++) {
+		cells[a] = (cells_in[a] + merge - 1) / merge;
+		/* box-local cell length per axis (from the box: the grid may have been coarsened) */
+		const double *c = &out->transform.m[a * 4];
+		out->cell_len[a] = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) / cells[a];
+	}
+	uint32_t n = cells[0] * cells[1] * cells[2], bpv = out->bytes_per_voxel;
+	out->cell_count = n;
+	out->promotions = out->demotions = 0;
+	free(out->k);
+	free(out->distance);
+	kp_atlas_free(&out->atlas);
+	out->k = malloc(n);
+	out->distance = malloc(sizeof *out->distance * n);
+	heap_item *heap = malloc(sizeof *heap * n);
+	uint32_t *seq = malloc(sizeof *seq * (3 * (size_t)n + 1)); /* at most 3 steps a cell */
+	uint64_t *used = malloc(sizeof *used * (3 * (size_t)n + 1));
+	int rc = -1;
+	if (!out->k || !out->distance || !heap || !seq || !used) {
+		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		goto done;
+	}
+	rc = 1;
+	if ((uint64_t)n * (cube(KP_VARRES_MIN_K) * bpv + 4) > out->budget)
+		goto done;
+	/* a merged cell takes the smallest distance of the cells it covers: the nearest surface
+	 * is what makes the parallax large */
+	for (uint32_t c = 0; c < n; c++)
+		out->distance[c] = FLT_MAX;
+	for (uint32_t l = 0; l < cells_in[2]; l++)
+		for (uint32_t j = 0; j < cells_in[1]; j++)
+			for (uint32_t i = 0; i < cells_in[0]; i++) {
+				uint32_t c = ((l / merge) * cells[1] + j / merge) * cells[0] + i / merge;
+				float d = distance[((size_t)l * cells_in[1] + j) * cells_in[0] + i];
+				out->distance[c] = fminf(out->distance[c], d);
+			}
+	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
+	const double *cl = out->cell_len;
+	/* a promotion is allowed within max_k and not below the spacing floor */
+#define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, (kk)) >= min_h * (1 - 1e-9))
+#define ERR(c, kk) kp_varres_error(spacing(cl, (kk)), out->distance[(c)])
+	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
+	 * option (it spreads the budget as cheap 2 -> 3 steps over every cell near any surface) */
+#define GAIN(c, k0, k1) ((ERR(c, k0) - ERR(c, k1)) / (o->gain_per_byte ? \
+	(double)(cube(k1) - cube(k0)) : 1.0))
+	uint64_t vox_budget = (out->budget - 4ull * n) / bpv; /* texels the atlas may hold */
+	uint32_t hn = 0, ns = 0;
+	for (uint32_t c = 0; c < n; c++) {
+		out->k[c] = KP_VARRES_MIN_K;
+		uint32_t nk = kp_varres_next_k(KP_VARRES_MIN_K);
+		if (ALLOWED(nk))
+			heap_push(heap, &hn, (heap_item){GAIN(c, KP_VARRES_MIN_K, nk), c});
+	}
+	uint64_t total = (uint64_t)n * cube(KP_VARRES_MIN_K);
+	uint32_t fits_sum = 0; /* the longest prefix whose blocks alone fit */
+	while (hn > 0) {
+		heap_item it = heap_pop(heap, &hn);
+		uint32_t c = it.cell, k = out->k[c], nk = kp_varres_next_k(k);
+		total += cube(nk) - cube(k);
+		out->k[c] = (uint8_t)nk;
+		seq[ns] = c;
+		used[ns++] = total;
+		if (total <= vox_budget)
+			fits_sum = ns;
+		uint32_t nnk = kp_varres_next_k(nk);
+		if (ALLOWED(nnk))
+			heap_push(heap, &hn, (heap_item){GAIN(c, nk, nnk), c});
+	}
+	/* binary search: lo always packs within the budget */
+	uint32_t lo = 0, hi = fits_sum;
+	int r = try_prefix(out, seq, hi, o, vox_budget, err);
+	if (r < 0) {
+		rc = -1;
+		goto done;
+	}
+	if (r == 1) {
+		lo = hi;
+	} else {
+		r = try_prefix(out, seq, 0, o, vox_budget, err);
+		if (r <= 0) {
+			rc = r < 0 ? -1 : 1; /* all blocks at 2^3 and still over: a coarser grid */
+			goto done;
+		}
+		while (hi - lo > 1) {
+			uint32_t mid = lo + (hi - lo) / 2;
+			r = try_prefix(out, seq, mid, o, vox_budget, err);
+			if (r < 0) {
+				rc = -1;
+				goto done;
+			}
+			if (r)
+				lo = mid;
+			else
+				hi = mid;
+		}
+		if (try_prefix(out, seq, lo, o, vox_budget, err) != 1) {
+			rc = -1;
+			goto done;
+		}
+	}
+	out->promotions = lo;
+	out->demotions = fits_sum - lo;
+	out->error = 0;
+	for (uint32_t c = 0; c < n; c++)
+		out->error += ERR(c, out->k[c]);
+#undef ALLOWED
+#undef ERR
+#undef GAIN
+	out->bytes = out->atlas.texels * bpv + 4ull * n;
+	rc = 0;
+done:
+	free(heap);
+	free(seq);
+	free(used);
+	return rc;
+}
+
+int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], const float *distance,
+	uint64_t budget, uint32_t bpv, const kp_varres_options *opt, kp_varres *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	kp_varres_options o = opt ? *opt : (kp_varres_options){0};
+	uint32_t max_k = o.max_k ? o.max_k : KP_VARRES_MAX_K;
+	if (max_k != 2 && max_k != 3 && max_k != 5 && max_k != 9)
+		return kf_fail(err, KF_ERR_INTERNAL, "variable resolution: max block edge %u is not 2, 3, "
+			"5 or 9", max_k);
+	if (bpv == 0)
+		return kf_fail(err, KF_ERR_INTERNAL, "variable resolution: 0 bytes per voxel");
+	out->transform = *transform;
+	out->bytes_per_voxel = bpv;
+	out->budget = budget;
+	/* the budget decides: cells merge 2 x 2 x 2 (doubling their edge) while even the
+	 * coarsest blocks do not fit, as the uniform grid coarsens its voxels */
+	for (uint32_t merge = 1;; merge *= 2) {
+		int rc = allocate_at(cells_in, merge, distance, &o, max_k, out, err);
+		if (rc == 0)
+			return 0;
+		if (rc < 0 || out->cell_count == 1) {
+			if (rc > 0)
+				kf_fail(err, KF_ERR_LIMIT, "variable resolution: a memory budget of %llu bytes "
+					"cannot hold one 2^3 block (%u bytes a voxel)", (unsigned long long)budget, bpv);
+			kp_varres_free(out);
+			return -1;
+		}
+	}
+}
+
+int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_t budget,
+	uint32_t bpv, const kp_varres_options *opt, kp_varres *out, kf_error *err)
+{
+	kp_varres_options o = opt ? *opt : (kp_varres_options){0};
+	uint32_t cells[3];
+	double len[3];
+	kp_varres_grid(transform, o.cell_size, cells, len);
+	double cs = o.cell_size > 0 ? o.cell_size : KP_VARRES_CELL;
+	double maxd = o.max_distance > 0 ? o.max_distance : 4 * cs;
+	uint32_t n = cells[0] * cells[1] * cells[2];
+	float *dist = malloc(sizeof *dist * n);
+	kp_bvh bvh;
+	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
+		free(dist);
+		memset(out, 0, sizeof *out);
+		return dist ? -1 : kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory");
+	}
+	kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist);
+	kp_bvh_free(&bvh);
+	int rc = kp_varres_allocate(transform, cells, dist, budget, bpv, &o, out, err);
+	free(dist);
+	return rc;
+}
+
+double *kp_varres_points(const kp_varres *vr, uint64_t *count)
+{
+	uint64_t total = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		total += cube(vr->k[c]);
+	*count = total;
+	double *p = malloc(total * 3 * sizeof *p + 1);
+	if (!p)
+		return NULL;
+	uint64_t o = 0;
+	const uint32_t *nc = vr->cells;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		uint32_t ci = c % nc[0], cj = c / nc[0] % nc[1], cl = c / nc[0] / nc[1], k = vr->k[c];
+		for (uint32_t l = 0; l < k; l++)
+			for (uint32_t j = 0; j < k; j++)
+				for (uint32_t i = 0; i < k; i++) {
+					/* corner-placed: sample i at cell-local i / (k - 1) */
+					kf_vec3 u = kf_v3(-1 + 2.0 * (ci + (double)i / (k - 1)) / nc[0],
+						-1 + 2.0 * (cj + (double)j / (k - 1)) / nc[1],
+						-1 + 2.0 * (cl + (double)l / (k - 1)) / nc[2]);
+					kf_vec3 w = kf_mat4_point(&vr->transform, u);
+					p[o++] = w.x;
+					p[o++] = w.y;
+					p[o++] = w.z;
+				}
+	}
+	return p;
+}
+
+void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_atlas)
+{
+	const uint32_t *d = vr->atlas.dims;
+	memset(sh_atlas, 0, (size_t)vr->atlas.texels * 16 * sizeof *sh_atlas);
+	uint64_t p = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		const uint32_t *off = &vr->atlas.offset[c * 3];
+		uint32_t k = vr->k[c];
+		for (uint32_t l = 0; l < k; l++)
+			for (uint32_t j = 0; j < k; j++)
+				for (uint32_t i = 0; i < k; i++, p++) {
+					size_t t = ((size_t)(off[2] + l) * d[1] + off[1] + j) * d[0] + off[0] + i;
+					memcpy(sh_atlas + t * 16, sh_points + p * 16, 16 * sizeof(float));
+				}
+	}
+}
+
+uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c)
+{
+	const uint32_t *o = &vr->atlas.offset[c * 3];
+	uint32_t lg = 0; /* log2(k - 1): k is 2, 3, 5 or 9 */
+	while ((2u << lg) < vr->k[c])
+		lg++;
+	return o[0] | o[1] << 10 | o[2] << 20 | lg << 30;
+}
+
+int kp_varres_to_volume(const kp_varres *vr, kf_volume *v, kf_error *err)
+{
+	uint32_t *ind = malloc(sizeof *ind * vr->cell_count);
+	if (!ind)
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory");
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		ind[c] = kp_varres_entry(vr, c);
+	free(v->indirection);
+	v->indirection = ind;
+	memcpy(v->indirection_dims, vr->cells, sizeof v->indirection_dims);
+	memcpy(v->dims, vr->atlas.dims, sizeof v->dims);
+	v->layout = 1;
+	return 0;
+}
+
+int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err)
+{
+	if (scale == 0)
+		scale = 8;
+	const uint32_t *nc = vr->cells;
+	uint32_t W = nc[2] * (nc[0] * scale + 1) - 1, H = nc[1] * scale;
+	uint8_t *img = calloc((size_t)W * H * 3, 1);
+	if (!img)
+		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+	for (uint32_t y = 0; y < H; y++)
+		for (uint32_t x = 0; x < W; x++) {
+			uint32_t slice = x / (nc[0] * scale + 1), xi = x % (nc[0] * scale + 1);
+			uint8_t *px = img + ((size_t)y * W + x) * 3;
+			if (xi == nc[0] * scale) { /* separator between slices */
+				px[0] = px[1] = px[2] = 24;
+				continue;
+			}
+			uint32_t i = xi / scale, j = nc[1] - 1 - y / scale;
+			uint32_t k = vr->k[((size_t)slice * nc[1] + j) * nc[0] + i];
+			/* log2 of the intervals, 0..3 -> a blue-cyan-yellow-red ramp */
+			double t = log2((double)(k - 1)) / 3.0;
+			double r = fmin(1, fmax(0, 2 * t - 0.5)), g = fmin(1, fmax(0, 1.5 - fabs(4 * t - 2))),
+				b = fmin(1, fmax(0, 1.5 - 2 * t));
+			int edge = (xi % scale == 0 || y % scale == 0) && scale >= 4; /* cell outlines */
+			double dim = edge ? 0.6 : 1.0;
+			px[0] = (uint8_t)(255 * r * dim);
+			px[1] = (uint8_t)(255 * g * dim);
+			px[2] = (uint8_t)(255 * b * dim);
+		}
+	int rc = kf_png_write_rgb8(path, W, H, img, err);
+	free(img);
+	return rc;
+}
+
+void kp_varres_free(kp_varres *vr)
+{
+	free(vr->k);
+	free(vr->distance);
+	kp_atlas_free(&vr->atlas);
+	memset(vr, 0, sizeof *vr);
+}

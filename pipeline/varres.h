@@ -1,0 +1,124 @@
+/* varres.h - variable resolution: how finely each indirection cell of a GI volume is sampled,
+ * decided before the bake from the scene's geometry alone (the seed, "Variable resolution").
+ *
+ * The box is cut into indirection cells of about KP_VARRES_CELL metres; each cell is backed
+ * by a block of k^3 samples in the atlas (pipeline/atlas.h). Samples sit on the block's
+ * corners: sample (i, j, l) of a cell is at cell-local (i, j, l) / (k - 1), so a block holds
+ * its cell's boundary and trilinear filtering inside a cell never reads a neighbouring block.
+ * k is one of 2, 3, 5, 9 (1, 2, 4, 8 intervals): every coarser block's face samples are then
+ * also sample positions of a finer neighbour's face, which lets the seam fixup
+ * (pipeline/seam.h) make interpolation agree exactly across faces.
+ *
+ * Choosing k: a distance pass casts rays (256 by default) from every cell centre against the
+ * triangles and averages the nearest-hit distance d (misses count as max_distance). Treating
+ * every surface as detailed, an observer at distance d that moves one sample spacing h sees
+ * the surface shift by the parallax angle atan(h / d): that is the cell's estimated error.
+ * The average is harmonic (1 / mean(1 / t)), the parallax sense of "average distance": an
+ * arithmetic mean lets the misses drown the few near surfaces.
+ * A greedy loop starts from every cell at k = 2 and promotes the cell whose next step cuts
+ * the error most (a max-heap) until the memory budget (atlas texels x bytes per
+ * voxel + 4 bytes per indirection cell) is spent. Section waste is known only once the atlas
+ * is packed, so the layout is the longest prefix of the greedy order whose packed atlas fits
+ * (a binary search over prefixes). */
+#ifndef KILN_VARRES_H
+#define KILN_VARRES_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "../formats/error.h"
+#include "../formats/linalg.h"
+#include "atlas.h"
+#include "bake.h"
+
+/* Indirection cell edge in metres (the seed: "usually 4 meters per voxel"); a constant, not
+ * yet a manifest setting. */
+#define KP_VARRES_CELL 4.0
+enum { KP_VARRES_MAX_K = 9, KP_VARRES_MIN_K = 2 };
+
+/* Options; zero means the default. */
+typedef struct kp_varres_options {
+	double cell_size;      /* metres, 0 = KP_VARRES_CELL */
+	uint32_t max_k;        /* largest block edge: 2, 3, 5 or 9; 0 = 9 */
+	double min_spacing;    /* metres: a block is not promoted below this sample spacing
+	                          (kiln bake passes the volume's voxel_size); 0 = no limit */
+	uint32_t rays;         /* distance-pass directions per cell, 0 = 256 */
+	double max_distance;   /* metres a miss counts as, 0 = 4 cell edges */
+	uint32_t section;      /* atlas section edge, 0 = 32 when the budget holds at least 8
+	                          sections of 32^3, else the edge (2..32, at least the largest
+	                          block) giving the smallest atlas: one partly filled 32^3
+	                          section must not eat most of a small budget */
+	bool gain_per_byte;    /* rank promotions by error cut per byte instead of the seed's
+	                          error cut (false) */
+} kp_varres_options;
+
+/* A chosen layout. Owns k, distance and atlas (kp_varres_free). */
+typedef struct kp_varres {
+	kf_mat4 transform;     /* the box: transform applied to [-1,1]^3 */
+	uint32_t cells[3];     /* indirection cells per box axis */
+	uint32_t cell_count;
+	double cell_len[3];    /* metres per cell along each box axis */
+	uint8_t *k;            /* per cell (x fastest): block edge in samples */
+	float *distance;       /* per cell: average nearest-surface distance, metres */
+	kp_atlas atlas;        /* block i = cell i */
+	uint32_t bytes_per_voxel;
+	uint64_t bytes;        /* atlas texels x bytes_per_voxel + 4 x cell_count */
+	uint64_t budget;
+	double error;          /* sum over cells of atan(spacing / distance), radians */
+	uint32_t promotions;    /* greedy steps taken */
+	uint32_t demotions;     /* steps the blocks alone had room for but section waste did not */
+} kp_varres;
+
+/* The parallax-angle error of a cell with average surface distance d metres sampled at
+ * spacing h metres: atan(h / d). */
+double kp_varres_error(double h, double d);
+
+/* The next block edge after k (2 -> 3 -> 5 -> 9), or 0 when k is the largest. */
+uint32_t kp_varres_next_k(uint32_t k);
+
+/* Indirection grid of a box: cells of about cell_size metres per box axis. */
+void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3],
+	double cell_len[3]);
+
+/* Average nearest-hit distance from each cell centre of out->cells (set by kp_varres_grid)
+ * into distance[] over rays directions, misses = max_distance. bvh covers the scene. */
+struct kp_bvh;
+void kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
+	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance);
+
+/* Greedy allocation over given per-cell distances: fills out (transform, cells, k, atlas,
+ * bytes) so that out->bytes <= budget. Cells grow (doubling) while even every block at
+ * k = 2 does not fit. Returns 0, or -1 with err (KF_ERR_LIMIT). */
+int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const float *distance,
+	uint64_t budget, uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out,
+	kf_error *err);
+
+/* The whole pass for a bake scene: grid, distances (BVH over scene->tris), allocation. */
+int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_t budget,
+	uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out, kf_error *err);
+
+/* World positions (3 doubles each) of every block sample, cell by cell, sample x fastest:
+ * what the resolve stage bakes. *count = sum of k^3. malloc'd; NULL when out of memory. */
+double *kp_varres_points(const kp_varres *vr, uint64_t *count);
+
+/* Scatters baked SH (16 floats per point, kp_varres_points order) into an atlas-sized array
+ * (16 floats per atlas texel; unclaimed texels 0). */
+void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_atlas);
+
+/* The indirection entry of cell c: atlas x | y << 10 | z << 20 | log2(k - 1) << 30. */
+uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c);
+
+/* Sets v's layout 1 fields from vr: dims = the atlas's, layout = 1, indirection_dims = the
+ * cells, indirection = the entries (malloc'd, replacing any). Returns 0 or -1 (no memory). */
+struct kf_volume;
+int kp_varres_to_volume(const kp_varres *vr, struct kf_volume *v, kf_error *err);
+
+/* Writes a PNG of the chosen resolution: every layer of cells along the box's z axis as a
+ * slice, side by side (+y up), scale pixels per cell; cold (blue) = k 2 to warm (red) =
+ * k 9, a dark line between slices. Returns 0 or -1 with err (KF_ERR_IO). */
+int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err);
+
+/* Releases what kp_varres owns and zeroes it. */
+void kp_varres_free(kp_varres *vr);
+
+#endif
