@@ -66,6 +66,11 @@ set(KILN_PIPELINE_SOURCES
   pipeline/varres.c
   pipeline/atlas.c
   pipeline/seam.c
+  pipeline/index.c
+  pipeline/deps.c
+  pipeline/gather.c
+  pipeline/key.c
+  pipeline/output.c
   # pipeline: build
   pipeline/statcache.c
   pipeline/buildlog.c
@@ -84,6 +89,12 @@ target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgCo
 # ---- cmd/: the kiln executable ----
 add_executable(kiln
   cmd/main.c
+  cmd/common.c
+  cmd/check.c
+  cmd/graph.c
+  cmd/bake.c
+  cmd/sample.c
+  cmd/inspect.c
   # cmd: sources
   cmd/build.c
 )

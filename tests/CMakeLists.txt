@@ -38,6 +38,8 @@ endif()
 # tests: gltf
 kiln_unit_test(test_gltf test_gltf.c)
 # tests: flatten
+kiln_unit_test(test_flatten test_flatten.c)
+kiln_unit_test(test_cli test_cli.c)
 # tests: bake
 kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 kiln_unit_test(test_bake_stages test_bake_stages.c)
@@ -47,6 +49,8 @@ kiln_unit_test(test_oracle test_oracle.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_oracle PRIVATE embree)
 kiln_unit_test(test_oracle_vs_bake test_oracle_vs_bake.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_oracle_vs_bake PRIVATE embree)
+kiln_unit_test(test_oracle_world test_oracle_world.c oracle/pathtracer.c oracle/compare.c)
+target_link_libraries(test_oracle_world PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
