@@ -63,6 +63,8 @@ set(KILN_PIPELINE_SOURCES
   pipeline/direct.c
   pipeline/lists.c
   pipeline/bake_cpu.c
+  pipeline/vk.c
+  pipeline/bake_vk.c
   pipeline/varres.c
   pipeline/atlas.c
   pipeline/seam.c
@@ -85,6 +87,8 @@ add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
 target_include_directories(kilnlib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgConfig::ZSTD
   PkgConfig::PNG OpenSSL::Crypto draco::draco Threads::Threads m)
+# pipeline: bake (Vulkan shaders, embedded SPIR-V)
+include(cmake/shaders.cmake)
 
 # ---- cmd/: the kiln executable ----
 add_executable(kiln

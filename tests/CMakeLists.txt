@@ -42,6 +42,7 @@ kiln_unit_test(test_flatten test_flatten.c)
 kiln_unit_test(test_cli test_cli.c)
 # tests: bake
 kiln_unit_test(test_bake_cpu test_bake_cpu.c)
+kiln_unit_test(test_bake_vk test_bake_vk.c oracle/scenes.c)
 kiln_unit_test(test_bake_stages test_bake_stages.c)
 # tests: oracle
 find_package(embree 3 REQUIRED)

@@ -1,0 +1,36 @@
+#version 450
+// gather_points.comp - the resolve: each point adds, over directions d0 .. d0 + dcount in
+// order, the radiance arriving from +d and from -d (outgoing radiance of the linked surfel,
+// sky 1 in A, black) projected onto L1 SH: Y(d) L(+d) + Y(-d) L(-d).
+#extension GL_GOOGLE_include_directive : require
+#include "bake_common.glsl"
+
+const float Y0 = 0.28209479177387814;
+const float Y1 = 0.48860251190291992;
+
+vec4 seen(int v)
+{
+	return v >= 0 ? lout[v] : v == LINK_SKY ? vec4(0.0, 0.0, 0.0, 1.0) : vec4(0.0);
+}
+
+void main()
+{
+	uint p = gindex();
+	if (p >= pc.n)
+		return;
+	vec4 a0 = shacc[p * 4u], a1 = shacc[p * 4u + 1u], a2 = shacc[p * 4u + 2u], a3 = shacc[p * 4u + 3u];
+	for (uint k = 0u; k < pc.dcount; k++) {
+		vec3 d = dirs[pc.d0 + k].xyz;
+		uint o = (pc.slot + k) * 2u * pc.P + 2u * p;
+		vec4 lp = seen(plinks[o]), lm = seen(plinks[o + 1u]);
+		vec4 sum = lp + lm, dif = lp - lm;
+		a0 += Y0 * sum;
+		a1 += (Y1 * d.y) * dif;
+		a2 += (Y1 * d.z) * dif;
+		a3 += (Y1 * d.x) * dif;
+	}
+	shacc[p * 4u] = a0;
+	shacc[p * 4u + 1u] = a1;
+	shacc[p * 4u + 2u] = a2;
+	shacc[p * 4u + 3u] = a3;
+}

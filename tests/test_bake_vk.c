@@ -1,0 +1,257 @@
+/* test_bake_vk.c - the Vulkan baker against the CPU reference: the oracle test scenes
+ * (tests/oracle/scenes.c), a two-sided/textured-free furnace, and one sample-world volume at
+ * small settings, with the Khronos validation layer on and failing the test on any warning
+ * or error it reports. Also: two Vulkan bakes are memcmp-identical, cancellation, and the
+ * device-limit error.
+ *
+ * Tolerance (what the backends may differ by): relative RMS over the points of band 0
+ * (sqrt(sum (vk - cpu)^2 / sum cpu^2) over coefficient 0) and of band 1 (the same over
+ * coefficients 1..3, divided by band 0's energy, since band 1 can be near zero), for RGB
+ * and for A separately, each at most TOL_B0 / TOL_B1. The sources of difference are float
+ * instead of double in the projections, barycentrics and light falloff: a surfel that lands
+ * on the other side of a list texel edge, or one region test flips. */
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bake_scenes.h"
+#include "oracle/scenes.h"
+#include "pipeline/bake.h"
+#include "pipeline/bake_vk.h"
+#include "pipeline/gather.h"
+#include "pipeline/index.h"
+#include "pipeline/world.h"
+#include "test.h"
+
+#define TOL_B0 0.01
+#define TOL_B1 0.02
+
+static float *bake_vk(const kp_bake_scene *s, const double *pts, uint32_t n, const kp_bake_options *o,
+	kp_bake_stats *st)
+{
+	float *sh = calloc((size_t)n * 16 + 1, sizeof(float));
+	kf_error err = { 0 };
+	kp_vk_config cfg = { .validation = true, .device = -1 };
+	int rc = kp_bake_vk_on(s, pts, n, o, &cfg, sh, st, &err);
+	CHECKF(rc == 0, "vulkan bake failed: %s", err.msg);
+	CHECKF(cfg.messages == 0, "%llu validation messages, first: %s",
+		(unsigned long long)cfg.messages, cfg.first_message);
+	REQUIRE(rc == 0);
+	return sh;
+}
+
+static float *bake_cpu(const kp_bake_scene *s, const double *pts, uint32_t n, const kp_bake_options *o,
+	kp_bake_stats *st)
+{
+	float *sh = calloc((size_t)n * 16 + 1, sizeof(float));
+	kf_error err = { 0 };
+	int rc = kp_bake_cpu(s, pts, n, o, sh, st, &err);
+	CHECKF(rc == 0, "cpu bake failed: %s", err.msg);
+	REQUIRE(rc == 0);
+	return sh;
+}
+
+/* Relative RMS differences: [0] band 0 RGB, [1] band 1 RGB, [2] band 0 A, [3] band 1 A. */
+static void compare(const float *vk, const float *cpu, uint32_t n, double rel[4])
+{
+	double d0[2] = { 0, 0 }, d1[2] = { 0, 0 }, e0[2] = { 0, 0 };
+	for (uint32_t p = 0; p < n; p++)
+		for (int c = 0; c < 4; c++)
+			for (int ch = 0; ch < 4; ch++) {
+				int a = ch == 3;
+				double x = vk[p * 16 + c * 4 + ch], y = cpu[p * 16 + c * 4 + ch];
+				if (c == 0) {
+					d0[a] += (x - y) * (x - y);
+					e0[a] += y * y;
+				} else {
+					d1[a] += (x - y) * (x - y);
+				}
+			}
+	for (int a = 0; a < 2; a++) {
+		rel[a * 2] = e0[a] > 0 ? sqrt(d0[a] / e0[a]) : sqrt(d0[a]);
+		rel[a * 2 + 1] = e0[a] > 0 ? sqrt(d1[a] / e0[a]) : sqrt(d1[a]);
+	}
+}
+
+/* Bakes on both backends, compares within the tolerance, and checks a second Vulkan bake
+ * gives the same bytes. */
+static void both(const char *name, const kp_bake_scene *s, const double *pts, uint32_t n,
+	const kp_bake_options *o, bool twice)
+{
+	kp_bake_stats sc = { 0 }, sv = { 0 };
+	float *cpu = bake_cpu(s, pts, n, o, &sc);
+	float *vk = bake_vk(s, pts, n, o, &sv);
+	double rel[4];
+	compare(vk, cpu, n, rel);
+	printf("%s: %u points, %u directions; surfels cpu %llu vulkan %llu; cpu %.2f s, vulkan %.2f s; "
+		"rel RMS band0 RGB %.4f%% band1 RGB %.4f%% band0 A %.4f%% band1 A %.4f%%\n", name, n,
+		o->rays, (unsigned long long)sc.surfels, (unsigned long long)sv.surfels, sc.seconds,
+		sv.seconds, 100 * rel[0], 100 * rel[1], 100 * rel[2], 100 * rel[3]);
+	CHECKF(sv.surfels == sc.surfels, "%s: surfel counts %llu vs %llu", name,
+		(unsigned long long)sv.surfels, (unsigned long long)sc.surfels);
+	CHECKF(rel[0] <= TOL_B0 && rel[2] <= TOL_B0, "%s: band 0 differs %.4f%% / %.4f%% (tolerance %.2f%%)",
+		name, 100 * rel[0], 100 * rel[2], 100 * TOL_B0);
+	CHECKF(rel[1] <= TOL_B1 && rel[3] <= TOL_B1, "%s: band 1 differs %.4f%% / %.4f%% (tolerance %.2f%%)",
+		name, 100 * rel[1], 100 * rel[3], 100 * TOL_B1);
+	if (twice) {
+		float *again = bake_vk(s, pts, n, o, NULL);
+		CHECKF(memcmp(again, vk, (size_t)n * 16 * sizeof(float)) == 0, "%s: two Vulkan bakes differ", name);
+		free(again);
+	}
+	free(cpu);
+	free(vk);
+}
+
+static void oracle_scenes(void)
+{
+	kp_oracle_case c;
+	memset(&c, 0, sizeof c);
+	REQUIRE(kp_oracle_scene_emissive_room(&c) == 0);
+	kp_bake_options o = { .rays = 48, .surfel_spacing = 0.15, .bounces = 3, .seed = 7 };
+	both("emissive room", &c.scene, c.points, c.point_count, &o, true);
+	kp_oracle_case_free(&c);
+	memset(&c, 0, sizeof c);
+	REQUIRE(kp_oracle_scene_sun_court(&c) == 0);
+	kp_bake_options o2 = { .rays = 32, .surfel_spacing = 0.3, .bounces = 2, .seed = 3 };
+	both("sun court", &c.scene, c.points, c.point_count, &o2, false);
+	kp_oracle_case_free(&c);
+}
+
+/* A closed two-sided box with emission: direct-free, all bounce; and no bounces at all. */
+static void furnace(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1.0f, 0.5f, 0.25f, true);
+	double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+	bs_box_inward(&s, lo, hi, m);
+	bs_region(&s, -1.05, -1.05, -1.05, 1.05, 1.05, 1.05);
+	const double pts[] = { 0, 0, 0, 0.4, -0.3, 0.2, -0.5, 0.5, 0.25 };
+	kp_bake_options o = { .rays = 32, .surfel_spacing = 0.1, .bounces = 2 };
+	both("furnace two-sided", &s, pts, 3, &o, false);
+	kp_bake_options o0 = { .rays = 32, .surfel_spacing = 0.1, .bounces = KP_BOUNCES_NONE };
+	both("furnace no bounce", &s, pts, 3, &o0, false);
+	kp_bake_scene_free(&s);
+}
+
+static void sample_world(void)
+{
+	const char *src = getenv("KILN_SOURCE_DIR");
+	char path[4096];
+	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
+	const char *m[1] = { path };
+	kp_world w;
+	kf_error err = { 0 };
+	int rc = kp_world_load(m, 1, NULL, &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	if (rc) {
+		kp_world_free(&w);
+		return;
+	}
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	/* the smallest volume by region volume, every 7th voxel centre */
+	uint32_t best = 0;
+	double best_vol = INFINITY;
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		kf_aabb r = kp_volume_region(&w.volumes[v]);
+		double vol = (r.hi.x - r.lo.x) * (r.hi.y - r.lo.y) * (r.hi.z - r.lo.z);
+		if (vol < best_vol) {
+			best_vol = vol;
+			best = v;
+		}
+	}
+	kp_bake_scene scene;
+	rc = kp_gather_scene(&w, &ix, best, &scene, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	if (rc == 0) {
+		uint32_t dims[3];
+		kp_volume_grid(&w.volumes[best], dims);
+		double *all = kp_volume_points(&w.volumes[best], dims);
+		uint32_t total = dims[0] * dims[1] * dims[2], n = 0;
+		double *pts = malloc(sizeof(double) * 3 * (total / 7 + 1));
+		for (uint32_t i = 0; i < total; i += 7, n++)
+			memcpy(pts + n * 3, all + (size_t)i * 3, sizeof(double) * 3);
+		const kp_volume *vol = &w.volumes[best];
+		kp_bake_options o = { .rays = 32, .surfel_spacing = fmax(vol->bake.surfel_spacing, 0.25),
+			.bounces = 2, .seed = vol->bake.seed };
+		char name[256];
+		snprintf(name, sizeof name, "sample world %s (%u triangles)", vol->name, scene.tri_count);
+		both(name, &scene, pts, n, &o, false);
+		free(all);
+		free(pts);
+		kp_bake_scene_free(&scene);
+	}
+	kp_index_free(&ix);
+	kp_world_free(&w);
+}
+
+static volatile sig_atomic_t g_cancel;
+static int g_calls;
+
+static void cancel_after(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+	(void)user;
+	(void)stage;
+	(void)done;
+	(void)total;
+	if (++g_calls == 6)
+		g_cancel = 1;
+}
+
+static void cancel_and_limits(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1, 1, 1, false);
+	double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+	bs_box_inward(&s, lo, hi, m);
+	bs_region(&s, -1.05, -1.05, -1.05, 1.05, 1.05, 1.05);
+	const double pts[] = { 0, 0, 0 };
+	float sh[16];
+	kf_error err = { 0 };
+	kp_vk_config cfg = { .validation = true, .device = -1 };
+	kp_bake_options o = { .rays = 32, .surfel_spacing = 0.2, .bounces = 2,
+		.progress = cancel_after, .cancel = &g_cancel };
+	int rc = kp_bake_vk_on(&s, pts, 1, &o, &cfg, sh, NULL, &err);
+	CHECKF(rc == -1 && err.id == KF_ERR_CANCELLED, "cancel: rc %d id %d %s", rc, err.id, err.msg);
+	CHECKF(g_calls <= 7, "progress went on for %d calls after cancel", g_calls);
+	CHECKF(cfg.messages == 0, "validation: %s", cfg.first_message);
+
+	/* a region whose list grid needs a texel buffer over 128 MiB (lavapipe's range) */
+	kp_bake_scene big = { 0 };
+	uint32_t mb = bs_material(&big, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	double c0[3] = { 0, 0, 0 }, e1[3] = { 0.01, 0, 0 }, e2[3] = { 0, 0.01, 0 };
+	bs_quad(&big, c0, e1, e2, mb, 0);
+	bs_region(&big, -10, -10, -10, 10, 10, 10);
+	kp_bake_options ob = { .rays = 1, .surfel_spacing = 0.002, .bounces = KP_BOUNCES_NONE };
+	kp_vk_config cfg2 = { .validation = true, .device = -1 };
+	memset(&err, 0, sizeof err);
+	rc = kp_bake_vk_on(&big, pts, 1, &ob, &cfg2, sh, NULL, &err);
+	printf("limit: rc %d: %s\n", rc, err.msg);
+	CHECKF(rc == -1 && err.id == KF_ERR_LIMIT, "limit: rc %d id %d %s", rc, err.id, err.msg);
+	CHECK_CONTAINS(err.msg, "maxStorageBufferRange");
+	CHECKF(cfg2.messages == 0, "validation: %s", cfg2.first_message);
+	kp_bake_scene_free(&big);
+	kp_bake_scene_free(&s);
+}
+
+int main(void)
+{
+	kp_vk_device_info dev[8];
+	uint32_t count = 0;
+	kf_error err = { 0 };
+	int rc = kp_vk_list_devices(dev, 8, &count, &err);
+	CHECKF(rc == 0, "device list: %s", err.msg);
+	for (uint32_t i = 0; i < count && i < 8; i++)
+		printf("device %u: %s (%s), maxStorageBufferRange %llu, subgroup %u%s%s\n", i, dev[i].name,
+			dev[i].type, (unsigned long long)dev[i].max_storage_buffer_range, dev[i].subgroup_size,
+			dev[i].suitable ? "" : ", unsuitable: ", dev[i].suitable ? "" : dev[i].why_not);
+	/* lavapipe is always installed here: no device is a failure, not a skip */
+	REQUIRE(kp_bake_vk_available(NULL, 0));
+	furnace();
+	cancel_and_limits();
+	oracle_scenes();
+	sample_world();
+	return test_finish();
+}
