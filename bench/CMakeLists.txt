@@ -1,5 +1,8 @@
 # Benchmarks print figures side by side with a peer; they are never part of pass/fail.
 # bench: targets
+add_executable(bench_bake_vk bench_bake_vk.c ../tests/oracle/scenes.c)
+target_link_libraries(bench_bake_vk PRIVATE kilnlib)
+target_include_directories(bench_bake_vk PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 add_executable(bench_flatten bench_flatten.c)
 target_link_libraries(bench_flatten PRIVATE kilnlib)
 find_package(embree 3 REQUIRED)

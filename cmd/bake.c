@@ -7,6 +7,7 @@
 
 #include "cmd.h"
 #include "pipeline/bake.h"
+#include "pipeline/bake_vk.h"
 #include "pipeline/blend.h"
 #include "pipeline/deps.h"
 #include "pipeline/gather.h"
@@ -25,6 +26,8 @@ static const char help[] =
 	"  --volume NAME          bake only this volume (wad/volume, or volume when unique);\n"
 	"                         repeatable\n"
 	"  --rays N               ray directions, overriding the settings\n"
+	"  --device auto|cpu|vulkan  baker backend (default auto: Vulkan where a device can bake,\n"
+	"                         else the CPU; which one goes to stderr)\n"
 	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
 	"                         on it\n"
 	"  --root DIR, --allow-outside-root   as for kiln check\n"
@@ -83,6 +86,7 @@ int kc_cmd_bake(int argc, char **argv)
 	const char *out_dir = "out";
 	uint32_t rays = 0, threads = 0;
 	bool quiet = false;
+	const char *device = "auto";
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
 		if (kc_is_help(a)) {
@@ -95,7 +99,13 @@ int kc_cmd_bake(int argc, char **argv)
 			continue;
 		if ((strcmp(a, "-o") == 0 || strcmp(a, "--out") == 0) && i + 1 < argc)
 			out_dir = argv[++i];
-		else if (strcmp(a, "--volume") == 0 && i + 1 < argc)
+		else if (strcmp(a, "--device") == 0 && i + 1 < argc) {
+			device = argv[++i];
+			if (strcmp(device, "auto") && strcmp(device, "cpu") && strcmp(device, "vulkan")) {
+				fprintf(stderr, "kiln bake: --device needs auto, cpu or vulkan, got '%s'\n", device);
+				bad = 1;
+			}
+		} else if (strcmp(a, "--volume") == 0 && i + 1 < argc)
 			only[only_count++] = argv[++i];
 		else if ((strcmp(a, "--rays") == 0 || strcmp(a, "--threads") == 0) && i + 1 < argc) {
 			char *end;
@@ -130,6 +140,17 @@ int kc_cmd_bake(int argc, char **argv)
 	if (rc) {
 		free(only);
 		return rc;
+	}
+	/* the backend is part of every volume's key: pick it before the keys */
+	bool use_vk = strcmp(device, "vulkan") == 0;
+	if (strcmp(device, "auto") == 0) {
+		char name[256] = "";
+		use_vk = kp_bake_vk_available(name, sizeof name);
+		if (!quiet)
+			fprintf(stderr, "kiln bake: device auto: %s%s%s\n", use_vk ? "vulkan (" : "cpu (no Vulkan device)",
+				use_vk ? name : "", use_vk ? ")" : "");
+	} else if (!quiet) {
+		fprintf(stderr, "kiln bake: device %s\n", device);
 	}
 	kp_index ix;
 	kp_index_build(&w, &ix);
@@ -172,7 +193,7 @@ int kc_cmd_bake(int argc, char **argv)
 		for (uint32_t k = 0; k < d.volume_count; k++)
 			dk[k] = keys[d.volumes[k]];
 		kp_volume_key key;
-		kp_volume_key_compute(&w, &ix, v, "cpu", dk, d.volume_count, &key);
+		kp_volume_key_compute(&w, &ix, v, use_vk ? "vulkan" : "cpu", dk, d.volume_count, &key);
 		keys[v] = key.key;
 		free(dk);
 		kp_volume_deps_free(&d);
@@ -216,7 +237,8 @@ int kc_cmd_bake(int argc, char **argv)
 			.cancel = &g_cancel,
 		};
 		kp_bake_stats st = {0};
-		int brc = kp_bake_cpu(&scene, pts, npts, &bo, sh, &st, &err);
+		int brc = use_vk ? kp_bake_vk(&scene, pts, npts, &bo, sh, &st, &err)
+			: kp_bake_cpu(&scene, pts, npts, &bo, sh, &st, &err);
 		if (pr.tty && !quiet)
 			fprintf(stderr, "\r\033[K");
 		kp_bake_scene_free(&scene);
@@ -295,4 +317,38 @@ int kc_cmd_bake(int argc, char **argv)
 	kp_index_free(&ix);
 	kp_world_free(&w);
 	return rc;
+}
+
+/* `kiln devices`: the Vulkan devices the loader sees and whether kiln can bake on them. */
+int kc_cmd_devices(int argc, char **argv)
+{
+	if (argc > 1 && kc_is_help(argv[1])) {
+		fputs("usage: kiln devices\n\nLists the Vulkan devices kiln sees (name, type, Vulkan "
+			"version, key limits)\nand which one `kiln bake --device auto` would use; the CPU "
+			"baker is always there.\n", stdout);
+		return KC_EXIT_OK;
+	}
+	kp_vk_device_info dev[16];
+	uint32_t n = 0;
+	kf_error err = {0};
+	if (kp_vk_list_devices(dev, 16, &n, &err) != 0) {
+		printf("cpu: the reference baker\nvulkan: none (%s)\n", err.msg);
+		return KC_EXIT_OK;
+	}
+	printf("cpu: the reference baker\n");
+	if (n == 0)
+		printf("vulkan: no devices\n");
+	for (uint32_t i = 0; i < n && i < 16; i++) {
+		const kp_vk_device_info *d = &dev[i];
+		printf("vulkan %u: %s (%s), Vulkan %u.%u.%u\n", i, d->name, d->type,
+			VK_API_VERSION_MAJOR(d->api_version), VK_API_VERSION_MINOR(d->api_version),
+			VK_API_VERSION_PATCH(d->api_version));
+		printf("  maxStorageBufferRange %llu, shared memory %u B, workgroup invocations %u, "
+			"workgroup count %u x %u x %u, storage buffers per stage %u, subgroup %u\n",
+			(unsigned long long)d->max_storage_buffer_range, d->max_shared_memory,
+			d->max_workgroup_invocations, d->max_workgroup_count[0], d->max_workgroup_count[1],
+			d->max_workgroup_count[2], d->max_storage_buffers_per_stage, d->subgroup_size);
+		printf("  %s%s\n", d->suitable ? "can bake" : "cannot bake: ", d->suitable ? "" : d->why_not);
+	}
+	return KC_EXIT_OK;
 }

@@ -52,6 +52,7 @@ int kc_cmd_build(int argc, char **argv);
 int kc_cmd_clean(int argc, char **argv);
 int kc_cmd_gc(int argc, char **argv);
 int kc_cmd_inspect(int argc, char **argv);
+int kc_cmd_devices(int argc, char **argv);
 
 /* A wad/volume target name "wad/volume" for a volume. */
 void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n);
