@@ -71,7 +71,9 @@ typedef struct kp_bake_scene {
 	kp_bake_material *materials; uint32_t material_count;
 	kp_bake_light *lights; uint32_t light_count;
 	kf_aabb region;      /* influence region (world AABB of the box grown by the margin):
-	                        surfels and lists cover this; outside it, rays escape to the sky */
+	                        baked at full detail; the triangles given are still the whole
+	                        world (the CPU baker surfelizes what lies outside the region
+	                        coarser with distance, bake_cpu.h), rays that miss them see sky */
 } kp_bake_scene;
 
 typedef struct kp_bake_options {

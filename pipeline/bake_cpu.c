@@ -37,6 +37,7 @@ typedef struct bake {
 	kp_surfels s;
 	float *edirect;        /* 3 per surfel: irradiance from the analytic lights */
 	float *lout;           /* 4 per surfel: outgoing RGB radiance, outgoing sky radiance (A) */
+	float *lprev[2];       /* lout after the previous two passes (the bounce tail's ratio) */
 	double *egather;       /* 4 per surfel: sum over directions of L cos (times weight later) */
 	uint32_t n;            /* directions */
 	double *dirs;
@@ -263,11 +264,50 @@ static int pass(bake *b, int points, int cached, int *built, uint32_t batch, con
 	return 0;
 }
 
+/* The bounces past the last pass, as a geometric tail. After a few passes the change each
+ * pass makes, D_k = L_k - L_(k-1), shrinks by a near-constant ratio r per pass (the transport
+ * operator's leading eigenvalue, about the scene's mean albedo times how closed it is), so
+ * the bounces not run add D_B (r + r^2 + ...) = D_B r / (1 - r). r is measured per channel
+ * over the whole cloud, area-weighted, from the last two changes, and capped (at 0.95) so an
+ * unsettled ratio cannot blow up. Without it B passes miss a fraction ~r^(B+1) of the light
+ * (4 passes in an emissive room of albedo 0.6-0.75: 2.4% too dark). The furnace's closed
+ * box is exactly geometric: there the tail is exact. */
+static void bounce_tail(bake *b)
+{
+	uint32_t S = b->s.count;
+	double num[4] = { 0, 0, 0, 0 }, den[4] = { 0, 0, 0, 0 };
+	for (uint32_t i = 0; i < S; i++) {
+		double a = b->s.area[i];
+		for (int ch = 0; ch < 4; ch++) {
+			double d1 = (double)b->lout[i * 4 + ch] - b->lprev[0][i * 4 + ch];
+			double d0 = (double)b->lprev[0][i * 4 + ch] - b->lprev[1][i * 4 + ch];
+			num[ch] += a * d1;
+			den[ch] += a * d0;
+		}
+	}
+	double gain[4];
+	for (int ch = 0; ch < 4; ch++) {
+		double r = den[ch] > 0 ? num[ch] / den[ch] : 0;
+		r = r < 0 ? 0 : r > 0.95 ? 0.95 : r;
+		gain[ch] = r / (1 - r);
+	}
+	for (uint32_t i = 0; i < S; i++)
+		for (int ch = 0; ch < 4; ch++) {
+			float *lo = b->lout + i * 4 + ch;
+			double d1 = (double)*lo - b->lprev[0][i * 4 + ch];
+			/* a surfel the last pass darkened (noise) gets no tail rather than less light */
+			if (d1 > 0)
+				*lo = (float)(*lo + gain[ch] * d1);
+		}
+}
+
 static void bake_free(bake *b)
 {
 	kp_surfels_free(&b->s);
 	free(b->edirect);
 	free(b->lout);
+	free(b->lprev[0]);
+	free(b->lprev[1]);
 	free(b->egather);
 	free(b->dirs);
 	free(b->shacc);
@@ -329,25 +369,39 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	opt_seeded.seed = opt->seed ? opt->seed : 1;
 	b.opt = &opt_seeded;
 
-	b.bounds = *r;
-	for (uint32_t p = 0; p < point_count; p++)
-		kf_aabb_add(&b.bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
-	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
-	if (b.max_texels > (1ull << 31))
-		return kf_fail(err, KF_ERR_LIMIT,
-			"list grid of %llu texels (region %.1f m across at %.3f m texels): too many",
-			(unsigned long long)b.max_texels,
-			kf_v3_len(kf_v3_sub(b.bounds.hi, b.bounds.lo)), b.texel);
-
-	/* 1. surfels */
+	/* 1. surfels: the region at the spacing, the geometry around it coarser with distance */
+	double far_ratio = tune.far_ratio > 0 ? tune.far_ratio : KP_BAKE_FAR_RATIO;
+	double far_extent = tune.far_extent > 0 ? tune.far_extent : KP_BAKE_FAR_EXTENT;
+	if (tune.far_ratio < 0 || tune.far_extent < 0)
+		far_ratio = far_extent = 0;
+	far_extent *= kf_v3_len(kf_v3_sub(r->hi, r->lo));
 	progress(&b, "surfels", 0, 1);
-	int rc = kp_surfelize(scene, spacing, b.threads, b.cancel, &b.s, err);
+	int rc = kp_surfelize_far(scene, spacing, far_ratio, far_extent, b.threads, b.cancel, &b.s, err);
 	if (rc) {
 		bake_free(&b);
 		return rc < 0 ? -1 : cancelled(err);
 	}
 	progress(&b, "surfels", 1, 1);
 	uint32_t S = b.s.count;
+
+	/* the list grids cover the region, the points and every surfel's footprint */
+	b.bounds = *r;
+	for (uint32_t p = 0; p < point_count; p++)
+		kf_aabb_add(&b.bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
+	for (uint32_t i = 0; i < S; i++) {
+		const float *q = b.s.pos + (size_t)i * 3;
+		double h = 2.0 * b.s.half[i]; /* > the footprint's reach from its centre (1.23 h) */
+		kf_aabb_add(&b.bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
+		kf_aabb_add(&b.bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
+	}
+	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
+	if (b.max_texels > (1ull << 31)) {
+		bake_free(&b);
+		return kf_fail(err, KF_ERR_LIMIT,
+			"list grid of %llu texels (region %.1f m across at %.3f m texels): too many",
+			(unsigned long long)b.max_texels,
+			kf_v3_len(kf_v3_sub(b.bounds.hi, b.bounds.lo)), b.texel);
+	}
 	size_t sn = S ? S : 1;
 
 	/* 2. direct light */
@@ -408,6 +462,16 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	int built = 0;
 
 	/* 4. bounce passes (Jacobi: pass k reads only pass k - 1's outgoing radiance) */
+	int tail = bounces >= 2 && !tune.no_tail;
+	if (tail) {
+		b.lprev[0] = malloc(sizeof(float) * 4 * sn);
+		b.lprev[1] = malloc(sizeof(float) * 4 * sn);
+		if (!b.lprev[0] || !b.lprev[1]) {
+			bake_free(&b);
+			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfels", S);
+		}
+		memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
+	}
 	for (uint32_t k = 1; k <= bounces; k++) {
 		char stage[32];
 		snprintf(stage, sizeof stage, "bounce %u", k);
@@ -417,6 +481,12 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 			b.want_p = 0;
 		}
 		rc = pass(&b, 0, cached, &built, batch, stage, err);
+		if (rc == 0 && tail) {
+			float *t = b.lprev[1];
+			b.lprev[1] = b.lprev[0];
+			b.lprev[0] = t;
+			memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
+		}
 		if (rc == 0)
 			rc = run_outgoing(&b, 1);
 		if (rc) {
@@ -424,6 +494,9 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 			return rc < 0 ? -1 : cancelled(err);
 		}
 	}
+
+	if (tail)
+		bounce_tail(&b);
 
 	/* 5. resolve at the points */
 	if (point_count) {

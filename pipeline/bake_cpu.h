@@ -19,6 +19,12 @@ typedef struct kp_bake_cpu_tuning {
 	double texel_ratio;     /* list texel / surfel spacing, 0 = KP_BAKE_TEXEL_RATIO */
 	double plane_eps;       /* own-plane skip distance / surfel spacing, 0 = KP_BAKE_PLANE_EPS */
 	double shadow_offset;   /* shadow ray origin offset / surfel spacing, 0 = KP_BAKE_SHADOW_OFFSET */
+	double far_ratio;       /* far surfel size / distance outside the region, 0 = KP_BAKE_FAR_RATIO,
+	                           < 0 = no far surfels (clip to the region) */
+	double far_extent;      /* how far beyond the region far surfels are kept / the region's
+	                           diagonal, 0 = KP_BAKE_FAR_EXTENT, < 0 = no far surfels */
+	int no_tail;            /* 1: stop after the bounce passes (no geometric tail for the
+	                           bounces not run): measures what B passes alone give */
 	uint64_t link_budget;   /* bytes for neighbour links kept across passes, 0 = 512 MiB;
 	                           above it the lists are rebuilt each pass in chunks (same bytes) */
 } kp_bake_cpu_tuning;
@@ -34,6 +40,13 @@ typedef struct kp_bake_cpu_tuning {
  * the Vulkan baker until it follows the footprint lists. */
 #define KP_BAKE_CENTRE_TEXEL_RATIO 1.7320508075688772
 #define KP_BAKE_PLANE_EPS 0.05
+/* Geometry outside the region (the bake scene holds whole triangles that touch it: the
+ * ground under a volume runs on for tens of metres) is surfelized too, with cells of about
+ * 0.25 x their distance from the region (about 14 degrees seen from its edge, finer from
+ * inside), kept up to 2 region diagonals out: without it every ray leaving the region low
+ * sees sky instead of ground (forest volumes: A 9% too bright, RGB 13-25% too dark). */
+#define KP_BAKE_FAR_RATIO 0.25
+#define KP_BAKE_FAR_EXTENT 2.0
 #define KP_BAKE_SHADOW_OFFSET 0.1
 
 /* kp_bake_cpu with tuning (NULL = defaults). */

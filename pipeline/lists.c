@@ -100,7 +100,9 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 	l->keys = malloc(sizeof *l->keys * (size_t)keys);
 	l->home = malloc(sizeof *l->home * sn);
 	l->box = malloc(sizeof *l->box * 4 * sn);
-	if (!l->start || !l->keys || !l->home || !l->box) {
+	l->reach = malloc(sizeof *l->reach * (size_t)(max_texels ? max_texels : 1));
+	l->sreach = malloc(sizeof *l->sreach * sn);
+	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach) {
 		kp_lists_free(l);
 		return kf_fail(err, KF_ERR_LIMIT, "out of memory for lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
@@ -117,6 +119,8 @@ void kp_lists_free(kp_lists *l)
 	free(l->keys);
 	free(l->home);
 	free(l->box);
+	free(l->reach);
+	free(l->sreach);
 	memset(l, 0, sizeof *l);
 }
 
@@ -176,7 +180,7 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 	uint64_t nt = (uint64_t)g->w * g->h;
 	memset(l->start, 0, sizeof *l->start * (size_t)(nt + 1));
 	const double *u = g->u, *v = g->v, *d = g->d;
-	double reach = 0;
+	memset(l->reach, 0, sizeof *l->reach * (size_t)nt);
 	/* a hair of slack so a footprint edge that float rounding puts on a texel border still
 	 * lists the texel (the exact test at walk time decides) */
 	double slack = 1e-4 * g->texel;
@@ -189,8 +193,8 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		footprint_edges(s, i, ea, eb);
 		double ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
 		double rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
-		double rd = fabs(dot3(ea, d)) + fabs(dot3(eb, d));
-		reach = fmax(reach, rd);
+		/* rounded up so the float never under-states it */
+		l->sreach[i] = (float)(fabs(dot3(ea, d)) + fabs(dot3(eb, d))) * (1 + 1e-6f) + 1e-7f;
 		int64_t t = texel_at(g, pu, pv);
 		if (t < 0)
 			t = 0; /* cannot happen for surfels inside the bounds; keep memory safe */
@@ -206,7 +210,6 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 				l->start[y * g->w + x + 1]++;
 		total += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
 	}
-	l->reach = reach;
 	if (total > 0xffffffffull)
 		return -1;
 	if (total > l->key_cap) {
@@ -225,9 +228,14 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		uint64_t facing = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0;
 		uint64_t key = ((uint64_t)depth_key(depth) << 32) | (facing << 31) | i;
 		const uint32_t *bx = l->box + (size_t)i * 4;
+		float rd = l->sreach[i];
 		for (uint32_t y = bx[1]; y <= bx[3]; y++)
-			for (uint32_t x = bx[0]; x <= bx[2]; x++)
-				l->keys[l->start[(uint64_t)y * g->w + x]++] = key;
+			for (uint32_t x = bx[0]; x <= bx[2]; x++) {
+				uint64_t t = (uint64_t)y * g->w + x;
+				l->keys[l->start[t]++] = key;
+				if (rd > l->reach[t])
+					l->reach[t] = rd;
+			}
 	}
 	/* the scatter advanced every start to its list's end: shift back */
 	for (uint64_t t = nt; t > 0; t--)
@@ -259,18 +267,19 @@ enum { IDX_MASK = 0x7fffffff, FACING_BIT = 0x80000000u };
 
 /* The first footprint hit by the ray o + t w, t > eps, among list entries [b, e) of one
  * texel, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys).
- * `self` is skipped (the receiver; UINT32_MAX for a point). Returns the link.
+ * the walk is over texel's list; `self` is skipped (the receiver; UINT32_MAX for a point). Returns the link.
  *
  * The list is sorted by centre depth, but a tilted footprint reaches `reach` metres either
  * side of its centre along d: the walk starts that far behind o's depth and stops once a
  * centre lies further than the best hit plus reach. Ties at one distance (a two-sided pair:
  * one place, opposite normals, exactly the same t) go to the side facing the ray's origin. */
 static int32_t first_hit(const kp_lists *l, const kp_surfels *s, const double o[3],
-	const double w[3], double od, int step, uint32_t b, uint32_t e, int64_t k0, uint32_t self,
+	const double w[3], double od, int step, uint64_t texel, int64_t k0, uint32_t self,
 	double eps)
 {
 	const double *dd = w; /* w = step * d */
-	double reach = l->reach;
+	double reach = l->reach[texel];
+	uint32_t b = l->start[texel], e = l->start[texel + 1];
 	int64_t m = k0;
 	/* back up over entries whose centres lie within reach behind the origin */
 	while (m - step >= (int64_t)b && m - step < (int64_t)e) {
@@ -334,7 +343,7 @@ void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_su
 			int step = nd > 0 ? 1 : -1;
 			double o[3] = { pi[0], pi[1], pi[2] };
 			double w[3] = { step * d[0], step * d[1], step * d[2] };
-			out[i] = first_hit(l, s, o, w, dot3(o, w), step, b, e, k, i, plane_eps);
+			out[i] = first_hit(l, s, o, w, dot3(o, w), step, t, k, i, plane_eps);
 		}
 	}
 }
@@ -362,13 +371,13 @@ void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_sur
 		double wp[3] = { d[0], d[1], d[2] }, wm[3] = { -d[0], -d[1], -d[2] };
 		double od = dot3(p, d);
 		if (lo < e)
-			out[2 * i] = first_hit(l, s, p, wp, od, 1, b, e, lo, UINT32_MAX, plane_eps);
+			out[2 * i] = first_hit(l, s, p, wp, od, 1, (uint64_t)t, lo, UINT32_MAX, plane_eps);
 		else if (lo > b)
-			out[2 * i] = first_hit(l, s, p, wp, od, 1, b, e, (int64_t)e - 1, UINT32_MAX, plane_eps);
+			out[2 * i] = first_hit(l, s, p, wp, od, 1, (uint64_t)t, (int64_t)e - 1, UINT32_MAX, plane_eps);
 		if (lo > b)
-			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, b, e, (int64_t)lo - 1, UINT32_MAX,
+			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, (uint64_t)t, (int64_t)lo - 1, UINT32_MAX,
 				plane_eps);
 		else if (lo < e)
-			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, b, e, lo, UINT32_MAX, plane_eps);
+			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, (uint64_t)t, lo, UINT32_MAX, plane_eps);
 	}
 }

@@ -53,10 +53,13 @@ typedef struct kp_lists {
 	uint64_t *keys;      /* (depth key << 32) | (n.d > 0) << 31 | surfel index */
 	uint32_t *home;      /* each surfel's home texel: the one its centre projects into */
 	uint32_t *box;       /* scratch: each surfel's footprint texel box x0, y0, x1, y1 */
+	float *reach;        /* per texel: the largest depth extent (along d) of a footprint in
+	                        its list from that footprint's centre, metres: how far a walk
+	                        must look behind a centre depth (per texel, so the few large far
+	                        surfels lengthen only the walks of the texels they cover) */
+	float *sreach;       /* scratch: each surfel's depth extent */
 	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
-	double reach;        /* largest depth extent (along d) of any footprint from its centre,
-	                        metres: how far a list walk must look behind a centre depth */
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */

@@ -202,10 +202,58 @@ static void emit(const kp_bake_scene *scene, const kp_bake_tri *t, uint32_t ti,
 	}
 }
 
+/* Where and how coarsely surfels are kept: inside `keep` (the region, or the region grown
+ * for far geometry); a grid cell whose nearest point lies r metres from the region (in the
+ * sampling plane's two axes, so every triangle of a surface picks the same cells) may be
+ * merged into cells of up to far_ratio * r (powers of two of the spacing, at most 2^MAX_LOD):
+ * far geometry still occludes and reflects what leaves the region, at a cost that grows with
+ * the log of its extent rather than its area. far_ratio 0: every cell at the spacing. */
+typedef struct lod {
+	kf_aabb keep, region;
+	double far_ratio;
+} lod;
+
+enum { MAX_LOD = 8 };
+
+/* The coarsest level a level-`level` cell (ix, iy) may be merged into. */
+static int cell_lod(const lod *lo, const tri_setup *s, double spacing, int level, int64_t ix,
+	int64_t iy)
+{
+	if (!(lo->far_ratio > 0))
+		return 0;
+	const double *rl = &lo->region.lo.x, *rh = &lo->region.hi.x;
+	double size = spacing * (double)(1 << level);
+	double x0 = ix * size, y0 = iy * size;
+	double dx = fmax(0.0, fmax(rl[s->ax] - (x0 + size), x0 - rh[s->ax]));
+	double dy = fmax(0.0, fmax(rl[s->ay] - (y0 + size), y0 - rh[s->ay]));
+	double want = lo->far_ratio * sqrt(dx * dx + dy * dy) / spacing;
+	int l = 0;
+	while (l < MAX_LOD && want >= (double)(2 << l))
+		l++;
+	return l;
+}
+
+/* Whether the level-`level` cell (ix, iy) is a leaf of the cell tree: coarse enough for its
+ * distance, and no coarser ancestor is (each plane point lies in exactly one leaf). */
+static bool cell_is_leaf(const lod *lo, const tri_setup *s, double spacing, int level,
+	int64_t ix, int64_t iy)
+{
+	if (!(lo->far_ratio > 0))
+		return level == 0;
+	if (cell_lod(lo, s, spacing, level, ix, iy) < level)
+		return false;
+	for (int up = level + 1; up <= MAX_LOD; up++) {
+		int64_t div = (int64_t)1 << (up - level);
+		if (cell_lod(lo, s, spacing, up, floor_div(ix, div), floor_div(iy, div)) >= up)
+			return false;
+	}
+	return true;
+}
+
 /* Counts (out == NULL) or writes from index base the surfels of triangle ti; returns the
  * count. */
-static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spacing,
-	kp_surfels *out, uint32_t base)
+static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t ti,
+	double spacing, kp_surfels *out, uint32_t base)
 {
 	const kp_bake_tri *t = &scene->tris[ti];
 	tri_setup s;
@@ -217,19 +265,34 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 	/* a grid cell's area on this plane: the share of the triangle a grid sample stands for
 	 * (independent of how many of its samples the region clips away) */
 	double dom = fmax(fabs(s.ng[0]), fmax(fabs(s.ng[1]), fabs(s.ng[2])));
-	double cell_area = spacing * spacing / dom;
-	if (s.area2 > 0) {
+	int top = lo->far_ratio > 0 ? MAX_LOD : 0;
+	int64_t minx = s.x[0], maxx = s.x[0], miny = s.y[0], maxy = s.y[0];
+	for (int v = 1; v < 3; v++) {
+		if (s.x[v] < minx) minx = s.x[v];
+		if (s.x[v] > maxx) maxx = s.x[v];
+		if (s.y[v] < miny) miny = s.y[v];
+		if (s.y[v] > maxy) maxy = s.y[v];
+	}
+	for (int level = 0; level <= top && s.area2 > 0; level++) {
+		int64_t step = (int64_t)SUBPIX << level;
+		double cell_area = spacing * spacing * (double)((int64_t)1 << (2 * level)) / dom;
+		double half = 0.5 * spacing * (double)(1 << level);
 		double inv = 1.0 / (double)s.area2;
-		for (int64_t iy = s.iy0; iy <= s.iy1; iy++) {
-			int64_t py = iy * SUBPIX + SUBPIX / 2;
-			for (int64_t ix = s.ix0; ix <= s.ix1; ix++) {
-				int64_t px = ix * SUBPIX + SUBPIX / 2;
+		/* grid point i of this level sits at i * step + step / 2 */
+		int64_t ix0 = -floor_div(-(minx - step / 2), step), ix1 = floor_div(maxx - step / 2, step);
+		int64_t iy0 = -floor_div(-(miny - step / 2), step), iy1 = floor_div(maxy - step / 2, step);
+		for (int64_t iy = iy0; iy <= iy1; iy++) {
+			int64_t py = iy * step + step / 2;
+			for (int64_t ix = ix0; ix <= ix1; ix++) {
+				int64_t px = ix * step + step / 2;
 				int64_t e[3];
 				for (int k = 0; k < 3; k++) {
 					int j = (k + 1) % 3;
 					e[k] = (s.x[j] - s.x[k]) * (py - s.y[k]) - (s.y[j] - s.y[k]) * (px - s.x[k]);
 				}
 				if (e[0] + s.bias[0] < 0 || e[1] + s.bias[1] < 0 || e[2] + s.bias[2] < 0)
+					continue;
+				if (!cell_is_leaf(lo, &s, spacing, level, ix, iy))
 					continue;
 				inside++;
 				/* barycentric of setup vertex k = edge function of the opposite edge */
@@ -240,10 +303,10 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 				double q[3];
 				for (int c = 0; c < 3; c++)
 					q[c] = lam[0] * t->p[0][c] + lam[1] * t->p[1][c] + lam[2] * t->p[2][c];
-				if (!in_region(&scene->region, q))
+				if (!in_region(&lo->keep, q))
 					continue;
 				if (out)
-					emit(scene, t, ti, &s, lam, q, cell_area, 0.5 * spacing, out, base + n, 0);
+					emit(scene, t, ti, &s, lam, q, cell_area, half, out, base + n, 0);
 				n += sides;
 			}
 		}
@@ -254,7 +317,7 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 		double lam[3] = { 1.0 / 3, 1.0 / 3, 1.0 / 3 }, q[3];
 		for (int c = 0; c < 3; c++)
 			q[c] = (t->p[0][c] + (double)t->p[1][c] + t->p[2][c]) / 3.0;
-		if (in_region(&scene->region, q)) {
+		if (in_region(&lo->keep, q)) {
 			/* footprint: a square of the triangle's projected area, so it occludes about as
 			 * much as the triangle does */
 			if (out)
@@ -268,6 +331,7 @@ static uint32_t tri_raster(const kp_bake_scene *scene, uint32_t ti, double spaci
 
 typedef struct sz_ctx {
 	const kp_bake_scene *scene;
+	const lod *lo;
 	double spacing;
 	uint32_t *counts;
 	uint64_t *offsets;
@@ -279,7 +343,7 @@ static void sz_count(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 	(void)worker;
 	sz_ctx *c = vctx;
 	for (uint64_t t = b; t < e; t++)
-		c->counts[t] = tri_raster(c->scene, (uint32_t)t, c->spacing, NULL, 0);
+		c->counts[t] = tri_raster(c->scene, c->lo, (uint32_t)t, c->spacing, NULL, 0);
 }
 
 static void sz_fill(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
@@ -288,12 +352,25 @@ static void sz_fill(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 	sz_ctx *c = vctx;
 	for (uint64_t t = b; t < e; t++)
 		if (c->counts[t])
-			tri_raster(c->scene, (uint32_t)t, c->spacing, c->out, (uint32_t)c->offsets[t]);
+			tri_raster(c->scene, c->lo, (uint32_t)t, c->spacing, c->out,
+				(uint32_t)c->offsets[t]);
 }
 
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err)
 {
+	return kp_surfelize_far(scene, spacing, 0, 0, threads, cancel, out, err);
+}
+
+int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_ratio,
+	double far_extent, uint32_t threads, volatile sig_atomic_t *cancel, kp_surfels *out,
+	kf_error *err)
+{
+	lod lo = { .keep = scene->region, .region = scene->region, .far_ratio = far_ratio };
+	if (far_extent > 0) {
+		lo.keep.lo = kf_v3_sub(lo.keep.lo, kf_v3(far_extent, far_extent, far_extent));
+		lo.keep.hi = kf_v3_add(lo.keep.hi, kf_v3(far_extent, far_extent, far_extent));
+	}
 	memset(out, 0, sizeof *out);
 	if (!(spacing > 0) || !isfinite(spacing))
 		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing %g is not a positive length", spacing);
@@ -310,7 +387,7 @@ int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 						"triangle %u vertex %d is at %g, beyond %g m for surfel spacing %g m", t, v,
 						(double)tr->p[v][c], limit, spacing);
 	}
-	sz_ctx c = { .scene = scene, .spacing = spacing };
+	sz_ctx c = { .scene = scene, .lo = &lo, .spacing = spacing };
 	c.counts = malloc(sizeof *c.counts * (scene->tri_count ? scene->tri_count : 1));
 	c.offsets = malloc(sizeof *c.offsets * (scene->tri_count ? scene->tri_count : 1));
 	if (!c.counts || !c.offsets) {

@@ -53,6 +53,16 @@ typedef struct kp_surfels {
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err);
 
+/* kp_surfelize that also keeps the geometry outside the region, up to far_extent metres
+ * beyond it, merging grid cells whose nearest point lies r metres outside the region (in the
+ * sampling plane's axes) into cells of up to far_ratio * r (powers of two of the spacing,
+ * at most 256 x): the bake scene's triangles are the whole world (bake.h), and a ray that
+ * leaves the region must still meet the ground and walls beyond it (else the far ground
+ * reads as sky). far_ratio 0 and far_extent 0 are kp_surfelize. */
+int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_ratio,
+	double far_extent, uint32_t threads, volatile sig_atomic_t *cancel, kp_surfels *out,
+	kf_error *err);
+
 /* Releases the arrays of a kp_surfels and zeroes it. */
 void kp_surfels_free(kp_surfels *s);
 

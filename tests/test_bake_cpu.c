@@ -81,17 +81,19 @@ static void furnace(double albedo, uint32_t bounces, double tol_rel)
 
 /* ---- ground plane under the unit sky ---- */
 
-/* The region clips the plane to a square of half-width R, and beyond the region rays escape
- * to the sky (bake.h), so the exact answer at height h over its centre is the sky minus that
- * square: A0 = Y0 (4 pi - Omega + a Omega), A_y = Y1 pi F (1 - a), where Omega and F are the
- * square's solid angle and view factor and a the (grey) albedo whose surfels, lit by the
- * full upper sky (irradiance pi), send sky radiance a. An infinite plane gives sqrt(pi) (1 + a)
- * and Y1 pi (1 - a). Tolerance from the direction count: the set puts exactly N of its 2N
- * samples in any hemisphere, so the upper sky is exact; what is left is which samples of the
- * thin band between the horizon and the square's rim (atan(h / R) = 4.3 degrees, narrower
- * than the 6-degree sample spacing at N = 512) escape: allow K = 10 samples of weight
- * w = 4 pi / 2N there, i.e. Y0 K w on A0, Y1 K w on A_x and A_z, and Y1 K w sin(rim) on A_y
- * (|w_y| <= sin(rim) in the band). */
+/* The bake scene's triangles are the whole world (bake.h): the plane is a square of
+ * half-width 2R, the region covers only its middle (half-width R) at the surfel spacing and
+ * the rest is surfelized coarser with distance (far surfels), so the exact answer at height
+ * h over its centre is the sky minus the whole square: A0 = Y0 (4 pi - Omega + a Omega),
+ * A_y = Y1 pi F (1 - a), where Omega and F are the square's solid angle and view factor and
+ * a the (grey) albedo whose surfels, lit by the full upper sky (irradiance pi), send sky
+ * radiance a. An infinite plane gives sqrt(pi) (1 + a) and Y1 pi (1 - a). Tolerance from the
+ * direction count: the set puts exactly N of its 2N samples in any hemisphere, so the upper
+ * sky is exact; what is left is which samples of the thin band between the horizon and the
+ * square's rim (atan(h / 2R) = 2.1 degrees, narrower than the 6-degree sample spacing at
+ * N = 512; the far surfels place the rim to within half a cell, 0.1 degree) escape: allow
+ * K = 10 samples of weight w = 4 pi / 2N there, i.e. Y0 K w on A0, Y1 K w on A_x and A_z,
+ * and Y1 K w sin(rim) on A_y (|w_y| <= sin(rim) in the band). */
 static void ground_plane(double albedo)
 {
 	kp_bake_scene s = { 0 };
@@ -104,9 +106,10 @@ static void ground_plane(double albedo)
 	kp_bake_options o = { .rays = 512, .surfel_spacing = 0.25, .bounces = 1, .threads = 2 };
 	kp_bake_stats st;
 	float *sh = bake(&s, pts, 1, &o, NULL, &st);
-	double om = bs_solid_angle_rect(-R, R, -R, R, 0, 0, h), f = bs_view_factor_rect(-R, R, -R, R, 0, 0, h);
+	double om = bs_solid_angle_rect(-2 * R, 2 * R, -2 * R, 2 * R, 0, 0, h);
+	double f = bs_view_factor_rect(-2 * R, 2 * R, -2 * R, 2 * R, 0, 0, h);
 	double want0 = Y0 * (4 * M_PI - om + albedo * om), wanty = Y1 * M_PI * f * (1 - albedo);
-	double w = 4 * M_PI / (2.0 * o.rays), K = 10, rim = atan(h / R);
+	double w = 4 * M_PI / (2.0 * o.rays), K = 10, rim = atan(h / (2 * R));
 	double tol0 = Y0 * K * w, tolxz = Y1 * K * w, toly = Y1 * K * w * sin(rim);
 	printf("ground plane a=%.2f (%llu surfels, %.2f s): A0 %.5f want %.5f (err %.3f%%; infinite plane "
 		"%.5f), A_y %.5f want %.5f (err %.3f%%), A_x %.5f A_z %.5f, RGB0 %.3g\n", albedo,
@@ -129,11 +132,10 @@ static void ground_plane(double albedo)
  * 2 x 2 m and black, the point between them off-centre. Per channel only one plate shines, so
  * the band-1 y coefficient is Y1 times the irradiance on a normal facing that plate,
  * Le pi F (F the closed-form view factor summed over four corner rectangles), and band 0 is
- * Y0 Le Omega. Tolerance 5%, measured +2.2..3.6% (F) and +4.1..4.7% (Omega) at 5 cm spacing
- * and 2048 directions: free plate edges fatten in the lists. A ray counts as a hit when its
- * texel holds a surfel, so an edge grows by (t - h cos(theta)) / 2 in the list plane, t the
- * texel, h the spacing, theta the view angle off the plate normal; texel ratio 1 measured
- * +0.8..2.4% but leaks sky inside closed rooms (see the furnace A figures). */
+ * Y0 Le Omega. Tolerance 5%. The earlier centre-only lists (a ray hit when its texel held
+ * any surfel of the plate) fattened the free edges by (t - h cos(theta)) / 2, measured
+ * +2.2..3.6% (F) and +4.1..4.7% (Omega); with footprint lists and the exact ray-footprint
+ * test it measures -0.2..+0.1%. */
 static void parallel_plates(void)
 {
 	kp_bake_scene s = { 0 };
