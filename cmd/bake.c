@@ -13,6 +13,7 @@
 #include "pipeline/gather.h"
 #include "pipeline/key.h"
 #include "pipeline/output.h"
+#include "pipeline/progress.h"
 
 static const char help[] =
 	"usage: kiln bake [options] WAD...\n"
@@ -40,6 +41,7 @@ typedef struct progress {
 	const char *id;
 	uint32_t index, total;
 	bool tty, quiet;
+	uint32_t bounces;
 	struct timespec start, last;
 	int last_pct;
 } progress;
@@ -59,14 +61,14 @@ static void on_progress(void *user, const char *stage, uint64_t done, uint64_t t
 	if (p->quiet || total == 0)
 		return;
 	double el = since(&p->start);
-	double frac = (double)done / (double)total;
-	int pct = (int)(frac * 100);
+	double frac = kp_bake_fraction(stage, done, total, p->bounces);
+	int pct = (int)((double)done / (double)total * 100);
 	if (p->tty) {
 		if (since(&p->last) < 0.1 && done != total)
 			return;
 		clock_gettime(CLOCK_MONOTONIC, &p->last);
 		char left[32] = "";
-		if (frac > 0.02 && done < total)
+		if (frac > 0.02 && frac < 1)
 			snprintf(left, sizeof left, "  %.0f s left", el / frac * (1 - frac));
 		fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu%s", p->index, p->total, p->id, stage,
 			(unsigned long long)done, (unsigned long long)total, left);
@@ -226,6 +228,7 @@ int kc_cmd_bake(int argc, char **argv)
 			.last_pct = -100};
 		clock_gettime(CLOCK_MONOTONIC, &pr.start);
 		const kp_volume *vol = &w.volumes[v];
+		pr.bounces = vol->bake.bounces;
 		kp_bake_options bo = {
 			.rays = rays ? rays : vol->bake.rays,
 			.surfel_spacing = vol->bake.surfel_spacing,

@@ -125,8 +125,11 @@ static void on_event(void *user, const kp_build_event *ev)
 			if (n - p->last_status < 0.1 && ev->done != ev->work)
 				break;
 			p->last_status = n;
-			fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu", ev->index, ev->total, ev->id,
-				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work);
+			char left[32] = "";
+			if (ev->fraction > 0.02 && ev->fraction < 1)
+				snprintf(left, sizeof left, "  %.0f s left", ev->seconds / ev->fraction * (1 - ev->fraction));
+			fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu%s", ev->index, ev->total, ev->id,
+				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, left);
 			p->printed_status = 1;
 		}
 		break;

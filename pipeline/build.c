@@ -22,6 +22,7 @@
 #include "index.h"
 #include "key.h"
 #include "output.h"
+#include "progress.h"
 #include "statcache.h"
 
 const char *const kp_volume_output_exts[7] = {"kvol", "sh0.ktx2", "sh1.ktx2", "sh2.ktx2",
@@ -141,14 +142,15 @@ static void emit(ctx *c, kp_build_event *ev)
 		c->opt->event(c->opt->user, ev);
 }
 
-typedef struct prog { ctx *c; target *t; } prog;
+typedef struct prog { ctx *c; target *t; double start; uint32_t bounces; } prog;
 
 static void on_progress(void *user, const char *stage, uint64_t done, uint64_t total)
 {
 	prog *p = user;
 	pthread_mutex_lock(&p->c->mu);
 	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->id, .key_hex = p->t->key_hex,
-		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total};
+		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total,
+		.seconds = now_s() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
 	emit(p->c, &ev);
 	pthread_mutex_unlock(&p->c->mu);
 }
@@ -175,7 +177,7 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 	double *pts = kp_volume_points(vol, dims);
 	uint32_t npts = dims[0] * dims[1] * dims[2];
 	float *sh = malloc((size_t)npts * KP_SH_FLOATS * sizeof *sh);
-	prog pr = {c, t};
+	prog pr = {c, t, now_s(), vol->bake.bounces};
 	kp_bake_options bo = {
 		.rays = vol->bake.rays,
 		.surfel_spacing = vol->bake.surfel_spacing,

@@ -35,7 +35,8 @@ typedef struct kp_build_event {
 	const char *id;        /* "wad/volume" */
 	const char *key_hex;   /* the target's key */
 	uint32_t index, total; /* 1-based position among the targets with work, their count */
-	double seconds;        /* FINISHED/FAILED/CACHED: time of this target */
+	double seconds;        /* FINISHED/FAILED/CACHED: time of this target; PROGRESS: so far */
+	double fraction;       /* PROGRESS: how much of this bake is done, 0..1 (progress.h) */
 	const char *stage; uint64_t done, work; /* PROGRESS */
 	const char *reason;    /* PLANNED: "new", "key changed", "output missing", "output modified" */
 	const char *explain;   /* PLANNED with explain: the input diff, "  line\n"... */
