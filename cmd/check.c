@@ -17,32 +17,18 @@ static const char help[] =
 
 int kc_cmd_check(int argc, char **argv)
 {
-	kc_world_args wa = {0};
-	wa.wads = calloc((size_t)argc, sizeof *wa.wads);
-	int bad = 0;
-	for (int i = 1; i < argc; i++) {
-		if (kc_is_help(argv[i])) {
-			fputs(help, stdout);
-			free(wa.wads);
-			return KC_EXIT_OK;
-		}
-		if (kc_world_arg(argc, argv, &i, &wa, &bad))
-			continue;
-		if (argv[i][0] == '-') {
-			fprintf(stderr, "kiln check: unknown option '%s'\n", argv[i]);
-			bad = 1;
-			continue;
-		}
-		wa.wads[wa.wad_count++] = argv[i];
+	kc_world_args wa;
+	int rc = kc_parse_world_args(argc, argv, 1, "check", help, &wa, NULL, NULL);
+	if (rc == 0 && wa.wad_count == 0) {
+		fputs(help, stderr);
+		rc = KC_EXIT_USAGE;
 	}
-	if (bad || wa.wad_count == 0) {
-		if (!bad)
-			fputs(help, stderr);
+	if (rc) {
 		free(wa.wads);
-		return KC_EXIT_USAGE;
+		return rc < 0 ? KC_EXIT_OK : rc;
 	}
 	kp_world w;
-	int rc = kc_load_world(&wa, &w);
+	rc = kc_load_world(&wa, &w);
 	free(wa.wads);
 	if (rc)
 		return rc;

@@ -36,6 +36,14 @@ int kc_exit_for(kf_error_id id);
 /* Handles --root/--allow-outside-root at argv[*i]; true when it consumed an argument. */
 bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
 
+/* Parses argv[first..] of command cmd: --help prints help to stdout; --root and
+ * --allow-outside-root fill wa; other options go to extra (may be NULL), which returns how many
+ * arguments it consumed (0: unknown option, -1: a bad value it has reported); the rest are wad
+ * manifests. Returns 0 to go on, -1 when help was printed (exit 0), or KC_EXIT_USAGE. wa->wads
+ * is malloc'd: free it. Needing at least one wad is the caller's check. */
+int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const char *help,
+	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user);
+
 /* Loads the world named by wa (default: every *.wad.json named, or manifests/world.wad.json
  * is NOT assumed: at least one is required). Prints warnings. Returns 0 or an exit code. */
 int kc_load_world(const kc_world_args *wa, kp_world *w);

@@ -70,3 +70,35 @@ void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n)
 {
 	snprintf(out, n, "%s/%s", w->wads[w->volumes[vi].wad].name, w->volumes[vi].name);
 }
+
+int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const char *help,
+	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user)
+{
+	memset(wa, 0, sizeof *wa);
+	wa->wads = calloc((size_t)argc + 1, sizeof *wa->wads);
+	int bad = 0;
+	for (int i = first; i < argc; i++) {
+		if (kc_is_help(argv[i])) {
+			fputs(help, stdout);
+			return -1;
+		}
+		if (kc_world_arg(argc, argv, &i, wa, &bad))
+			continue;
+		int used = extra ? extra(user, argc, argv, i) : 0;
+		if (used < 0) {
+			bad = 1;
+			continue;
+		}
+		if (used > 0) {
+			i += used - 1;
+			continue;
+		}
+		if (argv[i][0] == '-') {
+			fprintf(stderr, "kiln %s: unknown option '%s' (kiln %s --help)\n", cmd, argv[i], cmd);
+			bad = 1;
+			continue;
+		}
+		wa->wads[wa->wad_count++] = argv[i];
+	}
+	return bad ? KC_EXIT_USAGE : 0;
+}

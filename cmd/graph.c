@@ -187,47 +187,39 @@ static void print_dot(const graph_data *g)
 	printf("}\n");
 }
 
+static int graph_option(void *user, int argc, char **argv, int i)
+{
+	const char **format = user;
+	if (strcmp(argv[i], "--format") == 0 && i + 1 < argc) {
+		*format = argv[i + 1];
+		return 2;
+	}
+	if (strncmp(argv[i], "--format=", 9) == 0) {
+		*format = argv[i] + 9;
+		return 1;
+	}
+	return 0;
+}
+
 int kc_cmd_graph(int argc, char **argv)
 {
-	kc_world_args wa = {0};
-	wa.wads = calloc((size_t)argc, sizeof *wa.wads);
+	kc_world_args wa;
 	const char *format = "json";
-	int bad = 0;
-	for (int i = 1; i < argc; i++) {
-		if (kc_is_help(argv[i])) {
-			fputs(graph_help, stdout);
-			free(wa.wads);
-			return KC_EXIT_OK;
-		}
-		if (kc_world_arg(argc, argv, &i, &wa, &bad))
-			continue;
-		if (strcmp(argv[i], "--format") == 0 && i + 1 < argc) {
-			format = argv[++i];
-			continue;
-		}
-		if (strncmp(argv[i], "--format=", 9) == 0) {
-			format = argv[i] + 9;
-			continue;
-		}
-		if (argv[i][0] == '-') {
-			fprintf(stderr, "kiln graph: unknown option '%s'\n", argv[i]);
-			bad = 1;
-			continue;
-		}
-		wa.wads[wa.wad_count++] = argv[i];
-	}
-	if (strcmp(format, "json") && strcmp(format, "dot")) {
+	int rc = kc_parse_world_args(argc, argv, 1, "graph", graph_help, &wa, graph_option, &format);
+	if (rc == 0 && strcmp(format, "json") && strcmp(format, "dot")) {
 		fprintf(stderr, "kiln graph: --format must be json or dot, not '%s'\n", format);
-		bad = 1;
+		rc = KC_EXIT_USAGE;
 	}
-	if (bad || wa.wad_count == 0) {
-		if (!bad)
-			fputs(graph_help, stderr);
+	if (rc == 0 && wa.wad_count == 0) {
+		fputs(graph_help, stderr);
+		rc = KC_EXIT_USAGE;
+	}
+	if (rc) {
 		free(wa.wads);
-		return KC_EXIT_USAGE;
+		return rc < 0 ? KC_EXIT_OK : rc;
 	}
 	graph_data g;
-	int rc = load_graph(&wa, &g);
+	rc = load_graph(&wa, &g);
 	free(wa.wads);
 	if (rc)
 		return rc;
@@ -251,32 +243,18 @@ int kc_cmd_query(int argc, char **argv)
 	}
 	bool rdeps = strcmp(argv[1], "rdeps") == 0;
 	const char *target = argv[2];
-	kc_world_args wa = {0};
-	wa.wads = calloc((size_t)argc, sizeof *wa.wads);
-	int bad = 0;
-	for (int i = 3; i < argc; i++) {
-		if (kc_is_help(argv[i])) {
-			fputs(query_help, stdout);
-			free(wa.wads);
-			return KC_EXIT_OK;
-		}
-		if (kc_world_arg(argc, argv, &i, &wa, &bad))
-			continue;
-		if (argv[i][0] == '-') {
-			fprintf(stderr, "kiln query: unknown option '%s'\n", argv[i]);
-			bad = 1;
-			continue;
-		}
-		wa.wads[wa.wad_count++] = argv[i];
+	kc_world_args wa;
+	int rc = kc_parse_world_args(argc, argv, 3, "query", query_help, &wa, NULL, NULL);
+	if (rc == 0 && wa.wad_count == 0) {
+		fprintf(stderr, "kiln query: name the wad manifests to load after the target\n");
+		rc = KC_EXIT_USAGE;
 	}
-	if (bad || wa.wad_count == 0) {
-		if (!bad)
-			fprintf(stderr, "kiln query: name the wad manifests to load after the target\n");
+	if (rc) {
 		free(wa.wads);
-		return KC_EXIT_USAGE;
+		return rc < 0 ? KC_EXIT_OK : rc;
 	}
 	graph_data g;
-	int rc = load_graph(&wa, &g);
+	rc = load_graph(&wa, &g);
 	free(wa.wads);
 	if (rc)
 		return rc;
