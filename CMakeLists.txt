@@ -68,6 +68,7 @@ set(KILN_PIPELINE_SOURCES
   pipeline/varres.c
   pipeline/atlas.c
   pipeline/seam.c
+  pipeline/volbake.c
   pipeline/index.c
   pipeline/deps.c
   pipeline/gather.c

@@ -13,6 +13,7 @@
 #include "pipeline/gather.h"
 #include "pipeline/key.h"
 #include "pipeline/output.h"
+#include "pipeline/volbake.h"
 #include "pipeline/progress.h"
 
 static const char help[] =
@@ -214,16 +215,6 @@ int kc_cmd_bake(int argc, char **argv)
 		char id[1200];
 		kc_volume_id(&w, v, id, sizeof id);
 		kf_error err = {0};
-		kp_bake_scene scene;
-		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0) {
-			rc = kc_report(&err);
-			break;
-		}
-		uint32_t dims[3];
-		kp_volume_grid(&w.volumes[v], dims);
-		double *pts = kp_volume_points(&w.volumes[v], dims);
-		uint32_t npts = dims[0] * dims[1] * dims[2];
-		float *sh = malloc((size_t)npts * KP_SH_FLOATS * sizeof *sh);
 		progress pr = {.id = id, .index = ++done, .total = total, .tty = isatty(2), .quiet = quiet,
 			.last_pct = -100};
 		clock_gettime(CLOCK_MONOTONIC, &pr.start);
@@ -239,17 +230,14 @@ int kc_cmd_bake(int argc, char **argv)
 			.progress_user = &pr,
 			.cancel = &g_cancel,
 		};
-		kp_bake_stats st = {0};
-		int brc = use_vk ? kp_bake_vk(&scene, pts, npts, &bo, sh, &st, &err)
-			: kp_bake_cpu(&scene, pts, npts, &bo, sh, &st, &err);
-		if (pr.tty && !quiet)
-			fprintf(stderr, "\r\033[K");
-		kp_bake_scene_free(&scene);
-		free(pts);
-		if (brc != 0) {
-			free(sh);
-			rc = kc_report(&err);
-			break;
+		kp_hash key = keys[v];
+		if (rays && rays != vol->bake.rays) {
+			/* an override makes a different bake: say so in the stored key */
+			kp_hasher h;
+			kp_hasher_init(&h);
+			kp_hasher_hash(&h, "key", &keys[v]);
+			kp_hasher_u64(&h, "rays", rays);
+			key = kp_hasher_final(&h);
 		}
 		/* offline blending: the overlap takes the higher-priority volumes' baked result (they
 		 * bake first: order is by priority) */
@@ -267,38 +255,33 @@ int kc_cmd_bake(int argc, char **argv)
 			bpp[bn] = bp[bn];
 			bn++;
 		}
-		int blrc = kp_blend_volume(&w, v, dims, sh, bpp, bn, NULL, &err);
+		/* gather, grid (uniform or variable resolution), bake, blend, encode:
+		 * pipeline/volbake.h */
+		kp_volume_bake vb;
+		int brc = kp_volume_bake_run(&w, &ix, v, use_vk ? kp_bake_vk : kp_bake_cpu, &bo, bpp, bn,
+			&key, &vb, &err);
 		free(bpp);
 		free(bp);
 		kp_volume_deps_free(&bd);
-		if (blrc != 0) {
-			free(sh);
+		if (pr.tty && !quiet)
+			fprintf(stderr, "\r\033[K");
+		if (brc != 0) {
 			rc = kc_report(&err);
 			break;
 		}
-		kp_hash key = keys[v];
-		if (rays && rays != vol->bake.rays) {
-			/* an override makes a different bake: say so in the stored key */
-			kp_hasher h;
-			kp_hasher_init(&h);
-			kp_hasher_hash(&h, "key", &keys[v]);
-			kp_hasher_u64(&h, "rays", rays);
-			key = kp_hasher_final(&h);
-		}
-		kf_volume kv;
+		kp_bake_stats st = vb.stats;
 		kf_volume_stats vs = {0};
-		int64_t bytes = -1;
-		if (kp_output_volume(&w, v, dims, sh, &key, &kv, &err) == 0)
-			bytes = kp_output_write_volume(&w, v, &kv, sh, out_dir, &vs, &err);
-		kf_volume_free(&kv);
-		free(sh);
+		int64_t bytes = kp_output_write_volume(&w, v, &vb.vol, vb.sh, out_dir, &vs, &err);
+		char res[256];
+		kp_volume_bake_describe(&vb, res, sizeof res);
+		kp_volume_bake_free(&vb);
 		if (bytes < 0) {
 			rc = kc_report(&err);
 			break;
 		}
-		printf("baked %s: %ux%ux%u voxels, %llu surfels, %llu directions, %.2f s; "
+		printf("baked %s: %s, %llu surfels, %llu directions, %.2f s; "
 			"SH %llu -> %llu bytes (%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)\n",
-			id, dims[0], dims[1], dims[2], (unsigned long long)st.surfels,
+			id, res, (unsigned long long)st.surfels,
 			(unsigned long long)st.directions, st.seconds, (unsigned long long)vs.bytes_float,
 			(unsigned long long)vs.bytes_stored,
 			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,

@@ -60,8 +60,13 @@ int kc_cmd_inspect(int argc, char **argv)
 		printf("file: %s\n", argv[i]);
 		printf("volume: %s/%s\n", v.wad, v.name);
 		printf("priority: %d\n", v.priority);
-		printf("grid: %ux%ux%u voxels (%zu), voxel size %.4g m as authored\n", v.dims[0], v.dims[1], v.dims[2],
-			n, v.voxel_size);
+		if (v.layout == 1)
+			printf("grid: variable resolution (layout 1), atlas %ux%ux%u texels (%zu), voxel size %.4g m "
+				"as authored (the finest spacing allowed)\n", v.dims[0], v.dims[1], v.dims[2], n,
+				v.voxel_size);
+		else
+			printf("grid: %ux%ux%u voxels (%zu), voxel size %.4g m as authored\n", v.dims[0], v.dims[1],
+				v.dims[2], n, v.voxel_size);
 		printf("transform:");
 		for (int k = 0; k < 16; k++)
 			printf(" %.9g", v.transform.m[k]);
@@ -73,9 +78,21 @@ int kc_cmd_inspect(int argc, char **argv)
 				printf("  %s scale %.6g %.6g %.6g %.6g bias %.6g %.6g %.6g %.6g\n", coef_name[c + 1],
 					v.scale[c][0], v.scale[c][1], v.scale[c][2], v.scale[c][3], v.bias[c][0], v.bias[c][1],
 					v.bias[c][2], v.bias[c][3]);
-		if (v.indirection)
-			printf("indirection: %ux%ux%u cells\n", v.indirection_dims[0], v.indirection_dims[1],
-				v.indirection_dims[2]);
+		size_t cells = v.indirection ? (size_t)v.indirection_dims[0] * v.indirection_dims[1] *
+			v.indirection_dims[2] : 0;
+		if (v.indirection) {
+			size_t blocks[4] = {0, 0, 0, 0}, claimed = 0;
+			for (size_t c = 0; c < cells; c++) {
+				uint32_t lg = v.indirection[c] >> 30, k = (1u << lg) + 1;
+				blocks[lg]++;
+				claimed += (size_t)k * k * k;
+			}
+			printf("indirection: %ux%ux%u cells (%zu), blocks 2^3 %zu, 3^3 %zu, 5^3 %zu, 9^3 %zu; "
+				"atlas %ux%ux%u, %.1f%% unclaimed%s\n", v.indirection_dims[0], v.indirection_dims[1],
+				v.indirection_dims[2], cells, blocks[0], blocks[1], blocks[2], blocks[3], v.dims[0],
+				v.dims[1], v.dims[2], n ? 100.0 * (1.0 - (double)claimed / (double)n) : 0.0,
+				v.block_scale_bias ? "; band-1 scale and bias per block" : "");
+		}
 		printf("key: %s\n", key);
 		printf("file size: %lld bytes\n", fsize);
 		printf("SH textures: %zu bytes stored, %zu as float32 (%.1f%%, saving %zu bytes)\n", stored, as_float,
@@ -85,6 +102,23 @@ int kc_cmd_inspect(int argc, char **argv)
 			lo[k] = FLT_MAX;
 			hi[k] = -FLT_MAX;
 		}
+		if (v.layout == 1 && v.indirection) {
+			/* the block samples, each with its block's scale and bias */
+			for (size_t c = 0; c < cells; c++) {
+				uint32_t e = v.indirection[c], k = (1u << (e >> 30)) + 1;
+				for (uint32_t l = 0; l < k; l++)
+					for (uint32_t j = 0; j < k; j++)
+						for (uint32_t b = 0; b < k; b++) {
+							size_t x = ((size_t)(((e >> 20) & 1023u) + l) * v.dims[1] +
+								((e >> 10) & 1023u) + j) * v.dims[0] + (e & 1023u) + b;
+							kf_volume_decode_block_voxel(&v, (uint32_t)c, x, s);
+							for (int q = 0; q < 16; q++) {
+								if (s[q] < lo[q]) lo[q] = s[q];
+								if (s[q] > hi[q]) hi[q] = s[q];
+							}
+						}
+			}
+		} else
 		for (size_t x = 0; x < n; x++) {
 			kf_volume_decode_voxel(&v, x, s);
 			for (int k = 0; k < 16; k++) {

@@ -274,10 +274,12 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 						cell_of[block_texel(v, e, i, j, l)] = (uint32_t)cell;
 		}
 	}
+	size_t counted = 0; /* texels compared: layout 1 leaves atlas texels no block claims */
 	for (size_t i = 0; i < n; i++) {
 		float d[16];
 		if (cell_of && cell_of[i] == UINT32_MAX)
 			continue;
+		counted++;
 		if (cell_of)
 			kf_volume_decode_block_voxel(v, cell_of[i], i, d);
 		else
@@ -300,5 +302,5 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 		}
 	}
 	free(cell_of);
-	out->rms_error = n ? sqrt(sum2 / ((double)n * 4 * 14)) : 0;
+	out->rms_error = counted ? sqrt(sum2 / ((double)counted * 4 * 14)) : 0;
 }

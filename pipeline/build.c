@@ -24,10 +24,10 @@
 #include "output.h"
 #include "progress.h"
 #include "statcache.h"
+#include "volbake.h"
 
-const char *const kp_volume_output_exts[7] = {"kvol", "sh0.ktx2", "sh1.ktx2", "sh2.ktx2",
-	"sh3.ktx2", "band0.exr", "skyvis.exr"};
-enum { NOUT = 7 };
+/* kp_volume_output_exts: pipeline/output.c */
+enum { NOUT = KP_OUTPUT_FILES };
 
 static const char *backend = "cpu";
 
@@ -169,14 +169,6 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 	const kp_volume *vol = &w->volumes[v];
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
-	kp_bake_scene scene;
-	if (kp_gather_scene(w, c->ix, v, &scene, err) != 0)
-		return -1;
-	uint32_t dims[3];
-	kp_volume_grid(vol, dims);
-	double *pts = kp_volume_points(vol, dims);
-	uint32_t npts = dims[0] * dims[1] * dims[2];
-	float *sh = malloc((size_t)npts * KP_SH_FLOATS * sizeof *sh);
 	prog pr = {c, t, now_s(), vol->bake.bounces};
 	kp_bake_options bo = {
 		.rays = vol->bake.rays,
@@ -188,29 +180,20 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 		.progress_user = &pr,
 		.cancel = c->opt->cancel,
 	};
-	kp_bake_stats st = {0};
-	int rc = kp_bake_cpu(&scene, pts, npts, &bo, sh, &st, err);
-	kp_bake_scene_free(&scene);
-	free(pts);
-	if (rc == 0 && t->dep_count) {
-		char (*kp)[4096] = malloc((size_t)t->dep_count * sizeof *kp);
-		const char **kpp = malloc((size_t)t->dep_count * sizeof *kpp);
-		for (uint32_t i = 0; i < t->dep_count; i++) {
-			kp_output_path(w, t->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
-			kpp[i] = kp[i];
-		}
-		rc = kp_blend_volume(w, v, dims, sh, kpp, t->dep_count, NULL, err);
-		free(kpp);
-		free(kp);
+	/* gather, grid (uniform or variable resolution), bake, blend, encode: pipeline/volbake.h */
+	char (*kp)[4096] = malloc(((size_t)t->dep_count + 1) * sizeof *kp);
+	const char **kpp = malloc(((size_t)t->dep_count + 1) * sizeof *kpp);
+	for (uint32_t i = 0; i < t->dep_count; i++) {
+		kp_output_path(w, t->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
+		kpp[i] = kp[i];
 	}
-	if (rc == 0) {
-		kf_volume kv;
-		rc = kp_output_volume(w, v, dims, sh, &t->key, &kv, err);
-		if (rc == 0 && kp_output_write_volume(w, v, &kv, sh, c->opt->out_dir, NULL, err) < 0)
-			rc = -1;
-		kf_volume_free(&kv);
-	}
-	free(sh);
+	kp_volume_bake vb;
+	int rc = kp_volume_bake_run(w, c->ix, v, kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
+	free(kpp);
+	free(kp);
+	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, NULL, err) < 0)
+		rc = -1;
+	kp_volume_bake_free(&vb);
 	if (rc == 0) {
 		char paths[NOUT][4096];
 		output_paths(c, v, paths);

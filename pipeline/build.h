@@ -84,7 +84,6 @@ char **kp_build_last_wads(const char *out_dir, uint32_t *n);
 int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err);
 
-/* The output file extensions of a volume target, in kp_output_path's terms. */
-extern const char *const kp_volume_output_exts[7];
+/* (kp_volume_output_exts, the output file extensions of a volume target: pipeline/output.h) */
 
 #endif

@@ -13,6 +13,10 @@
 #include "../formats/ktx2.h"
 #include "gather.h"
 #include "sky.h"
+#include "varres.h"
+
+const char *const kp_volume_output_exts[KP_OUTPUT_FILES] = {"kvol", "sh0.ktx2", "sh1.ktx2",
+	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png"};
 
 int kp_mkdirs_for(const char *path, kf_error *err)
 {
@@ -114,6 +118,9 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	kp_output_path(w, vi, out_dir, "skyvis.exr", path, sizeof path);
 	if (write_slices(path, vol->dims, sh, true, err) != 0)
 		return -1;
+	kp_output_path(w, vi, out_dir, "res.png", path, sizeof path);
+	if (kp_volume_write_res_png(vol, path, 0, err) != 0)
+		return -1;
 	if (stats)
 		kf_volume_stats_compute(vol, sh, stats);
 	return total;
@@ -141,20 +148,40 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 			json_array_append_new(m, json_real(v->def.transform.m[i]));
 		json_object_set_new(o, "transform", m);
 		json_object_set_new(o, "priority", json_integer(v->def.priority));
-		uint32_t d[3];
+		/* the grid: from the container when it is built (a variable-resolution layout is
+		 * known only after its plan), else the uniform grid it would have */
+		uint32_t d[3], layout = 0, ind[3] = {0, 0, 0};
+		bool known = !v->def.variable_resolution;
 		kp_volume_grid(v, d);
-		json_object_set_new(o, "dims", json_pack("[i,i,i]", d[0], d[1], d[2]));
+		if (keys) {
+			char kv[4096];
+			kp_output_path(w, vi, out_dir, "kvol", kv, sizeof kv);
+			kf_volume hv;
+			kf_error e2 = {0};
+			if (kf_volume_load(kv, &hv, &e2) == 0) {
+				memcpy(d, hv.dims, sizeof d);
+				layout = hv.layout;
+				memcpy(ind, hv.indirection_dims, sizeof ind);
+				known = true;
+			}
+			kf_volume_free(&hv);
+		}
+		json_object_set_new(o, "variable_resolution", json_boolean(v->def.variable_resolution));
+		if (known) { /* a variable-resolution volume not built yet has no layout to tell */
+			json_object_set_new(o, "layout", json_integer(layout));
+			json_object_set_new(o, "dims", json_pack("[i,i,i]", d[0], d[1], d[2]));
+		}
+		if (layout == 1)
+			json_object_set_new(o, "indirection_dims", json_pack("[i,i,i]", ind[0], ind[1], ind[2]));
 		if (keys) {
 			char hex[65];
 			kp_hash_hex(&keys[vi], hex);
 			json_object_set_new(o, "key", json_string(hex));
 			json_t *files = json_object();
-			static const char *exts[] = {"kvol", "sh0.ktx2", "sh1.ktx2", "sh2.ktx2", "sh3.ktx2",
-				"band0.exr", "skyvis.exr"};
-			for (size_t e = 0; e < sizeof exts / sizeof exts[0]; e++) {
+			for (size_t e = 0; e < KP_OUTPUT_FILES; e++) {
 				char rel[2048];
-				snprintf(rel, sizeof rel, "%s.%s", v->name, exts[e]);
-				json_object_set_new(files, exts[e], json_string(rel));
+				snprintf(rel, sizeof rel, "%s.%s", v->name, kp_volume_output_exts[e]);
+				json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
 			}
 			json_object_set_new(o, "files", files);
 		}

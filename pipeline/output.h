@@ -4,7 +4,12 @@
  *   OUT/<wad>/<volume>.band0.exr      debug: z-slices side by side, RGB = mean incident
  *                                     radiance of the bounce light (L0 * Y0)
  *   OUT/<wad>/<volume>.skyvis.exr     debug: same layout, grey = fraction of sky seen (A's L0*Y0)
- *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys
+ *                                     (a variable-resolution volume's slices show its atlas)
+ *   OUT/<wad>/<volume>.res.png        debug: sample spacing per indirection cell, cold = coarse,
+ *                                     warm = fine (kp_volume_write_res_png); a uniform volume
+ *                                     shows one colour
+ *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys, grid
+ *                                     (layout, dims; indirection dims for layout 1)
  *   OUT/<wad>/sky.json                the wad's sky as L1 SH (pipeline/sky.h), when it has one
  * A volume named "a/b" (instanced from a prefab) writes under OUT/<wad>/a/. Every file is
  * written atomically. */
@@ -17,6 +22,10 @@
 #include "../formats/volume.h"
 #include "hash.h"
 #include "world.h"
+
+/* Every volume's output files, as kp_output_path extensions (kiln build caches these). */
+enum { KP_OUTPUT_FILES = 8 };
+extern const char *const kp_volume_output_exts[KP_OUTPUT_FILES];
 
 /* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. */
 int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], const float *sh,

@@ -220,7 +220,7 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 	/* a budget of fewer than 8 sections of 32^3: one partly filled 32^3 section would eat most
 	 * of it, so smaller section edges (each holding the largest block) are tried and the
 	 * smallest atlas kept */
-	static const uint32_t edges[] = {2, 3, 4, 6, 8, 9, 10, 12, 15, 16, 18, 20, 24, 27, 32};
+	static const uint32_t edges[] = {2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 16, 18, 20, 24, 25, 27, 30, 32};
 	for (size_t e = 0; e < sizeof edges / sizeof edges[0]; e++) {
 		if (edges[e] < kmax)
 			continue;
@@ -491,13 +491,17 @@ int kp_varres_to_volume(const kp_varres *vr, kf_volume *v, kf_error *err)
 	return 0;
 }
 
-int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err)
+/* The debug image of a grid of cells with sample spacing h[c] metres each: every layer of
+ * cells along z a slice, side by side (+y up), scale pixels per cell, a dark line between
+ * slices; colour t = log2(KP_VARRES_CELL / h) / 3 on a blue-cyan-yellow-red ramp, so a 4 m
+ * cell at k = 2, 3, 5, 9 (4, 2, 1, 0.5 m) gives t = 0, 1/3, 2/3, 1 (clamped outside). */
+static int res_png(const char *path, const uint32_t nc[3], const double *h, uint32_t scale,
+	kf_error *err)
 {
 	if (scale == 0)
 		scale = 8;
-	const uint32_t *nc = vr->cells;
 	uint32_t W = nc[2] * (nc[0] * scale + 1) - 1, H = nc[1] * scale;
-	uint8_t *img = calloc((size_t)W * H * 3, 1);
+	uint8_t *img = calloc((size_t)W * H * 3 + 1, 1);
 	if (!img)
 		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
 	for (uint32_t y = 0; y < H; y++)
@@ -509,9 +513,8 @@ int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, k
 				continue;
 			}
 			uint32_t i = xi / scale, j = nc[1] - 1 - y / scale;
-			uint32_t k = vr->k[((size_t)slice * nc[1] + j) * nc[0] + i];
-			/* log2 of the intervals, 0..3 -> a blue-cyan-yellow-red ramp */
-			double t = log2((double)(k - 1)) / 3.0;
+			double t = log2(KP_VARRES_CELL / h[((size_t)slice * nc[1] + j) * nc[0] + i]) / 3.0;
+			t = fmin(1, fmax(0, t));
 			double r = fmin(1, fmax(0, 2 * t - 0.5)), g = fmin(1, fmax(0, 1.5 - fabs(4 * t - 2))),
 				b = fmin(1, fmax(0, 1.5 - 2 * t));
 			int edge = (xi % scale == 0 || y % scale == 0) && scale >= 4; /* cell outlines */
@@ -522,6 +525,48 @@ int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, k
 		}
 	int rc = kf_png_write_rgb8(path, W, H, img, err);
 	free(img);
+	return rc;
+}
+
+int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err)
+{
+	double *h = malloc(sizeof *h * vr->cell_count + 1);
+	if (!h)
+		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		h[c] = spacing(vr->cell_len, vr->k[c]);
+	int rc = res_png(path, vr->cells, h, scale, err);
+	free(h);
+	return rc;
+}
+
+int kp_volume_write_res_png(const kf_volume *v, const char *path, uint32_t scale, kf_error *err)
+{
+	double len[3], cl[3];
+	uint32_t nc[3];
+	for (int a = 0; a < 3; a++) {
+		const double *c = &v->transform.m[a * 4];
+		len[a] = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+	}
+	if (v->layout == 1 && v->indirection)
+		for (int a = 0; a < 3; a++) {
+			nc[a] = v->indirection_dims[a];
+			cl[a] = len[a] / nc[a];
+		}
+	else /* a uniform grid shown on the indirection cells it would have */
+		kp_varres_grid(&v->transform, KP_VARRES_CELL, nc, cl);
+	size_t n = (size_t)nc[0] * nc[1] * nc[2];
+	double *h = malloc(sizeof *h * n + 1);
+	if (!h)
+		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+	double hu = 0;
+	for (int a = 0; a < 3; a++)
+		hu = fmax(hu, len[a] / (v->dims[a] ? v->dims[a] : 1));
+	for (size_t c = 0; c < n; c++)
+		h[c] = v->layout == 1 && v->indirection ?
+			spacing(cl, (1u << (v->indirection[c] >> 30)) + 1) : hu;
+	int rc = res_png(path, nc, h, scale, err);
+	free(h);
 	return rc;
 }
 

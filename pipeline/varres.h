@@ -97,6 +97,8 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const 
 int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_t budget,
 	uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out, kf_error *err);
 
+struct kf_volume;
+
 /* World positions (3 doubles each) of every block sample, cell by cell, sample x fastest:
  * what the resolve stage bakes. *count = sum of k^3. malloc'd; NULL when out of memory. */
 double *kp_varres_points(const kp_varres *vr, uint64_t *count);
@@ -113,10 +115,18 @@ uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c);
 struct kf_volume;
 int kp_varres_to_volume(const kp_varres *vr, struct kf_volume *v, kf_error *err);
 
-/* Writes a PNG of the chosen resolution: every layer of cells along the box's z axis as a
- * slice, side by side (+y up), scale pixels per cell; cold (blue) = k 2 to warm (red) =
- * k 9, a dark line between slices. Returns 0 or -1 with err (KF_ERR_IO). */
+/* Writes a PNG of the chosen resolution (the seed's debug view): every layer of cells along
+ * the box's z axis as a slice, side by side (+y up), scale pixels per cell (0 = 8), a dark
+ * line between slices; colour by sample spacing h, t = log2(KP_VARRES_CELL / h) / 3 from
+ * cold (blue, t = 0: 4 m, a 4 m cell at k = 2) over cyan and yellow to warm (red, t = 1:
+ * 0.5 m, k = 9), clamped. Returns 0 or -1 with err (KF_ERR_IO). */
 int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err);
+
+/* The same image from an encoded volume: layout 1 from its indirection entries; layout 0 as
+ * the uniform grid's spacing (the largest over the axes) on the KP_VARRES_CELL cells its box
+ * would have (one colour: "this GI volume is uniform"). What kiln writes as <volume>.res.png. */
+int kp_volume_write_res_png(const struct kf_volume *v, const char *path, uint32_t scale,
+	kf_error *err);
 
 /* Releases what kp_varres owns and zeroes it. */
 void kp_varres_free(kp_varres *vr);

@@ -7,6 +7,14 @@
 // (or R32G32B32A32_SFLOAT, then scale 1 and bias 0), plus a GiVolume block (std140) with the
 // inverse box transform and the band-1 scale and bias from the file's HEAD section.
 //
+// Variable resolution (.kvol layout 1, formats/README.md): the four textures are the atlas
+// and two more are bound: the indirection (section INDR) as a usampler3D of R32_UINT, one
+// texel per cell, and the per-block band-1 scale and bias (section BLKS) as a sampler2D of
+// R32G32B32A32_SFLOAT, 6 texels per cell: cell (x, y, z) at row y + ny * z, columns 6x .. 6x+5
+// = scale of coefficients y, z, x then bias of y, z, x (with float band 1 or no BLKS: the
+// volume's band1_scale and band1_bias in every cell). Both are read with texelFetch only
+// (any sampler; NEAREST is what integer formats allow).
+//
 // Selection among volumes: sort them once on the CPU by priority, highest first, ties by
 // load order (a stable sort), then walk them in the shader and stop at the first whose box
 // contains the offset point (the seed: "shader walks in order, stops on first intersection").
@@ -25,7 +33,8 @@ struct GiVolume {
 	mat4 world_to_local;  // inverse of the box transform: the box becomes [-1,1]^3
 	vec4 band1_scale[3];  // per band-1 coefficient (y, z, x), RGBA: value = bias + scale * t
 	vec4 band1_bias[3];
-	ivec4 dims;           // voxels per axis in xyz; w unused
+	ivec4 dims;           // voxels per axis in xyz (layout 1: the atlas's texels); w unused
+	ivec4 indirection;    // layout 1: indirection cells per axis in xyz, w = 1; layout 0: w = 0
 };
 
 // The point actually sampled: p pushed along the surface normal by offset metres, so
@@ -56,6 +65,29 @@ void gi_sample_volume(GiVolume v, sampler3D sh0, sampler3D sh1, sampler3D sh2, s
 	sh[1] = v.band1_bias[0] + v.band1_scale[0] * textureLod(sh1, t, 0.0);
 	sh[2] = v.band1_bias[1] + v.band1_scale[1] * textureLod(sh2, t, 0.0);
 	sh[3] = v.band1_bias[2] + v.band1_scale[2] * textureLod(sh3, t, 0.0);
+}
+
+// SH of a layout-1 volume at local point u: the cell holding u (clamped into the box), its
+// entry x | y << 10 | z << 20 | log2(k - 1) << 30, then the atlas texel coordinate
+// offset + t (k - 1) with t the cell-local position in [0,1]: block samples sit on the
+// cell's corners, so the 8 texels the hardware blends are all in this block (at t = 1 the
+// texel beyond has weight 0), and the block's own scale and bias decode band 1.
+void gi_sample_volume_indirect(GiVolume v, usampler3D ind, sampler2D blocks, sampler3D sh0,
+	sampler3D sh1, sampler3D sh2, sampler3D sh3, vec3 u, out vec4 sh[4])
+{
+	vec3 nc = vec3(v.indirection.xyz);
+	vec3 x = clamp((u + 1.0) * 0.5 * nc, vec3(0.0), nc);
+	ivec3 ci = min(ivec3(floor(x)), v.indirection.xyz - 1);
+	vec3 t = x - vec3(ci);
+	uint e = texelFetch(ind, ci, 0).r;
+	float intervals = float(1u << (e >> 30u));
+	vec3 off = vec3(float(e & 1023u), float((e >> 10u) & 1023u), float((e >> 20u) & 1023u));
+	vec3 tc = (off + t * intervals + 0.5) / vec3(v.dims.xyz);
+	ivec2 b = ivec2(6 * ci.x, ci.y + v.indirection.y * ci.z);
+	sh[0] = textureLod(sh0, tc, 0.0);
+	sh[1] = texelFetch(blocks, b + ivec2(3, 0), 0) + texelFetch(blocks, b, 0) * textureLod(sh1, tc, 0.0);
+	sh[2] = texelFetch(blocks, b + ivec2(4, 0), 0) + texelFetch(blocks, b + ivec2(1, 0), 0) * textureLod(sh2, tc, 0.0);
+	sh[3] = texelFetch(blocks, b + ivec2(5, 0), 0) + texelFetch(blocks, b + ivec2(2, 0), 0) * textureLod(sh3, tc, 0.0);
 }
 
 // Irradiance (all four channels) at unit normal n: E = sum_c A_c L_c Y_c(n).

@@ -18,6 +18,8 @@ layout(set = 0, binding = 3) uniform sampler3D tex_sh2;
 layout(set = 0, binding = 4) uniform sampler3D tex_sh3;
 layout(set = 0, binding = 5, std430) readonly buffer Queries { vec4 q[]; };  // point, normal
 layout(set = 0, binding = 6, std430) writeonly buffer Results { vec4 r[]; }; // 6 per query
+layout(set = 0, binding = 7) uniform usampler3D tex_indirection; // layout 1 (else 1x1x1)
+layout(set = 0, binding = 8) uniform sampler2D tex_blocks;       // layout 1 (else 6x1)
 
 void main()
 {
@@ -29,7 +31,11 @@ void main()
 	vec3 local;
 	bool inside = gi_volume_local(P.vol, pt, local);
 	vec4 sh[4];
-	gi_sample_volume(P.vol, tex_sh0, tex_sh1, tex_sh2, tex_sh3, local, sh);
+	if (P.vol.indirection.w == 1)
+		gi_sample_volume_indirect(P.vol, tex_indirection, tex_blocks, tex_sh0, tex_sh1, tex_sh2,
+			tex_sh3, local, sh);
+	else
+		gi_sample_volume(P.vol, tex_sh0, tex_sh1, tex_sh2, tex_sh3, local, sh);
 	vec3 nn = normalize(n);
 	vec3 sky[4] = vec3[4](P.sky[0].rgb, P.sky[1].rgb, P.sky[2].rgb, P.sky[3].rgb);
 	for (int c = 0; c < 4; c++)

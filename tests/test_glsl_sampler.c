@@ -32,6 +32,8 @@
 #include "formats/sampler.h"
 #include "formats/shmath.h"
 #include "gi_sample_test_spv.h"
+#include "pipeline/seam.h"
+#include "pipeline/varres.h"
 #include "test.h"
 #include "volume_fixture.h"
 
@@ -220,6 +222,7 @@ typedef struct params {
 	float world_to_local[16];
 	float scale[3][4], bias[3][4];
 	int32_t dims[4];
+	int32_t indirection[4];
 	float sky[4][4];
 	uint32_t count;
 	float normal_offset;
@@ -233,13 +236,83 @@ static double urand(void)
 	return (double)(rng >> 11) / 9007199254740992.0;
 }
 
+/* A layout-1 volume over fx_box(): a variable-resolution layout of 4 x 3 x 3 cells from
+ * random surface distances (every block size present), fx_smooth at the block samples,
+ * seams fixed, encoded with per-block band-1 min/max as kiln bake does. */
+static void make_varres(kf_volume *v, kf_band0_format b0, kf_band1_format b1)
+{
+	kf_mat4 box = fx_box();
+	uint32_t cells[3] = {4, 3, 3};
+	float d[36];
+	for (int c = 0; c < 36; c++)
+		d[c] = (float)(0.2 + 12 * urand() * urand());
+	kp_varres vr;
+	kf_error err = {0};
+	REQUIRE(kp_varres_allocate(&box, cells, d, 36 * 20 * 180, 20, NULL, &vr, &err) == 0);
+	int seen[10] = {0};
+	for (uint32_t c = 0; c < vr.cell_count; c++)
+		seen[vr.k[c]] = 1;
+	CHECKF(seen[2] + seen[3] + seen[5] + seen[9] >= 3, "block sizes %d %d %d %d", seen[2], seen[3],
+		seen[5], seen[9]);
+	uint64_t np;
+	double *pts = kp_varres_points(&vr, &np);
+	float *shp = malloc(np * 16 * sizeof *shp);
+	for (uint64_t p = 0; p < np; p++)
+		for (int k = 0; k < 16; k++)
+			shp[p * 16 + k] = (float)fx_smooth(k, kf_v3(pts[p * 3], pts[p * 3 + 1], pts[p * 3 + 2]));
+	float *sh = malloc(vr.atlas.texels * 16 * sizeof *sh);
+	kp_varres_scatter(&vr, shp, sh);
+	kp_seam_fixup(&vr, sh);
+	memset(v, 0, sizeof *v);
+	v->transform = box;
+	v->band0 = b0;
+	v->band1 = b1;
+	REQUIRE(kp_varres_to_volume(&vr, v, &err) == 0);
+	REQUIRE(kf_volume_encode_blocks(v, sh, &err) == 0);
+	free(pts); free(shp); free(sh);
+	kp_varres_free(&vr);
+}
+
+/* Layout 1: the block of the cell holding local u and the 8 texels (atlas indices) the
+ * filter blends, as formats/sampler.c finds them; returns the cell. */
+static uint32_t block_texels(const kf_volume *v, kf_vec3 u, size_t texel[8], double *edge)
+{
+	const uint32_t *nc = v->indirection_dims;
+	uint32_t ci[3], i0[3];
+	*edge = 1;
+	for (int a = 0; a < 3; a++) {
+		double x = (kf_v3_get(u, a) + 1) * 0.5 * nc[a];
+		x = fmin(fmax(x, 0), nc[a]);
+		ci[a] = (uint32_t)floor(x) >= nc[a] ? nc[a] - 1 : (uint32_t)floor(x);
+		/* distance to the nearest interior cell boundary, in cells */
+		double fr = x - floor(x);
+		if (x > 0 && x < nc[a])
+			*edge = fmin(*edge, fmin(fr, 1 - fr));
+	}
+	uint32_t cell = (ci[2] * nc[1] + ci[1]) * nc[0] + ci[0];
+	uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
+	uint32_t off[3] = {e & 1023u, (e >> 10) & 1023u, (e >> 20) & 1023u};
+	for (int a = 0; a < 3; a++) {
+		double x = (fmin(fmax((kf_v3_get(u, a) + 1) * 0.5 * nc[a], 0), nc[a]) - ci[a]) * (k - 1);
+		double fl = floor(x) > k - 2 ? k - 2 : floor(x);
+		i0[a] = off[a] + (uint32_t)fl;
+	}
+	for (int c = 0; c < 8; c++)
+		texel[c] = ((size_t)(i0[2] + (c >> 2 & 1)) * v->dims[1] + i0[1] + (c >> 1 & 1)) * v->dims[0] +
+			i0[0] + (c & 1);
+	return cell;
+}
+
 /* Runs the shader over QUERIES points on volume v and compares with the C sampler. */
-static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
+static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1)
 {
 	kf_volume v;
 	kf_error err;
 	kf_mat4 box = fx_box();
-	REQUIRE(fx_make(&v, "glsl", 7, 5, 4, &box, b0, b1, fx_smooth, NULL, &err) == 0);
+	if (layout1)
+		make_varres(&v, b0, b1);
+	else
+		REQUIRE(fx_make(&v, "glsl", 7, 5, 4, &box, b0, b1, fx_smooth, NULL, &err) == 0);
 	for (int c = 0; c < 4; c++)
 		if (!filterable(g, tex_format(&v, c))) {
 			printf("format %d not linearly filterable on this device: case skipped\n",
@@ -250,14 +323,40 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		}
 	VkDevice dev = g->dev;
 	size_t n = kf_volume_voxels(&v);
-	VkImage img[4];
-	VkDeviceMemory img_mem[4];
-	VkImageView view[4];
-	buffer staging[4];
-	for (int c = 0; c < 4; c++) {
+	/* images 0..3: the SH textures; 4: the indirection (R32_UINT, cells); 5: per-block
+	 * band-1 scale and bias (RGBA32F, 6 texels a cell); 4 and 5 are 1x1x1 and 6x1 dummies
+	 * for layout 0 */
+	enum { NIMG = 6 };
+	VkImage img[NIMG];
+	VkDeviceMemory img_mem[NIMG];
+	VkImageView view[NIMG];
+	buffer staging[NIMG];
+	VkExtent3D ext[NIMG];
+	const uint32_t *ic = v.indirection_dims;
+	uint32_t ncell = layout1 ? ic[0] * ic[1] * ic[2] : 1;
+	uint32_t *ind_data = calloc(ncell, sizeof *ind_data);
+	float *blk_data = calloc((size_t)ncell * 24, sizeof *blk_data);
+	for (uint32_t c = 0; c < ncell; c++) {
+		if (layout1)
+			ind_data[c] = v.indirection[c];
+		uint32_t cx = layout1 ? c % ic[0] : 0, cyz = layout1 ? c / ic[0] : 0; /* row y + ny z */
+		float *row = blk_data + ((size_t)cyz * (layout1 ? ic[0] : 1) + cx) * 24;
+		for (int q = 0; q < 3; q++)
+			for (int ch = 0; ch < 4; ch++) {
+				const float *sb = v.block_scale_bias ? v.block_scale_bias + (size_t)c * 24 : NULL;
+				row[q * 4 + ch] = sb ? sb[q * 4 + ch] : v.scale[q][ch];
+				row[12 + q * 4 + ch] = sb ? sb[12 + q * 4 + ch] : v.bias[q][ch];
+			}
+	}
+	for (int c = 0; c < NIMG; c++) {
+		ext[c] = c < 4 ? (VkExtent3D){v.dims[0], v.dims[1], v.dims[2]} : c == 4 ?
+			(VkExtent3D){layout1 ? ic[0] : 1, layout1 ? ic[1] : 1, layout1 ? ic[2] : 1} :
+			(VkExtent3D){6 * (layout1 ? ic[0] : 1), layout1 ? ic[1] * ic[2] : 1, 1};
+		VkFormat fmt = c < 4 ? tex_format(&v, c) : c == 4 ? VK_FORMAT_R32_UINT :
+			VK_FORMAT_R32G32B32A32_SFLOAT;
 		VkImageCreateInfo ici = {.sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
-			.imageType = VK_IMAGE_TYPE_3D, .format = tex_format(&v, c),
-			.extent = {v.dims[0], v.dims[1], v.dims[2]}, .mipLevels = 1, .arrayLayers = 1,
+			.imageType = c == 5 ? VK_IMAGE_TYPE_2D : VK_IMAGE_TYPE_3D, .format = fmt,
+			.extent = ext[c], .mipLevels = 1, .arrayLayers = 1,
 			.samples = VK_SAMPLE_COUNT_1_BIT, .tiling = VK_IMAGE_TILING_OPTIMAL,
 			.usage = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
 			.sharingMode = VK_SHARING_MODE_EXCLUSIVE, .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED};
@@ -269,21 +368,28 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		VK(vkAllocateMemory(dev, &mai, NULL, &img_mem[c]));
 		VK(vkBindImageMemory(dev, img[c], img_mem[c], 0));
 		VkImageViewCreateInfo vci = {.sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
-			.image = img[c], .viewType = VK_IMAGE_VIEW_TYPE_3D, .format = ici.format,
+			.image = img[c], .viewType = c == 5 ? VK_IMAGE_VIEW_TYPE_2D : VK_IMAGE_VIEW_TYPE_3D,
+			.format = ici.format,
 			.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1}};
 		VK(vkCreateImageView(dev, &vci, NULL, &view[c]));
-		size_t bytes = n * kf_volume_texel_bytes(&v, c);
+		size_t bytes = c < 4 ? n * kf_volume_texel_bytes(&v, c) : c == 4 ? ncell * 4 :
+			(size_t)ncell * 24 * sizeof(float);
 		staging[c] = make_buffer(g, bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT);
-		memcpy(staging[c].map, v.tex[c], bytes); /* host order = the device's on x86-64 */
+		/* host order = the device's on x86-64 */
+		memcpy(staging[c].map, c < 4 ? v.tex[c] : c == 4 ? (void *)ind_data : (void *)blk_data, bytes);
 	}
+	free(ind_data);
+	free(blk_data);
 	VkSamplerCreateInfo sci = {.sType = VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO,
 		.magFilter = VK_FILTER_LINEAR, .minFilter = VK_FILTER_LINEAR,
 		.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST,
 		.addressModeU = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
 		.addressModeV = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
 		.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE, .maxLod = 0};
-	VkSampler sampler;
+	VkSampler sampler, nearest;
 	VK(vkCreateSampler(dev, &sci, NULL, &sampler));
+	sci.magFilter = sci.minFilter = VK_FILTER_NEAREST; /* texelFetch only; R32_UINT */
+	VK(vkCreateSampler(dev, &sci, NULL, &nearest));
 
 	/* parameters and queries */
 	kf_mat4 inv;
@@ -295,8 +401,11 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		P->world_to_local[i] = (float)inv.m[i];
 	memcpy(P->scale, v.scale, sizeof P->scale);
 	memcpy(P->bias, v.bias, sizeof P->bias);
-	for (int a = 0; a < 3; a++)
+	for (int a = 0; a < 3; a++) {
 		P->dims[a] = (int32_t)v.dims[a];
+		P->indirection[a] = layout1 ? (int32_t)v.indirection_dims[a] : 1;
+	}
+	P->indirection[3] = layout1;
 	float sky[4][3] = {{2.0f, 2.5f, 3.5f}, {1.0f, 1.2f, 1.6f}, {0.1f, 0.0f, -0.1f}, {0.3f, 0.2f, 0.1f}};
 	for (int c = 0; c < 4; c++)
 		for (int ch = 0; ch < 3; ch++)
@@ -317,14 +426,15 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 	}
 
 	/* pipeline */
-	VkDescriptorSetLayoutBinding bind[7];
-	for (uint32_t i = 0; i < 7; i++)
+	enum { NBIND = 9 };
+	VkDescriptorSetLayoutBinding bind[NBIND];
+	for (uint32_t i = 0; i < NBIND; i++)
 		bind[i] = (VkDescriptorSetLayoutBinding){.binding = i, .descriptorCount = 1,
 			.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT,
-			.descriptorType = i == 0 ? VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER : i < 5 ?
+			.descriptorType = i == 0 ? VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER : i < 5 || i > 6 ?
 				VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER : VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
 	VkDescriptorSetLayoutCreateInfo dli = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
-		.bindingCount = 7, .pBindings = bind};
+		.bindingCount = NBIND, .pBindings = bind};
 	VkDescriptorSetLayout dsl;
 	VK(vkCreateDescriptorSetLayout(dev, &dli, NULL, &dsl));
 	VkPipelineLayoutCreateInfo pli = {.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO,
@@ -342,7 +452,7 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 	VkPipeline pipe;
 	VK(vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &cpi, NULL, &pipe));
 	VkDescriptorPoolSize sizes[3] = {{VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 1},
-		{VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 4}, {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2}};
+		{VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, 6}, {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2}};
 	VkDescriptorPoolCreateInfo dpi = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO,
 		.maxSets = 1, .poolSizeCount = 3, .pPoolSizes = sizes};
 	VkDescriptorPool dp;
@@ -353,17 +463,18 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 	VK(vkAllocateDescriptorSets(dev, &dai, &ds));
 	VkDescriptorBufferInfo ub = {ubo.buf, 0, VK_WHOLE_SIZE}, qbi = {qb.buf, 0, VK_WHOLE_SIZE},
 		rbi = {rb.buf, 0, VK_WHOLE_SIZE};
-	VkDescriptorImageInfo ii[4];
-	for (int c = 0; c < 4; c++)
-		ii[c] = (VkDescriptorImageInfo){sampler, view[c], VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
-	VkWriteDescriptorSet w[7];
-	for (uint32_t i = 0; i < 7; i++)
+	VkDescriptorImageInfo ii[NIMG];
+	for (int c = 0; c < NIMG; c++)
+		ii[c] = (VkDescriptorImageInfo){c < 4 ? sampler : nearest, view[c],
+			VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+	VkWriteDescriptorSet w[NBIND];
+	for (uint32_t i = 0; i < NBIND; i++)
 		w[i] = (VkWriteDescriptorSet){.sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET,
 			.dstSet = ds, .dstBinding = i, .descriptorCount = 1,
 			.descriptorType = bind[i].descriptorType,
 			.pBufferInfo = i == 0 ? &ub : i == 5 ? &qbi : i == 6 ? &rbi : NULL,
-			.pImageInfo = i >= 1 && i <= 4 ? &ii[i - 1] : NULL};
-	vkUpdateDescriptorSets(dev, 7, w, 0, NULL);
+			.pImageInfo = i >= 1 && i <= 4 ? &ii[i - 1] : i >= 7 ? &ii[i - 3] : NULL};
+	vkUpdateDescriptorSets(dev, NBIND, w, 0, NULL);
 
 	/* upload, dispatch, read back */
 	VkCommandBufferAllocateInfo cai = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
@@ -373,7 +484,7 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 	VkCommandBufferBeginInfo cbi = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
 		.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT};
 	VK(vkBeginCommandBuffer(cb, &cbi));
-	for (int c = 0; c < 4; c++) {
+	for (int c = 0; c < NIMG; c++) {
 		VkImageMemoryBarrier to_dst = {.sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
 			.srcAccessMask = 0, .dstAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
 			.oldLayout = VK_IMAGE_LAYOUT_UNDEFINED, .newLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
@@ -382,7 +493,7 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
 			0, 0, NULL, 0, NULL, 1, &to_dst);
 		VkBufferImageCopy region = {.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1},
-			.imageExtent = {v.dims[0], v.dims[1], v.dims[2]}};
+			.imageExtent = ext[c]};
 		vkCmdCopyBufferToImage(cb, staging[c].buf, img[c], VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
 			1, &region);
 		VkImageMemoryBarrier to_read = to_dst;
@@ -431,6 +542,14 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		double m = fmax(fabs(u.x), fmax(fabs(u.y), fabs(u.z)));
 		if (fabs(m - 1) < 1e-4)
 			continue; /* on a face, float and double may disagree on containment */
+		size_t vt[8] = {0};
+		double cell_edge = 1;
+		uint32_t cell = 0;
+		if (layout1 && vi >= 0) {
+			cell = block_texels(&s.volumes[0], u, vt, &cell_edge);
+			if (cell_edge < 1e-4)
+				continue; /* on a cell face float and double may pick different blocks */
+		}
 		if ((vi == 0) != (r[19] == 1.0f)) {
 			flag_mismatch++;
 			continue;
@@ -444,8 +563,8 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 			lo[k] = INFINITY;
 			hi[k] = -INFINITY;
 		}
-		int i0[3], i1[3];
-		for (int a = 0; a < 3; a++) {
+		int i0[3] = {0, 0, 0}, i1[3] = {0, 0, 0};
+		for (int a = 0; a < 3 && !layout1; a++) {
 			double x = (kf_v3_get(u, a) + 1) * 0.5 * s.volumes[0].dims[a] - 0.5;
 			x = fmin(fmax(x, 0), s.volumes[0].dims[a] - 1);
 			i0[a] = (int)floor(x);
@@ -454,13 +573,16 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		for (int corner = 0; corner < 8; corner++) {
 			int ci = corner & 1 ? i1[0] : i0[0], cj = corner & 2 ? i1[1] : i0[1],
 				ck = corner & 4 ? i1[2] : i0[2];
-			const float *t = s.decoded[0] + (((size_t)ck * s.volumes[0].dims[1] + cj) *
-				s.volumes[0].dims[0] + ci) * 16;
+			const float *t = layout1 ? s.decoded[0] + vt[corner] * 16 :
+				s.decoded[0] + (((size_t)ck * s.volumes[0].dims[1] + cj) * s.volumes[0].dims[0] + ci) * 16;
 			for (int k = 0; k < 16; k++) {
 				lo[k] = fmin(lo[k], t[k]);
 				hi[k] = fmax(hi[k], t[k]);
 			}
 		}
+		if (layout1 && s.volumes[0].block_scale_bias) /* the block's own 8-bit step */
+			for (int k = 4; k < 16; k++)
+				step[k] = s.volumes[0].block_scale_bias[(size_t)cell * 24 + (k / 4 - 1) * 4 + k % 4] / 255.0;
 		for (int k = 0; k < 16; k++) {
 			double diff = fabs(r[k] - out.sh[k]);
 			double tol = 3 * wprec * (hi[k] - lo[k]) + 1.5 * step[k] + 2e-6 * fabs(out.sh[k]) + 1e-6;
@@ -486,9 +608,9 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 		}
 		worst_irr_rel = fmax(worst_irr_rel, fabs(r[23] - vis) / fmax(fabs(vis), 1e-3));
 	}
-	printf("case band0 %s band1 %s: %d inside of %d queries; worst error %.3f of the bound; "
+	printf("case layout %d band0 %s band1 %s: %d inside of %d queries; worst error %.3f of the bound; "
 		"band 1 worst %.3f steps; band 0 worst %.2g relative; irradiance formulas %.2g\n",
-		b0 == KF_BAND0_HALF ? "half" : "float", b1 == KF_BAND1_UNORM8 ? "unorm8" : "float",
+		layout1, b0 == KF_BAND0_HALF ? "half" : "float", b1 == KF_BAND1_UNORM8 ? "unorm8" : "float",
 		inside_count, QUERIES, worst_frac, worst_b1_steps, worst_b0_rel, worst_irr_rel);
 	CHECKF(bad == 0, "%d components outside the filtering tolerance", bad);
 	CHECKF(flag_mismatch == 0, "%d queries disagree on containment", flag_mismatch);
@@ -507,7 +629,8 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1)
 	free_buffer(g, &qb);
 	free_buffer(g, &rb);
 	vkDestroySampler(dev, sampler, NULL);
-	for (int c = 0; c < 4; c++) {
+	vkDestroySampler(dev, nearest, NULL);
+	for (int c = 0; c < NIMG; c++) {
 		vkDestroyImageView(dev, view[c], NULL);
 		vkDestroyImage(dev, img[c], NULL);
 		vkFreeMemory(dev, img_mem[c], NULL);
@@ -520,8 +643,10 @@ int main(void)
 {
 	gpu g;
 	gpu_init(&g);
-	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8);
-	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT);
+	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 0);
+	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 0);
+	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 1);
+	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 1);
 	gpu_free(&g);
 	CHECKF(validation_messages == 0, "%d validation messages", validation_messages);
 	return test_finish();

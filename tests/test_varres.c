@@ -6,7 +6,10 @@
  * the uniform grid against the path-tracer oracle on a scene of open space plus detailed
  * geometry. */
 #include <math.h>
+#include <png.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <unistd.h>
 
 #include "../formats/compress.h"
 #include "../formats/sampler.h"
@@ -298,7 +301,7 @@ typedef struct scene_fixture {
 	kf_mat4 box;
 } scene_fixture;
 
-static void build_scene(scene_fixture *f)
+static void build_scene(scene_fixture *f, int tall)
 {
 	memset(f, 0, sizeof *f);
 	kp_oracle_case *c = &f->c;
@@ -337,10 +340,10 @@ static void build_scene(scene_fixture *f)
 	/* the volume: x, z in [-8, 8], y in [0.05, 8.05], mostly open air: corner-placed samples lie on the box's
 	 * faces, so its floor sits just above the ground (below it they would see the ground's
 	 * back and darken 2 m of interpolation) */
-	f->box = box_transform(0, 4.05, 0, 8, 4, 8);
+	f->box = tall ? box_transform(0, 16.05, 0, 8, 16, 8) : box_transform(0, 4.05, 0, 8, 4, 8);
 	/* probes: uniform random over the free space, 0.25 m clear of the ground and boxes */
 	while (c->point_count < 240) {
-		double x = -7.8 + 15.6 * rnd01(), y = 0.25 + 7.6 * rnd01(), z = -7.8 + 15.6 * rnd01();
+		double x = -7.8 + 15.6 * rnd01(), y = 0.25 + (tall ? 31.6 : 7.6) * rnd01(), z = -7.8 + 15.6 * rnd01();
 		int ok = 1;
 		for (int s = 0; s < f->nsolid; s++) {
 			const kf_aabb *b = &f->solids[s];
@@ -359,6 +362,86 @@ static void build_scene(scene_fixture *f)
 		if (ok)
 			kp_oracle_add_point(c, x, y, z);
 	}
+}
+
+/* Decodes an RGB8 PNG with libpng (an independent reader): malloc'd pixels, or NULL. */
+static uint8_t *read_png(const char *path, uint32_t *w, uint32_t *h)
+{
+	png_image im;
+	memset(&im, 0, sizeof im);
+	im.version = PNG_IMAGE_VERSION;
+	if (!png_image_begin_read_from_file(&im, path))
+		return NULL;
+	im.format = PNG_FORMAT_RGB;
+	uint8_t *px = malloc(PNG_IMAGE_SIZE(im));
+	if (!px || !png_image_finish_read(&im, NULL, px, 0, NULL)) {
+		free(px);
+		png_image_free(&im);
+		return NULL;
+	}
+	*w = im.width;
+	*h = im.height;
+	return px;
+}
+
+/* The resolution debug image: its size, every cell's colour at its centre pixel, warmer
+ * (red minus blue) exactly when its block is larger; the image from the encoded volume is the
+ * same bytes; a uniform volume is one colour. */
+static void check_res_png(const kp_varres *vr, const kf_volume *vol)
+{
+	char p1[64], p2[64];
+	snprintf(p1, sizeof p1, "/tmp/kiln_test_varres_%d_a.png", (int)getpid());
+	snprintf(p2, sizeof p2, "/tmp/kiln_test_varres_%d_b.png", (int)getpid());
+	kf_error err = {0};
+	REQUIRE(kp_varres_write_png(vr, p1, 8, &err) == 0);
+	REQUIRE(kp_volume_write_res_png(vol, p2, 8, &err) == 0);
+	uint32_t w, h, w2, h2;
+	uint8_t *a = read_png(p1, &w, &h), *b = read_png(p2, &w2, &h2);
+	REQUIRE(a && b);
+	const uint32_t *nc = vr->cells;
+	CHECK(w == nc[2] * (nc[0] * 8 + 1) - 1 && h == nc[1] * 8);
+	CHECK(w == w2 && h == h2 && memcmp(a, b, (size_t)w * h * 3) == 0);
+	int warmth[10], seen[10] = {0}, ordered = 1;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		uint32_t i = c % nc[0], j = c / nc[0] % nc[1], l = c / nc[0] / nc[1];
+		uint32_t x = l * (nc[0] * 8 + 1) + i * 8 + 4, y = (nc[1] - 1 - j) * 8 + 4;
+		const uint8_t *px = a + ((size_t)y * w + x) * 3;
+		int t = (int)px[0] - (int)px[2];
+		if (seen[vr->k[c]] && warmth[vr->k[c]] != t)
+			ordered = 0; /* one colour per block size */
+		seen[vr->k[c]] = 1;
+		warmth[vr->k[c]] = t;
+	}
+	int last = -1000, kinds = 0;
+	for (int k = 2; k <= 9; k++)
+		if (seen[k]) {
+			ordered &= warmth[k] > last;
+			last = warmth[k];
+			kinds++;
+		}
+	CHECKF(ordered && kinds >= 2, "colours by block size: %d kinds", kinds);
+	if (seen[2])
+		CHECK(warmth[2] == -255); /* k = 2 in a 4 m cell: pure blue */
+	free(a);
+	free(b);
+	/* a uniform volume: one colour */
+	kf_volume u = {.transform = vol->transform, .dims = {16, 8, 16}};
+	REQUIRE(kp_volume_write_res_png(&u, p1, 4, &err) == 0);
+	a = read_png(p1, &w, &h);
+	REQUIRE(a);
+	/* 4 x 2 x 4 cells of 4 m, 1 m spacing: every cell centre the k = 5 colour */
+	int one = w == 4 * (4 * 4 + 1) - 1 && h == 2 * 4;
+	for (uint32_t l = 0; l < 4 && one; l++)
+		for (uint32_t j = 0; j < 2; j++)
+			for (uint32_t i = 0; i < 4; i++) {
+				const uint8_t *px = a + ((size_t)(j * 4 + 2) * w + l * 17 + i * 4 + 2) * 3;
+				one &= (int)px[0] - (int)px[2] == (seen[5] ? warmth[5] : (int)px[0] - (int)px[2]) &&
+					memcmp(px, a + ((size_t)2 * w + 2) * 3, 3) == 0;
+			}
+	CHECK(one);
+	free(a);
+	remove(p1);
+	remove(p2);
 }
 
 static kp_bake_options bake_opt = {.rays = 256, .surfel_spacing = 0.15, .bounces = 4};
@@ -393,10 +476,14 @@ static double volume_error(kf_sampler *s, const scene_fixture *f, const float *o
 static void test_bake_vs_uniform(void)
 {
 	scene_fixture f;
-	build_scene(&f);
+	build_scene(&f, 0);
 	REQUIRE(!f.c.failed);
 	kf_error err = {0};
 	const uint32_t bpv = 20; /* half band 0 + 8-bit band 1 */
+	/* diagnostics only (the asserted figures are with none of them set): VR_RAYS,
+	 * VR_SPACING (the baker), VR_BUDGET, VR_CELL, VR_PER_BYTE (the layout) change what is
+	 * compared, and the 0.75 assertion below holds at the default 100 KB only; VR_DEBUG
+	 * prints the baker's own error at the probes and every cell's distance and block */
 	if (getenv("VR_RAYS"))
 		bake_opt.rays = (uint32_t)atoi(getenv("VR_RAYS"));
 	if (getenv("VR_SPACING"))
@@ -511,6 +598,7 @@ static void test_bake_vs_uniform(void)
 		vv.indirection[0] = kp_varres_entry(&vr, 0);
 		free(buf);
 	}
+	check_res_png(&vr, &vv);
 	kf_sampler vs = {0}, vs_raw = {0};
 	REQUIRE(kf_sampler_add(&vs, &vv, &err) == 0);
 	REQUIRE(kf_sampler_add(&vs_raw, &vv_raw, &err) == 0);
@@ -578,11 +666,104 @@ static void test_bake_vs_uniform(void)
 	kp_oracle_case_free(&f.c);
 }
 
+/* Irradiance error of the uniform grid (kp_volume_grid's coarsening rule) and of the
+ * variable-resolution layout at one budget, both baked with bake_opt. */
+static void compare_at(const scene_fixture *f, const float *ora, uint64_t budget, double len_y,
+	double *uerr, double *verr, kp_varres *vr_out)
+{
+	const uint32_t bpv = 20;
+	kf_error err = {0};
+	uint32_t dims[3];
+	for (double vs = 0.25;; vs *= 1.01) {
+		double len[3] = {16, len_y, 16};
+		uint64_t nv = 1;
+		for (int a = 0; a < 3; a++) {
+			dims[a] = (uint32_t)ceil(len[a] / vs - 1e-9);
+			nv *= dims[a];
+		}
+		if (nv * bpv <= budget)
+			break;
+	}
+	uint32_t nu = dims[0] * dims[1] * dims[2];
+	double *upts = malloc((size_t)nu * 3 * sizeof *upts);
+	for (uint32_t o = 0; o < nu; o++) {
+		uint32_t i = o % dims[0], j = o / dims[0] % dims[1], l = o / dims[0] / dims[1];
+		kf_vec3 w = kf_mat4_point(&f->box, kf_v3(-1 + (2.0 * i + 1) / dims[0],
+			-1 + (2.0 * j + 1) / dims[1], -1 + (2.0 * l + 1) / dims[2]));
+		upts[o * 3] = w.x; upts[o * 3 + 1] = w.y; upts[o * 3 + 2] = w.z;
+	}
+	float *ush = malloc((size_t)nu * 16 * sizeof *ush);
+	REQUIRE(kp_bake_cpu(&f->c.scene, upts, nu, &bake_opt, ush, NULL, &err) == 0);
+	kf_volume uv = {.transform = f->box, .dims = {dims[0], dims[1], dims[2]}};
+	REQUIRE(kf_volume_encode(&uv, ush, &err) == 0);
+	kf_sampler us = {0};
+	REQUIRE(kf_sampler_add(&us, &uv, &err) == 0);
+	*uerr = volume_error(&us, f, ora);
+	kp_varres vr;
+	REQUIRE(kp_varres_plan(&f->c.scene, &f->box, budget, bpv, NULL, &vr, &err) == 0);
+	CHECK(vr.bytes <= budget);
+	uint64_t nvp;
+	double *vpts = kp_varres_points(&vr, &nvp);
+	float *vsh = malloc(nvp * 16 * sizeof *vsh), *atlas = malloc(vr.atlas.texels * 16 * sizeof *atlas);
+	REQUIRE(kp_bake_cpu(&f->c.scene, vpts, (uint32_t)nvp, &bake_opt, vsh, NULL, &err) == 0);
+	kp_varres_scatter(&vr, vsh, atlas);
+	kp_seam_fixup(&vr, atlas);
+	kf_volume vv = {.transform = f->box};
+	REQUIRE(kp_varres_to_volume(&vr, &vv, &err) == 0);
+	REQUIRE(kf_volume_encode_blocks(&vv, atlas, &err) == 0);
+	kf_sampler vs = {0};
+	REQUIRE(kf_sampler_add(&vs, &vv, &err) == 0);
+	*verr = volume_error(&vs, f, ora);
+	uint32_t hist[10] = {0};
+	for (uint32_t c = 0; c < vr.cell_count; c++)
+		hist[vr.k[c]]++;
+	printf("  %7llu bytes: uniform %ux%ux%u %.2f%%, variable %ux%ux%u cells (2^3 %u, 3^3 %u, 5^3 %u, "
+		"9^3 %u, waste %.1f%%) %.2f%%\n", (unsigned long long)budget, dims[0], dims[1], dims[2],
+		100 * *uerr, vr.cells[0], vr.cells[1], vr.cells[2], hist[2], hist[3], hist[5], hist[9],
+		100 * kp_atlas_waste(&vr.atlas), 100 * *verr);
+	if (vr_out)
+		*vr_out = vr;
+	else
+		kp_varres_free(&vr);
+	kf_sampler_free(&us); kf_sampler_free(&vs);
+	kf_volume_free(&uv); kf_volume_free(&vv);
+	free(upts); free(ush); free(vpts); free(vsh); free(atlas);
+}
+
+/* Across budgets on a tall volume (the same field under 32 m of air: 3/4 of the cells in
+ * open air, the case variable resolution is for), uniform and variable against the oracle,
+ * printed, not compared: the comparison is dominated by where the samples fall relative to
+ * the hut's walls and the ground, not by the budget. Two probe sets gave 100 KB 1.84% /
+ * 0.64% and 0.85 / 0.96, 200 KB 0.79 / 0.61 and 2.20 / 0.93, 300 KB 0.64 / 0.52 and
+ * 0.51 / 0.93 (uniform / variable): either side wins by up to 2.4x. What is asserted is the
+ * budget. */
+static void test_budgets_tall(void)
+{
+	scene_fixture f;
+	build_scene(&f, 1);
+	REQUIRE(!f.c.failed);
+	kf_error err = {0};
+	uint32_t np = f.c.point_count;
+	float *ora = malloc((size_t)np * 16 * sizeof *ora);
+	kp_oracle_options oo = {.samples = 1024, .seed = 7};
+	REQUIRE(kp_oracle_sh(&f.c.scene, f.c.points, np, &oo, ora, &err) == 0);
+	printf("tall volume (16 x 32 x 16 m), %u probes:\n", np);
+	static const uint64_t budgets[] = {100000, 200000, 300000};
+	for (size_t b = 0; b < sizeof budgets / sizeof budgets[0]; b++) {
+		double ue, ve;
+		compare_at(&f, ora, budgets[b], 32, &ue, &ve, NULL);
+		CHECK(ue > 0 && ve > 0 && ue < 0.1 && ve < 0.1);
+	}
+	free(ora);
+	kp_oracle_case_free(&f.c);
+}
+
 int main(void)
 {
 	test_atlas();
 	test_allocate();
 	test_seam_synthetic();
 	test_bake_vs_uniform();
+	test_budgets_tall();
 	return test_finish();
 }

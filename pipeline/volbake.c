@@ -1,0 +1,142 @@
+/* volbake.c - gather, plan (uniform or variable resolution), bake, blend, encode. */
+#include "volbake.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../formats/compress.h"
+#include "../formats/sampler.h"
+#include "gather.h"
+#include "output.h"
+#include "seam.h"
+
+/* Priority blending of arbitrary sample points (as kp_blend_volume does for voxel centres):
+ * every point inside a higher-priority box takes that volume's sampled SH. */
+static int blend_points(const double *pts, uint64_t n, float *sh, const char *const *paths,
+	uint32_t count, uint64_t *replaced, kf_error *err)
+{
+	*replaced = 0;
+	if (count == 0)
+		return 0;
+	kf_sampler s;
+	if (kf_sampler_load(&s, paths, count, err) != 0) {
+		kf_sampler_free(&s);
+		return -1;
+	}
+	for (uint64_t i = 0; i < n; i++) {
+		kf_vec3 q = kf_v3(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
+		if (kf_sampler_pick(&s, q) == KF_SAMPLE_NONE)
+			continue;
+		kf_gi_sample g;
+		kf_sampler_sample(&s, q, kf_v3(0, 0, 0), 0, NULL, &g);
+		memcpy(sh + i * 16, g.sh, sizeof g.sh);
+		(*replaced)++;
+	}
+	kf_sampler_free(&s);
+	return 0;
+}
+
+static int fail_oom(kf_error *err, const char *what)
+{
+	return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", what);
+}
+
+int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
+	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
+	const kp_hash *key, kp_volume_bake *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	const kp_volume *v = &w->volumes[vi];
+	kp_bake_scene scene;
+	if (kp_gather_scene(w, ix, vi, &scene, err) != 0)
+		return -1;
+	uint32_t dims[3];
+	kp_varres vr = {0};
+	double *pts = NULL;
+	float *shp = NULL;
+	int rc = -1;
+	if (v->def.variable_resolution) {
+		kp_varres_options vo = {.min_spacing = v->def.voxel_size};
+		if (kp_varres_plan(&scene, &v->def.transform, v->def.memory_budget,
+				kp_volume_bytes_per_voxel(&v->def), &vo, &vr, err) != 0) {
+			kf_error_prefix(err, "volume '%s'", v->name);
+			goto done;
+		}
+		pts = kp_varres_points(&vr, &out->points);
+		out->variable = true;
+	} else {
+		kp_volume_grid(v, dims);
+		pts = kp_volume_points(v, dims);
+		out->points = (uint64_t)dims[0] * dims[1] * dims[2];
+	}
+	if (out->points > UINT32_MAX) {
+		kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu points to bake", v->name,
+			(unsigned long long)out->points);
+		goto done;
+	}
+	shp = malloc(out->points * 16 * sizeof *shp + 1);
+	if (!pts || !shp) {
+		fail_oom(err, v->name);
+		goto done;
+	}
+	if (bake(&scene, pts, (uint32_t)out->points, bo, shp, &out->stats, err) != 0)
+		goto done;
+	if (blend_points(pts, out->points, shp, blend_paths, blend_count, &out->blended, err) != 0)
+		goto done;
+	if (!out->variable) {
+		if (kp_output_volume(w, vi, dims, shp, key, &out->vol, err) != 0)
+			goto done;
+		out->sh = shp;
+		shp = NULL;
+		rc = 0;
+		goto done;
+	}
+	/* variable resolution: the atlas, its seams, layout 1 */
+	out->sh = malloc(vr.atlas.texels * 16 * sizeof *out->sh + 1);
+	if (!out->sh) {
+		fail_oom(err, v->name);
+		goto done;
+	}
+	kp_varres_scatter(&vr, shp, out->sh);
+	out->seam_samples = kp_seam_fixup(&vr, out->sh);
+	/* kp_output_volume fills names, box, formats and key (and encodes a uniform grid of the
+	 * atlas's size, replaced right away by the per-block encoding) */
+	if (kp_output_volume(w, vi, vr.atlas.dims, out->sh, key, &out->vol, err) != 0 ||
+		kp_varres_to_volume(&vr, &out->vol, err) != 0 ||
+		kf_volume_encode_blocks(&out->vol, out->sh, err) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
+	memcpy(out->cells, vr.cells, sizeof out->cells);
+	for (uint32_t c = 0; c < vr.cell_count; c++)
+		out->blocks[vr.k[c]]++;
+	out->waste = kp_atlas_waste(&vr.atlas);
+	rc = 0;
+done:
+	kp_bake_scene_free(&scene);
+	kp_varres_free(&vr);
+	free(pts);
+	free(shp);
+	if (rc != 0)
+		kp_volume_bake_free(out);
+	return rc;
+}
+
+void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n)
+{
+	const uint32_t *d = b->vol.dims;
+	if (!b->variable)
+		snprintf(buf, n, "%ux%ux%u voxels", d[0], d[1], d[2]);
+	else
+		snprintf(buf, n, "%ux%ux%u cells (2^3 %u, 3^3 %u, 5^3 %u, 9^3 %u) in a %ux%ux%u atlas, "
+			"waste %.1f%%", b->cells[0], b->cells[1], b->cells[2], b->blocks[2], b->blocks[3],
+			b->blocks[5], b->blocks[9], d[0], d[1], d[2], 100 * b->waste);
+}
+
+void kp_volume_bake_free(kp_volume_bake *b)
+{
+	kf_volume_free(&b->vol);
+	free(b->sh);
+	memset(b, 0, sizeof *b);
+}

@@ -1,0 +1,57 @@
+/* volbake.h - one GI volume from the flattened world to its encoded container: the step
+ * `kiln bake` (cmd/bake.c) and `kiln build` (pipeline/build.c) share.
+ *
+ *   uniform (kf_gi_volume.variable_resolution false): the grid of kp_volume_grid, the baker
+ *     at every voxel centre, priority blending (pipeline/blend.h), kp_output_volume;
+ *   variable resolution: kp_varres_plan over the gathered triangles (budget = the volume's
+ *     memory_budget, min_spacing = its voxel_size), the baker at every block sample
+ *     (kp_varres_points), blending of those samples, kp_varres_scatter into the atlas,
+ *     kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol layout 1).
+ * Blending happens before the seam fixup, so the fixup sees the values the runtime keeps. */
+#ifndef KILN_VOLBAKE_H
+#define KILN_VOLBAKE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "../formats/error.h"
+#include "../formats/volume.h"
+#include "bake.h"
+#include "hash.h"
+#include "index.h"
+#include "varres.h"
+#include "world.h"
+
+/* A baker: kp_bake_cpu or any backend with its signature (kp_bake_vk). */
+typedef int (*kp_baker_fn)(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, float *sh_out, kp_bake_stats *stats, kf_error *err);
+
+typedef struct kp_volume_bake {
+	kf_volume vol;         /* the encoded container (layout 0 or 1) */
+	float *sh;             /* the float SH it was encoded from, 16 per texel of vol.dims (for
+	                          layout 1 the atlas; unclaimed texels 0): debug slices, stats */
+	uint64_t points;       /* points baked (voxels, or block samples of every cell) */
+	uint64_t blended;      /* of those, taken from higher-priority volumes */
+	kp_bake_stats stats;   /* the baker's */
+	bool variable;         /* layout 1 */
+	uint32_t cells[3];     /* layout 1: indirection cells */
+	uint32_t blocks[10];   /* layout 1: cells per block edge k (index 2, 3, 5, 9) */
+	double waste;          /* layout 1: atlas fraction no block claims */
+	uint64_t seam_samples; /* layout 1: samples the seam fixup changed */
+} kp_volume_bake;
+
+/* Bakes volume vi of w (ix its index) with bake and options bo (rays etc. as the caller
+ * chose), blends it with the containers at blend_paths (its higher-priority overlapping
+ * volumes, kp_volume_deps order; count may be 0) and encodes it with key. 0, or -1 with err
+ * (out is then empty). Free with kp_volume_bake_free. */
+int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
+	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
+	const kp_hash *key, kp_volume_bake *out, kf_error *err);
+
+/* The resolution, for messages: "21x11x21 voxels" or "4x2x4 cells (2^3 0, 3^3 16, 5^3 15,
+ * 9^3 1) in a 10x20x20 atlas, waste 24.1%". */
+void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n);
+
+void kp_volume_bake_free(kp_volume_bake *b);
+
+#endif
