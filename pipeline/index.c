@@ -1,31 +1,54 @@
 /* index.c - a median-split BVH over instance bounds (build O(n log n), query output-sensitive). */
 #include "index.h"
 
+#include <math.h>
+#include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
 
 enum { LEAF_SIZE = 8 };
 
-static double centre(const kf_aabb *b, int axis)
-{
-	return 0.5 * (kf_v3_get(b->lo, axis) + kf_v3_get(b->hi, axis));
-}
-
+/* Build by median split: a quickselect on the longest axis of the centroids' bounds puts the
+ * median at half and partitions around it, O(n) per level, so O(n log n) in all (a full sort per
+ * level, as before, was O(n log^2 n) and dominated loading a million-instance world). Ties
+ * break by instance index, so the tree is the same on every run. */
 typedef struct build_ctx {
 	kp_index *ix;
 	uint32_t cap;
+	float *cen;        /* 3 per instance: bounds centre */
 } build_ctx;
 
-static const kf_aabb *g_bounds; /* qsort has no context argument; build is single-threaded */
-static int g_axis;
-static int cmp_centre(const void *a, const void *b)
+static inline bool less(const build_ctx *c, uint64_t a, uint64_t b, int axis)
 {
-	double ca = centre(&g_bounds[*(const uint64_t *)a], g_axis);
-	double cb = centre(&g_bounds[*(const uint64_t *)b], g_axis);
-	if (ca != cb)
-		return ca < cb ? -1 : 1;
-	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
-	return x < y ? -1 : x > y;
+	float x = c->cen[a * 3 + (uint64_t)axis], y = c->cen[b * 3 + (uint64_t)axis];
+	return x < y || (x == y && a < b);
+}
+
+/* Rearranges v[0..n) so v[k] is the k-th smallest and everything before it is not larger. */
+static void select_kth(const build_ctx *c, uint64_t *v, uint64_t n, uint64_t k, int axis)
+{
+	uint64_t lo = 0, hi = n - 1;
+	while (lo < hi) {
+		/* median of three as the pivot, moved to hi */
+		uint64_t mid = lo + (hi - lo) / 2;
+		if (less(c, v[mid], v[lo], axis)) { uint64_t t = v[mid]; v[mid] = v[lo]; v[lo] = t; }
+		if (less(c, v[hi], v[lo], axis)) { uint64_t t = v[hi]; v[hi] = v[lo]; v[lo] = t; }
+		if (less(c, v[mid], v[hi], axis)) { uint64_t t = v[mid]; v[mid] = v[hi]; v[hi] = t; }
+		uint64_t pivot = v[hi], store = lo;
+		for (uint64_t i = lo; i < hi; i++)
+			if (less(c, v[i], pivot, axis)) {
+				uint64_t t = v[i]; v[i] = v[store]; v[store] = t;
+				store++;
+			}
+		v[hi] = v[store];
+		v[store] = pivot;
+		if (store == k)
+			return;
+		if (store < k)
+			lo = store + 1;
+		else
+			hi = store - 1;
+	}
 }
 
 static uint32_t new_node(build_ctx *c)
@@ -42,12 +65,18 @@ static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
 {
 	kp_index *ix = c->ix;
 	uint32_t ni = new_node(c);
-	kf_aabb box = kf_aabb_empty(), cbox = kf_aabb_empty();
+	kf_aabb box = kf_aabb_empty();
+	float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
 	for (uint64_t i = first; i < first + count; i++) {
-		const kf_aabb *b = &ix->bounds[ix->order[i]];
-		kf_aabb_add(&box, b->lo);
-		kf_aabb_add(&box, b->hi);
-		kf_aabb_add(&cbox, kf_v3_scale(kf_v3_add(b->lo, b->hi), 0.5));
+		uint64_t inst = ix->order[i];
+		const kf_aabb *b = &ix->bounds[inst];
+		box.lo = kf_v3_min(box.lo, b->lo);
+		box.hi = kf_v3_max(box.hi, b->hi);
+		for (int a = 0; a < 3; a++) {
+			float x = c->cen[inst * 3 + (uint64_t)a];
+			clo[a] = x < clo[a] ? x : clo[a];
+			chi[a] = x > chi[a] ? x : chi[a];
+		}
 	}
 	ix->nodes[ni].box = box;
 	if (count <= LEAF_SIZE) {
@@ -55,11 +84,10 @@ static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
 		ix->nodes[ni].count = (uint32_t)count;
 		return ni;
 	}
-	kf_vec3 ext = kf_v3_sub(cbox.hi, cbox.lo);
-	g_axis = ext.x >= ext.y && ext.x >= ext.z ? 0 : ext.y >= ext.z ? 1 : 2;
-	g_bounds = ix->bounds;
-	qsort(ix->order + first, count, sizeof *ix->order, cmp_centre);
+	float ex = chi[0] - clo[0], ey = chi[1] - clo[1], ez = chi[2] - clo[2];
+	int axis = ex >= ey && ex >= ez ? 0 : ey >= ez ? 1 : 2;
 	uint64_t half = count / 2;
+	select_kth(c, ix->order + first, count, half, axis);
 	build(c, first, half);
 	uint32_t right = build(c, first + half, count - half);
 	ix->nodes[ni].first = right;
@@ -73,13 +101,18 @@ void kp_index_build(const kp_world *w, kp_index *out)
 	out->count = w->instance_count;
 	out->bounds = malloc((out->count + 1) * sizeof *out->bounds);
 	out->order = malloc((out->count + 1) * sizeof *out->order);
+	build_ctx c = {out, 0, malloc((out->count + 1) * 3 * sizeof(float))};
 	for (uint64_t i = 0; i < out->count; i++) {
-		out->bounds[i] = kp_instance_bounds(w, &w->instances[i]);
+		kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
+		out->bounds[i] = b;
 		out->order[i] = i;
+		c.cen[i * 3] = (float)(0.5 * (b.lo.x + b.hi.x));
+		c.cen[i * 3 + 1] = (float)(0.5 * (b.lo.y + b.hi.y));
+		c.cen[i * 3 + 2] = (float)(0.5 * (b.lo.z + b.hi.z));
 	}
-	build_ctx c = {out, 0};
 	if (out->count)
 		build(&c, 0, out->count);
+	free(c.cen);
 }
 
 static int cmp_u64(const void *a, const void *b)
