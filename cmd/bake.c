@@ -7,6 +7,7 @@
 
 #include "cmd.h"
 #include "pipeline/bake.h"
+#include "pipeline/vk.h"
 #include "pipeline/bake_vk.h"
 #include "pipeline/blend.h"
 #include "pipeline/deps.h"
@@ -28,7 +29,7 @@ static const char help[] =
 	"  --volume NAME          bake only this volume (wad/volume, or volume when unique);\n"
 	"                         repeatable\n"
 	"  --rays N               ray directions, overriding the settings\n"
-	"  --device auto|cpu|vulkan  baker backend (default auto: Vulkan where a device can bake,\n"
+	"  --device auto|cpu|vulkan  baker backend (default auto: Vulkan where a GPU can bake,\n"
 	"                         else the CPU; which one goes to stderr)\n"
 	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
 	"                         on it\n"
@@ -78,6 +79,35 @@ static void on_progress(void *user, const char *stage, uint64_t done, uint64_t t
 		fprintf(stderr, "[%u/%u] bake %s  %s %llu/%llu  %.1f s\n", p->index, p->total, p->id, stage,
 			(unsigned long long)done, (unsigned long long)total, el);
 	}
+}
+
+/* What --device auto picks: Vulkan on a GPU, else the CPU baker. A CPU implementation of
+ * Vulkan (lavapipe) bakes the same numbers several times slower than the CPU baker on the same
+ * cores, so auto does not take it. why gets the choice in words. */
+bool kc_auto_device(char *why, size_t n)
+{
+	kp_vk_device_info dev[8];
+	uint32_t count = 0;
+	kf_error verr;
+	const char *gpu = NULL, *cpu_vk = NULL;
+	if (kp_vk_list_devices(dev, 8, &count, &verr) == 0)
+		for (uint32_t k = 0; k < count && k < 8; k++) {
+			if (!dev[k].suitable)
+				continue;
+			if (strcmp(dev[k].type, "cpu") != 0) {
+				if (!gpu)
+					gpu = dev[k].name;
+			} else if (!cpu_vk) {
+				cpu_vk = dev[k].name;
+			}
+		}
+	if (gpu)
+		snprintf(why, n, "vulkan (%s)", gpu);
+	else if (cpu_vk)
+		snprintf(why, n, "cpu (the only Vulkan device, %s, runs on the CPU; --device vulkan uses it)", cpu_vk);
+	else
+		snprintf(why, n, "cpu (no Vulkan device)");
+	return gpu != NULL;
 }
 
 int kc_cmd_bake(int argc, char **argv)
@@ -147,11 +177,10 @@ int kc_cmd_bake(int argc, char **argv)
 	/* the backend is part of every volume's key: pick it before the keys */
 	bool use_vk = strcmp(device, "vulkan") == 0;
 	if (strcmp(device, "auto") == 0) {
-		char name[256] = "";
-		use_vk = kp_bake_vk_available(name, sizeof name);
+		char why[512];
+		use_vk = kc_auto_device(why, sizeof why);
 		if (!quiet)
-			fprintf(stderr, "kiln bake: device auto: %s%s%s\n", use_vk ? "vulkan (" : "cpu (no Vulkan device)",
-				use_vk ? name : "", use_vk ? ")" : "");
+			fprintf(stderr, "kiln bake: device auto: %s\n", why);
 	} else if (!quiet) {
 		fprintf(stderr, "kiln bake: device %s\n", device);
 	}
@@ -336,5 +365,8 @@ int kc_cmd_devices(int argc, char **argv)
 			d->max_workgroup_count[2], d->max_storage_buffers_per_stage, d->subgroup_size);
 		printf("  %s%s\n", d->suitable ? "can bake" : "cannot bake: ", d->suitable ? "" : d->why_not);
 	}
+	char why[512];
+	kc_auto_device(why, sizeof why);
+	printf("auto: %s\n", why);
 	return KC_EXIT_OK;
 }

@@ -62,6 +62,10 @@ int kc_cmd_gc(int argc, char **argv);
 int kc_cmd_inspect(int argc, char **argv);
 int kc_cmd_devices(int argc, char **argv);
 
+/* What `--device auto` picks: true for Vulkan (a GPU), false for the CPU baker; why gets the
+ * choice in words for stderr. */
+bool kc_auto_device(char *why, size_t n);
+
 /* A wad/volume target name "wad/volume" for a volume. */
 void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n);
 
