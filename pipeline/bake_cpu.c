@@ -272,15 +272,15 @@ static int pass(bake *b, int points, int cached, int *built, uint32_t batch, con
  * unsettled ratio cannot blow up. Without it B passes miss a fraction ~r^(B+1) of the light
  * (4 passes in an emissive room of albedo 0.6-0.75: 2.4% too dark). The furnace's closed
  * box is exactly geometric: there the tail is exact. */
-static void bounce_tail(bake *b)
+void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
+	const float *lprev1)
 {
-	uint32_t S = b->s.count;
 	double num[4] = { 0, 0, 0, 0 }, den[4] = { 0, 0, 0, 0 };
 	for (uint32_t i = 0; i < S; i++) {
-		double a = b->s.area[i];
+		double a = area[i];
 		for (int ch = 0; ch < 4; ch++) {
-			double d1 = (double)b->lout[i * 4 + ch] - b->lprev[0][i * 4 + ch];
-			double d0 = (double)b->lprev[0][i * 4 + ch] - b->lprev[1][i * 4 + ch];
+			double d1 = (double)lout[i * 4 + ch] - lprev0[i * 4 + ch];
+			double d0 = (double)lprev0[i * 4 + ch] - lprev1[i * 4 + ch];
 			num[ch] += a * d1;
 			den[ch] += a * d0;
 		}
@@ -293,12 +293,17 @@ static void bounce_tail(bake *b)
 	}
 	for (uint32_t i = 0; i < S; i++)
 		for (int ch = 0; ch < 4; ch++) {
-			float *lo = b->lout + i * 4 + ch;
-			double d1 = (double)*lo - b->lprev[0][i * 4 + ch];
+			float *lo = lout + i * 4 + ch;
+			double d1 = (double)*lo - lprev0[i * 4 + ch];
 			/* a surfel the last pass darkened (noise) gets no tail rather than less light */
 			if (d1 > 0)
 				*lo = (float)(*lo + gain[ch] * d1);
 		}
+}
+
+static void bounce_tail(bake *b)
+{
+	kp_bake_bounce_tail(b->s.count, b->s.area, b->lout, b->lprev[0], b->lprev[1]);
 }
 
 static void bake_free(bake *b)
@@ -320,6 +325,27 @@ static int cancelled(kf_error *err)
 	return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
 }
 
+int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *bounces,
+	kf_error *err)
+{
+	const kf_aabb *r = &scene->region;
+	if (!(r->lo.x <= r->hi.x && r->lo.y <= r->hi.y && r->lo.z <= r->hi.z) ||
+		!isfinite(r->lo.x + r->lo.y + r->lo.z + r->hi.x + r->hi.y + r->hi.z))
+		return kf_fail(err, KF_ERR_SCHEMA, "bake region is empty or not finite");
+	*spacing = opt->surfel_spacing > 0 ? opt->surfel_spacing : DEFAULT_SPACING;
+	if (!isfinite(*spacing))
+		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing is not finite");
+	*rays = opt->rays ? opt->rays : DEFAULT_RAYS;
+	if (*rays > MAX_RAYS)
+		return kf_fail(err, KF_ERR_LIMIT, "%u ray directions: at most %u", *rays, MAX_RAYS);
+	*bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : DEFAULT_BOUNCES;
+	for (uint32_t p = 0; p < point_count; p++)
+		if (!isfinite(points[p * 3] + points[p * 3 + 1] + points[p * 3 + 2]))
+			return kf_fail(err, KF_ERR_SCHEMA, "bake point %u is not finite", p);
+	return 0;
+}
+
 int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
 	kp_bake_stats *stats, kf_error *err)
@@ -337,19 +363,10 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu: missing scene, points or output");
 	const kf_aabb *r = &scene->region;
-	if (!(r->lo.x <= r->hi.x && r->lo.y <= r->hi.y && r->lo.z <= r->hi.z) ||
-		!isfinite(r->lo.x + r->lo.y + r->lo.z + r->hi.x + r->hi.y + r->hi.z))
-		return kf_fail(err, KF_ERR_SCHEMA, "bake region is empty or not finite");
-	double spacing = opt->surfel_spacing > 0 ? opt->surfel_spacing : DEFAULT_SPACING;
-	if (!isfinite(spacing))
-		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing is not finite");
-	uint32_t rays = opt->rays ? opt->rays : DEFAULT_RAYS;
-	if (rays > MAX_RAYS)
-		return kf_fail(err, KF_ERR_LIMIT, "%u ray directions: at most %u", rays, MAX_RAYS);
-	uint32_t bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : DEFAULT_BOUNCES;
-	for (uint32_t p = 0; p < point_count; p++)
-		if (!isfinite(points[p * 3] + points[p * 3 + 1] + points[p * 3 + 2]))
-			return kf_fail(err, KF_ERR_SCHEMA, "bake point %u is not finite", p);
+	double spacing;
+	uint32_t rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &bounces, err))
+		return -1;
 
 	bake b;
 	memset(&b, 0, sizeof b);

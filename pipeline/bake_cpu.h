@@ -49,6 +49,18 @@ typedef struct kp_bake_cpu_tuning {
 #define KP_BAKE_FAR_EXTENT 2.0
 #define KP_BAKE_SHADOW_OFFSET 0.1
 
+/* Both backends' reading of the options: checks the region and points (finite) and resolves
+ * spacing, ray count and bounce passes from opt's zeros to the defaults; 0 or -1 with err. */
+int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *bounces,
+	kf_error *err);
+
+/* The bounces past the last of B >= 2 passes as a geometric tail (bake_cpu.c): from lout
+ * (4 per surfel, pass B), lprev0 (pass B - 1) and lprev1 (pass B - 2), extends each
+ * surfel's last change in place by the cloud-wide area-weighted ratio r: r / (1 - r). */
+void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
+	const float *lprev1);
+
 /* kp_bake_cpu with tuning (NULL = defaults). */
 int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,

@@ -80,18 +80,7 @@ static int64_t floor_div(int64_t a, int64_t b)
 	return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
-/* The rasterizer's view of one triangle. */
-typedef struct tri_setup {
-	int ax, ay;           /* the two world axes of the sampling plane */
-	int vi[3];            /* original vertex index of setup vertex k (counter-clockwise) */
-	int64_t x[3], y[3];   /* snapped projected positions, SUBPIX steps */
-	int64_t area2;        /* twice the projected area, > 0; 0 = degenerate in projection */
-	int64_t bias[3];      /* 0 where the top-left rule owns points on the edge, else -1 */
-	int64_t ix0, ix1, iy0, iy1; /* grid index bounds */
-	double ng[3];         /* unit geometric normal on the vertex normals' side */
-	double area;          /* world m^2 */
-	bool two_sided;
-} tri_setup;
+typedef kp_tri_setup tri_setup; /* surfel.h */
 
 static void tri_prepare(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
 	tri_setup *s)
@@ -213,7 +202,7 @@ typedef struct lod {
 	double far_ratio;
 } lod;
 
-enum { MAX_LOD = 8 };
+enum { MAX_LOD = KP_SURFEL_MAX_LOD };
 
 /* The coarsest level a level-`level` cell (ix, iy) may be merged into. */
 static int cell_lod(const lod *lo, const tri_setup *s, double spacing, int level, int64_t ix,
@@ -248,6 +237,28 @@ static bool cell_is_leaf(const lod *lo, const tri_setup *s, double spacing, int 
 			return false;
 	}
 	return true;
+}
+
+void kp_tri_prepare(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
+	kp_tri_setup *s)
+{
+	tri_prepare(scene, t, spacing, s);
+}
+
+bool kp_surfel_cell_is_leaf(const kf_aabb *region, double far_ratio, int ax, int ay,
+	double spacing, int level, int64_t ix, int64_t iy)
+{
+	lod lo = { .keep = *region, .region = *region, .far_ratio = far_ratio };
+	tri_setup s = { .ax = ax, .ay = ay };
+	return cell_is_leaf(&lo, &s, spacing, level, ix, iy);
+}
+
+int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
+	double spacing, int level, int64_t ix, int64_t iy)
+{
+	lod lo = { .keep = *region, .region = *region, .far_ratio = far_ratio };
+	tri_setup s = { .ax = ax, .ay = ay };
+	return cell_lod(&lo, &s, spacing, level, ix, iy);
 }
 
 /* Counts (out == NULL) or writes from index base the surfels of triangle ti; returns the

@@ -7,6 +7,7 @@
 #define KILN_SURFEL_H
 
 #include <signal.h>
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "../formats/error.h"
@@ -62,6 +63,36 @@ int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_ratio,
 	double far_extent, uint32_t threads, volatile sig_atomic_t *cancel, kp_surfels *out,
 	kf_error *err);
+
+/* The rasterizer's view of one triangle (kp_tri_prepare): a GPU rasterizer sets triangles
+ * up with it so both backends visit the same grid points. */
+typedef struct kp_tri_setup {
+	int ax, ay;           /* the two world axes of the sampling plane */
+	int vi[3];            /* original vertex index of setup vertex k (counter-clockwise) */
+	int64_t x[3], y[3];   /* snapped projected positions, SUBPIX steps */
+	int64_t area2;        /* twice the projected area, > 0; 0 = degenerate in projection */
+	int64_t bias[3];      /* 0 where the top-left rule owns points on the edge, else -1 */
+	int64_t ix0, ix1, iy0, iy1; /* grid index bounds */
+	double ng[3];         /* unit geometric normal on the vertex normals' side */
+	double area;          /* world m^2 */
+	bool two_sided;
+} kp_tri_setup;
+
+/* Sets triangle t up for the grid of `spacing` metres: snapped fixed-point vertices (SUBPIX
+ * 256 steps per cell), counter-clockwise order, top-left biases, level-0 grid bounds. */
+void kp_tri_prepare(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
+	kp_tri_setup *s);
+
+/* Far-surfel cells (kp_surfelize_far): level L cells are 2^L spacings wide, L <= MAX_LOD. */
+#define KP_SURFEL_MAX_LOD 8
+
+/* The coarsest level the level-`level` cell (ix, iy) of the (ax, ay) sampling plane may be
+ * merged into for far_ratio (0 inside the region); kp_surfel_cell_is_leaf: whether that
+ * cell is a leaf of the cell tree (each plane point lies in exactly one leaf). */
+int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
+	double spacing, int level, int64_t ix, int64_t iy);
+bool kp_surfel_cell_is_leaf(const kf_aabb *region, double far_ratio, int ax, int ay,
+	double spacing, int level, int64_t ix, int64_t iy);
 
 /* Releases the arrays of a kp_surfels and zeroes it. */
 void kp_surfels_free(kp_surfels *s);
