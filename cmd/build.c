@@ -33,6 +33,8 @@ static const char build_help[] =
 	"  --cache DIR          the output cache (default: OUT/.kiln/cache)\n"
 	"  --cache-size BYTES   evict least recently used entries beyond this (K, M, G suffixes)\n"
 	"  --wait               wait for another kiln using OUT instead of failing (exit 5)\n"
+	"  --device cpu|vulkan|auto  the baker (default cpu: the same keys and cache on every\n"
+	"                       machine of a farm; auto takes a GPU where there is one)\n"
 	"  --root DIR, --allow-outside-root   as for kiln check\n"
 	"\n"
 	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
@@ -189,6 +191,7 @@ int kc_cmd_build(int argc, char **argv)
 	long long cache_size = 0;
 	long jobs = 1;
 	bool dry = false, keep = false, explain = false, json = false, wait = false;
+	const char *device = "cpu";
 	int bad = 0;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
@@ -230,6 +233,13 @@ int kc_cmd_build(int argc, char **argv)
 			json = true;
 		else if (strcmp(a, "--wait") == 0)
 			wait = true;
+		else if (strcmp(a, "--device") == 0 && has) {
+			device = argv[++i];
+			if (strcmp(device, "auto") && strcmp(device, "cpu") && strcmp(device, "vulkan")) {
+				fprintf(stderr, "kiln build: --device needs auto, cpu or vulkan, got '%s'\n", device);
+				bad = 1;
+			}
+		}
 		else if (a[0] == '-') {
 			fprintf(stderr, "kiln build: unknown option or missing value '%s' (kiln build --help)\n", a);
 			bad = 1;
@@ -281,6 +291,11 @@ int kc_cmd_build(int argc, char **argv)
 		for (uint32_t k = 0; k < last_n; k++)
 			wa.wads[wa.wad_count++] = last[k];
 	}
+	if (strcmp(device, "auto") == 0) {
+		char why[512];
+		device = kc_auto_device(why, sizeof why) ? "vulkan" : "cpu";
+		fprintf(stderr, "kiln build: device auto: %s\n", why);
+	}
 	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .start = now_s()};
 	kp_build_options opt = {
 		.out_dir = out_dir,
@@ -297,6 +312,7 @@ int kc_cmd_build(int argc, char **argv)
 		.event = on_event,
 		.user = &pr,
 		.cancel = &g_cancel,
+		.vulkan = strcmp(device, "vulkan") == 0,
 		.fail_volume = getenv("KILN_TEST_FAIL"),
 		.interrupt_volume = getenv("KILN_TEST_INTERRUPT"),
 	};

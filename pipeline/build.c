@@ -22,6 +22,7 @@
 #include "index.h"
 #include "key.h"
 #include "output.h"
+#include "bake_vk.h"
 #include "progress.h"
 #include "statcache.h"
 #include "volbake.h"
@@ -29,14 +30,14 @@
 /* kp_volume_output_exts: pipeline/output.c */
 enum { NOUT = KP_OUTPUT_FILES };
 
-static const char *backend = "cpu";
+static const char *backend_name(const kp_build_options *opt) { return opt->vulkan ? "vulkan" : "cpu"; }
 
 kp_hash kp_build_args_hash(const kp_build_options *opt)
 {
 	kp_hasher h;
 	kp_hasher_init(&h);
 	kp_hasher_str(&h, "kiln", KILN_VERSION);
-	kp_hasher_str(&h, "backend", backend);
+	kp_hasher_str(&h, "backend", backend_name(opt));
 	kp_hasher_u64(&h, "wads", opt->wad_count);
 	for (uint32_t i = 0; i < opt->wad_count; i++)
 		kp_hasher_str(&h, "wad", opt->wads[i]);
@@ -188,7 +189,7 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 		kpp[i] = kp[i];
 	}
 	kp_volume_bake vb;
-	int rc = kp_volume_bake_run(w, c->ix, v, kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
+	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
 	free(kpp);
 	free(kp);
 	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, NULL, err) < 0)
@@ -458,7 +459,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		for (uint32_t k = 0; k < d.volume_count; k++)
 			dk[k] = c.t[d.volumes[k]].key;
 		kp_volume_key key;
-		kp_volume_key_compute(w, &ix, v, backend, dk, d.volume_count, &key);
+		kp_volume_key_compute(w, &ix, v, backend_name(opt), dk, d.volume_count, &key);
 		t->key = key.key;
 		kp_hash_hex(&t->key, t->key_hex);
 		t->deps = d.volumes;

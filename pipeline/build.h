@@ -57,6 +57,9 @@ typedef struct kp_build_options {
 	void (*event)(void *user, const kp_build_event *ev);
 	void *user;
 	volatile sig_atomic_t *cancel;
+	bool vulkan;                /* bake with kp_bake_vk instead of kp_bake_cpu (the backend
+	                               is part of every key: the two agree within a tolerance,
+	                               not to the bit) */
 	const char *fail_volume;      /* test hook: this target's bake fails */
 	const char *interrupt_volume; /* test hook: the build is cancelled when this one starts */
 } kp_build_options;

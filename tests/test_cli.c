@@ -190,7 +190,7 @@ static double field3(const char *out, const char *key, int k)
 }
 
 /* Brute-force oracle: L1 SH of the sky visibility at p above the ground square |x|,|z| <= h
- * (the ground clipped to the volume's influence region, beyond which rays escape), by
+ * (beyond which rays escape), by
  * midpoint quadrature over (cos theta, phi); returns the irradiance for normal +Y or -Y. */
 static double sky_irradiance_oracle(const double p[3], double h, double ny)
 {
@@ -214,6 +214,31 @@ static double sky_irradiance_oracle(const double p[3], double h, double ny)
 	return M_PI * 0.282095 * l0 + (2 * M_PI / 3) * 0.488603 * l1y * ny;
 }
 
+/* Same quadrature for the bounce: incident radiance (1, 0.5, 0.25) from directions that hit the
+ * emissive half of the ground, x in [0, 100], |z| <= 100 (at y = 0.01), black elsewhere; the
+ * red channel's L1 irradiance for normal (0, ny, 0). Large on purpose: a small emitter is
+ * resolved only as well as 2 x 512 directions allow. */
+static double patch_irradiance_oracle(const double p[3], double ny)
+{
+	const int NT = 2000, NP = 2000;
+	double l0 = 0, l1y = 0, dw = 4 * M_PI / ((double)NT * NP);
+	for (int i = 0; i < NT; i++) {
+		double ct = -1 + (i + 0.5) * 2.0 / NT, st = sqrt(1 - ct * ct);
+		if (ct >= 0)
+			continue;
+		for (int j = 0; j < NP; j++) {
+			double ph = (j + 0.5) * 2 * M_PI / NP;
+			double w[3] = {st * cos(ph), ct, st * sin(ph)};
+			double t = -(p[1] - 0.01) / w[1], x = p[0] + t * w[0], z = p[2] + t * w[2];
+			if (x >= 0 && x <= 100 && fabs(z) <= 100) {
+				l0 += 0.282095 * dw;
+				l1y += 0.488603 * w[1] * dw;
+			}
+		}
+	}
+	return M_PI * 0.282095 * l0 + (2 * M_PI / 3) * 0.488603 * l1y * ny;
+}
+
 static void test_bake_sample(void)
 {
 	const char *d = fx_tmpdir();
@@ -231,12 +256,16 @@ static void test_bake_sample(void)
 		" \"bufferViews\": [{\"buffer\": 0, \"byteOffset\": 0, \"byteLength\": 48}, {\"buffer\": 0, \"byteOffset\": 48, \"byteLength\": 12}],\n"
 		" \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 4, \"type\": \"VEC3\", \"min\": [-100, 0, -100], \"max\": [100, 0, 100]},\n"
 		"   {\"bufferView\": 1, \"componentType\": 5123, \"count\": 6, \"type\": \"SCALAR\"}],\n"
-		" \"materials\": [{\"pbrMetallicRoughness\": {\"baseColorFactor\": [0, 0, 0, 1]}}],\n"
-		" \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}, \"indices\": 1, \"material\": 0}]}],\n"
-		" \"nodes\": [{\"name\": \"ground\", \"mesh\": 0}], \"scenes\": [{\"nodes\": [0]}], \"scene\": 0}\n", b64);
+		" \"materials\": [{\"pbrMetallicRoughness\": {\"baseColorFactor\": [0, 0, 0, 1]}},\n"
+		"   {\"pbrMetallicRoughness\": {\"baseColorFactor\": [0, 0, 0, 1]}, \"emissiveFactor\": [1, 0.5, 0.25]}],\n"
+		" \"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 0}, \"indices\": 1, \"material\": 0}]},\n"
+		"   {\"primitives\": [{\"attributes\": {\"POSITION\": 0}, \"indices\": 1, \"material\": 1}]}],\n"
+		" \"nodes\": [{\"name\": \"ground\", \"mesh\": 0},\n"
+		"   {\"name\": \"patch\", \"mesh\": 1, \"translation\": [50, 0.01, 0], \"scale\": [0.5, 1, 1]}],\n"
+		" \"scenes\": [{\"nodes\": [0, 1]}], \"scene\": 0}\n", b64);
 	fx_write(d, "g.wad.json",
 		"{\"name\": \"g\", \"layers\": [\"ground.gltf\"],\n"
-		" \"bake\": {\"rays\": 128, \"surfel_spacing\": 0.5, \"margin\": 30, \"bounces\": 1},\n"
+		" \"bake\": {\"rays\": 512, \"surfel_spacing\": 0.25, \"margin\": 30, \"bounces\": 1},\n"
 		" \"gi_volumes\": [{\"name\": \"air\", \"translation\": [0, 3, 0], \"scale\": [2, 2, 2], \"voxel_size\": 1}]}\n");
 	run_result *r = run(d, "bake g.wad.json -o out -q");
 	CHECKF(r->code == 0, "bake: %s", r->err);
@@ -249,21 +278,24 @@ static void test_bake_sample(void)
 	r = run(d, "sample out 0.5 3.5 0.5 --normal 0 1 0");
 	CHECKF(r->code == 0, "sample: %s", r->err);
 	CHECK_CONTAINS(r->out, "volume: g/air\n");
-	/* the point is a voxel centre (no interpolation); the region is the box grown by the
-	 * 30 m margin: ground within |x|,|z| <= 32 m blocks, beyond it rays escape */
+	/* the point is a voxel centre (no interpolation); the bake scene's triangles are the whole
+	 * world (pipeline/bake.h), so the whole 200 m square blocks, and beyond it rays escape */
 	const double pt[3] = {0.5, 3.5, 0.5};
-	double sky = field3(r->out, "sky_visibility: ", 0), want_up = sky_irradiance_oracle(pt, 32, 1);
+	double sky = field3(r->out, "sky_visibility: ", 0), want_up = sky_irradiance_oracle(pt, 100, 1);
 	printf("sky irradiance on +Y above a black plane: %.5f (quadrature %.5f; infinite plane pi)\n", sky, want_up);
 	CHECK_NEAR(sky, want_up, 0.03 * M_PI);
 	/* facing down, the black plane fills most of the view */
 	r = run(d, "sample out 0.5 3.5 0.5 --normal 0 -1 0");
-	double down = field3(r->out, "sky_visibility: ", 0), want_down = sky_irradiance_oracle(pt, 32, -1);
+	double down = field3(r->out, "sky_visibility: ", 0), want_down = sky_irradiance_oracle(pt, 100, -1);
 	printf("sky irradiance on -Y: %.5f (quadrature %.5f)\n", down, want_down);
 	CHECK_NEAR(down, want_down, 0.03 * M_PI);
-	/* no light: the bounce is black */
-	CHECK_NEAR(field3(r->out, "bounce: ", 0), 0.0, 1e-9);
+	/* the bounce: the emissive patch seen from above (red channel, emission 1) */
+	double red = field3(r->out, "bounce: ", 0), want_red = patch_irradiance_oracle(pt, -1);
+	printf("patch irradiance on -Y: %.5f (quadrature %.5f)\n", red, want_red);
+	CHECK_NEAR(red, want_red, 0.05 * want_red);
+	CHECK_NEAR(field3(r->out, "bounce: ", 1), 0.5 * red, 1e-3 * red);
 	/* the debug slices hold L0 * Y0 of each voxel: z-slices side by side, +y up; band0.exr
-	 * the bounce RGB (0 here: no lights), skyvis.exr the sky visibility as grey */
+	 * the bounce RGB (from the patch: brighter near it), skyvis.exr the sky visibility as grey */
 	for (int which = 0; which < 2; which++) {
 		char ep[4096];
 		snprintf(ep, sizeof ep, "%s/out/g/air.%s.exr", d, which ? "skyvis" : "band0");
@@ -293,7 +325,9 @@ static void test_bake_sample(void)
 					}
 			CHECKF(worst <= 2e-3, "slice %d: worst relative difference %g", which, worst); /* half float */
 			if (which)
-				CHECK(hi > lo + 0.01 && lo > 0.4); /* visibility grows with height: the layout matters */
+				CHECKF(lo > 0.4, "lo %g", lo);
+			else
+				CHECKF(hi > 2 * lo, "lo %g hi %g", lo, hi); /* varies: the layout check has teeth */
 		}
 		kf_volume_free(&vv);
 		free(px);
@@ -377,6 +411,50 @@ static void test_interrupt(void)
 	CHECK(entries == 0);
 }
 
+/* kiln build --device vulkan (lavapipe here) and --device cpu bake the same volume: different
+ * keys (the backend is an input), irradiance within the bakers' stated agreement; kiln devices
+ * lists lavapipe and says auto takes the CPU baker on a machine without a GPU. */
+static void test_devices(void)
+{
+	const char *d = fx_tmpdir();
+	fx_gltf(d, "t.gltf", "[{\"name\": \"g\", \"mesh\": 0, \"scale\": [4, 4, 4]}]", "[0]");
+	fx_write(d, "d.wad.json",
+		"{\"name\": \"d\", \"layers\": [\"t.gltf\"],\n"
+		" \"bake\": {\"rays\": 32, \"surfel_spacing\": 0.25, \"bounces\": 1},\n"
+		" \"gi_volumes\": [{\"name\": \"v\", \"translation\": [1, 1, 1], \"scale\": [2, 2, 2]}]}\n");
+	run_result *r = run(d, "devices");
+	CHECK(r->code == 0);
+	CHECK_CONTAINS(r->out, "cpu: the reference baker");
+	CHECK_CONTAINS(r->out, "(cpu), Vulkan 1.");
+	CHECK_CONTAINS(r->out, "auto: cpu (the only Vulkan device");
+	r = run(d, "build d.wad.json -o cpu --device cpu");
+	CHECKF(r->code == 0, "%s", r->err);
+	r = run(d, "build d.wad.json -o vk --device vulkan");
+	CHECKF(r->code == 0, "%s", r->err);
+	double e[2][3];
+	for (int k = 0; k < 2; k++) {
+		r = run(d, k ? "sample vk 1 1.5 0.5 --normal 0 1 0" : "sample cpu 1 1.5 0.5 --normal 0 1 0");
+		CHECKF(r->code == 0, "%s", r->err);
+		e[k][0] = field3(r->out, "sky_visibility: ", 0);
+		r = run(d, k ? "inspect vk/d/v.kvol" : "inspect cpu/d/v.kvol");
+		e[k][1] = 0;
+	}
+	printf("sky irradiance cpu %.5f vulkan %.5f\n", e[0][0], e[1][0]);
+	CHECK_NEAR(e[1][0], e[0][0], 0.01 * fabs(e[0][0]) + 1e-6);
+	r = run(d, "inspect cpu/d/v.kvol");
+	char kc[80] = "", kv[80] = "";
+	const char *p = strstr(r->out, "key: ");
+	if (p)
+		sscanf(p, "key: %64s", kc);
+	r = run(d, "inspect vk/d/v.kvol");
+	p = strstr(r->out, "key: ");
+	if (p)
+		sscanf(p, "key: %64s", kv);
+	CHECK(kc[0] && kv[0] && strcmp(kc, kv) != 0);
+	r = run(d, "build d.wad.json -o x --device gpu");
+	CHECK(r->code == 2);
+}
+
 /* The sample world: counts computed independently by scripts/gen_sample_world.py (WORLD.md). */
 static void test_sample_world(void)
 {
@@ -395,6 +473,7 @@ int main(void)
 {
 	test_sample_world();
 	test_interrupt();
+	test_devices();
 	test_help();
 	test_check_graph_query();
 	test_bake_sample();
