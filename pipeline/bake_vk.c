@@ -38,9 +38,7 @@
 #include "spv_sort.h"
 #include "spv_surfel_raster.h"
 
-enum { DEFAULT_RAYS = 512, DEFAULT_BOUNCES = 4, MAX_RAYS = 1u << 20, CACHED_GATHER = 16,
-	SUBPIX = 256 };
-static const double DEFAULT_SPACING = 0.1;
+enum { CACHED_GATHER = 16, SUBPIX = 256 };
 static const uint64_t LINK_BUDGET = 512ull << 20;
 static const double COORD_LIMIT = 1073741824.0;
 
@@ -51,12 +49,16 @@ enum { P_RASTER, P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_L
 /* Bindings: shaders/bake_common.glsl. */
 enum { B_TRI_I, B_TRI_F, B_MATS, B_TEXELS, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
 	B_EDIRECT, B_LOUT, B_EGATHER, B_BVH_NODES, B_BVH_TRIS, B_LIGHTS, B_DIRS, B_START, B_CURSOR,
-	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_COUNT };
+	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_COUNT };
 
-/* Raster items: segments of at most this many columns of one grid row (surfel_raster.comp). */
-enum { ITEM_COLS = 1024, ITEM_WORDS = 6, CENTROID_ROW = 0xffffffffu };
+/* Raster items: runs of at most ITEM_COLS leaf columns of one grid row of one level
+ * (surfel_raster.comp); triangle records of REC_I int64 and REC_F floats. */
+enum { ITEM_COLS = 1024, ITEM_WORDS = 8, CENTROID_LEVEL = 0xffffffffu, REC_I = 24, REC_F = 52 };
 /* Globals in the texel start buffer after the texels (bake_common.glsl G_*). */
-enum { G_TOTAL = 0, G_REACH = 1, G_AUX = 4 };
+enum { G_TOTAL = 0, G_AUX = 4 };
+/* A footprint box of more texels than this is counted and scattered a row per invocation
+ * (bake_common.glsl box_is_big). */
+enum { BIG_BOX = 4096 };
 
 /* Mirrors the push constant block of shaders/bake_common.glsl: 128 bytes, what every device
  * has. */
@@ -88,6 +90,9 @@ typedef struct vkb {
 	uint64_t max_texels;
 	uint32_t glob;             /* index of the globals in the texel start buffer */
 	uint32_t cap;              /* list entry capacity */
+	uint32_t big_rows;         /* row items of the surfels whose box can be big (B_ITEMS) */
+	float *area;               /* per surfel, for the bounce tail */
+	float *lprev[2];           /* outgoing radiance after the previous two passes */
 } vkb;
 
 static double now_seconds(void)
@@ -237,6 +242,9 @@ static void teardown(vkb *b)
 	}
 	kp_vk_close(&b->vk);
 	free(b->dirs);
+	free(b->area);
+	free(b->lprev[0]);
+	free(b->lprev[1]);
 }
 
 /* ---- 1. surfels ---- */
@@ -247,94 +255,134 @@ static int64_t floor_div(int64_t a, int64_t c)
 	return (a % c != 0 && ((a < 0) != (c < 0))) ? q - 1 : q;
 }
 
-/* pipeline/surfel.c tri_prepare, written into the shader's records: I[16] = x[3], y[3],
- * bias[3], ix0, ix1, iy0, iy1, area2, packed (vi | two_sided << 6 | valid << 7 | axis << 8),
- * material; F[32] = p[9], ng[3], uv[6], colour[12], grid and centroid footprint half sizes. Integer setup on the
- * host keeps the snapping in double as on the CPU, so both visit the same grid points. */
-static void tri_setup(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
-	int64_t *I, float *F)
+static int64_t dbits(double d)
 {
-	memset(I, 0, 16 * sizeof *I);
-	memset(F, 0, 32 * sizeof *F);
-	const float (*p)[3] = t->p;
-	double e1[3], e2[3], c[3];
-	for (int i = 0; i < 3; i++) {
-		e1[i] = (double)p[1][i] - p[0][i];
-		e2[i] = (double)p[2][i] - p[0][i];
-	}
-	c[0] = e1[1] * e2[2] - e1[2] * e2[1];
-	c[1] = e1[2] * e2[0] - e1[0] * e2[2];
-	c[2] = e1[0] * e2[1] - e1[1] * e2[0];
-	double len = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
-	double area = 0.5 * len;
-	double side = 0;
-	for (int v = 0; v < 3; v++)
-		side += c[0] * t->n[v][0] + c[1] * t->n[v][1] + c[2] * t->n[v][2];
-	double sgn = side < 0 ? -1.0 : 1.0, ng[3];
-	for (int i = 0; i < 3; i++)
-		ng[i] = len > 0 ? sgn * c[i] / len : 0;
-	int dom = 0;
-	if (fabs(c[1]) > fabs(c[dom])) dom = 1;
-	if (fabs(c[2]) > fabs(c[dom])) dom = 2;
-	int ax = (dom + 1) % 3, ay = (dom + 2) % 3;
-	double scale = SUBPIX / spacing;
-	int vi[3] = { 0, 1, 2 };
-	int64_t x[3], y[3];
-	for (int v = 0; v < 3; v++) {
-		x[v] = llround(p[v][ax] * scale);
-		y[v] = llround(p[v][ay] * scale);
-	}
-	int64_t a2 = (x[1] - x[0]) * (y[2] - y[0]) - (y[1] - y[0]) * (x[2] - x[0]);
-	if (a2 < 0) {
-		int64_t tx = x[1], ty = y[1];
-		x[1] = x[2]; y[1] = y[2];
-		x[2] = tx; y[2] = ty;
-		vi[1] = 2; vi[2] = 1;
-		a2 = -a2;
-	}
-	int64_t bias[3];
+	int64_t i;
+	memcpy(&i, &d, sizeof i);
+	return i;
+}
+
+/* Triangle t's shader records from the CPU's own setup (pipeline/surfel.c kp_tri_prepare, so
+ * both visit the same grid points): I[24] = x[3], y[3], bias[3], -, -, -, -, area2, packed
+ * (vi | two_sided << 6 | valid << 7 | axis << 8), material, bits of the double 1 / area2;
+ * F[52] = p[9], ng[3], uv[6], colour[12], centroid half size and area, then per level L the
+ * cell area (32 + L) and footprint half size (41 + L) as pipeline/surfel.c computes them. */
+static void tri_record(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
+	kp_tri_setup *s, int64_t *I, float *F)
+{
+	memset(I, 0, REC_I * sizeof *I);
+	memset(F, 0, REC_F * sizeof *F);
+	kp_tri_prepare(scene, t, spacing, s);
 	for (int k = 0; k < 3; k++) {
-		int j = (k + 1) % 3;
-		int64_t dx = x[j] - x[k], dy = y[j] - y[k];
-		bias[k] = (dy < 0 || (dy == 0 && dx > 0)) ? 0 : -1;
+		I[k] = s->x[k];
+		I[3 + k] = s->y[k];
+		I[6 + k] = s->bias[k];
 	}
-	int64_t minx = x[0], maxx = x[0], miny = y[0], maxy = y[0];
-	for (int v = 1; v < 3; v++) {
-		if (x[v] < minx) minx = x[v];
-		if (x[v] > maxx) maxx = x[v];
-		if (y[v] < miny) miny = y[v];
-		if (y[v] > maxy) maxy = y[v];
-	}
-	for (int k = 0; k < 3; k++) {
-		I[k] = x[k];
-		I[3 + k] = y[k];
-		I[6 + k] = bias[k];
-	}
-	I[9] = -floor_div(-(minx - SUBPIX / 2), SUBPIX);
-	I[10] = floor_div(maxx - SUBPIX / 2, SUBPIX);
-	I[11] = -floor_div(-(miny - SUBPIX / 2), SUBPIX);
-	I[12] = floor_div(maxy - SUBPIX / 2, SUBPIX);
-	I[13] = a2;
-	const kp_bake_material *m = &scene->materials[t->material];
-	bool two_sided = (t->flags & KP_TRI_TWO_SIDED) || m->double_sided;
-	I[14] = vi[0] | vi[1] << 2 | vi[2] << 4 | (two_sided ? 64 : 0) | (area > 0 ? 128 : 0) | dom << 8;
+	I[13] = s->area2;
+	int dom = 3 - s->ax - s->ay;
+	I[14] = s->vi[0] | s->vi[1] << 2 | s->vi[2] << 4 | (s->two_sided ? 64 : 0) |
+		(s->area > 0 ? 128 : 0) | dom << 8;
 	I[15] = t->material;
+	I[16] = dbits(s->area2 > 0 ? 1.0 / (double)s->area2 : 0.0);
 	for (int v = 0; v < 3; v++)
 		for (int k = 0; k < 3; k++)
-			F[v * 3 + k] = p[v][k];
+			F[v * 3 + k] = t->p[v][k];
 	for (int k = 0; k < 3; k++)
-		F[9 + k] = (float)ng[k];
+		F[9 + k] = (float)s->ng[k];
 	for (int v = 0; v < 3; v++) {
 		F[12 + v * 2] = t->uv[v][0];
 		F[13 + v * 2] = t->uv[v][1];
 		for (int k = 0; k < 4; k++)
 			F[18 + v * 4 + k] = t->color[v][k];
 	}
-	/* footprint half sizes: the grid cell, or for a centroid surfel a square of the
-	 * triangle's projected area */
-	double dmax = fmax(fabs(ng[0]), fmax(fabs(ng[1]), fabs(ng[2])));
-	F[30] = (float)(0.5 * spacing);
-	F[31] = (float)(0.5 * sqrt(area * dmax));
+	double dmax = fmax(fabs(s->ng[0]), fmax(fabs(s->ng[1]), fabs(s->ng[2])));
+	F[30] = (float)(0.5 * sqrt(s->area * dmax));
+	F[31] = (float)s->area;
+	for (int L = 0; L <= KP_SURFEL_MAX_LOD; L++) {
+		F[32 + L] = (float)(spacing * spacing * (double)((int64_t)1 << (2 * L)) / dmax);
+		F[41 + L] = (float)(0.5 * spacing * (double)(1 << L));
+	}
+}
+
+/* Where far surfels are kept and how coarse (pipeline/surfel.c's lod). */
+typedef struct far_cells {
+	kf_aabb region, keep;
+	double far_ratio, spacing;
+	int ax, ay;
+} far_cells;
+
+static bool fc_far(const far_cells *fc, int L, int64_t ix, int64_t iy)
+{
+	return kp_surfel_cell_lod(&fc->region, fc->far_ratio, fc->ax, fc->ay, fc->spacing, L, ix, iy) >= L;
+}
+
+static bool fc_leaf(const far_cells *fc, int L, int64_t ix, int64_t iy)
+{
+	return kp_surfel_cell_is_leaf(&fc->region, fc->far_ratio, fc->ax, fc->ay, fc->spacing, L, ix, iy);
+}
+
+/* The leaf cells of row iy of level L within columns [c0, c1], as at most two runs in column
+ * order; returns how many. By the CPU's own test (kp_surfel_cell_is_leaf), at O(log) calls
+ * per row instead of one per cell: a cell's distance from the region is quasi-convex along a
+ * row (max(0, lo - x1, x0 - hi) of monotone float terms), smallest at the column holding the
+ * region's centre, so "coarse enough" (far) is false on one interval and "no ancestor coarse
+ * enough" true on one interval, and each side of that column is a pair of binary searches. */
+static int leaf_runs(const far_cells *fc, int L, int64_t iy, int64_t c0, int64_t c1, int64_t run[2][2])
+{
+	if (c0 > c1)
+		return 0;
+	if (L > 0 && !fc_far(fc, L, c0, iy) && !fc_far(fc, L, c1, iy))
+		return 0; /* near at both ends: near all along (quasi-convex) */
+	if (L == 0 && fc_leaf(fc, 0, c0, iy) && fc_leaf(fc, 0, c1, iy)) {
+		run[0][0] = c0; /* the leaf set is one interval */
+		run[0][1] = c1;
+		return 1;
+	}
+	const double *rl = &fc->region.lo.x, *rh = &fc->region.hi.x;
+	double size = fc->spacing * (double)(1 << L);
+	int64_t m = (int64_t)floor(0.5 * (rl[fc->ax] + rh[fc->ax]) / size);
+	int nr = 0;
+	int64_t lo = c0, hi = c1 < m - 1 ? c1 : m - 1;
+	if (lo <= hi && fc_far(fc, L, lo, iy)) {
+		/* left of the centre: far on [lo, a], then a leaf from the first ancestor-free cell */
+		int64_t l = lo, h = hi;
+		while (l < h) {
+			int64_t mid = l + (h - l + 1) / 2;
+			if (fc_far(fc, L, mid, iy)) l = mid; else h = mid - 1;
+		}
+		int64_t a = l;
+		if (fc_leaf(fc, L, a, iy)) {
+			l = lo;
+			h = a;
+			while (l < h) {
+				int64_t mid = l + (h - l) / 2;
+				if (fc_leaf(fc, L, mid, iy)) h = mid; else l = mid + 1;
+			}
+			run[nr][0] = l;
+			run[nr++][1] = a;
+		}
+	}
+	lo = c0 > m ? c0 : m;
+	hi = c1;
+	if (lo <= hi && fc_far(fc, L, hi, iy)) {
+		int64_t l = lo, h = hi;
+		while (l < h) {
+			int64_t mid = l + (h - l) / 2;
+			if (fc_far(fc, L, mid, iy)) h = mid; else l = mid + 1;
+		}
+		int64_t a = l;
+		if (fc_leaf(fc, L, a, iy)) {
+			l = a;
+			h = hi;
+			while (l < h) {
+				int64_t mid = l + (h - l + 1) / 2;
+				if (fc_leaf(fc, L, mid, iy)) l = mid; else h = mid - 1;
+			}
+			run[nr][0] = a;
+			run[nr++][1] = l;
+		}
+	}
+	return nr;
 }
 
 static uint32_t fbits(float f)
@@ -408,7 +456,56 @@ static int upload_materials(vkb *b, const kp_bake_scene *scene, kf_error *err)
 	return rc;
 }
 
-static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, kf_error *err)
+/* Appends the items of the runs of one row (at most ITEM_COLS columns each); counts only
+ * when items is NULL. */
+static uint64_t row_items(uint32_t *items, uint64_t k, uint32_t t, int L, int64_t iy,
+	const int64_t run[][2], int nr)
+{
+	for (int r = 0; r < nr; r++)
+		for (int64_t c = run[r][0]; c <= run[r][1]; c += ITEM_COLS, k++)
+			if (items) {
+				uint32_t *o = items + k * ITEM_WORDS;
+				memset(o, 0, ITEM_WORDS * sizeof *o);
+				o[0] = t;
+				o[1] = (uint32_t)L;
+				o[2] = (uint32_t)(int32_t)iy;
+				o[3] = (uint32_t)(int32_t)c;
+				o[4] = (uint32_t)(int32_t)(c + ITEM_COLS - 1 < run[r][1] ? c + ITEM_COLS - 1 : run[r][1]);
+			}
+	return k;
+}
+
+/* The raster items of triangle t from index k (pipeline/surfel.c tri_raster's loops: level,
+ * row, column); returns the next index. Counts only when items is NULL. */
+static uint64_t tri_items(const kp_tri_setup *s, far_cells *fc, int top, uint32_t t,
+	uint32_t *items, uint64_t k)
+{
+	if (!(s->area > 0) || !(s->area2 > 0))
+		return k;
+	fc->ax = s->ax;
+	fc->ay = s->ay;
+	int64_t minx = s->x[0], maxx = s->x[0], miny = s->y[0], maxy = s->y[0];
+	for (int v = 1; v < 3; v++) {
+		minx = s->x[v] < minx ? s->x[v] : minx;
+		maxx = s->x[v] > maxx ? s->x[v] : maxx;
+		miny = s->y[v] < miny ? s->y[v] : miny;
+		maxy = s->y[v] > maxy ? s->y[v] : maxy;
+	}
+	for (int L = 0; L <= top; L++) {
+		int64_t step = (int64_t)SUBPIX << L;
+		int64_t ix0 = -floor_div(-(minx - step / 2), step), ix1 = floor_div(maxx - step / 2, step);
+		int64_t iy0 = -floor_div(-(miny - step / 2), step), iy1 = floor_div(maxy - step / 2, step);
+		for (int64_t iy = iy0; iy <= iy1; iy++) {
+			int64_t run[2][2];
+			int nr = leaf_runs(fc, L, iy, ix0, ix1, run);
+			k = row_items(items, k, t, L, iy, run, nr);
+		}
+	}
+	return k;
+}
+
+static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double far_ratio,
+	double far_extent, kf_error *err)
 {
 	uint32_t T = scene->tri_count;
 	double limit = COORD_LIMIT / SUBPIX * spacing;
@@ -424,64 +521,68 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, kf_erro
 						"triangle %u vertex %d is at %g, beyond %g m for surfel spacing %g m", t, v,
 						(double)tr->p[v][c], limit, spacing);
 	}
-	if (ensure(b, B_TRI_I, (uint64_t)T * 128, "triangle setup", err) ||
-		ensure(b, B_TRI_F, (uint64_t)T * 128, "triangle attributes", err) ||
+	/* pipeline/surfel.c kp_surfelize_far: keep the region grown by far_extent */
+	far_cells fc = { .region = scene->region, .keep = scene->region, .far_ratio = far_ratio,
+		.spacing = spacing };
+	if (far_extent > 0) {
+		fc.keep.lo = kf_v3_sub(fc.keep.lo, kf_v3(far_extent, far_extent, far_extent));
+		fc.keep.hi = kf_v3_add(fc.keep.hi, kf_v3(far_extent, far_extent, far_extent));
+	}
+	int top = far_ratio > 0 ? KP_SURFEL_MAX_LOD : 0;
+	if (ensure(b, B_TRI_I, (uint64_t)T * REC_I * 8 + 48, "triangle setup", err) ||
+		ensure(b, B_TRI_F, (uint64_t)T * REC_F * 4, "triangle attributes", err) ||
 		upload_materials(b, scene, err))
 		return -1;
 	int64_t *I = b->buf[B_TRI_I].map;
 	float *F = b->buf[B_TRI_F].map;
+	kp_tri_setup *setup = malloc(sizeof *setup * (T ? T : 1));
+	if (!setup)
+		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u triangles", T);
 	uint64_t nitems = 0;
 	for (uint32_t t = 0; t < T; t++) {
-		int64_t *it = I + (size_t)t * 16;
-		tri_setup(scene, &scene->tris[t], spacing, it, F + (size_t)t * 32);
-		if ((it[14] & 128) && it[13] > 0 && it[9] <= it[10] && it[11] <= it[12])
-			nitems += (uint64_t)(it[12] - it[11] + 1) * (uint64_t)((it[10] - it[9]) / ITEM_COLS + 1);
+		tri_record(scene, &scene->tris[t], spacing, &setup[t], I + (size_t)t * REC_I, F + (size_t)t * REC_F);
+		nitems = tri_items(&setup[t], &fc, top, t, NULL, nitems);
+	}
+	/* the keep box after the records, as doubles (surfel_raster.comp in_keep) */
+	const double *kl = &fc.keep.lo.x, *kh = &fc.keep.hi.x;
+	for (int c = 0; c < 3; c++) {
+		I[(size_t)T * REC_I + c] = dbits(kl[c]);
+		I[(size_t)T * REC_I + 3 + c] = dbits(kh[c]);
 	}
 	/* row items, then room for one centroid item per triangle */
 	uint64_t cap_items = nitems + T;
+	int rc = 0;
 	if (cap_items > UINT32_MAX / ITEM_WORDS)
-		return kf_fail(err, KF_ERR_LIMIT, "%llu raster items: too many", (unsigned long long)cap_items);
-	if (ensure(b, B_ITEMS, cap_items * ITEM_WORDS * 4, "raster items", err))
+		rc = kf_fail(err, KF_ERR_LIMIT, "%llu raster items: too many", (unsigned long long)cap_items);
+	if (rc == 0)
+		rc = ensure(b, B_ITEMS, cap_items * ITEM_WORDS * 4, "raster items", err);
+	if (rc) {
+		free(setup);
 		return -1;
-	uint32_t *items = b->buf[B_ITEMS].map;
-	uint64_t k = 0;
-	for (uint32_t t = 0; t < T; t++) {
-		const int64_t *it = I + (size_t)t * 16;
-		if (!((it[14] & 128) && it[13] > 0 && it[9] <= it[10] && it[11] <= it[12]))
-			continue;
-		uint32_t cols = (uint32_t)(it[10] - it[9] + 1);
-		for (uint32_t r = 0; r <= (uint32_t)(it[12] - it[11]); r++)
-			for (uint32_t c0 = 0; c0 < cols; c0 += ITEM_COLS, k++) {
-				uint32_t *o = items + k * ITEM_WORDS;
-				o[0] = t;
-				o[1] = r;
-				o[2] = c0;
-				o[3] = (c0 + ITEM_COLS < cols ? c0 + ITEM_COLS : cols) - 1;
-			}
 	}
-	push pc = { .mode = 0 };
-	const kf_aabb *r = &scene->region;
-	pc.d[0] = (float)r->lo.x; pc.d[1] = (float)r->lo.y; pc.d[2] = (float)r->lo.z;
-	pc.u[0] = (float)r->hi.x; pc.u[1] = (float)r->hi.y; pc.u[2] = (float)r->hi.z;
-	if (kp_vk_begin(&b->vk, err))
-		return -1;
-	dispatch(b, P_RASTER, &pc, nitems);
-	if (kp_vk_submit_wait(&b->vk, err))
-		return -1;
-	/* offsets in (triangle, row, column) order; a triangle that held no grid point gets one
-	 * centroid surfel if its centroid is in the region (tested in double, as the CPU does) */
-	uint64_t total = 0, ncent = 0;
-	k = 0;
-	for (uint32_t t = 0; t < T; t++) {
-		const int64_t *it = I + (size_t)t * 16;
-		if (!(it[14] & 128))
+	uint32_t *items = b->buf[B_ITEMS].map;
+	for (uint32_t t = 0, k = 0; t < T; t++)
+		k = (uint32_t)tri_items(&setup[t], &fc, top, t, items, k);
+	push pc = { .mode = 0, .w = T };
+	if (kp_vk_begin(&b->vk, err) == 0) {
+		dispatch(b, P_RASTER, &pc, nitems);
+		rc = kp_vk_submit_wait(&b->vk, err);
+	} else {
+		rc = -1;
+	}
+	/* offsets in (triangle, level, row, column) order; a triangle that held no grid point
+	 * gets one centroid surfel if its centroid is in the keep box (tested in double, as the
+	 * CPU does) */
+	uint64_t total = 0, ncent = 0, k = 0;
+	for (uint32_t t = 0; t < T && rc == 0; t++) {
+		if (!(setup[t].area > 0))
 			continue;
 		uint64_t inside = 0;
 		while (k < nitems && items[k * ITEM_WORDS] == t) {
 			uint32_t *o = items + k * ITEM_WORDS;
-			inside += o[5];
-			uint32_t c = o[4];
-			o[4] = (uint32_t)total;
+			inside += o[6];
+			uint32_t c = o[5];
+			o[5] = (uint32_t)total;
 			total += c;
 			k++;
 		}
@@ -490,19 +591,23 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, kf_erro
 			double q[3];
 			for (int c = 0; c < 3; c++)
 				q[c] = (tr->p[0][c] + (double)tr->p[1][c] + tr->p[2][c]) / 3.0;
-			if (q[0] >= r->lo.x && q[0] <= r->hi.x && q[1] >= r->lo.y && q[1] <= r->hi.y &&
-				q[2] >= r->lo.z && q[2] <= r->hi.z) {
+			if (q[0] >= kl[0] && q[0] <= kh[0] && q[1] >= kl[1] && q[1] <= kh[1] &&
+				q[2] >= kl[2] && q[2] <= kh[2]) {
 				uint32_t *o = items + (nitems + ncent++) * ITEM_WORDS;
+				memset(o, 0, ITEM_WORDS * sizeof *o);
 				o[0] = t;
-				o[1] = CENTROID_ROW;
-				o[4] = (uint32_t)total;
-				total += (it[14] & 64) ? 2 : 1;
+				o[1] = CENTROID_LEVEL;
+				o[5] = (uint32_t)total;
+				total += setup[t].two_sided ? 2 : 1;
 			}
 		}
 		if (total >= (1ull << 31))
-			return kf_fail(err, KF_ERR_LIMIT, "%llu surfels at %g m spacing: more than 2^31",
+			rc = kf_fail(err, KF_ERR_LIMIT, "%llu surfels at %g m spacing: more than 2^31",
 				(unsigned long long)total, spacing);
 	}
+	free(setup);
+	if (rc)
+		return -1;
 	b->S = (uint32_t)total;
 	uint64_t S = total;
 	static const struct { int b; const char *what; } per16[] = {
@@ -519,7 +624,15 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, kf_erro
 	if (kp_vk_begin(&b->vk, err))
 		return -1;
 	dispatch(b, P_RASTER, &pc, nitems + ncent);
-	return kp_vk_submit_wait(&b->vk, err);
+	if (kp_vk_submit_wait(&b->vk, err))
+		return -1;
+	b->area = malloc(sizeof(float) * (S ? S : 1));
+	if (!b->area)
+		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %llu surfels", (unsigned long long)S);
+	const float *nrm = b->buf[B_SNRM].map;
+	for (uint64_t i = 0; i < S; i++)
+		b->area[i] = nrm[i * 4 + 3];
+	return 0;
 }
 
 /* ---- 2. direct light ---- */
@@ -591,6 +704,41 @@ static void grid_push(const vkb *b, uint32_t d, push *pc)
 	pc->cap = b->cap;
 }
 
+/* The row items (surfel, row) of every surfel whose footprint box can exceed BIG_BOX texels
+ * in some direction, into B_ITEMS (the raster items are spent). A footprint's half-edges are
+ * at most half * sqrt(2) long (lifted from the sampling plane at under 45 degrees), so its
+ * box spans at most 2 (2 sqrt(2) half + slack) / texel + 2 texels either way; the shaders
+ * decide bigness from the actual box (box_is_big), this only has to cover every row. */
+static int big_boxes(vkb *b, kf_error *err)
+{
+	const float *sp = b->buf[B_SPOS].map;
+	uint64_t rows = 0;
+	for (int fill = 0; fill < 2; fill++) {
+		uint32_t *items = fill ? b->buf[B_ITEMS].map : NULL;
+		uint64_t k = 0;
+		for (uint32_t i = 0; i < b->S; i++) {
+			double span = 2.0 * (2.0 * sqrt(2.0) * sp[(size_t)i * 4 + 3] * (1 + 1e-3) + b->slack) / b->texel + 3;
+			if (span * span <= BIG_BOX)
+				continue;
+			for (uint32_t r = 0; r < (uint32_t)span; r++, k++)
+				if (items) {
+					items[k * 2] = i;
+					items[k * 2 + 1] = r;
+				}
+		}
+		rows = k;
+		if (!fill) {
+			if (rows > UINT32_MAX / 2)
+				return kf_fail(err, KF_ERR_LIMIT, "%llu footprint rows of far surfels: too many",
+					(unsigned long long)rows);
+			if (ensure(b, B_ITEMS, rows * 8, "far surfel footprint rows", err))
+				return -1;
+		}
+	}
+	b->big_rows = (uint32_t)rows;
+	return 0;
+}
+
 /* Sizes the list entry buffers for cap entries. */
 static int lists_alloc(vkb *b, uint64_t cap, kf_error *err)
 {
@@ -609,7 +757,11 @@ static void record_build(vkb *b, push *pc)
 {
 	uint64_t nt = (uint64_t)pc->w * pc->h;
 	fill_zero(b, B_START, 0); /* counts, globals, block sums */
+	fill_zero(b, B_REACH, nt * 4);
+	pc->mode = 0;
 	dispatch(b, P_PROJECT, pc, b->S);
+	pc->mode = 1;
+	dispatch(b, P_PROJECT, pc, b->big_rows);
 	uint64_t blocks = (nt + 1023) / 1024;
 	push sc = *pc;
 	sc.mode = 0;
@@ -626,7 +778,11 @@ static void record_build(vkb *b, push *pc)
 	kp_vk_barrier(&b->vk);
 	sc.mode = 2;
 	dispatch(b, P_SCAN, &sc, nt);
+	pc->mode = 0;
 	dispatch(b, P_SCATTER, pc, b->S);
+	pc->mode = 1;
+	dispatch(b, P_SCATTER, pc, b->big_rows);
+	pc->mode = 0;
 	dispatch(b, P_SORT, pc, b->cap);
 }
 
@@ -655,7 +811,7 @@ static int cancelled(kf_error *err)
 }
 
 /* One bounce pass: egather over all directions, then the new outgoing radiance. */
-static int bounce_pass(vkb *b, uint32_t k, bool cached, kf_error *err)
+static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err)
 {
 	char stage[32];
 	snprintf(stage, sizeof stage, "bounce %u", k);
@@ -686,6 +842,12 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, kf_error *err)
 		progress(b, stage, d0 + dn, b->rays);
 		if (is_cancelled(b))
 			return cancelled(err);
+	}
+	if (tail) { /* the outgoing radiance of the last two passes, for the bounce tail */
+		float *t = b->lprev[1];
+		b->lprev[1] = b->lprev[0];
+		b->lprev[0] = t;
+		memcpy(b->lprev[0], b->buf[B_LOUT].map, sizeof(float) * 4 * b->S);
 	}
 	push po = { .mode = 1, .weight = b->weight };
 	if (kp_vk_begin(&b->vk, err))
@@ -736,26 +898,38 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	double t_start = now_seconds();
 	const kp_bake_options *opt = b->opt;
 	const kf_aabb *r = &scene->region;
-	if (!(r->lo.x <= r->hi.x && r->lo.y <= r->hi.y && r->lo.z <= r->hi.z) ||
-		!isfinite(r->lo.x + r->lo.y + r->lo.z + r->hi.x + r->hi.y + r->hi.z))
-		return kf_fail(err, KF_ERR_SCHEMA, "bake region is empty or not finite");
-	double spacing = opt->surfel_spacing > 0 ? opt->surfel_spacing : DEFAULT_SPACING;
-	if (!isfinite(spacing))
-		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing is not finite");
-	uint32_t rays = opt->rays ? opt->rays : DEFAULT_RAYS;
-	if (rays > MAX_RAYS)
-		return kf_fail(err, KF_ERR_LIMIT, "%u ray directions: at most %u", rays, MAX_RAYS);
-	uint32_t bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : DEFAULT_BOUNCES;
-	for (uint32_t p = 0; p < point_count; p++)
-		if (!isfinite(points[p * 3] + points[p * 3 + 1] + points[p * 3 + 2]))
-			return kf_fail(err, KF_ERR_SCHEMA, "bake point %u is not finite", p);
+	double spacing;
+	uint32_t rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &bounces, err))
+		return -1;
 	b->rays = rays;
 	b->weight = (float)(4.0 * KP_PI / (2.0 * rays));
+	/* footprint lists (each surfel in every texel it touches, exact walk test) as the CPU's:
+	 * the texel size changes only speed, so KP_BAKE_TEXEL_RATIO, not the centre-list one */
 	b->texel = spacing * KP_BAKE_TEXEL_RATIO;
 	b->plane_eps = (float)(spacing * KP_BAKE_PLANE_EPS);
+
+	/* 1. surfels: the region at the spacing, the geometry around it coarser with distance */
+	progress(b, "surfels", 0, 1);
+	if (surfelize(b, scene, spacing, KP_BAKE_FAR_RATIO,
+			KP_BAKE_FAR_EXTENT * kf_v3_len(kf_v3_sub(r->hi, r->lo)), err))
+		return -1;
+	progress(b, "surfels", 1, 1);
+	if (is_cancelled(b))
+		return cancelled(err);
+
+	/* the list grids cover the region, the points and every surfel's footprint
+	 * (pipeline/bake_cpu.c, from the same float positions and half sizes) */
 	b->bounds = *r;
 	for (uint32_t p = 0; p < point_count; p++)
 		kf_aabb_add(&b->bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
+	const float *sp = b->buf[B_SPOS].map;
+	for (uint32_t i = 0; i < b->S; i++) {
+		const float *q = sp + (size_t)i * 4;
+		double h = 2.0 * q[3];
+		kf_aabb_add(&b->bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
+		kf_aabb_add(&b->bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
+	}
 	uint64_t max_texels = kp_list_grid_max_texels(&b->bounds, b->texel);
 	b->max_texels = max_texels;
 	/* footprint box slack: the CPU's 1e-4 texel in double, plus what float projections of
@@ -770,18 +944,13 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 			kf_v3_len(kf_v3_sub(b->bounds.hi, b->bounds.lo)), b->texel);
 	b->glob = (uint32_t)(max_texels + 1);
 	if (ensure(b, B_START, (max_texels + 1 + G_AUX + (max_texels + 1023) / 1024) * 4, "list texel starts", err) ||
-		ensure(b, B_CURSOR, max_texels * 4, "list texel cursors", err))
+		ensure(b, B_CURSOR, max_texels * 4, "list texel cursors", err) ||
+		ensure(b, B_REACH, max_texels * 4, "list texel reach", err) ||
+		big_boxes(b, err))
 		return -1;
-
-	progress(b, "surfels", 0, 1);
-	if (surfelize(b, scene, spacing, err))
-		return -1;
-	progress(b, "surfels", 1, 1);
 	/* a footprint touches about 4 texels at the default texel size; builds grow this */
 	if (lists_alloc(b, 6ull * (b->S ? b->S : 1), err))
 		return -1;
-	if (is_cancelled(b))
-		return cancelled(err);
 
 	progress(b, "direct", 0, 1);
 	if (direct(b, scene, spacing * KP_BAKE_SHADOW_OFFSET, err))
@@ -813,9 +982,20 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	bool cached = bounces > 1 && all_links <= range && all_links <= LINK_BUDGET;
 	if (bounces > 0 && ensure(b, B_SLINKS, cached ? all_links : (uint64_t)b->S * 4, "surfel links", err))
 		return -1;
+	bool tail = bounces >= 2;
+	if (tail) {
+		size_t bytes = sizeof(float) * 4 * (b->S ? b->S : 1);
+		b->lprev[0] = malloc(bytes);
+		b->lprev[1] = malloc(bytes);
+		if (!b->lprev[0] || !b->lprev[1])
+			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfels", b->S);
+	}
 	for (uint32_t k = 1; k <= bounces; k++)
-		if (bounce_pass(b, k, cached, err))
+		if (bounce_pass(b, k, cached, tail, err))
 			return -1;
+	/* the bounces past the last pass (the CPU's own arithmetic on the device's radiance) */
+	if (tail)
+		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
 
 	/* points in chunks that fit the buffers: 64 bytes of SH, 16 of position, 8 of links */
 	if (point_count) {
@@ -877,16 +1057,16 @@ int kp_bake_vk(const kp_bake_scene *scene, const double *points, uint32_t point_
 
 bool kp_bake_vk_available(char *name, size_t n)
 {
-	kp_vk_device_info dev[8];
+	kp_vk_device_info dev[16];
 	uint32_t count = 0;
 	kf_error err;
-	if (kp_vk_list_devices(dev, 8, &count, &err))
+	if (kp_vk_list_devices(dev, 16, &count, &err))
 		return false;
-	for (uint32_t i = 0; i < count && i < 8; i++)
-		if (dev[i].suitable) {
-			if (name && n)
-				snprintf(name, n, "%s", dev[i].name);
-			return true;
-		}
-	return false;
+	/* the device a bake with no configured device opens (kp_vk_open) */
+	int pick = kp_vk_best_device(dev, count < 16 ? count : 16);
+	if (pick < 0)
+		return false;
+	if (name && n)
+		snprintf(name, n, "%s", dev[pick].name);
+	return true;
 }

@@ -29,7 +29,8 @@ int kp_bake_vk_on(const kp_bake_scene *scene, const double *points, uint32_t poi
 	const kp_bake_options *opt, kp_vk_config *cfg, float *sh_out, kp_bake_stats *stats,
 	kf_error *err);
 
-/* True when some Vulkan device can bake; its name goes to name[n] (may be NULL). Never
+/* True when some Vulkan device can bake; the name of the one a bake opens (no device
+ * configured: kp_vk_best_device) goes to name[n] (may be NULL). Never
  * fails: no loader or no device is simply false. */
 bool kp_bake_vk_available(char *name, size_t n);
 

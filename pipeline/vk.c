@@ -119,7 +119,9 @@ static int compute_family(VkPhysicalDevice pd)
 }
 
 /* What the bake shaders need: Vulkan 1.1, 64-bit integers (the rasterizer's exact edge
- * functions and the 64-bit sort keys), 26 storage buffers per stage, 64-wide workgroups. */
+ * functions and the 64-bit sort keys), 64-bit floats (the rasterizer's barycentrics and
+ * keep-box test, in the CPU's double arithmetic), 27 storage buffers per stage, 64-wide
+ * workgroups. */
 static void describe(VkPhysicalDevice pd, kp_vk_device_info *info)
 {
 	memset(info, 0, sizeof *info);
@@ -146,9 +148,11 @@ static void describe(VkPhysicalDevice pd, kp_vk_device_info *info)
 		snprintf(info->why_not, sizeof info->why_not, "Vulkan 1.1 needed");
 	else if (!f.shaderInt64)
 		snprintf(info->why_not, sizeof info->why_not, "no shaderInt64");
-	else if (p.limits.maxPerStageDescriptorStorageBuffers < 26)
+	else if (!f.shaderFloat64)
+		snprintf(info->why_not, sizeof info->why_not, "no shaderFloat64");
+	else if (p.limits.maxPerStageDescriptorStorageBuffers < 27)
 		snprintf(info->why_not, sizeof info->why_not,
-			"maxPerStageDescriptorStorageBuffers %u < 26", p.limits.maxPerStageDescriptorStorageBuffers);
+			"maxPerStageDescriptorStorageBuffers %u < 27", p.limits.maxPerStageDescriptorStorageBuffers);
 	else if (p.limits.maxComputeWorkGroupSize[0] < LOCAL_SIZE ||
 		p.limits.maxComputeWorkGroupInvocations < 128)
 		snprintf(info->why_not, sizeof info->why_not, "workgroups too small");
@@ -165,6 +169,17 @@ static int rank(const kp_vk_device_info *d)
 		return -1;
 	return !strcmp(d->type, "discrete") ? 4 : !strcmp(d->type, "integrated") ? 3 :
 		!strcmp(d->type, "virtual") ? 2 : 1;
+}
+
+int kp_vk_best_device(const kp_vk_device_info *dev, uint32_t n)
+{
+	int pick = -1, best = -1;
+	for (uint32_t i = 0; i < n; i++)
+		if (rank(&dev[i]) > best) {
+			best = rank(&dev[i]);
+			pick = (int)i;
+		}
+	return pick;
 }
 
 static int physical_devices(VkInstance inst, VkPhysicalDevice *pd, uint32_t *n, kf_error *err)
@@ -230,23 +245,21 @@ int kp_vk_open(kp_vk *vk, kp_vk_config *cfg, kf_error *err)
 		kp_vk_close(vk);
 		return -1;
 	}
-	int pick = -1, best = -1;
-	kp_vk_device_info info;
-	for (uint32_t i = 0; i < n; i++) {
-		describe(pd[i], &info);
-		if (cfg && cfg->device >= 0) {
-			if ((int)i == cfg->device) {
-				if (!info.suitable) {
-					kp_vk_close(vk);
-					return kf_fail(err, KF_ERR_DEVICE, "Vulkan device %u (%s) cannot bake: %s", i,
-						info.name, info.why_not);
-				}
-				pick = (int)i;
+	int pick = -1;
+	kp_vk_device_info info, all[MAX_DEVICES];
+	for (uint32_t i = 0; i < n; i++)
+		describe(pd[i], &all[i]);
+	if (cfg && cfg->device >= 0) {
+		if ((uint32_t)cfg->device < n) {
+			if (!all[cfg->device].suitable) {
+				kp_vk_close(vk);
+				return kf_fail(err, KF_ERR_DEVICE, "Vulkan device %d (%s) cannot bake: %s",
+					cfg->device, all[cfg->device].name, all[cfg->device].why_not);
 			}
-		} else if (rank(&info) > best) {
-			best = rank(&info);
-			pick = (int)i;
+			pick = cfg->device;
 		}
+	} else {
+		pick = kp_vk_best_device(all, n); /* what kp_bake_vk_available reports */
 	}
 	if (pick < 0) {
 		kp_vk_close(vk);
@@ -267,7 +280,7 @@ int kp_vk_open(kp_vk *vk, kp_vk_config *cfg, kf_error *err)
 		.queueCount = 1,
 		.pQueuePriorities = &prio,
 	};
-	VkPhysicalDeviceFeatures feat = { .shaderInt64 = VK_TRUE };
+	VkPhysicalDeviceFeatures feat = { .shaderInt64 = VK_TRUE, .shaderFloat64 = VK_TRUE };
 	VkDeviceCreateInfo di = {
 		.sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO,
 		.queueCreateInfoCount = 1,

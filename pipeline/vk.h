@@ -70,6 +70,10 @@ typedef struct kp_vk {
  * 0 devices is not an error, a loader or instance failure is. */
 int kp_vk_list_devices(kp_vk_device_info *out, uint32_t cap, uint32_t *count, kf_error *err);
 
+/* Index of the device kp_vk_open picks when none is configured (discrete, integrated,
+ * virtual, then CPU; the first of a kind) among dev[0 .. n), or -1 when none is suitable. */
+int kp_vk_best_device(const kp_vk_device_info *dev, uint32_t n);
+
 /* Opens the configured (or best suitable) device; cfg may be NULL and must outlive vk. */
 int kp_vk_open(kp_vk *vk, kp_vk_config *cfg, kf_error *err);
 

@@ -46,9 +46,10 @@ layout(std430, binding = 22) readonly buffer Points { vec4 points[]; };
 layout(std430, binding = 23) buffer ShAcc { vec4 shacc[]; };   // 4 per point: [coef] RGBA
 layout(std430, binding = 24) buffer KeyTmp { uint64_t key_tmp[]; }; // entries as scattered
 layout(std430, binding = 25) buffer EntryTexel { uint entry_texel[]; };
+layout(std430, binding = 26) buffer Reach { uint treach[]; };   // per texel: float bits of the
+                                                               // largest footprint depth extent
 
-// Globals in start[pc.glob ..]: list entry total, reach (float bits, atomicMax of a
-// non-negative float orders as uint), and the scan's block sums from pc.glob + 4.
+// Globals in start[pc.glob ..]: list entry total, and the scan's block sums from pc.glob + 4.
 const uint G_TOTAL = 0u, G_REACH = 1u, G_AUX = 4u;
 
 const int LINK_SKY = -1;
@@ -79,6 +80,15 @@ int texel_at(vec3 p)
 	return int(uint(fy) * pc.w + uint(fx));
 }
 
+// Whether the texel box in slist[o + 1 .. 4] is big: its rows are counted and scattered by
+// one invocation each (project.comp and scatter.comp mode 1) instead of all by one.
+// pipeline/bake_vk.c BIG_BOX lists every surfel whose box can be.
+const uint BIG_BOX = 4096u;
+bool box_is_big(uint o)
+{
+	return (slist[o + 3u] - slist[o + 1u] + 1u) * (slist[o + 4u] - slist[o + 2u] + 1u) > BIG_BOX;
+}
+
 // Sampling-plane axes of a surfel: dom (normal to the plane), a1, a2.
 uvec3 surfel_axes(uint i)
 {
@@ -87,10 +97,13 @@ uvec3 surfel_axes(uint i)
 }
 
 // pipeline/lists.c first_hit: the first footprint hit by the ray o + t w, t > eps, among
-// keys[b .. e), walking from k0 by step (w = step * d); self is skipped.
-int first_hit(vec3 o, vec3 w, float od, int step, uint b, uint e, int k0, uint self, float eps)
+// the list of texel t, walking from k0 by step (w = step * d); self is skipped. The walk
+// looks as far behind a centre as the largest footprint listed in that texel reaches
+// (treach[t], a max over atomics: order-free).
+int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, float eps)
 {
-	float reach = uintBitsToFloat(start[pc.glob + G_REACH]);
+	float reach = uintBitsToFloat(treach[t]);
+	uint b = start[t], e = start[t + 1u];
 	int m = k0;
 	while (m - step >= int(b) && m - step < int(e)) {
 		uint j = uint(keys[m - step]) & IDX_MASK;
@@ -115,17 +128,17 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint b, uint e, int k0, uint s
 		float den = dot(nj, w);
 		if (den == 0.0)
 			continue; // the ray runs along j's plane
-		float t = dot(nj, dp) / den;
-		if (!(t > eps))
+		float th = dot(nj, dp) / den;
+		if (!(th > eps))
 			continue; // behind the origin, or the receiver's own surface
 		bool faces = den < 0.0;
-		if (t > best_t || (t == best_t && !(faces && !best_faces)))
+		if (th > best_t || (th == best_t && !(faces && !best_faces)))
 			continue;
 		uvec3 ax = surfel_axes(j);
-		vec3 q = o + t * w - pj.xyz;
+		vec3 q = o + th * w - pj.xyz;
 		if (abs(q[ax.y]) > pj.w || abs(q[ax.z]) > pj.w)
 			continue; // through j's texel but beside its footprint
-		best_t = t;
+		best_t = th;
 		best_faces = faces;
 		best = faces ? int(j) : LINK_BLACK;
 	}

@@ -25,13 +25,13 @@ void main()
 				hi = mid;
 		}
 		if (lo < e)
-			fwd = first_hit(x, d, od, 1, b, e, int(lo), 0xffffffffu, pc.plane_eps);
+			fwd = first_hit(x, d, od, 1, uint(t), int(lo), 0xffffffffu, pc.plane_eps);
 		else if (lo > b)
-			fwd = first_hit(x, d, od, 1, b, e, int(e) - 1, 0xffffffffu, pc.plane_eps);
+			fwd = first_hit(x, d, od, 1, uint(t), int(e) - 1, 0xffffffffu, pc.plane_eps);
 		if (lo > b)
-			back = first_hit(x, -d, -od, -1, b, e, int(lo) - 1, 0xffffffffu, pc.plane_eps);
+			back = first_hit(x, -d, -od, -1, uint(t), int(lo) - 1, 0xffffffffu, pc.plane_eps);
 		else if (lo < e)
-			back = first_hit(x, -d, -od, -1, b, e, int(lo), 0xffffffffu, pc.plane_eps);
+			back = first_hit(x, -d, -od, -1, uint(t), int(lo), 0xffffffffu, pc.plane_eps);
 	}
 	plinks[o] = fwd;
 	plinks[o + 1u] = back;

@@ -28,7 +28,7 @@ void main()
 	if (nd != 0.0) {
 		int step = nd > 0.0 ? 1 : -1;
 		vec3 w = float(step) * d;
-		link = first_hit(pi, w, dot(pi, w), step, b, e, int(lo), i, pc.plane_eps);
+		link = first_hit(pi, w, dot(pi, w), step, t, int(lo), i, pc.plane_eps);
 	}
 	slinks[pc.slot * pc.S + i] = link;
 }

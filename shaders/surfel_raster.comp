@@ -2,27 +2,38 @@
 // surfel_raster.comp - triangles to surfels, one invocation per raster item.
 //
 // A compute rasterizer instead of the seed's hijacked hardware rasterizer: it visits exactly
-// the grid points of pipeline/surfel.c (world-aligned pixel centres on the dominant-axis
-// plane, the same snapped fixed-point vertices and exact int64 edge functions with the
-// top-left rule, set up on the host by the same arithmetic), so both backends start from the
+// the grid points of pipeline/surfel.c (world-aligned cell centres on the dominant-axis
+// plane, the snapped fixed-point vertices and exact int64 edge functions with the top-left
+// rule of the host's kp_tri_prepare, the CPU's own setup), so both backends start from the
 // same surfel set, which hardware rasterization (its own snapping, sub-pixel precision and
 // fill rules per vendor) cannot promise.
 //
-// An item is a segment of at most 1024 columns of one grid row of one triangle (6 uints:
-// triangle, row, first and last column, count or offset, inside count), so no invocation
-// loops long (lavapipe caps an invocation at 65535 loop iterations) and big triangles spread
-// over many invocations. Mode 0 counts each item's surfels and grid points inside; the host
-// turns counts into offsets in (triangle, row, column) order and adds a centroid item (row
-// 0xffffffff) for a triangle that held no grid point; mode 1 writes the surfels. The order
-// is the CPU's by construction: no atomics, no sort.
+// Far surfels (kp_surfelize_far): the grid has levels L = 0..8 of cells 2^L spacings wide;
+// which cells are leaves of the cell tree is decided on the host by the CPU's own test
+// (kp_surfel_cell_is_leaf), as runs of columns per row, so an item is a run of at most 1024
+// leaf columns of one row of one level of one triangle (8 uints: triangle, level, row,
+// first and last column, count or offset, inside count, 0). No invocation loops long
+// (lavapipe caps an invocation at 65535 loop iterations) and big triangles spread over many
+// invocations. Barycentrics and positions are in double with `precise` (no contraction), as
+// the CPU computes them, so the keep-box test (the region grown for far geometry) decides
+// alike. Mode 0 counts each item's surfels and grid points inside; the host turns counts into
+// offsets in (triangle, level, row, column) order and adds a centroid item (level 0xffffffff)
+// for a triangle that held no grid point; mode 1 writes the surfels. The order is the CPU's
+// by construction: no atomics, no sort.
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"
 
 const int64_t SUBPIX = 256;
+const uint REC_I = 24u, REC_F = 52u; // pipeline/bake_vk.c
 
-bool in_region(vec3 q)
+// pipeline/surfel.c in_region on the keep box (6 doubles after the triangle records)
+bool in_keep(dvec3 q)
 {
-	return all(greaterThanEqual(q, pc.d.xyz)) && all(lessThanEqual(q, pc.u.xyz));
+	uint k = pc.w * REC_I;
+	for (uint c = 0u; c < 3u; c++)
+		if (!(q[c] >= int64BitsToDouble(tri_i[k + c]) && q[c] <= int64BitsToDouble(tri_i[k + 3u + c])))
+			return false;
+	return true;
 }
 
 // pipeline/surfel.c kp_image_sample: bilinear, repeat wrap, sRGB decoded before filtering.
@@ -51,9 +62,9 @@ vec4 sample_tex(uint off, uint w, uint h, vec2 uv)
 	return acc;
 }
 
-void emit(uint t, uint k, float lam[3], vec3 q, float half_size, bool two_sided)
+void emit(uint t, uint k, float lam[3], vec3 q, float half_size, float area, bool two_sided)
 {
-	uint f = t * 32u, m = uint(tri_i[t * 16u + 15u]) * 16u;
+	uint f = t * REC_F, m = uint(tri_i[t * REC_I + 15u]) * 16u;
 	vec2 uv = vec2(0.0);
 	vec4 col = vec4(0.0);
 	for (uint vtx = 0u; vtx < 3u; vtx++) {
@@ -72,9 +83,9 @@ void emit(uint t, uint k, float lam[3], vec3 q, float half_size, bool two_sided)
 	for (uint sd = 0u; sd < sides; sd++) {
 		uint i = k + sd;
 		spos[i] = vec4(q, half_size);
-		snrm[i] = vec4(sd == 1u ? -ng : ng, 0.0);
+		snrm[i] = vec4(sd == 1u ? -ng : ng, area);
 		salb[i] = vec4(al, lum);
-		semi[i] = vec4(emis * etex.rgb, float((uint(tri_i[t * 16u + 14u]) >> 8) & 3u));
+		semi[i] = vec4(emis * etex.rgb, float((uint(tri_i[t * REC_I + 14u]) >> 8) & 3u));
 	}
 }
 
@@ -83,34 +94,37 @@ void main()
 	uint it = gindex();
 	if (it >= pc.n)
 		return;
-	uint ib = it * 6u;
-	uint t = items[ib], row = items[ib + 1u];
-	uint b = t * 16u, f = t * 32u;
+	uint ib = it * 8u;
+	uint t = items[ib], level = items[ib + 1u];
+	uint b = t * REC_I, f = t * REC_F;
 	uint packed = uint(tri_i[b + 14u]);
 	uint vi[3] = uint[3](packed & 3u, (packed >> 2) & 3u, (packed >> 4) & 3u);
 	bool two_sided = (packed & 64u) != 0u;
 	uint sides = two_sided ? 2u : 1u;
-	vec3 P[3];
+	dvec3 P[3];
 	for (uint k = 0u; k < 3u; k++)
-		P[k] = vec3(tri_f[f + k * 3u], tri_f[f + k * 3u + 1u], tri_f[f + k * 3u + 2u]);
+		P[k] = dvec3(tri_f[f + k * 3u], tri_f[f + k * 3u + 1u], tri_f[f + k * 3u + 2u]);
 	bool fill = pc.mode == 1u;
-	if (row == 0xffffffffu) {
+	if (level == 0xffffffffu) {
 		// smaller than a cell: one surfel at the centroid so thin geometry still occludes
-		// (the host made the region test in double, as on the CPU)
+		// (the host made the keep-box test in double, as on the CPU)
 		float lam[3] = float[3](1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0);
-		emit(t, items[ib + 4u], lam, (P[0] + P[1] + P[2]) / 3.0, tri_f[f + 31u], two_sided);
+		precise dvec3 q = (P[0] + P[1] + P[2]) / 3.0lf;
+		emit(t, items[ib + 5u], lam, vec3(q), tri_f[f + 30u], tri_f[f + 31u], two_sided);
 		return;
 	}
 	int64_t X[3] = int64_t[3](tri_i[b], tri_i[b + 1u], tri_i[b + 2u]);
 	int64_t Y[3] = int64_t[3](tri_i[b + 3u], tri_i[b + 4u], tri_i[b + 5u]);
 	int64_t B[3] = int64_t[3](tri_i[b + 6u], tri_i[b + 7u], tri_i[b + 8u]);
-	int64_t ix0 = tri_i[b + 9u], iy0 = tri_i[b + 11u];
-	float inv = 1.0 / float(tri_i[b + 13u]);
-	uint base = fill ? items[ib + 4u] : 0u;
+	double inv = int64BitsToDouble(tri_i[b + 16u]);
+	float half_size = tri_f[f + 41u + level], area = tri_f[f + 32u + level];
+	int64_t step = SUBPIX << level;
+	uint base = fill ? items[ib + 5u] : 0u;
 	uint n = 0u, inside = 0u;
-	int64_t py = (iy0 + int64_t(row)) * SUBPIX + SUBPIX / 2;
-	for (uint c = items[ib + 2u]; c <= items[ib + 3u]; c++) {
-		int64_t px = (ix0 + int64_t(c)) * SUBPIX + SUBPIX / 2;
+	int64_t py = int64_t(int(items[ib + 2u])) * step + step / 2;
+	int ixb = int(items[ib + 4u]);
+	for (int ix = int(items[ib + 3u]); ix <= ixb; ix++) {
+		int64_t px = int64_t(ix) * step + step / 2;
 		int64_t e[3];
 		for (int k = 0; k < 3; k++) {
 			int j = (k + 1) % 3;
@@ -119,19 +133,23 @@ void main()
 		if (e[0] + B[0] < 0 || e[1] + B[1] < 0 || e[2] + B[2] < 0)
 			continue;
 		inside++;
-		float lam[3];
-		lam[vi[0]] = float(e[1]) * inv;
-		lam[vi[1]] = float(e[2]) * inv;
-		lam[vi[2]] = float(e[0]) * inv;
-		vec3 q = lam[0] * P[0] + lam[1] * P[1] + lam[2] * P[2];
-		if (!in_region(q))
+		// pipeline/surfel.c tri_raster: barycentric of setup vertex k = edge function of the
+		// opposite edge, in double and in the CPU's order of operations
+		precise double lam[3];
+		lam[vi[0]] = double(e[1]) * inv;
+		lam[vi[1]] = double(e[2]) * inv;
+		lam[vi[2]] = double(e[0]) * inv;
+		precise dvec3 q = lam[0] * P[0] + lam[1] * P[1] + lam[2] * P[2];
+		if (!in_keep(q))
 			continue;
-		if (fill)
-			emit(t, base + n, lam, q, tri_f[f + 30u], two_sided);
+		if (fill) {
+			float lf[3] = float[3](float(lam[0]), float(lam[1]), float(lam[2]));
+			emit(t, base + n, lf, vec3(q), half_size, area, two_sided);
+		}
 		n += sides;
 	}
 	if (!fill) {
-		items[ib + 4u] = n;
-		items[ib + 5u] = inside;
+		items[ib + 5u] = n;
+		items[ib + 6u] = inside;
 	}
 }

@@ -1,8 +1,11 @@
 /* test_bake_vk.c - the Vulkan baker against the CPU reference: the oracle test scenes
- * (tests/oracle/scenes.c), a two-sided/textured-free furnace, and one sample-world volume at
- * small settings, with the Khronos validation layer on and failing the test on any warning
- * or error it reports. Also: two Vulkan bakes are memcmp-identical, cancellation, and the
- * device-limit error.
+ * (tests/oracle/scenes.c), a two-sided/textured-free furnace, a small region over a wide
+ * ground (far surfels up to level 5, footprint boxes split into rows, the bounce tail), and
+ * one sample-world volume at small settings, with the Khronos validation layer on and
+ * failing the test on any warning or error it reports. Also: two Vulkan bakes are
+ * memcmp-identical, cancellation, the device-limit error, and the kiln binary ($KILN_BIN):
+ * `kiln devices` names the device a bake opens, `kiln bake --device vulkan` agrees with
+ * `--device cpu`.
  *
  * Tolerance (what the backends may differ by): relative RMS over the points of band 0
  * (sqrt(sum (vk - cpu)^2 / sum cpu^2) over coefficient 0) and of band 1 (the same over
@@ -15,6 +18,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
 
 #include "bake_scenes.h"
 #include "oracle/scenes.h"
@@ -24,6 +28,7 @@
 #include "pipeline/index.h"
 #include "pipeline/world.h"
 #include "test.h"
+#include "world_fixture.h"
 
 #define TOL_B0 0.01
 #define TOL_B1 0.02
@@ -53,7 +58,9 @@ static float *bake_cpu(const kp_bake_scene *s, const double *pts, uint32_t n, co
 	return sh;
 }
 
-/* Relative RMS differences: [0] band 0 RGB, [1] band 1 RGB, [2] band 0 A, [3] band 1 A. */
+/* Relative RMS differences: [0] band 0 RGB, [1] band 1 RGB, [2] band 0 A, [3] band 1 A;
+ * rms[0..1]: the CPU's band 0 RMS of RGB and A (what the differences are relative to). */
+static double g_rms[2];
 static void compare(const float *vk, const float *cpu, uint32_t n, double rel[4])
 {
 	double d0[2] = { 0, 0 }, d1[2] = { 0, 0 }, e0[2] = { 0, 0 };
@@ -70,6 +77,7 @@ static void compare(const float *vk, const float *cpu, uint32_t n, double rel[4]
 				}
 			}
 	for (int a = 0; a < 2; a++) {
+		g_rms[a] = n ? sqrt(e0[a] / (n * (a ? 1.0 : 3.0))) : 0;
 		rel[a * 2] = e0[a] > 0 ? sqrt(d0[a] / e0[a]) : sqrt(d0[a]);
 		rel[a * 2 + 1] = e0[a] > 0 ? sqrt(d1[a] / e0[a]) : sqrt(d1[a]);
 	}
@@ -86,9 +94,10 @@ static void both(const char *name, const kp_bake_scene *s, const double *pts, ui
 	double rel[4];
 	compare(vk, cpu, n, rel);
 	printf("%s: %u points, %u directions; surfels cpu %llu vulkan %llu; cpu %.2f s, vulkan %.2f s; "
-		"rel RMS band0 RGB %.4f%% band1 RGB %.4f%% band0 A %.4f%% band1 A %.4f%%\n", name, n,
-		o->rays, (unsigned long long)sc.surfels, (unsigned long long)sv.surfels, sc.seconds,
-		sv.seconds, 100 * rel[0], 100 * rel[1], 100 * rel[2], 100 * rel[3]);
+		"rel RMS band0 RGB %.4f%% band1 RGB %.4f%% band0 A %.4f%% band1 A %.4f%% (cpu band0 RMS RGB %.4g "
+		"A %.4g)\n", name, n, o->rays, (unsigned long long)sc.surfels, (unsigned long long)sv.surfels,
+		sc.seconds, sv.seconds, 100 * rel[0], 100 * rel[1], 100 * rel[2], 100 * rel[3], g_rms[0],
+		g_rms[1]);
 	CHECKF(sv.surfels == sc.surfels, "%s: surfel counts %llu vs %llu", name,
 		(unsigned long long)sv.surfels, (unsigned long long)sc.surfels);
 	CHECKF(rel[0] <= TOL_B0 && rel[2] <= TOL_B0, "%s: band 0 differs %.4f%% / %.4f%% (tolerance %.2f%%)",
@@ -133,6 +142,87 @@ static void furnace(void)
 	kp_bake_options o0 = { .rays = 32, .surfel_spacing = 0.1, .bounces = KP_BOUNCES_NONE };
 	both("furnace no bounce", &s, pts, 3, &o0, false);
 	kp_bake_scene_free(&s);
+}
+
+/* A 2 m region over an 80 m ground with a post: far surfels out to 2 region diagonals, at
+ * 5 cm up to level 5 (boxes over BIG_BOX texels go a row per invocation), a sun and three
+ * bounces (the tail). Bakes twice: the bytes must agree. */
+static void far_ground(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t g = bs_material(&s, 0.6f, 0.5f, 0.4f, 0, 0, 0, false);
+	uint32_t w = bs_material(&s, 0.7f, 0.7f, 0.7f, 0, 0, 0, true);
+	double c0[3] = { -40, -40, 0 }, ex[3] = { 80, 0, 0 }, ey[3] = { 0, 80, 0 };
+	bs_quad(&s, c0, ex, ey, g, 0);
+	double lo[3] = { 2.5, -0.5, 0 }, hi[3] = { 3.5, 0.5, 3 };
+	bs_box_inward(&s, lo, hi, w); /* two-sided: a post lit from outside */
+	kp_bake_light *l = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	l->direction[0] = -0.4;
+	l->direction[1] = 0.3;
+	l->direction[2] = -0.866;
+	l->color[0] = l->color[1] = l->color[2] = 1;
+	l->intensity = 3;
+	bs_region(&s, -1, -1, -0.2, 1, 1, 1.8);
+	const double pts[] = { 0, 0, 0.3, 0.5, -0.5, 1.0, -0.7, 0.6, 1.5, 0.9, 0.9, 0.1 };
+	kp_bake_options o = { .rays = 24, .surfel_spacing = 0.05, .bounces = 3, .seed = 5 };
+	both("far ground", &s, pts, 4, &o, true);
+	kp_bake_scene_free(&s);
+}
+
+/* The kiln binary: `kiln devices` marks the device kp_bake_vk_available names (the one a
+ * bake opens); `kiln bake --device vulkan` and `--device cpu` agree on a small wad. */
+static int kiln(const char *dir, const char *args, char *out, size_t cap)
+{
+	const char *bin = getenv("KILN_BIN");
+	char cmd[8192];
+	snprintf(cmd, sizeof cmd, "cd '%s' && '%s' %s >.out 2>.err", dir, bin ? bin : "kiln", args);
+	int st = system(cmd);
+	char p[4096];
+	snprintf(p, sizeof p, "%s/.out", dir);
+	FILE *f = fopen(p, "rb");
+	size_t n = f ? fread(out, 1, cap - 1, f) : 0;
+	out[n] = 0;
+	if (f)
+		fclose(f);
+	return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+}
+
+static void cli(void)
+{
+	if (!getenv("KILN_BIN")) {
+		printf("cli: KILN_BIN not set, skipped\n");
+		return;
+	}
+	static char out[1 << 16];
+	const char *d = fx_tmpdir();
+	int rc = kiln(d, "devices", out, sizeof out);
+	CHECKF(rc == 0, "kiln devices exit %d", rc);
+	char name[256] = "", want[300];
+	REQUIRE(kp_bake_vk_available(name, sizeof name));
+	snprintf(want, sizeof want, ": %s (", name);
+	CHECK_CONTAINS(out, want);
+	CHECK_CONTAINS(out, "can bake");
+	fx_gltf(d, "t.gltf", "[{\"name\": \"g\", \"mesh\": 0, \"scale\": [4, 4, 4]}]", "[0]");
+	fx_write(d, "d.wad.json",
+		"{\"name\": \"d\", \"layers\": [\"t.gltf\"],\n"
+		" \"bake\": {\"rays\": 32, \"surfel_spacing\": 0.25, \"bounces\": 2},\n"
+		" \"gi_volumes\": [{\"name\": \"v\", \"translation\": [1, 1, 1], \"scale\": [2, 2, 2]}]}\n");
+	rc = kiln(d, "bake d.wad.json -o vk --device vulkan", out, sizeof out);
+	CHECKF(rc == 0, "kiln bake --device vulkan exit %d", rc);
+	rc = kiln(d, "bake d.wad.json -o cpu --device cpu", out, sizeof out);
+	CHECKF(rc == 0, "kiln bake --device cpu exit %d", rc);
+	double sky[2] = { NAN, NAN };
+	for (int k = 0; k < 2; k++) {
+		rc = kiln(d, k ? "sample vk 1 1.5 0.5 --normal 0 1 0" : "sample cpu 1 1.5 0.5 --normal 0 1 0",
+			out, sizeof out);
+		CHECKF(rc == 0, "kiln sample exit %d", rc);
+		const char *p = strstr(out, "sky_visibility: ");
+		if (p)
+			sscanf(p + strlen("sky_visibility: "), "%lf", &sky[k]);
+	}
+	printf("kiln bake sky irradiance: cpu %.6f vulkan %.6f\n", sky[0], sky[1]);
+	CHECKF(fabs(sky[1] - sky[0]) <= TOL_B0 * fabs(sky[0]) + 1e-6, "kiln bake: vulkan %g vs cpu %g",
+		sky[1], sky[0]);
 }
 
 static void sample_world(void)
@@ -252,6 +342,8 @@ int main(void)
 	furnace();
 	cancel_and_limits();
 	oracle_scenes();
+	far_ground();
 	sample_world();
+	cli();
 	return test_finish();
 }
