@@ -4,6 +4,7 @@
  * stated tolerance, and also checks that the oracle's own standard error is at most a quarter
  * of that tolerance, so a pass is at least a 4-sigma statement and not luck. */
 #include <math.h>
+#include <stdlib.h>
 
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
@@ -18,16 +19,18 @@ enum { C0 = 0, C1Y = 1, C1Z = 2, C1X = 3 }; /* coefficient index */
 
 static float sh[16 * 8], se[16 * 8];
 
-/* Runs the oracle at the case's points with `samples` directions each. */
-static void run(kp_oracle_case *c, uint32_t samples, uint64_t seed)
+/* Runs the oracle at the case's points with `samples` directions each (brute: without the
+ * emitter sampling). */
+static void run_opt(kp_oracle_case *c, uint32_t samples, uint64_t seed, bool brute)
 {
 	REQUIRE(!c->failed && c->point_count <= 8);
-	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se};
+	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se, .no_emitter_sampling = brute};
 	kf_error err = {0};
 	int r = kp_oracle_sh(&c->scene, c->points, c->point_count, &o, sh, &err);
 	CHECKF(r == 0, "%s", err.msg);
 	REQUIRE(r == 0);
 }
+static void run(kp_oracle_case *c, uint32_t samples, uint64_t seed) { run_opt(c, samples, seed, false); }
 
 /* value of coefficient coef, channel ch at point p */
 static double V(int p, int coef, int ch) { return sh[p * 16 + coef * 4 + ch]; }
@@ -160,6 +163,102 @@ static void test_emissive_rectangle(void)
 	}
 }
 
+/* A small bright emitter: a 0.1 m square (radiance 800, 400, 200) 2 m above the probe, facing
+ * down; its solid angle is 2.5e-3 sr, 2e-4 of the sphere, so uniform directions find it ~1 in
+ * 5000 and 4096 of them give mostly noise; the emitter sampling (MIS with the uniform
+ * directions) gets it within 1% at the same count. A second probe sits below a corner. */
+static void test_small_emitter(void)
+{
+	kp_oracle_case c = {0};
+	float le[3] = {800, 400, 200};
+	uint32_t m = kp_oracle_add_material(&c, 0, 0, 0, le[0], le[1], le[2], false);
+	kp_oracle_add_quad(&c, (double[]){-0.05, 2, -0.05}, (double[]){0.1, 0, 0}, (double[]){0, 0, 0.1}, m, 0);
+	kp_oracle_add_point(&c, 0, 0, 0);
+	kp_oracle_add_point(&c, -0.05, 0.5, -0.05); /* h = 1.5 below a corner */
+	double om0 = 4 * solid_angle_corner(0.05, 0.05, 2), f0 = 4 * view_factor_corner(0.05, 0.05, 2);
+	double om1 = solid_angle_corner(0.1, 0.1, 1.5), f1 = view_factor_corner(0.1, 0.1, 1.5);
+	double brute_rel = 0, nee_rel = 0;
+	for (int brute = 1; brute >= 0; brute--) {
+		run_opt(&c, 4096, 21, brute);
+		double rel = S(0, C0, 0) / (Y0 * le[0] * om0);
+		printf("small emitter, 4096 samples, %s: L0 %.5f (want %.5f), L1y %.5f (want %.5f), relative se %.3g%%\n",
+			brute ? "uniform directions only" : "emitter sampling + MIS", V(0, C0, 0), Y0 * le[0] * om0,
+			V(0, C1Y, 0), Y1 * le[0] * PI * f0, 100 * rel);
+		if (brute) {
+			brute_rel = rel;
+			continue;
+		}
+		nee_rel = rel;
+		for (int ch = 0; ch < 3; ch++) {
+			CHECK_EST(0, C0, ch, Y0 * le[ch] * om0, 0.01 * Y0 * le[ch] * om0);
+			CHECK_EST(0, C1Y, ch, Y1 * le[ch] * PI * f0, 0.01 * Y1 * le[ch] * PI * f0);
+			CHECK_EST(0, C1X, ch, 0, 0.01 * Y1 * le[ch] * PI * f0);
+			CHECK_EST(0, C1Z, ch, 0, 0.01 * Y1 * le[ch] * PI * f0);
+			CHECK_EST(1, C0, ch, Y0 * le[ch] * om1, 0.01 * Y0 * le[ch] * om1);
+			CHECK_EST(1, C1Y, ch, Y1 * le[ch] * PI * f1, 0.01 * Y1 * le[ch] * PI * f1);
+		}
+		/* A: the sky everywhere but the emitter's (black) back */
+		CHECK_EST(0, C0, 3, Y0 * (4 * PI - om0), 0.01 * Y0 * (4 * PI - om0));
+	}
+	CHECKF(nee_rel * 20 < brute_rel, "emitter sampling se %.3g%% is not 20x below uniform's %.3g%%",
+		100 * nee_rel, 100 * brute_rel);
+	kp_oracle_case_free(&c);
+}
+
+/* Unbiasedness: emitter sampling (with MIS at the probe and at every bounce) against plain
+ * uniform/cosine direction sampling at many samples, in a half-open coloured room with a
+ * small bright textured emitter (an emissive checker: half its texels black) and a two-sided
+ * emitter, where light reaches the probes directly and after bounces. Every coefficient must
+ * agree within 4.5 combined standard errors, and their z-scores must look normal (mean z^2
+ * below 2). */
+static void test_emitter_unbiased(void)
+{
+	kp_oracle_case c = {0};
+	uint32_t grey = kp_oracle_add_material(&c, 0.6f, 0.6f, 0.6f, 0, 0, 0, false);
+	uint32_t red = kp_oracle_add_material(&c, 0.7f, 0.3f, 0.2f, 0, 0, 0, false);
+	uint32_t lamp = kp_oracle_add_material(&c, 0.5f, 0.5f, 0.5f, 300, 200, 100, false);
+	uint32_t glow = kp_oracle_add_material(&c, 0.1f, 0.1f, 0.1f, 10, 20, 40, false);
+	static uint8_t checker[2 * 2 * 4] = {255, 255, 255, 255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255, 255};
+	static kf_image tex = {.name = "checker", .width = 2, .height = 2, .rgba = checker};
+	kp_oracle_add_quad(&c, (double[]){-1.5, 0, -1.5}, (double[]){0, 0, 3}, (double[]){3, 0, 0}, grey, 0); /* floor */
+	kp_oracle_add_quad(&c, (double[]){-1.5, 0, -1.5}, (double[]){3, 0, 0}, (double[]){0, 2.5, 0}, red, 0); /* back */
+	kp_oracle_add_quad(&c, (double[]){-1.5, 0, -1.5}, (double[]){0, 2.5, 0}, (double[]){0, 0, 3}, grey, 0); /* left */
+	kp_oracle_add_quad(&c, (double[]){-1.5, 2.5, -1.5}, (double[]){3, 0, 0}, (double[]){0, 0, 2}, grey, 0); /* ceiling, part */
+	kp_oracle_add_quad(&c, (double[]){0.2, 2.4, -0.6}, (double[]){0.2, 0, 0}, (double[]){0, 0, 0.2}, lamp, 0);
+	kp_oracle_add_quad(&c, (double[]){-1.2, 0.8, 0.5}, (double[]){0, 0.3, 0}, (double[]){0.3, 0, 0.1}, glow,
+		KP_TRI_TWO_SIDED);
+	c.scene.materials[lamp].emissive_texture = &tex;
+	kp_oracle_add_point(&c, 0, 1.2, 0);
+	kp_oracle_add_point(&c, 0.8, 0.6, -0.9);
+	kp_oracle_add_point(&c, -0.7, 1.0, 0.9);
+	REQUIRE(!c.failed);
+	uint32_t n = c.point_count;
+	bool small = getenv("KILN_ASAN") != NULL;
+	float a[3 * 16], sa[3 * 16];
+	kf_error err;
+	kp_oracle_options o = {.samples = small ? 4096 : 16384, .seed = 5, .std_error = sa};
+	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o, a, &err) == 0);
+	run_opt(&c, small ? 131072 : 1048576, 6, true);
+	double z2 = 0, zmax = 0, nse = 0, bse = 0;
+	for (uint32_t i = 0; i < n * 16; i++) {
+		double s2 = (double)sa[i] * sa[i] + (double)se[i] * se[i];
+		double z = s2 > 0 ? (a[i] - sh[i]) / sqrt(s2) : (a[i] == sh[i] ? 0 : INFINITY);
+		z2 += z * z;
+		zmax = fmax(zmax, fabs(z));
+		CHECKF(fabs(z) <= 4.5, "point %u coef %u ch %u: emitter sampling %.6g, uniform %.6g (se %.3g, %.3g)",
+			i / 16, i / 4 % 4, i % 4, a[i], sh[i], sa[i], se[i]);
+		if (i % 4 < 3) {
+			nse += (double)sa[i] * sa[i];
+			bse += (double)se[i] * se[i];
+		}
+	}
+	CHECKF(z2 / (n * 16) < 2, "mean z^2 %.3g", z2 / (n * 16));
+	printf("emitter sampling vs uniform: mean z^2 %.3f, max |z| %.2f; RGB se %.3g at %u samples vs %.3g at %u\n",
+		z2 / (n * 16), zmax, sqrt(nse), o.samples, sqrt(bse), small ? 131072 : 1048576);
+	/* A has no emitters: the same estimator, different seeds */
+	kp_oracle_case_free(&c);
+}
+
 /* A sun on a coloured plane: the plane reflects a E cos / pi; from above, the lower hemisphere
  * gives L0 = Y0 2 a E cos, L1y = -Y1 a E cos. The sun seen directly is not included. A roof
  * (one-sided, facing up) that shadows the plane makes RGB exactly 0. */
@@ -266,6 +365,13 @@ static void test_determinism(void)
 	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o2, b, &err) == 0);
 	CHECK(memcmp(a, b, sizeof(float) * n * 16) == 0);
 	kp_oracle_case_free(&c);
+	/* the same with emitters (emitter sampling draws from the same per-point stream) */
+	REQUIRE(kp_oracle_scene_emissive_room(&c) == 0);
+	n = c.point_count < 6 ? c.point_count : 6;
+	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o1, a, &err) == 0);
+	REQUIRE(kp_oracle_sh(&c.scene, c.points, n, &o2, b, &err) == 0);
+	CHECK(memcmp(a, b, sizeof(float) * n * 16) == 0);
+	kp_oracle_case_free(&c);
 
 	/* a bad material index is refused */
 	kp_oracle_case bad = {0};
@@ -301,6 +407,8 @@ int main(void)
 	test_furnace();
 	test_sky_plane();
 	test_emissive_rectangle();
+	test_small_emitter();
+	test_emitter_unbiased();
 	test_sun_plane();
 	test_point_spot();
 	test_determinism();

@@ -51,7 +51,7 @@ int main(void)
 		kp_bake_stats st = {0};
 		rc = kp_bake_cpu(&scene, pts, n, &bo, kiln, &st, &err);
 		CHECKF(rc == 0, "bake: %s", err.msg);
-		kp_oracle_options oo = {.samples = 16384, .seed = 99, .std_error = se};
+		kp_oracle_options oo = {.samples = 65536, .seed = 99, .std_error = se};
 		int ro = kp_oracle_sh(&scene, pts, n, &oo, ora, &err);
 		CHECKF(ro == 0, "oracle: %s", err.msg);
 		if (rc == 0 && ro == 0) {

@@ -19,6 +19,8 @@
 typedef struct pt_tri {
 	double p0[3], e1[3], e2[3]; /* p0, p1 - p0, p2 - p0 in double: hit points from barycentrics */
 	double nf[3];               /* unit normal of the front side */
+	double light_pdf;           /* density (per m^2) of the emitter sampler at the triangle's
+	                               points: P(triangle) / area; 0 = never sampled */
 	int two_sided;
 	int degenerate;
 } pt_tri;
@@ -31,6 +33,9 @@ typedef struct pt_ctx {
 	RTCScene rtc;
 	uint32_t nz, nphi;        /* strata */
 	uint32_t max_bounces, rr_start;
+	uint32_t emit_count;      /* emitter sampling: triangles with power > 0, 0 = off */
+	uint32_t *emit_tri;       /* [emit_count] triangle index */
+	double *emit_cdf;         /* [emit_count] cumulative power, normalised to 1 at the end */
 	uint64_t seed;
 	float *sh_out, *std_error;
 	float srgb[256];          /* sRGB byte -> linear */
@@ -177,12 +182,92 @@ static void basis(const double n[3], double t[3], double b[3])
 	b[0] = bb; b[1] = s + n[1] * n[1] * a; b[2] = -n[1];
 }
 
-/* One path from x along d: adds the radiance arriving at x from d to rgb[3] and a[0]. */
-static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3], uint64_t *rng,
+/* Emitted radiance of triangle ti at barycentrics (bu, bv) (weights of p1, p2). */
+static void emitted(const pt_ctx *c, uint32_t ti, double bu, double bv, double le[3])
+{
+	const kp_bake_tri *bt = &c->scene->tris[ti];
+	const kp_bake_material *m = &c->scene->materials[bt->material];
+	double bw = 1 - bu - bv, uv[2];
+	for (int k = 0; k < 2; k++)
+		uv[k] = bw * bt->uv[0][k] + bu * bt->uv[1][k] + bv * bt->uv[2][k];
+	tex_sample(c, m->emissive_texture, uv[0], uv[1], le);
+	for (int k = 0; k < 3; k++)
+		le[k] *= m->emissive[k];
+}
+
+/* Solid-angle density, seen from a point at squared distance d2, of the emitter sampler
+ * producing a point of triangle t whose normal makes |cos| = cosl with the direction. */
+static double emitter_pdf(const pt_tri *t, double d2, double cosl)
+{
+	return t->light_pdf > 0 && cosl > 0 ? t->light_pdf * d2 / cosl : 0;
+}
+
+/* Power heuristic (beta = 2) weight of a strategy with density pa against one with pb. */
+static double power_heuristic(double pa, double pb)
+{
+	double a2 = pa * pa, b2 = pb * pb;
+	return a2 + b2 > 0 ? a2 / (a2 + b2) : 0;
+}
+
+/* Emitter next-event sample seen from x, from two uniform numbers u, r2 in [0, 1): u picks a
+ * triangle by power and, rescaled within the triangle's share, is reused with r2 for a point
+ * uniform on it by area (so a stratified (u, r2) stays stratified over the emitters' points).
+ * Returns 1 with the radiance le emitted towards x, the unit direction wi from x to the point
+ * and its solid-angle density pdf if the point is unoccluded and its side facing x emits; 0
+ * otherwise (the sample then contributes nothing). */
+static int sample_emitter(const pt_ctx *c, const double x[3], double u, double r2, double le[3], double wi[3],
+	double *pdf)
+{
+	uint32_t lo = 0, hi = c->emit_count - 1; /* first index with cdf > u */
+	while (lo < hi) {
+		uint32_t mid = lo + (hi - lo) / 2;
+		if (c->emit_cdf[mid] > u)
+			hi = mid;
+		else
+			lo = mid + 1;
+	}
+	double c0 = lo ? c->emit_cdf[lo - 1] : 0, c1 = c->emit_cdf[lo];
+	double r1 = c1 > c0 ? (u - c0) / (c1 - c0) : 0.5;
+	r1 = r1 < 0 ? 0 : r1 > 1 ? 1 : r1;
+	uint32_t ti = c->emit_tri[lo];
+	const pt_tri *t = &c->tris[ti];
+	double s = sqrt(r1), bu = s * (1 - r2), bv = s * r2; /* uniform on the triangle */
+	double y[3], v[3];
+	for (int k = 0; k < 3; k++) {
+		y[k] = t->p0[k] + bu * t->e1[k] + bv * t->e2[k];
+		v[k] = y[k] - x[k];
+	}
+	double d2 = dot3(v, v);
+	if (!(d2 > 0))
+		return 0;
+	double dist = sqrt(d2);
+	for (int k = 0; k < 3; k++)
+		wi[k] = v[k] / dist;
+	double cosl = -dot3(wi, t->nf); /* > 0: x is on the front side */
+	if (cosl <= 0 && !t->two_sided)
+		return 0;
+	*pdf = emitter_pdf(t, d2, fabs(cosl));
+	if (!(*pdf > 0) || !isfinite(*pdf))
+		return 0;
+	emitted(c, ti, bu, bv, le);
+	if (!(le[0] > 0 || le[1] > 0 || le[2] > 0))
+		return 0;
+	double mag = fmax(fabs(y[0]), fmax(fabs(y[1]), fabs(y[2])));
+	double tfar = dist * (1 - 1e-6) - (1e-5 + 4e-7 * mag);
+	return tfar > 0 && !occluded(c, x, wi, tfar);
+}
+
+/* One path from x along d, sampled with solid-angle density pdf0: adds the radiance arriving
+ * at x from d to rgb[3] and a[0]. With emitter sampling on, emission reached by the path is
+ * weighted against the emitter sampler's density (power heuristic) at every vertex, and at
+ * every surface vertex an emitter sample adds its own weighted share; the caller adds the
+ * probe's emitter sample. */
+static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3], double pdf0, uint64_t *rng,
 	double rgb[3], double *a)
 {
 	double o[3] = {x[0], x[1], x[2]}, d[3] = {d_in[0], d_in[1], d_in[2]};
 	double thr[3] = {1, 1, 1}, thr_a = 1;
+	double pdf_dir = pdf0; /* solid-angle density of d at o */
 	rgb[0] = rgb[1] = rgb[2] = 0;
 	*a = 0;
 	for (uint32_t bounce = 0;; bounce++) {
@@ -215,10 +300,17 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 			col[k] = bw * bt->color[0][k] + bu * bt->color[1][k] + bv * bt->color[2][k];
 		const kp_bake_material *m = &c->scene->materials[bt->material];
 
-		double le[3];
-		tex_sample(c, m->emissive_texture, uv[0], uv[1], le);
-		for (int k = 0; k < 3; k++)
-			rgb[k] += thr[k] * m->emissive[k] * le[k];
+		if (m->emissive[0] > 0 || m->emissive[1] > 0 || m->emissive[2] > 0) {
+			double le[3], wgt = 1;
+			tex_sample(c, m->emissive_texture, uv[0], uv[1], le);
+			if (c->emit_count && t->light_pdf > 0) {
+				/* the emitter sampler could have produced this point from o too */
+				double v[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
+				wgt = power_heuristic(pdf_dir, emitter_pdf(t, dot3(v, v), fabs(cosd)));
+			}
+			for (int k = 0; k < 3; k++)
+				rgb[k] += thr[k] * m->emissive[k] * le[k] * wgt;
+		}
 		if (bounce + 1 > c->max_bounces)
 			return;
 
@@ -240,6 +332,19 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 			light_irradiance(c, o, n, e);
 			for (int k = 0; k < 3; k++)
 				rgb[k] += thr[k] * alb[k] / PT_PI * e[k];
+		}
+		if (c->emit_count && (thr[0] > 0 || thr[1] > 0 || thr[2] > 0)) {
+			/* emitter next-event estimation, MIS against the cosine continuation below */
+			double le[3], wi[3], pl;
+			double u1 = rng_unit(rng), u2 = rng_unit(rng);
+			if (sample_emitter(c, o, u1, u2, le, wi, &pl)) {
+				double cx = dot3(n, wi);
+				if (cx > 0) {
+					double f = cx / pl * power_heuristic(pl, cx / PT_PI) / PT_PI;
+					for (int k = 0; k < 3; k++)
+						rgb[k] += thr[k] * alb[k] * le[k] * f;
+				}
+			}
 		}
 
 		for (int k = 0; k < 3; k++)
@@ -267,7 +372,77 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 		double dl = sqrt(dot3(d, d));
 		for (int k = 0; k < 3; k++)
 			d[k] /= dl;
+		pdf_dir = fmax(0, dot3(d, n)) / PT_PI;
 	}
+}
+
+/* The emitter sampler: every non-degenerate triangle with emission, chosen with probability
+ * proportional to its area x the max channel of its mean emitted radiance (the emissive
+ * texture averaged over the centroids of an 8 x 8 subdivision), a point on it uniform by area.
+ * Any positive weights keep the estimate unbiased (the MIS weights use the true densities);
+ * these only make it efficient. Returns -1 when out of memory. */
+static int build_emitters(pt_ctx *c)
+{
+	const kp_bake_scene *s = c->scene;
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < s->tri_count; i++) {
+		const float *e = s->materials[s->tris[i].material].emissive;
+		n += !c->tris[i].degenerate && (e[0] > 0 || e[1] > 0 || e[2] > 0);
+	}
+	if (n == 0)
+		return 0;
+	c->emit_tri = malloc(sizeof *c->emit_tri * n);
+	c->emit_cdf = malloc(sizeof *c->emit_cdf * n);
+	double *area = malloc(sizeof *area * n);
+	if (!c->emit_tri || !c->emit_cdf || !area) {
+		free(area);
+		return -1;
+	}
+	double total = 0;
+	uint32_t k = 0;
+	for (uint32_t i = 0; i < s->tri_count; i++) {
+		pt_tri *t = &c->tris[i];
+		const kp_bake_material *m = &s->materials[s->tris[i].material];
+		double emax = fmax(m->emissive[0], fmax(m->emissive[1], m->emissive[2]));
+		if (t->degenerate || !(emax > 0))
+			continue;
+		double mean = emax;
+		if (m->emissive_texture) {
+			enum { G = 8 };
+			double sum[3] = {0, 0, 0};
+			for (int a = 0; a < G; a++)
+				for (int b = 0; a + b < G; b++)
+					for (int down = 0; down < 2 && a + b + down < G; down++) {
+						double le[3], o3 = down ? 2.0 / 3 : 1.0 / 3;
+						emitted(c, i, (a + o3) / G, (b + o3) / G, le);
+						for (int q = 0; q < 3; q++)
+							sum[q] += le[q] / (G * G);
+					}
+			/* a floor, so emission between the probed points is still sampled */
+			mean = fmax(fmax(sum[0], fmax(sum[1], sum[2])), 1e-3 * emax);
+		}
+		double ng[3] = {t->e1[1] * t->e2[2] - t->e1[2] * t->e2[1], t->e1[2] * t->e2[0] - t->e1[0] * t->e2[2],
+			t->e1[0] * t->e2[1] - t->e1[1] * t->e2[0]};
+		area[k] = 0.5 * sqrt(dot3(ng, ng));
+		total += area[k] * mean;
+		c->emit_tri[k] = i;
+		c->emit_cdf[k] = total;
+		k++;
+	}
+	if (!(total > 0) || !isfinite(total)) {
+		free(area);
+		return 0; /* emit_count stays 0: no emitter sampling */
+	}
+	for (uint32_t j = 0; j < k; j++) {
+		double prev = j ? c->emit_cdf[j - 1] : 0;
+		c->tris[c->emit_tri[j]].light_pdf = (c->emit_cdf[j] - prev) / total / area[j];
+	}
+	for (uint32_t j = 0; j < k; j++)
+		c->emit_cdf[j] /= total;
+	c->emit_cdf[k - 1] = 1.0;
+	c->emit_count = k;
+	free(area);
+	return 0;
 }
 
 static void oracle_point(const pt_ctx *c, uint32_t pi)
@@ -284,12 +459,28 @@ static void oracle_point(const pt_ctx *c, uint32_t pi)
 			double r = sqrt(fmax(0, 1 - z * z));
 			double w[3] = {r * cos(phi), r * sin(phi), z};
 			double rgb[3], a;
-			trace_path(c, x, w, &rng, rgb, &a);
+			trace_path(c, x, w, 1 / (4 * PT_PI), &rng, rgb, &a);
 			double y[4] = {PT_Y0, PT_Y1 * w[1], PT_Y1 * w[2], PT_Y1 * w[0]};
 			double l[4] = {rgb[0], rgb[1], rgb[2], a};
+			/* the probe's emitter sample (its weight against the uniform directions), its
+			 * two numbers stratified on the same grid */
+			double le[3] = {0, 0, 0}, wi[3] = {0, 0, 1}, pl = 1;
+			double u1 = 0, u2 = 0;
+			if (c->emit_count) { /* no draws without emitters: the stream stays as it was */
+				u1 = (iz + rng_unit(&rng)) / c->nz;
+				u2 = (ip + rng_unit(&rng)) / c->nphi;
+			}
+			if (c->emit_count && sample_emitter(c, x, u1, u2, le, wi, &pl)) {
+				double f = power_heuristic(pl, 1 / (4 * PT_PI)) / pl;
+				for (int k = 0; k < 3; k++)
+					le[k] *= f;
+			} else {
+				le[0] = le[1] = le[2] = 0;
+			}
+			double yl[4] = {PT_Y0, PT_Y1 * wi[1], PT_Y1 * wi[2], PT_Y1 * wi[0]};
 			for (int cc = 0; cc < 4; cc++)
 				for (int ch = 0; ch < 4; ch++) {
-					double v = l[ch] * y[cc] * 4 * PT_PI;
+					double v = l[ch] * y[cc] * 4 * PT_PI + (ch < 3 ? le[ch] * yl[cc] : 0);
 					sum[cc * 4 + ch] += v;
 					/* collapsed strata: neighbours along phi form pairs */
 					if (ip & 1)
@@ -383,11 +574,17 @@ int kp_oracle_sh(const kp_bake_scene *scene, const double *points, uint32_t poin
 			t->nf[k] = t->degenerate ? 0 : s * ng[k] / len;
 		t->two_sided = (bt->flags & KP_TRI_TWO_SIDED) || scene->materials[bt->material].double_sided;
 	}
+	if (!opt.no_emitter_sampling && build_emitters(&c) != 0) {
+		free(c.tris);
+		return kf_fail(err, KF_ERR_LIMIT, "oracle: out of memory for the emitter sampler");
+	}
 
 	pt_embree_err eerr = {{0}};
 	RTCDevice dev = rtcNewDevice("verbose=0");
 	if (!dev) {
 		free(c.tris);
+		free(c.emit_tri);
+		free(c.emit_cdf);
 		return kf_fail(err, KF_ERR_DEVICE, "oracle: cannot create an Embree device (error %d)",
 			(int)rtcGetDeviceError(NULL));
 	}
@@ -441,5 +638,7 @@ int kp_oracle_sh(const kp_bake_scene *scene, const double *points, uint32_t poin
 	rtcReleaseScene(c.rtc);
 	rtcReleaseDevice(dev);
 	free(c.tris);
+	free(c.emit_tri);
+	free(c.emit_cdf);
 	return ret;
 }

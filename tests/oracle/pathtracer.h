@@ -12,6 +12,17 @@
  * and projects it onto real L1 SH (Y0 = 0.282095, Y1..3 = 0.488603 (y, z, x)):
  *    sh[c][ch] += L * Y_c(w) * 4 pi / samples.
  *
+ * Emitter sampling (unless no_emitter_sampling): emissive triangles are also sampled
+ * directly - a triangle chosen with probability ~ area x max channel of its mean emitted
+ * radiance (emissive texture averaged over 64 points), a point uniform on it, a shadow ray -
+ * at the probe (one per direction, stratified on the same grid; no cosine: the estimate is
+ * Le Y_c(wi) w / pdf with pdf the sampler's solid-angle density) and at every diffuse vertex
+ * (Le albedo/pi cos w / pdf). Each emitter point reached is weighted by the power heuristic
+ * w = p^2 / (p^2 + q^2) between the strategy that produced it (p) and the other (q: the
+ * probe's uniform density 1/(4 pi) or the vertex's cosine density cos/pi, against the
+ * sampler's density), so nothing is counted twice and the sum stays unbiased; only the
+ * front of a one-sided emitter emits (both sides of a two-sided one).
+ *
  * Conventions, matched to the bakers:
  *  - the triangles given are the whole world: a ray that misses all of them reaches the sky
  *    (scene->region is ignored; flatten already keeps only what reaches it);
@@ -52,6 +63,8 @@ typedef struct kp_oracle_options {
 	float *std_error;     /* if not NULL, receives point_count * 16 standard errors of the
 	                         estimates in sh_out, from the spread within pairs of
 	                         neighbouring strata (slightly conservative) */
+	int no_emitter_sampling; /* nonzero: emitters are found only by the sampled directions
+	                         (the brute-force estimator, for tests of the default one) */
 } kp_oracle_options;
 
 /* Computes the L1 SH (definition above and in bake.h) at point_count world points (3 doubles
