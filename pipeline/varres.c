@@ -288,8 +288,11 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 			}
 	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
 	const double *cl = out->cell_len;
-	/* a promotion is allowed within max_k and not below the spacing floor */
-#define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, (kk)) >= min_h * (1 - 1e-9))
+	/* a promotion is allowed within max_k while the block it replaces is still coarser than
+	 * the authored spacing: so the finest level reaches at least the authored resolution (a
+	 * 3.9 m cell at 0.5 m voxels gets 9^3 blocks, 0.49 m, not 5^3 at 0.98 m), never a level
+	 * finer than needed for it */
+#define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, ((kk) - 1) / 2 + 1) > min_h * (1 + 1e-9))
 #define ERR(c, kk) kp_varres_error(spacing(cl, (kk)), out->distance[(c)])
 	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
 	 * option (it spreads the budget as cheap 2 -> 3 steps over every cell near any surface) */
