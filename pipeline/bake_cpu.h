@@ -49,6 +49,17 @@ typedef struct kp_bake_cpu_tuning {
 #define KP_BAKE_FAR_EXTENT 2.0
 #define KP_BAKE_SHADOW_OFFSET 0.1
 
+/* List walk acceleration (pipeline/lists.h, kp_list_split): speed only, the links are the
+ * same bytes with any values. A texel of more than KP_LIST_SPLIT_MIN entries, of which at
+ * least KP_LIST_SPLIT_SMALL_MIN are small (footprint box under KP_LIST_SMALL texels on both
+ * axes), bins its small entries into a grid of about KP_LIST_SMALL_PER_CELL entries per cell
+ * (at most KP_LIST_SMALL_MAXK cells a side) over their union box. */
+#define KP_LIST_SPLIT_MIN 32
+#define KP_LIST_SPLIT_SMALL_MIN 16
+#define KP_LIST_SMALL 0.25
+#define KP_LIST_SMALL_PER_CELL 2.0
+#define KP_LIST_SMALL_MAXK 32
+
 /* Both backends' reading of the options: checks the region and points (finite) and resolves
  * spacing, ray count and bounce passes from opt's zeros to the defaults; 0 or -1 with err. */
 int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,

@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "bake_cpu.h"
+
 static uint64_t splitmix64(uint64_t *s)
 {
 	uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
@@ -94,15 +96,23 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 {
 	memset(l, 0, sizeof *l);
 	size_t sn = surfels ? surfels : 1;
+	size_t tn = (size_t)(max_texels ? max_texels : 1);
 	/* a footprint touches about 4 texels at the default texel size; build grows this */
 	uint64_t keys = 4ull * sn;
 	l->start = malloc(sizeof *l->start * (size_t)(max_texels + 1));
 	l->keys = malloc(sizeof *l->keys * (size_t)keys);
 	l->home = malloc(sizeof *l->home * sn);
 	l->box = malloc(sizeof *l->box * 4 * sn);
-	l->reach = malloc(sizeof *l->reach * (size_t)(max_texels ? max_texels : 1));
+	l->reach = malloc(sizeof *l->reach * tn);
 	l->sreach = malloc(sizeof *l->sreach * sn);
-	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach) {
+	l->skey = malloc(sizeof *l->skey * sn);
+	l->skey_sorted = malloc(sizeof *l->skey_sorted * sn);
+	l->skey_tmp = malloc(sizeof *l->skey_tmp * sn);
+	l->fbox = malloc(sizeof *l->fbox * 6 * sn);
+	l->rec = malloc(sizeof *l->rec * sn);
+	l->split_of = malloc(sizeof *l->split_of * tn);
+	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach || !l->skey ||
+		!l->skey_sorted || !l->skey_tmp || !l->fbox || !l->rec || !l->split_of) {
 		kp_lists_free(l);
 		return kf_fail(err, KF_ERR_LIMIT, "out of memory for lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
@@ -121,6 +131,16 @@ void kp_lists_free(kp_lists *l)
 	free(l->box);
 	free(l->reach);
 	free(l->sreach);
+	free(l->skey);
+	free(l->skey_sorted);
+	free(l->skey_tmp);
+	free(l->fbox);
+	free(l->rec);
+	free(l->split_of);
+	free(l->split);
+	free(l->sub);
+	free(l->sub_start);
+	free(l->sub_reach);
 	memset(l, 0, sizeof *l);
 }
 
@@ -130,12 +150,6 @@ static inline uint32_t depth_key(float f)
 	uint32_t b;
 	memcpy(&b, &f, sizeof b);
 	return (b & 0x80000000u) ? ~b : (b | 0x80000000u);
-}
-
-static int cmp_u64(const void *a, const void *b)
-{
-	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
-	return x < y ? -1 : x > y;
 }
 
 /* Texel of a projected position, or -1 outside the grid. */
@@ -175,9 +189,173 @@ static inline int64_t clamp64(int64_t x, int64_t lo, int64_t hi)
 	return x < lo ? lo : x > hi ? hi : x;
 }
 
+/* Stable LSD radix sort of n unique 64-bit keys (11-bit digits): a total order, so the
+ * result does not depend on the input order. */
+static void radix_sort64(uint64_t *a, uint64_t *tmp, uint32_t n)
+{
+	enum { BITS = 11, RADIX = 1 << BITS };
+	static const int passes = (64 + BITS - 1) / BITS;
+	uint32_t count[RADIX];
+	uint64_t *src = a, *dst = tmp;
+	for (int p = 0; p < passes; p++) {
+		int sh = p * BITS;
+		memset(count, 0, sizeof count);
+		for (uint32_t i = 0; i < n; i++)
+			count[(src[i] >> sh) & (RADIX - 1)]++;
+		if (count[(src[0] >> sh) & (RADIX - 1)] == n)
+			continue; /* every key has this digit: the pass would not move anything */
+		uint32_t sum = 0;
+		for (uint32_t r = 0; r < RADIX; r++) {
+			uint32_t c = count[r];
+			count[r] = sum;
+			sum += c;
+		}
+		for (uint32_t i = 0; i < n; i++)
+			dst[count[(src[i] >> sh) & (RADIX - 1)]++] = src[i];
+		uint64_t *t = src;
+		src = dst;
+		dst = t;
+	}
+	if (src != a)
+		memcpy(a, src, sizeof *a * n);
+}
+
+/* Grows an array to hold need elements; 0 or -1. */
+static int grow(void **p, uint64_t *cap, uint64_t need, size_t elem)
+{
+	if (need <= *cap)
+		return 0;
+	uint64_t c = need + need / 2 + 64;
+	void *q = realloc(*p, elem * (size_t)c);
+	if (!q)
+		return -1;
+	*p = q;
+	*cap = c;
+	return 0;
+}
+
+/* Small-grid cell index along one axis of a position x (texel units), clamped. */
+static inline int64_t cell_at(double x, double o, double c, uint32_t k)
+{
+	return clamp64((int64_t)floor((x - o) / c), 0, (int64_t)k - 1);
+}
+
+static inline int is_small(const double *fb)
+{
+	return fb[1] - fb[0] < KP_LIST_SMALL && fb[3] - fb[2] < KP_LIST_SMALL;
+}
+
+/* Splits texel t's list [b, e) (n_small small entries) into its big list and small grid. */
+static int split_texel(kp_lists *l, uint64_t t, uint32_t b, uint32_t e, uint32_t n_small)
+{
+	uint64_t cap = l->split_cap;
+	if (grow((void **)&l->split, &cap, (uint64_t)l->split_count + 1, sizeof *l->split))
+		return -1;
+	l->split_cap = (uint32_t)cap;
+	kp_list_split *sp = &l->split[l->split_count];
+	double u0 = INFINITY, u1 = -INFINITY, v0 = INFINITY, v1 = -INFINITY;
+	float big_reach = 0;
+	uint32_t n_big = 0;
+	for (uint32_t m = b; m < e; m++) {
+		uint32_t j = (uint32_t)l->keys[m] & 0x7fffffff;
+		const double *fb = l->fbox + (size_t)j * 6;
+		if (is_small(fb)) {
+			u0 = fmin(u0, fb[0]); u1 = fmax(u1, fb[1]);
+			v0 = fmin(v0, fb[2]); v1 = fmax(v1, fb[3]);
+		} else {
+			n_big++;
+			if (l->sreach[j] > big_reach)
+				big_reach = l->sreach[j];
+		}
+	}
+	double kk = ceil(sqrt(n_small / KP_LIST_SMALL_PER_CELL));
+	uint32_t k = kk < 1 ? 1 : kk > KP_LIST_SMALL_MAXK ? KP_LIST_SMALL_MAXK : (uint32_t)kk;
+	sp->k = k;
+	sp->u0 = u0;
+	sp->v0 = v0;
+	/* cell sizes never zero (a cluster of one point) */
+	sp->cu = fmax((u1 - u0) / k, 1e-9);
+	sp->cv = fmax((v1 - v0) / k, 1e-9);
+	sp->big_reach = big_reach;
+	uint64_t cells = (uint64_t)k * k;
+	uint64_t ccap = l->cell_cap;
+	if (grow((void **)&l->sub_start, &ccap, (uint64_t)l->cell_count + cells + 1, sizeof *l->sub_start))
+		return -1;
+	uint64_t rcap = l->cell_cap;
+	if (grow((void **)&l->sub_reach, &rcap, (uint64_t)l->cell_count + cells + 1, sizeof *l->sub_reach))
+		return -1;
+	l->cell_cap = (uint32_t)(ccap < rcap ? ccap : rcap);
+	sp->cell = l->cell_count;
+	uint32_t *cs = l->sub_start + sp->cell;
+	float *cr = l->sub_reach + sp->cell;
+	memset(cs, 0, sizeof *cs * (size_t)(cells + 1));
+	memset(cr, 0, sizeof *cr * (size_t)cells);
+	/* count the small entries per cell, then fill in list (= key) order */
+	uint64_t n_cell = 0;
+	for (uint32_t m = b; m < e; m++) {
+		uint32_t j = (uint32_t)l->keys[m] & 0x7fffffff;
+		const double *fb = l->fbox + (size_t)j * 6;
+		if (!is_small(fb))
+			continue;
+		int64_t x0 = cell_at(fb[0], u0, sp->cu, k), x1 = cell_at(fb[1], u0, sp->cu, k);
+		int64_t y0 = cell_at(fb[2], v0, sp->cv, k), y1 = cell_at(fb[3], v0, sp->cv, k);
+		for (int64_t y = y0; y <= y1; y++)
+			for (int64_t x = x0; x <= x1; x++) {
+				cs[y * k + x + 1]++;
+				if (l->sreach[j] > cr[y * k + x])
+					cr[y * k + x] = l->sreach[j];
+			}
+		n_cell += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
+	}
+	if (l->sub_count + n_big + n_cell > 0xffffffffull)
+		return -1;
+	if (grow((void **)&l->sub, &l->sub_cap, l->sub_count + n_big + n_cell, sizeof *l->sub))
+		return -1;
+	uint32_t base = (uint32_t)l->sub_count;
+	sp->big_b = base;
+	sp->big_e = base + n_big;
+	uint32_t bi = base;
+	cs[0] = base + n_big;
+	for (uint64_t c = 0; c < cells; c++)
+		cs[c + 1] += cs[c];
+	for (uint32_t m = b; m < e; m++) {
+		uint64_t key = l->keys[m];
+		uint32_t j = (uint32_t)key & 0x7fffffff;
+		const double *fb = l->fbox + (size_t)j * 6;
+		if (!is_small(fb)) {
+			l->sub[bi++] = key;
+			continue;
+		}
+		int64_t x0 = cell_at(fb[0], u0, sp->cu, k), x1 = cell_at(fb[1], u0, sp->cu, k);
+		int64_t y0 = cell_at(fb[2], v0, sp->cv, k), y1 = cell_at(fb[3], v0, sp->cv, k);
+		for (int64_t y = y0; y <= y1; y++)
+			for (int64_t x = x0; x <= x1; x++)
+				l->sub[cs[y * k + x]++] = key;
+	}
+	for (uint64_t c = cells; c > 0; c--)
+		cs[c] = cs[c - 1];
+	cs[0] = base + n_big;
+	l->sub_count = base + n_big + n_cell;
+	l->cell_count += (uint32_t)cells + 1;
+	l->split_of[t] = l->split_count++;
+	return 0;
+}
+
 int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 {
 	uint64_t nt = (uint64_t)g->w * g->h;
+	if (!l->rec_ready) {
+		for (uint32_t i = 0; i < s->count; i++) {
+			kp_list_rec *r = &l->rec[i];
+			for (int k = 0; k < 3; k++) {
+				r->p[k] = s->pos[(size_t)i * 3 + k];
+				r->n[k] = s->normal[(size_t)i * 3 + k];
+			}
+			r->half = s->half[i];
+			r->axis = KP_SURFEL_AXIS(s->flags[i]);
+		}
+		l->rec_ready = 1;
+	}
 	memset(l->start, 0, sizeof *l->start * (size_t)(nt + 1));
 	const double *u = g->u, *v = g->v, *d = g->d;
 	memset(l->reach, 0, sizeof *l->reach * (size_t)nt);
@@ -186,7 +364,7 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 	double slack = 1e-4 * g->texel;
 	uint64_t total = 0;
 	for (uint32_t i = 0; i < s->count; i++) {
-		const float *p = s->pos + (size_t)i * 3;
+		const float *p = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
 		double pd[3] = { p[0], p[1], p[2] };
 		double pu = dot3(pd, u), pv = dot3(pd, v);
 		double ea[3], eb[3];
@@ -199,16 +377,26 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		if (t < 0)
 			t = 0; /* cannot happen for surfels inside the bounds; keep memory safe */
 		l->home[i] = (uint32_t)t;
-		int64_t x0 = clamp64((int64_t)floor((pu - ru - g->u0) / g->texel), 0, g->w - 1);
-		int64_t x1 = clamp64((int64_t)floor((pu + ru - g->u0) / g->texel), 0, g->w - 1);
-		int64_t y0 = clamp64((int64_t)floor((pv - rv - g->v0) / g->texel), 0, g->h - 1);
-		int64_t y1 = clamp64((int64_t)floor((pv + rv - g->v0) / g->texel), 0, g->h - 1);
+		double *fb = l->fbox + (size_t)i * 6;
+		fb[0] = (pu - ru - g->u0) / g->texel;
+		fb[1] = (pu + ru - g->u0) / g->texel;
+		fb[2] = (pv - rv - g->v0) / g->texel;
+		fb[3] = (pv + rv - g->v0) / g->texel;
+		fb[4] = (pu - g->u0) / g->texel;
+		fb[5] = (pv - g->v0) / g->texel;
+		int64_t x0 = clamp64((int64_t)floor(fb[0]), 0, g->w - 1);
+		int64_t x1 = clamp64((int64_t)floor(fb[1]), 0, g->w - 1);
+		int64_t y0 = clamp64((int64_t)floor(fb[2]), 0, g->h - 1);
+		int64_t y1 = clamp64((int64_t)floor(fb[3]), 0, g->h - 1);
 		uint32_t *bx = l->box + (size_t)i * 4;
 		bx[0] = (uint32_t)x0; bx[1] = (uint32_t)y0; bx[2] = (uint32_t)x1; bx[3] = (uint32_t)y1;
 		for (int64_t y = y0; y <= y1; y++)
 			for (int64_t x = x0; x <= x1; x++)
 				l->start[y * g->w + x + 1]++;
 		total += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
+		float depth = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
+		uint64_t facing = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0;
+		l->skey[i] = ((uint64_t)depth_key(depth) << 32) | (facing << 31) | i;
 	}
 	if (total > 0xffffffffull)
 		return -1;
@@ -222,11 +410,15 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 	}
 	for (uint64_t t = 0; t < nt; t++)
 		l->start[t + 1] += l->start[t];
-	for (uint32_t i = 0; i < s->count; i++) {
-		const float *p = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
-		float depth = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
-		uint64_t facing = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0;
-		uint64_t key = ((uint64_t)depth_key(depth) << 32) | (facing << 31) | i;
+	/* one sort of the surfels by key, then a scatter in that order: every texel's run comes
+	 * out sorted (the same lists as sorting each run, without sorting long runs) */
+	if (s->count) {
+		memcpy(l->skey_sorted, l->skey, sizeof *l->skey * s->count);
+		radix_sort64(l->skey_sorted, l->skey_tmp, s->count);
+	}
+	for (uint32_t q = 0; q < s->count; q++) {
+		uint64_t key = l->skey_sorted[q];
+		uint32_t i = (uint32_t)key & 0x7fffffff;
 		const uint32_t *bx = l->box + (size_t)i * 4;
 		float rd = l->sreach[i];
 		for (uint32_t y = bx[1]; y <= bx[3]; y++)
@@ -241,66 +433,78 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 	for (uint64_t t = nt; t > 0; t--)
 		l->start[t] = l->start[t - 1];
 	l->start[0] = 0;
+	/* split the texels crowded with small footprints */
+	l->split_count = 0;
+	l->sub_count = 0;
+	l->cell_count = 0;
 	for (uint64_t t = 0; t < nt; t++) {
-		uint64_t *k = l->keys + l->start[t];
-		uint32_t n = l->start[t + 1] - l->start[t];
-		if (n < 2)
+		uint32_t b = l->start[t], e = l->start[t + 1];
+		l->split_of[t] = UINT32_MAX;
+		if (e - b <= KP_LIST_SPLIT_MIN)
 			continue;
-		if (n > 32) {
-			qsort(k, n, sizeof *k, cmp_u64);
-			continue;
-		}
-		for (uint32_t i = 1; i < n; i++) { /* lists are short: insertion sort */
-			uint64_t x = k[i];
-			uint32_t j = i;
-			while (j > 0 && k[j - 1] > x) {
-				k[j] = k[j - 1];
-				j--;
-			}
-			k[j] = x;
-		}
+		uint32_t n_small = 0;
+		for (uint32_t m = b; m < e; m++)
+			n_small += is_small(l->fbox + (size_t)((uint32_t)l->keys[m] & 0x7fffffff) * 6);
+		if (n_small >= KP_LIST_SPLIT_SMALL_MIN && split_texel(l, t, b, e, n_small))
+			return -1;
 	}
 	return 0;
 }
 
 enum { IDX_MASK = 0x7fffffff, FACING_BIT = 0x80000000u };
 
-/* The first footprint hit by the ray o + t w, t > eps, among list entries [b, e) of one
- * texel, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys).
- * the walk is over texel's list; `self` is skipped (the receiver; UINT32_MAX for a point). Returns the link.
+/* The best hit of one walk: nearest t; at one t the side facing the ray's origin; then the
+ * entry met first in walk order (the smaller key when walking towards deeper keys). */
+typedef struct hit {
+	double t;
+	int faces;
+	uint64_t key;
+	int32_t link;
+} hit;
+
+/* Whether a is a better hit than b for a walk of direction step. */
+static inline int hit_better(const hit *a, const hit *b, int step)
+{
+	if (a->t != b->t)
+		return a->t < b->t;
+	if (a->faces != b->faces)
+		return a->faces;
+	return step > 0 ? a->key < b->key : a->key > b->key;
+}
+
+/* The first footprint hit by the ray o + t w, t > eps, among the sorted keys [b, e) of one
+ * list, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys);
+ * `self` is skipped (the receiver; UINT32_MAX for a point). Folds into *best.
  *
  * The list is sorted by centre depth, but a tilted footprint reaches `reach` metres either
  * side of its centre along d: the walk starts that far behind o's depth and stops once a
  * centre lies further than the best hit plus reach. Ties at one distance (a two-sided pair:
  * one place, opposite normals, exactly the same t) go to the side facing the ray's origin. */
-static int32_t first_hit(const kp_lists *l, const kp_surfels *s, const double o[3],
-	const double w[3], double od, int step, uint64_t texel, int64_t k0, uint32_t self,
-	double eps)
+static void first_hit(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, uint32_t e,
+	double reach, const double o[3], const double w[3], double od, int step, int64_t k0,
+	uint32_t self, double eps, hit *best)
 {
 	const double *dd = w; /* w = step * d */
-	double reach = l->reach[texel];
-	uint32_t b = l->start[texel], e = l->start[texel + 1];
 	int64_t m = k0;
 	/* back up over entries whose centres lie within reach behind the origin */
 	while (m - step >= (int64_t)b && m - step < (int64_t)e) {
-		uint32_t j = (uint32_t)l->keys[m - step] & IDX_MASK;
-		const float *pj = s->pos + (size_t)j * 3;
+		const float *pj = rec[(uint32_t)keys[m - step] & IDX_MASK].p;
 		double tc = (pj[0] * dd[0] + pj[1] * dd[1] + pj[2] * dd[2]) - od;
 		if (tc < -reach)
 			break;
 		m -= step;
 	}
-	double best_t = INFINITY;
-	int32_t best = KP_LINK_SKY;
-	int best_faces = 0;
+	hit h = { INFINITY, 0, 0, KP_LINK_SKY };
 	for (; m >= (int64_t)b && m < (int64_t)e; m += step) {
-		uint32_t j = (uint32_t)l->keys[m] & IDX_MASK;
+		uint64_t key = keys[m];
+		uint32_t j = (uint32_t)key & IDX_MASK;
 		if (j == self)
 			continue;
-		const float *pj = s->pos + (size_t)j * 3, *nj = s->normal + (size_t)j * 3;
+		const kp_list_rec *r = &rec[j];
+		const float *pj = r->p, *nj = r->n;
 		double dp[3] = { pj[0] - o[0], pj[1] - o[1], pj[2] - o[2] };
 		double tc = dp[0] * dd[0] + dp[1] * dd[1] + dp[2] * dd[2];
-		if (tc - reach > best_t)
+		if (tc - reach > h.t)
 			break;
 		double den = nj[0] * dd[0] + nj[1] * dd[1] + nj[2] * dd[2];
 		if (den == 0)
@@ -309,75 +513,117 @@ static int32_t first_hit(const kp_lists *l, const kp_surfels *s, const double o[
 		if (!(t > eps))
 			continue; /* behind the origin, or the receiver's own surface */
 		int faces = den < 0;
-		if (t > best_t || (t == best_t && !(faces && !best_faces)))
+		if (t > h.t || (t == h.t && !(faces && !h.faces)))
 			continue;
-		int dom = KP_SURFEL_AXIS(s->flags[j]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-		double h = s->half[j];
+		int dom = (int)r->axis, a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+		double hh = r->half;
 		double q1 = o[a1] + t * dd[a1] - pj[a1], q2 = o[a2] + t * dd[a2] - pj[a2];
-		if (fabs(q1) > h || fabs(q2) > h)
+		if (fabs(q1) > hh || fabs(q2) > hh)
 			continue; /* through j's texel but beside its footprint */
-		best_t = t;
-		best_faces = faces;
-		best = faces ? (int32_t)j : KP_LINK_BLACK;
+		h.t = t;
+		h.faces = faces;
+		h.key = key;
+		h.link = faces ? (int32_t)j : KP_LINK_BLACK;
 	}
-	return best;
+	if (h.link != KP_LINK_SKY && (best->link == KP_LINK_SKY || hit_better(&h, best, step)))
+		*best = h;
+}
+
+/* First index in keys[b, e) with key >= q (e if none). */
+static inline uint32_t lower_bound(const uint64_t *keys, uint32_t b, uint32_t e, uint64_t q)
+{
+	while (b < e) {
+		uint32_t mid = b + (e - b) / 2;
+		if (keys[mid] < q)
+			b = mid + 1;
+		else
+			e = mid;
+	}
+	return b;
+}
+
+/* Walks one sorted list from query key q (the receiver's own key, or a point's depth key
+ * above every entry at its depth) in direction step: the walk starts at the first entry not
+ * before q in walk order. */
+static void walk_list(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, uint32_t e,
+	double reach, const double o[3], const double w[3], double od, int step, uint64_t q,
+	uint32_t self, double eps, hit *best)
+{
+	if (b == e)
+		return;
+	uint32_t lo = lower_bound(keys, b, e, q);
+	int64_t k0;
+	if (step > 0)
+		k0 = lo < e ? lo : (int64_t)e - 1;
+	else /* the last entry <= q: q itself when present */
+		k0 = lo < e && keys[lo] == q ? lo : lo > b ? (int64_t)lo - 1 : lo;
+	first_hit(rec, keys, b, e, reach, o, w, od, step, k0, self, eps, best);
+}
+
+/* What the ray from o (centre at fu, fv in texel units, in texel t) along step * d hits. */
+static int32_t trace(const kp_lists *l, uint64_t t, double fu, double fv, const double o[3],
+	const double w[3], double od, int step, uint64_t q, uint32_t self, double eps)
+{
+	hit best = { INFINITY, 0, 0, KP_LINK_SKY };
+	uint32_t si = l->split_of[t];
+	if (si == UINT32_MAX) {
+		walk_list(l->rec, l->keys, l->start[t], l->start[t + 1], l->reach[t], o, w, od, step,
+			q, self, eps, &best);
+		return best.link;
+	}
+	const kp_list_split *sp = &l->split[si];
+	walk_list(l->rec, l->sub, sp->big_b, sp->big_e, sp->big_reach, o, w, od, step, q, self,
+		eps, &best);
+	/* a small entry that the ray passes through has the ray's texel position in its box,
+	 * and every small box lies inside the grid's union box */
+	double u1 = sp->u0 + sp->cu * sp->k, v1 = sp->v0 + sp->cv * sp->k;
+	if (fu >= sp->u0 && fv >= sp->v0 && fu <= u1 && fv <= v1) {
+		int64_t x = cell_at(fu, sp->u0, sp->cu, sp->k), y = cell_at(fv, sp->v0, sp->cv, sp->k);
+		uint32_t c = sp->cell + (uint32_t)(y * sp->k + x);
+		walk_list(l->rec, l->sub, l->sub_start[c], l->sub_start[c + 1], l->sub_reach[c], o, w,
+			od, step, q, self, eps, &best);
+	}
+	return best.link;
 }
 
 void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
 	double plane_eps, int32_t *out)
 {
-	uint64_t nt = (uint64_t)g->w * g->h;
 	const double *d = g->d;
-	for (uint64_t t = 0; t < nt; t++) {
-		uint32_t b = l->start[t], e = l->start[t + 1];
-		for (uint32_t k = b; k < e; k++) {
-			uint32_t i = (uint32_t)l->keys[k] & IDX_MASK;
-			if (l->home[i] != t)
-				continue; /* linked from the texel its centre lies in */
-			const float *pi = s->pos + (size_t)i * 3, *ni = s->normal + (size_t)i * 3;
-			double nd = ni[0] * d[0] + ni[1] * d[1] + ni[2] * d[2];
-			if (nd == 0) {
-				out[i] = KP_LINK_BLACK;
-				continue;
-			}
-			int step = nd > 0 ? 1 : -1;
-			double o[3] = { pi[0], pi[1], pi[2] };
-			double w[3] = { step * d[0], step * d[1], step * d[2] };
-			out[i] = first_hit(l, s, o, w, dot3(o, w), step, t, k, i, plane_eps);
+	for (uint32_t i = 0; i < s->count; i++) {
+		const float *pi = l->rec[i].p, *ni = l->rec[i].n;
+		double nd = ni[0] * d[0] + ni[1] * d[1] + ni[2] * d[2];
+		if (nd == 0) {
+			out[i] = KP_LINK_BLACK;
+			continue;
 		}
+		int step = nd > 0 ? 1 : -1;
+		double o[3] = { pi[0], pi[1], pi[2] };
+		double w[3] = { step * d[0], step * d[1], step * d[2] };
+		const double *fb = l->fbox + (size_t)i * 6;
+		out[i] = trace(l, l->home[i], fb[4], fb[5], o, w, dot3(o, w), step, l->skey[i], i,
+			plane_eps);
 	}
 }
 
 void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
 	const double *points, uint32_t count, double plane_eps, int32_t *out)
 {
+	(void)s;
 	const double *u = g->u, *v = g->v, *d = g->d;
 	for (uint32_t i = 0; i < count; i++) {
 		const double *p = points + (size_t)i * 3;
-		int64_t t = texel_at(g, dot3(p, u), dot3(p, v));
+		double pu = dot3(p, u), pv = dot3(p, v);
+		int64_t t = texel_at(g, pu, pv);
 		out[2 * i] = out[2 * i + 1] = KP_LINK_SKY;
 		if (t < 0)
 			continue;
 		float depth = (float)dot3(p, d);
 		uint64_t pk = ((uint64_t)depth_key(depth) << 32) | 0xffffffffull;
-		uint32_t lo = l->start[t], hi = l->start[t + 1], b = lo, e = hi;
-		while (lo < hi) { /* first key above the point's */
-			uint32_t mid = lo + (hi - lo) / 2;
-			if (l->keys[mid] <= pk)
-				lo = mid + 1;
-			else
-				hi = mid;
-		}
+		double fu = (pu - g->u0) / g->texel, fv = (pv - g->v0) / g->texel;
 		double wp[3] = { d[0], d[1], d[2] }, wm[3] = { -d[0], -d[1], -d[2] };
 		double od = dot3(p, d);
-		if (lo < e)
-			out[2 * i] = first_hit(l, s, p, wp, od, 1, (uint64_t)t, lo, UINT32_MAX, plane_eps);
-		else if (lo > b)
-			out[2 * i] = first_hit(l, s, p, wp, od, 1, (uint64_t)t, (int64_t)e - 1, UINT32_MAX, plane_eps);
-		if (lo > b)
-			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, (uint64_t)t, (int64_t)lo - 1, UINT32_MAX,
-				plane_eps);
-		else if (lo < e)
-			out[2 * i + 1] = first_hit(l, s, p, wm, -od, -1, (uint64_t)t, lo, UINT32_MAX, plane_eps);
+		out[2 * i] = trace(l, (uint64_t)t, fu, fv, p, wp, od, 1, pk, UINT32_MAX, plane_eps);
+		out[2 * i + 1] = trace(l, (uint64_t)t, fu, fv, p, wm, -od, -1, pk, UINT32_MAX, plane_eps);
 	}
 }

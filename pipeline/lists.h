@@ -47,6 +47,27 @@ uint64_t kp_list_grid_max_texels(const kf_aabb *bounds, double texel);
 void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds, double texel,
 	uint64_t seed, uint32_t dir_index);
 
+/* A surfel as the walks read it: everything a candidate test touches in one 32-byte record
+ * (the walks' cost is memory traffic: four scattered array reads per candidate before). */
+typedef struct kp_list_rec {
+	float p[3], n[3]; /* position, unit normal (the kp_surfels values) */
+	float half;       /* footprint half size */
+	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis */
+} kp_list_rec;
+
+/* A texel with many SMALL entries (footprint boxes under KP_LIST_SMALL of a texel: the
+ * centroid surfels of a dense little mesh, thousands in one texel) keeps them apart in a
+ * k x k grid over their union box, each in every cell its box touches; its other (big)
+ * entries stay in one list. A walk visits the big list and the one small cell under the ray
+ * and keeps the better hit, so it no longer scans the whole cluster (quadratic per texel). */
+typedef struct kp_list_split {
+	uint32_t big_b, big_e; /* big entries: sub[big_b .. big_e), key order */
+	float big_reach;       /* reach (below) over the big entries */
+	uint32_t k;            /* small grid cells per side */
+	uint32_t cell;         /* cell c's run: sub[sub_start[cell + c] .. sub_start[cell + c + 1]) */
+	double u0, v0, cu, cv; /* small grid origin and cell size, texel units from the grid origin */
+} kp_list_split;
+
 /* One worker's list storage, reused for every direction it builds. */
 typedef struct kp_lists {
 	uint32_t *start;     /* texel t's run is keys[start[t] .. start[t + 1]) */
@@ -58,8 +79,22 @@ typedef struct kp_lists {
 	                        must look behind a centre depth (per texel, so the few large far
 	                        surfels lengthen only the walks of the texels they cover) */
 	float *sreach;       /* scratch: each surfel's depth extent */
+	uint64_t *skey;      /* each surfel's key; sorted copy in skey_sorted (radix scratch tmp) */
+	uint64_t *skey_sorted, *skey_tmp;
+	double *fbox;        /* each surfel's footprint box in texel units: u0, u1, v0, v1, and its
+	                        centre u, v (6 doubles) */
+	kp_list_rec *rec;    /* per surfel, filled on the first build */
+	uint32_t *split_of;  /* per texel: index into split, or UINT32_MAX */
+	kp_list_split *split;
+	uint32_t split_count, split_cap;
+	uint64_t *sub;       /* split texels' big lists and small cells */
+	uint32_t *sub_start;
+	float *sub_reach;    /* per small cell */
+	uint64_t sub_count, sub_cap;
+	uint32_t cell_count, cell_cap;
 	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
+	int rec_ready;
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */
