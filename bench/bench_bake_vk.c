@@ -1,7 +1,10 @@
 /* bench_bake_vk.c - the same volumes baked on the CPU reference and on Vulkan in one run, with
- * the time ratio and how far the results are apart (relative RMS of band 0 over the points).
- * Not a test: it prints figures. Scenes: the oracle's emissive room and sun court, and the
- * sample world's smallest volume; settings from argv: [rays] [spacing]. */
+ * the time ratio, both surfel counts (far surfels included: they must agree) and how far the
+ * results are apart (relative RMS over the points of band 0 and of band 1, RGB and A, as
+ * tests/test_bake_vk.c measures them). Not a test: it prints figures. Scenes: the oracle's
+ * emissive room and sun court, and the sample world's volumes; settings from argv:
+ * [rays] [spacing] (default 32 directions, 0.25 m: lavapipe bakes several times slower than
+ * the CPU baker on the same cores). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,16 +17,26 @@
 #include "pipeline/index.h"
 #include "pipeline/world.h"
 
-static double rel_band0(const float *a, const float *b, uint32_t n)
+/* rel[0] band 0 RGB, [1] band 1 RGB, [2] band 0 A, [3] band 1 A (band 1 over band 0's energy) */
+static void rel_rms(const float *a, const float *b, uint32_t n, double rel[4])
 {
-	double d = 0, e = 0;
+	double d0[2] = { 0, 0 }, d1[2] = { 0, 0 }, e0[2] = { 0, 0 };
 	for (uint32_t p = 0; p < n; p++)
-		for (int ch = 0; ch < 4; ch++) {
-			double x = a[p * 16 + ch], y = b[p * 16 + ch];
-			d += (x - y) * (x - y);
-			e += y * y;
-		}
-	return e > 0 ? sqrt(d / e) : sqrt(d);
+		for (int c = 0; c < 4; c++)
+			for (int ch = 0; ch < 4; ch++) {
+				int k = ch == 3;
+				double x = a[p * 16 + c * 4 + ch], y = b[p * 16 + c * 4 + ch];
+				if (c == 0) {
+					d0[k] += (x - y) * (x - y);
+					e0[k] += y * y;
+				} else {
+					d1[k] += (x - y) * (x - y);
+				}
+			}
+	for (int k = 0; k < 2; k++) {
+		rel[k * 2] = e0[k] > 0 ? sqrt(d0[k] / e0[k]) : sqrt(d0[k]);
+		rel[k * 2 + 1] = e0[k] > 0 ? sqrt(d1[k] / e0[k]) : sqrt(d1[k]);
+	}
 }
 
 static void run(const char *name, const kp_bake_scene *s, const double *pts, uint32_t n,
@@ -35,10 +48,13 @@ static void run(const char *name, const kp_bake_scene *s, const double *pts, uin
 	if (kp_bake_cpu(s, pts, n, o, c, &sc, &err) || kp_bake_vk(s, pts, n, o, v, &sv, &err)) {
 		printf("%-28s failed: %s\n", name, err.msg);
 	} else {
-		printf("%-28s %7llu surfels %5u points %4u dirs  cpu %8.3f s  vulkan %8.3f s  "
-			"vulkan/cpu %6.2fx  band0 rel RMS %.4f%%\n", name, (unsigned long long)sc.surfels, n,
-			o->rays, sc.seconds, sv.seconds, sv.seconds / fmax(sc.seconds, 1e-9),
-			100 * rel_band0(v, c, n));
+		double rel[4];
+		rel_rms(v, c, n, rel);
+		printf("%-18s surfels cpu %7llu vk %7llu %5u points %3u dirs  cpu %7.3f s  vulkan %7.3f s  "
+			"vulkan/cpu %6.2fx  rel RMS RGB b0 %.4f%% b1 %.4f%%  A b0 %.4f%% b1 %.4f%%\n", name,
+			(unsigned long long)sc.surfels, (unsigned long long)sv.surfels, n, o->rays, sc.seconds,
+			sv.seconds, sv.seconds / fmax(sc.seconds, 1e-9), 100 * rel[0], 100 * rel[1],
+			100 * rel[2], 100 * rel[3]);
 	}
 	fflush(stdout);
 	free(c);
@@ -47,8 +63,8 @@ static void run(const char *name, const kp_bake_scene *s, const double *pts, uin
 
 int main(int argc, char **argv)
 {
-	uint32_t rays = argc > 1 ? (uint32_t)atoi(argv[1]) : 64;
-	double spacing = argc > 2 ? atof(argv[2]) : 0.1;
+	uint32_t rays = argc > 1 ? (uint32_t)atoi(argv[1]) : 32;
+	double spacing = argc > 2 ? atof(argv[2]) : 0.25;
 	char dev[256] = "";
 	if (!kp_bake_vk_available(dev, sizeof dev)) {
 		fprintf(stderr, "bench_bake_vk: no Vulkan device\n");

@@ -40,7 +40,6 @@
 
 enum { CACHED_GATHER = 16, SUBPIX = 256 };
 static const uint64_t LINK_BUDGET = 512ull << 20;
-static const double COORD_LIMIT = 1073741824.0;
 
 /* Pipelines, in shader order. */
 enum { P_RASTER, P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_LINK_S, P_LINK_P,
@@ -508,19 +507,8 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 	double far_extent, kf_error *err)
 {
 	uint32_t T = scene->tri_count;
-	double limit = COORD_LIMIT / SUBPIX * spacing;
-	for (uint32_t t = 0; t < T; t++) {
-		const kp_bake_tri *tr = &scene->tris[t];
-		if (tr->material >= scene->material_count)
-			return kf_fail(err, KF_ERR_SCHEMA, "triangle %u uses material %u of %u", t,
-				tr->material, scene->material_count);
-		for (int v = 0; v < 3; v++)
-			for (int c = 0; c < 3; c++)
-				if (!isfinite(tr->p[v][c]) || fabs(tr->p[v][c]) > limit)
-					return kf_fail(err, tr->p[v][c] == tr->p[v][c] ? KF_ERR_LIMIT : KF_ERR_SCHEMA,
-						"triangle %u vertex %d is at %g, beyond %g m for surfel spacing %g m", t, v,
-						(double)tr->p[v][c], limit, spacing);
-	}
+	if (kp_surfel_check_scene(scene, spacing, err))
+		return -1;
 	/* pipeline/surfel.c kp_surfelize_far: keep the region grown by far_extent */
 	far_cells fc = { .region = scene->region, .keep = scene->region, .far_ratio = far_ratio,
 		.spacing = spacing };

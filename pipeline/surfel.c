@@ -367,6 +367,26 @@ static void sz_fill(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 				(uint32_t)c->offsets[t]);
 }
 
+int kp_surfel_check_scene(const kp_bake_scene *scene, double spacing, kf_error *err)
+{
+	if (!(spacing > 0) || !isfinite(spacing))
+		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing %g is not a positive length", spacing);
+	double limit = COORD_LIMIT / SUBPIX * spacing;
+	for (uint32_t t = 0; t < scene->tri_count; t++) {
+		const kp_bake_tri *tr = &scene->tris[t];
+		if (tr->material >= scene->material_count)
+			return kf_fail(err, KF_ERR_SCHEMA, "triangle %u uses material %u of %u", t,
+				tr->material, scene->material_count);
+		for (int v = 0; v < 3; v++)
+			for (int c = 0; c < 3; c++)
+				if (!isfinite(tr->p[v][c]) || fabs(tr->p[v][c]) > limit)
+					return kf_fail(err, tr->p[v][c] == tr->p[v][c] ? KF_ERR_LIMIT : KF_ERR_SCHEMA,
+						"triangle %u vertex %d is at %g, beyond %g m for surfel spacing %g m", t, v,
+						(double)tr->p[v][c], limit, spacing);
+	}
+	return 0;
+}
+
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err)
 {
@@ -383,21 +403,8 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		lo.keep.hi = kf_v3_add(lo.keep.hi, kf_v3(far_extent, far_extent, far_extent));
 	}
 	memset(out, 0, sizeof *out);
-	if (!(spacing > 0) || !isfinite(spacing))
-		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing %g is not a positive length", spacing);
-	double limit = COORD_LIMIT / SUBPIX * spacing;
-	for (uint32_t t = 0; t < scene->tri_count; t++) {
-		const kp_bake_tri *tr = &scene->tris[t];
-		if (tr->material >= scene->material_count)
-			return kf_fail(err, KF_ERR_SCHEMA, "triangle %u uses material %u of %u", t,
-				tr->material, scene->material_count);
-		for (int v = 0; v < 3; v++)
-			for (int c = 0; c < 3; c++)
-				if (!isfinite(tr->p[v][c]) || fabs(tr->p[v][c]) > limit)
-					return kf_fail(err, tr->p[v][c] == tr->p[v][c] ? KF_ERR_LIMIT : KF_ERR_SCHEMA,
-						"triangle %u vertex %d is at %g, beyond %g m for surfel spacing %g m", t, v,
-						(double)tr->p[v][c], limit, spacing);
-	}
+	if (kp_surfel_check_scene(scene, spacing, err))
+		return -1;
 	sz_ctx c = { .scene = scene, .lo = &lo, .spacing = spacing };
 	c.counts = malloc(sizeof *c.counts * (scene->tri_count ? scene->tri_count : 1));
 	c.offsets = malloc(sizeof *c.offsets * (scene->tri_count ? scene->tri_count : 1));

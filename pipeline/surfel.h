@@ -94,6 +94,10 @@ int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
 bool kp_surfel_cell_is_leaf(const kf_aabb *region, double far_ratio, int ax, int ay,
 	double spacing, int level, int64_t ix, int64_t iy);
 
+/* What kp_surfelize checks before sampling: a positive spacing, every material index in
+ * range, every vertex finite and within the fixed-point grid's reach; 0 or -1 with err. */
+int kp_surfel_check_scene(const kp_bake_scene *scene, double spacing, kf_error *err);
+
 /* Releases the arrays of a kp_surfels and zeroes it. */
 void kp_surfels_free(kp_surfels *s);
 
