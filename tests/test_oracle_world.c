@@ -28,12 +28,13 @@ int main(void)
 	REQUIRE(w.volume_count == 4);
 	kp_index ix;
 	kp_index_build(&w, &ix);
-	/* under ASan, the two house volumes only (the forest's are the slow ones) */
+	/* under ASan (about ten times slower), the porch alone with 60 probes: the same code paths
+	 * and the same bounds, a fifth of the work */
 	bool small = getenv("KILN_ASAN") != NULL;
-	const uint32_t max_probes = 120;
+	const uint32_t max_probes = small ? 60 : 120;
 	for (uint32_t v = 0; v < w.volume_count; v++) {
 		const kp_volume *vol = &w.volumes[v];
-		if (small && w.volumes[v].wad == 0)
+		if (small && strcmp(w.volumes[v].name, "porch") != 0)
 			continue;
 		kp_bake_scene scene;
 		REQUIRE(kp_gather_scene(&w, &ix, v, &scene, &err) == 0);
