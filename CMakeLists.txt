@@ -12,6 +12,9 @@ endif()
 
 option(KILN_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 add_compile_options(-Wall -Wextra -Wshadow)
+# Same inputs, same output bytes on every machine: no fused multiply-adds the compiler may or
+# may not form (GCC contracts by default where the target has FMA, e.g. aarch64 or -march).
+add_compile_options(-ffp-contract=off)
 add_compile_definitions(_GNU_SOURCE KILN_VERSION="${PROJECT_VERSION}")
 if(KILN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

@@ -90,21 +90,18 @@ bool kc_auto_device(char *why, size_t n)
 	uint32_t count = 0;
 	kf_error verr;
 	const char *gpu = NULL, *cpu_vk = NULL;
-	if (kp_vk_list_devices(dev, 8, &count, &verr) == 0)
-		for (uint32_t k = 0; k < count && k < 8; k++) {
-			if (!dev[k].suitable)
-				continue;
-			if (strcmp(dev[k].type, "cpu") != 0) {
-				if (!gpu)
-					gpu = dev[k].name;
-			} else if (!cpu_vk) {
-				cpu_vk = dev[k].name;
-			}
-		}
+	if (kp_vk_list_devices(dev, 8, &count, &verr) == 0) {
+		/* the device a Vulkan bake would open (vk.h ranks them), when it is a GPU */
+		int best = kp_vk_best_device(dev, count < 8 ? count : 8);
+		if (best >= 0 && strcmp(dev[best].type, "cpu") != 0)
+			gpu = dev[best].name;
+		else if (best >= 0)
+			cpu_vk = dev[best].name;
+	}
 	if (gpu)
 		snprintf(why, n, "vulkan (%s)", gpu);
 	else if (cpu_vk)
-		snprintf(why, n, "cpu (the only Vulkan device, %s, runs on the CPU; --device vulkan uses it)", cpu_vk);
+		snprintf(why, n, "cpu (the Vulkan device, %s, runs on the CPU; --device vulkan uses it)", cpu_vk);
 	else
 		snprintf(why, n, "cpu (no Vulkan device)");
 	return gpu != NULL;

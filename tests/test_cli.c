@@ -426,7 +426,7 @@ static void test_devices(void)
 	CHECK(r->code == 0);
 	CHECK_CONTAINS(r->out, "cpu: the reference baker");
 	CHECK_CONTAINS(r->out, "(cpu), Vulkan 1.");
-	CHECK_CONTAINS(r->out, "auto: cpu (the only Vulkan device");
+	CHECK_CONTAINS(r->out, "auto: cpu (the Vulkan device, ");
 	r = run(d, "build d.wad.json -o cpu --device cpu");
 	CHECKF(r->code == 0, "%s", r->err);
 	r = run(d, "build d.wad.json -o vk --device vulkan");

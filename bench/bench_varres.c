@@ -1,0 +1,125 @@
+/* bench_varres.c - variable against uniform resolution at the same memory budget on the sample
+ * world's volumes: each baked both ways (priority blending off), sampled through the runtime
+ * sampler (formats/sampler.h: trilinear, through the indirection) at up to 120 probe points
+ * (at least 0.3 m from every triangle), compared with the Embree path tracer's L1 SH there
+ * (65536 samples). Prints band-0 and band-1 relative RMS (tests/oracle/compare.h, RGB and A
+ * together) per budget. Never pass/fail.
+ *
+ * usage: bench_varres [SOURCE_DIR] [RAYS]   (RAYS default 256) */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../tests/oracle/compare.h"
+#include "../tests/oracle/pathtracer.h"
+#include "formats/sampler.h"
+#include "pipeline/gather.h"
+#include "pipeline/volbake.h"
+
+static void rel2(const float *a, const float *ref, uint32_t n, double out[2])
+{
+	double e[2] = {0, 0}, r[2] = {0, 0};
+	for (uint32_t p = 0; p < n; p++)
+		for (int c = 0; c < 16; c++) {
+			int band = c >= 4;
+			double d = (double)a[p * 16 + c] - ref[p * 16 + c];
+			e[band] += d * d;
+			r[band] += (double)ref[p * 16 + c] * ref[p * 16 + c];
+		}
+	for (int b = 0; b < 2; b++)
+		out[b] = r[b] > 0 ? sqrt(e[b] / r[b]) : 0;
+}
+
+int main(int argc, char **argv)
+{
+	const char *src = argc > 1 ? argv[1] : ".";
+	uint32_t rays = argc > 2 ? (uint32_t)atoi(argv[2]) : 256;
+	char path[4096];
+	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src);
+	const char *m[1] = {path};
+	kp_world w;
+	kf_error err = {0};
+	if (kp_world_load(m, 1, NULL, &w, &err) != 0) {
+		fprintf(stderr, "bench_varres: %s\n", err.msg);
+		return 1;
+	}
+	kp_index ix;
+	kp_index_build(&w, &ix);
+	printf("%-18s %10s  %-44s %8s %8s   %-44s %8s %8s\n", "volume", "budget", "uniform", "b0", "b1",
+		"variable", "b0", "b1");
+	const char *names[] = {"truck_lot", "clearing"};
+	for (size_t ni = 0; ni < sizeof names / sizeof names[0]; ni++) {
+		uint32_t v = 0;
+		while (v < w.volume_count && strcmp(w.volumes[v].name, names[ni]) != 0)
+			v++;
+		if (v == w.volume_count)
+			continue;
+		kp_volume *vol = &w.volumes[v];
+		kp_bake_scene scene;
+		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
+			return 1;
+		uint32_t dims[3];
+		kp_volume_grid(vol, dims);
+		double *all = kp_volume_points(vol, dims);
+		uint32_t total = dims[0] * dims[1] * dims[2];
+		double *probes = malloc(sizeof(double) * 3 * 120);
+		uint32_t n = kp_pick_probes(&scene, all, total, 120, 0.3, probes, NULL);
+		float *ref = malloc(sizeof(float) * 16 * (n + 1)), *got = malloc(sizeof(float) * 16 * (n + 1));
+		kp_oracle_options oo = {.samples = 65536, .seed = 5};
+		if (kp_oracle_sh(&scene, probes, n, &oo, ref, &err) != 0)
+			return 1;
+		uint64_t authored = vol->def.memory_budget;
+		uint64_t bpv = kp_volume_bytes_per_voxel(&vol->def);
+		uint64_t full = (uint64_t)total * bpv;
+		uint64_t budgets[3] = {full / 16, full / 4, full};
+		for (int bi = 0; bi < 3; bi++) {
+			double res[2][2];
+			char desc[2][256];
+			for (int var = 0; var < 2; var++) {
+				vol->def.memory_budget = budgets[bi];
+				vol->def.variable_resolution = var;
+				kp_bake_options bo = {.rays = rays, .surfel_spacing = vol->bake.surfel_spacing,
+					.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+				kp_hash key = {{0}};
+				kp_volume_bake vb;
+				if (kp_volume_bake_run(&w, &ix, v, kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err) != 0) {
+					fprintf(stderr, "bake: %s\n", err.msg);
+					return 1;
+				}
+				kp_volume_bake_describe(&vb, desc[var], sizeof desc[var]);
+				kf_sampler s;
+				memset(&s, 0, sizeof s);
+				if (kf_sampler_add(&s, &vb.vol, &err) != 0) {
+					fprintf(stderr, "sampler: %s\n", err.msg);
+					return 1;
+				}
+				for (uint32_t p = 0; p < n; p++) {
+					kf_gi_sample gs;
+					kf_sampler_sample(&s, kf_v3(probes[3 * p], probes[3 * p + 1], probes[3 * p + 2]),
+						kf_v3(0, 0, 0), 0, NULL, &gs);
+					memcpy(got + 16 * p, gs.sh, sizeof gs.sh);
+				}
+				rel2(got, ref, n, res[var]);
+				kf_sampler_free(&s);
+				kp_volume_bake_free(&vb);
+			}
+			char id[128];
+			snprintf(id, sizeof id, "%s/%s", w.wads[vol->wad].name, vol->name);
+			printf("%-18s %10llu  %-44s %7.2f%% %7.2f%%   %-44s %7.2f%% %7.2f%%\n", id,
+				(unsigned long long)budgets[bi], desc[0], 100 * res[0][0], 100 * res[0][1], desc[1],
+				100 * res[1][0], 100 * res[1][1]);
+			fflush(stdout);
+		}
+		vol->def.memory_budget = authored;
+		free(all);
+		free(probes);
+		free(ref);
+		free(got);
+		kp_bake_scene_free(&scene);
+	}
+	printf("budgets: a 16th, a quarter and all of what the authored voxel size needs uniformly\n");
+	kp_index_free(&ix);
+	kp_world_free(&w);
+	return 0;
+}
