@@ -43,6 +43,8 @@ kiln_unit_test(test_cli test_cli.c)
 # tests: bake
 kiln_unit_test(test_bake_cpu test_bake_cpu.c)
 kiln_unit_test(test_bake_vk test_bake_vk.c oracle/scenes.c)
+set_property(TEST test_bake_vk APPEND PROPERTY ENVIRONMENT
+  "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
 kiln_unit_test(test_bake_stages test_bake_stages.c)
 # tests: oracle
 find_package(embree 3 REQUIRED)
@@ -74,6 +76,8 @@ if(Vulkan_FOUND AND KILN_GLSLANG)
   kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h)
   target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
   target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
+  set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT
+    "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
 else()
   add_test(NAME test_glsl_sampler COMMAND sh -c "echo 'test_glsl_sampler: Vulkan headers or glslangValidator not found'; exit 1")
 endif()

@@ -263,10 +263,14 @@ static void test_bake_sample(void)
 		" \"nodes\": [{\"name\": \"ground\", \"mesh\": 0},\n"
 		"   {\"name\": \"patch\", \"mesh\": 1, \"translation\": [50, 0.01, 0], \"scale\": [0.5, 1, 1]}],\n"
 		" \"scenes\": [{\"nodes\": [0, 1]}], \"scene\": 0}\n", b64);
+	/* under ASan (ten times slower) a quarter of the directions and coarser surfels: the
+	 * same assertions, which hold at both */
+	bool asan = getenv("KILN_ASAN") != NULL;
 	fx_write(d, "g.wad.json",
 		"{\"name\": \"g\", \"layers\": [\"ground.gltf\"],\n"
-		" \"bake\": {\"rays\": 512, \"surfel_spacing\": 0.25, \"margin\": 30, \"bounces\": 1},\n"
-		" \"gi_volumes\": [{\"name\": \"air\", \"translation\": [0, 3, 0], \"scale\": [2, 2, 2], \"voxel_size\": 1}]}\n");
+		" \"bake\": {\"rays\": %d, \"surfel_spacing\": %g, \"margin\": 30, \"bounces\": 1},\n"
+		" \"gi_volumes\": [{\"name\": \"air\", \"translation\": [0, 3, 0], \"scale\": [2, 2, 2], \"voxel_size\": 1}]}\n",
+		asan ? 128 : 512, asan ? 0.5 : 0.25);
 	run_result *r = run(d, "bake g.wad.json -o out -q");
 	CHECKF(r->code == 0, "bake: %s", r->err);
 	CHECK_CONTAINS(r->out, "baked g/air: 4x4x4 voxels");
