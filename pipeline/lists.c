@@ -353,9 +353,12 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 			}
 			r->half = s->half[i];
 			r->axis = KP_SURFEL_AXIS(s->flags[i]);
+			if (s->corner && (s->flags[i] & KP_SURFEL_CENTROID))
+				r->axis |= KP_LIST_REC_TRI;
 		}
 		l->rec_ready = 1;
 	}
+	l->corner = s->corner;
 	memset(l->start, 0, sizeof *l->start * (size_t)(nt + 1));
 	const double *u = g->u, *v = g->v, *d = g->d;
 	memset(l->reach, 0, sizeof *l->reach * (size_t)nt);
@@ -367,12 +370,32 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		const float *p = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
 		double pd[3] = { p[0], p[1], p[2] };
 		double pu = dot3(pd, u), pv = dot3(pd, v);
-		double ea[3], eb[3];
-		footprint_edges(s, i, ea, eb);
-		double ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
-		double rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
+		double ru, rv, rd;
+		if (l->rec[i].axis & KP_LIST_REC_TRI) {
+			/* a triangle footprint: its corners lifted onto the plane bound the box */
+			const float *c = s->corner + (size_t)i * 6;
+			int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+			ru = rv = rd = 0;
+			for (int k = 0; k < 3; k++) {
+				double e[3];
+				e[a1] = c[k * 2];
+				e[a2] = c[k * 2 + 1];
+				e[dom] = n[dom] != 0 ? -(n[a1] * e[a1] + n[a2] * e[a2]) / n[dom] : 0;
+				ru = fmax(ru, fabs(dot3(e, u)));
+				rv = fmax(rv, fabs(dot3(e, v)));
+				rd = fmax(rd, fabs(dot3(e, d)));
+			}
+			ru += slack;
+			rv += slack;
+		} else {
+			double ea[3], eb[3];
+			footprint_edges(s, i, ea, eb);
+			ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
+			rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
+			rd = fabs(dot3(ea, d)) + fabs(dot3(eb, d));
+		}
 		/* rounded up so the float never under-states it */
-		l->sreach[i] = (float)(fabs(dot3(ea, d)) + fabs(dot3(eb, d))) * (1 + 1e-6f) + 1e-7f;
+		l->sreach[i] = (float)rd * (1 + 1e-6f) + 1e-7f;
 		int64_t t = texel_at(g, pu, pv);
 		if (t < 0)
 			t = 0; /* cannot happen for surfels inside the bounds; keep memory safe */
@@ -472,6 +495,25 @@ static inline int hit_better(const hit *a, const hit *b, int step)
 	return step > 0 ? a->key < b->key : a->key > b->key;
 }
 
+/* Whether (q1, q2) lies in the triangle with corners c (2 floats each), grown by a relative
+ * hair so that rays along an edge two triangles share hit one of them. */
+static inline int in_tri(const float *c, double q1, double q2)
+{
+	double x0 = c[0], y0 = c[1], x1 = c[2], y1 = c[3], x2 = c[4], y2 = c[5];
+	double a = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+	double e0 = (x1 - x0) * (q2 - y0) - (y1 - y0) * (q1 - x0);
+	double e1 = (x2 - x1) * (q2 - y1) - (y2 - y1) * (q1 - x1);
+	double e2 = (x0 - x2) * (q2 - y2) - (y0 - y2) * (q1 - x2);
+	if (a < 0) {
+		a = -a;
+		e0 = -e0;
+		e1 = -e1;
+		e2 = -e2;
+	}
+	double tol = -1e-5 * a;
+	return e0 >= tol && e1 >= tol && e2 >= tol;
+}
+
 /* The first footprint hit by the ray o + t w, t > eps, among the sorted keys [b, e) of one
  * list, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys);
  * `self` is skipped (the receiver; UINT32_MAX for a point). Folds into *best.
@@ -480,8 +522,8 @@ static inline int hit_better(const hit *a, const hit *b, int step)
  * side of its centre along d: the walk starts that far behind o's depth and stops once a
  * centre lies further than the best hit plus reach. Ties at one distance (a two-sided pair:
  * one place, opposite normals, exactly the same t) go to the side facing the ray's origin. */
-static void first_hit(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, uint32_t e,
-	double reach, const double o[3], const double w[3], double od, int step, int64_t k0,
+static void first_hit(const kp_list_rec *rec, const float *corner, const uint64_t *keys,
+	uint32_t b, uint32_t e, double reach, const double o[3], const double w[3], double od, int step, int64_t k0,
 	uint32_t self, double eps, hit *best)
 {
 	const double *dd = w; /* w = step * d */
@@ -515,11 +557,13 @@ static void first_hit(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, 
 		int faces = den < 0;
 		if (t > h.t || (t == h.t && !(faces && !h.faces)))
 			continue;
-		int dom = (int)r->axis, a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+		int dom = (int)(r->axis & 3), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
 		double hh = r->half;
 		double q1 = o[a1] + t * dd[a1] - pj[a1], q2 = o[a2] + t * dd[a2] - pj[a2];
 		if (fabs(q1) > hh || fabs(q2) > hh)
 			continue; /* through j's texel but beside its footprint */
+		if ((r->axis & KP_LIST_REC_TRI) && !in_tri(corner + (size_t)j * 6, q1, q2))
+			continue; /* beside its triangle */
 		h.t = t;
 		h.faces = faces;
 		h.key = key;
@@ -545,7 +589,8 @@ static inline uint32_t lower_bound(const uint64_t *keys, uint32_t b, uint32_t e,
 /* Walks one sorted list from query key q (the receiver's own key, or a point's depth key
  * above every entry at its depth) in direction step: the walk starts at the first entry not
  * before q in walk order. */
-static void walk_list(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, uint32_t e,
+static void walk_list(const kp_list_rec *rec, const float *corner, const uint64_t *keys,
+	uint32_t b, uint32_t e,
 	double reach, const double o[3], const double w[3], double od, int step, uint64_t q,
 	uint32_t self, double eps, hit *best)
 {
@@ -557,7 +602,7 @@ static void walk_list(const kp_list_rec *rec, const uint64_t *keys, uint32_t b, 
 		k0 = lo < e ? lo : (int64_t)e - 1;
 	else /* the last entry <= q: q itself when present */
 		k0 = lo < e && keys[lo] == q ? lo : lo > b ? (int64_t)lo - 1 : lo;
-	first_hit(rec, keys, b, e, reach, o, w, od, step, k0, self, eps, best);
+	first_hit(rec, corner, keys, b, e, reach, o, w, od, step, k0, self, eps, best);
 }
 
 /* What the ray from o (centre at fu, fv in texel units, in texel t) along step * d hits. */
@@ -567,12 +612,12 @@ static int32_t trace(const kp_lists *l, uint64_t t, double fu, double fv, const 
 	hit best = { INFINITY, 0, 0, KP_LINK_SKY };
 	uint32_t si = l->split_of[t];
 	if (si == UINT32_MAX) {
-		walk_list(l->rec, l->keys, l->start[t], l->start[t + 1], l->reach[t], o, w, od, step,
+		walk_list(l->rec, l->corner, l->keys, l->start[t], l->start[t + 1], l->reach[t], o, w, od, step,
 			q, self, eps, &best);
 		return best.link;
 	}
 	const kp_list_split *sp = &l->split[si];
-	walk_list(l->rec, l->sub, sp->big_b, sp->big_e, sp->big_reach, o, w, od, step, q, self,
+	walk_list(l->rec, l->corner, l->sub, sp->big_b, sp->big_e, sp->big_reach, o, w, od, step, q, self,
 		eps, &best);
 	/* a small entry that the ray passes through has the ray's texel position in its box,
 	 * and every small box lies inside the grid's union box */
@@ -580,7 +625,7 @@ static int32_t trace(const kp_lists *l, uint64_t t, double fu, double fv, const 
 	if (fu >= sp->u0 && fv >= sp->v0 && fu <= u1 && fv <= v1) {
 		int64_t x = cell_at(fu, sp->u0, sp->cu, sp->k), y = cell_at(fv, sp->v0, sp->cv, sp->k);
 		uint32_t c = sp->cell + (uint32_t)(y * sp->k + x);
-		walk_list(l->rec, l->sub, l->sub_start[c], l->sub_start[c + 1], l->sub_reach[c], o, w,
+		walk_list(l->rec, l->corner, l->sub, l->sub_start[c], l->sub_start[c + 1], l->sub_reach[c], o, w,
 			od, step, q, self, eps, &best);
 	}
 	return best.link;

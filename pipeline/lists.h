@@ -49,10 +49,13 @@ void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds
 
 /* A surfel as the walks read it: everything a candidate test touches in one 32-byte record
  * (the walks' cost is memory traffic: four scattered array reads per candidate before). */
+enum { KP_LIST_REC_TRI = 4 };
+
 typedef struct kp_list_rec {
 	float p[3], n[3]; /* position, unit normal (the kp_surfels values) */
 	float half;       /* footprint half size */
-	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis */
+	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis, | KP_LIST_REC_TRI when
+	                     the footprint is the triangle in kp_lists.corner (a centroid surfel) */
 } kp_list_rec;
 
 /* A texel with many SMALL entries (footprint boxes under KP_LIST_SMALL of a texel: the
@@ -95,6 +98,7 @@ typedef struct kp_lists {
 	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
 	int rec_ready;
+	const float *corner; /* the surfels' kp_surfels.corner (triangle footprints), or NULL */
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */

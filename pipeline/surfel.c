@@ -69,6 +69,7 @@ void kp_surfels_free(kp_surfels *s)
 	free(s->emission);
 	free(s->area);
 	free(s->half);
+	free(s->corner);
 	free(s->tri);
 	free(s->flags);
 	memset(s, 0, sizeof *s);
@@ -331,9 +332,24 @@ static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t t
 		if (in_region(&lo->keep, q)) {
 			/* footprint: a square of the triangle's projected area, so it occludes about as
 			 * much as the triangle does */
-			if (out)
-				emit(scene, t, ti, &s, lam, q, s.area, 0.5 * sqrt(s.area * dom), out, base,
+			if (out) {
+				/* footprint: the triangle itself, its corners in the sampling plane relative
+				 * to the surfel's (float) position; half bounds them */
+				int a1 = s.ax, a2 = s.ay;
+				double h = 0;
+				float cr[6];
+				for (int v = 0; v < 3; v++) {
+					double c1 = (double)t->p[v][a1] - (float)q[a1];
+					double c2 = (double)t->p[v][a2] - (float)q[a2];
+					cr[v * 2] = (float)c1;
+					cr[v * 2 + 1] = (float)c2;
+					h = fmax(h, fmax(fabs(c1), fabs(c2)));
+				}
+				emit(scene, t, ti, &s, lam, q, s.area, h * (1 + 1e-6), out, base,
 					KP_SURFEL_CENTROID);
+				for (uint32_t sd = 0; sd < sides; sd++)
+					memcpy(out->corner + (size_t)(base + sd) * 6, cr, sizeof cr);
+			}
 			n += sides;
 		}
 	}
@@ -436,9 +452,10 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	out->emission = malloc(n * 3 * sizeof(float));
 	out->area = malloc(n * sizeof(float));
 	out->half = malloc(n * sizeof(float));
+	out->corner = calloc(n * 6, sizeof(float));
 	out->tri = malloc(n * sizeof(uint32_t));
 	out->flags = malloc(n);
-	if (!out->pos || !out->normal || !out->albedo || !out->emission || !out->area || !out->half || !out->tri ||
+	if (!out->pos || !out->normal || !out->albedo || !out->emission || !out->area || !out->half || !out->corner || !out->tri ||
 		!out->flags) {
 		kp_surfels_free(out);
 		free(c.counts);

@@ -40,7 +40,14 @@ typedef struct kp_surfels {
 	float *half;     /* footprint: the surfel stands for the square |q[a] - pos[a]| <= half (a the
 	                    two axes of its sampling plane) lifted onto its plane; spacing / 2 for a
 	                    grid surfel, so one surface's footprints tile it without gaps or
-	                    overlaps (the list stage's exact ray test relies on that) */
+	                    overlaps (the list stage's exact ray test relies on that); for a
+	                    KP_SURFEL_CENTROID one with corners, the bound of its triangle below */
+	float *corner;   /* 6 per surfel, read only for a KP_SURFEL_CENTROID one (may be NULL: then
+	                    its square): its triangle's vertices in the sampling plane's two axes
+	                    relative to pos, (a1, a2) x 3 - the footprint is the triangle itself, so
+	                    a mesh of triangles smaller than a cell stays watertight and a sliver
+	                    (a thin edge face, a leg) occludes no more than it covers; half is then
+	                    the largest |coordinate| (a bound of the footprint) */
 	uint32_t *tri;   /* source triangle index */
 	uint8_t *flags;  /* KP_SURFEL_* */
 } kp_surfels;
