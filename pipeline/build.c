@@ -3,6 +3,8 @@
 
 #include <errno.h>
 #include <jansson.h>
+#include <ctype.h>
+#include <ftw.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -404,10 +406,44 @@ static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint3
 	return true;
 }
 
+/* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
+ * formats/exr.c). */
+static bool is_temp_name(const char *base)
+{
+	const char *t = strstr(base, ".tmp.");
+	if (!t || t == base)
+		return false;
+	const char *q = t + 5;
+	if (!*q)
+		return false;
+	for (; *q; q++)
+		if (!isalnum((unsigned char)*q))
+			return false;
+	return true;
+}
+
+static int sweep_one(const char *path, const struct stat *st, int type, struct FTW *f)
+{
+	(void)st;
+	if (type == FTW_F && is_temp_name(path + f->base))
+		unlink(path);
+	return 0;
+}
+
+/* Removes the temporaries a killed kiln left under out_dir: writes go to a temporary and are
+ * renamed, so a SIGKILL between the two leaves one behind. The caller holds OUT's lock, so
+ * no other kiln is writing there. */
+static void sweep_temporaries(const char *out_dir)
+{
+	nftw(out_dir, sweep_one, 16, FTW_PHYS);
+}
+
 int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err)
 {
 	memset(res, 0, sizeof *res);
+	if (!opt->dry_run)
+		sweep_temporaries(opt->out_dir);
 	ctx c = {.w = w, .opt = opt, .res = res};
 	pthread_mutex_init(&c.mu, NULL);
 	pthread_cond_init(&c.cv, NULL);
