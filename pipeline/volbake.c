@@ -7,35 +7,10 @@
 
 #include "../formats/compress.h"
 #include "../formats/sampler.h"
+#include "blend.h"
 #include "gather.h"
 #include "output.h"
 #include "seam.h"
-
-/* Priority blending of arbitrary sample points (as kp_blend_volume does for voxel centres):
- * every point inside a higher-priority box takes that volume's sampled SH. */
-static int blend_points(const double *pts, uint64_t n, float *sh, const char *const *paths,
-	uint32_t count, uint64_t *replaced, kf_error *err)
-{
-	*replaced = 0;
-	if (count == 0)
-		return 0;
-	kf_sampler s;
-	if (kf_sampler_load(&s, paths, count, err) != 0) {
-		kf_sampler_free(&s);
-		return -1;
-	}
-	for (uint64_t i = 0; i < n; i++) {
-		kf_vec3 q = kf_v3(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
-		if (kf_sampler_pick(&s, q) == KF_SAMPLE_NONE)
-			continue;
-		kf_gi_sample g;
-		kf_sampler_sample(&s, q, kf_v3(0, 0, 0), 0, NULL, &g);
-		memcpy(sh + i * 16, g.sh, sizeof g.sh);
-		(*replaced)++;
-	}
-	kf_sampler_free(&s);
-	return 0;
-}
 
 static int fail_oom(kf_error *err, const char *what)
 {
@@ -82,7 +57,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	}
 	if (bake(&scene, pts, (uint32_t)out->points, bo, shp, &out->stats, err) != 0)
 		goto done;
-	if (blend_points(pts, out->points, shp, blend_paths, blend_count, &out->blended, err) != 0)
+	if (kp_blend_points(pts, out->points, shp, blend_paths, blend_count, &out->blended, err) != 0)
 		goto done;
 	if (!out->variable) {
 		if (kp_output_volume(w, vi, dims, shp, key, &out->vol, err) != 0)
