@@ -19,10 +19,6 @@ int kc_cmd_check(int argc, char **argv)
 {
 	kc_world_args wa;
 	int rc = kc_parse_world_args(argc, argv, 1, "check", help, &wa, NULL, NULL);
-	if (rc == 0 && wa.wad_count == 0) {
-		fputs(help, stderr);
-		rc = KC_EXIT_USAGE;
-	}
 	if (rc) {
 		free(wa.wads);
 		return rc < 0 ? KC_EXIT_OK : rc;

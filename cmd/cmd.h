@@ -39,8 +39,8 @@ bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
 /* Parses argv[first..] of command cmd: --help prints help to stdout; --root and
  * --allow-outside-root fill wa; other options go to extra (may be NULL), which returns how many
  * arguments it consumed (0: unknown option, -1: a bad value it has reported); the rest are wad
- * manifests. Returns 0 to go on, -1 when help was printed (exit 0), or KC_EXIT_USAGE. wa->wads
- * is malloc'd: free it. Needing at least one wad is the caller's check. */
+ * manifests, at least one. Returns 0 to go on, -1 when help was printed (exit 0), or
+ * KC_EXIT_USAGE (reported). wa->wads is malloc'd: free it. */
 int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const char *help,
 	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user);
 

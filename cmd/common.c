@@ -100,5 +100,9 @@ int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const
 		}
 		wa->wads[wa->wad_count++] = argv[i];
 	}
+	if (!bad && wa->wad_count == 0) {
+		fprintf(stderr, "kiln %s: name at least one wad manifest (kiln %s --help)\n", cmd, cmd);
+		bad = 1;
+	}
 	return bad ? KC_EXIT_USAGE : 0;
 }

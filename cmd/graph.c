@@ -210,10 +210,6 @@ int kc_cmd_graph(int argc, char **argv)
 		fprintf(stderr, "kiln graph: --format must be json or dot, not '%s'\n", format);
 		rc = KC_EXIT_USAGE;
 	}
-	if (rc == 0 && wa.wad_count == 0) {
-		fputs(graph_help, stderr);
-		rc = KC_EXIT_USAGE;
-	}
 	if (rc) {
 		free(wa.wads);
 		return rc < 0 ? KC_EXIT_OK : rc;
@@ -245,10 +241,6 @@ int kc_cmd_query(int argc, char **argv)
 	const char *target = argv[2];
 	kc_world_args wa;
 	int rc = kc_parse_world_args(argc, argv, 3, "query", query_help, &wa, NULL, NULL);
-	if (rc == 0 && wa.wad_count == 0) {
-		fprintf(stderr, "kiln query: name the wad manifests to load after the target\n");
-		rc = KC_EXIT_USAGE;
-	}
 	if (rc) {
 		free(wa.wads);
 		return rc < 0 ? KC_EXIT_OK : rc;
