@@ -28,16 +28,12 @@ static double now(void)
 	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
+/* band-0 relative RMS, RGB and A together (tests/oracle/compare.h) */
 static double band0_err(const float *a, const float *ref, uint32_t n)
 {
-	double e = 0, r = 0;
-	for (uint32_t p = 0; p < n; p++)
-		for (int ch = 0; ch < 4; ch++) {
-			double d = (double)a[p * 16 + ch] - ref[p * 16 + ch];
-			e += d * d;
-			r += (double)ref[p * 16 + ch] * ref[p * 16 + ch];
-		}
-	return r > 0 ? sqrt(e / r) : 0;
+	double r[2];
+	kp_compare_bands(a, ref, n, r);
+	return r[0];
 }
 
 int main(int argc, char **argv)

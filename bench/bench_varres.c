@@ -17,20 +17,6 @@
 #include "pipeline/gather.h"
 #include "pipeline/volbake.h"
 
-static void rel2(const float *a, const float *ref, uint32_t n, double out[2])
-{
-	double e[2] = {0, 0}, r[2] = {0, 0};
-	for (uint32_t p = 0; p < n; p++)
-		for (int c = 0; c < 16; c++) {
-			int band = c >= 4;
-			double d = (double)a[p * 16 + c] - ref[p * 16 + c];
-			e[band] += d * d;
-			r[band] += (double)ref[p * 16 + c] * ref[p * 16 + c];
-		}
-	for (int b = 0; b < 2; b++)
-		out[b] = r[b] > 0 ? sqrt(e[b] / r[b]) : 0;
-}
-
 int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
@@ -100,7 +86,7 @@ int main(int argc, char **argv)
 						kf_v3(0, 0, 0), 0, NULL, &gs);
 					memcpy(got + 16 * p, gs.sh, sizeof gs.sh);
 				}
-				rel2(got, ref, n, res[var]);
+				kp_compare_bands(got, ref, n, res[var]);
 				kf_sampler_free(&s);
 				kp_volume_bake_free(&vb);
 			}

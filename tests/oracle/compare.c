@@ -97,3 +97,17 @@ uint32_t kp_pick_probes(const kp_bake_scene *s, const double *points, uint32_t t
 	}
 	return n;
 }
+
+void kp_compare_bands(const float *kiln, const float *ora, uint32_t n, double out[2])
+{
+	double e[2] = {0, 0}, r[2] = {0, 0};
+	for (uint32_t p = 0; p < n; p++)
+		for (int c = 0; c < 16; c++) {
+			int band = c >= 4;
+			double d = (double)kiln[(size_t)p * 16 + (size_t)c] - ora[(size_t)p * 16 + (size_t)c];
+			e[band] += d * d;
+			r[band] += (double)ora[(size_t)p * 16 + (size_t)c] * ora[(size_t)p * 16 + (size_t)c];
+		}
+	for (int b = 0; b < 2; b++)
+		out[b] = r[b] > 0 ? sqrt(e[b] / r[b]) : 0;
+}

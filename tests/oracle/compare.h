@@ -26,6 +26,10 @@ void kp_compare_sh(const float *kiln, const float *oracle, const float *std_erro
 
 extern const char *const kp_compare_label[KP_CMP_COUNT];
 
+/* The same metric with RGB and A together: out[0] band 0, out[1] band 1 (for benchmarks that
+ * print one figure per band). */
+void kp_compare_bands(const float *kiln, const float *oracle, uint32_t n, double out[2]);
+
 /* Squared distance from p to triangle t (Ericson's closest point on a triangle). */
 double kp_point_tri_dist2(const kp_bake_tri *t, const double p[3]);
 
