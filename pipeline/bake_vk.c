@@ -4,7 +4,9 @@
  *  1. surfels: the host sets every triangle up exactly as pipeline/surfel.c tri_prepare does
  *     (snapped fixed-point vertices, top-left biases, grid bounds); surfel_raster.comp counts
  *     the grid points per triangle, the host turns counts into offsets, the shader writes the
- *     surfels in (triangle, row, column) order: the CPU's order, no atomics involved.
+ *     surfels in (triangle, row, column) order: the CPU's order, no atomics involved. A
+ *     centroid surfel's footprint is its triangle (pipeline/surfel.c): the host computes its
+ *     corners and half size in double as the CPU does (B_CORNER, bake_common.glsl in_tri).
  *  2. direct light: the host builds pipeline/bvh.c's BVH (acceleration structure build is
  *     host work on GPUs too), direct.comp traces the shadow rays.
  *  3. per direction: project.comp (texel + histogram), scan.comp, scatter.comp, sort.comp,
@@ -48,7 +50,7 @@ enum { P_RASTER, P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_L
 /* Bindings: shaders/bake_common.glsl. */
 enum { B_TRI_I, B_TRI_F, B_MATS, B_TEXELS, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
 	B_EDIRECT, B_LOUT, B_EGATHER, B_BVH_NODES, B_BVH_TRIS, B_LIGHTS, B_DIRS, B_START, B_CURSOR,
-	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_COUNT };
+	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_CORNER, B_COUNT };
 
 /* Raster items: runs of at most ITEM_COLS leaf columns of one grid row of one level
  * (surfel_raster.comp); triangle records of REC_I int64 and REC_F floats. */
@@ -264,7 +266,8 @@ static int64_t dbits(double d)
 /* Triangle t's shader records from the CPU's own setup (pipeline/surfel.c kp_tri_prepare, so
  * both visit the same grid points): I[24] = x[3], y[3], bias[3], -, -, -, -, area2, packed
  * (vi | two_sided << 6 | valid << 7 | axis << 8), material, bits of the double 1 / area2;
- * F[52] = p[9], ng[3], uv[6], colour[12], centroid half size and area, then per level L the
+ * F[52] = p[9], ng[3], uv[6], colour[12], the old centroid square's half size (unused: a
+ * centroid surfel's footprint is its triangle, centroid_corners) and area, then per level L the
  * cell area (32 + L) and footprint half size (41 + L) as pipeline/surfel.c computes them. */
 static void tri_record(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
 	kp_tri_setup *s, int64_t *I, float *F)
@@ -503,6 +506,43 @@ static uint64_t tri_items(const kp_tri_setup *s, far_cells *fc, int top, uint32_
 	return k;
 }
 
+/* The triangle footprints of the ncent centroid items (pipeline/surfel.c tri_raster, the
+ * inside == 0 branch, in the same double arithmetic): B_CORNER holds 8 floats per surfel, the
+ * triangle's corners in the sampling plane's axes (ax, ay: (dom + 1) % 3, (dom + 2) % 3)
+ * relative to the surfel's float position, then 1 (a triangle footprint; 0 for a grid
+ * surfel's square) and 0; the footprint bound, the largest |corner coordinate| * (1 + 1e-6),
+ * goes to the item's word 6 as float bits (surfel_raster.comp writes it as the half size). */
+static void centroid_corners(vkb *b, const kp_bake_scene *scene, const kp_tri_setup *setup,
+	uint32_t *items, uint64_t ncent)
+{
+	float *cn = b->buf[B_CORNER].map;
+	memset(cn, 0, (size_t)b->S * 32);
+	for (uint64_t c = 0; c < ncent; c++) {
+		uint32_t *o = items + c * ITEM_WORDS;
+		uint32_t t = o[0];
+		const kp_bake_tri *tr = &scene->tris[t];
+		const kp_tri_setup *s = &setup[t];
+		double q[3];
+		for (int k = 0; k < 3; k++)
+			q[k] = (tr->p[0][k] + (double)tr->p[1][k] + tr->p[2][k]) / 3.0;
+		int a1 = s->ax, a2 = s->ay;
+		double h = 0;
+		float cr[8] = { 0 };
+		for (int v = 0; v < 3; v++) {
+			double c1 = (double)tr->p[v][a1] - (float)q[a1];
+			double c2 = (double)tr->p[v][a2] - (float)q[a2];
+			cr[v * 2] = (float)c1;
+			cr[v * 2 + 1] = (float)c2;
+			h = fmax(h, fmax(fabs(c1), fabs(c2)));
+		}
+		cr[6] = 1.0f;
+		uint32_t sides = s->two_sided ? 2 : 1;
+		for (uint32_t sd = 0; sd < sides; sd++)
+			memcpy(cn + ((size_t)o[5] + sd) * 8, cr, sizeof cr);
+		o[6] = fbits((float)(h * (1 + 1e-6)));
+	}
+}
+
 static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double far_ratio,
 	double far_extent, kf_error *err)
 {
@@ -593,9 +633,10 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 			rc = kf_fail(err, KF_ERR_LIMIT, "%llu surfels at %g m spacing: more than 2^31",
 				(unsigned long long)total, spacing);
 	}
-	free(setup);
-	if (rc)
+	if (rc) {
+		free(setup);
 		return -1;
+	}
 	b->S = (uint32_t)total;
 	uint64_t S = total;
 	static const struct { int b; const char *what; } per16[] = {
@@ -604,10 +645,17 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 		{ B_LOUT, "surfel outgoing radiance" }, { B_EGATHER, "surfel gathered light" },
 	};
 	for (size_t q = 0; q < sizeof per16 / sizeof per16[0]; q++)
-		if (ensure(b, per16[q].b, S * 16, per16[q].what, err))
+		if (ensure(b, per16[q].b, S * 16, per16[q].what, err)) {
+			free(setup);
 			return -1;
-	if (ensure(b, B_SLIST, S * 32, "surfel list records", err))
+		}
+	if (ensure(b, B_SLIST, S * 32, "surfel list records", err) ||
+		ensure(b, B_CORNER, S * 32, "surfel triangle footprints", err)) {
+		free(setup);
 		return -1;
+	}
+	centroid_corners(b, scene, setup, items + nitems * ITEM_WORDS, ncent);
+	free(setup);
 	pc.mode = 1;
 	if (kp_vk_begin(&b->vk, err))
 		return -1;
@@ -696,7 +744,8 @@ static void grid_push(const vkb *b, uint32_t d, push *pc)
  * in some direction, into B_ITEMS (the raster items are spent). A footprint's half-edges are
  * at most half * sqrt(2) long (lifted from the sampling plane at under 45 degrees), so its
  * box spans at most 2 (2 sqrt(2) half + slack) / texel + 2 texels either way; the shaders
- * decide bigness from the actual box (box_is_big), this only has to cover every row. */
+ * decide bigness from the actual box (box_is_big), this only has to cover every row. A
+ * triangle footprint's lifted corners lie within sqrt(6) half of the centre: covered too. */
 static int big_boxes(vkb *b, kf_error *err)
 {
 	const float *sp = b->buf[B_SPOS].map;

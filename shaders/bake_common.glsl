@@ -48,6 +48,10 @@ layout(std430, binding = 24) buffer KeyTmp { uint64_t key_tmp[]; }; // entries a
 layout(std430, binding = 25) buffer EntryTexel { uint entry_texel[]; };
 layout(std430, binding = 26) buffer Reach { uint treach[]; };   // per texel: float bits of the
                                                                // largest footprint depth extent
+layout(std430, binding = 27) readonly buffer SCorner { vec4 scorner[]; }; // 2 per surfel: a
+                                                               // centroid surfel's triangle
+                                                               // corners (a1, a2) x 3 relative
+                                                               // to spos, then 1 (0: a square)
 
 // Globals in start[pc.glob ..]: list entry total, and the scan's block sums from pc.glob + 4.
 const uint G_TOTAL = 0u, G_REACH = 1u, G_AUX = 4u;
@@ -96,6 +100,33 @@ uvec3 surfel_axes(uint i)
 	return uvec3(dom, (dom + 1u) % 3u, (dom + 2u) % 3u);
 }
 
+// Whether surfel i's footprint is its triangle (a centroid surfel, pipeline/surfel.c).
+bool is_tri(uint i)
+{
+	return scorner[i * 2u + 1u].z != 0.0;
+}
+
+// pipeline/lists.c in_tri: whether (q1, q2) lies in surfel i's triangle grown by 1e-5 of
+// twice its area (so rays along an edge two triangles share hit one of them), in double.
+bool in_tri(uint i, float q1f, float q2f)
+{
+	vec4 c01 = scorner[i * 2u], c2 = scorner[i * 2u + 1u];
+	double x0 = c01.x, y0 = c01.y, x1 = c01.z, y1 = c01.w, x2 = c2.x, y2 = c2.y;
+	double q1 = q1f, q2 = q2f;
+	precise double a = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+	precise double e0 = (x1 - x0) * (q2 - y0) - (y1 - y0) * (q1 - x0);
+	precise double e1 = (x2 - x1) * (q2 - y1) - (y2 - y1) * (q1 - x1);
+	precise double e2 = (x0 - x2) * (q2 - y2) - (y0 - y2) * (q1 - x2);
+	if (a < 0.0lf) {
+		a = -a;
+		e0 = -e0;
+		e1 = -e1;
+		e2 = -e2;
+	}
+	double tol = -1e-5lf * a;
+	return e0 >= tol && e1 >= tol && e2 >= tol;
+}
+
 // pipeline/lists.c first_hit: the first footprint hit by the ray o + t w, t > eps, among
 // the list of texel t, walking from k0 by step (w = step * d); self is skipped. The walk
 // looks as far behind a centre as the largest footprint listed in that texel reaches
@@ -138,6 +169,8 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, flo
 		vec3 q = o + th * w - pj.xyz;
 		if (abs(q[ax.y]) > pj.w || abs(q[ax.z]) > pj.w)
 			continue; // through j's texel but beside its footprint
+		if (is_tri(j) && !in_tri(j, q[ax.y], q[ax.z]))
+			continue; // beside its triangle
 		best_t = th;
 		best_faces = faces;
 		best = faces ? int(j) : LINK_BLACK;

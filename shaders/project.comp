@@ -45,10 +45,33 @@ void main()
 		eb[ax.x] = -h * nr[ax.z] / nd;
 	}
 	vec3 u = pc.u.xyz, v = pc.v.xyz, d = pc.d.xyz;
-	float ru = abs(dot(ea, u)) + abs(dot(eb, u)) + pc.slack;
-	float rv = abs(dot(ea, v)) + abs(dot(eb, v)) + pc.slack;
+	float ru, rv, rd;
+	if (is_tri(i)) {
+		// a triangle footprint (a centroid surfel): its corners lifted onto the plane bound
+		// the box (pipeline/lists.c KP_LIST_REC_TRI)
+		vec4 c01 = scorner[i * 2u], c2 = scorner[i * 2u + 1u];
+		vec2 cr[3] = vec2[3](c01.xy, c01.zw, c2.xy);
+		ru = 0.0;
+		rv = 0.0;
+		rd = 0.0;
+		for (int k = 0; k < 3; k++) {
+			vec3 e = vec3(0.0);
+			e[ax.y] = cr[k].x;
+			e[ax.z] = cr[k].y;
+			e[ax.x] = nd != 0.0 ? -(nr[ax.y] * e[ax.y] + nr[ax.z] * e[ax.z]) / nd : 0.0;
+			ru = max(ru, abs(dot(e, u)));
+			rv = max(rv, abs(dot(e, v)));
+			rd = max(rd, abs(dot(e, d)));
+		}
+	} else {
+		ru = abs(dot(ea, u)) + abs(dot(eb, u));
+		rv = abs(dot(ea, v)) + abs(dot(eb, v));
+		rd = abs(dot(ea, d)) + abs(dot(eb, d));
+	}
+	ru += pc.slack;
+	rv += pc.slack;
 	// the walk's reach: rounded up (and widened by the slack) so float never under-states it
-	float rd = (abs(dot(ea, d)) + abs(dot(eb, d))) * (1.0 + 1e-5) + pc.slack;
+	rd = rd * (1.0 + 1e-5) + pc.slack;
 	int t = texel_at(p.xyz);
 	float pu = dot(p.xyz, u), pv = dot(p.xyz, v), tx = pc.d.w;
 	int wm = int(pc.w) - 1, hm = int(pc.h) - 1;

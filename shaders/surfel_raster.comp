@@ -110,7 +110,9 @@ void main()
 		// (the host made the keep-box test in double, as on the CPU)
 		float lam[3] = float[3](1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0);
 		precise dvec3 q = (P[0] + P[1] + P[2]) / 3.0lf;
-		emit(t, items[ib + 5u], lam, vec3(q), tri_f[f + 30u], tri_f[f + 31u], two_sided);
+		// its footprint is the triangle: the host put the corners in scorner[] and their
+		// bound, the half size, in item word 6 (pipeline/bake_vk.c centroid_corners)
+		emit(t, items[ib + 5u], lam, vec3(q), uintBitsToFloat(items[ib + 6u]), tri_f[f + 31u], two_sided);
 		return;
 	}
 	int64_t X[3] = int64_t[3](tri_i[b], tri_i[b + 1u], tri_i[b + 2u]);
