@@ -406,6 +406,22 @@ static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint3
 	return true;
 }
 
+/* The target's input record for --explain and the next build's diff: its entries with the
+ * ids and keys of the higher-priority volumes it blends with. */
+static char *input_record(const ctx *c, const kp_index *ix, const target *t)
+{
+	const char **dids = malloc((t->dep_count + 1) * sizeof *dids);
+	kp_hash *dks = malloc((t->dep_count + 1) * sizeof *dks);
+	for (uint32_t k = 0; k < t->dep_count; k++) {
+		dids[k] = c->t[t->deps[k]].id;
+		dks[k] = c->t[t->deps[k]].key;
+	}
+	char *rec = kp_explain_record(c->w, ix, t->vol, dids, dks, t->dep_count);
+	free(dids);
+	free(dks);
+	return rec;
+}
+
 /* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
  * formats/exr.c). */
 static bool is_temp_name(const char *base)
@@ -535,15 +551,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			continue;
 		char *diff = NULL;
 		if (opt->explain || opt->dry_run) {
-			const char **dids = malloc((t->dep_count + 1) * sizeof *dids);
-			kp_hash *dks = malloc((t->dep_count + 1) * sizeof *dks);
-			for (uint32_t k = 0; k < t->dep_count; k++) {
-				dids[k] = c.t[t->deps[k]].id;
-				dks[k] = c.t[t->deps[k]].key;
-			}
-			t->record = kp_explain_record(w, &ix, t->vol, dids, dks, t->dep_count);
-			free(dids);
-			free(dks);
+			t->record = input_record(&c, &ix, t);
 			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
 			char *oldrec = NULL;
 			if (lt) {
@@ -664,15 +672,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (file_exists(ep))
 			continue;
 		if (!t->record) {
-			const char **dids = malloc((t->dep_count + 1) * sizeof *dids);
-			kp_hash *dks = malloc((t->dep_count + 1) * sizeof *dks);
-			for (uint32_t k = 0; k < t->dep_count; k++) {
-				dids[k] = c.t[t->deps[k]].id;
-				dks[k] = c.t[t->deps[k]].key;
-			}
-			t->record = kp_explain_record(w, &ix, t->vol, dids, dks, t->dep_count);
-			free(dids);
-			free(dks);
+			t->record = input_record(&c, &ix, t);
 		}
 		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
