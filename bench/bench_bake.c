@@ -16,6 +16,7 @@
 #include <time.h>
 
 #include "../tests/oracle/compare.h"
+#include "sample_world.h"
 #include "../tests/oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
@@ -39,17 +40,11 @@ static double band0_err(const float *a, const float *ref, uint32_t n)
 int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src);
-	const char *m[1] = {path};
 	kp_world w;
-	kf_error err = {0};
-	if (kp_world_load(m, 1, NULL, &w, &err) != 0) {
-		fprintf(stderr, "bench_bake: %s\n", err.msg);
-		return 1;
-	}
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	kf_error err = {0};
+	if (bench_load_sample_world("bench_bake", src, &w, &ix) != 0)
+		return 1;
 	printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs", "bake s",
 		"upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
 	for (uint32_t v = 0; v < w.volume_count; v++) {

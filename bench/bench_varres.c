@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "../tests/oracle/compare.h"
+#include "sample_world.h"
 #include "../tests/oracle/pathtracer.h"
 #include "formats/sampler.h"
 #include "pipeline/gather.h"
@@ -21,17 +22,11 @@ int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
 	uint32_t rays = argc > 2 ? (uint32_t)atoi(argv[2]) : 256;
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src);
-	const char *m[1] = {path};
 	kp_world w;
-	kf_error err = {0};
-	if (kp_world_load(m, 1, NULL, &w, &err) != 0) {
-		fprintf(stderr, "bench_varres: %s\n", err.msg);
-		return 1;
-	}
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	kf_error err = {0};
+	if (bench_load_sample_world("bench_varres", src, &w, &ix) != 0)
+		return 1;
 	printf("%-18s %10s  %-44s %8s %8s   %-44s %8s %8s\n", "volume", "budget", "uniform", "b0", "b1",
 		"variable", "b0", "b1");
 	const char *names[] = {"truck_lot", "clearing"};
