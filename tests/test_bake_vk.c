@@ -13,6 +13,7 @@
  * and for A separately, each at most TOL_B0 / TOL_B1. The sources of difference are float
  * instead of double in the projections, barycentrics and light falloff: a surfel that lands
  * on the other side of a list texel edge, or one region test flips. */
+#include "vk_keep_loaded.h"
 #include <math.h>
 #include <signal.h>
 #include <stdio.h>
@@ -328,6 +329,7 @@ static void cancel_and_limits(void)
 
 int main(void)
 {
+	vk_keep_loaded();
 	kp_vk_device_info dev[8];
 	uint32_t count = 0;
 	kf_error err = { 0 };

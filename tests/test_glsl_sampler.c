@@ -19,6 +19,7 @@
  * The Vulkan instance must come up: there is always lavapipe here, so no driver is a
  * failure, not a skip. VK_LAYER_KHRONOS_validation is enabled when installed and any
  * warning or error it reports fails the test. */
+#include "vk_keep_loaded.h"
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -641,6 +642,7 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 
 int main(void)
 {
+	vk_keep_loaded();
 	gpu g;
 	gpu_init(&g);
 	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 0);
