@@ -193,24 +193,58 @@ static bool hit_box(const kp_bvh_node *n, const float o[3], const float inv[3], 
 	return true;
 }
 
-static bool hit_tri(const float *tr, const float o[3], const float d[3], float tmax)
+/* Distance along d to triangle tr (either side), or -1 when the ray misses its plane's
+ * triangle (Moller-Trumbore). */
+static float ray_tri(const float *tr, const float o[3], const float d[3])
 {
 	const float *e1 = tr + 3, *e2 = tr + 6;
 	float p[3] = { d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0] };
 	float det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
 	if (fabsf(det) < 1e-20f)
-		return false;
+		return -1;
 	float inv = 1.0f / det;
 	float s[3] = { o[0] - tr[0], o[1] - tr[1], o[2] - tr[2] };
 	float u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv;
 	if (u < 0 || u > 1)
-		return false;
+		return -1;
 	float q[3] = { s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0] };
 	float v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
 	if (v < 0 || u + v > 1)
-		return false;
-	float t = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
+		return -1;
+	return (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
+}
+
+static bool hit_tri(const float *tr, const float o[3], const float d[3], float tmax)
+{
+	float t = ray_tri(tr, o, d);
 	return t > 0 && t < tmax;
+}
+
+float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax)
+{
+	if (bvh->node_count == 0)
+		return tmax;
+	float inv[3] = {1.0f / d[0], 1.0f / d[1], 1.0f / d[2]};
+	uint32_t stack[STACK * 2 + 4];
+	int sp = 0;
+	stack[sp++] = 0;
+	float best = tmax;
+	while (sp > 0) {
+		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
+		if (!hit_box(n, o, inv, best))
+			continue;
+		if (n->count) {
+			for (uint32_t i = 0; i < n->count; i++) {
+				float t = ray_tri(bvh->tri + (size_t)(n->first + i) * 9, o, d);
+				if (t > 0 && t < best)
+					best = t;
+			}
+		} else {
+			stack[sp++] = n->first;
+			stack[sp++] = n->first + 1;
+		}
+	}
+	return best;
 }
 
 bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3], double tmax)

@@ -38,6 +38,10 @@ int kp_bvh_build(const kp_bake_tri *tris, uint32_t count, kp_bvh *out, kf_error 
  * (dir need not be unit; tmax in units of dir). */
 bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3], double tmax);
 
+/* Distance along d (units of d) to the nearest triangle (either side) hit for 0 < t < tmax,
+ * or tmax when none is nearer. */
+float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax);
+
 /* Releases a kp_bvh and zeroes it. */
 void kp_bvh_free(kp_bvh *bvh);
 

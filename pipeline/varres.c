@@ -36,70 +36,6 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
 	}
 }
 
-/* ---- nearest hit (the shadow BVH answers any-hit only; the node layout is public) ---- */
-
-static float ray_box(const kp_bvh_node *n, const float o[3], const float inv[3], float tmax)
-{
-	float t0 = 0, t1 = tmax;
-	for (int c = 0; c < 3; c++) {
-		float a = (n->lo[c] - o[c]) * inv[c], b = (n->hi[c] - o[c]) * inv[c];
-		if (a > b) { float t = a; a = b; b = t; }
-		t0 = a > t0 ? a : t0;
-		t1 = b < t1 ? b : t1;
-		if (t0 > t1)
-			return -1;
-	}
-	return t0;
-}
-
-static float ray_tri(const float *tr, const float o[3], const float d[3])
-{
-	const float *e1 = tr + 3, *e2 = tr + 6;
-	float p[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
-	float det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
-	if (fabsf(det) < 1e-20f)
-		return -1;
-	float inv = 1.0f / det;
-	float s[3] = {o[0] - tr[0], o[1] - tr[1], o[2] - tr[2]};
-	float u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv;
-	if (u < 0 || u > 1)
-		return -1;
-	float q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
-	float v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
-	if (v < 0 || u + v > 1)
-		return -1;
-	return (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
-}
-
-/* Distance to the nearest triangle along unit dir, or tmax when none is nearer. */
-static float nearest_hit(const kp_bvh *bvh, const float o[3], const float d[3], float tmax)
-{
-	if (bvh->node_count == 0)
-		return tmax;
-	float inv[3] = {1.0f / d[0], 1.0f / d[1], 1.0f / d[2]};
-	uint32_t stack[256];
-	int sp = 0;
-	stack[sp++] = 0;
-	float best = tmax;
-	while (sp > 0) {
-		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
-		float tb = ray_box(n, o, inv, best);
-		if (tb < 0)
-			continue;
-		if (n->count) {
-			for (uint32_t i = 0; i < n->count; i++) {
-				float t = ray_tri(bvh->tri + (size_t)(n->first + i) * 9, o, d);
-				if (t > 0 && t < best)
-					best = t;
-			}
-		} else if (sp + 2 <= (int)(sizeof stack / sizeof stack[0])) {
-			stack[sp++] = n->first;
-			stack[sp++] = n->first + 1;
-		}
-	}
-	return best;
-}
-
 void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint32_t cells[3],
 	uint32_t rays, double max_distance, float *distance)
 {
@@ -132,7 +68,7 @@ void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint
 				 * open ground) */
 				double sum = 0;
 				for (uint32_t r = 0; r < rays; r++)
-					sum += 1.0 / fmax(1e-3, nearest_hit(bvh, o, dirs[r], (float)max_distance));
+					sum += 1.0 / fmax(1e-3, kp_bvh_nearest(bvh, o, dirs[r], (float)max_distance));
 				distance[c] = (float)(rays / sum);
 			}
 	free(dirs);
