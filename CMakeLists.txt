@@ -87,6 +87,9 @@ set(KILN_PIPELINE_SOURCES
   pipeline/build.c
 )
 
+# --- varres-fill (helper) ---
+list(APPEND KILN_PIPELINE_SOURCES pipeline/validity.c)
+# --- end ---
 add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
 target_include_directories(kilnlib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgConfig::ZSTD

@@ -36,6 +36,7 @@ void kp_bvh_free(kp_bvh *bvh)
 {
 	free(bvh->nodes);
 	free(bvh->tri);
+	free(bvh->order);
 	memset(bvh, 0, sizeof *bvh);
 }
 
@@ -174,7 +175,7 @@ int kp_bvh_build(const kp_bake_tri *tris, uint32_t count, kp_bvh *out, kf_error 
 		out->node_count = 0;
 	free(tb);
 	free(cen);
-	free(idx);
+	out->order = idx; /* leaf order -> input index, for kp_bvh_closest */
 	return 0;
 }
 
@@ -244,6 +245,44 @@ float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 			stack[sp++] = n->first + 1;
 		}
 	}
+	return best;
+}
+
+float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	uint32_t *tri)
+{
+	*tri = UINT32_MAX;
+	if (bvh->node_count == 0)
+		return tmax;
+	float inv[3] = {1.0f / d[0], 1.0f / d[1], 1.0f / d[2]};
+	uint32_t stack[STACK * 2 + 4];
+	int sp = 0;
+	stack[sp++] = 0;
+	float best = tmax;
+	uint32_t best_i = UINT32_MAX;
+	while (sp > 0) {
+		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
+		if (!hit_box(n, o, inv, best))
+			continue;
+		if (n->count) {
+			for (uint32_t i = 0; i < n->count; i++) {
+				uint32_t li = n->first + i;
+				float t = ray_tri(bvh->tri + (size_t)li * 9, o, d);
+				/* equal distances (a ray through a shared edge): the lower input index, so
+				 * the answer does not depend on the traversal order */
+				if (t > 0 && (t < best || (t == best && best_i != UINT32_MAX &&
+						bvh->order[li] < bvh->order[best_i]))) {
+					best = t;
+					best_i = li;
+				}
+			}
+		} else {
+			stack[sp++] = n->first;
+			stack[sp++] = n->first + 1;
+		}
+	}
+	if (best_i != UINT32_MAX)
+		*tri = bvh->order[best_i];
 	return best;
 }
 

@@ -28,6 +28,7 @@ typedef struct kp_bvh {
 	uint32_t node_count;
 	float *tri;          /* 9 floats per triangle in leaf order: v0, v1 - v0, v2 - v0 */
 	uint32_t tri_count;
+	uint32_t *order;     /* per triangle in leaf order: its index in the tris given to the build */
 } kp_bvh;
 
 /* Builds the hierarchy over tris (binned SAH, leaves of at most 4). Deterministic. Returns 0
@@ -41,6 +42,12 @@ bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3]
 /* Distance along d (units of d) to the nearest triangle (either side) hit for 0 < t < tmax,
  * or tmax when none is nearer. */
 float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax);
+
+/* kp_bvh_nearest that also names the triangle: *tri = its index in the tris given to
+ * kp_bvh_build (equal distances: the lowest index), or UINT32_MAX when none is nearer than
+ * tmax. */
+float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	uint32_t *tri);
 
 /* Releases a kp_bvh and zeroes it. */
 void kp_bvh_free(kp_bvh *bvh);

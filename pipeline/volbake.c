@@ -1,4 +1,5 @@
-/* volbake.c - gather, plan (uniform or variable resolution), bake, blend, encode. */
+/* volbake.c - gather, plan (uniform or variable resolution), bake, fill invalid samples,
+ * blend, encode. */
 #include "volbake.h"
 
 #include <stdio.h>
@@ -11,6 +12,7 @@
 #include "gather.h"
 #include "output.h"
 #include "seam.h"
+#include "validity.h"
 
 static int fail_oom(kf_error *err, const char *what)
 {
@@ -30,6 +32,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	kp_varres vr = {0};
 	double *pts = NULL;
 	float *shp = NULL;
+	uint8_t *invalid = NULL;
 	int rc = -1;
 	if (v->def.variable_resolution) {
 		kp_varres_options vo = {.min_spacing = v->def.voxel_size};
@@ -57,6 +60,20 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	}
 	if (bake(&scene, pts, (uint32_t)out->points, bo, shp, &out->stats, err) != 0)
 		goto done;
+	/* samples inside geometry (pipeline/validity.h): found from the triangles, filled from
+	 * their valid neighbours before blending and the seam fixup see them */
+	invalid = malloc(out->points + 1);
+	if (!invalid) {
+		fail_oom(err, v->name);
+		goto done;
+	}
+	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel};
+	if (kp_validity_mark(&scene, pts, out->points, &vo, invalid, &out->invalid, err) != 0 ||
+		(out->variable ? kp_fill_varres(&vr, shp, invalid, &out->filled, err) :
+			kp_fill_grid(dims, shp, invalid, &out->filled, err)) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
 	if (kp_blend_points(pts, out->points, shp, blend_paths, blend_count, &out->blended, err) != 0)
 		goto done;
 	if (!out->variable) {
@@ -93,6 +110,7 @@ done:
 	kp_varres_free(&vr);
 	free(pts);
 	free(shp);
+	free(invalid);
 	if (rc != 0)
 		kp_volume_bake_free(out);
 	return rc;

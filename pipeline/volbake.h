@@ -2,12 +2,18 @@
  * `kiln bake` (cmd/bake.c) and `kiln build` (pipeline/build.c) share.
  *
  *   uniform (kf_gi_volume.variable_resolution false): the grid of kp_volume_grid, the baker
- *     at every voxel centre, priority blending (pipeline/blend.h), kp_output_volume;
+ *     at every voxel centre, the samples inside geometry marked and filled from their valid
+ *     neighbours (pipeline/validity.h, 6-neighbourhood), priority blending
+ *     (pipeline/blend.h), kp_output_volume;
  *   variable resolution: kp_varres_plan over the gathered triangles (budget = the volume's
  *     memory_budget, min_spacing = its voxel_size), the baker at every block sample
- *     (kp_varres_points), blending of those samples, kp_varres_scatter into the atlas,
+ *     (kp_varres_points), the same marking and fill over the blocks joined at shared faces
+ *     (kp_fill_varres), blending of those samples, kp_varres_scatter into the atlas,
  *     kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol layout 1).
- * Blending happens before the seam fixup, so the fixup sees the values the runtime keeps. */
+ * Invalid samples are baked like the others (the resolve of a point is a small part of a
+ * bake, and a volume with no valid sample keeps what was baked) and then replaced. The fill
+ * happens before blending, and blending before the seam fixup, so the fixup sees the values
+ * the runtime keeps. */
 #ifndef KILN_VOLBAKE_H
 #define KILN_VOLBAKE_H
 
@@ -31,6 +37,8 @@ typedef struct kp_volume_bake {
 	float *sh;             /* the float SH it was encoded from, 16 per texel of vol.dims (for
 	                          layout 1 the atlas; unclaimed texels 0): debug slices, stats */
 	uint64_t points;       /* points baked (voxels, or block samples of every cell) */
+	uint64_t invalid;      /* of those, inside geometry (pipeline/validity.h) */
+	uint64_t filled;       /* of those, filled from valid neighbours (the rest: none in reach) */
 	uint64_t blended;      /* of those, taken from higher-priority volumes */
 	kp_bake_stats stats;   /* the baker's */
 	bool variable;         /* layout 1 */

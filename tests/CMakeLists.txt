@@ -64,6 +64,9 @@ kiln_unit_test(test_sampler test_sampler.c)
 # tests: varres
 kiln_unit_test(test_varres test_varres.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_varres PRIVATE embree)
+# --- varres-fill (helper) ---
+kiln_unit_test(test_validity test_validity.c)
+# --- end ---
 find_package(Vulkan)
 find_program(KILN_GLSLANG glslangValidator)
 if(Vulkan_FOUND AND KILN_GLSLANG)
