@@ -384,6 +384,7 @@ TRUCK_T = [14.0, 0.0, 10.0]
 TRUCK_YAW = 30.0
 TRUCK_LOT = ([14.0, 2.5, 10.0], q_axis((0, 1, 0), TRUCK_YAW), [5.0, 2.75, 3.5])
 
+GROUND_BOTTOM = -2.0             # the ground slab's underside (its top is y = 0)
 RUINS_T = [-9.0, 0.0, 5.0]
 SPHERES_T = [-26.0, 0.0, 24.0]   # outside every volume's influence region (box + margin 2)
 
@@ -430,7 +431,10 @@ def forest_art():
                       strength=60.0)
 
     root = g.node("forest")
-    g.node("ground", root, g.mesh("ground", [(ground, [([-30, -0.5, -30], [30, 0, 30])])]))
+    # a solid slab 2 m deep: the volumes' floors below y = 0 (clearing's at -1, truck_lot's at
+    # -0.25) lie inside it, where samples see back faces and are filled from above
+    # (pipeline/validity.h), not in open sky under a thin sheet
+    g.node("ground", root, g.mesh("ground", [(ground, [([-30, GROUND_BOTTOM, -30], [30, 0, 30])])]))
 
     # ruins: low broken walls, a gate with a beam (the banner hangs from it), a rune stone,
     # and a bake_only proxy standing in for a collapsed section
@@ -1145,7 +1149,7 @@ def world_report(world):
     for inst in world.instances:
         lo, hi = mesh_world_aabb(world, inst)
         need(lo[0] >= -30.01 and hi[0] <= 30.01 and lo[2] >= -30.01 and hi[2] <= 30.01 and
-             lo[1] >= -0.51 and hi[1] <= 10.0, "%s outside the world: %s %s" %
+             lo[1] >= GROUND_BOTTOM - 0.01 and hi[1] <= 10.0, "%s outside the world: %s %s" %
              (inst["name"], lo, hi))
         if wads[inst["wad"]] == "house":
             for p in (lo, hi):
