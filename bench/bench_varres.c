@@ -1,9 +1,16 @@
 /* bench_varres.c - variable against uniform resolution at the same memory budget on the sample
- * world's volumes: each baked both ways (priority blending off), sampled through the runtime
- * sampler (formats/sampler.h: trilinear, through the indirection) at up to 120 probe points
- * (at least 0.3 m from every triangle), compared with the Embree path tracer's L1 SH there
- * (65536 samples). Prints band-0 and band-1 relative RMS (tests/oracle/compare.h, RGB and A
- * together) per budget. Never pass/fail.
+ * world's volumes: each baked both ways (priority blending off; the invalid-sample fill of
+ * pipeline/validity.h on, as kiln bakes), sampled through the runtime sampler
+ * (formats/sampler.h: trilinear, through the indirection) at up to 400 probe points,
+ * compared with the Embree path tracer's L1 SH there (65536 samples). Prints band-0 and
+ * band-1 relative RMS (tests/oracle/compare.h, RGB and A together) per budget. Never
+ * pass/fail.
+ *
+ * Probes: an R3 quasi-random sequence over the box (no grid: probes on the authored voxel
+ * centres would sit exactly on the full-budget uniform grid's samples and measure its bake,
+ * not its interpolation), kept where the light is sampled at runtime: at least 0.3 m from
+ * every triangle and not inside geometry (kp_validity_mark; a point inside the ground slab
+ * is dark in the path tracer and in no engine's view).
  *
  * usage: bench_varres [SOURCE_DIR] [RAYS]   (RAYS default 256) */
 #include <math.h>
@@ -16,6 +23,7 @@
 #include "../tests/oracle/pathtracer.h"
 #include "formats/sampler.h"
 #include "pipeline/gather.h"
+#include "pipeline/validity.h"
 #include "pipeline/volbake.h"
 
 int main(int argc, char **argv)
@@ -29,7 +37,7 @@ int main(int argc, char **argv)
 		return 1;
 	printf("%-18s %10s  %-44s %8s %8s   %-44s %8s %8s\n", "volume", "budget", "uniform", "b0", "b1",
 		"variable", "b0", "b1");
-	const char *names[] = {"truck_lot", "clearing"};
+	const char *names[] = {"truck_lot", "clearing", "interior", "porch"};
 	for (size_t ni = 0; ni < sizeof names / sizeof names[0]; ni++) {
 		uint32_t v = 0;
 		while (v < w.volume_count && strcmp(w.volumes[v].name, names[ni]) != 0)
@@ -42,10 +50,26 @@ int main(int argc, char **argv)
 			return 1;
 		uint32_t dims[3];
 		kp_volume_grid(vol, dims);
-		double *all = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
-		double *probes = malloc(sizeof(double) * 3 * 120);
-		uint32_t n = kp_pick_probes(&scene, all, total, 120, 0.3, probes, NULL);
+		enum { CAND = 8192, PROBES = 400 };
+		double *all = malloc(sizeof(double) * 3 * CAND);
+		uint8_t *inside = malloc(CAND);
+		const double g = 1.22074408460575947536; /* R3: the plastic number's powers */
+		for (uint32_t i = 0; i < CAND; i++) {
+			double u[3] = {fmod(0.5 + (i + 1) / g, 1), fmod(0.5 + (i + 1) / (g * g), 1),
+				fmod(0.5 + (i + 1) / (g * g * g), 1)};
+			kf_vec3 p = kf_mat4_point(&vol->def.transform, kf_v3(2 * u[0] - 1, 2 * u[1] - 1, 2 * u[2] - 1));
+			all[3 * i] = p.x; all[3 * i + 1] = p.y; all[3 * i + 2] = p.z;
+		}
+		if (kp_validity_mark(&scene, all, CAND, NULL, inside, NULL, &err) != 0)
+			return 1;
+		uint32_t open = 0;
+		for (uint32_t i = 0; i < CAND; i++)
+			if (!inside[i])
+				memmove(all + 3 * open++, all + 3 * i, 3 * sizeof *all);
+		double *probes = malloc(sizeof(double) * 3 * PROBES);
+		uint32_t n = kp_pick_probes(&scene, all, open, PROBES, 0.3, probes, NULL);
+		free(inside);
 		float *ref = malloc(sizeof(float) * 16 * (n + 1)), *got = malloc(sizeof(float) * 16 * (n + 1));
 		kp_oracle_options oo = {.samples = 65536, .seed = 5};
 		if (kp_oracle_sh(&scene, probes, n, &oo, ref, &err) != 0)

@@ -19,7 +19,18 @@
  * the error most (a max-heap) until the memory budget (atlas texels x bytes per
  * voxel + 4 bytes per indirection cell) is spent. Section waste is known only once the atlas
  * is packed, so the layout is the longest prefix of the greedy order whose packed atlas fits
- * (a binary search over prefixes). */
+ * (a binary search over prefixes).
+ *
+ * Corner samples land on whatever is at the cell corners: a box floor below the ground puts
+ * a whole layer inside it. kp_volume_bake_run (pipeline/volbake.h) marks such samples by
+ * back-face rays and fills them from valid neighbours across shared block faces
+ * (pipeline/validity.h) before the seam fixup.
+ *
+ * Cost: a k^3 block covers (k - 1)^3 intervals, so a spacing costs (k / (k - 1))^3 times the
+ * texels a uniform grid pays for it: 8x at k = 2, 3.4x at 3, 2x at 5, 1.4x at 9. Variable
+ * resolution wins only where the detail is concentrated enough to pay for that; on the
+ * sample world's clearing (detail spread over its whole floor, 10 m of air) it does not
+ * (bench/README, "Variable vs uniform"). */
 #ifndef KILN_VARRES_H
 #define KILN_VARRES_H
 

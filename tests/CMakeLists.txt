@@ -66,6 +66,8 @@ kiln_unit_test(test_varres test_varres.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_varres PRIVATE embree)
 # --- varres-fill (helper) ---
 kiln_unit_test(test_validity test_validity.c)
+kiln_unit_test(test_varres_world test_varres_world.c oracle/pathtracer.c oracle/compare.c)
+target_link_libraries(test_varres_world PRIVATE embree)
 # --- end ---
 find_package(Vulkan)
 find_program(KILN_GLSLANG glslangValidator)
