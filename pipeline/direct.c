@@ -58,42 +58,127 @@ typedef struct dl_ctx {
 	float *out;
 } dl_ctx;
 
+static inline double dot3(const double a[3], const double b[3])
+{
+	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+uint32_t kp_direct_subsamples(const kp_bake_scene *scene, const kp_surfels *s, uint32_t i,
+	double out[KP_DIRECT_SUBSAMPLES][3])
+{
+	const float *pf = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
+	const kp_bake_tri *t = &scene->tris[s->tri[i]];
+	double v0[3], e1[3], e2[3];
+	for (int k = 0; k < 3; k++) {
+		v0[k] = t->p[0][k];
+		e1[k] = (double)t->p[1][k] - t->p[0][k];
+		e2[k] = (double)t->p[2][k] - t->p[0][k];
+	}
+	const uint32_t m = KP_DIRECT_SUBSAMPLE_EDGE;
+	if (s->flags[i] & KP_SURFEL_CENTROID) {
+		/* the triangle itself: the centroids of its m^2 sub-triangles, upright ones (a, b)
+		 * then, where there is one, the inverted one beside it */
+		uint32_t c = 0;
+		for (uint32_t a = 0; a < m; a++)
+			for (uint32_t b = 0; a + b < m; b++)
+				for (uint32_t up = 0; up < (a + b + 1 < m ? 2u : 1u); up++, c++) {
+					double fa = (a + (up ? 2.0 : 1.0) / 3) / m, fb = (b + (up ? 2.0 : 1.0) / 3) / m;
+					for (int k = 0; k < 3; k++)
+						out[c][k] = v0[k] + fa * e1[k] + fb * e2[k];
+				}
+		return (1u << KP_DIRECT_SUBSAMPLES) - 1;
+	}
+	/* the footprint square (its half-edges lifted onto the plane, as the list stage's test)
+	 * on an m x m grid; a point off the surfel's own triangle (the square reaches half a cell
+	 * past an open edge or under a wall standing on the floor) is left out */
+	int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+	double h = s->half[i], ea[3] = { 0, 0, 0 }, eb[3] = { 0, 0, 0 };
+	ea[a1] = h;
+	eb[a2] = h;
+	if (n[dom] != 0) {
+		ea[dom] = -h * n[a1] / n[dom];
+		eb[dom] = -h * n[a2] / n[dom];
+	}
+	double d00 = dot3(e1, e1), d01 = dot3(e1, e2), d11 = dot3(e2, e2);
+	double den = d00 * d11 - d01 * d01;
+	uint32_t keep = 0;
+	for (uint32_t y = 0; y < m; y++)
+		for (uint32_t x = 0; x < m; x++) {
+			uint32_t j = y * m + x;
+			double fu = (2.0 * x + 1) / m - 1, fv = (2.0 * y + 1) / m - 1, w[3];
+			for (int k = 0; k < 3; k++) {
+				out[j][k] = pf[k] + fu * ea[k] + fv * eb[k];
+				w[k] = out[j][k] - v0[k];
+			}
+			if (den > 0) {
+				double d20 = dot3(w, e1), d21 = dot3(w, e2);
+				double bv = (d11 * d20 - d01 * d21) / den, bw = (d00 * d21 - d01 * d20) / den;
+				const double tol = 1e-6;
+				if (bv < -tol || bw < -tol || bv + bw > 1 + tol)
+					continue;
+			}
+			keep |= 1u << j;
+		}
+	if (keep == 0) { /* a sliver the grid missed: the centre, which lies on it */
+		for (int k = 0; k < 3; k++)
+			out[0][k] = pf[k];
+		keep = 1;
+	}
+	return keep;
+}
+
+/* What light l gives at point p of a surface with normal n before shadowing (arrival times
+ * cosine, colour not applied; 0 when it does not reach), and the shadow segment: origin o
+ * (p offset along n), unit direction to, length tmax. */
+static double light_at(const kp_bake_light *l, const double p[3], const double n[3], double offset,
+	double o[3], double to[3], double *tmax)
+{
+	double dist;
+	double arr = kp_light_arrival(l, p, to, &dist);
+	double cosn = n[0] * to[0] + n[1] * to[1] + n[2] * to[2];
+	if (!(arr > 0) || !(cosn > 0))
+		return 0;
+	for (int k = 0; k < 3; k++)
+		o[k] = p[k] + n[k] * offset;
+	/* the segment ends just short of the light so a lamp's own glass need not be excluded by
+	 * hand; distance re-measured from the offset origin */
+	*tmax = INFINITY;
+	if (isfinite(dist)) {
+		double dd[3] = { l->position[0] - o[0], l->position[1] - o[1], l->position[2] - o[2] };
+		double len = sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]);
+		*tmax = len * (1 - 1e-4);
+		for (int k = 0; k < 3; k++)
+			to[k] = dd[k] / len;
+	}
+	return arr * cosn;
+}
+
 static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 {
 	(void)worker;
 	dl_ctx *c = vctx;
 	const kp_surfels *s = c->s;
+	double q[KP_DIRECT_SUBSAMPLES][3];
 	for (uint64_t i = b; i < e; i++) {
-		double p[3], n[3], acc[3] = { 0, 0, 0 };
-		for (int k = 0; k < 3; k++) {
-			p[k] = s->pos[i * 3 + k];
+		double n[3], acc[3] = { 0, 0, 0 };
+		for (int k = 0; k < 3; k++)
 			n[k] = s->normal[i * 3 + k];
-		}
-		for (uint32_t li = 0; li < c->scene->light_count; li++) {
-			const kp_bake_light *l = &c->scene->lights[li];
-			double to[3], dist;
-			double arr = kp_light_arrival(l, p, to, &dist);
-			double cosn = n[0] * to[0] + n[1] * to[1] + n[2] * to[2];
-			if (!(arr > 0) || !(cosn > 0))
+		uint32_t keep = kp_direct_subsamples(c->scene, s, (uint32_t)i, q), kept = 0;
+		for (uint32_t j = 0; j < KP_DIRECT_SUBSAMPLES; j++) {
+			if (!(keep >> j & 1))
 				continue;
-			double o[3] = { p[0] + n[0] * c->offset, p[1] + n[1] * c->offset, p[2] + n[2] * c->offset };
-			/* the segment ends just short of the light so a lamp's own glass need not be
-			 * excluded by hand; distance re-measured from the offset origin */
-			double tmax = INFINITY;
-			if (isfinite(dist)) {
-				double dd[3] = { l->position[0] - o[0], l->position[1] - o[1], l->position[2] - o[2] };
-				tmax = sqrt(dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]) * (1 - 1e-4);
-				double inv = 1.0 / (tmax / (1 - 1e-4));
-				for (int k = 0; k < 3; k++)
-					to[k] = dd[k] * inv;
+			kept++;
+			for (uint32_t li = 0; li < c->scene->light_count; li++) {
+				const kp_bake_light *l = &c->scene->lights[li];
+				double o[3], to[3], tmax;
+				double g = light_at(l, q[j], n, c->offset, o, to, &tmax);
+				if (g > 0 && !kp_bvh_occluded(c->bvh, o, to, tmax))
+					for (int k = 0; k < 3; k++)
+						acc[k] += g * l->color[k];
 			}
-			if (kp_bvh_occluded(c->bvh, o, to, tmax))
-				continue;
-			for (int k = 0; k < 3; k++)
-				acc[k] += arr * cosn * l->color[k];
 		}
 		for (int k = 0; k < 3; k++)
-			c->out[i * 3 + k] = (float)acc[k];
+			c->out[i * 3 + k] = (float)(acc[k] / kept);
 	}
 }
 

@@ -100,8 +100,10 @@ static void surfel_two_sided_and_material(void)
 	kp_bake_scene_free(&s);
 }
 
-/* One lit 4 x 4 m plate at y = 0 (5 cm surfels), a light, optionally a 1 x 1 m caster at
- * y = 1; returns worst relative error of irradiance vs want(). */
+/* One lit 4 x 4 m plate at y = 0 (5 cm surfels), a light, optionally a 0.98 x 0.98 m caster
+ * at y = 1; compares every plate surfel's irradiance with want() averaged, as direct.h defines
+ * it, over the 4 x 4 points of the surfel's footprint square that lie on its own triangle
+ * (the plate's diagonal z = x splits it), a point in the caster's shadow counting 0. */
 typedef double (*want_fn)(const kp_bake_light *l, const float p[3]);
 
 static double inv_square(const kp_bake_light *l, const float p[3])
@@ -134,7 +136,8 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 	double c[3] = { -2, 0, -2 }, ex[3] = { 4, 0, 0 }, ez[3] = { 0, 0, 4 };
 	bs_quad(&s, c, ez, ex, m, 0);
 	if (caster) {
-		double cc[3] = { -0.5, 1, -0.5 }, cx[3] = { 1, 0, 0 }, cz[3] = { 0, 0, 1 };
+		/* its shadow's edges (+-0.98) cross surfel cells: penumbra surfels */
+		double cc[3] = { -0.49, 1, -0.49 }, cx[3] = { 0.98, 0, 0 }, cz[3] = { 0, 0, 0.98 };
 		bs_quad(&s, cc, cz, cx, m, 0);
 	}
 	s.lights = malloc(sizeof light);
@@ -149,31 +152,90 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 	float *e = malloc(sizeof(float) * 3 * sf.count);
 	REQUIRE(kp_direct_light(&s, &bvh, &sf, 0.005, 2, NULL, e) == 0);
 	double worst = 0;
-	uint32_t shadowed = 0, shadow_wrong = 0, lit = 0;
+	uint32_t shadowed = 0, shadow_wrong = 0, lit = 0, penumbra = 0;
 	for (uint32_t i = 0; i < sf.count; i++) {
 		const float *p = sf.pos + i * 3;
 		if (p[1] != 0.0f)
 			continue; /* the caster's own surfels */
-		double w = want(&light, p);
-		/* the caster's shadow from a light at (0, 2, 0): [-1, 1]^2 on the floor */
-		if (caster && fabs(p[0]) < 1 && fabs(p[2]) < 1) {
-			if (!(fabs(p[0]) < 0.95 && fabs(p[2]) < 0.95))
-				continue; /* penumbra-free but keep clear of the float edge */
+		/* triangle 0 of the plate is z >= x, triangle 1 z <= x (bs_quad's split) */
+		double sum = 0, h = sf.half[i];
+		int kept = 0, dark = 0;
+		for (int a = 0; a < 4; a++)
+			for (int b = 0; b < 4; b++) {
+				float q[3] = { (float)(p[0] + (2 * a - 3) / 4.0 * h), 0, (float)(p[2] + (2 * b - 3) / 4.0 * h) };
+				double side = (double)q[2] - q[0];
+				if (sf.tri[i] == 0 ? side < -1e-6 : side > 1e-6)
+					continue;
+				kept++;
+				/* the caster's shadow from a light at (0, 2, 0): [-0.98, 0.98]^2 on the floor */
+				if (caster && fabs(q[0]) < 0.98 && fabs(q[2]) < 0.98) {
+					dark++;
+					continue;
+				}
+				sum += want(&light, q);
+			}
+		double w = sum / kept;
+		if (dark == kept) {
 			shadowed++;
 			shadow_wrong += e[i * 3] != 0;
 			continue;
 		}
+		penumbra += dark > 0;
 		lit += w > 0;
 		double err_rel = w > 1e-6 ? fabs(e[i * 3] / w - 1) : fabs(e[i * 3]);
 		worst = fmax(worst, err_rel);
 		worst = fmax(worst, fabs(e[i * 3 + 2] - e[i * 3]) / fmax(1e-9, w)); /* white light */
 	}
-	printf("direct %s: %u lit surfels, worst relative error %.2e; %u shadowed, %u of them lit\n", name,
-		lit, worst, shadowed, shadow_wrong);
+	printf("direct %s: %u lit surfels (%u in penumbra), worst relative error %.2e; %u shadowed, %u of them lit\n",
+		name, lit, penumbra, worst, shadowed, shadow_wrong);
 	CHECKF(worst < 1e-4, "%s: error %.3g", name, worst);
 	CHECK(lit > 1000);
 	if (caster)
-		CHECK(shadowed > 1000 && shadow_wrong == 0);
+		CHECK(shadowed > 1000 && shadow_wrong == 0 && penumbra > 100);
+	free(e);
+	kp_bvh_free(&bvh);
+	kp_surfels_free(&sf);
+	kp_bake_scene_free(&s);
+}
+
+/* A floor whose edge (x = 1.99) falls inside a surfel cell, under a wall standing on it,
+ * lit straight from above: the footprint points past the edge lie inside the wall, and a
+ * surfel must not count them (they are not its surface), so every floor surfel gets the full
+ * illuminance. */
+static void direct_clip(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.8f, 0.8f, 0.8f, 0, 0, 0, false);
+	double c[3] = { -2, 0, -2 }, ex[3] = { 3.99, 0, 0 }, ez[3] = { 0, 0, 4 };
+	bs_quad(&s, c, ez, ex, m, 0);
+	double lo[3] = { 1.99, -0.2, -2.5 }, hi[3] = { 2.3, 1, 2.5 };
+	uint32_t floor_tris = s.tri_count;
+	bs_box_inward(&s, lo, hi, m);
+	for (uint32_t t = floor_tris; t < s.tri_count; t++) /* outward faces: a solid wall */
+		for (int v = 0; v < 3; v++)
+			for (int k = 0; k < 3; k++)
+				s.tris[t].n[v][k] = -s.tris[t].n[v][k];
+	kp_bake_light *l = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	l->direction[1] = -1;
+	l->intensity = 5;
+	bs_region(&s, -3, -3, -3, 3, 3, 3);
+	kp_surfels sf;
+	kp_bvh bvh;
+	kf_error err;
+	REQUIRE(kp_surfelize(&s, 0.05, 2, NULL, &sf, &err) == 0);
+	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
+	float *e = malloc(sizeof(float) * 3 * sf.count);
+	REQUIRE(kp_direct_light(&s, &bvh, &sf, 0.005, 2, NULL, e) == 0);
+	uint32_t floor = 0, edge = 0, wrong = 0;
+	for (uint32_t i = 0; i < sf.count; i++) {
+		if (sf.tri[i] >= floor_tris)
+			continue;
+		floor++;
+		edge += sf.pos[i * 3] + sf.half[i] > 1.99f;
+		wrong += fabs(e[i * 3] - 5.0) > 5e-6;
+	}
+	printf("direct clip: %u floor surfels, %u reaching past the edge, %u not at 5 lux\n", floor, edge, wrong);
+	CHECK(floor > 6000 && edge >= 80 && wrong == 0);
 	free(e);
 	kp_bvh_free(&bvh);
 	kp_surfels_free(&sf);
@@ -210,5 +272,6 @@ int main(void)
 	surfel_counts();
 	surfel_two_sided_and_material();
 	direct_light();
+	direct_clip();
 	return test_finish();
 }
