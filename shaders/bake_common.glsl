@@ -53,6 +53,9 @@ layout(std430, binding = 27) readonly buffer SCorner { vec4 scorner[]; }; // 2 p
                                                                // corners (a1, a2) x 3 relative
                                                                // to spos, then 1 (0: a square)
 
+// Triangle records: REC_I int64 in tri_i, REC_F floats in tri_f (positions first).
+const uint REC_I = 24u, REC_F = 52u; // pipeline/bake_vk.c
+
 // Globals in start[pc.glob ..]: list entry total, and the scan's block sums from pc.glob + 4.
 const uint G_TOTAL = 0u, G_REACH = 1u, G_AUX = 4u;
 

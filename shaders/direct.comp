@@ -1,5 +1,6 @@
 #version 450
-// direct.comp - irradiance from the analytic lights at every surfel, with BVH shadow rays
+// direct.comp - irradiance from the analytic lights at every surfel, averaged over its
+// footprint, with BVH shadow rays
 // (pipeline/direct.c and pipeline/bvh.c kp_bvh_occluded: the host builds the same BVH, the
 // traversal and the Moller-Trumbore test are the same float arithmetic).
 #extension GL_GOOGLE_include_directive : require
@@ -113,32 +114,98 @@ float arrival(uint lb, vec3 p, out vec3 to, out bool finite_dist)
 	return e;
 }
 
+// pipeline/direct.c kp_direct_subsamples: the points surfel i's direct light is averaged over
+// (its footprint square's 4 x 4 grid on its own triangle, or a centroid surfel's 16
+// sub-triangle centroids), in double as on the CPU; returns the mask of those that count.
+const uint SUB_EDGE = 4u; // pipeline/direct.h KP_DIRECT_SUBSAMPLE_EDGE
+uint subsamples(uint i, out dvec3 q[16])
+{
+	// surfel_raster.comp left the surfel's triangle in slist word 7 (project.comp reuses it)
+	uint f = slist[i * 8u + 7u] * REC_F;
+	dvec3 v0 = dvec3(tri_f[f], tri_f[f + 1u], tri_f[f + 2u]);
+	dvec3 e1 = dvec3(tri_f[f + 3u], tri_f[f + 4u], tri_f[f + 5u]) - v0;
+	dvec3 e2 = dvec3(tri_f[f + 6u], tri_f[f + 7u], tri_f[f + 8u]) - v0;
+	const uint m = SUB_EDGE;
+	if (is_tri(i)) {
+		uint c = 0u;
+		for (uint a = 0u; a < m; a++)
+			for (uint b = 0u; a + b < m; b++)
+				for (uint up = 0u; up < (a + b + 1u < m ? 2u : 1u); up++, c++) {
+					double fa = (double(a) + (up != 0u ? 2.0lf : 1.0lf) / 3.0lf) / double(m);
+					double fb = (double(b) + (up != 0u ? 2.0lf : 1.0lf) / 3.0lf) / double(m);
+					q[c] = v0 + fa * e1 + fb * e2;
+				}
+		return 0xffffu;
+	}
+	vec3 nf = snrm[i].xyz;
+	uvec3 ax = surfel_axes(i);
+	dvec3 pf = dvec3(spos[i].xyz), ea = dvec3(0.0lf), eb = dvec3(0.0lf);
+	double h = double(spos[i].w), nd = double(nf[ax.x]);
+	ea[ax.y] = h;
+	eb[ax.z] = h;
+	if (nd != 0.0lf) {
+		ea[ax.x] = -h * double(nf[ax.y]) / nd;
+		eb[ax.x] = -h * double(nf[ax.z]) / nd;
+	}
+	double d00 = dot(e1, e1), d01 = dot(e1, e2), d11 = dot(e2, e2);
+	double den = d00 * d11 - d01 * d01;
+	uint keep = 0u;
+	for (uint y = 0u; y < m; y++)
+		for (uint x = 0u; x < m; x++) {
+			uint j = y * m + x;
+			double fu = (2.0lf * double(x) + 1.0lf) / double(m) - 1.0lf;
+			double fv = (2.0lf * double(y) + 1.0lf) / double(m) - 1.0lf;
+			q[j] = pf + fu * ea + fv * eb;
+			if (den > 0.0lf) {
+				dvec3 w = q[j] - v0;
+				double d20 = dot(w, e1), d21 = dot(w, e2);
+				double bv = (d11 * d20 - d01 * d21) / den, bw = (d00 * d21 - d01 * d20) / den;
+				if (bv < -1e-6lf || bw < -1e-6lf || bv + bw > 1.0lf + 1e-6lf)
+					continue;
+			}
+			keep |= 1u << j;
+		}
+	if (keep == 0u) {
+		q[0] = pf;
+		keep = 1u;
+	}
+	return keep;
+}
+
 void main()
 {
 	uint i = gindex();
 	if (i >= pc.n)
 		return;
-	vec3 p = spos[i].xyz, n = snrm[i].xyz, acc = vec3(0.0);
-	for (uint li = 0u; li < pc.lights; li++) {
-		uint lb = li * 16u;
-		vec3 to;
-		bool fin;
-		float arr = arrival(lb, p, to, fin);
-		float cosn = dot(n, to);
-		if (!(arr > 0.0) || !(cosn > 0.0))
+	vec3 n = snrm[i].xyz, acc = vec3(0.0);
+	dvec3 q[16];
+	uint keep = subsamples(i, q), kept = 0u;
+	for (uint j = 0u; j < 16u; j++) {
+		if ((keep >> j & 1u) == 0u)
 			continue;
-		vec3 o = p + n * pc.offset;
-		float tmax = FLT_MAX;
-		if (fin) {
-			// the segment ends just short of the light, re-measured from the offset origin
-			vec3 dd = vec3(lights[lb + 1u], lights[lb + 2u], lights[lb + 3u]) - o;
-			float len = length(dd);
-			tmax = len * (1.0 - 1e-4);
-			to = dd / len;
+		kept++;
+		vec3 p = vec3(q[j]);
+		for (uint li = 0u; li < pc.lights; li++) {
+			uint lb = li * 16u;
+			vec3 to;
+			bool fin;
+			float arr = arrival(lb, p, to, fin);
+			float cosn = dot(n, to);
+			if (!(arr > 0.0) || !(cosn > 0.0))
+				continue;
+			vec3 o = p + n * pc.offset;
+			float tmax = FLT_MAX;
+			if (fin) {
+				// the segment ends just short of the light, re-measured from the offset origin
+				vec3 dd = vec3(lights[lb + 1u], lights[lb + 2u], lights[lb + 3u]) - o;
+				float len = length(dd);
+				tmax = len * (1.0 - 1e-4);
+				to = dd / len;
+			}
+			if (occluded(o, to, tmax))
+				continue;
+			acc += arr * cosn * vec3(lights[lb + 7u], lights[lb + 8u], lights[lb + 9u]);
 		}
-		if (occluded(o, to, tmax))
-			continue;
-		acc += arr * cosn * vec3(lights[lb + 7u], lights[lb + 8u], lights[lb + 9u]);
 	}
-	edirect[i] = vec4(acc, 0.0);
+	edirect[i] = vec4(acc / float(kept), 0.0);
 }

@@ -24,7 +24,6 @@
 #include "bake_common.glsl"
 
 const int64_t SUBPIX = 256;
-const uint REC_I = 24u, REC_F = 52u; // pipeline/bake_vk.c
 
 // pipeline/surfel.c in_region on the keep box (6 doubles after the triangle records)
 bool in_keep(dvec3 q)
@@ -86,6 +85,7 @@ void emit(uint t, uint k, float lam[3], vec3 q, float half_size, float area, boo
 		snrm[i] = vec4(sd == 1u ? -ng : ng, area);
 		salb[i] = vec4(al, lum);
 		semi[i] = vec4(emis * etex.rgb, float((uint(tri_i[t * REC_I + 14u]) >> 8) & 3u));
+		slist[i * 8u + 7u] = t; // for direct.comp, before project.comp reuses the word
 	}
 }
 
