@@ -382,7 +382,7 @@ void kf_bake_settings_defaults(kf_bake_settings *s)
 	s->rays = 512;
 	s->surfel_spacing = 0.1;
 	s->margin = 2.0;
-	s->bounces = 4;
+	s->bounces = 8;
 	s->seed = 1;
 }
 

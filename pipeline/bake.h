@@ -79,7 +79,7 @@ typedef struct kp_bake_scene {
 typedef struct kp_bake_options {
 	uint32_t rays;           /* ray directions (each also gives its opposite), 0 = 512 */
 	double surfel_spacing;   /* metres, 0 = 0.1 */
-	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 4;
+	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 8;
 	                            use KP_BOUNCES_NONE for direct light only */
 	uint64_t seed;           /* direction rotation and jitter, 0 = 1 */
 	uint32_t threads;        /* 0 = all cores; the result does not depend on it */

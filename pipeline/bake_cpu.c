@@ -25,7 +25,7 @@
 #include "sh.h"
 #include "surfel.h"
 
-enum { DEFAULT_RAYS = 512, DEFAULT_BOUNCES = 4, MAX_RAYS = 1u << 20, CACHED_BATCH = 32 };
+enum { DEFAULT_RAYS = 512, DEFAULT_BOUNCES = 8, MAX_RAYS = 1u << 20, CACHED_BATCH = 32 };
 static const double DEFAULT_SPACING = 0.1;
 static const uint64_t DEFAULT_LINK_BUDGET = 512ull << 20;
 

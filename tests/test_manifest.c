@@ -67,7 +67,7 @@ static void check_mat(const kf_mat4 *got, const kf_mat4 *want, const char *what)
 
 static void check_defaults(const kf_bake_settings *b)
 {
-	CHECK(b->rays == 512 && b->bounces == 4 && b->seed == 1);
+	CHECK(b->rays == 512 && b->bounces == 8 && b->seed == 1);
 	CHECK(b->surfel_spacing == 0.1 && b->margin == 2.0);
 	CHECK(b->sky == NULL && b->exclude_categories == NULL && b->exclude_category_count == 0);
 	CHECK(!b->has_rays && !b->has_surfel_spacing && !b->has_margin && !b->has_bounces &&
