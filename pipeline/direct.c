@@ -92,7 +92,9 @@ uint32_t kp_direct_subsamples(const kp_bake_scene *scene, const kp_surfels *s, u
 	 * on an m x m grid; a point off the surfel's own triangle (the square reaches half a cell
 	 * past an open edge or under a wall standing on the floor) is left out */
 	int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-	double h = s->half[i], ea[3] = { 0, 0, 0 }, eb[3] = { 0, 0, 0 };
+	/* an edge surfel: its own cell (half its grown square), as a grid surfel */
+	double h = s->flags[i] & KP_SURFEL_EDGE ? 0.5 * s->half[i] : s->half[i];
+	double ea[3] = { 0, 0, 0 }, eb[3] = { 0, 0, 0 };
 	ea[a1] = h;
 	eb[a2] = h;
 	if (n[dom] != 0) {

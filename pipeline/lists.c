@@ -355,6 +355,8 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 			r->axis = KP_SURFEL_AXIS(s->flags[i]);
 			if (s->corner && (s->flags[i] & KP_SURFEL_CENTROID))
 				r->axis |= KP_LIST_REC_TRI;
+			else if (s->corner && (s->flags[i] & KP_SURFEL_EDGE))
+				r->axis |= KP_LIST_REC_EDGE;
 		}
 		l->rec_ready = 1;
 	}
@@ -514,6 +516,19 @@ static inline int in_tri(const float *c, double q1, double q2)
 	return e0 >= tol && e1 >= tol && e2 >= tol;
 }
 
+/* An edge surfel's footprint (surfel.h KP_SURFEL_EDGE) at (q1, q2) from its centre, already
+ * within its grown square (half = hh, its cell's half size hh / 2): its own cell, and beyond
+ * it the triangle's part of each neighbour cell whose centre lies outside the triangle (a
+ * cell no grid point of the triangle stands for: the strip along the edge). */
+static inline int edge_covers(const float *c, double hh, double q1, double q2)
+{
+	double h0 = 0.5 * hh;
+	if (fabs(q1) <= h0 && fabs(q2) <= h0)
+		return 1;
+	double s1 = q1 > h0 ? hh : q1 < -h0 ? -hh : 0, s2 = q2 > h0 ? hh : q2 < -h0 ? -hh : 0;
+	return in_tri(c, q1, q2) && !in_tri(c, s1, s2);
+}
+
 /* The first footprint hit by the ray o + t w, t > eps, among the sorted keys [b, e) of one
  * list, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys);
  * `self` is skipped (the receiver; UINT32_MAX for a point). Folds into *best.
@@ -564,6 +579,8 @@ static void first_hit(const kp_list_rec *rec, const float *corner, const uint64_
 			continue; /* through j's texel but beside its footprint */
 		if ((r->axis & KP_LIST_REC_TRI) && !in_tri(corner + (size_t)j * 6, q1, q2))
 			continue; /* beside its triangle */
+		if ((r->axis & KP_LIST_REC_EDGE) && !edge_covers(corner + (size_t)j * 6, hh, q1, q2))
+			continue; /* in a neighbour cell that has its own surfel, or off the triangle */
 		h.t = t;
 		h.faces = faces;
 		h.key = key;

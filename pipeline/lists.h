@@ -49,13 +49,14 @@ void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds
 
 /* A surfel as the walks read it: everything a candidate test touches in one 32-byte record
  * (the walks' cost is memory traffic: four scattered array reads per candidate before). */
-enum { KP_LIST_REC_TRI = 4 };
+enum { KP_LIST_REC_TRI = 4, KP_LIST_REC_EDGE = 8 };
 
 typedef struct kp_list_rec {
 	float p[3], n[3]; /* position, unit normal (the kp_surfels values) */
 	float half;       /* footprint half size */
 	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis, | KP_LIST_REC_TRI when
-	                     the footprint is the triangle in kp_lists.corner (a centroid surfel) */
+	                     the footprint is clipped to the triangle in kp_lists.corner (a centroid
+	                     surfel: the triangle); | KP_LIST_REC_EDGE for a KP_SURFEL_EDGE one */
 } kp_list_rec;
 
 /* A texel with many SMALL entries (footprint boxes under KP_LIST_SMALL of a texel: the

@@ -264,6 +264,27 @@ int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
 
 /* Counts (out == NULL) or writes from index base the surfels of triangle ti; returns the
  * count. */
+/* Triangle t's corners in the sampling plane's axes relative to the float position of q,
+ * written to out->corner for surfels k .. k + sides - 1 (none when out is NULL); returns the
+ * largest |coordinate|. */
+static double tri_corners(const kp_bake_tri *t, const tri_setup *s, const double q[3], kp_surfels *out,
+	uint32_t k, uint32_t sides)
+{
+	int a1 = s->ax, a2 = s->ay;
+	double h = 0;
+	float cr[6];
+	for (int v = 0; v < 3; v++) {
+		double c1 = (double)t->p[v][a1] - (float)q[a1];
+		double c2 = (double)t->p[v][a2] - (float)q[a2];
+		cr[v * 2] = (float)c1;
+		cr[v * 2 + 1] = (float)c2;
+		h = fmax(h, fmax(fabs(c1), fabs(c2)));
+	}
+	for (uint32_t sd = 0; out && sd < sides; sd++)
+		memcpy(out->corner + (size_t)(k + sd) * 6, cr, sizeof cr);
+	return h;
+}
+
 static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t ti,
 	double spacing, kp_surfels *out, uint32_t base)
 {
@@ -317,8 +338,22 @@ static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t t
 					q[c] = lam[0] * t->p[0][c] + lam[1] * t->p[1][c] + lam[2] * t->p[2][c];
 				if (!in_region(&lo->keep, q))
 					continue;
-				if (out)
-					emit(scene, t, ti, &s, lam, q, cell_area, half, out, base + n, 0);
+				/* an edge surfel unless the square of its cell and its eight neighbours lies
+				 * wholly inside the triangle (then every neighbour cell has its own surfel):
+				 * the edge functions' minimum over that square's corners is
+				 * e - (|dx| + |dy|) step */
+				int edge = 0;
+				for (int k = 0; k < 3; k++) {
+					int j = (k + 1) % 3;
+					int64_t ext = (llabs(s.x[j] - s.x[k]) + llabs(s.y[j] - s.y[k])) * step;
+					edge |= e[k] - ext + s.bias[k] < 0;
+				}
+				if (out) {
+					emit(scene, t, ti, &s, lam, q, cell_area, edge ? 2 * half : half, out, base + n,
+						edge ? KP_SURFEL_EDGE : 0);
+					if (edge)
+						tri_corners(t, &s, q, out, base + n, sides);
+				}
 				n += sides;
 			}
 		}
@@ -335,20 +370,10 @@ static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t t
 			if (out) {
 				/* footprint: the triangle itself, its corners in the sampling plane relative
 				 * to the surfel's (float) position; half bounds them */
-				int a1 = s.ax, a2 = s.ay;
-				double h = 0;
-				float cr[6];
-				for (int v = 0; v < 3; v++) {
-					double c1 = (double)t->p[v][a1] - (float)q[a1];
-					double c2 = (double)t->p[v][a2] - (float)q[a2];
-					cr[v * 2] = (float)c1;
-					cr[v * 2 + 1] = (float)c2;
-					h = fmax(h, fmax(fabs(c1), fabs(c2)));
-				}
+				double h = tri_corners(t, &s, q, NULL, 0, 0);
 				emit(scene, t, ti, &s, lam, q, s.area, h * (1 + 1e-6), out, base,
 					KP_SURFEL_CENTROID);
-				for (uint32_t sd = 0; sd < sides; sd++)
-					memcpy(out->corner + (size_t)(base + sd) * 6, cr, sizeof cr);
+				tri_corners(t, &s, q, out, base, sides);
 			}
 			n += sides;
 		}

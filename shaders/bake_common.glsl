@@ -48,10 +48,11 @@ layout(std430, binding = 24) buffer KeyTmp { uint64_t key_tmp[]; }; // entries a
 layout(std430, binding = 25) buffer EntryTexel { uint entry_texel[]; };
 layout(std430, binding = 26) buffer Reach { uint treach[]; };   // per texel: float bits of the
                                                                // largest footprint depth extent
-layout(std430, binding = 27) readonly buffer SCorner { vec4 scorner[]; }; // 2 per surfel: a
-                                                               // centroid surfel's triangle
+layout(std430, binding = 27) buffer SCorner { vec4 scorner[]; }; // 2 per surfel: a centroid
+                                                               // or edge surfel's triangle
                                                                // corners (a1, a2) x 3 relative
-                                                               // to spos, then 1 (0: a square)
+                                                               // to spos, then 1 (centroid),
+                                                               // 2 (edge) or 0 (a square)
 
 // Triangle records: REC_I int64 in tri_i, REC_F floats in tri_f (positions first).
 const uint REC_I = 24u, REC_F = 52u; // pipeline/bake_vk.c
@@ -106,7 +107,13 @@ uvec3 surfel_axes(uint i)
 // Whether surfel i's footprint is its triangle (a centroid surfel, pipeline/surfel.c).
 bool is_tri(uint i)
 {
-	return scorner[i * 2u + 1u].z != 0.0;
+	return scorner[i * 2u + 1u].z == 1.0;
+}
+
+// Whether surfel i is an edge surfel (pipeline/surfel.h KP_SURFEL_EDGE).
+bool is_edge(uint i)
+{
+	return scorner[i * 2u + 1u].z == 2.0;
 }
 
 // pipeline/lists.c in_tri: whether (q1, q2) lies in surfel i's triangle grown by 1e-5 of
@@ -128,6 +135,17 @@ bool in_tri(uint i, float q1f, float q2f)
 	}
 	double tol = -1e-5lf * a;
 	return e0 >= tol && e1 >= tol && e2 >= tol;
+}
+
+// pipeline/lists.c edge_covers: an edge surfel's own cell, and beyond it (within its grown
+// square, half hh) the triangle's part of each neighbour cell whose centre is outside it.
+bool edge_covers(uint i, float hh, float q1, float q2)
+{
+	float h0 = 0.5 * hh;
+	if (abs(q1) <= h0 && abs(q2) <= h0)
+		return true;
+	float s1 = q1 > h0 ? hh : q1 < -h0 ? -hh : 0.0, s2 = q2 > h0 ? hh : q2 < -h0 ? -hh : 0.0;
+	return in_tri(i, q1, q2) && !in_tri(i, s1, s2);
 }
 
 // pipeline/lists.c first_hit: the first footprint hit by the ray o + t w, t > eps, among
@@ -174,6 +192,8 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, flo
 			continue; // through j's texel but beside its footprint
 		if (is_tri(j) && !in_tri(j, q[ax.y], q[ax.z]))
 			continue; // beside its triangle
+		if (is_edge(j) && !edge_covers(j, pj.w, q[ax.y], q[ax.z]))
+			continue; // in a neighbour cell with its own surfel, or off the triangle
 		best_t = th;
 		best_faces = faces;
 		best = faces ? int(j) : LINK_BLACK;

@@ -140,7 +140,8 @@ uint subsamples(uint i, out dvec3 q[16])
 	vec3 nf = snrm[i].xyz;
 	uvec3 ax = surfel_axes(i);
 	dvec3 pf = dvec3(spos[i].xyz), ea = dvec3(0.0lf), eb = dvec3(0.0lf);
-	double h = double(spos[i].w), nd = double(nf[ax.x]);
+	// an edge surfel: its own cell, half its grown square
+	double h = double(spos[i].w) * (is_edge(i) ? 0.5lf : 1.0lf), nd = double(nf[ax.x]);
 	ea[ax.y] = h;
 	eb[ax.z] = h;
 	if (nd != 0.0lf) {

@@ -145,8 +145,31 @@ void main()
 		if (!in_keep(q))
 			continue;
 		if (fill) {
+			// pipeline/surfel.c tri_raster: an edge surfel unless its cell and the eight
+			// around it lie wholly inside the triangle
+			bool edge = false;
+			for (int k = 0; k < 3; k++) {
+				int j = (k + 1) % 3;
+				int64_t ext = (abs(X[j] - X[k]) + abs(Y[j] - Y[k])) * step;
+				edge = edge || e[k] - ext + B[k] < 0;
+			}
 			float lf[3] = float[3](float(lam[0]), float(lam[1]), float(lam[2]));
-			emit(t, base + n, lf, vec3(q), half_size, area, two_sided);
+			vec3 qf = vec3(q);
+			emit(t, base + n, lf, qf, edge ? 2.0 * half_size : half_size, area, two_sided);
+			if (edge) {
+				// its triangle's corners in the sampling plane relative to its float position,
+				// as the host's centroid_corners does, then 2 (an edge surfel)
+				uint dom = (uint(tri_i[b + 14u]) >> 8) & 3u, a1 = (dom + 1u) % 3u, a2 = (dom + 2u) % 3u;
+				float cr[6];
+				for (uint v = 0u; v < 3u; v++) {
+					cr[v * 2u] = float(P[v][a1] - double(qf[a1]));
+					cr[v * 2u + 1u] = float(P[v][a2] - double(qf[a2]));
+				}
+				for (uint sd = 0u; sd < sides; sd++) {
+					scorner[(base + n + sd) * 2u] = vec4(cr[0], cr[1], cr[2], cr[3]);
+					scorner[(base + n + sd) * 2u + 1u] = vec4(cr[4], cr[5], 2.0, 0.0);
+				}
+			}
 		}
 		n += sides;
 	}

@@ -377,6 +377,46 @@ static void furnace_timing(void)
 	kp_bake_scene_free(&s);
 }
 
+/* A closed room off the surfel grid (its walls 3.7 cm or 7.1 cm from cell borders), every
+ * face emitting 1 with albedo 0, no bounce: from any point inside, every direction sees a
+ * wall, so band 0 is exactly 4 pi Y0 = 3.5449 and nothing reaches the sky (A = 0). Grid
+ * cells whose centre falls just outside a face used to leave strips along the edges that
+ * rays leaked through (pipeline/surfel.h KP_SURFEL_EDGE). */
+static void closed_room_off_grid(double off)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0, 0, 0, 1, 1, 1, false);
+	double lo[3] = { off, off, off }, hi[3] = { 4 + off, 3.2 + off, 3 + off };
+	bs_box_inward(&s, lo, hi, m);
+	bs_region(&s, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]);
+	double pts[3 * 48];
+	uint32_t n = 0;
+	for (int i = 0; i < 4; i++)
+		for (int j = 0; j < 3; j++)
+			for (int k = 0; k < 4; k++, n++) {
+				pts[n * 3] = off + 4 * (i + 0.5) / 4;
+				pts[n * 3 + 1] = off + 3.2 * (j + 0.5) / 3;
+				pts[n * 3 + 2] = off + 3 * (k + 0.5) / 4;
+			}
+	float sh[48 * 16];
+	kp_bake_options o = { .rays = 128, .surfel_spacing = 0.1, .bounces = KP_BOUNCES_NONE, .threads = 2 };
+	kf_error err;
+	REQUIRE(kp_bake_cpu(&s, pts, n, &o, sh, NULL, &err) == 0);
+	double want = 4 * M_PI * 0.28209479177387814, worst = 0, worst_a = 0, mean_a = 0;
+	for (uint32_t p = 0; p < n; p++) {
+		worst = fmax(worst, fabs(sh[p * 16] / want - 1));
+		worst_a = fmax(worst_a, fabs(sh[p * 16 + 3]));
+		mean_a += sh[p * 16 + 3] / n;
+	}
+	printf("closed room %.3f m off the grid: %u points, worst band 0 error %.2e, sky worst %.2e mean %.2e\n",
+		off, n, worst, worst_a, mean_a);
+	/* a ray that grazes the line where two faces meet may still slip between them (one of the
+	 * 12,288 here: 0.0138 of sky at one point); the strips leaked 3.5% / 12.5% at worst */
+	CHECKF(worst < 5e-3 && worst_a < 0.02 && mean_a < 1e-3, "room off the grid by %g: band 0 off by %.3g, sky %.3g",
+		off, worst, worst_a);
+	kp_bake_scene_free(&s);
+}
+
 int main(void)
 {
 	furnace(0.0, KP_BOUNCES_NONE, 1e-5);
@@ -387,6 +427,9 @@ int main(void)
 	parallel_plates();
 	sun_plate();
 	two_sided_plate();
+	closed_room_off_grid(0.0);
+	closed_room_off_grid(0.037);
+	closed_room_off_grid(0.071);
 	determinism();
 	cancellation();
 	if (!bs_sanitized())
