@@ -29,7 +29,8 @@ double kp_light_arrival(const kp_bake_light *l, const double p[3], double to_lig
  * a sun patch's border crossing a footprint otherwise counts all or nothing: on the sample
  * house, sunlight entering through the openings came out 2.4% dark at the first bounce and
  * 4% after the bounces at the 0.1 m spacing, 1% bright at 0.05 m; averaged, 0.2%).
- * Grid surfels: the footprint square (the one the list stage tests rays against) on a
+ * Grid surfels: the footprint square (the one the list stage tests rays against; for a
+ * KP_SURFEL_EDGE surfel its own cell, half of it: the strip beyond is a sliver) on a
  * KP_DIRECT_SUBSAMPLE_EDGE^2 grid, point j = y * EDGE + x, the points off the surfel's own
  * triangle left out; if none is on it, the centre alone (bit 0). KP_SURFEL_CENTROID surfels:
  * the centroids of the triangle's EDGE^2 sub-triangles. Returns the mask of the points

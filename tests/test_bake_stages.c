@@ -158,7 +158,8 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 		if (p[1] != 0.0f)
 			continue; /* the caster's own surfels */
 		/* triangle 0 of the plate is z >= x, triangle 1 z <= x (bs_quad's split) */
-		double sum = 0, h = sf.half[i];
+		/* an edge surfel's footprint for direct light is its own cell, half its square */
+		double sum = 0, h = sf.flags[i] & KP_SURFEL_EDGE ? 0.5 * sf.half[i] : sf.half[i];
 		int kept = 0, dark = 0;
 		for (int a = 0; a < 4; a++)
 			for (int b = 0; b < 4; b++) {

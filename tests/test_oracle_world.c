@@ -1,17 +1,19 @@
 /* test_oracle_world.c - the CPU baker against the oracle path tracer on the sample world's GI
  * volumes (manifests/), with each volume's own settings (512 directions) and the metric of
  * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A,
- * except one known gap held at its measured level (house/interior RGB band 0, see below).
+ * except one known gap held just above its measured level (house/interior RGB band 0, below).
  *
  * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
- * every triangle of its bake scene (the oracle compares light in open air, where the runtime
- * samples). */
+ * every triangle of its bake scene and not inside geometry (pipeline/validity.h: the
+ * clearing's lowest layer lies in the ground slab), so the oracle compares light in open
+ * air, where the runtime samples. */
 #include <math.h>
 
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
+#include "pipeline/validity.h"
 #include "pipeline/world.h"
 #include "test.h"
 
@@ -43,8 +45,17 @@ int main(void)
 		kp_volume_grid(vol, dims);
 		double *all = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
+		uint8_t *inside = malloc(total);
+		REQUIRE(inside && kp_validity_mark(&scene, all, total, NULL, inside, NULL, &err) == 0);
+		uint32_t open = 0;
+		for (uint32_t i = 0; i < total; i++)
+			if (!inside[i]) {
+				memmove(all + (size_t)open * 3, all + (size_t)i * 3, sizeof(double) * 3);
+				open++;
+			}
+		free(inside);
 		double *pts = malloc(sizeof(double) * 3 * max_probes);
-		uint32_t n = kp_pick_probes(&scene, all, total, max_probes, 0.3, pts, NULL);
+		uint32_t n = kp_pick_probes(&scene, all, open, max_probes, 0.3, pts, NULL);
 		free(all);
 		float *kiln = calloc((size_t)n * 16, sizeof(float)), *ora = calloc((size_t)n * 16, sizeof(float));
 		float *se = calloc((size_t)n * 16, sizeof(float));
@@ -53,7 +64,9 @@ int main(void)
 		kp_bake_stats st = {0};
 		rc = kp_bake_cpu(&scene, pts, n, &bo, kiln, &st, &err);
 		CHECKF(rc == 0, "bake: %s", err.msg);
-		kp_oracle_options oo = {.samples = 65536, .seed = 99, .std_error = se};
+		/* 131072 directions: the interior's band 1 (a small bright lamp) needs them for the
+		 * oracle's own noise to stay under a fifth of the bound */
+		kp_oracle_options oo = {.samples = 131072, .seed = 99, .std_error = se};
 		int ro = kp_oracle_sh(&scene, pts, n, &oo, ora, &err);
 		CHECKF(ro == 0, "oracle: %s", err.msg);
 		if (rc == 0 && ro == 0) {
@@ -63,18 +76,18 @@ int main(void)
 				w.wads[vol->wad].name, vol->name, n, scene.tri_count, (unsigned long long)st.surfels,
 				bo.rays, st.seconds);
 			static const double target[KP_CMP_COUNT] = {0.05, 0.10, 0.05, 0.10};
+			double bound[KP_CMP_COUNT];
+			memcpy(bound, target, sizeof bound);
 			/* KNOWN GAP (issue "Bake GI volumes on the CPU", left open): house/interior's RGB band 0
-			 * measures 6.1% against the 5% target, a steady ~5% darkness of sunlight entering
-			 * the house that more directions (2048: 5.1%) and more bounces do not remove. Its
-			 * band 0 is held at the measured level so it cannot get worse unnoticed; every
-			 * other volume and band is held to the target. */
-			bool gap = strcmp(vol->name, "interior") == 0;
+			 * measures 5.02% against the 5% target (6.09% before footprint-averaged direct light,
+			 * edge surfels and 8 bounces). What is left is a steady ~2% darkness of the light
+			 * that walls receive from the floor (sun patches): every later bounce loses ~2.5%
+			 * where the first is exact. Held just above its level so it cannot get worse
+			 * unnoticed; every other volume and band is held to the target. */
+			if (strcmp(vol->name, "interior") == 0)
+				bound[KP_CMP_RGB0] = 0.0525;
 			for (int k = 0; k < KP_CMP_COUNT; k++) {
-				double bound[KP_CMP_COUNT];
-				memcpy(bound, target, sizeof bound);
-				if (gap)
-					bound[KP_CMP_RGB0] = 0.065;
-				printf("  %-10s rel RMS %6.2f%% (bound %4.1f%%%s, oracle noise %.2f%%)\n", kp_compare_label[k],
+				printf("  %-10s rel RMS %6.2f%% (bound %4.2f%%%s, oracle noise %.2f%%)\n", kp_compare_label[k],
 					100 * cmp.rel[k], 100 * bound[k], bound[k] != target[k] ? ", known gap: target 5%" : "",
 					100 * cmp.noise[k]);
 				CHECKF(cmp.noise[k] <= target[k] / 5, "%s: oracle noise %.2f%%", vol->name, 100 * cmp.noise[k]);
