@@ -13,8 +13,9 @@
 #include "index.h"
 #include "world.h"
 
-/* Bumped whenever a change to the baker or the output format changes output bytes. */
-#define KP_BAKER_VERSION "kiln-bake-1"
+/* Bumped whenever a change to the baker or the output format changes output bytes (2: the
+ * invalid-sample fill, footprint-averaged direct light, edge surfels, 8 bounces). */
+#define KP_BAKER_VERSION "kiln-bake-2"
 
 /* Hash of one instance as an input: its mesh's content hash, world transform and the flags
  * that change surfels. */
