@@ -223,29 +223,8 @@ static bool hit_tri(const float *tr, const float o[3], const float d[3], float t
 
 float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax)
 {
-	if (bvh->node_count == 0)
-		return tmax;
-	float inv[3] = {1.0f / d[0], 1.0f / d[1], 1.0f / d[2]};
-	uint32_t stack[STACK * 2 + 4];
-	int sp = 0;
-	stack[sp++] = 0;
-	float best = tmax;
-	while (sp > 0) {
-		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
-		if (!hit_box(n, o, inv, best))
-			continue;
-		if (n->count) {
-			for (uint32_t i = 0; i < n->count; i++) {
-				float t = ray_tri(bvh->tri + (size_t)(n->first + i) * 9, o, d);
-				if (t > 0 && t < best)
-					best = t;
-			}
-		} else {
-			stack[sp++] = n->first;
-			stack[sp++] = n->first + 1;
-		}
-	}
-	return best;
+	uint32_t tri;
+	return kp_bvh_closest(bvh, o, d, tmax, &tri);
 }
 
 float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
