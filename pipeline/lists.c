@@ -499,7 +499,7 @@ static inline int hit_better(const hit *a, const hit *b, int step)
 
 /* Whether (q1, q2) lies in the triangle with corners c (2 floats each), grown by a relative
  * hair so that rays along an edge two triangles share hit one of them. */
-static inline int in_tri(const float *c, double q1, double q2)
+static inline int in_tri_tol(const float *c, double q1, double q2, double rel)
 {
 	double x0 = c[0], y0 = c[1], x1 = c[2], y1 = c[3], x2 = c[4], y2 = c[5];
 	double a = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
@@ -512,21 +512,31 @@ static inline int in_tri(const float *c, double q1, double q2)
 		e1 = -e1;
 		e2 = -e2;
 	}
-	double tol = -1e-5 * a;
+	double tol = rel * a;
 	return e0 >= tol && e1 >= tol && e2 >= tol;
 }
 
+static inline int in_tri(const float *c, double q1, double q2)
+{
+	return in_tri_tol(c, q1, q2, -1e-5);
+}
+
 /* An edge surfel's footprint (surfel.h KP_SURFEL_EDGE) at (q1, q2) from its centre, already
- * within its grown square (half = hh, its cell's half size hh / 2): its own cell, and beyond
- * it the triangle's part of each neighbour cell whose centre lies outside the triangle (a
- * cell no grid point of the triangle stands for: the strip along the edge). */
+ * within its grown square (half = hh, its cell's half size hh / 2): the triangle's part of its
+ * own cell and of each neighbour cell whose centre lies outside the triangle (a cell no grid
+ * point of the triangle stands for: the strip along the edge). Nothing past the edge: a
+ * square reaching over an open edge narrowed every window and door by up to half a cell. A
+ * neighbour centre on the edge counts as outside (the triangle shrunk by a hair), so the
+ * fill rule giving that cell to the triangle across cannot leave this side's part bare. */
 static inline int edge_covers(const float *c, double hh, double q1, double q2)
 {
+	if (!in_tri(c, q1, q2))
+		return 0;
 	double h0 = 0.5 * hh;
 	if (fabs(q1) <= h0 && fabs(q2) <= h0)
 		return 1;
 	double s1 = q1 > h0 ? hh : q1 < -h0 ? -hh : 0, s2 = q2 > h0 ? hh : q2 < -h0 ? -hh : 0;
-	return in_tri(c, q1, q2) && !in_tri(c, s1, s2);
+	return !in_tri_tol(c, s1, s2, 1e-5);
 }
 
 /* The first footprint hit by the ray o + t w, t > eps, among the sorted keys [b, e) of one

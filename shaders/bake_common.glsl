@@ -118,7 +118,7 @@ bool is_edge(uint i)
 
 // pipeline/lists.c in_tri: whether (q1, q2) lies in surfel i's triangle grown by 1e-5 of
 // twice its area (so rays along an edge two triangles share hit one of them), in double.
-bool in_tri(uint i, float q1f, float q2f)
+bool in_tri_tol(uint i, float q1f, float q2f, double rel)
 {
 	vec4 c01 = scorner[i * 2u], c2 = scorner[i * 2u + 1u];
 	double x0 = c01.x, y0 = c01.y, x1 = c01.z, y1 = c01.w, x2 = c2.x, y2 = c2.y;
@@ -133,19 +133,27 @@ bool in_tri(uint i, float q1f, float q2f)
 		e1 = -e1;
 		e2 = -e2;
 	}
-	double tol = -1e-5lf * a;
+	double tol = rel * a;
 	return e0 >= tol && e1 >= tol && e2 >= tol;
 }
 
-// pipeline/lists.c edge_covers: an edge surfel's own cell, and beyond it (within its grown
-// square, half hh) the triangle's part of each neighbour cell whose centre is outside it.
+bool in_tri(uint i, float q1f, float q2f)
+{
+	return in_tri_tol(i, q1f, q2f, -1e-5lf);
+}
+
+// pipeline/lists.c edge_covers: the triangle's part of an edge surfel's own cell and (within
+// its grown square, half hh) of each neighbour cell whose centre is outside the triangle
+// shrunk by a hair.
 bool edge_covers(uint i, float hh, float q1, float q2)
 {
+	if (!in_tri(i, q1, q2))
+		return false;
 	float h0 = 0.5 * hh;
 	if (abs(q1) <= h0 && abs(q2) <= h0)
 		return true;
 	float s1 = q1 > h0 ? hh : q1 < -h0 ? -hh : 0.0, s2 = q2 > h0 ? hh : q2 < -h0 ? -hh : 0.0;
-	return in_tri(i, q1, q2) && !in_tri(i, s1, s2);
+	return !in_tri_tol(i, s1, s2, 1e-5lf);
 }
 
 // pipeline/lists.c first_hit: the first footprint hit by the ray o + t w, t > eps, among

@@ -411,7 +411,8 @@ static void closed_room_off_grid(double off)
 	printf("closed room %.3f m off the grid: %u points, worst band 0 error %.2e, sky worst %.2e mean %.2e\n",
 		off, n, worst, worst_a, mean_a);
 	/* a ray that grazes the line where two faces meet may still slip between them (one of the
-	 * 12,288 here: 0.0138 of sky at one point); the strips leaked 3.5% / 12.5% at worst */
+	 * 12,288 here: 0.0138 of sky at one point); the strips leaked 3.5% / 12.5% at worst
+	 * before edge surfels */
 	CHECKF(worst < 5e-3 && worst_a < 0.02 && mean_a < 1e-3, "room off the grid by %g: band 0 off by %.3g, sky %.3g",
 		off, worst, worst_a);
 	kp_bake_scene_free(&s);

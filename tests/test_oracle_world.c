@@ -1,7 +1,6 @@
 /* test_oracle_world.c - the CPU baker against the oracle path tracer on the sample world's GI
  * volumes (manifests/), with each volume's own settings (512 directions) and the metric of
- * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A,
- * except one known gap held just above its measured level (house/interior RGB band 0, below).
+ * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A.
  *
  * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
  * every triangle of its bake scene and not inside geometry (pipeline/validity.h: the
@@ -75,22 +74,11 @@ int main(void)
 			printf("%s/%s: %u probes, %u triangles, %llu surfels, %u directions, bake %.2f s\n",
 				w.wads[vol->wad].name, vol->name, n, scene.tri_count, (unsigned long long)st.surfels,
 				bo.rays, st.seconds);
-			static const double target[KP_CMP_COUNT] = {0.05, 0.10, 0.05, 0.10};
-			double bound[KP_CMP_COUNT];
-			memcpy(bound, target, sizeof bound);
-			/* KNOWN GAP (issue "Bake GI volumes on the CPU", left open): house/interior's RGB band 0
-			 * measures 5.02% against the 5% target (6.09% before footprint-averaged direct light,
-			 * edge surfels and 8 bounces). What is left is a steady ~2% darkness of the light
-			 * that walls receive from the floor (sun patches): every later bounce loses ~2.5%
-			 * where the first is exact. Held just above its level so it cannot get worse
-			 * unnoticed; every other volume and band is held to the target. */
-			if (strcmp(vol->name, "interior") == 0)
-				bound[KP_CMP_RGB0] = 0.0525;
+			static const double bound[KP_CMP_COUNT] = {0.05, 0.10, 0.05, 0.10};
 			for (int k = 0; k < KP_CMP_COUNT; k++) {
-				printf("  %-10s rel RMS %6.2f%% (bound %4.2f%%%s, oracle noise %.2f%%)\n", kp_compare_label[k],
-					100 * cmp.rel[k], 100 * bound[k], bound[k] != target[k] ? ", known gap: target 5%" : "",
-					100 * cmp.noise[k]);
-				CHECKF(cmp.noise[k] <= target[k] / 5, "%s: oracle noise %.2f%%", vol->name, 100 * cmp.noise[k]);
+				printf("  %-10s rel RMS %6.2f%% (bound %4.1f%%, oracle noise %.2f%%)\n", kp_compare_label[k],
+					100 * cmp.rel[k], 100 * bound[k], 100 * cmp.noise[k]);
+				CHECKF(cmp.noise[k] <= bound[k] / 5, "%s: oracle noise %.2f%%", vol->name, 100 * cmp.noise[k]);
 				CHECKF(cmp.rel[k] <= bound[k], "%s/%s %s: %.2f%% > %.0f%%", w.wads[vol->wad].name, vol->name,
 					kp_compare_label[k], 100 * cmp.rel[k], 100 * bound[k]);
 			}
