@@ -104,6 +104,19 @@ static void surfel_two_sided_and_material(void)
  * at y = 1; compares every plate surfel's irradiance with want() averaged, as direct.h defines
  * it, over the 4 x 4 points of the surfel's footprint square that lie on its own triangle
  * (the plate's diagonal z = x splits it), a point in the caster's shadow counting 0. */
+/* Surfels of s at 5 cm and their direct light (3 floats each, the caller frees). */
+static float *surfels_lit(const kp_bake_scene *s, kp_surfels *sf)
+{
+	kp_bvh bvh;
+	kf_error err;
+	REQUIRE(kp_surfelize(s, 0.05, 2, NULL, sf, &err) == 0);
+	REQUIRE(kp_bvh_build(s->tris, s->tri_count, &bvh, &err) == 0);
+	float *e = malloc(sizeof(float) * 3 * sf->count);
+	REQUIRE(e && kp_direct_light(s, &bvh, sf, 0.005, 2, NULL, e) == 0);
+	kp_bvh_free(&bvh);
+	return e;
+}
+
 typedef double (*want_fn)(const kp_bake_light *l, const float p[3]);
 
 static double inv_square(const kp_bake_light *l, const float p[3])
@@ -145,12 +158,7 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 	s.light_count = 1;
 	bs_region(&s, -3, -3, -3, 3, 3, 3);
 	kp_surfels sf;
-	kp_bvh bvh;
-	kf_error err;
-	REQUIRE(kp_surfelize(&s, 0.05, 2, NULL, &sf, &err) == 0);
-	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
-	float *e = malloc(sizeof(float) * 3 * sf.count);
-	REQUIRE(kp_direct_light(&s, &bvh, &sf, 0.005, 2, NULL, e) == 0);
+	float *e = surfels_lit(&s, &sf);
 	double worst = 0;
 	uint32_t shadowed = 0, shadow_wrong = 0, lit = 0, penumbra = 0;
 	for (uint32_t i = 0; i < sf.count; i++) {
@@ -194,7 +202,6 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 	if (caster)
 		CHECK(shadowed > 1000 && shadow_wrong == 0 && penumbra > 100);
 	free(e);
-	kp_bvh_free(&bvh);
 	kp_surfels_free(&sf);
 	kp_bake_scene_free(&s);
 }
@@ -221,12 +228,7 @@ static void direct_clip(void)
 	l->intensity = 5;
 	bs_region(&s, -3, -3, -3, 3, 3, 3);
 	kp_surfels sf;
-	kp_bvh bvh;
-	kf_error err;
-	REQUIRE(kp_surfelize(&s, 0.05, 2, NULL, &sf, &err) == 0);
-	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
-	float *e = malloc(sizeof(float) * 3 * sf.count);
-	REQUIRE(kp_direct_light(&s, &bvh, &sf, 0.005, 2, NULL, e) == 0);
+	float *e = surfels_lit(&s, &sf);
 	uint32_t floor = 0, edge = 0, wrong = 0;
 	for (uint32_t i = 0; i < sf.count; i++) {
 		if (sf.tri[i] >= floor_tris)
@@ -238,7 +240,6 @@ static void direct_clip(void)
 	printf("direct clip: %u floor surfels, %u reaching past the edge, %u not at 5 lux\n", floor, edge, wrong);
 	CHECK(floor > 6000 && edge >= 80 && wrong == 0);
 	free(e);
-	kp_bvh_free(&bvh);
 	kp_surfels_free(&sf);
 	kp_bake_scene_free(&s);
 }
