@@ -262,8 +262,6 @@ int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
 	return cell_lod(&lo, &s, spacing, level, ix, iy);
 }
 
-/* Counts (out == NULL) or writes from index base the surfels of triangle ti; returns the
- * count. */
 /* Triangle t's corners in the sampling plane's axes relative to the float position of q,
  * written to out->corner for surfels k .. k + sides - 1 (none when out is NULL); returns the
  * largest |coordinate|. */
@@ -285,6 +283,8 @@ static double tri_corners(const kp_bake_tri *t, const tri_setup *s, const double
 	return h;
 }
 
+/* Counts (out == NULL) or writes from index base the surfels of triangle ti; returns the
+ * count. */
 static uint32_t tri_raster(const kp_bake_scene *scene, const lod *lo, uint32_t ti,
 	double spacing, kp_surfels *out, uint32_t base)
 {

@@ -26,10 +26,11 @@ enum {
 	KP_SURFEL_AXIS_MASK = 3u << 3,
 	KP_SURFEL_EDGE = 1u << 5,      /* a grid surfel near its triangle's edge (its cell and the
 	                                  eight around it not wholly inside): half is the spacing
-	                                  (twice its cell's), and its footprint is its cell plus,
-	                                  within that grown square, the triangle's part of every
-	                                  neighbour cell whose centre lies outside the triangle: the
-	                                  strip up to the edge that no grid point's cell reaches */
+	                                  (twice its cell's), and its footprint is the triangle's
+	                                  part of its cell and, within that grown square, of every
+	                                  neighbour cell whose centre lies outside the triangle (the
+	                                  strip up to the edge that no grid point's cell reaches);
+	                                  nothing past the edge (pipeline/lists.c edge_covers) */
 };
 
 /* The world axis normal to surfel i's sampling plane. */
@@ -46,16 +47,17 @@ typedef struct kp_surfels {
 	float *half;     /* footprint: the surfel stands for the square |q[a] - pos[a]| <= half (a the
 	                    two axes of its sampling plane) lifted onto its plane; spacing / 2 for a
 	                    grid surfel, so one surface's footprints tile it without gaps or
-	                    overlaps (the list stage's exact ray test relies on that); for a
-	                    KP_SURFEL_CENTROID one with corners, the bound of its triangle below */
+	                    overlaps (the list stage's exact ray test relies on that); spacing for
+	                    a KP_SURFEL_EDGE one (clipped, see corner); for a KP_SURFEL_CENTROID
+	                    one with corners, the bound of its triangle below */
 	float *corner;   /* 6 per surfel, read only for a KP_SURFEL_CENTROID or KP_SURFEL_EDGE one
 	                    (may be NULL: then its square): its triangle's vertices in the sampling
 	                    plane's two axes relative to pos, (a1, a2) x 3. A centroid surfel's
 	                    footprint is the triangle itself, so a mesh of triangles smaller than a
 	                    cell stays watertight and a sliver (a thin edge face, a leg) occludes no
 	                    more than it covers; half is then the largest |coordinate| (a bound of
-	                    the footprint). An edge surfel's is its grown square within the
-	                    triangle. Without edge surfels, cells whose centre falls just outside a
+	                    the footprint). An edge surfel's is clipped to the triangle
+	                    (KP_SURFEL_EDGE). Without edge surfels, cells whose centre falls just outside a
 	                    triangle left a strip of up to half a cell along the edge uncovered: at
 	                    a floor meeting a wall off the grid, light leaked out through it (a box
 	                    room 3.7 cm off the grid: the bounce 5.6% dark) */
