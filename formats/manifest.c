@@ -536,11 +536,11 @@ out:
 static const char *const volume_keys[] = {
 	"name", "translation", "rotation", "scale", "matrix", "priority", "voxel_size",
 	"memory_budget", "memory_budget_mib", "variable_resolution", "compression",
-	"band0_float32", "bake",
+	"band0_float32", "bake", "indirection_cell", "max_block",
 };
 enum {
 	VK_NAME, VK_T, VK_R, VK_S, VK_M, VK_PRIORITY, VK_VOXEL, VK_BUDGET, VK_BUDGET_MIB,
-	VK_VARRES, VK_COMPRESSION, VK_BAND0, VK_BAKE, VK_COUNT
+	VK_VARRES, VK_COMPRESSION, VK_BAND0, VK_BAKE, VK_CELL, VK_MAXBLOCK, VK_COUNT
 };
 
 static void volume_init(kf_gi_volume *v)
@@ -548,6 +548,8 @@ static void volume_init(kf_gi_volume *v)
 	memset(v, 0, sizeof *v);
 	v->transform = kf_mat4_identity();
 	v->voxel_size = 1.0;
+	v->indirection_cell = 4.0;
+	v->max_block = 9;
 	v->memory_budget = 8u << 20;
 	v->compression = true;
 	kf_bake_settings_defaults(&v->bake);
@@ -631,6 +633,19 @@ static int parse_volume(ctx *c, const kf_json *o, kf_gi_volume *vol, const kf_js
 		case VK_BAKE:
 			if (parse_bake(c, v, &vol->bake))
 				return -1;
+			break;
+		case VK_CELL:
+			if (read_num(c, v, "indirection_cell", 0, true, &vol->indirection_cell))
+				return -1;
+			break;
+		case VK_MAXBLOCK:
+			if (read_int(c, v, "max_block", 2, 9, &n))
+				return -1;
+			if (n != 2 && n != 3 && n != 5 && n != 9)
+				return FAIL_AT(c, v, KF_ERR_SCHEMA,
+					"'max_block' must be 2, 3, 5 or 9 samples (1, 2, 4 or 8 intervals), got %lld",
+					(long long)n);
+			vol->max_block = (uint32_t)n;
 			break;
 		default:
 			return -1;

@@ -63,6 +63,9 @@ typedef struct kf_gi_volume {
 	double voxel_size;        /* metres per voxel, default 1.0 */
 	uint64_t memory_budget;   /* bytes for the SH textures, default 8 MiB */
 	bool variable_resolution; /* default false */
+	double indirection_cell;  /* variable resolution: indirection cell edge, metres, default 4 */
+	uint32_t max_block;       /* variable resolution: largest block edge in samples (2, 3, 5
+	                             or 9), default 9 */
 	bool compression;         /* band 1 as 8-bit min/max, default true */
 	bool band0_full_float;    /* band 0 as 32-bit float instead of half, default false */
 	kf_bake_settings bake;    /* per-volume overrides (only has_ fields apply) */

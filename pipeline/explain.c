@@ -53,6 +53,10 @@ char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi,
 	sb_printf(&lines, "S voxel_size %.17g\n", v->def.voxel_size);
 	sb_printf(&lines, "S memory_budget %llu\n", (unsigned long long)v->def.memory_budget);
 	sb_printf(&lines, "S variable_resolution %d\n", v->def.variable_resolution);
+	if (v->def.variable_resolution) {
+		sb_printf(&lines, "S indirection_cell %.17g\n", v->def.indirection_cell);
+		sb_printf(&lines, "S max_block %u\n", v->def.max_block);
+	}
 	sb_printf(&lines, "S compression %d\n", v->def.compression);
 	sb_printf(&lines, "S band0_full_float %d\n", v->def.band0_full_float);
 	sb_printf(&lines, "S rays %u\n", v->bake.rays);

@@ -78,6 +78,10 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	kp_hasher_f64(&h, "voxel_size", v->def.voxel_size);
 	kp_hasher_u64(&h, "budget", v->def.memory_budget);
 	kp_hasher_u64(&h, "varres", v->def.variable_resolution);
+	if (v->def.variable_resolution) { /* what only variable resolution reads */
+		kp_hasher_f64(&h, "indirection_cell", v->def.indirection_cell);
+		kp_hasher_u64(&h, "max_block", v->def.max_block);
+	}
 	kp_hasher_u64(&h, "compression", v->def.compression);
 	kp_hasher_u64(&h, "band0_float", v->def.band0_full_float);
 	kp_hasher_u64(&h, "rays", v->bake.rays);

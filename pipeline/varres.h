@@ -42,8 +42,9 @@
 #include "atlas.h"
 #include "bake.h"
 
-/* Indirection cell edge in metres (the seed: "usually 4 meters per voxel"); a constant, not
- * yet a manifest setting. */
+/* Indirection cell edge in metres by default (the seed: "usually 4 meters per voxel"); a
+ * volume's manifest sets its own with "indirection_cell", and its largest block with
+ * "max_block" (manifests/README.md). */
 #define KP_VARRES_CELL 4.0
 enum { KP_VARRES_MAX_K = 9, KP_VARRES_MIN_K = 2 };
 

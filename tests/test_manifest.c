@@ -148,6 +148,7 @@ static void make_full_text(void)
 		"     \"rotation\": [%.17g, %.17g, %.17g, %.17g],\n"
 		"     \"priority\": -3, \"voxel_size\": 0.5, \"memory_budget\": 1048576,\n"
 		"     \"variable_resolution\": true, \"compression\": false, \"band0_float32\": true,\n"
+		"     \"indirection_cell\": 2.5, \"max_block\": 5,\n"
 		"     \"bake\": {\"rays\": 256, \"margin\": 1.5, \"sky\": \"sky/night.exr\"}},\n"
 		"    {\"name\": \"cave\", \"memory_budget_mib\": 2.5}\n"
 		"  ],\n"
@@ -209,6 +210,7 @@ static void test_full(void)
 	check_mat(&rock->transform, &v->transform, "matrix form vs TRS form");
 	CHECK(v->priority == -3 && v->voxel_size == 0.5 && v->memory_budget == 1048576);
 	CHECK(v->variable_resolution && !v->compression && v->band0_full_float);
+	CHECK(v->indirection_cell == 2.5 && v->max_block == 5);
 	CHECK(v->bake.rays == 256 && v->bake.has_rays && v->bake.margin == 1.5 && v->bake.has_margin);
 	CHECK(v->bake.has_sky && !strcmp(v->bake.sky, "sky/night.exr"));
 	LOC_IS(v->bake.sky_loc, text, NULL, "\"sky/night.exr\"");
@@ -349,6 +351,12 @@ static void test_rejects(void)
 		"w.wad.json:4:20: 'rays' must be in 1..65536, got 65537", "");
 	reject(HEAD "  \"bake\": {\"bounces\": 65}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:23: 'bounces' must be in 0..64, got 65", "");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"max_block\": 4}]\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:45: 'max_block' must be 2, 3, 5 or 9 samples (1, 2, 4 or 8 intervals), got 4", "");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"max_block\": 17}]\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:45: 'max_block' must be in 2..9, got 17", "");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"indirection_cell\": 0}]\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:52: 'indirection_cell' must be > 0, got 0", "");
 	reject(HEAD "  \"bake\": {\"surfel_spacing\": 0}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:30: 'surfel_spacing' must be > 0, got 0", "");
 	reject(HEAD "  \"bake\": {\"margin\": -0.5}\n}", KF_ERR_SCHEMA,

@@ -1,7 +1,8 @@
 #!/bin/bash
 # What must not rebake: a light moved between places that do not reach a volume (only the
 # volume it leaves rebakes); a new sky (nothing rebakes, sky.json changes); a renamed file
-# with the same content. What must: a bake setting rebakes the volumes it applies to.
+# with the same content. What must: a bake setting rebakes the volumes it applies to, and so
+# does a variable-resolution setting.
 . "$(dirname "$0")/lib.sh"
 make_world
 cp "$KILN_SOURCE_DIR/manifests/sky/sky_day.exr" day.exr
@@ -46,4 +47,19 @@ grep -q 'setting rays: 16 -> 24' "$EVENTS" || fail "--explain does not name the 
 sed -i 's|"bounces": 1|"bounces": 2|' world.wad.json
 build_ok world.wad.json
 check_rebaked w/a w/b w/c
+
+# variable resolution's settings: the indirection cell edge shapes the grid (a 3 m box in 1 m
+# cells is 3 x 3 x 3), and a change to it rebakes that volume alone, named by --explain
+sed -i 's|{"name": "c", \(.*\)"voxel_size": 1.0}|{"name": "c", \1"voxel_size": 0.5, "variable_resolution": true, "indirection_cell": 1.0}|' world.wad.json
+grep -q '"indirection_cell": 1.0' world.wad.json || fail "test setup: sed did not apply"
+build_ok world.wad.json
+check_rebaked w/c
+kiln inspect out/w/c.kvol | grep -q "indirection: 3x3x3 cells" || fail "1 m cells: not 3x3x3"
+sed -i 's|"indirection_cell": 1.0|"indirection_cell": 1.5, "max_block": 2|' world.wad.json
+build_ok --explain world.wad.json
+check_rebaked w/c
+grep -q 'setting indirection_cell: 1 -> 1.5' "$EVENTS" || fail "--explain does not name indirection_cell"
+grep -q 'setting max_block: 9 -> 2' "$EVENTS" || fail "--explain does not name max_block"
+kiln inspect out/w/c.kvol | grep -q "indirection: 2x2x2 cells (8), blocks 2^3 8," ||
+  fail "1.5 m cells, blocks of at most 2^3: not 2x2x2 cells of 2^3"
 echo ok
