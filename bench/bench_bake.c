@@ -2,7 +2,8 @@
  * surfel x direction updates per second of the CPU baker; and, in the same run, the time the
  * Embree path tracer needs to reach the same error, with the ratio. Never pass/fail.
  *
- * Error is measured at up to 120 probe voxels (those at least 0.3 m from every triangle)
+ * Error is measured at up to 120 probe voxels (at least 0.3 m from every triangle and not
+ * inside geometry: kp_pick_probes)
  * against a reference path trace of 65536 samples per probe: kiln's band-0 relative RMS
  * (RGB and A together) e_k; then the path tracer with 64, 128, ... samples (another seed)
  * until its own error is <= e_k; its time per probe times the volume's voxel count is the
@@ -16,7 +17,7 @@
 #include <time.h>
 
 #include "../tests/oracle/compare.h"
-#include "sample_world.h"
+#include "../tests/sample_world.h"
 #include "../tests/oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
@@ -43,7 +44,7 @@ int main(int argc, char **argv)
 	kp_world w;
 	kp_index ix;
 	kf_error err = {0};
-	if (bench_load_sample_world("bench_bake", src, &w, &ix) != 0)
+	if (kp_load_sample_world("bench_bake", src, &w, &ix) != 0)
 		return 1;
 	printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs", "bake s",
 		"upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");

@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "oracle/scenes.h"
+#include "sample_world.h"
 #include "pipeline/bake.h"
 #include "pipeline/bake_vk.h"
 #include "pipeline/gather.h"
@@ -83,15 +84,10 @@ int main(int argc, char **argv)
 		run("sun court", &c.scene, c.points, c.point_count, &o);
 		kp_oracle_case_free(&c);
 	}
-	const char *src = getenv("KILN_SOURCE_DIR");
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
-	const char *m[1] = {path};
 	kp_world w;
+	kp_index ix;
 	kf_error err = {0};
-	if (kp_world_load(m, 1, NULL, &w, &err) == 0) {
-		kp_index ix;
-		kp_index_build(&w, &ix);
+	if (kp_load_sample_world("bench_bake_vk", getenv("KILN_SOURCE_DIR"), &w, &ix) == 0) {
 		for (uint32_t v = 0; v < w.volume_count; v++) {
 			kp_bake_scene scene;
 			if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
@@ -106,9 +102,7 @@ int main(int argc, char **argv)
 			kp_bake_scene_free(&scene);
 		}
 		kp_index_free(&ix);
-	} else {
-		printf("sample world: %s\n", err.msg);
+		kp_world_free(&w);
 	}
-	kp_world_free(&w);
 	return 0;
 }

@@ -19,11 +19,9 @@
 #include <string.h>
 
 #include "../tests/oracle/compare.h"
-#include "sample_world.h"
+#include "../tests/sample_world.h"
 #include "../tests/oracle/pathtracer.h"
-#include "formats/sampler.h"
 #include "pipeline/gather.h"
-#include "pipeline/validity.h"
 #include "pipeline/volbake.h"
 
 int main(int argc, char **argv)
@@ -33,7 +31,7 @@ int main(int argc, char **argv)
 	kp_world w;
 	kp_index ix;
 	kf_error err = {0};
-	if (bench_load_sample_world("bench_varres", src, &w, &ix) != 0)
+	if (kp_load_sample_world("bench_varres", src, &w, &ix) != 0)
 		return 1;
 	printf("%-18s %10s  %-44s %8s %8s   %-44s %8s %8s\n", "volume", "budget", "uniform", "b0", "b1",
 		"variable", "b0", "b1");
@@ -53,23 +51,9 @@ int main(int argc, char **argv)
 		uint32_t total = dims[0] * dims[1] * dims[2];
 		enum { CAND = 8192, PROBES = 400 };
 		double *all = malloc(sizeof(double) * 3 * CAND);
-		uint8_t *inside = malloc(CAND);
-		const double g = 1.22074408460575947536; /* R3: the plastic number's powers */
-		for (uint32_t i = 0; i < CAND; i++) {
-			double u[3] = {fmod(0.5 + (i + 1) / g, 1), fmod(0.5 + (i + 1) / (g * g), 1),
-				fmod(0.5 + (i + 1) / (g * g * g), 1)};
-			kf_vec3 p = kf_mat4_point(&vol->def.transform, kf_v3(2 * u[0] - 1, 2 * u[1] - 1, 2 * u[2] - 1));
-			all[3 * i] = p.x; all[3 * i + 1] = p.y; all[3 * i + 2] = p.z;
-		}
-		if (kp_validity_mark(&scene, all, CAND, NULL, inside, NULL, &err) != 0)
-			return 1;
-		uint32_t open = 0;
-		for (uint32_t i = 0; i < CAND; i++)
-			if (!inside[i])
-				memmove(all + 3 * open++, all + 3 * i, 3 * sizeof *all);
+		kp_box_r3_points(&vol->def.transform, CAND, all);
 		double *probes = malloc(sizeof(double) * 3 * PROBES);
-		uint32_t n = kp_pick_probes(&scene, all, open, PROBES, 0.3, probes, NULL);
-		free(inside);
+		uint32_t n = kp_pick_probes(&scene, all, CAND, PROBES, 0.3, probes, NULL);
 		float *ref = malloc(sizeof(float) * 16 * (n + 1)), *got = malloc(sizeof(float) * 16 * (n + 1));
 		kp_oracle_options oo = {.samples = 65536, .seed = 5};
 		if (kp_oracle_sh(&scene, probes, n, &oo, ref, &err) != 0)
@@ -93,20 +77,11 @@ int main(int argc, char **argv)
 					return 1;
 				}
 				kp_volume_bake_describe(&vb, desc[var], sizeof desc[var]);
-				kf_sampler s;
-				memset(&s, 0, sizeof s);
-				if (kf_sampler_add(&s, &vb.vol, &err) != 0) {
+				if (kp_sample_runtime(&vb.vol, probes, n, got, &err) != 0) {
 					fprintf(stderr, "sampler: %s\n", err.msg);
 					return 1;
 				}
-				for (uint32_t p = 0; p < n; p++) {
-					kf_gi_sample gs;
-					kf_sampler_sample(&s, kf_v3(probes[3 * p], probes[3 * p + 1], probes[3 * p + 2]),
-						kf_v3(0, 0, 0), 0, NULL, &gs);
-					memcpy(got + 16 * p, gs.sh, sizeof gs.sh);
-				}
 				kp_compare_bands(got, ref, n, res[var]);
-				kf_sampler_free(&s);
 				kp_volume_bake_free(&vb);
 			}
 			char id[128];

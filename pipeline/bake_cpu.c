@@ -58,13 +58,6 @@ typedef struct bake {
 	uint8_t *list_failed;  /* one per worker: a direction's list entries did not fit */
 } bake;
 
-static double now_seconds(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
 static void progress(const bake *b, const char *stage, uint64_t done, uint64_t total)
 {
 	if (b->opt->progress)
@@ -350,7 +343,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
 	kp_bake_stats *stats, kf_error *err)
 {
-	double t_start = now_seconds();
+	double t_start = kp_now_seconds();
 	kp_bake_options defaults;
 	memset(&defaults, 0, sizeof defaults);
 	if (!opt)
@@ -535,7 +528,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		stats->directions = rays;
 		stats->points = point_count;
 		stats->surfel_direction_updates = (uint64_t)S * rays * bounces;
-		stats->seconds = now_seconds() - t_start;
+		stats->seconds = kp_now_seconds() - t_start;
 	}
 	bake_free(&b);
 	return 0;

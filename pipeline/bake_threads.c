@@ -2,6 +2,7 @@
 #include "bake_threads.h"
 
 #include <pthread.h>
+#include <time.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <unistd.h>
@@ -87,4 +88,11 @@ int kp_parallel_for(uint32_t threads, uint64_t count, uint64_t block, kp_range_f
 	if (w != local) free(w);
 	if (tid != tid_local) free(tid);
 	return atomic_load(&sh.cancelled) ? 1 : 0;
+}
+
+double kp_now_seconds(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }

@@ -16,6 +16,9 @@ extern "C" {
 /* Work on items [begin, end) as worker `worker` (0 .. threads-1, for per-worker scratch). */
 typedef void (*kp_range_fn)(void *ctx, uint32_t worker, uint64_t begin, uint64_t end);
 
+/* Seconds on the monotonic clock (for stage timings and time-left estimates). */
+double kp_now_seconds(void);
+
 /* Number of threads to use for a request (0 = online cores), at least 1. */
 uint32_t kp_threads_resolve(uint32_t requested);
 

@@ -24,6 +24,7 @@
 #include <time.h>
 
 #include "bake_cpu.h"
+#include "bake_threads.h"
 #include "bvh.h"
 #include "lists.h"
 #include "sh.h"
@@ -95,13 +96,6 @@ typedef struct vkb {
 	float *area;               /* per surfel, for the bounce tail */
 	float *lprev[2];           /* outgoing radiance after the previous two passes */
 } vkb;
-
-static double now_seconds(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
 
 static void progress(const vkb *b, const char *stage, uint64_t done, uint64_t total)
 {
@@ -525,16 +519,8 @@ static void centroid_corners(vkb *b, const kp_bake_scene *scene, const kp_tri_se
 		double q[3];
 		for (int k = 0; k < 3; k++)
 			q[k] = (tr->p[0][k] + (double)tr->p[1][k] + tr->p[2][k]) / 3.0;
-		int a1 = s->ax, a2 = s->ay;
-		double h = 0;
 		float cr[8] = { 0 };
-		for (int v = 0; v < 3; v++) {
-			double c1 = (double)tr->p[v][a1] - (float)q[a1];
-			double c2 = (double)tr->p[v][a2] - (float)q[a2];
-			cr[v * 2] = (float)c1;
-			cr[v * 2 + 1] = (float)c2;
-			h = fmax(h, fmax(fabs(c1), fabs(c2)));
-		}
+		double h = kp_surfel_tri_corners(tr, s->ax, s->ay, q, cr);
 		cr[6] = 1.0f;
 		uint32_t sides = s->two_sided ? 2 : 1;
 		for (uint32_t sd = 0; sd < sides; sd++)
@@ -932,7 +918,7 @@ static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_ou
 static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	float *sh_out, kp_bake_stats *stats, kf_error *err)
 {
-	double t_start = now_seconds();
+	double t_start = kp_now_seconds();
 	const kp_bake_options *opt = b->opt;
 	const kf_aabb *r = &scene->region;
 	double spacing;
@@ -1058,7 +1044,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		stats->directions = rays;
 		stats->points = point_count;
 		stats->surfel_direction_updates = (uint64_t)b->S * rays * bounces;
-		stats->seconds = now_seconds() - t_start;
+		stats->seconds = kp_now_seconds() - t_start;
 	}
 	return 0;
 }

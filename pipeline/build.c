@@ -15,6 +15,7 @@
 
 #include "../formats/atomic_write.h"
 #include "bake.h"
+#include "bake_threads.h"
 #include "blend.h"
 #include "buildlog.h"
 #include "cache.h"
@@ -132,13 +133,6 @@ typedef struct ctx {
 	kp_build_result *res;
 } ctx;
 
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static void emit(ctx *c, kp_build_event *ev)
 {
 	if (c->opt->event)
@@ -153,7 +147,7 @@ static void on_progress(void *user, const char *stage, uint64_t done, uint64_t t
 	pthread_mutex_lock(&p->c->mu);
 	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->id, .key_hex = p->t->key_hex,
 		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total,
-		.seconds = now_s() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
+		.seconds = kp_now_seconds() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
 	emit(p->c, &ev);
 	pthread_mutex_unlock(&p->c->mu);
 }
@@ -172,7 +166,7 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 	const kp_volume *vol = &w->volumes[v];
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
-	prog pr = {c, t, now_s(), vol->bake.bounces};
+	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
 	kp_bake_options bo = {
 		.rays = vol->bake.rays,
 		.surfel_spacing = vol->bake.surfel_spacing,
@@ -211,7 +205,7 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 /* Runs one target: the cache first, else a bake. Called without the mutex. */
 static void run_target(ctx *c, target *t)
 {
-	double t0 = now_s();
+	double t0 = kp_now_seconds();
 	kf_error err = {0};
 	int rc;
 	char paths[NOUT][4096];
@@ -225,7 +219,7 @@ static void run_target(ctx *c, target *t)
 	int hit = rc == 0 ? kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, &err) : -1;
 	if (hit == KP_CACHE_HIT) {
 		pthread_mutex_lock(&c->mu);
-		t->seconds = now_s() - t0;
+		t->seconds = kp_now_seconds() - t0;
 		kp_build_event ev = {.kind = KP_BUILD_CACHED, .id = t->id, .key_hex = t->key_hex,
 			.index = t->index, .total = c->work_total, .seconds = t->seconds};
 		emit(c, &ev);
@@ -244,7 +238,7 @@ static void run_target(ctx *c, target *t)
 	} else
 		rc = -1;
 	pthread_mutex_lock(&c->mu);
-	t->seconds = now_s() - t0;
+	t->seconds = kp_now_seconds() - t0;
 	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->id,
 		.key_hex = t->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
 		.err = rc == 0 ? NULL : &err};

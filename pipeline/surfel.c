@@ -262,22 +262,26 @@ int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
 	return cell_lod(&lo, &s, spacing, level, ix, iy);
 }
 
-/* Triangle t's corners in the sampling plane's axes relative to the float position of q,
- * written to out->corner for surfels k .. k + sides - 1 (none when out is NULL); returns the
- * largest |coordinate|. */
-static double tri_corners(const kp_bake_tri *t, const tri_setup *s, const double q[3], kp_surfels *out,
-	uint32_t k, uint32_t sides)
+double kp_surfel_tri_corners(const kp_bake_tri *t, int a1, int a2, const double q[3], float corner[6])
 {
-	int a1 = s->ax, a2 = s->ay;
 	double h = 0;
-	float cr[6];
 	for (int v = 0; v < 3; v++) {
 		double c1 = (double)t->p[v][a1] - (float)q[a1];
 		double c2 = (double)t->p[v][a2] - (float)q[a2];
-		cr[v * 2] = (float)c1;
-		cr[v * 2 + 1] = (float)c2;
+		corner[v * 2] = (float)c1;
+		corner[v * 2 + 1] = (float)c2;
 		h = fmax(h, fmax(fabs(c1), fabs(c2)));
 	}
+	return h;
+}
+
+/* kp_surfel_tri_corners written to out->corner for surfels k .. k + sides - 1 (none when out
+ * is NULL); returns the largest |coordinate|. */
+static double tri_corners(const kp_bake_tri *t, const tri_setup *s, const double q[3], kp_surfels *out,
+	uint32_t k, uint32_t sides)
+{
+	float cr[6];
+	double h = kp_surfel_tri_corners(t, s->ax, s->ay, q, cr);
 	for (uint32_t sd = 0; out && sd < sides; sd++)
 		memcpy(out->corner + (size_t)(k + sd) * 6, cr, sizeof cr);
 	return h;

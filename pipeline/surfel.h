@@ -103,6 +103,12 @@ typedef struct kp_tri_setup {
 void kp_tri_prepare(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
 	kp_tri_setup *s);
 
+/* Triangle t's corners in the sampling plane's axes a1, a2 relative to the float position of
+ * q, (a1, a2) x 3 into corner (a centroid or edge surfel's footprint triangle: kp_surfels
+ * corner); returns the largest |coordinate|. The Vulkan baker's host setup uses it too, so
+ * both bakers have the same float corners. */
+double kp_surfel_tri_corners(const kp_bake_tri *t, int a1, int a2, const double q[3], float corner[6]);
+
 /* Far-surfel cells (kp_surfelize_far): level L cells are 2^L spacings wide, L <= MAX_LOD. */
 #define KP_SURFEL_MAX_LOD 8
 

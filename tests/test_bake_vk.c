@@ -28,6 +28,7 @@
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
 #include "pipeline/world.h"
+#include "sample_world.h"
 #include "test.h"
 #include "world_fixture.h"
 
@@ -228,20 +229,13 @@ static void cli(void)
 
 static void sample_world(void)
 {
-	const char *src = getenv("KILN_SOURCE_DIR");
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
-	const char *m[1] = { path };
 	kp_world w;
-	kf_error err = { 0 };
-	int rc = kp_world_load(m, 1, NULL, &w, &err);
-	CHECKF(rc == 0, "%s", err.msg);
-	if (rc) {
-		kp_world_free(&w);
-		return;
-	}
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	kf_error err = { 0 };
+	int rc = kp_load_sample_world("test_bake_vk", getenv("KILN_SOURCE_DIR"), &w, &ix);
+	CHECK(rc == 0);
+	if (rc)
+		return;
 	/* the smallest volume by region volume, every 7th voxel centre */
 	uint32_t best = 0;
 	double best_vol = INFINITY;

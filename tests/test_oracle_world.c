@@ -3,33 +3,27 @@
  * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A.
  *
  * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
- * every triangle of its bake scene and not inside geometry (pipeline/validity.h: the
- * clearing's lowest layer lies in the ground slab), so the oracle compares light in open
- * air, where the runtime samples. */
+ * every triangle of its bake scene and not inside geometry (kp_pick_probes; the clearing's
+ * lowest layer lies in the ground slab), so the oracle compares light in open air, where the
+ * runtime samples. */
 #include <math.h>
 
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
-#include "pipeline/validity.h"
 #include "pipeline/world.h"
+#include "sample_world.h"
 #include "test.h"
 
 int main(void)
 {
-	const char *src = getenv("KILN_SOURCE_DIR");
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
-	const char *m[1] = {path};
 	kp_world w;
-	kf_error err = {0};
-	int rc = kp_world_load(m, 1, NULL, &w, &err);
-	CHECKF(rc == 0, "%s", err.msg);
-	REQUIRE(rc == 0);
-	REQUIRE(w.volume_count == 4);
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	kf_error err = {0};
+	REQUIRE(kp_load_sample_world("test_oracle_world", getenv("KILN_SOURCE_DIR"), &w, &ix) == 0);
+	REQUIRE(w.volume_count == 4);
+	int rc;
 	/* under ASan (about ten times slower), the porch alone with 60 probes: the same code paths
 	 * and the same bounds, a fifth of the work */
 	bool small = getenv("KILN_ASAN") != NULL;
@@ -44,17 +38,9 @@ int main(void)
 		kp_volume_grid(vol, dims);
 		double *all = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
-		uint8_t *inside = malloc(total);
-		REQUIRE(inside && kp_validity_mark(&scene, all, total, NULL, inside, NULL, &err) == 0);
-		uint32_t open = 0;
-		for (uint32_t i = 0; i < total; i++)
-			if (!inside[i]) {
-				memmove(all + (size_t)open * 3, all + (size_t)i * 3, sizeof(double) * 3);
-				open++;
-			}
-		free(inside);
 		double *pts = malloc(sizeof(double) * 3 * max_probes);
-		uint32_t n = kp_pick_probes(&scene, all, open, max_probes, 0.3, pts, NULL);
+		uint32_t n = kp_pick_probes(&scene, all, total, max_probes, 0.3, pts, NULL);
+		REQUIRE(n > 0);
 		free(all);
 		float *kiln = calloc((size_t)n * 16, sizeof(float)), *ora = calloc((size_t)n * 16, sizeof(float));
 		float *se = calloc((size_t)n * 16, sizeof(float));

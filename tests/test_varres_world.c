@@ -12,33 +12,27 @@
  * (without the fill of pipeline/validity.h the variable side was 2-4x worse), and the gap is
  * printed; the issue's comparison is printed as "variable < uniform: no".
  *
- * Probes: as bench_varres, an R3 quasi-random sequence over the box, at least 0.3 m from
- * every triangle and not inside geometry. Under KILN_ASAN (about ten times slower) the small
+ * Probes: as bench_varres, an R3 quasi-random sequence over the box (kp_box_r3_points), at
+ * least 0.3 m from every triangle and not inside geometry (kp_pick_probes). Under KILN_ASAN
+ * (about ten times slower) the small
  * truck_lot volume with 120 probes instead of clearing with 400. */
 #include <math.h>
 
-#include "formats/sampler.h"
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
 #include "pipeline/bake_cpu.h"
 #include "pipeline/gather.h"
-#include "pipeline/validity.h"
 #include "pipeline/volbake.h"
+#include "sample_world.h"
 #include "test.h"
 
 int main(void)
 {
-	const char *src = getenv("KILN_SOURCE_DIR");
-	char path[4096];
-	snprintf(path, sizeof path, "%s/manifests/forest/forest.wad.json", src ? src : ".");
-	const char *m[1] = {path};
 	kp_world w;
-	kf_error err = {0};
-	int rc = kp_world_load(m, 1, NULL, &w, &err);
-	CHECKF(rc == 0, "%s", err.msg);
-	REQUIRE(rc == 0);
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	kf_error err = {0};
+	REQUIRE(kp_load_sample_world("test_varres_world", getenv("KILN_SOURCE_DIR"), &w, &ix) == 0);
+	int rc;
 	bool small = getenv("KILN_ASAN") != NULL;
 	const char *name = small ? "truck_lot" : "clearing";
 	/* measured (see the header): band 0 rel RMS of uniform / variable, bounds 1.25x */
@@ -52,21 +46,9 @@ int main(void)
 	kp_bake_scene scene;
 	REQUIRE(kp_gather_scene(&w, &ix, v, &scene, &err) == 0);
 	double *all = malloc(sizeof(double) * 3 * cand);
-	uint8_t *inside = malloc(cand);
-	const double g = 1.22074408460575947536;
-	for (uint32_t i = 0; i < cand; i++) {
-		double u[3] = {fmod(0.5 + (i + 1) / g, 1), fmod(0.5 + (i + 1) / (g * g), 1),
-			fmod(0.5 + (i + 1) / (g * g * g), 1)};
-		kf_vec3 p = kf_mat4_point(&vol->def.transform, kf_v3(2 * u[0] - 1, 2 * u[1] - 1, 2 * u[2] - 1));
-		all[3 * i] = p.x; all[3 * i + 1] = p.y; all[3 * i + 2] = p.z;
-	}
-	REQUIRE(kp_validity_mark(&scene, all, cand, NULL, inside, NULL, &err) == 0);
-	uint32_t open = 0;
-	for (uint32_t i = 0; i < cand; i++)
-		if (!inside[i])
-			memmove(all + 3 * open++, all + 3 * i, 3 * sizeof *all);
+	kp_box_r3_points(&vol->def.transform, cand, all);
 	double *probes = malloc(sizeof(double) * 3 * max_probes);
-	uint32_t n = kp_pick_probes(&scene, all, open, max_probes, 0.3, probes, NULL);
+	uint32_t n = kp_pick_probes(&scene, all, cand, max_probes, 0.3, probes, NULL);
 	REQUIRE(n == max_probes);
 	float *ref = malloc(sizeof(float) * 16 * n), *got = malloc(sizeof(float) * 16 * n);
 	kp_oracle_options oo = {.samples = 65536, .seed = 5};
@@ -91,21 +73,12 @@ int main(void)
 		CHECK(vb.filled > 0 && vb.filled <= vb.invalid);
 		char desc[256];
 		kp_volume_bake_describe(&vb, desc, sizeof desc); /* before the sampler takes vb.vol */
-		kf_sampler s;
-		memset(&s, 0, sizeof s);
-		REQUIRE(kf_sampler_add(&s, &vb.vol, &err) == 0);
-		for (uint32_t p = 0; p < n; p++) {
-			kf_gi_sample gs;
-			kf_sampler_sample(&s, kf_v3(probes[3 * p], probes[3 * p + 1], probes[3 * p + 2]),
-				kf_v3(0, 0, 0), 0, NULL, &gs);
-			memcpy(got + 16 * p, gs.sh, sizeof gs.sh);
-		}
+		REQUIRE(kp_sample_runtime(&vb.vol, probes, n, got, &err) == 0);
 		kp_compare_bands(got, ref, n, res[var]);
 		printf("%s at %llu bytes, %s: %s, %llu samples (%llu invalid, %llu filled): band 0 %.2f%%, "
 			"band 1 %.2f%%\n", name, (unsigned long long)budget, var ? "variable" : "uniform", desc,
 			(unsigned long long)vb.points, (unsigned long long)vb.invalid,
 			(unsigned long long)vb.filled, 100 * res[var][0], 100 * res[var][1]);
-		kf_sampler_free(&s);
 		kp_volume_bake_free(&vb);
 	}
 	printf("variable < uniform (band 0): %s (known gap, see the header)\n",
@@ -114,7 +87,7 @@ int main(void)
 		100 * measured_u);
 	CHECKF(res[1][0] <= 1.25 * measured_v, "variable band 0 %.2f%%, measured %.2f%%", 100 * res[1][0],
 		100 * measured_v);
-	free(all); free(inside); free(probes); free(ref); free(got);
+	free(all); free(probes); free(ref); free(got);
 	kp_bake_scene_free(&scene);
 	kp_index_free(&ix);
 	kp_world_free(&w);

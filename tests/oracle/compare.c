@@ -2,7 +2,11 @@
 #include "compare.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
+
+#include "../../formats/sampler.h"
+#include "../../pipeline/validity.h"
 
 const char *const kp_compare_label[KP_CMP_COUNT] = {"RGB band 0", "RGB band 1", "A band 0", "A band 1"};
 
@@ -79,23 +83,60 @@ out:;
 uint32_t kp_pick_probes(const kp_bake_scene *s, const double *points, uint32_t total, uint32_t max,
 	double min_dist, double *out, uint32_t *index_out)
 {
-	uint32_t n = 0;
-	if (total == 0)
-		return 0;
-	uint32_t stride = 7919 % total ? 7919 % total : 1;
-	for (uint32_t k = 0, i = 0; k < total && n < max; k++, i = (i + stride) % total) {
-		const double *p = points + 3 * (size_t)i;
+	/* the candidates outside geometry, in order, then the stride walk over those */
+	uint8_t *inside = malloc(total ? total : 1);
+	uint32_t *open = malloc(sizeof *open * (total ? total : 1));
+	kf_error err = {0};
+	uint32_t n = 0, m = 0;
+	if (inside && open && kp_validity_mark(s, points, total, NULL, inside, NULL, &err) == 0)
+		for (uint32_t i = 0; i < total; i++)
+			if (!inside[i])
+				open[m++] = i;
+	free(inside);
+	uint32_t stride = m && 7919 % m ? 7919 % m : 1;
+	for (uint32_t k = 0, i = 0; k < m && n < max; k++, i = (i + stride) % m) {
+		const double *p = points + 3 * (size_t)open[i];
 		bool ok = true;
 		for (uint32_t t = 0; t < s->tri_count && ok; t++)
 			ok = kp_point_tri_dist2(&s->tris[t], p) >= min_dist * min_dist;
 		if (ok) {
 			memcpy(out + 3 * (size_t)n, p, 3 * sizeof(double));
 			if (index_out)
-				index_out[n] = i;
+				index_out[n] = open[i];
 			n++;
 		}
 	}
+	free(open);
 	return n;
+}
+
+void kp_box_r3_points(const kf_mat4 *box, uint32_t n, double *out)
+{
+	const double g = 1.22074408460575947536; /* the plastic number: R3's powers */
+	for (uint32_t i = 0; i < n; i++) {
+		double u[3] = {fmod(0.5 + (i + 1) / g, 1), fmod(0.5 + (i + 1) / (g * g), 1),
+			fmod(0.5 + (i + 1) / (g * g * g), 1)};
+		kf_vec3 p = kf_mat4_point(box, kf_v3(2 * u[0] - 1, 2 * u[1] - 1, 2 * u[2] - 1));
+		out[3 * i] = p.x;
+		out[3 * i + 1] = p.y;
+		out[3 * i + 2] = p.z;
+	}
+}
+
+int kp_sample_runtime(kf_volume *vol, const double *points, uint32_t n, float *sh, kf_error *err)
+{
+	kf_sampler s;
+	memset(&s, 0, sizeof s);
+	if (kf_sampler_add(&s, vol, err) != 0)
+		return -1;
+	for (uint32_t p = 0; p < n; p++) {
+		kf_gi_sample gs;
+		kf_sampler_sample(&s, kf_v3(points[3 * p], points[3 * p + 1], points[3 * p + 2]), kf_v3(0, 0, 0), 0,
+			NULL, &gs);
+		memcpy(sh + 16 * (size_t)p, gs.sh, sizeof gs.sh);
+	}
+	kf_sampler_free(&s);
+	return 0;
 }
 
 void kp_compare_bands(const float *kiln, const float *ora, uint32_t n, double out[2])
