@@ -202,34 +202,89 @@ int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err)
 		return 0;
 	size_t cells = cell_count(v), n = kf_volume_voxels(v);
 	float *sb = malloc(cells * 24 * sizeof *sb + 1);
-	if (!sb)
+	uint32_t *owner = malloc(n * sizeof *owner + 1), *root = malloc(cells * sizeof *root + 1);
+	if (!sb || !owner || !root || cells >= UINT32_MAX) {
+		free(sb);
+		free(owner);
+		free(root);
 		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", v->name ? v->name : "");
-	for (int c = 1; c < 4; c++)
-		memset(v->tex[c], 0, n * 4);
+	}
+	/* cells whose blocks share texels (a variable-resolution volume's base cells share one
+	 * lattice) form one group with one scale and bias, so a shared texel has one meaning:
+	 * union-find over the texels' first owners */
+	for (size_t i = 0; i < n; i++)
+		owner[i] = UINT32_MAX;
+	for (size_t cell = 0; cell < cells; cell++)
+		root[cell] = (uint32_t)cell;
 	for (size_t cell = 0; cell < cells; cell++) {
 		uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
-		float *scale = sb + cell * 24, *bias = scale + 12;
-		for (int c = 1; c < 4; c++)
-			for (int ch = 0; ch < 4; ch++) {
-				float lo = INFINITY, hi = -INFINITY;
-				for (uint32_t l = 0; l < k; l++)
-					for (uint32_t j = 0; j < k; j++)
-						for (uint32_t i = 0; i < k; i++) {
-							float x = sh[block_texel(v, e, i, j, l) * 16 + c * 4 + ch];
-							lo = fminf(lo, x);
-							hi = fmaxf(hi, x);
-						}
-				bias[(c - 1) * 4 + ch] = lo;
-				scale[(c - 1) * 4 + ch] = hi - lo;
-				uint8_t *q = v->tex[c];
-				for (uint32_t l = 0; l < k; l++)
-					for (uint32_t j = 0; j < k; j++)
-						for (uint32_t i = 0; i < k; i++) {
-							size_t t = block_texel(v, e, i, j, l);
-							q[t * 4 + ch] = quantize(sh[t * 16 + c * 4 + ch], lo, hi - lo);
-						}
-			}
+		for (uint32_t l = 0; l < k; l++)
+			for (uint32_t j = 0; j < k; j++)
+				for (uint32_t i = 0; i < k; i++) {
+					size_t t = block_texel(v, e, i, j, l);
+					if (owner[t] == UINT32_MAX) {
+						owner[t] = (uint32_t)cell;
+						continue;
+					}
+					uint32_t a = owner[t], b = (uint32_t)cell;
+					while (root[a] != a)
+						a = root[a] = root[root[a]];
+					while (root[b] != b)
+						b = root[b] = root[root[b]];
+					if (a != b) /* the lower index is the root: deterministic */
+						root[a > b ? a : b] = a < b ? a : b;
+				}
 	}
+	for (size_t cell = 0; cell < cells; cell++) { /* flatten */
+		uint32_t a = (uint32_t)cell;
+		while (root[a] != a)
+			a = root[a];
+		root[cell] = a;
+	}
+	for (int c = 1; c < 4; c++)
+		memset(v->tex[c], 0, n * 4);
+	/* min/max per group (in its root's slot), then every cell takes its group's */
+	for (size_t cell = 0; cell < cells; cell++)
+		for (int q = 0; q < 12; q++) {
+			sb[cell * 24 + q] = -INFINITY;     /* max while gathering */
+			sb[cell * 24 + 12 + q] = INFINITY; /* min */
+		}
+	for (size_t cell = 0; cell < cells; cell++) {
+		uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
+		float *hi = sb + (size_t)root[cell] * 24, *lo = hi + 12;
+		for (uint32_t l = 0; l < k; l++)
+			for (uint32_t j = 0; j < k; j++)
+				for (uint32_t i = 0; i < k; i++) {
+					const float *x = sh + block_texel(v, e, i, j, l) * 16 + 4;
+					for (int q = 0; q < 12; q++) {
+						lo[q] = fminf(lo[q], x[q]);
+						hi[q] = fmaxf(hi[q], x[q]);
+					}
+				}
+	}
+	for (size_t cell = 0; cell < cells; cell++)
+		if (root[cell] == cell)
+			for (int q = 0; q < 12; q++) /* scale = max - min, bias = min */
+				sb[cell * 24 + q] -= sb[cell * 24 + 12 + q];
+	for (size_t cell = 0; cell < cells; cell++) {
+		if (root[cell] != cell)
+			memcpy(sb + cell * 24, sb + (size_t)root[cell] * 24, 24 * sizeof *sb);
+		uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
+		const float *scale = sb + cell * 24, *bias = scale + 12;
+		for (uint32_t l = 0; l < k; l++)
+			for (uint32_t j = 0; j < k; j++)
+				for (uint32_t i = 0; i < k; i++) {
+					size_t t = block_texel(v, e, i, j, l);
+					for (int c = 1; c < 4; c++) {
+						uint8_t *q = v->tex[c];
+						for (int ch = 0; ch < 4; ch++)
+							q[t * 4 + ch] = quantize(sh[t * 16 + c * 4 + ch],
+								bias[(c - 1) * 4 + ch], scale[(c - 1) * 4 + ch]);
+					}
+				}
+	}
+	free(owner);
+	free(root);
 	v->block_scale_bias = sb;
 	return 0;
 }

@@ -38,7 +38,10 @@ int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err);
  * texels, then, with UNORM band 1, min/max per block: v->block_scale_bias gets each cell's
  * scale and bias and its block's texels are quantised with them (a block's range is far
  * tighter than the volume's, and filtering never leaves a block, so affine decode stays
- * exact under hardware filtering). Texels no block claims store 0. */
+ * exact under hardware filtering). Cells whose blocks share texels (the base lattice of
+ * pipeline/varres.h, whose cells all read one set of texels) are one block here: they get
+ * the min/max over all their texels, so a shared texel decodes the same from every cell.
+ * Texels no block claims store 0. */
 int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err);
 
 /* The 16 floats atlas texel idx of cell's block decodes to, with that block's scale and bias

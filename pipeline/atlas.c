@@ -1,4 +1,5 @@
-/* atlas.c - first-fit packing of cubic blocks into sections, and the section grid search. */
+/* atlas.c - first-fit packing of cubic blocks into sections, and the search for the section
+ * grid (beside a reserved region, when there is one). */
 #include "atlas.h"
 
 #include <stdlib.h>
@@ -72,10 +73,59 @@ static int best_grid(uint32_t n, uint32_t S, uint32_t g[3])
 	return best_waste != UINT64_MAX;
 }
 
+/* Beside a region R at the origin: sections stacked on axis t past R, a x b of them across the
+ * other two axes (u < v), c = ceil(n / (a b)) deep; the atlas is max(R, grid) across and
+ * R[t] + c S along t. The least texels, then the smallest largest side, within the limits. */
+static int best_region_grid(uint32_t n, uint32_t S, const uint32_t R[3], uint32_t g[3],
+	uint32_t *axis, uint32_t dims[3])
+{
+	static const uint32_t lim[3] = {KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z};
+	uint64_t best = UINT64_MAX;
+	uint32_t best_max = UINT32_MAX;
+	for (uint32_t t = 0; t < 3; t++) {
+		uint32_t u = t == 0 ? 1 : 0, v = t == 2 ? 1 : 2;
+		for (uint32_t a = 1; a <= n && a * S <= lim[u]; a++)
+			for (uint32_t b = 1; b <= n && b * S <= lim[v]; b++) {
+				uint64_t c = (n + (uint64_t)a * b - 1) / ((uint64_t)a * b);
+				uint32_t d[3];
+				d[u] = a * S > R[u] ? a * S : R[u];
+				d[v] = b * S > R[v] ? b * S : R[v];
+				if (R[t] + c * S > lim[t])
+					continue;
+				d[t] = R[t] + (uint32_t)c * S;
+				uint64_t tex = (uint64_t)d[0] * d[1] * d[2];
+				uint32_t mx = d[0] > d[1] ? d[0] : d[1];
+				mx = mx > d[2] ? mx : d[2];
+				if (tex < best || (tex == best && mx < best_max)) {
+					best = tex;
+					best_max = mx;
+					g[u] = a; g[v] = b; g[t] = (uint32_t)c;
+					*axis = t;
+					memcpy(dims, d, sizeof d);
+				}
+				if (c == 1)
+					break; /* larger b only adds empty sections */
+			}
+	}
+	return best != UINT64_MAX;
+}
+
 int kp_atlas_pack(const uint8_t *k, uint32_t block_count, uint32_t section, kp_atlas *out,
 	kf_error *err)
 {
+	return kp_atlas_pack_region(NULL, k, block_count, section, out, err);
+}
+
+int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t block_count,
+	uint32_t section, kp_atlas *out, kf_error *err)
+{
 	memset(out, 0, sizeof *out);
+	if (region && region[0] && region[1] && region[2]) {
+		if (region[0] > KP_ATLAS_MAX_X || region[1] > KP_ATLAS_MAX_Y || region[2] > KP_ATLAS_MAX_Z)
+			return kf_fail(err, KF_ERR_LIMIT, "atlas: a %ux%ux%u region exceeds %ux%ux%u texels",
+				region[0], region[1], region[2], KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+		memcpy(out->region, region, sizeof out->region);
+	}
 	if (section < 1 || section > 32)
 		return kf_fail(err, KF_ERR_INTERNAL, "atlas section edge %u out of 1..32", section);
 	uint32_t S = section;
@@ -130,20 +180,37 @@ int kp_atlas_pack(const uint8_t *k, uint32_t block_count, uint32_t section, kp_a
 		memcpy(&out->offset[i * 3], pos, sizeof pos);
 		out->used += (uint64_t)k[i] * k[i] * k[i];
 	}
-	out->sections = nmaps ? nmaps : 1;
-	if (!best_grid(out->sections, S, out->grid)) {
-		kf_fail(err, KF_ERR_LIMIT, "atlas: %u sections of %u^3 exceed %ux%ux%u texels",
-			out->sections, S, KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
-		goto done;
+	uint64_t rt = (uint64_t)out->region[0] * out->region[1] * out->region[2];
+	uint32_t base[3] = {0, 0, 0}; /* where the section grid starts */
+	if (rt && nmaps == 0) { /* the region alone */
+		memcpy(out->dims, out->region, sizeof out->dims);
+		out->grid[0] = out->grid[1] = out->grid[2] = 0;
+	} else if (rt) {
+		out->sections = nmaps;
+		if (!best_region_grid(nmaps, S, out->region, out->grid, &out->region_axis, out->dims)) {
+			kf_fail(err, KF_ERR_LIMIT, "atlas: a %ux%ux%u region and %u sections of %u^3 exceed "
+				"%ux%ux%u texels", out->region[0], out->region[1], out->region[2], nmaps, S,
+				KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+			goto done;
+		}
+		base[out->region_axis] = out->region[out->region_axis];
+	} else {
+		out->sections = nmaps ? nmaps : 1;
+		if (!best_grid(out->sections, S, out->grid)) {
+			kf_fail(err, KF_ERR_LIMIT, "atlas: %u sections of %u^3 exceed %ux%ux%u texels",
+				out->sections, S, KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+			goto done;
+		}
+		for (int a = 0; a < 3; a++)
+			out->dims[a] = out->grid[a] * S;
 	}
-	for (int a = 0; a < 3; a++)
-		out->dims[a] = out->grid[a] * S;
+	out->used += rt;
 	out->texels = (uint64_t)out->dims[0] * out->dims[1] * out->dims[2];
 	for (uint32_t i = 0; i < block_count; i++) {
 		uint32_t s = sec_of[i];
-		out->offset[i * 3 + 0] += s % out->grid[0] * S;
-		out->offset[i * 3 + 1] += s / out->grid[0] % out->grid[1] * S;
-		out->offset[i * 3 + 2] += s / out->grid[0] / out->grid[1] * S;
+		out->offset[i * 3 + 0] += base[0] + s % out->grid[0] * S;
+		out->offset[i * 3 + 1] += base[1] + s / out->grid[0] % out->grid[1] * S;
+		out->offset[i * 3 + 2] += base[2] + s / out->grid[0] / out->grid[1] * S;
 	}
 	rc = 0;
 done:

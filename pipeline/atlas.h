@@ -4,7 +4,11 @@
  * first section position where they fit (first fit over an occupancy map, so every section is
  * filled as tightly as the remaining blocks allow); then the sections are arranged as an
  * a x b x c grid, searched over every (a, b, c) for the least waste. A block never straddles
- * two sections, so it stays contiguous in the texture. */
+ * two sections, so it stays contiguous in the texture.
+ *
+ * A region can be reserved at the atlas origin (variable resolution's shared base lattice,
+ * pipeline/varres.h, which may be larger than a section): the sections then stack beside it
+ * along one axis, the axis and the grid across it searched for the fewest texels. */
 #ifndef KILN_ATLAS_H
 #define KILN_ATLAS_H
 
@@ -22,7 +26,9 @@ typedef struct kp_atlas {
 	uint32_t dims[3];        /* atlas texels per axis = grid * section */
 	uint32_t *offset;        /* per block: x, y, z of its texel (0,0,0) in the atlas (3 each) */
 	uint32_t block_count;
-	uint64_t used;           /* texels claimed by blocks (sum of k^3) */
+	uint32_t region[3];      /* the reserved region at the origin (0 when none) */
+	uint32_t region_axis;    /* with a region: the axis the sections stack along, past it */
+	uint64_t used;           /* texels claimed: the region, then blocks (sum of k^3) */
 	uint64_t texels;         /* dims product */
 } kp_atlas;
 
@@ -31,6 +37,12 @@ typedef struct kp_atlas {
  * would exceed KP_ATLAS_MAX_*). Free with kp_atlas_free. */
 int kp_atlas_pack(const uint8_t *k, uint32_t block_count, uint32_t section, kp_atlas *out,
 	kf_error *err);
+
+/* The same with region (NULL or a zero edge: none) reserved at texels [0, region): the
+ * blocks' sections stack past it along region_axis; grid is then the sections' grid beside it
+ * (0 when there are no blocks: the atlas is the region). */
+int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t block_count,
+	uint32_t section, kp_atlas *out, kf_error *err);
 
 /* Fraction of the atlas no block claims: 1 - used / texels. */
 double kp_atlas_waste(const kp_atlas *a);
