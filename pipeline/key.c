@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "gather.h"
+#include "varres.h"
 
 kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in)
 {
@@ -79,6 +80,7 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	kp_hasher_u64(&h, "budget", v->def.memory_budget);
 	kp_hasher_u64(&h, "varres", v->def.variable_resolution);
 	if (v->def.variable_resolution) { /* what only variable resolution reads */
+		kp_hasher_str(&h, "varres_layout", KP_VARRES_LAYOUT_VERSION);
 		kp_hasher_f64(&h, "indirection_cell", v->def.indirection_cell);
 		kp_hasher_u64(&h, "max_block", v->def.max_block);
 	}

@@ -7,7 +7,7 @@
 /* The 16 floats of sample (i, j, l) of cell c's block. */
 static float *sample(const kp_varres *vr, float *sh, uint32_t c, uint32_t i, uint32_t j, uint32_t l)
 {
-	const uint32_t *o = &vr->atlas.offset[c * 3], *d = vr->atlas.dims;
+	const uint32_t *o = &vr->offset[c * 3], *d = vr->atlas.dims;
 	return sh + (((size_t)(o[2] + l) * d[1] + o[1] + j) * d[0] + o[0] + i) * 16;
 }
 

@@ -31,7 +31,7 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
 		const double *c = &transform->m[a * 4];
 		double len = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
 		double n = ceil(len / cell_size - 1e-9);
-		cells[a] = n < 1 ? 1 : n > 1024 ? 1024 : (uint32_t)n;
+		cells[a] = n < 1 ? 1 : n > 1023 ? 1023 : (uint32_t)n; /* the lattice at k = 2: <= 1024 texels */
 		cell_len[a] = len / cells[a];
 	}
 }
@@ -129,59 +129,202 @@ static uint64_t cube(uint64_t k) { return k * k * k; }
 
 /* The section edge when not searched: the option (at least the largest block), else 32 as
  * in the seed. */
-static uint32_t pick_section(const kp_varres_options *opt, uint32_t max_k, uint64_t budget_texels)
+static uint32_t pick_section(const kp_varres_options *opt, uint32_t max_k)
 {
-	(void)budget_texels;
 	if (opt && opt->section)
 		return opt->section < max_k ? max_k : opt->section > 32 ? 32 : opt->section;
 	return 32;
 }
 
-/* Packs the layout of the first m promotions of seq (cells in greedy order) into out->atlas;
- * returns 1 when it fits vox_budget texels, 0 when not, -1 on error. */
+/* The base lattice's texels per axis: nc (base_k - 1) + 1 (0 when over the atlas limit). */
+static void lattice_dims(const uint32_t nc[3], uint32_t base_k, uint32_t L[3])
+{
+	static const uint32_t lim[3] = {KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z};
+	for (int a = 0; a < 3; a++) {
+		uint64_t t = (uint64_t)nc[a] * (base_k - 1) + 1;
+		L[a] = t > lim[a] ? 0 : (uint32_t)t;
+	}
+}
+
+static uint64_t lattice_texels(const uint32_t nc[3], uint32_t base_k)
+{
+	uint32_t L[3];
+	lattice_dims(nc, base_k, L);
+	return L[0] && L[1] && L[2] ? (uint64_t)L[0] * L[1] * L[2] : UINT64_MAX;
+}
+
+/* Packs out->k (every cell at out->base_k or above) with section edge S: the base lattice as
+ * the atlas's reserved region at the origin, one private k^3 block per promoted cell in the
+ * sections beside it (pipeline/atlas.h); out->offset (per cell) = its block's texel (0,0,0):
+ * a base cell's is its corner in the lattice, shared with its neighbours. 0 or -1 (err). */
+static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
+{
+	const uint32_t *nc = out->cells;
+	uint32_t bk = out->base_k, n = out->cell_count, L[3], items = 0;
+	lattice_dims(nc, bk, L);
+	for (uint32_t c = 0; c < n; c++)
+		items += out->k[c] > bk;
+	uint8_t *kp = malloc((size_t)items + 1);
+	uint32_t *off = realloc(out->offset, sizeof *off * 3 * ((size_t)n + 1));
+	if (off)
+		out->offset = off;
+	kp_atlas_free(&out->atlas);
+	if (!kp || !off) {
+		free(kp);
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+	}
+	uint32_t it = 0;
+	for (uint32_t c = 0; c < n; c++)
+		if (out->k[c] > bk)
+			kp[it++] = out->k[c];
+	int rc = kp_atlas_pack_region(L, kp, items, S, &out->atlas, err);
+	free(kp);
+	if (rc != 0)
+		return -1;
+	it = 0;
+	for (uint32_t c = 0; c < n; c++) {
+		uint32_t ci[3] = {c % nc[0], c / nc[0] % nc[1], c / nc[0] / nc[1]};
+		if (out->k[c] > bk) {
+			memcpy(&off[c * 3], &out->atlas.offset[it * 3], 3 * sizeof *off);
+			it++;
+			continue;
+		}
+		for (int a = 0; a < 3; a++)
+			off[c * 3 + a] = ci[a] * (bk - 1);
+	}
+	return 0;
+}
+
+/* Packs the layout of the first m promotions of seq (cells in greedy order, from every cell
+ * at out->base_k); returns 1 when it fits vox_budget texels, 0 when not, -1 on error. */
 static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_varres_options *o,
 	uint64_t vox_budget, kf_error *err)
 {
-	uint32_t n = out->cell_count, kmax = KP_VARRES_MIN_K;
+	uint32_t n = out->cell_count, kmax = out->base_k;
 	for (uint32_t c = 0; c < n; c++)
-		out->k[c] = KP_VARRES_MIN_K;
+		out->k[c] = (uint8_t)out->base_k;
 	for (uint32_t i = 0; i < m; i++)
 		out->k[seq[i]] = (uint8_t)kp_varres_next_k(out->k[seq[i]]);
 	for (uint32_t c = 0; c < n; c++)
 		kmax = out->k[c] > kmax ? out->k[c] : kmax;
-	kp_atlas_free(&out->atlas);
 	if ((o && o->section) || vox_budget >= 8 * cube(32))
-		return kp_atlas_pack(out->k, n, pick_section(o, kmax, vox_budget), &out->atlas, err) != 0 ?
-			-1 : out->atlas.texels <= vox_budget;
+		return pack_layout(out, pick_section(o, kmax), err) != 0 ? -1 :
+			out->atlas.texels <= vox_budget;
 	/* a budget of fewer than 8 sections of 32^3: one partly filled 32^3 section would eat most
 	 * of it, so smaller section edges (each holding the largest block) are tried and the
 	 * smallest atlas kept */
 	static const uint32_t edges[] = {2, 3, 4, 5, 6, 8, 9, 10, 12, 15, 16, 18, 20, 24, 25, 27, 30, 32};
+	uint32_t best = 0;
+	uint64_t best_texels = UINT64_MAX;
 	for (size_t e = 0; e < sizeof edges / sizeof edges[0]; e++) {
 		if (edges[e] < kmax)
 			continue;
-		kp_atlas a;
-		if (kp_atlas_pack(out->k, n, edges[e], &a, err) != 0) {
-			kp_atlas_free(&out->atlas);
+		if (pack_layout(out, edges[e], err) != 0)
 			return -1;
-		}
-		if (out->atlas.texels == 0 || a.texels < out->atlas.texels) {
-			kp_atlas_free(&out->atlas);
-			out->atlas = a;
-		} else {
-			kp_atlas_free(&a);
+		if (out->atlas.texels < best_texels) {
+			best_texels = out->atlas.texels;
+			best = edges[e];
 		}
 	}
+	if (pack_layout(out, best, err) != 0)
+		return -1;
 	return out->atlas.texels <= vox_budget;
 }
 
-/* One allocation at a given cell grid: returns 0 (fits), 1 (even all-2^3 blocks do not pack
- * into the budget at this grid) or -1 (err).
+/* The greedy order from every cell at base_k (out->cells, cell_len, distance set): seq[] the
+ * promoted cells in order, *ns their count, *fits the longest prefix whose blocks alone fit
+ * vox_budget (the base lattice plus every promoted cell's private block) and
+ * *err_fits the estimated error after it. Returns 0, or -1 when even the base lattice does
+ * not fit. */
+static int greedy_order(kp_varres *out, uint32_t base_k, const kp_varres_options *o,
+	uint32_t max_k, uint64_t vox_budget, heap_item *heap, uint32_t *seq, uint32_t *ns_out,
+	uint32_t *fits, double *err_fits)
+{
+	uint32_t n = out->cell_count;
+	uint64_t total = lattice_texels(out->cells, base_k);
+	if (total > vox_budget)
+		return -1;
+	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
+	const double *cl = out->cell_len;
+	/* a promotion is allowed within max_k while the block it replaces is still coarser than
+	 * the authored spacing: so the finest level reaches at least the authored resolution (a
+	 * 3.9 m cell at 0.5 m voxels gets 9^3 blocks, 0.49 m, not 5^3 at 0.98 m), never a level
+	 * finer than needed for it */
+#define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, ((kk) - 1) / 2 + 1) > min_h * (1 + 1e-9))
+#define ERR(c, kk) kp_varres_error(spacing(cl, (kk)), out->distance[(c)])
+	/* texels a step from k0 to k1 adds: the whole private block when leaving the lattice */
+#define COST(k0, k1) ((k0) == base_k ? cube(k1) : cube(k1) - cube(k0))
+	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
+	 * option (it spreads the budget as cheap steps over every cell near any surface) */
+#define GAIN(c, k0, k1) ((ERR(c, k0) - ERR(c, k1)) / (o->gain_per_byte ? (double)COST(k0, k1) : 1.0))
+	uint32_t hn = 0, ns = 0;
+	double e = 0;
+	for (uint32_t c = 0; c < n; c++) {
+		out->k[c] = (uint8_t)base_k;
+		e += ERR(c, base_k);
+		uint32_t nk = kp_varres_next_k(base_k);
+		if (ALLOWED(nk))
+			heap_push(heap, &hn, (heap_item){GAIN(c, base_k, nk), c});
+	}
+	*fits = 0;
+	*err_fits = e;
+	while (hn > 0) {
+		heap_item it = heap_pop(heap, &hn);
+		uint32_t c = it.cell, k = out->k[c], nk = kp_varres_next_k(k);
+		total += COST(k, nk);
+		e += ERR(c, nk) - ERR(c, k);
+		out->k[c] = (uint8_t)nk;
+		seq[ns++] = c;
+		if (total <= vox_budget) {
+			*fits = ns;
+			*err_fits = e;
+		}
+		uint32_t nnk = kp_varres_next_k(nk);
+		if (ALLOWED(nnk))
+			heap_push(heap, &hn, (heap_item){GAIN(c, nk, nnk), c});
+	}
+	*ns_out = ns;
+	return 0;
+}
+
+/* The longest prefix of seq[0 .. fits) whose packed atlas fits vox_budget (a binary search:
+ * packing only grows with the prefix): 1 with *lo and out laid out at it, 0 when not even
+ * the empty prefix (the lattice alone) fits, -1 on error. */
+static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
+	const kp_varres_options *o, uint64_t vox_budget, uint32_t *lo_out, kf_error *err)
+{
+	uint32_t lo = 0, hi = fits;
+	int r = try_prefix(out, seq, hi, o, vox_budget, err);
+	if (r != 0) {
+		*lo_out = hi;
+		return r;
+	}
+	r = try_prefix(out, seq, 0, o, vox_budget, err);
+	if (r <= 0)
+		return r;
+	while (hi - lo > 1) {
+		uint32_t mid = lo + (hi - lo) / 2;
+		r = try_prefix(out, seq, mid, o, vox_budget, err);
+		if (r < 0)
+			return -1;
+		if (r)
+			lo = mid;
+		else
+			hi = mid;
+	}
+	*lo_out = lo;
+	return try_prefix(out, seq, lo, o, vox_budget, err) == 1 ? 1 : -1;
+}
+
+/* One allocation at a given cell grid: returns 0 (fits), 1 (even the coarsest lattice does
+ * not fit the budget at this grid) or -1 (err).
  *
- * The greedy order is computed once, without the budget: the max-heap hands out promotions
- * by error cut per byte until every cell is at its largest block. The layout is then the
- * longest prefix of that order whose packed atlas fits the budget (a binary search over
- * prefixes, each one packed: the section waste is known only after packing). */
+ * Every base level (the k every cell starts at, its samples one shared lattice) that the
+ * budget holds gets its greedy order, computed once without the budget: the max-heap hands
+ * out promotions until every cell is at its largest block. Its layout is the longest prefix
+ * of that order whose packed atlas fits the budget (a binary search over prefixes, each one
+ * packed: the section waste is known only after packing), and the base level whose layout
+ * has the least estimated error is taken. */
 static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *distance,
 	const kp_varres_options *o, uint32_t max_k, kp_varres *out, kf_error *err)
 {
@@ -197,19 +340,20 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	out->promotions = out->demotions = 0;
 	free(out->k);
 	free(out->distance);
+	free(out->offset);
+	out->offset = NULL;
 	kp_atlas_free(&out->atlas);
 	out->k = malloc(n);
 	out->distance = malloc(sizeof *out->distance * n);
 	heap_item *heap = malloc(sizeof *heap * n);
 	uint32_t *seq = malloc(sizeof *seq * (3 * (size_t)n + 1)); /* at most 3 steps a cell */
-	uint64_t *used = malloc(sizeof *used * (3 * (size_t)n + 1));
 	int rc = -1;
-	if (!out->k || !out->distance || !heap || !seq || !used) {
+	if (!out->k || !out->distance || !heap || !seq) {
 		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
 		goto done;
 	}
 	rc = 1;
-	if ((uint64_t)n * (cube(KP_VARRES_MIN_K) * bpv + 4) > out->budget)
+	if (4ull * n >= out->budget)
 		goto done;
 	/* a merged cell takes the smallest distance of the cells it covers: the nearest surface
 	 * is what makes the parallax large */
@@ -222,87 +366,65 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 				float d = distance[((size_t)l * cells_in[1] + j) * cells_in[0] + i];
 				out->distance[c] = fminf(out->distance[c], d);
 			}
-	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
-	const double *cl = out->cell_len;
-	/* a promotion is allowed within max_k while the block it replaces is still coarser than
-	 * the authored spacing: so the finest level reaches at least the authored resolution (a
-	 * 3.9 m cell at 0.5 m voxels gets 9^3 blocks, 0.49 m, not 5^3 at 0.98 m), never a level
-	 * finer than needed for it */
-#define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, ((kk) - 1) / 2 + 1) > min_h * (1 + 1e-9))
-#define ERR(c, kk) kp_varres_error(spacing(cl, (kk)), out->distance[(c)])
-	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
-	 * option (it spreads the budget as cheap 2 -> 3 steps over every cell near any surface) */
-#define GAIN(c, k0, k1) ((ERR(c, k0) - ERR(c, k1)) / (o->gain_per_byte ? \
-	(double)(cube(k1) - cube(k0)) : 1.0))
 	uint64_t vox_budget = (out->budget - 4ull * n) / bpv; /* texels the atlas may hold */
-	uint32_t hn = 0, ns = 0;
-	for (uint32_t c = 0; c < n; c++) {
-		out->k[c] = KP_VARRES_MIN_K;
-		uint32_t nk = kp_varres_next_k(KP_VARRES_MIN_K);
-		if (ALLOWED(nk))
-			heap_push(heap, &hn, (heap_item){GAIN(c, KP_VARRES_MIN_K, nk), c});
-	}
-	uint64_t total = (uint64_t)n * cube(KP_VARRES_MIN_K);
-	uint32_t fits_sum = 0; /* the longest prefix whose blocks alone fit */
-	while (hn > 0) {
-		heap_item it = heap_pop(heap, &hn);
-		uint32_t c = it.cell, k = out->k[c], nk = kp_varres_next_k(k);
-		total += cube(nk) - cube(k);
-		out->k[c] = (uint8_t)nk;
-		seq[ns] = c;
-		used[ns++] = total;
-		if (total <= vox_budget)
-			fits_sum = ns;
-		uint32_t nnk = kp_varres_next_k(nk);
-		if (ALLOWED(nnk))
-			heap_push(heap, &hn, (heap_item){GAIN(c, nk, nnk), c});
-	}
-	/* binary search: lo always packs within the budget */
-	uint32_t lo = 0, hi = fits_sum;
-	int r = try_prefix(out, seq, hi, o, vox_budget, err);
-	if (r < 0) {
-		rc = -1;
-		goto done;
-	}
-	if (r == 1) {
-		lo = hi;
-	} else {
-		r = try_prefix(out, seq, 0, o, vox_budget, err);
-		if (r <= 0) {
-			rc = r < 0 ? -1 : 1; /* all blocks at 2^3 and still over: a coarser grid */
-			goto done;
-		}
-		while (hi - lo > 1) {
-			uint32_t mid = lo + (hi - lo) / 2;
-			r = try_prefix(out, seq, mid, o, vox_budget, err);
-			if (r < 0) {
-				rc = -1;
-				goto done;
-			}
-			if (r)
-				lo = mid;
-			else
-				hi = mid;
-		}
-		if (try_prefix(out, seq, lo, o, vox_budget, err) != 1) {
+	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
+	/* every base level the budget holds: its greedy order, its longest prefix that packs;
+	 * the least estimated error after packing wins (ties: the coarser) */
+	uint32_t best_k = 0, best_lo = 0, best_fits = 0;
+	double best_err = INFINITY;
+	const double *cl = out->cell_len;
+	for (uint32_t bk = KP_VARRES_MIN_K; bk != 0 && bk <= max_k; bk = kp_varres_next_k(bk)) {
+		/* a base finer than the authored spacing needs is never taken (as for promotions) */
+		if (bk != KP_VARRES_MIN_K && !(spacing(cl, (bk - 1) / 2 + 1) > min_h * (1 + 1e-9)))
+			break;
+		if (o->base_k && bk != o->base_k)
+			continue;
+		uint32_t ns, fits, lo;
+		double e;
+		out->base_k = bk;
+		if (greedy_order(out, bk, o, max_k, vox_budget, heap, seq, &ns, &fits, &e) != 0)
+			break; /* finer bases cost more */
+		int r = longest_packing(out, seq, fits, o, vox_budget, &lo, err);
+		if (r < 0) {
 			rc = -1;
 			goto done;
 		}
+		if (r == 0)
+			continue; /* the lattice alone does not pack */
+		e = 0;
+		for (uint32_t c = 0; c < n; c++)
+			e += ERR(c, out->k[c]);
+		if (e < best_err) {
+			best_err = e;
+			best_k = bk;
+			best_lo = lo;
+			best_fits = fits;
+		}
 	}
-	out->promotions = lo;
-	out->demotions = fits_sum - lo;
-	out->error = 0;
-	for (uint32_t c = 0; c < n; c++)
-		out->error += ERR(c, out->k[c]);
+	if (best_k) {
+		uint32_t ns, fits;
+		double e;
+		out->base_k = best_k;
+		greedy_order(out, best_k, o, max_k, vox_budget, heap, seq, &ns, &fits, &e);
+		if (try_prefix(out, seq, best_lo, o, vox_budget, err) != 1) {
+			rc = -1;
+			goto done;
+		}
+		out->promotions = best_lo;
+		out->demotions = best_fits - best_lo;
+		out->error = best_err;
+		out->bytes = out->atlas.texels * bpv + 4ull * n;
+		rc = 0;
+		goto done;
+	}
+	rc = 1; /* no base level packs within the budget: a coarser grid */
 #undef ALLOWED
 #undef ERR
+#undef COST
 #undef GAIN
-	out->bytes = out->atlas.texels * bpv + 4ull * n;
-	rc = 0;
 done:
 	free(heap);
 	free(seq);
-	free(used);
 	return rc;
 }
 
@@ -315,6 +437,10 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], con
 	if (max_k != 2 && max_k != 3 && max_k != 5 && max_k != 9)
 		return kf_fail(err, KF_ERR_INTERNAL, "variable resolution: max block edge %u is not 2, 3, "
 			"5 or 9", max_k);
+	if (o.base_k && (o.base_k > max_k ||
+			(o.base_k != 2 && o.base_k != 3 && o.base_k != 5 && o.base_k != 9)))
+		return kf_fail(err, KF_ERR_INTERNAL, "variable resolution: base block edge %u is not 2, 3, "
+			"5 or 9 up to the largest block", o.base_k);
 	if (bpv == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "variable resolution: 0 bytes per voxel");
 	out->transform = *transform;
@@ -389,13 +515,74 @@ double *kp_varres_points(const kp_varres *vr, uint64_t *count)
 	return p;
 }
 
+typedef struct lattice_item { uint64_t key; uint32_t sample; } lattice_item;
+
+static int lattice_cmp(const void *a, const void *b)
+{
+	const lattice_item *x = a, *y = b;
+	if (x->key != y->key)
+		return x->key < y->key ? -1 : 1;
+	return x->sample < y->sample ? -1 : x->sample > y->sample;
+}
+
+double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *count,
+	uint64_t *unique)
+{
+	*map = NULL;
+	*unique = 0;
+	double *all = kp_varres_points(vr, count);
+	uint64_t total = *count;
+	lattice_item *items = total < UINT32_MAX ? malloc(sizeof *items * total + 1) : NULL;
+	uint32_t *m = malloc(sizeof *m * total + 1);
+	double *p = NULL;
+	if (!all || !items || !m)
+		goto fail;
+	const uint32_t *nc = vr->cells;
+	uint64_t gx = 8ull * nc[0] + 1, gy = 8ull * nc[1] + 1, s = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		uint64_t ci = c % nc[0], cj = c / nc[0] % nc[1], cl = c / nc[0] / nc[1], k = vr->k[c],
+			st = 8 / (k - 1); /* eighths of a cell per interval */
+		for (uint64_t l = 0; l < k; l++)
+			for (uint64_t j = 0; j < k; j++)
+				for (uint64_t i = 0; i < k; i++, s++)
+					items[s] = (lattice_item){(8 * ci + st * i) + gx * ((8 * cj + st * j) +
+						gy * (8 * cl + st * l)), (uint32_t)s};
+	}
+	qsort(items, total, sizeof *items, lattice_cmp);
+	uint64_t u = 0;
+	for (uint64_t i = 0; i < total; i++) {
+		if (i > 0 && items[i].key != items[i - 1].key)
+			u++;
+		m[items[i].sample] = (uint32_t)u;
+	}
+	*unique = total ? u + 1 : 0;
+	p = malloc(sizeof *p * 3 * *unique + 1);
+	if (!p)
+		goto fail;
+	for (uint64_t i = 0; i < total; i++)
+		if (i == 0 || items[i].key != items[i - 1].key) /* the group's first copy */
+			memcpy(p + 3 * (size_t)m[items[i].sample], all + 3 * (size_t)items[i].sample,
+				3 * sizeof *p);
+	free(all);
+	free(items);
+	*map = m;
+	return p;
+fail:
+	free(all);
+	free(items);
+	free(m);
+	free(p);
+	*unique = 0;
+	return NULL;
+}
+
 void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_atlas)
 {
 	const uint32_t *d = vr->atlas.dims;
 	memset(sh_atlas, 0, (size_t)vr->atlas.texels * 16 * sizeof *sh_atlas);
 	uint64_t p = 0;
 	for (uint32_t c = 0; c < vr->cell_count; c++) {
-		const uint32_t *off = &vr->atlas.offset[c * 3];
+		const uint32_t *off = &vr->offset[c * 3];
 		uint32_t k = vr->k[c];
 		for (uint32_t l = 0; l < k; l++)
 			for (uint32_t j = 0; j < k; j++)
@@ -408,7 +595,7 @@ void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_at
 
 uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c)
 {
-	const uint32_t *o = &vr->atlas.offset[c * 3];
+	const uint32_t *o = &vr->offset[c * 3];
 	uint32_t lg = 0; /* log2(k - 1): k is 2, 3, 5 or 9 */
 	while ((2u << lg) < vr->k[c])
 		lg++;
@@ -513,6 +700,7 @@ void kp_varres_free(kp_varres *vr)
 {
 	free(vr->k);
 	free(vr->distance);
+	free(vr->offset);
 	kp_atlas_free(&vr->atlas);
 	memset(vr, 0, sizeof *vr);
 }

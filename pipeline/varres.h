@@ -9,14 +9,25 @@
  * also sample positions of a finer neighbour's face, which lets the seam fixup
  * (pipeline/seam.h) make interpolation agree exactly across faces.
  *
+ * The base lattice: cells that are not promoted keep the base level's block edge (2, 3, 5
+ * or 9) and no block of their own: their samples are one lattice shared by every base cell,
+ * stored as bricks of whole cells (at most a section along each axis; neighbouring bricks
+ * repeat their shared plane), and a base cell's indirection entry points at its corner
+ * inside its brick. Trilinear filtering reads k^3 texels from there, which are also its
+ * neighbours' samples, so the seed's "1x1x1" open-air cell costs one texel here as there
+ * (at the base level 2: one lattice sample per cell), and is continuous with its
+ * neighbours for free. Only a promoted cell has a private k^3 block, paying
+ * (k / (k - 1))^3 per interval. Every base level the budget holds is tried; the one whose
+ * allocation has the least estimated error is kept.
+ *
  * Choosing k: a distance pass casts rays (256 by default) from every cell centre against the
  * triangles and averages the nearest-hit distance d (misses count as max_distance). Treating
  * every surface as detailed, an observer at distance d that moves one sample spacing h sees
  * the surface shift by the parallax angle atan(h / d): that is the cell's estimated error.
  * The average is harmonic (1 / mean(1 / t)), the parallax sense of "average distance": an
  * arithmetic mean lets the misses drown the few near surfaces.
- * A greedy loop starts from every cell at k = 2 and promotes the cell whose next step cuts
- * the error most (a max-heap) until the memory budget (atlas texels x bytes per
+ * A greedy loop starts from every cell at the base level and promotes the cell whose next
+ * step cuts the error most (a max-heap) until the memory budget (atlas texels x bytes per
  * voxel + 4 bytes per indirection cell) is spent. Section waste is known only once the atlas
  * is packed, so the layout is the longest prefix of the greedy order whose packed atlas fits
  * (a binary search over prefixes).
@@ -26,11 +37,11 @@
  * back-face rays and fills them from valid neighbours across shared block faces
  * (pipeline/validity.h) before the seam fixup.
  *
- * Cost: a k^3 block covers (k - 1)^3 intervals, so a spacing costs (k / (k - 1))^3 times the
- * texels a uniform grid pays for it: 8x at k = 2, 3.4x at 3, 2x at 5, 1.4x at 9. Variable
- * resolution wins only where the detail is concentrated enough to pay for that; on the
- * sample world's clearing (detail spread over its whole floor, 10 m of air) it does not
- * (bench/README, "Variable vs uniform"). */
+ * Cost: a private k^3 block covers (k - 1)^3 intervals, so its spacing costs (k / (k - 1))^3
+ * times the texels a uniform grid pays for it: 3.4x at 3, 2x at 5, 1.4x at 9; the base
+ * lattice costs what a uniform grid at its spacing does. Variable resolution wins where the
+ * detail is concentrated enough to pay for the private blocks (bench/README, "Variable vs
+ * uniform"). */
 #ifndef KILN_VARRES_H
 #define KILN_VARRES_H
 
@@ -46,6 +57,10 @@
  * volume's manifest sets its own with "indirection_cell", and its largest block with
  * "max_block" (manifests/README.md). */
 #define KP_VARRES_CELL 4.0
+
+/* Enters variable-resolution volumes' cache keys (pipeline/key.c): a different planner lays
+ * out different samples, so its entries must not be served. 2: the shared base lattice. */
+#define KP_VARRES_LAYOUT_VERSION "varres-2"
 enum { KP_VARRES_MAX_K = 9, KP_VARRES_MIN_K = 2 };
 
 /* Options; zero means the default. */
@@ -60,6 +75,8 @@ typedef struct kp_varres_options {
 	                          sections of 32^3, else the edge (2..32, at least the largest
 	                          block) giving the smallest atlas: one partly filled 32^3
 	                          section must not eat most of a small budget */
+	uint32_t base_k;       /* the base level (2, 3, 5 or 9), 0 = the one with the least
+	                          estimated error among those the budget holds */
 	bool gain_per_byte;    /* rank promotions by error cut per byte instead of the seed's
 	                          error cut (false) */
 } kp_varres_options;
@@ -72,7 +89,12 @@ typedef struct kp_varres {
 	double cell_len[3];    /* metres per cell along each box axis */
 	uint8_t *k;            /* per cell (x fastest): block edge in samples */
 	float *distance;       /* per cell: average nearest-surface distance, metres */
-	kp_atlas atlas;        /* block i = cell i */
+	kp_atlas atlas;        /* the base lattice (its region), then the promoted cells' private
+	                          blocks in cell order */
+	uint32_t *offset;      /* per cell: atlas texel (x, y, z) of its block's sample (0,0,0);
+	                          a base cell's lies in the lattice, shared with its neighbours */
+	uint32_t base_k;       /* the base level's block edge (2, 3, 5, 9): a cell at it is a
+	                          lattice cell */
 	uint32_t bytes_per_voxel;
 	uint64_t bytes;        /* atlas texels x bytes_per_voxel + 4 x cell_count */
 	uint64_t budget;
@@ -98,9 +120,9 @@ struct kp_bvh;
 void kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
 	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance);
 
-/* Greedy allocation over given per-cell distances: fills out (transform, cells, k, atlas,
- * bytes) so that out->bytes <= budget. Cells grow (doubling) while even every block at
- * k = 2 does not fit. Returns 0, or -1 with err (KF_ERR_LIMIT). */
+/* Greedy allocation over given per-cell distances: fills out (transform, cells, k, base_k,
+ * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while even the
+ * base lattice at k = 2 does not fit. Returns 0, or -1 with err (KF_ERR_LIMIT). */
 int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const float *distance,
 	uint64_t budget, uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out,
 	kf_error *err);
@@ -111,9 +133,18 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 
 struct kf_volume;
 
-/* World positions (3 doubles each) of every block sample, cell by cell, sample x fastest:
- * what the resolve stage bakes. *count = sum of k^3. malloc'd; NULL when out of memory. */
+/* World positions (3 doubles each) of every block sample, cell by cell, sample x fastest
+ * (a sample on a shared face, edge or corner once per cell that holds it). *count = sum of
+ * k^3. malloc'd; NULL when out of memory. */
 double *kp_varres_points(const kp_varres *vr, uint64_t *count);
+
+/* The distinct positions among kp_varres_points (vr's samples on the lattice of eighths of a
+ * cell; block faces nest, and base cells share their lattice): what the resolve stage bakes.
+ * map[s] (malloc'd, *count entries) is the distinct index of sample s; *unique of them, in
+ * lattice order (x fastest), each at the position of its first copy. NULL (and *map NULL)
+ * when out of memory. */
+double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *count,
+	uint64_t *unique);
 
 /* Scatters baked SH (16 floats per point, kp_varres_points order) into an atlas-sized array
  * (16 floats per atlas texel; unclaimed texels 0). */

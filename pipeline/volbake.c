@@ -30,9 +30,11 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		return -1;
 	uint32_t dims[3];
 	kp_varres vr = {0};
-	double *pts = NULL;
-	float *shp = NULL;
-	uint8_t *invalid = NULL;
+	double *pts = NULL, *upts = NULL;
+	float *shp = NULL, *ush = NULL;
+	uint8_t *invalid = NULL, *uinv = NULL;
+	uint32_t *map = NULL;
+	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
 	if (v->def.variable_resolution) {
 		kp_varres_options vo = {.min_spacing = v->def.voxel_size, .cell_size = v->def.indirection_cell,
@@ -42,41 +44,74 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 			kf_error_prefix(err, "volume '%s'", v->name);
 			goto done;
 		}
-		pts = kp_varres_points(&vr, &out->points);
+		/* each distinct position is baked once (base cells share their lattice, block faces
+		 * nest) and copied to every block sample there */
+		upts = kp_varres_unique_points(&vr, &map, &n, &out->points);
+		pts = kp_varres_points(&vr, &n);
 		out->variable = true;
+		if (!upts || !pts) {
+			fail_oom(err, v->name);
+			goto done;
+		}
 	} else {
 		kp_volume_grid(v, dims);
 		pts = kp_volume_points(v, dims);
-		out->points = (uint64_t)dims[0] * dims[1] * dims[2];
+		out->points = n = (uint64_t)dims[0] * dims[1] * dims[2];
 	}
-	if (out->points > UINT32_MAX) {
+	if (out->points > UINT32_MAX || n > UINT32_MAX) {
 		kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu points to bake", v->name,
-			(unsigned long long)out->points);
+			(unsigned long long)n);
 		goto done;
 	}
-	shp = malloc(out->points * 16 * sizeof *shp + 1);
-	if (!pts || !shp) {
+	const double *bpts = upts ? upts : pts;
+	shp = malloc(n * 16 * sizeof *shp + 1);
+	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
+	invalid = malloc(n + 1);
+	uinv = upts ? malloc(out->points + 1) : NULL;
+	if (!pts || !shp || !invalid || (upts && (!ush || !uinv))) {
 		fail_oom(err, v->name);
 		goto done;
 	}
-	if (bake(&scene, pts, (uint32_t)out->points, bo, shp, &out->stats, err) != 0)
+	if (bake(&scene, bpts, (uint32_t)out->points, bo, upts ? ush : shp, &out->stats, err) != 0)
 		goto done;
 	/* samples inside geometry (pipeline/validity.h): found from the triangles, filled from
 	 * their valid neighbours before blending and the seam fixup see them */
-	invalid = malloc(out->points + 1);
-	if (!invalid) {
-		fail_oom(err, v->name);
-		goto done;
-	}
 	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel};
-	if (kp_validity_mark(&scene, pts, out->points, &vo, invalid, &out->invalid, err) != 0 ||
-		(out->variable ? kp_fill_varres(&vr, shp, invalid, &out->filled, err) :
-			kp_fill_grid(dims, shp, invalid, &out->filled, err)) != 0) {
+	if (kp_validity_mark(&scene, bpts, out->points, &vo, upts ? uinv : invalid, &out->invalid,
+			err) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
 	}
-	if (kp_blend_points(pts, out->points, shp, blend_paths, blend_count, &out->blended, err) != 0)
+	if (upts)
+		for (uint64_t s = 0; s < n; s++) {
+			memcpy(shp + s * 16, ush + (size_t)map[s] * 16, 16 * sizeof *shp);
+			invalid[s] = uinv[map[s]];
+		}
+	uint64_t filled_samples = 0;
+	if ((out->variable ? kp_fill_varres(&vr, shp, invalid, &filled_samples, err) :
+			kp_fill_grid(dims, shp, invalid, &filled_samples, err)) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
+	}
+	out->filled = filled_samples;
+	if (upts) {
+		/* back to the distinct points (the fill gives every copy of a point one value):
+		 * counted per point as invalid is, blended once, copied out again */
+		out->filled = 0;
+		for (uint64_t s = 0; s < n; s++) {
+			if (uinv[map[s]] == 1 && invalid[s] == 0) {
+				uinv[map[s]] = 2;
+				out->filled++;
+			}
+			memcpy(ush + (size_t)map[s] * 16, shp + s * 16, 16 * sizeof *ush);
+		}
+	}
+	if (kp_blend_points(bpts, out->points, upts ? ush : shp, blend_paths, blend_count,
+			&out->blended, err) != 0)
+		goto done;
+	if (upts)
+		for (uint64_t s = 0; s < n; s++)
+			memcpy(shp + s * 16, ush + (size_t)map[s] * 16, 16 * sizeof *shp);
 	if (!out->variable) {
 		if (kp_output_volume(w, vi, dims, shp, key, &out->vol, err) != 0)
 			goto done;
@@ -105,13 +140,18 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	for (uint32_t c = 0; c < vr.cell_count; c++)
 		out->blocks[vr.k[c]]++;
 	out->waste = kp_atlas_waste(&vr.atlas);
+	out->base_k = vr.base_k;
 	rc = 0;
 done:
 	kp_bake_scene_free(&scene);
 	kp_varres_free(&vr);
 	free(pts);
+	free(upts);
 	free(shp);
+	free(ush);
 	free(invalid);
+	free(uinv);
+	free(map);
 	if (rc != 0)
 		kp_volume_bake_free(out);
 	return rc;
@@ -123,9 +163,9 @@ void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n)
 	if (!b->variable)
 		snprintf(buf, n, "%ux%ux%u voxels", d[0], d[1], d[2]);
 	else
-		snprintf(buf, n, "%ux%ux%u cells (2^3 %u, 3^3 %u, 5^3 %u, 9^3 %u) in a %ux%ux%u atlas, "
-			"waste %.1f%%", b->cells[0], b->cells[1], b->cells[2], b->blocks[2], b->blocks[3],
-			b->blocks[5], b->blocks[9], d[0], d[1], d[2], 100 * b->waste);
+		snprintf(buf, n, "%ux%ux%u cells (base %u^3; 2^3 %u, 3^3 %u, 5^3 %u, 9^3 %u) in a %ux%ux%u "
+			"atlas, waste %.1f%%", b->cells[0], b->cells[1], b->cells[2], b->base_k, b->blocks[2],
+			b->blocks[3], b->blocks[5], b->blocks[9], d[0], d[1], d[2], 100 * b->waste);
 }
 
 void kp_volume_bake_free(kp_volume_bake *b)

@@ -6,8 +6,9 @@
  *     neighbours (pipeline/validity.h, 6-neighbourhood), priority blending
  *     (pipeline/blend.h), kp_output_volume;
  *   variable resolution: kp_varres_plan over the gathered triangles (budget = the volume's
- *     memory_budget, min_spacing = its voxel_size), the baker at every block sample
- *     (kp_varres_points), the same marking and fill over the blocks joined at shared faces
+ *     memory_budget, min_spacing = its voxel_size), the baker once at every distinct block
+ *     sample position (kp_varres_unique_points), copied to every block sample there
+ *     (kp_varres_points order), the same marking and fill over the blocks joined at shared faces
  *     (kp_fill_varres), blending of those samples, kp_varres_scatter into the atlas,
  *     kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol layout 1).
  * Invalid samples are baked like the others (the resolve of a point is a small part of a
@@ -36,7 +37,8 @@ typedef struct kp_volume_bake {
 	kf_volume vol;         /* the encoded container (layout 0 or 1) */
 	float *sh;             /* the float SH it was encoded from, 16 per texel of vol.dims (for
 	                          layout 1 the atlas; unclaimed texels 0): debug slices, stats */
-	uint64_t points;       /* points baked (voxels, or block samples of every cell) */
+	uint64_t points;       /* points baked (voxels, or the distinct positions of every cell's
+	                          block samples: kp_varres_unique_points) */
 	uint64_t invalid;      /* of those, inside geometry (pipeline/validity.h) */
 	uint64_t filled;       /* of those, filled from valid neighbours (the rest: none in reach) */
 	uint64_t blended;      /* of those, taken from higher-priority volumes */
@@ -44,6 +46,7 @@ typedef struct kp_volume_bake {
 	bool variable;         /* layout 1 */
 	uint32_t cells[3];     /* layout 1: indirection cells */
 	uint32_t blocks[10];   /* layout 1: cells per block edge k (index 2, 3, 5, 9) */
+	uint32_t base_k;       /* layout 1: the base level (its cells share the lattice) */
 	double waste;          /* layout 1: atlas fraction no block claims */
 	uint64_t seam_samples; /* layout 1: samples the seam fixup changed */
 } kp_volume_bake;
@@ -56,8 +59,8 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
 	const kp_hash *key, kp_volume_bake *out, kf_error *err);
 
-/* The resolution, for messages: "21x11x21 voxels" or "4x2x4 cells (2^3 0, 3^3 16, 5^3 15,
- * 9^3 1) in a 10x20x20 atlas, waste 24.1%". */
+/* The resolution, for messages: "21x11x21 voxels" or "10x3x10 cells (base 3^3; 2^3 0,
+ * 3^3 296, 5^3 4, 9^3 0) in a 26x7x21 atlas, waste 6.1%". */
 void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n);
 
 void kp_volume_bake_free(kp_volume_bake *b);

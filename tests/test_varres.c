@@ -33,23 +33,32 @@ static uint64_t rnd(void)
 }
 static double rnd01(void) { return (double)(rnd() >> 11) / 9007199254740992.0; }
 
-/* Every block inside the atlas and every texel claimed at most once; returns the texels
- * claimed (must equal a->used). */
+/* Every block inside the atlas, outside the reserved region, never straddling two sections
+ * of the grid beside the region, and every texel claimed at most once (the region's too);
+ * returns the texels claimed (must equal a->used). */
 static uint64_t check_atlas(const kp_atlas *a, const uint8_t *k, uint32_t n, int *ok)
 {
 	uint8_t *claimed = calloc(a->texels + 1, 1);
 	uint64_t count = 0;
 	*ok = 1;
-	for (uint32_t b = 0; b < n; b++) {
+	uint32_t base[3] = {0, 0, 0};
+	if (a->region[0]) {
+		base[a->region_axis] = a->region[a->region_axis];
+		for (uint32_t z = 0; z < a->region[2]; z++)
+			for (uint32_t y = 0; y < a->region[1]; y++)
+				for (uint32_t x = 0; x < a->region[0]; x++, count++)
+					claimed[((size_t)z * a->dims[1] + y) * a->dims[0] + x] = 1;
+	}
+	for (uint32_t b = 0; b < n && *ok; b++) {
 		const uint32_t *o = &a->offset[b * 3];
 		for (int ax = 0; ax < 3; ax++)
-			if (o[ax] + k[b] > a->dims[ax])
+			if (o[ax] + k[b] > a->dims[ax] || o[ax] < base[ax])
 				*ok = 0;
 		if (!*ok)
 			break;
 		/* a block never straddles two sections */
 		for (int ax = 0; ax < 3; ax++)
-			if (o[ax] / a->section != (o[ax] + k[b] - 1) / a->section)
+			if ((o[ax] - base[ax]) / a->section != (o[ax] - base[ax] + k[b] - 1) / a->section)
 				*ok = 0;
 		for (uint32_t z = 0; z < k[b]; z++)
 			for (uint32_t y = 0; y < k[b]; y++)
@@ -62,6 +71,36 @@ static uint64_t check_atlas(const kp_atlas *a, const uint8_t *k, uint32_t n, int
 	}
 	free(claimed);
 	return count;
+}
+
+/* A variable-resolution layout: its atlas as above (private blocks = the promoted cells, in
+ * cell order), every base cell's block at its corner of the lattice region, every cell's
+ * offset inside the atlas. */
+static int check_layout(const kp_varres *vr)
+{
+	uint32_t bk = vr->base_k, n = 0;
+	uint8_t *kp = malloc(vr->cell_count + 1);
+	int ok = 1;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		const uint32_t *o = &vr->offset[c * 3];
+		uint32_t ci[3] = {c % vr->cells[0], c / vr->cells[0] % vr->cells[1],
+			c / vr->cells[0] / vr->cells[1]};
+		if (vr->k[c] > bk) {
+			ok &= memcmp(o, &vr->atlas.offset[n * 3], 12) == 0;
+			kp[n++] = vr->k[c];
+		} else {
+			ok &= vr->k[c] == bk;
+			for (int a = 0; a < 3; a++)
+				ok &= o[a] == ci[a] * (bk - 1) && o[a] + bk <= vr->atlas.region[a];
+		}
+	}
+	for (int a = 0; a < 3; a++)
+		ok &= vr->atlas.region[a] == vr->cells[a] * (bk - 1) + 1;
+	int aok;
+	ok &= n == vr->atlas.block_count && check_atlas(&vr->atlas, kp, n, &aok) == vr->atlas.used &&
+		aok;
+	free(kp);
+	return ok;
 }
 
 static void test_atlas(void)
@@ -86,6 +125,45 @@ static void test_atlas(void)
 		CHECK_NEAR(kp_atlas_waste(&a), 1.0 - (double)a.used / (double)a.texels, 1e-12);
 		kp_atlas_free(&a);
 		free(k);
+	}
+	/* a reserved region at the origin: sections stack beside it; nothing overlaps it (its
+	 * own random stream: the later tests' draws stay as they were) */
+	uint64_t saved_rng = rng_state;
+	rng_state = 0x2545f4914f6cdd1dull;
+	for (int trial = 0; trial < 40; trial++) {
+		static const uint8_t edges[3] = {3, 5, 9};
+		uint32_t n = (uint32_t)(rnd() % 200), R[3];
+		for (int a = 0; a < 3; a++)
+			R[a] = 2 + (uint32_t)(rnd() % 60);
+		uint32_t section = trial % 2 ? 32 : 9;
+		uint8_t *k = malloc(n + 1);
+		for (uint32_t i = 0; i < n; i++)
+			k[i] = edges[rnd() % 3];
+		kp_atlas a;
+		kf_error err = {0};
+		REQUIRE(kp_atlas_pack_region(R, k, n, section, &a, &err) == 0);
+		int ok;
+		uint64_t claimed = check_atlas(&a, k, n, &ok);
+		CHECKF(ok && claimed == a.used, "region trial %d: blocks overlap or leave the atlas", trial);
+		CHECK(a.used == (uint64_t)R[0] * R[1] * R[2] + (claimed - (uint64_t)R[0] * R[1] * R[2]));
+		for (int ax = 0; ax < 3; ax++)
+			CHECK(a.dims[ax] >= R[ax]);
+		if (n == 0)
+			CHECK(memcmp(a.dims, R, sizeof R) == 0 && kp_atlas_waste(&a) == 0);
+		kp_atlas_free(&a);
+		free(k);
+	}
+	rng_state = saved_rng;
+	/* the sections fill the region's footprint when they can: a 64x64x10 region and 4
+	 * sections of 32^3 -> 64x64x42, not a taller or wider atlas */
+	{
+		uint32_t R[3] = {64, 64, 10};
+		uint8_t k[4] = {32, 32, 32, 32};
+		kp_atlas a;
+		REQUIRE(kp_atlas_pack_region(R, k, 4, 32, &a, NULL) == 0);
+		CHECKF(a.texels == 64ull * 64 * 42, "%ux%ux%u", a.dims[0], a.dims[1], a.dims[2]);
+		CHECK(kp_atlas_waste(&a) == 0);
+		kp_atlas_free(&a);
 	}
 	/* tight packing: 27 blocks of 9^3 in one 32^3 section, 512 2^3 blocks in one 16^3 */
 	{
@@ -163,8 +241,7 @@ static void test_allocate(void)
 			for (uint32_t c = 0; c < vr.cell_count; c++)
 				ladder &= vr.k[c] == 2 || vr.k[c] == 3 || vr.k[c] == 5 || vr.k[c] == 9;
 			CHECK(ladder);
-			int ok;
-			CHECK(check_atlas(&vr.atlas, vr.k, vr.cell_count, &ok) == vr.atlas.used && ok);
+			CHECKF(check_layout(&vr), "trial %d: layout", trial);
 			kp_varres_free(&vr);
 		}
 		free(d);
@@ -213,7 +290,8 @@ static void field(double x, double y, double z, float out[16])
 		out[q] = (float)(sin(1.3 * x + 0.2 * q) * cos(0.9 * y - 0.1 * q) + 0.5 * sin(0.7 * z * (1 + q % 3)));
 }
 
-static void test_seam_synthetic(void)
+/* base_k 2: every block size; base_k 3: a 2 m shared lattice with 5^3 and 9^3 blocks in it */
+static void seam_synthetic(uint32_t base_k, uint64_t budget)
 {
 	uint32_t cells[3] = {4, 3, 4};
 	uint32_t n = 48;
@@ -223,12 +301,15 @@ static void test_seam_synthetic(void)
 	kf_mat4 t = box_transform(0, 0, 0, 8, 6, 8);
 	kp_varres vr;
 	kf_error err = {0};
-	REQUIRE(kp_varres_allocate(&t, cells, d, 48 * 20 * 120, 20, NULL, &vr, &err) == 0);
+	kp_varres_options vo = {.base_k = base_k};
+	REQUIRE(kp_varres_allocate(&t, cells, d, budget, 20, &vo, &vr, &err) == 0);
+	REQUIRE(vr.base_k == base_k);
 	int mixed[10] = {0};
 	for (uint32_t c = 0; c < n; c++)
 		mixed[vr.k[c]] = 1;
-	CHECKF(mixed[2] + mixed[3] + mixed[5] + mixed[9] >= 3, "%d %d %d %d", mixed[2], mixed[3],
-		mixed[5], mixed[9]);
+	CHECKF(mixed[2] + mixed[3] + mixed[5] + mixed[9] >= (base_k == 2 ? 3 : 2), "%d %d %d %d",
+		mixed[2], mixed[3], mixed[5], mixed[9]);
+	CHECK(check_layout(&vr));
 	uint64_t np;
 	double *pts = kp_varres_points(&vr, &np);
 	float *shp = malloc(np * 16 * sizeof *shp);
@@ -239,8 +320,8 @@ static void test_seam_synthetic(void)
 	double before = kp_seam_max_jump(&vr, sh, 16);
 	uint64_t changed = kp_seam_fixup(&vr, sh);
 	double after = kp_seam_max_jump(&vr, sh, 16);
-	printf("synthetic seams: max jump %.3g before, %.3g after fixup (%llu samples changed)\n",
-		before, after, (unsigned long long)changed);
+	printf("synthetic seams, base %u^3: max jump %.3g before, %.3g after fixup (%llu samples "
+		"changed)\n", base_k, before, after, (unsigned long long)changed);
 	CHECK(before > 0.05);
 	CHECK(after < 1e-5);
 	CHECK(changed > 0);
@@ -249,7 +330,7 @@ static void test_seam_synthetic(void)
 	int interior_kept = 1;
 	for (uint32_t c = 0; c < vr.cell_count; c++) {
 		uint32_t k = vr.k[c];
-		const uint32_t *o = &vr.atlas.offset[c * 3];
+		const uint32_t *o = &vr.offset[c * 3];
 		for (uint32_t l = 0; l < k; l++)
 			for (uint32_t j = 0; j < k; j++)
 				for (uint32_t i = 0; i < k; i++, p++) {
@@ -542,7 +623,7 @@ static void test_bake_vs_uniform(void)
 
 	/* variable resolution at the same budget, 2 m cells (the test scene is small) */
 	kp_varres vr;
-	kp_varres_options vo = {.cell_size = getenv("VR_CELL") ? atof(getenv("VR_CELL")) : 4.0, .gain_per_byte = getenv("VR_PER_BYTE") != NULL};
+	kp_varres_options vo = {.cell_size = getenv("VR_CELL") ? atof(getenv("VR_CELL")) : 4.0, .gain_per_byte = getenv("VR_PER_BYTE") != NULL, .base_k = getenv("VR_BASE") ? (uint32_t)atoi(getenv("VR_BASE")) : 0};
 	REQUIRE(kp_varres_plan(&f.c.scene, &f.box, budget, bpv, &vo, &vr, &err) == 0);
 	CHECK(vr.bytes <= budget);
 	if (getenv("VR_DEBUG"))
@@ -762,7 +843,8 @@ int main(void)
 {
 	test_atlas();
 	test_allocate();
-	test_seam_synthetic();
+	seam_synthetic(2, 48 * 20 * 120);
+	seam_synthetic(3, 48 * 20 * 120);
 	test_bake_vs_uniform();
 	test_budgets_tall();
 	return test_finish();

@@ -3,19 +3,21 @@
  * invalid-sample fill, seam fixup, encoding), sampled through the runtime sampler at
  * path-tracer probes (tests/oracle), printing band-0 and band-1 relative RMS of both.
  *
- * KNOWN GAP (issue #7, "variable resolution has lower error than uniform on the sample
- * world"): it does not, on any sample-world volume at any of bench_varres's budgets
- * (bench/README). A k^3 block pays (k / (k - 1))^3 texels per interval (8x at k = 2), and
- * the sample world's detail is spread over the whole floor of 10 m tall volumes, so at the
- * same budget the uniform grid is finer almost everywhere that matters. What is asserted
- * here is each side at its measured level (with headroom), so neither gets worse unnoticed
- * (without the fill of pipeline/validity.h the variable side was 2-4x worse), and the gap is
- * printed; the issue's comparison is printed as "variable < uniform: no".
+ * Issue #7's "at the same memory budget, variable resolution has lower error than uniform
+ * against the ground truth on the sample world": clearing at a quarter of what its authored
+ * voxel size needs uniformly, variable band 0 below uniform's (measured 5.6% against 6.8%,
+ * bench/README "Variable vs uniform"), and each side at its measured level (with headroom)
+ * so neither gets worse unnoticed. Variable does not win at every budget: at a sixteenth the
+ * 4 m base lattice is coarser than uniform's 2.7 m grid, and at the whole budget the corner
+ * lattice at the authored spacing needs one sample more per axis than the budget holds
+ * (bench/README gives the sweep).
  *
  * Probes: as bench_varres, an R3 quasi-random sequence over the box (kp_box_r3_points), at
- * least 0.3 m from every triangle and not inside geometry (kp_pick_probes). Under KILN_ASAN
- * (about ten times slower) the small
- * truck_lot volume with 120 probes instead of clearing with 400. */
+ * least 0.3 m from every triangle and not inside geometry (kp_pick_probes): 1200 of them,
+ * so that the comparison does not hang on a few probes (with 400 the two sides' errors moved
+ * by 15% between probe sets). Under KILN_ASAN (about ten times slower) the small truck_lot
+ * volume with 120 probes, each side at its measured level only (on a 2 x 1 x 1 grid of 4 m
+ * cells variable resolution has nothing to gain). */
 #include <math.h>
 
 #include "oracle/compare.h"
@@ -36,8 +38,8 @@ int main(void)
 	bool small = getenv("KILN_ASAN") != NULL;
 	const char *name = small ? "truck_lot" : "clearing";
 	/* measured (see the header): band 0 rel RMS of uniform / variable, bounds 1.25x */
-	const double measured_u = small ? 0.163 : 0.0625, measured_v = small ? 0.281 : 0.0874;
-	const uint32_t max_probes = small ? 120 : 400, cand = 8192;
+	const double measured_u = small ? 0.170 : 0.0675, measured_v = small ? 0.252 : 0.0562;
+	const uint32_t max_probes = small ? 120 : 1200, cand = 16384;
 	uint32_t v = 0;
 	while (v < w.volume_count && strcmp(w.volumes[v].name, name) != 0)
 		v++;
@@ -51,7 +53,7 @@ int main(void)
 	uint32_t n = kp_pick_probes(&scene, all, cand, max_probes, 0.3, probes, NULL);
 	REQUIRE(n == max_probes);
 	float *ref = malloc(sizeof(float) * 16 * n), *got = malloc(sizeof(float) * 16 * n);
-	kp_oracle_options oo = {.samples = 65536, .seed = 5};
+	kp_oracle_options oo = {.samples = small ? 65536 : 16384, .seed = 5};
 	REQUIRE(kp_oracle_sh(&scene, probes, n, &oo, ref, &err) == 0);
 	/* the budget: a quarter of what the authored voxel size needs uniformly (uniform then
 	 * coarsens; variable keeps the authored spacing as its finest) */
@@ -81,8 +83,11 @@ int main(void)
 			(unsigned long long)vb.filled, 100 * res[var][0], 100 * res[var][1]);
 		kp_volume_bake_free(&vb);
 	}
-	printf("variable < uniform (band 0): %s (known gap, see the header)\n",
-		res[1][0] < res[0][0] ? "yes" : "no");
+	printf("variable < uniform (band 0): %s, variable / uniform %.3f\n",
+		res[1][0] < res[0][0] ? "yes" : "no", res[1][0] / res[0][0]);
+	if (!small)
+		CHECKF(res[1][0] < res[0][0], "variable band 0 %.2f%% is not below uniform's %.2f%%",
+			100 * res[1][0], 100 * res[0][0]);
 	CHECKF(res[0][0] <= 1.25 * measured_u, "uniform band 0 %.2f%%, measured %.2f%%", 100 * res[0][0],
 		100 * measured_u);
 	CHECKF(res[1][0] <= 1.25 * measured_v, "variable band 0 %.2f%%, measured %.2f%%", 100 * res[1][0],
