@@ -1,8 +1,11 @@
 /* bench_varres.c - variable against uniform resolution at the same memory budget on the sample
  * world's volumes: each baked both ways (priority blending off; the invalid-sample fill of
  * pipeline/validity.h on, as kiln bakes), sampled through the runtime sampler
- * (formats/sampler.h: trilinear, through the indirection) at up to 400 probe points,
- * compared with the Embree path tracer's L1 SH there (65536 samples). Prints band-0 and
+ * (formats/sampler.h: trilinear, through the indirection) at up to 1200 probe points,
+ * compared with the Embree path tracer's L1 SH there (16384 samples: with 400 probes the
+ * two sides' errors moved by 15% between probe sets, the oracle's own noise is far below
+ * that). Budgets: a 16th, an 8th, a quarter, a half and all of what the authored voxel
+ * size needs uniformly. Prints band-0 and
  * band-1 relative RMS (tests/oracle/compare.h, RGB and A together) per budget. Never
  * pass/fail.
  *
@@ -49,20 +52,20 @@ int main(int argc, char **argv)
 		uint32_t dims[3];
 		kp_volume_grid(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
-		enum { CAND = 8192, PROBES = 400 };
+		enum { CAND = 16384, PROBES = 1200 };
 		double *all = malloc(sizeof(double) * 3 * CAND);
 		kp_box_r3_points(&vol->def.transform, CAND, all);
 		double *probes = malloc(sizeof(double) * 3 * PROBES);
 		uint32_t n = kp_pick_probes(&scene, all, CAND, PROBES, 0.3, probes, NULL);
 		float *ref = malloc(sizeof(float) * 16 * (n + 1)), *got = malloc(sizeof(float) * 16 * (n + 1));
-		kp_oracle_options oo = {.samples = 65536, .seed = 5};
+		kp_oracle_options oo = {.samples = 16384, .seed = 5};
 		if (kp_oracle_sh(&scene, probes, n, &oo, ref, &err) != 0)
 			return 1;
 		uint64_t authored = vol->def.memory_budget;
 		uint64_t bpv = kp_volume_bytes_per_voxel(&vol->def);
 		uint64_t full = (uint64_t)total * bpv;
-		uint64_t budgets[3] = {full / 16, full / 4, full};
-		for (int bi = 0; bi < 3; bi++) {
+		uint64_t budgets[5] = {full / 16, full / 8, full / 4, full / 2, full};
+		for (int bi = 0; bi < 5; bi++) {
 			double res[2][2];
 			char desc[2][256];
 			for (int var = 0; var < 2; var++) {
@@ -98,7 +101,8 @@ int main(int argc, char **argv)
 		free(got);
 		kp_bake_scene_free(&scene);
 	}
-	printf("budgets: a 16th, a quarter and all of what the authored voxel size needs uniformly\n");
+	printf("budgets: a 16th, an 8th, a quarter, a half and all of what the authored voxel size "
+		"needs uniformly\n");
 	kp_index_free(&ix);
 	kp_world_free(&w);
 	return 0;

@@ -82,11 +82,21 @@ int kc_cmd_inspect(int argc, char **argv)
 			v.indirection_dims[2] : 0;
 		if (v.indirection) {
 			size_t blocks[4] = {0, 0, 0, 0}, claimed = 0;
+			/* distinct texels read: cells of the shared base lattice overlap */
+			uint8_t *seen = calloc(n + 1, 1);
 			for (size_t c = 0; c < cells; c++) {
-				uint32_t lg = v.indirection[c] >> 30, k = (1u << lg) + 1;
+				uint32_t e = v.indirection[c], lg = e >> 30, k = (1u << lg) + 1;
 				blocks[lg]++;
-				claimed += (size_t)k * k * k;
+				for (uint32_t l = 0; l < k && seen; l++)
+					for (uint32_t j = 0; j < k; j++)
+						for (uint32_t b = 0; b < k; b++) {
+							size_t x = ((size_t)(((e >> 20) & 1023u) + l) * v.dims[1] +
+								((e >> 10) & 1023u) + j) * v.dims[0] + (e & 1023u) + b;
+							claimed += !seen[x];
+							seen[x] = 1;
+						}
 			}
+			free(seen);
 			printf("indirection: %ux%ux%u cells (%zu), blocks 2^3 %zu, 3^3 %zu, 5^3 %zu, 9^3 %zu; "
 				"atlas %ux%ux%u, %.1f%% unclaimed%s\n", v.indirection_dims[0], v.indirection_dims[1],
 				v.indirection_dims[2], cells, blocks[0], blocks[1], blocks[2], blocks[3], v.dims[0],

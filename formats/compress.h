@@ -5,8 +5,8 @@
  * constant (band0) as float, and the second band as ldr". Normalising band 1 by band 0 changed
  * the interpolation and exaggerated self-occlusion, so God of War shipped plain min/max of the
  * second band instead, on by default, with lighters turning it off where banding showed. kiln
- * does the same: min/max per volume and channel now (per block once variable resolution has
- * blocks); value = bias + scale * q / 255 is affine in q, so hardware filtering of the UNORM
+ * does the same: min/max per volume and channel for a uniform grid, per block for variable
+ * resolution (kf_volume_encode_blocks); value = bias + scale * q / 255 is affine in q, so hardware filtering of the UNORM
  * texture followed by scale and bias equals filtering the decoded values. */
 #ifndef KILN_COMPRESS_H
 #define KILN_COMPRESS_H
@@ -41,6 +41,9 @@ int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err);
  * exact under hardware filtering). Cells whose blocks share texels (the base lattice of
  * pipeline/varres.h, whose cells all read one set of texels) are one block here: they get
  * the min/max over all their texels, so a shared texel decodes the same from every cell.
+ * The lattice is one connected whole, so its range is the range of every base cell: as wide
+ * as a uniform volume's per-volume min/max, which is what the seed shipped; only promoted
+ * cells' private blocks get the tighter per-block range.
  * Texels no block claims store 0. */
 int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err);
 

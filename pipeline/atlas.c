@@ -121,9 +121,11 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 {
 	memset(out, 0, sizeof *out);
 	if (region && region[0] && region[1] && region[2]) {
-		if (region[0] > KP_ATLAS_MAX_X || region[1] > KP_ATLAS_MAX_Y || region[2] > KP_ATLAS_MAX_Z)
-			return kf_fail(err, KF_ERR_LIMIT, "atlas: a %ux%ux%u region exceeds %ux%ux%u texels",
+		if (region[0] > KP_ATLAS_MAX_X || region[1] > KP_ATLAS_MAX_Y || region[2] > KP_ATLAS_MAX_Z) {
+			kf_fail(err, KF_ERR_LIMIT, "atlas: a %ux%ux%u region exceeds %ux%ux%u texels",
 				region[0], region[1], region[2], KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+			return 1;
+		}
 		memcpy(out->region, region, sizeof out->region);
 	}
 	if (section < 1 || section > 32)
@@ -191,6 +193,7 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 			kf_fail(err, KF_ERR_LIMIT, "atlas: a %ux%ux%u region and %u sections of %u^3 exceed "
 				"%ux%ux%u texels", out->region[0], out->region[1], out->region[2], nmaps, S,
 				KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+			rc = 1;
 			goto done;
 		}
 		base[out->region_axis] = out->region[out->region_axis];
@@ -199,6 +202,7 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 		if (!best_grid(out->sections, S, out->grid)) {
 			kf_fail(err, KF_ERR_LIMIT, "atlas: %u sections of %u^3 exceed %ux%ux%u texels",
 				out->sections, S, KP_ATLAS_MAX_X, KP_ATLAS_MAX_Y, KP_ATLAS_MAX_Z);
+			rc = 1;
 			goto done;
 		}
 		for (int a = 0; a < 3; a++)

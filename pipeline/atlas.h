@@ -21,9 +21,10 @@ enum { KP_ATLAS_MAX_X = 1024, KP_ATLAS_MAX_Y = 1024, KP_ATLAS_MAX_Z = 1024 };
 
 typedef struct kp_atlas {
 	uint32_t section;        /* section edge in texels (set by kp_atlas_pack) */
-	uint32_t sections;       /* sections used */
+	uint32_t sections;       /* sections used (0: a region alone) */
 	uint32_t grid[3];        /* sections per axis: grid product >= sections */
-	uint32_t dims[3];        /* atlas texels per axis = grid * section */
+	uint32_t dims[3];        /* atlas texels per axis: grid * section, beside a region
+	                            max(region, grid * section) across its axis */
 	uint32_t *offset;        /* per block: x, y, z of its texel (0,0,0) in the atlas (3 each) */
 	uint32_t block_count;
 	uint32_t region[3];      /* the reserved region at the origin (0 when none) */
@@ -33,8 +34,8 @@ typedef struct kp_atlas {
 } kp_atlas;
 
 /* Packs block_count cubic blocks of edge k[i] (1..section) into sections of edge section
- * texels. Deterministic. Returns 0, or -1 with err (KF_ERR_LIMIT: no memory, or the atlas
- * would exceed KP_ATLAS_MAX_*). Free with kp_atlas_free. */
+ * texels. Deterministic. Returns 0; 1 with err (KF_ERR_LIMIT) when the atlas would exceed
+ * KP_ATLAS_MAX_*; -1 with err on other failures (no memory). Free with kp_atlas_free. */
 int kp_atlas_pack(const uint8_t *k, uint32_t block_count, uint32_t section, kp_atlas *out,
 	kf_error *err);
 

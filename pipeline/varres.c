@@ -156,7 +156,9 @@ static uint64_t lattice_texels(const uint32_t nc[3], uint32_t base_k)
 /* Packs out->k (every cell at out->base_k or above) with section edge S: the base lattice as
  * the atlas's reserved region at the origin, one private k^3 block per promoted cell in the
  * sections beside it (pipeline/atlas.h); out->offset (per cell) = its block's texel (0,0,0):
- * a base cell's is its corner in the lattice, shared with its neighbours. 0 or -1 (err). */
+ * a base cell's is its corner in the lattice, shared with its neighbours; out->atlas.used
+ * counts the lattice texels base cells read. 0; 1 (err set) when over the texture limits;
+ * -1 on error. */
 static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 {
 	const uint32_t *nc = out->cells;
@@ -180,7 +182,7 @@ static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 	int rc = kp_atlas_pack_region(L, kp, items, S, &out->atlas, err);
 	free(kp);
 	if (rc != 0)
-		return -1;
+		return rc; /* 1: over the texture limits, does not fit */
 	it = 0;
 	for (uint32_t c = 0; c < n; c++) {
 		uint32_t ci[3] = {c % nc[0], c / nc[0] % nc[1], c / nc[0] / nc[1]};
@@ -192,6 +194,27 @@ static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 		for (int a = 0; a < 3; a++)
 			off[c * 3 + a] = ci[a] * (bk - 1);
 	}
+	/* claimed: of the lattice only the texels some base cell reads (under a promoted cell
+	 * whose neighbours are all promoted too, nothing does): the waste reported counts the
+	 * rest */
+	uint64_t lt = (uint64_t)L[0] * L[1] * L[2], read = 0;
+	uint8_t *seen = calloc(lt + 1, 1);
+	if (!seen)
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+	for (uint32_t c = 0; c < n; c++) {
+		if (out->k[c] > bk)
+			continue;
+		const uint32_t *o = &off[c * 3];
+		for (uint32_t l = 0; l < bk; l++)
+			for (uint32_t j = 0; j < bk; j++)
+				for (uint32_t i = 0; i < bk; i++) {
+					size_t t = ((size_t)(o[2] + l) * L[1] + o[1] + j) * L[0] + o[0] + i;
+					read += !seen[t];
+					seen[t] = 1;
+				}
+	}
+	free(seen);
+	out->atlas.used -= lt - read;
 	return 0;
 }
 
@@ -207,9 +230,10 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 		out->k[seq[i]] = (uint8_t)kp_varres_next_k(out->k[seq[i]]);
 	for (uint32_t c = 0; c < n; c++)
 		kmax = out->k[c] > kmax ? out->k[c] : kmax;
-	if ((o && o->section) || vox_budget >= 8 * cube(32))
-		return pack_layout(out, pick_section(o, kmax), err) != 0 ? -1 :
-			out->atlas.texels <= vox_budget;
+	if ((o && o->section) || vox_budget >= 8 * cube(32)) {
+		int r = pack_layout(out, pick_section(o, kmax), err);
+		return r < 0 ? -1 : r == 0 && out->atlas.texels <= vox_budget;
+	}
 	/* a budget of fewer than 8 sections of 32^3: one partly filled 32^3 section would eat most
 	 * of it, so smaller section edges (each holding the largest block) are tried and the
 	 * smallest atlas kept */
@@ -219,13 +243,16 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 	for (size_t e = 0; e < sizeof edges / sizeof edges[0]; e++) {
 		if (edges[e] < kmax)
 			continue;
-		if (pack_layout(out, edges[e], err) != 0)
+		int r = pack_layout(out, edges[e], err);
+		if (r < 0)
 			return -1;
-		if (out->atlas.texels < best_texels) {
+		if (r == 0 && out->atlas.texels < best_texels) {
 			best_texels = out->atlas.texels;
 			best = edges[e];
 		}
 	}
+	if (best == 0) /* over the texture limits at every section edge */
+		return 0;
 	if (pack_layout(out, best, err) != 0)
 		return -1;
 	return out->atlas.texels <= vox_budget;
@@ -369,16 +396,20 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	uint64_t vox_budget = (out->budget - 4ull * n) / bpv; /* texels the atlas may hold */
 	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
 	/* every base level the budget holds: its greedy order, its longest prefix that packs;
-	 * the least estimated error after packing wins (ties: the coarser) */
+	 * the least estimated error after packing wins (ties: the smaller atlas, then the
+	 * coarser base) */
 	uint32_t best_k = 0, best_lo = 0, best_fits = 0;
 	double best_err = INFINITY;
+	uint64_t best_texels = UINT64_MAX;
 	const double *cl = out->cell_len;
 	for (uint32_t bk = KP_VARRES_MIN_K; bk != 0 && bk <= max_k; bk = kp_varres_next_k(bk)) {
-		/* a base finer than the authored spacing needs is never taken (as for promotions) */
-		if (bk != KP_VARRES_MIN_K && !(spacing(cl, (bk - 1) / 2 + 1) > min_h * (1 + 1e-9)))
-			break;
 		if (o->base_k && bk != o->base_k)
 			continue;
+		/* a base finer than the authored spacing needs is never taken (as for promotions),
+		 * unless forced */
+		if (!o->base_k && bk != KP_VARRES_MIN_K &&
+				!(spacing(cl, (bk - 1) / 2 + 1) > min_h * (1 + 1e-9)))
+			break;
 		uint32_t ns, fits, lo;
 		double e;
 		out->base_k = bk;
@@ -394,8 +425,12 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 		e = 0;
 		for (uint32_t c = 0; c < n; c++)
 			e += ERR(c, out->k[c]);
-		if (e < best_err) {
+		/* equal error (every cell as fine: the lattice holds what private blocks would):
+		 * the smaller atlas */
+		if (e < best_err * (1 - 1e-12) || (e <= best_err * (1 + 1e-12) &&
+				out->atlas.texels < best_texels)) {
 			best_err = e;
+			best_texels = out->atlas.texels;
 			best_k = bk;
 			best_lo = lo;
 			best_fits = fits;
@@ -455,7 +490,8 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], con
 		if (rc < 0 || out->cell_count == 1) {
 			if (rc > 0)
 				kf_fail(err, KF_ERR_LIMIT, "variable resolution: a memory budget of %llu bytes "
-					"cannot hold one 2^3 block (%u bytes a voxel)", (unsigned long long)budget, bpv);
+					"cannot hold one cell's 2^3 samples (%u bytes a voxel)%s",
+					(unsigned long long)budget, bpv, o.base_k ? " at the base level asked for" : "");
 			kp_varres_free(out);
 			return -1;
 		}
@@ -514,6 +550,10 @@ double *kp_varres_points(const kp_varres *vr, uint64_t *count)
 	}
 	return p;
 }
+
+/* lattice keys count eighths of a cell: every block's interval (1, 2, 4 or 8 a cell) is a
+ * whole number of them */
+_Static_assert(KP_VARRES_MAX_K == 9, "lattice keys assume at most 8 intervals a cell");
 
 typedef struct lattice_item { uint64_t key; uint32_t sample; } lattice_item;
 

@@ -10,15 +10,17 @@
  * (pipeline/seam.h) make interpolation agree exactly across faces.
  *
  * The base lattice: cells that are not promoted keep the base level's block edge (2, 3, 5
- * or 9) and no block of their own: their samples are one lattice shared by every base cell,
- * stored as bricks of whole cells (at most a section along each axis; neighbouring bricks
- * repeat their shared plane), and a base cell's indirection entry points at its corner
- * inside its brick. Trilinear filtering reads k^3 texels from there, which are also its
- * neighbours' samples, so the seed's "1x1x1" open-air cell costs one texel here as there
- * (at the base level 2: one lattice sample per cell), and is continuous with its
- * neighbours for free. Only a promoted cell has a private k^3 block, paying
- * (k / (k - 1))^3 per interval. Every base level the budget holds is tried; the one whose
- * allocation has the least estimated error is kept.
+ * or 9) and no block of their own. Their samples are one lattice shared by every base cell,
+ * cells x (base_k - 1) + 1 texels per axis, stored whole at the atlas's origin as a region
+ * the sections of private blocks stack beside (pipeline/atlas.h); a base cell's indirection
+ * entry points at its corner in it. Trilinear filtering reads k^3 texels from there, which
+ * are also its neighbours' samples, so the seed's "1x1x1" open-air cell costs one texel
+ * here as there (at base level 2: one lattice sample per cell), and is continuous with its
+ * neighbours for free. Only a promoted cell has a private k^3 block, paying (k / (k - 1))^3
+ * per interval. Every base level the budget holds is tried (the greedy below, from it), and
+ * the one whose packed layout has the least estimated error is kept: at a budget near a
+ * uniform grid's the finer lattice with a few private blocks, at a small one the coarse
+ * lattice with more.
  *
  * Choosing k: a distance pass casts rays (256 by default) from every cell centre against the
  * triangles and averages the nearest-hit distance d (misses count as max_distance). Treating
@@ -28,7 +30,8 @@
  * arithmetic mean lets the misses drown the few near surfaces.
  * A greedy loop starts from every cell at the base level and promotes the cell whose next
  * step cuts the error most (a max-heap) until the memory budget (atlas texels x bytes per
- * voxel + 4 bytes per indirection cell) is spent. Section waste is known only once the atlas
+ * voxel + 4 bytes per indirection cell) is spent; a step off the base level costs the whole
+ * private block, later steps the difference. Section waste is known only once the atlas
  * is packed, so the layout is the longest prefix of the greedy order whose packed atlas fits
  * (a binary search over prefixes).
  *
@@ -121,8 +124,9 @@ void kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
 	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance);
 
 /* Greedy allocation over given per-cell distances: fills out (transform, cells, k, base_k,
- * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while even the
- * base lattice at k = 2 does not fit. Returns 0, or -1 with err (KF_ERR_LIMIT). */
+ * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while no
+ * allowed base level (or the one opt->base_k asks for) packs within the budget. Returns 0,
+ * or -1 with err (KF_ERR_LIMIT). */
 int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const float *distance,
 	uint64_t budget, uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out,
 	kf_error *err);

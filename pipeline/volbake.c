@@ -46,10 +46,16 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		}
 		/* each distinct position is baked once (base cells share their lattice, block faces
 		 * nest) and copied to every block sample there */
+		for (uint32_t c = 0; c < vr.cell_count; c++)
+			n += (uint64_t)vr.k[c] * vr.k[c] * vr.k[c];
+		if (n >= UINT32_MAX) {
+			kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu block samples", v->name,
+				(unsigned long long)n);
+			goto done;
+		}
 		upts = kp_varres_unique_points(&vr, &map, &n, &out->points);
-		pts = kp_varres_points(&vr, &n);
 		out->variable = true;
-		if (!upts || !pts) {
+		if (!upts) {
 			fail_oom(err, v->name);
 			goto done;
 		}
@@ -68,7 +74,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
 	invalid = malloc(n + 1);
 	uinv = upts ? malloc(out->points + 1) : NULL;
-	if (!pts || !shp || !invalid || (upts && (!ush || !uinv))) {
+	if ((!pts && !upts) || !shp || !invalid || (upts && (!ush || !uinv))) {
 		fail_oom(err, v->name);
 		goto done;
 	}

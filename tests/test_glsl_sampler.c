@@ -256,6 +256,9 @@ static void make_varres(kf_volume *v, kf_band0_format b0, kf_band1_format b1)
 		seen[vr.k[c]] = 1;
 	CHECKF(seen[2] + seen[3] + seen[5] + seen[9] >= 3, "block sizes %d %d %d %d", seen[2], seen[3],
 		seen[5], seen[9]);
+	/* cells on the shared base lattice: their blocks overlap, and with UNORM band 1 they
+	 * share one scale and bias (kf_volume_encode_blocks) */
+	CHECKF(seen[2], "no cell on the base lattice");
 	uint64_t np;
 	double *pts = kp_varres_points(&vr, &np);
 	float *shp = malloc(np * 16 * sizeof *shp);

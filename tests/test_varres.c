@@ -96,9 +96,24 @@ static int check_layout(const kp_varres *vr)
 	}
 	for (int a = 0; a < 3; a++)
 		ok &= vr->atlas.region[a] == vr->cells[a] * (bk - 1) + 1;
+	/* claimed = the private blocks and the lattice texels some base cell reads */
+	const uint32_t *R = vr->atlas.region;
+	uint64_t rt = (uint64_t)R[0] * R[1] * R[2], read = 0;
+	uint8_t *seen = calloc(rt + 1, 1);
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		if (vr->k[c] == bk)
+			for (uint32_t l = 0; l < bk; l++)
+				for (uint32_t j = 0; j < bk; j++)
+					for (uint32_t i = 0; i < bk; i++) {
+						const uint32_t *o = &vr->offset[c * 3];
+						size_t t = ((size_t)(o[2] + l) * R[1] + o[1] + j) * R[0] + o[0] + i;
+						read += !seen[t];
+						seen[t] = 1;
+					}
+	free(seen);
 	int aok;
-	ok &= n == vr->atlas.block_count && check_atlas(&vr->atlas, kp, n, &aok) == vr->atlas.used &&
-		aok;
+	ok &= n == vr->atlas.block_count && check_atlas(&vr->atlas, kp, n, &aok) - (rt - read) ==
+		vr->atlas.used && aok;
 	free(kp);
 	return ok;
 }
@@ -656,6 +671,27 @@ static void test_bake_vs_uniform(void)
 	kf_volume vv = {.transform = f.box};
 	REQUIRE(kp_varres_to_volume(&vr, &vv, &err) == 0);
 	REQUIRE(kf_volume_encode_blocks(&vv, atlas, &err) == 0);
+	/* base cells' blocks overlap in the lattice: every one of them decodes the shared texels
+	 * with the same band-1 scale and bias (one group), a private block with its own */
+	{
+		REQUIRE(vv.block_scale_bias != NULL);
+		uint32_t base = 0, same = 1, privates = 0, own = 0;
+		while (base < vr.cell_count && vr.k[base] != vr.base_k)
+			base++;
+		REQUIRE(base < vr.cell_count);
+		for (uint32_t c = 0; c < vr.cell_count; c++) {
+			int eq = memcmp(vv.block_scale_bias + (size_t)c * 24,
+				vv.block_scale_bias + (size_t)base * 24, 96) == 0;
+			if (vr.k[c] != vr.base_k) {
+				privates++;
+				own += !eq;
+			} else {
+				same &= eq;
+			}
+		}
+		CHECK(same);
+		CHECK(privates == 0 || own > 0);
+	}
 	/* the container round trip keeps the indirection and the per-block scale and bias */
 	{
 		size_t sz = kf_volume_serialized_size(&vv);

@@ -60,6 +60,7 @@ build_ok --explain world.wad.json
 check_rebaked w/c
 grep -q 'setting indirection_cell: 1 -> 1.5' "$EVENTS" || fail "--explain does not name indirection_cell"
 grep -q 'setting max_block: 9 -> 2' "$EVENTS" || fail "--explain does not name max_block"
-kiln inspect out/w/c.kvol | grep -q "indirection: 2x2x2 cells (8), blocks 2^3 8," ||
-  fail "1.5 m cells, blocks of at most 2^3: not 2x2x2 cells of 2^3"
+# ... which share one lattice of 3 x 3 x 3 samples: the whole atlas, every texel read
+kiln inspect out/w/c.kvol | grep -q "indirection: 2x2x2 cells (8), blocks 2^3 8, .*atlas 3x3x3, 0.0% unclaimed" ||
+  fail "1.5 m cells, blocks of at most 2^3: not 2x2x2 cells of 2^3 on a 3x3x3 lattice"
 echo ok
