@@ -258,6 +258,22 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 	return out->atlas.texels <= vox_budget;
 }
 
+/* The estimated error of cell c at sample spacing h: the sum, over the cells of the setting
+ * it covers (itself unless cells were merged), of atan(h / d) with each one's own distance,
+ * so that layouts at different cell grids compare. */
+static double cell_error(const kp_varres *v, uint32_t c, double h)
+{
+	if (v->merge <= 1)
+		return kp_varres_error(h, v->distance[c]);
+	uint64_t m3 = (uint64_t)v->merge * v->merge * v->merge;
+	const float *d = v->sub_distance + c * m3;
+	double e = 0;
+	for (uint64_t q = 0; q < m3; q++)
+		if (d[q] >= 0)
+			e += kp_varres_error(h, d[q]);
+	return e;
+}
+
 /* The greedy order from every cell at base_k (out->cells, cell_len, distance set): seq[] the
  * promoted cells in order, *ns their count, *fits the longest prefix whose blocks alone fit
  * vox_budget (the base lattice plus every promoted cell's private block) and
@@ -278,7 +294,7 @@ static int greedy_order(kp_varres *out, uint32_t base_k, const kp_varres_options
 	 * 3.9 m cell at 0.5 m voxels gets 9^3 blocks, 0.49 m, not 5^3 at 0.98 m), never a level
 	 * finer than needed for it */
 #define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, ((kk) - 1) / 2 + 1) > min_h * (1 + 1e-9))
-#define ERR(c, kk) kp_varres_error(spacing(cl, (kk)), out->distance[(c)])
+#define ERR(c, kk) cell_error(out, (c), spacing(cl, (kk)))
 	/* texels a step from k0 to k1 adds: the whole private block when leaving the lattice */
 #define COST(k0, k1) ((k0) == base_k ? cube(k1) : cube(k1) - cube(k0))
 	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
@@ -343,6 +359,62 @@ static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
 	return try_prefix(out, seq, lo, o, vox_budget, err) == 1 ? 1 : -1;
 }
 
+/* After the longest prefix that packs (seq[0 .. *m)): the rest of the greedy order, each
+ * step kept when the layout with it still packs within the budget, so that one block too
+ * large for what is left (a 9^3 next to a small lattice) does not end the allocation. A
+ * step of a cell whose earlier step was dropped is dropped too (one cell's steps go in
+ * order). A step whose blocks alone (lattice plus private blocks) exceed the budget is
+ * dropped without packing; at most 64 packings are tried. seq[0 .. *m) becomes the kept
+ * sequence and out is laid out at it. Returns 0 or -1 (err). */
+static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
+	const kp_varres_options *o, uint64_t vox_budget, kf_error *err)
+{
+	uint32_t n = out->cell_count, bk = out->base_k, kept = *m, tries = 0;
+	uint8_t *kk = malloc((size_t)n + 1), *dropped = calloc((size_t)n + 1, 1);
+	if (!kk || !dropped) {
+		free(kk);
+		free(dropped);
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+	}
+	uint64_t total = lattice_texels(out->cells, bk);
+	for (uint32_t c = 0; c < n; c++)
+		kk[c] = (uint8_t)bk;
+	for (uint32_t i = 0; i < kept; i++) {
+		uint32_t c = seq[i], k1 = kp_varres_next_k(kk[c]);
+		total += kk[c] == bk ? cube(k1) : cube(k1) - cube(kk[c]);
+		kk[c] = (uint8_t)k1;
+	}
+	int rc = 0;
+	for (uint32_t j = kept; j < ns && tries < 64; j++) {
+		uint32_t c = seq[j], k1 = kp_varres_next_k(kk[c]);
+		uint64_t cost = kk[c] == bk ? cube(k1) : cube(k1) - cube(kk[c]);
+		if (dropped[c] || total + cost > vox_budget) {
+			dropped[c] = 1;
+			continue;
+		}
+		seq[kept] = c; /* kept <= j: positions before j are consumed */
+		tries++;
+		int r = try_prefix(out, seq, kept + 1, o, vox_budget, err);
+		if (r < 0) {
+			rc = -1;
+			break;
+		}
+		if (r) {
+			kept++;
+			total += cost;
+			kk[c] = (uint8_t)k1;
+		} else {
+			dropped[c] = 1;
+		}
+	}
+	free(kk);
+	free(dropped);
+	if (rc == 0 && try_prefix(out, seq, kept, o, vox_budget, err) != 1)
+		rc = -1;
+	*m = kept;
+	return rc;
+}
+
 /* One allocation at a given cell grid: returns 0 (fits), 1 (even the coarsest lattice does
  * not fit the budget at this grid) or -1 (err).
  *
@@ -353,8 +425,9 @@ static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
  * packed: the section waste is known only after packing), and the base level whose layout
  * has the least estimated error is taken. */
 static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *distance,
-	const kp_varres_options *o, uint32_t max_k, kp_varres *out, kf_error *err)
+	const kp_varres_options *o, uint32_t max_k, kp_varres *out, bool *saturated, kf_error *err)
 {
+	*saturated = false;
 	uint32_t *cells = out->cells;
 	for (int a = 0; a < 3; a++) {
 		cells[a] = (cells_in[a] + merge - 1) / merge;
@@ -374,31 +447,67 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	out->distance = malloc(sizeof *out->distance * n);
 	heap_item *heap = malloc(sizeof *heap * n);
 	uint32_t *seq = malloc(sizeof *seq * (3 * (size_t)n + 1)); /* at most 3 steps a cell */
+	uint32_t *best_seq = malloc(sizeof *best_seq * (3 * (size_t)n + 1));
 	int rc = -1;
-	if (!out->k || !out->distance || !heap || !seq) {
+	if (!out->k || !out->distance || !heap || !seq || !best_seq) {
 		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
 		goto done;
 	}
 	rc = 1;
 	if (4ull * n >= out->budget)
 		goto done;
-	/* a merged cell takes the smallest distance of the cells it covers: the nearest surface
-	 * is what makes the parallax large */
-	for (uint32_t c = 0; c < n; c++)
-		out->distance[c] = FLT_MAX;
+	/* a merged cell takes the harmonic mean of the distances of the cells it covers, as the
+	 * distance pass averages its rays: the sum of its parts' parallax errors at one spacing
+	 * h, sum atan(h / d_i), is about parts x atan(h / harmonic mean) */
+	double *inv = calloc((size_t)n + 1, sizeof *inv);
+	uint32_t *parts = calloc((size_t)n + 1, sizeof *parts);
+	if (!inv || !parts) {
+		free(inv);
+		free(parts);
+		rc = -1;
+		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		goto done;
+	}
 	for (uint32_t l = 0; l < cells_in[2]; l++)
 		for (uint32_t j = 0; j < cells_in[1]; j++)
 			for (uint32_t i = 0; i < cells_in[0]; i++) {
 				uint32_t c = ((l / merge) * cells[1] + j / merge) * cells[0] + i / merge;
 				float d = distance[((size_t)l * cells_in[1] + j) * cells_in[0] + i];
-				out->distance[c] = fminf(out->distance[c], d);
+				inv[c] += 1.0 / fmax(1e-3, d);
+				parts[c]++;
 			}
+	for (uint32_t c = 0; c < n; c++)
+		out->distance[c] = (float)(parts[c] / inv[c]);
+	free(inv);
+	free(parts);
+	free(out->sub_distance);
+	out->sub_distance = NULL;
+	out->merge = merge;
+	if (merge > 1) {
+		uint64_t m3 = (uint64_t)merge * merge * merge;
+		out->sub_distance = malloc(sizeof *out->sub_distance * (n * m3 + 1));
+		if (!out->sub_distance) {
+			rc = -1;
+			kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+			goto done;
+		}
+		for (uint64_t q = 0; q < n * m3; q++)
+			out->sub_distance[q] = -1; /* past the grid's edge */
+		for (uint32_t l = 0; l < cells_in[2]; l++)
+			for (uint32_t j = 0; j < cells_in[1]; j++)
+				for (uint32_t i = 0; i < cells_in[0]; i++) {
+					uint32_t c = ((l / merge) * cells[1] + j / merge) * cells[0] + i / merge;
+					uint32_t q = ((l % merge) * merge + j % merge) * merge + i % merge;
+					out->sub_distance[c * m3 + q] = distance[((size_t)l * cells_in[1] + j) *
+						cells_in[0] + i];
+				}
+	}
 	uint64_t vox_budget = (out->budget - 4ull * n) / bpv; /* texels the atlas may hold */
 	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
 	/* every base level the budget holds: its greedy order, its longest prefix that packs;
 	 * the least estimated error after packing wins (ties: the smaller atlas, then the
 	 * coarser base) */
-	uint32_t best_k = 0, best_lo = 0, best_fits = 0;
+	uint32_t best_k = 0, best_lo = 0, best_fits = 0, best_ns = 0;
 	double best_err = INFINITY;
 	uint64_t best_texels = UINT64_MAX;
 	const double *cl = out->cell_len;
@@ -410,43 +519,60 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 		if (!o->base_k && bk != KP_VARRES_MIN_K &&
 				!(spacing(cl, (bk - 1) / 2 + 1) > min_h * (1 + 1e-9)))
 			break;
-		uint32_t ns, fits, lo;
-		double e;
-		out->base_k = bk;
-		if (greedy_order(out, bk, o, max_k, vox_budget, heap, seq, &ns, &fits, &e) != 0)
-			break; /* finer bases cost more */
-		int r = longest_packing(out, seq, fits, o, vox_budget, &lo, err);
-		if (r < 0) {
-			rc = -1;
-			goto done;
+		/* two orders: the seed's (the step that cuts the error most) and, unless asked for
+		 * already, per byte; under a tight budget the seed's can spend it on one 9^3 block
+		 * that then leaves no room for anything else */
+		int too_big = 0;
+		for (int pb = o->gain_per_byte ? 1 : 0; pb < (o->seed_only && !o->gain_per_byte ? 1 : 2) &&
+				!too_big; pb++) {
+			kp_varres_options ob = *o;
+			ob.gain_per_byte = pb;
+			uint32_t ns, fits, lo;
+			double e;
+			out->base_k = bk;
+			if (greedy_order(out, bk, &ob, max_k, vox_budget, heap, seq, &ns, &fits, &e) != 0) {
+				too_big = 1; /* finer bases cost more */
+				break;
+			}
+			int r = longest_packing(out, seq, fits, o, vox_budget, &lo, err);
+			if (r < 0) {
+				rc = -1;
+				goto done;
+			}
+			if (r == 0)
+				continue; /* the lattice alone does not pack */
+			if (fill_rest(out, seq, ns, &lo, o, vox_budget, err) != 0) {
+				rc = -1;
+				goto done;
+			}
+			e = 0;
+			for (uint32_t c = 0; c < n; c++)
+				e += ERR(c, out->k[c]);
+			/* equal error (every cell as fine: the lattice holds what private blocks would):
+			 * the smaller atlas */
+			if (e < best_err * (1 - 1e-12) || (e <= best_err * (1 + 1e-12) &&
+					out->atlas.texels < best_texels)) {
+				best_err = e;
+				best_texels = out->atlas.texels;
+				best_k = bk;
+				best_lo = lo;
+				best_fits = fits;
+				best_ns = ns;
+				memcpy(best_seq, seq, sizeof *seq * lo);
+			}
 		}
-		if (r == 0)
-			continue; /* the lattice alone does not pack */
-		e = 0;
-		for (uint32_t c = 0; c < n; c++)
-			e += ERR(c, out->k[c]);
-		/* equal error (every cell as fine: the lattice holds what private blocks would):
-		 * the smaller atlas */
-		if (e < best_err * (1 - 1e-12) || (e <= best_err * (1 + 1e-12) &&
-				out->atlas.texels < best_texels)) {
-			best_err = e;
-			best_texels = out->atlas.texels;
-			best_k = bk;
-			best_lo = lo;
-			best_fits = fits;
-		}
+		if (too_big)
+			break;
 	}
 	if (best_k) {
-		uint32_t ns, fits;
-		double e;
 		out->base_k = best_k;
-		greedy_order(out, best_k, o, max_k, vox_budget, heap, seq, &ns, &fits, &e);
-		if (try_prefix(out, seq, best_lo, o, vox_budget, err) != 1) {
+		if (try_prefix(out, best_seq, best_lo, o, vox_budget, err) != 1) {
 			rc = -1;
 			goto done;
 		}
 		out->promotions = best_lo;
-		out->demotions = best_fits - best_lo;
+		out->demotions = best_fits > best_lo ? best_fits - best_lo : 0;
+		*saturated = best_lo == best_ns; /* every cell as fine as it may be */
 		out->error = best_err;
 		out->bytes = out->atlas.texels * bpv + 4ull * n;
 		rc = 0;
@@ -460,6 +586,7 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 done:
 	free(heap);
 	free(seq);
+	free(best_seq);
 	return rc;
 }
 
@@ -482,11 +609,38 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], con
 	out->bytes_per_voxel = bpv;
 	out->budget = budget;
 	/* the budget decides: cells merge 2 x 2 x 2 (doubling their edge) while even the
-	 * coarsest blocks do not fit, as the uniform grid coarsens its voxels */
+	 * coarsest lattice does not fit, as the uniform grid coarsens its voxels. And when the
+	 * cells of the setting fit but the budget stops them short of their finest, cells of
+	 * twice the edge are tried too (the seed: "usually 4 meters per voxel, sometimes
+	 * larger"): a larger cell's private block pays less for its shared faces, so a small
+	 * budget buys finer blocks where they matter. The layout with the smaller estimated
+	 * error, each cell's weighted by its volume, is kept. */
 	for (uint32_t merge = 1;; merge *= 2) {
-		int rc = allocate_at(cells_in, merge, distance, &o, max_k, out, err);
-		if (rc == 0)
+		bool sat;
+		int rc = allocate_at(cells_in, merge, distance, &o, max_k, out, &sat, err);
+		if (rc == 0 && (sat || out->cell_count == 1 || o.seed_only))
 			return 0;
+		if (rc == 0) {
+			kp_varres first = *out; /* owns its arrays now */
+			out->k = NULL;
+			out->distance = NULL;
+			out->offset = NULL;
+			out->sub_distance = NULL;
+			memset(&out->atlas, 0, sizeof out->atlas);
+			rc = allocate_at(cells_in, merge * 2, distance, &o, max_k, out, &sat, err);
+			/* both errors sum over the cells of the setting (cell_error) */
+			if (rc == 0 && out->error < first.error * (1 - 1e-12)) {
+				kp_varres_free(&first);
+				return 0;
+			}
+			kp_varres_free(out);
+			*out = first;
+			if (rc < 0) {
+				kp_varres_free(out);
+				return -1;
+			}
+			return 0;
+		}
 		if (rc < 0 || out->cell_count == 1) {
 			if (rc > 0)
 				kf_fail(err, KF_ERR_LIMIT, "variable resolution: a memory budget of %llu bytes "
@@ -741,6 +895,7 @@ void kp_varres_free(kp_varres *vr)
 	free(vr->k);
 	free(vr->distance);
 	free(vr->offset);
+	free(vr->sub_distance);
 	kp_atlas_free(&vr->atlas);
 	memset(vr, 0, sizeof *vr);
 }

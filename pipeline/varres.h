@@ -33,7 +33,17 @@
  * voxel + 4 bytes per indirection cell) is spent; a step off the base level costs the whole
  * private block, later steps the difference. Section waste is known only once the atlas
  * is packed, so the layout is the longest prefix of the greedy order whose packed atlas fits
- * (a binary search over prefixes).
+ * (a binary search over prefixes), and then the rest of the order step by step, each kept
+ * when it still packs (one 9^3 block too large for what is left must not end the
+ * allocation). The same is done with the order by error cut per byte; of all these
+ * layouts (base levels x the two orders) the least estimated error wins.
+ *
+ * Cell size: the manifest's indirection_cell is the cell edge asked for. When the budget
+ * stops those cells short of their finest, cells of twice the edge are laid out too (the
+ * seed: "usually 4 meters per voxel, sometimes larger"), and kept when their estimated
+ * error, summed over the cells asked for, is lower: a larger cell's private block pays less
+ * for its duplicated faces. When even the coarsest lattice does not fit, cells double until
+ * it does, as a uniform grid coarsens its voxels.
  *
  * Corner samples land on whatever is at the cell corners: a box floor below the ground puts
  * a whole layer inside it. kp_volume_bake_run (pipeline/volbake.h) marks such samples by
@@ -80,6 +90,8 @@ typedef struct kp_varres_options {
 	                          section must not eat most of a small budget */
 	uint32_t base_k;       /* the base level (2, 3, 5 or 9), 0 = the one with the least
 	                          estimated error among those the budget holds */
+	bool seed_only;        /* only the seed's greedy: one order (gain_per_byte's) and the
+	                          cells asked for, no doubling under a tight budget (tests) */
 	bool gain_per_byte;    /* rank promotions by error cut per byte instead of the seed's
 	                          error cut (false) */
 } kp_varres_options;
@@ -91,7 +103,12 @@ typedef struct kp_varres {
 	uint32_t cell_count;
 	double cell_len[3];    /* metres per cell along each box axis */
 	uint8_t *k;            /* per cell (x fastest): block edge in samples */
-	float *distance;       /* per cell: average nearest-surface distance, metres */
+	float *distance;       /* per cell: average nearest-surface distance, metres (of merged
+	                          cells: the harmonic mean of their parts') */
+	uint32_t merge;        /* cells of the grid asked for per cell edge (1, or 2, 4 ... when
+	                          the budget chose larger cells) */
+	float *sub_distance;   /* merge > 1: per cell merge^3 distances of its parts (x fastest,
+	                          -1 past the grid's edge), for the error estimate */
 	kp_atlas atlas;        /* the base lattice (its region), then the promoted cells' private
 	                          blocks in cell order */
 	uint32_t *offset;      /* per cell: atlas texel (x, y, z) of its block's sample (0,0,0);
@@ -101,7 +118,8 @@ typedef struct kp_varres {
 	uint32_t bytes_per_voxel;
 	uint64_t bytes;        /* atlas texels x bytes_per_voxel + 4 x cell_count */
 	uint64_t budget;
-	double error;          /* sum over cells of atan(spacing / distance), radians */
+	double error;          /* the estimate: sum over the cells asked for (a merged cell's
+	                          parts) of atan(spacing / distance), radians */
 	uint32_t promotions;    /* greedy steps taken */
 	uint32_t demotions;     /* steps the blocks alone had room for but section waste did not */
 } kp_varres;

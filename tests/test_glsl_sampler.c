@@ -249,7 +249,7 @@ static void make_varres(kf_volume *v, kf_band0_format b0, kf_band1_format b1)
 		d[c] = (float)(0.2 + 12 * urand() * urand());
 	kp_varres vr;
 	kf_error err = {0};
-	kp_varres_options vo = {.base_k = 2}; /* every block size */
+	kp_varres_options vo = {.base_k = 2, .seed_only = true}; /* every block size */
 	REQUIRE(kp_varres_allocate(&box, cells, d, 36 * 20 * 180, 20, &vo, &vr, &err) == 0);
 	int seen[10] = {0};
 	for (uint32_t c = 0; c < vr.cell_count; c++)

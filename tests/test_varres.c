@@ -316,7 +316,7 @@ static void seam_synthetic(uint32_t base_k, uint64_t budget)
 	kf_mat4 t = box_transform(0, 0, 0, 8, 6, 8);
 	kp_varres vr;
 	kf_error err = {0};
-	kp_varres_options vo = {.base_k = base_k};
+	kp_varres_options vo = {.base_k = base_k, .seed_only = true};
 	REQUIRE(kp_varres_allocate(&t, cells, d, budget, 20, &vo, &vr, &err) == 0);
 	REQUIRE(vr.base_k == base_k);
 	int mixed[10] = {0};
