@@ -7,10 +7,10 @@
  * against the ground truth on the sample world": clearing at a quarter of what its authored
  * voxel size needs uniformly, variable band 0 below uniform's (measured 5.6% against 6.8%,
  * bench/README "Variable vs uniform"), and each side at its measured level (with headroom)
- * so neither gets worse unnoticed. Variable does not win at every budget: at a sixteenth the
- * 4 m base lattice is coarser than uniform's 2.7 m grid, and at the whole budget the corner
- * lattice at the authored spacing needs one sample more per axis than the budget holds
- * (bench/README gives the sweep).
+ * so neither gets worse unnoticed. Variable does not win at every budget (bench/README gives
+ * the sweep: lower at a sixteenth too, a tie at an eighth; at a half and the whole budget the
+ * corner lattice at the authored spacing needs one sample more per axis than the budget
+ * holds, and small volumes of 2 x 1 x 1 cells of 4 m lose at every budget).
  *
  * Probes: as bench_varres, an R3 quasi-random sequence over the box (kp_box_r3_points), at
  * least 0.3 m from every triangle and not inside geometry (kp_pick_probes): 1200 of them,
