@@ -224,16 +224,6 @@ static uint32_t csr_nbr(const void *ctx, uint64_t u, uint64_t *out)
 	return m;
 }
 
-typedef struct key_item { uint64_t key; uint32_t sample; } key_item;
-
-static int key_cmp(const void *a, const void *b)
-{
-	const key_item *x = a, *y = b;
-	if (x->key != y->key)
-		return x->key < y->key ? -1 : 1;
-	return x->sample < y->sample ? -1 : x->sample > y->sample;
-}
-
 static int u64_cmp(const void *a, const void *b)
 {
 	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
@@ -257,50 +247,33 @@ int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *f
 		any += invalid[s] != 0;
 	if (any == 0)
 		return 0;
-	const uint32_t *nc = vr->cells;
-	uint64_t gx = 8ull * nc[0] + 1, gy = 8ull * nc[1] + 1;
-	key_item *items = malloc(sizeof *items * total);
-	uint32_t *node_of = malloc(sizeof *node_of * total);
+	/* copies of one position are one node (kp_varres_sample_nodes) */
+	uint64_t nodes = 0, count;
+	uint32_t *node_of = kp_varres_sample_nodes(vr, &count, &nodes);
 	uint64_t *pairs = malloc(sizeof *pairs * 6 * total);
 	uint64_t *start = NULL;
 	uint32_t *adj = NULL;
 	float *val = NULL;
-	uint8_t *inv = NULL;
+	uint8_t *inv = NULL, *set = NULL;
 	int rc = -1;
-	if (!items || !node_of || !pairs)
+	if (!node_of || !pairs)
 		goto oom;
-	/* every sample's lattice key, in kp_varres_points order */
-	uint64_t s = 0;
-	for (uint32_t c = 0; c < vr->cell_count; c++) {
-		uint64_t ci = c % nc[0], cj = c / nc[0] % nc[1], cl = c / nc[0] / nc[1], k = vr->k[c],
-			st = 8 / (k - 1);
-		for (uint64_t l = 0; l < k; l++)
-			for (uint64_t j = 0; j < k; j++)
-				for (uint64_t i = 0; i < k; i++, s++)
-					items[s] = (key_item){(8 * ci + st * i) + gx * ((8 * cj + st * j) +
-						gy * (8 * cl + st * l)), (uint32_t)s};
-	}
-	qsort(items, total, sizeof *items, key_cmp);
-	uint64_t nodes = 0;
-	for (uint64_t i = 0; i < total; i++) {
-		if (i == 0 || items[i].key != items[i - 1].key)
-			nodes++;
-		node_of[items[i].sample] = (uint32_t)(nodes - 1);
-	}
 	val = malloc(sizeof *val * 16 * nodes);
 	inv = calloc(nodes, 1);
+	set = calloc(nodes, 1);
 	start = calloc(nodes + 1, sizeof *start);
-	if (!val || !inv || !start)
+	if (!val || !inv || !set || !start)
 		goto oom;
-	for (uint64_t i = 0; i < total; i++) {
-		uint32_t u = node_of[items[i].sample];
-		if (i == 0 || items[i].key != items[i - 1].key) /* the lowest-index copy's value */
-			memcpy(val + (size_t)u * 16, sh + (size_t)items[i].sample * 16, 16 * sizeof *val);
-		inv[u] |= invalid[items[i].sample] != 0;
+	for (uint64_t q = 0; q < total; q++) {
+		uint32_t u = node_of[q];
+		if (!set[u]) { /* the lowest-index copy's value */
+			set[u] = 1;
+			memcpy(val + (size_t)u * 16, sh + q * 16, 16 * sizeof *val);
+		}
+		inv[u] |= invalid[q] != 0;
 	}
 	/* edges: each copy's in-block face neighbours, deduplicated */
-	uint64_t np = 0;
-	s = 0;
+	uint64_t np = 0, s = 0;
 	for (uint32_t c = 0; c < vr->cell_count; c++) {
 		uint64_t k = vr->k[c];
 		for (uint64_t l = 0; l < k; l++)
@@ -349,7 +322,7 @@ oom:
 	kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
 		(unsigned long long)total);
 done:
-	free(items); free(node_of); free(pairs); free(start); free(adj); free(val);
-	free(inv);
+	free(node_of); free(pairs); free(start); free(adj); free(val);
+	free(inv); free(set);
 	return rc;
 }

@@ -719,18 +719,22 @@ static int lattice_cmp(const void *a, const void *b)
 	return x->sample < y->sample ? -1 : x->sample > y->sample;
 }
 
-double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *count,
-	uint64_t *unique)
+uint32_t *kp_varres_sample_nodes(const kp_varres *vr, uint64_t *count, uint64_t *nodes)
 {
-	*map = NULL;
-	*unique = 0;
-	double *all = kp_varres_points(vr, count);
-	uint64_t total = *count;
-	lattice_item *items = total < UINT32_MAX ? malloc(sizeof *items * total + 1) : NULL;
+	uint64_t total = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		total += cube(vr->k[c]);
+	*count = total;
+	*nodes = 0;
+	if (total >= UINT32_MAX)
+		return NULL;
+	lattice_item *items = malloc(sizeof *items * total + 1);
 	uint32_t *m = malloc(sizeof *m * total + 1);
-	double *p = NULL;
-	if (!all || !items || !m)
-		goto fail;
+	if (!items || !m) {
+		free(items);
+		free(m);
+		return NULL;
+	}
 	const uint32_t *nc = vr->cells;
 	uint64_t gx = 8ull * nc[0] + 1, gy = 8ull * nc[1] + 1, s = 0;
 	for (uint32_t c = 0; c < vr->cell_count; c++) {
@@ -749,25 +753,35 @@ double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *c
 			u++;
 		m[items[i].sample] = (uint32_t)u;
 	}
-	*unique = total ? u + 1 : 0;
-	p = malloc(sizeof *p * 3 * *unique + 1);
-	if (!p)
-		goto fail;
-	for (uint64_t i = 0; i < total; i++)
-		if (i == 0 || items[i].key != items[i - 1].key) /* the group's first copy */
-			memcpy(p + 3 * (size_t)m[items[i].sample], all + 3 * (size_t)items[i].sample,
-				3 * sizeof *p);
-	free(all);
+	*nodes = total ? u + 1 : 0;
 	free(items);
+	return m;
+}
+
+double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *count,
+	uint64_t *unique)
+{
+	*map = NULL;
+	double *all = kp_varres_points(vr, count);
+	uint32_t *m = all ? kp_varres_sample_nodes(vr, count, unique) : NULL;
+	double *p = m ? malloc(sizeof *p * 3 * *unique + 1) : NULL;
+	uint8_t *set = p ? calloc(*unique + 1, 1) : NULL;
+	if (!set) {
+		free(all);
+		free(m);
+		free(p);
+		*unique = 0;
+		return NULL;
+	}
+	for (uint64_t s = 0; s < *count; s++)
+		if (!set[m[s]]) { /* the first copy's position */
+			set[m[s]] = 1;
+			memcpy(p + 3 * (size_t)m[s], all + 3 * s, 3 * sizeof *p);
+		}
+	free(set);
+	free(all);
 	*map = m;
 	return p;
-fail:
-	free(all);
-	free(items);
-	free(m);
-	free(p);
-	*unique = 0;
-	return NULL;
 }
 
 void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_atlas)

@@ -160,11 +160,15 @@ struct kf_volume;
  * k^3. malloc'd; NULL when out of memory. */
 double *kp_varres_points(const kp_varres *vr, uint64_t *count);
 
-/* The distinct positions among kp_varres_points (vr's samples on the lattice of eighths of a
- * cell; block faces nest, and base cells share their lattice): what the resolve stage bakes.
- * map[s] (malloc'd, *count entries) is the distinct index of sample s; *unique of them, in
- * lattice order (x fastest), each at the position of its first copy. NULL (and *map NULL)
- * when out of memory. */
+/* The distinct positions among kp_varres_points: node[s] (malloc'd, *count entries) is the
+ * index of sample s's position, *nodes of them, numbered in lattice order (x fastest) on the
+ * lattice of eighths of a cell (block faces of 1, 2, 4, 8 intervals nest, and base cells
+ * share their lattice). NULL when out of memory or at 2^32 samples or more. */
+uint32_t *kp_varres_sample_nodes(const kp_varres *vr, uint64_t *count, uint64_t *nodes);
+
+/* Those positions, each at its first copy's: what the resolve stage bakes. *map =
+ * kp_varres_sample_nodes (malloc'd), *unique = its node count. NULL (and *map NULL) when
+ * out of memory. */
 double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *count,
 	uint64_t *unique);
 
