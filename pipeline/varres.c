@@ -156,14 +156,17 @@ static uint64_t lattice_texels(const uint32_t nc[3], uint32_t base_k)
 /* Packs out->k (every cell at out->base_k or above) with section edge S: the base lattice as
  * the atlas's reserved region at the origin, one private k^3 block per promoted cell in the
  * sections beside it (pipeline/atlas.h); out->offset (per cell) = its block's texel (0,0,0):
- * a base cell's is its corner in the lattice, shared with its neighbours; out->atlas.used
- * counts the lattice texels base cells read. 0; 1 (err set) when over the texture limits;
- * -1 on error. */
+ * a base cell's is its corner in the lattice, shared with its neighbours. 0; 1 (err set)
+ * when over the texture limits; -1 on error. */
 static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 {
 	const uint32_t *nc = out->cells;
 	uint32_t bk = out->base_k, n = out->cell_count, L[3], items = 0;
 	lattice_dims(nc, bk, L);
+	if (!L[0] || !L[1] || !L[2]) {
+		kf_fail(err, KF_ERR_LIMIT, "variable resolution: the base lattice exceeds the atlas");
+		return 1;
+	}
 	for (uint32_t c = 0; c < n; c++)
 		items += out->k[c] > bk;
 	uint8_t *kp = malloc((size_t)items + 1);
@@ -194,17 +197,25 @@ static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 		for (int a = 0; a < 3; a++)
 			off[c * 3 + a] = ci[a] * (bk - 1);
 	}
-	/* claimed: of the lattice only the texels some base cell reads (under a promoted cell
-	 * whose neighbours are all promoted too, nothing does): the waste reported counts the
-	 * rest */
+	return 0;
+}
+
+/* out->atlas.used for the layout packed: of the lattice only the texels some base cell reads
+ * (under a promoted cell whose neighbours are all promoted too, none does), so the waste
+ * reported counts the rest. 0 or -1 (err). */
+static int count_claimed(kp_varres *out, kf_error *err)
+{
+	uint32_t bk = out->base_k, L[3];
+	lattice_dims(out->cells, bk, L);
 	uint64_t lt = (uint64_t)L[0] * L[1] * L[2], read = 0;
 	uint8_t *seen = calloc(lt + 1, 1);
 	if (!seen)
-		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
-	for (uint32_t c = 0; c < n; c++) {
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells",
+			out->cell_count);
+	for (uint32_t c = 0; c < out->cell_count; c++) {
 		if (out->k[c] > bk)
 			continue;
-		const uint32_t *o = &off[c * 3];
+		const uint32_t *o = &out->offset[c * 3];
 		for (uint32_t l = 0; l < bk; l++)
 			for (uint32_t j = 0; j < bk; j++)
 				for (uint32_t i = 0; i < bk; i++) {
@@ -258,20 +269,10 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 	return out->atlas.texels <= vox_budget;
 }
 
-/* The estimated error of cell c at sample spacing h: the sum, over the cells of the setting
- * it covers (itself unless cells were merged), of atan(h / d) with each one's own distance,
- * so that layouts at different cell grids compare. */
-static double cell_error(const kp_varres *v, uint32_t c, double h)
+/* Index of block edge k (2, 3, 5, 9) in kp_varres.cell_err. */
+static uint32_t k_index(uint32_t k)
 {
-	if (v->merge <= 1)
-		return kp_varres_error(h, v->distance[c]);
-	uint64_t m3 = (uint64_t)v->merge * v->merge * v->merge;
-	const float *d = v->sub_distance + c * m3;
-	double e = 0;
-	for (uint64_t q = 0; q < m3; q++)
-		if (d[q] >= 0)
-			e += kp_varres_error(h, d[q]);
-	return e;
+	return k <= 2 ? 0 : k <= 3 ? 1 : k <= 5 ? 2 : 3;
 }
 
 /* The greedy order from every cell at base_k (out->cells, cell_len, distance set): seq[] the
@@ -294,7 +295,7 @@ static int greedy_order(kp_varres *out, uint32_t base_k, const kp_varres_options
 	 * 3.9 m cell at 0.5 m voxels gets 9^3 blocks, 0.49 m, not 5^3 at 0.98 m), never a level
 	 * finer than needed for it */
 #define ALLOWED(kk) ((kk) != 0 && (kk) <= max_k && spacing(cl, ((kk) - 1) / 2 + 1) > min_h * (1 + 1e-9))
-#define ERR(c, kk) cell_error(out, (c), spacing(cl, (kk)))
+#define ERR(c, kk) out->cell_err[(size_t)(c) * 4 + k_index(kk)]
 	/* texels a step from k0 to k1 adds: the whole private block when leaving the lattice */
 #define COST(k0, k1) ((k0) == base_k ? cube(k1) : cube(k1) - cube(k0))
 	/* the seed's rule: the promotion that cuts the estimated error most; per byte as an
@@ -480,28 +481,27 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 		out->distance[c] = (float)(parts[c] / inv[c]);
 	free(inv);
 	free(parts);
-	free(out->sub_distance);
-	out->sub_distance = NULL;
+	/* the estimate per cell and block edge: atan(h / d) summed over the cells asked for
+	 * that it covers (itself unless merged), each with its own distance, so that layouts
+	 * at different cell grids compare */
+	free(out->cell_err);
 	out->merge = merge;
-	if (merge > 1) {
-		uint64_t m3 = (uint64_t)merge * merge * merge;
-		out->sub_distance = malloc(sizeof *out->sub_distance * (n * m3 + 1));
-		if (!out->sub_distance) {
-			rc = -1;
-			kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
-			goto done;
-		}
-		for (uint64_t q = 0; q < n * m3; q++)
-			out->sub_distance[q] = -1; /* past the grid's edge */
-		for (uint32_t l = 0; l < cells_in[2]; l++)
-			for (uint32_t j = 0; j < cells_in[1]; j++)
-				for (uint32_t i = 0; i < cells_in[0]; i++) {
-					uint32_t c = ((l / merge) * cells[1] + j / merge) * cells[0] + i / merge;
-					uint32_t q = ((l % merge) * merge + j % merge) * merge + i % merge;
-					out->sub_distance[c * m3 + q] = distance[((size_t)l * cells_in[1] + j) *
-						cells_in[0] + i];
-				}
+	out->cell_err = calloc((size_t)n * 4 + 1, sizeof *out->cell_err);
+	if (!out->cell_err) {
+		rc = -1;
+		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		goto done;
 	}
+	for (uint32_t l = 0; l < cells_in[2]; l++)
+		for (uint32_t j = 0; j < cells_in[1]; j++)
+			for (uint32_t i = 0; i < cells_in[0]; i++) {
+				uint32_t c = ((l / merge) * cells[1] + j / merge) * cells[0] + i / merge;
+				float d = distance[((size_t)l * cells_in[1] + j) * cells_in[0] + i];
+				static const uint32_t ladder[4] = {2, 3, 5, 9};
+				for (int q = 0; q < 4; q++)
+					out->cell_err[(size_t)c * 4 + q] += kp_varres_error(spacing(out->cell_len,
+						ladder[q]), d);
+			}
 	uint64_t vox_budget = (out->budget - 4ull * n) / bpv; /* texels the atlas may hold */
 	double min_h = o->min_spacing > 0 ? o->min_spacing : 0;
 	/* every base level the budget holds: its greedy order, its longest prefix that packs;
@@ -566,7 +566,8 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	}
 	if (best_k) {
 		out->base_k = best_k;
-		if (try_prefix(out, best_seq, best_lo, o, vox_budget, err) != 1) {
+		if (try_prefix(out, best_seq, best_lo, o, vox_budget, err) != 1 ||
+				count_claimed(out, err) != 0) {
 			rc = -1;
 			goto done;
 		}
@@ -625,20 +626,16 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], con
 			out->k = NULL;
 			out->distance = NULL;
 			out->offset = NULL;
-			out->sub_distance = NULL;
+			out->cell_err = NULL;
 			memset(&out->atlas, 0, sizeof out->atlas);
 			rc = allocate_at(cells_in, merge * 2, distance, &o, max_k, out, &sat, err);
-			/* both errors sum over the cells of the setting (cell_error) */
+			/* both errors sum over the cells asked for (cell_err) */
 			if (rc == 0 && out->error < first.error * (1 - 1e-12)) {
 				kp_varres_free(&first);
 				return 0;
 			}
 			kp_varres_free(out);
-			*out = first;
-			if (rc < 0) {
-				kp_varres_free(out);
-				return -1;
-			}
+			*out = first; /* also when the doubled cells failed (out of memory): first stands */
 			return 0;
 		}
 		if (rc < 0 || out->cell_count == 1) {
@@ -909,7 +906,7 @@ void kp_varres_free(kp_varres *vr)
 	free(vr->k);
 	free(vr->distance);
 	free(vr->offset);
-	free(vr->sub_distance);
+	free(vr->cell_err);
 	kp_atlas_free(&vr->atlas);
 	memset(vr, 0, sizeof *vr);
 }

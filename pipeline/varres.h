@@ -90,13 +90,14 @@ typedef struct kp_varres_options {
 	                          section must not eat most of a small budget */
 	uint32_t base_k;       /* the base level (2, 3, 5 or 9), 0 = the one with the least
 	                          estimated error among those the budget holds */
-	bool seed_only;        /* only the seed's greedy: one order (gain_per_byte's) and the
-	                          cells asked for, no doubling under a tight budget (tests) */
+	bool seed_only;        /* one greedy order (gain_per_byte's) and the cells asked for, no
+	                          doubling under a tight budget (tests that need every block
+	                          size); base levels and the step-by-step fill still run */
 	bool gain_per_byte;    /* rank promotions by error cut per byte instead of the seed's
 	                          error cut (false) */
 } kp_varres_options;
 
-/* A chosen layout. Owns k, distance and atlas (kp_varres_free). */
+/* A chosen layout. Owns k, distance, cell_err, offset and atlas (kp_varres_free). */
 typedef struct kp_varres {
 	kf_mat4 transform;     /* the box: transform applied to [-1,1]^3 */
 	uint32_t cells[3];     /* indirection cells per box axis */
@@ -107,8 +108,8 @@ typedef struct kp_varres {
 	                          cells: the harmonic mean of their parts') */
 	uint32_t merge;        /* cells of the grid asked for per cell edge (1, or 2, 4 ... when
 	                          the budget chose larger cells) */
-	float *sub_distance;   /* merge > 1: per cell merge^3 distances of its parts (x fastest,
-	                          -1 past the grid's edge), for the error estimate */
+	double *cell_err;      /* per cell, 4 each: the estimated error at k = 2, 3, 5, 9, summed
+	                          over the cells asked for that it covers */
 	kp_atlas atlas;        /* the base lattice (its region), then the promoted cells' private
 	                          blocks in cell order */
 	uint32_t *offset;      /* per cell: atlas texel (x, y, z) of its block's sample (0,0,0);
