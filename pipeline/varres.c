@@ -230,9 +230,11 @@ static int count_claimed(kp_varres *out, kf_error *err)
 }
 
 /* Packs the layout of the first m promotions of seq (cells in greedy order, from every cell
- * at out->base_k); returns 1 when it fits vox_budget texels, 0 when not, -1 on error. */
+ * at out->base_k); returns 1 when it fits vox_budget texels, 0 when not, -1 on error.
+ * fixed_section (when it holds the largest block) packs at that section edge only instead
+ * of searching the edges of a small budget. */
 static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_varres_options *o,
-	uint64_t vox_budget, kf_error *err)
+	uint64_t vox_budget, uint32_t fixed_section, kf_error *err)
 {
 	uint32_t n = out->cell_count, kmax = out->base_k;
 	for (uint32_t c = 0; c < n; c++)
@@ -241,8 +243,9 @@ static int try_prefix(kp_varres *out, const uint32_t *seq, uint32_t m, const kp_
 		out->k[seq[i]] = (uint8_t)kp_varres_next_k(out->k[seq[i]]);
 	for (uint32_t c = 0; c < n; c++)
 		kmax = out->k[c] > kmax ? out->k[c] : kmax;
-	if ((o && o->section) || vox_budget >= 8 * cube(32)) {
-		int r = pack_layout(out, pick_section(o, kmax), err);
+	if ((o && o->section) || vox_budget >= 8 * cube(32) || (fixed_section >= kmax)) {
+		int r = pack_layout(out, fixed_section >= kmax && !(o && o->section) ? fixed_section :
+			pick_section(o, kmax), err);
 		return r < 0 ? -1 : r == 0 && out->atlas.texels <= vox_budget;
 	}
 	/* a budget of fewer than 8 sections of 32^3: one partly filled 32^3 section would eat most
@@ -338,17 +341,22 @@ static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
 	const kp_varres_options *o, uint64_t vox_budget, uint32_t *lo_out, kf_error *err)
 {
 	uint32_t lo = 0, hi = fits;
-	int r = try_prefix(out, seq, hi, o, vox_budget, err);
+	int r = try_prefix(out, seq, hi, o, vox_budget, 0, err);
 	if (r != 0) {
 		*lo_out = hi;
 		return r;
 	}
-	r = try_prefix(out, seq, 0, o, vox_budget, err);
+	/* the search packs at the section edge chosen for the whole prefix (every shorter one's
+	 * blocks fit it); the layout found is packed with the edges searched again */
+	uint32_t S = out->atlas.section;
+	r = try_prefix(out, seq, 0, o, vox_budget, S, err);
+	if (r <= 0)
+		r = try_prefix(out, seq, 0, o, vox_budget, 0, err);
 	if (r <= 0)
 		return r;
 	while (hi - lo > 1) {
 		uint32_t mid = lo + (hi - lo) / 2;
-		r = try_prefix(out, seq, mid, o, vox_budget, err);
+		r = try_prefix(out, seq, mid, o, vox_budget, S, err);
 		if (r < 0)
 			return -1;
 		if (r)
@@ -357,7 +365,7 @@ static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
 			hi = mid;
 	}
 	*lo_out = lo;
-	return try_prefix(out, seq, lo, o, vox_budget, err) == 1 ? 1 : -1;
+	return try_prefix(out, seq, lo, o, vox_budget, 0, err) == 1 ? 1 : -1;
 }
 
 /* After the longest prefix that packs (seq[0 .. *m)): the rest of the greedy order, each
@@ -365,12 +373,17 @@ static int longest_packing(kp_varres *out, const uint32_t *seq, uint32_t fits,
  * large for what is left (a 9^3 next to a small lattice) does not end the allocation. A
  * step of a cell whose earlier step was dropped is dropped too (one cell's steps go in
  * order). A step whose blocks alone (lattice plus private blocks) exceed the budget is
- * dropped without packing; at most 64 packings are tried. seq[0 .. *m) becomes the kept
+ * dropped without packing; at most 64 packings are tried, and the fill stops after 8 misses
+ * in a row (the budget is then about spent). seq[0 .. *m) becomes the kept
  * sequence and out is laid out at it. Returns 0 or -1 (err). */
 static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 	const kp_varres_options *o, uint64_t vox_budget, kf_error *err)
 {
-	uint32_t n = out->cell_count, bk = out->base_k, kept = *m, tries = 0;
+	/* each step packed at the section edge of the layout it extends (searching the edges
+	 * again, up to 18 packings a step, made planning a 13k-cell volume take 23 s); the
+	 * final layout searches them once more */
+	uint32_t n = out->cell_count, bk = out->base_k, kept = *m, tries = 0, misses = 0,
+		S = out->atlas.section;
 	uint8_t *kk = malloc((size_t)n + 1), *dropped = calloc((size_t)n + 1, 1);
 	if (!kk || !dropped) {
 		free(kk);
@@ -386,7 +399,7 @@ static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 		kk[c] = (uint8_t)k1;
 	}
 	int rc = 0;
-	for (uint32_t j = kept; j < ns && tries < 64; j++) {
+	for (uint32_t j = kept; j < ns && tries < 64 && misses < 8; j++) {
 		uint32_t c = seq[j], k1 = kp_varres_next_k(kk[c]);
 		uint64_t cost = kk[c] == bk ? cube(k1) : cube(k1) - cube(kk[c]);
 		if (dropped[c] || total + cost > vox_budget) {
@@ -395,7 +408,7 @@ static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 		}
 		seq[kept] = c; /* kept <= j: positions before j are consumed */
 		tries++;
-		int r = try_prefix(out, seq, kept + 1, o, vox_budget, err);
+		int r = try_prefix(out, seq, kept + 1, o, vox_budget, S, err);
 		if (r < 0) {
 			rc = -1;
 			break;
@@ -404,13 +417,15 @@ static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 			kept++;
 			total += cost;
 			kk[c] = (uint8_t)k1;
+			misses = 0;
 		} else {
 			dropped[c] = 1;
+			misses++;
 		}
 	}
 	free(kk);
 	free(dropped);
-	if (rc == 0 && try_prefix(out, seq, kept, o, vox_budget, err) != 1)
+	if (rc == 0 && try_prefix(out, seq, kept, o, vox_budget, 0, err) != 1)
 		rc = -1;
 	*m = kept;
 	return rc;
@@ -566,7 +581,7 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	}
 	if (best_k) {
 		out->base_k = best_k;
-		if (try_prefix(out, best_seq, best_lo, o, vox_budget, err) != 1 ||
+		if (try_prefix(out, best_seq, best_lo, o, vox_budget, 0, err) != 1 ||
 				count_claimed(out, err) != 0) {
 			rc = -1;
 			goto done;
