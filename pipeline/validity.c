@@ -2,6 +2,7 @@
 #include "validity.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -10,7 +11,7 @@
 
 void kp_validity_directions(uint32_t rays, float *dirs)
 {
-	/* the distance pass's Fibonacci sphere (varres.c): even coverage, nothing to seed */
+	/* a Fibonacci sphere: even coverage for any count, nothing to seed */
 	const double golden = M_PI * (3.0 - sqrt(5.0));
 	for (uint32_t r = 0; r < rays; r++) {
 		double z = 1.0 - (2.0 * r + 1.0) / rays, s = sqrt(fmax(0.0, 1.0 - z * z));
@@ -31,13 +32,14 @@ typedef struct mark_ctx {
 	uint8_t *invalid;
 } mark_ctx;
 
-/* +1 / -1: the front normal is +Ng / -Ng; 0: two-sided (no back). */
-static int front_sign(const kp_bake_scene *s, const kp_bake_tri *t)
+/* Whether a ray along d that reaches triangle t arrives at its back: t is one-sided and d
+ * runs along its front normal (+Ng or -Ng, the side the vertex normals point to). */
+static bool hits_back(const kp_bake_scene *s, const kp_bake_tri *t, const float d[3])
 {
 	if ((t->flags & KP_TRI_TWO_SIDED) ||
 		(t->material < s->material_count && s->materials[t->material].double_sided))
-		return 0;
-	double e1[3], e2[3], ng[3], ns = 0;
+		return false;
+	double e1[3], e2[3], ng[3], ns = 0, dn = 0;
 	for (int c = 0; c < 3; c++) {
 		e1[c] = (double)t->p[1][c] - t->p[0][c];
 		e2[c] = (double)t->p[2][c] - t->p[0][c];
@@ -45,9 +47,11 @@ static int front_sign(const kp_bake_scene *s, const kp_bake_tri *t)
 	ng[0] = e1[1] * e2[2] - e1[2] * e2[1];
 	ng[1] = e1[2] * e2[0] - e1[0] * e2[2];
 	ng[2] = e1[0] * e2[1] - e1[1] * e2[0];
-	for (int c = 0; c < 3; c++)
+	for (int c = 0; c < 3; c++) {
 		ns += ng[c] * ((double)t->n[0][c] + t->n[1][c] + t->n[2][c]);
-	return ns < 0 ? -1 : 1;
+		dn += ng[c] * d[c];
+	}
+	return ns < 0 ? dn < 0 : dn > 0;
 }
 
 static void mark_range(void *ctx, uint32_t worker, uint64_t begin, uint64_t end)
@@ -64,19 +68,7 @@ static void mark_range(void *ctx, uint32_t worker, uint64_t begin, uint64_t end)
 			kp_bvh_closest(m->bvh, o, d, m->tmax, &ti);
 			if (ti == UINT32_MAX)
 				continue;
-			const kp_bake_tri *t = &m->scene->tris[ti];
-			int fs = front_sign(m->scene, t);
-			if (fs == 0)
-				continue;
-			double e1[3], e2[3];
-			for (int c = 0; c < 3; c++) {
-				e1[c] = (double)t->p[1][c] - t->p[0][c];
-				e2[c] = (double)t->p[2][c] - t->p[0][c];
-			}
-			double dn = d[0] * (e1[1] * e2[2] - e1[2] * e2[1]) +
-				d[1] * (e1[2] * e2[0] - e1[0] * e2[2]) + d[2] * (e1[0] * e2[1] - e1[1] * e2[0]);
-			if (fs * dn > 0) /* travelling along the front normal: it arrives from behind */
-				back++;
+			back += hits_back(m->scene, &m->scene->tris[ti], d);
 		}
 		m->invalid[p] = back > m->limit;
 	}
@@ -230,48 +222,27 @@ static int u64_cmp(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
-int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *filled,
-	kf_error *err)
+int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t nodes,
+	float *val, uint8_t *inv, uint64_t *filled, kf_error *err)
 {
 	uint64_t total = 0;
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		total += (uint64_t)vr->k[c] * vr->k[c] * vr->k[c];
 	if (filled)
 		*filled = 0;
-	if (total == 0)
+	uint64_t any = 0;
+	for (uint64_t u = 0; u < nodes; u++)
+		any += inv[u] != 0;
+	if (any == 0)
 		return 0;
 	if (total >= UINT32_MAX / 8)
 		return kf_fail(err, KF_ERR_LIMIT, "sample fill: %llu samples", (unsigned long long)total);
-	uint64_t any = 0;
-	for (uint64_t s = 0; s < total; s++)
-		any += invalid[s] != 0;
-	if (any == 0)
-		return 0;
-	/* copies of one position are one node (kp_varres_sample_nodes) */
-	uint64_t nodes = 0, count;
-	uint32_t *node_of = kp_varres_sample_nodes(vr, &count, &nodes);
 	uint64_t *pairs = malloc(sizeof *pairs * 6 * total);
-	uint64_t *start = NULL;
+	uint64_t *start = calloc(nodes + 1, sizeof *start);
 	uint32_t *adj = NULL;
-	float *val = NULL;
-	uint8_t *inv = NULL, *set = NULL;
 	int rc = -1;
-	if (!node_of || !pairs)
+	if (!pairs || !start)
 		goto oom;
-	val = malloc(sizeof *val * 16 * nodes);
-	inv = calloc(nodes, 1);
-	set = calloc(nodes, 1);
-	start = calloc(nodes + 1, sizeof *start);
-	if (!val || !inv || !set || !start)
-		goto oom;
-	for (uint64_t q = 0; q < total; q++) {
-		uint32_t u = node_of[q];
-		if (!set[u]) { /* the lowest-index copy's value */
-			set[u] = 1;
-			memcpy(val + (size_t)u * 16, sh + q * 16, 16 * sizeof *val);
-		}
-		inv[u] |= invalid[q] != 0;
-	}
 	/* edges: each copy's in-block face neighbours, deduplicated */
 	uint64_t np = 0, s = 0;
 	for (uint32_t c = 0; c < vr->cell_count; c++) {
@@ -306,23 +277,53 @@ int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *f
 	}
 	csr_ctx cc = {start, adj};
 	uint64_t f = 0;
-	if (dilate(nodes, val, inv, csr_nbr, &cc, max_deg + 1, &f, err) != 0)
-		goto done;
+	if (dilate(nodes, val, inv, csr_nbr, &cc, max_deg + 1, &f, err) == 0) {
+		rc = 0;
+		if (filled)
+			*filled = f;
+	}
+	goto done;
+oom:
+	kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
+		(unsigned long long)total);
+done:
+	free(pairs); free(start); free(adj);
+	return rc;
+}
+
+int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *filled,
+	kf_error *err)
+{
+	if (filled)
+		*filled = 0;
+	/* copies of one position are one node (kp_varres_sample_nodes): the lowest-index copy's
+	 * value, invalid when any copy is */
+	uint64_t nodes = 0, total;
+	uint32_t *node_of = kp_varres_sample_nodes(vr, &total, &nodes);
+	float *val = node_of ? malloc(sizeof *val * 16 * nodes + 1) : NULL;
+	uint8_t *inv = val ? calloc(nodes + 1, 1) : NULL, *set = inv ? calloc(nodes + 1, 1) : NULL;
+	if (!set) {
+		free(node_of); free(val); free(inv);
+		return kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
+			(unsigned long long)total);
+	}
+	for (uint64_t q = 0; q < total; q++) {
+		uint32_t u = node_of[q];
+		if (!set[u]) {
+			set[u] = 1;
+			memcpy(val + (size_t)u * 16, sh + q * 16, 16 * sizeof *val);
+		}
+		inv[u] |= invalid[q] != 0;
+	}
+	int rc = kp_fill_varres_nodes(vr, node_of, nodes, val, inv, NULL, err);
 	/* every copy of a filled node: its value, valid now */
-	for (uint64_t q = 0; q < total; q++)
+	for (uint64_t q = 0; rc == 0 && q < total; q++)
 		if (invalid[q] && !inv[node_of[q]]) {
 			memcpy(sh + q * 16, val + (size_t)node_of[q] * 16, 16 * sizeof *val);
 			invalid[q] = 0;
 			if (filled)
 				(*filled)++;
 		}
-	rc = 0;
-	goto done;
-oom:
-	kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
-		(unsigned long long)total);
-done:
-	free(node_of); free(pairs); free(start); free(adj); free(val);
-	free(inv); free(set);
+	free(node_of); free(val); free(inv); free(set);
 	return rc;
 }

@@ -73,4 +73,11 @@ int kp_fill_grid(const uint32_t dims[3], float *sh, uint8_t *invalid, uint64_t *
 int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *filled,
 	kf_error *err);
 
+/* The same fill on the distinct positions themselves: node_of = kp_varres_sample_nodes
+ * (nodes of them), val 16 floats and inv one flag per node, updated in place; *filled (may
+ * be NULL) = nodes filled. What kp_fill_varres runs after joining the copies, and what the
+ * bake calls on the positions it baked. */
+int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t nodes,
+	float *val, uint8_t *inv, uint64_t *filled, kf_error *err);
+
 #endif

@@ -10,6 +10,7 @@
 #include "../formats/png.h"
 #include "../formats/volume.h"
 #include "bvh.h"
+#include "validity.h"
 
 double kp_varres_error(double h, double d)
 {
@@ -41,20 +42,15 @@ void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint
 {
 	if (rays == 0)
 		rays = 256;
-	/* a Fibonacci sphere: even coverage for any count, no randomness to seed */
+	/* a Fibonacci sphere: even coverage for any count, no randomness to seed (the validity
+	 * pass's directions) */
 	float (*dirs)[3] = malloc(sizeof *dirs * rays);
 	if (!dirs) {
 		for (uint64_t c = 0; c < (uint64_t)cells[0] * cells[1] * cells[2]; c++)
 			distance[c] = (float)max_distance;
 		return;
 	}
-	const double golden = M_PI * (3.0 - sqrt(5.0));
-	for (uint32_t r = 0; r < rays; r++) {
-		double z = 1.0 - (2.0 * r + 1.0) / rays, s = sqrt(fmax(0.0, 1.0 - z * z));
-		dirs[r][0] = (float)(s * cos(golden * r));
-		dirs[r][1] = (float)(s * sin(golden * r));
-		dirs[r][2] = (float)z;
-	}
+	kp_validity_directions(rays, &dirs[0][0]);
 	uint32_t c = 0;
 	for (uint32_t l = 0; l < cells[2]; l++)
 		for (uint32_t j = 0; j < cells[1]; j++)

@@ -32,7 +32,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	kp_varres vr = {0};
 	double *pts = NULL, *upts = NULL;
 	float *shp = NULL, *ush = NULL;
-	uint8_t *invalid = NULL, *uinv = NULL;
+	uint8_t *invalid = NULL;
 	uint32_t *map = NULL;
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
@@ -69,51 +69,29 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 			(unsigned long long)n);
 		goto done;
 	}
+	/* the baked points: voxels, or the distinct positions of the blocks' samples; the fill
+	 * and blending work on them, a variable layout's block samples copy them after */
 	const double *bpts = upts ? upts : pts;
 	shp = malloc(n * 16 * sizeof *shp + 1);
 	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
-	invalid = malloc(n + 1);
-	uinv = upts ? malloc(out->points + 1) : NULL;
-	if ((!pts && !upts) || !shp || !invalid || (upts && (!ush || !uinv))) {
+	invalid = malloc(out->points + 1);
+	if ((!pts && !upts) || !shp || !invalid || (upts && !ush)) {
 		fail_oom(err, v->name);
 		goto done;
 	}
-	if (bake(&scene, bpts, (uint32_t)out->points, bo, upts ? ush : shp, &out->stats, err) != 0)
+	float *bsh = upts ? ush : shp;
+	if (bake(&scene, bpts, (uint32_t)out->points, bo, bsh, &out->stats, err) != 0)
 		goto done;
 	/* samples inside geometry (pipeline/validity.h): found from the triangles, filled from
 	 * their valid neighbours before blending and the seam fixup see them */
 	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel};
-	if (kp_validity_mark(&scene, bpts, out->points, &vo, upts ? uinv : invalid, &out->invalid,
-			err) != 0) {
+	if (kp_validity_mark(&scene, bpts, out->points, &vo, invalid, &out->invalid, err) != 0 ||
+		(out->variable ? kp_fill_varres_nodes(&vr, map, out->points, bsh, invalid, &out->filled,
+			err) : kp_fill_grid(dims, bsh, invalid, &out->filled, err)) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
 	}
-	if (upts)
-		for (uint64_t s = 0; s < n; s++) {
-			memcpy(shp + s * 16, ush + (size_t)map[s] * 16, 16 * sizeof *shp);
-			invalid[s] = uinv[map[s]];
-		}
-	uint64_t filled_samples = 0;
-	if ((out->variable ? kp_fill_varres(&vr, shp, invalid, &filled_samples, err) :
-			kp_fill_grid(dims, shp, invalid, &filled_samples, err)) != 0) {
-		kf_error_prefix(err, "volume '%s'", v->name);
-		goto done;
-	}
-	out->filled = filled_samples;
-	if (upts) {
-		/* back to the distinct points (the fill gives every copy of a point one value):
-		 * counted per point as invalid is, blended once, copied out again */
-		out->filled = 0;
-		for (uint64_t s = 0; s < n; s++) {
-			if (uinv[map[s]] == 1 && invalid[s] == 0) {
-				uinv[map[s]] = 2;
-				out->filled++;
-			}
-			memcpy(ush + (size_t)map[s] * 16, shp + s * 16, 16 * sizeof *ush);
-		}
-	}
-	if (kp_blend_points(bpts, out->points, upts ? ush : shp, blend_paths, blend_count,
-			&out->blended, err) != 0)
+	if (kp_blend_points(bpts, out->points, bsh, blend_paths, blend_count, &out->blended, err) != 0)
 		goto done;
 	if (upts)
 		for (uint64_t s = 0; s < n; s++)
@@ -156,7 +134,6 @@ done:
 	free(shp);
 	free(ush);
 	free(invalid);
-	free(uinv);
 	free(map);
 	if (rc != 0)
 		kp_volume_bake_free(out);

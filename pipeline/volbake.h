@@ -7,10 +7,11 @@
  *     (pipeline/blend.h), kp_output_volume;
  *   variable resolution: kp_varres_plan over the gathered triangles (budget = the volume's
  *     memory_budget, min_spacing = its voxel_size), the baker once at every distinct block
- *     sample position (kp_varres_unique_points), copied to every block sample there
- *     (kp_varres_points order), the same marking and fill over the blocks joined at shared faces
- *     (kp_fill_varres), blending of those samples, kp_varres_scatter into the atlas,
- *     kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol layout 1).
+ *     sample position (kp_varres_unique_points), the same marking and fill over those
+ *     positions joined at shared block faces (kp_fill_varres_nodes), blending of them, then
+ *     each copied to every block sample there (kp_varres_points order), kp_varres_scatter
+ *     into the atlas, kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol
+ *     layout 1).
  * Invalid samples are baked like the others (the resolve of a point is a small part of a
  * bake, and a volume with no valid sample keeps what was baked) and then replaced. The fill
  * happens before blending, and blending before the seam fixup, so the fixup sees the values

@@ -853,7 +853,9 @@ static void compare_at(const scene_fixture *f, const float *ora, uint64_t budget
  * the hut's walls and the ground, not by the budget. Two probe sets gave 100 KB 1.84% /
  * 0.64% and 0.85 / 0.96, 200 KB 0.79 / 0.61 and 2.20 / 0.93, 300 KB 0.64 / 0.52 and
  * 0.51 / 0.93 (uniform / variable): either side wins by up to 2.4x. What is asserted is the
- * budget. */
+ * budget. (Those figures are from private blocks for every cell; with the shared base lattice
+ * this probe set gives 1.84 / 0.62, 1.51 / 0.62 and 0.64 / 0.66. The issue's comparison is
+ * asserted in test_varres_world, on the sample world with 1200 probes.) */
 static void test_budgets_tall(void)
 {
 	scene_fixture f;
