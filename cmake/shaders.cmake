@@ -4,7 +4,7 @@
 find_package(Vulkan REQUIRED)
 find_program(KILN_GLSLANG glslangValidator REQUIRED)
 
-set(KILN_BAKE_SHADERS surfel_raster direct outgoing project scan scatter sort link_surfels
+set(KILN_BAKE_SHADERS direct outgoing project scan scatter sort link_surfels
   link_points gather_surfels gather_points)
 set(KILN_SPV_DIR ${CMAKE_CURRENT_BINARY_DIR}/spv)
 file(MAKE_DIRECTORY ${KILN_SPV_DIR})

@@ -42,7 +42,7 @@ typedef struct bake {
 	double *dirs;
 	double weight;         /* 4 pi / (2 n): each direction and its opposite */
 	kf_aabb bounds;        /* region and points: what the list grids cover */
-	double texel, plane_eps;
+	double texel, near_eps, plane_eps;
 	uint64_t max_texels;
 	const double *points;
 	uint32_t point_count;
@@ -79,9 +79,9 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 			continue;
 		}
 		if (b->want_s)
-			kp_lists_link_surfels(l, &g, &b->s, b->plane_eps, b->slinks + slot * b->s.count);
+			kp_lists_link_surfels(l, &g, &b->s, b->near_eps, b->plane_eps, b->slinks + slot * b->s.count);
 		if (b->want_p)
-			kp_lists_link_points(l, &g, &b->s, b->points, b->point_count, b->plane_eps,
+			kp_lists_link_points(l, &g, &b->s, b->points, b->point_count, b->near_eps,
 				b->plinks + slot * 2 * (uint64_t)b->point_count);
 	}
 }
@@ -372,6 +372,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	b.weight = 4.0 * KP_PI / (2.0 * rays);
 	b.texel = spacing * (tune.texel_ratio > 0 ? tune.texel_ratio : KP_BAKE_TEXEL_RATIO);
 	b.plane_eps = spacing * (tune.plane_eps > 0 ? tune.plane_eps : KP_BAKE_PLANE_EPS);
+	b.near_eps = spacing * KP_BAKE_NEAR_EPS;
 	double shadow_offset = spacing * (tune.shadow_offset > 0 ? tune.shadow_offset : KP_BAKE_SHADOW_OFFSET);
 	uint64_t budget = tune.link_budget ? tune.link_budget : DEFAULT_LINK_BUDGET;
 	kp_bake_options opt_seeded = *opt; /* seed 0 means 1 (bake.h) */
@@ -398,8 +399,9 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	for (uint32_t p = 0; p < point_count; p++)
 		kf_aabb_add(&b.bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
 	for (uint32_t i = 0; i < S; i++) {
-		const float *q = b.s.pos + (size_t)i * 3;
-		double h = 2.0 * b.s.half[i]; /* > the footprint's reach from its centre (1.23 h) */
+		const float *q = b.s.cell + (size_t)i * 3;
+		/* > the footprint box's reach from its centre (1.23 h) */
+		double h = 2.0 * fmax(b.s.half[(size_t)i * 2], b.s.half[(size_t)i * 2 + 1]);
 		kf_aabb_add(&b.bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
 		kf_aabb_add(&b.bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
 	}

@@ -17,7 +17,7 @@ extern "C" {
 
 typedef struct kp_bake_cpu_tuning {
 	double texel_ratio;     /* list texel / surfel spacing, 0 = KP_BAKE_TEXEL_RATIO */
-	double plane_eps;       /* own-plane skip distance / surfel spacing, 0 = KP_BAKE_PLANE_EPS */
+	double plane_eps;       /* own-surface skip distance / surfel spacing, 0 = KP_BAKE_PLANE_EPS */
 	double shadow_offset;   /* shadow ray origin offset / surfel spacing, 0 = KP_BAKE_SHADOW_OFFSET */
 	double far_ratio;       /* far surfel size / distance outside the region, 0 = KP_BAKE_FAR_RATIO,
 	                           < 0 = no far surfels (clip to the region) */
@@ -34,12 +34,12 @@ typedef struct kp_bake_cpu_tuning {
  * (entries per surfel against list length), never the result beyond rounding: no holes at
  * any size, no edge fattening. 1: a footprint touches about 4 texels. */
 #define KP_BAKE_TEXEL_RATIO 1.0
-/* The ratio the earlier centre-only lists (each surfel in the one texel of its centre) need
- * to have no holes: sqrt(3), the covering diameter of the sparsest grid a dominant-axis
- * rasterizer leaves on a plane; edges fatten by (ratio - 1) / 2 spacing on average. Kept for
- * the Vulkan baker until it follows the footprint lists. */
-#define KP_BAKE_CENTRE_TEXEL_RATIO 1.7320508075688772
+/* A surfel's ray ignores its own surface (surfel.h) up to KP_BAKE_PLANE_EPS spacings ahead
+ * (rounding puts a coplanar neighbour's plane a hair off), every other surface only up to
+ * KP_BAKE_NEAR_EPS (rounding at the origin): a floor surfel next to a wall sees the wall, so
+ * no ray slips under it at a corner. Points ignore crossings up to KP_BAKE_NEAR_EPS. */
 #define KP_BAKE_PLANE_EPS 0.05
+#define KP_BAKE_NEAR_EPS 0.002
 /* Geometry outside the region (the bake scene holds whole triangles that touch it: the
  * ground under a volume runs on for tens of metres) is surfelized too, with cells of about
  * 0.25 x their distance from the region (about 14 degrees seen from its edge, finer from

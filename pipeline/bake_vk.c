@@ -1,12 +1,11 @@
 /* bake_vk.c - the Vulkan baker (bake_vk.h): host orchestration of the compute shaders.
  *
  * Stages and where the CPU reference does the same (pipeline/bake_cpu.c):
- *  1. surfels: the host sets every triangle up exactly as pipeline/surfel.c tri_prepare does
- *     (snapped fixed-point vertices, top-left biases, grid bounds); surfel_raster.comp counts
- *     the grid points per triangle, the host turns counts into offsets, the shader writes the
- *     surfels in (triangle, row, column) order: the CPU's order, no atomics involved. A
- *     centroid surfel's footprint is its triangle (pipeline/surfel.c): the host computes its
- *     corners and half size in double as the CPU does (B_CORNER, bake_common.glsl in_tri).
+ *  1. surfels: the host cuts the scene's surfaces into surfels with pipeline/surfel.c, the
+ *     CPU baker's own code, and uploads them (cells, normals, colours, ray origins, surfaces
+ *     and footprint records): both backends bake the same cloud. Welding and clipping are a
+ *     small share of a bake, and a GPU rasterizer could not give each surfel its exact
+ *     footprint (surfel.h).
  *  2. direct light: the host builds pipeline/bvh.c's BVH (acceleration structure build is
  *     host work on GPUs too), direct.comp traces the shadow rays.
  *  3. per direction: project.comp (texel + histogram), scan.comp, scatter.comp, sort.comp,
@@ -26,6 +25,7 @@
 #include "bake_threads.h"
 #include "bvh.h"
 #include "lists.h"
+#include "surfel.h"
 #include "sh.h"
 
 #include "spv_direct.h"
@@ -38,23 +38,19 @@
 #include "spv_scan.h"
 #include "spv_scatter.h"
 #include "spv_sort.h"
-#include "spv_surfel_raster.h"
 
-enum { CACHED_GATHER = 16, SUBPIX = 256 };
+enum { CACHED_GATHER = 16 };
 static const uint64_t LINK_BUDGET = 512ull << 20;
 
 /* Pipelines, in shader order. */
-enum { P_RASTER, P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_LINK_S, P_LINK_P,
+enum { P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_LINK_S, P_LINK_P,
 	P_GATHER_S, P_GATHER_P, P_COUNT };
 
 /* Bindings: shaders/bake_common.glsl. */
-enum { B_TRI_I, B_TRI_F, B_MATS, B_TEXELS, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
+enum { B_SFOOT, B_FP, B_SORIG, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
 	B_EDIRECT, B_LOUT, B_EGATHER, B_BVH_NODES, B_BVH_TRIS, B_LIGHTS, B_DIRS, B_START, B_CURSOR,
-	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_CORNER, B_COUNT };
+	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_COUNT };
 
-/* Raster items: runs of at most ITEM_COLS leaf columns of one grid row of one level
- * (surfel_raster.comp); triangle records of REC_I int64 and REC_F floats. */
-enum { ITEM_COLS = 1024, ITEM_WORDS = 8, CENTROID_LEVEL = 0xffffffffu, REC_I = 24, REC_F = 52 };
 /* Globals in the texel start buffer after the texels (bake_common.glsl G_*). */
 enum { G_TOTAL = 0, G_AUX = 4 };
 /* A footprint box of more texels than this is counted and scattered a row per invocation
@@ -69,7 +65,9 @@ typedef struct push {
 	uint32_t S, P, d0, dcount;
 	uint32_t mode, gx, lights, glob;
 	float plane_eps, weight, offset, slack;
-	uint32_t cap, pad0, pad1, pad2;
+	uint32_t cap;
+	float near_eps;
+	uint32_t pad1, pad2;
 } push;
 _Static_assert(sizeof(push) == 128, "push constants are 128 bytes");
 
@@ -87,7 +85,7 @@ typedef struct vkb {
 	double *dirs;
 	kf_aabb bounds;
 	double texel;
-	float plane_eps, weight, slack;
+	float plane_eps, near_eps, weight, slack;
 	uint64_t max_texels;
 	uint32_t glob;             /* index of the globals in the texel start buffer */
 	uint32_t cap;              /* list entry capacity */
@@ -196,7 +194,6 @@ static int setup(vkb *b, kp_vk_config *cfg, kf_error *err)
 	if (r != VK_SUCCESS)
 		return kf_fail(err, KF_ERR_DEVICE, "Vulkan: descriptor or pipeline layout creation failed (VkResult %d)", (int)r);
 	static const struct { const uint32_t *code; size_t size; } spv[P_COUNT] = {
-		{ kp_spv_surfel_raster, sizeof kp_spv_surfel_raster },
 		{ kp_spv_direct, sizeof kp_spv_direct },
 		{ kp_spv_outgoing, sizeof kp_spv_outgoing },
 		{ kp_spv_project, sizeof kp_spv_project },
@@ -243,416 +240,64 @@ static void teardown(vkb *b)
 
 /* ---- 1. surfels ---- */
 
-static int64_t floor_div(int64_t a, int64_t c)
-{
-	int64_t q = a / c;
-	return (a % c != 0 && ((a < 0) != (c < 0))) ? q - 1 : q;
-}
-
-static int64_t dbits(double d)
-{
-	int64_t i;
-	memcpy(&i, &d, sizeof i);
-	return i;
-}
-
-/* Triangle t's shader records from the CPU's own setup (pipeline/surfel.c kp_tri_prepare, so
- * both visit the same grid points): I[24] = x[3], y[3], bias[3], -, -, -, -, area2, packed
- * (vi | two_sided << 6 | valid << 7 | axis << 8), material, bits of the double 1 / area2;
- * F[52] = p[9], ng[3], uv[6], colour[12], the old centroid square's half size (unused: a
- * centroid surfel's footprint is its triangle, centroid_corners) and area, then per level L the
- * cell area (32 + L) and footprint half size (41 + L) as pipeline/surfel.c computes them. */
-static void tri_record(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
-	kp_tri_setup *s, int64_t *I, float *F)
-{
-	memset(I, 0, REC_I * sizeof *I);
-	memset(F, 0, REC_F * sizeof *F);
-	kp_tri_prepare(scene, t, spacing, s);
-	for (int k = 0; k < 3; k++) {
-		I[k] = s->x[k];
-		I[3 + k] = s->y[k];
-		I[6 + k] = s->bias[k];
-	}
-	I[13] = s->area2;
-	int dom = 3 - s->ax - s->ay;
-	I[14] = s->vi[0] | s->vi[1] << 2 | s->vi[2] << 4 | (s->two_sided ? 64 : 0) |
-		(s->area > 0 ? 128 : 0) | dom << 8;
-	I[15] = t->material;
-	I[16] = dbits(s->area2 > 0 ? 1.0 / (double)s->area2 : 0.0);
-	for (int v = 0; v < 3; v++)
-		for (int k = 0; k < 3; k++)
-			F[v * 3 + k] = t->p[v][k];
-	for (int k = 0; k < 3; k++)
-		F[9 + k] = (float)s->ng[k];
-	for (int v = 0; v < 3; v++) {
-		F[12 + v * 2] = t->uv[v][0];
-		F[13 + v * 2] = t->uv[v][1];
-		for (int k = 0; k < 4; k++)
-			F[18 + v * 4 + k] = t->color[v][k];
-	}
-	double dmax = fmax(fabs(s->ng[0]), fmax(fabs(s->ng[1]), fabs(s->ng[2])));
-	F[30] = (float)(0.5 * sqrt(s->area * dmax));
-	F[31] = (float)s->area;
-	for (int L = 0; L <= KP_SURFEL_MAX_LOD; L++) {
-		F[32 + L] = (float)(spacing * spacing * (double)((int64_t)1 << (2 * L)) / dmax);
-		F[41 + L] = (float)(0.5 * spacing * (double)(1 << L));
-	}
-}
-
-/* Where far surfels are kept and how coarse (pipeline/surfel.c's lod). */
-typedef struct far_cells {
-	kf_aabb region, keep;
-	double far_ratio, spacing;
-	int ax, ay;
-} far_cells;
-
-static bool fc_far(const far_cells *fc, int L, int64_t ix, int64_t iy)
-{
-	return kp_surfel_cell_lod(&fc->region, fc->far_ratio, fc->ax, fc->ay, fc->spacing, L, ix, iy) >= L;
-}
-
-static bool fc_leaf(const far_cells *fc, int L, int64_t ix, int64_t iy)
-{
-	return kp_surfel_cell_is_leaf(&fc->region, fc->far_ratio, fc->ax, fc->ay, fc->spacing, L, ix, iy);
-}
-
-/* The leaf cells of row iy of level L within columns [c0, c1], as at most two runs in column
- * order; returns how many. By the CPU's own test (kp_surfel_cell_is_leaf), at O(log) calls
- * per row instead of one per cell: a cell's distance from the region is quasi-convex along a
- * row (max(0, lo - x1, x0 - hi) of monotone float terms), smallest at the column holding the
- * region's centre, so "coarse enough" (far) is false on one interval and "no ancestor coarse
- * enough" true on one interval, and each side of that column is a pair of binary searches. */
-static int leaf_runs(const far_cells *fc, int L, int64_t iy, int64_t c0, int64_t c1, int64_t run[2][2])
-{
-	if (c0 > c1)
-		return 0;
-	if (L > 0 && !fc_far(fc, L, c0, iy) && !fc_far(fc, L, c1, iy))
-		return 0; /* near at both ends: near all along (quasi-convex) */
-	if (L == 0 && fc_leaf(fc, 0, c0, iy) && fc_leaf(fc, 0, c1, iy)) {
-		run[0][0] = c0; /* the leaf set is one interval */
-		run[0][1] = c1;
-		return 1;
-	}
-	const double *rl = &fc->region.lo.x, *rh = &fc->region.hi.x;
-	double size = fc->spacing * (double)(1 << L);
-	int64_t m = (int64_t)floor(0.5 * (rl[fc->ax] + rh[fc->ax]) / size);
-	int nr = 0;
-	int64_t lo = c0, hi = c1 < m - 1 ? c1 : m - 1;
-	if (lo <= hi && fc_far(fc, L, lo, iy)) {
-		/* left of the centre: far on [lo, a], then a leaf from the first ancestor-free cell */
-		int64_t l = lo, h = hi;
-		while (l < h) {
-			int64_t mid = l + (h - l + 1) / 2;
-			if (fc_far(fc, L, mid, iy)) l = mid; else h = mid - 1;
-		}
-		int64_t a = l;
-		if (fc_leaf(fc, L, a, iy)) {
-			l = lo;
-			h = a;
-			while (l < h) {
-				int64_t mid = l + (h - l) / 2;
-				if (fc_leaf(fc, L, mid, iy)) h = mid; else l = mid + 1;
-			}
-			run[nr][0] = l;
-			run[nr++][1] = a;
-		}
-	}
-	lo = c0 > m ? c0 : m;
-	hi = c1;
-	if (lo <= hi && fc_far(fc, L, hi, iy)) {
-		int64_t l = lo, h = hi;
-		while (l < h) {
-			int64_t mid = l + (h - l) / 2;
-			if (fc_far(fc, L, mid, iy)) h = mid; else l = mid + 1;
-		}
-		int64_t a = l;
-		if (fc_leaf(fc, L, a, iy)) {
-			l = a;
-			h = hi;
-			while (l < h) {
-				int64_t mid = l + (h - l + 1) / 2;
-				if (fc_leaf(fc, L, mid, iy)) l = mid; else h = mid - 1;
-			}
-			run[nr][0] = a;
-			run[nr++][1] = l;
-		}
-	}
-	return nr;
-}
-
-static uint32_t fbits(float f)
-{
-	uint32_t u;
-	memcpy(&u, &f, sizeof u);
-	return u;
-}
-
-/* Materials (16 uints each) and their textures, deduplicated by image, behind the sRGB LUT
- * in one texel buffer. */
-static int upload_materials(vkb *b, const kp_bake_scene *scene, kf_error *err)
-{
-	uint32_t M = scene->material_count;
-	const kf_image **seen = calloc((size_t)M * 2 + 1, sizeof *seen);
-	uint64_t *where = calloc((size_t)M * 2 + 1, sizeof *where);
-	uint32_t nseen = 0;
-	uint64_t words = 256;
-	if (!seen || !where) {
-		free(seen);
-		free(where);
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u materials", M);
-	}
-	for (uint32_t m = 0; m < M; m++) {
-		const kf_image *im[2] = { scene->materials[m].base_texture, scene->materials[m].emissive_texture };
-		for (int k = 0; k < 2; k++) {
-			if (!im[k] || !im[k]->rgba || !im[k]->width || !im[k]->height)
-				continue;
-			uint32_t s = 0;
-			while (s < nseen && seen[s] != im[k])
-				s++;
-			if (s == nseen) {
-				seen[nseen] = im[k];
-				where[nseen++] = words;
-				words += (uint64_t)im[k]->width * im[k]->height;
-			}
-		}
-	}
-	int rc = ensure(b, B_MATS, (uint64_t)M * 64, "materials", err);
-	if (rc == 0)
-		rc = ensure(b, B_TEXELS, words * 4, "material textures", err);
-	if (rc == 0) {
-		uint32_t *tx = b->buf[B_TEXELS].map, *mt = b->buf[B_MATS].map;
-		for (int i = 0; i < 256; i++) {
-			double c = i / 255.0;
-			tx[i] = fbits((float)(c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4)));
-		}
-		for (uint32_t s = 0; s < nseen; s++)
-			memcpy(tx + where[s], seen[s]->rgba, (size_t)seen[s]->width * seen[s]->height * 4);
-		for (uint32_t m = 0; m < M; m++) {
-			const kp_bake_material *ma = &scene->materials[m];
-			uint32_t *o = mt + m * 16;
-			for (int k = 0; k < 4; k++)
-				o[k] = fbits(ma->base_color[k]);
-			for (int k = 0; k < 3; k++)
-				o[4 + k] = fbits(ma->emissive[k]);
-			const kf_image *im[2] = { ma->base_texture, ma->emissive_texture };
-			for (int k = 0; k < 2; k++) {
-				o[8 + k * 3] = 0xffffffffu;
-				for (uint32_t s = 0; s < nseen; s++)
-					if (seen[s] == im[k]) {
-						o[8 + k * 3] = (uint32_t)where[s];
-						o[9 + k * 3] = im[k]->width;
-						o[10 + k * 3] = im[k]->height;
-					}
-			}
-		}
-	}
-	free(seen);
-	free(where);
-	return rc;
-}
-
-/* Appends the items of the runs of one row (at most ITEM_COLS columns each); counts only
- * when items is NULL. */
-static uint64_t row_items(uint32_t *items, uint64_t k, uint32_t t, int L, int64_t iy,
-	const int64_t run[][2], int nr)
-{
-	for (int r = 0; r < nr; r++)
-		for (int64_t c = run[r][0]; c <= run[r][1]; c += ITEM_COLS, k++)
-			if (items) {
-				uint32_t *o = items + k * ITEM_WORDS;
-				memset(o, 0, ITEM_WORDS * sizeof *o);
-				o[0] = t;
-				o[1] = (uint32_t)L;
-				o[2] = (uint32_t)(int32_t)iy;
-				o[3] = (uint32_t)(int32_t)c;
-				o[4] = (uint32_t)(int32_t)(c + ITEM_COLS - 1 < run[r][1] ? c + ITEM_COLS - 1 : run[r][1]);
-			}
-	return k;
-}
-
-/* The raster items of triangle t from index k (pipeline/surfel.c tri_raster's loops: level,
- * row, column); returns the next index. Counts only when items is NULL. */
-static uint64_t tri_items(const kp_tri_setup *s, far_cells *fc, int top, uint32_t t,
-	uint32_t *items, uint64_t k)
-{
-	if (!(s->area > 0) || !(s->area2 > 0))
-		return k;
-	fc->ax = s->ax;
-	fc->ay = s->ay;
-	int64_t minx = s->x[0], maxx = s->x[0], miny = s->y[0], maxy = s->y[0];
-	for (int v = 1; v < 3; v++) {
-		minx = s->x[v] < minx ? s->x[v] : minx;
-		maxx = s->x[v] > maxx ? s->x[v] : maxx;
-		miny = s->y[v] < miny ? s->y[v] : miny;
-		maxy = s->y[v] > maxy ? s->y[v] : maxy;
-	}
-	for (int L = 0; L <= top; L++) {
-		int64_t step = (int64_t)SUBPIX << L;
-		int64_t ix0 = -floor_div(-(minx - step / 2), step), ix1 = floor_div(maxx - step / 2, step);
-		int64_t iy0 = -floor_div(-(miny - step / 2), step), iy1 = floor_div(maxy - step / 2, step);
-		for (int64_t iy = iy0; iy <= iy1; iy++) {
-			int64_t run[2][2];
-			int nr = leaf_runs(fc, L, iy, ix0, ix1, run);
-			k = row_items(items, k, t, L, iy, run, nr);
-		}
-	}
-	return k;
-}
-
-/* The triangle footprints of the ncent centroid items (pipeline/surfel.c tri_raster, the
- * inside == 0 branch, in the same double arithmetic): B_CORNER holds 8 floats per surfel, the
- * triangle's corners in the sampling plane's axes (ax, ay: (dom + 1) % 3, (dom + 2) % 3)
- * relative to the surfel's float position, then 1 (a triangle footprint; 0 for a grid
- * surfel's square) and 0; the footprint bound, the largest |corner coordinate| * (1 + 1e-6),
- * goes to the item's word 6 as float bits (surfel_raster.comp writes it as the half size). */
-static void centroid_corners(vkb *b, const kp_bake_scene *scene, const kp_tri_setup *setup,
-	uint32_t *items, uint64_t ncent)
-{
-	float *cn = b->buf[B_CORNER].map;
-	memset(cn, 0, (size_t)b->S * 32);
-	for (uint64_t c = 0; c < ncent; c++) {
-		uint32_t *o = items + c * ITEM_WORDS;
-		uint32_t t = o[0];
-		const kp_bake_tri *tr = &scene->tris[t];
-		const kp_tri_setup *s = &setup[t];
-		double q[3];
-		for (int k = 0; k < 3; k++)
-			q[k] = (tr->p[0][k] + (double)tr->p[1][k] + tr->p[2][k]) / 3.0;
-		float cr[8] = { 0 };
-		double h = kp_surfel_tri_corners(tr, s->ax, s->ay, q, cr);
-		cr[6] = 1.0f;
-		uint32_t sides = s->two_sided ? 2 : 1;
-		for (uint32_t sd = 0; sd < sides; sd++)
-			memcpy(cn + ((size_t)o[5] + sd) * 8, cr, sizeof cr);
-		o[6] = fbits((float)(h * (1 + 1e-6)));
-	}
-}
-
+/* The surfel cloud, cut on the host by pipeline/surfel.c (the CPU baker's own code: both
+ * backends bake the same surfels), uploaded into the surfel buffers. */
 static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double far_ratio,
 	double far_extent, kf_error *err)
 {
-	uint32_t T = scene->tri_count;
-	if (kp_surfel_check_scene(scene, spacing, err))
-		return -1;
-	/* pipeline/surfel.c kp_surfelize_far: keep the region grown by far_extent */
-	far_cells fc = { .region = scene->region, .keep = scene->region, .far_ratio = far_ratio,
-		.spacing = spacing };
-	if (far_extent > 0) {
-		fc.keep.lo = kf_v3_sub(fc.keep.lo, kf_v3(far_extent, far_extent, far_extent));
-		fc.keep.hi = kf_v3_add(fc.keep.hi, kf_v3(far_extent, far_extent, far_extent));
-	}
-	int top = far_ratio > 0 ? KP_SURFEL_MAX_LOD : 0;
-	if (ensure(b, B_TRI_I, (uint64_t)T * REC_I * 8 + 48, "triangle setup", err) ||
-		ensure(b, B_TRI_F, (uint64_t)T * REC_F * 4, "triangle attributes", err) ||
-		upload_materials(b, scene, err))
-		return -1;
-	int64_t *I = b->buf[B_TRI_I].map;
-	float *F = b->buf[B_TRI_F].map;
-	kp_tri_setup *setup = malloc(sizeof *setup * (T ? T : 1));
-	if (!setup)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u triangles", T);
-	uint64_t nitems = 0;
-	for (uint32_t t = 0; t < T; t++) {
-		tri_record(scene, &scene->tris[t], spacing, &setup[t], I + (size_t)t * REC_I, F + (size_t)t * REC_F);
-		nitems = tri_items(&setup[t], &fc, top, t, NULL, nitems);
-	}
-	/* the keep box after the records, as doubles (surfel_raster.comp in_keep) */
-	const double *kl = &fc.keep.lo.x, *kh = &fc.keep.hi.x;
-	for (int c = 0; c < 3; c++) {
-		I[(size_t)T * REC_I + c] = dbits(kl[c]);
-		I[(size_t)T * REC_I + 3 + c] = dbits(kh[c]);
-	}
-	/* row items, then room for one centroid item per triangle */
-	uint64_t cap_items = nitems + T;
-	int rc = 0;
-	if (cap_items > UINT32_MAX / ITEM_WORDS)
-		rc = kf_fail(err, KF_ERR_LIMIT, "%llu raster items: too many", (unsigned long long)cap_items);
-	if (rc == 0)
-		rc = ensure(b, B_ITEMS, cap_items * ITEM_WORDS * 4, "raster items", err);
-	if (rc) {
-		free(setup);
-		return -1;
-	}
-	uint32_t *items = b->buf[B_ITEMS].map;
-	for (uint32_t t = 0, k = 0; t < T; t++)
-		k = (uint32_t)tri_items(&setup[t], &fc, top, t, items, k);
-	push pc = { .mode = 0, .w = T };
-	if (kp_vk_begin(&b->vk, err) == 0) {
-		dispatch(b, P_RASTER, &pc, nitems);
-		rc = kp_vk_submit_wait(&b->vk, err);
-	} else {
-		rc = -1;
-	}
-	/* offsets in (triangle, level, row, column) order; a triangle that held no grid point
-	 * gets one centroid surfel if its centroid is in the keep box (tested in double, as the
-	 * CPU does) */
-	uint64_t total = 0, ncent = 0, k = 0;
-	for (uint32_t t = 0; t < T && rc == 0; t++) {
-		if (!(setup[t].area > 0))
-			continue;
-		uint64_t inside = 0;
-		while (k < nitems && items[k * ITEM_WORDS] == t) {
-			uint32_t *o = items + k * ITEM_WORDS;
-			inside += o[6];
-			uint32_t c = o[5];
-			o[5] = (uint32_t)total;
-			total += c;
-			k++;
-		}
-		if (inside == 0) {
-			const kp_bake_tri *tr = &scene->tris[t];
-			double q[3];
-			for (int c = 0; c < 3; c++)
-				q[c] = (tr->p[0][c] + (double)tr->p[1][c] + tr->p[2][c]) / 3.0;
-			if (q[0] >= kl[0] && q[0] <= kh[0] && q[1] >= kl[1] && q[1] <= kh[1] &&
-				q[2] >= kl[2] && q[2] <= kh[2]) {
-				uint32_t *o = items + (nitems + ncent++) * ITEM_WORDS;
-				memset(o, 0, ITEM_WORDS * sizeof *o);
-				o[0] = t;
-				o[1] = CENTROID_LEVEL;
-				o[5] = (uint32_t)total;
-				total += setup[t].two_sided ? 2 : 1;
-			}
-		}
-		if (total >= (1ull << 31))
-			rc = kf_fail(err, KF_ERR_LIMIT, "%llu surfels at %g m spacing: more than 2^31",
-				(unsigned long long)total, spacing);
-	}
-	if (rc) {
-		free(setup);
-		return -1;
-	}
-	b->S = (uint32_t)total;
-	uint64_t S = total;
+	kp_surfels s;
+	int rc = kp_surfelize_far(scene, spacing, far_ratio, far_extent,
+		kp_threads_resolve(b->opt->threads), b->opt->cancel, &s, err);
+	if (rc)
+		return rc < 0 ? -1 : kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+	b->S = s.count;
+	uint64_t S = s.count;
 	static const struct { int b; const char *what; } per16[] = {
-		{ B_SPOS, "surfel positions" }, { B_SNRM, "surfel normals" }, { B_SALB, "surfel albedo" },
+		{ B_SPOS, "surfel cells" }, { B_SNRM, "surfel normals" }, { B_SALB, "surfel albedo" },
 		{ B_SEMI, "surfel emission" }, { B_EDIRECT, "surfel direct light" },
 		{ B_LOUT, "surfel outgoing radiance" }, { B_EGATHER, "surfel gathered light" },
+		{ B_SORIG, "surfel ray origins" }, { B_SFOOT, "surfel footprints" },
 	};
-	for (size_t q = 0; q < sizeof per16 / sizeof per16[0]; q++)
-		if (ensure(b, per16[q].b, S * 16, per16[q].what, err)) {
-			free(setup);
-			return -1;
-		}
-	if (ensure(b, B_SLIST, S * 32, "surfel list records", err) ||
-		ensure(b, B_CORNER, S * 32, "surfel triangle footprints", err)) {
-		free(setup);
+	for (size_t q = 0; q < sizeof per16 / sizeof per16[0] && rc == 0; q++)
+		rc = ensure(b, per16[q].b, S * 16, per16[q].what, err);
+	if (rc == 0)
+		rc = ensure(b, B_SLIST, S * 32, "surfel list records", err);
+	if (rc == 0)
+		rc = ensure(b, B_FP, (uint64_t)s.fp_total * 16, "surfel footprint records", err);
+	if (rc == 0) {
+		b->area = malloc(sizeof(float) * (S ? S : 1));
+		if (!b->area)
+			rc = kf_fail(err, KF_ERR_LIMIT, "out of memory for %llu surfels", (unsigned long long)S);
+	}
+	if (rc) {
+		kp_surfels_free(&s);
 		return -1;
 	}
-	centroid_corners(b, scene, setup, items + nitems * ITEM_WORDS, ncent);
-	free(setup);
-	pc.mode = 1;
-	if (kp_vk_begin(&b->vk, err))
-		return -1;
-	dispatch(b, P_RASTER, &pc, nitems + ncent);
-	if (kp_vk_submit_wait(&b->vk, err))
-		return -1;
-	b->area = malloc(sizeof(float) * (S ? S : 1));
-	if (!b->area)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %llu surfels", (unsigned long long)S);
-	const float *nrm = b->buf[B_SNRM].map;
-	for (uint64_t i = 0; i < S; i++)
-		b->area[i] = nrm[i * 4 + 3];
+	float *sp = b->buf[B_SPOS].map, *sn = b->buf[B_SNRM].map, *sa = b->buf[B_SALB].map;
+	float *se = b->buf[B_SEMI].map, *so = b->buf[B_SORIG].map;
+	uint32_t *sf = b->buf[B_SFOOT].map;
+	for (uint64_t i = 0; i < S; i++) {
+		for (int k = 0; k < 3; k++) {
+			sp[i * 4 + k] = s.cell[i * 3 + k];
+			sn[i * 4 + k] = s.normal[i * 3 + k];
+			sa[i * 4 + k] = s.albedo[i * 3 + k];
+			se[i * 4 + k] = s.emission[i * 3 + k];
+			so[i * 4 + k] = s.pos[i * 3 + k];
+		}
+		sp[i * 4 + 3] = s.half[i * 2];
+		sn[i * 4 + 3] = s.area[i];
+		sa[i * 4 + 3] = kp_luminance(s.albedo + i * 3);
+		se[i * 4 + 3] = (float)KP_SURFEL_AXIS(s.flags[i]);
+		so[i * 4 + 3] = s.half[i * 2 + 1];
+		sf[i * 4] = s.surface[i];
+		sf[i * 4 + 1] = s.fp_first[i];
+		sf[i * 4 + 2] = s.fp_count[i];
+		sf[i * 4 + 3] = 0;
+		b->area[i] = s.area[i];
+	}
+	if (s.fp_total)
+		memcpy(b->buf[B_FP].map, s.fp, (size_t)s.fp_total * 16);
+	kp_surfels_free(&s);
 	return 0;
 }
 
@@ -719,6 +364,7 @@ static void grid_push(const vkb *b, uint32_t d, push *pc)
 	pc->S = b->S;
 	pc->P = b->P;
 	pc->plane_eps = b->plane_eps;
+	pc->near_eps = b->near_eps;
 	pc->weight = b->weight;
 	pc->slack = b->slack;
 	pc->glob = b->glob;
@@ -726,20 +372,20 @@ static void grid_push(const vkb *b, uint32_t d, push *pc)
 }
 
 /* The row items (surfel, row) of every surfel whose footprint box can exceed BIG_BOX texels
- * in some direction, into B_ITEMS (the raster items are spent). A footprint's half-edges are
+ * in some direction, into B_ITEMS. A footprint's half-edges are
  * at most half * sqrt(2) long (lifted from the sampling plane at under 45 degrees), so its
  * box spans at most 2 (2 sqrt(2) half + slack) / texel + 2 texels either way; the shaders
- * decide bigness from the actual box (box_is_big), this only has to cover every row. A
- * triangle footprint's lifted corners lie within sqrt(6) half of the centre: covered too. */
+ * decide bigness from the actual box (box_is_big), this only has to cover every row. */
 static int big_boxes(vkb *b, kf_error *err)
 {
-	const float *sp = b->buf[B_SPOS].map;
+	const float *sp = b->buf[B_SPOS].map, *so = b->buf[B_SORIG].map;
 	uint64_t rows = 0;
 	for (int fill = 0; fill < 2; fill++) {
 		uint32_t *items = fill ? b->buf[B_ITEMS].map : NULL;
 		uint64_t k = 0;
 		for (uint32_t i = 0; i < b->S; i++) {
-			double span = 2.0 * (2.0 * sqrt(2.0) * sp[(size_t)i * 4 + 3] * (1 + 1e-3) + b->slack) / b->texel + 3;
+			double half = fmax(sp[(size_t)i * 4 + 3], so[(size_t)i * 4 + 3]);
+			double span = 2.0 * (2.0 * sqrt(2.0) * half * (1 + 1e-3) + b->slack) / b->texel + 3;
 			if (span * span <= BIG_BOX)
 				continue;
 			for (uint32_t r = 0; r < (uint32_t)span; r++, k++)
@@ -930,6 +576,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	 * the texel size changes only speed, so KP_BAKE_TEXEL_RATIO, not the centre-list one */
 	b->texel = spacing * KP_BAKE_TEXEL_RATIO;
 	b->plane_eps = (float)(spacing * KP_BAKE_PLANE_EPS);
+	b->near_eps = (float)(spacing * KP_BAKE_NEAR_EPS);
 
 	/* 1. surfels: the region at the spacing, the geometry around it coarser with distance */
 	progress(b, "surfels", 0, 1);
@@ -945,10 +592,10 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	b->bounds = *r;
 	for (uint32_t p = 0; p < point_count; p++)
 		kf_aabb_add(&b->bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
-	const float *sp = b->buf[B_SPOS].map;
+	const float *sp = b->buf[B_SPOS].map, *so = b->buf[B_SORIG].map;
 	for (uint32_t i = 0; i < b->S; i++) {
 		const float *q = sp + (size_t)i * 4;
-		double h = 2.0 * q[3];
+		double h = 2.0 * fmax(q[3], so[(size_t)i * 4 + 3]);
 		kf_aabb_add(&b->bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
 		kf_aabb_add(&b->bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
 	}

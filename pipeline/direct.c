@@ -63,65 +63,34 @@ static inline double dot3(const double a[3], const double b[3])
 	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-uint32_t kp_direct_subsamples(const kp_bake_scene *scene, const kp_surfels *s, uint32_t i,
-	double out[KP_DIRECT_SUBSAMPLES][3])
+uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIRECT_SUBSAMPLES][3])
 {
-	const float *pf = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
-	const kp_bake_tri *t = &scene->tris[s->tri[i]];
-	double v0[3], e1[3], e2[3];
-	for (int k = 0; k < 3; k++) {
-		v0[k] = t->p[0][k];
-		e1[k] = (double)t->p[1][k] - t->p[0][k];
-		e2[k] = (double)t->p[2][k] - t->p[0][k];
-	}
+	const float *pf = s->pos + (size_t)i * 3, *cf = s->cell + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
 	const uint32_t m = KP_DIRECT_SUBSAMPLE_EDGE;
-	if (s->flags[i] & KP_SURFEL_CENTROID) {
-		/* the triangle itself: the centroids of its m^2 sub-triangles, upright ones (a, b)
-		 * then, where there is one, the inverted one beside it */
-		uint32_t c = 0;
-		for (uint32_t a = 0; a < m; a++)
-			for (uint32_t b = 0; a + b < m; b++)
-				for (uint32_t up = 0; up < (a + b + 1 < m ? 2u : 1u); up++, c++) {
-					double fa = (a + (up ? 2.0 : 1.0) / 3) / m, fb = (b + (up ? 2.0 : 1.0) / 3) / m;
-					for (int k = 0; k < 3; k++)
-						out[c][k] = v0[k] + fa * e1[k] + fb * e2[k];
-				}
-		return (1u << KP_DIRECT_SUBSAMPLES) - 1;
-	}
-	/* the footprint square (its half-edges lifted onto the plane, as the list stage's test)
-	 * on an m x m grid; a point off the surfel's own triangle (the square reaches half a cell
-	 * past an open edge or under a wall standing on the floor) is left out */
+	/* the footprint's box (its half-edges lifted onto the plane, as the list stage's test) on
+	 * an m x m grid; a point off the footprint (a partial cell's part beyond its surface) is
+	 * left out */
 	int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-	/* an edge surfel: its own cell (half its grown square), as a grid surfel */
-	double h = s->flags[i] & KP_SURFEL_EDGE ? 0.5 * s->half[i] : s->half[i];
+	double h1 = s->half[(size_t)i * 2], h2 = s->half[(size_t)i * 2 + 1];
 	double ea[3] = { 0, 0, 0 }, eb[3] = { 0, 0, 0 };
-	ea[a1] = h;
-	eb[a2] = h;
+	ea[a1] = h1;
+	eb[a2] = h2;
 	if (n[dom] != 0) {
-		ea[dom] = -h * n[a1] / n[dom];
-		eb[dom] = -h * n[a2] / n[dom];
+		ea[dom] = -h1 * n[a1] / n[dom];
+		eb[dom] = -h2 * n[a2] / n[dom];
 	}
-	double d00 = dot3(e1, e1), d01 = dot3(e1, e2), d11 = dot3(e2, e2);
-	double den = d00 * d11 - d01 * d01;
 	uint32_t keep = 0;
 	for (uint32_t y = 0; y < m; y++)
 		for (uint32_t x = 0; x < m; x++) {
 			uint32_t j = y * m + x;
-			double fu = (2.0 * x + 1) / m - 1, fv = (2.0 * y + 1) / m - 1, w[3];
-			for (int k = 0; k < 3; k++) {
-				out[j][k] = pf[k] + fu * ea[k] + fv * eb[k];
-				w[k] = out[j][k] - v0[k];
-			}
-			if (den > 0) {
-				double d20 = dot3(w, e1), d21 = dot3(w, e2);
-				double bv = (d11 * d20 - d01 * d21) / den, bw = (d00 * d21 - d01 * d20) / den;
-				const double tol = 1e-6;
-				if (bv < -tol || bw < -tol || bv + bw > 1 + tol)
-					continue;
-			}
+			double fu = (2.0 * x + 1) / m - 1, fv = (2.0 * y + 1) / m - 1;
+			for (int k = 0; k < 3; k++)
+				out[j][k] = cf[k] + fu * ea[k] + fv * eb[k];
+			if (s->fp_count[i] && !kp_surfel_covers(s, i, fu * h1, fv * h2))
+				continue;
 			keep |= 1u << j;
 		}
-	if (keep == 0) { /* a sliver the grid missed: the centre, which lies on it */
+	if (keep == 0) { /* a sliver the grid missed: the centroid, which lies on it */
 		for (int k = 0; k < 3; k++)
 			out[0][k] = pf[k];
 		keep = 1;
@@ -165,7 +134,7 @@ static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 		double n[3], acc[3] = { 0, 0, 0 };
 		for (int k = 0; k < 3; k++)
 			n[k] = s->normal[i * 3 + k];
-		uint32_t keep = kp_direct_subsamples(c->scene, s, (uint32_t)i, q), kept = 0;
+		uint32_t keep = kp_direct_subsamples(s, (uint32_t)i, q), kept = 0;
 		for (uint32_t j = 0; j < KP_DIRECT_SUBSAMPLES; j++) {
 			if (!(keep >> j & 1))
 				continue;

@@ -29,15 +29,12 @@ double kp_light_arrival(const kp_bake_light *l, const double p[3], double to_lig
  * a sun patch's border crossing a footprint otherwise counts all or nothing: on the sample
  * house, sunlight entering through the openings came out 2.4% dark at the first bounce and
  * 4% after the bounces at the 0.1 m spacing, 1% bright at 0.05 m; averaged, 0.2%).
- * Grid surfels: the footprint square (the one the list stage tests rays against; for a
- * KP_SURFEL_EDGE surfel its own cell, half of it: the strip beyond is a sliver) on a
- * KP_DIRECT_SUBSAMPLE_EDGE^2 grid, point j = y * EDGE + x, the points off the surfel's own
- * triangle left out; if none is on it, the centre alone (bit 0). KP_SURFEL_CENTROID surfels:
- * the centroids of the triangle's EDGE^2 sub-triangles. Returns the mask of the points
- * written to out that count. */
+ * The footprint's box (the one the list stage tests rays against, lifted onto the surfel's
+ * plane) on a KP_DIRECT_SUBSAMPLE_EDGE^2 grid, point j = y * EDGE + x, the points off a partial
+ * footprint left out; if none is on it, the centroid alone (bit 0). Returns the mask of the
+ * points written to out that count. */
 enum { KP_DIRECT_SUBSAMPLE_EDGE = 4, KP_DIRECT_SUBSAMPLES = 16 };
-uint32_t kp_direct_subsamples(const kp_bake_scene *scene, const kp_surfels *s, uint32_t i,
-	double out[KP_DIRECT_SUBSAMPLES][3]);
+uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIRECT_SUBSAMPLES][3]);
 
 /* Irradiance (3 per surfel, RGB) at every surfel from every light: the mean over the
  * surfel's kp_direct_subsamples of max(0, n . l) times kp_light_arrival times the light

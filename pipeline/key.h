@@ -14,10 +14,11 @@
 #include "world.h"
 
 /* Bumped whenever a change to the baker or the output format changes output bytes (2: the
- * invalid-sample fill, footprint-averaged direct light, edge surfels, 8 bounces). A change
+ * invalid-sample fill, footprint-averaged direct light, edge surfels, 8 bounces; 3: surfels
+ * cut from welded surfaces, exact footprints, rays that see walls next to them). A change
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/varres.h)
  * instead, so uniform volumes keep their cache entries. */
-#define KP_BAKER_VERSION "kiln-bake-2"
+#define KP_BAKER_VERSION "kiln-bake-3"
 
 /* Hash of one instance as an input: its mesh's content hash, world transform and the flags
  * that change surfels. */

@@ -161,21 +161,21 @@ static inline int64_t texel_at(const kp_list_grid *g, double pu, double pv)
 	return (int64_t)fy * g->w + (int64_t)fx;
 }
 
-/* The two half-edge vectors of surfel i's footprint: the sampling cell's half-edges along the
+/* The two half-edge vectors of surfel i's footprint box: its half extents along the sampling
  * plane's two axes, lifted onto the surfel's plane (moving along axis a by h changes the
  * dominant coordinate by -h n[a] / n[dom]). */
 static inline void footprint_edges(const kp_surfels *s, uint32_t i, double ea[3], double eb[3])
 {
 	const float *n = s->normal + (size_t)i * 3;
 	int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-	double h = s->half[i];
+	double h1 = s->half[(size_t)i * 2], h2 = s->half[(size_t)i * 2 + 1];
 	ea[0] = ea[1] = ea[2] = eb[0] = eb[1] = eb[2] = 0;
 	double nd = n[dom];
-	ea[a1] = h;
-	eb[a2] = h;
+	ea[a1] = h1;
+	eb[a2] = h2;
 	if (nd != 0) {
-		ea[dom] = -h * n[a1] / nd;
-		eb[dom] = -h * n[a2] / nd;
+		ea[dom] = -h1 * n[a1] / nd;
+		eb[dom] = -h2 * n[a2] / nd;
 	}
 }
 
@@ -348,19 +348,18 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		for (uint32_t i = 0; i < s->count; i++) {
 			kp_list_rec *r = &l->rec[i];
 			for (int k = 0; k < 3; k++) {
-				r->p[k] = s->pos[(size_t)i * 3 + k];
+				r->p[k] = s->cell[(size_t)i * 3 + k];
 				r->n[k] = s->normal[(size_t)i * 3 + k];
 			}
-			r->half = s->half[i];
+			r->half[0] = s->half[(size_t)i * 2];
+			r->half[1] = s->half[(size_t)i * 2 + 1];
 			r->axis = KP_SURFEL_AXIS(s->flags[i]);
-			if (s->corner && (s->flags[i] & KP_SURFEL_CENTROID))
-				r->axis |= KP_LIST_REC_TRI;
-			else if (s->corner && (s->flags[i] & KP_SURFEL_EDGE))
-				r->axis |= KP_LIST_REC_EDGE;
+			if (s->fp_count[i])
+				r->axis |= KP_LIST_REC_PARTIAL;
 		}
 		l->rec_ready = 1;
 	}
-	l->corner = s->corner;
+	l->s = s;
 	memset(l->start, 0, sizeof *l->start * (size_t)(nt + 1));
 	const double *u = g->u, *v = g->v, *d = g->d;
 	memset(l->reach, 0, sizeof *l->reach * (size_t)nt);
@@ -369,36 +368,21 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 	double slack = 1e-4 * g->texel;
 	uint64_t total = 0;
 	for (uint32_t i = 0; i < s->count; i++) {
-		const float *p = s->pos + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
+		const float *p = s->cell + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
 		double pd[3] = { p[0], p[1], p[2] };
 		double pu = dot3(pd, u), pv = dot3(pd, v);
-		double ru, rv, rd;
-		if (l->rec[i].axis & KP_LIST_REC_TRI) {
-			/* a triangle footprint: its corners lifted onto the plane bound the box */
-			const float *c = s->corner + (size_t)i * 6;
-			int dom = KP_SURFEL_AXIS(s->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-			ru = rv = rd = 0;
-			for (int k = 0; k < 3; k++) {
-				double e[3];
-				e[a1] = c[k * 2];
-				e[a2] = c[k * 2 + 1];
-				e[dom] = n[dom] != 0 ? -(n[a1] * e[a1] + n[a2] * e[a2]) / n[dom] : 0;
-				ru = fmax(ru, fabs(dot3(e, u)));
-				rv = fmax(rv, fabs(dot3(e, v)));
-				rd = fmax(rd, fabs(dot3(e, d)));
-			}
-			ru += slack;
-			rv += slack;
-		} else {
-			double ea[3], eb[3];
-			footprint_edges(s, i, ea, eb);
-			ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
-			rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
-			rd = fabs(dot3(ea, d)) + fabs(dot3(eb, d));
-		}
+		double ea[3], eb[3];
+		footprint_edges(s, i, ea, eb);
+		double ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
+		double rv = fabs(dot3(ea, v)) + fabs(dot3(eb, v)) + slack;
+		double rd = fabs(dot3(ea, d)) + fabs(dot3(eb, d));
 		/* rounded up so the float never under-states it */
 		l->sreach[i] = (float)rd * (1 + 1e-6f) + 1e-7f;
-		int64_t t = texel_at(g, pu, pv);
+		/* the ray origin: the footprint's centroid */
+		const float *c = s->pos + (size_t)i * 3;
+		double cd[3] = { c[0], c[1], c[2] };
+		double cu = dot3(cd, u), cv = dot3(cd, v);
+		int64_t t = texel_at(g, cu, cv);
 		if (t < 0)
 			t = 0; /* cannot happen for surfels inside the bounds; keep memory safe */
 		l->home[i] = (uint32_t)t;
@@ -407,8 +391,8 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		fb[1] = (pu + ru - g->u0) / g->texel;
 		fb[2] = (pv - rv - g->v0) / g->texel;
 		fb[3] = (pv + rv - g->v0) / g->texel;
-		fb[4] = (pu - g->u0) / g->texel;
-		fb[5] = (pv - g->v0) / g->texel;
+		fb[4] = (cu - g->u0) / g->texel;
+		fb[5] = (cv - g->v0) / g->texel;
 		int64_t x0 = clamp64((int64_t)floor(fb[0]), 0, g->w - 1);
 		int64_t x1 = clamp64((int64_t)floor(fb[1]), 0, g->w - 1);
 		int64_t y0 = clamp64((int64_t)floor(fb[2]), 0, g->h - 1);
@@ -497,61 +481,32 @@ static inline int hit_better(const hit *a, const hit *b, int step)
 	return step > 0 ? a->key < b->key : a->key > b->key;
 }
 
-/* Whether (q1, q2) lies in the triangle with corners c (2 floats each), grown by a relative
- * hair so that rays along an edge two triangles share hit one of them. */
-static inline int in_tri_tol(const float *c, double q1, double q2, double rel)
-{
-	double x0 = c[0], y0 = c[1], x1 = c[2], y1 = c[3], x2 = c[4], y2 = c[5];
-	double a = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
-	double e0 = (x1 - x0) * (q2 - y0) - (y1 - y0) * (q1 - x0);
-	double e1 = (x2 - x1) * (q2 - y1) - (y2 - y1) * (q1 - x1);
-	double e2 = (x0 - x2) * (q2 - y2) - (y0 - y2) * (q1 - x2);
-	if (a < 0) {
-		a = -a;
-		e0 = -e0;
-		e1 = -e1;
-		e2 = -e2;
-	}
-	double tol = rel * a;
-	return e0 >= tol && e1 >= tol && e2 >= tol;
-}
+/* What a walk is asked: the ray o + t w (w = step * d), the receiver skipped (self; UINT32_MAX
+ * for a point) and its surface (UINT32_MAX for a point), and the near thresholds. */
+typedef struct walk {
+	const double *o, *w;
+	double od;
+	int step;
+	uint64_t q;
+	uint32_t self, self_surface;
+	double near_eps, plane_eps;
+} walk;
 
-static inline int in_tri(const float *c, double q1, double q2)
-{
-	return in_tri_tol(c, q1, q2, -1e-5);
-}
-
-/* An edge surfel's footprint (surfel.h KP_SURFEL_EDGE) at (q1, q2) from its centre, already
- * within its grown square (half = hh, its cell's half size hh / 2): the triangle's part of its
- * own cell and of each neighbour cell whose centre lies outside the triangle (a cell no grid
- * point of the triangle stands for: the strip along the edge). Nothing past the edge: a
- * square reaching over an open edge narrowed every window and door by up to half a cell. A
- * neighbour centre on the edge counts as outside (the triangle shrunk by a hair), so the
- * fill rule giving that cell to the triangle across cannot leave this side's part bare. */
-static inline int edge_covers(const float *c, double hh, double q1, double q2)
-{
-	if (!in_tri(c, q1, q2))
-		return 0;
-	double h0 = 0.5 * hh;
-	if (fabs(q1) <= h0 && fabs(q2) <= h0)
-		return 1;
-	double s1 = q1 > h0 ? hh : q1 < -h0 ? -hh : 0, s2 = q2 > h0 ? hh : q2 < -h0 ? -hh : 0;
-	return !in_tri_tol(c, s1, s2, 1e-5);
-}
-
-/* The first footprint hit by the ray o + t w, t > eps, among the sorted keys [b, e) of one
- * list, starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys);
- * `self` is skipped (the receiver; UINT32_MAX for a point). Folds into *best.
+/* The first footprint hit by the ray, t > near_eps, among the sorted keys [b, e) of one list,
+ * starting the walk at entry k0 and stepping `step` (+1 when w = +d: deeper keys). Folds into
+ * *best.
  *
- * The list is sorted by centre depth, but a tilted footprint reaches `reach` metres either
+ * The list is sorted by cell centre depth, but a tilted footprint reaches `reach` metres either
  * side of its centre along d: the walk starts that far behind o's depth and stops once a
  * centre lies further than the best hit plus reach. Ties at one distance (a two-sided pair:
  * one place, opposite normals, exactly the same t) go to the side facing the ray's origin. */
-static void first_hit(const kp_list_rec *rec, const float *corner, const uint64_t *keys,
-	uint32_t b, uint32_t e, double reach, const double o[3], const double w[3], double od, int step, int64_t k0,
-	uint32_t self, double eps, hit *best)
+static void first_hit(const kp_lists *l, const uint64_t *keys, uint32_t b, uint32_t e, double reach,
+	const walk *wk, int64_t k0, hit *best)
 {
-	const double *dd = w; /* w = step * d */
+	const kp_list_rec *rec = l->rec;
+	const double *o = wk->o, *dd = wk->w; /* w = step * d */
+	double od = wk->od;
+	int step = wk->step;
 	int64_t m = k0;
 	/* back up over entries whose centres lie within reach behind the origin */
 	while (m - step >= (int64_t)b && m - step < (int64_t)e) {
@@ -565,7 +520,7 @@ static void first_hit(const kp_list_rec *rec, const float *corner, const uint64_
 	for (; m >= (int64_t)b && m < (int64_t)e; m += step) {
 		uint64_t key = keys[m];
 		uint32_t j = (uint32_t)key & IDX_MASK;
-		if (j == self)
+		if (j == wk->self)
 			continue;
 		const kp_list_rec *r = &rec[j];
 		const float *pj = r->p, *nj = r->n;
@@ -577,20 +532,19 @@ static void first_hit(const kp_list_rec *rec, const float *corner, const uint64_
 		if (den == 0)
 			continue; /* the ray runs along j's plane: no area faces it */
 		double t = (nj[0] * dp[0] + nj[1] * dp[1] + nj[2] * dp[2]) / den;
-		if (!(t > eps))
-			continue; /* behind the origin, or the receiver's own surface */
+		if (!(t > wk->near_eps))
+			continue; /* behind the origin, or rounding at it */
 		int faces = den < 0;
 		if (t > h.t || (t == h.t && !(faces && !h.faces)))
 			continue;
+		if (t <= wk->plane_eps && l->s->surface[j] == wk->self_surface)
+			continue; /* the receiver's own surface, a hair off by rounding */
 		int dom = (int)(r->axis & 3), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
-		double hh = r->half;
 		double q1 = o[a1] + t * dd[a1] - pj[a1], q2 = o[a2] + t * dd[a2] - pj[a2];
-		if (fabs(q1) > hh || fabs(q2) > hh)
-			continue; /* through j's texel but beside its footprint */
-		if ((r->axis & KP_LIST_REC_TRI) && !in_tri(corner + (size_t)j * 6, q1, q2))
-			continue; /* beside its triangle */
-		if ((r->axis & KP_LIST_REC_EDGE) && !edge_covers(corner + (size_t)j * 6, hh, q1, q2))
-			continue; /* in a neighbour cell that has its own surfel, or off the triangle */
+		if (fabs(q1) > r->half[0] || fabs(q2) > r->half[1])
+			continue; /* through j's texel but beside its footprint's box */
+		if ((r->axis & KP_LIST_REC_PARTIAL) && !kp_surfel_covers(l->s, j, q1, q2))
+			continue; /* in its cell but off its surface */
 		h.t = t;
 		h.faces = faces;
 		h.key = key;
@@ -613,57 +567,56 @@ static inline uint32_t lower_bound(const uint64_t *keys, uint32_t b, uint32_t e,
 	return b;
 }
 
-/* Walks one sorted list from query key q (the receiver's own key, or a point's depth key
- * above every entry at its depth) in direction step: the walk starts at the first entry not
- * before q in walk order. */
-static void walk_list(const kp_list_rec *rec, const float *corner, const uint64_t *keys,
-	uint32_t b, uint32_t e,
-	double reach, const double o[3], const double w[3], double od, int step, uint64_t q,
-	uint32_t self, double eps, hit *best)
+/* Walks one sorted list from query key wk->q (a depth key above every entry at the origin's
+ * depth) in direction step: the walk starts at the first entry not before q in walk order. */
+static void walk_list(const kp_lists *l, const uint64_t *keys, uint32_t b, uint32_t e, double reach,
+	const walk *wk, hit *best)
 {
 	if (b == e)
 		return;
-	uint32_t lo = lower_bound(keys, b, e, q);
+	uint32_t lo = lower_bound(keys, b, e, wk->q);
 	int64_t k0;
-	if (step > 0)
+	if (wk->step > 0)
 		k0 = lo < e ? lo : (int64_t)e - 1;
-	else /* the last entry <= q: q itself when present */
-		k0 = lo < e && keys[lo] == q ? lo : lo > b ? (int64_t)lo - 1 : lo;
-	first_hit(rec, corner, keys, b, e, reach, o, w, od, step, k0, self, eps, best);
+	else /* the last entry <= q */
+		k0 = lo < e && keys[lo] == wk->q ? lo : lo > b ? (int64_t)lo - 1 : lo;
+	first_hit(l, keys, b, e, reach, wk, k0, best);
 }
 
-/* What the ray from o (centre at fu, fv in texel units, in texel t) along step * d hits. */
-static int32_t trace(const kp_lists *l, uint64_t t, double fu, double fv, const double o[3],
-	const double w[3], double od, int step, uint64_t q, uint32_t self, double eps)
+/* What the ray from wk->o (at fu, fv in texel units, in texel t) hits. */
+static int32_t trace(const kp_lists *l, uint64_t t, double fu, double fv, const walk *wk)
 {
 	hit best = { INFINITY, 0, 0, KP_LINK_SKY };
 	uint32_t si = l->split_of[t];
 	if (si == UINT32_MAX) {
-		walk_list(l->rec, l->corner, l->keys, l->start[t], l->start[t + 1], l->reach[t], o, w, od, step,
-			q, self, eps, &best);
+		walk_list(l, l->keys, l->start[t], l->start[t + 1], l->reach[t], wk, &best);
 		return best.link;
 	}
 	const kp_list_split *sp = &l->split[si];
-	walk_list(l->rec, l->corner, l->sub, sp->big_b, sp->big_e, sp->big_reach, o, w, od, step, q, self,
-		eps, &best);
+	walk_list(l, l->sub, sp->big_b, sp->big_e, sp->big_reach, wk, &best);
 	/* a small entry that the ray passes through has the ray's texel position in its box,
 	 * and every small box lies inside the grid's union box */
 	double u1 = sp->u0 + sp->cu * sp->k, v1 = sp->v0 + sp->cv * sp->k;
 	if (fu >= sp->u0 && fv >= sp->v0 && fu <= u1 && fv <= v1) {
 		int64_t x = cell_at(fu, sp->u0, sp->cu, sp->k), y = cell_at(fv, sp->v0, sp->cv, sp->k);
 		uint32_t c = sp->cell + (uint32_t)(y * sp->k + x);
-		walk_list(l->rec, l->corner, l->sub, l->sub_start[c], l->sub_start[c + 1], l->sub_reach[c], o, w,
-			od, step, q, self, eps, &best);
+		walk_list(l, l->sub, l->sub_start[c], l->sub_start[c + 1], l->sub_reach[c], wk, &best);
 	}
 	return best.link;
 }
 
+/* A point's query key: above every list entry at its depth. */
+static inline uint64_t point_key(double depth)
+{
+	return ((uint64_t)depth_key((float)depth) << 32) | 0xffffffffull;
+}
+
 void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
-	double plane_eps, int32_t *out)
+	double near_eps, double plane_eps, int32_t *out)
 {
 	const double *d = g->d;
 	for (uint32_t i = 0; i < s->count; i++) {
-		const float *pi = l->rec[i].p, *ni = l->rec[i].n;
+		const float *ni = l->rec[i].n, *pi = s->pos + (size_t)i * 3;
 		double nd = ni[0] * d[0] + ni[1] * d[1] + ni[2] * d[2];
 		if (nd == 0) {
 			out[i] = KP_LINK_BLACK;
@@ -672,14 +625,15 @@ void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_su
 		int step = nd > 0 ? 1 : -1;
 		double o[3] = { pi[0], pi[1], pi[2] };
 		double w[3] = { step * d[0], step * d[1], step * d[2] };
+		double od = dot3(o, d);
+		walk wk = { o, w, step * od, step, point_key(od), i, s->surface[i], near_eps, plane_eps };
 		const double *fb = l->fbox + (size_t)i * 6;
-		out[i] = trace(l, l->home[i], fb[4], fb[5], o, w, dot3(o, w), step, l->skey[i], i,
-			plane_eps);
+		out[i] = trace(l, l->home[i], fb[4], fb[5], &wk);
 	}
 }
 
 void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
-	const double *points, uint32_t count, double plane_eps, int32_t *out)
+	const double *points, uint32_t count, double near_eps, int32_t *out)
 {
 	(void)s;
 	const double *u = g->u, *v = g->v, *d = g->d;
@@ -690,12 +644,13 @@ void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_sur
 		out[2 * i] = out[2 * i + 1] = KP_LINK_SKY;
 		if (t < 0)
 			continue;
-		float depth = (float)dot3(p, d);
-		uint64_t pk = ((uint64_t)depth_key(depth) << 32) | 0xffffffffull;
+		double od = dot3(p, d);
+		uint64_t pk = point_key(od);
 		double fu = (pu - g->u0) / g->texel, fv = (pv - g->v0) / g->texel;
 		double wp[3] = { d[0], d[1], d[2] }, wm[3] = { -d[0], -d[1], -d[2] };
-		double od = dot3(p, d);
-		out[2 * i] = trace(l, (uint64_t)t, fu, fv, p, wp, od, 1, pk, UINT32_MAX, plane_eps);
-		out[2 * i + 1] = trace(l, (uint64_t)t, fu, fv, p, wm, -od, -1, pk, UINT32_MAX, plane_eps);
+		walk fw = { p, wp, od, 1, pk, UINT32_MAX, UINT32_MAX, near_eps, 0 };
+		walk bw = { p, wm, -od, -1, pk, UINT32_MAX, UINT32_MAX, near_eps, 0 };
+		out[2 * i] = trace(l, (uint64_t)t, fu, fv, &fw);
+		out[2 * i + 1] = trace(l, (uint64_t)t, fu, fv, &bw);
 	}
 }

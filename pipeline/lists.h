@@ -47,16 +47,17 @@ uint64_t kp_list_grid_max_texels(const kf_aabb *bounds, double texel);
 void kp_list_grid_init(kp_list_grid *g, const double d[3], const kf_aabb *bounds, double texel,
 	uint64_t seed, uint32_t dir_index);
 
-/* A surfel as the walks read it: everything a candidate test touches in one 32-byte record
+/* A surfel as the walks read it: everything a candidate test touches in one 36-byte record
  * (the walks' cost is memory traffic: four scattered array reads per candidate before). */
-enum { KP_LIST_REC_TRI = 4, KP_LIST_REC_EDGE = 8 };
+enum { KP_LIST_REC_PARTIAL = 4 };
 
 typedef struct kp_list_rec {
-	float p[3], n[3]; /* position, unit normal (the kp_surfels values) */
-	float half;       /* footprint half size */
-	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis, | KP_LIST_REC_TRI when
-	                     the footprint is clipped to the triangle in kp_lists.corner (a centroid
-	                     surfel: the triangle); | KP_LIST_REC_EDGE for a KP_SURFEL_EDGE one */
+	float p[3], n[3]; /* footprint box centre on the surfel's plane, unit normal (kp_surfels cell,
+	                     normal) */
+	float half[2];    /* the box's half extents along the sampling plane's axes */
+	uint32_t axis;    /* KP_SURFEL_AXIS: the sampling plane's normal axis, | KP_LIST_REC_PARTIAL
+	                     when the footprint is the cell's part on the surface's side of its
+	                     open edges */
 } kp_list_rec;
 
 /* A texel with many SMALL entries (footprint boxes under KP_LIST_SMALL of a texel: the
@@ -76,7 +77,8 @@ typedef struct kp_list_split {
 typedef struct kp_lists {
 	uint32_t *start;     /* texel t's run is keys[start[t] .. start[t + 1]) */
 	uint64_t *keys;      /* (depth key << 32) | (n.d > 0) << 31 | surfel index */
-	uint32_t *home;      /* each surfel's home texel: the one its centre projects into */
+	uint32_t *home;      /* each surfel's home texel: the one its ray origin (centroid)
+	                        projects into */
 	uint32_t *box;       /* scratch: each surfel's footprint texel box x0, y0, x1, y1 */
 	float *reach;        /* per texel: the largest depth extent (along d) of a footprint in
 	                        its list from that footprint's centre, metres: how far a walk
@@ -86,7 +88,7 @@ typedef struct kp_lists {
 	uint64_t *skey;      /* each surfel's key; sorted copy in skey_sorted (radix scratch tmp) */
 	uint64_t *skey_sorted, *skey_tmp;
 	double *fbox;        /* each surfel's footprint box in texel units: u0, u1, v0, v1, and its
-	                        centre u, v (6 doubles) */
+	                        ray origin u, v (6 doubles) */
 	kp_list_rec *rec;    /* per surfel, filled on the first build */
 	uint32_t *split_of;  /* per texel: index into split, or UINT32_MAX */
 	kp_list_split *split;
@@ -99,7 +101,7 @@ typedef struct kp_lists {
 	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
 	int rec_ready;
-	const float *corner; /* the surfels' kp_surfels.corner (triangle footprints), or NULL */
+	const kp_surfels *s; /* the surfels of the last build (footprint triangles, surfaces) */
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */
@@ -108,31 +110,32 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 /* Releases a kp_lists and zeroes it. */
 void kp_lists_free(kp_lists *l);
 
-/* Projects every surfel's footprint (surfel.h: a square cell of its sampling plane lifted
- * onto its plane) into g: the surfel joins the list of every texel the footprint's projected
- * bounding box touches, so a surface's lists have no holes at any texel size (no sky leaks).
- * Each list is sorted by key (centre depth, facing, index). Returns 0, or -1 when the
+/* Projects every surfel's footprint (surfel.h: within its box, a rectangle of its sampling
+ * plane lifted onto its plane) into g: the surfel joins the list of every texel the box's
+ * projected bounding box touches, so a surface's lists have no holes at any texel size (no sky leaks).
+ * Each list is sorted by key (box centre depth, facing, index). Returns 0, or -1 when the
  * entries do not fit in memory (the lists are then unusable). */
 int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
 
-/* For every surfel, what the ray from its centre along the direction its normal faces (+d
- * when n.d > 0, else -d) hits first: among its home texel's list, the surfel whose plane the
- * ray crosses nearest ahead (further than plane_eps metres: nearer is the receiver's own
- * surface) at a point inside that surfel's footprint. Being in the list only means the
- * footprints' boxes overlap the texel; the exact footprint test is what keeps edges from
- * fattening (DESIGN.md's first pitfall) and corners from shadowing themselves. The hit is
- * that surfel's index if it faces the receiver, KP_LINK_BLACK if it shows its back (or the
- * receiver has n.d == 0: no weight), KP_LINK_SKY if the ray hits nothing. out has s->count
- * entries. */
+/* For every surfel, what the ray from its centroid along the direction its normal faces (+d
+ * when n.d > 0, else -d) hits first: among the list of the texel the ray runs through, the
+ * surfel whose plane the ray crosses nearest ahead at a point inside that surfel's footprint
+ * (kp_surfel_covers). Being in the list only means the footprint's box overlaps the texel; the
+ * exact footprint test is what keeps edges from fattening and seams from leaking. Crossings
+ * nearer than near_eps metres are rounding and ignored; so are those nearer than plane_eps on
+ * the receiver's own surface (a plane cannot occlude itself; rounding can put its neighbours a
+ * hair ahead). The hit is that surfel's index if it faces the receiver, KP_LINK_BLACK if it
+ * shows its back (or the receiver has n.d == 0: no weight), KP_LINK_SKY if the ray hits
+ * nothing. out has s->count entries. */
 void kp_lists_link_surfels(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
-	double plane_eps, int32_t *out);
+	double near_eps, double plane_eps, int32_t *out);
 
 /* For every point, what the rays from it towards +d (out[2i]) and towards -d (out[2i + 1])
- * hit first, by the same exact footprint test (hits nearer than plane_eps are ignored): a
+ * hit first, by the same exact footprint test (crossings nearer than near_eps are ignored): a
  * surfel index if it faces the point, KP_LINK_BLACK if it shows its back, KP_LINK_SKY if
  * none. */
 void kp_lists_link_points(const kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
-	const double *points, uint32_t count, double plane_eps, int32_t *out);
+	const double *points, uint32_t count, double near_eps, int32_t *out);
 
 #ifdef __cplusplus
 }

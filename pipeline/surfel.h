@@ -1,8 +1,30 @@
-/* surfel.h - the surfel cloud: every triangle of a bake scene sampled on a regular grid, the
- * seed's "shrink-wrap all the geometry into a cloud of surfels" done on the CPU.
+/* surfel.h - the surfel cloud: every surface of a bake scene cut into the cells of a regular
+ * grid, the seed's "shrink-wrap all the geometry into a cloud of surfels" done on the CPU
+ * (both backends bake the same cloud: the Vulkan baker uploads it).
  *
- * Structure of arrays (the list stages touch only pos/normal; a GPU backend uploads the
- * arrays as they are). Set by kp_surfelize, released by kp_surfels_free. */
+ * Surfaces, not triangles. Triangles are welded (positions within KP_SURFEL_WELD of the
+ * spacing) and a triangle joins its neighbour's surface across a shared edge when the two
+ * are coplanar (normals within KP_SURFEL_COPLANAR, same sampling axis, same sidedness). Each
+ * surface is cut by the grid of its sampling plane (the two world axes other than its
+ * normal's largest component; cells (i, i + 1) x spacing, coarser cells far outside the
+ * region): every cell the surface overlaps is one surfel, and its footprint is exactly the
+ * surface's part of that cell. So the footprints of one surface partition it: nothing falls
+ * between the triangles of a tessellated wall (no seam leaks), and nothing reaches past an
+ * open edge (a window does not narrow). Two surfaces that meet at a crease (a sphere's facets,
+ * a box's faces) each cover exactly their own triangles up to the shared edge.
+ *
+ * A footprint is either the whole cell (a square in the sampling plane, lifted onto the
+ * surfel's plane) or, where an open edge of the surface crosses the cell, the cell's part on
+ * the surface's side of those edges: a reference point known to be on the surface (the
+ * centroid of the largest triangle piece) and the open edges that cross the cell, so a point
+ * of the cell is on the footprint when the segment from it to the reference point crosses an
+ * even number of them. The test's cost is the number of open edges in the cell, not of
+ * triangles (a far cell of a finely tessellated ground holds thousands), and a T-junction
+ * (an edge of one triangle along two of its neighbours', unwelded) crosses twice and so
+ * changes nothing. The list stage tests rays against exactly that.
+ *
+ * Structure of arrays (a GPU backend uploads them as they are). Set by kp_surfelize, released
+ * by kp_surfels_free. */
 #ifndef KILN_SURFEL_H
 #define KILN_SURFEL_H
 
@@ -20,57 +42,59 @@ extern "C" {
 enum {
 	KP_SURFEL_TWO_SIDED = 1u << 0, /* one of a pair at one place with opposite normals */
 	KP_SURFEL_BACK = 1u << 1,      /* the pair's second: normal against the vertex normals */
-	KP_SURFEL_CENTROID = 1u << 2,  /* the triangle held no grid point: one at its centroid */
+	KP_SURFEL_PARTIAL = 1u << 2,   /* the footprint is the cell clipped to its triangles
+	                                  (fp_count > 0), not the whole cell */
 	KP_SURFEL_AXIS_SHIFT = 3,      /* bits 3-4: the world axis (0 x, 1 y, 2 z) normal to the
 	                                  sampling plane, i.e. the normal's dominant axis */
 	KP_SURFEL_AXIS_MASK = 3u << 3,
-	KP_SURFEL_EDGE = 1u << 5,      /* a grid surfel near its triangle's edge (its cell and the
-	                                  eight around it not wholly inside): half is the spacing
-	                                  (twice its cell's), and its footprint is the triangle's
-	                                  part of its cell and, within that grown square, of every
-	                                  neighbour cell whose centre lies outside the triangle (the
-	                                  strip up to the edge that no grid point's cell reaches);
-	                                  nothing past the edge (pipeline/lists.c edge_covers) */
 };
 
 /* The world axis normal to surfel i's sampling plane. */
 #define KP_SURFEL_AXIS(flags) (((flags) & KP_SURFEL_AXIS_MASK) >> KP_SURFEL_AXIS_SHIFT)
 
+/* Welding tolerance (positions closer than this times the spacing are one vertex) and the
+ * coplanarity test for joining two triangles into one surface (1 - n1.n2 at most this: about
+ * 0.03 degrees; float positions of a rotated, finely tessellated wall stay far inside it). A
+ * surface whose vertices stray more than KP_SURFEL_PLANE_TOL x spacing from its plane (a
+ * chain of near-coplanar facets bending away) is split back into its triangles. */
+#define KP_SURFEL_WELD 1e-4
+#define KP_SURFEL_COPLANAR 1e-7
+#define KP_SURFEL_PLANE_TOL 1e-3
+
 typedef struct kp_surfels {
 	uint32_t count;
-	float *pos;      /* 3 per surfel, world metres, on the triangle's plane */
-	float *normal;   /* 3 per surfel, unit geometric normal of the side the surfel lights */
-	float *albedo;   /* 3 per surfel, linear RGB: base colour x vertex colour x base texture */
-	float *emission; /* 3 per surfel, emitted radiance (emissive x emissive texture) */
-	float *area;     /* m^2 the surfel stands for: a grid cell on its plane, spacing^2 / |n_dominant|
-	                    (the whole triangle for a KP_SURFEL_CENTROID one) */
-	float *half;     /* footprint: the surfel stands for the square |q[a] - pos[a]| <= half (a the
-	                    two axes of its sampling plane) lifted onto its plane; spacing / 2 for a
-	                    grid surfel, so one surface's footprints tile it without gaps or
-	                    overlaps (the list stage's exact ray test relies on that); spacing for
-	                    a KP_SURFEL_EDGE one (clipped, see corner); for a KP_SURFEL_CENTROID
-	                    one with corners, the bound of its triangle below */
-	float *corner;   /* 6 per surfel, read only for a KP_SURFEL_CENTROID or KP_SURFEL_EDGE one
-	                    (may be NULL: then its square): its triangle's vertices in the sampling
-	                    plane's two axes relative to pos, (a1, a2) x 3. A centroid surfel's
-	                    footprint is the triangle itself, so a mesh of triangles smaller than a
-	                    cell stays watertight and a sliver (a thin edge face, a leg) occludes no
-	                    more than it covers; half is then the largest |coordinate| (a bound of
-	                    the footprint). An edge surfel's is clipped to the triangle
-	                    (KP_SURFEL_EDGE). Without edge surfels, cells whose centre falls just outside a
-	                    triangle left a strip of up to half a cell along the edge uncovered: at
-	                    a floor meeting a wall off the grid, light leaked out through it (a box
-	                    room 3.7 cm off the grid: the bounce 5.6% dark) */
-	uint32_t *tri;   /* source triangle index */
+	float *pos;      /* 3 per surfel: the footprint's centroid, on the surfel's plane: where its
+	                    rays start and its direct light is evaluated */
+	float *cell;     /* 3 per surfel: the centre of its footprint's box (below) lifted onto its
+	                    plane: the footprint's reference point; the list stage sorts by its depth */
+	float *normal;   /* 3 per surfel, unit normal of the side the surfel lights */
+	float *albedo;   /* 3 per surfel, linear RGB: base colour x vertex colour x base texture,
+	                    area-weighted over the triangles in its footprint */
+	float *emission; /* 3 per surfel, emitted radiance (emissive x emissive texture), likewise */
+	float *area;     /* m^2 of its footprint on its plane */
+	float *half;     /* 2 per surfel: the footprint's box in the sampling plane, half its extent
+	                    along the plane's two axes a1, a2 ((dom + 1) % 3, (dom + 2) % 3): the
+	                    footprint lies in |q[a1] - cell[a1]| <= half[0], |q[a2] - cell[a2]| <=
+	                    half[1]. The whole cell for a whole one; a partial one's is the box of
+	                    its pieces (a leaf's few square millimetres in a 10 cm cell), so the lists
+	                    file and sort it by its own size */
+	uint32_t *tri;   /* the source triangle covering most of its footprint */
+	uint32_t *surface; /* its surface (the smallest triangle index in it): a ray never stops on
+	                    its own surface, which cannot occlude itself */
+	uint32_t *fp_first, *fp_count; /* footprint records fp[4 * (first .. first + count)];
+	                    count 0: the whole cell (a two-sided pair shares one range) */
+	float *fp;       /* 4 per record, in the sampling plane's axes relative to the float box
+	                    centre (cell): first the reference point (r1, r2, 0, 0), then the open edges
+	                    that cross the cell (x0, y0, x1, y1) */
+	uint32_t fp_total;
 	uint8_t *flags;  /* KP_SURFEL_* */
 } kp_surfels;
 
-/* Samples every triangle of scene on a grid of `spacing` metres in the plane of its normal's
- * dominant axis (a rasterizer's pixel centres, fixed-point edge functions and a top-left fill
- * rule so triangles sharing an edge neither double nor drop a sample); keeps the surfels
- * inside scene->region. Output order is by triangle, then grid row, then column, so it does
- * not depend on threads. Returns 0 (1 when *cancel was raised: out is then empty) or -1 with
- * err (a bad material index, coordinates too large for the fixed-point grid, no memory). */
+/* Cuts every surface of scene into surfels on the grid of `spacing` metres; keeps those whose
+ * centroid lies inside scene->region. Output order is by surface (smallest triangle first),
+ * then cell level, row and column, so it does not depend on threads. Returns 0 (1 when
+ * *cancel was raised: out is then empty) or -1 with err (a bad material index, coordinates
+ * too large for the grid, no memory). */
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err);
 
@@ -84,44 +108,44 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	double far_extent, uint32_t threads, volatile sig_atomic_t *cancel, kp_surfels *out,
 	kf_error *err);
 
-/* The rasterizer's view of one triangle (kp_tri_prepare): a GPU rasterizer sets triangles
- * up with it so both backends visit the same grid points. */
-typedef struct kp_tri_setup {
-	int ax, ay;           /* the two world axes of the sampling plane */
-	int vi[3];            /* original vertex index of setup vertex k (counter-clockwise) */
-	int64_t x[3], y[3];   /* snapped projected positions, SUBPIX steps */
-	int64_t area2;        /* twice the projected area, > 0; 0 = degenerate in projection */
-	int64_t bias[3];      /* 0 where the top-left rule owns points on the edge, else -1 */
-	int64_t ix0, ix1, iy0, iy1; /* grid index bounds */
-	double ng[3];         /* unit geometric normal on the vertex normals' side */
-	double area;          /* world m^2 */
-	bool two_sided;
-} kp_tri_setup;
-
-/* Sets triangle t up for the grid of `spacing` metres: snapped fixed-point vertices (SUBPIX
- * 256 steps per cell), counter-clockwise order, top-left biases, level-0 grid bounds. */
-void kp_tri_prepare(const kp_bake_scene *scene, const kp_bake_tri *t, double spacing,
-	kp_tri_setup *s);
-
-/* Triangle t's corners in the sampling plane's axes a1, a2 relative to the float position of
- * q, (a1, a2) x 3 into corner (a centroid or edge surfel's footprint triangle: kp_surfels
- * corner); returns the largest |coordinate|. The Vulkan baker's host setup uses it too, so
- * both bakers have the same float corners. */
-double kp_surfel_tri_corners(const kp_bake_tri *t, int a1, int a2, const double q[3], float corner[6]);
-
 /* Far-surfel cells (kp_surfelize_far): level L cells are 2^L spacings wide, L <= MAX_LOD. */
 #define KP_SURFEL_MAX_LOD 8
 
-/* The coarsest level the level-`level` cell (ix, iy) of the (ax, ay) sampling plane may be
- * merged into for far_ratio (0 inside the region); kp_surfel_cell_is_leaf: whether that
- * cell is a leaf of the cell tree (each plane point lies in exactly one leaf). */
-int kp_surfel_cell_lod(const kf_aabb *region, double far_ratio, int ax, int ay,
-	double spacing, int level, int64_t ix, int64_t iy);
-bool kp_surfel_cell_is_leaf(const kf_aabb *region, double far_ratio, int ax, int ay,
-	double spacing, int level, int64_t ix, int64_t iy);
+/* Whether the segment from q to r crosses the open edge e (x0, y0, x1, y1): a point on the
+ * line of one counts on its negative side, so a path through the vertex two edges share
+ * crosses exactly one of them or neither (the parity stays right). The list stage, the
+ * direct light and the Vulkan shaders (bake_common.glsl) use this test. */
+static inline int kp_fp_crosses(const float *e, double q1, double q2, double r1, double r2)
+{
+	double x0 = e[0], y0 = e[1], x1 = e[2], y1 = e[3];
+	double sq = (x1 - x0) * (q2 - y0) - (y1 - y0) * (q1 - x0);
+	double sr = (x1 - x0) * (r2 - y0) - (y1 - y0) * (r1 - x0);
+	if ((sq > 0) == (sr > 0))
+		return 0;
+	double s0 = (r1 - q1) * (y0 - q2) - (r2 - q2) * (x0 - q1);
+	double s1 = (r1 - q1) * (y1 - q2) - (r2 - q2) * (x1 - q1);
+	return (s0 > 0) != (s1 > 0);
+}
+
+/* Whether (q1, q2), relative to surfel i's box centre (cell) in its sampling plane's axes,
+ * lies in its footprint. */
+static inline int kp_surfel_covers(const kp_surfels *s, uint32_t i, double q1, double q2)
+{
+	double h1 = s->half[(size_t)i * 2], h2 = s->half[(size_t)i * 2 + 1];
+	if (!(q1 >= -h1 && q1 <= h1 && q2 >= -h2 && q2 <= h2))
+		return 0;
+	uint32_t n = s->fp_count[i];
+	if (n == 0)
+		return 1;
+	const float *c = s->fp + (size_t)s->fp_first[i] * 4;
+	int odd = 0;
+	for (uint32_t k = 1; k < n; k++)
+		odd ^= kp_fp_crosses(c + k * 4, q1, q2, c[0], c[1]);
+	return !odd;
+}
 
 /* What kp_surfelize checks before sampling: a positive spacing, every material index in
- * range, every vertex finite and within the fixed-point grid's reach; 0 or -1 with err. */
+ * range, every vertex finite and within the grid's reach; 0 or -1 with err. */
 int kp_surfel_check_scene(const kp_bake_scene *scene, double spacing, kf_error *err);
 
 /* Releases the arrays of a kp_surfels and zeroes it. */

@@ -115,41 +115,23 @@ float arrival(uint lb, vec3 p, out vec3 to, out bool finite_dist)
 }
 
 // pipeline/direct.c kp_direct_subsamples: the points surfel i's direct light is averaged over
-// (its footprint square's 4 x 4 grid on its own triangle, or a centroid surfel's 16
-// sub-triangle centroids), in double as on the CPU; returns the mask of those that count.
+// (its footprint box's 4 x 4 grid, the points off a partial footprint left out), in double as
+// on the CPU; returns the mask of those that count.
 const uint SUB_EDGE = 4u; // pipeline/direct.h KP_DIRECT_SUBSAMPLE_EDGE
 uint subsamples(uint i, out dvec3 q[16])
 {
-	// surfel_raster.comp left the surfel's triangle in slist word 7 (project.comp reuses it)
-	uint f = slist[i * 8u + 7u] * REC_F;
-	dvec3 v0 = dvec3(tri_f[f], tri_f[f + 1u], tri_f[f + 2u]);
-	dvec3 e1 = dvec3(tri_f[f + 3u], tri_f[f + 4u], tri_f[f + 5u]) - v0;
-	dvec3 e2 = dvec3(tri_f[f + 6u], tri_f[f + 7u], tri_f[f + 8u]) - v0;
 	const uint m = SUB_EDGE;
-	if (is_tri(i)) {
-		uint c = 0u;
-		for (uint a = 0u; a < m; a++)
-			for (uint b = 0u; a + b < m; b++)
-				for (uint up = 0u; up < (a + b + 1u < m ? 2u : 1u); up++, c++) {
-					double fa = (double(a) + (up != 0u ? 2.0lf : 1.0lf) / 3.0lf) / double(m);
-					double fb = (double(b) + (up != 0u ? 2.0lf : 1.0lf) / 3.0lf) / double(m);
-					q[c] = v0 + fa * e1 + fb * e2;
-				}
-		return 0xffffu;
-	}
 	vec3 nf = snrm[i].xyz;
 	uvec3 ax = surfel_axes(i);
 	dvec3 pf = dvec3(spos[i].xyz), ea = dvec3(0.0lf), eb = dvec3(0.0lf);
-	// an edge surfel: its own cell, half its grown square
-	double h = double(spos[i].w) * (is_edge(i) ? 0.5lf : 1.0lf), nd = double(nf[ax.x]);
-	ea[ax.y] = h;
-	eb[ax.z] = h;
+	double h1 = double(spos[i].w), h2 = double(sorig[i].w), nd = double(nf[ax.x]);
+	ea[ax.y] = h1;
+	eb[ax.z] = h2;
 	if (nd != 0.0lf) {
-		ea[ax.x] = -h * double(nf[ax.y]) / nd;
-		eb[ax.x] = -h * double(nf[ax.z]) / nd;
+		ea[ax.x] = -h1 * double(nf[ax.y]) / nd;
+		eb[ax.x] = -h2 * double(nf[ax.z]) / nd;
 	}
-	double d00 = dot(e1, e1), d01 = dot(e1, e2), d11 = dot(e2, e2);
-	double den = d00 * d11 - d01 * d01;
+	bool partial = sfoot[i].z != 0u;
 	uint keep = 0u;
 	for (uint y = 0u; y < m; y++)
 		for (uint x = 0u; x < m; x++) {
@@ -157,17 +139,12 @@ uint subsamples(uint i, out dvec3 q[16])
 			double fu = (2.0lf * double(x) + 1.0lf) / double(m) - 1.0lf;
 			double fv = (2.0lf * double(y) + 1.0lf) / double(m) - 1.0lf;
 			q[j] = pf + fu * ea + fv * eb;
-			if (den > 0.0lf) {
-				dvec3 w = q[j] - v0;
-				double d20 = dot(w, e1), d21 = dot(w, e2);
-				double bv = (d11 * d20 - d01 * d21) / den, bw = (d00 * d21 - d01 * d20) / den;
-				if (bv < -1e-6lf || bw < -1e-6lf || bv + bw > 1.0lf + 1e-6lf)
-					continue;
-			}
+			if (partial && !partial_covers(i, fu * h1, fv * h2))
+				continue;
 			keep |= 1u << j;
 		}
 	if (keep == 0u) {
-		q[0] = pf;
+		q[0] = dvec3(sorig[i].xyz);
 		keep = 1u;
 	}
 	return keep;

@@ -25,13 +25,13 @@ void main()
 				hi = mid;
 		}
 		if (lo < e)
-			fwd = first_hit(x, d, od, 1, uint(t), int(lo), 0xffffffffu, pc.plane_eps);
+			fwd = first_hit(x, d, od, 1, uint(t), int(lo), 0xffffffffu, 0xffffffffu);
 		else if (lo > b)
-			fwd = first_hit(x, d, od, 1, uint(t), int(e) - 1, 0xffffffffu, pc.plane_eps);
+			fwd = first_hit(x, d, od, 1, uint(t), int(e) - 1, 0xffffffffu, 0xffffffffu);
 		if (lo > b)
-			back = first_hit(x, -d, -od, -1, uint(t), int(lo) - 1, 0xffffffffu, pc.plane_eps);
+			back = first_hit(x, -d, -od, -1, uint(t), int(lo) - 1, 0xffffffffu, 0xffffffffu);
 		else if (lo < e)
-			back = first_hit(x, -d, -od, -1, uint(t), int(lo), 0xffffffffu, pc.plane_eps);
+			back = first_hit(x, -d, -od, -1, uint(t), int(lo), 0xffffffffu, 0xffffffffu);
 	}
 	plinks[o] = fwd;
 	plinks[o + 1u] = back;

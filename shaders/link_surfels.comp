@@ -1,7 +1,7 @@
 #version 450
-// link_surfels.comp - per surfel: what the ray from its centre along the way its normal
-// faces hits first in its home texel's list (pipeline/lists.c kp_lists_link_surfels and
-// first_hit), written to slinks[slot * S + surfel].
+// link_surfels.comp - per surfel: what the ray from its centroid along the way its normal
+// faces hits first in the list of the texel the ray runs through (pipeline/lists.c
+// kp_lists_link_surfels and first_hit), written to slinks[slot * S + surfel].
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"
 
@@ -10,25 +10,28 @@ void main()
 	uint i = gindex();
 	if (i >= pc.n)
 		return;
-	uint o = i * 8u, t = slist[o];
-	uint64_t key = uint64_t(slist[o + 5u]) | (uint64_t(slist[o + 6u]) << 32);
-	uint b = start[t], e = start[t + 1u];
-	// the surfel's own entry in its home run: binary search for its key
-	uint lo = b, hi = e;
-	while (lo < hi) {
-		uint mid = lo + (hi - lo) / 2u;
-		if (keys[mid] < key)
-			lo = mid + 1u;
-		else
-			hi = mid;
-	}
-	vec3 pi = spos[i].xyz, d = pc.d.xyz;
+	uint t = slist[i * 8u]; // project.comp: the texel of the ray origin
+	vec3 x = sorig[i].xyz, d = pc.d.xyz;
 	float nd = dot(snrm[i].xyz, d);
 	int link = LINK_BLACK;
 	if (nd != 0.0) {
-		int step = nd > 0.0 ? 1 : -1;
-		vec3 w = float(step) * d;
-		link = first_hit(pi, w, dot(pi, w), step, t, int(lo), i, pc.plane_eps);
+		float od = dot(x, d);
+		uint64_t pk = (uint64_t(depth_key(od)) << 32) | uint64_t(0xffffffffu);
+		uint lo = start[t], hi = start[t + 1u], b = lo, e = hi;
+		while (lo < hi) { // first key above the origin's depth
+			uint mid = lo + (hi - lo) / 2u;
+			if (keys[mid] <= pk)
+				lo = mid + 1u;
+			else
+				hi = mid;
+		}
+		link = LINK_SKY;
+		if (b < e) {
+			if (nd > 0.0)
+				link = first_hit(x, d, od, 1, t, int(lo < e ? lo : e - 1u), i, sfoot[i].x);
+			else
+				link = first_hit(x, -d, -od, -1, t, int(lo > b ? lo - 1u : lo), i, sfoot[i].x);
+		}
 	}
 	slinks[pc.slot * pc.S + i] = link;
 }

@@ -1,6 +1,6 @@
 #version 450
 // project.comp - list build step 1 of one direction (pipeline/lists.c kp_lists_build).
-// Mode 0, per surfel: its home texel (its centre's), the texel box its footprint's projection
+// Mode 0, per surfel: its home texel (its ray origin's), the texel box its cell's projection
 // touches, its depth extent (slist[8i + 7], rounded up as on the CPU), the entry total by
 // atomic add, and the per-texel entry counts over the box unless it is big (box_is_big).
 // Mode 1, per row of a big box (items[]: surfel, row; the host lists the rows of every surfel
@@ -34,45 +34,25 @@ void main()
 	vec4 p = spos[i];
 	vec3 nr = snrm[i].xyz;
 	uvec3 ax = surfel_axes(i);
-	// footprint half-edges: the sampling cell's along the plane's two axes, lifted onto the
-	// surfel's plane
+	// footprint half-edges: its box's along the plane's two axes, lifted onto the surfel's
+	// plane
 	vec3 ea = vec3(0.0), eb = vec3(0.0);
-	float h = p.w, nd = nr[ax.x];
-	ea[ax.y] = h;
-	eb[ax.z] = h;
+	float h1 = p.w, h2 = sorig[i].w, nd = nr[ax.x];
+	ea[ax.y] = h1;
+	eb[ax.z] = h2;
 	if (nd != 0.0) {
-		ea[ax.x] = -h * nr[ax.y] / nd;
-		eb[ax.x] = -h * nr[ax.z] / nd;
+		ea[ax.x] = -h1 * nr[ax.y] / nd;
+		eb[ax.x] = -h2 * nr[ax.z] / nd;
 	}
 	vec3 u = pc.u.xyz, v = pc.v.xyz, d = pc.d.xyz;
-	float ru, rv, rd;
-	if (is_tri(i)) {
-		// a triangle footprint (a centroid surfel): its corners lifted onto the plane bound
-		// the box (pipeline/lists.c KP_LIST_REC_TRI)
-		vec4 c01 = scorner[i * 2u], c2 = scorner[i * 2u + 1u];
-		vec2 cr[3] = vec2[3](c01.xy, c01.zw, c2.xy);
-		ru = 0.0;
-		rv = 0.0;
-		rd = 0.0;
-		for (int k = 0; k < 3; k++) {
-			vec3 e = vec3(0.0);
-			e[ax.y] = cr[k].x;
-			e[ax.z] = cr[k].y;
-			e[ax.x] = nd != 0.0 ? -(nr[ax.y] * e[ax.y] + nr[ax.z] * e[ax.z]) / nd : 0.0;
-			ru = max(ru, abs(dot(e, u)));
-			rv = max(rv, abs(dot(e, v)));
-			rd = max(rd, abs(dot(e, d)));
-		}
-	} else {
-		ru = abs(dot(ea, u)) + abs(dot(eb, u));
-		rv = abs(dot(ea, v)) + abs(dot(eb, v));
-		rd = abs(dot(ea, d)) + abs(dot(eb, d));
-	}
+	float ru = abs(dot(ea, u)) + abs(dot(eb, u));
+	float rv = abs(dot(ea, v)) + abs(dot(eb, v));
+	float rd = abs(dot(ea, d)) + abs(dot(eb, d));
 	ru += pc.slack;
 	rv += pc.slack;
 	// the walk's reach: rounded up (and widened by the slack) so float never under-states it
 	rd = rd * (1.0 + 1e-5) + pc.slack;
-	int t = texel_at(p.xyz);
+	int t = texel_at(sorig[i].xyz); // the ray origin's texel, where link_surfels walks
 	float pu = dot(p.xyz, u), pv = dot(p.xyz, v), tx = pc.d.w;
 	int wm = int(pc.w) - 1, hm = int(pc.h) - 1;
 	int x0 = clamp(int(floor((pu - ru - pc.u.w) / tx)), 0, wm);

@@ -1,5 +1,5 @@
-/* test_bake_stages.c - the CPU baker's stages on their own: surfel rasterization (counts,
- * fill rule, areas, two-sided pairs, centroid surfels, texture decode) and direct light
+/* test_bake_stages.c - the CPU baker's stages on their own: surfels (counts, areas, partial
+ * cells, footprints that partition a tessellated surface, two-sided pairs, texture decode) and direct light
  * (inverse square, range window, spot cone, directional, shadows) against closed forms. */
 #include <math.h>
 #include <stdio.h>
@@ -12,55 +12,165 @@
 #include "pipeline/surfel.h"
 #include "test.h"
 
+/* Cells of the grid of spacing h that the rectangle [x0, x1] x [z0, z1] overlaps (positive
+ * area), counted by hand. */
+static uint32_t cells_overlapped(double x0, double x1, double z0, double z1, double h)
+{
+	int64_t nx = (int64_t)ceil(x1 / h - 1e-9) - (int64_t)floor(x0 / h + 1e-9);
+	int64_t nz = (int64_t)ceil(z1 / h - 1e-9) - (int64_t)floor(z0 / h + 1e-9);
+	return (uint32_t)(nx * nz);
+}
+
 static void surfel_counts(void)
 {
 	kp_bake_scene s = { 0 };
 	uint32_t m = bs_material(&s, 1, 1, 1, 0, 0, 0, false);
-	/* a 1 x 1 m quad, 3 cm off the grid: exactly 100 samples at 0.1 m, none doubled or lost
-	 * on the diagonal the two triangles share */
+	/* a 1 x 1 m quad, 3 cm off the grid: one surface (the diagonal is shared), one surfel per
+	 * cell it overlaps (11 x 11), the 9 x 9 inside whole cells, the ring partial, the areas
+	 * adding up to the quad's */
 	double c[3] = { 0.03, 0.5, 0.03 }, ex[3] = { 1, 0, 0 }, ez[3] = { 0, 0, 1 };
 	bs_quad(&s, c, ez, ex, m, 0);
-	/* and one on the grid lines exactly (edges through sample points: the fill rule decides) */
-	double c2[3] = { 0.05, 1.5, 0.05 };
+	/* and one on the grid lines exactly (0.5 and 1.5 are exact floats): 10 x 10 whole cells,
+	 * none partial */
+	double c2[3] = { 0.5, 1.5, 0.5 };
 	bs_quad(&s, c2, ez, ex, m, 0);
-	/* tilted 30 degrees about x: samples on the dominant (y) plane */
+	/* tilted 30 degrees about x: samples on the dominant (y) plane, area still 1 */
 	double c3[3] = { 0.03, 2.0, 0.03 }, et[3] = { 0, 0.5, 0.8660254 };
 	bs_quad(&s, c3, et, ex, m, 0);
-	/* a sliver between grid points: one centroid surfel */
+	/* a sliver inside one cell: one partial surfel, its footprint the triangle (a reference
+	 * point and its three open edges) */
 	double a[3] = { 0.11, 3, 0.11 }, b[3] = { 0.13, 3, 0.11 }, d[3] = { 0.11, 3, 0.13 }, n[3] = { 0, 1, 0 };
 	bs_tri(&s, a, d, b, n, m, 0);
 	bs_region(&s, -5, -5, -5, 5, 5, 5);
 	kp_surfels sf;
 	kf_error err;
 	REQUIRE(kp_surfelize(&s, 0.1, 2, NULL, &sf, &err) == 0);
-	uint32_t per[4] = { 0 };
+	uint32_t per[4] = { 0 }, partial[4] = { 0 };
 	double area[4] = { 0 };
 	for (uint32_t i = 0; i < sf.count; i++) {
-		per[sf.tri[i] / 2] += 1;
-		area[sf.tri[i] / 2] += sf.area[i];
+		uint32_t q = sf.tri[i] / 2;
+		per[q] += 1;
+		area[q] += sf.area[i];
+		partial[q] += (sf.flags[i] & KP_SURFEL_PARTIAL) != 0;
+		CHECK(((sf.flags[i] & KP_SURFEL_PARTIAL) != 0) == (sf.fp_count[i] > 0));
+		CHECK(sf.surface[i] == (sf.tri[i] & ~1u)); /* the quad's first triangle */
 	}
-	printf("surfels: quad off-grid %u, on-grid %u, tilted %u (area %.4f), sliver %u\n", per[0], per[1],
-		per[2], area[2], per[3]);
-	CHECK(per[0] == 100);
-	CHECK(per[1] == 100);
+	printf("surfels: quad off-grid %u (%u partial, area %.6f), on-grid %u (%u partial), tilted %u "
+		"(area %.6f), sliver %u (area %.3g)\n", per[0], partial[0], area[0], per[1], partial[1], per[2],
+		area[2], per[3], area[3]);
+	CHECK(per[0] == cells_overlapped(0.03, 1.03, 0.03, 1.03, 0.1) && per[0] == 121);
+	CHECK(partial[0] == 40);
+	CHECK(per[1] == 100 && partial[1] == 0);
 	CHECK_NEAR(area[0], 1.0, 1e-5);
-	/* tilted quad projects to 1 x 0.866 on y: 0.866 / 0.01 = 86.6 samples, +-1 row of 10 */
-	CHECK(per[2] >= 80 && per[2] <= 90);
-	CHECK_NEAR(area[2], 1.0, 0.1);
-	CHECK(per[3] == 1 && (sf.flags[sf.count - 1] & KP_SURFEL_CENTROID));
-	/* positions on the plane, normals the front (+y for the first quad) */
-	for (uint32_t i = 0; i < sf.count; i++)
+	CHECK_NEAR(area[1], 1.0, 1e-5);
+	/* the tilted quad projects to x 0.03..1.03, z 0.03..0.896 on y */
+	CHECK(per[2] == cells_overlapped(0.03, 1.03, 0.03, 0.03 + 0.8660254, 0.1));
+	CHECK_NEAR(area[2], 1.0, 1e-5);
+	CHECK(per[3] == 1 && (sf.flags[sf.count - 1] & KP_SURFEL_PARTIAL) && sf.fp_count[sf.count - 1] == 4);
+	CHECK_NEAR(area[3], 0.5 * 0.02 * 0.02, 1e-9);
+	/* positions on the plane, normals the front (+y for the first quad), centroids inside
+	 * their cells */
+	for (uint32_t i = 0; i < sf.count; i++) {
 		if (sf.tri[i] < 2) {
 			CHECK_NEAR(sf.pos[i * 3 + 1], 0.5, 1e-6);
 			CHECK(sf.normal[i * 3 + 1] == 1.0f);
 		}
+		for (int k = 0; k < 3; k += 2)
+			CHECK(fabsf(sf.pos[i * 3 + k] - sf.cell[i * 3 + k]) <= sf.half[i * 2 + (k == 0 ? 1 : 0)] * (1 + 1e-5f));
+	}
 	kp_surfels_free(&sf);
-	/* the region keeps only what lies inside it */
+	/* the region keeps the surfels whose centroid lies inside it: x centroids 0.065, 0.15 ..
+	 * 0.45 of the first quad (5 columns of 11) */
 	bs_region(&s, 0, 0, 0, 0.5, 1, 1.1);
 	REQUIRE(kp_surfelize(&s, 0.1, 1, NULL, &sf, &err) == 0);
-	CHECK(sf.count == 50); /* x in 0.08..0.48 of the first quad: 5 columns of 10 */
+	CHECK(sf.count == 55);
 	kp_surfels_free(&sf);
 	kp_bake_scene_free(&s);
+}
+
+/* Footprints partition a surface: random points of a tessellated, rotated, off-grid quad
+ * (split k x k, each square into two triangles) are covered by exactly one surfel of its
+ * surface (counting a point on a shared cell border once), points just past its open edges by
+ * none; the same for a fan of slivers. Brute force over every surfel. */
+static uint32_t covering(const kp_surfels *sf, const double q[3])
+{
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < sf->count; i++) {
+		int dom = KP_SURFEL_AXIS(sf->flags[i]), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
+		/* the point must lie on the surfel's plane (it does: one plane here) */
+		double q1 = q[a1] - sf->cell[i * 3 + a1], q2 = q[a2] - sf->cell[i * 3 + a2];
+		n += (uint32_t)kp_surfel_covers(sf, i, q1, q2);
+	}
+	return n;
+}
+
+static void surfel_partition(void)
+{
+	uint64_t st = 12345;
+	for (int variant = 0; variant < 3; variant++) {
+		kp_bake_scene s = { 0 };
+		uint32_t m = bs_material(&s, 1, 1, 1, 0, 0, 0, false);
+		/* a plane tilted off the axes (dominant y), 2 x 1.5 m, 7 x 7 split or a fan */
+		double o[3] = { 0.0137, 0.3, -0.021 }, e1[3] = { 2, 0.3, 0.1 }, e2[3] = { -0.2, 0.4, 1.5 };
+		int k = 7;
+		if (variant < 2) {
+			for (int i = 0; i < k; i++)
+				for (int j = 0; j < k; j++) {
+					double c[3], a[3], b[3];
+					for (int x = 0; x < 3; x++) {
+						c[x] = o[x] + e1[x] * i / k + e2[x] * j / k;
+						a[x] = e1[x] / k;
+						b[x] = e2[x] / k;
+					}
+					bs_quad(&s, c, a, b, m, variant == 1 ? KP_TRI_TWO_SIDED : 0);
+				}
+		} else { /* a fan of 60 slivers from one corner to the opposite edges */
+			double n[3] = { e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0] };
+			double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+			for (int x = 0; x < 3; x++)
+				n[x] /= l;
+			double prev[3];
+			for (int i = 0; i <= 60; i++) {
+				double f = i / 60.0, p[3];
+				for (int x = 0; x < 3; x++) /* along e1's far end, then down e2's */
+					p[x] = f <= 0.5 ? o[x] + e1[x] + e2[x] * (2 * f) : o[x] + e1[x] * (2 - 2 * f) + e2[x];
+				if (i > 0)
+					bs_tri(&s, o, prev, p, n, m, 0);
+				memcpy(prev, p, sizeof prev);
+			}
+		}
+		bs_region(&s, -5, -5, -5, 5, 5, 5);
+		kp_surfels sf;
+		kf_error err;
+		REQUIRE(kp_surfelize(&s, 0.1, 2, NULL, &sf, &err) == 0);
+		uint32_t surfaces = 0, holes = 0, doubled = 0, outside = 0, N = 4000;
+		for (uint32_t i = 0; i < sf.count; i++)
+			surfaces += sf.surface[i] != sf.surface[0];
+		for (uint32_t r = 0; r < N; r++) {
+			st = st * 6364136223846793005ull + 1442695040888963407ull;
+			double u = (double)(st >> 11) / 9007199254740992.0;
+			st = st * 6364136223846793005ull + 1442695040888963407ull;
+			double v = (double)(st >> 11) / 9007199254740992.0;
+			double q[3];
+			for (int x = 0; x < 3; x++)
+				q[x] = o[x] + u * e1[x] + v * e2[x];
+			uint32_t c = covering(&sf, q);
+			uint32_t per = variant == 1 ? 2 : 1; /* a two-sided pair covers twice */
+			holes += c == 0;
+			doubled += c > per && c != 2 * per; /* 2x on a cell border, 4x at a corner */
+			/* 2 mm past an open edge */
+			double p[3];
+			for (int x = 0; x < 3; x++)
+				p[x] = o[x] + (r & 1 ? u : -0.001) * e1[x] + (r & 1 ? -0.0013 : v) * e2[x];
+			outside += covering(&sf, p) != 0;
+		}
+		printf("partition %s: %u surfels, %u on another surface, %u of %u points uncovered, %u covered "
+			"oddly, %u of %u past the edge covered\n", variant == 0 ? "7x7" : variant == 1 ? "7x7 two-sided" : "fan",
+			sf.count, surfaces, holes, N, doubled, outside, N);
+		CHECK(surfaces == 0 && holes == 0 && doubled == 0 && outside == 0);
+		kp_surfels_free(&sf);
+		kp_bake_scene_free(&s);
+	}
 }
 
 static void surfel_two_sided_and_material(void)
@@ -81,7 +191,7 @@ static void surfel_two_sided_and_material(void)
 	kp_surfels sf;
 	kf_error err;
 	REQUIRE(kp_surfelize(&s, 0.1, 3, NULL, &sf, &err) == 0);
-	CHECK(sf.count == 200);
+	CHECK(sf.count == 2 * 121);
 	/* pairs: same place, opposite normals, front first */
 	int pairs_ok = 1;
 	for (uint32_t i = 0; i + 1 < sf.count; i += 2) {
@@ -165,15 +275,15 @@ static void direct_case(const char *name, kp_bake_light light, want_fn want, int
 		const float *p = sf.pos + i * 3;
 		if (p[1] != 0.0f)
 			continue; /* the caster's own surfels */
-		/* triangle 0 of the plate is z >= x, triangle 1 z <= x (bs_quad's split) */
-		/* an edge surfel's footprint for direct light is its own cell, half its square */
-		double sum = 0, h = sf.flags[i] & KP_SURFEL_EDGE ? 0.5 * sf.half[i] : sf.half[i];
+		/* the 4 x 4 points of its cell that lie on the plate (the plate spans whole cells) */
+		const float *cp = sf.cell + i * 3;
+		/* (dominant y: a1 = z, a2 = x) */
+		double sum = 0, hz = sf.half[i * 2], hx = sf.half[i * 2 + 1];
 		int kept = 0, dark = 0;
 		for (int a = 0; a < 4; a++)
 			for (int b = 0; b < 4; b++) {
-				float q[3] = { (float)(p[0] + (2 * a - 3) / 4.0 * h), 0, (float)(p[2] + (2 * b - 3) / 4.0 * h) };
-				double side = (double)q[2] - q[0];
-				if (sf.tri[i] == 0 ? side < -1e-6 : side > 1e-6)
+				float q[3] = { (float)(cp[0] + (2 * a - 3) / 4.0 * hx), 0, (float)(cp[2] + (2 * b - 3) / 4.0 * hz) };
+				if (fabsf(q[0]) > 2 || fabsf(q[2]) > 2)
 					continue;
 				kept++;
 				/* the caster's shadow from a light at (0, 2, 0): [-0.98, 0.98]^2 on the floor */
@@ -234,10 +344,10 @@ static void direct_clip(void)
 		if (sf.tri[i] >= floor_tris)
 			continue;
 		floor++;
-		edge += sf.pos[i * 3] + sf.half[i] > 1.99f;
+		edge += (sf.flags[i] & KP_SURFEL_PARTIAL) != 0;
 		wrong += fabs(e[i * 3] - 5.0) > 5e-6;
 	}
-	printf("direct clip: %u floor surfels, %u reaching past the edge, %u not at 5 lux\n", floor, edge, wrong);
+	printf("direct clip: %u floor surfels, %u cut by its edge (partial), %u not at 5 lux\n", floor, edge, wrong);
 	CHECK(floor > 6000 && edge >= 80 && wrong == 0);
 	free(e);
 	kp_surfels_free(&sf);
@@ -272,6 +382,7 @@ static void direct_light(void)
 int main(void)
 {
 	surfel_counts();
+	surfel_partition();
 	surfel_two_sided_and_material();
 	direct_light();
 	direct_clip();
