@@ -909,9 +909,10 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 			c1 = p->ix * size + c1 / area;
 			c2 = p->iy * size + c2 / area;
 		}
-		/* the open edges decide: no surface boundary inside the cell means the cell is all
-		 * surface (a hair short of area is rounding at a border) */
-		bool partial = !full && open;
+		/* an open edge across the cell bounds the surface inside it; a cell short of area
+		 * with none (a rounding hair of a triangle whose edge runs along the cell's border) is
+		 * partial too, its footprint the pieces' box */
+		bool partial = !full && (open || area < (1 - 1e-6) * size * size);
 		size_t run = j - i;
 		i = j;
 		/* records: the reference point (the largest piece's centroid: a convex piece holds

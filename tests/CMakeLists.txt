@@ -54,6 +54,8 @@ kiln_unit_test(test_oracle_vs_bake test_oracle_vs_bake.c oracle/pathtracer.c ora
 target_link_libraries(test_oracle_vs_bake PRIVATE embree)
 kiln_unit_test(test_oracle_world test_oracle_world.c oracle/pathtracer.c oracle/compare.c)
 target_link_libraries(test_oracle_world PRIVATE embree)
+kiln_unit_test(test_seams test_seams.c oracle/pathtracer.c oracle/compare.c)
+target_link_libraries(test_seams PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files
