@@ -1,5 +1,6 @@
 /* test_bake_vk.c - the Vulkan baker against the CPU reference: the oracle test scenes
- * (tests/oracle/scenes.c), a two-sided/textured-free furnace, a small region over a wide
+ * (tests/oracle/scenes.c), a two-sided/textured-free furnace, tessellated meshes (a rotated
+ * room of 16 x 16 quads with a sphere and a cylinder, a room of slivers), a small region over a wide
  * ground (far surfels up to level 5, footprint boxes split into rows, the bounce tail), and
  * one sample-world volume at small settings, with the Khronos validation layer on and
  * failing the test on any warning or error it reports. Also: two Vulkan bakes are
@@ -29,6 +30,7 @@
 #include "pipeline/index.h"
 #include "pipeline/world.h"
 #include "sample_world.h"
+#include "seam_scenes.h"
 #include "test.h"
 #include "world_fixture.h"
 
@@ -144,6 +146,47 @@ static void furnace(void)
 	kp_bake_options o0 = { .rays = 32, .surfel_spacing = 0.1, .bounces = KP_BOUNCES_NONE };
 	both("furnace no bounce", &s, pts, 3, &o0, false);
 	kp_bake_scene_free(&s);
+}
+
+/* Tessellated meshes (pipeline/surfel.h): a rotated, shifted furnace room of 16 x 16 quads a
+ * face with a UV sphere and a cylinder in it, and a room of slivers lit by a point light;
+ * partial footprints, welded surfaces and creases on both backends. */
+static void tessellated(void)
+{
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1.0f, 0.5f, 0.25f, false);
+	double lo[3] = { -1.5, -1.5, -1.5 }, hi[3] = { 1.5, 1.5, 1.5 };
+	ss_xf x;
+	ss_random(&x, 21, 0.7);
+	ss_room(&s, &x, lo, hi, SS_QUADS, 16, 0, m);
+	double c[3] = { x.t[0] - 0.4, x.t[1], x.t[2] + 0.2 }, b[3] = { x.t[0] + 0.6, x.t[1] - 0.9, x.t[2] - 0.3 };
+	ss_sphere(&s, c, 0.45, 32, 16, m);
+	ss_cylinder(&s, b, 0.3, 1.0, 24, m);
+	double r = 2.7;
+	bs_region(&s, x.t[0] - r, x.t[1] - r, x.t[2] - r, x.t[0] + r, x.t[1] + r, x.t[2] + r);
+	double pts[4 * 3];
+	const double local[4][3] = { { 0.4, 0.6, 0.3 }, { -0.4, -0.6, 0.2 }, { 0.6, 0.3, -1.0 }, { -1.2, 1.2, 1.2 } };
+	for (int p = 0; p < 4; p++)
+		ss_point(&x, local[p], pts + p * 3);
+	kp_bake_options o = { .rays = 32, .surfel_spacing = 0.1, .bounces = 2 };
+	both("tessellated furnace, sphere, cylinder", &s, pts, 4, &o, true);
+	kp_bake_scene_free(&s);
+
+	kp_bake_scene t = { 0 };
+	uint32_t mt = bs_material(&t, 0.6f, 0.5f, 0.4f, 0, 0, 0, false);
+	ss_random(&x, 22, 0.5);
+	ss_room(&t, &x, lo, hi, SS_SLIVERS, 600, 0, mt);
+	kp_bake_light *l = bs_light(&t, KF_LIGHT_POINT);
+	double lp[3] = { 0.3, 0.8, -0.2 }, wl[3];
+	ss_point(&x, lp, wl);
+	memcpy(l->position, wl, sizeof wl);
+	l->intensity = 5;
+	bs_region(&t, x.t[0] - r, x.t[1] - r, x.t[2] - r, x.t[0] + r, x.t[1] + r, x.t[2] + r);
+	for (int p = 0; p < 4; p++)
+		ss_point(&x, local[p], pts + p * 3);
+	kp_bake_options o2 = { .rays = 32, .surfel_spacing = 0.1, .bounces = 3 };
+	both("room of slivers, point light", &t, pts, 4, &o2, false);
+	kp_bake_scene_free(&t);
 }
 
 /* A 2 m region over an 80 m ground with a post: far surfels out to 2 region diagonals, at
@@ -336,6 +379,7 @@ int main(void)
 	/* lavapipe is always installed here: no device is a failure, not a skip */
 	REQUIRE(kp_bake_vk_available(NULL, 0));
 	furnace();
+	tessellated();
 	cancel_and_limits();
 	oracle_scenes();
 	far_ground();
