@@ -298,8 +298,9 @@ int kc_cmd_bake(int argc, char **argv)
 		kp_bake_stats st = vb.stats;
 		kf_volume_stats vs = {0};
 		int64_t bytes = kp_output_write_volume(&w, v, &vb.vol, vb.sh, out_dir, &vs, &err);
-		char res[256];
+		char res[256], leak[256];
 		kp_volume_bake_describe(&vb, res, sizeof res);
+		bool leaks = kp_volume_bake_leaks(&vb, leak, sizeof leak);
 		kp_volume_bake_free(&vb);
 		if (bytes < 0) {
 			rc = kc_report(&err);
@@ -313,6 +314,8 @@ int kc_cmd_bake(int argc, char **argv)
 			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
 			vs.max_error, vs.rms_error, vs.max_irradiance);
 		fflush(stdout);
+		if (leaks)
+			fprintf(stderr, "kiln: warning: %s: %s\n", id, leak);
 	}
 	if (rc == 0) {
 		for (uint32_t wi = 0; wi < w.wad_count && rc == 0; wi++) {

@@ -103,6 +103,10 @@ static void on_event(void *user, const kp_build_event *ev)
 		}
 		if (ev->kind == KP_BUILD_STARTED && ev->cache_corrupt)
 			printf(",\"cache\":\"corrupt\"");
+		if (ev->warning) {
+			printf(",\"warning\":");
+			json_str(stdout, ev->warning);
+		}
 		if (ev->err) {
 			printf(",\"error\":");
 			json_str(stdout, ev->err->msg);
@@ -148,6 +152,8 @@ static void on_event(void *user, const kp_build_event *ev)
 	case KP_BUILD_FINISHED:
 		clear_status(p);
 		fprintf(o, "[%u/%u] baked %s (%.2f s)\n", ev->index, ev->total, ev->id, ev->seconds);
+		if (ev->warning)
+			fprintf(stderr, "kiln: warning: %s: %s\n", ev->id, ev->warning);
 		break;
 	case KP_BUILD_CACHED:
 		clear_status(p);

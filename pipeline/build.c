@@ -157,8 +157,9 @@ static void output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096])
 		kp_output_path(c->w, v, c->opt->out_dir, kp_volume_output_exts[i], paths[i], 4096);
 }
 
-/* Bakes one volume and writes its outputs and cache entry. */
-static int bake_target(ctx *c, target *t, kf_error *err)
+/* Bakes one volume and writes its outputs and cache entry; warn (256 bytes) gets what looks
+ * wrong with the bake, or stays empty. */
+static int bake_target(ctx *c, target *t, char *warn, kf_error *err)
 {
 	const kp_world *w = c->w;
 	uint32_t v = t->vol;
@@ -189,6 +190,8 @@ static int bake_target(ctx *c, target *t, kf_error *err)
 	free(kp);
 	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, NULL, err) < 0)
 		rc = -1;
+	if (rc == 0 && !kp_volume_bake_leaks(&vb, warn, 256))
+		warn[0] = 0;
 	kp_volume_bake_free(&vb);
 	if (rc == 0) {
 		char paths[NOUT][4096];
@@ -207,6 +210,7 @@ static void run_target(ctx *c, target *t)
 	double t0 = kp_now_seconds();
 	kf_error err = {0};
 	int rc;
+	char warn[256] = "";
 	char paths[NOUT][4096];
 	output_paths(c, t->vol, paths);
 	const char *pp[NOUT];
@@ -233,14 +237,14 @@ static void run_target(ctx *c, target *t)
 			.index = t->index, .total = c->work_total, .cache_corrupt = hit == KP_CACHE_CORRUPT};
 		emit(c, &ev);
 		pthread_mutex_unlock(&c->mu);
-		rc = bake_target(c, t, &err);
+		rc = bake_target(c, t, warn, &err);
 	} else
 		rc = -1;
 	pthread_mutex_lock(&c->mu);
 	t->seconds = kp_now_seconds() - t0;
 	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->id,
 		.key_hex = t->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
-		.err = rc == 0 ? NULL : &err};
+		.err = rc == 0 ? NULL : &err, .warning = rc == 0 && warn[0] ? warn : NULL};
 	emit(c, &ev);
 	if (rc == 0) {
 		c->res->baked++;

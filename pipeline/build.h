@@ -41,6 +41,8 @@ typedef struct kp_build_event {
 	const char *reason;    /* PLANNED: "new", "key changed", "output missing", "output modified" */
 	const char *explain;   /* PLANNED with explain: the input diff, "  line\n"... */
 	bool cache_corrupt;    /* STARTED: a cache entry for the key failed its hash */
+	const char *warning;   /* FINISHED: what looks wrong with the bake (an enclosed volume
+	                          that sees sky: kp_volume_bake_leaks), else NULL */
 	const kf_error *err;   /* FAILED */
 } kp_build_event;
 

@@ -30,6 +30,7 @@ typedef struct mark_ctx {
 	uint32_t limit;  /* invalid when more back-face hits than this */
 	float tmax;
 	uint8_t *invalid;
+	uint8_t *enclosed; /* may be NULL */
 } mark_ctx;
 
 /* Whether a ray along d that reaches triangle t arrives at its back: t is one-sided and d
@@ -61,16 +62,20 @@ static void mark_range(void *ctx, uint32_t worker, uint64_t begin, uint64_t end)
 	for (uint64_t p = begin; p < end; p++) {
 		float o[3] = {(float)m->points[p * 3], (float)m->points[p * 3 + 1],
 			(float)m->points[p * 3 + 2]};
-		uint32_t back = 0;
+		uint32_t back = 0, open = 0;
 		for (uint32_t r = 0; r < m->rays && back <= m->limit; r++) {
 			const float *d = m->dirs + (size_t)r * 3;
 			uint32_t ti;
 			kp_bvh_closest(m->bvh, o, d, m->tmax, &ti);
-			if (ti == UINT32_MAX)
+			if (ti == UINT32_MAX) {
+				open++;
 				continue;
+			}
 			back += hits_back(m->scene, &m->scene->tris[ti], d);
 		}
 		m->invalid[p] = back > m->limit;
+		if (m->enclosed)
+			m->enclosed[p] = !m->invalid[p] && open == 0;
 	}
 }
 
@@ -81,6 +86,8 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 	uint32_t rays = o.rays ? o.rays : KP_VALIDITY_RAYS;
 	double frac = o.backface > 0 ? o.backface : KP_VALIDITY_BACKFACE;
 	memset(invalid, 0, count);
+	if (o.enclosed)
+		memset(o.enclosed, 0, count);
 	if (invalid_count)
 		*invalid_count = 0;
 	if (count == 0 || scene->tri_count == 0)
@@ -95,7 +102,7 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		return -1;
 	}
 	mark_ctx m = {scene, &bvh, points, dirs, rays, (uint32_t)floor(frac * rays),
-		o.max_distance > 0 ? (float)o.max_distance : INFINITY, invalid};
+		o.max_distance > 0 ? (float)o.max_distance : INFINITY, invalid, o.enclosed};
 	int cancelled = kp_parallel_for(kp_threads_resolve(o.threads), count, 64, mark_range, &m,
 		o.cancel);
 	kp_bvh_free(&bvh);

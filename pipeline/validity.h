@@ -50,6 +50,9 @@ typedef struct kp_validity_options {
 	double max_distance; /* metres: back faces farther than this do not count, 0 = no limit */
 	uint32_t threads;    /* 0 = all cores; the result does not depend on it */
 	volatile sig_atomic_t *cancel; /* polled; non-zero stops with KF_ERR_CANCELLED (may be NULL) */
+	uint8_t *enclosed;   /* if not NULL, enclosed[i] = 1 when every one of a valid sample's rays
+	                        met a triangle (no direction reaches the sky: a closed room), else
+	                        0; 0 for invalid samples */
 } kp_validity_options;
 
 /* The direction set: rays unit vectors (3 floats each) on a Fibonacci sphere. */

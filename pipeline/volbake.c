@@ -2,6 +2,7 @@
  * blend, encode. */
 #include "volbake.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,6 +13,7 @@
 #include "gather.h"
 #include "output.h"
 #include "seam.h"
+#include "sh.h"
 #include "validity.h"
 
 static int fail_oom(kf_error *err, const char *what)
@@ -32,7 +34,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	kp_varres vr = {0};
 	double *pts = NULL, *upts = NULL;
 	float *shp = NULL, *ush = NULL;
-	uint8_t *invalid = NULL;
+	uint8_t *invalid = NULL, *enclosed = NULL;
 	uint32_t *map = NULL;
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
@@ -75,7 +77,8 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	shp = malloc(n * 16 * sizeof *shp + 1);
 	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
 	invalid = malloc(out->points + 1);
-	if ((!pts && !upts) || !shp || !invalid || (upts && !ush)) {
+	enclosed = malloc(out->points + 1);
+	if ((!pts && !upts) || !shp || !invalid || !enclosed || (upts && !ush)) {
 		fail_oom(err, v->name);
 		goto done;
 	}
@@ -84,9 +87,23 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		goto done;
 	/* samples inside geometry (pipeline/validity.h): found from the triangles, filled from
 	 * their valid neighbours before blending and the seam fixup see them */
-	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel};
-	if (kp_validity_mark(&scene, bpts, out->points, &vo, invalid, &out->invalid, err) != 0 ||
-		(out->variable ? kp_fill_varres_nodes(&vr, map, out->points, bsh, invalid, &out->filled,
+	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel, .enclosed = enclosed};
+	if (kp_validity_mark(&scene, bpts, out->points, &vo, invalid, &out->invalid, err) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
+	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
+	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
+	for (uint64_t p = 0; p < out->points; p++)
+		if (enclosed[p]) {
+			double share = bsh[p * 16 + 3] / (2 * sqrt(KP_PI)); /* an open sky's L0 is 2 sqrt(pi) */
+			out->enclosed++;
+			out->enclosed_sky += share;
+			out->enclosed_sky_max = fmax(out->enclosed_sky_max, share);
+		}
+	if (out->enclosed)
+		out->enclosed_sky /= (double)out->enclosed;
+	if ((out->variable ? kp_fill_varres_nodes(&vr, map, out->points, bsh, invalid, &out->filled,
 			err) : kp_fill_grid(dims, bsh, invalid, &out->filled, err)) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
@@ -134,6 +151,7 @@ done:
 	free(shp);
 	free(ush);
 	free(invalid);
+	free(enclosed);
 	free(map);
 	if (rc != 0)
 		kp_volume_bake_free(out);
@@ -156,4 +174,15 @@ void kp_volume_bake_free(kp_volume_bake *b)
 	kf_volume_free(&b->vol);
 	free(b->sh);
 	memset(b, 0, sizeof *b);
+}
+
+bool kp_volume_bake_leaks(const kp_volume_bake *b, char *buf, size_t n)
+{
+	uint64_t valid = b->points - b->invalid;
+	if (valid == 0 || b->enclosed != valid || !(b->enclosed_sky > KP_LEAK_SKY))
+		return false;
+	snprintf(buf, n, "every sample is enclosed by geometry, yet it sees %.2f%% of the sky on average "
+		"(at most %.2f%%): light leaks through a gap between its meshes", 100 * b->enclosed_sky,
+		100 * b->enclosed_sky_max);
+	return true;
 }

@@ -43,6 +43,10 @@ typedef struct kp_volume_bake {
 	uint64_t invalid;      /* of those, inside geometry (pipeline/validity.h) */
 	uint64_t filled;       /* of those, filled from valid neighbours (the rest: none in reach) */
 	uint64_t blended;      /* of those, taken from higher-priority volumes */
+	uint64_t enclosed;     /* valid samples from which no direction reaches the sky
+	                          (pipeline/validity.h: every ray meets a triangle) */
+	double enclosed_sky, enclosed_sky_max; /* their baked sky light (A's band 0 as a share of
+	                          an open sky's), mean and largest: 0 unless light leaks in */
 	kp_bake_stats stats;   /* the baker's */
 	bool variable;         /* layout 1 */
 	uint32_t cells[3];     /* layout 1: indirection cells */
@@ -63,6 +67,13 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 /* The resolution, for messages: "21x11x21 voxels" or "10x3x10 cells (base 3^3; 2^3 0,
  * 3^3 296, 5^3 4, 9^3 0) in a 26x7x21 atlas, waste 6.1%". */
 void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n);
+
+/* Whether the bake looks like a leak: every valid sample enclosed (a closed room), yet their
+ * mean sky light is more than KP_LEAK_SKY of an open sky's; then a sentence for a warning in
+ * buf ("every sample is enclosed by geometry, yet it sees 2.3% of the sky on average (at most
+ * 4.1%): light leaks through a gap between its meshes"). */
+#define KP_LEAK_SKY 0.001
+bool kp_volume_bake_leaks(const kp_volume_bake *b, char *buf, size_t n);
 
 void kp_volume_bake_free(kp_volume_bake *b);
 

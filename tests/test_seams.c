@@ -12,6 +12,9 @@
  *  - A UV sphere (32 x 16) and a cylinder (24 sides) in a furnace room: no sky through them;
  *    and in a room lit by a point light, the probes in their shadow against the path tracer
  *    (band 0 within 3%).
+ *  - The leak warning (pipeline/volbake.h kp_volume_bake_leaks): a volume in a closed room baked
+ *    by a baker that misses one wall is flagged, with the sky it saw; the same room baked
+ *    right, and a volume in the open, are not.
  *  - The list links themselves against brute force: for rays from random points of those
  *    scenes, what kp_lists_link_points finds (a front, a back, the sky, and at what distance)
  *    against the nearest triangle of all, ray by ray (Moller-Trumbore in double).
@@ -25,12 +28,16 @@
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
 #include "pipeline/bake.h"
+#include "pipeline/index.h"
+#include "pipeline/volbake.h"
+#include "pipeline/world.h"
 #include "pipeline/bake_cpu.h"
 #include "pipeline/lists.h"
 #include "pipeline/sh.h"
 #include "pipeline/surfel.h"
 #include "seam_scenes.h"
 #include "test.h"
+#include "world_fixture.h"
 
 static float *bake(const kp_bake_scene *s, const double *pts, uint32_t n, const kp_bake_options *o,
 	kp_bake_stats *st)
@@ -436,6 +443,73 @@ static void links_brute(void)
 	}
 }
 
+/* ---- the leak warning ---- */
+
+/* A baker that loses the room's +x wall (what a baker with a hole in its surfels would see),
+ * while the world and the validity pass still hold it. */
+static int leaky_baker(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, float *sh_out, kp_bake_stats *stats, kf_error *err)
+{
+	kp_bake_scene s = *scene;
+	s.tris = malloc(sizeof *s.tris * (scene->tri_count ? scene->tri_count : 1));
+	s.tri_count = 0;
+	for (uint32_t t = 0; t < scene->tri_count; t++) {
+		const kp_bake_tri *tr = &scene->tris[t];
+		if (!(tr->p[0][0] > 1.9f && tr->p[1][0] > 1.9f && tr->p[2][0] > 1.9f))
+			s.tris[s.tri_count++] = *tr;
+	}
+	int rc = kp_bake_cpu(&s, points, point_count, opt, sh_out, stats, err);
+	free(s.tris);
+	return rc;
+}
+
+static void leak_warning(void)
+{
+	const char *d = fx_tmpdir();
+	fx_room_gltf(d, "room.gltf", 2.0f);
+	fx_gltf(d, "ground.gltf", "[{\"name\": \"g\", \"mesh\": 0, \"scale\": [40, 40, 1], \"translation\": [-20, -20, 0]}]", "[0]");
+	fx_write(d, "r.wad.json",
+		"{\"name\": \"r\", \"layers\": [\"room.gltf\"],\n"
+		" \"bake\": {\"rays\": 64, \"surfel_spacing\": 0.2, \"bounces\": 2},\n"
+		" \"gi_volumes\": [{\"name\": \"v\", \"scale\": [1.5, 1.5, 1.5], \"voxel_size\": 1}]}\n");
+	fx_write(d, "o.wad.json",
+		"{\"name\": \"o\", \"layers\": [\"ground.gltf\"],\n"
+		" \"bake\": {\"rays\": 64, \"surfel_spacing\": 0.2, \"bounces\": 2},\n"
+		" \"gi_volumes\": [{\"name\": \"v\", \"translation\": [0, 0, 2], \"scale\": [1.5, 1.5, 1.5], \"voxel_size\": 1}]}\n");
+	for (int c = 0; c < 3; c++) {
+		char path[4096];
+		snprintf(path, sizeof path, "%s/%s", d, c < 2 ? "r.wad.json" : "o.wad.json");
+		const char *m[1] = { path };
+		kp_world w;
+		kp_index ix;
+		kf_error err = { 0 };
+		REQUIRE(kp_world_load(m, 1, NULL, &w, &err) == 0);
+		kp_index_build(&w, &ix);
+		kp_bake_options bo = { .rays = 64, .surfel_spacing = 0.2, .bounces = 2, .threads = 2 };
+		kp_hash key = { { 0 } };
+		kp_volume_bake vb;
+		int rc = kp_volume_bake_run(&w, &ix, 0, c == 0 ? leaky_baker : kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err);
+		REQUIRE(rc == 0);
+		char msg[256] = "";
+		bool leaks = kp_volume_bake_leaks(&vb, msg, sizeof msg);
+		const char *what[3] = { "closed room, a wall missing in the bake", "closed room", "open ground" };
+		printf("leak warning, %s: %llu samples, %llu enclosed, sky %.3f%% (max %.3f%%): %s\n", what[c],
+			(unsigned long long)vb.points, (unsigned long long)vb.enclosed, 100 * vb.enclosed_sky,
+			100 * vb.enclosed_sky_max, leaks ? msg : "no warning");
+		if (c == 0) {
+			CHECK(leaks && vb.enclosed == vb.points - vb.invalid && vb.enclosed_sky > 0.01);
+			CHECK_CONTAINS(msg, "every sample is enclosed by geometry, yet it sees");
+		} else if (c == 1) {
+			CHECK(!leaks && vb.enclosed == vb.points - vb.invalid && vb.enclosed_sky == 0);
+		} else {
+			CHECK(!leaks && vb.enclosed == 0);
+		}
+		kp_volume_bake_free(&vb);
+		kp_index_free(&ix);
+		kp_world_free(&w);
+	}
+}
+
 int main(void)
 {
 	furnace_family();
@@ -444,5 +518,6 @@ int main(void)
 	solids_furnace();
 	solids_shadow();
 	links_brute();
+	leak_warning();
 	return test_finish();
 }

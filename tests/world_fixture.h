@@ -82,4 +82,50 @@ static inline void fx_gltf(const char *dir, const char *rel, const char *nodes_j
 		b64, nodes_json, scene_nodes);
 }
 
+/* Writes a glTF whose one mesh is the inside of the box [-h, h]^3: 12 triangles, normals
+ * pointing in (a closed room), in node 0 with the given extra node JSON after "mesh": 0. */
+static inline void fx_room_gltf(const char *dir, const char *rel, float h)
+{
+	float v[36 * 6];
+	int n = 0;
+	for (int axis = 0; axis < 3; axis++)
+		for (int sgn = -1; sgn <= 1; sgn += 2) {
+			int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+			float q[4][2] = { { -h, -h }, { h, -h }, { h, h }, { -h, h } };
+			const int idx[6] = { 0, 1, 2, 0, 2, 3 };
+			for (int k = 0; k < 6; k++) {
+				float *o = v + n++ * 6;
+				o[axis] = sgn * h;
+				o[a1] = q[idx[k]][0];
+				o[a2] = q[idx[k]][1];
+				o[3] = o[4] = o[5] = 0;
+				o[3 + axis] = (float)-sgn; /* in */
+			}
+		}
+	/* positions then normals, 36 vertices each */
+	float pos[36 * 3], nrm[36 * 3];
+	for (int i = 0; i < 36; i++)
+		for (int k = 0; k < 3; k++) {
+			pos[i * 3 + k] = v[i * 6 + k];
+			nrm[i * 3 + k] = v[i * 6 + 3 + k];
+		}
+	uint8_t buf[sizeof pos + sizeof nrm];
+	memcpy(buf, pos, sizeof pos);
+	memcpy(buf + sizeof pos, nrm, sizeof nrm);
+	char b64[2048];
+	fx_b64(buf, sizeof buf, b64);
+	fx_write(dir, rel,
+		"{\"asset\": {\"version\": \"2.0\"},\n"
+		" \"buffers\": [{\"byteLength\": %u, \"uri\": \"data:application/octet-stream;base64,%s\"}],\n"
+		" \"bufferViews\": [{\"buffer\": 0, \"byteOffset\": 0, \"byteLength\": 432},\n"
+		"   {\"buffer\": 0, \"byteOffset\": 432, \"byteLength\": 432}],\n"
+		" \"accessors\": [{\"bufferView\": 0, \"componentType\": 5126, \"count\": 36, \"type\": \"VEC3\",\n"
+		"   \"min\": [%g, %g, %g], \"max\": [%g, %g, %g]},\n"
+		"   {\"bufferView\": 1, \"componentType\": 5126, \"count\": 36, \"type\": \"VEC3\"}],\n"
+		" \"meshes\": [{\"name\": \"room\", \"primitives\": [{\"attributes\": {\"POSITION\": 0, \"NORMAL\": 1}}]}],\n"
+		" \"nodes\": [{\"name\": \"room\", \"mesh\": 0}],\n"
+		" \"scenes\": [{\"nodes\": [0]}], \"scene\": 0}\n",
+		(unsigned)sizeof buf, b64, -h, -h, -h, h, h, h);
+}
+
 #endif
