@@ -10,3 +10,6 @@ add_executable(bench_bake bench_bake.c ../tests/oracle/pathtracer.c ../tests/ora
 target_link_libraries(bench_bake PRIVATE kilnlib embree)
 add_executable(bench_varres bench_varres.c ../tests/oracle/pathtracer.c ../tests/oracle/compare.c)
 target_link_libraries(bench_varres PRIVATE kilnlib embree)
+add_executable(bench_seams bench_seams.c)
+target_link_libraries(bench_seams PRIVATE kilnlib)
+target_include_directories(bench_seams PRIVATE ${PROJECT_SOURCE_DIR}/tests)

@@ -78,6 +78,13 @@ typedef struct kp_bake_scene {
 
 typedef struct kp_bake_options {
 	uint32_t rays;           /* ray directions (each also gives its opposite), 0 = 512 */
+	uint32_t resolve_rays;   /* directions of the final gather at the points, 0 = 2 x rays
+	                            (KP_RESOLVE_RAYS_MUL). A surfel's radiance is an average over
+	                            its gather, and a point sees many surfels: the points' own
+	                            gather is where too few directions show (the sample house's
+	                            interior: band 0 4.4% off the path tracer with the final gather
+	                            at 512, 3.1% at 1024, 2.1% at 2048). Its lists hold only the
+	                            texels with points (kp_lists_build_for_points) */
 	double surfel_spacing;   /* metres, 0 = 0.1 */
 	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 8;
 	                            use KP_BOUNCES_NONE for direct light only */
@@ -91,6 +98,7 @@ typedef struct kp_bake_options {
 } kp_bake_options;
 
 #define KP_BOUNCES_NONE 0xffffffffu
+#define KP_RESOLVE_RAYS_MUL 2
 
 typedef struct kp_bake_stats {
 	uint64_t surfels, directions, points;

@@ -74,7 +74,9 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 		uint64_t slot = b->slot_base + k;
 		kp_list_grid g;
 		kp_list_grid_init(&g, b->dirs + (size_t)d * 3, &b->bounds, b->texel, b->opt->seed, d);
-		if (b->list_failed[worker] || kp_lists_build(l, &g, &b->s)) {
+		int rc = b->list_failed[worker] ? -1 : b->want_s ? kp_lists_build(l, &g, &b->s)
+			: kp_lists_build_for_points(l, &g, &b->s, b->points, b->point_count);
+		if (rc) {
 			b->list_failed[worker] = 1;
 			continue;
 		}
@@ -318,8 +320,8 @@ static int cancelled(kf_error *err)
 }
 
 int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,
-	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *bounces,
-	kf_error *err)
+	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *resolve_rays,
+	uint32_t *bounces, kf_error *err)
 {
 	const kf_aabb *r = &scene->region;
 	if (!(r->lo.x <= r->hi.x && r->lo.y <= r->hi.y && r->lo.z <= r->hi.z) ||
@@ -331,6 +333,11 @@ int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t 
 	*rays = opt->rays ? opt->rays : DEFAULT_RAYS;
 	if (*rays > MAX_RAYS)
 		return kf_fail(err, KF_ERR_LIMIT, "%u ray directions: at most %u", *rays, MAX_RAYS);
+	uint64_t rr = opt->resolve_rays ? opt->resolve_rays : (uint64_t)*rays * KP_RESOLVE_RAYS_MUL;
+	if (rr > MAX_RAYS * (uint64_t)KP_RESOLVE_RAYS_MUL)
+		return kf_fail(err, KF_ERR_LIMIT, "%llu final gather directions: at most %u",
+			(unsigned long long)rr, MAX_RAYS * KP_RESOLVE_RAYS_MUL);
+	*resolve_rays = (uint32_t)rr;
 	*bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : DEFAULT_BOUNCES;
 	for (uint32_t p = 0; p < point_count; p++)
 		if (!isfinite(points[p * 3] + points[p * 3 + 1] + points[p * 3 + 2]))
@@ -356,8 +363,8 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu: missing scene, points or output");
 	const kf_aabb *r = &scene->region;
 	double spacing;
-	uint32_t rays, bounces;
-	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &bounces, err))
+	uint32_t rays, resolve_rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
 		return -1;
 
 	bake b;
@@ -509,7 +516,23 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	if (tail)
 		bounce_tail(&b);
 
-	/* 5. resolve at the points */
+	/* 5. resolve at the points, along resolve_rays directions of their own (bake.h) */
+	if (point_count && resolve_rays != rays) {
+		b.n = resolve_rays;
+		b.weight = 4.0 * KP_PI / (2.0 * resolve_rays);
+		free(b.dirs);
+		b.dirs = malloc(sizeof(double) * 3 * resolve_rays);
+		uint64_t fit = budget / (8ull * point_count);
+		batch = fit < 1 ? 1 : fit > resolve_rays ? resolve_rays : (uint32_t)fit;
+		free(b.plinks);
+		b.plinks = malloc(sizeof(int32_t) * (size_t)batch * 2 * point_count);
+		if (!b.dirs || !b.plinks) {
+			bake_free(&b);
+			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u final gather directions", resolve_rays);
+		}
+		kp_directions(resolve_rays, b.opt->seed, b.dirs);
+		cached = 0;
+	}
 	if (point_count) {
 		if (!cached) {
 			b.want_s = 0;
@@ -523,7 +546,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
 			sh_out[i] = (float)(b.shacc[i] * b.weight);
 	}
-	progress(&b, "resolve", rays, rays);
+	progress(&b, "resolve", b.n, b.n);
 	if (stats) {
 		stats->surfels = S;
 		stats->directions = rays;

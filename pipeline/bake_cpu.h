@@ -61,10 +61,11 @@ typedef struct kp_bake_cpu_tuning {
 #define KP_LIST_SMALL_MAXK 32
 
 /* Both backends' reading of the options: checks the region and points (finite) and resolves
- * spacing, ray count and bounce passes from opt's zeros to the defaults; 0 or -1 with err. */
+ * spacing, ray counts (bounce passes' and the final gather's) and bounce passes from opt's
+ * zeros to the defaults; 0 or -1 with err. */
 int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,
-	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *bounces,
-	kf_error *err);
+	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *resolve_rays,
+	uint32_t *bounces, kf_error *err);
 
 /* The bounces past the last of B >= 2 passes as a geometric tail (bake_cpu.c): from lout
  * (4 per surfel, pass B), lprev0 (pass B - 1) and lprev1 (pass B - 2), extends each

@@ -567,8 +567,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	const kp_bake_options *opt = b->opt;
 	const kf_aabb *r = &scene->region;
 	double spacing;
-	uint32_t rays, bounces;
-	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &bounces, err))
+	uint32_t rays, resolve_rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
 		return -1;
 	b->rays = rays;
 	b->weight = (float)(4.0 * KP_PI / (2.0 * rays));
@@ -666,6 +666,22 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	if (tail)
 		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
 
+	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU */
+	if (point_count && resolve_rays != rays) {
+		free(b->dirs);
+		b->dirs = malloc(sizeof(double) * 3 * resolve_rays);
+		if (!b->dirs)
+			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", resolve_rays);
+		kp_directions(resolve_rays, opt->seed, b->dirs);
+		b->rays = resolve_rays;
+		b->weight = (float)(4.0 * KP_PI / (2.0 * resolve_rays));
+		if (ensure(b, B_DIRS, (uint64_t)resolve_rays * 16, "directions", err))
+			return -1;
+		float *rv = b->buf[B_DIRS].map;
+		for (uint32_t d = 0; d < resolve_rays; d++)
+			for (int k = 0; k < 3; k++)
+				rv[d * 4 + k] = (float)b->dirs[d * 3 + k];
+	}
 	/* points in chunks that fit the buffers: 64 bytes of SH, 16 of position, 8 of links */
 	if (point_count) {
 		uint64_t chunk = range / 64;
@@ -680,11 +696,11 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		for (uint32_t c = 0; c < chunks; c++) {
 			uint32_t p0 = (uint32_t)(c * chunk);
 			b->P = (uint32_t)(point_count - p0 < chunk ? point_count - p0 : chunk);
-			if (resolve_chunk(b, points, p0, sh_out, (uint64_t)c * rays, (uint64_t)chunks * rays, err))
+			if (resolve_chunk(b, points, p0, sh_out, (uint64_t)c * b->rays, (uint64_t)chunks * b->rays, err))
 				return -1;
 		}
 	}
-	progress(b, "resolve", rays, rays);
+	progress(b, "resolve", b->rays, b->rays);
 	if (stats) {
 		stats->surfels = b->S;
 		stats->directions = rays;

@@ -1,7 +1,7 @@
 /* bake_vk.h - the Vulkan baker: the CPU reference's method (pipeline/bake_cpu.c) on a Vulkan
  * compute device, the same input and output contract (pipeline/bake.h).
  *
- * On the device: surfels (a compute rasterizer visiting the CPU's grid points), direct light
+ * The surfels are the CPU's own (pipeline/surfel.c on the host, uploaded). On the device: direct light
  * (BVH shadow rays; the BVH is built on the host), per-direction lists (counting sort by
  * texel, per-list key sort), neighbour links, the bounce passes and the resolve into L1 SH.
  * Work is submitted a direction at a time so each submission stays short, and the progress

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "bake_cpu.h"
 #include "key.h"
 #include "map.h"
 
@@ -72,6 +73,14 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	const kp_volume *v = &w->volumes[vi];
 	kf_aabb region = kp_volume_region(v);
 	out->region = region;
+	/* the triangles of the instances that reach the region, out to where the bakers keep far
+	 * surfels (bake_cpu.h KP_BAKE_FAR_EXTENT region diagonals): a ground tessellated into 2 m
+	 * quads must still be ground beyond the region, as one big quad is (with only the quads
+	 * touching the region, rays leaving it low saw sky: the house interior 3.7% off) */
+	double ext = KP_BAKE_FAR_EXTENT * kf_v3_len(kf_v3_sub(region.hi, region.lo));
+	kf_aabb reach = region;
+	reach.lo = kf_v3_sub(reach.lo, kf_v3(ext, ext, ext));
+	reach.hi = kf_v3_add(reach.hi, kf_v3(ext, ext, ext));
 	(void)ix;
 	/* canonical order (by entry hash): the bake's bytes depend on the input set, as the key */
 	uint64_t *hits;
@@ -136,7 +145,7 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 					memcpy(tri.uv[k], &pr->uvs[2 * vx], sizeof tri.uv[k]);
 					memcpy(tri.color[k], &pr->colors[4 * vx], sizeof tri.color[k]);
 				}
-				if (!tri_overlaps(&region, tri.p))
+				if (!tri_overlaps(&reach, tri.p))
 					continue;
 				tri.material = mi;
 				tri.flags = two ? KP_TRI_TWO_SIDED : 0;

@@ -22,7 +22,8 @@ void kp_volume_grid(const kp_volume *v, uint32_t dims[3]);
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
 
 /* Fills *out with the triangles of non-excluded instances and the lights that reach volume
- * vi's influence region (triangles clipped to those whose bounds touch it). Texture pointers
+ * vi's influence region (the instances' triangles whose bounds touch the region grown by the
+ * bakers' far-surfel extent, KP_BAKE_FAR_EXTENT region diagonals). Texture pointers
  * borrow from w, which must outlive *out. Free with kp_bake_scene_free. */
 int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
 	kf_error *err);

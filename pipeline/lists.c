@@ -110,9 +110,10 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 	l->skey_tmp = malloc(sizeof *l->skey_tmp * sn);
 	l->fbox = malloc(sizeof *l->fbox * 6 * sn);
 	l->rec = malloc(sizeof *l->rec * sn);
+	l->rad = malloc(sizeof *l->rad * sn);
 	l->split_of = malloc(sizeof *l->split_of * tn);
 	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach || !l->skey ||
-		!l->skey_sorted || !l->skey_tmp || !l->fbox || !l->rec || !l->split_of) {
+		!l->skey_sorted || !l->skey_tmp || !l->fbox || !l->rec || !l->rad || !l->split_of) {
 		kp_lists_free(l);
 		return kf_fail(err, KF_ERR_LIMIT, "out of memory for lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
@@ -136,11 +137,13 @@ void kp_lists_free(kp_lists *l)
 	free(l->skey_tmp);
 	free(l->fbox);
 	free(l->rec);
+	free(l->rad);
 	free(l->split_of);
 	free(l->split);
 	free(l->sub);
 	free(l->sub_start);
 	free(l->sub_reach);
+	free(l->want);
 	memset(l, 0, sizeof *l);
 }
 
@@ -341,7 +344,9 @@ static int split_texel(kp_lists *l, uint64_t t, uint32_t b, uint32_t e, uint32_t
 	return 0;
 }
 
-int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
+/* kp_lists_build; with want (one byte per texel, may be NULL: every texel), only the texels
+ * marked get lists, and only the surfels whose box reaches one of them are sorted. */
+static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, const uint8_t *want)
 {
 	uint64_t nt = (uint64_t)g->w * g->h;
 	if (!l->rec_ready) {
@@ -356,6 +361,10 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 			r->axis = KP_SURFEL_AXIS(s->flags[i]);
 			if (s->fp_count[i])
 				r->axis |= KP_LIST_REC_PARTIAL;
+			/* the footprint box's half-edges' lengths bound its projection's reach */
+			double ea[3], eb[3];
+			footprint_edges(s, i, ea, eb);
+			l->rad[i] = (float)((sqrt(dot3(ea, ea)) + sqrt(dot3(eb, eb))) * (1 + 1e-6));
 		}
 		l->rec_ready = 1;
 	}
@@ -371,6 +380,23 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		const float *p = s->cell + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
 		double pd[3] = { p[0], p[1], p[2] };
 		double pu = dot3(pd, u), pv = dot3(pd, v);
+		if (want) {
+			/* a quick look over the box the footprint's 3D extent bounds: nothing wanted
+			 * there, nothing to compute */
+			double r = l->rad[i] + slack;
+			int64_t x0 = clamp64((int64_t)floor((pu - r - g->u0) / g->texel), 0, g->w - 1);
+			int64_t x1 = clamp64((int64_t)floor((pu + r - g->u0) / g->texel), 0, g->w - 1);
+			int64_t y0 = clamp64((int64_t)floor((pv - r - g->v0) / g->texel), 0, g->h - 1);
+			int64_t y1 = clamp64((int64_t)floor((pv + r - g->v0) / g->texel), 0, g->h - 1);
+			int any = 0;
+			for (int64_t y = y0; y <= y1 && !any; y++)
+				for (int64_t x = x0; x <= x1 && !any; x++)
+					any = want[y * g->w + x];
+			if (!any) {
+				l->box[(size_t)i * 4] = UINT32_MAX;
+				continue;
+			}
+		}
 		double ea[3], eb[3];
 		footprint_edges(s, i, ea, eb);
 		double ru = fabs(dot3(ea, u)) + fabs(dot3(eb, u)) + slack;
@@ -399,10 +425,23 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		int64_t y1 = clamp64((int64_t)floor(fb[3]), 0, g->h - 1);
 		uint32_t *bx = l->box + (size_t)i * 4;
 		bx[0] = (uint32_t)x0; bx[1] = (uint32_t)y0; bx[2] = (uint32_t)x1; bx[3] = (uint32_t)y1;
-		for (int64_t y = y0; y <= y1; y++)
-			for (int64_t x = x0; x <= x1; x++)
-				l->start[y * g->w + x + 1]++;
-		total += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
+		if (want) {
+			uint64_t here = 0;
+			for (int64_t y = y0; y <= y1; y++)
+				for (int64_t x = x0; x <= x1; x++)
+					if (want[y * g->w + x]) {
+						l->start[y * g->w + x + 1]++;
+						here++;
+					}
+			total += here;
+			if (!here)
+				bx[0] = UINT32_MAX; /* reaches no wanted texel: left out */
+		} else {
+			for (int64_t y = y0; y <= y1; y++)
+				for (int64_t x = x0; x <= x1; x++)
+					l->start[y * g->w + x + 1]++;
+			total += (uint64_t)(x1 - x0 + 1) * (uint64_t)(y1 - y0 + 1);
+		}
 		float depth = (float)(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
 		uint64_t facing = (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0;
 		l->skey[i] = ((uint64_t)depth_key(depth) << 32) | (facing << 31) | i;
@@ -421,11 +460,13 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		l->start[t + 1] += l->start[t];
 	/* one sort of the surfels by key, then a scatter in that order: every texel's run comes
 	 * out sorted (the same lists as sorting each run, without sorting long runs) */
-	if (s->count) {
-		memcpy(l->skey_sorted, l->skey, sizeof *l->skey * s->count);
-		radix_sort64(l->skey_sorted, l->skey_tmp, s->count);
-	}
-	for (uint32_t q = 0; q < s->count; q++) {
+	uint32_t kept = 0;
+	for (uint32_t i = 0; i < s->count; i++)
+		if (l->box[(size_t)i * 4] != UINT32_MAX)
+			l->skey_sorted[kept++] = l->skey[i];
+	if (kept)
+		radix_sort64(l->skey_sorted, l->skey_tmp, kept);
+	for (uint32_t q = 0; q < kept; q++) {
 		uint64_t key = l->skey_sorted[q];
 		uint32_t i = (uint32_t)key & 0x7fffffff;
 		const uint32_t *bx = l->box + (size_t)i * 4;
@@ -433,6 +474,8 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 		for (uint32_t y = bx[1]; y <= bx[3]; y++)
 			for (uint32_t x = bx[0]; x <= bx[2]; x++) {
 				uint64_t t = (uint64_t)y * g->w + x;
+				if (want && !want[t])
+					continue;
 				l->keys[l->start[t]++] = key;
 				if (rd > l->reach[t])
 					l->reach[t] = rd;
@@ -458,6 +501,30 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
 			return -1;
 	}
 	return 0;
+}
+
+int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s)
+{
+	return lists_build(l, g, s, NULL);
+}
+
+int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
+	const double *points, uint32_t count)
+{
+	uint64_t nt = (uint64_t)g->w * g->h;
+	if (!l->want) {
+		l->want = calloc((size_t)(l->texel_cap ? l->texel_cap : 1), 1);
+		if (!l->want)
+			return -1;
+	}
+	memset(l->want, 0, (size_t)nt);
+	for (uint32_t i = 0; i < count; i++) {
+		const double *p = points + (size_t)i * 3;
+		int64_t t = texel_at(g, dot3(p, g->u), dot3(p, g->v));
+		if (t >= 0)
+			l->want[t] = 1;
+	}
+	return lists_build(l, g, s, l->want);
 }
 
 enum { IDX_MASK = 0x7fffffff, FACING_BIT = 0x80000000u };

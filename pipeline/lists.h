@@ -61,7 +61,7 @@ typedef struct kp_list_rec {
 } kp_list_rec;
 
 /* A texel with many SMALL entries (footprint boxes under KP_LIST_SMALL of a texel: the
- * centroid surfels of a dense little mesh, thousands in one texel) keeps them apart in a
+ * partial surfels of a dense little mesh, thousands in one texel) keeps them apart in a
  * k x k grid over their union box, each in every cell its box touches; its other (big)
  * entries stay in one list. A walk visits the big list and the one small cell under the ray
  * and keeps the better hit, so it no longer scans the whole cluster (quadratic per texel). */
@@ -90,6 +90,7 @@ typedef struct kp_lists {
 	double *fbox;        /* each surfel's footprint box in texel units: u0, u1, v0, v1, and its
 	                        ray origin u, v (6 doubles) */
 	kp_list_rec *rec;    /* per surfel, filled on the first build */
+	float *rad;          /* per surfel, with rec: a bound of its footprint's projected reach */
 	uint32_t *split_of;  /* per texel: index into split, or UINT32_MAX */
 	kp_list_split *split;
 	uint32_t split_count, split_cap;
@@ -101,7 +102,8 @@ typedef struct kp_lists {
 	uint64_t texel_cap, key_cap;
 	uint32_t surfel_cap;
 	int rec_ready;
-	const kp_surfels *s; /* the surfels of the last build (footprint triangles, surfaces) */
+	const kp_surfels *s; /* the surfels of the last build (footprint records, surfaces) */
+	uint8_t *want;       /* kp_lists_build_for_points: the texels that hold a point */
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */
@@ -116,6 +118,13 @@ void kp_lists_free(kp_lists *l);
  * Each list is sorted by key (box centre depth, facing, index). Returns 0, or -1 when the
  * entries do not fit in memory (the lists are then unusable). */
 int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
+
+/* kp_lists_build for kp_lists_link_points alone: lists only in the texels that hold one of
+ * the count points, with only the surfels that reach them (the final gather's many
+ * directions then cost a pass over the surfels each, not a sort of all of them). The links
+ * of those points are the same as after kp_lists_build. */
+int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
+	const double *points, uint32_t count);
 
 /* For every surfel, what the ray from its centroid along the direction its normal faces (+d
  * when n.d > 0, else -d) hits first: among the list of the texel the ray runs through, the

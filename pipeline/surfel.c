@@ -336,6 +336,27 @@ static bool compatible(const tinfo *a, const tinfo *b)
 	return d >= 1 - KP_SURFEL_COPLANAR;
 }
 
+/* Whether the triangles of edge records ea and eb (triangle * 3 + edge; coplanar, sampling
+ * axis of ia) lie on opposite sides of their shared edge: neighbours that continue a surface.
+ * Two coplanar faces that overlap along a common edge (a floor's side under a wall standing on
+ * it) are on the same side: joined, they would cover the overlap twice. */
+static bool across(const kp_bake_scene *scene, const tinfo *ia, uint32_t ea, uint32_t eb)
+{
+	int a1 = (ia->dom + 1) % 3, a2 = (ia->dom + 2) % 3;
+	double side[2];
+	for (int k = 0; k < 2; k++) {
+		uint32_t te = k ? eb : ea;
+		const kp_bake_tri *t = &scene->tris[te / 3];
+		uint32_t e = te % 3;
+		const float *p0 = t->p[e], *p1 = t->p[(e + 1) % 3], *p2 = t->p[(e + 2) % 3];
+		/* orient the edge the same way for both: from its smaller endpoint */
+		bool flip = p0[a1] > p1[a1] || (p0[a1] == p1[a1] && p0[a2] > p1[a2]);
+		const float *u = flip ? p1 : p0, *v = flip ? p0 : p1;
+		side[k] = ((double)v[a1] - u[a1]) * ((double)p2[a2] - u[a2]) - ((double)v[a2] - u[a2]) * ((double)p2[a1] - u[a1]);
+	}
+	return side[0] * side[1] < 0;
+}
+
 typedef struct edge_rec {
 	uint64_t key; /* smaller vertex id << 32 | larger */
 	uint32_t te;  /* triangle * 3 + edge */
@@ -492,7 +513,8 @@ static int build_surfaces(const kp_bake_scene *scene, double spacing, surfaces *
 		for (uint32_t a = i; a < j; a++)
 			for (uint32_t b = a + 1; b < j; b++) {
 				uint32_t ta = edges[a].te / 3, tb = edges[b].te / 3;
-				if (compatible(&g->ti[ta], &g->ti[tb]))
+				if (compatible(&g->ti[ta], &g->ti[tb]) &&
+					across(scene, &g->ti[ta], edges[a].te, edges[b].te))
 					uf_union(parent, ta, tb);
 			}
 		i = j;

@@ -118,10 +118,9 @@ static int compute_family(VkPhysicalDevice pd)
 	return -1;
 }
 
-/* What the bake shaders need: Vulkan 1.1, 64-bit integers (the rasterizer's exact edge
- * functions and the 64-bit sort keys), 64-bit floats (the rasterizer's barycentrics and
- * keep-box test, in the CPU's double arithmetic, and the walk's triangle test), 28 storage
- * buffers per stage, 64-wide workgroups. */
+/* What the bake shaders need: Vulkan 1.1, 64-bit integers (the 64-bit sort keys), 64-bit
+ * floats (the walk's and the direct light's footprint tests and subsample points, in the
+ * CPU's double arithmetic), 26 storage buffers per stage, 64-wide workgroups. */
 static void describe(VkPhysicalDevice pd, kp_vk_device_info *info)
 {
 	memset(info, 0, sizeof *info);
@@ -150,9 +149,9 @@ static void describe(VkPhysicalDevice pd, kp_vk_device_info *info)
 		snprintf(info->why_not, sizeof info->why_not, "no shaderInt64");
 	else if (!f.shaderFloat64)
 		snprintf(info->why_not, sizeof info->why_not, "no shaderFloat64");
-	else if (p.limits.maxPerStageDescriptorStorageBuffers < 28)
+	else if (p.limits.maxPerStageDescriptorStorageBuffers < 26)
 		snprintf(info->why_not, sizeof info->why_not,
-			"maxPerStageDescriptorStorageBuffers %u < 28", p.limits.maxPerStageDescriptorStorageBuffers);
+			"maxPerStageDescriptorStorageBuffers %u < 26", p.limits.maxPerStageDescriptorStorageBuffers);
 	else if (p.limits.maxComputeWorkGroupSize[0] < LOCAL_SIZE ||
 		p.limits.maxComputeWorkGroupInvocations < 128)
 		snprintf(info->why_not, sizeof info->why_not, "workgroups too small");

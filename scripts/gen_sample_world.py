@@ -124,9 +124,11 @@ def f32(x):
 AXES = [(1, 0, 0), (0, 1, 0), (0, 0, 1)]
 
 
-def box_faces(lo, hi):
-    """24 vertices / 36 indices of an axis-aligned box: per-face normals, counter-clockwise
-    seen from outside (u x v = outward normal for every face)."""
+def box_faces(lo, hi, split=None):
+    """Vertices / indices of an axis-aligned box: per-face normals, counter-clockwise seen
+    from outside (u x v = outward normal for every face). With split (metres), each face is a
+    grid of quads no larger than split on a side sharing their vertices, as a DCC's subdivided
+    box is (tessellated walls: the seams between their triangles must not leak light)."""
     c = [(lo[k] + hi[k]) / 2 for k in range(3)]
     h = [(hi[k] - lo[k]) / 2 for k in range(3)]
     pos, nrm, idx = [], [], []
@@ -136,16 +138,35 @@ def box_faces(lo, hi):
             if s < 0:
                 u, v = v, u                        # e_v x e_u = -e_a
             base = len(pos)
-            for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-                p = list(c)
-                p[a] += s * h[a]
-                p[u] += du * h[u]
-                p[v] += dv * h[v]
-                pos.append([rnd(x) for x in p])
-                n = [0.0, 0.0, 0.0]
-                n[a] = float(s)
-                nrm.append(n)
-            idx += [base, base + 1, base + 2, base, base + 2, base + 3]
+            if not split:                          # one quad: the original vertex order
+                for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                    p = list(c)
+                    p[a] += s * h[a]
+                    p[u] += du * h[u]
+                    p[v] += dv * h[v]
+                    pos.append([rnd(x) for x in p])
+                    n = [0.0, 0.0, 0.0]
+                    n[a] = float(s)
+                    nrm.append(n)
+                idx += [base, base + 1, base + 2, base, base + 2, base + 3]
+                continue
+            nu = max(1, math.ceil(2 * h[u] / split - 1e-9))
+            nv = max(1, math.ceil(2 * h[v] / split - 1e-9))
+            for j in range(nv + 1):
+                for i in range(nu + 1):
+                    p = list(c)
+                    p[a] += s * h[a]
+                    p[u] += (-1 + 2 * i / nu) * h[u]
+                    p[v] += (-1 + 2 * j / nv) * h[v]
+                    pos.append([rnd(x) for x in p])
+                    n = [0.0, 0.0, 0.0]
+                    n[a] = float(s)
+                    nrm.append(n)
+            for j in range(nv):
+                for i in range(nu):
+                    q0 = base + j * (nu + 1) + i
+                    q1, q2, q3 = q0 + 1, q0 + nu + 2, q0 + nu + 1
+                    idx += [q0, q1, q2, q0, q2, q3]
     return pos, nrm, idx
 
 
@@ -190,13 +211,14 @@ class Gltf:
         self.accessors.append(a)
         return len(self.accessors) - 1
 
-    def mesh(self, name, parts):
-        """parts: [(material, [(lo, hi), ...]), ...]; one primitive per part."""
+    def mesh(self, name, parts, split=None):
+        """parts: [(material, [(lo, hi), ...]), ...]; one primitive per part; split: the
+        faces' largest quad (box_faces)."""
         prims = []
         for mat, boxes in parts:
             pos, nrm, idx = [], [], []
             for lo, hi in boxes:
-                p, n, i = box_faces(lo, hi)
+                p, n, i = box_faces(lo, hi, split)
                 idx += [len(pos) + k for k in i]
                 pos += p
                 nrm += n
@@ -434,7 +456,8 @@ def forest_art():
     # a solid slab 2 m deep: the volumes' floors below y = 0 (clearing's at -1, truck_lot's at
     # -0.25) lie inside it, where samples see back faces and are filled from above
     # (pipeline/validity.h), not in open sky under a thin sheet
-    g.node("ground", root, g.mesh("ground", [(ground, [([-30, GROUND_BOTTOM, -30], [30, 0, 30])])]))
+    g.node("ground", root, g.mesh("ground", [(ground, [([-30, GROUND_BOTTOM, -30], [30, 0, 30])])],
+                                  split=2.0))
 
     # ruins: low broken walls, a gate with a beam (the banner hangs from it), a rune stone,
     # and a bake_only proxy standing in for a collapsed section
@@ -540,6 +563,12 @@ DOOR_HINGE = [-0.5, 0.15, 2.9]
 DOOR_OPEN_DEG = 95.0
 
 
+# the house's floor, walls and roof are tessellated as a DCC subdivides them: quads of at most
+# TESS metres (4 x the default surfel spacing), so the sample world bakes meshes whose faces
+# are many triangles, as artists' are
+TESS = 0.4
+
+
 def house_art():
     g = Gltf("house wad, art layer (house-local coordinates under node 'house')")
     floor_m = g.material("floor_planks", [0.42, 0.30, 0.20])
@@ -556,23 +585,23 @@ def house_art():
     x0, z0 = H_LO
     x1, z1 = H_HI
     house = g.node("house", t=HOUSE_T)
-    g.node("floor", house, g.mesh("floor", [(floor_m, [([x0, 0.0, z0], [x1, 0.15, z1])])]))
+    g.node("floor", house, g.mesh("floor", [(floor_m, [([x0, 0.0, z0], [x1, 0.15, z1])])], split=TESS))
     g.node("wall_back", house, g.mesh("wall_back", [(plaster, [
-        ([x0, 0.0, z0], [x1, 3.0, z0 + WALL])])]))
+        ([x0, 0.0, z0], [x1, 3.0, z0 + WALL])])], split=TESS))
     g.node("wall_left", house, g.mesh("wall_left", [(plaster, [
-        ([x0, 0.0, z0 + WALL], [x0 + WALL, 3.0, z1 - WALL])])]))
+        ([x0, 0.0, z0 + WALL], [x0 + WALL, 3.0, z1 - WALL])])], split=TESS))
     wz0, wz1 = WIN_Z
     wy0, wy1 = WIN_Y
     g.node("wall_right", house, g.mesh("wall_right_window", [(plaster, [
         ([x1 - WALL, 0.0, z0 + WALL], [x1, 3.0, wz0]),
         ([x1 - WALL, 0.0, wz1], [x1, 3.0, z1 - WALL]),
         ([x1 - WALL, 0.0, wz0], [x1, wy0, wz1]),
-        ([x1 - WALL, wy1, wz0], [x1, 3.0, wz1])])]))
+        ([x1 - WALL, wy1, wz0], [x1, 3.0, wz1])])], split=TESS))
     dx0, dx1 = DOOR_X
     g.node("wall_front", house, g.mesh("wall_front_door", [(plaster, [
         ([x0, 0.0, z1 - WALL], [dx0, 3.0, z1]),
         ([dx1, 0.0, z1 - WALL], [x1, 3.0, z1]),
-        ([dx0, DOOR_H, z1 - WALL], [dx1, 3.0, z1])])]))
+        ([dx0, DOOR_H, z1 - WALL], [dx1, 3.0, z1])])], split=TESS))
     pillar = g.mesh("pillar", [(timber, [([-0.15, 0.0, -0.15], [0.15, 3.0, 0.15])])])
     g.node("pillar_left", house, pillar, t=[-2.0, 0.0, 4.2])
     g.node("pillar_right", house, pillar, t=[2.0, 0.0, 4.2])
@@ -583,7 +612,7 @@ def house_art():
         ([rx0, 3.0, rz0], [sx0, 3.2, rz1]),
         ([sx1, 3.0, rz0], [rx1, 3.2, rz1]),
         ([sx0, 3.0, rz0], [sx1, 3.2, sz0]),
-        ([sx0, 3.0, sz1], [sx1, 3.2, rz1])])]))
+        ([sx0, 3.0, sz1], [sx1, 3.2, rz1])])], split=TESS))
     # the door: origin at the hinge so an override only has to rotate it
     g.node("door", house, g.mesh("door_panel", [(door_m, [([0.0, 0.0, -0.025],
                                                              [1.0, 1.95, 0.025])])]),

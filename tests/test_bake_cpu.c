@@ -381,7 +381,7 @@ static void furnace_timing(void)
  * face emitting 1 with albedo 0, no bounce: from any point inside, every direction sees a
  * wall, so band 0 is exactly 4 pi Y0 = 3.5449 and nothing reaches the sky (A = 0). Grid
  * cells whose centre falls just outside a face used to leave strips along the edges that
- * rays leaked through (pipeline/surfel.h KP_SURFEL_EDGE). */
+ * rays leaked through (now each cell a face overlaps is a surfel: pipeline/surfel.h). */
 static void closed_room_off_grid(double off)
 {
 	kp_bake_scene s = { 0 };
@@ -410,10 +410,9 @@ static void closed_room_off_grid(double off)
 	}
 	printf("closed room %.3f m off the grid: %u points, worst band 0 error %.2e, sky worst %.2e mean %.2e\n",
 		off, n, worst, worst_a, mean_a);
-	/* a ray that grazes the line where two faces meet may still slip between them (one of the
-	 * 12,288 here: 0.0138 of sky at one point); the strips leaked 3.5% / 12.5% at worst
-	 * before edge surfels */
-	CHECKF(worst < 5e-3 && worst_a < 0.02 && mean_a < 1e-3, "room off the grid by %g: band 0 off by %.3g, sky %.3g",
+	/* the strips leaked 3.5% / 12.5% at worst before edge surfels, a grazing ray between two
+	 * faces 0.0138 of sky at one point before surfaces; now nothing gets through */
+	CHECKF(worst < 1e-5 && worst_a == 0 && mean_a == 0, "room off the grid by %g: band 0 off by %.3g, sky %.3g",
 		off, worst, worst_a);
 	kp_bake_scene_free(&s);
 }

@@ -468,7 +468,7 @@ static void test_sample_world(void)
 	run_result *r = run(fx_tmpdir(), args);
 	CHECKF(r->code == 0, "%s", r->err);
 	const char *want[] = {"wads: 2 (forest, house)\n", "manifests: 5\n", "layers: 8\n", "scene files: 14\n",
-		"unique meshes: 138\n", "instances: 201\n", "triangles: 1065983\n", "lights: 6\n", "volumes: 4\n"};
+		"unique meshes: 138\n", "instances: 201\n", "triangles: 1075803\n", "lights: 6\n", "volumes: 4\n"};
 	for (size_t i = 0; i < sizeof want / sizeof want[0]; i++)
 		CHECK_CONTAINS(r->out, want[i]);
 }
