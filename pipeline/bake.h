@@ -79,12 +79,14 @@ typedef struct kp_bake_scene {
 typedef struct kp_bake_options {
 	uint32_t rays;           /* ray directions (each also gives its opposite), 0 = 512 */
 	uint32_t resolve_rays;   /* directions of the final gather at the points, 0 = 2 x rays
-	                            (KP_RESOLVE_RAYS_MUL). A surfel's radiance is an average over
-	                            its gather, and a point sees many surfels: the points' own
-	                            gather is where too few directions show (the sample house's
-	                            interior: band 0 4.4% off the path tracer with the final gather
-	                            at 512, 3.1% at 1024, 2.1% at 2048). Its lists hold only the
-	                            texels with points (kp_lists_build_for_points) */
+	                            (KP_RESOLVE_RAYS_MUL): the bounce passes' directions, whose
+	                            point links come with theirs, and an independently rotated set
+	                            of the rest (kp_resolve_directions). A surfel's radiance is an
+	                            average over its gather, and a point sees many surfels: the
+	                            points' own gather is where too few directions show (the sample
+	                            house's interior: band 0 4.4% off the path tracer with 512, 2.9%
+	                            with 1024). The extra lists hold only the texels with points
+	                            (kp_lists_build_for_points) */
 	double surfel_spacing;   /* metres, 0 = 0.1 */
 	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 8;
 	                            use KP_BOUNCES_NONE for direct light only */

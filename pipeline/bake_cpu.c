@@ -233,11 +233,11 @@ static int run_outgoing(bake *b, int gathered)
 /* Gathers every direction into egather (surfels) or shacc (points), building links per batch
  * unless they are cached. Returns 0, 1 cancelled, -1 error. */
 static int pass(bake *b, int points, int cached, int *built, uint32_t batch, const char *stage,
-	kf_error *err)
+	uint32_t d_begin, uint32_t d_end, kf_error *err)
 {
 	uint32_t S = b->s.count;
-	for (uint32_t d0 = 0; d0 < b->n; d0 += batch) {
-		uint32_t d1 = d0 + batch < b->n ? d0 + batch : b->n;
+	for (uint32_t d0 = d_begin; d0 < d_end; d0 += batch) {
+		uint32_t d1 = d0 + batch < d_end ? d0 + batch : d_end;
 		/* cached links live at slot = direction, built during the first pass that runs */
 		uint32_t slot0 = cached ? d0 : 0;
 		if (!cached || !*built) {
@@ -498,7 +498,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 			b.want_s = 1;
 			b.want_p = 0;
 		}
-		rc = pass(&b, 0, cached, &built, batch, stage, err);
+		rc = pass(&b, 0, cached, &built, batch, stage, 0, rays, err);
 		if (rc == 0 && tail) {
 			float *t = b.lprev[1];
 			b.lprev[1] = b.lprev[0];
@@ -516,33 +516,40 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	if (tail)
 		bounce_tail(&b);
 
-	/* 5. resolve at the points, along resolve_rays directions of their own (bake.h) */
-	if (point_count && resolve_rays != rays) {
-		b.n = resolve_rays;
-		b.weight = 4.0 * KP_PI / (2.0 * resolve_rays);
-		free(b.dirs);
-		b.dirs = malloc(sizeof(double) * 3 * resolve_rays);
-		uint64_t fit = budget / (8ull * point_count);
-		batch = fit < 1 ? 1 : fit > resolve_rays ? resolve_rays : (uint32_t)fit;
-		free(b.plinks);
-		b.plinks = malloc(sizeof(int32_t) * (size_t)batch * 2 * point_count);
-		if (!b.dirs || !b.plinks) {
+	/* 5. resolve at the points along resolve_rays directions (bake.h): the bounce passes'
+	 * (their point links came with the surfel links when those are kept) and then the extra
+	 * set, in lists of the point texels alone (kp_resolve_directions) */
+	if (point_count) {
+		double *all = malloc(sizeof(double) * 3 * resolve_rays);
+		if (!all) {
 			bake_free(&b);
 			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u final gather directions", resolve_rays);
 		}
-		kp_directions(resolve_rays, b.opt->seed, b.dirs);
-		cached = 0;
-	}
-	if (point_count) {
-		if (!cached) {
+		kp_resolve_directions(rays, resolve_rays, b.opt->seed, all);
+		free(b.dirs);
+		b.dirs = all;
+		b.n = resolve_rays;
+		uint32_t first = resolve_rays < rays ? resolve_rays : rays;
+		bool same = resolve_rays >= rays; /* the first `rays` are the bounce directions */
+		if (!cached || !same) {
 			b.want_s = 0;
 			b.want_p = 1;
 		}
-		rc = pass(&b, 1, cached, &built, batch, "resolve", err);
+		rc = pass(&b, 1, cached && same, &built, batch, "resolve", 0, first, err);
+		if (rc == 0 && resolve_rays > rays) {
+			b.want_s = 0;
+			b.want_p = 1;
+			/* the extra directions through the link slots from 0: cached slots hold the
+			 * bounce directions, a batch of point links fits where they were */
+			uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
+			uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
+			rc = pass(&b, 1, 0, &built, pb, "resolve", rays, resolve_rays, err);
+		}
 		if (rc) {
 			bake_free(&b);
 			return rc < 0 ? -1 : cancelled(err);
 		}
+		b.weight = 4.0 * KP_PI / (2.0 * resolve_rays);
 		for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
 			sh_out[i] = (float)(b.shacc[i] * b.weight);
 	}
@@ -556,6 +563,16 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	}
 	bake_free(&b);
 	return 0;
+}
+
+void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, double *dirs)
+{
+	if (resolve_rays <= rays) {
+		kp_directions(resolve_rays, seed, dirs);
+		return;
+	}
+	kp_directions(rays, seed, dirs);
+	kp_directions(resolve_rays - rays, seed ^ 0x5E7C0FFEE0DDBA11ull, dirs + (size_t)rays * 3);
 }
 
 int kp_bake_cpu(const kp_bake_scene *scene, const double *points, uint32_t point_count,

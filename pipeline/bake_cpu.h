@@ -67,6 +67,12 @@ int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t 
 	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *resolve_rays,
 	uint32_t *bounces, kf_error *err);
 
+/* The final gather's resolve_rays directions (3 doubles each): the bounce passes' rays
+ * directions (kp_directions(rays, seed)) followed by an independently rotated set of the
+ * rest, so the gather reuses the bounce passes' point links; resolve_rays <= rays: a set of
+ * its own. Both backends gather along these. */
+void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, double *dirs);
+
 /* The bounces past the last of B >= 2 passes as a geometric tail (bake_cpu.c): from lout
  * (4 per surfel, pass B), lprev0 (pass B - 1) and lprev1 (pass B - 2), extends each
  * surfel's last change in place by the cloud-wide area-weighted ratio r: r / (1 - r). */

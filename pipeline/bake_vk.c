@@ -667,12 +667,12 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
 
 	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU */
-	if (point_count && resolve_rays != rays) {
+	if (point_count && resolve_rays != rays) { /* kp_resolve_directions, as the CPU's */
 		free(b->dirs);
 		b->dirs = malloc(sizeof(double) * 3 * resolve_rays);
 		if (!b->dirs)
 			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", resolve_rays);
-		kp_directions(resolve_rays, opt->seed, b->dirs);
+		kp_resolve_directions(rays, resolve_rays, opt->seed, b->dirs);
 		b->rays = resolve_rays;
 		b->weight = (float)(4.0 * KP_PI / (2.0 * resolve_rays));
 		if (ensure(b, B_DIRS, (uint64_t)resolve_rays * 16, "directions", err))

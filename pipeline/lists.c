@@ -22,7 +22,7 @@ static double unit01(uint64_t *s)
 	return (double)(splitmix64(s) >> 11) * (1.0 / 9007199254740992.0);
 }
 
-void kp_directions(uint32_t n, uint64_t seed, double *dirs)
+void kp_random_rotation(uint64_t seed, double r[9])
 {
 	/* Shoemake's uniform random unit quaternion */
 	uint64_t st = seed;
@@ -30,11 +30,18 @@ void kp_directions(uint32_t n, uint64_t seed, double *dirs)
 	double a = sqrt(1 - u1), b = sqrt(u1);
 	double qx = a * sin(2 * M_PI * u2), qy = a * cos(2 * M_PI * u2);
 	double qz = b * sin(2 * M_PI * u3), qw = b * cos(2 * M_PI * u3);
-	double r[9] = {
+	const double m[9] = {
 		1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
 		2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
 		2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy),
 	};
+	memcpy(r, m, sizeof m);
+}
+
+void kp_directions(uint32_t n, uint64_t seed, double *dirs)
+{
+	double r[9];
+	kp_random_rotation(seed, r);
 	const double golden_angle = M_PI * (3.0 - sqrt(5.0));
 	for (uint32_t i = 0; i < n; i++) {
 		double z = (i + 0.5) / n;
@@ -144,6 +151,8 @@ void kp_lists_free(kp_lists *l)
 	free(l->sub_start);
 	free(l->sub_reach);
 	free(l->want);
+	free(l->want_row);
+	free(l->want_col);
 	memset(l, 0, sizeof *l);
 }
 
@@ -344,8 +353,32 @@ static int split_texel(kp_lists *l, uint64_t t, uint32_t b, uint32_t e, uint32_t
 	return 0;
 }
 
-/* kp_lists_build; with want (one byte per texel, may be NULL: every texel), only the texels
- * marked get lists, and only the surfels whose box reaches one of them are sorted. */
+/* Runs body for each wanted texel t (kp_lists_build_for_points) of rows y0..y1, columns
+ * x0..x1 of a box: a small box texel by texel, a big one through each row's sorted wanted
+ * columns, so a far surfel's box of thousands of texels costs its rows, not its texels. */
+#define FOR_WANTED(l, g, x0, y0, x1, y1, t, body)                                         \
+	if (((uint64_t)(x1) - (x0) + 1) * ((uint64_t)(y1) - (y0) + 1) <= 16) {                \
+		for (uint32_t y_ = (uint32_t)(y0); y_ <= (uint32_t)(y1); y_++)                      \
+			for (uint32_t x_ = (uint32_t)(x0); x_ <= (uint32_t)(x1); x_++) {                  \
+				uint64_t t = (uint64_t)y_ * (g)->w + x_;                                      \
+				if ((l)->want[t]) { body; }                                                     \
+			}                                                                                 \
+	} else                                                                                  \
+	for (uint32_t y_ = (uint32_t)(y0); y_ <= (uint32_t)(y1); y_++) {                      \
+		uint32_t b_ = (l)->want_row[y_], e_ = (l)->want_row[y_ + 1];                        \
+		while (b_ < e_) { /* first column >= x0 */                                          \
+			uint32_t m_ = b_ + (e_ - b_) / 2;                                                 \
+			if ((l)->want_col[m_] < (uint32_t)(x0)) b_ = m_ + 1; else e_ = m_;               \
+		}                                                                                   \
+		for (uint32_t k_ = b_; k_ < (l)->want_row[y_ + 1] && (l)->want_col[k_] <= (uint32_t)(x1); k_++) { \
+			uint64_t t = (uint64_t)y_ * (g)->w + (l)->want_col[k_];                          \
+			body;                                                                           \
+		}                                                                                   \
+	}
+
+/* kp_lists_build; with want (one byte per texel, may be NULL: every texel; want_row and
+ * want_col set with it), only the texels marked get lists, and only the surfels whose box
+ * reaches one of them are sorted. */
 static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, const uint8_t *want)
 {
 	uint64_t nt = (uint64_t)g->w * g->h;
@@ -389,9 +422,13 @@ static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, 
 			int64_t y0 = clamp64((int64_t)floor((pv - r - g->v0) / g->texel), 0, g->h - 1);
 			int64_t y1 = clamp64((int64_t)floor((pv + r - g->v0) / g->texel), 0, g->h - 1);
 			int any = 0;
-			for (int64_t y = y0; y <= y1 && !any; y++)
-				for (int64_t x = x0; x <= x1 && !any; x++)
-					any = want[y * g->w + x];
+			if ((x1 - x0 + 1) * (y1 - y0 + 1) <= 16) {
+				for (int64_t y = y0; y <= y1 && !any; y++)
+					for (int64_t x = x0; x <= x1 && !any; x++)
+						any = want[y * g->w + x];
+			} else {
+				FOR_WANTED(l, g, x0, y0, x1, y1, tw, { (void)tw; any = 1; });
+			}
 			if (!any) {
 				l->box[(size_t)i * 4] = UINT32_MAX;
 				continue;
@@ -427,12 +464,7 @@ static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, 
 		bx[0] = (uint32_t)x0; bx[1] = (uint32_t)y0; bx[2] = (uint32_t)x1; bx[3] = (uint32_t)y1;
 		if (want) {
 			uint64_t here = 0;
-			for (int64_t y = y0; y <= y1; y++)
-				for (int64_t x = x0; x <= x1; x++)
-					if (want[y * g->w + x]) {
-						l->start[y * g->w + x + 1]++;
-						here++;
-					}
+			FOR_WANTED(l, g, x0, y0, x1, y1, tw, { l->start[tw + 1]++; here++; });
 			total += here;
 			if (!here)
 				bx[0] = UINT32_MAX; /* reaches no wanted texel: left out */
@@ -471,11 +503,17 @@ static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, 
 		uint32_t i = (uint32_t)key & 0x7fffffff;
 		const uint32_t *bx = l->box + (size_t)i * 4;
 		float rd = l->sreach[i];
+		if (want) {
+			FOR_WANTED(l, g, bx[0], bx[1], bx[2], bx[3], t, {
+				l->keys[l->start[t]++] = key;
+				if (rd > l->reach[t])
+					l->reach[t] = rd;
+			});
+			continue;
+		}
 		for (uint32_t y = bx[1]; y <= bx[3]; y++)
 			for (uint32_t x = bx[0]; x <= bx[2]; x++) {
 				uint64_t t = (uint64_t)y * g->w + x;
-				if (want && !want[t])
-					continue;
 				l->keys[l->start[t]++] = key;
 				if (rd > l->reach[t])
 					l->reach[t] = rd;
@@ -517,6 +555,14 @@ int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfe
 		if (!l->want)
 			return -1;
 	}
+	uint32_t *row = realloc(l->want_row, sizeof *row * ((size_t)g->h + 1));
+	uint32_t *col = realloc(l->want_col, sizeof *col * (count ? count : 1));
+	if (row)
+		l->want_row = row;
+	if (col)
+		l->want_col = col;
+	if (!row || !col)
+		return -1;
 	memset(l->want, 0, (size_t)nt);
 	for (uint32_t i = 0; i < count; i++) {
 		const double *p = points + (size_t)i * 3;
@@ -524,6 +570,16 @@ int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfe
 		if (t >= 0)
 			l->want[t] = 1;
 	}
+	/* each row's wanted columns, ascending */
+	uint32_t n = 0;
+	for (uint32_t y = 0; y < g->h; y++) {
+		row[y] = n;
+		const uint8_t *wr = l->want + (size_t)y * g->w;
+		for (uint32_t x = 0; x < g->w; x++)
+			if (wr[x])
+				col[n++] = x;
+	}
+	row[g->h] = n;
 	return lists_build(l, g, s, l->want);
 }
 

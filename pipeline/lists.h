@@ -30,6 +30,9 @@ enum { KP_LINK_SKY = -1, KP_LINK_BLACK = -2 };
  * random rotation drawn from seed (splitmix64, so the same on every machine). */
 void kp_directions(uint32_t n, uint64_t seed, double *dirs);
 
+/* A uniform random rotation matrix (row-major) drawn from seed: kp_directions' rotation. */
+void kp_random_rotation(uint64_t seed, double r[9]);
+
 /* The orthographic grid of one direction. */
 typedef struct kp_list_grid {
 	double d[3], u[3], v[3]; /* direction and the texel axes, orthonormal */
@@ -103,7 +106,9 @@ typedef struct kp_lists {
 	uint32_t surfel_cap;
 	int rec_ready;
 	const kp_surfels *s; /* the surfels of the last build (footprint records, surfaces) */
-	uint8_t *want;       /* kp_lists_build_for_points: the texels that hold a point */
+	uint8_t *want;       /* kp_lists_build_for_points: the texels that hold a point, and per
+	                        grid row the start of its columns in want_col (h + 1 entries) */
+	uint32_t *want_row, *want_col;
 } kp_lists;
 
 /* Allocates storage for grids of up to max_texels and `surfels` surfels; 0 or -1 with err. */

@@ -11,6 +11,7 @@
 #include <stdlib.h>
 
 #include "bake_scenes.h"
+#include "pipeline/lists.h"
 
 /* How each face of the room is triangulated. */
 typedef enum ss_tess {
@@ -45,20 +46,12 @@ static inline void ss_identity(ss_xf *x)
 	x->r[0] = x->r[4] = x->r[8] = 1;
 }
 
-/* A uniform random rotation (Shoemake) and a shift of up to `shift` metres per axis. */
+/* A uniform random rotation (pipeline/lists.h kp_random_rotation) and a shift of up to
+ * `shift` metres per axis. */
 static inline void ss_random(ss_xf *x, uint64_t seed, double shift)
 {
-	uint64_t st = seed;
-	double u1 = ss_unit(&st), u2 = ss_unit(&st), u3 = ss_unit(&st);
-	double a = sqrt(1 - u1), b = sqrt(u1);
-	double qx = a * sin(2 * M_PI * u2), qy = a * cos(2 * M_PI * u2);
-	double qz = b * sin(2 * M_PI * u3), qw = b * cos(2 * M_PI * u3);
-	double r[9] = {
-		1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
-		2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
-		2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy),
-	};
-	memcpy(x->r, r, sizeof r);
+	kp_random_rotation(seed, x->r);
+	uint64_t st = seed ^ 0x3C6EF372FE94F82Bull;
 	for (int k = 0; k < 3; k++)
 		x->t[k] = shift * ss_unit(&st);
 }

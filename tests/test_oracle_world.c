@@ -1,6 +1,7 @@
 /* test_oracle_world.c - the CPU baker against the oracle path tracer on the sample world's GI
- * volumes (manifests/), with each volume's own settings (512 directions) and the metric of
- * tests/oracle/compare.h: band 0 within 5% and band 1 within 10% relative RMS, for RGB and A.
+ * volumes (manifests/: the house and the ground tessellated), with each volume's own settings
+ * (512 directions) and the metric of tests/oracle/compare.h: band 0 within 3% (the interior
+ * 3.5%) and band 1 within 10% relative RMS, for RGB and A.
  *
  * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
  * every triangle of its bake scene and not inside geometry (kp_pick_probes; the clearing's
@@ -60,7 +61,12 @@ int main(void)
 			printf("%s/%s: %u probes, %u triangles, %llu surfels, %u directions, bake %.2f s\n",
 				w.wads[vol->wad].name, vol->name, n, scene.tri_count, (unsigned long long)st.surfels,
 				bo.rays, st.seconds);
-			static const double bound[KP_CMP_COUNT] = {0.05, 0.10, 0.05, 0.10};
+			/* band 0 within 3% (the house interior 3.5%: measured 3.35%, its small point
+			 * light's bounce light needs more final-gather directions than the default
+			 * 2 x rays: 2.0% at 4 x), band 1 within 10% */
+			bool interior = strcmp(vol->name, "interior") == 0;
+			const double b0 = interior ? 0.035 : 0.03;
+			const double bound[KP_CMP_COUNT] = {b0, 0.10, b0, 0.10};
 			for (int k = 0; k < KP_CMP_COUNT; k++) {
 				printf("  %-10s rel RMS %6.2f%% (bound %4.1f%%, oracle noise %.2f%%)\n", kp_compare_label[k],
 					100 * cmp.rel[k], 100 * bound[k], 100 * cmp.noise[k]);

@@ -220,15 +220,21 @@ static void add_solids(kp_bake_scene *s, uint32_t m, double y0)
 	ss_cylinder(s, b, 0.45, 1.6, 24, m);
 }
 
-static void solids_furnace(void)
+/* The 4 m room (faces split k x k) with the solids, all of one grey material emitting le. */
+static void solids_room(kp_bake_scene *s, float albedo, float le, int k, double y0)
 {
-	kp_bake_scene s = { 0 };
-	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1, 1, 1, false);
+	uint32_t m = bs_material(s, albedo, albedo, albedo, le, le, le, false);
 	double lo[3] = { -2, -2, -2 }, hi[3] = { 2, 2, 2 };
 	ss_xf x;
 	ss_identity(&x);
-	ss_room(&s, &x, lo, hi, SS_QUADS, 6, 0, m);
-	add_solids(&s, m, -1.7);
+	ss_room(s, &x, lo, hi, SS_QUADS, k, 0, m);
+	add_solids(s, m, y0);
+}
+
+static void solids_furnace(void)
+{
+	kp_bake_scene s = { 0 };
+	solids_room(&s, 0.5f, 1, 6, -1.7);
 	bs_region(&s, -3.6, -3.6, -3.6, 3.6, 3.6, 3.6);
 	/* probes around and between the solids, in the air */
 	const double pts[] = { -0.8, 0.1, 0.5, -0.8, 0.85, -0.3, 0.0, 0.1, -0.3, 0.9, 0.05, 0.6, 1.5, -1.2, 0.6,
@@ -253,12 +259,7 @@ static void solids_furnace(void)
 static void solids_shadow(void)
 {
 	kp_bake_scene s = { 0 };
-	uint32_t m = bs_material(&s, 0.6f, 0.6f, 0.6f, 0, 0, 0, false);
-	double lo[3] = { -2, -2, -2 }, hi[3] = { 2, 2, 2 };
-	ss_xf id;
-	ss_identity(&id);
-	ss_room(&s, &id, lo, hi, SS_QUADS, 4, 0, m);
-	add_solids(&s, m, -2);
+	solids_room(&s, 0.6f, 0, 4, -2);
 	kp_bake_light *l = bs_light(&s, KF_LIGHT_POINT);
 	l->position[0] = -0.2;
 	l->position[1] = 1.8;
@@ -404,13 +405,9 @@ static void links_brute(void)
 	double pts[NP * 3];
 	/* the solids in their room (points around them, some 2 cm off their surfaces) */
 	kp_bake_scene s = { 0 };
-	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
-	double lo[3] = { -2, -2, -2 }, hi[3] = { 2, 2, 2 };
-	ss_xf id;
-	ss_identity(&id);
-	ss_room(&s, &id, lo, hi, SS_QUADS, 5, 0, m);
-	add_solids(&s, m, -2);
+	solids_room(&s, 0.5f, 0, 5, -2);
 	bs_region(&s, -2.1, -2.1, -2.1, 2.1, 2.1, 2.1);
+	double lo[3] = { -2, -2, -2 }, hi[3] = { 2, 2, 2 };
 	for (int p = 0; p < NP; p++) {
 		double z = 2 * ss_unit(&st) - 1, ph = 2 * M_PI * ss_unit(&st), r = sqrt(1 - z * z);
 		double R = 0.62 + 0.5 * ss_unit(&st);
