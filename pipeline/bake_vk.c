@@ -560,6 +560,26 @@ static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_ou
 	return 0;
 }
 
+/* The n directions of kp_resolve_directions(rays, n) (n = rays: the bounce passes' set) into
+ * b->dirs and B_DIRS, with the weight of each: what the passes that follow walk along. */
+static int set_directions(vkb *b, uint32_t rays, uint32_t n, kf_error *err)
+{
+	free(b->dirs);
+	b->dirs = malloc(sizeof(double) * 3 * n);
+	if (!b->dirs)
+		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", n);
+	kp_resolve_directions(rays, n, b->opt->seed, b->dirs);
+	b->rays = n;
+	b->weight = (float)(4.0 * KP_PI / (2.0 * n));
+	if (ensure(b, B_DIRS, (uint64_t)n * 16, "directions", err))
+		return -1;
+	float *dv = b->buf[B_DIRS].map;
+	for (uint32_t d = 0; d < n; d++)
+		for (int k = 0; k < 3; k++)
+			dv[d * 4 + k] = (float)b->dirs[d * 3 + k];
+	return 0;
+}
+
 static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	float *sh_out, kp_bake_stats *stats, kf_error *err)
 {
@@ -634,16 +654,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	if (is_cancelled(b))
 		return cancelled(err);
 
-	b->dirs = malloc(sizeof(double) * 3 * rays);
-	if (!b->dirs)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", rays);
-	kp_directions(rays, opt->seed, b->dirs);
-	if (ensure(b, B_DIRS, (uint64_t)rays * 16, "directions", err))
+	if (set_directions(b, rays, rays, err))
 		return -1;
-	float *dv = b->buf[B_DIRS].map;
-	for (uint32_t d = 0; d < rays; d++)
-		for (int k = 0; k < 3; k++)
-			dv[d * 4 + k] = (float)b->dirs[d * 3 + k];
 
 	/* surfel links of every direction kept across passes when they fit */
 	uint64_t range = b->vk.props.limits.maxStorageBufferRange;
@@ -667,21 +679,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
 
 	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU */
-	if (point_count && resolve_rays != rays) { /* kp_resolve_directions, as the CPU's */
-		free(b->dirs);
-		b->dirs = malloc(sizeof(double) * 3 * resolve_rays);
-		if (!b->dirs)
-			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", resolve_rays);
-		kp_resolve_directions(rays, resolve_rays, opt->seed, b->dirs);
-		b->rays = resolve_rays;
-		b->weight = (float)(4.0 * KP_PI / (2.0 * resolve_rays));
-		if (ensure(b, B_DIRS, (uint64_t)resolve_rays * 16, "directions", err))
-			return -1;
-		float *rv = b->buf[B_DIRS].map;
-		for (uint32_t d = 0; d < resolve_rays; d++)
-			for (int k = 0; k < 3; k++)
-				rv[d * 4 + k] = (float)b->dirs[d * 3 + k];
-	}
+	if (point_count && resolve_rays != rays && set_directions(b, rays, resolve_rays, err))
+		return -1;
 	/* points in chunks that fit the buffers: 64 bytes of SH, 16 of position, 8 of links */
 	if (point_count) {
 		uint64_t chunk = range / 64;
