@@ -21,6 +21,7 @@
 #include "../tests/oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
+#include "pipeline/volbake.h"
 #include "pipeline/world.h"
 
 static double now(void)
@@ -58,8 +59,7 @@ int main(int argc, char **argv)
 		double *pts = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
 		float *sh = malloc(sizeof(float) * 16 * total);
-		kp_bake_options bo = {.rays = vol->bake.rays, .surfel_spacing = vol->bake.surfel_spacing,
-			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+		kp_bake_options bo = kp_volume_bake_options(vol);
 		kp_bake_stats st = {0};
 		double t0 = now();
 		if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {

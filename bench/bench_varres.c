@@ -71,8 +71,9 @@ int main(int argc, char **argv)
 			for (int var = 0; var < 2; var++) {
 				vol->def.memory_budget = budgets[bi];
 				vol->def.variable_resolution = var;
-				kp_bake_options bo = {.rays = rays, .surfel_spacing = vol->bake.surfel_spacing,
-					.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+				kp_bake_options bo = kp_volume_bake_options(vol);
+				bo.rays = rays;
+				bo.resolve_rays = 0; /* 2 x the rays chosen here */
 				kp_hash key = {{0}};
 				kp_volume_bake vb;
 				if (kp_volume_bake_run(&w, &ix, v, kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err) != 0) {

@@ -246,16 +246,13 @@ int kc_cmd_bake(int argc, char **argv)
 		clock_gettime(CLOCK_MONOTONIC, &pr.start);
 		const kp_volume *vol = &w.volumes[v];
 		pr.bounces = vol->bake.bounces;
-		kp_bake_options bo = {
-			.rays = rays ? rays : vol->bake.rays,
-			.surfel_spacing = vol->bake.surfel_spacing,
-			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE,
-			.seed = vol->bake.seed,
-			.threads = threads,
-			.progress = on_progress,
-			.progress_user = &pr,
-			.cancel = &g_cancel,
-		};
+		kp_bake_options bo = kp_volume_bake_options(vol);
+		if (rays)
+			bo.rays = rays;
+		bo.threads = threads;
+		bo.progress = on_progress;
+		bo.progress_user = &pr;
+		bo.cancel = &g_cancel;
 		kp_hash key = keys[v];
 		if (rays && rays != vol->bake.rays) {
 			/* an override makes a different bake: say so in the stored key */

@@ -419,6 +419,10 @@ static char **dup_strings(char *const *src, uint32_t n)
 void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over)
 {
 	if (over->has_rays) { base->rays = over->rays; base->has_rays = true; }
+	if (over->has_final_gather_rays) {
+		base->final_gather_rays = over->final_gather_rays;
+		base->has_final_gather_rays = true;
+	}
 	if (over->has_surfel_spacing) {
 		base->surfel_spacing = over->surfel_spacing;
 		base->has_surfel_spacing = true;
@@ -449,9 +453,10 @@ void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over
 }
 
 static const char *const bake_keys[] = {
-	"rays", "surfel_spacing", "margin", "bounces", "seed", "sky", "exclude_categories",
+	"rays", "final_gather_rays", "surfel_spacing", "margin", "bounces", "seed", "sky",
+	"exclude_categories",
 };
-enum { BK_RAYS, BK_SPACING, BK_MARGIN, BK_BOUNCES, BK_SEED, BK_SKY, BK_EXCLUDE, BK_COUNT };
+enum { BK_RAYS, BK_FINAL_GATHER_RAYS, BK_SPACING, BK_MARGIN, BK_BOUNCES, BK_SEED, BK_SKY, BK_EXCLUDE, BK_COUNT };
 
 /* Reads a "bake" object into b (already defaulted), setting has_ for each key present. */
 static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
@@ -470,6 +475,12 @@ static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
 				goto out;
 			b->rays = (uint32_t)n;
 			b->has_rays = true;
+			break;
+		case BK_FINAL_GATHER_RAYS:
+			if (read_int(c, v, "final_gather_rays", 1, 131072, &n))
+				goto out;
+			b->final_gather_rays = (uint32_t)n;
+			b->has_final_gather_rays = true;
 			break;
 		case BK_SPACING:
 			if (read_num(c, v, "surfel_spacing", 0, true, &b->surfel_spacing))

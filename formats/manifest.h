@@ -35,14 +35,16 @@ typedef struct kf_flags {
  * over the wad's settings, which merge over kiln's defaults (kf_bake_settings_defaults). */
 typedef struct kf_bake_settings {
 	uint32_t rays;            /* ray directions, default 512 */
+	uint32_t final_gather_rays; /* directions of the final gather at the volume's samples,
+	                              0 (the default) = 2 x rays */
 	double surfel_spacing;    /* metres between surfels, default 0.1 */
 	double margin;            /* metres the influence region extends beyond the box, default 2 */
-	uint32_t bounces;         /* surfel-only bounce passes before the final gather, default 4 */
+	uint32_t bounces;         /* surfel-only bounce passes before the final gather, default 8 */
 	uint64_t seed;            /* for the direction rotation and jitter, default 1 */
 	char *sky;                /* sky EXR path, relative to the manifest; NULL = none */
 	kf_loc sky_loc;
 	char **exclude_categories; uint32_t exclude_category_count; /* light categories left out */
-	bool has_rays, has_surfel_spacing, has_margin, has_bounces, has_seed, has_sky,
+	bool has_rays, has_final_gather_rays, has_surfel_spacing, has_margin, has_bounces, has_seed, has_sky,
 		has_exclude_categories;
 } kf_bake_settings;
 

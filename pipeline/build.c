@@ -167,16 +167,11 @@ static int bake_target(ctx *c, target *t, char *warn, kf_error *err)
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
 	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
-	kp_bake_options bo = {
-		.rays = vol->bake.rays,
-		.surfel_spacing = vol->bake.surfel_spacing,
-		.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE,
-		.seed = vol->bake.seed,
-		.threads = c->threads_per_bake,
-		.progress = on_progress,
-		.progress_user = &pr,
-		.cancel = c->opt->cancel,
-	};
+	kp_bake_options bo = kp_volume_bake_options(vol);
+	bo.threads = c->threads_per_bake;
+	bo.progress = on_progress;
+	bo.progress_user = &pr;
+	bo.cancel = c->opt->cancel;
 	/* gather, grid (uniform or variable resolution), bake, blend, encode: pipeline/volbake.h */
 	char (*kp)[4096] = malloc(((size_t)t->dep_count + 1) * sizeof *kp);
 	const char **kpp = malloc(((size_t)t->dep_count + 1) * sizeof *kpp);
@@ -413,7 +408,7 @@ static char *input_record(const ctx *c, const kp_index *ix, const target *t)
 		dids[k] = c->t[t->deps[k]].id;
 		dks[k] = c->t[t->deps[k]].key;
 	}
-	char *rec = kp_explain_record(c->w, ix, t->vol, dids, dks, t->dep_count);
+	char *rec = kp_explain_record(c->w, ix, t->vol, backend_name(c->opt), dids, dks, t->dep_count);
 	free(dids);
 	free(dks);
 	return rec;

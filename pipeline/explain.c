@@ -39,31 +39,16 @@ static void hex16(const kp_hash *h, char out[17])
 	out[16] = 0;
 }
 
-char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi,
+char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
 	const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count)
 {
 	const kp_volume *v = &w->volumes[vi];
 	sbuf lines = {0};
-	/* the same settings kp_volume_key_compute hashes */
-	sb_printf(&lines, "S baker %s\n", KP_BAKER_VERSION);
-	const double *m = v->def.transform.m;
-	sb_printf(&lines, "S transform %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
-		m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[12], m[13], m[14]);
-	sb_printf(&lines, "S priority %d\n", v->def.priority);
-	sb_printf(&lines, "S voxel_size %.17g\n", v->def.voxel_size);
-	sb_printf(&lines, "S memory_budget %llu\n", (unsigned long long)v->def.memory_budget);
-	sb_printf(&lines, "S variable_resolution %d\n", v->def.variable_resolution);
-	if (v->def.variable_resolution) {
-		sb_printf(&lines, "S indirection_cell %.17g\n", v->def.indirection_cell);
-		sb_printf(&lines, "S max_block %u\n", v->def.max_block);
-	}
-	sb_printf(&lines, "S compression %d\n", v->def.compression);
-	sb_printf(&lines, "S band0_full_float %d\n", v->def.band0_full_float);
-	sb_printf(&lines, "S rays %u\n", v->bake.rays);
-	sb_printf(&lines, "S surfel_spacing %.17g\n", v->bake.surfel_spacing);
-	sb_printf(&lines, "S margin %.17g\n", v->bake.margin);
-	sb_printf(&lines, "S bounces %u\n", v->bake.bounces);
-	sb_printf(&lines, "S seed %llu\n", (unsigned long long)v->bake.seed);
+	/* the settings, from the table kp_volume_key_compute hashes */
+	kp_key_field sf[KP_KEY_FIELD_MAX];
+	uint32_t nf = kp_volume_key_fields(w, vi, backend, sf);
+	for (uint32_t i = 0; i < nf; i++)
+		sb_printf(&lines, "S %s %s\n", sf[i].name, sf[i].text);
 	uint64_t *ins;
 	uint64_t n = kp_volume_inputs(w, ix, vi, &ins);
 	for (uint64_t i = 0; i < n; i++) {

@@ -17,8 +17,10 @@
 #include "index.h"
 #include "world.h"
 
-/* The record of volume vi (dep_ids/dep_keys: its higher-priority volumes). malloc'd text. */
-char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi,
+/* The record of volume vi baked by backend ("cpu", "vulkan"; dep_ids/dep_keys: its
+ * higher-priority volumes). The S lines are kp_volume_key_fields (pipeline/key.h). malloc'd
+ * text. */
+char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
 	const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count);
 
 /* What changed from old to new, one "  <what>\n" line each, grouped by object; old NULL

@@ -1,11 +1,14 @@
 /* key.c - volume keys. */
 #include "key.h"
 
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "gather.h"
 #include "varres.h"
+#include "volbake.h"
 
 kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in)
 {
@@ -62,36 +65,70 @@ uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, ui
 	return m;
 }
 
+/* ---- the settings fields ---- */
+
+typedef struct field_out { kp_key_field *f; uint32_t n; } field_out;
+
+static void put(field_out *o, const char *name, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void put(field_out *o, const char *name, const char *fmt, ...)
+{
+	if (o->n >= KP_KEY_FIELD_MAX)
+		return; /* the table below has fewer: test_key checks */
+	kp_key_field *f = &o->f[o->n++];
+	f->name = name;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(f->text, sizeof f->text, fmt, ap);
+	va_end(ap);
+}
+
+uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend, kp_key_field *out)
+{
+	const kp_volume *v = &w->volumes[vi];
+	field_out o = {out, 0};
+	/* everything authored that reaches the bake or the file format, and what made it */
+	put(&o, "baker", "%s", KP_BAKER_VERSION);
+	put(&o, "backend", "%s", backend);
+	put(&o, "wad", "%s", w->wads[v->wad].name);
+	put(&o, "name", "%s", v->name);
+	const double *m = v->def.transform.m;
+	put(&o, "transform", "%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g",
+		m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[12], m[13], m[14]);
+	put(&o, "priority", "%d", v->def.priority);
+	put(&o, "voxel_size", "%.17g", v->def.voxel_size);
+	put(&o, "memory_budget", "%llu", (unsigned long long)v->def.memory_budget);
+	put(&o, "variable_resolution", "%d", v->def.variable_resolution);
+	if (v->def.variable_resolution) { /* what only variable resolution reads */
+		put(&o, "varres_layout", "%s", KP_VARRES_LAYOUT_VERSION);
+		put(&o, "indirection_cell", "%.17g", v->def.indirection_cell);
+		put(&o, "max_block", "%u", v->def.max_block);
+	}
+	put(&o, "compression", "%d", v->def.compression);
+	put(&o, "band0_full_float", "%d", v->def.band0_full_float);
+	kp_bake_options bo = kp_volume_bake_options(v);
+	put(&o, "rays", "%u", bo.rays);
+	/* the count the baker uses (bake.h: 0 = KP_RESOLVE_RAYS_MUL x rays) */
+	put(&o, "final_gather_rays", "%llu", (unsigned long long)(bo.resolve_rays ? bo.resolve_rays :
+		(uint64_t)bo.rays * KP_RESOLVE_RAYS_MUL));
+	put(&o, "surfel_spacing", "%.17g", v->bake.surfel_spacing);
+	put(&o, "margin", "%.17g", v->bake.margin);
+	put(&o, "bounces", "%u", v->bake.bounces);
+	put(&o, "seed", "%llu", (unsigned long long)v->bake.seed);
+	/* exclude_categories reach the key through the light set; the sky does not at all */
+	return o.n;
+}
+
 void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
 	const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
 {
 	memset(out, 0, sizeof *out);
 	const kp_volume *v = &w->volumes[vi];
-	/* settings: everything authored that reaches the bake or the file format */
+	kp_key_field f[KP_KEY_FIELD_MAX];
+	uint32_t nf = kp_volume_key_fields(w, vi, backend, f);
 	kp_hasher h;
 	kp_hasher_init(&h);
-	kp_hasher_str(&h, "baker", KP_BAKER_VERSION);
-	kp_hasher_str(&h, "backend", backend);
-	kp_hasher_str(&h, "wad", w->wads[v->wad].name);
-	kp_hasher_str(&h, "name", v->name);
-	kp_hasher_field(&h, "transform", v->def.transform.m, sizeof v->def.transform.m);
-	kp_hasher_u64(&h, "priority", (uint64_t)(int64_t)v->def.priority);
-	kp_hasher_f64(&h, "voxel_size", v->def.voxel_size);
-	kp_hasher_u64(&h, "budget", v->def.memory_budget);
-	kp_hasher_u64(&h, "varres", v->def.variable_resolution);
-	if (v->def.variable_resolution) { /* what only variable resolution reads */
-		kp_hasher_str(&h, "varres_layout", KP_VARRES_LAYOUT_VERSION);
-		kp_hasher_f64(&h, "indirection_cell", v->def.indirection_cell);
-		kp_hasher_u64(&h, "max_block", v->def.max_block);
-	}
-	kp_hasher_u64(&h, "compression", v->def.compression);
-	kp_hasher_u64(&h, "band0_float", v->def.band0_full_float);
-	kp_hasher_u64(&h, "rays", v->bake.rays);
-	kp_hasher_f64(&h, "spacing", v->bake.surfel_spacing);
-	kp_hasher_f64(&h, "margin", v->bake.margin);
-	kp_hasher_u64(&h, "bounces", v->bake.bounces);
-	kp_hasher_u64(&h, "seed", v->bake.seed);
-	/* exclude_categories reach the key through the light set; the sky does not at all */
+	for (uint32_t i = 0; i < nf; i++)
+		kp_hasher_str(&h, f[i].name, f[i].text);
 	out->settings = kp_hasher_final(&h);
 
 	uint64_t *ins;

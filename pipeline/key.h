@@ -31,6 +31,21 @@ kp_hash kp_light_entry_hash(const kp_light *l);
  * index): *out malloc'd, returns the count. */
 uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, uint64_t **out);
 
+/* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
+ * hashes each field's name and text, and --explain's record (pipeline/explain.h) prints them
+ * as "S <name> <text>", so the key and the explanation cannot drift apart. The text is exact
+ * (integers in decimal, numbers as %.17g, which reads back to the same double). A field that
+ * does not apply to the volume (variable resolution's on a uniform volume) is left out. */
+enum { KP_KEY_FIELD_MAX = 32, KP_KEY_TEXT_MAX = 512 };
+typedef struct kp_key_field {
+	const char *name;            /* "rays", "final_gather_rays", "backend", ... */
+	char text[KP_KEY_TEXT_MAX];
+} kp_key_field;
+
+/* Fills out (KP_KEY_FIELD_MAX entries) with volume vi's settings fields for backend ("cpu",
+ * "vulkan"), returns the count. */
+uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend, kp_key_field *out);
+
 typedef struct kp_key_part {
 	const char *what;   /* "settings", "instances", "lights", "volume <id>" */
 	kp_hash hash;

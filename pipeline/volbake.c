@@ -21,6 +21,18 @@ static int fail_oom(kf_error *err, const char *what)
 	return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", what);
 }
 
+kp_bake_options kp_volume_bake_options(const kp_volume *v)
+{
+	kp_bake_options o = {
+		.rays = v->bake.rays,
+		.resolve_rays = v->bake.final_gather_rays,
+		.surfel_spacing = v->bake.surfel_spacing,
+		.bounces = v->bake.bounces ? v->bake.bounces : KP_BOUNCES_NONE,
+		.seed = v->bake.seed,
+	};
+	return o;
+}
+
 int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
 	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
 	const kp_hash *key, kp_volume_bake *out, kf_error *err)

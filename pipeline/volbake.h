@@ -56,6 +56,12 @@ typedef struct kp_volume_bake {
 	uint64_t seam_samples; /* layout 1: samples the seam fixup changed */
 } kp_volume_bake;
 
+/* The bake options volume v's settings give (rays, final gather directions, surfel spacing,
+ * bounces, seed; the manifest's defaults are already merged in, its bounces 0 becomes
+ * KP_BOUNCES_NONE); threads, progress and cancel are left 0 for the caller. The one place a
+ * volume's settings become a bake's options. */
+kp_bake_options kp_volume_bake_options(const kp_volume *v);
+
 /* Bakes volume vi of w (ix its index) with bake and options bo (rays etc. as the caller
  * chose), blends it with the containers at blend_paths (its higher-priority overlapping
  * volumes, kp_volume_deps order; count may be 0) and encodes it with key. 0, or -1 with err

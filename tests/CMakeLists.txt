@@ -23,6 +23,7 @@ endfunction()
 # tests: manifest
 kiln_unit_test(test_json test_json.c)
 kiln_unit_test(test_manifest test_manifest.c)
+kiln_unit_test(test_key test_key.c)
 option(KILN_FUZZ "Build the libFuzzer harnesses in tests/fuzz (clang only; not run by ctest)" OFF)
 if(KILN_FUZZ)
   if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")

@@ -68,6 +68,7 @@ static void check_mat(const kf_mat4 *got, const kf_mat4 *want, const char *what)
 static void check_defaults(const kf_bake_settings *b)
 {
 	CHECK(b->rays == 512 && b->bounces == 8 && b->seed == 1);
+	CHECK(b->final_gather_rays == 0 && !b->has_final_gather_rays); /* 0: 2 x rays */
 	CHECK(b->surfel_spacing == 0.1 && b->margin == 2.0);
 	CHECK(b->sky == NULL && b->exclude_categories == NULL && b->exclude_category_count == 0);
 	CHECK(!b->has_rays && !b->has_surfel_spacing && !b->has_margin && !b->has_bounces &&
@@ -152,7 +153,8 @@ static void make_full_text(void)
 		"     \"bake\": {\"rays\": 256, \"margin\": 1.5, \"sky\": \"sky/night.exr\"}},\n"
 		"    {\"name\": \"cave\", \"memory_budget_mib\": 2.5}\n"
 		"  ],\n"
-		"  \"bake\": {\"rays\": 1024, \"surfel_spacing\": 0.05, \"margin\": 3, \"bounces\": 2,\n"
+		"  \"bake\": {\"rays\": 1024, \"final_gather_rays\": 3000, \"surfel_spacing\": 0.05, \"margin\": 3,\n"
+		"           \"bounces\": 2,\n"
 		"           \"seed\": 9007199254740993, \"sky\": \"sky/day.exr\",\n"
 		"           \"exclude_categories\": [\"fx\", \"cinematic\"]},\n"
 		"  \"allow_outside_root\": true\n"
@@ -227,6 +229,7 @@ static void test_full(void)
 
 	const kf_bake_settings *b = &m.bake;
 	CHECK(b->rays == 1024 && b->surfel_spacing == 0.05 && b->margin == 3.0 && b->bounces == 2);
+	CHECK(b->final_gather_rays == 3000 && b->has_final_gather_rays);
 	CHECK(b->seed == UINT64_C(9007199254740993)); /* beyond double precision: kept exact */
 	CHECK(b->sky && !strcmp(b->sky, "sky/day.exr"));
 	LOC_IS(b->sky_loc, text, NULL, "\"sky/day.exr\"");
@@ -243,6 +246,7 @@ static void test_full(void)
 	kf_bake_settings_merge(&s, &v->bake);
 	CHECK(s.rays == 256 && s.margin == 1.5);                 /* the volume's */
 	CHECK(s.surfel_spacing == 0.05 && s.bounces == 2);       /* the wad's */
+	CHECK(s.final_gather_rays == 3000);                      /* the wad's, though rays is the volume's */
 	CHECK(s.seed == UINT64_C(9007199254740993));
 	CHECK(s.sky && !strcmp(s.sky, "sky/night.exr") && s.sky != v->bake.sky);
 	CHECK(s.sky_loc.line == v->bake.sky_loc.line);
@@ -349,6 +353,10 @@ static void test_rejects(void)
 		"w.wad.json:4:20: 'rays' must be in 1..65536, got 0", "");
 	reject(HEAD "  \"bake\": {\"rays\": 65537}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:20: 'rays' must be in 1..65536, got 65537", "");
+	reject(HEAD "  \"bake\": {\"final_gather_rays\": 0}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 0", "");
+	reject(HEAD "  \"bake\": {\"final_gather_rays\": 131073}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 131073", "");
 	reject(HEAD "  \"bake\": {\"bounces\": 65}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:23: 'bounces' must be in 0..64, got 65", "");
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"max_block\": 4}]\n}", KF_ERR_SCHEMA,

@@ -64,8 +64,9 @@ int main(void)
 	for (int var = 0; var < 2; var++) {
 		vol->def.memory_budget = budget;
 		vol->def.variable_resolution = var;
-		kp_bake_options bo = {.rays = 256, .surfel_spacing = vol->bake.surfel_spacing,
-			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+		kp_bake_options bo = kp_volume_bake_options(vol);
+		bo.rays = 256;
+		bo.resolve_rays = 0; /* 2 x the rays chosen here */
 		kp_hash key = {{0}};
 		kp_volume_bake vb;
 		rc = kp_volume_bake_run(&w, &ix, v, kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err);

@@ -2,7 +2,7 @@
 # What must not rebake: a light moved between places that do not reach a volume (only the
 # volume it leaves rebakes); a new sky (nothing rebakes, sky.json changes); a renamed file
 # with the same content. What must: a bake setting rebakes the volumes it applies to, and so
-# does a variable-resolution setting.
+# does a variable-resolution setting, the final gather's directions and the backend.
 . "$(dirname "$0")/lib.sh"
 make_world
 cp "$KILN_SOURCE_DIR/manifests/sky/sky_day.exr" day.exr
@@ -43,6 +43,16 @@ grep -q '"rays": 24' world.wad.json || fail "test setup: sed did not apply"
 build_ok --explain world.wad.json
 check_rebaked w/b
 grep -q 'setting rays: 16 -> 24' "$EVENTS" || fail "--explain does not name the setting"
+# the final gather's directions: 2 x rays until authored, then what is written
+sed -i 's|"bake": {"rays": 24}|"bake": {"rays": 24, "final_gather_rays": 96}|' world.wad.json
+grep -q '"final_gather_rays": 96' world.wad.json || fail "test setup: sed did not apply"
+build_ok --explain world.wad.json
+check_rebaked w/b
+grep -q 'setting final_gather_rays: 48 -> 96' "$EVENTS" || fail "--explain does not name final_gather_rays"
+# the backend is in the key, and -n --explain says so (vulkan need not be present: nothing bakes)
+kiln build -n --explain --device vulkan world.wad.json > dry.txt
+grep -q "would build w/a (key changed)" dry.txt || fail "-n --device vulkan does not rebuild w/a"
+grep -q "setting backend: cpu -> vulkan" dry.txt || fail "-n --explain does not name the backend: $(cat dry.txt)"
 # a wad-wide setting rebakes the others (b overrides rays, not bounces)
 sed -i 's|"bounces": 1|"bounces": 2|' world.wad.json
 build_ok world.wad.json

@@ -1,0 +1,198 @@
+/* test_key.c - the volume key's settings table (pipeline/key.h kp_volume_key_fields) against
+ * the key and --explain: for every field the table holds, changing that one input changes the
+ * key and the explanation names the field ("setting rays: 512 -> 513"); a field the test does
+ * not know how to change fails the test, so a new field comes with its check. Also: the key
+ * does not move when nothing does, the backend is in it, and the fields of variable
+ * resolution are there only for variable-resolution volumes. */
+#include <math.h>
+
+#include "pipeline/explain.h"
+#include "pipeline/key.h"
+#include "pipeline/varres.h"
+#include "pipeline/world.h"
+#include "sample_world.h"
+#include "test.h"
+
+typedef struct probe {
+	const kp_world *w;
+	const kp_index *ix;
+	uint32_t v;
+} probe;
+
+static void key_and_record(const probe *p, const char *backend, kp_hash *key, char **rec)
+{
+	kp_volume_key k;
+	kp_volume_key_compute(p->w, p->ix, p->v, backend, NULL, 0, &k);
+	*key = k.key;
+	*rec = kp_explain_record(p->w, p->ix, p->v, backend, NULL, NULL, 0);
+}
+
+/* Changes (dir +1) or restores (dir -1) the input behind field name of volume v; false if
+ * the test does not know the field. */
+static bool poke(kp_world *w, uint32_t v, const char *name, int dir, const char **backend)
+{
+	kp_volume *vol = &w->volumes[v];
+	static char *saved;
+	if (strcmp(name, "backend") == 0) {
+		*backend = dir > 0 ? "vulkan" : "cpu";
+	} else if (strcmp(name, "wad") == 0 || strcmp(name, "name") == 0) {
+		char **s = strcmp(name, "wad") == 0 ? &w->wads[vol->wad].name : &vol->name;
+		static char other[] = "renamed";
+		if (dir > 0) {
+			saved = *s;
+			*s = other;
+		} else {
+			*s = saved;
+		}
+	} else if (strcmp(name, "transform") == 0) {
+		vol->def.transform.m[13] += dir * 0.25;
+	} else if (strcmp(name, "priority") == 0) {
+		vol->def.priority += dir;
+	} else if (strcmp(name, "voxel_size") == 0) {
+		vol->def.voxel_size *= dir > 0 ? 1.5 : 1 / 1.5;
+	} else if (strcmp(name, "memory_budget") == 0) {
+		vol->def.memory_budget += (uint64_t)(int64_t)dir * 4096;
+	} else if (strcmp(name, "variable_resolution") == 0) {
+		vol->def.variable_resolution = !vol->def.variable_resolution;
+	} else if (strcmp(name, "indirection_cell") == 0) {
+		vol->def.indirection_cell += dir * 1.0;
+	} else if (strcmp(name, "max_block") == 0) {
+		vol->def.max_block = vol->def.max_block == 9 ? 5 : 9;
+	} else if (strcmp(name, "compression") == 0) {
+		vol->def.compression = !vol->def.compression;
+	} else if (strcmp(name, "band0_full_float") == 0) {
+		vol->def.band0_full_float = !vol->def.band0_full_float;
+	} else if (strcmp(name, "rays") == 0) {
+		vol->bake.rays += (uint32_t)dir;
+	} else if (strcmp(name, "final_gather_rays") == 0) {
+		/* 0 means 2 x rays: set it explicitly to another count and back */
+		static uint32_t was;
+		if (dir > 0) {
+			was = vol->bake.final_gather_rays;
+			vol->bake.final_gather_rays = (was ? was : 2 * vol->bake.rays) + 64;
+		} else {
+			vol->bake.final_gather_rays = was;
+		}
+	} else if (strcmp(name, "surfel_spacing") == 0) {
+		vol->bake.surfel_spacing *= dir > 0 ? 0.5 : 2.0;
+	} else if (strcmp(name, "margin") == 0) {
+		vol->bake.margin += dir * 0.5;
+	} else if (strcmp(name, "bounces") == 0) {
+		vol->bake.bounces += (uint32_t)dir;
+	} else if (strcmp(name, "seed") == 0) {
+		vol->bake.seed += (uint64_t)(int64_t)dir;
+	} else {
+		return false;
+	}
+	return true;
+}
+
+/* Fields that are kiln's own constants, not inputs: present with their value. */
+static bool constant_field(const kp_key_field *f)
+{
+	if (strcmp(f->name, "baker") == 0)
+		return strcmp(f->text, KP_BAKER_VERSION) == 0;
+	if (strcmp(f->name, "varres_layout") == 0)
+		return strcmp(f->text, KP_VARRES_LAYOUT_VERSION) == 0;
+	return false;
+}
+
+/* every input poke() changes: each must be in the table (where it applies), so dropping one
+ * from the key fails here */
+static const char *const known[] = {"backend", "wad", "name", "transform", "priority", "voxel_size",
+	"memory_budget", "variable_resolution", "indirection_cell", "max_block", "compression",
+	"band0_full_float", "rays", "final_gather_rays", "surfel_spacing", "margin", "bounces", "seed",
+	"baker", "varres_layout"};
+
+static bool has_field(const kp_key_field *f, uint32_t n, const char *name)
+{
+	for (uint32_t i = 0; i < n; i++)
+		if (strcmp(f[i].name, name) == 0)
+			return true;
+	return false;
+}
+
+int main(void)
+{
+	kp_world w;
+	kp_index ix;
+	REQUIRE(kp_load_sample_world("test_key", getenv("KILN_SOURCE_DIR"), &w, &ix) == 0);
+	uint32_t checked = 0, varres_seen = 0, uniform_seen = 0;
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		probe p = {&w, &ix, v};
+		kp_key_field f[KP_KEY_FIELD_MAX];
+		uint32_t nf = kp_volume_key_fields(&w, v, "cpu", f);
+		CHECK(nf > 10 && nf < KP_KEY_FIELD_MAX);
+		bool vr = w.volumes[v].def.variable_resolution;
+		varres_seen += vr;
+		uniform_seen += !vr;
+		CHECKF(has_field(f, nf, "indirection_cell") == vr && has_field(f, nf, "max_block") == vr &&
+			has_field(f, nf, "varres_layout") == vr, "%s: variable resolution's fields", w.volumes[v].name);
+		for (size_t i = 0; i < sizeof known / sizeof *known; i++) {
+			bool varres_only = strcmp(known[i], "indirection_cell") == 0 ||
+				strcmp(known[i], "max_block") == 0 || strcmp(known[i], "varres_layout") == 0;
+			if (vr || !varres_only)
+				CHECKF(has_field(f, nf, known[i]), "%s: the key lacks %s", w.volumes[v].name, known[i]);
+		}
+		for (uint32_t i = 0; i < nf; i++)
+			for (uint32_t k = i + 1; k < nf; k++)
+				CHECKF(strcmp(f[i].name, f[k].name) != 0, "field %s twice", f[i].name);
+
+		kp_hash k0, k1;
+		char *r0, *r1;
+		key_and_record(&p, "cpu", &k0, &r0);
+		/* the same inputs, the same key and record */
+		key_and_record(&p, "cpu", &k1, &r1);
+		CHECK(memcmp(k0.b, k1.b, 32) == 0 && strcmp(r0, r1) == 0);
+		free(r1);
+		/* every S line of the record is a field of the table, with its text */
+		for (uint32_t i = 0; i < nf; i++) {
+			char line[KP_KEY_TEXT_MAX + 64];
+			snprintf(line, sizeof line, "S %s %s\n", f[i].name, f[i].text);
+			CHECKF(strstr(r0, line) != NULL, "record lacks \"%.*s\"", (int)strlen(line) - 1, line);
+		}
+		uint32_t s_lines = 0;
+		for (const char *q = r0; q && *q; q = strchr(q, '\n') ? strchr(q, '\n') + 1 : NULL)
+			s_lines += q[0] == 'S' && q[1] == ' ';
+		CHECKF(s_lines == nf, "%u S lines for %u fields", s_lines, nf);
+
+		for (uint32_t i = 0; i < nf; i++) {
+			if (constant_field(&f[i]))
+				continue;
+			const char *backend = "cpu";
+			char name[64];
+			snprintf(name, sizeof name, "%s", f[i].name);
+			if (!poke(&w, v, name, +1, &backend)) {
+				CHECKF(false, "field %s: the test cannot change it; add it to poke()", name);
+				continue;
+			}
+			key_and_record(&p, backend, &k1, &r1);
+			CHECKF(memcmp(k0.b, k1.b, 32) != 0, "%s: changing %s keeps the key", w.volumes[v].name, name);
+			char *why = kp_explain_diff(r0, r1);
+			char want[96];
+			snprintf(want, sizeof want, "setting %s:", name);
+			CHECKF(strstr(why, want) != NULL, "%s: changing %s explained as:\n%s", w.volumes[v].name, name, why);
+			free(why);
+			free(r1);
+			poke(&w, v, name, -1, &backend);
+			/* restored: the key is back */
+			key_and_record(&p, "cpu", &k1, &r1);
+			CHECKF(memcmp(k0.b, k1.b, 32) == 0, "%s: %s not restored", w.volumes[v].name, name);
+			free(r1);
+			checked++;
+		}
+		/* final_gather_rays follows rays while it is left at its default */
+		if (w.volumes[v].bake.final_gather_rays == 0) {
+			uint32_t n2 = kp_volume_key_fields(&w, v, "cpu", f);
+			for (uint32_t i = 0; i < n2; i++)
+				if (strcmp(f[i].name, "final_gather_rays") == 0)
+					CHECK((uint64_t)strtoull(f[i].text, NULL, 10) == 2ull * w.volumes[v].bake.rays);
+		}
+		free(r0);
+	}
+	CHECK(varres_seen > 0 && uniform_seen > 0);
+	printf("%u field changes checked over %u volumes\n", checked, w.volume_count);
+	kp_index_free(&ix);
+	kp_world_free(&w);
+	return test_finish();
+}
