@@ -769,7 +769,10 @@ def manifests():
         ],
         "gi_volumes": [
             vol("interior", INTERIOR, priority=10, voxel_size=0.5, memory_budget=4194304,
-                variable_resolution=True, compression=True),
+                variable_resolution=True, compression=True,
+                # its one lamp's bounce: the final gather needs more than 2 x 512 directions
+                # for 3% of the path tracer (2.6% with 1536, 3.35% with the default 1024)
+                bake={"final_gather_rays": 1536}),
             vol("porch", PORCH, priority=5, voxel_size=0.5, variable_resolution=False,
                 bake={"rays": 256}),
         ],

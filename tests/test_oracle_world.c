@@ -1,7 +1,7 @@
 /* test_oracle_world.c - the CPU baker against the oracle path tracer on the sample world's GI
  * volumes (manifests/: the house and the ground tessellated), with each volume's own settings
- * (512 directions) and the metric of tests/oracle/compare.h: band 0 within 3% (the interior
- * 3.5%) and band 1 within 10% relative RMS, for RGB and A.
+ * (their directions and final gather directions) and the metric of tests/oracle/compare.h:
+ * band 0 within 3% and band 1 within 10% relative RMS, for RGB and A.
  *
  * Probe points: a deterministic subset of each volume's voxel centres at least 0.3 m from
  * every triangle of its bake scene and not inside geometry (kp_pick_probes; the clearing's
@@ -13,6 +13,7 @@
 #include "oracle/pathtracer.h"
 #include "pipeline/gather.h"
 #include "pipeline/index.h"
+#include "pipeline/volbake.h"
 #include "pipeline/world.h"
 #include "sample_world.h"
 #include "test.h"
@@ -45,28 +46,27 @@ int main(void)
 		free(all);
 		float *kiln = calloc((size_t)n * 16, sizeof(float)), *ora = calloc((size_t)n * 16, sizeof(float));
 		float *se = calloc((size_t)n * 16, sizeof(float));
-		kp_bake_options bo = {.rays = vol->bake.rays, .surfel_spacing = vol->bake.surfel_spacing,
-			.bounces = vol->bake.bounces ? vol->bake.bounces : KP_BOUNCES_NONE, .seed = vol->bake.seed};
+		kp_bake_options bo = kp_volume_bake_options(vol);
 		kp_bake_stats st = {0};
 		rc = kp_bake_cpu(&scene, pts, n, &bo, kiln, &st, &err);
 		CHECKF(rc == 0, "bake: %s", err.msg);
-		/* 131072 directions: the interior's band 1 (a small bright lamp) needs them for the
-		 * oracle's own noise to stay under a fifth of the bound */
-		kp_oracle_options oo = {.samples = 131072, .seed = 99, .std_error = se};
+		/* the oracle's own noise stays under a fifth of the bound: 131072 directions, and
+		 * twice that in the interior, lit mostly by a small lamp's bounce (0.68% with 131072) */
+		bool interior = strcmp(vol->name, "interior") == 0;
+		kp_oracle_options oo = {.samples = interior ? 262144 : 131072, .seed = 99, .std_error = se};
 		int ro = kp_oracle_sh(&scene, pts, n, &oo, ora, &err);
 		CHECKF(ro == 0, "oracle: %s", err.msg);
 		if (rc == 0 && ro == 0) {
 			kp_compare cmp;
 			kp_compare_sh(kiln, ora, se, n, &cmp);
-			printf("%s/%s: %u probes, %u triangles, %llu surfels, %u directions, bake %.2f s\n",
-				w.wads[vol->wad].name, vol->name, n, scene.tri_count, (unsigned long long)st.surfels,
-				bo.rays, st.seconds);
-			/* band 0 within 3% (the house interior 3.5%: measured 3.35%, its small point
-			 * light's bounce light needs more final-gather directions than the default
-			 * 2 x rays: 2.0% at 4 x), band 1 within 10% */
-			bool interior = strcmp(vol->name, "interior") == 0;
-			const double b0 = interior ? 0.035 : 0.03;
-			const double bound[KP_CMP_COUNT] = {b0, 0.10, b0, 0.10};
+			printf("%s/%s: %u probes, %u triangles, %llu surfels, %u directions (final gather %u), "
+				"bake %.2f s\n", w.wads[vol->wad].name, vol->name, n, scene.tri_count,
+				(unsigned long long)st.surfels, bo.rays, bo.resolve_rays ? bo.resolve_rays : 2 * bo.rays,
+				st.seconds);
+			/* band 0 within 3%, band 1 within 10% (the interior at its manifest's 1536
+			 * final gather directions: its small lamp's bounce light needs more than the
+			 * default 2 x 512, which give 3.35%) */
+			const double bound[KP_CMP_COUNT] = {0.03, 0.10, 0.03, 0.10};
 			for (int k = 0; k < KP_CMP_COUNT; k++) {
 				printf("  %-10s rel RMS %6.2f%% (bound %4.1f%%, oracle noise %.2f%%)\n", kp_compare_label[k],
 					100 * cmp.rel[k], 100 * bound[k], 100 * cmp.noise[k]);
