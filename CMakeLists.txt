@@ -27,7 +27,6 @@ find_package(draco REQUIRED)
 find_package(OpenSSL REQUIRED)
 pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
 pkg_check_modules(OPENEXR REQUIRED IMPORTED_TARGET OpenEXR)
-pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
 
 # ---- formats/: readers and writers; includes nothing of pipeline/ ----
@@ -92,7 +91,7 @@ list(APPEND KILN_PIPELINE_SOURCES pipeline/validity.c)
 # --- end ---
 add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
 target_include_directories(kilnlib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgConfig::ZSTD
+target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR
   PkgConfig::PNG OpenSSL::Crypto draco::draco Threads::Threads m)
 # pipeline: bake (Vulkan shaders, embedded SPIR-V)
 include(cmake/shaders.cmake)

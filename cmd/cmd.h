@@ -44,8 +44,9 @@ bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
 int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const char *help,
 	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user);
 
-/* Loads the world named by wa (default: every *.wad.json named, or manifests/world.wad.json
- * is NOT assumed: at least one is required). Prints warnings. Returns 0 or an exit code. */
+/* Loads the world of the wad manifests wa names (kc_parse_world_args has made sure there is
+ * at least one; no default wad is assumed) and prints its warnings to stderr. Returns 0, or
+ * the exit code of the error it has reported (*w is then freed). */
 int kc_load_world(const kc_world_args *wa, kp_world *w);
 
 /* True when s is "-h" or "--help". */

@@ -77,6 +77,8 @@ typedef struct kp_bake_scene {
 } kp_bake_scene;
 
 typedef struct kp_bake_options {
+	/* an option left 0 takes the manifest's default (formats/manifest.h
+	 * kf_bake_settings_defaults) */
 	uint32_t rays;           /* ray directions (each also gives its opposite), 0 = 512 */
 	uint32_t resolve_rays;   /* directions of the final gather at the points, 0 = 2 x rays
 	                            (KP_RESOLVE_RAYS_MUL): the bounce passes' directions, whose

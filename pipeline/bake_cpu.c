@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../formats/manifest.h"
 #include "bake_threads.h"
 #include "bvh.h"
 #include "direct.h"
@@ -24,8 +25,8 @@
 #include "sh.h"
 #include "surfel.h"
 
-enum { DEFAULT_RAYS = 512, DEFAULT_BOUNCES = 8, MAX_RAYS = 1u << 20, CACHED_BATCH = 32 };
-static const double DEFAULT_SPACING = 0.1;
+/* the defaults of an unset option are the manifest's (kf_bake_settings_defaults): one source */
+enum { MAX_RAYS = 1u << 20, CACHED_BATCH = 32 };
 static const uint64_t DEFAULT_LINK_BUDGET = 512ull << 20;
 
 typedef struct bake {
@@ -327,10 +328,12 @@ int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t 
 	if (!(r->lo.x <= r->hi.x && r->lo.y <= r->hi.y && r->lo.z <= r->hi.z) ||
 		!isfinite(r->lo.x + r->lo.y + r->lo.z + r->hi.x + r->hi.y + r->hi.z))
 		return kf_fail(err, KF_ERR_SCHEMA, "bake region is empty or not finite");
-	*spacing = opt->surfel_spacing > 0 ? opt->surfel_spacing : DEFAULT_SPACING;
+	kf_bake_settings def;
+	kf_bake_settings_defaults(&def);
+	*spacing = opt->surfel_spacing > 0 ? opt->surfel_spacing : def.surfel_spacing;
 	if (!isfinite(*spacing))
 		return kf_fail(err, KF_ERR_SCHEMA, "surfel spacing is not finite");
-	*rays = opt->rays ? opt->rays : DEFAULT_RAYS;
+	*rays = opt->rays ? opt->rays : def.rays;
 	if (*rays > MAX_RAYS)
 		return kf_fail(err, KF_ERR_LIMIT, "%u ray directions: at most %u", *rays, MAX_RAYS);
 	uint64_t rr = opt->resolve_rays ? opt->resolve_rays : (uint64_t)*rays * KP_RESOLVE_RAYS_MUL;
@@ -338,7 +341,7 @@ int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t 
 		return kf_fail(err, KF_ERR_LIMIT, "%llu final gather directions: at most %u",
 			(unsigned long long)rr, MAX_RAYS * KP_RESOLVE_RAYS_MUL);
 	*resolve_rays = (uint32_t)rr;
-	*bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : DEFAULT_BOUNCES;
+	*bounces = opt->bounces == KP_BOUNCES_NONE ? 0 : opt->bounces ? opt->bounces : def.bounces;
 	for (uint32_t p = 0; p < point_count; p++)
 		if (!isfinite(points[p * 3] + points[p * 3 + 1] + points[p * 3 + 2]))
 			return kf_fail(err, KF_ERR_SCHEMA, "bake point %u is not finite", p);

@@ -9,7 +9,6 @@ pkgs=(
   libdraco-dev                                   # KHR_draco_mesh_compression
   libopenexr-dev                                 # sky EXR input and EXR debug slices (C API)
   libssl-dev                                     # SHA-256 (libcrypto) for keys and the cache
-  libzstd-dev                                    # compression of cache entries
   libpng-dev                                     # PNG debug images
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # Vulkan baker
   libembree-dev                                  # the independent path tracer (tests, bench)

@@ -72,23 +72,18 @@ kiln_unit_test(test_validity test_validity.c)
 kiln_unit_test(test_varres_world test_varres_world.c oracle/pathtracer.c oracle/compare.c)
 target_link_libraries(test_varres_world PRIVATE embree)
 # --- end ---
-find_package(Vulkan)
-find_program(KILN_GLSLANG glslangValidator)
-if(Vulkan_FOUND AND KILN_GLSLANG)
-  add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
-    COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1 -I${PROJECT_SOURCE_DIR}/shaders
-      --vn gi_sample_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
-      ${CMAKE_CURRENT_SOURCE_DIR}/glsl_sampler_test.comp
-    DEPENDS glsl_sampler_test.comp ${PROJECT_SOURCE_DIR}/shaders/gi_sample.glsl
-    COMMENT "SPIR-V of shaders/gi_sample.glsl's test")
-  kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h)
-  target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-  target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
-  set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT
-    "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
-else()
-  add_test(NAME test_glsl_sampler COMMAND sh -c "echo 'test_glsl_sampler: Vulkan headers or glslangValidator not found'; exit 1")
-endif()
+# Vulkan and glslangValidator are required by the build (cmake/shaders.cmake)
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
+  COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1 -I${PROJECT_SOURCE_DIR}/shaders
+    --vn gi_sample_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
+    ${CMAKE_CURRENT_SOURCE_DIR}/glsl_sampler_test.comp
+  DEPENDS glsl_sampler_test.comp ${PROJECT_SOURCE_DIR}/shaders/gi_sample.glsl
+  COMMENT "SPIR-V of shaders/gi_sample.glsl's test")
+kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h)
+target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
+set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT
+  "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
 # tests: build
 file(GLOB KILN_SCENARIO_TESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/scenario/t[0-9][0-9][0-9][0-9]-*.sh)

@@ -353,7 +353,10 @@ static void cancellation(void)
 
 /* ---- timing figure for the report (not asserted) ---- */
 
-static void furnace_timing(void)
+/* The furnace at the default bounces with 512 points on a 0.5 m lattice and 5 cm surfels
+ * (10 cm under the sanitizers): every point's irradiance for the six axis normals within 0.5%
+ * of pi Le/(1-a) and no sky; prints the time (not under the sanitizers). */
+static void furnace_lattice(void)
 {
 	kp_bake_scene s = { 0 };
 	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1, 1, 1, false);
@@ -366,13 +369,30 @@ static void furnace_timing(void)
 		pts[i * 3 + 1] = -1.75 + 0.5 * (i / 8 % 8);
 		pts[i * 3 + 2] = -1.75 + 0.5 * (i / 64);
 	}
-	kp_bake_options o = { .rays = 512, .surfel_spacing = 0.05, .threads = 2 };
+	kp_bake_options o = { .rays = 512, .surfel_spacing = bs_sanitized() ? 0.1 : 0.05, .threads = 2 };
 	kp_bake_stats st;
 	float *sh = bake(&s, pts, 512, &o, NULL, &st);
-	printf("timing: furnace 4 m box, 5 cm surfels, %llu surfels, %llu directions, %u bounces, %llu points, "
-		"2 threads: %.2f s (%.1f M surfel-direction updates/s)\n", (unsigned long long)st.surfels,
-		(unsigned long long)st.directions, 4u, (unsigned long long)st.points, st.seconds,
-		st.surfel_direction_updates / st.seconds * 1e-6);
+	const double normals[6][3] = { { 1, 0, 0 }, { -1, 0, 0 }, { 0, 1, 0 }, { 0, -1, 0 }, { 0, 0, 1 }, { 0, 0, -1 } };
+	double worst = 0, worst_a = 0;
+	for (uint32_t p = 0; p < 512; p++) {
+		for (int ch = 0; ch < 3; ch++)
+			for (int k = 0; k < 6; k++)
+				worst = fmax(worst, fabs(kp_sh_irradiance(sh + p * 16, ch, normals[k]) / (2 * M_PI) - 1));
+		worst_a = fmax(worst_a, fabs(sh[p * 16 + 3]) / sqrt(M_PI));
+	}
+	/* the passes the baker ran: updates = surfels x directions x passes */
+	uint64_t passes = st.surfels && st.directions ? st.surfel_direction_updates / (st.surfels * st.directions) : 0;
+	printf("furnace lattice: 4 m box, %.0f cm surfels, %llu surfels, %llu directions, %llu bounce passes, "
+		"%llu points, 2 threads: worst irradiance error %.4f%%, A/sqrt(pi) %.5f",
+		100 * o.surfel_spacing, (unsigned long long)st.surfels, (unsigned long long)st.directions, (unsigned long long)passes,
+		(unsigned long long)st.points, 100 * worst, worst_a);
+	if (!bs_sanitized())
+		printf(", %.2f s (%.1f M surfel-direction updates/s)", st.seconds,
+			st.surfel_direction_updates / st.seconds * 1e-6);
+	printf("\n");
+	CHECK(passes == 8); /* the manifest's default, kf_bake_settings_defaults */
+	CHECKF(worst <= 0.005, "furnace lattice: irradiance error %.4f%% > 0.5%%", 100 * worst);
+	CHECKF(worst_a <= 0.001, "furnace lattice: sky %.5f", worst_a);
 	free(sh);
 	kp_bake_scene_free(&s);
 }
@@ -432,7 +452,6 @@ int main(void)
 	closed_room_off_grid(0.071);
 	determinism();
 	cancellation();
-	if (!bs_sanitized())
-		furnace_timing();
+	furnace_lattice();
 	return test_finish();
 }

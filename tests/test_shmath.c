@@ -146,8 +146,11 @@ int main(void)
 	double bounce[3], vis, total[3], nx = 0.48, ny = 0.6, nz = 0.64;
 	kf_sh_irradiance_total(sh16, white, nx, ny, nz, bounce, &vis, total);
 	for (int ch = 0; ch < 3; ch++) {
+		/* the bounce against quadrature of channel ch's field ([coef][RGBA] layout) */
 		double l[4] = {sh16[ch], sh16[4 + ch], sh16[8 + ch], sh16[12 + ch]};
-		CHECK_NEAR(bounce[ch], kf_sh_irradiance(l, nx, ny, nz), 1e-12);
+		ctx_irr c = {l, {nx, ny, nz}};
+		double q = integrate(f_irr, &c);
+		CHECKF(fabs(bounce[ch] - q) < 2e-4 * fabs(q), "bounce %.8g quadrature %.8g", bounce[ch], q);
 		CHECK_NEAR(total[ch], bounce[ch] + vis, 1e-6 * fabs(total[ch]));
 	}
 	/* a sky of colour (r, g, b) from straight above (an L1 lobe) scales per channel */
