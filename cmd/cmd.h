@@ -17,6 +17,7 @@ enum {
 	KC_EXIT_INVALID = 3,     /* the input world is invalid (manifest, scene, cycle, path) */
 	KC_EXIT_IO = 4,          /* an output or cache could not be written or read */
 	KC_EXIT_LOCKED = 5,      /* another kiln holds the output directory */
+	KC_EXIT_NOMEM = 6,       /* out of memory (nothing partial is written) */
 	KC_EXIT_INTERRUPTED = 130,
 };
 

@@ -13,6 +13,7 @@ int kc_exit_for(kf_error_id id)
 		return KC_EXIT_INVALID;
 	case KF_ERR_CANCELLED: return KC_EXIT_INTERRUPTED;
 	case KF_ERR_LOCKED: return KC_EXIT_LOCKED;
+	case KF_ERR_NOMEM: return KC_EXIT_NOMEM;
 	case KF_ERR_IO: case KF_ERR_CORRUPT: case KF_ERR_VERSION: return KC_EXIT_IO;
 	default: return KC_EXIT_FAILED;
 	}

@@ -14,7 +14,7 @@ int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *e
 	size_t pl = strlen(path);
 	char *tmp = malloc(pl + 16);
 	if (!tmp)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	memcpy(tmp, path, pl);
 	memcpy(tmp + pl, ".tmp.XXXXXX", 12);
 	int fd = mkstemp(tmp);

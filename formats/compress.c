@@ -96,7 +96,7 @@ int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err)
 		if (!t[c]) {
 			for (int k = 0; k < c; k++)
 				free(t[k]);
-			return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory for textures",
+			return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory for textures",
 				v->name ? v->name : "");
 		}
 	}
@@ -207,7 +207,7 @@ int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err)
 		free(sb);
 		free(owner);
 		free(root);
-		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", v->name ? v->name : "");
+		return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", v->name ? v->name : "");
 	}
 	/* cells whose blocks share texels (a variable-resolution volume's base cells share one
 	 * lattice) form one group with one scale and bias, so a shared texel has one meaning:

@@ -69,6 +69,7 @@ const char *kf_error_name(kf_error_id id)
 	static const char *names[KF_ERR_COUNT] = {
 		"ok", "io", "syntax", "schema", "missing", "transform", "duplicate", "cycle",
 		"path", "limit", "corrupt", "version", "device", "cancelled", "locked", "internal",
+		"nomem",
 	};
 	return (id >= 0 && id < KF_ERR_COUNT) ? names[id] : "unknown";
 }

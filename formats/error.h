@@ -29,6 +29,7 @@ typedef enum kf_error_id {
 	KF_ERR_CANCELLED,  /* the user interrupted the work */
 	KF_ERR_LOCKED,     /* another kiln holds the output directory */
 	KF_ERR_INTERNAL,   /* a bug: an invariant failed */
+	KF_ERR_NOMEM,      /* an allocation failed (the message says what and how much) */
 	KF_ERR_COUNT
 } kf_error_id;
 

@@ -235,7 +235,7 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 
 	rgba = malloc((size_t)(w * h) * 4 * sizeof(float));
 	if (!rgba) {
-		kf_fail(err, KF_ERR_LIMIT, "%s: out of memory for %lldx%lld pixels", path, (long long)w, (long long)h);
+		kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %lldx%lld pixels", path, (long long)w, (long long)h);
 		goto done;
 	}
 	for (int64_t i = 0; i < w * h; i++) {

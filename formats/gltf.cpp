@@ -1154,7 +1154,7 @@ extern "C" int kf_scene_load(const char *path, kf_scene *out, kf_error *err)
 		return 0;
 	} catch (const LoadError &) {
 	} catch (const std::bad_alloc &) {
-		kf_fail(err, KF_ERR_LIMIT, "%s: out of memory", path);
+		kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	} catch (const std::exception &e) {
 		kf_fail(err, KF_ERR_INTERNAL, "%s: %s", path, e.what());
 	} catch (...) {

@@ -217,7 +217,7 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 		return kf_fail(err, KF_ERR_LIMIT, "%s: JSON text of %zu bytes is too large", path, len);
 	out->path = strdup(path);
 	if (!out->path)
-		return kf_fail(err, KF_ERR_LIMIT, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 
 	/* 1. jansson decides whether the text is JSON at all, and says why not. It also bounds
 	 * nesting depth (2048), so the passes below never meet a pathological document. */
@@ -385,7 +385,7 @@ oom:
 	free(fill);
 	free(key_of);
 	kf_json_doc_free(out);
-	return kf_fail(err, KF_ERR_LIMIT, "%s: out of memory", path);
+	return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 
 internal:
 	free(tok);

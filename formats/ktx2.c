@@ -217,7 +217,7 @@ int64_t kf_ktx2_write(const char *path, const kf_volume *v, int c, kf_error *err
 	}
 	uint8_t *buf = malloc(size);
 	if (!buf)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	int64_t n = kf_ktx2_encode(v, c, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		free(buf);

@@ -45,7 +45,7 @@ static int fail_pos(ctx *c, kf_json_pos pos, kf_error_id id, const char *fmt, ..
 
 static int oom(ctx *c)
 {
-	return kf_fail(c->err, KF_ERR_LIMIT, "%s: out of memory", c->path ? c->path : c->what);
+	return kf_fail(c->err, KF_ERR_NOMEM, "%s: out of memory", c->path ? c->path : c->what);
 }
 
 /* A string made safe to quote in a message: at most 64 bytes, control bytes as '?'. */
@@ -974,7 +974,7 @@ int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifes
 	kf_bake_settings_defaults(&m.bake);
 	m.path = strdup(path);
 	if (!m.path)
-		return kf_fail(err, KF_ERR_LIMIT, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	kf_json_doc doc;
 	if (kf_json_parse(path, text, len, &doc, err)) {
 		kf_manifest_free(&m);
@@ -1006,7 +1006,7 @@ int kf_manifest_load(const char *path, kf_manifest *out, kf_error *err)
 			if (!nb) {
 				free(buf);
 				fclose(f);
-				return kf_fail(err, KF_ERR_LIMIT, "%s: out of memory", path);
+				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 			}
 			buf = nb;
 			cap = ncap;

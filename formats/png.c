@@ -48,7 +48,7 @@ int kf_png_write_rgb8(const char *path, uint32_t w, uint32_t h, const uint8_t *r
 		png_destroy_write_struct(&png, &info);
 		free(rows);
 		free(mp);
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory for PNG", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for PNG", path);
 	}
 	if (setjmp(png_jmpbuf(png))) {
 		png_destroy_write_struct(&png, &info);
@@ -68,7 +68,7 @@ int kf_png_write_rgb8(const char *path, uint32_t w, uint32_t h, const uint8_t *r
 	free(rows);
 	int rc = 0;
 	if (mp->failed)
-		rc = kf_fail(err, KF_ERR_IO, "%s: out of memory for PNG", path);
+		rc = kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for PNG", path);
 	else
 		rc = kf_write_atomic(path, mp->data, mp->len, err);
 	free(mp->data);

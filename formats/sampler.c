@@ -35,7 +35,7 @@ int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err)
 		s->decoded = nd;
 	if (!dec || !nv || !ni || !nd) {
 		free(dec);
-		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", v->name ? v->name : "");
+		return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", v->name ? v->name : "");
 	}
 	for (size_t i = 0; i < n; i++)
 		kf_volume_decode_voxel(v, i, dec + i * 16);

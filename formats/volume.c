@@ -266,7 +266,7 @@ int64_t kf_volume_write(const char *path, const kf_volume *v, kf_error *err)
 	}
 	uint8_t *buf = malloc(size);
 	if (!buf)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory (%zu bytes)", path, size);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory (%zu bytes)", path, size);
 	int64_t n = kf_volume_serialize(v, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		free(buf);
@@ -347,7 +347,7 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 	v->name = malloc(nl + 1);
 	v->wad = malloc(wl + 1);
 	if (!v->name || !v->wad)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
 	memcpy(v->name, p + HEAD_FIXED, nl);
 	v->name[nl] = 0;
 	memcpy(v->wad, p + HEAD_FIXED + nl, wl);
@@ -365,7 +365,7 @@ static int parse_texture(const uint8_t *p, size_t size, int c, const char *what,
 			v->dims[2]);
 	v->tex[c] = malloc(size);
 	if (!v->tex[c])
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
 	if (c == 0 && v->band0 == KF_BAND0_HALF) {
 		uint16_t *h = v->tex[c];
 		for (size_t i = 0; i < n * 4; i++)
@@ -395,7 +395,7 @@ static int parse_indirection(const uint8_t *p, size_t size, const char *what, kf
 			"match its dims", what, size);
 	v->indirection = malloc((size_t)cells * 4);
 	if (!v->indirection)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
 	for (size_t k = 0; k < cells; k++)
 		v->indirection[k] = get_u32(p + 12 + 4 * k);
 	return 0;
@@ -425,7 +425,7 @@ static int check_atlas(kf_volume *v, const uint8_t *blks, size_t blks_size, cons
 			"%zu expected for %zu cells", what, blks_size, cells * 96, cells);
 	v->block_scale_bias = malloc(blks_size);
 	if (!v->block_scale_bias)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", what);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
 	for (size_t k = 0; k < cells * 24; k++)
 		v->block_scale_bias[k] = get_f32(blks + 4 * k);
 	return 0;
@@ -592,7 +592,7 @@ int kf_volume_load(const char *path, kf_volume *out, kf_error *err)
 			if (!nb) {
 				free(buf);
 				fclose(f);
-				return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 			}
 			buf = nb;
 			cap = nc;

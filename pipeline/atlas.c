@@ -140,7 +140,7 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 	uint32_t nmaps = 0, cap = 0;
 	int rc = -1;
 	if (!out->offset || !order || !sec_of) {
-		kf_fail(err, KF_ERR_LIMIT, "atlas: out of memory for %u blocks", block_count);
+		kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory for %u blocks", block_count);
 		goto done;
 	}
 	/* largest first (counting sort by edge, stable by index: deterministic) */
@@ -164,7 +164,7 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 				cap = cap ? cap * 2 : 8;
 				section_map *nm = realloc(maps, cap * sizeof *nm);
 				if (!nm) {
-					kf_fail(err, KF_ERR_LIMIT, "atlas: out of memory");
+					kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory");
 					goto done;
 				}
 				maps = nm;
@@ -172,7 +172,7 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 			memset(&maps[nmaps], 0, sizeof maps[nmaps]);
 			maps[nmaps].occ = calloc((size_t)S * S * S, 1);
 			if (!maps[nmaps].occ) {
-				kf_fail(err, KF_ERR_LIMIT, "atlas: out of memory");
+				kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory");
 				goto done;
 			}
 			nmaps++;

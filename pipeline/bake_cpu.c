@@ -101,7 +101,7 @@ static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base
 		free(b->list_failed);
 		b->lists = NULL;
 		b->list_failed = NULL;
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for list workers");
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for list workers");
 	}
 	for (uint32_t w = 0; w < workers; w++)
 		if (kp_lists_alloc(&b->lists[w], b->max_texels, b->s.count, err)) {
@@ -127,7 +127,7 @@ static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base
 	b->lists = NULL;
 	b->list_failed = NULL;
 	if (failed && rc == 0)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for the surfel lists of %u surfels",
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for the surfel lists of %u surfels",
 			b->s.count);
 	return rc;
 }
@@ -434,7 +434,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	b.shacc = calloc((size_t)(point_count ? point_count : 1) * 16, sizeof(double));
 	if (!b.edirect || !b.lout || !b.egather || !b.dirs || !b.shacc) {
 		bake_free(&b);
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfels, %u points", S, point_count);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels, %u points", S, point_count);
 	}
 	memset(b.edirect, 0, sizeof(float) * 3 * sn);
 	if (scene->light_count && S) {
@@ -478,7 +478,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	}
 	if (!b.slinks || !b.plinks) {
 		bake_free(&b);
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for neighbour links");
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for neighbour links");
 	}
 	int built = 0;
 
@@ -489,7 +489,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		b.lprev[1] = malloc(sizeof(float) * 4 * sn);
 		if (!b.lprev[0] || !b.lprev[1]) {
 			bake_free(&b);
-			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfels", S);
+			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels", S);
 		}
 		memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
 	}
@@ -526,7 +526,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		double *all = malloc(sizeof(double) * 3 * resolve_rays);
 		if (!all) {
 			bake_free(&b);
-			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u final gather directions", resolve_rays);
+			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u final gather directions", resolve_rays);
 		}
 		kp_resolve_directions(rays, resolve_rays, b.opt->seed, all);
 		free(b.dirs);

@@ -267,7 +267,7 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 	if (rc == 0) {
 		b->area = malloc(sizeof(float) * (S ? S : 1));
 		if (!b->area)
-			rc = kf_fail(err, KF_ERR_LIMIT, "out of memory for %llu surfels", (unsigned long long)S);
+			rc = kf_fail(err, KF_ERR_NOMEM, "out of memory for %llu surfels", (unsigned long long)S);
 	}
 	if (rc) {
 		kp_surfels_free(&s);
@@ -567,7 +567,7 @@ static int set_directions(vkb *b, uint32_t rays, uint32_t n, kf_error *err)
 	free(b->dirs);
 	b->dirs = malloc(sizeof(double) * 3 * n);
 	if (!b->dirs)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u directions", n);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u directions", n);
 	kp_resolve_directions(rays, n, b->opt->seed, b->dirs);
 	b->rays = n;
 	b->weight = (float)(4.0 * KP_PI / (2.0 * n));
@@ -669,7 +669,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		b->lprev[0] = malloc(bytes);
 		b->lprev[1] = malloc(bytes);
 		if (!b->lprev[0] || !b->lprev[1])
-			return kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfels", b->S);
+			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels", b->S);
 	}
 	for (uint32_t k = 1; k <= bounces; k++)
 		if (bounce_pass(b, k, cached, tail, err))
@@ -723,7 +723,7 @@ int kp_bake_vk_on(const kp_bake_scene *scene, const double *points, uint32_t poi
 	o.seed = o.seed ? o.seed : 1; /* seed 0 means 1 (bake.h) */
 	vkb *b = calloc(1, sizeof *b);
 	if (!b)
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory");
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory");
 	b->opt = &o;
 	int rc = setup(b, cfg, err);
 	if (rc == 0)

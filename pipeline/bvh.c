@@ -52,7 +52,7 @@ int kp_bvh_build(const kp_bake_tri *tris, uint32_t count, kp_bvh *out, kf_error 
 	if (!tb || !cen || !idx || !out->nodes || !out->tri) {
 		free(tb); free(cen); free(idx);
 		kp_bvh_free(out);
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for a BVH over %u triangles", count);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for a BVH over %u triangles", count);
 	}
 	for (uint32_t t = 0; t < count; t++) {
 		box_empty(&tb[t]);

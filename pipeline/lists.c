@@ -122,7 +122,7 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach || !l->skey ||
 		!l->skey_sorted || !l->skey_tmp || !l->fbox || !l->rec || !l->rad || !l->split_of) {
 		kp_lists_free(l);
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory for lists of %llu texels, %u surfels",
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
 	}
 	l->texel_cap = max_texels;

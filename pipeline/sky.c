@@ -12,6 +12,7 @@
 
 #include <jansson.h>
 
+#include "../formats/atomic_write.h"
 #include "../formats/exr.h"
 
 #define SKY_PI 3.14159265358979323846
@@ -107,39 +108,17 @@ int kp_sky_sh_write(const char *path, const kp_sky_sh *sky, kf_error *err)
 	if (!text)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: cannot format sky SH JSON (source path not UTF-8?)", path);
 
-	char tmp[PATH_MAX];
-	if (snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid()) >= (int)sizeof tmp) {
+	/* the text plus a final newline, replaced atomically (with the directory fsync) */
+	size_t len = strlen(text);
+	char *buf = realloc(text, len + 2);
+	if (!buf) {
 		free(text);
-		return kf_fail(err, KF_ERR_IO, "%s: path too long", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes of sky SH JSON", path, len + 2);
 	}
-	int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-	if (fd < 0) {
-		free(text);
-		return kf_fail(err, KF_ERR_IO, "%s: cannot create: %s", tmp, strerror(errno));
-	}
-	size_t len = strlen(text), done = 0;
-	int ret = 0;
-	while (done < len + 1 && ret == 0) {
-		/* the text plus a final newline */
-		const char *p = done < len ? text + done : "\n";
-		size_t n = done < len ? len - done : 1;
-		ssize_t wr = write(fd, p, n);
-		if (wr < 0 && errno == EINTR)
-			continue;
-		if (wr <= 0)
-			ret = kf_fail(err, KF_ERR_IO, "%s: write: %s", tmp, strerror(wr < 0 ? errno : ENOSPC));
-		else
-			done += (size_t)wr;
-	}
-	free(text);
-	if (ret == 0 && fsync(fd) != 0)
-		ret = kf_fail(err, KF_ERR_IO, "%s: fsync: %s", tmp, strerror(errno));
-	if (close(fd) != 0 && ret == 0)
-		ret = kf_fail(err, KF_ERR_IO, "%s: close: %s", tmp, strerror(errno));
-	if (ret == 0 && rename(tmp, path) != 0)
-		ret = kf_fail(err, KF_ERR_IO, "%s: cannot rename into place: %s", path, strerror(errno));
-	if (ret != 0)
-		unlink(tmp);
+	buf[len] = '\n';
+	buf[len + 1] = 0;
+	int ret = kf_write_atomic(path, buf, len + 1, err);
+	free(buf);
 	return ret;
 }
 

@@ -1101,7 +1101,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	}
 	surfaces g;
 	if (build_surfaces(scene, spacing, &g))
-		return kf_fail(err, KF_ERR_LIMIT, "out of memory welding %u triangles", scene->tri_count);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory welding %u triangles", scene->tri_count);
 	c.g = &g;
 	size_t gn = g.count ? g.count : 1;
 	c.count = malloc(sizeof *c.count * gn);
@@ -1111,7 +1111,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	c.scr = calloc(threads, sizeof *c.scr);
 	int rc = -1;
 	if (!c.count || !c.fpcount || !c.offset || !c.fpoffset || !c.scr) {
-		kf_fail(err, KF_ERR_LIMIT, "out of memory for %u surfaces", g.count);
+		kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfaces", g.count);
 		goto out;
 	}
 	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel)) {
@@ -1119,7 +1119,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		goto out;
 	}
 	if (c.failed) {
-		kf_fail(err, KF_ERR_LIMIT, "out of memory cutting %u surfaces into surfels", g.count);
+		kf_fail(err, KF_ERR_NOMEM, "out of memory cutting %u surfaces into surfels", g.count);
 		goto out;
 	}
 	uint64_t total = 0, fptotal = 0;
@@ -1152,7 +1152,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		!out->half || !out->tri || !out->surface || !out->fp_first || !out->fp_count || !out->fp ||
 		!out->flags) {
 		kp_surfels_free(out);
-		kf_fail(err, KF_ERR_LIMIT, "out of memory for %llu surfels", (unsigned long long)total);
+		kf_fail(err, KF_ERR_NOMEM, "out of memory for %llu surfels", (unsigned long long)total);
 		goto out;
 	}
 	out->count = (uint32_t)total;
@@ -1165,7 +1165,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	}
 	if (c.failed) {
 		kp_surfels_free(out);
-		kf_fail(err, KF_ERR_LIMIT, "out of memory cutting %u surfaces into surfels", g.count);
+		kf_fail(err, KF_ERR_NOMEM, "out of memory cutting %u surfaces into surfels", g.count);
 		goto out;
 	}
 	rc = 0;

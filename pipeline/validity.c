@@ -94,7 +94,7 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		return 0;
 	float *dirs = malloc(sizeof *dirs * 3 * rays);
 	if (!dirs)
-		return kf_fail(err, KF_ERR_LIMIT, "sample validity: out of memory");
+		return kf_fail(err, KF_ERR_NOMEM, "sample validity: out of memory");
 	kp_validity_directions(rays, dirs);
 	kp_bvh bvh;
 	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
@@ -139,7 +139,7 @@ static int dilate(uint64_t n, float *val, uint8_t *inv, nbr_fn nbr, const void *
 	float *tmp = malloc(sizeof *tmp * 16 * left);
 	if (!todo || !front || !nb || !tmp) {
 		free(todo); free(front); free(nb); free(tmp);
-		return kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
+		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
 			(unsigned long long)left);
 	}
 	uint64_t t = 0;
@@ -291,7 +291,7 @@ int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t 
 	}
 	goto done;
 oom:
-	kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
+	kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
 		(unsigned long long)total);
 done:
 	free(pairs); free(start); free(adj);
@@ -311,7 +311,7 @@ int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *f
 	uint8_t *inv = val ? calloc(nodes + 1, 1) : NULL, *set = inv ? calloc(nodes + 1, 1) : NULL;
 	if (!set) {
 		free(node_of); free(val); free(inv);
-		return kf_fail(err, KF_ERR_LIMIT, "sample fill: out of memory for %llu samples",
+		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
 			(unsigned long long)total);
 	}
 	for (uint64_t q = 0; q < total; q++) {

@@ -172,7 +172,7 @@ static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 	kp_atlas_free(&out->atlas);
 	if (!kp || !off) {
 		free(kp);
-		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
 	}
 	uint32_t it = 0;
 	for (uint32_t c = 0; c < n; c++)
@@ -206,7 +206,7 @@ static int count_claimed(kp_varres *out, kf_error *err)
 	uint64_t lt = (uint64_t)L[0] * L[1] * L[2], read = 0;
 	uint8_t *seen = calloc(lt + 1, 1);
 	if (!seen)
-		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells",
+		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells",
 			out->cell_count);
 	for (uint32_t c = 0; c < out->cell_count; c++) {
 		if (out->k[c] > bk)
@@ -384,7 +384,7 @@ static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 	if (!kk || !dropped) {
 		free(kk);
 		free(dropped);
-		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
 	}
 	uint64_t total = lattice_texels(out->cells, bk);
 	for (uint32_t c = 0; c < n; c++)
@@ -462,7 +462,7 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	uint32_t *best_seq = malloc(sizeof *best_seq * (3 * (size_t)n + 1));
 	int rc = -1;
 	if (!out->k || !out->distance || !heap || !seq || !best_seq) {
-		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
 		goto done;
 	}
 	rc = 1;
@@ -477,7 +477,7 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 		free(inv);
 		free(parts);
 		rc = -1;
-		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
 		goto done;
 	}
 	for (uint32_t l = 0; l < cells_in[2]; l++)
@@ -500,7 +500,7 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	out->cell_err = calloc((size_t)n * 4 + 1, sizeof *out->cell_err);
 	if (!out->cell_err) {
 		rc = -1;
-		kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory for %u cells", n);
+		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
 		goto done;
 	}
 	for (uint32_t l = 0; l < cells_in[2]; l++)
@@ -675,7 +675,7 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
 		free(dist);
 		memset(out, 0, sizeof *out);
-		return dist ? -1 : kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory");
+		return dist ? -1 : kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory");
 	}
 	kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist);
 	kp_bvh_free(&bvh);
@@ -822,7 +822,7 @@ int kp_varres_to_volume(const kp_varres *vr, kf_volume *v, kf_error *err)
 {
 	uint32_t *ind = malloc(sizeof *ind * vr->cell_count);
 	if (!ind)
-		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: out of memory");
+		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory");
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		ind[c] = kp_varres_entry(vr, c);
 	free(v->indirection);
@@ -845,7 +845,7 @@ static int res_png(const char *path, const uint32_t nc[3], const double *h, uint
 	uint32_t W = nc[2] * (nc[0] * scale + 1) - 1, H = nc[1] * scale;
 	uint8_t *img = calloc((size_t)W * H * 3 + 1, 1);
 	if (!img)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	for (uint32_t y = 0; y < H; y++)
 		for (uint32_t x = 0; x < W; x++) {
 			uint32_t slice = x / (nc[0] * scale + 1), xi = x % (nc[0] * scale + 1);
@@ -874,7 +874,7 @@ int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, k
 {
 	double *h = malloc(sizeof *h * vr->cell_count + 1);
 	if (!h)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		h[c] = spacing(vr->cell_len, vr->k[c]);
 	int rc = res_png(path, vr->cells, h, scale, err);
@@ -900,7 +900,7 @@ int kp_volume_write_res_png(const kf_volume *v, const char *path, uint32_t scale
 	size_t n = (size_t)nc[0] * nc[1] * nc[2];
 	double *h = malloc(sizeof *h * n + 1);
 	if (!h)
-		return kf_fail(err, KF_ERR_IO, "%s: out of memory", path);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
 	double hu = 0;
 	for (int a = 0; a < 3; a++)
 		hu = fmax(hu, len[a] / (v->dims[a] ? v->dims[a] : 1));

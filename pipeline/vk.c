@@ -370,7 +370,7 @@ int kp_vk_buffer_create(kp_vk *vk, VkDeviceSize size, const char *what, kp_vk_bu
 		b->mem = VK_NULL_HANDLE;
 		kp_vk_buffer_destroy(vk, b);
 		return r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY
-			? kf_fail(err, KF_ERR_LIMIT, "Vulkan: out of memory for %s (%llu bytes)", what,
+			? kf_fail(err, KF_ERR_NOMEM, "Vulkan: out of memory for %s (%llu bytes)", what,
 				(unsigned long long)size)
 			: vkfail(err, r, "vkAllocateMemory");
 	}

@@ -18,7 +18,7 @@
 
 static int fail_oom(kf_error *err, const char *what)
 {
-	return kf_fail(err, KF_ERR_LIMIT, "volume '%s': out of memory", what);
+	return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", what);
 }
 
 kp_bake_options kp_volume_bake_options(const kp_volume *v)
