@@ -44,6 +44,7 @@ set(KILN_FORMATS_SOURCES
   # formats: volume files
   formats/crc32c.c
   formats/atomic_write.c
+  formats/read_file.c
   formats/compress.c
   formats/volume.c
   formats/ktx2.c

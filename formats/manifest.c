@@ -13,6 +13,7 @@
 #include <strings.h>
 
 #include "json.h"
+#include "read_file.h"
 
 /* Where messages go: a manifest names path:line:col; glTF extras have no useful position (the
  * JSON is a string inside the glTF), so they name the node and the key path instead. */
@@ -994,35 +995,10 @@ int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifes
 int kf_manifest_load(const char *path, kf_manifest *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
-	FILE *f = fopen(path, "rb");
-	if (!f)
-		return kf_fail(err, KF_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
-	char *buf = NULL;
-	size_t len = 0, cap = 0;
-	for (;;) {
-		if (len == cap) {
-			size_t ncap = cap ? cap * 2 : 16384;
-			char *nb = realloc(buf, ncap);
-			if (!nb) {
-				free(buf);
-				fclose(f);
-				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
-			}
-			buf = nb;
-			cap = ncap;
-		}
-		size_t n = fread(buf + len, 1, cap - len, f);
-		len += n;
-		if (n == 0)
-			break;
-	}
-	int read_err = ferror(f);
-	int saved_errno = errno;
-	fclose(f);
-	if (read_err) {
-		free(buf);
-		return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(saved_errno));
-	}
+	void *buf;
+	size_t len;
+	if (kf_read_file(path, &buf, &len, err))
+		return -1;
 	int rc = kf_manifest_parse(path, buf, len, out, err);
 	free(buf);
 	return rc;

@@ -10,6 +10,7 @@
 
 #include "atomic_write.h"
 #include "crc32c.h"
+#include "read_file.h"
 
 static const uint8_t kvol_magic[8] = {0xAB, 'K', 'V', 'O', 'L', 0x0D, 0x0A, 0x1A};
 
@@ -580,34 +581,10 @@ int kf_volume_parse(const void *data, size_t size, const char *what, kf_volume *
 int kf_volume_load(const char *path, kf_volume *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
-	FILE *f = fopen(path, "rb");
-	if (!f)
-		return kf_fail(err, KF_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
-	uint8_t *buf = NULL;
-	size_t len = 0, cap = 0;
-	for (;;) {
-		if (len == cap) {
-			size_t nc = cap ? cap * 2 : 1 << 16;
-			uint8_t *nb = realloc(buf, nc);
-			if (!nb) {
-				free(buf);
-				fclose(f);
-				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
-			}
-			buf = nb;
-			cap = nc;
-		}
-		size_t r = fread(buf + len, 1, cap - len, f);
-		len += r;
-		if (r == 0)
-			break;
-	}
-	int bad = ferror(f);
-	fclose(f);
-	if (bad) {
-		free(buf);
-		return kf_fail(err, KF_ERR_IO, "%s: read error", path);
-	}
+	void *buf;
+	size_t len;
+	if (kf_read_file(path, &buf, &len, err))
+		return -1;
 	int rc = kf_volume_parse(buf, len, path, out, err);
 	free(buf);
 	return rc;

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include "../formats/atomic_write.h"
+#include "../formats/read_file.h"
 #include "bake.h"
 #include "bake_threads.h"
 #include "blend.h"
@@ -551,7 +552,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				kp_hash_hex(&lt->key, hex);
 				snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, hex);
 				size_t sz;
-				oldrec = kp_read_file(ep, &sz);
+				void *rec;
+				oldrec = kf_read_file(ep, &rec, &sz, NULL) == 0 ? rec : NULL;
 			}
 			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
 				diff = strdup("  (no record of the previous inputs)\n");

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "../formats/atomic_write.h"
+#include "../formats/read_file.h"
 #include "cache.h"
 #include "key.h"
 
@@ -81,9 +82,10 @@ bool kp_buildlog_load(const char *file, kp_buildlog *log)
 {
 	memset(log, 0, sizeof *log);
 	size_t size;
-	char *text = kp_read_file(file, &size);
-	if (!text)
+	void *data;
+	if (kf_read_file(file, &data, &size, NULL))
 		return false;
+	char *text = data;
 	char header[256];
 	snprintf(header, sizeof header, LOG_HEADER_FMT, KILN_VERSION, KP_BAKER_VERSION);
 	bool ok = true, have_args = false;

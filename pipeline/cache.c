@@ -11,43 +11,7 @@
 #include <unistd.h>
 
 #include "../formats/atomic_write.h"
-
-void *kp_read_file(const char *path, size_t *size)
-{
-	int fd = open(path, O_RDONLY | O_CLOEXEC);
-	if (fd < 0)
-		return NULL;
-	struct stat s;
-	if (fstat(fd, &s) != 0) {
-		close(fd);
-		return NULL;
-	}
-	size_t cap = (size_t)s.st_size, len = 0;
-	char *buf = malloc(cap + 1);
-	for (;;) {
-		if (len == cap) {
-			cap = cap * 2 + 4096;
-			buf = realloc(buf, cap + 1);
-		}
-		ssize_t r = read(fd, buf + len, cap - len);
-		if (r < 0 && errno == EINTR)
-			continue;
-		if (r < 0) {
-			int e = errno;
-			free(buf);
-			close(fd);
-			errno = e;
-			return NULL;
-		}
-		if (r == 0)
-			break;
-		len += (size_t)r;
-	}
-	close(fd);
-	buf[len] = 0;
-	*size = len;
-	return buf;
-}
+#include "../formats/read_file.h"
 
 static int mkdir_p(const char *dir, kf_error *err)
 {
@@ -115,9 +79,10 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 	kp_hash_hex(key, hex);
 	snprintf(acp, sizeof acp, "%s/ac/%s", c->dir, hex);
 	size_t len;
-	char *text = kp_read_file(acp, &len);
-	if (!text)
-		return KP_CACHE_MISS;
+	void *text;
+	kf_error rerr = {0};
+	if (kf_read_file(acp, &text, &len, &rerr))
+		return rerr.id == KF_ERR_NOMEM ? kf_fail(err, KF_ERR_NOMEM, "%s", rerr.msg) : KP_CACHE_MISS;
 	ac_entry ents[32];
 	int m = parse_ac(text, ents, 32);
 	free(text);
@@ -128,6 +93,11 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 	/* read and verify every blob before writing any output, so a bad entry writes nothing */
 	void **blobs = calloc(n + 1, sizeof *blobs);
 	size_t *sizes = calloc(n + 1, sizeof *sizes);
+	if (!blobs || !sizes) {
+		free(blobs);
+		free(sizes);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u cache blobs", n);
+	}
 	int res = KP_CACHE_HIT;
 	for (uint32_t i = 0; i < n && res == KP_CACHE_HIT; i++) {
 		int k = -1;
@@ -141,8 +111,7 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 		char bh[65], bp[4096];
 		kp_hash_hex(&ents[k].sha, bh);
 		snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);
-		blobs[i] = kp_read_file(bp, &sizes[i]);
-		if (!blobs[i]) {
+		if (kf_read_file(bp, &blobs[i], &sizes[i], NULL)) {
 			res = KP_CACHE_MISS; /* evicted */
 			break;
 		}
@@ -187,10 +156,10 @@ int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names
 	len += (size_t)snprintf(rec, cap, "kiln-ac 1\n");
 	for (uint32_t i = 0; i < n; i++) {
 		size_t size;
-		void *data = kp_read_file(paths[i], &size);
-		if (!data) {
+		void *data;
+		if (kf_read_file(paths[i], &data, &size, err)) {
 			free(rec);
-			return kf_fail(err, KF_ERR_IO, "%s: cannot read output: %s", paths[i], strerror(errno));
+			return -1;
 		}
 		kp_hash h = kp_hash_bytes(data, size);
 		char bh[65], bp[4096];

@@ -50,7 +50,4 @@ typedef struct kp_cache_gc_stats {
  * (records first lose their blobs' referents: a record whose blob is gone is a miss). */
 int kp_cache_gc(const kp_cache *c, uint64_t max_bytes, kp_cache_gc_stats *st, kf_error *err);
 
-/* Reads a whole file into a malloc'd buffer (*size set); NULL with errno on failure. */
-void *kp_read_file(const char *path, size_t *size);
-
 #endif

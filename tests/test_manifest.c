@@ -6,10 +6,13 @@
  * hand from the literal texts. */
 #include "test.h"
 
+#include <errno.h>
 #include <ftw.h>
 #include <stdint.h>
+#include <unistd.h>
 
 #include "formats/manifest.h"
+#include "formats/read_file.h"
 
 static const double PI = 3.14159265358979323846;
 
@@ -640,8 +643,46 @@ static void test_truncation(void)
 	free(buf);
 }
 
+/* formats/read_file.h, the one whole-file reader: exact bytes (NULs included) and a NUL after
+ * them; a missing file and a directory are I/O errors naming the path, errno kept */
+static void test_read_file(void)
+{
+	char dir[] = "/tmp/kiln-readfile-XXXXXX";
+	REQUIRE(mkdtemp(dir) != NULL);
+	char path[256];
+	snprintf(path, sizeof path, "%s/blob", dir);
+	uint8_t bytes[70000];
+	for (size_t i = 0; i < sizeof bytes; i++)
+		bytes[i] = (uint8_t)(i * 131 + (i >> 8));
+	FILE *f = fopen(path, "wb");
+	REQUIRE(f && fwrite(bytes, 1, sizeof bytes, f) == sizeof bytes);
+	fclose(f);
+	void *data;
+	size_t size;
+	kf_error err = {0};
+	CHECK(kf_read_file(path, &data, &size, &err) == 0);
+	CHECK(size == sizeof bytes && memcmp(data, bytes, size) == 0 && ((char *)data)[size] == 0);
+	free(data);
+	char missing[300];
+	snprintf(missing, sizeof missing, "%s/none.json", dir);
+	errno = 0;
+	CHECK(kf_read_file(missing, &data, &size, &err) == -1 && data == NULL && err.id == KF_ERR_IO);
+	CHECK(errno == ENOENT);
+	CHECK(strstr(err.msg, missing) && strstr(err.msg, "cannot open"));
+	CHECK(kf_read_file(dir, &data, &size, &err) == -1 && err.id == KF_ERR_IO && errno == EISDIR);
+	CHECK(strstr(err.msg, "cannot read"));
+	/* empty */
+	f = fopen(path, "wb");
+	fclose(f);
+	CHECK(kf_read_file(path, &data, &size, &err) == 0 && size == 0 && ((char *)data)[0] == 0);
+	free(data);
+	unlink(path);
+	rmdir(dir);
+}
+
 int main(void)
 {
+	test_read_file();
 	make_full_text();
 	test_minimal();
 	test_full();

@@ -1,0 +1,65 @@
+/* read_file.c - see read_file.h. */
+#include "read_file.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+int kf_read_file(const char *path, void **data, size_t *size, kf_error *err)
+{
+	*data = NULL;
+	*size = 0;
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return kf_fail(err, KF_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+	struct stat st;
+	if (fstat(fd, &st) != 0) {
+		int e = errno;
+		close(fd);
+		errno = e;
+		return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
+	}
+	/* the size stat gives, plus room to see the end (a file that grows meanwhile is read whole) */
+	size_t cap = st.st_size > 0 && (uint64_t)st.st_size < SIZE_MAX / 2 ? (size_t)st.st_size + 1 : 16384;
+	size_t len = 0;
+	char *buf = malloc(cap + 1);
+	if (!buf) {
+		close(fd);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes", path, cap + 1);
+	}
+	for (;;) {
+		if (len == cap) {
+			size_t ncap = cap * 2;
+			char *nb = ncap > cap ? realloc(buf, ncap + 1) : NULL;
+			if (!nb) {
+				free(buf);
+				close(fd);
+				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes", path, ncap + 1);
+			}
+			buf = nb;
+			cap = ncap;
+		}
+		ssize_t r = read(fd, buf + len, cap - len);
+		if (r < 0 && errno == EINTR)
+			continue;
+		if (r < 0) {
+			int e = errno;
+			free(buf);
+			close(fd);
+			errno = e;
+			return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
+		}
+		if (r == 0)
+			break;
+		len += (size_t)r;
+	}
+	close(fd);
+	buf[len] = 0;
+	*data = buf;
+	*size = len;
+	return 0;
+}
