@@ -45,6 +45,7 @@ set(KILN_FORMATS_SOURCES
   formats/crc32c.c
   formats/atomic_write.c
   formats/read_file.c
+  formats/suggest.c
   formats/compress.c
   formats/volume.c
   formats/ktx2.c

@@ -55,6 +55,7 @@
 #include <stb/stb_image.h>
 
 #include "scene.h"
+#include "suggest.h"
 
 namespace {
 
@@ -762,24 +763,6 @@ nlohmann::json to_json(const Value &v)
 	}
 }
 
-size_t edit_distance(const std::string &a, const std::string &b)
-{
-	std::vector<size_t> row(b.size() + 1);
-	for (size_t j = 0; j <= b.size(); j++)
-		row[j] = j;
-	for (size_t i = 1; i <= a.size(); i++) {
-		size_t diag = row[0];
-		row[0] = i;
-		for (size_t j = 1; j <= b.size(); j++) {
-			size_t up = row[j];
-			row[j] = std::min(std::min(row[j] + 1, row[j - 1] + 1),
-				diag + (a[i - 1] == b[j - 1] ? 0 : 1));
-			diag = up;
-		}
-	}
-	return row[b.size()];
-}
-
 /* Reads {"kiln": {...}} from a node's extras (other extras are the DCC's business). */
 void load_kiln_extras(Ctx &c, const Value &extras, const std::string &node, kf_node_kiln *k)
 {
@@ -820,15 +803,7 @@ void load_kiln_extras(Ctx &c, const Value &extras, const std::string &node, kf_n
 		} else if (key == "do_not_bake") {
 			flag(&k->do_not_bake, &k->has_do_not_bake);
 		} else {
-			const char *best = nullptr;
-			size_t bd = 3; /* suggest only close misspellings */
-			for (const char *cand : keys) {
-				size_t d = edit_distance(key, cand);
-				if (d < bd) {
-					bd = d;
-					best = cand;
-				}
-			}
+			const char *best = kf_suggest(key.c_str(), keys, sizeof keys / sizeof *keys);
 			fail(c, KF_ERR_SCHEMA, "node '%s': unknown key kiln.%s%s%s%s", node.c_str(),
 				key.c_str(), best ? " (did you mean '" : "", best ? best : "", best ? "'?)" : "");
 		}

@@ -14,6 +14,7 @@
 
 #include "json.h"
 #include "read_file.h"
+#include "suggest.h"
 
 /* Where messages go: a manifest names path:line:col; glTF extras have no useful position (the
  * JSON is a string inside the glTF), so they name the node and the key path instead. */
@@ -74,60 +75,6 @@ static kf_loc loc_of(ctx *c, const kf_json *v)
 
 /* ---- unknown keys ---- */
 
-/* Optimal-string-alignment distance (Damerau-Levenshtein with adjacent transpositions), the
- * usual typo model: "layesr" is one step from "layers". */
-static int osa_distance(const char *a, const char *b)
-{
-	enum { MAX = 64 };
-	size_t la = strlen(a), lb = strlen(b);
-	if (la > MAX || lb > MAX)
-		return MAX;
-	int d[MAX + 1][MAX + 1];
-	for (size_t i = 0; i <= la; i++)
-		d[i][0] = (int)i;
-	for (size_t j = 0; j <= lb; j++)
-		d[0][j] = (int)j;
-	for (size_t i = 1; i <= la; i++)
-		for (size_t j = 1; j <= lb; j++) {
-			int cost = a[i - 1] != b[j - 1];
-			int v = d[i - 1][j] + 1;
-			if (d[i][j - 1] + 1 < v)
-				v = d[i][j - 1] + 1;
-			if (d[i - 1][j - 1] + cost < v)
-				v = d[i - 1][j - 1] + cost;
-			if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] &&
-				d[i - 2][j - 2] + 1 < v)
-				v = d[i - 2][j - 2] + 1;
-			d[i][j] = v;
-		}
-	return d[la][lb];
-}
-
-/* The known key an unknown one most likely meant: the nearest within distance 2, else one of
- * which it is a prefix or that is a prefix of it (at least 3 characters shared), else NULL. */
-static const char *suggest(const char *key, const char *const *known, int n)
-{
-	const char *best = NULL;
-	int best_d = 3;
-	for (int i = 0; i < n; i++) {
-		int d = osa_distance(key, known[i]);
-		if (d < best_d) {
-			best_d = d;
-			best = known[i];
-		}
-	}
-	if (best)
-		return best;
-	size_t lk = strlen(key);
-	for (int i = 0; i < n; i++) {
-		size_t ln = strlen(known[i]);
-		size_t m = lk < ln ? lk : ln;
-		if (m >= 3 && strncmp(key, known[i], m) == 0)
-			return known[i];
-	}
-	return NULL;
-}
-
 /* Index of member m's key in known[0..n), or -1 after failing with "unknown key". */
 static int key_index(ctx *c, const kf_json *m, const char *const *known, int n)
 {
@@ -135,7 +82,7 @@ static int key_index(ctx *c, const kf_json *m, const char *const *known, int n)
 		if (strlen(known[i]) == m->key_len && memcmp(known[i], m->key, m->key_len) == 0)
 			return i;
 	char kb[80];
-	const char *hint = suggest(m->key, known, n);
+	const char *hint = kf_suggest(m->key, known, n);
 	if (hint)
 		return FAIL_KEY(c, m, KF_ERR_SCHEMA, "unknown key '%s' (did you mean '%s'?)",
 			show(m->key, kb), hint);

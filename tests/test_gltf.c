@@ -729,6 +729,13 @@ static void test_rejects(void)
 	expect_fail(write_min("kiln-key.gltf", NULL, NULL, NULL, NULL,
 		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"two_side\":true}}}", NULL),
 		KF_ERR_SCHEMA, "unknown key kiln.two_side (did you mean 'two_sided'?)");
+	/* the manifest's typo model (formats/suggest.h): a swap is one step, a prefix is a hint */
+	expect_fail(write_min("kiln-swap.gltf", NULL, NULL, NULL, NULL,
+		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"bake_onyl\":true}}}", NULL),
+		KF_ERR_SCHEMA, "unknown key kiln.bake_onyl (did you mean 'bake_only'?)");
+	expect_fail(write_min("kiln-prefix.gltf", NULL, NULL, NULL, NULL,
+		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"categ\":\"fx\"}}}", NULL),
+		KF_ERR_SCHEMA, "unknown key kiln.categ (did you mean 'category'?)");
 	expect_fail(write_min("required.gltf", NULL, NULL, NULL, NULL, NULL,
 		",\"extensionsUsed\":[\"KHR_texture_basisu\"],\"extensionsRequired\":[\"KHR_texture_basisu\"]"),
 		KF_ERR_SCHEMA, "KHR_texture_basisu");
