@@ -61,7 +61,6 @@ set(KILN_PIPELINE_SOURCES
   pipeline/flatten.c
   # pipeline: bake
   pipeline/bake_threads.c
-  pipeline/sh.c
   pipeline/surfel.c
   pipeline/bvh.c
   pipeline/direct.c

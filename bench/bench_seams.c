@@ -12,7 +12,7 @@
 
 #include "../tests/seam_scenes.h"
 #include "pipeline/bake.h"
-#include "pipeline/sh.h"
+#include "formats/shmath.h"
 
 int main(int argc, char **argv)
 {
@@ -73,8 +73,8 @@ int main(int argc, char **argv)
 						n[2] = z;
 					}
 					for (int p = 0; p < 8; p++) {
-						sky = fmax(sky, fabs(kp_sh_irradiance(sh + p * 16, 3, n)) / M_PI);
-						double e = kp_sh_irradiance(sh + p * 16, 0, n) / (2 * M_PI) - 1;
+						sky = fmax(sky, fabs(kf_sh_irradiance_of(sh + p * 16, 3, n)) / M_PI);
+						double e = kf_sh_irradiance_of(sh + p * 16, 0, n) / (2 * M_PI) - 1;
 						if (fabs(e) > fabs(irr))
 							irr = e;
 					}

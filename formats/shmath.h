@@ -33,6 +33,7 @@
 extern "C" {
 #endif
 
+#define KF_PI 3.14159265358979323846
 #define KF_SH_Y0 0.28209479177387814  /* 1 / (2 sqrt(pi)) */
 #define KF_SH_Y1 0.48860251190291992  /* sqrt(3 / (4 pi)) */
 #define KF_SH_A0 3.14159265358979324  /* pi: clamped-cosine band 0 */
@@ -81,6 +82,15 @@ static inline void kf_sh_channel(const float sh16[16], int ch, double out[4])
 {
 	for (int c = 0; c < 4; c++)
 		out[c] = sh16[c * 4 + ch];
+}
+
+/* Irradiance on unit normal n of channel ch (0..2 RGB, 3 A) of a baked SH block sh16
+ * ([coef][RGBA]). */
+static inline double kf_sh_irradiance_of(const float sh16[16], int ch, const double n[3])
+{
+	double l[4];
+	kf_sh_channel(sh16, ch, l);
+	return kf_sh_irradiance(l, n[0], n[1], n[2]);
 }
 
 /* Irradiance from a baked SH block sh16 ([coef][RGBA]) at unit normal n:

@@ -17,12 +17,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../formats/shmath.h"
 #include "../formats/manifest.h"
 #include "bake_threads.h"
 #include "bvh.h"
 #include "direct.h"
 #include "lists.h"
-#include "sh.h"
 #include "surfel.h"
 
 /* the defaults of an unset option are the manifest's (kf_bake_settings_defaults): one source */
@@ -179,7 +179,7 @@ static void gather_points_run(void *vctx, uint32_t worker, uint64_t first, uint6
 	for (uint32_t d = c->d0; d < c->d1; d++) {
 		const double *dir = b->dirs + (size_t)d * 3;
 		double y[4];
-		kp_sh_basis(dir, y); /* Y(-d) = (Y0, -Y1, -Y2, -Y3) */
+		kf_sh_basis(dir[0], dir[1], dir[2], y); /* Y(-d) = (Y0, -Y1, -Y2, -Y3) */
 		const int32_t *links = b->plinks + (size_t)(c->slot0 + d - c->d0) * 2 * P;
 		for (uint64_t p = first; p < end; p++) {
 			int32_t vp = links[2 * p], vm = links[2 * p + 1];
@@ -209,7 +209,7 @@ static void outgoing_run(void *vctx, uint32_t worker, uint64_t first, uint64_t e
 	(void)worker;
 	outgoing_ctx *c = vctx;
 	bake *b = c->b;
-	const double inv_pi = 1.0 / KP_PI;
+	const double inv_pi = 1.0 / KF_PI;
 	for (uint64_t i = first; i < end; i++) {
 		const float *al = b->s.albedo + i * 3, *em = b->s.emission + i * 3;
 		const float *ed = b->edirect + i * 3;
@@ -379,7 +379,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	b.points = points;
 	b.point_count = point_count;
 	b.n = rays;
-	b.weight = 4.0 * KP_PI / (2.0 * rays);
+	b.weight = 4.0 * KF_PI / (2.0 * rays);
 	b.texel = spacing * (tune.texel_ratio > 0 ? tune.texel_ratio : KP_BAKE_TEXEL_RATIO);
 	b.plane_eps = spacing * (tune.plane_eps > 0 ? tune.plane_eps : KP_BAKE_PLANE_EPS);
 	b.near_eps = spacing * KP_BAKE_NEAR_EPS;
@@ -552,7 +552,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 			bake_free(&b);
 			return rc < 0 ? -1 : cancelled(err);
 		}
-		b.weight = 4.0 * KP_PI / (2.0 * resolve_rays);
+		b.weight = 4.0 * KF_PI / (2.0 * resolve_rays);
 		for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
 			sh_out[i] = (float)(b.shacc[i] * b.weight);
 	}

@@ -16,6 +16,8 @@
  * One submission per direction (or per 16 cached directions) keeps each submit short. */
 #include "bake_vk.h"
 
+#include "../formats/shmath.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -26,7 +28,6 @@
 #include "bvh.h"
 #include "lists.h"
 #include "surfel.h"
-#include "sh.h"
 
 #include "spv_direct.h"
 #include "spv_gather_points.h"
@@ -570,7 +571,7 @@ static int set_directions(vkb *b, uint32_t rays, uint32_t n, kf_error *err)
 		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u directions", n);
 	kp_resolve_directions(rays, n, b->opt->seed, b->dirs);
 	b->rays = n;
-	b->weight = (float)(4.0 * KP_PI / (2.0 * n));
+	b->weight = (float)(4.0 * KF_PI / (2.0 * n));
 	if (ensure(b, B_DIRS, (uint64_t)n * 16, "directions", err))
 		return -1;
 	float *dv = b->buf[B_DIRS].map;
@@ -591,7 +592,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
 		return -1;
 	b->rays = rays;
-	b->weight = (float)(4.0 * KP_PI / (2.0 * rays));
+	b->weight = (float)(4.0 * KF_PI / (2.0 * rays));
 	/* footprint lists (each surfel in every texel it touches, exact walk test) as the CPU's:
 	 * the texel size changes only speed, so KP_BAKE_TEXEL_RATIO, not the centre-list one */
 	b->texel = spacing * KP_BAKE_TEXEL_RATIO;

@@ -8,6 +8,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "../formats/shmath.h"
 #include "../formats/atomic_write.h"
 #include "../formats/exr.h"
 #include "../formats/ktx2.h"
@@ -75,7 +76,7 @@ static int write_slices(const char *path, const uint32_t d[3], const float *sh, 
 {
 	uint32_t W = d[0] * d[2], H = d[1];
 	float *img = malloc((size_t)W * H * 3 * sizeof *img + 1);
-	const double y0 = 0.282094791773878;
+	const double y0 = KF_SH_Y0;
 	for (uint32_t k = 0; k < d[2]; k++)
 		for (uint32_t j = 0; j < d[1]; j++)
 			for (uint32_t i = 0; i < d[0]; i++) {

@@ -7,13 +7,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../formats/shmath.h"
 #include "../formats/compress.h"
 #include "../formats/sampler.h"
 #include "blend.h"
 #include "gather.h"
 #include "output.h"
 #include "seam.h"
-#include "sh.h"
 #include "validity.h"
 
 static int fail_oom(kf_error *err, const char *what)
@@ -108,7 +108,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
 	for (uint64_t p = 0; p < out->points; p++)
 		if (enclosed[p]) {
-			double share = bsh[p * 16 + 3] / (2 * sqrt(KP_PI)); /* an open sky's L0 is 2 sqrt(pi) */
+			double share = bsh[p * 16 + 3] / (2 * sqrt(KF_PI)); /* an open sky's L0 is 2 sqrt(pi) */
 			out->enclosed++;
 			out->enclosed_sky += share;
 			out->enclosed_sky_max = fmax(out->enclosed_sky_max, share);

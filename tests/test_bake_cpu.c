@@ -9,11 +9,11 @@
 #include "bake_scenes.h"
 #include "pipeline/bake.h"
 #include "pipeline/bake_cpu.h"
-#include "pipeline/sh.h"
+#include "formats/shmath.h"
 #include "test.h"
 
-#define Y0 KP_SH_Y0
-#define Y1 KP_SH_Y1
+#define Y0 KF_SH_Y0
+#define Y1 KF_SH_Y1
 
 static float *bake(const kp_bake_scene *s, const double *pts, uint32_t n, const kp_bake_options *o,
 	const kp_bake_cpu_tuning *tune, kp_bake_stats *st)
@@ -55,7 +55,7 @@ static void furnace(double albedo, uint32_t bounces, double tol_rel)
 			double want_b = M_PI * le[ch] * (1 - pow(albedo, B + 1)) / (1 - albedo);
 			const double normals[6][3] = { { 1, 0, 0 }, { -1, 0, 0 }, { 0, 1, 0 }, { 0, -1, 0 }, { 0, 0, 1 }, { 0, 0, -1 } };
 			for (int k = 0; k < 6; k++) {
-				double e = kp_sh_irradiance(q, ch, normals[k]);
+				double e = kf_sh_irradiance_of(q, ch, normals[k]);
 				worst = fmax(worst, fabs(e / want - 1));
 				worst_vs_finite = fmax(worst_vs_finite, fabs(e / want_b - 1));
 			}
@@ -377,7 +377,7 @@ static void furnace_lattice(void)
 	for (uint32_t p = 0; p < 512; p++) {
 		for (int ch = 0; ch < 3; ch++)
 			for (int k = 0; k < 6; k++)
-				worst = fmax(worst, fabs(kp_sh_irradiance(sh + p * 16, ch, normals[k]) / (2 * M_PI) - 1));
+				worst = fmax(worst, fabs(kf_sh_irradiance_of(sh + p * 16, ch, normals[k]) / (2 * M_PI) - 1));
 		worst_a = fmax(worst_a, fabs(sh[p * 16 + 3]) / sqrt(M_PI));
 	}
 	/* the passes the baker ran: updates = surfels x directions x passes */

@@ -33,7 +33,7 @@
 #include "pipeline/world.h"
 #include "pipeline/bake_cpu.h"
 #include "pipeline/lists.h"
-#include "pipeline/sh.h"
+#include "formats/shmath.h"
 #include "pipeline/surfel.h"
 #include "seam_scenes.h"
 #include "test.h"
@@ -112,9 +112,9 @@ static void furnace_room(const furnace_case *fc, double spacing, uint64_t seed, 
 	*sky = *irr = 0;
 	for (int p = 0; p < NP; p++)
 		for (int j = 0; j < 12; j++) {
-			*sky = fmax(*sky, fabs(kp_sh_irradiance(sh + p * 16, 3, n[j])) / M_PI);
+			*sky = fmax(*sky, fabs(kf_sh_irradiance_of(sh + p * 16, 3, n[j])) / M_PI);
 			for (int ch = 0; ch < 3; ch++)
-				*irr = fmax(*irr, fabs(kp_sh_irradiance(sh + p * 16, ch, n[j]) / (M_PI / (1 - a)) - 1));
+				*irr = fmax(*irr, fabs(kf_sh_irradiance_of(sh + p * 16, ch, n[j]) / (M_PI / (1 - a)) - 1));
 		}
 	*surfels = st2.surfels;
 	free(sh);
@@ -194,12 +194,12 @@ static void thin_wall(bool slab)
 	normals(n);
 	for (int p = 0; p < 2 * NP; p++)
 		for (int j = 0; j < 12; j++) {
-			double e = kp_sh_irradiance(sh + p * 16, 0, n[j]);
+			double e = kf_sh_irradiance_of(sh + p * 16, 0, n[j]);
 			if (p < NP)
 				lit += e / (NP * 12);
 			else
 				dark = fmax(dark, fabs(e));
-			sky = fmax(sky, fabs(kp_sh_irradiance(sh + p * 16, 3, n[j])) / M_PI);
+			sky = fmax(sky, fabs(kf_sh_irradiance_of(sh + p * 16, 3, n[j])) / M_PI);
 		}
 	printf("thin wall (%s): lit room mean irradiance %.5g, dark room worst %.3g (%.4f%% of lit), sky %.4f%%\n",
 		slab ? "closed 5 cm slab" : "one-sided quads 5 cm apart", lit, dark, 100 * dark / lit, 100 * sky);
@@ -246,8 +246,8 @@ static void solids_furnace(void)
 	normals(n);
 	for (uint32_t p = 0; p < np; p++)
 		for (int j = 0; j < 12; j++) {
-			sky = fmax(sky, fabs(kp_sh_irradiance(sh + p * 16, 3, n[j])) / M_PI);
-			irr = fmax(irr, fabs(kp_sh_irradiance(sh + p * 16, 0, n[j]) / (2 * M_PI) - 1));
+			sky = fmax(sky, fabs(kf_sh_irradiance_of(sh + p * 16, 3, n[j])) / M_PI);
+			irr = fmax(irr, fabs(kf_sh_irradiance_of(sh + p * 16, 0, n[j]) / (2 * M_PI) - 1));
 		}
 	printf("sphere and cylinder furnace: %u probes, sky %.4f%%, irradiance error %.3f%%\n", np, 100 * sky, 100 * irr);
 	CHECKF(sky <= 0.001, "solids furnace: %.4f%% sky", 100 * sky);
