@@ -76,6 +76,7 @@ set(KILN_PIPELINE_SOURCES
   pipeline/deps.c
   pipeline/gather.c
   pipeline/key.c
+  pipeline/plan.c
   pipeline/output.c
   # pipeline: build
   pipeline/statcache.c
@@ -103,7 +104,7 @@ add_executable(kiln
   cmd/common.c
   cmd/check.c
   cmd/graph.c
-  cmd/bake.c
+  cmd/devices.c
   cmd/sample.c
   cmd/inspect.c
   # cmd: sources

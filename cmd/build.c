@@ -1,5 +1,6 @@
-/* build.c - `kiln build` (incremental, cached), `kiln clean`, `kiln gc`. The engine is
- * pipeline/build.h; this file parses options, prints and chooses exit codes. */
+/* build.c - `kiln build` (incremental, cached), `kiln bake` (the same build forced, without
+ * the cache), `kiln clean`, `kiln gc`. The engine is pipeline/build.h; this file parses
+ * options, prints and chooses exit codes. */
 #include <dirent.h>
 #include <errno.h>
 #include <signal.h>
@@ -38,15 +39,20 @@ static const char build_help[] =
 	"  --root DIR, --allow-outside-root   as for kiln check\n"
 	"\n"
 	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
-	"            5 OUT locked by another kiln, 130 interrupted\n";
+	"            5 OUT locked by another kiln, 6 out of memory, 130 interrupted\n";
 
 static volatile sig_atomic_t g_cancel;
 static void on_signal(int sig) { (void)sig; g_cancel = 1; }
 
 typedef struct printer {
 	bool json, tty, explain, dry;
+	bool bake;       /* kiln bake: a line of what each bake made, on stdout */
+	bool quiet;      /* kiln bake -q: no progress */
 	double start, last_status;
 	uint32_t printed_status;
+	int quarter[64]; /* not on a terminal: the last quarter of progress printed and its stage,
+	                    by target index mod 64 (bakes run -j at a time, far fewer than 64) */
+	char stage[64][32];
 } printer;
 
 static double now_s(void)
@@ -126,6 +132,22 @@ static void on_event(void *user, const kp_build_event *ev)
 			fputs(ev->explain, o);
 		break;
 	case KP_BUILD_PROGRESS:
+		if (p->quiet)
+			break;
+		if (!p->tty && !p->json && ev->work) {
+			/* a log file or a pipe: a line at each quarter of each stage */
+			int q = (int)(ev->done * 4 / ev->work) + 1;
+			int *last = &p->quarter[ev->index % 64];
+			char *st = p->stage[ev->index % 64];
+			bool same_stage = strncmp(st, ev->stage, sizeof p->stage[0] - 1) == 0;
+			if (ev->done == 0 || (q == *last && same_stage))
+				break;
+			*last = q;
+			snprintf(st, sizeof p->stage[0], "%s", ev->stage);
+			fprintf(stderr, "[%u/%u] bake %s  %s %llu/%llu  %.1f s\n", ev->index, ev->total, ev->id,
+				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds);
+			break;
+		}
 		if (p->tty && !p->json) {
 			double n = now_s();
 			if (n - p->last_status < 0.1 && ev->done != ev->work)
@@ -140,7 +162,9 @@ static void on_event(void *user, const kp_build_event *ev)
 		}
 		break;
 	case KP_BUILD_STARTED:
-		if (p->tty && !p->json) {
+		p->quarter[ev->index % 64] = 0;
+		p->stage[ev->index % 64][0] = 0;
+		if (p->tty && !p->json && !p->quiet) {
 			clear_status(p);
 			fprintf(stderr, "[%u/%u] bake %s", ev->index, ev->total, ev->id);
 			p->printed_status = 1;
@@ -151,7 +175,10 @@ static void on_event(void *user, const kp_build_event *ev)
 		break;
 	case KP_BUILD_FINISHED:
 		clear_status(p);
-		fprintf(o, "[%u/%u] baked %s (%.2f s)\n", ev->index, ev->total, ev->id, ev->seconds);
+		if (p->bake)
+			fprintf(o, "baked %s: %s\n", ev->id, ev->summary ? ev->summary : "");
+		else
+			fprintf(o, "[%u/%u] baked %s (%.2f s)\n", ev->index, ev->total, ev->id, ev->seconds);
 		if (ev->warning)
 			fprintf(stderr, "kiln: warning: %s: %s\n", ev->id, ev->warning);
 		break;
@@ -187,6 +214,102 @@ static long long parse_bytes(const char *s)
 	if (*end)
 		return -1;
 	return v * mul;
+}
+
+/* What kiln build and kiln bake share once their options are read: OUT's lock, the wads of
+ * the last build when none is named (build), the device, the no-op check (build), the world,
+ * kp_build_run, the summary and the exit code. cmd names the command in messages. */
+static int run_build(const char *cmd, kc_world_args *wa, const char *device, bool wait, printer *pr,
+	kp_build_options *opt)
+{
+	bool bake = strcmp(cmd, "bake") == 0;
+	const char *out_dir = opt->out_dir;
+	kf_error err = {0};
+	struct stat st;
+	if (stat(out_dir, &st) == 0 && !S_ISDIR(st.st_mode)) {
+		fprintf(stderr, "kiln: error: %s: not a directory\n", out_dir);
+		return KC_EXIT_IO;
+	}
+	if (!wait && kp_lock_busy(out_dir)) {
+		fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock); "
+			"pass --wait to wait for it\n", out_dir, out_dir);
+		return KC_EXIT_LOCKED;
+	}
+	if (wait && kp_lock_busy(out_dir))
+		fprintf(stderr, "kiln: waiting for another kiln using %s\n", out_dir);
+	int lock = kp_lock_acquire(out_dir, wait, &err);
+	if (lock < 0)
+		return kc_report(&err);
+	char **last = NULL;
+	uint32_t last_n = 0;
+	int rc = KC_EXIT_OK;
+	if (wa->wad_count == 0) {
+		last = kp_build_last_wads(out_dir, &last_n);
+		if (!last) {
+			fprintf(stderr, "kiln %s: no WAD named and no previous build in this output directory\n", cmd);
+			rc = KC_EXIT_USAGE;
+			goto out;
+		}
+		for (uint32_t k = 0; k < last_n; k++)
+			wa->wads[wa->wad_count++] = last[k];
+	}
+	if (strcmp(device, "auto") == 0) {
+		char why[512];
+		device = kc_auto_device(why, sizeof why) ? "vulkan" : "cpu";
+		if (!pr->quiet)
+			fprintf(stderr, "kiln %s: device auto: %s\n", cmd, why);
+	}
+	opt->wads = wa->wads;
+	opt->wad_count = (uint32_t)wa->wad_count;
+	opt->root = wa->root;
+	opt->allow_outside_root = wa->allow_outside_root;
+	opt->event = on_event;
+	opt->user = pr;
+	opt->cancel = &g_cancel;
+	opt->vulkan = strcmp(device, "vulkan") == 0;
+	opt->fail_volume = getenv("KILN_TEST_FAIL");
+	opt->interrupt_volume = getenv("KILN_TEST_INTERRUPT");
+	if (!opt->dry_run && !opt->force && kp_build_is_noop(opt)) {
+		/* the log says nothing changed: the world is not even loaded */
+		if (pr->json)
+			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr->start);
+		else
+			puts("kiln: no work to do");
+		goto out;
+	}
+	struct sigaction sa = {0};
+	sa.sa_handler = on_signal;
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	kp_world w;
+	rc = kc_load_world(wa, &w);
+	if (rc)
+		goto out;
+	kp_build_result res;
+	int brc = kp_build_run(&w, opt, &res, &err);
+	clear_status(pr);
+	kp_world_free(&w);
+	if (brc < 0)
+		rc = kc_report(&err);
+	else if (res.cancelled || g_cancel)
+		rc = KC_EXIT_INTERRUPTED;
+	else if (brc > 0)
+		rc = KC_EXIT_FAILED;
+	if (pr->json)
+		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
+			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
+			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start);
+	else if (!opt->dry_run && !bake)
+		printf("kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n", res.targets,
+			res.uptodate, res.cached, res.baked, res.failed, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+	if (rc == KC_EXIT_INTERRUPTED)
+		fputs("kiln: interrupted\n", stderr);
+out:
+	for (uint32_t k = 0; k < last_n; k++)
+		free(last[k]);
+	free(last);
+	kp_lock_release(lock);
+	return rc;
 }
 
 int kc_cmd_build(int argc, char **argv)
@@ -261,47 +384,6 @@ int kc_cmd_build(int argc, char **argv)
 		free(wa.wads);
 		return KC_EXIT_USAGE;
 	}
-	kf_error err = {0};
-	int lock = -1;
-	{
-		struct stat st;
-		if (stat(out_dir, &st) == 0 && !S_ISDIR(st.st_mode)) {
-			fprintf(stderr, "kiln: error: %s: not a directory\n", out_dir);
-			free(wa.wads);
-			return KC_EXIT_IO;
-		}
-		if (!wait && kp_lock_busy(out_dir)) {
-			fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock); "
-				"pass --wait to wait for it\n", out_dir, out_dir);
-			free(wa.wads);
-			return KC_EXIT_LOCKED;
-		}
-		if (wait && kp_lock_busy(out_dir))
-			fprintf(stderr, "kiln: waiting for another kiln using %s\n", out_dir);
-		lock = kp_lock_acquire(out_dir, wait, &err);
-		if (lock < 0) {
-			free(wa.wads);
-			return kc_report(&err);
-		}
-	}
-	char **last = NULL;
-	uint32_t last_n = 0;
-	if (wa.wad_count == 0) {
-		last = kp_build_last_wads(out_dir, &last_n);
-		if (!last) {
-			fputs("kiln build: no WAD named and no previous build in this output directory\n", stderr);
-			kp_lock_release(lock);
-			free(wa.wads);
-			return KC_EXIT_USAGE;
-		}
-		for (uint32_t k = 0; k < last_n; k++)
-			wa.wads[wa.wad_count++] = last[k];
-	}
-	if (strcmp(device, "auto") == 0) {
-		char why[512];
-		device = kc_auto_device(why, sizeof why) ? "vulkan" : "cpu";
-		fprintf(stderr, "kiln build: device auto: %s\n", why);
-	}
 	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .start = now_s()};
 	kp_build_options opt = {
 		.out_dir = out_dir,
@@ -311,59 +393,114 @@ int kc_cmd_build(int argc, char **argv)
 		.keep_going = keep,
 		.dry_run = dry,
 		.explain = explain,
-		.wads = wa.wads,
-		.wad_count = (uint32_t)wa.wad_count,
-		.root = wa.root,
-		.allow_outside_root = wa.allow_outside_root,
-		.event = on_event,
-		.user = &pr,
-		.cancel = &g_cancel,
-		.vulkan = strcmp(device, "vulkan") == 0,
-		.fail_volume = getenv("KILN_TEST_FAIL"),
-		.interrupt_volume = getenv("KILN_TEST_INTERRUPT"),
 	};
-	int rc = KC_EXIT_OK;
-	if (!dry && kp_build_is_noop(&opt)) {
-		/* the log says nothing changed: the world is not even loaded */
-		if (json)
-			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr.start);
-		else
-			puts("kiln: no work to do");
-		goto out;
-	}
-	struct sigaction sa = {0};
-	sa.sa_handler = on_signal;
-	sigaction(SIGINT, &sa, NULL);
-	sigaction(SIGTERM, &sa, NULL);
-	kp_world w;
-	rc = kc_load_world(&wa, &w);
-	if (rc)
-		goto out;
-	kp_build_result res;
-	int brc = kp_build_run(&w, &opt, &res, &err);
-	clear_status(&pr);
-	kp_world_free(&w);
-	if (brc < 0)
-		rc = kc_report(&err);
-	else if (res.cancelled || g_cancel)
-		rc = KC_EXIT_INTERRUPTED;
-	else if (brc > 0)
-		rc = KC_EXIT_FAILED;
-	if (json)
-		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
-			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
-			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr.start);
-	else if (!dry)
-		printf("kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n", res.targets,
-			res.uptodate, res.cached, res.baked, res.failed, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
-	if (rc == KC_EXIT_INTERRUPTED)
-		fputs("kiln: interrupted\n", stderr);
-out:
-	for (uint32_t k = 0; k < last_n; k++)
-		free(last[k]);
-	free(last);
+	int rc = run_build("build", &wa, device, wait, &pr, &opt);
 	free(wa.wads);
-	kp_lock_release(lock);
+	return rc;
+}
+
+static const char bake_help[] =
+	"usage: kiln bake [options] WAD...\n"
+	"\n"
+	"Bakes the GI volumes of the world (the wads and their stacked wads) now, whether or not\n"
+	"they are up to date, and writes OUT/<wad>/<volume>.kvol, its KTX2 textures and EXR debug\n"
+	"slices, OUT/<wad>/index.json and OUT/<wad>/sky.json. It is kiln build forced and without\n"
+	"the cache: the same plan, keys and outputs, and a later kiln build finds them up to date.\n"
+	"Ctrl-C stops cleanly: files are only written whole, after a volume's bake completes.\n"
+	"\n"
+	"  -o, --out DIR          output directory (default: out)\n"
+	"  --volume NAME          bake only this volume (wad/volume, or volume when unique), and\n"
+	"                         the higher-priority volumes it blends with where they are out of\n"
+	"                         date; repeatable\n"
+	"  --rays N               ray directions of every volume, in place of its settings (the\n"
+	"                         keys say so: kiln build rebakes them with the settings' own)\n"
+	"  --device cpu|vulkan|auto  the baker (default cpu, as for kiln build: the same bytes on\n"
+	"                         every machine; auto takes a GPU where there is one)\n"
+	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
+	"                         on it\n"
+	"  --wait                 wait for another kiln using OUT instead of failing (exit 5)\n"
+	"  --root DIR, --allow-outside-root   as for kiln check\n"
+	"  -q, --quiet            no progress\n"
+	"\n"
+	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
+	"            5 OUT locked by another kiln, 6 out of memory, 130 interrupted\n";
+
+int kc_cmd_bake(int argc, char **argv)
+{
+	kc_world_args wa = {0};
+	wa.wads = calloc((size_t)argc + 1, sizeof *wa.wads);
+	const char **only = calloc((size_t)argc + 1, sizeof *only);
+	uint32_t only_count = 0;
+	int bad = 0;
+	const char *out_dir = "out", *device = "cpu";
+	uint32_t rays = 0, threads = 0;
+	bool quiet = false, wait = false;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		bool has = i + 1 < argc;
+		if (kc_is_help(a)) {
+			fputs(bake_help, stdout);
+			free(wa.wads);
+			free(only);
+			return KC_EXIT_OK;
+		}
+		if (kc_world_arg(argc, argv, &i, &wa, &bad))
+			continue;
+		if ((strcmp(a, "-o") == 0 || strcmp(a, "--out") == 0) && has)
+			out_dir = argv[++i];
+		else if (strcmp(a, "--device") == 0 && has) {
+			device = argv[++i];
+			if (strcmp(device, "auto") && strcmp(device, "cpu") && strcmp(device, "vulkan")) {
+				fprintf(stderr, "kiln bake: --device needs auto, cpu or vulkan, got '%s'\n", device);
+				bad = 1;
+			}
+		} else if (strcmp(a, "--volume") == 0 && has)
+			only[only_count++] = argv[++i];
+		else if ((strcmp(a, "--rays") == 0 || strcmp(a, "--threads") == 0) && has) {
+			char *end;
+			long v = strtol(argv[i + 1], &end, 10);
+			if (*end || v < (strcmp(a, "--rays") == 0 ? 1 : 0) || v > 65536) {
+				fprintf(stderr, "kiln bake: %s needs a number, got '%s'\n", a, argv[i + 1]);
+				bad = 1;
+			}
+			if (strcmp(a, "--rays") == 0)
+				rays = (uint32_t)v;
+			else
+				threads = (uint32_t)v;
+			i++;
+		} else if (strcmp(a, "-q") == 0 || strcmp(a, "--quiet") == 0)
+			quiet = true;
+		else if (strcmp(a, "--wait") == 0)
+			wait = true;
+		else if (a[0] == '-') {
+			fprintf(stderr, "kiln bake: unknown option or missing value '%s' (kiln bake --help)\n", a);
+			bad = 1;
+		} else
+			wa.wads[wa.wad_count++] = a;
+	}
+	if (bad || wa.wad_count == 0) {
+		if (!bad)
+			fputs(bake_help, stderr);
+		free(wa.wads);
+		free(only);
+		return KC_EXIT_USAGE;
+	}
+	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s()};
+	kp_build_options opt = {
+		.out_dir = out_dir,
+		.jobs = 1,
+		.cores = threads,
+		.force = true,
+		.no_cache = true,
+		.only = only,
+		.only_count = only_count,
+		.rays = rays,
+	};
+	if (!quiet)
+		fprintf(stderr, "kiln bake: device %s\n", device);
+	int rc = run_build("bake", &wa, device, wait, &pr, &opt);
+	free(wa.wads);
+	free(only);
 	return rc;
 }
 

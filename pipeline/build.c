@@ -25,6 +25,7 @@
 #include "index.h"
 #include "key.h"
 #include "output.h"
+#include "plan.h"
 #include "bake_vk.h"
 #include "progress.h"
 #include "statcache.h"
@@ -103,14 +104,27 @@ char **kp_build_last_wads(const char *out_dir, uint32_t *n)
 
 /* ---- per-target state ---- */
 
-typedef enum tstate { T_UPTODATE, T_PENDING, T_RUNNING, T_OK, T_FAILED } tstate;
+/* T_UNWANTED: not a goal of this build nor needed by one (kp_build_options.only): left as it
+ * is, its log entry kept */
+typedef enum tstate { T_UPTODATE, T_PENDING, T_RUNNING, T_OK, T_FAILED, T_UNWANTED } tstate;
+
+/* Whether target id (or its volume name) is one of opt->only. */
+static bool is_goal(const kp_build_options *opt, const char *id, const char *name)
+{
+	for (uint32_t k = 0; k < opt->only_count; k++)
+		if (strcmp(opt->only[k], id) == 0 || strcmp(opt->only[k], name) == 0)
+			return true;
+	return false;
+}
 
 typedef struct target {
 	uint32_t vol;
-	char *id;
+	const char *id;                       /* the plan's */
 	kp_hash key;
-	char key_hex[65];
-	uint32_t *deps; uint32_t dep_count;   /* volume indices, higher priority */
+	const char *key_hex;
+	const uint32_t *deps; uint32_t dep_count; /* volume indices, higher priority */
+	const kp_bake_options *bake;          /* resolved, the plan's */
+	bool wanted;                          /* a goal (opt->only) or one of their dependencies */
 	tstate state;
 	uint32_t index;                       /* 1-based among the targets with work */
 	const char *reason;
@@ -120,6 +134,7 @@ typedef struct target {
 
 typedef struct ctx {
 	const kp_world *w;
+	const kp_plan *plan;
 	const kp_index *ix;
 	const kp_build_options *opt;
 	kp_cache cache;
@@ -158,9 +173,10 @@ static void output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096])
 		kp_output_path(c->w, v, c->opt->out_dir, kp_volume_output_exts[i], paths[i], 4096);
 }
 
-/* Bakes one volume and writes its outputs and cache entry; warn (256 bytes) gets what looks
- * wrong with the bake, or stays empty. */
-static int bake_target(ctx *c, target *t, char *warn, kf_error *err)
+/* Bakes one volume and writes its outputs and cache entry (unless opt->no_cache); warn (256
+ * bytes) gets what looks wrong with the bake, or stays empty; summary (512 bytes) what was
+ * baked. */
+static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *err)
 {
 	const kp_world *w = c->w;
 	uint32_t v = t->vol;
@@ -168,7 +184,7 @@ static int bake_target(ctx *c, target *t, char *warn, kf_error *err)
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
 	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
-	kp_bake_options bo = kp_volume_bake_options(vol);
+	kp_bake_options bo = *t->bake;
 	bo.threads = c->threads_per_bake;
 	bo.progress = on_progress;
 	bo.progress_user = &pr;
@@ -184,12 +200,23 @@ static int bake_target(ctx *c, target *t, char *warn, kf_error *err)
 	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
 	free(kpp);
 	free(kp);
-	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, NULL, err) < 0)
+	kf_volume_stats vs = {0};
+	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, &vs, err) < 0)
 		rc = -1;
+	if (rc == 0) {
+		char res[256];
+		kp_volume_bake_describe(&vb, res, sizeof res);
+		snprintf(summary, 512, "%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
+			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", res,
+			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions,
+			vb.stats.seconds, (unsigned long long)vs.bytes_float, (unsigned long long)vs.bytes_stored,
+			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
+			vs.max_error, vs.rms_error, vs.max_irradiance);
+	}
 	if (rc == 0 && !kp_volume_bake_leaks(&vb, warn, 256))
 		warn[0] = 0;
 	kp_volume_bake_free(&vb);
-	if (rc == 0) {
+	if (rc == 0 && !c->opt->no_cache) {
 		char paths[NOUT][4096];
 		output_paths(c, v, paths);
 		const char *pp[NOUT];
@@ -206,7 +233,7 @@ static void run_target(ctx *c, target *t)
 	double t0 = kp_now_seconds();
 	kf_error err = {0};
 	int rc;
-	char warn[256] = "";
+	char warn[256] = "", summary[512] = "";
 	char paths[NOUT][4096];
 	output_paths(c, t->vol, paths);
 	const char *pp[NOUT];
@@ -215,7 +242,8 @@ static void run_target(ctx *c, target *t)
 	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->id) == 0 && c->opt->cancel)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_for(paths[0], &err);
-	int hit = rc == 0 ? kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, &err) : -1;
+	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
+		kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, &err);
 	if (hit == KP_CACHE_HIT) {
 		pthread_mutex_lock(&c->mu);
 		t->seconds = kp_now_seconds() - t0;
@@ -233,14 +261,15 @@ static void run_target(ctx *c, target *t)
 			.index = t->index, .total = c->work_total, .cache_corrupt = hit == KP_CACHE_CORRUPT};
 		emit(c, &ev);
 		pthread_mutex_unlock(&c->mu);
-		rc = bake_target(c, t, warn, &err);
+		rc = bake_target(c, t, warn, summary, &err);
 	} else
 		rc = -1;
 	pthread_mutex_lock(&c->mu);
 	t->seconds = kp_now_seconds() - t0;
 	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->id,
 		.key_hex = t->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
-		.err = rc == 0 ? NULL : &err, .warning = rc == 0 && warn[0] ? warn : NULL};
+		.err = rc == 0 ? NULL : &err, .warning = rc == 0 && warn[0] ? warn : NULL,
+		.summary = rc == 0 ? summary : NULL};
 	emit(c, &ev);
 	if (rc == 0) {
 		c->res->baked++;
@@ -366,16 +395,6 @@ static void add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *s
 	json_decref(root);
 }
 
-static int cmp_prio(const void *a, const void *b, void *u)
-{
-	const kp_world *w = u;
-	uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
-	int32_t px = w->volumes[x].def.priority, py = w->volumes[y].def.priority;
-	if (px != py)
-		return px > py ? -1 : 1;
-	return x < y ? -1 : x > y;
-}
-
 static bool file_exists(const char *p)
 {
 	struct stat s;
@@ -397,22 +416,6 @@ static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint3
 		}
 	}
 	return true;
-}
-
-/* The target's input record for --explain and the next build's diff: its entries with the
- * ids and keys of the higher-priority volumes it blends with. */
-static char *input_record(const ctx *c, const kp_index *ix, const target *t)
-{
-	const char **dids = malloc((t->dep_count + 1) * sizeof *dids);
-	kp_hash *dks = malloc((t->dep_count + 1) * sizeof *dks);
-	for (uint32_t k = 0; k < t->dep_count; k++) {
-		dids[k] = c->t[t->deps[k]].id;
-		dks[k] = c->t[t->deps[k]].key;
-	}
-	char *rec = kp_explain_record(c->w, ix, t->vol, backend_name(c->opt), dids, dks, t->dep_count);
-	free(dids);
-	free(dks);
-	return rec;
 }
 
 /* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
@@ -481,40 +484,59 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	}
 	kp_strmap_free(&seen);
 
-	kp_index ix;
-	kp_index_build(w, &ix);
-	c.ix = &ix;
+	/* the plan: order, resolved options, dependencies and keys (pipeline/plan.h) */
+	kp_plan plan;
+	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays};
 	uint32_t n = w->volume_count;
+	int rc = 0;
+	if (kp_plan_make(w, &po, &plan, err) != 0) {
+		kp_plan_free(&plan);
+		kp_buildlog_free(&nl);
+		kp_buildlog_free(&old);
+		kp_statcache_free(&sc);
+		pthread_mutex_destroy(&c.mu);
+		pthread_cond_destroy(&c.cv);
+		return -1;
+	}
+	c.plan = &plan;
+	c.ix = &plan.ix;
+	c.order = plan.order;
 	c.t = calloc(n + 1, sizeof *c.t);
-	c.order = malloc((n + 1) * sizeof *c.order);
-	for (uint32_t v = 0; v < n; v++)
-		c.order[v] = v;
-	qsort_r(c.order, n, sizeof *c.order, cmp_prio, (void *)w);
-	/* keys, higher priorities first (a lower one's key holds theirs) */
-	for (uint32_t i = 0; i < n; i++) {
-		uint32_t v = c.order[i];
+	if (!c.t) {
+		rc = kf_fail(err, KF_ERR_NOMEM, "out of memory for %u targets", n);
+		goto done;
+	}
+	for (uint32_t v = 0; v < n; v++) {
+		const kp_plan_target *pt = &plan.t[v];
 		target *t = &c.t[v];
 		t->vol = v;
-		char id[2048];
-		snprintf(id, sizeof id, "%s/%s", w->wads[w->volumes[v].wad].name, w->volumes[v].name);
-		t->id = strdup(id);
-		kp_volume_deps d;
-		kp_volume_deps_compute(w, &ix, v, &d);
-		kp_hash *dk = malloc((d.volume_count + 1) * sizeof *dk);
-		for (uint32_t k = 0; k < d.volume_count; k++)
-			dk[k] = c.t[d.volumes[k]].key;
-		kp_volume_key key;
-		kp_volume_key_compute(w, &ix, v, backend_name(opt), dk, d.volume_count, &key);
-		t->key = key.key;
-		kp_hash_hex(&t->key, t->key_hex);
-		t->deps = d.volumes;
-		t->dep_count = d.volume_count;
-		d.volumes = NULL;
-		d.volume_count = 0;
-		free(dk);
-		kp_volume_deps_free(&d);
+		t->id = pt->id;
+		t->key = pt->key;
+		t->key_hex = pt->key_hex;
+		t->deps = pt->deps;
+		t->dep_count = pt->dep_count;
+		t->bake = &pt->bake;
+		t->wanted = opt->only_count == 0;
+	}
+	/* goals and, through their dependencies, what they need (highest priority last, so a
+	 * walk from the lowest up reaches every dependency of a wanted target) */
+	for (uint32_t k = 0; k < opt->only_count; k++) {
+		int64_t v = kp_plan_find(&plan, opt->only[k]);
+		if (v < 0) {
+			rc = kf_fail(err, KF_ERR_MISSING, v == -2 ? "%s: more than one volume has this name: "
+				"name it as wad/volume" : "%s: no such volume (kiln graph lists them)", opt->only[k]);
+			goto done;
+		}
+		c.t[v].wanted = true;
+	}
+	for (uint32_t i = n; i-- > 0;) {
+		const target *t = &c.t[c.order[i]];
+		if (t->wanted)
+			for (uint32_t k = 0; k < t->dep_count; k++)
+				c.t[t->deps[k]].wanted = true;
 	}
 	/* the up-to-date check */
+	uint32_t unwanted = 0;
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];
 		const kp_log_target *lt = kp_buildlog_target(&old, t->id);
@@ -524,12 +546,20 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		for (int k = 0; k < NOUT; k++)
 			pp[k] = paths[k];
 		t->state = T_PENDING;
+		bool goal = opt->only_count == 0 || is_goal(opt, t->id, w->volumes[t->vol].name);
 		if (!lt)
 			t->reason = "new";
 		else if (!kp_hash_eq(&lt->key, &t->key))
 			t->reason = "key changed";
+		else if (opt->force && goal)
+			t->reason = "forced";
 		else if (outputs_same(&old, pp, NOUT, &t->reason))
 			t->state = T_UPTODATE;
+		if (t->state != T_UPTODATE && !t->wanted) {
+			t->state = T_UNWANTED; /* out of date, but no goal of this build */
+			unwanted++;
+			continue;
+		}
 		res->targets++;
 		if (t->state == T_UPTODATE) {
 			res->uptodate++;
@@ -540,11 +570,11 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	char ep[4096];
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];
-		if (t->state == T_UPTODATE)
+		if (t->state == T_UPTODATE || t->state == T_UNWANTED)
 			continue;
 		char *diff = NULL;
 		if (opt->explain || opt->dry_run) {
-			t->record = input_record(&c, &ix, t);
+			t->record = kp_plan_record(c.plan, t->vol);
 			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
 			char *oldrec = NULL;
 			if (lt) {
@@ -566,7 +596,6 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		emit(&c, &ev);
 		free(diff);
 	}
-	int rc = 0;
 	if (opt->dry_run)
 		goto done;
 
@@ -576,9 +605,13 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		state_path(opt->out_dir, "cache", cdir, sizeof cdir);
 		cache_dir = cdir;
 	}
-	if (kp_cache_open(&c.cache, cache_dir, err) != 0) {
-		rc = -1;
-		goto done;
+	bool cache_open = false;
+	if (!opt->no_cache) {
+		if (kp_cache_open(&c.cache, cache_dir, err) != 0) {
+			rc = -1;
+			goto done;
+		}
+		cache_open = true;
 	}
 	uint32_t jobs = opt->jobs ? opt->jobs : 1;
 	uint32_t cores = opt->cores ? opt->cores : (uint32_t)sysconf(_SC_NPROCESSORS_ONLN);
@@ -649,6 +682,21 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	/* volumes: the key and the outputs' stats of every volume that is built */
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];
+		if (t->state == T_UNWANTED) {
+			/* left as it was: so is what the last build recorded of it */
+			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+			if (!lt)
+				continue;
+			kp_buildlog_add_target(&nl, t->id, &lt->key);
+			char paths[NOUT][4096];
+			output_paths(&c, t->vol, paths);
+			for (int k = 0; k < NOUT; k++) {
+				const kp_log_output *o = kp_buildlog_output(&old, paths[k]);
+				if (o)
+					kp_buildlog_add_output(&nl, paths[k], &o->st);
+			}
+			continue;
+		}
 		if (t->state != T_OK && t->state != T_UPTODATE)
 			continue;
 		kp_buildlog_add_target(&nl, t->id, &t->key);
@@ -666,33 +714,31 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (file_exists(ep))
 			continue;
 		if (!t->record) {
-			t->record = input_record(&c, &ix, t);
+			t->record = kp_plan_record(c.plan, t->vol);
 		}
 		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;
 	}
-	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled;
+	/* a build that left targets out of date is not one the next build may skip */
+	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled && unwanted == 0;
 	if (rc == 0 && kp_statcache_save(&sc, sp, err) != 0)
 		rc = -1;
 	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)
 		rc = -1;
-	if (rc == 0 && opt->cache_size) {
+	if (rc == 0 && opt->cache_size && cache_open) {
 		kp_cache_gc_stats gs;
 		kp_cache_gc(&c.cache, opt->cache_size, &gs, err);
 	}
-	kp_cache_close(&c.cache);
+	if (cache_open)
+		kp_cache_close(&c.cache);
 	if (rc == 0 && (res->failed || res->skipped))
 		rc = 1;
 done:
-	for (uint32_t v = 0; v < n; v++) {
-		free(c.t[v].id);
-		free(c.t[v].deps);
+	for (uint32_t v = 0; c.t && v < n; v++)
 		free(c.t[v].record);
-	}
 	free(c.t);
-	free(c.order);
-	kp_index_free(&ix);
+	kp_plan_free(&plan);
 	kp_buildlog_free(&nl);
 	kp_buildlog_free(&old);
 	kp_statcache_free(&sc);

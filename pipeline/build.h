@@ -38,11 +38,14 @@ typedef struct kp_build_event {
 	double seconds;        /* FINISHED/FAILED/CACHED: time of this target; PROGRESS: so far */
 	double fraction;       /* PROGRESS: how much of this bake is done, 0..1 (progress.h) */
 	const char *stage; uint64_t done, work; /* PROGRESS */
-	const char *reason;    /* PLANNED: "new", "key changed", "output missing", "output modified" */
+	const char *reason;    /* PLANNED: "new", "key changed", "forced", "output missing",
+	                          "output modified" */
 	const char *explain;   /* PLANNED with explain: the input diff, "  line\n"... */
 	bool cache_corrupt;    /* STARTED: a cache entry for the key failed its hash */
 	const char *warning;   /* FINISHED: what looks wrong with the bake (an enclosed volume
 	                          that sees sky: kp_volume_bake_leaks), else NULL */
+	const char *summary;   /* FINISHED: what was baked ("21x11x21 voxels, 104710 surfels,
+	                          512 directions, 16.2 s; SH ... bytes, irradiance error ...") */
 	const kf_error *err;   /* FAILED */
 } kp_build_event;
 
@@ -62,6 +65,14 @@ typedef struct kp_build_options {
 	bool vulkan;                /* bake with kp_bake_vk instead of kp_bake_cpu (the backend
 	                               is part of every key: the two agree within a tolerance,
 	                               not to the bit) */
+	/* kiln bake: every goal rebuilt however up to date (force), the cache neither read nor
+	 * written (no_cache), the goals named (only: "wad/volume" ids or unique volume names; none
+	 * = every volume; the higher-priority volumes a goal blends with are built too when they
+	 * are out of date, the rest are left as they are), and the ray directions of every
+	 * volume in place of its settings' (rays; part of the keys, pipeline/plan.h) */
+	bool force, no_cache;
+	const char *const *only; uint32_t only_count;
+	uint32_t rays;
 	const char *fail_volume;      /* test hook: this target's bake fails */
 	const char *interrupt_volume; /* test hook: the build is cancelled when this one starts */
 } kp_build_options;

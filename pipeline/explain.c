@@ -40,13 +40,13 @@ static void hex16(const kp_hash *h, char out[17])
 }
 
 char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count)
+	const kp_bake_options *bo, const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count)
 {
 	const kp_volume *v = &w->volumes[vi];
 	sbuf lines = {0};
 	/* the settings, from the table kp_volume_key_compute hashes */
 	kp_key_field sf[KP_KEY_FIELD_MAX];
-	uint32_t nf = kp_volume_key_fields(w, vi, backend, sf);
+	uint32_t nf = kp_volume_key_fields(w, vi, backend, bo, sf);
 	for (uint32_t i = 0; i < nf; i++)
 		sb_printf(&lines, "S %s %s\n", sf[i].name, sf[i].text);
 	uint64_t *ins;

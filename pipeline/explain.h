@@ -13,15 +13,16 @@
 
 #include <stdint.h>
 
+#include "bake.h"
 #include "hash.h"
 #include "index.h"
 #include "world.h"
 
-/* The record of volume vi baked by backend ("cpu", "vulkan"; dep_ids/dep_keys: its
- * higher-priority volumes). The S lines are kp_volume_key_fields (pipeline/key.h). malloc'd
- * text. */
+/* The record of volume vi baked by backend ("cpu", "vulkan") with options bo (dep_ids/
+ * dep_keys: its higher-priority volumes). The S lines are kp_volume_key_fields
+ * (pipeline/key.h). malloc'd text. */
 char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count);
+	const kp_bake_options *bo, const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count);
 
 /* What changed from old to new, one "  <what>\n" line each, grouped by object; old NULL
  * gives a line saying there is no previous record. malloc'd text ("" when equal). */

@@ -8,7 +8,6 @@
 
 #include "gather.h"
 #include "varres.h"
-#include "volbake.h"
 
 kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in)
 {
@@ -82,7 +81,8 @@ static void put(field_out *o, const char *name, const char *fmt, ...)
 	va_end(ap);
 }
 
-uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend, kp_key_field *out)
+uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, kp_key_field *out)
 {
 	const kp_volume *v = &w->volumes[vi];
 	field_out o = {out, 0};
@@ -105,26 +105,25 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	}
 	put(&o, "compression", "%d", v->def.compression);
 	put(&o, "band0_full_float", "%d", v->def.band0_full_float);
-	kp_bake_options bo = kp_volume_bake_options(v);
-	put(&o, "rays", "%u", bo.rays);
+	put(&o, "rays", "%u", bo->rays);
 	/* the count the baker uses (bake.h: 0 = KP_RESOLVE_RAYS_MUL x rays) */
-	put(&o, "final_gather_rays", "%llu", (unsigned long long)(bo.resolve_rays ? bo.resolve_rays :
-		(uint64_t)bo.rays * KP_RESOLVE_RAYS_MUL));
-	put(&o, "surfel_spacing", "%.17g", v->bake.surfel_spacing);
-	put(&o, "margin", "%.17g", v->bake.margin);
-	put(&o, "bounces", "%u", v->bake.bounces);
-	put(&o, "seed", "%llu", (unsigned long long)v->bake.seed);
+	put(&o, "final_gather_rays", "%llu", (unsigned long long)(bo->resolve_rays ? bo->resolve_rays :
+		(uint64_t)bo->rays * KP_RESOLVE_RAYS_MUL));
+	put(&o, "surfel_spacing", "%.17g", bo->surfel_spacing);
+	put(&o, "margin", "%.17g", v->bake.margin); /* gather's, not the baker's */
+	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
+	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
 	/* exclude_categories reach the key through the light set; the sky does not at all */
 	return o.n;
 }
 
 void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
 {
 	memset(out, 0, sizeof *out);
 	const kp_volume *v = &w->volumes[vi];
 	kp_key_field f[KP_KEY_FIELD_MAX];
-	uint32_t nf = kp_volume_key_fields(w, vi, backend, f);
+	uint32_t nf = kp_volume_key_fields(w, vi, backend, bo, f);
 	kp_hasher h;
 	kp_hasher_init(&h);
 	for (uint32_t i = 0; i < nf; i++)

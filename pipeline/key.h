@@ -9,6 +9,7 @@
 
 #include <stdint.h>
 
+#include "bake.h"
 #include "hash.h"
 #include "index.h"
 #include "world.h"
@@ -43,8 +44,10 @@ typedef struct kp_key_field {
 } kp_key_field;
 
 /* Fills out (KP_KEY_FIELD_MAX entries) with volume vi's settings fields for backend ("cpu",
- * "vulkan"), returns the count. */
-uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend, kp_key_field *out);
+ * "vulkan") and the bake options bo it bakes with (pipeline/plan.h resolves them: the
+ * volume's settings, kiln bake's --rays over them), returns the count. */
+uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, kp_key_field *out);
 
 typedef struct kp_key_part {
 	const char *what;   /* "settings", "instances", "lights", "volume <id>" */
@@ -60,8 +63,9 @@ typedef struct kp_volume_key {
 } kp_volume_key;
 
 /* Computes volume vi's key; dep_keys are the keys of the higher-priority volumes it blends
- * with (kp_volume_deps order), backend names the baker ("cpu", "vulkan"). */
+ * with (kp_volume_deps order), backend names the baker ("cpu", "vulkan"), bo the options it
+ * bakes with (as for kp_volume_key_fields). */
 void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out);
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out);
 
 #endif

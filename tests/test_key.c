@@ -1,5 +1,5 @@
 /* test_key.c - the volume key's settings table (pipeline/key.h kp_volume_key_fields) against
- * the key and --explain: for every field the table holds, changing that one input changes the
+ * the key and --explain, both as the build's plan makes them (pipeline/plan.h): for every field the table holds, changing that one input changes the
  * key and the explanation names the field ("setting rays: 512 -> 513"); a field the test does
  * not know how to change fails the test, so a new field comes with its check. Also: the key
  * does not move when nothing does, the backend is in it, and the fields of variable
@@ -8,6 +8,8 @@
 
 #include "pipeline/explain.h"
 #include "pipeline/key.h"
+#include "pipeline/plan.h"
+#include "pipeline/volbake.h"
 #include "pipeline/varres.h"
 #include "pipeline/world.h"
 #include "sample_world.h"
@@ -19,12 +21,22 @@ typedef struct probe {
 	uint32_t v;
 } probe;
 
+/* v's key and record as a build plans them (pipeline/plan.h) */
 static void key_and_record(const probe *p, const char *backend, kp_hash *key, char **rec)
 {
-	kp_volume_key k;
-	kp_volume_key_compute(p->w, p->ix, p->v, backend, NULL, 0, &k);
-	*key = k.key;
-	*rec = kp_explain_record(p->w, p->ix, p->v, backend, NULL, NULL, 0);
+	kp_plan plan;
+	kp_plan_options po = {.backend = backend};
+	kf_error err = {0};
+	REQUIRE(kp_plan_make(p->w, &po, &plan, &err) == 0);
+	*key = plan.t[p->v].key;
+	*rec = kp_plan_record(&plan, p->v);
+	kp_plan_free(&plan);
+}
+
+static uint32_t fields_of(const kp_world *w, uint32_t v, kp_key_field *f)
+{
+	kp_bake_options bo = kp_volume_bake_options(&w->volumes[v]);
+	return kp_volume_key_fields(w, v, "cpu", &bo, f);
 }
 
 /* Changes (dir +1) or restores (dir -1) the input behind field name of volume v; false if
@@ -121,7 +133,7 @@ int main(void)
 	for (uint32_t v = 0; v < w.volume_count; v++) {
 		probe p = {&w, &ix, v};
 		kp_key_field f[KP_KEY_FIELD_MAX];
-		uint32_t nf = kp_volume_key_fields(&w, v, "cpu", f);
+		uint32_t nf = fields_of(&w, v, f);
 		CHECK(nf > 10 && nf < KP_KEY_FIELD_MAX);
 		bool vr = w.volumes[v].def.variable_resolution;
 		varres_seen += vr;
@@ -183,7 +195,7 @@ int main(void)
 		}
 		/* final_gather_rays follows rays while it is left at its default */
 		if (w.volumes[v].bake.final_gather_rays == 0) {
-			uint32_t n2 = kp_volume_key_fields(&w, v, "cpu", f);
+			uint32_t n2 = fields_of(&w, v, f);
 			for (uint32_t i = 0; i < n2; i++)
 				if (strcmp(f[i].name, "final_gather_rays") == 0)
 					CHECK((uint64_t)strtoull(f[i].text, NULL, 10) == 2ull * w.volumes[v].bake.rays);
@@ -191,6 +203,31 @@ int main(void)
 		free(r0);
 	}
 	CHECK(varres_seen > 0 && uniform_seen > 0);
+	/* kiln bake --rays: the plan's override is in every key and its record */
+	{
+		kp_plan a, b;
+		kp_plan_options pa = {.backend = "cpu"}, pb = {.backend = "cpu", .rays = 100};
+		kf_error err = {0};
+		REQUIRE(kp_plan_make(&w, &pa, &a, &err) == 0 && kp_plan_make(&w, &pb, &b, &err) == 0);
+		for (uint32_t v = 0; v < w.volume_count; v++) {
+			CHECK(b.t[v].bake.rays == 100 && a.t[v].bake.rays == w.volumes[v].bake.rays);
+			CHECK(memcmp(a.t[v].key.b, b.t[v].key.b, 32) != 0);
+			char *ra = kp_plan_record(&a, v), *rb = kp_plan_record(&b, v);
+			char *why = kp_explain_diff(ra, rb), want[64];
+			snprintf(want, sizeof want, "setting rays: %u -> 100", w.volumes[v].bake.rays);
+			CHECKF(strstr(why, want) != NULL, "%s: --rays explained as:\n%s", a.t[v].id, why);
+			free(why);
+			free(ra);
+			free(rb);
+		}
+		/* priority order, highest first */
+		for (uint32_t i = 1; i < a.count; i++)
+			CHECK(w.volumes[a.order[i - 1]].def.priority >= w.volumes[a.order[i]].def.priority);
+		CHECK(kp_plan_find(&a, "house/porch") >= 0 && kp_plan_find(&a, "porch") == kp_plan_find(&a, "house/porch"));
+		CHECK(kp_plan_find(&a, "nowhere") == -1);
+		kp_plan_free(&a);
+		kp_plan_free(&b);
+	}
 	printf("%u field changes checked over %u volumes\n", checked, w.volume_count);
 	kp_index_free(&ix);
 	kp_world_free(&w);

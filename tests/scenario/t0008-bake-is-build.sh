@@ -1,0 +1,67 @@
+#!/bin/bash
+# kiln bake is kiln build forced and without the cache (pipeline/build.h): the same plan, so a
+# build after a bake has nothing to do; a bake rebakes what is up to date and writes no cache;
+# --volume bakes the goal and the out-of-date higher-priority volumes it blends with, nothing
+# else; --rays is in the keys, so the next build rebakes with the settings' rays and says why;
+# an unknown volume is an invalid-input error that bakes nothing.
+. "$(dirname "$0")/lib.sh"
+make_world
+gltf box side.gltf --size 0.5 --name side --at 31.6 0 0
+python3 - world.wad.json <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+m["layers"].append("side.gltf")
+m["gi_volumes"] += [
+    {"name": "hi", "translation": [31, 0, 0], "scale": [1, 1, 1], "priority": 1, "voxel_size": 0.5},
+    {"name": "lo", "translation": [30, 0, 0], "scale": [2, 1, 1], "voxel_size": 0.5,
+     "bake": {"margin": 0.1}}]
+json.dump(m, open(sys.argv[1], "w"), indent=1)
+PY
+ALL="w/a w/b w/c w/hi w/lo"
+baked() { grep -o '^baked [^:]*' bake.txt | sed 's/^baked //' | sort | tr '\n' ' ' | sed 's/ $//'; }
+
+kiln bake world.wad.json > bake.txt 2> bake.err || { cat bake.err >&2; fail "kiln bake exited $?"; }
+[ "$(baked)" = "$(echo $ALL | tr ' ' '\n' | sort | tr '\n' ' ' | sed 's/ $//')" ] || fail "bake baked [$(baked)]"
+grep -q '^baked w/a: .* voxels, .* surfels, .* directions' bake.txt || fail "no bake summary: $(cat bake.txt)"
+grep -q "kiln bake: device cpu" bake.err || fail "bake's default device is not the CPU: $(cat bake.err)"
+check_exist out/w/index.json out/w/a.kvol out/w/lo.kvol
+[ ! -d out/.kiln/cache ] || [ -z "$(ls -A out/.kiln/cache 2>/dev/null)" ] || fail "kiln bake wrote the cache"
+# not a terminal: progress lines on stderr, not stdout
+grep -q '^\[1/5\] bake w/hi  ' bake.err || fail "no progress lines: $(head -5 bake.err)"
+! grep -q '^\[' bake.txt || fail "progress on stdout"
+
+# the same plan: a build has nothing to do
+build_ok world.wad.json
+check_noop
+
+# forced: a bake of up-to-date volumes bakes them again, to the same bytes
+snapshot "$TMP/first"
+kiln bake -q world.wad.json > bake.txt
+[ "$(echo $(baked))" = "$(echo $ALL | tr ' ' '\n' | sort | tr '\n' ' ' | sed 's/ $//')" ] || fail "forced bake baked [$(baked)]"
+snapshot "$TMP/second"
+cmp_tree "$TMP/first" "$TMP/second"
+
+# --volume: lo's higher-priority neighbour hi is out of date after the side box moves, so it
+# bakes first; a, b and c are left as they are (and so the next build is not a no-op)
+gltf box side.gltf --size 0.5 --name side --at 31.5 0.2 0
+kiln bake -q --volume w/lo world.wad.json > bake.txt
+[ "$(baked)" = "w/hi w/lo" ] || fail "--volume w/lo baked [$(baked)]"
+kiln bake -q --volume a world.wad.json > bake.txt
+[ "$(baked)" = "w/a" ] || fail "--volume a baked [$(baked)]"
+build_ok world.wad.json
+check_rebaked
+
+# --rays is part of the keys: the next build rebakes with the settings' 16 and names it
+kiln bake -q --rays 24 --volume w/b world.wad.json > bake.txt
+[ "$(baked)" = "w/b" ] || fail "--rays --volume w/b baked [$(baked)]"
+build_ok --explain world.wad.json
+check_rebaked w/b
+grep -q 'setting rays: 24 -> 16' "$EVENTS" || fail "--explain does not name the bake's rays: $(grep w/b "$EVENTS")"
+
+# an unknown volume: exit 3, the message names it, nothing baked
+rc=0
+kiln bake -q --volume w/nowhere world.wad.json > bake.txt 2> bake.err || rc=$?
+[ $rc = 3 ] || fail "unknown volume: exit $rc, expected 3"
+grep -q "w/nowhere: no such volume" bake.err || fail "unknown volume: $(cat bake.err)"
+[ ! -s bake.txt ] || fail "unknown volume: something was baked: $(cat bake.txt)"
+echo ok
