@@ -84,6 +84,8 @@ target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR}
 target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
 set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT
   "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
+# tests: the sample world's outputs byte for byte (tests/data/sample_world.sha256)
+kiln_scenario_test(sample_digests sample_digests.sh)
 # tests: build
 file(GLOB KILN_SCENARIO_TESTS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/scenario/t[0-9][0-9][0-9][0-9]-*.sh)
