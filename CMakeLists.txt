@@ -66,6 +66,7 @@ set(KILN_PIPELINE_SOURCES
   pipeline/direct.c
   pipeline/lists.c
   pipeline/bake_cpu.c
+  pipeline/settings.c
   pipeline/vk.c
   pipeline/bake_vk.c
   pipeline/varres.c
@@ -75,6 +76,7 @@ set(KILN_PIPELINE_SOURCES
   pipeline/index.c
   pipeline/deps.c
   pipeline/gather.c
+  pipeline/inputs.c
   pipeline/key.c
   pipeline/plan.c
   pipeline/output.c

@@ -23,7 +23,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bake_cpu.h"
+#include "settings.h"
 #include "bake_threads.h"
 #include "bvh.h"
 #include "lists.h"

@@ -5,8 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bake_cpu.h"
-#include "key.h"
+#include "settings.h"
+#include "inputs.h"
 #include "map.h"
 
 uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def)
@@ -74,7 +74,7 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	kf_aabb region = kp_volume_region(v);
 	out->region = region;
 	/* the triangles of the instances that reach the region, out to where the bakers keep far
-	 * surfels (bake_cpu.h KP_BAKE_FAR_EXTENT region diagonals): a ground tessellated into 2 m
+	 * surfels (settings.h KP_BAKE_FAR_EXTENT region diagonals): a ground tessellated into 2 m
 	 * quads must still be ground beyond the region, as one big quad is (with only the quads
 	 * touching the region, rays leaving it low saw sky: the house interior 3.7% off) */
 	double ext = KP_BAKE_FAR_EXTENT * kf_v3_len(kf_v3_sub(region.hi, region.lo));
@@ -159,20 +159,12 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	}
 	free(hits);
 	kp_u64map_free(&mat_by_key);
-	uint32_t *order = malloc((w->light_count + 1) * sizeof *order);
-	kp_hash *lh = malloc((w->light_count + 1) * sizeof *lh);
-	uint32_t ln = 0;
-	for (uint32_t li = 0; li < w->light_count; li++)
-		if (kp_light_reaches(w, &w->lights[li], v)) {
-			lh[ln] = kp_light_entry_hash(&w->lights[li]);
-			order[ln++] = li;
-		}
-	/* insertion sort by entry hash: lights per volume are few */
-	for (uint32_t i = 1; i < ln; i++)
-		for (uint32_t j = i; j > 0 && memcmp(lh[j - 1].b, lh[j].b, 32) > 0; j--) {
-			kp_hash th = lh[j]; lh[j] = lh[j - 1]; lh[j - 1] = th;
-			uint32_t to = order[j]; order[j] = order[j - 1]; order[j - 1] = to;
-		}
+	uint32_t *order;
+	uint32_t ln = kp_volume_lights(w, vi, &order);
+	if (ln == UINT32_MAX) {
+		kp_bake_scene_free(out);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its lights", v->name);
+	}
 	for (uint32_t oi = 0; oi < ln; oi++) {
 		const kp_light *l = &w->lights[order[oi]];
 		const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
@@ -194,6 +186,5 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 		bl->cos_outer = cosf(sl->outer_cone);
 	}
 	free(order);
-	free(lh);
 	return 0;
 }

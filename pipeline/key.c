@@ -6,63 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "gather.h"
+#include "inputs.h"
 #include "varres.h"
-
-kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in)
-{
-	kp_hasher h;
-	kp_hasher_init(&h);
-	kp_hasher_hash(&h, "mesh", &w->meshes[in->mesh].hash);
-	double xf[12];
-	for (int i = 0; i < 12; i++)
-		xf[i] = in->xf[i] == 0 ? 0 : in->xf[i]; /* -0 == +0 */
-	kp_hasher_field(&h, "xf", xf, sizeof xf);
-	kp_hasher_u64(&h, "flags", in->flags & (KP_INST_EXCLUDED | KP_INST_TWO_SIDED));
-	return kp_hasher_final(&h);
-}
-
-kp_hash kp_light_entry_hash(const kp_light *l)
-{
-	kp_hasher h;
-	kp_hasher_init(&h);
-	kp_hasher_hash(&h, "light", &l->hash);
-	return kp_hasher_final(&h);
-}
-
-typedef struct keyed { kp_hash h; uint64_t i; } keyed;
-
-static int cmp_keyed(const void *a, const void *b)
-{
-	const keyed *x = a, *y = b;
-	int c = memcmp(x->h.b, y->h.b, 32);
-	if (c)
-		return c;
-	return x->i < y->i ? -1 : x->i > y->i;
-}
-
-uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, uint64_t **out)
-{
-	kf_aabb region = kp_volume_region(&w->volumes[vi]);
-	uint64_t *hits;
-	uint64_t n = kp_index_query(ix, &region, &hits);
-	keyed *k = malloc((n + 1) * sizeof *k);
-	uint64_t m = 0;
-	for (uint64_t i = 0; i < n; i++) {
-		const kp_instance *in = &w->instances[hits[i]];
-		if (in->flags & KP_INST_EXCLUDED)
-			continue;
-		k[m].h = kp_instance_entry_hash(w, in);
-		k[m].i = hits[i];
-		m++;
-	}
-	qsort(k, m, sizeof *k, cmp_keyed);
-	for (uint64_t i = 0; i < m; i++)
-		hits[i] = k[i].i;
-	free(k);
-	*out = hits;
-	return m;
-}
 
 /* ---- the settings fields ---- */
 
@@ -121,7 +66,6 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
 {
 	memset(out, 0, sizeof *out);
-	const kp_volume *v = &w->volumes[vi];
 	kp_key_field f[KP_KEY_FIELD_MAX];
 	uint32_t nf = kp_volume_key_fields(w, vi, backend, bo, f);
 	kp_hasher h;
@@ -141,21 +85,18 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	out->instance_count = n;
 	free(ins);
 
-	keyed *lk = malloc((w->light_count + 1) * sizeof *lk);
-	uint32_t ln = 0;
-	for (uint32_t i = 0; i < w->light_count; i++)
-		if (kp_light_reaches(w, &w->lights[i], v)) {
-			lk[ln].h = kp_light_entry_hash(&w->lights[i]);
-			lk[ln].i = i;
-			ln++;
-		}
-	qsort(lk, ln, sizeof *lk, cmp_keyed);
+	uint32_t *lights;
+	uint32_t ln = kp_volume_lights(w, vi, &lights);
+	if (ln == UINT32_MAX)
+		ln = 0; /* out of memory: kp_plan_make reports it (the key is not used) */
 	kp_hasher_init(&h);
-	for (uint32_t i = 0; i < ln; i++)
-		kp_hasher_update(&h, lk[i].h.b, 32);
+	for (uint32_t i = 0; i < ln; i++) {
+		kp_hash e = kp_light_entry_hash(&w->lights[lights[i]]);
+		kp_hasher_update(&h, e.b, 32);
+	}
 	out->lights = kp_hasher_final(&h);
 	out->light_count = ln;
-	free(lk);
+	free(lights);
 
 	kp_hasher_init(&h);
 	kp_hasher_hash(&h, "settings", &out->settings);

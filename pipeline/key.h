@@ -12,6 +12,7 @@
 #include "bake.h"
 #include "hash.h"
 #include "index.h"
+#include "inputs.h"
 #include "world.h"
 
 /* Bumped whenever a change to the baker or the output format changes output bytes (2: the
@@ -20,17 +21,6 @@
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/varres.h)
  * instead, so uniform volumes keep their cache entries. */
 #define KP_BAKER_VERSION "kiln-bake-3"
-
-/* Hash of one instance as an input: its mesh's content hash, world transform and the flags
- * that change surfels. */
-kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in);
-
-/* Hash of one light as an input (its world-space content and bake flags). */
-kp_hash kp_light_entry_hash(const kp_light *l);
-
-/* The reaching instances of volume vi (not excluded) in canonical order (by entry hash, then
- * index): *out malloc'd, returns the count. */
-uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, uint64_t **out);
 
 /* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
  * hashes each field's name and text, and --explain's record (pipeline/explain.h) prints them

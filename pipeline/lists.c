@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bake_cpu.h"
+#include "settings.h"
 
 static uint64_t splitmix64(uint64_t *s)
 {
