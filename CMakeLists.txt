@@ -40,7 +40,7 @@ set(KILN_FORMATS_SOURCES
   formats/scene.c
   # formats: exr
   formats/exr.c
-  pipeline/sky.c
+  formats/sky.c
   # formats: volume files
   formats/crc32c.c
   formats/atomic_write.c
@@ -53,51 +53,90 @@ set(KILN_FORMATS_SOURCES
   formats/png.c
 )
 
-# ---- pipeline/: the build engine and the bake stages ----
-set(KILN_PIPELINE_SOURCES
-  # pipeline: flatten
-  pipeline/hash.c
-  pipeline/map.c
-  pipeline/flatten.c
-  # pipeline: bake
-  pipeline/bake_threads.c
-  pipeline/surfel.c
-  pipeline/bvh.c
-  pipeline/direct.c
-  pipeline/lists.c
-  pipeline/bake_cpu.c
-  pipeline/settings.c
-  pipeline/vk.c
-  pipeline/bake_vk.c
-  pipeline/varres.c
-  pipeline/atlas.c
-  pipeline/seam.c
-  pipeline/volbake.c
-  pipeline/index.c
-  pipeline/deps.c
-  pipeline/gather.c
-  pipeline/inputs.c
-  pipeline/key.c
-  pipeline/plan.c
-  pipeline/output.c
-  # pipeline: build
-  pipeline/statcache.c
-  pipeline/buildlog.c
-  pipeline/cache.c
-  pipeline/lock.c
-  pipeline/blend.c
-  pipeline/explain.c
-  pipeline/build.c
+# ---- pipeline/: one library per folder, in layer order (pipeline/README.md) ----
+# formats < pipeline/common < pipeline/world < pipeline/bake < pipeline/volume < pipeline/build
+# < cmd: a folder links, and includes, only what is below it. scripts/check_layers.py checks
+# every #include against that order before anything compiles, so a forbidden include fails
+# the build (tests/test_layers.sh checks the checker).
+set(KILN_COMMON_SOURCES
+  pipeline/common/hash.c
+  pipeline/common/map.c
+)
+set(KILN_WORLD_SOURCES
+  pipeline/world/flatten.c
+  pipeline/world/index.c
+  pipeline/world/deps.c
+  pipeline/world/inputs.c
+)
+set(KILN_BAKE_SOURCES
+  pipeline/bake/bake_threads.c
+  pipeline/bake/surfel.c
+  pipeline/bake/bvh.c
+  pipeline/bake/direct.c
+  pipeline/bake/lists.c
+  pipeline/bake/settings.c
+  pipeline/bake/gather.c
+  pipeline/bake/cpu/bake_cpu.c
+  pipeline/bake/vulkan/vk.c
+  pipeline/bake/vulkan/bake_vk.c
+)
+set(KILN_VOLUME_SOURCES
+  pipeline/volume/varres.c
+  pipeline/volume/atlas.c
+  pipeline/volume/seam.c
+  pipeline/volume/validity.c
+  pipeline/volume/blend.c
+  pipeline/volume/output.c
+  pipeline/volume/volbake.c
+)
+set(KILN_BUILD_SOURCES
+  pipeline/build/plan.c
+  pipeline/build/key.c
+  pipeline/build/explain.c
+  pipeline/build/statcache.c
+  pipeline/build/buildlog.c
+  pipeline/build/cache.c
+  pipeline/build/lock.c
+  pipeline/build/build.c
 )
 
-# --- varres-fill (helper) ---
-list(APPEND KILN_PIPELINE_SOURCES pipeline/validity.c)
-# --- end ---
-add_library(kilnlib STATIC ${KILN_FORMATS_SOURCES} ${KILN_PIPELINE_SOURCES})
-target_include_directories(kilnlib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kilnlib PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR
-  PkgConfig::PNG OpenSSL::Crypto draco::draco Threads::Threads m)
-# pipeline: bake (Vulkan shaders, embedded SPIR-V)
+# the include rules, checked before any library compiles
+file(GLOB_RECURSE KILN_LAYERED_FILES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/formats/*.c ${CMAKE_CURRENT_SOURCE_DIR}/formats/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/formats/*.h ${CMAKE_CURRENT_SOURCE_DIR}/pipeline/*.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/pipeline/*.h ${CMAKE_CURRENT_SOURCE_DIR}/cmd/*.c
+  ${CMAKE_CURRENT_SOURCE_DIR}/cmd/*.h)
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/layers.ok
+  COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py ${CMAKE_CURRENT_SOURCE_DIR}
+  COMMAND ${CMAKE_COMMAND} -E touch ${CMAKE_CURRENT_BINARY_DIR}/layers.ok
+  DEPENDS ${KILN_LAYERED_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py
+  COMMENT "include rules (scripts/check_layers.py)"
+  VERBATIM)
+add_custom_target(kiln_layers DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/layers.ok)
+
+add_library(kiln_formats STATIC ${KILN_FORMATS_SOURCES})
+target_link_libraries(kiln_formats PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR PkgConfig::PNG
+  draco::draco m)
+add_library(kiln_common STATIC ${KILN_COMMON_SOURCES})
+target_link_libraries(kiln_common PUBLIC kiln_formats OpenSSL::Crypto)
+add_library(kiln_world STATIC ${KILN_WORLD_SOURCES})
+target_link_libraries(kiln_world PUBLIC kiln_common)
+add_library(kiln_bake STATIC ${KILN_BAKE_SOURCES})
+target_link_libraries(kiln_bake PUBLIC kiln_world Threads::Threads)
+add_library(kiln_volume STATIC ${KILN_VOLUME_SOURCES})
+target_link_libraries(kiln_volume PUBLIC kiln_bake)
+add_library(kiln_build STATIC ${KILN_BUILD_SOURCES})
+target_link_libraries(kiln_build PUBLIC kiln_volume)
+set(KILN_LAYERS kiln_formats kiln_common kiln_world kiln_bake kiln_volume kiln_build)
+foreach(l ${KILN_LAYERS})
+  target_include_directories(${l} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  add_dependencies(${l} kiln_layers)
+endforeach()
+# everything, for cmd/, tests/ and bench/
+add_library(kilnlib INTERFACE)
+target_link_libraries(kilnlib INTERFACE kiln_build)
+# pipeline/bake/vulkan: the Vulkan shaders, embedded SPIR-V
 include(cmake/shaders.cmake)
 
 # ---- cmd/: the kiln executable ----

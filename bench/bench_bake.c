@@ -19,10 +19,10 @@
 #include "../tests/oracle/compare.h"
 #include "../tests/sample_world.h"
 #include "../tests/oracle/pathtracer.h"
-#include "pipeline/gather.h"
-#include "pipeline/index.h"
-#include "pipeline/volbake.h"
-#include "pipeline/world.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/world/index.h"
+#include "pipeline/volume/volbake.h"
+#include "pipeline/world/world.h"
 
 static double now(void)
 {

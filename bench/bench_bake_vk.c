@@ -12,11 +12,11 @@
 
 #include "oracle/scenes.h"
 #include "sample_world.h"
-#include "pipeline/bake.h"
-#include "pipeline/bake_vk.h"
-#include "pipeline/gather.h"
-#include "pipeline/index.h"
-#include "pipeline/world.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/vulkan/bake_vk.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
 
 /* rel[0] band 0 RGB, [1] band 1 RGB, [2] band 0 A, [3] band 1 A (band 1 over band 0's energy) */
 static void rel_rms(const float *a, const float *b, uint32_t n, double rel[4])

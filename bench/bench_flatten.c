@@ -10,7 +10,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "pipeline/world.h"
+#include "pipeline/world/world.h"
 
 static double now(void)
 {

@@ -11,7 +11,7 @@
 #include <stdlib.h>
 
 #include "../tests/seam_scenes.h"
-#include "pipeline/bake.h"
+#include "pipeline/bake/bake.h"
 #include "formats/shmath.h"
 
 int main(int argc, char **argv)

@@ -1,6 +1,6 @@
 /* bench_varres.c - variable against uniform resolution at the same memory budget on the sample
  * world's volumes: each baked both ways (priority blending off; the invalid-sample fill of
- * pipeline/validity.h on, as kiln bakes), sampled through the runtime sampler
+ * pipeline/volume/validity.h on, as kiln bakes), sampled through the runtime sampler
  * (formats/sampler.h: trilinear, through the indirection) at up to 1200 probe points,
  * compared with the Embree path tracer's L1 SH there (16384 samples: with 400 probes the
  * two sides' errors moved by 15% between probe sets, the oracle's own noise is far below
@@ -24,8 +24,8 @@
 #include "../tests/oracle/compare.h"
 #include "../tests/sample_world.h"
 #include "../tests/oracle/pathtracer.h"
-#include "pipeline/gather.h"
-#include "pipeline/volbake.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/volume/volbake.h"
 
 int main(int argc, char **argv)
 {

@@ -1,6 +1,6 @@
 # shaders.cmake - the Vulkan baker's compute shaders: compiled by glslangValidator at build
 # time to SPIR-V and embedded as uint32 arrays (glslangValidator --vn writes the C header), so
-# nothing is looked up at run time. Included after kilnlib is defined.
+# nothing is looked up at run time. Included after kiln_bake is defined.
 find_package(Vulkan REQUIRED)
 find_program(KILN_GLSLANG glslangValidator REQUIRED)
 
@@ -20,7 +20,7 @@ foreach(s ${KILN_BAKE_SHADERS})
   list(APPEND KILN_SPV_HEADERS ${out})
 endforeach()
 add_custom_target(kiln_spv DEPENDS ${KILN_SPV_HEADERS})
-add_dependencies(kilnlib kiln_spv)
-target_sources(kilnlib PRIVATE ${KILN_SPV_HEADERS})
-target_include_directories(kilnlib PRIVATE ${KILN_SPV_DIR})
-target_link_libraries(kilnlib PUBLIC Vulkan::Vulkan)
+add_dependencies(kiln_bake kiln_spv)
+target_sources(kiln_bake PRIVATE ${KILN_SPV_HEADERS})
+target_include_directories(kiln_bake PRIVATE ${KILN_SPV_DIR})
+target_link_libraries(kiln_bake PUBLIC Vulkan::Vulkan)

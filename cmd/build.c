@@ -1,5 +1,5 @@
 /* build.c - `kiln build` (incremental, cached), `kiln bake` (the same build forced, without
- * the cache), `kiln clean`, `kiln gc`. The engine is pipeline/build.h; this file parses
+ * the cache), `kiln clean`, `kiln gc`. The engine is pipeline/build/build.h; this file parses
  * options, prints and chooses exit codes. */
 #include <dirent.h>
 #include <errno.h>
@@ -10,10 +10,10 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "cmd.h"
-#include "pipeline/build.h"
-#include "pipeline/cache.h"
-#include "pipeline/lock.h"
+#include "cmd/cmd.h"
+#include "pipeline/build/build.h"
+#include "pipeline/build/cache.h"
+#include "pipeline/build/lock.h"
 
 static const char build_help[] =
 	"usage: kiln build [WAD...] [options]\n"

@@ -2,7 +2,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cmd.h"
+#include "cmd/cmd.h"
 
 static const char help[] =
 	"usage: kiln check [--root DIR] [--allow-outside-root] WAD...\n"

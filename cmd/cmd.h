@@ -7,7 +7,7 @@
 #include <stdio.h>
 
 #include "formats/error.h"
-#include "pipeline/world.h"
+#include "pipeline/world/world.h"
 
 /* Exit codes, documented in README.md; scripts depend on them. */
 enum {

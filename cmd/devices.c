@@ -2,8 +2,8 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "cmd.h"
-#include "pipeline/vk.h"
+#include "cmd/cmd.h"
+#include "pipeline/bake/vulkan/vk.h"
 
 /* What --device auto picks: Vulkan on a GPU, else the CPU baker. A CPU implementation of
  * Vulkan (lavapipe) bakes the same numbers several times slower than the CPU baker on the same

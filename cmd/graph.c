@@ -4,8 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cmd.h"
-#include "pipeline/deps.h"
+#include "cmd/cmd.h"
+#include "pipeline/world/deps.h"
 
 static const char graph_help[] =
 	"usage: kiln graph [--format json|dot] [--root DIR] [--allow-outside-root] WAD...\n"

@@ -4,9 +4,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cmd.h"
+#include "cmd/cmd.h"
 #include "formats/sampler.h"
-#include "pipeline/sky.h"
+#include "formats/sky.h"
 
 static const char help[] =
 	"usage: kiln sample OUT_DIR X Y Z [--normal NX NY NZ] [--offset METRES] [--sky FILE]\n"

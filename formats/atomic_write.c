@@ -1,5 +1,5 @@
 /* atomic_write.c - temp file + fsync + rename + directory fsync. */
-#include "atomic_write.h"
+#include "formats/atomic_write.h"
 
 #include <errno.h>
 #include <fcntl.h>

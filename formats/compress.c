@@ -1,11 +1,11 @@
 /* compress.c - half floats, band-1 min/max quantisation, and the cost of both. */
-#include "compress.h"
+#include "formats/compress.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "shmath.h"
+#include "formats/shmath.h"
 
 uint16_t kf_half_from_float(float f)
 {

@@ -14,7 +14,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "volume.h"
+#include "formats/volume.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -28,7 +28,7 @@ uint16_t kf_half_from_float(float f);
 float kf_half_to_float(uint16_t h);
 
 /* Fills v->tex[0..3] (and scale/bias) from sh, point_count = kf_volume_voxels(v) blocks of 16
- * floats in pipeline/bake.h's layout [voxel][coef][RGBA], in v->band0 / v->band1 formats.
+ * floats in pipeline/bake/bake.h's layout [voxel][coef][RGBA], in v->band0 / v->band1 formats.
  * Replaces any textures v held. Returns -1 with KF_ERR_LIMIT when a band-0 value overflows
  * half (the message names the voxel: use band0_full_float), KF_ERR_INTERNAL on a non-finite
  * value. */
@@ -39,7 +39,7 @@ int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err);
  * scale and bias and its block's texels are quantised with them (a block's range is far
  * tighter than the volume's, and filtering never leaves a block, so affine decode stays
  * exact under hardware filtering). Cells whose blocks share texels (the base lattice of
- * pipeline/varres.h, whose cells all read one set of texels) are one block here: they get
+ * pipeline/volume/varres.h, whose cells all read one set of texels) are one block here: they get
  * the min/max over all their texels, so a shared texel decodes the same from every cell.
  * The lattice is one connected whole, so its range is the range of every base cell: as wide
  * as a uniform volume's per-volume min/max, which is what the seed shipped; only promoted

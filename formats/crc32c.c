@@ -1,6 +1,6 @@
 /* crc32c.c - table-driven CRC-32C (reflected polynomial 0x82F63B78), slicing by 8 bytes so a
  * volume of some megabytes checks in a millisecond or so. */
-#include "crc32c.h"
+#include "formats/crc32c.h"
 
 #include <pthread.h>
 

@@ -1,5 +1,5 @@
 /* error.c - formatting of kf_error values. */
-#include "error.h"
+#include "formats/error.h"
 
 #include <stdio.h>
 #include <string.h>

@@ -1,5 +1,5 @@
 /* exr.c - OpenEXR reading and atomic writing on OpenEXR's C core (see exr.h). */
-#include "exr.h"
+#include "formats/exr.h"
 
 #include <errno.h>
 #include <fcntl.h>

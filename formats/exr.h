@@ -9,7 +9,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "error.h"
+#include "formats/error.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -54,8 +54,8 @@
 #define STBI_ONLY_JPEG
 #include <stb/stb_image.h>
 
-#include "scene.h"
-#include "suggest.h"
+#include "formats/scene.h"
+#include "formats/suggest.h"
 
 namespace {
 

@@ -1,5 +1,5 @@
 /* json.c - the positioned JSON document: jansson validates and decodes, jsmn gives offsets. */
-#include "json.h"
+#include "formats/json.h"
 
 #include <limits.h>
 #include <stdlib.h>

@@ -16,7 +16,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "error.h"
+#include "formats/error.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -1,13 +1,13 @@
 /* ktx2.c - KTX 2.0 writer for 3D RGBA textures (KTX File Format Specification 2.0, sections
  * File Structure, Index, Level Index, Data Format Descriptor, Key/Value Data, mipPadding;
  * Khronos Data Format Specification for the Basic descriptor block). */
-#include "ktx2.h"
+#include "formats/ktx2.h"
 
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "atomic_write.h"
+#include "formats/atomic_write.h"
 
 #ifndef KILN_VERSION
 #define KILN_VERSION "0"

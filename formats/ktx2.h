@@ -16,8 +16,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "error.h"
-#include "volume.h"
+#include "formats/error.h"
+#include "formats/volume.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -3,7 +3,7 @@
  * Every object is read in document order by dispatching on its keys, so the error reported is
  * the first one an author reading from the top would meet. The schema is manifests/README.md;
  * keep the two in step. */
-#include "manifest.h"
+#include "formats/manifest.h"
 
 #include <errno.h>
 #include <stdarg.h>
@@ -12,9 +12,9 @@
 #include <string.h>
 #include <strings.h>
 
-#include "json.h"
-#include "read_file.h"
-#include "suggest.h"
+#include "formats/json.h"
+#include "formats/read_file.h"
+#include "formats/suggest.h"
 
 /* Where messages go: a manifest names path:line:col; glTF extras have no useful position (the
  * JSON is a string inside the glTF), so they name the node and the key path instead. */

@@ -10,8 +10,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "error.h"
-#include "linalg.h"
+#include "formats/error.h"
+#include "formats/linalg.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -1,11 +1,11 @@
 /* png.c - PNG encoding into memory with libpng, then one atomic write. */
-#include "png.h"
+#include "formats/png.h"
 
 #include <png.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "atomic_write.h"
+#include "formats/atomic_write.h"
 
 typedef struct membuf {
 	uint8_t *data;

@@ -4,7 +4,7 @@
 
 #include <stdint.h>
 
-#include "error.h"
+#include "formats/error.h"
 
 #ifdef __cplusplus
 extern "C" {

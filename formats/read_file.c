@@ -1,5 +1,5 @@
 /* read_file.c - see read_file.h. */
-#include "read_file.h"
+#include "formats/read_file.h"
 
 #include <errno.h>
 #include <fcntl.h>

@@ -1,12 +1,12 @@
 /* sampler.c - volume selection and trilinear filtering of decoded SH textures. */
-#include "sampler.h"
+#include "formats/sampler.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "compress.h"
-#include "shmath.h"
+#include "formats/compress.h"
+#include "formats/shmath.h"
 
 /* Points on a face after a round trip through the inverse transform may land a few ulps
  * outside; a containment test that flickers there would make adjacent boxes leave gaps. */

@@ -23,9 +23,9 @@
 
 #include <stdint.h>
 
-#include "error.h"
-#include "linalg.h"
-#include "volume.h"
+#include "formats/error.h"
+#include "formats/linalg.h"
+#include "formats/volume.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "scene.h"
+#include "formats/scene.h"
 
 static void free_primitive(kf_primitive *p)
 {

@@ -1,7 +1,7 @@
 /* shmath.h - real L1 spherical-harmonic arithmetic shared by the baker, the volume tools, the
  * runtime sampler and (in GLSL form) shaders/gi_sample.glsl.
  *
- * Basis (pipeline/bake.h's definition, world axes, +Y up), w a unit direction:
+ * Basis (pipeline/bake/bake.h's definition, world axes, +Y up), w a unit direction:
  *    Y_0 = 1/(2 sqrt(pi))          = 0.282095
  *    Y_1 = sqrt(3/(4 pi)) * w.y    = 0.488603 w.y
  *    Y_2 = sqrt(3/(4 pi)) * w.z

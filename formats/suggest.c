@@ -1,5 +1,5 @@
 /* suggest.c - see suggest.h. */
-#include "suggest.h"
+#include "formats/suggest.h"
 
 #include <string.h>
 

@@ -1,16 +1,16 @@
 /* volume.c - the .kvol container: explicit little-endian bytes, a section table with a
  * CRC-32C per section, strict reading (every byte of a file is covered by a checksum or must
  * be zero padding). Layout: formats/README.md, "GI volume files". */
-#include "volume.h"
+#include "formats/volume.h"
 
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "atomic_write.h"
-#include "crc32c.h"
-#include "read_file.h"
+#include "formats/atomic_write.h"
+#include "formats/crc32c.h"
+#include "formats/read_file.h"
 
 static const uint8_t kvol_magic[8] = {0xAB, 'K', 'V', 'O', 'L', 0x0D, 0x0A, 0x1A};
 

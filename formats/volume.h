@@ -15,8 +15,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "error.h"
-#include "linalg.h"
+#include "formats/error.h"
+#include "formats/linalg.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -455,7 +455,7 @@ def forest_art():
     root = g.node("forest")
     # a solid slab 2 m deep: the volumes' floors below y = 0 (clearing's at -1, truck_lot's at
     # -0.25) lie inside it, where samples see back faces and are filled from above
-    # (pipeline/validity.h), not in open sky under a thin sheet
+    # (pipeline/volume/validity.h), not in open sky under a thin sheet
     g.node("ground", root, g.mesh("ground", [(ground, [([-30, GROUND_BOTTOM, -30], [30, 0, 30])])],
                                   split=2.0))
 

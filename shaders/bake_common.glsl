@@ -1,6 +1,6 @@
 // bake_common.glsl - the buffers and push constants every bake shader shares (one descriptor
-// set layout and one pipeline layout for all of pipeline/bake_vk.c's pipelines), and the
-// helpers more than one stage needs. Layouts mirror pipeline/bake_vk.c.
+// set layout and one pipeline layout for all of pipeline/bake/vulkan/bake_vk.c's pipelines), and the
+// helpers more than one stage needs. Layouts mirror pipeline/bake/vulkan/bake_vk.c.
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 
 layout(local_size_x = 64) in;
@@ -23,7 +23,7 @@ layout(push_constant) uniform Push {
 layout(std430, binding = 0) readonly buffer SFoot { uvec4 sfoot[]; }; // per surfel: surface,
                                                                // fp first, fp count, 0
 layout(std430, binding = 1) readonly buffer Fp { vec4 fp[]; };     // footprint records
-                                                               // (pipeline/surfel.h): the
+                                                               // (pipeline/bake/surfel.h): the
                                                                // reference point, open edges
 layout(std430, binding = 2) readonly buffer SOrig { vec4 sorig[]; }; // per surfel: its ray
                                                                // origin (the footprint's centroid),
@@ -64,20 +64,20 @@ const int LINK_BLACK = -2;
 const uint IDX_MASK = 0x7fffffffu;
 const uint FACING_BIT = 0x80000000u;
 
-// Invocation index of a 64-wide 2D dispatch (pipeline/vk.c kp_vk_dispatch).
+// Invocation index of a 64-wide 2D dispatch (pipeline/bake/vulkan/vk.c kp_vk_dispatch).
 uint gindex()
 {
 	return (gl_WorkGroupID.y * pc.gx + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
 }
 
-// Monotone map of a float's order onto uint (pipeline/lists.c depth_key).
+// Monotone map of a float's order onto uint (pipeline/bake/lists.c depth_key).
 uint depth_key(float f)
 {
 	uint b = floatBitsToUint(f);
 	return (b & 0x80000000u) != 0u ? ~b : (b | 0x80000000u);
 }
 
-// Texel of a projected position, -1 outside the grid (pipeline/lists.c texel_at).
+// Texel of a projected position, -1 outside the grid (pipeline/bake/lists.c texel_at).
 int texel_at(vec3 p)
 {
 	float fx = floor((dot(p, pc.u.xyz) - pc.u.w) / pc.d.w);
@@ -89,7 +89,7 @@ int texel_at(vec3 p)
 
 // Whether the texel box in slist[o + 1 .. 4] is big: its rows are counted and scattered by
 // one invocation each (project.comp and scatter.comp mode 1) instead of all by one.
-// pipeline/bake_vk.c BIG_BOX lists every surfel whose box can be.
+// pipeline/bake/vulkan/bake_vk.c BIG_BOX lists every surfel whose box can be.
 const uint BIG_BOX = 4096u;
 bool box_is_big(uint o)
 {
@@ -103,7 +103,7 @@ uvec3 surfel_axes(uint i)
 	return uvec3(dom, (dom + 1u) % 3u, (dom + 2u) % 3u);
 }
 
-// pipeline/surfel.h kp_fp_crosses: whether the segment q-r crosses the open edge e, a point on
+// pipeline/bake/surfel.h kp_fp_crosses: whether the segment q-r crosses the open edge e, a point on
 // an edge's line counting on its negative side, in double.
 bool fp_crosses(vec4 e, double q1, double q2, double r1, double r2)
 {
@@ -117,7 +117,7 @@ bool fp_crosses(vec4 e, double q1, double q2, double r1, double r2)
 	return (s0 > 0.0lf) != (s1 > 0.0lf);
 }
 
-// pipeline/surfel.h kp_surfel_covers past the cell test: whether (q1, q2), relative to the
+// pipeline/bake/surfel.h kp_surfel_covers past the cell test: whether (q1, q2), relative to the
 // cell centre, lies on surfel i's partial footprint (an even number of its open edges between
 // it and the reference point).
 bool partial_covers(uint i, double q1, double q2)
@@ -130,7 +130,7 @@ bool partial_covers(uint i, double q1, double q2)
 	return !odd;
 }
 
-// pipeline/lists.c first_hit: the first footprint hit by the ray o + t w, t > pc.near_eps,
+// pipeline/bake/lists.c first_hit: the first footprint hit by the ray o + t w, t > pc.near_eps,
 // among the list of texel t, walking from k0 by step (w = step * d); self is skipped, and so
 // is its surface up to pc.plane_eps ahead (0xffffffff for a point). The walk looks as far
 // behind a centre as the largest footprint listed in that texel reaches (treach[t], a max over

@@ -1,7 +1,7 @@
 #version 450
 // direct.comp - irradiance from the analytic lights at every surfel, averaged over its
 // footprint, with BVH shadow rays
-// (pipeline/direct.c and pipeline/bvh.c kp_bvh_occluded: the host builds the same BVH, the
+// (pipeline/bake/direct.c and pipeline/bake/bvh.c kp_bvh_occluded: the host builds the same BVH, the
 // traversal and the Moller-Trumbore test are the same float arithmetic).
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"
@@ -74,7 +74,7 @@ bool occluded(vec3 o, vec3 d, float tmax)
 }
 
 // Light record (16 floats): type (0 directional, 1 point, 2 spot), position, direction,
-// colour, intensity, range, cos_inner, cos_outer. pipeline/direct.c kp_light_arrival.
+// colour, intensity, range, cos_inner, cos_outer. pipeline/bake/direct.c kp_light_arrival.
 float arrival(uint lb, vec3 p, out vec3 to, out bool finite_dist)
 {
 	float type = lights[lb];
@@ -114,10 +114,10 @@ float arrival(uint lb, vec3 p, out vec3 to, out bool finite_dist)
 	return e;
 }
 
-// pipeline/direct.c kp_direct_subsamples: the points surfel i's direct light is averaged over
+// pipeline/bake/direct.c kp_direct_subsamples: the points surfel i's direct light is averaged over
 // (its footprint box's 4 x 4 grid, the points off a partial footprint left out), in double as
 // on the CPU; returns the mask of those that count.
-const uint SUB_EDGE = 4u; // pipeline/direct.h KP_DIRECT_SUBSAMPLE_EDGE
+const uint SUB_EDGE = 4u; // pipeline/bake/direct.h KP_DIRECT_SUBSAMPLE_EDGE
 uint subsamples(uint i, out dvec3 q[16])
 {
 	const uint m = SUB_EDGE;

@@ -20,7 +20,7 @@
 // contains the offset point (the seed: "shader walks in order, stops on first intersection").
 //
 // SH layout: sh[c] is coefficient c (0, y, z, x) with RGB = bounce radiance and A = sky
-// visibility (pipeline/bake.h); world axes, +Y up.
+// visibility (pipeline/bake/bake.h); world axes, +Y up.
 #ifndef KILN_GI_SAMPLE_GLSL
 #define KILN_GI_SAMPLE_GLSL
 

@@ -1,6 +1,6 @@
 #version 450
 // link_points.comp - per point: what the rays towards +d and -d hit first in its texel's
-// list (pipeline/lists.c kp_lists_link_points), into plinks[slot * 2P + 2p + side].
+// list (pipeline/bake/lists.c kp_lists_link_points), into plinks[slot * 2P + 2p + side].
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"
 

@@ -1,6 +1,6 @@
 #version 450
 // link_surfels.comp - per surfel: what the ray from its centroid along the way its normal
-// faces hits first in the list of the texel the ray runs through (pipeline/lists.c
+// faces hits first in the list of the texel the ray runs through (pipeline/bake/lists.c
 // kp_lists_link_surfels and first_hit), written to slinks[slot * S + surfel].
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"

@@ -1,7 +1,7 @@
 #version 450
 // outgoing.comp - each surfel's outgoing radiance from its direct light and (mode 1) the
 // irradiance gathered over all directions in the last pass: RGB = Le + albedo / pi * E,
-// A = luminance(albedo) / pi * E_sky (pipeline/bake_cpu.c outgoing_run).
+// A = luminance(albedo) / pi * E_sky (pipeline/bake/cpu/bake_cpu.c outgoing_run).
 #extension GL_GOOGLE_include_directive : require
 #include "bake_common.glsl"
 

@@ -1,5 +1,5 @@
 #version 450
-// project.comp - list build step 1 of one direction (pipeline/lists.c kp_lists_build).
+// project.comp - list build step 1 of one direction (pipeline/bake/lists.c kp_lists_build).
 // Mode 0, per surfel: its home texel (its ray origin's), the texel box its cell's projection
 // touches, its depth extent (slist[8i + 7], rounded up as on the CPU), the entry total by
 // atomic add, and the per-texel entry counts over the box unless it is big (box_is_big).

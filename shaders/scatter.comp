@@ -1,6 +1,6 @@
 #version 450
 // scatter.comp - list build step 3: each surfel's 64-bit key (centre depth key, facing bit,
-// index: pipeline/lists.c) into a slot of every texel of its box, in key_tmp with the
+// index: pipeline/bake/lists.c) into a slot of every texel of its box, in key_tmp with the
 // entry's texel, and its depth extent into each texel's reach by atomic max. Mode 0 per
 // surfel (key, and the box unless it is big), mode 1 per row of a big box (project.comp).
 // Which slot within a run depends on atomics scheduling; sort.comp orders each run by key, a

@@ -30,7 +30,9 @@ if(KILN_FUZZ)
     message(FATAL_ERROR "KILN_FUZZ=ON needs clang (libFuzzer): configure with CC=clang")
   endif()
   # coverage instrumentation for the library under test, the fuzzer driver for the harness
-  target_compile_options(kilnlib PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+  foreach(l ${KILN_LAYERS})
+    target_compile_options(${l} PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
+  endforeach()
   add_executable(fuzz_manifest fuzz/fuzz_manifest.c)
   target_compile_options(fuzz_manifest PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(fuzz_manifest PRIVATE -fsanitize=fuzzer,address,undefined)
@@ -84,6 +86,8 @@ target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR}
 target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
 set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT
   "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
+# tests: the include rules (scripts/check_layers.py)
+kiln_scenario_test(test_layers test_layers.sh)
 # tests: the sample world's outputs byte for byte (tests/data/sample_world.sha256)
 kiln_scenario_test(sample_digests sample_digests.sh)
 # tests: build

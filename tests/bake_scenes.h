@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "pipeline/bake.h"
+#include "pipeline/bake/bake.h"
 
 static inline void *bs_grow(void *p, uint32_t count, size_t size)
 {

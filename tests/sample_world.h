@@ -5,8 +5,8 @@
 
 #include <stdio.h>
 
-#include "pipeline/index.h"
-#include "pipeline/world.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
 
 /* 0, or prints "who: error" to stderr and returns 1 (a bench's exit code); src NULL is ".". */
 static inline int kp_load_sample_world(const char *who, const char *src, kp_world *w, kp_index *ix)

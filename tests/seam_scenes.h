@@ -11,7 +11,7 @@
 #include <stdlib.h>
 
 #include "bake_scenes.h"
-#include "pipeline/lists.h"
+#include "pipeline/bake/lists.h"
 
 /* How each face of the room is triangulated. */
 typedef enum ss_tess {
@@ -46,7 +46,7 @@ static inline void ss_identity(ss_xf *x)
 	x->r[0] = x->r[4] = x->r[8] = 1;
 }
 
-/* A uniform random rotation (pipeline/lists.h kp_random_rotation) and a shift of up to
+/* A uniform random rotation (pipeline/bake/lists.h kp_random_rotation) and a shift of up to
  * `shift` metres per axis. */
 static inline void ss_random(ss_xf *x, uint64_t seed, double shift)
 {

@@ -7,8 +7,8 @@
 #include <string.h>
 
 #include "bake_scenes.h"
-#include "pipeline/bake.h"
-#include "pipeline/bake_cpu.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/cpu/bake_cpu.h"
 #include "formats/shmath.h"
 #include "test.h"
 
@@ -401,7 +401,7 @@ static void furnace_lattice(void)
  * face emitting 1 with albedo 0, no bounce: from any point inside, every direction sees a
  * wall, so band 0 is exactly 4 pi Y0 = 3.5449 and nothing reaches the sky (A = 0). Grid
  * cells whose centre falls just outside a face used to leave strips along the edges that
- * rays leaked through (now each cell a face overlaps is a surfel: pipeline/surfel.h). */
+ * rays leaked through (now each cell a face overlaps is a surfel: pipeline/bake/surfel.h). */
 static void closed_room_off_grid(double off)
 {
 	kp_bake_scene s = { 0 };

@@ -7,9 +7,9 @@
 #include <string.h>
 
 #include "bake_scenes.h"
-#include "pipeline/bvh.h"
-#include "pipeline/direct.h"
-#include "pipeline/surfel.h"
+#include "pipeline/bake/bvh.h"
+#include "pipeline/bake/direct.h"
+#include "pipeline/bake/surfel.h"
 #include "test.h"
 
 /* Cells of the grid of spacing h that the rectangle [x0, x1] x [z0, z1] overlaps (positive

@@ -24,11 +24,11 @@
 
 #include "bake_scenes.h"
 #include "oracle/scenes.h"
-#include "pipeline/bake.h"
-#include "pipeline/bake_vk.h"
-#include "pipeline/gather.h"
-#include "pipeline/index.h"
-#include "pipeline/world.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/vulkan/bake_vk.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
 #include "sample_world.h"
 #include "seam_scenes.h"
 #include "test.h"
@@ -148,7 +148,7 @@ static void furnace(void)
 	kp_bake_scene_free(&s);
 }
 
-/* Tessellated meshes (pipeline/surfel.h): a rotated, shifted furnace room of 16 x 16 quads a
+/* Tessellated meshes (pipeline/bake/surfel.h): a rotated, shifted furnace room of 16 x 16 quads a
  * face with a UV sphere and a cylinder in it, and a room of slivers lit by a point light;
  * partial footprints, welded surfaces and creases on both backends. */
 static void tessellated(void)

@@ -283,7 +283,7 @@ static void test_bake_sample(void)
 	CHECKF(r->code == 0, "sample: %s", r->err);
 	CHECK_CONTAINS(r->out, "volume: g/air\n");
 	/* the point is a voxel centre (no interpolation); the bake scene's triangles are the whole
-	 * world (pipeline/bake.h), so the whole 200 m square blocks, and beyond it rays escape */
+	 * world (pipeline/bake/bake.h), so the whole 200 m square blocks, and beyond it rays escape */
 	const double pt[3] = {0.5, 3.5, 0.5};
 	double sky = field3(r->out, "sky_visibility: ", 0), want_up = sky_irradiance_oracle(pt, 100, 1);
 	printf("sky irradiance on +Y above a black plane: %.5f (quadrature %.5f; infinite plane pi)\n", sky, want_up);

@@ -8,8 +8,8 @@
 
 #include <OpenEXR/openexr.h>
 
-#include "../formats/exr.h"
-#include "../pipeline/sky.h"
+#include "formats/exr.h"
+#include "formats/sky.h"
 #include "test.h"
 
 #define PI 3.14159265358979323846
@@ -352,7 +352,7 @@ static void test_sky_analytic(void)
 }
 
 /* Bilinear lookup of an equirectangular map (wrap across, clamp down), in texel-centre
- * coordinates; written independently of pipeline/sky.c. */
+ * coordinates; written independently of formats/sky.c. */
 static void lookup(const float *px, uint32_t w, uint32_t h, double u, double v, double out[3])
 {
 	double x = u * w - 0.5, y = v * h - 0.5;

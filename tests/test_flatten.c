@@ -6,9 +6,9 @@
 #include <math.h>
 #include <sys/resource.h>
 
-#include "pipeline/deps.h"
-#include "pipeline/index.h"
-#include "pipeline/world.h"
+#include "pipeline/world/deps.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
 #include "test.h"
 #include "world_fixture.h"
 

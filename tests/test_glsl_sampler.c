@@ -33,8 +33,8 @@
 #include "formats/sampler.h"
 #include "formats/shmath.h"
 #include "gi_sample_test_spv.h"
-#include "pipeline/seam.h"
-#include "pipeline/varres.h"
+#include "pipeline/volume/seam.h"
+#include "pipeline/volume/varres.h"
 #include "test.h"
 #include "volume_fixture.h"
 

@@ -1,17 +1,17 @@
-/* test_key.c - the volume key's settings table (pipeline/key.h kp_volume_key_fields) against
- * the key and --explain, both as the build's plan makes them (pipeline/plan.h): for every field the table holds, changing that one input changes the
+/* test_key.c - the volume key's settings table (pipeline/build/key.h kp_volume_key_fields) against
+ * the key and --explain, both as the build's plan makes them (pipeline/build/plan.h): for every field the table holds, changing that one input changes the
  * key and the explanation names the field ("setting rays: 512 -> 513"); a field the test does
  * not know how to change fails the test, so a new field comes with its check. Also: the key
  * does not move when nothing does, the backend is in it, and the fields of variable
  * resolution are there only for variable-resolution volumes. */
 #include <math.h>
 
-#include "pipeline/explain.h"
-#include "pipeline/key.h"
-#include "pipeline/plan.h"
-#include "pipeline/volbake.h"
-#include "pipeline/varres.h"
-#include "pipeline/world.h"
+#include "pipeline/build/explain.h"
+#include "pipeline/build/key.h"
+#include "pipeline/build/plan.h"
+#include "pipeline/volume/volbake.h"
+#include "pipeline/volume/varres.h"
+#include "pipeline/world/world.h"
 #include "sample_world.h"
 #include "test.h"
 
@@ -21,7 +21,7 @@ typedef struct probe {
 	uint32_t v;
 } probe;
 
-/* v's key and record as a build plans them (pipeline/plan.h) */
+/* v's key and record as a build plans them (pipeline/build/plan.h) */
 static void key_and_record(const probe *p, const char *backend, kp_hash *key, char **rec)
 {
 	kp_plan plan;

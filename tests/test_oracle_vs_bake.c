@@ -9,7 +9,7 @@
  * required to be under a fifth of each bound, so a failure is the baker's and not noise. */
 #include <math.h>
 
-#include "../pipeline/bake.h"
+#include "pipeline/bake/bake.h"
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
 #include "test.h"

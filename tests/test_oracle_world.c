@@ -11,10 +11,10 @@
 
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
-#include "pipeline/gather.h"
-#include "pipeline/index.h"
-#include "pipeline/volbake.h"
-#include "pipeline/world.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/world/index.h"
+#include "pipeline/volume/volbake.h"
+#include "pipeline/world/world.h"
 #include "sample_world.h"
 #include "test.h"
 

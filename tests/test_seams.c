@@ -1,4 +1,4 @@
-/* test_seams.c - light does not pass between the triangles of one surface (pipeline/surfel.h):
+/* test_seams.c - light does not pass between the triangles of one surface (pipeline/bake/surfel.h):
  * the CPU baker on tessellated meshes against analytic answers and the path tracer.
  *
  *  - The furnace family: closed emissive box rooms (albedo 0.5, Le 1) whose faces are split
@@ -12,7 +12,7 @@
  *  - A UV sphere (32 x 16) and a cylinder (24 sides) in a furnace room: no sky through them;
  *    and in a room lit by a point light, the probes in their shadow against the path tracer
  *    (band 0 within 3%).
- *  - The leak warning (pipeline/volbake.h kp_volume_bake_leaks): a volume in a closed room baked
+ *  - The leak warning (pipeline/volume/volbake.h kp_volume_bake_leaks): a volume in a closed room baked
  *    by a baker that misses one wall is flagged, with the sky it saw; the same room baked
  *    right, and a volume in the open, are not.
  *  - The list links themselves against brute force: for rays from random points of those
@@ -27,14 +27,14 @@
 #include "bake_scenes.h"
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
-#include "pipeline/bake.h"
-#include "pipeline/index.h"
-#include "pipeline/volbake.h"
-#include "pipeline/world.h"
-#include "pipeline/bake_cpu.h"
-#include "pipeline/lists.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/world/index.h"
+#include "pipeline/volume/volbake.h"
+#include "pipeline/world/world.h"
+#include "pipeline/bake/cpu/bake_cpu.h"
+#include "pipeline/bake/lists.h"
 #include "formats/shmath.h"
-#include "pipeline/surfel.h"
+#include "pipeline/bake/surfel.h"
 #include "seam_scenes.h"
 #include "test.h"
 #include "world_fixture.h"

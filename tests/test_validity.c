@@ -1,4 +1,4 @@
-/* test_validity.c - samples inside geometry (pipeline/validity.h): the back-face test against
+/* test_validity.c - samples inside geometry (pipeline/volume/validity.h): the back-face test against
  * scenes whose inside is known analytically (a closed box with outward normals, the same box
  * two-sided, a one-sided ground plane, a room of inward normals), the dilation fill on grids
  * whose result is worked out by hand (uniform and variable resolution across a block face),
@@ -7,8 +7,8 @@
 #include <stdint.h>
 
 #include "bake_scenes.h"
-#include "pipeline/validity.h"
-#include "pipeline/varres.h"
+#include "pipeline/volume/validity.h"
+#include "pipeline/volume/varres.h"
 #include "test.h"
 
 /* An axis-aligned box of 12 triangles whose fronts face out (outward) or in. */

@@ -11,14 +11,14 @@
 #include <stdio.h>
 #include <unistd.h>
 
-#include "../formats/compress.h"
-#include "../formats/sampler.h"
-#include "../formats/shmath.h"
-#include "../formats/volume.h"
-#include "../pipeline/atlas.h"
-#include "../pipeline/bake.h"
-#include "../pipeline/seam.h"
-#include "../pipeline/varres.h"
+#include "formats/compress.h"
+#include "formats/sampler.h"
+#include "formats/shmath.h"
+#include "formats/volume.h"
+#include "pipeline/volume/atlas.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/volume/seam.h"
+#include "pipeline/volume/varres.h"
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
 #include "test.h"

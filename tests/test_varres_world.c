@@ -22,9 +22,9 @@
 
 #include "oracle/compare.h"
 #include "oracle/pathtracer.h"
-#include "pipeline/bake_cpu.h"
-#include "pipeline/gather.h"
-#include "pipeline/volbake.h"
+#include "pipeline/bake/cpu/bake_cpu.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/volume/volbake.h"
 #include "sample_world.h"
 #include "test.h"
 

@@ -5,8 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "../../formats/sampler.h"
-#include "../../pipeline/validity.h"
+#include "formats/sampler.h"
+#include "pipeline/volume/validity.h"
 
 const char *const kp_compare_label[KP_CMP_COUNT] = {"RGB band 0", "RGB band 1", "A band 0", "A band 1"};
 

@@ -10,8 +10,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "../../formats/volume.h"
-#include "../../pipeline/bake.h"
+#include "formats/volume.h"
+#include "pipeline/bake/bake.h"
 
 enum { KP_CMP_RGB0, KP_CMP_RGB1, KP_CMP_A0, KP_CMP_A1, KP_CMP_COUNT };
 
@@ -35,7 +35,7 @@ void kp_compare_bands(const float *kiln, const float *oracle, uint32_t n, double
 double kp_point_tri_dist2(const kp_bake_tri *t, const double p[3]);
 
 /* Picks up to max probe points in open air among total candidates (3 doubles each): not
- * inside geometry (pipeline/validity.h kp_validity_mark; a point in the ground slab is dark in
+ * inside geometry (pipeline/volume/validity.h kp_validity_mark; a point in the ground slab is dark in
  * the path tracer and in no engine's view) and at least min_dist metres from every triangle
  * of s, walking those candidates with a stride coprime to common grid sizes so the picks
  * spread over the volume; writes them to out (and their candidate indices to index_out

@@ -1,5 +1,5 @@
 /* pathtracer.h - the oracle: a brute-force Monte Carlo path tracer on Embree 3 that computes
- * exactly what pipeline/bake.h defines as baked at a point, independently of the bakers.
+ * exactly what pipeline/bake/bake.h defines as baked at a point, independently of the bakers.
  *
  * What it computes at a point x, per sample direction w (stratified uniform over the sphere):
  *  - RGB: the radiance arriving at x from w: emission of surfaces seen along the path, plus
@@ -44,8 +44,8 @@
 
 #include <stdint.h>
 
-#include "../../formats/error.h"
-#include "../../pipeline/bake.h"
+#include "formats/error.h"
+#include "pipeline/bake/bake.h"
 
 #ifdef __cplusplus
 extern "C" {

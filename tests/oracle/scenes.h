@@ -9,7 +9,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "../../pipeline/bake.h"
+#include "pipeline/bake/bake.h"
 
 #ifdef __cplusplus
 extern "C" {

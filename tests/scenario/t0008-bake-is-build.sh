@@ -1,5 +1,5 @@
 #!/bin/bash
-# kiln bake is kiln build forced and without the cache (pipeline/build.h): the same plan, so a
+# kiln bake is kiln build forced and without the cache (pipeline/build/build.h): the same plan, so a
 # build after a bake has nothing to do; a bake rebakes what is up to date and writes no cache;
 # --volume bakes the goal and the out-of-date higher-priority volumes it blends with, nothing
 # else; --rays is in the keys, so the next build rebakes with the settings' rays and says why;

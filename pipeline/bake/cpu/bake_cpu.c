@@ -1,0 +1,521 @@
+/* bake_cpu.c - the CPU reference baker: surfels -> direct light -> per-direction lists ->
+ * Jacobi bounce passes over surfels -> final gather at the points into L1 SH.
+ *
+ * Determinism (bake.h) by construction: every parallel item owns its outputs; a surfel's or
+ * a point's sum over directions is taken in direction order by the one thread that owns it;
+ * the lists are sorted by a total order. So the bytes do not depend on the thread count.
+ *
+ * Bounces (DESIGN.md's second pitfall): instead of feeding each direction the running
+ * average of what was gathered so far (biased while the average is young), pass k gathers
+ * every surfel's irradiance over all directions from the outgoing radiance of pass k - 1, and
+ * the points gather the last pass. After B passes a point sees light that bounced up to B
+ * times: in the furnace (albedo a, emission Le) L = Le (1 - a^(B+1)) / (1 - a). */
+#include "pipeline/bake/cpu/bake_cpu.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "formats/shmath.h"
+#include "formats/manifest.h"
+#include "pipeline/bake/bake_threads.h"
+#include "pipeline/bake/bvh.h"
+#include "pipeline/bake/direct.h"
+#include "pipeline/bake/lists.h"
+#include "pipeline/bake/surfel.h"
+
+/* the defaults of an unset option are the manifest's (kf_bake_settings_defaults): one source */
+enum { CACHED_BATCH = 32 };
+static const uint64_t DEFAULT_LINK_BUDGET = 512ull << 20;
+
+typedef struct bake {
+	const kp_bake_scene *scene;
+	const kp_bake_options *opt;
+	uint32_t threads;
+	volatile sig_atomic_t *cancel;
+	kp_surfels s;
+	float *edirect;        /* 3 per surfel: irradiance from the analytic lights */
+	float *lout;           /* 4 per surfel: outgoing RGB radiance, outgoing sky radiance (A) */
+	float *lprev[2];       /* lout after the previous two passes (the bounce tail's ratio) */
+	double *egather;       /* 4 per surfel: sum over directions of L cos (times weight later) */
+	uint32_t n;            /* directions */
+	double *dirs;
+	double weight;         /* 4 pi / (2 n): each direction and its opposite */
+	kf_aabb bounds;        /* region and points: what the list grids cover */
+	double texel, near_eps, plane_eps;
+	uint64_t max_texels;
+	const double *points;
+	uint32_t point_count;
+	double *shacc;         /* 16 per point */
+	/* links of directions [base, base + span): slinks[(d - base) * S + i],
+	 * plinks[(d - base) * 2P + 2p + side] */
+	int32_t *slinks, *plinks;
+	uint32_t base, span, slot_base; /* building directions [base, base + span) into slots
+	                                  slot_base.. of the link arrays */
+	int want_s, want_p;
+	kp_lists *lists;       /* one per worker during a build */
+	uint8_t *list_failed;  /* one per worker: a direction's list entries did not fit */
+} bake;
+
+static void progress(const bake *b, const char *stage, uint64_t done, uint64_t total)
+{
+	if (b->opt->progress)
+		b->opt->progress(b->opt->progress_user, stage, done, total);
+}
+
+/* ---- link building: one item per direction ---- */
+
+static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	bake *b = vctx;
+	kp_lists *l = &b->lists[worker];
+	for (uint64_t k = first; k < end; k++) {
+		uint32_t d = b->base + (uint32_t)k;
+		uint64_t slot = b->slot_base + k;
+		kp_list_grid g;
+		kp_list_grid_init(&g, b->dirs + (size_t)d * 3, &b->bounds, b->texel, b->opt->seed, d);
+		int rc = b->list_failed[worker] ? -1 : b->want_s ? kp_lists_build(l, &g, &b->s)
+			: kp_lists_build_for_points(l, &g, &b->s, b->points, b->point_count);
+		if (rc) {
+			b->list_failed[worker] = 1;
+			continue;
+		}
+		if (b->want_s)
+			kp_lists_link_surfels(l, &g, &b->s, b->near_eps, b->plane_eps, b->slinks + slot * b->s.count);
+		if (b->want_p)
+			kp_lists_link_points(l, &g, &b->s, b->points, b->point_count, b->near_eps,
+				b->plinks + slot * 2 * (uint64_t)b->point_count);
+	}
+}
+
+/* Builds links for directions [base, base + span) into slots slot_base.. of the link
+ * arrays. Returns 0, 1 cancelled, -1 error. */
+static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base, kf_error *err)
+{
+	uint32_t workers = b->threads < span ? b->threads : span;
+	b->lists = calloc(workers, sizeof *b->lists);
+	b->list_failed = calloc(workers, 1);
+	if (!b->lists || !b->list_failed) {
+		free(b->lists);
+		free(b->list_failed);
+		b->lists = NULL;
+		b->list_failed = NULL;
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for list workers");
+	}
+	for (uint32_t w = 0; w < workers; w++)
+		if (kp_lists_alloc(&b->lists[w], b->max_texels, b->s.count, err)) {
+			for (uint32_t v = 0; v < w; v++)
+				kp_lists_free(&b->lists[v]);
+			free(b->lists);
+			free(b->list_failed);
+			b->lists = NULL;
+			b->list_failed = NULL;
+			return -1;
+		}
+	b->base = base;
+	b->span = span;
+	b->slot_base = slot_base;
+	int rc = kp_parallel_for(workers, span, 1, build_run, b, b->cancel);
+	int failed = 0;
+	for (uint32_t w = 0; w < workers; w++) {
+		failed |= b->list_failed[w];
+		kp_lists_free(&b->lists[w]);
+	}
+	free(b->lists);
+	free(b->list_failed);
+	b->lists = NULL;
+	b->list_failed = NULL;
+	if (failed && rc == 0)
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for the surfel lists of %u surfels",
+			b->s.count);
+	return rc;
+}
+
+/* ---- gathers: one item per block of surfels or points, directions in order inside ---- */
+
+typedef struct gather_ctx {
+	bake *b;
+	uint32_t d0, d1;  /* directions to gather */
+	uint32_t slot0;   /* link slot of d0 */
+} gather_ctx;
+
+static void gather_surfels_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	gather_ctx *c = vctx;
+	bake *b = c->b;
+	uint32_t S = b->s.count;
+	for (uint32_t d = c->d0; d < c->d1; d++) {
+		const double *dir = b->dirs + (size_t)d * 3;
+		const int32_t *links = b->slinks + (size_t)(c->slot0 + d - c->d0) * S;
+		for (uint64_t i = first; i < end; i++) {
+			int32_t v = links[i];
+			if (v == KP_LINK_BLACK)
+				continue;
+			const float *n = b->s.normal + i * 3;
+			double cw = fabs(n[0] * dir[0] + n[1] * dir[1] + n[2] * dir[2]);
+			double *acc = b->egather + i * 4;
+			if (v == KP_LINK_SKY) {
+				acc[3] += cw; /* unit white sky, A only: RGB bakes with the sky black */
+			} else {
+				const float *lo = b->lout + (size_t)v * 4;
+				acc[0] += cw * lo[0];
+				acc[1] += cw * lo[1];
+				acc[2] += cw * lo[2];
+				acc[3] += cw * lo[3];
+			}
+		}
+	}
+}
+
+static void gather_points_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	gather_ctx *c = vctx;
+	bake *b = c->b;
+	uint64_t P = b->point_count;
+	static const float sky[4] = { 0, 0, 0, 1 }, black[4] = { 0, 0, 0, 0 };
+	for (uint32_t d = c->d0; d < c->d1; d++) {
+		const double *dir = b->dirs + (size_t)d * 3;
+		double y[4];
+		kf_sh_basis(dir[0], dir[1], dir[2], y); /* Y(-d) = (Y0, -Y1, -Y2, -Y3) */
+		const int32_t *links = b->plinks + (size_t)(c->slot0 + d - c->d0) * 2 * P;
+		for (uint64_t p = first; p < end; p++) {
+			int32_t vp = links[2 * p], vm = links[2 * p + 1];
+			const float *lp = vp >= 0 ? b->lout + (size_t)vp * 4 : vp == KP_LINK_SKY ? sky : black;
+			const float *lm = vm >= 0 ? b->lout + (size_t)vm * 4 : vm == KP_LINK_SKY ? sky : black;
+			double *acc = b->shacc + p * 16;
+			for (int ch = 0; ch < 4; ch++) {
+				double sum = (double)lp[ch] + lm[ch], dif = (double)lp[ch] - lm[ch];
+				acc[ch] += y[0] * sum;
+				acc[4 + ch] += y[1] * dif;
+				acc[8 + ch] += y[2] * dif;
+				acc[12 + ch] += y[3] * dif;
+			}
+		}
+	}
+}
+
+/* ---- per-surfel outgoing radiance ---- */
+
+typedef struct outgoing_ctx {
+	bake *b;
+	int gathered; /* 0: direct light only (before the first pass) */
+} outgoing_ctx;
+
+static void outgoing_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	outgoing_ctx *c = vctx;
+	bake *b = c->b;
+	const double inv_pi = 1.0 / KF_PI;
+	for (uint64_t i = first; i < end; i++) {
+		const float *al = b->s.albedo + i * 3, *em = b->s.emission + i * 3;
+		const float *ed = b->edirect + i * 3;
+		const double *g = b->egather + i * 4;
+		float *lo = b->lout + i * 4;
+		for (int ch = 0; ch < 3; ch++) {
+			double e = ed[ch] + (c->gathered ? b->weight * g[ch] : 0.0);
+			lo[ch] = (float)(em[ch] + al[ch] * inv_pi * e);
+		}
+		lo[3] = c->gathered ? (float)(kp_luminance(al) * inv_pi * b->weight * g[3]) : 0.0f;
+	}
+}
+
+static int run_outgoing(bake *b, int gathered)
+{
+	outgoing_ctx c = { b, gathered };
+	return kp_parallel_for(b->threads, b->s.count, 4096, outgoing_run, &c, b->cancel);
+}
+
+/* ---- the passes ---- */
+
+/* Gathers every direction into egather (surfels) or shacc (points), building links per batch
+ * unless they are cached. Returns 0, 1 cancelled, -1 error. */
+static int pass(bake *b, int points, int cached, int *built, uint32_t batch, const char *stage,
+	uint32_t d_begin, uint32_t d_end, kf_error *err)
+{
+	uint32_t S = b->s.count;
+	for (uint32_t d0 = d_begin; d0 < d_end; d0 += batch) {
+		uint32_t d1 = d0 + batch < d_end ? d0 + batch : d_end;
+		/* cached links live at slot = direction, built during the first pass that runs */
+		uint32_t slot0 = cached ? d0 : 0;
+		if (!cached || !*built) {
+			int rc = build_links(b, d0, d1 - d0, slot0, err);
+			if (rc)
+				return rc;
+		}
+		gather_ctx c = { b, d0, d1, slot0 };
+		int rc = points
+			? kp_parallel_for(b->threads, b->point_count, 64, gather_points_run, &c, b->cancel)
+			: kp_parallel_for(b->threads, S, 2048, gather_surfels_run, &c, b->cancel);
+		if (rc)
+			return rc;
+		progress(b, stage, d1, b->n);
+	}
+	if (cached)
+		*built = 1;
+	return 0;
+}
+
+static void bounce_tail(bake *b)
+{
+	kp_bake_bounce_tail(b->s.count, b->s.area, b->lout, b->lprev[0], b->lprev[1]);
+}
+
+static void bake_free(bake *b)
+{
+	kp_surfels_free(&b->s);
+	free(b->edirect);
+	free(b->lout);
+	free(b->lprev[0]);
+	free(b->lprev[1]);
+	free(b->egather);
+	free(b->dirs);
+	free(b->shacc);
+	free(b->slinks);
+	free(b->plinks);
+}
+
+static int cancelled(kf_error *err)
+{
+	return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+}
+
+
+int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
+	kp_bake_stats *stats, kf_error *err)
+{
+	double t_start = kp_now_seconds();
+	kp_bake_options defaults;
+	memset(&defaults, 0, sizeof defaults);
+	if (!opt)
+		opt = &defaults;
+	kp_bake_cpu_tuning tune;
+	memset(&tune, 0, sizeof tune);
+	if (tuning)
+		tune = *tuning;
+	if (!scene || (point_count && (!points || !sh_out)) || (scene->tri_count && !scene->tris) ||
+		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
+		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu: missing scene, points or output");
+	const kf_aabb *r = &scene->region;
+	double spacing;
+	uint32_t rays, resolve_rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
+		return -1;
+
+	bake b;
+	memset(&b, 0, sizeof b);
+	b.scene = scene;
+	b.opt = opt;
+	b.threads = kp_threads_resolve(opt->threads);
+	b.cancel = opt->cancel;
+	b.points = points;
+	b.point_count = point_count;
+	b.n = rays;
+	b.weight = 4.0 * KF_PI / (2.0 * rays);
+	b.texel = spacing * (tune.texel_ratio > 0 ? tune.texel_ratio : KP_BAKE_TEXEL_RATIO);
+	b.plane_eps = spacing * (tune.plane_eps > 0 ? tune.plane_eps : KP_BAKE_PLANE_EPS);
+	b.near_eps = spacing * KP_BAKE_NEAR_EPS;
+	double shadow_offset = spacing * (tune.shadow_offset > 0 ? tune.shadow_offset : KP_BAKE_SHADOW_OFFSET);
+	uint64_t budget = tune.link_budget ? tune.link_budget : DEFAULT_LINK_BUDGET;
+	kp_bake_options opt_seeded = *opt; /* seed 0 means 1 (bake.h) */
+	opt_seeded.seed = opt->seed ? opt->seed : 1;
+	b.opt = &opt_seeded;
+
+	/* 1. surfels: the region at the spacing, the geometry around it coarser with distance */
+	double far_ratio = tune.far_ratio > 0 ? tune.far_ratio : KP_BAKE_FAR_RATIO;
+	double far_extent = tune.far_extent > 0 ? tune.far_extent : KP_BAKE_FAR_EXTENT;
+	if (tune.far_ratio < 0 || tune.far_extent < 0)
+		far_ratio = far_extent = 0;
+	far_extent *= kf_v3_len(kf_v3_sub(r->hi, r->lo));
+	progress(&b, "surfels", 0, 1);
+	int rc = kp_surfelize_far(scene, spacing, far_ratio, far_extent, b.threads, b.cancel, &b.s, err);
+	if (rc) {
+		bake_free(&b);
+		return rc < 0 ? -1 : cancelled(err);
+	}
+	progress(&b, "surfels", 1, 1);
+	uint32_t S = b.s.count;
+
+	/* the list grids cover the region, the points and every surfel's footprint */
+	b.bounds = *r;
+	for (uint32_t p = 0; p < point_count; p++)
+		kf_aabb_add(&b.bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
+	for (uint32_t i = 0; i < S; i++) {
+		const float *q = b.s.cell + (size_t)i * 3;
+		/* > the footprint box's reach from its centre (1.23 h) */
+		double h = 2.0 * fmax(b.s.half[(size_t)i * 2], b.s.half[(size_t)i * 2 + 1]);
+		kf_aabb_add(&b.bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
+		kf_aabb_add(&b.bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
+	}
+	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
+	if (b.max_texels > (1ull << 31)) {
+		bake_free(&b);
+		return kf_fail(err, KF_ERR_LIMIT,
+			"list grid of %llu texels (region %.1f m across at %.3f m texels): too many",
+			(unsigned long long)b.max_texels,
+			kf_v3_len(kf_v3_sub(b.bounds.hi, b.bounds.lo)), b.texel);
+	}
+	size_t sn = S ? S : 1;
+
+	/* 2. direct light */
+	progress(&b, "direct", 0, 1);
+	b.edirect = malloc(sizeof(float) * 3 * sn);
+	b.lout = malloc(sizeof(float) * 4 * sn);
+	b.egather = malloc(sizeof(double) * 4 * sn);
+	b.dirs = malloc(sizeof(double) * 3 * rays);
+	b.shacc = calloc((size_t)(point_count ? point_count : 1) * 16, sizeof(double));
+	if (!b.edirect || !b.lout || !b.egather || !b.dirs || !b.shacc) {
+		bake_free(&b);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels, %u points", S, point_count);
+	}
+	memset(b.edirect, 0, sizeof(float) * 3 * sn);
+	if (scene->light_count && S) {
+		kp_bvh bvh;
+		if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err)) {
+			bake_free(&b);
+			return -1;
+		}
+		rc = kp_direct_light(scene, &bvh, &b.s, shadow_offset, b.threads, b.cancel, b.edirect);
+		kp_bvh_free(&bvh);
+		if (rc) {
+			bake_free(&b);
+			return cancelled(err);
+		}
+	}
+	if (run_outgoing(&b, 0)) {
+		bake_free(&b);
+		return cancelled(err);
+	}
+	progress(&b, "direct", 1, 1);
+
+	/* 3. directions and how the links are kept */
+	kp_directions(rays, b.opt->seed, b.dirs);
+	b.want_s = bounces > 0;
+	b.want_p = point_count > 0;
+	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count);
+	int cached = per_dir * rays <= budget;
+	uint32_t batch;
+	if (cached) {
+		batch = CACHED_BATCH;
+		size_t sl = b.want_s ? (size_t)rays * S : 1, pl = b.want_p ? (size_t)rays * 2 * point_count : 1;
+		b.slinks = malloc(sizeof(int32_t) * sl);
+		b.plinks = malloc(sizeof(int32_t) * pl);
+	} else {
+		/* rebuild the lists every pass, a budget's worth of directions at a time */
+		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count);
+		uint64_t fit = most ? budget / most : rays;
+		batch = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
+		b.slinks = malloc(sizeof(int32_t) * (size_t)batch * sn);
+		b.plinks = malloc(sizeof(int32_t) * (size_t)batch * 2 * (point_count ? point_count : 1));
+	}
+	if (!b.slinks || !b.plinks) {
+		bake_free(&b);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for neighbour links");
+	}
+	int built = 0;
+
+	/* 4. bounce passes (Jacobi: pass k reads only pass k - 1's outgoing radiance) */
+	int tail = bounces >= 2 && !tune.no_tail;
+	if (tail) {
+		b.lprev[0] = malloc(sizeof(float) * 4 * sn);
+		b.lprev[1] = malloc(sizeof(float) * 4 * sn);
+		if (!b.lprev[0] || !b.lprev[1]) {
+			bake_free(&b);
+			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels", S);
+		}
+		memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
+	}
+	for (uint32_t k = 1; k <= bounces; k++) {
+		char stage[32];
+		snprintf(stage, sizeof stage, "bounce %u", k);
+		memset(b.egather, 0, sizeof(double) * 4 * sn);
+		if (!cached) {
+			b.want_s = 1;
+			b.want_p = 0;
+		}
+		rc = pass(&b, 0, cached, &built, batch, stage, 0, rays, err);
+		if (rc == 0 && tail) {
+			float *t = b.lprev[1];
+			b.lprev[1] = b.lprev[0];
+			b.lprev[0] = t;
+			memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
+		}
+		if (rc == 0)
+			rc = run_outgoing(&b, 1);
+		if (rc) {
+			bake_free(&b);
+			return rc < 0 ? -1 : cancelled(err);
+		}
+	}
+
+	if (tail)
+		bounce_tail(&b);
+
+	/* 5. resolve at the points along resolve_rays directions (bake.h): the bounce passes'
+	 * (their point links came with the surfel links when those are kept) and then the extra
+	 * set, in lists of the point texels alone (kp_resolve_directions) */
+	if (point_count) {
+		double *all = malloc(sizeof(double) * 3 * resolve_rays);
+		if (!all) {
+			bake_free(&b);
+			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u final gather directions", resolve_rays);
+		}
+		kp_resolve_directions(rays, resolve_rays, b.opt->seed, all);
+		free(b.dirs);
+		b.dirs = all;
+		b.n = resolve_rays;
+		uint32_t first = resolve_rays < rays ? resolve_rays : rays;
+		bool same = resolve_rays >= rays; /* the first `rays` are the bounce directions */
+		if (!cached || !same) {
+			b.want_s = 0;
+			b.want_p = 1;
+		}
+		rc = pass(&b, 1, cached && same, &built, batch, "resolve", 0, first, err);
+		if (rc == 0 && resolve_rays > rays) {
+			b.want_s = 0;
+			b.want_p = 1;
+			/* the extra directions through the link slots from 0: cached slots hold the
+			 * bounce directions, a batch of point links fits where they were */
+			uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
+			uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
+			rc = pass(&b, 1, 0, &built, pb, "resolve", rays, resolve_rays, err);
+		}
+		if (rc) {
+			bake_free(&b);
+			return rc < 0 ? -1 : cancelled(err);
+		}
+		b.weight = 4.0 * KF_PI / (2.0 * resolve_rays);
+		for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
+			sh_out[i] = (float)(b.shacc[i] * b.weight);
+	}
+	progress(&b, "resolve", b.n, b.n);
+	if (stats) {
+		stats->surfels = S;
+		stats->directions = rays;
+		stats->points = point_count;
+		stats->surfel_direction_updates = (uint64_t)S * rays * bounces;
+		stats->seconds = kp_now_seconds() - t_start;
+	}
+	bake_free(&b);
+	return 0;
+}
+
+int kp_bake_cpu(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, float *sh_out, kp_bake_stats *stats, kf_error *err)
+{
+	return kp_bake_cpu_tuned(scene, points, point_count, opt, NULL, sh_out, stats, err);
+}
+
+void kp_bake_scene_free(kp_bake_scene *scene)
+{
+	if (!scene)
+		return;
+	free(scene->tris);
+	free(scene->materials);
+	free(scene->lights);
+	memset(scene, 0, sizeof *scene);
+}

@@ -1,0 +1,190 @@
+/* gather.c - builds a volume's bake input from the flattened world. */
+#include "pipeline/bake/gather.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pipeline/bake/settings.h"
+#include "pipeline/world/inputs.h"
+#include "pipeline/common/map.h"
+
+uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def)
+{
+	uint32_t b0 = def->band0_full_float ? 16 : 8;
+	uint32_t b1 = def->compression ? 3 * 4 : 3 * 16;
+	return b0 + b1;
+}
+
+void kp_volume_grid(const kp_volume *v, uint32_t dims[3])
+{
+	double len[3];
+	for (int a = 0; a < 3; a++) {
+		const double *c = &v->def.transform.m[a * 4];
+		len[a] = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+	}
+	double vs = v->def.voxel_size;
+	uint64_t bpv = kp_volume_bytes_per_voxel(&v->def);
+	for (;;) {
+		uint64_t n = 1;
+		for (int a = 0; a < 3; a++) {
+			double d = ceil(len[a] / vs - 1e-9);
+			dims[a] = d < 1 ? 1 : d > 4096 ? 4096 : (uint32_t)d;
+			n *= dims[a];
+		}
+		if (n * bpv <= v->def.memory_budget || n == 1)
+			return;
+		/* coarsen: the cube root of the overshoot, then keep going in 1% steps */
+		double s = cbrt((double)(n * bpv) / (double)v->def.memory_budget);
+		vs *= s > 1.01 ? s : 1.01;
+	}
+}
+
+double *kp_volume_points(const kp_volume *v, const uint32_t dims[3])
+{
+	uint64_t n = (uint64_t)dims[0] * dims[1] * dims[2];
+	double *p = malloc(n * 3 * sizeof *p + 1);
+	uint64_t o = 0;
+	for (uint32_t k = 0; k < dims[2]; k++)
+		for (uint32_t j = 0; j < dims[1]; j++)
+			for (uint32_t i = 0; i < dims[0]; i++) {
+				kf_vec3 l = kf_v3(-1 + (2.0 * i + 1) / dims[0], -1 + (2.0 * j + 1) / dims[1],
+					-1 + (2.0 * k + 1) / dims[2]);
+				kf_vec3 wp = kf_mat4_point(&v->def.transform, l);
+				p[o++] = wp.x;
+				p[o++] = wp.y;
+				p[o++] = wp.z;
+			}
+	return p;
+}
+
+static bool tri_overlaps(const kf_aabb *r, const float p[3][3])
+{
+	kf_aabb b = kf_aabb_empty();
+	for (int k = 0; k < 3; k++)
+		kf_aabb_add(&b, kf_v3(p[k][0], p[k][1], p[k][2]));
+	return kf_aabb_overlap(&b, r);
+}
+
+int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
+	kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	const kp_volume *v = &w->volumes[vi];
+	kf_aabb region = kp_volume_region(v);
+	out->region = region;
+	/* the triangles of the instances that reach the region, out to where the bakers keep far
+	 * surfels (settings.h KP_BAKE_FAR_EXTENT region diagonals): a ground tessellated into 2 m
+	 * quads must still be ground beyond the region, as one big quad is (with only the quads
+	 * touching the region, rays leaving it low saw sky: the house interior 3.7% off) */
+	double ext = KP_BAKE_FAR_EXTENT * kf_v3_len(kf_v3_sub(region.hi, region.lo));
+	kf_aabb reach = region;
+	reach.lo = kf_v3_sub(reach.lo, kf_v3(ext, ext, ext));
+	reach.hi = kf_v3_add(reach.hi, kf_v3(ext, ext, ext));
+	(void)ix;
+	/* canonical order (by entry hash): the bake's bytes depend on the input set, as the key */
+	uint64_t *hits;
+	uint64_t nhits = kp_volume_inputs(w, ix, vi, &hits);
+	kp_u64map mat_by_key = {0};
+	uint64_t tri_cap = 0, mat_cap = 0;
+	for (uint64_t h = 0; h < nhits; h++) {
+		const kp_instance *in = &w->instances[hits[h]];
+		if (in->flags & KP_INST_EXCLUDED)
+			continue;
+		const kp_mesh *km = &w->meshes[in->mesh];
+		const kp_file *f = &w->files[km->file];
+		const kf_mesh *m = &f->scene->meshes[km->mesh];
+		kf_mat4 M = kp_instance_matrix(in);
+		double nm[9];
+		if (!kf_mat4_normal_matrix(&M, nm)) {
+			free(hits);
+			kp_u64map_free(&mat_by_key);
+			kp_bake_scene_free(out);
+			return kf_fail(err, KF_ERR_TRANSFORM, "%s: mesh '%s' has a singular world transform",
+				f->path, m->name);
+		}
+		for (uint32_t pi = 0; pi < m->primitive_count; pi++) {
+			const kf_primitive *pr = &m->primitives[pi];
+			uint64_t mkey = (uint64_t)km->file << 32 | (uint32_t)(pr->material + 1);
+			uint32_t mi;
+			if (!kp_u64map_get(&mat_by_key, mkey, &mi)) {
+				kp_bake_material *bm;
+				out->materials = realloc(out->materials, (out->material_count + 1) * sizeof *bm);
+				(void)mat_cap;
+				bm = &out->materials[out->material_count];
+				memset(bm, 0, sizeof *bm);
+				if (pr->material >= 0) {
+					const kf_material *sm = &f->scene->materials[pr->material];
+					memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
+					memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
+					bm->double_sided = sm->double_sided;
+					if (sm->base_color_texture.image >= 0)
+						bm->base_texture = &f->scene->images[sm->base_color_texture.image];
+					if (sm->emissive_texture.image >= 0)
+						bm->emissive_texture = &f->scene->images[sm->emissive_texture.image];
+				} else {
+					/* glTF's default material: white, rough, one-sided */
+					for (int k = 0; k < 4; k++)
+						bm->base_color[k] = 1;
+				}
+				mi = out->material_count++;
+				kp_u64map_put(&mat_by_key, mkey, mi);
+			}
+			bool two = (in->flags & KP_INST_TWO_SIDED) || out->materials[mi].double_sided;
+			for (uint32_t t = 0; t + 2 < pr->index_count; t += 3) {
+				kp_bake_tri tri;
+				for (int k = 0; k < 3; k++) {
+					uint32_t vx = pr->indices[t + k];
+					const float *pp = &pr->positions[3 * vx], *nn = &pr->normals[3 * vx];
+					kf_vec3 wp = kf_mat4_point(&M, kf_v3(pp[0], pp[1], pp[2]));
+					kf_vec3 wn = kf_v3_norm(kf_v3(nm[0] * nn[0] + nm[3] * nn[1] + nm[6] * nn[2],
+						nm[1] * nn[0] + nm[4] * nn[1] + nm[7] * nn[2],
+						nm[2] * nn[0] + nm[5] * nn[1] + nm[8] * nn[2]));
+					tri.p[k][0] = (float)wp.x; tri.p[k][1] = (float)wp.y; tri.p[k][2] = (float)wp.z;
+					tri.n[k][0] = (float)wn.x; tri.n[k][1] = (float)wn.y; tri.n[k][2] = (float)wn.z;
+					memcpy(tri.uv[k], &pr->uvs[2 * vx], sizeof tri.uv[k]);
+					memcpy(tri.color[k], &pr->colors[4 * vx], sizeof tri.color[k]);
+				}
+				if (!tri_overlaps(&reach, tri.p))
+					continue;
+				tri.material = mi;
+				tri.flags = two ? KP_TRI_TWO_SIDED : 0;
+				if (out->tri_count == tri_cap) {
+					tri_cap = tri_cap ? tri_cap * 2 : 1024;
+					out->tris = realloc(out->tris, tri_cap * sizeof *out->tris);
+				}
+				out->tris[out->tri_count++] = tri;
+			}
+		}
+	}
+	free(hits);
+	kp_u64map_free(&mat_by_key);
+	uint32_t *order;
+	uint32_t ln = kp_volume_lights(w, vi, &order);
+	if (ln == UINT32_MAX) {
+		kp_bake_scene_free(out);
+		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its lights", v->name);
+	}
+	for (uint32_t oi = 0; oi < ln; oi++) {
+		const kp_light *l = &w->lights[order[oi]];
+		const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
+		out->lights = realloc(out->lights, (out->light_count + 1) * sizeof *out->lights);
+		kp_bake_light *bl = &out->lights[out->light_count++];
+		memset(bl, 0, sizeof *bl);
+		bl->type = sl->type;
+		bl->position[0] = l->world.m[12];
+		bl->position[1] = l->world.m[13];
+		bl->position[2] = l->world.m[14];
+		kf_vec3 d = kf_v3_norm(kf_mat4_dir(&l->world, kf_v3(0, 0, -1)));
+		bl->direction[0] = d.x;
+		bl->direction[1] = d.y;
+		bl->direction[2] = d.z;
+		memcpy(bl->color, sl->color, sizeof bl->color);
+		bl->intensity = sl->intensity;
+		bl->range = sl->range;
+		bl->cos_inner = cosf(sl->inner_cone);
+		bl->cos_outer = cosf(sl->outer_cone);
+	}
+	free(order);
+	return 0;
+}

@@ -1,0 +1,31 @@
+/* gather.h - what one GI volume bakes: its voxel grid and the triangles and lights that reach
+ * its influence region, in world space (a kp_bake_scene for any backend). */
+#ifndef KILN_GATHER_H
+#define KILN_GATHER_H
+
+#include <stdint.h>
+
+#include "pipeline/bake/bake.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
+
+/* Bytes per voxel of the four SH textures as stored: band 0 RGBA half (8) or float (16), band
+ * 1 three RGBA8 (12) compressed or three RGBA float (48) uncompressed. */
+uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def);
+
+/* Uniform grid of a volume: voxel_size metres per voxel along each box axis, coarsened
+ * (keeping the aspect) until the SH textures fit the memory budget. */
+void kp_volume_grid(const kp_volume *v, uint32_t dims[3]);
+
+/* World positions of the voxel centres, cell-centred: voxel (i,j,k) sits at box-local
+ * -1 + (2i+1)/nx (etc.), x fastest. Returns a malloc'd array of 3*nx*ny*nz doubles. */
+double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
+
+/* Fills *out with the triangles of non-excluded instances and the lights that reach volume
+ * vi's influence region (the instances' triangles whose bounds touch the region grown by the
+ * bakers' far-surfel extent, KP_BAKE_FAR_EXTENT region diagonals). Texture pointers
+ * borrow from w, which must outlive *out. Free with kp_bake_scene_free. */
+int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
+	kf_error *err);
+
+#endif

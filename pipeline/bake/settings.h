@@ -1,0 +1,72 @@
+/* settings.h - what every backend of the bake shares: the discretisation constants (list
+ * texels, the walk's skip distances, far surfels, list splitting), the reading of the
+ * options (defaults, limits), the final gather's directions and the geometric bounce tail.
+ * The CPU baker's knobs for tests (bake_cpu.h) override some of these constants per bake; the
+ * Vulkan baker uses them as they are. */
+#ifndef KILN_BAKE_SETTINGS_H
+#define KILN_BAKE_SETTINGS_H
+
+#include <stdint.h>
+
+#include "pipeline/bake/bake.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define KP_BAKE_MAX_RAYS (1u << 20)
+
+/* Lists hold each surfel in every texel its footprint touches and a walk accepts a surfel
+ * only where the ray passes through its footprint, so the texel size changes only the speed
+ * (entries per surfel against list length), never the result beyond rounding: no holes at
+ * any size, no edge fattening. 1: a footprint touches about 4 texels. */
+#define KP_BAKE_TEXEL_RATIO 1.0
+/* A surfel's ray ignores its own surface (surfel.h) up to KP_BAKE_PLANE_EPS spacings ahead
+ * (rounding puts a coplanar neighbour's plane a hair off), every other surface only up to
+ * KP_BAKE_NEAR_EPS (rounding at the origin): a floor surfel next to a wall sees the wall, so
+ * no ray slips under it at a corner. Points ignore crossings up to KP_BAKE_NEAR_EPS. */
+#define KP_BAKE_PLANE_EPS 0.05
+#define KP_BAKE_NEAR_EPS 0.002
+/* Geometry outside the region (the bake scene holds whole triangles that touch it: the
+ * ground under a volume runs on for tens of metres) is surfelized too, with cells of about
+ * 0.25 x their distance from the region (about 14 degrees seen from its edge, finer from
+ * inside), kept up to 2 region diagonals out: without it every ray leaving the region low
+ * sees sky instead of ground (forest volumes: A 9% too bright, RGB 13-25% too dark). */
+#define KP_BAKE_FAR_RATIO 0.25
+#define KP_BAKE_FAR_EXTENT 2.0
+#define KP_BAKE_SHADOW_OFFSET 0.1
+
+/* List walk acceleration (pipeline/bake/lists.h, kp_list_split): speed only, the links are the
+ * same bytes with any values. A texel of more than KP_LIST_SPLIT_MIN entries, of which at
+ * least KP_LIST_SPLIT_SMALL_MIN are small (footprint box under KP_LIST_SMALL texels on both
+ * axes), bins its small entries into a grid of about KP_LIST_SMALL_PER_CELL entries per cell
+ * (at most KP_LIST_SMALL_MAXK cells a side) over their union box. */
+#define KP_LIST_SPLIT_MIN 32
+#define KP_LIST_SPLIT_SMALL_MIN 16
+#define KP_LIST_SMALL 0.25
+#define KP_LIST_SMALL_PER_CELL 2.0
+#define KP_LIST_SMALL_MAXK 32
+
+/* Both backends' reading of the options: checks the region and points (finite) and resolves
+ * spacing, ray counts (bounce passes' and the final gather's) and bounce passes from opt's
+ * zeros to the defaults; 0 or -1 with err. */
+int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, double *spacing, uint32_t *rays, uint32_t *resolve_rays,
+	uint32_t *bounces, kf_error *err);
+
+/* The final gather's resolve_rays directions (3 doubles each): the bounce passes' rays
+ * directions (kp_directions(rays, seed)) followed by an independently rotated set of the
+ * rest, so the gather reuses the bounce passes' point links; resolve_rays <= rays: a set of
+ * its own. Both backends gather along these. */
+void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, double *dirs);
+
+/* The bounces past the last of B >= 2 passes as a geometric tail: from lout
+ * (4 per surfel, pass B), lprev0 (pass B - 1) and lprev1 (pass B - 2), extends each
+ * surfel's last change in place by the cloud-wide area-weighted ratio r: r / (1 - r). */
+void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
+	const float *lprev1);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,748 @@
+/* build.c - targets, keys, the up-to-date check, the scheduler and the state files. */
+#include "pipeline/build/build.h"
+
+#include <errno.h>
+#include <jansson.h>
+#include <ctype.h>
+#include <ftw.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "formats/atomic_write.h"
+#include "formats/read_file.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/bake_threads.h"
+#include "pipeline/volume/blend.h"
+#include "pipeline/build/buildlog.h"
+#include "pipeline/build/cache.h"
+#include "pipeline/world/deps.h"
+#include "pipeline/build/explain.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/world/index.h"
+#include "pipeline/build/key.h"
+#include "pipeline/volume/output.h"
+#include "pipeline/build/plan.h"
+#include "pipeline/bake/vulkan/bake_vk.h"
+#include "pipeline/bake/progress.h"
+#include "pipeline/build/statcache.h"
+#include "pipeline/volume/volbake.h"
+
+/* kp_volume_output_exts: pipeline/volume/output.c */
+enum { NOUT = KP_OUTPUT_FILES };
+
+static const char *backend_name(const kp_build_options *opt) { return opt->vulkan ? "vulkan" : "cpu"; }
+
+kp_hash kp_build_args_hash(const kp_build_options *opt)
+{
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_str(&h, "kiln", KILN_VERSION);
+	kp_hasher_str(&h, "backend", backend_name(opt));
+	kp_hasher_u64(&h, "wads", opt->wad_count);
+	for (uint32_t i = 0; i < opt->wad_count; i++)
+		kp_hasher_str(&h, "wad", opt->wads[i]);
+	kp_hasher_str(&h, "root", opt->root);
+	kp_hasher_u64(&h, "outside", opt->allow_outside_root);
+	return kp_hasher_final(&h);
+}
+
+static void state_path(const char *out_dir, const char *name, char *buf, size_t n)
+{
+	snprintf(buf, n, "%s/.kiln/%s", out_dir, name);
+}
+
+bool kp_build_is_noop(const kp_build_options *opt)
+{
+	char lp[4096], sp[4096];
+	state_path(opt->out_dir, "log", lp, sizeof lp);
+	state_path(opt->out_dir, "stat", sp, sizeof sp);
+	kp_buildlog log;
+	if (!kp_buildlog_load(lp, &log))
+		return false;
+	kp_hash args = kp_build_args_hash(opt);
+	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
+	/* outputs first: a stat each, the cheapest way to find a reason to build */
+	for (uint32_t i = 0; ok && i < log.output_count; i++) {
+		kp_stat st;
+		ok = kp_stat_path(log.outputs[i].path, &st) == 0 && kp_stat_eq(&st, &log.outputs[i].st);
+	}
+	kp_statcache sc;
+	kp_statcache_load(&sc, sp);
+	for (uint32_t i = 0; ok && i < log.input_count; i++) {
+		kp_hash h;
+		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
+			kp_hash_eq(&h, &log.inputs[i].hash);
+	}
+	if (ok && sc.dirty)
+		kp_statcache_save(&sc, sp, NULL); /* touched, not edited: remember the new stats */
+	kp_statcache_free(&sc);
+	kp_buildlog_free(&log);
+	return ok;
+}
+
+char **kp_build_last_wads(const char *out_dir, uint32_t *n)
+{
+	char lp[4096];
+	state_path(out_dir, "log", lp, sizeof lp);
+	kp_buildlog log;
+	*n = 0;
+	if (!kp_buildlog_load(lp, &log) || log.wad_count == 0) {
+		kp_buildlog_free(&log);
+		return NULL;
+	}
+	char **w = log.wads;
+	*n = log.wad_count;
+	log.wads = NULL;
+	log.wad_count = 0;
+	kp_buildlog_free(&log);
+	return w;
+}
+
+/* ---- per-target state ---- */
+
+/* T_UNWANTED: not a goal of this build nor needed by one (kp_build_options.only): left as it
+ * is, its log entry kept */
+typedef enum tstate { T_UPTODATE, T_PENDING, T_RUNNING, T_OK, T_FAILED, T_UNWANTED } tstate;
+
+/* Whether target id (or its volume name) is one of opt->only. */
+static bool is_goal(const kp_build_options *opt, const char *id, const char *name)
+{
+	for (uint32_t k = 0; k < opt->only_count; k++)
+		if (strcmp(opt->only[k], id) == 0 || strcmp(opt->only[k], name) == 0)
+			return true;
+	return false;
+}
+
+typedef struct target {
+	uint32_t vol;
+	const char *id;                       /* the plan's */
+	kp_hash key;
+	const char *key_hex;
+	const uint32_t *deps; uint32_t dep_count; /* volume indices, higher priority */
+	const kp_bake_options *bake;          /* resolved, the plan's */
+	bool wanted;                          /* a goal (opt->only) or one of their dependencies */
+	tstate state;
+	uint32_t index;                       /* 1-based among the targets with work */
+	const char *reason;
+	char *record;                         /* explain record, when computed */
+	double seconds;
+} target;
+
+typedef struct ctx {
+	const kp_world *w;
+	const kp_plan *plan;
+	const kp_index *ix;
+	const kp_build_options *opt;
+	kp_cache cache;
+	target *t;          /* per volume */
+	uint32_t *order;    /* volume indices, priority descending */
+	uint32_t work_total, next_pos, running;
+	bool stop;
+	uint32_t threads_per_bake;
+	pthread_mutex_t mu;
+	pthread_cond_t cv;
+	kp_build_result *res;
+} ctx;
+
+static void emit(ctx *c, kp_build_event *ev)
+{
+	if (c->opt->event)
+		c->opt->event(c->opt->user, ev);
+}
+
+typedef struct prog { ctx *c; target *t; double start; uint32_t bounces; } prog;
+
+static void on_progress(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+	prog *p = user;
+	pthread_mutex_lock(&p->c->mu);
+	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->id, .key_hex = p->t->key_hex,
+		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total,
+		.seconds = kp_now_seconds() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
+	emit(p->c, &ev);
+	pthread_mutex_unlock(&p->c->mu);
+}
+
+static void output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096])
+{
+	for (int i = 0; i < NOUT; i++)
+		kp_output_path(c->w, v, c->opt->out_dir, kp_volume_output_exts[i], paths[i], 4096);
+}
+
+/* Bakes one volume and writes its outputs and cache entry (unless opt->no_cache); warn (256
+ * bytes) gets what looks wrong with the bake, or stays empty; summary (512 bytes) what was
+ * baked. */
+static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *err)
+{
+	const kp_world *w = c->w;
+	uint32_t v = t->vol;
+	const kp_volume *vol = &w->volumes[v];
+	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
+		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
+	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
+	kp_bake_options bo = *t->bake;
+	bo.threads = c->threads_per_bake;
+	bo.progress = on_progress;
+	bo.progress_user = &pr;
+	bo.cancel = c->opt->cancel;
+	/* gather, grid (uniform or variable resolution), bake, blend, encode: pipeline/volume/volbake.h */
+	char (*kp)[4096] = malloc(((size_t)t->dep_count + 1) * sizeof *kp);
+	const char **kpp = malloc(((size_t)t->dep_count + 1) * sizeof *kpp);
+	for (uint32_t i = 0; i < t->dep_count; i++) {
+		kp_output_path(w, t->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
+		kpp[i] = kp[i];
+	}
+	kp_volume_bake vb;
+	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
+	free(kpp);
+	free(kp);
+	kf_volume_stats vs = {0};
+	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, &vs, err) < 0)
+		rc = -1;
+	if (rc == 0) {
+		char res[256];
+		kp_volume_bake_describe(&vb, res, sizeof res);
+		snprintf(summary, 512, "%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
+			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", res,
+			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions,
+			vb.stats.seconds, (unsigned long long)vs.bytes_float, (unsigned long long)vs.bytes_stored,
+			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
+			vs.max_error, vs.rms_error, vs.max_irradiance);
+	}
+	if (rc == 0 && !kp_volume_bake_leaks(&vb, warn, 256))
+		warn[0] = 0;
+	kp_volume_bake_free(&vb);
+	if (rc == 0 && !c->opt->no_cache) {
+		char paths[NOUT][4096];
+		output_paths(c, v, paths);
+		const char *pp[NOUT];
+		for (int i = 0; i < NOUT; i++)
+			pp[i] = paths[i];
+		rc = kp_cache_put(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, err);
+	}
+	return rc;
+}
+
+/* Runs one target: the cache first, else a bake. Called without the mutex. */
+static void run_target(ctx *c, target *t)
+{
+	double t0 = kp_now_seconds();
+	kf_error err = {0};
+	int rc;
+	char warn[256] = "", summary[512] = "";
+	char paths[NOUT][4096];
+	output_paths(c, t->vol, paths);
+	const char *pp[NOUT];
+	for (int i = 0; i < NOUT; i++)
+		pp[i] = paths[i];
+	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->id) == 0 && c->opt->cancel)
+		*c->opt->cancel = 1;
+	rc = kp_mkdirs_for(paths[0], &err);
+	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
+		kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, &err);
+	if (hit == KP_CACHE_HIT) {
+		pthread_mutex_lock(&c->mu);
+		t->seconds = kp_now_seconds() - t0;
+		kp_build_event ev = {.kind = KP_BUILD_CACHED, .id = t->id, .key_hex = t->key_hex,
+			.index = t->index, .total = c->work_total, .seconds = t->seconds};
+		emit(c, &ev);
+		c->res->cached++;
+		t->state = T_OK;
+		pthread_mutex_unlock(&c->mu);
+		return;
+	}
+	if (hit >= 0) {
+		pthread_mutex_lock(&c->mu);
+		kp_build_event ev = {.kind = KP_BUILD_STARTED, .id = t->id, .key_hex = t->key_hex,
+			.index = t->index, .total = c->work_total, .cache_corrupt = hit == KP_CACHE_CORRUPT};
+		emit(c, &ev);
+		pthread_mutex_unlock(&c->mu);
+		rc = bake_target(c, t, warn, summary, &err);
+	} else
+		rc = -1;
+	pthread_mutex_lock(&c->mu);
+	t->seconds = kp_now_seconds() - t0;
+	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->id,
+		.key_hex = t->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
+		.err = rc == 0 ? NULL : &err, .warning = rc == 0 && warn[0] ? warn : NULL,
+		.summary = rc == 0 ? summary : NULL};
+	emit(c, &ev);
+	if (rc == 0) {
+		c->res->baked++;
+		t->state = T_OK;
+	} else {
+		c->res->failed++;
+		t->state = T_FAILED;
+		if (err.id == KF_ERR_CANCELLED)
+			c->res->cancelled = true;
+		if (!c->opt->keep_going)
+			c->stop = true;
+	}
+	pthread_mutex_unlock(&c->mu);
+}
+
+/* The next pending target whose dependencies are done, failing those whose dependencies
+ * failed; NULL when none is ready. Called with the mutex held. */
+static target *next_ready(ctx *c, bool *any_pending)
+{
+	*any_pending = false;
+	for (uint32_t i = 0; i < c->w->volume_count; i++) {
+		target *t = &c->t[c->order[i]];
+		if (t->state != T_PENDING)
+			continue;
+		bool ready = true, failed = false;
+		for (uint32_t k = 0; k < t->dep_count; k++) {
+			tstate s = c->t[t->deps[k]].state;
+			if (s == T_FAILED)
+				failed = true;
+			else if (s == T_PENDING || s == T_RUNNING)
+				ready = false;
+		}
+		if (failed) {
+			kf_error err;
+			kf_fail(&err, KF_ERR_INTERNAL, "%s: not built: a higher-priority volume it blends with failed",
+				t->id);
+			t->state = T_FAILED;
+			c->res->failed++;
+			kp_build_event ev = {.kind = KP_BUILD_FAILED, .id = t->id, .key_hex = t->key_hex,
+				.index = t->index, .total = c->work_total, .err = &err};
+			emit(c, &ev);
+			i = (uint32_t)-1; /* a failure may make earlier ones fail: rescan */
+			continue;
+		}
+		*any_pending = true;
+		if (ready)
+			return t;
+	}
+	return NULL;
+}
+
+static void *worker(void *arg)
+{
+	ctx *c = arg;
+	pthread_mutex_lock(&c->mu);
+	for (;;) {
+		bool pending;
+		if (c->stop || (c->opt->cancel && *c->opt->cancel))
+			break;
+		target *t = next_ready(c, &pending);
+		if (!t) {
+			if (!pending)
+				break;
+			pthread_cond_wait(&c->cv, &c->mu);
+			continue;
+		}
+		t->state = T_RUNNING;
+		c->running++;
+		pthread_mutex_unlock(&c->mu);
+		run_target(c, t);
+		pthread_mutex_lock(&c->mu);
+		c->running--;
+		pthread_cond_broadcast(&c->cv);
+	}
+	pthread_cond_broadcast(&c->cv);
+	pthread_mutex_unlock(&c->mu);
+	return NULL;
+}
+
+/* ---- inputs: the world's files and the buffers and images a .gltf names ---- */
+
+static void add_input(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *path)
+{
+	uint32_t dummy;
+	if (kp_strmap_get(seen, path, &dummy))
+		return;
+	kp_strmap_put(seen, path, 0);
+	kp_hash h;
+	if (kp_statcache_hash(sc, path, &h, NULL, NULL) != 0)
+		memset(&h, 0, sizeof h); /* unreadable now: recorded so the next build notices */
+	kp_buildlog_add_input(log, path, &h);
+}
+
+static void add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *abs)
+{
+	size_t l = strlen(abs);
+	if (l < 5 || strcmp(abs + l - 5, ".gltf") != 0)
+		return;
+	json_t *root = json_load_file(abs, 0, NULL);
+	if (!root)
+		return;
+	static const char *arrays[] = {"buffers", "images"};
+	char dir[4096];
+	snprintf(dir, sizeof dir, "%s", abs);
+	char *slash = strrchr(dir, '/');
+	if (slash)
+		slash[1] = 0;
+	else
+		dir[0] = 0;
+	for (int a = 0; a < 2; a++) {
+		json_t *arr = json_object_get(root, arrays[a]);
+		size_t i;
+		json_t *it;
+		json_array_foreach(arr, i, it) {
+			const char *uri = json_string_value(json_object_get(it, "uri"));
+			if (!uri || strncmp(uri, "data:", 5) == 0)
+				continue;
+			char p[8192];
+			snprintf(p, sizeof p, "%s%s", dir, uri);
+			add_input(log, sc, seen, p);
+		}
+	}
+	json_decref(root);
+}
+
+static bool file_exists(const char *p)
+{
+	struct stat s;
+	return stat(p, &s) == 0;
+}
+
+static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint32_t n, const char **why)
+{
+	for (uint32_t i = 0; i < n; i++) {
+		const kp_log_output *o = kp_buildlog_output(log, paths[i]);
+		kp_stat st;
+		if (kp_stat_path(paths[i], &st) != 0) {
+			*why = "output missing";
+			return false;
+		}
+		if (!o || !kp_stat_eq(&o->st, &st)) {
+			*why = "output modified";
+			return false;
+		}
+	}
+	return true;
+}
+
+/* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
+ * formats/exr.c). */
+static bool is_temp_name(const char *base)
+{
+	const char *t = strstr(base, ".tmp.");
+	if (!t || t == base)
+		return false;
+	const char *q = t + 5;
+	if (!*q)
+		return false;
+	for (; *q; q++)
+		if (!isalnum((unsigned char)*q))
+			return false;
+	return true;
+}
+
+static int sweep_one(const char *path, const struct stat *st, int type, struct FTW *f)
+{
+	(void)st;
+	if (type == FTW_F && is_temp_name(path + f->base))
+		unlink(path);
+	return 0;
+}
+
+/* Removes the temporaries a killed kiln left under out_dir: writes go to a temporary and are
+ * renamed, so a SIGKILL between the two leaves one behind. The caller holds OUT's lock, so
+ * no other kiln is writing there. */
+static void sweep_temporaries(const char *out_dir)
+{
+	nftw(out_dir, sweep_one, 16, FTW_PHYS);
+}
+
+int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
+	kf_error *err)
+{
+	memset(res, 0, sizeof *res);
+	if (!opt->dry_run)
+		sweep_temporaries(opt->out_dir);
+	ctx c = {.w = w, .opt = opt, .res = res};
+	pthread_mutex_init(&c.mu, NULL);
+	pthread_cond_init(&c.cv, NULL);
+	char lp[4096], sp[4096];
+	state_path(opt->out_dir, "log", lp, sizeof lp);
+	state_path(opt->out_dir, "stat", sp, sizeof sp);
+	kp_buildlog old;
+	if (!kp_buildlog_load(lp, &old))
+		memset(&old, 0, sizeof old);
+	kp_statcache sc;
+	kp_statcache_load(&sc, sp);
+
+	/* the new log's inputs, hashed now (before any bake) so an edit made during the build is
+	 * seen by the next one */
+	kp_buildlog nl = {0};
+	nl.args = kp_build_args_hash(opt);
+	nl.wad_count = opt->wad_count;
+	nl.wads = malloc((opt->wad_count + 1) * sizeof *nl.wads);
+	for (uint32_t i = 0; i < opt->wad_count; i++)
+		nl.wads[i] = strdup(opt->wads[i]);
+	kp_strmap seen = {0};
+	for (uint32_t f = 0; f < w->file_count; f++) {
+		add_input(&nl, &sc, &seen, w->files[f].abs);
+		if (w->files[f].kind == KP_FILE_SCENE)
+			add_gltf_side_files(&nl, &sc, &seen, w->files[f].abs);
+	}
+	kp_strmap_free(&seen);
+
+	/* the plan: order, resolved options, dependencies and keys (pipeline/build/plan.h) */
+	kp_plan plan;
+	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays};
+	uint32_t n = w->volume_count;
+	int rc = 0;
+	if (kp_plan_make(w, &po, &plan, err) != 0) {
+		kp_plan_free(&plan);
+		kp_buildlog_free(&nl);
+		kp_buildlog_free(&old);
+		kp_statcache_free(&sc);
+		pthread_mutex_destroy(&c.mu);
+		pthread_cond_destroy(&c.cv);
+		return -1;
+	}
+	c.plan = &plan;
+	c.ix = &plan.ix;
+	c.order = plan.order;
+	c.t = calloc(n + 1, sizeof *c.t);
+	if (!c.t) {
+		rc = kf_fail(err, KF_ERR_NOMEM, "out of memory for %u targets", n);
+		goto done;
+	}
+	for (uint32_t v = 0; v < n; v++) {
+		const kp_plan_target *pt = &plan.t[v];
+		target *t = &c.t[v];
+		t->vol = v;
+		t->id = pt->id;
+		t->key = pt->key;
+		t->key_hex = pt->key_hex;
+		t->deps = pt->deps;
+		t->dep_count = pt->dep_count;
+		t->bake = &pt->bake;
+		t->wanted = opt->only_count == 0;
+	}
+	/* goals and, through their dependencies, what they need (highest priority last, so a
+	 * walk from the lowest up reaches every dependency of a wanted target) */
+	for (uint32_t k = 0; k < opt->only_count; k++) {
+		int64_t v = kp_plan_find(&plan, opt->only[k]);
+		if (v < 0) {
+			rc = kf_fail(err, KF_ERR_MISSING, v == -2 ? "%s: more than one volume has this name: "
+				"name it as wad/volume" : "%s: no such volume (kiln graph lists them)", opt->only[k]);
+			goto done;
+		}
+		c.t[v].wanted = true;
+	}
+	for (uint32_t i = n; i-- > 0;) {
+		const target *t = &c.t[c.order[i]];
+		if (t->wanted)
+			for (uint32_t k = 0; k < t->dep_count; k++)
+				c.t[t->deps[k]].wanted = true;
+	}
+	/* the up-to-date check */
+	uint32_t unwanted = 0;
+	for (uint32_t i = 0; i < n; i++) {
+		target *t = &c.t[c.order[i]];
+		const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+		char paths[NOUT][4096];
+		output_paths(&c, t->vol, paths);
+		const char *pp[NOUT];
+		for (int k = 0; k < NOUT; k++)
+			pp[k] = paths[k];
+		t->state = T_PENDING;
+		bool goal = opt->only_count == 0 || is_goal(opt, t->id, w->volumes[t->vol].name);
+		if (!lt)
+			t->reason = "new";
+		else if (!kp_hash_eq(&lt->key, &t->key))
+			t->reason = "key changed";
+		else if (opt->force && goal)
+			t->reason = "forced";
+		else if (outputs_same(&old, pp, NOUT, &t->reason))
+			t->state = T_UPTODATE;
+		if (t->state != T_UPTODATE && !t->wanted) {
+			t->state = T_UNWANTED; /* out of date, but no goal of this build */
+			unwanted++;
+			continue;
+		}
+		res->targets++;
+		if (t->state == T_UPTODATE) {
+			res->uptodate++;
+			continue;
+		}
+		t->index = ++c.work_total;
+	}
+	char ep[4096];
+	for (uint32_t i = 0; i < n; i++) {
+		target *t = &c.t[c.order[i]];
+		if (t->state == T_UPTODATE || t->state == T_UNWANTED)
+			continue;
+		char *diff = NULL;
+		if (opt->explain || opt->dry_run) {
+			t->record = kp_plan_record(c.plan, t->vol);
+			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+			char *oldrec = NULL;
+			if (lt) {
+				char hex[65];
+				kp_hash_hex(&lt->key, hex);
+				snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, hex);
+				size_t sz;
+				void *rec;
+				oldrec = kf_read_file(ep, &rec, &sz, NULL) == 0 ? rec : NULL;
+			}
+			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
+				diff = strdup("  (no record of the previous inputs)\n");
+			else if (strcmp(t->reason, "key changed") == 0 || !lt)
+				diff = kp_explain_diff(oldrec, t->record);
+			free(oldrec);
+		}
+		kp_build_event ev = {.kind = KP_BUILD_PLANNED, .id = t->id, .key_hex = t->key_hex,
+			.index = t->index, .total = c.work_total, .reason = t->reason, .explain = diff};
+		emit(&c, &ev);
+		free(diff);
+	}
+	if (opt->dry_run)
+		goto done;
+
+	const char *cache_dir = opt->cache_dir;
+	char cdir[4096];
+	if (!cache_dir) {
+		state_path(opt->out_dir, "cache", cdir, sizeof cdir);
+		cache_dir = cdir;
+	}
+	bool cache_open = false;
+	if (!opt->no_cache) {
+		if (kp_cache_open(&c.cache, cache_dir, err) != 0) {
+			rc = -1;
+			goto done;
+		}
+		cache_open = true;
+	}
+	uint32_t jobs = opt->jobs ? opt->jobs : 1;
+	uint32_t cores = opt->cores ? opt->cores : (uint32_t)sysconf(_SC_NPROCESSORS_ONLN);
+	c.threads_per_bake = cores / jobs ? cores / jobs : 1;
+	if (c.work_total) {
+		uint32_t nt = jobs < c.work_total ? jobs : c.work_total;
+		pthread_t *th = malloc(nt * sizeof *th);
+		for (uint32_t i = 0; i < nt; i++)
+			pthread_create(&th[i], NULL, worker, &c);
+		for (uint32_t i = 0; i < nt; i++)
+			pthread_join(th[i], NULL);
+		free(th);
+	}
+	for (uint32_t i = 0; i < n; i++)
+		if (c.t[i].state == T_PENDING)
+			res->skipped++;
+	if (opt->cancel && *opt->cancel)
+		res->cancelled = true;
+
+	/* wad outputs: the index lists keys, so it changes with any volume of the wad */
+	kp_hash *keys = calloc(n + 1, sizeof *keys);
+	for (uint32_t v = 0; v < n; v++)
+		keys[v] = c.t[v].key;
+	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
+		const kp_wad *wad = &w->wads[wi];
+		bool all_ok = true;
+		kp_hasher h;
+		kp_hasher_init(&h);
+		kp_hasher_str(&h, "manifest", w->files[wad->file].path);
+		kp_hasher_str(&h, "parent", wad->parent >= 0 ? w->wads[wad->parent].name : NULL);
+		if (wad->sky_file >= 0) {
+			kp_hasher_hash(&h, "sky", &w->files[wad->sky_file].hash);
+			kp_hasher_str(&h, "sky_path", w->files[wad->sky_file].path);
+		}
+		for (uint32_t v = 0; v < n; v++) {
+			if (w->volumes[v].wad != wi)
+				continue;
+			if (c.t[v].state != T_OK && c.t[v].state != T_UPTODATE)
+				all_ok = false;
+			kp_hasher_str(&h, "volume", c.t[v].id);
+			kp_hasher_hash(&h, "key", &c.t[v].key);
+		}
+		kp_hash wk = kp_hasher_final(&h);
+		if (!all_ok)
+			continue;
+		char id[2048], p0[4096], p1[4096];
+		snprintf(id, sizeof id, "wad:%s", wad->name);
+		snprintf(p0, sizeof p0, "%s/%s/index.json", opt->out_dir, wad->name);
+		snprintf(p1, sizeof p1, "%s/%s/sky.json", opt->out_dir, wad->name);
+		const char *pp[2] = {p0, p1};
+		uint32_t np = wad->sky_file >= 0 ? 2 : 1;
+		const kp_log_target *lt = kp_buildlog_target(&old, id);
+		const char *why;
+		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, &why)) {
+			if (kp_output_write_wad(w, wi, keys, opt->out_dir, err) != 0) {
+				rc = -1;
+				break;
+			}
+		}
+		kp_buildlog_add_target(&nl, id, &wk);
+		for (uint32_t k = 0; k < np; k++) {
+			kp_stat st;
+			if (kp_stat_path(pp[k], &st) == 0)
+				kp_buildlog_add_output(&nl, pp[k], &st);
+		}
+	}
+	free(keys);
+	/* volumes: the key and the outputs' stats of every volume that is built */
+	for (uint32_t i = 0; i < n; i++) {
+		target *t = &c.t[c.order[i]];
+		if (t->state == T_UNWANTED) {
+			/* left as it was: so is what the last build recorded of it */
+			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+			if (!lt)
+				continue;
+			kp_buildlog_add_target(&nl, t->id, &lt->key);
+			char paths[NOUT][4096];
+			output_paths(&c, t->vol, paths);
+			for (int k = 0; k < NOUT; k++) {
+				const kp_log_output *o = kp_buildlog_output(&old, paths[k]);
+				if (o)
+					kp_buildlog_add_output(&nl, paths[k], &o->st);
+			}
+			continue;
+		}
+		if (t->state != T_OK && t->state != T_UPTODATE)
+			continue;
+		kp_buildlog_add_target(&nl, t->id, &t->key);
+		char paths[NOUT][4096];
+		output_paths(&c, t->vol, paths);
+		for (int k = 0; k < NOUT; k++) {
+			kp_stat st;
+			if (kp_stat_path(paths[k], &st) == 0)
+				kp_buildlog_add_output(&nl, paths[k], &st);
+		}
+		if (t->state != T_OK)
+			continue;
+		/* the record of the inputs this key was made from, for the next --explain */
+		snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, t->key_hex);
+		if (file_exists(ep))
+			continue;
+		if (!t->record) {
+			t->record = kp_plan_record(c.plan, t->vol);
+		}
+		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
+			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
+			rc = -1;
+	}
+	/* a build that left targets out of date is not one the next build may skip */
+	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled && unwanted == 0;
+	if (rc == 0 && kp_statcache_save(&sc, sp, err) != 0)
+		rc = -1;
+	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)
+		rc = -1;
+	if (rc == 0 && opt->cache_size && cache_open) {
+		kp_cache_gc_stats gs;
+		kp_cache_gc(&c.cache, opt->cache_size, &gs, err);
+	}
+	if (cache_open)
+		kp_cache_close(&c.cache);
+	if (rc == 0 && (res->failed || res->skipped))
+		rc = 1;
+done:
+	for (uint32_t v = 0; c.t && v < n; v++)
+		free(c.t[v].record);
+	free(c.t);
+	kp_plan_free(&plan);
+	kp_buildlog_free(&nl);
+	kp_buildlog_free(&old);
+	kp_statcache_free(&sc);
+	pthread_mutex_destroy(&c.mu);
+	pthread_cond_destroy(&c.cv);
+	return rc;
+}

@@ -1,0 +1,232 @@
+/* buildlog.c - the build log's text form. */
+#include "pipeline/build/buildlog.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "formats/atomic_write.h"
+#include "formats/read_file.h"
+#include "pipeline/build/cache.h"
+#include "pipeline/build/key.h"
+
+#define LOG_HEADER_FMT "kiln-log 1 %s %s"
+
+#define GROW(arr, n, cap) do { \
+	if ((n) == (cap)) { (cap) = (cap) ? (cap) * 2 : 64; (arr) = realloc((arr), (size_t)(cap) * sizeof *(arr)); } \
+} while (0)
+
+void kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h)
+{
+	GROW(log->inputs, log->input_count, log->input_cap);
+	log->inputs[log->input_count++] = (kp_log_input){strdup(path), *h};
+}
+
+void kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st)
+{
+	GROW(log->outputs, log->output_count, log->output_cap);
+	log->outputs[log->output_count++] = (kp_log_output){strdup(path), *st};
+}
+
+void kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key)
+{
+	GROW(log->targets, log->target_count, log->target_cap);
+	log->targets[log->target_count++] = (kp_log_target){strdup(id), *key};
+}
+
+void kp_buildlog_index(kp_buildlog *log)
+{
+	kp_strmap_free(&log->output_by_path);
+	kp_strmap_free(&log->target_by_id);
+	for (uint32_t i = 0; i < log->output_count; i++)
+		kp_strmap_put(&log->output_by_path, log->outputs[i].path, i);
+	for (uint32_t i = 0; i < log->target_count; i++)
+		kp_strmap_put(&log->target_by_id, log->targets[i].id, i);
+}
+
+const kp_log_output *kp_buildlog_output(const kp_buildlog *log, const char *path)
+{
+	uint32_t i;
+	return kp_strmap_get(&log->output_by_path, path, &i) ? &log->outputs[i] : NULL;
+}
+
+const kp_log_target *kp_buildlog_target(const kp_buildlog *log, const char *id)
+{
+	uint32_t i;
+	return kp_strmap_get(&log->target_by_id, id, &i) ? &log->targets[i] : NULL;
+}
+
+/* Parses an unsigned decimal and the space after it; NULL when malformed. */
+static char *num(char *p, unsigned long long *v)
+{
+	if (*p < '0' || *p > '9')
+		return NULL;
+	unsigned long long x = 0;
+	while (*p >= '0' && *p <= '9')
+		x = x * 10 + (unsigned)(*p++ - '0');
+	*v = x;
+	return *p == ' ' ? p + 1 : NULL;
+}
+
+static char *hash_field(char *p, kp_hash *h)
+{
+	if (strlen(p) < 65 || p[64] != ' ')
+		return NULL;
+	p[64] = 0;
+	int rc = kp_hash_from_hex(p, h);
+	p[64] = ' ';
+	return rc == 0 ? p + 65 : NULL;
+}
+
+bool kp_buildlog_load(const char *file, kp_buildlog *log)
+{
+	memset(log, 0, sizeof *log);
+	size_t size;
+	void *data;
+	if (kf_read_file(file, &data, &size, NULL))
+		return false;
+	char *text = data;
+	char header[256];
+	snprintf(header, sizeof header, LOG_HEADER_FMT, KILN_VERSION, KP_BAKER_VERSION);
+	bool ok = true, have_args = false;
+	char *p = text;
+	char *nl = strchr(p, '\n');
+	if (!nl || (size_t)(nl - p) != strlen(header) || memcmp(p, header, strlen(header)) != 0)
+		ok = false;
+	/* a hand-rolled scanner: the log of a big world has ~10^5 lines and the no-op reads it */
+	for (p = nl ? nl + 1 : p; ok && *p; p = nl + 1) {
+		nl = strchr(p, '\n');
+		if (!nl) {
+			ok = false; /* truncated: the log is written atomically, so this is not ours */
+			break;
+		}
+		*nl = 0;
+		if (p[0] == 0 || p[1] != ' ') {
+			ok = false;
+			break;
+		}
+		char *q = p + 2;
+		kp_hash h;
+		unsigned long long a, b, c;
+		switch (p[0]) {
+		case 'A':
+			ok = hash_field(q, &h) != NULL || (strlen(q) == 64 && kp_hash_from_hex(q, &h) == 0);
+			log->args = h;
+			have_args = true;
+			break;
+		case 'C':
+			log->complete = strcmp(q, "complete") == 0;
+			break;
+		case 'W':
+			log->wads = realloc(log->wads, (log->wad_count + 1) * sizeof *log->wads);
+			log->wads[log->wad_count++] = strdup(q);
+			break;
+		case 'I':
+			if (!(q = hash_field(q, &h)))
+				ok = false;
+			else
+				kp_buildlog_add_input(log, q, &h);
+			break;
+		case 'O':
+			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)))
+				ok = false;
+			else {
+				kp_stat st = {a, (int64_t)b, c};
+				kp_buildlog_add_output(log, q, &st);
+			}
+			break;
+		case 'T':
+			if (!(q = hash_field(q, &h)))
+				ok = false;
+			else
+				kp_buildlog_add_target(log, q, &h);
+			break;
+		default:
+			ok = false;
+		}
+	}
+	free(text);
+	if (!ok || !have_args) {
+		kp_buildlog_free(log);
+		return false;
+	}
+	kp_buildlog_index(log);
+	return true;
+}
+
+typedef struct sbuf { char *s; size_t len, cap; } sbuf;
+
+static void put(sbuf *b, const char *s, size_t n)
+{
+	if (b->len + n + 1 > b->cap) {
+		while (b->len + n + 1 > b->cap)
+			b->cap = b->cap ? b->cap * 2 : 1 << 16;
+		b->s = realloc(b->s, b->cap);
+	}
+	memcpy(b->s + b->len, s, n);
+	b->len += n;
+}
+
+static void puts_(sbuf *b, const char *s) { put(b, s, strlen(s)); }
+
+int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
+{
+	sbuf b = {0};
+	char line[512], hex[65];
+	snprintf(line, sizeof line, LOG_HEADER_FMT "\n", KILN_VERSION, KP_BAKER_VERSION);
+	puts_(&b, line);
+	kp_hash_hex(&log->args, hex);
+	snprintf(line, sizeof line, "A %s\n", hex);
+	puts_(&b, line);
+	for (uint32_t i = 0; i < log->wad_count; i++) {
+		puts_(&b, "W ");
+		puts_(&b, log->wads[i]);
+		puts_(&b, "\n");
+	}
+	for (uint32_t i = 0; i < log->input_count; i++) {
+		kp_hash_hex(&log->inputs[i].hash, hex);
+		snprintf(line, sizeof line, "I %s ", hex);
+		puts_(&b, line);
+		puts_(&b, log->inputs[i].path);
+		puts_(&b, "\n");
+	}
+	for (uint32_t i = 0; i < log->output_count; i++) {
+		const kp_stat *s = &log->outputs[i].st;
+		snprintf(line, sizeof line, "O %llu %lld %llu ", (unsigned long long)s->size,
+			(long long)s->mtime_ns, (unsigned long long)s->ino);
+		puts_(&b, line);
+		puts_(&b, log->outputs[i].path);
+		puts_(&b, "\n");
+	}
+	for (uint32_t i = 0; i < log->target_count; i++) {
+		kp_hash_hex(&log->targets[i].key, hex);
+		snprintf(line, sizeof line, "T %s ", hex);
+		puts_(&b, line);
+		puts_(&b, log->targets[i].id);
+		puts_(&b, "\n");
+	}
+	if (log->complete)
+		puts_(&b, "C complete\n");
+	int rc = kf_write_atomic(file, b.s, b.len, err);
+	free(b.s);
+	return rc;
+}
+
+void kp_buildlog_free(kp_buildlog *log)
+{
+	for (uint32_t i = 0; i < log->wad_count; i++)
+		free(log->wads[i]);
+	free(log->wads);
+	for (uint32_t i = 0; i < log->input_count; i++)
+		free(log->inputs[i].path);
+	free(log->inputs);
+	for (uint32_t i = 0; i < log->output_count; i++)
+		free(log->outputs[i].path);
+	free(log->outputs);
+	for (uint32_t i = 0; i < log->target_count; i++)
+		free(log->targets[i].id);
+	free(log->targets);
+	kp_strmap_free(&log->output_by_path);
+	kp_strmap_free(&log->target_by_id);
+	memset(log, 0, sizeof *log);
+}

@@ -1,0 +1,59 @@
+/* buildlog.h - what the last build of an output directory used and made (OUT/.kiln/log): the
+ * command line's hash and wad list, every input file with the hash of its bytes, every output
+ * file with its stat, and each target's key. The no-op check reads only this and the stat
+ * cache: when every input is unchanged (by stat, else by hash), the command line is the same
+ * and every output is stat-identical, nothing can have changed and the world is not loaded.
+ *
+ * Text, one record per line, the path last so it may hold spaces:
+ *   "kiln-log 1 <kiln version> <baker version>"
+ *   "A <args sha256>"   "W <wad argument>"
+ *   "I <sha256> <path>"                       input file
+ *   "O <size> <mtime_ns> <inode> <path>"      output file
+ *   "T <key sha256> <target>"                 a volume ("wad/volume") or a wad ("wad:<name>")
+ *   "C complete"                              last: no target failed or was skipped */
+#ifndef KILN_BUILDLOG_H
+#define KILN_BUILDLOG_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "formats/error.h"
+#include "pipeline/common/hash.h"
+#include "pipeline/common/map.h"
+#include "pipeline/build/statcache.h"
+
+typedef struct kp_log_input { char *path; kp_hash hash; } kp_log_input;
+typedef struct kp_log_output { char *path; kp_stat st; } kp_log_output;
+typedef struct kp_log_target { char *id; kp_hash key; } kp_log_target;
+
+typedef struct kp_buildlog {
+	kp_hash args;
+	bool complete;      /* every target was built: the only log a no-op may trust */
+	char **wads; uint32_t wad_count;
+	kp_log_input *inputs; uint32_t input_count, input_cap;
+	kp_log_output *outputs; uint32_t output_count, output_cap;
+	kp_log_target *targets; uint32_t target_count, target_cap;
+	kp_strmap output_by_path, target_by_id; /* built by kp_buildlog_index */
+} kp_buildlog;
+
+/* Reads the log; false (and an empty log) when it is missing, from another version or
+ * malformed: then everything is rebuilt (checked against the cache). */
+bool kp_buildlog_load(const char *file, kp_buildlog *log);
+
+/* Builds the path and id lookup tables (kp_buildlog_load does it). */
+void kp_buildlog_index(kp_buildlog *log);
+
+void kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h);
+void kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st);
+void kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key);
+
+/* The recorded output / target, or NULL. */
+const kp_log_output *kp_buildlog_output(const kp_buildlog *log, const char *path);
+const kp_log_target *kp_buildlog_target(const kp_buildlog *log, const char *id);
+
+/* Writes the log atomically. */
+int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err);
+
+void kp_buildlog_free(kp_buildlog *log);
+
+#endif

@@ -1,0 +1,255 @@
+/* cache.c - action records and blobs on disk. */
+#include "pipeline/build/cache.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "formats/atomic_write.h"
+#include "formats/read_file.h"
+
+static int mkdir_p(const char *dir, kf_error *err)
+{
+	char buf[4096];
+	snprintf(buf, sizeof buf, "%s/", dir);
+	for (char *p = buf + 1; *p; p++) {
+		if (*p != '/')
+			continue;
+		*p = 0;
+		if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+			return kf_fail(err, KF_ERR_IO, "%s: cannot create directory: %s", buf, strerror(errno));
+		*p = '/';
+	}
+	return 0;
+}
+
+int kp_cache_open(kp_cache *c, const char *dir, kf_error *err)
+{
+	char p[4096];
+	c->dir = strdup(dir);
+	snprintf(p, sizeof p, "%s/ac", dir);
+	if (mkdir_p(p, err) != 0)
+		return -1;
+	snprintf(p, sizeof p, "%s/cas", dir);
+	return mkdir_p(p, err);
+}
+
+void kp_cache_close(kp_cache *c)
+{
+	free(c->dir);
+	c->dir = NULL;
+}
+
+typedef struct ac_entry { kp_hash sha; uint64_t size; char name[64]; } ac_entry;
+
+/* Parses an action record; returns the entry count or -1 when malformed. */
+static int parse_ac(char *text, ac_entry *out, int cap)
+{
+	char *save = NULL;
+	char *line = strtok_r(text, "\n", &save);
+	if (!line || strcmp(line, "kiln-ac 1") != 0)
+		return -1;
+	int n = 0;
+	while ((line = strtok_r(NULL, "\n", &save)) != NULL) {
+		char hex[65];
+		unsigned long long size;
+		if (n == cap || sscanf(line, "%64s %llu %63s", hex, &size, out[n].name) != 3 ||
+			kp_hash_from_hex(hex, &out[n].sha) != 0)
+			return -1;
+		out[n].size = size;
+		n++;
+	}
+	return n;
+}
+
+static void touch(const char *path)
+{
+	utimensat(AT_FDCWD, path, NULL, 0);
+}
+
+int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
+	const char *const *paths, uint32_t n, kf_error *err)
+{
+	char hex[65], acp[4096];
+	kp_hash_hex(key, hex);
+	snprintf(acp, sizeof acp, "%s/ac/%s", c->dir, hex);
+	size_t len;
+	void *text;
+	kf_error rerr = {0};
+	if (kf_read_file(acp, &text, &len, &rerr))
+		return rerr.id == KF_ERR_NOMEM ? kf_fail(err, KF_ERR_NOMEM, "%s", rerr.msg) : KP_CACHE_MISS;
+	ac_entry ents[32];
+	int m = parse_ac(text, ents, 32);
+	free(text);
+	if (m < 0) {
+		unlink(acp);
+		return KP_CACHE_CORRUPT;
+	}
+	/* read and verify every blob before writing any output, so a bad entry writes nothing */
+	void **blobs = calloc(n + 1, sizeof *blobs);
+	size_t *sizes = calloc(n + 1, sizeof *sizes);
+	if (!blobs || !sizes) {
+		free(blobs);
+		free(sizes);
+		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u cache blobs", n);
+	}
+	int res = KP_CACHE_HIT;
+	for (uint32_t i = 0; i < n && res == KP_CACHE_HIT; i++) {
+		int k = -1;
+		for (int j = 0; j < m; j++)
+			if (strcmp(ents[j].name, names[i]) == 0)
+				k = j;
+		if (k < 0) {
+			res = KP_CACHE_MISS;
+			break;
+		}
+		char bh[65], bp[4096];
+		kp_hash_hex(&ents[k].sha, bh);
+		snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);
+		if (kf_read_file(bp, &blobs[i], &sizes[i], NULL)) {
+			res = KP_CACHE_MISS; /* evicted */
+			break;
+		}
+		kp_hash got = kp_hash_bytes(blobs[i], sizes[i]);
+		if (sizes[i] != ents[k].size || !kp_hash_eq(&got, &ents[k].sha)) {
+			unlink(bp);
+			res = KP_CACHE_CORRUPT;
+		}
+	}
+	if (res == KP_CACHE_CORRUPT)
+		unlink(acp);
+	int rc = res;
+	if (res == KP_CACHE_HIT) {
+		for (uint32_t i = 0; i < n; i++) {
+			if (kf_write_atomic(paths[i], blobs[i], sizes[i], err) != 0) {
+				rc = -1;
+				break;
+			}
+		}
+		if (rc == KP_CACHE_HIT) {
+			touch(acp);
+			for (int j = 0; j < m; j++) {
+				char bh[65], bp[4096];
+				kp_hash_hex(&ents[j].sha, bh);
+				snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);
+				touch(bp);
+			}
+		}
+	}
+	for (uint32_t i = 0; i < n; i++)
+		free(blobs[i]);
+	free(blobs);
+	free(sizes);
+	return rc;
+}
+
+int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names,
+	const char *const *paths, uint32_t n, kf_error *err)
+{
+	size_t cap = 64 + (size_t)n * 200, len = 0;
+	char *rec = malloc(cap);
+	len += (size_t)snprintf(rec, cap, "kiln-ac 1\n");
+	for (uint32_t i = 0; i < n; i++) {
+		size_t size;
+		void *data;
+		if (kf_read_file(paths[i], &data, &size, err)) {
+			free(rec);
+			return -1;
+		}
+		kp_hash h = kp_hash_bytes(data, size);
+		char bh[65], bp[4096];
+		kp_hash_hex(&h, bh);
+		snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);
+		struct stat s;
+		int rc = 0;
+		/* a blob with the right size under its own hash name is the same blob (verified again
+		 * on read) */
+		if (stat(bp, &s) == 0 && (uint64_t)s.st_size == size)
+			touch(bp);
+		else
+			rc = kf_write_atomic(bp, data, size, err);
+		free(data);
+		if (rc != 0) {
+			free(rec);
+			return -1;
+		}
+		len += (size_t)snprintf(rec + len, cap - len, "%s %llu %s\n", bh, (unsigned long long)size,
+			names[i]);
+	}
+	char hex[65], acp[4096];
+	kp_hash_hex(key, hex);
+	snprintf(acp, sizeof acp, "%s/ac/%s", c->dir, hex);
+	int rc = kf_write_atomic(acp, rec, len, err);
+	free(rec);
+	return rc;
+}
+
+typedef struct gc_file { char *path; int64_t mtime_ns; uint64_t size; } gc_file;
+
+static int cmp_gc(const void *a, const void *b)
+{
+	const gc_file *x = a, *y = b;
+	if (x->mtime_ns != y->mtime_ns)
+		return x->mtime_ns < y->mtime_ns ? -1 : 1;
+	return strcmp(x->path, y->path);
+}
+
+static void list_dir(const char *dir, gc_file **files, size_t *n, size_t *cap, uint64_t *total)
+{
+	DIR *d = opendir(dir);
+	if (!d)
+		return;
+	struct dirent *de;
+	while ((de = readdir(d)) != NULL) {
+		if (de->d_name[0] == '.')
+			continue;
+		char p[4096];
+		snprintf(p, sizeof p, "%s/%s", dir, de->d_name);
+		struct stat s;
+		if (stat(p, &s) != 0 || !S_ISREG(s.st_mode))
+			continue;
+		if (*n == *cap) {
+			*cap = *cap ? *cap * 2 : 1024;
+			*files = realloc(*files, *cap * sizeof **files);
+		}
+		(*files)[*n].path = strdup(p);
+		(*files)[*n].mtime_ns = (int64_t)s.st_mtim.tv_sec * 1000000000 + s.st_mtim.tv_nsec;
+		(*files)[*n].size = (uint64_t)s.st_size;
+		*total += (uint64_t)s.st_size;
+		(*n)++;
+	}
+	closedir(d);
+}
+
+int kp_cache_gc(const kp_cache *c, uint64_t max_bytes, kp_cache_gc_stats *st, kf_error *err)
+{
+	(void)err;
+	gc_file *files = NULL;
+	size_t n = 0, cap = 0;
+	uint64_t total = 0;
+	char p[4096];
+	snprintf(p, sizeof p, "%s/ac", c->dir);
+	list_dir(p, &files, &n, &cap, &total);
+	snprintf(p, sizeof p, "%s/cas", c->dir);
+	list_dir(p, &files, &n, &cap, &total);
+	qsort(files, n, sizeof *files, cmp_gc);
+	memset(st, 0, sizeof *st);
+	st->bytes_before = total;
+	/* oldest first: a record and its blobs were touched together, so an entry goes whole */
+	for (size_t i = 0; i < n && total > max_bytes; i++) {
+		if (unlink(files[i].path) == 0) {
+			total -= files[i].size;
+			st->files_removed++;
+		}
+	}
+	st->bytes_after = total;
+	for (size_t i = 0; i < n; i++)
+		free(files[i].path);
+	free(files);
+	return 0;
+}

@@ -1,0 +1,108 @@
+/* key.c - volume keys. */
+#include "pipeline/build/key.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pipeline/world/inputs.h"
+#include "pipeline/volume/varres.h"
+
+/* ---- the settings fields ---- */
+
+typedef struct field_out { kp_key_field *f; uint32_t n; } field_out;
+
+static void put(field_out *o, const char *name, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void put(field_out *o, const char *name, const char *fmt, ...)
+{
+	if (o->n >= KP_KEY_FIELD_MAX)
+		return; /* the table below has fewer: test_key checks */
+	kp_key_field *f = &o->f[o->n++];
+	f->name = name;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(f->text, sizeof f->text, fmt, ap);
+	va_end(ap);
+}
+
+uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, kp_key_field *out)
+{
+	const kp_volume *v = &w->volumes[vi];
+	field_out o = {out, 0};
+	/* everything authored that reaches the bake or the file format, and what made it */
+	put(&o, "baker", "%s", KP_BAKER_VERSION);
+	put(&o, "backend", "%s", backend);
+	put(&o, "wad", "%s", w->wads[v->wad].name);
+	put(&o, "name", "%s", v->name);
+	const double *m = v->def.transform.m;
+	put(&o, "transform", "%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g",
+		m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[12], m[13], m[14]);
+	put(&o, "priority", "%d", v->def.priority);
+	put(&o, "voxel_size", "%.17g", v->def.voxel_size);
+	put(&o, "memory_budget", "%llu", (unsigned long long)v->def.memory_budget);
+	put(&o, "variable_resolution", "%d", v->def.variable_resolution);
+	if (v->def.variable_resolution) { /* what only variable resolution reads */
+		put(&o, "varres_layout", "%s", KP_VARRES_LAYOUT_VERSION);
+		put(&o, "indirection_cell", "%.17g", v->def.indirection_cell);
+		put(&o, "max_block", "%u", v->def.max_block);
+	}
+	put(&o, "compression", "%d", v->def.compression);
+	put(&o, "band0_full_float", "%d", v->def.band0_full_float);
+	put(&o, "rays", "%u", bo->rays);
+	/* the count the baker uses (bake.h: 0 = KP_RESOLVE_RAYS_MUL x rays) */
+	put(&o, "final_gather_rays", "%llu", (unsigned long long)(bo->resolve_rays ? bo->resolve_rays :
+		(uint64_t)bo->rays * KP_RESOLVE_RAYS_MUL));
+	put(&o, "surfel_spacing", "%.17g", bo->surfel_spacing);
+	put(&o, "margin", "%.17g", v->bake.margin); /* gather's, not the baker's */
+	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
+	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
+	/* exclude_categories reach the key through the light set; the sky does not at all */
+	return o.n;
+}
+
+void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
+{
+	memset(out, 0, sizeof *out);
+	kp_key_field f[KP_KEY_FIELD_MAX];
+	uint32_t nf = kp_volume_key_fields(w, vi, backend, bo, f);
+	kp_hasher h;
+	kp_hasher_init(&h);
+	for (uint32_t i = 0; i < nf; i++)
+		kp_hasher_str(&h, f[i].name, f[i].text);
+	out->settings = kp_hasher_final(&h);
+
+	uint64_t *ins;
+	uint64_t n = kp_volume_inputs(w, ix, vi, &ins);
+	kp_hasher_init(&h);
+	for (uint64_t i = 0; i < n; i++) {
+		kp_hash e = kp_instance_entry_hash(w, &w->instances[ins[i]]);
+		kp_hasher_update(&h, e.b, 32);
+	}
+	out->instances = kp_hasher_final(&h);
+	out->instance_count = n;
+	free(ins);
+
+	uint32_t *lights;
+	uint32_t ln = kp_volume_lights(w, vi, &lights);
+	if (ln == UINT32_MAX)
+		ln = 0; /* out of memory: kp_plan_make reports it (the key is not used) */
+	kp_hasher_init(&h);
+	for (uint32_t i = 0; i < ln; i++) {
+		kp_hash e = kp_light_entry_hash(&w->lights[lights[i]]);
+		kp_hasher_update(&h, e.b, 32);
+	}
+	out->lights = kp_hasher_final(&h);
+	out->light_count = ln;
+	free(lights);
+
+	kp_hasher_init(&h);
+	kp_hasher_hash(&h, "settings", &out->settings);
+	kp_hasher_hash(&h, "instances", &out->instances);
+	kp_hasher_hash(&h, "lights", &out->lights);
+	for (uint32_t i = 0; i < dep_count; i++)
+		kp_hasher_hash(&h, "dep", &dep_keys[i]);
+	out->key = kp_hasher_final(&h);
+}

@@ -1,0 +1,59 @@
+/* plan.h - what a build of a world will do, computed once: for every GI volume its target id,
+ * the bake options its settings resolve to, the higher-priority volumes it blends with, and
+ * its key, in priority order. `kiln build` and `kiln bake` (both pipeline/build/build.h) and the
+ * tests read the same plan, so the order, the options and the keys cannot differ between
+ * them.
+ *
+ * Keys are computed highest priority first: a lower volume's key holds the keys of the
+ * volumes it blends with (pipeline/build/key.h). */
+#ifndef KILN_PLAN_H
+#define KILN_PLAN_H
+
+#include <stdint.h>
+
+#include "formats/error.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/common/hash.h"
+#include "pipeline/world/index.h"
+#include "pipeline/world/world.h"
+
+typedef struct kp_plan_options {
+	const char *backend;    /* "cpu" or "vulkan": part of every key */
+	uint32_t rays;          /* 0, or the ray directions of every volume (kiln bake --rays),
+	                           in place of its settings'; the final gather follows it unless
+	                           the volume sets final_gather_rays */
+} kp_plan_options;
+
+typedef struct kp_plan_target {
+	uint32_t vol;           /* volume index in the world */
+	char *id;               /* "wad/volume" */
+	kp_bake_options bake;   /* resolved (kp_volume_bake_options, then the plan's options);
+	                           threads, progress and cancel are the caller's */
+	uint32_t *deps; uint32_t dep_count; /* higher-priority volumes it blends with, sorted */
+	kp_hash key;
+	char key_hex[65];
+} kp_plan_target;
+
+typedef struct kp_plan {
+	const kp_world *w;
+	kp_index ix;            /* the world's spatial index */
+	const char *backend;
+	uint32_t count;         /* = w->volume_count */
+	kp_plan_target *t;      /* by volume index */
+	uint32_t *order;        /* volume indices by priority, highest first (ties by index) */
+} kp_plan;
+
+/* Plans every volume of w. 0, or -1 with err (KF_ERR_NOMEM); free with kp_plan_free either
+ * way. */
+int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_error *err);
+
+void kp_plan_free(kp_plan *p);
+
+/* The volume whose target id is id ("wad/volume"), or whose name is id when that is unique;
+ * -1 when there is none, -2 when a bare name is ambiguous. */
+int64_t kp_plan_find(const kp_plan *p, const char *id);
+
+/* Target v's input record for --explain (pipeline/build/explain.h), malloc'd. */
+char *kp_plan_record(const kp_plan *p, uint32_t v);
+
+#endif

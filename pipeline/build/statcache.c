@@ -1,0 +1,127 @@
+/* statcache.c - stat -> content hash memo. */
+#include "pipeline/build/statcache.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "formats/atomic_write.h"
+
+int kp_stat_path(const char *path, kp_stat *out)
+{
+	struct stat s;
+	if (stat(path, &s) != 0)
+		return -1;
+	out->size = (uint64_t)s.st_size;
+	out->mtime_ns = (int64_t)s.st_mtim.tv_sec * 1000000000 + s.st_mtim.tv_nsec;
+	out->ino = (uint64_t)s.st_ino;
+	return 0;
+}
+
+static kp_statcache_entry *put(kp_statcache *c, const char *path)
+{
+	uint32_t i;
+	if (kp_strmap_get(&c->by_path, path, &i))
+		return &c->e[i];
+	if (c->count == c->cap) {
+		c->cap = c->cap ? c->cap * 2 : 256;
+		c->e = realloc(c->e, (size_t)c->cap * sizeof *c->e);
+	}
+	i = c->count++;
+	memset(&c->e[i], 0, sizeof c->e[i]);
+	c->e[i].path = strdup(path);
+	kp_strmap_put(&c->by_path, path, i);
+	return &c->e[i];
+}
+
+int kp_statcache_load(kp_statcache *c, const char *file)
+{
+	memset(c, 0, sizeof *c);
+	FILE *f = fopen(file, "r");
+	if (!f)
+		return 0;
+	char *line = NULL;
+	size_t cap = 0;
+	ssize_t n;
+	while ((n = getline(&line, &cap, f)) > 0) {
+		if (line[n - 1] == '\n')
+			line[--n] = 0;
+		unsigned long long size, ino;
+		long long mt;
+		char hex[65];
+		int off = 0;
+		if (sscanf(line, "%llu %lld %llu %64s %n", &size, &mt, &ino, hex, &off) != 4 || off == 0)
+			continue;
+		kp_hash h;
+		if (kp_hash_from_hex(hex, &h) != 0)
+			continue;
+		kp_statcache_entry *e = put(c, line + off);
+		e->st = (kp_stat){size, mt, ino};
+		e->hash = h;
+	}
+	free(line);
+	fclose(f);
+	return 0;
+}
+
+int kp_statcache_hash(kp_statcache *c, const char *path, kp_hash *out, kp_stat *st, kf_error *err)
+{
+	kp_stat s;
+	if (kp_stat_path(path, &s) != 0)
+		return kf_fail(err, KF_ERR_IO, "%s: %s", path, strerror(errno));
+	if (st)
+		*st = s;
+	uint32_t i;
+	if (kp_strmap_get(&c->by_path, path, &i) && kp_stat_eq(&c->e[i].st, &s)) {
+		*out = c->e[i].hash;
+		return 0;
+	}
+	kp_hash h;
+	if (kp_hash_file(path, &h, err) != 0)
+		return -1;
+	/* a file rewritten within the filesystem's timestamp granularity of our stat would look
+	 * unchanged later; re-stat so we remember the stat that belongs to the bytes we read */
+	kp_stat s2;
+	if (kp_stat_path(path, &s2) != 0 || !kp_stat_eq(&s, &s2))
+		s2.mtime_ns = -1; /* never matches: hash again next time */
+	kp_statcache_entry *e = put(c, path);
+	e->st = s2;
+	e->hash = h;
+	c->dirty = true;
+	*out = h;
+	return 0;
+}
+
+int kp_statcache_save(const kp_statcache *c, const char *file, kf_error *err)
+{
+	size_t cap = 4096, len = 0;
+	char *buf = malloc(cap);
+	for (uint32_t i = 0; i < c->count; i++) {
+		const kp_statcache_entry *e = &c->e[i];
+		size_t need = strlen(e->path) + 140;
+		if (len + need > cap) {
+			while (len + need > cap)
+				cap *= 2;
+			buf = realloc(buf, cap);
+		}
+		char hex[65];
+		kp_hash_hex(&e->hash, hex);
+		len += (size_t)snprintf(buf + len, cap - len, "%llu %lld %llu %s %s\n",
+			(unsigned long long)e->st.size, (long long)e->st.mtime_ns,
+			(unsigned long long)e->st.ino, hex, e->path);
+	}
+	int rc = kf_write_atomic(file, buf, len, err);
+	free(buf);
+	return rc;
+}
+
+void kp_statcache_free(kp_statcache *c)
+{
+	for (uint32_t i = 0; i < c->count; i++)
+		free(c->e[i].path);
+	free(c->e);
+	kp_strmap_free(&c->by_path);
+	memset(c, 0, sizeof *c);
+}

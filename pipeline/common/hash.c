@@ -1,0 +1,128 @@
+/* hash.c - SHA-256 through OpenSSL's EVP interface. */
+#include "pipeline/common/hash.h"
+
+#include <errno.h>
+#include <openssl/evp.h>
+#include <stdio.h>
+#include <string.h>
+
+void kp_hasher_init(kp_hasher *h)
+{
+	EVP_MD_CTX *c = EVP_MD_CTX_new();
+	EVP_DigestInit_ex(c, EVP_sha256(), NULL);
+	h->ctx = c;
+}
+
+void kp_hasher_update(kp_hasher *h, const void *data, size_t len)
+{
+	if (len)
+		EVP_DigestUpdate((EVP_MD_CTX *)h->ctx, data, len);
+}
+
+void kp_hasher_field(kp_hasher *h, const char *tag, const void *data, size_t len)
+{
+	uint64_t tl = strlen(tag), l = len;
+	uint8_t hdr[16];
+	for (int i = 0; i < 8; i++) {
+		hdr[i] = (uint8_t)(tl >> (8 * i));
+		hdr[8 + i] = (uint8_t)(l >> (8 * i));
+	}
+	kp_hasher_update(h, hdr, 8);
+	kp_hasher_update(h, tag, tl);
+	kp_hasher_update(h, hdr + 8, 8);
+	kp_hasher_update(h, data, len);
+}
+
+void kp_hasher_u64(kp_hasher *h, const char *tag, uint64_t v)
+{
+	uint8_t b[8];
+	for (int i = 0; i < 8; i++)
+		b[i] = (uint8_t)(v >> (8 * i));
+	kp_hasher_field(h, tag, b, 8);
+}
+
+void kp_hasher_f64(kp_hasher *h, const char *tag, double v)
+{
+	if (v == 0)
+		v = 0; /* -0 and +0 bake the same */
+	uint64_t u;
+	memcpy(&u, &v, 8);
+	kp_hasher_u64(h, tag, u);
+}
+
+void kp_hasher_str(kp_hasher *h, const char *tag, const char *s)
+{
+	if (!s) {
+		kp_hasher_u64(h, tag, UINT64_MAX);
+		return;
+	}
+	kp_hasher_field(h, tag, s, strlen(s));
+}
+
+void kp_hasher_hash(kp_hasher *h, const char *tag, const kp_hash *v)
+{
+	kp_hasher_field(h, tag, v->b, 32);
+}
+
+kp_hash kp_hasher_final(kp_hasher *h)
+{
+	kp_hash r;
+	unsigned int n = 32;
+	EVP_DigestFinal_ex((EVP_MD_CTX *)h->ctx, r.b, &n);
+	EVP_MD_CTX_free((EVP_MD_CTX *)h->ctx);
+	h->ctx = NULL;
+	return r;
+}
+
+kp_hash kp_hash_bytes(const void *data, size_t len)
+{
+	kp_hash r;
+	unsigned int n = 32;
+	EVP_Digest(data, len, r.b, &n, EVP_sha256(), NULL);
+	return r;
+}
+
+int kp_hash_file(const char *path, kp_hash *out, kf_error *err)
+{
+	FILE *f = fopen(path, "rb");
+	if (!f)
+		return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(errno));
+	kp_hasher h;
+	kp_hasher_init(&h);
+	static _Thread_local uint8_t buf[1 << 16];
+	size_t n;
+	while ((n = fread(buf, 1, sizeof buf, f)) > 0)
+		kp_hasher_update(&h, buf, n);
+	int bad = ferror(f);
+	fclose(f);
+	*out = kp_hasher_final(&h);
+	if (bad)
+		return kf_fail(err, KF_ERR_IO, "%s: read error", path);
+	return 0;
+}
+
+void kp_hash_hex(const kp_hash *h, char out[65])
+{
+	static const char d[] = "0123456789abcdef";
+	for (int i = 0; i < 32; i++) {
+		out[2 * i] = d[h->b[i] >> 4];
+		out[2 * i + 1] = d[h->b[i] & 15];
+	}
+	out[64] = 0;
+}
+
+int kp_hash_from_hex(const char *hex, kp_hash *out)
+{
+	for (int i = 0; i < 32; i++) {
+		int v = 0;
+		for (int k = 0; k < 2; k++) {
+			char c = hex[2 * i + k];
+			int x = c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : -1;
+			if (x < 0)
+				return -1;
+			v = v * 16 + x;
+		}
+		out->b[i] = (uint8_t)v;
+	}
+	return hex[64] == 0 ? 0 : -1;
+}

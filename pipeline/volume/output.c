@@ -1,0 +1,217 @@
+/* output.c - writes a volume's files and a wad's index. */
+#include "pipeline/volume/output.h"
+
+#include <errno.h>
+#include <stdbool.h>
+#include <jansson.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "formats/shmath.h"
+#include "formats/atomic_write.h"
+#include "formats/exr.h"
+#include "formats/ktx2.h"
+#include "pipeline/bake/gather.h"
+#include "formats/sky.h"
+#include "pipeline/volume/varres.h"
+
+const char *const kp_volume_output_exts[KP_OUTPUT_FILES] = {"kvol", "sh0.ktx2", "sh1.ktx2",
+	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png"};
+
+int kp_mkdirs_for(const char *path, kf_error *err)
+{
+	char buf[4096];
+	snprintf(buf, sizeof buf, "%s", path);
+	char *s = strrchr(buf, '/');
+	if (!s)
+		return 0;
+	*s = 0;
+	for (char *p = buf + 1; *p; p++) {
+		if (*p != '/')
+			continue;
+		*p = 0;
+		if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+			return kf_fail(err, KF_ERR_IO, "%s: cannot create directory: %s", buf, strerror(errno));
+		*p = '/';
+	}
+	if (buf[0] && mkdir(buf, 0777) != 0 && errno != EEXIST)
+		return kf_fail(err, KF_ERR_IO, "%s: cannot create directory: %s", buf, strerror(errno));
+	return 0;
+}
+
+void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext, char *buf,
+	size_t n)
+{
+	const kp_volume *v = &w->volumes[vi];
+	snprintf(buf, n, "%s/%s/%s.%s", out_dir, w->wads[v->wad].name, v->name, ext);
+}
+
+int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], const float *sh,
+	const kp_hash *key, kf_volume *out, kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	memset(out, 0, sizeof *out);
+	out->name = strdup(v->name);
+	out->wad = strdup(w->wads[v->wad].name);
+	out->transform = v->def.transform;
+	out->priority = v->def.priority;
+	out->voxel_size = v->def.voxel_size;
+	memcpy(out->dims, dims, sizeof out->dims);
+	out->band0 = v->def.band0_full_float ? KF_BAND0_FLOAT : KF_BAND0_HALF;
+	out->band1 = v->def.compression ? KF_BAND1_UNORM8 : KF_BAND1_FLOAT;
+	memcpy(out->bake_key, key->b, 32);
+	if (kf_volume_encode(out, sh, err) != 0) {
+		kf_error_prefix(err, "volume '%s/%s'", out->wad, out->name);
+		return -1;
+	}
+	return 0;
+}
+
+/* z-slices side by side: width nx*nz, height ny, +y up (row 0 = top). sky = false writes
+ * the bounce's L0 * Y0 (mean incident radiance) as RGB; sky = true the sky visibility's
+ * L0 * Y0 (the fraction of a white sky seen, with its bounce) as grey RGB, which every EXR
+ * viewer shows as it is. */
+static int write_slices(const char *path, const uint32_t d[3], const float *sh, bool sky, kf_error *err)
+{
+	uint32_t W = d[0] * d[2], H = d[1];
+	float *img = malloc((size_t)W * H * 3 * sizeof *img + 1);
+	const double y0 = KF_SH_Y0;
+	for (uint32_t k = 0; k < d[2]; k++)
+		for (uint32_t j = 0; j < d[1]; j++)
+			for (uint32_t i = 0; i < d[0]; i++) {
+				size_t vox = ((size_t)k * d[1] + j) * d[0] + i;
+				size_t px = ((size_t)(H - 1 - j) * W + k * d[0] + i) * 3;
+				for (int c = 0; c < 3; c++)
+					img[px + c] = (float)(sh[vox * 16 + (sky ? 3 : c)] * y0);
+			}
+	static const char *rgb[] = {"R", "G", "B"};
+	kf_exr_write_options o = {.half = true, .zip = true};
+	int rc = kf_exr_write(path, W, H, rgb, 3, img, &o, err);
+	free(img);
+	return rc;
+}
+
+int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *vol, const float *sh,
+	const char *out_dir, kf_volume_stats *stats, kf_error *err)
+{
+	char path[4096];
+	int64_t total = 0;
+	kp_output_path(w, vi, out_dir, "kvol", path, sizeof path);
+	if (kp_mkdirs_for(path, err) != 0)
+		return -1;
+	int64_t n = kf_volume_write(path, vol, err);
+	if (n < 0)
+		return -1;
+	total += n;
+	for (int c = 0; c < 4; c++) {
+		char ext[32];
+		snprintf(ext, sizeof ext, "sh%d.ktx2", c);
+		kp_output_path(w, vi, out_dir, ext, path, sizeof path);
+		n = kf_ktx2_write(path, vol, c, err);
+		if (n < 0)
+			return -1;
+		total += n;
+	}
+	kp_output_path(w, vi, out_dir, "band0.exr", path, sizeof path);
+	if (write_slices(path, vol->dims, sh, false, err) != 0)
+		return -1;
+	kp_output_path(w, vi, out_dir, "skyvis.exr", path, sizeof path);
+	if (write_slices(path, vol->dims, sh, true, err) != 0)
+		return -1;
+	kp_output_path(w, vi, out_dir, "res.png", path, sizeof path);
+	if (kp_volume_write_res_png(vol, path, 0, err) != 0)
+		return -1;
+	if (stats)
+		kf_volume_stats_compute(vol, sh, stats);
+	return total;
+}
+
+int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const char *out_dir,
+	kf_error *err)
+{
+	const kp_wad *wad = &w->wads[wi];
+	json_t *root = json_object();
+	json_object_set_new(root, "format", json_string("kiln-wad-index"));
+	json_object_set_new(root, "version", json_integer(1));
+	json_object_set_new(root, "wad", json_string(wad->name));
+	json_object_set_new(root, "manifest", json_string(w->files[wad->file].path));
+	json_object_set_new(root, "parent", wad->parent >= 0 ? json_string(w->wads[wad->parent].name) : json_null());
+	json_t *vols = json_array();
+	for (uint32_t vi = 0; vi < w->volume_count; vi++) {
+		const kp_volume *v = &w->volumes[vi];
+		if (v->wad != wi)
+			continue;
+		json_t *o = json_object();
+		json_object_set_new(o, "name", json_string(v->name));
+		json_t *m = json_array();
+		for (int i = 0; i < 16; i++)
+			json_array_append_new(m, json_real(v->def.transform.m[i]));
+		json_object_set_new(o, "transform", m);
+		json_object_set_new(o, "priority", json_integer(v->def.priority));
+		/* the grid: from the container when it is built (a variable-resolution layout is
+		 * known only after its plan), else the uniform grid it would have */
+		uint32_t d[3], layout = 0, ind[3] = {0, 0, 0};
+		bool known = !v->def.variable_resolution;
+		kp_volume_grid(v, d);
+		if (keys) {
+			char kv[4096];
+			kp_output_path(w, vi, out_dir, "kvol", kv, sizeof kv);
+			kf_volume hv;
+			kf_error e2 = {0};
+			if (kf_volume_load(kv, &hv, &e2) == 0) {
+				memcpy(d, hv.dims, sizeof d);
+				layout = hv.layout;
+				memcpy(ind, hv.indirection_dims, sizeof ind);
+				known = true;
+			}
+			kf_volume_free(&hv);
+		}
+		json_object_set_new(o, "variable_resolution", json_boolean(v->def.variable_resolution));
+		if (known) { /* a variable-resolution volume not built yet has no layout to tell */
+			json_object_set_new(o, "layout", json_integer(layout));
+			json_object_set_new(o, "dims", json_pack("[i,i,i]", d[0], d[1], d[2]));
+		}
+		if (layout == 1)
+			json_object_set_new(o, "indirection_dims", json_pack("[i,i,i]", ind[0], ind[1], ind[2]));
+		if (keys) {
+			char hex[65];
+			kp_hash_hex(&keys[vi], hex);
+			json_object_set_new(o, "key", json_string(hex));
+			json_t *files = json_object();
+			for (size_t e = 0; e < KP_OUTPUT_FILES; e++) {
+				char rel[2048];
+				snprintf(rel, sizeof rel, "%s.%s", v->name, kp_volume_output_exts[e]);
+				json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
+			}
+			json_object_set_new(o, "files", files);
+		}
+		json_array_append_new(vols, o);
+	}
+	json_object_set_new(root, "volumes", vols);
+	if (wad->sky_file >= 0)
+		json_object_set_new(root, "sky", json_string("sky.json"));
+	char *text = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(17));
+	json_decref(root);
+	char path[4096];
+	snprintf(path, sizeof path, "%s/%s/index.json", out_dir, wad->name);
+	int rc = kp_mkdirs_for(path, err);
+	if (rc == 0) {
+		size_t len = strlen(text);
+		text[len] = '\n';
+		rc = kf_write_atomic(path, text, len + 1, err);
+	}
+	free(text);
+	if (rc != 0)
+		return -1;
+	if (wad->sky_file >= 0) {
+		kp_sky_sh sky;
+		if (kp_sky_project_file(w->files[wad->sky_file].abs, &sky, err) != 0)
+			return -1;
+		snprintf(sky.source, sizeof sky.source, "%s", w->files[wad->sky_file].path);
+		snprintf(path, sizeof path, "%s/%s/sky.json", out_dir, wad->name);
+		if (kp_sky_sh_write(path, &sky, err) != 0)
+			return -1;
+	}
+	return 0;
+}

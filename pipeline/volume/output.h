@@ -1,0 +1,51 @@
+/* output.h - a baked volume's files and a wad's index, with paths a person can predict:
+ *   OUT/<wad>/<volume>.kvol           the container (formats/README.md)
+ *   OUT/<wad>/<volume>.sh<c>.ktx2     c = 0 (band 0), 1, 2, 3 (band-1 y, z, x): 3D textures
+ *   OUT/<wad>/<volume>.band0.exr      debug: z-slices side by side, RGB = mean incident
+ *                                     radiance of the bounce light (L0 * Y0)
+ *   OUT/<wad>/<volume>.skyvis.exr     debug: same layout, grey = fraction of sky seen (A's L0*Y0)
+ *                                     (a variable-resolution volume's slices show its atlas)
+ *   OUT/<wad>/<volume>.res.png        debug: sample spacing per indirection cell, cold = coarse,
+ *                                     warm = fine (kp_volume_write_res_png); a uniform volume
+ *                                     shows one colour
+ *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys, grid
+ *                                     (layout, dims; indirection dims for layout 1)
+ *   OUT/<wad>/sky.json                the wad's sky as L1 SH (formats/sky.h), when it has one
+ * A volume named "a/b" (instanced from a prefab) writes under OUT/<wad>/a/. Every file is
+ * written atomically. */
+#ifndef KILN_OUTPUT_H
+#define KILN_OUTPUT_H
+
+#include <stdint.h>
+
+#include "formats/compress.h"
+#include "formats/volume.h"
+#include "pipeline/common/hash.h"
+#include "pipeline/world/world.h"
+
+/* Every volume's output files, as kp_output_path extensions (kiln build caches these). */
+enum { KP_OUTPUT_FILES = 8 };
+extern const char *const kp_volume_output_exts[KP_OUTPUT_FILES];
+
+/* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. */
+int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], const float *sh,
+	const kp_hash *key, kf_volume *out, kf_error *err);
+
+/* Writes the container, KTX2 textures and EXR debug slices of vi under out_dir; stats (may
+ * be NULL) gets the compression figures. Returns total bytes written or -1. */
+int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *vol, const float *sh,
+	const char *out_dir, kf_volume_stats *stats, kf_error *err);
+
+/* The path of one of vi's output files: ext is "kvol", "sh0.ktx2", "band0.exr", ... */
+void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext,
+	char *buf, size_t n);
+
+/* Writes OUT/<wad>/index.json for wad wi (keys[] per world volume, NULL entries skipped:
+ * volumes not built are listed without files) and OUT/<wad>/sky.json from its sky EXR. */
+int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const char *out_dir,
+	kf_error *err);
+
+/* mkdir -p of the directory part of path. */
+int kp_mkdirs_for(const char *path, kf_error *err);
+
+#endif

@@ -1,0 +1,336 @@
+/* validity.c - back-face detection of samples inside geometry and the dilation fill. */
+#include "pipeline/volume/validity.h"
+
+#include <math.h>
+#include <stdbool.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "pipeline/bake/bake_threads.h"
+#include "pipeline/bake/bvh.h"
+
+void kp_validity_directions(uint32_t rays, float *dirs)
+{
+	/* a Fibonacci sphere: even coverage for any count, nothing to seed */
+	const double golden = M_PI * (3.0 - sqrt(5.0));
+	for (uint32_t r = 0; r < rays; r++) {
+		double z = 1.0 - (2.0 * r + 1.0) / rays, s = sqrt(fmax(0.0, 1.0 - z * z));
+		dirs[r * 3] = (float)(s * cos(golden * r));
+		dirs[r * 3 + 1] = (float)(s * sin(golden * r));
+		dirs[r * 3 + 2] = (float)z;
+	}
+}
+
+typedef struct mark_ctx {
+	const kp_bake_scene *scene;
+	const kp_bvh *bvh;
+	const double *points;
+	const float *dirs;
+	uint32_t rays;
+	uint32_t limit;  /* invalid when more back-face hits than this */
+	float tmax;
+	uint8_t *invalid;
+	uint8_t *enclosed; /* may be NULL */
+} mark_ctx;
+
+/* Whether a ray along d that reaches triangle t arrives at its back: t is one-sided and d
+ * runs along its front normal (+Ng or -Ng, the side the vertex normals point to). */
+static bool hits_back(const kp_bake_scene *s, const kp_bake_tri *t, const float d[3])
+{
+	if ((t->flags & KP_TRI_TWO_SIDED) ||
+		(t->material < s->material_count && s->materials[t->material].double_sided))
+		return false;
+	double e1[3], e2[3], ng[3], ns = 0, dn = 0;
+	for (int c = 0; c < 3; c++) {
+		e1[c] = (double)t->p[1][c] - t->p[0][c];
+		e2[c] = (double)t->p[2][c] - t->p[0][c];
+	}
+	ng[0] = e1[1] * e2[2] - e1[2] * e2[1];
+	ng[1] = e1[2] * e2[0] - e1[0] * e2[2];
+	ng[2] = e1[0] * e2[1] - e1[1] * e2[0];
+	for (int c = 0; c < 3; c++) {
+		ns += ng[c] * ((double)t->n[0][c] + t->n[1][c] + t->n[2][c]);
+		dn += ng[c] * d[c];
+	}
+	return ns < 0 ? dn < 0 : dn > 0;
+}
+
+static void mark_range(void *ctx, uint32_t worker, uint64_t begin, uint64_t end)
+{
+	(void)worker;
+	const mark_ctx *m = ctx;
+	for (uint64_t p = begin; p < end; p++) {
+		float o[3] = {(float)m->points[p * 3], (float)m->points[p * 3 + 1],
+			(float)m->points[p * 3 + 2]};
+		uint32_t back = 0, open = 0;
+		for (uint32_t r = 0; r < m->rays && back <= m->limit; r++) {
+			const float *d = m->dirs + (size_t)r * 3;
+			uint32_t ti;
+			kp_bvh_closest(m->bvh, o, d, m->tmax, &ti);
+			if (ti == UINT32_MAX) {
+				open++;
+				continue;
+			}
+			back += hits_back(m->scene, &m->scene->tris[ti], d);
+		}
+		m->invalid[p] = back > m->limit;
+		if (m->enclosed)
+			m->enclosed[p] = !m->invalid[p] && open == 0;
+	}
+}
+
+int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t count,
+	const kp_validity_options *opt, uint8_t *invalid, uint64_t *invalid_count, kf_error *err)
+{
+	kp_validity_options o = opt ? *opt : (kp_validity_options){0};
+	uint32_t rays = o.rays ? o.rays : KP_VALIDITY_RAYS;
+	double frac = o.backface > 0 ? o.backface : KP_VALIDITY_BACKFACE;
+	memset(invalid, 0, count);
+	if (o.enclosed)
+		memset(o.enclosed, 0, count);
+	if (invalid_count)
+		*invalid_count = 0;
+	if (count == 0 || scene->tri_count == 0)
+		return 0;
+	float *dirs = malloc(sizeof *dirs * 3 * rays);
+	if (!dirs)
+		return kf_fail(err, KF_ERR_NOMEM, "sample validity: out of memory");
+	kp_validity_directions(rays, dirs);
+	kp_bvh bvh;
+	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
+		free(dirs);
+		return -1;
+	}
+	mark_ctx m = {scene, &bvh, points, dirs, rays, (uint32_t)floor(frac * rays),
+		o.max_distance > 0 ? (float)o.max_distance : INFINITY, invalid, o.enclosed};
+	int cancelled = kp_parallel_for(kp_threads_resolve(o.threads), count, 64, mark_range, &m,
+		o.cancel);
+	kp_bvh_free(&bvh);
+	free(dirs);
+	if (cancelled)
+		return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+	if (invalid_count) {
+		uint64_t n = 0;
+		for (uint64_t p = 0; p < count; p++)
+			n += invalid[p];
+		*invalid_count = n;
+	}
+	return 0;
+}
+
+/* ---- the dilation ---- */
+
+/* Neighbours of node u into out (at most max), returning how many. */
+typedef uint32_t (*nbr_fn)(const void *ctx, uint64_t u, uint64_t *out);
+
+/* The fill over n nodes of 16 floats each: rounds of "every invalid node with a valid
+ * neighbour takes their average", the round's results applied together. */
+static int dilate(uint64_t n, float *val, uint8_t *inv, nbr_fn nbr, const void *ctx,
+	uint32_t max_nbr, uint64_t *filled, kf_error *err)
+{
+	uint64_t left = 0;
+	for (uint64_t u = 0; u < n; u++)
+		left += inv[u] != 0;
+	*filled = 0;
+	if (left == 0 || left == n)
+		return 0; /* nothing to fill, or nothing to fill from */
+	uint64_t *todo = malloc(sizeof *todo * left), *front = malloc(sizeof *front * left);
+	uint64_t *nb = malloc(sizeof *nb * max_nbr);
+	float *tmp = malloc(sizeof *tmp * 16 * left);
+	if (!todo || !front || !nb || !tmp) {
+		free(todo); free(front); free(nb); free(tmp);
+		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
+			(unsigned long long)left);
+	}
+	uint64_t t = 0;
+	for (uint64_t u = 0; u < n; u++)
+		if (inv[u])
+			todo[t++] = u;
+	for (;;) {
+		uint64_t nf = 0, keep = 0;
+		for (uint64_t i = 0; i < left; i++) {
+			uint64_t u = todo[i];
+			uint32_t m = nbr(ctx, u, nb), cnt = 0;
+			double sum[16] = {0};
+			for (uint32_t j = 0; j < m; j++) {
+				if (inv[nb[j]])
+					continue;
+				const float *v = val + nb[j] * 16;
+				for (int c = 0; c < 16; c++)
+					sum[c] += v[c];
+				cnt++;
+			}
+			if (cnt == 0) {
+				todo[keep++] = u;
+				continue;
+			}
+			for (int c = 0; c < 16; c++)
+				tmp[nf * 16 + c] = (float)(sum[c] / cnt);
+			front[nf++] = u;
+		}
+		if (nf == 0)
+			break;
+		for (uint64_t i = 0; i < nf; i++) {
+			memcpy(val + front[i] * 16, tmp + i * 16, 16 * sizeof *tmp);
+			inv[front[i]] = 0;
+		}
+		*filled += nf;
+		left = keep;
+	}
+	free(todo); free(front); free(nb); free(tmp);
+	return 0;
+}
+
+typedef struct grid_ctx { uint32_t d[3]; } grid_ctx;
+
+static uint32_t grid_nbr(const void *ctx, uint64_t u, uint64_t *out)
+{
+	const uint32_t *d = ((const grid_ctx *)ctx)->d;
+	uint64_t i = u % d[0], j = u / d[0] % d[1], l = u / d[0] / d[1], sy = d[0],
+		sz = (uint64_t)d[0] * d[1];
+	uint32_t m = 0;
+	if (i > 0) out[m++] = u - 1;
+	if (i + 1 < d[0]) out[m++] = u + 1;
+	if (j > 0) out[m++] = u - sy;
+	if (j + 1 < d[1]) out[m++] = u + sy;
+	if (l > 0) out[m++] = u - sz;
+	if (l + 1 < d[2]) out[m++] = u + sz;
+	return m;
+}
+
+int kp_fill_grid(const uint32_t dims[3], float *sh, uint8_t *invalid, uint64_t *filled,
+	kf_error *err)
+{
+	grid_ctx g = {{dims[0], dims[1], dims[2]}};
+	uint64_t f = 0;
+	int rc = dilate((uint64_t)dims[0] * dims[1] * dims[2], sh, invalid, grid_nbr, &g, 6, &f, err);
+	if (filled)
+		*filled = f;
+	return rc;
+}
+
+/* Variable resolution: nodes are the distinct sample positions on the lattice of 8
+ * intervals per cell (every block edge of 1, 2, 4 or 8 intervals lands on it), edges the
+ * in-block face neighbours of every copy, in CSR form. */
+typedef struct csr_ctx { const uint64_t *start; const uint32_t *adj; } csr_ctx;
+
+static uint32_t csr_nbr(const void *ctx, uint64_t u, uint64_t *out)
+{
+	const csr_ctx *c = ctx;
+	uint32_t m = 0;
+	for (uint64_t e = c->start[u]; e < c->start[u + 1]; e++)
+		out[m++] = c->adj[e];
+	return m;
+}
+
+static int u64_cmp(const void *a, const void *b)
+{
+	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+	return x < y ? -1 : x > y;
+}
+
+int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t nodes,
+	float *val, uint8_t *inv, uint64_t *filled, kf_error *err)
+{
+	uint64_t total = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++)
+		total += (uint64_t)vr->k[c] * vr->k[c] * vr->k[c];
+	if (filled)
+		*filled = 0;
+	uint64_t any = 0;
+	for (uint64_t u = 0; u < nodes; u++)
+		any += inv[u] != 0;
+	if (any == 0)
+		return 0;
+	if (total >= UINT32_MAX / 8)
+		return kf_fail(err, KF_ERR_LIMIT, "sample fill: %llu samples", (unsigned long long)total);
+	uint64_t *pairs = malloc(sizeof *pairs * 6 * total);
+	uint64_t *start = calloc(nodes + 1, sizeof *start);
+	uint32_t *adj = NULL;
+	int rc = -1;
+	if (!pairs || !start)
+		goto oom;
+	/* edges: each copy's in-block face neighbours, deduplicated */
+	uint64_t np = 0, s = 0;
+	for (uint32_t c = 0; c < vr->cell_count; c++) {
+		uint64_t k = vr->k[c];
+		for (uint64_t l = 0; l < k; l++)
+			for (uint64_t j = 0; j < k; j++)
+				for (uint64_t i = 0; i < k; i++, s++) {
+					uint64_t u = node_of[s];
+					if (i > 0) pairs[np++] = u << 32 | node_of[s - 1];
+					if (i + 1 < k) pairs[np++] = u << 32 | node_of[s + 1];
+					if (j > 0) pairs[np++] = u << 32 | node_of[s - k];
+					if (j + 1 < k) pairs[np++] = u << 32 | node_of[s + k];
+					if (l > 0) pairs[np++] = u << 32 | node_of[s - k * k];
+					if (l + 1 < k) pairs[np++] = u << 32 | node_of[s + k * k];
+				}
+	}
+	qsort(pairs, np, sizeof *pairs, u64_cmp);
+	adj = malloc(sizeof *adj * (np + 1));
+	if (!adj)
+		goto oom;
+	uint64_t na = 0;
+	uint32_t max_deg = 0;
+	for (uint64_t i = 0; i < np; i++) {
+		if (i > 0 && pairs[i] == pairs[i - 1])
+			continue;
+		start[(pairs[i] >> 32) + 1]++;
+		adj[na++] = (uint32_t)pairs[i];
+	}
+	for (uint64_t u = 0; u < nodes; u++) {
+		max_deg = start[u + 1] > max_deg ? (uint32_t)start[u + 1] : max_deg;
+		start[u + 1] += start[u];
+	}
+	csr_ctx cc = {start, adj};
+	uint64_t f = 0;
+	if (dilate(nodes, val, inv, csr_nbr, &cc, max_deg + 1, &f, err) == 0) {
+		rc = 0;
+		if (filled)
+			*filled = f;
+	}
+	goto done;
+oom:
+	kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
+		(unsigned long long)total);
+done:
+	free(pairs); free(start); free(adj);
+	return rc;
+}
+
+int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *filled,
+	kf_error *err)
+{
+	if (filled)
+		*filled = 0;
+	/* copies of one position are one node (kp_varres_sample_nodes): the lowest-index copy's
+	 * value, invalid when any copy is */
+	uint64_t nodes = 0, total;
+	uint32_t *node_of = kp_varres_sample_nodes(vr, &total, &nodes);
+	float *val = node_of ? malloc(sizeof *val * 16 * nodes + 1) : NULL;
+	uint8_t *inv = val ? calloc(nodes + 1, 1) : NULL, *set = inv ? calloc(nodes + 1, 1) : NULL;
+	if (!set) {
+		free(node_of); free(val); free(inv);
+		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
+			(unsigned long long)total);
+	}
+	for (uint64_t q = 0; q < total; q++) {
+		uint32_t u = node_of[q];
+		if (!set[u]) {
+			set[u] = 1;
+			memcpy(val + (size_t)u * 16, sh + q * 16, 16 * sizeof *val);
+		}
+		inv[u] |= invalid[q] != 0;
+	}
+	int rc = kp_fill_varres_nodes(vr, node_of, nodes, val, inv, NULL, err);
+	/* every copy of a filled node: its value, valid now */
+	for (uint64_t q = 0; rc == 0 && q < total; q++)
+		if (invalid[q] && !inv[node_of[q]]) {
+			memcpy(sh + q * 16, val + (size_t)node_of[q] * 16, 16 * sizeof *val);
+			invalid[q] = 0;
+			if (filled)
+				(*filled)++;
+		}
+	free(node_of); free(val); free(inv); free(set);
+	return rc;
+}

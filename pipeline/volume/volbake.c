@@ -1,0 +1,200 @@
+/* volbake.c - gather, plan (uniform or variable resolution), bake, fill invalid samples,
+ * blend, encode. */
+#include "pipeline/volume/volbake.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "formats/shmath.h"
+#include "formats/compress.h"
+#include "formats/sampler.h"
+#include "pipeline/volume/blend.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/volume/output.h"
+#include "pipeline/volume/seam.h"
+#include "pipeline/volume/validity.h"
+
+static int fail_oom(kf_error *err, const char *what)
+{
+	return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", what);
+}
+
+kp_bake_options kp_volume_bake_options(const kp_volume *v)
+{
+	kp_bake_options o = {
+		.rays = v->bake.rays,
+		.resolve_rays = v->bake.final_gather_rays,
+		.surfel_spacing = v->bake.surfel_spacing,
+		.bounces = v->bake.bounces ? v->bake.bounces : KP_BOUNCES_NONE,
+		.seed = v->bake.seed,
+	};
+	return o;
+}
+
+int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
+	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
+	const kp_hash *key, kp_volume_bake *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	const kp_volume *v = &w->volumes[vi];
+	kp_bake_scene scene;
+	if (kp_gather_scene(w, ix, vi, &scene, err) != 0)
+		return -1;
+	uint32_t dims[3];
+	kp_varres vr = {0};
+	double *pts = NULL, *upts = NULL;
+	float *shp = NULL, *ush = NULL;
+	uint8_t *invalid = NULL, *enclosed = NULL;
+	uint32_t *map = NULL;
+	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
+	int rc = -1;
+	if (v->def.variable_resolution) {
+		kp_varres_options vo = {.min_spacing = v->def.voxel_size, .cell_size = v->def.indirection_cell,
+			.max_k = v->def.max_block};
+		if (kp_varres_plan(&scene, &v->def.transform, v->def.memory_budget,
+				kp_volume_bytes_per_voxel(&v->def), &vo, &vr, err) != 0) {
+			kf_error_prefix(err, "volume '%s'", v->name);
+			goto done;
+		}
+		/* each distinct position is baked once (base cells share their lattice, block faces
+		 * nest) and copied to every block sample there */
+		for (uint32_t c = 0; c < vr.cell_count; c++)
+			n += (uint64_t)vr.k[c] * vr.k[c] * vr.k[c];
+		if (n >= UINT32_MAX) {
+			kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu block samples", v->name,
+				(unsigned long long)n);
+			goto done;
+		}
+		upts = kp_varres_unique_points(&vr, &map, &n, &out->points);
+		out->variable = true;
+		if (!upts) {
+			fail_oom(err, v->name);
+			goto done;
+		}
+	} else {
+		kp_volume_grid(v, dims);
+		pts = kp_volume_points(v, dims);
+		out->points = n = (uint64_t)dims[0] * dims[1] * dims[2];
+	}
+	if (out->points > UINT32_MAX || n > UINT32_MAX) {
+		kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu points to bake", v->name,
+			(unsigned long long)n);
+		goto done;
+	}
+	/* the baked points: voxels, or the distinct positions of the blocks' samples; the fill
+	 * and blending work on them, a variable layout's block samples copy them after */
+	const double *bpts = upts ? upts : pts;
+	shp = malloc(n * 16 * sizeof *shp + 1);
+	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
+	invalid = malloc(out->points + 1);
+	enclosed = malloc(out->points + 1);
+	if ((!pts && !upts) || !shp || !invalid || !enclosed || (upts && !ush)) {
+		fail_oom(err, v->name);
+		goto done;
+	}
+	float *bsh = upts ? ush : shp;
+	if (bake(&scene, bpts, (uint32_t)out->points, bo, bsh, &out->stats, err) != 0)
+		goto done;
+	/* samples inside geometry (pipeline/volume/validity.h): found from the triangles, filled from
+	 * their valid neighbours before blending and the seam fixup see them */
+	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel, .enclosed = enclosed};
+	if (kp_validity_mark(&scene, bpts, out->points, &vo, invalid, &out->invalid, err) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
+	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
+	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
+	for (uint64_t p = 0; p < out->points; p++)
+		if (enclosed[p]) {
+			double share = bsh[p * 16 + 3] / (2 * sqrt(KF_PI)); /* an open sky's L0 is 2 sqrt(pi) */
+			out->enclosed++;
+			out->enclosed_sky += share;
+			out->enclosed_sky_max = fmax(out->enclosed_sky_max, share);
+		}
+	if (out->enclosed)
+		out->enclosed_sky /= (double)out->enclosed;
+	if ((out->variable ? kp_fill_varres_nodes(&vr, map, out->points, bsh, invalid, &out->filled,
+			err) : kp_fill_grid(dims, bsh, invalid, &out->filled, err)) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
+	if (kp_blend_points(bpts, out->points, bsh, blend_paths, blend_count, &out->blended, err) != 0)
+		goto done;
+	if (upts)
+		for (uint64_t s = 0; s < n; s++)
+			memcpy(shp + s * 16, ush + (size_t)map[s] * 16, 16 * sizeof *shp);
+	if (!out->variable) {
+		if (kp_output_volume(w, vi, dims, shp, key, &out->vol, err) != 0)
+			goto done;
+		out->sh = shp;
+		shp = NULL;
+		rc = 0;
+		goto done;
+	}
+	/* variable resolution: the atlas, its seams, layout 1 */
+	out->sh = malloc(vr.atlas.texels * 16 * sizeof *out->sh + 1);
+	if (!out->sh) {
+		fail_oom(err, v->name);
+		goto done;
+	}
+	kp_varres_scatter(&vr, shp, out->sh);
+	out->seam_samples = kp_seam_fixup(&vr, out->sh);
+	/* kp_output_volume fills names, box, formats and key (and encodes a uniform grid of the
+	 * atlas's size, replaced right away by the per-block encoding) */
+	if (kp_output_volume(w, vi, vr.atlas.dims, out->sh, key, &out->vol, err) != 0 ||
+		kp_varres_to_volume(&vr, &out->vol, err) != 0 ||
+		kf_volume_encode_blocks(&out->vol, out->sh, err) != 0) {
+		kf_error_prefix(err, "volume '%s'", v->name);
+		goto done;
+	}
+	memcpy(out->cells, vr.cells, sizeof out->cells);
+	for (uint32_t c = 0; c < vr.cell_count; c++)
+		out->blocks[vr.k[c]]++;
+	out->waste = kp_atlas_waste(&vr.atlas);
+	out->base_k = vr.base_k;
+	rc = 0;
+done:
+	kp_bake_scene_free(&scene);
+	kp_varres_free(&vr);
+	free(pts);
+	free(upts);
+	free(shp);
+	free(ush);
+	free(invalid);
+	free(enclosed);
+	free(map);
+	if (rc != 0)
+		kp_volume_bake_free(out);
+	return rc;
+}
+
+void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n)
+{
+	const uint32_t *d = b->vol.dims;
+	if (!b->variable)
+		snprintf(buf, n, "%ux%ux%u voxels", d[0], d[1], d[2]);
+	else
+		snprintf(buf, n, "%ux%ux%u cells (base %u^3; 2^3 %u, 3^3 %u, 5^3 %u, 9^3 %u) in a %ux%ux%u "
+			"atlas, waste %.1f%%", b->cells[0], b->cells[1], b->cells[2], b->base_k, b->blocks[2],
+			b->blocks[3], b->blocks[5], b->blocks[9], d[0], d[1], d[2], 100 * b->waste);
+}
+
+void kp_volume_bake_free(kp_volume_bake *b)
+{
+	kf_volume_free(&b->vol);
+	free(b->sh);
+	memset(b, 0, sizeof *b);
+}
+
+bool kp_volume_bake_leaks(const kp_volume_bake *b, char *buf, size_t n)
+{
+	uint64_t valid = b->points - b->invalid;
+	if (valid == 0 || b->enclosed != valid || !(b->enclosed_sky > KP_LEAK_SKY))
+		return false;
+	snprintf(buf, n, "every sample is enclosed by geometry, yet it sees %.2f%% of the sky on average "
+		"(at most %.2f%%): light leaks through a gap between its meshes", 100 * b->enclosed_sky,
+		100 * b->enclosed_sky_max);
+	return true;
+}

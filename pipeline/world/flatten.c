@@ -1,0 +1,1134 @@
+/* flatten.c - loads wads and resolves layers, refnodes and stacked wads into kp_world.
+ *
+ * Two steps per file, so a prefab used a million times is read and overlaid once:
+ *  1. a template: the file's objects relative to its own root (for a manifest, its layers
+ *     overlaid by node path, its refnodes and volumes; for a scene, its node hierarchy),
+ *     built the first time the file is expanded;
+ *  2. expansion: the template's items multiplied by the placing transform; refnode items
+ *     recurse. A stack of the files being expanded catches cycles and prints the chain.
+ * Instances store a 3x4 transform, a mesh index and a chain index, nothing per-vertex. */
+#include "pipeline/world/world.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "pipeline/common/map.h"
+
+/* ---- growable arrays ---- */
+
+static void *grow(void *p, size_t elem, uint64_t need, uint64_t *cap)
+{
+	if (need <= *cap)
+		return p;
+	uint64_t n = *cap ? *cap : 16;
+	while (n < need)
+		n += n / 2 + 16;
+	void *q = realloc(p, n * elem);
+	if (!q) {
+		fprintf(stderr, "kiln: out of memory\n");
+		abort();
+	}
+	*cap = n;
+	return q;
+}
+#define PUSH(arr, count, capv) (arr = grow(arr, sizeof *(arr), (uint64_t)(count) + 1, &(capv)), &(arr)[(count)++])
+
+static char *xstrdup(const char *s) { return s ? strdup(s) : NULL; }
+
+/* ---- templates ---- */
+
+typedef enum item_kind { IT_MESH, IT_LIGHT, IT_REF, IT_VOLUME } item_kind;
+
+typedef struct item {
+	item_kind kind;
+	kf_mat4 local;       /* relative to the template's root */
+	kf_flags flags;      /* authored flags, outer objects override inner ones */
+	const char *category;
+	uint32_t a, b;       /* mesh: kp_mesh; light: scene file, light index; ref: target file */
+	char *name;          /* ref: refnode name; light: node path; volume: volume name */
+	kf_loc loc;          /* ref and volume: where authored (line 0 for glTF extras) */
+	char *what;          /* "scene.gltf: node 'x'" for objects from glTF extras */
+	kf_gi_volume *vol;   /* volume definition (owned) */
+	const kf_bake_settings *bake; /* volume: the prefab manifest's settings, or NULL */
+	uint32_t src_file;   /* the file that authored the item */
+} item;
+
+typedef struct tmpl {
+	item *items; uint32_t count; uint64_t cap;
+	bool built;
+} tmpl;
+
+typedef struct stack_entry {
+	uint32_t file;
+	kf_loc loc;          /* where the ref entering this file was written */
+	const char *what;
+} stack_entry;
+
+typedef struct ctx {
+	kp_world *w;
+	const kp_world_options *opt;
+	uint64_t file_cap, edge_cap, wad_cap, mesh_cap, inst_cap, light_cap, vol_cap, chain_cap,
+		warn_cap;
+	tmpl *tmpls; uint64_t tmpl_cap;
+	kp_strmap file_by_path;
+	kp_u64map mesh_by_key, edge_set, chain_by_key;
+	kp_strmap volume_names;
+	stack_entry stack[256]; uint32_t depth;
+	kf_error *err;
+} ctx;
+
+typedef struct world_internal {
+	kp_strmap file_by_path;
+	tmpl *tmpls; uint32_t tmpl_count;
+} world_internal;
+
+/* ---- paths ---- */
+
+/* Lexically normalises dir + "/" + rel (or rel when absolute) into out: "." and ".." removed. */
+static void path_join_norm(const char *dir, const char *rel, char *out, size_t outsz)
+{
+	char buf[PATH_MAX * 2];
+	if (rel[0] == '/')
+		snprintf(buf, sizeof buf, "%s", rel);
+	else
+		snprintf(buf, sizeof buf, "%s/%s", dir, rel);
+	const char *parts[512];
+	size_t lens[512];
+	int n = 0;
+	for (const char *p = buf; *p;) {
+		while (*p == '/')
+			p++;
+		if (!*p)
+			break;
+		const char *s = p;
+		while (*p && *p != '/')
+			p++;
+		size_t l = (size_t)(p - s);
+		if (l == 1 && s[0] == '.')
+			continue;
+		if (l == 2 && s[0] == '.' && s[1] == '.') {
+			if (n > 0)
+				n--;
+			continue;
+		}
+		if (n < 512) {
+			parts[n] = s;
+			lens[n] = l;
+			n++;
+		}
+	}
+	size_t o = 0;
+	out[0] = 0;
+	for (int i = 0; i < n && o + lens[i] + 2 < outsz; i++) {
+		out[o++] = '/';
+		memcpy(out + o, parts[i], lens[i]);
+		o += lens[i];
+	}
+	if (o == 0 && outsz > 1)
+		out[o++] = '/';
+	out[o] = 0;
+}
+
+static void path_dir(const char *path, char *out, size_t outsz)
+{
+	snprintf(out, outsz, "%s", path);
+	char *s = strrchr(out, '/');
+	if (s && s != out)
+		*s = 0;
+	else if (s)
+		s[1] = 0;
+}
+
+static bool path_under(const char *root, const char *abs)
+{
+	size_t n = strlen(root);
+	if (n == 1 && root[0] == '/')
+		return true;
+	return strncmp(root, abs, n) == 0 && (abs[n] == '/' || abs[n] == 0);
+}
+
+static bool ends_with(const char *s, const char *suf)
+{
+	size_t a = strlen(s), b = strlen(suf);
+	return a >= b && strcasecmp(s + a - b, suf) == 0;
+}
+
+static kp_file_kind kind_of(const char *path, bool *ok)
+{
+	*ok = true;
+	if (ends_with(path, ".wad.json"))
+		return KP_FILE_MANIFEST;
+	if (ends_with(path, ".gltf") || ends_with(path, ".glb"))
+		return KP_FILE_SCENE;
+	if (ends_with(path, ".exr"))
+		return KP_FILE_SKY;
+	*ok = false;
+	return KP_FILE_SCENE;
+}
+
+static const char *kind_word(kp_file_kind k)
+{
+	return k == KP_FILE_MANIFEST ? "wad manifest" : k == KP_FILE_SCENE ? "scene" : "sky EXR";
+}
+
+/* ---- file table ---- */
+
+static uint32_t file_add(ctx *c, const char *abs, kp_file_kind kind)
+{
+	uint32_t idx;
+	if (kp_strmap_get(&c->file_by_path, abs, &idx))
+		return idx;
+	kp_world *w = c->w;
+	kp_file *f = PUSH(w->files, w->file_count, c->file_cap);
+	memset(f, 0, sizeof *f);
+	f->abs = strdup(abs);
+	f->kind = kind;
+	if (path_under(w->root, abs) && strlen(abs) > strlen(w->root))
+		f->path = strdup(abs + strlen(w->root) + (strcmp(w->root, "/") ? 1 : 0));
+	else
+		f->path = strdup(abs);
+	idx = w->file_count - 1;
+	kp_strmap_put(&c->file_by_path, abs, idx);
+	c->tmpls = grow(c->tmpls, sizeof *c->tmpls, w->file_count, &c->tmpl_cap);
+	memset(&c->tmpls[idx], 0, sizeof c->tmpls[idx]);
+	return idx;
+}
+
+static void edge_add(ctx *c, uint32_t from, uint32_t to, kp_edge_kind kind)
+{
+	uint64_t key = ((uint64_t)from << 34) | ((uint64_t)to << 2) | (uint64_t)kind;
+	if (kp_u64map_get(&c->edge_set, key, NULL))
+		return;
+	kp_u64map_put(&c->edge_set, key, 1);
+	kp_edge *e = PUSH(c->w->edges, c->w->edge_count, c->edge_cap);
+	e->from = from;
+	e->to = to;
+	e->kind = kind;
+}
+
+static void warn(ctx *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void warn(ctx *c, const char *fmt, ...)
+{
+	char buf[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(buf, sizeof buf, fmt, ap);
+	va_end(ap);
+	char **s = PUSH(c->w->warnings, c->w->warning_count, c->warn_cap);
+	*s = strdup(buf);
+}
+
+/* Resolves a path written in file `from` (at loc, or described by what) into a file index,
+ * checking that it exists, has a known kind, and stays under the root. */
+static int resolve_ref(ctx *c, uint32_t from, const char *rel, kf_loc loc, const char *what,
+	bool allow_outside, uint32_t *out)
+{
+	kp_world *w = c->w;
+	char dir[PATH_MAX], abs[PATH_MAX];
+	path_dir(w->files[from].abs, dir, sizeof dir);
+	path_join_norm(dir, rel, abs, sizeof abs);
+#define REF_FAIL(id, ...) (loc.line > 0 ? kf_fail_at(c->err, id, loc.path, loc.line, loc.col, __VA_ARGS__) \
+	: kf_fail(c->err, id, __VA_ARGS__))
+	if (!allow_outside && !c->opt->allow_outside_root && !path_under(w->root, abs))
+		return REF_FAIL(KF_ERR_PATH, "%s%s'%s' leaves the project root %s (set \"allow_outside_root\": "
+			"true in the manifest or pass --allow-outside-root)", what ? what : "", what ? ": " : "",
+			rel, w->root);
+	bool ok;
+	kp_file_kind kind = kind_of(abs, &ok);
+	if (!ok)
+		return REF_FAIL(KF_ERR_SCHEMA, "%s%s'%s' is neither a wad manifest (*.wad.json) nor a scene "
+			"(.gltf, .glb)", what ? what : "", what ? ": " : "", rel);
+	struct stat st;
+	if (stat(abs, &st) != 0 || !S_ISREG(st.st_mode))
+		return REF_FAIL(KF_ERR_MISSING, "%s%s%s '%s' not found (%s)", what ? what : "", what ? ": " : "",
+			kind_word(kind), rel, abs);
+#undef REF_FAIL
+	*out = file_add(c, abs, kind);
+	return 0;
+}
+
+/* ---- content hashes ---- */
+
+static kp_hash image_hash(const kf_image *im)
+{
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_u64(&h, "w", im->width);
+	kp_hasher_u64(&h, "h", im->height);
+	kp_hasher_field(&h, "rgba", im->rgba, (size_t)im->width * im->height * 4);
+	return kp_hasher_final(&h);
+}
+
+static void hash_texref(kp_hasher *h, const char *tag, const kf_texture_ref *t, const kp_hash *imgs)
+{
+	if (t->image < 0) {
+		kp_hasher_u64(h, tag, 0);
+		return;
+	}
+	kp_hasher_hash(h, tag, &imgs[t->image]);
+	kp_hasher_u64(h, "texcoord", t->texcoord);
+	kp_hasher_u64(h, "wrap", (uint64_t)(uint32_t)t->wrap_s << 32 | (uint32_t)t->wrap_t);
+}
+
+/* Content hash of a material: its factors and the decoded pixels of what it samples. */
+static kp_hash material_hash(const kf_material *m, const kp_hash *imgs)
+{
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_field(&h, "base", m->base_color, sizeof m->base_color);
+	hash_texref(&h, "base_tex", &m->base_color_texture, imgs);
+	kp_hasher_field(&h, "emissive", m->emissive, sizeof m->emissive);
+	hash_texref(&h, "emissive_tex", &m->emissive_texture, imgs);
+	kp_hasher_u64(&h, "double_sided", m->double_sided);
+	return kp_hasher_final(&h);
+}
+
+static kp_hash default_material_hash(void)
+{
+	return kp_hash_bytes("kiln default material", 21);
+}
+
+/* Content hash of a mesh: the decoded attributes and indices of every primitive and its
+ * material's content hash. File bytes are not used: re-exporting the same mesh, or moving
+ * it to another file, must not rebake anything. */
+static kp_hash mesh_hash(const kf_mesh *m, const kp_hash *mats)
+{
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_u64(&h, "prims", m->primitive_count);
+	for (uint32_t p = 0; p < m->primitive_count; p++) {
+		const kf_primitive *pr = &m->primitives[p];
+		size_t n = pr->vertex_count;
+		kp_hasher_field(&h, "pos", pr->positions, n * 12);
+		kp_hasher_field(&h, "nrm", pr->normals, n * 12);
+		kp_hasher_field(&h, "uv", pr->uvs, n * 8);
+		kp_hasher_field(&h, "col", pr->colors, n * 16);
+		kp_hasher_field(&h, "idx", pr->indices, (size_t)pr->index_count * 4);
+		kp_hash mh = pr->material >= 0 ? mats[pr->material] : default_material_hash();
+		kp_hasher_hash(&h, "mat", &mh);
+	}
+	return kp_hasher_final(&h);
+}
+
+/* ---- loading a file's content ---- */
+
+static int load_file(ctx *c, uint32_t fi)
+{
+	kp_world *w = c->w;
+	kp_file *f = &w->files[fi];
+	if (f->manifest || f->scene)
+		return 0;
+	if (f->kind == KP_FILE_MANIFEST) {
+		f->manifest = calloc(1, sizeof *f->manifest);
+		if (kf_manifest_load(f->abs, f->manifest, c->err) != 0)
+			return -1;
+		return kp_hash_file(f->abs, &f->hash, c->err);
+	}
+	if (f->kind == KP_FILE_SCENE) {
+		f->scene = calloc(1, sizeof *f->scene);
+		if (kf_scene_load(f->abs, f->scene, c->err) != 0)
+			return -1;
+		for (uint32_t i = 0; i < f->scene->warning_count; i++)
+			warn(c, "%s", f->scene->warnings[i]); /* the loader's warnings name the file */
+		/* material hashes of this scene, from its decoded images */
+		kf_scene *s = f->scene;
+		kp_hash *imgs = calloc(s->image_count + 1, sizeof *imgs);
+		for (uint32_t i = 0; i < s->image_count; i++)
+			imgs[i] = image_hash(&s->images[i]);
+		f->material_hashes = calloc(s->material_count + 1, sizeof *f->material_hashes);
+		for (uint32_t i = 0; i < s->material_count; i++)
+			f->material_hashes[i] = material_hash(&s->materials[i], imgs);
+		free(imgs);
+		return kp_hash_file(f->abs, &f->hash, c->err);
+	}
+	return kp_hash_file(f->abs, &f->hash, c->err);
+}
+
+/* ---- templates ---- */
+
+static uint32_t mesh_get(ctx *c, uint32_t fi, uint32_t mi)
+{
+	uint64_t key = (uint64_t)fi << 32 | mi;
+	uint32_t idx;
+	if (kp_u64map_get(&c->mesh_by_key, key, &idx))
+		return idx;
+	kp_world *w = c->w;
+	const kf_mesh *m = &w->files[fi].scene->meshes[mi];
+	kp_mesh *km = PUSH(w->meshes, w->mesh_count, c->mesh_cap);
+	km->file = fi;
+	km->mesh = mi;
+	km->hash = mesh_hash(m, w->files[fi].material_hashes);
+	km->bounds = m->bounds;
+	km->tri_count = 0;
+	for (uint32_t p = 0; p < m->primitive_count; p++)
+		km->tri_count += m->primitives[p].index_count / 3;
+	idx = w->mesh_count - 1;
+	kp_u64map_put(&c->mesh_by_key, key, idx);
+	return idx;
+}
+
+/* Authored flags of `outer` override those of `inner` (a refnode's or parent's word is
+ * final for everything inside it); unset ones leave inner's. */
+static kf_flags flags_over(kf_flags inner, const kf_flags *outer)
+{
+#define F(x) if (outer->has_##x) { inner.x = outer->x; inner.has_##x = true; }
+	F(exclude_from_bake) F(two_sided) F(bake_only) F(do_not_bake)
+#undef F
+	return inner;
+}
+
+static kf_flags flags_of_kiln(const kf_node_kiln *k)
+{
+	kf_flags f = {0};
+#define F(x) f.x = k->x; f.has_##x = k->has_##x;
+	F(exclude_from_bake) F(two_sided) F(bake_only) F(do_not_bake)
+#undef F
+	return f;
+}
+
+typedef struct onode {
+	const char *path;
+	int32_t parent;
+	kf_mat4 local;
+	uint32_t mesh_file; int32_t mesh;
+	const kf_mat4 *instances; uint32_t instance_count;
+	uint32_t light_file; int32_t light;
+	uint32_t ref_file; const char *ref;        /* kiln.ref and the file it was written in */
+	uint32_t vol_file; const char *vol_json;
+	const char *category;
+	kf_flags flags;
+	bool hidden;
+} onode;
+
+static item *item_push(ctx *c, tmpl *t, item_kind kind, uint32_t src)
+{
+	(void)c;
+	item *it = PUSH(t->items, t->count, t->cap);
+	memset(it, 0, sizeof *it);
+	it->kind = kind;
+	it->src_file = src;
+	return it;
+}
+
+/* Overlays the scenes of `layers` (file indices, in order) by node path into items of t. */
+static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32_t layer_count,
+	bool allow_outside, tmpl *t)
+{
+	kp_world *w = c->w;
+	onode *on = NULL;
+	uint64_t on_cap = 0;
+	uint32_t on_count = 0;
+	kp_strmap by_path = {0};
+	int rc = 0;
+	for (uint32_t li = 0; li < layer_count; li++) {
+		uint32_t fi = layers[li];
+		const kf_scene *s = w->files[fi].scene;
+		for (uint32_t ni = 0; ni < s->node_count; ni++) {
+			const kf_node *n = &s->nodes[ni];
+			uint32_t oi;
+			onode *o;
+			if (kp_strmap_get(&by_path, n->path, &oi)) {
+				o = &on[oi]; /* a later layer overrides transform and flags */
+				o->local = n->local;
+				o->flags = flags_over(o->flags, &(kf_flags){0});
+				kf_flags nf = flags_of_kiln(&n->kiln);
+				o->flags = flags_over(o->flags, &nf);
+				o->hidden = n->hidden;
+			} else {
+				o = PUSH(on, on_count, on_cap);
+				memset(o, 0, sizeof *o);
+				oi = on_count - 1;
+				o->path = n->path;
+				o->local = n->local;
+				o->mesh = o->light = -1;
+				o->flags = flags_of_kiln(&n->kiln);
+				o->hidden = n->hidden;
+				o->parent = -1;
+				uint32_t pi;
+				if (n->parent >= 0 && kp_strmap_get(&by_path, s->nodes[n->parent].path, &pi))
+					o->parent = (int32_t)pi;
+				kp_strmap_put(&by_path, n->path, oi);
+			}
+			if (n->mesh >= 0) {
+				o->mesh_file = fi;
+				o->mesh = n->mesh;
+				o->instances = n->instances;
+				o->instance_count = n->instance_count;
+			}
+			if (n->light >= 0) {
+				o->light_file = fi;
+				o->light = n->light;
+			}
+			if (n->kiln.ref) {
+				o->ref_file = fi;
+				o->ref = n->kiln.ref;
+			}
+			if (n->kiln.gi_volume_json) {
+				o->vol_file = fi;
+				o->vol_json = n->kiln.gi_volume_json;
+			}
+			if (n->kiln.category)
+				o->category = n->kiln.category;
+		}
+	}
+	/* world (template-space) transforms and inherited flags, parents first */
+	kf_mat4 *tw = malloc((on_count + 1) * sizeof *tw);
+	for (uint32_t i = 0; i < on_count && rc == 0; i++) {
+		onode *o = &on[i];
+		if (o->parent >= 0) {
+			tw[i] = kf_mat4_mul(&tw[o->parent], &o->local);
+			o->flags = flags_over(o->flags, &on[o->parent].flags);
+			o->hidden = o->hidden || on[o->parent].hidden;
+			if (!o->category)
+				o->category = on[o->parent].category;
+		} else {
+			tw[i] = o->local;
+		}
+		if (o->hidden)
+			continue;
+		char what[1024];
+		if (o->mesh >= 0) {
+			uint32_t mi = mesh_get(c, o->mesh_file, (uint32_t)o->mesh);
+			uint32_t n = o->instance_count ? o->instance_count : 1;
+			for (uint32_t k = 0; k < n; k++) {
+				item *it = item_push(c, t, IT_MESH, o->mesh_file);
+				it->local = o->instance_count ? kf_mat4_mul(&tw[i], &o->instances[k]) : tw[i];
+				it->flags = o->flags;
+				it->a = mi;
+			}
+		}
+		if (o->light >= 0) {
+			item *it = item_push(c, t, IT_LIGHT, o->light_file);
+			it->local = tw[i];
+			it->flags = o->flags;
+			it->category = o->category;
+			it->a = o->light_file;
+			it->b = (uint32_t)o->light;
+			it->name = strdup(o->path);
+		}
+		if (o->ref) {
+			snprintf(what, sizeof what, "%s: node '%s': kiln.ref", w->files[o->ref_file].path, o->path);
+			uint32_t target;
+			kf_loc noloc = {0};
+			if (resolve_ref(c, o->ref_file, o->ref, noloc, what, allow_outside, &target) != 0) {
+				rc = -1;
+				break;
+			}
+			edge_add(c, o->ref_file, target, KP_EDGE_REFNODE);
+			item *it = item_push(c, t, IT_REF, o->ref_file);
+			it->local = tw[i];
+			it->flags = o->flags;
+			it->category = o->category;
+			it->a = target;
+			const char *base = strrchr(o->path, '/');
+			it->name = strdup(base ? base + 1 : o->path);
+			it->what = strdup(what);
+		}
+		if (o->vol_json) {
+			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->vol_file].path, o->path);
+			kf_gi_volume *v = calloc(1, sizeof *v);
+			if (kf_gi_volume_parse_extras(what, o->vol_json, v, c->err) != 0) {
+				kf_gi_volume_free(v);
+				free(v);
+				rc = -1;
+				break;
+			}
+			if (!kf_mat4_valid(&tw[i])) {
+				kf_gi_volume_free(v);
+				free(v);
+				rc = kf_fail(c->err, KF_ERR_TRANSFORM, "%s: the GI volume's transform is degenerate "
+					"(zero scale or not finite)", what);
+				break;
+			}
+			item *it = item_push(c, t, IT_VOLUME, o->vol_file);
+			it->local = tw[i];
+			it->vol = v;
+			const char *base = strrchr(o->path, '/');
+			it->name = strdup(v->name ? v->name : base ? base + 1 : o->path);
+			it->what = strdup(what);
+		}
+	}
+	(void)owner;
+	free(tw);
+	free(on);
+	kp_strmap_free(&by_path);
+	return rc;
+}
+
+static int build_template(ctx *c, uint32_t fi)
+{
+	kp_world *w = c->w;
+	if (c->tmpls[fi].built)
+		return 0;
+	if (load_file(c, fi) != 0)
+		return -1;
+	kp_file *f = &w->files[fi];
+	tmpl t = {0};
+	int rc = 0;
+	if (f->kind == KP_FILE_SCENE) {
+		rc = overlay_scenes(c, fi, &fi, 1, false, &t);
+	} else if (f->kind == KP_FILE_MANIFEST) {
+		const kf_manifest *m = f->manifest;
+		uint32_t *layers = malloc((m->layer_count + 1) * sizeof *layers);
+		for (uint32_t i = 0; i < m->layer_count && rc == 0; i++) {
+			const kf_path_ref *pr = &m->layers[i];
+			if (resolve_ref(c, fi, pr->path, pr->loc, "layer", m->allow_outside_root, &layers[i]) != 0) {
+				rc = -1;
+				break;
+			}
+			if (w->files[layers[i]].kind != KP_FILE_SCENE) {
+				rc = kf_fail_at(c->err, KF_ERR_SCHEMA, pr->loc.path, pr->loc.line, pr->loc.col,
+					"layer '%s' must be a .gltf or .glb scene", pr->path);
+				break;
+			}
+			edge_add(c, fi, layers[i], KP_EDGE_LAYER);
+			if (load_file(c, layers[i]) != 0) {
+				kf_error_prefix(c->err, "%s:%d:%d: in layer '%s'", pr->loc.path, pr->loc.line,
+					pr->loc.col, pr->path);
+				rc = -1;
+			}
+		}
+		if (rc == 0)
+			rc = overlay_scenes(c, fi, layers, m->layer_count, m->allow_outside_root, &t);
+		free(layers);
+		f = &w->files[fi];
+		m = f->manifest;
+		for (uint32_t i = 0; i < m->refnode_count && rc == 0; i++) {
+			const kf_refnode *r = &m->refnodes[i];
+			uint32_t target;
+			if (resolve_ref(c, fi, r->ref, r->loc, NULL, m->allow_outside_root, &target) != 0) {
+				rc = -1;
+				break;
+			}
+			edge_add(c, fi, target, KP_EDGE_REFNODE);
+			item *it = item_push(c, &t, IT_REF, fi);
+			it->local = r->transform;
+			it->flags = r->flags;
+			it->category = r->category;
+			it->a = target;
+			it->name = strdup(r->name);
+			it->loc = r->loc;
+		}
+		for (uint32_t i = 0; i < m->volume_count && rc == 0; i++) {
+			const kf_gi_volume *v = &m->volumes[i];
+			item *it = item_push(c, &t, IT_VOLUME, fi);
+			it->local = v->transform;
+			it->vol = NULL; /* borrowed from the manifest: found again by index */
+			it->b = i;
+			it->name = strdup(v->name);
+			it->loc = v->loc;
+			it->bake = &m->bake;
+		}
+	}
+	c->tmpls[fi] = t;
+	c->tmpls[fi].built = true;
+	return rc;
+}
+
+/* ---- expansion ---- */
+
+static uint32_t chain_child(ctx *c, uint32_t parent, uint32_t file)
+{
+	kp_world *w = c->w;
+	uint64_t key = parent == UINT32_MAX ? ((uint64_t)0xffffffffu << 32 | file) : ((uint64_t)parent << 32 | file);
+	uint32_t idx;
+	if (kp_u64map_get(&c->chain_by_key, key, &idx))
+		return idx;
+	kp_chain *ch = PUSH(w->chains, w->chain_count, c->chain_cap);
+	uint32_t pn = parent == UINT32_MAX ? 0 : w->chains[parent].file_count;
+	ch->files = malloc((pn + 1) * sizeof *ch->files);
+	if (pn)
+		memcpy(ch->files, w->chains[parent].files, pn * sizeof *ch->files);
+	ch->files[pn] = file;
+	ch->file_count = pn + 1;
+	idx = w->chain_count - 1;
+	kp_u64map_put(&c->chain_by_key, key, idx);
+	return idx;
+}
+
+static int cycle_error(ctx *c, uint32_t target, kf_loc loc, const char *what)
+{
+	kp_world *w = c->w;
+	char buf[1800];
+	size_t o = 0;
+	uint32_t start = 0;
+	for (uint32_t i = 0; i < c->depth; i++)
+		if (c->stack[i].file == target)
+			start = i;
+	o += (size_t)snprintf(buf + o, sizeof buf - o, "%s", w->files[c->stack[start].file].path);
+	for (uint32_t i = start + 1; i <= c->depth && o < sizeof buf; i++) {
+		const stack_entry *e = i < c->depth ? &c->stack[i] : NULL;
+		uint32_t f = e ? e->file : target;
+		kf_loc l = e ? e->loc : loc;
+		const char *wh = e ? e->what : what;
+		if (l.line > 0)
+			o += (size_t)snprintf(buf + o, sizeof buf - o, " -> %s (%s:%d:%d)", w->files[f].path,
+				l.path, l.line, l.col);
+		else
+			o += (size_t)snprintf(buf + o, sizeof buf - o, " -> %s (%s)", w->files[f].path,
+				wh ? wh : "?");
+	}
+	if (loc.line > 0)
+		return kf_fail_at(c->err, KF_ERR_CYCLE, loc.path, loc.line, loc.col, "refnode cycle: %s", buf);
+	return kf_fail(c->err, KF_ERR_CYCLE, "%s: refnode cycle: %s", what ? what : "?", buf);
+}
+
+static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad,
+	uint32_t chain)
+{
+	kp_world *w = c->w;
+	const kf_gi_volume *src = it->vol ? it->vol : &w->files[it->src_file].manifest->volumes[it->b];
+	char name[1024];
+	if (prefix[0])
+		snprintf(name, sizeof name, "%s/%s", prefix, it->name);
+	else
+		snprintf(name, sizeof name, "%s", it->name);
+	char key[1100];
+	snprintf(key, sizeof key, "%u:%s", wad, name);
+	uint32_t prev;
+	if (kp_strmap_get(&c->volume_names, key, &prev)) {
+		const kp_volume *pv = &w->volumes[prev];
+		char where[600];
+		if (pv->loc.line > 0)
+			snprintf(where, sizeof where, "%s:%d:%d", pv->loc.path, pv->loc.line, pv->loc.col);
+		else
+			snprintf(where, sizeof where, "%s", w->files[pv->file].path);
+		if (it->loc.line > 0)
+			return kf_fail_at(c->err, KF_ERR_DUPLICATE, it->loc.path, it->loc.line, it->loc.col,
+				"GI volume '%s' is already defined in wad '%s' (at %s)", name, w->wads[wad].name, where);
+		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: GI volume '%s' is already defined in wad '%s' (at %s)",
+			it->what ? it->what : w->files[it->src_file].path, name, w->wads[wad].name, where);
+	}
+	if (!kf_mat4_valid(W)) {
+		if (it->loc.line > 0)
+			return kf_fail_at(c->err, KF_ERR_TRANSFORM, it->loc.path, it->loc.line, it->loc.col,
+				"GI volume '%s' has a degenerate world transform", name);
+		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: GI volume '%s' has a degenerate world transform",
+			it->what ? it->what : "?", name);
+	}
+	kp_volume *v = PUSH(w->volumes, w->volume_count, c->vol_cap);
+	memset(v, 0, sizeof *v);
+	v->name = strdup(name);
+	v->wad = wad;
+	v->chain = chain;
+	v->file = it->src_file;
+	v->loc = it->loc;
+	v->def = *src;
+	v->def.name = NULL;
+	memset(&v->def.bake, 0, sizeof v->def.bake);
+	v->def.transform = *W;
+	kf_bake_settings_defaults(&v->bake);
+	kf_bake_settings_merge(&v->bake, &w->wads[wad].bake);
+	if (it->bake && it->bake != &w->files[w->wads[wad].file].manifest->bake)
+		kf_bake_settings_merge(&v->bake, it->bake);
+	kf_bake_settings_merge(&v->bake, &src->bake);
+	if (w->wads[wad].sky_file >= 0)
+		v->sky_abs = strdup(w->files[w->wads[wad].sky_file].abs);
+	kp_strmap_put(&c->volume_names, key, w->volume_count - 1);
+	return 0;
+}
+
+static void mat_to_xf(const kf_mat4 *m, double xf[12])
+{
+	for (int col = 0; col < 4; col++)
+		for (int r = 0; r < 3; r++)
+			xf[col * 3 + r] = m->m[col * 4 + r];
+}
+
+static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, const char *category,
+	const char *prefix, uint16_t wad, uint32_t chain)
+{
+	if (build_template(c, fi) != 0)
+		return -1;
+	kp_world *w = c->w;
+	/* the template table grows as refs reach new files: hold the items array, which a built
+	 * template never reallocates, not a pointer into the table */
+	const item *items = c->tmpls[fi].items;
+	uint32_t count = c->tmpls[fi].count;
+	for (uint32_t i = 0; i < count; i++) {
+		const item *it = &items[i];
+		kf_mat4 W = kf_mat4_mul(M, &it->local);
+		kf_flags fl = flags_over(it->flags, outer);
+		switch (it->kind) {
+		case IT_MESH: {
+			kp_instance *in = PUSH(w->instances, w->instance_count, c->inst_cap);
+			mat_to_xf(&W, in->xf);
+			in->mesh = it->a;
+			in->chain = chain;
+			in->wad = wad;
+			uint16_t f = 0;
+			if (fl.exclude_from_bake) f |= KP_INST_EXCLUDED;
+			if (fl.two_sided) f |= KP_INST_TWO_SIDED;
+			if (fl.bake_only) f |= KP_INST_BAKE_ONLY;
+			if (fl.do_not_bake) f |= KP_INST_DO_NOT_BAKE;
+			if (kf_mat4_det3(&W) < 0) f |= KP_INST_MIRRORED;
+			in->flags = f;
+			w->triangle_count += w->meshes[it->a].tri_count;
+			break;
+		}
+		case IT_LIGHT: {
+			kp_light *l = PUSH(w->lights, w->light_count, c->light_cap);
+			memset(l, 0, sizeof *l);
+			char name[1024];
+			snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
+			l->name = strdup(name);
+			l->file = it->a;
+			l->scene_light = it->b;
+			l->chain = chain;
+			l->wad = wad;
+			l->flags = (uint16_t)((fl.bake_only ? KP_INST_BAKE_ONLY : 0) | (fl.do_not_bake ? KP_INST_DO_NOT_BAKE : 0));
+			l->category = xstrdup(it->category ? it->category : category);
+			l->world = W;
+			const kf_light *sl = &w->files[it->a].scene->lights[it->b];
+			kp_hasher h;
+			kp_hasher_init(&h);
+			kp_hasher_u64(&h, "type", sl->type);
+			kp_hasher_field(&h, "color", sl->color, sizeof sl->color);
+			kp_hasher_field(&h, "intensity", &sl->intensity, sizeof sl->intensity);
+			kp_hasher_field(&h, "range", &sl->range, sizeof sl->range);
+			if (sl->type == KF_LIGHT_SPOT) {
+				kp_hasher_field(&h, "inner", &sl->inner_cone, sizeof sl->inner_cone);
+				kp_hasher_field(&h, "outer", &sl->outer_cone, sizeof sl->outer_cone);
+			}
+			/* only what reaches the bake: a directional light's position does not */
+			kf_vec3 dir = kf_v3_norm(kf_mat4_dir(&W, kf_v3(0, 0, -1)));
+			if (sl->type != KF_LIGHT_POINT)
+				kp_hasher_field(&h, "dir", &dir, sizeof dir);
+			if (sl->type != KF_LIGHT_DIRECTIONAL)
+				kp_hasher_field(&h, "pos", &W.m[12], 3 * sizeof(double));
+			l->hash = kp_hasher_final(&h);
+			break;
+		}
+		case IT_VOLUME:
+			if (add_volume(c, it, &W, prefix, wad, chain) != 0)
+				return -1;
+			break;
+		case IT_REF: {
+			uint32_t target = it->a;
+			for (uint32_t s = 0; s < c->depth; s++)
+				if (c->stack[s].file == target)
+					return cycle_error(c, target, it->loc, it->what);
+			if (c->depth >= sizeof c->stack / sizeof c->stack[0])
+				return kf_fail(c->err, KF_ERR_LIMIT, "refnodes nested deeper than %zu levels",
+					sizeof c->stack / sizeof c->stack[0]);
+			if (!kf_mat4_valid(&W)) {
+				if (it->loc.line > 0)
+					return kf_fail_at(c->err, KF_ERR_TRANSFORM, it->loc.path, it->loc.line, it->loc.col,
+						"refnode '%s' has a degenerate world transform", it->name);
+				return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: degenerate world transform",
+					it->what ? it->what : it->name);
+			}
+			c->stack[c->depth].file = target;
+			c->stack[c->depth].loc = it->loc;
+			c->stack[c->depth].what = it->what;
+			c->depth++;
+			char np[1024];
+			snprintf(np, sizeof np, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
+			int rc = expand(c, target, &W, &fl, it->category ? it->category : category, np, wad,
+				chain_child(c, chain, target));
+			c->depth--;
+			if (rc != 0) {
+				return -1;
+			}
+			break;
+		}
+		}
+	}
+	return 0;
+}
+
+/* ---- wads ---- */
+
+static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
+{
+	kp_world *w = c->w;
+	for (uint32_t i = 0; i < w->wad_count; i++)
+		if (w->wads[i].file == fi) {
+			if (parent < 0)
+				return 0; /* named twice on the command line, or also stacked: load once */
+			return kf_fail_at(c->err, KF_ERR_DUPLICATE, loc.path, loc.line, loc.col,
+				"wad '%s' is stacked more than once", w->files[fi].path);
+		}
+	if (load_file(c, fi) != 0)
+		return -1;
+	if (w->files[fi].kind != KP_FILE_MANIFEST)
+		return kf_fail(c->err, KF_ERR_SCHEMA, "%s: a wad must be a *.wad.json manifest", w->files[fi].path);
+	const kf_manifest *m = w->files[fi].manifest;
+	for (uint32_t i = 0; i < w->wad_count; i++)
+		if (strcmp(w->wads[i].name, m->name) == 0)
+			return kf_fail_at(c->err, KF_ERR_DUPLICATE, m->name_loc.path, m->name_loc.line, m->name_loc.col,
+				"wad name '%s' is already used by %s", m->name, w->files[w->wads[i].file].path);
+	if (w->wad_count >= 65535)
+		return kf_fail(c->err, KF_ERR_LIMIT, "more than 65535 wads");
+	kp_wad *wd = PUSH(w->wads, w->wad_count, c->wad_cap);
+	memset(wd, 0, sizeof *wd);
+	wd->name = strdup(m->name);
+	wd->file = fi;
+	wd->parent = parent;
+	wd->sky_file = -1;
+	kf_bake_settings_defaults(&wd->bake);
+	kf_bake_settings_merge(&wd->bake, &m->bake);
+	uint16_t wi = (uint16_t)(w->wad_count - 1);
+	if (m->bake.has_sky && m->bake.sky) {
+		char dir[PATH_MAX], abs[PATH_MAX];
+		path_dir(w->files[fi].abs, dir, sizeof dir);
+		path_join_norm(dir, m->bake.sky, abs, sizeof abs);
+		const kf_loc *sl = &m->bake.sky_loc;
+		struct stat st;
+		if (!m->allow_outside_root && !c->opt->allow_outside_root && !path_under(w->root, abs))
+			return kf_fail_at(c->err, KF_ERR_PATH, sl->path, sl->line, sl->col,
+				"sky '%s' leaves the project root %s", m->bake.sky, w->root);
+		if (stat(abs, &st) != 0 || !S_ISREG(st.st_mode))
+			return kf_fail_at(c->err, KF_ERR_MISSING, sl->path, sl->line, sl->col,
+				"sky EXR '%s' not found (%s)", m->bake.sky, abs);
+		uint32_t sf = file_add(c, abs, KP_FILE_SKY);
+		if (kp_hash_file(abs, &w->files[sf].hash, c->err) != 0)
+			return -1;
+		w->wads[wi].sky_file = (int32_t)sf;
+		edge_add(c, fi, sf, KP_EDGE_SKY);
+	} else if (parent >= 0) {
+		w->wads[wi].sky_file = w->wads[parent].sky_file; /* a stacked wad shares its parent's sky */
+	}
+	c->depth = 1;
+	c->stack[0].file = fi;
+	c->stack[0].loc = loc;
+	c->stack[0].what = NULL;
+	kf_mat4 I = kf_mat4_identity();
+	kf_flags none = {0};
+	if (expand(c, fi, &I, &none, NULL, "", wi, chain_child(c, UINT32_MAX, fi)) != 0)
+		return -1;
+	c->depth = 0;
+	/* stacked wads, in world coordinates, after this wad's own content */
+	m = w->files[fi].manifest;
+	for (uint32_t i = 0; i < m->wad_count; i++) {
+		const kf_path_ref *pr = &m->wads[i];
+		uint32_t sub;
+		if (resolve_ref(c, fi, pr->path, pr->loc, "stacked wad", m->allow_outside_root, &sub) != 0)
+			return -1;
+		edge_add(c, fi, sub, KP_EDGE_STACKED);
+		for (int32_t p = (int32_t)wi; p >= 0; p = w->wads[p].parent)
+			if (w->wads[p].file == sub)
+				return kf_fail_at(c->err, KF_ERR_CYCLE, pr->loc.path, pr->loc.line, pr->loc.col,
+					"stacked wad cycle: '%s' contains itself", w->files[sub].path);
+		if (load_wad(c, sub, (int32_t)wi, pr->loc) != 0)
+			return -1;
+		m = w->files[fi].manifest;
+	}
+	return 0;
+}
+
+static char *find_root(const char *manifest_abs)
+{
+	char dir[PATH_MAX];
+	path_dir(manifest_abs, dir, sizeof dir);
+	char cur[PATH_MAX];
+	snprintf(cur, sizeof cur, "%s", dir);
+	for (;;) {
+		char marker[PATH_MAX + 32];
+		snprintf(marker, sizeof marker, "%s/%s", strcmp(cur, "/") ? cur : "", KP_PROJECT_MARKER);
+		if (access(marker, F_OK) == 0)
+			return strdup(cur);
+		if (strcmp(cur, "/") == 0)
+			break;
+		char up[PATH_MAX];
+		path_dir(cur, up, sizeof up);
+		snprintf(cur, sizeof cur, "%s", up);
+	}
+	return strdup(dir);
+}
+
+int kp_world_load(const char *const *manifests, uint32_t manifest_count, const kp_world_options *opt,
+	kp_world *w, kf_error *err)
+{
+	memset(w, 0, sizeof *w);
+	kp_world_options defopt = {0};
+	ctx c;
+	memset(&c, 0, sizeof c);
+	c.w = w;
+	c.opt = opt ? opt : &defopt;
+	c.err = err;
+	if (manifest_count == 0)
+		return kf_fail(err, KF_ERR_SCHEMA, "no wad manifest given");
+	char cwd[PATH_MAX];
+	if (!getcwd(cwd, sizeof cwd))
+		return kf_fail(err, KF_ERR_IO, "cannot get the current directory: %s", strerror(errno));
+	char first[PATH_MAX];
+	path_join_norm(cwd, manifests[0], first, sizeof first);
+	if (c.opt->root) {
+		char r[PATH_MAX];
+		path_join_norm(cwd, c.opt->root, r, sizeof r);
+		struct stat st;
+		if (stat(r, &st) != 0 || !S_ISDIR(st.st_mode))
+			return kf_fail(err, KF_ERR_MISSING, "--root %s: not a directory", c.opt->root);
+		w->root = strdup(r);
+	} else {
+		w->root = find_root(first);
+	}
+	int rc = 0;
+	for (uint32_t i = 0; i < manifest_count && rc == 0; i++) {
+		char abs[PATH_MAX];
+		path_join_norm(cwd, manifests[i], abs, sizeof abs);
+		struct stat st;
+		if (stat(abs, &st) != 0 || !S_ISREG(st.st_mode)) {
+			rc = kf_fail(err, KF_ERR_MISSING, "%s: wad manifest not found", manifests[i]);
+			break;
+		}
+		bool ok;
+		if (kind_of(abs, &ok) != KP_FILE_MANIFEST || !ok) {
+			rc = kf_fail(err, KF_ERR_SCHEMA, "%s: a wad must be a *.wad.json manifest", manifests[i]);
+			break;
+		}
+		if (!c.opt->allow_outside_root && !path_under(w->root, abs)) {
+			rc = kf_fail(err, KF_ERR_PATH, "%s: outside the project root %s", manifests[i], w->root);
+			break;
+		}
+		uint32_t fi = file_add(&c, abs, KP_FILE_MANIFEST);
+		kf_loc noloc = {0};
+		rc = load_wad(&c, fi, -1, noloc);
+	}
+	world_internal *in = calloc(1, sizeof *in);
+	in->file_by_path = c.file_by_path;
+	in->tmpls = c.tmpls;
+	in->tmpl_count = w->file_count;
+	w->internal = in;
+	kp_u64map_free(&c.mesh_by_key);
+	kp_u64map_free(&c.edge_set);
+	kp_u64map_free(&c.chain_by_key);
+	kp_strmap_free(&c.volume_names);
+	return rc;
+}
+
+void kp_world_free(kp_world *w)
+{
+	world_internal *in = w->internal;
+	if (in) {
+		for (uint32_t i = 0; i < in->tmpl_count; i++) {
+			tmpl *t = &in->tmpls[i];
+			for (uint32_t k = 0; k < t->count; k++) {
+				free(t->items[k].name);
+				free(t->items[k].what);
+				if (t->items[k].vol) {
+					kf_gi_volume_free(t->items[k].vol);
+					free(t->items[k].vol);
+				}
+			}
+			free(t->items);
+		}
+		free(in->tmpls);
+		kp_strmap_free(&in->file_by_path);
+		free(in);
+	}
+	for (uint32_t i = 0; i < w->file_count; i++) {
+		kp_file *f = &w->files[i];
+		if (f->manifest) {
+			kf_manifest_free(f->manifest);
+			free(f->manifest);
+		}
+		if (f->scene) {
+			kf_scene_free(f->scene);
+			free(f->scene);
+		}
+		free(f->material_hashes);
+		free(f->path);
+		free(f->abs);
+	}
+	free(w->files);
+	free(w->edges);
+	for (uint32_t i = 0; i < w->wad_count; i++) {
+		free(w->wads[i].name);
+		kf_bake_settings_free(&w->wads[i].bake);
+	}
+	free(w->wads);
+	free(w->meshes);
+	free(w->instances);
+	for (uint32_t i = 0; i < w->light_count; i++) {
+		free(w->lights[i].name);
+		free(w->lights[i].category);
+	}
+	free(w->lights);
+	for (uint32_t i = 0; i < w->volume_count; i++) {
+		free(w->volumes[i].name);
+		free(w->volumes[i].sky_abs);
+		kf_bake_settings_free(&w->volumes[i].bake);
+	}
+	free(w->volumes);
+	for (uint32_t i = 0; i < w->chain_count; i++)
+		free(w->chains[i].files);
+	free(w->chains);
+	for (uint32_t i = 0; i < w->warning_count; i++)
+		free(w->warnings[i]);
+	free(w->warnings);
+	free(w->root);
+	memset(w, 0, sizeof *w);
+}
+
+int32_t kp_world_find_file(const kp_world *w, const char *path)
+{
+	const world_internal *in = w->internal;
+	if (!in)
+		return -1;
+	char abs[PATH_MAX];
+	if (path[0] == '/') {
+		path_join_norm("/", path, abs, sizeof abs);
+	} else {
+		char cwd[PATH_MAX];
+		if (getcwd(cwd, sizeof cwd)) {
+			path_join_norm(cwd, path, abs, sizeof abs);
+			uint32_t idx;
+			if (kp_strmap_get(&in->file_by_path, abs, &idx))
+				return (int32_t)idx;
+		}
+		path_join_norm(w->root, path, abs, sizeof abs);
+	}
+	uint32_t idx;
+	if (kp_strmap_get(&in->file_by_path, abs, &idx))
+		return (int32_t)idx;
+	return -1;
+}
+
+kf_mat4 kp_instance_matrix(const kp_instance *inst)
+{
+	kf_mat4 m = kf_mat4_identity();
+	for (int col = 0; col < 4; col++)
+		for (int r = 0; r < 3; r++)
+			m.m[col * 4 + r] = inst->xf[col * 3 + r];
+	return m;
+}
+
+kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst)
+{
+	kf_mat4 m = kp_instance_matrix(inst);
+	return kf_aabb_transform(&w->meshes[inst->mesh].bounds, &m);
+}
+
+kf_aabb kp_volume_region(const kp_volume *v)
+{
+	kf_aabb cube = {{-1, -1, -1}, {1, 1, 1}};
+	kf_aabb b = kf_aabb_transform(&cube, &v->def.transform);
+	double m = v->bake.margin;
+	b.lo = kf_v3_sub(b.lo, kf_v3(m, m, m));
+	b.hi = kf_v3_add(b.hi, kf_v3(m, m, m));
+	return b;
+}
+
+bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v)
+{
+	if (l->flags & KP_INST_DO_NOT_BAKE)
+		return false;
+	if (l->category)
+		for (uint32_t i = 0; i < v->bake.exclude_category_count; i++)
+			if (strcmp(v->bake.exclude_categories[i], l->category) == 0)
+				return false;
+	const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
+	if (sl->type == KF_LIGHT_DIRECTIONAL || sl->range <= 0)
+		return true;
+	kf_aabb r = kp_volume_region(v);
+	kf_vec3 p = kf_v3(l->world.m[12], l->world.m[13], l->world.m[14]);
+	kf_vec3 q = kf_v3_max(r.lo, kf_v3_min(p, r.hi));
+	return kf_v3_len(kf_v3_sub(p, q)) <= sl->range;
+}

@@ -1,0 +1,165 @@
+/* index.c - a median-split BVH over instance bounds (build O(n log n), query output-sensitive). */
+#include "pipeline/world/index.h"
+
+#include <math.h>
+#include <stdbool.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum { LEAF_SIZE = 8 };
+
+/* Build by median split: a quickselect on the longest axis of the centroids' bounds puts the
+ * median at half and partitions around it, O(n) per level, so O(n log n) in all (a full sort per
+ * level, as before, was O(n log^2 n) and dominated loading a million-instance world). Ties
+ * break by instance index, so the tree is the same on every run. */
+typedef struct build_ctx {
+	kp_index *ix;
+	uint32_t cap;
+	float *cen;        /* 3 per instance: bounds centre */
+} build_ctx;
+
+static inline bool less(const build_ctx *c, uint64_t a, uint64_t b, int axis)
+{
+	float x = c->cen[a * 3 + (uint64_t)axis], y = c->cen[b * 3 + (uint64_t)axis];
+	return x < y || (x == y && a < b);
+}
+
+/* Rearranges v[0..n) so v[k] is the k-th smallest and everything before it is not larger. */
+static void select_kth(const build_ctx *c, uint64_t *v, uint64_t n, uint64_t k, int axis)
+{
+	uint64_t lo = 0, hi = n - 1;
+	while (lo < hi) {
+		/* median of three as the pivot, moved to hi */
+		uint64_t mid = lo + (hi - lo) / 2;
+		if (less(c, v[mid], v[lo], axis)) { uint64_t t = v[mid]; v[mid] = v[lo]; v[lo] = t; }
+		if (less(c, v[hi], v[lo], axis)) { uint64_t t = v[hi]; v[hi] = v[lo]; v[lo] = t; }
+		if (less(c, v[mid], v[hi], axis)) { uint64_t t = v[mid]; v[mid] = v[hi]; v[hi] = t; }
+		uint64_t pivot = v[hi], store = lo;
+		for (uint64_t i = lo; i < hi; i++)
+			if (less(c, v[i], pivot, axis)) {
+				uint64_t t = v[i]; v[i] = v[store]; v[store] = t;
+				store++;
+			}
+		v[hi] = v[store];
+		v[store] = pivot;
+		if (store == k)
+			return;
+		if (store < k)
+			lo = store + 1;
+		else
+			hi = store - 1;
+	}
+}
+
+static uint32_t new_node(build_ctx *c)
+{
+	kp_index *ix = c->ix;
+	if (ix->node_count == c->cap) {
+		c->cap = c->cap ? c->cap * 2 : 256;
+		ix->nodes = realloc(ix->nodes, c->cap * sizeof *ix->nodes);
+	}
+	return ix->node_count++;
+}
+
+static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
+{
+	kp_index *ix = c->ix;
+	uint32_t ni = new_node(c);
+	kf_aabb box = kf_aabb_empty();
+	float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
+	for (uint64_t i = first; i < first + count; i++) {
+		uint64_t inst = ix->order[i];
+		const kf_aabb *b = &ix->bounds[inst];
+		box.lo = kf_v3_min(box.lo, b->lo);
+		box.hi = kf_v3_max(box.hi, b->hi);
+		for (int a = 0; a < 3; a++) {
+			float x = c->cen[inst * 3 + (uint64_t)a];
+			clo[a] = x < clo[a] ? x : clo[a];
+			chi[a] = x > chi[a] ? x : chi[a];
+		}
+	}
+	ix->nodes[ni].box = box;
+	if (count <= LEAF_SIZE) {
+		ix->nodes[ni].first = (uint32_t)first;
+		ix->nodes[ni].count = (uint32_t)count;
+		return ni;
+	}
+	float ex = chi[0] - clo[0], ey = chi[1] - clo[1], ez = chi[2] - clo[2];
+	int axis = ex >= ey && ex >= ez ? 0 : ey >= ez ? 1 : 2;
+	uint64_t half = count / 2;
+	select_kth(c, ix->order + first, count, half, axis);
+	build(c, first, half);
+	uint32_t right = build(c, first + half, count - half);
+	ix->nodes[ni].first = right;
+	ix->nodes[ni].count = 0;
+	return ni;
+}
+
+void kp_index_build(const kp_world *w, kp_index *out)
+{
+	memset(out, 0, sizeof *out);
+	out->count = w->instance_count;
+	out->bounds = malloc((out->count + 1) * sizeof *out->bounds);
+	out->order = malloc((out->count + 1) * sizeof *out->order);
+	build_ctx c = {out, 0, malloc((out->count + 1) * 3 * sizeof(float))};
+	for (uint64_t i = 0; i < out->count; i++) {
+		kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
+		out->bounds[i] = b;
+		out->order[i] = i;
+		c.cen[i * 3] = (float)(0.5 * (b.lo.x + b.hi.x));
+		c.cen[i * 3 + 1] = (float)(0.5 * (b.lo.y + b.hi.y));
+		c.cen[i * 3 + 2] = (float)(0.5 * (b.lo.z + b.hi.z));
+	}
+	if (out->count)
+		build(&c, 0, out->count);
+	free(c.cen);
+}
+
+static int cmp_u64(const void *a, const void *b)
+{
+	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+	return x < y ? -1 : x > y;
+}
+
+uint64_t kp_index_query(const kp_index *ix, const kf_aabb *box, uint64_t **out)
+{
+	uint64_t n = 0, cap = 64;
+	uint64_t *res = malloc(cap * sizeof *res);
+	if (ix->node_count) {
+		uint32_t stack[128];
+		int sp = 0;
+		stack[sp++] = 0;
+		while (sp) {
+			const kp_index_node *nd = &ix->nodes[stack[--sp]];
+			if (!kf_aabb_overlap(&nd->box, box))
+				continue;
+			if (nd->count) {
+				for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
+					uint64_t inst = ix->order[i];
+					if (!kf_aabb_overlap(&ix->bounds[inst], box))
+						continue;
+					if (n == cap) {
+						cap *= 2;
+						res = realloc(res, cap * sizeof *res);
+					}
+					res[n++] = inst;
+				}
+			} else {
+				uint32_t self = (uint32_t)(nd - ix->nodes);
+				stack[sp++] = nd->first;  /* right */
+				stack[sp++] = self + 1;   /* left child follows its parent */
+			}
+		}
+	}
+	qsort(res, n, sizeof *res, cmp_u64);
+	*out = res;
+	return n;
+}
+
+void kp_index_free(kp_index *ix)
+{
+	free(ix->nodes);
+	free(ix->order);
+	free(ix->bounds);
+	memset(ix, 0, sizeof *ix);
+}

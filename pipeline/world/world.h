@@ -1,0 +1,163 @@
+/* world.h - the flattened world: every wad loaded, refnodes resolved into instances.
+ *
+ * kp_world_load reads the top-level manifests, follows layers, refnodes (from manifests and
+ * from glTF node extras) and stacked wads, and produces flat arrays: unique meshes (each
+ * scene file is loaded once and its meshes shared by every instance), instances (mesh x world
+ * transform x flags), lights and GI volumes in world space, and the file table with the
+ * edges between files that `kiln graph` and `kiln query` print. Content hashes of meshes,
+ * materials and textures are computed once here: they start every volume's key. */
+#ifndef KILN_WORLD_H
+#define KILN_WORLD_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "formats/error.h"
+#include "formats/manifest.h"
+#include "formats/scene.h"
+#include "pipeline/common/hash.h"
+
+typedef enum kp_file_kind {
+	KP_FILE_MANIFEST, /* a *.wad.json */
+	KP_FILE_SCENE,    /* a .gltf / .glb */
+	KP_FILE_SKY,      /* a sky EXR */
+	KP_FILE_KIND_COUNT
+} kp_file_kind;
+
+typedef enum kp_edge_kind {
+	KP_EDGE_LAYER,    /* manifest -> scene it overlays */
+	KP_EDGE_REFNODE,  /* manifest or scene -> prefab it instances */
+	KP_EDGE_STACKED,  /* manifest -> wad that lives inside it */
+	KP_EDGE_SKY,      /* manifest -> its sky EXR */
+	KP_EDGE_KIND_COUNT
+} kp_edge_kind;
+
+typedef struct kp_file {
+	char *path;        /* relative to the project root, '/'-separated: the name users see */
+	char *abs;         /* as opened */
+	kp_file_kind kind;
+	kp_hash hash;      /* of the file's bytes (manifests, sky) or decoded content (scenes) */
+	kf_manifest *manifest; /* KP_FILE_MANIFEST: parsed (owned) */
+	kf_scene *scene;       /* KP_FILE_SCENE: loaded (owned) */
+	kp_hash *material_hashes; /* KP_FILE_SCENE: content hash per material (owned) */
+} kp_file;
+
+typedef struct kp_edge {
+	uint32_t from, to; /* file indices */
+	kp_edge_kind kind;
+} kp_edge;
+
+/* A unique mesh: one glTF mesh of one scene file, shared by all its instances. */
+typedef struct kp_mesh {
+	uint32_t file;     /* the scene file */
+	uint32_t mesh;     /* index into that scene's meshes */
+	kp_hash hash;      /* of its decoded geometry and its materials' content hashes */
+	kf_aabb bounds;    /* local */
+	uint64_t tri_count;
+} kp_mesh;
+
+/* The file sequence from a top-level wad down to the file that placed an object: what it
+ * depends on besides its own content (dedup'd: a million cups in one nesting pattern share
+ * one chain). */
+typedef struct kp_chain {
+	uint32_t *files; uint32_t file_count;
+} kp_chain;
+
+enum {
+	KP_INST_EXCLUDED = 1u << 0,   /* exclude_from_bake: no surfels */
+	KP_INST_TWO_SIDED = 1u << 1,
+	KP_INST_BAKE_ONLY = 1u << 2,
+	KP_INST_DO_NOT_BAKE = 1u << 3,
+	KP_INST_MIRRORED = 1u << 4,   /* negative determinant: winding flips */
+};
+
+typedef struct kp_instance {
+	double xf[12];     /* world transform, column-major 3x4 (the last row is 0 0 0 1) */
+	uint32_t mesh;     /* index into kp_world.meshes */
+	uint32_t chain;    /* index into kp_world.chains */
+	uint16_t wad;      /* the wad it belongs to (index into kp_world.wads) */
+	uint16_t flags;    /* KP_INST_* */
+} kp_instance;
+
+typedef struct kp_light {
+	char *name;        /* node path within its scene, prefixed by the refnode path */
+	uint32_t file;     /* scene file holding the light */
+	uint32_t scene_light; /* index into that scene's lights */
+	uint32_t chain;
+	uint16_t wad;
+	uint16_t flags;    /* KP_INST_BAKE_ONLY, KP_INST_DO_NOT_BAKE */
+	char *category;    /* NULL = none */
+	kf_mat4 world;
+	kp_hash hash;      /* of its content in world space (type, colour, intensity, range,
+	                      cones, position, direction) */
+} kp_light;
+
+typedef struct kp_volume {
+	char *name;        /* unique within its wad; refnode-instanced volumes are prefixed
+	                      "refnode/..." */
+	uint16_t wad;
+	uint32_t chain;
+	uint32_t file;     /* the manifest or scene that authored it */
+	kf_loc loc;        /* where (line 0 for glTF extras) */
+	kf_gi_volume def;  /* as authored; def.transform replaced by the world transform */
+	kf_bake_settings bake; /* defaults <- wad settings <- volume overrides, merged */
+	char *sky_abs;     /* the wad's sky EXR (absolute path) or NULL */
+} kp_volume;
+
+typedef struct kp_wad {
+	char *name;
+	uint32_t file;     /* its manifest */
+	int32_t parent;    /* the wad it is stacked inside, -1 for a top-level wad */
+	kf_bake_settings bake; /* defaults <- the manifest's bake */
+	int32_t sky_file;  /* file index of its sky, -1 */
+} kp_wad;
+
+typedef struct kp_world_options {
+	const char *root;      /* project root; NULL = search for the marker upwards */
+	bool allow_outside_root; /* paths may leave the root (else only where a manifest
+	                            says allow_outside_root) */
+} kp_world_options;
+
+/* The marker file whose directory is the project root. */
+#define KP_PROJECT_MARKER "kiln.project"
+
+typedef struct kp_world {
+	char *root;        /* absolute project root */
+	kp_file *files; uint32_t file_count;
+	kp_edge *edges; uint32_t edge_count;
+	kp_wad *wads; uint32_t wad_count;
+	kp_mesh *meshes; uint32_t mesh_count;
+	kp_instance *instances; uint64_t instance_count;
+	kp_light *lights; uint32_t light_count;
+	kp_volume *volumes; uint32_t volume_count;
+	kp_chain *chains; uint32_t chain_count;
+	uint64_t triangle_count; /* over all instances */
+	char **warnings; uint32_t warning_count;
+	void *internal;    /* lookup tables, owned */
+} kp_world;
+
+/* Loads the top-level manifests and everything they reach, validates and flattens. Returns 0,
+ * or -1 with err naming file:line:col. *w must be freed with kp_world_free either way. */
+int kp_world_load(const char *const *manifests, uint32_t manifest_count,
+	const kp_world_options *opt, kp_world *w, kf_error *err);
+
+void kp_world_free(kp_world *w);
+
+/* The file index of a root-relative or absolute path, or -1. */
+int32_t kp_world_find_file(const kp_world *w, const char *path);
+
+/* World-space bounds of an instance. */
+kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst);
+
+/* Expands an instance's 3x4 transform to a kf_mat4. */
+kf_mat4 kp_instance_matrix(const kp_instance *inst);
+
+/* The volume's influence region: world AABB of its box grown by the margin (metres). */
+kf_aabb kp_volume_region(const kp_volume *v);
+
+/* Whether a light can reach a volume's region: directional always; point and spot by range
+ * (range 0 = infinite reaches everything); category exclusions and do-not-bake by the
+ * volume's settings. */
+bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v);
+
+#endif
