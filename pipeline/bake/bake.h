@@ -73,7 +73,7 @@ typedef struct kp_bake_scene {
 	kf_aabb region;      /* influence region (world AABB of the box grown by the margin):
 	                        baked at full detail; the triangles given are still the whole
 	                        world (the CPU baker surfelizes what lies outside the region
-	                        coarser with distance, bake_cpu.h), rays that miss them see sky */
+	                        coarser with distance, settings.h), rays that miss them see sky */
 } kp_bake_scene;
 
 typedef struct kp_bake_options {
