@@ -193,6 +193,24 @@ int main(void)
 			free(r1);
 			checked++;
 		}
+		/* -0 and +0 bake the same and key the same */
+		{
+			kp_volume *vol = &w.volumes[v];
+			double m0 = vol->bake.margin, t13 = vol->def.transform.m[13];
+			kp_hash a, b;
+			char *ra, *rb;
+			vol->bake.margin = 0.0;
+			vol->def.transform.m[13] = 0.0;
+			key_and_record(&p, "cpu", &a, &ra);
+			vol->bake.margin = -0.0;
+			vol->def.transform.m[13] = -0.0;
+			key_and_record(&p, "cpu", &b, &rb);
+			CHECKF(memcmp(a.b, b.b, 32) == 0 && strcmp(ra, rb) == 0, "%s: -0 keys apart from +0", vol->name);
+			free(ra);
+			free(rb);
+			vol->bake.margin = m0;
+			vol->def.transform.m[13] = t13;
+		}
 		/* final_gather_rays follows rays while it is left at its default */
 		if (w.volumes[v].bake.final_gather_rays == 0) {
 			uint32_t n2 = fields_of(&w, v, f);

@@ -78,6 +78,16 @@ int main(void)
 	CHECK_NEAR(KF_SH_Y1, 0.488603, 5e-7);
 	CHECK_NEAR(KF_SH_Y0 * KF_SH_Y0 * 4 * M_PI, 1.0, 1e-15);
 
+	/* kf_sh_eval: the field in a direction, against the basis written out here */
+	for (int t = 0; t < 8; t++) {
+		double sh[4] = {urand() * 2 - 1, urand() * 2 - 1, urand() * 2 - 1, urand() * 2 - 1};
+		double w[3] = {urand() * 2 - 1, urand() * 2 - 1, urand() * 2 - 1};
+		double l = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+		for (int k = 0; k < 3; k++)
+			w[k] /= l;
+		CHECK_NEAR(kf_sh_eval(sh, w[0], w[1], w[2]), field(sh, w), 1e-12);
+	}
+
 	/* basis is what bake.h says, coefficient order 0, y, z, x */
 	double b[4];
 	kf_sh_basis(0.6, 0.0, 0.8, b);

@@ -26,6 +26,12 @@ static void put(field_out *o, const char *name, const char *fmt, ...)
 	va_end(ap);
 }
 
+/* -0 and +0 bake the same: one text for both */
+static double unsigned_zero(double v)
+{
+	return v == 0 ? 0 : v;
+}
+
 uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
 	const kp_bake_options *bo, kp_key_field *out)
 {
@@ -38,14 +44,16 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	put(&o, "name", "%s", v->name);
 	const double *m = v->def.transform.m;
 	put(&o, "transform", "%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g",
-		m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10], m[12], m[13], m[14]);
+		unsigned_zero(m[0]), unsigned_zero(m[1]), unsigned_zero(m[2]), unsigned_zero(m[4]),
+		unsigned_zero(m[5]), unsigned_zero(m[6]), unsigned_zero(m[8]), unsigned_zero(m[9]),
+		unsigned_zero(m[10]), unsigned_zero(m[12]), unsigned_zero(m[13]), unsigned_zero(m[14]));
 	put(&o, "priority", "%d", v->def.priority);
-	put(&o, "voxel_size", "%.17g", v->def.voxel_size);
+	put(&o, "voxel_size", "%.17g", unsigned_zero(v->def.voxel_size));
 	put(&o, "memory_budget", "%llu", (unsigned long long)v->def.memory_budget);
 	put(&o, "variable_resolution", "%d", v->def.variable_resolution);
 	if (v->def.variable_resolution) { /* what only variable resolution reads */
 		put(&o, "varres_layout", "%s", KP_VARRES_LAYOUT_VERSION);
-		put(&o, "indirection_cell", "%.17g", v->def.indirection_cell);
+		put(&o, "indirection_cell", "%.17g", unsigned_zero(v->def.indirection_cell));
 		put(&o, "max_block", "%u", v->def.max_block);
 	}
 	put(&o, "compression", "%d", v->def.compression);
@@ -54,8 +62,8 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	/* the count the baker uses (bake.h: 0 = KP_RESOLVE_RAYS_MUL x rays) */
 	put(&o, "final_gather_rays", "%llu", (unsigned long long)(bo->resolve_rays ? bo->resolve_rays :
 		(uint64_t)bo->rays * KP_RESOLVE_RAYS_MUL));
-	put(&o, "surfel_spacing", "%.17g", bo->surfel_spacing);
-	put(&o, "margin", "%.17g", v->bake.margin); /* gather's, not the baker's */
+	put(&o, "surfel_spacing", "%.17g", unsigned_zero(bo->surfel_spacing));
+	put(&o, "margin", "%.17g", unsigned_zero(v->bake.margin)); /* gather's, not the baker's */
 	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
 	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
 	/* exclude_categories reach the key through the light set; the sky does not at all */

@@ -41,15 +41,6 @@ void kp_hasher_u64(kp_hasher *h, const char *tag, uint64_t v)
 	kp_hasher_field(h, tag, b, 8);
 }
 
-void kp_hasher_f64(kp_hasher *h, const char *tag, double v)
-{
-	if (v == 0)
-		v = 0; /* -0 and +0 bake the same */
-	uint64_t u;
-	memcpy(&u, &v, 8);
-	kp_hasher_u64(h, tag, u);
-}
-
 void kp_hasher_str(kp_hasher *h, const char *tag, const char *s)
 {
 	if (!s) {

@@ -22,7 +22,6 @@ void kp_hasher_update(kp_hasher *h, const void *data, size_t len);
  * together ("ab"+"c" differs from "a"+"bc"). */
 void kp_hasher_field(kp_hasher *h, const char *tag, const void *data, size_t len);
 void kp_hasher_u64(kp_hasher *h, const char *tag, uint64_t v);
-void kp_hasher_f64(kp_hasher *h, const char *tag, double v);
 void kp_hasher_str(kp_hasher *h, const char *tag, const char *s); /* NULL hashes as absent */
 void kp_hasher_hash(kp_hasher *h, const char *tag, const kp_hash *v);
 kp_hash kp_hasher_final(kp_hasher *h);
