@@ -221,6 +221,16 @@ int main(void)
 		free(r0);
 	}
 	CHECK(varres_seen > 0 && uniform_seen > 0);
+	/* a damaged record from OUT/.kiln/entries: bytes >= 0x80, a lone kind letter, an unknown
+	 * kind, a kind without a space: left out, not read past (ASan), the real change reported */
+	{
+		const char *old_rec = "S rays 512\n\xff\xfe\x80 junk\nS\nQ what\nSx\nI\nL \n\n";
+		const char *new_rec = "S rays 513\n";
+		char *why = kp_explain_diff(old_rec, new_rec);
+		REQUIRE(why != NULL);
+		CHECKF(strcmp(why, "  setting rays: 512 -> 513\n") == 0, "damaged record explained as:\n%s", why);
+		free(why);
+	}
 	/* kiln bake --rays: the plan's override is in every key and its record */
 	{
 		kp_plan a, b;

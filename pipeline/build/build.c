@@ -36,16 +36,31 @@ enum { NOUT = KP_OUTPUT_FILES };
 
 static const char *backend_name(const kp_build_options *opt) { return opt->vulkan ? "vulkan" : "cpu"; }
 
+/* path made absolute and free of symlinks (realpath), or as given when it cannot be (a wad
+ * that does not exist fails later, with the path as typed); malloc'd, NULL out of memory */
+static char *resolved(const char *path)
+{
+	char *r = path ? realpath(path, NULL) : NULL;
+	return r ? r : path ? strdup(path) : NULL;
+}
+
 kp_hash kp_build_args_hash(const kp_build_options *opt)
 {
+	/* the paths as they resolve, not as typed: the same "world.wad.json" from two
+	 * directories is two worlds */
 	kp_hasher h;
 	kp_hasher_init(&h);
 	kp_hasher_str(&h, "kiln", KILN_VERSION);
 	kp_hasher_str(&h, "backend", backend_name(opt));
 	kp_hasher_u64(&h, "wads", opt->wad_count);
-	for (uint32_t i = 0; i < opt->wad_count; i++)
-		kp_hasher_str(&h, "wad", opt->wads[i]);
-	kp_hasher_str(&h, "root", opt->root);
+	for (uint32_t i = 0; i < opt->wad_count; i++) {
+		char *r = resolved(opt->wads[i]);
+		kp_hasher_str(&h, "wad", r ? r : opt->wads[i]);
+		free(r);
+	}
+	char *root = resolved(opt->root);
+	kp_hasher_str(&h, "root", root);
+	free(root);
 	kp_hasher_u64(&h, "outside", opt->allow_outside_root);
 	return kp_hasher_final(&h);
 }
@@ -475,7 +490,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	nl.wad_count = opt->wad_count;
 	nl.wads = malloc((opt->wad_count + 1) * sizeof *nl.wads);
 	for (uint32_t i = 0; i < opt->wad_count; i++)
-		nl.wads[i] = strdup(opt->wads[i]);
+		nl.wads[i] = resolved(opt->wads[i]); /* so a build with none named finds them anywhere */
 	kp_strmap seen = {0};
 	for (uint32_t f = 0; f < w->file_count; f++) {
 		add_input(&nl, &sc, &seen, w->files[f].abs);
@@ -587,7 +602,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			}
 			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
 				diff = strdup("  (no record of the previous inputs)\n");
-			else if (strcmp(t->reason, "key changed") == 0 || !lt)
+			else if ((strcmp(t->reason, "key changed") == 0 || !lt) && t->record)
 				diff = kp_explain_diff(oldrec, t->record);
 			free(oldrec);
 		}
@@ -713,9 +728,10 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, t->key_hex);
 		if (file_exists(ep))
 			continue;
-		if (!t->record) {
+		if (!t->record)
 			t->record = kp_plan_record(c.plan, t->vol);
-		}
+		if (rc == 0 && !t->record)
+			rc = kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its input record", t->id);
 		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;

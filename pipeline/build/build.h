@@ -82,7 +82,8 @@ typedef struct kp_build_result {
 	bool cancelled;
 } kp_build_result;
 
-/* The hash of what of the command line reaches outputs (wads, root, backend). */
+/* The hash of what of the command line reaches outputs (wads and root as they resolve, so
+ * the same relative path from another directory is another world; backend). */
 kp_hash kp_build_args_hash(const kp_build_options *opt);
 
 /* The no-op check, without loading the world: true when the log's command line matches and
@@ -90,8 +91,9 @@ kp_hash kp_build_args_hash(const kp_build_options *opt);
  * but not edited. */
 bool kp_build_is_noop(const kp_build_options *opt);
 
-/* The wad arguments of the last build in out_dir (malloc'd array of malloc'd strings; count
- * in *n), for `kiln build` with none named; NULL when there is no log. */
+/* The wads of the last build in out_dir, resolved to absolute paths when it ran (malloc'd
+ * array of malloc'd strings; count in *n), for `kiln build` with none named; NULL when there
+ * is no log. */
 char **kp_build_last_wads(const char *out_dir, uint32_t *n);
 
 /* Builds every volume of w that is not up to date (opt->dry_run: only reports the plan).

@@ -1,29 +1,48 @@
 /* explain.c - input records and their diff. */
 #include "pipeline/build/explain.h"
 
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "pipeline/build/key.h"
 
-typedef struct sbuf { char *s; size_t len, cap; } sbuf;
+/* A growing string; out of memory sets oom, drops the text and ignores later writes (the
+ * caller then returns NULL). */
+typedef struct sbuf { char *s; size_t len, cap; bool oom; } sbuf;
 
 static void sb_printf(sbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static void sb_printf(sbuf *b, const char *fmt, ...)
 {
 	va_list ap;
-	for (;;) {
+	while (!b->oom) {
 		va_start(ap, fmt);
 		int n = vsnprintf(b->s ? b->s + b->len : NULL, b->s ? b->cap - b->len : 0, fmt, ap);
 		va_end(ap);
+		if (n < 0)
+			return;
 		if (b->s && (size_t)n < b->cap - b->len) {
 			b->len += (size_t)n;
 			return;
 		}
-		b->cap = (b->cap + (size_t)n + 1) * 2;
-		b->s = realloc(b->s, b->cap);
+		size_t cap = (b->cap + (size_t)n + 1) * 2;
+		char *ns = realloc(b->s, cap);
+		if (!ns) {
+			free(b->s);
+			b->s = NULL;
+			b->oom = true;
+			return;
+		}
+		b->s = ns;
+		b->cap = cap;
 	}
+}
+
+/* The text, or NULL (and nothing to free) after out of memory. */
+static char *sb_done(sbuf *b)
+{
+	return b->oom ? NULL : b->s;
 }
 
 static int cmp_str(const void *a, const void *b)
@@ -86,6 +105,11 @@ char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, cons
 	for (size_t i = 0; i < lines.len; i++)
 		cnt += lines.s[i] == '\n';
 	char **arr = malloc((cnt + 1) * sizeof *arr);
+	if (!arr || lines.oom) {
+		free(arr);
+		free(lines.s);
+		return NULL;
+	}
 	size_t k = 0;
 	for (char *p = lines.s, *nl; p && (nl = strchr(p, '\n')) != NULL; p = nl + 1) {
 		*nl = 0;
@@ -98,24 +122,34 @@ char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, cons
 		sb_printf(&out, "%s\n", arr[i]);
 	free(arr);
 	free(lines.s);
-	return out.s;
+	return sb_done(&out);
 }
 
-/* Splits text into its lines (modifies text), sorted. */
+/* A line of the record format (explain.h): a known kind, a space, something after it. A
+ * record read back from OUT/.kiln/entries is not trusted: other lines are left out. */
+static bool record_line(const char *l)
+{
+	return (l[0] == 'S' || l[0] == 'I' || l[0] == 'L' || l[0] == 'D') && l[1] == ' ' && l[2] &&
+		l[2] != ' ';
+}
+
+/* Splits text into its record lines (modifies text), sorted; *out NULL when out of memory. */
 static size_t split_sorted(char *text, char ***out)
 {
 	size_t cnt = 0;
 	for (char *p = text; *p; p++)
 		cnt += *p == '\n';
 	char **arr = malloc((cnt + 1) * sizeof *arr);
+	*out = arr;
+	if (!arr)
+		return 0;
 	size_t k = 0;
 	for (char *p = text, *nl; (nl = strchr(p, '\n')) != NULL; p = nl + 1) {
 		*nl = 0;
-		if (*p)
+		if (record_line(p))
 			arr[k++] = p;
 	}
 	qsort(arr, k, sizeof *arr, cmp_str);
-	*out = arr;
 	return k;
 }
 
@@ -156,13 +190,21 @@ char *kp_explain_diff(const char *old_rec, const char *new_rec)
 	sb_printf(&out, "%s", "");
 	if (!old_rec) {
 		sb_printf(&out, "  no previous build of this volume\n");
-		return out.s;
+		return sb_done(&out);
 	}
 	char *a = strdup(old_rec), *b = strdup(new_rec);
-	char **la, **lb;
-	size_t na = split_sorted(a, &la), nb = split_sorted(b, &lb);
+	char **la = NULL, **lb = NULL;
+	size_t na = a ? split_sorted(a, &la) : 0, nb = b ? split_sorted(b, &lb) : 0;
 	/* lines only in one side, by a merge of the sorted sets */
-	change *ch = calloc(na + nb + 1, sizeof *ch);
+	change *ch = la && lb ? calloc(na + nb + 1, sizeof *ch) : NULL;
+	if (!ch) {
+		free(la);
+		free(lb);
+		free(a);
+		free(b);
+		free(out.s);
+		return NULL;
+	}
 	size_t nc = 0, i = 0, j = 0;
 	while (i < na || j < nb) {
 		int c = i == na ? 1 : j == nb ? -1 : strcmp(la[i], lb[j]);
@@ -221,5 +263,5 @@ char *kp_explain_diff(const char *old_rec, const char *new_rec)
 	free(lb);
 	free(a);
 	free(b);
-	return out.s;
+	return sb_done(&out);
 }

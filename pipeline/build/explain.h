@@ -20,12 +20,14 @@
 
 /* The record of volume vi baked by backend ("cpu", "vulkan") with options bo (dep_ids/
  * dep_keys: its higher-priority volumes). The S lines are kp_volume_key_fields
- * (pipeline/build/key.h). malloc'd text. */
+ * (pipeline/build/key.h). malloc'd text; NULL when out of memory. */
 char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
 	const kp_bake_options *bo, const char *const *dep_ids, const kp_hash *dep_keys, uint32_t dep_count);
 
 /* What changed from old to new, one "  <what>\n" line each, grouped by object; old NULL
- * gives a line saying there is no previous record. malloc'd text ("" when equal). */
+ * gives a line saying there is no previous record. Lines not of the record format above are
+ * ignored (old comes back from disk: a damaged record must not be read past its lines).
+ * malloc'd text ("" when equal); NULL when out of memory. */
 char *kp_explain_diff(const char *old_rec, const char *new_rec);
 
 #endif
