@@ -196,14 +196,17 @@ static int read_path(ctx *c, const kf_json *v, const char *name, int exts, char 
 }
 
 /* Names become directory and file names of the outputs, so they are one portable path
- * component: [A-Za-z0-9_.-]+, and not "." or "..". */
-static int read_name(ctx *c, const kf_json *v, char **out)
+ * component: [A-Za-z0-9_.-]+, and not "." or "..". What is wrong with s (len bytes) into
+ * why, or false when nothing is. */
+static bool name_problem(const char *s, size_t len, char *why, size_t n)
 {
-	if (read_string(c, v, "name", out))
-		return -1;
 	char sb[80];
-	for (size_t i = 0; i < v->string_len; i++) {
-		unsigned char ch = (unsigned char)v->string[i];
+	if (len == 0) {
+		snprintf(why, n, "a name is empty (names become directory names: use [A-Za-z0-9_.-])");
+		return true;
+	}
+	for (size_t i = 0; i < len; i++) {
+		unsigned char ch = (unsigned char)s[i];
 		if ((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') ||
 			ch == '_' || ch == '.' || ch == '-')
 			continue;
@@ -212,13 +215,32 @@ static int read_name(ctx *c, const kf_json *v, char **out)
 			snprintf(cb, sizeof cb, "'%c'", ch);
 		else
 			snprintf(cb, sizeof cb, "0x%02x", ch);
-		return FAIL_AT(c, v, KF_ERR_SCHEMA,
-			"invalid character %s at index %zu in name '%s' (names become directory names: "
-			"use only [A-Za-z0-9_.-])", cb, i, show(v->string, sb));
+		snprintf(why, n, "invalid character %s at index %zu in name '%s' (names become directory "
+			"names: use only [A-Za-z0-9_.-])", cb, i, show(s, sb));
+		return true;
 	}
-	if (!strcmp(v->string, ".") || !strcmp(v->string, ".."))
-		return FAIL_AT(c, v, KF_ERR_SCHEMA, "name '%s' is not allowed (it is a directory name)",
-			v->string);
+	if (!strcmp(s, ".") || !strcmp(s, "..")) {
+		snprintf(why, n, "name '%s' is not allowed (it is a directory name)", s);
+		return true;
+	}
+	return false;
+}
+
+int kf_name_check(const char *what, const char *name, kf_error *err)
+{
+	char why[512];
+	if (name_problem(name, strlen(name), why, sizeof why))
+		return kf_fail(err, KF_ERR_SCHEMA, "%s: %s", what, why);
+	return 0;
+}
+
+static int read_name(ctx *c, const kf_json *v, char **out)
+{
+	if (read_string(c, v, "name", out))
+		return -1;
+	char why[512];
+	if (name_problem(v->string, v->string_len, why, sizeof why))
+		return FAIL_AT(c, v, KF_ERR_SCHEMA, "%s", why);
 	return 0;
 }
 

@@ -114,6 +114,10 @@ int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifes
 int kf_gi_volume_parse_extras(const char *what, const char *json, kf_gi_volume *out,
 	kf_error *err);
 
+/* The rule for every name that becomes a path component of the outputs (wads, volumes,
+ * refnodes): [A-Za-z0-9_.-]+, not "." or "..". 0, or -1 with err: "<what>: <why>". */
+int kf_name_check(const char *what, const char *name, kf_error *err);
+
 void kf_gi_volume_free(kf_gi_volume *v);
 void kf_manifest_free(kf_manifest *m);
 

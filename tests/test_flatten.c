@@ -259,6 +259,14 @@ static void test_rejects(void)
 		"{\"name\": \"d\", \"layers\": [\"vol_dup.gltf\"],\n"
 		" \"refnodes\": [{\"name\": \"r\", \"ref\": \"vol_prefab.wad.json\"}]}\n");
 	expect_fail(d, "vol_dup.wad.json", KF_ERR_DUPLICATE, "GI volume 'r/v' is already defined in wad 'd'", NULL);
+	/* a GI volume in glTF extras without a name takes its node's: the name rule applies */
+	fx_gltf(d, "vol_dots.gltf", "[{\"name\": \"..\", \"extras\": {\"kiln\": {\"gi_volume\": {\"priority\": 1}}}}]", "[0]");
+	fx_write(d, "vol_dots.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_dots.gltf\"]}\n");
+	expect_fail(d, "vol_dots.wad.json", KF_ERR_SCHEMA, "the GI volume takes its node's name: vol_dots.gltf: node '..'",
+		"name '..' is not allowed");
+	fx_gltf(d, "vol_esc.gltf", "[{\"name\": \"../../escape\", \"extras\": {\"kiln\": {\"gi_volume\": {\"priority\": 1}}}}]", "[0]");
+	fx_write(d, "vol_esc.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_esc.gltf\"]}\n");
+	expect_fail(d, "vol_esc.wad.json", KF_ERR_SCHEMA, "node '../../escape'", "invalid character '/' at index 2");
 	/* a refnode to a file of unknown kind */
 	fx_write(d, "notes.txt", "hello\n");
 	fx_write(d, "bad_kind.wad.json", "{\"name\": \"a\", \"layers\": [], \"refnodes\": [{\"name\": \"n\", \"ref\": \"notes.txt\"}]}\n");

@@ -393,6 +393,7 @@ static kf_flags flags_of_kiln(const kf_node_kiln *k)
 
 typedef struct onode {
 	const char *path;
+	const char *name;   /* the node's own name (its path's last part, unless the name has a '/') */
 	int32_t parent;
 	kf_mat4 local;
 	uint32_t mesh_file; int32_t mesh;
@@ -444,6 +445,7 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				memset(o, 0, sizeof *o);
 				oi = on_count - 1;
 				o->path = n->path;
+				o->name = n->name;
 				o->local = n->local;
 				o->mesh = o->light = -1;
 				o->flags = flags_of_kiln(&n->kiln);
@@ -545,11 +547,19 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 					"(zero scale or not finite)", what);
 				break;
 			}
+			const char *vname = v->name ? v->name : o->name;
+			if (!v->name && kf_name_check(what, vname, c->err) != 0) {
+				/* the node's name becomes the volume's, and so a file name */
+				kf_error_prefix(c->err, "the GI volume takes its node's name");
+				kf_gi_volume_free(v);
+				free(v);
+				rc = -1;
+				break;
+			}
 			item *it = item_push(c, t, IT_VOLUME, o->vol_file);
 			it->local = tw[i];
 			it->vol = v;
-			const char *base = strrchr(o->path, '/');
-			it->name = strdup(v->name ? v->name : base ? base + 1 : o->path);
+			it->name = strdup(vname);
 			it->what = strdup(what);
 		}
 	}
