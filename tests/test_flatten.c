@@ -267,6 +267,16 @@ static void test_rejects(void)
 	fx_gltf(d, "vol_esc.gltf", "[{\"name\": \"../../escape\", \"extras\": {\"kiln\": {\"gi_volume\": {\"priority\": 1}}}}]", "[0]");
 	fx_write(d, "vol_esc.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_esc.gltf\"]}\n");
 	expect_fail(d, "vol_esc.wad.json", KF_ERR_SCHEMA, "node '../../escape'", "invalid character '/' at index 2");
+	/* wads stacked 300 deep: a limit error at the 257th, not a stack overflow */
+	for (int i = 0; i < 300; i++) {
+		char nm[64];
+		snprintf(nm, sizeof nm, "deep/w%03d.wad.json", i);
+		if (i < 299)
+			fx_write(d, nm, "{\"name\": \"w%03d\", \"layers\": [], \"wads\": [\"w%03d.wad.json\"]}\n", i, i + 1);
+		else
+			fx_write(d, nm, "{\"name\": \"w%03d\", \"layers\": []}\n", i);
+	}
+	expect_fail(d, "deep/w000.wad.json", KF_ERR_LIMIT, "deep/w255.wad.json:1:", "wads stacked deeper than 256 levels");
 	/* a refnode to a file of unknown kind */
 	fx_write(d, "notes.txt", "hello\n");
 	fx_write(d, "bad_kind.wad.json", "{\"name\": \"a\", \"layers\": [], \"refnodes\": [{\"name\": \"n\", \"ref\": \"notes.txt\"}]}\n");

@@ -921,10 +921,15 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		if (resolve_ref(c, fi, pr->path, pr->loc, "stacked wad", m->allow_outside_root, &sub) != 0)
 			return -1;
 		edge_add(c, fi, sub, KP_EDGE_STACKED);
-		for (int32_t p = (int32_t)wi; p >= 0; p = w->wads[p].parent)
+		uint32_t depth = 0;
+		for (int32_t p = (int32_t)wi; p >= 0; p = w->wads[p].parent, depth++)
 			if (w->wads[p].file == sub)
 				return kf_fail_at(c->err, KF_ERR_CYCLE, pr->loc.path, pr->loc.line, pr->loc.col,
 					"stacked wad cycle: '%s' contains itself", w->files[sub].path);
+		/* load_wad recurses once a level: bounded like refnode nesting */
+		if (depth >= KP_MAX_WAD_DEPTH)
+			return kf_fail_at(c->err, KF_ERR_LIMIT, pr->loc.path, pr->loc.line, pr->loc.col,
+				"wads stacked deeper than %u levels (at '%s')", KP_MAX_WAD_DEPTH, w->files[sub].path);
 		if (load_wad(c, sub, (int32_t)wi, pr->loc) != 0)
 			return -1;
 		m = w->files[fi].manifest;

@@ -118,6 +118,9 @@ typedef struct kp_world_options {
 	                            says allow_outside_root) */
 } kp_world_options;
 
+/* How deep wads may stack inside each other (refnodes nest at most 256 levels too). */
+#define KP_MAX_WAD_DEPTH 256u
+
 /* The marker file whose directory is the project root. */
 #define KP_PROJECT_MARKER "kiln.project"
 
