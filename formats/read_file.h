@@ -18,6 +18,12 @@ extern "C" {
  * then NULL. */
 int kf_read_file(const char *path, void **data, size_t *size, kf_error *err);
 
+/* The same for files kiln wrote itself (the cache, OUT/.kiln), which something else may have
+ * replaced: path must be a regular file, not reached through a symbolic link (O_NOFOLLOW),
+ * opened without blocking (a FIFO cannot hang the build), of at most max bytes; else
+ * KF_ERR_CORRUPT ("is a symbolic link", "not a regular file") or KF_ERR_LIMIT. */
+int kf_read_file_limited(const char *path, size_t max, void **data, size_t *size, kf_error *err);
+
 #ifdef __cplusplus
 }
 #endif

@@ -65,6 +65,14 @@ static void set_mtime(const char *path, time_t t)
 
 /* ---- cache ---- */
 
+static bool refuse_kvol(void *user, const char *name, const void *data, size_t size)
+{
+	(void)user;
+	(void)data;
+	(void)size;
+	return strcmp(name, "kvol") != 0;
+}
+
 static void test_cache(void)
 {
 	const char *d = fx_tmpdir();
@@ -98,23 +106,73 @@ static void test_cache(void)
 	CHECKF(strstr(rec, want) != NULL, "record lacks \"%s\":\n%s", want, (char *)rec);
 	snprintf(want, sizeof want, "%s %zu sh0.ktx2\n", hb, sizeof bb - 1);
 	CHECKF(strstr(rec, want) != NULL, "record lacks \"%s\":\n%s", want, (char *)rec);
-	CHECK(strncmp(rec, "kiln-ac 1\n", 10) == 0);
+	snprintf(want, sizeof want, "kiln-ac 2 %s\n", khex); /* the record names its own key */
+	CHECK(strncmp(rec, want, strlen(want)) == 0);
 	free(rec);
 	snprintf(path, sizeof path, "%s/cas/%s", dir, ha);
 	CHECK(same_file(path, ba, sizeof ba));
 
 	/* a hit writes the bytes; a miss writes nothing */
-	CHECK(kp_cache_get(&c, &k, names, out, 2, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, ba, sizeof ba) && same_file(ob, bb, sizeof bb - 1));
 	unlink(oa);
 	unlink(ob);
 	kp_hash other = key_of("volume key 2");
-	CHECK(kp_cache_get(&c, &other, names, out, 2, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &other, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
 	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
 	/* a name the record does not hold is a miss too */
 	const char *names3[3] = {"kvol", "sh0.ktx2", "sh1.ktx2"}, *out3[3] = {oa, ob, a};
-	CHECK(kp_cache_get(&c, &k, names3, out3, 3, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &k, names3, out3, 3, NULL, NULL, &err) == KP_CACHE_MISS);
 	CHECK(access(oa, F_OK) != 0);
+
+	/* a record moved under another key's name is not that key's: refused and removed */
+	{
+		kp_hash k2 = key_of("volume key 2");
+		char k2hex[65], p1[600], p2[600];
+		kp_hash_hex(&k2, k2hex);
+		snprintf(p1, sizeof p1, "%s/ac/%s", dir, khex);
+		snprintf(p2, sizeof p2, "%s/ac/%s", dir, k2hex);
+		void *r1;
+		size_t n1;
+		REQUIRE(kf_read_file(p1, &r1, &n1, &err) == 0);
+		write_bytes(p2, r1, n1);
+		free(r1);
+		CHECK(kp_cache_get(&c, &k2, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
+		CHECK(access(oa, F_OK) != 0 && access(p2, F_OK) != 0);
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT); /* the right one stays */
+		unlink(oa);
+		unlink(ob);
+	}
+	/* the caller's check of the content (the build's: the .kvol's own key) can refuse it */
+	CHECK(kp_cache_get(&c, &k, names, out, 2, refuse_kvol, NULL, &err) == KP_CACHE_CORRUPT);
+	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
+	CHECK(kp_cache_put(&c, &k, names, in, 2, &err) == 0);
+	/* a record that is a FIFO or a symlink, a blob that is a symlink to /dev/zero: refused at
+	 * once, nothing read without bound, nothing written */
+	{
+		kp_hash kf = key_of("fifo key");
+		char kfhex[65], pf[600];
+		kp_hash_hex(&kf, kfhex);
+		snprintf(pf, sizeof pf, "%s/ac/%s", dir, kfhex);
+		REQUIRE(mkfifo(pf, 0644) == 0);
+		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+		unlink(pf);
+		char target[600];
+		snprintf(target, sizeof target, "%s/ac/%s", dir, khex);
+		REQUIRE(symlink(target, pf) == 0);
+		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+		unlink(pf);
+		snprintf(path, sizeof path, "%s/cas/%s", dir, ha);
+		unlink(path);
+		REQUIRE(symlink("/dev/zero", path) == 0);
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
+		CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
+		unlink(path);
+		CHECK(kp_cache_put(&c, &k, names, in, 2, &err) == 0);
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT);
+		unlink(oa);
+		unlink(ob);
+	}
 
 	/* a blob that no longer matches its name: corrupt, nothing written, the record gone */
 	snprintf(path, sizeof path, "%s/cas/%s", dir, hb);
@@ -123,9 +181,9 @@ static void test_cache(void)
 	memcpy(bad, bb, sizeof bb);
 	bad[0] ^= 1;
 	write_bytes(path, bad, sizeof bb - 1);
-	CHECK(kp_cache_get(&c, &k, names, out, 2, &err) == KP_CACHE_CORRUPT);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
 	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
-	CHECK(kp_cache_get(&c, &k, names, out, 2, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
 
 	/* least recently used first: three entries of one 1000-byte blob each, made at t = 1000,
 	 * 2000, 3000; a hit on the oldest makes it the newest; a budget of two blobs and their
@@ -151,17 +209,17 @@ static void test_cache(void)
 		set_mtime(path, 1000 * (i + 1));
 	}
 	const char *nm[1] = {"kvol"}, *op[1] = {oa};
-	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, &err) == KP_CACHE_HIT); /* now the newest */
+	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT); /* now the newest */
 	unlink(oa);
 	kp_cache_gc_stats gs;
 	CHECK(kp_cache_gc(&c, 2 * 1000 + 2 * 200, &gs, &err) == 0);
 	CHECKF(gs.bytes_after <= 2400 && gs.bytes_after < gs.bytes_before && gs.files_removed >= 1,
 		"gc: %llu -> %llu bytes, %llu files", (unsigned long long)gs.bytes_before,
 		(unsigned long long)gs.bytes_after, (unsigned long long)gs.files_removed);
-	CHECK(kp_cache_get(&c, &keys[1], nm, op, 1, &err) == KP_CACHE_MISS);  /* used longest ago */
-	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &keys[1], nm, op, 1, NULL, NULL, &err) == KP_CACHE_MISS);  /* used longest ago */
+	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, blob[0], sizeof blob[0]));
-	CHECK(kp_cache_get(&c, &keys[2], nm, op, 1, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &keys[2], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, blob[2], sizeof blob[2]));
 	kp_cache_close(&c);
 }

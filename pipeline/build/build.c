@@ -14,6 +14,7 @@
 
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
+#include "formats/volume.h"
 #include "pipeline/bake/bake.h"
 #include "pipeline/bake/bake_threads.h"
 #include "pipeline/volume/blend.h"
@@ -242,6 +243,22 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	return rc;
 }
 
+/* The cache's check of an entry (kp_cache_verify_fn): its .kvol holds the key it is served
+ * for (the record names its key too; this catches a blob swapped under a right record). */
+static bool kvol_is_of(void *user, const char *name, const void *data, size_t size)
+{
+	if (strcmp(name, "kvol") != 0)
+		return true;
+	const kp_hash *key = user;
+	kf_volume vol;
+	kf_error err = {0};
+	if (kf_volume_parse(data, size, "cached .kvol", &vol, &err) != 0)
+		return false;
+	bool same = memcmp(vol.bake_key, key->b, 32) == 0;
+	kf_volume_free(&vol);
+	return same;
+}
+
 /* Runs one target: the cache first, else a bake. Called without the mutex. */
 static void run_target(ctx *c, target *t)
 {
@@ -258,7 +275,7 @@ static void run_target(ctx *c, target *t)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_for(paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
-		kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, &err);
+		kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, kvol_is_of, &t->key, &err);
 	if (hit == KP_CACHE_HIT) {
 		pthread_mutex_lock(&c->mu);
 		t->seconds = kp_now_seconds() - t0;
@@ -598,7 +615,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, hex);
 				size_t sz;
 				void *rec;
-				oldrec = kf_read_file(ep, &rec, &sz, NULL) == 0 ? rec : NULL;
+				oldrec = kf_read_file_limited(ep, (size_t)64 << 20, &rec, &sz, NULL) == 0 ? rec : NULL;
 			}
 			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
 				diff = strdup("  (no record of the previous inputs)\n");

@@ -83,7 +83,7 @@ bool kp_buildlog_load(const char *file, kp_buildlog *log)
 	memset(log, 0, sizeof *log);
 	size_t size;
 	void *data;
-	if (kf_read_file(file, &data, &size, NULL))
+	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, NULL)) /* kiln's own file */
 		return false;
 	char *text = data;
 	char header[256];

@@ -47,12 +47,15 @@ void kp_cache_close(kp_cache *c)
 
 typedef struct ac_entry { kp_hash sha; uint64_t size; char name[64]; } ac_entry;
 
-/* Parses an action record; returns the entry count or -1 when malformed. */
-static int parse_ac(char *text, ac_entry *out, int cap)
+/* Parses the action record of key; returns the entry count, or -1 when malformed or when it
+ * names another key (a record moved or copied to another name is not this key's). */
+static int parse_ac(char *text, const char *key_hex, ac_entry *out, int cap)
 {
 	char *save = NULL;
 	char *line = strtok_r(text, "\n", &save);
-	if (!line || strcmp(line, "kiln-ac 1") != 0)
+	char want[128];
+	snprintf(want, sizeof want, "kiln-ac 2 %s", key_hex);
+	if (!line || strcmp(line, want) != 0)
 		return -1;
 	int n = 0;
 	while ((line = strtok_r(NULL, "\n", &save)) != NULL) {
@@ -73,7 +76,7 @@ static void touch(const char *path)
 }
 
 int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kf_error *err)
+	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kf_error *err)
 {
 	char hex[65], acp[4096];
 	kp_hash_hex(key, hex);
@@ -81,10 +84,10 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 	size_t len;
 	void *text;
 	kf_error rerr = {0};
-	if (kf_read_file(acp, &text, &len, &rerr))
+	if (kf_read_file_limited(acp, 1 << 16, &text, &len, &rerr))
 		return rerr.id == KF_ERR_NOMEM ? kf_fail(err, KF_ERR_NOMEM, "%s", rerr.msg) : KP_CACHE_MISS;
 	ac_entry ents[32];
-	int m = parse_ac(text, ents, 32);
+	int m = parse_ac(text, hex, ents, 32);
 	free(text);
 	if (m < 0) {
 		unlink(acp);
@@ -111,14 +114,23 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 		char bh[65], bp[4096];
 		kp_hash_hex(&ents[k].sha, bh);
 		snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);
-		if (kf_read_file(bp, &blobs[i], &sizes[i], NULL)) {
-			res = KP_CACHE_MISS; /* evicted */
+		/* a regular file, read no further than the size the record states */
+		kf_error berr = {0};
+		if (kf_read_file_limited(bp, ents[k].size, &blobs[i], &sizes[i], &berr)) {
+			if (berr.id == KF_ERR_LIMIT || berr.id == KF_ERR_CORRUPT) {
+				unlink(bp);
+				res = KP_CACHE_CORRUPT;
+			} else {
+				res = KP_CACHE_MISS; /* evicted */
+			}
 			break;
 		}
 		kp_hash got = kp_hash_bytes(blobs[i], sizes[i]);
 		if (sizes[i] != ents[k].size || !kp_hash_eq(&got, &ents[k].sha)) {
-			unlink(bp);
+			unlink(bp); /* the blob is bad */
 			res = KP_CACHE_CORRUPT;
+		} else if (verify && !verify(user, names[i], blobs[i], sizes[i])) {
+			res = KP_CACHE_CORRUPT; /* a good blob, the wrong one for this key: the record goes */
 		}
 	}
 	if (res == KP_CACHE_CORRUPT)
@@ -153,7 +165,9 @@ int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names
 {
 	size_t cap = 64 + (size_t)n * 200, len = 0;
 	char *rec = malloc(cap);
-	len += (size_t)snprintf(rec, cap, "kiln-ac 1\n");
+	char khex[65];
+	kp_hash_hex(key, khex);
+	len += (size_t)snprintf(rec, cap, "kiln-ac 2 %s\n", khex);
 	for (uint32_t i = 0; i < n; i++) {
 		size_t size;
 		void *data;

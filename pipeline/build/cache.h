@@ -1,6 +1,7 @@
 /* cache.h - the local content-addressed cache of build outputs, laid out as the Bazel HTTP
  * cache is (so it can later be served by, or mirrored to, nginx WebDAV or bazel-remote):
- *   DIR/ac/<key hex>   action record: "kiln-ac 1" then one line per output file,
+ *   DIR/ac/<key hex>   action record: "kiln-ac 2 <key hex>" (the key it is the record of: a
+ *                      record moved to another key's name is refused) then one line per output file,
  *                      "<sha256 hex> <size> <name>" (name: "kvol", "sh0.ktx2", ...)
  *   DIR/cas/<sha256>   the blob's bytes
  * Every write is atomic (temporary, fsync, rename) and the record is written after its blobs,
@@ -31,11 +32,18 @@ typedef enum kp_cache_result {
 	KP_CACHE_CORRUPT = 2,  /* an entry existed but a blob failed its hash: removed, a miss */
 } kp_cache_result;
 
+/* A check of a blob's content before anything is written (the build's: a .kvol's embedded
+ * key is the key asked for); false makes the entry corrupt. */
+typedef bool (*kp_cache_verify_fn)(void *user, const char *name, const void *data, size_t size);
+
 /* Looks up key; on a hit writes each of the n files names[i] to paths[i] (atomically) and
- * returns KP_CACHE_HIT. A miss or a corrupt entry writes nothing. -1 with err on I/O errors
- * writing the outputs. */
+ * returns KP_CACHE_HIT. Records and blobs are read only when they are regular files (no FIFO
+ * can hang a build, no symlink to a device can feed it), and no further than the record
+ * states. Every blob must match its hash and pass verify (may be NULL) before any output is
+ * written: a miss or a corrupt entry writes nothing. -1 with err on I/O errors writing the
+ * outputs or out of memory. */
 int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kf_error *err);
+	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kf_error *err);
 
 /* Stores the files paths[i] as names[i] under key. */
 int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names,

@@ -8,6 +8,7 @@
 #include <sys/stat.h>
 
 #include "formats/atomic_write.h"
+#include "formats/read_file.h"
 
 int kp_stat_path(const char *path, kp_stat *out)
 {
@@ -26,12 +27,19 @@ static kp_statcache_entry *put(kp_statcache *c, const char *path)
 	if (kp_strmap_get(&c->by_path, path, &i))
 		return &c->e[i];
 	if (c->count == c->cap) {
-		c->cap = c->cap ? c->cap * 2 : 256;
-		c->e = realloc(c->e, (size_t)c->cap * sizeof *c->e);
+		uint32_t cap = c->cap ? c->cap * 2 : 256;
+		kp_statcache_entry *e = realloc(c->e, (size_t)cap * sizeof *c->e);
+		if (!e)
+			return NULL;
+		c->e = e;
+		c->cap = cap;
 	}
+	char *p = strdup(path);
+	if (!p)
+		return NULL;
 	i = c->count++;
 	memset(&c->e[i], 0, sizeof c->e[i]);
-	c->e[i].path = strdup(path);
+	c->e[i].path = p;
 	kp_strmap_put(&c->by_path, path, i);
 	return &c->e[i];
 }
@@ -39,30 +47,30 @@ static kp_statcache_entry *put(kp_statcache *c, const char *path)
 int kp_statcache_load(kp_statcache *c, const char *file)
 {
 	memset(c, 0, sizeof *c);
-	FILE *f = fopen(file, "r");
-	if (!f)
+	/* kiln's own file: a regular one, read whole and bounded (1 GiB, ~10 M files) */
+	void *data;
+	size_t size;
+	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, NULL))
 		return 0;
-	char *line = NULL;
-	size_t cap = 0;
-	ssize_t n;
-	while ((n = getline(&line, &cap, f)) > 0) {
-		if (line[n - 1] == '\n')
-			line[--n] = 0;
-		unsigned long long size, ino;
+	char *save = NULL;
+	for (char *line = strtok_r(data, "\n", &save); line; line = strtok_r(NULL, "\n", &save)) {
+		unsigned long long fsize, ino;
 		long long mt;
 		char hex[65];
 		int off = 0;
-		if (sscanf(line, "%llu %lld %llu %64s %n", &size, &mt, &ino, hex, &off) != 4 || off == 0)
+		if (sscanf(line, "%llu %lld %llu %64s %n", &fsize, &mt, &ino, hex, &off) != 4 || off == 0 ||
+			!line[off])
 			continue;
 		kp_hash h;
 		if (kp_hash_from_hex(hex, &h) != 0)
 			continue;
 		kp_statcache_entry *e = put(c, line + off);
-		e->st = (kp_stat){size, mt, ino};
+		if (!e)
+			break; /* out of memory: a smaller cache only costs re-hashing */
+		e->st = (kp_stat){fsize, mt, ino};
 		e->hash = h;
 	}
-	free(line);
-	fclose(f);
+	free(data);
 	return 0;
 }
 
@@ -87,9 +95,11 @@ int kp_statcache_hash(kp_statcache *c, const char *path, kp_hash *out, kp_stat *
 	if (kp_stat_path(path, &s2) != 0 || !kp_stat_eq(&s, &s2))
 		s2.mtime_ns = -1; /* never matches: hash again next time */
 	kp_statcache_entry *e = put(c, path);
-	e->st = s2;
-	e->hash = h;
-	c->dirty = true;
+	if (e) { /* out of memory: the hash is right, only not remembered */
+		e->st = s2;
+		e->hash = h;
+		c->dirty = true;
+	}
 	*out = h;
 	return 0;
 }

@@ -2,7 +2,10 @@
 # Regression tests of the hardening campaign (#21), each of which failed before its fix:
 # - the no-op check resolves the wad paths: the same "world.wad.json" typed in two
 #   directories into one -o is two worlds, and the second build is not "no work to do";
-#   with no WAD named, the last build's wads are found from any directory.
+#   with no WAD named, the last build's wads are found from any directory;
+# - an action-cache record is only its own key's: records swapped between two keys, or a's
+#   record edited to name c's .kvol blob, are refused and the volume rebakes (before: c's
+#   volume was served as a's, exit 0).
 . "$(dirname "$0")/lib.sh"
 mkdir A B
 (cd A && make_world)
@@ -22,4 +25,29 @@ check_cached w/c
 mkdir elsewhere
 (cd elsewhere && build_ok -o "$OUT")
 check_noop
+
+# the cache: outputs removed so the next build takes them from the cache
+cd "$TMP/A"
+build_ok -o out2 world.wad.json
+key_of() { python3 -c "import json,sys; print([e['key'] for e in map(json.loads, open('$EVENTS')) if e.get('event')=='started' and e['volume']==sys.argv[1]][0])" "$1"; }
+KA=$(key_of w/a); KC=$(key_of w/c)
+AC=out2/.kiln/cache/ac
+[ -f "$AC/$KA" ] && [ -f "$AC/$KC" ] || fail "no cache records for a and c"
+rm -f out2/w/*.kvol
+mv "$AC/$KA" "$TMP/ra"; mv "$AC/$KC" "$AC/$KA"; mv "$TMP/ra" "$AC/$KC"
+build_ok -o out2 world.wad.json
+check_cached w/b
+check_rebaked w/a w/c
+# a's record pointing at c's .kvol blob (its hash and size right): the .kvol's key is c's
+rm -f out2/w/*.kvol
+python3 - "$AC/$KA" "$AC/$KC" <<'PY'
+import sys
+a, c = (open(p).read().splitlines() for p in sys.argv[1:3])
+ck = [l for l in c if l.endswith(" kvol")][0]
+open(sys.argv[1], "w").write("\n".join(ck if l.endswith(" kvol") else l for l in a) + "\n")
+PY
+build_ok -o out2 world.wad.json
+check_rebaked w/a
+check_cached w/b w/c
+kiln inspect out2/w/a.kvol | grep -q "^key: $KA" || fail "a.kvol does not hold a's key"
 echo ok
