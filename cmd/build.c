@@ -225,6 +225,12 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	bool bake = strcmp(cmd, "bake") == 0;
 	const char *out_dir = opt->out_dir;
 	kf_error err = {0};
+	/* first: an interrupt while waiting for the lock or checking for a no-op still exits 130
+	 * with the state as it was */
+	struct sigaction sa = {0};
+	sa.sa_handler = on_signal;
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
 	struct stat st;
 	if (stat(out_dir, &st) == 0 && !S_ISDIR(st.st_mode)) {
 		fprintf(stderr, "kiln: error: %s: not a directory\n", out_dir);
@@ -237,7 +243,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	}
 	if (wait && kp_lock_busy(out_dir))
 		fprintf(stderr, "kiln: waiting for another kiln using %s\n", out_dir);
-	int lock = kp_lock_acquire(out_dir, wait, &err);
+	int lock = kp_lock_acquire(out_dir, wait, &g_cancel, &err);
 	if (lock < 0)
 		return kc_report(&err);
 	char **last = NULL;
@@ -277,10 +283,6 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 			puts("kiln: no work to do");
 		goto out;
 	}
-	struct sigaction sa = {0};
-	sa.sa_handler = on_signal;
-	sigaction(SIGINT, &sa, NULL);
-	sigaction(SIGTERM, &sa, NULL);
 	kp_world w;
 	rc = kc_load_world(wa, &w);
 	if (rc)
@@ -560,7 +562,7 @@ int kc_cmd_clean(int argc, char **argv)
 	struct stat st;
 	if (stat(out_dir, &st) != 0)
 		return KC_EXIT_OK;
-	int lock = kp_lock_acquire(out_dir, false, &err);
+	int lock = kp_lock_acquire(out_dir, false, NULL, &err);
 	if (lock < 0)
 		return kc_report(&err);
 	DIR *d = opendir(out_dir);
@@ -639,12 +641,24 @@ int kc_cmd_gc(int argc, char **argv)
 		printf("kiln gc: no cache at %s\n", cache_dir);
 		return KC_EXIT_OK;
 	}
-	kp_cache c;
-	if (kp_cache_open(&c, cache_dir, &err) != 0)
+	/* OUT's lock, as a build takes it: no eviction under a running build */
+	if (kp_lock_busy(out_dir)) {
+		fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock): a build is "
+			"running; gc after it\n", out_dir, out_dir);
+		return KC_EXIT_LOCKED;
+	}
+	int lock = kp_lock_acquire(out_dir, false, NULL, &err);
+	if (lock < 0)
 		return kc_report(&err);
+	kp_cache c;
+	if (kp_cache_open(&c, cache_dir, &err) != 0) {
+		kp_lock_release(lock);
+		return kc_report(&err);
+	}
 	kp_cache_gc_stats gs;
 	int rc = kp_cache_gc(&c, (uint64_t)size, &gs, &err);
 	kp_cache_close(&c);
+	kp_lock_release(lock);
 	if (rc != 0)
 		return kc_report(&err);
 	printf("kiln gc: %s: %llu -> %llu bytes, %llu files removed\n", cache_dir,

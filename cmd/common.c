@@ -10,6 +10,8 @@ int kc_exit_for(kf_error_id id)
 	case KF_OK: return KC_EXIT_OK;
 	case KF_ERR_SYNTAX: case KF_ERR_SCHEMA: case KF_ERR_MISSING: case KF_ERR_TRANSFORM:
 	case KF_ERR_DUPLICATE: case KF_ERR_CYCLE: case KF_ERR_PATH:
+	case KF_ERR_LIMIT: /* an input beyond a stated limit (an accessor of 2^28+ elements, 65536
+	                      wads, ...) is invalid input; a bake's device limit fails its target */
 		return KC_EXIT_INVALID;
 	case KF_ERR_CANCELLED: return KC_EXIT_INTERRUPTED;
 	case KF_ERR_LOCKED: return KC_EXIT_LOCKED;

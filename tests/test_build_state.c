@@ -356,7 +356,7 @@ static int child_acquire(const char *dir, bool hold)
 	pid_t pid = fork();
 	if (pid == 0) {
 		kf_error err = {0};
-		int fd = kp_lock_acquire(dir, false, &err);
+		int fd = kp_lock_acquire(dir, false, NULL, &err);
 		if (fd >= 0 && hold)
 			raise(SIGKILL);
 		_exit(fd >= 0 ? 0 : err.id == KF_ERR_LOCKED && strstr(err.msg, dir) ? 5 : 1);
@@ -371,7 +371,7 @@ static void test_lock(void)
 	const char *d = fx_tmpdir();
 	kf_error err = {0};
 	CHECK(!kp_lock_busy(d));
-	int fd = kp_lock_acquire(d, false, &err);
+	int fd = kp_lock_acquire(d, false, NULL, &err);
 	REQUIRE(fd >= 0);
 	CHECK(kp_lock_busy(d));
 	CHECK(child_acquire(d, false) == 5);
@@ -381,7 +381,7 @@ static void test_lock(void)
 	/* a holder killed with the lock held: the kernel frees it */
 	CHECK(child_acquire(d, true) == 128 + SIGKILL);
 	CHECK(!kp_lock_busy(d));
-	fd = kp_lock_acquire(d, false, &err);
+	fd = kp_lock_acquire(d, false, NULL, &err);
 	CHECK(fd >= 0);
 	kp_lock_release(fd);
 }

@@ -22,7 +22,7 @@ static int open_lock(const char *out_dir, kf_error *err)
 	return fd;
 }
 
-int kp_lock_acquire(const char *out_dir, bool wait, kf_error *err)
+int kp_lock_acquire(const char *out_dir, bool wait, volatile sig_atomic_t *cancel, kf_error *err)
 {
 	int fd = open_lock(out_dir, err);
 	if (fd < 0)
@@ -30,12 +30,13 @@ int kp_lock_acquire(const char *out_dir, bool wait, kf_error *err)
 	for (;;) {
 		if (flock(fd, LOCK_EX | (wait ? 0 : LOCK_NB)) == 0)
 			return fd;
-		if (errno == EINTR && wait)
-			continue;
+		if (errno == EINTR && wait && !(cancel && *cancel))
+			continue; /* another signal: keep waiting */
 		int e = errno;
 		close(fd);
 		if (e == EWOULDBLOCK || e == EINTR)
 			return kf_fail(err, e == EINTR ? KF_ERR_CANCELLED : KF_ERR_LOCKED,
+				e == EINTR ? "interrupted while waiting for the lock of %s (%s/.kiln/lock)" :
 				"%s is locked by another kiln (%s/.kiln/lock); pass --wait to wait for it",
 				out_dir, out_dir);
 		return kf_fail(err, KF_ERR_IO, "%s/.kiln/lock: %s", out_dir, strerror(e));

@@ -5,14 +5,16 @@
 #ifndef KILN_LOCK_H
 #define KILN_LOCK_H
 
+#include <signal.h>
 #include <stdbool.h>
 
 #include "formats/error.h"
 
 /* Creates OUT/.kiln and locks OUT/.kiln/lock. When another process holds it: wait (blocking)
- * if wait is true, else fail with KF_ERR_LOCKED naming the directory. Returns the lock's fd
- * (keep it open for the build's duration; kp_lock_release closes it) or -1 with err. */
-int kp_lock_acquire(const char *out_dir, bool wait, kf_error *err);
+ * if wait is true, else fail with KF_ERR_LOCKED naming the directory. A signal that sets
+ * *cancel (may be NULL) while waiting ends the wait with KF_ERR_CANCELLED. Returns the lock's
+ * fd (keep it open for the build's duration; kp_lock_release closes it) or -1 with err. */
+int kp_lock_acquire(const char *out_dir, bool wait, volatile sig_atomic_t *cancel, kf_error *err);
 
 /* True when acquiring would block right now (another process holds the lock). */
 bool kp_lock_busy(const char *out_dir);

@@ -11,6 +11,21 @@ build_fail 2 -o fresh   # no WAD and no previous build
 echo '{"name": "broken", "layers": ["rock.gltf"], "bogus": 1}' > broken.wad.json
 build_fail 3 broken.wad.json
 grep -q "broken.wad.json:1:.*bogus" "$TMP/stderr" || fail "no position: $(cat "$TMP/stderr")"
+# an input beyond a stated limit is invalid input too (#21: an accessor of 3e8 elements exited 1)
+python3 - <<'PY'
+import base64, json, struct
+data = struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+json.dump({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+    "nodes": [{"name": "t", "mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+    "buffers": [{"byteLength": len(data), "uri": "data:application/octet-stream;base64," +
+                 base64.b64encode(data).decode()}],
+    "bufferViews": [{"buffer": 0, "byteLength": len(data)}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 300000000, "type": "VEC3",
+                   "min": [0, 0, 0], "max": [1, 1, 0]}]}, open("huge.gltf", "w"))
+json.dump({"name": "huge", "layers": ["huge.gltf"]}, open("huge.wad.json", "w"))
+PY
+build_fail 3 -o outhuge huge.wad.json
+grep -q "accessor 0 has 300000000 elements" "$TMP/stderr" || fail "limit message: $(cat "$TMP/stderr")"
 echo not a dir > afile
 build_fail 4 -o afile world.wad.json
 KILN_TEST_FAIL=w/b build_fail 1 world.wad.json
@@ -34,6 +49,18 @@ check_rebaked w/b w/c
 while flock -n out/.kiln/lock true; do sleep 0.01; done
 build_fail 5 world.wad.json
 grep -q "out is locked by another kiln" "$TMP/stderr" || fail "lock message: $(cat "$TMP/stderr")"
+# kiln gc takes the same lock: no eviction under a running build (#21)
+rc=0; kiln gc -o out --cache-size 1 > /dev/null 2> "$TMP/stderr" || rc=$?
+[ $rc = 5 ] || fail "gc under a held lock: exit $rc, expected 5"
+grep -q "out is locked by another kiln" "$TMP/stderr" || fail "gc lock message: $(cat "$TMP/stderr")"
+check_exist out/.kiln/cache/ac
+[ -n "$(ls out/.kiln/cache/ac)" ] || fail "gc evicted under a held lock"
+# SIGTERM while waiting for the lock: exit 130 (the handler is in place before the lock)
+"${KILN[@]}" build --json --wait world.wad.json > /dev/null 2> "$TMP/stderr" & waiter=$!
+while ! grep -q "waiting for another kiln" "$TMP/stderr" 2>/dev/null; do sleep 0.01; done
+kill -TERM "$waiter"
+rc=0; wait "$waiter" || rc=$?
+[ $rc = 130 ] || fail "SIGTERM while waiting for the lock: exit $rc, expected 130"
 kill "$holder"; wait "$holder" 2>/dev/null || true
 build_ok world.wad.json
 check_noop
