@@ -585,7 +585,7 @@ static int parse_volume(ctx *c, const kf_json *o, kf_gi_volume *vol, const kf_js
 			}
 			budget = v;
 			if (k == VK_BUDGET) {
-				if (read_int(c, v, "memory_budget", 1, INT64_MAX, &n))
+				if (read_int(c, v, "memory_budget", 1, KF_MAX_MEMORY_BUDGET, &n))
 					return -1;
 				vol->memory_budget = (uint64_t)n;
 			} else {
@@ -593,9 +593,10 @@ static int parse_volume(ctx *c, const kf_json *o, kf_gi_volume *vol, const kf_js
 				if (read_num(c, v, "memory_budget_mib", 0, true, &mib))
 					return -1;
 				double bytes = round(mib * 1048576.0);
-				if (!(bytes >= 1) || !(bytes < 9.2e18))
+				if (!(bytes >= 1) || !(bytes <= (double)KF_MAX_MEMORY_BUDGET))
 					return FAIL_AT(c, v, KF_ERR_SCHEMA,
-						"'memory_budget_mib' must be between 1 byte and 8 EiB, got %g MiB", mib);
+						"'memory_budget_mib' must be between 1 byte and %llu MiB, got %g MiB",
+						(unsigned long long)(KF_MAX_MEMORY_BUDGET >> 20), mib);
 				vol->memory_budget = (uint64_t)bytes;
 			}
 			break;

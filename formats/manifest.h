@@ -57,13 +57,19 @@ void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over
 /* Releases the strings and arrays of a settings value. */
 void kf_bake_settings_free(kf_bake_settings *s);
 
+/* The largest memory_budget a volume may ask for (1 GiB of SH textures: 54 million voxels
+ * compressed; the bake holds several times that in floats). A larger space is several
+ * volumes. */
+#define KF_MAX_MEMORY_BUDGET (INT64_C(1) << 30)
+
 typedef struct kf_gi_volume {
 	char *name;
 	kf_loc loc;
 	kf_mat4 transform;        /* the box is this transform applied to the cube [-1,1]^3 */
 	int32_t priority;         /* higher wins where volumes overlap, default 0 */
 	double voxel_size;        /* metres per voxel, default 1.0 */
-	uint64_t memory_budget;   /* bytes for the SH textures, default 8 MiB */
+	uint64_t memory_budget;   /* bytes for the SH textures, default 8 MiB, at most
+	                             KF_MAX_MEMORY_BUDGET */
 	bool variable_resolution; /* default false */
 	double indirection_cell;  /* variable resolution: indirection cell edge, metres, default 4 */
 	uint32_t max_block;       /* variable resolution: largest block edge in samples (2, 3, 5

@@ -360,6 +360,11 @@ static void test_rejects(void)
 		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 0", "");
 	reject(HEAD "  \"bake\": {\"final_gather_rays\": 131073}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 131073", "");
+	/* a budget past 1 GiB (2^62 crashed the bake: #21) */
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"memory_budget\": 4611686018427387904}]\n}",
+		KF_ERR_SCHEMA, "'memory_budget' must be in 1..1073741824, got 4611686018427387904", "");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"memory_budget_mib\": 1025}]\n}",
+		KF_ERR_SCHEMA, "'memory_budget_mib' must be between 1 byte and 1024 MiB, got 1025 MiB", "");
 	reject(HEAD "  \"bake\": {\"bounces\": 65}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:23: 'bounces' must be in 0..64, got 65", "");
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"max_block\": 4}]\n}", KF_ERR_SCHEMA,
@@ -377,7 +382,7 @@ static void test_rejects(void)
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"a\", \"voxel_size\": -1}]\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:46: 'voxel_size' must be > 0, got -1", "");
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"a\", \"memory_budget\": 0}]\n}", KF_ERR_SCHEMA,
-		"w.wad.json:4:49: 'memory_budget' must be > 0, got 0", "");
+		"w.wad.json:4:49: 'memory_budget' must be in 1..1073741824, got 0", "");
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"a\", \"memory_budget_mib\": 0}]\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:53: 'memory_budget_mib' must be > 0, got 0", "");
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"a\", \"priority\": 2147483648}]\n}", KF_ERR_SCHEMA,

@@ -43,7 +43,9 @@ void kp_volume_grid(const kp_volume *v, uint32_t dims[3])
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3])
 {
 	uint64_t n = (uint64_t)dims[0] * dims[1] * dims[2];
-	double *p = malloc(n * 3 * sizeof *p + 1);
+	double *p = n < SIZE_MAX / 32 ? malloc(n * 3 * sizeof *p + 1) : NULL;
+	if (!p)
+		return NULL;
 	uint64_t o = 0;
 	for (uint32_t k = 0; k < dims[2]; k++)
 		for (uint32_t j = 0; j < dims[1]; j++)

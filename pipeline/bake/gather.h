@@ -18,7 +18,8 @@ uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def);
 void kp_volume_grid(const kp_volume *v, uint32_t dims[3]);
 
 /* World positions of the voxel centres, cell-centred: voxel (i,j,k) sits at box-local
- * -1 + (2i+1)/nx (etc.), x fastest. Returns a malloc'd array of 3*nx*ny*nz doubles. */
+ * -1 + (2i+1)/nx (etc.), x fastest. Returns a malloc'd array of 3*nx*ny*nz doubles, NULL when
+ * out of memory. */
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
 
 /* Fills *out with the triangles of non-excluded instances and the lights that reach volume

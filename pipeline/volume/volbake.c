@@ -77,6 +77,10 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		kp_volume_grid(v, dims);
 		pts = kp_volume_points(v, dims);
 		out->points = n = (uint64_t)dims[0] * dims[1] * dims[2];
+		if (!pts) {
+			fail_oom(err, v->name);
+			goto done;
+		}
 	}
 	if (out->points > UINT32_MAX || n > UINT32_MAX) {
 		kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu points to bake", v->name,
