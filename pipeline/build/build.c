@@ -486,6 +486,18 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	kf_error *err)
 {
 	memset(res, 0, sizeof *res);
+	/* every path under OUT fits kiln's 4096-byte buffers, or the build stops here: a path is
+	 * never cut short (a cut one would name another file) */
+	size_t longest = strlen(opt->out_dir) + sizeof "/.kiln/entries/" + 64;
+	for (uint32_t v = 0; v < w->volume_count; v++) {
+		size_t l = strlen(opt->out_dir) + strlen(w->wads[w->volumes[v].wad].name) +
+			strlen(w->volumes[v].name) + 3 + 16; /* "/", "/", ".", the longest extension */
+		if (l > longest)
+			longest = l;
+	}
+	if (longest >= 4096)
+		return kf_fail(err, KF_ERR_PATH, "%.80s...: output paths under this directory would be %zu "
+			"bytes, over the 4095 kiln handles: use a shorter output directory", opt->out_dir, longest);
 	if (!opt->dry_run)
 		sweep_temporaries(opt->out_dir);
 	ctx c = {.w = w, .opt = opt, .res = res};

@@ -13,7 +13,9 @@
 static int open_lock(const char *out_dir, kf_error *err)
 {
 	char path[4096];
-	snprintf(path, sizeof path, "%s/.kiln/lock", out_dir);
+	if (snprintf(path, sizeof path, "%s/.kiln/lock", out_dir) >= (int)sizeof path)
+		return kf_fail(err, KF_ERR_PATH, "%.80s...: the output directory's path is too long (%zu "
+			"bytes; its lock's path would be over %zu)", out_dir, strlen(out_dir), sizeof path - 1);
 	if (kp_mkdirs_for(path, err) != 0)
 		return -1;
 	int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
@@ -46,7 +48,8 @@ int kp_lock_acquire(const char *out_dir, bool wait, volatile sig_atomic_t *cance
 bool kp_lock_busy(const char *out_dir)
 {
 	char path[4096];
-	snprintf(path, sizeof path, "%s/.kiln/lock", out_dir);
+	if (snprintf(path, sizeof path, "%s/.kiln/lock", out_dir) >= (int)sizeof path)
+		return false; /* kp_lock_acquire says why */
 	int fd = open(path, O_RDWR | O_CLOEXEC);
 	if (fd < 0)
 		return false;

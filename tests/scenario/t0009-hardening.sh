@@ -5,7 +5,9 @@
 #   with no WAD named, the last build's wads are found from any directory;
 # - an action-cache record is only its own key's: records swapped between two keys, or a's
 #   record edited to name c's .kvol blob, are refused and the volume rebakes (before: c's
-#   volume was served as a's, exit 0).
+#   volume was served as a's, exit 0);
+# - an output directory whose paths would pass 4096 bytes is refused (before: the lock file
+#   became ".kiln/loc" and outputs were cut short).
 . "$(dirname "$0")/lib.sh"
 mkdir A B
 (cd A && make_world)
@@ -50,4 +52,14 @@ build_ok -o out2 world.wad.json
 check_rebaked w/a
 check_cached w/b w/c
 kiln inspect out2/w/a.kvol | grep -q "^key: $KA" || fail "a.kvol does not hold a's key"
+# a 4,080-byte output directory: refused with a clear error, nothing cut short
+cd "$TMP"
+LONG=$TMP/long
+while [ ${#LONG} -lt 4070 ]; do LONG=$LONG/$(printf 'd%.0s' $(seq 1 200)); done
+LONG=${LONG:0:4080}
+mkdir -p "$LONG"
+rc=0; (cd A && kiln build -o "$LONG" world.wad.json) > /dev/null 2> "$TMP/stderr" || rc=$?
+[ $rc = 3 ] || [ $rc = 4 ] || fail "a 4080-byte OUT: exit $rc ($(cat "$TMP/stderr"))"
+grep -q "too long\|over the 4095" "$TMP/stderr" || fail "a 4080-byte OUT: $(cat "$TMP/stderr")"
+[ ! -e "$LONG/.kiln/loc" ] || fail "the lock's path was cut to .kiln/loc"
 echo ok
