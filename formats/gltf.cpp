@@ -65,6 +65,8 @@ struct LoadError {}; /* thrown after err is filled; caught at the C boundary */
 
 struct Ctx {
 	const char *path;
+	std::string root;             /* realpath of the project root; empty = no restriction */
+	std::string outside;          /* a file tinygltf asked for outside the root */
 	kf_error *err;
 	kf_scene *out;
 	std::string basedir;
@@ -1060,6 +1062,30 @@ std::string one_line(std::string s)
 	return s;
 }
 
+bool under(const std::string &root, const char *p)
+{
+	size_t n = root.size();
+	return root == "/" || (strncmp(root.c_str(), p, n) == 0 && (p[n] == '/' || p[n] == 0));
+}
+
+/* tinygltf's file reads (buffers, images): only inside the project root, where the file
+ * really is (symlinks resolved), whatever the URI said (../, percent escapes) */
+bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const std::string &path,
+	void *user)
+{
+	Ctx &c = *static_cast<Ctx *>(user);
+	char *real = realpath(path.c_str(), nullptr);
+	bool inside = real && under(c.root, real);
+	free(real);
+	if (!inside) {
+		c.outside = path;
+		if (err)
+			*err += "outside the project root";
+		return false;
+	}
+	return tinygltf::ReadWholeFile(out, err, path, nullptr);
+}
+
 void load(Ctx &c)
 {
 	c.out->path = dupstr(c.path);
@@ -1075,6 +1101,11 @@ void load(Ctx &c)
 
 	tinygltf::TinyGLTF loader;
 	loader.SetImageLoader(image_bytes, nullptr);
+	if (!c.root.empty()) {
+		tinygltf::FsCallbacks fs = {&tinygltf::FileExists, &tinygltf::ExpandFilePath, &read_inside_root,
+			&tinygltf::WriteWholeFile, &c};
+		loader.SetFsCallbacks(fs);
+	}
 	std::string terr, twarn;
 	/* GLB by its magic, not by the file name */
 	bool glb = data.size() >= 4 && memcmp(data.data(), "glTF", 4) == 0;
@@ -1084,6 +1115,9 @@ void load(Ctx &c)
 		: loader.LoadASCIIFromString(&c.model, &terr, &twarn,
 			  reinterpret_cast<const char *>(data.data()), unsigned(data.size()), c.basedir);
 	std::vector<unsigned char>().swap(data);
+	if (!ok && !c.outside.empty())
+		fail(c, KF_ERR_PATH, "'%s', a buffer or image it names, leaves the project root %s",
+			c.outside.c_str(), c.root.c_str());
 	if (!ok) {
 		std::string e = one_line(terr);
 		int line = 0, col = 0;
@@ -1112,6 +1146,11 @@ void load(Ctx &c)
 
 extern "C" int kf_scene_load(const char *path, kf_scene *out, kf_error *err)
 {
+	return kf_scene_load_in(path, NULL, out, err);
+}
+
+extern "C" int kf_scene_load_in(const char *path, const char *root, kf_scene *out, kf_error *err)
+{
 	memset(out, 0, sizeof *out);
 	if (!path) {
 		kf_fail(err, KF_ERR_INTERNAL, "kf_scene_load: no path");
@@ -1119,6 +1158,11 @@ extern "C" int kf_scene_load(const char *path, kf_scene *out, kf_error *err)
 	}
 	Ctx c;
 	c.path = path;
+	if (root) {
+		char *r = realpath(root, nullptr);
+		c.root = r ? r : root;
+		free(r);
+	}
 	c.err = err;
 	c.out = out;
 	try {

@@ -120,6 +120,11 @@ typedef struct kf_scene {
  * failure (it is left empty then). */
 int kf_scene_load(const char *path, kf_scene *out, kf_error *err);
 
+/* The same, reading the files the scene names (buffers, images) only inside root (NULL =
+ * anywhere): a URI that leads out of it, by "..", percent escapes or a symlink, fails with
+ * KF_ERR_PATH naming the file and the root. */
+int kf_scene_load_in(const char *path, const char *root, kf_scene *out, kf_error *err);
+
 /* Releases everything kf_scene_load allocated. */
 void kf_scene_free(kf_scene *scene);
 

@@ -277,6 +277,49 @@ static void test_rejects(void)
 			fx_write(d, nm, "{\"name\": \"w%03d\", \"layers\": []}\n", i);
 	}
 	expect_fail(d, "deep/w000.wad.json", KF_ERR_LIMIT, "deep/w255.wad.json:1:", "wads stacked deeper than 256 levels");
+	/* the files a glTF names stay inside the root too (#21): "..", percent escapes, a symlink
+	 * to outside, and a layer that is itself a symlink out of the root */
+	{
+		const char *top = fx_tmpdir(); /* root = top/proj, the outside file beside it */
+		char proj[300], room[300], dirp[300];
+		snprintf(proj, sizeof proj, "%s/proj", top);
+		snprintf(dirp, sizeof dirp, "%s/outside", top);
+		mkdir(proj, 0777);
+		mkdir(dirp, 0777);
+		snprintf(room, sizeof room, "%s/outside/room.bin", top);
+		fx_write(top, "outside/room.bin", "0123456789ab");
+		fx_write(proj, "kiln.project", "");
+		const char *uris[3] = {"../outside/room.bin", "%2e%2e/outside/room.bin", "inside_link.bin"};
+		char lnk[320];
+		snprintf(lnk, sizeof lnk, "%s/inside_link.bin", proj);
+		REQUIRE(symlink(room, lnk) == 0);
+		for (int i = 0; i < 3; i++) {
+			char g[64], m[64];
+			snprintf(g, sizeof g, "uri%d.gltf", i);
+			snprintf(m, sizeof m, "uri%d.wad.json", i);
+			fx_write(proj, g, "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0, \"scenes\": [{\"nodes\": []}],\n"
+				" \"buffers\": [{\"byteLength\": 12, \"uri\": \"%s\"}]}\n", uris[i]);
+			fx_write(proj, m, "{\"name\": \"a\", \"layers\": [\"%s\"]}\n", g);
+			kp_world uw;
+			kf_error uerr = {0};
+			int urc = load(proj, m, &uw, &uerr);
+			CHECKF(urc != 0, "buffer uri %s: loaded", uris[i]);
+			/* a percent-escaped ".." is either read as the file it names (refused) or not found */
+			CHECKF(uerr.id == KF_ERR_PATH || (i == 1 && uerr.id == KF_ERR_MISSING), "uri %s: %s: %s",
+				uris[i], kf_error_name(uerr.id), uerr.msg);
+			if (uerr.id == KF_ERR_PATH)
+				CHECK_CONTAINS(uerr.msg, "leaves the project root");
+			kp_world_free(&uw);
+		}
+		/* a layer symlinked inside the root to a scene outside it */
+		fx_gltf(dirp, "far.gltf", "[{\"name\": \"t\", \"mesh\": 0}]", "[0]");
+		char far[320], flnk[320];
+		snprintf(far, sizeof far, "%s/far.gltf", dirp);
+		snprintf(flnk, sizeof flnk, "%s/near.gltf", proj);
+		REQUIRE(symlink(far, flnk) == 0);
+		fx_write(proj, "near.wad.json", "{\"name\": \"a\", \"layers\": [\"near.gltf\"]}\n");
+		expect_fail(proj, "near.wad.json", KF_ERR_PATH, "'near.gltf' leaves the project root", NULL);
+	}
 	/* a refnode to a file of unknown kind */
 	fx_write(d, "notes.txt", "hello\n");
 	fx_write(d, "bad_kind.wad.json", "{\"name\": \"a\", \"layers\": [], \"refnodes\": [{\"name\": \"n\", \"ref\": \"notes.txt\"}]}\n");

@@ -152,6 +152,22 @@ static bool path_under(const char *root, const char *abs)
 	return strncmp(root, abs, n) == 0 && (abs[n] == '/' || abs[n] == 0);
 }
 
+/* path_under, for where the file really is too when it exists: a symlink inside the root
+ * that points out of it leaves the root (the errors still name the path as written) */
+static bool inside_root(const char *root, const char *abs)
+{
+	if (!path_under(root, abs))
+		return false;
+	char *real = realpath(abs, NULL);
+	if (!real)
+		return true; /* not there: the missing-file error says so */
+	char *rr = realpath(root, NULL);
+	bool in = !rr || path_under(rr, real);
+	free(real);
+	free(rr);
+	return in;
+}
+
 static bool ends_with(const char *s, const char *suf)
 {
 	size_t a = strlen(s), b = strlen(suf);
@@ -234,7 +250,7 @@ static int resolve_ref(ctx *c, uint32_t from, const char *rel, kf_loc loc, const
 	path_join_norm(dir, rel, abs, sizeof abs);
 #define REF_FAIL(id, ...) (loc.line > 0 ? kf_fail_at(c->err, id, loc.path, loc.line, loc.col, __VA_ARGS__) \
 	: kf_fail(c->err, id, __VA_ARGS__))
-	if (!allow_outside && !c->opt->allow_outside_root && !path_under(w->root, abs))
+	if (!allow_outside && !c->opt->allow_outside_root && !inside_root(w->root, abs))
 		return REF_FAIL(KF_ERR_PATH, "%s%s'%s' leaves the project root %s (set \"allow_outside_root\": "
 			"true in the manifest or pass --allow-outside-root)", what ? what : "", what ? ": " : "",
 			rel, w->root);
@@ -331,7 +347,10 @@ static int load_file(ctx *c, uint32_t fi)
 	}
 	if (f->kind == KP_FILE_SCENE) {
 		f->scene = calloc(1, sizeof *f->scene);
-		if (kf_scene_load(f->abs, f->scene, c->err) != 0)
+		/* the files it names stay inside the root, unless outside is allowed or it is itself
+		 * outside (a layer a manifest allowed there) */
+		const char *root = c->opt->allow_outside_root || !inside_root(w->root, f->abs) ? NULL : w->root;
+		if (kf_scene_load_in(f->abs, root, f->scene, c->err) != 0)
 			return -1;
 		for (uint32_t i = 0; i < f->scene->warning_count; i++)
 			warn(c, "%s", f->scene->warnings[i]); /* the loader's warnings name the file */
@@ -890,7 +909,7 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		path_join_norm(dir, m->bake.sky, abs, sizeof abs);
 		const kf_loc *sl = &m->bake.sky_loc;
 		struct stat st;
-		if (!m->allow_outside_root && !c->opt->allow_outside_root && !path_under(w->root, abs))
+		if (!m->allow_outside_root && !c->opt->allow_outside_root && !inside_root(w->root, abs))
 			return kf_fail_at(c->err, KF_ERR_PATH, sl->path, sl->line, sl->col,
 				"sky '%s' leaves the project root %s", m->bake.sky, w->root);
 		if (stat(abs, &st) != 0 || !S_ISREG(st.st_mode))
@@ -998,7 +1017,7 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 			rc = kf_fail(err, KF_ERR_SCHEMA, "%s: a wad must be a *.wad.json manifest", manifests[i]);
 			break;
 		}
-		if (!c.opt->allow_outside_root && !path_under(w->root, abs)) {
+		if (!c.opt->allow_outside_root && !inside_root(w->root, abs)) {
 			rc = kf_fail(err, KF_ERR_PATH, "%s: outside the project root %s", manifests[i], w->root);
 			break;
 		}
