@@ -1086,6 +1086,63 @@ bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const s
 	return tinygltf::ReadWholeFile(out, err, path, nullptr);
 }
 
+/* The indices tinygltf follows without checking (its Draco path binds a reference to a
+ * missing buffer: a crash on "buffers" misspelled): every bufferView's buffer, every
+ * accessor's, image's and Draco extension's bufferView, every primitive's accessors, in range.
+ * text is the document (a GLB's JSON chunk); a document that does not parse is left to
+ * tinygltf, which reports where. */
+void check_indices(Ctx &c, const char *text, size_t n)
+{
+	nlohmann::json d = nlohmann::json::parse(text, text + n, nullptr, false);
+	if (d.is_discarded() || !d.is_object())
+		return;
+	auto count = [&](const char *k) -> size_t {
+		auto it = d.find(k);
+		return it != d.end() && it->is_array() ? it->size() : 0;
+	};
+	auto check = [&](const nlohmann::json &o, const char *key, size_t limit, const char *what,
+		const std::string &where) {
+		if (!o.is_object())
+			return;
+		auto it = o.find(key);
+		if (it == o.end())
+			return;
+		if (!it->is_number_integer() || it->get<long long>() < 0 || (size_t)it->get<long long>() >= limit)
+			fail(c, KF_ERR_SCHEMA, "%s.%s is %s, but there %s %zu %s", where.c_str(), key,
+				it->dump().c_str(), limit == 1 ? "is" : "are", limit, what);
+	};
+	size_t nbuf = count("buffers"), nview = count("bufferViews"), nacc = count("accessors");
+	auto each = [&](const char *k, auto fn) {
+		auto it = d.find(k);
+		if (it == d.end() || !it->is_array())
+			return;
+		for (size_t i = 0; i < it->size(); i++)
+			fn((*it)[i], std::string(k) + "[" + std::to_string(i) + "]");
+	};
+	each("bufferViews", [&](const nlohmann::json &o, const std::string &w) { check(o, "buffer", nbuf, "buffers", w); });
+	each("accessors", [&](const nlohmann::json &o, const std::string &w) { check(o, "bufferView", nview, "bufferViews", w); });
+	each("images", [&](const nlohmann::json &o, const std::string &w) { check(o, "bufferView", nview, "bufferViews", w); });
+	each("meshes", [&](const nlohmann::json &m, const std::string &w) {
+		if (!m.is_object() || !m.contains("primitives") || !m["primitives"].is_array())
+			return;
+		const nlohmann::json &prims = m["primitives"];
+		for (size_t i = 0; i < prims.size(); i++) {
+			const nlohmann::json &p = prims[i];
+			std::string pw = w + ".primitives[" + std::to_string(i) + "]";
+			check(p, "indices", nacc, "accessors", pw);
+			if (p.is_object() && p.contains("attributes") && p["attributes"].is_object())
+				for (auto a = p["attributes"].begin(); a != p["attributes"].end(); ++a) {
+					nlohmann::json one = {{a.key(), a.value()}};
+					check(one, a.key().c_str(), nacc, "accessors", pw + ".attributes");
+				}
+			if (p.is_object() && p.contains("extensions") && p["extensions"].is_object() &&
+				p["extensions"].contains("KHR_draco_mesh_compression"))
+				check(p["extensions"]["KHR_draco_mesh_compression"], "bufferView", nview, "bufferViews",
+					pw + ".extensions.KHR_draco_mesh_compression");
+		}
+	});
+}
+
 void load(Ctx &c)
 {
 	c.out->path = dupstr(c.path);
@@ -1099,6 +1156,15 @@ void load(Ctx &c)
 	if (data.size() > UINT32_MAX)
 		fail(c, KF_ERR_LIMIT, "%zu bytes is too large for glTF", data.size());
 
+	/* the JSON: the whole file, or a GLB's first chunk */
+	if (data.size() >= 20 && memcmp(data.data(), "glTF", 4) == 0) {
+		uint32_t jl;
+		memcpy(&jl, data.data() + 12, 4);
+		if (memcmp(data.data() + 16, "JSON", 4) == 0 && jl <= data.size() - 20)
+			check_indices(c, reinterpret_cast<const char *>(data.data()) + 20, jl);
+	} else {
+		check_indices(c, reinterpret_cast<const char *>(data.data()), data.size());
+	}
 	tinygltf::TinyGLTF loader;
 	loader.SetImageLoader(image_bytes, nullptr);
 	if (!c.root.empty()) {

@@ -729,6 +729,24 @@ static void test_rejects(void)
 	expect_fail(write_min("kiln-key.gltf", NULL, NULL, NULL, NULL,
 		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"two_side\":true}}}", NULL),
 		KF_ERR_SCHEMA, "unknown key kiln.two_side (did you mean 'two_sided'?)");
+	/* a Draco GLB whose "buffers" key is misspelt: tinygltf bound a reference to a missing
+	 * buffer and crashed (#21); the indices are checked before it runs */
+	{
+		FILE *f = fopen(test_data("gltf-samples/Duck/glTF-Draco/Duck.glb"), "rb");
+		REQUIRE(f != NULL);
+		static unsigned char glb[1 << 20];
+		size_t n = fread(glb, 1, sizeof glb, f);
+		fclose(f);
+		unsigned char *k = memmem(glb, n, "\"buffers\"", 9);
+		REQUIRE(k != NULL);
+		k[1] = '&';
+		const char *badp = tmp_path("bad_buffers.glb");
+		f = fopen(badp, "wb");
+		REQUIRE(f && fwrite(glb, 1, n, f) == n);
+		fclose(f);
+		expect_fail(badp, KF_ERR_SCHEMA, "bufferViews[0].buffer is 0, but there are 0 buffers");
+		unlink(badp);
+	}
 	/* the manifest's typo model (formats/suggest.h): a swap is one step, a prefix is a hint */
 	expect_fail(write_min("kiln-swap.gltf", NULL, NULL, NULL, NULL,
 		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"bake_onyl\":true}}}", NULL),
