@@ -534,13 +534,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	uint32_t n = w->volume_count;
 	int rc = 0;
 	if (kp_plan_make(w, &po, &plan, err) != 0) {
-		kp_plan_free(&plan);
-		kp_buildlog_free(&nl);
-		kp_buildlog_free(&old);
-		kp_statcache_free(&sc);
-		pthread_mutex_destroy(&c.mu);
-		pthread_cond_destroy(&c.cv);
-		return -1;
+		rc = -1;
+		goto done;
 	}
 	c.plan = &plan;
 	c.ix = &plan.ix;

@@ -5,6 +5,7 @@
 #   check_rebaked VOL...    the last build baked exactly these volumes (wad/volume), no others
 #   check_cached VOL...     the last build took exactly these from the cache
 #   check_exist F... / check_not_exist F...
+#   add_blended_pair        volumes hi and lo (lo blends with hi) added to make_world's
 #   snapshot DIR            copy of OUT's outputs (not .kiln) for cmp_tree
 #   cmp_tree A B            every file byte-identical, same file set
 # KILN_VALGRIND=1 runs kiln under valgrind (as tup's scenario tests do).
@@ -114,4 +115,21 @@ make_world()
   $SMALL_BAKE
 }
 JSON
+}
+
+# After make_world: volumes hi (priority 1, x 30..32) and lo (x 28..32, margin 0.1), which
+# overlap, so lo blends with hi's output; a box 'side' at x 31.6 reaches hi only.
+add_blended_pair()
+{
+	gltf box side.gltf --size 0.5 --name side --at 31.6 0 0
+	python3 - world.wad.json <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+m["layers"].append("side.gltf")
+m["gi_volumes"] += [
+    {"name": "hi", "translation": [31, 0, 0], "scale": [1, 1, 1], "priority": 1, "voxel_size": 0.5},
+    {"name": "lo", "translation": [30, 0, 0], "scale": [2, 1, 1], "voxel_size": 0.5,
+     "bake": {"margin": 0.1}}]
+json.dump(m, open(sys.argv[1], "w"), indent=1)
+PY
 }

@@ -4,17 +4,7 @@
 # a change that reaches only hi rebakes lo too (its key holds hi's).
 . "$(dirname "$0")/lib.sh"
 make_world
-gltf box side.gltf --size 0.5 --name side --at 31.6 0 0
-python3 - world.wad.json <<'PY'
-import json, sys
-m = json.load(open(sys.argv[1]))
-m["layers"].append("side.gltf")
-m["gi_volumes"] += [
-    {"name": "hi", "translation": [31, 0, 0], "scale": [1, 1, 1], "priority": 1, "voxel_size": 0.5},
-    {"name": "lo", "translation": [30, 0, 0], "scale": [2, 1, 1], "voxel_size": 0.5,
-     "bake": {"margin": 0.1}}]
-json.dump(m, open(sys.argv[1], "w"), indent=1)
-PY
+add_blended_pair
 build_ok -j 1 -o out1 world.wad.json
 build_ok -j 4 -o out4 world.wad.json
 cmp_tree out1 out4

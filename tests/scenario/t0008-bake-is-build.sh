@@ -6,17 +6,7 @@
 # an unknown volume is an invalid-input error that bakes nothing.
 . "$(dirname "$0")/lib.sh"
 make_world
-gltf box side.gltf --size 0.5 --name side --at 31.6 0 0
-python3 - world.wad.json <<'PY'
-import json, sys
-m = json.load(open(sys.argv[1]))
-m["layers"].append("side.gltf")
-m["gi_volumes"] += [
-    {"name": "hi", "translation": [31, 0, 0], "scale": [1, 1, 1], "priority": 1, "voxel_size": 0.5},
-    {"name": "lo", "translation": [30, 0, 0], "scale": [2, 1, 1], "voxel_size": 0.5,
-     "bake": {"margin": 0.1}}]
-json.dump(m, open(sys.argv[1], "w"), indent=1)
-PY
+add_blended_pair
 ALL="w/a w/b w/c w/hi w/lo"
 baked() { grep -o '^baked [^:]*' bake.txt | sed 's/^baked //' | sort | tr '\n' ' ' | sed 's/ $//'; }
 
