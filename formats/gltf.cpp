@@ -737,65 +737,43 @@ void load_lights(Ctx &c)
 
 /* ---- nodes ---- */
 
-nlohmann::json to_json(const Value &v)
+/* Reads {"kiln": {...}} from a node's extras (other extras are the DCC's business), from the
+ * extras' own JSON text: tinygltf's Value drops empty objects, so a "gi_volume": {} (a volume
+ * with every default) would vanish. */
+void load_kiln_extras(Ctx &c, const std::string &extras_json, const std::string &node, kf_node_kiln *k)
 {
-	switch (v.Type()) {
-	case tinygltf::BOOL_TYPE:
-		return v.Get<bool>();
-	case tinygltf::INT_TYPE:
-		return v.Get<int>();
-	case tinygltf::REAL_TYPE:
-		return v.Get<double>();
-	case tinygltf::STRING_TYPE:
-		return v.Get<std::string>();
-	case tinygltf::ARRAY_TYPE: {
-		nlohmann::json a = nlohmann::json::array();
-		for (size_t i = 0; i < v.ArrayLen(); i++)
-			a.push_back(to_json(v.Get(int(i))));
-		return a;
-	}
-	case tinygltf::OBJECT_TYPE: {
-		nlohmann::json o = nlohmann::json::object();
-		for (const std::string &k : v.Keys())
-			o[k] = to_json(v.Get(k));
-		return o;
-	}
-	default:
-		return nullptr;
-	}
-}
-
-/* Reads {"kiln": {...}} from a node's extras (other extras are the DCC's business). */
-void load_kiln_extras(Ctx &c, const Value &extras, const std::string &node, kf_node_kiln *k)
-{
-	if (!extras.IsObject() || !extras.Has("kiln"))
+	if (extras_json.empty())
 		return;
-	const Value &kv = extras.Get("kiln");
-	if (!kv.IsObject())
+	nlohmann::json extras = nlohmann::json::parse(extras_json, nullptr, false);
+	if (extras.is_discarded() || !extras.is_object() || !extras.contains("kiln"))
+		return;
+	const nlohmann::json &kv = extras["kiln"];
+	if (!kv.is_object())
 		fail(c, KF_ERR_SCHEMA, "node '%s': extras.kiln must be an object", node.c_str());
 	static const char *keys[] = {"ref", "gi_volume", "exclude_from_bake", "two_sided",
 		"bake_only", "do_not_bake", "category"};
-	for (const std::string &key : kv.Keys()) {
-		const Value &v = kv.Get(key);
+	for (auto it = kv.begin(); it != kv.end(); ++it) {
+		const std::string &key = it.key();
+		const nlohmann::json &v = it.value();
 		auto need = [&](bool ok, const char *type) {
 			if (!ok)
 				fail(c, KF_ERR_SCHEMA, "node '%s': kiln.%s must be %s", node.c_str(),
 					key.c_str(), type);
 		};
 		auto flag = [&](bool *val, bool *has) {
-			need(v.IsBool(), "a boolean");
-			*val = v.Get<bool>();
+			need(v.is_boolean(), "a boolean");
+			*val = v.get<bool>();
 			*has = true;
 		};
 		if (key == "ref") {
-			need(v.IsString(), "a string");
-			k->ref = dupstr(v.Get<std::string>());
+			need(v.is_string(), "a string");
+			k->ref = dupstr(v.get<std::string>());
 		} else if (key == "category") {
-			need(v.IsString(), "a string");
-			k->category = dupstr(v.Get<std::string>());
+			need(v.is_string(), "a string");
+			k->category = dupstr(v.get<std::string>());
 		} else if (key == "gi_volume") {
-			need(v.IsObject(), "an object");
-			k->gi_volume_json = dupstr(to_json(v).dump());
+			need(v.is_object(), "an object");
+			k->gi_volume_json = dupstr(v.dump());
 		} else if (key == "exclude_from_bake") {
 			flag(&k->exclude_from_bake, &k->has_exclude_from_bake);
 		} else if (key == "two_sided") {
@@ -977,7 +955,7 @@ void load_nodes(Ctx &c)
 		auto inst = g.extensions.find("EXT_mesh_gpu_instancing");
 		if (inst != g.extensions.end())
 			load_instances(c, inst->second, it.path, o);
-		load_kiln_extras(c, g.extras, it.path, &o->kiln);
+		load_kiln_extras(c, g.extras_json_string, it.path, &o->kiln);
 		push_children(g.children, self, it.path);
 	}
 }
@@ -1167,6 +1145,7 @@ void load(Ctx &c)
 	}
 	tinygltf::TinyGLTF loader;
 	loader.SetImageLoader(image_bytes, nullptr);
+	loader.SetStoreOriginalJSONForExtrasAndExtensions(true); /* node extras: load_kiln_extras */
 	if (!c.root.empty()) {
 		tinygltf::FsCallbacks fs = {&tinygltf::FileExists, &tinygltf::ExpandFilePath, &read_inside_root,
 			&tinygltf::WriteWholeFile, &c};

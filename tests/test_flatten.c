@@ -264,6 +264,18 @@ static void test_rejects(void)
 	fx_write(d, "vol_dots.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_dots.gltf\"]}\n");
 	expect_fail(d, "vol_dots.wad.json", KF_ERR_SCHEMA, "the GI volume takes its node's name: vol_dots.gltf: node '..'",
 		"name '..' is not allowed");
+	/* "gi_volume": {} is a volume with every default (tinygltf's Value dropped empty objects) */
+	{
+		fx_gltf(d, "vol_empty.gltf", "[{\"name\": \"hall\", \"extras\": {\"kiln\": {\"gi_volume\": {}}}}]", "[0]");
+		fx_write(d, "vol_empty.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_empty.gltf\"]}\n");
+		kp_world ew;
+		kf_error eerr = {0};
+		CHECKF(load(d, "vol_empty.wad.json", &ew, &eerr) == 0, "%s", eerr.msg);
+		CHECKF(ew.volume_count == 1 && strcmp(ew.volumes[0].name, "hall") == 0 &&
+			ew.volumes[0].def.priority == 0 && ew.volumes[0].def.voxel_size == 1.0,
+			"an empty gi_volume: %u volumes", ew.volume_count);
+		kp_world_free(&ew);
+	}
 	fx_gltf(d, "vol_esc.gltf", "[{\"name\": \"../../escape\", \"extras\": {\"kiln\": {\"gi_volume\": {\"priority\": 1}}}}]", "[0]");
 	fx_write(d, "vol_esc.wad.json", "{\"name\": \"a\", \"layers\": [\"vol_esc.gltf\"]}\n");
 	expect_fail(d, "vol_esc.wad.json", KF_ERR_SCHEMA, "node '../../escape'", "invalid character '/' at index 2");
