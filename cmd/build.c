@@ -236,11 +236,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		fprintf(stderr, "kiln: error: %s: not a directory\n", out_dir);
 		return KC_EXIT_IO;
 	}
-	if (!wait && kp_lock_busy(out_dir)) {
-		fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock); "
-			"pass --wait to wait for it\n", out_dir, out_dir);
-		return KC_EXIT_LOCKED;
-	}
+	/* without --wait a held lock fails in kp_lock_acquire: KF_ERR_LOCKED, exit 5 */
 	if (wait && kp_lock_busy(out_dir))
 		fprintf(stderr, "kiln: waiting for another kiln using %s\n", out_dir);
 	int lock = kp_lock_acquire(out_dir, wait, &g_cancel, &err);
@@ -498,7 +494,7 @@ int kc_cmd_bake(int argc, char **argv)
 		.only_count = only_count,
 		.rays = rays,
 	};
-	if (!quiet)
+	if (!quiet && strcmp(device, "auto") != 0) /* auto says what it chose in run_build */
 		fprintf(stderr, "kiln bake: device %s\n", device);
 	int rc = run_build("bake", &wa, device, wait, &pr, &opt);
 	free(wa.wads);

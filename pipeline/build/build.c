@@ -135,11 +135,7 @@ static bool is_goal(const kp_build_options *opt, const char *id, const char *nam
 
 typedef struct target {
 	uint32_t vol;
-	const char *id;                       /* the plan's */
-	kp_hash key;
-	const char *key_hex;
-	const uint32_t *deps; uint32_t dep_count; /* volume indices, higher priority */
-	const kp_bake_options *bake;          /* resolved, the plan's */
+	const kp_plan_target *plan;           /* id, key, dependencies, resolved bake options */
 	bool wanted;                          /* a goal (opt->only) or one of their dependencies */
 	tstate state;
 	uint32_t index;                       /* 1-based among the targets with work */
@@ -176,7 +172,7 @@ static void on_progress(void *user, const char *stage, uint64_t done, uint64_t t
 {
 	prog *p = user;
 	pthread_mutex_lock(&p->c->mu);
-	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->id, .key_hex = p->t->key_hex,
+	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->plan->id, .key_hex = p->t->plan->key_hex,
 		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total,
 		.seconds = kp_now_seconds() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
 	emit(p->c, &ev);
@@ -197,23 +193,23 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	const kp_world *w = c->w;
 	uint32_t v = t->vol;
 	const kp_volume *vol = &w->volumes[v];
-	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->id) == 0)
-		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->id);
+	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->plan->id) == 0)
+		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->plan->id);
 	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
-	kp_bake_options bo = *t->bake;
+	kp_bake_options bo = t->plan->bake;
 	bo.threads = c->threads_per_bake;
 	bo.progress = on_progress;
 	bo.progress_user = &pr;
 	bo.cancel = c->opt->cancel;
 	/* gather, grid (uniform or variable resolution), bake, blend, encode: pipeline/volume/volbake.h */
-	char (*kp)[4096] = malloc(((size_t)t->dep_count + 1) * sizeof *kp);
-	const char **kpp = malloc(((size_t)t->dep_count + 1) * sizeof *kpp);
-	for (uint32_t i = 0; i < t->dep_count; i++) {
-		kp_output_path(w, t->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
+	char (*kp)[4096] = malloc(((size_t)t->plan->dep_count + 1) * sizeof *kp);
+	const char **kpp = malloc(((size_t)t->plan->dep_count + 1) * sizeof *kpp);
+	for (uint32_t i = 0; i < t->plan->dep_count; i++) {
+		kp_output_path(w, t->plan->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
 		kpp[i] = kp[i];
 	}
 	kp_volume_bake vb;
-	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->dep_count, &t->key, &vb, err);
+	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->plan->dep_count, &t->plan->key, &vb, err);
 	free(kpp);
 	free(kp);
 	kf_volume_stats vs = {0};
@@ -238,7 +234,7 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 		const char *pp[NOUT];
 		for (int i = 0; i < NOUT; i++)
 			pp[i] = paths[i];
-		rc = kp_cache_put(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, err);
+		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, err);
 	}
 	return rc;
 }
@@ -271,15 +267,15 @@ static void run_target(ctx *c, target *t)
 	const char *pp[NOUT];
 	for (int i = 0; i < NOUT; i++)
 		pp[i] = paths[i];
-	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->id) == 0 && c->opt->cancel)
+	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->plan->id) == 0 && c->opt->cancel)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_for(paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
-		kp_cache_get(&c->cache, &t->key, kp_volume_output_exts, pp, NOUT, kvol_is_of, &t->key, &err);
+		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, kvol_is_of, (void *)&t->plan->key, &err);
 	if (hit == KP_CACHE_HIT) {
 		pthread_mutex_lock(&c->mu);
 		t->seconds = kp_now_seconds() - t0;
-		kp_build_event ev = {.kind = KP_BUILD_CACHED, .id = t->id, .key_hex = t->key_hex,
+		kp_build_event ev = {.kind = KP_BUILD_CACHED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 			.index = t->index, .total = c->work_total, .seconds = t->seconds};
 		emit(c, &ev);
 		c->res->cached++;
@@ -289,7 +285,7 @@ static void run_target(ctx *c, target *t)
 	}
 	if (hit >= 0) {
 		pthread_mutex_lock(&c->mu);
-		kp_build_event ev = {.kind = KP_BUILD_STARTED, .id = t->id, .key_hex = t->key_hex,
+		kp_build_event ev = {.kind = KP_BUILD_STARTED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 			.index = t->index, .total = c->work_total, .cache_corrupt = hit == KP_CACHE_CORRUPT};
 		emit(c, &ev);
 		pthread_mutex_unlock(&c->mu);
@@ -298,8 +294,8 @@ static void run_target(ctx *c, target *t)
 		rc = -1;
 	pthread_mutex_lock(&c->mu);
 	t->seconds = kp_now_seconds() - t0;
-	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->id,
-		.key_hex = t->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
+	kp_build_event ev = {.kind = rc == 0 ? KP_BUILD_FINISHED : KP_BUILD_FAILED, .id = t->plan->id,
+		.key_hex = t->plan->key_hex, .index = t->index, .total = c->work_total, .seconds = t->seconds,
 		.err = rc == 0 ? NULL : &err, .warning = rc == 0 && warn[0] ? warn : NULL,
 		.summary = rc == 0 ? summary : NULL};
 	emit(c, &ev);
@@ -327,8 +323,8 @@ static target *next_ready(ctx *c, bool *any_pending)
 		if (t->state != T_PENDING)
 			continue;
 		bool ready = true, failed = false;
-		for (uint32_t k = 0; k < t->dep_count; k++) {
-			tstate s = c->t[t->deps[k]].state;
+		for (uint32_t k = 0; k < t->plan->dep_count; k++) {
+			tstate s = c->t[t->plan->deps[k]].state;
 			if (s == T_FAILED)
 				failed = true;
 			else if (s == T_PENDING || s == T_RUNNING)
@@ -337,10 +333,10 @@ static target *next_ready(ctx *c, bool *any_pending)
 		if (failed) {
 			kf_error err;
 			kf_fail(&err, KF_ERR_INTERNAL, "%s: not built: a higher-priority volume it blends with failed",
-				t->id);
+				t->plan->id);
 			t->state = T_FAILED;
 			c->res->failed++;
-			kp_build_event ev = {.kind = KP_BUILD_FAILED, .id = t->id, .key_hex = t->key_hex,
+			kp_build_event ev = {.kind = KP_BUILD_FAILED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 				.index = t->index, .total = c->work_total, .err = &err};
 			emit(c, &ev);
 			i = (uint32_t)-1; /* a failure may make earlier ones fail: rescan */
@@ -549,12 +545,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		const kp_plan_target *pt = &plan.t[v];
 		target *t = &c.t[v];
 		t->vol = v;
-		t->id = pt->id;
-		t->key = pt->key;
-		t->key_hex = pt->key_hex;
-		t->deps = pt->deps;
-		t->dep_count = pt->dep_count;
-		t->bake = &pt->bake;
+		t->plan = pt;
 		t->wanted = opt->only_count == 0;
 	}
 	/* goals and, through their dependencies, what they need (highest priority last, so a
@@ -571,24 +562,24 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	for (uint32_t i = n; i-- > 0;) {
 		const target *t = &c.t[c.order[i]];
 		if (t->wanted)
-			for (uint32_t k = 0; k < t->dep_count; k++)
-				c.t[t->deps[k]].wanted = true;
+			for (uint32_t k = 0; k < t->plan->dep_count; k++)
+				c.t[t->plan->deps[k]].wanted = true;
 	}
 	/* the up-to-date check */
 	uint32_t unwanted = 0;
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];
-		const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+		const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
 		const char *pp[NOUT];
 		for (int k = 0; k < NOUT; k++)
 			pp[k] = paths[k];
 		t->state = T_PENDING;
-		bool goal = opt->only_count == 0 || is_goal(opt, t->id, w->volumes[t->vol].name);
+		bool goal = opt->only_count == 0 || is_goal(opt, t->plan->id, w->volumes[t->vol].name);
 		if (!lt)
 			t->reason = "new";
-		else if (!kp_hash_eq(&lt->key, &t->key))
+		else if (!kp_hash_eq(&lt->key, &t->plan->key))
 			t->reason = "key changed";
 		else if (opt->force && goal)
 			t->reason = "forced";
@@ -614,7 +605,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		char *diff = NULL;
 		if (opt->explain || opt->dry_run) {
 			t->record = kp_plan_record(c.plan, t->vol);
-			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+			const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
 			char *oldrec = NULL;
 			if (lt) {
 				char hex[65];
@@ -630,7 +621,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				diff = kp_explain_diff(oldrec, t->record);
 			free(oldrec);
 		}
-		kp_build_event ev = {.kind = KP_BUILD_PLANNED, .id = t->id, .key_hex = t->key_hex,
+		kp_build_event ev = {.kind = KP_BUILD_PLANNED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 			.index = t->index, .total = c.work_total, .reason = t->reason, .explain = diff};
 		emit(&c, &ev);
 		free(diff);
@@ -673,7 +664,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	/* wad outputs: the index lists keys, so it changes with any volume of the wad */
 	kp_hash *keys = calloc(n + 1, sizeof *keys);
 	for (uint32_t v = 0; v < n; v++)
-		keys[v] = c.t[v].key;
+		keys[v] = c.t[v].plan->key;
 	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
 		const kp_wad *wad = &w->wads[wi];
 		bool all_ok = true;
@@ -690,8 +681,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				continue;
 			if (c.t[v].state != T_OK && c.t[v].state != T_UPTODATE)
 				all_ok = false;
-			kp_hasher_str(&h, "volume", c.t[v].id);
-			kp_hasher_hash(&h, "key", &c.t[v].key);
+			kp_hasher_str(&h, "volume", c.t[v].plan->id);
+			kp_hasher_hash(&h, "key", &c.t[v].plan->key);
 		}
 		kp_hash wk = kp_hasher_final(&h);
 		if (!all_ok)
@@ -723,10 +714,10 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		target *t = &c.t[c.order[i]];
 		if (t->state == T_UNWANTED) {
 			/* left as it was: so is what the last build recorded of it */
-			const kp_log_target *lt = kp_buildlog_target(&old, t->id);
+			const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
 			if (!lt)
 				continue;
-			kp_buildlog_add_target(&nl, t->id, &lt->key);
+			kp_buildlog_add_target(&nl, t->plan->id, &lt->key);
 			char paths[NOUT][4096];
 			output_paths(&c, t->vol, paths);
 			for (int k = 0; k < NOUT; k++) {
@@ -738,7 +729,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		}
 		if (t->state != T_OK && t->state != T_UPTODATE)
 			continue;
-		kp_buildlog_add_target(&nl, t->id, &t->key);
+		kp_buildlog_add_target(&nl, t->plan->id, &t->plan->key);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
 		for (int k = 0; k < NOUT; k++) {
@@ -749,13 +740,13 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (t->state != T_OK)
 			continue;
 		/* the record of the inputs this key was made from, for the next --explain */
-		snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, t->key_hex);
+		snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, t->plan->key_hex);
 		if (file_exists(ep))
 			continue;
 		if (!t->record)
 			t->record = kp_plan_record(c.plan, t->vol);
 		if (rc == 0 && !t->record)
-			rc = kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its input record", t->id);
+			rc = kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its input record", t->plan->id);
 		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;
