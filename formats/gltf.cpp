@@ -1109,10 +1109,8 @@ void check_indices(Ctx &c, const char *text, size_t n)
 			std::string pw = w + ".primitives[" + std::to_string(i) + "]";
 			check(p, "indices", nacc, "accessors", pw);
 			if (p.is_object() && p.contains("attributes") && p["attributes"].is_object())
-				for (auto a = p["attributes"].begin(); a != p["attributes"].end(); ++a) {
-					nlohmann::json one = {{a.key(), a.value()}};
-					check(one, a.key().c_str(), nacc, "accessors", pw + ".attributes");
-				}
+				for (auto a = p["attributes"].begin(); a != p["attributes"].end(); ++a)
+					check(p["attributes"], a.key().c_str(), nacc, "accessors", pw + ".attributes");
 			if (p.is_object() && p.contains("extensions") && p["extensions"].is_object() &&
 				p["extensions"].contains("KHR_draco_mesh_compression"))
 				check(p["extensions"]["KHR_draco_mesh_compression"], "bufferView", nview, "bufferViews",

@@ -746,6 +746,14 @@ static void test_rejects(void)
 		fclose(f);
 		expect_fail(badp, KF_ERR_SCHEMA, "bufferViews[0].buffer is 0, but there are 0 buffers");
 		unlink(badp);
+		/* a primitive's attribute naming an accessor that is not there */
+		const char *attr = "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":[0]}],"
+			"\"nodes\":[{\"name\":\"t\",\"mesh\":0}],"
+			"\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":5}}]}]}";
+		const char *attrp = tmp_path("bad_attribute.gltf");
+		write_file(attrp, attr, strlen(attr));
+		expect_fail(attrp, KF_ERR_SCHEMA, "meshes[0].primitives[0].attributes.POSITION is 5, but there are 0 accessors");
+		unlink(attrp);
 	}
 	/* the manifest's typo model (formats/suggest.h): a swap is one step, a prefix is a hint */
 	expect_fail(write_min("kiln-swap.gltf", NULL, NULL, NULL, NULL,

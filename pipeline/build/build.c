@@ -152,7 +152,7 @@ typedef struct ctx {
 	kp_cache cache;
 	target *t;          /* per volume */
 	uint32_t *order;    /* volume indices, priority descending */
-	uint32_t work_total, next_pos, running;
+	uint32_t work_total, running;
 	bool stop;
 	uint32_t threads_per_bake;
 	pthread_mutex_t mu;
