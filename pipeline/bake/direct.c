@@ -58,11 +58,6 @@ typedef struct dl_ctx {
 	float *out;
 } dl_ctx;
 
-static inline double dot3(const double a[3], const double b[3])
-{
-	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
 uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIRECT_SUBSAMPLES][3])
 {
 	const float *pf = s->pos + (size_t)i * 3, *cf = s->cell + (size_t)i * 3, *n = s->normal + (size_t)i * 3;
