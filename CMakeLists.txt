@@ -32,6 +32,7 @@ pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
 # ---- formats/: readers and writers; includes nothing of pipeline/ ----
 set(KILN_FORMATS_SOURCES
   formats/error.c
+  formats/alloc.c
   # formats: manifest
   formats/json.c
   formats/manifest.c

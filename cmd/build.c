@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
 #include "pipeline/build/build.h"
 #include "pipeline/build/cache.h"
 #include "pipeline/build/lock.h"
@@ -246,12 +247,24 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	uint32_t last_n = 0;
 	int rc = KC_EXIT_OK;
 	if (wa->wad_count == 0) {
-		last = kp_build_last_wads(out_dir, &last_n);
+		err.id = KF_OK;
+		last = kp_build_last_wads(out_dir, &last_n, &err);
+		if (!last && err.id == KF_ERR_NOMEM) {
+			rc = kc_report(&err);
+			goto out;
+		}
 		if (!last) {
 			fprintf(stderr, "kiln %s: no WAD named and no previous build in this output directory\n", cmd);
 			rc = KC_EXIT_USAGE;
 			goto out;
 		}
+		/* wa->wads was sized for the command line: room for the last build's wads */
+		const char **nw = kf_reallocarray(wa->wads, (size_t)last_n + 1, sizeof *nw);
+		if (!nw) {
+			rc = kc_nomem("wads of the last build");
+			goto out;
+		}
+		wa->wads = nw;
 		for (uint32_t k = 0; k < last_n; k++)
 			wa->wads[wa->wad_count++] = last[k];
 	}
@@ -313,7 +326,9 @@ out:
 int kc_cmd_build(int argc, char **argv)
 {
 	kc_world_args wa = {0};
-	wa.wads = calloc((size_t)argc + 1, sizeof *wa.wads);
+	wa.wads = kf_calloc((size_t)argc + 1, sizeof *wa.wads);
+	if (!wa.wads)
+		return kc_nomem("command line");
 	const char *out_dir = "out", *cache_dir = NULL, *dir = NULL;
 	long long cache_size = 0;
 	long jobs = 1;
@@ -426,8 +441,12 @@ static const char bake_help[] =
 int kc_cmd_bake(int argc, char **argv)
 {
 	kc_world_args wa = {0};
-	wa.wads = calloc((size_t)argc + 1, sizeof *wa.wads);
-	const char **only = calloc((size_t)argc + 1, sizeof *only);
+	wa.wads = kf_calloc((size_t)argc + 1, sizeof *wa.wads);
+	const char **only = wa.wads ? kf_calloc((size_t)argc + 1, sizeof *only) : NULL;
+	if (!only) {
+		free(wa.wads);
+		return kc_nomem("command line");
+	}
 	uint32_t only_count = 0;
 	int bad = 0;
 	const char *out_dir = "out", *device = "cpu";

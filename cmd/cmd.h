@@ -34,6 +34,10 @@ int kc_report(const kf_error *err);
 /* The exit code for an error id. */
 int kc_exit_for(kf_error_id id);
 
+/* An allocation of the command itself failed: prints "kiln: error: <what>: out of memory
+ * (allocating N bytes)" (kf_nomem's message) and returns KC_EXIT_NOMEM. */
+int kc_nomem(const char *what);
+
 /* Handles --root/--allow-outside-root at argv[*i]; true when it consumed an argument. */
 bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
 
@@ -41,7 +45,8 @@ bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad);
  * --allow-outside-root fill wa; other options go to extra (may be NULL), which returns how many
  * arguments it consumed (0: unknown option, -1: a bad value it has reported); the rest are wad
  * manifests, at least one. Returns 0 to go on, -1 when help was printed (exit 0), or
- * KC_EXIT_USAGE (reported). wa->wads is malloc'd: free it. */
+ * KC_EXIT_USAGE or KC_EXIT_NOMEM (reported). wa->wads is malloc'd (NULL when that failed): free
+ * it. */
 int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const char *help,
 	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user);
 

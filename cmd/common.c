@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
 
 int kc_exit_for(kf_error_id id)
 {
@@ -25,6 +26,13 @@ int kc_report(const kf_error *err)
 {
 	fprintf(stderr, "kiln: error: %s\n", err->msg);
 	return kc_exit_for(err->id);
+}
+
+int kc_nomem(const char *what)
+{
+	kf_error err = {0};
+	kf_nomem(&err, "%s", what);
+	return kc_report(&err);
 }
 
 bool kc_is_help(const char *s)
@@ -78,7 +86,9 @@ int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const
 	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user)
 {
 	memset(wa, 0, sizeof *wa);
-	wa->wads = calloc((size_t)argc + 1, sizeof *wa->wads);
+	wa->wads = kf_calloc((size_t)argc + 1, sizeof *wa->wads);
+	if (!wa->wads)
+		return kc_nomem("command line");
 	int bad = 0;
 	for (int i = first; i < argc; i++) {
 		if (kc_is_help(argv[i])) {

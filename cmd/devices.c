@@ -44,6 +44,8 @@ int kc_cmd_devices(int argc, char **argv)
 	uint32_t n = 0;
 	kf_error err = {0};
 	if (kp_vk_list_devices(dev, 16, &n, &err) != 0) {
+		if (err.id == KF_ERR_NOMEM)
+			return kc_report(&err);
 		printf("cpu: the reference baker\nvulkan: none (%s)\n", err.msg);
 		return KC_EXIT_OK;
 	}

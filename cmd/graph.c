@@ -5,6 +5,8 @@
 #include <string.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
+#include "formats/json.h"
 #include "pipeline/world/deps.h"
 
 static const char graph_help[] =
@@ -45,21 +47,34 @@ typedef struct graph_data {
 	kp_volume_deps *deps;
 } graph_data;
 
+static void free_graph(graph_data *g);
+
 static int load_graph(kc_world_args *wa, graph_data *g)
 {
 	int rc = kc_load_world(wa, &g->w);
 	if (rc)
 		return rc;
-	kp_index_build(&g->w, &g->ix);
-	g->deps = calloc(g->w.volume_count + 1, sizeof *g->deps);
+	kf_error err = {0};
+	if (kp_index_build(&g->w, &g->ix, &err) != 0) {
+		kp_world_free(&g->w);
+		return kc_report(&err);
+	}
+	g->deps = kf_calloc(g->w.volume_count + 1, sizeof *g->deps);
+	if (!g->deps) {
+		free_graph(g);
+		return kc_nomem("volume dependencies");
+	}
 	for (uint32_t v = 0; v < g->w.volume_count; v++)
-		kp_volume_deps_compute(&g->w, &g->ix, v, &g->deps[v]);
+		if (kp_volume_deps_compute(&g->w, &g->ix, v, &g->deps[v], &err) != 0) {
+			free_graph(g);
+			return kc_report(&err);
+		}
 	return 0;
 }
 
 static void free_graph(graph_data *g)
 {
-	for (uint32_t v = 0; v < g->w.volume_count; v++)
+	for (uint32_t v = 0; g->deps && v < g->w.volume_count; v++)
 		kp_volume_deps_free(&g->deps[v]);
 	free(g->deps);
 	kp_index_free(&g->ix);
@@ -74,9 +89,14 @@ static json_t *json_box(const kf_mat4 *m)
 	return a;
 }
 
-static void print_json(const graph_data *g)
+/* Prints the graph as JSON; KC_EXIT_OK, or KC_EXIT_NOMEM (reported, nothing printed). */
+static int print_json(const graph_data *g)
 {
 	const kp_world *w = &g->w;
+	/* a failed jansson allocation leaves a value out without a word, so whether any failed
+	 * is asked once the text is made, before anything is printed */
+	kf_json_init_alloc();
+	kf_json_alloc_reset();
 	json_t *root = json_object();
 	json_object_set_new(root, "schema", json_string("kiln.graph"));
 	json_object_set_new(root, "version", json_integer(1));
@@ -144,9 +164,16 @@ static void print_json(const graph_data *g)
 		json_array_append_new(vols, o);
 	}
 	json_object_set_new(root, "volumes", vols);
-	json_dumpf(root, stdout, JSON_INDENT(2) | JSON_PRESERVE_ORDER);
-	fputc('\n', stdout);
+	char *text = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER);
 	json_decref(root);
+	if (!text || kf_json_alloc_failed()) {
+		free(text);
+		return kc_nomem("graph JSON");
+	}
+	fputs(text, stdout);
+	fputc('\n', stdout);
+	free(text);
+	return KC_EXIT_OK;
 }
 
 static void dot_str(const char *s)
@@ -219,12 +246,13 @@ int kc_cmd_graph(int argc, char **argv)
 	free(wa.wads);
 	if (rc)
 		return rc;
+	rc = KC_EXIT_OK;
 	if (strcmp(format, "json") == 0)
-		print_json(&g);
+		rc = print_json(&g);
 	else
 		print_dot(&g);
 	free_graph(&g);
-	return KC_EXIT_OK;
+	return rc;
 }
 
 int kc_cmd_query(int argc, char **argv)
@@ -266,6 +294,10 @@ int kc_cmd_query(int argc, char **argv)
 		if (wad >= 0) {
 			uint32_t *files;
 			uint32_t n = kp_files_reachable(w, w->wads[wad].file, &files);
+			if (n == UINT32_MAX) {
+				free_graph(&g);
+				return kc_nomem("the files a wad reaches");
+			}
 			for (uint32_t k = 0; k < n; k++)
 				printf("file %s\n", w->files[files[k]].path);
 			free(files);
@@ -296,6 +328,10 @@ int kc_cmd_query(int argc, char **argv)
 			for (uint32_t i = 0; i < w->wad_count; i++) {
 				uint32_t *files;
 				uint32_t n = kp_files_reachable(w, w->wads[i].file, &files);
+				if (n == UINT32_MAX) {
+					free_graph(&g);
+					return kc_nomem("the files a wad reaches");
+				}
 				for (uint32_t k = 0; k < n; k++)
 					if (files[k] == (uint32_t)f) {
 						printf("wad %s\n", w->wads[i].name);
@@ -305,7 +341,11 @@ int kc_cmd_query(int argc, char **argv)
 			}
 			/* volumes whose inputs hold the file, then (offline blending) every lower-priority
 			 * volume that depends on an affected one, until nothing changes */
-			bool *hit = calloc(w->volume_count + 1, sizeof *hit);
+			bool *hit = kf_calloc(w->volume_count + 1, sizeof *hit);
+			if (!hit) {
+				free_graph(&g);
+				return kc_nomem("the volumes a file affects");
+			}
 			for (uint32_t v = 0; v < w->volume_count; v++)
 				for (uint32_t k = 0; k < g.deps[v].file_count; k++)
 					if (g.deps[v].files[k] == (uint32_t)f)

@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
 #include "formats/compress.h"
 #include "formats/volume.h"
 
@@ -57,6 +58,16 @@ int kc_cmd_inspect(int argc, char **argv)
 		char key[65];
 		for (int k = 0; k < 32; k++)
 			snprintf(key + 2 * k, 3, "%02x", v.bake_key[k]);
+		/* distinct texels read: cells of the shared base lattice overlap (allocated before
+		 * anything of this file is printed) */
+		uint8_t *seen = NULL;
+		if (v.indirection && !(seen = kf_calloc(n + 1, 1))) {
+			char what[1100];
+			snprintf(what, sizeof what, "%s: texels read", argv[i]);
+			rc = kc_nomem(what);
+			kf_volume_free(&v);
+			continue;
+		}
 		printf("file: %s\n", argv[i]);
 		printf("volume: %s/%s\n", v.wad, v.name);
 		printf("priority: %d\n", v.priority);
@@ -82,12 +93,10 @@ int kc_cmd_inspect(int argc, char **argv)
 			v.indirection_dims[2] : 0;
 		if (v.indirection) {
 			size_t blocks[4] = {0, 0, 0, 0}, claimed = 0;
-			/* distinct texels read: cells of the shared base lattice overlap */
-			uint8_t *seen = calloc(n + 1, 1);
 			for (size_t c = 0; c < cells; c++) {
 				uint32_t e = v.indirection[c], lg = e >> 30, k = (1u << lg) + 1;
 				blocks[lg]++;
-				for (uint32_t l = 0; l < k && seen; l++)
+				for (uint32_t l = 0; l < k; l++)
 					for (uint32_t j = 0; j < k; j++)
 						for (uint32_t b = 0; b < k; b++) {
 							size_t x = ((size_t)(((e >> 20) & 1023u) + l) * v.dims[1] +

@@ -27,7 +27,7 @@ static const char usage[] =
 	"  --version             print the version\n"
 	"\n"
 	"exit codes: 0 ok, 1 a target failed, 2 usage, 3 invalid input, 4 I/O error,\n"
-	"            5 output directory locked, 130 interrupted\n";
+	"            5 output directory locked, 6 out of memory, 130 interrupted\n";
 
 int main(int argc, char **argv)
 {

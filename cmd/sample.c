@@ -1,10 +1,12 @@
 /* sample.c - `kiln sample`: baked SH and irradiance at a world position, from the output files. */
 #define _XOPEN_SOURCE 700
+#include <errno.h>
 #include <ftw.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
 #include "formats/sampler.h"
 #include "formats/sky.h"
 
@@ -25,6 +27,7 @@ static const char help[] =
 
 static char **g_paths;
 static size_t g_count, g_cap;
+static bool g_nomem; /* collect ran out of memory: the walk stopped */
 
 static int collect(const char *path, const struct stat *st, int type, struct FTW *f)
 {
@@ -33,12 +36,31 @@ static int collect(const char *path, const struct stat *st, int type, struct FTW
 	size_t n = strlen(path);
 	if (type == FTW_F && n > 5 && strcmp(path + n - 5, ".kvol") == 0) {
 		if (g_count == g_cap) {
-			g_cap = g_cap ? g_cap * 2 : 16;
-			g_paths = realloc(g_paths, g_cap * sizeof *g_paths);
+			size_t cap = g_cap ? g_cap * 2 : 16;
+			char **np = kf_reallocarray(g_paths, cap, sizeof *np);
+			if (!np) {
+				g_nomem = true;
+				return 1;
+			}
+			g_paths = np;
+			g_cap = cap;
 		}
-		g_paths[g_count++] = strdup(path);
+		if (!(g_paths[g_count] = kf_strdup(path))) {
+			g_nomem = true;
+			return 1;
+		}
+		g_count++;
 	}
 	return 0;
+}
+
+static void free_paths(void)
+{
+	for (size_t i = 0; i < g_count; i++)
+		free(g_paths[i]);
+	free(g_paths);
+	g_paths = NULL;
+	g_count = g_cap = 0;
 }
 
 static int cmp_str(const void *a, const void *b)
@@ -93,7 +115,21 @@ int kc_cmd_sample(int argc, char **argv)
 		return KC_EXIT_USAGE;
 	}
 	g_count = 0;
-	if (nftw(dir, collect, 16, FTW_PHYS) != 0) {
+	g_nomem = false;
+	int walked = nftw(dir, collect, 16, FTW_PHYS);
+	if (g_nomem) {
+		free_paths();
+		char what[4200];
+		snprintf(what, sizeof what, "%s: paths of the GI volumes", dir);
+		return kc_nomem(what);
+	}
+	if (walked != 0) {
+		bool nomem = walked < 0 && errno == ENOMEM; /* nftw's own memory */
+		free_paths();
+		if (nomem) {
+			fprintf(stderr, "kiln sample: %s: out of memory walking the directory\n", dir);
+			return KC_EXIT_NOMEM;
+		}
 		fprintf(stderr, "kiln sample: cannot read %s\n", dir);
 		return KC_EXIT_IO;
 	}
@@ -105,11 +141,7 @@ int kc_cmd_sample(int argc, char **argv)
 	kf_sampler s;
 	kf_error err = {0};
 	int rc = kf_sampler_load(&s, (const char *const *)g_paths, (uint32_t)g_count, &err);
-	for (size_t i = 0; i < g_count; i++)
-		free(g_paths[i]);
-	free(g_paths);
-	g_paths = NULL;
-	g_cap = 0;
+	free_paths();
 	if (rc != 0)
 		return kc_report(&err);
 	kf_gi_sample out;

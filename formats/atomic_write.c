@@ -1,5 +1,6 @@
 /* atomic_write.c - temp file + fsync + rename + directory fsync. */
 #include "formats/atomic_write.h"
+#include "formats/alloc.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -12,9 +13,9 @@
 int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *err)
 {
 	size_t pl = strlen(path);
-	char *tmp = malloc(pl + 16);
+	char *tmp = kf_malloc(pl + 16);
 	if (!tmp)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: temporary file name", path);
 	memcpy(tmp, path, pl);
 	memcpy(tmp + pl, ".tmp.XXXXXX", 12);
 	int fd = mkstemp(tmp);
@@ -53,10 +54,12 @@ int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *e
 		free(tmp);
 		return kf_fail(err, KF_ERR_IO, "%s: cannot replace file: %s", path, strerror(e));
 	}
-	free(tmp);
-	/* make the rename durable; a failure to open the directory is not an error of the data */
-	char *dir = strdup(path);
-	if (dir) {
+	/* make the rename durable; a failure to open the directory is not an error of the data.
+	 * The directory name is cut from a copy of path in tmp (pl + 16 bytes), so nothing here
+	 * allocates after the rename. */
+	char *dir = tmp;
+	memcpy(dir, path, pl + 1);
+	{
 		char *slash = strrchr(dir, '/');
 		const char *d = ".";
 		if (slash) {
@@ -68,7 +71,7 @@ int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *e
 			fsync(dfd);
 			close(dfd);
 		}
-		free(dir);
 	}
+	free(tmp);
 	return 0;
 }

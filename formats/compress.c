@@ -1,5 +1,6 @@
 /* compress.c - half floats, band-1 min/max quantisation, and the cost of both. */
 #include "formats/compress.h"
+#include "formats/alloc.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -92,12 +93,11 @@ int kf_volume_encode(kf_volume *v, const float *sh, kf_error *err)
 		}
 	void *t[4] = {0};
 	for (int c = 0; c < 4; c++) {
-		t[c] = malloc(n * kf_volume_texel_bytes(v, c));
+		t[c] = kf_mallocarray(n, kf_volume_texel_bytes(v, c));
 		if (!t[c]) {
 			for (int k = 0; k < c; k++)
 				free(t[k]);
-			return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory for textures",
-				v->name ? v->name : "");
+			return kf_nomem(err, "volume '%s': texture %d", v->name ? v->name : "", c);
 		}
 	}
 	if (v->band0 == KF_BAND0_HALF) {
@@ -201,13 +201,16 @@ int kf_volume_encode_blocks(kf_volume *v, const float *sh, kf_error *err)
 	if (v->band1 != KF_BAND1_UNORM8)
 		return 0;
 	size_t cells = cell_count(v), n = kf_volume_voxels(v);
-	float *sb = malloc(cells * 24 * sizeof *sb + 1);
-	uint32_t *owner = malloc(n * sizeof *owner + 1), *root = malloc(cells * sizeof *root + 1);
-	if (!sb || !owner || !root || cells >= UINT32_MAX) {
+	if (cells >= UINT32_MAX)
+		return kf_fail(err, KF_ERR_LIMIT, "volume '%s': %zu cells are too many for per-block "
+			"encoding", v->name ? v->name : "", cells);
+	float *sb = kf_mallocarray(cells, 24 * sizeof *sb);
+	uint32_t *owner = sb ? kf_mallocarray(n, sizeof *owner) : NULL;
+	uint32_t *root = owner ? kf_mallocarray(cells, sizeof *root) : NULL;
+	if (!root) {
 		free(sb);
 		free(owner);
-		free(root);
-		return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", v->name ? v->name : "");
+		return kf_nomem(err, "volume '%s': per-block scale and bias", v->name ? v->name : "");
 	}
 	/* cells whose blocks share texels (a variable-resolution volume's base cells share one
 	 * lattice) form one group with one scale and bias, so a shared texel has one meaning:
@@ -303,7 +306,8 @@ void kf_volume_decode_block_voxel(const kf_volume *v, uint32_t cell, size_t idx,
 	}
 }
 
-void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stats *out)
+int kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stats *out,
+	kf_error *err)
 {
 	static const double dirs[14][3] = {
 		{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1},
@@ -318,7 +322,9 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 	double sum2 = 0;
 	/* layout 1 with per-block scale and bias: each texel's cell (unclaimed texels: none) */
 	uint32_t *cell_of = NULL;
-	if (v->block_scale_bias && (cell_of = malloc(n * sizeof *cell_of + 1)) != NULL) {
+	if (v->block_scale_bias) {
+		if (!(cell_of = kf_mallocarray(n, sizeof *cell_of)))
+			return kf_nomem(err, "volume '%s': statistics", v->name ? v->name : "");
 		for (size_t i = 0; i < n; i++)
 			cell_of[i] = UINT32_MAX;
 		for (size_t cell = 0; cell < cell_count(v); cell++) {
@@ -358,4 +364,5 @@ void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stat
 	}
 	free(cell_of);
 	out->rms_error = counted ? sqrt(sum2 / ((double)counted * 4 * 14)) : 0;
+	return 0;
 }

@@ -66,8 +66,10 @@ typedef struct kf_volume_stats {
 	double max_irradiance;  /* max |E_float|, to put the errors in scale */
 } kf_volume_stats;
 
-/* Computes stats of v (encoded) against sh (what it was encoded from, bake layout). */
-void kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stats *out);
+/* Computes stats of v (encoded) against sh (what it was encoded from, bake layout). Returns 0,
+ * or -1 with KF_ERR_NOMEM (out is then not to be used). */
+int kf_volume_stats_compute(const kf_volume *v, const float *sh, kf_volume_stats *out,
+	kf_error *err);
 
 #ifdef __cplusplus
 }

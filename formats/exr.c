@@ -1,5 +1,6 @@
 /* exr.c - OpenEXR reading and atomic writing on OpenEXR's C core (see exr.h). */
 #include "formats/exr.h"
+#include "formats/alloc.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -88,6 +89,12 @@ static const char *io_msg(const exr_io *io, exr_result_t rv)
 	return io->msg[0] ? io->msg : exr_get_default_error_message(rv);
 }
 
+/* An allocation inside OpenEXR failed (its own allocator, not kf_malloc: no size is known). */
+static int exr_nomem(kf_error *err, const char *path, const char *what)
+{
+	return kf_fail(err, KF_ERR_NOMEM, "%s: %s: out of memory (inside OpenEXR)", path, what);
+}
+
 /* Which of R, G, B, A (0..3) a channel name is: exact, or the last component of a layer
  * name ("diffuse.R"); -1 for other channels. */
 static int rgba_slot(const char *name, int exact)
@@ -106,14 +113,16 @@ static int rgba_slot(const char *name, int exact)
  * specialised 4-channel half -> float interleaving routine ignores the pointer order, so
  * decoding an (alphabetically stored) ABGR file straight into RGBA swapped the channels. */
 static exr_result_t decode_chunk(exr_context_t ctxt, const exr_chunk_info_t *ci, const char *slot_names[4],
-	float *rgba, uint32_t w, uint32_t h, uint32_t x0, uint32_t y0)
+	float *rgba, uint32_t w, uint32_t h, uint32_t x0, uint32_t y0, bool *scratch_failed)
 {
 	size_t cw = (size_t)ci->width, chh = (size_t)ci->height;
 	if (ci->width <= 0 || ci->height <= 0 || x0 + cw > w || y0 + chh > h)
 		return EXR_ERR_CORRUPT_CHUNK;
-	float *scratch = malloc(cw * chh * 4 * sizeof(float));
-	if (!scratch)
+	float *scratch = kf_mallocarray(cw * chh, 4 * sizeof(float));
+	if (!scratch) {
+		*scratch_failed = true;
 		return EXR_ERR_OUT_OF_MEMORY;
+	}
 	exr_decode_pipeline_t dec = EXR_DECODE_PIPELINE_INITIALIZER;
 	exr_result_t rv = exr_decoding_initialize(ctxt, 0, ci, &dec);
 	if (rv != EXR_ERR_SUCCESS) {
@@ -186,6 +195,10 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 	exr_result_t rv = exr_start_read(&ctxt, path, &init);
 	int ret = -1;
 	float *rgba = NULL;
+	if (rv == EXR_ERR_OUT_OF_MEMORY) {
+		exr_nomem(err, path, "reading the header");
+		goto done;
+	}
 	if (rv != EXR_ERR_SUCCESS) {
 		kf_fail(err, rv == EXR_ERR_READ_IO ? KF_ERR_CORRUPT : KF_ERR_SYNTAX,
 			"%s: bad OpenEXR header: %s", path, io_msg(&io, rv));
@@ -233,11 +246,12 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 			goto done;
 		}
 
-	rgba = malloc((size_t)(w * h) * 4 * sizeof(float));
+	rgba = kf_mallocarray((size_t)(w * h), 4 * sizeof(float));
 	if (!rgba) {
-		kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %lldx%lld pixels", path, (long long)w, (long long)h);
+		kf_nomem(err, "%s: %lldx%lld pixels", path, (long long)w, (long long)h);
 		goto done;
 	}
+	bool scratch_failed = false;
 	for (int64_t i = 0; i < w * h; i++) {
 		rgba[i * 4 + 0] = rgba[i * 4 + 1] = rgba[i * 4 + 2] = 0.0f;
 		rgba[i * 4 + 3] = 1.0f;
@@ -255,7 +269,16 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 			rv = exr_read_scanline_chunk_info(ctxt, 0, (int)y, &ci);
 			if (rv == EXR_ERR_SUCCESS)
 				rv = decode_chunk(ctxt, &ci, slot_names, rgba, (uint32_t)w, (uint32_t)h, 0,
-					(uint32_t)(ci.start_y - dw.min.y));
+					(uint32_t)(ci.start_y - dw.min.y), &scratch_failed);
+			if (scratch_failed) {
+				kf_nomem(err, "%s: scanlines from %lld: decoding scratch", path,
+					(long long)(y - dw.min.y));
+				goto done;
+			}
+			if (rv == EXR_ERR_OUT_OF_MEMORY) {
+				exr_nomem(err, path, "decoding scanlines");
+				goto done;
+			}
 			if (rv != EXR_ERR_SUCCESS) {
 				kf_fail(err, KF_ERR_CORRUPT, "%s: scanlines from %lld: truncated or damaged pixel data: %s",
 					path, (long long)(y - dw.min.y), io_msg(&io, rv));
@@ -276,7 +299,16 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 				rv = exr_read_tile_chunk_info(ctxt, 0, (int)tx, (int)ty, 0, 0, &ci);
 				if (rv == EXR_ERR_SUCCESS)
 					rv = decode_chunk(ctxt, &ci, slot_names, rgba, (uint32_t)w, (uint32_t)h, (uint32_t)(tx * tw),
-						(uint32_t)(ty * th));
+						(uint32_t)(ty * th), &scratch_failed);
+				if (scratch_failed) {
+					kf_nomem(err, "%s: tile (%lld, %lld): decoding scratch", path,
+						(long long)tx, (long long)ty);
+					goto done;
+				}
+				if (rv == EXR_ERR_OUT_OF_MEMORY) {
+					exr_nomem(err, path, "decoding tiles");
+					goto done;
+				}
 				if (rv != EXR_ERR_SUCCESS) {
 					kf_fail(err, KF_ERR_CORRUPT, "%s: tile (%lld, %lld): truncated or damaged pixel data: %s",
 						path, (long long)tx, (long long)ty, io_msg(&io, rv));
@@ -399,7 +431,10 @@ int kf_exr_write(const char *path, uint32_t w, uint32_t h, const char *const *na
 			rv = rf;
 	}
 	int ret = 0;
-	if (rv != EXR_ERR_SUCCESS) {
+	if (rv == EXR_ERR_OUT_OF_MEMORY) {
+		ret = kf_fail(err, KF_ERR_NOMEM, "%s: writing EXR (%s): out of memory (inside OpenEXR)",
+			path, stage);
+	} else if (rv != EXR_ERR_SUCCESS) {
 		ret = kf_fail(err, KF_ERR_IO, "%s: writing EXR (%s): %s", path, stage, io_msg(&io, rv));
 	} else if (fsync(io.fd) != 0) {
 		ret = kf_fail(err, KF_ERR_IO, "%s: fsync: %s", tmp, strerror(errno));

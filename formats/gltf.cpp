@@ -25,6 +25,7 @@
  * check_draco verifies and repairs what it produced before anything reads it. */
 
 #include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdarg>
 #include <cstdint>
@@ -35,8 +36,11 @@
 #include <memory>
 #include <new>
 #include <set>
+#include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "formats/alloc.h"
 
 /* tinygltf: no image decoding (we decode only what materials sample) and no loading of
  * external image files (we read only those). Buffers are still loaded by tinygltf. */
@@ -52,6 +56,10 @@
 #define STB_IMAGE_STATIC
 #define STBI_ONLY_PNG
 #define STBI_ONLY_JPEG
+/* its allocations are kiln's (alloc.h); the pixels are still released with free() */
+#define STBI_MALLOC(sz) kf_malloc(sz)
+#define STBI_REALLOC(p, newsz) kf_realloc(p, newsz)
+#define STBI_FREE(p) free(p)
 #include <stb/stb_image.h>
 
 #include "formats/scene.h"
@@ -62,6 +70,10 @@ namespace {
 using tinygltf::Value;
 
 struct LoadError {}; /* thrown after err is filled; caught at the C boundary */
+
+/* A kf_ allocation failed, so kf_alloc_last_failed() knows its size (a std::bad_alloc from
+ * operator new, in tinygltf, Draco or the standard library, does not say). */
+struct NoMem : std::bad_alloc {};
 
 struct Ctx {
 	const char *path;
@@ -100,9 +112,9 @@ __attribute__((format(printf, 2, 3))) void warn(Ctx &c, const char *fmt, ...)
 
 char *dupstr(const std::string &s)
 {
-	char *p = static_cast<char *>(malloc(s.size() + 1));
+	char *p = static_cast<char *>(kf_malloc(s.size() + 1));
 	if (!p)
-		throw std::bad_alloc();
+		throw NoMem();
 	memcpy(p, s.c_str(), s.size() + 1);
 	return p;
 }
@@ -110,9 +122,9 @@ char *dupstr(const std::string &s)
 template <class T> T *alloc_array(size_t n)
 {
 	/* calloc(0) may return NULL; keep a real allocation so NULL always means "failed" */
-	T *p = static_cast<T *>(calloc(n ? n : 1, sizeof(T)));
+	T *p = static_cast<T *>(kf_calloc(n ? n : 1, sizeof(T)));
 	if (!p)
-		throw std::bad_alloc();
+		throw NoMem();
 	return p;
 }
 
@@ -125,8 +137,13 @@ bool read_file(const std::string &path, std::vector<unsigned char> &data)
 	data.clear();
 	unsigned char buf[65536];
 	size_t n;
-	while ((n = fread(buf, 1, sizeof buf, f)) > 0)
-		data.insert(data.end(), buf, buf + n);
+	try {
+		while ((n = fread(buf, 1, sizeof buf, f)) > 0)
+			data.insert(data.end(), buf, buf + n);
+	} catch (...) { /* std::bad_alloc: close the file on the way out */
+		fclose(f);
+		throw;
+	}
 	int bad = ferror(f);
 	fclose(f);
 	if (bad) {
@@ -448,6 +465,10 @@ void load_images(Ctx &c)
 			fail(c, KF_ERR_LIMIT, "%s: %zu bytes is too large", what.c_str(), size);
 		int w = 0, h = 0, comp = 0;
 		unsigned char *px = stbi_load_from_memory(bytes, int(size), &w, &h, &comp, 4);
+		if (!px && stbi_failure_reason() && strcmp(stbi_failure_reason(), "outofmem") == 0) {
+			kf_nomem(c.err, "%s: %s: decoding", c.path, what.c_str());
+			throw LoadError{};
+		}
 		if (!px)
 			fail(c, KF_ERR_CORRUPT, "%s: cannot decode: %s", what.c_str(),
 				stbi_failure_reason());
@@ -1052,9 +1073,8 @@ bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const s
 	void *user)
 {
 	Ctx &c = *static_cast<Ctx *>(user);
-	char *real = realpath(path.c_str(), nullptr);
-	bool inside = real && under(c.root, real);
-	free(real);
+	char real[PATH_MAX];
+	bool inside = realpath(path.c_str(), real) && under(c.root, real);
 	if (!inside) {
 		c.outside = path;
 		if (err)
@@ -1161,6 +1181,9 @@ void load(Ctx &c)
 	if (!ok && !c.outside.empty())
 		fail(c, KF_ERR_PATH, "'%s', a buffer or image it names, leaves the project root %s",
 			c.outside.c_str(), c.root.c_str());
+	/* tinygltf turns an exception of its JSON parse into its message: bad_alloc's */
+	if (!ok && terr.find("std::bad_alloc") != std::string::npos)
+		throw std::bad_alloc();
 	if (!ok) {
 		std::string e = one_line(terr);
 		int line = 0, col = 0;
@@ -1199,24 +1222,30 @@ extern "C" int kf_scene_load_in(const char *path, const char *root, kf_scene *ou
 		kf_fail(err, KF_ERR_INTERNAL, "kf_scene_load: no path");
 		return -1;
 	}
-	Ctx c;
-	c.path = path;
-	if (root) {
-		char *r = realpath(root, nullptr);
-		c.root = r ? r : root;
-		free(r);
-	}
-	c.err = err;
-	c.out = out;
 	try {
+		Ctx c;
+		c.path = path;
+		if (root) {
+			char r[PATH_MAX];
+			c.root = realpath(root, r) ? r : root;
+		}
+		c.err = err;
+		c.out = out;
 		load(c);
 		out->warnings = alloc_array<char *>(c.warnings.size());
 		for (const std::string &w : c.warnings)
 			out->warnings[out->warning_count++] = dupstr(w);
 		return 0;
 	} catch (const LoadError &) {
+	} catch (const NoMem &) {
+		kf_nomem(err, "%s: glTF scene", path);
 	} catch (const std::bad_alloc &) {
-		kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		/* operator new's failure does not say its size: not kf_nomem's message */
+		kf_fail(err, KF_ERR_NOMEM, "%s: glTF scene: out of memory (inside tinygltf, Draco or "
+			"the C++ library)", path);
+	} catch (const std::length_error &) {
+		kf_fail(err, KF_ERR_NOMEM, "%s: glTF scene: out of memory (a container would exceed "
+			"its maximum size)", path);
 	} catch (const std::exception &e) {
 		kf_fail(err, KF_ERR_INTERNAL, "%s: %s", path, e.what());
 	} catch (...) {

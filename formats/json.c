@@ -1,7 +1,9 @@
 /* json.c - the positioned JSON document: jansson validates and decodes, jsmn gives offsets. */
 #include "formats/json.h"
+#include "formats/alloc.h"
 
 #include <limits.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -13,6 +15,65 @@
 #define JSMN_STATIC
 #define JSMN_PARENT_LINKS
 #include <jsmn.h>
+
+/* jansson allocates through kf_malloc. jansson 2.14's parser does not say when it failed for
+ * memory (a failed string allocation reads as "invalid token"), so its allocator notes, per
+ * thread, that one of its allocations failed.
+ *
+ * Worse, its lexer ignores a failed append to the token it is saving (lex_save): the token
+ * silently loses a byte, so a load can succeed with a wrong string, trip an assert (abort) or
+ * read past the token. So while a load runs (kf_json_load_begin .. _end), a failed
+ * allocation is noted and then retried once, through kf_malloc again, so the lexer can finish
+ * the token; the load's result is discarded and the failure reported as out of memory. (A
+ * test's injected failure fails once, so the retry gets memory; a real shortage most likely
+ * fails the retry too, and jansson then does what it does without memory.) */
+static _Thread_local bool jansson_alloc_failed;
+static _Thread_local int jansson_loading;
+
+static void *jansson_malloc(size_t bytes)
+{
+	void *p = kf_malloc(bytes);
+	if (!p) {
+		jansson_alloc_failed = true;
+		if (jansson_loading)
+			p = kf_malloc(bytes);
+	}
+	return p;
+}
+
+static void set_jansson_alloc(void)
+{
+	json_set_alloc_funcs(jansson_malloc, free);
+}
+
+void kf_json_init_alloc(void)
+{
+	static pthread_once_t once = PTHREAD_ONCE_INIT;
+	pthread_once(&once, set_jansson_alloc);
+}
+
+void kf_json_alloc_reset(void)
+{
+	kf_json_init_alloc();
+	jansson_alloc_failed = false;
+}
+
+bool kf_json_alloc_failed(void)
+{
+	return jansson_alloc_failed;
+}
+
+void kf_json_load_begin(void)
+{
+	kf_json_alloc_reset();
+	jansson_loading++;
+}
+
+bool kf_json_load_end(void)
+{
+	jansson_loading--;
+	return jansson_alloc_failed;
+}
 
 kf_json_pos kf_json_locate(const char *text, size_t len, size_t offset)
 {
@@ -121,7 +182,7 @@ static const kf_json *find_duplicate_key(const kf_json_doc *doc, const kf_json *
 		if (o->item_count > cap) {
 			free(refs);
 			cap = o->item_count;
-			refs = malloc(cap * sizeof *refs);
+			refs = kf_mallocarray(cap, sizeof *refs);
 			if (!refs) {
 				*oom = 1;
 				return NULL;
@@ -155,12 +216,26 @@ typedef struct key_info {
 	kf_json_pos pos;
 } key_info;
 
+/* Ends a load (kf_json_load_begin) that returned j with e: true when it ran out of memory,
+ * whether or not it returned a value (j is then released). */
+static bool load_nomem(json_t *j, const json_error_t *e)
+{
+	bool nomem = kf_json_load_end() || (!j && json_error_code(e) == json_error_out_of_memory);
+	if (nomem)
+		json_decref(j);
+	return nomem;
+}
+
 /* Decodes one string token (start..end exclude the quotes) into dst with jansson, so escapes
- * and surrogate pairs mean exactly what they mean to a full parser. Returns the length or -1. */
+ * and surrogate pairs mean exactly what they mean to a full parser. Returns the length, -1,
+ * or -2 when jansson ran out of memory. */
 static long decode_string(const char *text, const jsmntok_t *t, char *dst, size_t cap)
 {
 	json_error_t e;
+	kf_json_load_begin();
 	json_t *j = json_loadb(text + t->start - 1, (size_t)(t->end - t->start) + 2, JSON_DECODE_ANY, &e);
+	if (load_nomem(j, &e))
+		return -2;
 	if (!j || !json_is_string(j)) {
 		json_decref(j);
 		return -1;
@@ -176,6 +251,7 @@ static long decode_string(const char *text, const jsmntok_t *t, char *dst, size_
 	return (long)n;
 }
 
+/* Returns 0, -1, or -2 when jansson ran out of memory. */
 static int decode_primitive(const char *text, const jsmntok_t *t, kf_json *v)
 {
 	char c = text[t->start];
@@ -189,7 +265,10 @@ static int decode_primitive(const char *text, const jsmntok_t *t, kf_json *v)
 		return 0;
 	}
 	json_error_t e;
+	kf_json_load_begin();
 	json_t *j = json_loadb(text + t->start, (size_t)(t->end - t->start), JSON_DECODE_ANY, &e);
+	if (load_nomem(j, &e))
+		return -2;
 	if (!j || !json_is_number(j)) {
 		json_decref(j);
 		return -1;
@@ -210,19 +289,25 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 	kf_error *err)
 {
 	memset(out, 0, sizeof *out);
+	kf_json_init_alloc();
 	if (!path)
 		path = "<json>";
 	/* jsmn keeps offsets in int */
 	if (len >= (size_t)INT_MAX / 2)
 		return kf_fail(err, KF_ERR_LIMIT, "%s: JSON text of %zu bytes is too large", path, len);
-	out->path = strdup(path);
+	out->path = kf_strdup(path);
 	if (!out->path)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: JSON document", path);
 
 	/* 1. jansson decides whether the text is JSON at all, and says why not. It also bounds
 	 * nesting depth (2048), so the passes below never meet a pathological document. */
 	json_error_t je;
+	kf_json_load_begin();
 	json_t *whole = json_loadb(text, len, JSON_DECODE_ANY, &je);
+	if (load_nomem(whole, &je)) {
+		kf_json_doc_free(out);
+		return kf_nomem(err, "%s: parsing JSON", path);
+	}
 	if (!whole) {
 		kf_json_pos p = kf_json_locate(text, len, syntax_error_offset(text, len, &je));
 		kf_json_doc_free(out);
@@ -239,9 +324,9 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: jsmn rejected JSON that jansson accepted (%d)",
 			path, ntok);
 	}
-	jsmntok_t *tok = malloc((size_t)ntok * sizeof *tok);
-	int *node_of = malloc((size_t)ntok * sizeof *node_of);
-	key_info *key_of = malloc((size_t)ntok * sizeof *key_of);
+	jsmntok_t *tok = kf_mallocarray((size_t)ntok, sizeof *tok);
+	int *node_of = tok ? kf_mallocarray((size_t)ntok, sizeof *node_of) : NULL;
+	key_info *key_of = node_of ? kf_mallocarray((size_t)ntok, sizeof *key_of) : NULL;
 	uint32_t *fill = NULL;
 	kf_json_pos bad_pos = {0, 0, 0};
 	const char *bad_what = "";
@@ -266,11 +351,9 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 		if (tok[i].type == JSMN_STRING)
 			strbytes += (size_t)(tok[i].end - tok[i].start) + 1;
 	}
-	out->values = calloc(nval, sizeof *out->values);
-	out->item_pool = calloc(nval, sizeof *out->item_pool);
-	out->strings = malloc(strbytes);
-	fill = calloc(nval, sizeof *fill);
-	if (!out->values || !out->item_pool || !out->strings || !fill)
+	if (!(out->values = kf_calloc(nval, sizeof *out->values)) ||
+		!(out->item_pool = kf_calloc(nval, sizeof *out->item_pool)) ||
+		!(out->strings = kf_malloc(strbytes)) || !(fill = kf_calloc(nval, sizeof *fill)))
 		goto oom;
 	out->value_count = nval;
 
@@ -290,6 +373,8 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 		if (t->type == JSMN_STRING) {
 			str = out->strings + spos;
 			slen = decode_string(text, t, str, strbytes - spos);
+			if (slen == -2)
+				goto oom;
 			if (slen < 0) {
 				bad_pos = pos;
 				bad_what = "a string token did not decode";
@@ -324,13 +409,17 @@ int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *o
 			v->string = str;
 			v->string_len = (size_t)slen;
 			break;
-		default:
-			if (decode_primitive(text, t, v) < 0) {
+		default: {
+			int rp = decode_primitive(text, t, v);
+			if (rp == -2)
+				goto oom;
+			if (rp < 0) {
 				bad_pos = pos;
 				bad_what = "a number token did not decode";
 				goto internal;
 			}
 			break;
+		}
 		}
 		if (parent < 0)
 			continue;
@@ -385,7 +474,7 @@ oom:
 	free(fill);
 	free(key_of);
 	kf_json_doc_free(out);
-	return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+	return kf_nomem(err, "%s: parsing JSON", path);
 
 internal:
 	free(tok);

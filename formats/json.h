@@ -72,10 +72,33 @@ typedef struct kf_json_doc {
 
 /* Parses len bytes of text (any JSON value at the top) into *out. On failure returns -1 with
  * err = "path:line:col: syntax error: ..." (KF_ERR_SYNTAX), "...: duplicate key 'k' ..."
- * (KF_ERR_DUPLICATE) or an out-of-memory/size KF_ERR_LIMIT; *out is then empty but may still
- * be passed to kf_json_doc_free. */
+ * (KF_ERR_DUPLICATE), KF_ERR_LIMIT for a text too large, or KF_ERR_NOMEM (kf_nomem) when an
+ * allocation, kiln's or jansson's, failed; *out is then empty but may still be passed to
+ * kf_json_doc_free. */
 int kf_json_parse(const char *path, const char *text, size_t len, kf_json_doc *out,
 	kf_error *err);
+
+/* Routes jansson's allocations through kf_malloc and free (formats/alloc.h), once per process
+ * (pthread_once); safe from any thread. Every file that calls jansson itself calls this before
+ * its first jansson call; kf_json_parse calls it. */
+void kf_json_init_alloc(void);
+
+/* Whether one of jansson's allocations on this thread failed since kf_json_alloc_reset()
+ * (which also calls kf_json_init_alloc). For building and dumping: jansson leaves a value out
+ * without a word when an allocation fails (json_array_append_new of NULL), so reset before,
+ * ask once the text is made, and report kf_nomem when it says true. */
+void kf_json_alloc_reset(void);
+bool kf_json_alloc_failed(void);
+
+/* Around every jansson load (json_loadb, json_load_file, ...): jansson 2.14's parser does not
+ * report an allocation failure as such (a failed string allocation reads as "invalid
+ * token"), and its lexer silently drops a byte of the token when an append fails, so a load
+ * can succeed with a wrong string or trip an assert. Between begin and end a failed
+ * allocation is noted and retried once so the lexer can finish; kf_json_load_end() returns
+ * true when one failed: discard the result (json_decref) and report kf_nomem, not a syntax
+ * error, whatever the load returned. Per thread; not to be nested. */
+void kf_json_load_begin(void);
+bool kf_json_load_end(void);
 
 /* Releases everything the document owns and leaves it empty. */
 void kf_json_doc_free(kf_json_doc *doc);

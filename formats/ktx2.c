@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 
 #ifndef KILN_VERSION
@@ -215,9 +216,9 @@ int64_t kf_ktx2_write(const char *path, const kf_volume *v, int c, kf_error *err
 		kf_error_prefix(err, "%s", path);
 		return -1;
 	}
-	uint8_t *buf = malloc(size);
+	uint8_t *buf = kf_malloc(size);
 	if (!buf)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: KTX2 image", path);
 	int64_t n = kf_ktx2_encode(v, c, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		free(buf);

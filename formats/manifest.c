@@ -12,6 +12,7 @@
 #include <string.h>
 #include <strings.h>
 
+#include "formats/alloc.h"
 #include "formats/json.h"
 #include "formats/read_file.h"
 #include "formats/suggest.h"
@@ -45,9 +46,10 @@ static int fail_pos(ctx *c, kf_json_pos pos, kf_error_id id, const char *fmt, ..
 #define FAIL_AT(c, v, id, ...) fail_pos((c), (v)->pos, (id), __VA_ARGS__)
 #define FAIL_KEY(c, v, id, ...) fail_pos((c), (v)->key_pos, (id), __VA_ARGS__)
 
-static int oom(ctx *c)
+/* Out of memory while reading the value named name (kf_nomem: says how much). */
+static int oom(ctx *c, const char *name)
 {
-	return kf_fail(c->err, KF_ERR_NOMEM, "%s: out of memory", c->path ? c->path : c->what);
+	return kf_nomem(c->err, "%s: '%s'", c->path ? c->path : c->what, name);
 }
 
 /* A string made safe to quote in a message: at most 64 bytes, control bytes as '?'. */
@@ -156,9 +158,9 @@ static int read_string(ctx *c, const kf_json *v, const char *name, char **out)
 		return -1;
 	if (v->string_len == 0)
 		return FAIL_AT(c, v, KF_ERR_SCHEMA, "'%s' must not be empty", name);
-	char *s = strdup(v->string);
+	char *s = kf_strdup(v->string);
 	if (!s)
-		return oom(c);
+		return oom(c, name);
 	free(*out);
 	*out = s;
 	return 0;
@@ -371,11 +373,11 @@ void kf_bake_settings_free(kf_bake_settings *s)
 
 static char **dup_strings(char *const *src, uint32_t n)
 {
-	char **r = calloc(n ? n : 1, sizeof *r);
+	char **r = kf_calloc(n ? n : 1, sizeof *r);
 	if (!r)
 		return NULL;
 	for (uint32_t i = 0; i < n; i++)
-		if (!(r[i] = strdup(src[i]))) {
+		if (!(r[i] = kf_strdup(src[i]))) {
 			for (uint32_t k = 0; k < i; k++)
 				free(r[k]);
 			free(r);
@@ -386,7 +388,7 @@ static char **dup_strings(char *const *src, uint32_t n)
 
 /* Strings are copied first and the field replaced only once the copy exists, so out of
  * memory leaves that field as it was rather than half-merged. */
-void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over)
+int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over, kf_error *err)
 {
 	if (over->has_rays) { base->rays = over->rays; base->has_rays = true; }
 	if (over->has_final_gather_rays) {
@@ -401,25 +403,26 @@ void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over
 	if (over->has_bounces) { base->bounces = over->bounces; base->has_bounces = true; }
 	if (over->has_seed) { base->seed = over->seed; base->has_seed = true; }
 	if (over->has_sky) {
-		char *sky = over->sky ? strdup(over->sky) : NULL;
-		if (sky || !over->sky) {
-			free(base->sky);
-			base->sky = sky;
-			base->sky_loc = over->sky_loc;
-			base->has_sky = true;
-		}
+		char *sky = over->sky ? kf_strdup(over->sky) : NULL;
+		if (!sky && over->sky)
+			return kf_nomem(err, "bake settings: 'sky'");
+		free(base->sky);
+		base->sky = sky;
+		base->sky_loc = over->sky_loc;
+		base->has_sky = true;
 	}
 	if (over->has_exclude_categories) {
 		char **cats = dup_strings(over->exclude_categories, over->exclude_category_count);
-		if (cats) {
-			for (uint32_t i = 0; i < base->exclude_category_count; i++)
-				free(base->exclude_categories[i]);
-			free(base->exclude_categories);
-			base->exclude_categories = cats;
-			base->exclude_category_count = over->exclude_category_count;
-			base->has_exclude_categories = true;
-		}
+		if (!cats)
+			return kf_nomem(err, "bake settings: 'exclude_categories'");
+		for (uint32_t i = 0; i < base->exclude_category_count; i++)
+			free(base->exclude_categories[i]);
+		free(base->exclude_categories);
+		base->exclude_categories = cats;
+		base->exclude_category_count = over->exclude_category_count;
+		base->has_exclude_categories = true;
 	}
+	return 0;
 }
 
 static const char *const bake_keys[] = {
@@ -486,10 +489,10 @@ static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
 				free(b->exclude_categories[k]);
 			free(b->exclude_categories);
 			b->exclude_category_count = 0;
-			b->exclude_categories = calloc(v->item_count ? v->item_count : 1,
+			b->exclude_categories = kf_calloc(v->item_count ? v->item_count : 1,
 				sizeof *b->exclude_categories);
 			if (!b->exclude_categories) {
-				oom(c);
+				oom(c, "exclude_categories");
 				goto out;
 			}
 			b->exclude_category_count = v->item_count;
@@ -692,9 +695,9 @@ static int check_unique(ctx *c, const kf_json *const *names, uint32_t n, const c
 {
 	if (n < 2)
 		return 0;
-	name_ref *r = malloc(n * sizeof *r);
+	name_ref *r = kf_mallocarray(n, sizeof *r);
 	if (!r)
-		return oom(c);
+		return oom(c, kind);
 	for (uint32_t i = 0; i < n; i++)
 		r[i].v = names[i];
 	qsort(r, n, sizeof *r, name_ref_cmp);
@@ -795,9 +798,9 @@ static int parse_paths(ctx *c, const kf_json *v, const char *name, int exts, kf_
 {
 	if (need_type(c, v, name, KF_JSON_ARRAY, "an array of paths"))
 		return -1;
-	*out = calloc(v->item_count ? v->item_count : 1, sizeof **out);
+	*out = kf_calloc(v->item_count ? v->item_count : 1, sizeof **out);
 	if (!*out)
-		return oom(c);
+		return oom(c, name);
 	*count = v->item_count;
 	for (uint32_t i = 0; i < v->item_count; i++) {
 		char nb[48];
@@ -844,12 +847,11 @@ static int parse_manifest(ctx *c, const kf_json *root, kf_manifest *m)
 		case MK_REFNODES: {
 			if (need_type(c, v, "refnodes", KF_JSON_ARRAY, "an array of objects"))
 				return -1;
-			m->refnodes = calloc(v->item_count ? v->item_count : 1, sizeof *m->refnodes);
-			const kf_json **names = calloc(v->item_count ? v->item_count : 1, sizeof *names);
-			if (!m->refnodes || !names) {
-				free(names);
-				return oom(c);
-			}
+			m->refnodes = kf_calloc(v->item_count ? v->item_count : 1, sizeof *m->refnodes);
+			const kf_json **names = m->refnodes ?
+				kf_calloc(v->item_count ? v->item_count : 1, sizeof *names) : NULL;
+			if (!names)
+				return oom(c, "refnodes"); /* kf_manifest_free releases m->refnodes */
 			m->refnode_count = v->item_count;
 			int rc = 0;
 			for (uint32_t k2 = 0; k2 < v->item_count && !rc; k2++)
@@ -864,12 +866,11 @@ static int parse_manifest(ctx *c, const kf_json *root, kf_manifest *m)
 		case MK_VOLUMES: {
 			if (need_type(c, v, "gi_volumes", KF_JSON_ARRAY, "an array of objects"))
 				return -1;
-			m->volumes = calloc(v->item_count ? v->item_count : 1, sizeof *m->volumes);
-			const kf_json **names = calloc(v->item_count ? v->item_count : 1, sizeof *names);
-			if (!m->volumes || !names) {
-				free(names);
-				return oom(c);
-			}
+			m->volumes = kf_calloc(v->item_count ? v->item_count : 1, sizeof *m->volumes);
+			const kf_json **names = m->volumes ?
+				kf_calloc(v->item_count ? v->item_count : 1, sizeof *names) : NULL;
+			if (!names)
+				return oom(c, "gi_volumes"); /* kf_manifest_free releases m->volumes */
 			m->volume_count = v->item_count;
 			for (uint32_t k2 = 0; k2 < v->item_count; k2++)
 				volume_init(&m->volumes[k2]);
@@ -943,9 +944,9 @@ int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifes
 	kf_manifest m;
 	memset(&m, 0, sizeof m);
 	kf_bake_settings_defaults(&m.bake);
-	m.path = strdup(path);
+	m.path = kf_strdup(path);
 	if (!m.path)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: manifest", path);
 	kf_json_doc doc;
 	if (kf_json_parse(path, text, len, &doc, err)) {
 		kf_manifest_free(&m);

@@ -51,8 +51,10 @@ typedef struct kf_bake_settings {
 /* Fills *s with kiln's defaults and every has_ flag false. */
 void kf_bake_settings_defaults(kf_bake_settings *s);
 
-/* Copies every authored field of over into base (strings duplicated). */
-void kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over);
+/* Copies every authored field of over into base (strings duplicated). Returns 0, or -1 with
+ * KF_ERR_NOMEM when a string could not be copied; base is then still valid and freeable
+ * (the fields before the failing one merged, that one and the rest as they were). */
+int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over, kf_error *err);
 
 /* Releases the strings and arrays of a settings value. */
 void kf_bake_settings_free(kf_bake_settings *s);

@@ -1,5 +1,6 @@
 /* read_file.c - see read_file.h. */
 #include "formats/read_file.h"
+#include "formats/alloc.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -45,19 +46,24 @@ static int read_all(const char *path, bool strict, size_t max, void **data, size
 	/* the size stat gives, plus room to see the end (a file that grows meanwhile is read whole) */
 	size_t cap = st.st_size > 0 && (uint64_t)st.st_size < SIZE_MAX / 2 ? (size_t)st.st_size + 1 : 16384;
 	size_t len = 0;
-	char *buf = malloc(cap + 1);
+	char *buf = kf_malloc(cap + 1);
 	if (!buf) {
 		close(fd);
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes", path, cap + 1);
+		return kf_nomem(err, "%s: file contents", path);
 	}
 	for (;;) {
 		if (len == cap) {
 			size_t ncap = cap * 2;
-			char *nb = ncap > cap ? realloc(buf, ncap + 1) : NULL;
+			if (ncap <= cap) {
+				free(buf);
+				close(fd);
+				return kf_fail(err, KF_ERR_NOMEM, "%s: file contents: out of memory (the size overflows)", path);
+			}
+			char *nb = kf_realloc(buf, ncap + 1);
 			if (!nb) {
 				free(buf);
 				close(fd);
-				return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes", path, ncap + 1);
+				return kf_nomem(err, "%s: file contents", path);
 			}
 			buf = nb;
 			cap = ncap;

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/compress.h"
 #include "formats/shmath.h"
 
@@ -23,19 +24,20 @@ int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err)
 		if (!v->tex[c] || n == 0)
 			return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': not encoded",
 				v->name ? v->name : "");
-	float *dec = malloc(n * 16 * sizeof(float));
-	kf_volume *nv = realloc(s->volumes, (s->volume_count + 1) * sizeof *nv);
+	/* each array grows on its own; one that grew and one that did not are both still valid */
+	float *dec = kf_mallocarray(n, 16 * sizeof(float));
+	kf_volume *nv = dec ? kf_reallocarray(s->volumes, (size_t)s->volume_count + 1, sizeof *nv) : NULL;
 	if (nv)
 		s->volumes = nv;
-	kf_mat4 *ni = realloc(s->world_to_local, (s->volume_count + 1) * sizeof *ni);
+	kf_mat4 *ni = nv ? kf_reallocarray(s->world_to_local, (size_t)s->volume_count + 1, sizeof *ni) : NULL;
 	if (ni)
 		s->world_to_local = ni;
-	float **nd = realloc(s->decoded, (s->volume_count + 1) * sizeof *nd);
+	float **nd = ni ? kf_reallocarray(s->decoded, (size_t)s->volume_count + 1, sizeof *nd) : NULL;
 	if (nd)
 		s->decoded = nd;
-	if (!dec || !nv || !ni || !nd) {
+	if (!nd) {
 		free(dec);
-		return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", v->name ? v->name : "");
+		return kf_nomem(err, "volume '%s': sampler", v->name ? v->name : "");
 	}
 	for (size_t i = 0; i < n; i++)
 		kf_volume_decode_voxel(v, i, dec + i * 16);
@@ -64,11 +66,14 @@ int kf_sampler_load(kf_sampler *s, const char *const *paths, uint32_t count, kf_
 	memset(s, 0, sizeof *s);
 	for (uint32_t i = 0; i < count; i++) {
 		kf_volume v;
-		if (kf_volume_load(paths[i], &v, err) != 0)
+		if (kf_volume_load(paths[i], &v, err) != 0) {
+			kf_sampler_free(s);
 			return -1;
+		}
 		if (kf_sampler_add(s, &v, err) != 0) {
 			kf_error_prefix(err, "%s", paths[i]);
 			kf_volume_free(&v);
+			kf_sampler_free(s);
 			return -1;
 		}
 	}

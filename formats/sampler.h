@@ -50,7 +50,8 @@ typedef struct kf_gi_sample {
 	double total[3];     /* bounce + the sky term (shmath.h); = bounce when no sky is given */
 } kf_gi_sample;
 
-/* Loads count .kvol files into s (zeroed first) in order. -1 with err naming the file. */
+/* Loads count .kvol files into s (zeroed first) in order. -1 with err naming the file
+ * (KF_ERR_NOMEM when out of memory); s is then empty (what it had loaded is freed). */
 int kf_sampler_load(kf_sampler *s, const char *const *paths, uint32_t count, kf_error *err);
 
 /* Adds a volume already in memory (encoded): its contents move into s and *v is zeroed. */

@@ -12,8 +12,10 @@
 
 #include <jansson.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/exr.h"
+#include "formats/json.h"
 
 #define SKY_PI 3.14159265358979323846
 
@@ -88,6 +90,9 @@ int kp_sky_project_file(const char *path, kp_sky_sh *out, kf_error *err)
 
 int kp_sky_sh_write(const char *path, const kp_sky_sh *sky, kf_error *err)
 {
+	/* a failed jansson allocation leaves a value out without a word (json_array_append_new
+	 * of NULL), so whether any failed is asked once, after the text is made */
+	kf_json_alloc_reset();
 	json_t *root = json_object();
 	json_t *sh = json_array();
 	for (int c = 0; c < 4; c++) {
@@ -105,15 +110,19 @@ int kp_sky_sh_write(const char *path, const kp_sky_sh *sky, kf_error *err)
 	json_object_set_new(root, "sh", sh);
 	char *text = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(9));
 	json_decref(root);
+	if (kf_json_alloc_failed()) {
+		free(text);
+		return kf_nomem(err, "%s: sky SH JSON", path);
+	}
 	if (!text)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: cannot format sky SH JSON (source path not UTF-8?)", path);
 
 	/* the text plus a final newline, replaced atomically (with the directory fsync) */
 	size_t len = strlen(text);
-	char *buf = realloc(text, len + 2);
+	char *buf = kf_realloc(text, len + 2);
 	if (!buf) {
 		free(text);
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for %zu bytes of sky SH JSON", path, len + 2);
+		return kf_nomem(err, "%s: sky SH JSON", path);
 	}
 	buf[len] = '\n';
 	buf[len + 1] = 0;
@@ -126,7 +135,12 @@ int kp_sky_sh_read(const char *path, kp_sky_sh *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	json_error_t je;
+	kf_json_load_begin();
 	json_t *root = json_load_file(path, JSON_REJECT_DUPLICATES, &je);
+	if (kf_json_load_end() || (!root && json_error_code(&je) == json_error_out_of_memory)) {
+		json_decref(root);
+		return kf_nomem(err, "%s: reading sky SH JSON", path);
+	}
 	if (!root) {
 		if (je.line < 0)
 			return kf_fail(err, errno == ENOENT ? KF_ERR_MISSING : KF_ERR_IO, "%s: %s", path, je.text);

@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/crc32c.h"
 #include "formats/read_file.h"
@@ -265,9 +266,9 @@ int64_t kf_volume_write(const char *path, const kf_volume *v, kf_error *err)
 		kf_error_prefix(err, "%s", path);
 		return -1;
 	}
-	uint8_t *buf = malloc(size);
+	uint8_t *buf = kf_malloc(size);
 	if (!buf)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory (%zu bytes)", path, size);
+		return kf_nomem(err, "%s: volume file image", path);
 	int64_t n = kf_volume_serialize(v, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		free(buf);
@@ -345,10 +346,9 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 			"section size %zu", what, sec, nl, wl, size);
 	if (memchr(p + HEAD_FIXED, 0, nl + wl))
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: NUL byte in a name", what, sec);
-	v->name = malloc(nl + 1);
-	v->wad = malloc(wl + 1);
-	if (!v->name || !v->wad)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
+	/* on failure the caller's kf_volume_free releases whichever was allocated */
+	if (!(v->name = kf_malloc(nl + 1)) || !(v->wad = kf_malloc(wl + 1)))
+		return kf_nomem(err, "%s: %s: names", what, sec);
 	memcpy(v->name, p + HEAD_FIXED, nl);
 	v->name[nl] = 0;
 	memcpy(v->wad, p + HEAD_FIXED + nl, wl);
@@ -364,9 +364,9 @@ static int parse_texture(const uint8_t *p, size_t size, int c, const char *what,
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'SHC%d' (%s): %zu bytes, %zu expected "
 			"for %ux%ux%u texels", what, c, tex_names[c], size, n * tb, v->dims[0], v->dims[1],
 			v->dims[2]);
-	v->tex[c] = malloc(size);
+	v->tex[c] = kf_malloc(size);
 	if (!v->tex[c])
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
+		return kf_nomem(err, "%s: section 'SHC%d' (%s)", what, c, tex_names[c]);
 	if (c == 0 && v->band0 == KF_BAND0_HALF) {
 		uint16_t *h = v->tex[c];
 		for (size_t i = 0; i < n * 4; i++)
@@ -394,9 +394,9 @@ static int parse_indirection(const uint8_t *p, size_t size, const char *what, kf
 	if (cells == 0 || cells > MAX_VOXELS || size != 12 + cells * 4)
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'INDR' (indirection): size %zu does not "
 			"match its dims", what, size);
-	v->indirection = malloc((size_t)cells * 4);
+	v->indirection = kf_mallocarray((size_t)cells, 4);
 	if (!v->indirection)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
+		return kf_nomem(err, "%s: section 'INDR' (indirection)", what);
 	for (size_t k = 0; k < cells; k++)
 		v->indirection[k] = get_u32(p + 12 + 4 * k);
 	return 0;
@@ -424,9 +424,9 @@ static int check_atlas(kf_volume *v, const uint8_t *blks, size_t blks_size, cons
 	if (blks_size != cells * 96)
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'BLKS' (block scale and bias): %zu bytes, "
 			"%zu expected for %zu cells", what, blks_size, cells * 96, cells);
-	v->block_scale_bias = malloc(blks_size);
+	v->block_scale_bias = kf_malloc(blks_size);
 	if (!v->block_scale_bias)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", what);
+		return kf_nomem(err, "%s: section 'BLKS' (block scale and bias)", what);
 	for (size_t k = 0; k < cells * 24; k++)
 		v->block_scale_bias[k] = get_f32(blks + 4 * k);
 	return 0;

@@ -20,7 +20,11 @@ static inline int kp_load_sample_world(const char *who, const char *src, kp_worl
 		kp_world_free(w);
 		return 1;
 	}
-	kp_index_build(w, ix);
+	if (kp_index_build(w, ix, &err) != 0) {
+		fprintf(stderr, "%s: %s\n", who, err.msg);
+		kp_world_free(w);
+		return 1;
+	}
 	return 0;
 }
 

@@ -65,11 +65,12 @@ static void set_mtime(const char *path, time_t t)
 
 /* ---- cache ---- */
 
-static bool refuse_kvol(void *user, const char *name, const void *data, size_t size)
+static int refuse_kvol(void *user, const char *name, const void *data, size_t size, kf_error *err)
 {
 	(void)user;
 	(void)data;
 	(void)size;
+	(void)err;
 	return strcmp(name, "kvol") != 0;
 }
 

@@ -171,13 +171,13 @@ static void test_stacked(void)
 	CHECK(w.wads[1].parent == 0);
 	CHECK(w.volume_count == 2);
 	kp_index ix;
-	kp_index_build(&w, &ix);
+	REQUIRE(kp_index_build(&w, &ix, &err) == 0);
 	int32_t forest_scene = kp_world_find_file(&w, "forest.gltf");
 	int32_t house_scene = kp_world_find_file(&w, "house/house.gltf");
 	CHECK(forest_scene >= 0 && house_scene >= 0);
 	for (uint32_t v = 0; v < w.volume_count; v++) {
 		kp_volume_deps dp;
-		kp_volume_deps_compute(&w, &ix, v, &dp);
+		REQUIRE(kp_volume_deps_compute(&w, &ix, v, &dp, &err) == 0);
 		bool has_forest = false, has_house = false;
 		for (uint32_t k = 0; k < dp.file_count; k++) {
 			has_forest |= (int32_t)dp.files[k] == forest_scene;

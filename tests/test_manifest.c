@@ -245,8 +245,8 @@ static void test_full(void)
 	/* settings of a volume = kiln defaults <- wad settings <- volume overrides, field by field */
 	kf_bake_settings s;
 	kf_bake_settings_defaults(&s);
-	kf_bake_settings_merge(&s, &m.bake);
-	kf_bake_settings_merge(&s, &v->bake);
+	CHECK(kf_bake_settings_merge(&s, &m.bake, NULL) == 0);
+	CHECK(kf_bake_settings_merge(&s, &v->bake, NULL) == 0);
 	CHECK(s.rays == 256 && s.margin == 1.5);                 /* the volume's */
 	CHECK(s.surfel_spacing == 0.05 && s.bounces == 2);       /* the wad's */
 	CHECK(s.final_gather_rays == 3000);                      /* the wad's, though rays is the volume's */
@@ -259,15 +259,15 @@ static void test_full(void)
 	/* a volume without overrides leaves the wad's settings as they are */
 	kf_bake_settings s2;
 	kf_bake_settings_defaults(&s2);
-	kf_bake_settings_merge(&s2, &m.bake);
-	kf_bake_settings_merge(&s2, &cave->bake);
+	CHECK(kf_bake_settings_merge(&s2, &m.bake, NULL) == 0);
+	CHECK(kf_bake_settings_merge(&s2, &cave->bake, NULL) == 0);
 	CHECK(s2.rays == 1024 && s2.margin == 3.0 && !strcmp(s2.sky, "sky/day.exr"));
 	/* a wad without settings leaves kiln's defaults */
 	kf_bake_settings s3, none;
 	kf_bake_settings_defaults(&s3);
 	kf_bake_settings_defaults(&none);
 	none.rays = 7; /* not authored: must not apply */
-	kf_bake_settings_merge(&s3, &none);
+	CHECK(kf_bake_settings_merge(&s3, &none, NULL) == 0);
 	check_defaults(&s3);
 
 	kf_manifest_free(&m);

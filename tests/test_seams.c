@@ -481,7 +481,7 @@ static void leak_warning(void)
 		kp_index ix;
 		kf_error err = { 0 };
 		REQUIRE(kp_world_load(m, 1, NULL, &w, &err) == 0);
-		kp_index_build(&w, &ix);
+		REQUIRE(kp_index_build(&w, &ix, &err) == 0);
 		kp_bake_options bo = { .rays = 64, .surfel_spacing = 0.2, .bounces = 2, .threads = 2 };
 		kp_hash key = { { 0 } };
 		kp_volume_bake vb;

@@ -157,7 +157,7 @@ static void test_round_trip_exact(void)
 	uint8_t *buf2 = serialize(&r, &size2);
 	CHECK(size2 == size && memcmp(buf, buf2, size) == 0);
 	kf_volume_stats st;
-	kf_volume_stats_compute(&r, sh, &st);
+	CHECK(kf_volume_stats_compute(&r, sh, &st, NULL) == 0);
 	CHECK(st.max_error == 0 && st.rms_error == 0);
 	CHECK(st.bytes_float == n * 64 && st.bytes_stored == n * 64);
 	free(buf2);
@@ -228,7 +228,7 @@ static void test_round_trip_compressed(void)
 	/* the stats: sizes exactly, irradiance error within the bound the per-coefficient
 	 * errors imply (|n_m| <= 1 per axis) */
 	kf_volume_stats st;
-	kf_volume_stats_compute(&r, sh, &st);
+	CHECK(kf_volume_stats_compute(&r, sh, &st, NULL) == 0);
 	CHECK(st.bytes_float == n * 64);
 	CHECK(st.bytes_stored == n * (8 + 3 * 4));
 	double bound = M_PI * KF_SH_Y0 * max_err[0] +

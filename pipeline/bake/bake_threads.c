@@ -1,6 +1,8 @@
 /* bake_threads.c - kp_parallel_for: pthreads pulling fixed-size blocks off an atomic counter. */
 #include "pipeline/bake/bake_threads.h"
 
+#include "formats/alloc.h"
+
 #include <pthread.h>
 #include <time.h>
 #include <stdatomic.h>
@@ -62,8 +64,8 @@ int kp_parallel_for(uint32_t threads, uint64_t count, uint64_t block, kp_range_f
 	atomic_init(&sh.cancelled, 0);
 	pf_worker local[16];
 	pthread_t tid_local[16];
-	pf_worker *w = threads <= 16 ? local : malloc(sizeof *w * threads);
-	pthread_t *tid = threads <= 16 ? tid_local : malloc(sizeof *tid * threads);
+	pf_worker *w = threads <= 16 ? local : kf_mallocarray(threads, sizeof *w);
+	pthread_t *tid = threads <= 16 ? tid_local : kf_mallocarray(threads, sizeof *tid);
 	uint32_t started = 1;
 	if (!w || !tid) {
 		/* no memory for the bookkeeping: run everything on the caller */

@@ -1,6 +1,8 @@
 /* bvh.c - binned-SAH BVH build and any-hit traversal (Moller-Trumbore triangles). */
 #include "pipeline/bake/bvh.h"
 
+#include "formats/alloc.h"
+
 #include <float.h>
 #include <math.h>
 #include <stdlib.h>
@@ -44,15 +46,15 @@ int kp_bvh_build(const kp_bake_tri *tris, uint32_t count, kp_bvh *out, kf_error 
 {
 	memset(out, 0, sizeof *out);
 	size_t n = count ? count : 1;
-	box *tb = malloc(sizeof *tb * n);
-	float *cen = malloc(sizeof *cen * 3 * n);
-	uint32_t *idx = malloc(sizeof *idx * n);
-	out->nodes = malloc(sizeof *out->nodes * (2 * n));
-	out->tri = malloc(sizeof *out->tri * 9 * n);
+	box *tb = kf_mallocarray(n, sizeof *tb);
+	float *cen = kf_mallocarray(3 * n, sizeof *cen);
+	uint32_t *idx = kf_mallocarray(n, sizeof *idx);
+	out->nodes = kf_mallocarray(2 * n, sizeof *out->nodes);
+	out->tri = kf_mallocarray(9 * n, sizeof *out->tri);
 	if (!tb || !cen || !idx || !out->nodes || !out->tri) {
 		free(tb); free(cen); free(idx);
 		kp_bvh_free(out);
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for a BVH over %u triangles", count);
+		return kf_nomem(err, "a BVH over %u triangles", count);
 	}
 	for (uint32_t t = 0; t < count; t++) {
 		box_empty(&tb[t]);

@@ -1,6 +1,8 @@
 /* gather.c - builds a volume's bake input from the flattened world. */
 #include "pipeline/bake/gather.h"
 
+#include "formats/alloc.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -43,7 +45,7 @@ void kp_volume_grid(const kp_volume *v, uint32_t dims[3])
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3])
 {
 	uint64_t n = (uint64_t)dims[0] * dims[1] * dims[2];
-	double *p = n < SIZE_MAX / 32 ? malloc(n * 3 * sizeof *p + 1) : NULL;
+	double *p = kf_mallocarray(n < SIZE_MAX / 3 ? (size_t)n * 3 : SIZE_MAX, sizeof *p);
 	if (!p)
 		return NULL;
 	uint64_t o = 0;
@@ -87,6 +89,10 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	/* canonical order (by entry hash): the bake's bytes depend on the input set, as the key */
 	uint64_t *hits;
 	uint64_t nhits = kp_volume_inputs(w, ix, vi, &hits);
+	if (nhits == UINT64_MAX) {
+		kp_bake_scene_free(out);
+		return kf_nomem(err, "%s: its instances", v->name);
+	}
 	kp_u64map mat_by_key = {0};
 	uint64_t tri_cap = 0, mat_cap = 0;
 	for (uint64_t h = 0; h < nhits; h++) {
@@ -110,9 +116,16 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 			uint64_t mkey = (uint64_t)km->file << 32 | (uint32_t)(pr->material + 1);
 			uint32_t mi;
 			if (!kp_u64map_get(&mat_by_key, mkey, &mi)) {
-				kp_bake_material *bm;
-				out->materials = realloc(out->materials, (out->material_count + 1) * sizeof *bm);
+				kp_bake_material *bm = kf_reallocarray(out->materials,
+					(size_t)out->material_count + 1, sizeof *bm);
 				(void)mat_cap;
+				if (!bm) {
+					free(hits);
+					kp_u64map_free(&mat_by_key);
+					kp_bake_scene_free(out);
+					return kf_nomem(err, "%s: its materials", v->name);
+				}
+				out->materials = bm;
 				bm = &out->materials[out->material_count];
 				memset(bm, 0, sizeof *bm);
 				if (pr->material >= 0) {
@@ -130,7 +143,12 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 						bm->base_color[k] = 1;
 				}
 				mi = out->material_count++;
-				kp_u64map_put(&mat_by_key, mkey, mi);
+				if (kp_u64map_put(&mat_by_key, mkey, mi)) {
+					free(hits);
+					kp_u64map_free(&mat_by_key);
+					kp_bake_scene_free(out);
+					return kf_nomem(err, "%s: its materials", v->name);
+				}
 			}
 			bool two = (in->flags & KP_INST_TWO_SIDED) || out->materials[mi].double_sided;
 			for (uint32_t t = 0; t + 2 < pr->index_count; t += 3) {
@@ -152,8 +170,16 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 				tri.material = mi;
 				tri.flags = two ? KP_TRI_TWO_SIDED : 0;
 				if (out->tri_count == tri_cap) {
-					tri_cap = tri_cap ? tri_cap * 2 : 1024;
-					out->tris = realloc(out->tris, tri_cap * sizeof *out->tris);
+					uint64_t cap = tri_cap ? tri_cap * 2 : 1024;
+					kp_bake_tri *nt = kf_reallocarray(out->tris, (size_t)cap, sizeof *nt);
+					if (!nt) {
+						free(hits);
+						kp_u64map_free(&mat_by_key);
+						kp_bake_scene_free(out);
+						return kf_nomem(err, "%s: its triangles", v->name);
+					}
+					out->tris = nt;
+					tri_cap = cap;
 				}
 				out->tris[out->tri_count++] = tri;
 			}
@@ -165,12 +191,18 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	uint32_t ln = kp_volume_lights(w, vi, &order);
 	if (ln == UINT32_MAX) {
 		kp_bake_scene_free(out);
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its lights", v->name);
+		return kf_nomem(err, "%s: its lights", v->name);
 	}
 	for (uint32_t oi = 0; oi < ln; oi++) {
 		const kp_light *l = &w->lights[order[oi]];
 		const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
-		out->lights = realloc(out->lights, (out->light_count + 1) * sizeof *out->lights);
+		kp_bake_light *nl = kf_reallocarray(out->lights, (size_t)out->light_count + 1, sizeof *nl);
+		if (!nl) {
+			free(order);
+			kp_bake_scene_free(out);
+			return kf_nomem(err, "%s: its lights", v->name);
+		}
+		out->lights = nl;
 		kp_bake_light *bl = &out->lights[out->light_count++];
 		memset(bl, 0, sizeof *bl);
 		bl->type = sl->type;

@@ -19,13 +19,14 @@ void kp_volume_grid(const kp_volume *v, uint32_t dims[3]);
 
 /* World positions of the voxel centres, cell-centred: voxel (i,j,k) sits at box-local
  * -1 + (2i+1)/nx (etc.), x fastest. Returns a malloc'd array of 3*nx*ny*nz doubles, NULL when
- * out of memory. */
+ * out of memory (the caller reports it with kf_nomem). */
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
 
 /* Fills *out with the triangles of non-excluded instances and the lights that reach volume
  * vi's influence region (the instances' triangles whose bounds touch the region grown by the
  * bakers' far-surfel extent, KP_BAKE_FAR_EXTENT region diagonals). Texture pointers
- * borrow from w, which must outlive *out. Free with kp_bake_scene_free. */
+ * borrow from w, which must outlive *out. Free with kp_bake_scene_free. Returns 0, or -1 with
+ * err (KF_ERR_NOMEM when out of memory; *out is then empty). */
 int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
 	kf_error *err);
 

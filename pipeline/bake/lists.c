@@ -2,6 +2,8 @@
  * per list) and the neighbour links that the transfer and resolve stages gather through. */
 #include "pipeline/bake/lists.h"
 
+#include "formats/alloc.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -106,23 +108,23 @@ int kp_lists_alloc(kp_lists *l, uint64_t max_texels, uint32_t surfels, kf_error 
 	size_t tn = (size_t)(max_texels ? max_texels : 1);
 	/* a footprint touches about 4 texels at the default texel size; build grows this */
 	uint64_t keys = 4ull * sn;
-	l->start = malloc(sizeof *l->start * (size_t)(max_texels + 1));
-	l->keys = malloc(sizeof *l->keys * (size_t)keys);
-	l->home = malloc(sizeof *l->home * sn);
-	l->box = malloc(sizeof *l->box * 4 * sn);
-	l->reach = malloc(sizeof *l->reach * tn);
-	l->sreach = malloc(sizeof *l->sreach * sn);
-	l->skey = malloc(sizeof *l->skey * sn);
-	l->skey_sorted = malloc(sizeof *l->skey_sorted * sn);
-	l->skey_tmp = malloc(sizeof *l->skey_tmp * sn);
-	l->fbox = malloc(sizeof *l->fbox * 6 * sn);
-	l->rec = malloc(sizeof *l->rec * sn);
-	l->rad = malloc(sizeof *l->rad * sn);
-	l->split_of = malloc(sizeof *l->split_of * tn);
+	l->start = kf_mallocarray((size_t)(max_texels + 1), sizeof *l->start);
+	l->keys = kf_mallocarray((size_t)keys, sizeof *l->keys);
+	l->home = kf_mallocarray(sn, sizeof *l->home);
+	l->box = kf_mallocarray(4 * sn, sizeof *l->box);
+	l->reach = kf_mallocarray(tn, sizeof *l->reach);
+	l->sreach = kf_mallocarray(sn, sizeof *l->sreach);
+	l->skey = kf_mallocarray(sn, sizeof *l->skey);
+	l->skey_sorted = kf_mallocarray(sn, sizeof *l->skey_sorted);
+	l->skey_tmp = kf_mallocarray(sn, sizeof *l->skey_tmp);
+	l->fbox = kf_mallocarray(6 * sn, sizeof *l->fbox);
+	l->rec = kf_mallocarray(sn, sizeof *l->rec);
+	l->rad = kf_mallocarray(sn, sizeof *l->rad);
+	l->split_of = kf_mallocarray(tn, sizeof *l->split_of);
 	if (!l->start || !l->keys || !l->home || !l->box || !l->reach || !l->sreach || !l->skey ||
 		!l->skey_sorted || !l->skey_tmp || !l->fbox || !l->rec || !l->rad || !l->split_of) {
 		kp_lists_free(l);
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for lists of %llu texels, %u surfels",
+		return kf_nomem(err, "lists of %llu texels, %u surfels",
 			(unsigned long long)max_texels, surfels);
 	}
 	l->texel_cap = max_texels;
@@ -232,17 +234,13 @@ static void radix_sort64(uint64_t *a, uint64_t *tmp, uint32_t n)
 		memcpy(a, src, sizeof *a * n);
 }
 
-/* Grows an array to hold need elements; 0 or -1. */
+/* Grows an array to hold need elements (kf_grow); 0, or -1 with *p and *cap unchanged. */
 static int grow(void **p, uint64_t *cap, uint64_t need, size_t elem)
 {
-	if (need <= *cap)
-		return 0;
-	uint64_t c = need + need / 2 + 64;
-	void *q = realloc(*p, elem * (size_t)c);
+	void *q = kf_grow(*p, elem, need, cap);
 	if (!q)
 		return -1;
 	*p = q;
-	*cap = c;
 	return 0;
 }
 
@@ -482,7 +480,7 @@ static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, 
 		return -1;
 	if (total > l->key_cap) {
 		uint64_t cap = total + total / 4;
-		uint64_t *k = realloc(l->keys, sizeof *k * (size_t)cap);
+		uint64_t *k = kf_reallocarray(l->keys, (size_t)cap, sizeof *k);
 		if (!k)
 			return -1;
 		l->keys = k;
@@ -551,12 +549,12 @@ int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfe
 {
 	uint64_t nt = (uint64_t)g->w * g->h;
 	if (!l->want) {
-		l->want = calloc((size_t)(l->texel_cap ? l->texel_cap : 1), 1);
+		l->want = kf_calloc((size_t)(l->texel_cap ? l->texel_cap : 1), 1);
 		if (!l->want)
 			return -1;
 	}
-	uint32_t *row = realloc(l->want_row, sizeof *row * ((size_t)g->h + 1));
-	uint32_t *col = realloc(l->want_col, sizeof *col * (count ? count : 1));
+	uint32_t *row = kf_reallocarray(l->want_row, (size_t)g->h + 1, sizeof *row);
+	uint32_t *col = kf_reallocarray(l->want_col, count ? count : 1, sizeof *col);
 	if (row)
 		l->want_row = row;
 	if (col)

@@ -127,7 +127,8 @@ int kp_lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s);
 /* kp_lists_build for kp_lists_link_points alone: lists only in the texels that hold one of
  * the count points, with only the surfels that reach them (the final gather's many
  * directions then cost a pass over the surfels each, not a sort of all of them). The links
- * of those points are the same as after kp_lists_build. */
+ * of those points are the same as after kp_lists_build. Returns 0, or -1 as kp_lists_build
+ * (out of memory; the lists are then unusable, l still freeable). */
 int kp_lists_build_for_points(kp_lists *l, const kp_list_grid *g, const kp_surfels *s,
 	const double *points, uint32_t count);
 

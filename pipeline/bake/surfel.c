@@ -19,10 +19,12 @@
 
 #include <math.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "pipeline/bake/bake_threads.h"
 
 /* |coordinate| <= 2^22 spacings: cell indices and products of coordinates stay exact enough
@@ -279,7 +281,7 @@ static int weld(const kp_bake_scene *scene, double tol, uint32_t *vid)
 	uint64_t n = 3ull * scene->tri_count, cap = 16;
 	while (cap < 2 * n)
 		cap <<= 1;
-	uint32_t *slot = malloc(sizeof *slot * (size_t)cap);
+	uint32_t *slot = kf_mallocarray((size_t)cap, sizeof *slot);
 	if (!slot)
 		return -1;
 	memset(slot, 0xff, sizeof *slot * (size_t)cap);
@@ -453,12 +455,12 @@ static int build_surfaces(const kp_bake_scene *scene, double spacing, surfaces *
 	uint32_t T = scene->tri_count;
 	size_t tn = T ? T : 1;
 	memset(g, 0, sizeof *g);
-	g->ti = malloc(sizeof *g->ti * tn);
-	uint32_t *vid = malloc(sizeof *vid * 3 * tn);
-	uint32_t *parent = malloc(sizeof *parent * tn);
-	edge_rec *edges = malloc(sizeof *edges * 3 * tn);
-	tri_key *keys = malloc(sizeof *keys * tn);
-	uint32_t *sid = malloc(sizeof *sid * tn);
+	g->ti = kf_mallocarray(tn, sizeof *g->ti);
+	uint32_t *vid = kf_mallocarray(3 * tn, sizeof *vid);
+	uint32_t *parent = kf_mallocarray(tn, sizeof *parent);
+	edge_rec *edges = kf_mallocarray(3 * tn, sizeof *edges);
+	tri_key *keys = kf_mallocarray(tn, sizeof *keys);
+	uint32_t *sid = kf_mallocarray(tn, sizeof *sid);
 	int rc = -1;
 	if (!g->ti || !vid || !parent || !edges || !keys || !sid)
 		goto out;
@@ -530,8 +532,8 @@ static int build_surfaces(const kp_bake_scene *scene, double spacing, surfaces *
 			sid[t] = S++;
 	}
 	for (int pass = 0; pass < 2; pass++) {
-		g->surf = calloc(S ? S : 1, sizeof *g->surf);
-		g->order = malloc(sizeof *g->order * tn);
+		g->surf = kf_calloc(S ? S : 1, sizeof *g->surf);
+		g->order = kf_mallocarray(tn, sizeof *g->order);
 		if (!g->surf || !g->order)
 			goto out;
 		for (uint32_t t = 0; t < T; t++)
@@ -551,7 +553,7 @@ static int build_surfaces(const kp_bake_scene *scene, double spacing, surfaces *
 				sf->two_sided = g->ti[t].two_sided;
 			}
 		g->count = S;
-		uint8_t *bent = malloc(S ? S : 1);
+		uint8_t *bent = kf_malloc(S ? S : 1);
 		if (!bent)
 			goto out;
 		fit_planes(scene, g, KP_SURFEL_PLANE_TOL * spacing, bent);
@@ -645,7 +647,7 @@ typedef struct sz_ctx {
 	uint64_t *offset, *fpoffset;
 	kp_surfels *out;    /* NULL: count only */
 	scratch *scr;       /* per worker */
-	int failed;         /* a worker ran out of memory */
+	atomic_int failed;  /* a worker ran out of memory */
 } sz_ctx;
 
 /* Clips the convex polygon (x, y)[n] by the half-plane a x + b y + c >= 0; returns the new
@@ -702,7 +704,7 @@ static bool push_piece(scratch *s, const piece *p)
 {
 	if (s->n == s->cap) {
 		size_t c = s->cap ? 2 * s->cap : 256;
-		piece *q = realloc(s->p, sizeof *q * c);
+		piece *q = kf_reallocarray(s->p, c, sizeof *q);
 		if (!q)
 			return false;
 		s->p = q;
@@ -1101,17 +1103,17 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	}
 	surfaces g;
 	if (build_surfaces(scene, spacing, &g))
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory welding %u triangles", scene->tri_count);
+		return kf_nomem(err, "welding %u triangles", scene->tri_count);
 	c.g = &g;
 	size_t gn = g.count ? g.count : 1;
-	c.count = malloc(sizeof *c.count * gn);
-	c.fpcount = malloc(sizeof *c.fpcount * gn);
-	c.offset = malloc(sizeof *c.offset * gn);
-	c.fpoffset = malloc(sizeof *c.fpoffset * gn);
-	c.scr = calloc(threads, sizeof *c.scr);
+	c.count = kf_mallocarray(gn, sizeof *c.count);
+	c.fpcount = kf_mallocarray(gn, sizeof *c.fpcount);
+	c.offset = kf_mallocarray(gn, sizeof *c.offset);
+	c.fpoffset = kf_mallocarray(gn, sizeof *c.fpoffset);
+	c.scr = kf_calloc(threads, sizeof *c.scr);
 	int rc = -1;
 	if (!c.count || !c.fpcount || !c.offset || !c.fpoffset || !c.scr) {
-		kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfaces", g.count);
+		kf_nomem(err, "%u surfaces", g.count);
 		goto out;
 	}
 	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel)) {
@@ -1119,7 +1121,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		goto out;
 	}
 	if (c.failed) {
-		kf_fail(err, KF_ERR_NOMEM, "out of memory cutting %u surfaces into surfels", g.count);
+		kf_nomem(err, "cutting %u surfaces into surfels", g.count);
 		goto out;
 	}
 	uint64_t total = 0, fptotal = 0;
@@ -1135,24 +1137,24 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		goto out;
 	}
 	size_t n = total ? (size_t)total : 1, nf = fptotal ? (size_t)fptotal : 1;
-	out->pos = malloc(n * 3 * sizeof(float));
-	out->cell = malloc(n * 3 * sizeof(float));
-	out->normal = malloc(n * 3 * sizeof(float));
-	out->albedo = malloc(n * 3 * sizeof(float));
-	out->emission = malloc(n * 3 * sizeof(float));
-	out->area = malloc(n * sizeof(float));
-	out->half = malloc(n * 2 * sizeof(float));
-	out->tri = malloc(n * sizeof(uint32_t));
-	out->surface = malloc(n * sizeof(uint32_t));
-	out->fp_first = malloc(n * sizeof(uint32_t));
-	out->fp_count = malloc(n * sizeof(uint32_t));
-	out->fp = malloc(nf * 4 * sizeof(float));
-	out->flags = malloc(n);
+	out->pos = kf_mallocarray(n * 3, sizeof(float));
+	out->cell = kf_mallocarray(n * 3, sizeof(float));
+	out->normal = kf_mallocarray(n * 3, sizeof(float));
+	out->albedo = kf_mallocarray(n * 3, sizeof(float));
+	out->emission = kf_mallocarray(n * 3, sizeof(float));
+	out->area = kf_mallocarray(n, sizeof(float));
+	out->half = kf_mallocarray(n * 2, sizeof(float));
+	out->tri = kf_mallocarray(n, sizeof(uint32_t));
+	out->surface = kf_mallocarray(n, sizeof(uint32_t));
+	out->fp_first = kf_mallocarray(n, sizeof(uint32_t));
+	out->fp_count = kf_mallocarray(n, sizeof(uint32_t));
+	out->fp = kf_mallocarray(nf * 4, sizeof(float));
+	out->flags = kf_malloc(n);
 	if (!out->pos || !out->cell || !out->normal || !out->albedo || !out->emission || !out->area ||
 		!out->half || !out->tri || !out->surface || !out->fp_first || !out->fp_count || !out->fp ||
 		!out->flags) {
 		kp_surfels_free(out);
-		kf_fail(err, KF_ERR_NOMEM, "out of memory for %llu surfels", (unsigned long long)total);
+		kf_nomem(err, "%llu surfels", (unsigned long long)total);
 		goto out;
 	}
 	out->count = (uint32_t)total;
@@ -1165,7 +1167,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	}
 	if (c.failed) {
 		kp_surfels_free(out);
-		kf_fail(err, KF_ERR_NOMEM, "out of memory cutting %u surfaces into surfels", g.count);
+		kf_nomem(err, "cutting %u surfaces into surfels", g.count);
 		goto out;
 	}
 	rc = 0;

@@ -5,6 +5,7 @@
 #include <jansson.h>
 #include <ctype.h>
 #include <ftw.h>
+#include <limits.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -12,7 +13,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
+#include "formats/json.h"
 #include "formats/read_file.h"
 #include "formats/volume.h"
 #include "pipeline/bake/bake.h"
@@ -37,12 +40,18 @@ enum { NOUT = KP_OUTPUT_FILES };
 
 static const char *backend_name(const kp_build_options *opt) { return opt->vulkan ? "vulkan" : "cpu"; }
 
-/* path made absolute and free of symlinks (realpath), or as given when it cannot be (a wad
- * that does not exist fails later, with the path as typed); malloc'd, NULL out of memory */
+/* path made absolute and free of symlinks (realpath, into buf), or as given when it cannot be
+ * (a wad that does not exist fails later, with the path as typed); NULL for NULL */
+static const char *resolve_into(const char *path, char buf[PATH_MAX])
+{
+	return path && realpath(path, buf) ? buf : path;
+}
+
+/* The same, malloc'd; NULL when out of memory (path must not be NULL). */
 static char *resolved(const char *path)
 {
-	char *r = path ? realpath(path, NULL) : NULL;
-	return r ? r : path ? strdup(path) : NULL;
+	char buf[PATH_MAX];
+	return kf_strdup(resolve_into(path, buf));
 }
 
 kp_hash kp_build_args_hash(const kp_build_options *opt)
@@ -54,14 +63,10 @@ kp_hash kp_build_args_hash(const kp_build_options *opt)
 	kp_hasher_str(&h, "kiln", KILN_VERSION);
 	kp_hasher_str(&h, "backend", backend_name(opt));
 	kp_hasher_u64(&h, "wads", opt->wad_count);
-	for (uint32_t i = 0; i < opt->wad_count; i++) {
-		char *r = resolved(opt->wads[i]);
-		kp_hasher_str(&h, "wad", r ? r : opt->wads[i]);
-		free(r);
-	}
-	char *root = resolved(opt->root);
-	kp_hasher_str(&h, "root", root);
-	free(root);
+	char buf[PATH_MAX];
+	for (uint32_t i = 0; i < opt->wad_count; i++)
+		kp_hasher_str(&h, "wad", resolve_into(opt->wads[i], buf));
+	kp_hasher_str(&h, "root", resolve_into(opt->root, buf));
 	kp_hasher_u64(&h, "outside", opt->allow_outside_root);
 	return kp_hasher_final(&h);
 }
@@ -77,8 +82,8 @@ bool kp_build_is_noop(const kp_build_options *opt)
 	state_path(opt->out_dir, "log", lp, sizeof lp);
 	state_path(opt->out_dir, "stat", sp, sizeof sp);
 	kp_buildlog log;
-	if (!kp_buildlog_load(lp, &log))
-		return false;
+	if (kp_buildlog_load(lp, &log) != 1)
+		return false; /* none, or out of memory: the build finds out */
 	kp_hash args = kp_build_args_hash(opt);
 	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
 	/* outputs first: a stat each, the cheapest way to find a reason to build */
@@ -87,11 +92,12 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		ok = kp_stat_path(log.outputs[i].path, &st) == 0 && kp_stat_eq(&st, &log.outputs[i].st);
 	}
 	kp_statcache sc;
-	kp_statcache_load(&sc, sp);
+	if (kp_statcache_load(&sc, sp) != 0)
+		ok = false; /* out of memory */
 	for (uint32_t i = 0; ok && i < log.input_count; i++) {
 		kp_hash h;
 		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
-			kp_hash_eq(&h, &log.inputs[i].hash);
+			kp_hash_eq(&h, &log.inputs[i].hash); /* -1 also when out of memory */
 	}
 	if (ok && sc.dirty)
 		kp_statcache_save(&sc, sp, NULL); /* touched, not edited: remember the new stats */
@@ -100,13 +106,16 @@ bool kp_build_is_noop(const kp_build_options *opt)
 	return ok;
 }
 
-char **kp_build_last_wads(const char *out_dir, uint32_t *n)
+char **kp_build_last_wads(const char *out_dir, uint32_t *n, kf_error *err)
 {
 	char lp[4096];
 	state_path(out_dir, "log", lp, sizeof lp);
 	kp_buildlog log;
 	*n = 0;
-	if (!kp_buildlog_load(lp, &log) || log.wad_count == 0) {
+	int lrc = kp_buildlog_load(lp, &log);
+	if (lrc < 0)
+		kf_nomem(err, "%s", lp);
+	if (lrc != 1 || log.wad_count == 0) {
 		kp_buildlog_free(&log);
 		return NULL;
 	}
@@ -138,6 +147,7 @@ typedef struct target {
 	const kp_plan_target *plan;           /* id, key, dependencies, resolved bake options */
 	bool wanted;                          /* a goal (opt->only) or one of their dependencies */
 	tstate state;
+	kf_error_id fail_id;                  /* T_FAILED: why (KF_ERR_NOMEM passes to dependents) */
 	uint32_t index;                       /* 1-based among the targets with work */
 	const char *reason;
 	char *record;                         /* explain record, when computed */
@@ -202,8 +212,13 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	bo.progress_user = &pr;
 	bo.cancel = c->opt->cancel;
 	/* gather, grid (uniform or variable resolution), bake, blend, encode: pipeline/volume/volbake.h */
-	char (*kp)[4096] = malloc(((size_t)t->plan->dep_count + 1) * sizeof *kp);
-	const char **kpp = malloc(((size_t)t->plan->dep_count + 1) * sizeof *kpp);
+	char (*kp)[4096] = kf_mallocarray((size_t)t->plan->dep_count + 1, sizeof *kp);
+	const char **kpp = kp ? kf_mallocarray((size_t)t->plan->dep_count + 1, sizeof *kpp) : NULL;
+	if (!kpp) {
+		free(kp);
+		return kf_nomem(err, "%s: the paths of %u volumes it blends with", t->plan->id,
+			t->plan->dep_count);
+	}
 	for (uint32_t i = 0; i < t->plan->dep_count; i++) {
 		kp_output_path(w, t->plan->deps[i], c->opt->out_dir, "kvol", kp[i], sizeof kp[i]);
 		kpp[i] = kp[i];
@@ -241,15 +256,20 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 
 /* The cache's check of an entry (kp_cache_verify_fn): its .kvol holds the key it is served
  * for (the record names its key too; this catches a blob swapped under a right record). */
-static bool kvol_is_of(void *user, const char *name, const void *data, size_t size)
+static int kvol_is_of(void *user, const char *name, const void *data, size_t size, kf_error *err)
 {
 	if (strcmp(name, "kvol") != 0)
-		return true;
+		return 1;
 	const kp_hash *key = user;
 	kf_volume vol;
-	kf_error err = {0};
-	if (kf_volume_parse(data, size, "cached .kvol", &vol, &err) != 0)
-		return false;
+	kf_error perr = {0};
+	if (kf_volume_parse(data, size, "cached .kvol", &vol, &perr) != 0) {
+		if (perr.id != KF_ERR_NOMEM)
+			return 0;
+		if (err)
+			*err = perr;
+		return -1;
+	}
 	bool same = memcmp(vol.bake_key, key->b, 32) == 0;
 	kf_volume_free(&vol);
 	return same;
@@ -305,6 +325,7 @@ static void run_target(ctx *c, target *t)
 	} else {
 		c->res->failed++;
 		t->state = T_FAILED;
+		t->fail_id = err.id;
 		if (err.id == KF_ERR_CANCELLED)
 			c->res->cancelled = true;
 		if (!c->opt->keep_going)
@@ -322,19 +343,25 @@ static target *next_ready(ctx *c, bool *any_pending)
 		target *t = &c->t[c->order[i]];
 		if (t->state != T_PENDING)
 			continue;
-		bool ready = true, failed = false;
+		bool ready = true, failed = false, nomem = false;
 		for (uint32_t k = 0; k < t->plan->dep_count; k++) {
-			tstate s = c->t[t->plan->deps[k]].state;
-			if (s == T_FAILED)
+			const target *d = &c->t[t->plan->deps[k]];
+			if (d->state == T_FAILED) {
 				failed = true;
-			else if (s == T_PENDING || s == T_RUNNING)
+				nomem |= d->fail_id == KF_ERR_NOMEM;
+			} else if (d->state == T_PENDING || d->state == T_RUNNING)
 				ready = false;
 		}
 		if (failed) {
 			kf_error err;
-			kf_fail(&err, KF_ERR_INTERNAL, "%s: not built: a higher-priority volume it blends with failed",
-				t->plan->id);
+			if (nomem)
+				kf_fail(&err, KF_ERR_NOMEM, "%s: not built: a higher-priority volume it blends with "
+					"failed: out of memory", t->plan->id);
+			else
+				kf_fail(&err, KF_ERR_INTERNAL, "%s: not built: a higher-priority volume it blends with failed",
+					t->plan->id);
 			t->state = T_FAILED;
+			t->fail_id = err.id;
 			c->res->failed++;
 			kp_build_event ev = {.kind = KP_BUILD_FAILED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 				.index = t->index, .total = c->work_total, .err = &err};
@@ -379,26 +406,46 @@ static void *worker(void *arg)
 
 /* ---- inputs: the world's files and the buffers and images a .gltf names ---- */
 
-static void add_input(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *path)
+/* 0, or -1 with err when out of memory. */
+static int add_input(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *path,
+	kf_error *err)
 {
 	uint32_t dummy;
 	if (kp_strmap_get(seen, path, &dummy))
-		return;
-	kp_strmap_put(seen, path, 0);
+		return 0;
+	if (kp_strmap_put(seen, path, 0) != 0)
+		return kf_nomem(err, "%s: the set of inputs", path);
 	kp_hash h;
-	if (kp_statcache_hash(sc, path, &h, NULL, NULL) != 0)
+	kf_error herr = {0};
+	if (kp_statcache_hash(sc, path, &h, NULL, &herr) != 0) {
+		if (herr.id == KF_ERR_NOMEM) {
+			if (err)
+				*err = herr;
+			return -1;
+		}
 		memset(&h, 0, sizeof h); /* unreadable now: recorded so the next build notices */
-	kp_buildlog_add_input(log, path, &h);
+	}
+	if (kp_buildlog_add_input(log, path, &h) != 0)
+		return kf_nomem(err, "%s: its build log record", path);
+	return 0;
 }
 
-static void add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *abs)
+/* 0, or -1 with err when out of memory. */
+static int add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *abs,
+	kf_error *err)
 {
 	size_t l = strlen(abs);
 	if (l < 5 || strcmp(abs + l - 5, ".gltf") != 0)
-		return;
-	json_t *root = json_load_file(abs, 0, NULL);
+		return 0;
+	json_error_t jerr;
+	kf_json_load_begin();
+	json_t *root = json_load_file(abs, 0, &jerr);
+	if (kf_json_load_end() || (!root && json_error_code(&jerr) == json_error_out_of_memory)) {
+		json_decref(root); /* jansson may return a wrong value after a failed allocation */
+		return kf_nomem(err, "%s: its buffers and images", abs);
+	}
 	if (!root)
-		return;
+		return 0;
 	static const char *arrays[] = {"buffers", "images"};
 	char dir[4096];
 	snprintf(dir, sizeof dir, "%s", abs);
@@ -417,10 +464,14 @@ static void add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *s
 				continue;
 			char p[8192];
 			snprintf(p, sizeof p, "%s%s", dir, uri);
-			add_input(log, sc, seen, p);
+			if (add_input(log, sc, seen, p, err) != 0) {
+				json_decref(root);
+				return -1;
+			}
 		}
 	}
 	json_decref(root);
+	return 0;
 }
 
 static bool file_exists(const char *p)
@@ -502,33 +553,49 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	char lp[4096], sp[4096];
 	state_path(opt->out_dir, "log", lp, sizeof lp);
 	state_path(opt->out_dir, "stat", sp, sizeof sp);
+	/* out of memory anywhere below fails the build (rc -1) before the state files are
+	 * written: the log and the stat cache stay as the last build left them */
+	kp_plan plan = {0};
+	uint32_t n = w->volume_count;
+	int rc = 0;
 	kp_buildlog old;
-	if (!kp_buildlog_load(lp, &old))
-		memset(&old, 0, sizeof old);
+	int lrc = kp_buildlog_load(lp, &old); /* 0: none (old is empty) */
 	kp_statcache sc;
-	kp_statcache_load(&sc, sp);
+	int src = kp_statcache_load(&sc, sp);
+	kp_buildlog nl = {0};
+	if (lrc < 0 || src < 0) {
+		rc = kf_nomem(err, "%s", lrc < 0 ? lp : sp);
+		goto done;
+	}
 
 	/* the new log's inputs, hashed now (before any bake) so an edit made during the build is
 	 * seen by the next one */
-	kp_buildlog nl = {0};
 	nl.args = kp_build_args_hash(opt);
-	nl.wad_count = opt->wad_count;
-	nl.wads = malloc((opt->wad_count + 1) * sizeof *nl.wads);
-	for (uint32_t i = 0; i < opt->wad_count; i++)
+	nl.wads = kf_mallocarray((size_t)opt->wad_count + 1, sizeof *nl.wads);
+	if (!nl.wads) {
+		rc = kf_nomem(err, "%s: %u wads", lp, opt->wad_count);
+		goto done;
+	}
+	for (uint32_t i = 0; i < opt->wad_count; i++) {
 		nl.wads[i] = resolved(opt->wads[i]); /* so a build with none named finds them anywhere */
+		if (!nl.wads[i]) {
+			rc = kf_nomem(err, "%s: its path", opt->wads[i]);
+			goto done;
+		}
+		nl.wad_count++;
+	}
 	kp_strmap seen = {0};
-	for (uint32_t f = 0; f < w->file_count; f++) {
-		add_input(&nl, &sc, &seen, w->files[f].abs);
-		if (w->files[f].kind == KP_FILE_SCENE)
-			add_gltf_side_files(&nl, &sc, &seen, w->files[f].abs);
+	for (uint32_t f = 0; f < w->file_count && rc == 0; f++) {
+		rc = add_input(&nl, &sc, &seen, w->files[f].abs, err);
+		if (rc == 0 && w->files[f].kind == KP_FILE_SCENE)
+			rc = add_gltf_side_files(&nl, &sc, &seen, w->files[f].abs, err);
 	}
 	kp_strmap_free(&seen);
+	if (rc != 0)
+		goto done;
 
 	/* the plan: order, resolved options, dependencies and keys (pipeline/build/plan.h) */
-	kp_plan plan;
 	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays};
-	uint32_t n = w->volume_count;
-	int rc = 0;
 	if (kp_plan_make(w, &po, &plan, err) != 0) {
 		rc = -1;
 		goto done;
@@ -536,9 +603,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	c.plan = &plan;
 	c.ix = &plan.ix;
 	c.order = plan.order;
-	c.t = calloc(n + 1, sizeof *c.t);
+	c.t = kf_calloc((size_t)n + 1, sizeof *c.t);
 	if (!c.t) {
-		rc = kf_fail(err, KF_ERR_NOMEM, "out of memory for %u targets", n);
+		rc = kf_nomem(err, "%u targets", n);
 		goto done;
 	}
 	for (uint32_t v = 0; v < n; v++) {
@@ -605,6 +672,10 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		char *diff = NULL;
 		if (opt->explain || opt->dry_run) {
 			t->record = kp_plan_record(c.plan, t->vol);
+			if (!t->record) {
+				rc = kf_nomem(err, "%s: its input record", t->plan->id);
+				goto done;
+			}
 			const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
 			char *oldrec = NULL;
 			if (lt) {
@@ -613,13 +684,27 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				snprintf(ep, sizeof ep, "%s/.kiln/entries/%s", opt->out_dir, hex);
 				size_t sz;
 				void *rec;
-				oldrec = kf_read_file_limited(ep, (size_t)64 << 20, &rec, &sz, NULL) == 0 ? rec : NULL;
+				kf_error rerr = {0};
+				oldrec = kf_read_file_limited(ep, (size_t)64 << 20, &rec, &sz, &rerr) == 0 ? rec : NULL;
+				if (rerr.id == KF_ERR_NOMEM) {
+					if (err)
+						*err = rerr;
+					rc = -1;
+					goto done;
+				}
 			}
+			bool asked = true;
 			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
-				diff = strdup("  (no record of the previous inputs)\n");
+				diff = kf_strdup("  (no record of the previous inputs)\n");
 			else if ((strcmp(t->reason, "key changed") == 0 || !lt) && t->record)
 				diff = kp_explain_diff(oldrec, t->record);
+			else
+				asked = false;
 			free(oldrec);
+			if (asked && !diff) {
+				rc = kf_nomem(err, "%s: its explanation", t->plan->id);
+				goto done;
+			}
 		}
 		kp_build_event ev = {.kind = KP_BUILD_PLANNED, .id = t->plan->id, .key_hex = t->plan->key_hex,
 			.index = t->index, .total = c.work_total, .reason = t->reason, .explain = diff};
@@ -648,10 +733,12 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	c.threads_per_bake = cores / jobs ? cores / jobs : 1;
 	if (c.work_total) {
 		uint32_t nt = jobs < c.work_total ? jobs : c.work_total;
-		pthread_t *th = malloc(nt * sizeof *th);
-		for (uint32_t i = 0; i < nt; i++)
+		pthread_t *th = kf_mallocarray(nt, sizeof *th);
+		if (!th) /* nothing runs: every target is skipped, and no state is written */
+			rc = kf_nomem(err, "%u build threads", nt);
+		for (uint32_t i = 0; th && i < nt; i++)
 			pthread_create(&th[i], NULL, worker, &c);
-		for (uint32_t i = 0; i < nt; i++)
+		for (uint32_t i = 0; th && i < nt; i++)
 			pthread_join(th[i], NULL);
 		free(th);
 	}
@@ -662,8 +749,10 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		res->cancelled = true;
 
 	/* wad outputs: the index lists keys, so it changes with any volume of the wad */
-	kp_hash *keys = calloc(n + 1, sizeof *keys);
-	for (uint32_t v = 0; v < n; v++)
+	kp_hash *keys = kf_calloc((size_t)n + 1, sizeof *keys);
+	if (!keys && rc == 0)
+		rc = kf_nomem(err, "the keys of %u volumes", n);
+	for (uint32_t v = 0; keys && v < n; v++)
 		keys[v] = c.t[v].plan->key;
 	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
 		const kp_wad *wad = &w->wads[wi];
@@ -701,11 +790,13 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				break;
 			}
 		}
-		kp_buildlog_add_target(&nl, id, &wk);
+		if (kp_buildlog_add_target(&nl, id, &wk) != 0 && rc == 0)
+			rc = kf_nomem(err, "%s: its build log record", id);
 		for (uint32_t k = 0; k < np; k++) {
 			kp_stat st;
-			if (kp_stat_path(pp[k], &st) == 0)
-				kp_buildlog_add_output(&nl, pp[k], &st);
+			if (kp_stat_path(pp[k], &st) == 0 && kp_buildlog_add_output(&nl, pp[k], &st) != 0 &&
+					rc == 0)
+				rc = kf_nomem(err, "%s: its build log record", pp[k]);
 		}
 	}
 	free(keys);
@@ -717,25 +808,28 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
 			if (!lt)
 				continue;
-			kp_buildlog_add_target(&nl, t->plan->id, &lt->key);
+			if (kp_buildlog_add_target(&nl, t->plan->id, &lt->key) != 0 && rc == 0)
+				rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 			char paths[NOUT][4096];
 			output_paths(&c, t->vol, paths);
 			for (int k = 0; k < NOUT; k++) {
 				const kp_log_output *o = kp_buildlog_output(&old, paths[k]);
-				if (o)
-					kp_buildlog_add_output(&nl, paths[k], &o->st);
+				if (o && kp_buildlog_add_output(&nl, paths[k], &o->st) != 0 && rc == 0)
+					rc = kf_nomem(err, "%s: its build log record", paths[k]);
 			}
 			continue;
 		}
 		if (t->state != T_OK && t->state != T_UPTODATE)
 			continue;
-		kp_buildlog_add_target(&nl, t->plan->id, &t->plan->key);
+		if (kp_buildlog_add_target(&nl, t->plan->id, &t->plan->key) != 0 && rc == 0)
+			rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
 		for (int k = 0; k < NOUT; k++) {
 			kp_stat st;
-			if (kp_stat_path(paths[k], &st) == 0)
-				kp_buildlog_add_output(&nl, paths[k], &st);
+			if (kp_stat_path(paths[k], &st) == 0 && kp_buildlog_add_output(&nl, paths[k], &st) != 0 &&
+					rc == 0)
+				rc = kf_nomem(err, "%s: its build log record", paths[k]);
 		}
 		if (t->state != T_OK)
 			continue;
@@ -746,20 +840,22 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (!t->record)
 			t->record = kp_plan_record(c.plan, t->vol);
 		if (rc == 0 && !t->record)
-			rc = kf_fail(err, KF_ERR_NOMEM, "%s: out of memory for its input record", t->plan->id);
+			rc = kf_nomem(err, "%s: its input record", t->plan->id);
 		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;
 	}
 	/* a build that left targets out of date is not one the next build may skip */
 	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled && unwanted == 0;
-	if (rc == 0 && kp_statcache_save(&sc, sp, err) != 0)
+	/* (OUT/.kiln may not exist yet when nothing was built: no lock, no record written) */
+	if (rc == 0 && (kp_mkdirs_for(sp, err) != 0 || kp_statcache_save(&sc, sp, err) != 0))
 		rc = -1;
 	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)
 		rc = -1;
 	if (rc == 0 && opt->cache_size && cache_open) {
 		kp_cache_gc_stats gs;
-		kp_cache_gc(&c.cache, opt->cache_size, &gs, err);
+		if (kp_cache_gc(&c.cache, opt->cache_size, &gs, err) != 0)
+			rc = -1; /* out of memory: the state is saved, the cache left as it was */
 	}
 	if (cache_open)
 		kp_cache_close(&c.cache);

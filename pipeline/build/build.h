@@ -88,17 +88,21 @@ kp_hash kp_build_args_hash(const kp_build_options *opt);
 
 /* The no-op check, without loading the world: true when the log's command line matches and
  * every recorded input and output is unchanged. Updates the stat cache for inputs touched
- * but not edited. */
+ * but not edited. False also when out of memory (the build then runs, and reports it if it
+ * recurs); the stat cache is then left as it was. */
 bool kp_build_is_noop(const kp_build_options *opt);
 
 /* The wads of the last build in out_dir, resolved to absolute paths when it ran (malloc'd
  * array of malloc'd strings; count in *n), for `kiln build` with none named; NULL when there
- * is no log. */
-char **kp_build_last_wads(const char *out_dir, uint32_t *n);
+ * is no log (err untouched), or NULL with err (KF_ERR_NOMEM) when out of memory. */
+char **kp_build_last_wads(const char *out_dir, uint32_t *n, kf_error *err);
 
 /* Builds every volume of w that is not up to date (opt->dry_run: only reports the plan).
- * Returns 0 when every target is built, 1 when some failed (details in events and *res), -1
- * with err on an error of the build itself (state or cache I/O). */
+ * Returns 0 when every target is built, 1 when some failed (details in events and *res;
+ * a target that ran out of memory fails with KF_ERR_NOMEM, and so do the ones that blend
+ * with it), -1 with err on an error of the build itself (state or cache I/O, out of memory:
+ * the build log and the stat cache are then not written, so OUT's state records nothing
+ * this build did not finish). */
 int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err);
 

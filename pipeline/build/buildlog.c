@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
 #include "pipeline/build/cache.h"
@@ -12,36 +13,60 @@
 
 #define LOG_HEADER_FMT "kiln-log 1 %s %s"
 
-#define GROW(arr, n, cap) do { \
-	if ((n) == (cap)) { (cap) = (cap) ? (cap) * 2 : 64; (arr) = realloc((arr), (size_t)(cap) * sizeof *(arr)); } \
+/* Room for one more item in arr (n items, capacity cap); on out of memory runs fail with
+ * arr and cap unchanged. */
+#define GROW(arr, n, cap, fail) do { \
+	if ((n) == (cap)) { \
+		uint32_t ncap_ = (cap) ? (cap) * 2 : 64; \
+		void *na_ = kf_reallocarray((arr), ncap_, sizeof *(arr)); \
+		if (!na_) \
+			fail; \
+		(arr) = na_; \
+		(cap) = ncap_; \
+	} \
 } while (0)
 
-void kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h)
+int kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h)
 {
-	GROW(log->inputs, log->input_count, log->input_cap);
-	log->inputs[log->input_count++] = (kp_log_input){strdup(path), *h};
+	GROW(log->inputs, log->input_count, log->input_cap, return -1);
+	char *p = kf_strdup(path);
+	if (!p)
+		return -1;
+	log->inputs[log->input_count++] = (kp_log_input){p, *h};
+	return 0;
 }
 
-void kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st)
+int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st)
 {
-	GROW(log->outputs, log->output_count, log->output_cap);
-	log->outputs[log->output_count++] = (kp_log_output){strdup(path), *st};
+	GROW(log->outputs, log->output_count, log->output_cap, return -1);
+	char *p = kf_strdup(path);
+	if (!p)
+		return -1;
+	log->outputs[log->output_count++] = (kp_log_output){p, *st};
+	return 0;
 }
 
-void kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key)
+int kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key)
 {
-	GROW(log->targets, log->target_count, log->target_cap);
-	log->targets[log->target_count++] = (kp_log_target){strdup(id), *key};
+	GROW(log->targets, log->target_count, log->target_cap, return -1);
+	char *p = kf_strdup(id);
+	if (!p)
+		return -1;
+	log->targets[log->target_count++] = (kp_log_target){p, *key};
+	return 0;
 }
 
-void kp_buildlog_index(kp_buildlog *log)
+int kp_buildlog_index(kp_buildlog *log)
 {
 	kp_strmap_free(&log->output_by_path);
 	kp_strmap_free(&log->target_by_id);
 	for (uint32_t i = 0; i < log->output_count; i++)
-		kp_strmap_put(&log->output_by_path, log->outputs[i].path, i);
+		if (kp_strmap_put(&log->output_by_path, log->outputs[i].path, i) != 0)
+			return -1;
 	for (uint32_t i = 0; i < log->target_count; i++)
-		kp_strmap_put(&log->target_by_id, log->targets[i].id, i);
+		if (kp_strmap_put(&log->target_by_id, log->targets[i].id, i) != 0)
+			return -1;
+	return 0;
 }
 
 const kp_log_output *kp_buildlog_output(const kp_buildlog *log, const char *path)
@@ -78,17 +103,18 @@ static char *hash_field(char *p, kp_hash *h)
 	return rc == 0 ? p + 65 : NULL;
 }
 
-bool kp_buildlog_load(const char *file, kp_buildlog *log)
+int kp_buildlog_load(const char *file, kp_buildlog *log)
 {
 	memset(log, 0, sizeof *log);
 	size_t size;
 	void *data;
-	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, NULL)) /* kiln's own file */
-		return false;
+	kf_error rerr = {0};
+	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, &rerr)) /* kiln's own file */
+		return rerr.id == KF_ERR_NOMEM ? -1 : 0;
 	char *text = data;
 	char header[256];
 	snprintf(header, sizeof header, LOG_HEADER_FMT, KILN_VERSION, KP_BAKER_VERSION);
-	bool ok = true, have_args = false;
+	bool ok = true, have_args = false, nomem = false;
 	char *p = text;
 	char *nl = strchr(p, '\n');
 	if (!nl || (size_t)(nl - p) != strlen(header) || memcmp(p, header, strlen(header)) != 0)
@@ -117,29 +143,37 @@ bool kp_buildlog_load(const char *file, kp_buildlog *log)
 		case 'C':
 			log->complete = strcmp(q, "complete") == 0;
 			break;
-		case 'W':
-			log->wads = realloc(log->wads, (log->wad_count + 1) * sizeof *log->wads);
-			log->wads[log->wad_count++] = strdup(q);
+		case 'W': {
+			char **nw = kf_reallocarray(log->wads, (size_t)log->wad_count + 1, sizeof *log->wads);
+			char *wd = nw ? kf_strdup(q) : NULL;
+			if (nw)
+				log->wads = nw;
+			if (!wd)
+				ok = false, nomem = true;
+			else
+				log->wads[log->wad_count++] = wd;
 			break;
+		}
 		case 'I':
 			if (!(q = hash_field(q, &h)))
 				ok = false;
-			else
-				kp_buildlog_add_input(log, q, &h);
+			else if (kp_buildlog_add_input(log, q, &h) != 0)
+				ok = false, nomem = true;
 			break;
 		case 'O':
 			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)))
 				ok = false;
 			else {
 				kp_stat st = {a, (int64_t)b, c};
-				kp_buildlog_add_output(log, q, &st);
+				if (kp_buildlog_add_output(log, q, &st) != 0)
+					ok = false, nomem = true;
 			}
 			break;
 		case 'T':
 			if (!(q = hash_field(q, &h)))
 				ok = false;
-			else
-				kp_buildlog_add_target(log, q, &h);
+			else if (kp_buildlog_add_target(log, q, &h) != 0)
+				ok = false, nomem = true;
 			break;
 		default:
 			ok = false;
@@ -148,20 +182,33 @@ bool kp_buildlog_load(const char *file, kp_buildlog *log)
 	free(text);
 	if (!ok || !have_args) {
 		kp_buildlog_free(log);
-		return false;
+		return nomem ? -1 : 0;
 	}
-	kp_buildlog_index(log);
-	return true;
+	if (kp_buildlog_index(log) != 0) {
+		kp_buildlog_free(log);
+		return -1;
+	}
+	return 1;
 }
 
-typedef struct sbuf { char *s; size_t len, cap; } sbuf;
+/* A growing text; out of memory sets oom and ignores later writes. */
+typedef struct sbuf { char *s; size_t len, cap; bool oom; } sbuf;
 
 static void put(sbuf *b, const char *s, size_t n)
 {
+	if (b->oom)
+		return;
 	if (b->len + n + 1 > b->cap) {
-		while (b->len + n + 1 > b->cap)
-			b->cap = b->cap ? b->cap * 2 : 1 << 16;
-		b->s = realloc(b->s, b->cap);
+		size_t cap = b->cap;
+		while (b->len + n + 1 > cap)
+			cap = cap ? cap * 2 : 1 << 16;
+		char *ns = kf_realloc(b->s, cap);
+		if (!ns) {
+			b->oom = true;
+			return;
+		}
+		b->s = ns;
+		b->cap = cap;
 	}
 	memcpy(b->s + b->len, s, n);
 	b->len += n;
@@ -207,6 +254,10 @@ int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 	}
 	if (log->complete)
 		puts_(&b, "C complete\n");
+	if (b.oom) {
+		free(b.s);
+		return kf_nomem(err, "%s: the build log's text", file);
+	}
 	int rc = kf_write_atomic(file, b.s, b.len, err);
 	free(b.s);
 	return rc;

@@ -36,22 +36,26 @@ typedef struct kp_buildlog {
 	kp_strmap output_by_path, target_by_id; /* built by kp_buildlog_index */
 } kp_buildlog;
 
-/* Reads the log; false (and an empty log) when it is missing, from another version or
- * malformed: then everything is rebuilt (checked against the cache). */
-bool kp_buildlog_load(const char *file, kp_buildlog *log);
+/* Reads the log: 1; 0 (and an empty log) when it is missing, from another version or
+ * malformed: then everything is rebuilt (checked against the cache); -1 (and an empty log)
+ * when out of memory (the caller reports it with kf_nomem). */
+int kp_buildlog_load(const char *file, kp_buildlog *log);
 
-/* Builds the path and id lookup tables (kp_buildlog_load does it). */
-void kp_buildlog_index(kp_buildlog *log);
+/* Builds the path and id lookup tables (kp_buildlog_load does it). 0, or -1 when out of
+ * memory (the tables are then incomplete: free the log). */
+int kp_buildlog_index(kp_buildlog *log);
 
-void kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h);
-void kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st);
-void kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key);
+/* Append a record (the string is copied). 0, or -1 when out of memory with the log
+ * unchanged (the caller reports it with kf_nomem). */
+int kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h);
+int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st);
+int kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key);
 
 /* The recorded output / target, or NULL. */
 const kp_log_output *kp_buildlog_output(const kp_buildlog *log, const char *path);
 const kp_log_target *kp_buildlog_target(const kp_buildlog *log, const char *id);
 
-/* Writes the log atomically. */
+/* Writes the log atomically (nothing written when out of memory: -1, KF_ERR_NOMEM). */
 int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err);
 
 void kp_buildlog_free(kp_buildlog *log);

@@ -10,6 +10,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
 
@@ -31,12 +32,17 @@ static int mkdir_p(const char *dir, kf_error *err)
 int kp_cache_open(kp_cache *c, const char *dir, kf_error *err)
 {
 	char p[4096];
-	c->dir = strdup(dir);
+	c->dir = kf_strdup(dir);
+	if (!c->dir)
+		return kf_nomem(err, "cache %s: its directory name", dir);
 	snprintf(p, sizeof p, "%s/ac", dir);
-	if (mkdir_p(p, err) != 0)
-		return -1;
+	int rc = mkdir_p(p, err);
 	snprintf(p, sizeof p, "%s/cas", dir);
-	return mkdir_p(p, err);
+	if (rc == 0)
+		rc = mkdir_p(p, err);
+	if (rc != 0)
+		kp_cache_close(c);
+	return rc;
 }
 
 void kp_cache_close(kp_cache *c)
@@ -94,12 +100,12 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 		return KP_CACHE_CORRUPT;
 	}
 	/* read and verify every blob before writing any output, so a bad entry writes nothing */
-	void **blobs = calloc(n + 1, sizeof *blobs);
-	size_t *sizes = calloc(n + 1, sizeof *sizes);
+	void **blobs = kf_calloc((size_t)n + 1, sizeof *blobs);
+	size_t *sizes = blobs ? kf_calloc((size_t)n + 1, sizeof *sizes) : NULL;
 	if (!blobs || !sizes) {
 		free(blobs);
 		free(sizes);
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u cache blobs", n);
+		return kf_nomem(err, "%u cache blobs", n);
 	}
 	int res = KP_CACHE_HIT;
 	for (uint32_t i = 0; i < n && res == KP_CACHE_HIT; i++) {
@@ -117,7 +123,11 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 		/* a regular file, read no further than the size the record states */
 		kf_error berr = {0};
 		if (kf_read_file_limited(bp, ents[k].size, &blobs[i], &sizes[i], &berr)) {
-			if (berr.id == KF_ERR_LIMIT || berr.id == KF_ERR_CORRUPT) {
+			if (berr.id == KF_ERR_NOMEM) {
+				if (err)
+					*err = berr;
+				res = -1; /* the entry may be good: kept */
+			} else if (berr.id == KF_ERR_LIMIT || berr.id == KF_ERR_CORRUPT) {
 				unlink(bp);
 				res = KP_CACHE_CORRUPT;
 			} else {
@@ -129,8 +139,12 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 		if (sizes[i] != ents[k].size || !kp_hash_eq(&got, &ents[k].sha)) {
 			unlink(bp); /* the blob is bad */
 			res = KP_CACHE_CORRUPT;
-		} else if (verify && !verify(user, names[i], blobs[i], sizes[i])) {
-			res = KP_CACHE_CORRUPT; /* a good blob, the wrong one for this key: the record goes */
+		} else if (verify) {
+			int v = verify(user, names[i], blobs[i], sizes[i], err);
+			if (v < 0)
+				res = -1; /* not known: the entry is kept */
+			else if (v == 0)
+				res = KP_CACHE_CORRUPT; /* a good blob, the wrong one for this key: the record goes */
 		}
 	}
 	if (res == KP_CACHE_CORRUPT)
@@ -164,7 +178,9 @@ int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names
 	const char *const *paths, uint32_t n, kf_error *err)
 {
 	size_t cap = 64 + (size_t)n * 200, len = 0;
-	char *rec = malloc(cap);
+	char *rec = kf_malloc(cap);
+	if (!rec)
+		return kf_nomem(err, "the cache record of %u files", n);
 	char khex[65];
 	kp_hash_hex(key, khex);
 	len += (size_t)snprintf(rec, cap, "kiln-ac 2 %s\n", khex);
@@ -213,11 +229,12 @@ static int cmp_gc(const void *a, const void *b)
 	return strcmp(x->path, y->path);
 }
 
-static void list_dir(const char *dir, gc_file **files, size_t *n, size_t *cap, uint64_t *total)
+/* Appends dir's regular files; 0, or -1 when out of memory (*files keeps what it holds). */
+static int list_dir(const char *dir, gc_file **files, size_t *n, size_t *cap, uint64_t *total)
 {
 	DIR *d = opendir(dir);
 	if (!d)
-		return;
+		return 0;
 	struct dirent *de;
 	while ((de = readdir(d)) != NULL) {
 		if (de->d_name[0] == '.')
@@ -228,31 +245,50 @@ static void list_dir(const char *dir, gc_file **files, size_t *n, size_t *cap, u
 		if (stat(p, &s) != 0 || !S_ISREG(s.st_mode))
 			continue;
 		if (*n == *cap) {
-			*cap = *cap ? *cap * 2 : 1024;
-			*files = realloc(*files, *cap * sizeof **files);
+			size_t ncap = *cap ? *cap * 2 : 1024;
+			gc_file *nf = kf_reallocarray(*files, ncap, sizeof **files);
+			if (!nf) {
+				closedir(d);
+				return -1;
+			}
+			*files = nf;
+			*cap = ncap;
 		}
-		(*files)[*n].path = strdup(p);
+		(*files)[*n].path = kf_strdup(p);
+		if (!(*files)[*n].path) {
+			closedir(d);
+			return -1;
+		}
 		(*files)[*n].mtime_ns = (int64_t)s.st_mtim.tv_sec * 1000000000 + s.st_mtim.tv_nsec;
 		(*files)[*n].size = (uint64_t)s.st_size;
 		*total += (uint64_t)s.st_size;
 		(*n)++;
 	}
 	closedir(d);
+	return 0;
 }
 
 int kp_cache_gc(const kp_cache *c, uint64_t max_bytes, kp_cache_gc_stats *st, kf_error *err)
 {
-	(void)err;
 	gc_file *files = NULL;
 	size_t n = 0, cap = 0;
 	uint64_t total = 0;
 	char p[4096];
 	snprintf(p, sizeof p, "%s/ac", c->dir);
-	list_dir(p, &files, &n, &cap, &total);
+	int lrc = list_dir(p, &files, &n, &cap, &total);
 	snprintf(p, sizeof p, "%s/cas", c->dir);
-	list_dir(p, &files, &n, &cap, &total);
-	qsort(files, n, sizeof *files, cmp_gc);
+	if (lrc == 0)
+		lrc = list_dir(p, &files, &n, &cap, &total);
 	memset(st, 0, sizeof *st);
+	if (lrc != 0) {
+		kf_nomem(err, "cache %s: the list of %zu files", c->dir, n + 1);
+		for (size_t i = 0; i < n; i++)
+			free(files[i].path);
+		free(files);
+		return -1;
+	}
+	if (n)
+		qsort(files, n, sizeof *files, cmp_gc);
 	st->bytes_before = total;
 	/* oldest first: a record and its blobs were touched together, so an entry goes whole */
 	for (size_t i = 0; i < n && total > max_bytes; i++) {

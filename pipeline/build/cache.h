@@ -22,7 +22,8 @@ typedef struct kp_cache {
 	char *dir;
 } kp_cache;
 
-/* Creates DIR/ac and DIR/cas as needed. */
+/* Creates DIR/ac and DIR/cas as needed. 0, or -1 with err (KF_ERR_IO, KF_ERR_NOMEM; c then
+ * holds nothing, kp_cache_close is harmless). */
 int kp_cache_open(kp_cache *c, const char *dir, kf_error *err);
 void kp_cache_close(kp_cache *c);
 
@@ -33,8 +34,10 @@ typedef enum kp_cache_result {
 } kp_cache_result;
 
 /* A check of a blob's content before anything is written (the build's: a .kvol's embedded
- * key is the key asked for); false makes the entry corrupt. */
-typedef bool (*kp_cache_verify_fn)(void *user, const char *name, const void *data, size_t size);
+ * key is the key asked for): 1 right; 0 wrong, which makes the entry corrupt; -1 with err
+ * when the check could not be made (out of memory): kp_cache_get then fails, the entry kept. */
+typedef int (*kp_cache_verify_fn)(void *user, const char *name, const void *data, size_t size,
+	kf_error *err);
 
 /* Looks up key; on a hit writes each of the n files names[i] to paths[i] (atomically) and
  * returns KP_CACHE_HIT. Records and blobs are read only when they are regular files (no FIFO
@@ -45,7 +48,8 @@ typedef bool (*kp_cache_verify_fn)(void *user, const char *name, const void *dat
 int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
 	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kf_error *err);
 
-/* Stores the files paths[i] as names[i] under key. */
+/* Stores the files paths[i] as names[i] under key. 0, or -1 with err (I/O, out of memory);
+ * the record is written last, so a failure leaves no entry that names a missing blob. */
 int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names,
 	const char *const *paths, uint32_t n, kf_error *err);
 
@@ -55,7 +59,8 @@ typedef struct kp_cache_gc_stats {
 } kp_cache_gc_stats;
 
 /* Removes least recently used records and blobs until the cache holds at most max_bytes
- * (records first lose their blobs' referents: a record whose blob is gone is a miss). */
+ * (records first lose their blobs' referents: a record whose blob is gone is a miss). 0, or
+ * -1 with err when out of memory listing the cache (nothing removed). */
 int kp_cache_gc(const kp_cache *c, uint64_t max_bytes, kp_cache_gc_stats *st, kf_error *err);
 
 #endif

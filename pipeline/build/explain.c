@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "pipeline/build/key.h"
 
 /* A growing string; out of memory sets oom, drops the text and ignores later writes (the
@@ -27,10 +28,11 @@ static void sb_printf(sbuf *b, const char *fmt, ...)
 			return;
 		}
 		size_t cap = (b->cap + (size_t)n + 1) * 2;
-		char *ns = realloc(b->s, cap);
+		char *ns = kf_realloc(b->s, cap);
 		if (!ns) {
 			free(b->s);
 			b->s = NULL;
+			b->len = b->cap = 0;
 			b->oom = true;
 			return;
 		}
@@ -70,6 +72,10 @@ char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, cons
 		sb_printf(&lines, "S %s %s\n", sf[i].name, sf[i].text);
 	uint64_t *ins;
 	uint64_t n = kp_volume_inputs(w, ix, vi, &ins);
+	if (n == UINT64_MAX) {
+		free(lines.s);
+		return NULL;
+	}
 	for (uint64_t i = 0; i < n; i++) {
 		const kp_instance *in = &w->instances[ins[i]];
 		const kp_mesh *me = &w->meshes[in->mesh];
@@ -104,7 +110,7 @@ char *kp_explain_record(const kp_world *w, const kp_index *ix, uint32_t vi, cons
 	size_t cnt = 0;
 	for (size_t i = 0; i < lines.len; i++)
 		cnt += lines.s[i] == '\n';
-	char **arr = malloc((cnt + 1) * sizeof *arr);
+	char **arr = lines.oom ? NULL : kf_mallocarray(cnt + 1, sizeof *arr);
 	if (!arr || lines.oom) {
 		free(arr);
 		free(lines.s);
@@ -139,7 +145,7 @@ static size_t split_sorted(char *text, char ***out)
 	size_t cnt = 0;
 	for (char *p = text; *p; p++)
 		cnt += *p == '\n';
-	char **arr = malloc((cnt + 1) * sizeof *arr);
+	char **arr = kf_mallocarray(cnt + 1, sizeof *arr);
 	*out = arr;
 	if (!arr)
 		return 0;
@@ -192,11 +198,11 @@ char *kp_explain_diff(const char *old_rec, const char *new_rec)
 		sb_printf(&out, "  no previous build of this volume\n");
 		return sb_done(&out);
 	}
-	char *a = strdup(old_rec), *b = strdup(new_rec);
+	char *a = out.oom ? NULL : kf_strdup(old_rec), *b = a ? kf_strdup(new_rec) : NULL;
 	char **la = NULL, **lb = NULL;
-	size_t na = a ? split_sorted(a, &la) : 0, nb = b ? split_sorted(b, &lb) : 0;
+	size_t na = b ? split_sorted(a, &la) : 0, nb = la ? split_sorted(b, &lb) : 0;
 	/* lines only in one side, by a merge of the sorted sets */
-	change *ch = la && lb ? calloc(na + nb + 1, sizeof *ch) : NULL;
+	change *ch = la && lb ? kf_calloc(na + nb + 1, sizeof *ch) : NULL;
 	if (!ch) {
 		free(la);
 		free(lb);

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "pipeline/world/inputs.h"
 #include "pipeline/volume/varres.h"
 
@@ -70,8 +71,9 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	return o.n;
 }
 
-void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out)
+int kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out,
+	kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	kp_key_field f[KP_KEY_FIELD_MAX];
@@ -84,6 +86,8 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 
 	uint64_t *ins;
 	uint64_t n = kp_volume_inputs(w, ix, vi, &ins);
+	if (n == UINT64_MAX)
+		return kf_nomem(err, "volume '%s': its instances", w->volumes[vi].name);
 	kp_hasher_init(&h);
 	for (uint64_t i = 0; i < n; i++) {
 		kp_hash e = kp_instance_entry_hash(w, &w->instances[ins[i]]);
@@ -96,7 +100,7 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	uint32_t *lights;
 	uint32_t ln = kp_volume_lights(w, vi, &lights);
 	if (ln == UINT32_MAX)
-		ln = 0; /* out of memory: kp_plan_make reports it (the key is not used) */
+		return kf_nomem(err, "volume '%s': its lights", w->volumes[vi].name);
 	kp_hasher_init(&h);
 	for (uint32_t i = 0; i < ln; i++) {
 		kp_hash e = kp_light_entry_hash(&w->lights[lights[i]]);
@@ -113,4 +117,5 @@ void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, c
 	for (uint32_t i = 0; i < dep_count; i++)
 		kp_hasher_hash(&h, "dep", &dep_keys[i]);
 	out->key = kp_hasher_final(&h);
+	return 0;
 }

@@ -9,6 +9,7 @@
 
 #include <stdint.h>
 
+#include "formats/error.h"
 #include "pipeline/bake/bake.h"
 #include "pipeline/common/hash.h"
 #include "pipeline/world/index.h"
@@ -54,8 +55,10 @@ typedef struct kp_volume_key {
 
 /* Computes volume vi's key; dep_keys are the keys of the higher-priority volumes it blends
  * with (kp_volume_deps order), backend names the baker ("cpu", "vulkan"), bo the options it
- * bakes with (as for kp_volume_key_fields). */
-void kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out);
+ * bakes with (as for kp_volume_key_fields). 0, or -1 with err (KF_ERR_NOMEM: *out is then
+ * not a key). */
+int kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out,
+	kf_error *err);
 
 #endif

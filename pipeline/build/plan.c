@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "pipeline/world/deps.h"
 #include "pipeline/build/explain.h"
 #include "pipeline/build/key.h"
@@ -25,13 +26,14 @@ int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_err
 	memset(p, 0, sizeof *p);
 	p->w = w;
 	p->backend = o->backend ? o->backend : "cpu";
-	kp_index_build(w, &p->ix);
+	if (kp_index_build(w, &p->ix, err) != 0)
+		return -1;
 	uint32_t n = w->volume_count;
 	p->count = n;
-	p->t = calloc(n + 1, sizeof *p->t);
-	p->order = malloc((n + 1) * sizeof *p->order);
+	p->t = kf_calloc((size_t)n + 1, sizeof *p->t);
+	p->order = p->t ? kf_mallocarray((size_t)n + 1, sizeof *p->order) : NULL;
 	if (!p->t || !p->order)
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory planning %u volumes", n);
+		return kf_nomem(err, "planning %u volumes", n);
 	for (uint32_t v = 0; v < n; v++)
 		p->order[v] = v;
 	qsort_r(p->order, n, sizeof *p->order, cmp_prio, (void *)w);
@@ -40,28 +42,31 @@ int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_err
 		kp_plan_target *t = &p->t[v];
 		t->vol = v;
 		size_t idl = strlen(w->wads[w->volumes[v].wad].name) + strlen(w->volumes[v].name) + 2;
-		t->id = malloc(idl);
+		t->id = kf_malloc(idl);
 		if (!t->id)
-			return kf_fail(err, KF_ERR_NOMEM, "out of memory for a target id of %zu bytes", idl);
+			return kf_nomem(err, "volume '%s': its target id", w->volumes[v].name);
 		snprintf(t->id, idl, "%s/%s", w->wads[w->volumes[v].wad].name, w->volumes[v].name);
 		t->bake = kp_volume_bake_options(&w->volumes[v]);
 		if (o->rays)
 			t->bake.rays = o->rays;
 		kp_volume_deps d;
-		kp_volume_deps_compute(w, &p->ix, v, &d);
+		if (kp_volume_deps_compute(w, &p->ix, v, &d, err) != 0)
+			return -1;
 		t->deps = d.volumes;
 		t->dep_count = d.volume_count;
 		d.volumes = NULL;
 		d.volume_count = 0;
 		kp_volume_deps_free(&d);
-		kp_hash *dk = malloc((t->dep_count + 1) * sizeof *dk);
+		kp_hash *dk = kf_mallocarray((size_t)t->dep_count + 1, sizeof *dk);
 		if (!dk)
-			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u dependency keys", t->dep_count);
+			return kf_nomem(err, "%s: %u dependency keys", t->id, t->dep_count);
 		for (uint32_t k = 0; k < t->dep_count; k++)
 			dk[k] = p->t[t->deps[k]].key; /* higher priority: planned already */
 		kp_volume_key key;
-		kp_volume_key_compute(w, &p->ix, v, p->backend, &t->bake, dk, t->dep_count, &key);
+		int krc = kp_volume_key_compute(w, &p->ix, v, p->backend, &t->bake, dk, t->dep_count, &key, err);
 		free(dk);
+		if (krc != 0)
+			return -1;
 		t->key = key.key;
 		kp_hash_hex(&t->key, t->key_hex);
 	}
@@ -100,8 +105,8 @@ int64_t kp_plan_find(const kp_plan *p, const char *id)
 char *kp_plan_record(const kp_plan *p, uint32_t v)
 {
 	const kp_plan_target *t = &p->t[v];
-	const char **dids = malloc((t->dep_count + 1) * sizeof *dids);
-	kp_hash *dks = malloc((t->dep_count + 1) * sizeof *dks);
+	const char **dids = kf_mallocarray((size_t)t->dep_count + 1, sizeof *dids);
+	kp_hash *dks = dids ? kf_mallocarray((size_t)t->dep_count + 1, sizeof *dks) : NULL;
 	char *rec = NULL;
 	if (dids && dks) {
 		for (uint32_t k = 0; k < t->dep_count; k++) {

@@ -53,7 +53,8 @@ void kp_plan_free(kp_plan *p);
  * -1 when there is none, -2 when a bare name is ambiguous. */
 int64_t kp_plan_find(const kp_plan *p, const char *id);
 
-/* Target v's input record for --explain (pipeline/build/explain.h), malloc'd. */
+/* Target v's input record for --explain (pipeline/build/explain.h), malloc'd; NULL when out
+ * of memory (the caller reports it with kf_nomem). */
 char *kp_plan_record(const kp_plan *p, uint32_t v);
 
 #endif

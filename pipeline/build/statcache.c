@@ -7,6 +7,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
 
@@ -21,6 +22,7 @@ int kp_stat_path(const char *path, kp_stat *out)
 	return 0;
 }
 
+/* The entry of path, added (zeroed) when new; NULL when out of memory (c unchanged). */
 static kp_statcache_entry *put(kp_statcache *c, const char *path)
 {
 	uint32_t i;
@@ -28,19 +30,23 @@ static kp_statcache_entry *put(kp_statcache *c, const char *path)
 		return &c->e[i];
 	if (c->count == c->cap) {
 		uint32_t cap = c->cap ? c->cap * 2 : 256;
-		kp_statcache_entry *e = realloc(c->e, (size_t)cap * sizeof *c->e);
+		kp_statcache_entry *e = kf_reallocarray(c->e, cap, sizeof *c->e);
 		if (!e)
 			return NULL;
 		c->e = e;
 		c->cap = cap;
 	}
-	char *p = strdup(path);
+	char *p = kf_strdup(path);
 	if (!p)
 		return NULL;
-	i = c->count++;
+	i = c->count;
+	if (kp_strmap_put(&c->by_path, path, i) != 0) {
+		free(p);
+		return NULL;
+	}
+	c->count++;
 	memset(&c->e[i], 0, sizeof c->e[i]);
 	c->e[i].path = p;
-	kp_strmap_put(&c->by_path, path, i);
 	return &c->e[i];
 }
 
@@ -50,8 +56,9 @@ int kp_statcache_load(kp_statcache *c, const char *file)
 	/* kiln's own file: a regular one, read whole and bounded (1 GiB, ~10 M files) */
 	void *data;
 	size_t size;
-	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, NULL))
-		return 0;
+	kf_error rerr = {0};
+	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, &rerr))
+		return rerr.id == KF_ERR_NOMEM ? -1 : 0;
 	char *save = NULL;
 	for (char *line = strtok_r(data, "\n", &save); line; line = strtok_r(NULL, "\n", &save)) {
 		unsigned long long fsize, ino;
@@ -65,8 +72,11 @@ int kp_statcache_load(kp_statcache *c, const char *file)
 		if (kp_hash_from_hex(hex, &h) != 0)
 			continue;
 		kp_statcache_entry *e = put(c, line + off);
-		if (!e)
-			break; /* out of memory: a smaller cache only costs re-hashing */
+		if (!e) {
+			free(data);
+			kp_statcache_free(c);
+			return -1;
+		}
 		e->st = (kp_stat){fsize, mt, ino};
 		e->hash = h;
 	}
@@ -95,11 +105,11 @@ int kp_statcache_hash(kp_statcache *c, const char *path, kp_hash *out, kp_stat *
 	if (kp_stat_path(path, &s2) != 0 || !kp_stat_eq(&s, &s2))
 		s2.mtime_ns = -1; /* never matches: hash again next time */
 	kp_statcache_entry *e = put(c, path);
-	if (e) { /* out of memory: the hash is right, only not remembered */
-		e->st = s2;
-		e->hash = h;
-		c->dirty = true;
-	}
+	if (!e)
+		return kf_nomem(err, "%s: its stat cache entry", path);
+	e->st = s2;
+	e->hash = h;
+	c->dirty = true;
 	*out = h;
 	return 0;
 }
@@ -107,14 +117,23 @@ int kp_statcache_hash(kp_statcache *c, const char *path, kp_hash *out, kp_stat *
 int kp_statcache_save(const kp_statcache *c, const char *file, kf_error *err)
 {
 	size_t cap = 4096, len = 0;
-	char *buf = malloc(cap);
+	char *buf = kf_malloc(cap);
+	if (!buf)
+		return kf_nomem(err, "%s: %u entries", file, c->count);
 	for (uint32_t i = 0; i < c->count; i++) {
 		const kp_statcache_entry *e = &c->e[i];
 		size_t need = strlen(e->path) + 140;
 		if (len + need > cap) {
-			while (len + need > cap)
-				cap *= 2;
-			buf = realloc(buf, cap);
+			size_t ncap = cap;
+			while (len + need > ncap)
+				ncap *= 2;
+			char *nb = kf_realloc(buf, ncap);
+			if (!nb) {
+				free(buf);
+				return kf_nomem(err, "%s: %u entries", file, c->count);
+			}
+			buf = nb;
+			cap = ncap;
 		}
 		char hex[65];
 		kp_hash_hex(&e->hash, hex);

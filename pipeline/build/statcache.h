@@ -44,14 +44,16 @@ static inline bool kp_stat_eq(const kp_stat *a, const kp_stat *b)
 }
 
 /* Loads the cache from file (a missing or malformed file gives an empty cache: it only ever
- * saves work). Always 0. */
+ * saves work). 0, or -1 when out of memory (the cache is then empty; the caller reports it
+ * with kf_nomem). */
 int kp_statcache_load(kp_statcache *c, const char *file);
 
 /* The SHA-256 of path's bytes: the remembered one when its stat is unchanged, else read and
- * hashed (and remembered). *st (may be NULL) gets the stat. -1 with err when unreadable. */
+ * hashed (and remembered). *st (may be NULL) gets the stat. -1 with err when unreadable, or
+ * KF_ERR_NOMEM when out of memory (c unchanged). */
 int kp_statcache_hash(kp_statcache *c, const char *path, kp_hash *out, kp_stat *st, kf_error *err);
 
-/* Writes the cache to file atomically. */
+/* Writes the cache to file atomically (nothing written when out of memory: -1, KF_ERR_NOMEM). */
 int kp_statcache_save(const kp_statcache *c, const char *file, kf_error *err);
 
 void kp_statcache_free(kp_statcache *c);

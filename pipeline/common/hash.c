@@ -1,22 +1,23 @@
-/* hash.c - SHA-256 through OpenSSL's EVP interface. */
+/* hash.c - SHA-256 through OpenSSL's SHA256_* functions: the same digest code as its EVP
+ * interface, on a caller-held context, so nothing is allocated and nothing can fail (EVP
+ * allocates its context and, in OpenSSL 3, the provider's state too). They are deprecated in
+ * OpenSSL 3.0 in favour of EVP but still there. */
+#define OPENSSL_SUPPRESS_DEPRECATED
 #include "pipeline/common/hash.h"
 
 #include <errno.h>
-#include <openssl/evp.h>
 #include <stdio.h>
 #include <string.h>
 
 void kp_hasher_init(kp_hasher *h)
 {
-	EVP_MD_CTX *c = EVP_MD_CTX_new();
-	EVP_DigestInit_ex(c, EVP_sha256(), NULL);
-	h->ctx = c;
+	SHA256_Init(&h->ctx);
 }
 
 void kp_hasher_update(kp_hasher *h, const void *data, size_t len)
 {
 	if (len)
-		EVP_DigestUpdate((EVP_MD_CTX *)h->ctx, data, len);
+		SHA256_Update(&h->ctx, data, len);
 }
 
 void kp_hasher_field(kp_hasher *h, const char *tag, const void *data, size_t len)
@@ -58,19 +59,16 @@ void kp_hasher_hash(kp_hasher *h, const char *tag, const kp_hash *v)
 kp_hash kp_hasher_final(kp_hasher *h)
 {
 	kp_hash r;
-	unsigned int n = 32;
-	EVP_DigestFinal_ex((EVP_MD_CTX *)h->ctx, r.b, &n);
-	EVP_MD_CTX_free((EVP_MD_CTX *)h->ctx);
-	h->ctx = NULL;
+	SHA256_Final(r.b, &h->ctx);
 	return r;
 }
 
 kp_hash kp_hash_bytes(const void *data, size_t len)
 {
-	kp_hash r;
-	unsigned int n = 32;
-	EVP_Digest(data, len, r.b, &n, EVP_sha256(), NULL);
-	return r;
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_update(&h, data, len);
+	return kp_hasher_final(&h);
 }
 
 int kp_hash_file(const char *path, kp_hash *out, kf_error *err)

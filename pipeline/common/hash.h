@@ -6,6 +6,7 @@
 #ifndef KILN_HASH_H
 #define KILN_HASH_H
 
+#include <openssl/sha.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -13,8 +14,10 @@
 
 typedef struct kp_hash { uint8_t b[32]; } kp_hash;
 
-/* An incremental hasher; kp_hasher_init/update/final as with any digest. */
-typedef struct kp_hasher { void *ctx; } kp_hasher;
+/* An incremental hasher; kp_hasher_init/update/final as with any digest. Its state is held
+ * inline (OpenSSL's SHA256_CTX, not the EVP context, which is allocated): hashing allocates
+ * nothing and cannot fail. */
+typedef struct kp_hasher { SHA256_CTX ctx; } kp_hasher;
 
 void kp_hasher_init(kp_hasher *h);
 void kp_hasher_update(kp_hasher *h, const void *data, size_t len);

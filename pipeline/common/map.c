@@ -4,6 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
+
 uint64_t kp_hash_str64(const char *s)
 {
 	uint64_t h = 1469598103934665603ull;
@@ -12,11 +14,16 @@ uint64_t kp_hash_str64(const char *s)
 	return kp_mix64(h);
 }
 
-static void strmap_grow(kp_strmap *m)
+static int strmap_grow(kp_strmap *m)
 {
 	uint32_t ncap = m->cap ? m->cap * 2 : 64;
-	char **nk = calloc(ncap, sizeof *nk);
-	uint32_t *nv = calloc(ncap, sizeof *nv);
+	char **nk = kf_calloc(ncap, sizeof *nk);
+	uint32_t *nv = kf_calloc(ncap, sizeof *nv);
+	if (!nk || !nv) {
+		free(nk);
+		free(nv);
+		return -1;
+	}
 	for (uint32_t i = 0; i < m->cap; i++) {
 		if (!m->keys[i])
 			continue;
@@ -31,6 +38,7 @@ static void strmap_grow(kp_strmap *m)
 	m->keys = nk;
 	m->vals = nv;
 	m->cap = ncap;
+	return 0;
 }
 
 bool kp_strmap_get(const kp_strmap *m, const char *key, uint32_t *val)
@@ -49,21 +57,25 @@ bool kp_strmap_get(const kp_strmap *m, const char *key, uint32_t *val)
 	return false;
 }
 
-void kp_strmap_put(kp_strmap *m, const char *key, uint32_t val)
+int kp_strmap_put(kp_strmap *m, const char *key, uint32_t val)
 {
-	if ((m->count + 1) * 2 > m->cap)
-		strmap_grow(m);
+	if ((m->count + 1) * 2 > m->cap && strmap_grow(m) != 0)
+		return -1;
 	uint32_t j = (uint32_t)kp_hash_str64(key) & (m->cap - 1);
 	while (m->keys[j]) {
 		if (strcmp(m->keys[j], key) == 0) {
 			m->vals[j] = val;
-			return;
+			return 0;
 		}
 		j = (j + 1) & (m->cap - 1);
 	}
-	m->keys[j] = strdup(key);
+	char *k = kf_strdup(key);
+	if (!k)
+		return -1;
+	m->keys[j] = k;
 	m->vals[j] = val;
 	m->count++;
+	return 0;
 }
 
 void kp_strmap_free(kp_strmap *m)
@@ -75,12 +87,18 @@ void kp_strmap_free(kp_strmap *m)
 	memset(m, 0, sizeof *m);
 }
 
-static void u64map_grow(kp_u64map *m)
+static int u64map_grow(kp_u64map *m)
 {
 	uint32_t ncap = m->cap ? m->cap * 2 : 64;
-	uint64_t *nk = calloc(ncap, sizeof *nk);
-	uint32_t *nv = calloc(ncap, sizeof *nv);
-	uint8_t *nu = calloc(ncap, 1);
+	uint64_t *nk = kf_calloc(ncap, sizeof *nk);
+	uint32_t *nv = kf_calloc(ncap, sizeof *nv);
+	uint8_t *nu = kf_calloc(ncap, 1);
+	if (!nk || !nv || !nu) {
+		free(nk);
+		free(nv);
+		free(nu);
+		return -1;
+	}
 	for (uint32_t i = 0; i < m->cap; i++) {
 		if (!m->used[i])
 			continue;
@@ -98,6 +116,7 @@ static void u64map_grow(kp_u64map *m)
 	m->vals = nv;
 	m->used = nu;
 	m->cap = ncap;
+	return 0;
 }
 
 bool kp_u64map_get(const kp_u64map *m, uint64_t key, uint32_t *val)
@@ -116,15 +135,15 @@ bool kp_u64map_get(const kp_u64map *m, uint64_t key, uint32_t *val)
 	return false;
 }
 
-void kp_u64map_put(kp_u64map *m, uint64_t key, uint32_t val)
+int kp_u64map_put(kp_u64map *m, uint64_t key, uint32_t val)
 {
-	if ((m->count + 1) * 2 > m->cap)
-		u64map_grow(m);
+	if ((m->count + 1) * 2 > m->cap && u64map_grow(m) != 0)
+		return -1;
 	uint32_t j = (uint32_t)kp_mix64(key) & (m->cap - 1);
 	while (m->used[j]) {
 		if (m->keys[j] == key) {
 			m->vals[j] = val;
-			return;
+			return 0;
 		}
 		j = (j + 1) & (m->cap - 1);
 	}
@@ -132,6 +151,7 @@ void kp_u64map_put(kp_u64map *m, uint64_t key, uint32_t val)
 	m->vals[j] = val;
 	m->used[j] = 1;
 	m->count++;
+	return 0;
 }
 
 void kp_u64map_free(kp_u64map *m)

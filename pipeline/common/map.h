@@ -19,12 +19,14 @@ typedef struct kp_u64map {
 
 /* Finds key; true and *val set when present. */
 bool kp_strmap_get(const kp_strmap *m, const char *key, uint32_t *val);
-/* Inserts or replaces key -> val (the key is copied). */
-void kp_strmap_put(kp_strmap *m, const char *key, uint32_t val);
+/* Inserts or replaces key -> val (the key is copied). 0, or -1 on out of memory with the map
+ * unchanged (the caller reports it with kf_nomem). */
+int kp_strmap_put(kp_strmap *m, const char *key, uint32_t val);
 void kp_strmap_free(kp_strmap *m);
 
 bool kp_u64map_get(const kp_u64map *m, uint64_t key, uint32_t *val);
-void kp_u64map_put(kp_u64map *m, uint64_t key, uint32_t val);
+/* Inserts or replaces key -> val. 0, or -1 on out of memory with the map unchanged. */
+int kp_u64map_put(kp_u64map *m, uint64_t key, uint32_t val);
 void kp_u64map_free(kp_u64map *m);
 
 /* FNV-1a of a string, and a 64-bit mixer (splitmix64's finaliser). */

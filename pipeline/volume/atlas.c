@@ -5,6 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
+
 typedef struct section_map {
 	uint8_t *occ;            /* section^3 bytes, 1 = claimed, x fastest */
 	uint32_t cursor[33];     /* per block edge: first position worth trying (earlier ones
@@ -133,14 +135,14 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 	uint32_t S = section;
 	out->section = S;
 	out->block_count = block_count;
-	out->offset = malloc(((size_t)block_count * 3 + 1) * sizeof *out->offset);
-	uint32_t *order = malloc(((size_t)block_count + 1) * sizeof *order);
-	uint32_t *sec_of = malloc(((size_t)block_count + 1) * sizeof *sec_of);
+	out->offset = kf_mallocarray((size_t)block_count * 3 + 1, sizeof *out->offset);
+	uint32_t *order = out->offset ? kf_mallocarray((size_t)block_count + 1, sizeof *order) : NULL;
+	uint32_t *sec_of = order ? kf_mallocarray((size_t)block_count + 1, sizeof *sec_of) : NULL;
 	section_map *maps = NULL;
 	uint32_t nmaps = 0, cap = 0;
 	int rc = -1;
 	if (!out->offset || !order || !sec_of) {
-		kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory for %u blocks", block_count);
+		kf_nomem(err, "atlas: %u blocks", block_count);
 		goto done;
 	}
 	/* largest first (counting sort by edge, stable by index: deterministic) */
@@ -161,18 +163,19 @@ int kp_atlas_pack_region(const uint32_t region[3], const uint8_t *k, uint32_t bl
 				break;
 		if (s == nmaps) {
 			if (nmaps == cap) {
-				cap = cap ? cap * 2 : 8;
-				section_map *nm = realloc(maps, cap * sizeof *nm);
+				uint32_t ncap = cap ? cap * 2 : 8;
+				section_map *nm = kf_reallocarray(maps, ncap, sizeof *nm);
 				if (!nm) {
-					kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory");
+					kf_nomem(err, "atlas: %u section maps", ncap);
 					goto done;
 				}
 				maps = nm;
+				cap = ncap;
 			}
 			memset(&maps[nmaps], 0, sizeof maps[nmaps]);
-			maps[nmaps].occ = calloc((size_t)S * S * S, 1);
+			maps[nmaps].occ = kf_calloc((size_t)S * S * S, 1);
 			if (!maps[nmaps].occ) {
-				kf_fail(err, KF_ERR_NOMEM, "atlas: out of memory");
+				kf_nomem(err, "atlas: occupancy of section %u", nmaps);
 				goto done;
 			}
 			nmaps++;

@@ -35,7 +35,7 @@ typedef struct kp_atlas {
 
 /* Packs block_count cubic blocks of edge k[i] (1..section) into sections of edge section
  * texels. Deterministic. Returns 0; 1 with err (KF_ERR_LIMIT) when the atlas would exceed
- * KP_ATLAS_MAX_*; -1 with err on other failures (no memory). Free with kp_atlas_free. */
+ * KP_ATLAS_MAX_*; -1 with err on other failures (KF_ERR_NOMEM). Free with kp_atlas_free. */
 int kp_atlas_pack(const uint8_t *k, uint32_t block_count, uint32_t section, kp_atlas *out,
 	kf_error *err);
 

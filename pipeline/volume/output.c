@@ -8,9 +8,11 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "formats/alloc.h"
 #include "formats/shmath.h"
 #include "formats/atomic_write.h"
 #include "formats/exr.h"
+#include "formats/json.h"
 #include "formats/ktx2.h"
 #include "pipeline/bake/gather.h"
 #include "formats/sky.h"
@@ -52,8 +54,10 @@ int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], con
 {
 	const kp_volume *v = &w->volumes[vi];
 	memset(out, 0, sizeof *out);
-	out->name = strdup(v->name);
-	out->wad = strdup(w->wads[v->wad].name);
+	out->name = kf_strdup(v->name);
+	out->wad = out->name ? kf_strdup(w->wads[v->wad].name) : NULL;
+	if (!out->wad)
+		return kf_nomem(err, "volume '%s/%s': names", w->wads[v->wad].name, v->name);
 	out->transform = v->def.transform;
 	out->priority = v->def.priority;
 	out->voxel_size = v->def.voxel_size;
@@ -75,7 +79,9 @@ int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], con
 static int write_slices(const char *path, const uint32_t d[3], const float *sh, bool sky, kf_error *err)
 {
 	uint32_t W = d[0] * d[2], H = d[1];
-	float *img = malloc((size_t)W * H * 3 * sizeof *img + 1);
+	float *img = kf_malloc((size_t)W * H * 3 * sizeof *img + 1);
+	if (!img)
+		return kf_nomem(err, "%s: %ux%u image", path, W, H);
 	const double y0 = KF_SH_Y0;
 	for (uint32_t k = 0; k < d[2]; k++)
 		for (uint32_t j = 0; j < d[1]; j++)
@@ -122,8 +128,8 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	kp_output_path(w, vi, out_dir, "res.png", path, sizeof path);
 	if (kp_volume_write_res_png(vol, path, 0, err) != 0)
 		return -1;
-	if (stats)
-		kf_volume_stats_compute(vol, sh, stats);
+	if (stats && kf_volume_stats_compute(vol, sh, stats, err) != 0)
+		return -1;
 	return total;
 }
 
@@ -131,24 +137,26 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 	kf_error *err)
 {
 	const kp_wad *wad = &w->wads[wi];
+	int bad = 0; /* a failed set or append: out of memory (jansson) */
+	kf_json_init_alloc();
 	json_t *root = json_object();
-	json_object_set_new(root, "format", json_string("kiln-wad-index"));
-	json_object_set_new(root, "version", json_integer(1));
-	json_object_set_new(root, "wad", json_string(wad->name));
-	json_object_set_new(root, "manifest", json_string(w->files[wad->file].path));
-	json_object_set_new(root, "parent", wad->parent >= 0 ? json_string(w->wads[wad->parent].name) : json_null());
+	bad |= json_object_set_new(root, "format", json_string("kiln-wad-index"));
+	bad |= json_object_set_new(root, "version", json_integer(1));
+	bad |= json_object_set_new(root, "wad", json_string(wad->name));
+	bad |= json_object_set_new(root, "manifest", json_string(w->files[wad->file].path));
+	bad |= json_object_set_new(root, "parent", wad->parent >= 0 ? json_string(w->wads[wad->parent].name) : json_null());
 	json_t *vols = json_array();
 	for (uint32_t vi = 0; vi < w->volume_count; vi++) {
 		const kp_volume *v = &w->volumes[vi];
 		if (v->wad != wi)
 			continue;
 		json_t *o = json_object();
-		json_object_set_new(o, "name", json_string(v->name));
+		bad |= json_object_set_new(o, "name", json_string(v->name));
 		json_t *m = json_array();
 		for (int i = 0; i < 16; i++)
-			json_array_append_new(m, json_real(v->def.transform.m[i]));
-		json_object_set_new(o, "transform", m);
-		json_object_set_new(o, "priority", json_integer(v->def.priority));
+			bad |= json_array_append_new(m, json_real(v->def.transform.m[i]));
+		bad |= json_object_set_new(o, "transform", m);
+		bad |= json_object_set_new(o, "priority", json_integer(v->def.priority));
 		/* the grid: from the container when it is built (a variable-resolution layout is
 		 * known only after its plan), else the uniform grid it would have */
 		uint32_t d[3], layout = 0, ind[3] = {0, 0, 0};
@@ -166,33 +174,44 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 				known = true;
 			}
 			kf_volume_free(&hv);
+			if (e2.id == KF_ERR_NOMEM) { /* not "not built": the index would lack its grid */
+				json_decref(o);
+				json_decref(vols);
+				json_decref(root);
+				if (err)
+					*err = e2;
+				return -1;
+			}
 		}
-		json_object_set_new(o, "variable_resolution", json_boolean(v->def.variable_resolution));
+		bad |= json_object_set_new(o, "variable_resolution", json_boolean(v->def.variable_resolution));
 		if (known) { /* a variable-resolution volume not built yet has no layout to tell */
-			json_object_set_new(o, "layout", json_integer(layout));
-			json_object_set_new(o, "dims", json_pack("[i,i,i]", d[0], d[1], d[2]));
+			bad |= json_object_set_new(o, "layout", json_integer(layout));
+			bad |= json_object_set_new(o, "dims", json_pack("[i,i,i]", d[0], d[1], d[2]));
 		}
 		if (layout == 1)
-			json_object_set_new(o, "indirection_dims", json_pack("[i,i,i]", ind[0], ind[1], ind[2]));
+			bad |= json_object_set_new(o, "indirection_dims", json_pack("[i,i,i]", ind[0], ind[1], ind[2]));
 		if (keys) {
 			char hex[65];
 			kp_hash_hex(&keys[vi], hex);
-			json_object_set_new(o, "key", json_string(hex));
+			bad |= json_object_set_new(o, "key", json_string(hex));
 			json_t *files = json_object();
 			for (size_t e = 0; e < KP_OUTPUT_FILES; e++) {
 				char rel[2048];
 				snprintf(rel, sizeof rel, "%s.%s", v->name, kp_volume_output_exts[e]);
-				json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
+				bad |= json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
 			}
-			json_object_set_new(o, "files", files);
+			bad |= json_object_set_new(o, "files", files);
 		}
-		json_array_append_new(vols, o);
+		bad |= json_array_append_new(vols, o);
 	}
-	json_object_set_new(root, "volumes", vols);
+	bad |= json_object_set_new(root, "volumes", vols);
 	if (wad->sky_file >= 0)
-		json_object_set_new(root, "sky", json_string("sky.json"));
-	char *text = json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(17));
+		bad |= json_object_set_new(root, "sky", json_string("sky.json"));
+	char *text = bad ? NULL : json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER |
+		JSON_REAL_PRECISION(17));
 	json_decref(root);
+	if (!text)
+		return kf_nomem(err, "wad '%s': index.json", wad->name);
 	char path[4096];
 	snprintf(path, sizeof path, "%s/%s/index.json", out_dir, wad->name);
 	int rc = kp_mkdirs_for(path, err);

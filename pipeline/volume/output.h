@@ -27,7 +27,8 @@
 enum { KP_OUTPUT_FILES = 8 };
 extern const char *const kp_volume_output_exts[KP_OUTPUT_FILES];
 
-/* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. */
+/* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. 0, or
+ * -1 with err (KF_ERR_NOMEM, or the encoder's); free out with kf_volume_free either way. */
 int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], const float *sh,
 	const kp_hash *key, kf_volume *out, kf_error *err);
 
@@ -41,7 +42,8 @@ void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const c
 	char *buf, size_t n);
 
 /* Writes OUT/<wad>/index.json for wad wi (keys[] per world volume, NULL entries skipped:
- * volumes not built are listed without files) and OUT/<wad>/sky.json from its sky EXR. */
+ * volumes not built are listed without files) and OUT/<wad>/sky.json from its sky EXR. 0, or
+ * -1 with err (I/O; KF_ERR_NOMEM: index.json is then not written). */
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const char *out_dir,
 	kf_error *err);
 

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "pipeline/bake/bake_threads.h"
 #include "pipeline/bake/bvh.h"
 
@@ -92,9 +93,9 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		*invalid_count = 0;
 	if (count == 0 || scene->tri_count == 0)
 		return 0;
-	float *dirs = malloc(sizeof *dirs * 3 * rays);
+	float *dirs = kf_mallocarray((size_t)rays * 3, sizeof *dirs);
 	if (!dirs)
-		return kf_fail(err, KF_ERR_NOMEM, "sample validity: out of memory");
+		return kf_nomem(err, "sample validity: %u ray directions", rays);
 	kp_validity_directions(rays, dirs);
 	kp_bvh bvh;
 	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
@@ -134,13 +135,13 @@ static int dilate(uint64_t n, float *val, uint8_t *inv, nbr_fn nbr, const void *
 	*filled = 0;
 	if (left == 0 || left == n)
 		return 0; /* nothing to fill, or nothing to fill from */
-	uint64_t *todo = malloc(sizeof *todo * left), *front = malloc(sizeof *front * left);
-	uint64_t *nb = malloc(sizeof *nb * max_nbr);
-	float *tmp = malloc(sizeof *tmp * 16 * left);
+	uint64_t *todo = kf_mallocarray(left, sizeof *todo);
+	uint64_t *front = todo ? kf_mallocarray(left, sizeof *front) : NULL;
+	uint64_t *nb = front ? kf_mallocarray(max_nbr, sizeof *nb) : NULL;
+	float *tmp = nb ? kf_mallocarray(left, 16 * sizeof *tmp) : NULL;
 	if (!todo || !front || !nb || !tmp) {
 		free(todo); free(front); free(nb); free(tmp);
-		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
-			(unsigned long long)left);
+		return kf_nomem(err, "sample fill: %llu samples", (unsigned long long)left);
 	}
 	uint64_t t = 0;
 	for (uint64_t u = 0; u < n; u++)
@@ -244,8 +245,8 @@ int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t 
 		return 0;
 	if (total >= UINT32_MAX / 8)
 		return kf_fail(err, KF_ERR_LIMIT, "sample fill: %llu samples", (unsigned long long)total);
-	uint64_t *pairs = malloc(sizeof *pairs * 6 * total);
-	uint64_t *start = calloc(nodes + 1, sizeof *start);
+	uint64_t *pairs = kf_mallocarray(total, 6 * sizeof *pairs);
+	uint64_t *start = pairs ? kf_calloc(nodes + 1, sizeof *start) : NULL;
 	uint32_t *adj = NULL;
 	int rc = -1;
 	if (!pairs || !start)
@@ -267,7 +268,7 @@ int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t 
 				}
 	}
 	qsort(pairs, np, sizeof *pairs, u64_cmp);
-	adj = malloc(sizeof *adj * (np + 1));
+	adj = kf_mallocarray(np + 1, sizeof *adj);
 	if (!adj)
 		goto oom;
 	uint64_t na = 0;
@@ -291,8 +292,7 @@ int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t 
 	}
 	goto done;
 oom:
-	kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
-		(unsigned long long)total);
+	kf_nomem(err, "sample fill: %llu samples", (unsigned long long)total);
 done:
 	free(pairs); free(start); free(adj);
 	return rc;
@@ -307,12 +307,13 @@ int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *f
 	 * value, invalid when any copy is */
 	uint64_t nodes = 0, total;
 	uint32_t *node_of = kp_varres_sample_nodes(vr, &total, &nodes);
-	float *val = node_of ? malloc(sizeof *val * 16 * nodes + 1) : NULL;
-	uint8_t *inv = val ? calloc(nodes + 1, 1) : NULL, *set = inv ? calloc(nodes + 1, 1) : NULL;
+	if (!node_of && total >= UINT32_MAX)
+		return kf_fail(err, KF_ERR_LIMIT, "sample fill: %llu samples", (unsigned long long)total);
+	float *val = node_of ? kf_malloc(sizeof *val * 16 * nodes + 1) : NULL;
+	uint8_t *inv = val ? kf_calloc(nodes + 1, 1) : NULL, *set = inv ? kf_calloc(nodes + 1, 1) : NULL;
 	if (!set) {
 		free(node_of); free(val); free(inv);
-		return kf_fail(err, KF_ERR_NOMEM, "sample fill: out of memory for %llu samples",
-			(unsigned long long)total);
+		return kf_nomem(err, "sample fill: %llu samples", (unsigned long long)total);
 	}
 	for (uint64_t q = 0; q < total; q++) {
 		uint32_t u = node_of[q];

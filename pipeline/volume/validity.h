@@ -60,26 +60,27 @@ void kp_validity_directions(uint32_t rays, float *dirs);
 
 /* Marks invalid[i] = 1 (else 0) for each of count points (3 doubles each) against scene's
  * triangles; *invalid_count (may be NULL) = how many. Returns 0, or -1 with err
- * (KF_ERR_LIMIT: no memory; KF_ERR_CANCELLED). */
+ * (KF_ERR_NOMEM; KF_ERR_CANCELLED). */
 int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t count,
 	const kp_validity_options *opt, uint8_t *invalid, uint64_t *invalid_count, kf_error *err);
 
 /* The fill on a uniform grid of dims samples (x fastest; sh 16 floats each, the baker's
  * layout) with the 6-neighbourhood. invalid is updated: filled samples become 0. Returns 0
- * with *filled (may be NULL) = the number filled, or -1 with err (KF_ERR_LIMIT: no memory). */
+ * with *filled (may be NULL) = the number filled, or -1 with err (KF_ERR_NOMEM). */
 int kp_fill_grid(const uint32_t dims[3], float *sh, uint8_t *invalid, uint64_t *filled,
 	kf_error *err);
 
 /* The fill on a variable-resolution layout's samples (kp_varres_points order; sh 16 floats
  * each), joined across shared block faces as described above. invalid is updated as for
- * kp_fill_grid. Returns 0 with *filled set, or -1 with err (KF_ERR_LIMIT: no memory). */
+ * kp_fill_grid. Returns 0 with *filled set, or -1 with err (KF_ERR_NOMEM; KF_ERR_LIMIT at
+ * 2^32 samples or more). */
 int kp_fill_varres(const kp_varres *vr, float *sh, uint8_t *invalid, uint64_t *filled,
 	kf_error *err);
 
 /* The same fill on the distinct positions themselves: node_of = kp_varres_sample_nodes
  * (nodes of them), val 16 floats and inv one flag per node, updated in place; *filled (may
  * be NULL) = nodes filled. What kp_fill_varres runs after joining the copies, and what the
- * bake calls on the positions it baked. */
+ * bake calls on the positions it baked. 0, or -1 with err (KF_ERR_NOMEM, KF_ERR_LIMIT). */
 int kp_fill_varres_nodes(const kp_varres *vr, const uint32_t *node_of, uint64_t nodes,
 	float *val, uint8_t *inv, uint64_t *filled, kf_error *err);
 

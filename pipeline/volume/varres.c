@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/png.h"
 #include "formats/volume.h"
 #include "pipeline/bake/bvh.h"
@@ -37,19 +38,16 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
 	}
 }
 
-void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint32_t cells[3],
-	uint32_t rays, double max_distance, float *distance)
+int kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint32_t cells[3],
+	uint32_t rays, double max_distance, float *distance, kf_error *err)
 {
 	if (rays == 0)
 		rays = 256;
 	/* a Fibonacci sphere: even coverage for any count, no randomness to seed (the validity
 	 * pass's directions) */
-	float (*dirs)[3] = malloc(sizeof *dirs * rays);
-	if (!dirs) {
-		for (uint64_t c = 0; c < (uint64_t)cells[0] * cells[1] * cells[2]; c++)
-			distance[c] = (float)max_distance;
-		return;
-	}
+	float (*dirs)[3] = kf_mallocarray(rays, sizeof *dirs);
+	if (!dirs)
+		return kf_nomem(err, "variable resolution: %u distance rays", rays);
 	kp_validity_directions(rays, &dirs[0][0]);
 	uint32_t c = 0;
 	for (uint32_t l = 0; l < cells[2]; l++)
@@ -68,6 +66,7 @@ void kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint
 				distance[c] = (float)(rays / sum);
 			}
 	free(dirs);
+	return 0;
 }
 
 /* ---- greedy allocation ---- */
@@ -165,14 +164,14 @@ static int pack_layout(kp_varres *out, uint32_t S, kf_error *err)
 	}
 	for (uint32_t c = 0; c < n; c++)
 		items += out->k[c] > bk;
-	uint8_t *kp = malloc((size_t)items + 1);
-	uint32_t *off = realloc(out->offset, sizeof *off * 3 * ((size_t)n + 1));
+	uint8_t *kp = kf_malloc((size_t)items + 1);
+	uint32_t *off = kp ? kf_reallocarray(out->offset, 3 * ((size_t)n + 1), sizeof *off) : NULL;
 	if (off)
 		out->offset = off;
 	kp_atlas_free(&out->atlas);
 	if (!kp || !off) {
 		free(kp);
-		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
+		return kf_nomem(err, "variable resolution: %u cells", n);
 	}
 	uint32_t it = 0;
 	for (uint32_t c = 0; c < n; c++)
@@ -204,10 +203,9 @@ static int count_claimed(kp_varres *out, kf_error *err)
 	uint32_t bk = out->base_k, L[3];
 	lattice_dims(out->cells, bk, L);
 	uint64_t lt = (uint64_t)L[0] * L[1] * L[2], read = 0;
-	uint8_t *seen = calloc(lt + 1, 1);
+	uint8_t *seen = kf_calloc(lt + 1, 1);
 	if (!seen)
-		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells",
-			out->cell_count);
+		return kf_nomem(err, "variable resolution: %u cells", out->cell_count);
 	for (uint32_t c = 0; c < out->cell_count; c++) {
 		if (out->k[c] > bk)
 			continue;
@@ -380,11 +378,11 @@ static int fill_rest(kp_varres *out, uint32_t *seq, uint32_t ns, uint32_t *m,
 	 * final layout searches them once more */
 	uint32_t n = out->cell_count, bk = out->base_k, kept = *m, tries = 0, misses = 0,
 		S = out->atlas.section;
-	uint8_t *kk = malloc((size_t)n + 1), *dropped = calloc((size_t)n + 1, 1);
+	uint8_t *kk = kf_malloc((size_t)n + 1), *dropped = kk ? kf_calloc((size_t)n + 1, 1) : NULL;
 	if (!kk || !dropped) {
 		free(kk);
 		free(dropped);
-		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
+		return kf_nomem(err, "variable resolution: %u cells", n);
 	}
 	uint64_t total = lattice_texels(out->cells, bk);
 	for (uint32_t c = 0; c < n; c++)
@@ -455,14 +453,14 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	free(out->offset);
 	out->offset = NULL;
 	kp_atlas_free(&out->atlas);
-	out->k = malloc(n);
-	out->distance = malloc(sizeof *out->distance * n);
-	heap_item *heap = malloc(sizeof *heap * n);
-	uint32_t *seq = malloc(sizeof *seq * (3 * (size_t)n + 1)); /* at most 3 steps a cell */
-	uint32_t *best_seq = malloc(sizeof *best_seq * (3 * (size_t)n + 1));
+	out->k = kf_malloc(n);
+	out->distance = out->k ? kf_mallocarray(n, sizeof *out->distance) : NULL;
+	heap_item *heap = out->distance ? kf_mallocarray(n, sizeof *heap) : NULL;
+	uint32_t *seq = heap ? kf_mallocarray(3 * (size_t)n + 1, sizeof *seq) : NULL; /* at most 3 steps a cell */
+	uint32_t *best_seq = seq ? kf_mallocarray(3 * (size_t)n + 1, sizeof *best_seq) : NULL;
 	int rc = -1;
 	if (!out->k || !out->distance || !heap || !seq || !best_seq) {
-		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
+		kf_nomem(err, "variable resolution: %u cells", n);
 		goto done;
 	}
 	rc = 1;
@@ -471,13 +469,13 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	/* a merged cell takes the harmonic mean of the distances of the cells it covers, as the
 	 * distance pass averages its rays: the sum of its parts' parallax errors at one spacing
 	 * h, sum atan(h / d_i), is about parts x atan(h / harmonic mean) */
-	double *inv = calloc((size_t)n + 1, sizeof *inv);
-	uint32_t *parts = calloc((size_t)n + 1, sizeof *parts);
+	double *inv = kf_calloc((size_t)n + 1, sizeof *inv);
+	uint32_t *parts = inv ? kf_calloc((size_t)n + 1, sizeof *parts) : NULL;
 	if (!inv || !parts) {
 		free(inv);
 		free(parts);
 		rc = -1;
-		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
+		kf_nomem(err, "variable resolution: %u cells", n);
 		goto done;
 	}
 	for (uint32_t l = 0; l < cells_in[2]; l++)
@@ -497,10 +495,10 @@ static int allocate_at(const uint32_t cells_in[3], uint32_t merge, const float *
 	 * at different cell grids compare */
 	free(out->cell_err);
 	out->merge = merge;
-	out->cell_err = calloc((size_t)n * 4 + 1, sizeof *out->cell_err);
+	out->cell_err = kf_calloc((size_t)n * 4 + 1, sizeof *out->cell_err);
 	if (!out->cell_err) {
 		rc = -1;
-		kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory for %u cells", n);
+		kf_nomem(err, "variable resolution: %u cells", n);
 		goto done;
 	}
 	for (uint32_t l = 0; l < cells_in[2]; l++)
@@ -639,14 +637,21 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], con
 			out->offset = NULL;
 			out->cell_err = NULL;
 			memset(&out->atlas, 0, sizeof out->atlas);
-			rc = allocate_at(cells_in, merge * 2, distance, &o, max_k, out, &sat, err);
+			kf_error e2 = {0};
+			rc = allocate_at(cells_in, merge * 2, distance, &o, max_k, out, &sat, &e2);
+			if (err && e2.id != KF_OK)
+				*err = e2;
 			/* both errors sum over the cells asked for (cell_err) */
 			if (rc == 0 && out->error < first.error * (1 - 1e-12)) {
 				kp_varres_free(&first);
 				return 0;
 			}
 			kp_varres_free(out);
-			*out = first; /* also when the doubled cells failed (out of memory): first stands */
+			if (rc < 0 && e2.id == KF_ERR_NOMEM) { /* not knowing the better layout */
+				kp_varres_free(&first);
+				return -1;
+			}
+			*out = first; /* also when the doubled cells failed otherwise: first stands */
 			return 0;
 		}
 		if (rc < 0 || out->cell_count == 1) {
@@ -670,15 +675,20 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 	double cs = o.cell_size > 0 ? o.cell_size : KP_VARRES_CELL;
 	double maxd = o.max_distance > 0 ? o.max_distance : 4 * cs;
 	uint32_t n = cells[0] * cells[1] * cells[2];
-	float *dist = malloc(sizeof *dist * n);
+	float *dist = kf_mallocarray(n, sizeof *dist);
 	kp_bvh bvh;
 	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
 		free(dist);
 		memset(out, 0, sizeof *out);
-		return dist ? -1 : kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory");
+		return dist ? -1 : kf_nomem(err, "variable resolution: distances of %u cells", n);
 	}
-	kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist);
+	int drc = kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist, err);
 	kp_bvh_free(&bvh);
+	if (drc != 0) {
+		free(dist);
+		memset(out, 0, sizeof *out);
+		return -1;
+	}
 	int rc = kp_varres_allocate(transform, cells, dist, budget, bpv, &o, out, err);
 	free(dist);
 	return rc;
@@ -690,7 +700,7 @@ double *kp_varres_points(const kp_varres *vr, uint64_t *count)
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		total += cube(vr->k[c]);
 	*count = total;
-	double *p = malloc(total * 3 * sizeof *p + 1);
+	double *p = kf_malloc(total * 3 * sizeof *p + 1);
 	if (!p)
 		return NULL;
 	uint64_t o = 0;
@@ -736,8 +746,8 @@ uint32_t *kp_varres_sample_nodes(const kp_varres *vr, uint64_t *count, uint64_t 
 	*nodes = 0;
 	if (total >= UINT32_MAX)
 		return NULL;
-	lattice_item *items = malloc(sizeof *items * total + 1);
-	uint32_t *m = malloc(sizeof *m * total + 1);
+	lattice_item *items = kf_malloc(sizeof *items * total + 1);
+	uint32_t *m = items ? kf_malloc(sizeof *m * total + 1) : NULL;
 	if (!items || !m) {
 		free(items);
 		free(m);
@@ -772,8 +782,8 @@ double *kp_varres_unique_points(const kp_varres *vr, uint32_t **map, uint64_t *c
 	*map = NULL;
 	double *all = kp_varres_points(vr, count);
 	uint32_t *m = all ? kp_varres_sample_nodes(vr, count, unique) : NULL;
-	double *p = m ? malloc(sizeof *p * 3 * *unique + 1) : NULL;
-	uint8_t *set = p ? calloc(*unique + 1, 1) : NULL;
+	double *p = m ? kf_malloc(sizeof *p * 3 * *unique + 1) : NULL;
+	uint8_t *set = p ? kf_calloc(*unique + 1, 1) : NULL;
 	if (!set) {
 		free(all);
 		free(m);
@@ -820,9 +830,9 @@ uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c)
 
 int kp_varres_to_volume(const kp_varres *vr, kf_volume *v, kf_error *err)
 {
-	uint32_t *ind = malloc(sizeof *ind * vr->cell_count);
+	uint32_t *ind = kf_mallocarray(vr->cell_count, sizeof *ind);
 	if (!ind)
-		return kf_fail(err, KF_ERR_NOMEM, "variable resolution: out of memory");
+		return kf_nomem(err, "variable resolution: indirection of %u cells", vr->cell_count);
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		ind[c] = kp_varres_entry(vr, c);
 	free(v->indirection);
@@ -843,9 +853,9 @@ static int res_png(const char *path, const uint32_t nc[3], const double *h, uint
 	if (scale == 0)
 		scale = 8;
 	uint32_t W = nc[2] * (nc[0] * scale + 1) - 1, H = nc[1] * scale;
-	uint8_t *img = calloc((size_t)W * H * 3 + 1, 1);
+	uint8_t *img = kf_calloc((size_t)W * H * 3 + 1, 1);
 	if (!img)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: %ux%u image", path, W, H);
 	for (uint32_t y = 0; y < H; y++)
 		for (uint32_t x = 0; x < W; x++) {
 			uint32_t slice = x / (nc[0] * scale + 1), xi = x % (nc[0] * scale + 1);
@@ -872,9 +882,9 @@ static int res_png(const char *path, const uint32_t nc[3], const double *h, uint
 
 int kp_varres_write_png(const kp_varres *vr, const char *path, uint32_t scale, kf_error *err)
 {
-	double *h = malloc(sizeof *h * vr->cell_count + 1);
+	double *h = kf_malloc(sizeof *h * vr->cell_count + 1);
 	if (!h)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: spacing of %u cells", path, vr->cell_count);
 	for (uint32_t c = 0; c < vr->cell_count; c++)
 		h[c] = spacing(vr->cell_len, vr->k[c]);
 	int rc = res_png(path, vr->cells, h, scale, err);
@@ -898,9 +908,9 @@ int kp_volume_write_res_png(const kf_volume *v, const char *path, uint32_t scale
 	else /* a uniform grid shown on the indirection cells it would have */
 		kp_varres_grid(&v->transform, KP_VARRES_CELL, nc, cl);
 	size_t n = (size_t)nc[0] * nc[1] * nc[2];
-	double *h = malloc(sizeof *h * n + 1);
+	double *h = kf_malloc(sizeof *h * n + 1);
 	if (!h)
-		return kf_fail(err, KF_ERR_NOMEM, "%s: out of memory", path);
+		return kf_nomem(err, "%s: spacing of %zu cells", path, n);
 	double hu = 0;
 	for (int a = 0; a < 3; a++)
 		hu = fmax(hu, len[a] / (v->dims[a] ? v->dims[a] : 1));

@@ -137,15 +137,16 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
 	double cell_len[3]);
 
 /* Average nearest-hit distance from each cell centre of out->cells (set by kp_varres_grid)
- * into distance[] over rays directions, misses = max_distance. bvh covers the scene. */
+ * into distance[] over rays directions, misses = max_distance. bvh covers the scene.
+ * Returns 0, or -1 with err (KF_ERR_NOMEM; distance[] is then not filled). */
 struct kp_bvh;
-void kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
-	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance);
+int kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
+	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance, kf_error *err);
 
 /* Greedy allocation over given per-cell distances: fills out (transform, cells, k, base_k,
  * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while no
  * allowed base level (or the one opt->base_k asks for) packs within the budget. Returns 0,
- * or -1 with err (KF_ERR_LIMIT). */
+ * or -1 with err (KF_ERR_LIMIT; KF_ERR_NOMEM when out of memory, out then empty). */
 int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const float *distance,
 	uint64_t budget, uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out,
 	kf_error *err);
@@ -181,7 +182,8 @@ void kp_varres_scatter(const kp_varres *vr, const float *sh_points, float *sh_at
 uint32_t kp_varres_entry(const kp_varres *vr, uint32_t c);
 
 /* Sets v's layout 1 fields from vr: dims = the atlas's, layout = 1, indirection_dims = the
- * cells, indirection = the entries (malloc'd, replacing any). Returns 0 or -1 (no memory). */
+ * cells, indirection = the entries (malloc'd, replacing any). Returns 0 or -1 with err
+ * (KF_ERR_NOMEM; v unchanged). */
 struct kf_volume;
 int kp_varres_to_volume(const kp_varres *vr, struct kf_volume *v, kf_error *err);
 

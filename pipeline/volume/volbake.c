@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/shmath.h"
 #include "formats/compress.h"
 #include "formats/sampler.h"
@@ -16,9 +17,9 @@
 #include "pipeline/volume/seam.h"
 #include "pipeline/volume/validity.h"
 
-static int fail_oom(kf_error *err, const char *what)
+static int fail_oom(kf_error *err, const char *name, const char *what)
 {
-	return kf_fail(err, KF_ERR_NOMEM, "volume '%s': out of memory", what);
+	return kf_nomem(err, "volume '%s': %s", name, what);
 }
 
 kp_bake_options kp_volume_bake_options(const kp_volume *v)
@@ -70,7 +71,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		upts = kp_varres_unique_points(&vr, &map, &n, &out->points);
 		out->variable = true;
 		if (!upts) {
-			fail_oom(err, v->name);
+			fail_oom(err, v->name, "sample positions");
 			goto done;
 		}
 	} else {
@@ -78,7 +79,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		pts = kp_volume_points(v, dims);
 		out->points = n = (uint64_t)dims[0] * dims[1] * dims[2];
 		if (!pts) {
-			fail_oom(err, v->name);
+			fail_oom(err, v->name, "voxel positions");
 			goto done;
 		}
 	}
@@ -90,12 +91,12 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	/* the baked points: voxels, or the distinct positions of the blocks' samples; the fill
 	 * and blending work on them, a variable layout's block samples copy them after */
 	const double *bpts = upts ? upts : pts;
-	shp = malloc(n * 16 * sizeof *shp + 1);
-	ush = upts ? malloc(out->points * 16 * sizeof *ush + 1) : NULL;
-	invalid = malloc(out->points + 1);
-	enclosed = malloc(out->points + 1);
+	shp = kf_malloc(n * 16 * sizeof *shp + 1);
+	ush = upts && shp ? kf_malloc(out->points * 16 * sizeof *ush + 1) : NULL;
+	invalid = shp && (ush || !upts) ? kf_malloc(out->points + 1) : NULL;
+	enclosed = invalid ? kf_malloc(out->points + 1) : NULL;
 	if ((!pts && !upts) || !shp || !invalid || !enclosed || (upts && !ush)) {
-		fail_oom(err, v->name);
+		fail_oom(err, v->name, "baked samples");
 		goto done;
 	}
 	float *bsh = upts ? ush : shp;
@@ -138,9 +139,9 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		goto done;
 	}
 	/* variable resolution: the atlas, its seams, layout 1 */
-	out->sh = malloc(vr.atlas.texels * 16 * sizeof *out->sh + 1);
+	out->sh = kf_malloc(vr.atlas.texels * 16 * sizeof *out->sh + 1);
 	if (!out->sh) {
-		fail_oom(err, v->name);
+		fail_oom(err, v->name, "atlas");
 		goto done;
 	}
 	kp_varres_scatter(&vr, shp, out->sh);

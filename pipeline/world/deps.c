@@ -5,6 +5,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
+
 static int cmp_u32(const void *a, const void *b)
 {
 	uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
@@ -22,25 +24,40 @@ static uint32_t uniq(uint32_t *v, uint32_t n)
 	return o;
 }
 
-typedef struct u32vec { uint32_t *v; uint32_t n, cap; } u32vec;
+/* failed: an append ran out of memory (later ones do nothing; v is still to be freed) */
+typedef struct u32vec { uint32_t *v; uint32_t n, cap; bool failed; } u32vec;
 static void push(u32vec *a, uint32_t x)
 {
+	if (a->failed)
+		return;
 	if (a->n == a->cap) {
-		a->cap = a->cap ? a->cap * 2 : 64;
-		a->v = realloc(a->v, a->cap * sizeof *a->v);
+		uint32_t cap = a->cap ? a->cap * 2 : 64;
+		uint32_t *nv = kf_reallocarray(a->v, cap, sizeof *a->v);
+		if (!nv) {
+			a->failed = true;
+			return;
+		}
+		a->v = nv;
+		a->cap = cap;
 	}
 	a->v[a->n++] = x;
 }
 
-void kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, kp_volume_deps *out)
+int kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, kp_volume_deps *out,
+	kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	const kp_volume *v = &w->volumes[vi];
 	kf_aabb region = kp_volume_region(v);
 	u32vec files = {0};
 	/* chains are shared by many instances: mark each once */
-	uint8_t *seen_chain = calloc(w->chain_count + 1, 1);
-	uint8_t *seen_mesh = calloc(w->mesh_count + 1, 1);
+	uint8_t *seen_chain = kf_calloc((size_t)w->chain_count + 1, 1);
+	uint8_t *seen_mesh = kf_calloc((size_t)w->mesh_count + 1, 1);
+	if (!seen_chain || !seen_mesh) {
+		free(seen_chain);
+		free(seen_mesh);
+		return kf_nomem(err, "volume '%s/%s': dependencies", w->wads[v->wad].name, v->name);
+	}
 	const kp_chain *own = &w->chains[v->chain];
 	for (uint32_t i = 0; i < own->file_count; i++)
 		push(&files, own->files[i]);
@@ -48,6 +65,13 @@ void kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, 
 	push(&files, w->wads[v->wad].file);
 	uint64_t *hits;
 	uint64_t n = kp_index_query(ix, &region, &hits);
+	if (n == UINT64_MAX) {
+		free(seen_chain);
+		free(seen_mesh);
+		free(files.v);
+		memset(out, 0, sizeof *out);
+		return kf_nomem(err, "volume '%s/%s': dependencies", w->wads[v->wad].name, v->name);
+	}
 	for (uint64_t h = 0; h < n; h++) {
 		const kp_instance *in = &w->instances[hits[h]];
 		if (!(in->flags & KP_INST_EXCLUDED))
@@ -79,6 +103,11 @@ void kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, 
 	}
 	free(seen_chain);
 	free(seen_mesh);
+	if (files.failed) {
+		free(files.v);
+		memset(out, 0, sizeof *out);
+		return kf_nomem(err, "volume '%s/%s': dependencies", w->wads[v->wad].name, v->name);
+	}
 	/* the manifests whose layers placed a scene: a layer's manifest is on the chain already
 	 * (chains hold the manifests entered); the layer files are the scene files pushed above */
 	out->file_count = uniq(files.v, files.n);
@@ -94,6 +123,11 @@ void kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, 
 	}
 	out->volume_count = vols.n;
 	out->volumes = vols.v;
+	if (vols.failed) {
+		kp_volume_deps_free(out);
+		return kf_nomem(err, "volume '%s/%s': dependencies", w->wads[v->wad].name, v->name);
+	}
+	return 0;
 }
 
 void kp_volume_deps_free(kp_volume_deps *d)
@@ -152,19 +186,28 @@ uint32_t kp_files_reachable(const kp_world *w, uint32_t f, uint32_t **out)
 {
 	/* edges grouped by their source (counting sort), then a breadth-first walk: O(E + F) */
 	uint32_t F = w->file_count;
-	uint32_t *start = calloc((size_t)F + 2, sizeof *start);
-	uint32_t *adj = malloc(((size_t)w->edge_count + 1) * sizeof *adj);
+	uint32_t *start = kf_calloc((size_t)F + 2, sizeof *start);
+	uint32_t *adj = kf_mallocarray((size_t)w->edge_count + 1, sizeof *adj);
+	uint32_t *fill = kf_mallocarray((size_t)F + 1, sizeof *fill);
+	uint8_t *seen = kf_calloc((size_t)F + 1, 1);
+	uint32_t *q = kf_mallocarray((size_t)F + 1, sizeof *q);
+	if (!start || !adj || !fill || !seen || !q) {
+		free(start);
+		free(adj);
+		free(fill);
+		free(seen);
+		free(q);
+		*out = NULL;
+		return UINT32_MAX;
+	}
 	for (uint32_t e = 0; e < w->edge_count; e++)
 		start[w->edges[e].from + 1]++;
 	for (uint32_t i = 0; i < F; i++)
 		start[i + 1] += start[i];
-	uint32_t *fill = malloc(((size_t)F + 1) * sizeof *fill);
 	memcpy(fill, start, (size_t)F * sizeof *fill);
 	for (uint32_t e = 0; e < w->edge_count; e++)
 		adj[fill[w->edges[e].from]++] = w->edges[e].to;
 	free(fill);
-	uint8_t *seen = calloc((size_t)F + 1, 1);
-	uint32_t *q = malloc(((size_t)F + 1) * sizeof *q);
 	uint32_t qn = 0, qi = 0;
 	q[qn++] = f;
 	seen[f] = 1;

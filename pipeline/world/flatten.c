@@ -17,28 +17,20 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "formats/alloc.h"
 #include "pipeline/common/map.h"
 
 /* ---- growable arrays ---- */
 
-static void *grow(void *p, size_t elem, uint64_t need, uint64_t *cap)
-{
-	if (need <= *cap)
-		return p;
-	uint64_t n = *cap ? *cap : 16;
-	while (n < need)
-		n += n / 2 + 16;
-	void *q = realloc(p, n * elem);
-	if (!q) {
-		fprintf(stderr, "kiln: out of memory\n");
-		abort();
-	}
-	*cap = n;
-	return q;
-}
-#define PUSH(arr, count, capv) (arr = grow(arr, sizeof *(arr), (uint64_t)(count) + 1, &(capv)), &(arr)[(count)++])
+/* Appends an element to arr (count of them, capacity capv) and is a pointer to it, not
+ * initialised; NULL on out of memory, with arr, count and capv unchanged (the caller reports
+ * it with kf_nomem). c->grown holds kf_grow's result until it is known not to be NULL. */
+#define PUSH(c, arr, count, capv) \
+	(((c)->grown = kf_grow((arr), sizeof *(arr), (uint64_t)(count) + 1, &(capv))) == NULL ? NULL \
+		: ((arr) = (c)->grown, &(arr)[(count)++]))
 
-static char *xstrdup(const char *s) { return s ? strdup(s) : NULL; }
+/* NULL for NULL, and on out of memory (the caller tells the two apart by s) */
+static char *xstrdup(const char *s) { return s ? kf_strdup(s) : NULL; }
 
 /* ---- templates ---- */
 
@@ -80,6 +72,7 @@ typedef struct ctx {
 	kp_strmap volume_names;
 	stack_entry stack[256]; uint32_t depth;
 	kf_error *err;
+	void *grown;         /* PUSH's temporary */
 } ctx;
 
 typedef struct world_internal {
@@ -194,49 +187,81 @@ static const char *kind_word(kp_file_kind k)
 
 /* ---- file table ---- */
 
-static uint32_t file_add(ctx *c, const char *abs, kp_file_kind kind)
+/* The file index of abs in *out, added to the table when new; -1 with c->err on out of memory. */
+static int file_add(ctx *c, const char *abs, kp_file_kind kind, uint32_t *out)
 {
 	uint32_t idx;
-	if (kp_strmap_get(&c->file_by_path, abs, &idx))
-		return idx;
+	if (kp_strmap_get(&c->file_by_path, abs, &idx)) {
+		*out = idx;
+		return 0;
+	}
 	kp_world *w = c->w;
-	kp_file *f = PUSH(w->files, w->file_count, c->file_cap);
-	memset(f, 0, sizeof *f);
-	f->abs = strdup(abs);
-	f->kind = kind;
+	char *fabs = kf_strdup(abs), *fpath;
 	if (path_under(w->root, abs) && strlen(abs) > strlen(w->root))
-		f->path = strdup(abs + strlen(w->root) + (strcmp(w->root, "/") ? 1 : 0));
+		fpath = kf_strdup(abs + strlen(w->root) + (strcmp(w->root, "/") ? 1 : 0));
 	else
-		f->path = strdup(abs);
+		fpath = kf_strdup(abs);
+	/* the template table keeps up with the file table (kp_world_free walks one by the other) */
+	tmpl *nt = fabs && fpath ? kf_grow(c->tmpls, sizeof *c->tmpls, (uint64_t)w->file_count + 1, &c->tmpl_cap) : NULL;
+	if (nt)
+		c->tmpls = nt;
+	kp_file *f = nt ? PUSH(c, w->files, w->file_count, c->file_cap) : NULL;
+	if (!f) {
+		free(fabs);
+		free(fpath);
+		return kf_nomem(c->err, "%s: file table entry", abs);
+	}
+	memset(f, 0, sizeof *f);
+	f->abs = fabs;
+	f->kind = kind;
+	f->path = fpath;
 	idx = w->file_count - 1;
-	kp_strmap_put(&c->file_by_path, abs, idx);
-	c->tmpls = grow(c->tmpls, sizeof *c->tmpls, w->file_count, &c->tmpl_cap);
 	memset(&c->tmpls[idx], 0, sizeof c->tmpls[idx]);
-	return idx;
+	if (kp_strmap_put(&c->file_by_path, abs, idx) != 0) {
+		w->file_count--;
+		free(fabs);
+		free(fpath);
+		return kf_nomem(c->err, "%s: file table entry", abs);
+	}
+	*out = idx;
+	return 0;
 }
 
-static void edge_add(ctx *c, uint32_t from, uint32_t to, kp_edge_kind kind)
+/* 0, or -1 with c->err on out of memory. */
+static int edge_add(ctx *c, uint32_t from, uint32_t to, kp_edge_kind kind)
 {
 	uint64_t key = ((uint64_t)from << 34) | ((uint64_t)to << 2) | (uint64_t)kind;
 	if (kp_u64map_get(&c->edge_set, key, NULL))
-		return;
-	kp_u64map_put(&c->edge_set, key, 1);
-	kp_edge *e = PUSH(c->w->edges, c->w->edge_count, c->edge_cap);
+		return 0;
+	kp_edge *e = PUSH(c, c->w->edges, c->w->edge_count, c->edge_cap);
+	if (!e || kp_u64map_put(&c->edge_set, key, 1) != 0) {
+		if (e)
+			c->w->edge_count--;
+		return kf_nomem(c->err, "file graph edge %s -> %s", c->w->files[from].path, c->w->files[to].path);
+	}
 	e->from = from;
 	e->to = to;
 	e->kind = kind;
+	return 0;
 }
 
-static void warn(ctx *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void warn(ctx *c, const char *fmt, ...)
+/* 0, or -1 with c->err on out of memory. */
+static int warn(ctx *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static int warn(ctx *c, const char *fmt, ...)
 {
 	char buf[1024];
 	va_list ap;
 	va_start(ap, fmt);
 	vsnprintf(buf, sizeof buf, fmt, ap);
 	va_end(ap);
-	char **s = PUSH(c->w->warnings, c->w->warning_count, c->warn_cap);
-	*s = strdup(buf);
+	char *d = kf_strdup(buf);
+	char **s = d ? PUSH(c, c->w->warnings, c->w->warning_count, c->warn_cap) : NULL;
+	if (!s) {
+		free(d);
+		return kf_nomem(c->err, "warning '%s'", buf);
+	}
+	*s = d;
+	return 0;
 }
 
 /* Resolves a path written in file `from` (at loc, or described by what) into a file index,
@@ -264,8 +289,7 @@ static int resolve_ref(ctx *c, uint32_t from, const char *rel, kf_loc loc, const
 		return REF_FAIL(KF_ERR_MISSING, "%s%s%s '%s' not found (%s)", what ? what : "", what ? ": " : "",
 			kind_word(kind), rel, abs);
 #undef REF_FAIL
-	*out = file_add(c, abs, kind);
-	return 0;
+	return file_add(c, abs, kind, out);
 }
 
 /* ---- content hashes ---- */
@@ -340,26 +364,37 @@ static int load_file(ctx *c, uint32_t fi)
 	if (f->manifest || f->scene)
 		return 0;
 	if (f->kind == KP_FILE_MANIFEST) {
-		f->manifest = calloc(1, sizeof *f->manifest);
+		f->manifest = kf_calloc(1, sizeof *f->manifest);
+		if (!f->manifest)
+			return kf_nomem(c->err, "%s: manifest", f->path);
 		if (kf_manifest_load(f->abs, f->manifest, c->err) != 0)
 			return -1;
 		return kp_hash_file(f->abs, &f->hash, c->err);
 	}
 	if (f->kind == KP_FILE_SCENE) {
-		f->scene = calloc(1, sizeof *f->scene);
+		f->scene = kf_calloc(1, sizeof *f->scene);
+		if (!f->scene)
+			return kf_nomem(c->err, "%s: scene", f->path);
 		/* the files it names stay inside the root, unless outside is allowed or it is itself
 		 * outside (a layer a manifest allowed there) */
 		const char *root = c->opt->allow_outside_root || !inside_root(w->root, f->abs) ? NULL : w->root;
 		if (kf_scene_load_in(f->abs, root, f->scene, c->err) != 0)
 			return -1;
 		for (uint32_t i = 0; i < f->scene->warning_count; i++)
-			warn(c, "%s", f->scene->warnings[i]); /* the loader's warnings name the file */
+			if (warn(c, "%s", f->scene->warnings[i]) != 0) /* the loader's warnings name the file */
+				return -1;
 		/* material hashes of this scene, from its decoded images */
 		kf_scene *s = f->scene;
-		kp_hash *imgs = calloc(s->image_count + 1, sizeof *imgs);
+		kp_hash *imgs = kf_calloc((size_t)s->image_count + 1, sizeof *imgs);
+		if (!imgs)
+			return kf_nomem(c->err, "%s: hashes of %u images", f->path, s->image_count);
 		for (uint32_t i = 0; i < s->image_count; i++)
 			imgs[i] = image_hash(&s->images[i]);
-		f->material_hashes = calloc(s->material_count + 1, sizeof *f->material_hashes);
+		f->material_hashes = kf_calloc((size_t)s->material_count + 1, sizeof *f->material_hashes);
+		if (!f->material_hashes) {
+			free(imgs);
+			return kf_nomem(c->err, "%s: hashes of %u materials", f->path, s->material_count);
+		}
 		for (uint32_t i = 0; i < s->material_count; i++)
 			f->material_hashes[i] = material_hash(&s->materials[i], imgs);
 		free(imgs);
@@ -370,15 +405,20 @@ static int load_file(ctx *c, uint32_t fi)
 
 /* ---- templates ---- */
 
-static uint32_t mesh_get(ctx *c, uint32_t fi, uint32_t mi)
+/* The kp_mesh index of mesh mi of file fi in *out; -1 with c->err on out of memory. */
+static int mesh_get(ctx *c, uint32_t fi, uint32_t mi, uint32_t *out)
 {
 	uint64_t key = (uint64_t)fi << 32 | mi;
 	uint32_t idx;
-	if (kp_u64map_get(&c->mesh_by_key, key, &idx))
-		return idx;
+	if (kp_u64map_get(&c->mesh_by_key, key, &idx)) {
+		*out = idx;
+		return 0;
+	}
 	kp_world *w = c->w;
 	const kf_mesh *m = &w->files[fi].scene->meshes[mi];
-	kp_mesh *km = PUSH(w->meshes, w->mesh_count, c->mesh_cap);
+	kp_mesh *km = PUSH(c, w->meshes, w->mesh_count, c->mesh_cap);
+	if (!km)
+		return kf_nomem(c->err, "%s: mesh '%s'", w->files[fi].path, m->name);
 	km->file = fi;
 	km->mesh = mi;
 	km->hash = mesh_hash(m, w->files[fi].material_hashes);
@@ -387,8 +427,12 @@ static uint32_t mesh_get(ctx *c, uint32_t fi, uint32_t mi)
 	for (uint32_t p = 0; p < m->primitive_count; p++)
 		km->tri_count += m->primitives[p].index_count / 3;
 	idx = w->mesh_count - 1;
-	kp_u64map_put(&c->mesh_by_key, key, idx);
-	return idx;
+	if (kp_u64map_put(&c->mesh_by_key, key, idx) != 0) {
+		w->mesh_count--;
+		return kf_nomem(c->err, "%s: mesh '%s'", w->files[fi].path, m->name);
+	}
+	*out = idx;
+	return 0;
 }
 
 /* Authored flags of `outer` override those of `inner` (a refnode's or parent's word is
@@ -425,10 +469,14 @@ typedef struct onode {
 	bool hidden;
 } onode;
 
+/* A new zeroed item of t; NULL with c->err on out of memory. */
 static item *item_push(ctx *c, tmpl *t, item_kind kind, uint32_t src)
 {
-	(void)c;
-	item *it = PUSH(t->items, t->count, t->cap);
+	item *it = PUSH(c, t->items, t->count, t->cap);
+	if (!it) {
+		kf_nomem(c->err, "%s: template item %u", c->w->files[src].path, t->count);
+		return NULL;
+	}
 	memset(it, 0, sizeof *it);
 	it->kind = kind;
 	it->src_file = src;
@@ -445,10 +493,10 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 	uint32_t on_count = 0;
 	kp_strmap by_path = {0};
 	int rc = 0;
-	for (uint32_t li = 0; li < layer_count; li++) {
+	for (uint32_t li = 0; li < layer_count && rc == 0; li++) {
 		uint32_t fi = layers[li];
 		const kf_scene *s = w->files[fi].scene;
-		for (uint32_t ni = 0; ni < s->node_count; ni++) {
+		for (uint32_t ni = 0; ni < s->node_count && rc == 0; ni++) {
 			const kf_node *n = &s->nodes[ni];
 			uint32_t oi;
 			onode *o;
@@ -460,7 +508,11 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				o->flags = flags_over(o->flags, &nf);
 				o->hidden = n->hidden;
 			} else {
-				o = PUSH(on, on_count, on_cap);
+				o = PUSH(c, on, on_count, on_cap);
+				if (!o) {
+					rc = kf_nomem(c->err, "%s: node '%s'", w->files[fi].path, n->path);
+					break;
+				}
 				memset(o, 0, sizeof *o);
 				oi = on_count - 1;
 				o->path = n->path;
@@ -473,7 +525,10 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				uint32_t pi;
 				if (n->parent >= 0 && kp_strmap_get(&by_path, s->nodes[n->parent].path, &pi))
 					o->parent = (int32_t)pi;
-				kp_strmap_put(&by_path, n->path, oi);
+				if (kp_strmap_put(&by_path, n->path, oi) != 0) {
+					rc = kf_nomem(c->err, "%s: node '%s'", w->files[fi].path, n->path);
+					break;
+				}
 			}
 			if (n->mesh >= 0) {
 				o->mesh_file = fi;
@@ -498,7 +553,9 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 		}
 	}
 	/* world (template-space) transforms and inherited flags, parents first */
-	kf_mat4 *tw = malloc((on_count + 1) * sizeof *tw);
+	kf_mat4 *tw = NULL;
+	if (rc == 0 && !(tw = kf_mallocarray((size_t)on_count + 1, sizeof *tw)))
+		rc = kf_nomem(c->err, "%s: transforms of %u nodes", w->files[owner].path, on_count);
 	for (uint32_t i = 0; i < on_count && rc == 0; i++) {
 		onode *o = &on[i];
 		if (o->parent >= 0) {
@@ -514,23 +571,40 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			continue;
 		char what[1024];
 		if (o->mesh >= 0) {
-			uint32_t mi = mesh_get(c, o->mesh_file, (uint32_t)o->mesh);
+			uint32_t mi;
+			if (mesh_get(c, o->mesh_file, (uint32_t)o->mesh, &mi) != 0) {
+				rc = -1;
+				break;
+			}
 			uint32_t n = o->instance_count ? o->instance_count : 1;
 			for (uint32_t k = 0; k < n; k++) {
 				item *it = item_push(c, t, IT_MESH, o->mesh_file);
+				if (!it) {
+					rc = -1;
+					break;
+				}
 				it->local = o->instance_count ? kf_mat4_mul(&tw[i], &o->instances[k]) : tw[i];
 				it->flags = o->flags;
 				it->a = mi;
 			}
+			if (rc != 0)
+				break;
 		}
 		if (o->light >= 0) {
 			item *it = item_push(c, t, IT_LIGHT, o->light_file);
+			if (!it) {
+				rc = -1;
+				break;
+			}
 			it->local = tw[i];
 			it->flags = o->flags;
 			it->category = o->category;
 			it->a = o->light_file;
 			it->b = (uint32_t)o->light;
-			it->name = strdup(o->path);
+			if (!(it->name = kf_strdup(o->path))) {
+				rc = kf_nomem(c->err, "%s: light node '%s'", w->files[o->light_file].path, o->path);
+				break;
+			}
 		}
 		if (o->ref) {
 			snprintf(what, sizeof what, "%s: node '%s': kiln.ref", w->files[o->ref_file].path, o->path);
@@ -540,19 +614,31 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				rc = -1;
 				break;
 			}
-			edge_add(c, o->ref_file, target, KP_EDGE_REFNODE);
-			item *it = item_push(c, t, IT_REF, o->ref_file);
+			item *it = NULL;
+			if (edge_add(c, o->ref_file, target, KP_EDGE_REFNODE) != 0 ||
+				!(it = item_push(c, t, IT_REF, o->ref_file))) {
+				rc = -1;
+				break;
+			}
 			it->local = tw[i];
 			it->flags = o->flags;
 			it->category = o->category;
 			it->a = target;
 			const char *base = strrchr(o->path, '/');
-			it->name = strdup(base ? base + 1 : o->path);
-			it->what = strdup(what);
+			it->name = kf_strdup(base ? base + 1 : o->path);
+			it->what = it->name ? kf_strdup(what) : NULL;
+			if (!it->what) {
+				rc = kf_nomem(c->err, "%s", what);
+				break;
+			}
 		}
 		if (o->vol_json) {
 			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->vol_file].path, o->path);
-			kf_gi_volume *v = calloc(1, sizeof *v);
+			kf_gi_volume *v = kf_calloc(1, sizeof *v);
+			if (!v) {
+				rc = kf_nomem(c->err, "%s: GI volume", what);
+				break;
+			}
 			if (kf_gi_volume_parse_extras(what, o->vol_json, v, c->err) != 0) {
 				kf_gi_volume_free(v);
 				free(v);
@@ -576,13 +662,22 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				break;
 			}
 			item *it = item_push(c, t, IT_VOLUME, o->vol_file);
+			if (!it) {
+				kf_gi_volume_free(v);
+				free(v);
+				rc = -1;
+				break;
+			}
 			it->local = tw[i];
 			it->vol = v;
-			it->name = strdup(vname);
-			it->what = strdup(what);
+			it->name = kf_strdup(vname);
+			it->what = it->name ? kf_strdup(what) : NULL;
+			if (!it->what) {
+				rc = kf_nomem(c->err, "%s: GI volume '%s'", what, vname);
+				break;
+			}
 		}
 	}
-	(void)owner;
 	free(tw);
 	free(on);
 	kp_strmap_free(&by_path);
@@ -603,7 +698,9 @@ static int build_template(ctx *c, uint32_t fi)
 		rc = overlay_scenes(c, fi, &fi, 1, false, &t);
 	} else if (f->kind == KP_FILE_MANIFEST) {
 		const kf_manifest *m = f->manifest;
-		uint32_t *layers = malloc((m->layer_count + 1) * sizeof *layers);
+		uint32_t *layers = kf_mallocarray((size_t)m->layer_count + 1, sizeof *layers);
+		if (!layers)
+			rc = kf_nomem(c->err, "%s: %u layers", f->path, m->layer_count);
 		for (uint32_t i = 0; i < m->layer_count && rc == 0; i++) {
 			const kf_path_ref *pr = &m->layers[i];
 			if (resolve_ref(c, fi, pr->path, pr->loc, "layer", m->allow_outside_root, &layers[i]) != 0) {
@@ -615,7 +712,10 @@ static int build_template(ctx *c, uint32_t fi)
 					"layer '%s' must be a .gltf or .glb scene", pr->path);
 				break;
 			}
-			edge_add(c, fi, layers[i], KP_EDGE_LAYER);
+			if (edge_add(c, fi, layers[i], KP_EDGE_LAYER) != 0) {
+				rc = -1;
+				break;
+			}
 			if (load_file(c, layers[i]) != 0) {
 				kf_error_prefix(c->err, "%s:%d:%d: in layer '%s'", pr->loc.path, pr->loc.line,
 					pr->loc.col, pr->path);
@@ -634,24 +734,37 @@ static int build_template(ctx *c, uint32_t fi)
 				rc = -1;
 				break;
 			}
-			edge_add(c, fi, target, KP_EDGE_REFNODE);
-			item *it = item_push(c, &t, IT_REF, fi);
+			item *it = NULL;
+			if (edge_add(c, fi, target, KP_EDGE_REFNODE) != 0 || !(it = item_push(c, &t, IT_REF, fi))) {
+				rc = -1;
+				break;
+			}
 			it->local = r->transform;
 			it->flags = r->flags;
 			it->category = r->category;
 			it->a = target;
-			it->name = strdup(r->name);
 			it->loc = r->loc;
+			if (!(it->name = kf_strdup(r->name))) {
+				rc = kf_nomem(c->err, "%s: refnode '%s'", w->files[fi].path, r->name);
+				break;
+			}
 		}
 		for (uint32_t i = 0; i < m->volume_count && rc == 0; i++) {
 			const kf_gi_volume *v = &m->volumes[i];
 			item *it = item_push(c, &t, IT_VOLUME, fi);
+			if (!it) {
+				rc = -1;
+				break;
+			}
 			it->local = v->transform;
 			it->vol = NULL; /* borrowed from the manifest: found again by index */
 			it->b = i;
-			it->name = strdup(v->name);
 			it->loc = v->loc;
 			it->bake = &m->bake;
+			if (!(it->name = kf_strdup(v->name))) {
+				rc = kf_nomem(c->err, "%s: GI volume '%s'", w->files[fi].path, v->name);
+				break;
+			}
 		}
 	}
 	c->tmpls[fi] = t;
@@ -661,23 +774,37 @@ static int build_template(ctx *c, uint32_t fi)
 
 /* ---- expansion ---- */
 
-static uint32_t chain_child(ctx *c, uint32_t parent, uint32_t file)
+/* The chain of parent followed by file in *out; -1 with c->err on out of memory. */
+static int chain_child(ctx *c, uint32_t parent, uint32_t file, uint32_t *out)
 {
 	kp_world *w = c->w;
 	uint64_t key = parent == UINT32_MAX ? ((uint64_t)0xffffffffu << 32 | file) : ((uint64_t)parent << 32 | file);
 	uint32_t idx;
-	if (kp_u64map_get(&c->chain_by_key, key, &idx))
-		return idx;
-	kp_chain *ch = PUSH(w->chains, w->chain_count, c->chain_cap);
+	if (kp_u64map_get(&c->chain_by_key, key, &idx)) {
+		*out = idx;
+		return 0;
+	}
+	kp_chain *ch = PUSH(c, w->chains, w->chain_count, c->chain_cap);
+	if (!ch)
+		return kf_nomem(c->err, "%s: file chain", w->files[file].path);
 	uint32_t pn = parent == UINT32_MAX ? 0 : w->chains[parent].file_count;
-	ch->files = malloc((pn + 1) * sizeof *ch->files);
+	ch->files = kf_mallocarray((size_t)pn + 1, sizeof *ch->files);
+	if (!ch->files) {
+		w->chain_count--;
+		return kf_nomem(c->err, "%s: file chain of %u files", w->files[file].path, pn + 1);
+	}
 	if (pn)
 		memcpy(ch->files, w->chains[parent].files, pn * sizeof *ch->files);
 	ch->files[pn] = file;
 	ch->file_count = pn + 1;
 	idx = w->chain_count - 1;
-	kp_u64map_put(&c->chain_by_key, key, idx);
-	return idx;
+	if (kp_u64map_put(&c->chain_by_key, key, idx) != 0) {
+		free(ch->files);
+		w->chain_count--;
+		return kf_nomem(c->err, "%s: file chain of %u files", w->files[file].path, pn + 1);
+	}
+	*out = idx;
+	return 0;
 }
 
 static int cycle_error(ctx *c, uint32_t target, kf_loc loc, const char *what)
@@ -740,9 +867,14 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: GI volume '%s' has a degenerate world transform",
 			it->what ? it->what : "?", name);
 	}
-	kp_volume *v = PUSH(w->volumes, w->volume_count, c->vol_cap);
+	kp_volume *v = PUSH(c, w->volumes, w->volume_count, c->vol_cap);
+	if (!v)
+		return kf_nomem(c->err, "wad '%s': GI volume '%s'", w->wads[wad].name, name);
 	memset(v, 0, sizeof *v);
-	v->name = strdup(name);
+	if (!(v->name = kf_strdup(name))) {
+		w->volume_count--;
+		return kf_nomem(c->err, "wad '%s': GI volume '%s'", w->wads[wad].name, name);
+	}
 	v->wad = wad;
 	v->chain = chain;
 	v->file = it->src_file;
@@ -752,13 +884,16 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 	memset(&v->def.bake, 0, sizeof v->def.bake);
 	v->def.transform = *W;
 	kf_bake_settings_defaults(&v->bake);
-	kf_bake_settings_merge(&v->bake, &w->wads[wad].bake);
-	if (it->bake && it->bake != &w->files[w->wads[wad].file].manifest->bake)
-		kf_bake_settings_merge(&v->bake, it->bake);
-	kf_bake_settings_merge(&v->bake, &src->bake);
-	if (w->wads[wad].sky_file >= 0)
-		v->sky_abs = strdup(w->files[w->wads[wad].sky_file].abs);
-	kp_strmap_put(&c->volume_names, key, w->volume_count - 1);
+	if (kf_bake_settings_merge(&v->bake, &w->wads[wad].bake, c->err) != 0 ||
+		(it->bake && it->bake != &w->files[w->wads[wad].file].manifest->bake &&
+		kf_bake_settings_merge(&v->bake, it->bake, c->err) != 0) ||
+		kf_bake_settings_merge(&v->bake, &src->bake, c->err) != 0)
+		return -1;
+	/* from here the volume is complete: a failure leaves it in the table, to be freed */
+	if (w->wads[wad].sky_file >= 0 && !(v->sky_abs = kf_strdup(w->files[w->wads[wad].sky_file].abs)))
+		return kf_nomem(c->err, "wad '%s': GI volume '%s': sky path", w->wads[wad].name, name);
+	if (kp_strmap_put(&c->volume_names, key, w->volume_count - 1) != 0)
+		return kf_nomem(c->err, "wad '%s': GI volume '%s'", w->wads[wad].name, name);
 	return 0;
 }
 
@@ -785,7 +920,10 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 		kf_flags fl = flags_over(it->flags, outer);
 		switch (it->kind) {
 		case IT_MESH: {
-			kp_instance *in = PUSH(w->instances, w->instance_count, c->inst_cap);
+			kp_instance *in = PUSH(c, w->instances, w->instance_count, c->inst_cap);
+			if (!in)
+				return kf_nomem(c->err, "wad '%s': %llu instances", w->wads[wad].name,
+					(unsigned long long)w->instance_count + 1);
 			mat_to_xf(&W, in->xf);
 			in->mesh = it->a;
 			in->chain = chain;
@@ -801,17 +939,22 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			break;
 		}
 		case IT_LIGHT: {
-			kp_light *l = PUSH(w->lights, w->light_count, c->light_cap);
-			memset(l, 0, sizeof *l);
+			kp_light *l = PUSH(c, w->lights, w->light_count, c->light_cap);
 			char name[1024];
 			snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
-			l->name = strdup(name);
+			if (!l)
+				return kf_nomem(c->err, "wad '%s': light '%s'", w->wads[wad].name, name);
+			memset(l, 0, sizeof *l);
+			if (!(l->name = kf_strdup(name)))
+				return kf_nomem(c->err, "wad '%s': light '%s'", w->wads[wad].name, name);
 			l->file = it->a;
 			l->scene_light = it->b;
 			l->chain = chain;
 			l->wad = wad;
 			l->flags = (uint16_t)((fl.bake_only ? KP_INST_BAKE_ONLY : 0) | (fl.do_not_bake ? KP_INST_DO_NOT_BAKE : 0));
-			l->category = xstrdup(it->category ? it->category : category);
+			const char *cat = it->category ? it->category : category;
+			if (!(l->category = xstrdup(cat)) && cat)
+				return kf_nomem(c->err, "wad '%s': light '%s': category", w->wads[wad].name, name);
 			l->world = W;
 			const kf_light *sl = &w->files[it->a].scene->lights[it->b];
 			kp_hasher h;
@@ -858,8 +1001,10 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			c->depth++;
 			char np[1024];
 			snprintf(np, sizeof np, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
-			int rc = expand(c, target, &W, &fl, it->category ? it->category : category, np, wad,
-				chain_child(c, chain, target));
+			uint32_t child;
+			int rc = chain_child(c, chain, target, &child);
+			if (rc == 0)
+				rc = expand(c, target, &W, &fl, it->category ? it->category : category, np, wad, child);
 			c->depth--;
 			if (rc != 0) {
 				return -1;
@@ -894,14 +1039,20 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 				"wad name '%s' is already used by %s", m->name, w->files[w->wads[i].file].path);
 	if (w->wad_count >= 65535)
 		return kf_fail(c->err, KF_ERR_LIMIT, "more than 65535 wads");
-	kp_wad *wd = PUSH(w->wads, w->wad_count, c->wad_cap);
+	kp_wad *wd = PUSH(c, w->wads, w->wad_count, c->wad_cap);
+	if (!wd)
+		return kf_nomem(c->err, "wad '%s'", m->name);
 	memset(wd, 0, sizeof *wd);
-	wd->name = strdup(m->name);
+	if (!(wd->name = kf_strdup(m->name))) {
+		w->wad_count--;
+		return kf_nomem(c->err, "wad '%s'", m->name);
+	}
 	wd->file = fi;
 	wd->parent = parent;
 	wd->sky_file = -1;
 	kf_bake_settings_defaults(&wd->bake);
-	kf_bake_settings_merge(&wd->bake, &m->bake);
+	if (kf_bake_settings_merge(&wd->bake, &m->bake, c->err) != 0)
+		return -1;
 	uint16_t wi = (uint16_t)(w->wad_count - 1);
 	if (m->bake.has_sky && m->bake.sky) {
 		char dir[PATH_MAX], abs[PATH_MAX];
@@ -915,11 +1066,14 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		if (stat(abs, &st) != 0 || !S_ISREG(st.st_mode))
 			return kf_fail_at(c->err, KF_ERR_MISSING, sl->path, sl->line, sl->col,
 				"sky EXR '%s' not found (%s)", m->bake.sky, abs);
-		uint32_t sf = file_add(c, abs, KP_FILE_SKY);
+		uint32_t sf;
+		if (file_add(c, abs, KP_FILE_SKY, &sf) != 0)
+			return -1;
 		if (kp_hash_file(abs, &w->files[sf].hash, c->err) != 0)
 			return -1;
 		w->wads[wi].sky_file = (int32_t)sf;
-		edge_add(c, fi, sf, KP_EDGE_SKY);
+		if (edge_add(c, fi, sf, KP_EDGE_SKY) != 0)
+			return -1;
 	} else if (parent >= 0) {
 		w->wads[wi].sky_file = w->wads[parent].sky_file; /* a stacked wad shares its parent's sky */
 	}
@@ -929,7 +1083,10 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	c->stack[0].what = NULL;
 	kf_mat4 I = kf_mat4_identity();
 	kf_flags none = {0};
-	if (expand(c, fi, &I, &none, NULL, "", wi, chain_child(c, UINT32_MAX, fi)) != 0)
+	uint32_t chain;
+	if (chain_child(c, UINT32_MAX, fi, &chain) != 0)
+		return -1;
+	if (expand(c, fi, &I, &none, NULL, "", wi, chain) != 0)
 		return -1;
 	c->depth = 0;
 	/* stacked wads, in world coordinates, after this wad's own content */
@@ -939,7 +1096,8 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		uint32_t sub;
 		if (resolve_ref(c, fi, pr->path, pr->loc, "stacked wad", m->allow_outside_root, &sub) != 0)
 			return -1;
-		edge_add(c, fi, sub, KP_EDGE_STACKED);
+		if (edge_add(c, fi, sub, KP_EDGE_STACKED) != 0)
+			return -1;
 		uint32_t depth = 0;
 		for (int32_t p = (int32_t)wi; p >= 0; p = w->wads[p].parent, depth++)
 			if (w->wads[p].file == sub)
@@ -956,6 +1114,7 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	return 0;
 }
 
+/* NULL on out of memory */
 static char *find_root(const char *manifest_abs)
 {
 	char dir[PATH_MAX];
@@ -966,14 +1125,14 @@ static char *find_root(const char *manifest_abs)
 		char marker[PATH_MAX + 32];
 		snprintf(marker, sizeof marker, "%s/%s", strcmp(cur, "/") ? cur : "", KP_PROJECT_MARKER);
 		if (access(marker, F_OK) == 0)
-			return strdup(cur);
+			return kf_strdup(cur);
 		if (strcmp(cur, "/") == 0)
 			break;
 		char up[PATH_MAX];
 		path_dir(cur, up, sizeof up);
 		snprintf(cur, sizeof cur, "%s", up);
 	}
-	return strdup(dir);
+	return kf_strdup(dir);
 }
 
 int kp_world_load(const char *const *manifests, uint32_t manifest_count, const kp_world_options *opt,
@@ -999,10 +1158,16 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 		struct stat st;
 		if (stat(r, &st) != 0 || !S_ISDIR(st.st_mode))
 			return kf_fail(err, KF_ERR_MISSING, "--root %s: not a directory", c.opt->root);
-		w->root = strdup(r);
+		w->root = kf_strdup(r);
 	} else {
 		w->root = find_root(first);
 	}
+	if (!w->root)
+		return kf_nomem(err, "the project root");
+	/* allocated before the work, so that the work's tables are always handed to w */
+	world_internal *in = kf_calloc(1, sizeof *in);
+	if (!in)
+		return kf_nomem(err, "the world's lookup tables");
 	int rc = 0;
 	for (uint32_t i = 0; i < manifest_count && rc == 0; i++) {
 		char abs[PATH_MAX];
@@ -1021,11 +1186,14 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 			rc = kf_fail(err, KF_ERR_PATH, "%s: outside the project root %s", manifests[i], w->root);
 			break;
 		}
-		uint32_t fi = file_add(&c, abs, KP_FILE_MANIFEST);
+		uint32_t fi;
+		if (file_add(&c, abs, KP_FILE_MANIFEST, &fi) != 0) {
+			rc = -1;
+			break;
+		}
 		kf_loc noloc = {0};
 		rc = load_wad(&c, fi, -1, noloc);
 	}
-	world_internal *in = calloc(1, sizeof *in);
 	in->file_by_path = c.file_by_path;
 	in->tmpls = c.tmpls;
 	in->tmpl_count = w->file_count;

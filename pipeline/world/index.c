@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
+
 enum { LEAF_SIZE = 8 };
 
 /* Build by median split: a quickselect on the longest axis of the centroids' bounds puts the
@@ -16,6 +18,7 @@ typedef struct build_ctx {
 	kp_index *ix;
 	uint32_t cap;
 	float *cen;        /* 3 per instance: bounds centre */
+	bool nomem;        /* a node could not be allocated: the tree is incomplete */
 } build_ctx;
 
 static inline bool less(const build_ctx *c, uint64_t a, uint64_t b, int axis)
@@ -51,12 +54,19 @@ static void select_kth(const build_ctx *c, uint64_t *v, uint64_t n, uint64_t k, 
 	}
 }
 
+/* A new node's index; on out of memory c->nomem is set and the index is not to be used. */
 static uint32_t new_node(build_ctx *c)
 {
 	kp_index *ix = c->ix;
 	if (ix->node_count == c->cap) {
-		c->cap = c->cap ? c->cap * 2 : 256;
-		ix->nodes = realloc(ix->nodes, c->cap * sizeof *ix->nodes);
+		uint32_t cap = c->cap ? c->cap * 2 : 256;
+		kp_index_node *nodes = kf_reallocarray(ix->nodes, cap, sizeof *ix->nodes);
+		if (!nodes) {
+			c->nomem = true;
+			return 0;
+		}
+		ix->nodes = nodes;
+		c->cap = cap;
 	}
 	return ix->node_count++;
 }
@@ -65,6 +75,8 @@ static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
 {
 	kp_index *ix = c->ix;
 	uint32_t ni = new_node(c);
+	if (c->nomem)
+		return 0;
 	kf_aabb box = kf_aabb_empty();
 	float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
 	for (uint64_t i = first; i < first + count; i++) {
@@ -89,19 +101,26 @@ static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
 	uint64_t half = count / 2;
 	select_kth(c, ix->order + first, count, half, axis);
 	build(c, first, half);
-	uint32_t right = build(c, first + half, count - half);
+	uint32_t right = c->nomem ? 0 : build(c, first + half, count - half);
+	if (c->nomem)
+		return 0;
 	ix->nodes[ni].first = right;
 	ix->nodes[ni].count = 0;
 	return ni;
 }
 
-void kp_index_build(const kp_world *w, kp_index *out)
+int kp_index_build(const kp_world *w, kp_index *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	out->count = w->instance_count;
-	out->bounds = malloc((out->count + 1) * sizeof *out->bounds);
-	out->order = malloc((out->count + 1) * sizeof *out->order);
-	build_ctx c = {out, 0, malloc((out->count + 1) * 3 * sizeof(float))};
+	out->bounds = kf_mallocarray(out->count + 1, sizeof *out->bounds);
+	out->order = kf_mallocarray(out->count + 1, sizeof *out->order);
+	build_ctx c = {out, 0, kf_mallocarray(out->count + 1, 3 * sizeof(float)), false};
+	if (!out->bounds || !out->order || !c.cen) {
+		free(c.cen);
+		kp_index_free(out);
+		return kf_nomem(err, "index of %llu instances", (unsigned long long)w->instance_count);
+	}
 	for (uint64_t i = 0; i < out->count; i++) {
 		kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
 		out->bounds[i] = b;
@@ -113,6 +132,11 @@ void kp_index_build(const kp_world *w, kp_index *out)
 	if (out->count)
 		build(&c, 0, out->count);
 	free(c.cen);
+	if (c.nomem) {
+		kp_index_free(out);
+		return kf_nomem(err, "index of %llu instances: tree nodes", (unsigned long long)w->instance_count);
+	}
+	return 0;
 }
 
 static int cmp_u64(const void *a, const void *b)
@@ -124,7 +148,10 @@ static int cmp_u64(const void *a, const void *b)
 uint64_t kp_index_query(const kp_index *ix, const kf_aabb *box, uint64_t **out)
 {
 	uint64_t n = 0, cap = 64;
-	uint64_t *res = malloc(cap * sizeof *res);
+	uint64_t *res = kf_mallocarray(cap, sizeof *res);
+	*out = NULL;
+	if (!res)
+		return UINT64_MAX;
 	if (ix->node_count) {
 		uint32_t stack[128];
 		int sp = 0;
@@ -139,8 +166,13 @@ uint64_t kp_index_query(const kp_index *ix, const kf_aabb *box, uint64_t **out)
 					if (!kf_aabb_overlap(&ix->bounds[inst], box))
 						continue;
 					if (n == cap) {
+						uint64_t *r = kf_reallocarray(res, cap * 2, sizeof *res);
+						if (!r) {
+							free(res);
+							return UINT64_MAX;
+						}
+						res = r;
 						cap *= 2;
-						res = realloc(res, cap * sizeof *res);
 					}
 					res[n++] = inst;
 				}

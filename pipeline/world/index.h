@@ -20,12 +20,14 @@ typedef struct kp_index {
 	uint64_t count;
 } kp_index;
 
-/* Builds the index over all of w's instances. */
-void kp_index_build(const kp_world *w, kp_index *out);
+/* Builds the index over all of w's instances. 0, or -1 with err on out of memory (*out is
+ * then empty; kp_index_free may still be called). */
+int kp_index_build(const kp_world *w, kp_index *out, kf_error *err);
 
 /* Calls fn for each instance whose world bounds overlap box, in increasing instance order
  * (so callers that hash what they visit get the same key whatever the tree's shape). The
- * result array *out (malloc'd, caller frees) holds the indices; returns the count. */
+ * result array *out (malloc'd, caller frees) holds the indices; returns the count, or
+ * UINT64_MAX (and *out NULL) when out of memory. */
 uint64_t kp_index_query(const kp_index *ix, const kf_aabb *box, uint64_t **out);
 
 void kp_index_free(kp_index *ix);

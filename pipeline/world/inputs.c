@@ -4,6 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
+
 kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in)
 {
 	kp_hasher h;
@@ -41,7 +43,14 @@ uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, ui
 	kf_aabb region = kp_volume_region(&w->volumes[vi]);
 	uint64_t *hits;
 	uint64_t n = kp_index_query(ix, &region, &hits);
-	keyed *k = malloc((n + 1) * sizeof *k);
+	*out = NULL;
+	if (n == UINT64_MAX)
+		return UINT64_MAX;
+	keyed *k = kf_mallocarray(n + 1, sizeof *k);
+	if (!k) {
+		free(hits);
+		return UINT64_MAX;
+	}
 	uint64_t m = 0;
 	for (uint64_t i = 0; i < n; i++) {
 		const kp_instance *in = &w->instances[hits[i]];
@@ -62,8 +71,8 @@ uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, ui
 uint32_t kp_volume_lights(const kp_world *w, uint32_t vi, uint32_t **out)
 {
 	const kp_volume *v = &w->volumes[vi];
-	keyed *k = malloc((w->light_count + 1) * sizeof *k);
-	uint32_t *idx = malloc((w->light_count + 1) * sizeof *idx);
+	keyed *k = kf_mallocarray((size_t)w->light_count + 1, sizeof *k);
+	uint32_t *idx = kf_mallocarray((size_t)w->light_count + 1, sizeof *idx);
 	if (!k || !idx) {
 		free(k);
 		free(idx);

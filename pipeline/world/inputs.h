@@ -22,7 +22,7 @@ kp_hash kp_instance_entry_hash(const kp_world *w, const kp_instance *in);
 kp_hash kp_light_entry_hash(const kp_light *l);
 
 /* The reaching instances of volume vi (not excluded) in canonical order (by entry hash, then
- * index): *out malloc'd, returns the count. */
+ * index): *out malloc'd, returns the count; UINT64_MAX (and *out NULL) when out of memory. */
 uint64_t kp_volume_inputs(const kp_world *w, const kp_index *ix, uint32_t vi, uint64_t **out);
 
 /* The lights that reach volume vi (kp_light_reaches) in canonical order (by entry hash, then

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/shmath.h"
 #include "formats/manifest.h"
 #include "pipeline/bake/bake_threads.h"
@@ -94,14 +95,14 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base, kf_error *err)
 {
 	uint32_t workers = b->threads < span ? b->threads : span;
-	b->lists = calloc(workers, sizeof *b->lists);
-	b->list_failed = calloc(workers, 1);
+	b->lists = kf_calloc(workers, sizeof *b->lists);
+	b->list_failed = kf_calloc(workers, 1);
 	if (!b->lists || !b->list_failed) {
 		free(b->lists);
 		free(b->list_failed);
 		b->lists = NULL;
 		b->list_failed = NULL;
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for list workers");
+		return kf_nomem(err, "list workers");
 	}
 	for (uint32_t w = 0; w < workers; w++)
 		if (kp_lists_alloc(&b->lists[w], b->max_texels, b->s.count, err)) {
@@ -127,8 +128,7 @@ static int build_links(bake *b, uint32_t base, uint32_t span, uint32_t slot_base
 	b->lists = NULL;
 	b->list_failed = NULL;
 	if (failed && rc == 0)
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for the surfel lists of %u surfels",
-			b->s.count);
+		return kf_nomem(err, "the surfel lists of %u surfels", b->s.count);
 	return rc;
 }
 
@@ -363,14 +363,14 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 
 	/* 2. direct light */
 	progress(&b, "direct", 0, 1);
-	b.edirect = malloc(sizeof(float) * 3 * sn);
-	b.lout = malloc(sizeof(float) * 4 * sn);
-	b.egather = malloc(sizeof(double) * 4 * sn);
-	b.dirs = malloc(sizeof(double) * 3 * rays);
-	b.shacc = calloc((size_t)(point_count ? point_count : 1) * 16, sizeof(double));
+	b.edirect = kf_mallocarray(3 * sn, sizeof(float));
+	b.lout = kf_mallocarray(4 * sn, sizeof(float));
+	b.egather = kf_mallocarray(4 * sn, sizeof(double));
+	b.dirs = kf_mallocarray(3 * (size_t)rays, sizeof(double));
+	b.shacc = kf_calloc((size_t)(point_count ? point_count : 1) * 16, sizeof(double));
 	if (!b.edirect || !b.lout || !b.egather || !b.dirs || !b.shacc) {
 		bake_free(&b);
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels, %u points", S, point_count);
+		return kf_nomem(err, "%u surfels, %u points", S, point_count);
 	}
 	memset(b.edirect, 0, sizeof(float) * 3 * sn);
 	if (scene->light_count && S) {
@@ -402,30 +402,30 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	if (cached) {
 		batch = CACHED_BATCH;
 		size_t sl = b.want_s ? (size_t)rays * S : 1, pl = b.want_p ? (size_t)rays * 2 * point_count : 1;
-		b.slinks = malloc(sizeof(int32_t) * sl);
-		b.plinks = malloc(sizeof(int32_t) * pl);
+		b.slinks = kf_mallocarray(sl, sizeof(int32_t));
+		b.plinks = kf_mallocarray(pl, sizeof(int32_t));
 	} else {
 		/* rebuild the lists every pass, a budget's worth of directions at a time */
 		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count);
 		uint64_t fit = most ? budget / most : rays;
 		batch = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
-		b.slinks = malloc(sizeof(int32_t) * (size_t)batch * sn);
-		b.plinks = malloc(sizeof(int32_t) * (size_t)batch * 2 * (point_count ? point_count : 1));
+		b.slinks = kf_mallocarray((size_t)batch * sn, sizeof(int32_t));
+		b.plinks = kf_mallocarray((size_t)batch * 2 * (point_count ? point_count : 1), sizeof(int32_t));
 	}
 	if (!b.slinks || !b.plinks) {
 		bake_free(&b);
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for neighbour links");
+		return kf_nomem(err, "neighbour links");
 	}
 	int built = 0;
 
 	/* 4. bounce passes (Jacobi: pass k reads only pass k - 1's outgoing radiance) */
 	int tail = bounces >= 2 && !tune.no_tail;
 	if (tail) {
-		b.lprev[0] = malloc(sizeof(float) * 4 * sn);
-		b.lprev[1] = malloc(sizeof(float) * 4 * sn);
+		b.lprev[0] = kf_mallocarray(4 * sn, sizeof(float));
+		b.lprev[1] = kf_mallocarray(4 * sn, sizeof(float));
 		if (!b.lprev[0] || !b.lprev[1]) {
 			bake_free(&b);
-			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels", S);
+			return kf_nomem(err, "%u surfels", S);
 		}
 		memcpy(b.lprev[0], b.lout, sizeof(float) * 4 * sn);
 	}
@@ -459,10 +459,10 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	 * (their point links came with the surfel links when those are kept) and then the extra
 	 * set, in lists of the point texels alone (kp_resolve_directions) */
 	if (point_count) {
-		double *all = malloc(sizeof(double) * 3 * resolve_rays);
+		double *all = kf_mallocarray(3 * (size_t)resolve_rays, sizeof(double));
 		if (!all) {
 			bake_free(&b);
-			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u final gather directions", resolve_rays);
+			return kf_nomem(err, "%u final gather directions", resolve_rays);
 		}
 		kp_resolve_directions(rays, resolve_rays, b.opt->seed, all);
 		free(b.dirs);

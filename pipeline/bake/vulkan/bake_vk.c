@@ -16,6 +16,7 @@
  * One submission per direction (or per 16 cached directions) keeps each submit short. */
 #include "pipeline/bake/vulkan/bake_vk.h"
 
+#include "formats/alloc.h"
 #include "formats/shmath.h"
 
 #include <math.h>
@@ -266,9 +267,9 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 	if (rc == 0)
 		rc = ensure(b, B_FP, (uint64_t)s.fp_total * 16, "surfel footprint records", err);
 	if (rc == 0) {
-		b->area = malloc(sizeof(float) * (S ? S : 1));
+		b->area = kf_mallocarray(S ? S : 1, sizeof(float));
 		if (!b->area)
-			rc = kf_fail(err, KF_ERR_NOMEM, "out of memory for %llu surfels", (unsigned long long)S);
+			rc = kf_nomem(err, "%llu surfels", (unsigned long long)S);
 	}
 	if (rc) {
 		kp_surfels_free(&s);
@@ -566,9 +567,9 @@ static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_ou
 static int set_directions(vkb *b, uint32_t rays, uint32_t n, kf_error *err)
 {
 	free(b->dirs);
-	b->dirs = malloc(sizeof(double) * 3 * n);
+	b->dirs = kf_mallocarray(3 * (size_t)n, sizeof(double));
 	if (!b->dirs)
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u directions", n);
+		return kf_nomem(err, "%u directions", n);
 	kp_resolve_directions(rays, n, b->opt->seed, b->dirs);
 	b->rays = n;
 	b->weight = (float)(4.0 * KF_PI / (2.0 * n));
@@ -667,10 +668,10 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	bool tail = bounces >= 2;
 	if (tail) {
 		size_t bytes = sizeof(float) * 4 * (b->S ? b->S : 1);
-		b->lprev[0] = malloc(bytes);
-		b->lprev[1] = malloc(bytes);
+		b->lprev[0] = kf_malloc(bytes);
+		b->lprev[1] = kf_malloc(bytes);
 		if (!b->lprev[0] || !b->lprev[1])
-			return kf_fail(err, KF_ERR_NOMEM, "out of memory for %u surfels", b->S);
+			return kf_nomem(err, "%u surfels", b->S);
 	}
 	for (uint32_t k = 1; k <= bounces; k++)
 		if (bounce_pass(b, k, cached, tail, err))
@@ -722,9 +723,9 @@ int kp_bake_vk_on(const kp_bake_scene *scene, const double *points, uint32_t poi
 	memset(&defaults, 0, sizeof defaults);
 	kp_bake_options o = opt ? *opt : defaults;
 	o.seed = o.seed ? o.seed : 1; /* seed 0 means 1 (bake.h) */
-	vkb *b = calloc(1, sizeof *b);
+	vkb *b = kf_calloc(1, sizeof *b);
 	if (!b)
-		return kf_fail(err, KF_ERR_NOMEM, "out of memory");
+		return kf_nomem(err, "the Vulkan baker");
 	b->opt = &o;
 	int rc = setup(b, cfg, err);
 	if (rc == 0)

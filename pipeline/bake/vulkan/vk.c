@@ -1,6 +1,8 @@
 /* vk.c - Vulkan instance, device, buffers, pipelines and submissions for the bake backends. */
 #include "pipeline/bake/vulkan/vk.h"
 
+#include "formats/alloc.h"
+
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,26 +31,30 @@ static VKAPI_ATTR VkBool32 VKAPI_CALL on_message(VkDebugUtilsMessageSeverityFlag
 	return VK_FALSE;
 }
 
-static bool layer_present(const char *name)
+/* 1 when the layer is installed, 0 when not, -1 out of memory. */
+static int layer_present(const char *name)
 {
 	uint32_t n = 0;
 	if (vkEnumerateInstanceLayerProperties(&n, NULL) != VK_SUCCESS || n == 0)
-		return false;
-	VkLayerProperties *l = calloc(n, sizeof *l);
+		return 0;
+	VkLayerProperties *l = kf_calloc(n, sizeof *l);
 	if (!l)
-		return false;
+		return -1;
 	bool found = false;
 	if (vkEnumerateInstanceLayerProperties(&n, l) == VK_SUCCESS)
 		for (uint32_t i = 0; i < n; i++)
 			found |= strcmp(l[i].layerName, name) == 0;
 	free(l);
-	return found;
+	return found ? 1 : 0;
 }
 
 static int make_instance(kp_vk *vk, kp_vk_config *cfg, kf_error *err)
 {
 	bool validate = cfg && cfg->validation;
-	if (validate && !layer_present(VALIDATION_LAYER))
+	int present = validate ? layer_present(VALIDATION_LAYER) : 1;
+	if (present < 0)
+		return kf_nomem(err, "Vulkan: the instance's layer list");
+	if (!present)
 		return kf_fail(err, KF_ERR_DEVICE, "Vulkan: validation asked for but %s is not installed",
 			VALIDATION_LAYER);
 	VkApplicationInfo app = {
