@@ -29,6 +29,9 @@ static const char build_help[] =
 	"  -n, --dry-run        print what would be rebuilt and why; change nothing\n"
 	"  -k, --keep-going     keep building past a failed volume\n"
 	"  --explain            print, for each rebuilt volume, which inputs changed\n"
+	"  --verify             re-read every output and rebuild any whose bytes differ from what\n"
+	"                       the last build wrote (by default an output is checked by its stat:\n"
+	"                       size, mtime and inode; for nightlies, docs/build.md)\n"
 	"  -C DIR               change to DIR first\n"
 	"  -o, --out DIR        output directory (default: out)\n"
 	"  --json               write events to stdout, one JSON object a line\n"
@@ -284,7 +287,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	opt->vulkan = strcmp(device, "vulkan") == 0;
 	opt->fail_volume = getenv("KILN_TEST_FAIL");
 	opt->interrupt_volume = getenv("KILN_TEST_INTERRUPT");
-	if (!opt->dry_run && !opt->force && kp_build_is_noop(opt)) {
+	if (!opt->dry_run && !opt->force && !opt->verify && kp_build_is_noop(opt)) {
 		/* the log says nothing changed: the world is not even loaded */
 		if (pr->json)
 			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr->start);
@@ -332,7 +335,7 @@ int kc_cmd_build(int argc, char **argv)
 	const char *out_dir = "out", *cache_dir = NULL, *dir = NULL;
 	long long cache_size = 0;
 	long jobs = 1;
-	bool dry = false, keep = false, explain = false, json = false, wait = false;
+	bool dry = false, keep = false, explain = false, json = false, wait = false, verify = false;
 	const char *device = "cpu";
 	int bad = 0;
 	for (int i = 1; i < argc; i++) {
@@ -371,6 +374,8 @@ int kc_cmd_build(int argc, char **argv)
 			keep = true;
 		else if (strcmp(a, "--explain") == 0)
 			explain = true;
+		else if (strcmp(a, "--verify") == 0)
+			verify = true;
 		else if (strcmp(a, "--json") == 0)
 			json = true;
 		else if (strcmp(a, "--wait") == 0)
@@ -406,6 +411,7 @@ int kc_cmd_build(int argc, char **argv)
 		.keep_going = keep,
 		.dry_run = dry,
 		.explain = explain,
+		.verify = verify,
 	};
 	int rc = run_build("build", &wa, device, wait, &pr, &opt);
 	free(wa.wads);

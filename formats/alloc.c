@@ -86,17 +86,6 @@ char *kf_strdup(const char *s)
 	return d;
 }
 
-char *kf_strndup(const char *s, size_t n)
-{
-	size_t len = strnlen(s, n);
-	char *d = kf_malloc(len + 1);
-	if (d) {
-		memcpy(d, s, len);
-		d[len] = 0;
-	}
-	return d;
-}
-
 void *kf_grow(void *p, size_t elem, uint64_t need, uint64_t *cap)
 {
 	if (p && need <= *cap)

@@ -31,7 +31,6 @@ void *kf_realloc(void *p, size_t bytes);              /* p is kept on failure */
 void *kf_mallocarray(size_t count, size_t size);
 void *kf_reallocarray(void *p, size_t count, size_t size); /* p is kept on failure */
 char *kf_strdup(const char *s);                       /* s must not be NULL */
-char *kf_strndup(const char *s, size_t n);
 /* Grows p (an array of elem-byte items with capacity *cap) to hold at least need items, by
  * half again at least, and returns it (p itself when it is big enough). NULL on failure,
  * with p still valid and *cap unchanged:

@@ -240,10 +240,10 @@ static void test_buildlog(void)
 	l.wads = malloc(2 * sizeof *l.wads);
 	for (int i = 0; i < 2; i++)
 		l.wads[i] = strdup(wads[i]);
-	kp_hash hi = key_of("input"), kt = key_of("target"), kw = key_of("wad");
+	kp_hash hi = key_of("input"), kt = key_of("target"), kw = key_of("wad"), ko = key_of("output");
 	kp_buildlog_add_input(&l, "/abs/path with spaces/scene.gltf", &hi);
 	kp_stat st = {.size = 123456789012ull, .mtime_ns = 1734400000123456789ll, .ino = 42};
-	kp_buildlog_add_output(&l, "out/forest/clearing.kvol", &st);
+	kp_buildlog_add_output(&l, "out/forest/clearing.kvol", &st, &ko);
 	kp_buildlog_add_target(&l, "forest/clearing", &kt);
 	kp_buildlog_add_target(&l, "wad:forest", &kw);
 	kf_error err = {0};
@@ -255,7 +255,7 @@ static void test_buildlog(void)
 	CHECK(r.input_count == 1 && strcmp(r.inputs[0].path, "/abs/path with spaces/scene.gltf") == 0 &&
 		kp_hash_eq(&r.inputs[0].hash, &hi));
 	const kp_log_output *o = kp_buildlog_output(&r, "out/forest/clearing.kvol");
-	CHECK(o && kp_stat_eq(&o->st, &st));
+	CHECK(o && kp_stat_eq(&o->st, &st) && kp_hash_eq(&o->hash, &ko));
 	const kp_log_target *t = kp_buildlog_target(&r, "forest/clearing");
 	CHECK(t && kp_hash_eq(&t->key, &kt));
 	t = kp_buildlog_target(&r, "wad:forest");
@@ -279,7 +279,7 @@ static void test_buildlog(void)
 	write_bytes(lp, text, (size_t)(nl - (char *)text) + 10);
 	CHECK(!kp_buildlog_load(lp, &r) && r.target_count == 0 && r.input_count == 0);
 	kp_buildlog_free(&r);
-	char *p = strstr(text, "kiln-log 1 ");
+	char *p = strstr(text, "kiln-log 2 ");
 	REQUIRE(p == text);
 	p[9] = '9';
 	write_bytes(lp, text, n);

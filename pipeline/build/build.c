@@ -480,7 +480,10 @@ static bool file_exists(const char *p)
 	return stat(p, &s) == 0;
 }
 
-static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint32_t n, const char **why)
+/* Whether the outputs are what the log recorded: by stat, and with verify by the SHA-256 of
+ * their bytes too (an edit that kept size, mtime and inode). */
+static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint32_t n, bool verify,
+	const char **why)
 {
 	for (uint32_t i = 0; i < n; i++) {
 		const kp_log_output *o = kp_buildlog_output(log, paths[i]);
@@ -494,7 +497,34 @@ static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint3
 			return false;
 		}
 	}
+	for (uint32_t i = 0; verify && i < n; i++) {
+		const kp_log_output *o = kp_buildlog_output(log, paths[i]);
+		kp_hash h;
+		if (kp_hash_file(paths[i], &h, NULL) != 0 || !kp_hash_eq(&h, &o->hash)) {
+			*why = "output content differs from the log (--verify)";
+			return false;
+		}
+	}
 	return true;
+}
+
+/* Adds output path, as it is now, to the new log: its stat, and its hash, taken from the old
+ * log when the stat is unchanged (an up-to-date output is not re-read), else read. A missing
+ * file is left out. 0, or -1 with err. */
+static int log_output(kp_buildlog *nl, const kp_buildlog *old, const char *path, kf_error *err)
+{
+	kp_stat st;
+	if (kp_stat_path(path, &st) != 0)
+		return 0;
+	const kp_log_output *o = kp_buildlog_output(old, path);
+	kp_hash h;
+	if (o && kp_stat_eq(&o->st, &st))
+		h = o->hash;
+	else if (kp_hash_file(path, &h, err) != 0)
+		return -1;
+	if (kp_buildlog_add_output(nl, path, &st, &h) != 0)
+		return kf_nomem(err, "%s: its build log record", path);
+	return 0;
 }
 
 /* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
@@ -650,7 +680,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			t->reason = "key changed";
 		else if (opt->force && goal)
 			t->reason = "forced";
-		else if (outputs_same(&old, pp, NOUT, &t->reason))
+		else if (outputs_same(&old, pp, NOUT, opt->verify, &t->reason))
 			t->state = T_UPTODATE;
 		if (t->state != T_UPTODATE && !t->wanted) {
 			t->state = T_UNWANTED; /* out of date, but no goal of this build */
@@ -784,7 +814,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		uint32_t np = wad->sky_file >= 0 ? 2 : 1;
 		const kp_log_target *lt = kp_buildlog_target(&old, id);
 		const char *why;
-		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, &why)) {
+		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, opt->verify, &why)) {
 			if (kp_output_write_wad(w, wi, keys, opt->out_dir, err) != 0) {
 				rc = -1;
 				break;
@@ -792,12 +822,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		}
 		if (kp_buildlog_add_target(&nl, id, &wk) != 0 && rc == 0)
 			rc = kf_nomem(err, "%s: its build log record", id);
-		for (uint32_t k = 0; k < np; k++) {
-			kp_stat st;
-			if (kp_stat_path(pp[k], &st) == 0 && kp_buildlog_add_output(&nl, pp[k], &st) != 0 &&
-					rc == 0)
-				rc = kf_nomem(err, "%s: its build log record", pp[k]);
-		}
+		for (uint32_t k = 0; k < np && rc == 0; k++)
+			if (log_output(&nl, &old, pp[k], err) != 0)
+				rc = -1;
 	}
 	free(keys);
 	/* volumes: the key and the outputs' stats of every volume that is built */
@@ -814,7 +841,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			output_paths(&c, t->vol, paths);
 			for (int k = 0; k < NOUT; k++) {
 				const kp_log_output *o = kp_buildlog_output(&old, paths[k]);
-				if (o && kp_buildlog_add_output(&nl, paths[k], &o->st) != 0 && rc == 0)
+				if (o && kp_buildlog_add_output(&nl, paths[k], &o->st, &o->hash) != 0 && rc == 0)
 					rc = kf_nomem(err, "%s: its build log record", paths[k]);
 			}
 			continue;
@@ -825,12 +852,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
-		for (int k = 0; k < NOUT; k++) {
-			kp_stat st;
-			if (kp_stat_path(paths[k], &st) == 0 && kp_buildlog_add_output(&nl, paths[k], &st) != 0 &&
-					rc == 0)
-				rc = kf_nomem(err, "%s: its build log record", paths[k]);
-		}
+		for (int k = 0; k < NOUT && rc == 0; k++)
+			if (log_output(&nl, &old, paths[k], err) != 0)
+				rc = -1;
 		if (t->state != T_OK)
 			continue;
 		/* the record of the inputs this key was made from, for the next --explain */

@@ -71,6 +71,9 @@ typedef struct kp_build_options {
 	 * are out of date, the rest are left as they are), and the ray directions of every
 	 * volume in place of its settings' (rays; part of the keys, pipeline/build/plan.h) */
 	bool force, no_cache;
+	/* kiln build --verify: an output is up to date only when its bytes still hash to what the
+	 * log recorded (by default its stat is trusted: size, mtime and inode) */
+	bool verify;
 	const char *const *only; uint32_t only_count;
 	uint32_t rays;
 	const char *fail_volume;      /* test hook: this target's bake fails */

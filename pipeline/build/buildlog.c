@@ -11,7 +11,7 @@
 #include "pipeline/build/cache.h"
 #include "pipeline/build/key.h"
 
-#define LOG_HEADER_FMT "kiln-log 1 %s %s"
+#define LOG_HEADER_FMT "kiln-log 2 %s %s"
 
 /* Room for one more item in arr (n items, capacity cap); on out of memory runs fail with
  * arr and cap unchanged. */
@@ -36,13 +36,14 @@ int kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h)
 	return 0;
 }
 
-int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st)
+int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st,
+	const kp_hash *hash)
 {
 	GROW(log->outputs, log->output_count, log->output_cap, return -1);
 	char *p = kf_strdup(path);
 	if (!p)
 		return -1;
-	log->outputs[log->output_count++] = (kp_log_output){p, *st};
+	log->outputs[log->output_count++] = (kp_log_output){p, *st, *hash};
 	return 0;
 }
 
@@ -161,11 +162,12 @@ int kp_buildlog_load(const char *file, kp_buildlog *log)
 				ok = false, nomem = true;
 			break;
 		case 'O':
-			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)))
+			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)) ||
+				!(q = hash_field(q, &h)))
 				ok = false;
 			else {
 				kp_stat st = {a, (int64_t)b, c};
-				if (kp_buildlog_add_output(log, q, &st) != 0)
+				if (kp_buildlog_add_output(log, q, &st, &h) != 0)
 					ok = false, nomem = true;
 			}
 			break;
@@ -239,8 +241,9 @@ int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 	}
 	for (uint32_t i = 0; i < log->output_count; i++) {
 		const kp_stat *s = &log->outputs[i].st;
-		snprintf(line, sizeof line, "O %llu %lld %llu ", (unsigned long long)s->size,
-			(long long)s->mtime_ns, (unsigned long long)s->ino);
+		kp_hash_hex(&log->outputs[i].hash, hex);
+		snprintf(line, sizeof line, "O %llu %lld %llu %s ", (unsigned long long)s->size,
+			(long long)s->mtime_ns, (unsigned long long)s->ino, hex);
 		puts_(&b, line);
 		puts_(&b, log->outputs[i].path);
 		puts_(&b, "\n");

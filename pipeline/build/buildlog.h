@@ -4,11 +4,14 @@
  * cache: when every input is unchanged (by stat, else by hash), the command line is the same
  * and every output is stat-identical, nothing can have changed and the world is not loaded.
  *
+ * Each output also carries the SHA-256 of its bytes when it was recorded, for `kiln build
+ * --verify` (which re-reads every output instead of trusting its stat).
+ *
  * Text, one record per line, the path last so it may hold spaces:
- *   "kiln-log 1 <kiln version> <baker version>"
+ *   "kiln-log 2 <kiln version> <baker version>"
  *   "A <args sha256>"   "W <wad argument>"
  *   "I <sha256> <path>"                       input file
- *   "O <size> <mtime_ns> <inode> <path>"      output file
+ *   "O <size> <mtime_ns> <inode> <sha256> <path>"  output file
  *   "T <key sha256> <target>"                 a volume ("wad/volume") or a wad ("wad:<name>")
  *   "C complete"                              last: no target failed or was skipped */
 #ifndef KILN_BUILDLOG_H
@@ -23,7 +26,7 @@
 #include "pipeline/build/statcache.h"
 
 typedef struct kp_log_input { char *path; kp_hash hash; } kp_log_input;
-typedef struct kp_log_output { char *path; kp_stat st; } kp_log_output;
+typedef struct kp_log_output { char *path; kp_stat st; kp_hash hash; } kp_log_output;
 typedef struct kp_log_target { char *id; kp_hash key; } kp_log_target;
 
 typedef struct kp_buildlog {
@@ -48,7 +51,8 @@ int kp_buildlog_index(kp_buildlog *log);
 /* Append a record (the string is copied). 0, or -1 when out of memory with the log
  * unchanged (the caller reports it with kf_nomem). */
 int kp_buildlog_add_input(kp_buildlog *log, const char *path, const kp_hash *h);
-int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st);
+int kp_buildlog_add_output(kp_buildlog *log, const char *path, const kp_stat *st,
+	const kp_hash *hash);
 int kp_buildlog_add_target(kp_buildlog *log, const char *id, const kp_hash *key);
 
 /* The recorded output / target, or NULL. */

@@ -571,7 +571,7 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			continue;
 		char what[1024];
 		if (o->mesh >= 0) {
-			uint32_t mi;
+			uint32_t mi = 0;
 			if (mesh_get(c, o->mesh_file, (uint32_t)o->mesh, &mi) != 0) {
 				rc = -1;
 				break;

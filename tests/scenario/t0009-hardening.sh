@@ -6,6 +6,8 @@
 # - an action-cache record is only its own key's: records swapped between two keys, or a's
 #   record edited to name c's .kvol blob, are refused and the volume rebakes (before: c's
 #   volume was served as a's, exit 0);
+# - an output edited in place with its size and mtime restored is found by --verify (by
+#   design the default check is by stat and trusts it), and rebuilt from the cache;
 # - an output directory whose paths would pass 4096 bytes is refused (before: the lock file
 #   became ".kiln/loc" and outputs were cut short).
 . "$(dirname "$0")/lib.sh"
@@ -52,6 +54,33 @@ build_ok -o out2 world.wad.json
 check_rebaked w/a
 check_cached w/b w/c
 kiln inspect out2/w/a.kvol | grep -q "^key: $KA" || fail "a.kvol does not hold a's key"
+# an output edited with its size, mtime and inode kept: the stat check trusts it (documented),
+# --verify re-reads it and brings back the built bytes from the cache
+build_ok -o out2 world.wad.json
+check_noop
+cp out2/w/b.kvol "$TMP/b.kvol.good"
+python3 - out2/w/b.kvol <<'PY'
+import os, sys
+p = sys.argv[1]
+st = os.stat(p)
+with open(p, "r+b") as f:
+    f.seek(st.st_size // 2)
+    b = f.read(1)
+    f.seek(st.st_size // 2)
+    f.write(bytes([b[0] ^ 0xff]))
+os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
+PY
+cmp -s out2/w/b.kvol "$TMP/b.kvol.good" && fail "the edit did not change b.kvol"
+build_ok -o out2 world.wad.json
+check_noop
+build_ok -o out2 --verify world.wad.json
+check_cached w/b
+check_rebaked
+cmp out2/w/b.kvol "$TMP/b.kvol.good" || fail "--verify left the edited b.kvol"
+build_ok -o out2 --verify world.wad.json
+check_cached
+check_rebaked
+grep -q '"uptodate":3' "$EVENTS" || fail "a second --verify: not all up to date: $(tail -1 "$EVENTS")"
 # a 4,080-byte output directory: refused with a clear error, nothing cut short
 cd "$TMP"
 LONG=$TMP/long
