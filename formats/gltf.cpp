@@ -921,17 +921,28 @@ void load_nodes(Ctx &c)
 		int node;
 		int32_t parent;
 		std::string path;
+		uint32_t depth; /* 1 for a root */
 	};
 	std::vector<Item> stack;
 	std::vector<bool> seen(nn, false);
+	/* Every node keeps its whole path, so a deep chain costs depth^2 bytes: the depth and a
+	 * path's length are limited (20,000 levels in a 0.8 MB file took 2.4 GB before). */
 	auto push_children = [&](const std::vector<int> &kids, int32_t parent,
-				     const std::string &prefix) {
+				     const std::string &prefix, uint32_t depth) {
+		if (!kids.empty() && depth > KF_MAX_NODE_DEPTH)
+			fail(c, KF_ERR_LIMIT, "node '%.200s...': the node hierarchy is deeper than %d levels",
+				prefix.c_str(), KF_MAX_NODE_DEPTH);
 		std::vector<std::string> names = sibling_names(c, kids);
 		/* reversed so that the stack pops them in file order */
-		for (size_t i = kids.size(); i-- > 0;)
-			stack.push_back({kids[i], parent, prefix.empty() ? names[i] : prefix + "/" + names[i]});
+		for (size_t i = kids.size(); i-- > 0;) {
+			std::string path = prefix.empty() ? names[i] : prefix + "/" + names[i];
+			if (path.size() > KF_MAX_NODE_PATH)
+				fail(c, KF_ERR_LIMIT, "node '%.200s...': its path is %zu bytes, over the %d allowed",
+					path.c_str(), path.size(), KF_MAX_NODE_PATH);
+			stack.push_back({kids[i], parent, std::move(path), depth});
+		}
 	};
-	push_children(roots, -1, "");
+	push_children(roots, -1, "", 1);
 	while (!stack.empty()) {
 		Item it = std::move(stack.back());
 		stack.pop_back();
@@ -977,7 +988,7 @@ void load_nodes(Ctx &c)
 		if (inst != g.extensions.end())
 			load_instances(c, inst->second, it.path, o);
 		load_kiln_extras(c, g.extras_json_string, it.path, &o->kiln);
-		push_children(g.children, self, it.path);
+		push_children(g.children, self, it.path, it.depth + 1);
 	}
 }
 

@@ -17,6 +17,11 @@
 extern "C" {
 #endif
 
+/* Limits of a scene's node hierarchy (KF_ERR_LIMIT past them, naming the node): levels from
+ * a root, and bytes of a node's path. Each node keeps its whole path, so without them a deep
+ * chain costs memory quadratic in its depth. */
+enum { KF_MAX_NODE_DEPTH = 256, KF_MAX_NODE_PATH = 4096 };
+
 /* One triangle list: a glTF primitive in mode TRIANGLES (strips and fans are converted to
  * lists). Every attribute array has vertex_count entries; absent attributes are filled:
  * normals with flat face normals (vertices are then unwelded so each triangle has its own),

@@ -683,6 +683,47 @@ static void expect_fail(const char *path, kf_error_id id, const char *cause)
 	kf_scene_free(&s);
 }
 
+/* A glTF whose nodes form one chain `depth` long (node i's child is i + 1), each named by
+ * name_len copies of 'n'. */
+static const char *write_chain(const char *name, uint32_t depth, uint32_t name_len)
+{
+	size_t cap = (size_t)depth * (name_len + 64) + 256, n = 0;
+	char *t = malloc(cap);
+	REQUIRE(t);
+	n += (size_t)snprintf(t + n, cap - n, "{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [");
+	for (uint32_t i = 0; i < depth; i++) {
+		n += (size_t)snprintf(t + n, cap - n, "%s{\"name\": \"", i ? "," : "");
+		memset(t + n, 'n', name_len);
+		n += name_len;
+		if (i + 1 < depth)
+			n += (size_t)snprintf(t + n, cap - n, "\", \"children\": [%u]}", i + 1);
+		else
+			n += (size_t)snprintf(t + n, cap - n, "\"}");
+	}
+	n += (size_t)snprintf(t + n, cap - n, "], \"scenes\": [{\"nodes\": [0]}], \"scene\": 0}");
+	const char *path = tmp_path(name);
+	write_file(path, t, n);
+	free(t);
+	return path;
+}
+
+/* The node hierarchy's limits: KF_MAX_NODE_DEPTH levels load, one more is refused; a node
+ * path over KF_MAX_NODE_PATH bytes is refused (each node keeps its whole path: 20,000 levels
+ * once took 2.4 GB). */
+static void test_node_limits(void)
+{
+	kf_scene s;
+	kf_error e = {0};
+	CHECKF(load(write_chain("deep_ok.gltf", KF_MAX_NODE_DEPTH, 1), &s, &e) == 0, "%s", e.msg);
+	CHECK(s.node_count == KF_MAX_NODE_DEPTH);
+	kf_scene_free(&s);
+	expect_fail(write_chain("deep_bad.gltf", KF_MAX_NODE_DEPTH + 1, 1), KF_ERR_LIMIT,
+		"deeper than 256 levels");
+	expect_fail(write_chain("deep_20k.gltf", 20000, 1), KF_ERR_LIMIT, "deeper than 256 levels");
+	/* 2 levels of 3000-byte names: a 6001-byte path */
+	expect_fail(write_chain("long_path.gltf", 2, 3000), KF_ERR_LIMIT, "over the 4096 allowed");
+}
+
 static void test_rejects(void)
 {
 	/* the base file loads, so each reject below fails for its own reason only */
@@ -795,10 +836,12 @@ int main(void)
 	test_known_facts();
 	test_written();
 	test_rejects();
+	test_node_limits();
 	/* remove what the tests wrote */
 	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
 		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",
-		"kiln-key.gltf", "required.gltf"};
+		"kiln-key.gltf", "required.gltf", "deep_ok.gltf", "deep_bad.gltf", "deep_20k.gltf",
+		"long_path.gltf"};
 	for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
 		if (!getenv("KILN_KEEP_TMP")) unlink(tmp_path(names[i]));
 	if (!getenv("KILN_KEEP_TMP")) rmdir(tmpdir);
