@@ -40,7 +40,7 @@ static const char build_help[] =
 	"  --wait               wait for another kiln using OUT instead of failing (exit 5)\n"
 	"  --device cpu|vulkan|auto  the baker (default cpu: the same keys and cache on every\n"
 	"                       machine of a farm; auto takes a GPU where there is one)\n"
-	"  --root DIR, --allow-outside-root   as for kiln check\n"
+	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"\n"
 	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
 	"            5 OUT locked by another kiln, 6 out of memory, 130 interrupted\n";
@@ -438,7 +438,7 @@ static const char bake_help[] =
 	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
 	"                         on it\n"
 	"  --wait                 wait for another kiln using OUT instead of failing (exit 5)\n"
-	"  --root DIR, --allow-outside-root   as for kiln check\n"
+	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"  -q, --quiet            no progress\n"
 	"\n"
 	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"

@@ -5,7 +5,7 @@
 #include "cmd/cmd.h"
 
 static const char help[] =
-	"usage: kiln check [--root DIR] [--allow-outside-root] WAD...\n"
+	"usage: kiln check [--root DIR] [--allow-outside-root] [--max-instances N] WAD...\n"
 	"\n"
 	"Loads the wad manifests, their layers, refnodes and stacked wads, validates everything and\n"
 	"flattens prefab instancing. Prints a summary to stdout; errors (file:line:col) to stderr.\n"
@@ -13,7 +13,9 @@ static const char help[] =
 	"\n"
 	"  --root DIR             project root (default: nearest ancestor holding kiln.project,\n"
 	"                         else the first manifest's directory)\n"
-	"  --allow-outside-root   let paths leave the project root\n";
+	"  --allow-outside-root   let paths leave the project root\n"
+	"  --max-instances N      mesh instances the flattened world may hold (default 10000000,\n"
+	"                         about 1.1 GB); past it the load fails naming the wad\n";
 
 int kc_cmd_check(int argc, char **argv)
 {

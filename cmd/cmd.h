@@ -25,6 +25,7 @@ enum {
 typedef struct kc_world_args {
 	const char *root;
 	bool allow_outside_root;
+	uint64_t max_instances; /* --max-instances; 0 = the default */
 	const char **wads; int wad_count;
 } kc_world_args;
 

@@ -60,13 +60,29 @@ bool kc_world_arg(int argc, char **argv, int *i, kc_world_args *wa, int *bad)
 		wa->allow_outside_root = true;
 		return true;
 	}
+	if (strcmp(a, "--max-instances") == 0) {
+		char *end = NULL;
+		unsigned long long v = *i + 1 < argc ? strtoull(argv[*i + 1], &end, 10) : 0;
+		if (*i + 1 >= argc || !end || *end || v == 0 || argv[*i + 1][0] == '-') {
+			fprintf(stderr, "kiln: --max-instances needs a positive count%s%s\n",
+				*i + 1 < argc ? ", got " : "", *i + 1 < argc ? argv[*i + 1] : "");
+			*bad = 1;
+			if (*i + 1 < argc)
+				++*i;
+			return true;
+		}
+		wa->max_instances = v;
+		++*i;
+		return true;
+	}
 	return false;
 }
 
 int kc_load_world(const kc_world_args *wa, kp_world *w)
 {
 	kf_error err = {0};
-	kp_world_options opt = {.root = wa->root, .allow_outside_root = wa->allow_outside_root};
+	kp_world_options opt = {.root = wa->root, .allow_outside_root = wa->allow_outside_root,
+		.max_instances = wa->max_instances};
 	if (kp_world_load((const char *const *)wa->wads, (uint32_t)wa->wad_count, &opt, w, &err) != 0) {
 		int rc = kc_report(&err);
 		kp_world_free(w);

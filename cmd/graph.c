@@ -10,7 +10,8 @@
 #include "pipeline/world/deps.h"
 
 static const char graph_help[] =
-	"usage: kiln graph [--format json|dot] [--root DIR] [--allow-outside-root] WAD...\n"
+	"usage: kiln graph [--format json|dot] [--root DIR] [--allow-outside-root] [--max-instances N]\n"
+	"                  WAD...\n"
 	"\n"
 	"Prints the dependency graph of manifests, scene files, prefabs, skies and GI volumes to\n"
 	"stdout: files with their kinds and content hashes, the edges between files (layer,\n"

@@ -36,13 +36,19 @@ static v3 inst_point(const kp_instance *in, v3 p)
 		m[2] * p.x + m[5] * p.y + m[8] * p.z + m[11]};
 }
 
-static int load(const char *dir, const char *rel, kp_world *w, kf_error *err)
+static int load_limited(const char *dir, const char *rel, uint64_t max_instances, kp_world *w,
+	kf_error *err)
 {
 	char path[4096];
 	snprintf(path, sizeof path, "%s/%s", dir, rel);
 	const char *m[1] = {path};
-	kp_world_options o = {0};
+	kp_world_options o = {.max_instances = max_instances};
 	return kp_world_load(m, 1, &o, w, err);
+}
+
+static int load(const char *dir, const char *rel, kp_world *w, kf_error *err)
+{
+	return load_limited(dir, rel, 0, w, err);
 }
 
 /* village -> house (TRS) -> table (TRS) -> cup.gltf (matrix) -> node TRS -> child node TRS */
@@ -342,11 +348,9 @@ static void test_rejects(void)
 	expect_fail(d, "broken_layer.wad.json", KF_ERR_SYNTAX, "broken.gltf", NULL);
 }
 
-/* cup x table x house x village: n^3 cups (n = 100 -> 10^6) from four small files. */
-static void test_explosion(void)
+/* Writes cup x table x house x village into d: n^3 cups from four small files. */
+static void write_village(const char *d, int n)
 {
-	int n = getenv("KILN_ASAN") ? 40 : 100;
-	const char *d = fx_tmpdir();
 	fx_gltf(d, "cup.gltf", "[{\"name\": \"cup\", \"mesh\": 0}]", "[0]");
 	const char *names[3] = {"table", "house", "village"}, *refs[3] = {"cup.gltf", "table.wad.json", "house.wad.json"};
 	for (int lvl = 0; lvl < 3; lvl++) {
@@ -362,6 +366,14 @@ static void test_explosion(void)
 		fx_write(d, rel, "%s", buf);
 		free(buf);
 	}
+}
+
+/* n^3 cups (n = 100 -> 10^6); the instance limit holds exactly at its count. */
+static void test_explosion(void)
+{
+	int n = getenv("KILN_ASAN") ? 40 : 100;
+	const char *d = fx_tmpdir();
+	write_village(d, n);
 	struct rusage before, after;
 	getrusage(RUSAGE_SELF, &before);
 	kp_world w;
@@ -388,6 +400,34 @@ static void test_explosion(void)
 		(unsigned long long)expect, growth_mib, bound_mib, sizeof(kp_instance));
 	CHECK(growth_mib < bound_mib);
 	kp_world_free(&w);
+
+	/* the limit: exactly n^3 loads, one fewer fails naming the wad, the count and the file */
+	CHECKF(load_limited(d, "village.wad.json", expect, &w, &err) == 0, "%s", err.msg);
+	CHECK(w.instance_count == expect);
+	kp_world_free(&w);
+	err = (kf_error){0};
+	CHECK(load_limited(d, "village.wad.json", expect - 1, &w, &err) == -1);
+	CHECK(err.id == KF_ERR_LIMIT);
+	char want[128];
+	snprintf(want, sizeof want, "reaches %llu mesh instances, the limit", (unsigned long long)expect - 1);
+	CHECK_CONTAINS(err.msg, want);
+	CHECK_CONTAINS(err.msg, "wad 'village'");
+	CHECK_CONTAINS(err.msg, "cup.gltf");
+	kp_world_free(&w);
+}
+
+/* 10^9 instances from four files of 1,000 refnodes (7.6 GB, then an abort, before the
+ * limit): refused at the limit, quickly, with the memory of the limit's instances only. */
+static void test_instance_limit(void)
+{
+	const char *d = fx_tmpdir();
+	write_village(d, 1000);
+	kp_world w;
+	kf_error err = {0};
+	CHECK(load_limited(d, "village.wad.json", 100000, &w, &err) == -1);
+	CHECK(err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "reaches 100000 mesh instances");
+	kp_world_free(&w);
 }
 
 int main(void)
@@ -397,5 +437,6 @@ int main(void)
 	test_stacked();
 	test_rejects();
 	test_explosion();
+	test_instance_limit();
 	return test_finish();
 }

@@ -920,6 +920,12 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 		kf_flags fl = flags_over(it->flags, outer);
 		switch (it->kind) {
 		case IT_MESH: {
+			uint64_t limit = c->opt->max_instances ? c->opt->max_instances : KP_MAX_INSTANCES;
+			if (w->instance_count >= limit)
+				return kf_fail(c->err, KF_ERR_LIMIT, "wad '%s': the world reaches %llu mesh "
+					"instances, the limit (--max-instances raises it), while placing %s%s%s",
+					w->wads[wad].name, (unsigned long long)limit, w->files[fi].path,
+					*prefix ? " at " : "", prefix);
 			kp_instance *in = PUSH(c, w->instances, w->instance_count, c->inst_cap);
 			if (!in)
 				return kf_nomem(c->err, "wad '%s': %llu instances", w->wads[wad].name,

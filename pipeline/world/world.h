@@ -116,7 +116,13 @@ typedef struct kp_world_options {
 	const char *root;      /* project root; NULL = search for the marker upwards */
 	bool allow_outside_root; /* paths may leave the root (else only where a manifest
 	                            says allow_outside_root) */
+	uint64_t max_instances;  /* mesh instances the flattened world may hold; 0 =
+	                            KP_MAX_INSTANCES. Past it the load fails (KF_ERR_LIMIT) naming
+	                            the count, the wad and the file being expanded */
 } kp_world_options;
+
+/* The default instance limit: 10 million, about 1.1 GB of instances (kp_instance). */
+#define KP_MAX_INSTANCES 10000000ull
 
 /* How deep wads may stack inside each other (refnodes nest at most 256 levels too). */
 #define KP_MAX_WAD_DEPTH 256u

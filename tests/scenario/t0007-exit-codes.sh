@@ -73,4 +73,16 @@ check_rebaked
 check_cached w/a w/b w/c
 kiln clean -o out --cache
 check_not_exist out/.kiln/cache out/w
+# the instance limit, at the world's own instance count (kiln check's "instances: N")
+n=$(kiln check world.wad.json | sed -n 's/^instances: \([0-9][0-9]*\)$/\1/p')
+[ -n "$n" ] && [ "$n" -gt 1 ] || fail "kiln check printed no instance count"
+kiln check --max-instances "$n" world.wad.json > /dev/null || fail "--max-instances $n refused $n instances"
+rc=0; kiln check --max-instances $((n - 1)) world.wad.json > /dev/null 2> "$TMP/stderr" || rc=$?
+[ $rc = 3 ] || fail "over --max-instances: exit $rc, expected 3"
+grep -q "wad 'w': the world reaches $((n - 1)) mesh instances, the limit" "$TMP/stderr" || fail "limit message: $(cat "$TMP/stderr")"
+rc=0; kiln build --max-instances $((n - 1)) -o out_limit world.wad.json > /dev/null 2>&1 || rc=$?
+[ $rc = 3 ] || fail "kiln build over --max-instances: exit $rc, expected 3"
+check_not_exist out_limit/w
+rc=0; kiln check --max-instances many world.wad.json > /dev/null 2>&1 || rc=$?
+[ $rc = 2 ] || fail "--max-instances many: exit $rc, expected 2"
 echo ok
