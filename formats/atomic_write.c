@@ -12,12 +12,14 @@
 
 int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *err)
 {
-	size_t pl = strlen(path);
-	char *tmp = kf_malloc(pl + 16);
+	/* "<path>.tmp.<pid>.XXXXXX": the writer's pid, so a sweep of leftovers removes only those
+	 * whose writer is gone (pipeline/build/build.c) */
+	size_t pl = strlen(path), cap = pl + 40;
+	char *tmp = kf_malloc(cap);
 	if (!tmp)
 		return kf_nomem(err, "%s: temporary file name", path);
 	memcpy(tmp, path, pl);
-	memcpy(tmp + pl, ".tmp.XXXXXX", 12);
+	snprintf(tmp + pl, cap - pl, ".tmp.%ld.XXXXXX", (long)getpid());
 	int fd = mkstemp(tmp);
 	if (fd < 0) {
 		int e = errno;
@@ -55,7 +57,7 @@ int kf_write_atomic(const char *path, const void *data, size_t size, kf_error *e
 		return kf_fail(err, KF_ERR_IO, "%s: cannot replace file: %s", path, strerror(e));
 	}
 	/* make the rename durable; a failure to open the directory is not an error of the data.
-	 * The directory name is cut from a copy of path in tmp (pl + 16 bytes), so nothing here
+	 * The directory name is cut from a copy of path in tmp (pl + 40 bytes), so nothing here
 	 * allocates after the rename. */
 	char *dir = tmp;
 	memcpy(dir, path, pl + 1);

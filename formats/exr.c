@@ -358,7 +358,8 @@ int kf_exr_write(const char *path, uint32_t w, uint32_t h, const char *const *na
 	}
 
 	char tmp[PATH_MAX];
-	if (snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid()) >= (int)sizeof tmp)
+	/* "<path>.tmp.<pid>.exr": the writer's pid, as formats/atomic_write.c's temporaries */
+	if (snprintf(tmp, sizeof tmp, "%s.tmp.%ld.exr", path, (long)getpid()) >= (int)sizeof tmp)
 		return kf_fail(err, KF_ERR_IO, "%s: path too long", path);
 	exr_io io = {.fd = -1};
 	io.fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);

@@ -2,6 +2,7 @@
 #include "pipeline/build/build.h"
 
 #include <errno.h>
+#include <signal.h>
 #include <jansson.h>
 #include <ctype.h>
 #include <ftw.h>
@@ -527,33 +528,60 @@ static int log_output(kp_buildlog *nl, const kp_buildlog *old, const char *path,
 	return 0;
 }
 
-/* A kiln writer's temporary: "<name>.tmp.<pid or mkstemp suffix>" (formats/atomic_write.c,
- * formats/exr.c). */
-static bool is_temp_name(const char *base)
+/* A kiln writer's temporary: "<name>.tmp.<pid>.<suffix>" (formats/atomic_write.c: mkstemp's
+ * suffix; formats/exr.c: "exr"); an older kiln's "<name>.tmp.<suffix>" (no pid, *pid 0).
+ * Whether base is one, with the writer's pid in *pid. */
+static bool is_temp_name(const char *base, long *pid)
 {
 	const char *t = strstr(base, ".tmp.");
 	if (!t || t == base)
 		return false;
-	const char *q = t + 5;
+	const char *q = t + 5, *dot = strchr(q, '.');
+	*pid = 0;
+	if (dot) {
+		/* the pid, then the suffix */
+		if (dot == q || dot - q > 10)
+			return false;
+		long p = 0;
+		for (const char *d = q; d < dot; d++) {
+			if (!isdigit((unsigned char)*d))
+				return false;
+			p = p * 10 + (*d - '0');
+		}
+		*pid = p;
+		q = dot + 1;
+	}
 	if (!*q)
 		return false;
-	for (; *q; q++)
-		if (!isalnum((unsigned char)*q))
+	for (const char *d = q; *d; d++)
+		if (!isalnum((unsigned char)*d))
 			return false;
 	return true;
+}
+
+/* Whether the process that wrote a temporary is gone (pid 0: an older kiln's name, whose
+ * writer is taken to be gone). This process has written nothing yet when it sweeps. */
+static bool writer_gone(long pid)
+{
+	if (pid <= 0 || pid == (long)getpid())
+		return true;
+	return kill((pid_t)pid, 0) != 0 && errno == ESRCH;
 }
 
 static int sweep_one(const char *path, const struct stat *st, int type, struct FTW *f)
 {
 	(void)st;
-	if (type == FTW_F && is_temp_name(path + f->base))
+	long pid;
+	if (type == FTW_F && is_temp_name(path + f->base, &pid) && writer_gone(pid))
 		unlink(path);
 	return 0;
 }
 
 /* Removes the temporaries a killed kiln left under out_dir: writes go to a temporary and are
- * renamed, so a SIGKILL between the two leaves one behind. The caller holds OUT's lock, so
- * no other kiln is writing there. */
+ * renamed, so a SIGKILL between the two leaves one behind. The caller holds OUT's lock, but
+ * a kiln that started before `.kiln` was removed under it (kiln clean, gc, rm -rf) may still
+ * be writing, under the lock file that was removed: only temporaries whose writer is gone
+ * are removed. */
 static void sweep_temporaries(const char *out_dir)
 {
 	nftw(out_dir, sweep_one, 16, FTW_PHYS);

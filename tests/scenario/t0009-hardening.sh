@@ -8,6 +8,8 @@
 #   volume was served as a's, exit 0);
 # - an output edited in place with its size and mtime restored is found by --verify (by
 #   design the default check is by stat and trusts it), and rebuilt from the cache;
+# - the sweep of leftover temporaries removes only those whose writer is gone: a running
+#   kiln's (one that started before .kiln was removed under it) stays;
 # - an output directory whose paths would pass 4096 bytes is refused (before: the lock file
 #   became ".kiln/loc" and outputs were cut short).
 . "$(dirname "$0")/lib.sh"
@@ -81,6 +83,18 @@ build_ok -o out2 --verify world.wad.json
 check_cached
 check_rebaked
 grep -q '"uptodate":3' "$EVENTS" || fail "a second --verify: not all up to date: $(tail -1 "$EVENTS")"
+# leftover temporaries: a dead writer's and an older kiln's are swept, a live one's is kept
+sleep 600 & live=$!
+( exit 0 ) & dead=$!; wait $dead
+printf x > "out2/w/a.kvol.tmp.$live.Ab12Cd"
+printf x > "out2/w/a.kvol.tmp.$dead.Ef34Gh"
+printf x > "out2/w/a.band0.exr.tmp.$dead.exr"
+printf x > "out2/w/b.kvol.tmp.Ij56Kl"
+build_ok -o out2 --verify world.wad.json # (a no-op build does not load the world, nor sweep)
+kill $live; wait $live 2>/dev/null || true
+check_exist "out2/w/a.kvol.tmp.$live.Ab12Cd"
+check_not_exist "out2/w/a.kvol.tmp.$dead.Ef34Gh" "out2/w/a.band0.exr.tmp.$dead.exr" "out2/w/b.kvol.tmp.Ij56Kl"
+rm "out2/w/a.kvol.tmp.$live.Ab12Cd"
 # a 4,080-byte output directory: refused with a clear error, nothing cut short
 cd "$TMP"
 LONG=$TMP/long
