@@ -290,7 +290,7 @@ static void run_target(ctx *c, target *t)
 		pp[i] = paths[i];
 	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->plan->id) == 0 && c->opt->cancel)
 		*c->opt->cancel = 1;
-	rc = kp_mkdirs_for(paths[0], &err);
+	rc = kp_mkdirs_below(c->opt->out_dir, paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
 		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, kvol_is_of, (void *)&t->plan->key, &err);
 	if (hit == KP_CACHE_HIT) {
@@ -603,6 +603,16 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	if (longest >= 4096)
 		return kf_fail(err, KF_ERR_PATH, "%.80s...: output paths under this directory would be %zu "
 			"bytes, over the 4095 kiln handles: use a shorter output directory", opt->out_dir, longest);
+	/* a link planted at OUT/<wad> or OUT/.kiln would have kiln write elsewhere: refused before
+	 * anything is written (kp_mkdirs_below checks again as it writes) */
+	for (uint32_t wi = 0; wi <= w->wad_count; wi++) {
+		char p[4096];
+		snprintf(p, sizeof p, "%s/%s", opt->out_dir, wi < w->wad_count ? w->wads[wi].name : ".kiln");
+		struct stat st;
+		if (lstat(p, &st) == 0 && S_ISLNK(st.st_mode))
+			return kf_fail(err, KF_ERR_PATH, "%s: is a symbolic link; kiln writes only into "
+				"directories it made itself (remove the link)", p);
+	}
 	if (!opt->dry_run)
 		sweep_temporaries(opt->out_dir);
 	ctx c = {.w = w, .opt = opt, .res = res};
@@ -893,14 +903,14 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			t->record = kp_plan_record(c.plan, t->vol);
 		if (rc == 0 && !t->record)
 			rc = kf_nomem(err, "%s: its input record", t->plan->id);
-		if (rc == 0 && (kp_mkdirs_for(ep, err) != 0 ||
+		if (rc == 0 && (kp_mkdirs_below(opt->out_dir, ep, err) != 0 ||
 			kf_write_atomic(ep, t->record, strlen(t->record), err) != 0))
 			rc = -1;
 	}
 	/* a build that left targets out of date is not one the next build may skip */
 	nl.complete = rc == 0 && res->failed == 0 && res->skipped == 0 && !res->cancelled && unwanted == 0;
 	/* (OUT/.kiln may not exist yet when nothing was built: no lock, no record written) */
-	if (rc == 0 && (kp_mkdirs_for(sp, err) != 0 || kp_statcache_save(&sc, sp, err) != 0))
+	if (rc == 0 && (kp_mkdirs_below(opt->out_dir, sp, err) != 0 || kp_statcache_save(&sc, sp, err) != 0))
 		rc = -1;
 	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)
 		rc = -1;

@@ -16,9 +16,9 @@ static int open_lock(const char *out_dir, kf_error *err)
 	if (snprintf(path, sizeof path, "%s/.kiln/lock", out_dir) >= (int)sizeof path)
 		return kf_fail(err, KF_ERR_PATH, "%.80s...: the output directory's path is too long (%zu "
 			"bytes; its lock's path would be over %zu)", out_dir, strlen(out_dir), sizeof path - 1);
-	if (kp_mkdirs_for(path, err) != 0)
+	if (kp_mkdirs_below(out_dir, path, err) != 0)
 		return -1;
-	int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+	int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
 	if (fd < 0)
 		return kf_fail(err, KF_ERR_IO, "%s: cannot open lock: %s", path, strerror(errno));
 	return fd;

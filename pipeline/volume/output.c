@@ -42,6 +42,34 @@ int kp_mkdirs_for(const char *path, kf_error *err)
 	return 0;
 }
 
+int kp_mkdirs_below(const char *top, const char *path, kf_error *err)
+{
+	size_t tl = strlen(top);
+	while (tl > 1 && top[tl - 1] == '/')
+		tl--;
+	if (strncmp(path, top, tl) != 0 || path[tl] != '/')
+		return kf_fail(err, KF_ERR_INTERNAL, "%s: not below %s", path, top);
+	if (kp_mkdirs_for(path, err) != 0)
+		return -1;
+	/* every directory between top and the file: a real one, not a link to elsewhere */
+	char buf[4096];
+	snprintf(buf, sizeof buf, "%s", path);
+	char *end = strrchr(buf, '/'); /* before the file's name */
+	for (char *slash = strchr(buf + tl + 1, '/'); slash && slash <= end; slash = strchr(slash + 1, '/')) {
+		*slash = 0;
+		struct stat st;
+		if (lstat(buf, &st) != 0)
+			return kf_fail(err, KF_ERR_IO, "%s: %s", buf, strerror(errno));
+		if (S_ISLNK(st.st_mode))
+			return kf_fail(err, KF_ERR_PATH, "%s: is a symbolic link; kiln writes only into "
+				"directories it made itself (remove the link)", buf);
+		if (!S_ISDIR(st.st_mode))
+			return kf_fail(err, KF_ERR_IO, "%s: not a directory", buf);
+		*slash = '/';
+	}
+	return 0;
+}
+
 void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext, char *buf,
 	size_t n)
 {
@@ -104,7 +132,7 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	char path[4096];
 	int64_t total = 0;
 	kp_output_path(w, vi, out_dir, "kvol", path, sizeof path);
-	if (kp_mkdirs_for(path, err) != 0)
+	if (kp_mkdirs_below(out_dir, path, err) != 0)
 		return -1;
 	int64_t n = kf_volume_write(path, vol, err);
 	if (n < 0)
@@ -214,7 +242,7 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 		return kf_nomem(err, "wad '%s': index.json", wad->name);
 	char path[4096];
 	snprintf(path, sizeof path, "%s/%s/index.json", out_dir, wad->name);
-	int rc = kp_mkdirs_for(path, err);
+	int rc = kp_mkdirs_below(out_dir, path, err);
 	if (rc == 0) {
 		size_t len = strlen(text);
 		text[len] = '\n';

@@ -50,4 +50,9 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 /* mkdir -p of the directory part of path. */
 int kp_mkdirs_for(const char *path, kf_error *err);
 
+/* The same for a path below top (OUT): and every directory between top and the file must be
+ * a real directory, not a symbolic link (KF_ERR_PATH naming it), so kiln never writes through
+ * a link planted inside OUT. top itself may be a link. */
+int kp_mkdirs_below(const char *top, const char *path, kf_error *err);
+
 #endif

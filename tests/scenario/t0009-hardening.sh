@@ -10,6 +10,8 @@
 #   design the default check is by stat and trusts it), and rebuilt from the cache;
 # - the sweep of leftover temporaries removes only those whose writer is gone: a running
 #   kiln's (one that started before .kiln was removed under it) stays;
+# - a symbolic link planted at OUT/<wad> or OUT/.kiln is refused (exit 3) and nothing is
+#   written through it (before: kiln wrote into the link's target, and kiln clean left it);
 # - an output directory whose paths would pass 4096 bytes is refused (before: the lock file
 #   became ".kiln/loc" and outputs were cut short).
 . "$(dirname "$0")/lib.sh"
@@ -95,6 +97,16 @@ kill $live; wait $live 2>/dev/null || true
 check_exist "out2/w/a.kvol.tmp.$live.Ab12Cd"
 check_not_exist "out2/w/a.kvol.tmp.$dead.Ef34Gh" "out2/w/a.band0.exr.tmp.$dead.exr" "out2/w/b.kvol.tmp.Ij56Kl"
 rm "out2/w/a.kvol.tmp.$live.Ab12Cd"
+# links planted inside OUT
+mkdir -p "$TMP/target_w" "$TMP/target_kiln" out3 out4
+ln -s "$TMP/target_w" out3/w
+build_fail 3 -o out3 world.wad.json
+grep -q "out3/w: is a symbolic link" "$TMP/stderr" || fail "OUT/w a link: $(cat "$TMP/stderr")"
+[ -z "$(ls -A "$TMP/target_w")" ] || fail "kiln wrote through the link OUT/w: $(ls "$TMP/target_w")"
+ln -s "$TMP/target_kiln" out4/.kiln
+build_fail 3 -o out4 world.wad.json
+grep -q "out4/.kiln: is a symbolic link" "$TMP/stderr" || fail "OUT/.kiln a link: $(cat "$TMP/stderr")"
+[ -z "$(ls -A "$TMP/target_kiln")" ] || fail "kiln wrote through the link OUT/.kiln: $(ls -A "$TMP/target_kiln")"
 # a 4,080-byte output directory: refused with a clear error, nothing cut short
 cd "$TMP"
 LONG=$TMP/long
