@@ -42,8 +42,9 @@ static const char build_help[] =
 	"                       machine of a farm; auto takes a GPU where there is one)\n"
 	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"\n"
-	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
-	"            5 OUT locked by another kiln, 6 out of memory, 130 interrupted\n";
+	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error (a full\n"
+	"            disk, whatever it stopped writing), 5 OUT locked by another kiln,\n"
+	"            6 out of memory, 130 interrupted\n";
 
 static volatile sig_atomic_t g_cancel;
 static void on_signal(int sig) { (void)sig; g_cancel = 1; }
@@ -52,6 +53,8 @@ typedef struct printer {
 	bool json, tty, explain, dry;
 	bool bake;       /* kiln bake: a line of what each bake made, on stdout */
 	bool quiet;      /* kiln bake -q: no progress */
+	kf_error_id env_error; /* the first volume that failed for the machine's sake (I/O: a
+	                          full disk; out of memory), which then decides the exit code */
 	double start, last_status;
 	uint32_t printed_status;
 	int quarter[64]; /* not on a terminal: the last quarter of progress printed and its stage,
@@ -96,6 +99,9 @@ static void on_event(void *user, const kp_build_event *ev)
 	printer *p = user;
 	static const char *names[] = {"planned", "started", "progress", "finished", "cached", "failed"};
 	double t = now_s() - p->start;
+	if (ev->kind == KP_BUILD_FAILED && ev->err && !p->env_error &&
+		(ev->err->id == KF_ERR_IO || ev->err->id == KF_ERR_NOMEM))
+		p->env_error = ev->err->id;
 	if (p->json && ev->kind != KP_BUILD_PROGRESS) {
 		printf("{\"event\":\"%s\",\"volume\":", names[ev->kind]);
 		json_str(stdout, ev->id);
@@ -308,7 +314,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	else if (res.cancelled || g_cancel)
 		rc = KC_EXIT_INTERRUPTED;
 	else if (brc > 0)
-		rc = KC_EXIT_FAILED;
+		rc = pr->env_error ? kc_exit_for(pr->env_error) : KC_EXIT_FAILED; /* a full disk: 4 */
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
@@ -441,8 +447,9 @@ static const char bake_help[] =
 	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"  -q, --quiet            no progress\n"
 	"\n"
-	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error,\n"
-	"            5 OUT locked by another kiln, 6 out of memory, 130 interrupted\n";
+	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error (a full\n"
+	"            disk, whatever it stopped writing), 5 OUT locked by another kiln,\n"
+	"            6 out of memory, 130 interrupted\n";
 
 int kc_cmd_bake(int argc, char **argv)
 {

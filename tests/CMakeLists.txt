@@ -13,11 +13,18 @@ function(kiln_unit_test name)
     "KILN_TEST_DATA=${KILN_TEST_DATA};KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>")
 endfunction()
 
+# A full disk under chosen files, for scenario tests (LD_PRELOAD; tests/enospc_preload.c).
+# Not instrumented: it must load before anything else, sanitizer runtime included.
+add_library(enospc_preload SHARED enospc_preload.c)
+target_compile_options(enospc_preload PRIVATE -fno-sanitize=all)
+target_link_options(enospc_preload PRIVATE -fno-sanitize=all)
+target_link_libraries(enospc_preload PRIVATE dl)
+
 # kiln_scenario_test(NAME SCRIPT): a shell scenario test run with the kiln binary.
 function(kiln_scenario_test name script)
   add_test(NAME ${name} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT
-    "KILN_TEST_DATA=${KILN_TEST_DATA};KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>")
+    "KILN_TEST_DATA=${KILN_TEST_DATA};KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>;KILN_ENOSPC_PRELOAD=$<TARGET_FILE:enospc_preload>")
 endfunction()
 
 # tests: manifest

@@ -85,4 +85,23 @@ rc=0; kiln build --max-instances $((n - 1)) -o out_limit world.wad.json > /dev/n
 check_not_exist out_limit/w
 rc=0; kiln check --max-instances many world.wad.json > /dev/null 2>&1 || rc=$?
 [ $rc = 2 ] || fail "--max-instances many: exit $rc, expected 2"
+# a full disk exits 4, whether it stopped a volume's outputs or the build log (before: 1 for
+# a volume's, 4 for the log's)
+if [ -n "${KILN_ENOSPC_PRELOAD:-}" ] && [ -f "$KILN_ENOSPC_PRELOAD" ]; then
+  full_build() {
+    local rc=0
+    ENOSPC_MATCH=$1 LD_PRELOAD=$KILN_ENOSPC_PRELOAD ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}verify_asan_link_order=0 \
+      kiln build -o "$2" world.wad.json > /dev/null 2> "$TMP/stderr" || rc=$?
+    [ $rc = 4 ] || fail "ENOSPC under '$1': exit $rc, expected 4 ($(cat "$TMP/stderr"))"
+    grep -q "No space left on device" "$TMP/stderr" || fail "ENOSPC under '$1': $(cat "$TMP/stderr")"
+  }
+  full_build "/w/b.kvol.tmp." out_full1
+  check_not_exist out_full1/w/b.kvol
+  full_build "/.kiln/log.tmp." out_full2
+  check_exist out_full2/w/a.kvol
+  build_ok -o out_full1 world.wad.json # the disk has room again: the build completes
+  check_rebaked w/b w/c # c never started: no new bake after a failure without -k
+else
+  echo "skipping the full-disk checks: no KILN_ENOSPC_PRELOAD library" >&2
+fi
 echo ok
