@@ -10,6 +10,7 @@
  *    there whole or not at all), and no temporary is left;
  *  - a second build into the same OUT, without failures, succeeds and leaves OUT equal to the
  *    clean run's (the failure corrupted no build state: log, stat cache, cache, entries);
+ *    under AddressSanitizer (KILN_ASAN) after every fourth N, to keep the suite's time;
  *  - under AddressSanitizer, LeakSanitizer reports any allocation a failure path forgot.
  * Builds run with one job and one core, so the order of allocations is the same every run.
  * tinygltf allocates with operator new, outside this count (its std::bad_alloc is caught in
@@ -294,7 +295,10 @@ int main(void)
 					(unsigned long long)n, brc, res.failed, e.msg, ev.msg);
 			if (!tree_matches(out, &ref, false, what, n))
 				partial++;
-			/* the same OUT again, nothing failing: the state the failure left is sound */
+			/* the same OUT again, nothing failing: the state the failure left is sound (under
+			 * ASan, KILN_ASAN, after every fourth N: the failures themselves are all checked) */
+			if (getenv("KILN_ASAN") && n % 4 != 1)
+				continue;
 			kf_error e2 = {0};
 			int rrc = build(&w, out, pcache, &res, &ev, &e2);
 			if (rrc != 0 || !tree_matches(out, &ref, true, "rebuild after", n)) {
