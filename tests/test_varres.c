@@ -877,8 +877,53 @@ static void test_budgets_tall(void)
 	kp_oracle_case_free(&f.c);
 }
 
+/* Work refused up front: a 10 km box at the default cell would cast distance rays from 1023^3
+ * cells for hours (before: over 10 minutes, deaf to SIGINT); the limit's message names a cell
+ * size that fits, and that size does fit. The distance pass stops when cancelled. */
+static void test_limits(void)
+{
+	kp_bake_scene empty = {0};
+	kf_error err = {0};
+	kp_varres vr;
+	kf_mat4 big = kf_mat4_identity();
+	for (int a = 0; a < 3; a++)
+		big.m[a * 5] = 5000; /* a 10 km cube */
+	kp_varres_options vo = {.cell_size = 4};
+	CHECK(kp_varres_plan(&empty, &big, 1u << 30, 8, &vo, &vr, &err) == -1);
+	CHECK(err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "1023 x 1023 x 1023 indirection cells");
+	/* 1,100 m at 4 m: 275^3 cells, over 2^24 */
+	kf_mat4 box = kf_mat4_identity();
+	for (int a = 0; a < 3; a++)
+		box.m[a * 5] = 550;
+	err = (kf_error){0};
+	CHECK(kp_varres_plan(&empty, &box, 1u << 30, 8, &vo, &vr, &err) == -1);
+	CHECK(err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "275 x 275 x 275 indirection cells (20796875)");
+	const char *fit = strstr(err.msg, "set indirection_cell to ");
+	REQUIRE(fit);
+	double x = atof(fit + strlen("set indirection_cell to "));
+	uint32_t cells[3];
+	double len[3];
+	kp_varres_grid(&box, x, cells, len);
+	printf("limits: 1100 m box: indirection_cell %g m gives %u^3 cells (limit %u)\n", x, cells[0],
+		KP_VARRES_MAX_CELLS);
+	CHECK((uint64_t)cells[0] * cells[1] * cells[2] <= KP_VARRES_MAX_CELLS);
+	kp_varres_grid(&box, x * 0.97, cells, len);
+	CHECK((uint64_t)cells[0] * cells[1] * cells[2] > KP_VARRES_MAX_CELLS); /* and is near the edge */
+
+	/* cancelled before the first row: KF_ERR_CANCELLED, nothing cast */
+	volatile sig_atomic_t cancel = 1;
+	uint32_t few[3] = {4, 4, 4};
+	float dist[64];
+	err = (kf_error){0};
+	CHECK(kp_varres_distances(NULL, &box, few, 8, 10, dist, &cancel, &err) == -1);
+	CHECK(err.id == KF_ERR_CANCELLED);
+}
+
 int main(void)
 {
+	test_limits();
 	test_atlas();
 	test_allocate();
 	seam_synthetic(2, 48 * 20 * 120);

@@ -39,7 +39,8 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
 }
 
 int kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint32_t cells[3],
-	uint32_t rays, double max_distance, float *distance, kf_error *err)
+	uint32_t rays, double max_distance, float *distance, volatile sig_atomic_t *cancel,
+	kf_error *err)
 {
 	if (rays == 0)
 		rays = 256;
@@ -51,7 +52,11 @@ int kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint3
 	kp_validity_directions(rays, &dirs[0][0]);
 	uint32_t c = 0;
 	for (uint32_t l = 0; l < cells[2]; l++)
-		for (uint32_t j = 0; j < cells[1]; j++)
+		for (uint32_t j = 0; j < cells[1]; j++) {
+			if (cancel && *cancel) {
+				free(dirs);
+				return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+			}
 			for (uint32_t i = 0; i < cells[0]; i++, c++) {
 				kf_vec3 w = kf_mat4_point(transform, kf_v3(-1 + (2.0 * i + 1) / cells[0],
 					-1 + (2.0 * j + 1) / cells[1], -1 + (2.0 * l + 1) / cells[2]));
@@ -65,6 +70,7 @@ int kp_varres_distances(const kp_bvh *bvh, const kf_mat4 *transform, const uint3
 					sum += 1.0 / fmax(1e-3, kp_bvh_nearest(bvh, o, dirs[r], (float)max_distance));
 				distance[c] = (float)(rays / sum);
 			}
+		}
 	free(dirs);
 	return 0;
 }
@@ -674,7 +680,18 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 	kp_varres_grid(transform, o.cell_size, cells, len);
 	double cs = o.cell_size > 0 ? o.cell_size : KP_VARRES_CELL;
 	double maxd = o.max_distance > 0 ? o.max_distance : 4 * cs;
-	uint32_t n = cells[0] * cells[1] * cells[2];
+	uint32_t n = cells[0] * cells[1] * cells[2]; /* <= 1023^3 */
+	if (n > KP_VARRES_MAX_CELLS) {
+		memset(out, 0, sizeof *out);
+		/* the cell edge x at which ceil(L_a / x) over the three axes multiplies to the limit,
+		 * about: the box's volume over the limit, cube-rooted (rounded up) */
+		double vol = (len[0] * cells[0]) * (len[1] * cells[1]) * (len[2] * cells[2]);
+		double fit = ceil(cbrt(vol / KP_VARRES_MAX_CELLS) * 1.01 * 100) / 100;
+		return kf_fail(err, KF_ERR_LIMIT, "variable resolution: a %g x %g x %g m box needs %u x %u "
+			"x %u indirection cells (%u) at indirection_cell %g m, over the %u allowed: set "
+			"indirection_cell to %g m or more", len[0] * cells[0], len[1] * cells[1],
+			len[2] * cells[2], cells[0], cells[1], cells[2], n, cs, KP_VARRES_MAX_CELLS, fit);
+	}
 	float *dist = kf_mallocarray(n, sizeof *dist);
 	kp_bvh bvh;
 	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
@@ -682,7 +699,7 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 		memset(out, 0, sizeof *out);
 		return dist ? -1 : kf_nomem(err, "variable resolution: distances of %u cells", n);
 	}
-	int drc = kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist, err);
+	int drc = kp_varres_distances(&bvh, transform, cells, o.rays, maxd, dist, o.cancel, err);
 	kp_bvh_free(&bvh);
 	if (drc != 0) {
 		free(dist);

@@ -59,6 +59,7 @@
 #define KILN_VARRES_H
 
 #include <stdbool.h>
+#include <signal.h>
 #include <stdint.h>
 
 #include "formats/error.h"
@@ -77,7 +78,13 @@
 enum { KP_VARRES_MAX_K = 9, KP_VARRES_MIN_K = 2 };
 
 /* Options; zero means the default. */
+/* Indirection cells a variable-resolution box may have (256^3): the distance pass casts its
+ * rays from every cell, so a 10 km box at the default cell would run for hours. Past it
+ * kp_varres_plan fails up front (KF_ERR_LIMIT) with the count and the cell size that fits. */
+#define KP_VARRES_MAX_CELLS (1u << 24)
+
 typedef struct kp_varres_options {
+	volatile sig_atomic_t *cancel; /* polled by the distance pass (KF_ERR_CANCELLED); may be NULL */
 	double cell_size;      /* metres, 0 = KP_VARRES_CELL */
 	uint32_t max_k;        /* largest block edge: 2, 3, 5 or 9; 0 = 9 */
 	double min_spacing;    /* metres: a block is not promoted below this sample spacing
@@ -141,7 +148,8 @@ void kp_varres_grid(const kf_mat4 *transform, double cell_size, uint32_t cells[3
  * Returns 0, or -1 with err (KF_ERR_NOMEM; distance[] is then not filled). */
 struct kp_bvh;
 int kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
-	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance, kf_error *err);
+	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance,
+	volatile sig_atomic_t *cancel, kf_error *err);
 
 /* Greedy allocation over given per-cell distances: fills out (transform, cells, k, base_k,
  * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while no
@@ -151,7 +159,8 @@ int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const 
 	uint64_t budget, uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out,
 	kf_error *err);
 
-/* The whole pass for a bake scene: grid, distances (BVH over scene->tris), allocation. */
+/* The whole pass for a bake scene: grid, distances (BVH over scene->tris), allocation.
+ * More than KP_VARRES_MAX_CELLS cells: KF_ERR_LIMIT before any work. */
 int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_t budget,
 	uint32_t bytes_per_voxel, const kp_varres_options *opt, kp_varres *out, kf_error *err);
 

@@ -52,8 +52,8 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
 	if (v->def.variable_resolution) {
-		kp_varres_options vo = {.min_spacing = v->def.voxel_size, .cell_size = v->def.indirection_cell,
-			.max_k = v->def.max_block};
+		kp_varres_options vo = {.cancel = bo->cancel, .min_spacing = v->def.voxel_size,
+			.cell_size = v->def.indirection_cell, .max_k = v->def.max_block};
 		if (kp_varres_plan(&scene, &v->def.transform, v->def.memory_budget,
 				kp_volume_bytes_per_voxel(&v->def), &vo, &vr, err) != 0) {
 			kf_error_prefix(err, "volume '%s'", v->name);
