@@ -379,8 +379,49 @@ static void direct_light(void)
 	CHECK(kp_light_arrival(&sp, p1, to, &dist) == 0);
 }
 
+/* The up-front surfel estimate: a 4 m room's inside is 96 m^2 (a part of it clipped by the
+ * region: exact areas), so 0.1 m gives about 9,600 surfels, as many as kp_surfelize cuts;
+ * surfel_spacing 0.0001 m (about 9.6e9) is refused before any work, naming a spacing that
+ * fits, and a cancelled pass returns 1 with nothing. */
+static void surfel_limits(void)
+{
+	kp_bake_scene s = {0};
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	const double lo[3] = {0, 0, 0}, hi[3] = {4, 4, 4};
+	bs_box_inward(&s, lo, hi, m);
+	bs_region(&s, -1, -1, -1, 5, 5, 5);
+	double area;
+	double est = kp_surfel_estimate(&s, 0.1, &area);
+	CHECK_NEAR(area, 96.0, 1e-9);
+	kp_surfels sf;
+	kf_error err = {0};
+	REQUIRE(kp_surfelize(&s, 0.1, 1, NULL, &sf, &err) == 0);
+	printf("surfel estimate: %.0f for %u cut\n", est, sf.count);
+	CHECK(fabs(est - sf.count) <= 0.05 * sf.count);
+	kp_surfels_free(&sf);
+	/* half the room in the region: the clipped area, x in [0, 2] */
+	bs_region(&s, -1, -1, -1, 2, 5, 5);
+	kp_surfel_estimate(&s, 0.1, &area);
+	CHECK_NEAR(area, 16.0 + 4 * 8.0, 1e-9); /* the x = 0 wall and half of four others */
+	bs_region(&s, -1, -1, -1, 5, 5, 5);
+	CHECK(kp_surfelize(&s, 0.0001, 1, NULL, &sf, &err) == -1);
+	CHECK(err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "over the 134217728 allowed: set surfel_spacing to ");
+	const char *fit = strstr(err.msg, "set surfel_spacing to ");
+	REQUIRE(fit);
+	double x = atof(fit + strlen("set surfel_spacing to "));
+	CHECK(kp_surfel_estimate(&s, x, NULL) <= KP_MAX_SURFELS);
+	CHECK(kp_surfel_estimate(&s, x * 0.97, NULL) > KP_MAX_SURFELS);
+	volatile sig_atomic_t cancel = 1;
+	CHECK(kp_surfelize(&s, 0.1, 1, &cancel, &sf, &err) == 1);
+	CHECK(sf.count == 0);
+	kp_surfels_free(&sf);
+	kp_bake_scene_free(&s);
+}
+
 int main(void)
 {
+	surfel_limits();
 	surfel_counts();
 	surfel_partition();
 	surfel_two_sided_and_material();

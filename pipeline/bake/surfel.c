@@ -648,6 +648,8 @@ typedef struct sz_ctx {
 	kp_surfels *out;    /* NULL: count only */
 	scratch *scr;       /* per worker */
 	atomic_int failed;  /* a worker ran out of memory */
+	volatile sig_atomic_t *cancel; /* polled inside a surface too (one wall can be most of
+	                                  the work); a cancelled pass's results are dropped */
 } sz_ctx;
 
 /* Clips the convex polygon (x, y)[n] by the half-plane a x + b y + c >= 0; returns the new
@@ -900,6 +902,8 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 	uint64_t base = o ? c->offset[si] : 0, fbase = o ? c->fpoffset[si] : 0;
 	uint32_t n = 0, f = 0;
 	for (size_t i = 0; i < scr->n;) {
+		if ((i & 4095) == 0 && c->cancel && *c->cancel)
+			break; /* the caller sees the flag and drops everything */
 		size_t j = i;
 		while (j < scr->n && scr->p[j].level == scr->p[i].level && scr->p[j].iy == scr->p[i].iy &&
 			scr->p[j].ix == scr->p[i].ix)
@@ -1081,6 +1085,59 @@ int kp_surfel_check_scene(const kp_bake_scene *scene, double spacing, kf_error *
 	return 0;
 }
 
+/* Area of triangle t inside box b: the triangle clipped by the box's six planes
+ * (Sutherland-Hodgman), then the polygon's area. */
+static double area_inside(const kp_bake_tri *t, const kf_aabb *b)
+{
+	double poly[2][9][3];
+	int n = 3, cur = 0;
+	for (int v = 0; v < 3; v++)
+		for (int a = 0; a < 3; a++)
+			poly[0][v][a] = t->p[v][a];
+	const double lo[3] = {b->lo.x, b->lo.y, b->lo.z}, hi[3] = {b->hi.x, b->hi.y, b->hi.z};
+	for (int plane = 0; plane < 6 && n > 0; plane++) {
+		int a = plane / 2;
+		double s = plane % 2 ? -1 : 1, k = plane % 2 ? hi[a] : lo[a]; /* inside: s * (x - k) >= 0 */
+		int m = 0;
+		for (int i = 0; i < n; i++) {
+			const double *p = poly[cur][i], *q = poly[cur][(i + 1) % n];
+			double dp = s * (p[a] - k), dq = s * (q[a] - k);
+			if (dp >= 0 && m < 9)
+				memcpy(poly[!cur][m++], p, sizeof poly[0][0]);
+			if ((dp < 0) != (dq < 0) && m < 9) {
+				double f = dp / (dp - dq);
+				for (int c = 0; c < 3; c++)
+					poly[!cur][m][c] = p[c] + f * (q[c] - p[c]);
+				m++;
+			}
+		}
+		n = m;
+		cur = !cur;
+	}
+	double cx = 0, cy = 0, cz = 0;
+	for (int i = 1; i + 1 < n; i++) {
+		const double *o = poly[cur][0], *p = poly[cur][i], *q = poly[cur][i + 1];
+		double u[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]}, v[3] = {q[0] - o[0], q[1] - o[1], q[2] - o[2]};
+		cx += u[1] * v[2] - u[2] * v[1];
+		cy += u[2] * v[0] - u[0] * v[2];
+		cz += u[0] * v[1] - u[1] * v[0];
+	}
+	return 0.5 * sqrt(cx * cx + cy * cy + cz * cz);
+}
+
+double kp_surfel_estimate(const kp_bake_scene *scene, double spacing, double *area)
+{
+	double a = 0;
+	for (uint32_t t = 0; t < scene->tri_count; t++) {
+		const kp_bake_tri *tr = &scene->tris[t];
+		double s = area_inside(tr, &scene->region);
+		a += tr->flags & KP_TRI_TWO_SIDED ? 2 * s : s;
+	}
+	if (area)
+		*area = a;
+	return a / (spacing * spacing);
+}
+
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err)
 {
@@ -1094,9 +1151,21 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	memset(out, 0, sizeof *out);
 	if (kp_surfel_check_scene(scene, spacing, err))
 		return -1;
+	/* refused before any work: surfel_spacing 0.0001 in a 4 m room cut cells for minutes,
+	 * deaf to SIGINT, on its way to an overflow */
+	double area, est = kp_surfel_estimate(scene, spacing, &area);
+	if (est > KP_MAX_SURFELS) {
+		/* the spacing that fits, rounded up to three significant digits */
+		double raw = spacing * sqrt(est / KP_MAX_SURFELS) * 1.001;
+		double unit = pow(10, floor(log10(raw)) - 2), fit = ceil(raw / unit) * unit;
+		return kf_fail(err, KF_ERR_LIMIT, "about %.3g surfels (%.4g m^2 of surface in the region "
+			"at surfel_spacing %g m), over the %u allowed: set surfel_spacing to %g m or more",
+			est, area, spacing, KP_MAX_SURFELS, fit);
+	}
 	threads = threads ? threads : 1;
 	sz_ctx c = { .scene = scene, .lo = { .keep = scene->region, .region = scene->region,
-		.far_ratio = far_ratio, .spacing = spacing }, .top = far_ratio > 0 ? MAX_LOD : 0 };
+		.far_ratio = far_ratio, .spacing = spacing }, .top = far_ratio > 0 ? MAX_LOD : 0,
+		.cancel = cancel };
 	if (far_extent > 0) {
 		c.lo.keep.lo = kf_v3_sub(c.lo.keep.lo, kf_v3(far_extent, far_extent, far_extent));
 		c.lo.keep.hi = kf_v3_add(c.lo.keep.hi, kf_v3(far_extent, far_extent, far_extent));
@@ -1116,7 +1185,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		kf_nomem(err, "%u surfaces", g.count);
 		goto out;
 	}
-	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel)) {
+	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel) || (cancel && *cancel)) {
 		rc = 1;
 		goto out;
 	}
@@ -1160,7 +1229,7 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	out->count = (uint32_t)total;
 	out->fp_total = (uint32_t)fptotal;
 	c.out = out;
-	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel)) {
+	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel) || (cancel && *cancel)) {
 		kp_surfels_free(out);
 		rc = 1;
 		goto out;

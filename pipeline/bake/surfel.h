@@ -90,6 +90,15 @@ typedef struct kp_surfels {
 	uint8_t *flags;  /* KP_SURFEL_* */
 } kp_surfels;
 
+/* Surfels a bake may cut in its region (2^27, about 12 GB of them): past it, by
+ * kp_surfel_estimate, kp_surfelize(_far) fails up front (KF_ERR_LIMIT) naming the estimate and
+ * the surfel_spacing that fits. */
+#define KP_MAX_SURFELS (1u << 27)
+
+/* Surfels at `spacing` in scene's region, about: the triangles' area inside the region (both
+ * sides of two-sided ones; in *area, may be NULL) over spacing^2. Far surfels not counted. */
+double kp_surfel_estimate(const kp_bake_scene *scene, double spacing, double *area);
+
 /* Cuts every surface of scene into surfels on the grid of `spacing` metres; keeps those whose
  * centroid lies inside scene->region. Output order is by surface (smallest triangle first),
  * then cell level, row and column, so it does not depend on threads. Returns 0 (1 when
