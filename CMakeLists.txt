@@ -89,6 +89,7 @@ set(KILN_VOLUME_SOURCES
   pipeline/volume/blend.c
   pipeline/volume/output.c
   pipeline/volume/volbake.c
+  pipeline/volume/estimate.c
 )
 set(KILN_BUILD_SOURCES
   pipeline/build/plan.c

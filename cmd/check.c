@@ -5,22 +5,39 @@
 #include "cmd/cmd.h"
 
 static const char help[] =
-	"usage: kiln check [--root DIR] [--allow-outside-root] [--max-instances N] WAD...\n"
+	"usage: kiln check [--root DIR] [--allow-outside-root] [--max-instances N]\n"
+	"                  [-v | --verbose] WAD...\n"
 	"\n"
 	"Loads the wad manifests, their layers, refnodes and stacked wads, validates everything and\n"
 	"flattens prefab instancing. Prints a summary to stdout; errors (file:line:col) to stderr.\n"
+	"Estimates every GI volume's bake as the bake will see it (grid, samples, surfels,\n"
+	"indirection cells, memory, debug images) and refuses one over a limit (README, \"Limits\"),\n"
+	"naming it, the estimate, the limit and the setting that would allow it.\n"
 	"Exits 0 only when everything is valid, 3 when the input is invalid.\n"
 	"\n"
 	"  --root DIR             project root (default: nearest ancestor holding kiln.project,\n"
 	"                         else the first manifest's directory)\n"
 	"  --allow-outside-root   let paths leave the project root\n"
 	"  --max-instances N      mesh instances the flattened world may hold (default 10000000,\n"
-	"                         about 1.1 GB); past it the load fails naming the wad\n";
+	"                         about 1.1 GB); past it the load fails naming the wad\n"
+	"  -v, --verbose          also print each volume's estimates: grid dims and the voxel size\n"
+	"                         used, samples, surfels, indirection cells, memory, debug images\n";
+
+static int check_opt(void *user, int argc, char **argv, int i)
+{
+	(void)argc;
+	if (strcmp(argv[i], "--verbose") == 0 || strcmp(argv[i], "-v") == 0) {
+		*(bool *)user = true;
+		return 1;
+	}
+	return 0;
+}
 
 int kc_cmd_check(int argc, char **argv)
 {
 	kc_world_args wa;
-	int rc = kc_parse_world_args(argc, argv, 1, "check", help, &wa, NULL, NULL);
+	bool verbose = false;
+	int rc = kc_parse_world_args(argc, argv, 1, "check", help, &wa, check_opt, &verbose);
 	if (rc) {
 		free(wa.wads);
 		return rc < 0 ? KC_EXIT_OK : rc;
@@ -51,6 +68,9 @@ int kc_cmd_check(int argc, char **argv)
 	printf("lights: %u\n", w.light_count);
 	printf("volumes: %u\n", w.volume_count);
 	printf("warnings: %u\n", w.warning_count);
+	fflush(stdout);
+	/* what each volume's bake will take, refused here rather than minutes into the bake */
+	rc = kc_check_volume_limits(&w, verbose);
 	kp_world_free(&w);
-	return KC_EXIT_OK;
+	return rc;
 }

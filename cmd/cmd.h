@@ -52,9 +52,20 @@ int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const
 	kc_world_args *wa, int (*extra)(void *user, int argc, char **argv, int i), void *user);
 
 /* Loads the world of the wad manifests wa names (kc_parse_world_args has made sure there is
- * at least one; no default wad is assumed) and prints its warnings to stderr. Returns 0, or
- * the exit code of the error it has reported (*w is then freed). */
+ * at least one; no default wad is assumed) and prints its warnings to stderr, and a note for
+ * each top-level wad with no GI volume in itself or its stacked wads ("kiln: note: wad 'x'
+ * has no GI volumes; nothing to bake"; not a failure). Returns 0, or the exit code of the
+ * error it has reported (*w is then freed). */
 int kc_load_world(const kc_world_args *wa, kp_world *w);
+
+/* Estimates every GI volume of w as its bake will see it (pipeline/volume/estimate.h: grid,
+ * samples, surfels, indirection cells, memory, debug images) and checks them against the
+ * limits (README "Limits"), before any bake work. Prints "kiln: error: <file:line:col or
+ * glTF node>: volume 'wad/name': <estimate>, over the <limit> allowed: <setting>" to stderr
+ * for every limit a volume exceeds, and with verbose each volume's estimates to stdout.
+ * Returns 0, KC_EXIT_INVALID (3) when a volume is over a limit or its gather fails on the input
+ * (a singular transform), or KC_EXIT_NOMEM (reported). */
+int kc_check_volume_limits(const kp_world *w, bool verbose);
 
 /* True when s is "-h" or "--help". */
 bool kc_is_help(const char *s);

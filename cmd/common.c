@@ -4,6 +4,9 @@
 
 #include "cmd/cmd.h"
 #include "formats/alloc.h"
+#include "pipeline/bake/surfel.h"
+#include "pipeline/volume/estimate.h"
+#include "pipeline/volume/varres.h"
 
 int kc_exit_for(kf_error_id id)
 {
@@ -90,7 +93,116 @@ int kc_load_world(const kc_world_args *wa, kp_world *w)
 	}
 	for (uint32_t i = 0; i < w->warning_count; i++)
 		fprintf(stderr, "kiln: warning: %s\n", w->warnings[i]);
+	/* a top-level wad that bakes nothing says so: a stacked wad may hold only geometry for
+	 * the wad it lives in, which then has the volumes */
+	bool *bakes = kf_calloc((size_t)w->wad_count + 1, sizeof *bakes);
+	if (!bakes) {
+		kp_world_free(w);
+		return kc_nomem("the wads' volumes");
+	}
+	for (uint32_t k = 0; k < w->volume_count; k++) {
+		int32_t p = w->volumes[k].wad;
+		for (uint32_t d = 0; w->wads[p].parent >= 0 && d <= KP_MAX_WAD_DEPTH; d++)
+			p = w->wads[p].parent;
+		bakes[p] = true;
+	}
+	for (uint32_t i = 0; i < w->wad_count; i++) {
+		const kf_manifest *m = w->files[w->wads[i].file].manifest;
+		if (w->wads[i].parent < 0 && !bakes[i])
+			fprintf(stderr, "kiln: note: wad '%s' (%s) has no GI volumes%s; nothing to bake\n",
+				w->wads[i].name, w->files[w->wads[i].file].path,
+				m && m->wad_count ? ", nor have its stacked wads" : "");
+	}
+	free(bakes);
 	return 0;
+}
+
+/* One volume's estimates, for kiln check --verbose. */
+static void print_estimate(const kp_world *w, uint32_t vi, const kp_volume_estimate *e)
+{
+	const kp_volume *v = &w->volumes[vi];
+	char id[600];
+	kc_volume_id(w, vi, id, sizeof id);
+	if (v->loc.line > 0)
+		printf("volume %s (%s:%d:%d)\n", id, v->loc.path, v->loc.line, v->loc.col);
+	else
+		printf("volume %s (%s)\n", id, v->loc.path ? v->loc.path : w->files[v->file].path);
+	if (e->variable) {
+		printf("  grid: variable resolution, %ux%ux%u indirection cells of %g x %g x %g m "
+			"(indirection_cell %g m, max_block %u; memory_budget %llu bytes, %u bytes a voxel)\n",
+			e->cells[0], e->cells[1], e->cells[2], e->cell_len[0], e->cell_len[1], e->cell_len[2],
+			e->cell_size, v->def.max_block, (unsigned long long)v->def.memory_budget,
+			e->bytes_per_voxel);
+		printf("  cells: %llu (limit %u)\n", (unsigned long long)e->cell_count, KP_VARRES_MAX_CELLS);
+		printf("  samples: at most %llu (the atlas texels memory_budget holds)\n",
+			(unsigned long long)e->samples);
+	} else {
+		char coarse[200] = "";
+		if (e->spacing > v->def.voxel_size)
+			snprintf(coarse, sizeof coarse, " coarsened to %g m", e->spacing);
+		printf("  grid: %ux%ux%u voxels of %g x %g x %g m (voxel_size %g m%s; memory_budget %llu "
+			"bytes, %u bytes a voxel)\n", e->dims[0], e->dims[1], e->dims[2], e->voxel[0],
+			e->voxel[1], e->voxel[2], v->def.voxel_size, coarse,
+			(unsigned long long)v->def.memory_budget, e->bytes_per_voxel);
+		printf("  samples: %llu\n", (unsigned long long)e->samples);
+	}
+	printf("  surfels: about %.0f (%.6g m^2 of surface in the region at surfel_spacing %g m, %llu "
+		"triangles; limit %u)\n", e->surfels, e->surface, e->surfel_spacing,
+		(unsigned long long)e->tris, KP_MAX_SURFELS);
+	printf("  memory: about %llu bytes (SH textures %llu, samples %llu, surfels %llu, triangles "
+		"%llu, links %llu)\n", (unsigned long long)e->memory, (unsigned long long)e->mem_textures,
+		(unsigned long long)e->mem_samples, (unsigned long long)e->mem_surfels,
+		(unsigned long long)e->mem_tris, (unsigned long long)e->mem_links);
+	printf("  res.png: %s%llux%llu pixels, %llu bytes (limit %llu bytes, %u pixels a side)\n",
+		e->variable ? "at most " : "", (unsigned long long)e->png_w, (unsigned long long)e->png_h,
+		(unsigned long long)e->png_bytes, (unsigned long long)KP_MAX_DEBUG_IMAGE_BYTES,
+		KP_MAX_PNG_SIDE);
+	if (e->variable)
+		printf("  band0.exr, skyvis.exr: at most %llu bytes each (the atlas; limit %llu bytes)\n",
+			(unsigned long long)e->exr_bytes, (unsigned long long)KP_MAX_DEBUG_IMAGE_BYTES);
+	else
+		printf("  band0.exr, skyvis.exr: %llux%llu pixels, %llu bytes each (limit %llu bytes)\n",
+			(unsigned long long)e->exr_w, (unsigned long long)e->exr_h,
+			(unsigned long long)e->exr_bytes, (unsigned long long)KP_MAX_DEBUG_IMAGE_BYTES);
+}
+
+int kc_check_volume_limits(const kp_world *w, bool verbose)
+{
+	if (w->volume_count == 0)
+		return KC_EXIT_OK;
+	kf_error err = {0};
+	kp_index ix;
+	if (kp_index_build(w, &ix, &err) != 0) {
+		kp_index_free(&ix);
+		return kc_report(&err);
+	}
+	int rc = KC_EXIT_OK;
+	for (uint32_t vi = 0; vi < w->volume_count; vi++) {
+		kp_volume_estimate e;
+		memset(&err, 0, sizeof err);
+		if (kp_volume_estimate_of(w, &ix, vi, &e, &err) != 0) {
+			int r = kc_report(&err);
+			if (r == KC_EXIT_NOMEM) {
+				rc = r;
+				break;
+			}
+			if (rc == KC_EXIT_OK)
+				rc = r;
+			continue;
+		}
+		if (verbose)
+			print_estimate(w, vi, &e);
+		for (int l = 0; l < KP_LIMIT_COUNT; l++)
+			if (kp_volume_check_limit(w, vi, &e, (kp_volume_limit)l, &err) != 0) {
+				kc_report(&err);
+				if (rc == KC_EXIT_OK)
+					rc = KC_EXIT_INVALID;
+			}
+	}
+	if (verbose)
+		fflush(stdout);
+	kp_index_free(&ix);
+	return rc;
 }
 
 void kc_volume_id(const kp_world *w, uint32_t vi, char *out, size_t n)

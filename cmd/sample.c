@@ -2,6 +2,7 @@
 #define _XOPEN_SOURCE 700
 #include <errno.h>
 #include <ftw.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -112,6 +113,24 @@ int kc_cmd_sample(int argc, char **argv)
 	}
 	if (!dir || np != 3) {
 		fputs(help, stderr);
+		return KC_EXIT_USAGE;
+	}
+	/* strtod reads "nan" and "inf", and a zero normal has no direction: the sampler would
+	 * silently take +Y for it */
+	for (int k = 0; k < 3; k++)
+		if (!isfinite(p[k])) {
+			fprintf(stderr, "kiln sample: the position must be finite, got %g %g %g\n", p[0], p[1],
+				p[2]);
+			return KC_EXIT_USAGE;
+		}
+	double nlen = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]); /* what the sampler divides by */
+	if (!isfinite(nlen) || !(nlen > 0)) {
+		fprintf(stderr, "kiln sample: --normal %g %g %g is not a direction (zero or not finite): "
+			"give a finite, non-zero vector (it is normalised; the default is 0 1 0)\n", n[0], n[1], n[2]);
+		return KC_EXIT_USAGE;
+	}
+	if (!isfinite(offset)) {
+		fprintf(stderr, "kiln sample: --offset must be finite, got %g\n", offset);
 		return KC_EXIT_USAGE;
 	}
 	g_count = 0;

@@ -24,7 +24,9 @@
  * Draco attribute's stride although it writes them tightly in the accessor's type, so
  * check_draco verifies and repairs what it produced before anything reads it. */
 
+#include <algorithm>
 #include <cerrno>
+#include <cfloat>
 #include <climits>
 #include <cmath>
 #include <cstdarg>
@@ -859,9 +861,9 @@ void load_instances(Ctx &c, const Value &ext, const std::string &node, kf_node *
 			s[k] = data[2][i * 3 + size_t(k)];
 		o->instances[i] = kf_mat4_trs(t, q, s);
 		for (int k = 0; k < 16; k++)
-			if (!std::isfinite(o->instances[i].m[k]))
-				fail(c, KF_ERR_TRANSFORM, "node '%s': instance %zu transform is not finite",
-					node.c_str(), i);
+			if (!(std::fabs(o->instances[i].m[k]) <= FLT_MAX))
+				fail(c, KF_ERR_TRANSFORM, "node '%s': instance %zu transform is not finite as a "
+					"32-bit float", node.c_str(), i);
 	}
 }
 
@@ -960,6 +962,19 @@ void load_nodes(Ctx &c)
 		o->light = -1;
 		if (g.mesh >= 0 && size_t(g.mesh) >= m.meshes.size())
 			fail(c, KF_ERR_MISSING, "node '%s': mesh %d does not exist", it.path.c_str(), g.mesh);
+		/* kiln's geometry is single precision (the bake's triangles, the runtime's boxes): a
+		 * value no float holds would become infinite there, silently */
+		auto in_float = [&](const std::vector<double> &vals, const char *what) {
+			for (size_t k = 0; k < vals.size(); k++)
+				if (!(std::fabs(vals[k]) <= FLT_MAX))
+					fail(c, KF_ERR_TRANSFORM, "node '%s': %s[%zu] is %g, beyond a 32-bit float's "
+						"range (%g): kiln's geometry is single precision", it.path.c_str(), what, k,
+						vals[k], double(FLT_MAX));
+		};
+		in_float(g.matrix, "matrix");
+		in_float(g.translation, "translation");
+		in_float(g.rotation, "rotation");
+		in_float(g.scale, "scale");
 		if (g.matrix.size() == 16) {
 			for (int k = 0; k < 16; k++)
 				o->local.m[k] = g.matrix[size_t(k)];
@@ -976,6 +991,10 @@ void load_nodes(Ctx &c)
 		for (int k = 0; k < 16; k++)
 			if (!std::isfinite(o->local.m[k]))
 				fail(c, KF_ERR_TRANSFORM, "node '%s': transform is not finite", it.path.c_str());
+			else if (!(std::fabs(o->local.m[k]) <= FLT_MAX))
+				fail(c, KF_ERR_TRANSFORM, "node '%s': transform element %d (column-major) is %g, "
+					"beyond a 32-bit float's range (%g)", it.path.c_str(), k, o->local.m[k],
+					double(FLT_MAX));
 		auto lp = g.extensions.find("KHR_lights_punctual");
 		if (lp != g.extensions.end()) {
 			const Value &l = lp->second.Get("light");

@@ -6,6 +6,7 @@
 #include "formats/manifest.h"
 
 #include <errno.h>
+#include <float.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -268,6 +269,20 @@ static int read_numbers(ctx *c, const kf_json *v, const char *name, uint32_t n, 
 
 /* ---- transforms ---- */
 
+/* kiln's geometry is single precision (the bake's triangles, the runtime's boxes): a transform
+ * value no float holds (1e39) would become infinite there, silently. v: a transform array that
+ * read_numbers accepted. */
+static int float_range(ctx *c, const kf_json *v, const char *name)
+{
+	for (uint32_t i = 0; v && i < v->item_count; i++) {
+		const kf_json *e = v->items[i];
+		if (!(fabs(e->number) <= FLT_MAX))
+			return FAIL_AT(c, e, KF_ERR_TRANSFORM, "'%s[%u]' is %g, beyond a 32-bit float's range "
+				"(%g): kiln's geometry is single precision", name, i, e->number, (double)FLT_MAX);
+	}
+	return 0;
+}
+
 typedef struct xform_keys {
 	const kf_json *t, *r, *s, *m;
 } xform_keys;
@@ -342,6 +357,13 @@ static int build_xform(ctx *c, const xform_keys *x, const kf_json *at, kf_mat4 *
 	if (!kf_mat4_valid(&m))
 		return FAIL_AT(c, where, KF_ERR_TRANSFORM,
 			"transform is singular (determinant %g): it must be invertible", det);
+	if (float_range(c, x->m, "matrix") || float_range(c, x->t, "translation") ||
+		float_range(c, x->r, "rotation") || float_range(c, x->s, "scale"))
+		return -1;
+	for (int i = 0; i < 16; i++) /* a product of float-range parts past it (scale x rotation) */
+		if (!(fabs(m.m[i]) <= FLT_MAX))
+			return FAIL_AT(c, where, KF_ERR_TRANSFORM, "transform element %d (column-major) is "
+				"%g, beyond a 32-bit float's range (%g)", i, m.m[i], (double)FLT_MAX);
 	*out = m;
 	return 0;
 }
@@ -356,6 +378,7 @@ void kf_bake_settings_defaults(kf_bake_settings *s)
 	s->margin = 2.0;
 	s->bounces = 8;
 	s->seed = 1;
+	s->light_cutoff_lux = KF_LIGHT_CUTOFF_LUX;
 }
 
 void kf_bake_settings_free(kf_bake_settings *s)
@@ -402,6 +425,10 @@ int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over,
 	if (over->has_margin) { base->margin = over->margin; base->has_margin = true; }
 	if (over->has_bounces) { base->bounces = over->bounces; base->has_bounces = true; }
 	if (over->has_seed) { base->seed = over->seed; base->has_seed = true; }
+	if (over->has_light_cutoff_lux) {
+		base->light_cutoff_lux = over->light_cutoff_lux;
+		base->has_light_cutoff_lux = true;
+	}
 	if (over->has_sky) {
 		char *sky = over->sky ? kf_strdup(over->sky) : NULL;
 		if (!sky && over->sky)
@@ -427,9 +454,10 @@ int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over,
 
 static const char *const bake_keys[] = {
 	"rays", "final_gather_rays", "surfel_spacing", "margin", "bounces", "seed", "sky",
-	"exclude_categories",
+	"exclude_categories", "light_cutoff_lux",
 };
-enum { BK_RAYS, BK_FINAL_GATHER_RAYS, BK_SPACING, BK_MARGIN, BK_BOUNCES, BK_SEED, BK_SKY, BK_EXCLUDE, BK_COUNT };
+enum { BK_RAYS, BK_FINAL_GATHER_RAYS, BK_SPACING, BK_MARGIN, BK_BOUNCES, BK_SEED, BK_SKY, BK_EXCLUDE,
+	BK_LIGHT_CUTOFF, BK_COUNT };
 
 /* Reads a "bake" object into b (already defaulted), setting has_ for each key present. */
 static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
@@ -505,6 +533,16 @@ static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
 			b->has_exclude_categories = true;
 			break;
 		}
+		case BK_LIGHT_CUTOFF:
+			if (read_num(c, v, "light_cutoff_lux", 0, true, &b->light_cutoff_lux))
+				goto out;
+			if (!isfinite(b->light_cutoff_lux)) { /* jansson refuses overflow; kept explicit */
+				FAIL_AT(c, v, KF_ERR_SCHEMA, "'light_cutoff_lux' must be finite, got %g",
+					b->light_cutoff_lux);
+				goto out;
+			}
+			b->has_light_cutoff_lux = true;
+			break;
 		default:
 			goto out;
 		}

@@ -44,9 +44,16 @@ typedef struct kf_bake_settings {
 	char *sky;                /* sky EXR path, relative to the manifest; NULL = none */
 	kf_loc sky_loc;
 	char **exclude_categories; uint32_t exclude_category_count; /* light categories left out */
+	double light_cutoff_lux;  /* illuminance (lux) below which a point or spot light without a
+	                             range is taken to end: its reach is sqrt(I x max colour / this)
+	                             (pipeline/world/world.h kp_light_range), default 0.1 */
 	bool has_rays, has_final_gather_rays, has_surfel_spacing, has_margin, has_bounces, has_seed, has_sky,
-		has_exclude_categories;
+		has_exclude_categories, has_light_cutoff_lux;
 } kf_bake_settings;
+
+/* The default light_cutoff_lux: 0.1 lux, about a full moon's illuminance (manifests/README.md
+ * says why). */
+#define KF_LIGHT_CUTOFF_LUX 0.1
 
 /* Fills *s with kiln's defaults and every has_ flag false. */
 void kf_bake_settings_defaults(kf_bake_settings *s);

@@ -9,6 +9,10 @@
 #include "pipeline/world/deps.h"
 #include "pipeline/world/index.h"
 #include "pipeline/world/world.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/bake/surfel.h"
+#include "pipeline/volume/estimate.h"
+#include "pipeline/volume/volbake.h"
 #include "test.h"
 #include "world_fixture.h"
 
@@ -430,6 +434,151 @@ static void test_instance_limit(void)
 	kp_world_free(&w);
 }
 
+/* ---- transforms beyond a float, and the volume estimate (kiln check) ---- */
+
+/* 1e39 is a finite double but no float: every transform value (manifest TRS and matrix, glTF
+ * node TRS), and every composed world transform, must stay within FLT_MAX, since the bake's
+ * geometry is single precision (before: all accepted, infinite in the bake). */
+static void test_float_range(void)
+{
+	const char *d = fx_tmpdir();
+	fx_write(d, "kiln.project", "");
+	fx_gltf(d, "tri.gltf", "[{\"name\": \"t\", \"mesh\": 0}]", "[0]");
+	fx_write(d, "ref_t.wad.json", "{\"name\": \"a\", \"layers\": [],\n \"refnodes\": [{\"name\": \"r\", \"ref\": \"tri.gltf\",\n"
+		"   \"translation\": [0, 1e39, 0]}]}\n");
+	expect_fail(d, "ref_t.wad.json", KF_ERR_TRANSFORM, "ref_t.wad.json:3:23: 'translation[1]' is 1e+39",
+		"beyond a 32-bit float's range");
+	fx_write(d, "vol_s.wad.json", "{\"name\": \"a\", \"layers\": [],\n \"gi_volumes\": [{\"name\": \"v\", \"scale\": [1, 1, -1e39]}]}\n");
+	expect_fail(d, "vol_s.wad.json", KF_ERR_TRANSFORM, "vol_s.wad.json:2:47: 'scale[2]' is -1e+39", NULL);
+	fx_write(d, "ref_m.wad.json", "{\"name\": \"a\", \"layers\": [], \"refnodes\": [{\"name\": \"r\", \"ref\": \"tri.gltf\",\n"
+		" \"matrix\": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 5e38, 0, 0, 1]}]}\n");
+	expect_fail(d, "ref_m.wad.json", KF_ERR_TRANSFORM, "ref_m.wad.json:2:49: 'matrix[12]' is 5e+38", NULL);
+	/* a glTF node: named by file and node */
+	fx_gltf(d, "far.gltf", "[{\"name\": \"far\", \"mesh\": 0, \"translation\": [1e39, 0, 0]}]", "[0]");
+	fx_write(d, "far.wad.json", "{\"name\": \"a\", \"layers\": [\"far.gltf\"]}\n");
+	expect_fail(d, "far.wad.json", KF_ERR_TRANSFORM, "far.gltf: node 'far': translation[0] is 1e+39",
+		"beyond a 32-bit float's range");
+	/* each within range, their product not: 3e38 + 3e38 (a finite double) */
+	fx_write(d, "inner.wad.json", "{\"name\": \"inner\", \"layers\": [],\n \"refnodes\": [{\"name\": \"t\", \"ref\": \"tri.gltf\", "
+		"\"translation\": [3e38, 0, 0]}]}\n");
+	fx_write(d, "outer.wad.json", "{\"name\": \"outer\", \"layers\": [],\n \"refnodes\": [{\"name\": \"in\", \"ref\": \"inner.wad.json\", "
+		"\"translation\": [3e38, 0, 0]}]}\n");
+	expect_fail(d, "outer.wad.json", KF_ERR_TRANSFORM, "inner.wad.json:2:36: refnode 't' (placed as 'in'): "
+		"element 12 of its world matrix (column-major) is 6e+38", "beyond a 32-bit float's range");
+	/* a mesh whose vertices, not its transform, pass it: a 3e38 scale of a unit triangle at 2e38 */
+	fx_gltf(d, "big.gltf", "[{\"name\": \"big\", \"mesh\": 0, \"translation\": [2e38, 0, 0], "
+		"\"scale\": [3e38, 1, 1]}]", "[0]");
+	fx_write(d, "big.wad.json", "{\"name\": \"a\", \"layers\": [\"big.gltf\"]}\n");
+	expect_fail(d, "big.wad.json", KF_ERR_TRANSFORM, "big.gltf: mesh 'tri': its world coordinates reach 5e+38",
+		NULL);
+	/* a volume from glTF extras keeps its node as its place (kiln check names it) */
+	fx_gltf(d, "gv.gltf", "[{\"name\": \"hall\", \"scale\": [2, 2, 2], \"extras\": {\"kiln\": "
+		"{\"gi_volume\": {\"voxel_size\": 1}}}}]", "[0]");
+	fx_write(d, "gv.wad.json", "{\"name\": \"a\", \"layers\": [\"gv.gltf\"]}\n");
+	kp_world w;
+	kf_error err = {0};
+	CHECKF(load(d, "gv.wad.json", &w, &err) == 0, "%s", err.msg);
+	CHECK(w.volume_count == 1 && w.volumes[0].loc.line == 0);
+	CHECK(w.volume_count == 1 && w.volumes[0].loc.path && strcmp(w.volumes[0].loc.path, "gv.gltf: node 'hall'") == 0);
+	kp_world_free(&w);
+}
+
+/* The estimate kiln check prints and refuses by (pipeline/volume/estimate.h) against what the
+ * bake does on the same world: its grid, samples and surfels, and a variable-resolution
+ * volume's cells. The room is the inside of [-1, 1]^3: 24 m^2, one-sided. */
+static void test_volume_estimate(void)
+{
+	const char *d = fx_tmpdir();
+	fx_write(d, "kiln.project", "");
+	fx_room_gltf(d, "room.gltf", 1.0f);
+	fx_write(d, "e.wad.json", "{\"name\": \"e\", \"layers\": [\"room.gltf\"],\n"
+		" \"bake\": {\"rays\": 16, \"surfel_spacing\": 0.25, \"bounces\": 1, \"margin\": 0.5},\n"
+		" \"gi_volumes\": [\n"
+		"  {\"name\": \"u\", \"scale\": [2, 2, 2], \"voxel_size\": 1},\n"
+		"  {\"name\": \"c\", \"scale\": [2, 2, 2], \"voxel_size\": 0.05, \"memory_budget\": 1048576},\n"
+		"  {\"name\": \"vr\", \"scale\": [3, 1.5, 3], \"variable_resolution\": true, \"indirection_cell\": 2,\n"
+		"   \"memory_budget\": 65536},\n"
+		"  {\"name\": \"dense\", \"scale\": [2, 2, 2], \"bake\": {\"surfel_spacing\": 0.0001}},\n"
+		"  {\"name\": \"cells\", \"scale\": [600, 600, 600], \"variable_resolution\": true, \"indirection_cell\": 4}]}\n");
+	kp_world w;
+	kp_index ix;
+	kf_error err = {0};
+	REQUIRE(load(d, "e.wad.json", &w, &err) == 0);
+	REQUIRE(w.volume_count == 5);
+	REQUIRE(kp_index_build(&w, &ix, &err) == 0);
+	kp_volume_estimate e[5];
+	for (uint32_t i = 0; i < 5; i++)
+		CHECKF(kp_volume_estimate_of(&w, &ix, i, &e[i], &err) == 0, "%s", err.msg);
+	/* u: 4 m at 1 m voxels, 24 m^2 at 0.25 m spacing = 384 surfels */
+	CHECK(e[0].dims[0] == 4 && e[0].dims[1] == 4 && e[0].dims[2] == 4 && e[0].samples == 64);
+	CHECK_NEAR(e[0].spacing, 1.0, 0);
+	CHECK_NEAR(e[0].surface, 24.0, 1e-9);
+	CHECK_NEAR(e[0].surfels, 384.0, 1e-6);
+	CHECK(e[0].tris == 12 && e[0].mem_textures == 64 * 20 && e[0].exr_w == 16 && e[0].exr_h == 4);
+	/* res.png of a uniform 4 m box: one 4 m cell, 8 x 8 pixels */
+	CHECK(e[0].png_w == 8 && e[0].png_h == 8 && e[0].png_bytes == 192);
+	/* c: 80^3 voxels at 20 bytes overshoot 1 MiB: the grid rule coarsens to 37^3 */
+	CHECK(e[1].dims[0] == 37 && e[1].dims[1] == 37 && e[1].dims[2] == 37);
+	CHECK(e[1].spacing >= 4.0 / 37 && e[1].spacing < 4.0 / 36); /* the target; voxels 4 / 37 m */
+	CHECK_NEAR(e[1].voxel[0], 4.0 / 37, 1e-12);
+	/* the bake's own grid and surfel estimate, on the scene it gathers */
+	for (uint32_t i = 0; i < 2; i++) {
+		uint32_t dims[3];
+		kp_volume_grid(&w.volumes[i], dims);
+		CHECK(memcmp(dims, e[i].dims, sizeof dims) == 0);
+		kp_bake_scene sc;
+		REQUIRE(kp_gather_scene(&w, &ix, i, &sc, &err) == 0);
+		double area;
+		CHECK_NEAR(kp_surfel_estimate(&sc, 0.25, &area), e[i].surfels, 1e-9 * e[i].surfels);
+		CHECK(sc.tri_count == e[i].tris);
+		kp_bake_scene_free(&sc);
+	}
+	/* and the bake itself: its grid, its points and the surfels it cut (the room lies inside
+	 * the region: no far surfels; 8 x 8 cells a face) */
+	kp_bake_options bo = kp_volume_bake_options(&w.volumes[0]);
+	bo.threads = 2;
+	kp_hash key = {{0}};
+	kp_volume_bake vb;
+	REQUIRE(kp_volume_bake_run(&w, &ix, 0, kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err) == 0);
+	CHECK(memcmp(vb.vol.dims, e[0].dims, sizeof e[0].dims) == 0 && vb.points == e[0].samples);
+	CHECKF(vb.stats.surfels == 384, "%llu surfels", (unsigned long long)vb.stats.surfels);
+	kp_volume_bake_free(&vb);
+	/* vr: a 6 x 3 x 6 m box at 2 m cells, the cells its plan lays out (the budget holds them) */
+	CHECK(e[2].variable && e[2].cells[0] == 3 && e[2].cells[1] == 2 && e[2].cells[2] == 3);
+	CHECK(e[2].cell_count == 18 && e[2].samples == (65536 - 4 * 18) / 20);
+	bo = kp_volume_bake_options(&w.volumes[2]);
+	bo.threads = 2;
+	REQUIRE(kp_volume_bake_run(&w, &ix, 2, kp_bake_cpu, &bo, NULL, 0, &key, &vb, &err) == 0);
+	CHECK(vb.variable && memcmp(vb.cells, e[2].cells, sizeof vb.cells) == 0);
+	CHECKF(vb.points <= e[2].samples, "%llu points, at most %llu", (unsigned long long)vb.points,
+		(unsigned long long)e[2].samples);
+	kp_volume_bake_free(&vb);
+	/* within every limit */
+	for (uint32_t i = 0; i < 3; i++)
+		for (int l = 0; l < KP_LIMIT_COUNT; l++)
+			CHECKF(kp_volume_check_limit(&w, i, &e[i], (kp_volume_limit)l, &err) == 0, "%s", err.msg);
+	/* dense: 24 m^2 at 0.1 mm = 2.4e9 surfels; the spacing that fits, by hand:
+	 * 1e-4 x sqrt(2.4e9 / 2^27) x 1.001 = 0.00042329, up to three digits 0.000424 */
+	CHECK_NEAR(e[3].surfels, 2.4e9, 1);
+	CHECK(kp_volume_check_limit(&w, 3, &e[3], KP_LIMIT_SURFELS, &err) == -1 && err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "e.wad.json:8:3: volume 'e/dense': about 2.4e+09 surfels (24 m^2 of surface");
+	CHECK_CONTAINS(err.msg, "over the 134217728 allowed: set surfel_spacing to 0.000424 m or more");
+	/* cells: 1200 m at 4 m = 300^3 = 2.7e7 cells over 2^24; the edge that fits, as
+	 * kp_varres_plan: cbrt(1200^3 / 2^24) x 1.01 = 4.7343, up to centimetres 4.74 */
+	CHECK(e[4].cell_count == 27000000);
+	CHECK(kp_volume_check_limit(&w, 4, &e[4], KP_LIMIT_CELLS, &err) == -1 && err.id == KF_ERR_LIMIT);
+	CHECK_CONTAINS(err.msg, "e.wad.json:9:3: volume 'e/cells': variable resolution: a 1200 x 1200 x 1200 m box "
+		"needs 300 x 300 x 300 indirection cells (27000000) at indirection_cell 4 m, over the 16777216 "
+		"allowed: set indirection_cell to 4.74 m or more");
+	/* and its res.png: 300 slices of 300 x 300 cells at 8 pixels, side by side */
+	CHECK(e[4].png_w == 300ull * (300 * 8 + 1) - 1 && e[4].png_h == 2400);
+	CHECK(kp_volume_check_limit(&w, 4, &e[4], KP_LIMIT_RES_PNG, &err) == -1);
+	CHECK_CONTAINS(err.msg, "its debug image cells.res.png would be 720299 x 2400 pixels (5186152800 bytes), "
+		"over the 1073741824 bytes allowed: set indirection_cell to ");
+	kp_index_free(&ix);
+	kp_world_free(&w);
+}
+
 int main(void)
 {
 	test_nesting();
@@ -438,5 +587,7 @@ int main(void)
 	test_rejects();
 	test_explosion();
 	test_instance_limit();
+	test_float_range();
+	test_volume_estimate();
 	return test_finish();
 }

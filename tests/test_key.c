@@ -93,6 +93,8 @@ static bool poke(kp_world *w, uint32_t v, const char *name, int dir, const char 
 		vol->bake.bounces += (uint32_t)dir;
 	} else if (strcmp(name, "seed") == 0) {
 		vol->bake.seed += (uint64_t)(int64_t)dir;
+	} else if (strcmp(name, "light_cutoff_lux") == 0) {
+		vol->bake.light_cutoff_lux *= dir > 0 ? 2.0 : 0.5;
 	} else {
 		return false;
 	}
@@ -114,7 +116,7 @@ static bool constant_field(const kp_key_field *f)
 static const char *const known[] = {"backend", "wad", "name", "transform", "priority", "voxel_size",
 	"memory_budget", "variable_resolution", "indirection_cell", "max_block", "compression",
 	"band0_full_float", "rays", "final_gather_rays", "surfel_spacing", "margin", "bounces", "seed",
-	"baker", "varres_layout"};
+	"light_cutoff_lux", "baker", "varres_layout"};
 
 static bool has_field(const kp_key_field *f, uint32_t n, const char *name)
 {

@@ -685,6 +685,28 @@ static void test_read_file(void)
 	rmdir(dir);
 }
 
+/* Transform values a double holds but a float does not (1e39; before: accepted, infinite in
+ * the bake's single-precision geometry), at the value's file:line:col; FLT_MAX itself passes,
+ * and a value that overflows the determinant keeps its own message. */
+static void test_float_range(void)
+{
+	reject(HEAD "  \"refnodes\": [{\"name\": \"a\", \"ref\": \"a.glb\",\n    \"translation\": [1e39, 0, 0]}]\n}",
+		KF_ERR_TRANSFORM, "w.wad.json:5:21: 'translation[0]' is 1e+39, beyond a 32-bit float's range",
+		"single precision");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"scale\": [1, 1, -2e39]}]\n}", KF_ERR_TRANSFORM,
+		"w.wad.json:4:48: 'scale[2]' is -2e+39", "");
+	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\",\n    \"matrix\": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 4e38, 1]}]\n}",
+		KF_ERR_TRANSFORM, "w.wad.json:5:58: 'matrix[14]' is 4e+38", "");
+	reject(HEAD "  \"refnodes\": [{\"name\": \"a\", \"ref\": \"a.glb\", \"rotation\": [0, 0, 0, 1e39]}]\n}",
+		KF_ERR_TRANSFORM, "'rotation' must be a unit quaternion", "");
+	const char *ok = HEAD "  \"refnodes\": [{\"name\": \"a\", \"ref\": \"a.glb\", \"translation\": [3.4e38, -3.4e38, 0]}]\n}";
+	kf_manifest m;
+	kf_error err = {0};
+	CHECKF(kf_manifest_parse("w.wad.json", ok, strlen(ok), &m, &err) == 0, "%s", err.msg);
+	CHECK(m.refnode_count == 1 && m.refnodes[0].transform.m[12] == 3.4e38);
+	kf_manifest_free(&m);
+}
+
 int main(void)
 {
 	test_read_file();
@@ -697,5 +719,6 @@ int main(void)
 	test_sample_world();
 	test_extras();
 	test_truncation();
+	test_float_range();
 	return test_finish();
 }

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "pipeline/bake/settings.h"
+#include "pipeline/bake/surfel.h"
 #include "pipeline/world/inputs.h"
 #include "pipeline/common/map.h"
 
@@ -19,6 +20,11 @@ uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def)
 }
 
 void kp_volume_grid(const kp_volume *v, uint32_t dims[3])
+{
+	kp_volume_grid_spacing(v, dims, NULL);
+}
+
+void kp_volume_grid_spacing(const kp_volume *v, uint32_t dims[3], double *spacing)
 {
 	double len[3];
 	for (int a = 0; a < 3; a++) {
@@ -34,8 +40,11 @@ void kp_volume_grid(const kp_volume *v, uint32_t dims[3])
 			dims[a] = d < 1 ? 1 : d > 4096 ? 4096 : (uint32_t)d;
 			n *= dims[a];
 		}
-		if (n * bpv <= v->def.memory_budget || n == 1)
+		if (n * bpv <= v->def.memory_budget || n == 1) {
+			if (spacing)
+				*spacing = vs;
 			return;
+		}
 		/* coarsen: the cube root of the overshoot, then keep going in 1% steps */
 		double s = cbrt((double)(n * bpv) / (double)v->def.memory_budget);
 		vs *= s > 1.01 ? s : 1.01;
@@ -70,8 +79,27 @@ static bool tri_overlaps(const kf_aabb *r, const float p[3][3])
 	return kf_aabb_overlap(&b, r);
 }
 
-int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
-	kf_error *err)
+/* kp_gather_estimate's tally: the triangles are kept EST_CHUNK at a time and summed by
+ * kp_surfel_estimate, so the estimate sees exactly the gather's triangles without holding them */
+enum { EST_CHUNK = 4096 };
+typedef struct gather_est {
+	double spacing, area, surfels;
+	uint64_t tris;
+} gather_est;
+
+static void est_flush(kp_bake_scene *s, gather_est *e)
+{
+	double a = 0;
+	e->surfels += kp_surfel_estimate(s, e->spacing, &a);
+	e->area += a;
+	e->tris += s->tri_count;
+	s->tri_count = 0;
+}
+
+/* kp_gather_scene; with est, only the triangles' tally (out holds one chunk at a time, no
+ * lights) */
+static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
+	gather_est *est, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	const kp_volume *v = &w->volumes[vi];
@@ -169,6 +197,8 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 					continue;
 				tri.material = mi;
 				tri.flags = two ? KP_TRI_TWO_SIDED : 0;
+				if (est && out->tri_count == EST_CHUNK)
+					est_flush(out, est);
 				if (out->tri_count == tri_cap) {
 					uint64_t cap = tri_cap ? tri_cap * 2 : 1024;
 					kp_bake_tri *nt = kf_reallocarray(out->tris, (size_t)cap, sizeof *nt);
@@ -187,6 +217,10 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 	}
 	free(hits);
 	kp_u64map_free(&mat_by_key);
+	if (est) {
+		est_flush(out, est);
+		return 0;
+	}
 	uint32_t *order;
 	uint32_t ln = kp_volume_lights(w, vi, &order);
 	if (ln == UINT32_MAX) {
@@ -215,10 +249,36 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 		bl->direction[2] = d.z;
 		memcpy(bl->color, sl->color, sizeof bl->color);
 		bl->intensity = sl->intensity;
-		bl->range = sl->range;
+		/* the reach the dependencies used (kp_light_range: the authored range, or where a
+		 * light without one falls below the volume's light_cutoff_lux), as the bakers' range:
+		 * a volume is lit by a light exactly where that light is one of its inputs */
+		double lr = kp_light_range(w, l, v);
+		bl->range = isfinite(lr) ? (float)lr : sl->range;
 		bl->cos_inner = cosf(sl->inner_cone);
 		bl->cos_outer = cosf(sl->outer_cone);
 	}
 	free(order);
 	return 0;
+}
+
+int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
+	kf_error *err)
+{
+	return gather(w, ix, vi, out, NULL, err);
+}
+
+int kp_gather_estimate(const kp_world *w, const kp_index *ix, uint32_t vi, double spacing,
+	double *surfels, double *area, uint64_t *tris, kf_error *err)
+{
+	gather_est e = {.spacing = spacing};
+	kp_bake_scene s;
+	int rc = gather(w, ix, vi, &s, &e, err);
+	kp_bake_scene_free(&s);
+	if (surfels)
+		*surfels = rc == 0 ? e.surfels : 0;
+	if (area)
+		*area = rc == 0 ? e.area : 0;
+	if (tris)
+		*tris = rc == 0 ? e.tris : 0;
+	return rc;
 }

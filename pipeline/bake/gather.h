@@ -17,6 +17,11 @@ uint32_t kp_volume_bytes_per_voxel(const kf_gi_volume *def);
  * (keeping the aspect) until the SH textures fit the memory budget. */
 void kp_volume_grid(const kp_volume *v, uint32_t dims[3]);
 
+/* The same grid, and in *spacing (may be NULL) the voxel edge it settled on: voxel_size, or
+ * larger where the budget coarsened it (each axis's voxels are then its length / dims, at
+ * most that). kp_volume_grid is this; kiln check's estimate (pipeline/volume/estimate.h) too. */
+void kp_volume_grid_spacing(const kp_volume *v, uint32_t dims[3], double *spacing);
+
 /* World positions of the voxel centres, cell-centred: voxel (i,j,k) sits at box-local
  * -1 + (2i+1)/nx (etc.), x fastest. Returns a malloc'd array of 3*nx*ny*nz doubles, NULL when
  * out of memory (the caller reports it with kf_nomem). */
@@ -29,5 +34,12 @@ double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
  * err (KF_ERR_NOMEM when out of memory; *out is then empty). */
 int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
 	kf_error *err);
+
+/* What kp_surfel_estimate would say of kp_gather_scene's scene at `spacing`, without holding
+ * the scene (its triangles are taken a few thousand at a time): *surfels, *area (m^2 in the
+ * region, two-sided ones twice) and *tris (the triangles gathered), each may be NULL. Returns 0,
+ * or -1 with err as kp_gather_scene (a singular instance transform, KF_ERR_NOMEM). */
+int kp_gather_estimate(const kp_world *w, const kp_index *ix, uint32_t vi, double spacing,
+	double *surfels, double *area, uint64_t *tris, kf_error *err);
 
 #endif

@@ -29,6 +29,7 @@
 #include "pipeline/bake/gather.h"
 #include "pipeline/world/index.h"
 #include "pipeline/build/key.h"
+#include "pipeline/volume/estimate.h"
 #include "pipeline/volume/output.h"
 #include "pipeline/build/plan.h"
 #include "pipeline/bake/vulkan/bake_vk.h"
@@ -206,6 +207,14 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	const kp_volume *vol = &w->volumes[v];
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->plan->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->plan->id);
+	/* the limits kiln check enforces (pipeline/volume/estimate.h), before any bake work: the
+	 * volume fails with the same message, naming where it was authored */
+	kp_volume_estimate est;
+	if (kp_volume_estimate_of(w, c->ix, v, &est, err) != 0)
+		return -1;
+	for (int l = 0; l < KP_LIMIT_COUNT; l++)
+		if (kp_volume_check_limit(w, v, &est, (kp_volume_limit)l, err) != 0)
+			return -1;
 	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
 	kp_bake_options bo = t->plan->bake;
 	bo.threads = c->threads_per_bake;

@@ -67,6 +67,9 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	put(&o, "margin", "%.17g", unsigned_zero(v->bake.margin)); /* gather's, not the baker's */
 	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
 	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
+	/* the gather's and the dependencies' (kp_light_range): how far a light without a range
+	 * reaches, so which lights are inputs and the range the bakers window them with */
+	put(&o, "light_cutoff_lux", "%.17g", v->bake.light_cutoff_lux);
 	/* exclude_categories reach the key through the light set; the sky does not at all */
 	return o.n;
 }

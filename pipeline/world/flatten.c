@@ -10,6 +10,7 @@
 #include "pipeline/world/world.h"
 
 #include <errno.h>
+#include <float.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -834,6 +835,53 @@ static int cycle_error(ctx *c, uint32_t target, kf_loc loc, const char *what)
 	return kf_fail(c->err, KF_ERR_CYCLE, "%s: refnode cycle: %s", what ? what : "?", buf);
 }
 
+/* World transforms and what they place must stay within a 32-bit float's range: the bake's
+ * triangles and lights (kp_bake_tri), surfels and the runtime's sampling are single precision,
+ * so a translation of 1e39, or a product of refnodes that overflows, would silently become
+ * infinite there. The index of the first element of m (column-major) beyond it; else 16 when
+ * ext (may be NULL: half extents, local |x|, |y|, |z| at most these) can reach beyond it through
+ * m (bounded by |t| + |M| ext per world axis, *val that bound); else -1. */
+static int float_overflow(const kf_mat4 *m, const double *ext, double *val)
+{
+	for (int i = 0; i < 16; i++)
+		if (!(fabs(m->m[i]) <= FLT_MAX)) {
+			*val = m->m[i];
+			return i;
+		}
+	if (ext)
+		for (int r = 0; r < 3; r++) {
+			double x = fabs(m->m[12 + r]) + fabs(m->m[r]) * ext[0] + fabs(m->m[4 + r]) * ext[1] +
+				fabs(m->m[8 + r]) * ext[2];
+			if (!(x <= FLT_MAX)) {
+				*val = x;
+				return 16;
+			}
+		}
+	return -1;
+}
+
+/* The error for float_overflow's answer el, naming where the item was authored (file:line:col,
+ * or the glTF node, or the file) and the refnode path it was placed through. */
+static int overflow_fail(ctx *c, const item *it, uint32_t fi, const char *kind, const char *name,
+	const char *prefix, int el, double val)
+{
+	char what[160];
+	if (el < 16)
+		snprintf(what, sizeof what, "element %d of its world matrix (column-major) is %g", el, val);
+	else
+		snprintf(what, sizeof what, "its world coordinates reach %g", val);
+	char via[1100] = "";
+	if (prefix[0])
+		snprintf(via, sizeof via, " (placed as '%s')", prefix);
+	if (it->loc.line > 0)
+		return kf_fail_at(c->err, KF_ERR_TRANSFORM, it->loc.path, it->loc.line, it->loc.col,
+			"%s '%s'%s: %s, beyond a 32-bit float's range (%g): kiln's geometry is single precision",
+			kind, name, via, what, (double)FLT_MAX);
+	return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: %s '%s'%s: %s, beyond a 32-bit float's range "
+		"(%g): kiln's geometry is single precision", it->what ? it->what : c->w->files[fi].path,
+		kind, name, via, what, (double)FLT_MAX);
+}
+
 static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad,
 	uint32_t chain)
 {
@@ -867,6 +915,13 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: GI volume '%s' has a degenerate world transform",
 			it->what ? it->what : "?", name);
 	}
+	{
+		const double unit[3] = {1, 1, 1}; /* the box is W applied to [-1,1]^3 */
+		double val;
+		int el = float_overflow(W, unit, &val);
+		if (el >= 0)
+			return overflow_fail(c, it, it->src_file, "GI volume", name, "", el, val);
+	}
 	kp_volume *v = PUSH(c, w->volumes, w->volume_count, c->vol_cap);
 	if (!v)
 		return kf_nomem(c->err, "wad '%s': GI volume '%s'", w->wads[wad].name, name);
@@ -879,6 +934,8 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 	v->chain = chain;
 	v->file = it->src_file;
 	v->loc = it->loc;
+	if (v->loc.line == 0 && it->what)
+		v->loc.path = it->what; /* glTF extras: "scene.gltf: node 'x'" (the template owns it) */
 	v->def = *src;
 	v->def.name = NULL;
 	memset(&v->def.bake, 0, sizeof v->def.bake);
@@ -926,6 +983,18 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 					"instances, the limit (--max-instances raises it), while placing %s%s%s",
 					w->wads[wad].name, (unsigned long long)limit, w->files[fi].path,
 					*prefix ? " at " : "", prefix);
+			{
+				const kf_aabb *mb = &w->meshes[it->a].bounds;
+				const double ext[3] = {fmax(fabs(mb->lo.x), fabs(mb->hi.x)),
+					fmax(fabs(mb->lo.y), fabs(mb->hi.y)), fmax(fabs(mb->lo.z), fabs(mb->hi.z))};
+				double val; /* an empty mesh's bounds are infinite: only its transform counts */
+				int el = float_overflow(&W, mb->lo.x <= mb->hi.x ? ext : NULL, &val);
+				if (el >= 0) {
+					const kp_mesh *km = &w->meshes[it->a];
+					return overflow_fail(c, it, km->file, "mesh",
+						w->files[km->file].scene->meshes[km->mesh].name, prefix, el, val);
+				}
+			}
 			kp_instance *in = PUSH(c, w->instances, w->instance_count, c->inst_cap);
 			if (!in)
 				return kf_nomem(c->err, "wad '%s': %llu instances", w->wads[wad].name,
@@ -950,6 +1019,12 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
 			if (!l)
 				return kf_nomem(c->err, "wad '%s': light '%s'", w->wads[wad].name, name);
+			double lval;
+			int lel = float_overflow(&W, NULL, &lval);
+			if (lel >= 0) {
+				w->light_count--;
+				return overflow_fail(c, it, it->a, "light", it->name, prefix, lel, lval);
+			}
 			memset(l, 0, sizeof *l);
 			if (!(l->name = kf_strdup(name)))
 				return kf_nomem(c->err, "wad '%s': light '%s'", w->wads[wad].name, name);
@@ -1001,6 +1076,10 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 				return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: degenerate world transform",
 					it->what ? it->what : it->name);
 			}
+			double rval;
+			int rel = float_overflow(&W, NULL, &rval);
+			if (rel >= 0)
+				return overflow_fail(c, it, fi, "refnode", it->name, prefix, rel, rval);
 			c->stack[c->depth].file = target;
 			c->stack[c->depth].loc = it->loc;
 			c->stack[c->depth].what = it->what;
@@ -1324,6 +1403,23 @@ kf_aabb kp_volume_region(const kp_volume *v)
 	return b;
 }
 
+double kp_light_range(const kp_world *w, const kp_light *l, const kp_volume *v)
+{
+	const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
+	if (sl->type == KF_LIGHT_DIRECTIONAL)
+		return INFINITY;
+	if (sl->range > 0)
+		return sl->range; /* authored: the runtime's window too, so the bake keeps it */
+	/* where I / d^2 (the brightest channel's candela) falls to the volume's cutoff; rounded to
+	 * float, the bake light's range field, so the bakers' window ends exactly here */
+	double cmax = fmax(fmax(sl->color[0], sl->color[1]), sl->color[2]);
+	double imax = (double)sl->intensity * cmax;
+	double cut = v->bake.light_cutoff_lux;
+	if (!(imax > 0) || !(cut > 0))
+		return 0;
+	return (float)sqrt(imax / cut);
+}
+
 bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v)
 {
 	if (l->flags & KP_INST_DO_NOT_BAKE)
@@ -1332,11 +1428,13 @@ bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v)
 		for (uint32_t i = 0; i < v->bake.exclude_category_count; i++)
 			if (strcmp(v->bake.exclude_categories[i], l->category) == 0)
 				return false;
-	const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
-	if (sl->type == KF_LIGHT_DIRECTIONAL || sl->range <= 0)
+	double range = kp_light_range(w, l, v);
+	if (range == INFINITY)
 		return true;
+	if (!(range > 0)) /* gives no light (a range of 0 would be infinite to the bakers) */
+		return false;
 	kf_aabb r = kp_volume_region(v);
 	kf_vec3 p = kf_v3(l->world.m[12], l->world.m[13], l->world.m[14]);
 	kf_vec3 q = kf_v3_max(r.lo, kf_v3_min(p, r.hi));
-	return kf_v3_len(kf_v3_sub(p, q)) <= sl->range;
+	return kf_v3_len(kf_v3_sub(p, q)) <= range;
 }

@@ -164,9 +164,17 @@ kf_mat4 kp_instance_matrix(const kp_instance *inst);
 /* The volume's influence region: world AABB of its box grown by the margin (metres). */
 kf_aabb kp_volume_region(const kp_volume *v);
 
-/* Whether a light can reach a volume's region: directional always; point and spot by range
- * (range 0 = infinite reaches everything); category exclusions and do-not-bake by the
- * volume's settings. */
+/* How far a light reaches for volume v, in metres: INFINITY for a directional light; a point
+ * or spot light's authored range; without one (range 0), where its brightest channel's
+ * illuminance I x max(colour) / d^2 falls to v's light_cutoff_lux:
+ * sqrt(I x max(colour) / light_cutoff_lux), rounded to float; 0 when it gives no light. Both
+ * kp_light_reaches and the bake (gather.c, the bake light's range) use it, so a light is a
+ * volume's input exactly where it lights the volume. */
+double kp_light_range(const kp_world *w, const kp_light *l, const kp_volume *v);
+
+/* Whether a light can reach a volume's region: directional always; point and spot when the
+ * region is within kp_light_range of the light (a range of 0, no light, reaches nothing);
+ * category exclusions and do-not-bake by the volume's settings. */
 bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v);
 
 #endif
