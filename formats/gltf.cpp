@@ -1,6 +1,6 @@
 /* gltf.cpp - kf_scene_load: glTF 2.0 / GLB into the C structs of scene.h.
  *
- * The one C++ file of kiln (DESIGN.md): tinygltf parses the JSON/GLB container and the
+ * The one C++ file of kiln (docs/design.md): tinygltf parses the JSON/GLB container and the
  * buffers, libdraco decodes KHR_draco_mesh_compression, stb_image decodes PNG/JPEG. This file
  * only converts and checks; kf_scene_free (scene.c) releases what it allocates.
  *

@@ -119,3 +119,7 @@ foreach(script ${KILN_SCENARIO_TESTS})
   get_filename_component(tname ${script} NAME_WE)
   kiln_scenario_test(scenario_${tname} ${script})
 endforeach()
+# tests: how far a light without a range reaches (light_cutoff_lux)
+kiln_unit_test(test_light_reach test_light_reach.c)
+# tests: kiln inspect --png and the voxel size it prints
+kiln_unit_test(test_inspect_png test_inspect_png.c)

@@ -1,4 +1,4 @@
-/* key.h - a GI volume's key: the hash of exactly what can change its bake (DESIGN.md, "What a
+/* key.h - a GI volume's key: the hash of exactly what can change its bake (docs/design.md, "What a
  * GI volume's key covers").
  *
  * Entries (instances, lights) are hashed one by one and the entry hashes sorted before they

@@ -1,6 +1,6 @@
 /* statcache.h - what a file's bytes hash to, remembered by its stat (path, size, mtime_ns,
  * inode), as git's index and ninja's log do: a no-op build must not re-read and re-hash files
- * that did not change (DESIGN.md, "What a GI volume's key covers").
+ * that did not change (docs/design.md, "What a GI volume's key covers").
  *
  * Persisted as OUT/.kiln/stat, one line per file: "<size> <mtime_ns> <inode> <sha256> <path>".
  * A file whose stat differs is re-hashed, so a touch without an edit costs one read and is

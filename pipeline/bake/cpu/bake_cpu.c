@@ -5,7 +5,7 @@
  * a point's sum over directions is taken in direction order by the one thread that owns it;
  * the lists are sorted by a total order. So the bytes do not depend on the thread count.
  *
- * Bounces (DESIGN.md's second pitfall): instead of feeding each direction the running
+ * Bounces (docs/design.md, "Bake"): instead of feeding each direction the running
  * average of what was gathered so far (biased while the average is young), pass k gathers
  * every surfel's irradiance over all directions from the outgoing radiance of pass k - 1, and
  * the points gather the last pass. After B passes a point sees light that bounced up to B
