@@ -26,15 +26,20 @@ static const char build_help[] =
 	"\n"
 	"  -j N                 bake N volumes at a time (default 1); each bake gets\n"
 	"                       max(1, cores / N) threads; outputs do not depend on N\n"
-	"  -n, --dry-run        print what would be rebuilt and why; change nothing\n"
+	"  -n, --dry-run        print what would be rebuilt and why (stdout); change nothing\n"
+	"  --check              as -n, and exit 1 when anything would be rebuilt, 0 when all is\n"
+	"                       up to date (make -q; for CI tests of the dependency graph)\n"
 	"  -k, --keep-going     keep building past a failed volume\n"
-	"  --explain            print, for each rebuilt volume, which inputs changed\n"
+	"  --explain            print (stderr), for each rebuilt volume, which inputs changed:\n"
+	"                       settings with old and new values, instances and lights by object\n"
+	"                       (a count when several of one object changed), docs/build.md\n"
 	"  --verify             re-read every output and rebuild any whose bytes differ from what\n"
 	"                       the last build wrote (by default an output is checked by its stat:\n"
 	"                       size, mtime and inode; for nightlies, docs/build.md)\n"
 	"  -C DIR               change to DIR first\n"
 	"  -o, --out DIR        output directory (default: out)\n"
-	"  --json               write events to stdout, one JSON object a line\n"
+	"  --json               write events to stdout, one JSON object a line (their schema:\n"
+	"                       docs/build-events.schema.json)\n"
 	"  --cache DIR          the output cache (default: OUT/.kiln/cache)\n"
 	"  --cache-size BYTES   evict least recently used entries beyond this (K, M, G suffixes)\n"
 	"  --wait               wait for another kiln using OUT instead of failing (exit 5)\n"
@@ -42,8 +47,12 @@ static const char build_help[] =
 	"                       machine of a farm; auto takes a GPU where there is one)\n"
 	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"\n"
-	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error (a full\n"
-	"            disk, whatever it stopped writing), 5 OUT locked by another kiln,\n"
+	"Progress, the summary and --explain go to stderr; stdout holds data only (-n, --check,\n"
+	"--json).\n"
+	"\n"
+	"exit codes: 0 ok, 1 a volume failed (--check: something is out of date), 2 usage,\n"
+	"            3 invalid input, 4 I/O error (a full disk, whatever it stopped writing),\n"
+	"            5 OUT locked by another kiln,\n"
 	"            6 out of memory, 130 interrupted\n";
 
 static volatile sig_atomic_t g_cancel;
@@ -51,8 +60,10 @@ static void on_signal(int sig) { (void)sig; g_cancel = 1; }
 
 typedef struct printer {
 	bool json, tty, explain, dry;
-	bool bake;       /* kiln bake: a line of what each bake made, on stdout */
+	bool bake;       /* kiln bake: a line of what each bake made (stderr, with progress) */
 	bool quiet;      /* kiln bake -q: no progress */
+	bool check;      /* kiln build --check: exit 1 when anything would be rebuilt */
+	uint32_t pending; /* -n, --check: the targets that would be rebuilt */
 	kf_error_id env_error; /* the first volume that failed for the machine's sake (I/O: a
 	                          full disk; out of memory), which then decides the exit code */
 	double start, last_status;
@@ -86,6 +97,52 @@ static void json_str(FILE *f, const char *s)
 	fputc('"', f);
 }
 
+/* "explain": the structured diff of a PLANNED event (docs/build-events.schema.json). */
+static void json_changes(FILE *f, const kp_explain *e)
+{
+	fprintf(f, ",\"explain\":{\"previous\":%s,\"changes\":[", e->previous ? "true" : "false");
+	for (size_t i = 0; i < e->n; i++) {
+		const kp_explain_change *c = &e->v[i];
+		fprintf(f, "%s{\"input\":\"%s\",\"change\":\"%s\"", i ? "," : "",
+			kp_input_kind_name(c->input), kp_change_kind_name(c->change));
+		fputs(c->input == KP_INPUT_SETTING ? ",\"field\":" : ",\"object\":", f);
+		json_str(f, c->object);
+		if (c->file) {
+			fputs(",\"file\":", f);
+			json_str(f, c->file);
+		}
+		if (c->via) {
+			/* the chain, as a list: "a > b > c" */
+			fputs(",\"via\":[", f);
+			const char *p = c->via;
+			for (int k = 0;; k++) {
+				const char *sep = strstr(p, " > ");
+				size_t l = sep ? (size_t)(sep - p) : strlen(p);
+				char part[4096];
+				snprintf(part, sizeof part, "%.*s", (int)(l < sizeof part ? l : sizeof part - 1), p);
+				fputs(k ? "," : "", f);
+				json_str(f, part);
+				if (!sep)
+					break;
+				p = sep + 3;
+			}
+			fputc(']', f);
+		}
+		if (c->old_value) {
+			fputs(",\"old\":", f);
+			json_str(f, c->old_value);
+		}
+		if (c->new_value) {
+			fputs(",\"new\":", f);
+			json_str(f, c->new_value);
+		}
+		if (c->input == KP_INPUT_INSTANCE || c->input == KP_INPUT_LIGHT)
+			fprintf(f, ",\"count\":%u", c->count);
+		fputc('}', f);
+	}
+	fputs("]}", f);
+}
+
 static void clear_status(printer *p)
 {
 	if (p->printed_status) {
@@ -112,10 +169,8 @@ static void on_event(void *user, const kp_build_event *ev)
 		if (ev->kind == KP_BUILD_PLANNED) {
 			printf(",\"reason\":");
 			json_str(stdout, ev->reason);
-			if (ev->explain) {
-				printf(",\"explain\":");
-				json_str(stdout, ev->explain);
-			}
+			if (ev->changes)
+				json_changes(stdout, ev->changes);
 		}
 		if (ev->kind == KP_BUILD_STARTED && ev->cache_corrupt)
 			printf(",\"cache\":\"corrupt\"");
@@ -131,7 +186,9 @@ static void on_event(void *user, const kp_build_event *ev)
 		printf("}\n");
 		fflush(stdout);
 	}
-	FILE *o = p->json ? stderr : stdout;
+	/* stdout holds data: the --json events, or what -n and --check list; progress, summaries
+	 * and --explain of a real build go to stderr */
+	FILE *o = p->dry && !p->json ? stdout : stderr;
 	switch (ev->kind) {
 	case KP_BUILD_PLANNED:
 		if (p->dry)
@@ -140,6 +197,8 @@ static void on_event(void *user, const kp_build_event *ev)
 			fprintf(o, "explain %s: %s\n", ev->id, ev->reason);
 		if ((p->dry || p->explain) && ev->explain)
 			fputs(ev->explain, o);
+		if (p->dry)
+			p->pending++;
 		break;
 	case KP_BUILD_PROGRESS:
 		if (p->quiet)
@@ -293,12 +352,12 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	opt->vulkan = strcmp(device, "vulkan") == 0;
 	opt->fail_volume = getenv("KILN_TEST_FAIL");
 	opt->interrupt_volume = getenv("KILN_TEST_INTERRUPT");
-	if (!opt->dry_run && !opt->force && !opt->verify && kp_build_is_noop(opt)) {
+	if ((!opt->dry_run || pr->check) && !opt->force && !opt->verify && kp_build_is_noop(opt)) {
 		/* the log says nothing changed: the world is not even loaded */
 		if (pr->json)
 			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr->start);
 		else
-			puts("kiln: no work to do");
+			fputs(pr->check ? "kiln: up to date\n" : "kiln: no work to do\n", stderr);
 		goto out;
 	}
 	kp_world w;
@@ -315,13 +374,19 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		rc = KC_EXIT_INTERRUPTED;
 	else if (brc > 0)
 		rc = pr->env_error ? kc_exit_for(pr->env_error) : KC_EXIT_FAILED; /* a full disk: 4 */
+	bool out_of_date = pr->check && rc == KC_EXIT_OK && pr->pending;
+	if (out_of_date)
+		rc = KC_EXIT_FAILED; /* make -q: 1 when anything would be rebuilt */
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
 			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start);
 	else if (!opt->dry_run && !bake)
-		printf("kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n", res.targets,
-			res.uptodate, res.cached, res.baked, res.failed, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+		fprintf(stderr, "kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n",
+			res.targets, res.uptodate, res.cached, res.baked, res.failed,
+			rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+	else if (pr->check && (rc == KC_EXIT_OK || out_of_date))
+		fprintf(stderr, "kiln: %u of %u volumes out of date\n", pr->pending, res.targets);
 	if (rc == KC_EXIT_INTERRUPTED)
 		fputs("kiln: interrupted\n", stderr);
 out:
@@ -342,6 +407,7 @@ int kc_cmd_build(int argc, char **argv)
 	long long cache_size = 0;
 	long jobs = 1;
 	bool dry = false, keep = false, explain = false, json = false, wait = false, verify = false;
+	bool check = false;
 	const char *device = "cpu";
 	int bad = 0;
 	for (int i = 1; i < argc; i++) {
@@ -382,6 +448,8 @@ int kc_cmd_build(int argc, char **argv)
 			explain = true;
 		else if (strcmp(a, "--verify") == 0)
 			verify = true;
+		else if (strcmp(a, "--check") == 0)
+			check = dry = true;
 		else if (strcmp(a, "--json") == 0)
 			json = true;
 		else if (strcmp(a, "--wait") == 0)
@@ -408,7 +476,8 @@ int kc_cmd_build(int argc, char **argv)
 		free(wa.wads);
 		return KC_EXIT_USAGE;
 	}
-	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .start = now_s()};
+	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .check = check,
+		.start = now_s()};
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.cache_dir = cache_dir,
@@ -666,7 +735,7 @@ int kc_cmd_gc(int argc, char **argv)
 	kf_error err = {0};
 	struct stat st;
 	if (stat(cache_dir, &st) != 0) {
-		printf("kiln gc: no cache at %s\n", cache_dir);
+		fprintf(stderr, "kiln gc: no cache at %s\n", cache_dir);
 		return KC_EXIT_OK;
 	}
 	/* OUT's lock, as a build takes it: no eviction under a running build */
@@ -689,7 +758,7 @@ int kc_cmd_gc(int argc, char **argv)
 	kp_lock_release(lock);
 	if (rc != 0)
 		return kc_report(&err);
-	printf("kiln gc: %s: %llu -> %llu bytes, %llu files removed\n", cache_dir,
+	fprintf(stderr, "kiln gc: %s: %llu -> %llu bytes, %llu files removed\n", cache_dir,
 		(unsigned long long)gs.bytes_before, (unsigned long long)gs.bytes_after,
 		(unsigned long long)gs.files_removed);
 	return KC_EXIT_OK;

@@ -1,6 +1,7 @@
 /* graph.c - `kiln graph` and `kiln query`: the dependency graph of files and volumes.
  * The JSON schema is documented in docs/graph.md; CI dependency-graph tests consume it. */
 #include <jansson.h>
+#include <limits.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -26,8 +27,9 @@ static const char query_help[] =
 	"       and its volumes; for a volume (wad/volume), the files whose content reaches it and\n"
 	"       the higher-priority volumes it blends with (prefixed 'volume ').\n"
 	"rdeps: prints the wads and volumes a change to FILE can affect ('wad NAME' and\n"
-	"       'volume WAD/NAME' lines). FILE is a path relative to the project root or to the\n"
-	"       current directory.\n"
+	"       'volume WAD/NAME' lines). FILE is a manifest, scene or sky of the world, or a\n"
+	"       buffer or image a scene reads (its scene's answer), as a path relative to the\n"
+	"       current directory or, when no such file is of the world, to the project root.\n"
 	"WAD... are the manifests to load (the world to answer about).\n";
 
 static const char *file_kind_name(kp_file_kind k)
@@ -256,6 +258,29 @@ int kc_cmd_graph(int argc, char **argv)
 	return rc;
 }
 
+/* Marks in of[] the scene files that read path (a buffer or image: kf_scene.files), path
+ * taken relative to the current directory, then to the project root; how many. */
+static uint32_t side_file_scenes(const kp_world *w, const char *path, bool *of)
+{
+	char real[PATH_MAX], joined[PATH_MAX * 2];
+	bool ok = realpath(path, real) != NULL;
+	if (!ok && path[0] != '/') {
+		snprintf(joined, sizeof joined, "%s/%s", w->root, path);
+		ok = realpath(joined, real) != NULL;
+	}
+	uint32_t n = 0;
+	for (uint32_t i = 0; ok && i < w->file_count; i++) {
+		const kf_scene *sc = w->files[i].scene;
+		for (uint32_t k = 0; sc && k < sc->file_count; k++)
+			if (strcmp(sc->files[k], real) == 0) {
+				of[i] = true;
+				n++;
+				break;
+			}
+	}
+	return n;
+}
+
 int kc_cmd_query(int argc, char **argv)
 {
 	if (argc >= 2 && kc_is_help(argv[1])) {
@@ -321,9 +346,23 @@ int kc_cmd_query(int argc, char **argv)
 			rc = KC_EXIT_USAGE;
 		}
 	} else {
+		/* a manifest, scene or sky; else a buffer or image a scene reads, whose edits are its
+		 * scene's: the scenes that read it stand for it */
+		bool *of = kf_calloc(w->file_count + 1, sizeof *of);
+		if (!of) {
+			free_graph(&g);
+			return kc_nomem("the files of the world");
+		}
 		int32_t f = kp_world_find_file(w, target);
-		if (f < 0) {
-			fprintf(stderr, "kiln query: '%s' is not a file of this world\n", target);
+		uint32_t found = 0;
+		if (f >= 0)
+			of[f] = true, found = 1;
+		else
+			found = side_file_scenes(w, target, of);
+		if (!found) {
+			fprintf(stderr, "kiln query: '%s' is not a file of this world (a manifest, scene, sky, "
+				"or a buffer or image a scene reads), relative to the current directory or to the "
+				"project root %s\n", target, w->root);
 			rc = KC_EXIT_USAGE;
 		} else {
 			for (uint32_t i = 0; i < w->wad_count; i++) {
@@ -334,7 +373,7 @@ int kc_cmd_query(int argc, char **argv)
 					return kc_nomem("the files a wad reaches");
 				}
 				for (uint32_t k = 0; k < n; k++)
-					if (files[k] == (uint32_t)f) {
+					if (of[files[k]]) {
 						printf("wad %s\n", w->wads[i].name);
 						break;
 					}
@@ -349,7 +388,7 @@ int kc_cmd_query(int argc, char **argv)
 			}
 			for (uint32_t v = 0; v < w->volume_count; v++)
 				for (uint32_t k = 0; k < g.deps[v].file_count; k++)
-					if (g.deps[v].files[k] == (uint32_t)f)
+					if (of[g.deps[v].files[k]])
 						hit[v] = true;
 			for (bool grew = true; grew;) {
 				grew = false;
@@ -366,6 +405,7 @@ int kc_cmd_query(int argc, char **argv)
 				}
 			free(hit);
 		}
+		free(of);
 	}
 	free_graph(&g);
 	return rc;

@@ -88,6 +88,7 @@ struct Ctx {
 	std::vector<std::string> warnings;
 	std::vector<int> image_map;   /* glTF image -> kf image, -1 unused */
 	std::vector<int> image_order; /* kf image -> glTF image */
+	std::vector<std::string> sides; /* the files read besides the scene, resolved, in order */
 };
 
 [[noreturn]] __attribute__((format(printf, 3, 4))) void fail(Ctx &c, kf_error_id id,
@@ -429,6 +430,8 @@ void load_materials(Ctx &c)
 	}
 }
 
+bool read_side(Ctx &c, std::vector<unsigned char> *out, std::string *err, const std::string &path);
+
 /* Decodes the images that materials sample (texture_ref listed them) to RGBA8. */
 void load_images(Ctx &c)
 {
@@ -457,9 +460,14 @@ void load_images(Ctx &c)
 			size = g.image.size();
 		} else {
 			std::string file_path = c.basedir + percent_decode(g.uri);
-			if (g.uri.empty() || !read_file(file_path, file))
+			errno = 0;
+			if (g.uri.empty() || !read_side(c, &file, nullptr, file_path)) {
+				if (!c.outside.empty())
+					fail(c, KF_ERR_PATH, "%s: '%s' leaves the project root %s", what.c_str(),
+						c.outside.c_str(), c.root.c_str());
 				fail(c, KF_ERR_MISSING, "%s: cannot read '%s': %s", what.c_str(),
-					file_path.c_str(), g.uri.empty() ? "no uri" : strerror(errno));
+					file_path.c_str(), g.uri.empty() ? "no uri" : errno ? strerror(errno) : "unreadable");
+			}
 			bytes = file.data();
 			size = file.size();
 		}
@@ -1097,21 +1105,32 @@ bool under(const std::string &root, const char *p)
 	return root == "/" || (strncmp(root.c_str(), p, n) == 0 && (p[n] == '/' || p[n] == 0));
 }
 
-/* tinygltf's file reads (buffers, images): only inside the project root, where the file
- * really is (symlinks resolved), whatever the URI said (../, percent escapes) */
-bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const std::string &path,
-	void *user)
+/* Every file read besides the scene (buffers, images, by tinygltf or load_images): only
+ * inside the project root when there is one, where the file really is (symlinks resolved),
+ * whatever the URI said (../, percent escapes); recorded in c.sides (kf_scene.files, what the
+ * build hashes as the scene's inputs and `kiln query rdeps` answers for). */
+bool read_side(Ctx &c, std::vector<unsigned char> *out, std::string *err, const std::string &path)
 {
-	Ctx &c = *static_cast<Ctx *>(user);
 	char real[PATH_MAX];
-	bool inside = realpath(path.c_str(), real) && under(c.root, real);
-	if (!inside) {
+	bool found = realpath(path.c_str(), real) != nullptr;
+	if (found && !c.root.empty() && !under(c.root, real)) {
 		c.outside = path;
 		if (err)
 			*err += "outside the project root";
 		return false;
 	}
-	return tinygltf::ReadWholeFile(out, err, path, nullptr);
+	if (!tinygltf::ReadWholeFile(out, err, path, nullptr))
+		return false;
+	if (found && std::find(c.sides.begin(), c.sides.end(), real) == c.sides.end())
+		c.sides.push_back(real);
+	return true;
+}
+
+/* tinygltf's file reads */
+bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const std::string &path,
+	void *user)
+{
+	return read_side(*static_cast<Ctx *>(user), out, err, path);
 }
 
 /* The indices tinygltf follows without checking (its Draco path binds a reference to a
@@ -1194,7 +1213,7 @@ void load(Ctx &c)
 	tinygltf::TinyGLTF loader;
 	loader.SetImageLoader(image_bytes, nullptr);
 	loader.SetStoreOriginalJSONForExtrasAndExtensions(true); /* node extras: load_kiln_extras */
-	if (!c.root.empty()) {
+	{
 		tinygltf::FsCallbacks fs = {&tinygltf::FileExists, &tinygltf::ExpandFilePath, &read_inside_root,
 			&tinygltf::WriteWholeFile, &c};
 		loader.SetFsCallbacks(fs);
@@ -1236,6 +1255,9 @@ void load(Ctx &c)
 	load_lights(c);
 	load_nodes(c);
 	warn_unused(c);
+	c.out->files = alloc_array<char *>(c.sides.size());
+	for (const std::string &f : c.sides)
+		c.out->files[c.out->file_count++] = dupstr(f);
 }
 
 } // namespace

@@ -118,6 +118,8 @@ typedef struct kf_scene {
 	kf_node *nodes; uint32_t node_count;   /* only nodes of the default scene, parents
 	                                          before children */
 	char **warnings; uint32_t warning_count; /* "skipping X of Y: why", one per object */
+	char **files; uint32_t file_count; /* the files it read besides itself (external buffers
+	                                      and images), absolute and resolved, in order */
 } kf_scene;
 
 /* Loads a .gltf or .glb file (with its buffers and images) into *out. Returns 0, or -1 with

@@ -5,6 +5,7 @@ set -euo pipefail
 pkgs=(
   build-essential cmake pkg-config ninja-build
   python3                                        # the include-rule check (build), fixtures (tests)
+  python3-jsonschema                             # tests: --json events against their schema
   libjansson-dev libjsmn-dev                     # JSON: syntax errors with line:col, token offsets
   libtinygltf-dev nlohmann-json3-dev libstb-dev  # glTF 2.0 / GLB (tinygltf needs json + stb)
   libdraco-dev                                   # KHR_draco_mesh_compression

@@ -8,4 +8,4 @@ cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
 cmake --build build
 ./build/kiln check manifests/forest/forest.wad.json
 ./build/kiln build manifests/forest/forest.wad.json -o out
-echo "setup: baked the sample world into out/ (try: ./build/kiln sample out 0 1.5 0)"
+echo "setup: baked the sample world into out/ (try: ./build/kiln sample out 2 1.2 -2 --normal 0 1 0; README.md shows its answer)"

@@ -273,7 +273,8 @@ static void test_bake_sample(void)
 		asan ? 128 : 512, asan ? 0.5 : 0.25);
 	run_result *r = run(d, "bake g.wad.json -o out -q");
 	CHECKF(r->code == 0, "bake: %s", r->err);
-	CHECK_CONTAINS(r->out, "baked g/air: 4x4x4 voxels");
+	CHECK_CONTAINS(r->err, "baked g/air: 4x4x4 voxels"); /* a summary: stderr */
+	CHECKF(r->out[0] == 0, "kiln bake wrote to stdout: %s", r->out);
 	char p[4096];
 	snprintf(p, sizeof p, "%s/out/g/air.kvol", d);
 	CHECK(access(p, F_OK) == 0);

@@ -140,6 +140,12 @@ static bool tree_matches(const char *out, const tree *ref, bool whole, const cha
 		fprintf(stderr, "%s N=%llu: %d temporaries left in %s\n", when, (unsigned long long)n, t.temps, out);
 	for (size_t i = 0; i < t.n; i++) {
 		const file *r = tree_find(ref, t.f[i].rel);
+		/* a wad whose volume failed (out of memory) gets an index saying so, where that
+		 * volume has no outputs (tests/scenario/t0011 checks its content): not a partial file */
+		size_t rl = strlen(t.f[i].rel);
+		if (r && rl >= 10 && !strcmp(t.f[i].rel + rl - 10, "index.json") &&
+			memmem(t.f[i].data, t.f[i].size, "\"state\": \"failed\"", 17))
+			continue;
 		if (!r || r->size != t.f[i].size || memcmp(r->data, t.f[i].data, r->size) != 0) {
 			fprintf(stderr, "%s N=%llu: %s %s\n", when, (unsigned long long)n, t.f[i].rel,
 				r ? "differs from the clean run's" : "is not an output of the clean run");

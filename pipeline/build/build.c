@@ -1,9 +1,10 @@
 /* build.c - targets, keys, the up-to-date check, the scheduler and the state files. */
 #include "pipeline/build/build.h"
 
+#include <elf.h>
 #include <errno.h>
+#include <link.h>
 #include <signal.h>
-#include <jansson.h>
 #include <ctype.h>
 #include <ftw.h>
 #include <limits.h>
@@ -16,7 +17,6 @@
 
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
-#include "formats/json.h"
 #include "formats/read_file.h"
 #include "formats/volume.h"
 #include "pipeline/bake/bake.h"
@@ -56,13 +56,61 @@ static char *resolved(const char *path)
 	return kf_strdup(resolve_into(path, buf));
 }
 
+/* dl_iterate_phdr: the GNU build id of the first object, the program itself. */
+static int find_build_id(struct dl_phdr_info *info, size_t size, void *data)
+{
+	(void)size;
+	struct build_id { kp_hasher *h; bool found; } *b = data;
+	for (int i = 0; i < info->dlpi_phnum; i++) {
+		const ElfW(Phdr) *ph = &info->dlpi_phdr[i];
+		if (ph->p_type != PT_NOTE)
+			continue;
+		const unsigned char *p = (const unsigned char *)(info->dlpi_addr + ph->p_vaddr);
+		const unsigned char *end = p + ph->p_memsz;
+		while (p + sizeof(ElfW(Nhdr)) <= end) {
+			const ElfW(Nhdr) *nh = (const ElfW(Nhdr) *)(const void *)p;
+			size_t name = (nh->n_namesz + 3) & ~(size_t)3, desc = (nh->n_descsz + 3) & ~(size_t)3;
+			const unsigned char *np = p + sizeof *nh, *dp = np + name;
+			if (dp + nh->n_descsz > end)
+				break;
+			if (nh->n_type == NT_GNU_BUILD_ID && nh->n_namesz == 4 && memcmp(np, "GNU", 4) == 0) {
+				kp_hasher_field(b->h, "build id", dp, nh->n_descsz);
+				b->found = true;
+				return 1;
+			}
+			p = dp + desc;
+		}
+	}
+	return 1; /* only the first object: the program */
+}
+
+/* What identifies this kiln's code: its version, the baker's, and the linker's build id of
+ * the program (a hash of its contents: a rebuilt kiln with any change to the bake or to what
+ * keys cover is another kiln, so its first build plans instead of trusting the no-op check;
+ * the same binary copied elsewhere is the same kiln). Without a build id, the executable's
+ * size and mtime. */
+static void hash_program(kp_hasher *h)
+{
+	kp_hasher_str(h, "kiln", KILN_VERSION);
+	kp_hasher_str(h, "baker", KP_BAKER_VERSION);
+	struct build_id { kp_hasher *h; bool found; } b = {h, false};
+	dl_iterate_phdr(find_build_id, &b);
+	if (b.found)
+		return;
+	struct stat st;
+	if (stat("/proc/self/exe", &st) == 0) {
+		kp_hasher_u64(h, "exe size", (uint64_t)st.st_size);
+		kp_hasher_u64(h, "exe mtime", (uint64_t)st.st_mtim.tv_sec * 1000000000ull + (uint64_t)st.st_mtim.tv_nsec);
+	}
+}
+
 kp_hash kp_build_args_hash(const kp_build_options *opt)
 {
 	/* the paths as they resolve, not as typed: the same "world.wad.json" from two
 	 * directories is two worlds */
 	kp_hasher h;
 	kp_hasher_init(&h);
-	kp_hasher_str(&h, "kiln", KILN_VERSION);
+	hash_program(&h);
 	kp_hasher_str(&h, "backend", backend_name(opt));
 	kp_hasher_u64(&h, "wads", opt->wad_count);
 	char buf[PATH_MAX];
@@ -440,47 +488,14 @@ static int add_input(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const 
 	return 0;
 }
 
-/* 0, or -1 with err when out of memory. */
-static int add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const char *abs,
+/* The files a scene read besides itself (its external buffers and images, as the glTF loader
+ * resolved them: kf_scene.files). 0, or -1 with err when out of memory. */
+static int add_gltf_side_files(kp_buildlog *log, kp_statcache *sc, kp_strmap *seen, const kf_scene *scene,
 	kf_error *err)
 {
-	size_t l = strlen(abs);
-	if (l < 5 || strcmp(abs + l - 5, ".gltf") != 0)
-		return 0;
-	json_error_t jerr;
-	kf_json_load_begin();
-	json_t *root = json_load_file(abs, 0, &jerr);
-	if (kf_json_load_end() || (!root && json_error_code(&jerr) == json_error_out_of_memory)) {
-		json_decref(root); /* jansson may return a wrong value after a failed allocation */
-		return kf_nomem(err, "%s: its buffers and images", abs);
-	}
-	if (!root)
-		return 0;
-	static const char *arrays[] = {"buffers", "images"};
-	char dir[4096];
-	snprintf(dir, sizeof dir, "%s", abs);
-	char *slash = strrchr(dir, '/');
-	if (slash)
-		slash[1] = 0;
-	else
-		dir[0] = 0;
-	for (int a = 0; a < 2; a++) {
-		json_t *arr = json_object_get(root, arrays[a]);
-		size_t i;
-		json_t *it;
-		json_array_foreach(arr, i, it) {
-			const char *uri = json_string_value(json_object_get(it, "uri"));
-			if (!uri || strncmp(uri, "data:", 5) == 0)
-				continue;
-			char p[8192];
-			snprintf(p, sizeof p, "%s%s", dir, uri);
-			if (add_input(log, sc, seen, p, err) != 0) {
-				json_decref(root);
-				return -1;
-			}
-		}
-	}
-	json_decref(root);
+	for (uint32_t i = 0; scene && i < scene->file_count; i++)
+		if (add_input(log, sc, seen, scene->files[i], err) != 0)
+			return -1;
 	return 0;
 }
 
@@ -665,7 +680,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	for (uint32_t f = 0; f < w->file_count && rc == 0; f++) {
 		rc = add_input(&nl, &sc, &seen, w->files[f].abs, err);
 		if (rc == 0 && w->files[f].kind == KP_FILE_SCENE)
-			rc = add_gltf_side_files(&nl, &sc, &seen, w->files[f].abs, err);
+			rc = add_gltf_side_files(&nl, &sc, &seen, w->files[f].scene, err);
 	}
 	kp_strmap_free(&seen);
 	if (rc != 0)
@@ -747,6 +762,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (t->state == T_UPTODATE || t->state == T_UNWANTED)
 			continue;
 		char *diff = NULL;
+		kp_explain changes = {0};
+		bool have_changes = false;
 		if (opt->explain || opt->dry_run) {
 			t->record = kp_plan_record(c.plan, t->vol);
 			if (!t->record) {
@@ -770,23 +787,30 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 					goto done;
 				}
 			}
-			bool asked = true;
-			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0)
+			bool asked = true, oom = false;
+			if (lt && !oldrec && strcmp(t->reason, "key changed") == 0) {
+				/* changes.previous stays false */
+				have_changes = true;
 				diff = kf_strdup("  (no record of the previous inputs)\n");
-			else if ((strcmp(t->reason, "key changed") == 0 || !lt) && t->record)
-				diff = kp_explain_diff(oldrec, t->record);
-			else
+			} else if ((strcmp(t->reason, "key changed") == 0 || !lt) && t->record) {
+				oom = kp_explain_compute(oldrec, t->record, &changes) != 0;
+				have_changes = !oom;
+				diff = oom ? NULL : kp_explain_text(&changes);
+			} else
 				asked = false;
 			free(oldrec);
 			if (asked && !diff) {
+				kp_explain_free(&changes);
 				rc = kf_nomem(err, "%s: its explanation", t->plan->id);
 				goto done;
 			}
 		}
 		kp_build_event ev = {.kind = KP_BUILD_PLANNED, .id = t->plan->id, .key_hex = t->plan->key_hex,
-			.index = t->index, .total = c.work_total, .reason = t->reason, .explain = diff};
+			.index = t->index, .total = c.work_total, .reason = t->reason, .explain = diff,
+			.changes = have_changes ? &changes : NULL};
 		emit(&c, &ev);
 		free(diff);
+		kp_explain_free(&changes);
 	}
 	if (opt->dry_run)
 		goto done;
@@ -831,6 +855,25 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		rc = kf_nomem(err, "the keys of %u volumes", n);
 	for (uint32_t v = 0; keys && v < n; v++)
 		keys[v] = c.t[v].plan->key;
+	/* a volume whose bake failed (not one interrupted) has no outputs: files of an earlier
+	 * build would be read by kiln sample and the runtime as if they were its bake */
+	uint8_t *states = kf_calloc((size_t)n + 1, sizeof *states);
+	if (!states && rc == 0)
+		rc = kf_nomem(err, "the states of %u volumes", n);
+	for (uint32_t v = 0; states && v < n; v++) {
+		const target *t = &c.t[v];
+		if (t->state != T_OK && t->state != T_UPTODATE)
+			states[v] = KP_OUTPUT_OUT_OF_DATE;
+		if (t->state != T_FAILED || t->fail_id == KF_ERR_CANCELLED)
+			continue;
+		states[v] = KP_OUTPUT_FAILED;
+		char paths[NOUT][4096];
+		output_paths(&c, v, paths);
+		for (int k = 0; k < NOUT; k++)
+			if (unlink(paths[k]) != 0 && errno != ENOENT && rc == 0)
+				rc = kf_fail(err, KF_ERR_IO, "%s: cannot remove the output of a failed bake: %s",
+					paths[k], strerror(errno));
+	}
 	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
 		const kp_wad *wad = &w->wads[wi];
 		bool all_ok = true;
@@ -842,15 +885,25 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			kp_hasher_hash(&h, "sky", &w->files[wad->sky_file].hash);
 			kp_hasher_str(&h, "sky_path", w->files[wad->sky_file].path);
 		}
+		bool any_failed = false;
 		for (uint32_t v = 0; v < n; v++) {
 			if (w->volumes[v].wad != wi)
 				continue;
 			if (c.t[v].state != T_OK && c.t[v].state != T_UPTODATE)
 				all_ok = false;
+			if (states && states[v] == KP_OUTPUT_FAILED)
+				any_failed = true;
 			kp_hasher_str(&h, "volume", c.t[v].plan->id);
 			kp_hasher_hash(&h, "key", &c.t[v].plan->key);
 		}
 		kp_hash wk = kp_hasher_final(&h);
+		if (any_failed) {
+			/* the index says which volumes failed (their outputs are gone) and which this
+			 * build left out of date; not logged, so the next build writes it again */
+			if (kp_output_write_wad(w, wi, keys, states, opt->out_dir, err) != 0)
+				rc = -1;
+			continue;
+		}
 		if (!all_ok)
 			continue;
 		char id[2048], p0[4096], p1[4096];
@@ -862,7 +915,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		const kp_log_target *lt = kp_buildlog_target(&old, id);
 		const char *why;
 		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, opt->verify, &why)) {
-			if (kp_output_write_wad(w, wi, keys, opt->out_dir, err) != 0) {
+			if (kp_output_write_wad(w, wi, keys, NULL, opt->out_dir, err) != 0) {
 				rc = -1;
 				break;
 			}
@@ -874,6 +927,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				rc = -1;
 	}
 	free(keys);
+	free(states);
 	/* volumes: the key and the outputs' stats of every volume that is built */
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];

@@ -1,5 +1,5 @@
 /* build.h - the incremental build: every GI volume is a target, rebuilt when, and only when,
- * its key changes (DESIGN.md, "What a GI volume's key covers"), its outputs fetched from the
+ * its key changes (docs/design.md, "What a GI volume's key covers"), its outputs fetched from the
  * content-addressed cache when some earlier build made them.
  *
  * A target is up to date when the build log holds its key and its output files are
@@ -17,6 +17,7 @@
 #include <stdint.h>
 
 #include "formats/error.h"
+#include "pipeline/build/explain.h"
 #include "pipeline/common/hash.h"
 #include "pipeline/world/world.h"
 
@@ -41,6 +42,7 @@ typedef struct kp_build_event {
 	const char *reason;    /* PLANNED: "new", "key changed", "forced", "output missing",
 	                          "output modified" */
 	const char *explain;   /* PLANNED with explain: the input diff, "  line\n"... */
+	const kp_explain *changes; /* PLANNED with explain: the same diff, structured */
 	bool cache_corrupt;    /* STARTED: a cache entry for the key failed its hash */
 	const char *warning;   /* FINISHED: what looks wrong with the bake (an enclosed volume
 	                          that sees sky: kp_volume_bake_leaks), else NULL */

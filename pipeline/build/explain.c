@@ -1,6 +1,7 @@
 /* explain.c - input records and their diff. */
 #include "pipeline/build/explain.h"
 
+#include <stdarg.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -190,29 +191,90 @@ static int cmp_change(const void *a, const void *b)
 	return strcmp(x->obj, y->obj);
 }
 
-char *kp_explain_diff(const char *old_rec, const char *new_rec)
+const char *kp_input_kind_name(kp_input_kind k)
 {
-	sbuf out = {0};
-	sb_printf(&out, "%s", "");
-	if (!old_rec) {
-		sb_printf(&out, "  no previous build of this volume\n");
-		return sb_done(&out);
+	static const char *n[] = {"setting", "instance", "light", "volume"};
+	return (unsigned)k < 4 ? n[k] : "input";
+}
+
+const char *kp_change_kind_name(kp_change_kind k)
+{
+	static const char *n[] = {"changed", "added", "removed"};
+	return (unsigned)k < 3 ? n[k] : "changed";
+}
+
+void kp_explain_free(kp_explain *e)
+{
+	for (size_t i = 0; i < e->n; i++) {
+		kp_explain_change *c = &e->v[i];
+		free(c->object);
+		free(c->file);
+		free(c->via);
+		free(c->old_value);
+		free(c->new_value);
 	}
-	char *a = out.oom ? NULL : kf_strdup(old_rec), *b = a ? kf_strdup(new_rec) : NULL;
+	free(e->v);
+	memset(e, 0, sizeof *e);
+}
+
+static char *dup_n(const char *s, size_t n, bool *oom)
+{
+	char *d = kf_malloc(n + 1);
+	if (!d) {
+		*oom = true;
+		return NULL;
+	}
+	memcpy(d, s, n);
+	d[n] = 0;
+	return d;
+}
+
+/* The last occurrence of needle in s, or NULL. */
+static const char *last_of(const char *s, const char *needle)
+{
+	const char *r = NULL;
+	for (const char *p = s; (p = strstr(p, needle)) != NULL; p++)
+		r = p;
+	return r;
+}
+
+/* Fills c's object and file (and via) from a record line's object text (object_of): for an
+ * instance "<file>#<mesh> via <chain>", for a light "<name> in <file>". */
+static void split_object(kp_explain_change *c, char kind, const char *obj, bool *oom)
+{
+	if (kind == 'I') {
+		const char *via = last_of(obj, " via ");
+		size_t ol = via ? (size_t)(via - obj) : strlen(obj);
+		c->object = dup_n(obj, ol, oom);
+		const char *hash = memchr(obj, '#', ol);
+		c->file = dup_n(obj, hash ? (size_t)(hash - obj) : ol, oom);
+		if (via)
+			c->via = dup_n(via + 5, strlen(via + 5), oom);
+	} else if (kind == 'L') {
+		const char *in = last_of(obj, " in ");
+		c->object = dup_n(obj, in ? (size_t)(in - obj) : strlen(obj), oom);
+		if (in)
+			c->file = dup_n(in + 4, strlen(in + 4), oom);
+	} else
+		c->object = dup_n(obj, strlen(obj), oom);
+}
+
+int kp_explain_compute(const char *old_rec, const char *new_rec, kp_explain *out)
+{
+	memset(out, 0, sizeof *out);
+	if (!old_rec)
+		return 0;
+	out->previous = true;
+	char *a = kf_strdup(old_rec), *b = a ? kf_strdup(new_rec) : NULL;
 	char **la = NULL, **lb = NULL;
 	size_t na = b ? split_sorted(a, &la) : 0, nb = la ? split_sorted(b, &lb) : 0;
 	/* lines only in one side, by a merge of the sorted sets */
 	change *ch = la && lb ? kf_calloc(na + nb + 1, sizeof *ch) : NULL;
-	if (!ch) {
-		free(la);
-		free(lb);
-		free(a);
-		free(b);
-		free(out.s);
-		return NULL;
-	}
-	size_t nc = 0, i = 0, j = 0;
-	while (i < na || j < nb) {
+	/* at most one output change per input line, two per object (changed and added, say) */
+	kp_explain_change *v = ch ? kf_calloc(2 * (na + nb) + 1, sizeof *v) : NULL;
+	bool oom = v == NULL;
+	size_t nc = 0, i = 0, j = 0, nv = 0;
+	while (!oom && (i < na || j < nb)) {
 		int c = i == na ? 1 : j == nb ? -1 : strcmp(la[i], lb[j]);
 		if (c == 0) {
 			i++, j++;
@@ -230,37 +292,47 @@ char *kp_explain_diff(const char *old_rec, const char *new_rec)
 			x->newv = value_of(line);
 		}
 	}
-	qsort(ch, nc, sizeof *ch, cmp_change);
-	static const char *noun[128] = {['S'] = "setting", ['I'] = "instance", ['L'] = "light",
-		['D'] = "higher-priority volume"};
-	for (size_t s = 0; s < nc;) {
+	if (!oom)
+		qsort(ch, nc, sizeof *ch, cmp_change);
+	for (size_t s = 0; !oom && s < nc;) {
 		size_t e = s;
-		int rem = 0, add = 0;
+		uint32_t rem = 0, add = 0;
 		const char *oldv = NULL, *newv = NULL;
 		while (e < nc && ch[e].kind == ch[s].kind && strcmp(ch[e].obj, ch[s].obj) == 0) {
-			rem += ch[e].removed;
-			add += ch[e].added;
+			rem += (uint32_t)ch[e].removed;
+			add += (uint32_t)ch[e].added;
 			if (ch[e].oldv)
 				oldv = ch[e].oldv;
 			if (ch[e].newv)
 				newv = ch[e].newv;
 			e++;
 		}
-		const char *nm = noun[(unsigned char)ch[s].kind] ? noun[(unsigned char)ch[s].kind] : "input";
-		if (ch[s].kind == 'S' && rem && add)
-			sb_printf(&out, "  %s %s: %s -> %s\n", nm, ch[s].obj, oldv, newv);
-		else if (ch[s].kind == 'S')
-			sb_printf(&out, "  %s %s %s\n", nm, ch[s].obj, add ? "added" : "removed");
-		else if (ch[s].kind == 'D')
-			sb_printf(&out, "  %s %s %s\n", nm, ch[s].obj, rem && add ? "changed" : add ? "added" : "removed");
-		else {
-			int k = rem < add ? rem : add;
-			if (k)
-				sb_printf(&out, "  %s changed: %s (%d)\n", nm, ch[s].obj, k);
-			if (add > k)
-				sb_printf(&out, "  %s added: %s (%d)\n", nm, ch[s].obj, add - k);
-			if (rem > k)
-				sb_printf(&out, "  %s removed: %s (%d)\n", nm, ch[s].obj, rem - k);
+		char kind = ch[s].kind;
+		kp_input_kind ik = kind == 'S' ? KP_INPUT_SETTING : kind == 'I' ? KP_INPUT_INSTANCE :
+			kind == 'L' ? KP_INPUT_LIGHT : KP_INPUT_VOLUME;
+		if (kind == 'S' || kind == 'D') {
+			kp_explain_change *c = &v[nv++];
+			c->input = ik;
+			c->change = rem && add ? KP_CHANGE_CHANGED : add ? KP_CHANGE_ADDED : KP_CHANGE_REMOVED;
+			c->count = 1;
+			split_object(c, kind, ch[s].obj, &oom);
+			/* S: "<field> <value>": value_of gives the value; D: "<id> <key>": the key */
+			if (oldv && rem)
+				c->old_value = dup_n(oldv, strlen(oldv), &oom);
+			if (newv && add)
+				c->new_value = dup_n(newv, strlen(newv), &oom);
+		} else {
+			uint32_t k = rem < add ? rem : add;
+			uint32_t counts[3] = {k, add - k, rem - k};
+			for (int w = 0; w < 3; w++) {
+				if (!counts[w])
+					continue;
+				kp_explain_change *c = &v[nv++];
+				c->input = ik;
+				c->change = (kp_change_kind)w;
+				c->count = counts[w];
+				split_object(c, kind, ch[s].obj, &oom);
+			}
 		}
 		s = e;
 	}
@@ -269,5 +341,60 @@ char *kp_explain_diff(const char *old_rec, const char *new_rec)
 	free(lb);
 	free(a);
 	free(b);
+	out->v = v;
+	out->n = nv;
+	if (oom) {
+		kp_explain_free(out);
+		return -1;
+	}
+	return 0;
+}
+
+char *kp_explain_text(const kp_explain *e)
+{
+	sbuf out = {0};
+	sb_printf(&out, "%s", "");
+	if (!e->previous) {
+		sb_printf(&out, "  no previous build of this volume\n");
+		return sb_done(&out);
+	}
+	for (size_t i = 0; i < e->n; i++) {
+		const kp_explain_change *c = &e->v[i];
+		const char *ch = kp_change_kind_name(c->change);
+		switch (c->input) {
+		case KP_INPUT_SETTING:
+			if (c->change == KP_CHANGE_CHANGED)
+				sb_printf(&out, "  setting %s: %s -> %s\n", c->object, c->old_value, c->new_value);
+			else
+				sb_printf(&out, "  setting %s %s\n", c->object, ch);
+			break;
+		case KP_INPUT_VOLUME:
+			sb_printf(&out, "  higher-priority volume %s %s\n", c->object, ch);
+			break;
+		case KP_INPUT_INSTANCE:
+		case KP_INPUT_LIGHT: {
+			bool inst = c->input == KP_INPUT_INSTANCE;
+			sb_printf(&out, "  %s %s: %s", inst ? "instance" : "light", ch, c->object);
+			if (inst && c->via)
+				sb_printf(&out, " via %s", c->via);
+			else if (!inst && c->file)
+				sb_printf(&out, " in %s", c->file);
+			if (c->count > 1)
+				sb_printf(&out, " (%u %s)", c->count, inst ? "instances" : "lights");
+			sb_printf(&out, "\n");
+			break;
+		}
+		}
+	}
 	return sb_done(&out);
+}
+
+char *kp_explain_diff(const char *old_rec, const char *new_rec)
+{
+	kp_explain e;
+	if (kp_explain_compute(old_rec, new_rec, &e) != 0)
+		return NULL;
+	char *t = kp_explain_text(&e);
+	kp_explain_free(&e);
+	return t;
 }

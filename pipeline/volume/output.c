@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "formats/alloc.h"
 #include "formats/shmath.h"
@@ -161,8 +162,8 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	return total;
 }
 
-int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const char *out_dir,
-	kf_error *err)
+int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
+	const char *out_dir, kf_error *err)
 {
 	const kp_wad *wad = &w->wads[wi];
 	int bad = 0; /* a failed set or append: out of memory (jansson) */
@@ -190,7 +191,12 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 		uint32_t d[3], layout = 0, ind[3] = {0, 0, 0};
 		bool known = !v->def.variable_resolution;
 		kp_volume_grid(v, d);
-		if (keys) {
+		uint8_t st = states ? states[vi] : KP_OUTPUT_OK;
+		bool fail = keys && st != KP_OUTPUT_OK;
+		if (keys)
+			bad |= json_object_set_new(o, "state", json_string(st == KP_OUTPUT_FAILED ? "failed" :
+				st == KP_OUTPUT_OUT_OF_DATE ? "out of date" : "ok"));
+		if (keys && !fail) {
 			char kv[4096];
 			kp_output_path(w, vi, out_dir, "kvol", kv, sizeof kv);
 			kf_volume hv;
@@ -218,7 +224,7 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 		}
 		if (layout == 1)
 			bad |= json_object_set_new(o, "indirection_dims", json_pack("[i,i,i]", ind[0], ind[1], ind[2]));
-		if (keys) {
+		if (keys && !fail) {
 			char hex[65];
 			kp_hash_hex(&keys[vi], hex);
 			bad |= json_object_set_new(o, "key", json_string(hex));
@@ -251,6 +257,12 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 	free(text);
 	if (rc != 0)
 		return -1;
+	if (wad->sky_file < 0) {
+		/* a wad that lost its sky: the sky.json of an earlier build would still be read */
+		snprintf(path, sizeof path, "%s/%s/sky.json", out_dir, wad->name);
+		if (unlink(path) != 0 && errno != ENOENT)
+			return kf_fail(err, KF_ERR_IO, "%s: cannot remove: %s", path, strerror(errno));
+	}
 	if (wad->sky_file >= 0) {
 		kp_sky_sh sky;
 		if (kp_sky_project_file(w->files[wad->sky_file].abs, &sky, err) != 0)

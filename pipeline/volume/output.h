@@ -16,6 +16,7 @@
 #ifndef KILN_OUTPUT_H
 #define KILN_OUTPUT_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "formats/compress.h"
@@ -41,11 +42,17 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext,
 	char *buf, size_t n);
 
-/* Writes OUT/<wad>/index.json for wad wi (keys[] per world volume, NULL entries skipped:
- * volumes not built are listed without files) and OUT/<wad>/sky.json from its sky EXR. 0, or
- * -1 with err (I/O; KF_ERR_NOMEM: index.json is then not written). */
-int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const char *out_dir,
-	kf_error *err);
+/* A volume's state in its wad's index. */
+enum { KP_OUTPUT_OK, KP_OUTPUT_FAILED, KP_OUTPUT_OUT_OF_DATE };
+
+/* Writes OUT/<wad>/index.json for wad wi and OUT/<wad>/sky.json from its sky EXR. keys[] per
+ * world volume (NULL: no volume is built, they are listed without keys and files). states[]
+ * per world volume (NULL: all KP_OUTPUT_OK): "state" in the index; a volume not OK is listed
+ * without key and files (FAILED: its bake failed and it has no outputs; OUT_OF_DATE: not
+ * built by this build, files of an earlier one may be there). 0, or -1 with err (I/O;
+ * KF_ERR_NOMEM: index.json is then not written). */
+int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
+	const char *out_dir, kf_error *err);
 
 /* mkdir -p of the directory part of path. */
 int kp_mkdirs_for(const char *path, kf_error *err);

@@ -178,9 +178,25 @@ done:
 void kp_volume_bake_describe(const kp_volume_bake *b, char *buf, size_t n)
 {
 	const uint32_t *d = b->vol.dims;
-	if (!b->variable)
-		snprintf(buf, n, "%ux%ux%u voxels", d[0], d[1], d[2]);
-	else
+	if (!b->variable) {
+		/* the spacing baked: the box's edge (the transform maps [-1,1] onto it) over the
+		 * voxels, per axis; coarser than authored only to fit memory_budget (gather.c) */
+		double h = 0;
+		bool coarser = false;
+		for (int a = 0; a < 3; a++) {
+			const double *c = &b->vol.transform.m[a * 4];
+			double len = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+			double hd = len / (d[a] ? d[a] : 1);
+			h = hd > h ? hd : h;
+			double want = b->vol.voxel_size > 0 ? ceil(len / b->vol.voxel_size - 1e-9) : 1;
+			coarser |= (double)d[a] < (want < 1 ? 1 : want > 4096 ? 4096 : want);
+		}
+		if (coarser)
+			snprintf(buf, n, "%ux%ux%u voxels of %.4g m (authored %.4g m, coarsened to fit "
+				"memory_budget)", d[0], d[1], d[2], h, b->vol.voxel_size);
+		else
+			snprintf(buf, n, "%ux%ux%u voxels of %.4g m", d[0], d[1], d[2], h);
+	} else
 		snprintf(buf, n, "%ux%ux%u cells (base %u^3; 2^3 %u, 3^3 %u, 5^3 %u, 9^3 %u) in a %ux%ux%u "
 			"atlas, waste %.1f%%", b->cells[0], b->cells[1], b->cells[2], b->base_k, b->blocks[2],
 			b->blocks[3], b->blocks[5], b->blocks[9], d[0], d[1], d[2], 100 * b->waste);

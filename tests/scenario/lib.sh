@@ -15,7 +15,20 @@ HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 # tmpfs when there is one: the builds fsync every file, which costs ~10 ms a file on disk
 TMPBASE=${KILN_TEST_TMP:-$( [ -d /dev/shm ] && [ -w /dev/shm ] && echo /dev/shm || echo "${TMPDIR:-/tmp}")}
 TMP=$(mktemp -d "$TMPBASE/kiln-scenario.XXXXXX")
-trap 'rm -rf "$TMP"' EXIT
+# every --json event of build_ok and build_fail is kept, and checked against the event schema
+# (docs/build-events.schema.json) when the test ends: a test that passed fails on a bad event
+ALL_EVENTS=$TMP/all-events.json
+at_exit()
+{
+	local rc=$?
+	if [ $rc = 0 ] && [ -s "$ALL_EVENTS" ]; then
+		python3 "$HERE/validate_events.py" "$HERE/../../docs/build-events.schema.json" "$ALL_EVENTS" >&2 ||
+			{ echo "FAIL: --json events not valid against docs/build-events.schema.json" >&2; rc=1; }
+	fi
+	rm -rf "$TMP"
+	exit $rc
+}
+trap at_exit EXIT
 cd "$TMP"
 touch kiln.project
 EVENTS=$TMP/events.json
@@ -35,6 +48,7 @@ build_ok()
 {
 	local rc=0
 	kiln build --json "$@" > "$EVENTS" 2> "$TMP/stderr" || rc=$?
+	cat "$EVENTS" >> "$ALL_EVENTS"
 	[ $rc = 0 ] || { cat "$TMP/stderr" >&2; fail "kiln build $* exited $rc, expected 0"; }
 }
 
@@ -43,6 +57,7 @@ build_fail()
 	local want=$1 rc=0
 	shift
 	kiln build --json "$@" > "$EVENTS" 2> "$TMP/stderr" || rc=$?
+	cat "$EVENTS" >> "$ALL_EVENTS"
 	[ $rc = "$want" ] || { cat "$TMP/stderr" >&2; fail "kiln build $* exited $rc, expected $want"; }
 }
 

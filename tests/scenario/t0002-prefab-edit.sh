@@ -15,7 +15,7 @@ grep -q "instance changed: prefabs/crate.gltf#crate" dry.txt || fail "-n does no
 # -n changed nothing: a real build still has the work to do
 build_ok --explain world.wad.json
 check_rebaked w/a w/b
-grep -q '"event":"planned","volume":"w/a".*instance changed: prefabs/crate.gltf#crate via world.wad.json' "$EVENTS" ||
+grep -q '"event":"planned","volume":"w/a".*"explain":{"previous":true,"changes":\[{"input":"instance","change":"changed","object":"prefabs/crate.gltf#crate","file":"prefabs/crate.gltf","via":\["world.wad.json","prefabs/crate.gltf"\],"count":1}' "$EVENTS" ||
 	fail "--explain does not name the prefab: $(cat "$EVENTS")"
 cmp -s out/w/c.kvol "$TMP/c.kvol" || fail "w/c's output changed"
 # and back: the old outputs come from the cache

@@ -42,13 +42,13 @@ sed -i 's|{"name": "b", \(.*\)"voxel_size": 1.0}|{"name": "b", \1"voxel_size": 1
 grep -q '"rays": 24' world.wad.json || fail "test setup: sed did not apply"
 build_ok --explain world.wad.json
 check_rebaked w/b
-grep -q 'setting rays: 16 -> 24' "$EVENTS" || fail "--explain does not name the setting"
+grep -q '{"input":"setting","change":"changed","field":"rays","old":"16","new":"24"}' "$EVENTS" || fail "--explain does not name the setting"
 # the final gather's directions: 2 x rays until authored, then what is written
 sed -i 's|"bake": {"rays": 24}|"bake": {"rays": 24, "final_gather_rays": 96}|' world.wad.json
 grep -q '"final_gather_rays": 96' world.wad.json || fail "test setup: sed did not apply"
 build_ok --explain world.wad.json
 check_rebaked w/b
-grep -q 'setting final_gather_rays: 48 -> 96' "$EVENTS" || fail "--explain does not name final_gather_rays"
+grep -q '"field":"final_gather_rays","old":"48","new":"96"' "$EVENTS" || fail "--explain does not name final_gather_rays"
 # the backend is in the key, and -n --explain says so (vulkan need not be present: nothing bakes)
 kiln build -n --explain --device vulkan world.wad.json > dry.txt
 grep -q "would build w/a (key changed)" dry.txt || fail "-n --device vulkan does not rebuild w/a"
@@ -68,8 +68,8 @@ kiln inspect out/w/c.kvol | grep -q "indirection: 3x3x3 cells" || fail "1 m cell
 sed -i 's|"indirection_cell": 1.0|"indirection_cell": 1.5, "max_block": 2|' world.wad.json
 build_ok --explain world.wad.json
 check_rebaked w/c
-grep -q 'setting indirection_cell: 1 -> 1.5' "$EVENTS" || fail "--explain does not name indirection_cell"
-grep -q 'setting max_block: 9 -> 2' "$EVENTS" || fail "--explain does not name max_block"
+grep -q '"field":"indirection_cell","old":"1","new":"1.5"' "$EVENTS" || fail "--explain does not name indirection_cell"
+grep -q '"field":"max_block","old":"9","new":"2"' "$EVENTS" || fail "--explain does not name max_block"
 # ... which share one lattice of 3 x 3 x 3 samples: the whole atlas, every texel read
 kiln inspect out/w/c.kvol | grep -q "indirection: 2x2x2 cells (8), blocks 2^3 8, .*atlas 3x3x3, 0.0% unclaimed" ||
   fail "1.5 m cells, blocks of at most 2^3: not 2x2x2 cells of 2^3 on a 3x3x3 lattice"

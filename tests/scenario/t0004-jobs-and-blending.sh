@@ -20,6 +20,6 @@ order=$(grep -o '"event":"started","volume":"w/\(hi\|lo\)"' "$EVENTS" | tr -d '\
 gltf box side.gltf --size 0.5 --name side --at 31.5 0.2 0
 build_ok -j 4 -o out4 --explain world.wad.json
 check_rebaked w/hi w/lo
-grep -q '"event":"planned","volume":"w/lo".*higher-priority volume w/hi changed' "$EVENTS" ||
+grep -q '"event":"planned","volume":"w/lo".*{"input":"volume","change":"changed","object":"w/hi","old":"[0-9a-f]\{16\}","new":"[0-9a-f]\{16\}"}' "$EVENTS" ||
 	fail "--explain of lo does not name hi"
 echo ok

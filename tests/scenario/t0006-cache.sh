@@ -46,7 +46,7 @@ sed -i 's|"rays": 16|"rays": 12|' world.wad.json
 build_ok world.wad.json
 check_cached w/a w/b w/c
 # kiln gc with a budget of 0 empties it
-kiln gc -o out --cache-size 0 > gc.txt
+kiln gc -o out --cache-size 0 2> gc.txt
 grep -q -- "-> 0 bytes" gc.txt || fail "gc: $(cat gc.txt)"
 [ "$(ls out/.kiln/cache/cas | wc -l)" = 0 ] || fail "gc left blobs"
 [ "$sz" -gt 0 ]

@@ -36,7 +36,14 @@ check_not_exist out/w/b.kvol out/w/c.kvol
 KILN_TEST_FAIL=w/b build_fail 1 -k world.wad.json
 check_rebaked w/b w/c
 check_exist out/w/c.kvol
-check_not_exist out/w/b.kvol out/w/index.json
+check_not_exist out/w/b.kvol
+# the index says b failed (and lists no files for it), a and c are ok
+python3 - out/w/index.json <<'PY' || fail "index after a failed b: $(cat out/w/index.json)"
+import json, sys
+vols = {v["name"]: v for v in json.load(open(sys.argv[1]))["volumes"]}
+assert vols["b"]["state"] == "failed" and "files" not in vols["b"] and "key" not in vols["b"]
+assert vols["a"]["state"] == "ok" and vols["c"]["state"] == "ok" and "files" in vols["c"]
+PY
 build_ok world.wad.json
 check_rebaked w/b
 KILN_TEST_INTERRUPT=w/b build_fail 130 -o out2 world.wad.json
