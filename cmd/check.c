@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "cmd/cmd.h"
+#include "formats/alloc.h"
 
 static const char help[] =
 	"usage: kiln check [--root DIR] [--allow-outside-root] [--max-instances N]\n"
@@ -31,6 +32,42 @@ static int check_opt(void *user, int argc, char **argv, int i)
 		return 1;
 	}
 	return 0;
+}
+
+static int cmp_str(const void *a, const void *b)
+{
+	return strcmp(*(const char *const *)a, *(const char *const *)b);
+}
+
+/* --verbose: the extensions the scenes use that cannot change a diffuse bake (not warned:
+ * kf_scene.ignored), once each, with how many files use it. */
+static void print_ignored_extensions(const kp_world *w)
+{
+	size_t n = 0;
+	for (uint32_t i = 0; i < w->file_count; i++)
+		if (w->files[i].scene)
+			n += w->files[i].scene->ignored_count;
+	const char **all = n ? kf_mallocarray(n, sizeof *all) : NULL;
+	if (!all) {
+		if (n)
+			fputs("ignored extensions: (out of memory listing them)\n", stdout);
+		return;
+	}
+	size_t k = 0;
+	for (uint32_t i = 0; i < w->file_count; i++)
+		for (uint32_t e = 0; w->files[i].scene && e < w->files[i].scene->ignored_count; e++)
+			all[k++] = w->files[i].scene->ignored[e];
+	qsort(all, n, sizeof *all, cmp_str);
+	fputs("ignored extensions (no effect on a diffuse bake):", stdout);
+	for (size_t i = 0; i < n;) {
+		size_t j = i;
+		while (j < n && strcmp(all[j], all[i]) == 0)
+			j++;
+		printf("%s %s (%zu file%s)", i ? "," : "", all[i], j - i, j - i == 1 ? "" : "s");
+		i = j;
+	}
+	fputc('\n', stdout);
+	free(all);
 }
 
 int kc_cmd_check(int argc, char **argv)
@@ -68,6 +105,8 @@ int kc_cmd_check(int argc, char **argv)
 	printf("lights: %u\n", w.light_count);
 	printf("volumes: %u\n", w.volume_count);
 	printf("warnings: %u\n", w.warning_count);
+	if (verbose)
+		print_ignored_extensions(&w);
 	fflush(stdout);
 	/* what each volume's bake will take, refused here rather than minutes into the bake */
 	rc = kc_check_volume_limits(&w, verbose);

@@ -1065,10 +1065,27 @@ void check_extensions(Ctx &c)
 		if (!supported.count(e))
 			fail(c, KF_ERR_SCHEMA, "requires extension %s, which kiln does not support",
 				e.c_str());
-	for (const std::string &e : c.model.extensionsUsed)
+	/* what a specular or layered BRDF adds: a diffuse bake of base colour and emission has no
+	 * use for it, and exporters (Blender's on every file) write them; a warning every user gets
+	 * on every file teaches them to ignore warnings, so these are listed (kf_scene.ignored,
+	 * `kiln check --verbose`) instead. Extensions that could change the bake (transmission,
+	 * volume, unlit, variants, texture formats kiln cannot decode) still warn. */
+	static const std::set<std::string> no_effect = {"KHR_materials_specular",
+		"KHR_materials_ior", "KHR_materials_clearcoat", "KHR_materials_sheen",
+		"KHR_materials_anisotropy", "KHR_materials_iridescence", "KHR_materials_dispersion"};
+	std::vector<std::string> ignored;
+	for (const std::string &e : c.model.extensionsUsed) {
 		/* KHR_texture_transform is reported per material texture instead */
-		if (!supported.count(e) && e != "KHR_texture_transform")
+		if (supported.count(e) || e == "KHR_texture_transform")
+			continue;
+		if (no_effect.count(e))
+			ignored.push_back(e);
+		else
 			warn(c, "ignoring extension %s: it does not change the bake", e.c_str());
+	}
+	c.out->ignored = alloc_array<char *>(ignored.size());
+	for (const std::string &e : ignored)
+		c.out->ignored[c.out->ignored_count++] = dupstr(e);
 }
 
 void warn_unused(Ctx &c)

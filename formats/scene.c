@@ -25,6 +25,9 @@ void kf_scene_free(kf_scene *scene)
 	for (uint32_t i = 0; i < scene->file_count; i++)
 		free(scene->files[i]);
 	free(scene->files);
+	for (uint32_t i = 0; i < scene->ignored_count; i++)
+		free(scene->ignored[i]);
+	free(scene->ignored);
 	for (uint32_t i = 0; i < scene->mesh_count; i++) {
 		kf_mesh *m = &scene->meshes[i];
 		for (uint32_t p = 0; p < m->primitive_count; p++)

@@ -118,6 +118,9 @@ typedef struct kf_scene {
 	kf_node *nodes; uint32_t node_count;   /* only nodes of the default scene, parents
 	                                          before children */
 	char **warnings; uint32_t warning_count; /* "skipping X of Y: why", one per object */
+	char **ignored; uint32_t ignored_count; /* extensions it uses that cannot change a diffuse
+	                                           bake (KHR_materials_specular, ior, ...): not
+	                                           warned, listed by kiln check --verbose */
 	char **files; uint32_t file_count; /* the files it read besides itself (external buffers
 	                                      and images), absolute and resolved, in order */
 } kf_scene;

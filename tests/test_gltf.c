@@ -13,6 +13,7 @@
 #include <jansson.h>
 #include <png.h>
 #include <stdint.h>
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -710,6 +711,35 @@ static const char *write_chain(const char *name, uint32_t depth, uint32_t name_l
 /* The node hierarchy's limits: KF_MAX_NODE_DEPTH levels load, one more is refused; a node
  * path over KF_MAX_NODE_PATH bytes is refused (each node keeps its whole path: 20,000 levels
  * once took 2.4 GB). */
+/* Extensions a diffuse bake has no use for (what Blender's exporter writes on every file) are
+ * listed, not warned; one that could change the bake still warns; the files a scene reads
+ * besides itself are recorded (none here: the buffer is a data URI). */
+static void test_ignored_extensions(void)
+{
+	const char *p = write_min("ext.gltf", NULL, NULL, NULL, NULL, NULL,
+		",\"extensionsUsed\":[\"KHR_materials_specular\",\"KHR_materials_ior\","
+		"\"KHR_materials_transmission\"]");
+	kf_scene s;
+	kf_error e = {0};
+	REQUIRE(kf_scene_load(p, &s, &e) == 0);
+	CHECKF(s.ignored_count == 2 && !strcmp(s.ignored[0], "KHR_materials_specular") &&
+		!strcmp(s.ignored[1], "KHR_materials_ior"), "ignored: %u", s.ignored_count);
+	CHECKF(s.warning_count == 1 && strstr(s.warnings[0], "KHR_materials_transmission"),
+		"%u warnings, first '%s'", s.warning_count, s.warning_count ? s.warnings[0] : "");
+	CHECK(s.file_count == 0);
+	kf_scene_free(&s);
+	/* an external buffer and an image: both read, recorded resolved (what the build hashes
+	 * and kiln query rdeps answers for), each once */
+	char real[PATH_MAX];
+	REQUIRE(kf_scene_load(test_data("gltf-samples/BoxTextured/glTF/BoxTextured.gltf"), &s, &e) == 0);
+	CHECKF(s.file_count == 2, "%u files", s.file_count);
+	for (uint32_t i = 0; i < s.file_count; i++)
+		CHECKF(s.files[i][0] == '/' && realpath(s.files[i], real) && !strcmp(real, s.files[i]),
+			"not resolved: %s", s.files[i]);
+	CHECK(s.file_count == 2 && strstr(s.files[0], "BoxTextured0.bin") && strstr(s.files[1], "CesiumLogoFlat.png"));
+	kf_scene_free(&s);
+}
+
 static void test_node_limits(void)
 {
 	kf_scene s;
@@ -837,11 +867,12 @@ int main(void)
 	test_written();
 	test_rejects();
 	test_node_limits();
+	test_ignored_extensions();
 	/* remove what the tests wrote */
 	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
 		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",
 		"kiln-key.gltf", "required.gltf", "deep_ok.gltf", "deep_bad.gltf", "deep_20k.gltf",
-		"long_path.gltf"};
+		"long_path.gltf", "ext.gltf"};
 	for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
 		if (!getenv("KILN_KEEP_TMP")) unlink(tmp_path(names[i]));
 	if (!getenv("KILN_KEEP_TMP")) rmdir(tmpdir);

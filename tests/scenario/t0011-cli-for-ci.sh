@@ -188,4 +188,21 @@ dims=$(grep -o '^baked m/v: [0-9]*x[0-9]*x[0-9]* voxels' bake.err | grep -o '[0-
 want=$(python3 -c "print('%.4g' % (3.0 / $dims))")
 grep -q "voxels of $want m (authored 0.25 m, coarsened to fit memory_budget)" bake.err ||
 	fail "the summary does not say the spacing baked ($want m): $(cat bake.err)"
+# --- extensions a diffuse bake has no use for: listed by check --verbose, not warned -----
+gltf box shiny.gltf --size 1 --name shiny
+python3 - shiny.gltf <<'PY'
+import json, sys
+g = json.load(open(sys.argv[1]))
+g["extensionsUsed"] = ["KHR_materials_specular", "KHR_materials_ior"]
+json.dump(g, open(sys.argv[1], "w"))
+PY
+cat > shiny.wad.json <<JSON
+{"name": "s", "layers": ["shiny.gltf"], "gi_volumes": [{"name": "v", "voxel_size": 1.0}], $SMALL_BAKE}
+JSON
+kiln check shiny.wad.json > c.out 2> c.err || fail "check: $(cat c.err)"
+! grep -q "warning" c.err || fail "a warning for an extension with no effect: $(cat c.err)"
+grep -q "^warnings: 0$" c.out || fail "check: $(cat c.out)"
+kiln check --verbose shiny.wad.json > c.out 2> c.err || fail "check --verbose: $(cat c.err)"
+grep -qx "ignored extensions (no effect on a diffuse bake): KHR_materials_ior (1 file), KHR_materials_specular (1 file)" c.out ||
+	fail "check --verbose: $(cat c.out)"
 echo ok
