@@ -356,18 +356,64 @@ const char *mesh_name_of(Ctx &c, size_t i, std::string &tmp)
 	return tmp.c_str();
 }
 
+/* KHR_texture_transform: uv' = T(offset) R(rotation) S(scale) uv, the extension's order and
+ * sign (rotation counter-clockwise in uv space: [cos sin; -sin cos]); texCoord replaces the
+ * texture's set. Every value checked: numbers of the right count, finite. */
+void texture_transform(Ctx &c, const Value &x, const std::string &mat, const char *slot,
+	kf_texture_ref *r)
+{
+	std::string what = "material '" + mat + "': the " + slot + " texture's KHR_texture_transform";
+	if (!x.IsObject())
+		fail(c, KF_ERR_SCHEMA, "%s must be an object", what.c_str());
+	auto vec = [&](const char *key, double def, double out[2]) {
+		out[0] = out[1] = def;
+		const Value &v = x.Get(key);
+		if (v.Type() == tinygltf::NULL_TYPE)
+			return;
+		if (!v.IsArray() || v.ArrayLen() != 2 || !v.Get(0).IsNumber() || !v.Get(1).IsNumber())
+			fail(c, KF_ERR_SCHEMA, "%s: %s must be an array of 2 numbers", what.c_str(), key);
+		for (int i = 0; i < 2; i++) {
+			out[i] = v.Get(i).GetNumberAsDouble();
+			if (!std::isfinite(out[i]) || std::fabs(out[i]) > FLT_MAX)
+				fail(c, KF_ERR_SCHEMA, "%s: %s[%d] is %g, not a finite float", what.c_str(), key,
+					i, out[i]);
+		}
+	};
+	double off[2], sc[2], rot = 0;
+	vec("offset", 0, off);
+	vec("scale", 1, sc);
+	const Value &rv = x.Get("rotation");
+	if (rv.Type() != tinygltf::NULL_TYPE) {
+		if (!rv.IsNumber() || !std::isfinite(rv.GetNumberAsDouble()))
+			fail(c, KF_ERR_SCHEMA, "%s: rotation must be a finite number", what.c_str());
+		rot = rv.GetNumberAsDouble();
+	}
+	const Value &tc = x.Get("texCoord");
+	if (tc.Type() != tinygltf::NULL_TYPE) {
+		if (!tc.IsInt() || tc.Get<int>() < 0)
+			fail(c, KF_ERR_SCHEMA, "%s: texCoord must be a set index (0, 1, ...)", what.c_str());
+		r->texcoord = uint32_t(tc.Get<int>());
+	}
+	double cr = std::cos(rot), sr = std::sin(rot);
+	double m[6] = {cr * sc[0], sr * sc[1], off[0], -sr * sc[0], cr * sc[1], off[1]};
+	for (int i = 0; i < 6; i++)
+		r->transform[i] = float(m[i]);
+	r->has_transform = true;
+}
+
 kf_texture_ref texture_ref(Ctx &c, const tinygltf::TextureInfo &ti, const std::string &mat,
 	const char *slot)
 {
-	kf_texture_ref r = {-1, uint32_t(ti.texCoord < 0 ? 0 : ti.texCoord), 10497, 10497};
+	kf_texture_ref r = {-1, uint32_t(ti.texCoord < 0 ? 0 : ti.texCoord), 10497, 10497, false,
+		{1, 0, 0, 0, 1, 0}};
 	if (ti.index < 0)
 		return r;
 	if (size_t(ti.index) >= c.model.textures.size())
 		fail(c, KF_ERR_MISSING, "material '%s': %s texture %d does not exist", mat.c_str(), slot,
 			ti.index);
-	if (ti.extensions.count("KHR_texture_transform"))
-		warn(c, "ignoring KHR_texture_transform on the %s texture of material '%s': uvs are "
-			"used untransformed", slot, mat.c_str());
+	auto xf = ti.extensions.find("KHR_texture_transform");
+	if (xf != ti.extensions.end())
+		texture_transform(c, xf->second, mat, slot, &r);
 	const tinygltf::Texture &t = c.model.textures[size_t(ti.index)];
 	if (t.sampler >= 0) {
 		if (size_t(t.sampler) >= c.model.samplers.size())
@@ -1060,7 +1106,7 @@ void check_extensions(Ctx &c)
 {
 	static const std::set<std::string> supported = {"KHR_draco_mesh_compression",
 		"KHR_lights_punctual", "KHR_materials_emissive_strength", "EXT_mesh_gpu_instancing",
-		"KHR_mesh_quantization"};
+		"KHR_mesh_quantization", "KHR_texture_transform"};
 	for (const std::string &e : c.model.extensionsRequired)
 		if (!supported.count(e))
 			fail(c, KF_ERR_SCHEMA, "requires extension %s, which kiln does not support",
@@ -1075,8 +1121,7 @@ void check_extensions(Ctx &c)
 		"KHR_materials_anisotropy", "KHR_materials_iridescence", "KHR_materials_dispersion"};
 	std::vector<std::string> ignored;
 	for (const std::string &e : c.model.extensionsUsed) {
-		/* KHR_texture_transform is reported per material texture instead */
-		if (supported.count(e) || e == "KHR_texture_transform")
+		if (supported.count(e))
 			continue;
 		if (no_effect.count(e))
 			ignored.push_back(e);

@@ -57,6 +57,10 @@ typedef struct kf_texture_ref {
 	int32_t image;     /* index into kf_scene.images, -1 = none */
 	uint32_t texcoord; /* TEXCOORD set */
 	int32_t wrap_s, wrap_t; /* glTF sampler wrap (10497 repeat, 33071 clamp, 33648 mirror) */
+	bool has_transform;     /* KHR_texture_transform: uv' = (x[0] u + x[1] v + x[2],
+	                                                          x[3] u + x[4] v + x[5]) */
+	float transform[6];     /* T(offset) R(rotation) S(scale) as the extension defines; the
+	                           identity when has_transform is false */
 } kf_texture_ref;
 
 typedef struct kf_material {

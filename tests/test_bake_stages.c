@@ -419,6 +419,71 @@ static void surfel_limits(void)
 	kp_bake_scene_free(&s);
 }
 
+/* The base texture's sampler wrap modes and KHR_texture_transform reach the surfels' albedo.
+ * A 4 x 1 image of linear values 0 0 1 1 (sRGB bytes 0 and 255 decode exactly): sampled by
+ * hand at chosen u under each wrap mode, then the mean albedo over a 1 x 1 m quad whose uvs
+ * run 0..1 along x, against the integral of the bilinear profile (worked in the comments). */
+static void texture_wrap_and_transform(void)
+{
+	uint8_t px[16] = { 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255, 255, 255, 255, 255, 255 };
+	kf_image img = { .rgba = px, .width = 4, .height = 1 };
+	struct { double u; int32_t mode; double want; } cases[] = {
+		/* x = 4u - 0.5: texel centres at 0.5, 1.5, ...; the pair floor(x), floor(x) + 1 */
+		{ -0.1, 10497, 0.9 },  /* repeat: u 0.9, x 3.1: texel 3 x 0.9 + texel 0 x 0.1 */
+		{ -0.1, 33071, 0.0 },  /* clamp: texels -1 and 0 are texel 0 */
+		{ -0.1, 33648, 0.0 },  /* mirror: texel -1 is texel 0 */
+		{ 1.1, 10497, 0.1 },   /* repeat: u 0.1, x -0.1: texel 3 x 0.1 + texel 0 x 0.9 */
+		{ 1.1, 33071, 1.0 },   /* clamp: x 3.9, texels 3 and 3 */
+		{ 1.1, 33648, 1.0 },   /* mirror: texel 4 is texel 3 */
+		{ 1.6, 10497, 0.9 },   /* repeat: u 0.6, x 1.9: texel 1 x 0.1 + texel 2 x 0.9 */
+		{ 1.6, 33071, 1.0 },
+		{ 1.6, 33648, 0.1 },   /* mirror: x 5.9, texels 5 -> 2 (1) x 0.1 and 6 -> 1 (0) x 0.9 */
+	};
+	for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+		float out[4];
+		kp_image_sample_wrap(&img, cases[i].u, 0.5, cases[i].mode, cases[i].mode, out);
+		CHECKF(fabs(out[0] - cases[i].want) < 1e-5 && fabs(out[3] - 1) < 1e-6,
+			"u %g wrap %d: %g, want %g", cases[i].u, cases[i].mode, out[0], cases[i].want);
+	}
+	for (int pass = 0; pass < 2; pass++) {
+		kp_bake_scene s = { 0 };
+		uint32_t m = bs_material(&s, 1, 1, 1, 0, 0, 0, false);
+		kp_bake_material *bm = &s.materials[m];
+		bm->base_texture = &img;
+		bm->base_wrap[0] = bm->base_wrap[1] = 33071;
+		if (pass == 1) { /* scale 0.5, offset 0.5 (rotation 0): u' = 0.5 u + 0.5 */
+			float x[6] = { 0.5f, 0, 0.5f, 0, 1, 0 };
+			memcpy(bm->base_uv, x, sizeof x);
+			bm->has_base_uv = true;
+		}
+		double c[3] = { 0, 0, 0 }, ex[3] = { 1, 0, 0 }, ez[3] = { 0, 0, 1 };
+		bs_quad(&s, c, ez, ex, m, 0); /* corners c, c+ez, c+ez+ex, c+ex: u = x, v = z */
+		for (uint32_t t = 0; t < 2; t++)
+			for (int k = 0; k < 3; k++) {
+				s.tris[t].uv[k][0] = s.tris[t].p[k][0];
+				s.tris[t].uv[k][1] = s.tris[t].p[k][2];
+			}
+		bs_region(&s, -1, -1, -1, 2, 2, 2);
+		kp_surfels sf;
+		kf_error err;
+		REQUIRE(kp_surfelize(&s, 0.02, 2, NULL, &sf, &err) == 0);
+		double sum = 0, area = 0;
+		for (uint32_t i = 0; i < sf.count; i++) {
+			sum += sf.albedo[i * 3] * sf.area[i];
+			area += sf.area[i];
+		}
+		/* untransformed, x = 4u - 0.5: 0 below u 0.375, 4u - 1.5 up to 0.625, then 1: mean
+		 * 0.125 + 0.375 = 0.5. Transformed, x = 2u + 1.5: 2u + 0.5 below u 0.25, then 1:
+		 * mean 0.1875 + 0.75 = 0.9375 */
+		double want = pass ? 0.9375 : 0.5, got = sum / area;
+		printf("texture %s: mean albedo %.4f (integral %.4f), %u surfels\n",
+			pass ? "transformed" : "untransformed", got, want, sf.count);
+		CHECKF(fabs(got - want) < 0.01, "mean albedo %.4f, want %.4f", got, want);
+		kp_surfels_free(&sf);
+		kp_bake_scene_free(&s);
+	}
+}
+
 int main(void)
 {
 	surfel_limits();
@@ -427,5 +492,6 @@ int main(void)
 	surfel_two_sided_and_material();
 	direct_light();
 	direct_clip();
+	texture_wrap_and_transform();
 	return test_finish();
 }

@@ -740,6 +740,46 @@ static void test_ignored_extensions(void)
 	kf_scene_free(&s);
 }
 
+/* KHR_texture_transform: T(offset) R(rotation) S(scale) as the extension defines, worked by
+ * hand for offset (0.25, 0.5), rotation pi/2, scale (2, 3): [cos*sx, sin*sy, ox; -sin*sx,
+ * cos*sy, oy] = [0, 3, 0.25; -2, 0, 0.5]; texCoord replaces the set; bad values are refused
+ * naming the material. No warning: the extension is supported. */
+static void test_texture_transform(void)
+{
+	static const char png1x1[] = "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==";
+	for (int bad = 0; bad < 3; bad++) {
+		static const char *xf[3] = {
+			"{\"offset\":[0.25,0.5],\"rotation\":1.5707963267948966,\"scale\":[2,3],\"texCoord\":1}",
+			"{\"rotation\":\"quarter\"}",
+			"{\"offset\":[1]}" };
+		char top[2048];
+		snprintf(top, sizeof top, ",\"extensionsUsed\":[\"KHR_texture_transform\"],"
+			"\"images\":[{\"uri\":\"data:image/png;base64,%s\"}],\"textures\":[{\"source\":0}],"
+			"\"materials\":[{\"name\":\"atlas\",\"pbrMetallicRoughness\":{\"baseColorTexture\":"
+			"{\"index\":0,\"extensions\":{\"KHR_texture_transform\":%s}}}}]", png1x1, xf[bad]);
+		const char *p = write_min("xform.gltf", NULL, NULL, NULL, NULL, NULL, top);
+		kf_scene sc;
+		kf_error e = {0};
+		int rc = kf_scene_load(p, &sc, &e);
+		if (bad) {
+			CHECKF(rc != 0 && e.id == KF_ERR_SCHEMA && strstr(e.msg, "material 'atlas'") &&
+				strstr(e.msg, "KHR_texture_transform"), "bad transform %d: rc %d '%s'", bad, rc, e.msg);
+			kf_scene_free(&sc);
+			continue;
+		}
+		REQUIRE(rc == 0);
+		REQUIRE(sc.material_count == 1);
+		const kf_texture_ref *t = &sc.materials[0].base_color_texture;
+		float want[6] = {0, 3, 0.25f, -2, 0, 0.5f};
+		CHECK(t->has_transform && t->texcoord == 1 && t->image == 0);
+		for (int i = 0; i < 6; i++)
+			CHECKF(fabs(t->transform[i] - want[i]) < 1e-6, "transform[%d] %g, want %g", i,
+				t->transform[i], want[i]);
+		CHECKF(sc.warning_count == 0, "a warning: %s", sc.warning_count ? sc.warnings[0] : "");
+		kf_scene_free(&sc);
+	}
+}
+
 static void test_node_limits(void)
 {
 	kf_scene s;
@@ -868,11 +908,12 @@ int main(void)
 	test_rejects();
 	test_node_limits();
 	test_ignored_extensions();
+	test_texture_transform();
 	/* remove what the tests wrote */
 	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
 		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",
 		"kiln-key.gltf", "required.gltf", "deep_ok.gltf", "deep_bad.gltf", "deep_20k.gltf",
-		"long_path.gltf", "ext.gltf"};
+		"long_path.gltf", "ext.gltf", "xform.gltf"};
 	for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
 		if (!getenv("KILN_KEEP_TMP")) unlink(tmp_path(names[i]));
 	if (!getenv("KILN_KEEP_TMP")) rmdir(tmpdir);

@@ -39,6 +39,13 @@ typedef struct kp_bake_material {
 	                                 emitted radiance Le = emissive x emissive_texture) */
 	const kf_image *emissive_texture;
 	bool double_sided;
+	/* per texture: its uv transform when has_*_uv (KHR_texture_transform, kf_texture_ref's
+	 * layout; else the identity) and its sampler's wrap modes (glTF: 33071 clamp to edge,
+	 * 33648 mirrored repeat; anything else, 0 included, repeat). Zeroed is untransformed and
+	 * repeating. */
+	bool has_base_uv, has_emissive_uv;
+	float base_uv[6], emissive_uv[6];
+	int32_t base_wrap[2], emissive_wrap[2];
 } kp_bake_material;
 
 enum {

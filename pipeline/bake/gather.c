@@ -161,10 +161,21 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 					memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
 					memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
 					bm->double_sided = sm->double_sided;
-					if (sm->base_color_texture.image >= 0)
-						bm->base_texture = &f->scene->images[sm->base_color_texture.image];
-					if (sm->emissive_texture.image >= 0)
-						bm->emissive_texture = &f->scene->images[sm->emissive_texture.image];
+					const kf_texture_ref *bt = &sm->base_color_texture, *et = &sm->emissive_texture;
+					if (bt->image >= 0) {
+						bm->base_texture = &f->scene->images[bt->image];
+						bm->has_base_uv = bt->has_transform;
+						memcpy(bm->base_uv, bt->transform, sizeof bm->base_uv);
+						bm->base_wrap[0] = bt->wrap_s;
+						bm->base_wrap[1] = bt->wrap_t;
+					}
+					if (et->image >= 0) {
+						bm->emissive_texture = &f->scene->images[et->image];
+						bm->has_emissive_uv = et->has_transform;
+						memcpy(bm->emissive_uv, et->transform, sizeof bm->emissive_uv);
+						bm->emissive_wrap[0] = et->wrap_s;
+						bm->emissive_wrap[1] = et->wrap_t;
+					}
 				} else {
 					/* glTF's default material: white, rough, one-sided */
 					for (int k = 0; k < 4; k++)

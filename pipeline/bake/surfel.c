@@ -42,7 +42,26 @@ static void srgb_init(void)
 	}
 }
 
+/* Texel index i (may be out of [0, n)) under a wrap mode. */
+static uint32_t wrap_index(int64_t i, uint32_t n, int32_t mode)
+{
+	int64_t m = (int64_t)n;
+	if (mode == 33071) /* clamp to edge */
+		return (uint32_t)(i < 0 ? 0 : i >= m ? m - 1 : i);
+	if (mode == 33648) { /* mirrored repeat: 0..n-1, n-1..0, ... */
+		int64_t p = ((i % (2 * m)) + 2 * m) % (2 * m);
+		return (uint32_t)(p < m ? p : 2 * m - 1 - p);
+	}
+	return (uint32_t)((i % m + m) % m);
+}
+
 void kp_image_sample(const kf_image *img, double u, double v, float out[4])
+{
+	kp_image_sample_wrap(img, u, v, 10497, 10497, out);
+}
+
+void kp_image_sample_wrap(const kf_image *img, double u, double v, int32_t wrap_s, int32_t wrap_t,
+	float out[4])
 {
 	if (!img || !img->rgba || img->width == 0 || img->height == 0 || !isfinite(u) || !isfinite(v)) {
 		out[0] = out[1] = out[2] = out[3] = 1.0f;
@@ -50,13 +69,22 @@ void kp_image_sample(const kf_image *img, double u, double v, float out[4])
 	}
 	pthread_once(&srgb_once, srgb_init);
 	uint32_t w = img->width, h = img->height;
-	/* texel centres at (i + 0.5) / w: repeat wrap (clamp and mirror differ only at borders) */
-	double x = (u - floor(u)) * w - 0.5, y = (v - floor(v)) * h - 0.5;
+	/* texel centres at (i + 0.5) / w; the bilinear pair's indices wrapped by the sampler's
+	 * modes (repeat first reduces u to [0, 1) so that far-out uvs keep their precision) */
+	if (wrap_s != 33071 && wrap_s != 33648)
+		u -= floor(u);
+	if (wrap_t != 33071 && wrap_t != 33648)
+		v -= floor(v);
+	if (fabs(u) > 1e9 || fabs(v) > 1e9) { /* clamp and mirror far out: the edge texels */
+		u = u > 0 ? 1e9 : -1e9;
+		v = v > 0 ? 1e9 : -1e9;
+	}
+	double x = u * w - 0.5, y = v * h - 0.5;
 	double fx0 = floor(x), fy0 = floor(y);
 	double fx = x - fx0, fy = y - fy0;
 	int64_t x0 = (int64_t)fx0, y0 = (int64_t)fy0;
-	uint32_t xs[2] = { (uint32_t)((x0 % w + w) % w), (uint32_t)(((x0 + 1) % w + w) % w) };
-	uint32_t ys[2] = { (uint32_t)((y0 % h + h) % h), (uint32_t)(((y0 + 1) % h + h) % h) };
+	uint32_t xs[2] = { wrap_index(x0, w, wrap_s), wrap_index(x0 + 1, w, wrap_s) };
+	uint32_t ys[2] = { wrap_index(y0, h, wrap_t), wrap_index(y0 + 1, h, wrap_t) };
 	double wx[2] = { 1 - fx, fx }, wy[2] = { 1 - fy, fy };
 	double acc[4] = { 0, 0, 0, 0 };
 	for (int j = 0; j < 2; j++)
@@ -872,10 +900,19 @@ static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1,
 			col[k] += lam[v] * t->color[v][k];
 	}
 	float tex[4] = { 1, 1, 1, 1 }, etex[4] = { 1, 1, 1, 1 };
-	if (m->base_texture)
-		kp_image_sample(m->base_texture, uv[0], uv[1], tex);
-	if (m->emissive_texture)
-		kp_image_sample(m->emissive_texture, uv[0], uv[1], etex);
+	if (m->base_texture) {
+		const float *x = m->base_uv;
+		double bu = m->has_base_uv ? x[0] * uv[0] + x[1] * uv[1] + x[2] : uv[0];
+		double bv = m->has_base_uv ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
+		kp_image_sample_wrap(m->base_texture, bu, bv, m->base_wrap[0], m->base_wrap[1], tex);
+	}
+	if (m->emissive_texture) {
+		const float *x = m->emissive_uv;
+		double eu = m->has_emissive_uv ? x[0] * uv[0] + x[1] * uv[1] + x[2] : uv[0];
+		double ev = m->has_emissive_uv ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
+		kp_image_sample_wrap(m->emissive_texture, eu, ev, m->emissive_wrap[0], m->emissive_wrap[1],
+			etex);
+	}
 	for (int k = 0; k < 3; k++) {
 		alb[k] = m->base_color[k] * col[k] * tex[k];
 		emi[k] = m->emissive[k] * etex[k];

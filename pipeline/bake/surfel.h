@@ -164,6 +164,11 @@ void kp_surfels_free(kp_surfels *s);
  * to linear before filtering; alpha stays linear. A missing image samples white. */
 void kp_image_sample(const kf_image *img, double u, double v, float out[4]);
 
+/* The same with the sampler's wrap modes per axis (glTF 33071 clamp to edge, 33648 mirrored
+ * repeat, anything else repeat). */
+void kp_image_sample_wrap(const kf_image *img, double u, double v, int32_t wrap_s, int32_t wrap_t,
+	float out[4]);
+
 /* Rec.709 luminance of a linear RGB colour: the monochrome albedo of the A channel. */
 static inline float kp_luminance(const float rgb[3])
 {

@@ -314,6 +314,8 @@ static void hash_texref(kp_hasher *h, const char *tag, const kf_texture_ref *t, 
 	kp_hasher_hash(h, tag, &imgs[t->image]);
 	kp_hasher_u64(h, "texcoord", t->texcoord);
 	kp_hasher_u64(h, "wrap", (uint64_t)(uint32_t)t->wrap_s << 32 | (uint32_t)t->wrap_t);
+	if (t->has_transform) /* only then: keys of untransformed textures stay as they were */
+		kp_hasher_field(h, "uv_transform", t->transform, sizeof t->transform);
 }
 
 /* Content hash of a material: its factors and the decoded pixels of what it samples. */
