@@ -1200,7 +1200,91 @@ bool read_inside_root(std::vector<unsigned char> *out, std::string *err, const s
  * accessor's, image's and Draco extension's bufferView, every primitive's accessors, in range.
  * text is the document (a GLB's JSON chunk); a document that does not parse is left to
  * tinygltf, which reports where. */
-void check_indices(Ctx &c, const char *text, size_t n)
+/* The bytes of bufferView view (checked in range by check_indices), for a Draco check: from
+ * the GLB's BIN chunk, a base64 data URI or the file the URI names (inside the root); false
+ * when they cannot be had (tinygltf then reports it). */
+bool view_bytes_of(Ctx &c, const nlohmann::json &d, size_t view, const unsigned char *bin,
+	size_t bin_len, std::vector<unsigned char> &out)
+{
+	const nlohmann::json &v = d["bufferViews"][view];
+	if (!v.is_object() || !v.contains("buffer") || !v["buffer"].is_number_integer())
+		return false;
+	long long off = v.value("byteOffset", 0LL), len = v.contains("byteLength") &&
+		v["byteLength"].is_number_integer() ? v["byteLength"].get<long long>() : -1;
+	const nlohmann::json &b = d["buffers"][size_t(v["buffer"].get<long long>())];
+	if (off < 0 || len < 0 || !b.is_object())
+		return false;
+	std::vector<unsigned char> whole;
+	const unsigned char *base = nullptr;
+	size_t base_len = 0;
+	if (!b.contains("uri")) {
+		base = bin;
+		base_len = bin_len;
+	} else if (b["uri"].is_string()) {
+		const std::string &uri = b["uri"].get_ref<const std::string &>();
+		if (uri.compare(0, 5, "data:") == 0) {
+			size_t comma = uri.find(";base64,");
+			if (comma == std::string::npos)
+				return false;
+			std::string raw = tinygltf::base64_decode(uri.substr(comma + 8));
+			whole.assign(raw.begin(), raw.end());
+		} else if (!read_side(c, &whole, nullptr, c.basedir + percent_decode(uri)))
+			return false;
+		base = whole.data();
+		base_len = whole.size();
+	}
+	if (!base || (unsigned long long)off > base_len || (unsigned long long)len > base_len - size_t(off))
+		return false;
+	out.assign(base + off, base + off + len);
+	return true;
+}
+
+/* tinygltf's Draco path dereferences the Draco attribute each KHR_draco_mesh_compression
+ * "attributes" entry names by unique id without checking it exists (a null pointer: a crash
+ * on a fuzzed GLB). Decode each Draco primitive's data once here and refuse an id the data
+ * does not have, naming the primitive. Data that does not decode is left to tinygltf. */
+void check_draco_ids(Ctx &c, const nlohmann::json &d, const unsigned char *bin, size_t bin_len)
+{
+	auto meshes = d.find("meshes");
+	if (meshes == d.end() || !meshes->is_array() || !d.contains("bufferViews") ||
+		!d["bufferViews"].is_array() || !d.contains("buffers") || !d["buffers"].is_array())
+		return;
+	for (size_t mi = 0; mi < meshes->size(); mi++) {
+		const nlohmann::json &m = (*meshes)[mi];
+		if (!m.is_object() || !m.contains("primitives") || !m["primitives"].is_array())
+			continue;
+		for (size_t pi = 0; pi < m["primitives"].size(); pi++) {
+			const nlohmann::json &p = m["primitives"][pi];
+			if (!p.is_object() || !p.contains("extensions") || !p["extensions"].is_object() ||
+				!p["extensions"].contains("KHR_draco_mesh_compression"))
+				continue;
+			const nlohmann::json &e = p["extensions"]["KHR_draco_mesh_compression"];
+			if (!e.is_object() || !e.contains("bufferView") || !e["bufferView"].is_number_integer() ||
+				!e.contains("attributes") || !e["attributes"].is_object())
+				continue;
+			std::vector<unsigned char> bytes;
+			if (!view_bytes_of(c, d, size_t(e["bufferView"].get<long long>()), bin, bin_len, bytes))
+				continue;
+			draco::DecoderBuffer db;
+			db.Init(reinterpret_cast<const char *>(bytes.data()), bytes.size());
+			draco::Decoder dec;
+			auto res = dec.DecodeMeshFromBuffer(&db);
+			if (!res.ok() || !res.value())
+				continue;
+			const draco::Mesh &dm = *res.value();
+			for (auto a = e["attributes"].begin(); a != e["attributes"].end(); ++a) {
+				if (!a->is_number_integer() || a->get<long long>() < 0 ||
+					a->get<long long>() > (long long)UINT32_MAX ||
+					!dm.GetAttributeByUniqueId(uint32_t(a->get<long long>())))
+					fail(c, KF_ERR_CORRUPT, "meshes[%zu].primitives[%zu].extensions."
+						"KHR_draco_mesh_compression.attributes.%s is %s, which is no attribute "
+						"id of its Draco data", mi, pi, a.key().c_str(), a->dump().c_str());
+			}
+		}
+	}
+}
+
+void check_indices(Ctx &c, const char *text, size_t n, const unsigned char *bin, size_t bin_len)
 {
 	nlohmann::json d = nlohmann::json::parse(text, text + n, nullptr, false);
 	if (d.is_discarded() || !d.is_object())
@@ -1248,6 +1332,7 @@ void check_indices(Ctx &c, const char *text, size_t n)
 					pw + ".extensions.KHR_draco_mesh_compression");
 		}
 	});
+	check_draco_ids(c, d, bin, bin_len);
 }
 
 void load(Ctx &c)
@@ -1267,10 +1352,22 @@ void load(Ctx &c)
 	if (data.size() >= 20 && memcmp(data.data(), "glTF", 4) == 0) {
 		uint32_t jl;
 		memcpy(&jl, data.data() + 12, 4);
-		if (memcmp(data.data() + 16, "JSON", 4) == 0 && jl <= data.size() - 20)
-			check_indices(c, reinterpret_cast<const char *>(data.data()) + 20, jl);
+		if (memcmp(data.data() + 16, "JSON", 4) == 0 && jl <= data.size() - 20) {
+			/* the BIN chunk after it, when there is a whole one */
+			const unsigned char *bin = nullptr;
+			size_t bl = 0, at = 20 + size_t(jl);
+			uint32_t cl;
+			if (data.size() - at >= 8 && memcmp(data.data() + at + 4, "BIN\0", 4) == 0) {
+				memcpy(&cl, data.data() + at, 4);
+				if (cl <= data.size() - at - 8) {
+					bin = data.data() + at + 8;
+					bl = cl;
+				}
+			}
+			check_indices(c, reinterpret_cast<const char *>(data.data()) + 20, jl, bin, bl);
+		}
 	} else {
-		check_indices(c, reinterpret_cast<const char *>(data.data()), data.size());
+		check_indices(c, reinterpret_cast<const char *>(data.data()), data.size(), nullptr, 0);
 	}
 	tinygltf::TinyGLTF loader;
 	loader.SetImageLoader(image_bytes, nullptr);
