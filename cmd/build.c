@@ -381,12 +381,18 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
 			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start);
-	else if (!opt->dry_run && !bake)
-		fprintf(stderr, "kiln: %u volumes: %u up to date, %u cached, %u baked, %u failed%s\n",
-			res.targets, res.uptodate, res.cached, res.baked, res.failed,
-			rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
-	else if (pr->check && (rc == KC_EXIT_OK || out_of_date))
+	else if (!opt->dry_run && !bake) {
+		char skipped[96] = "";
+		if (res.skipped)
+			snprintf(skipped, sizeof skipped, ", %u not started (a failure stops a build without -k)",
+				res.skipped);
+		fprintf(stderr, "kiln: %u volume%s: %u up to date, %u cached, %u baked, %u failed%s%s\n",
+			res.targets, res.targets == 1 ? "" : "s", res.uptodate, res.cached, res.baked,
+			res.failed, skipped, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+	} else if (pr->check && out_of_date)
 		fprintf(stderr, "kiln: %u of %u volumes out of date\n", pr->pending, res.targets);
+	else if (pr->check && rc == KC_EXIT_OK)
+		fputs("kiln: up to date\n", stderr);
 	if (rc == KC_EXIT_INTERRUPTED)
 		fputs("kiln: interrupted\n", stderr);
 out:
@@ -632,19 +638,24 @@ static int remove_tree(const char *path)
 }
 
 static const char clean_help[] =
-	"usage: kiln clean [-o OUT] [--cache]\n"
+	"usage: kiln clean [-o OUT] [--cache] [--wait]\n"
 	"\n"
 	"Removes the outputs in OUT and the build state (OUT/.kiln), keeping the cache in\n"
-	"OUT/.kiln/cache unless --cache is given.\n";
+	"OUT/.kiln/cache unless --cache is given. --wait waits for another kiln using OUT\n"
+	"instead of failing (exit 5).\n";
 
 int kc_cmd_clean(int argc, char **argv)
 {
 	const char *out_dir = "out";
-	bool cache = false;
+	bool cache = false, wait = false;
 	for (int i = 1; i < argc; i++) {
 		if (kc_is_help(argv[i])) {
 			fputs(clean_help, stdout);
 			return KC_EXIT_OK;
+		}
+		if (strcmp(argv[i], "--wait") == 0) {
+			wait = true;
+			continue;
 		}
 		if ((strcmp(argv[i], "-o") == 0 || strcmp(argv[i], "--out") == 0) && i + 1 < argc)
 			out_dir = argv[++i];
@@ -659,7 +670,7 @@ int kc_cmd_clean(int argc, char **argv)
 	struct stat st;
 	if (stat(out_dir, &st) != 0)
 		return KC_EXIT_OK;
-	int lock = kp_lock_acquire(out_dir, false, NULL, &err);
+	int lock = kp_lock_acquire(out_dir, wait, NULL, &err);
 	if (lock < 0)
 		return kc_report(&err);
 	DIR *d = opendir(out_dir);

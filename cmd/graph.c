@@ -324,8 +324,13 @@ int kc_cmd_query(int argc, char **argv)
 				free_graph(&g);
 				return kc_nomem("the files a wad reaches");
 			}
-			for (uint32_t k = 0; k < n; k++)
+			bool sky_listed = w->wads[wad].sky_file < 0;
+			for (uint32_t k = 0; k < n; k++) {
 				printf("file %s\n", w->files[files[k]].path);
+				sky_listed |= (int32_t)files[k] == w->wads[wad].sky_file;
+			}
+			if (!sky_listed) /* a parent's sky, inherited: its sky.json is made from it */
+				printf("file %s\n", w->files[w->wads[wad].sky_file].path);
 			free(files);
 			for (uint32_t v = 0; v < w->volume_count; v++)
 				if (w->volumes[v].wad == (uint16_t)wad) {
@@ -372,11 +377,13 @@ int kc_cmd_query(int argc, char **argv)
 					free_graph(&g);
 					return kc_nomem("the files a wad reaches");
 				}
-				for (uint32_t k = 0; k < n; k++)
-					if (of[files[k]]) {
-						printf("wad %s\n", w->wads[i].name);
-						break;
-					}
+				/* its files, and the sky it bakes sky.json from (a stacked wad's may be its
+				 * parent's, which it does not reach) */
+				bool hit = w->wads[i].sky_file >= 0 && of[w->wads[i].sky_file];
+				for (uint32_t k = 0; k < n && !hit; k++)
+					hit = of[files[k]];
+				if (hit)
+					printf("wad %s\n", w->wads[i].name);
 				free(files);
 			}
 			/* volumes whose inputs hold the file, then (offline blending) every lower-priority

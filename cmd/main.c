@@ -14,7 +14,7 @@ static const char usage[] =
 	"  graph WAD...          print the dependency graph (--format json|dot)\n"
 	"  query deps TARGET     what a wad or volume depends on\n"
 	"  query rdeps FILE      which wads and volumes a change to FILE can affect\n"
-	"  bake WAD              bake the GI volumes of a world now\n"
+	"  bake WAD...           bake the GI volumes of a world now\n"
 	"  sample OUT X Y Z      print baked SH and irradiance at a world position\n"
 	"  build [WAD...]        bring baked GI up to date: only volumes whose key changed\n"
 	"  clean [--cache]       remove outputs (and the cache when asked)\n"

@@ -1216,7 +1216,11 @@ def world_report(world):
             if l["light"]["type"] != "directional":
                 p = [l["xf"][i][3] for i in range(3)]
                 rng = l["light"].get("range", float("inf"))
-                if dist_point_obb(v, p) > rng + margin:
+                # kiln's rule (kp_light_reaches): the distance to the world AABB of the box
+                # grown by the margin, not to the rotated box itself
+                lo, hi = obb_aabb(v, margin)
+                d = math.sqrt(sum(max(lo[k] - p[k], 0.0, p[k] - hi[k]) ** 2 for k in range(3)))
+                if d > rng:
                     continue
             rs.append(l["name"])
         reach[v["name"]] = rs
@@ -1290,7 +1294,7 @@ def counts_markdown(world, counts, extra):
     out += ["", "Volumes (world space; box = translation + rotation applied to [-1,1]^3 scaled "
             "by the half extents):", "",
             "| volume | wad | authored in | priority | voxel (m) | centre | half extents | "
-            "lights reaching it (box + 2 m margin, by range) |", "|---|---|---|---|---|---|---|---|"]
+            "lights reaching it (the box's world AABB + 2 m margin, by range) |", "|---|---|---|---|---|---|---|---|"]
     for v in world.volumes:
         c, ax, h = obb(v)
         yaw = math.degrees(math.atan2(-ax[0][2], ax[0][0]))

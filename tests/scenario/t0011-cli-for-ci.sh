@@ -169,6 +169,19 @@ python3 -c "
 import json; m = json.load(open('world.wad.json')); m['bake']['sky'] = 'sky.exr'; json.dump(m, open('world.wad.json', 'w'))"
 build_ok world.wad.json
 check_exist out/w/sky.json
+# a stacked wad without a sky of its own bakes sky.json from its parent's: the sky is among
+# what it depends on, and a change to it affects both wads
+echo '{"name": "kid", "layers": []}' > kid.wad.json
+python3 -c "
+import json; m = json.load(open('world.wad.json')); m['wads'] = ['kid.wad.json']; json.dump(m, open('world.wad.json', 'w'))"
+[ "$(kiln query rdeps sky.exr world.wad.json 2> /dev/null)" = "$(printf 'wad w\nwad kid')" ] ||
+	fail "rdeps of the sky: $(kiln query rdeps sky.exr world.wad.json 2>&1)"
+kiln query deps kid world.wad.json 2> /dev/null | grep -qx "file sky.exr" ||
+	fail "deps of kid: $(kiln query deps kid world.wad.json 2>&1)"
+build_ok world.wad.json
+check_exist out/kid/sky.json
+python3 -c "
+import json; m = json.load(open('world.wad.json')); del m['wads']; json.dump(m, open('world.wad.json', 'w'))"
 python3 -c "
 import json; m = json.load(open('world.wad.json')); del m['bake']['sky']; json.dump(m, open('world.wad.json', 'w'))"
 build_ok world.wad.json
