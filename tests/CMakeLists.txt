@@ -123,5 +123,7 @@ endforeach()
 kiln_unit_test(test_light_reach test_light_reach.c)
 # tests: kiln inspect --png and the voxel size it prints
 kiln_unit_test(test_inspect_png test_inspect_png.c)
+# tests: what exclude_from_bake, exclude_categories, do_not_bake, bake_only and two_sided do to baked light
+kiln_unit_test(test_bake_flags test_bake_flags.c)
 # tests: scenes exported by Blender 3.4's glTF exporter (tests/data/blender, scripts/blender)
 kiln_unit_test(test_blender test_blender.c)
