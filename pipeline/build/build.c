@@ -885,6 +885,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			kp_hasher_hash(&h, "sky", &w->files[wad->sky_file].hash);
 			kp_hasher_str(&h, "sky_path", w->files[wad->sky_file].path);
 		}
+		kp_hash rt = kp_output_wad_runtime_hash(w, wi);
+		kp_hasher_hash(&h, "runtime", &rt);
 		bool any_failed = false;
 		for (uint32_t v = 0; v < n; v++) {
 			if (w->volumes[v].wad != wi)

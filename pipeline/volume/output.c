@@ -18,6 +18,7 @@
 #include "pipeline/bake/gather.h"
 #include "formats/sky.h"
 #include "pipeline/volume/varres.h"
+#include "pipeline/world/inputs.h"
 
 const char *const kp_volume_output_exts[KP_OUTPUT_FILES] = {"kvol", "sh0.ktx2", "sh1.ktx2",
 	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png"};
@@ -162,6 +163,75 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	return total;
 }
 
+/* What the runtime needs to tell apart (manifests/README.md, the flags): every light of the
+ * wad with whether it takes part in the bake (not do_not_bake) and whether the runtime keeps
+ * it (not bake_only), and the instances marked bake_only (the runtime leaves them out). */
+static int runtime_lists(json_t *root, const kp_world *w, uint32_t wi)
+{
+	int bad = 0;
+	json_t *lights = json_array();
+	for (uint32_t i = 0; i < w->light_count; i++) {
+		const kp_light *l = &w->lights[i];
+		if (l->wad != wi)
+			continue;
+		json_t *o = json_object();
+		bad |= json_object_set_new(o, "name", json_string(l->name ? l->name : ""));
+		bad |= json_object_set_new(o, "file", json_string(w->files[l->file].path));
+		bad |= json_object_set_new(o, "bake", json_boolean(!(l->flags & KP_INST_DO_NOT_BAKE)));
+		bad |= json_object_set_new(o, "runtime", json_boolean(!(l->flags & KP_INST_BAKE_ONLY)));
+		bad |= json_object_set_new(o, "category", l->category ? json_string(l->category) : json_null());
+		bad |= json_array_append_new(lights, o);
+	}
+	bad |= json_object_set_new(root, "lights", lights);
+	json_t *insts = json_array();
+	for (uint64_t i = 0; i < w->instance_count; i++) {
+		const kp_instance *in = &w->instances[i];
+		if (in->wad != wi || !(in->flags & KP_INST_BAKE_ONLY))
+			continue;
+		const kp_mesh *me = &w->meshes[in->mesh];
+		const kp_file *f = &w->files[me->file];
+		const char *mname = f->scene && me->mesh < f->scene->mesh_count ? f->scene->meshes[me->mesh].name : NULL;
+		char mesh[4096];
+		snprintf(mesh, sizeof mesh, "%s#%s", f->path, mname ? mname : "?");
+		json_t *o = json_object(), *via = json_array(), *xf = json_array();
+		bad |= json_object_set_new(o, "mesh", json_string(mesh));
+		const kp_chain *c = &w->chains[in->chain];
+		for (uint32_t k = 0; k < c->file_count; k++)
+			bad |= json_array_append_new(via, json_string(w->files[c->files[k]].path));
+		bad |= json_object_set_new(o, "via", via);
+		for (int k = 0; k < 12; k++)
+			bad |= json_array_append_new(xf, json_real(in->xf[k]));
+		bad |= json_object_set_new(o, "transform", xf);
+		bad |= json_array_append_new(insts, o);
+	}
+	bad |= json_object_set_new(root, "bake_only_instances", insts);
+	return bad;
+}
+
+kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi)
+{
+	kp_hasher h;
+	kp_hasher_init(&h);
+	for (uint32_t i = 0; i < w->light_count; i++) {
+		const kp_light *l = &w->lights[i];
+		if (l->wad != wi)
+			continue;
+		kp_hasher_str(&h, "light", l->name);
+		kp_hasher_str(&h, "file", w->files[l->file].path);
+		kp_hasher_u64(&h, "flags", l->flags & (KP_INST_DO_NOT_BAKE | KP_INST_BAKE_ONLY));
+		kp_hasher_str(&h, "category", l->category);
+	}
+	for (uint64_t i = 0; i < w->instance_count; i++) {
+		const kp_instance *in = &w->instances[i];
+		if (in->wad != wi || !(in->flags & KP_INST_BAKE_ONLY))
+			continue;
+		kp_hash e = kp_instance_entry_hash(w, in);
+		kp_hasher_hash(&h, "bake_only", &e);
+		kp_hasher_field(&h, "xf", in->xf, sizeof in->xf);
+	}
+	return kp_hasher_final(&h);
+}
+
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
 	const char *out_dir, kf_error *err)
 {
@@ -239,6 +309,7 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 		bad |= json_array_append_new(vols, o);
 	}
 	bad |= json_object_set_new(root, "volumes", vols);
+	bad |= runtime_lists(root, w, wi);
 	if (wad->sky_file >= 0)
 		bad |= json_object_set_new(root, "sky", json_string("sky.json"));
 	char *text = bad ? NULL : json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER |

@@ -42,6 +42,11 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext,
 	char *buf, size_t n);
 
+/* The hash of what index.json lists for the runtime besides the volumes (its lights with
+ * their bake/runtime flags, its bake_only instances): part of the wad's record, so a flag
+ * changed without a volume key changing still rewrites the index. */
+kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi);
+
 /* A volume's state in its wad's index. */
 enum { KP_OUTPUT_OK, KP_OUTPUT_FAILED, KP_OUTPUT_OUT_OF_DATE };
 

@@ -201,6 +201,44 @@ dims=$(grep -o '^baked m/v: [0-9]*x[0-9]*x[0-9]* voxels' bake.err | grep -o '[0-
 want=$(python3 -c "print('%.4g' % (3.0 / $dims))")
 grep -q "voxels of $want m (authored 0.25 m, coarsened to fit memory_budget)" bake.err ||
 	fail "the summary does not say the spacing baked ($want m): $(cat bake.err)"
+# --- bake_only and do_not_bake: what index.json tells the runtime ---------------------------
+gltf light sun.gltf --type directional --intensity 3 --name sun
+python3 - world.wad.json <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+m["refnodes"] += [{"name": "bake_sun", "ref": "sun.gltf", "bake_only": True},
+                  {"name": "game_sun", "ref": "sun.gltf", "do_not_bake": True},
+                  {"name": "proxy", "ref": "prefabs/crate.gltf", "translation": [20, 0, 0.5], "bake_only": True}]
+json.dump(m, open(sys.argv[1], "w"), indent=1)
+PY
+build_ok world.wad.json
+check_rebaked w/a w/b w/c # the bake-only sun lights every volume (the game sun adds nothing)
+python3 - out/w/index.json <<'PY' || fail "index.json's runtime lists: $(cat out/w/index.json)"
+import json, sys
+x = json.load(open(sys.argv[1]))
+L = {l["name"]: l for l in x["lights"]}
+assert L["bake_sun/sun"]["bake"] and not L["bake_sun/sun"]["runtime"], L
+assert not L["game_sun/sun"]["bake"] and L["game_sun/sun"]["runtime"], L
+assert L["lamp"]["bake"] and L["lamp"]["runtime"], L
+b = x["bake_only_instances"]
+assert len(b) == 1 and b[0]["mesh"] == "prefabs/crate.gltf#crate", b
+assert b[0]["via"] == ["world.wad.json", "prefabs/crate.gltf"] and b[0]["transform"][9:] == [20, 0, 0.5], b
+PY
+# the proxy loses bake_only: it bakes either way (no volume key changes, nothing rebakes), yet
+# the index follows (its runtime lists are part of the wad's record)
+python3 - world.wad.json <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+for r in m["refnodes"]:
+    if r["name"] == "proxy":
+        r["bake_only"] = False
+json.dump(m, open(sys.argv[1], "w"), indent=1)
+PY
+build_ok world.wad.json
+check_rebaked
+python3 -c "import json,sys; assert json.load(open('out/w/index.json'))['bake_only_instances'] == []" ||
+	fail "index.json after the proxy lost bake_only: $(cat out/w/index.json)"
+
 # --- extensions a diffuse bake has no use for: listed by check --verbose, not warned -----
 gltf box shiny.gltf --size 1 --name shiny
 python3 - shiny.gltf <<'PY'
