@@ -58,6 +58,13 @@ static const char build_help[] =
 static volatile sig_atomic_t g_cancel;
 static void on_signal(int sig) { (void)sig; g_cancel = 1; }
 
+/* A volume baking now, as the status line shows it. */
+typedef struct running {
+	bool active;
+	char id[64];
+	double fraction, left;
+} running;
+
 typedef struct printer {
 	bool json, tty, explain, dry;
 	bool bake;       /* kiln bake: a line of what each bake made (stderr, with progress) */
@@ -71,6 +78,8 @@ typedef struct printer {
 	int quarter[64]; /* not on a terminal: the last quarter of progress printed and its stage,
 	                    by target index mod 64 (bakes run -j at a time, far fewer than 64) */
 	char stage[64][32];
+	running run[64]; /* the volumes baking now, by target index mod 64 */
+	uint32_t done;   /* targets finished, cached or failed */
 } printer;
 
 static double now_s(void)
@@ -200,11 +209,18 @@ static void on_event(void *user, const kp_build_event *ev)
 		if (p->dry)
 			p->pending++;
 		break;
-	case KP_BUILD_PROGRESS:
-		if (p->quiet)
+	case KP_BUILD_PROGRESS: {
+		if (p->quiet && !p->json)
 			break;
-		if (!p->tty && !p->json && ev->work) {
-			/* a log file or a pipe: a line at each quarter of each stage */
+		running *r = &p->run[ev->index % 64];
+		snprintf(r->id, sizeof r->id, "%s", ev->id);
+		r->fraction = ev->fraction;
+		r->left = ev->left;
+		r->active = true;
+		if (!p->tty || p->json) {
+			/* a log file, a pipe or --json: a line (an event) at each quarter of each stage */
+			if (!ev->work)
+				break;
 			int q = (int)(ev->done * 4 / ev->work) + 1;
 			int *last = &p->quarter[ev->index % 64];
 			char *st = p->stage[ev->index % 64];
@@ -213,24 +229,61 @@ static void on_event(void *user, const kp_build_event *ev)
 				break;
 			*last = q;
 			snprintf(st, sizeof p->stage[0], "%s", ev->stage);
-			fprintf(stderr, "[%u/%u] bake %s  %s %llu/%llu  %.1f s\n", ev->index, ev->total, ev->id,
-				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds);
+			if (p->json) {
+				printf("{\"event\":\"progress\",\"volume\":");
+				json_str(stdout, ev->id);
+				printf(",\"key\":\"%s\",\"index\":%u,\"total\":%u,\"time\":%.3f,\"stage\":",
+					ev->key_hex, ev->index, ev->total, now_s() - p->start);
+				json_str(stdout, ev->stage);
+				printf(",\"done\":%llu,\"work\":%llu,\"seconds\":%.3f,\"fraction\":%.4f",
+					(unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds, ev->fraction);
+				if (ev->left >= 0)
+					printf(",\"left\":%.3f", ev->left);
+				printf("}\n");
+				fflush(stdout);
+				break;
+			}
+			char left[48] = "";
+			if (ev->left >= 0)
+				snprintf(left, sizeof left, ", ~%.0f s left", ev->left);
+			fprintf(stderr, "[%u/%u] bake %s  %s %llu/%llu  %.1f s%s\n", ev->index, ev->total, ev->id,
+				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds, left);
 			break;
 		}
-		if (p->tty && !p->json) {
-			double n = now_s();
-			if (n - p->last_status < 0.1 && ev->done != ev->work)
-				break;
-			p->last_status = n;
-			char left[32] = "";
-			if (ev->fraction > 0.02 && ev->fraction < 1)
-				snprintf(left, sizeof left, "  %.0f s left", ev->seconds / ev->fraction * (1 - ev->fraction));
+		double n = now_s();
+		if (n - p->last_status < 0.1 && ev->done != ev->work)
+			break;
+		p->last_status = n;
+		/* one line for the build: the one volume running as it goes, or every running one
+		 * with its share done (the build's time left is its slowest running volume's) */
+		uint32_t nrun = 0;
+		double most = -1;
+		for (int i = 0; i < 64; i++)
+			if (p->run[i].active) {
+				nrun++;
+				most = p->run[i].left > most ? p->run[i].left : most;
+			}
+		char left[48] = "";
+		if (most >= 0)
+			snprintf(left, sizeof left, "  ~%.0f s left", most);
+		if (nrun <= 1) {
 			fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu%s", ev->index, ev->total, ev->id,
 				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, left);
-			p->printed_status = 1;
+		} else {
+			char line[512];
+			int k = snprintf(line, sizeof line, "[%u/%u done, %u running]", p->done, ev->total, nrun);
+			for (int i = 0; i < 64 && k > 0 && (size_t)k < sizeof line; i++)
+				if (p->run[i].active)
+					k += snprintf(line + k, sizeof line - (size_t)k, " %s %.0f%%", p->run[i].id,
+						100 * p->run[i].fraction);
+			fprintf(stderr, "\r\033[K%s%s", line, left);
 		}
+		p->printed_status = 1;
 		break;
+	}
 	case KP_BUILD_STARTED:
+		p->run[ev->index % 64] = (running){.active = true, .left = -1};
+		snprintf(p->run[ev->index % 64].id, sizeof p->run[0].id, "%s", ev->id);
 		p->quarter[ev->index % 64] = 0;
 		p->stage[ev->index % 64][0] = 0;
 		if (p->tty && !p->json && !p->quiet) {
@@ -243,6 +296,8 @@ static void on_event(void *user, const kp_build_event *ev)
 				p->printed_status ? "\r\033[K" : "", ev->id), p->printed_status = 0;
 		break;
 	case KP_BUILD_FINISHED:
+		p->run[ev->index % 64].active = false;
+		p->done++;
 		clear_status(p);
 		if (p->bake)
 			fprintf(o, "baked %s: %s\n", ev->id, ev->summary ? ev->summary : "");
@@ -252,10 +307,13 @@ static void on_event(void *user, const kp_build_event *ev)
 			fprintf(stderr, "kiln: warning: %s: %s\n", ev->id, ev->warning);
 		break;
 	case KP_BUILD_CACHED:
+		p->done++;
 		clear_status(p);
 		fprintf(o, "[%u/%u] cached %s\n", ev->index, ev->total, ev->id);
 		break;
 	case KP_BUILD_FAILED:
+		p->run[ev->index % 64].active = false;
+		p->done++;
 		clear_status(p);
 		fprintf(stderr, "kiln: FAILED %s: %s\n", ev->id, ev->err ? ev->err->msg : "?");
 		break;

@@ -9,6 +9,7 @@
 #include "bake_scenes.h"
 #include "pipeline/bake/bvh.h"
 #include "pipeline/bake/direct.h"
+#include "pipeline/bake/progress.h"
 #include "pipeline/bake/surfel.h"
 #include "test.h"
 
@@ -484,6 +485,65 @@ static void texture_wrap_and_transform(void)
 	}
 }
 
+/* One synthetic bake through kp_bake_eta: stage costs per direction c1 (bounce 1: lists and
+ * links), cr (later bounces), cg (resolve), with `rays` and `grays` directions; reports at each
+ * direction. Returns the largest ratio (either way) of estimated to actual time left over the
+ * reports from `from` of the bake's time on, and checks the estimate is unknown (-1) before
+ * the first bounce pass's first direction. */
+static double eta_run(double c1, double cr, double cg, uint32_t rays, uint32_t grays, uint32_t bounces,
+	double from)
+{
+	double pre = 0.6, total = pre + rays * c1 + (bounces - 1) * rays * cr + grays * cg;
+	kp_bake_eta e;
+	kp_bake_eta_init(&e, bounces, rays, grays, 0);
+	double f;
+	CHECK(kp_bake_eta_update(&e, "surfels", 1, 1, 0.3, &f) < 0 && f == 0);
+	CHECK(kp_bake_eta_update(&e, "direct", 1, 1, pre, &f) < 0);
+	CHECK(kp_bake_eta_update(&e, "bounce 1", 0, rays, pre, &f) < 0);
+	double t = pre, worst = 1;
+	for (uint32_t b = 1; b <= bounces + 1; b++) {
+		char st[32];
+		uint32_t n = b <= bounces ? rays : grays;
+		double c = b == 1 ? c1 : b <= bounces ? cr : cg;
+		if (b <= bounces)
+			snprintf(st, sizeof st, "bounce %u", b);
+		else
+			snprintf(st, sizeof st, "resolve");
+		kp_bake_eta_update(&e, st, 0, n, t, NULL);
+		for (uint32_t d = 1; d <= n; d++) {
+			t += c;
+			double left = kp_bake_eta_update(&e, st, d, n, t, &f), actual = total - t;
+			CHECK(left >= 0);
+			if (t >= from * total && actual > 1e-3 * total) {
+				double r = left > actual ? left / actual : actual / left;
+				worst = r > worst ? r : worst;
+			}
+		}
+	}
+	return worst;
+}
+
+/* The stage-aware estimate of the time left (progress.h): on the sample interior's measured
+ * profile (128 rays: bounce 1 0.036 s a direction, later bounces 0.0003, resolve of 1536
+ * directions 0.0072) it is within 1.5x of the truth from 10% of the bake on, where the old
+ * passes-alike fraction was 8-13x off at the first pass; on a profile whose resolve costs 5x
+ * what the prior assumes it corrects itself once the resolve has run: within 1.5x from 75% on
+ * (the resolve then dominates), and the estimate is never unknown after calibration. */
+static void eta_estimate(void)
+{
+	double w = eta_run(0.036, 0.0003, 0.0072, 128, 1536, 8, 0.10);
+	printf("eta: sample-like profile, worst ratio from 10%%: %.3f\n", w);
+	CHECKF(w <= 1.5, "estimate off by %.2fx", w);
+	double w2 = eta_run(0.036, 0.0003, 0.036, 128, 1536, 8, 0.75);
+	printf("eta: resolve 5x the prior, worst ratio from 75%%: %.3f\n", w2);
+	CHECKF(w2 <= 1.5, "estimate off by %.2fx", w2);
+	/* the old model (every pass alike) on the first profile at 25% of bounce 1 */
+	double t = 0.6 + 32 * 0.036, frac = kp_bake_fraction("bounce 1", 32, 128, 8);
+	double old_left = t / frac * (1 - frac), actual = 0.6 + 128 * 0.036 + 7 * 128 * 0.0003 + 1536 * 0.0072 - t;
+	printf("eta: the passes-alike fraction at 25%% of bounce 1: %.1f s left, actually %.1f s\n", old_left, actual);
+	CHECK(old_left / actual > 3); /* what the new estimate is for */
+}
+
 int main(void)
 {
 	surfel_limits();
@@ -493,5 +553,6 @@ int main(void)
 	direct_light();
 	direct_clip();
 	texture_wrap_and_transform();
+	eta_estimate();
 	return test_finish();
 }

@@ -226,15 +226,17 @@ static void emit(ctx *c, kp_build_event *ev)
 		c->opt->event(c->opt->user, ev);
 }
 
-typedef struct prog { ctx *c; target *t; double start; uint32_t bounces; } prog;
+typedef struct prog { ctx *c; target *t; double start; uint32_t bounces; kp_bake_eta eta; } prog;
 
 static void on_progress(void *user, const char *stage, uint64_t done, uint64_t total)
 {
 	prog *p = user;
 	pthread_mutex_lock(&p->c->mu);
+	double now = kp_now_seconds(), fraction = 0;
+	double left = kp_bake_eta_update(&p->eta, stage, done, total, now, &fraction);
 	kp_build_event ev = {.kind = KP_BUILD_PROGRESS, .id = p->t->plan->id, .key_hex = p->t->plan->key_hex,
 		.index = p->t->index, .total = p->c->work_total, .stage = stage, .done = done, .work = total,
-		.seconds = kp_now_seconds() - p->start, .fraction = kp_bake_fraction(stage, done, total, p->bounces)};
+		.seconds = now - p->start, .fraction = fraction, .left = left};
 	emit(p->c, &ev);
 	pthread_mutex_unlock(&p->c->mu);
 }
@@ -263,8 +265,13 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	for (int l = 0; l < KP_LIMIT_COUNT; l++)
 		if (kp_volume_check_limit(w, v, &est, (kp_volume_limit)l, err) != 0)
 			return -1;
-	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces};
+	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces, {0}};
 	kp_bake_options bo = t->plan->bake;
+	{
+		uint32_t rays = bo.rays ? bo.rays : 512;
+		uint32_t bounces = bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces ? bo.bounces : 8;
+		kp_bake_eta_init(&pr.eta, bounces, rays, bo.resolve_rays ? bo.resolve_rays : 2 * rays, pr.start);
+	}
 	bo.threads = c->threads_per_bake;
 	bo.progress = on_progress;
 	bo.progress_user = &pr;

@@ -37,7 +37,8 @@ typedef struct kp_build_event {
 	const char *key_hex;   /* the target's key */
 	uint32_t index, total; /* 1-based position among the targets with work, their count */
 	double seconds;        /* FINISHED/FAILED/CACHED: time of this target; PROGRESS: so far */
-	double fraction;       /* PROGRESS: how much of this bake is done, 0..1 (progress.h) */
+	double fraction;       /* PROGRESS: how much of this bake is done by time, 0..1 (progress.h) */
+	double left;           /* PROGRESS: seconds it has left (kp_bake_eta), < 0 not known yet */
 	const char *stage; uint64_t done, work; /* PROGRESS */
 	const char *reason;    /* PLANNED: "new", "key changed", "forced", "output missing",
 	                          "output modified" */

@@ -21,6 +21,14 @@ check_exist out/w/index.json out/w/a.kvol out/w/lo.kvol
 [ ! -d out/.kiln/cache ] || [ -z "$(ls -A out/.kiln/cache 2>/dev/null)" ] || fail "kiln bake wrote the cache"
 # not a terminal: progress lines on stderr, not stdout
 grep -q '^\[1/5\] bake w/hi  ' bake.err || fail "no progress lines: $(head -5 bake.err)"
+# plain lines for a log: no escape codes, at most one a quarter of each stage (surfels,
+# direct, bounce 1, resolve: SMALL_BAKE has one bounce) of each of the 5 volumes, and the
+# stage-aware estimate once the first bounce pass has run
+! grep -q $'\033' bake.err || fail "escape codes in a non-terminal log"
+n=$(grep -c '^\[[0-9]/5\] bake ' bake.err)
+[ "$n" -le $((5 * 4 * 4)) ] || fail "$n progress lines for 5 volumes"
+grep -q '^\[1/5\] bake w/hi  resolve [0-9]*/[0-9]*  [0-9.]* s, ~[0-9]* s left$' bake.err ||
+	fail "no estimate in the progress lines: $(grep resolve bake.err | head -3)"
 
 # the same plan: a build has nothing to do
 build_ok world.wad.json
