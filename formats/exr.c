@@ -218,9 +218,18 @@ int kf_exr_read_rgba(const char *path, uint32_t *w_out, uint32_t *h_out, float *
 		goto done;
 	}
 	int64_t w = (int64_t)dw.max.x - dw.min.x + 1, h = (int64_t)dw.max.y - dw.min.y + 1;
-	if (w <= 0 || h <= 0 || w * h > (int64_t)1 << 28) {
-		kf_fail(err, KF_ERR_LIMIT, "%s: data window %lldx%lld is empty or too large", path,
-			(long long)w, (long long)h);
+	if (w <= 0 || h <= 0 || w * h > KF_EXR_MAX_PIXELS) {
+		kf_fail(err, KF_ERR_LIMIT, "%s: data window %lldx%lld is empty or over the %lld pixels kiln "
+			"reads (1 GiB as RGBA floats; a sky needs far fewer)", path, (long long)w, (long long)h,
+			(long long)KF_EXR_MAX_PIXELS);
+		goto done;
+	}
+	/* no image compresses past about a thousand to one (ZIP's bound; RLE's is 64): a header
+	 * claiming more pixels than that of its file is a bomb, refused before the allocation */
+	if (w * h > (int64_t)io.size * KF_EXR_MAX_PIXELS_PER_BYTE) {
+		kf_fail(err, KF_ERR_CORRUPT, "%s: data window %lldx%lld in a file of %lld bytes: more "
+			"pixels than any compression holds (%d a byte)", path, (long long)w, (long long)h,
+			(long long)io.size, KF_EXR_MAX_PIXELS_PER_BYTE);
 		goto done;
 	}
 

@@ -11,6 +11,13 @@
 
 #include "formats/error.h"
 
+/* The most pixels kf_exr_read_rgba reads: 2^26 (1 GiB as RGBA floats). A header claiming more
+ * (a 368-byte file can) is refused before anything is allocated. */
+#define KF_EXR_MAX_PIXELS (INT64_C(1) << 26)
+/* ...and at most this many pixels per byte of the file (half-float RGB at ZIP's ~1000:1 is
+ * under 200; 2048 leaves room for any real image, and refuses a tiny file claiming millions). */
+#define KF_EXR_MAX_PIXELS_PER_BYTE 2048
+
 #ifdef __cplusplus
 extern "C" {
 #endif

@@ -1272,14 +1272,36 @@ void check_draco_ids(Ctx &c, const nlohmann::json &d, const unsigned char *bin, 
 			if (!res.ok() || !res.value())
 				continue;
 			const draco::Mesh &dm = *res.value();
+			/* what tinygltf will expand it to: every point's value of every attribute at its
+			 * accessor's component size, and the indices; Draco shares values between points,
+			 * so a few kilobytes can claim gigabytes (a decompression bomb fuzzing found) */
+			auto csize = [](long long ct) -> uint64_t {
+				return ct == 5120 || ct == 5121 ? 1 : ct == 5122 || ct == 5123 ? 2 : ct == 5125 || ct == 5126 ? 4 : 8;
+			};
+			uint64_t expanded = uint64_t(dm.num_faces()) * 3 * 4;
 			for (auto a = e["attributes"].begin(); a != e["attributes"].end(); ++a) {
-				if (!a->is_number_integer() || a->get<long long>() < 0 ||
-					a->get<long long>() > (long long)UINT32_MAX ||
-					!dm.GetAttributeByUniqueId(uint32_t(a->get<long long>())))
+				const draco::PointAttribute *pa = nullptr;
+				if (a->is_number_integer() && a->get<long long>() >= 0 &&
+					a->get<long long>() <= (long long)UINT32_MAX)
+					pa = dm.GetAttributeByUniqueId(uint32_t(a->get<long long>()));
+				if (!pa)
 					fail(c, KF_ERR_CORRUPT, "meshes[%zu].primitives[%zu].extensions."
 						"KHR_draco_mesh_compression.attributes.%s is %s, which is no attribute "
 						"id of its Draco data", mi, pi, a.key().c_str(), a->dump().c_str());
+				long long ct = 5126;
+				if (p.contains("attributes") && p["attributes"].is_object() &&
+					p["attributes"].contains(a.key()) && p["attributes"][a.key()].is_number_integer()) {
+					const nlohmann::json &acc = d["accessors"][size_t(p["attributes"][a.key()].get<long long>())];
+					if (acc.is_object() && acc.contains("componentType") && acc["componentType"].is_number_integer())
+						ct = acc["componentType"].get<long long>();
+				}
+				expanded += uint64_t(dm.num_points()) * uint64_t(pa->num_components()) * csize(ct);
 			}
+			if (expanded > KF_MAX_DECODED_MESH_BYTES)
+				fail(c, KF_ERR_LIMIT, "meshes[%zu].primitives[%zu]: its Draco data decodes to %llu "
+					"bytes (%u points, %u faces), over the %llu kiln reads of one primitive", mi, pi,
+					(unsigned long long)expanded, unsigned(dm.num_points()), unsigned(dm.num_faces()),
+					(unsigned long long)KF_MAX_DECODED_MESH_BYTES);
 		}
 	}
 }
@@ -1313,7 +1335,19 @@ void check_indices(Ctx &c, const char *text, size_t n, const unsigned char *bin,
 			fn((*it)[i], std::string(k) + "[" + std::to_string(i) + "]");
 	};
 	each("bufferViews", [&](const nlohmann::json &o, const std::string &w) { check(o, "buffer", nbuf, "buffers", w); });
-	each("accessors", [&](const nlohmann::json &o, const std::string &w) { check(o, "bufferView", nview, "bufferViews", w); });
+	each("accessors", [&](const nlohmann::json &o, const std::string &w) {
+		check(o, "bufferView", nview, "bufferViews", w);
+		/* tinygltf sizes buffers by it (its size of an unknown type is -1: a Draco primitive's
+		 * decoded buffer became gigabytes) */
+		if (o.is_object() && o.contains("componentType")) {
+			const nlohmann::json &ct = o["componentType"];
+			long long v = ct.is_number_integer() ? ct.get<long long>() : -1;
+			if (v != 5120 && v != 5121 && v != 5122 && v != 5123 && v != 5125 && v != 5126)
+				fail(c, KF_ERR_SCHEMA, "%s.componentType is %s, not a glTF component type (5120 "
+					"byte, 5121 unsigned byte, 5122 short, 5123 unsigned short, 5125 unsigned int, "
+					"5126 float)", w.c_str(), ct.dump().c_str());
+		}
+	});
 	each("images", [&](const nlohmann::json &o, const std::string &w) { check(o, "bufferView", nview, "bufferViews", w); });
 	each("meshes", [&](const nlohmann::json &m, const std::string &w) {
 		if (!m.is_object() || !m.contains("primitives") || !m["primitives"].is_array())

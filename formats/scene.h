@@ -21,6 +21,9 @@ extern "C" {
  * a root, and bytes of a node's path. Each node keeps its whole path, so without them a deep
  * chain costs memory quadratic in its depth. */
 enum { KF_MAX_NODE_DEPTH = 256, KF_MAX_NODE_PATH = 4096 };
+/* The most bytes one Draco-compressed primitive may decode to (its attributes at their
+ * accessors' component sizes, and its indices): 1 GiB. */
+#define KF_MAX_DECODED_MESH_BYTES (UINT64_C(1) << 30)
 
 /* One triangle list: a glTF primitive in mode TRIANGLES (strips and fans are converted to
  * lists). Every attribute array has vertex_count entries; absent attributes are filled:

@@ -216,6 +216,18 @@ static void test_reject(void)
 	CHECK_CONTAINS(err.msg, "nope.exr");
 	CHECK_CONTAINS(err.msg, "cannot open");
 
+	/* a 368-byte header claiming a 20013940 x 3 window (fuzzing found it: it allocated 1 GiB
+	 * and timed out): refused for its size before anything is allocated */
+	{
+		char p[4096];
+		const char *root = getenv("KILN_SOURCE_DIR");
+		snprintf(p, sizeof p, "%s/tests/fuzz/corpus/exr/timeout-huge-window", root ? root : "..");
+		memset(&err, 0, sizeof err);
+		CHECK(kf_exr_read_rgba(p, &w, &h, &px, &err) == -1);
+		CHECKF(err.id == KF_ERR_CORRUPT && strstr(err.msg, "20013940x3 in a file of 368 bytes"),
+			"%s", err.msg);
+		CHECK(px == NULL);
+	}
 	write_bytes(tmp_path("text.exr"), "P6\n1 1\n255\nabc", 14);
 	CHECK(kf_exr_read_rgba(tmp_path("text.exr"), &w, &h, &px, &err) == -1);
 	CHECK(err.id == KF_ERR_SYNTAX);

@@ -873,6 +873,11 @@ static void test_rejects(void)
 	expect_fail(write_min("kiln-prefix.gltf", NULL, NULL, NULL, NULL,
 		"{\"name\":\"door\",\"extras\":{\"kiln\":{\"categ\":\"fx\"}}}", NULL),
 		KF_ERR_SCHEMA, "unknown key kiln.categ (did you mean 'category'?)");
+	/* a component type glTF does not have: tinygltf sizes buffers by it (-1 a component: a Draco
+	 * primitive of 35 KB became 4 GB, found by fuzzing) */
+	expect_fail(write_min("ctype.gltf", NULL, NULL,
+		"{\"bufferView\":0,\"componentType\":5127,\"count\":4,\"type\":\"VEC3\"}", NULL, NULL, NULL),
+		KF_ERR_SCHEMA, "accessors[0].componentType is 5127, not a glTF component type");
 	expect_fail(write_min("required.gltf", NULL, NULL, NULL, NULL, NULL,
 		",\"extensionsUsed\":[\"KHR_texture_basisu\"],\"extensionsRequired\":[\"KHR_texture_basisu\"]"),
 		KF_ERR_SCHEMA, "KHR_texture_basisu");
@@ -913,7 +918,7 @@ int main(void)
 	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
 		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",
 		"kiln-key.gltf", "required.gltf", "deep_ok.gltf", "deep_bad.gltf", "deep_20k.gltf",
-		"long_path.gltf", "ext.gltf", "xform.gltf"};
+		"long_path.gltf", "ext.gltf", "xform.gltf", "ctype.gltf"};
 	for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
 		if (!getenv("KILN_KEEP_TMP")) unlink(tmp_path(names[i]));
 	if (!getenv("KILN_KEEP_TMP")) rmdir(tmpdir);
