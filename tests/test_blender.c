@@ -21,6 +21,7 @@
 #include "formats/manifest.h"
 #include "formats/scene.h"
 #include "pipeline/world/world.h"
+#include "run_kiln.h"
 #include "test.h"
 #include "world_fixture.h"
 
@@ -398,35 +399,6 @@ static void test_world(void)
 }
 
 /* ---- the kiln executable ---- */
-typedef struct run_result {
-	int code;
-	char out[1 << 16], err[1 << 16];
-} run_result;
-
-static void slurp(const char *path, char *buf, size_t cap)
-{
-	FILE *f = fopen(path, "rb");
-	size_t n = f ? fread(buf, 1, cap - 1, f) : 0;
-	buf[n] = 0;
-	if (f)
-		fclose(f);
-}
-
-static run_result *run(const char *dir, const char *args)
-{
-	static run_result r;
-	const char *bin = getenv("KILN_BIN");
-	char cmd[8192], p[4096];
-	snprintf(cmd, sizeof cmd, "cd '%s' && '%s' %s >'%s/.out' 2>'%s/.err'", dir, bin ? bin : "kiln",
-		args, dir, dir);
-	int st = system(cmd);
-	r.code = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-	snprintf(p, sizeof p, "%s/.out", dir);
-	slurp(p, r.out, sizeof r.out);
-	snprintf(p, sizeof p, "%s/.err", dir);
-	slurp(p, r.err, sizeof r.err);
-	return &r;
-}
 
 static int has_word_ci(const char *s, const char *w)
 {

@@ -11,38 +11,10 @@
 #include "formats/compress.h"
 #include "formats/exr.h"
 #include "formats/volume.h"
+#include "run_kiln.h"
 #include "test.h"
 #include "world_fixture.h"
 
-typedef struct run_result {
-	int code;
-	char out[1 << 16], err[1 << 16];
-} run_result;
-
-/* Runs "$KILN_BIN args" in dir with a shell, capturing stdout and stderr. */
-static run_result *run(const char *dir, const char *args)
-{
-	static run_result r;
-	const char *bin = getenv("KILN_BIN");
-	char cmd[8192];
-	snprintf(cmd, sizeof cmd, "cd '%s' && '%s' %s >'%s/.out' 2>'%s/.err'", dir, bin ? bin : "kiln", args, dir, dir);
-	int st = system(cmd);
-	r.code = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-	char p[4096];
-	snprintf(p, sizeof p, "%s/.out", dir);
-	FILE *f = fopen(p, "rb");
-	size_t n = f ? fread(r.out, 1, sizeof r.out - 1, f) : 0;
-	r.out[n] = 0;
-	if (f)
-		fclose(f);
-	snprintf(p, sizeof p, "%s/.err", dir);
-	f = fopen(p, "rb");
-	n = f ? fread(r.err, 1, sizeof r.err - 1, f) : 0;
-	r.err[n] = 0;
-	if (f)
-		fclose(f);
-	return &r;
-}
 
 static void test_help(void)
 {

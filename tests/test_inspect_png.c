@@ -20,37 +20,10 @@
 #include "formats/compress.h"
 #include "formats/exr.h"
 #include "formats/volume.h"
+#include "run_kiln.h"
 #include "test.h"
 #include "world_fixture.h"
 
-typedef struct run_result {
-	int code;
-	char out[1 << 16], err[1 << 16];
-} run_result;
-
-/* Runs "$KILN_BIN args" in dir with a shell, capturing stdout and stderr. */
-static run_result *run(const char *dir, const char *args)
-{
-	static run_result r;
-	const char *bin = getenv("KILN_BIN");
-	char cmd[8192];
-	snprintf(cmd, sizeof cmd, "cd '%s' && '%s' %s >'%s/.out' 2>'%s/.err'", dir, bin ? bin : "kiln",
-		args, dir, dir);
-	int st = system(cmd);
-	r.code = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-	char p[4096];
-	const char *names[2] = {".out", ".err"};
-	char *bufs[2] = {r.out, r.err};
-	for (int k = 0; k < 2; k++) {
-		snprintf(p, sizeof p, "%s/%s", dir, names[k]);
-		FILE *f = fopen(p, "rb");
-		size_t n = f ? fread(bufs[k], 1, sizeof r.out - 1, f) : 0;
-		bufs[k][n] = 0;
-		if (f)
-			fclose(f);
-	}
-	return &r;
-}
 
 static const char *path_in(const char *dir, const char *rel)
 {
