@@ -767,19 +767,25 @@ int kc_cmd_clean(int argc, char **argv)
 }
 
 static const char gc_help[] =
-	"usage: kiln gc [-o OUT] [--cache DIR] [--cache-size BYTES]\n"
+	"usage: kiln gc [-o OUT] [--cache DIR] [--cache-size BYTES] [--wait]\n"
 	"\n"
 	"Evicts least recently used entries from the cache (default OUT/.kiln/cache) until it\n"
-	"holds at most BYTES (K, M, G suffixes; default 10G).\n";
+	"holds at most BYTES (K, M, G suffixes; default 10G). It takes OUT's lock as a build does:\n"
+	"while a build runs there it fails (exit 5), or with --wait waits for it.\n";
 
 int kc_cmd_gc(int argc, char **argv)
 {
 	const char *out_dir = "out", *cache_dir = NULL;
 	long long size = 10LL << 30;
+	bool wait = false;
 	for (int i = 1; i < argc; i++) {
 		if (kc_is_help(argv[i])) {
 			fputs(gc_help, stdout);
 			return KC_EXIT_OK;
+		}
+		if (strcmp(argv[i], "--wait") == 0) {
+			wait = true;
+			continue;
 		}
 		if ((strcmp(argv[i], "-o") == 0 || strcmp(argv[i], "--out") == 0) && i + 1 < argc)
 			out_dir = argv[++i];
@@ -808,12 +814,14 @@ int kc_cmd_gc(int argc, char **argv)
 		return KC_EXIT_OK;
 	}
 	/* OUT's lock, as a build takes it: no eviction under a running build */
-	if (kp_lock_busy(out_dir)) {
+	if (!wait && kp_lock_busy(out_dir)) {
 		fprintf(stderr, "kiln: error: %s is locked by another kiln (%s/.kiln/lock): a build is "
-			"running; gc after it\n", out_dir, out_dir);
+			"running; gc after it, or pass --wait\n", out_dir, out_dir);
 		return KC_EXIT_LOCKED;
 	}
-	int lock = kp_lock_acquire(out_dir, false, NULL, &err);
+	if (wait && kp_lock_busy(out_dir))
+		fprintf(stderr, "kiln gc: waiting for another kiln using %s\n", out_dir);
+	int lock = kp_lock_acquire(out_dir, wait, NULL, &err);
 	if (lock < 0)
 		return kc_report(&err);
 	kp_cache c;

@@ -62,6 +62,11 @@ rc=0; kiln gc -o out --cache-size 1 > /dev/null 2> "$TMP/stderr" || rc=$?
 grep -q "out is locked by another kiln" "$TMP/stderr" || fail "gc lock message: $(cat "$TMP/stderr")"
 check_exist out/.kiln/cache/ac
 [ -n "$(ls out/.kiln/cache/ac)" ] || fail "gc evicted under a held lock"
+# kiln gc --wait waits for the lock (the holder is let go below), then runs (a budget that
+# keeps everything: the cache serves the build after the clean below)
+"${KILN[@]}" gc -o out --cache-size 1G --wait > /dev/null 2> "$TMP/gc.err" & gcw=$!
+while ! grep -q "waiting for another kiln" "$TMP/gc.err" 2>/dev/null; do sleep 0.01; done
+! grep -q "^kiln gc: out/.kiln/cache:" "$TMP/gc.err" || fail "gc --wait ran before it had the lock"
 # SIGTERM while waiting for the lock: exit 130 (the handler is in place before the lock)
 "${KILN[@]}" build --json --wait world.wad.json > /dev/null 2> "$TMP/stderr" & waiter=$!
 while ! grep -q "waiting for another kiln" "$TMP/stderr" 2>/dev/null; do sleep 0.01; done
@@ -69,6 +74,9 @@ kill -TERM "$waiter"
 rc=0; wait "$waiter" || rc=$?
 [ $rc = 130 ] || fail "SIGTERM while waiting for the lock: exit $rc, expected 130"
 kill "$holder"; wait "$holder" 2>/dev/null || true
+rc=0; wait "$gcw" || rc=$?
+[ $rc = 0 ] || fail "gc --wait: exit $rc: $(cat "$TMP/gc.err")"
+grep -q "^kiln gc: out/.kiln/cache: .* files removed" "$TMP/gc.err" || fail "gc --wait: $(cat "$TMP/gc.err")"
 build_ok world.wad.json
 check_noop
 # clean
