@@ -106,6 +106,10 @@ int kc_cmd_sample(int argc, char **argv)
 			dir = a;
 		} else if (np < 3 && parse_num(a, &p[np])) {
 			np++;
+		} else if (dir && np < 3 && a[0] != '-') {
+			fprintf(stderr, "kiln sample: %c is '%s', not a number (kiln sample OUT_DIR X Y Z)\n",
+				"XYZ"[np], a);
+			return KC_EXIT_USAGE;
 		} else {
 			fprintf(stderr, "kiln sample: unexpected argument '%s' (kiln sample --help)\n", a);
 			return KC_EXIT_USAGE;

@@ -192,4 +192,7 @@ expect_rc 2 kiln sample out 0 0 0 --normal 0 0 0
 err_has "--normal 0 0 0 is not a direction (zero or not finite)"
 expect_rc 2 kiln sample out 0 0 0 --normal nan 1 0
 err_has "is not a direction"
+# a coordinate that is not a number is named as one
+expect_rc 2 kiln sample out 2 abc -2
+err_has "kiln sample: Y is 'abc', not a number"
 echo "ok"
