@@ -315,7 +315,10 @@ static void on_event(void *user, const kp_build_event *ev)
 		p->run[ev->index % 64].active = false;
 		p->done++;
 		clear_status(p);
-		fprintf(stderr, "kiln: FAILED %s: %s\n", ev->id, ev->err ? ev->err->msg : "?");
+		if (ev->err && ev->err->id == KF_ERR_CANCELLED) /* not a failure: Ctrl-C or a kill */
+			fprintf(stderr, "kiln: stopped %s (interrupted; what it had before is kept)\n", ev->id);
+		else
+			fprintf(stderr, "kiln: FAILED %s: %s\n", ev->id, ev->err ? ev->err->msg : "?");
 		break;
 	default:
 		break;

@@ -47,6 +47,10 @@ PY
 build_ok world.wad.json
 check_rebaked w/b
 KILN_TEST_INTERRUPT=w/b build_fail 130 -o out2 world.wad.json
+# an interrupt is not a failure, and says so
+! grep -q "FAILED" "$TMP/stderr" || fail "an interrupt reported as a failure: $(cat "$TMP/stderr")"
+grep -q "kiln: interrupted" "$TMP/stderr" && grep -q "kiln: stopped w/b (interrupted" "$TMP/stderr" ||
+	fail "interrupt: $(cat "$TMP/stderr")"
 check_not_exist out2/w/b.kvol
 build_ok -o out2 world.wad.json
 check_rebaked w/b w/c
