@@ -91,7 +91,7 @@ static void test_cache(void)
 	REQUIRE(kp_cache_open(&c, dir, &err) == 0);
 	const char *names[2] = {"kvol", "sh0.ktx2"}, *in[2] = {a, b}, *out[2] = {oa, ob};
 	kp_hash k = key_of("volume key 1");
-	CHECK(kp_cache_put(&c, &k, names, in, 2, &err) == 0);
+	CHECK(kp_cache_put(&c, &k, names, in, 2, NULL, &err) == 0);
 
 	/* the layout: the record names each blob by its SHA-256 and size */
 	char khex[65], ha[65], hb[65], path[600];
@@ -114,16 +114,16 @@ static void test_cache(void)
 	CHECK(same_file(path, ba, sizeof ba));
 
 	/* a hit writes the bytes; a miss writes nothing */
-	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, ba, sizeof ba) && same_file(ob, bb, sizeof bb - 1));
 	unlink(oa);
 	unlink(ob);
 	kp_hash other = key_of("volume key 2");
-	CHECK(kp_cache_get(&c, &other, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &other, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_MISS);
 	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
 	/* a name the record does not hold is a miss too */
 	const char *names3[3] = {"kvol", "sh0.ktx2", "sh1.ktx2"}, *out3[3] = {oa, ob, a};
-	CHECK(kp_cache_get(&c, &k, names3, out3, 3, NULL, NULL, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &k, names3, out3, 3, NULL, NULL, NULL, &err) == KP_CACHE_MISS);
 	CHECK(access(oa, F_OK) != 0);
 
 	/* a record moved under another key's name is not that key's: refused and removed */
@@ -138,16 +138,16 @@ static void test_cache(void)
 		REQUIRE(kf_read_file(p1, &r1, &n1, &err) == 0);
 		write_bytes(p2, r1, n1);
 		free(r1);
-		CHECK(kp_cache_get(&c, &k2, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
+		CHECK(kp_cache_get(&c, &k2, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_CORRUPT);
 		CHECK(access(oa, F_OK) != 0 && access(p2, F_OK) != 0);
-		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT); /* the right one stays */
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_HIT); /* the right one stays */
 		unlink(oa);
 		unlink(ob);
 	}
 	/* the caller's check of the content (the build's: the .kvol's own key) can refuse it */
-	CHECK(kp_cache_get(&c, &k, names, out, 2, refuse_kvol, NULL, &err) == KP_CACHE_CORRUPT);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, refuse_kvol, NULL, NULL, &err) == KP_CACHE_CORRUPT);
 	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
-	CHECK(kp_cache_put(&c, &k, names, in, 2, &err) == 0);
+	CHECK(kp_cache_put(&c, &k, names, in, 2, NULL, &err) == 0);
 	/* a record that is a FIFO or a symlink, a blob that is a symlink to /dev/zero: refused at
 	 * once, nothing read without bound, nothing written */
 	{
@@ -156,21 +156,21 @@ static void test_cache(void)
 		kp_hash_hex(&kf, kfhex);
 		snprintf(pf, sizeof pf, "%s/ac/%s", dir, kfhex);
 		REQUIRE(mkfifo(pf, 0644) == 0);
-		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_MISS);
 		unlink(pf);
 		char target[600];
 		snprintf(target, sizeof target, "%s/ac/%s", dir, khex);
 		REQUIRE(symlink(target, pf) == 0);
-		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+		CHECK(kp_cache_get(&c, &kf, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_MISS);
 		unlink(pf);
 		snprintf(path, sizeof path, "%s/cas/%s", dir, ha);
 		unlink(path);
 		REQUIRE(symlink("/dev/zero", path) == 0);
-		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_CORRUPT);
 		CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
 		unlink(path);
-		CHECK(kp_cache_put(&c, &k, names, in, 2, &err) == 0);
-		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_HIT);
+		CHECK(kp_cache_put(&c, &k, names, in, 2, NULL, &err) == 0);
+		CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_HIT);
 		unlink(oa);
 		unlink(ob);
 	}
@@ -182,9 +182,9 @@ static void test_cache(void)
 	memcpy(bad, bb, sizeof bb);
 	bad[0] ^= 1;
 	write_bytes(path, bad, sizeof bb - 1);
-	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_CORRUPT);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_CORRUPT);
 	CHECK(access(oa, F_OK) != 0 && access(ob, F_OK) != 0);
-	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, &err) == KP_CACHE_MISS);
+	CHECK(kp_cache_get(&c, &k, names, out, 2, NULL, NULL, NULL, &err) == KP_CACHE_MISS);
 
 	/* least recently used first: three entries of one 1000-byte blob each, made at t = 1000,
 	 * 2000, 3000; a hit on the oldest makes it the newest; a budget of two blobs and their
@@ -200,7 +200,7 @@ static void test_cache(void)
 		snprintf(ks, sizeof ks, "lru %d", i);
 		keys[i] = key_of(ks);
 		const char *nm[1] = {"kvol"}, *ip[1] = {bp[i]};
-		REQUIRE(kp_cache_put(&c, &keys[i], nm, ip, 1, &err) == 0);
+		REQUIRE(kp_cache_put(&c, &keys[i], nm, ip, 1, NULL, &err) == 0);
 		char h[65], kh[65];
 		sha256_hex(blob[i], sizeof blob[i], h);
 		kp_hash_hex(&keys[i], kh);
@@ -210,17 +210,17 @@ static void test_cache(void)
 		set_mtime(path, 1000 * (i + 1));
 	}
 	const char *nm[1] = {"kvol"}, *op[1] = {oa};
-	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT); /* now the newest */
+	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, NULL, &err) == KP_CACHE_HIT); /* now the newest */
 	unlink(oa);
 	kp_cache_gc_stats gs;
 	CHECK(kp_cache_gc(&c, 2 * 1000 + 2 * 200, &gs, &err) == 0);
 	CHECKF(gs.bytes_after <= 2400 && gs.bytes_after < gs.bytes_before && gs.files_removed >= 1,
 		"gc: %llu -> %llu bytes, %llu files", (unsigned long long)gs.bytes_before,
 		(unsigned long long)gs.bytes_after, (unsigned long long)gs.files_removed);
-	CHECK(kp_cache_get(&c, &keys[1], nm, op, 1, NULL, NULL, &err) == KP_CACHE_MISS);  /* used longest ago */
-	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &keys[1], nm, op, 1, NULL, NULL, NULL, &err) == KP_CACHE_MISS);  /* used longest ago */
+	CHECK(kp_cache_get(&c, &keys[0], nm, op, 1, NULL, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, blob[0], sizeof blob[0]));
-	CHECK(kp_cache_get(&c, &keys[2], nm, op, 1, NULL, NULL, &err) == KP_CACHE_HIT);
+	CHECK(kp_cache_get(&c, &keys[2], nm, op, 1, NULL, NULL, NULL, &err) == KP_CACHE_HIT);
 	CHECK(same_file(oa, blob[2], sizeof blob[2]));
 	kp_cache_close(&c);
 }

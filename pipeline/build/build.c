@@ -202,6 +202,8 @@ typedef struct target {
 	const char *reason;
 	char *record;                         /* explain record, when computed */
 	double seconds;
+	bool hashed;                          /* out_hash holds its outputs' SHA-256, as the cache */
+	kp_hash out_hash[NOUT];               /* read or wrote them (log_output need not reread) */
 } target;
 
 typedef struct ctx {
@@ -314,7 +316,8 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 		const char *pp[NOUT];
 		for (int i = 0; i < NOUT; i++)
 			pp[i] = paths[i];
-		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, err);
+		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, t->out_hash, err);
+		t->hashed = rc == 0;
 	}
 	return rc;
 }
@@ -356,8 +359,10 @@ static void run_target(ctx *c, target *t)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_below(c->opt->out_dir, paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
-		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, kvol_is_of, (void *)&t->plan->key, &err);
+		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, kvol_is_of,
+			(void *)&t->plan->key, t->out_hash, &err);
 	if (hit == KP_CACHE_HIT) {
+		t->hashed = true;
 		pthread_mutex_lock(&c->mu);
 		t->seconds = kp_now_seconds() - t0;
 		kp_build_event ev = {.kind = KP_BUILD_CACHED, .id = t->plan->id, .key_hex = t->plan->key_hex,
@@ -543,14 +548,19 @@ static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint3
 /* Adds output path, as it is now, to the new log: its stat, and its hash, taken from the old
  * log when the stat is unchanged (an up-to-date output is not re-read), else read. A missing
  * file is left out. 0, or -1 with err. */
-static int log_output(kp_buildlog *nl, const kp_buildlog *old, const char *path, kf_error *err)
+/* known (may be NULL): the content's hash when this build already has it (the cache read or
+ * wrote these bytes under OUT's lock), so the file is not read again. */
+static int log_output(kp_buildlog *nl, const kp_buildlog *old, const char *path, const kp_hash *known,
+	kf_error *err)
 {
 	kp_stat st;
 	if (kp_stat_path(path, &st) != 0)
 		return 0;
 	const kp_log_output *o = kp_buildlog_output(old, path);
 	kp_hash h;
-	if (o && kp_stat_eq(&o->st, &st))
+	if (known)
+		h = *known;
+	else if (o && kp_stat_eq(&o->st, &st))
 		h = o->hash;
 	else if (kp_hash_file(path, &h, err) != 0)
 		return -1;
@@ -932,7 +942,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (kp_buildlog_add_target(&nl, id, &wk) != 0 && rc == 0)
 			rc = kf_nomem(err, "%s: its build log record", id);
 		for (uint32_t k = 0; k < np && rc == 0; k++)
-			if (log_output(&nl, &old, pp[k], err) != 0)
+			if (log_output(&nl, &old, pp[k], NULL, err) != 0)
 				rc = -1;
 	}
 	free(keys);
@@ -963,7 +973,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
 		for (int k = 0; k < NOUT && rc == 0; k++)
-			if (log_output(&nl, &old, paths[k], err) != 0)
+			if (log_output(&nl, &old, paths[k], t->hashed ? &t->out_hash[k] : NULL, err) != 0)
 				rc = -1;
 		if (t->state != T_OK)
 			continue;

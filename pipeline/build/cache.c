@@ -82,7 +82,8 @@ static void touch(const char *path)
 }
 
 int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kf_error *err)
+	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kp_hash *hashes,
+	kf_error *err)
 {
 	char hex[65], acp[4096];
 	kp_hash_hex(key, hex);
@@ -136,6 +137,8 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 			break;
 		}
 		kp_hash got = kp_hash_bytes(blobs[i], sizes[i]);
+		if (hashes)
+			hashes[i] = got;
 		if (sizes[i] != ents[k].size || !kp_hash_eq(&got, &ents[k].sha)) {
 			unlink(bp); /* the blob is bad */
 			res = KP_CACHE_CORRUPT;
@@ -175,7 +178,7 @@ int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names
 }
 
 int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kf_error *err)
+	const char *const *paths, uint32_t n, kp_hash *hashes, kf_error *err)
 {
 	size_t cap = 64 + (size_t)n * 200, len = 0;
 	char *rec = kf_malloc(cap);
@@ -192,6 +195,8 @@ int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names
 			return -1;
 		}
 		kp_hash h = kp_hash_bytes(data, size);
+		if (hashes)
+			hashes[i] = h;
 		char bh[65], bp[4096];
 		kp_hash_hex(&h, bh);
 		snprintf(bp, sizeof bp, "%s/cas/%s", c->dir, bh);

@@ -44,14 +44,17 @@ typedef int (*kp_cache_verify_fn)(void *user, const char *name, const void *data
  * can hang a build, no symlink to a device can feed it), and no further than the record
  * states. Every blob must match its hash and pass verify (may be NULL) before any output is
  * written: a miss or a corrupt entry writes nothing. -1 with err on I/O errors writing the
- * outputs or out of memory. */
+ * outputs or out of memory. On a hit, hashes[i] (hashes may be NULL) gets the SHA-256 of what
+ * was written to paths[i] (checked against the record: the build logs it unread). */
 int kp_cache_get(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kf_error *err);
+	const char *const *paths, uint32_t n, kp_cache_verify_fn verify, void *user, kp_hash *hashes,
+	kf_error *err);
 
-/* Stores the files paths[i] as names[i] under key. 0, or -1 with err (I/O, out of memory);
- * the record is written last, so a failure leaves no entry that names a missing blob. */
+/* Stores the files paths[i] as names[i] under key; hashes[i] (hashes may be NULL) gets the
+ * SHA-256 of the bytes it read from paths[i]. 0, or -1 with err (I/O, out of memory); the
+ * record is written last, so a failure leaves no entry that names a missing blob. */
 int kp_cache_put(const kp_cache *c, const kp_hash *key, const char *const *names,
-	const char *const *paths, uint32_t n, kf_error *err);
+	const char *const *paths, uint32_t n, kp_hash *hashes, kf_error *err);
 
 typedef struct kp_cache_gc_stats {
 	uint64_t bytes_before, bytes_after;

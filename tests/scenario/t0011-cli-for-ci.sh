@@ -23,6 +23,22 @@ grep -q '^kiln: no work to do$' build.err || fail "no-op: $(cat build.err)"
 kiln gc -o out --cache-size 1G > gc.out 2> gc.err
 [ ! -s gc.out ] && grep -q '^kiln gc: ' gc.err || fail "gc: stdout [$(cat gc.out)] stderr [$(cat gc.err)]"
 
+# --- the log's output hashes (taken from the cache's read or write, not a second read) are
+# the files' own, after a bake and after a fetch from the cache
+log_hashes_ok()
+{
+	grep '^O ' out/.kiln/log | while read -r _ size _ _ sha path; do
+		[ "$(sha256sum "$path" | cut -d' ' -f1)" = "$sha" ] || fail "log hash of $path: $sha"
+		[ "$(stat -c %s "$path")" = "$size" ] || fail "log size of $path: $size"
+	done
+	[ "$(grep -c '^O ' out/.kiln/log)" -ge 24 ] || fail "the log lists $(grep -c '^O ' out/.kiln/log) outputs"
+}
+log_hashes_ok
+rm out/w/a.kvol out/w/b.sh1.ktx2
+build_ok world.wad.json
+check_cached w/a w/b
+log_hashes_ok
+
 # --- --check --------------------------------------------------------------------------
 rc=0; kiln build --check world.wad.json > check.out 2> check.err || rc=$?
 [ $rc = 0 ] || fail "--check when up to date: exit $rc: $(cat check.err)"
