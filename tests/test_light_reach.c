@@ -16,7 +16,9 @@
 #include "pipeline/world/world.h"
 #include "world_fixture.h"
 
-/* lamp: point, no range, 80 cd x colour (0.5, 1, 0.25): I_max = 80 cd at the origin.
+/* lamp: point, no range, 200 cd x colour (0.4, 0.2, 0.1): I_max = 200 x 0.4 = 80 cd at the
+ * origin (the brightest channel is red and below 1: a reach from the intensity alone, 31.6 m
+ * at the cutoff 0.2, or from green, 14.1 m, would fail the checks below).
  *   cutoff 0.2 lux  -> reach sqrt(80 / 0.2)  = 20 m
  *   cutoff 0.05 lux -> reach sqrt(80 / 0.05) = 40 m
  *   cutoff 0.1 lux (the default) -> sqrt(800) = 28.2842712 m
@@ -26,7 +28,7 @@
 static const char *LIGHTS_GLTF =
 	"{\"asset\": {\"version\": \"2.0\"}, \"extensionsUsed\": [\"KHR_lights_punctual\"],\n"
 	" \"extensions\": {\"KHR_lights_punctual\": {\"lights\": [\n"
-	"   {\"name\": \"lamp\", \"type\": \"point\", \"color\": [0.5, 1, 0.25], \"intensity\": 80},\n"
+	"   {\"name\": \"lamp\", \"type\": \"point\", \"color\": [0.4, 0.2, 0.1], \"intensity\": 200},\n"
 	"   {\"name\": \"ranged\", \"type\": \"point\", \"intensity\": 1000, \"range\": 5},\n"
 	"   {\"name\": \"dark\", \"type\": \"point\", \"intensity\": 0},\n"
 	"   {\"name\": \"sun\", \"type\": \"directional\", \"intensity\": 3}]}},\n"
@@ -175,10 +177,10 @@ int main(void)
 	CHECK(s.light_count == 2); /* lamp and sun; not ranged (about 99 m off), not dark */
 	const kp_bake_light *bl = bake_light_of(&s, KF_LIGHT_POINT);
 	REQUIRE(bl != NULL);
-	CHECK(bl->range == 20.0f && bl->intensity == 80.0f && bl->color[1] == 1.0f);
+	CHECK(bl->range == 20.0f && bl->intensity == 200.0f && bl->color[0] == 0.4f);
 	double p[3] = {10, 0, 0}, to[3], dist;
-	/* E = I / d^2 (1 - (d / r)^4)^2 = 80 / 100 x (1 - 1/16)^2 = 0.703125 lux */
-	CHECK_NEAR(kp_light_arrival(bl, p, to, &dist), 0.703125, 1e-12);
+	/* E = I / d^2 (1 - (d / r)^4)^2 = 200 / 100 x (1 - 1/16)^2 = 1.7578125 (colour applies later) */
+	CHECK_NEAR(kp_light_arrival(bl, p, to, &dist), 1.7578125, 1e-12);
 	CHECK(dist == 10 && to[0] == -1);
 	p[0] = 20 * (1 - 1e-6);
 	double e = kp_light_arrival(bl, p, to, &dist);

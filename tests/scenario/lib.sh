@@ -21,6 +21,8 @@ ALL_EVENTS=$TMP/all-events.json
 at_exit()
 {
 	local rc=$?
+	# a background helper (a lock holder, a sleeper) a failing test left behind
+	jobs -p | xargs -r kill 2> /dev/null || true
 	if [ $rc = 0 ] && [ -s "$ALL_EVENTS" ]; then
 		python3 "$HERE/validate_events.py" "$HERE/../../docs/build-events.schema.json" "$ALL_EVENTS" >&2 ||
 			{ echo "FAIL: --json events not valid against docs/build-events.schema.json" >&2; rc=1; }

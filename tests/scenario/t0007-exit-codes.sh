@@ -55,7 +55,8 @@ check_not_exist out2/w/b.kvol
 build_ok -o out2 world.wad.json
 check_rebaked w/b w/c
 # the lock: held by flock(1), a build refuses with 5 and says why
-( exec 9>> out/.kiln/lock; flock 9; exec sleep 60 ) & holder=$!
+# (its stdio away from the test's: a failing test must not wait on it through ctest's pipes)
+( exec 9>> out/.kiln/lock; flock 9; exec sleep 60 ) < /dev/null > /dev/null 2>&1 & holder=$!
 # wait until the holder has it (polling the lock itself, not the clock)
 while flock -n out/.kiln/lock true; do sleep 0.01; done
 build_fail 5 world.wad.json

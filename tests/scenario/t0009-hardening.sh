@@ -86,7 +86,7 @@ check_cached
 check_rebaked
 grep -q '"uptodate":3' "$EVENTS" || fail "a second --verify: not all up to date: $(tail -1 "$EVENTS")"
 # leftover temporaries: a dead writer's and an older kiln's are swept, a live one's is kept
-sleep 600 & live=$!
+sleep 600 < /dev/null > /dev/null 2>&1 & live=$! # its stdio away from ctest's pipes
 ( exit 0 ) & dead=$!; wait $dead
 printf x > "out2/w/a.kvol.tmp.$live.Ab12Cd"
 printf x > "out2/w/a.kvol.tmp.$dead.Ef34Gh"

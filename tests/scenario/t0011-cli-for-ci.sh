@@ -122,8 +122,9 @@ v = {x["name"]: x for x in json.load(open(sys.argv[1]))["volumes"]}
 assert v["b"]["state"] == "failed" and "files" not in v["b"], v["b"]
 assert v["a"]["state"] == "ok" and v["a"]["files"]["kvol"] == "a.kvol", v["a"]
 PY
+# no other volume holds the point: exit 1, no volume named
 rc=0; kiln sample out 10 0 0 > s.out 2>&1 || rc=$?
-! grep -q "w/b" s.out || fail "kiln sample still serves the failed b: $(cat s.out)"
+[ $rc = 1 ] && ! grep -q "^volume:" s.out || fail "kiln sample still serves the failed b: exit $rc: $(cat s.out)"
 build_ok world.wad.json
 check_rebaked w/b
 python3 -c "import json,sys; assert all(v['state']=='ok' for v in json.load(open('out/w/index.json'))['volumes'])" ||
