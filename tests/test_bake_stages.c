@@ -485,6 +485,12 @@ static void texture_wrap_and_transform(void)
 	}
 }
 
+/* The estimate kiln had before kp_bake_eta: every pass alike, the fraction of passes done. */
+static double passes_alike_fraction(uint32_t pass, uint64_t done, uint64_t total, uint32_t bounces)
+{
+	return ((double)(pass - 1) + (double)done / (double)total) / ((double)bounces + 1);
+}
+
 /* One synthetic bake through kp_bake_eta: stage costs per direction c1 (bounce 1: lists and
  * links), cr (later bounces), cg (resolve), with `rays` and `grays` directions; reports at each
  * direction. Returns the largest ratio (either way) of estimated to actual time left over the
@@ -538,7 +544,7 @@ static void eta_estimate(void)
 	printf("eta: resolve 5x the prior, worst ratio from 75%%: %.3f\n", w2);
 	CHECKF(w2 <= 1.5, "estimate off by %.2fx", w2);
 	/* the old model (every pass alike) on the first profile at 25% of bounce 1 */
-	double t = 0.6 + 32 * 0.036, frac = kp_bake_fraction("bounce 1", 32, 128, 8);
+	double t = 0.6 + 32 * 0.036, frac = passes_alike_fraction(1, 32, 128, 8);
 	double old_left = t / frac * (1 - frac), actual = 0.6 + 128 * 0.036 + 7 * 128 * 0.0003 + 1536 * 0.0072 - t;
 	printf("eta: the passes-alike fraction at 25%% of bounce 1: %.1f s left, actually %.1f s\n", old_left, actual);
 	CHECK(old_left / actual > 3); /* what the new estimate is for */

@@ -56,11 +56,14 @@ static char *resolved(const char *path)
 	return kf_strdup(resolve_into(path, buf));
 }
 
+/* What hash_program hands find_build_id. */
+struct build_id { kp_hasher *h; bool found; };
+
 /* dl_iterate_phdr: the GNU build id of the first object, the program itself. */
 static int find_build_id(struct dl_phdr_info *info, size_t size, void *data)
 {
 	(void)size;
-	struct build_id { kp_hasher *h; bool found; } *b = data;
+	struct build_id *b = data;
 	for (int i = 0; i < info->dlpi_phnum; i++) {
 		const ElfW(Phdr) *ph = &info->dlpi_phdr[i];
 		if (ph->p_type != PT_NOTE)
@@ -93,7 +96,7 @@ static void hash_program(kp_hasher *h)
 {
 	kp_hasher_str(h, "kiln", KILN_VERSION);
 	kp_hasher_str(h, "baker", KP_BAKER_VERSION);
-	struct build_id { kp_hasher *h; bool found; } b = {h, false};
+	struct build_id b = {h, false};
 	dl_iterate_phdr(find_build_id, &b);
 	if (b.found)
 		return;
@@ -228,7 +231,7 @@ static void emit(ctx *c, kp_build_event *ev)
 		c->opt->event(c->opt->user, ev);
 }
 
-typedef struct prog { ctx *c; target *t; double start; uint32_t bounces; kp_bake_eta eta; } prog;
+typedef struct prog { ctx *c; target *t; double start; kp_bake_eta eta; } prog;
 
 static void on_progress(void *user, const char *stage, uint64_t done, uint64_t total)
 {
@@ -256,18 +259,19 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 {
 	const kp_world *w = c->w;
 	uint32_t v = t->vol;
-	const kp_volume *vol = &w->volumes[v];
 	if (c->opt->fail_volume && strcmp(c->opt->fail_volume, t->plan->id) == 0)
 		return kf_fail(err, KF_ERR_INTERNAL, "%s: injected failure (KILN_TEST_FAIL)", t->plan->id);
 	/* the limits kiln check enforces (pipeline/volume/estimate.h), before any bake work: the
-	 * volume fails with the same message, naming where it was authored */
+	 * volume fails with the same message, naming where it was authored. The grid's only: the
+	 * surfel limit needs the triangles, which the bake is about to gather, and
+	 * kp_surfelize_far refuses them up front with the same estimate */
 	kp_volume_estimate est;
-	if (kp_volume_estimate_of(w, c->ix, v, &est, err) != 0)
+	if (kp_volume_estimate_of(w, NULL, v, &est, err) != 0)
 		return -1;
 	for (int l = 0; l < KP_LIMIT_COUNT; l++)
-		if (kp_volume_check_limit(w, v, &est, (kp_volume_limit)l, err) != 0)
+		if (l != KP_LIMIT_SURFELS && kp_volume_check_limit(w, v, &est, (kp_volume_limit)l, err) != 0)
 			return -1;
-	prog pr = {c, t, kp_now_seconds(), vol->bake.bounces, {0}};
+	prog pr = {c, t, kp_now_seconds(), {0}};
 	kp_bake_options bo = t->plan->bake;
 	{
 		uint32_t rays = bo.rays ? bo.rays : 512;
@@ -292,6 +296,8 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	}
 	kp_volume_bake vb;
 	int rc = kp_volume_bake_run(w, c->ix, v, c->opt->vulkan ? kp_bake_vk : kp_bake_cpu, &bo, kpp, t->plan->dep_count, &t->plan->key, &vb, err);
+	if (rc != 0 && err && err->id == KF_ERR_LIMIT) /* the surfels: worded as kiln check does */
+		kp_volume_error_at(w, v, err);
 	free(kpp);
 	free(kp);
 	kf_volume_stats vs = {0};

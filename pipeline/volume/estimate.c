@@ -79,7 +79,7 @@ int kp_volume_estimate_of(const kp_world *w, const kp_index *ix, uint32_t vi,
 	res_png_size(png_cells, &e->png_w, &e->png_h, &e->png_bytes);
 	/* the bake's options: kp_volume_bake_options (surfel_spacing and rays, merged defaults) */
 	e->surfel_spacing = v->bake.surfel_spacing > 0 ? v->bake.surfel_spacing : 0.1;
-	if (kp_gather_estimate(w, ix, vi, e->surfel_spacing, &e->surfels, &e->surface, &e->tris,
+	if (ix && kp_gather_estimate(w, ix, vi, e->surfel_spacing, &e->surfels, &e->surface, &e->tris,
 			err) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);
 		return -1;
@@ -126,6 +126,19 @@ static double res_png_cell_fit(const kp_volume *v, double cs)
 		cs *= 1.01;
 	}
 	return 0;
+}
+
+void kp_volume_error_at(const kp_world *w, uint32_t vi, kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	const char *path = v->loc.path ? v->loc.path : w->files[v->file].path;
+	if (v->loc.line > 0 && v->loc.col > 0)
+		kf_error_prefix(err, "%s:%d:%d: volume '%s/%s'", path, v->loc.line, v->loc.col,
+			w->wads[v->wad].name, v->name);
+	else if (v->loc.line > 0)
+		kf_error_prefix(err, "%s:%d: volume '%s/%s'", path, v->loc.line, w->wads[v->wad].name, v->name);
+	else
+		kf_error_prefix(err, "%s: volume '%s/%s'", path, w->wads[v->wad].name, v->name);
 }
 
 int kp_volume_check_limit(const kp_world *w, uint32_t vi, const kp_volume_estimate *e,

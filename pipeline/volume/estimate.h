@@ -71,8 +71,10 @@ typedef struct kp_volume_estimate {
 } kp_volume_estimate;
 
 /* Fills *e for volume vi of w (ix: w's index, kp_index_build). Walks the triangles that reach
- * the volume, as the gather does, without holding them. Returns 0, or -1 with err (a singular
- * instance transform, KF_ERR_NOMEM). */
+ * the volume, as the gather does, without holding them; ix NULL: the grid-derived figures only
+ * (surfels, surface and triangles 0: what a bake about to gather anyway checks, leaving the
+ * surfel limit to kp_surfelize_far). Returns 0, or -1 with err (a singular instance
+ * transform, KF_ERR_NOMEM). */
 int kp_volume_estimate_of(const kp_world *w, const kp_index *ix, uint32_t vi,
 	kp_volume_estimate *e, kf_error *err);
 
@@ -91,6 +93,11 @@ typedef enum kp_volume_limit {
  * allowed: set surfel_spacing to 0.865 m or more"). */
 int kp_volume_check_limit(const kp_world *w, uint32_t vi, const kp_volume_estimate *e,
 	kp_volume_limit which, kf_error *err);
+
+/* Prefixes err's message with where volume vi was authored and its id, as
+ * kp_volume_check_limit words it ("file:line:col: volume 'w/v': ..."): for a limit the bake
+ * itself refuses (the surfels, once gathered), so kiln build says what kiln check says. */
+void kp_volume_error_at(const kp_world *w, uint32_t vi, kf_error *err);
 
 /* The surfel_spacing, rounded up to three significant digits, at which `surfels` surfels at
  * `spacing` fall within KP_MAX_SURFELS. */

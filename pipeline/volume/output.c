@@ -225,9 +225,17 @@ kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi)
 		const kp_instance *in = &w->instances[i];
 		if (in->wad != wi || !(in->flags & KP_INST_BAKE_ONLY))
 			continue;
+		/* what runtime_lists writes of it: its entry (mesh content, transform) and the names
+		 * the entry does not cover (the mesh's file and name, the chain's paths) */
 		kp_hash e = kp_instance_entry_hash(w, in);
 		kp_hasher_hash(&h, "bake_only", &e);
-		kp_hasher_field(&h, "xf", in->xf, sizeof in->xf);
+		const kp_mesh *me = &w->meshes[in->mesh];
+		const kp_file *f = &w->files[me->file];
+		kp_hasher_str(&h, "mesh_file", f->path);
+		kp_hasher_str(&h, "mesh", f->scene && me->mesh < f->scene->mesh_count ? f->scene->meshes[me->mesh].name : NULL);
+		const kp_chain *c = &w->chains[in->chain];
+		for (uint32_t k = 0; k < c->file_count; k++)
+			kp_hasher_str(&h, "via", w->files[c->files[k]].path);
 	}
 	return kp_hasher_final(&h);
 }

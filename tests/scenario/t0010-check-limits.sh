@@ -65,13 +65,28 @@ err_has "big.wad.json:3:3: volume 'big/world': about $SURF surfels (1.001e+08 m^
 # 1-pixel line between (8.6 GB of pixels, wider than libpng writes)
 W=$((1023 * (1023 * 8 + 1) - 1)); H=$((43 * 8))
 err_has "big.wad.json:3:3: volume 'big/world': its debug image world.res.png would be $W x $H pixels ($((W * H * 3)) bytes), over the 1000000 pixels a side a PNG may have: split the box"
-# kiln build makes the same estimate as the volume's bake starts: the volume fails (exit 1)
-# with the same message, before any bake work, and has no outputs
+# kiln build makes the grid's estimates as the volume's bake starts: the volume fails (exit 1)
+# with kiln check's message, before any bake work, and has no outputs
 expect_rc 1 kiln build -o outbig big.wad.json
 err_has "kiln: FAILED big/world: "
-err_has "big.wad.json:3:3: volume 'big/world': about $SURF surfels (1.001e+08 m^2 of surface in the region at surfel_spacing 0.1 m), over the 134217728 allowed: set surfel_spacing to $FIT m or more"
+err_has "big.wad.json:3:3: volume 'big/world': its debug image world.res.png would be $W x $H pixels"
 ! grep -q "bake big/world  " "$TMP/check.err" || fail "the bake started: $(cat "$TMP/check.err")"
 [ ! -e outbig/big/world.kvol ] || fail "an over-limit volume has outputs"
+# the surfels are counted on the triangles the bake gathers anyway, and refused before any
+# surfel is cut, with kiln check's words: a 200 m ground at 1 cm surfels (4.16e4 m^2 in the
+# region: its top, 200 x 200 + 4 sides x 200 m x 2 m of margin, over 1e-4 m^2 a surfel)
+gltf box g200.gltf --size 200 --at 0 -100 0 --name ground
+cat > s200.wad.json <<'JSON'
+{"name": "s", "layers": ["g200.gltf"],
+ "gi_volumes": [{"name": "v", "translation": [0, 2, 0], "scale": [100, 2, 100], "voxel_size": 4,
+   "bake": {"surfel_spacing": 0.01}}]}
+JSON
+expect_rc 3 kiln check s200.wad.json
+err_has "s200.wad.json:2:17: volume 's/v': about 4.16e+08 surfels (4.16e+04 m^2 of surface in the region at surfel_spacing 0.01 m), over the 134217728 allowed"
+expect_rc 1 kiln build -o out200 s200.wad.json
+err_has "kiln: FAILED s/v: "
+err_has "s200.wad.json:2:17: volume 's/v': about 4.16e+08 surfels (4.16e+04 m^2 of surface in the region at surfel_spacing 0.01 m), over the 134217728 allowed"
+[ ! -e out200/s/v.kvol ] || fail "an over-limit volume has outputs"
 # with the spacing it names, the surfels pass (the image still does not)
 sed -i 's/"voxel_size": 0.01}/"voxel_size": 0.01, "bake": {"surfel_spacing": 0.865}}/' big.wad.json
 expect_rc 3 kiln check big.wad.json
