@@ -473,6 +473,19 @@ void load_materials(Ctx &c)
 				"the base colour's TEXCOORD_%u", name.c_str(), o->emissive_texture.texcoord,
 				o->base_color_texture.texcoord);
 		o->double_sided = g.doubleSided;
+		o->alpha_cutoff = float(g.alphaCutoff);
+		if (g.alphaMode == "OPAQUE" || g.alphaMode.empty())
+			o->alpha_mode = KF_ALPHA_OPAQUE;
+		else if (g.alphaMode == "MASK")
+			o->alpha_mode = KF_ALPHA_MASK;
+		else if (g.alphaMode == "BLEND")
+			o->alpha_mode = KF_ALPHA_BLEND;
+		else
+			fail(c, KF_ERR_SCHEMA, "material '%s': alphaMode \"%s\" is not OPAQUE, MASK or BLEND",
+				name.c_str(), g.alphaMode.c_str());
+		if (!(g.alphaCutoff >= 0) || !std::isfinite(g.alphaCutoff))
+			fail(c, KF_ERR_SCHEMA, "material '%s': alphaCutoff %g must be a number >= 0",
+				name.c_str(), g.alphaCutoff);
 	}
 }
 

@@ -630,7 +630,7 @@ static int parse_volume(ctx *c, const kf_json *o, kf_gi_volume *vol, const kf_js
 					return -1;
 				vol->memory_budget = (uint64_t)n;
 			} else {
-				double mib;
+				double mib = 0;
 				if (read_num(c, v, "memory_budget_mib", 0, true, &mib))
 					return -1;
 				double bytes = round(mib * 1048576.0);

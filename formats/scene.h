@@ -66,6 +66,14 @@ typedef struct kf_texture_ref {
 	                           identity when has_transform is false */
 } kf_texture_ref;
 
+/* glTF's alphaMode: how the base colour's alpha (factor x texture x vertex colour) covers the
+ * surface. */
+typedef enum kf_alpha_mode {
+	KF_ALPHA_OPAQUE, /* alpha ignored */
+	KF_ALPHA_MASK,   /* opaque where alpha >= alpha_cutoff, a hole elsewhere (leaves, grates) */
+	KF_ALPHA_BLEND,  /* alpha is the share of light the surface stops (docs/baker.md's rule) */
+} kf_alpha_mode;
+
 typedef struct kf_material {
 	char *name;
 	float base_color[4];       /* linear RGBA factor */
@@ -74,6 +82,8 @@ typedef struct kf_material {
 	                              KHR_materials_emissive_strength */
 	kf_texture_ref emissive_texture;
 	bool double_sided;
+	kf_alpha_mode alpha_mode;
+	float alpha_cutoff;        /* MASK's threshold (glTF default 0.5) */
 } kf_material;
 
 typedef enum kf_light_type {

@@ -125,5 +125,7 @@ kiln_unit_test(test_light_reach test_light_reach.c)
 kiln_unit_test(test_inspect_png test_inspect_png.c)
 # tests: what exclude_from_bake, exclude_categories, do_not_bake, bake_only and two_sided do to baked light
 kiln_unit_test(test_bake_flags test_bake_flags.c)
+# tests: cut-out materials (alphaMode MASK, BLEND) pass their open fraction of the light
+kiln_unit_test(test_cutout test_cutout.c)
 # tests: scenes exported by Blender 3.4's glTF exporter (tests/data/blender, scripts/blender)
 kiln_unit_test(test_blender test_blender.c)

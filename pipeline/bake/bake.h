@@ -46,6 +46,11 @@ typedef struct kp_bake_material {
 	bool has_base_uv, has_emissive_uv;
 	float base_uv[6], emissive_uv[6];
 	int32_t base_wrap[2], emissive_wrap[2];
+	/* cut-outs (kf_alpha_mode): a point's alpha is base_color[3] x the vertex colour's alpha x
+	 * the base texture's alpha at its uv. MASK: a hole where alpha < alpha_cutoff; BLEND: the
+	 * surface stops the share alpha of the light crossing it (kp_tri_alpha) */
+	kf_alpha_mode alpha_mode;
+	float alpha_cutoff;
 } kp_bake_material;
 
 enum {

@@ -2,6 +2,7 @@
 #include "pipeline/bake/bvh.h"
 
 #include "formats/alloc.h"
+#include "pipeline/bake/surfel.h"
 
 #include <float.h>
 #include <math.h>
@@ -39,6 +40,7 @@ void kp_bvh_free(kp_bvh *bvh)
 	free(bvh->nodes);
 	free(bvh->tri);
 	free(bvh->order);
+	free(bvh->cut);
 	memset(bvh, 0, sizeof *bvh);
 }
 
@@ -197,8 +199,8 @@ static bool hit_box(const kp_bvh_node *n, const float o[3], const float inv[3], 
 }
 
 /* Distance along d to triangle tr (either side), or -1 when the ray misses its plane's
- * triangle (Moller-Trumbore). */
-static float ray_tri(const float *tr, const float o[3], const float d[3])
+ * triangle (Moller-Trumbore); *bu, *bv the hit's barycentric weights of v1 and v2. */
+static float ray_tri_uv(const float *tr, const float o[3], const float d[3], float *bu, float *bv)
 {
 	const float *e1 = tr + 3, *e2 = tr + 6;
 	float p[3] = { d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0] };
@@ -214,13 +216,37 @@ static float ray_tri(const float *tr, const float o[3], const float d[3])
 	float v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
 	if (v < 0 || u + v > 1)
 		return -1;
+	*bu = u;
+	*bv = v;
 	return (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
 }
 
-static bool hit_tri(const float *tr, const float o[3], const float d[3], float tmax)
+/* The share of light leaf-order triangle li stops at the hit (u, v): 1 unless it cuts. */
+static double hit_opacity(const kp_bvh *bvh, uint32_t li, float u, float v)
 {
-	float t = ray_tri(tr, o, d);
-	return t > 0 && t < tmax;
+	if (!bvh->cut || !bvh->cut[li])
+		return 1;
+	double lam[3] = { 1.0 - (double)u - (double)v, u, v };
+	lam[0] = lam[0] < 0 ? 0 : lam[0];
+	return kp_tri_opacity(bvh->cut_scene, &bvh->cut_scene->tris[bvh->order[li]], lam);
+}
+
+int kp_bvh_set_cutouts(kp_bvh *bvh, const kp_bake_scene *scene, kf_error *err)
+{
+	bool any = false;
+	for (uint32_t m = 0; m < scene->material_count && !any; m++)
+		any = kp_material_cuts(&scene->materials[m]);
+	if (!any || bvh->tri_count == 0)
+		return 0;
+	uint8_t *cut = kf_malloc(bvh->tri_count);
+	if (!cut)
+		return kf_nomem(err, "cut-out flags of %u triangles", bvh->tri_count);
+	for (uint32_t li = 0; li < bvh->tri_count; li++)
+		cut[li] = kp_material_cuts(&scene->materials[scene->tris[bvh->order[li]].material]);
+	free(bvh->cut);
+	bvh->cut = cut;
+	bvh->cut_scene = scene;
+	return 0;
 }
 
 float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax)
@@ -248,11 +274,12 @@ float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 		if (n->count) {
 			for (uint32_t i = 0; i < n->count; i++) {
 				uint32_t li = n->first + i;
-				float t = ray_tri(bvh->tri + (size_t)li * 9, o, d);
+				float u = 0, v = 0;
+				float t = ray_tri_uv(bvh->tri + (size_t)li * 9, o, d, &u, &v);
 				/* equal distances (a ray through a shared edge): the lower input index, so
 				 * the answer does not depend on the traversal order */
 				if (t > 0 && (t < best || (t == best && best_i != UINT32_MAX &&
-						bvh->order[li] < bvh->order[best_i]))) {
+						bvh->order[li] < bvh->order[best_i])) && hit_opacity(bvh, li, u, v) >= 0.5) {
 					best = t;
 					best_i = li;
 				}
@@ -267,10 +294,11 @@ float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 	return best;
 }
 
-bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3], double tmax)
+double kp_bvh_transmittance(const kp_bvh *bvh, const double org[3], const double dir[3],
+	double tmax)
 {
 	if (bvh->node_count == 0)
-		return false;
+		return 1;
 	float o[3], d[3], inv[3];
 	for (int c = 0; c < 3; c++) {
 		o[c] = (float)org[c];
@@ -283,18 +311,25 @@ bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3]
 	uint32_t stack[STACK * 2 + 4];
 	int sp = 0;
 	stack[sp++] = 0;
+	double T = 1;
 	while (sp > 0) {
 		const kp_bvh_node *n = &bvh->nodes[stack[--sp]];
 		if (!hit_box(n, o, inv, tm))
 			continue;
 		if (n->count) {
-			for (uint32_t i = 0; i < n->count; i++)
-				if (hit_tri(bvh->tri + (size_t)(n->first + i) * 9, o, d, tm))
-					return true;
+			for (uint32_t i = 0; i < n->count; i++) {
+				uint32_t li = n->first + i;
+				float u = 0, v = 0, t = ray_tri_uv(bvh->tri + (size_t)li * 9, o, d, &u, &v);
+				if (!(t > 0 && t < tm))
+					continue;
+				T *= 1 - hit_opacity(bvh, li, u, v);
+				if (T <= 0)
+					return 0;
+			}
 		} else {
 			stack[sp++] = n->first;
 			stack[sp++] = n->first + 1;
 		}
 	}
-	return false;
+	return T;
 }

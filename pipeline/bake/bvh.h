@@ -29,18 +29,31 @@ typedef struct kp_bvh {
 	float *tri;          /* 9 floats per triangle in leaf order: v0, v1 - v0, v2 - v0 */
 	uint32_t tri_count;
 	uint32_t *order;     /* per triangle in leaf order: its index in the tris given to the build */
+	/* cut-out materials (kp_bvh_set_cutouts): per triangle in leaf order, 1 where its material
+	 * is MASK or BLEND, and the scene whose materials and uvs say where it is open; NULL when
+	 * no material cuts (every hit then stops a ray, as before) */
+	uint8_t *cut;
+	const kp_bake_scene *cut_scene;
 } kp_bvh;
 
 /* Builds the hierarchy over tris (binned SAH, leaves of at most 4). Deterministic. Returns 0
  * or -1 with err (no memory). */
 int kp_bvh_build(const kp_bake_tri *tris, uint32_t count, kp_bvh *out, kf_error *err);
 
-/* True when a triangle (either side) intersects the ray org + t dir for 0 < t < tmax
- * (dir need not be unit; tmax in units of dir). */
-bool kp_bvh_occluded(const kp_bvh *bvh, const double org[3], const double dir[3], double tmax);
+/* Lets the rays see through the holes of scene's cut-out materials (scene: the one whose tris
+ * were built, kept by pointer). Nothing to do (0, cut stays NULL) when none cuts; -1 with err
+ * when out of memory. */
+int kp_bvh_set_cutouts(kp_bvh *bvh, const kp_bake_scene *scene, kf_error *err);
+
+/* The share of light the ray org + t dir, 0 < t < tmax, carries past the triangles (either
+ * side) it meets (dir need not be unit; tmax in units of dir): 0 when an opaque one is hit, 1
+ * when none is, and through cut-outs the product of (1 - kp_tri_opacity) at each hit. */
+double kp_bvh_transmittance(const kp_bvh *bvh, const double org[3], const double dir[3],
+	double tmax);
 
 /* Distance along d (units of d) to the nearest triangle (either side) hit for 0 < t < tmax,
- * or tmax when none is nearer. */
+ * or tmax when none is nearer. A cut-out triangle counts where kp_tri_opacity is 0.5 or
+ * more. */
 float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax);
 
 /* kp_bvh_nearest that also names the triangle: *tri = its index in the tris given to

@@ -81,7 +81,7 @@ uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIR
 			double fu = (2.0 * x + 1) / m - 1, fv = (2.0 * y + 1) / m - 1;
 			for (int k = 0; k < 3; k++)
 				out[j][k] = cf[k] + fu * ea[k] + fv * eb[k];
-			if (s->fp_count[i] && !kp_surfel_covers(s, i, fu * h1, fv * h2))
+			if (kp_surfel_bounded(s, i) && !kp_surfel_covers(s, i, fu * h1, fv * h2))
 				continue;
 			keep |= 1u << j;
 		}
@@ -138,9 +138,12 @@ static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 				const kp_bake_light *l = &c->scene->lights[li];
 				double o[3], to[3], tmax;
 				double g = light_at(l, q[j], n, c->offset, o, to, &tmax);
-				if (g > 0 && !kp_bvh_occluded(c->bvh, o, to, tmax))
+				if (!(g > 0))
+					continue;
+				double T = kp_bvh_transmittance(c->bvh, o, to, tmax);
+				if (T > 0)
 					for (int k = 0; k < 3; k++)
-						acc[k] += g * l->color[k];
+						acc[k] += g * T * l->color[k];
 			}
 		}
 		for (int k = 0; k < 3; k++)

@@ -161,6 +161,8 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 					memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
 					memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
 					bm->double_sided = sm->double_sided;
+					bm->alpha_mode = sm->alpha_mode;
+					bm->alpha_cutoff = sm->alpha_cutoff;
 					const kf_texture_ref *bt = &sm->base_color_texture, *et = &sm->emissive_texture;
 					if (bt->image >= 0) {
 						bm->base_texture = &f->scene->images[bt->image];

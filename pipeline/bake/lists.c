@@ -390,7 +390,7 @@ static int lists_build(kp_lists *l, const kp_list_grid *g, const kp_surfels *s, 
 			r->half[0] = s->half[(size_t)i * 2];
 			r->half[1] = s->half[(size_t)i * 2 + 1];
 			r->axis = KP_SURFEL_AXIS(s->flags[i]);
-			if (s->fp_count[i])
+			if (kp_surfel_bounded(s, i)) /* a partial footprint, or holes */
 				r->axis |= KP_LIST_REC_PARTIAL;
 			/* the footprint box's half-edges' lengths bound its projection's reach */
 			double ea[3], eb[3];

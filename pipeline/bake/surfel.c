@@ -115,6 +115,8 @@ void kp_surfels_free(kp_surfels *s)
 	free(s->fp_count);
 	free(s->fp);
 	free(s->flags);
+	free(s->mask_of);
+	free(s->masks);
 	memset(s, 0, sizeof *s);
 }
 
@@ -672,7 +674,8 @@ typedef struct sz_ctx {
 	int top;
 	uint32_t *count;    /* per surface: surfels */
 	uint32_t *fpcount;  /* per surface: footprint triangles */
-	uint64_t *offset, *fpoffset;
+	uint32_t *mcount;   /* per surface: coverage masks */
+	uint64_t *offset, *fpoffset, *moffset;
 	kp_surfels *out;    /* NULL: count only */
 	scratch *scr;       /* per worker */
 	atomic_int failed;  /* a worker ran out of memory */
@@ -873,9 +876,9 @@ static void lift(const surface *sf, int a1, int a2, double x1, double x2, double
 	q[sf->dom] = (sf->d - sf->n[a1] * x1 - sf->n[a2] * x2) / sf->n[sf->dom];
 }
 
-/* Base and emissive colour of triangle t at the point over (x1, x2) of its sampling plane. */
-static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1, int a2, double x1,
-	double x2, double alb[3], double emi[3])
+/* Barycentric coordinates of (x1, x2) in triangle t's projection onto its sampling plane (axes
+ * a1, a2), unclamped; false when the projection has no area. */
+static bool tri_bary(const kp_bake_tri *t, int a1, int a2, double x1, double x2, double lam[3])
 {
 	double X[3], Y[3];
 	for (int v = 0; v < 3; v++) {
@@ -883,14 +886,28 @@ static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1,
 		Y[v] = t->p[v][a2];
 	}
 	double den = (Y[1] - Y[2]) * (X[0] - X[2]) + (X[2] - X[1]) * (Y[0] - Y[2]);
-	double lam[3] = { 1.0 / 3, 1.0 / 3, 1.0 / 3 };
-	if (den != 0) {
-		lam[0] = ((Y[1] - Y[2]) * (x1 - X[2]) + (X[2] - X[1]) * (x2 - Y[2])) / den;
-		lam[1] = ((Y[2] - Y[0]) * (x1 - X[2]) + (X[0] - X[2]) * (x2 - Y[2])) / den;
-		lam[0] = fmin(1, fmax(0, lam[0]));
-		lam[1] = fmin(1 - lam[0], fmax(0, lam[1]));
-		lam[2] = 1 - lam[0] - lam[1];
+	if (!(den != 0)) {
+		lam[0] = lam[1] = lam[2] = 1.0 / 3;
+		return false;
 	}
+	lam[0] = ((Y[1] - Y[2]) * (x1 - X[2]) + (X[2] - X[1]) * (x2 - Y[2])) / den;
+	lam[1] = ((Y[2] - Y[0]) * (x1 - X[2]) + (X[0] - X[2]) * (x2 - Y[2])) / den;
+	lam[2] = 1 - lam[0] - lam[1];
+	return true;
+}
+
+/* A texture's uv at the triangle's uv (KHR_texture_transform when it has one). */
+static inline void tex_uv(bool has, const float *x, const double uv[2], double *u, double *v)
+{
+	*u = has ? x[0] * uv[0] + x[1] * uv[1] + x[2] : uv[0];
+	*v = has ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
+}
+
+/* Base and emissive colour of triangle t at barycentric lam (inside it), and its alpha (the
+ * base colour's, kp_tri_alpha). */
+static void tri_shade(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3],
+	double alb[3], double emi[3], double *alpha)
+{
 	const kp_bake_material *m = &scene->materials[t->material];
 	double uv[2] = { 0, 0 }, col[4] = { 0, 0, 0, 0 };
 	for (int v = 0; v < 3; v++) {
@@ -900,28 +917,164 @@ static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1,
 			col[k] += lam[v] * t->color[v][k];
 	}
 	float tex[4] = { 1, 1, 1, 1 }, etex[4] = { 1, 1, 1, 1 };
+	double u, v;
 	if (m->base_texture) {
-		const float *x = m->base_uv;
-		double bu = m->has_base_uv ? x[0] * uv[0] + x[1] * uv[1] + x[2] : uv[0];
-		double bv = m->has_base_uv ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
-		kp_image_sample_wrap(m->base_texture, bu, bv, m->base_wrap[0], m->base_wrap[1], tex);
+		tex_uv(m->has_base_uv, m->base_uv, uv, &u, &v);
+		kp_image_sample_wrap(m->base_texture, u, v, m->base_wrap[0], m->base_wrap[1], tex);
 	}
-	if (m->emissive_texture) {
-		const float *x = m->emissive_uv;
-		double eu = m->has_emissive_uv ? x[0] * uv[0] + x[1] * uv[1] + x[2] : uv[0];
-		double ev = m->has_emissive_uv ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
-		kp_image_sample_wrap(m->emissive_texture, eu, ev, m->emissive_wrap[0], m->emissive_wrap[1],
-			etex);
+	if (m->emissive_texture && emi) {
+		tex_uv(m->has_emissive_uv, m->emissive_uv, uv, &u, &v);
+		kp_image_sample_wrap(m->emissive_texture, u, v, m->emissive_wrap[0], m->emissive_wrap[1], etex);
 	}
 	for (int k = 0; k < 3; k++) {
-		alb[k] = m->base_color[k] * col[k] * tex[k];
-		emi[k] = m->emissive[k] * etex[k];
+		if (alb)
+			alb[k] = m->base_color[k] * col[k] * tex[k];
+		if (emi)
+			emi[k] = m->emissive[k] * etex[k];
 	}
+	if (alpha)
+		*alpha = m->base_color[3] * col[3] * tex[3];
+}
+
+/* Base and emissive colour of triangle t at the point over (x1, x2) of its sampling plane. */
+static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1, int a2, double x1,
+	double x2, double alb[3], double emi[3])
+{
+	double lam[3];
+	if (tri_bary(t, a1, a2, x1, x2, lam)) {
+		lam[0] = fmin(1, fmax(0, lam[0]));
+		lam[1] = fmin(1 - lam[0], fmax(0, lam[1]));
+		lam[2] = 1 - lam[0] - lam[1];
+	}
+	tri_shade(scene, t, lam, alb, emi, NULL);
+}
+
+double kp_tri_alpha(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3])
+{
+	double a;
+	tri_shade(scene, t, lam, NULL, NULL, &a);
+	return a;
+}
+
+double kp_tri_opacity(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3])
+{
+	const kp_bake_material *m = &scene->materials[t->material];
+	if (m->alpha_mode == KF_ALPHA_OPAQUE)
+		return 1;
+	double a = kp_tri_alpha(scene, t, lam);
+	if (m->alpha_mode == KF_ALPHA_MASK)
+		return a >= m->alpha_cutoff ? 1 : 0;
+	return a < 0 ? 0 : a > 1 ? 1 : a;
+}
+
+/* BLEND's threshold at sub-cell (x, y) of the cell (ix, iy) of level L of a surface sampled
+ * along axis dom, uniform in [0, 1): alpha sets that share of the bits. A hash of the
+ * sub-cell's place in the world, not an ordered-dither matrix: a wall's surfels and those of a
+ * floor facing it lie on one grid, so rays from one surfel's centre to another's cross each
+ * mask at the same few sub-cells, and any threshold pattern repeated per cell biases what
+ * they see (+2% through alpha 0.6 with a 16 x 16 Bayer matrix). */
+static double blend_threshold(int64_t ix, int64_t iy, uint32_t L, int dom, int x, int y)
+{
+	uint64_t h = mix64((uint64_t)ix * 0x9E3779B97F4A7C15ull ^ (uint64_t)iy * 0xC2B2AE3D27D4EB4Full ^
+		((uint64_t)L << 56 | (uint64_t)dom << 48 | (uint64_t)y << 8 | (uint64_t)x));
+	return (double)(h >> 40) * (1.0 / 16777216.0);
+}
+
+/* A cell's coverage by cut-out materials (KP_SURFEL_CUT). */
+typedef struct cut_cell {
+	uint32_t in, op;        /* mask sub-cells on the footprint, and those of them opaque */
+	uint32_t bits[KP_SURFEL_MASK_WORDS];
+	double alb[3], emi[3];  /* mean colour of the opaque sub-cells */
+	double o1, o2;          /* the ray origin: the opaque sub-cell centre nearest their centroid */
+} cut_cell;
+
+/* Samples the cell's pieces p[0, run) (ref: the one covering most of it; full: it covers the
+ * whole cell) on the mask grid of the footprint box (float centre cf, half extents h) when a
+ * cut-out material is among them; false (ci untouched) when none is. */
+static bool cell_cut(const sz_ctx *c, const piece *p, size_t run, const piece *ref, bool full, int a1,
+	int a2, double cf1, double cf2, double h1, double h2, bool colour, cut_cell *ci)
+{
+	int dom = 3 - a1 - a2;
+	const kp_bake_scene *sc = c->scene;
+	bool any = false;
+	for (size_t k = 0; k < run && !any; k++)
+		any = kp_material_cuts(&sc->materials[sc->tris[p[k].tri].material]);
+	if (!any)
+		return false;
+	memset(ci, 0, sizeof *ci);
+	const int E = KP_SURFEL_MASK_EDGE;
+	double s1 = 2 * h1 / E, s2 = 2 * h2 / E, m1 = 0, m2 = 0;
+	double pts[KP_SURFEL_MASK_EDGE * KP_SURFEL_MASK_EDGE][2];
+	for (int y = 0; y < E; y++)
+		for (int x = 0; x < E; x++) {
+			double x1 = cf1 - h1 + (x + 0.5) * s1, x2 = cf2 - h2 + (y + 0.5) * s2;
+			const kp_bake_tri *t = NULL;
+			double lam[3];
+			if (full) {
+				t = &sc->tris[ref->tri];
+				tri_bary(t, a1, a2, x1, x2, lam);
+			} else {
+				for (size_t k = 0; k < run && !t; k++) {
+					const kp_bake_tri *tk = &sc->tris[p[k].tri];
+					if (tri_bary(tk, a1, a2, x1, x2, lam) && lam[0] >= -1e-9 && lam[1] >= -1e-9 &&
+						lam[2] >= -1e-9)
+						t = tk;
+				}
+				if (!t)
+					continue; /* off the surface: not on the footprint */
+			}
+			for (int v = 0; v < 3; v++)
+				lam[v] = fmin(1, fmax(0, lam[v]));
+			double sum = lam[0] + lam[1] + lam[2];
+			for (int v = 0; v < 3; v++)
+				lam[v] /= sum;
+			ci->in++;
+			const kp_bake_material *m = &sc->materials[t->material];
+			double alb[3], emi[3], a = 1;
+			tri_shade(sc, t, lam, colour ? alb : NULL, colour ? emi : NULL,
+				kp_material_cuts(m) ? &a : NULL);
+			bool opaque = m->alpha_mode == KF_ALPHA_OPAQUE ||
+				(m->alpha_mode == KF_ALPHA_MASK ? a >= m->alpha_cutoff
+				                                : a > blend_threshold(p->ix, p->iy, p->level, dom, x, y));
+			if (!opaque)
+				continue;
+			uint32_t b = (uint32_t)(y * E + x);
+			ci->bits[b >> 5] |= 1u << (b & 31);
+			pts[ci->op][0] = x1;
+			pts[ci->op][1] = x2;
+			ci->op++;
+			m1 += x1;
+			m2 += x2;
+			if (colour)
+				for (int k = 0; k < 3; k++) {
+					ci->alb[k] += alb[k];
+					ci->emi[k] += emi[k];
+				}
+		}
+	if (ci->op == 0)
+		return true;
+	m1 /= ci->op;
+	m2 /= ci->op;
+	double best = INFINITY;
+	for (uint32_t k = 0; k < ci->op; k++) {
+		double d = (pts[k][0] - m1) * (pts[k][0] - m1) + (pts[k][1] - m2) * (pts[k][1] - m2);
+		if (d < best) {
+			best = d;
+			ci->o1 = pts[k][0];
+			ci->o2 = pts[k][1];
+		}
+	}
+	for (int k = 0; k < 3; k++) {
+		ci->alb[k] /= ci->op;
+		ci->emi[k] /= ci->op;
+	}
+	return true;
 }
 
 /* Cuts surface si: counts its surfels and footprint triangles, and writes them from the
  * given offsets when c->out is set. */
-static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, uint32_t *nf)
+static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, uint32_t *nf,
+	uint32_t *nm)
 {
 	const surfaces *g = c->g;
 	const surface *sf = &g->surf[si];
@@ -937,7 +1090,8 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 	uint32_t surface_id = g->order[sf->first];
 	kp_surfels *o = c->out;
 	uint64_t base = o ? c->offset[si] : 0, fbase = o ? c->fpoffset[si] : 0;
-	uint32_t n = 0, f = 0;
+	uint64_t mbase = o ? c->moffset[si] : 0;
+	uint32_t n = 0, f = 0, nmask = 0;
 	for (size_t i = 0; i < scr->n;) {
 		if ((i & 4095) == 0 && c->cancel && *c->cancel)
 			break; /* the caller sees the flag and drops everything */
@@ -1016,6 +1170,19 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 				c2 = ref->c2;
 			}
 		}
+		/* cut-out materials: the holes go, and with them a footprint that is all holes */
+		cut_cell cut;
+		bool masked = false;
+		if (cell_cut(c, p, run, ref, full, a1, a2, cf1, cf2, h1, h2, o != NULL, &cut)) {
+			if (cut.op == 0)
+				continue;
+			masked = cut.op < cut.in;
+			if (masked) {
+				area *= (double)cut.op / cut.in;
+				c1 = cut.o1;
+				c2 = cut.o2;
+			}
+		}
 		double q[3], cell[3];
 		lift(sf, a1, a2, c1, c2, q);
 		if (!in_keep(&c->lo.keep, q))
@@ -1023,7 +1190,11 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 		if (o) {
 			lift(sf, a1, a2, cx, cy, cell);
 			double alb[3] = { 0, 0, 0 }, emi[3] = { 0, 0, 0 };
-			if (full) {
+			if (masked) {
+				memcpy(alb, cut.alb, sizeof alb);
+				memcpy(emi, cut.emi, sizeof emi);
+				memcpy(o->masks + (mbase + nmask) * KP_SURFEL_MASK_WORDS, cut.bits, sizeof cut.bits);
+			} else if (full) {
 				/* one triangle covers the cell: its colour at the centre, as a rasterizer */
 				tri_colour(c->scene, &c->scene->tris[ref->tri], a1, a2, ref->c1, ref->c2, alb, emi);
 			} else {
@@ -1073,16 +1244,19 @@ static bool surface_raster(sz_ctx *c, uint32_t si, scratch *scr, uint32_t *ns, u
 				o->surface[s] = surface_id;
 				o->fp_first[s] = fp0;
 				o->fp_count[s] = nfp;
+				o->mask_of[s] = masked ? (uint32_t)(mbase + nmask) : UINT32_MAX;
 				o->flags[s] = (uint8_t)((sf->two_sided ? KP_SURFEL_TWO_SIDED : 0) |
 					(sd ? KP_SURFEL_BACK : 0) | (partial ? KP_SURFEL_PARTIAL : 0) |
-					(sf->dom << KP_SURFEL_AXIS_SHIFT));
+					(masked ? KP_SURFEL_CUT : 0) | (sf->dom << KP_SURFEL_AXIS_SHIFT));
 			}
 		}
 		n += sides;
 		f += nfp;
+		nmask += masked;
 	}
 	*ns = n;
 	*nf = f;
+	*nm = nmask;
 	return true;
 }
 
@@ -1090,14 +1264,15 @@ static void sz_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 {
 	sz_ctx *c = vctx;
 	for (uint64_t s = b; s < e; s++) {
-		uint32_t ns = 0, nf = 0;
-		if (c->failed || !surface_raster(c, (uint32_t)s, &c->scr[worker], &ns, &nf)) {
+		uint32_t ns = 0, nf = 0, nm = 0;
+		if (c->failed || !surface_raster(c, (uint32_t)s, &c->scr[worker], &ns, &nf, &nm)) {
 			c->failed = 1;
 			return;
 		}
 		if (!c->out) {
 			c->count[s] = ns;
 			c->fpcount[s] = nf;
+			c->mcount[s] = nm;
 		}
 	}
 }
@@ -1216,9 +1391,11 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	c.fpcount = kf_mallocarray(gn, sizeof *c.fpcount);
 	c.offset = kf_mallocarray(gn, sizeof *c.offset);
 	c.fpoffset = kf_mallocarray(gn, sizeof *c.fpoffset);
+	c.mcount = kf_mallocarray(gn, sizeof *c.mcount);
+	c.moffset = kf_mallocarray(gn, sizeof *c.moffset);
 	c.scr = kf_calloc(threads, sizeof *c.scr);
 	int rc = -1;
-	if (!c.count || !c.fpcount || !c.offset || !c.fpoffset || !c.scr) {
+	if (!c.count || !c.fpcount || !c.offset || !c.fpoffset || !c.mcount || !c.moffset || !c.scr) {
 		kf_nomem(err, "%u surfaces", g.count);
 		goto out;
 	}
@@ -1230,14 +1407,16 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 		kf_nomem(err, "cutting %u surfaces into surfels", g.count);
 		goto out;
 	}
-	uint64_t total = 0, fptotal = 0;
+	uint64_t total = 0, fptotal = 0, mtotal = 0;
 	for (uint32_t s = 0; s < g.count; s++) {
 		c.offset[s] = total;
 		c.fpoffset[s] = fptotal;
+		c.moffset[s] = mtotal;
 		total += c.count[s];
 		fptotal += c.fpcount[s];
+		mtotal += c.mcount[s];
 	}
-	if (total >= (1ull << 31) || fptotal >= (1ull << 31)) {
+	if (total >= (1ull << 31) || fptotal >= (1ull << 31) || mtotal >= (1ull << 28)) {
 		kf_fail(err, KF_ERR_LIMIT, "%llu surfels at %g m spacing: more than 2^31",
 			(unsigned long long)total, spacing);
 		goto out;
@@ -1256,15 +1435,18 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	out->fp_count = kf_mallocarray(n, sizeof(uint32_t));
 	out->fp = kf_mallocarray(nf * 4, sizeof(float));
 	out->flags = kf_malloc(n);
+	out->mask_of = kf_mallocarray(n, sizeof(uint32_t));
+	out->masks = kf_mallocarray((mtotal ? (size_t)mtotal : 1) * KP_SURFEL_MASK_WORDS, sizeof(uint32_t));
 	if (!out->pos || !out->cell || !out->normal || !out->albedo || !out->emission || !out->area ||
 		!out->half || !out->tri || !out->surface || !out->fp_first || !out->fp_count || !out->fp ||
-		!out->flags) {
+		!out->flags || !out->mask_of || !out->masks) {
 		kp_surfels_free(out);
 		kf_nomem(err, "%llu surfels", (unsigned long long)total);
 		goto out;
 	}
 	out->count = (uint32_t)total;
 	out->fp_total = (uint32_t)fptotal;
+	out->mask_total = (uint32_t)mtotal;
 	c.out = out;
 	if (kp_parallel_for(threads, g.count, 16, sz_run, &c, cancel) || (cancel && *cancel)) {
 		kp_surfels_free(out);
@@ -1286,6 +1468,8 @@ out:
 	free(c.fpcount);
 	free(c.offset);
 	free(c.fpoffset);
+	free(c.mcount);
+	free(c.moffset);
 	surfaces_free(&g);
 	return rc;
 }

@@ -47,7 +47,16 @@ enum {
 	KP_SURFEL_AXIS_SHIFT = 3,      /* bits 3-4: the world axis (0 x, 1 y, 2 z) normal to the
 	                                  sampling plane, i.e. the normal's dominant axis */
 	KP_SURFEL_AXIS_MASK = 3u << 3,
+	KP_SURFEL_CUT = 1u << 5,       /* a cut-out material (alphaMode MASK or BLEND) leaves holes
+	                                  in its footprint: mask_of names its coverage mask */
 };
+
+/* A cut surfel's coverage mask: its footprint's box on a KP_SURFEL_MASK_EDGE^2 grid, bit
+ * y * EDGE + x of KP_SURFEL_MASK_WORDS words set where the surface stops light (MASK: the
+ * alpha at the sub-cell's centre is at least alphaCutoff; BLEND: it exceeds that sub-cell's
+ * threshold, uniform in [0, 1) from a hash of its place, so a share alpha of the bits is set). A
+ * surfel whose footprint is all holes is not made; one with none has no mask. */
+enum { KP_SURFEL_MASK_EDGE = 16, KP_SURFEL_MASK_WORDS = 8 };
 
 /* The world axis normal to surfel i's sampling plane. */
 #define KP_SURFEL_AXIS(flags) (((flags) & KP_SURFEL_AXIS_MASK) >> KP_SURFEL_AXIS_SHIFT)
@@ -88,6 +97,10 @@ typedef struct kp_surfels {
 	                    that cross the cell (x0, y0, x1, y1) */
 	uint32_t fp_total;
 	uint8_t *flags;  /* KP_SURFEL_* */
+	uint32_t *mask_of; /* per surfel: its mask's index in masks when KP_SURFEL_CUT (a two-sided
+	                    pair shares one), else unused */
+	uint32_t *masks;   /* KP_SURFEL_MASK_WORDS per mask */
+	uint32_t mask_total;
 } kp_surfels;
 
 /* Surfels a bake may cut in its region (2^27, about 12 GB of them): past it, by
@@ -136,13 +149,37 @@ static inline int kp_fp_crosses(const float *e, double q1, double q2, double r1,
 	return (s0 > 0) != (s1 > 0);
 }
 
+/* The sub-cell of a coverage mask holding (q1, q2), relative to the box centre of half extents
+ * (h1, h2) and inside the box: bit index y * EDGE + x. */
+static inline uint32_t kp_mask_bit(double q1, double q2, double h1, double h2)
+{
+	const int E = KP_SURFEL_MASK_EDGE;
+	int x = h1 > 0 ? (int)((q1 + h1) * (E / (2 * h1))) : 0;
+	int y = h2 > 0 ? (int)((q2 + h2) * (E / (2 * h2))) : 0;
+	x = x < 0 ? 0 : x >= E ? E - 1 : x;
+	y = y < 0 ? 0 : y >= E ? E - 1 : y;
+	return (uint32_t)(y * E + x);
+}
+
+/* Whether surfel i needs more than its box test: a partial footprint or a coverage mask. */
+static inline int kp_surfel_bounded(const kp_surfels *s, uint32_t i)
+{
+	return s->fp_count[i] != 0 || (s->flags[i] & KP_SURFEL_CUT) != 0;
+}
+
 /* Whether (q1, q2), relative to surfel i's box centre (cell) in its sampling plane's axes,
- * lies in its footprint. */
+ * lies in its footprint, and not in one of its holes. */
 static inline int kp_surfel_covers(const kp_surfels *s, uint32_t i, double q1, double q2)
 {
 	double h1 = s->half[(size_t)i * 2], h2 = s->half[(size_t)i * 2 + 1];
 	if (!(q1 >= -h1 && q1 <= h1 && q2 >= -h2 && q2 <= h2))
 		return 0;
+	if (s->flags[i] & KP_SURFEL_CUT) {
+		uint32_t b = kp_mask_bit(q1, q2, h1, h2);
+		const uint32_t *m = s->masks + (size_t)s->mask_of[i] * KP_SURFEL_MASK_WORDS;
+		if (!(m[b >> 5] >> (b & 31) & 1))
+			return 0;
+	}
 	uint32_t n = s->fp_count[i];
 	if (n == 0)
 		return 1;
@@ -168,6 +205,21 @@ void kp_image_sample(const kf_image *img, double u, double v, float out[4]);
  * repeat, anything else repeat). */
 void kp_image_sample_wrap(const kf_image *img, double u, double v, int32_t wrap_s, int32_t wrap_t,
 	float out[4]);
+
+/* The alpha of triangle t at barycentric coordinates lam: its material's base_color[3] x the
+ * vertex colours' alpha x the base texture's alpha at its uv (transform and wrap applied);
+ * 1 for an opaque material. */
+double kp_tri_alpha(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3]);
+
+/* The share of light triangle t stops at lam: 1 for an opaque material; MASK 1 where the alpha
+ * reaches alphaCutoff, else 0; BLEND the alpha (0..1). */
+double kp_tri_opacity(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3]);
+
+/* Whether material m can leave holes (alphaMode MASK or BLEND). */
+static inline bool kp_material_cuts(const kp_bake_material *m)
+{
+	return m->alpha_mode != KF_ALPHA_OPAQUE;
+}
 
 /* Rec.709 luminance of a linear RGB colour: the monochrome albedo of the A channel. */
 static inline float kp_luminance(const float rgb[3])

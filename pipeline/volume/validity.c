@@ -98,7 +98,9 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		return kf_nomem(err, "sample validity: %u ray directions", rays);
 	kp_validity_directions(rays, dirs);
 	kp_bvh bvh;
-	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
+	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0 ||
+		kp_bvh_set_cutouts(&bvh, scene, err) != 0) { /* rays pass a leaf's holes */
+		kp_bvh_free(&bvh);
 		free(dirs);
 		return -1;
 	}

@@ -694,7 +694,10 @@ int kp_varres_plan(const kp_bake_scene *scene, const kf_mat4 *transform, uint64_
 	}
 	float *dist = kf_mallocarray(n, sizeof *dist);
 	kp_bvh bvh;
-	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0) {
+	memset(&bvh, 0, sizeof bvh);
+	if (!dist || kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) != 0 ||
+		kp_bvh_set_cutouts(&bvh, scene, err) != 0) {
+		kp_bvh_free(&bvh);
 		free(dist);
 		memset(out, 0, sizeof *out);
 		return dist ? -1 : kf_nomem(err, "variable resolution: distances of %u cells", n);

@@ -328,6 +328,11 @@ static kp_hash material_hash(const kf_material *m, const kp_hash *imgs)
 	kp_hasher_field(&h, "emissive", m->emissive, sizeof m->emissive);
 	hash_texref(&h, "emissive_tex", &m->emissive_texture, imgs);
 	kp_hasher_u64(&h, "double_sided", m->double_sided);
+	if (m->alpha_mode != KF_ALPHA_OPAQUE) { /* only then: opaque materials keep their keys */
+		kp_hasher_u64(&h, "alpha_mode", m->alpha_mode);
+		if (m->alpha_mode == KF_ALPHA_MASK)
+			kp_hasher_field(&h, "alpha_cutoff", &m->alpha_cutoff, sizeof m->alpha_cutoff);
+	}
 	return kp_hasher_final(&h);
 }
 

@@ -375,7 +375,9 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	memset(b.edirect, 0, sizeof(float) * 3 * sn);
 	if (scene->light_count && S) {
 		kp_bvh bvh;
-		if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err)) {
+		if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) ||
+			kp_bvh_set_cutouts(&bvh, scene, err)) {
+			kp_bvh_free(&bvh);
 			bake_free(&b);
 			return -1;
 		}
