@@ -21,7 +21,8 @@ layout(push_constant) uniform Push {
 } pc;
 
 layout(std430, binding = 0) readonly buffer SFoot { uvec4 sfoot[]; }; // per surfel: surface,
-                                                               // fp first, fp count, 0
+                                                               // fp first, fp count, 1 + its
+                                                               // coverage mask (0: none)
 layout(std430, binding = 1) readonly buffer Fp { vec4 fp[]; };     // footprint records
                                                                // (pipeline/bake/surfel.h): the
                                                                // reference point, open edges
@@ -55,6 +56,7 @@ layout(std430, binding = 23) buffer KeyTmp { uint64_t key_tmp[]; }; // entries a
 layout(std430, binding = 24) buffer EntryTexel { uint entry_texel[]; };
 layout(std430, binding = 25) buffer Reach { uint treach[]; };   // per texel: float bits of the
                                                                // largest footprint depth extent
+layout(std430, binding = 26) readonly buffer Masks { uint masks[]; }; // 8 per coverage mask
 
 // Globals in start[pc.glob ..]: list entry total, and the scan's block sums from pc.glob + 4.
 const uint G_TOTAL = 0u, G_REACH = 1u, G_AUX = 4u;
@@ -117,12 +119,36 @@ bool fp_crosses(vec4 e, double q1, double q2, double r1, double r2)
 	return (s0 > 0.0lf) != (s1 > 0.0lf);
 }
 
+// pipeline/bake/surfel.h kp_mask_bit and the mask test of kp_surfel_covers: whether (q1, q2),
+// in surfel i's footprint box, falls on an opaque sub-cell of its coverage mask.
+bool mask_covers(uint i, double q1, double q2)
+{
+	const int E = 16; // KP_SURFEL_MASK_EDGE
+	double h1 = double(spos[i].w), h2 = double(sorig[i].w);
+	int x = h1 > 0.0lf ? int((q1 + h1) * (double(E) / (2.0lf * h1))) : 0;
+	int y = h2 > 0.0lf ? int((q2 + h2) * (double(E) / (2.0lf * h2))) : 0;
+	x = clamp(x, 0, E - 1);
+	y = clamp(y, 0, E - 1);
+	uint b = uint(y * E + x);
+	return ((masks[(sfoot[i].w - 1u) * 8u + (b >> 5u)] >> (b & 31u)) & 1u) != 0u;
+}
+
+// Whether surfel i needs more than its box test: a partial footprint or a coverage mask.
+bool bounded(uint i)
+{
+	return (sfoot[i].z | sfoot[i].w) != 0u;
+}
+
 // pipeline/bake/surfel.h kp_surfel_covers past the cell test: whether (q1, q2), relative to the
-// cell centre, lies on surfel i's partial footprint (an even number of its open edges between
-// it and the reference point).
+// cell centre, lies on surfel i's footprint (not in a hole of its mask, and an even number of
+// its open edges between it and the reference point).
 bool partial_covers(uint i, double q1, double q2)
 {
 	uvec4 f = sfoot[i];
+	if (f.w != 0u && !mask_covers(i, q1, q2))
+		return false;
+	if (f.z == 0u)
+		return true;
 	vec4 r = fp[f.y];
 	bool odd = false;
 	for (uint k = 1u; k < f.z; k++)
@@ -175,8 +201,8 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, uin
 		vec3 q = o + th * w - pj.xyz;
 		if (abs(q[ax.y]) > pj.w || abs(q[ax.z]) > sorig[j].w)
 			continue; // through j's texel but beside its footprint's box
-		if (sfoot[j].z != 0u && !partial_covers(j, q[ax.y], q[ax.z]))
-			continue; // in its cell but off its surface
+		if (bounded(j) && !partial_covers(j, q[ax.y], q[ax.z]))
+			continue; // in its cell but off its surface, or in a hole
 		best_t = th;
 		best_faces = faces;
 		best = faces ? int(j) : LINK_BLACK;

@@ -1,7 +1,8 @@
 /* test_bake_vk.c - the Vulkan baker against the CPU reference: the oracle test scenes
  * (tests/oracle/scenes.c), a two-sided/textured-free furnace, tessellated meshes (a rotated
  * room of 16 x 16 quads with a sphere and a cylinder, a room of slivers), a small region over a wide
- * ground (far surfels up to level 5, footprint boxes split into rows, the bounce tail), and
+ * ground (far surfels up to level 5, footprint boxes split into rows, the bounce tail), cut-out
+ * materials (coverage masks, alpha-tested shadow rays), and
  * one sample-world volume at small settings, with the Khronos validation layer on and
  * failing the test on any warning or error it reports. Also: two Vulkan bakes are
  * memcmp-identical, cancellation, the device-limit error, and the kiln binary ($KILN_BIN):
@@ -328,6 +329,60 @@ static void cancel_after(void *user, const char *stage, uint64_t done, uint64_t 
 		g_cancel = 1;
 }
 
+/* Cut-out materials (alphaMode MASK and BLEND, tests/test_cutout.c): a grate of random holes
+ * (its texture through a uv transform, clamped along t) and a BLEND sheet over a floor, lit by
+ * a sun and a point light: the surfels' coverage masks in the list walks and the alpha-tested
+ * shadow rays of shaders/direct.comp on both backends. */
+static void cutouts(void)
+{
+	enum { T = 32 };
+	static uint8_t px[T * T * 4];
+	uint64_t st = 99;
+	for (int i = 0; i < T * T; i++) {
+		st = st * 6364136223846793005ull + 1442695040888963407ull;
+		px[i * 4] = px[i * 4 + 1] = px[i * 4 + 2] = 200;
+		px[i * 4 + 3] = (uint8_t)((st >> 33) % 3 == 0 ? 0 : (st >> 40) % 2 ? 255 : 160);
+	}
+	static kf_image img = { .name = "grate", .width = T, .height = T, .rgba = px };
+	kp_bake_scene s = { 0 };
+	uint32_t floor_m = bs_material(&s, 0.6f, 0.5f, 0.4f, 0, 0, 0, false);
+	uint32_t grate = bs_material(&s, 0.7f, 0.7f, 0.7f, 0, 0, 0, true);
+	s.materials[grate].alpha_mode = KF_ALPHA_MASK;
+	s.materials[grate].alpha_cutoff = 0.7f; /* the 160 texels are holes too */
+	s.materials[grate].base_texture = &img;
+	s.materials[grate].has_base_uv = true;
+	const float xf[6] = { 0.9f, 0.2f, 0.05f, -0.2f, 0.9f, 0.1f };
+	memcpy(s.materials[grate].base_uv, xf, sizeof xf);
+	s.materials[grate].base_wrap[1] = 33071;
+	uint32_t sheet = bs_material(&s, 0.3f, 0.6f, 0.3f, 0, 0, 0, false);
+	s.materials[sheet].alpha_mode = KF_ALPHA_BLEND;
+	s.materials[sheet].base_color[3] = 0.45f;
+	double c0[3] = { -1.5, 0, -1.5 }, ez[3] = { 0, 0, 3 }, ex[3] = { 3, 0, 0 };
+	bs_quad(&s, c0, ez, ex, floor_m, 0);
+	double g0[3] = { -1.5, 1, -1.5 }, gz[3] = { 0, 0, 1.6 };
+	bs_quad(&s, g0, gz, ex, grate, 0);
+	for (uint32_t t = s.tri_count - 2; t < s.tri_count; t++)
+		for (int v = 0; v < 3; v++) {
+			s.tris[t].uv[v][0] = s.tris[t].p[v][0] * 1.7f;
+			s.tris[t].uv[v][1] = s.tris[t].p[v][2] * 0.9f;
+		}
+	double h0[3] = { -1.5, 1.2, 0.1 }, hz[3] = { 0, 0, 1.4 };
+	bs_quad(&s, h0, hz, ex, sheet, 0);
+	kp_bake_light *sun = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	sun->direction[0] = 0.3;
+	sun->direction[1] = -1;
+	sun->direction[2] = 0.2;
+	sun->intensity = 2;
+	kp_bake_light *lamp = bs_light(&s, KF_LIGHT_POINT);
+	lamp->position[1] = 2;
+	lamp->intensity = 3;
+	bs_region(&s, -1.5, -0.1, -1.5, 1.5, 1.3, 1.5);
+	const double pts[] = { 0, 0.5, -0.7, 0.3, 0.5, 0.8, -0.6, 0.3, 0.2, 0.5, 1.1, -0.5, 0, 1.25, 0.5 };
+	kp_bake_options o = { .rays = 48, .surfel_spacing = 0.1, .bounces = 2, .seed = 5 };
+	both("cut-outs", &s, pts, 5, &o, true);
+	kp_bake_scene_free(&s);
+}
+
 static void cancel_and_limits(void)
 {
 	kp_bake_scene s = { 0 };
@@ -380,6 +435,7 @@ int main(void)
 	REQUIRE(kp_bake_vk_available(NULL, 0));
 	furnace();
 	tessellated();
+	cutouts();
 	cancel_and_limits();
 	oracle_scenes();
 	far_ground();

@@ -20,6 +20,10 @@
 
 #include "formats/manifest.h"
 #include "formats/scene.h"
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/gather.h"
+#include "pipeline/bake/surfel.h"
+#include "pipeline/world/index.h"
 #include "pipeline/world/world.h"
 #include "run_kiln.h"
 #include "test.h"
@@ -460,11 +464,121 @@ static void test_cli(void)
 	CHECK(system(args) == 0);
 }
 
+/* grate.py: a cut-out material from Blender (Blend Mode Alpha Clip over an image's alpha)
+ * exports as alphaMode MASK with its threshold as alphaCutoff and the image as the base colour
+ * texture, loads with no warning, and the grate passes its open fraction of the sun to the
+ * floor: the floor's bounce at a probe under it (a white floor's bake less a black one's, so
+ * the sun and sky seen along the probe's own rays cancel) over the same with every texel
+ * open (the cutoff raised past 1) is the share of the grate where the texture's alpha,
+ * sampled as the baker samples it, is under the cutoff (brute force over the tile), within
+ * 2%. The sun is straight down and the grate overhangs the floor, so no other light gets in,
+ * and the test makes the grate black (its colour is the texture's grey), so none bounces
+ * between it and the floor. */
+static const int GRATE_TEX = 32, GRATE_CELL = 8, GRATE_HOLE = 5;
+static const double GRATE_CLIP = 0.4;
+
+static void grate_bounce(const kp_bake_scene *base, bool open, double *rgb)
+{
+	float sh[2][16];
+	const double probe[3] = {0.02, 0.5, -0.03};
+	for (int k = 0; k < 2; k++) {
+		kp_bake_scene s = *base;
+		kp_bake_material mats[8];
+		REQUIRE(base->material_count <= 8);
+		memcpy(mats, base->materials, base->material_count * sizeof *mats);
+		s.materials = mats;
+		for (uint32_t m = 0; m < s.material_count; m++) {
+			if (mats[m].alpha_mode == KF_ALPHA_MASK) {
+				/* black: no light between the grate and the floor to add to the sun's */
+				for (int c = 0; c < 3; c++)
+					mats[m].base_color[c] = 0;
+				if (open)
+					mats[m].alpha_cutoff = 2; /* every texel open */
+			}
+			if (mats[m].alpha_mode == KF_ALPHA_OPAQUE) /* the floor */
+				for (int c = 0; c < 3; c++)
+					mats[m].base_color[c] = k ? 0.0f : 1.0f;
+		}
+		kp_bake_options o = {.rays = 256, .resolve_rays = 2048, .surfel_spacing = 0.1, .bounces = 2,
+			.threads = 2};
+		kf_error err = {0};
+		REQUIRE(kp_bake_cpu(&s, probe, 1, &o, sh[k], NULL, &err) == 0);
+	}
+	*rgb = sh[0][0] - sh[1][0];
+}
+
+static void test_grate(void)
+{
+	kf_scene sc;
+	kf_error err = {0};
+	REQUIRE(kf_scene_load(test_data("blender/grate.gltf"), &sc, &err) == 0);
+	CHECKF(sc.warning_count == 0, "%u warnings, first: %s", sc.warning_count,
+		sc.warning_count ? sc.warnings[0] : "");
+	const kf_material *gm = find_material(&sc, "grate_metal");
+	REQUIRE(gm != NULL);
+	CHECK(gm->alpha_mode == KF_ALPHA_MASK);
+	CHECK_NEAR(gm->alpha_cutoff, GRATE_CLIP, 1e-6);
+	CHECK(gm->double_sided);
+	REQUIRE(gm->base_color_texture.image >= 0);
+	const kf_image *im = &sc.images[gm->base_color_texture.image];
+	CHECK(im->width == (uint32_t)GRATE_TEX && im->height == (uint32_t)GRATE_TEX);
+	uint32_t holes = 0, other = 0;
+	for (uint32_t i = 0; i < im->width * im->height; i++) {
+		holes += im->rgba[i * 4 + 3] == 0;
+		other += im->rgba[i * 4 + 3] != 0 && im->rgba[i * 4 + 3] != 255;
+	}
+	int per = GRATE_TEX / GRATE_CELL;
+	CHECK(holes == (uint32_t)(per * per * GRATE_HOLE * GRATE_HOLE) && other == 0);
+	/* the open fraction, sampled as the baker samples (bilinear, repeat) */
+	const int N = 1024;
+	uint64_t open = 0;
+	for (int y = 0; y < N; y++)
+		for (int x = 0; x < N; x++) {
+			float px[4];
+			kp_image_sample(im, (x + 0.5) / N, (y + 0.5) / N, px);
+			open += px[3] < GRATE_CLIP;
+		}
+	double f = (double)open / ((double)N * N);
+	kf_scene_free(&sc);
+
+	const char *m[1] = {test_data("blender/grate.wad.json")};
+	kp_world w;
+	int rc = kp_world_load(m, 1, NULL, &w, &err);
+	CHECKF(rc == 0, "%s", err.msg);
+	if (rc) {
+		kp_world_free(&w);
+		return;
+	}
+	CHECKF(w.warning_count == 0, "%u warnings, first: %s", w.warning_count,
+		w.warning_count ? w.warnings[0] : "");
+	REQUIRE(w.volume_count == 1);
+	kp_index ix;
+	REQUIRE(kp_index_build(&w, &ix, &err) == 0);
+	kp_bake_scene bs;
+	REQUIRE(kp_gather_scene(&w, &ix, 0, &bs, &err) == 0);
+	bool masked = false;
+	for (uint32_t i = 0; i < bs.material_count; i++)
+		masked |= bs.materials[i].alpha_mode == KF_ALPHA_MASK && bs.materials[i].base_texture;
+	CHECK(masked);
+	double cut, full;
+	grate_bounce(&bs, false, &cut);
+	grate_bounce(&bs, true, &full);
+	printf("blender grate: passes %.4f of the sun, open fraction %.4f (%+.2f%%)\n", cut / full, f,
+		100 * (cut / full / f - 1));
+	CHECK(full > 0.1);
+	CHECKF(fabs(cut / full / f - 1) <= 0.02, "the grate passes %.4f, its open fraction is %.4f",
+		cut / full, f);
+	kp_bake_scene_free(&bs);
+	kp_index_free(&ix);
+	kp_world_free(&w);
+}
+
 int main(void)
 {
 	test_exported_json();
 	test_scene();
 	test_world();
 	test_cli();
+	test_grate();
 	return test_finish();
 }

@@ -780,6 +780,30 @@ static void test_texture_transform(void)
 	}
 }
 
+/* alphaMode and alphaCutoff: glTF's defaults (OPAQUE, 0.5), MASK with its cutoff, BLEND; an
+ * unknown mode or a negative cutoff is an error naming the material. */
+static void test_alpha_modes(void)
+{
+	const char *top = ",\"materials\":[{\"name\":\"plain\"},{\"name\":\"leaf\",\"alphaMode\":\"MASK\","
+		"\"alphaCutoff\":0.3},{\"name\":\"glass\",\"alphaMode\":\"BLEND\"}]";
+	const char *p = write_min("alpha.gltf", NULL, NULL, NULL, NULL, NULL, top);
+	kf_scene sc;
+	kf_error e = {0};
+	REQUIRE(kf_scene_load(p, &sc, &e) == 0);
+	REQUIRE(sc.material_count == 3);
+	CHECK(sc.materials[0].alpha_mode == KF_ALPHA_OPAQUE && fabsf(sc.materials[0].alpha_cutoff - 0.5f) < 1e-7f);
+	CHECK(sc.materials[1].alpha_mode == KF_ALPHA_MASK && fabsf(sc.materials[1].alpha_cutoff - 0.3f) < 1e-7f);
+	CHECK(sc.materials[2].alpha_mode == KF_ALPHA_BLEND);
+	CHECKF(sc.warning_count == 0, "a warning: %s", sc.warning_count ? sc.warnings[0] : "");
+	kf_scene_free(&sc);
+	p = write_min("alpha_bad.gltf", NULL, NULL, NULL, NULL, NULL,
+		",\"materials\":[{\"name\":\"fence\",\"alphaMode\":\"CUTOUT\"}]");
+	expect_fail(p, KF_ERR_SCHEMA, "material 'fence': alphaMode \"CUTOUT\" is not OPAQUE, MASK or BLEND");
+	p = write_min("alpha_cut.gltf", NULL, NULL, NULL, NULL, NULL,
+		",\"materials\":[{\"name\":\"fence\",\"alphaMode\":\"MASK\",\"alphaCutoff\":-1}]");
+	expect_fail(p, KF_ERR_SCHEMA, "material 'fence': alphaCutoff -1 must be a number >= 0");
+}
+
 static void test_node_limits(void)
 {
 	kf_scene s;
@@ -914,6 +938,7 @@ int main(void)
 	test_node_limits();
 	test_ignored_extensions();
 	test_texture_transform();
+	test_alpha_modes();
 	/* remove what the tests wrote */
 	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
 		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",

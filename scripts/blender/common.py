@@ -1,4 +1,4 @@
-# common.py - helpers shared by the kiln Blender fixture scripts (room.py, crate.py).
+# common.py - helpers shared by the kiln Blender fixture scripts (room.py, crate.py, grate.py).
 #
 # Run the scripts, not this file:
 #   blender -b --factory-startup --python scripts/blender/room.py -- OUTDIR
@@ -95,9 +95,10 @@ def triangles(ob):
     return len(me.loop_triangles)
 
 
-def export(path):
+def export(path, textures=False):
     """Blender's glTF exporter with the options kiln needs: .gltf + external .bin, custom
-    properties as extras, punctual lights in physical units (SPEC: W -> cd), +Y up."""
+    properties as extras, punctual lights in physical units (SPEC: W -> cd), +Y up; with
+    textures, the images as they are (PNG) and TEXCOORD_0."""
     bpy.ops.export_scene.gltf(
         filepath=path,
         export_format='GLTF_SEPARATE',
@@ -108,7 +109,7 @@ def export(path):
         export_apply=True,           # Mesh > Apply Modifiers
         export_animations=False,
         export_materials='EXPORT',
-        export_image_format='NONE',  # no textures here
-        export_texcoords=False,      # kiln reads no texture here: keep the .bin small
+        export_image_format='AUTO' if textures else 'NONE',  # AUTO: PNG stays PNG
+        export_texcoords=textures,   # else kiln reads no texture: keep the .bin small
         convert_lighting_mode='SPEC',  # Lighting > Standard (the default)
     )

@@ -3,6 +3,7 @@
 external with --bin so a test can edit a side file).
 
   gltf.py box OUT [--size S] [--color R G B] [--at X Y Z] [--bin]
+              [--alpha-mode OPAQUE|MASK|BLEND] [--alpha A] [--cutoff C]
   gltf.py light OUT --type point|directional [--at X Y Z] [--range R] [--intensity I] [--name N]
 """
 import argparse, base64, json, struct, os
@@ -31,6 +32,9 @@ def main():
     ap.add_argument("--range", type=float, default=0)
     ap.add_argument("--intensity", type=float, default=10)
     ap.add_argument("--name", default="thing")
+    ap.add_argument("--alpha-mode", default=None)
+    ap.add_argument("--alpha", type=float, default=1.0)
+    ap.add_argument("--cutoff", type=float, default=None)
     a = ap.parse_args()
     g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}]}
     if a.kind == "box":
@@ -56,7 +60,12 @@ def main():
             {"bufferView": 0, "componentType": 5126, "count": nv, "type": "VEC3", "min": lo, "max": hi},
             {"bufferView": 1, "componentType": 5126, "count": nv, "type": "VEC3"},
             {"bufferView": 2, "componentType": 5123, "count": len(idx), "type": "SCALAR"}]
-        g["materials"] = [{"name": "mat", "pbrMetallicRoughness": {"baseColorFactor": a.color + [1]}}]
+        mat = {"name": "mat", "pbrMetallicRoughness": {"baseColorFactor": a.color + [a.alpha]}}
+        if a.alpha_mode:
+            mat["alphaMode"] = a.alpha_mode
+        if a.cutoff is not None:
+            mat["alphaCutoff"] = a.cutoff
+        g["materials"] = [mat]
         g["meshes"] = [{"name": a.name, "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1},
                                                           "indices": 2, "material": 0}]}]
         g["nodes"] = [{"name": a.name, "mesh": 0, "translation": a.at}]

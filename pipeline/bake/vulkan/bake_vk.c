@@ -51,7 +51,7 @@ enum { P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_LINK_S, P_L
 /* Bindings: shaders/bake_common.glsl. */
 enum { B_SFOOT, B_FP, B_SORIG, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
 	B_EDIRECT, B_LOUT, B_EGATHER, B_BVH_NODES, B_BVH_TRIS, B_LIGHTS, B_DIRS, B_START, B_CURSOR,
-	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_COUNT };
+	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_MASKS, B_CUT, B_COUNT };
 
 /* Globals in the texel start buffer after the texels (bake_common.glsl G_*). */
 enum { G_TOTAL = 0, G_AUX = 4 };
@@ -266,6 +266,9 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 		rc = ensure(b, B_SLIST, S * 32, "surfel list records", err);
 	if (rc == 0)
 		rc = ensure(b, B_FP, (uint64_t)s.fp_total * 16, "surfel footprint records", err);
+	if (rc == 0)
+		rc = ensure(b, B_MASKS, (uint64_t)s.mask_total * KP_SURFEL_MASK_WORDS * 4,
+			"surfel coverage masks", err);
 	if (rc == 0) {
 		b->area = kf_mallocarray(S ? S : 1, sizeof(float));
 		if (!b->area)
@@ -294,16 +297,120 @@ static int surfelize(vkb *b, const kp_bake_scene *scene, double spacing, double 
 		sf[i * 4] = s.surface[i];
 		sf[i * 4 + 1] = s.fp_first[i];
 		sf[i * 4 + 2] = s.fp_count[i];
-		sf[i * 4 + 3] = 0;
+		sf[i * 4 + 3] = (s.flags[i] & KP_SURFEL_CUT) ? s.mask_of[i] + 1 : 0; /* 0: no mask */
 		b->area[i] = s.area[i];
 	}
 	if (s.fp_total)
 		memcpy(b->buf[B_FP].map, s.fp, (size_t)s.fp_total * 16);
+	if (s.mask_total)
+		memcpy(b->buf[B_MASKS].map, s.masks, (size_t)s.mask_total * KP_SURFEL_MASK_WORDS * 4);
 	kp_surfels_free(&s);
 	return 0;
 }
 
 /* ---- 2. direct light ---- */
+
+static inline uint32_t fbits(float f)
+{
+	uint32_t u;
+	memcpy(&u, &f, 4);
+	return u;
+}
+
+/* The cut-out data shadow rays read (shaders/direct.comp cut_opacity), as one word buffer:
+ * a header (the offsets of the sections below, in words), then per BVH triangle in leaf order
+ * 0 or 1 + its record; per cut triangle 12 words (its three uvs, vertex alphas, material);
+ * per material 16 words (alpha mode, cutoff, factor alpha, texel offset or ~0, width,
+ * height, wrap s and t, has a uv transform, the transform); the base textures' alpha bytes,
+ * four to a word. *words 0 (nothing written) when no material cuts. */
+static int cut_upload(vkb *b, const kp_bake_scene *scene, const kp_bvh *bvh, uint32_t *any, kf_error *err)
+{
+	*any = 0;
+	if (!bvh->cut)
+		return 0;
+	uint64_t ncut = 0, texels = 0;
+	for (uint32_t li = 0; li < bvh->tri_count; li++)
+		ncut += bvh->cut[li];
+	const kf_image **img = kf_calloc(scene->material_count ? scene->material_count : 1, sizeof *img);
+	uint64_t *toff = kf_calloc(scene->material_count ? scene->material_count : 1, sizeof *toff);
+	if (!img || !toff) {
+		free(img);
+		free(toff);
+		return kf_nomem(err, "cut-out records of %u materials", scene->material_count);
+	}
+	for (uint32_t m = 0; m < scene->material_count; m++) {
+		const kp_bake_material *bm = &scene->materials[m];
+		if (!kp_material_cuts(bm) || !bm->base_texture || !bm->base_texture->rgba ||
+			!bm->base_texture->width || !bm->base_texture->height)
+			continue;
+		uint32_t j = 0; /* a texture two materials share is uploaded once */
+		while (j < m && img[j] != bm->base_texture)
+			j++;
+		img[m] = bm->base_texture;
+		if (j < m) {
+			toff[m] = toff[j];
+			continue;
+		}
+		toff[m] = texels;
+		texels += ((uint64_t)img[m]->width * img[m]->height + 3) / 4;
+	}
+	const uint64_t H = 4, o_tri = H, o_rec = o_tri + bvh->tri_count, o_mat = o_rec + ncut * 12,
+		o_tex = o_mat + (uint64_t)scene->material_count * 16, words = o_tex + texels;
+	int rc = ensure(b, B_CUT, words * 4, "cut-out materials", err);
+	if (rc == 0) {
+		uint32_t *w = b->buf[B_CUT].map;
+		memset(w, 0, words * 4);
+		w[0] = (uint32_t)o_tri;
+		w[1] = (uint32_t)o_rec;
+		w[2] = (uint32_t)o_mat;
+		w[3] = (uint32_t)o_tex;
+		uint32_t r = 0;
+		for (uint32_t li = 0; li < bvh->tri_count; li++) {
+			if (!bvh->cut[li])
+				continue;
+			const kp_bake_tri *t = &scene->tris[bvh->order[li]];
+			uint32_t *rec = w + o_rec + (uint64_t)r * 12;
+			for (int v = 0; v < 3; v++) {
+				rec[v * 2] = fbits(t->uv[v][0]);
+				rec[v * 2 + 1] = fbits(t->uv[v][1]);
+				rec[6 + v] = fbits(t->color[v][3]);
+			}
+			rec[9] = t->material;
+			w[o_tri + li] = ++r;
+		}
+		for (uint32_t m = 0; m < scene->material_count; m++) {
+			const kp_bake_material *bm = &scene->materials[m];
+			uint32_t *mr = w + o_mat + (uint64_t)m * 16;
+			mr[0] = (uint32_t)bm->alpha_mode;
+			mr[1] = fbits(bm->alpha_cutoff);
+			mr[2] = fbits(bm->base_color[3]);
+			mr[3] = img[m] ? (uint32_t)toff[m] : 0xffffffffu;
+			if (img[m]) {
+				mr[4] = img[m]->width;
+				mr[5] = img[m]->height;
+				mr[6] = (uint32_t)bm->base_wrap[0];
+				mr[7] = (uint32_t)bm->base_wrap[1];
+				mr[8] = bm->has_base_uv;
+				for (int k = 0; k < 6; k++)
+					mr[9 + k] = fbits(bm->has_base_uv ? bm->base_uv[k] : 0.0f);
+				/* the alpha bytes, once per texture */
+				bool first = true;
+				for (uint32_t j = 0; j < m && first; j++)
+					first = img[j] != img[m];
+				if (first) {
+					uint8_t *tb = (uint8_t *)(w + o_tex + toff[m]);
+					uint64_t n = (uint64_t)img[m]->width * img[m]->height;
+					for (uint64_t k = 0; k < n; k++)
+						tb[k] = img[m]->rgba[k * 4 + 3];
+				}
+			}
+		}
+		*any = 1;
+	}
+	free(img);
+	free(toff);
+	return rc;
+}
 
 static int direct(vkb *b, const kp_bake_scene *scene, double shadow_offset, kf_error *err)
 {
@@ -312,7 +419,12 @@ static int direct(vkb *b, const kp_bake_scene *scene, double shadow_offset, kf_e
 	kp_bvh bvh;
 	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err))
 		return -1;
-	int rc = ensure(b, B_BVH_NODES, (uint64_t)bvh.node_count * 32, "BVH nodes", err);
+	uint32_t cuts = 0;
+	int rc = kp_bvh_set_cutouts(&bvh, scene, err);
+	if (rc == 0)
+		rc = cut_upload(b, scene, &bvh, &cuts, err);
+	if (rc == 0)
+		rc = ensure(b, B_BVH_NODES, (uint64_t)bvh.node_count * 32, "BVH nodes", err);
 	if (rc == 0)
 		rc = ensure(b, B_BVH_TRIS, (uint64_t)bvh.tri_count * 36, "BVH triangles", err);
 	if (rc == 0)
@@ -336,7 +448,8 @@ static int direct(vkb *b, const kp_bake_scene *scene, double shadow_offset, kf_e
 			o[12] = l->cos_inner;
 			o[13] = l->cos_outer;
 		}
-		push pc = { .w = bvh.node_count, .lights = scene->light_count, .offset = (float)shadow_offset };
+		push pc = { .w = bvh.node_count, .lights = scene->light_count, .offset = (float)shadow_offset,
+			.pad1 = cuts };
 		rc = kp_vk_begin(&b->vk, err);
 		if (rc == 0) {
 			dispatch(b, P_DIRECT, &pc, b->S);
