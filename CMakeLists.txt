@@ -25,6 +25,8 @@ find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
 find_package(draco REQUIRED)
 find_package(OpenSSL REQUIRED)
+# the shared cache over HTTP (pipeline/build/remote.c; Debian libcurl4-openssl-dev)
+find_package(CURL REQUIRED)
 pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
 pkg_check_modules(OPENEXR REQUIRED IMPORTED_TARGET OpenEXR)
 pkg_check_modules(PNG REQUIRED IMPORTED_TARGET libpng)
@@ -98,8 +100,12 @@ set(KILN_BUILD_SOURCES
   pipeline/build/statcache.c
   pipeline/build/buildlog.c
   pipeline/build/cache.c
+  pipeline/build/remote.c
+  pipeline/build/project.c
+  pipeline/build/shard.c
   pipeline/build/lock.c
   pipeline/build/build.c
+  pipeline/build/eta.c
 )
 
 # the include rules, checked before any library compiles
@@ -129,7 +135,7 @@ target_link_libraries(kiln_bake PUBLIC kiln_world Threads::Threads)
 add_library(kiln_volume STATIC ${KILN_VOLUME_SOURCES})
 target_link_libraries(kiln_volume PUBLIC kiln_bake)
 add_library(kiln_build STATIC ${KILN_BUILD_SOURCES})
-target_link_libraries(kiln_build PUBLIC kiln_volume)
+target_link_libraries(kiln_build PUBLIC kiln_volume CURL::libcurl)
 set(KILN_LAYERS kiln_formats kiln_common kiln_world kiln_bake kiln_volume kiln_build)
 foreach(l ${KILN_LAYERS})
   target_include_directories(${l} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
@@ -152,6 +158,8 @@ add_executable(kiln
   cmd/inspect.c
   # cmd: sources
   cmd/build.c
+  cmd/remote.c
+  cmd/plan.c
 )
 target_link_libraries(kiln PRIVATE kilnlib)
 

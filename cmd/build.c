@@ -6,15 +6,18 @@
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
 #include "cmd/cmd.h"
+#include "cmd/remote.h"
 #include "formats/alloc.h"
 #include "pipeline/build/build.h"
 #include "pipeline/build/cache.h"
 #include "pipeline/build/lock.h"
+#include "pipeline/build/shard.h"
 
 static const char build_help[] =
 	"usage: kiln build [WAD...] [options]\n"
@@ -42,6 +45,11 @@ static const char build_help[] =
 	"                       docs/build-events.schema.json)\n"
 	"  --cache DIR          the output cache (default: OUT/.kiln/cache)\n"
 	"  --cache-size BYTES   evict least recently used entries beyond this (K, M, G suffixes)\n"
+	KC_REMOTE_HELP
+	"  --shard I/N          bake only shard I (0 to N-1) of N: volumes that blend together\n"
+	"                       in one shard, the rest balanced by estimated cost, the same on\n"
+	"                       every machine (kiln plan --shards N shows it); with a shared\n"
+	"                       cache, a last build without --shard bakes nothing (docs/farm.md)\n"
 	"  --wait               wait for another kiln using OUT instead of failing (exit 5)\n"
 	"  --device cpu|vulkan|auto  the baker (default cpu: the same keys and cache on every\n"
 	"                       machine of a farm; auto takes a GPU where there is one)\n"
@@ -62,6 +70,9 @@ static void on_signal(int sig) { (void)sig; g_cancel = 1; }
 typedef struct running {
 	bool active;
 	char id[64];
+	uint32_t index;
+	char stage[32];
+	unsigned long long done, work;
 	double fraction, left;
 } running;
 
@@ -80,6 +91,11 @@ typedef struct printer {
 	char stage[64][32];
 	running run[64]; /* the volumes baking now, by target index mod 64 */
 	uint32_t done;   /* targets finished, cached or failed */
+	uint32_t total;  /* targets with work */
+	double build_left; /* the whole build's seconds left, by the last event that said (< 0: none) */
+	int cols;        /* on a terminal: its width (the status line never wraps) */
+	bool every;      /* KILN_TEST_PROGRESS=all: every progress report, not one a quarter of a
+	                    stage (bench/progress_bench.sh times the estimates by them) */
 } printer;
 
 static double now_s(void)
@@ -160,6 +176,74 @@ static void clear_status(printer *p)
 	}
 }
 
+/* The terminal's width, 80 when it does not say. */
+static int term_cols(void)
+{
+	struct winsize ws;
+	if (ioctl(2, TIOCGWINSZ, &ws) == 0 && ws.ws_col >= 20)
+		return ws.ws_col;
+	return 80;
+}
+
+/* On a terminal: the build's one status line, redrawn in place (\r, then \033[K to clear what
+ * was there): the volume baking, its stage and directions, or with several running
+ * "[2/4 done, 2 running] interior 35%, truck_lot 80%", then the whole build's time left. Cut to
+ * the terminal's width less one, so it never wraps (a wrapped line is not redrawn in place).
+ * Nothing running: no line. */
+static void draw_status(printer *p)
+{
+	if (!p->tty || p->json || p->quiet)
+		return;
+	uint32_t nrun = 0;
+	const running *one = NULL;
+	for (int i = 0; i < 64; i++)
+		if (p->run[i].active) {
+			nrun++;
+			one = &p->run[i];
+		}
+	if (!nrun) {
+		clear_status(p);
+		return;
+	}
+	char left[48] = "";
+	if (p->build_left >= 0)
+		snprintf(left, sizeof left, "  ~%.0f s left", p->build_left);
+	char line[1024];
+	size_t k;
+	if (nrun == 1 && one->work)
+		k = (size_t)snprintf(line, sizeof line, "[%u/%u] bake %s  %s %llu/%llu", one->index, p->total,
+			one->id, one->stage, one->done, one->work);
+	else if (nrun == 1)
+		k = (size_t)snprintf(line, sizeof line, "[%u/%u] bake %s", one->index, p->total, one->id);
+	else {
+		k = (size_t)snprintf(line, sizeof line, "[%u/%u done, %u running]", p->done, p->total, nrun);
+		const char *sep = " ";
+		for (int i = 0; i < 64 && k < sizeof line; i++) {
+			const running *r = &p->run[i];
+			if (!r->active)
+				continue;
+			const char *name = strrchr(r->id, '/'); /* the volume's name: the line is short */
+			k += (size_t)snprintf(line + k, sizeof line - k, "%s%s %.0f%%", sep, name ? name + 1 : r->id,
+				100 * r->fraction);
+			sep = ", ";
+		}
+	}
+	if (k >= sizeof line)
+		k = sizeof line - 1;
+	size_t width = (size_t)(p->cols > 1 ? p->cols - 1 : 79), ll = strlen(left);
+	if (ll > width)
+		ll = 0, left[0] = 0;
+	if (k + ll > width) { /* too long: cut the volumes, keep the time left */
+		size_t keep = width - ll;
+		if (keep >= 3) {
+			memcpy(line + keep - 3, "...", 3);
+		}
+		line[keep] = 0;
+	}
+	fprintf(stderr, "\r\033[K%s%s", line, left);
+	p->printed_status = 1;
+}
+
 static void on_event(void *user, const kp_build_event *ev)
 {
 	printer *p = user;
@@ -173,8 +257,11 @@ static void on_event(void *user, const kp_build_event *ev)
 		json_str(stdout, ev->id);
 		printf(",\"key\":\"%s\",\"index\":%u,\"total\":%u,\"time\":%.3f", ev->key_hex, ev->index,
 			ev->total, t);
-		if (ev->kind == KP_BUILD_FINISHED || ev->kind == KP_BUILD_CACHED || ev->kind == KP_BUILD_FAILED)
+		if (ev->kind == KP_BUILD_FINISHED || ev->kind == KP_BUILD_CACHED || ev->kind == KP_BUILD_FAILED) {
 			printf(",\"seconds\":%.3f", ev->seconds);
+			if (ev->build_left >= 0)
+				printf(",\"build_left\":%.3f", ev->build_left);
+		}
 		if (ev->kind == KP_BUILD_PLANNED) {
 			printf(",\"reason\":");
 			json_str(stdout, ev->reason);
@@ -198,6 +285,10 @@ static void on_event(void *user, const kp_build_event *ev)
 	/* stdout holds data: the --json events, or what -n and --check list; progress, summaries
 	 * and --explain of a real build go to stderr */
 	FILE *o = p->dry && !p->json ? stdout : stderr;
+	if (ev->total)
+		p->total = ev->total;
+	if (ev->kind != KP_BUILD_PLANNED && ev->kind != KP_BUILD_STARTED)
+		p->build_left = ev->build_left;
 	switch (ev->kind) {
 	case KP_BUILD_PLANNED:
 		if (p->dry)
@@ -214,6 +305,10 @@ static void on_event(void *user, const kp_build_event *ev)
 			break;
 		running *r = &p->run[ev->index % 64];
 		snprintf(r->id, sizeof r->id, "%s", ev->id);
+		snprintf(r->stage, sizeof r->stage, "%s", ev->stage);
+		r->index = ev->index;
+		r->done = (unsigned long long)ev->done;
+		r->work = (unsigned long long)ev->work;
 		r->fraction = ev->fraction;
 		r->left = ev->left;
 		r->active = true;
@@ -225,7 +320,7 @@ static void on_event(void *user, const kp_build_event *ev)
 			int *last = &p->quarter[ev->index % 64];
 			char *st = p->stage[ev->index % 64];
 			bool same_stage = strncmp(st, ev->stage, sizeof p->stage[0] - 1) == 0;
-			if (ev->done == 0 || (q == *last && same_stage))
+			if (ev->done == 0 || (q == *last && same_stage && !p->every))
 				break;
 			*last = q;
 			snprintf(st, sizeof p->stage[0], "%s", ev->stage);
@@ -239,6 +334,8 @@ static void on_event(void *user, const kp_build_event *ev)
 					(unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds, ev->fraction);
 				if (ev->left >= 0)
 					printf(",\"left\":%.3f", ev->left);
+				if (ev->build_left >= 0)
+					printf(",\"build_left\":%.3f", ev->build_left);
 				printf("}\n");
 				fflush(stdout);
 				break;
@@ -250,66 +347,49 @@ static void on_event(void *user, const kp_build_event *ev)
 				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, ev->seconds, left);
 			break;
 		}
+		/* a terminal: the build's status line, at most ten times a second and at the end of
+		 * each stage */
 		double n = now_s();
 		if (n - p->last_status < 0.1 && ev->done != ev->work)
 			break;
 		p->last_status = n;
-		/* one line for the build: the one volume running as it goes, or every running one
-		 * with its share done (the build's time left is its slowest running volume's) */
-		uint32_t nrun = 0;
-		double most = -1;
-		for (int i = 0; i < 64; i++)
-			if (p->run[i].active) {
-				nrun++;
-				most = p->run[i].left > most ? p->run[i].left : most;
-			}
-		char left[48] = "";
-		if (most >= 0)
-			snprintf(left, sizeof left, "  ~%.0f s left", most);
-		if (nrun <= 1) {
-			fprintf(stderr, "\r\033[K[%u/%u] bake %s  %s %llu/%llu%s", ev->index, ev->total, ev->id,
-				ev->stage, (unsigned long long)ev->done, (unsigned long long)ev->work, left);
-		} else {
-			char line[512];
-			int k = snprintf(line, sizeof line, "[%u/%u done, %u running]", p->done, ev->total, nrun);
-			for (int i = 0; i < 64 && k > 0 && (size_t)k < sizeof line; i++)
-				if (p->run[i].active)
-					k += snprintf(line + k, sizeof line - (size_t)k, " %s %.0f%%", p->run[i].id,
-						100 * p->run[i].fraction);
-			fprintf(stderr, "\r\033[K%s%s", line, left);
-		}
-		p->printed_status = 1;
+		draw_status(p);
 		break;
 	}
 	case KP_BUILD_STARTED:
-		p->run[ev->index % 64] = (running){.active = true, .left = -1};
+		p->run[ev->index % 64] = (running){.active = true, .left = -1, .index = ev->index};
 		snprintf(p->run[ev->index % 64].id, sizeof p->run[0].id, "%s", ev->id);
 		p->quarter[ev->index % 64] = 0;
 		p->stage[ev->index % 64][0] = 0;
-		if (p->tty && !p->json && !p->quiet) {
+		if (ev->cache_corrupt) {
 			clear_status(p);
-			fprintf(stderr, "[%u/%u] bake %s", ev->index, ev->total, ev->id);
-			p->printed_status = 1;
+			fprintf(stderr, "kiln: warning: cache entry of %s failed its hash; rebaking\n", ev->id);
 		}
-		if (ev->cache_corrupt)
-			fprintf(stderr, "%skiln: warning: cache entry of %s failed its hash; rebaking\n",
-				p->printed_status ? "\r\033[K" : "", ev->id), p->printed_status = 0;
+		draw_status(p);
 		break;
-	case KP_BUILD_FINISHED:
+	case KP_BUILD_FINISHED: {
 		p->run[ev->index % 64].active = false;
 		p->done++;
 		clear_status(p);
+		/* not on a terminal (a CI log): what the rest of the build will take, with each
+		 * volume finished (a terminal's status line says it) */
+		char rest[64] = "";
+		if (!p->tty && p->done < ev->total && ev->build_left >= 0)
+			snprintf(rest, sizeof rest, "; build ~%.0f s left", ev->build_left);
 		if (p->bake)
 			fprintf(o, "baked %s: %s\n", ev->id, ev->summary ? ev->summary : "");
 		else
-			fprintf(o, "[%u/%u] baked %s (%.2f s)\n", ev->index, ev->total, ev->id, ev->seconds);
+			fprintf(o, "[%u/%u] baked %s (%.2f s)%s\n", ev->index, ev->total, ev->id, ev->seconds, rest);
 		if (ev->warning)
 			fprintf(stderr, "kiln: warning: %s: %s\n", ev->id, ev->warning);
+		draw_status(p);
 		break;
+	}
 	case KP_BUILD_CACHED:
 		p->done++;
 		clear_status(p);
 		fprintf(o, "[%u/%u] cached %s\n", ev->index, ev->total, ev->id);
+		draw_status(p);
 		break;
 	case KP_BUILD_FAILED:
 		p->run[ev->index % 64].active = false;
@@ -319,6 +399,7 @@ static void on_event(void *user, const kp_build_event *ev)
 			fprintf(stderr, "kiln: stopped %s (interrupted; what it had before is kept)\n", ev->id);
 		else
 			fprintf(stderr, "kiln: FAILED %s: %s\n", ev->id, ev->err ? ev->err->msg : "?");
+		draw_status(p);
 		break;
 	default:
 		break;
@@ -350,7 +431,7 @@ static long long parse_bytes(const char *s)
  * the last build when none is named (build), the device, the no-op check (build), the world,
  * kp_build_run, the summary and the exit code. cmd names the command in messages. */
 static int run_build(const char *cmd, kc_world_args *wa, const char *device, bool wait, printer *pr,
-	kp_build_options *opt)
+	kp_build_options *opt, const kc_remote_args *ra)
 {
 	bool bake = strcmp(cmd, "bake") == 0;
 	const char *out_dir = opt->out_dir;
@@ -375,6 +456,8 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	char **last = NULL;
 	uint32_t last_n = 0;
 	int rc = KC_EXIT_OK;
+	kp_project proj = {0};      /* kiln.project's settings (cmd/remote.h), for the shared cache */
+	kp_remote_options ro = {0};
 	if (wa->wad_count == 0) {
 		err.id = KF_OK;
 		last = kp_build_last_wads(out_dir, &last_n, &err);
@@ -413,6 +496,14 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	opt->vulkan = strcmp(device, "vulkan") == 0;
 	opt->fail_volume = getenv("KILN_TEST_FAIL");
 	opt->interrupt_volume = getenv("KILN_TEST_INTERRUPT");
+	/* the shared cache: the command line over kiln.project (cmd/remote.h, docs/farm.md) */
+	if (ra && !opt->no_cache) {
+		rc = kc_remote_setup(ra, wa, &proj, &ro, &opt->cache_salt);
+		if (rc)
+			goto out;
+		ro.cancel = &g_cancel;
+		opt->remote = ro.url ? &ro : NULL;
+	}
 	if ((!opt->dry_run || pr->check) && !opt->force && !opt->verify && kp_build_is_noop(opt)) {
 		/* the log says nothing changed: the world is not even loaded */
 		if (pr->json)
@@ -438,10 +529,12 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	bool out_of_date = pr->check && rc == KC_EXIT_OK && pr->pending;
 	if (out_of_date)
 		rc = KC_EXIT_FAILED; /* make -q: 1 when anything would be rebuilt */
+	char remote_json[512];
+	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
-			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f}\n", res.targets, res.uptodate,
-			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start);
+			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s}\n", res.targets, res.uptodate,
+			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start, remote_json);
 	else if (!opt->dry_run && !bake) {
 		char skipped[96] = "";
 		if (res.skipped)
@@ -450,6 +543,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		fprintf(stderr, "kiln: %u volume%s: %u up to date, %u cached, %u baked, %u failed%s%s\n",
 			res.targets, res.targets == 1 ? "" : "s", res.uptodate, res.cached, res.baked,
 			res.failed, skipped, rc == KC_EXIT_INTERRUPTED ? " (interrupted)" : "");
+		kc_remote_summary(stderr, &res, &ro);
 	} else if (pr->check && out_of_date)
 		fprintf(stderr, "kiln: %u of %u volumes out of date\n", pr->pending, res.targets);
 	else if (pr->check && rc == KC_EXIT_OK)
@@ -457,6 +551,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	if (rc == KC_EXIT_INTERRUPTED)
 		fputs("kiln: interrupted\n", stderr);
 out:
+	kp_project_free(&proj);
 	for (uint32_t k = 0; k < last_n; k++)
 		free(last[k]);
 	free(last);
@@ -473,6 +568,8 @@ int kc_cmd_build(int argc, char **argv)
 	const char *out_dir = "out", *cache_dir = NULL, *dir = NULL;
 	long long cache_size = 0;
 	long jobs = 1;
+	kc_remote_args ra = KC_REMOTE_ARGS_INIT;
+	uint32_t shard_index = 0, shard_count = 0;
 	bool dry = false, keep = false, explain = false, json = false, wait = false, verify = false;
 	bool check = false;
 	const char *device = "cpu";
@@ -485,7 +582,7 @@ int kc_cmd_build(int argc, char **argv)
 			free(wa.wads);
 			return KC_EXIT_OK;
 		}
-		if (kc_world_arg(argc, argv, &i, &wa, &bad))
+		if (kc_world_arg(argc, argv, &i, &wa, &bad) || kc_remote_arg(argc, argv, &i, &ra, &bad))
 			continue;
 		if ((strcmp(a, "-o") == 0 || strcmp(a, "--out") == 0) && has)
 			out_dir = argv[++i];
@@ -493,7 +590,13 @@ int kc_cmd_build(int argc, char **argv)
 			dir = argv[++i];
 		else if (strcmp(a, "--cache") == 0 && has)
 			cache_dir = argv[++i];
-		else if (strcmp(a, "--cache-size") == 0 && has) {
+		else if (strcmp(a, "--shard") == 0 && has) {
+			if (kp_shard_parse(argv[++i], &shard_index, &shard_count) != 0) {
+				fprintf(stderr, "kiln build: --shard needs I/N with 0 <= I < N <= 65536 (as 0/4 "
+					"... 3/4), got '%s'\n", argv[i]);
+				bad = 1;
+			}
+		} else if (strcmp(a, "--cache-size") == 0 && has) {
 			cache_size = parse_bytes(argv[++i]);
 			if (cache_size <= 0) {
 				fprintf(stderr, "kiln build: --cache-size needs a byte count, got '%s'\n", argv[i]);
@@ -544,7 +647,9 @@ int kc_cmd_build(int argc, char **argv)
 		return KC_EXIT_USAGE;
 	}
 	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .check = check,
-		.start = now_s()};
+		.start = now_s(), .build_left = -1};
+	pr.cols = pr.tty ? term_cols() : 80;
+	pr.every = getenv("KILN_TEST_PROGRESS") && strcmp(getenv("KILN_TEST_PROGRESS"), "all") == 0;
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.cache_dir = cache_dir,
@@ -554,8 +659,10 @@ int kc_cmd_build(int argc, char **argv)
 		.dry_run = dry,
 		.explain = explain,
 		.verify = verify,
+		.shard_index = shard_index,
+		.shard_count = shard_count,
 	};
-	int rc = run_build("build", &wa, device, wait, &pr, &opt);
+	int rc = run_build("build", &wa, device, wait, &pr, &opt, &ra);
 	free(wa.wads);
 	return rc;
 }
@@ -651,7 +758,8 @@ int kc_cmd_bake(int argc, char **argv)
 		free(only);
 		return KC_EXIT_USAGE;
 	}
-	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s()};
+	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s(), .build_left = -1};
+	pr.cols = pr.tty ? term_cols() : 80;
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.jobs = 1,
@@ -664,7 +772,7 @@ int kc_cmd_bake(int argc, char **argv)
 	};
 	if (!quiet && strcmp(device, "auto") != 0) /* auto says what it chose in run_build */
 		fprintf(stderr, "kiln bake: device %s\n", device);
-	int rc = run_build("bake", &wa, device, wait, &pr, &opt);
+	int rc = run_build("bake", &wa, device, wait, &pr, &opt, NULL);
 	free(wa.wads);
 	free(only);
 	return rc;

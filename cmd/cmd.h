@@ -76,6 +76,7 @@ int kc_cmd_query(int argc, char **argv);
 int kc_cmd_bake(int argc, char **argv);
 int kc_cmd_sample(int argc, char **argv);
 int kc_cmd_build(int argc, char **argv);
+int kc_cmd_plan(int argc, char **argv);
 int kc_cmd_clean(int argc, char **argv);
 int kc_cmd_gc(int argc, char **argv);
 int kc_cmd_inspect(int argc, char **argv);

@@ -17,6 +17,7 @@ static const char usage[] =
 	"  bake WAD...           bake the GI volumes of a world now\n"
 	"  sample OUT X Y Z      print baked SH and irradiance at a world position\n"
 	"  build [WAD...]        bring baked GI up to date: only volumes whose key changed\n"
+	"  plan WAD...           the jobs of a build: keys, costs, shards (--shards N, --json)\n"
 	"  clean [--cache]       remove outputs (and the cache when asked)\n"
 	"  gc                    evict least recently used cache entries\n"
 	"  inspect FILE.kvol     a volume file's header, sizes, savings and value ranges\n"
@@ -46,7 +47,7 @@ int main(int argc, char **argv)
 	}
 	static const struct { const char *name; int (*fn)(int, char **); } cmds[] = {
 		{"check", kc_cmd_check}, {"graph", kc_cmd_graph}, {"query", kc_cmd_query},
-		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"build", kc_cmd_build},
+		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"build", kc_cmd_build}, {"plan", kc_cmd_plan},
 		{"clean", kc_cmd_clean}, {"gc", kc_cmd_gc}, {"inspect", kc_cmd_inspect},
 		{"devices", kc_cmd_devices},
 	};

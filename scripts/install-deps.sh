@@ -11,6 +11,8 @@ pkgs=(
   libdraco-dev                                   # KHR_draco_mesh_compression
   libopenexr-dev                                 # sky EXR input and EXR debug slices (C API)
   libssl-dev                                     # SHA-256 (libcrypto) for keys and the cache
+  libcurl4-openssl-dev                           # the shared cache over HTTP (docs/farm.md)
+  nginx-light                                    # tests: the shared cache's real server (WebDAV)
   libpng-dev                                     # PNG debug images
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # Vulkan baker
   libembree-dev                                  # the independent path tracer (tests, bench)

@@ -32,6 +32,7 @@ kiln_unit_test(test_json test_json.c)
 kiln_unit_test(test_manifest test_manifest.c)
 kiln_unit_test(test_key test_key.c)
 kiln_unit_test(test_build_state test_build_state.c)
+kiln_unit_test(test_remote test_remote.c)
 kiln_unit_test(test_nomem test_nomem.c)
 # Fuzz harnesses (tests/fuzz/fuzz_<name>.c, scripts/fuzz.sh runs them with libFuzzer). On
 # every build each is also linked with fuzz/replay.c and run by ctest over its regression
@@ -71,6 +72,8 @@ kiln_unit_test(test_bake_vk test_bake_vk.c oracle/scenes.c)
 set_property(TEST test_bake_vk APPEND PROPERTY ENVIRONMENT
   "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
 kiln_unit_test(test_bake_stages test_bake_stages.c)
+# tests: the time-left estimates of one bake and of the whole build (progress.h, build/eta.h)
+kiln_unit_test(test_build_eta test_build_eta.c)
 # tests: oracle
 find_package(embree 3 REQUIRED)
 kiln_unit_test(test_oracle test_oracle.c oracle/pathtracer.c oracle/scenes.c)
@@ -119,6 +122,9 @@ foreach(script ${KILN_SCENARIO_TESTS})
   get_filename_component(tname ${script} NAME_WE)
   kiln_scenario_test(scenario_${tname} ${script})
 endforeach()
+# the shared cache over HTTP starts nginx; it skips (exit 77) with the reason where nginx
+# is not installed or cannot listen on loopback
+set_tests_properties(scenario_t0014-remote-cache PROPERTIES SKIP_RETURN_CODE 77)
 # tests: how far a light without a range reaches (light_cutoff_lux)
 kiln_unit_test(test_light_reach test_light_reach.c)
 # tests: kiln inspect --png and the voxel size it prints

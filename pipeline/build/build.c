@@ -25,6 +25,7 @@
 #include "pipeline/build/buildlog.h"
 #include "pipeline/build/cache.h"
 #include "pipeline/world/deps.h"
+#include "pipeline/build/eta.h"
 #include "pipeline/build/explain.h"
 #include "pipeline/bake/gather.h"
 #include "pipeline/world/index.h"
@@ -32,6 +33,7 @@
 #include "pipeline/volume/estimate.h"
 #include "pipeline/volume/output.h"
 #include "pipeline/build/plan.h"
+#include "pipeline/build/shard.h"
 #include "pipeline/bake/vulkan/bake_vk.h"
 #include "pipeline/bake/progress.h"
 #include "pipeline/build/statcache.h"
@@ -223,12 +225,129 @@ typedef struct ctx {
 	pthread_mutex_t mu;
 	pthread_cond_t cv;
 	kp_build_result *res;
+	/* the whole build's estimate (pipeline/build/eta.h), by work index - 1; told every event */
+	kp_build_eta eta;
+	bool eta_on;
+	double eta_at, eta_left; /* when it was last laid out, and what it said */
 } ctx;
+
+/* Above this many targets the estimate is laid out again at most every ETA_EVERY seconds
+ * (the last one aged in between): a layout walks every queued target. */
+#define ETA_SMALL 256
+#define ETA_EVERY 0.1
+
+/* Tells the build's estimate what an event says, and sets ev->build_left. */
+static void eta_event(ctx *c, kp_build_event *ev)
+{
+	ev->build_left = -1;
+	if (!c->eta_on || ev->kind == KP_BUILD_PLANNED || ev->index == 0 || ev->index > c->eta.n)
+		return;
+	uint32_t i = ev->index - 1;
+	double now = kp_now_seconds();
+	switch (ev->kind) {
+	case KP_BUILD_STARTED:
+		kp_build_eta_started(&c->eta, i, now);
+		break;
+	case KP_BUILD_PROGRESS:
+		kp_build_eta_progress(&c->eta, i, ev->left, ev->fraction, now);
+		break;
+	case KP_BUILD_FINISHED:
+	case KP_BUILD_CACHED:
+	case KP_BUILD_FAILED:
+		kp_build_eta_finished(&c->eta, i, ev->seconds, ev->kind == KP_BUILD_FINISHED);
+		if (ev->kind == KP_BUILD_FAILED && !c->opt->keep_going)
+			kp_build_eta_drop_queued(&c->eta); /* no new bake starts after a failure */
+		break;
+	default:
+		break;
+	}
+	if (ev->kind == KP_BUILD_STARTED)
+		return;
+	bool stale = c->eta.n > ETA_SMALL && c->eta_at > 0 && now - c->eta_at < ETA_EVERY;
+	if (!stale) {
+		c->eta_left = kp_build_eta_left(&c->eta, now);
+		c->eta_at = now;
+	}
+	double left = stale ? c->eta_left - (now - c->eta_at) : c->eta_left;
+	ev->build_left = left > 0 ? left : 0;
+}
 
 static void emit(ctx *c, kp_build_event *ev)
 {
+	eta_event(c, ev);
 	if (c->opt->event)
 		c->opt->event(c->opt->user, ev);
+}
+
+/* A bake's directions and bounces, its options' defaults applied (pipeline/bake/bake.h). */
+static void bake_counts(const kp_bake_options *bo, uint32_t *rays, uint32_t *bounces,
+	uint32_t *resolve_rays)
+{
+	*rays = bo->rays ? bo->rays : 512;
+	*bounces = bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces ? bo->bounces : 8;
+	*resolve_rays = bo->resolve_rays ? bo->resolve_rays : 2 * *rays;
+}
+
+/* The build's estimate over the targets with work (by index), each priced by its estimate
+ * (pipeline/volume/estimate.h: the surfels of the triangles that reach it, its samples; a
+ * variable-resolution volume's at most max_block^3 a cell), waiting for the targets it blends
+ * with. 0, or -1 with err when out of memory. */
+static int eta_setup(ctx *c, uint32_t jobs, kf_error *err)
+{
+	uint32_t n = c->work_total, nd = 0;
+	if (!n || !c->opt->event)
+		return 0;
+	for (uint32_t v = 0; v < c->w->volume_count; v++)
+		if (c->t[v].index)
+			for (uint32_t k = 0; k < c->t[v].plan->dep_count; k++)
+				nd += c->t[c->t[v].plan->deps[k]].index != 0;
+	double *cost = kf_calloc((size_t)n + 1, sizeof *cost);
+	uint32_t *start = kf_calloc((size_t)n + 2, sizeof *start);
+	uint32_t *deps = kf_calloc((size_t)nd + 1, sizeof *deps);
+	uint32_t *at = kf_calloc((size_t)n + 1, sizeof *at); /* work index - 1 -> volume */
+	int rc = cost && start && deps && at ? 0 : kf_nomem(err, "the build's estimate of %u targets", n);
+	if (rc == 0) {
+		for (uint32_t v = 0; v < c->w->volume_count; v++)
+			if (c->t[v].index)
+				at[c->t[v].index - 1] = v;
+		for (uint32_t i = 0; i < n; i++) {
+			const target *t = &c->t[at[i]];
+			kp_volume_estimate est;
+			kf_error e = {0};
+			double samples = 0, surfels = 0;
+			if (kp_volume_estimate_of(c->w, c->ix, t->vol, &est, &e) != 0 && e.id == KF_ERR_NOMEM) {
+				if (err)
+					*err = e;
+				rc = -1;
+				break;
+			} else if (e.id == KF_OK) {
+				samples = (double)est.samples;
+				surfels = est.surfels;
+				if (est.variable) {
+					uint32_t mb = c->w->volumes[t->vol].def.max_block ? c->w->volumes[t->vol].def.max_block : 9;
+					double most = (double)est.cell_count * mb * mb * mb;
+					samples = most < samples ? most : samples;
+				}
+			} /* else the bake fails with it: priced at nothing */
+			uint32_t rays, bounces, resolve_rays;
+			bake_counts(&t->plan->bake, &rays, &bounces, &resolve_rays);
+			cost[i] = kp_build_eta_cost(surfels, samples, rays, bounces, resolve_rays);
+			start[i + 1] = start[i];
+			for (uint32_t k = 0; k < t->plan->dep_count; k++) {
+				uint32_t d = c->t[t->plan->deps[k]].index;
+				if (d)
+					deps[start[i + 1]++] = d - 1;
+			}
+		}
+		if (rc == 0) /* the prior per bake is set once the threads a bake gets are known */
+			rc = kp_build_eta_init(&c->eta, n, jobs, KP_ETA_PRIOR, cost, start, deps, err);
+		c->eta_on = rc == 0;
+	}
+	free(cost);
+	free(start);
+	free(deps);
+	free(at);
+	return rc;
 }
 
 typedef struct prog { ctx *c; target *t; double start; kp_bake_eta eta; } prog;
@@ -274,9 +393,9 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	prog pr = {c, t, kp_now_seconds(), {0}};
 	kp_bake_options bo = t->plan->bake;
 	{
-		uint32_t rays = bo.rays ? bo.rays : 512;
-		uint32_t bounces = bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces ? bo.bounces : 8;
-		kp_bake_eta_init(&pr.eta, bounces, rays, bo.resolve_rays ? bo.resolve_rays : 2 * rays, pr.start);
+		uint32_t rays, bounces, resolve_rays;
+		bake_counts(&bo, &rays, &bounces, &resolve_rays);
+		kp_bake_eta_init(&pr.eta, bounces, rays, resolve_rays, pr.start);
 	}
 	bo.threads = c->threads_per_bake;
 	bo.progress = on_progress;
@@ -730,6 +849,15 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		t->plan = pt;
 		t->wanted = opt->only_count == 0;
 	}
+	if (opt->shard_count) { /* this machine's share (pipeline/build/shard.h) */
+		kp_shard_plan shards;
+		rc = kp_shard_plan_make(&plan, opt->shard_count, &shards, err);
+		for (uint32_t v = 0; v < n && rc == 0; v++)
+			c.t[v].wanted = c.t[v].wanted && shards.jobs[v].shard == opt->shard_index;
+		kp_shard_plan_free(&shards);
+		if (rc != 0)
+			goto done;
+	}
 	/* goals and, through their dependencies, what they need (highest priority last, so a
 	 * walk from the lowest up reaches every dependency of a wanted target) */
 	for (uint32_t k = 0; k < opt->only_count; k++) {
@@ -837,6 +965,11 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	}
 	if (opt->dry_run)
 		goto done;
+	/* the build's estimate, before anything is opened: out of memory leaves nothing to close */
+	if (eta_setup(&c, opt->jobs ? opt->jobs : 1, err) != 0) {
+		rc = -1;
+		goto done;
+	}
 
 	const char *cache_dir = opt->cache_dir;
 	char cdir[4096];
@@ -851,10 +984,27 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			goto done;
 		}
 		cache_open = true;
+		kp_cache_set_salt(&c.cache, opt->cache_salt);
+		/* the shared cache behind it (pipeline/build/remote.h): its failures are warnings */
+		if (opt->remote && opt->remote->url) {
+			kf_error rerr = {0};
+			if (kp_remote_open(&c.cache.remote, opt->remote, &rerr) == 0)
+				res->remote_used = true;
+			else if (rerr.id == KF_ERR_NOMEM) {
+				if (err)
+					*err = rerr;
+				kp_cache_close(&c.cache);
+				rc = -1;
+				goto done;
+			} else if (opt->remote->warn) /* libcurl cannot start: a build without it */
+				opt->remote->warn(opt->remote->user, rerr.msg);
+		}
 	}
 	uint32_t jobs = opt->jobs ? opt->jobs : 1;
 	uint32_t cores = opt->cores ? opt->cores : (uint32_t)sysconf(_SC_NPROCESSORS_ONLN);
 	c.threads_per_bake = cores / jobs ? cores / jobs : 1;
+	if (c.eta_on) /* the prior is per thread */
+		c.eta.prior = KP_ETA_PRIOR / c.threads_per_bake;
 	if (c.work_total) {
 		uint32_t nt = jobs < c.work_total ? jobs : c.work_total;
 		pthread_t *th = kf_mallocarray(nt, sizeof *th);
@@ -1007,6 +1157,11 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (kp_cache_gc(&c.cache, opt->cache_size, &gs, err) != 0)
 			rc = -1; /* out of memory: the state is saved, the cache left as it was */
 	}
+	if (c.cache.remote) {
+		kp_remote_get_stats(c.cache.remote, &res->remote);
+		kp_remote_close(c.cache.remote);
+		c.cache.remote = NULL;
+	}
 	if (cache_open)
 		kp_cache_close(&c.cache);
 	if (rc == 0 && (res->failed || res->skipped))
@@ -1015,6 +1170,8 @@ done:
 	for (uint32_t v = 0; c.t && v < n; v++)
 		free(c.t[v].record);
 	free(c.t);
+	if (c.eta_on)
+		kp_build_eta_free(&c.eta);
 	kp_plan_free(&plan);
 	kp_buildlog_free(&nl);
 	kp_buildlog_free(&old);

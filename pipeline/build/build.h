@@ -18,6 +18,7 @@
 
 #include "formats/error.h"
 #include "pipeline/build/explain.h"
+#include "pipeline/build/remote.h"
 #include "pipeline/common/hash.h"
 #include "pipeline/world/world.h"
 
@@ -39,6 +40,9 @@ typedef struct kp_build_event {
 	double seconds;        /* FINISHED/FAILED/CACHED: time of this target; PROGRESS: so far */
 	double fraction;       /* PROGRESS: how much of this bake is done by time, 0..1 (progress.h) */
 	double left;           /* PROGRESS: seconds it has left (kp_bake_eta), < 0 not known yet */
+	double build_left;     /* PROGRESS, FINISHED, CACHED, FAILED: seconds the whole build has
+	                          left, queued volumes included (pipeline/build/eta.h); < 0 for
+	                          the other events and a dry run */
 	const char *stage; uint64_t done, work; /* PROGRESS */
 	const char *reason;    /* PLANNED: "new", "key changed", "forced", "output missing",
 	                          "output modified" */
@@ -79,6 +83,14 @@ typedef struct kp_build_options {
 	bool verify;
 	const char *const *only; uint32_t only_count;
 	uint32_t rays;
+	/* the shared cache behind the local one (pipeline/build/remote.h; NULL or a NULL url:
+	 * none), opened for the build when the cache is used; and the salt of the action keys
+	 * entries are filed under, local and remote (NULL or "": none; pipeline/build/cache.h) */
+	const kp_remote_options *remote;
+	const char *cache_salt;
+	/* kiln build --shard I/N: only the volumes pipeline/build/shard.h deals to shard I of N
+	 * are goals (the rest are left as they are, as kiln bake's unnamed volumes); 0: all */
+	uint32_t shard_index, shard_count;
 	const char *fail_volume;      /* test hook: this target's bake fails */
 	const char *interrupt_volume; /* test hook: the build is cancelled when this one starts */
 } kp_build_options;
@@ -86,6 +98,8 @@ typedef struct kp_build_options {
 typedef struct kp_build_result {
 	uint32_t targets, uptodate, cached, baked, failed, skipped;
 	bool cancelled;
+	bool remote_used;           /* a remote was opened: its counts in remote */
+	kp_remote_stats remote;
 } kp_build_result;
 
 /* The hash of what of the command line reaches outputs (wads and root as they resolve, so
