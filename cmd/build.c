@@ -682,6 +682,10 @@ static const char bake_help[] =
 	"                         date; repeatable\n"
 	"  --rays N               ray directions of every volume, in place of its settings (the\n"
 	"                         keys say so: kiln build rebakes them with the settings' own)\n"
+	"  --preview              the fastest bake that still shows the lighting's shape: at most\n"
+	"                         64 directions (final gather 128), 3 bounces, surfels twice as\n"
+	"                         far apart; the summary says PREVIEW, and as with --rays the keys\n"
+	"                         say so: kiln build rebakes with the volumes' own settings\n"
 	"  --device cpu|vulkan|auto  the baker (default cpu, as for kiln build: the same bytes on\n"
 	"                         every machine; auto takes a GPU where there is one)\n"
 	"  --threads N            worker threads (default: all cores); output bytes do not depend\n"
@@ -707,7 +711,7 @@ int kc_cmd_bake(int argc, char **argv)
 	int bad = 0;
 	const char *out_dir = "out", *device = "cpu";
 	uint32_t rays = 0, threads = 0;
-	bool quiet = false, wait = false;
+	bool quiet = false, wait = false, preview = false;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
 		bool has = i + 1 < argc;
@@ -745,6 +749,8 @@ int kc_cmd_bake(int argc, char **argv)
 			quiet = true;
 		else if (strcmp(a, "--wait") == 0)
 			wait = true;
+		else if (strcmp(a, "--preview") == 0)
+			preview = true;
 		else if (a[0] == '-') {
 			fprintf(stderr, "kiln bake: unknown option or missing value '%s' (kiln bake --help)\n", a);
 			bad = 1;
@@ -769,6 +775,7 @@ int kc_cmd_bake(int argc, char **argv)
 		.only = only,
 		.only_count = only_count,
 		.rays = rays,
+		.preview = preview,
 	};
 	if (!quiet && strcmp(device, "auto") != 0) /* auto says what it chose in run_build */
 		fprintf(stderr, "kiln bake: device %s\n", device);

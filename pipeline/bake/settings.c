@@ -34,6 +34,21 @@ int kp_bake_settings(const kp_bake_scene *scene, const double *points, uint32_t 
 	return 0;
 }
 
+void kp_bake_preview(kp_bake_options *o)
+{
+	kf_bake_settings def;
+	kf_bake_settings_defaults(&def);
+	uint32_t rays = o->rays ? o->rays : def.rays;
+	o->rays = rays < KP_PREVIEW_RAYS ? rays : KP_PREVIEW_RAYS;
+	o->resolve_rays = o->rays * KP_RESOLVE_RAYS_MUL;
+	if (o->bounces != KP_BOUNCES_NONE) {
+		uint32_t b = o->bounces ? o->bounces : def.bounces;
+		o->bounces = b < KP_PREVIEW_BOUNCES ? b : KP_PREVIEW_BOUNCES;
+	}
+	o->surfel_spacing = (o->surfel_spacing > 0 ? o->surfel_spacing : def.surfel_spacing) *
+		KP_PREVIEW_SPACING_MUL;
+}
+
 void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, double *dirs)
 {
 	if (resolve_rays <= rays) {

@@ -47,6 +47,17 @@ extern "C" {
 #define KP_LIST_SMALL_PER_CELL 2.0
 #define KP_LIST_SMALL_MAXK 32
 
+/* kiln bake --preview: the fastest bake that still shows the lighting's shape, for an artist's
+ * quick look: at most KP_PREVIEW_RAYS directions (the final gather twice that, whatever the
+ * volume authors), at most KP_PREVIEW_BOUNCES bounce passes, surfels KP_PREVIEW_SPACING_MUL
+ * times as far apart. Applied to options already resolved from the volume's settings (zeros
+ * are the defaults). The result is part of the key like any setting, so a later kiln build
+ * bakes the volume's own settings again. */
+#define KP_PREVIEW_RAYS 64
+#define KP_PREVIEW_BOUNCES 3
+#define KP_PREVIEW_SPACING_MUL 2.0
+void kp_bake_preview(kp_bake_options *o);
+
 /* Both backends' reading of the options: checks the region and points (finite) and resolves
  * spacing, ray counts (bounce passes' and the final gather's) and bounce passes from opt's
  * zeros to the defaults; 0 or -1 with err. */

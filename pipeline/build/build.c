@@ -425,8 +425,13 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	if (rc == 0) {
 		char res[256];
 		kp_volume_bake_describe(&vb, res, sizeof res);
-		snprintf(summary, 512, "%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
-			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", res,
+		char pv[160] = "";
+		if (c->opt->preview)
+			snprintf(pv, sizeof pv, "PREVIEW (%u directions, final gather %u, %u bounces, surfels at "
+				"%g m; kiln build bakes the volume's own settings): ", bo.rays, bo.resolve_rays,
+				bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces, bo.surfel_spacing);
+		snprintf(summary, 512, "%s%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
+			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", pv, res,
 			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions,
 			vb.stats.seconds, (unsigned long long)vs.bytes_float, (unsigned long long)vs.bytes_stored,
 			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
@@ -829,7 +834,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		goto done;
 
 	/* the plan: order, resolved options, dependencies and keys (pipeline/build/plan.h) */
-	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays};
+	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays, .preview = opt->preview};
 	if (kp_plan_make(w, &po, &plan, err) != 0) {
 		rc = -1;
 		goto done;

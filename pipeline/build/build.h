@@ -83,6 +83,8 @@ typedef struct kp_build_options {
 	bool verify;
 	const char *const *only; uint32_t only_count;
 	uint32_t rays;
+	bool preview;               /* kiln bake --preview (pipeline/bake/settings.h kp_bake_preview);
+	                               the summary says so */
 	/* the shared cache behind the local one (pipeline/build/remote.h; NULL or a NULL url:
 	 * none), opened for the build when the cache is used; and the salt of the action keys
 	 * entries are filed under, local and remote (NULL or "": none; pipeline/build/cache.h) */

@@ -1,6 +1,8 @@
 /* plan.c - see plan.h. */
 #include "pipeline/build/plan.h"
 
+#include "pipeline/bake/settings.h"
+
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -49,6 +51,8 @@ int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_err
 		t->bake = kp_volume_bake_options(&w->volumes[v]);
 		if (o->rays)
 			t->bake.rays = o->rays;
+		if (o->preview)
+			kp_bake_preview(&t->bake);
 		kp_volume_deps d;
 		if (kp_volume_deps_compute(w, &p->ix, v, &d, err) != 0)
 			return -1;

@@ -22,6 +22,7 @@ typedef struct kp_plan_options {
 	uint32_t rays;          /* 0, or the ray directions of every volume (kiln bake --rays),
 	                           in place of its settings'; the final gather follows it unless
 	                           the volume sets final_gather_rays */
+	bool preview;           /* kiln bake --preview: kp_bake_preview over them */
 } kp_plan_options;
 
 typedef struct kp_plan_target {
