@@ -1074,6 +1074,12 @@ void load_nodes(Ctx &c)
 		if (inst != g.extensions.end())
 			load_instances(c, inst->second, it.path, o);
 		load_kiln_extras(c, g.extras_json_string, it.path, &o->kiln);
+		/* do_not_bake is for lights (the runtime suns of the seed's workflow): on a mesh with no
+		 * light to give it to, it is a mistaken exclude_from_bake, which would bake regardless */
+		if (o->kiln.do_not_bake && o->mesh >= 0 && o->light < 0 && g.children.empty())
+			warn(c, "node '%s': do_not_bake leaves lights out of the bake, and this node has a mesh "
+				"and no light: its mesh still bakes (exclude_from_bake takes a mesh out)",
+				it.path.c_str());
 		push_children(g.children, self, it.path, it.depth + 1);
 	}
 }

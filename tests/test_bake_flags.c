@@ -170,6 +170,7 @@ enum { MAX_VOLS = 4 };
 
 typedef struct world_result {
 	float sh[MAX_VOLS][16]; /* [volume][coefficient * 4 + channel], channels R G B A */
+	bool warned_do_not_bake; /* the world loaded with a warning about do_not_bake on a mesh */
 } world_result;
 
 /* Bakes dir/w.wad.json (wad "w") into dir/out and samples the volume names[i] at pts[i] (its
@@ -189,6 +190,10 @@ static world_result bake(const char *dir, int nv, const char *const *names, cons
 		CHECKF(false, "%s: load: %s", dir, err.msg);
 		return r;
 	}
+	for (uint32_t i = 0; i < w.warning_count; i++)
+		if (strstr(w.warnings[i], "do_not_bake leaves lights out of the bake") &&
+			strstr(w.warnings[i], "node 'door'"))
+			r.warned_do_not_bake = true;
 	events ev = {0};
 	kp_build_options opt = {
 		.out_dir = out, .jobs = 1, .keep_going = true, .no_cache = true,
@@ -461,20 +466,11 @@ static void test_door(void)
 	CHECK(same("door placed by a refnode, no flag == door present", shut_ref.sh[0], shut.sh[0],
 		rgb, sky));
 	CHECK(same("bake_only door == door present", bo.sh[0], shut.sh[0], rgb, sky));
-	/* do_not_bake on a mesh: documented for lights only */
-	double to_shut = maxdiff(dnb.sh[0], shut.sh[0], 0, 4), to_open = maxdiff(dnb.sh[0], open.sh[0], 0, 4);
-	double scale = fmax(rgb, sky);
-	if (to_shut <= EQ_REL * scale)
-		printf("KNOWN: do_not_bake on a mesh (the door's node extras) does not take the mesh out "
-			"of the bake: it bakes as the door present (max |diff| %.3g), not as no door (max "
-			"|diff| %.3g). manifests/README.md documents do_not_bake for lights only; "
-			"KP_INST_DO_NOT_BAKE is set on instances (pipeline/world/flatten.c) but "
-			"pipeline/bake/gather.c skips only KP_INST_EXCLUDED.\n", to_shut, to_open);
-	else if (to_open <= EQ_REL * scale)
-		printf("NOTE: do_not_bake on a mesh now takes it out of the bake (equals no door)\n");
-	else
-		CHECKF(false, "do_not_bake door: neither the door present (%.3g) nor absent (%.3g)",
-			to_shut, to_open);
+	/* do_not_bake on a mesh: the flag is for lights; the mesh still bakes, and the loader says
+	 * so (a warning naming the node) */
+	CHECK(same("do_not_bake door == door present", dnb.sh[0], shut.sh[0], rgb, sky));
+	CHECKF(dnb.warned_do_not_bake, "no warning for do_not_bake on the door's mesh");
+	CHECKF(!shut.warned_do_not_bake && !excl.warned_do_not_bake, "a do_not_bake warning without the flag");
 }
 
 /* ---- lights: exclude_categories, do_not_bake, bake_only ---- */
