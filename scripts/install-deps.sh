@@ -13,6 +13,10 @@ pkgs=(
   libssl-dev                                     # SHA-256 (libcrypto) for keys and the cache
   libcurl4-openssl-dev                           # the shared cache over HTTP (docs/farm.md)
   nginx-light                                    # tests: the shared cache's real server (WebDAV)
+  slurm-wlm munge                                # tests: the nightly on a one-node Slurm (t0025), daemons
+                                                 # started by the test only: in a container invoke-rc.d
+                                                 # starts none (no runlevel, or policy-rc.d), and slurmd's
+                                                 # and slurmctld's init scripts need /etc/slurm/slurm.conf
   libpng-dev                                     # PNG debug images
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # Vulkan baker
   libembree-dev                                  # the independent path tracer (tests, bench)

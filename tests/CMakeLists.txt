@@ -125,6 +125,9 @@ endforeach()
 # the shared cache over HTTP starts nginx; it skips (exit 77) with the reason where nginx
 # is not installed or cannot listen on loopback
 set_tests_properties(scenario_t0014-remote-cache PROPERTIES SKIP_RETURN_CODE 77)
+# the nightly on a one-node Slurm (munge, slurmctld, slurmd) with nginx as the cache; it skips
+# (exit 77) with the reason where those are not installed or will not start
+set_tests_properties(scenario_t0025-slurm PROPERTIES SKIP_RETURN_CODE 77)
 # tests: how far a light without a range reaches (light_cutoff_lux)
 kiln_unit_test(test_light_reach test_light_reach.c)
 # tests: kiln inspect --png and the voxel size it prints
