@@ -29,6 +29,8 @@ static const char build_help[] =
 	"\n"
 	"  -j N                 bake N volumes at a time (default 1); each bake gets\n"
 	"                       max(1, cores / N) threads; outputs do not depend on N\n"
+	"  --threads N          the cores to use (default: the CPUs this process may run on, its\n"
+	"                       affinity mask: a Slurm task's or a cpuset's, not the whole node's)\n"
 	"  -n, --dry-run        print what would be rebuilt and why (stdout); change nothing\n"
 	"  --check              as -n, and exit 1 when anything would be rebuilt, 0 when all is\n"
 	"                       up to date (make -q; for CI tests of the dependency graph)\n"
@@ -529,12 +531,15 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	bool out_of_date = pr->check && rc == KC_EXIT_OK && pr->pending;
 	if (out_of_date)
 		rc = KC_EXIT_FAILED; /* make -q: 1 when anything would be rebuilt */
-	char remote_json[512];
+	char remote_json[512], threads_json[32] = "";
 	kc_remote_json(remote_json, sizeof remote_json, &res);
+	if (res.threads_per_bake)
+		snprintf(threads_json, sizeof threads_json, ",\"threads\":%u", res.threads_per_bake);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
-			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s}\n", res.targets, res.uptodate,
-			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start, remote_json);
+			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s}\n", res.targets, res.uptodate,
+			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start, threads_json,
+			remote_json);
 	else if (!opt->dry_run && !bake) {
 		char skipped[96] = "";
 		if (res.skipped)
@@ -567,7 +572,7 @@ int kc_cmd_build(int argc, char **argv)
 		return kc_nomem("command line");
 	const char *out_dir = "out", *cache_dir = NULL, *dir = NULL;
 	long long cache_size = 0;
-	long jobs = 1;
+	long jobs = 1, threads = 0;
 	kc_remote_args ra = KC_REMOTE_ARGS_INIT;
 	uint32_t shard_index = 0, shard_count = 0;
 	bool dry = false, keep = false, explain = false, json = false, wait = false, verify = false;
@@ -608,6 +613,14 @@ int kc_cmd_build(int argc, char **argv)
 			jobs = strtol(v, &end, 10);
 			if (*end || jobs < 1 || jobs > 1024) {
 				fprintf(stderr, "kiln build: -j needs a number from 1 to 1024, got '%s'\n", v);
+				bad = 1;
+			}
+		} else if (strcmp(a, "--threads") == 0 && has) {
+			char *end;
+			threads = strtol(argv[++i], &end, 10);
+			if (*end || threads < 1 || threads > 65536) {
+				fprintf(stderr, "kiln build: --threads needs a number from 1 to 65536, got '%s'\n",
+					argv[i]);
 				bad = 1;
 			}
 		} else if (strcmp(a, "-n") == 0 || strcmp(a, "--dry-run") == 0)
@@ -655,6 +668,7 @@ int kc_cmd_build(int argc, char **argv)
 		.cache_dir = cache_dir,
 		.cache_size = (uint64_t)cache_size,
 		.jobs = (uint32_t)jobs,
+		.cores = (uint32_t)threads,
 		.keep_going = keep,
 		.dry_run = dry,
 		.explain = explain,

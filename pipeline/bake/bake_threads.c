@@ -4,6 +4,7 @@
 #include "formats/alloc.h"
 
 #include <pthread.h>
+#include <sched.h>
 #include <time.h>
 #include <stdatomic.h>
 #include <stdlib.h>
@@ -41,12 +42,21 @@ static void *pf_run(void *arg)
 	return NULL;
 }
 
-uint32_t kp_threads_resolve(uint32_t requested)
+uint32_t kp_cpu_count(void)
 {
-	if (requested)
-		return requested;
+	cpu_set_t set;
+	if (sched_getaffinity(0, sizeof set, &set) == 0) {
+		int n = CPU_COUNT(&set);
+		if (n > 0)
+			return (uint32_t)n;
+	}
 	long n = sysconf(_SC_NPROCESSORS_ONLN);
 	return n > 0 ? (uint32_t)n : 1;
+}
+
+uint32_t kp_threads_resolve(uint32_t requested)
+{
+	return requested ? requested : kp_cpu_count();
 }
 
 int kp_parallel_for(uint32_t threads, uint64_t count, uint64_t block, kp_range_fn fn,

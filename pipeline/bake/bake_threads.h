@@ -19,7 +19,11 @@ typedef void (*kp_range_fn)(void *ctx, uint32_t worker, uint64_t begin, uint64_t
 /* Seconds on the monotonic clock (for stage timings and time-left estimates). */
 double kp_now_seconds(void);
 
-/* Number of threads to use for a request (0 = online cores), at least 1. */
+/* The CPUs this process may run on: its affinity mask's count (what Slurm, taskset, a cgroup
+ * cpuset or docker --cpuset-cpus leave it), else the online cores; at least 1. */
+uint32_t kp_cpu_count(void);
+
+/* Number of threads to use for a request (0 = kp_cpu_count), at least 1. */
 uint32_t kp_threads_resolve(uint32_t requested);
 
 /* Runs fn over [0, count) in blocks of `block` items on up to `threads` threads, the caller

@@ -1006,8 +1006,10 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		}
 	}
 	uint32_t jobs = opt->jobs ? opt->jobs : 1;
-	uint32_t cores = opt->cores ? opt->cores : (uint32_t)sysconf(_SC_NPROCESSORS_ONLN);
+	uint32_t cores = opt->cores ? opt->cores : kp_cpu_count(); /* the affinity mask's: a Slurm
+	                                                           task's CPUs, not the node's */
 	c.threads_per_bake = cores / jobs ? cores / jobs : 1;
+	res->threads_per_bake = c.work_total ? c.threads_per_bake : 0;
 	if (c.eta_on) /* the prior is per thread */
 		c.eta.prior = KP_ETA_PRIOR / c.threads_per_bake;
 	if (c.work_total) {
