@@ -160,6 +160,7 @@ add_executable(kiln
   cmd/build.c
   cmd/remote.c
   cmd/plan.c
+  cmd/debug.c
 )
 target_link_libraries(kiln PRIVATE kilnlib)
 

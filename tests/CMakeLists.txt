@@ -138,3 +138,9 @@ kiln_unit_test(test_bake_flags test_bake_flags.c)
 kiln_unit_test(test_cutout test_cutout.c)
 # tests: scenes exported by Blender 3.4's glTF exporter (tests/data/blender, scripts/blender)
 kiln_unit_test(test_blender test_blender.c)
+# tests: kiln debug surfels (a glTF point cloud, parsed back here and checked by the Khronos
+# glTF validator, npm gltf-validator, installed into the build folder where node and npm are:
+# otherwise that part is skipped and says why) and kiln debug lists (the list texture's PNG)
+kiln_unit_test(test_debug test_debug.c)
+set_property(TEST test_debug APPEND PROPERTY ENVIRONMENT
+  "KILN_NPM_PREFIX=${CMAKE_CURRENT_BINARY_DIR}/npm")

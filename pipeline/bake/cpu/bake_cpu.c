@@ -284,9 +284,123 @@ static int cancelled(kf_error *err)
 }
 
 
-int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+/* ---- the steps kiln debug shares (bake_cpu.h) ---- */
+
+/* The far surfels' ratio and extent (metres) of a bake with tuning tune over scene. */
+static void far_settings(const kp_bake_scene *scene, const kp_bake_cpu_tuning *tune,
+	double *far_ratio, double *far_extent)
+{
+	const kf_aabb *r = &scene->region;
+	*far_ratio = tune->far_ratio > 0 ? tune->far_ratio : KP_BAKE_FAR_RATIO;
+	*far_extent = tune->far_extent > 0 ? tune->far_extent : KP_BAKE_FAR_EXTENT;
+	if (tune->far_ratio < 0 || tune->far_extent < 0)
+		*far_ratio = *far_extent = 0;
+	*far_extent *= kf_v3_len(kf_v3_sub(r->hi, r->lo));
+}
+
+void kp_bake_cpu_bounds(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_surfels *s, kf_aabb *out)
+{
+	*out = scene->region;
+	for (uint32_t p = 0; p < point_count; p++)
+		kf_aabb_add(out, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
+	for (uint32_t i = 0; i < s->count; i++) {
+		const float *q = s->cell + (size_t)i * 3;
+		/* > the footprint box's reach from its centre (1.23 h) */
+		double h = 2.0 * fmax(s->half[(size_t)i * 2], s->half[(size_t)i * 2 + 1]);
+		kf_aabb_add(out, kf_v3(q[0] - h, q[1] - h, q[2] - h));
+		kf_aabb_add(out, kf_v3(q[0] + h, q[1] + h, q[2] + h));
+	}
+}
+
+static double texel_of(double spacing, const kp_bake_cpu_tuning *tune)
+{
+	return spacing * (tune->texel_ratio > 0 ? tune->texel_ratio : KP_BAKE_TEXEL_RATIO);
+}
+
+static int grid_too_big(const kf_aabb *bounds, uint64_t max_texels, double texel, kf_error *err)
+{
+	return kf_fail(err, KF_ERR_LIMIT,
+		"list grid of %llu texels (region %.1f m across at %.3f m texels): too many",
+		(unsigned long long)max_texels, kf_v3_len(kf_v3_sub(bounds->hi, bounds->lo)), texel);
+}
+
+int kp_bake_cpu_surfelize(const kp_bake_scene *scene, const kp_bake_options *opt,
+	const kp_bake_cpu_tuning *tuning, kp_surfels *out, double *spacing, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	kp_bake_options defaults;
+	memset(&defaults, 0, sizeof defaults);
+	kp_bake_cpu_tuning tune;
+	memset(&tune, 0, sizeof tune);
+	if (tuning)
+		tune = *tuning;
+	if (!opt)
+		opt = &defaults;
+	double sp;
+	uint32_t rays, resolve_rays, bounces;
+	if (kp_bake_settings(scene, NULL, 0, opt, &sp, &rays, &resolve_rays, &bounces, err))
+		return -1;
+	if (spacing)
+		*spacing = sp;
+	double far_ratio, far_extent;
+	far_settings(scene, &tune, &far_ratio, &far_extent);
+	int rc = kp_surfelize_far(scene, sp, far_ratio, far_extent, kp_threads_resolve(opt->threads),
+		opt->cancel, out, err);
+	return rc == 0 ? 0 : rc < 0 ? -1 : kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+}
+
+int kp_bake_cpu_list_grid(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, const kp_surfels *s,
+	uint32_t k, kp_list_grid *g, uint32_t *rays_out, uint64_t *max_texels, kf_error *err)
+{
+	kp_bake_options defaults;
+	memset(&defaults, 0, sizeof defaults);
+	kp_bake_cpu_tuning tune;
+	memset(&tune, 0, sizeof tune);
+	if (tuning)
+		tune = *tuning;
+	if (!opt)
+		opt = &defaults;
+	double spacing;
+	uint32_t rays, resolve_rays, bounces;
+	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
+		return -1;
+	if (rays_out)
+		*rays_out = rays;
+	if (k >= rays)
+		return kf_fail(err, KF_ERR_SCHEMA, "direction %u: the bake has %u bounce directions "
+			"(0 to %u)", k, rays, rays - 1);
+	uint64_t seed = opt->seed ? opt->seed : 1; /* as kp_bake_cpu_tuned: seed 0 means 1 */
+	double *dirs = kf_mallocarray(3 * (size_t)rays, sizeof *dirs);
+	if (!dirs)
+		return kf_nomem(err, "%u directions", rays);
+	kp_directions(rays, seed, dirs);
+	kf_aabb bounds;
+	kp_bake_cpu_bounds(scene, points, point_count, s, &bounds);
+	double texel = texel_of(spacing, &tune);
+	uint64_t mt = kp_list_grid_max_texels(&bounds, texel);
+	if (max_texels)
+		*max_texels = mt;
+	if (mt > (1ull << 31)) {
+		free(dirs);
+		return grid_too_big(&bounds, mt, texel, err);
+	}
+	kp_list_grid_init(g, dirs + (size_t)k * 3, &bounds, texel, seed, k);
+	free(dirs);
+	return 0;
+}
+
+/* What kp_bake_cpu_surfel_light_of keeps of a bake (NULL for a plain bake). */
+typedef struct keep_light {
+	kp_bake_cpu_surfel_light *out;
+	const double *points;  /* the bake's points: they only widen the list grids' bounds */
+	uint32_t point_count;
+} keep_light;
+
+static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
-	kp_bake_stats *stats, kf_error *err)
+	kp_bake_stats *stats, keep_light *keep, kf_error *err)
 {
 	double t_start = kp_now_seconds();
 	kp_bake_options defaults;
@@ -300,7 +414,6 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	if (!scene || (point_count && (!points || !sh_out)) || (scene->tri_count && !scene->tris) ||
 		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu: missing scene, points or output");
-	const kf_aabb *r = &scene->region;
 	double spacing;
 	uint32_t rays, resolve_rays, bounces;
 	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
@@ -316,7 +429,7 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	b.point_count = point_count;
 	b.n = rays;
 	b.weight = 4.0 * KF_PI / (2.0 * rays);
-	b.texel = spacing * (tune.texel_ratio > 0 ? tune.texel_ratio : KP_BAKE_TEXEL_RATIO);
+	b.texel = texel_of(spacing, &tune);
 	b.plane_eps = spacing * (tune.plane_eps > 0 ? tune.plane_eps : KP_BAKE_PLANE_EPS);
 	b.near_eps = spacing * KP_BAKE_NEAR_EPS;
 	double shadow_offset = spacing * (tune.shadow_offset > 0 ? tune.shadow_offset : KP_BAKE_SHADOW_OFFSET);
@@ -326,11 +439,8 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	b.opt = &opt_seeded;
 
 	/* 1. surfels: the region at the spacing, the geometry around it coarser with distance */
-	double far_ratio = tune.far_ratio > 0 ? tune.far_ratio : KP_BAKE_FAR_RATIO;
-	double far_extent = tune.far_extent > 0 ? tune.far_extent : KP_BAKE_FAR_EXTENT;
-	if (tune.far_ratio < 0 || tune.far_extent < 0)
-		far_ratio = far_extent = 0;
-	far_extent *= kf_v3_len(kf_v3_sub(r->hi, r->lo));
+	double far_ratio, far_extent;
+	far_settings(scene, &tune, &far_ratio, &far_extent);
 	progress(&b, "surfels", 0, 1);
 	int rc = kp_surfelize_far(scene, spacing, far_ratio, far_extent, b.threads, b.cancel, &b.s, err);
 	if (rc) {
@@ -341,23 +451,14 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 	uint32_t S = b.s.count;
 
 	/* the list grids cover the region, the points and every surfel's footprint */
-	b.bounds = *r;
-	for (uint32_t p = 0; p < point_count; p++)
-		kf_aabb_add(&b.bounds, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
-	for (uint32_t i = 0; i < S; i++) {
-		const float *q = b.s.cell + (size_t)i * 3;
-		/* > the footprint box's reach from its centre (1.23 h) */
-		double h = 2.0 * fmax(b.s.half[(size_t)i * 2], b.s.half[(size_t)i * 2 + 1]);
-		kf_aabb_add(&b.bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
-		kf_aabb_add(&b.bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
-	}
+	if (keep)
+		kp_bake_cpu_bounds(scene, keep->points, keep->point_count, &b.s, &b.bounds);
+	else
+		kp_bake_cpu_bounds(scene, points, point_count, &b.s, &b.bounds);
 	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
 	if (b.max_texels > (1ull << 31)) {
 		bake_free(&b);
-		return kf_fail(err, KF_ERR_LIMIT,
-			"list grid of %llu texels (region %.1f m across at %.3f m texels): too many",
-			(unsigned long long)b.max_texels,
-			kf_v3_len(kf_v3_sub(b.bounds.hi, b.bounds.lo)), b.texel);
+		return grid_too_big(&b.bounds, b.max_texels, b.texel, err);
 	}
 	size_t sn = S ? S : 1;
 
@@ -502,8 +603,56 @@ int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t
 		stats->surfel_direction_updates = (uint64_t)S * rays * bounces;
 		stats->seconds = kp_now_seconds() - t_start;
 	}
+	if (keep) {
+		kp_bake_cpu_surfel_light *o = keep->out;
+		o->sky = kf_mallocarray(sn, sizeof *o->sky);
+		if (!o->sky) {
+			bake_free(&b);
+			return kf_nomem(err, "the sky light of %u surfels", S);
+		}
+		/* the last pass's gather (the tail changes lout, not egather); none without a pass */
+		for (uint32_t i = 0; i < S; i++)
+			o->sky[i] = bounces ? (float)(b.weight * b.egather[(size_t)i * 4 + 3] / KF_PI) : 0.0f;
+		o->passes = bounces;
+		o->s = b.s;
+		o->lout = b.lout;
+		memset(&b.s, 0, sizeof b.s);
+		b.lout = NULL;
+	}
 	bake_free(&b);
 	return 0;
+}
+
+int kp_bake_cpu_tuned(const kp_bake_scene *scene, const double *points, uint32_t point_count,
+	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, float *sh_out,
+	kp_bake_stats *stats, kf_error *err)
+{
+	return bake_run(scene, points, point_count, opt, tuning, sh_out, stats, NULL, err);
+}
+
+int kp_bake_cpu_surfel_light_of(const kp_bake_scene *scene, const double *points,
+	uint32_t point_count, const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning,
+	kp_bake_cpu_surfel_light *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	if (point_count && !points)
+		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu_surfel_light_of: missing points");
+	/* nothing to resolve: the points only widen the bounds, through keep */
+	keep_light keep = { out, points, point_count };
+	int rc = bake_run(scene, NULL, 0, opt, tuning, NULL, NULL, &keep, err);
+	if (rc)
+		kp_bake_cpu_surfel_light_free(out);
+	return rc;
+}
+
+void kp_bake_cpu_surfel_light_free(kp_bake_cpu_surfel_light *l)
+{
+	if (!l)
+		return;
+	kp_surfels_free(&l->s);
+	free(l->lout);
+	free(l->sky);
+	memset(l, 0, sizeof *l);
 }
 
 int kp_bake_cpu(const kp_bake_scene *scene, const double *points, uint32_t point_count,
