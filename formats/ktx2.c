@@ -1,6 +1,7 @@
-/* ktx2.c - KTX 2.0 writer for 3D RGBA textures (KTX File Format Specification 2.0, sections
- * File Structure, Index, Level Index, Data Format Descriptor, Key/Value Data, mipPadding;
- * Khronos Data Format Specification for the Basic descriptor block). */
+/* ktx2.c - KTX 2.0 writer for a volume's 3D RGBA SH textures and, for variable resolution,
+ * its R32_UINT indirection and 2D RGBA32F block table (KTX File Format Specification 2.0,
+ * sections File Structure, Index, Level Index, Data Format Descriptor, Key/Value Data,
+ * mipPadding; Khronos Data Format Specification for the Basic descriptor block). */
 #include "formats/ktx2.h"
 
 #include <stdio.h>
@@ -21,9 +22,13 @@ static const uint8_t ktx2_identifier[12] = {
 enum {
 	HEADER_BYTES = 80,          /* identifier 12 + 9 u32 + index (4 u32 + 2 u64) */
 	LEVEL_INDEX_BYTES = 24,     /* one level: byteOffset, byteLength, uncompressedByteLength */
-	DFD_BYTES = 4 + 24 + 4 * 16, /* dfdTotalSize + basic block header + 4 samples */
-	MAX_KV = 4,
+	DFD_BLOCK_HEADER = 24,      /* the basic block's words before its samples */
+	DFD_SAMPLE = 16,
+	MAX_KV = 6,
 };
+
+/* the channels' kind: what the DFD's sample qualifiers and bounds say */
+enum { KIND_UNORM, KIND_SFLOAT, KIND_UINT };
 
 static void put_u32(uint8_t *p, uint32_t v)
 {
@@ -35,20 +40,78 @@ static void put_u64(uint8_t *p, uint64_t v)
 	for (int i = 0; i < 8; i++)
 		p[i] = (uint8_t)(v >> (8 * i));
 }
+static void put_f32(uint8_t *p, float f)
+{
+	uint32_t x;
+	memcpy(&x, &f, 4);
+	put_u32(p, x);
+}
 static size_t align_up(size_t x, size_t a) { return (x + a - 1) / a * a; }
 
-uint32_t kf_ktx2_vk_format(const kf_volume *v, int c)
+uint32_t kf_ktx2_vk_format(const kf_volume *v, int t)
 {
-	if (c == 0)
+	if (t == KF_KTX2_INDIRECTION)
+		return KF_VK_FORMAT_R32_UINT;
+	if (t == KF_KTX2_BLOCKS)
+		return KF_VK_FORMAT_R32G32B32A32_SFLOAT;
+	if (t == 0)
 		return v->band0 == KF_BAND0_HALF ? KF_VK_FORMAT_R16G16B16A16_SFLOAT :
 			KF_VK_FORMAT_R32G32B32A32_SFLOAT;
 	return v->band1 == KF_BAND1_UNORM8 ? KF_VK_FORMAT_R8G8B8A8_UNORM :
 		KF_VK_FORMAT_R32G32B32A32_SFLOAT;
 }
 
+const char *kf_ktx2_format_name(uint32_t f)
+{
+	switch (f) {
+	case KF_VK_FORMAT_R8G8B8A8_UNORM: return "R8G8B8A8_UNORM";
+	case KF_VK_FORMAT_R16G16B16A16_SFLOAT: return "R16G16B16A16_SFLOAT";
+	case KF_VK_FORMAT_R32_UINT: return "R32_UINT";
+	case KF_VK_FORMAT_R32G32B32A32_SFLOAT: return "R32G32B32A32_SFLOAT";
+	default: return "UNDEFINED";
+	}
+}
+
+const char *kf_ktx2_role(int t)
+{
+	static const char *const roles[KF_KTX2_TEXTURE_COUNT] = {"sh0", "sh1", "sh2", "sh3",
+		"indirection", "blocks"};
+	return t >= 0 && t < KF_KTX2_TEXTURE_COUNT ? roles[t] : NULL;
+}
+
+static uint64_t cell_count(const kf_volume *v)
+{
+	return (uint64_t)v->indirection_dims[0] * v->indirection_dims[1] * v->indirection_dims[2];
+}
+
+int kf_ktx2_has(const kf_volume *v, int t)
+{
+	if (t >= 0 && t < 4)
+		return 1;
+	return (t == KF_KTX2_INDIRECTION || t == KF_KTX2_BLOCKS) && v->layout == 1 &&
+		v->indirection && cell_count(v) > 0;
+}
+
+int kf_ktx2_dims(const kf_volume *v, int t, uint32_t dims[3])
+{
+	if (!kf_ktx2_has(v, t))
+		return -1;
+	const uint32_t *c = v->indirection_dims;
+	if (t < 4)
+		memcpy(dims, v->dims, 3 * sizeof *dims);
+	else if (t == KF_KTX2_INDIRECTION)
+		memcpy(dims, c, 3 * sizeof *dims);
+	else {
+		dims[0] = 6 * c[0];
+		dims[1] = c[1] * c[2];
+		dims[2] = 0; /* a 2D texture */
+	}
+	return 0;
+}
+
 typedef struct kv_pair {
 	char key[32];
-	char value[128]; /* text, written with its terminating NUL as the spec asks of strings */
+	char value[192]; /* text, written with its terminating NUL as the spec asks of strings */
 } kv_pair;
 
 static int kv_cmp(const void *a, const void *b)
@@ -57,21 +120,41 @@ static int kv_cmp(const void *a, const void *b)
 	return strcmp(((const kv_pair *)a)->key, ((const kv_pair *)b)->key);
 }
 
-static uint32_t make_kv(const kf_volume *v, int c, kv_pair kv[MAX_KV])
+static uint32_t make_kv(const kf_volume *v, int t, kv_pair kv[MAX_KV])
 {
 	uint32_t n = 0;
 	snprintf(kv[n].key, sizeof kv[n].key, "KTXwriter");
 	snprintf(kv[n++].value, sizeof kv[0].value, "kiln %s", KILN_VERSION);
-	snprintf(kv[n].key, sizeof kv[n].key, "kiln.coefficient");
-	snprintf(kv[n++].value, sizeof kv[0].value, "%d", c);
-	if (c > 0 && v->band1 == KF_BAND1_UNORM8) {
-		const float *s = v->scale[c - 1], *b = v->bias[c - 1];
+	if (t < 4) {
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.coefficient");
+		snprintf(kv[n++].value, sizeof kv[0].value, "%d", t);
+	} else {
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.role");
+		snprintf(kv[n++].value, sizeof kv[0].value, "%s", kf_ktx2_role(t));
+	}
+	if (t > 0 && t < 4 && v->band1 == KF_BAND1_UNORM8) {
+		const float *s = v->scale[t - 1], *b = v->bias[t - 1];
 		snprintf(kv[n].key, sizeof kv[n].key, "kiln.scale");
 		snprintf(kv[n++].value, sizeof kv[0].value, "%.9g %.9g %.9g %.9g", (double)s[0],
 			(double)s[1], (double)s[2], (double)s[3]);
 		snprintf(kv[n].key, sizeof kv[n].key, "kiln.bias");
 		snprintf(kv[n++].value, sizeof kv[0].value, "%.9g %.9g %.9g %.9g", (double)b[0],
 			(double)b[1], (double)b[2], (double)b[3]);
+	}
+	if (t == KF_KTX2_INDIRECTION) {
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.atlas");
+		snprintf(kv[n++].value, sizeof kv[0].value, "%u %u %u", v->dims[0], v->dims[1], v->dims[2]);
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.encoding");
+		snprintf(kv[n++].value, sizeof kv[0].value, "x | y << 10 | z << 20 | log2(k - 1) << 30: "
+			"a k^3 block at atlas texel (x, y, z), samples on the cell's corners");
+	}
+	if (t == KF_KTX2_BLOCKS) {
+		const uint32_t *c = v->indirection_dims;
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.cells");
+		snprintf(kv[n++].value, sizeof kv[0].value, "%u %u %u", c[0], c[1], c[2]);
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.layout");
+		snprintf(kv[n++].value, sizeof kv[0].value, "cell (x, y, z) at row y + cy z, columns "
+			"6x..6x+5: band-1 scale of coefficients y, z, x, then bias of y, z, x (RGBA)");
 	}
 	qsort(kv, n, sizeof kv[0], kv_cmp);
 	return n;
@@ -84,91 +167,117 @@ static size_t kv_entry_bytes(const kv_pair *kv)
 }
 
 typedef struct layout {
-	uint32_t vk_format, type_size, texel_bytes;
-	size_t kvd_offset, kvd_length, level_offset, level_length, total;
+	uint32_t vk_format, kind, channels, type_size, texel_bytes;
+	uint32_t dims[3];
+	size_t texels, dfd_bytes, kvd_offset, kvd_length, level_offset, level_length, total;
 	kv_pair kv[MAX_KV];
 	uint32_t kv_count;
 } layout;
 
-static int plan(const kf_volume *v, int c, layout *L, kf_error *err)
+static int plan(const kf_volume *v, int t, layout *L, kf_error *err)
 {
-	if (c < 0 || c > 3)
-		return kf_fail(err, KF_ERR_INTERNAL, "ktx2: SH coefficient %d out of 0..3", c);
-	if (!v->tex[c] || kf_volume_voxels(v) == 0)
-		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': texture %d missing (not encoded)",
-			v->name ? v->name : "", c);
+	if (t < 0 || t >= KF_KTX2_TEXTURE_COUNT)
+		return kf_fail(err, KF_ERR_INTERNAL, "ktx2: texture %d out of 0..%d", t,
+			KF_KTX2_TEXTURE_COUNT - 1);
+	const char *name = v->name ? v->name : "";
 	if (v->band0 >= KF_BAND0_FORMAT_COUNT || v->band1 >= KF_BAND1_FORMAT_COUNT)
-		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': invalid texture format",
-			v->name ? v->name : "");
-	L->vk_format = kf_ktx2_vk_format(v, c);
-	L->texel_bytes = (uint32_t)kf_volume_texel_bytes(v, c);
-	L->type_size = L->texel_bytes / 4; /* one channel's size: 1, 2 or 4 */
-	L->kv_count = make_kv(v, c, L->kv);
-	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + DFD_BYTES;
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': invalid texture format", name);
+	if (t < 4 && (!v->tex[t] || kf_volume_voxels(v) == 0))
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': texture %d missing (not encoded)",
+			name, t);
+	if (t >= 4 && !kf_ktx2_has(v, t))
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': no %s texture (not a "
+			"variable-resolution volume)", name, kf_ktx2_role(t));
+	kf_ktx2_dims(v, t, L->dims);
+	L->vk_format = kf_ktx2_vk_format(v, t);
+	if (t < 4) {
+		L->channels = 4;
+		L->texel_bytes = (uint32_t)kf_volume_texel_bytes(v, t);
+		L->kind = L->vk_format == KF_VK_FORMAT_R8G8B8A8_UNORM ? KIND_UNORM : KIND_SFLOAT;
+		L->texels = kf_volume_voxels(v);
+	} else {
+		L->channels = t == KF_KTX2_INDIRECTION ? 1 : 4;
+		L->texel_bytes = 4 * L->channels;
+		L->kind = t == KF_KTX2_INDIRECTION ? KIND_UINT : KIND_SFLOAT;
+		L->texels = (size_t)cell_count(v) * (t == KF_KTX2_BLOCKS ? 6 : 1);
+	}
+	L->type_size = L->texel_bytes / L->channels; /* one channel's size: 1, 2 or 4 */
+	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
+	L->kv_count = make_kv(v, t, L->kv);
+	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + L->dfd_bytes;
 	L->kvd_length = 0;
 	for (uint32_t i = 0; i < L->kv_count; i++)
 		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
 	/* mipPadding: align(lcm(texel block size, 4)); the texel sizes 4, 8, 16 are their own lcm */
 	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
-	L->level_length = kf_volume_voxels(v) * L->texel_bytes;
+	L->level_length = L->texels * L->texel_bytes;
 	L->total = L->level_offset + L->level_length;
 	return 0;
 }
 
-size_t kf_ktx2_size(const kf_volume *v, int c)
+size_t kf_ktx2_size(const kf_volume *v, int t)
 {
 	layout L;
-	return plan(v, c, &L, NULL) == 0 ? L.total : 0;
+	return plan(v, t, &L, NULL) == 0 ? L.total : 0;
 }
 
 static void write_dfd(uint8_t *p, const layout *L)
 {
 	uint32_t bits = L->type_size * 8;
-	int is_float = L->vk_format != KF_VK_FORMAT_R8G8B8A8_UNORM;
-	put_u32(p, DFD_BYTES);                                   /* dfdTotalSize */
+	put_u32(p, (uint32_t)L->dfd_bytes);                     /* dfdTotalSize */
 	uint8_t *b = p + 4;
 	put_u32(b + 0, 0);                                       /* vendorId 0 (Khronos) | descriptorType 0 (basic) */
-	put_u32(b + 4, 2u | (uint32_t)(24 + 16 * 4) << 16);      /* versionNumber 2 (1.3) | descriptorBlockSize */
+	put_u32(b + 4, 2u | (uint32_t)(DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels) << 16); /* versionNumber 2 (1.3) | descriptorBlockSize */
 	put_u32(b + 8, 1u | 1u << 8 | 1u << 16 | 0u << 24);      /* RGBSDA | BT709 | LINEAR | alpha straight */
 	put_u32(b + 12, 0);                                      /* texelBlockDimension0..3 = 1x1x1x1 (stored minus 1) */
 	put_u32(b + 16, L->texel_bytes);                         /* bytesPlane0 */
 	put_u32(b + 20, 0);                                      /* bytesPlane4..7 */
 	static const uint32_t channel_id[4] = {0, 1, 2, 15};     /* R, G, B, A of RGBSDA */
-	for (int s = 0; s < 4; s++) {
-		uint8_t *q = b + 24 + 16 * s;
-		uint32_t type = channel_id[s] | (is_float ? 0x80u | 0x40u : 0u); /* FLOAT | SIGNED */
-		put_u32(q + 0, (uint32_t)s * bits | (bits - 1) << 16 | type << 24);
+	for (uint32_t s = 0; s < L->channels; s++) {
+		uint8_t *q = b + DFD_BLOCK_HEADER + DFD_SAMPLE * s;
+		uint32_t type = channel_id[s] | (L->kind == KIND_SFLOAT ? 0x80u | 0x40u : 0u); /* FLOAT | SIGNED */
+		put_u32(q + 0, s * bits | (bits - 1) << 16 | type << 24);
 		put_u32(q + 4, 0);                                   /* samplePosition0..3 */
-		/* sampleLower/Upper: 0..255 for UNORM; -1.0f..1.0f (as binary32 bits) for SFLOAT */
-		put_u32(q + 8, is_float ? 0xBF800000u : 0u);
-		put_u32(q + 12, is_float ? 0x3F800000u : (1u << bits) - 1);
+		/* sampleLower/Upper: 0..255 for UNORM; -1.0f..1.0f (as binary32 bits) for SFLOAT;
+		 * 0..1 for an unnormalised integer (the value 1 is 1) */
+		put_u32(q + 8, L->kind == KIND_SFLOAT ? 0xBF800000u : 0u);
+		put_u32(q + 12, L->kind == KIND_SFLOAT ? 0x3F800000u : L->kind == KIND_UINT ? 1u :
+			(1u << bits) - 1);
 	}
 }
 
-static void write_texels(uint8_t *p, const kf_volume *v, int c, size_t n)
+static void write_texels(uint8_t *p, const kf_volume *v, int t, size_t n)
 {
-	if (c == 0 && v->band0 == KF_BAND0_HALF) {
-		const uint16_t *h = v->tex[c];
-		for (size_t i = 0; i < n; i++) {
+	if (t == KF_KTX2_INDIRECTION) {
+		for (size_t i = 0; i < n; i++)
+			put_u32(p + 4 * i, v->indirection[i]);
+	} else if (t == KF_KTX2_BLOCKS) {
+		/* n = 6 texels a cell: the cell's 24 floats in INDR order are its row's 6 texels */
+		for (size_t c = 0; c < n / 6; c++)
+			for (int k = 0; k < 24; k++) {
+				float f = v->block_scale_bias ? v->block_scale_bias[c * 24 + (size_t)k] :
+					k < 12 ? v->scale[k / 4][k % 4] : v->bias[(k - 12) / 4][k % 4];
+				put_f32(p + (c * 24 + (size_t)k) * 4, f);
+			}
+	} else if (t == 0 && v->band0 == KF_BAND0_HALF) {
+		const uint16_t *h = v->tex[t];
+		for (size_t i = 0; i < n * 4; i++) {
 			p[2 * i] = (uint8_t)h[i];
 			p[2 * i + 1] = (uint8_t)(h[i] >> 8);
 		}
-	} else if (c > 0 && v->band1 == KF_BAND1_UNORM8) {
-		memcpy(p, v->tex[c], n);
+	} else if (t > 0 && v->band1 == KF_BAND1_UNORM8) {
+		memcpy(p, v->tex[t], n * 4);
 	} else {
-		const float *f = v->tex[c];
-		for (size_t i = 0; i < n; i++) {
-			uint32_t x;
-			memcpy(&x, &f[i], 4);
-			put_u32(p + 4 * i, x);
-		}
+		const float *f = v->tex[t];
+		for (size_t i = 0; i < n * 4; i++)
+			put_f32(p + 4 * i, f[i]);
 	}
 }
 
-int64_t kf_ktx2_encode(const kf_volume *v, int c, void *buf, size_t cap, kf_error *err)
+int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_error *err)
 {
 	layout L;
-	if (plan(v, c, &L, err) != 0)
+	if (plan(v, t, &L, err) != 0)
 		return -1;
 	if (cap < L.total)
 		return kf_fail(err, KF_ERR_LIMIT, "ktx2: buffer of %zu bytes, file needs %zu", cap,
@@ -178,15 +287,15 @@ int64_t kf_ktx2_encode(const kf_volume *v, int c, void *buf, size_t cap, kf_erro
 	memcpy(p, ktx2_identifier, 12);
 	put_u32(p + 12, L.vk_format);
 	put_u32(p + 16, L.type_size);
-	put_u32(p + 20, v->dims[0]);             /* pixelWidth */
-	put_u32(p + 24, v->dims[1]);             /* pixelHeight */
-	put_u32(p + 28, v->dims[2]);             /* pixelDepth: a 3D texture */
+	put_u32(p + 20, L.dims[0]);              /* pixelWidth */
+	put_u32(p + 24, L.dims[1]);              /* pixelHeight */
+	put_u32(p + 28, L.dims[2]);              /* pixelDepth: 0 for a 2D texture */
 	put_u32(p + 32, 0);                      /* layerCount: not an array */
 	put_u32(p + 36, 1);                      /* faceCount */
 	put_u32(p + 40, 1);                      /* levelCount: the base level only */
 	put_u32(p + 44, 0);                      /* supercompressionScheme: none */
 	put_u32(p + 48, HEADER_BYTES + LEVEL_INDEX_BYTES); /* dfdByteOffset */
-	put_u32(p + 52, DFD_BYTES);              /* dfdByteLength */
+	put_u32(p + 52, (uint32_t)L.dfd_bytes);  /* dfdByteLength */
 	put_u32(p + 56, (uint32_t)L.kvd_offset); /* kvdByteOffset */
 	put_u32(p + 60, (uint32_t)L.kvd_length); /* kvdByteLength */
 	put_u64(p + 64, 0);                      /* sgdByteOffset */
@@ -203,23 +312,23 @@ int64_t kf_ktx2_encode(const kf_volume *v, int c, void *buf, size_t cap, kf_erro
 		memcpy(k + 4 + kl + 1, L.kv[i].value, vl + 1);
 		k += align_up(kv_entry_bytes(&L.kv[i]), 4);
 	}
-	write_texels(p + L.level_offset, v, c, kf_volume_voxels(v) * 4);
+	write_texels(p + L.level_offset, v, t, L.texels);
 	return (int64_t)L.total;
 }
 
-int64_t kf_ktx2_write(const char *path, const kf_volume *v, int c, kf_error *err)
+int64_t kf_ktx2_write(const char *path, const kf_volume *v, int t, kf_error *err)
 {
-	size_t size = kf_ktx2_size(v, c);
+	size_t size = kf_ktx2_size(v, t);
 	if (size == 0) {
 		layout L;
-		plan(v, c, &L, err);
+		plan(v, t, &L, err);
 		kf_error_prefix(err, "%s", path);
 		return -1;
 	}
 	uint8_t *buf = kf_malloc(size);
 	if (!buf)
 		return kf_nomem(err, "%s: KTX2 image", path);
-	int64_t n = kf_ktx2_encode(v, c, buf, size, err);
+	int64_t n = kf_ktx2_encode(v, t, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		free(buf);
 		return -1;

@@ -5,10 +5,12 @@
 // exported KTX2 files) as sampler3D with LINEAR filtering, CLAMP_TO_EDGE on all axes and one
 // mip level: band 0 as R16G16B16A16_SFLOAT (or R32G32B32A32_SFLOAT), band 1 as R8G8B8A8_UNORM
 // (or R32G32B32A32_SFLOAT, then scale 1 and bias 0), plus a GiVolume block (std140) with the
-// inverse box transform and the band-1 scale and bias from the file's HEAD section.
+// inverse box transform and the band-1 scale and bias from the file's HEAD section (index.json
+// lists every texture and these constants as "textures" and "gi_volume": docs/engine.md).
 //
 // Variable resolution (.kvol layout 1, formats/README.md): the four textures are the atlas
-// and two more are bound: the indirection (section INDR) as a usampler3D of R32_UINT, one
+// and two more are bound (exported as <volume>.indirection.ktx2 and <volume>.blocks.ktx2):
+// the indirection (section INDR) as a usampler3D of R32_UINT, one
 // texel per cell, and the per-block band-1 scale and bias (section BLKS) as a sampler2D of
 // R32G32B32A32_SFLOAT, 6 texels per cell: cell (x, y, z) at row y + ny * z, columns 6x .. 6x+5
 // = scale of coefficients y, z, x then bias of y, z, x (with float band 1 or no BLKS: the

@@ -138,6 +138,26 @@ kiln_unit_test(test_bake_flags test_bake_flags.c)
 kiln_unit_test(test_cutout test_cutout.c)
 # tests: scenes exported by Blender 3.4's glTF exporter (tests/data/blender, scripts/blender)
 kiln_unit_test(test_blender test_blender.c)
+# tests: an engine's loader of the exported files (index.json, KTX2) with gi_sample.glsl on
+# lavapipe against kiln sample, on the sample world (issue #23; docs/engine.md). It uses no
+# kiln header or library: only the kiln binary, jansson, Vulkan and the shader include.
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/engine_loader_test_spv.h
+  COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1 -I${PROJECT_SOURCE_DIR}/shaders
+    --vn engine_loader_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/engine_loader_test_spv.h
+    ${CMAKE_CURRENT_SOURCE_DIR}/engine_loader_test.comp
+  DEPENDS engine_loader_test.comp ${PROJECT_SOURCE_DIR}/shaders/gi_sample.glsl
+  COMMENT "SPIR-V of the engine loader test's shader")
+add_executable(test_engine_loader test_engine_loader.c ${CMAKE_CURRENT_BINARY_DIR}/engine_loader_test_spv.h)
+target_include_directories(test_engine_loader PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(test_engine_loader PRIVATE Vulkan::Vulkan PkgConfig::JANSSON m dl)
+add_test(NAME test_engine_loader COMMAND test_engine_loader)
+set_tests_properties(test_engine_loader PROPERTIES ENVIRONMENT
+  "KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>;LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan_vulkan.supp")
+# tests: the KTX2 files read and written back by ktx-parse (npm), installed into the build
+# folder on the first run; skipped (77) without node and npm or a reachable npm registry
+add_test(NAME ktx_parse COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ktx_parse.sh)
+set_tests_properties(ktx_parse PROPERTIES SKIP_RETURN_CODE 77 ENVIRONMENT
+  "KILN_SOURCE_DIR=${PROJECT_SOURCE_DIR};KILN_BIN=$<TARGET_FILE:kiln>;KILN_NPM_PREFIX=${CMAKE_CURRENT_BINARY_DIR}/npm")
 # tests: kiln debug surfels (a glTF point cloud, parsed back here and checked by the Khronos
 # glTF validator, npm gltf-validator, installed into the build folder where node and npm are:
 # otherwise that part is skipped and says why) and kiln debug lists (the list texture's PNG)

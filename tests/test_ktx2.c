@@ -1,7 +1,10 @@
 /* test_ktx2.c - the KTX2 export checked by an independent reader written here from the KTX
  * 2.0 specification's tables (File Structure, Index, Level Index, Data Format Descriptor,
- * Key/Value Data, mipPadding) and the Khronos Data Format basic block. */
+ * Key/Value Data, mipPadding) and the Khronos Data Format basic block: the four SH textures
+ * of every volume, and a variable-resolution volume's indirection (3D R32_UINT) and block
+ * table (2D R32G32B32A32_SFLOAT, gi_sample.glsl's layout, assembled here from BLKS's). */
 #include <math.h>
+#include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,7 +23,7 @@ static uint64_t rd64(const uint8_t *p) { return rd32(p) | (uint64_t)rd32(p + 4) 
 typedef struct ktx_info {
 	uint32_t vk_format, type_size, w, h, d;
 	uint64_t level_offset, level_length;
-	char scale[128], bias[128], coefficient[16], writer[64];
+	char scale[128], bias[128], coefficient[64], writer[64], role[64], atlas[64], cells[64];
 	int kv_count;
 } ktx_info;
 
@@ -36,14 +39,15 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 	out->w = rd32(f + 20); out->h = rd32(f + 24); out->d = rd32(f + 28);
 	if (rd32(f + 32) != 0 || rd32(f + 36) != 1 || rd32(f + 40) != 1 || rd32(f + 44) != 0)
 		return "layerCount/faceCount/levelCount/supercompression";
-	uint32_t bits, texel, is_float;
+	uint32_t bits, texel, is_float, nsamples = 4, is_uint = 0;
 	switch (out->vk_format) {
 	case 37: bits = 8; is_float = 0; break;   /* R8G8B8A8_UNORM */
 	case 97: bits = 16; is_float = 1; break;  /* R16G16B16A16_SFLOAT */
+	case 98: bits = 32; is_float = 0; is_uint = 1; nsamples = 1; break; /* R32_UINT */
 	case 109: bits = 32; is_float = 1; break; /* R32G32B32A32_SFLOAT */
 	default: return "vkFormat";
 	}
-	texel = bits / 2;
+	texel = bits / 8 * nsamples;
 	if (out->type_size != bits / 8)
 		return "typeSize";
 	uint32_t dfd_off = rd32(f + 48), dfd_len = rd32(f + 52), kvd_off = rd32(f + 56),
@@ -54,7 +58,6 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 	if (dfd_off != 80 + 24 || dfd_len > size - dfd_off || rd32(f + dfd_off) != dfd_len)
 		return "dfd offset/length";
 	const uint8_t *b = f + dfd_off + 4;
-	uint32_t nsamples = 4;
 	if (dfd_len != 4 + 24 + 16 * nsamples)
 		return "dfd size";
 	if ((rd32(b) & 0x1ffff) != 0 || rd32(b) >> 17 != 0)
@@ -75,8 +78,9 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 			return "sample channelType";
 		if (rd32(q + 4) != 0)
 			return "samplePosition";
+		/* SFLOAT -1.0f..1.0f; UNORM 0..2^bits - 1; an unnormalised integer 0..1 */
 		uint32_t lo = rd32(q + 8), hi = rd32(q + 12);
-		if (is_float ? (lo != 0xBF800000u || hi != 0x3F800000u) : (lo != 0 || hi != 255))
+		if (is_float ? (lo != 0xBF800000u || hi != 0x3F800000u) : (lo != 0 || hi != (is_uint ? 1u : 255u)))
 			return "sampleLower/Upper";
 	}
 	/* key/value data right after the DFD; sorted, NUL-terminated keys, 4-byte padding */
@@ -101,7 +105,8 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 		size_t vl = len - kl - 1;
 		char *dst = !strcmp(key, "kiln.scale") ? out->scale : !strcmp(key, "kiln.bias") ? out->bias :
 			!strcmp(key, "kiln.coefficient") ? out->coefficient : !strcmp(key, "KTXwriter") ?
-			out->writer : NULL;
+			out->writer : !strcmp(key, "kiln.role") ? out->role : !strcmp(key, "kiln.atlas") ?
+			out->atlas : !strcmp(key, "kiln.cells") ? out->cells : NULL;
 		if (dst) {
 			if (vl == 0 || vl > 64 || val[vl - 1] != 0)
 				return "kvd value";
@@ -126,8 +131,11 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 	for (uint64_t i = kvd_off + kvd_len; i < out->level_offset; i++)
 		if (f[i])
 			return "mipPadding";
+	/* pixelDepth 0: a 2D texture (pixelHeight > 0 then) */
+	if (out->w == 0 || out->h == 0)
+		return "pixelWidth/pixelHeight";
 	if (rd64(f + 96) != out->level_length ||
-		out->level_length != (uint64_t)out->w * out->h * out->d * texel)
+		out->level_length != (uint64_t)out->w * out->h * (out->d ? out->d : 1) * texel)
 		return "level length";
 	if (out->level_offset + out->level_length != size)
 		return "file size";
@@ -194,6 +202,95 @@ static void check_volume_export(kf_band0_format b0, kf_band1_format b1)
 		}
 		free(f);
 	}
+	kf_volume_free(&v);
+}
+
+/* A variable-resolution volume's two tables: a layout-1 volume made here (its atlas the
+ * fixture's grid, cells of 2^3 blocks at arbitrary atlas positions), with per-block band-1
+ * scale and bias (blocks = true) or without (the volume's in every cell). */
+static void check_tables_export(bool blocks)
+{
+	kf_volume v;
+	kf_error err;
+	kf_mat4 box = fx_box();
+	REQUIRE(fx_make(&v, "t", 5, 3, 2, &box, KF_BAND0_HALF, KF_BAND1_UNORM8, fx_smooth, NULL,
+		&err) == 0);
+	/* a uniform volume has neither */
+	CHECK(kf_ktx2_size(&v, KF_KTX2_INDIRECTION) == 0 && kf_ktx2_size(&v, KF_KTX2_BLOCKS) == 0);
+	CHECK(!kf_ktx2_has(&v, KF_KTX2_INDIRECTION) && !kf_ktx2_has(&v, KF_KTX2_BLOCKS));
+	const uint32_t cx = 3, cy = 2, cz = 4, nc = cx * cy * cz;
+	v.layout = 1;
+	v.indirection_dims[0] = cx;
+	v.indirection_dims[1] = cy;
+	v.indirection_dims[2] = cz;
+	v.indirection = malloc(nc * sizeof *v.indirection);
+	for (uint32_t c = 0; c < nc; c++)
+		v.indirection[c] = (c % 4) | (c % 2) << 10 | 0u << 20 | 0u << 30;
+	v.indirection[5] = 2 | 1 << 10 | 1u << 30; /* log2(k - 1) = 1: a 3^3 block */
+	if (blocks) {
+		v.block_scale_bias = malloc((size_t)nc * 24 * sizeof *v.block_scale_bias);
+		for (uint32_t k = 0; k < nc * 24; k++)
+			v.block_scale_bias[k] = (float)(k % 24 < 12 ? 0.5 + k * 0.25 : -(double)k / 8);
+	}
+	for (int t = KF_KTX2_INDIRECTION; t <= KF_KTX2_BLOCKS; t++) {
+		CHECK(kf_ktx2_has(&v, t));
+		size_t size = kf_ktx2_size(&v, t);
+		REQUIRE(size > 0);
+		uint8_t *f = malloc(size);
+		CHECK(kf_ktx2_encode(&v, t, f, size, &err) == (int64_t)size);
+		ktx_info info;
+		const char *why = ktx_read(f, size, &info);
+		CHECKF(why == NULL, "%s: %s", kf_ktx2_role(t), why);
+		if (why) {
+			free(f);
+			continue;
+		}
+		CHECK(strncmp(info.writer, "kiln ", 5) == 0 && info.coefficient[0] == 0);
+		CHECK(strcmp(info.role, t == KF_KTX2_INDIRECTION ? "indirection" : "blocks") == 0);
+		CHECK(info.kv_count == 4);
+		uint32_t dims[3];
+		CHECK(kf_ktx2_dims(&v, t, dims) == 0);
+		CHECK(dims[0] == info.w && dims[1] == info.h && dims[2] == info.d);
+		const uint8_t *lv = f + info.level_offset;
+		if (t == KF_KTX2_INDIRECTION) {
+			/* 3D R32_UINT, one texel per cell, the entries as they are (x fastest) */
+			CHECK(info.vk_format == 98 && info.type_size == 4);
+			CHECK(info.w == cx && info.h == cy && info.d == cz);
+			CHECK(strcmp(info.atlas, "5 3 2") == 0);
+			CHECK(info.level_length == nc * 4);
+			for (uint32_t z = 0; z < cz; z++)
+				for (uint32_t y = 0; y < cy; y++)
+					for (uint32_t x = 0; x < cx; x++) {
+						uint32_t c = (z * cy + y) * cx + x;
+						CHECK(rd32(lv + 4 * ((size_t)(z * cy + y) * cx + x)) == v.indirection[c]);
+					}
+		} else {
+			/* 2D RGBA32F, 6 cx wide, cy cz high: cell (x, y, z) at row y + cy z, columns
+			 * 6x .. 6x+5 = scale of y, z, x then bias of y, z, x (gi_sample.glsl) */
+			CHECK(info.vk_format == 109 && info.type_size == 4);
+			CHECK(info.w == 6 * cx && info.h == cy * cz && info.d == 0);
+			CHECK(strcmp(info.cells, "3 2 4") == 0);
+			int bad = 0;
+			for (uint32_t z = 0; z < cz; z++)
+				for (uint32_t y = 0; y < cy; y++)
+					for (uint32_t x = 0; x < cx; x++)
+						for (uint32_t col = 0; col < 6; col++)
+							for (int ch = 0; ch < 4; ch++) {
+								uint32_t c = (z * cy + y) * cx + x, q = col % 3;
+								const float *sb = v.block_scale_bias ? v.block_scale_bias + (size_t)c * 24 : NULL;
+								float want = col < 3 ? (sb ? sb[q * 4 + ch] : v.scale[q][ch]) :
+									(sb ? sb[12 + q * 4 + ch] : v.bias[q][ch]);
+								size_t texel = (size_t)(y + cy * z) * (6 * cx) + 6 * x + col;
+								uint32_t bits = rd32(lv + texel * 16 + (size_t)ch * 4), wb;
+								memcpy(&wb, &want, 4);
+								bad += bits != wb;
+							}
+			CHECKF(bad == 0, "%d block-table values differ", bad);
+		}
+		free(f);
+	}
+	/* a layout-1 volume still exports its SH textures as before */
+	CHECK(kf_ktx2_size(&v, 0) > 0);
 	kf_volume_free(&v);
 }
 
@@ -275,6 +372,8 @@ int main(void)
 	check_volume_export(KF_BAND0_HALF, KF_BAND1_UNORM8);
 	check_volume_export(KF_BAND0_FLOAT, KF_BAND1_FLOAT);
 	check_volume_export(KF_BAND0_HALF, KF_BAND1_FLOAT);
+	check_tables_export(true);
+	check_tables_export(false);
 	test_reader_rejects();
 	test_write_file();
 	return test_finish();

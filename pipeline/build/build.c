@@ -39,7 +39,7 @@
 #include "pipeline/build/statcache.h"
 #include "pipeline/volume/volbake.h"
 
-/* kp_volume_output_exts: pipeline/volume/output.c */
+/* kp_volume_output_exts: pipeline/volume/output.c; a volume has kp_output_count of them */
 enum { NOUT = KP_OUTPUT_FILES };
 
 static const char *backend_name(const kp_build_options *opt) { return opt->vulkan ? "vulkan" : "cpu"; }
@@ -446,7 +446,7 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 		const char *pp[NOUT];
 		for (int i = 0; i < NOUT; i++)
 			pp[i] = paths[i];
-		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, t->out_hash, err);
+		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, kp_output_count(w, v), t->out_hash, err);
 		t->hashed = rc == 0;
 	}
 	return rc;
@@ -489,7 +489,7 @@ static void run_target(ctx *c, target *t)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_below(c->opt->out_dir, paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
-		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, NOUT, kvol_is_of,
+		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, kp_output_count(c->w, t->vol), kvol_is_of,
 			(void *)&t->plan->key, t->out_hash, &err);
 	if (hit == KP_CACHE_HIT) {
 		t->hashed = true;
@@ -898,7 +898,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			t->reason = "key changed";
 		else if (opt->force && goal)
 			t->reason = "forced";
-		else if (outputs_same(&old, pp, NOUT, opt->verify, &t->reason))
+		else if (outputs_same(&old, pp, kp_output_count(w, t->vol), opt->verify, &t->reason))
 			t->state = T_UPTODATE;
 		if (t->state != T_UPTODATE && !t->wanted) {
 			t->state = T_UNWANTED; /* out of date, but no goal of this build */
@@ -1135,7 +1135,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
-		for (int k = 0; k < NOUT && rc == 0; k++)
+		for (uint32_t k = 0; k < kp_output_count(w, t->vol) && rc == 0; k++)
 			if (log_output(&nl, &old, paths[k], t->hashed ? &t->out_hash[k] : NULL, err) != 0)
 				rc = -1;
 		if (t->state != T_OK)

@@ -15,13 +15,34 @@
 #include "formats/exr.h"
 #include "formats/json.h"
 #include "formats/ktx2.h"
+#include "formats/linalg.h"
 #include "pipeline/bake/gather.h"
 #include "formats/sky.h"
 #include "pipeline/volume/varres.h"
 #include "pipeline/world/inputs.h"
 
+/* the textures the last two are (kf_ktx2_texture), in this order */
 const char *const kp_volume_output_exts[KP_OUTPUT_FILES] = {"kvol", "sh0.ktx2", "sh1.ktx2",
-	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png"};
+	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png", "indirection.ktx2",
+	"blocks.ktx2"};
+
+uint32_t kp_output_count(const kp_world *w, uint32_t vi)
+{
+	return w->volumes[vi].def.variable_resolution ? KP_OUTPUT_FILES : KP_OUTPUT_FILES_UNIFORM;
+}
+
+/* Removes vi's variable-resolution-only files (an earlier build's, when the volume was
+ * variable then): a uniform volume has none. */
+static int remove_varres_files(const kp_world *w, uint32_t vi, const char *out_dir, kf_error *err)
+{
+	for (uint32_t e = KP_OUTPUT_FILES_UNIFORM; e < KP_OUTPUT_FILES; e++) {
+		char path[4096];
+		kp_output_path(w, vi, out_dir, kp_volume_output_exts[e], path, sizeof path);
+		if (unlink(path) != 0 && errno != ENOENT)
+			return kf_fail(err, KF_ERR_IO, "%s: cannot remove: %s", path, strerror(errno));
+	}
+	return 0;
+}
 
 int kp_mkdirs_for(const char *path, kf_error *err)
 {
@@ -158,6 +179,21 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	kp_output_path(w, vi, out_dir, "res.png", path, sizeof path);
 	if (kp_volume_write_res_png(vol, path, 0, err) != 0)
 		return -1;
+	/* variable resolution: the indirection and the per-block scale and bias, for engines */
+	bool varres = kp_output_count(w, vi) == KP_OUTPUT_FILES;
+	if (varres != (kf_ktx2_has(vol, KF_KTX2_INDIRECTION) && kf_ktx2_has(vol, KF_KTX2_BLOCKS)))
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': layout %u, but %s", vol->name ?
+			vol->name : "", vol->layout, varres ? "variable resolution" : "uniform");
+	if (!varres && remove_varres_files(w, vi, out_dir, err) != 0)
+		return -1;
+	for (int t = KF_KTX2_INDIRECTION; varres && t <= KF_KTX2_BLOCKS; t++) {
+		kp_output_path(w, vi, out_dir, kp_volume_output_exts[KP_OUTPUT_FILES_UNIFORM + t -
+			KF_KTX2_INDIRECTION], path, sizeof path);
+		n = kf_ktx2_write(path, vol, t, err);
+		if (n < 0)
+			return -1;
+		total += n;
+	}
 	if (stats && kf_volume_stats_compute(vol, sh, stats, err) != 0)
 		return -1;
 	return total;
@@ -221,6 +257,9 @@ kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi)
 		kp_hasher_u64(&h, "flags", l->flags & (KP_INST_DO_NOT_BAKE | KP_INST_BAKE_ONLY));
 		kp_hasher_str(&h, "category", l->category);
 	}
+	/* what the index holds of every built volume besides its key: a kiln that adds to it
+	 * rewrites the index of an up-to-date wad */
+	kp_hasher_str(&h, "index", "textures gi_volume");
 	for (uint64_t i = 0; i < w->instance_count; i++) {
 		const kp_instance *in = &w->instances[i];
 		if (in->wad != wi || !(in->flags & KP_INST_BAKE_ONLY))
@@ -238,6 +277,66 @@ kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi)
 			kp_hasher_str(&h, "via", w->files[c->files[k]].path);
 	}
 	return kp_hasher_final(&h);
+}
+
+/* float[4] as a JSON array (17 digits in the dump: each reads back to the same float) */
+static json_t *vec4(const float *f)
+{
+	return json_pack("[f,f,f,f]", (double)f[0], (double)f[1], (double)f[2], (double)f[3]);
+}
+
+/* What an engine needs of built volume vi (docs/engine.md) besides the box: "textures", each
+ * KTX2 file with its role, format, size and the sampler gi_sample.glsl binds it with, and
+ * "gi_volume", the constants of its GiVolume block (std140; world_to_local the inverse of
+ * "transform", column-major as GLSL's mat4). Added to o; non-zero when out of memory. */
+static int engine_entries(json_t *o, const kp_world *w, uint32_t vi, const kf_volume *hv)
+{
+	const kp_volume *v = &w->volumes[vi];
+	int bad = 0;
+	json_t *tex = json_array();
+	for (int t = 0; t < KF_KTX2_TEXTURE_COUNT; t++) {
+		if (!kf_ktx2_has(hv, t))
+			continue;
+		uint32_t dims[3], f = kf_ktx2_vk_format(hv, t);
+		kf_ktx2_dims(hv, t, dims);
+		char rel[2048];
+		snprintf(rel, sizeof rel, "%s.%s.ktx2", v->name, kf_ktx2_role(t));
+		bool table = t >= KF_KTX2_INDIRECTION; /* read with texelFetch */
+		json_t *e = json_object();
+		bad |= json_object_set_new(e, "role", json_string(kf_ktx2_role(t)));
+		bad |= json_object_set_new(e, "file", json_string(rel));
+		bad |= json_object_set_new(e, "vk_format", json_integer(f));
+		bad |= json_object_set_new(e, "format", json_string(kf_ktx2_format_name(f)));
+		bad |= json_object_set_new(e, "type", json_string(dims[2] ? "3d" : "2d"));
+		bad |= json_object_set_new(e, "dims", dims[2] ? json_pack("[i,i,i]", dims[0], dims[1],
+			dims[2]) : json_pack("[i,i]", dims[0], dims[1]));
+		bad |= json_object_set_new(e, "glsl", json_string(t == KF_KTX2_INDIRECTION ? "usampler3D" :
+			t == KF_KTX2_BLOCKS ? "sampler2D" : "sampler3D"));
+		bad |= json_object_set_new(e, "filter", json_string(table ? "nearest" : "linear"));
+		bad |= json_object_set_new(e, "address", json_string("clamp_to_edge"));
+		bad |= json_array_append_new(tex, e);
+	}
+	bad |= json_object_set_new(o, "textures", tex);
+	kf_mat4 inv;
+	if (!kf_mat4_inverse_affine(&hv->transform, &inv))
+		memset(&inv, 0, sizeof inv); /* a flat box contains nothing (kiln check refuses one) */
+	json_t *g = json_object(), *m = json_array(), *sc = json_array(), *bi = json_array();
+	for (int i = 0; i < 16; i++)
+		bad |= json_array_append_new(m, json_real(inv.m[i]));
+	bad |= json_object_set_new(g, "world_to_local", m);
+	for (int c = 0; c < 3; c++) {
+		bad |= json_array_append_new(sc, vec4(hv->scale[c]));
+		bad |= json_array_append_new(bi, vec4(hv->bias[c]));
+	}
+	bad |= json_object_set_new(g, "band1_scale", sc);
+	bad |= json_object_set_new(g, "band1_bias", bi);
+	bad |= json_object_set_new(g, "dims", json_pack("[i,i,i,i]", hv->dims[0], hv->dims[1],
+		hv->dims[2], 0));
+	bool l1 = hv->layout == 1;
+	bad |= json_object_set_new(g, "indirection", json_pack("[i,i,i,i]", l1 ? hv->indirection_dims[0] : 1,
+		l1 ? hv->indirection_dims[1] : 1, l1 ? hv->indirection_dims[2] : 1, l1 ? 1 : 0));
+	bad |= json_object_set_new(o, "gi_volume", g);
+	return bad;
 }
 
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
@@ -274,19 +373,23 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 		if (keys)
 			bad |= json_object_set_new(o, "state", json_string(st == KP_OUTPUT_FAILED ? "failed" :
 				st == KP_OUTPUT_OUT_OF_DATE ? "out of date" : "ok"));
+		kf_volume hv = {0}; /* the built container: the grid, the textures, the GiVolume */
+		bool have = false;
 		if (keys && !fail) {
 			char kv[4096];
 			kp_output_path(w, vi, out_dir, "kvol", kv, sizeof kv);
-			kf_volume hv;
 			kf_error e2 = {0};
 			if (kf_volume_load(kv, &hv, &e2) == 0) {
 				memcpy(d, hv.dims, sizeof d);
 				layout = hv.layout;
 				memcpy(ind, hv.indirection_dims, sizeof ind);
-				known = true;
+				known = have = true;
 			}
-			kf_volume_free(&hv);
-			if (e2.id == KF_ERR_NOMEM) { /* not "not built": the index would lack its grid */
+			/* not "not built": the index would lack its grid; or a uniform volume's files of
+			 * an earlier variable-resolution build that cannot be removed */
+			if (e2.id == KF_ERR_NOMEM || (!v->def.variable_resolution &&
+					remove_varres_files(w, vi, out_dir, &e2) != 0)) {
+				kf_volume_free(&hv);
 				json_decref(o);
 				json_decref(vols);
 				json_decref(root);
@@ -307,21 +410,32 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 			kp_hash_hex(&keys[vi], hex);
 			bad |= json_object_set_new(o, "key", json_string(hex));
 			json_t *files = json_object();
-			for (size_t e = 0; e < KP_OUTPUT_FILES; e++) {
+			for (size_t e = 0; e < kp_output_count(w, vi); e++) {
 				char rel[2048];
 				snprintf(rel, sizeof rel, "%s.%s", v->name, kp_volume_output_exts[e]);
 				bad |= json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
 			}
 			bad |= json_object_set_new(o, "files", files);
+			if (have)
+				bad |= engine_entries(o, w, vi, &hv);
 		}
+		kf_volume_free(&hv);
 		bad |= json_array_append_new(vols, o);
 	}
 	bad |= json_object_set_new(root, "volumes", vols);
 	bad |= runtime_lists(root, w, wi);
 	if (wad->sky_file >= 0)
 		bad |= json_object_set_new(root, "sky", json_string("sky.json"));
-	char *text = bad ? NULL : json_dumps(root, JSON_INDENT(2) | JSON_PRESERVE_ORDER |
-		JSON_REAL_PRECISION(17));
+	/* into a buffer of the exact size: json_dumps grows its own as it writes, and jansson
+	 * (2.14) does not check the write of an object's key, so an allocation failing there
+	 * dropped the key from the text without an error */
+	const size_t flags = JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(17);
+	size_t len = bad ? 0 : json_dumpb(root, NULL, 0, flags);
+	char *text = len ? kf_malloc(len + 1) : NULL;
+	if (text && json_dumpb(root, text, len, flags) != len) {
+		free(text);
+		text = NULL;
+	}
 	json_decref(root);
 	if (!text)
 		return kf_nomem(err, "wad '%s': index.json", wad->name);
@@ -329,7 +443,6 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 	snprintf(path, sizeof path, "%s/%s/index.json", out_dir, wad->name);
 	int rc = kp_mkdirs_below(out_dir, path, err);
 	if (rc == 0) {
-		size_t len = strlen(text);
 		text[len] = '\n';
 		rc = kf_write_atomic(path, text, len + 1, err);
 	}

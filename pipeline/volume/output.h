@@ -8,8 +8,14 @@
  *   OUT/<wad>/<volume>.res.png        debug: sample spacing per indirection cell, cold = coarse,
  *                                     warm = fine (kp_volume_write_res_png); a uniform volume
  *                                     shows one colour
+ *   OUT/<wad>/<volume>.indirection.ktx2  variable resolution only: the INDR entries as a 3D
+ *                                     R32_UINT texture, one texel per cell (formats/ktx2.h)
+ *   OUT/<wad>/<volume>.blocks.ktx2    variable resolution only: the per-block band-1 scale and
+ *                                     bias as the 2D RGBA32F table gi_sample.glsl reads
  *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys, grid
- *                                     (layout, dims; indirection dims for layout 1)
+ *                                     (layout, dims; indirection dims for layout 1), and per
+ *                                     built volume its textures (role, file, format, dims,
+ *                                     sampler) and the GiVolume constants of gi_sample.glsl
  *   OUT/<wad>/sky.json                the wad's sky as L1 SH (formats/sky.h), when it has one
  * A volume named "a/b" (instanced from a prefab) writes under OUT/<wad>/a/. Every file is
  * written atomically. */
@@ -24,17 +30,25 @@
 #include "pipeline/common/hash.h"
 #include "pipeline/world/world.h"
 
-/* Every volume's output files, as kp_output_path extensions (kiln build caches these). */
-enum { KP_OUTPUT_FILES = 8 };
+/* The output files of a volume, as kp_output_path extensions (kiln build caches and logs
+ * these): the first KP_OUTPUT_FILES_UNIFORM for every volume, the last two ("indirection.ktx2",
+ * "blocks.ktx2") only for a variable-resolution one. kp_output_count says how many of them a
+ * volume has. */
+enum { KP_OUTPUT_FILES_UNIFORM = 8, KP_OUTPUT_FILES = 10 };
 extern const char *const kp_volume_output_exts[KP_OUTPUT_FILES];
+
+/* How many of kp_volume_output_exts volume vi writes: KP_OUTPUT_FILES for a
+ * variable-resolution volume, KP_OUTPUT_FILES_UNIFORM for a uniform one. */
+uint32_t kp_output_count(const kp_world *w, uint32_t vi);
 
 /* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. 0, or
  * -1 with err (KF_ERR_NOMEM, or the encoder's); free out with kf_volume_free either way. */
 int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], const float *sh,
 	const kp_hash *key, kf_volume *out, kf_error *err);
 
-/* Writes the container, KTX2 textures and EXR debug slices of vi under out_dir; stats (may
- * be NULL) gets the compression figures. Returns total bytes written or -1. */
+/* Writes the container, KTX2 textures (with the indirection and block textures for layout 1)
+ * and EXR debug slices of vi under out_dir; stats (may be NULL) gets the compression figures.
+ * Returns total bytes written or -1. */
 int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *vol, const float *sh,
 	const char *out_dir, kf_volume_stats *stats, kf_error *err);
 
@@ -43,8 +57,9 @@ void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const c
 	char *buf, size_t n);
 
 /* The hash of what index.json lists for the runtime besides the volumes (its lights with
- * their bake/runtime flags, its bake_only instances): part of the wad's record, so a flag
- * changed without a volume key changing still rewrites the index. */
+ * their bake/runtime flags, its bake_only instances, and the layout of the index itself):
+ * part of the wad's record, so a flag changed without a volume key changing still rewrites
+ * the index, as does a kiln that writes more of it. */
 kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi);
 
 /* A volume's state in its wad's index. */
@@ -54,8 +69,10 @@ enum { KP_OUTPUT_OK, KP_OUTPUT_FAILED, KP_OUTPUT_OUT_OF_DATE };
  * world volume (NULL: no volume is built, they are listed without keys and files). states[]
  * per world volume (NULL: all KP_OUTPUT_OK): "state" in the index; a volume not OK is listed
  * without key and files (FAILED: its bake failed and it has no outputs; OUT_OF_DATE: not
- * built by this build, files of an earlier one may be there). 0, or -1 with err (I/O;
- * KF_ERR_NOMEM: index.json is then not written). */
+ * built by this build, files of an earlier one may be there). A built volume's textures and
+ * GiVolume constants come from its .kvol (docs/engine.md); a uniform one's indirection and
+ * block textures left by an earlier variable-resolution build are removed. 0, or -1 with err
+ * (I/O; KF_ERR_NOMEM: index.json is then not written). */
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
 	const char *out_dir, kf_error *err);
 
