@@ -371,9 +371,12 @@ static void output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096])
 		kp_output_path(c->w, v, c->opt->out_dir, kp_volume_output_exts[i], paths[i], 4096);
 }
 
+/* A bake's summary line: the preview's settings (160), the grid (256) and the figures. */
+enum { KP_SUMMARY_MAX = 1024 };
+
 /* Bakes one volume and writes its outputs and cache entry (unless opt->no_cache); warn (256
- * bytes) gets what looks wrong with the bake, or stays empty; summary (512 bytes) what was
- * baked. */
+ * bytes) gets what looks wrong with the bake, or stays empty; summary (KP_SUMMARY_MAX bytes)
+ * what was baked. */
 static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *err)
 {
 	const kp_world *w = c->w;
@@ -430,7 +433,7 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 			snprintf(pv, sizeof pv, "PREVIEW (%u directions, final gather %u, %u bounces, surfels at "
 				"%g m; kiln build bakes the volume's own settings): ", bo.rays, bo.resolve_rays,
 				bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces, bo.surfel_spacing);
-		snprintf(summary, 512, "%s%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
+		snprintf(summary, KP_SUMMARY_MAX, "%s%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
 			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", pv, res,
 			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions,
 			vb.stats.seconds, (unsigned long long)vs.bytes_float, (unsigned long long)vs.bytes_stored,
@@ -479,7 +482,7 @@ static void run_target(ctx *c, target *t)
 	double t0 = kp_now_seconds();
 	kf_error err = {0};
 	int rc;
-	char warn[256] = "", summary[512] = "";
+	char warn[256] = "", summary[KP_SUMMARY_MAX] = "";
 	char paths[NOUT][4096];
 	output_paths(c, t->vol, paths);
 	const char *pp[NOUT];
