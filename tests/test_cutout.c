@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "bake_scenes.h"
+#include "seam_scenes.h"
 #include "pipeline/bake/surfel.h"
 #include "test.h"
 
@@ -60,21 +61,38 @@ static void make_texture(void)
 	g_open = (double)open / ((double)N * N);
 }
 
-/* The grate's quad at y = 1 with uvs turned by TURN and tiled every PERIOD metres. */
+/* The grate at y = 1 with uvs turned by TURN and tiled every PERIOD metres: one quad, or with
+ * g_tess = k a k x k grid of quads whose inner lines are moved off the regular grid (up to 0.3
+ * of a quad, as a DCC's tessellated, tweaked mesh), diagonals alternating: cells then hold
+ * pieces of several triangles, each with its own uvs. */
+static int g_tess;
 static void grate_quad(kp_bake_scene *s, uint32_t mat)
 {
-	double c[4][3] = { { -HALF, 1, -HALF }, { HALF, 1, -HALF }, { HALF, 1, HALF }, { -HALF, 1, HALF } };
-	double n[3] = { 0, 1, 0 };
-	int tri[2][3] = { { 0, 3, 2 }, { 0, 2, 1 } }; /* front up: (c3 - c0) x (c2 - c0) points +y */
-	for (int t = 0; t < 2; t++) {
-		bs_tri(s, c[tri[t][0]], c[tri[t][1]], c[tri[t][2]], n, mat, 0);
-		kp_bake_tri *bt = &s->tris[s->tri_count - 1];
-		for (int v = 0; v < 3; v++) {
-			const double *p = c[tri[t][v]];
-			bt->uv[v][0] = (float)((cos(TURN) * p[0] - sin(TURN) * p[2]) / PERIOD);
-			bt->uv[v][1] = (float)((sin(TURN) * p[0] + cos(TURN) * p[2]) / PERIOD);
-		}
+	int k = g_tess > 0 ? g_tess : 1;
+	double line[64];
+	uint64_t st = 77;
+	for (int i = 0; i <= k; i++) {
+		double j = i == 0 || i == k ? 0 : 0.3 * (2 * ss_unit(&st) - 1);
+		line[i] = -HALF + 2 * HALF * (i + j) / k;
 	}
+	double n[3] = { 0, 1, 0 };
+	for (int qz = 0; qz < k; qz++)
+		for (int qx = 0; qx < k; qx++) {
+			double c[4][3] = { { line[qx], 1, line[qz] }, { line[qx + 1], 1, line[qz] },
+				{ line[qx + 1], 1, line[qz + 1] }, { line[qx], 1, line[qz + 1] } };
+			/* front up: (c3 - c0) x (c2 - c0) points +y */
+			int tri[2][2][3] = { { { 0, 3, 2 }, { 0, 2, 1 } }, { { 0, 3, 1 }, { 1, 3, 2 } } };
+			int d = (qx + qz) & 1;
+			for (int t = 0; t < 2; t++) {
+				bs_tri(s, c[tri[d][t][0]], c[tri[d][t][1]], c[tri[d][t][2]], n, mat, 0);
+				kp_bake_tri *bt = &s->tris[s->tri_count - 1];
+				for (int v = 0; v < 3; v++) {
+					const double *p = c[tri[d][t][v]];
+					bt->uv[v][0] = (float)((cos(TURN) * p[0] - sin(TURN) * p[2]) / PERIOD);
+					bt->uv[v][1] = (float)((sin(TURN) * p[0] + cos(TURN) * p[2]) / PERIOD);
+				}
+			}
+		}
 }
 
 static void scene(kp_bake_scene *s, grate g, float floor_albedo)
@@ -149,9 +167,11 @@ static void test_transmits(void)
 }
 
 /* The grate's surfels: their area is the opaque share of the grate's; a surfel whose cell the
- * texture leaves open is not made, and one partly open carries a mask. */
+ * texture leaves open is not made, and one partly open carries a mask. As one quad and as a
+ * tweaked 7 x 7 tessellation (g_tess). */
 static void test_surfels(void)
 {
+	printf("grate of %d x %d quads:\n", g_tess ? g_tess : 1, g_tess ? g_tess : 1);
 	kp_bake_scene s;
 	scene(&s, GRATE_MASK, 0.5f);
 	kp_surfels sf;
@@ -239,6 +259,9 @@ int main(int argc, char **argv)
 	printf("texture: open fraction %.4f\n", g_open);
 	test_opacity();
 	test_surfels();
+	g_tess = 7;
+	test_surfels();
+	g_tess = 0;
 	test_transmits();
 	return test_finish();
 }

@@ -278,13 +278,19 @@ void kp_remote_count_event(kp_remote *r, kp_remote_count what)
 	pthread_mutex_unlock(&r->mu);
 }
 
+/* Whether h is among the entries found bad; the caller holds r->mu. */
+static bool bad_has(const kp_remote *r, const kp_hash *h)
+{
+	for (size_t i = 0; i < r->bad_n; i++)
+		if (kp_hash_eq(&r->bad[i], h))
+			return true;
+	return false;
+}
+
 void kp_remote_mark_bad(kp_remote *r, const kp_hash *h)
 {
 	pthread_mutex_lock(&r->mu);
-	bool have = false;
-	for (size_t i = 0; i < r->bad_n && !have; i++)
-		have = kp_hash_eq(&r->bad[i], h);
-	if (!have) {
+	if (!bad_has(r, h)) {
 		kp_hash *nb = kf_grow(r->bad, sizeof *r->bad, r->bad_n + 1, &r->bad_cap);
 		if (nb) { /* out of memory: not remembered, so not replaced (the safe side) */
 			r->bad = nb;
@@ -297,9 +303,7 @@ void kp_remote_mark_bad(kp_remote *r, const kp_hash *h)
 bool kp_remote_is_bad(kp_remote *r, const kp_hash *h)
 {
 	pthread_mutex_lock(&r->mu);
-	bool have = false;
-	for (size_t i = 0; i < r->bad_n && !have; i++)
-		have = kp_hash_eq(&r->bad[i], h);
+	bool have = bad_has(r, h);
 	pthread_mutex_unlock(&r->mu);
 	return have;
 }

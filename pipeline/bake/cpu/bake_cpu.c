@@ -325,18 +325,23 @@ static int grid_too_big(const kf_aabb *bounds, uint64_t max_texels, double texel
 		(unsigned long long)max_texels, kf_v3_len(kf_v3_sub(bounds->hi, bounds->lo)), texel);
 }
 
+/* opt, or every default (zeros) when NULL; *tune the tuning given, or none (zeros). */
+static const kp_bake_options *options_or_defaults(const kp_bake_options *opt,
+	const kp_bake_cpu_tuning *tuning, kp_bake_cpu_tuning *tune)
+{
+	static const kp_bake_options defaults;
+	memset(tune, 0, sizeof *tune);
+	if (tuning)
+		*tune = *tuning;
+	return opt ? opt : &defaults;
+}
+
 int kp_bake_cpu_surfelize(const kp_bake_scene *scene, const kp_bake_options *opt,
 	const kp_bake_cpu_tuning *tuning, kp_surfels *out, double *spacing, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
-	kp_bake_options defaults;
-	memset(&defaults, 0, sizeof defaults);
 	kp_bake_cpu_tuning tune;
-	memset(&tune, 0, sizeof tune);
-	if (tuning)
-		tune = *tuning;
-	if (!opt)
-		opt = &defaults;
+	opt = options_or_defaults(opt, tuning, &tune);
 	double sp;
 	uint32_t rays, resolve_rays, bounces;
 	if (kp_bake_settings(scene, NULL, 0, opt, &sp, &rays, &resolve_rays, &bounces, err))
@@ -354,14 +359,8 @@ int kp_bake_cpu_list_grid(const kp_bake_scene *scene, const double *points, uint
 	const kp_bake_options *opt, const kp_bake_cpu_tuning *tuning, const kp_surfels *s,
 	uint32_t k, kp_list_grid *g, uint32_t *rays_out, uint64_t *max_texels, kf_error *err)
 {
-	kp_bake_options defaults;
-	memset(&defaults, 0, sizeof defaults);
 	kp_bake_cpu_tuning tune;
-	memset(&tune, 0, sizeof tune);
-	if (tuning)
-		tune = *tuning;
-	if (!opt)
-		opt = &defaults;
+	opt = options_or_defaults(opt, tuning, &tune);
 	double spacing;
 	uint32_t rays, resolve_rays, bounces;
 	if (kp_bake_settings(scene, points, point_count, opt, &spacing, &rays, &resolve_rays, &bounces, err))
@@ -403,14 +402,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	kp_bake_stats *stats, keep_light *keep, kf_error *err)
 {
 	double t_start = kp_now_seconds();
-	kp_bake_options defaults;
-	memset(&defaults, 0, sizeof defaults);
-	if (!opt)
-		opt = &defaults;
 	kp_bake_cpu_tuning tune;
-	memset(&tune, 0, sizeof tune);
-	if (tuning)
-		tune = *tuning;
+	opt = options_or_defaults(opt, tuning, &tune);
 	if (!scene || (point_count && (!points || !sh_out)) || (scene->tri_count && !scene->tris) ||
 		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_cpu: missing scene, points or output");
