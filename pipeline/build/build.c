@@ -1057,6 +1057,20 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 				rc = kf_fail(err, KF_ERR_IO, "%s: cannot remove the output of a failed bake: %s",
 					paths[k], strerror(errno));
 	}
+	kp_hash *runtime = kf_calloc((size_t)w->wad_count + 1, sizeof *runtime);
+	if (rc == 0 && (!runtime || kp_output_wad_runtime_hashes(w, runtime) != 0))
+		rc = kf_nomem(err, "the index records of %u wads", w->wad_count);
+	/* each wad's volumes, in volume order: one pass, not one a wad */
+	uint32_t *wad_first = kf_mallocarray((size_t)w->wad_count + 1, sizeof *wad_first);
+	uint32_t *vol_next = kf_mallocarray((size_t)n + 1, sizeof *vol_next);
+	if (rc == 0 && (!wad_first || !vol_next))
+		rc = kf_nomem(err, "the volumes of %u wads", w->wad_count);
+	for (uint32_t wi = 0; rc == 0 && wi < w->wad_count; wi++)
+		wad_first[wi] = UINT32_MAX;
+	for (uint32_t v = n; rc == 0 && v-- > 0;) {
+		vol_next[v] = wad_first[w->volumes[v].wad];
+		wad_first[w->volumes[v].wad] = v;
+	}
 	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
 		const kp_wad *wad = &w->wads[wi];
 		bool all_ok = true;
@@ -1068,12 +1082,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			kp_hasher_hash(&h, "sky", &w->files[wad->sky_file].hash);
 			kp_hasher_str(&h, "sky_path", w->files[wad->sky_file].path);
 		}
-		kp_hash rt = kp_output_wad_runtime_hash(w, wi);
-		kp_hasher_hash(&h, "runtime", &rt);
+		kp_hasher_hash(&h, "runtime", &runtime[wi]);
 		bool any_failed = false;
-		for (uint32_t v = 0; v < n; v++) {
-			if (w->volumes[v].wad != wi)
-				continue;
+		for (uint32_t v = wad_first[wi]; v != UINT32_MAX; v = vol_next[v]) {
 			if (c.t[v].state != T_OK && c.t[v].state != T_UPTODATE)
 				all_ok = false;
 			if (states && states[v] == KP_OUTPUT_FAILED)
@@ -1113,6 +1124,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	}
 	free(keys);
 	free(states);
+	free(runtime);
+	free(wad_first);
+	free(vol_next);
 	/* volumes: the key and the outputs' stats of every volume that is built */
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];

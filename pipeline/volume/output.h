@@ -60,7 +60,8 @@ void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const c
  * their bake/runtime flags, its bake_only instances, and the layout of the index itself):
  * part of the wad's record, so a flag changed without a volume key changing still rewrites
  * the index, as does a kiln that writes more of it. */
-kp_hash kp_output_wad_runtime_hash(const kp_world *w, uint32_t wi);
+/* Fills out[wi] for every wad wi of w in one pass over the world; 0, or -1 when out of memory. */
+int kp_output_wad_runtime_hashes(const kp_world *w, kp_hash *out);
 
 /* A volume's state in its wad's index. */
 enum { KP_OUTPUT_OK, KP_OUTPUT_FAILED, KP_OUTPUT_OUT_OF_DATE };

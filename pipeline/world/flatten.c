@@ -1178,8 +1178,12 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	uint32_t chain;
 	if (chain_child(c, UINT32_MAX, fi, &chain) != 0)
 		return -1;
+	w->wads[wi].instance_first = w->instance_count;
+	w->wads[wi].light_first = w->light_count;
 	if (expand(c, fi, &I, &none, NULL, "", wi, chain) != 0)
 		return -1;
+	w->wads[wi].instance_count = w->instance_count - w->wads[wi].instance_first;
+	w->wads[wi].light_count = w->light_count - w->wads[wi].light_first;
 	c->depth = 0;
 	/* stacked wads, in world coordinates, after this wad's own content */
 	m = w->files[fi].manifest;

@@ -110,6 +110,10 @@ typedef struct kp_wad {
 	int32_t parent;    /* the wad it is stacked inside, -1 for a top-level wad */
 	kf_bake_settings bake; /* defaults <- the manifest's bake */
 	int32_t sky_file;  /* file index of its sky, -1 */
+	/* its own instances and lights (not its stacked wads'): one contiguous range each of
+	 * kp_world.instances and kp_world.lights, as a wad's content is flattened in one go */
+	uint64_t instance_first, instance_count;
+	uint32_t light_first, light_count;
 } kp_wad;
 
 typedef struct kp_world_options {
