@@ -95,6 +95,7 @@ set(KILN_VOLUME_SOURCES
 )
 set(KILN_BUILD_SOURCES
   pipeline/build/plan.c
+  pipeline/build/planstate.c
   pipeline/build/key.c
   pipeline/build/explain.c
   pipeline/build/statcache.c

@@ -535,11 +535,13 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (res.threads_per_bake)
 		snprintf(threads_json, sizeof threads_json, ",\"threads\":%u", res.threads_per_bake);
+	char keyed_json[32];
+	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u", res.keys_computed);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
-			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s}\n", res.targets, res.uptodate,
-			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start, threads_json,
-			remote_json);
+			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s%s}\n", res.targets, res.uptodate,
+			res.cached, res.baked, res.failed, res.skipped, rc, now_s() - pr->start, keyed_json,
+			threads_json, remote_json);
 	else if (!opt->dry_run && !bake) {
 		char skipped[96] = "";
 		if (res.skipped)

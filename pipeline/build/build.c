@@ -33,6 +33,7 @@
 #include "pipeline/volume/estimate.h"
 #include "pipeline/volume/output.h"
 #include "pipeline/build/plan.h"
+#include "pipeline/build/planstate.h"
 #include "pipeline/build/shard.h"
 #include "pipeline/bake/vulkan/bake_vk.h"
 #include "pipeline/bake/progress.h"
@@ -205,6 +206,8 @@ typedef struct target {
 	kf_error_id fail_id;                  /* T_FAILED: why (KF_ERR_NOMEM passes to dependents) */
 	uint32_t index;                       /* 1-based among the targets with work */
 	const char *reason;
+	bool checked, checked_uptodate;       /* up_to_date's answer (reason set), known before
+	                                         the plan's index is built */
 	char *record;                         /* explain record, when computed */
 	double seconds;
 	bool hashed;                          /* out_hash holds its outputs' SHA-256, as the cache */
@@ -761,6 +764,29 @@ static void sweep_temporaries(const char *out_dir)
 	nftw(out_dir, sweep_one, 16, FTW_PHYS);
 }
 
+/* Whether target t is up to date: the log's key is its key, it is not forced, its outputs are
+ * as the log recorded them; else t->reason says why not. */
+static bool up_to_date(ctx *c, const kp_buildlog *old, target *t)
+{
+	const kp_build_options *opt = c->opt;
+	const kp_log_target *lt = kp_buildlog_target(old, t->plan->id);
+	char paths[NOUT][4096];
+	output_paths(c, t->vol, paths);
+	const char *pp[NOUT];
+	for (int k = 0; k < NOUT; k++)
+		pp[k] = paths[k];
+	bool goal = opt->only_count == 0 || is_goal(opt, t->plan->id, c->w->volumes[t->vol].name);
+	if (!lt)
+		t->reason = "new";
+	else if (!kp_hash_eq(&lt->key, &t->plan->key))
+		t->reason = "key changed";
+	else if (opt->force && goal)
+		t->reason = "forced";
+	else if (outputs_same(old, pp, kp_output_count(c->w, t->vol), opt->verify, &t->reason))
+		return true;
+	return false;
+}
+
 int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err)
 {
@@ -798,6 +824,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	/* out of memory anywhere below fails the build (rc -1) before the state files are
 	 * written: the log and the stat cache stay as the last build left them */
 	kp_plan plan = {0};
+	kp_plan_state *pstate = NULL; /* the previous plan */
+	kp_hash state_args = {{0}};
 	uint32_t n = w->volume_count;
 	int rc = 0;
 	kp_buildlog old;
@@ -836,14 +864,21 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	if (rc != 0)
 		goto done;
 
-	/* the plan: order, resolved options, dependencies and keys (pipeline/build/plan.h) */
+	/* the plan: order, resolved options, dependencies and keys (pipeline/build/plan.h), made
+	 * from the previous one where there is one (pipeline/build/planstate.h): only the keys an
+	 * edit can reach are computed again. A shard's plan is made in full (the shards are
+	 * assigned by every volume's cost, from the whole index). */
 	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays, .preview = opt->preview};
-	if (kp_plan_make(w, &po, &plan, err) != 0) {
+	state_args = kp_plan_state_args(&nl.args, &po, w->root);
+	if (!opt->shard_count && kp_plan_state_load(opt->out_dir, &state_args, &pstate, err) != 0) {
+		rc = -1;
+		goto done;
+	}
+	if (kp_plan_begin(w, &po, pstate, &plan, err) != 0) {
 		rc = -1;
 		goto done;
 	}
 	c.plan = &plan;
-	c.ix = &plan.ix;
 	c.order = plan.order;
 	c.t = kf_calloc((size_t)n + 1, sizeof *c.t);
 	if (!c.t) {
@@ -856,7 +891,20 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		t->vol = v;
 		t->plan = pt;
 		t->wanted = opt->only_count == 0;
+		/* a key from the previous plan is final: whether it is up to date is known now, and
+		 * one that is not must be bakeable (the index must reach it) */
+		if (!plan.fresh[v]) {
+			t->checked = true;
+			t->checked_uptodate = up_to_date(&c, &old, t);
+			plan.need[v] = !t->checked_uptodate;
+		}
 	}
+	if (kp_plan_end(&plan, err) != 0) {
+		rc = -1;
+		goto done;
+	}
+	c.ix = &plan.ix;
+	res->keys_computed = plan.fresh_count;
 	if (opt->shard_count) { /* this machine's share (pipeline/build/shard.h) */
 		kp_shard_plan shards;
 		rc = kp_shard_plan_make(&plan, opt->shard_count, &shards, err);
@@ -887,21 +935,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	uint32_t unwanted = 0;
 	for (uint32_t i = 0; i < n; i++) {
 		target *t = &c.t[c.order[i]];
-		const kp_log_target *lt = kp_buildlog_target(&old, t->plan->id);
-		char paths[NOUT][4096];
-		output_paths(&c, t->vol, paths);
-		const char *pp[NOUT];
-		for (int k = 0; k < NOUT; k++)
-			pp[k] = paths[k];
 		t->state = T_PENDING;
-		bool goal = opt->only_count == 0 || is_goal(opt, t->plan->id, w->volumes[t->vol].name);
-		if (!lt)
-			t->reason = "new";
-		else if (!kp_hash_eq(&lt->key, &t->plan->key))
-			t->reason = "key changed";
-		else if (opt->force && goal)
-			t->reason = "forced";
-		else if (outputs_same(&old, pp, kp_output_count(w, t->vol), opt->verify, &t->reason))
+		if (t->checked ? t->checked_uptodate : up_to_date(&c, &old, t))
 			t->state = T_UPTODATE;
 		if (t->state != T_UPTODATE && !t->wanted) {
 			t->state = T_UNWANTED; /* out of date, but no goal of this build */
@@ -1174,6 +1209,9 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	/* (OUT/.kiln may not exist yet when nothing was built: no lock, no record written) */
 	if (rc == 0 && (kp_mkdirs_below(opt->out_dir, sp, err) != 0 || kp_statcache_save(&sc, sp, err) != 0))
 		rc = -1;
+	/* this plan, for the next build to start from (its keys hold whatever was built) */
+	if (rc == 0 && kp_plan_state_save(&plan, pstate, opt->out_dir, &state_args, err) != 0)
+		rc = -1;
 	if (rc == 0 && kp_buildlog_save(lp, &nl, err) != 0)
 		rc = -1;
 	if (rc == 0 && opt->cache_size && cache_open) {
@@ -1197,6 +1235,7 @@ done:
 	if (c.eta_on)
 		kp_build_eta_free(&c.eta);
 	kp_plan_free(&plan);
+	kp_plan_state_free(pstate);
 	kp_buildlog_free(&nl);
 	kp_buildlog_free(&old);
 	kp_statcache_free(&sc);

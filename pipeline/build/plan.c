@@ -11,6 +11,7 @@
 #include "pipeline/world/deps.h"
 #include "pipeline/build/explain.h"
 #include "pipeline/build/key.h"
+#include "pipeline/build/planstate.h"
 #include "pipeline/volume/volbake.h"
 
 static int cmp_prio(const void *a, const void *b, void *u)
@@ -23,18 +24,19 @@ static int cmp_prio(const void *a, const void *b, void *u)
 	return x < y ? -1 : x > y;
 }
 
-int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_error *err)
+int kp_plan_begin(const kp_world *w, const kp_plan_options *o, const struct kp_plan_state *old,
+	kp_plan *p, kf_error *err)
 {
 	memset(p, 0, sizeof *p);
 	p->w = w;
 	p->backend = o->backend ? o->backend : "cpu";
-	if (kp_index_build(w, &p->ix, err) != 0)
-		return -1;
 	uint32_t n = w->volume_count;
 	p->count = n;
 	p->t = kf_calloc((size_t)n + 1, sizeof *p->t);
 	p->order = p->t ? kf_mallocarray((size_t)n + 1, sizeof *p->order) : NULL;
-	if (!p->t || !p->order)
+	p->fresh = p->order ? kf_calloc((size_t)n + 1, 1) : NULL;
+	p->need = p->fresh ? kf_calloc((size_t)n + 1, 1) : NULL;
+	if (!p->need)
 		return kf_nomem(err, "planning %u volumes", n);
 	for (uint32_t v = 0; v < n; v++)
 		p->order[v] = v;
@@ -53,9 +55,31 @@ int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_err
 			t->bake.rays = o->rays;
 		if (o->preview)
 			kp_bake_preview(&t->bake);
+	}
+	/* which keys to compute: all of them without a previous plan */
+	return kp_plan_state_mark(old, p, err);
+}
+
+int kp_plan_end(kp_plan *p, kf_error *err)
+{
+	const kp_world *w = p->w;
+	uint32_t n = p->count;
+	uint8_t *wads = NULL; /* the wads whose instances the index holds; NULL: all */
+	if (p->incremental && kp_plan_state_index_wads(p, &wads) != 0)
+		return kf_nomem(err, "planning %u volumes: the wads to index", n);
+	int irc = wads ? kp_index_build_wads(w, wads, &p->ix, err) : kp_index_build(w, &p->ix, err);
+	free(wads);
+	if (irc != 0)
+		return -1;
+	for (uint32_t i = 0; i < n; i++) {
+		uint32_t v = p->order[i];
+		kp_plan_target *t = &p->t[v];
+		if (!p->fresh[v])
+			continue; /* the previous plan's key and dependencies */
 		kp_volume_deps d;
 		if (kp_volume_deps_compute(w, &p->ix, v, &d, err) != 0)
 			return -1;
+		free(t->deps);
 		t->deps = d.volumes;
 		t->dep_count = d.volume_count;
 		d.volumes = NULL;
@@ -77,6 +101,13 @@ int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_err
 	return 0;
 }
 
+int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_error *err)
+{
+	if (kp_plan_begin(w, o, NULL, p, err) != 0)
+		return -1;
+	return kp_plan_end(p, err);
+}
+
 void kp_plan_free(kp_plan *p)
 {
 	if (p->t)
@@ -86,6 +117,9 @@ void kp_plan_free(kp_plan *p)
 		}
 	free(p->t);
 	free(p->order);
+	free(p->fresh);
+	free(p->need);
+	kp_plan_state_wads_free(p);
 	if (p->w)
 		kp_index_free(&p->ix);
 	memset(p, 0, sizeof *p);

@@ -37,16 +37,35 @@ typedef struct kp_plan_target {
 
 typedef struct kp_plan {
 	const kp_world *w;
-	kp_index ix;            /* the world's spatial index */
+	kp_index ix;            /* the world's spatial index: over every instance, or in a plan
+	                           made from a previous one over the wads that can reach a volume
+	                           whose key it computes or that kp_plan_need marked */
 	const char *backend;
 	uint32_t count;         /* = w->volume_count */
 	kp_plan_target *t;      /* by volume index */
 	uint32_t *order;        /* volume indices by priority, highest first (ties by index) */
+	uint8_t *fresh;         /* by volume: 1 when this plan computes its key and dependencies,
+	                           0 when they are the previous plan's (pipeline/build/planstate.h) */
+	uint8_t *need;          /* by volume: 1 when the caller will bake or explain it (kp_plan_need) */
+	uint32_t fresh_count;   /* keys computed */
+	bool incremental;       /* made from a previous plan */
+	void *wadstate;         /* per-wad fingerprints and entries (planstate.c), owned */
 } kp_plan;
 
 /* Plans every volume of w. 0, or -1 with err (KF_ERR_NOMEM); free with kp_plan_free either
  * way. */
 int kp_plan_make(const kp_world *w, const kp_plan_options *o, kp_plan *p, kf_error *err);
+
+struct kp_plan_state;
+
+/* kp_plan_make in two steps, from the previous plan old (NULL: in full). kp_plan_begin orders
+ * the volumes, resolves their options and decides which keys to compute (p->fresh); the
+ * others' keys and dependencies are old's, final already. The caller then sets p->need[v] for
+ * each volume it will bake, explain or estimate (the index must reach it), and kp_plan_end
+ * builds the index and computes the fresh keys. Both 0, or -1 with err (KF_ERR_NOMEM). */
+int kp_plan_begin(const kp_world *w, const kp_plan_options *o, const struct kp_plan_state *old,
+	kp_plan *p, kf_error *err);
+int kp_plan_end(kp_plan *p, kf_error *err);
 
 void kp_plan_free(kp_plan *p);
 

@@ -109,34 +109,57 @@ static uint32_t build(build_ctx *c, uint64_t first, uint64_t count)
 	return ni;
 }
 
-int kp_index_build(const kp_world *w, kp_index *out, kf_error *err)
+static int index_build(const kp_world *w, const uint8_t *wads, kp_index *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
-	out->count = w->instance_count;
-	out->bounds = kf_mallocarray(out->count + 1, sizeof *out->bounds);
-	out->order = kf_mallocarray(out->count + 1, sizeof *out->order);
-	build_ctx c = {out, 0, kf_mallocarray(out->count + 1, 3 * sizeof(float)), false};
+	uint64_t total = w->instance_count, n = total;
+	if (wads) {
+		n = 0;
+		for (uint32_t wi = 0; wi < w->wad_count; wi++)
+			if (wads[wi])
+				n += w->wads[wi].instance_count;
+	}
+	out->count = n;
+	/* bounds are by instance index (a query tests them): only those indexed are filled */
+	out->bounds = kf_mallocarray(total + 1, sizeof *out->bounds);
+	out->order = kf_mallocarray(n + 1, sizeof *out->order);
+	build_ctx c = {out, 0, kf_mallocarray(total + 1, 3 * sizeof(float)), false};
 	if (!out->bounds || !out->order || !c.cen) {
 		free(c.cen);
 		kp_index_free(out);
-		return kf_nomem(err, "index of %llu instances", (unsigned long long)w->instance_count);
+		return kf_nomem(err, "index of %llu instances", (unsigned long long)n);
 	}
-	for (uint64_t i = 0; i < out->count; i++) {
-		kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
-		out->bounds[i] = b;
-		out->order[i] = i;
-		c.cen[i * 3] = (float)(0.5 * (b.lo.x + b.hi.x));
-		c.cen[i * 3 + 1] = (float)(0.5 * (b.lo.y + b.hi.y));
-		c.cen[i * 3 + 2] = (float)(0.5 * (b.lo.z + b.hi.z));
+	uint64_t k = 0;
+	for (uint32_t wi = 0; wi < (wads ? w->wad_count : 1); wi++) {
+		uint64_t first = wads ? w->wads[wi].instance_first : 0;
+		uint64_t count = wads ? (wads[wi] ? w->wads[wi].instance_count : 0) : total;
+		for (uint64_t i = first; i < first + count; i++) {
+			kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
+			out->bounds[i] = b;
+			out->order[k++] = i;
+			c.cen[i * 3] = (float)(0.5 * (b.lo.x + b.hi.x));
+			c.cen[i * 3 + 1] = (float)(0.5 * (b.lo.y + b.hi.y));
+			c.cen[i * 3 + 2] = (float)(0.5 * (b.lo.z + b.hi.z));
+		}
 	}
 	if (out->count)
 		build(&c, 0, out->count);
 	free(c.cen);
 	if (c.nomem) {
 		kp_index_free(out);
-		return kf_nomem(err, "index of %llu instances: tree nodes", (unsigned long long)w->instance_count);
+		return kf_nomem(err, "index of %llu instances: tree nodes", (unsigned long long)n);
 	}
 	return 0;
+}
+
+int kp_index_build(const kp_world *w, kp_index *out, kf_error *err)
+{
+	return index_build(w, NULL, out, err);
+}
+
+int kp_index_build_wads(const kp_world *w, const uint8_t *wads, kp_index *out, kf_error *err)
+{
+	return index_build(w, wads, out, err);
 }
 
 static int cmp_u64(const void *a, const void *b)

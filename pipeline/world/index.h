@@ -24,6 +24,10 @@ typedef struct kp_index {
  * then empty; kp_index_free may still be called). */
 int kp_index_build(const kp_world *w, kp_index *out, kf_error *err);
 
+/* The same over the instances of the wads marked in wads[] (by wad index, their own instances,
+ * kp_wad.instance_first/count): a query finds only those. */
+int kp_index_build_wads(const kp_world *w, const uint8_t *wads, kp_index *out, kf_error *err);
+
 /* Calls fn for each instance whose world bounds overlap box, in increasing instance order
  * (so callers that hash what they visit get the same key whatever the tree's shape). The
  * result array *out (malloc'd, caller frees) holds the indices; returns the count, or

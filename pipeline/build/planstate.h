@@ -1,0 +1,56 @@
+/* planstate.h - the plan a build made, kept for the next one, so an edit costs what it touches
+ * (docs/build.md, "An edit plans what it touches").
+ *
+ * OUT/.kiln/plan records, for every wad, a fingerprint of the files its own content was
+ * flattened from (its manifest, layers, refnode prefabs, their meshes' decoded content: not
+ * its stacked wads), a hash of its lights and the bounds of its instances; and for every
+ * volume its key, box and the higher-priority volumes it blends with. Each wad's instance
+ * entries (entry hash and world bounds, sorted) are a content-addressed file under
+ * OUT/.kiln/plan.d/, written when the wad changes.
+ *
+ * The next build compares: a wad whose fingerprint is unchanged flattens to the same
+ * instances, so only the entries of changed wads are diffed against their old ones, and a
+ * volume's key is computed again only when it is in a changed wad, is new, its region meets
+ * the old or new bounds of an entry that differs, its box meets the old or new box of a
+ * changed wad's volume, or a volume it blends with is computed again. Every other key is the
+ * recorded one: the same bytes a full plan computes (tests/scenario/t0026 edits a world at
+ * random and compares with builds from scratch). A changed light, another kiln, backend, set
+ * of wads, root or --rays/--preview plans in full. */
+#ifndef KILN_PLANSTATE_H
+#define KILN_PLANSTATE_H
+
+#include "formats/error.h"
+#include "pipeline/build/plan.h"
+#include "pipeline/common/hash.h"
+
+typedef struct kp_plan_state kp_plan_state;
+
+/* Loads OUT/.kiln/plan. 0 with *out NULL when there is none, it was made for other arguments
+ * (args: the build's, see build.c) or any part of it is damaged: the plan is then made in full.
+ * -1 with err only when out of memory. */
+int kp_plan_state_load(const char *out_dir, const kp_hash *args, kp_plan_state **out, kf_error *err);
+
+void kp_plan_state_free(kp_plan_state *s);
+
+/* Called by kp_plan_begin: compares the world with old (NULL: everything is fresh) and fills
+ * p->fresh, and the keys and dependencies of the volumes that are not. 0, or -1 with err
+ * (KF_ERR_NOMEM). */
+int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err);
+
+/* Writes p's state to OUT/.kiln/plan (and the entry files it names), atomically; nothing is
+ * written when p computed no key and old is its state already. 0, or -1 with err. */
+int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *out_dir,
+	const kp_hash *args, kf_error *err);
+
+/* For kp_plan_end: *wads (malloc'd, by wad) marks the wads whose instances can reach a volume
+ * that is fresh or needed. 0, or -1 when out of memory. */
+int kp_plan_state_index_wads(const kp_plan *p, uint8_t **wads);
+
+/* Frees p->wadstate. */
+void kp_plan_state_wads_free(kp_plan *p);
+
+/* The hash a state is filed under, from the build's arguments hash and what else decides the
+ * keys: the options of the plan and the world's root. */
+kp_hash kp_plan_state_args(const kp_hash *build_args, const kp_plan_options *o, const char *root);
+
+#endif

@@ -1,0 +1,188 @@
+#!/usr/bin/env python3
+"""incremental_edits.py - random edits on a generated world; after each, the incremental build
+(one output directory kept from edit to edit, its plan made from the previous one) must give
+exactly the keys and output bytes of a build from scratch in another directory.
+
+  incremental_edits.py KILN DIR SEED STEPS
+
+Edits: move, add or delete a refnode (in a wad or a prefab), change a prefab's material, add a
+layer, change a light, change a setting, move a volume, add or drop a stacked wad. Prints one
+line per edit with how many keys the incremental plan computed; exits 1 at the first
+difference, naming it.
+"""
+import json, os, random, shutil, subprocess, sys
+
+KILN, DIR, SEED, STEPS = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+HERE = os.path.dirname(os.path.abspath(__file__))
+rng = random.Random(SEED)
+
+def gltf(*args):
+    subprocess.run([sys.executable, os.path.join(HERE, "gltf.py")] + [str(a) for a in args], check=True)
+
+def write(path, obj):
+    with open(os.path.join(DIR, path), "w") as f:
+        json.dump(obj, f, indent=1)
+
+def read(path):
+    with open(os.path.join(DIR, path)) as f:
+        return json.load(f)
+
+def fail(msg):
+    print("FAIL: " + msg, file=sys.stderr)
+    sys.exit(1)
+
+os.makedirs(os.path.join(DIR, "prefabs"), exist_ok=True)
+os.makedirs(os.path.join(DIR, "wads"), exist_ok=True)
+open(os.path.join(DIR, "kiln.project"), "w").close()
+BAKE = {"rays": 4, "surfel_spacing": 0.5, "bounces": 1, "margin": 0.5}
+colors = {}
+for k in range(3):
+    colors[k] = [0.3 + 0.2 * k, 0.5, 0.4]
+    gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k)
+    write("prefabs/cluster%d.wad.json" % k, {"name": "cluster%d" % k, "layers": [], "refnodes": [
+        {"name": "b%d" % i, "ref": "box%d.gltf" % ((k + i) % 3), "translation": [i * 0.9 - 0.9, 0, (i % 2) * 0.8]}
+        for i in range(3)]})
+gltf("light", os.path.join(DIR, "prefabs/lamp.gltf"), "--type", "point", "--range", 4, "--intensity", 20, "--name", "lamp")
+
+def wad(i):
+    ox = i * 12.0
+    return {"name": "w%d" % i, "layers": [], "bake": dict(BAKE),
+            "refnodes": [{"name": "c%d" % c, "ref": "../prefabs/cluster%d.wad.json" % ((i + c) % 3),
+                          "translation": [ox + c * 4.0, 0, 0]} for c in range(3)],
+            "gi_volumes": [{"name": "v%d" % v, "translation": [ox + v * 4.0, 0.5, 0], "scale": [2, 1, 2],
+                            "voxel_size": 1.0, "priority": v % 2} for v in range(3)]}
+
+wads = 4
+for i in range(wads):
+    write("wads/w%d.wad.json" % i, wad(i))
+m = read("wads/w1.wad.json")
+m["refnodes"].append({"name": "lamp", "ref": "../prefabs/lamp.gltf", "translation": [13, 1.5, 0]})
+write("wads/w1.wad.json", m)
+stacked = ["wads/w%d.wad.json" % i for i in range(wads)]
+write("world.wad.json", {"name": "world", "layers": [], "wads": stacked})
+layers = 0
+
+def edit():
+    """One random edit; returns what it did."""
+    global layers, wads
+    kind = rng.choice(["move", "move", "add", "delete", "material", "layer", "light", "setting",
+                       "volume", "prefab", "wads"])
+    i = rng.randrange(wads)
+    p = "wads/w%d.wad.json" % i
+    m = read(p)
+    if kind == "move" and m["refnodes"]:
+        r = rng.choice(m["refnodes"])
+        r["translation"] = [r["translation"][0] + rng.choice([-4.5, -1.2, 0.7, 3.9, 8.0]), 0, rng.uniform(-1, 1)]
+        write(p, m)
+        return "moved refnode %s/%s" % (m["name"], r["name"])
+    if kind == "add":
+        n = "n%d" % rng.randrange(10**6)
+        m["refnodes"].append({"name": n, "ref": "../prefabs/box%d.gltf" % rng.randrange(3),
+                              "translation": [i * 12.0 + rng.uniform(-2, 10), rng.uniform(0, 1), rng.uniform(-1.5, 1.5)]})
+        write(p, m)
+        return "added refnode %s/%s" % (m["name"], n)
+    if kind == "delete" and m["refnodes"]:
+        r = m["refnodes"].pop(rng.randrange(len(m["refnodes"])))
+        write(p, m)
+        return "deleted refnode %s/%s" % (m["name"], r["name"])
+    if kind == "material":
+        k = rng.randrange(3)
+        colors[k] = [round(rng.uniform(0.1, 0.9), 3), 0.5, 0.4]
+        gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k)
+        return "changed the material of prefabs/box%d.gltf" % k
+    if kind == "layer":
+        layers += 1
+        lp = "wads/layer%d.gltf" % layers
+        gltf("box", os.path.join(DIR, lp), "--size", 0.5, "--at", i * 12.0 + rng.uniform(0, 8), 0.3, 0.2, "--name", "l%d" % layers)
+        m["layers"].append("layer%d.gltf" % layers)
+        write(p, m)
+        return "added layer %s to %s" % (lp, m["name"])
+    if kind == "light":
+        gltf("light", os.path.join(DIR, "prefabs/lamp.gltf"), "--type", "point", "--range", rng.choice([3, 4, 6]),
+             "--intensity", rng.choice([10, 20, 40]), "--name", "lamp")
+        return "changed the light prefabs/lamp.gltf"
+    if kind == "setting":
+        if rng.random() < 0.5:
+            m["bake"]["rays"] = rng.choice([4, 6, 8])
+        else:
+            m["bake"]["margin"] = rng.choice([0.5, 1.0, 2.5])
+        write(p, m)
+        return "changed the bake settings of %s" % m["name"]
+    if kind == "volume":
+        v = rng.choice(m["gi_volumes"])
+        v["translation"] = [v["translation"][0] + rng.choice([-3.0, 2.0, 5.0]), 0.5, 0]
+        if rng.random() < 0.3:
+            v["priority"] = rng.choice([0, 1, 2])
+        write(p, m)
+        return "moved volume %s/%s" % (m["name"], v["name"])
+    if kind == "prefab":
+        k = rng.randrange(3)
+        c = read("prefabs/cluster%d.wad.json" % k)
+        r = rng.choice(c["refnodes"])
+        r["translation"] = [r["translation"][0] + rng.choice([-0.8, 0.5, 1.7]), 0, r["translation"][2]]
+        write("prefabs/cluster%d.wad.json" % k, c)
+        return "moved refnode %s in prefabs/cluster%d.wad.json" % (r["name"], k)
+    if kind == "wads":
+        w = read("world.wad.json")
+        if len(w["wads"]) == wads and wads > 2 and rng.random() < 0.5:
+            w["wads"].pop()
+            wads -= 1
+            write("world.wad.json", w)
+            return "dropped wad w%d" % wads
+        write("wads/w%d.wad.json" % wads, wad(wads))
+        w["wads"] = w["wads"][:wads] + ["wads/w%d.wad.json" % wads]
+        wads += 1
+        write("world.wad.json", w)
+        return "added wad w%d" % (wads - 1)
+    return edit()
+
+def build(out, cache):
+    r = subprocess.run([KILN, "build", "--json", "-o", out, "--cache", cache, "world.wad.json"], cwd=DIR,
+                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if r.returncode != 0:
+        fail("kiln build -o %s exited %d: %s" % (out, r.returncode, r.stderr))
+    done = [json.loads(l) for l in r.stdout.splitlines() if '"event":"done"' in l]
+    return done[-1] if done else {"event": "noop"}
+
+def tree(out):
+    """Every output file's bytes (not .kiln), and every volume's key from the wads' index.json,
+    of the wads in the world now (a dropped wad's outputs stay where they were)."""
+    files, keys = {}, {}
+    root = os.path.join(DIR, out)
+    live = {"world"} | {"w%d" % i for i in range(wads)}
+    for dp, dn, fn in os.walk(root):
+        dn[:] = [d for d in dn if d != ".kiln" and (dp != root or d in live)]
+        for f in fn:
+            rel = os.path.relpath(os.path.join(dp, f), root)
+            with open(os.path.join(dp, f), "rb") as fh:
+                files[rel] = fh.read()
+            if f == "index.json":
+                for v in json.loads(files[rel])["volumes"]:
+                    keys["%s/%s" % (os.path.dirname(rel), v["name"])] = v.get("key")
+    return files, keys
+
+build("inc", "inc-cache")
+partial = 0
+for step in range(STEPS):
+    what = edit()
+    d = build("inc", "inc-cache")
+    shutil.rmtree(os.path.join(DIR, "scratch"), ignore_errors=True)
+    s = build("scratch", "scratch-cache")
+    fi, ki = tree("inc")
+    fs, ks = tree("scratch")
+    if ki != ks:
+        diff = sorted(k for k in set(ki) | set(ks) if ki.get(k) != ks.get(k))
+        fail("after edit %d (%s): keys differ from a build from scratch: %s" % (step + 1, what, diff))
+    if set(fi) != set(fs):
+        fail("after edit %d (%s): files differ: %s" % (step + 1, what, sorted(set(fi) ^ set(fs))))
+    for f in fi:
+        if fi[f] != fs[f]:
+            fail("after edit %d (%s): %s differs from a build from scratch" % (step + 1, what, f))
+    keyed = d.get("keyed", 0)
+    if keyed < d.get("targets", 0):
+        partial += 1
+    print("edit %d: %s: %s of %s keys computed, same keys and bytes as from scratch" % (
+        step + 1, what, keyed, d.get("targets", 0)))
+if partial == 0:
+    fail("no edit planned incrementally (every build computed every key)")
+print("ok: %d edits, %d planned incrementally" % (STEPS, partial))

@@ -1,0 +1,27 @@
+#!/bin/bash
+# An edit plans what it touches (pipeline/build/planstate.h): the keys of the volumes an edit
+# cannot reach are the previous plan's. Random edits of every kind on a generated world, and
+# after each the incremental build's keys and output bytes are a build from scratch's.
+. "$(dirname "$0")/lib.sh"
+python3 "$HERE/incremental_edits.py" "$KILN_BIN" "$TMP/world" 26 14 > "$TMP/edits.txt" ||
+	{ cat "$TMP/edits.txt" >&2; fail "incremental and from-scratch builds differ"; }
+cat "$TMP/edits.txt"
+# one prefab moved in one wad: its wad's three volumes are planned again, not the world's
+cd "$TMP/world"
+python3 - <<'PY'
+import json
+m = json.load(open("wads/w0.wad.json"))
+m["refnodes"][0]["translation"][0] += 0.25
+json.dump(m, open("wads/w0.wad.json", "w"))
+PY
+kiln build --json -o inc --cache inc-cache world.wad.json > "$EVENTS" 2> "$TMP/stderr" ||
+	{ cat "$TMP/stderr" >&2; fail "build after a refnode move failed"; }
+cat "$EVENTS" >> "$ALL_EVENTS"
+keyed=$(python3 -c 'import json,sys; print([json.loads(l) for l in open(sys.argv[1]) if "\"done\"" in l][-1]["keyed"])' "$EVENTS")
+[ "$keyed" -le 3 ] || fail "a refnode move inside wad w0 computed $keyed keys, more than w0's 3 volumes"
+[ "$keyed" -ge 1 ] || fail "a refnode move inside wad w0 computed no key"
+# a damaged plan state is not trusted: the plan is made in full, the keys stay right
+printf 'kiln-plan 1\nA 00\n' > inc/.kiln/plan
+kiln build -n -o inc world.wad.json > dry.txt || fail "kiln build -n with a damaged plan state failed"
+[ ! -s dry.txt ] || fail "a damaged plan state made volumes out of date: $(cat dry.txt)"
+echo ok
