@@ -67,6 +67,7 @@ set(KILN_COMMON_SOURCES
 )
 set(KILN_WORLD_SOURCES
   pipeline/world/flatten.c
+  pipeline/world/flatcache.c
   pipeline/world/index.c
   pipeline/world/deps.c
   pipeline/world/inputs.c

@@ -514,6 +514,15 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 			fputs(pr->check ? "kiln: up to date\n" : "kiln: no work to do\n", stderr);
 		goto out;
 	}
+	/* wads flattened by an earlier build are read back, not expanded again (from a directory
+	 * kiln made itself: not through a link planted there) */
+	char flat[4096];
+	struct stat fst;
+	snprintf(flat, sizeof flat, "%s/.kiln/flat", out_dir);
+	if (lstat(flat, &fst) != 0 || S_ISDIR(fst.st_mode)) {
+		wa->flat_cache = flat;
+		wa->flat_salt = kp_build_args_hash(opt);
+	}
 	kp_world w;
 	rc = kc_load_world(wa, &w);
 	if (rc)
@@ -535,8 +544,9 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (res.threads_per_bake)
 		snprintf(threads_json, sizeof threads_json, ",\"threads\":%u", res.threads_per_bake);
-	char keyed_json[32];
-	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u", res.keys_computed);
+	char keyed_json[64];
+	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u,\"wads_read\":%u", res.keys_computed,
+		res.wads_flat_cached);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s%s}\n", res.targets, res.uptodate,

@@ -27,6 +27,8 @@ typedef struct kc_world_args {
 	bool allow_outside_root;
 	uint64_t max_instances; /* --max-instances; 0 = the default */
 	const char **wads; int wad_count;
+	const char *flat_cache; /* kiln build: OUT/.kiln/flat (kp_world_options.flat_cache) */
+	kp_hash flat_salt;
 } kc_world_args;
 
 /* Prints "kiln: <msg>" to stderr and returns the exit code that fits err->id. */

@@ -905,6 +905,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	}
 	c.ix = &plan.ix;
 	res->keys_computed = plan.fresh_count;
+	for (uint32_t wi = 0; wi < w->wad_count; wi++)
+		res->wads_flat_cached += w->wads[wi].flat_hit;
 	if (opt->shard_count) { /* this machine's share (pipeline/build/shard.h) */
 		kp_shard_plan shards;
 		rc = kp_shard_plan_make(&plan, opt->shard_count, &shards, err);
@@ -1209,6 +1211,16 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 	/* (OUT/.kiln may not exist yet when nothing was built: no lock, no record written) */
 	if (rc == 0 && (kp_mkdirs_below(opt->out_dir, sp, err) != 0 || kp_statcache_save(&sc, sp, err) != 0))
 		rc = -1;
+	/* the wads this build flattened, for the next one to read back (pipeline/world/flatcache.h) */
+	if (rc == 0 && w->flat_keys) {
+		char fd[4096];
+		state_path(opt->out_dir, "flat/x", fd, sizeof fd);
+		if (kp_mkdirs_below(opt->out_dir, fd, err) != 0)
+			rc = -1;
+		fd[strlen(fd) - 2] = 0;
+		if (rc == 0 && kp_world_flat_save(w, fd, err) != 0)
+			rc = -1;
+	}
 	/* this plan, for the next build to start from (its keys hold whatever was built) */
 	if (rc == 0 && kp_plan_state_save(&plan, pstate, opt->out_dir, &state_args, err) != 0)
 		rc = -1;

@@ -101,6 +101,8 @@ typedef struct kp_build_result {
 	uint32_t targets, uptodate, cached, baked, failed, skipped;
 	uint32_t threads_per_bake;  /* each bake's threads (0: nothing was to bake) */
 	uint32_t keys_computed;     /* keys the plan computed (the rest: the previous plan's) */
+	uint32_t wads_flat_cached;  /* wads whose instances the world read from the flattened-wad
+	                               cache (kp_wad.flat_hit) */
 	bool cancelled;
 	bool remote_used;           /* a remote was opened: its counts in remote */
 	kp_remote_stats remote;

@@ -281,32 +281,6 @@ int kp_plan_state_load(const char *out_dir, const kp_hash *args, kp_plan_state *
 
 /* ---- this plan's wads ---- */
 
-/* A wad's own files: its manifest and what its layers and refnodes reach (not its stacked wads),
- * with the sky. adj/start: the edges by source (CSR); stamp/mark: visited marks. */
-static uint32_t closure(const kp_world *w, uint32_t root, const uint32_t *start, const uint32_t *adj,
-	uint32_t *stamp, uint32_t mark, uint32_t *q)
-{
-	uint32_t qn = 0, qi = 0;
-	q[qn++] = root;
-	stamp[root] = mark;
-	while (qi < qn) {
-		uint32_t x = q[qi++];
-		for (uint32_t k = start[x]; k < start[x + 1]; k++)
-			if (stamp[adj[k]] != mark) {
-				stamp[adj[k]] = mark;
-				q[qn++] = adj[k];
-			}
-	}
-	(void)w;
-	return qn;
-}
-
-static int cmp_path(const void *a, const void *b, void *u)
-{
-	const kp_world *w = u;
-	return strcmp(w->files[*(const uint32_t *)a].path, w->files[*(const uint32_t *)b].path);
-}
-
 static int cmp_entry(const void *a, const void *b)
 {
 	return memcmp(a, b, sizeof(entry));
@@ -470,7 +444,8 @@ static kp_hash lights_hash(const kp_world *w, uint32_t wi)
 	return kp_hasher_final(&h);
 }
 
-/* Fingerprints, light hashes and instance bounds of every wad of p's world into p->wadstate. */
+/* Fingerprints (the world's: pipeline/world/world.h kp_wad.fingerprint) and light hashes of
+ * every wad of p's world into p->wadstate. */
 static int wads_compute(kp_plan *p)
 {
 	const kp_world *w = p->w;
@@ -479,67 +454,16 @@ static int wads_compute(kp_plan *p)
 		return -1;
 	p->wadstate = ws;
 	ws->w = kf_calloc((size_t)w->wad_count + 1, sizeof *ws->w);
-	uint32_t F = w->file_count;
-	uint32_t *start = kf_calloc((size_t)F + 2, sizeof *start);
-	uint32_t *adj = kf_mallocarray((size_t)w->edge_count + 1, sizeof *adj);
-	uint32_t *fill = kf_mallocarray((size_t)F + 1, sizeof *fill);
-	uint32_t *stamp = kf_calloc((size_t)F + 1, sizeof *stamp);
-	uint32_t *q = kf_mallocarray((size_t)F + 1, sizeof *q);
-	/* meshes by file (every instanced mesh of a scene: its decoded content) */
-	uint32_t *mstart = kf_calloc((size_t)F + 2, sizeof *mstart);
-	uint32_t *madj = kf_mallocarray((size_t)w->mesh_count + 1, sizeof *madj);
-	int rc = 0;
-	if (!ws->w || !start || !adj || !fill || !stamp || !q || !mstart || !madj) {
-		rc = -1;
-		goto out;
-	}
+	if (!ws->w)
+		return -1;
 	ws->count = w->wad_count;
-	for (uint32_t e = 0; e < w->edge_count; e++)
-		if (w->edges[e].kind != KP_EDGE_STACKED)
-			start[w->edges[e].from + 1]++;
-	for (uint32_t i = 0; i < F; i++)
-		start[i + 1] += start[i];
-	memcpy(fill, start, (size_t)F * sizeof *fill);
-	for (uint32_t e = 0; e < w->edge_count; e++)
-		if (w->edges[e].kind != KP_EDGE_STACKED)
-			adj[fill[w->edges[e].from]++] = w->edges[e].to;
-	for (uint32_t m = 0; m < w->mesh_count; m++)
-		mstart[w->meshes[m].file + 1]++;
-	for (uint32_t i = 0; i < F; i++)
-		mstart[i + 1] += mstart[i];
-	memcpy(fill, mstart, (size_t)F * sizeof *fill);
-	for (uint32_t m = 0; m < w->mesh_count; m++) /* in mesh order: a file's own order */
-		madj[fill[w->meshes[m].file]++] = m;
 	for (uint32_t wi = 0; wi < w->wad_count; wi++) {
 		wad_new *o = &ws->w[wi];
-		uint32_t qn = closure(w, w->wads[wi].file, start, adj, stamp, wi + 1, q);
-		qsort_r(q, qn, sizeof *q, cmp_path, (void *)w);
-		kp_hasher h;
-		kp_hasher_init(&h);
-		for (uint32_t k = 0; k < qn; k++) {
-			const kp_file *f = &w->files[q[k]];
-			kp_hasher_str(&h, "file", f->path);
-			kp_hasher_u64(&h, "kind", f->kind);
-			kp_hasher_hash(&h, "hash", &f->hash);
-			for (uint32_t j = mstart[q[k]]; j < mstart[q[k] + 1]; j++) {
-				const kp_mesh *me = &w->meshes[madj[j]];
-				kp_hasher_u64(&h, "mesh", me->mesh);
-				kp_hasher_hash(&h, "content", &me->hash);
-			}
-		}
-		o->fp = kp_hasher_final(&h);
+		o->fp = w->wads[wi].fingerprint;
 		o->lights = lights_hash(w, wi);
 		o->bounds = kf_aabb_empty();
 	}
-out:
-	free(start);
-	free(adj);
-	free(fill);
-	free(stamp);
-	free(q);
-	free(mstart);
-	free(madj);
-	return rc;
+	return 0;
 }
 
 static void wad_bounds(const kp_world *w, uint32_t wi, wad_new *o)

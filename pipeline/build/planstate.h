@@ -1,12 +1,12 @@
 /* planstate.h - the plan a build made, kept for the next one, so an edit costs what it touches
  * (docs/build.md, "An edit plans what it touches").
  *
- * OUT/.kiln/plan records, for every wad, a fingerprint of the files its own content was
- * flattened from (its manifest, layers, refnode prefabs, their meshes' decoded content: not
- * its stacked wads), a hash of its lights and the bounds of its instances; and for every
- * volume its key, box and the higher-priority volumes it blends with. Each wad's instance
- * entries (entry hash and world bounds, sorted) are a content-addressed file under
- * OUT/.kiln/plan.d/, written when the wad changes.
+ * OUT/.kiln/plan records, for every wad, its fingerprint (pipeline/world/world.h
+ * kp_wad.fingerprint: the files its own content is flattened from and the decoded content of
+ * their meshes; not its stacked wads, nor its sky), a hash of its lights and the bounds of its
+ * instances; and for every volume its key, box and the higher-priority volumes it blends with.
+ * Each wad's instance entries (entry hash and world bounds, sorted) are a content-addressed
+ * file under OUT/.kiln/plan.d/, written when the wad changes.
  *
  * The next build compares: a wad whose fingerprint is unchanged flattens to the same
  * instances, so only the entries of changed wads are diffed against their old ones, and a

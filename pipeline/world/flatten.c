@@ -20,6 +20,7 @@
 
 #include "formats/alloc.h"
 #include "pipeline/common/map.h"
+#include "pipeline/world/flatcache.h"
 
 /* ---- growable arrays ---- */
 
@@ -54,6 +55,8 @@ typedef struct item {
 typedef struct tmpl {
 	item *items; uint32_t count; uint64_t cap;
 	bool built;
+	uint32_t *layers; uint32_t layer_count; /* a manifest's layer files */
+	uint8_t lv;          /* has_lv's answer: 0 not asked, 1 no lights or volumes, 2 some, 3 asking */
 } tmpl;
 
 typedef struct stack_entry {
@@ -72,6 +75,9 @@ typedef struct ctx {
 	kp_u64map mesh_by_key, edge_set, chain_by_key;
 	kp_strmap volume_names;
 	stack_entry stack[256]; uint32_t depth;
+	bool skip_meshes;    /* expanding a wad whose instances come from the flattened-wad cache */
+	uint8_t *inside; uint64_t inside_cap; /* by file: resolve_ref found it inside the root */
+	uint32_t *stamp; uint64_t stamp_cap; uint32_t stamp_mark; /* wad_fingerprint's visits */
 	kf_error *err;
 	void *grown;         /* PUSH's temporary */
 } ctx;
@@ -276,6 +282,14 @@ static int resolve_ref(ctx *c, uint32_t from, const char *rel, kf_loc loc, const
 	path_join_norm(dir, rel, abs, sizeof abs);
 #define REF_FAIL(id, ...) (loc.line > 0 ? kf_fail_at(c->err, id, loc.path, loc.line, loc.col, __VA_ARGS__) \
 	: kf_fail(c->err, id, __VA_ARGS__))
+	/* a file resolved before (a prefab placed by a thousand wads): checked then; the root
+	 * check holds for the path, whichever manifest names it */
+	uint32_t known;
+	if (kp_strmap_get(&c->file_by_path, abs, &known) && (allow_outside || c->opt->allow_outside_root ||
+		(known < c->inside_cap && c->inside[known]))) {
+		*out = known;
+		return 0;
+	}
 	if (!allow_outside && !c->opt->allow_outside_root && !inside_root(w->root, abs))
 		return REF_FAIL(KF_ERR_PATH, "%s%s'%s' leaves the project root %s (set \"allow_outside_root\": "
 			"true in the manifest or pass --allow-outside-root)", what ? what : "", what ? ": " : "",
@@ -290,7 +304,21 @@ static int resolve_ref(ctx *c, uint32_t from, const char *rel, kf_loc loc, const
 		return REF_FAIL(KF_ERR_MISSING, "%s%s%s '%s' not found (%s)", what ? what : "", what ? ": " : "",
 			kind_word(kind), rel, abs);
 #undef REF_FAIL
-	return file_add(c, abs, kind, out);
+	if (file_add(c, abs, kind, out) != 0)
+		return -1;
+	if (!allow_outside && !c->opt->allow_outside_root) {
+		if (*out >= c->inside_cap) {
+			uint64_t cap = (uint64_t)*out * 2 + 64;
+			uint8_t *ni = kf_realloc(c->inside, cap);
+			if (!ni)
+				return kf_nomem(c->err, "%s: file table entry", abs);
+			memset(ni + c->inside_cap, 0, cap - c->inside_cap);
+			c->inside = ni;
+			c->inside_cap = cap;
+		}
+		c->inside[*out] = 1;
+	}
+	return 0;
 }
 
 /* ---- content hashes ---- */
@@ -732,7 +760,8 @@ static int build_template(ctx *c, uint32_t fi)
 		}
 		if (rc == 0)
 			rc = overlay_scenes(c, fi, layers, m->layer_count, m->allow_outside_root, &t);
-		free(layers);
+		t.layers = layers;
+		t.layer_count = layers && rc == 0 ? m->layer_count : 0;
 		f = &w->files[fi];
 		m = f->manifest;
 		for (uint32_t i = 0; i < m->refnode_count && rc == 0; i++) {
@@ -984,6 +1013,8 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 		kf_flags fl = flags_over(it->flags, outer);
 		switch (it->kind) {
 		case IT_MESH: {
+			if (c->skip_meshes)
+				break; /* from the flattened-wad cache */
 			uint64_t limit = c->opt->max_instances ? c->opt->max_instances : KP_MAX_INSTANCES;
 			if (w->instance_count >= limit)
 				return kf_fail(c->err, KF_ERR_LIMIT, "wad '%s': the world reaches %llu mesh "
@@ -1070,6 +1101,8 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			break;
 		case IT_REF: {
 			uint32_t target = it->a;
+			if (c->skip_meshes && c->tmpls[target].lv == 1)
+				break; /* only meshes there, and they come from the cache */
 			for (uint32_t s = 0; s < c->depth; s++)
 				if (c->stack[s].file == target)
 					return cycle_error(c, target, it->loc, it->what);
@@ -1104,6 +1137,168 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			break;
 		}
 		}
+	}
+	return 0;
+}
+
+/* ---- a wad's own files, and its instances from the flattened-wad cache ---- */
+
+/* Whether file fi's content, or what its refs reach, holds lights or GI volumes (*out): a wad
+ * whose instances come from the cache expands only those parts. Builds the template of every
+ * file it reaches, so all of a wad's own files are loaded and hashed. A cycle, or nesting past
+ * the expansion's limit, answers true: the expansion then reports it. */
+static int has_lv(ctx *c, uint32_t fi, uint32_t depth, bool *out)
+{
+	if (build_template(c, fi) != 0)
+		return -1;
+	uint8_t st = c->tmpls[fi].lv;
+	if (st == 1 || st == 2) {
+		*out = st == 2;
+		return 0;
+	}
+	if (st == 3 || depth > sizeof c->stack / sizeof c->stack[0]) {
+		*out = true;
+		return 0;
+	}
+	c->tmpls[fi].lv = 3;
+	const item *items = c->tmpls[fi].items; /* a built template's items stay where they are */
+	uint32_t count = c->tmpls[fi].count;
+	bool any = false;
+	for (uint32_t i = 0; i < count; i++) {
+		if (items[i].kind == IT_LIGHT || items[i].kind == IT_VOLUME)
+			any = true;
+		else if (items[i].kind == IT_REF) {
+			bool sub; /* every ref, not up to the first: each file of the wad is loaded */
+			if (has_lv(c, items[i].a, depth + 1, &sub) != 0)
+				return -1;
+			any |= sub;
+		}
+	}
+	c->tmpls[fi].lv = any ? 2 : 1;
+	*out = any;
+	return 0;
+}
+
+static int cmp_file_path(const void *a, const void *b, void *u)
+{
+	const kp_world *w = u;
+	return strcmp(w->files[*(const uint32_t *)a].path, w->files[*(const uint32_t *)b].path);
+}
+
+/* kp_wad.fingerprint of the wad whose manifest is fi (its templates built: has_lv). */
+static int wad_fingerprint(ctx *c, uint32_t fi, kp_hash *out)
+{
+	kp_world *w = c->w;
+	if (c->stamp_cap < w->file_count) {
+		uint32_t *ns = kf_reallocarray(c->stamp, (size_t)w->file_count + 64, sizeof *ns);
+		if (!ns)
+			return kf_nomem(c->err, "%s: its files", w->files[fi].path);
+		memset(ns + c->stamp_cap, 0, ((size_t)w->file_count + 64 - c->stamp_cap) * sizeof *ns);
+		c->stamp = ns;
+		c->stamp_cap = (uint64_t)w->file_count + 64;
+	}
+	uint32_t *q = kf_mallocarray((size_t)w->file_count + 1, sizeof *q);
+	if (!q)
+		return kf_nomem(c->err, "%s: its files", w->files[fi].path);
+	uint32_t mark = ++c->stamp_mark, qn = 0, qi = 0;
+	q[qn++] = fi;
+	c->stamp[fi] = mark;
+	while (qi < qn) {
+		const tmpl *t = &c->tmpls[q[qi++]];
+		for (uint32_t k = 0; k < t->layer_count; k++)
+			if (c->stamp[t->layers[k]] != mark) {
+				c->stamp[t->layers[k]] = mark;
+				q[qn++] = t->layers[k];
+			}
+		for (uint32_t k = 0; k < t->count; k++)
+			if (t->items[k].kind == IT_REF && c->stamp[t->items[k].a] != mark) {
+				c->stamp[t->items[k].a] = mark;
+				q[qn++] = t->items[k].a;
+			}
+	}
+	qsort_r(q, qn, sizeof *q, cmp_file_path, w);
+	kp_hasher h;
+	kp_hasher_init(&h);
+	for (uint32_t k = 0; k < qn; k++) {
+		const kp_file *f = &w->files[q[k]];
+		kp_hasher_str(&h, "file", f->path);
+		kp_hasher_u64(&h, "kind", f->kind);
+		kp_hasher_hash(&h, "hash", &f->hash);
+		/* the decoded content of the meshes it places (a buffer or an image is not a file of
+		 * the table; its content is in the mesh's hash) */
+		const tmpl *t = &c->tmpls[q[k]];
+		for (uint32_t j = 0; j < t->count; j++)
+			if (t->items[j].kind == IT_MESH) {
+				const kp_mesh *me = &w->meshes[t->items[j].a];
+				kp_hasher_str(&h, "mesh_file", w->files[me->file].path);
+				kp_hasher_u64(&h, "mesh", me->mesh);
+				kp_hasher_hash(&h, "content", &me->hash);
+			}
+	}
+	free(q);
+	*out = kp_hasher_final(&h);
+	return 0;
+}
+
+/* The cache entry f mapped onto this world: its paths' files, meshes and chains. */
+typedef struct flat_map { uint32_t *mesh, *chain; } flat_map;
+
+/* 1 when entry f fits this world (m filled), 0 when it does not (it is expanded in full), -1
+ * with c->err on out of memory. Before the wad's expansion, so a miss has added nothing. */
+static int flat_resolve(ctx *c, uint16_t wi, const kp_flat *f, flat_map *m)
+{
+	kp_world *w = c->w;
+	uint64_t limit = c->opt->max_instances ? c->opt->max_instances : KP_MAX_INSTANCES;
+	if (w->instance_count + f->count > limit)
+		return 0; /* the expansion reports the limit where it is reached */
+	uint32_t *pf = kf_mallocarray((size_t)f->path_count + 1, sizeof *pf);
+	m->mesh = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *m->mesh);
+	m->chain = kf_mallocarray((size_t)f->chain_count + 1, sizeof *m->chain);
+	int rc = 1;
+	if (!pf || !m->mesh || !m->chain) {
+		rc = kf_nomem(c->err, "wad '%s': its cached instances", w->wads[wi].name);
+		goto out;
+	}
+	for (uint32_t k = 0; k < f->path_count && rc == 1; k++)
+		if (!kp_strmap_get(&c->file_by_path, f->paths[k], &pf[k]))
+			rc = 0;
+	for (uint32_t k = 0; k < f->mesh_count && rc == 1; k++) {
+		uint32_t fi = pf[f->mesh_path[k]];
+		if (!c->tmpls[fi].built || !kp_u64map_get(&c->mesh_by_key, (uint64_t)fi << 32 | f->mesh_index[k], &m->mesh[k]))
+			rc = 0; /* a mesh its templates do not place */
+	}
+	for (uint32_t k = 0; k < f->chain_count && rc == 1; k++) {
+		uint32_t ch = UINT32_MAX;
+		for (uint32_t j = 0; j < f->chain_len[k] && rc == 1; j++)
+			if (chain_child(c, ch, pf[f->chain_files[f->chain_first[k] + j]], &ch) != 0)
+				rc = -1;
+		m->chain[k] = ch;
+	}
+out:
+	free(pf);
+	return rc;
+}
+
+/* Appends entry f's instances to wad wi (after its lights and volumes are expanded). */
+static int flat_append(ctx *c, uint16_t wi, const kp_flat *f, const flat_map *m)
+{
+	kp_world *w = c->w;
+	kp_instance *ni = kf_grow(w->instances, sizeof *w->instances, w->instance_count + f->count, &c->inst_cap);
+	if (!ni)
+		return kf_nomem(c->err, "wad '%s': %llu instances", w->wads[wi].name,
+			(unsigned long long)(w->instance_count + f->count));
+	w->instances = ni;
+	for (uint64_t i = 0; i < f->count; i++) {
+		const uint8_t *r = f->inst + i * KP_FLAT_INST_SIZE; /* kp_flat_read checked the indices */
+		kp_instance *in = &w->instances[w->instance_count++];
+		uint32_t mc[2];
+		memcpy(in->xf, r, sizeof in->xf);
+		memcpy(mc, r + 96, 8);
+		memcpy(&in->flags, r + 104, 2);
+		in->mesh = m->mesh[mc[0]];
+		in->chain = m->chain[mc[1]];
+		in->wad = wi;
+		w->triangle_count += w->meshes[in->mesh].tri_count;
 	}
 	return 0;
 }
@@ -1178,9 +1373,43 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	uint32_t chain;
 	if (chain_child(c, UINT32_MAX, fi, &chain) != 0)
 		return -1;
+	/* its own files, all loaded (their templates built) and fingerprinted; with the same
+	 * fingerprint as an entry of the flattened-wad cache, its instances come from there */
+	bool lv;
+	if (has_lv(c, fi, 0, &lv) != 0 || wad_fingerprint(c, fi, &w->wads[wi].fingerprint) != 0)
+		return -1;
+	kp_flat flat = {0};
+	flat_map fm = {0};
+	int hit = 0;
+	if (c->opt->flat_cache) {
+		kp_hasher h;
+		kp_hasher_init(&h);
+		kp_hasher_str(&h, "flat", "kiln-flat 1");
+		kp_hasher_hash(&h, "salt", &c->opt->flat_salt);
+		kp_hasher_hash(&h, "wad", &w->wads[wi].fingerprint);
+		w->wads[wi].flat_key = kp_hasher_final(&h);
+		hit = kp_flat_read(c->opt->flat_cache, &w->wads[wi].flat_key, &flat);
+		if (hit > 0)
+			hit = flat_resolve(c, wi, &flat, &fm);
+		if (hit < 0) {
+			kp_flat_free(&flat);
+			free(fm.mesh);
+			free(fm.chain);
+			return c->err && c->err->id == KF_ERR_NOMEM ? -1 : kf_nomem(c->err, "wad '%s': its cached instances", m->name);
+		}
+	}
 	w->wads[wi].instance_first = w->instance_count;
 	w->wads[wi].light_first = w->light_count;
-	if (expand(c, fi, &I, &none, NULL, "", wi, chain) != 0)
+	c->skip_meshes = hit == 1;
+	int erc = expand(c, fi, &I, &none, NULL, "", wi, chain);
+	c->skip_meshes = false;
+	if (erc == 0 && hit == 1)
+		erc = flat_append(c, wi, &flat, &fm);
+	w->wads[wi].flat_hit = erc == 0 && hit == 1;
+	kp_flat_free(&flat);
+	free(fm.mesh);
+	free(fm.chain);
+	if (erc != 0)
 		return -1;
 	w->wads[wi].instance_count = w->instance_count - w->wads[wi].instance_first;
 	w->wads[wi].light_count = w->light_count - w->wads[wi].light_first;
@@ -1265,6 +1494,7 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	if (!in)
 		return kf_nomem(err, "the world's lookup tables");
 	int rc = 0;
+	w->flat_keys = c.opt->flat_cache != NULL;
 	for (uint32_t i = 0; i < manifest_count && rc == 0; i++) {
 		char abs[PATH_MAX];
 		path_join_norm(cwd, manifests[i], abs, sizeof abs);
@@ -1298,6 +1528,8 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	kp_u64map_free(&c.edge_set);
 	kp_u64map_free(&c.chain_by_key);
 	kp_strmap_free(&c.volume_names);
+	free(c.stamp);
+	free(c.inside);
 	return rc;
 }
 
@@ -1316,6 +1548,7 @@ void kp_world_free(kp_world *w)
 				}
 			}
 			free(t->items);
+			free(t->layers);
 		}
 		free(in->tmpls);
 		kp_strmap_free(&in->file_by_path);

@@ -114,6 +114,12 @@ typedef struct kp_wad {
 	 * kp_world.instances and kp_world.lights, as a wad's content is flattened in one go */
 	uint64_t instance_first, instance_count;
 	uint32_t light_first, light_count;
+	/* what its own content is flattened from: the files its manifest's layers and refnodes
+	 * reach (paths, kinds, content hashes, the decoded content of the meshes they place; not
+	 * its stacked wads, nor its sky). The same fingerprint flattens to the same instances. */
+	kp_hash fingerprint;
+	kp_hash flat_key;  /* its entry in the flattened-wad cache (kp_world_options.flat_cache) */
+	bool flat_hit;     /* its instances were read from there, not expanded */
 } kp_wad;
 
 typedef struct kp_world_options {
@@ -123,6 +129,12 @@ typedef struct kp_world_options {
 	uint64_t max_instances;  /* mesh instances the flattened world may hold; 0 =
 	                            KP_MAX_INSTANCES. Past it the load fails (KF_ERR_LIMIT) naming
 	                            the count, the wad and the file being expanded */
+	const char *flat_cache;  /* a directory of flattened wads (kiln build: OUT/.kiln/flat), or
+	                            NULL: a wad whose fingerprint has an entry there takes its
+	                            instances from it instead of expanding its meshes (its lights
+	                            and volumes are expanded as always); kp_world_flat_save writes
+	                            the others */
+	kp_hash flat_salt;       /* what else decides the entries (the kiln binary, the root) */
 } kp_world_options;
 
 /* The default instance limit: 10 million, about 1.1 GB of instances (kp_instance). */
@@ -146,6 +158,7 @@ typedef struct kp_world {
 	kp_chain *chains; uint32_t chain_count;
 	uint64_t triangle_count; /* over all instances */
 	char **warnings; uint32_t warning_count;
+	bool flat_keys;    /* loaded with a flat_cache: every wad has its flat_key */
 	void *internal;    /* lookup tables, owned */
 } kp_world;
 
@@ -155,6 +168,11 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count,
 	const kp_world_options *opt, kp_world *w, kf_error *err);
 
 void kp_world_free(kp_world *w);
+
+/* Writes the flattened instances of every wad that did not come from the cache into dir
+ * (kp_world_options.flat_cache, which must exist), one file a wad named by its flat_key,
+ * atomically, and removes the entries no wad of w names. 0, or -1 with err. */
+int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err);
 
 /* The file index of a root-relative or absolute path, or -1. */
 int32_t kp_world_find_file(const kp_world *w, const char *path);

@@ -20,6 +20,25 @@ cat "$EVENTS" >> "$ALL_EVENTS"
 keyed=$(python3 -c 'import json,sys; print([json.loads(l) for l in open(sys.argv[1]) if "\"done\"" in l][-1]["keyed"])' "$EVENTS")
 [ "$keyed" -le 3 ] || fail "a refnode move inside wad w0 computed $keyed keys, more than w0's 3 volumes"
 [ "$keyed" -ge 1 ] || fail "a refnode move inside wad w0 computed no key"
+# a damaged flattened wad is not read: its wad is expanded again, the keys stay right
+for f in inc/.kiln/flat/*; do
+	python3 -c 'import sys; p=sys.argv[1]; b=bytearray(open(p,"rb").read()); b[len(b)//2]^=1; open(p,"wb").write(b)' "$f"
+done
+python3 - <<'PY'
+import json
+m = json.load(open("wads/w1.wad.json"))
+m["refnodes"][0]["translation"][2] += 0.125
+json.dump(m, open("wads/w1.wad.json", "w"))
+PY
+kiln build --json -o inc --cache inc-cache world.wad.json > "$EVENTS" 2> "$TMP/stderr" ||
+	{ cat "$TMP/stderr" >&2; fail "build over damaged flattened wads failed"; }
+cat "$EVENTS" >> "$ALL_EVENTS"
+grep -q '"wads_read":0' "$EVENTS" || fail "damaged flattened wads were read: $(tail -1 "$EVENTS")"
+rm -rf scratch && kiln build -o scratch --cache scratch-cache world.wad.json 2> /dev/null ||
+	fail "the build from scratch failed"
+for f in scratch/*/index.json; do
+	cmp -s "$f" "inc/${f#scratch/}" || fail "after damaged flattened wads, ${f#scratch/} differs from scratch"
+done
 # a damaged plan state is not trusted: the plan is made in full, the keys stay right
 printf 'kiln-plan 1\nA 00\n' > inc/.kiln/plan
 kiln build -n -o inc world.wad.json > dry.txt || fail "kiln build -n with a damaged plan state failed"

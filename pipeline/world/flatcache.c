@@ -1,0 +1,324 @@
+/* flatcache.c - see flatcache.h. */
+#include "pipeline/world/flatcache.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "formats/alloc.h"
+#include "formats/atomic_write.h"
+#include "formats/read_file.h"
+#include "pipeline/common/map.h"
+
+#define FLAT_MAGIC "kiln-flat 1\n\0\0\0\0" /* 16 bytes */
+#define INST_SIZE KP_FLAT_INST_SIZE
+
+typedef struct buf { uint8_t *b; size_t n, cap; bool failed; } buf;
+
+static void put(buf *o, const void *p, size_t n)
+{
+	if (o->failed)
+		return;
+	if (o->n + n > o->cap) {
+		size_t cap = o->cap ? o->cap : 4096;
+		while (cap < o->n + n)
+			cap *= 2;
+		uint8_t *nb = kf_realloc(o->b, cap);
+		if (!nb) {
+			o->failed = true;
+			return;
+		}
+		o->b = nb;
+		o->cap = cap;
+	}
+	memcpy(o->b + o->n, p, n);
+	o->n += n;
+}
+
+static void put32(buf *o, uint32_t v) { put(o, &v, 4); }
+
+static void entry_path(const char *dir, const kp_hash *key, char *out, size_t n)
+{
+	char hex[65];
+	kp_hash_hex(key, hex);
+	snprintf(out, n, "%s/%s", dir, hex);
+}
+
+/* Wad wi's instances as an entry; -1 when out of memory. remap: file_count + chain_count +
+ * mesh_count entries of scratch, all UINT32_MAX, left so. */
+static int serialize(const kp_world *w, uint32_t wi, uint32_t *remap, buf *o)
+{
+	const kp_wad *wd = &w->wads[wi];
+	uint32_t *fmap = remap, *cmap = remap + w->file_count, *mmap = cmap + w->chain_count;
+	uint32_t *paths = NULL, *chains = NULL, *meshes = NULL, np = 0, nc = 0, nm = 0;
+	int rc = 0;
+	paths = kf_mallocarray((size_t)w->file_count + 1, sizeof *paths);
+	chains = kf_mallocarray((size_t)w->chain_count + 1, sizeof *chains);
+	meshes = kf_mallocarray((size_t)w->mesh_count + 1, sizeof *meshes);
+	if (!paths || !chains || !meshes) {
+		rc = -1;
+		goto out;
+	}
+	uint64_t first = wd->instance_first, end = first + wd->instance_count;
+	for (uint64_t i = first; i < end; i++) {
+		const kp_instance *in = &w->instances[i];
+		if (cmap[in->chain] == UINT32_MAX) {
+			cmap[in->chain] = nc;
+			chains[nc++] = in->chain;
+			const kp_chain *ch = &w->chains[in->chain];
+			for (uint32_t k = 0; k < ch->file_count; k++)
+				if (fmap[ch->files[k]] == UINT32_MAX) {
+					fmap[ch->files[k]] = np;
+					paths[np++] = ch->files[k];
+				}
+		}
+		if (mmap[in->mesh] == UINT32_MAX) {
+			mmap[in->mesh] = nm;
+			meshes[nm++] = in->mesh;
+			uint32_t f = w->meshes[in->mesh].file;
+			if (fmap[f] == UINT32_MAX) {
+				fmap[f] = np;
+				paths[np++] = f;
+			}
+		}
+	}
+	put(o, FLAT_MAGIC, 16);
+	uint64_t cnt = wd->instance_count;
+	put(o, &cnt, 8);
+	put32(o, np);
+	put32(o, nc);
+	put32(o, nm);
+	put32(o, 0);
+	for (uint32_t k = 0; k < np; k++) {
+		const char *a = w->files[paths[k]].abs;
+		put32(o, (uint32_t)strlen(a));
+		put(o, a, strlen(a));
+	}
+	for (uint32_t k = 0; k < nc; k++) {
+		const kp_chain *ch = &w->chains[chains[k]];
+		put32(o, ch->file_count);
+		for (uint32_t j = 0; j < ch->file_count; j++)
+			put32(o, fmap[ch->files[j]]);
+	}
+	for (uint32_t k = 0; k < nm; k++) {
+		put32(o, fmap[w->meshes[meshes[k]].file]);
+		put32(o, w->meshes[meshes[k]].mesh);
+	}
+	uint8_t zero[6] = {0};
+	for (uint64_t i = first; i < end; i++) {
+		const kp_instance *in = &w->instances[i];
+		put(o, in->xf, sizeof in->xf);
+		put32(o, mmap[in->mesh]);
+		put32(o, cmap[in->chain]);
+		put(o, &in->flags, 2);
+		put(o, zero, 6);
+	}
+	kp_hash h = kp_hash_bytes(o->b, o->n);
+	put(o, h.b, 32);
+	if (o->failed)
+		rc = -1;
+out:
+	for (uint32_t k = 0; k < np; k++)
+		fmap[paths[k]] = UINT32_MAX;
+	for (uint32_t k = 0; k < nc; k++)
+		cmap[chains[k]] = UINT32_MAX;
+	for (uint32_t k = 0; k < nm; k++)
+		mmap[meshes[k]] = UINT32_MAX;
+	free(paths);
+	free(chains);
+	free(meshes);
+	return rc;
+}
+
+int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err)
+{
+	size_t rn = (size_t)w->file_count + w->chain_count + w->mesh_count + 1;
+	uint32_t *remap = kf_mallocarray(rn, sizeof *remap);
+	if (!remap)
+		return kf_nomem(err, "the flattened wads");
+	for (size_t i = 0; i < rn; i++)
+		remap[i] = UINT32_MAX;
+	char path[4096];
+	int rc = 0;
+	bool wrote = false;
+	for (uint32_t wi = 0; wi < w->wad_count && rc == 0; wi++) {
+		if (w->wads[wi].flat_hit)
+			continue;
+		entry_path(dir, &w->wads[wi].flat_key, path, sizeof path);
+		struct stat st;
+		if (stat(path, &st) == 0)
+			continue; /* another wad of the same content wrote it */
+		buf o = {0};
+		if (serialize(w, wi, remap, &o) != 0)
+			rc = kf_nomem(err, "wad '%s': its flattened instances", w->wads[wi].name);
+		else if (kf_write_atomic(path, o.b, o.n, err) != 0)
+			rc = -1;
+		wrote = true;
+		free(o.b);
+	}
+	free(remap);
+	if (rc != 0 || !wrote)
+		return rc;
+	/* entries no wad names: older contents of these wads */
+	kp_strmap keep = {0};
+	bool ok = true;
+	for (uint32_t wi = 0; wi < w->wad_count && ok; wi++) {
+		char hex[65];
+		kp_hash_hex(&w->wads[wi].flat_key, hex);
+		ok = kp_strmap_put(&keep, hex, 1) == 0;
+	}
+	DIR *d = ok ? opendir(dir) : NULL;
+	struct dirent *e;
+	while (d && (e = readdir(d))) {
+		uint32_t x;
+		if (e->d_name[0] == '.' || kp_strmap_get(&keep, e->d_name, &x))
+			continue;
+		snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
+		unlink(path);
+	}
+	if (d)
+		closedir(d);
+	kp_strmap_free(&keep);
+	return ok ? 0 : kf_nomem(err, "%s: the entries it no longer needs", dir);
+}
+
+void kp_flat_free(kp_flat *f)
+{
+	for (uint32_t i = 0; f->paths && i < f->path_count; i++)
+		free(f->paths[i]);
+	free(f->paths);
+	free(f->chain_first);
+	free(f->chain_len);
+	free(f->chain_files);
+	free(f->mesh_path);
+	free(f->mesh_index);
+	if (f->map)
+		munmap(f->map, f->map_size);
+	memset(f, 0, sizeof *f);
+}
+
+typedef struct rd { const uint8_t *p, *end; bool bad; } rd;
+
+static bool get(rd *r, void *out, size_t n)
+{
+	if (r->bad || (size_t)(r->end - r->p) < n) {
+		r->bad = true;
+		return false;
+	}
+	memcpy(out, r->p, n);
+	r->p += n;
+	return true;
+}
+
+static uint32_t get32(rd *r)
+{
+	uint32_t v = 0;
+	get(r, &v, 4);
+	return v;
+}
+
+int kp_flat_read(const char *dir, const kp_hash *key, kp_flat *f)
+{
+	memset(f, 0, sizeof *f);
+	char path[4096];
+	entry_path(dir, key, path, sizeof path);
+	/* mapped, not read: a million instances are 112 MB, copied once (into the world) */
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return 0;
+	struct stat st;
+	void *map = MAP_FAILED;
+	if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 16 + 24 + 32)
+		map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+	close(fd);
+	if (map == MAP_FAILED)
+		return 0;
+	size_t size = (size_t)st.st_size;
+	f->map = map;
+	f->map_size = size;
+	const uint8_t *data = map;
+	int rc = 0;
+	if (memcmp(data, FLAT_MAGIC, 16) != 0)
+		goto out;
+	kp_hash h = kp_hash_bytes(data, size - 32);
+	if (memcmp(h.b, data + size - 32, 32) != 0)
+		goto out;
+	rd r = {data + 16, data + size - 32, false};
+	uint64_t cnt = 0;
+	get(&r, &cnt, 8);
+	f->path_count = get32(&r);
+	f->chain_count = get32(&r);
+	f->mesh_count = get32(&r);
+	get32(&r);
+	size_t left = (size_t)(r.end - r.p);
+	if (r.bad || cnt > left / INST_SIZE || f->path_count > left / 4 || f->chain_count > left / 4 ||
+		f->mesh_count > left / 8)
+		goto out;
+	f->count = cnt;
+	f->paths = kf_calloc((size_t)f->path_count + 1, sizeof *f->paths);
+	f->chain_first = kf_mallocarray((size_t)f->chain_count + 1, sizeof *f->chain_first);
+	f->chain_len = kf_mallocarray((size_t)f->chain_count + 1, sizeof *f->chain_len);
+	f->chain_files = kf_mallocarray(left / 4 + 1, sizeof *f->chain_files);
+	f->mesh_path = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *f->mesh_path);
+	f->mesh_index = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *f->mesh_index);
+	if (!f->paths || !f->chain_first || !f->chain_len || !f->chain_files || !f->mesh_path ||
+		!f->mesh_index) {
+		rc = -1;
+		goto out;
+	}
+	for (uint32_t i = 0; i < f->path_count && !r.bad; i++) {
+		uint32_t l = get32(&r);
+		if (l > (size_t)(r.end - r.p) || l >= 4096) {
+			r.bad = true;
+			break;
+		}
+		if (!(f->paths[i] = kf_malloc((size_t)l + 1))) {
+			rc = -1;
+			goto out;
+		}
+		get(&r, f->paths[i], l);
+		f->paths[i][l] = 0;
+	}
+	uint32_t nf = 0;
+	for (uint32_t c = 0; c < f->chain_count && !r.bad; c++) {
+		uint32_t l = get32(&r);
+		if (l == 0 || l > (size_t)(r.end - r.p) / 4) {
+			r.bad = true;
+			break;
+		}
+		f->chain_first[c] = nf;
+		f->chain_len[c] = l;
+		for (uint32_t k = 0; k < l; k++) {
+			uint32_t x = get32(&r);
+			if (x >= f->path_count)
+				r.bad = true;
+			f->chain_files[nf++] = x;
+		}
+	}
+	for (uint32_t m = 0; m < f->mesh_count && !r.bad; m++) {
+		f->mesh_path[m] = get32(&r);
+		f->mesh_index[m] = get32(&r);
+		if (f->mesh_path[m] >= f->path_count)
+			r.bad = true;
+	}
+	if (r.bad || (size_t)(r.end - r.p) != cnt * INST_SIZE)
+		goto out;
+	f->inst = r.p;
+	for (uint64_t i = 0; i < cnt; i++) { /* the references in range: flat_append trusts them */
+		uint32_t mc[2];
+		memcpy(mc, f->inst + i * INST_SIZE + 96, 8);
+		if (mc[0] >= f->mesh_count || mc[1] >= f->chain_count)
+			goto out;
+	}
+	rc = 1;
+out:
+	if (rc != 1)
+		kp_flat_free(f);
+	return rc;
+}
