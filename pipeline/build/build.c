@@ -3,6 +3,7 @@
 
 #include <elf.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <link.h>
 #include <signal.h>
 #include <ctype.h>
@@ -142,11 +143,8 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		return false; /* none, or out of memory: the build finds out */
 	kp_hash args = kp_build_args_hash(opt);
 	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
-	/* outputs first: a stat each, the cheapest way to find a reason to build */
-	for (uint32_t i = 0; ok && i < log.output_count; i++) {
-		kp_stat st;
-		ok = kp_stat_path(log.outputs[i].path, &st) == 0 && kp_stat_eq(&st, &log.outputs[i].st);
-	}
+	/* inputs first: an edit is found by a thousand stats, not after the outputs' (tens of
+	 * thousands); a no-op stats both */
 	kp_statcache sc;
 	if (kp_statcache_load(&sc, sp) != 0)
 		ok = false; /* out of memory */
@@ -154,6 +152,10 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		kp_hash h;
 		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
 			kp_hash_eq(&h, &log.inputs[i].hash); /* -1 also when out of memory */
+	}
+	for (uint32_t i = 0; ok && i < log.output_count; i++) {
+		kp_stat st;
+		ok = kp_stat_path(log.outputs[i].path, &st) == 0 && kp_stat_eq(&st, &log.outputs[i].st);
 	}
 	if (ok && sc.dirty)
 		kp_statcache_save(&sc, sp, NULL); /* touched, not edited: remember the new stats */
@@ -813,8 +815,24 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			return kf_fail(err, KF_ERR_PATH, "%s: is a symbolic link; kiln writes only into "
 				"directories it made itself (remove the link)", p);
 	}
-	if (!opt->dry_run)
-		sweep_temporaries(opt->out_dir);
+	/* OUT/.kiln/running is there while a build writes: found at the start, the last build was
+	 * killed and may have left temporaries (a walk of OUT, which holds tens of thousands of
+	 * files, only then) */
+	char running[4096];
+	state_path(opt->out_dir, "running", running, sizeof running);
+	bool marked = false;
+	if (!opt->dry_run) {
+		struct stat rst;
+		if (lstat(running, &rst) == 0 || errno != ENOENT)
+			sweep_temporaries(opt->out_dir);
+		int mfd = -1;
+		if (kp_mkdirs_below(opt->out_dir, running, NULL) == 0 &&
+			(mfd = open(running, O_WRONLY | O_CREAT | O_TRUNC | O_NOFOLLOW | O_CLOEXEC, 0644)) >= 0) {
+			close(mfd);
+			marked = true;
+		} else
+			sweep_temporaries(opt->out_dir); /* cannot mark: sweep every time */
+	}
 	ctx c = {.w = w, .opt = opt, .res = res};
 	pthread_mutex_init(&c.mu, NULL);
 	pthread_cond_init(&c.cv, NULL);
@@ -1189,9 +1207,14 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 		char paths[NOUT][4096];
 		output_paths(&c, t->vol, paths);
-		for (uint32_t k = 0; k < kp_output_count(w, t->vol) && rc == 0; k++)
-			if (log_output(&nl, &old, paths[k], t->hashed ? &t->out_hash[k] : NULL, err) != 0)
+		for (uint32_t k = 0; k < kp_output_count(w, t->vol) && rc == 0; k++) {
+			const kp_log_output *o = t->state == T_UPTODATE ? kp_buildlog_output(&old, paths[k]) : NULL;
+			if (o) { /* found as the log has it by this build's check: not stat'ed again */
+				if (kp_buildlog_add_output(&nl, paths[k], &o->st, &o->hash) != 0)
+					rc = kf_nomem(err, "%s: its build log record", paths[k]);
+			} else if (log_output(&nl, &old, paths[k], t->hashed ? &t->out_hash[k] : NULL, err) != 0)
 				rc = -1;
+		}
 		if (t->state != T_OK)
 			continue;
 		/* the record of the inputs this key was made from, for the next --explain */
@@ -1253,5 +1276,7 @@ done:
 	kp_statcache_free(&sc);
 	pthread_mutex_destroy(&c.mu);
 	pthread_cond_destroy(&c.cv);
+	if (marked)
+		unlink(running); /* finished, whether it failed or not: nothing of it is half written */
 	return rc;
 }

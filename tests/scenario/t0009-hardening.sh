@@ -92,6 +92,11 @@ printf x > "out2/w/a.kvol.tmp.$live.Ab12Cd"
 printf x > "out2/w/a.kvol.tmp.$dead.Ef34Gh"
 printf x > "out2/w/a.band0.exr.tmp.$dead.exr"
 printf x > "out2/w/b.kvol.tmp.Ij56Kl"
+# a build that ends removes its OUT/.kiln/running; one that finds it was killed, and sweeps
+build_ok -o out2 --verify world.wad.json
+check_exist "out2/w/a.kvol.tmp.$dead.Ef34Gh"
+check_not_exist out2/.kiln/running
+touch out2/.kiln/running
 build_ok -o out2 --verify world.wad.json # (a no-op build does not load the world, nor sweep)
 kill $live; wait $live 2>/dev/null || true
 check_exist "out2/w/a.kvol.tmp.$live.Ab12Cd"
