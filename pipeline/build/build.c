@@ -139,7 +139,7 @@ bool kp_build_is_noop(const kp_build_options *opt)
 	state_path(opt->out_dir, "log", lp, sizeof lp);
 	state_path(opt->out_dir, "stat", sp, sizeof sp);
 	kp_buildlog log;
-	if (kp_buildlog_load(lp, &log) != 1)
+	if (kp_buildlog_load_ex(lp, &log, false) != 1)
 		return false; /* none, or out of memory: the build finds out */
 	kp_hash args = kp_build_args_hash(opt);
 	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
@@ -153,9 +153,26 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
 			kp_hash_eq(&h, &log.inputs[i].hash); /* -1 also when out of memory */
 	}
-	for (uint32_t i = 0; ok && i < log.output_count; i++) {
-		kp_stat st;
-		ok = kp_stat_path(log.outputs[i].path, &st) == 0 && kp_stat_eq(&st, &log.outputs[i].st);
+	if (ok && log.output_count) {
+		/* seventy thousand outputs in a big world: stat'ed on every CPU, from their
+		 * directories (pipeline/build/statcache.h) */
+		uint64_t n = log.output_count;
+		const char **paths = kf_mallocarray(n, sizeof *paths);
+		kp_stat *want = kf_mallocarray(n, sizeof *want), *got = kf_mallocarray(n, sizeof *got);
+		uint8_t *sok = kf_malloc(n);
+		volatile int differs = 0;
+		ok = paths && want && got && sok;
+		for (uint64_t i = 0; ok && i < n; i++) {
+			paths[i] = log.outputs[i].path;
+			want[i] = log.outputs[i].st;
+		}
+		if (ok)
+			kp_stat_many(paths, n, want, got, sok, kp_cpu_count(), &differs);
+		ok = ok && !differs;
+		free(paths);
+		free(want);
+		free(got);
+		free(sok);
 	}
 	if (ok && sc.dirty)
 		kp_statcache_save(&sc, sp, NULL); /* touched, not edited: remember the new stats */

@@ -106,6 +106,11 @@ static char *hash_field(char *p, kp_hash *h)
 
 int kp_buildlog_load(const char *file, kp_buildlog *log)
 {
+	return kp_buildlog_load_ex(file, log, true);
+}
+
+int kp_buildlog_load_ex(const char *file, kp_buildlog *log, bool index)
+{
 	memset(log, 0, sizeof *log);
 	size_t size;
 	void *data;
@@ -162,8 +167,22 @@ int kp_buildlog_load(const char *file, kp_buildlog *log)
 				ok = false, nomem = true;
 			break;
 		case 'O':
-			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)) ||
-				!(q = hash_field(q, &h)))
+			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)))
+				ok = false;
+			else if (!index) { /* the path in place, the hash not needed */
+				if (strlen(q) < 66 || q[64] != ' ') {
+					ok = false;
+					break;
+				}
+				bool grown = true;
+				GROW(log->outputs, log->output_count, log->output_cap, grown = false);
+				if (!grown) {
+					ok = false;
+					nomem = true;
+					break;
+				}
+				log->outputs[log->output_count++] = (kp_log_output){q + 65, {a, (int64_t)b, c}, {{0}}};
+			} else if (!(q = hash_field(q, &h)))
 				ok = false;
 			else {
 				kp_stat st = {a, (int64_t)b, c};
@@ -181,12 +200,15 @@ int kp_buildlog_load(const char *file, kp_buildlog *log)
 			ok = false;
 		}
 	}
-	free(text);
+	if (index)
+		free(text);
+	else
+		log->text = text;
 	if (!ok || !have_args) {
 		kp_buildlog_free(log);
 		return nomem ? -1 : 0;
 	}
-	if (kp_buildlog_index(log) != 0) {
+	if (index && kp_buildlog_index(log) != 0) {
 		kp_buildlog_free(log);
 		return -1;
 	}
@@ -274,9 +296,10 @@ void kp_buildlog_free(kp_buildlog *log)
 	for (uint32_t i = 0; i < log->input_count; i++)
 		free(log->inputs[i].path);
 	free(log->inputs);
-	for (uint32_t i = 0; i < log->output_count; i++)
+	for (uint32_t i = 0; !log->text && i < log->output_count; i++)
 		free(log->outputs[i].path);
 	free(log->outputs);
+	free(log->text);
 	for (uint32_t i = 0; i < log->target_count; i++)
 		free(log->targets[i].id);
 	free(log->targets);

@@ -37,12 +37,20 @@ typedef struct kp_buildlog {
 	kp_log_output *outputs; uint32_t output_count, output_cap;
 	kp_log_target *targets; uint32_t target_count, target_cap;
 	kp_strmap output_by_path, target_by_id; /* built by kp_buildlog_index */
+	char *text;         /* kp_buildlog_load_ex without index: the file, which the outputs'
+	                       paths point into (owned) */
 } kp_buildlog;
 
 /* Reads the log: 1; 0 (and an empty log) when it is missing, from another version or
  * malformed: then everything is rebuilt (checked against the cache); -1 (and an empty log)
  * when out of memory (the caller reports it with kf_nomem). */
 int kp_buildlog_load(const char *file, kp_buildlog *log);
+
+/* The same, with the lookup tables only when index. Without: the outputs' paths point into
+ * log->text and their hashes are not read (all zero): the no-op check reads the log in order
+ * and needs neither, and seventy thousand outputs are as many allocations and map
+ * insertions. Such a log is only to be read and freed. */
+int kp_buildlog_load_ex(const char *file, kp_buildlog *log, bool index);
 
 /* Builds the path and id lookup tables (kp_buildlog_load does it). 0, or -1 when out of
  * memory (the tables are then incomplete: free the log). */

@@ -2,24 +2,102 @@
 #include "pipeline/build/statcache.h"
 
 #include <errno.h>
+#include <fcntl.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
+
+static void stat_out(const struct stat *s, kp_stat *out)
+{
+	out->size = (uint64_t)s->st_size;
+	out->mtime_ns = (int64_t)s->st_mtim.tv_sec * 1000000000 + s->st_mtim.tv_nsec;
+	out->ino = (uint64_t)s->st_ino;
+}
 
 int kp_stat_path(const char *path, kp_stat *out)
 {
 	struct stat s;
 	if (stat(path, &s) != 0)
 		return -1;
-	out->size = (uint64_t)s.st_size;
-	out->mtime_ns = (int64_t)s.st_mtim.tv_sec * 1000000000 + s.st_mtim.tv_nsec;
-	out->ino = (uint64_t)s.st_ino;
+	stat_out(&s, out);
 	return 0;
+}
+
+typedef struct stat_job {
+	const char *const *paths;
+	const kp_stat *want;
+	kp_stat *out;
+	uint8_t *ok;
+	uint64_t first, end;
+	volatile int *stop;
+} stat_job;
+
+static void *stat_slice(void *arg)
+{
+	stat_job *j = arg;
+	int dfd = -1;
+	char dir[4096] = "";
+	size_t dl = SIZE_MAX;
+	for (uint64_t i = j->first; i < j->end; i++) {
+		if (j->stop && __atomic_load_n(j->stop, __ATOMIC_RELAXED))
+			break;
+		const char *p = j->paths[i], *slash = strrchr(p, '/');
+		size_t l = slash ? (size_t)(slash - p) : 0;
+		if (slash && l < sizeof dir && (l != dl || memcmp(dir, p, l) != 0)) {
+			if (dfd >= 0)
+				close(dfd);
+			memcpy(dir, p, l);
+			dir[l] = 0;
+			dl = l;
+			dfd = open(l ? dir : "/", O_PATH | O_DIRECTORY | O_CLOEXEC);
+		}
+		struct stat s;
+		int r = slash && l == dl && dfd >= 0 ? fstatat(dfd, slash + 1, &s, 0) : stat(p, &s);
+		j->ok[i] = r == 0;
+		if (r == 0)
+			stat_out(&s, &j->out[i]);
+		if (j->stop && (r != 0 || (j->want && !kp_stat_eq(&j->out[i], &j->want[i])))) {
+			__atomic_store_n(j->stop, 1, __ATOMIC_RELAXED);
+			break;
+		}
+	}
+	if (dfd >= 0)
+		close(dfd);
+	return NULL;
+}
+
+void kp_stat_many(const char *const *paths, uint64_t n, const kp_stat *want, kp_stat *out,
+	uint8_t *ok, uint32_t threads, volatile int *stop)
+{
+	memset(ok, 0, n);
+	if (threads < 1)
+		threads = 1;
+	if (threads > 16)
+		threads = 16;
+	if (n < 4096)
+		threads = 1; /* not worth a thread */
+	stat_job jobs[16];
+	pthread_t th[16];
+	bool started[16] = {0};
+	for (uint32_t t = 0; t < threads; t++) {
+		jobs[t] = (stat_job){paths, want, out, ok, n * t / threads, n * (t + 1) / threads, stop};
+		if (t > 0)
+			started[t] = pthread_create(&th[t], NULL, stat_slice, &jobs[t]) == 0;
+	}
+	stat_slice(&jobs[0]);
+	for (uint32_t t = 1; t < threads; t++) {
+		if (started[t])
+			pthread_join(th[t], NULL);
+		else
+			stat_slice(&jobs[t]); /* no thread: this one does its share */
+	}
 }
 
 /* The entry of path, added (zeroed) when new; NULL when out of memory (c unchanged). */

@@ -37,6 +37,14 @@ typedef struct kp_statcache {
 /* Stats path into *out; 0, or -1 (errno set) when it does not exist or cannot be read. */
 int kp_stat_path(const char *path, kp_stat *out);
 
+/* Stats n paths into out[i] (ok[i] 1 when it could be stat'ed, else 0), with up to threads
+ * threads over contiguous slices, each path relative to a descriptor of its directory (a run
+ * of paths in one directory, as OUT's outputs are listed, costs one path walk, not one a
+ * file). With stop (may be NULL): a thread returns once *stop is set, and sets it when a stat
+ * differs from want[i] (want may be NULL) or fails; what was not reached then has ok 0. */
+void kp_stat_many(const char *const *paths, uint64_t n, const kp_stat *want, kp_stat *out,
+	uint8_t *ok, uint32_t threads, volatile int *stop);
+
 /* True when two stats are identical. */
 static inline bool kp_stat_eq(const kp_stat *a, const kp_stat *b)
 {
