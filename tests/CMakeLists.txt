@@ -164,3 +164,6 @@ set_tests_properties(ktx_parse PROPERTIES SKIP_RETURN_CODE 77 ENVIRONMENT
 kiln_unit_test(test_debug test_debug.c)
 set_property(TEST test_debug APPEND PROPERTY ENVIRONMENT
   "KILN_NPM_PREFIX=${CMAKE_CURRENT_BINARY_DIR}/npm")
+# both install into that one npm prefix: never at once (two npm installs there clobber each
+# other's node_modules, and one test then finds its module missing)
+set_tests_properties(test_debug ktx_parse PROPERTIES RESOURCE_LOCK npm_prefix)
