@@ -17,6 +17,7 @@
 #include "pipeline/build/build.h"
 #include "pipeline/build/cache.h"
 #include "pipeline/build/lock.h"
+#include "pipeline/build/planstate.h"
 #include "pipeline/build/shard.h"
 
 static const char build_help[] =
@@ -523,12 +524,53 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		wa->flat_cache = flat;
 		wa->flat_salt = kp_build_args_hash(opt);
 	}
+	/* and the wads the previous plan has as they are now are loaded only where this build's
+	 * plan reaches them (pipeline/build/planstate.h); never for a shard, planned in full */
+	kp_plan_state *prev = NULL;
+	const char **dnames = NULL;
+	kp_hash *dfps = NULL;
+	if (wa->flat_cache && !opt->shard_count && kp_plan_state_load(out_dir, NULL, &prev, &err) != 0) {
+		rc = kc_report(&err);
+		goto out;
+	}
+	uint32_t dn = kp_plan_state_wad_count(prev);
+	if (dn) {
+		dnames = kf_mallocarray(dn, sizeof *dnames);
+		dfps = kf_mallocarray(dn, sizeof *dfps);
+		if (!dnames || !dfps) {
+			free(dnames);
+			free(dfps);
+			kp_plan_state_free(prev);
+			rc = kc_nomem("the wads of the previous plan");
+			goto out;
+		}
+		for (uint32_t i = 0; i < dn; i++)
+			kp_plan_state_wad(prev, i, &dnames[i], &dfps[i]);
+		wa->defer_wads = dnames;
+		wa->defer_fps = dfps;
+		wa->defer_count = dn;
+	}
 	kp_world w;
 	rc = kc_load_world(wa, &w);
+	kp_build_result res;
+	int brc = rc ? 0 : kp_build_run(&w, opt, &res, &err);
+	if (rc == 0 && brc < 0 && w.flat_damaged) {
+		/* a deferred wad's entry was damaged (and is removed): nothing was written, so the
+		 * build starts again with every wad expanded or read whole */
+		fprintf(stderr, "kiln: warning: %s\n", err.msg);
+		kp_world_free(&w);
+		wa->defer_count = 0;
+		rc = kc_load_world(wa, &w);
+		brc = rc ? 0 : kp_build_run(&w, opt, &res, &err);
+	}
+	free(dnames);
+	free(dfps);
+	kp_plan_state_free(prev);
+	wa->defer_wads = NULL;
+	wa->defer_fps = NULL;
+	wa->defer_count = 0;
 	if (rc)
 		goto out;
-	kp_build_result res;
-	int brc = kp_build_run(&w, opt, &res, &err);
 	clear_status(pr);
 	kp_world_free(&w);
 	if (brc < 0)
@@ -544,9 +586,9 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (res.threads_per_bake)
 		snprintf(threads_json, sizeof threads_json, ",\"threads\":%u", res.threads_per_bake);
-	char keyed_json[64];
-	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u,\"wads_read\":%u", res.keys_computed,
-		res.wads_flat_cached);
+	char keyed_json[96];
+	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u,\"wads_read\":%u,\"wads_untouched\":%u",
+		res.keys_computed, res.wads_flat_cached, res.wads_untouched);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s%s}\n", res.targets, res.uptodate,

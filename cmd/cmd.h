@@ -29,6 +29,7 @@ typedef struct kc_world_args {
 	const char **wads; int wad_count;
 	const char *flat_cache; /* kiln build: OUT/.kiln/flat (kp_world_options.flat_cache) */
 	kp_hash flat_salt;
+	const char *const *defer_wads; const kp_hash *defer_fps; uint32_t defer_count;
 } kc_world_args;
 
 /* Prints "kiln: <msg>" to stderr and returns the exit code that fits err->id. */

@@ -190,7 +190,7 @@ static void on_event(void *user, const kp_build_event *ev)
 
 static const char *g_wad;
 
-static int build(const kp_world *w, const char *out, const char *cache, kp_build_result *res,
+static int build(kp_world *w, const char *out, const char *cache, kp_build_result *res,
 	events *ev, kf_error *err)
 {
 	kp_build_options opt = {

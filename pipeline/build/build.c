@@ -139,12 +139,12 @@ bool kp_build_is_noop(const kp_build_options *opt)
 	state_path(opt->out_dir, "log", lp, sizeof lp);
 	state_path(opt->out_dir, "stat", sp, sizeof sp);
 	kp_buildlog log;
-	if (kp_buildlog_load_ex(lp, &log, false) != 1)
+	/* inputs first: an edit is found by reading the log's inputs and a thousand stats, not
+	 * after the outputs' (tens of thousands of lines and stats); a no-op does both */
+	if (kp_buildlog_load_ex(lp, &log, KP_LOG_INPUTS) != 1)
 		return false; /* none, or out of memory: the build finds out */
 	kp_hash args = kp_build_args_hash(opt);
-	bool ok = log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
-	/* inputs first: an edit is found by a thousand stats, not after the outputs' (tens of
-	 * thousands); a no-op stats both */
+	bool ok = kp_hash_eq(&args, &log.args);
 	kp_statcache sc;
 	if (kp_statcache_load(&sc, sp) != 0)
 		ok = false; /* out of memory */
@@ -152,6 +152,12 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		kp_hash h;
 		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
 			kp_hash_eq(&h, &log.inputs[i].hash); /* -1 also when out of memory */
+	}
+	if (ok) {
+		kp_buildlog_free(&log);
+		if (kp_buildlog_load_ex(lp, &log, KP_LOG_LEAN) != 1)
+			ok = false, memset(&log, 0, sizeof log);
+		ok = ok && log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
 	}
 	if (ok && log.output_count) {
 		/* seventy thousand outputs in a big world: stat'ed on every CPU, from their
@@ -227,6 +233,8 @@ typedef struct target {
 	const char *reason;
 	bool checked, checked_uptodate;       /* up_to_date's answer (reason set), known before
 	                                         the plan's index is built */
+	const kp_stat *pst; const uint8_t *pok; /* its outputs' stats, taken together with every
+	                                         other volume's (up_to_date), or NULL */
 	char *record;                         /* explain record, when computed */
 	double seconds;
 	bool hashed;                          /* out_hash holds its outputs' SHA-256, as the cache */
@@ -674,13 +682,14 @@ static bool file_exists(const char *p)
 
 /* Whether the outputs are what the log recorded: by stat, and with verify by the SHA-256 of
  * their bytes too (an edit that kept size, mtime and inode). */
+/* pst/pok (may be NULL): the paths' stats, taken already (kp_stat_many) */
 static bool outputs_same(const kp_buildlog *log, const char *const *paths, uint32_t n, bool verify,
-	const char **why)
+	const char **why, const kp_stat *pst, const uint8_t *pok)
 {
 	for (uint32_t i = 0; i < n; i++) {
 		const kp_log_output *o = kp_buildlog_output(log, paths[i]);
 		kp_stat st;
-		if (kp_stat_path(paths[i], &st) != 0) {
+		if (pst ? (st = pst[i], !pok[i]) : kp_stat_path(paths[i], &st) != 0) {
 			*why = "output missing";
 			return false;
 		}
@@ -783,6 +792,20 @@ static void sweep_temporaries(const char *out_dir)
 	nftw(out_dir, sweep_one, 16, FTW_PHYS);
 }
 
+/* Loads wad wi's deferred instances (its index lists the bake-only ones). */
+static int undefer_one(kp_world *w, uint32_t wi, kf_error *err)
+{
+	if (!w->wads[wi].deferred)
+		return 0;
+	uint8_t *m = kf_calloc((size_t)w->wad_count + 1, 1);
+	if (!m)
+		return kf_nomem(err, "wad '%s': its instances", w->wads[wi].name);
+	m[wi] = 1;
+	int rc = kp_world_undefer(w, m, err);
+	free(m);
+	return rc;
+}
+
 /* Whether target t is up to date: the log's key is its key, it is not forced, its outputs are
  * as the log recorded them; else t->reason says why not. */
 static bool up_to_date(ctx *c, const kp_buildlog *old, target *t)
@@ -801,12 +824,12 @@ static bool up_to_date(ctx *c, const kp_buildlog *old, target *t)
 		t->reason = "key changed";
 	else if (opt->force && goal)
 		t->reason = "forced";
-	else if (outputs_same(old, pp, kp_output_count(c->w, t->vol), opt->verify, &t->reason))
+	else if (outputs_same(old, pp, kp_output_count(c->w, t->vol), opt->verify, &t->reason, t->pst, t->pok))
 		return true;
 	return false;
 }
 
-int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
+int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err)
 {
 	memset(res, 0, sizeof *res);
@@ -920,6 +943,36 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		rc = kf_nomem(err, "%u targets", n);
 		goto done;
 	}
+	/* the outputs of the volumes whose keys are the previous plan's: tens of thousands of
+	 * files in a big world, stat'ed together on every CPU (pipeline/build/statcache.h) */
+	uint64_t pn = 0;
+	for (uint32_t v = 0; v < n; v++)
+		pn += plan.fresh[v] ? 0 : kp_output_count(w, v);
+	char **ppaths = kf_calloc(pn + 1, sizeof *ppaths);
+	kp_stat *pst = kf_mallocarray(pn + 1, sizeof *pst);
+	uint8_t *pok = kf_malloc(pn + 1);
+	bool pre = ppaths && pst && pok;
+	for (uint32_t v = 0, k = 0; pre && v < n; v++) {
+		if (plan.fresh[v])
+			continue;
+		char paths[NOUT][4096];
+		output_paths(&c, v, paths);
+		c.t[v].pst = pst + k;
+		c.t[v].pok = pok + k;
+		for (uint32_t j = 0; pre && j < kp_output_count(w, v); j++)
+			pre = (ppaths[k++] = kf_strdup(paths[j])) != NULL;
+	}
+	if (pre)
+		kp_stat_many((const char *const *)ppaths, pn, NULL, pst, pok, kp_cpu_count(), NULL);
+	for (uint64_t k = 0; ppaths && k < pn; k++)
+		free(ppaths[k]);
+	free(ppaths);
+	if (!pre) {
+		free(pst);
+		free(pok);
+		rc = kf_nomem(err, "the outputs of %u volumes: their paths", n);
+		goto done;
+	}
 	for (uint32_t v = 0; v < n; v++) {
 		const kp_plan_target *pt = &plan.t[v];
 		target *t = &c.t[v];
@@ -934,14 +987,28 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 			plan.need[v] = !t->checked_uptodate;
 		}
 	}
-	if (kp_plan_end(&plan, err) != 0) {
+	for (uint32_t v = 0; v < n; v++)
+		c.t[v].pst = NULL, c.t[v].pok = NULL;
+	free(pst);
+	free(pok);
+	/* the instances the index needs: every wad's in a full plan, else those of the wads that
+	 * can reach a volume whose key is computed or that will be baked (a loader may have
+	 * deferred the rest: pipeline/world/world.h kp_world_undefer) */
+	if (plan.incremental && kp_plan_state_index_wads(&plan, &plan.index_wads) != 0) {
+		rc = kf_nomem(err, "planning %u volumes: the wads to index", n);
+		goto done;
+	}
+	if (kp_world_undefer(w, plan.incremental ? plan.index_wads : NULL, err) != 0 ||
+		kp_plan_end(&plan, err) != 0) {
 		rc = -1;
 		goto done;
 	}
 	c.ix = &plan.ix;
 	res->keys_computed = plan.fresh_count;
-	for (uint32_t wi = 0; wi < w->wad_count; wi++)
-		res->wads_flat_cached += w->wads[wi].flat_hit;
+	for (uint32_t wi = 0; wi < w->wad_count; wi++) {
+		res->wads_flat_cached += w->wads[wi].flat_hit && !w->wads[wi].deferred;
+		res->wads_untouched += w->wads[wi].deferred > 0;
+	}
 	if (opt->shard_count) { /* this machine's share (pipeline/build/shard.h) */
 		kp_shard_plan shards;
 		rc = kp_shard_plan_make(&plan, opt->shard_count, &shards, err);
@@ -1130,8 +1197,18 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 					paths[k], strerror(errno));
 	}
 	kp_hash *runtime = kf_calloc((size_t)w->wad_count + 1, sizeof *runtime);
-	if (rc == 0 && (!runtime || kp_output_wad_runtime_hashes(w, runtime) != 0))
+	/* the runtime part of each wad's record: the previous plan's for a wad whose files are
+	 * unchanged (a function of them), else computed from its lights and instances */
+	uint8_t *rt_need = kf_calloc((size_t)w->wad_count + 1, 1);
+	if (rc == 0 && (!runtime || !rt_need))
 		rc = kf_nomem(err, "the index records of %u wads", w->wad_count);
+	for (uint32_t wi = 0; rc == 0 && wi < w->wad_count; wi++)
+		rt_need[wi] = !kp_plan_state_runtime(&plan, wi, &runtime[wi]);
+	if (rc == 0 && (kp_world_undefer(w, rt_need, err) != 0 || kp_output_wad_runtime_hashes(w, rt_need, runtime) != 0))
+		rc = -1;
+	for (uint32_t wi = 0; rc == 0 && wi < w->wad_count; wi++)
+		kp_plan_state_set_runtime(&plan, wi, &runtime[wi]);
+	free(rt_need);
 	/* each wad's volumes, in volume order: one pass, not one a wad */
 	uint32_t *wad_first = kf_mallocarray((size_t)w->wad_count + 1, sizeof *wad_first);
 	uint32_t *vol_next = kf_mallocarray((size_t)n + 1, sizeof *vol_next);
@@ -1168,7 +1245,7 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		if (any_failed) {
 			/* the index says which volumes failed (their outputs are gone) and which this
 			 * build left out of date; not logged, so the next build writes it again */
-			if (kp_output_write_wad(w, wi, keys, states, opt->out_dir, err) != 0)
+			if (undefer_one(w, wi, err) != 0 || kp_output_write_wad(w, wi, keys, states, opt->out_dir, err) != 0)
 				rc = -1;
 			continue;
 		}
@@ -1182,8 +1259,8 @@ int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result
 		uint32_t np = wad->sky_file >= 0 ? 2 : 1;
 		const kp_log_target *lt = kp_buildlog_target(&old, id);
 		const char *why;
-		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, opt->verify, &why)) {
-			if (kp_output_write_wad(w, wi, keys, NULL, opt->out_dir, err) != 0) {
+		if (!lt || !kp_hash_eq(&lt->key, &wk) || !outputs_same(&old, pp, np, opt->verify, &why, NULL, NULL)) {
+			if (undefer_one(w, wi, err) != 0 || kp_output_write_wad(w, wi, keys, NULL, opt->out_dir, err) != 0) {
 				rc = -1;
 				break;
 			}

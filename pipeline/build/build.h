@@ -103,6 +103,8 @@ typedef struct kp_build_result {
 	uint32_t keys_computed;     /* keys the plan computed (the rest: the previous plan's) */
 	uint32_t wads_flat_cached;  /* wads whose instances the world read from the flattened-wad
 	                               cache (kp_wad.flat_hit) */
+	uint32_t wads_untouched;    /* wads whose instances this build never needed: deferred by
+	                               the loader and left unread (kp_world_undefer) */
 	bool cancelled;
 	bool remote_used;           /* a remote was opened: its counts in remote */
 	kp_remote_stats remote;
@@ -124,12 +126,14 @@ bool kp_build_is_noop(const kp_build_options *opt);
 char **kp_build_last_wads(const char *out_dir, uint32_t *n, kf_error *err);
 
 /* Builds every volume of w that is not up to date (opt->dry_run: only reports the plan).
+ * w is written only to load the instances a loader deferred (kp_world_undefer) where the plan
+ * needs them.
  * Returns 0 when every target is built, 1 when some failed (details in events and *res;
  * a target that ran out of memory fails with KF_ERR_NOMEM, and so do the ones that blend
  * with it), -1 with err on an error of the build itself (state or cache I/O, out of memory:
  * the build log and the stat cache are then not written, so OUT's state records nothing
  * this build did not finish). */
-int kp_build_run(const kp_world *w, const kp_build_options *opt, kp_build_result *res,
+int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	kf_error *err);
 
 /* (kp_volume_output_exts, the output file extensions of a volume target: pipeline/volume/output.h) */

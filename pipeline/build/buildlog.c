@@ -106,11 +106,12 @@ static char *hash_field(char *p, kp_hash *h)
 
 int kp_buildlog_load(const char *file, kp_buildlog *log)
 {
-	return kp_buildlog_load_ex(file, log, true);
+	return kp_buildlog_load_ex(file, log, KP_LOG_FULL);
 }
 
-int kp_buildlog_load_ex(const char *file, kp_buildlog *log, bool index)
+int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
 {
+	bool index = depth == KP_LOG_FULL;
 	memset(log, 0, sizeof *log);
 	size_t size;
 	void *data;
@@ -140,6 +141,8 @@ int kp_buildlog_load_ex(const char *file, kp_buildlog *log, bool index)
 		char *q = p + 2;
 		kp_hash h;
 		unsigned long long a, b, c;
+		if (depth == KP_LOG_INPUTS && (p[0] == 'O' || p[0] == 'T' || p[0] == 'C'))
+			break; /* the inputs are all before */
 		switch (p[0]) {
 		case 'A':
 			ok = hash_field(q, &h) != NULL || (strlen(q) == 64 && kp_hash_from_hex(q, &h) == 0);

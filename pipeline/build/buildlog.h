@@ -46,11 +46,14 @@ typedef struct kp_buildlog {
  * when out of memory (the caller reports it with kf_nomem). */
 int kp_buildlog_load(const char *file, kp_buildlog *log);
 
-/* The same, with the lookup tables only when index. Without: the outputs' paths point into
- * log->text and their hashes are not read (all zero): the no-op check reads the log in order
- * and needs neither, and seventy thousand outputs are as many allocations and map
- * insertions. Such a log is only to be read and freed. */
-int kp_buildlog_load_ex(const char *file, kp_buildlog *log, bool index);
+/* The same, in one of three depths. KP_LOG_FULL is kp_buildlog_load. KP_LOG_LEAN has no
+ * lookup tables, its outputs' paths point into log->text and their hashes are not read (all
+ * zero): the no-op check reads the log in order and needs neither, and seventy thousand
+ * outputs are as many allocations and map insertions. KP_LOG_INPUTS stops before the outputs
+ * (args, wads and inputs only; complete is false): an edit is found without reading them.
+ * The last two are only to be read and freed. */
+enum { KP_LOG_FULL, KP_LOG_LEAN, KP_LOG_INPUTS };
+int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth);
 
 /* Builds the path and id lookup tables (kp_buildlog_load does it). 0, or -1 when out of
  * memory (the tables are then incomplete: free the log). */

@@ -64,11 +64,10 @@ int kp_plan_end(kp_plan *p, kf_error *err)
 {
 	const kp_world *w = p->w;
 	uint32_t n = p->count;
-	uint8_t *wads = NULL; /* the wads whose instances the index holds; NULL: all */
-	if (p->incremental && kp_plan_state_index_wads(p, &wads) != 0)
+	/* the wads whose instances the index holds; all in a full plan */
+	if (p->incremental && !p->index_wads && kp_plan_state_index_wads(p, &p->index_wads) != 0)
 		return kf_nomem(err, "planning %u volumes: the wads to index", n);
-	int irc = wads ? kp_index_build_wads(w, wads, &p->ix, err) : kp_index_build(w, &p->ix, err);
-	free(wads);
+	int irc = p->incremental ? kp_index_build_wads(w, p->index_wads, &p->ix, err) : kp_index_build(w, &p->ix, err);
 	if (irc != 0)
 		return -1;
 	for (uint32_t i = 0; i < n; i++) {
@@ -119,6 +118,7 @@ void kp_plan_free(kp_plan *p)
 	free(p->order);
 	free(p->fresh);
 	free(p->need);
+	free(p->index_wads);
 	kp_plan_state_wads_free(p);
 	if (p->w)
 		kp_index_free(&p->ix);

@@ -49,6 +49,8 @@ typedef struct kp_plan {
 	uint8_t *need;          /* by volume: 1 when the caller will bake or explain it (kp_plan_need) */
 	uint32_t fresh_count;   /* keys computed */
 	bool incremental;       /* made from a previous plan */
+	uint8_t *index_wads;    /* by wad: those the index holds (incremental; kp_plan_end computes
+	                           it when the caller did not), owned */
 	void *wadstate;         /* per-wad fingerprints and entries (planstate.c), owned */
 } kp_plan;
 

@@ -18,14 +18,14 @@
 #include "pipeline/world/deps.h"
 #include "pipeline/world/inputs.h"
 
-#define STATE_MAGIC "kiln-plan 1"
+#define STATE_MAGIC "kiln-plan 2"
 #define ENTRIES_MAGIC "kiln-plan-wad 1\n" /* 16 bytes */
 
 /* ---- the previous plan ---- */
 
 typedef struct old_wad {
 	char *name;
-	kp_hash fp, lights, entries;
+	kp_hash fp, lights, entries, runtime;
 	kf_aabb bounds;
 } old_wad;
 
@@ -57,6 +57,9 @@ typedef struct wad_new {
 	kf_aabb bounds;         /* of all its instances (excluded ones too: the index holds them) */
 	bool dirty;             /* no previous record, or another fingerprint */
 	bool have_entries;      /* entries_sha names its entry file (a clean wad: the old one) */
+	bool have_runtime;      /* runtime holds its index's runtime hash (a clean wad: the old one;
+	                           else the build's, kp_plan_state_set_runtime) */
+	kp_hash runtime;
 	kp_hash entries_sha;
 	uint8_t *blob; size_t blob_size; /* its entry file, to be written */
 } wad_new;
@@ -188,16 +191,18 @@ static int parse_state(kp_plan_state *s, char *text, const kp_hash *args)
 		if (strcmp(tag, "A") == 0) {
 			kp_hash a;
 			char *hx = next_word(&p);
-			if (!hx || kp_hash_from_hex(hx, &a) != 0 || !kp_hash_eq(&a, args))
+			if (!hx || kp_hash_from_hex(hx, &a) != 0 || (args && !kp_hash_eq(&a, args)))
 				return 0;
 			have_args = true;
 		} else if (strcmp(tag, "W") == 0) {
 			if (!GROW(s->wads, s->wad_count, s->wad_cap))
 				return -1;
 			old_wad *o = &s->wads[s->wad_count];
-			char *name = next_word(&p), *fp = next_word(&p), *li = next_word(&p), *en = next_word(&p);
-			if (!en || kp_hash_from_hex(fp, &o->fp) || kp_hash_from_hex(li, &o->lights) ||
-				kp_hash_from_hex(en, &o->entries) || !read_box(&p, &o->bounds))
+			char *name = next_word(&p), *fp = next_word(&p), *li = next_word(&p), *en = next_word(&p),
+				*rt = next_word(&p);
+			if (!rt || kp_hash_from_hex(fp, &o->fp) || kp_hash_from_hex(li, &o->lights) ||
+				kp_hash_from_hex(en, &o->entries) || kp_hash_from_hex(rt, &o->runtime) ||
+				!read_box(&p, &o->bounds))
 				return 0;
 			if (!(o->name = kf_strdup(name)))
 				return -1;
@@ -505,6 +510,8 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			o->bounds = ow->bounds;
 			o->entries_sha = ow->entries;
 			o->have_entries = true;
+			o->runtime = ow->runtime; /* a function of its files, as its instances are */
+			o->have_runtime = true;
 			if (!kp_hash_eq(&ow->lights, &o->lights))
 				all = true; /* cannot be: the same files give the same lights; plan in full */
 			continue;
@@ -667,9 +674,10 @@ int kp_plan_state_index_wads(const kp_plan *p, uint8_t **out)
 		}
 	for (uint32_t wi = 0; wi < w->wad_count; wi++) {
 		const kf_aabb *b = &ws->w[wi].bounds;
-		if (w->wads[wi].instance_count && b->lo.x <= b->hi.x)
+		uint64_t count = w->wads[wi].instance_count + w->wads[wi].deferred; /* loaded or not */
+		if (count && b->lo.x <= b->hi.x)
 			m[wi] = meets_any(b, &r);
-		else if (w->wads[wi].instance_count)
+		else if (count)
 			m[wi] = 1; /* no bounds known: index it */
 	}
 	free(r.b);
@@ -775,10 +783,13 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 	sb_put(&b, line);
 	for (uint32_t wi = 0; wi < ws->count; wi++) {
 		const wad_new *o = &ws->w[wi];
+		char rt[65];
 		kp_hash_hex(&o->fp, hex[0]);
 		kp_hash_hex(&o->lights, hex[1]);
 		kp_hash_hex(&o->entries_sha, hex[2]);
-		int l = snprintf(line, sizeof line, "W %s %s %s %s", w->wads[wi].name, hex[0], hex[1], hex[2]);
+		kp_hash_hex(&o->runtime, rt);
+		int l = snprintf(line, sizeof line, "W %s %s %s %s %s", w->wads[wi].name, hex[0], hex[1],
+			hex[2], rt);
 		put_box(line + l, sizeof line - (size_t)l, &o->bounds);
 		sb_put(&b, line);
 		sb_put(&b, "\n");
@@ -806,4 +817,33 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 	if (rc == 0 && wrote && sweep_entries(dir, p) != 0)
 		rc = kf_nomem(err, "%s: the entries it no longer names", dir);
 	return rc;
+}
+
+bool kp_plan_state_runtime(const kp_plan *p, uint32_t wi, kp_hash *out)
+{
+	const wadstate *ws = p->wadstate;
+	if (!ws || wi >= ws->count || !ws->w[wi].have_runtime)
+		return false;
+	*out = ws->w[wi].runtime;
+	return true;
+}
+
+void kp_plan_state_set_runtime(kp_plan *p, uint32_t wi, const kp_hash *h)
+{
+	wadstate *ws = p->wadstate;
+	if (!ws || wi >= ws->count)
+		return;
+	ws->w[wi].runtime = *h;
+	ws->w[wi].have_runtime = true;
+}
+
+uint32_t kp_plan_state_wad_count(const kp_plan_state *s)
+{
+	return s ? s->wad_count : 0;
+}
+
+void kp_plan_state_wad(const kp_plan_state *s, uint32_t i, const char **name, kp_hash *fp)
+{
+	*name = s->wads[i].name;
+	*fp = s->wads[i].fp;
 }

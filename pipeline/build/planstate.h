@@ -15,7 +15,9 @@
  * changed wad's volume, or a volume it blends with is computed again. Every other key is the
  * recorded one: the same bytes a full plan computes (tests/scenario/t0026 edits a world at
  * random and compares with builds from scratch). A changed light, another kiln, backend, set
- * of wads, root or --rays/--preview plans in full. */
+ * of wads, root or --rays/--preview plans in full. A clean wad's runtime hash (what its
+ * index.json lists besides volumes) is recorded too, so a build need not read the instances
+ * of a wad its edit does not reach (pipeline/world/world.h kp_world_undefer). */
 #ifndef KILN_PLANSTATE_H
 #define KILN_PLANSTATE_H
 
@@ -26,8 +28,8 @@
 typedef struct kp_plan_state kp_plan_state;
 
 /* Loads OUT/.kiln/plan. 0 with *out NULL when there is none, it was made for other arguments
- * (args: the build's, see build.c) or any part of it is damaged: the plan is then made in full.
- * -1 with err only when out of memory. */
+ * (args: the build's, see build.c; NULL: any, for kp_plan_state_wad) or any part of it is
+ * damaged: the plan is then made in full. -1 with err only when out of memory. */
 int kp_plan_state_load(const char *out_dir, const kp_hash *args, kp_plan_state **out, kf_error *err);
 
 void kp_plan_state_free(kp_plan_state *s);
@@ -48,6 +50,17 @@ int kp_plan_state_index_wads(const kp_plan *p, uint8_t **wads);
 
 /* Frees p->wadstate. */
 void kp_plan_state_wads_free(kp_plan *p);
+
+/* A wad's runtime hash (pipeline/volume/output.h kp_output_wad_runtime_hashes) as the previous
+ * plan has it, for a wad whose fingerprint is unchanged: true with *out, else false (the build
+ * computes it). kp_plan_state_set_runtime records the one the build used, for the next. */
+bool kp_plan_state_runtime(const kp_plan *p, uint32_t wi, kp_hash *out);
+void kp_plan_state_set_runtime(kp_plan *p, uint32_t wi, const kp_hash *h);
+
+/* The wads of a state, with their fingerprints: what the world's loader may defer
+ * (pipeline/world/world.h kp_world_options.defer_wads). */
+uint32_t kp_plan_state_wad_count(const kp_plan_state *s);
+void kp_plan_state_wad(const kp_plan_state *s, uint32_t i, const char **name, kp_hash *fp);
 
 /* The hash a state is filed under, from the build's arguments hash and what else decides the
  * keys: the options of the plan and the world's root. */

@@ -243,47 +243,42 @@ static int runtime_lists(json_t *root, const kp_world *w, uint32_t wi)
 	return bad;
 }
 
-int kp_output_wad_runtime_hashes(const kp_world *w, kp_hash *out)
+int kp_output_wad_runtime_hashes(const kp_world *w, const uint8_t *wads, kp_hash *out)
 {
-	/* one pass over the lights and the instances for every wad at once: a world of a
-	 * thousand wads and a million instances is walked once, not once a wad */
-	kp_hasher *h = kf_mallocarray((size_t)w->wad_count + 1, sizeof *h);
-	if (!h)
-		return -1;
-	for (uint32_t wi = 0; wi < w->wad_count; wi++)
-		kp_hasher_init(&h[wi]);
-	for (uint32_t i = 0; i < w->light_count; i++) {
-		const kp_light *l = &w->lights[i];
-		kp_hasher *lh = &h[l->wad];
-		kp_hasher_str(lh, "light", l->name);
-		kp_hasher_str(lh, "file", w->files[l->file].path);
-		kp_hasher_u64(lh, "flags", l->flags & (KP_INST_DO_NOT_BAKE | KP_INST_BAKE_ONLY));
-		kp_hasher_str(lh, "category", l->category);
-	}
-	/* what the index holds of every built volume besides its key: a kiln that adds to it
-	 * rewrites the index of an up-to-date wad */
-	for (uint32_t wi = 0; wi < w->wad_count; wi++)
-		kp_hasher_str(&h[wi], "index", "textures gi_volume");
-	for (uint64_t i = 0; i < w->instance_count; i++) {
-		const kp_instance *in = &w->instances[i];
-		if (!(in->flags & KP_INST_BAKE_ONLY))
+	for (uint32_t wi = 0; wi < w->wad_count; wi++) {
+		if (wads && !wads[wi])
 			continue;
-		kp_hasher *ih = &h[in->wad];
-		/* what runtime_lists writes of it: its entry (mesh content, transform) and the names
-		 * the entry does not cover (the mesh's file and name, the chain's paths) */
-		kp_hash e = kp_instance_entry_hash(w, in);
-		kp_hasher_hash(ih, "bake_only", &e);
-		const kp_mesh *me = &w->meshes[in->mesh];
-		const kp_file *f = &w->files[me->file];
-		kp_hasher_str(ih, "mesh_file", f->path);
-		kp_hasher_str(ih, "mesh", f->scene && me->mesh < f->scene->mesh_count ? f->scene->meshes[me->mesh].name : NULL);
-		const kp_chain *c = &w->chains[in->chain];
-		for (uint32_t k = 0; k < c->file_count; k++)
-			kp_hasher_str(ih, "via", w->files[c->files[k]].path);
+		const kp_wad *wad = &w->wads[wi];
+		kp_hasher h;
+		kp_hasher_init(&h);
+		for (uint32_t i = wad->light_first; i < wad->light_first + wad->light_count; i++) {
+			const kp_light *l = &w->lights[i];
+			kp_hasher_str(&h, "light", l->name);
+			kp_hasher_str(&h, "file", w->files[l->file].path);
+			kp_hasher_u64(&h, "flags", l->flags & (KP_INST_DO_NOT_BAKE | KP_INST_BAKE_ONLY));
+			kp_hasher_str(&h, "category", l->category);
+		}
+		/* what the index holds of every built volume besides its key: a kiln that adds to it
+		 * rewrites the index of an up-to-date wad */
+		kp_hasher_str(&h, "index", "textures gi_volume");
+		for (uint64_t i = wad->instance_first; i < wad->instance_first + wad->instance_count; i++) {
+			const kp_instance *in = &w->instances[i];
+			if (!(in->flags & KP_INST_BAKE_ONLY))
+				continue;
+			/* what runtime_lists writes of it: its entry (mesh content, transform) and the
+			 * names the entry does not cover (the mesh's file and name, the chain's paths) */
+			kp_hash e = kp_instance_entry_hash(w, in);
+			kp_hasher_hash(&h, "bake_only", &e);
+			const kp_mesh *me = &w->meshes[in->mesh];
+			const kp_file *f = &w->files[me->file];
+			kp_hasher_str(&h, "mesh_file", f->path);
+			kp_hasher_str(&h, "mesh", f->scene && me->mesh < f->scene->mesh_count ? f->scene->meshes[me->mesh].name : NULL);
+			const kp_chain *c = &w->chains[in->chain];
+			for (uint32_t k = 0; k < c->file_count; k++)
+				kp_hasher_str(&h, "via", w->files[c->files[k]].path);
+		}
+		out[wi] = kp_hasher_final(&h);
 	}
-	for (uint32_t wi = 0; wi < w->wad_count; wi++)
-		out[wi] = kp_hasher_final(&h[wi]);
-	free(h);
 	return 0;
 }
 

@@ -60,8 +60,9 @@ void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const c
  * their bake/runtime flags, its bake_only instances, and the layout of the index itself):
  * part of the wad's record, so a flag changed without a volume key changing still rewrites
  * the index, as does a kiln that writes more of it. */
-/* Fills out[wi] for every wad wi of w in one pass over the world; 0, or -1 when out of memory. */
-int kp_output_wad_runtime_hashes(const kp_world *w, kp_hash *out);
+/* Fills out[wi] for every wad wi of w marked in wads[] (NULL: all), over their own ranges of
+ * lights and instances; 0, or -1 when out of memory. */
+int kp_output_wad_runtime_hashes(const kp_world *w, const uint8_t *wads, kp_hash *out);
 
 /* A volume's state in its wad's index. */
 enum { KP_OUTPUT_OK, KP_OUTPUT_FAILED, KP_OUTPUT_OUT_OF_DATE };

@@ -223,7 +223,22 @@ static uint32_t get32(rd *r)
 	return v;
 }
 
-int kp_flat_read(const char *dir, const kp_hash *key, kp_flat *f)
+bool kp_flat_verify(const kp_flat *f)
+{
+	const uint8_t *data = f->map;
+	kp_hash h = kp_hash_bytes(data, f->map_size - 32);
+	if (memcmp(h.b, data + f->map_size - 32, 32) != 0)
+		return false;
+	for (uint64_t i = 0; i < f->count; i++) { /* the references in range: flat_append trusts them */
+		uint32_t mc[2];
+		memcpy(mc, f->inst + i * INST_SIZE + 96, 8);
+		if (mc[0] >= f->mesh_count || mc[1] >= f->chain_count)
+			return false;
+	}
+	return true;
+}
+
+int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 {
 	memset(f, 0, sizeof *f);
 	char path[4096];
@@ -245,9 +260,6 @@ int kp_flat_read(const char *dir, const kp_hash *key, kp_flat *f)
 	const uint8_t *data = map;
 	int rc = 0;
 	if (memcmp(data, FLAT_MAGIC, 16) != 0)
-		goto out;
-	kp_hash h = kp_hash_bytes(data, size - 32);
-	if (memcmp(h.b, data + size - 32, 32) != 0)
 		goto out;
 	rd r = {data + 16, data + size - 32, false};
 	uint64_t cnt = 0;
@@ -310,13 +322,7 @@ int kp_flat_read(const char *dir, const kp_hash *key, kp_flat *f)
 	if (r.bad || (size_t)(r.end - r.p) != cnt * INST_SIZE)
 		goto out;
 	f->inst = r.p;
-	for (uint64_t i = 0; i < cnt; i++) { /* the references in range: flat_append trusts them */
-		uint32_t mc[2];
-		memcpy(mc, f->inst + i * INST_SIZE + 96, 8);
-		if (mc[0] >= f->mesh_count || mc[1] >= f->chain_count)
-			goto out;
-	}
-	rc = 1;
+	rc = !verify || kp_flat_verify(f) ? 1 : 0;
 out:
 	if (rc != 1)
 		kp_flat_free(f);

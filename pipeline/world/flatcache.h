@@ -11,6 +11,7 @@
 #ifndef KILN_FLATCACHE_H
 #define KILN_FLATCACHE_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "pipeline/world/world.h"
@@ -29,9 +30,13 @@ typedef struct kp_flat {
 
 enum { KP_FLAT_INST_SIZE = 12 * 8 + 4 + 4 + 2 + 6 };
 
-/* Reads and checks dir/<key hex>: 1 with *f filled, 0 when missing or damaged, -1 when out of
- * memory. */
-int kp_flat_read(const char *dir, const kp_hash *key, kp_flat *f);
+/* Reads dir/<key hex>: 1 with *f filled, 0 when missing or damaged, -1 when out of memory.
+ * With verify, the whole file is checked (its SHA-256, every instance's references); without,
+ * only its tables (the instances stay unread in the mapping until kp_flat_verify). */
+int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f);
+
+/* The check kp_flat_read skipped without verify: true when the entry is whole. */
+bool kp_flat_verify(const kp_flat *f);
 
 void kp_flat_free(kp_flat *f);
 

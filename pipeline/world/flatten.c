@@ -74,6 +74,8 @@ typedef struct ctx {
 	kp_strmap file_by_path;
 	kp_u64map mesh_by_key, edge_set, chain_by_key;
 	kp_strmap volume_names;
+	kp_strmap defer_by_name;  /* kp_world_options.defer_wads -> index */
+	struct world_internal *in;
 	stack_entry stack[256]; uint32_t depth;
 	bool skip_meshes;    /* expanding a wad whose instances come from the flattened-wad cache */
 	uint8_t *inside; uint64_t inside_cap; /* by file: resolve_ref found it inside the root */
@@ -82,9 +84,19 @@ typedef struct ctx {
 	void *grown;         /* PUSH's temporary */
 } ctx;
 
+/* A wad whose instances wait in the flattened-wad cache (kp_world_undefer). */
+typedef struct deferred_wad {
+	uint32_t wad;
+	kp_flat flat;
+	uint32_t *mesh, *chain; /* the entry's meshes and chains in this world */
+} deferred_wad;
+
 typedef struct world_internal {
 	kp_strmap file_by_path;
 	tmpl *tmpls; uint32_t tmpl_count;
+	deferred_wad *def; uint32_t def_count; uint64_t def_cap;
+	uint64_t inst_cap;  /* of kp_world.instances */
+	char *flat_dir;
 } world_internal;
 
 /* ---- paths ---- */
@@ -1280,12 +1292,12 @@ out:
 }
 
 /* Appends entry f's instances to wad wi (after its lights and volumes are expanded). */
-static int flat_append(ctx *c, uint16_t wi, const kp_flat *f, const flat_map *m)
+static int append_instances(kp_world *w, uint64_t *cap, uint32_t wi, const kp_flat *f,
+	const uint32_t *mesh, const uint32_t *chain, kf_error *err)
 {
-	kp_world *w = c->w;
-	kp_instance *ni = kf_grow(w->instances, sizeof *w->instances, w->instance_count + f->count, &c->inst_cap);
+	kp_instance *ni = kf_grow(w->instances, sizeof *w->instances, w->instance_count + f->count, cap);
 	if (!ni)
-		return kf_nomem(c->err, "wad '%s': %llu instances", w->wads[wi].name,
+		return kf_nomem(err, "wad '%s': %llu instances", w->wads[wi].name,
 			(unsigned long long)(w->instance_count + f->count));
 	w->instances = ni;
 	for (uint64_t i = 0; i < f->count; i++) {
@@ -1295,12 +1307,59 @@ static int flat_append(ctx *c, uint16_t wi, const kp_flat *f, const flat_map *m)
 		memcpy(in->xf, r, sizeof in->xf);
 		memcpy(mc, r + 96, 8);
 		memcpy(&in->flags, r + 104, 2);
-		in->mesh = m->mesh[mc[0]];
-		in->chain = m->chain[mc[1]];
-		in->wad = wi;
+		in->mesh = mesh[mc[0]];
+		in->chain = chain[mc[1]];
+		in->wad = (uint16_t)wi;
 		w->triangle_count += w->meshes[in->mesh].tri_count;
 	}
 	return 0;
+}
+
+static int flat_append(ctx *c, uint16_t wi, const kp_flat *f, const flat_map *m)
+{
+	return append_instances(c->w, &c->inst_cap, wi, f, m->mesh, m->chain, c->err);
+}
+
+int kp_world_undefer(kp_world *w, const uint8_t *wads, kf_error *err)
+{
+	world_internal *in = w->internal;
+	if (!in)
+		return 0;
+	uint32_t kept = 0;
+	int rc = 0;
+	for (uint32_t i = 0; i < in->def_count; i++) {
+		deferred_wad *d = &in->def[i];
+		if (rc != 0 || (wads && !wads[d->wad])) {
+			in->def[kept++] = *d;
+			continue;
+		}
+		kp_wad *wd = &w->wads[d->wad];
+		if (!kp_flat_verify(&d->flat)) {
+			char path[4096], hex[65];
+			kp_hash_hex(&wd->flat_key, hex);
+			snprintf(path, sizeof path, "%s/%s", in->flat_dir, hex);
+			unlink(path);
+			w->flat_damaged = true;
+			rc = kf_fail(err, KF_ERR_CORRUPT, "%s: the flattened instances of wad '%s' are damaged "
+				"(removed; the world is loaded again without them)", path, wd->name);
+			in->def[kept++] = *d;
+			continue;
+		}
+		uint64_t first = w->instance_count;
+		if (append_instances(w, &in->inst_cap, d->wad, &d->flat, d->mesh, d->chain, err) != 0) {
+			rc = -1;
+			in->def[kept++] = *d;
+			continue;
+		}
+		wd->instance_first = first;
+		wd->instance_count = d->flat.count;
+		wd->deferred = 0;
+		kp_flat_free(&d->flat);
+		free(d->mesh);
+		free(d->chain);
+	}
+	in->def_count = kept;
+	return rc;
 }
 
 /* ---- wads ---- */
@@ -1388,9 +1447,28 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		kp_hasher_hash(&h, "salt", &c->opt->flat_salt);
 		kp_hasher_hash(&h, "wad", &w->wads[wi].fingerprint);
 		w->wads[wi].flat_key = kp_hasher_final(&h);
-		hit = kp_flat_read(c->opt->flat_cache, &w->wads[wi].flat_key, &flat);
+		uint32_t di;
+		bool defer = kp_strmap_get(&c->defer_by_name, w->wads[wi].name, &di) &&
+			kp_hash_eq(&c->opt->defer_fps[di], &w->wads[wi].fingerprint);
+		hit = kp_flat_read(c->opt->flat_cache, &w->wads[wi].flat_key, !defer, &flat);
 		if (hit > 0)
 			hit = flat_resolve(c, wi, &flat, &fm);
+		if (hit > 0 && defer) {
+			/* the previous plan has this wad as it is: its instances wait for
+			 * kp_world_undefer, checked then */
+			deferred_wad *d = PUSH(c, c->in->def, c->in->def_count, c->in->def_cap);
+			if (!d) {
+				kp_flat_free(&flat);
+				free(fm.mesh);
+				free(fm.chain);
+				return kf_nomem(c->err, "wad '%s': its cached instances", m->name);
+			}
+			*d = (deferred_wad){wi, flat, fm.mesh, fm.chain};
+			memset(&flat, 0, sizeof flat);
+			fm.mesh = fm.chain = NULL;
+			w->wads[wi].deferred = d->flat.count;
+			hit = 2;
+		}
 		if (hit < 0) {
 			kp_flat_free(&flat);
 			free(fm.mesh);
@@ -1400,12 +1478,12 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	}
 	w->wads[wi].instance_first = w->instance_count;
 	w->wads[wi].light_first = w->light_count;
-	c->skip_meshes = hit == 1;
+	c->skip_meshes = hit >= 1;
 	int erc = expand(c, fi, &I, &none, NULL, "", wi, chain);
 	c->skip_meshes = false;
 	if (erc == 0 && hit == 1)
 		erc = flat_append(c, wi, &flat, &fm);
-	w->wads[wi].flat_hit = erc == 0 && hit == 1;
+	w->wads[wi].flat_hit = erc == 0 && hit >= 1;
 	kp_flat_free(&flat);
 	free(fm.mesh);
 	free(fm.chain);
@@ -1495,6 +1573,12 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 		return kf_nomem(err, "the world's lookup tables");
 	int rc = 0;
 	w->flat_keys = c.opt->flat_cache != NULL;
+	c.in = in;
+	if (c.opt->flat_cache && !(in->flat_dir = kf_strdup(c.opt->flat_cache)))
+		rc = kf_nomem(err, "the flattened-wad cache's path");
+	for (uint32_t i = 0; i < c.opt->defer_count && rc == 0; i++)
+		if (kp_strmap_put(&c.defer_by_name, c.opt->defer_wads[i], i) != 0)
+			rc = kf_nomem(err, "the wads of the previous plan");
 	for (uint32_t i = 0; i < manifest_count && rc == 0; i++) {
 		char abs[PATH_MAX];
 		path_join_norm(cwd, manifests[i], abs, sizeof abs);
@@ -1523,7 +1607,9 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	in->file_by_path = c.file_by_path;
 	in->tmpls = c.tmpls;
 	in->tmpl_count = w->file_count;
+	in->inst_cap = c.inst_cap;
 	w->internal = in;
+	kp_strmap_free(&c.defer_by_name);
 	kp_u64map_free(&c.mesh_by_key);
 	kp_u64map_free(&c.edge_set);
 	kp_u64map_free(&c.chain_by_key);
@@ -1552,6 +1638,13 @@ void kp_world_free(kp_world *w)
 		}
 		free(in->tmpls);
 		kp_strmap_free(&in->file_by_path);
+		for (uint32_t i = 0; i < in->def_count; i++) {
+			kp_flat_free(&in->def[i].flat);
+			free(in->def[i].mesh);
+			free(in->def[i].chain);
+		}
+		free(in->def);
+		free(in->flat_dir);
 		free(in);
 	}
 	for (uint32_t i = 0; i < w->file_count; i++) {

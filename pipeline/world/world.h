@@ -119,7 +119,9 @@ typedef struct kp_wad {
 	 * its stacked wads, nor its sky). The same fingerprint flattens to the same instances. */
 	kp_hash fingerprint;
 	kp_hash flat_key;  /* its entry in the flattened-wad cache (kp_world_options.flat_cache) */
-	bool flat_hit;     /* its instances were read from there, not expanded */
+	bool flat_hit;     /* its instances come from there, not expanded */
+	uint64_t deferred; /* instances not loaded yet (kp_world_options.defer_*): its range is
+	                      empty until kp_world_undefer appends them */
 } kp_wad;
 
 typedef struct kp_world_options {
@@ -135,6 +137,10 @@ typedef struct kp_world_options {
 	                            and volumes are expanded as always); kp_world_flat_save writes
 	                            the others */
 	kp_hash flat_salt;       /* what else decides the entries (the kiln binary, the root) */
+	/* wads (by name, with their fingerprint in the previous build's plan) whose instances,
+	 * when they come from the flat_cache with that fingerprint, are only loaded on
+	 * kp_world_undefer: a build whose edit cannot reach them never reads them */
+	const char *const *defer_wads; const kp_hash *defer_fps; uint32_t defer_count;
 } kp_world_options;
 
 /* The default instance limit: 10 million, about 1.1 GB of instances (kp_instance). */
@@ -159,6 +165,8 @@ typedef struct kp_world {
 	uint64_t triangle_count; /* over all instances */
 	char **warnings; uint32_t warning_count;
 	bool flat_keys;    /* loaded with a flat_cache: every wad has its flat_key */
+	bool flat_damaged; /* kp_world_undefer found an entry damaged (and removed it): load again
+	                      without the cache */
 	void *internal;    /* lookup tables, owned */
 } kp_world;
 
@@ -168,6 +176,12 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count,
 	const kp_world_options *opt, kp_world *w, kf_error *err);
 
 void kp_world_free(kp_world *w);
+
+/* Loads the deferred instances of the wads marked in wads[] (by wad index; NULL: all),
+ * each checked whole first, appended at the end of w->instances (the wad's range set). 0, or -1
+ * with err: KF_ERR_CORRUPT when an entry is damaged (it is removed and w->flat_damaged set:
+ * nothing of the world is usable, load it again), KF_ERR_NOMEM. */
+int kp_world_undefer(kp_world *w, const uint8_t *wads, kf_error *err);
 
 /* Writes the flattened instances of every wad that did not come from the cache into dir
  * (kp_world_options.flat_cache, which must exist), one file a wad named by its flat_key,

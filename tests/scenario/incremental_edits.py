@@ -162,7 +162,7 @@ def tree(out):
     return files, keys
 
 build("inc", "inc-cache")
-partial = read_back = 0
+partial = read_back = untouched = 0
 for step in range(STEPS):
     what = edit()
     d = build("inc", "inc-cache")
@@ -182,12 +182,16 @@ for step in range(STEPS):
     if keyed < d.get("targets", 0):
         partial += 1
     read_back += d.get("wads_read", 0) > 0
+    untouched += d.get("wads_untouched", 0) > 0
     if s.get("wads_read", 0):
         fail("a build from scratch read %d wads from a flattened-wad cache it cannot have" % s["wads_read"])
-    print("edit %d: %s: %s of %s keys computed, %s wads read back, same keys and bytes as from scratch" % (
-        step + 1, what, keyed, d.get("targets", 0), d.get("wads_read", 0)))
+    print("edit %d: %s: %s of %s keys computed, %s wads read back, %s not needed, same keys and bytes as from scratch" % (
+        step + 1, what, keyed, d.get("targets", 0), d.get("wads_read", 0), d.get("wads_untouched", 0)))
 if partial == 0:
     fail("no edit planned incrementally (every build computed every key)")
 if read_back == 0:
     fail("no build read a wad back from the flattened-wad cache")
-print("ok: %d edits, %d planned incrementally, %d with wads read back" % (STEPS, partial, read_back))
+if untouched == 0:
+    fail("every build loaded every wad's instances (none was left unread)")
+print("ok: %d edits, %d planned incrementally, %d with wads read back, %d with wads left unread" % (
+    STEPS, partial, read_back, untouched))
