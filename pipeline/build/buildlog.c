@@ -243,6 +243,23 @@ static void put(sbuf *b, const char *s, size_t n)
 
 static void puts_(sbuf *b, const char *s) { put(b, s, strlen(s)); }
 
+/* v in decimal at q (negative: v is the two's complement of a negative number); the end. */
+static char *dec(char *q, uint64_t v, bool negative)
+{
+	if (negative) {
+		*q++ = '-';
+		v = 0 - v;
+	}
+	char t[24];
+	int n = 0;
+	do
+		t[n++] = (char)('0' + v % 10);
+	while ((v /= 10) != 0);
+	while (n)
+		*q++ = t[--n];
+	return q;
+}
+
 int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 {
 	sbuf b = {0};
@@ -265,13 +282,23 @@ int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 		puts_(&b, "\n");
 	}
 	for (uint32_t i = 0; i < log->output_count; i++) {
+		/* by hand, not snprintf: seventy thousand lines in a big world */
 		const kp_stat *s = &log->outputs[i].st;
-		kp_hash_hex(&log->outputs[i].hash, hex);
-		snprintf(line, sizeof line, "O %llu %lld %llu %s ", (unsigned long long)s->size,
-			(long long)s->mtime_ns, (unsigned long long)s->ino, hex);
-		puts_(&b, line);
+		char *q = line;
+		*q++ = 'O';
+		*q++ = ' ';
+		q = dec(q, s->size, false);
+		*q++ = ' ';
+		q = dec(q, (uint64_t)s->mtime_ns, s->mtime_ns < 0);
+		*q++ = ' ';
+		q = dec(q, s->ino, false);
+		*q++ = ' ';
+		kp_hash_hex(&log->outputs[i].hash, q);
+		q += 64;
+		*q++ = ' ';
+		put(&b, line, (size_t)(q - line));
 		puts_(&b, log->outputs[i].path);
-		puts_(&b, "\n");
+		put(&b, "\n", 1);
 	}
 	for (uint32_t i = 0; i < log->target_count; i++) {
 		kp_hash_hex(&log->targets[i].key, hex);

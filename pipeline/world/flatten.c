@@ -19,6 +19,7 @@
 #include <unistd.h>
 
 #include "formats/alloc.h"
+#include "formats/read_file.h"
 #include "pipeline/common/map.h"
 #include "pipeline/world/flatcache.h"
 
@@ -415,9 +416,16 @@ static int load_file(ctx *c, uint32_t fi)
 		f->manifest = kf_calloc(1, sizeof *f->manifest);
 		if (!f->manifest)
 			return kf_nomem(c->err, "%s: manifest", f->path);
-		if (kf_manifest_load(f->abs, f->manifest, c->err) != 0)
+		/* read once: parsed and hashed from the same bytes (a thousand wads) */
+		void *buf;
+		size_t len;
+		if (kf_read_file(f->abs, &buf, &len, c->err) != 0)
 			return -1;
-		return kp_hash_file(f->abs, &f->hash, c->err);
+		int rc = kf_manifest_parse(f->abs, buf, len, f->manifest, c->err);
+		if (rc == 0)
+			f->hash = kp_hash_bytes(buf, len);
+		free(buf);
+		return rc;
 	}
 	if (f->kind == KP_FILE_SCENE) {
 		f->scene = kf_calloc(1, sizeof *f->scene);
