@@ -153,12 +153,8 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		ok = kp_statcache_hash(&sc, log.inputs[i].path, &h, NULL, NULL) == 0 &&
 			kp_hash_eq(&h, &log.inputs[i].hash); /* -1 also when out of memory */
 	}
-	if (ok) {
-		kp_buildlog_free(&log);
-		if (kp_buildlog_load_ex(lp, &log, KP_LOG_LEAN) != 1)
-			ok = false, memset(&log, 0, sizeof log);
-		ok = ok && log.complete && kp_hash_eq(&args, &log.args) && log.target_count > 0;
-	}
+	/* the inputs are as they were: the rest of the log, from the text read already */
+	ok = ok && kp_buildlog_resume(&log) == 1 && log.complete && log.target_count > 0;
 	if (ok && log.output_count) {
 		/* seventy thousand outputs in a big world: stat'ed on every CPU, from their
 		 * directories (pipeline/build/statcache.h) */

@@ -109,29 +109,24 @@ int kp_buildlog_load(const char *file, kp_buildlog *log)
 	return kp_buildlog_load_ex(file, log, KP_LOG_FULL);
 }
 
-int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
+/* Parses the log's lines from p (each ended by a newline, made a NUL as it goes). 1 when they
+ * are whole, 0 when not kiln's, -1 out of memory. KP_LOG_INPUTS stops at the first output,
+ * target or completion line, left as it was, *stop at it. */
+static int scan(kp_buildlog *log, char *p, int depth, bool *have_args, char **stop)
 {
 	bool index = depth == KP_LOG_FULL;
-	memset(log, 0, sizeof *log);
-	size_t size;
-	void *data;
-	kf_error rerr = {0};
-	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, &rerr)) /* kiln's own file */
-		return rerr.id == KF_ERR_NOMEM ? -1 : 0;
-	char *text = data;
-	char header[256];
-	snprintf(header, sizeof header, LOG_HEADER_FMT, KILN_VERSION, KP_BAKER_VERSION);
-	bool ok = true, have_args = false, nomem = false;
-	char *p = text;
-	char *nl = strchr(p, '\n');
-	if (!nl || (size_t)(nl - p) != strlen(header) || memcmp(p, header, strlen(header)) != 0)
-		ok = false;
+	bool ok = true, nomem = false;
+	char *nl;
 	/* a hand-rolled scanner: the log of a big world has ~10^5 lines and the no-op reads it */
-	for (p = nl ? nl + 1 : p; ok && *p; p = nl + 1) {
+	for (; ok && *p; p = nl + 1) {
 		nl = strchr(p, '\n');
 		if (!nl) {
 			ok = false; /* truncated: the log is written atomically, so this is not ours */
 			break;
+		}
+		if (depth == KP_LOG_INPUTS && (p[0] == 'O' || p[0] == 'T' || p[0] == 'C')) {
+			*stop = p; /* the inputs are all before */
+			return 1;
 		}
 		*nl = 0;
 		if (p[0] == 0 || p[1] != ' ') {
@@ -141,13 +136,11 @@ int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
 		char *q = p + 2;
 		kp_hash h;
 		unsigned long long a, b, c;
-		if (depth == KP_LOG_INPUTS && (p[0] == 'O' || p[0] == 'T' || p[0] == 'C'))
-			break; /* the inputs are all before */
 		switch (p[0]) {
 		case 'A':
 			ok = hash_field(q, &h) != NULL || (strlen(q) == 64 && kp_hash_from_hex(q, &h) == 0);
 			log->args = h;
-			have_args = true;
+			*have_args = true;
 			break;
 		case 'C':
 			log->complete = strcmp(q, "complete") == 0;
@@ -203,19 +196,54 @@ int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
 			ok = false;
 		}
 	}
+	if (stop)
+		*stop = p;
+	return ok ? 1 : nomem ? -1 : 0;
+}
+
+int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
+{
+	bool index = depth == KP_LOG_FULL;
+	memset(log, 0, sizeof *log);
+	size_t size;
+	void *data;
+	kf_error rerr = {0};
+	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, &rerr)) /* kiln's own file */
+		return rerr.id == KF_ERR_NOMEM ? -1 : 0;
+	char *text = data;
+	char header[256];
+	snprintf(header, sizeof header, LOG_HEADER_FMT, KILN_VERSION, KP_BAKER_VERSION);
+	bool have_args = false;
+	char *nl = strchr(text, '\n'), *stop = NULL;
+	int rc = 0;
+	if (nl && (size_t)(nl - text) == strlen(header) && memcmp(text, header, strlen(header)) == 0)
+		rc = scan(log, nl + 1, depth, &have_args, &stop);
 	if (index)
 		free(text);
-	else
+	else {
 		log->text = text;
-	if (!ok || !have_args) {
+		log->resume = stop && depth == KP_LOG_INPUTS ? (size_t)(stop - text) : SIZE_MAX;
+	}
+	if (rc != 1 || !have_args) {
 		kp_buildlog_free(log);
-		return nomem ? -1 : 0;
+		return rc < 0 ? -1 : 0;
 	}
 	if (index && kp_buildlog_index(log) != 0) {
 		kp_buildlog_free(log);
 		return -1;
 	}
 	return 1;
+}
+
+int kp_buildlog_resume(kp_buildlog *log)
+{
+	if (!log->text || log->resume == SIZE_MAX)
+		return 0;
+	bool have_args = true;
+	char *stop = NULL;
+	int rc = scan(log, log->text + log->resume, KP_LOG_LEAN, &have_args, &stop);
+	log->resume = SIZE_MAX;
+	return rc;
 }
 
 /* A growing text; out of memory sets oom and ignores later writes. */

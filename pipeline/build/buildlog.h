@@ -39,6 +39,7 @@ typedef struct kp_buildlog {
 	kp_strmap output_by_path, target_by_id; /* built by kp_buildlog_index */
 	char *text;         /* kp_buildlog_load_ex without index: the file, which the outputs'
 	                       paths point into (owned) */
+	size_t resume;      /* KP_LOG_INPUTS: where its outputs begin in text (kp_buildlog_resume) */
 } kp_buildlog;
 
 /* Reads the log: 1; 0 (and an empty log) when it is missing, from another version or
@@ -54,6 +55,11 @@ int kp_buildlog_load(const char *file, kp_buildlog *log);
  * The last two are only to be read and freed. */
 enum { KP_LOG_FULL, KP_LOG_LEAN, KP_LOG_INPUTS };
 int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth);
+
+/* Reads the rest of a KP_LOG_INPUTS log as KP_LOG_LEAN does, from the text it read (the
+ * file is not read again): 1, 0 when that rest is not whole, -1 out of memory (free the log
+ * either way). */
+int kp_buildlog_resume(kp_buildlog *log);
 
 /* Builds the path and id lookup tables (kp_buildlog_load does it). 0, or -1 when out of
  * memory (the tables are then incomplete: free the log). */
