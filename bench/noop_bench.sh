@@ -40,7 +40,13 @@ for n in 1 10 100 1000; do
 	[ -f prefabs/edit_$n.gltf ] || continue
 	sed -i 's/0.9, 0.1, 0.1/0.8, 0.2, 0.1/; t; s/0.8, 0.2, 0.1/0.9, 0.1, 0.1/' prefabs/edit_$n.gltf
 	t0=$(date +%s%N)
-	out=$("$KILN" build -j 2 world.wad.json | tail -1)
+	"$KILN" build --json -j 2 world.wad.json > events.json
 	t1=$(date +%s%N)
+	# what the build did, from its done event (a kiln without these fields prints -)
+	out=$(python3 -c 'import json, sys
+d = [json.loads(l) for l in open(sys.argv[1]) if "\"done\"" in l]
+d = d[-1] if d else {}
+print("%s baked, %s keys computed, %s wads read back, %s wads not read" % tuple(d.get(k, "-")
+      for k in ("baked", "keyed", "wads_read", "wads_untouched")))' events.json)
 	echo "edit of prefab edit_$n: $(( (t1 - t0) / 1000000 )) ms: $out"
 done

@@ -14,6 +14,12 @@ m = json.load(open("wads/w0.wad.json"))
 m["refnodes"][0]["translation"][0] += 0.25
 json.dump(m, open("wads/w0.wad.json", "w"))
 PY
+# -n plans as the build does: from the previous plan, the same few keys, naming the change
+kiln build -n --json -o inc world.wad.json > dry.json 2> dry.err || { cat dry.err >&2; fail "-n failed"; }
+grep -q '"reason":"key changed"' dry.json || fail "-n lists no changed key after a refnode move: $(cat dry.json)"
+grep -q '"input":"instance","change":"changed"' dry.json || fail "-n does not name the moved instance: $(cat dry.json)"
+dkeyed=$(python3 -c 'import json,sys; print([json.loads(l) for l in open(sys.argv[1]) if "\"done\"" in l][-1]["keyed"])' dry.json)
+[ "$dkeyed" -le 3 ] || fail "-n computed $dkeyed keys for a refnode move inside wad w0"
 kiln build --json -o inc --cache inc-cache world.wad.json > "$EVENTS" 2> "$TMP/stderr" ||
 	{ cat "$TMP/stderr" >&2; fail "build after a refnode move failed"; }
 cat "$EVENTS" >> "$ALL_EVENTS"
