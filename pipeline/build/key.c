@@ -74,18 +74,25 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	return o.n;
 }
 
-int kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
-	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out,
-	kf_error *err)
+kp_hash kp_volume_key_settings(const kp_world *w, uint32_t vi, const char *backend,
+	const kp_bake_options *bo)
 {
-	memset(out, 0, sizeof *out);
 	kp_key_field f[KP_KEY_FIELD_MAX];
 	uint32_t nf = kp_volume_key_fields(w, vi, backend, bo, f);
 	kp_hasher h;
 	kp_hasher_init(&h);
 	for (uint32_t i = 0; i < nf; i++)
 		kp_hasher_str(&h, f[i].name, f[i].text);
-	out->settings = kp_hasher_final(&h);
+	return kp_hasher_final(&h);
+}
+
+int kp_volume_key_compute(const kp_world *w, const kp_index *ix, uint32_t vi, const char *backend,
+	const kp_bake_options *bo, const kp_hash *dep_keys, uint32_t dep_count, kp_volume_key *out,
+	kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	out->settings = kp_volume_key_settings(w, vi, backend, bo);
+	kp_hasher h;
 
 	uint64_t *ins;
 	uint64_t n = kp_volume_inputs(w, ix, vi, &ins);

@@ -40,6 +40,10 @@ typedef struct kp_key_field {
 uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
 	const kp_bake_options *bo, kp_key_field *out);
 
+/* The settings part of volume vi's key: the hash of its kp_volume_key_fields. */
+kp_hash kp_volume_key_settings(const kp_world *w, uint32_t vi, const char *backend,
+	const kp_bake_options *bo);
+
 typedef struct kp_key_part {
 	const char *what;   /* "settings", "instances", "lights", "volume <id>" */
 	kp_hash hash;

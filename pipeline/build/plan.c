@@ -95,6 +95,7 @@ int kp_plan_end(kp_plan *p, kf_error *err)
 		if (krc != 0)
 			return -1;
 		t->key = key.key;
+		t->settings = key.settings;
 		kp_hash_hex(&t->key, t->key_hex);
 	}
 	return 0;

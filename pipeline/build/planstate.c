@@ -17,8 +17,9 @@
 #include "pipeline/volume/output.h"
 #include "pipeline/world/deps.h"
 #include "pipeline/world/inputs.h"
+#include "pipeline/build/key.h"
 
-#define STATE_MAGIC "kiln-plan 2"
+#define STATE_MAGIC "kiln-plan 3"
 #define ENTRIES_MAGIC "kiln-plan-wad 1\n" /* 16 bytes */
 
 /* ---- the previous plan ---- */
@@ -31,7 +32,7 @@ typedef struct old_wad {
 
 typedef struct old_vol {
 	char *id;
-	kp_hash key;
+	kp_hash key, settings;
 	kf_aabb box;
 	uint32_t dep_first, dep_count; /* into dep_ids */
 } old_vol;
@@ -213,8 +214,9 @@ static int parse_state(kp_plan_state *s, char *text, const kp_hash *args)
 			if (!GROW(s->vols, s->vol_count, s->vol_cap))
 				return -1;
 			old_vol *o = &s->vols[s->vol_count];
-			char *id = next_word(&p), *key = next_word(&p);
-			if (!key || kp_hash_from_hex(key, &o->key) || !read_box(&p, &o->box))
+			char *id = next_word(&p), *key = next_word(&p), *set = next_word(&p);
+			if (!set || kp_hash_from_hex(key, &o->key) || kp_hash_from_hex(set, &o->settings) ||
+				!read_box(&p, &o->box))
 				return 0;
 			char *cnt = next_word(&p), *e;
 			if (!cnt)
@@ -499,6 +501,12 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 		rc = -1;
 		goto out;
 	}
+	/* volumes, found by id (kp_plan_find is a scan: ten thousand volumes) */
+	for (uint32_t v = 0; v < n && !all; v++)
+		if (kp_strmap_put(&by_id, p->t[v].id, v) != 0) {
+			rc = -1;
+			goto out;
+		}
 	/* wads: clean (same fingerprint: the same instances) or dirty (diffed) */
 	for (uint32_t wi = 0; wi < w->wad_count && !all; wi++) {
 		wad_new *o = &ws->w[wi];
@@ -547,21 +555,35 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			rc = -1;
 			goto out;
 		}
-		/* its volumes' boxes, old and new: a volume that overlaps one may blend otherwise */
-		if (ow) {
-			size_t nl = strlen(ow->name);
-			for (uint32_t k = 0; k < old->vol_count; k++)
-				if (strncmp(old->vols[k].id, ow->name, nl) == 0 && old->vols[k].id[nl] == '/' &&
-					!box_push(&moved, old->vols[k].box)) {
-					rc = -1;
-					goto out;
-				}
-		}
-		for (uint32_t v = 0; v < n; v++)
-			if (w->volumes[v].wad == wi && !box_push(&moved, volume_box(&w->volumes[v]))) {
+		/* its volumes that changed (settings: transform, priority, ...), were added or are
+		 * gone, old and new boxes: a volume that overlaps one may blend otherwise */
+		for (uint32_t v = 0; v < n; v++) {
+			if (w->volumes[v].wad != wi)
+				continue;
+			kp_plan_target *t = &p->t[v];
+			t->settings = kp_volume_key_settings(w, v, p->backend, &t->bake);
+			uint32_t ov;
+			const old_vol *ovl = kp_strmap_get(&old->vol_by_id, t->id, &ov) ? &old->vols[ov] : NULL;
+			if ((!ovl || !kp_hash_eq(&ovl->settings, &t->settings)) && !box_push(&moved, volume_box(&w->volumes[v]))) {
 				rc = -1;
 				goto out;
 			}
+		}
+		if (ow) {
+			size_t nl = strlen(ow->name);
+			for (uint32_t k = 0; k < old->vol_count; k++) {
+				const old_vol *ovl = &old->vols[k];
+				if (strncmp(ovl->id, ow->name, nl) != 0 || ovl->id[nl] != '/')
+					continue;
+				uint32_t v;
+				bool same = kp_strmap_get(&by_id, ovl->id, &v) && w->volumes[v].wad == wi &&
+					kp_hash_eq(&ovl->settings, &p->t[v].settings);
+				if (!same && !box_push(&moved, ovl->box)) {
+					rc = -1;
+					goto out;
+				}
+			}
+		}
 	}
 	/* wads that are gone: their instances and volumes were there */
 	for (uint32_t oi = 0; !all && oi < old->wad_count; oi++) {
@@ -597,12 +619,6 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			goto out;
 		}
 	}
-	/* volumes, found by id (kp_plan_find is a scan: ten thousand volumes) */
-	for (uint32_t v = 0; v < n && !all; v++)
-		if (kp_strmap_put(&by_id, p->t[v].id, v) != 0) {
-			rc = -1;
-			goto out;
-		}
 	for (uint32_t i = 0; i < n; i++) {
 		uint32_t v = p->order[i];
 		kp_plan_target *t = &p->t[v];
@@ -610,7 +626,9 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 		const old_vol *o = NULL;
 		if (!all && kp_strmap_get(&old->vol_by_id, t->id, &ov))
 			o = &old->vols[ov];
-		bool fresh = all || !o || ws->w[w->volumes[v].wad].dirty;
+		/* a changed wad's volume: computed again when its settings changed (a clean wad's are
+		 * its files', as they were) */
+		bool fresh = all || !o || (ws->w[w->volumes[v].wad].dirty && !kp_hash_eq(&o->settings, &t->settings));
 		if (!fresh) {
 			kf_aabb region = kp_volume_region(&w->volumes[v]), box = volume_box(&w->volumes[v]);
 			fresh = meets_any(&region, &changed) || meets_any(&box, &moved);
@@ -644,6 +662,7 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			continue;
 		}
 		t->key = o->key;
+		t->settings = o->settings;
 		kp_hash_hex(&t->key, t->key_hex);
 	}
 	p->incremental = !all;
@@ -797,7 +816,9 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 	for (uint32_t v = 0; v < p->count; v++) {
 		const kp_plan_target *t = &p->t[v];
 		kf_aabb box = volume_box(&w->volumes[v]);
-		int l = snprintf(line, sizeof line, "V %s %s", t->id, t->key_hex);
+		char set[65];
+		kp_hash_hex(&t->settings, set);
+		int l = snprintf(line, sizeof line, "V %s %s %s", t->id, t->key_hex, set);
 		l += put_box(line + l, sizeof line - (size_t)l, &box);
 		snprintf(line + l, sizeof line - (size_t)l, " %u", t->dep_count);
 		sb_put(&b, line);

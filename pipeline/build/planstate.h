@@ -10,9 +10,10 @@
  *
  * The next build compares: a wad whose fingerprint is unchanged flattens to the same
  * instances, so only the entries of changed wads are diffed against their old ones, and a
- * volume's key is computed again only when it is in a changed wad, is new, its region meets
- * the old or new bounds of an entry that differs, its box meets the old or new box of a
- * changed wad's volume, or a volume it blends with is computed again. Every other key is the
+ * volume's key is computed again only when it is new or its settings hash (kp_volume_key_settings,
+ * recorded per volume) changed, its region meets the old or new bounds of an entry that
+ * differs, its box meets the old or new box of a volume added, removed or changed, or a volume
+ * it blends with is computed again. Every other key is the
  * recorded one: the same bytes a full plan computes (tests/scenario/t0026 edits a world at
  * random and compares with builds from scratch). A changed light, another kiln, backend, set
  * of wads, root or --rays/--preview plans in full. A clean wad's runtime hash (what its
