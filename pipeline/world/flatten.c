@@ -1459,9 +1459,11 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		bool defer = kp_strmap_get(&c->defer_by_name, w->wads[wi].name, &di) &&
 			kp_hash_eq(&c->opt->defer_fps[di], &w->wads[wi].fingerprint);
 		hit = kp_flat_read(c->opt->flat_cache, &w->wads[wi].flat_key, !defer, &flat);
+		if (hit > 0 && defer && flat.count == 0 && !kp_flat_verify(&flat))
+			hit = 0; /* nothing to defer: checked now (a damaged one is expanded) */
 		if (hit > 0)
 			hit = flat_resolve(c, wi, &flat, &fm);
-		if (hit > 0 && defer) {
+		if (hit > 0 && defer && flat.count > 0) {
 			/* the previous plan has this wad as it is: its instances wait for
 			 * kp_world_undefer, checked then */
 			deferred_wad *d = PUSH(c, c->in->def, c->in->def_count, c->in->def_cap);
