@@ -64,6 +64,8 @@ set(KILN_FORMATS_SOURCES
 set(KILN_COMMON_SOURCES
   pipeline/common/hash.c
   pipeline/common/map.c
+  pipeline/common/buf.c
+  pipeline/common/sweep.c
 )
 set(KILN_WORLD_SOURCES
   pipeline/world/flatten.c

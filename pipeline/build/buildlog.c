@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "formats/alloc.h"
+#include "pipeline/common/buf.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
 #include "pipeline/build/cache.h"
@@ -246,30 +247,7 @@ int kp_buildlog_resume(kp_buildlog *log)
 	return rc;
 }
 
-/* A growing text; out of memory sets oom and ignores later writes. */
-typedef struct sbuf { char *s; size_t len, cap; bool oom; } sbuf;
 
-static void put(sbuf *b, const char *s, size_t n)
-{
-	if (b->oom)
-		return;
-	if (b->len + n + 1 > b->cap) {
-		size_t cap = b->cap;
-		while (b->len + n + 1 > cap)
-			cap = cap ? cap * 2 : 1 << 16;
-		char *ns = kf_realloc(b->s, cap);
-		if (!ns) {
-			b->oom = true;
-			return;
-		}
-		b->s = ns;
-		b->cap = cap;
-	}
-	memcpy(b->s + b->len, s, n);
-	b->len += n;
-}
-
-static void puts_(sbuf *b, const char *s) { put(b, s, strlen(s)); }
 
 /* v in decimal at q (negative: v is the two's complement of a negative number); the end. */
 static char *dec(char *q, uint64_t v, bool negative)
@@ -290,24 +268,24 @@ static char *dec(char *q, uint64_t v, bool negative)
 
 int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 {
-	sbuf b = {0};
+	kp_buf b = {0};
 	char line[512], hex[65];
 	snprintf(line, sizeof line, LOG_HEADER_FMT "\n", KILN_VERSION, KP_BAKER_VERSION);
-	puts_(&b, line);
+	kp_buf_puts(&b, line);
 	kp_hash_hex(&log->args, hex);
 	snprintf(line, sizeof line, "A %s\n", hex);
-	puts_(&b, line);
+	kp_buf_puts(&b, line);
 	for (uint32_t i = 0; i < log->wad_count; i++) {
-		puts_(&b, "W ");
-		puts_(&b, log->wads[i]);
-		puts_(&b, "\n");
+		kp_buf_puts(&b, "W ");
+		kp_buf_puts(&b, log->wads[i]);
+		kp_buf_puts(&b, "\n");
 	}
 	for (uint32_t i = 0; i < log->input_count; i++) {
 		kp_hash_hex(&log->inputs[i].hash, hex);
 		snprintf(line, sizeof line, "I %s ", hex);
-		puts_(&b, line);
-		puts_(&b, log->inputs[i].path);
-		puts_(&b, "\n");
+		kp_buf_puts(&b, line);
+		kp_buf_puts(&b, log->inputs[i].path);
+		kp_buf_puts(&b, "\n");
 	}
 	for (uint32_t i = 0; i < log->output_count; i++) {
 		/* by hand, not snprintf: seventy thousand lines in a big world */
@@ -324,19 +302,19 @@ int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
 		kp_hash_hex(&log->outputs[i].hash, q);
 		q += 64;
 		*q++ = ' ';
-		put(&b, line, (size_t)(q - line));
-		puts_(&b, log->outputs[i].path);
-		put(&b, "\n", 1);
+		kp_buf_put(&b, line, (size_t)(q - line));
+		kp_buf_puts(&b, log->outputs[i].path);
+		kp_buf_put(&b, "\n", 1);
 	}
 	for (uint32_t i = 0; i < log->target_count; i++) {
 		kp_hash_hex(&log->targets[i].key, hex);
 		snprintf(line, sizeof line, "T %s ", hex);
-		puts_(&b, line);
-		puts_(&b, log->targets[i].id);
-		puts_(&b, "\n");
+		kp_buf_puts(&b, line);
+		kp_buf_puts(&b, log->targets[i].id);
+		kp_buf_puts(&b, "\n");
 	}
 	if (log->complete)
-		puts_(&b, "C complete\n");
+		kp_buf_puts(&b, "C complete\n");
 	if (b.oom) {
 		free(b.s);
 		return kf_nomem(err, "%s: the build log's text", file);

@@ -1,7 +1,6 @@
 /* planstate.c - see planstate.h. */
 #include "pipeline/build/planstate.h"
 
-#include <dirent.h>
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -13,7 +12,9 @@
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
+#include "pipeline/common/buf.h"
 #include "pipeline/common/map.h"
+#include "pipeline/common/sweep.h"
 #include "pipeline/volume/output.h"
 #include "pipeline/world/deps.h"
 #include "pipeline/world/inputs.h"
@@ -405,19 +406,6 @@ static bool diff_entries(const entry *a, size_t an, const entry *b, size_t bn, b
 	return true;
 }
 
-/* The world bounds of a volume's box. */
-static kf_aabb volume_box(const kp_volume *v)
-{
-	const double *m = v->def.transform.m;
-	kf_aabb b;
-	double e[3];
-	for (int r = 0; r < 3; r++)
-		e[r] = fabs(m[r]) + fabs(m[4 + r]) + fabs(m[8 + r]);
-	b.lo = kf_v3(m[12] - e[0], m[13] - e[1], m[14] - e[2]);
-	b.hi = kf_v3(m[12] + e[0], m[13] + e[1], m[14] + e[2]);
-	return b;
-}
-
 /* Overlap of closed boxes, a little grown (the exact tests decide; this only says what to test). */
 static bool meet(const kf_aabb *a, const kf_aabb *b)
 {
@@ -564,7 +552,7 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			t->settings = kp_volume_key_settings(w, v, p->backend, &t->bake);
 			uint32_t ov;
 			const old_vol *ovl = kp_strmap_get(&old->vol_by_id, t->id, &ov) ? &old->vols[ov] : NULL;
-			if ((!ovl || !kp_hash_eq(&ovl->settings, &t->settings)) && !box_push(&moved, volume_box(&w->volumes[v]))) {
+			if ((!ovl || !kp_hash_eq(&ovl->settings, &t->settings)) && !box_push(&moved, kp_volume_bounds(&w->volumes[v]))) {
 				rc = -1;
 				goto out;
 			}
@@ -630,7 +618,7 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 		 * its files', as they were) */
 		bool fresh = all || !o || (ws->w[w->volumes[v].wad].dirty && !kp_hash_eq(&o->settings, &t->settings));
 		if (!fresh) {
-			kf_aabb region = kp_volume_region(&w->volumes[v]), box = volume_box(&w->volumes[v]);
+			kf_aabb region = kp_volume_region(&w->volumes[v]), box = kp_volume_bounds(&w->volumes[v]);
 			fresh = meets_any(&region, &changed) || meets_any(&box, &moved);
 		}
 		if (!fresh) {
@@ -710,29 +698,6 @@ static int put_box(char *buf, size_t n, const kf_aabb *b)
 	return snprintf(buf, n, " %a %a %a %a %a %a", b->lo.x, b->lo.y, b->lo.z, b->hi.x, b->hi.y, b->hi.z);
 }
 
-typedef struct sbuf { char *s; size_t n, cap; bool failed; } sbuf;
-
-static void sb_put(sbuf *b, const char *text)
-{
-	size_t l = strlen(text);
-	if (b->failed)
-		return;
-	if (b->n + l + 1 > b->cap) {
-		size_t cap = b->cap ? b->cap : 4096;
-		while (cap < b->n + l + 1)
-			cap *= 2;
-		char *ns = kf_realloc(b->s, cap);
-		if (!ns) {
-			b->failed = true;
-			return;
-		}
-		b->s = ns;
-		b->cap = cap;
-	}
-	memcpy(b->s + b->n, text, l + 1);
-	b->n += l;
-}
-
 /* Removes entry files no state names (after a new state is in place); -1 when out of memory
  * (nothing removed: the files are only stale). */
 static int sweep_entries(const char *dir, const kp_plan *p)
@@ -745,23 +710,10 @@ static int sweep_entries(const char *dir, const kp_plan *p)
 		kp_hash_hex(&ws->w[wi].entries_sha, hex);
 		ok = kp_strmap_put(&keep, hex, 1) == 0;
 	}
-	DIR *d = ok ? opendir(dir) : NULL;
-	if (!d) {
-		kp_strmap_free(&keep);
-		return ok ? 0 : -1;
-	}
-	struct dirent *e;
-	while (ok && (e = readdir(d))) {
-		uint32_t x;
-		if (e->d_name[0] == '.' || kp_strmap_get(&keep, e->d_name, &x))
-			continue;
-		char path[4096 + 256];
-		snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
-		unlink(path);
-	}
-	closedir(d);
+	if (ok)
+		kp_dir_keep_only(dir, &keep);
 	kp_strmap_free(&keep);
-	return 0;
+	return ok ? 0 : -1;
 }
 
 int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *out_dir,
@@ -794,12 +746,12 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 			return -1;
 		wrote = true;
 	}
-	sbuf b = {0};
+	kp_buf b = {0};
 	char line[8192], hex[3][65];
-	sb_put(&b, STATE_MAGIC "\n");
+	kp_buf_puts(&b, STATE_MAGIC "\n");
 	kp_hash_hex(args, hex[0]);
 	snprintf(line, sizeof line, "A %s\n", hex[0]);
-	sb_put(&b, line);
+	kp_buf_puts(&b, line);
 	for (uint32_t wi = 0; wi < ws->count; wi++) {
 		const wad_new *o = &ws->w[wi];
 		char rt[65];
@@ -810,30 +762,30 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 		int l = snprintf(line, sizeof line, "W %s %s %s %s %s", w->wads[wi].name, hex[0], hex[1],
 			hex[2], rt);
 		put_box(line + l, sizeof line - (size_t)l, &o->bounds);
-		sb_put(&b, line);
-		sb_put(&b, "\n");
+		kp_buf_puts(&b, line);
+		kp_buf_puts(&b, "\n");
 	}
 	for (uint32_t v = 0; v < p->count; v++) {
 		const kp_plan_target *t = &p->t[v];
-		kf_aabb box = volume_box(&w->volumes[v]);
+		kf_aabb box = kp_volume_bounds(&w->volumes[v]);
 		char set[65];
 		kp_hash_hex(&t->settings, set);
 		int l = snprintf(line, sizeof line, "V %s %s %s", t->id, t->key_hex, set);
 		l += put_box(line + l, sizeof line - (size_t)l, &box);
 		snprintf(line + l, sizeof line - (size_t)l, " %u", t->dep_count);
-		sb_put(&b, line);
+		kp_buf_puts(&b, line);
 		for (uint32_t k = 0; k < t->dep_count; k++) {
-			sb_put(&b, " ");
-			sb_put(&b, p->t[t->deps[k]].id);
+			kp_buf_puts(&b, " ");
+			kp_buf_puts(&b, p->t[t->deps[k]].id);
 		}
-		sb_put(&b, "\n");
+		kp_buf_puts(&b, "\n");
 	}
-	if (b.failed) {
-		free(b.s);
+	if (b.oom) {
+		kp_buf_free(&b);
 		return kf_nomem(err, "the plan's state");
 	}
 	state_file(out_dir, path, sizeof path);
-	int rc = kp_mkdirs_below(out_dir, path, err) == 0 && kf_write_atomic(path, b.s, b.n, err) == 0 ? 0 : -1;
+	int rc = kp_mkdirs_below(out_dir, path, err) == 0 && kf_write_atomic(path, b.s, b.len, err) == 0 ? 0 : -1;
 	free(b.s);
 	if (rc == 0 && wrote && sweep_entries(dir, p) != 0)
 		rc = kf_nomem(err, "%s: the entries it no longer names", dir);

@@ -43,23 +43,10 @@ static void push(u32vec *a, uint32_t x)
 	a->v[a->n++] = x;
 }
 
-/* The world bounds of a volume's box (its transform applied to [-1,1]^3). */
-static kf_aabb volume_aabb(const kp_volume *v)
-{
-	const double *m = v->def.transform.m;
-	kf_aabb b;
-	double c[3] = {m[12], m[13], m[14]}, e[3];
-	for (int r = 0; r < 3; r++)
-		e[r] = fabs(m[r]) + fabs(m[4 + r]) + fabs(m[8 + r]);
-	b.lo = kf_v3(c[0] - e[0], c[1] - e[1], c[2] - e[2]);
-	b.hi = kf_v3(c[0] + e[0], c[1] + e[1], c[2] + e[2]);
-	return b;
-}
-
 /* Whether volume b's world bounds meet box a (bounds a little grown: the exact test decides). */
 static bool aabb_meet(const kf_aabb *a, const kp_volume *b)
 {
-	kf_aabb o = volume_aabb(b);
+	kf_aabb o = kp_volume_bounds(b);
 	double s = 1e-9 * (1 + fabs(a->hi.x) + fabs(a->hi.y) + fabs(a->hi.z));
 	return !(o.lo.x > a->hi.x + s || o.hi.x < a->lo.x - s || o.lo.y > a->hi.y + s ||
 		o.hi.y < a->lo.y - s || o.lo.z > a->hi.z + s || o.hi.z < a->lo.z - s);
@@ -135,7 +122,7 @@ int kp_volume_deps_compute(const kp_world *w, const kp_index *ix, uint32_t vi, k
 	out->file_count = uniq(files.v, files.n);
 	out->files = files.v;
 	u32vec vols = {0};
-	kf_aabb vb = volume_aabb(v);
+	kf_aabb vb = kp_volume_bounds(v);
 	for (uint32_t o = 0; o < w->volume_count; o++) {
 		if (o == vi)
 			continue;

@@ -1,7 +1,6 @@
 /* flatcache.c - see flatcache.h. */
 #include "pipeline/world/flatcache.h"
 
-#include <dirent.h>
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,34 +13,12 @@
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
+#include "pipeline/common/buf.h"
 #include "pipeline/common/map.h"
+#include "pipeline/common/sweep.h"
 
 #define FLAT_MAGIC "kiln-flat 1\n\0\0\0\0" /* 16 bytes */
 #define INST_SIZE KP_FLAT_INST_SIZE
-
-typedef struct buf { uint8_t *b; size_t n, cap; bool failed; } buf;
-
-static void put(buf *o, const void *p, size_t n)
-{
-	if (o->failed)
-		return;
-	if (o->n + n > o->cap) {
-		size_t cap = o->cap ? o->cap : 4096;
-		while (cap < o->n + n)
-			cap *= 2;
-		uint8_t *nb = kf_realloc(o->b, cap);
-		if (!nb) {
-			o->failed = true;
-			return;
-		}
-		o->b = nb;
-		o->cap = cap;
-	}
-	memcpy(o->b + o->n, p, n);
-	o->n += n;
-}
-
-static void put32(buf *o, uint32_t v) { put(o, &v, 4); }
 
 static void entry_path(const char *dir, const kp_hash *key, char *out, size_t n)
 {
@@ -52,7 +29,7 @@ static void entry_path(const char *dir, const kp_hash *key, char *out, size_t n)
 
 /* Wad wi's instances as an entry; -1 when out of memory. remap: file_count + chain_count +
  * mesh_count entries of scratch, all UINT32_MAX, left so. */
-static int serialize(const kp_world *w, uint32_t wi, uint32_t *remap, buf *o)
+static int serialize(const kp_world *w, uint32_t wi, uint32_t *remap, kp_buf *o)
 {
 	const kp_wad *wd = &w->wads[wi];
 	uint32_t *fmap = remap, *cmap = remap + w->file_count, *mmap = cmap + w->chain_count;
@@ -88,40 +65,40 @@ static int serialize(const kp_world *w, uint32_t wi, uint32_t *remap, buf *o)
 			}
 		}
 	}
-	put(o, FLAT_MAGIC, 16);
+	kp_buf_put(o, FLAT_MAGIC, 16);
 	uint64_t cnt = wd->instance_count;
-	put(o, &cnt, 8);
-	put32(o, np);
-	put32(o, nc);
-	put32(o, nm);
-	put32(o, 0);
+	kp_buf_put(o, &cnt, 8);
+	kp_buf_put32(o, np);
+	kp_buf_put32(o, nc);
+	kp_buf_put32(o, nm);
+	kp_buf_put32(o, 0);
 	for (uint32_t k = 0; k < np; k++) {
 		const char *a = w->files[paths[k]].abs;
-		put32(o, (uint32_t)strlen(a));
-		put(o, a, strlen(a));
+		kp_buf_put32(o, (uint32_t)strlen(a));
+		kp_buf_put(o, a, strlen(a));
 	}
 	for (uint32_t k = 0; k < nc; k++) {
 		const kp_chain *ch = &w->chains[chains[k]];
-		put32(o, ch->file_count);
+		kp_buf_put32(o, ch->file_count);
 		for (uint32_t j = 0; j < ch->file_count; j++)
-			put32(o, fmap[ch->files[j]]);
+			kp_buf_put32(o, fmap[ch->files[j]]);
 	}
 	for (uint32_t k = 0; k < nm; k++) {
-		put32(o, fmap[w->meshes[meshes[k]].file]);
-		put32(o, w->meshes[meshes[k]].mesh);
+		kp_buf_put32(o, fmap[w->meshes[meshes[k]].file]);
+		kp_buf_put32(o, w->meshes[meshes[k]].mesh);
 	}
 	uint8_t zero[6] = {0};
 	for (uint64_t i = first; i < end; i++) {
 		const kp_instance *in = &w->instances[i];
-		put(o, in->xf, sizeof in->xf);
-		put32(o, mmap[in->mesh]);
-		put32(o, cmap[in->chain]);
-		put(o, &in->flags, 2);
-		put(o, zero, 6);
+		kp_buf_put(o, in->xf, sizeof in->xf);
+		kp_buf_put32(o, mmap[in->mesh]);
+		kp_buf_put32(o, cmap[in->chain]);
+		kp_buf_put(o, &in->flags, 2);
+		kp_buf_put(o, zero, 6);
 	}
-	kp_hash h = kp_hash_bytes(o->b, o->n);
-	put(o, h.b, 32);
-	if (o->failed)
+	kp_hash h = kp_hash_bytes(o->s, o->len);
+	kp_buf_put(o, h.b, 32);
+	if (o->oom)
 		rc = -1;
 out:
 	for (uint32_t k = 0; k < np; k++)
@@ -154,13 +131,13 @@ int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err)
 		struct stat st;
 		if (stat(path, &st) == 0)
 			continue; /* another wad of the same content wrote it */
-		buf o = {0};
+		kp_buf o = {0};
 		if (serialize(w, wi, remap, &o) != 0)
 			rc = kf_nomem(err, "wad '%s': its flattened instances", w->wads[wi].name);
-		else if (kf_write_atomic(path, o.b, o.n, err) != 0)
+		else if (kf_write_atomic(path, o.s, o.len, err) != 0)
 			rc = -1;
 		wrote = true;
-		free(o.b);
+		kp_buf_free(&o);
 	}
 	free(remap);
 	if (rc != 0 || !wrote)
@@ -173,17 +150,8 @@ int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err)
 		kp_hash_hex(&w->wads[wi].flat_key, hex);
 		ok = kp_strmap_put(&keep, hex, 1) == 0;
 	}
-	DIR *d = ok ? opendir(dir) : NULL;
-	struct dirent *e;
-	while (d && (e = readdir(d))) {
-		uint32_t x;
-		if (e->d_name[0] == '.' || kp_strmap_get(&keep, e->d_name, &x))
-			continue;
-		snprintf(path, sizeof path, "%s/%s", dir, e->d_name);
-		unlink(path);
-	}
-	if (d)
-		closedir(d);
+	if (ok)
+		kp_dir_keep_only(dir, &keep);
 	kp_strmap_free(&keep);
 	return ok ? 0 : kf_nomem(err, "%s: the entries it no longer needs", dir);
 }

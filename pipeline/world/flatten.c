@@ -11,6 +11,7 @@
 
 #include <errno.h>
 #include <float.h>
+#include <math.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -1738,6 +1739,16 @@ kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst)
 {
 	kf_mat4 m = kp_instance_matrix(inst);
 	return kf_aabb_transform(&w->meshes[inst->mesh].bounds, &m);
+}
+
+kf_aabb kp_volume_bounds(const kp_volume *v)
+{
+	const double *m = v->def.transform.m;
+	double e[3];
+	for (int r = 0; r < 3; r++)
+		e[r] = fabs(m[r]) + fabs(m[4 + r]) + fabs(m[8 + r]);
+	kf_aabb b = {kf_v3(m[12] - e[0], m[13] - e[1], m[14] - e[2]), kf_v3(m[12] + e[0], m[13] + e[1], m[14] + e[2])};
+	return b;
 }
 
 kf_aabb kp_volume_region(const kp_volume *v)

@@ -197,6 +197,9 @@ kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst);
 /* Expands an instance's 3x4 transform to a kf_mat4. */
 kf_mat4 kp_instance_matrix(const kp_instance *inst);
 
+/* The world AABB of the volume's box (its transform applied to [-1,1]^3). */
+kf_aabb kp_volume_bounds(const kp_volume *v);
+
 /* The volume's influence region: world AABB of its box grown by the margin (metres). */
 kf_aabb kp_volume_region(const kp_volume *v);
 
