@@ -555,8 +555,9 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	kp_build_result res;
 	int brc = rc ? 0 : kp_build_run(&w, opt, &res, &err);
 	if (rc == 0 && brc < 0 && w.flat_damaged) {
-		/* a deferred wad's entry was damaged (and is removed): nothing was written, so the
-		 * build starts again with every wad expanded or read whole */
+		/* a deferred wad's entry was damaged (and is removed): the build stopped before its
+		 * log and state were written (outputs it baked are kept, and found again by their
+		 * keys), so it starts again with every wad expanded or read whole */
 		fprintf(stderr, "kiln: warning: %s\n", err.msg);
 		kp_world_free(&w);
 		wa->defer_count = 0;

@@ -95,7 +95,7 @@ int kp_plan_end(kp_plan *p, kf_error *err)
 		if (krc != 0)
 			return -1;
 		t->key = key.key;
-		t->settings = key.settings;
+		t->settings = kp_plan_volume_settings(p, v);
 		kp_hash_hex(&t->key, t->key_hex);
 	}
 	return 0;

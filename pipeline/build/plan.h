@@ -33,7 +33,7 @@ typedef struct kp_plan_target {
 	uint32_t *deps; uint32_t dep_count; /* higher-priority volumes it blends with, sorted */
 	kp_hash key;
 	char key_hex[65];
-	kp_hash settings;       /* the settings part of the key (pipeline/build/key.h), kept in the
+	kp_hash settings;       /* kp_plan_volume_settings (pipeline/build/planstate.h): kept in the
 	                           plan's state to tell a changed volume from an unchanged one */
 } kp_plan_target;
 

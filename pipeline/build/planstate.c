@@ -20,7 +20,7 @@
 #include "pipeline/world/inputs.h"
 #include "pipeline/build/key.h"
 
-#define STATE_MAGIC "kiln-plan 3"
+#define STATE_MAGIC "kiln-plan 4"
 #define ENTRIES_MAGIC "kiln-plan-wad 1\n" /* 16 bytes */
 
 /* ---- the previous plan ---- */
@@ -549,7 +549,7 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			if (w->volumes[v].wad != wi)
 				continue;
 			kp_plan_target *t = &p->t[v];
-			t->settings = kp_volume_key_settings(w, v, p->backend, &t->bake);
+			t->settings = kp_plan_volume_settings(p, v);
 			uint32_t ov;
 			const old_vol *ovl = kp_strmap_get(&old->vol_by_id, t->id, &ov) ? &old->vols[ov] : NULL;
 			if ((!ovl || !kp_hash_eq(&ovl->settings, &t->settings)) && !box_push(&moved, kp_volume_bounds(&w->volumes[v]))) {
@@ -819,4 +819,16 @@ void kp_plan_state_wad(const kp_plan_state *s, uint32_t i, const char **name, kp
 {
 	*name = s->wads[i].name;
 	*fp = s->wads[i].fp;
+}
+
+kp_hash kp_plan_volume_settings(const kp_plan *p, uint32_t v)
+{
+	const kp_volume *vol = &p->w->volumes[v];
+	kp_hash k = kp_volume_key_settings(p->w, v, p->backend, &p->t[v].bake);
+	kp_hasher h;
+	kp_hasher_init(&h);
+	kp_hasher_hash(&h, "key settings", &k);
+	for (uint32_t i = 0; i < vol->bake.exclude_category_count; i++)
+		kp_hasher_str(&h, "exclude category", vol->bake.exclude_categories[i]);
+	return kp_hasher_final(&h);
 }

@@ -63,6 +63,11 @@ void kp_plan_state_set_runtime(kp_plan *p, uint32_t wi, const kp_hash *h);
 uint32_t kp_plan_state_wad_count(const kp_plan_state *s);
 void kp_plan_state_wad(const kp_plan_state *s, uint32_t i, const char **name, kp_hash *fp);
 
+/* What the state records of volume v's settings: the settings part of its key
+ * (kp_volume_key_settings) and what reaches the key through the light set instead (its
+ * exclude_categories). Equal, the volume's own definition did not change. */
+kp_hash kp_plan_volume_settings(const kp_plan *p, uint32_t v);
+
 /* The hash a state is filed under, from the build's arguments hash and what else decides the
  * keys: the options of the plan and the world's root. */
 kp_hash kp_plan_state_args(const kp_hash *build_args, const kp_plan_options *o, const char *root);

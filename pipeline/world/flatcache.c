@@ -219,9 +219,10 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 	void *map = MAP_FAILED;
 	if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 16 + 24 + 32)
 		map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+	int merr = errno;
 	close(fd);
 	if (map == MAP_FAILED)
-		return 0;
+		return merr == ENOMEM ? -1 : 0; /* out of address space is out of memory */
 	size_t size = (size_t)st.st_size;
 	f->map = map;
 	f->map_size = size;

@@ -80,6 +80,7 @@ typedef struct ctx {
 	struct world_internal *in;
 	stack_entry stack[256]; uint32_t depth;
 	bool skip_meshes;    /* expanding a wad whose instances come from the flattened-wad cache */
+	uint64_t deferred_total; /* instances of deferred wads: in the instance limit as if loaded */
 	uint8_t *inside; uint64_t inside_cap; /* by file: resolve_ref found it inside the root */
 	uint32_t *stamp; uint64_t stamp_cap; uint32_t stamp_mark; /* wad_fingerprint's visits */
 	kf_error *err;
@@ -1037,7 +1038,7 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			if (c->skip_meshes)
 				break; /* from the flattened-wad cache */
 			uint64_t limit = c->opt->max_instances ? c->opt->max_instances : KP_MAX_INSTANCES;
-			if (w->instance_count >= limit)
+			if (w->instance_count + c->deferred_total >= limit) /* deferred ones count */
 				return kf_fail(c->err, KF_ERR_LIMIT, "wad '%s': the world reaches %llu mesh "
 					"instances, the limit (--max-instances raises it), while placing %s%s%s",
 					w->wads[wad].name, (unsigned long long)limit, w->files[fi].path,
@@ -1270,7 +1271,7 @@ static int flat_resolve(ctx *c, uint16_t wi, const kp_flat *f, flat_map *m)
 {
 	kp_world *w = c->w;
 	uint64_t limit = c->opt->max_instances ? c->opt->max_instances : KP_MAX_INSTANCES;
-	if (w->instance_count + f->count > limit)
+	if (w->instance_count + c->deferred_total + f->count > limit)
 		return 0; /* the expansion reports the limit where it is reached */
 	uint32_t *pf = kf_mallocarray((size_t)f->path_count + 1, sizeof *pf);
 	m->mesh = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *m->mesh);
@@ -1478,6 +1479,7 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 			memset(&flat, 0, sizeof flat);
 			fm.mesh = fm.chain = NULL;
 			w->wads[wi].deferred = d->flat.count;
+			c->deferred_total += d->flat.count;
 			hit = 2;
 		}
 		if (hit < 0) {

@@ -6,7 +6,8 @@ exactly the keys and output bytes of a build from scratch in another directory.
   incremental_edits.py KILN DIR SEED STEPS
 
 Edits: move, add or delete a refnode (in a wad or a prefab), change a prefab's material, add a
-layer, change a light, change a setting, move a volume, add or drop a stacked wad. Prints one
+layer, change a light, change a setting, exclude a light category, move a volume, add or drop
+a stacked wad. Prints one
 line per edit with how many keys the incremental plan computed; exits 1 at the first
 difference, naming it.
 """
@@ -56,7 +57,8 @@ wads = 4
 for i in range(wads):
     write("wads/w%d.wad.json" % i, wad(i))
 m = read("wads/w1.wad.json")
-m["refnodes"].append({"name": "lamp", "ref": "../prefabs/lamp.gltf", "translation": [13, 1.5, 0]})
+m["refnodes"].append({"name": "lamp", "ref": "../prefabs/lamp.gltf", "translation": [13, 1.5, 0],
+                      "category": "fill"})
 write("wads/w1.wad.json", m)
 stacked = ["wads/w%d.wad.json" % i for i in range(wads)]
 write("world.wad.json", {"name": "world", "layers": [], "wads": stacked})
@@ -66,7 +68,7 @@ def edit():
     """One random edit; returns what it did."""
     global layers, wads
     kind = rng.choice(["move", "move", "add", "delete", "material", "layer", "light", "setting",
-                       "volume", "prefab", "wads"])
+                       "volume", "prefab", "wads", "exclude"])
     i = rng.randrange(wads)
     p = "wads/w%d.wad.json" % i
     m = read(p)
@@ -108,6 +110,14 @@ def edit():
             m["bake"]["margin"] = rng.choice([0.5, 1.0, 2.5])
         write(p, m)
         return "changed the bake settings of %s" % m["name"]
+    if kind == "exclude":
+        # the lamp's category left out of (or back into) every volume of wad 1: the light set
+        # changes, not the lights
+        m = read("wads/w1.wad.json")
+        ex = m["bake"].get("exclude_categories", [])
+        m["bake"]["exclude_categories"] = [] if ex else ["fill"]
+        write("wads/w1.wad.json", m)
+        return "exclude_categories of w1 set to %s" % m["bake"]["exclude_categories"]
     if kind == "volume":
         v = rng.choice(m["gi_volumes"])
         v["translation"] = [v["translation"][0] + rng.choice([-3.0, 2.0, 5.0]), 0.5, 0]
