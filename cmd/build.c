@@ -550,6 +550,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		wa->defer_fps = dfps;
 		wa->defer_count = dn;
 	}
+	opt->plan_state = prev; /* read once: the build uses it where made for its arguments */
 	kp_world w;
 	rc = kc_load_world(wa, &w);
 	kp_build_result res;
@@ -566,6 +567,7 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	}
 	free(dnames);
 	free(dfps);
+	opt->plan_state = NULL;
 	kp_plan_state_free(prev);
 	wa->defer_wads = NULL;
 	wa->defer_fps = NULL;

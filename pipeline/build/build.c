@@ -878,7 +878,8 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	/* out of memory anywhere below fails the build (rc -1) before the state files are
 	 * written: the log and the stat cache stay as the last build left them */
 	kp_plan plan = {0};
-	kp_plan_state *pstate = NULL; /* the previous plan */
+	const kp_plan_state *pstate = NULL; /* the previous plan */
+	kp_plan_state *pstate_own = NULL; /* what this build loaded itself */
 	kp_hash state_args = {{0}};
 	uint32_t n = w->volume_count;
 	int rc = 0;
@@ -924,10 +925,15 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 	 * assigned by every volume's cost, from the whole index). */
 	kp_plan_options po = {.backend = backend_name(opt), .rays = opt->rays, .preview = opt->preview};
 	state_args = kp_plan_state_args(&nl.args, &po, w->root);
-	if (!opt->shard_count && kp_plan_state_load(opt->out_dir, &state_args, &pstate, err) != 0) {
+	if (opt->shard_count)
+		;
+	else if (opt->plan_state)
+		pstate = kp_plan_state_made_for(opt->plan_state, &state_args) ? opt->plan_state : NULL;
+	else if (kp_plan_state_load(opt->out_dir, &state_args, &pstate_own, err) != 0) {
 		rc = -1;
 		goto done;
-	}
+	} else
+		pstate = pstate_own;
 	if (kp_plan_begin(w, &po, pstate, &plan, err) != 0) {
 		rc = -1;
 		goto done;
@@ -1360,7 +1366,7 @@ done:
 	if (c.eta_on)
 		kp_build_eta_free(&c.eta);
 	kp_plan_free(&plan);
-	kp_plan_state_free(pstate);
+	kp_plan_state_free(pstate_own);
 	kp_buildlog_free(&nl);
 	kp_buildlog_free(&old);
 	kp_statcache_free(&sc);

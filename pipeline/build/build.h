@@ -93,6 +93,10 @@ typedef struct kp_build_options {
 	/* kiln build --shard I/N: only the volumes pipeline/build/shard.h deals to shard I of N
 	 * are goals (the rest are left as they are, as kiln bake's unnamed volumes); 0: all */
 	uint32_t shard_index, shard_count;
+	/* the previous plan (OUT/.kiln/plan) when the caller loaded it already, for any arguments
+	 * (pipeline/build/planstate.h; it is used only when made for this build's): not read
+	 * again. NULL: the build reads it itself. Not freed by the build. */
+	const struct kp_plan_state *plan_state;
 	const char *fail_volume;      /* test hook: this target's bake fails */
 	const char *interrupt_volume; /* test hook: the build is cancelled when this one starts */
 } kp_build_options;

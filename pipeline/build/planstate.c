@@ -40,9 +40,10 @@ typedef struct old_vol {
 
 struct kp_plan_state {
 	char *out_dir;
-	old_wad *wads; uint32_t wad_count, wad_cap;
-	old_vol *vols; uint32_t vol_count, vol_cap;
-	char **dep_ids; uint32_t dep_n, dep_cap;
+	kp_hash args;      /* the build arguments it was made for (its A line) */
+	old_wad *wads; uint32_t wad_count; uint64_t wad_cap;
+	old_vol *vols; uint32_t vol_count; uint64_t vol_cap;
+	char **dep_ids; uint32_t dep_n; uint64_t dep_cap;
 	kp_strmap wad_by_name, vol_by_id;
 };
 
@@ -158,15 +159,14 @@ static char *next_word(char **s)
 	return w;
 }
 
-#define GROW(arr, n, cap) ((n) < (cap) ? true : grow((void **)&(arr), &(cap), sizeof *(arr)))
-static bool grow(void **arr, uint32_t *cap, size_t size)
+/* Room for one more element of arr (n of them, capacity cap): kf_grow, arr kept on failure. */
+#define GROW(arr, n, cap) grow_one((void **)&(arr), sizeof *(arr), (n), &(cap))
+static bool grow_one(void **arr, size_t elem, uint64_t n, uint64_t *cap)
 {
-	uint32_t nc = *cap ? *cap * 2 : 64;
-	void *na = kf_reallocarray(*arr, nc, size);
-	if (!na)
+	void *q = kf_grow(*arr, elem, n + 1, cap);
+	if (!q)
 		return false;
-	*arr = na;
-	*cap = nc;
+	*arr = q;
 	return true;
 }
 
@@ -195,6 +195,7 @@ static int parse_state(kp_plan_state *s, char *text, const kp_hash *args)
 			char *hx = next_word(&p);
 			if (!hx || kp_hash_from_hex(hx, &a) != 0 || (args && !kp_hash_eq(&a, args)))
 				return 0;
+			s->args = a;
 			have_args = true;
 		} else if (strcmp(tag, "W") == 0) {
 			if (!GROW(s->wads, s->wad_count, s->wad_cap))
@@ -287,6 +288,11 @@ int kp_plan_state_load(const char *out_dir, const kp_hash *args, kp_plan_state *
 	return 0;
 }
 
+bool kp_plan_state_made_for(const kp_plan_state *s, const kp_hash *args)
+{
+	return s && kp_hash_eq(&s->args, args);
+}
+
 /* ---- this plan's wads ---- */
 
 static int cmp_entry(const void *a, const void *b)
@@ -294,7 +300,8 @@ static int cmp_entry(const void *a, const void *b)
 	return memcmp(a, b, sizeof(entry));
 }
 
-/* The wad's entry file: its instances' entries (excluded ones are not in any key), sorted. */
+/* The wad's entry file: its instances' entries (excluded ones are not in any key), sorted;
+ * and o->bounds, the box of all its instances. */
 static int make_blob(const kp_world *w, uint32_t wi, wad_new *o)
 {
 	const kp_wad *wd = &w->wads[wi];
@@ -302,12 +309,15 @@ static int make_blob(const kp_world *w, uint32_t wi, wad_new *o)
 	entry *e = kf_mallocarray(wd->instance_count + 1, sizeof *e);
 	if (!e)
 		return -1;
+	o->bounds = kf_aabb_empty();
 	for (uint64_t i = wd->instance_first; i < wd->instance_first + wd->instance_count; i++) {
 		const kp_instance *in = &w->instances[i];
+		kf_aabb b = kp_instance_bounds(w, in);
+		o->bounds.lo = kf_v3_min(o->bounds.lo, b.lo);
+		o->bounds.hi = kf_v3_max(o->bounds.hi, b.hi);
 		if (in->flags & KP_INST_EXCLUDED)
 			continue;
 		kp_hash h = kp_instance_entry_hash(w, in);
-		kf_aabb b = kp_instance_bounds(w, in);
 		entry *x = &e[n++];
 		memset(x, 0, sizeof *x);
 		memcpy(x->h, h.b, 32);
@@ -375,7 +385,7 @@ static kf_aabb box_of(const entry *e)
 	return b;
 }
 
-typedef struct boxes { kf_aabb *b; uint32_t n, cap; kf_aabb all; } boxes;
+typedef struct boxes { kf_aabb *b; uint32_t n; uint64_t cap; kf_aabb all; } boxes;
 
 static bool box_push(boxes *s, kf_aabb b)
 {
@@ -461,17 +471,6 @@ static int wads_compute(kp_plan *p)
 	return 0;
 }
 
-static void wad_bounds(const kp_world *w, uint32_t wi, wad_new *o)
-{
-	const kp_wad *wd = &w->wads[wi];
-	o->bounds = kf_aabb_empty();
-	for (uint64_t i = wd->instance_first; i < wd->instance_first + wd->instance_count; i++) {
-		kf_aabb b = kp_instance_bounds(w, &w->instances[i]);
-		o->bounds.lo = kf_v3_min(o->bounds.lo, b.lo);
-		o->bounds.hi = kf_v3_max(o->bounds.hi, b.hi);
-	}
-}
-
 int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 {
 	const kp_world *w = p->w;
@@ -513,7 +512,6 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			continue;
 		}
 		o->dirty = true;
-		wad_bounds(w, wi, o);
 		if (make_blob(w, wi, o) != 0) {
 			rc = -1;
 			goto out;
@@ -732,7 +730,6 @@ int kp_plan_state_save(const kp_plan *p, const kp_plan_state *old, const char *o
 	for (uint32_t wi = 0; wi < ws->count; wi++) {
 		wad_new *o = &ws->w[wi];
 		if (!o->have_entries) {
-			wad_bounds(w, wi, o);
 			if (make_blob(w, wi, o) != 0)
 				return kf_nomem(err, "wad '%s': its plan entries", w->wads[wi].name);
 		}

@@ -22,6 +22,8 @@
 #ifndef KILN_PLANSTATE_H
 #define KILN_PLANSTATE_H
 
+#include <stdbool.h>
+
 #include "formats/error.h"
 #include "pipeline/build/plan.h"
 #include "pipeline/common/hash.h"
@@ -34,6 +36,9 @@ typedef struct kp_plan_state kp_plan_state;
 int kp_plan_state_load(const char *out_dir, const kp_hash *args, kp_plan_state **out, kf_error *err);
 
 void kp_plan_state_free(kp_plan_state *s);
+
+/* True when s (loaded with args NULL) was made for the build arguments args. */
+bool kp_plan_state_made_for(const kp_plan_state *s, const kp_hash *args);
 
 /* Called by kp_plan_begin: compares the world with old (NULL: everything is fresh) and fills
  * p->fresh, and the keys and dependencies of the volumes that are not. 0, or -1 with err
