@@ -2,29 +2,36 @@
 """gltf.py - writes tiny .gltf scenes for the scenario tests (buffers embedded as base64, or
 external with --bin so a test can edit a side file).
 
-  gltf.py box OUT [--size S] [--color R G B] [--at X Y Z] [--bin]
+  gltf.py box OUT [--size S] [--split K] [--color R G B] [--at X Y Z] [--bin]
               [--alpha-mode OPAQUE|MASK|BLEND] [--alpha A] [--cutoff C]
   gltf.py light OUT --type point|directional [--at X Y Z] [--range R] [--intensity I] [--name N]
 """
 import argparse, base64, json, struct, os
 
-def box(size):
+def box(size, split=1):
+    """A cube of edge size, each face split into split x split quads (a tessellated surface)."""
     s = size / 2
     faces = [((1,0,0),(0,1,0),(0,0,1)), ((-1,0,0),(0,0,1),(0,1,0)), ((0,1,0),(0,0,1),(1,0,0)),
              ((0,-1,0),(1,0,0),(0,0,1)), ((0,0,1),(1,0,0),(0,1,0)), ((0,0,-1),(0,1,0),(1,0,0))]
     pos, nrm, idx = [], [], []
+    k = split
     for n, u, v in faces:
-        base = len(pos)
-        for a, b in ((-1,-1),(1,-1),(1,1),(-1,1)):
-            pos.append(tuple(s*(n[i] + a*u[i] + b*v[i]) for i in range(3)))
-            nrm.append(n)
-        idx += [base, base+1, base+2, base, base+2, base+3]
+        for qa in range(k):
+            for qb in range(k):
+                base = len(pos)
+                for da, db in ((0,0),(1,0),(1,1),(0,1)):
+                    a = -1 + 2 * (qa + da) / k
+                    b = -1 + 2 * (qb + db) / k
+                    pos.append(tuple(s*(n[i] + a*u[i] + b*v[i]) for i in range(3)))
+                    nrm.append(n)
+                idx += [base, base+1, base+2, base, base+2, base+3]
     return pos, nrm, idx
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("kind"); ap.add_argument("out")
     ap.add_argument("--size", type=float, default=1.0)
+    ap.add_argument("--split", type=int, default=1)
     ap.add_argument("--color", type=float, nargs=3, default=[0.8, 0.8, 0.8])
     ap.add_argument("--at", type=float, nargs=3, default=[0, 0, 0])
     ap.add_argument("--bin", action="store_true")
@@ -38,7 +45,7 @@ def main():
     a = ap.parse_args()
     g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}]}
     if a.kind == "box":
-        pos, nrm, idx = box(a.size)
+        pos, nrm, idx = box(a.size, a.split)
         data = b"".join(struct.pack("<3f", *p) for p in pos) + \
             b"".join(struct.pack("<3f", *n) for n in nrm) + \
             b"".join(struct.pack("<H", i) for i in idx)

@@ -5,13 +5,14 @@ exactly the keys and output bytes of a build from scratch in another directory.
 
   incremental_edits.py KILN DIR SEED STEPS
 
-Edits: move, add or delete a refnode (in a wad or a prefab), change a prefab's material, add a
-layer, change a light, change a setting, exclude a light category, move a volume, add or drop
-a stacked wad. Prints one
+The world is not axis-aligned: refnodes rotated, scaled and mirrored, a prefab tessellated, a
+volume rotated. Edits: move, turn, add or delete a refnode (in a wad or a prefab), change a
+prefab's material, add a layer, change a light, change a setting, exclude a light category,
+move or turn a volume, add or drop a stacked wad. Prints one
 line per edit with how many keys the incremental plan computed; exits 1 at the first
 difference, naming it.
 """
-import json, os, random, shutil, subprocess, sys
+import json, math, os, random, shutil, subprocess, sys
 
 KILN, DIR, SEED, STEPS = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -37,23 +38,38 @@ os.makedirs(os.path.join(DIR, "wads"), exist_ok=True)
 open(os.path.join(DIR, "kiln.project"), "w").close()
 BAKE = {"rays": 4, "surfel_spacing": 0.5, "bounces": 1, "margin": 0.5}
 colors = {}
+
+def quat_y(deg):
+    """A turn about +y as a glTF quaternion (x, y, z, w)."""
+    h = math.radians(deg) / 2
+    return [0, math.sin(h), 0, math.cos(h)]
+
+def box_gltf(k):
+    # box2 is tessellated: its faces split 3 x 3
+    gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k,
+         "--split", 3 if k == 2 else 1)
+
 for k in range(3):
     colors[k] = [0.3 + 0.2 * k, 0.5, 0.4]
-    gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k)
+    box_gltf(k)
     write("prefabs/cluster%d.wad.json" % k, {"name": "cluster%d" % k, "layers": [], "refnodes": [
-        {"name": "b%d" % i, "ref": "box%d.gltf" % ((k + i) % 3), "translation": [i * 0.9 - 0.9, 0, (i % 2) * 0.8]}
+        {"name": "b%d" % i, "ref": "box%d.gltf" % ((k + i) % 3), "translation": [i * 0.9 - 0.9, 0, (i % 2) * 0.8],
+         "rotation": quat_y(25 * i + 10 * k), "scale": [1, 0.5 + 0.4 * i, 1]}
         for i in range(3)]})
 gltf("light", os.path.join(DIR, "prefabs/lamp.gltf"), "--type", "point", "--range", 4, "--intensity", 20, "--name", "lamp")
 
 def wad(i):
     ox = i * 12.0
+    # refnode c1 is turned, c2 mirrored (a negative scale flips its winding); volume v1 is turned
     return {"name": "w%d" % i, "layers": [], "bake": dict(BAKE),
             "refnodes": [{"name": "c%d" % c, "ref": "../prefabs/cluster%d.wad.json" % ((i + c) % 3),
-                          "translation": [ox + c * 4.0, 0, 0]} for c in range(3)],
+                          "translation": [ox + c * 4.0, 0, 0], "rotation": quat_y(30 * c + 7 * i),
+                          "scale": [[1, 1, 1], [1.2, 1, 0.9], [-1, 1, 1]][c]} for c in range(3)],
             "gi_volumes": [{"name": "v%d" % v, "translation": [ox + v * 4.0, 0.5, 0], "scale": [2, 1, 2],
+                            "rotation": quat_y(35 if v == 1 else 0),
                             "voxel_size": 1.0, "priority": v % 2} for v in range(3)]}
 
-wads = 4
+wads = 5
 for i in range(wads):
     write("wads/w%d.wad.json" % i, wad(i))
 m = read("wads/w1.wad.json")
@@ -67,7 +83,7 @@ layers = 0
 def edit():
     """One random edit; returns what it did."""
     global layers, wads
-    kind = rng.choice(["move", "move", "add", "delete", "material", "layer", "light", "setting",
+    kind = rng.choice(["move", "move", "turn", "add", "delete", "material", "layer", "light", "setting",
                        "volume", "prefab", "wads", "exclude"])
     i = rng.randrange(wads)
     p = "wads/w%d.wad.json" % i
@@ -77,6 +93,13 @@ def edit():
         r["translation"] = [r["translation"][0] + rng.choice([-4.5, -1.2, 0.7, 3.9, 8.0]), 0, rng.uniform(-1, 1)]
         write(p, m)
         return "moved refnode %s/%s" % (m["name"], r["name"])
+    if kind == "turn" and m["refnodes"]:
+        r = rng.choice(m["refnodes"])
+        r["rotation"] = quat_y(rng.choice([-40, 15, 90, 170]))
+        if rng.random() < 0.3:
+            r["scale"] = rng.choice([[1, 1, 1], [-1, 1, 1], [1, 1.5, 0.7]])
+        write(p, m)
+        return "turned refnode %s/%s" % (m["name"], r["name"])
     if kind == "add":
         n = "n%d" % rng.randrange(10**6)
         m["refnodes"].append({"name": n, "ref": "../prefabs/box%d.gltf" % rng.randrange(3),
@@ -90,7 +113,7 @@ def edit():
     if kind == "material":
         k = rng.randrange(3)
         colors[k] = [round(rng.uniform(0.1, 0.9), 3), 0.5, 0.4]
-        gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k)
+        box_gltf(k)
         return "changed the material of prefabs/box%d.gltf" % k
     if kind == "layer":
         layers += 1
@@ -121,6 +144,8 @@ def edit():
     if kind == "volume":
         v = rng.choice(m["gi_volumes"])
         v["translation"] = [v["translation"][0] + rng.choice([-3.0, 2.0, 5.0]), 0.5, 0]
+        if rng.random() < 0.4:
+            v["rotation"] = quat_y(rng.choice([0, 20, 45, 80]))
         if rng.random() < 0.3:
             v["priority"] = rng.choice([0, 1, 2])
         write(p, m)
@@ -130,6 +155,8 @@ def edit():
         c = read("prefabs/cluster%d.wad.json" % k)
         r = rng.choice(c["refnodes"])
         r["translation"] = [r["translation"][0] + rng.choice([-0.8, 0.5, 1.7]), 0, r["translation"][2]]
+        if rng.random() < 0.4:
+            r["rotation"] = quat_y(rng.choice([5, 60, 135]))
         write("prefabs/cluster%d.wad.json" % k, c)
         return "moved refnode %s in prefabs/cluster%d.wad.json" % (r["name"], k)
     if kind == "wads":
