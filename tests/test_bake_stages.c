@@ -9,6 +9,7 @@
 #include "bake_scenes.h"
 #include "pipeline/bake/bvh.h"
 #include "pipeline/bake/direct.h"
+#include "pipeline/bake/lists.h"
 #include "pipeline/bake/progress.h"
 #include "pipeline/bake/surfel.h"
 #include "test.h"
@@ -550,8 +551,54 @@ static void eta_estimate(void)
 	CHECK(old_left / actual > 3); /* what the new estimate is for */
 }
 
+/* kp_directions' order: every point of the Fibonacci hemisphere exactly once (z = (i + 0.5) / n
+ * in the unrotated frame), and every run of the first directions spread over the hemisphere:
+ * the mean height of the first L is within 0.02 of the whole set's 1/2, and the share below
+ * a third of the height within 0.04 of 1/3 (in index order the first quarter would be all
+ * below 0.25: mean 0.125). The bake's first directions are then a fair sample of its cost. */
+static void direction_order(void)
+{
+	const uint32_t ns[] = {7, 64, 512, 1000, 1536};
+	for (size_t t = 0; t < sizeof ns / sizeof ns[0]; t++) {
+		uint32_t n = ns[t];
+		double *d = malloc((size_t)n * 3 * sizeof *d), r[9];
+		uint8_t *seen = calloc(n, 1);
+		kp_directions(n, 42, d);
+		kp_random_rotation(42, r);
+		double worst_mean = 0, worst_share = 0, sum = 0;
+		uint32_t below = 0, missing = 0;
+		for (uint32_t j = 0; j < n; j++) {
+			/* back to the hemisphere's frame: z = R^T d, its third component */
+			double z = r[2] * d[j * 3] + r[5] * d[j * 3 + 1] + r[8] * d[j * 3 + 2];
+			double fi = z * n - 0.5;
+			long i = lround(fi);
+			CHECKF(fabs(fi - (double)i) < 1e-6 && i >= 0 && i < (long)n && !seen[i],
+				"n %u: direction %u is not a point of the set (z %.9f) or repeats one", n, j, z);
+			if (i >= 0 && i < (long)n)
+				seen[i] = 1;
+			sum += z;
+			below += z < 1.0 / 3;
+			uint32_t L = j + 1;
+			if (L >= 64) {
+				worst_mean = fmax(worst_mean, fabs(sum / L - 0.5));
+				worst_share = fmax(worst_share, fabs((double)below / L - 1.0 / 3));
+			}
+		}
+		for (uint32_t i = 0; i < n; i++)
+			missing += !seen[i];
+		printf("directions: n %u, runs from 64: mean height off by at most %.4f, share below 1/3 by %.4f\n",
+			n, worst_mean, worst_share);
+		CHECKF(missing == 0, "n %u: %u points of the set never taken", n, missing);
+		CHECKF(worst_mean <= 0.02, "n %u: a run of the first directions has mean height %.3f off", n, worst_mean);
+		CHECKF(worst_share <= 0.04, "n %u: a run's share below 1/3 is %.3f off", n, worst_share);
+		free(d);
+		free(seen);
+	}
+}
+
 int main(void)
 {
+	direction_order();
 	surfel_limits();
 	surfel_counts();
 	surfel_partition();

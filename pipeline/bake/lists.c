@@ -40,22 +40,48 @@ void kp_random_rotation(uint64_t seed, double r[9])
 	memcpy(r, m, sizeof m);
 }
 
+/* Records of 3 doubles by their first: kp_directions' ranking (no two are equal). */
+static int cmp_first(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
 void kp_directions(uint32_t n, uint64_t seed, double *dirs)
 {
 	double r[9];
 	kp_random_rotation(seed, r);
 	const double golden_angle = M_PI * (3.0 - sqrt(5.0));
-	for (uint32_t i = 0; i < n; i++) {
+	/* the order: direction j is point i_j, the rank of frac(j (sqrt 5 - 1) / 2) among the n
+	 * of them (a golden-ratio Kronecker sequence made a permutation), so the first L
+	 * directions are spread over the heights as evenly as L points can be. In index order the
+	 * points climb from the rim to the pole, and the first directions a pass runs would be
+	 * unlike the rest (their lists cost up to 1.7x the mean), which the time-left estimate
+	 * extrapolates (pipeline/bake/progress.h). dirs is the scratch space: (key, j) sorted, then
+	 * each j's rank in its own third slot, read before its direction is written there. */
+	const double g = 0.6180339887498949;
+	for (uint32_t j = 0; j < n; j++) {
+		double x = (double)j * g;
+		dirs[(size_t)j * 3] = x - floor(x);
+		dirs[(size_t)j * 3 + 1] = (double)j;
+	}
+	qsort(dirs, n, 3 * sizeof *dirs, cmp_first);
+	for (uint32_t k = 0; k < n; k++) {
+		uint32_t j = (uint32_t)dirs[(size_t)k * 3 + 1];
+		dirs[(size_t)j * 3 + 2] = (double)k;
+	}
+	for (uint32_t j = 0; j < n; j++) {
+		uint32_t i = (uint32_t)dirs[(size_t)j * 3 + 2];
 		double z = (i + 0.5) / n;
 		double rr = sqrt(fmax(0.0, 1 - z * z));
 		double phi = golden_angle * i;
 		double p[3] = { rr * cos(phi), rr * sin(phi), z };
+		double *o = dirs + (size_t)j * 3;
 		for (int k = 0; k < 3; k++)
-			dirs[i * 3 + k] = r[k * 3] * p[0] + r[k * 3 + 1] * p[1] + r[k * 3 + 2] * p[2];
-		double l = sqrt(dirs[i * 3] * dirs[i * 3] + dirs[i * 3 + 1] * dirs[i * 3 + 1] +
-			dirs[i * 3 + 2] * dirs[i * 3 + 2]);
+			o[k] = r[k * 3] * p[0] + r[k * 3 + 1] * p[1] + r[k * 3 + 2] * p[2];
+		double l = sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
 		for (int k = 0; k < 3; k++)
-			dirs[i * 3 + k] /= l;
+			o[k] /= l;
 	}
 }
 

@@ -25,9 +25,11 @@ extern "C" {
 enum { KP_LINK_SKY = -1, KP_LINK_BLACK = -2 };
 
 /* n unit directions (3 doubles each): a spherical Fibonacci set on the z >= 0 hemisphere
- * (z = (i + 0.5) / n, golden-angle longitudes), so that with each direction's opposite the 2n
- * samples are the equal-area Fibonacci set of 2n points; the whole set rotated by a uniform
- * random rotation drawn from seed (splitmix64, so the same on every machine). */
+ * (point i: z = (i + 0.5) / n, golden-angle longitudes), so that with each direction's
+ * opposite the 2n samples are the equal-area Fibonacci set of 2n points; the whole set
+ * rotated by a uniform random rotation drawn from seed (splitmix64, so the same on every
+ * machine). Direction j is point i_j, the rank of frac(j (sqrt 5 - 1) / 2) among those of the
+ * n directions: the first L of them are spread over the hemisphere, not a band of it. */
 void kp_directions(uint32_t n, uint64_t seed, double *dirs);
 
 /* A uniform random rotation matrix (row-major) drawn from seed: kp_directions' rotation. */
