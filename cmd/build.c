@@ -88,6 +88,7 @@ typedef struct printer {
 	kf_error_id env_error; /* the first volume that failed for the machine's sake (I/O: a
 	                          full disk; out of memory), which then decides the exit code */
 	double start, last_status;
+	double last_plain; /* not on a terminal: when the last progress line was written */
 	uint32_t printed_status;
 	int quarter[64]; /* not on a terminal: the last quarter of progress printed and its stage,
 	                    by target index mod 64 (bakes run -j at a time, far fewer than 64) */
@@ -100,6 +101,11 @@ typedef struct printer {
 	bool every;      /* KILN_TEST_PROGRESS=all: every progress report, not one a quarter of a
 	                    stage (bench/progress_bench.sh times the estimates by them) */
 } printer;
+
+/* Not on a terminal: at most one progress line this often (seconds), whatever -j and however
+ * many volumes (each finished volume has its line besides): a CI log of ten thousand small
+ * volumes is their "baked" lines and a line a second, not four lines per stage of each. */
+#define KC_PLAIN_PERIOD 1.0
 
 static double now_s(void)
 {
@@ -325,6 +331,13 @@ static void on_event(void *user, const kp_build_event *ev)
 			bool same_stage = strncmp(st, ev->stage, sizeof p->stage[0] - 1) == 0;
 			if (ev->done == 0 || (q == *last && same_stage && !p->every))
 				break;
+			if (!p->json && !p->every) {
+				/* a quarter not written for the rate is written by a later report of it */
+				double tp = now_s();
+				if (tp - p->last_plain < KC_PLAIN_PERIOD)
+					break;
+				p->last_plain = tp;
+			}
 			*last = q;
 			snprintf(st, sizeof p->stage[0], "%s", ev->stage);
 			if (p->json) {
@@ -717,7 +730,7 @@ int kc_cmd_build(int argc, char **argv)
 		return KC_EXIT_USAGE;
 	}
 	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .check = check,
-		.start = now_s(), .build_left = -1};
+		.start = now_s(), .build_left = -1, .last_plain = -1e9};
 	pr.cols = pr.tty ? term_cols() : 80;
 	pr.every = getenv("KILN_TEST_PROGRESS") && strcmp(getenv("KILN_TEST_PROGRESS"), "all") == 0;
 	kp_build_options opt = {
@@ -835,8 +848,10 @@ int kc_cmd_bake(int argc, char **argv)
 		free(only);
 		return KC_EXIT_USAGE;
 	}
-	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s(), .build_left = -1};
+	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s(), .build_left = -1,
+		.last_plain = -1e9};
 	pr.cols = pr.tty ? term_cols() : 80;
+	pr.every = getenv("KILN_TEST_PROGRESS") && strcmp(getenv("KILN_TEST_PROGRESS"), "all") == 0;
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.jobs = 1,

@@ -10,7 +10,9 @@ add_blended_pair
 ALL="w/a w/b w/c w/hi w/lo"
 baked() { grep -o '^baked [^:]*' bake.txt | sed 's/^baked //' | sort | tr '\n' ' ' | sed 's/ $//'; }
 
+t0=$(date +%s%N)
 kiln bake world.wad.json > bake.out 2> bake.err || { cat bake.err >&2; fail "kiln bake exited $?"; }
+secs=$(( ($(date +%s%N) - t0) / 1000000000 + 1 ))
 # stdout holds data only: kiln bake has none; its summaries go to stderr with its progress
 [ ! -s bake.out ] || fail "kiln bake wrote to stdout: $(cat bake.out)"
 grep -v "^\[" bake.err > bake.txt
@@ -21,14 +23,18 @@ check_exist out/w/index.json out/w/a.kvol out/w/lo.kvol
 [ ! -d out/.kiln/cache ] || [ -z "$(ls -A out/.kiln/cache 2>/dev/null)" ] || fail "kiln bake wrote the cache"
 # not a terminal: progress lines on stderr, not stdout
 grep -q '^\[1/5\] bake w/hi  ' bake.err || fail "no progress lines: $(head -5 bake.err)"
-# plain lines for a log: no escape codes, at most one a quarter of each stage (surfels,
-# direct, bounce 1, resolve: SMALL_BAKE has one bounce) of each of the 5 volumes, and the
-# stage-aware estimate once the first bounce pass has run
+# plain lines for a log: no escape codes, at most one progress line a second (the first at
+# once: the bake took under $secs s, so at most $secs of them; one a quarter of each stage
+# would be at least 5 volumes x 4 stages), and a line for each volume finished
 ! grep -q $'\033' bake.err || fail "escape codes in a non-terminal log"
 n=$(grep -c '^\[[0-9]/5\] bake ' bake.err)
-[ "$n" -le $((5 * 4 * 4)) ] || fail "$n progress lines for 5 volumes"
-grep -q '^\[1/5\] bake w/hi  resolve [0-9]*/[0-9]*  [0-9.]* s, ~[0-9]* s left$' bake.err ||
-	fail "no estimate in the progress lines: $(grep resolve bake.err | head -3)"
+[ "$n" -ge 1 ] && [ "$n" -le "$secs" ] || fail "$n progress lines in a bake of under $secs s"
+# every report (KILN_TEST_PROGRESS=all, what bench/progress_bench.sh reads) shows the format:
+# the stage-aware estimate once the first bounce pass has run
+KILN_TEST_PROGRESS=all kiln bake --volume w/hi world.wad.json > /dev/null 2> all.err ||
+	{ cat all.err >&2; fail "kiln bake --volume w/hi exited $?"; }
+grep -q '^\[1/1\] bake w/hi  resolve [0-9]*/[0-9]*  [0-9.]* s, ~[0-9]* s left$' all.err ||
+	fail "no estimate in the progress lines: $(grep resolve all.err | head -3)"
 
 # the same plan: a build has nothing to do
 build_ok world.wad.json
