@@ -15,7 +15,8 @@
  * every triangle and not inside geometry (kp_validity_mark; a point inside the ground slab
  * is dark in the path tracer and in no engine's view).
  *
- * usage: bench_varres [SOURCE_DIR] [RAYS]   (RAYS default 256) */
+ * usage: bench_varres [SOURCE_DIR] [RAYS] [VOLUME]   (RAYS default 256; VOLUME: that one
+ * only, by name) */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -31,6 +32,7 @@ int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
 	uint32_t rays = argc > 2 ? (uint32_t)atoi(argv[2]) : 256;
+	const char *only = argc > 3 ? argv[3] : NULL;
 	kp_world w;
 	kp_index ix;
 	kf_error err = {0};
@@ -40,6 +42,8 @@ int main(int argc, char **argv)
 		"variable", "b0", "b1");
 	const char *names[] = {"truck_lot", "clearing", "interior", "porch"};
 	for (size_t ni = 0; ni < sizeof names / sizeof names[0]; ni++) {
+		if (only && strcmp(only, names[ni]) != 0)
+			continue;
 		uint32_t v = 0;
 		while (v < w.volume_count && strcmp(w.volumes[v].name, names[ni]) != 0)
 			v++;

@@ -156,6 +156,84 @@ static void test_ground(void)
 	CHECK(inv[0] == 0 && inv[3] == 0);
 }
 
+/* Relocation: a sample 0.1 m under the one-sided ground moves along the validity ray nearest
+ * to straight up (the nearest back-face hit: t = 0.1 / d_y) to a tenth of its spacing past
+ * the plane, q = p + d (0.1 / d_y + 0.1), and is valid there; one 0.6 m under would need
+ * more than half its 1 m spacing and stays invalid; so does the centre of a 2 m closed box,
+ * 1 m from every face; a sample 0.05 m inside a closed box's +x face leaves through it; a
+ * valid sample stays where it is. The same places with 1 and 2 threads. */
+static void test_relocate(void)
+{
+	kp_bake_scene s;
+	memset(&s, 0, sizeof s);
+	uint32_t mat = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	const double c[3] = {-50, 0, 50}, e1[3] = {100, 0, 0}, e2[3] = {0, 0, -100};
+	bs_quad(&s, c, e1, e2, mat, 0); /* e1 x e2 = +y */
+	const double lo[3] = {10, 1, -1}, hi[3] = {12, 3, 1}; /* a closed box, above the ground */
+	box(&s, lo, hi, mat, 0, true);
+	double pts[] = {0, -0.1, 0, 3, -0.6, 1, 11, 2, 0, 11.95, 2, 0.3, -4, 3, 2};
+	const uint32_t n = 5;
+	double spacing[5] = {1, 1, 1, 1, 1}, moved[15], moved2[15];
+	uint8_t inv[5], inv2[5];
+	uint64_t nmoved = 0, ninv = 0;
+	kf_error err = {0};
+	kp_validity_options o = {.moved = moved, .spacing = spacing, .moved_count = &nmoved, .threads = 1};
+	REQUIRE(kp_validity_mark(&s, pts, n, &o, inv, &ninv, &err) == 0);
+	float dirs[KP_VALIDITY_RAYS * 3];
+	kp_validity_directions(KP_VALIDITY_RAYS, dirs);
+	uint32_t up = 0;
+	for (uint32_t r = 1; r < KP_VALIDITY_RAYS; r++)
+		if (dirs[r * 3 + 1] > dirs[up * 3 + 1])
+			up = r;
+	const float *d = dirs + up * 3;
+	double step = 0.1 / d[1] + 0.1;
+	double want[3] = {0 + d[0] * step, -0.1 + d[1] * step, 0 + d[2] * step};
+	printf("relocate: under the ground moved to (%.5f %.5f %.5f), expected (%.5f %.5f %.5f)\n",
+		moved[0], moved[1], moved[2], want[0], want[1], want[2]);
+	for (int k = 0; k < 3; k++)
+		CHECKF(fabs(moved[k] - want[k]) < 1e-5, "axis %d: %.6f, expected %.6f", k, moved[k], want[k]);
+	CHECK(inv[0] == 0 && moved[1] > 0);
+	CHECK(inv[1] == 1 && memcmp(moved + 3, pts + 3, 3 * sizeof *pts) == 0); /* too deep */
+	CHECK(inv[2] == 1 && memcmp(moved + 6, pts + 6, 3 * sizeof *pts) == 0); /* the box's centre */
+	CHECKF(inv[3] == 0 && moved[9] > 12 && moved[9] <= 12.1 + 1e-9, "by the +x face: x %.4f, invalid %d",
+		moved[9], inv[3]);
+	CHECK(inv[4] == 0 && memcmp(moved + 12, pts + 12, 3 * sizeof *pts) == 0); /* in the open */
+	CHECKF(nmoved == 2 && ninv == 2, "%llu moved, %llu invalid", (unsigned long long)nmoved,
+		(unsigned long long)ninv);
+	kp_validity_options o2 = o;
+	o2.moved = moved2;
+	o2.threads = 2;
+	REQUIRE(kp_validity_mark(&s, pts, n, &o2, inv2, NULL, &err) == 0);
+	CHECK(memcmp(moved, moved2, sizeof moved) == 0 && memcmp(inv, inv2, sizeof inv) == 0);
+	/* min_push: 0.3 m past the ground instead of a tenth of the spacing */
+	o2.min_push = 0.3;
+	REQUIRE(kp_validity_mark(&s, pts, 1, &o2, inv2, NULL, &err) == 0);
+	CHECKF(inv2[0] == 0 && fabs(moved2[1] - d[1] * (0.1 / d[1] + 0.3) + 0.1) < 1e-5,
+		"with min_push 0.3 under the ground moved to y %.5f", moved2[1]);
+	kp_bake_scene_free(&s);
+
+	/* a wall x in [3.7, 4.1] on the +x face of a volume box [0, 4]^3: a sample at x = 4 is 0.1
+	 * from the wall's outer face and 0.3 from its inner one; free, it leaves through the outer
+	 * one (x > 4.1, outside the box), kept in the box through the inner one (x < 3.7) */
+	memset(&s, 0, sizeof s);
+	mat = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	const double wlo[3] = {3.7, -5, -5}, whi[3] = {4.1, 9, 9};
+	box(&s, wlo, whi, mat, 0, true);
+	double wp[3] = {4, 2, 2}, wm[3], sp1 = 1;
+	kp_validity_options ow = {.moved = wm, .spacing = &sp1};
+	REQUIRE(kp_validity_mark(&s, wp, 1, &ow, inv, NULL, &err) == 0);
+	CHECKF(inv[0] == 0 && wm[0] > 4.1, "without a box: x %.4f", wm[0]);
+	kf_mat4 vbox = kf_mat4_identity(); /* [0, 4]^3: scale 2 about (2, 2, 2) */
+	for (int k = 0; k < 3; k++) {
+		vbox.m[k * 4 + k] = 2;
+		vbox.m[12 + k] = 2;
+	}
+	ow.box = &vbox;
+	REQUIRE(kp_validity_mark(&s, wp, 1, &ow, inv, NULL, &err) == 0);
+	CHECKF(inv[0] == 0 && wm[0] < 3.7 && wm[0] >= 3.6 - 1e-9, "in the box: x %.4f, invalid %d", wm[0], inv[0]);
+	kp_bake_scene_free(&s);
+}
+
 static void set_sh(float *sh, uint64_t i, float v)
 {
 	for (int c = 0; c < 16; c++)
@@ -306,6 +384,7 @@ int main(void)
 {
 	test_box();
 	test_ground();
+	test_relocate();
 	test_fill_grid();
 	test_fill_varres();
 	return test_finish();

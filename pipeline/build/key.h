@@ -19,10 +19,11 @@
 /* Bumped whenever a change to the baker or the output format changes output bytes (2: the
  * invalid-sample fill, footprint-averaged direct light, edge surfels, 8 bounces; 3: surfels
  * cut from welded surfaces, exact footprints, rays that see walls next to them; 4: ray
- * directions taken in golden-ratio order, pipeline/bake/lists.h kp_directions). A change
+ * directions taken in golden-ratio order, pipeline/bake/lists.h kp_directions; 5: samples
+ * inside geometry moved out before the bake, pipeline/volume/validity.h). A change
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/volume/varres.h)
  * instead, so uniform volumes keep their cache entries. */
-#define KP_BAKER_VERSION "kiln-bake-4"
+#define KP_BAKER_VERSION "kiln-bake-5"
 
 /* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
  * hashes each field's name and text, and --explain's record (pipeline/build/explain.h) prints them

@@ -32,6 +32,11 @@ typedef struct mark_ctx {
 	float tmax;
 	uint8_t *invalid;
 	uint8_t *enclosed; /* may be NULL */
+	double *moved;     /* relocation (kp_validity_options), or NULL */
+	const double *spacing;
+	double min_push;
+	bool has_box;      /* moved samples stay in the box: inv_box maps it onto [-1,1]^3 */
+	kf_mat4 inv_box;
 } mark_ctx;
 
 /* Whether a ray along d that reaches triangle t arrives at its back: t is one-sided and d
@@ -56,27 +61,97 @@ static bool hits_back(const kp_bake_scene *s, const kp_bake_tri *t, const float 
 	return ns < 0 ? dn < 0 : dn > 0;
 }
 
+/* Relocation candidates: the nearest back-face hits whose exits qualify, nearest first. */
+enum { CANDIDATES = KP_RELOCATE_TRIES };
+typedef struct cands { uint32_t n; uint32_t r[CANDIDATES]; double step[CANDIDATES]; } cands;
+
+/* Whether o + d step is a place the sample may move to: within reach and, with a box, inside
+ * the volume's box (a sample stands for the light of its volume: one that left the box
+ * through a wall would bring in the light on the wall's other side). */
+static bool exit_ok(const mark_ctx *m, const double o[3], const float d[3], double step, double reach)
+{
+	if (!(step <= reach))
+		return false;
+	if (!m->has_box)
+		return true;
+	kf_vec3 u = kf_mat4_point(&m->inv_box, kf_v3(o[0] + d[0] * step, o[1] + d[1] * step, o[2] + d[2] * step));
+	return fabs(u.x) <= 1 + 1e-9 && fabs(u.y) <= 1 + 1e-9 && fabs(u.z) <= 1 + 1e-9;
+}
+
+/* The test at o: back-face hits over the rays (all of them when c is wanted, else until
+ * the limit is passed) and how many rays escaped; c (may be NULL) gets the nearest back-face
+ * hits whose exit (push past the face) exit_ok allows. */
+static uint32_t probe(const mark_ctx *m, const double od[3], double push, double reach, uint32_t *open_out,
+	cands *c)
+{
+	float o[3] = {(float)od[0], (float)od[1], (float)od[2]};
+	uint32_t back = 0, open = 0;
+	if (c)
+		c->n = 0;
+	for (uint32_t r = 0; r < m->rays && (c || back <= m->limit); r++) {
+		const float *d = m->dirs + (size_t)r * 3;
+		uint32_t ti;
+		float t = kp_bvh_closest(m->bvh, o, d, m->tmax, &ti);
+		if (ti == UINT32_MAX) {
+			open++;
+			continue;
+		}
+		if (!hits_back(m->scene, &m->scene->tris[ti], d))
+			continue;
+		back++;
+		double step = (double)t + push;
+		if (!c || !exit_ok(m, od, d, step, reach))
+			continue;
+		/* kept sorted by step, ties by ray: the same for any thread */
+		uint32_t k = c->n < CANDIDATES ? c->n++ : CANDIDATES;
+		if (k == CANDIDATES) {
+			if (!(step < c->step[CANDIDATES - 1]))
+				continue;
+			k = CANDIDATES - 1;
+		}
+		while (k > 0 && c->step[k - 1] > step) {
+			c->step[k] = c->step[k - 1];
+			c->r[k] = c->r[k - 1];
+			k--;
+		}
+		c->step[k] = step;
+		c->r[k] = r;
+	}
+	*open_out = open;
+	return back;
+}
+
 static void mark_range(void *ctx, uint32_t worker, uint64_t begin, uint64_t end)
 {
 	(void)worker;
 	const mark_ctx *m = ctx;
 	for (uint64_t p = begin; p < end; p++) {
-		float o[3] = {(float)m->points[p * 3], (float)m->points[p * 3 + 1],
-			(float)m->points[p * 3 + 2]};
-		uint32_t back = 0, open = 0;
-		for (uint32_t r = 0; r < m->rays && back <= m->limit; r++) {
-			const float *d = m->dirs + (size_t)r * 3;
-			uint32_t ti;
-			kp_bvh_closest(m->bvh, o, d, m->tmax, &ti);
-			if (ti == UINT32_MAX) {
-				open++;
-				continue;
+		const double *pp = m->points + p * 3;
+		uint32_t open;
+		cands c;
+		double push = m->moved ? fmax(KP_RELOCATE_PUSH * m->spacing[p], m->min_push) : 0;
+		double reach = m->moved ? KP_RELOCATE_MAX * m->spacing[p] : 0;
+		uint32_t back = probe(m, pp, push, reach, &open, m->moved ? &c : NULL);
+		bool inv = back > m->limit;
+		if (m->moved) {
+			double *q = m->moved + p * 3;
+			memcpy(q, pp, 3 * sizeof *q);
+			/* along the ray to a near back face, push past it (DDGI's relocation): the
+			 * nearest exit that stays in the box and is outside the geometry by the same test */
+			for (uint32_t k = 0; inv && k < c.n; k++) {
+				const float *d = m->dirs + (size_t)c.r[k] * 3;
+				double x[3] = {pp[0] + d[0] * c.step[k], pp[1] + d[1] * c.step[k], pp[2] + d[2] * c.step[k]};
+				uint32_t open2;
+				if (probe(m, x, 0, 0, &open2, NULL) <= m->limit) {
+					memcpy(q, x, sizeof x);
+					inv = false;
+					open = open2;
+				}
 			}
-			back += hits_back(m->scene, &m->scene->tris[ti], d);
 		}
-		m->invalid[p] = back > m->limit;
+		m->invalid[p] = inv;
 		if (m->enclosed)
-			m->enclosed[p] = !m->invalid[p] && open == 0;
+			m->enclosed[p] = !inv && open == 0;
 	}
 }
 
@@ -91,6 +166,10 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		memset(o.enclosed, 0, count);
 	if (invalid_count)
 		*invalid_count = 0;
+	if (o.moved_count)
+		*o.moved_count = 0;
+	if (o.moved && o.spacing && count)
+		memcpy(o.moved, points, count * 3 * sizeof *points);
 	if (count == 0 || scene->tri_count == 0)
 		return 0;
 	float *dirs = kf_mallocarray((size_t)rays * 3, sizeof *dirs);
@@ -105,7 +184,10 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		return -1;
 	}
 	mark_ctx m = {scene, &bvh, points, dirs, rays, (uint32_t)floor(frac * rays),
-		o.max_distance > 0 ? (float)o.max_distance : INFINITY, invalid, o.enclosed};
+		o.max_distance > 0 ? (float)o.max_distance : INFINITY, invalid, o.enclosed,
+		o.moved && o.spacing ? o.moved : NULL, o.spacing, o.min_push, false, kf_mat4_identity()};
+	if (o.box)
+		m.has_box = kf_mat4_inverse_affine(o.box, &m.inv_box);
 	int cancelled = kp_parallel_for(kp_threads_resolve(o.threads), count, 64, mark_range, &m,
 		o.cancel);
 	kp_bvh_free(&bvh);
@@ -117,6 +199,12 @@ int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t 
 		for (uint64_t p = 0; p < count; p++)
 			n += invalid[p];
 		*invalid_count = n;
+	}
+	if (m.moved && o.moved_count) {
+		uint64_t n = 0;
+		for (uint64_t p = 0; p < count; p++)
+			n += memcmp(m.moved + p * 3, points + p * 3, 3 * sizeof *points) != 0;
+		*o.moved_count = n;
 	}
 	return 0;
 }

@@ -16,6 +16,12 @@
  *     invalid when more than a fraction (0.25 by default) of all rays hit a back face
  *     (within max_distance metres when set). Under or inside a closed slab every ray hits a
  *     back face; under a one-sided plane half of them do; in open air none do.
+ *   relocation (opt->moved): an invalid sample moves, before the bake, along the ray of
+ *     one of its nearest back-face hits to just past that face (DDGI's probe relocation,
+ *     Unity's virtual offset), when that is near enough, inside the volume's box, and the
+ *     same test finds the new place outside geometry; it is baked there and read by the
+ *     runtime at its grid place. bench/README ("Moving samples out of geometry") has what
+ *     it gains and costs on the sample world.
  *   fill: every invalid sample with at least one valid face neighbour (the 6-neighbourhood
  *     in the sample grid) takes the average of those neighbours' SH; the samples filled in
  *     one round count as valid from the next, and rounds repeat until nothing changes (a
@@ -36,6 +42,7 @@
 #include <stdint.h>
 
 #include "formats/error.h"
+#include "formats/linalg.h"
 #include "pipeline/bake/bake.h"
 #include "pipeline/volume/varres.h"
 
@@ -53,14 +60,37 @@ typedef struct kp_validity_options {
 	uint8_t *enclosed;   /* if not NULL, enclosed[i] = 1 when every one of a valid sample's rays
 	                        met a triangle (no direction reaches the sky: a closed room), else
 	                        0; 0 for invalid samples */
+	/* relocation (kp_validity_mark): when moved and spacing are not NULL, an invalid sample
+	 * is moved out of the geometry if it can be (as DDGI relocates its probes, or Unity's
+	 * virtual offset): along the ray of a near back-face hit to max(KP_RELOCATE_PUSH x
+	 * spacing[i], min_push) past that face, when that is at most KP_RELOCATE_MAX x
+	 * spacing[i] from it and the new place passes the same test. moved (3 doubles a point) gets every sample's
+	 * place, moved or not; the moved ones count as valid (their enclosed flag is the new
+	 * place's) and *moved_count (may be NULL) says how many. */
+	double *moved;
+	const double *spacing; /* metres between a sample and its grid neighbours */
+	double min_push;       /* metres past the face at least (the bake passes two surfel
+	                          spacings: nearer, a point sees its surface's surfels as discs) */
+	const kf_mat4 *box;    /* if not NULL, moves stay inside this box (it maps [-1,1]^3 onto
+	                          it): the nearest exits through a back face that do, the first
+	                          of KP_RELOCATE_TRIES of them outside the geometry wins */
+	uint64_t *moved_count;
 } kp_validity_options;
+
+/* The relocation's reach and margin, as fractions of a sample's spacing: a sample moves at
+ * most half a spacing, to a tenth of one past the surface. */
+#define KP_RELOCATE_MAX 0.5
+#define KP_RELOCATE_PUSH 0.1
+/* Exits tried per sample, nearest first. */
+#define KP_RELOCATE_TRIES 4
 
 /* The direction set: rays unit vectors (3 floats each) on a Fibonacci sphere. */
 void kp_validity_directions(uint32_t rays, float *dirs);
 
 /* Marks invalid[i] = 1 (else 0) for each of count points (3 doubles each) against scene's
- * triangles; *invalid_count (may be NULL) = how many. Returns 0, or -1 with err
- * (KF_ERR_NOMEM; KF_ERR_CANCELLED). */
+ * triangles, moving those it can when opt->moved is set (above); *invalid_count (may be
+ * NULL) = how many are invalid in the end. Returns 0, or -1 with err (KF_ERR_NOMEM;
+ * KF_ERR_CANCELLED). The result does not depend on the threads. */
 int kp_validity_mark(const kp_bake_scene *scene, const double *points, uint64_t count,
 	const kp_validity_options *opt, uint8_t *invalid, uint64_t *invalid_count, kf_error *err);
 

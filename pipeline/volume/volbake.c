@@ -49,6 +49,7 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	float *shp = NULL, *ush = NULL;
 	uint8_t *invalid = NULL, *enclosed = NULL;
 	uint32_t *map = NULL;
+	double *spacing = NULL, *moved = NULL; /* each baked point's spacing, and where it is baked */
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
 	if (v->def.variable_resolution) {
@@ -100,15 +101,47 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		goto done;
 	}
 	float *bsh = upts ? ush : shp;
-	if (bake(&scene, bpts, (uint32_t)out->points, bo, bsh, &out->stats, err) != 0)
+	/* samples inside geometry (pipeline/volume/validity.h), found from the triangles before the
+	 * bake: moved out where a short step along their nearest back-face ray does it (and baked
+	 * there; the runtime reads them at their grid place, as Unity's virtual offset does), the
+	 * rest filled from their valid neighbours after it, before blending and the seam fixup see
+	 * them. Each sample may move half its spacing: the voxel's shortest edge, or the finest
+	 * block interval among a variable layout's copies of the position. */
+	spacing = kf_malloc(out->points * sizeof *spacing + 1);
+	moved = kf_malloc(out->points * 3 * sizeof *moved + 1);
+	if (!spacing || !moved) {
+		fail_oom(err, v->name, "sample spacings");
 		goto done;
-	/* samples inside geometry (pipeline/volume/validity.h): found from the triangles, filled from
-	 * their valid neighbours before blending and the seam fixup see them */
-	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel, .enclosed = enclosed};
+	}
+	if (upts) {
+		for (uint64_t p = 0; p < out->points; p++)
+			spacing[p] = INFINITY;
+		uint64_t s = 0;
+		for (uint32_t c = 0; c < vr.cell_count; c++) {
+			uint32_t k = vr.k[c];
+			double h = fmin(vr.cell_len[0], fmin(vr.cell_len[1], vr.cell_len[2])) / (k > 1 ? k - 1 : 1);
+			for (uint64_t e = (uint64_t)k * k * k; e > 0; e--, s++)
+				spacing[map[s]] = fmin(spacing[map[s]], h);
+		}
+	} else {
+		double h = INFINITY;
+		for (int a = 0; a < 3; a++) {
+			const double *col = &v->def.transform.m[a * 4];
+			double len = 2.0 * sqrt(col[0] * col[0] + col[1] * col[1] + col[2] * col[2]);
+			h = fmin(h, len / (dims[a] ? dims[a] : 1));
+		}
+		for (uint64_t p = 0; p < out->points; p++)
+			spacing[p] = h;
+	}
+	kp_validity_options vo = {.threads = bo->threads, .cancel = bo->cancel, .enclosed = enclosed,
+		.moved = moved, .spacing = spacing, .moved_count = &out->moved, .box = &v->def.transform,
+		.min_push = 2 * (bo->surfel_spacing > 0 ? bo->surfel_spacing : 0.1)};
 	if (kp_validity_mark(&scene, bpts, out->points, &vo, invalid, &out->invalid, err) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
 	}
+	if (bake(&scene, moved, (uint32_t)out->points, bo, bsh, &out->stats, err) != 0)
+		goto done;
 	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
 	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
 	for (uint64_t p = 0; p < out->points; p++)
@@ -170,6 +203,8 @@ done:
 	free(invalid);
 	free(enclosed);
 	free(map);
+	free(spacing);
+	free(moved);
 	if (rc != 0)
 		kp_volume_bake_free(out);
 	return rc;

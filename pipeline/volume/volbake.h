@@ -1,9 +1,10 @@
 /* volbake.h - one GI volume from the flattened world to its encoded container: the step
  * `kiln bake` (cmd/bake.c) and `kiln build` (pipeline/build/build.c) share.
  *
- *   uniform (kf_gi_volume.variable_resolution false): the grid of kp_volume_grid, the baker
- *     at every voxel centre, the samples inside geometry marked and filled from their valid
- *     neighbours (pipeline/volume/validity.h, 6-neighbourhood), priority blending
+ *   uniform (kf_gi_volume.variable_resolution false): the grid of kp_volume_grid, the
+ *     samples inside geometry marked and moved out where they can be, the baker at every
+ *     voxel centre (or where it was moved to), the samples that stayed inside filled from
+ *     their valid neighbours (pipeline/volume/validity.h, 6-neighbourhood), priority blending
  *     (pipeline/volume/blend.h), kp_output_volume;
  *   variable resolution: kp_varres_plan over the gathered triangles (budget = the volume's
  *     memory_budget, min_spacing = its voxel_size), the baker once at every distinct block
@@ -13,7 +14,8 @@
  *     into the atlas, kp_seam_fixup, kp_varres_to_volume and kf_volume_encode_blocks (.kvol
  *     layout 1).
  * Invalid samples are baked like the others (the resolve of a point is a small part of a
- * bake, and a volume with no valid sample keeps what was baked) and then replaced. The fill
+ * bake, and a volume with no valid sample keeps what was baked) and then replaced. A moved
+ * sample is read by the runtime at its grid place: only the point it was baked at moved. The fill
  * happens before blending, and blending before the seam fixup, so the fixup sees the values
  * the runtime keeps. */
 #ifndef KILN_VOLBAKE_H
@@ -40,7 +42,9 @@ typedef struct kp_volume_bake {
 	                          layout 1 the atlas; unclaimed texels 0): debug slices, stats */
 	uint64_t points;       /* points baked (voxels, or the distinct positions of every cell's
 	                          block samples: kp_varres_unique_points) */
-	uint64_t invalid;      /* of those, inside geometry (pipeline/volume/validity.h) */
+	uint64_t moved;        /* of those, moved out of geometry before the bake and baked there
+	                          (pipeline/volume/validity.h, relocation) */
+	uint64_t invalid;      /* of those, inside geometry where they could not be moved */
 	uint64_t filled;       /* of those, filled from valid neighbours (the rest: none in reach) */
 	uint64_t blended;      /* of those, taken from higher-priority volumes */
 	uint64_t enclosed;     /* valid samples from which no direction reaches the sky
