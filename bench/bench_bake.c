@@ -1,6 +1,10 @@
 /* bench_bake.c - for each sample-world volume: surfels, voxels, directions, bake seconds and
  * surfel x direction updates per second of the CPU baker; and, in the same run, the time the
- * Embree path tracer needs to reach the same error, with the ratio. Never pass/fail.
+ * Embree path tracer needs to reach the same error, with the ratio. With --spacing, instead,
+ * the error/time curve of the surfel spacing: each volume baked at its own settings but the
+ * surfel spacing, which runs over the fractions of its voxel size given (0: as authored),
+ * its surfels, bake seconds and error; what the default spacing (pipeline/volume/volbake.h
+ * KP_SPACING_PER_VOXEL) is chosen from. Never pass/fail.
  *
  * Error is measured at up to 120 probe voxels (at least 0.3 m from every triangle and not
  * inside geometry: kp_pick_probes)
@@ -9,7 +13,7 @@
  * until its own error is <= e_k; its time per probe times the volume's voxel count is the
  * time it would need for the whole volume.
  *
- * usage: bench_bake [SOURCE_DIR] */
+ * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--spacing FRACTION...] */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -39,18 +43,76 @@ static double band0_err(const float *a, const float *ref, uint32_t n)
 	return r[0];
 }
 
+/* The --spacing rows of one volume: baked at each fraction of its voxel size (0: as
+ * authored), its error at the probes against ref. */
+static int spacing_rows(const kp_bake_scene *scene, const kp_volume *vol, const char *id, const double *pts,
+	uint32_t total, const uint32_t *idx, uint32_t n, const float *ref, const double *fr, int nf)
+{
+	kf_error err = {0};
+	float *sh = malloc(sizeof(float) * 16 * total), *ks = malloc(sizeof(float) * 16 * (n + 1));
+	for (int f = 0; f < nf; f++) {
+		kp_bake_options bo = kp_volume_bake_options(vol);
+		if (fr[f] > 0)
+			bo.surfel_spacing = fr[f] * vol->def.voxel_size;
+		kp_bake_stats st = {0};
+		double t0 = now();
+		if (kp_bake_cpu(scene, pts, total, &bo, sh, &st, &err) != 0) {
+			fprintf(stderr, "bake: %s\n", err.msg);
+			return -1;
+		}
+		double tb = now() - t0;
+		for (uint32_t i = 0; i < n; i++)
+			memcpy(ks + 16 * i, sh + 16 * (size_t)idx[i], 16 * sizeof(float));
+		char frs[32] = "authored";
+		if (fr[f] > 0)
+			snprintf(frs, sizeof frs, "%.2f", fr[f]);
+		printf("%-18s %7.3g %9.3g %9s %9llu %8.2f %8.2f%%\n", id, vol->def.voxel_size, bo.surfel_spacing,
+			frs, (unsigned long long)st.surfels, tb, 100 * band0_err(ks, ref, n));
+		fflush(stdout);
+	}
+	free(sh);
+	free(ks);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
+	const char *only = NULL;
+	double fr[16];
+	int nf = 0, sweep = 0;
+	for (int i = 2; i < argc; i++) {
+		if (strcmp(argv[i], "--volume") == 0 && i + 1 < argc)
+			only = argv[++i];
+		else if (strcmp(argv[i], "--spacing") == 0)
+			sweep = 1;
+		else if (sweep && nf < 16)
+			fr[nf++] = atof(argv[i]);
+		else {
+			fprintf(stderr, "usage: bench_bake [SOURCE_DIR] [--volume NAME] [--spacing FRACTION...]\n");
+			return 2;
+		}
+	}
+	if (sweep && nf == 0) {
+		const double def[] = {0, 0.1, 0.2, 0.3, 0.45, 0.7};
+		for (nf = 0; nf < 6; nf++)
+			fr[nf] = def[nf];
+	}
 	kp_world w;
 	kp_index ix;
 	kf_error err = {0};
 	if (kp_load_sample_world("bench_bake", src, &w, &ix) != 0)
 		return 1;
-	printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs", "bake s",
-		"upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
+	if (sweep)
+		printf("%-18s %7s %9s %9s %9s %8s %9s\n", "volume", "voxel m", "spacing m", "fraction", "surfels",
+			"bake s", "b0 err");
+	else
+		printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs",
+			"bake s", "upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
 	for (uint32_t v = 0; v < w.volume_count; v++) {
 		const kp_volume *vol = &w.volumes[v];
+		if (only && strcmp(only, vol->name) != 0)
+			continue;
 		kp_bake_scene scene;
 		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
 			return 1;
@@ -58,53 +120,61 @@ int main(int argc, char **argv)
 		kp_volume_grid(vol, dims);
 		double *pts = kp_volume_points(vol, dims);
 		uint32_t total = dims[0] * dims[1] * dims[2];
-		float *sh = malloc(sizeof(float) * 16 * total);
-		kp_bake_options bo = kp_volume_bake_options(vol);
-		kp_bake_stats st = {0};
-		double t0 = now();
-		if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {
-			fprintf(stderr, "bake: %s\n", err.msg);
-			return 1;
-		}
-		double tb = now() - t0;
-		/* probes */
+		/* probes, and the reference there */
 		uint32_t cap = 120;
 		double *pp = malloc(sizeof(double) * 3 * cap);
 		uint32_t *idx = malloc(sizeof(uint32_t) * cap);
 		uint32_t n = kp_pick_probes(&scene, pts, total, cap, 0.3, pp, idx);
 		float *ks = malloc(sizeof(float) * 16 * (n + 1)), *ref = malloc(sizeof(float) * 16 * (n + 1));
 		float *pt = malloc(sizeof(float) * 16 * (n + 1));
-		for (uint32_t i = 0; i < n; i++)
-			memcpy(ks + 16 * i, sh + 16 * (size_t)idx[i], 16 * sizeof(float));
 		kp_oracle_options ro = {.samples = 65536, .seed = 7};
-		kp_oracle_sh(&scene, pp, n, &ro, ref, &err);
-		double ek = band0_err(ks, ref, n);
-		uint32_t spp = 64;
-		double tpt = 0, ept = INFINITY;
-		for (; spp <= 65536; spp *= 2) {
-			kp_oracle_options oo = {.samples = spp, .seed = 1234};
-			double t1 = now();
-			kp_oracle_sh(&scene, pp, n, &oo, pt, &err);
-			tpt = (now() - t1) / n * total;
-			ept = band0_err(pt, ref, n);
-			if (ept <= ek)
-				break;
-		}
+		if (kp_oracle_sh(&scene, pp, n, &ro, ref, &err) != 0)
+			return 1;
 		char id[256];
 		snprintf(id, sizeof id, "%s/%s", w.wads[vol->wad].name, vol->name);
-		printf("%-18s %8llu %8u %6u %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id, (unsigned long long)st.surfels,
-			total, bo.rays, tb, (double)st.surfel_direction_updates / tb, 100 * ek, spp, tpt, tpt / tb);
-		fflush(stdout);
+		if (sweep) {
+			if (spacing_rows(&scene, vol, id, pts, total, idx, n, ref, fr, nf) != 0)
+				return 1;
+		} else {
+			float *sh = malloc(sizeof(float) * 16 * total);
+			kp_bake_options bo = kp_volume_bake_options(vol);
+			kp_bake_stats st = {0};
+			double t0 = now();
+			if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {
+				fprintf(stderr, "bake: %s\n", err.msg);
+				return 1;
+			}
+			double tb = now() - t0;
+			for (uint32_t i = 0; i < n; i++)
+				memcpy(ks + 16 * i, sh + 16 * (size_t)idx[i], 16 * sizeof(float));
+			double ek = band0_err(ks, ref, n);
+			uint32_t spp = 64;
+			double tpt = 0, ept = INFINITY;
+			for (; spp <= 65536; spp *= 2) {
+				kp_oracle_options oo = {.samples = spp, .seed = 1234};
+				double t1 = now();
+				kp_oracle_sh(&scene, pp, n, &oo, pt, &err);
+				tpt = (now() - t1) / n * total;
+				ept = band0_err(pt, ref, n);
+				if (ept <= ek)
+					break;
+			}
+			printf("%-18s %8llu %8u %6u %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id,
+				(unsigned long long)st.surfels, total, bo.rays, tb, (double)st.surfel_direction_updates / tb,
+				100 * ek, spp, tpt, tpt / tb);
+			fflush(stdout);
+			free(sh);
+		}
 		free(idx);
 		free(pp);
 		free(ks);
 		free(ref);
 		free(pt);
-		free(sh);
 		free(pts);
 		kp_bake_scene_free(&scene);
 	}
-	printf("ratio = path tracer time to the same band-0 error (whole volume) / kiln bake time\n");
+	if (!sweep)
+		printf("ratio = path tracer time to the same band-0 error (whole volume) / kiln bake time\n");
 	kp_index_free(&ix);
 	kp_world_free(&w);
 	return 0;

@@ -37,7 +37,8 @@ typedef struct kf_bake_settings {
 	uint32_t rays;            /* ray directions, default 512 */
 	uint32_t final_gather_rays; /* directions of the final gather at the volume's samples,
 	                              0 (the default) = 2 x rays */
-	double surfel_spacing;    /* metres between surfels, default 0.1 */
+	double surfel_spacing;    /* metres between surfels; unauthored (has_surfel_spacing false) a
+	                             volume bakes at a quarter of its voxel_size (kp_volume_surfel_spacing) */
 	double margin;            /* metres the influence region extends beyond the box, default 2 */
 	uint32_t bounces;         /* surfel-only bounce passes before the final gather, default 8 */
 	uint64_t seed;            /* for the direction rotation and jitter, default 1 */

@@ -6,6 +6,7 @@
  * resolution are there only for variable-resolution volumes. */
 #include <math.h>
 
+#include "pipeline/bake/gather.h"
 #include "pipeline/build/explain.h"
 #include "pipeline/build/key.h"
 #include "pipeline/build/plan.h"
@@ -259,6 +260,42 @@ int main(void)
 		kp_plan_free(&b);
 	}
 	printf("%u field changes checked over %u volumes\n", checked, w.volume_count);
+	/* the surfel spacing: as authored (every sample volume's wad sets one), else a quarter of
+	 * the voxel, in the bake's options and the key's field; a voxel_size change then moves it */
+	for (uint32_t v = 0; v < w.volume_count; v++) {
+		kp_volume *vol = &w.volumes[v];
+		CHECK(vol->bake.has_surfel_spacing);
+		CHECK(kp_volume_bake_options(vol).surfel_spacing == vol->bake.surfel_spacing);
+		vol->bake.has_surfel_spacing = false;
+		uint32_t gd[3];
+		double gs = 0;
+		kp_volume_grid_spacing(vol, gd, &gs); /* the sample volumes fit their budgets */
+		CHECK(vol->def.variable_resolution || gs == vol->def.voxel_size);
+		double want = KP_SPACING_PER_VOXEL * vol->def.voxel_size;
+		CHECKF(kp_volume_bake_options(vol).surfel_spacing == want, "%s: unauthored spacing %g, expected %g",
+			vol->name, kp_volume_bake_options(vol).surfel_spacing, want);
+		kp_key_field f[KP_KEY_FIELD_MAX];
+		uint32_t nf = fields_of(&w, v, f);
+		char text[64];
+		snprintf(text, sizeof text, "%.17g", want);
+		bool found = false;
+		for (uint32_t i = 0; i < nf; i++)
+			found |= strcmp(f[i].name, "surfel_spacing") == 0 && strcmp(f[i].text, text) == 0;
+		CHECKF(found, "%s: the key's surfel_spacing is not %s", vol->name, text);
+		vol->def.voxel_size *= 2;
+		CHECK(kp_volume_bake_options(vol).surfel_spacing == 2 * want);
+		vol->def.voxel_size /= 2;
+		/* a uniform volume whose budget coarsens its voxels: a quarter of the voxels baked */
+		if (!vol->def.variable_resolution) {
+			uint64_t budget = vol->def.memory_budget;
+			vol->def.memory_budget = (uint64_t)gd[0] * gd[1] * gd[2] * kp_volume_bytes_per_voxel(&vol->def) / 8;
+			kp_volume_grid_spacing(vol, gd, &gs);
+			CHECKF(gs > vol->def.voxel_size && kp_volume_bake_options(vol).surfel_spacing == KP_SPACING_PER_VOXEL * gs,
+				"%s: coarsened to %g m, spacing %g", vol->name, gs, kp_volume_bake_options(vol).surfel_spacing);
+			vol->def.memory_budget = budget;
+		}
+		vol->bake.has_surfel_spacing = true;
+	}
 	kp_index_free(&ix);
 	kp_world_free(&w);
 	return test_finish();

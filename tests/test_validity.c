@@ -131,15 +131,22 @@ static void test_box(void)
 	}
 }
 
+/* s: a one-sided 100 m ground plane y = 0 facing up, its material returned. */
+static uint32_t ground(kp_bake_scene *s)
+{
+	memset(s, 0, sizeof *s);
+	uint32_t mat = bs_material(s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	const double c[3] = {-50, 0, 50}, e1[3] = {100, 0, 0}, e2[3] = {0, 0, -100};
+	bs_quad(s, c, e1, e2, mat, 0); /* e1 x e2 = +y */
+	return mat;
+}
+
 /* A one-sided ground plane y = 0 facing up: below it half the rays hit its back (invalid at
  * the 0.25 default, valid at 0.6), above none do. */
 static void test_ground(void)
 {
 	kp_bake_scene s;
-	memset(&s, 0, sizeof s);
-	uint32_t mat = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
-	const double c[3] = {-50, 0, 50}, e1[3] = {100, 0, 0}, e2[3] = {0, 0, -100};
-	bs_quad(&s, c, e1, e2, mat, 0); /* e1 x e2 = +y */
+	ground(&s);
 	double pts[] = {0, -0.5, 0, 3, -2, 1, 0, 0.5, 0, -4, 3, 2};
 	uint8_t inv[4];
 	kf_error err = {0};
@@ -165,10 +172,7 @@ static void test_ground(void)
 static void test_relocate(void)
 {
 	kp_bake_scene s;
-	memset(&s, 0, sizeof s);
-	uint32_t mat = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
-	const double c[3] = {-50, 0, 50}, e1[3] = {100, 0, 0}, e2[3] = {0, 0, -100};
-	bs_quad(&s, c, e1, e2, mat, 0); /* e1 x e2 = +y */
+	uint32_t mat = ground(&s);
 	const double lo[3] = {10, 1, -1}, hi[3] = {12, 3, 1}; /* a closed box, above the ground */
 	box(&s, lo, hi, mat, 0, true);
 	double pts[] = {0, -0.1, 0, 3, -0.6, 1, 11, 2, 0, 11.95, 2, 0.3, -4, 3, 2};

@@ -101,7 +101,7 @@ typedef struct kp_bake_options {
 	                            house's interior: band 0 4.4% off the path tracer with 512, 2.9%
 	                            with 1024). The extra lists hold only the texels with points
 	                            (kp_lists_build_for_points) */
-	double surfel_spacing;   /* metres, 0 = 0.1 */
+	double surfel_spacing;   /* metres, 0 = 0.1 (a volume's bake passes kp_volume_surfel_spacing) */
 	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 8;
 	                            use KP_BOUNCES_NONE for direct light only */
 	uint64_t seed;           /* direction rotation and jitter, 0 = 1 */

@@ -1,6 +1,7 @@
 /* estimate.c - a GI volume's bake before it starts: grid, samples, surfels, cells, memory and
  * debug images, and the limits kiln check refuses it by (estimate.h). */
 #include "pipeline/volume/estimate.h"
+#include "pipeline/volume/volbake.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -78,7 +79,7 @@ int kp_volume_estimate_of(const kp_world *w, const kp_index *ix, uint32_t vi,
 	}
 	res_png_size(png_cells, &e->png_w, &e->png_h, &e->png_bytes);
 	/* the bake's options: kp_volume_bake_options (surfel_spacing and rays, merged defaults) */
-	e->surfel_spacing = v->bake.surfel_spacing > 0 ? v->bake.surfel_spacing : 0.1;
+	e->surfel_spacing = kp_volume_surfel_spacing(v);
 	if (ix && kp_gather_estimate(w, ix, vi, e->surfel_spacing, &e->surfels, &e->surface, &e->tris,
 			err) != 0) {
 		kf_error_prefix(err, "volume '%s'", v->name);

@@ -22,12 +22,28 @@ static int fail_oom(kf_error *err, const char *name, const char *what)
 	return kf_nomem(err, "volume '%s': %s", name, what);
 }
 
+double kp_volume_surfel_spacing(const kp_volume *v)
+{
+	if (v->bake.has_surfel_spacing && v->bake.surfel_spacing > 0)
+		return v->bake.surfel_spacing;
+	double h = v->def.voxel_size > 0 ? v->def.voxel_size : 1.0;
+	if (!v->def.variable_resolution) {
+		/* the voxels baked: coarser than authored where the memory budget says so */
+		uint32_t dims[3];
+		double g = 0;
+		kp_volume_grid_spacing(v, dims, &g);
+		if (g > 0 && isfinite(g))
+			h = g;
+	}
+	return KP_SPACING_PER_VOXEL * h;
+}
+
 kp_bake_options kp_volume_bake_options(const kp_volume *v)
 {
 	kp_bake_options o = {
 		.rays = v->bake.rays,
 		.resolve_rays = v->bake.final_gather_rays,
-		.surfel_spacing = v->bake.surfel_spacing,
+		.surfel_spacing = kp_volume_surfel_spacing(v),
 		.bounces = v->bake.bounces ? v->bake.bounces : KP_BOUNCES_NONE,
 		.seed = v->bake.seed,
 	};

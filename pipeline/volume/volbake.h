@@ -60,6 +60,17 @@ typedef struct kp_volume_bake {
 	uint64_t seam_samples; /* layout 1: samples the seam fixup changed */
 } kp_volume_bake;
 
+/* The surfel spacing where no manifest authors one, as a fraction of the volume's voxel_size:
+ * the knee of bench_bake --spacing's error/time curve on the sample world (finer spacings cost
+ * up to 20x the time for no lower error; at 0.45 the house's volumes lose 0.6-1.4 points). */
+#define KP_SPACING_PER_VOXEL 0.25
+
+/* The volume's surfel spacing: as authored (bake.surfel_spacing in its wad's or its own
+ * settings), else KP_SPACING_PER_VOXEL x its voxel: the edge of the voxels it bakes
+ * (kp_volume_grid_spacing: voxel_size, coarser where memory_budget says so), or for variable
+ * resolution its voxel_size (its finest blocks' spacing). */
+double kp_volume_surfel_spacing(const kp_volume *v);
+
 /* The bake options volume v's settings give (rays, final gather directions, surfel spacing,
  * bounces, seed; the manifest's defaults are already merged in, its bounces 0 becomes
  * KP_BOUNCES_NONE); threads, progress and cancel are left 0 for the caller. The one place a

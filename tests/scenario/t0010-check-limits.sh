@@ -23,7 +23,9 @@ expect_rc()
 # Every number the checks below expect, computed here by hand (one python3: it starts slowly):
 #  SURF, FIT   the 10 km volume's surfels and the surfel_spacing that fits (kp_surfelize_far's
 #              rounding): the region is the box grown by the 2 m margin; the ground's top (a
-#              10 km square) lies in it, and 2 m of each of its four sides, at the default 0.1 m
+#              10 km square) lies in it, and 2 m of each of its four sides, at its 0.1 m
+#  SFINE, NFINE the fine volume's surfel spacing where none is authored (a quarter of the
+#              voxel its budget coarsens it to) and its surfels on the 24 m^2 box
 #  FITC        the indirection_cell that fits a 400 x 100 x 400 m box: its volume over 2^24,
 #              cube-rooted, 1% up, to centimetres (kp_varres_plan's rounding)
 #  D, VS, VOX  a 4 m box at 0.05 m voxels in 1 MiB at 20 bytes a voxel: the grid rule of
@@ -44,6 +46,7 @@ while True:
     s = (d ** 3 * 20 / budget) ** (1 / 3)
     vs *= s if s > 1.01 else 1.01
 print("D=%d VS=%g VOX=%g" % (d, vs, 4 / d))
+print("SFINE=%g NFINE=%.0f" % (0.25 * vs, 24 / (0.25 * vs) ** 2))
 PY
 )"
 err_has() { grep -qF -- "$1" "$TMP/check.err" || { cat "$TMP/check.err" >&2; fail "stderr lacks: $1"; }; }
@@ -54,7 +57,8 @@ gltf box ground.gltf --size 10000 --at 0 -5000 0 --name ground
 cat > big.wad.json <<'JSON'
 {"name": "big", "layers": ["ground.gltf"],
  "gi_volumes": [
-  {"name": "world", "translation": [0, 85, 0], "scale": [5000, 85, 5000], "voxel_size": 0.01}
+  {"name": "world", "translation": [0, 85, 0], "scale": [5000, 85, 5000], "voxel_size": 0.01,
+   "bake": {"surfel_spacing": 0.1}}
  ]}
 JSON
 expect_rc 3 kiln check big.wad.json
@@ -88,7 +92,7 @@ err_has "kiln: FAILED s/v: "
 err_has "s200.wad.json:2:17: volume 's/v': about 4.16e+08 surfels (4.16e+04 m^2 of surface in the region at surfel_spacing 0.01 m), over the 134217728 allowed"
 [ ! -e out200/s/v.kvol ] || fail "an over-limit volume has outputs"
 # with the spacing it names, the surfels pass (the image still does not)
-sed -i 's/"voxel_size": 0.01}/"voxel_size": 0.01, "bake": {"surfel_spacing": 0.865}}/' big.wad.json
+sed -i 's/"surfel_spacing": 0.1}/"surfel_spacing": 0.865}/' big.wad.json
 expect_rc 3 kiln check big.wad.json
 ! grep -q surfels "$TMP/check.err" || fail "surfel_spacing 0.865 is still refused: $(cat "$TMP/check.err")"
 err_has "world.res.png would be"
@@ -118,13 +122,14 @@ cat > small.wad.json <<'JSON'
 JSON
 expect_rc 0 kiln check --verbose small.wad.json
 # cube: a 4 m box at 0.5 m, 8 voxels an axis; 20 bytes a voxel (band 0 half, band 1 8-bit);
-# the 2 m box's six faces, 24 m^2, at 0.1 m: 2400 surfels; res.png: one 4 m cell, 8 x 8 pixels;
+# the 2 m box's six faces, 24 m^2, at a quarter of the 0.5 m voxel (no surfel_spacing
+# authored): 1536 surfels; res.png: one 4 m cell, 8 x 8 pixels;
 # the EXR slices: 8 z-slices of 8 x 8 side by side, 3 floats a pixel
 out_has "volume small/cube ($TMP/small.wad.json:3:3)"
 out_has "  grid: 8x8x8 voxels of 0.5 x 0.5 x 0.5 m (voxel_size 0.5 m; memory_budget 8388608 bytes, 20 bytes a voxel)"
 out_has "  samples: 512"
-out_has "  surfels: about 2400 (24 m^2 of surface in the region at surfel_spacing 0.1 m, 12 triangles; limit 134217728)"
-grep -q "^  memory: about [0-9]* bytes (SH textures 10240, samples $((512 * 218)), surfels $((2400 * 181)), triangles [0-9]*, links [0-9]*)$" "$TMP/check.out" ||
+out_has "  surfels: about 1536 (24 m^2 of surface in the region at surfel_spacing 0.125 m, 12 triangles; limit 134217728)"
+grep -q "^  memory: about [0-9]* bytes (SH textures 10240, samples $((512 * 218)), surfels $((1536 * 181)), triangles [0-9]*, links [0-9]*)$" "$TMP/check.out" ||
 	fail "cube's memory: $(grep memory "$TMP/check.out")"
 out_has "  res.png: 8x8 pixels, 192 bytes (limit 1073741824 bytes, 1000000 pixels a side)"
 out_has "  band0.exr, skyvis.exr: 64x8 pixels, 6144 bytes each (limit 1073741824 bytes)"
@@ -139,6 +144,7 @@ done < <(grep "^  memory: " "$TMP/check.out" | tr -d '(),')
 [ "$D" = 37 ] || fail "hand computation: $D voxels an axis"
 out_has "  grid: ${D}x${D}x${D} voxels of $VOX x $VOX x $VOX m (voxel_size 0.05 m coarsened to $VS m; memory_budget 1048576 bytes, 20 bytes a voxel)"
 out_has "  samples: $((D * D * D))"
+out_has "  surfels: about $NFINE (24 m^2 of surface in the region at surfel_spacing $SFINE m, 12 triangles; limit 134217728)"
 # vr: a 12 x 4 x 12 m box at the default 4 m cells: 3 x 1 x 3; its samples at most what the
 # 8 MiB budget holds after 4 bytes a cell, 20 bytes a sample; res.png 3 slices of 3 x 1 cells
 out_has "  grid: variable resolution, 3x1x3 indirection cells of 4 x 4 x 4 m (indirection_cell 4 m, max_block 9; memory_budget 8388608 bytes, 20 bytes a voxel)"
