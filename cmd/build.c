@@ -322,7 +322,8 @@ static void on_event(void *user, const kp_build_event *ev)
 		r->left = ev->left;
 		r->active = true;
 		if (!p->tty || p->json) {
-			/* a log file, a pipe or --json: a line (an event) at each quarter of each stage */
+			/* a log file, a pipe or --json: a line (an event) at each quarter of each stage,
+			 * the plain lines at most one a second */
 			if (!ev->work)
 				break;
 			int q = (int)(ev->done * 4 / ev->work) + 1;
