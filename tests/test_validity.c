@@ -7,6 +7,7 @@
 #include <stdint.h>
 
 #include "bake_scenes.h"
+#include "pipeline/bake/lists.h"
 #include "pipeline/volume/validity.h"
 #include "pipeline/volume/varres.h"
 #include "test.h"
@@ -131,6 +132,42 @@ static void test_box(void)
 	}
 }
 
+/* An axis-aligned box of outward fronts, each face split into k x k quads (a tessellated mesh). */
+static void box_split(kp_bake_scene *s, const double lo[3], const double hi[3], uint32_t mat, int k)
+{
+	for (int a = 0; a < 3; a++)
+		for (int side = 0; side < 2; side++) {
+			int b = (a + 1) % 3, c = (a + 2) % 3;
+			for (int i = 0; i < k; i++)
+				for (int j = 0; j < k; j++) {
+					double qlo[3], qhi[3];
+					for (int q = 0; q < 3; q++) {
+						qlo[q] = lo[q];
+						qhi[q] = hi[q];
+					}
+					qlo[b] = lo[b] + (hi[b] - lo[b]) * i / k;
+					qhi[b] = lo[b] + (hi[b] - lo[b]) * (i + 1) / k;
+					qlo[c] = lo[c] + (hi[c] - lo[c]) * j / k;
+					qhi[c] = lo[c] + (hi[c] - lo[c]) * (j + 1) / k;
+					/* one face of the sub-box: the quad on this side of axis a */
+					kp_bake_scene one = {0};
+					box(&one, qlo, qhi, mat, 0, true);
+					for (uint32_t t = 0; t < one.tri_count; t++) {
+						/* keep the two triangles on the face x_a = lo or hi */
+						double v = side ? hi[a] : lo[a];
+						bool on = true;
+						for (int vv = 0; vv < 3; vv++)
+							on &= fabs(one.tris[t].p[vv][a] - v) < 1e-6;
+						if (on) {
+							s->tris = bs_grow(s->tris, s->tri_count, sizeof *s->tris);
+							s->tris[s->tri_count++] = one.tris[t];
+						}
+					}
+					kp_bake_scene_free(&one);
+				}
+		}
+}
+
 /* s: a one-sided 100 m ground plane y = 0 facing up, its material returned. */
 static uint32_t ground(kp_bake_scene *s)
 {
@@ -235,6 +272,50 @@ static void test_relocate(void)
 	ow.box = &vbox;
 	REQUIRE(kp_validity_mark(&s, wp, 1, &ow, inv, NULL, &err) == 0);
 	CHECKF(inv[0] == 0 && wm[0] < 3.7 && wm[0] >= 3.6 - 1e-9, "in the box: x %.4f, invalid %d", wm[0], inv[0]);
+	kp_bake_scene_free(&s);
+
+	/* the same wall as an artist's mesh: every face split 5 x 5, the wall, the sample and the
+	 * volume's box turned and moved off the axes; in the wall's own frame the answers are the
+	 * same, free and in the box */
+	memset(&s, 0, sizeof s);
+	mat = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	box_split(&s, wlo, whi, mat, 5);
+	CHECKF(s.tri_count == 6 * 25 * 2, "%u triangles for 6 faces of 5 x 5 quads", s.tri_count);
+	double R[9];
+	kp_random_rotation(11, R);
+	const double T[3] = {0.37, -1.9, 2.6};
+	for (uint32_t t = 0; t < s.tri_count; t++)
+		for (int v = 0; v < 3; v++) {
+			double p0[3], n0[3];
+			for (int k = 0; k < 3; k++) {
+				p0[k] = s.tris[t].p[v][k];
+				n0[k] = s.tris[t].n[v][k];
+			}
+			for (int k = 0; k < 3; k++) {
+				s.tris[t].p[v][k] = (float)(R[k * 3] * p0[0] + R[k * 3 + 1] * p0[1] + R[k * 3 + 2] * p0[2] + T[k]);
+				s.tris[t].n[v][k] = (float)(R[k * 3] * n0[0] + R[k * 3 + 1] * n0[1] + R[k * 3 + 2] * n0[2]);
+			}
+		}
+	double rp[3];
+	for (int k = 0; k < 3; k++)
+		rp[k] = R[k * 3] * wp[0] + R[k * 3 + 1] * wp[1] + R[k * 3 + 2] * wp[2] + T[k];
+	kf_mat4 rbox = kf_mat4_identity(); /* R x (scale 2 about (2, 2, 2)) + T, column-major */
+	for (int col = 0; col < 3; col++)
+		for (int k = 0; k < 3; k++)
+			rbox.m[col * 4 + k] = 2 * R[k * 3 + col];
+	for (int k = 0; k < 3; k++)
+		rbox.m[12 + k] = R[k * 3] * 2 + R[k * 3 + 1] * 2 + R[k * 3 + 2] * 2 + T[k];
+	for (int boxed = 0; boxed < 2; boxed++) {
+		kp_validity_options orr = {.moved = wm, .spacing = &sp1, .box = boxed ? &rbox : NULL};
+		REQUIRE(kp_validity_mark(&s, rp, 1, &orr, inv, NULL, &err) == 0);
+		double x = 0; /* back in the wall's frame: x = R^T (q - T), its first component */
+		for (int k = 0; k < 3; k++)
+			x += R[k * 3] * (wm[k] - T[k]);
+		if (boxed)
+			CHECKF(inv[0] == 0 && x < 3.7 && x >= 3.6 - 1e-5, "turned, in the box: x %.4f, invalid %d", x, inv[0]);
+		else
+			CHECKF(inv[0] == 0 && x > 4.1, "turned, without a box: x %.4f, invalid %d", x, inv[0]);
+	}
 	kp_bake_scene_free(&s);
 }
 
