@@ -107,6 +107,13 @@ typedef struct printer {
  * volumes is their "baked" lines and a line a second, not four lines per stage of each. */
 #define KC_PLAIN_PERIOD 1.0
 
+/* KILN_TEST_PROGRESS=all: every progress report written (printer.every). */
+static bool progress_every(void)
+{
+	const char *e = getenv("KILN_TEST_PROGRESS");
+	return e && strcmp(e, "all") == 0;
+}
+
 static double now_s(void)
 {
 	struct timespec ts;
@@ -733,7 +740,7 @@ int kc_cmd_build(int argc, char **argv)
 	printer pr = {.json = json, .tty = isatty(2), .explain = explain, .dry = dry, .check = check,
 		.start = now_s(), .build_left = -1, .last_plain = -1e9};
 	pr.cols = pr.tty ? term_cols() : 80;
-	pr.every = getenv("KILN_TEST_PROGRESS") && strcmp(getenv("KILN_TEST_PROGRESS"), "all") == 0;
+	pr.every = progress_every();
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.cache_dir = cache_dir,
@@ -852,7 +859,7 @@ int kc_cmd_bake(int argc, char **argv)
 	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s(), .build_left = -1,
 		.last_plain = -1e9};
 	pr.cols = pr.tty ? term_cols() : 80;
-	pr.every = getenv("KILN_TEST_PROGRESS") && strcmp(getenv("KILN_TEST_PROGRESS"), "all") == 0;
+	pr.every = progress_every();
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.jobs = 1,
