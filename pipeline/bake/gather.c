@@ -96,6 +96,141 @@ static void est_flush(kp_bake_scene *s, gather_est *e)
 	s->tri_count = 0;
 }
 
+/* The gather's running state: the scene's materials by (scene file, material), the triangles'
+ * capacity */
+typedef struct gather_acc {
+	kp_bake_scene *out;
+	kp_u64map mat_by_key;
+	uint64_t tri_cap;
+	gather_est *est;
+	const char *what; /* names the gather in messages */
+} gather_acc;
+
+/* The scene material of primitive pr of scene file fi, added on first use: *mi. 0, or -1 with
+ * err */
+static int material_of(const kp_world *w, gather_acc *a, uint32_t fi, const kf_primitive *pr,
+	uint32_t *mi, kf_error *err)
+{
+	const kp_file *f = &w->files[fi];
+	kp_bake_scene *out = a->out;
+	uint64_t mkey = (uint64_t)fi << 32 | (uint32_t)(pr->material + 1);
+	if (kp_u64map_get(&a->mat_by_key, mkey, mi))
+		return 0;
+	kp_bake_material *bm = kf_reallocarray(out->materials, (size_t)out->material_count + 1, sizeof *bm);
+	if (!bm)
+		return kf_nomem(err, "%s: its materials", a->what);
+	out->materials = bm;
+	bm = &out->materials[out->material_count];
+	memset(bm, 0, sizeof *bm);
+	if (pr->material >= 0) {
+		const kf_material *sm = &f->scene->materials[pr->material];
+		memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
+		memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
+		bm->double_sided = sm->double_sided;
+		bm->alpha_mode = sm->alpha_mode;
+		bm->alpha_cutoff = sm->alpha_cutoff;
+		const kf_texture_ref *bt = &sm->base_color_texture, *et = &sm->emissive_texture;
+		if (bt->image >= 0) {
+			bm->base_texture = &f->scene->images[bt->image];
+			bm->has_base_uv = bt->has_transform;
+			memcpy(bm->base_uv, bt->transform, sizeof bm->base_uv);
+			bm->base_wrap[0] = bt->wrap_s;
+			bm->base_wrap[1] = bt->wrap_t;
+		}
+		if (et->image >= 0) {
+			bm->emissive_texture = &f->scene->images[et->image];
+			bm->has_emissive_uv = et->has_transform;
+			memcpy(bm->emissive_uv, et->transform, sizeof bm->emissive_uv);
+			bm->emissive_wrap[0] = et->wrap_s;
+			bm->emissive_wrap[1] = et->wrap_t;
+		}
+	} else {
+		/* glTF's default material: white, rough, one-sided */
+		for (int k = 0; k < 4; k++)
+			bm->base_color[k] = 1;
+	}
+	*mi = out->material_count++;
+	if (kp_u64map_put(&a->mat_by_key, mkey, *mi))
+		return kf_nomem(err, "%s: its materials", a->what);
+	return 0;
+}
+
+/* Appends instance in's triangles that touch reach (NULL: all of them) to a->out. 0, or -1 with
+ * err (a singular transform, no memory) */
+static int emit_instance(const kp_world *w, const kp_instance *in, const kf_aabb *reach,
+	gather_acc *a, kf_error *err)
+{
+	kp_bake_scene *out = a->out;
+	const kp_mesh *km = &w->meshes[in->mesh];
+	const kp_file *f = &w->files[km->file];
+	const kf_mesh *m = &f->scene->meshes[km->mesh];
+	kf_mat4 M = kp_instance_matrix(in);
+	double nm[9];
+	if (!kf_mat4_normal_matrix(&M, nm))
+		return kf_fail(err, KF_ERR_TRANSFORM, "%s: mesh '%s' has a singular world transform",
+			f->path, m->name);
+	for (uint32_t pi = 0; pi < m->primitive_count; pi++) {
+		const kf_primitive *pr = &m->primitives[pi];
+		uint32_t mi;
+		if (material_of(w, a, km->file, pr, &mi, err))
+			return -1;
+		bool two = (in->flags & KP_INST_TWO_SIDED) || out->materials[mi].double_sided;
+		for (uint32_t t = 0; t + 2 < pr->index_count; t += 3) {
+			kp_bake_tri tri;
+			for (int k = 0; k < 3; k++) {
+				uint32_t vx = pr->indices[t + k];
+				const float *pp = &pr->positions[3 * vx], *nn = &pr->normals[3 * vx];
+				kf_vec3 wp = kf_mat4_point(&M, kf_v3(pp[0], pp[1], pp[2]));
+				kf_vec3 wn = kf_v3_norm(kf_v3(nm[0] * nn[0] + nm[3] * nn[1] + nm[6] * nn[2],
+					nm[1] * nn[0] + nm[4] * nn[1] + nm[7] * nn[2],
+					nm[2] * nn[0] + nm[5] * nn[1] + nm[8] * nn[2]));
+				tri.p[k][0] = (float)wp.x; tri.p[k][1] = (float)wp.y; tri.p[k][2] = (float)wp.z;
+				tri.n[k][0] = (float)wn.x; tri.n[k][1] = (float)wn.y; tri.n[k][2] = (float)wn.z;
+				memcpy(tri.uv[k], &pr->uvs[2 * vx], sizeof tri.uv[k]);
+				memcpy(tri.color[k], &pr->colors[4 * vx], sizeof tri.color[k]);
+			}
+			if (reach && !tri_overlaps(reach, tri.p))
+				continue;
+			tri.material = mi;
+			tri.flags = two ? KP_TRI_TWO_SIDED : 0;
+			if (a->est && out->tri_count == EST_CHUNK)
+				est_flush(out, a->est);
+			if (out->tri_count == a->tri_cap) {
+				uint64_t cap = a->tri_cap ? a->tri_cap * 2 : 1024;
+				if (cap > UINT32_MAX)
+					return kf_fail(err, KF_ERR_LIMIT, "%s: more than %u triangles", a->what,
+						UINT32_MAX);
+				kp_bake_tri *nt = kf_reallocarray(out->tris, (size_t)cap, sizeof *nt);
+				if (!nt)
+					return kf_nomem(err, "%s: its triangles", a->what);
+				out->tris = nt;
+				a->tri_cap = cap;
+			}
+			out->tris[out->tri_count++] = tri;
+		}
+	}
+	return 0;
+}
+
+void kp_bake_light_of(const kp_world *w, const kp_light *l, double range, kp_bake_light *bl)
+{
+	const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
+	memset(bl, 0, sizeof *bl);
+	bl->type = sl->type;
+	bl->position[0] = l->world.m[12];
+	bl->position[1] = l->world.m[13];
+	bl->position[2] = l->world.m[14];
+	kf_vec3 d = kf_v3_norm(kf_mat4_dir(&l->world, kf_v3(0, 0, -1)));
+	bl->direction[0] = d.x;
+	bl->direction[1] = d.y;
+	bl->direction[2] = d.z;
+	memcpy(bl->color, sl->color, sizeof bl->color);
+	bl->intensity = sl->intensity;
+	bl->range = isfinite(range) ? (float)range : sl->range;
+	bl->cos_inner = cosf(sl->inner_cone);
+	bl->cos_outer = cosf(sl->outer_cone);
+}
+
 /* kp_gather_scene; with est, only the triangles' tally (out holds one chunk at a time, no
  * lights) */
 static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
@@ -113,7 +248,6 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 	kf_aabb reach = region;
 	reach.lo = kf_v3_sub(reach.lo, kf_v3(ext, ext, ext));
 	reach.hi = kf_v3_add(reach.hi, kf_v3(ext, ext, ext));
-	(void)ix;
 	/* canonical order (by entry hash): the bake's bytes depend on the input set, as the key */
 	uint64_t *hits;
 	uint64_t nhits = kp_volume_inputs(w, ix, vi, &hits);
@@ -121,115 +255,20 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 		kp_bake_scene_free(out);
 		return kf_nomem(err, "%s: its instances", v->name);
 	}
-	kp_u64map mat_by_key = {0};
-	uint64_t tri_cap = 0, mat_cap = 0;
+	gather_acc a = {.out = out, .est = est, .what = v->name};
 	for (uint64_t h = 0; h < nhits; h++) {
 		const kp_instance *in = &w->instances[hits[h]];
 		if (in->flags & KP_INST_EXCLUDED)
 			continue;
-		const kp_mesh *km = &w->meshes[in->mesh];
-		const kp_file *f = &w->files[km->file];
-		const kf_mesh *m = &f->scene->meshes[km->mesh];
-		kf_mat4 M = kp_instance_matrix(in);
-		double nm[9];
-		if (!kf_mat4_normal_matrix(&M, nm)) {
+		if (emit_instance(w, in, &reach, &a, err)) {
 			free(hits);
-			kp_u64map_free(&mat_by_key);
+			kp_u64map_free(&a.mat_by_key);
 			kp_bake_scene_free(out);
-			return kf_fail(err, KF_ERR_TRANSFORM, "%s: mesh '%s' has a singular world transform",
-				f->path, m->name);
-		}
-		for (uint32_t pi = 0; pi < m->primitive_count; pi++) {
-			const kf_primitive *pr = &m->primitives[pi];
-			uint64_t mkey = (uint64_t)km->file << 32 | (uint32_t)(pr->material + 1);
-			uint32_t mi;
-			if (!kp_u64map_get(&mat_by_key, mkey, &mi)) {
-				kp_bake_material *bm = kf_reallocarray(out->materials,
-					(size_t)out->material_count + 1, sizeof *bm);
-				(void)mat_cap;
-				if (!bm) {
-					free(hits);
-					kp_u64map_free(&mat_by_key);
-					kp_bake_scene_free(out);
-					return kf_nomem(err, "%s: its materials", v->name);
-				}
-				out->materials = bm;
-				bm = &out->materials[out->material_count];
-				memset(bm, 0, sizeof *bm);
-				if (pr->material >= 0) {
-					const kf_material *sm = &f->scene->materials[pr->material];
-					memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
-					memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
-					bm->double_sided = sm->double_sided;
-					bm->alpha_mode = sm->alpha_mode;
-					bm->alpha_cutoff = sm->alpha_cutoff;
-					const kf_texture_ref *bt = &sm->base_color_texture, *et = &sm->emissive_texture;
-					if (bt->image >= 0) {
-						bm->base_texture = &f->scene->images[bt->image];
-						bm->has_base_uv = bt->has_transform;
-						memcpy(bm->base_uv, bt->transform, sizeof bm->base_uv);
-						bm->base_wrap[0] = bt->wrap_s;
-						bm->base_wrap[1] = bt->wrap_t;
-					}
-					if (et->image >= 0) {
-						bm->emissive_texture = &f->scene->images[et->image];
-						bm->has_emissive_uv = et->has_transform;
-						memcpy(bm->emissive_uv, et->transform, sizeof bm->emissive_uv);
-						bm->emissive_wrap[0] = et->wrap_s;
-						bm->emissive_wrap[1] = et->wrap_t;
-					}
-				} else {
-					/* glTF's default material: white, rough, one-sided */
-					for (int k = 0; k < 4; k++)
-						bm->base_color[k] = 1;
-				}
-				mi = out->material_count++;
-				if (kp_u64map_put(&mat_by_key, mkey, mi)) {
-					free(hits);
-					kp_u64map_free(&mat_by_key);
-					kp_bake_scene_free(out);
-					return kf_nomem(err, "%s: its materials", v->name);
-				}
-			}
-			bool two = (in->flags & KP_INST_TWO_SIDED) || out->materials[mi].double_sided;
-			for (uint32_t t = 0; t + 2 < pr->index_count; t += 3) {
-				kp_bake_tri tri;
-				for (int k = 0; k < 3; k++) {
-					uint32_t vx = pr->indices[t + k];
-					const float *pp = &pr->positions[3 * vx], *nn = &pr->normals[3 * vx];
-					kf_vec3 wp = kf_mat4_point(&M, kf_v3(pp[0], pp[1], pp[2]));
-					kf_vec3 wn = kf_v3_norm(kf_v3(nm[0] * nn[0] + nm[3] * nn[1] + nm[6] * nn[2],
-						nm[1] * nn[0] + nm[4] * nn[1] + nm[7] * nn[2],
-						nm[2] * nn[0] + nm[5] * nn[1] + nm[8] * nn[2]));
-					tri.p[k][0] = (float)wp.x; tri.p[k][1] = (float)wp.y; tri.p[k][2] = (float)wp.z;
-					tri.n[k][0] = (float)wn.x; tri.n[k][1] = (float)wn.y; tri.n[k][2] = (float)wn.z;
-					memcpy(tri.uv[k], &pr->uvs[2 * vx], sizeof tri.uv[k]);
-					memcpy(tri.color[k], &pr->colors[4 * vx], sizeof tri.color[k]);
-				}
-				if (!tri_overlaps(&reach, tri.p))
-					continue;
-				tri.material = mi;
-				tri.flags = two ? KP_TRI_TWO_SIDED : 0;
-				if (est && out->tri_count == EST_CHUNK)
-					est_flush(out, est);
-				if (out->tri_count == tri_cap) {
-					uint64_t cap = tri_cap ? tri_cap * 2 : 1024;
-					kp_bake_tri *nt = kf_reallocarray(out->tris, (size_t)cap, sizeof *nt);
-					if (!nt) {
-						free(hits);
-						kp_u64map_free(&mat_by_key);
-						kp_bake_scene_free(out);
-						return kf_nomem(err, "%s: its triangles", v->name);
-					}
-					out->tris = nt;
-					tri_cap = cap;
-				}
-				out->tris[out->tri_count++] = tri;
-			}
+			return -1;
 		}
 	}
 	free(hits);
-	kp_u64map_free(&mat_by_key);
+	kp_u64map_free(&a.mat_by_key);
 	if (est) {
 		est_flush(out, est);
 		return 0;
@@ -240,37 +279,45 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 		kp_bake_scene_free(out);
 		return kf_nomem(err, "%s: its lights", v->name);
 	}
-	for (uint32_t oi = 0; oi < ln; oi++) {
-		const kp_light *l = &w->lights[order[oi]];
-		const kf_light *sl = &w->files[l->file].scene->lights[l->scene_light];
-		kp_bake_light *nl = kf_reallocarray(out->lights, (size_t)out->light_count + 1, sizeof *nl);
-		if (!nl) {
+	if (ln) {
+		out->lights = kf_mallocarray(ln, sizeof *out->lights);
+		if (!out->lights) {
 			free(order);
 			kp_bake_scene_free(out);
 			return kf_nomem(err, "%s: its lights", v->name);
 		}
-		out->lights = nl;
-		kp_bake_light *bl = &out->lights[out->light_count++];
-		memset(bl, 0, sizeof *bl);
-		bl->type = sl->type;
-		bl->position[0] = l->world.m[12];
-		bl->position[1] = l->world.m[13];
-		bl->position[2] = l->world.m[14];
-		kf_vec3 d = kf_v3_norm(kf_mat4_dir(&l->world, kf_v3(0, 0, -1)));
-		bl->direction[0] = d.x;
-		bl->direction[1] = d.y;
-		bl->direction[2] = d.z;
-		memcpy(bl->color, sl->color, sizeof bl->color);
-		bl->intensity = sl->intensity;
+	}
+	for (uint32_t oi = 0; oi < ln; oi++) {
+		const kp_light *l = &w->lights[order[oi]];
 		/* the reach the dependencies used (kp_light_range: the authored range, or where a
 		 * light without one falls below the volume's light_cutoff_lux), as the bakers' range:
 		 * a volume is lit by a light exactly where that light is one of its inputs */
-		double lr = kp_light_range(w, l, v);
-		bl->range = isfinite(lr) ? (float)lr : sl->range;
-		bl->cos_inner = cosf(sl->inner_cone);
-		bl->cos_outer = cosf(sl->outer_cone);
+		kp_bake_light_of(w, l, kp_light_range(w, l, v), &out->lights[out->light_count++]);
 	}
 	free(order);
+	return 0;
+}
+
+int kp_gather_world(const kp_world *w, uint16_t skip_flags, kp_bake_scene *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	out->region = kf_aabb_empty();
+	gather_acc a = {.out = out, .what = "the world"};
+	for (uint64_t i = 0; i < w->instance_count; i++) {
+		const kp_instance *in = &w->instances[i];
+		if (in->flags & skip_flags)
+			continue;
+		if (emit_instance(w, in, NULL, &a, err)) {
+			kp_u64map_free(&a.mat_by_key);
+			kp_bake_scene_free(out);
+			return -1;
+		}
+	}
+	kp_u64map_free(&a.mat_by_key);
+	for (uint32_t t = 0; t < out->tri_count; t++)
+		for (int k = 0; k < 3; k++)
+			kf_aabb_add(&out->region, kf_v3(out->tris[t].p[k][0], out->tris[t].p[k][1],
+				out->tris[t].p[k][2]));
 	return 0;
 }
 

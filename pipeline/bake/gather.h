@@ -42,4 +42,14 @@ int kp_gather_scene(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_
 int kp_gather_estimate(const kp_world *w, const kp_index *ix, uint32_t vi, double spacing,
 	double *surfels, double *area, uint64_t *tris, kf_error *err);
 
+/* Fills *out with the triangles of every instance of w whose flags have none of skip_flags
+ * (KP_INST_*; kiln render skips KP_INST_BAKE_ONLY, what the runtime does not draw), materials
+ * made as kp_gather_scene makes them, no lights; out->region is the triangles' bounds. Texture
+ * pointers borrow from w. 0, or -1 with err as kp_gather_scene (*out is then empty). */
+int kp_gather_world(const kp_world *w, uint16_t skip_flags, kp_bake_scene *out, kf_error *err);
+
+/* Light l as the bakers see it, with reach `range` metres (kp_light_range's; not finite: the
+ * authored range, 0 for none). */
+void kp_bake_light_of(const kp_world *w, const kp_light *l, double range, kp_bake_light *out);
+
 #endif

@@ -903,9 +903,7 @@ static inline void tex_uv(bool has, const float *x, const double uv[2], double *
 	*v = has ? x[3] * uv[0] + x[4] * uv[1] + x[5] : uv[1];
 }
 
-/* Base and emissive colour of triangle t at barycentric lam (inside it), and its alpha (the
- * base colour's, kp_tri_alpha). */
-static void tri_shade(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3],
+void kp_tri_shade(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3],
 	double alb[3], double emi[3], double *alpha)
 {
 	const kp_bake_material *m = &scene->materials[t->material];
@@ -946,13 +944,13 @@ static void tri_colour(const kp_bake_scene *scene, const kp_bake_tri *t, int a1,
 		lam[1] = fmin(1 - lam[0], fmax(0, lam[1]));
 		lam[2] = 1 - lam[0] - lam[1];
 	}
-	tri_shade(scene, t, lam, alb, emi, NULL);
+	kp_tri_shade(scene, t, lam, alb, emi, NULL);
 }
 
 double kp_tri_alpha(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3])
 {
 	double a;
-	tri_shade(scene, t, lam, NULL, NULL, &a);
+	kp_tri_shade(scene, t, lam, NULL, NULL, &a);
 	return a;
 }
 
@@ -1031,7 +1029,7 @@ static bool cell_cut(const sz_ctx *c, const piece *p, size_t run, const piece *r
 			ci->in++;
 			const kp_bake_material *m = &sc->materials[t->material];
 			double alb[3], emi[3], a = 1;
-			tri_shade(sc, t, lam, colour ? alb : NULL, colour ? emi : NULL,
+			kp_tri_shade(sc, t, lam, colour ? alb : NULL, colour ? emi : NULL,
 				kp_material_cuts(m) ? &a : NULL);
 			bool opaque = m->alpha_mode == KF_ALPHA_OPAQUE ||
 				(m->alpha_mode == KF_ALPHA_MASK ? a >= m->alpha_cutoff

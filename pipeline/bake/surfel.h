@@ -211,6 +211,12 @@ void kp_image_sample_wrap(const kf_image *img, double u, double v, int32_t wrap_
  * 1 for an opaque material. */
 double kp_tri_alpha(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3]);
 
+/* Base colour (albedo: base_color x vertex colour x base texture) and emission (emissive x
+ * emissive texture) of triangle t at barycentric lam, and its alpha (kp_tri_alpha); each out
+ * may be NULL. What a surfel cut from t at that point takes. */
+void kp_tri_shade(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3],
+	double alb[3], double emi[3], double *alpha);
+
 /* The share of light triangle t stops at lam: 1 for an opaque material; MASK 1 where the alpha
  * reaches alphaCutoff, else 0; BLEND the alpha (0..1). */
 double kp_tri_opacity(const kp_bake_scene *scene, const kp_bake_tri *t, const double lam[3]);
