@@ -825,6 +825,30 @@ void load_lights(Ctx &c)
 	}
 }
 
+/* ---- cameras (kiln render --camera; no bake reads them) ---- */
+
+void load_cameras(Ctx &c)
+{
+	const tinygltf::Model &m = c.model;
+	c.out->cameras = alloc_array<kf_camera>(m.cameras.size());
+	c.out->camera_count = uint32_t(m.cameras.size());
+	for (size_t i = 0; i < m.cameras.size(); i++) {
+		const tinygltf::Camera &g = m.cameras[i];
+		kf_camera *o = &c.out->cameras[i];
+		std::string name = g.name.empty() ? "camera" + std::to_string(i) : g.name;
+		o->name = dupstr(name);
+		o->perspective = g.type == "perspective";
+		if (o->perspective) {
+			double f = g.perspective.yfov, a = g.perspective.aspectRatio;
+			if (!(f > 0 && f < M_PI) || !std::isfinite(a) || a < 0)
+				fail(c, KF_ERR_SCHEMA, "camera '%s': yfov must be between 0 and pi radians and "
+					"aspectRatio finite and > 0, got %g and %g", name.c_str(), f, a);
+			o->yfov = float(f);
+			o->aspect = float(a);
+		}
+	}
+}
+
 /* ---- nodes ---- */
 
 /* Reads {"kiln": {...}} from a node's extras (other extras are the DCC's business), from the
@@ -1027,6 +1051,11 @@ void load_nodes(Ctx &c)
 		o->parent = it.parent;
 		o->mesh = g.mesh;
 		o->light = -1;
+		o->camera = g.camera;
+		if (g.camera >= 0 && size_t(g.camera) >= m.cameras.size())
+			fail(c, KF_ERR_MISSING, "node '%s': camera %d does not exist", it.path.c_str(), g.camera);
+		if (g.camera < 0)
+			o->camera = -1;
 		if (g.mesh >= 0 && size_t(g.mesh) >= m.meshes.size())
 			fail(c, KF_ERR_MISSING, "node '%s': mesh %d does not exist", it.path.c_str(), g.mesh);
 		/* kiln's geometry is single precision (the bake's triangles, the runtime's boxes): a
@@ -1163,10 +1192,6 @@ void warn_unused(Ctx &c)
 		warn(c, "ignoring skin '%s': kiln bakes meshes unskinned",
 			m.skins[i].name.empty() ? ("skin" + std::to_string(i)).c_str()
 						: m.skins[i].name.c_str());
-	for (size_t i = 0; i < m.cameras.size(); i++)
-		warn(c, "ignoring camera '%s': cameras do not take part in the bake",
-			m.cameras[i].name.empty() ? ("camera" + std::to_string(i)).c_str()
-						  : m.cameras[i].name.c_str());
 }
 
 /* tinygltf's messages are lines ending in '\n': one line for kf_error. */
@@ -1465,6 +1490,7 @@ void load(Ctx &c)
 	load_meshes(c);
 	load_images(c);
 	load_lights(c);
+	load_cameras(c);
 	load_nodes(c);
 	warn_unused(c);
 	c.out->files = alloc_array<char *>(c.sides.size());

@@ -47,6 +47,9 @@ void kf_scene_free(kf_scene *scene)
 	for (uint32_t i = 0; i < scene->light_count; i++)
 		free(scene->lights[i].name);
 	free(scene->lights);
+	for (uint32_t i = 0; i < scene->camera_count; i++)
+		free(scene->cameras[i].name);
+	free(scene->cameras);
 	for (uint32_t i = 0; i < scene->node_count; i++) {
 		kf_node *n = &scene->nodes[i];
 		free(n->name);

@@ -102,6 +102,14 @@ typedef struct kf_light {
 	float inner_cone, outer_cone; /* radians, spot only */
 } kf_light;
 
+/* A glTF camera: what kiln render's --camera takes; no bake and no key reads it. */
+typedef struct kf_camera {
+	char *name;
+	bool perspective;      /* false: orthographic (kiln render draws perspective only) */
+	float yfov;            /* radians, perspective */
+	float aspect;          /* aspectRatio, 0 when not given */
+} kf_camera;
+
 /* kiln's authoring data from a node's extras: {"kiln": {...}}. */
 typedef struct kf_node_kiln {
 	char *ref;             /* "ref": path of a prefab (wad manifest or scene file), or NULL */
@@ -120,6 +128,7 @@ typedef struct kf_node {
 	kf_mat4 local;         /* from matrix or TRS */
 	int32_t mesh;          /* -1 = none */
 	int32_t light;         /* KHR_lights_punctual, -1 = none */
+	int32_t camera;        /* -1 = none */
 	kf_mat4 *instances;    /* EXT_mesh_gpu_instancing: per-instance local transforms */
 	uint32_t instance_count; /* 0 = not instanced */
 	kf_node_kiln kiln;
@@ -132,6 +141,7 @@ typedef struct kf_scene {
 	kf_material *materials; uint32_t material_count;
 	kf_image *images; uint32_t image_count;
 	kf_light *lights; uint32_t light_count;
+	kf_camera *cameras; uint32_t camera_count;
 	kf_node *nodes; uint32_t node_count;   /* only nodes of the default scene, parents
 	                                          before children */
 	char **warnings; uint32_t warning_count; /* "skipping X of Y: why", one per object */

@@ -398,7 +398,16 @@ static void test_known_facts(void)
 	REQUIRE(load(test_data("gltf-samples/Duck/glTF-Draco/Duck.glb"), &d, &e) == 0);
 	REQUIRE(d.image_count == 1);
 	check_png(test_data("gltf-samples/Duck/glTF/DuckCM.png"), &d.images[0]);
-	CHECK(has_warning(&d, "camera", NULL));
+	/* its camera is kept for kiln render (no warning: nothing is ignored) */
+	CHECK(!has_warning(&d, "camera", NULL));
+	REQUIRE(d.camera_count == 1);
+	CHECK(d.cameras[0].perspective && d.cameras[0].yfov == 0.6605925559997559f);
+	{
+		uint32_t with_camera = 0;
+		for (uint32_t i = 0; i < d.node_count; i++)
+			with_camera += d.nodes[i].camera == 0;
+		CHECK(with_camera == 1);
+	}
 	kf_scene_free(&d);
 
 	REQUIRE(load(test_data("gltf-samples/BoxVertexColors/glTF/BoxVertexColors.gltf"), &s, &e) == 0);
@@ -601,9 +610,12 @@ static void test_written(void)
 	const kf_mesh *m = &s.meshes[0];
 	REQUIRE(m->primitive_count == 3);
 	CHECK(has_warning(&s, "primitive 2 of mesh 'quads'", "POINTS"));
-	CHECK(has_warning(&s, "camera 'shot'", NULL));
+	CHECK(!has_warning(&s, "camera 'shot'", NULL));
+	REQUIRE(s.camera_count == 1);
+	CHECK(strcmp(s.cameras[0].name, "shot") == 0 && s.cameras[0].perspective &&
+		s.cameras[0].yfov == 1.0f && s.cameras[0].aspect == 0);
 	CHECK(has_warning(&s, "KHR_materials_unlit", NULL));
-	CHECK(s.warning_count == 3);
+	CHECK(s.warning_count == 2);
 	CHECK(m->bounds.lo.x == 0 && m->bounds.hi.x == 1 && m->bounds.hi.y == 1 && m->bounds.hi.z == 0);
 
 	/* strip (0,1,2,3) -> (0,1,2), (1,3,2); fan without indices -> (1,2,0), (2,3,0); list. The
