@@ -105,7 +105,8 @@ int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q)
 /* Layout 1: the cell holding u (clamped into the box), then the continuous texel coordinate
  * inside its block, offset + t (k - 1) with t the cell-local position in [0,1]: corner-placed
  * samples, so the 8 texels blended always belong to this one block. */
-static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[3], double f[3])
+static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[3], double f[3],
+	uint32_t lattice[3], uint32_t *per_cell)
 {
 	const uint32_t *nc = v->indirection_dims;
 	uint32_t ci[3];
@@ -126,7 +127,9 @@ static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[
 		i0[a] = off[a] + (uint32_t)fl;
 		i1[a] = i0[a] + 1;
 		f[a] = x - fl;
+		lattice[a] = ci[a] * (k - 1) + (uint32_t)fl;
 	}
+	*per_cell = k - 1;
 }
 
 int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
@@ -143,10 +146,10 @@ int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double norm
 	const float *d = s->decoded[out->volume];
 	kf_vec3 u = kf_mat4_point(&s->world_to_local[out->volume], q);
 	out->local = u;
-	uint32_t i0[3], i1[3];
+	uint32_t i0[3], i1[3], per_cell = 1;
 	double f[3];
 	if (v->layout == 1)
-		indirect(v, u, i0, i1, f);
+		indirect(v, u, i0, i1, f, out->lattice, &per_cell);
 	else
 	for (int a = 0; a < 3; a++) {
 		double x = (kf_v3_get(u, a) + 1) * 0.5 * v->dims[a] - 0.5;
@@ -156,6 +159,12 @@ int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double norm
 		i0[a] = (uint32_t)fl;
 		i1[a] = i0[a] + 1 < v->dims[a] ? i0[a] + 1 : i0[a];
 		f[a] = x - fl;
+		out->lattice[a] = i0[a];
+	}
+	for (int a = 0; a < 3; a++) {
+		const double *c = &v->transform.m[4 * a];
+		uint32_t cells = v->layout == 1 ? v->indirection_dims[a] * per_cell : v->dims[a];
+		out->spacing[a] = 2 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) / cells;
 	}
 	double acc[16] = {0};
 	for (int corner = 0; corner < 8; corner++) {

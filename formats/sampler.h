@@ -48,6 +48,13 @@ typedef struct kf_gi_sample {
 	double bounce[3];    /* irradiance of RGB at the normal */
 	double sky_vis;      /* irradiance of A: what a white unit sky gives */
 	double total[3];     /* bounce + the sky term (shmath.h); = bounce when no sky is given */
+	/* where the point falls among the volume's samples: the interval of samples it lies in
+	 * along each box axis, counted from the box's low face (layout 0: the lower voxel of the
+	 * 8 blended; layout 1: its cell x (k - 1) + the interval inside the cell's block), and the
+	 * distance between samples there along each axis, in metres (layout 0: the box's edge /
+	 * dims; layout 1: the cell's edge / (k - 1)) */
+	uint32_t lattice[3];
+	double spacing[3];
 } kf_gi_sample;
 
 /* Loads count .kvol files into s (zeroed first) in order. -1 with err naming the file
