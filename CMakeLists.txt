@@ -57,8 +57,8 @@ set(KILN_FORMATS_SOURCES
 )
 
 # ---- pipeline/: one library per folder, in layer order (pipeline/README.md) ----
-# formats < pipeline/common < pipeline/world < pipeline/bake < pipeline/volume < pipeline/build
-# < cmd: a folder links, and includes, only what is below it. scripts/check_layers.py checks
+# formats < pipeline/common < pipeline/world < pipeline/bake < pipeline/volume < pipeline/view
+# < pipeline/build < cmd: a folder links, and includes, only what is below it. scripts/check_layers.py checks
 # every #include against that order before anything compiles, so a forbidden include fails
 # the build (tests/test_layers.sh checks the checker).
 set(KILN_COMMON_SOURCES
@@ -95,6 +95,9 @@ set(KILN_VOLUME_SOURCES
   pipeline/volume/output.c
   pipeline/volume/volbake.c
   pipeline/volume/estimate.c
+)
+set(KILN_VIEW_SOURCES
+  pipeline/view/render.c
 )
 set(KILN_BUILD_SOURCES
   pipeline/build/plan.c
@@ -138,9 +141,11 @@ add_library(kiln_bake STATIC ${KILN_BAKE_SOURCES})
 target_link_libraries(kiln_bake PUBLIC kiln_world Threads::Threads)
 add_library(kiln_volume STATIC ${KILN_VOLUME_SOURCES})
 target_link_libraries(kiln_volume PUBLIC kiln_bake)
+add_library(kiln_view STATIC ${KILN_VIEW_SOURCES})
+target_link_libraries(kiln_view PUBLIC kiln_volume)
 add_library(kiln_build STATIC ${KILN_BUILD_SOURCES})
-target_link_libraries(kiln_build PUBLIC kiln_volume CURL::libcurl)
-set(KILN_LAYERS kiln_formats kiln_common kiln_world kiln_bake kiln_volume kiln_build)
+target_link_libraries(kiln_build PUBLIC kiln_view CURL::libcurl)
+set(KILN_LAYERS kiln_formats kiln_common kiln_world kiln_bake kiln_volume kiln_view kiln_build)
 foreach(l ${KILN_LAYERS})
   target_include_directories(${l} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
   add_dependencies(${l} kiln_layers)
@@ -165,6 +170,7 @@ add_executable(kiln
   cmd/remote.c
   cmd/plan.c
   cmd/debug.c
+  cmd/render.c
 )
 target_link_libraries(kiln PRIVATE kilnlib)
 

@@ -85,6 +85,7 @@ int kc_cmd_gc(int argc, char **argv);
 int kc_cmd_inspect(int argc, char **argv);
 int kc_cmd_devices(int argc, char **argv);
 int kc_cmd_debug(int argc, char **argv);
+int kc_cmd_render(int argc, char **argv);
 
 /* What `--device auto` picks: true for Vulkan (a GPU), false for the CPU baker; why gets the
  * choice in words for stderr. */

@@ -23,6 +23,7 @@ static const char usage[] =
 	"  inspect FILE.kvol     a volume file's header, sizes, savings and value ranges\n"
 	"  devices               the Vulkan devices kiln can bake on (kiln bake --device)\n"
 	"  debug surfels|lists   a volume's surfel cloud (glTF points) or one direction's lists (PNG)\n"
+	"  render WAD...         a picture of the world lit by its baked GI (PNG or EXR)\n"
 	"\n"
 	"options:\n"
 	"  -h, --help            help (also after a command: kiln check --help)\n"
@@ -50,7 +51,7 @@ int main(int argc, char **argv)
 		{"check", kc_cmd_check}, {"graph", kc_cmd_graph}, {"query", kc_cmd_query},
 		{"bake", kc_cmd_bake}, {"sample", kc_cmd_sample}, {"build", kc_cmd_build}, {"plan", kc_cmd_plan},
 		{"clean", kc_cmd_clean}, {"gc", kc_cmd_gc}, {"inspect", kc_cmd_inspect},
-		{"devices", kc_cmd_devices}, {"debug", kc_cmd_debug},
+		{"devices", kc_cmd_devices}, {"debug", kc_cmd_debug}, {"render", kc_cmd_render},
 	};
 	for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
 		if (strcmp(cmd, cmds[i].name) == 0)

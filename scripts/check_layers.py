@@ -6,7 +6,7 @@
 The layers, lowest first (pipeline/README.md says what each is):
 
     formats < pipeline/common < pipeline/world < pipeline/bake < pipeline/volume
-            < pipeline/build < cmd
+            < pipeline/view < pipeline/build < cmd
 
 A file may include (with "...") only files of its own layer or of a lower one, written from
 the repository root ("pipeline/bake/surfel.h", never "../surfel.h"), and they must exist.
@@ -24,7 +24,7 @@ import re
 import sys
 
 LAYERS = ["formats", "pipeline/common", "pipeline/world", "pipeline/bake", "pipeline/volume",
-          "pipeline/build", "cmd"]
+          "pipeline/view", "pipeline/build", "cmd"]
 BACKENDS = ["pipeline/bake/cpu", "pipeline/bake/vulkan"]
 SOURCE_EXT = (".c", ".h", ".cpp")
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# doc-images.sh - regenerates the pictures of docs/outputs.md (docs/img/*.png) from the sample
-# world, with the tool users have: `kiln inspect FILE --png OUT.png`.
+# doc-images.sh - regenerates the pictures of docs/outputs.md and docs/debug.md (docs/img/*.png)
+# from the sample world, with the tools users have: `kiln inspect FILE --png OUT.png` and
+# `kiln render`.
 #
 #   bash scripts/doc-images.sh            # kiln = build/kiln, outputs in out/ (scripts/setup.sh's)
 #   KILN=/tmp/b/kiln OUT=/tmp/o bash scripts/doc-images.sh
@@ -26,4 +27,11 @@ mkdir -p "$IMG"
 # the resolution images as kiln writes them: uniform (clearing) and variable (interior)
 cp "$OUT/forest/clearing.res.png" "$IMG/clearing.res.png"
 cp "$OUT/house/interior.res.png" "$IMG/interior.res.png"
+# kiln render (docs/debug.md): the lot lit, its GI resolution, and the house's interior
+W=forest/forest.wad.json
+"$KILN" render "manifests/$W" --out "$OUT" --from 20 6 20 --at 0 1 0 --size 480x270 -o "$IMG/render.lot.png"
+"$KILN" render "manifests/$W" --out "$OUT" --from 20 6 20 --at 0 1 0 --size 480x270 --view resolution \
+	-o "$IMG/render.lot.resolution.png"
+"$KILN" render "manifests/$W" --out "$OUT" --from 5 1.5 -0.5 --at 0 1 -3.5 --size 480x270 \
+	-o "$IMG/render.interior.png"
 echo "doc-images: wrote $(ls "$IMG"/*.png | wc -l) pictures in $IMG/"

@@ -167,3 +167,6 @@ set_property(TEST test_debug APPEND PROPERTY ENVIRONMENT
 # both install into that one npm prefix: never at once (two npm installs there clobber each
 # other's node_modules, and one test then finds its module missing)
 set_tests_properties(test_debug ktx_parse PROPERTIES RESOURCE_LOCK npm_prefix)
+# tests: kiln render (a furnace uniform within 0.5% per pixel, a sunlit ground and its shadow
+# against a hand-made camera, kiln sample's GI and the analytic sun, the other views, --camera)
+kiln_unit_test(test_render test_render.c)

@@ -200,7 +200,19 @@ static bool hit_box(const kp_bvh_node *n, const float o[3], const float inv[3], 
 
 /* Distance along d to triangle tr (either side), or -1 when the ray misses its plane's
  * triangle (Moller-Trumbore); *bu, *bv the hit's barycentric weights of v1 and v2. */
+static float ray_tri_uv_eps(const float *tr, const float o[3], const float d[3], float *bu, float *bv,
+	float eps);
+
 static float ray_tri_uv(const float *tr, const float o[3], const float d[3], float *bu, float *bv)
+{
+	return ray_tri_uv_eps(tr, o, d, bu, bv, 0);
+}
+
+/* The ray-triangle test with the barycentric bounds widened by eps (0: exact): a ray through
+ * the edge two triangles share then meets one of them for sure, where the exact test in float
+ * can let it slip between */
+static float ray_tri_uv_eps(const float *tr, const float o[3], const float d[3], float *bu, float *bv,
+	float eps)
 {
 	const float *e1 = tr + 3, *e2 = tr + 6;
 	float p[3] = { d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0] };
@@ -210,11 +222,11 @@ static float ray_tri_uv(const float *tr, const float o[3], const float d[3], flo
 	float inv = 1.0f / det;
 	float s[3] = { o[0] - tr[0], o[1] - tr[1], o[2] - tr[2] };
 	float u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv;
-	if (u < 0 || u > 1)
+	if (u < -eps || u > 1 + eps)
 		return -1;
 	float q[3] = { s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0] };
 	float v = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
-	if (v < 0 || u + v > 1)
+	if (v < -eps || u + v > 1 + eps)
 		return -1;
 	*bu = u;
 	*bv = v;
@@ -255,8 +267,9 @@ float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 	return kp_bvh_closest(bvh, o, d, tmax, &tri);
 }
 
-float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
-	uint32_t *tri)
+/* kp_bvh_closest, and with front (non-NULL) the culling of kp_bvh_closest_culled */
+static float closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	const int8_t *front, uint32_t *tri)
 {
 	*tri = UINT32_MAX;
 	if (bvh->node_count == 0)
@@ -274,8 +287,17 @@ float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 		if (n->count) {
 			for (uint32_t i = 0; i < n->count; i++) {
 				uint32_t li = n->first + i;
+				const float *tr = bvh->tri + (size_t)li * 9;
+				if (front && front[bvh->order[li]]) {
+					/* e1 x e2 . d: positive when the ray leaves through that side */
+					float gx = tr[4] * tr[8] - tr[5] * tr[7], gy = tr[5] * tr[6] - tr[3] * tr[8],
+						gz = tr[3] * tr[7] - tr[4] * tr[6];
+					float f = (gx * d[0] + gy * d[1] + gz * d[2]) * front[bvh->order[li]];
+					if (f > 0)
+						continue;
+				}
 				float u = 0, v = 0;
-				float t = ray_tri_uv(bvh->tri + (size_t)li * 9, o, d, &u, &v);
+				float t = ray_tri_uv_eps(tr, o, d, &u, &v, front ? 1e-5f : 0);
 				/* equal distances (a ray through a shared edge): the lower input index, so
 				 * the answer does not depend on the traversal order */
 				if (t > 0 && (t < best || (t == best && best_i != UINT32_MAX &&
@@ -292,6 +314,18 @@ float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 	if (best_i != UINT32_MAX)
 		*tri = bvh->order[best_i];
 	return best;
+}
+
+float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	uint32_t *tri)
+{
+	return closest(bvh, o, d, tmax, NULL, tri);
+}
+
+float kp_bvh_closest_culled(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	const int8_t *front, uint32_t *tri)
+{
+	return closest(bvh, o, d, tmax, front, tri);
 }
 
 double kp_bvh_transmittance(const kp_bvh *bvh, const double org[3], const double dir[3],

@@ -62,6 +62,16 @@ float kp_bvh_nearest(const kp_bvh *bvh, const float o[3], const float d[3], floa
 float kp_bvh_closest(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
 	uint32_t *tri);
 
+/* kp_bvh_closest seeing only the front of single-sided triangles, as a rasterizer that culls
+ * back faces draws them: front[i] (per triangle given to the build) is 0 for a triangle seen
+ * from both sides, +1 when its front is the side its (v1 - v0) x (v2 - v0) points to, -1 when
+ * the other; a ray leaving through a front is not stopped there. Its triangles are a hair (1e-5
+ * of their barycentric range) wider than exact, so a ray through an edge two triangles share
+ * meets one of them (the exact test in float can let it through both: a closed room shows
+ * cracks). */
+float kp_bvh_closest_culled(const kp_bvh *bvh, const float o[3], const float d[3], float tmax,
+	const int8_t *front, uint32_t *tri);
+
 /* Releases a kp_bvh and zeroes it. */
 void kp_bvh_free(kp_bvh *bvh);
 
