@@ -785,6 +785,17 @@ static const char bake_help[] =
 	"  --wait                 wait for another kiln using OUT instead of failing (exit 5)\n"
 	"  --root DIR, --allow-outside-root, --max-instances N   as for kiln check\n"
 	"  -q, --quiet            no progress\n"
+	"  --stop-after STAGE --dump DIR   single-step (docs/debug.md): run the one --volume's CPU\n"
+	"                         bake to STAGE, write its state to DIR and stop (OUT is not\n"
+	"                         touched). STAGE: surfels (the cloud cut), direct (lit by the\n"
+	"                         lights and emission), bounce:N (after N bounce passes, no tail),\n"
+	"                         resolve (the whole bake, the samples' SH). DIR gets\n"
+	"                         surfels.glb (the cloud: COLOR_0 its albedo, or its outgoing\n"
+	"                         radiance over the 99th percentile, and the radiance itself as\n"
+	"                         _RADIANCE), samples.json (resolve: each sample's position and\n"
+	"                         SH), and last state.json: the settings resolved and, per pass,\n"
+	"                         the outgoing radiance x area summed over the surfels (energy)\n"
+	"                         and what that pass added\n"
 	"\n"
 	"exit codes: 0 ok, 1 a volume failed, 2 usage, 3 invalid input, 4 I/O error (a full\n"
 	"            disk, whatever it stopped writing), 5 OUT locked by another kiln,\n"
@@ -802,11 +813,39 @@ int kc_cmd_bake(int argc, char **argv)
 	uint32_t only_count = 0;
 	int bad = 0;
 	const char *out_dir = "out", *device = "cpu";
-	uint32_t rays = 0, threads = 0;
-	bool quiet = false, wait = false, preview = false;
+	uint32_t rays = 0, threads = 0, stop_bounce = 0;
+	bool quiet = false, wait = false, preview = false, device_given = false;
+	const char *stop_after = NULL, *dump = NULL;
+	kc_stop stop = KC_STOP_RESOLVE;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
 		bool has = i + 1 < argc;
+		if (strcmp(a, "--stop-after") == 0 && has) {
+			stop_after = argv[++i];
+			char *end = NULL;
+			unsigned long nb = 0;
+			if (strcmp(stop_after, "surfels") == 0)
+				stop = KC_STOP_SURFELS;
+			else if (strcmp(stop_after, "direct") == 0)
+				stop = KC_STOP_DIRECT;
+			else if (strcmp(stop_after, "resolve") == 0)
+				stop = KC_STOP_RESOLVE;
+			else if (strncmp(stop_after, "bounce:", 7) == 0 && stop_after[7] >= '1' &&
+				stop_after[7] <= '9' && (nb = strtoul(stop_after + 7, &end, 10)) >= 1 && !*end &&
+				nb <= 64) { /* the manifest's most (formats/manifest.c) */
+				stop = KC_STOP_BOUNCE;
+				stop_bounce = (uint32_t)nb;
+			} else {
+				fprintf(stderr, "kiln bake: --stop-after takes surfels, direct, bounce:N (N >= 1) or "
+					"resolve, not '%s'\n", stop_after);
+				bad = 1;
+			}
+			continue;
+		}
+		if (strcmp(a, "--dump") == 0 && has) {
+			dump = argv[++i];
+			continue;
+		}
 		if (kc_is_help(a)) {
 			fputs(bake_help, stdout);
 			free(wa.wads);
@@ -819,6 +858,7 @@ int kc_cmd_bake(int argc, char **argv)
 			out_dir = argv[++i];
 		else if (strcmp(a, "--device") == 0 && has) {
 			device = argv[++i];
+			device_given = true;
 			if (strcmp(device, "auto") && strcmp(device, "cpu") && strcmp(device, "vulkan")) {
 				fprintf(stderr, "kiln bake: --device needs auto, cpu or vulkan, got '%s'\n", device);
 				bad = 1;
@@ -855,6 +895,21 @@ int kc_cmd_bake(int argc, char **argv)
 		free(wa.wads);
 		free(only);
 		return KC_EXIT_USAGE;
+	}
+	if (stop_after || dump) {
+		/* single-step: one volume's CPU bake to a stage, its state in DIR */
+		const char *why = !stop_after ? "--dump DIR needs --stop-after STAGE" :
+			!dump ? "--stop-after needs --dump DIR (where the state goes)" :
+			only_count != 1 ? "--stop-after steps one volume: name it with one --volume" :
+			device_given && strcmp(device, "cpu") != 0 ? "the stages are the CPU baker's: --device cpu" : NULL;
+		int rc = KC_EXIT_USAGE;
+		if (why)
+			fprintf(stderr, "kiln bake: %s\n", why);
+		else
+			rc = kc_bake_dump(&wa, only[0], stop, stop_bounce, dump, rays, preview, threads);
+		free(wa.wads);
+		free(only);
+		return rc;
 	}
 	printer pr = {.tty = isatty(2), .bake = true, .quiet = quiet, .start = now_s(), .build_left = -1,
 		.last_plain = -1e9};

@@ -87,6 +87,12 @@ int kc_cmd_devices(int argc, char **argv);
 int kc_cmd_debug(int argc, char **argv);
 int kc_cmd_render(int argc, char **argv);
 
+/* kiln bake --stop-after STAGE --dump DIR (cmd/debug.c): one volume's CPU bake run to a stage
+ * and its state written to DIR. */
+typedef enum kc_stop { KC_STOP_SURFELS, KC_STOP_DIRECT, KC_STOP_BOUNCE, KC_STOP_RESOLVE } kc_stop;
+int kc_bake_dump(const kc_world_args *wa, const char *volume, kc_stop stop, uint32_t bounce,
+	const char *dir, uint32_t rays, bool preview, uint32_t threads);
+
 /* What `--device auto` picks: true for Vulkan (a GPU), false for the CPU baker; why gets the
  * choice in words for stderr. */
 bool kc_auto_device(char *why, size_t n);

@@ -8,6 +8,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "cmd/cmd.h"
 #include "formats/alloc.h"
@@ -18,6 +19,7 @@
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
 #include "pipeline/volume/estimate.h"
+#include "pipeline/volume/output.h"
 #include "pipeline/volume/varres.h"
 #include "pipeline/volume/volbake.h"
 #include "pipeline/world/index.h"
@@ -222,9 +224,11 @@ static float clamp01(double x)
 	return !(x > 0) ? 0.0f : x >= 1 ? 1.0f : (float)x;
 }
 
-/* Builds the GLB of n points (pos, rgb: 3 floats each) and writes it atomically. */
-static int write_glb(const char *path, uint32_t n, const float *pos, const float *rgb,
-	const char *id, const char *show, double spacing, double p, kf_error *err)
+/* Builds the GLB of n points (pos, rgb: 3 floats each; radiance, 3 floats each or NULL, as the
+ * application attribute _RADIANCE) and writes it atomically. */
+static int write_glb_ex(const char *path, const char *generator, uint32_t n, const float *pos,
+	const float *rgb, const float *radiance, const char *id, const char *show, double spacing,
+	double p, kf_error *err)
 {
 	float lo[3], hi[3];
 	for (int k = 0; k < 3; k++) {
@@ -236,14 +240,14 @@ static int write_glb(const char *path, uint32_t n, const float *pos, const float
 			lo[k] = fminf(lo[k], pos[i * 3 + k]);
 			hi[k] = fmaxf(hi[k], pos[i * 3 + k]);
 		}
-	uint64_t vb = 12ull * n, bin = 2 * vb;
+	uint64_t vb = 12ull * n, bin = (radiance ? 3 : 2) * vb;
 	json_t *j = json_pack("{s:{s:s,s:s},s:[s],s:i,s:[{s:[i]}],s:[{s:i,s:s}],"
 		"s:[{s:s,s:[{s:{s:i,s:i},s:i,s:i}]}],"
 		"s:[{s:s,s:{s:f,s:f},s:{s:{}}}],s:[{s:I}],"
 		"s:[{s:i,s:i,s:I,s:i},{s:i,s:I,s:I,s:i}],"
 		"s:[{s:i,s:i,s:I,s:s,s:[f,f,f],s:[f,f,f]},{s:i,s:i,s:I,s:s}],"
 		"s:{s:{s:s,s:s,s:I,s:f,s:f}}}",
-		"asset", "version", "2.0", "generator", "kiln debug surfels",
+		"asset", "version", "2.0", "generator", generator,
 		"extensionsUsed", "KHR_materials_unlit",
 		"scene", 0,
 		"scenes", "nodes", 0,
@@ -261,6 +265,33 @@ static int write_glb(const char *path, uint32_t n, const float *pos, const float
 		"bufferView", 1, "componentType", 5126, "count", (json_int_t)n, "type", "VEC3",
 		"extras", "kiln", "volume", id, "show", show, "surfels", (json_int_t)n,
 		"surfel_spacing", spacing, "lighting_p", p);
+	if (j && radiance) {
+		/* the third attribute: its view after the colours, its accessor */
+		json_t *attrs = json_object_get(json_array_get(json_object_get(json_array_get(
+			json_object_get(j, "meshes"), 0), "primitives"), 0), "attributes");
+		json_t *bv = json_pack("{s:i,s:I,s:I,s:i}", "buffer", 0, "byteOffset", (json_int_t)(2 * vb),
+			"byteLength", (json_int_t)vb, "target", 34962);
+		json_t *acc = json_pack("{s:i,s:i,s:I,s:s}", "bufferView", 2, "componentType", 5126, "count",
+			(json_int_t)n, "type", "VEC3");
+		/* the _new calls take the reference, also when they fail */
+		bool ok = attrs && bv && acc;
+		if (ok) {
+			ok = json_array_append_new(json_object_get(j, "bufferViews"), bv) == 0;
+			bv = NULL;
+		}
+		if (ok) {
+			ok = json_array_append_new(json_object_get(j, "accessors"), acc) == 0;
+			acc = NULL;
+		}
+		if (ok)
+			ok = json_object_set_new(attrs, "_RADIANCE", json_integer(2)) == 0;
+		json_decref(bv);
+		json_decref(acc);
+		if (!ok) {
+			json_decref(j);
+			j = NULL;
+		}
+	}
 	char *text = j ? json_dumps(j, JSON_COMPACT | JSON_REAL_PRECISION(9)) : NULL;
 	json_decref(j);
 	if (!text)
@@ -286,9 +317,17 @@ static int write_glb(const char *path, uint32_t n, const float *pos, const float
 	memcpy(g + 20 + jpad, bh, sizeof bh);
 	memcpy(g + 28 + jpad, pos, (size_t)vb);
 	memcpy(g + 28 + jpad + vb, rgb, (size_t)vb);
+	if (radiance)
+		memcpy(g + 28 + jpad + 2 * vb, radiance, (size_t)vb);
 	int rc = kf_write_atomic(path, g, (size_t)total, err);
 	free(g);
 	return rc;
+}
+
+static int write_glb(const char *path, uint32_t n, const float *pos, const float *rgb,
+	const char *id, const char *show, double spacing, double p, kf_error *err)
+{
+	return write_glb_ex(path, "kiln debug surfels", n, pos, rgb, NULL, id, show, spacing, p, err);
 }
 
 /* The loaded world, its index, the volume and its bake scene and options. */
@@ -310,6 +349,8 @@ static void ctx_free(dbg_ctx *c)
 	kp_world_free(&c->w);
 }
 
+static int ctx_load(const kc_world_args *wa, const char *volume, dbg_ctx *c);
+
 /* Parses, loads the world and gathers the volume's scene; 0 to go on, -1 help printed, else
  * the exit code (reported). */
 static int ctx_open(int argc, char **argv, const char *help, dbg_args *a, dbg_ctx *c)
@@ -327,13 +368,21 @@ static int ctx_open(int argc, char **argv, const char *help, dbg_args *a, dbg_ct
 		free(wa.wads);
 		return rc;
 	}
-	rc = kc_load_world(&wa, &c->w);
+	rc = ctx_load(&wa, a->volume, c);
 	free(wa.wads);
+	return rc;
+}
+
+/* Loads the world of wa, finds volume `volume` and gathers its scene; 0, or the exit code
+ * (reported) */
+static int ctx_load(const kc_world_args *wa, const char *volume, dbg_ctx *c)
+{
+	int rc = kc_load_world(wa, &c->w);
 	if (rc != 0)
 		return rc;
-	int64_t vi = find_volume(&c->w, a->volume);
+	int64_t vi = find_volume(&c->w, volume);
 	if (vi < 0) {
-		rc = unknown_volume(&c->w, a->volume, vi);
+		rc = unknown_volume(&c->w, volume, vi);
 		kp_world_free(&c->w);
 		return rc;
 	}
@@ -542,6 +591,252 @@ done:
 	free(img);
 	ctx_free(&c);
 	return exit_code >= 0 ? exit_code : kc_report(&err);
+}
+
+/* ---- kiln bake --stop-after STAGE --dump DIR ---- */
+
+/* What the bake's passes leave: per pass the radiance x area summed over the surfels */
+typedef struct pass_row {
+	char stage[8];
+	uint32_t pass;
+	double energy[4];
+} pass_row;
+
+typedef struct pass_log {
+	pass_row *rows;
+	uint32_t count;
+	float *last;      /* a copy of the last lout seen (the resolve's cloud) */
+	uint32_t last_n;
+	bool nomem;
+} pass_log;
+
+static void on_pass(void *user, const char *stage, uint32_t pass, const kp_surfels *s,
+	const float *lout)
+{
+	pass_log *l = user;
+	if (l->nomem)
+		return;
+	pass_row *r = kf_reallocarray(l->rows, (size_t)l->count + 1, sizeof *r);
+	if (!r) {
+		l->nomem = true;
+		return;
+	}
+	l->rows = r;
+	r = &l->rows[l->count++];
+	memset(r, 0, sizeof *r);
+	snprintf(r->stage, sizeof r->stage, "%s", stage);
+	r->pass = pass;
+	for (uint32_t i = 0; i < s->count; i++)
+		for (int k = 0; k < 4; k++)
+			r->energy[k] += (double)s->area[i] * lout[(size_t)i * 4 + k];
+	if (l->last_n != s->count) {
+		free(l->last);
+		l->last = kf_mallocarray((size_t)s->count * 4 + 1, sizeof *l->last);
+		l->last_n = l->last ? s->count : 0;
+		if (!l->last) {
+			l->nomem = true;
+			return;
+		}
+	}
+	memcpy(l->last, lout, (size_t)s->count * 4 * sizeof *lout);
+}
+
+static const char *const stop_names[] = { "surfels", "direct", "bounce", "resolve" };
+
+int kc_bake_dump(const kc_world_args *wa, const char *volume, kc_stop stop, uint32_t bounce,
+	const char *dump, uint32_t rays_opt, bool preview, uint32_t threads)
+{
+	dbg_ctx c;
+	memset(&c, 0, sizeof c);
+	int rc = ctx_load(wa, volume, &c);
+	if (rc)
+		return rc;
+	if (rays_opt)
+		c.bo.rays = rays_opt;
+	if (preview)
+		kp_bake_preview(&c.bo);
+	c.bo.threads = threads;
+	kf_error err = {0};
+	pass_log log = {0};
+	kp_bake_cpu_tuning tune = { .on_pass = on_pass, .on_pass_user = &log };
+	kp_bake_cpu_surfel_light light;
+	memset(&light, 0, sizeof light);
+	double *pts = NULL, spacing = 0, p = 0;
+	float *sh = NULL, *rgb = NULL, *rad = NULL, *m = NULL;
+	char *text = NULL;
+	json_t *st = NULL;
+	uint32_t np = 0, rays = 0, rr = 0, bounces = 0;
+	int code = KC_EXIT_OK;
+	rc = -1;
+	if (volume_points(&c.w, c.vi, &c.scene, &pts, &np, &err) ||
+		kp_bake_settings(&c.scene, pts, np, &c.bo, &spacing, &rays, &rr, &bounces, &err))
+		goto done;
+	if (stop == KC_STOP_BOUNCE && bounce > bounces) {
+		fprintf(stderr, "kiln bake: volume '%s' bakes %u bounce passes: --stop-after bounce:1 to "
+			"bounce:%u%s\n", c.id, bounces, bounces, bounces ? "" : " (none: use direct)");
+		code = KC_EXIT_USAGE;
+		rc = 0;
+		goto done;
+	}
+	const kp_surfels *s = NULL;
+	const float *lout = NULL;
+	if (stop == KC_STOP_SURFELS) {
+		if (kp_bake_cpu_surfelize(&c.scene, &c.bo, NULL, &light.s, &spacing, &err))
+			goto done;
+		s = &light.s;
+	} else if (stop == KC_STOP_RESOLVE) {
+		sh = kf_mallocarray((size_t)np * 16 + 1, sizeof *sh);
+		if (!sh) {
+			kf_nomem(&err, "volume '%s': %u samples", c.id, np);
+			goto done;
+		}
+		/* the resolve wants the cloud too: surfelize it as the bake does (the same cloud) */
+		if (kp_bake_cpu_tuned(&c.scene, pts, np, &c.bo, &tune, sh, NULL, &err) ||
+			kp_bake_cpu_surfelize(&c.scene, &c.bo, NULL, &light.s, &spacing, &err))
+			goto done;
+		s = &light.s;
+		lout = log.last_n == s->count ? log.last : NULL;
+	} else {
+		c.bo.bounces = stop == KC_STOP_DIRECT ? KP_BOUNCES_NONE : bounce;
+		tune.no_tail = 1;
+		if (kp_bake_cpu_surfel_light_of(&c.scene, pts, np, &c.bo, &tune, &light, &err))
+			goto done;
+		s = &light.s;
+		lout = light.lout;
+	}
+	if (log.nomem) {
+		kf_nomem(&err, "volume '%s': the passes' record", c.id);
+		goto done;
+	}
+	uint32_t n = s->count;
+	rgb = kf_mallocarray((size_t)n * 3 + 1, sizeof *rgb);
+	rad = lout ? kf_mallocarray((size_t)n * 3 + 1, sizeof *rad) : NULL;
+	m = kf_mallocarray((size_t)n + 1, sizeof *m);
+	if (!rgb || !m || (lout && !rad)) {
+		kf_nomem(&err, "volume '%s': the colours of %u surfels", c.id, n);
+		goto done;
+	}
+	if (lout && n) {
+		for (size_t i = 0; i < n; i++) {
+			float v = 0;
+			for (int k = 0; k < 3; k++) {
+				float l = lout[i * 4 + k];
+				v = isfinite(l) && l > v ? l : v;
+				rad[i * 3 + k] = l;
+			}
+			m[i] = v;
+		}
+		qsort(m, n, sizeof *m, cmp_float);
+		p = m[((size_t)n * 99 + 99) / 100 - 1];
+	}
+	for (size_t i = 0; i < n; i++)
+		for (int k = 0; k < 3; k++)
+			rgb[i * 3 + k] = clamp01(lout ? (p > 0 ? lout[i * 4 + k] / p : 0) : s->albedo[i * 3 + k]);
+
+	/* the files: state.json, surfels.glb, samples.json (resolve) */
+	char path[4200];
+	snprintf(path, sizeof path, "%s/state.json", dump);
+	if (kp_mkdirs_for(path, &err))
+		goto done;
+	char stage[32];
+	if (stop == KC_STOP_BOUNCE)
+		snprintf(stage, sizeof stage, "bounce:%u", bounce);
+	else
+		snprintf(stage, sizeof stage, "%s", stop_names[stop]);
+	st = json_pack("{s:s,s:i,s:s,s:s,s:f,s:I,s:i,s:i,s:i,s:[]}", "format", "kiln-bake-state",
+		"version", 1, "volume", c.id, "stage", stage, "surfel_spacing", spacing, "surfels",
+		(json_int_t)n, "rays", (int)rays, "resolve_rays", (int)rr, "bounces", (int)bounces, "passes");
+	json_t *pa = st ? json_object_get(st, "passes") : NULL;
+	for (uint32_t i = 0; pa && i < log.count; i++) {
+		const pass_row *r = &log.rows[i];
+		const double *prev = i ? log.rows[i - 1].energy : NULL;
+		json_t *row = json_pack("{s:s,s:i,s:[f,f,f,f],s:[f,f,f,f]}", "stage", r->stage, "pass",
+			(int)r->pass, "energy", r->energy[0], r->energy[1], r->energy[2], r->energy[3], "added",
+			r->energy[0] - (prev ? prev[0] : 0), r->energy[1] - (prev ? prev[1] : 0),
+			r->energy[2] - (prev ? prev[2] : 0), r->energy[3] - (prev ? prev[3] : 0));
+		if (!row || json_array_append_new(pa, row)) {
+			json_decref(st);
+			st = pa = NULL;
+		}
+	}
+	if (st && stop == KC_STOP_RESOLVE && json_object_set_new(st, "samples", json_integer(np))) {
+		json_decref(st);
+		st = NULL;
+	}
+	snprintf(path, sizeof path, "%s/surfels.glb", dump);
+	if (n && write_glb_ex(path, "kiln bake --stop-after", n, s->pos, rgb, rad, c.id,
+			lout ? "lighting" : "albedo", spacing, p, &err))
+		goto done;
+	if (stop == KC_STOP_RESOLVE) {
+		/* samples.json: each sample's position and its 16 SH floats ([coef][RGBA], bake.h) */
+		snprintf(path, sizeof path, "%s/samples.json", dump);
+		size_t cap = (size_t)np * 400 + 256, len = 0;
+		text = kf_malloc(cap);
+		if (!text) {
+			kf_nomem(&err, "%s", path);
+			goto done;
+		}
+		len += (size_t)snprintf(text + len, cap - len, "{\"format\": \"kiln-bake-samples\", \"version\": 1, "
+			"\"volume\": \"%s\", \"layout\": \"[x, y, z, then sh[coefficient][R, G, B, A]]\",\n \"samples\": [",
+			c.id);
+		for (uint32_t i = 0; i < np; i++) {
+			len += (size_t)snprintf(text + len, cap - len, "%s\n  [%.9g, %.9g, %.9g", i ? "," : "",
+				pts[i * 3], pts[i * 3 + 1], pts[i * 3 + 2]);
+			for (int k = 0; k < 16; k++)
+				len += (size_t)snprintf(text + len, cap - len, ", %.9g", (double)sh[(size_t)i * 16 + k]);
+			len += (size_t)snprintf(text + len, cap - len, "]");
+		}
+		len += (size_t)snprintf(text + len, cap - len, "]}\n");
+		if (kf_write_atomic(path, text, len, &err))
+			goto done;
+		free(text);
+		text = NULL;
+	}
+	/* what an earlier dump into DIR left and this one does not write goes */
+	if (stop != KC_STOP_RESOLVE) {
+		snprintf(path, sizeof path, "%s/samples.json", dump);
+		unlink(path);
+	}
+	if (!n) {
+		snprintf(path, sizeof path, "%s/surfels.glb", dump);
+		unlink(path);
+	}
+	/* state.json last: a dump with it is whole */
+	snprintf(path, sizeof path, "%s/state.json", dump);
+	text = st ? json_dumps(st, JSON_INDENT(1) | JSON_REAL_PRECISION(9)) : NULL;
+	if (!text) {
+		kf_nomem(&err, "%s", path);
+		goto done;
+	}
+	if (kf_write_atomic(path, text, strlen(text), &err))
+		goto done;
+	free(text);
+	text = NULL;
+	printf("stopped after %s of volume %s: %u surfels at %g m", stage, c.id, n, spacing);
+	if (stop == KC_STOP_RESOLVE)
+		printf(", %u samples", np);
+	printf("; wrote %s/state.json%s%s\n", dump, n ? ", surfels.glb" : "",
+		stop == KC_STOP_RESOLVE ? ", samples.json" : "");
+	for (uint32_t i = 0; i < log.count; i++)
+		printf("  %s %u: radiance x area %.6g %.6g %.6g (sky %.6g)\n", log.rows[i].stage,
+			log.rows[i].pass, log.rows[i].energy[0], log.rows[i].energy[1], log.rows[i].energy[2],
+			log.rows[i].energy[3]);
+	rc = 0;
+done:
+	json_decref(st);
+	free(text);
+	free(log.rows);
+	free(log.last);
+	free(sh);
+	free(rgb);
+	free(rad);
+	free(m);
+	free(pts);
+	kp_bake_cpu_surfel_light_free(&light);
+	ctx_free(&c);
+	if (rc == 0)
+		return code;
+	return kc_report(&err);
 }
 
 int kc_cmd_debug(int argc, char **argv)

@@ -1,4 +1,4 @@
-/* test_render.c - `kiln render` (cmd/render.c, pipeline/view/render.h, docs/debug.md) against
+/* test_render.c - `kiln render` and `kiln bake --stop-after` (cmd/render.c, cmd/debug.c, pipeline/view/render.h, docs/debug.md) against
  * answers worked out here, not through the renderer's code:
  *
  * furnace  a closed room of emissive (Le) walls of albedo a, split 2 x 2 a face, baked with B
@@ -17,6 +17,10 @@
  *          into the sky see the sky's radiance (uniform: the EXR's value); resolution shows the
  *          documented colour of a 1 m spacing on both checker cells, grey outside the volume;
  *          volumes draws the box's edge where the test projects it.
+ * step     kiln bake --stop-after --dump on the furnace: pass 0 sends Le x the walls' area,
+ *          each bounce pass adds a (the albedo) x the one before (within 1%), the cloud's
+ *          radiance after 6 passes is Le (1 - a^7) / (1 - a), the resolve's samples
+ *          Le / (1 - a); bad stages and missing parts refused with nothing written.
  * camera   a glTF camera node in a layer: --camera NAME renders what --from/--at/--fov of the
  *          same view renders, byte for byte.
  * errors   no -o, another extension, eye = target, an unknown camera (the cameras listed),
@@ -25,6 +29,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 #include <sys/stat.h>
+
+#include <jansson.h>
 
 #include "formats/exr.h"
 #include "run_kiln.h"
@@ -570,6 +576,155 @@ static void test_camera(void)
 	free(b.rgba);
 }
 
+/* ---- kiln bake --stop-after: the furnace's passes ---- */
+
+static json_t *load_json(const char *rel)
+{
+	json_error_t je;
+	json_t *j = json_load_file(at(rel), 0, &je);
+	CHECKF(j != NULL, "%s: %s", rel, je.text);
+	return j;
+}
+
+/* The surfels.glb of a dump: its point count and (when it has them) the _RADIANCE floats */
+static uint32_t glb_radiance(const char *rel, float **rad)
+{
+	*rad = NULL;
+	FILE *f = fopen(at(rel), "rb");
+	if (!f) {
+		CHECKF(0, "%s missing", rel);
+		return 0;
+	}
+	static uint8_t g[1 << 22];
+	size_t n = fread(g, 1, sizeof g, f);
+	fclose(f);
+	uint32_t h[5];
+	memcpy(h, g, sizeof h);
+	REQUIRE(n > 28 && h[0] == 0x46546C67u && h[2] == n);
+	json_error_t je;
+	json_t *j = json_loadb((const char *)g + 20, h[3], 0, &je);
+	REQUIRE(j);
+	json_t *attrs = json_object_get(json_array_get(json_object_get(json_array_get(
+		json_object_get(j, "meshes"), 0), "primitives"), 0), "attributes");
+	json_t *acc = json_object_get(j, "accessors");
+	uint32_t count = (uint32_t)json_integer_value(json_object_get(json_array_get(acc, 0), "count"));
+	json_t *ri = json_object_get(attrs, "_RADIANCE");
+	if (ri) {
+		json_t *view = json_array_get(json_object_get(j, "bufferViews"),
+			(size_t)json_integer_value(json_object_get(json_array_get(acc, (size_t)json_integer_value(ri)), "bufferView")));
+		size_t off = (size_t)json_integer_value(json_object_get(view, "byteOffset"));
+		REQUIRE(json_integer_value(json_object_get(view, "byteLength")) == 12 * (json_int_t)count);
+		REQUIRE(20 + h[3] + 8 + off + 12ull * count <= n);
+		*rad = malloc(12ull * count);
+		memcpy(*rad, g + 20 + h[3] + 8 + off, 12ull * count);
+	}
+	json_decref(j);
+	return count;
+}
+
+static void test_step(void)
+{
+	/* six bounce passes of the furnace (a closed box: every ray meets a wall, so the passes
+	 * are exact whatever the directions): pass 0 sends Le x the walls' 96 m^2, pass k adds a^k
+	 * of that */
+	run_result *r = run(dir, "bake furnace/furnace.wad.json --volume room --rays 64 --stop-after bounce:6 "
+		"--dump d6");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	CHECK_CONTAINS(r->out, "stopped after bounce:6 of volume furnace/room");
+	json_t *st = load_json("d6/state.json");
+	if (!st)
+		return;
+	json_t *passes = json_object_get(st, "passes");
+	REQUIRE(json_array_size(passes) == 7);
+	double worst_ratio = 0, worst_e0 = 0;
+	for (size_t i = 0; i < 7; i++) {
+		json_t *row = json_array_get(passes, i);
+		CHECK((size_t)json_integer_value(json_object_get(row, "pass")) == i);
+		CHECK(strcmp(json_string_value(json_object_get(row, "stage")), i ? "bounce" : "direct") == 0);
+		for (int k = 0; k < 3; k++) {
+			double add = json_real_value(json_array_get(json_object_get(row, "added"), (size_t)k));
+			if (i == 0) {
+				worst_e0 = fmax(worst_e0, fabs(add / (96.0 * LE[k]) - 1));
+			} else {
+				json_t *prev = json_array_get(passes, i - 1);
+				double pa = json_real_value(json_array_get(json_object_get(prev, "added"), (size_t)k));
+				worst_ratio = fmax(worst_ratio, fabs(add / pa / ALB - 1));
+			}
+		}
+	}
+	printf("step: furnace pass 0 %.4f%% off Le x 96 m^2; pass k / pass k-1 within %.4f%% of the "
+		"albedo\n", 100 * worst_e0, 100 * worst_ratio);
+	CHECKF(worst_e0 <= 1e-3, "pass 0 %.4f%% off", 100 * worst_e0);
+	CHECKF(worst_ratio <= 0.01, "ratio %.4f%% off the albedo", 100 * worst_ratio);
+	uint32_t surfels = (uint32_t)json_integer_value(json_object_get(st, "surfels"));
+	CHECK(json_integer_value(json_object_get(st, "bounces")) == BOUNCES);
+	json_decref(st);
+	/* the cloud after six passes: every surfel sends Le (1 - a^7) / (1 - a) */
+	float *rad;
+	uint32_t n = glb_radiance("d6/surfels.glb", &rad);
+	CHECK(n == surfels && n > 1000);
+	double worst = 0;
+	for (uint32_t i = 0; rad && i < n; i++)
+		for (int k = 0; k < 3; k++)
+			worst = fmax(worst, fabs(rad[i * 3 + k] / (LE[k] * (1 - pow(ALB, 7)) / (1 - ALB)) - 1));
+	CHECKF(rad && worst <= 0.01, "surfels' radiance after 6 passes %.4f%% off", 100 * worst);
+	free(rad);
+	CHECK(!exists("d6/samples.json"));
+
+	/* surfels: the same cloud, no pass, albedo colours, no radiance */
+	r = run(dir, "bake furnace/furnace.wad.json --volume furnace/room --stop-after surfels --dump ds");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	st = load_json("ds/state.json");
+	CHECK(st && json_array_size(json_object_get(st, "passes")) == 0 &&
+		json_integer_value(json_object_get(st, "surfels")) == surfels);
+	json_decref(st);
+	CHECK(glb_radiance("ds/surfels.glb", &rad) == surfels && !rad);
+
+	/* resolve: the whole bake (8 passes and the tail), the samples' SH */
+	r = run(dir, "bake furnace/furnace.wad.json --volume room --rays 64 --stop-after resolve --dump dr");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	st = load_json("dr/state.json");
+	if (st) {
+		passes = json_object_get(st, "passes");
+		CHECK(json_array_size(passes) == BOUNCES + 2);
+		CHECK(strcmp(json_string_value(json_object_get(json_array_get(passes, BOUNCES + 1), "stage")), "tail") == 0);
+		CHECK(json_integer_value(json_object_get(st, "samples")) == 512);
+		json_decref(st);
+	}
+	json_t *sm = load_json("dr/samples.json");
+	if (sm) {
+		json_t *all = json_object_get(sm, "samples");
+		CHECK(json_array_size(all) == 512);
+		double w = 0;
+		for (size_t i = 0; i < json_array_size(all); i++)
+			for (int k = 0; k < 3; k++) {
+				/* band 0 of incident radiance L: L Y0 4 pi, L = Le / (1 - a) with the tail */
+				double c0 = json_real_value(json_array_get(json_array_get(all, i), 3 + (size_t)k));
+				w = fmax(w, fabs(c0 / (LE[k] / (1 - ALB) * 0.2820947917738781 * 4 * M_PI) - 1));
+			}
+		CHECKF(w <= 0.01, "resolve samples' band 0 %.4f%% off Le / (1 - a)", 100 * w);
+		json_decref(sm);
+	}
+
+	/* what is refused, with nothing written */
+	struct { const char *args, *says; } bad[] = {
+		{ "bake furnace/furnace.wad.json --volume room --stop-after bounce:9 --dump dx", "bakes 8 bounce passes" },
+		{ "bake furnace/furnace.wad.json --volume room --stop-after bounce:0 --dump dx", "bounce:N" },
+		{ "bake furnace/furnace.wad.json --volume room --stop-after lists --dump dx", "surfels, direct" },
+		{ "bake furnace/furnace.wad.json --volume room --stop-after direct", "--dump DIR" },
+		{ "bake furnace/furnace.wad.json --volume room --dump dx", "--stop-after STAGE" },
+		{ "bake furnace/furnace.wad.json --stop-after direct --dump dx", "one --volume" },
+		{ "bake furnace/furnace.wad.json --volume room --device vulkan --stop-after direct --dump dx", "CPU baker" },
+		{ "bake furnace/furnace.wad.json --volume nope --stop-after direct --dump dx", "volume 'nope'" },
+	};
+	for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+		r = run(dir, bad[i].args);
+		CHECKF(r->code == 2, "%s: exit %d (%s)", bad[i].args, r->code, r->err);
+		CHECK_CONTAINS(r->err, bad[i].says);
+		CHECK(!exists("dx"));
+	}
+}
+
 /* ---- errors ---- */
 
 static void test_errors(void)
@@ -607,6 +762,7 @@ int main(void)
 	test_furnace();
 	test_sunlit();
 	test_camera();
+	test_step();
 	test_errors();
 	return test_finish();
 }

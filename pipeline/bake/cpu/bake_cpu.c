@@ -486,6 +486,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		bake_free(&b);
 		return cancelled(err);
 	}
+	if (tune.on_pass)
+		tune.on_pass(tune.on_pass_user, "direct", 0, &b.s, b.lout);
 	progress(&b, "direct", 1, 1);
 
 	/* 3. directions and how the links are kept */
@@ -546,10 +548,15 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 			bake_free(&b);
 			return rc < 0 ? -1 : cancelled(err);
 		}
+		if (tune.on_pass)
+			tune.on_pass(tune.on_pass_user, "bounce", k, &b.s, b.lout);
 	}
 
-	if (tail)
+	if (tail) {
 		bounce_tail(&b);
+		if (tune.on_pass)
+			tune.on_pass(tune.on_pass_user, "tail", bounces, &b.s, b.lout);
+	}
 
 	/* 5. resolve at the points along resolve_rays directions (bake.h): the bounce passes'
 	 * (their point links came with the surfel links when those are kept) and then the extra

@@ -31,6 +31,14 @@ typedef struct kp_bake_cpu_tuning {
 	                           bounces not run): measures what B passes alone give */
 	uint64_t link_budget;   /* bytes for neighbour links kept across passes, 0 = 512 MiB;
 	                           above it the lists are rebuilt each pass in chunks (same bytes) */
+	/* called (may be NULL) from the baking thread with every surfel's outgoing radiance (4
+	 * per surfel, as kp_bake_cpu_surfel_light.lout) after the direct light (stage "direct",
+	 * pass 0), after each bounce pass k (stage "bounce", pass k) and after the geometric tail
+	 * (stage "tail", pass = the passes run) when it runs: kiln bake --stop-after's dump. It
+	 * changes nothing the bake computes. */
+	void (*on_pass)(void *user, const char *stage, uint32_t pass, const kp_surfels *s,
+		const float *lout);
+	void *on_pass_user;
 } kp_bake_cpu_tuning;
 
 /* kp_bake_cpu with tuning (NULL = defaults). */
