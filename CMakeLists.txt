@@ -171,6 +171,7 @@ add_executable(kiln
   cmd/plan.c
   cmd/debug.c
   cmd/render.c
+  cmd/report.c
 )
 target_link_libraries(kiln PRIVATE kilnlib)
 

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "cmd/cmd.h"
+#include "cmd/report.h"
 #include "cmd/remote.h"
 #include "formats/alloc.h"
 #include "pipeline/build/build.h"
@@ -39,6 +40,11 @@ static const char build_help[] =
 	"  --explain            print (stderr), for each rebuilt volume, which inputs changed:\n"
 	"                       settings with old and new values, instances and lights by object\n"
 	"                       (a count when several of one object changed), docs/build.md\n"
+	"  --report DIR         after the build, write DIR/index.html: a static page (no script,\n"
+	"                       nothing fetched) with a row per volume (status, time, size, key,\n"
+	"                       what changed, the error of a failed one, its resolution picture\n"
+	"                       and a lit thumbnail from inside its box, kiln render's) under a\n"
+	"                       summary; the pictures beside it (docs/build.md)\n"
 	"  --verify             re-read every output and rebuild any whose bytes differ from what\n"
 	"                       the last build wrote (by default an output is checked by its stat:\n"
 	"                       size, mtime and inode; for nightlies, docs/build.md)\n"
@@ -100,6 +106,8 @@ typedef struct printer {
 	int cols;        /* on a terminal: its width (the status line never wraps) */
 	bool every;      /* KILN_TEST_PROGRESS=all: every progress report, not one a quarter of a
 	                    stage (bench/progress_bench.sh times the estimates by them) */
+	kc_page *report; /* --report DIR: the events recorded for the page, or NULL */
+	const char *report_dir;
 } printer;
 
 /* Not on a terminal: at most one progress line this often (seconds), whatever -j and however
@@ -263,6 +271,8 @@ static void draw_status(printer *p)
 static void on_event(void *user, const kp_build_event *ev)
 {
 	printer *p = user;
+	if (p->report)
+		kc_page_event(p->report, ev);
 	static const char *names[] = {"planned", "started", "progress", "finished", "cached", "failed"};
 	double t = now_s() - p->start;
 	if (ev->kind == KP_BUILD_FAILED && ev->err && !p->env_error &&
@@ -528,7 +538,8 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		ro.cancel = &g_cancel;
 		opt->remote = ro.url ? &ro : NULL;
 	}
-	if ((!opt->dry_run || pr->check) && !opt->force && !opt->verify && kp_build_is_noop(opt)) {
+	if ((!opt->dry_run || pr->check) && !opt->force && !opt->verify && !pr->report &&
+		kp_build_is_noop(opt)) {
 		/* the log says nothing changed: the world is not even loaded */
 		if (pr->json)
 			printf("{\"event\":\"noop\",\"time\":%.3f}\n", now_s() - pr->start);
@@ -596,7 +607,6 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	if (rc)
 		goto out;
 	clear_status(pr);
-	kp_world_free(&w);
 	if (brc < 0)
 		rc = kc_report(&err);
 	else if (res.cancelled || g_cancel)
@@ -606,6 +616,18 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	bool out_of_date = pr->check && rc == KC_EXIT_OK && pr->pending;
 	if (out_of_date)
 		rc = KC_EXIT_FAILED; /* make -q: 1 when anything would be rebuilt */
+	if (pr->report && brc >= 0 && rc != KC_EXIT_INTERRUPTED) {
+		/* the nightly's page, from what the build did; a page that cannot be written fails the
+		 * command (I/O) but leaves the build's outputs as they are */
+		kf_error rerr = {0};
+		if (kc_page_write(pr->report, &w, out_dir, &res, rc, now_s() - pr->start, opt->dry_run,
+				pr->report_dir, &rerr) != 0) {
+			int rrc = kc_report(&rerr);
+			rc = rc == KC_EXIT_OK ? rrc : rc;
+		} else if (!pr->json)
+			fprintf(stderr, "kiln: report: %s/index.html\n", pr->report_dir);
+	}
+	kp_world_free(&w);
 	char remote_json[512], threads_json[32] = "";
 	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (res.threads_per_bake)
@@ -655,7 +677,7 @@ int kc_cmd_build(int argc, char **argv)
 	uint32_t shard_index = 0, shard_count = 0;
 	bool dry = false, keep = false, explain = false, json = false, wait = false, verify = false;
 	bool check = false;
-	const char *device = "cpu";
+	const char *device = "cpu", *report_dir = NULL;
 	int bad = 0;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
@@ -707,6 +729,8 @@ int kc_cmd_build(int argc, char **argv)
 			keep = true;
 		else if (strcmp(a, "--explain") == 0)
 			explain = true;
+		else if (strcmp(a, "--report") == 0 && has)
+			report_dir = argv[++i];
 		else if (strcmp(a, "--verify") == 0)
 			verify = true;
 		else if (strcmp(a, "--check") == 0)
@@ -741,6 +765,11 @@ int kc_cmd_build(int argc, char **argv)
 		.start = now_s(), .build_left = -1, .last_plain = -1e9};
 	pr.cols = pr.tty ? term_cols() : 80;
 	pr.every = progress_every();
+	kc_page report = {0};
+	if (report_dir) {
+		pr.report = &report;
+		pr.report_dir = report_dir;
+	}
 	kp_build_options opt = {
 		.out_dir = out_dir,
 		.cache_dir = cache_dir,
@@ -749,12 +778,13 @@ int kc_cmd_build(int argc, char **argv)
 		.cores = (uint32_t)threads,
 		.keep_going = keep,
 		.dry_run = dry,
-		.explain = explain,
+		.explain = explain || report_dir, /* the page says what changed */
 		.verify = verify,
 		.shard_index = shard_index,
 		.shard_count = shard_count,
 	};
 	int rc = run_build("build", &wa, device, wait, &pr, &opt, &ra);
+	kc_page_free(&report);
 	free(wa.wads);
 	return rc;
 }

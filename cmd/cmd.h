@@ -7,6 +7,7 @@
 #include <stdio.h>
 
 #include "formats/error.h"
+#include "pipeline/view/render.h"
 #include "pipeline/world/world.h"
 
 /* Exit codes, documented in README.md; scripts depend on them. */
@@ -86,6 +87,12 @@ int kc_cmd_inspect(int argc, char **argv);
 int kc_cmd_devices(int argc, char **argv);
 int kc_cmd_debug(int argc, char **argv);
 int kc_cmd_render(int argc, char **argv);
+
+/* Writes a kiln render picture (cmd/render.c's help: .exr linear floats, .png tone mapped by
+ * view) of w x h RGB floats; ev_auto takes --exposure auto's EV, else ev; *ev_used gets the EV
+ * applied (0 for views without exposure). 0, 1 out of memory, -1 with err. */
+int kc_write_picture(const char *path, uint32_t w, uint32_t h, const float *rgb, kp_view view,
+	bool ev_auto, double ev, double *ev_used, kf_error *err);
 
 /* kiln bake --stop-after STAGE --dump DIR (cmd/debug.c): one volume's CPU bake run to a stage
  * and its state written to DIR. */

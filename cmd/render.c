@@ -52,8 +52,9 @@ static const char help[] =
 	"  --aa N                    N x N rays a pixel on a regular grid, averaged (default 2)\n"
 	"  --exposure EV|auto        PNG only: values x 2^EV before tone mapping; auto (the\n"
 	"                            default for lit and gi; skyvis's is 0) takes the EV that\n"
-	"                            brings the median luminance of the pixels not black to 0.18\n"
-	"                            and prints it\n"
+	"                            brings the median luminance of the pixels not black to 0.18,\n"
+	"                            or less where that clips more than 1% of them (then the 99th\n"
+	"                            percentile to 1), and prints it\n"
 	"  --offset METRES           the GI's normal offset (default 0.1, as docs/engine.md's)\n"
 	"  --out DIR                 the baked output directory (default: out)\n"
 	"  --threads N               cores to use (default: all); the picture does not depend on it\n"
@@ -222,7 +223,9 @@ static int cmp_float(const void *a, const void *b)
 }
 
 /* --exposure auto: the stops that bring the median luminance (Rec. 709) of the pixels that are
- * not black to 0.18, middle grey; 0 when every pixel is black. -1 when out of memory. */
+ * not black to 0.18, middle grey, or fewer where that would clip more than 1% of them (then the
+ * 99th percentile to 1: a sunlit ground under a dim sky stays readable); 0 when every pixel is
+ * black. -1 when out of memory. */
 static int auto_ev(const float *rgb, size_t pixels, double *ev)
 {
 	float *l = kf_mallocarray(pixels + 1, sizeof *l);
@@ -238,10 +241,39 @@ static int auto_ev(const float *rgb, size_t pixels, double *ev)
 	if (n) {
 		qsort(l, n, sizeof *l, cmp_float);
 		double med = n % 2 ? l[n / 2] : 0.5 * ((double)l[n / 2 - 1] + l[n / 2]);
-		*ev = log2(0.18 / med);
+		double p99 = l[(n * 99 + 99) / 100 - 1]; /* nearest rank */
+		*ev = fmin(log2(0.18 / med), log2(1 / p99));
 	}
 	free(l);
 	return 0;
+}
+
+int kc_write_picture(const char *path, uint32_t w, uint32_t h, const float *rgb, kp_view view,
+	bool ev_auto, double ev, double *ev_used, kf_error *err)
+{
+	*ev_used = 0;
+	if (ends_with_ci(path, ".exr")) {
+		static const char *const ch[3] = { "R", "G", "B" };
+		kf_exr_write_options eo = { .zip = true };
+		return kf_exr_write(path, w, h, ch, 3, rgb, &eo, err) ? -1 : 0;
+	}
+	uint8_t *png = kf_mallocarray((size_t)w * h, 3);
+	if (!png)
+		return 1;
+	bool tone = view == KP_VIEW_LIT || view == KP_VIEW_GI || view == KP_VIEW_SKYVIS;
+	bool srgb = tone || view == KP_VIEW_ALBEDO;
+	if (tone && ev_auto && auto_ev(rgb, (size_t)w * h, &ev) != 0) {
+		free(png);
+		return 1;
+	}
+	if (tone)
+		*ev_used = ev;
+	double scale = tone ? exp2(ev) : 1;
+	for (size_t i = 0; i < (size_t)w * h * 3; i++)
+		png[i] = srgb ? srgb8(rgb[i] * scale) : raw8(rgb[i]);
+	int rc = kf_png_write_rgb8(path, w, h, png, err);
+	free(png);
+	return rc ? -1 : 0;
 }
 
 static void progress(void *user, uint32_t done, uint32_t rows)
@@ -437,7 +469,6 @@ int kc_cmd_render(int argc, char **argv)
 	kp_bake_light *lights = NULL;
 	kf_mat4 *boxes = NULL;
 	float *rgb = NULL;
-	uint8_t *png = NULL;
 	uint32_t nl = 0;
 	rc = kp_gather_world(&w, KP_INST_BAKE_ONLY, &scene, &err);
 	if (rc != 0) {
@@ -483,35 +514,20 @@ int kc_cmd_render(int argc, char **argv)
 		rc = kc_report(&err);
 		goto done;
 	}
-	if (ends_with_ci(a.out, ".exr")) {
-		static const char *const ch[3] = { "R", "G", "B" };
-		kf_exr_write_options eo = { .zip = true };
-		rc = kf_exr_write(a.out, a.width, a.height, ch, 3, rgb, &eo, &err);
-	} else {
-		png = kf_mallocarray((size_t)a.width * a.height, 3);
-		if (!png) {
-			rc = kc_nomem("the picture's PNG");
-			goto done;
-		}
-		bool tone = a.view == KP_VIEW_LIT || a.view == KP_VIEW_GI || a.view == KP_VIEW_SKYVIS;
-		bool srgb = tone || a.view == KP_VIEW_ALBEDO;
-		if (tone && (a.auto_exposure == 1 || (a.auto_exposure < 0 && a.view != KP_VIEW_SKYVIS))) {
-			if (auto_ev(rgb, (size_t)a.width * a.height, &a.exposure) != 0) {
-				rc = kc_nomem("the picture's exposure");
-				goto done;
-			}
-			printf("exposure: auto, %.3f EV (the median luminance of the lit pixels to 0.18)\n",
-				a.exposure);
-		}
-		double scale = tone ? exp2(a.exposure) : 1;
-		for (size_t i = 0; i < (size_t)a.width * a.height * 3; i++)
-			png[i] = srgb ? srgb8(rgb[i] * scale) : raw8(rgb[i]);
-		rc = kf_png_write_rgb8(a.out, a.width, a.height, png, &err);
+	double ev_used = 0;
+	bool ev_auto = a.auto_exposure == 1 || (a.auto_exposure < 0 && a.view != KP_VIEW_SKYVIS);
+	rc = kc_write_picture(a.out, a.width, a.height, rgb, a.view, ev_auto, a.exposure, &ev_used, &err);
+	if (rc == 1) {
+		rc = kc_nomem("the picture");
+		goto done;
 	}
 	if (rc != 0) {
 		rc = kc_report(&err);
 		goto done;
 	}
+	if (ev_auto && ends_with_ci(a.out, ".png") && (a.view == KP_VIEW_LIT || a.view == KP_VIEW_GI ||
+			a.view == KP_VIEW_SKYVIS))
+		printf("exposure: auto, %.3f EV\n", ev_used);
 	printf("render: %ux%u, view %s, %u x %u rays a pixel, %u triangles, %u runtime lights, %u GI "
 		"volumes%s: %s\n", a.width, a.height, kp_view_names[a.view], a.aa, a.aa, scene.tri_count, nl,
 		gi.volume_count, background.set ? ", sky" : "", a.out);
@@ -524,7 +540,6 @@ int kc_cmd_render(int argc, char **argv)
 			printf("  %s: colour %u %u %u\n", id, raw8(c[0]), raw8(c[1]), raw8(c[2]));
 		}
 done:
-	free(png);
 	free(rgb);
 	free(boxes);
 	free(lights);

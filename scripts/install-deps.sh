@@ -20,6 +20,7 @@ pkgs=(
   libpng-dev                                     # PNG debug images
   libvulkan-dev mesa-vulkan-drivers glslang-tools vulkan-validationlayers  # Vulkan baker
   libembree-dev                                  # the independent path tracer (tests, bench)
+  chromium                                       # tests: the --report page opened in headless Chromium
 )
 missing=()
 for p in "${pkgs[@]}"; do
