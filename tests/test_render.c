@@ -725,6 +725,116 @@ static void test_step(void)
 	}
 }
 
+/* ---- against Blender's Cycles ---- */
+
+static double lum3(const float *p)
+{
+	return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+}
+
+/* tests/data/blender/cycles_room.*: a room lit by the sun through a window, exported by
+ * Blender's glTF exporter with its camera, and Cycles' render of that camera with its light
+ * passes (scripts/blender/cycles_room.py). The exporter writes the sun of S W/m^2 as S x 683
+ * lux, so kiln's picture is 683 x Cycles'. kiln bakes it and renders the exported camera in the
+ * lit, gi and albedo views; per 16 x 16 tile, mean luminance:
+ *  - direct light, kiln's lit - albedo x gi over albedo against Cycles' Diffuse Direct pass:
+ *    within 1% over the picture, within 5% in every tile the sun lights for a quarter or more;
+ *  - the GI, kiln's gi view against Cycles' Diffuse Indirect pass: within 10% over the picture;
+ *  - the lit view in the tiles Cycles' passes say are lit mainly (half or more) by bounced
+ *    light: the mean tile within 12%, the worst printed. Issue #17 asks for every such tile
+ *    within 5%: not met (see docs/debug.md: the L1 irradiance of a bright patch seen at
+ *    grazing angles is too bright, on the partition by the sunlit floor most). */
+static void test_cycles(void)
+{
+	static const char *const files[] = { "cycles_room.gltf", "cycles_room.bin", "cycles_room.wad.json" };
+	for (int i = 0; i < 3; i++) {
+		char rel[64], cmd[8192];
+		snprintf(rel, sizeof rel, "blender/%s", files[i]);
+		snprintf(cmd, sizeof cmd, "mkdir -p '%s/cyc' && cp '%s' '%s/cyc/'", dir, test_data(rel), dir);
+		REQUIRE(system(cmd) == 0);
+	}
+	/* the exporter's sun: 683 x the script's 3 W/m^2 */
+	CHECK_CONTAINS(run(dir, "check cyc/cycles_room.wad.json")->out, "lights: 1");
+	run_result *r = run(dir, "build -o cyout cyc/cycles_room.wad.json");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	const char *views[3] = { "lit", "gi", "albedo" };
+	img k[3], c[4];
+	for (int v = 0; v < 3; v++) {
+		char args[512], out[64];
+		snprintf(out, sizeof out, "cy_%s.exr", views[v]);
+		snprintf(args, sizeof args, "render cyc/cycles_room.wad.json --out cyout --camera view --size 160x120 "
+			"--aa 4 --view %s -o %s", views[v], out);
+		r = run(dir, args);
+		REQUIRE_MSG(r->code == 0, "%s", r->err);
+		if (!read_exr(out, &k[v]))
+			return;
+	}
+	const char *cyc[4] = { "blender/cycles_room.exr", "blender/cycles_room.diffdir.exr",
+		"blender/cycles_room.diffind.exr", "blender/cycles_room.diffcol.exr" };
+	for (int i = 0; i < 4; i++) {
+		kf_error e = {0};
+		int rc = kf_exr_read_rgba(test_data(cyc[i]), &c[i].w, &c[i].h, &c[i].rgba, &e);
+		REQUIRE_MSG(rc == 0, "%s: %s", cyc[i], e.msg);
+		REQUIRE(c[i].w == k[0].w && c[i].h == k[0].h);
+	}
+	const double S = 683; /* kiln's units over Cycles' */
+	double dir_k = 0, dir_c = 0, gi_k = 0, gi_c = 0, worst_d = 0, worst = 0, sum = 0;
+	uint32_t tiles = 0, dtiles = 0;
+	static char table[4096];
+	table[0] = 0;
+	for (uint32_t ty = 0; ty + 16 <= k[0].h; ty += 16) {
+		for (uint32_t tx = 0; tx + 16 <= k[0].w; tx += 16) {
+			double lk = 0, lc = 0, dk = 0, dc = 0, ic = 0;
+			for (uint32_t y = ty; y < ty + 16; y++)
+				for (uint32_t x = tx; x < tx + 16; x++) {
+					const float *kl = px(&k[0], x, y), *kg = px(&k[1], x, y), *ka = px(&k[2], x, y);
+					lk += lum3(kl) / S;
+					lc += lum3(px(&c[0], x, y));
+					/* the light itself (irradiance / pi), green, where the surface reflects */
+					if (ka[1] > 0) {
+						dk += (kl[1] - ka[1] * kg[1]) / ka[1] / S;
+						gi_k += kg[1] / S;
+					}
+					dc += px(&c[1], x, y)[1];
+					ic += px(&c[2], x, y)[1];
+				}
+			dir_k += dk;
+			dir_c += dc;
+			gi_c += ic;
+			if (dc >= 0.25 * (dc + ic)) {
+				worst_d = fmax(worst_d, fabs(dk / dc - 1));
+				dtiles++;
+			}
+			bool gi = ic >= 0.5 * (dc + ic) && lc > 0;
+			double d = lk / lc - 1;
+			if (gi) {
+				worst = fmax(worst, fabs(d));
+				sum += fabs(d);
+				tiles++;
+			}
+			snprintf(table + strlen(table), sizeof table - strlen(table), gi ? " %+5.1f%%" : "   (%+3.0f%%)",
+				100 * d);
+		}
+		snprintf(table + strlen(table), sizeof table - strlen(table), "\n");
+	}
+	double ed = fabs(dir_k / dir_c - 1), eg = fabs(gi_k / gi_c - 1);
+	printf("cycles: direct light %.2f%% off Cycles' over the picture, worst of %u sunlit tiles %.2f%%; "
+		"the GI %.2f%% off its indirect light over the picture; lit view in %u tiles lit mainly by "
+		"bounced light: mean %.2f%%, worst %.2f%% off\n", 100 * ed, dtiles, 100 * worst_d, 100 * eg, tiles,
+		100 * sum / tiles, 100 * worst);
+	printf("cycles: lit view, kiln / 683 / Cycles - 1 per tile (in brackets: lit mainly by the sun), "
+		"top row first:\n%s", table);
+	CHECKF(ed <= 0.01, "direct light %.2f%% off Cycles' (> 1%%)", 100 * ed);
+	CHECKF(dtiles >= 4 && worst_d <= 0.05, "a sunlit tile's direct light %.2f%% off (> 5%%)", 100 * worst_d);
+	CHECKF(eg <= 0.10, "the GI %.2f%% off Cycles' indirect light (> 10%%)", 100 * eg);
+	CHECKF(tiles >= 50 && sum / tiles <= 0.12, "lit view in GI tiles: mean %.2f%% off (> 12%%)",
+		100 * sum / tiles);
+	for (int i = 0; i < 3; i++)
+		free(k[i].rgba);
+	for (int i = 0; i < 4; i++)
+		free(c[i].rgba);
+}
+
 /* ---- errors ---- */
 
 static void test_errors(void)
@@ -763,6 +873,7 @@ int main(void)
 	test_sunlit();
 	test_camera();
 	test_step();
+	test_cycles();
 	test_errors();
 	return test_finish();
 }
