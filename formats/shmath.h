@@ -93,10 +93,15 @@ static inline double kf_sh_irradiance_of(const float sh16[16], int ch, const dou
 	return kf_sh_irradiance(l, n[0], n[1], n[2]);
 }
 
-/* Irradiance from a baked SH block sh16 ([coef][RGBA]) at unit normal n:
- * bounce[3] = E of the RGB channels; sky_vis = E of A (the irradiance a white unit sky gives);
- * total[3] = bounce + E of product(sky_rgb, A) (sky_rgb [coef][RGB], NULL = no sky, then
- * total = bounce). Any output may be NULL. */
+/* Irradiance from a baked SH block sh16 ([coef][RGBA]) at unit normal n, as the runtime reads
+ * it (docs/engine.md, "Negative irradiance"): bounce[3] = E of the RGB channels; sky_vis = E of
+ * A (the irradiance a white unit sky gives); total[3] = bounce + E of product(sky_rgb, A)
+ * (sky_rgb [coef][RGB], NULL = no sky, then total = bounce). Each of the three terms is
+ * clamped at 0 (the bounce per channel, the sky's per channel, the visibility): the L1
+ * reconstruction goes below zero only for light more directional than it can hold, where the
+ * true irradiance is small and never negative; where it is not negative it is left exact (a
+ * uniform field, a hemisphere of sky). shaders/gi_sample.glsl does the same. Any output may be
+ * NULL. */
 static inline void kf_sh_irradiance_total(const float sh16[16], const float sky_rgb[4][3],
 	double nx, double ny, double nz, double bounce[3], double *sky_vis, double total[3])
 {
@@ -106,21 +111,25 @@ static inline void kf_sh_irradiance_total(const float sh16[16], const float sky_
 		double l[4];
 		kf_sh_channel(sh16, ch, l);
 		e[ch] = kf_sh_irradiance(l, nx, ny, nz);
+		e[ch] = e[ch] > 0 ? e[ch] : 0;
 		if (bounce)
 			bounce[ch] = e[ch];
 		if (total) {
 			double t = e[ch];
 			if (sky_rgb) {
-				double s[4] = {sky_rgb[0][ch], sky_rgb[1][ch], sky_rgb[2][ch], sky_rgb[3][ch]};
+				double sk[4] = {sky_rgb[0][ch], sky_rgb[1][ch], sky_rgb[2][ch], sky_rgb[3][ch]};
 				double p[4];
-				kf_sh_product(s, vis, p);
-				t += kf_sh_irradiance(p, nx, ny, nz);
+				kf_sh_product(sk, vis, p);
+				double es = kf_sh_irradiance(p, nx, ny, nz);
+				t += es > 0 ? es : 0;
 			}
 			total[ch] = t;
 		}
 	}
-	if (sky_vis)
-		*sky_vis = kf_sh_irradiance(vis, nx, ny, nz);
+	if (sky_vis) {
+		double v = kf_sh_irradiance(vis, nx, ny, nz);
+		*sky_vis = v > 0 ? v : 0;
+	}
 }
 
 #ifdef __cplusplus

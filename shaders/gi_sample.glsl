@@ -92,26 +92,32 @@ void gi_sample_volume_indirect(GiVolume v, usampler3D ind, sampler2D blocks, sam
 	sh[3] = texelFetch(blocks, b + ivec2(5, 0), 0) + texelFetch(blocks, b + ivec2(2, 0), 0) * textureLod(sh3, tc, 0.0);
 }
 
-// Irradiance (all four channels) at unit normal n: E = sum_c A_c L_c Y_c(n).
+// The L1 reconstruction (all four channels) at unit normal n, E = sum_c A_c L_c Y_c(n), as
+// it is: below zero where the light is more directional than L1 holds. The functions below
+// are the runtime's rule (docs/engine.md, "Negative irradiance"): each term clamped at 0.
 vec4 gi_irradiance4(vec4 sh[4], vec3 n)
 {
 	return GI_SH_A0 * GI_SH_Y0 * sh[0] +
 		GI_SH_A1 * GI_SH_Y1 * (sh[1] * n.y + sh[2] * n.z + sh[3] * n.x);
 }
 
-// Irradiance of the bounce light (RGB) at unit normal n.
-vec3 gi_bounce_irradiance(vec4 sh[4], vec3 n) { return gi_irradiance4(sh, n).rgb; }
+// Irradiance of the bounce light (RGB) at unit normal n, each channel at least 0.
+vec3 gi_bounce_irradiance(vec4 sh[4], vec3 n) { return max(gi_irradiance4(sh, n).rgb, vec3(0.0)); }
+
+// The irradiance a white unit sky gives through the baked visibility (A), at least 0.
+float gi_sky_visibility(vec4 sh[4], vec3 n) { return max(gi_irradiance4(sh, n).a, 0.0); }
 
 // Irradiance that sky SH sky[c] (RGB radiance, same basis) gives through the baked sky
 // visibility (A): the L1 product (S*V)_0 = Y0 (S.V), (S*V)_m = Y0 (S_0 V_m + S_m V_0), then
-// the cosine convolution. A new sky needs no rebake.
+// the cosine convolution, each channel at least 0. A new sky needs no rebake.
 vec3 gi_sky_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 {
 	vec3 p0 = GI_SH_Y0 * (sky[0] * sh[0].a + sky[1] * sh[1].a + sky[2] * sh[2].a + sky[3] * sh[3].a);
 	vec3 p1 = GI_SH_Y0 * (sky[0] * sh[1].a + sky[1] * sh[0].a);
 	vec3 p2 = GI_SH_Y0 * (sky[0] * sh[2].a + sky[2] * sh[0].a);
 	vec3 p3 = GI_SH_Y0 * (sky[0] * sh[3].a + sky[3] * sh[0].a);
-	return GI_SH_A0 * GI_SH_Y0 * p0 + GI_SH_A1 * GI_SH_Y1 * (p1 * n.y + p2 * n.z + p3 * n.x);
+	return max(GI_SH_A0 * GI_SH_Y0 * p0 + GI_SH_A1 * GI_SH_Y1 * (p1 * n.y + p2 * n.z + p3 * n.x),
+		vec3(0.0));
 }
 
 // What reaches the surface in total: bounce plus sky (what `kiln sample` prints as total).

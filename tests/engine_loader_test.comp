@@ -53,5 +53,5 @@ void main()
 	for (int c = 0; c < 4; c++)
 		r[6 * i + c] = s[c];
 	r[6 * i + 4] = vec4(gi_bounce_irradiance(s, nn), float(hit));
-	r[6 * i + 5] = vec4(gi_total_irradiance(s, sky, nn), gi_irradiance4(s, nn).a);
+	r[6 * i + 5] = vec4(gi_total_irradiance(s, sky, nn), gi_sky_visibility(s, nn));
 }

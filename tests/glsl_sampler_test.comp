@@ -41,5 +41,5 @@ void main()
 	for (int c = 0; c < 4; c++)
 		r[6 * i + c] = sh[c];
 	r[6 * i + 4] = vec4(gi_bounce_irradiance(sh, nn), inside ? 1.0 : 0.0);
-	r[6 * i + 5] = vec4(gi_total_irradiance(sh, sky, nn), gi_irradiance4(sh, nn).a);
+	r[6 * i + 5] = vec4(gi_total_irradiance(sh, sky, nn), gi_sky_visibility(sh, nn));
 }

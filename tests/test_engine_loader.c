@@ -1025,7 +1025,9 @@ static void irradiance(const double sh[16], const double sky[4][3], const double
 	double E[4];
 	for (int ch = 0; ch < 4; ch++)
 		E[ch] = A0 * Y0 * sh[ch] + A1 * Y1 * (sh[4 + ch] * ny + sh[8 + ch] * nz + sh[12 + ch] * nx);
-	*vis = E[3];
+	/* the runtime's rule (docs/engine.md, "Negative irradiance"): each term clamped at 0; not
+	 * for the bound (absolute), which clamping, 1-Lipschitz, keeps a bound */
+	*vis = absolute || E[3] > 0 ? E[3] : 0;
 	for (int ch = 0; ch < 3; ch++) {
 		double S[4];
 		for (int c = 0; c < 4; c++)
@@ -1034,8 +1036,9 @@ static void irradiance(const double sh[16], const double sky[4][3], const double
 		double p0 = Y0 * (S[0] * a0 + S[1] * a1 + S[2] * a2 + S[3] * a3);
 		double p1 = Y0 * (S[0] * a1 + S[1] * a0), p2 = Y0 * (S[0] * a2 + S[2] * a0),
 			p3 = Y0 * (S[0] * a3 + S[3] * a0);
-		bounce[ch] = E[ch];
-		total[ch] = E[ch] + A0 * Y0 * p0 + A1 * Y1 * (p1 * ny + p2 * nz + p3 * nx);
+		double es = A0 * Y0 * p0 + A1 * Y1 * (p1 * ny + p2 * nz + p3 * nx);
+		bounce[ch] = absolute || E[ch] > 0 ? E[ch] : 0;
+		total[ch] = bounce[ch] + (absolute || es > 0 ? es : 0);
 	}
 }
 

@@ -231,6 +231,7 @@ typedef struct params {
 } params;
 
 static uint64_t rng = 0x2545F4914F6CDD1Dull;
+static uint32_t clamped; /* queries' channels whose L1 reconstruction was below 0 */
 static double urand(void)
 {
 	rng ^= rng << 13; rng ^= rng >> 7; rng ^= rng << 17;
@@ -411,7 +412,9 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		P->indirection[a] = layout1 ? (int32_t)v.indirection_dims[a] : 1;
 	}
 	P->indirection[3] = layout1;
-	float sky[4][3] = {{2.0f, 2.5f, 3.5f}, {1.0f, 1.2f, 1.6f}, {0.1f, 0.0f, -0.1f}, {0.3f, 0.2f, 0.1f}};
+	/* a sky more directional than L1 holds (its band 1 above band 0 x 0.87): its term goes
+	 * below zero for downward normals, where the runtime's rule clamps it */
+	float sky[4][3] = {{2.0f, 2.5f, 3.5f}, {3.0f, 3.5f, 4.5f}, {0.1f, 0.0f, -0.1f}, {0.3f, 0.2f, 0.1f}};
 	for (int c = 0; c < 4; c++)
 		for (int ch = 0; ch < 3; ch++)
 			P->sky[c][ch] = sky[c][ch];
@@ -606,6 +609,18 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		double bounce[3], vis, total[3];
 		kf_vec3 nn = kf_v3_norm(kf_v3(e[4], e[5], e[6]));
 		kf_sh_irradiance_total(gsh, sky, nn.x, nn.y, nn.z, bounce, &vis, total);
+		/* the clamp of negative irradiance (docs/engine.md) is part of what is compared */
+		{
+			double nv[3] = {nn.x, nn.y, nn.z}, vl[4];
+			kf_sh_channel(gsh, 3, vl);
+			for (int ch = 0; ch < 4; ch++)
+				clamped += kf_sh_irradiance_of(gsh, ch, nv) < 0;
+			for (int ch = 0; ch < 3; ch++) {
+				double sk[4] = {sky[0][ch], sky[1][ch], sky[2][ch], sky[3][ch]}, pr[4];
+				kf_sh_product(sk, vl, pr);
+				clamped += kf_sh_irradiance(pr, nv[0], nv[1], nv[2]) < 0;
+			}
+		}
 		for (int ch = 0; ch < 3; ch++) {
 			double d1 = fabs(r[16 + ch] - bounce[ch]) / fmax(fabs(bounce[ch]), 1e-3);
 			double d2 = fabs(r[20 + ch] - total[ch]) / fmax(fabs(total[ch]), 1e-3);
@@ -654,6 +669,8 @@ int main(void)
 	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 1);
 	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 1);
 	gpu_free(&g);
+	printf("%u query channels reconstruct below zero and are clamped, the same in C and GLSL\n", clamped);
+	CHECK(clamped > 0);
 	CHECKF(validation_messages == 0, "%d validation messages", validation_messages);
 	return test_finish();
 }

@@ -174,5 +174,41 @@ int main(void)
 	kf_sh_irradiance_total(sh16, NULL, nx, ny, nz, bounce, NULL, total);
 	for (int ch = 0; ch < 3; ch++)
 		CHECK_NEAR(total[ch], bounce[ch], 0);
+
+	/* the runtime's rule for negative irradiance (docs/engine.md): light from one direction d
+	 * (a delta's L1 projection, Y_c(d) per channel, A too) reconstructs to 1/4 + cos / 2 at
+	 * angle theta from d (pi Y0^2 + (2 pi / 3) Y1^2 cos, per unit of the delta), negative past
+	 * 120 degrees: there each term is 0, elsewhere the reconstruction unchanged */
+	{
+		double d[3] = {0.36, 0.48, 0.8}, yd[4];
+		kf_sh_basis(d[0], d[1], d[2], yd);
+		float lobe[16];
+		for (int c = 0; c < 4; c++)
+			for (int ch = 0; ch < 4; ch++)
+				lobe[c * 4 + ch] = (float)(yd[c] * (ch + 1));
+		float skyd[4][3] = {{0}};
+		for (int c = 0; c < 4; c++)
+			for (int ch = 0; ch < 3; ch++)
+				skyd[c][ch] = (float)(yd[c] * 2); /* the same lobe as the sky */
+		int negative = 0;
+		for (int k = 0; k <= 36; k++) {
+			double th = k * M_PI / 36, cth = cos(th);
+			/* a normal at angle th from d, in the plane of d and (0.8, 0, -0.36)/|.| */
+			double o[3] = {0.8, 0, -0.36}, ol = sqrt(0.8 * 0.8 + 0.36 * 0.36), n[3];
+			for (int a = 0; a < 3; a++)
+				n[a] = cth * d[a] + sin(th) * o[a] / ol;
+			kf_sh_irradiance_total(lobe, skyd, n[0], n[1], n[2], bounce, &vis, total);
+			for (int ch = 0; ch < 3; ch++) {
+				double raw = kf_sh_irradiance_of(lobe, ch, n);
+				CHECK_NEAR(raw, (ch + 1) * (0.25 + 0.5 * cth), 1e-6 * (ch + 1));
+				CHECK(bounce[ch] == (raw > 0 ? raw : 0));
+				CHECK(bounce[ch] >= 0 && total[ch] >= bounce[ch]);
+				negative += raw < 0;
+			}
+			double rawv = kf_sh_irradiance_of(lobe, 3, n);
+			CHECK(vis == (rawv > 0 ? rawv : 0));
+		}
+		CHECK(negative > 0); /* the clamp was reached */
+	}
 	return test_finish();
 }
