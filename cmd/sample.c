@@ -13,7 +13,9 @@
 
 static const char help[] =
 	"usage: kiln sample OUT_DIR X Y Z [--normal NX NY NZ] [--offset METRES] [--sky FILE]\n"
+	"                   [--sky-yaw DEG]\n"
 	"       kiln sample OUT_DIR --points FILE [--normal NX NY NZ] [--offset METRES] [--sky FILE]\n"
+	"                   [--sky-yaw DEG]\n"
 	"\n"
 	"Loads every GI volume (*.kvol) under OUT_DIR and prints, for the world position, the volume\n"
 	"that serves it (the highest priority one containing it), the four L1 SH coefficients\n"
@@ -22,6 +24,8 @@ static const char help[] =
 	"  sky_visibility: V    irradiance a white unit sky gives through the visibility\n"
 	"  irradiance: R G B    bounce plus the wad's sky (OUT_DIR/<wad>/sky.json, or --sky)\n"
 	"                       applied through the sky visibility (the SH product)\n"
+	"--sky-yaw DEG turns the sky about +Y first, right-handed (+X towards -Z), by rotating its\n"
+	"L1 SH (formats/sky.h kp_sky_sh_rotate): a turned sky needs no new EXR and no rebake.\n"
 	"Irradiance uses the cosine-lobe convolution of the L1 SH, trilinearly filtered, with the\n"
 	"runtime's rule where it goes below zero (docs/engine.md): each term, the bounce per channel,\n"
 	"the sky's per channel and the visibility, clamped at 0 (the sh lines stay as baked).\n"
@@ -85,6 +89,8 @@ static bool parse_num(const char *s, double *out)
 
 /* Prints the answer at p (normal n, both finite, n not zero); 0, 1 when no volume contains
  * the point (batch: "volume: none" printed), or an exit code (reported). */
+static double g_sky_yaw; /* --sky-yaw: degrees the sky is turned about +Y */
+
 static int answer(kf_sampler *s, const char *dir, const char *sky_opt, const double p[3],
 	const double n[3], double offset, bool batch)
 {
@@ -116,6 +122,11 @@ static int answer(kf_sampler *s, const char *dir, const char *sky_opt, const dou
 	if (sky_path) {
 		if (kp_sky_sh_read(sky_path, &sky, &err) != 0)
 			return kc_report(&err);
+		if (g_sky_yaw != 0) {
+			double R[9];
+			kp_sky_yaw_matrix(g_sky_yaw, R);
+			kp_sky_sh_rotate(sky.sh, R, sky.sh);
+		}
 		have_sky = true;
 		kf_sampler_sample(s, P, N, offset, (const float(*)[3])sky.sh, &out);
 	}
@@ -187,6 +198,11 @@ int kc_cmd_sample(int argc, char **argv)
 			}
 		} else if (strcmp(a, "--sky") == 0 && i + 1 < argc) {
 			sky_path = argv[++i];
+		} else if (strcmp(a, "--sky-yaw") == 0 && i + 1 < argc) {
+			if (!parse_num(argv[++i], &g_sky_yaw) || !isfinite(g_sky_yaw)) {
+				fprintf(stderr, "kiln sample: --sky-yaw needs degrees\n");
+				return KC_EXIT_USAGE;
+			}
 		} else if (strcmp(a, "--points") == 0 && i + 1 < argc) {
 			points = argv[++i];
 		} else if (!dir && a[0] != '-') {

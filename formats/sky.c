@@ -189,3 +189,24 @@ done:
 	json_decref(root);
 	return ret;
 }
+
+void kp_sky_sh_rotate(const float in[4][3], const double R[9], float out[4][3])
+{
+	for (int ch = 0; ch < 3; ch++) {
+		double v[3] = { in[3][ch], in[1][ch], in[2][ch] }; /* x, y, z */
+		double r[3];
+		for (int i = 0; i < 3; i++)
+			r[i] = R[i * 3] * v[0] + R[i * 3 + 1] * v[1] + R[i * 3 + 2] * v[2];
+		out[0][ch] = in[0][ch];
+		out[1][ch] = (float)r[1];
+		out[2][ch] = (float)r[2];
+		out[3][ch] = (float)r[0];
+	}
+}
+
+void kp_sky_yaw_matrix(double deg, double R[9])
+{
+	double a = deg * SKY_PI / 180, c = cos(a), s = sin(a);
+	const double m[9] = { c, 0, s, 0, 1, 0, -s, 0, c };
+	memcpy(R, m, sizeof m);
+}

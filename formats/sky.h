@@ -51,6 +51,16 @@ int kp_sky_sh_write(const char *path, const kp_sky_sh *sky, kf_error *err);
  * KF_ERR_VERSION for a newer format. */
 int kp_sky_sh_read(const char *path, kp_sky_sh *out, kf_error *err);
 
+/* The sky turned by rotation R (row-major 3 x 3, taking a world direction w to R w): the SH of
+ * L'(w) = L(R^T w). Band 0 is unchanged and the band-1 vector (x, y, z) = (sh[3], sh[1], sh[2])
+ * is multiplied by R: L1 rotates exactly, with no resampling of the EXR and no rebake.
+ * out may be in. shaders/gi_sample.glsl gi_sky_rotate is the same. */
+void kp_sky_sh_rotate(const float in[4][3], const double R[9], float out[4][3]);
+
+/* R of a turn by deg degrees about the world's +Y axis, right-handed (seen from above,
+ * counter-clockwise: +X goes towards -Z). */
+void kp_sky_yaw_matrix(double deg, double R[9]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -120,6 +120,20 @@ vec3 gi_sky_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 		vec3(0.0));
 }
 
+// The sky turned by R (taking a world direction w to R w; a rotated sky needs neither a new
+// EXR nor a rebake): band 0 as it is, the band-1 vector (x, y, z) = (sky[3], sky[1], sky[2])
+// multiplied by R. formats/sky.h kp_sky_sh_rotate is the same.
+void gi_sky_rotate(vec3 sky[4], mat3 R, out vec3 turned[4])
+{
+	turned[0] = sky[0];
+	for (int ch = 0; ch < 3; ch++) {
+		vec3 r = R * vec3(sky[3][ch], sky[1][ch], sky[2][ch]);
+		turned[1][ch] = r.y;
+		turned[2][ch] = r.z;
+		turned[3][ch] = r.x;
+	}
+}
+
 // What reaches the surface in total: bounce plus sky (what `kiln sample` prints as total).
 vec3 gi_total_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 {

@@ -9,6 +9,7 @@ layout(local_size_x = 64) in;
 layout(set = 0, binding = 0, std140) uniform Params {
 	GiVolume vol;
 	vec4 sky[4];          // sky radiance SH, RGB (w unused)
+	mat3 sky_rotation;    // the sky is turned by it first (gi_sky_rotate)
 	uint count;
 	float normal_offset;
 } P;
@@ -37,7 +38,8 @@ void main()
 	else
 		gi_sample_volume(P.vol, tex_sh0, tex_sh1, tex_sh2, tex_sh3, local, sh);
 	vec3 nn = normalize(n);
-	vec3 sky[4] = vec3[4](P.sky[0].rgb, P.sky[1].rgb, P.sky[2].rgb, P.sky[3].rgb);
+	vec3 sky0[4] = vec3[4](P.sky[0].rgb, P.sky[1].rgb, P.sky[2].rgb, P.sky[3].rgb), sky[4];
+	gi_sky_rotate(sky0, P.sky_rotation, sky);
 	for (int c = 0; c < 4; c++)
 		r[6 * i + c] = sh[c];
 	r[6 * i + 4] = vec4(gi_bounce_irradiance(sh, nn), inside ? 1.0 : 0.0);

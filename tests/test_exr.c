@@ -9,6 +9,7 @@
 #include <OpenEXR/openexr.h>
 
 #include "formats/exr.h"
+#include "formats/shmath.h"
 #include "formats/sky.h"
 #include "test.h"
 
@@ -468,6 +469,65 @@ static void test_sky_dusk(void)
 	CHECK(dusk.sh[1][1] > 0);
 }
 
+/* A turned sky (kp_sky_sh_rotate, docs/engine.md) against the EXR turned and projected afresh:
+ * shifting an equirectangular sky k columns turns it about +Y by 360 k / w degrees exactly
+ * (texel centres land on texel centres), so the turned SH must be the shifted image's to
+ * rounding. The real sky_day.exr (512 x 256) and k = 37 and 128 columns; the direction of a
+ * turn pinned with a one-texel sky at +X, which a yaw of +90 degrees sends to -Z. */
+static void test_sky_rotation(void)
+{
+	uint32_t w, h;
+	float *px = NULL;
+	kf_error err = {0};
+	REQUIRE(kf_exr_read_rgba(sky_path("sky_day.exr"), &w, &h, &px, &err) == 0);
+	float *shifted = malloc((size_t)w * h * 4 * sizeof *shifted);
+	REQUIRE(shifted);
+	float sh[4][3], sh2[4][3], turned[4][3];
+	REQUIRE(kp_sky_project(px, w, h, sh, &err) == 0);
+	const int ks[2] = { 37, 128 };
+	double worst = 0;
+	for (int t = 0; t < 2; t++) {
+		int k = ks[t];
+		for (uint32_t y = 0; y < h; y++)
+			for (uint32_t x = 0; x < w; x++)
+				memcpy(shifted + ((size_t)y * w + (x + (uint32_t)k) % w) * 4, px + ((size_t)y * w + x) * 4,
+					4 * sizeof *px);
+		REQUIRE(kp_sky_project(shifted, w, h, sh2, &err) == 0);
+		/* column c + k shows what column c showed: the sky turned by yaw -360 k / w
+		 * (kp_sky_texel_dir's azimuth grows the other way round +Y) */
+		double R[9];
+		kp_sky_yaw_matrix(-360.0 * k / w, R);
+		kp_sky_sh_rotate(sh, R, turned);
+		for (int c = 0; c < 4; c++)
+			for (int ch = 0; ch < 3; ch++)
+				worst = fmax(worst, fabs(turned[c][ch] - sh2[c][ch]) / sh[0][ch]);
+		/* and not a turn the other way */
+		kp_sky_yaw_matrix(360.0 * k / w, R);
+		kp_sky_sh_rotate(sh, R, turned);
+		double other = 0;
+		for (int c = 1; c < 4; c++)
+			for (int ch = 0; ch < 3; ch++)
+				other = fmax(other, fabs(turned[c][ch] - sh2[c][ch]) / sh[0][ch]);
+		CHECKF(other > 1e-3, "a turn by +%d columns and by -%d agree (%.3g)", k, k, other);
+	}
+	printf("sky rotation: turned SH vs the turned EXR projected afresh: worst %.3g of band 0\n", worst);
+	CHECKF(worst < 1e-5, "turned sky %.3g off the shifted EXR's projection", worst);
+	/* the convention: light from +X, turned by +90 degrees about +Y, comes from -Z */
+	float dot[4][3] = {{0}}, dt[4][3];
+	double b[4];
+	kf_sh_basis(1, 0, 0, b);
+	for (int c = 0; c < 4; c++)
+		dot[c][0] = (float)b[c];
+	double R[9];
+	kp_sky_yaw_matrix(90, R);
+	kp_sky_sh_rotate(dot, R, dt);
+	kf_sh_basis(0, 0, -1, b);
+	for (int c = 0; c < 4; c++)
+		CHECK_NEAR(dt[c][0], b[c], 1e-7);
+	free(shifted);
+	free(px);
+}
+
 static void rm_tree(const char *dir)
 {
 	DIR *d = opendir(dir);
@@ -497,6 +557,7 @@ int main(void)
 	test_sky_analytic();
 	test_sky_day();
 	test_sky_dusk();
+	test_sky_rotation();
 	rm_tree(tmpdir);
 	return test_finish();
 }

@@ -31,6 +31,7 @@
 
 #include "formats/compress.h"
 #include "formats/sampler.h"
+#include "formats/sky.h"
 #include "formats/shmath.h"
 #include "gi_sample_test_spv.h"
 #include "pipeline/volume/seam.h"
@@ -225,6 +226,7 @@ typedef struct params {
 	int32_t dims[4];
 	int32_t indirection[4];
 	float sky[4][4];
+	float sky_rotation[3][4]; /* mat3, std140: three columns of vec4 */
 	uint32_t count;
 	float normal_offset;
 	float pad[2];
@@ -418,6 +420,17 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	for (int c = 0; c < 4; c++)
 		for (int ch = 0; ch < 3; ch++)
 			P->sky[c][ch] = sky[c][ch];
+	/* the shader turns the sky first (gi_sky_rotate): by yaw 37 degrees after a pitch of 20 about
+	 * +X; the C reference with kp_sky_sh_rotate */
+	double Ry[9], Rx[9] = {1, 0, 0, 0, cos(0.349066), -sin(0.349066), 0, sin(0.349066), cos(0.349066)}, R[9];
+	kp_sky_yaw_matrix(37, Ry);
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			R[i * 3 + j] = Ry[i * 3] * Rx[j] + Ry[i * 3 + 1] * Rx[3 + j] + Ry[i * 3 + 2] * Rx[6 + j];
+	for (int col = 0; col < 3; col++)
+		for (int row = 0; row < 3; row++)
+			P->sky_rotation[col][row] = (float)R[row * 3 + col];
+	kp_sky_sh_rotate(sky, R, sky);
 	P->count = QUERIES;
 	P->normal_offset = 0.25f;
 	buffer qb = make_buffer(g, QUERIES * 2 * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);

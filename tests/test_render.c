@@ -535,6 +535,60 @@ static void test_sunlit(void)
 	free(vol.rgba);
 }
 
+/* ---- kiln sample --sky-yaw ---- */
+
+/* A sky SH file (formats/sky.h) of band 0 c0 and band-1 vector (x, y, z) in every channel */
+static void write_sky(const char *rel, double c0, double x, double y, double z)
+{
+	fx_write(dir, rel, "{\"format\": \"kiln-sky-sh\", \"version\": 1, \"source\": \"test\",\n"
+		" \"sh\": [[%.17g, %.17g, %.17g], [%.17g, %.17g, %.17g], [%.17g, %.17g, %.17g], [%.17g, %.17g, %.17g]]}\n",
+		c0, c0, c0, y, y, y, z, z, z, x, x, x);
+}
+
+/* The sunlit world's GI under a directional sky turned by --sky-yaw 90 against the same sky
+ * turned by hand (+X goes to -Z: (x, y, z) -> (z, y, -x)), at three points and normals; the
+ * turn changes the answer, and --sky-yaw 360 is no turn */
+static void test_sky_yaw(void)
+{
+	write_sky("sky_a.json", 3.0, 1.0, 0.5, 0.25);
+	write_sky("sky_b.json", 3.0, 0.25, 0.5, -1.0);
+	const char *pts[3] = { "1.5 0.5 -2 --normal 0.6 0.8 0", "-2.5 1.5 1 --normal 0 0.6 -0.8", "2 3 2 --normal 1 0 0" };
+	for (int i = 0; i < 3; i++) {
+		char a1[512], a2[512], a3[512];
+		snprintf(a1, sizeof a1, "sample sout %s --sky sky_a.json --sky-yaw 90", pts[i]);
+		snprintf(a2, sizeof a2, "sample sout %s --sky sky_b.json", pts[i]);
+		snprintf(a3, sizeof a3, "sample sout %s --sky sky_a.json --sky-yaw 360", pts[i]);
+		double e1[3], e2[3], e3[3], e0[3];
+		run_result *r = run(dir, a1);
+		REQUIRE_MSG(r->code == 0, "%s: %s", a1, r->err);
+		const char *l = strstr(r->out, "irradiance: ");
+		REQUIRE(l && sscanf(l, "irradiance: %lf %lf %lf", &e1[0], &e1[1], &e1[2]) == 3);
+		r = run(dir, a2);
+		REQUIRE_MSG(r->code == 0, "%s", r->err);
+		l = strstr(r->out, "irradiance: ");
+		REQUIRE(l && sscanf(l, "irradiance: %lf %lf %lf", &e2[0], &e2[1], &e2[2]) == 3);
+		r = run(dir, a3);
+		REQUIRE_MSG(r->code == 0, "%s", r->err);
+		l = strstr(r->out, "irradiance: ");
+		REQUIRE(l && sscanf(l, "irradiance: %lf %lf %lf", &e3[0], &e3[1], &e3[2]) == 3);
+		char a0[512];
+		snprintf(a0, sizeof a0, "sample sout %s --sky sky_a.json", pts[i]);
+		r = run(dir, a0);
+		l = strstr(r->out, "irradiance: ");
+		REQUIRE(l && sscanf(l, "irradiance: %lf %lf %lf", &e0[0], &e0[1], &e0[2]) == 3);
+		for (int ch = 0; ch < 3; ch++) {
+			CHECKF(fabs(e1[ch] - e2[ch]) <= 1e-6 * fabs(e2[ch]) + 1e-9, "%s: %.9g, turned by hand %.9g",
+				a1, e1[ch], e2[ch]);
+			CHECKF(fabs(e3[ch] - e0[ch]) <= 1e-6 * fabs(e0[ch]) + 1e-9, "%s: %.9g, unturned %.9g", a3,
+				e3[ch], e0[ch]);
+		}
+		CHECKF(fabs(e1[0] - e0[0]) > 1e-4 * fabs(e0[0]), "%s: the turn changed nothing", a1);
+	}
+	run_result *r = run(dir, "sample sout 0 1 0 --sky-yaw north");
+	CHECK(r->code == 2);
+	CHECK_CONTAINS(r->err, "--sky-yaw needs degrees");
+}
+
 /* ---- a glTF camera ---- */
 
 static void test_camera(void)
@@ -871,6 +925,7 @@ int main(void)
 	fx_write(dir, "kiln.project", "");
 	test_furnace();
 	test_sunlit();
+	test_sky_yaw();
 	test_camera();
 	test_step();
 	test_cycles();
