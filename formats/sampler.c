@@ -132,14 +132,29 @@ static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[
 	*per_cell = k - 1;
 }
 
-int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
-	const float sky_rgb[4][3], kf_gi_sample *out)
+/* The first of ids (n of them; NULL: kf_sampler_pick over all) whose box contains q */
+static int32_t pick_among(const kf_sampler *s, const int32_t *ids, uint32_t n, kf_vec3 q)
+{
+	if (!ids)
+		return kf_sampler_pick(s, q);
+	for (uint32_t i = 0; i < n; i++) {
+		kf_vec3 u;
+		if (ids[i] >= 0 && (uint32_t)ids[i] < s->volume_count && contains(&s->world_to_local[ids[i]], q, &u))
+			return ids[i];
+	}
+	return KF_SAMPLE_NONE;
+}
+
+static int32_t sample_core(const kf_sampler *s, const int32_t *ids, uint32_t nids, kf_vec3 p,
+	kf_vec3 n, double normal_offset, uint32_t flags, const float sky_rgb[4][3], kf_gi_sample *out)
 {
 	memset(out, 0, sizeof *out);
 	kf_vec3 nn = kf_v3_norm(n);
+	if (flags & KF_SAMPLE_CHARACTER)
+		normal_offset = 0;
 	kf_vec3 q = kf_v3_add(p, kf_v3_scale(nn, normal_offset));
 	out->point = q;
-	out->volume = kf_sampler_pick(s, q);
+	out->volume = pick_among(s, ids, nids, q);
 	if (out->volume < 0)
 		return KF_SAMPLE_NONE;
 	const kf_volume *v = &s->volumes[out->volume];
@@ -185,6 +200,79 @@ int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double norm
 	kf_sh_irradiance_total(out->sh, sky_rgb, en.x, en.y, en.z, out->bounce, &out->sky_vis,
 		out->total);
 	return out->volume;
+}
+
+int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
+	const float sky_rgb[4][3], kf_gi_sample *out)
+{
+	return sample_core(s, NULL, 0, p, n, normal_offset, 0, sky_rgb, out);
+}
+
+int32_t kf_sampler_sample_among(const kf_sampler *s, const int32_t *ids, uint32_t n, kf_vec3 p,
+	kf_vec3 nrm, double normal_offset, uint32_t flags, const float sky_rgb[4][3], kf_gi_sample *out)
+{
+	return sample_core(s, ids, n, p, nrm, normal_offset, flags, sky_rgb, out);
+}
+
+/* Distance from q to volume i's box, measured in world space (0 inside) */
+static double box_distance(const kf_sampler *s, uint32_t i, kf_vec3 q)
+{
+	kf_vec3 u = kf_mat4_point(&s->world_to_local[i], q);
+	double c[3];
+	for (int a = 0; a < 3; a++) {
+		double x = kf_v3_get(u, a);
+		c[a] = x < -1 ? -1 : x > 1 ? 1 : x;
+	}
+	kf_vec3 w = kf_mat4_point(&s->volumes[i].transform, kf_v3(c[0], c[1], c[2]));
+	return kf_v3_len(kf_v3_sub(w, q));
+}
+
+typedef struct near_item {
+	double d;
+	int32_t i, prio;
+} near_item;
+
+static int cmp_near(const void *a, const void *b)
+{
+	const near_item *x = a, *y = b;
+	if (x->d != y->d)
+		return x->d < y->d ? -1 : 1;
+	if (x->prio != y->prio)
+		return x->prio > y->prio ? -1 : 1;
+	return x->i < y->i ? -1 : x->i > y->i;
+}
+
+static int cmp_walk(const void *a, const void *b)
+{
+	const near_item *x = a, *y = b;
+	if (x->prio != y->prio)
+		return x->prio > y->prio ? -1 : 1;
+	return x->i < y->i ? -1 : x->i > y->i;
+}
+
+uint32_t kf_sampler_nearest(const kf_sampler *s, kf_vec3 view, uint32_t max, int32_t *out)
+{
+	enum { CAP = 64 };
+	if (max > CAP)
+		max = CAP;
+	/* the max nearest so far, kept sorted (an engine calls this per frame: no allocation) */
+	near_item best[CAP];
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < s->volume_count && max; i++) {
+		near_item it = { box_distance(s, i, view), (int32_t)i, s->volumes[i].priority };
+		if (n == max && cmp_near(&it, &best[n - 1]) >= 0)
+			continue;
+		uint32_t k = n < max ? n++ : n - 1;
+		while (k > 0 && cmp_near(&it, &best[k - 1]) < 0) {
+			best[k] = best[k - 1];
+			k--;
+		}
+		best[k] = it;
+	}
+	qsort(best, n, sizeof *best, cmp_walk);
+	for (uint32_t k = 0; k < n; k++)
+		out[k] = best[k].i;
+	return n;
 }
 
 void kf_sampler_free(kf_sampler *s)

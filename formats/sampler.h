@@ -72,6 +72,23 @@ int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q);
 int32_t kf_sampler_sample(const kf_sampler *s, kf_vec3 p, kf_vec3 n, double normal_offset,
 	const float sky_rgb[4][3], kf_gi_sample *out);
 
+/* kf_sampler_sample's flags: KF_SAMPLE_CHARACTER turns the normal offset off (the seed's
+ * G-buffer bit: characters and other dynamic receivers, which are no part of the bake, would
+ * push their sample out of the space they stand in). */
+enum { KF_SAMPLE_CHARACTER = 1u << 0 };
+
+/* The volumes an engine binds for a frame: the max (at most 64) whose boxes are nearest the
+ * view position (distance from it to the box, 0 inside; ties: higher priority, then load
+ * order), written to out in the order the runtime walks them: priority highest first, ties
+ * in load order. Returns how many (fewer when s holds fewer). No allocation. */
+uint32_t kf_sampler_nearest(const kf_sampler *s, kf_vec3 view, uint32_t max, int32_t *out);
+
+/* kf_sampler_sample over ids[0..n) alone, in that order (kf_sampler_nearest's): the first
+ * whose box contains the offset point serves it, as gi_sample.glsl's GI_WALK4 walks its bound
+ * volumes. flags: KF_SAMPLE_*. */
+int32_t kf_sampler_sample_among(const kf_sampler *s, const int32_t *ids, uint32_t n, kf_vec3 p,
+	kf_vec3 nrm, double normal_offset, uint32_t flags, const float sky_rgb[4][3], kf_gi_sample *out);
+
 void kf_sampler_free(kf_sampler *s);
 
 #ifdef __cplusplus

@@ -17,9 +17,10 @@
 // volume's band1_scale and band1_bias in every cell). Both are read with texelFetch only
 // (any sampler; NEAREST is what integer formats allow).
 //
-// Selection among volumes: sort them once on the CPU by priority, highest first, ties by
-// load order (a stable sort), then walk them in the shader and stop at the first whose box
-// contains the offset point (the seed: "shader walks in order, stops on first intersection").
+// Selection among volumes: pick the (up to 4) nearest the view on the CPU each frame, sorted by
+// priority, highest first, ties by load order (formats/sampler.h kf_sampler_nearest), then walk
+// them in the shader (GI_WALK4, at the end) and stop at the first whose box contains the
+// offset point (the seed: "shader walks in order, stops on first intersection").
 //
 // SH layout: sh[c] is coefficient c (0, y, z, x) with RGB = bounce radiance and A = sky
 // visibility (pipeline/bake/bake.h); world axes, +Y up.
@@ -46,6 +47,15 @@ vec3 gi_offset_point(vec3 p, vec3 n, float offset)
 {
 	float l = length(n);
 	return l > 0.0 ? p + n * (offset / l) : p;
+}
+
+// Flags of gi_offset_point_flags (formats/sampler.h KF_SAMPLE_*): GI_FLAG_CHARACTER turns the
+// normal offset off, for characters and other dynamic receivers (the seed's G-buffer bit).
+const uint GI_FLAG_CHARACTER = 1u;
+
+vec3 gi_offset_point_flags(vec3 p, vec3 n, float offset, uint flags)
+{
+	return gi_offset_point(p, n, (flags & GI_FLAG_CHARACTER) != 0u ? 0.0 : offset);
 }
 
 // Local [-1,1]^3 coordinates of world point q in volume v; true when the box contains it.
@@ -139,5 +149,30 @@ vec3 gi_total_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 {
 	return gi_bounce_irradiance(sh, n) + gi_sky_irradiance(sh, sky, n);
 }
+
+// The walk over the volumes an engine bound for the frame (formats/sampler.h
+// kf_sampler_nearest picks up to 4 nearest the view and orders them, priority highest first):
+// the first whose box contains point Q serves it. A macro, expanded with the engine's own
+// arrays, so that every sampler is named by a constant index (indexing a sampler array by a
+// variable needs shaderSampledImageArrayDynamicIndexing, which lavapipe and some mobile GPUs
+// lack): VOL[] the GiVolume blocks, COUNT how many are bound, SH[4 v + c] the four SH textures
+// of volume v, IND[v] and BLK[v] its indirection and block tables (bind 1-texel dummies for
+// layout 0), LOCAL a vec3, OUT the vec4[4] SH, HIT an int set to -1 first and to the volume
+// that served (or left -1). kf_sampler_sample_among is the same walk in C.
+#define GI_WALK_TRY(V, VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT) \
+	if (HIT < 0 && (V) < int(COUNT) && gi_volume_local(VOL[V], Q, LOCAL)) { \
+		if (VOL[V].indirection.w == 1) \
+			gi_sample_volume_indirect(VOL[V], IND[V], BLK[V], SH[4 * (V)], SH[4 * (V) + 1], \
+				SH[4 * (V) + 2], SH[4 * (V) + 3], LOCAL, OUT); \
+		else \
+			gi_sample_volume(VOL[V], SH[4 * (V)], SH[4 * (V) + 1], SH[4 * (V) + 2], SH[4 * (V) + 3], \
+				LOCAL, OUT); \
+		HIT = (V); \
+	}
+#define GI_WALK4(VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT) \
+	GI_WALK_TRY(0, VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT) \
+	GI_WALK_TRY(1, VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT) \
+	GI_WALK_TRY(2, VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT) \
+	GI_WALK_TRY(3, VOL, COUNT, Q, SH, IND, BLK, LOCAL, OUT, HIT)
 
 #endif

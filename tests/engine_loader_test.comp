@@ -33,19 +33,9 @@ void main()
 	vec4 s[4] = vec4[4](vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
 	int hit = -1;
 	vec3 local;
-	// the walk, unrolled so that every sampler is named by a constant index (arrays indexed
-	// by a variable need shaderSampledImageArrayDynamicIndexing, which lavapipe lacks)
-#define GI_TRY(V) \
-	if (hit < 0 && V < int(W.volume_count) && gi_volume_local(W.vol[V], pt, local)) { \
-		if (W.vol[V].indirection.w == 1) \
-			gi_sample_volume_indirect(W.vol[V], indirection[V], blocks[V], sh[4 * V], \
-				sh[4 * V + 1], sh[4 * V + 2], sh[4 * V + 3], local, s); \
-		else \
-			gi_sample_volume(W.vol[V], sh[4 * V], sh[4 * V + 1], sh[4 * V + 2], sh[4 * V + 3], \
-				local, s); \
-		hit = V; \
-	}
-	GI_TRY(0) GI_TRY(1) GI_TRY(2) GI_TRY(3) GI_TRY(4)
+	// gi_sample.glsl's walk (every sampler named by a constant index), over the 5 bound
+	GI_WALK4(W.vol, W.volume_count, pt, sh, indirection, blocks, local, s, hit)
+	GI_WALK_TRY(4, W.vol, W.volume_count, pt, sh, indirection, blocks, local, s, hit)
 	vec3 nn = normalize(n);
 	int k = max(hit, 0);
 	vec3 sky[4] = vec3[4](W.sky[4 * k].rgb, W.sky[4 * k + 1].rgb, W.sky[4 * k + 2].rgb,

@@ -28,7 +28,7 @@ void main()
 	if (i >= P.count)
 		return;
 	vec3 p = q[2 * i].xyz, n = q[2 * i + 1].xyz;
-	vec3 pt = gi_offset_point(p, n, P.normal_offset);
+	vec3 pt = gi_offset_point_flags(p, n, P.normal_offset, uint(q[2 * i + 1].w)); // w: flags
 	vec3 local;
 	bool inside = gi_volume_local(P.vol, pt, local);
 	vec4 sh[4];

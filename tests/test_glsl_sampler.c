@@ -234,6 +234,7 @@ typedef struct params {
 
 static uint64_t rng = 0x2545F4914F6CDD1Dull;
 static uint32_t clamped; /* queries' channels whose L1 reconstruction was below 0 */
+static uint32_t characters; /* queries sampled without the normal offset, inside a volume */
 static double urand(void)
 {
 	rng ^= rng << 13; rng ^= rng >> 7; rng ^= rng << 17;
@@ -443,7 +444,8 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		kf_vec3 nn = kf_v3_norm(kf_v3(urand() - 0.5, urand() - 0.5, urand() - 0.5));
 		float *e = q + i * 8;
 		e[0] = (float)p.x; e[1] = (float)p.y; e[2] = (float)p.z; e[3] = 1;
-		e[4] = (float)nn.x; e[5] = (float)nn.y; e[6] = (float)nn.z; e[7] = 0;
+		/* every fourth query is a character's: no normal offset (KF_SAMPLE_CHARACTER) */
+		e[4] = (float)nn.x; e[5] = (float)nn.y; e[6] = (float)nn.z; e[7] = i % 4 == 3 ? 1.0f : 0.0f;
 	}
 
 	/* pipeline */
@@ -554,8 +556,10 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	for (int i = 0; i < QUERIES; i++) {
 		const float *e = q + i * 8, *r = res + i * RESULT_VEC4 * 4;
 		kf_gi_sample out;
-		int32_t vi = kf_sampler_sample(&s, kf_v3(e[0], e[1], e[2]), kf_v3(e[4], e[5], e[6]),
-			0.25, sky, &out);
+		int32_t only = 0;
+		int32_t vi = kf_sampler_sample_among(&s, &only, 1, kf_v3(e[0], e[1], e[2]),
+			kf_v3(e[4], e[5], e[6]), 0.25, e[7] != 0 ? KF_SAMPLE_CHARACTER : 0, sky, &out);
+		characters += e[7] != 0 && vi >= 0;
 		kf_vec3 u = out.local;
 		if (vi < 0) {
 			u = kf_mat4_point(&s.world_to_local[0], out.point);
@@ -682,7 +686,9 @@ int main(void)
 	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 1);
 	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 1);
 	gpu_free(&g);
-	printf("%u query channels reconstruct below zero and are clamped, the same in C and GLSL\n", clamped);
+	printf("%u query channels reconstruct below zero and are clamped, the same in C and GLSL; %u "
+		"characters' queries sampled without the normal offset\n", clamped, characters);
+	CHECK(characters > 100);
 	CHECK(clamped > 0);
 	CHECKF(validation_messages == 0, "%d validation messages", validation_messages);
 	return test_finish();

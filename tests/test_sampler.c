@@ -177,6 +177,115 @@ static void test_priority(void)
 	kf_sampler_free(&s);
 }
 
+/* kf_sampler_nearest against a brute force over 40 boxes (random centres, sizes, turns and
+ * priorities): each box's distance from the view, 0 inside, else the nearest of a 41 x 41 grid
+ * of points on each face (so within 0.05 of a box edge), the 4 nearest, then the walk order
+ * (priority, then load order). And kf_sampler_sample_among: over every volume in walk order it
+ * answers as kf_sampler_sample; without the one that serves a point, the next in order that
+ * contains it does; a character's sample has no offset. */
+static double dist_brute(const kf_mat4 *box, const kf_mat4 *inv, kf_vec3 q)
+{
+	kf_vec3 u = kf_mat4_point(inv, q);
+	if (fabs(u.x) <= 1 && fabs(u.y) <= 1 && fabs(u.z) <= 1)
+		return 0;
+	double best = INFINITY;
+	for (int i = 0; i <= 40; i++)
+		for (int j = 0; j <= 40; j++)
+			for (int k = 0; k <= 40; k++) {
+				if (i % 40 && j % 40 && k % 40)
+					continue; /* the faces only */
+				kf_vec3 w = kf_mat4_point(box, kf_v3(-1 + i / 20.0, -1 + j / 20.0, -1 + k / 20.0));
+				best = fmin(best, kf_v3_len(kf_v3_sub(w, q)));
+			}
+	return best;
+}
+
+static void test_nearest(void)
+{
+	kf_sampler s = {0};
+	kf_error err;
+	enum { N = 40 };
+	kf_mat4 boxes[N];
+	uint64_t r = 12345;
+	for (int i = 0; i < N; i++) {
+		double u[8];
+		for (int k = 0; k < 8; k++) {
+			r ^= r << 13; r ^= r >> 7; r ^= r << 17;
+			u[k] = (double)(r >> 11) / 9007199254740992.0;
+		}
+		double t[3] = {u[0] * 60 - 30, u[1] * 10, u[2] * 60 - 30}, h = u[3] * 6.28318;
+		double q[4] = {0, sin(h / 2), 0, cos(h / 2)}, sc[3] = {0.5 + u[4] * 4, 0.5 + u[5] * 2, 0.5 + u[6] * 4};
+		boxes[i] = kf_mat4_trs(t, q, sc);
+		kf_volume v;
+		char name[8];
+		snprintf(name, sizeof name, "v%d", i);
+		REQUIRE(fx_make(&v, name, 2, 2, 2, &boxes[i], KF_BAND0_FLOAT, KF_BAND1_FLOAT, const_one, NULL, &err) == 0);
+		v.priority = (int32_t)(u[7] * 4);
+		REQUIRE(kf_sampler_add(&s, &v, &err) == 0);
+	}
+	int bad = 0;
+	for (int trial = 0; trial < 20; trial++) {
+		kf_vec3 view = kf_v3(trial * 3.1 - 30, 1.7, 25 - trial * 2.7);
+		int32_t got[4];
+		uint32_t n = kf_sampler_nearest(&s, view, 4, got);
+		CHECK(n == 4);
+		/* brute force: every box's distance; the 4 nearest */
+		double d[N];
+		for (int i = 0; i < N; i++)
+			d[i] = dist_brute(&boxes[i], &s.world_to_local[i], view);
+		for (uint32_t k = 0; k < n; k++) {
+			/* nothing unselected is clearly nearer than a selected one (grid: 0.05 of a box) */
+			for (int i = 0; i < N; i++) {
+				bool sel = false;
+				for (uint32_t m = 0; m < n; m++)
+					sel = sel || got[m] == i;
+				if (!sel && d[i] < d[got[k]] - 0.2)
+					bad++;
+			}
+			/* walk order: priority highest first, ties in load order */
+			if (k && (s.volumes[got[k - 1]].priority < s.volumes[got[k]].priority ||
+					(s.volumes[got[k - 1]].priority == s.volumes[got[k]].priority && got[k - 1] > got[k])))
+				bad++;
+		}
+	}
+	CHECKF(bad == 0, "%d selections or orders wrong", bad);
+	CHECK(kf_sampler_nearest(&s, kf_v3(0, 0, 0), 0, NULL) == 0);
+	/* the walk over all, in walk order, answers as kf_sampler_sample */
+	int32_t all[64];
+	uint32_t na = kf_sampler_nearest(&s, kf_v3(0, 0, 0), 64, all);
+	CHECK(na == N);
+	int agree = 0, served = 0;
+	for (int t = 0; t < 2000; t++) {
+		kf_vec3 p = kf_v3(t % 50 * 1.2 - 30, (t / 50) % 10, t / 500 * 15.0 - 30 + (t % 7));
+		kf_gi_sample a, b;
+		int32_t va = kf_sampler_sample(&s, p, kf_v3(0, 1, 0), 0.3, NULL, &a);
+		int32_t vb = kf_sampler_sample_among(&s, all, na, p, kf_v3(0, 1, 0), 0.3, 0, NULL, &b);
+		agree += va == vb;
+		served += va >= 0;
+		if (va >= 0) {
+			/* without it, the next of the walk that contains the point */
+			int32_t rest[64], m = 0, want = KF_SAMPLE_NONE;
+			for (uint32_t k = 0; k < na; k++)
+				if (all[k] != va)
+					rest[m++] = all[k];
+			for (int k = 0; k < m && want < 0; k++)
+				if (kf_sampler_pick(&(kf_sampler){ .volumes = s.volumes + rest[k], .volume_count = 1,
+						.world_to_local = s.world_to_local + rest[k], .decoded = s.decoded + rest[k] },
+						b.point) == 0)
+					want = rest[k];
+			CHECK(kf_sampler_sample_among(&s, rest, (uint32_t)m, p, kf_v3(0, 1, 0), 0.3, 0, NULL, &b) == want);
+		}
+	}
+	CHECKF(agree == 2000 && served > 100, "walk over all agrees %d of 2000 (%d served)", agree, served);
+	/* a character's sample is not pushed along the normal */
+	kf_gi_sample c;
+	kf_sampler_sample_among(&s, all, na, kf_v3(1, 2, 3), kf_v3(0, 1, 0), 0.5, KF_SAMPLE_CHARACTER, NULL, &c);
+	CHECK(c.point.x == 1 && c.point.y == 2 && c.point.z == 3);
+	kf_sampler_sample_among(&s, all, na, kf_v3(1, 2, 3), kf_v3(0, 1, 0), 0.5, 0, NULL, &c);
+	CHECK(c.point.y == 2.5);
+	kf_sampler_free(&s);
+}
+
 static void test_normal_offset(void)
 {
 	kf_sampler s = {0};
@@ -254,6 +363,7 @@ int main(void)
 	test_linear_exact();
 	test_compressed_bound();
 	test_priority();
+	test_nearest();
 	test_normal_offset();
 	test_files();
 	return test_finish();
