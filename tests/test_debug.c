@@ -43,16 +43,12 @@ static const char *dir;
 
 static const char *at(const char *rel)
 {
-	static char buf[4][4096];
-	static int slot;
-	char *b = buf[slot++ & 3];
-	snprintf(b, 4096, "%s/%s", dir, rel);
-	return b;
+	return fx_path(dir, rel);
 }
 
 static bool exists(const char *rel)
 {
-	return access(at(rel), F_OK) == 0;
+	return fx_exists(dir, rel);
 }
 
 /* A glTF of one quad [-2, 2]^2 at y = 0, normal +y, single-sided, base colour (r, g, b) and

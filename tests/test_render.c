@@ -63,16 +63,12 @@ static void cam_quat(double q[4])
 
 static const char *at(const char *rel)
 {
-	static char buf[4][4096];
-	static int slot;
-	char *b = buf[slot++ & 3];
-	snprintf(b, 4096, "%s/%s", dir, rel);
-	return b;
+	return fx_path(dir, rel);
 }
 
 static bool exists(const char *rel)
 {
-	return access(at(rel), F_OK) == 0;
+	return fx_exists(dir, rel);
 }
 
 /* ---- a glTF of quads, each its own primitive with its material ---- */

@@ -25,6 +25,22 @@ static inline const char *fx_tmpdir(void)
 	return b;
 }
 
+/* dir/rel, in one of 4 static buffers used in turn. */
+static inline const char *fx_path(const char *dir, const char *rel)
+{
+	static char buf[4][4096];
+	static int slot;
+	char *b = buf[slot++ & 3];
+	snprintf(b, 4096, "%s/%s", dir, rel);
+	return b;
+}
+
+/* Whether dir/rel exists. */
+static inline int fx_exists(const char *dir, const char *rel)
+{
+	return access(fx_path(dir, rel), F_OK) == 0;
+}
+
 /* Writes printf-formatted text to dir/rel, creating parent directories. */
 static inline void fx_write(const char *dir, const char *rel, const char *fmt, ...)
 {

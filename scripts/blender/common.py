@@ -113,3 +113,16 @@ def export(path, textures=False):
         export_texcoords=textures,   # else kiln reads no texture: keep the .bin small
         convert_lighting_mode='SPEC',  # Lighting > Standard (the default)
     )
+
+
+def gi_volume_empty(name, location, scale, voxel):
+    """kiln's GI volume as an artist authors it: an Empty of Cube display, size 1 (its cube is
+    [-1, 1]^3, kiln's volume cube), with the custom property kiln = {"gi_volume": {...}}."""
+    gi = bpy.data.objects.new(name, None)
+    gi.empty_display_type = 'CUBE'
+    gi.empty_display_size = 1.0
+    gi.location = location
+    gi.scale = scale
+    gi["kiln"] = {"gi_volume": {"voxel_size": voxel}}
+    bpy.context.scene.collection.objects.link(gi)
+    return gi

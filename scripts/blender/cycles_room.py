@@ -102,13 +102,8 @@ sun.rotation_euler = mathutils.Vector((-math.cos(math.radians(SUN_ELEVATION)), 0
 sun.location = (4.0, 0.0, 4.0)
 scene.collection.objects.link(sun)
 
-gi = bpy.data.objects.new("room_gi", None)
-gi.empty_display_type = 'CUBE'
-gi.empty_display_size = 1.0
-gi.location = GI_LOCATION
-gi.scale = GI_SCALE
-gi["kiln"] = {"gi_volume": {"voxel_size": GI_VOXEL}}
-scene.collection.objects.link(gi)
+# the GI volume: a Cube Empty of display size 1 spans [-1, 1]^3, kiln's volume cube
+gi = common.gi_volume_empty("room_gi", GI_LOCATION, GI_SCALE, GI_VOXEL)
 
 cam_data = bpy.data.cameras.new("view")
 cam_data.sensor_fit = 'VERTICAL'

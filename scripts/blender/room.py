@@ -92,13 +92,7 @@ lamp.location = LAMP_LOCATION
 scene.collection.objects.link(lamp)
 
 # the GI volume: a Cube Empty of display size 1 spans [-1, 1]^3, kiln's volume cube
-gi = bpy.data.objects.new("room_gi", None)
-gi.empty_display_type = 'CUBE'
-gi.empty_display_size = 1.0
-gi.location = GI_LOCATION
-gi.scale = GI_SCALE
-gi["kiln"] = {"gi_volume": {"voxel_size": GI_VOXEL}}
-scene.collection.objects.link(gi)
+gi = common.gi_volume_empty("room_gi", GI_LOCATION, GI_SCALE, GI_VOXEL)
 
 # the refnode: an Empty placing the crate prefab (crate.gltf, next to room.gltf)
 ref = bpy.data.objects.new("crate_ref", None)
