@@ -18,6 +18,7 @@
 #include "pipeline/bake/gather.h"
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
+#include "pipeline/common/buf.h"
 #include "pipeline/volume/estimate.h"
 #include "pipeline/volume/output.h"
 #include "pipeline/volume/varres.h"
@@ -738,6 +739,11 @@ int kc_bake_dump(const kc_world_args *wa, const char *volume, kc_stop stop, uint
 	snprintf(path, sizeof path, "%s/state.json", dump);
 	if (kp_mkdirs_for(path, &err))
 		goto done;
+	/* an earlier dump's state.json goes first: a DIR holding one is a whole dump */
+	if (unlink(path) != 0 && errno != ENOENT) {
+		kf_fail(&err, KF_ERR_IO, "%s: %s", path, strerror(errno));
+		goto done;
+	}
 	char stage[32];
 	if (stop == KC_STOP_BOUNCE)
 		snprintf(stage, sizeof stage, "bounce:%u", bounce);
@@ -770,27 +776,31 @@ int kc_bake_dump(const kc_world_args *wa, const char *volume, kc_stop stop, uint
 	if (stop == KC_STOP_RESOLVE) {
 		/* samples.json: each sample's position and its 16 SH floats ([coef][RGBA], bake.h) */
 		snprintf(path, sizeof path, "%s/samples.json", dump);
-		size_t cap = (size_t)np * 400 + 256, len = 0;
-		text = kf_malloc(cap);
-		if (!text) {
+		kp_buf b = {0};
+		char num[64];
+		kp_buf_puts(&b, "{\"format\": \"kiln-bake-samples\", \"version\": 1, \"volume\": \"");
+		kp_buf_puts(&b, c.id); /* [A-Za-z0-9_.-/]: nothing to escape */
+		kp_buf_puts(&b, "\", \"layout\": \"[x, y, z, then sh[coefficient][R, G, B, A]]\",\n \"samples\": [");
+		for (uint32_t i = 0; i < np; i++) {
+			snprintf(num, sizeof num, "%s\n  [%.9g, %.9g, %.9g", i ? "," : "", pts[i * 3], pts[i * 3 + 1],
+				pts[i * 3 + 2]);
+			kp_buf_puts(&b, num);
+			for (int k = 0; k < 16; k++) {
+				snprintf(num, sizeof num, ", %.9g", (double)sh[(size_t)i * 16 + k]);
+				kp_buf_puts(&b, num);
+			}
+			kp_buf_puts(&b, "]");
+		}
+		kp_buf_puts(&b, "]}\n");
+		if (b.oom) {
+			kp_buf_free(&b);
 			kf_nomem(&err, "%s", path);
 			goto done;
 		}
-		len += (size_t)snprintf(text + len, cap - len, "{\"format\": \"kiln-bake-samples\", \"version\": 1, "
-			"\"volume\": \"%s\", \"layout\": \"[x, y, z, then sh[coefficient][R, G, B, A]]\",\n \"samples\": [",
-			c.id);
-		for (uint32_t i = 0; i < np; i++) {
-			len += (size_t)snprintf(text + len, cap - len, "%s\n  [%.9g, %.9g, %.9g", i ? "," : "",
-				pts[i * 3], pts[i * 3 + 1], pts[i * 3 + 2]);
-			for (int k = 0; k < 16; k++)
-				len += (size_t)snprintf(text + len, cap - len, ", %.9g", (double)sh[(size_t)i * 16 + k]);
-			len += (size_t)snprintf(text + len, cap - len, "]");
-		}
-		len += (size_t)snprintf(text + len, cap - len, "]}\n");
-		if (kf_write_atomic(path, text, len, &err))
+		int wr = kf_write_atomic(path, b.s, b.len, &err);
+		kp_buf_free(&b);
+		if (wr)
 			goto done;
-		free(text);
-		text = NULL;
 	}
 	/* what an earlier dump into DIR left and this one does not write goes */
 	if (stop != KC_STOP_RESOLVE) {

@@ -30,9 +30,9 @@ static const char help[] =
 	"\n"
 	"  --from X Y Z --at X Y Z   the eye and the point looked at; --up X Y Z the up hint\n"
 	"                            (default 0 1 0)\n"
-	"  --camera NODE             a perspective glTF camera node of a wad's layer scenes, with\n"
-	"                            its yfov unless --fov: the node's name, or SCENE:NODE_PATH\n"
-	"                            (the scene file as kiln graph names it) when not unique\n"
+	"  --camera NODE             a perspective glTF camera node of a wad's layer scenes (as the\n"
+	"                            layers overlay it), with its yfov unless --fov: the node's\n"
+	"                            name, or WAD:NODE_PATH when not unique\n"
 	"  --view V                  what a pixel shows (default lit), a = albedo, e = emission,\n"
 	"                            n = shading normal at the visible point:\n"
 	"      lit          e + a/pi x (direct light of the runtime lights, shadowed, + the GI)\n"
@@ -284,85 +284,147 @@ static void progress(void *user, uint32_t done, uint32_t rows)
 		fputc('\n', stderr);
 }
 
-/* The camera nodes of the world's layer scenes, each once (a scene layered by two wads too) */
+/* A camera node of a wad's layers, as the layers overlay it (a later layer's node of the same
+ * path overrides the transform; manifests/README.md): its wad, node path and name, the camera
+ * of the last layer that gives the node one */
 typedef struct cam_node {
-	const kp_file *file;
-	const kf_node *node;
+	uint32_t wad;
+	const char *path, *name;
+	const kf_camera *cam;
 } cam_node;
 
-static uint32_t camera_nodes(const kp_world *w, cam_node *out, uint32_t cap)
+/* The layer files of wad wi in the manifest's order */
+static uint32_t wad_layers(const kp_world *w, uint32_t wi, uint32_t *out, uint32_t cap)
 {
 	uint32_t n = 0;
-	for (uint32_t e = 0; e < w->edge_count; e++) {
-		if (w->edges[e].kind != KP_EDGE_LAYER)
-			continue;
-		bool seen = false;
-		for (uint32_t p = 0; p < e && !seen; p++)
-			seen = w->edges[p].kind == KP_EDGE_LAYER && w->edges[p].to == w->edges[e].to;
-		const kp_file *f = &w->files[w->edges[e].to];
-		if (seen || !f->scene)
-			continue;
-		for (uint32_t i = 0; i < f->scene->node_count; i++)
-			if (f->scene->nodes[i].camera >= 0) {
-				if (n < cap)
-					out[n] = (cam_node){ f, &f->scene->nodes[i] };
-				n++;
+	for (uint32_t e = 0; e < w->edge_count; e++)
+		if (w->edges[e].kind == KP_EDGE_LAYER && w->edges[e].from == w->wads[wi].file &&
+			w->files[w->edges[e].to].scene) {
+			if (n < cap)
+				out[n] = w->edges[e].to;
+			n++;
+		}
+	return n;
+}
+
+/* The local transform of node path `path` as wad wi's layers leave it (the last layer holding
+ * the path); false when none holds it */
+static bool layered_local(const kp_world *w, const uint32_t *layers, uint32_t nl, const char *path,
+	size_t len, kf_mat4 *out)
+{
+	bool found = false;
+	for (uint32_t l = 0; l < nl; l++) {
+		const kf_scene *sc = w->files[layers[l]].scene;
+		for (uint32_t i = 0; i < sc->node_count; i++)
+			if (strlen(sc->nodes[i].path) == len && strncmp(sc->nodes[i].path, path, len) == 0) {
+				*out = sc->nodes[i].local;
+				found = true;
 			}
+	}
+	return found;
+}
+
+/* Every camera node of the wads' layers (cameras in prefabs are not listed: a refnode's
+ * transform would place them). n, or UINT32_MAX out of memory; *out malloc'd. */
+static uint32_t camera_nodes(const kp_world *w, cam_node **out)
+{
+	*out = NULL;
+	uint32_t n = 0;
+	for (uint32_t wi = 0; wi < w->wad_count; wi++) {
+		uint32_t nl = wad_layers(w, wi, NULL, 0);
+		uint32_t *layers = kf_mallocarray((size_t)nl + 1, sizeof *layers);
+		if (!layers) {
+			free(*out);
+			return UINT32_MAX;
+		}
+		wad_layers(w, wi, layers, nl);
+		for (uint32_t l = 0; l < nl; l++) {
+			const kf_scene *sc = w->files[layers[l]].scene;
+			for (uint32_t i = 0; i < sc->node_count; i++) {
+				const kf_node *nd = &sc->nodes[i];
+				if (nd->camera < 0)
+					continue;
+				uint32_t k = 0;
+				while (k < n && !((*out)[k].wad == wi && strcmp((*out)[k].path, nd->path) == 0))
+					k++;
+				if (k == n) {
+					cam_node *g = kf_reallocarray(*out, (size_t)n + 1, sizeof *g);
+					if (!g) {
+						free(layers);
+						free(*out);
+						*out = NULL;
+						return UINT32_MAX;
+					}
+					*out = g;
+					n++;
+				}
+				(*out)[k] = (cam_node){ wi, nd->path, nd->name, &sc->cameras[nd->camera] };
+			}
+		}
+		free(layers);
 	}
 	return n;
 }
 
-/* The camera node named name (its node name, or FILE:PATH, its scene and node path), into
- * *cam and *yfov; an exit code on failure */
+/* The camera node named name (its node name, or WAD:NODE_PATH), into *cam and *yfov; an exit
+ * code on failure */
 static int find_camera(const kp_world *w, const char *name, kp_camera *cam, double *yfov)
 {
-	uint32_t n = camera_nodes(w, NULL, 0);
-	cam_node *all = kf_mallocarray((size_t)n + 1, sizeof *all);
-	if (!all)
+	cam_node *all;
+	uint32_t n = camera_nodes(w, &all);
+	if (n == UINT32_MAX)
 		return kc_nomem("the camera nodes");
-	camera_nodes(w, all, n);
 	int64_t hit = -1;
 	bool twice = false;
 	char id[4200];
 	for (uint32_t i = 0; i < n; i++) {
-		snprintf(id, sizeof id, "%s:%s", all[i].file->path, all[i].node->path);
+		snprintf(id, sizeof id, "%s:%s", w->wads[all[i].wad].name, all[i].path);
 		if (strcmp(id, name) == 0) {
 			hit = i;
 			twice = false;
 			break;
 		}
-		if (strcmp(all[i].node->name, name) == 0) {
+		if (strcmp(all[i].name, name) == 0) {
 			twice = twice || hit >= 0;
 			hit = i;
 		}
 	}
 	if (hit < 0 || twice) {
 		fprintf(stderr, "kiln: error: camera '%s': %s (camera nodes of the wads' layers:", name,
-			twice ? "more than one camera node has this name: name it FILE:NODE_PATH" : "no such camera node");
+			twice ? "more than one camera node has this name: name it WAD:NODE_PATH" : "no such camera node");
 		for (uint32_t i = 0; i < n; i++)
-			fprintf(stderr, "%s %s:%s", i ? "," : "", all[i].file->path, all[i].node->path);
+			fprintf(stderr, "%s %s:%s", i ? "," : "", w->wads[all[i].wad].name, all[i].path);
 		fprintf(stderr, "%s)\n", n ? "" : " none");
 		free(all);
 		return KC_EXIT_USAGE;
 	}
-	const kf_scene *sc = all[hit].file->scene;
-	const kf_node *nd = all[hit].node;
-	const kf_camera *kc = &sc->cameras[nd->camera];
-	snprintf(id, sizeof id, "%s:%s", all[hit].file->path, nd->path);
+	cam_node c = all[hit];
 	free(all);
-	if (!kc->perspective) {
+	snprintf(id, sizeof id, "%s:%s", w->wads[c.wad].name, c.path);
+	if (!c.cam->perspective) {
 		fprintf(stderr, "kiln: error: camera '%s' (%s) is orthographic: kiln render draws "
-			"perspective cameras\n", id, kc->name);
+			"perspective cameras\n", id, c.cam->name);
 		return KC_EXIT_INVALID;
 	}
-	kf_mat4 m = nd->local;
-	for (int32_t p = nd->parent; p >= 0; p = sc->nodes[p].parent)
-		m = kf_mat4_mul(&sc->nodes[p].local, &m);
+	/* the node's world transform: its path's prefixes, each as the layers leave it */
+	uint32_t nl = wad_layers(w, c.wad, NULL, 0);
+	uint32_t *layers = kf_mallocarray((size_t)nl + 1, sizeof *layers);
+	if (!layers)
+		return kc_nomem("the camera's layers");
+	wad_layers(w, c.wad, layers, nl);
+	kf_mat4 m = kf_mat4_identity();
+	for (size_t len = 1; len <= strlen(c.path); len++)
+		if (c.path[len] == '/' || c.path[len] == 0) {
+			kf_mat4 local;
+			if (layered_local(w, layers, nl, c.path, len, &local))
+				m = kf_mat4_mul(&m, &local);
+		}
+	free(layers);
 	if (!kp_camera_from_matrix(cam, &m)) {
 		fprintf(stderr, "kiln: error: camera '%s': its world transform is singular\n", id);
 		return KC_EXIT_INVALID;
 	}
-	*yfov = kc->yfov;
+	*yfov = c.cam->yfov;
 	return 0;
 }
 

@@ -200,7 +200,9 @@ static void thumbs_free(thumbs *t)
 		kp_index_free(&t->ix);
 }
 
-static int thumbs_open(kp_world *w, const char *out_dir, thumbs *t, kf_error *err)
+/* stale[v]: volume v failed or did not run in this build, so what OUT holds of it is an earlier
+ * key's: its GI is left out of every picture */
+static int thumbs_open(kp_world *w, const char *out_dir, const bool *stale, thumbs *t, kf_error *err)
 {
 	memset(t, 0, sizeof *t);
 	if (kp_world_undefer(w, NULL, err) != 0)
@@ -220,6 +222,8 @@ static int thumbs_open(kp_world *w, const char *out_dir, thumbs *t, kf_error *er
 			kp_bake_light_of(w, &w->lights[i], NAN, &t->lights[t->light_count++]);
 	for (uint32_t v = 0; v < w->volume_count; v++) {
 		t->gi_of[v] = -1;
+		if (stale[v])
+			continue;
 		char path[4200];
 		kp_output_path(w, v, out_dir, "kvol", path, sizeof path);
 		kf_volume vol;
@@ -249,7 +253,8 @@ static int thumbs_open(kp_world *w, const char *out_dir, thumbs *t, kf_error *er
 enum { THUMB_W = 240, THUMB_H = 135 };
 
 /* Volume v seen from its box's centre along its longer horizontal axis, 90 degrees wide, what
- * its bake gathered drawn (kp_gather_scene), lit by the runtime lights and the GI */
+ * its bake gathered drawn (kp_gather_scene), lit by the runtime lights and the GI. 0 written,
+ * 1 no picture (a box with no view), -1 with err. */
 static int thumb(const kp_world *w, thumbs *t, uint32_t v, const char *path, kf_error *err)
 {
 	const kp_volume *vol = &w->volumes[v];
@@ -264,7 +269,7 @@ static int thumb(const kp_world *w, thumbs *t, uint32_t v, const char *path, kf_
 	double at[3] = { eye[0] + dir[0], eye[1], eye[2] + dir[2] }, up[3] = { 0, 1, 0 };
 	kp_camera cam;
 	if (!kp_camera_look(&cam, eye, at, up))
-		return 0;
+		return 1;
 	cam.yfov = 2 * atan(tan(M_PI / 4) * THUMB_H / THUMB_W); /* 90 degrees across */
 	cam.width = THUMB_W;
 	cam.height = THUMB_H;
@@ -322,8 +327,20 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 	snprintf(path, sizeof path, "%s/%s/x", dir, img);
 	if (kp_mkdirs_for(path, err) != 0)
 		return -1;
+	/* the volumes whose outputs in OUT are not this build's (failed, not started) */
+	bool *stale = kf_calloc((size_t)w->volume_count + 1, sizeof *stale);
+	if (!stale)
+		return kf_nomem(err, "the report's volumes");
+	for (uint32_t v = 0; v < w->volume_count; v++) {
+		char id[600];
+		kc_volume_id(w, v, id, sizeof id);
+		uint32_t ri;
+		if (kp_strmap_get(&r->by_id, id, &ri))
+			stale[v] = r->rows[ri].status == ST_FAILED || (r->rows[ri].status == ST_PLANNED && !dry_run);
+	}
 	thumbs t;
-	int rc = thumbs_open(w, out_dir, &t, err);
+	int rc = thumbs_open(w, out_dir, stale, &t, err);
+	free(stale);
 	kp_buf b = {0};
 	char when[64];
 	time_t now = time(NULL);
@@ -353,20 +370,21 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 		}
 		total_bytes += bytes;
 		char key[80] = "";
-		if (row && row->key)
+		if (row && row->key) /* the key this build computed (a failed volume's too) */
 			snprintf(key, sizeof key, "%s", row->key);
 		else if (t.gi_of[v] >= 0) {
 			const uint8_t *k = t.gi.volumes[t.gi_of[v]].bake_key;
 			for (int i = 0; i < 32; i++)
 				snprintf(key + 2 * i, 3, "%02x", k[i]);
 		}
-		/* the resolution picture kiln wrote beside the volume, and the thumbnail */
+		/* the resolution picture kiln wrote beside the volume, and the thumbnail; none for a
+		 * volume whose outputs are an earlier build's (failed, not started) */
 		char res_rel[700] = "", th_rel[700] = "";
 		kp_output_path(w, v, out_dir, "res.png", path, sizeof path);
 		char to[4400];
 		snprintf(res_rel, sizeof res_rel, "%s/%s.res.png", img, fname);
 		snprintf(to, sizeof to, "%s/%s", dir, res_rel);
-		int c = copy_file(path, to, err);
+		int c = st == ST_FAILED || st == ST_NOT_STARTED ? 1 : copy_file(path, to, err);
 		if (c < 0) {
 			rc = -1;
 			break;
@@ -376,10 +394,13 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 		if (t.gi_of[v] >= 0) {
 			snprintf(th_rel, sizeof th_rel, "%s/%s.lit.png", img, fname);
 			snprintf(to, sizeof to, "%s/%s", dir, th_rel);
-			if (thumb(w, &t, v, to, err) != 0) {
+			int tr = thumb(w, &t, v, to, err);
+			if (tr < 0) {
 				rc = -1;
 				break;
 			}
+			if (tr > 0)
+				th_rel[0] = 0;
 		}
 		putf(&rows, "<tr class=\"%s\" id=\"", status_class[st]);
 		esc(&rows, id);

@@ -132,7 +132,9 @@ vec3 gi_sky_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 
 // The sky turned by R (taking a world direction w to R w; a rotated sky needs neither a new
 // EXR nor a rebake): band 0 as it is, the band-1 vector (x, y, z) = (sky[3], sky[1], sky[2])
-// multiplied by R. formats/sky.h kp_sky_sh_rotate is the same.
+// multiplied by R. formats/sky.h kp_sky_sh_rotate is the same; its R (kp_sky_yaw_matrix) is
+// row-major where a GLSL mat3 is column-major: upload its transpose (or mat3(...) of its 9
+// values, transposed).
 void gi_sky_rotate(vec3 sky[4], mat3 R, out vec3 turned[4])
 {
 	turned[0] = sky[0];

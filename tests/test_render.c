@@ -617,11 +617,31 @@ static void test_camera(void)
 	r = run(dir, "render sun/sun.wad.json --out sout --camera nope --view albedo -o c_no.exr");
 	CHECK(r->code == 2);
 	CHECK_CONTAINS(r->err, "camera 'nope'");
-	CHECK_CONTAINS(r->err, "sun/ground.gltf:rig/shot");
+	CHECK_CONTAINS(r->err, "sun:rig/shot");
 	CHECK(!exists("c_no.exr"));
-	r = run(dir, "render sun/sun.wad.json --out sout --camera sun/ground.gltf:rig/shot --size 40x30 --aa 1 "
+	r = run(dir, "render sun/sun.wad.json --out sout --camera sun:rig/shot --size 40x30 --aa 1 "
 		"--view albedo -o c_path.exr");
 	CHECKF(r->code == 0, "%s", r->err);
+	free(a.rgba);
+	free(b.rgba);
+	/* a later layer that moves the camera's parent "rig" 1 m along +x moves the camera with it
+	 * (the layers overlay by node path): the same picture as --from/--at from the moved eye */
+	fx_write(dir, "sun/move_rig.gltf", "{\"asset\": {\"version\": \"2.0\"}, \"scene\": 0,"
+		" \"scenes\": [{\"nodes\": [0]}], \"nodes\": [{\"name\": \"rig\", \"translation\": [2, 0.5, -1]}]}\n");
+	fx_write(dir, "sun/sun2.wad.json", "{\"name\": \"sun2\", \"layers\": [\"ground.gltf\", \"move_rig.gltf\"]}\n");
+	snprintf(args, sizeof args, "render sun/sun2.wad.json --from %.17g %.17g %.17g --at %.17g "
+		"%.17g %.17g --fov %.17g --size 40x30 --aa 1 --view albedo -o c_look2.exr", eye[0] + 1, eye[1], eye[2],
+		eye[0] + 1 + fz[0], eye[1] + fz[1], eye[2] + fz[2], CAM_YFOV * 180 / M_PI);
+	r = run(dir, args);
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	r = run(dir, "render sun/sun2.wad.json --camera shot --size 40x30 --aa 1 --view albedo -o c_cam2.exr");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	if (!read_exr("c_look2.exr", &a) || !read_exr("c_cam2.exr", &b))
+		return;
+	diff = 0;
+	for (uint32_t i = 0; i < a.w * a.h * 4; i++)
+		diff += fabsf(a.rgba[i] - b.rgba[i]) > 1e-6f;
+	CHECKF(diff <= a.w * a.h / 100, "the overlaid camera and --from/--at differ in %u values", diff);
 	free(a.rgba);
 	free(b.rgba);
 }
@@ -754,6 +774,34 @@ static void test_step(void)
 			}
 		CHECKF(w <= 0.01, "resolve samples' band 0 %.4f%% off Le / (1 - a)", 100 * w);
 		json_decref(sm);
+	}
+
+	/* a dump that fails part way leaves no state.json of an earlier dump beside its new files:
+	 * samples.json cannot be written over a folder */
+	r = run(dir, "bake furnace/furnace.wad.json --volume room --rays 16 --stop-after direct --dump dz");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	CHECK(exists("dz/state.json"));
+	REQUIRE(mkdir(at("dz/samples.json"), 0777) == 0);
+	r = run(dir, "bake furnace/furnace.wad.json --volume room --rays 16 --stop-after resolve --dump dz");
+	CHECKF(r->code == 4, "a resolve dump over a folder named samples.json: exit %d (%s)", r->code, r->err);
+	CHECK(!exists("dz/state.json"));
+	/* a volume with a long name and one sample: samples.json whole (its text once outgrew a
+	 * buffer sized by the samples alone) */
+	{
+		char name[591];
+		memset(name, 'v', 590);
+		name[590] = 0;
+		fx_write(dir, "long/long.wad.json", "{\"name\": \"long\", \"layers\": [\"../furnace/room.gltf\"],\n"
+			" \"gi_volumes\": [{\"name\": \"%s\", \"scale\": [1, 1, 1], \"voxel_size\": 2.0}],\n"
+			" \"bake\": {\"rays\": 16, \"surfel_spacing\": 0.25}}\n", name);
+		char args[1024];
+		snprintf(args, sizeof args, "bake long/long.wad.json --volume %s --stop-after resolve --dump dl", name);
+		r = run(dir, args);
+		REQUIRE_MSG(r->code == 0, "%s", r->err);
+		json_t *j = load_json("dl/samples.json");
+		CHECK(j && json_array_size(json_object_get(j, "samples")) == 1);
+		CHECK(j && strlen(json_string_value(json_object_get(j, "volume"))) == 595);
+		json_decref(j);
 	}
 
 	/* what is refused, with nothing written */

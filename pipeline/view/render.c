@@ -202,14 +202,14 @@ static bool gi_at(const kp_render_input *in, const hit *h, kf_gi_sample *gs)
 	if (!in->gi || in->gi->volume_count == 0)
 		return false;
 	kf_vec3 p = kf_v3(h->p[0], h->p[1], h->p[2]), n = kf_v3(h->ns[0], h->ns[1], h->ns[2]);
-	kf_vec3 q = kf_v3_add(p, kf_v3_scale(n, in->normal_offset));
-	int32_t vi = kf_sampler_pick(in->gi, q);
-	if (vi < 0)
+	if (kf_sampler_sample(in->gi, p, n, in->normal_offset, NULL, gs) < 0)
 		return false;
-	const kp_sky_rgb *sky = in->volume_sky ? &in->volume_sky[vi] : NULL;
-	kf_sampler_sample(in->gi, p, n, in->normal_offset,
-		sky && sky->set ? (const float(*)[3])sky->sh : NULL, gs);
-	return gs->volume >= 0;
+	/* the sky of the volume that served the point, through its visibility */
+	const kp_sky_rgb *sky = in->volume_sky ? &in->volume_sky[gs->volume] : NULL;
+	if (sky && sky->set)
+		kf_sh_irradiance_total(gs->sh, (const float(*)[3])sky->sh, h->ns[0], h->ns[1], h->ns[2],
+			gs->bounce, &gs->sky_vis, gs->total);
+	return true;
 }
 
 static void shade(const kp_render_input *in, const int8_t *front, kp_view view, const double o[3],
