@@ -756,7 +756,7 @@ static void test_step(void)
 	st = load_json("dr/state.json");
 	if (st) {
 		passes = json_object_get(st, "passes");
-		CHECK(json_array_size(passes) == BOUNCES + 2);
+		CHECK(json_array_size(passes) == (size_t)BOUNCES + 2);
 		CHECK(strcmp(json_string_value(json_object_get(json_array_get(passes, BOUNCES + 1), "stage")), "tail") == 0);
 		CHECK(json_integer_value(json_object_get(st, "samples")) == 512);
 		json_decref(st);
