@@ -964,33 +964,6 @@ int kc_cmd_bake(int argc, char **argv)
 	return rc;
 }
 
-/* rm -rf of one path; 0 or -1 with errno. */
-static int remove_tree(const char *path)
-{
-	struct stat st;
-	if (lstat(path, &st) != 0)
-		return errno == ENOENT ? 0 : -1;
-	if (S_ISDIR(st.st_mode)) {
-		DIR *d = opendir(path);
-		if (!d)
-			return -1;
-		struct dirent *de;
-		int rc = 0;
-		while ((de = readdir(d)) != NULL) {
-			if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0)
-				continue;
-			char p[4096];
-			snprintf(p, sizeof p, "%s/%s", path, de->d_name);
-			if (remove_tree(p) != 0)
-				rc = -1;
-		}
-		closedir(d);
-		if (rc == 0 && rmdir(path) != 0)
-			rc = -1;
-		return rc;
-	}
-	return unlink(path);
-}
 
 static const char clean_help[] =
 	"usage: kiln clean [-o OUT] [--cache] [--wait]\n"
@@ -1037,7 +1010,7 @@ int kc_cmd_clean(int argc, char **argv)
 			continue;
 		char p[4096];
 		snprintf(p, sizeof p, "%s/%s", out_dir, de->d_name);
-		if (remove_tree(p) != 0) {
+		if (kc_remove_tree(p) != 0) {
 			fprintf(stderr, "kiln: error: %s: cannot remove: %s\n", p, strerror(errno));
 			rc = KC_EXIT_IO;
 		}
@@ -1050,13 +1023,13 @@ int kc_cmd_clean(int argc, char **argv)
 	for (size_t k = 0; k < sizeof state / sizeof state[0]; k++) {
 		char p[4096];
 		snprintf(p, sizeof p, "%s/.kiln/%s", out_dir, state[k]);
-		if (remove_tree(p) != 0)
+		if (kc_remove_tree(p) != 0)
 			rc = KC_EXIT_IO;
 	}
 	if (cache) {
 		char p[4096];
 		snprintf(p, sizeof p, "%s/.kiln/cache", out_dir);
-		if (remove_tree(p) != 0)
+		if (kc_remove_tree(p) != 0)
 			rc = KC_EXIT_IO;
 	}
 	kp_lock_release(lock);

@@ -71,6 +71,9 @@ int kc_load_world(const kc_world_args *wa, kp_world *w);
  * (a singular transform), or KC_EXIT_NOMEM (reported). */
 int kc_check_volume_limits(const kp_world *w, bool verbose);
 
+/* rm -rf of one path (a link is removed, not followed); 0 or -1 with errno. */
+int kc_remove_tree(const char *path);
+
 /* True when s is "-h" or "--help". */
 bool kc_is_help(const char *s);
 

@@ -1,4 +1,9 @@
 /* common.c - option parsing, error reporting and world loading shared by the subcommands. */
+#include <dirent.h>
+#include <errno.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -247,4 +252,31 @@ int kc_parse_world_args(int argc, char **argv, int first, const char *cmd, const
 		bad = 1;
 	}
 	return bad ? KC_EXIT_USAGE : 0;
+}
+
+int kc_remove_tree(const char *path)
+{
+	struct stat st;
+	if (lstat(path, &st) != 0)
+		return errno == ENOENT ? 0 : -1;
+	if (S_ISDIR(st.st_mode)) {
+		DIR *d = opendir(path);
+		if (!d)
+			return -1;
+		struct dirent *de;
+		int rc = 0;
+		while ((de = readdir(d)) != NULL) {
+			if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0)
+				continue;
+			char p[4096];
+			snprintf(p, sizeof p, "%s/%s", path, de->d_name);
+			if (kc_remove_tree(p) != 0)
+				rc = -1;
+		}
+		closedir(d);
+		if (rc == 0 && rmdir(path) != 0)
+			rc = -1;
+		return rc;
+	}
+	return unlink(path);
 }

@@ -157,27 +157,6 @@ static void flat_name(const char *id, char *out, size_t cap)
 			*p = '_';
 }
 
-/* rm -rf of a folder kiln made (plain files and folders inside) */
-static void remove_dir(const char *path)
-{
-	DIR *d = opendir(path);
-	if (!d)
-		return;
-	struct dirent *de;
-	while ((de = readdir(d)) != NULL) {
-		if (strcmp(de->d_name, ".") == 0 || strcmp(de->d_name, "..") == 0)
-			continue;
-		char p[4200];
-		snprintf(p, sizeof p, "%s/%s", path, de->d_name);
-		struct stat st;
-		if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode))
-			remove_dir(p);
-		else
-			unlink(p);
-	}
-	closedir(d);
-	rmdir(path);
-}
 
 /* ---- the thumbnails: kiln render's lit view from inside each volume ---- */
 
@@ -458,7 +437,7 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 	if (rc != 0) {
 		kp_buf_free(&rows);
 		snprintf(path, sizeof path, "%s/%s", dir, img);
-		remove_dir(path);
+		kc_remove_tree(path);
 		return -1;
 	}
 	kp_buf_puts(&b, "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
@@ -499,7 +478,7 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 	kp_buf_free(&b);
 	if (rc != 0) {
 		snprintf(path, sizeof path, "%s/%s", dir, img);
-		remove_dir(path);
+		kc_remove_tree(path);
 		return -1;
 	}
 	/* the pictures of earlier pages */
@@ -508,7 +487,7 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 	while (d && (de = readdir(d)) != NULL)
 		if (strncmp(de->d_name, "img-", 4) == 0 && strcmp(de->d_name, img) != 0) {
 			snprintf(path, sizeof path, "%s/%s", dir, de->d_name);
-			remove_dir(path);
+			kc_remove_tree(path);
 		}
 	if (d)
 		closedir(d);
