@@ -1,7 +1,8 @@
 /* test_render.c - `kiln render` and `kiln bake --stop-after` (cmd/render.c, cmd/debug.c, pipeline/view/render.h, docs/debug.md) against
  * answers worked out here, not through the renderer's code:
  *
- * furnace  a closed room of emissive (Le) walls of albedo a, split 2 x 2 a face, baked with B
+ * furnace  a closed room of emissive (Le) walls of albedo a, split 5 x 5 a face, placed turned
+ *          off the axes and off the grid by a refnode (its volume turned with it), baked with B
  *          bounces: every pixel of the lit view sees a wall whose radiance is
  *          Le + a/pi x E, E = pi Le (1 - a^(B+1)) / (1 - a), so Le (1 - a^(B+2)) / (1 - a):
  *          each pixel within 0.5% of that (the issue's bar), from a camera that sees three
@@ -79,7 +80,7 @@ typedef struct quad {
 	int mat;
 } quad;
 
-enum { MAXQ = 64 };
+enum { MAXQ = 256 };
 
 /* Writes rel with the quads (two triangles each, not indexed), the materials JSON array, and
  * nodes: node 0 the mesh, then extra_nodes (a JSON list's items, may be ""), the scene listing
@@ -89,7 +90,7 @@ static void write_quads(const char *rel, const quad *q, int nq, const char *mate
 {
 	static float buf[MAXQ * 6 * 6];
 	static char b64[MAXQ * 6 * 6 * 4 * 2];
-	static char views[1 << 16], accs[1 << 16], prims[1 << 16];
+	static char views[1 << 18], accs[1 << 18], prims[1 << 18];
 	REQUIRE(nq <= MAXQ);
 	size_t o = 0;
 	views[0] = accs[0] = prims[0] = 0;
@@ -214,23 +215,47 @@ static const float LE[3] = { 1.0f, 0.5f, 0.25f };
 static const double ALB = 0.5;
 static const int BOUNCES = 8;
 
+/* The furnace as artists' rooms come: each face split 5 x 5, the room placed by a refnode
+ * turned about an off-axis direction and moved off the grid, its volume turned with it */
+static const double FURN_T[3] = { 0.37, -0.21, 0.13 };
+static double furn_q[4];
+
+static void furnace_turn(const double p[3], double out[3])
+{
+	double x = furn_q[0], y = furn_q[1], z = furn_q[2], w = furn_q[3];
+	double R[9] = { 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+		2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+		2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y) };
+	for (int i = 0; i < 3; i++)
+		out[i] = R[i * 3] * p[0] + R[i * 3 + 1] * p[1] + R[i * 3 + 2] * p[2] + FURN_T[i];
+}
+
 static void furnace_world(void)
 {
+	double ax[3] = { 1, 2, 3 }, al = sqrt(14.0), ang = 0.7;
+	for (int k = 0; k < 3; k++)
+		furn_q[k] = sin(ang / 2) * ax[k] / al;
+	furn_q[3] = cos(ang / 2);
 	quad q[MAXQ];
 	int n = 0;
 	float lo[2] = { -2, -2 }, hi[2] = { 2, 2 };
 	for (int axis = 0; axis < 3; axis++) {
-		n += rect(q + n, axis, -2, lo, hi, +1, 2, 0);
-		n += rect(q + n, axis, 2, lo, hi, -1, 2, 0);
+		n += rect(q + n, axis, -2, lo, hi, +1, 5, 0);
+		n += rect(q + n, axis, 2, lo, hi, -1, 5, 0);
 	}
 	char mats[256];
 	snprintf(mats, sizeof mats, "[{\"pbrMetallicRoughness\":{\"baseColorFactor\":[%g,%g,%g,1]},"
 		"\"emissiveFactor\":[%g,%g,%g]}]", ALB, ALB, ALB, LE[0], LE[1], LE[2]);
 	write_quads("furnace/room.gltf", q, n, mats, "", "", "");
 	fx_write(dir, "furnace/furnace.wad.json",
-		"{\"name\": \"furnace\", \"layers\": [\"room.gltf\"],\n"
-		" \"gi_volumes\": [{\"name\": \"room\", \"scale\": [2.2, 2.2, 2.2], \"voxel_size\": 0.55}],\n"
-		" \"bake\": {\"rays\": 512, \"surfel_spacing\": 0.05, \"bounces\": %d}}\n", BOUNCES);
+		"{\"name\": \"furnace\", \"layers\": [],\n"
+		" \"refnodes\": [{\"name\": \"room\", \"ref\": \"room.gltf\", \"translation\": [%.17g, %.17g, %.17g],"
+		" \"rotation\": [%.17g, %.17g, %.17g, %.17g]}],\n"
+		" \"gi_volumes\": [{\"name\": \"room\", \"translation\": [%.17g, %.17g, %.17g],"
+		" \"rotation\": [%.17g, %.17g, %.17g, %.17g], \"scale\": [2.2, 2.2, 2.2], \"voxel_size\": 0.55}],\n"
+		" \"bake\": {\"rays\": 512, \"surfel_spacing\": 0.05, \"bounces\": %d}}\n",
+		FURN_T[0], FURN_T[1], FURN_T[2], furn_q[0], furn_q[1], furn_q[2], furn_q[3],
+		FURN_T[0], FURN_T[1], FURN_T[2], furn_q[0], furn_q[1], furn_q[2], furn_q[3], BOUNCES);
 }
 
 static void test_furnace(void)
@@ -238,7 +263,14 @@ static void test_furnace(void)
 	furnace_world();
 	run_result *r = run(dir, "build -o fout furnace/furnace.wad.json");
 	REQUIRE_MSG(r->code == 0, "%s", r->err);
-	const char *view = "--from 0.3 -0.2 0.1 --at 2 1.2 -1.5 --fov 100 --size 96x64 --aa 2";
+	/* inside the room, towards a corner (three walls, their edges and the corner in view), in
+	 * the room's own frame, turned and moved with it */
+	double e0[3] = { 0.3, -0.2, 0.1 }, a0[3] = { 2, 1.2, -1.5 }, e[3], a[3];
+	furnace_turn(e0, e);
+	furnace_turn(a0, a);
+	char view[512];
+	snprintf(view, sizeof view, "--from %.17g %.17g %.17g --at %.17g %.17g %.17g --fov 100 --size 96x64 --aa 2",
+		e[0], e[1], e[2], a[0], a[1], a[2]);
 	char args[1024];
 	snprintf(args, sizeof args, "render furnace/furnace.wad.json --out fout %s -o f_lit.exr", view);
 	r = run(dir, args);
@@ -261,13 +293,13 @@ static void test_furnace(void)
 	double geo = (1 - pow(ALB, BOUNCES + 1)) / (1 - ALB);
 	for (uint32_t y = 0; y < lit.h; y++)
 		for (uint32_t x = 0; x < lit.w; x++) {
-			const float *p = px(&lit, x, y), *p1 = px(&lit1, x, y), *a = px(&alb, x, y), *g = px(&gi, x, y);
+			const float *p = px(&lit, x, y), *p1 = px(&lit1, x, y), *ab = px(&alb, x, y), *g = px(&gi, x, y);
 			for (int k = 0; k < 3; k++) {
 				double want = LE[k] * (1 + ALB * geo);
 				worst = fmax(worst, fabs(p[k] / want - 1));
 				worst_gi = fmax(worst_gi, fabs(g[k] / (LE[k] * geo) - 1));
 				same = same && p[k] == p1[k];
-				alb_exact = alb_exact && a[k] == (float)ALB;
+				alb_exact = alb_exact && ab[k] == (float)ALB;
 			}
 		}
 	printf("furnace: lit view, 96 x 64 pixels x 4 rays: worst %.4f%% off Le (1 - a^%d) / (1 - a); gi "
@@ -692,6 +724,28 @@ static uint32_t glb_radiance(const char *rel, float **rad)
 	return count;
 }
 
+/* The worst relative departure of a dump's surfels from Le (1 - a^7) / (1 - a) over the
+ * channels, how many depart by more than 1% (*off1) and how many there are (*n; checked
+ * against want when want is not 0) */
+static double cloud_worst(const char *glb, uint32_t want, uint32_t *off1, uint32_t *n)
+{
+	float *rad;
+	*n = glb_radiance(glb, &rad);
+	CHECK(rad != NULL && (want == 0 || *n == want));
+	double worst = 0;
+	*off1 = 0;
+	for (uint32_t i = 0; rad && i < *n; i++) {
+		double wi = 0;
+		for (int k = 0; k < 3; k++)
+			wi = fmax(wi, fabs(rad[i * 3 + k] / (LE[k] * (1 - pow(ALB, 7)) / (1 - ALB)) - 1));
+		worst = fmax(worst, wi);
+		*off1 += wi > 0.01;
+	}
+	bool have = rad != NULL;
+	free(rad);
+	return have ? worst : INFINITY;
+}
+
 static void test_step(void)
 {
 	/* six bounce passes of the furnace (a closed box: every ray meets a wall, so the passes
@@ -729,16 +783,27 @@ static void test_step(void)
 	uint32_t surfels = (uint32_t)json_integer_value(json_object_get(st, "surfels"));
 	CHECK(json_integer_value(json_object_get(st, "bounces")) == BOUNCES);
 	json_decref(st);
-	/* the cloud after six passes: every surfel sends Le (1 - a^7) / (1 - a) */
+	/* the cloud after six passes: every surfel sends Le (1 - a^7) / (1 - a). In the room as it
+	 * stands in the furnace world, turned off the axes, a handful of sliver surfels where the
+	 * grid cuts an edge or a corner see past the seam (10 of 33,517 measured, up to 22% dark;
+	 * issue #13's note): at most 1 in 1,000 of them more than 1% off, none 30%. The same room
+	 * on the axes (a layer of wad "aligned"): every surfel within 1%. */
+	uint32_t off1 = 0, n = 0;
+	double worst = cloud_worst("d6/surfels.glb", surfels, &off1, &n);
+	CHECK(n == surfels);
+	printf("step: turned room, after 6 passes %u of %u surfels more than 1%% off Le (1 - a^7) / (1 - a), "
+		"worst %.2f%%\n", off1, n, 100 * worst);
+	CHECKF(n > 1000 && off1 <= n / 1000 && worst <= 0.3, "turned room: %u surfels more than 1%% off, "
+		"worst %.2f%%", off1, 100 * worst);
+	fx_write(dir, "aligned/aligned.wad.json", "{\"name\": \"aligned\", \"layers\": [\"../furnace/room.gltf\"],\n"
+		" \"gi_volumes\": [{\"name\": \"room\", \"scale\": [2.2, 2.2, 2.2], \"voxel_size\": 0.55}],\n"
+		" \"bake\": {\"rays\": 512, \"surfel_spacing\": 0.05}}\n");
+	r = run(dir, "bake aligned/aligned.wad.json --volume aligned/room --rays 64 --stop-after bounce:6 --dump da");
+	REQUIRE_MSG(r->code == 0, "%s", r->err);
+	worst = cloud_worst("da/surfels.glb", 0, &off1, &n);
+	printf("step: room on the axes, worst surfel %.4f%% off after 6 passes\n", 100 * worst);
+	CHECKF(n > 1000 && worst <= 0.01, "surfels' radiance after 6 passes %.4f%% off", 100 * worst);
 	float *rad;
-	uint32_t n = glb_radiance("d6/surfels.glb", &rad);
-	CHECK(n == surfels && n > 1000);
-	double worst = 0;
-	for (uint32_t i = 0; rad && i < n; i++)
-		for (int k = 0; k < 3; k++)
-			worst = fmax(worst, fabs(rad[i * 3 + k] / (LE[k] * (1 - pow(ALB, 7)) / (1 - ALB)) - 1));
-	CHECKF(rad && worst <= 0.01, "surfels' radiance after 6 passes %.4f%% off", 100 * worst);
-	free(rad);
 	CHECK(!exists("d6/samples.json"));
 
 	/* surfels: the same cloud, no pass, albedo colours, no radiance */
