@@ -10,11 +10,13 @@
 # rows, and it draws a screenshot of it.
 . "$(dirname "$0")/lib.sh"
 make_world
-build_ok --report rep world.wad.json
-[ -f rep/index.html ] || fail "no rep/index.html"
+# the page where a nightly may put it: a folder name with a space and a non-ASCII letter
+REP="night ly/rép"
+build_ok --report "$REP" world.wad.json
+[ -f "$REP/index.html" ] || fail "no $REP/index.html"
 check_page()
 {
-	python3 - rep "$@" <<'PY'
+	python3 - "$REP" "$@" <<'PY'
 import html.parser, os, re, struct, sys
 rep, want = sys.argv[1], dict(a.split("=", 1) for a in sys.argv[2:])
 text = open(os.path.join(rep, "index.html"), encoding="utf-8").read()
@@ -112,21 +114,22 @@ check_page w/a=baked w/b=baked w/c=baked "summary=3 volumes,3 baked,0 failed" ||
 	fail "the first page is not what the build did"
 # an edit: a and b rebuild, b fails (-k), c stays
 gltf box prefabs/crate.gltf --size 0.8 --color 0.1 0.9 0.2 --name crate
-KILN_TEST_FAIL=w/b build_fail 1 -k --report rep world.wad.json
+KILN_TEST_FAIL=w/b build_fail 1 -k --report "$REP" world.wad.json
 WANT_CRATE=1 check_page w/a=baked w/b=failed "w/c=up to date" \
 	"summary=1 up to date,0 cached,1 baked,1 failed,exit 1" || fail "the second page is not what the build did"
-grep -q 'key changed' rep/index.html || fail "the reason a and b rebuilt is not on the page"
+grep -q 'key changed' "$REP/index.html" || fail "the reason a and b rebuilt is not on the page"
 # Chromium, where installed: the page as a browser builds and draws it
 if command -v chromium > /dev/null; then
 	flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking
 		--disable-component-update --disable-sync --user-data-dir="$TMP/chromium")
-	timeout 120 chromium "${flags[@]}" --dump-dom "file://$TMP/rep/index.html" > dom.html 2> chromium.log ||
+	url=$(python3 -c 'import pathlib, sys; print(pathlib.Path(sys.argv[1]).as_uri())' "$TMP/$REP/index.html")
+	timeout 120 chromium "${flags[@]}" --dump-dom "$url" > dom.html 2> chromium.log ||
 		{ tail -5 chromium.log >&2; fail "chromium could not open the page"; }
 	for r in 'class="baked" id="w/a"' 'class="failed" id="w/b"' 'class="uptodate" id="w/c"'; do
 		grep -q "<tr $r>" dom.html || fail "chromium's DOM has no <tr $r>"
 	done
 	timeout 120 chromium "${flags[@]}" --window-size=1200,800 --screenshot="$TMP/shot.png" \
-		"file://$TMP/rep/index.html" > /dev/null 2>> chromium.log || fail "chromium could not draw the page"
+		"$url" > /dev/null 2>> chromium.log || fail "chromium could not draw the page"
 	python3 - "$TMP/shot.png" <<'PY' || fail "chromium's screenshot is not the page"
 import struct, sys, zlib
 b = open(sys.argv[1], "rb").read()
