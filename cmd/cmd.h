@@ -74,6 +74,9 @@ int kc_check_volume_limits(const kp_world *w, bool verbose);
 /* rm -rf of one path (a link is removed, not followed); 0 or -1 with errno. */
 int kc_remove_tree(const char *path);
 
+/* qsort's comparison of floats, ascending (the percentiles of debug images and exposures). */
+int kc_cmp_float(const void *a, const void *b);
+
 /* True when s is "-h" or "--help". */
 bool kc_is_help(const char *s);
 

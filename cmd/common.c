@@ -280,3 +280,9 @@ int kc_remove_tree(const char *path)
 	}
 	return unlink(path);
 }
+
+int kc_cmp_float(const void *a, const void *b)
+{
+	float x = *(const float *)a, y = *(const float *)b;
+	return (x > y) - (x < y);
+}

@@ -214,12 +214,6 @@ static int volume_points(const kp_world *w, uint32_t vi, const kp_bake_scene *sc
 	return 0;
 }
 
-static int cmp_float(const void *a, const void *b)
-{
-	float x = *(const float *)a, y = *(const float *)b;
-	return x < y ? -1 : x > y;
-}
-
 static float clamp01(double x)
 {
 	return !(x > 0) ? 0.0f : x >= 1 ? 1.0f : (float)x;
@@ -454,7 +448,7 @@ static int debug_surfels(int argc, char **argv)
 				v = isfinite(l[k]) && l[k] > v ? l[k] : v;
 			m[i] = v;
 		}
-		qsort(m, n, sizeof *m, cmp_float);
+		qsort(m, n, sizeof *m, kc_cmp_float);
 		size_t rank = ((size_t)n * 99 + 99) / 100; /* ceil(0.99 n), 1-based */
 		p = m[rank - 1];
 	}
@@ -727,7 +721,7 @@ int kc_bake_dump(const kc_world_args *wa, const char *volume, kc_stop stop, uint
 			}
 			m[i] = v;
 		}
-		qsort(m, n, sizeof *m, cmp_float);
+		qsort(m, n, sizeof *m, kc_cmp_float);
 		p = m[((size_t)n * 99 + 99) / 100 - 1];
 	}
 	for (size_t i = 0; i < n; i++)

@@ -105,12 +105,6 @@ static void grid_spacing_text(const kf_volume *v, char *buf, size_t n)
 
 /* ---- --png ---- */
 
-static int cmp_float(const void *a, const void *b)
-{
-	float x = *(const float *)a, y = *(const float *)b;
-	return x < y ? -1 : x > y;
-}
-
 /* A value as the tone map counts it: negative and non-finite values are 0. */
 static float tone_value(float x)
 {
@@ -140,7 +134,7 @@ static int write_tone_mapped(const char *out, uint32_t w, uint32_t h, uint32_t s
 	}
 	for (size_t i = 0; i < n; i++)
 		m[i] = fmaxf(tone_value(rgb[i * 3]), fmaxf(tone_value(rgb[i * 3 + 1]), tone_value(rgb[i * 3 + 2])));
-	qsort(m, n, sizeof *m, cmp_float);
+	qsort(m, n, sizeof *m, kc_cmp_float);
 	size_t rank = (n * 99 + 99) / 100; /* nearest rank: ceil(0.99 n), 1-based */
 	*p = m[rank ? rank - 1 : 0];
 	free(m);

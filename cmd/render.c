@@ -216,12 +216,6 @@ static uint8_t raw8(double v)
 	return (uint8_t)lrint(v * 255);
 }
 
-static int cmp_float(const void *a, const void *b)
-{
-	float x = *(const float *)a, y = *(const float *)b;
-	return (x > y) - (x < y);
-}
-
 /* --exposure auto: the stops that bring the median luminance (Rec. 709) of the pixels that are
  * not black to 0.18, middle grey, or fewer where that would clip more than 1% of them (then the
  * 99th percentile to 1: a sunlit ground under a dim sky stays readable); 0 when every pixel is
@@ -239,7 +233,7 @@ static int auto_ev(const float *rgb, size_t pixels, double *ev)
 	}
 	*ev = 0;
 	if (n) {
-		qsort(l, n, sizeof *l, cmp_float);
+		qsort(l, n, sizeof *l, kc_cmp_float);
 		double med = n % 2 ? l[n / 2] : 0.5 * ((double)l[n / 2 - 1] + l[n / 2]);
 		double p99 = l[(n * 99 + 99) / 100 - 1]; /* nearest rank */
 		*ev = fmin(log2(0.18 / med), log2(1 / p99));
