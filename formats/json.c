@@ -2,7 +2,9 @@
 #include "formats/json.h"
 #include "formats/alloc.h"
 
+#include <errno.h>
 #include <limits.h>
+#include <locale.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
@@ -231,6 +233,16 @@ static bool load_nomem(json_t *j, const json_error_t *e)
  * or -2 when jansson ran out of memory. */
 static long decode_string(const char *text, const jsmntok_t *t, char *dst, size_t cap)
 {
+	/* Without a backslash the decoded text is the source text: jansson has already checked
+	 * the whole document (valid UTF-8, no control character), so a copy is the decoding. */
+	size_t raw = (size_t)(t->end - t->start);
+	if (!memchr(text + t->start, '\\', raw)) {
+		if (raw + 1 > cap)
+			return -1;
+		memcpy(dst, text + t->start, raw);
+		dst[raw] = 0;
+		return (long)raw;
+	}
 	json_error_t e;
 	kf_json_load_begin();
 	json_t *j = json_loadb(text + t->start - 1, (size_t)(t->end - t->start) + 2, JSON_DECODE_ANY, &e);
@@ -251,6 +263,42 @@ static long decode_string(const char *text, const jsmntok_t *t, char *dst, size_
 	return (long)n;
 }
 
+/* A number token the whole-document parse has accepted, decoded as jansson decodes it
+ * (jansson 2.14, load.c: an integer when it has no '.', 'e' or 'E', by strtoll; a real by
+ * strtod), without a load per token: a manifest is mostly numbers. jansson rejected integers
+ * and reals out of range already. Only in a locale whose decimal point is '.' (jansson swaps
+ * the point for the locale's; kiln never sets one): false sends the token to jansson. */
+static bool decode_number_fast(const char *s, size_t n, kf_json *v)
+{
+	char buf[64];
+	if (n == 0 || n >= sizeof buf)
+		return false;
+	memcpy(buf, s, n);
+	buf[n] = 0;
+	bool real = strpbrk(buf, ".eE") != NULL;
+	char *end = NULL;
+	errno = 0;
+	if (!real) {
+		long long i = strtoll(buf, &end, 10);
+		if (errno || end != buf + n)
+			return false;
+		v->type = KF_JSON_NUMBER;
+		v->is_integer = true;
+		v->integer = (int64_t)i;
+		v->number = (double)v->integer;
+		return true;
+	}
+	const struct lconv *lc = localeconv();
+	if (!lc->decimal_point || strcmp(lc->decimal_point, ".") != 0)
+		return false;
+	double d = strtod(buf, &end);
+	if (errno || end != buf + n)
+		return false;
+	v->type = KF_JSON_NUMBER;
+	v->number = d;
+	return true;
+}
+
 /* Returns 0, -1, or -2 when jansson ran out of memory. */
 static int decode_primitive(const char *text, const jsmntok_t *t, kf_json *v)
 {
@@ -264,6 +312,8 @@ static int decode_primitive(const char *text, const jsmntok_t *t, kf_json *v)
 		v->type = KF_JSON_NULL;
 		return 0;
 	}
+	if (decode_number_fast(text + t->start, (size_t)(t->end - t->start), v))
+		return 0;
 	json_error_t e;
 	kf_json_load_begin();
 	json_t *j = json_loadb(text + t->start, (size_t)(t->end - t->start), JSON_DECODE_ANY, &e);

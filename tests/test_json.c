@@ -2,10 +2,15 @@
  *
  * Expected lines and columns are counted by hand from the literal texts below (columns in
  * characters: "é" is one column, a tab is one); decoded values are written as the bytes
- * they must be, so neither side reuses the code under test. */
+ * they must be, so neither side reuses the code under test. Numbers and strings decoded
+ * without a load per token are compared against jansson decoding each token alone. */
 #include "test.h"
 
+#include <math.h>
 #include <stdint.h>
+#include <stdio.h>
+
+#include <jansson.h>
 
 #include "formats/json.h"
 
@@ -193,6 +198,103 @@ static void test_many_keys(void)
 	free(buf);
 }
 
+/* Numbers and strings are decoded without jansson where they can be (a copy, strtoll,
+ * strtod); each must equal what jansson gives for the token alone, bit for bit. */
+static uint64_t rng_state = 0x9e3779b97f4a7c15u;
+static uint64_t rnd(void)
+{
+	rng_state ^= rng_state << 13;
+	rng_state ^= rng_state >> 7;
+	rng_state ^= rng_state << 17;
+	return rng_state;
+}
+
+static void test_decode_vs_jansson(void)
+{
+	enum { N = 4000 };
+	static const char *fixed[] = {"0", "-0", "-0.0", "9223372036854775807",
+		"-9223372036854775808", "1e308", "-1.7976931348623157e308", "4.9e-324", "2.5e-320",
+		"1e-400", "0.1", "0.30000000000000004", "123456789012345678901234567890.5",
+		"1E+2", "1e-2", "3.14159265358979323846264338327950288", "100", "-7"};
+	size_t nf = sizeof fixed / sizeof *fixed;
+	char (*tok)[48] = calloc(N, sizeof *tok);
+	char *doc = malloc((size_t)N * 50 + 16);
+	REQUIRE(tok && doc);
+	size_t at = 0;
+	doc[at++] = '[';
+	for (int i = 0; i < N; i++) {
+		if ((size_t)i < nf) {
+			snprintf(tok[i], sizeof tok[i], "%s", fixed[i]);
+		} else {
+			uint64_t r = rnd();
+			switch (r % 4) {
+			case 0: snprintf(tok[i], sizeof tok[i], "%lld", (long long)(rnd() >> (r % 60))); break;
+			case 1: snprintf(tok[i], sizeof tok[i], "-%llu", (unsigned long long)(rnd() >> (1 + r % 60))); break;
+			case 2: snprintf(tok[i], sizeof tok[i], "%.*g", (int)(1 + (r >> 8) % 17),
+				(double)(int64_t)rnd() * pow(10.0, (double)((int)((r >> 16) % 600) - 320))); break;
+			default: snprintf(tok[i], sizeof tok[i], "%llu.%llue%d", (unsigned long long)(rnd() % 1000),
+				(unsigned long long)(rnd() % 100000), (int)((r >> 20) % 41) - 20); break;
+			}
+			/* %g may print inf or nan for values out of range: not JSON */
+			if (strpbrk(tok[i], "in"))
+				snprintf(tok[i], sizeof tok[i], "%d", i);
+		}
+		at += (size_t)sprintf(doc + at, "%s%s", i ? "," : "", tok[i]);
+	}
+	doc[at++] = ']';
+	kf_json_doc d;
+	kf_error err = {0};
+	REQUIRE(kf_json_parse("n", doc, at, &d, &err) == 0);
+	REQUIRE(d.root->item_count == N);
+	int bad = 0;
+	for (int i = 0; i < N; i++) {
+		json_error_t je;
+		json_t *j = json_loads(tok[i], JSON_DECODE_ANY, &je);
+		const kf_json *v = d.root->items[i];
+		if (!j) { /* out of range for jansson: then the whole document would have failed */
+			bad++;
+			continue;
+		}
+		bool same = v->type == KF_JSON_NUMBER && v->is_integer == json_is_integer(j);
+		if (same && json_is_integer(j))
+			same = v->integer == (int64_t)json_integer_value(j);
+		else if (same)
+			same = memcmp(&v->number, &(double){json_real_value(j)}, sizeof(double)) == 0;
+		if (!same && bad++ < 5)
+			fprintf(stderr, "number %s decoded as %.17g (integer %d)\n", tok[i], v->number,
+				v->is_integer);
+		json_decref(j);
+	}
+	CHECKF(bad == 0, "%d of %d numbers differ from jansson's decoding", bad, N);
+	kf_json_doc_free(&d);
+
+	/* strings: plain, raw UTF-8, and escapes (which still go to jansson) */
+	static const char *strs[] = {"plain", "", "caf\\u00e9", "caf\xc3\xa9", "tab\\tnew\\n",
+		"q\\\"uote", "\\ud83d\\ude00", "sl\\/ash"};
+	size_t ns = sizeof strs / sizeof *strs;
+	at = 0;
+	doc[at++] = '[';
+	for (size_t i = 0; i < ns; i++)
+		at += (size_t)sprintf(doc + at, "%s\"%s\"", i ? "," : "", strs[i]);
+	doc[at++] = ']';
+	REQUIRE(kf_json_parse("s", doc, at, &d, &err) == 0);
+	for (size_t i = 0; i < ns; i++) {
+		char one[64];
+		snprintf(one, sizeof one, "\"%s\"", strs[i]);
+		json_error_t je;
+		json_t *j = json_loads(one, JSON_DECODE_ANY | JSON_ALLOW_NUL, &je);
+		REQUIRE(j && json_is_string(j));
+		const kf_json *v = d.root->items[i];
+		CHECKF(v->type == KF_JSON_STRING && v->string_len == json_string_length(j) &&
+			memcmp(v->string, json_string_value(j), v->string_len) == 0,
+			"string %s decoded differently", one);
+		json_decref(j);
+	}
+	kf_json_doc_free(&d);
+	free(doc);
+	free(tok);
+}
+
 int main(void)
 {
 	test_positions();
@@ -200,5 +302,6 @@ int main(void)
 	test_scalars();
 	test_errors();
 	test_many_keys();
+	test_decode_vs_jansson();
 	return test_finish();
 }

@@ -245,11 +245,9 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 	f->paths = kf_calloc((size_t)f->path_count + 1, sizeof *f->paths);
 	f->chain_first = kf_mallocarray((size_t)f->chain_count + 1, sizeof *f->chain_first);
 	f->chain_len = kf_mallocarray((size_t)f->chain_count + 1, sizeof *f->chain_len);
-	f->chain_files = kf_mallocarray(left / 4 + 1, sizeof *f->chain_files);
 	f->mesh_path = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *f->mesh_path);
 	f->mesh_index = kf_mallocarray((size_t)f->mesh_count + 1, sizeof *f->mesh_index);
-	if (!f->paths || !f->chain_first || !f->chain_len || !f->chain_files || !f->mesh_path ||
-		!f->mesh_index) {
+	if (!f->paths || !f->chain_first || !f->chain_len || !f->mesh_path || !f->mesh_index) {
 		rc = -1;
 		goto out;
 	}
@@ -265,6 +263,24 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 		}
 		get(&r, f->paths[i], l);
 		f->paths[i][l] = 0;
+	}
+	/* the chains' files, counted first: the table is as long as they are, not as the file */
+	size_t total = 0;
+	rd rc2 = r;
+	for (uint32_t c = 0; c < f->chain_count && !rc2.bad; c++) {
+		uint32_t l = get32(&rc2);
+		if (l == 0 || l > (size_t)(rc2.end - rc2.p) / 4) {
+			rc2.bad = true;
+			break;
+		}
+		rc2.p += (size_t)l * 4;
+		total += l;
+	}
+	if (rc2.bad)
+		goto out;
+	if (!(f->chain_files = kf_mallocarray(total + 1, sizeof *f->chain_files))) {
+		rc = -1;
+		goto out;
 	}
 	uint32_t nf = 0;
 	for (uint32_t c = 0; c < f->chain_count && !r.bad; c++) {

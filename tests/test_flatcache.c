@@ -1,0 +1,154 @@
+/* test_flatcache.c - reading a flattened-wad entry (pipeline/world/flatcache.h) that the test
+ * writes itself from the format in the header's comment, whole and damaged.
+ *
+ * The entries here are not made by kp_world_flat_save, so the reader is checked against the
+ * documented layout, not against its own writer. */
+#include "test.h"
+
+#include <stdint.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "formats/alloc.h"
+#include "pipeline/common/hash.h"
+#include "pipeline/world/flatcache.h"
+
+typedef struct wbuf { uint8_t b[1 << 20]; size_t n; } wbuf;
+static void put(wbuf *w, const void *p, size_t n) { memcpy(w->b + w->n, p, n); w->n += n; }
+static void put32(wbuf *w, uint32_t v) { put(w, &v, 4); }
+static void put64(wbuf *w, uint64_t v) { put(w, &v, 8); }
+
+/* Three paths, two chains (lengths 1 and 3), two meshes, n instances; the chain counts and
+ * lengths can be bent to damage it (chain_len0 0 is a damaged entry). */
+static void make_entry(wbuf *w, uint64_t n, uint32_t chain_len0, uint32_t chain_count)
+{
+	static const char *paths[] = {"/p/a.wad.json", "/p/b.gltf", "/p/c d.gltf"};
+	w->n = 0;
+	put(w, "kiln-flat 1\n\0\0\0\0", 16);
+	put64(w, n);
+	put32(w, 3);
+	put32(w, chain_count);
+	put32(w, 2);
+	put32(w, 0);
+	for (int i = 0; i < 3; i++) {
+		put32(w, (uint32_t)strlen(paths[i]));
+		put(w, paths[i], strlen(paths[i]));
+	}
+	put32(w, chain_len0);
+	for (uint32_t k = 0; k < chain_len0; k++)
+		put32(w, 0);
+	put32(w, 3);
+	put32(w, 0), put32(w, 1), put32(w, 2);
+	put32(w, 1), put32(w, 0); /* mesh 0: mesh 0 of b.gltf */
+	put32(w, 2), put32(w, 4); /* mesh 1: mesh 4 of "c d.gltf" */
+	for (uint64_t i = 0; i < n; i++) {
+		double m[12];
+		for (int k = 0; k < 12; k++)
+			m[k] = (double)i + k / 16.0;
+		put(w, m, sizeof m);
+		put32(w, (uint32_t)(i % 2));
+		put32(w, (uint32_t)(i % 2));
+		uint16_t flags = (uint16_t)i;
+		put(w, &flags, 2);
+		put(w, "\0\0\0\0\0\0", 6);
+	}
+	kp_hash h = kp_hash_bytes(w->b, w->n);
+	put(w, h.b, 32);
+}
+
+static char dir[] = "/tmp/kiln-flat-XXXXXX";
+static const kp_hash key = {{1, 2, 3}};
+
+static void write_entry(const wbuf *w)
+{
+	char hex[65], path[4200];
+	kp_hash_hex(&key, hex);
+	snprintf(path, sizeof path, "%s/%s", dir, hex);
+	FILE *f = fopen(path, "wb");
+	REQUIRE(f && fwrite(w->b, 1, w->n, f) == w->n && fclose(f) == 0);
+}
+
+static void test_whole(void)
+{
+	static wbuf w;
+	make_entry(&w, 1000, 1, 2);
+	write_entry(&w);
+	for (int verify = 0; verify < 2; verify++) {
+		kp_flat f;
+		REQUIRE(kp_flat_read(dir, &key, verify, &f) == 1);
+		CHECK(f.count == 1000 && f.path_count == 3 && f.chain_count == 2 && f.mesh_count == 2);
+		CHECK(strcmp(f.paths[2], "/p/c d.gltf") == 0);
+		CHECK(f.chain_first[0] == 0 && f.chain_len[0] == 1 && f.chain_first[1] == 1 &&
+			f.chain_len[1] == 3);
+		CHECK(f.chain_files[0] == 0 && f.chain_files[1] == 0 && f.chain_files[2] == 1 &&
+			f.chain_files[3] == 2);
+		CHECK(f.mesh_path[1] == 2 && f.mesh_index[1] == 4);
+		double m[12];
+		memcpy(m, f.inst + 999 * KP_FLAT_INST_SIZE, sizeof m);
+		CHECK(m[0] == 999.0 && m[11] == 999.0 + 11 / 16.0);
+		CHECK(kp_flat_verify(&f));
+		kp_flat_free(&f);
+	}
+	/* every allocation's failure is reported as out of memory, nothing leaked (ASan) */
+	uint64_t before = kf_alloc_calls();
+	kp_flat f;
+	REQUIRE(kp_flat_read(dir, &key, true, &f) == 1);
+	kp_flat_free(&f);
+	uint64_t calls = kf_alloc_calls() - before;
+	CHECK(calls >= 6);
+	for (uint64_t n = 1; n <= calls; n++) {
+		kf_alloc_fail_nth(n);
+		int rc = kp_flat_read(dir, &key, true, &f);
+		kf_alloc_fail_nth(0);
+		CHECKF(rc == -1, "allocation %llu of %llu failing gave %d", (unsigned long long)n,
+			(unsigned long long)calls, rc);
+		if (rc == 1)
+			kp_flat_free(&f);
+	}
+}
+
+static void test_damaged(void)
+{
+	static wbuf w;
+	kp_flat f;
+	/* a chain of no files */
+	make_entry(&w, 10, 0, 2);
+	write_entry(&w);
+	CHECK(kp_flat_read(dir, &key, false, &f) == 0);
+	/* a chain longer than the file: its count must not size anything */
+	make_entry(&w, 10, 1, 2);
+	uint32_t huge = 0x3fffffff;
+	memcpy(w.b + 16 + 24 + (4 + 13) + (4 + 9) + (4 + 11), &huge, 4);
+	write_entry(&w);
+	CHECK(kp_flat_read(dir, &key, false, &f) == 0);
+	/* more chains than written: the meshes read as chains run out */
+	make_entry(&w, 10, 1, 40);
+	write_entry(&w);
+	CHECK(kp_flat_read(dir, &key, false, &f) == 0);
+	/* one byte of an instance flipped: only a verifying read sees it */
+	make_entry(&w, 10, 1, 2);
+	w.b[w.n - 32 - 50] ^= 1;
+	write_entry(&w);
+	CHECK(kp_flat_read(dir, &key, true, &f) == 0);
+	REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
+	CHECK(!kp_flat_verify(&f));
+	kp_flat_free(&f);
+	/* truncated */
+	make_entry(&w, 10, 1, 2);
+	w.n -= 40;
+	write_entry(&w);
+	CHECK(kp_flat_read(dir, &key, false, &f) == 0);
+}
+
+int main(void)
+{
+	REQUIRE(mkdtemp(dir));
+	test_whole();
+	test_damaged();
+	char hex[65], path[4200];
+	kp_hash_hex(&key, hex);
+	snprintf(path, sizeof path, "%s/%s", dir, hex);
+	unlink(path);
+	rmdir(dir);
+	return test_finish();
+}
