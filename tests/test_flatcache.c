@@ -83,27 +83,31 @@ static void test_whole(void)
 		CHECK(f.chain_files[0] == 0 && f.chain_files[1] == 0 && f.chain_files[2] == 1 &&
 			f.chain_files[3] == 2);
 		CHECK(f.mesh_path[1] == 2 && f.mesh_index[1] == 4);
+		/* without verify only the tables are read: the instances come with the check */
+		CHECK(verify ? f.inst != NULL : f.inst == NULL);
+		REQUIRE(kp_flat_verify(&f) && f.inst);
 		double m[12];
 		memcpy(m, f.inst + 999 * KP_FLAT_INST_SIZE, sizeof m);
 		CHECK(m[0] == 999.0 && m[11] == 999.0 + 11 / 16.0);
-		CHECK(kp_flat_verify(&f));
 		kp_flat_free(&f);
 	}
 	/* every allocation's failure is reported as out of memory, nothing leaked (ASan) */
-	uint64_t before = kf_alloc_calls();
-	kp_flat f;
-	REQUIRE(kp_flat_read(dir, &key, true, &f) == 1);
-	kp_flat_free(&f);
-	uint64_t calls = kf_alloc_calls() - before;
-	CHECK(calls >= 6);
-	for (uint64_t n = 1; n <= calls; n++) {
-		kf_alloc_fail_nth(n);
-		int rc = kp_flat_read(dir, &key, true, &f);
-		kf_alloc_fail_nth(0);
-		CHECKF(rc == -1, "allocation %llu of %llu failing gave %d", (unsigned long long)n,
-			(unsigned long long)calls, rc);
-		if (rc == 1)
-			kp_flat_free(&f);
+	for (int verify = 0; verify < 2; verify++) {
+		uint64_t before = kf_alloc_calls();
+		kp_flat f;
+		REQUIRE(kp_flat_read(dir, &key, verify, &f) == 1);
+		kp_flat_free(&f);
+		uint64_t calls = kf_alloc_calls() - before;
+		CHECK(calls >= 6);
+		for (uint64_t n = 1; n <= calls; n++) {
+			kf_alloc_fail_nth(n);
+			int rc = kp_flat_read(dir, &key, verify, &f);
+			kf_alloc_fail_nth(0);
+			CHECKF(rc == -1, "allocation %llu of %llu failing gave %d (verify %d)",
+				(unsigned long long)n, (unsigned long long)calls, rc, verify);
+			if (rc == 1)
+				kp_flat_free(&f);
+		}
 	}
 }
 
@@ -133,6 +137,59 @@ static void test_damaged(void)
 	REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
 	CHECK(!kp_flat_verify(&f));
 	kp_flat_free(&f);
+	/* read without verify, then replaced before the check: by an entry with other tables
+	 * (the same length), or by one whose instances alone differ (a whole, valid file) */
+	make_entry(&w, 10, 1, 2);
+	write_entry(&w);
+	REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
+	memcpy(w.b + 16 + 24 + 4, "/q", 2); /* "/p/a.wad.json" -> "/q/a.wad.json" */
+	kp_hash h = kp_hash_bytes(w.b, w.n - 32);
+	memcpy(w.b + w.n - 32, h.b, 32);
+	write_entry(&w);
+	CHECK(!kp_flat_verify(&f));
+	kp_flat_free(&f);
+	make_entry(&w, 10, 1, 2);
+	write_entry(&w);
+	REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
+	w.b[w.n - 32 - 50] ^= 1;
+	h = kp_hash_bytes(w.b, w.n - 32);
+	memcpy(w.b + w.n - 32, h.b, 32);
+	write_entry(&w);
+	CHECK(kp_flat_verify(&f)); /* whole and the same tables: its new instances are read */
+	double m0;
+	memcpy(&m0, f.inst + 9 * KP_FLAT_INST_SIZE + 56, 8);
+	double want;
+	memcpy(&want, w.b + w.n - 32 - KP_FLAT_INST_SIZE + 56, 8);
+	CHECK(memcmp(&m0, &want, 8) == 0);
+	kp_flat_free(&f);
+	/* tables longer than the first read (16 KiB): read in steps */
+	{
+		static wbuf big;
+		big.n = 0;
+		put(&big, "kiln-flat 1\n\0\0\0\0", 16);
+		put64(&big, 1);
+		put32(&big, 1);
+		put32(&big, 1);
+		put32(&big, 20000);
+		put32(&big, 0);
+		put32(&big, 2);
+		put(&big, "/x", 2);
+		put32(&big, 1);
+		put32(&big, 0);
+		for (uint32_t k = 0; k < 20000; k++)
+			put32(&big, 0), put32(&big, k);
+		uint8_t inst[KP_FLAT_INST_SIZE] = {0};
+		uint32_t mesh = 19999;
+		memcpy(inst + 96, &mesh, 4);
+		put(&big, inst, sizeof inst);
+		kp_hash hb = kp_hash_bytes(big.b, big.n);
+		put(&big, hb.b, 32);
+		write_entry(&big);
+		REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
+		CHECK(f.mesh_count == 20000 && f.mesh_index[19999] == 19999 && f.head_len > 160000);
+		CHECK(kp_flat_verify(&f));
+		kp_flat_free(&f);
+	}
 	/* truncated */
 	make_entry(&w, 10, 1, 2);
 	w.n -= 40;

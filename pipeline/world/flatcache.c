@@ -156,7 +156,7 @@ int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err)
 	return ok ? 0 : kf_nomem(err, "%s: the entries it no longer needs", dir);
 }
 
-void kp_flat_free(kp_flat *f)
+static void free_tables(kp_flat *f)
 {
 	for (uint32_t i = 0; f->paths && i < f->path_count; i++)
 		free(f->paths[i]);
@@ -166,6 +166,15 @@ void kp_flat_free(kp_flat *f)
 	free(f->chain_files);
 	free(f->mesh_path);
 	free(f->mesh_index);
+	f->paths = NULL;
+	f->chain_first = f->chain_len = f->chain_files = f->mesh_path = f->mesh_index = NULL;
+}
+
+void kp_flat_free(kp_flat *f)
+{
+	free_tables(f);
+	free(f->head);
+	free(f->path);
 	if (f->map)
 		munmap(f->map, f->map_size);
 	memset(f, 0, sizeof *f);
@@ -191,13 +200,10 @@ static uint32_t get32(rd *r)
 	return v;
 }
 
-bool kp_flat_verify(const kp_flat *f)
+/* The instances' references in range: flat_append trusts them. */
+static bool refs_ok(const kp_flat *f)
 {
-	const uint8_t *data = f->map;
-	kp_hash h = kp_hash_bytes(data, f->map_size - 32);
-	if (memcmp(h.b, data + f->map_size - 32, 32) != 0)
-		return false;
-	for (uint64_t i = 0; i < f->count; i++) { /* the references in range: flat_append trusts them */
+	for (uint64_t i = 0; i < f->count; i++) {
 		uint32_t mc[2];
 		memcpy(mc, f->inst + i * INST_SIZE + 96, 8);
 		if (mc[0] >= f->mesh_count || mc[1] >= f->chain_count)
@@ -206,38 +212,49 @@ bool kp_flat_verify(const kp_flat *f)
 	return true;
 }
 
-int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
+bool kp_flat_verify(kp_flat *f)
 {
-	memset(f, 0, sizeof *f);
-	char path[4096];
-	entry_path(dir, key, path, sizeof path);
-	/* mapped, not read: a million instances are 112 MB, copied once (into the world) */
-	int fd = open(path, O_RDONLY | O_CLOEXEC);
-	if (fd < 0)
-		return 0;
-	struct stat st;
-	void *map = MAP_FAILED;
-	if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size >= 16 + 24 + 32)
-		map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
-	int merr = errno;
-	close(fd);
-	if (map == MAP_FAILED)
-		return merr == ENOMEM ? -1 : 0; /* out of address space is out of memory */
-	size_t size = (size_t)st.st_size;
-	f->map = map;
-	f->map_size = size;
-	const uint8_t *data = map;
-	int rc = 0;
+	if (!f->map) {
+		/* read without its instances: mapped now, and the same file only if its head is
+		 * the bytes the tables were read from (the digest below covers the rest) */
+		int fd = f->path ? open(f->path, O_RDONLY | O_CLOEXEC) : -1;
+		if (fd < 0)
+			return false;
+		struct stat st;
+		void *map = MAP_FAILED;
+		if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && (uint64_t)st.st_size == f->file_size)
+			map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+		close(fd);
+		if (map == MAP_FAILED)
+			return false;
+		f->map = map;
+		f->map_size = (size_t)st.st_size;
+		if (memcmp(map, f->head, f->head_len) != 0)
+			return false;
+		f->inst = (const uint8_t *)map + f->head_len;
+	}
+	const uint8_t *data = f->map;
+	kp_hash h = kp_hash_bytes(data, f->map_size - 32);
+	return memcmp(h.b, data + f->map_size - 32, 32) == 0 && refs_ok(f);
+}
+
+/* The header and tables of an entry of size bytes from data (avail of them at hand): 1 with
+ * f's tables filled and *head_len where the instances begin, 0 when damaged, -1 out of
+ * memory, 2 when the tables go on past avail (read more). The tables are freed unless 1. */
+static int parse_tables(const uint8_t *data, size_t avail, size_t size, kp_flat *f, size_t *head_len)
+{
 	if (memcmp(data, FLAT_MAGIC, 16) != 0)
-		goto out;
-	rd r = {data + 16, data + size - 32, false};
+		return 0;
+	bool all = avail >= size;
+	rd r = {data + 16, data + (all ? size - 32 : avail), false};
+	int rc = 0;
 	uint64_t cnt = 0;
 	get(&r, &cnt, 8);
 	f->path_count = get32(&r);
 	f->chain_count = get32(&r);
 	f->mesh_count = get32(&r);
 	get32(&r);
-	size_t left = (size_t)(r.end - r.p);
+	size_t left = size - 32 - (size_t)(r.p - data); /* of the file, not of what is at hand */
 	if (r.bad || cnt > left / INST_SIZE || f->path_count > left / 4 || f->chain_count > left / 4 ||
 		f->mesh_count > left / 8)
 		goto out;
@@ -266,17 +283,17 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 	}
 	/* the chains' files, counted first: the table is as long as they are, not as the file */
 	size_t total = 0;
-	rd rc2 = r;
-	for (uint32_t c = 0; c < f->chain_count && !rc2.bad; c++) {
-		uint32_t l = get32(&rc2);
-		if (l == 0 || l > (size_t)(rc2.end - rc2.p) / 4) {
-			rc2.bad = true;
+	rd r2 = r;
+	for (uint32_t c = 0; c < f->chain_count && !r2.bad; c++) {
+		uint32_t l = get32(&r2);
+		if (l == 0 || l > (size_t)(r2.end - r2.p) / 4) {
+			r2.bad = true;
 			break;
 		}
-		rc2.p += (size_t)l * 4;
+		r2.p += (size_t)l * 4;
 		total += l;
 	}
-	if (rc2.bad)
+	if (r2.bad)
 		goto out;
 	if (!(f->chain_files = kf_mallocarray(total + 1, sizeof *f->chain_files))) {
 		rc = -1;
@@ -285,10 +302,6 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 	uint32_t nf = 0;
 	for (uint32_t c = 0; c < f->chain_count && !r.bad; c++) {
 		uint32_t l = get32(&r);
-		if (l == 0 || l > (size_t)(r.end - r.p) / 4) {
-			r.bad = true;
-			break;
-		}
 		f->chain_first[c] = nf;
 		f->chain_len[c] = l;
 		for (uint32_t k = 0; k < l; k++) {
@@ -304,11 +317,90 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 		if (f->mesh_path[m] >= f->path_count)
 			r.bad = true;
 	}
-	if (r.bad || (size_t)(r.end - r.p) != cnt * INST_SIZE)
-		goto out;
-	f->inst = r.p;
-	rc = !verify || kp_flat_verify(f) ? 1 : 0;
+	*head_len = (size_t)(r.p - data);
+	if (!r.bad && size - 32 - *head_len == cnt * INST_SIZE)
+		rc = 1;
 out:
+	if (rc != 1) {
+		free_tables(f);
+		/* ran out of what was at hand, not of the file: more is needed */
+		if (rc == 0 && !all && r.bad)
+			rc = 2;
+	}
+	return rc;
+}
+
+static bool pread_all(int fd, uint8_t *buf, size_t n)
+{
+	size_t got = 0;
+	while (got < n) {
+		ssize_t k = pread(fd, buf + got, n - got, (off_t)got);
+		if (k < 0 && errno == EINTR)
+			continue;
+		if (k <= 0)
+			return false;
+		got += (size_t)k;
+	}
+	return true;
+}
+
+int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
+{
+	memset(f, 0, sizeof *f);
+	char path[4096];
+	entry_path(dir, key, path, sizeof path);
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0)
+		return 0;
+	struct stat st;
+	if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size < 16 + 24 + 32) {
+		close(fd);
+		return 0;
+	}
+	size_t size = (size_t)st.st_size, head_len = 0;
+	int rc = 0;
+	if (verify) {
+		/* mapped, not read: a million instances are 112 MB, copied once (into the world) */
+		void *map = mmap(NULL, size, PROT_READ, MAP_PRIVATE, fd, 0);
+		int merr = errno;
+		close(fd);
+		if (map == MAP_FAILED)
+			return merr == ENOMEM ? -1 : 0; /* out of address space is out of memory */
+		f->map = map;
+		f->map_size = size;
+		rc = parse_tables(map, size, size, f, &head_len);
+		if (rc == 1) {
+			f->inst = (const uint8_t *)map + head_len;
+			rc = kp_flat_verify(f) ? 1 : 0;
+		}
+	} else {
+		/* the tables only, read (a mapping per wad of a thousand costs more to make and
+		 * undo than the few kilobytes of tables): the instances are mapped by
+		 * kp_flat_verify if they are wanted */
+		size_t cap = 16384;
+		uint8_t *buf = NULL;
+		for (rc = 2; rc == 2; cap *= 4) {
+			size_t want = cap < size ? cap : size;
+			uint8_t *nb = kf_realloc(buf, want);
+			if (!nb) {
+				rc = -1;
+				break;
+			}
+			buf = nb;
+			rc = pread_all(fd, buf, want) ? parse_tables(buf, want, size, f, &head_len) : 0;
+		}
+		close(fd);
+		if (rc == 1) {
+			uint8_t *head = kf_realloc(buf, head_len);
+			f->head = head ? head : buf;
+			buf = NULL;
+			f->head_len = head_len;
+			f->file_size = size;
+			if (!head || !(f->path = kf_strdup(path)))
+				rc = -1;
+		}
+		free(buf);
+	}
 	if (rc != 1)
 		kp_flat_free(f);
 	return rc;

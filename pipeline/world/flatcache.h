@@ -24,19 +24,24 @@ typedef struct kp_flat {
 	uint32_t *chain_first, *chain_len, *chain_files; /* chain c: chain_len[c] path indices from
 	                                                    chain_files + chain_first[c] */
 	uint32_t *mesh_path, *mesh_index;
-	const uint8_t *inst;  /* count records of KP_FLAT_INST_SIZE bytes (layout above) */
+	const uint8_t *inst;  /* count records of KP_FLAT_INST_SIZE bytes (layout above); NULL
+	                         until kp_flat_verify when read without verify */
 	void *map; size_t map_size;
+	/* read without verify: the file, its size and the bytes its tables came from */
+	char *path; uint64_t file_size; uint8_t *head; size_t head_len;
 } kp_flat;
 
 enum { KP_FLAT_INST_SIZE = 12 * 8 + 4 + 4 + 2 + 6 };
 
 /* Reads dir/<key hex>: 1 with *f filled, 0 when missing or damaged, -1 when out of memory.
- * With verify, the whole file is checked (its SHA-256, every instance's references); without,
- * only its tables (the instances stay unread in the mapping until kp_flat_verify). */
+ * With verify, the file is mapped and checked whole (its SHA-256, every instance's
+ * references); without, only its header and tables are read (f->inst stays NULL until
+ * kp_flat_verify maps the rest). */
 int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f);
 
-/* The check kp_flat_read skipped without verify: true when the entry is whole. */
-bool kp_flat_verify(const kp_flat *f);
+/* The check kp_flat_read skipped without verify: maps the instances (where not mapped yet)
+ * and is true when the entry is whole and still the file the tables were read from. */
+bool kp_flat_verify(kp_flat *f);
 
 void kp_flat_free(kp_flat *f);
 
