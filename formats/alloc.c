@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 
 static _Atomic uint64_t calls;
 static _Atomic uint64_t fail_at; /* absolute call number to fail, 0 = none */
@@ -104,6 +105,21 @@ void *kf_grow(void *p, size_t elem, uint64_t need, uint64_t *cap)
 	if (q)
 		*cap = n;
 	return q;
+}
+
+void *kf_map_pages(size_t bytes)
+{
+	if (inject(bytes))
+		return NULL;
+	void *p = mmap(NULL, bytes ? bytes : 1, PROT_READ | PROT_WRITE,
+		MAP_PRIVATE | MAP_ANONYMOUS | MAP_POPULATE, -1, 0);
+	return p != MAP_FAILED ? p : failed(bytes);
+}
+
+void kf_unmap_pages(void *p, size_t bytes)
+{
+	if (p)
+		munmap(p, bytes ? bytes : 1);
 }
 
 size_t kf_alloc_last_failed(void) { return last_failed; }

@@ -37,6 +37,12 @@ char *kf_strdup(const char *s);                       /* s must not be NULL */
  *     T *q = kf_grow(a, sizeof *a, n + 1, &cap); if (!q) return kf_nomem(err, ...); a = q; */
 void *kf_grow(void *p, size_t elem, uint64_t need, uint64_t *cap);
 
+/* Zeroed memory of its own pages, all of them mapped now (one call, not a fault a page: a
+ * big buffer that is written whole, such as a file read into memory). Counted and failed
+ * like the allocations above; released with kf_unmap_pages(p, bytes), not free(). */
+void *kf_map_pages(size_t bytes);
+void kf_unmap_pages(void *p, size_t bytes);
+
 /* Fills err with KF_ERR_NOMEM: "<what>: out of memory (allocating N bytes)", N being the
  * size of this thread's last failed request. what is printf-formatted. Returns -1. */
 int kf_nomem(kf_error *err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));

@@ -11,12 +11,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-/* strict: a regular file only, not through a symlink, opened without blocking (a FIFO),
- * at most max bytes */
-static int read_all(const char *path, bool strict, size_t max, void **data, size_t *size, kf_error *err)
+/* Opens path for reading; strict: a regular file only, not through a symlink, opened without
+ * blocking (a FIFO), at most max bytes. The descriptor, or -1 with err. */
+static int open_checked(const char *path, bool strict, size_t max, struct stat *stp, kf_error *err)
 {
-	*data = NULL;
-	*size = 0;
 	int fd = open(path, O_RDONLY | O_CLOEXEC | (strict ? O_NOFOLLOW | O_NONBLOCK : 0));
 	if (fd < 0) {
 		int e = errno;
@@ -43,6 +41,18 @@ static int read_all(const char *path, bool strict, size_t max, void **data, size
 		return kf_fail(err, KF_ERR_LIMIT, "%s: %llu bytes, more than the %zu expected", path,
 			(unsigned long long)st.st_size, max);
 	}
+	*stp = st;
+	return fd;
+}
+
+static int read_all(const char *path, bool strict, size_t max, void **data, size_t *size, kf_error *err)
+{
+	*data = NULL;
+	*size = 0;
+	struct stat st;
+	int fd = open_checked(path, strict, max, &st, err);
+	if (fd < 0)
+		return -1;
 	/* the size stat gives, plus room to see the end (a file that grows meanwhile is read whole) */
 	size_t cap = st.st_size > 0 && (uint64_t)st.st_size < SIZE_MAX / 2 ? (size_t)st.st_size + 1 : 16384;
 	size_t len = 0;
@@ -102,4 +112,49 @@ int kf_read_file(const char *path, void **data, size_t *size, kf_error *err)
 int kf_read_file_limited(const char *path, size_t max, void **data, size_t *size, kf_error *err)
 {
 	return read_all(path, true, max, data, size, err);
+}
+
+int kf_read_file_pages(const char *path, size_t max, void **data, size_t *size, size_t *map_len,
+	kf_error *err)
+{
+	*data = NULL;
+	*size = 0;
+	*map_len = 0;
+	struct stat st;
+	int fd = open_checked(path, true, max, &st, err);
+	if (fd < 0)
+		return -1;
+	/* the size stat gives, a NUL, and one byte more to see that the end is the end */
+	size_t cap = (size_t)st.st_size + 2;
+	char *buf = kf_map_pages(cap);
+	if (!buf) {
+		close(fd);
+		return kf_nomem(err, "%s: file contents", path);
+	}
+	size_t len = 0;
+	while (len < cap - 1) {
+		ssize_t r = read(fd, buf + len, cap - 1 - len);
+		if (r < 0 && errno == EINTR)
+			continue;
+		if (r < 0) {
+			int e = errno;
+			kf_unmap_pages(buf, cap);
+			close(fd);
+			errno = e;
+			return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
+		}
+		if (r == 0)
+			break;
+		len += (size_t)r;
+	}
+	close(fd);
+	if (len > (size_t)st.st_size) {
+		kf_unmap_pages(buf, cap);
+		return kf_fail(err, KF_ERR_IO, "%s: grew while it was read", path);
+	}
+	buf[len] = 0;
+	*data = buf;
+	*size = len;
+	*map_len = cap;
+	return 0;
 }

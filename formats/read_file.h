@@ -24,6 +24,13 @@ int kf_read_file(const char *path, void **data, size_t *size, kf_error *err);
  * KF_ERR_CORRUPT ("is a symbolic link", "not a regular file") or KF_ERR_LIMIT. */
 int kf_read_file_limited(const char *path, size_t max, void **data, size_t *size, kf_error *err);
 
+/* The same as kf_read_file_limited, into pages of its own (kf_map_pages: a log of ten
+ * megabytes costs one mapping call instead of a fault per page): *map_len is what
+ * kf_unmap_pages(*data, *map_len) releases. A file that grows while it is read is an error
+ * (KF_ERR_IO): these are files kiln replaces whole, never appends to. */
+int kf_read_file_pages(const char *path, size_t max, void **data, size_t *size, size_t *map_len,
+	kf_error *err);
+
 #ifdef __cplusplus
 }
 #endif

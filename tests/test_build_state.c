@@ -17,6 +17,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "formats/alloc.h"
 #include "formats/read_file.h"
 #include "pipeline/build/buildlog.h"
 #include "pipeline/build/cache.h"
@@ -262,6 +263,19 @@ static void test_buildlog(void)
 	CHECK(t && kp_hash_eq(&t->key, &kw));
 	CHECK(kp_buildlog_target(&r, "forest/none") == NULL && kp_buildlog_output(&r, "out/x") == NULL);
 	kp_buildlog_free(&r);
+	/* the no-op check's reads: lean (outputs as paths and stats, no hashes), and the inputs
+	 * first with the rest resumed from the same text */
+	REQUIRE(kp_buildlog_load_ex(lp, &r, KP_LOG_LEAN) == 1);
+	CHECK(r.outputs == NULL && r.output_count == 1 && r.lean_path && r.lean_st);
+	CHECK(strcmp(r.lean_path[0], "out/forest/clearing.kvol") == 0 && kp_stat_eq(&r.lean_st[0], &st));
+	CHECK(r.complete && r.target_count == 2 && r.input_count == 1);
+	kp_buildlog_free(&r);
+	REQUIRE(kp_buildlog_load_ex(lp, &r, KP_LOG_INPUTS) == 1);
+	CHECK(r.input_count == 1 && r.output_count == 0 && r.target_count == 0 && !r.complete);
+	REQUIRE(kp_buildlog_resume(&r) == 1);
+	CHECK(r.output_count == 1 && strcmp(r.lean_path[0], "out/forest/clearing.kvol") == 0 &&
+		r.complete && r.target_count == 2);
+	kp_buildlog_free(&r);
 
 	/* an incomplete build's log loads, and says so */
 	l.complete = false;
@@ -290,6 +304,46 @@ static void test_buildlog(void)
 	CHECK(!kp_buildlog_load(lp, &r));
 	kp_buildlog_free(&r);
 	kp_buildlog_free(&l);
+}
+
+/* kf_read_file_pages: the bytes and a NUL after them at every size about a page boundary;
+ * what kf_read_file_limited refuses, refused alike */
+static void test_read_pages(void)
+{
+	const char *d = fx_tmpdir();
+	char p[300];
+	snprintf(p, sizeof p, "%s/pages", d);
+	static char want[3 * 4096 + 8];
+	for (size_t i = 0; i < sizeof want; i++)
+		want[i] = (char)('a' + i % 23);
+	static const size_t sizes[] = {0, 1, 4094, 4095, 4096, 4097, 8192, 3 * 4096 + 7};
+	for (size_t k = 0; k < sizeof sizes / sizeof *sizes; k++) {
+		write_bytes(p, want, sizes[k]);
+		void *data;
+		size_t n, map_len;
+		kf_error err = {0};
+		REQUIRE(kf_read_file_pages(p, 1 << 20, &data, &n, &map_len, &err) == 0);
+		CHECKF(n == sizes[k] && memcmp(data, want, n) == 0 && ((char *)data)[n] == 0 &&
+			map_len > n, "%zu bytes read as %zu", sizes[k], n);
+		kf_unmap_pages(data, map_len);
+	}
+	void *data;
+	size_t n, map_len;
+	kf_error err = {0};
+	CHECK(kf_read_file_pages(p, 100, &data, &n, &map_len, &err) == -1 && err.id == KF_ERR_LIMIT &&
+		data == NULL);
+	char l[300];
+	snprintf(l, sizeof l, "%s/pages-link", d);
+	REQUIRE(symlink(p, l) == 0);
+	CHECK(kf_read_file_pages(l, 1 << 20, &data, &n, &map_len, &err) == -1 && err.id == KF_ERR_CORRUPT);
+	unlink(l);
+	snprintf(l, sizeof l, "%s/missing", d);
+	CHECK(kf_read_file_pages(l, 1 << 20, &data, &n, &map_len, &err) == -1 && err.id == KF_ERR_IO);
+	/* its pages are an allocation like any other: a failure is out of memory */
+	kf_alloc_fail_nth(1);
+	CHECK(kf_read_file_pages(p, 1 << 20, &data, &n, &map_len, &err) == -1 && err.id == KF_ERR_NOMEM);
+	kf_alloc_fail_nth(0);
+	unlink(p);
 }
 
 /* ---- stat cache ---- */
@@ -391,6 +445,7 @@ int main(void)
 {
 	test_cache();
 	test_buildlog();
+	test_read_pages();
 	test_statcache();
 	test_lock();
 	return test_finish();

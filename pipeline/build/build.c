@@ -159,20 +159,13 @@ bool kp_build_is_noop(const kp_build_options *opt)
 		/* seventy thousand outputs in a big world: stat'ed on every CPU, from their
 		 * directories (pipeline/build/statcache.h) */
 		uint64_t n = log.output_count;
-		const char **paths = kf_mallocarray(n, sizeof *paths);
-		kp_stat *want = kf_mallocarray(n, sizeof *want), *got = kf_mallocarray(n, sizeof *got);
+		kp_stat *got = kf_mallocarray(n, sizeof *got);
 		uint8_t *sok = kf_malloc(n);
 		volatile int differs = 0;
-		ok = paths && want && got && sok;
-		for (uint64_t i = 0; ok && i < n; i++) {
-			paths[i] = log.outputs[i].path;
-			want[i] = log.outputs[i].st;
-		}
+		ok = got && sok;
 		if (ok)
-			kp_stat_many(paths, n, want, got, sok, kp_cpu_count(), &differs);
+			kp_stat_many(log.lean_path, n, log.lean_st, got, sok, kp_cpu_count(), &differs);
 		ok = ok && !differs;
-		free(paths);
-		free(want);
 		free(got);
 		free(sok);
 	}

@@ -167,18 +167,26 @@ static int scan(kp_buildlog *log, char *p, int depth, bool *have_args, char **st
 			if (!(q = num(q, &a)) || !(q = num(q, &b)) || !(q = num(q, &c)))
 				ok = false;
 			else if (!index) { /* the path in place, the hash not needed */
-				if (strlen(q) < 66 || q[64] != ' ') {
+				if ((size_t)(nl - q) < 66 || q[64] != ' ') {
 					ok = false;
 					break;
 				}
-				bool grown = true;
-				GROW(log->outputs, log->output_count, log->output_cap, grown = false);
-				if (!grown) {
-					ok = false;
-					nomem = true;
-					break;
+				if (log->output_count == log->output_cap) {
+					uint32_t ncap = log->output_cap ? log->output_cap * 2 : 1024;
+					const char **np = kf_reallocarray(log->lean_path, ncap, sizeof *np);
+					if (np)
+						log->lean_path = np;
+					kp_stat *ns = np ? kf_reallocarray(log->lean_st, ncap, sizeof *ns) : NULL;
+					if (!ns) {
+						ok = false;
+						nomem = true;
+						break;
+					}
+					log->lean_st = ns;
+					log->output_cap = ncap;
 				}
-				log->outputs[log->output_count++] = (kp_log_output){q + 65, {a, (int64_t)b, c}, {{0}}};
+				log->lean_path[log->output_count] = q + 65;
+				log->lean_st[log->output_count++] = (kp_stat){a, (int64_t)b, c};
 			} else if (!(q = hash_field(q, &h)))
 				ok = false;
 			else {
@@ -206,10 +214,10 @@ int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
 {
 	bool index = depth == KP_LOG_FULL;
 	memset(log, 0, sizeof *log);
-	size_t size;
+	size_t size, map_len;
 	void *data;
 	kf_error rerr = {0};
-	if (kf_read_file_limited(file, (size_t)1 << 30, &data, &size, &rerr)) /* kiln's own file */
+	if (kf_read_file_pages(file, (size_t)1 << 30, &data, &size, &map_len, &rerr)) /* kiln's own file */
 		return rerr.id == KF_ERR_NOMEM ? -1 : 0;
 	char *text = data;
 	char header[256];
@@ -220,9 +228,10 @@ int kp_buildlog_load_ex(const char *file, kp_buildlog *log, int depth)
 	if (nl && (size_t)(nl - text) == strlen(header) && memcmp(text, header, strlen(header)) == 0)
 		rc = scan(log, nl + 1, depth, &have_args, &stop);
 	if (index)
-		free(text);
+		kf_unmap_pages(text, map_len);
 	else {
 		log->text = text;
+		log->text_map = map_len;
 		log->resume = stop && depth == KP_LOG_INPUTS ? (size_t)(stop - text) : SIZE_MAX;
 	}
 	if (rc != 1 || !have_args) {
@@ -332,10 +341,12 @@ void kp_buildlog_free(kp_buildlog *log)
 	for (uint32_t i = 0; i < log->input_count; i++)
 		free(log->inputs[i].path);
 	free(log->inputs);
-	for (uint32_t i = 0; !log->text && i < log->output_count; i++)
+	for (uint32_t i = 0; log->outputs && i < log->output_count; i++)
 		free(log->outputs[i].path);
 	free(log->outputs);
-	free(log->text);
+	free(log->lean_path);
+	free(log->lean_st);
+	kf_unmap_pages(log->text, log->text_map);
 	for (uint32_t i = 0; i < log->target_count; i++)
 		free(log->targets[i].id);
 	free(log->targets);

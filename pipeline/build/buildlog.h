@@ -35,10 +35,14 @@ typedef struct kp_buildlog {
 	char **wads; uint32_t wad_count;
 	kp_log_input *inputs; uint32_t input_count, input_cap;
 	kp_log_output *outputs; uint32_t output_count, output_cap;
+	/* KP_LOG_LEAN (and a resumed KP_LOG_INPUTS log) keeps its outputs in these instead, as
+	 * kp_stat_many takes them (outputs stays NULL): paths into text, and their stats */
+	const char **lean_path; kp_stat *lean_st;
 	kp_log_target *targets; uint32_t target_count, target_cap;
 	kp_strmap output_by_path, target_by_id; /* built by kp_buildlog_index */
 	char *text;         /* kp_buildlog_load_ex without index: the file, which the outputs'
-	                       paths point into (owned) */
+	                       paths point into (owned: kf_unmap_pages(text, text_map)) */
+	size_t text_map;
 	size_t resume;      /* KP_LOG_INPUTS: where its outputs begin in text (kp_buildlog_resume) */
 } kp_buildlog;
 
@@ -48,9 +52,9 @@ typedef struct kp_buildlog {
 int kp_buildlog_load(const char *file, kp_buildlog *log);
 
 /* The same, in one of three depths. KP_LOG_FULL is kp_buildlog_load. KP_LOG_LEAN has no
- * lookup tables, its outputs' paths point into log->text and their hashes are not read (all
- * zero): the no-op check reads the log in order and needs neither, and seventy thousand
- * outputs are as many allocations and map insertions. KP_LOG_INPUTS stops before the outputs
+ * lookup tables and does not read its outputs' hashes: their paths (into log->text) and
+ * stats are in lean_path and lean_st, which the no-op check stats as they are (seventy
+ * thousand outputs would be as many allocations and map insertions). KP_LOG_INPUTS stops before the outputs
  * (args, wads and inputs only; complete is false): an edit is found without reading them.
  * The last two are only to be read and freed. */
 enum { KP_LOG_FULL, KP_LOG_LEAN, KP_LOG_INPUTS };

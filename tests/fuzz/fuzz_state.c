@@ -23,7 +23,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	/* the no-op check's reads: the inputs, then the rest in place; and the lean whole */
 	if (kp_buildlog_load_ex(path, &log, KP_LOG_INPUTS) == 1 && kp_buildlog_resume(&log) == 1)
 		for (uint32_t i = 0; i < log.output_count; i++)
-			(void)strlen(log.outputs[i].path);
+			(void)strlen(log.lean_path[i]);
 	kp_buildlog_free(&log);
 	kp_buildlog_load_ex(path, &log, KP_LOG_LEAN);
 	kp_buildlog_free(&log);
