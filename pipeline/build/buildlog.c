@@ -6,7 +6,6 @@
 #include <string.h>
 
 #include "formats/alloc.h"
-#include "pipeline/common/buf.h"
 #include "formats/atomic_write.h"
 #include "formats/read_file.h"
 #include "pipeline/build/cache.h"
@@ -275,61 +274,80 @@ static char *dec(char *q, uint64_t v, bool negative)
 	return q;
 }
 
-int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
+/* The log's text into out (NULL: only its length). */
+static size_t log_text(const kp_buildlog *log, char *out)
 {
-	kp_buf b = {0};
+	size_t n = 0;
 	char line[512], hex[65];
+#define PUT(p, len) do { size_t l_ = (len); if (out) memcpy(out + n, (p), l_); n += l_; } while (0)
+#define PUTS(str) do { const char *s_ = (str); PUT(s_, strlen(s_)); } while (0)
 	snprintf(line, sizeof line, LOG_HEADER_FMT "\n", KILN_VERSION, KP_BAKER_VERSION);
-	kp_buf_puts(&b, line);
+	PUTS(line);
 	kp_hash_hex(&log->args, hex);
 	snprintf(line, sizeof line, "A %s\n", hex);
-	kp_buf_puts(&b, line);
+	PUTS(line);
 	for (uint32_t i = 0; i < log->wad_count; i++) {
-		kp_buf_puts(&b, "W ");
-		kp_buf_puts(&b, log->wads[i]);
-		kp_buf_puts(&b, "\n");
+		PUT("W ", 2);
+		PUTS(log->wads[i]);
+		PUT("\n", 1);
 	}
 	for (uint32_t i = 0; i < log->input_count; i++) {
-		kp_hash_hex(&log->inputs[i].hash, hex);
-		snprintf(line, sizeof line, "I %s ", hex);
-		kp_buf_puts(&b, line);
-		kp_buf_puts(&b, log->inputs[i].path);
-		kp_buf_puts(&b, "\n");
+		PUT("I ", 2);
+		if (out)
+			kp_hash_hex(&log->inputs[i].hash, out + n);
+		n += 64;
+		PUT(" ", 1);
+		PUTS(log->inputs[i].path);
+		PUT("\n", 1);
 	}
 	for (uint32_t i = 0; i < log->output_count; i++) {
 		/* by hand, not snprintf: seventy thousand lines in a big world */
-		const kp_stat *s = &log->outputs[i].st;
+		const kp_stat *st = &log->outputs[i].st;
 		char *q = line;
 		*q++ = 'O';
 		*q++ = ' ';
-		q = dec(q, s->size, false);
+		q = dec(q, st->size, false);
 		*q++ = ' ';
-		q = dec(q, (uint64_t)s->mtime_ns, s->mtime_ns < 0);
+		q = dec(q, (uint64_t)st->mtime_ns, st->mtime_ns < 0);
 		*q++ = ' ';
-		q = dec(q, s->ino, false);
+		q = dec(q, st->ino, false);
 		*q++ = ' ';
-		kp_hash_hex(&log->outputs[i].hash, q);
-		q += 64;
-		*q++ = ' ';
-		kp_buf_put(&b, line, (size_t)(q - line));
-		kp_buf_puts(&b, log->outputs[i].path);
-		kp_buf_put(&b, "\n", 1);
+		PUT(line, (size_t)(q - line));
+		if (out)
+			kp_hash_hex(&log->outputs[i].hash, out + n);
+		n += 64;
+		PUT(" ", 1);
+		PUTS(log->outputs[i].path);
+		PUT("\n", 1);
 	}
 	for (uint32_t i = 0; i < log->target_count; i++) {
-		kp_hash_hex(&log->targets[i].key, hex);
-		snprintf(line, sizeof line, "T %s ", hex);
-		kp_buf_puts(&b, line);
-		kp_buf_puts(&b, log->targets[i].id);
-		kp_buf_puts(&b, "\n");
+		PUT("T ", 2);
+		if (out)
+			kp_hash_hex(&log->targets[i].key, out + n);
+		n += 64;
+		PUT(" ", 1);
+		PUTS(log->targets[i].id);
+		PUT("\n", 1);
 	}
 	if (log->complete)
-		kp_buf_puts(&b, "C complete\n");
-	if (b.oom) {
-		free(b.s);
+		PUTS("C complete\n");
+#undef PUT
+#undef PUTS
+	return n;
+}
+
+int kp_buildlog_save(const char *file, const kp_buildlog *log, kf_error *err)
+{
+	/* measured, then written into pages of its own: ten megabytes in a big world, which a
+	 * growing buffer would copy and fault in a page at a time */
+	size_t len = log_text(log, NULL);
+	char *text = kf_map_pages(len + 1);
+	if (!text)
 		return kf_nomem(err, "%s: the build log's text", file);
-	}
-	int rc = kf_write_atomic(file, b.s, b.len, err);
-	free(b.s);
+	size_t wrote = log_text(log, text);
+	int rc = wrote == len ? kf_write_atomic(file, text, len, err)
+		: kf_fail(err, KF_ERR_INTERNAL, "%s: the build log's text changed length as it was written", file);
+	kf_unmap_pages(text, len + 1);
 	return rc;
 }
 
