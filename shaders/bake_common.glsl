@@ -199,9 +199,12 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, uin
 			continue; // the receiver's own surface, a hair off by rounding
 		uvec3 ax = surfel_axes(j);
 		vec3 q = o + th * w - pj.xyz;
-		if (abs(q[ax.y]) > pj.w || abs(q[ax.z]) > sorig[j].w)
+		// the box a few float ulps of its place wider (pipeline/bake/lists.h KP_FOOTPRINT_SLACK)
+		float h1 = pj.w, h2 = sorig[j].w;
+		float wid = 4.0 * 1.1920928955078125e-07 * max(max(abs(pj.x), abs(pj.y)), abs(pj.z));
+		if (abs(q[ax.y]) > h1 + wid || abs(q[ax.z]) > h2 + wid)
 			continue; // through j's texel but beside its footprint's box
-		if (bounded(j) && !partial_covers(j, q[ax.y], q[ax.z]))
+		if (bounded(j) && !partial_covers(j, clamp(q[ax.y], -h1, h1), clamp(q[ax.z], -h2, h2)))
 			continue; // in its cell but off its surface, or in a hole
 		best_t = th;
 		best_faces = faces;

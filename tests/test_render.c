@@ -760,9 +760,10 @@ static void test_step(void)
 		return;
 	json_t *passes = json_object_get(st, "passes");
 	REQUIRE(json_array_size(passes) == 7);
-	double worst_ratio = 0, worst_e0 = 0;
+	double worst_ratio = 0, worst_e0 = 0, sky = 0;
 	for (size_t i = 0; i < 7; i++) {
 		json_t *row = json_array_get(passes, i);
+		sky = fmax(sky, fabs(json_real_value(json_array_get(json_object_get(row, "energy"), 3))));
 		CHECK((size_t)json_integer_value(json_object_get(row, "pass")) == i);
 		CHECK(strcmp(json_string_value(json_object_get(row, "stage")), i ? "bounce" : "direct") == 0);
 		for (int k = 0; k < 3; k++) {
@@ -780,20 +781,23 @@ static void test_step(void)
 		"albedo\n", 100 * worst_e0, 100 * worst_ratio);
 	CHECKF(worst_e0 <= 1e-3, "pass 0 %.4f%% off", 100 * worst_e0);
 	CHECKF(worst_ratio <= 0.01, "ratio %.4f%% off the albedo", 100 * worst_ratio);
+	/* a closed room: not one ray of any surfel reaches the sky (the A channel's energy) */
+	CHECKF(sky == 0, "the closed room's surfels see the sky: energy %g", sky);
 	uint32_t surfels = (uint32_t)json_integer_value(json_object_get(st, "surfels"));
 	CHECK(json_integer_value(json_object_get(st, "bounces")) == BOUNCES);
 	json_decref(st);
-	/* the cloud after six passes: every surfel sends Le (1 - a^7) / (1 - a). In the room as it
-	 * stands in the furnace world, turned off the axes, a handful of sliver surfels where the
-	 * grid cuts an edge or a corner see past the seam (10 of 33,517 measured, up to 22% dark;
-	 * issue #13's note): at most 1 in 1,000 of them more than 1% off, none 30%. The same room
-	 * on the axes (a layer of wad "aligned"): every surfel within 1%. */
+	/* the cloud after six passes: every surfel sends Le (1 - a^7) / (1 - a), in the room as it
+	 * stands in the furnace world, turned off the axes, and on them (a layer of wad
+	 * "aligned"). In the turned room, slivers where the grid cuts an edge or a corner once saw
+	 * past the seam (8 of 33,517 up to 22% dark: pipeline/bake/surfel.h KP_SURFEL_SLIVER) and
+	 * two surfels lost a ray of 64 through the float gap between two footprints (1.4%:
+	 * lists.h KP_FOOTPRINT_SLACK). */
 	uint32_t off1 = 0, n = 0;
 	double worst = cloud_worst("d6/surfels.glb", surfels, &off1, &n);
 	CHECK(n == surfels);
 	printf("step: turned room, after 6 passes %u of %u surfels more than 1%% off Le (1 - a^7) / (1 - a), "
 		"worst %.2f%%\n", off1, n, 100 * worst);
-	CHECKF(n > 1000 && off1 <= n / 1000 && worst <= 0.3, "turned room: %u surfels more than 1%% off, "
+	CHECKF(n > 1000 && off1 == 0 && worst <= 0.01, "turned room: %u surfels more than 1%% off, "
 		"worst %.2f%%", off1, 100 * worst);
 	fx_write(dir, "aligned/aligned.wad.json", "{\"name\": \"aligned\", \"layers\": [\"../furnace/room.gltf\"],\n"
 		" \"gi_volumes\": [{\"name\": \"room\", \"scale\": [2.2, 2.2, 2.2], \"voxel_size\": 0.55}],\n"

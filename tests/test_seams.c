@@ -440,6 +440,108 @@ static void links_brute(void)
 	}
 }
 
+/* Every surfel's ray in a closed room meets a wall's front: none sees the sky or a back face,
+ * along 64 directions, both ways. Rooms as artists make them, turned off the axes and off the
+ * grid: faces split 5 x 5 (where the grid cuts a crease it leaves slivers a hundredth of a
+ * millimetre wide, whose rays once started on the neighbouring wall's plane and left
+ * through the seam: surfel.h KP_SURFEL_SLIVER), strips of a twentieth of a spacing, random
+ * insertions. Also checks the slivers' origins: each on a non-sliver surfel of its surface and
+ * side, within KP_SURFEL_SLIVER_REACH spacings of its own footprint. */
+static void surfel_links_closed(void)
+{
+	const ss_tess tess[3] = { SS_QUADS, SS_SLIVERS, SS_RANDOM };
+	const int ks[3] = { 5, 800, 150 };
+	const char *names[3] = { "5x5", "slivers", "random" };
+	const double spacing = 0.05;
+	bool small = getenv("KILN_ASAN") != NULL;
+	for (int c = 0; c < 3; c++) {
+		kp_bake_scene r = { 0 };
+		uint32_t mr = bs_material(&r, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+		ss_xf x;
+		ss_random(&x, 500 + (uint64_t)c, 1.0);
+		double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+		ss_room(&r, &x, lo, hi, tess[c], ks[c], 11, mr);
+		double rr = 1.8;
+		bs_region(&r, x.t[0] - rr, x.t[1] - rr, x.t[2] - rr, x.t[0] + rr, x.t[1] + rr, x.t[2] + rr);
+		kp_surfels sf;
+		kf_error err;
+		REQUIRE(kp_surfelize(&r, spacing, 2, NULL, &sf, &err) == 0);
+		/* the slivers' origins */
+		uint32_t slivers = 0, relocated = 0, bad_origin = 0;
+		for (uint32_t i = 0; i < sf.count; i++) {
+			if (!(sf.area[i] < KP_SURFEL_SLIVER * spacing * spacing))
+				continue;
+			slivers++;
+			/* on a neighbour (near its own footprint: its box is a hair wide), or, with none
+			 * within reach of its own centroid, there */
+			bool on = false, near = false;
+			for (uint32_t j = 0; j < sf.count; j++) {
+				if (j == i || sf.surface[j] != sf.surface[i] ||
+					(sf.flags[j] & KP_SURFEL_BACK) != (sf.flags[i] & KP_SURFEL_BACK) ||
+					sf.area[j] < KP_SURFEL_SLIVER * spacing * spacing)
+					continue;
+				on = on || memcmp(sf.pos + (size_t)j * 3, sf.pos + (size_t)i * 3, 3 * sizeof(float)) == 0;
+				double d2 = 0;
+				for (int k = 0; k < 3; k++)
+					d2 += pow(sf.pos[(size_t)j * 3 + k] - sf.pos[(size_t)i * 3 + k], 2);
+				near = near || (j != i && sqrt(d2) < 0.99 * KP_SURFEL_SLIVER_REACH * spacing);
+			}
+			double d2 = 0;
+			for (int k = 0; k < 3; k++)
+				d2 += pow(sf.pos[(size_t)i * 3 + k] - sf.cell[(size_t)i * 3 + k], 2);
+			int dom = KP_SURFEL_AXIS(sf.flags[i]);
+			bool own = true; /* its own centroid lies in its footprint's box */
+			for (int h = 0; h < 2; h++) {
+				int a = (dom + 1 + h) % 3;
+				own = own && fabs(sf.pos[(size_t)i * 3 + a] - sf.cell[(size_t)i * 3 + a]) <=
+					sf.half[(size_t)i * 2 + h] * 1.0001 + 1e-6;
+			}
+			relocated += on;
+			if (on ? sqrt(d2) > (KP_SURFEL_SLIVER_REACH + 0.1) * spacing : !(own && !near))
+				bad_origin++;
+		}
+		kp_lists l;
+		REQUIRE(kp_lists_alloc(&l, kp_list_grid_max_texels(&r.region, spacing), sf.count, &err) == 0);
+		uint32_t nd = small ? 16 : 64;
+		double dirs[64 * 3];
+		kp_directions(nd, 21, dirs);
+		int32_t *out = malloc(sizeof *out * sf.count);
+		uint64_t rays = 0, sky = 0, black = 0;
+		for (uint32_t d = 0; d < nd; d++)
+			for (int side = 0; side < 2; side++) {
+				double dd[3];
+				for (int k = 0; k < 3; k++)
+					dd[k] = (side ? -1 : 1) * dirs[d * 3 + k];
+				kp_list_grid g;
+				kp_list_grid_init(&g, dd, &r.region, spacing, 21, d);
+				REQUIRE(kp_lists_build(&l, &g, &sf) == 0);
+				kp_lists_link_surfels(&l, &g, &sf, spacing * KP_BAKE_NEAR_EPS, spacing * KP_BAKE_PLANE_EPS, out);
+				for (uint32_t i = 0; i < sf.count; i++) {
+					double nd2 = 0;
+					for (int k = 0; k < 3; k++)
+						nd2 += sf.normal[(size_t)i * 3 + k] * dd[k];
+					if (nd2 <= 0)
+						continue; /* the ray of the other hemisphere's direction */
+					rays++;
+					sky += out[i] == KP_LINK_SKY;
+					black += out[i] == KP_LINK_BLACK;
+				}
+			}
+		printf("closed room %s (turned, %g m): %u surfels, %u slivers (%u start on a neighbour), %llu surfel "
+			"rays: %llu see the sky, %llu a back face\n", names[c], spacing, sf.count, slivers, relocated,
+			(unsigned long long)rays,
+			(unsigned long long)sky, (unsigned long long)black);
+		CHECKF(sky == 0 && black == 0, "closed room %s: %llu rays see the sky, %llu a back face", names[c],
+			(unsigned long long)sky, (unsigned long long)black);
+		CHECKF(bad_origin == 0, "closed room %s: %u slivers start their rays off a neighbour", names[c],
+			bad_origin);
+		free(out);
+		kp_lists_free(&l);
+		kp_surfels_free(&sf);
+		kp_bake_scene_free(&r);
+	}
+}
+
 /* ---- the leak warning ---- */
 
 /* A baker that loses the room's +x wall (what a baker with a hole in its surfels would see),
@@ -515,6 +617,7 @@ int main(void)
 	solids_furnace();
 	solids_shadow();
 	links_brute();
+	surfel_links_closed();
 	leak_warning();
 	return test_finish();
 }

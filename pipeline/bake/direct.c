@@ -85,7 +85,7 @@ uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIR
 				continue;
 			keep |= 1u << j;
 		}
-	if (keep == 0) { /* a sliver the grid missed: the centroid, which lies on it */
+	if (keep == 0) { /* a sliver the grid missed: its ray origin (surfel.h KP_SURFEL_SLIVER) */
 		for (int k = 0; k < 3; k++)
 			out[0][k] = pf[k];
 		keep = 1;

@@ -688,9 +688,15 @@ static void first_hit(const kp_lists *l, const uint64_t *keys, uint32_t b, uint3
 			continue; /* the receiver's own surface, a hair off by rounding */
 		int dom = (int)(r->axis & 3), a1 = (dom + 1) % 3, a2 = (dom + 2) % 3;
 		double q1 = o[a1] + t * dd[a1] - pj[a1], q2 = o[a2] + t * dd[a2] - pj[a2];
-		if (fabs(q1) > r->half[0] || fabs(q2) > r->half[1])
+		/* the box a few float ulps of its place wider (KP_FOOTPRINT_SLACK): two neighbouring
+		 * footprints of one surface meet at a border that their rounded centres and half
+		 * extents put up to an ulp apart, and a ray through that gap left a closed room */
+		double h1 = r->half[0], h2 = r->half[1];
+		double wid = KP_FOOTPRINT_SLACK * fmax(fmax(fabs(pj[0]), fabs(pj[1])), fabs(pj[2]));
+		if (fabs(q1) > h1 + wid || fabs(q2) > h2 + wid)
 			continue; /* through j's texel but beside its footprint's box */
-		if ((r->axis & KP_LIST_REC_PARTIAL) && !kp_surfel_covers(l->s, j, q1, q2))
+		if ((r->axis & KP_LIST_REC_PARTIAL) &&
+			!kp_surfel_covers(l->s, j, fmin(fmax(q1, -h1), h1), fmin(fmax(q2, -h2), h2)))
 			continue; /* in its cell but off its surface */
 		h.t = t;
 		h.faces = faces;

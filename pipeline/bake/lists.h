@@ -21,6 +21,11 @@
 extern "C" {
 #endif
 
+/* How much wider than its box a footprint is to a ray, relative to the largest coordinate of
+ * its centre: 4 float epsilons (0.5 mm 1 km from the origin, where a float's ulp is 0.06 mm).
+ * The same in the Vulkan walk (shaders/bake_common.glsl first_hit). */
+#define KP_FOOTPRINT_SLACK (4.0 * 1.1920928955078125e-07)
+
 /* What a surfel or point sees along one direction, when not a surfel index. */
 enum { KP_LINK_SKY = -1, KP_LINK_BLACK = -2 };
 

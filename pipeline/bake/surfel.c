@@ -1348,6 +1348,81 @@ double kp_surfel_estimate(const kp_bake_scene *scene, double spacing, double *ar
 	return a / (spacing * spacing);
 }
 
+/* Sliver surfels' ray origins (surfel.h, KP_SURFEL_SLIVER): for each surface with slivers,
+ * its other surfels of each side ordered along the sampling plane's first axis, and each
+ * sliver's nearest among those within KP_SURFEL_SLIVER_REACH spacings. */
+typedef struct sliver_cand { float x; uint32_t i; } sliver_cand;
+
+static int cand_cmp(const void *pa, const void *pb)
+{
+	const sliver_cand *a = pa, *b = pb;
+	return a->x < b->x ? -1 : a->x > b->x ? 1 : a->i < b->i ? -1 : a->i > b->i;
+}
+
+static int relocate_slivers(kp_surfels *o, const uint64_t *offset, const uint32_t *count,
+	uint32_t nsurf, double spacing)
+{
+	const double small = KP_SURFEL_SLIVER * spacing * spacing, reach = KP_SURFEL_SLIVER_REACH * spacing;
+	sliver_cand *cand = NULL;
+	size_t cap = 0;
+	int rc = 0;
+	for (uint32_t sf = 0; sf < nsurf && rc == 0; sf++) {
+		uint64_t b = offset[sf], e = b + count[sf];
+		bool any = false;
+		for (uint64_t i = b; i < e && !any; i++)
+			any = o->area[i] < small && !(o->flags[i] & KP_SURFEL_CUT);
+		if (!any)
+			continue;
+		if (count[sf] > cap) {
+			sliver_cand *nc = kf_reallocarray(cand, count[sf], sizeof *nc);
+			if (!nc) {
+				rc = -1;
+				break;
+			}
+			cand = nc;
+			cap = count[sf];
+		}
+		int a1 = ((int)KP_SURFEL_AXIS(o->flags[b]) + 1) % 3;
+		for (int side = 0; side < 2; side++) {
+			size_t nc = 0;
+			for (uint64_t i = b; i < e; i++)
+				if (!!(o->flags[i] & KP_SURFEL_BACK) == side && o->area[i] >= small)
+					cand[nc++] = (sliver_cand){ o->pos[i * 3 + a1], (uint32_t)i };
+			qsort(cand, nc, sizeof *cand, cand_cmp);
+			for (uint64_t i = b; i < e && nc; i++) {
+				if (!!(o->flags[i] & KP_SURFEL_BACK) != side || o->area[i] >= small ||
+					(o->flags[i] & KP_SURFEL_CUT))
+					continue;
+				const float *p = o->pos + i * 3;
+				size_t lo = 0, hi = nc;
+				while (lo < hi) { /* the first candidate at or past p's x less the reach */
+					size_t mid = lo + (hi - lo) / 2;
+					if (cand[mid].x < p[a1] - reach)
+						lo = mid + 1;
+					else
+						hi = mid;
+				}
+				double best = reach * reach;
+				uint32_t to = UINT32_MAX;
+				for (size_t k = lo; k < nc && cand[k].x <= p[a1] + reach; k++) {
+					const float *q = o->pos + (size_t)cand[k].i * 3;
+					double d2 = 0;
+					for (int c = 0; c < 3; c++)
+						d2 += ((double)q[c] - p[c]) * ((double)q[c] - p[c]);
+					if (d2 < best || (d2 == best && to != UINT32_MAX && cand[k].i < to)) {
+						best = d2;
+						to = cand[k].i;
+					}
+				}
+				if (to != UINT32_MAX)
+					memcpy(o->pos + i * 3, o->pos + (size_t)to * 3, 3 * sizeof(float));
+			}
+		}
+	}
+	free(cand);
+	return rc;
+}
+
 int kp_surfelize(const kp_bake_scene *scene, double spacing, uint32_t threads,
 	volatile sig_atomic_t *cancel, kp_surfels *out, kf_error *err)
 {
@@ -1454,6 +1529,11 @@ int kp_surfelize_far(const kp_bake_scene *scene, double spacing, double far_rati
 	if (c.failed) {
 		kp_surfels_free(out);
 		kf_nomem(err, "cutting %u surfaces into surfels", g.count);
+		goto out;
+	}
+	if (relocate_slivers(out, c.offset, c.count, g.count, spacing) != 0) {
+		kp_surfels_free(out);
+		kf_nomem(err, "the ray origins of sliver surfels");
 		goto out;
 	}
 	rc = 0;

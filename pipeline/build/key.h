@@ -20,10 +20,12 @@
  * invalid-sample fill, footprint-averaged direct light, edge surfels, 8 bounces; 3: surfels
  * cut from welded surfaces, exact footprints, rays that see walls next to them; 4: ray
  * directions taken in golden-ratio order, pipeline/bake/lists.h kp_directions; 5: samples
- * inside geometry moved out before the bake, pipeline/volume/validity.h). A change
+ * inside geometry moved out before the bake, pipeline/volume/validity.h; 6: sliver surfels' rays
+ * start at a neighbour's centroid, footprints a few ulps wider to a ray, pipeline/bake/surfel.h
+ * KP_SURFEL_SLIVER and lists.h KP_FOOTPRINT_SLACK). A change
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/volume/varres.h)
  * instead, so uniform volumes keep their cache entries. */
-#define KP_BAKER_VERSION "kiln-bake-5"
+#define KP_BAKER_VERSION "kiln-bake-6"
 
 /* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
  * hashes each field's name and text, and --explain's record (pipeline/build/explain.h) prints them
