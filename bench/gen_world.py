@@ -3,12 +3,14 @@
 describes the same targets to ninja (one edge per volume, its input files as inputs).
 
   gen_world.py DIR [--wads 1000] [--volumes-per-wad 10] [--clusters-per-wad 10]
-               [--boxes-per-cluster 100]
+               [--boxes-per-cluster 100] [--layer-meshes 0]
 
 Defaults: 1000 wads x 10 volumes = 10,000 volumes; 1000 wads x 10 cluster refnodes x 100
 boxes = 10^6 instances. Bakes are trivial (1x1x1 voxels, 1 ray, coarse surfels, no bounce).
 Edit prefabs edit_N.gltf are placed once in each of N volumes (N = 1, 10, 100, 1000), so
-editing one rebakes exactly N volumes.
+editing one rebakes exactly N volumes. --layer-meshes M gives every wad a glTF layer of its own
+(wads/wNNNN_art.gltf) holding M box meshes, one node each, as artists' levels hold their
+geometry in layers: what an edit costs when every wad has a scene of its own to load.
 """
 import argparse, base64, json, os, struct
 
@@ -26,6 +28,25 @@ def box_gltf(name, size, color):
             "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [-s]*3, "max": [s]*3},
                           {"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}]}
 
+def layer_gltf(count, ox, seed):
+    """count unit boxes of their own meshes along the wad's row of volumes, 0.4 m tall"""
+    s = 0.2
+    pos = [(-s,-s,-s),(s,-s,-s),(s,s,-s),(-s,s,-s),(-s,-s,s),(s,-s,s),(s,s,s),(-s,s,s)]
+    idx = [0,2,1,0,3,2, 4,5,6,4,6,7, 0,1,5,0,5,4, 3,7,6,3,6,2, 0,4,7,0,7,3, 1,2,6,1,6,5]
+    data = b"".join(struct.pack("<3f", *p) for p in pos) + b"".join(struct.pack("<H", i) for i in idx)
+    g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(count))}],
+         "nodes": [], "meshes": [], "accessors": [],
+         "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [0.6, 0.6, 0.5, 1]}}],
+         "buffers": [{"byteLength": len(data), "uri": "data:application/octet-stream;base64," + base64.b64encode(data).decode()}],
+         "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 96}, {"buffer": 0, "byteOffset": 96, "byteLength": 72}]}
+    for i in range(count):
+        g["accessors"] += [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [-s]*3, "max": [s]*3},
+                           {"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}]
+        g["meshes"].append({"name": "m%d" % i, "primitives": [{"attributes": {"POSITION": 2 * i}, "indices": 2 * i + 1, "material": 0}]})
+        g["nodes"].append({"name": "n%d" % i, "mesh": i,
+                           "translation": [ox + (i * 7 + seed) % 97 * 1.0, 0.2, -3.0 - (i % 5)]})
+    return g
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("dir")
@@ -33,6 +54,7 @@ def main():
     ap.add_argument("--volumes-per-wad", type=int, default=10)
     ap.add_argument("--clusters-per-wad", type=int, default=10)
     ap.add_argument("--boxes-per-cluster", type=int, default=100)
+    ap.add_argument("--layer-meshes", type=int, default=0)
     a = ap.parse_args()
     d = a.dir
     os.makedirs(os.path.join(d, "prefabs"), exist_ok=True)
@@ -70,14 +92,18 @@ def main():
                     refnodes.append({"name": "e%d_%d" % (n, v), "ref": "../prefabs/edit_%d.gltf" % n,
                                      "translation": [ox + v * vol_spacing + 1 + 0.3 * edits.index(n), 0.5, 1]})
         name = "w%04d" % w
-        m = {"name": name, "layers": [], "refnodes": refnodes, "gi_volumes": vols,
+        layers = []
+        if a.layer_meshes:
+            layers = ["%s_art.gltf" % name]
+            json.dump(layer_gltf(a.layer_meshes, ox, w), open(os.path.join(d, "wads", layers[0]), "w"))
+        m = {"name": name, "layers": layers, "refnodes": refnodes, "gi_volumes": vols,
              "bake": {"rays": 1, "surfel_spacing": 1.0, "bounces": 0, "margin": 0.1}}
         path = "wads/%s.wad.json" % name
         json.dump(m, open(os.path.join(d, path), "w"), indent=0)
         manifests.append(path)
         for v in range(a.volumes_per_wad):
             gi = w * a.volumes_per_wad + v
-            ins = [path] + sorted({"prefabs/cluster%d.wad.json" % ((w + c) % kinds) for c in range(a.clusters_per_wad) if c % a.volumes_per_wad == v})
+            ins = [path] + ["wads/" + l for l in layers] + sorted({"prefabs/cluster%d.wad.json" % ((w + c) % kinds) for c in range(a.clusters_per_wad) if c % a.volumes_per_wad == v})
             ins += ["prefabs/box%d.gltf" % ((w + c) % kinds) for c in range(a.clusters_per_wad) if c % a.volumes_per_wad == v]
             ins += ["prefabs/edit_%d.gltf" % n for n in edits if gi % (total_vols // n) == 0]
             outs = " ".join("nout/%s/v%d.%s" % (name, v, e) for e in exts)

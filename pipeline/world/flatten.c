@@ -1286,7 +1286,8 @@ static int flat_resolve(ctx *c, uint16_t wi, const kp_flat *f, flat_map *m)
 			rc = 0;
 	for (uint32_t k = 0; k < f->mesh_count && rc == 1; k++) {
 		uint32_t fi = pf[f->mesh_path[k]];
-		if (!c->tmpls[fi].built || !kp_u64map_get(&c->mesh_by_key, (uint64_t)fi << 32 | f->mesh_index[k], &m->mesh[k]))
+		/* placed by a template: a prefab's own, or the wad's whose layers hold it */
+		if (!kp_u64map_get(&c->mesh_by_key, (uint64_t)fi << 32 | f->mesh_index[k], &m->mesh[k]))
 			rc = 0; /* a mesh its templates do not place */
 	}
 	for (uint32_t k = 0; k < f->chain_count && rc == 1; k++) {
