@@ -8,8 +8,34 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <ftw.h>
 #include <sys/stat.h>
+#include <sys/types.h>
 #include <unistd.h>
+
+/* The directories fx_tmpdir made, removed when the test's process exits (not a child it
+ * forked, whose exit runs the same handlers), unless KILN_KEEP_TEST_DIRS is set: thousands of
+ * runs once left thousands of them in /tmp. */
+static char fx_made[64][64];
+static int fx_made_count;
+static pid_t fx_made_pid;
+
+static inline int fx_remove_one(const char *p, const struct stat *st, int flag, struct FTW *f)
+{
+	(void)st;
+	(void)flag;
+	(void)f;
+	remove(p);
+	return 0;
+}
+
+static inline void fx_remove_made(void)
+{
+	if (getpid() != fx_made_pid || getenv("KILN_KEEP_TEST_DIRS"))
+		return;
+	for (int i = 0; i < fx_made_count; i++)
+		nftw(fx_made[i], fx_remove_one, 16, FTW_DEPTH | FTW_PHYS);
+}
 
 /* A fresh directory under /tmp; the path is static per call slot. */
 static inline const char *fx_tmpdir(void)
@@ -22,6 +48,12 @@ static inline const char *fx_tmpdir(void)
 		perror("mkdtemp");
 		exit(2);
 	}
+	if (fx_made_count == 0) {
+		fx_made_pid = getpid();
+		atexit(fx_remove_made);
+	}
+	if (fx_made_count < 64)
+		snprintf(fx_made[fx_made_count++], sizeof fx_made[0], "%s", b);
 	return b;
 }
 
