@@ -85,7 +85,7 @@ static void test_whole(void)
 		CHECK(f.mesh_path[1] == 2 && f.mesh_index[1] == 4);
 		/* without verify only the tables are read: the instances come with the check */
 		CHECK(verify ? f.inst != NULL : f.inst == NULL);
-		REQUIRE(kp_flat_verify(&f) && f.inst);
+		REQUIRE(kp_flat_verify(&f) == 1 && f.inst);
 		double m[12];
 		memcpy(m, f.inst + 999 * KP_FLAT_INST_SIZE, sizeof m);
 		CHECK(m[0] == 999.0 && m[11] == 999.0 + 11 / 16.0);
@@ -135,7 +135,7 @@ static void test_damaged(void)
 	write_entry(&w);
 	CHECK(kp_flat_read(dir, &key, true, &f) == 0);
 	REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
-	CHECK(!kp_flat_verify(&f));
+	CHECK(kp_flat_verify(&f) == 0);
 	kp_flat_free(&f);
 	/* read without verify, then replaced before the check: by an entry with other tables
 	 * (the same length), or by one whose instances alone differ (a whole, valid file) */
@@ -146,7 +146,9 @@ static void test_damaged(void)
 	kp_hash h = kp_hash_bytes(w.b, w.n - 32);
 	memcpy(w.b + w.n - 32, h.b, 32);
 	write_entry(&w);
-	CHECK(!kp_flat_verify(&f));
+	CHECK(kp_flat_verify(&f) == 0);
+	/* and asked again: still 0 (once read its instances against the old tables) */
+	CHECK(kp_flat_verify(&f) == 0 && f.inst == NULL);
 	kp_flat_free(&f);
 	make_entry(&w, 10, 1, 2);
 	write_entry(&w);
@@ -155,7 +157,7 @@ static void test_damaged(void)
 	h = kp_hash_bytes(w.b, w.n - 32);
 	memcpy(w.b + w.n - 32, h.b, 32);
 	write_entry(&w);
-	CHECK(kp_flat_verify(&f)); /* whole and the same tables: its new instances are read */
+	CHECK(kp_flat_verify(&f) == 1); /* whole and the same tables: its new instances are read */
 	double m0;
 	memcpy(&m0, f.inst + 9 * KP_FLAT_INST_SIZE + 56, 8);
 	double want;
@@ -187,8 +189,49 @@ static void test_damaged(void)
 		write_entry(&big);
 		REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
 		CHECK(f.mesh_count == 20000 && f.mesh_index[19999] == 19999 && f.head_len > 160000);
-		CHECK(kp_flat_verify(&f));
+		CHECK(kp_flat_verify(&f) == 1);
 		kp_flat_free(&f);
+	}
+	/* a chain table that goes on past the first 16 KiB read (16 paths of 1,000 bytes, one
+	 * chain of 1,000 files): read in steps, not called damaged */
+	{
+		static wbuf big;
+		big.n = 0;
+		put(&big, "kiln-flat 1\n\0\0\0\0", 16);
+		put64(&big, 1);
+		put32(&big, 16);
+		put32(&big, 1);
+		put32(&big, 1);
+		put32(&big, 0);
+		char name[1000];
+		memset(name, 'a', sizeof name);
+		name[0] = '/';
+		for (int i = 0; i < 16; i++) {
+			name[1] = (char)('a' + i);
+			put32(&big, sizeof name);
+			put(&big, name, sizeof name);
+		}
+		put32(&big, 1000);
+		for (uint32_t k = 0; k < 1000; k++)
+			put32(&big, k % 16);
+		put32(&big, 0), put32(&big, 0);
+		uint8_t inst[KP_FLAT_INST_SIZE] = {0};
+		put(&big, inst, sizeof inst);
+		kp_hash hb = kp_hash_bytes(big.b, big.n);
+		put(&big, hb.b, 32);
+		write_entry(&big);
+		REQUIRE(kp_flat_read(dir, &key, false, &f) == 1);
+		CHECK(f.path_count == 16 && f.chain_len[0] == 1000 && f.chain_files[999] == 999 % 16);
+		CHECK(kp_flat_verify(&f) == 1);
+		kp_flat_free(&f);
+		/* the same with a file index out of range: damaged, whatever length is read */
+		uint32_t bad = 16;
+		memcpy(big.b + big.n - 32 - KP_FLAT_INST_SIZE - 8 - 4, &bad, 4);
+		hb = kp_hash_bytes(big.b, big.n - 32);
+		memcpy(big.b + big.n - 32, hb.b, 32);
+		write_entry(&big);
+		CHECK(kp_flat_read(dir, &key, false, &f) == 0);
+		CHECK(kp_flat_read(dir, &key, true, &f) == 0);
 	}
 	/* truncated */
 	make_entry(&w, 10, 1, 2);

@@ -180,14 +180,27 @@ void kp_flat_free(kp_flat *f)
 	memset(f, 0, sizeof *f);
 }
 
-typedef struct rd { const uint8_t *p, *end; bool bad; } rd;
+/* A reader over data[..end); cut: end is where the bytes read so far stop, not the entry's
+ * end, so running out there sets short_ (read more), not only bad. */
+typedef struct rd { const uint8_t *p, *end; bool bad, cut, short_; } rd;
+
+/* Whether n more bytes are at hand; false sets bad, and short_ when the reader is cut. */
+static bool have(rd *r, size_t n)
+{
+	if (r->bad)
+		return false;
+	if ((size_t)(r->end - r->p) < n) {
+		r->bad = true;
+		r->short_ = r->cut;
+		return false;
+	}
+	return true;
+}
 
 static bool get(rd *r, void *out, size_t n)
 {
-	if (r->bad || (size_t)(r->end - r->p) < n) {
-		r->bad = true;
+	if (!have(r, n))
 		return false;
-	}
 	memcpy(out, r->p, n);
 	r->p += n;
 	return true;
@@ -212,30 +225,50 @@ static bool refs_ok(const kp_flat *f)
 	return true;
 }
 
-bool kp_flat_verify(kp_flat *f)
+int kp_flat_verify(kp_flat *f)
 {
+	if (f->bad)
+		return 0;
 	if (!f->map) {
 		/* read without its instances: mapped now, and the same file only if its head is
 		 * the bytes the tables were read from (the digest below covers the rest) */
 		int fd = f->path ? open(f->path, O_RDONLY | O_CLOEXEC) : -1;
-		if (fd < 0)
-			return false;
+		if (fd < 0) {
+			if (errno == EMFILE || errno == ENFILE || errno == ENOMEM)
+				return -1; /* out of descriptors or memory: not a damaged entry */
+			f->bad = true;
+			return 0;
+		}
 		struct stat st;
 		void *map = MAP_FAILED;
-		if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && (uint64_t)st.st_size == f->file_size)
+		int merr = 0;
+		if (fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && (uint64_t)st.st_size == f->file_size) {
 			map = mmap(NULL, (size_t)st.st_size, PROT_READ, MAP_PRIVATE, fd, 0);
+			merr = map == MAP_FAILED ? errno : 0;
+		}
 		close(fd);
-		if (map == MAP_FAILED)
-			return false;
+		if (map == MAP_FAILED) {
+			if (merr == ENOMEM)
+				return -1; /* out of address space */
+			f->bad = true;
+			return 0;
+		}
+		if (memcmp(map, f->head, f->head_len) != 0) {
+			munmap(map, (size_t)st.st_size);
+			f->bad = true; /* another file now: sticks, whatever it is replaced by next */
+			return 0;
+		}
 		f->map = map;
 		f->map_size = (size_t)st.st_size;
-		if (memcmp(map, f->head, f->head_len) != 0)
-			return false;
 		f->inst = (const uint8_t *)map + f->head_len;
 	}
 	const uint8_t *data = f->map;
 	kp_hash h = kp_hash_bytes(data, f->map_size - 32);
-	return memcmp(h.b, data + f->map_size - 32, 32) == 0 && refs_ok(f);
+	if (!f->inst || memcmp(h.b, data + f->map_size - 32, 32) != 0 || !refs_ok(f)) {
+		f->bad = true;
+		return 0;
+	}
+	return 1;
 }
 
 /* The header and tables of an entry of size bytes from data (avail of them at hand): 1 with
@@ -246,7 +279,7 @@ static int parse_tables(const uint8_t *data, size_t avail, size_t size, kp_flat 
 	if (memcmp(data, FLAT_MAGIC, 16) != 0)
 		return 0;
 	bool all = avail >= size;
-	rd r = {data + 16, data + (all ? size - 32 : avail), false};
+	rd r = {data + 16, data + (all ? size - 32 : avail), false, !all, false};
 	int rc = 0;
 	uint64_t cnt = 0;
 	get(&r, &cnt, 8);
@@ -270,7 +303,7 @@ static int parse_tables(const uint8_t *data, size_t avail, size_t size, kp_flat 
 	}
 	for (uint32_t i = 0; i < f->path_count && !r.bad; i++) {
 		uint32_t l = get32(&r);
-		if (l > (size_t)(r.end - r.p) || l >= 4096) {
+		if (r.bad || l >= 4096 || !have(&r, l)) {
 			r.bad = true;
 			break;
 		}
@@ -286,15 +319,18 @@ static int parse_tables(const uint8_t *data, size_t avail, size_t size, kp_flat 
 	rd r2 = r;
 	for (uint32_t c = 0; c < f->chain_count && !r2.bad; c++) {
 		uint32_t l = get32(&r2);
-		if (l == 0 || l > (size_t)(r2.end - r2.p) / 4) {
+		if (r2.bad || l == 0 || !have(&r2, (size_t)l * 4)) {
 			r2.bad = true;
 			break;
 		}
 		r2.p += (size_t)l * 4;
 		total += l;
 	}
-	if (r2.bad)
+	if (r2.bad) {
+		r.bad = true;
+		r.short_ = r2.short_;
 		goto out;
+	}
 	if (!(f->chain_files = kf_mallocarray(total + 1, sizeof *f->chain_files))) {
 		rc = -1;
 		goto out;
@@ -323,8 +359,9 @@ static int parse_tables(const uint8_t *data, size_t avail, size_t size, kp_flat 
 out:
 	if (rc != 1) {
 		free_tables(f);
-		/* ran out of what was at hand, not of the file: more is needed */
-		if (rc == 0 && !all && r.bad)
+		/* ran out of what was at hand, not of the file: more is needed (a table plainly
+		 * wrong, an index or a length out of range, is damage at any length read) */
+		if (rc == 0 && r.short_)
 			rc = 2;
 	}
 	return rc;
@@ -371,7 +408,7 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 		rc = parse_tables(map, size, size, f, &head_len);
 		if (rc == 1) {
 			f->inst = (const uint8_t *)map + head_len;
-			rc = kp_flat_verify(f) ? 1 : 0;
+			rc = kp_flat_verify(f);
 		}
 	} else {
 		/* the tables only, read (a mapping per wad of a thousand costs more to make and

@@ -29,6 +29,7 @@ typedef struct kp_flat {
 	void *map; size_t map_size;
 	/* read without verify: the file, its size and the bytes its tables came from */
 	char *path; uint64_t file_size; uint8_t *head; size_t head_len;
+	bool bad;             /* kp_flat_verify found it damaged or replaced: it stays so */
 } kp_flat;
 
 enum { KP_FLAT_INST_SIZE = 12 * 8 + 4 + 4 + 2 + 6 };
@@ -39,9 +40,11 @@ enum { KP_FLAT_INST_SIZE = 12 * 8 + 4 + 4 + 2 + 6 };
  * kp_flat_verify maps the rest). */
 int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f);
 
-/* The check kp_flat_read skipped without verify: maps the instances (where not mapped yet)
- * and is true when the entry is whole and still the file the tables were read from. */
-bool kp_flat_verify(kp_flat *f);
+/* The check kp_flat_read skipped without verify: maps the instances (where not mapped yet).
+ * 1 when the entry is whole and still the file the tables were read from; 0 when damaged or
+ * replaced (and every later call 0); -1 out of memory, address space or descriptors (the
+ * entry may be whole: not a reason to remove it). */
+int kp_flat_verify(kp_flat *f);
 
 void kp_flat_free(kp_flat *f);
 

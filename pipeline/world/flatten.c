@@ -1284,9 +1284,12 @@ static int flat_resolve(ctx *c, uint16_t wi, const kp_flat *f, flat_map *m)
 	for (uint32_t k = 0; k < f->path_count && rc == 1; k++)
 		if (!kp_strmap_get(&c->file_by_path, f->paths[k], &pf[k]))
 			rc = 0;
+	for (uint32_t k = 0; k < f->path_count && rc == 1; k++)
+		if (pf[k] >= c->stamp_cap || c->stamp[pf[k]] != c->stamp_mark)
+			rc = 0; /* a file outside the wad's closure (wad_fingerprint just marked it) */
 	for (uint32_t k = 0; k < f->mesh_count && rc == 1; k++) {
 		uint32_t fi = pf[f->mesh_path[k]];
-		/* placed by a template: a prefab's own, or the wad's whose layers hold it */
+		/* placed by a template of the wad's: a prefab's own, or the wad's whose layers hold it */
 		if (!kp_u64map_get(&c->mesh_by_key, (uint64_t)fi << 32 | f->mesh_index[k], &m->mesh[k]))
 			rc = 0; /* a mesh its templates do not place */
 	}
@@ -1345,7 +1348,13 @@ int kp_world_undefer(kp_world *w, const uint8_t *wads, kf_error *err)
 			continue;
 		}
 		kp_wad *wd = &w->wads[d->wad];
-		if (!kp_flat_verify(&d->flat)) {
+		int vr = kp_flat_verify(&d->flat);
+		if (vr < 0) { /* no memory to map it: the entry stays, the build fails */
+			rc = kf_nomem(err, "wad '%s': mapping its flattened instances", wd->name);
+			in->def[kept++] = *d;
+			continue;
+		}
+		if (vr == 0) {
 			char path[4096], hex[65];
 			kp_hash_hex(&wd->flat_key, hex);
 			snprintf(path, sizeof path, "%s/%s", in->flat_dir, hex);
@@ -1462,8 +1471,11 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 		bool defer = kp_strmap_get(&c->defer_by_name, w->wads[wi].name, &di) &&
 			kp_hash_eq(&c->opt->defer_fps[di], &w->wads[wi].fingerprint);
 		hit = kp_flat_read(c->opt->flat_cache, &w->wads[wi].flat_key, !defer, &flat);
-		if (hit > 0 && defer && flat.count == 0 && !kp_flat_verify(&flat))
-			hit = 0; /* nothing to defer: checked now (a damaged one is expanded) */
+		if (hit > 0 && defer && flat.count == 0) {
+			/* nothing to defer: checked now (a damaged one is expanded) */
+			int vr = kp_flat_verify(&flat);
+			hit = vr < 0 ? -1 : vr;
+		}
 		if (hit > 0)
 			hit = flat_resolve(c, wi, &flat, &fm);
 		if (hit > 0 && defer && flat.count > 0) {
