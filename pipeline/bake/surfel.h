@@ -73,9 +73,9 @@ enum { KP_SURFEL_MASK_EDGE = 16, KP_SURFEL_MASK_WORDS = 8 };
  * Its centroid lies within rounding of the neighbouring surface's plane, so its rays' first
  * crossing of that surface falls inside the walk's near epsilon and they leave through the
  * seam (a sliver 0.1 mm wide read 22% dark in a closed room). It keeps its footprint (it
- * still stops light) and area, but its rays start, and its direct light is found, at the
- * centroid of the nearest other surfel of its surface and side within
- * KP_SURFEL_SLIVER_REACH spacings (none there: its own). */
+ * still stops light) and area, but its rays start at the centroid of the nearest other
+ * surfel of its surface and side within KP_SURFEL_SLIVER_REACH spacings (none there: its
+ * own); so does its direct light where none of the footprint samples lands on it. */
 #define KP_SURFEL_SLIVER 0.01
 #define KP_SURFEL_SLIVER_REACH 2.0
 #define KP_SURFEL_COPLANAR 1e-7
@@ -84,8 +84,9 @@ enum { KP_SURFEL_MASK_EDGE = 16, KP_SURFEL_MASK_WORDS = 8 };
 typedef struct kp_surfels {
 	uint32_t count;
 	float *pos;      /* 3 per surfel: the footprint's centroid, on the surfel's plane: where its
-	                    rays start and its direct light is evaluated. A sliver's (below) is
-	                    its nearest neighbour's on its surface and side */
+	                    rays start (and its direct light is evaluated where its footprint
+	                    samples miss it). A sliver's (below) is its nearest neighbour's on its
+	                    surface and side */
 	float *cell;     /* 3 per surfel: the centre of its footprint's box (below) lifted onto its
 	                    plane: the footprint's reference point; the list stage sorts by its depth */
 	float *normal;   /* 3 per surfel, unit normal of the side the surfel lights */
