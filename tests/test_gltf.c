@@ -9,6 +9,7 @@
  * - A glTF written here (lights, kiln extras, instancing, strips, fans, colours) gives the
  *   values written, with transforms checked against hand-derived rotations.
  * - Reject cases name the file and the cause; a truncated GLB never loads. */
+#include <ftw.h>
 #include <errno.h>
 #include <jansson.h>
 #include <png.h>
@@ -938,6 +939,15 @@ static void test_rejects(void)
 	unlink(cut);
 }
 
+static int remove_entry(const char *p, const struct stat *st, int flag, struct FTW *f)
+{
+	(void)st;
+	(void)flag;
+	(void)f;
+	remove(p);
+	return 0;
+}
+
 int main(void)
 {
 	const char *t = getenv("TMPDIR");
@@ -951,13 +961,9 @@ int main(void)
 	test_ignored_extensions();
 	test_texture_transform();
 	test_alpha_modes();
-	/* remove what the tests wrote */
-	static const char *names[] = {"written.gltf", "ok.gltf", "bad.gltf", "nobuf.gltf",
-		"acc.gltf", "index.gltf", "nan.gltf", "kiln-type.gltf", "kiln-ref.gltf",
-		"kiln-key.gltf", "required.gltf", "deep_ok.gltf", "deep_bad.gltf", "deep_20k.gltf",
-		"long_path.gltf", "ext.gltf", "xform.gltf", "ctype.gltf"};
-	for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
-		if (!getenv("KILN_KEEP_TMP")) unlink(tmp_path(names[i]));
-	if (!getenv("KILN_KEEP_TMP")) rmdir(tmpdir);
+	/* remove what the tests wrote: the whole directory (a list of names fell behind the
+	 * tests and left a directory a run) */
+	if (!getenv("KILN_KEEP_TMP"))
+		nftw(tmpdir, remove_entry, 16, FTW_DEPTH | FTW_PHYS);
 	return test_finish();
 }

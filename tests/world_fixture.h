@@ -14,7 +14,7 @@
 #include <unistd.h>
 
 /* The directories fx_tmpdir made, removed when the test's process exits (not a child it
- * forked, whose exit runs the same handlers), unless KILN_KEEP_TEST_DIRS is set: thousands of
+ * forked, whose exit runs the same handlers), unless KILN_KEEP_TMP is set (as test_gltf.c): thousands of
  * runs once left thousands of them in /tmp. */
 static char fx_made[64][64];
 static int fx_made_count;
@@ -31,7 +31,7 @@ static inline int fx_remove_one(const char *p, const struct stat *st, int flag, 
 
 static inline void fx_remove_made(void)
 {
-	if (getpid() != fx_made_pid || getenv("KILN_KEEP_TEST_DIRS"))
+	if (getpid() != fx_made_pid || getenv("KILN_KEEP_TMP"))
 		return;
 	for (int i = 0; i < fx_made_count; i++)
 		nftw(fx_made[i], fx_remove_one, 16, FTW_DEPTH | FTW_PHYS);
