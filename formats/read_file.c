@@ -45,6 +45,23 @@ static int open_checked(const char *path, bool strict, size_t max, struct stat *
 	return fd;
 }
 
+/* Reads into buf until n bytes or the end: 0 with *got, or -1 (errno set). */
+static int read_upto(int fd, char *buf, size_t n, size_t *got)
+{
+	*got = 0;
+	while (*got < n) {
+		ssize_t r = read(fd, buf + *got, n - *got);
+		if (r < 0 && errno == EINTR)
+			continue;
+		if (r < 0)
+			return -1;
+		if (r == 0)
+			break;
+		*got += (size_t)r;
+	}
+	return 0;
+}
+
 static int read_all(const char *path, bool strict, size_t max, void **data, size_t *size, kf_error *err)
 {
 	*data = NULL;
@@ -78,24 +95,22 @@ static int read_all(const char *path, bool strict, size_t max, void **data, size
 			buf = nb;
 			cap = ncap;
 		}
-		ssize_t r = read(fd, buf + len, cap - len);
-		if (r < 0 && errno == EINTR)
-			continue;
-		if (r < 0) {
+		size_t got;
+		if (read_upto(fd, buf + len, cap - len, &got) != 0) {
 			int e = errno;
 			free(buf);
 			close(fd);
 			errno = e;
 			return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
 		}
-		if (r == 0)
-			break;
-		len += (size_t)r;
+		len += got;
 		if (strict && len > max) { /* grew while read */
 			free(buf);
 			close(fd);
 			return kf_fail(err, KF_ERR_LIMIT, "%s: more than the %zu bytes expected", path, max);
 		}
+		if (len < cap)
+			break; /* the end */
 	}
 	close(fd);
 	buf[len] = 0;
@@ -132,20 +147,12 @@ int kf_read_file_pages(const char *path, size_t max, void **data, size_t *size, 
 		return kf_nomem(err, "%s: file contents", path);
 	}
 	size_t len = 0;
-	while (len < cap - 1) {
-		ssize_t r = read(fd, buf + len, cap - 1 - len);
-		if (r < 0 && errno == EINTR)
-			continue;
-		if (r < 0) {
-			int e = errno;
-			kf_unmap_pages(buf, cap);
-			close(fd);
-			errno = e;
-			return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
-		}
-		if (r == 0)
-			break;
-		len += (size_t)r;
+	if (read_upto(fd, buf, cap - 1, &len) != 0) {
+		int e = errno;
+		kf_unmap_pages(buf, cap);
+		close(fd);
+		errno = e;
+		return kf_fail(err, KF_ERR_IO, "%s: cannot read: %s", path, strerror(e));
 	}
 	close(fd);
 	if (len > (size_t)st.st_size) {

@@ -18,18 +18,24 @@ static void put(wbuf *w, const void *p, size_t n) { memcpy(w->b + w->n, p, n); w
 static void put32(wbuf *w, uint32_t v) { put(w, &v, 4); }
 static void put64(wbuf *w, uint64_t v) { put(w, &v, 8); }
 
+/* The magic and the counts: n instances, then paths, chains and meshes. */
+static void put_head(wbuf *w, uint64_t n, uint32_t paths, uint32_t chains, uint32_t meshes)
+{
+	put(w, "kiln-flat 1\n\0\0\0\0", 16);
+	put64(w, n);
+	put32(w, paths);
+	put32(w, chains);
+	put32(w, meshes);
+	put32(w, 0);
+}
+
 /* Three paths, two chains (lengths 1 and 3), two meshes, n instances; the chain counts and
  * lengths can be bent to damage it (chain_len0 0 is a damaged entry). */
 static void make_entry(wbuf *w, uint64_t n, uint32_t chain_len0, uint32_t chain_count)
 {
 	static const char *paths[] = {"/p/a.wad.json", "/p/b.gltf", "/p/c d.gltf"};
 	w->n = 0;
-	put(w, "kiln-flat 1\n\0\0\0\0", 16);
-	put64(w, n);
-	put32(w, 3);
-	put32(w, chain_count);
-	put32(w, 2);
-	put32(w, 0);
+	put_head(w, n, 3, chain_count, 2);
 	for (int i = 0; i < 3; i++) {
 		put32(w, (uint32_t)strlen(paths[i]));
 		put(w, paths[i], strlen(paths[i]));
@@ -168,12 +174,7 @@ static void test_damaged(void)
 	{
 		static wbuf big;
 		big.n = 0;
-		put(&big, "kiln-flat 1\n\0\0\0\0", 16);
-		put64(&big, 1);
-		put32(&big, 1);
-		put32(&big, 1);
-		put32(&big, 20000);
-		put32(&big, 0);
+		put_head(&big, 1, 1, 1, 20000);
 		put32(&big, 2);
 		put(&big, "/x", 2);
 		put32(&big, 1);
@@ -197,12 +198,7 @@ static void test_damaged(void)
 	{
 		static wbuf big;
 		big.n = 0;
-		put(&big, "kiln-flat 1\n\0\0\0\0", 16);
-		put64(&big, 1);
-		put32(&big, 16);
-		put32(&big, 1);
-		put32(&big, 1);
-		put32(&big, 0);
+		put_head(&big, 1, 16, 1, 1);
 		char name[1000];
 		memset(name, 'a', sizeof name);
 		name[0] = '/';

@@ -5,6 +5,7 @@
  * they must be, so neither side reuses the code under test. Numbers and strings decoded
  * without a load per token are compared against jansson decoding each token alone. */
 #include "test.h"
+#include "xorshift.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -200,14 +201,6 @@ static void test_many_keys(void)
 
 /* Numbers and strings are decoded without jansson where they can be (a copy, strtoll,
  * strtod); each must equal what jansson gives for the token alone, bit for bit. */
-static uint64_t rng_state = 0x9e3779b97f4a7c15u;
-static uint64_t rnd(void)
-{
-	rng_state ^= rng_state << 13;
-	rng_state ^= rng_state >> 7;
-	rng_state ^= rng_state << 17;
-	return rng_state;
-}
 
 static void test_decode_vs_jansson(void)
 {

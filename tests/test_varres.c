@@ -22,16 +22,8 @@
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
 #include "test.h"
+#include "xorshift.h"
 
-static uint64_t rng_state = 0x9e3779b97f4a7c15ull;
-static uint64_t rnd(void)
-{
-	rng_state ^= rng_state << 13;
-	rng_state ^= rng_state >> 7;
-	rng_state ^= rng_state << 17;
-	return rng_state;
-}
-static double rnd01(void) { return (double)(rnd() >> 11) / 9007199254740992.0; }
 
 /* Every block inside the atlas, outside the reserved region, never straddling two sections
  * of the grid beside the region, and every texel claimed at most once (the region's too);

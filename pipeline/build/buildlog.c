@@ -281,6 +281,9 @@ static size_t log_text(const kp_buildlog *log, char *out)
 	char line[512], hex[65];
 #define PUT(p, len) do { size_t l_ = (len); if (out) memcpy(out + n, (p), l_); n += l_; } while (0)
 #define PUTS(str) do { const char *s_ = (str); PUT(s_, strlen(s_)); } while (0)
+	/* "<hash hex> <text>\n", the end of an I, O or T line */
+#define PUT_HASH_TEXT(h, text) do { if (out) kp_hash_hex((h), out + n); n += 64; PUT(" ", 1); \
+	PUTS(text); PUT("\n", 1); } while (0)
 	snprintf(line, sizeof line, LOG_HEADER_FMT "\n", KILN_VERSION, KP_BAKER_VERSION);
 	PUTS(line);
 	kp_hash_hex(&log->args, hex);
@@ -293,12 +296,7 @@ static size_t log_text(const kp_buildlog *log, char *out)
 	}
 	for (uint32_t i = 0; i < log->input_count; i++) {
 		PUT("I ", 2);
-		if (out)
-			kp_hash_hex(&log->inputs[i].hash, out + n);
-		n += 64;
-		PUT(" ", 1);
-		PUTS(log->inputs[i].path);
-		PUT("\n", 1);
+		PUT_HASH_TEXT(&log->inputs[i].hash, log->inputs[i].path);
 	}
 	for (uint32_t i = 0; i < log->output_count; i++) {
 		/* by hand, not snprintf: seventy thousand lines in a big world */
@@ -313,24 +311,15 @@ static size_t log_text(const kp_buildlog *log, char *out)
 		q = dec(q, st->ino, false);
 		*q++ = ' ';
 		PUT(line, (size_t)(q - line));
-		if (out)
-			kp_hash_hex(&log->outputs[i].hash, out + n);
-		n += 64;
-		PUT(" ", 1);
-		PUTS(log->outputs[i].path);
-		PUT("\n", 1);
+		PUT_HASH_TEXT(&log->outputs[i].hash, log->outputs[i].path);
 	}
 	for (uint32_t i = 0; i < log->target_count; i++) {
 		PUT("T ", 2);
-		if (out)
-			kp_hash_hex(&log->targets[i].key, out + n);
-		n += 64;
-		PUT(" ", 1);
-		PUTS(log->targets[i].id);
-		PUT("\n", 1);
+		PUT_HASH_TEXT(&log->targets[i].key, log->targets[i].id);
 	}
 	if (log->complete)
 		PUTS("C complete\n");
+#undef PUT_HASH_TEXT
 #undef PUT
 #undef PUTS
 	return n;
