@@ -446,7 +446,8 @@ static void links_brute(void)
  * millimetre wide, whose rays once started on the neighbouring wall's plane and left
  * through the seam: surfel.h KP_SURFEL_SLIVER), strips of a twentieth of a spacing, random
  * insertions. Also checks the slivers' origins: each on a non-sliver surfel of its surface and
- * side, within KP_SURFEL_SLIVER_REACH spacings of its own footprint. */
+ * side, within KP_SURFEL_SLIVER_REACH spacings of its own footprint. Rays from points inside
+ * (the final gather's), some a spacing from an edge, see no sky either. */
 static void surfel_links_closed(void)
 {
 	const ss_tess tess[3] = { SS_QUADS, SS_SLIVERS, SS_RANDOM };
@@ -527,6 +528,37 @@ static void surfel_links_closed(void)
 					black += out[i] == KP_LINK_BLACK;
 				}
 			}
+		/* and rays from points inside it (the final gather's), a spacing or more from the
+		 * walls, some a spacing from an edge or a corner */
+		enum { NPT = 200 };
+		double pts[NPT * 3];
+		uint64_t pst = 900 + (uint64_t)c;
+		for (int p = 0; p < NPT; p++) {
+			double q[3];
+			for (int k = 0; k < 3; k++)
+				q[k] = (2 * ss_unit(&pst) - 1) * (1 - spacing);
+			if (p % 4 == 0) /* by an edge: two coordinates a spacing from the walls */
+				q[p % 3] = (p % 8 ? 1 : -1) * (1 - spacing), q[(p + 1) % 3] = (1 - spacing);
+			ss_point(&x, q, pts + p * 3);
+		}
+		int32_t *pout = malloc(sizeof *pout * 2 * NPT);
+		uint64_t prays = 0, psky = 0, pblack = 0;
+		for (uint32_t d = 0; d < nd; d++) {
+			kp_list_grid g;
+			kp_list_grid_init(&g, dirs + d * 3, &r.region, spacing, 21, d);
+			REQUIRE(kp_lists_build(&l, &g, &sf) == 0);
+			kp_lists_link_points(&l, &g, &sf, pts, NPT, spacing * KP_BAKE_NEAR_EPS, pout);
+			for (int k = 0; k < 2 * NPT; k++) {
+				prays++;
+				psky += pout[k] == KP_LINK_SKY;
+				pblack += pout[k] == KP_LINK_BLACK;
+			}
+		}
+		free(pout);
+		printf("closed room %s: %llu point rays: %llu see the sky, %llu a back face\n", names[c],
+			(unsigned long long)prays, (unsigned long long)psky, (unsigned long long)pblack);
+		CHECKF(psky == 0 && pblack == 0, "closed room %s: %llu point rays see the sky, %llu a back face",
+			names[c], (unsigned long long)psky, (unsigned long long)pblack);
 		printf("closed room %s (turned, %g m): %u surfels, %u slivers (%u start on a neighbour), %llu surfel "
 			"rays: %llu see the sky, %llu a back face\n", names[c], spacing, sf.count, slivers, relocated,
 			(unsigned long long)rays,
