@@ -367,9 +367,10 @@ out:
 	return rc;
 }
 
-static bool pread_all(int fd, uint8_t *buf, size_t n)
+/* Reads bytes [from, n) of fd into buf + from. */
+static bool pread_range(int fd, uint8_t *buf, size_t from, size_t n)
 {
-	size_t got = 0;
+	size_t got = from;
 	while (got < n) {
 		ssize_t k = pread(fd, buf + got, n - got, (off_t)got);
 		if (k < 0 && errno == EINTR)
@@ -414,7 +415,7 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 		/* the tables only, read (a mapping per wad of a thousand costs more to make and
 		 * undo than the few kilobytes of tables): the instances are mapped by
 		 * kp_flat_verify if they are wanted */
-		size_t cap = 16384;
+		size_t cap = 16384, have = 0;
 		uint8_t *buf = NULL;
 		for (rc = 2; rc == 2; cap *= 4) {
 			size_t want = cap < size ? cap : size;
@@ -424,7 +425,9 @@ int kp_flat_read(const char *dir, const kp_hash *key, bool verify, kp_flat *f)
 				break;
 			}
 			buf = nb;
-			rc = pread_all(fd, buf, want) ? parse_tables(buf, want, size, f, &head_len) : 0;
+			/* only what the last try did not read */
+			rc = pread_range(fd, buf, have, want) ? parse_tables(buf, want, size, f, &head_len) : 0;
+			have = want;
 		}
 		close(fd);
 		if (rc == 1) {

@@ -1281,12 +1281,11 @@ static int flat_resolve(ctx *c, uint16_t wi, const kp_flat *f, flat_map *m)
 		rc = kf_nomem(c->err, "wad '%s': its cached instances", w->wads[wi].name);
 		goto out;
 	}
+	/* each a file of the wad's own closure (wad_fingerprint just marked it) */
 	for (uint32_t k = 0; k < f->path_count && rc == 1; k++)
-		if (!kp_strmap_get(&c->file_by_path, f->paths[k], &pf[k]))
+		if (!kp_strmap_get(&c->file_by_path, f->paths[k], &pf[k]) || pf[k] >= c->stamp_cap ||
+			c->stamp[pf[k]] != c->stamp_mark)
 			rc = 0;
-	for (uint32_t k = 0; k < f->path_count && rc == 1; k++)
-		if (pf[k] >= c->stamp_cap || c->stamp[pf[k]] != c->stamp_mark)
-			rc = 0; /* a file outside the wad's closure (wad_fingerprint just marked it) */
 	for (uint32_t k = 0; k < f->mesh_count && rc == 1; k++) {
 		uint32_t fi = pf[f->mesh_path[k]];
 		/* placed by a template of the wad's: a prefab's own, or the wad's whose layers hold it */
