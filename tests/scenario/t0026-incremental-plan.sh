@@ -52,15 +52,15 @@ kiln build -n -o inc world.wad.json > dry.txt || fail "kiln build -n with a dama
 # wads whose geometry is in layers: an edit in one leaves the other's instances unread (its
 # flattened entry places the layer's meshes; they once never matched, and every layered wad
 # was expanded again on every edit)
-mkdir -p "$TMP/lay/wads" && cd "$TMP/lay" && : > kiln.project
+mkdir -p "$TMP/lay ré/wads" && cd "$TMP/lay ré" && : > kiln.project
 for i in 0 1; do
-	python3 "$HERE/gltf.py" box "wads/art$i.gltf" --size 0.8 --split 2 --at $((i * 12)) 0.4 0 --name "art$i"
-	printf '{"name": "l%d", "layers": ["art%d.gltf"], "refnodes": [], "bake": {"rays": 4, "surfel_spacing": 0.5, "bounces": 1, "margin": 0.5},\n "gi_volumes": [{"name": "v", "translation": [%d, 0.5, 0], "scale": [2, 1, 2], "voxel_size": 1.0}]}\n' \
+	python3 "$HERE/gltf.py" box "wads/art é $i.gltf" --size 0.8 --split 2 --at $((i * 12)) 0.4 0 --name "art$i"
+	printf '{"name": "l%d", "layers": ["art é %d.gltf"], "refnodes": [], "bake": {"rays": 4, "surfel_spacing": 0.5, "bounces": 1, "margin": 0.5},\n "gi_volumes": [{"name": "v", "translation": [%d, 0.5, 0], "scale": [2, 1, 2], "voxel_size": 1.0}]}\n' \
 		$i $i $((i * 12)) > "wads/l$i.wad.json"
 done
 printf '{"name": "world", "layers": [], "wads": ["wads/l0.wad.json", "wads/l1.wad.json"]}\n' > world.wad.json
 kiln build -o out world.wad.json 2> "$TMP/stderr" || { cat "$TMP/stderr" >&2; fail "the layered world's build failed"; }
-python3 "$HERE/gltf.py" box wads/art0.gltf --size 0.8 --split 2 --at 0.25 0.4 0 --name art0
+python3 "$HERE/gltf.py" box "wads/art é 0.gltf" --size 0.8 --split 2 --at 0.25 0.4 0 --name art0
 kiln build --json -o out world.wad.json > "$EVENTS" 2> "$TMP/stderr" ||
 	{ cat "$TMP/stderr" >&2; fail "the layered world's edit failed"; }
 grep -q '"wads_untouched":1' "$EVENTS" ||
