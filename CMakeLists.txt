@@ -70,6 +70,7 @@ set(KILN_COMMON_SOURCES
 set(KILN_WORLD_SOURCES
   pipeline/world/flatten.c
   pipeline/world/flatcache.c
+  pipeline/world/scenecache.c
   pipeline/world/index.c
   pipeline/world/deps.c
   pipeline/world/inputs.c
@@ -136,7 +137,7 @@ target_link_libraries(kiln_formats PUBLIC PkgConfig::JANSSON PkgConfig::OPENEXR 
 add_library(kiln_common STATIC ${KILN_COMMON_SOURCES})
 target_link_libraries(kiln_common PUBLIC kiln_formats OpenSSL::Crypto)
 add_library(kiln_world STATIC ${KILN_WORLD_SOURCES})
-target_link_libraries(kiln_world PUBLIC kiln_common)
+target_link_libraries(kiln_world PUBLIC kiln_common Threads::Threads)
 add_library(kiln_bake STATIC ${KILN_BAKE_SOURCES})
 target_link_libraries(kiln_bake PUBLIC kiln_world Threads::Threads)
 add_library(kiln_volume STATIC ${KILN_VOLUME_SOURCES})

@@ -556,6 +556,12 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 		wa->flat_cache = flat;
 		wa->flat_salt = kp_build_args_hash(opt);
 	}
+	/* and scenes read by an earlier build are summarised, not parsed again, while their
+	 * stats hold (pipeline/world/scenecache.h; the same rule for the directory) */
+	char scenes[4096];
+	snprintf(scenes, sizeof scenes, "%s/.kiln/scenes", out_dir);
+	if (wa->flat_cache && (lstat(scenes, &fst) != 0 || S_ISDIR(fst.st_mode)))
+		wa->scene_cache = scenes;
 	/* and the wads the previous plan has as they are now are loaded only where this build's
 	 * plan reaches them (pipeline/build/planstate.h); never for a shard, planned in full */
 	kp_plan_state *prev = NULL;
@@ -632,9 +638,10 @@ static int run_build(const char *cmd, kc_world_args *wa, const char *device, boo
 	kc_remote_json(remote_json, sizeof remote_json, &res);
 	if (res.threads_per_bake)
 		snprintf(threads_json, sizeof threads_json, ",\"threads\":%u", res.threads_per_bake);
-	char keyed_json[96];
-	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u,\"wads_read\":%u,\"wads_untouched\":%u",
-		res.keys_computed, res.wads_flat_cached, res.wads_untouched);
+	char keyed_json[128];
+	snprintf(keyed_json, sizeof keyed_json, ",\"keyed\":%u,\"wads_read\":%u,\"wads_untouched\":%u,"
+		"\"scenes_summarised\":%u", res.keys_computed, res.wads_flat_cached, res.wads_untouched,
+		res.scenes_summarised);
 	if (pr->json)
 		printf("{\"event\":\"done\",\"targets\":%u,\"uptodate\":%u,\"cached\":%u,\"baked\":%u,"
 			"\"failed\":%u,\"skipped\":%u,\"exit\":%d,\"time\":%.3f%s%s%s}\n", res.targets, res.uptodate,

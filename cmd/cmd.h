@@ -30,6 +30,7 @@ typedef struct kc_world_args {
 	const char **wads; int wad_count;
 	const char *flat_cache; /* kiln build: OUT/.kiln/flat (kp_world_options.flat_cache) */
 	kp_hash flat_salt;
+	const char *scene_cache; /* kiln build: OUT/.kiln/scenes (kp_world_options.scene_cache) */
 	const char *const *defer_wads; const kp_hash *defer_fps; uint32_t defer_count;
 } kc_world_args;
 

@@ -91,6 +91,7 @@ int kc_load_world(const kc_world_args *wa, kp_world *w)
 	kf_error err = {0};
 	kp_world_options opt = {.root = wa->root, .allow_outside_root = wa->allow_outside_root,
 		.max_instances = wa->max_instances, .flat_cache = wa->flat_cache, .flat_salt = wa->flat_salt,
+		.scene_cache = wa->scene_cache,
 		.defer_wads = wa->defer_wads, .defer_fps = wa->defer_fps, .defer_count = wa->defer_count};
 	if (kp_world_load((const char *const *)wa->wads, (uint32_t)wa->wad_count, &opt, w, &err) != 0) {
 		int rc = kc_report(&err);

@@ -30,6 +30,7 @@ endfunction()
 # tests: manifest
 kiln_unit_test(test_json test_json.c)
 kiln_unit_test(test_flatcache test_flatcache.c)
+kiln_unit_test(test_scenecache test_scenecache.c)
 kiln_unit_test(test_manifest test_manifest.c)
 kiln_unit_test(test_key test_key.c)
 kiln_unit_test(test_build_state test_build_state.c)

@@ -108,10 +108,9 @@ typedef struct gather_acc {
 
 /* The scene material of primitive pr of scene file fi, added on first use: *mi. 0, or -1 with
  * err */
-static int material_of(const kp_world *w, gather_acc *a, uint32_t fi, const kf_primitive *pr,
+static int material_of(const kf_scene *sd, gather_acc *a, uint32_t fi, const kf_primitive *pr,
 	uint32_t *mi, kf_error *err)
 {
-	const kp_file *f = &w->files[fi];
 	kp_bake_scene *out = a->out;
 	uint64_t mkey = (uint64_t)fi << 32 | (uint32_t)(pr->material + 1);
 	if (kp_u64map_get(&a->mat_by_key, mkey, mi))
@@ -123,7 +122,7 @@ static int material_of(const kp_world *w, gather_acc *a, uint32_t fi, const kf_p
 	bm = &out->materials[out->material_count];
 	memset(bm, 0, sizeof *bm);
 	if (pr->material >= 0) {
-		const kf_material *sm = &f->scene->materials[pr->material];
+		const kf_material *sm = &sd->materials[pr->material];
 		memcpy(bm->base_color, sm->base_color, sizeof bm->base_color);
 		memcpy(bm->emissive, sm->emissive, sizeof bm->emissive);
 		bm->double_sided = sm->double_sided;
@@ -131,14 +130,14 @@ static int material_of(const kp_world *w, gather_acc *a, uint32_t fi, const kf_p
 		bm->alpha_cutoff = sm->alpha_cutoff;
 		const kf_texture_ref *bt = &sm->base_color_texture, *et = &sm->emissive_texture;
 		if (bt->image >= 0) {
-			bm->base_texture = &f->scene->images[bt->image];
+			bm->base_texture = &sd->images[bt->image];
 			bm->has_base_uv = bt->has_transform;
 			memcpy(bm->base_uv, bt->transform, sizeof bm->base_uv);
 			bm->base_wrap[0] = bt->wrap_s;
 			bm->base_wrap[1] = bt->wrap_t;
 		}
 		if (et->image >= 0) {
-			bm->emissive_texture = &f->scene->images[et->image];
+			bm->emissive_texture = &sd->images[et->image];
 			bm->has_emissive_uv = et->has_transform;
 			memcpy(bm->emissive_uv, et->transform, sizeof bm->emissive_uv);
 			bm->emissive_wrap[0] = et->wrap_s;
@@ -163,7 +162,10 @@ static int emit_instance(const kp_world *w, const kp_instance *in, const kf_aabb
 	kp_bake_scene *out = a->out;
 	const kp_mesh *km = &w->meshes[in->mesh];
 	const kp_file *f = &w->files[km->file];
-	const kf_mesh *m = &f->scene->meshes[km->mesh];
+	const kf_scene *sd = kp_world_scene_data(w, km->file, err); /* read now if summarised */
+	if (!sd)
+		return -1;
+	const kf_mesh *m = &sd->meshes[km->mesh];
 	kf_mat4 M = kp_instance_matrix(in);
 	double nm[9];
 	if (!kf_mat4_normal_matrix(&M, nm))
@@ -172,7 +174,7 @@ static int emit_instance(const kp_world *w, const kp_instance *in, const kf_aabb
 	for (uint32_t pi = 0; pi < m->primitive_count; pi++) {
 		const kf_primitive *pr = &m->primitives[pi];
 		uint32_t mi;
-		if (material_of(w, a, km->file, pr, &mi, err))
+		if (material_of(sd, a, km->file, pr, &mi, err))
 			return -1;
 		bool two = (in->flags & KP_INST_TWO_SIDED) || out->materials[mi].double_sided;
 		for (uint32_t t = 0; t + 2 < pr->index_count; t += 3) {

@@ -1004,6 +1004,8 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 		res->wads_flat_cached += w->wads[wi].flat_hit && !w->wads[wi].deferred;
 		res->wads_untouched += w->wads[wi].deferred > 0;
 	}
+	for (uint32_t fi = 0; fi < w->file_count; fi++)
+		res->scenes_summarised += w->files[fi].summary;
 	if (opt->shard_count) { /* this machine's share (pipeline/build/shard.h) */
 		kp_shard_plan shards;
 		rc = kp_shard_plan_make(&plan, opt->shard_count, &shards, err);
@@ -1331,6 +1333,13 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 			rc = -1;
 		fd[strlen(fd) - 2] = 0;
 		if (rc == 0 && kp_world_flat_save(w, fd, err) != 0)
+			rc = -1;
+	}
+	/* the scenes this build read, summarised for the next one (pipeline/world/scenecache.h) */
+	if (rc == 0 && w->scene_cached) {
+		char sd[4096];
+		state_path(opt->out_dir, "scenes/x", sd, sizeof sd);
+		if (kp_mkdirs_below(opt->out_dir, sd, err) != 0 || kp_world_scene_cache_save(w, err) != 0)
 			rc = -1;
 	}
 	/* this plan, for the next build to start from (its keys hold whatever was built) */

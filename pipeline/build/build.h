@@ -107,6 +107,8 @@ typedef struct kp_build_result {
 	uint32_t keys_computed;     /* keys the plan computed (the rest: the previous plan's) */
 	uint32_t wads_flat_cached;  /* wads whose instances the world read from the flattened-wad
 	                               cache (kp_wad.flat_hit) */
+	uint32_t scenes_summarised; /* scene files not read: their summaries stood in for them
+	                               (pipeline/world/scenecache.h) */
 	uint32_t wads_untouched;    /* wads whose instances this build never needed: deferred by
 	                               the loader and left unread (kp_world_undefer) */
 	bool cancelled;

@@ -11,6 +11,7 @@
 
 #include <errno.h>
 #include <float.h>
+#include <pthread.h>
 #include <math.h>
 #include <limits.h>
 #include <stdio.h>
@@ -23,6 +24,7 @@
 #include "formats/read_file.h"
 #include "pipeline/common/map.h"
 #include "pipeline/world/flatcache.h"
+#include "pipeline/world/scenecache.h"
 
 /* ---- growable arrays ---- */
 
@@ -100,6 +102,10 @@ typedef struct world_internal {
 	deferred_wad *def; uint32_t def_count; uint64_t def_cap;
 	uint64_t inst_cap;  /* of kp_world.instances */
 	char *flat_dir;
+	char *scene_dir;    /* kp_world_options.scene_cache, and what saving there takes */
+	kp_hash scene_salt;
+	int64_t scene_settle_ns;
+	pthread_mutex_t data_lock; /* kp_world_scene_data's */
 } world_internal;
 
 /* ---- paths ---- */
@@ -406,6 +412,35 @@ static kp_hash mesh_hash(const kf_mesh *m, const kp_hash *mats)
 	return kp_hasher_final(&h);
 }
 
+/* The content hash and triangle count of every mesh of s, in (*mh)[i] and (*mt)[i] (malloc'd).
+ * 0, or -1 with err when out of memory. */
+static int scene_hashes(const kf_scene *s, const char *what, kp_hash **mh, uint64_t **mt, kf_error *err)
+{
+	kp_hash *imgs = kf_calloc((size_t)s->image_count + 1, sizeof *imgs);
+	kp_hash *mats = kf_calloc((size_t)s->material_count + 1, sizeof *mats);
+	*mh = kf_calloc((size_t)s->mesh_count + 1, sizeof **mh);
+	*mt = kf_calloc((size_t)s->mesh_count + 1, sizeof **mt);
+	if (!imgs || !mats || !*mh || !*mt) {
+		free(imgs);
+		free(mats);
+		return kf_nomem(err, "%s: hashes of %u meshes, %u materials and %u images", what,
+			s->mesh_count, s->material_count, s->image_count);
+	}
+	for (uint32_t i = 0; i < s->image_count; i++)
+		imgs[i] = image_hash(&s->images[i]);
+	for (uint32_t i = 0; i < s->material_count; i++)
+		mats[i] = material_hash(&s->materials[i], imgs);
+	for (uint32_t i = 0; i < s->mesh_count; i++) {
+		const kf_mesh *m = &s->meshes[i];
+		(*mh)[i] = mesh_hash(m, mats);
+		for (uint32_t p = 0; p < m->primitive_count; p++)
+			(*mt)[i] += m->primitives[p].index_count / 3;
+	}
+	free(imgs);
+	free(mats);
+	return 0;
+}
+
 /* ---- loading a file's content ---- */
 
 static int load_file(ctx *c, uint32_t fi)
@@ -430,33 +465,28 @@ static int load_file(ctx *c, uint32_t fi)
 		return rc;
 	}
 	if (f->kind == KP_FILE_SCENE) {
-		f->scene = kf_calloc(1, sizeof *f->scene);
-		if (!f->scene)
-			return kf_nomem(c->err, "%s: scene", f->path);
 		/* the files it names stay inside the root, unless outside is allowed or it is itself
 		 * outside (a layer a manifest allowed there) */
-		const char *root = c->opt->allow_outside_root || !inside_root(w->root, f->abs) ? NULL : w->root;
-		if (kf_scene_load_in(f->abs, root, f->scene, c->err) != 0)
+		f->root_limited = !c->opt->allow_outside_root && inside_root(w->root, f->abs);
+		const char *root = f->root_limited ? w->root : NULL;
+		int hit = 0;
+		if (c->opt->scene_cache &&
+			(hit = kp_scene_cache_get(c->opt->scene_cache, &c->opt->flat_salt, root ? root : "", f, c->err)) < 0)
 			return -1;
+		if (!hit) {
+			kp_file_stamp_take(f->abs, &f->stamp); /* before the read: an edit after it shows */
+			f->scene = kf_calloc(1, sizeof *f->scene);
+			if (!f->scene)
+				return kf_nomem(c->err, "%s: scene", f->path);
+			if (kf_scene_load_in(f->abs, root, f->scene, c->err) != 0 ||
+				scene_hashes(f->scene, f->path, &f->mesh_hashes, &f->mesh_tris, c->err) != 0 ||
+				kp_hash_file(f->abs, &f->hash, c->err) != 0)
+				return -1;
+		}
 		for (uint32_t i = 0; i < f->scene->warning_count; i++)
 			if (warn(c, "%s", f->scene->warnings[i]) != 0) /* the loader's warnings name the file */
 				return -1;
-		/* material hashes of this scene, from its decoded images */
-		kf_scene *s = f->scene;
-		kp_hash *imgs = kf_calloc((size_t)s->image_count + 1, sizeof *imgs);
-		if (!imgs)
-			return kf_nomem(c->err, "%s: hashes of %u images", f->path, s->image_count);
-		for (uint32_t i = 0; i < s->image_count; i++)
-			imgs[i] = image_hash(&s->images[i]);
-		f->material_hashes = kf_calloc((size_t)s->material_count + 1, sizeof *f->material_hashes);
-		if (!f->material_hashes) {
-			free(imgs);
-			return kf_nomem(c->err, "%s: hashes of %u materials", f->path, s->material_count);
-		}
-		for (uint32_t i = 0; i < s->material_count; i++)
-			f->material_hashes[i] = material_hash(&s->materials[i], imgs);
-		free(imgs);
-		return kp_hash_file(f->abs, &f->hash, c->err);
+		return 0;
 	}
 	return kp_hash_file(f->abs, &f->hash, c->err);
 }
@@ -479,11 +509,9 @@ static int mesh_get(ctx *c, uint32_t fi, uint32_t mi, uint32_t *out)
 		return kf_nomem(c->err, "%s: mesh '%s'", w->files[fi].path, m->name);
 	km->file = fi;
 	km->mesh = mi;
-	km->hash = mesh_hash(m, w->files[fi].material_hashes);
+	km->hash = w->files[fi].mesh_hashes[mi];
 	km->bounds = m->bounds;
-	km->tri_count = 0;
-	for (uint32_t p = 0; p < m->primitive_count; p++)
-		km->tri_count += m->primitives[p].index_count / 3;
+	km->tri_count = w->files[fi].mesh_tris[mi];
 	idx = w->mesh_count - 1;
 	if (kp_u64map_put(&c->mesh_by_key, key, idx) != 0) {
 		w->mesh_count--;
@@ -1596,11 +1624,17 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	world_internal *in = kf_calloc(1, sizeof *in);
 	if (!in)
 		return kf_nomem(err, "the world's lookup tables");
+	pthread_mutex_init(&in->data_lock, NULL);
 	int rc = 0;
 	w->flat_keys = c.opt->flat_cache != NULL;
 	c.in = in;
 	if (c.opt->flat_cache && !(in->flat_dir = kf_strdup(c.opt->flat_cache)))
 		rc = kf_nomem(err, "the flattened-wad cache's path");
+	w->scene_cached = c.opt->scene_cache != NULL;
+	in->scene_salt = c.opt->flat_salt;
+	in->scene_settle_ns = c.opt->scene_settle_ns;
+	if (c.opt->scene_cache && !(in->scene_dir = kf_strdup(c.opt->scene_cache)))
+		rc = kf_nomem(err, "the scene cache's path");
 	for (uint32_t i = 0; i < c.opt->defer_count && rc == 0; i++)
 		if (kp_strmap_put(&c.defer_by_name, c.opt->defer_wads[i], i) != 0)
 			rc = kf_nomem(err, "the wads of the previous plan");
@@ -1670,6 +1704,8 @@ void kp_world_free(kp_world *w)
 		}
 		free(in->def);
 		free(in->flat_dir);
+		free(in->scene_dir);
+		pthread_mutex_destroy(&in->data_lock);
 		free(in);
 	}
 	for (uint32_t i = 0; i < w->file_count; i++) {
@@ -1682,7 +1718,12 @@ void kp_world_free(kp_world *w)
 			kf_scene_free(f->scene);
 			free(f->scene);
 		}
-		free(f->material_hashes);
+		free(f->mesh_hashes);
+		free(f->mesh_tris);
+		if (f->data) {
+			kf_scene_free(f->data);
+			free(f->data);
+		}
 		free(f->path);
 		free(f->abs);
 	}
@@ -1809,4 +1850,62 @@ bool kp_light_reaches(const kp_world *w, const kp_light *l, const kp_volume *v)
 	kf_vec3 p = kf_v3(l->world.m[12], l->world.m[13], l->world.m[14]);
 	kf_vec3 q = kf_v3_max(r.lo, kf_v3_min(p, r.hi));
 	return kf_v3_len(kf_v3_sub(p, q)) <= range;
+}
+
+/* Reads summary file fi in full into a new scene, checked against the summary; NULL with err. */
+static kf_scene *read_data(const kp_world *w, const kp_file *f, kf_error *err)
+{
+	kf_scene *s = kf_calloc(1, sizeof *s);
+	if (!s) {
+		kf_nomem(err, "%s: scene", f->path);
+		return NULL;
+	}
+	kp_hash *mh = NULL;
+	uint64_t *mt = NULL;
+	bool ok = kf_scene_load_in(f->abs, f->root_limited ? w->root : NULL, s, err) == 0 &&
+		scene_hashes(s, f->path, &mh, &mt, err) == 0;
+	if (ok && s->mesh_count != f->scene->mesh_count) {
+		kf_fail(err, KF_ERR_IO, "%s: changed while kiln was running (%u meshes now, %u when the "
+			"build planned): build again", f->path, s->mesh_count, f->scene->mesh_count);
+		ok = false;
+	}
+	for (uint32_t i = 0; ok && i < s->mesh_count; i++)
+		if (!kp_hash_eq(&mh[i], &f->mesh_hashes[i]) || mt[i] != f->mesh_tris[i]) {
+			kf_fail(err, KF_ERR_IO, "%s: changed while kiln was running (mesh '%s' is not what "
+				"the build planned with): build again", f->path, s->meshes[i].name);
+			ok = false;
+		}
+	free(mh);
+	free(mt);
+	if (!ok) {
+		kf_scene_free(s);
+		free(s);
+		return NULL;
+	}
+	return s;
+}
+
+const kf_scene *kp_world_scene_data(const kp_world *w, uint32_t fi, kf_error *err)
+{
+	kp_file *f = &w->files[fi];
+	if (!f->summary)
+		return f->scene;
+	kf_scene *d = __atomic_load_n(&f->data, __ATOMIC_ACQUIRE);
+	if (d)
+		return d;
+	world_internal *in = w->internal;
+	pthread_mutex_lock(&in->data_lock);
+	d = f->data;
+	if (!d && (d = read_data(w, f, err)) != NULL)
+		__atomic_store_n(&f->data, d, __ATOMIC_RELEASE);
+	pthread_mutex_unlock(&in->data_lock);
+	return d;
+}
+
+int kp_world_scene_cache_save(const kp_world *w, kf_error *err)
+{
+	const world_internal *in = w->internal;
+	if (!in || !in->scene_dir)
+		return 0;
+	return kp_scene_cache_save(w, in->scene_dir, &in->scene_salt, in->scene_settle_ns, err);
 }

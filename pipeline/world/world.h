@@ -32,14 +32,34 @@ typedef enum kp_edge_kind {
 	KP_EDGE_KIND_COUNT
 } kp_edge_kind;
 
+/* What a stat says of a file, taken before it is read: the scene cache trusts an entry while
+ * the file's stat is still this (docs/build.md, "The scene cache"). */
+typedef struct kp_file_stamp {
+	uint64_t size, ino;
+	int64_t mtime_ns, ctime_ns;
+	int64_t read_ns;   /* CLOCK_REALTIME just before the file was read */
+	bool ok;
+} kp_file_stamp;
+
 typedef struct kp_file {
 	char *path;        /* relative to the project root, '/'-separated: the name users see */
 	char *abs;         /* as opened */
 	kp_file_kind kind;
 	kp_hash hash;      /* of the file's bytes (manifests, sky) or decoded content (scenes) */
 	kf_manifest *manifest; /* KP_FILE_MANIFEST: parsed (owned) */
-	kf_scene *scene;       /* KP_FILE_SCENE: loaded (owned) */
-	kp_hash *material_hashes; /* KP_FILE_SCENE: content hash per material (owned) */
+	kf_scene *scene;       /* KP_FILE_SCENE: loaded (owned); with summary set, only what
+	                          flattening reads (nodes, mesh names and bounds, lights, cameras,
+	                          warnings, the files it reads): its meshes have no primitives and
+	                          it has no materials or images. kp_world_scene_data has them. */
+	kp_hash *mesh_hashes;  /* KP_FILE_SCENE: content hash per mesh (owned) */
+	uint64_t *mesh_tris;   /* KP_FILE_SCENE: triangles per mesh (owned) */
+	bool summary;          /* KP_FILE_SCENE: scene came from the scene cache
+	                          (kp_world_options.scene_cache), not from the file */
+	bool root_limited;     /* KP_FILE_SCENE: the files it names must stay inside the root */
+	kp_file_stamp stamp;   /* KP_FILE_SCENE: the file's stat before it was read (stamp.ok
+	                          false: not taken), and when it was read */
+	kf_scene *data;        /* KP_FILE_SCENE with summary: the scene read in full by
+	                          kp_world_scene_data, or NULL (owned) */
 } kp_file;
 
 typedef struct kp_edge {
@@ -141,7 +161,22 @@ typedef struct kp_world_options {
 	 * when they come from the flat_cache with that fingerprint, are only loaded on
 	 * kp_world_undefer: a build whose edit cannot reach them never reads them */
 	const char *const *defer_wads; const kp_hash *defer_fps; uint32_t defer_count;
+	/* a directory of scene summaries (kiln build: OUT/.kiln/scenes), or NULL: a scene file
+	 * whose entry there still matches its stat (and its buffers' and images') is not read;
+	 * its summary stands in for it and kp_world_scene_data reads it when a bake needs its
+	 * triangles. kp_world_scene_cache_save writes the entries of the scenes read. The entries
+	 * are salted with flat_salt. */
+	const char *scene_cache;
+	int64_t scene_settle_ns; /* a file changed less than this before it was read is not
+	                            remembered (its stat could repeat after another edit):
+	                            0 = KP_SCENE_SETTLE_NS; at least KP_SCENE_SETTLE_MIN_NS */
 } kp_world_options;
+
+/* How long a file must have stood unchanged before it was read for its summary to be kept:
+ * long past any filesystem's timestamp granularity, so an edit after the read shows in its
+ * stat (git's "racily clean" entries). 1 s; tests may ask for down to 20 ms. */
+#define KP_SCENE_SETTLE_NS 1000000000ll
+#define KP_SCENE_SETTLE_MIN_NS 20000000ll
 
 /* The default instance limit: 10 million, about 1.1 GB of instances (kp_instance). */
 #define KP_MAX_INSTANCES 10000000ull
@@ -165,6 +200,7 @@ typedef struct kp_world {
 	uint64_t triangle_count; /* over all instances */
 	char **warnings; uint32_t warning_count;
 	bool flat_keys;    /* loaded with a flat_cache: every wad has its flat_key */
+	bool scene_cached; /* loaded with a scene_cache */
 	bool flat_damaged; /* kp_world_undefer found an entry damaged (and removed it): load again
 	                      without the cache */
 	void *internal;    /* lookup tables, owned */
@@ -187,6 +223,21 @@ int kp_world_undefer(kp_world *w, const uint8_t *wads, kf_error *err);
  * (kp_world_options.flat_cache, which must exist), one file a wad named by its flat_key,
  * atomically, and removes the entries no wad of w names. 0, or -1 with err. */
 int kp_world_flat_save(const kp_world *w, const char *dir, kf_error *err);
+
+/* Writes the summary of every scene file w read in full (not from the cache) into the
+ * scene_cache it was loaded with (which must exist by now; salted with flat_salt), one file a
+ * scene named by a hash of its path, atomically, when the scene and the files it reads had
+ * stood unchanged for scene_settle_ns before they were read; when it wrote any, it removes the
+ * entries no file of w names (pipeline/world/scenecache.h). Nothing for a world loaded without
+ * a scene cache. 0, or -1 with err. */
+int kp_world_scene_cache_save(const kp_world *w, kf_error *err);
+
+/* Scene file fi in full, with its meshes' triangles, materials and decoded images: f->scene,
+ * or for a summary, the file read now (once; safe from several threads) and checked against
+ * the summary (the same meshes with the same content hashes). NULL with err when it cannot be
+ * read, or KF_ERR_IO when it no longer holds what the build planned with (changed since). The world
+ * is const to its readers; this only fills a cache in it. */
+const kf_scene *kp_world_scene_data(const kp_world *w, uint32_t fi, kf_error *err);
 
 /* The file index of a root-relative or absolute path, or -1. */
 int32_t kp_world_find_file(const kp_world *w, const char *path);

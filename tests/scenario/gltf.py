@@ -2,7 +2,7 @@
 """gltf.py - writes tiny .gltf scenes for the scenario tests (buffers embedded as base64, or
 external with --bin so a test can edit a side file).
 
-  gltf.py box OUT [--size S] [--split K] [--color R G B] [--at X Y Z] [--bin]
+  gltf.py box OUT [--size S] [--split K] [--color R G B] [--at X Y Z] [--bin] [--reverse]
               [--alpha-mode OPAQUE|MASK|BLEND] [--alpha A] [--cutoff C]
   gltf.py light OUT --type point|directional [--at X Y Z] [--range R] [--intensity I] [--name N]
 """
@@ -35,6 +35,7 @@ def main():
     ap.add_argument("--color", type=float, nargs=3, default=[0.8, 0.8, 0.8])
     ap.add_argument("--at", type=float, nargs=3, default=[0, 0, 0])
     ap.add_argument("--bin", action="store_true")
+    ap.add_argument("--reverse", action="store_true")
     ap.add_argument("--type", default="point")
     ap.add_argument("--range", type=float, default=0)
     ap.add_argument("--intensity", type=float, default=10)
@@ -46,6 +47,8 @@ def main():
     g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}]}
     if a.kind == "box":
         pos, nrm, idx = box(a.size, a.split)
+        if a.reverse: # the same triangles listed last to first: other bytes, same surface
+            idx = [i for t in range(len(idx) // 3 - 1, -1, -1) for i in idx[3 * t:3 * t + 3]]
         data = b"".join(struct.pack("<3f", *p) for p in pos) + \
             b"".join(struct.pack("<3f", *n) for n in nrm) + \
             b"".join(struct.pack("<H", i) for i in idx)

@@ -38,16 +38,18 @@ os.makedirs(os.path.join(DIR, "wads"), exist_ok=True)
 open(os.path.join(DIR, "kiln.project"), "w").close()
 BAKE = {"rays": 4, "surfel_spacing": 0.5, "bounces": 1, "margin": 0.5}
 colors = {}
+reversed_ = {1: False} # box1's triangles are in an external buffer, box1.bin, listed either way
 
 def quat_y(deg):
     """A turn about +y as a glTF quaternion (x, y, z, w)."""
     h = math.radians(deg) / 2
     return [0, math.sin(h), 0, math.cos(h)]
 
-def box_gltf(k):
-    # box2 is tessellated: its faces split 3 x 3
-    gltf("box", os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k], "--name", "box%d" % k,
-         "--split", 3 if k == 2 else 1)
+def box_gltf(k, out=None):
+    # box2 is tessellated: its faces split 3 x 3; box1 keeps its triangles in box1.bin
+    gltf("box", out or os.path.join(DIR, "prefabs/box%d.gltf" % k), "--size", 0.6, "--color", *colors[k],
+         "--name", "box%d" % k, "--split", 3 if k == 2 else 1,
+         *(["--bin"] + (["--reverse"] if reversed_[1] else []) if k == 1 else []))
 
 for k in range(3):
     colors[k] = [0.3 + 0.2 * k, 0.5, 0.4]
@@ -84,7 +86,7 @@ def edit():
     """One random edit; returns what it did."""
     global layers, wads
     kind = rng.choice(["move", "move", "turn", "add", "delete", "material", "layer", "light", "setting",
-                       "volume", "prefab", "wads", "exclude"])
+                       "volume", "prefab", "wads", "exclude", "buffer"])
     i = rng.randrange(wads)
     p = "wads/w%d.wad.json" % i
     m = read(p)
@@ -122,6 +124,18 @@ def edit():
         m["layers"].append("layer%d.gltf" % layers)
         write(p, m)
         return "added layer %s to %s" % (lp, m["name"])
+    if kind == "buffer":
+        # only the side file changes: box1.gltf keeps its bytes (and its stat), box1.bin lists
+        # the triangles the other way round
+        reversed_[1] = not reversed_[1]
+        tmp = os.path.join(DIR, "tmp-buffer")
+        os.makedirs(tmp, exist_ok=True)
+        box_gltf(1, os.path.join(tmp, "box1.gltf"))
+        with open(os.path.join(tmp, "box1.gltf"), "rb") as a, open(os.path.join(DIR, "prefabs/box1.gltf"), "rb") as b:
+            if a.read() != b.read():
+                fail("the buffer edit would change box1.gltf too")
+        shutil.copyfile(os.path.join(tmp, "box1.bin"), os.path.join(DIR, "prefabs/box1.bin"))
+        return "rewrote prefabs/box1.bin (box1.gltf as it was)"
     if kind == "light":
         gltf("light", os.path.join(DIR, "prefabs/lamp.gltf"), "--type", "point", "--range", rng.choice([3, 4, 6]),
              "--intensity", rng.choice([10, 20, 40]), "--name", "lamp")
@@ -199,7 +213,7 @@ def tree(out):
     return files, keys
 
 build("inc", "inc-cache")
-partial = read_back = untouched = 0
+partial = read_back = untouched = summarised = 0
 for step in range(STEPS):
     what = edit()
     d = build("inc", "inc-cache")
@@ -220,15 +234,21 @@ for step in range(STEPS):
         partial += 1
     read_back += d.get("wads_read", 0) > 0
     untouched += d.get("wads_untouched", 0) > 0
+    summarised += d.get("scenes_summarised", 0) > 0
+    if s.get("scenes_summarised", 0):
+        fail("a build from scratch took %d scenes from a scene cache it cannot have" % s["scenes_summarised"])
     if s.get("wads_read", 0):
         fail("a build from scratch read %d wads from a flattened-wad cache it cannot have" % s["wads_read"])
-    print("edit %d: %s: %s of %s keys computed, %s wads read back, %s not needed, same keys and bytes as from scratch" % (
-        step + 1, what, keyed, d.get("targets", 0), d.get("wads_read", 0), d.get("wads_untouched", 0)))
+    print("edit %d: %s: %s of %s keys computed, %s wads read back, %s not needed, %s scenes summarised, "
+          "same keys and bytes as from scratch" % (step + 1, what, keyed, d.get("targets", 0), d.get("wads_read", 0),
+                                                   d.get("wads_untouched", 0), d.get("scenes_summarised", 0)))
 if partial == 0:
     fail("no edit planned incrementally (every build computed every key)")
 if read_back == 0:
     fail("no build read a wad back from the flattened-wad cache")
 if untouched == 0:
     fail("every build loaded every wad's instances (none was left unread)")
-print("ok: %d edits, %d planned incrementally, %d with wads read back, %d with wads left unread" % (
-    STEPS, partial, read_back, untouched))
+if summarised == 0:
+    fail("no build took a scene from the scene cache (every scene was parsed every time)")
+print("ok: %d edits, %d planned incrementally, %d with wads read back, %d with wads left unread, "
+      "%d with scenes summarised" % (STEPS, partial, read_back, untouched, summarised))
