@@ -586,7 +586,10 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			const kf_node *n = &s->nodes[ni];
 			uint32_t oi;
 			onode *o;
-			if (kp_strmap_get(&by_path, n->path, &oi)) {
+			/* one layer overrides nothing: its nodes are the onodes, in order, and a parent's
+			 * index is its own (paths are unique within a scene) */
+			bool one = layer_count == 1;
+			if (!one && kp_strmap_get(&by_path, n->path, &oi)) {
 				o = &on[oi]; /* a later layer overrides transform and flags */
 				o->local = n->local;
 				o->flags = flags_over(o->flags, &(kf_flags){0});
@@ -609,9 +612,11 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 				o->hidden = n->hidden;
 				o->parent = -1;
 				uint32_t pi;
-				if (n->parent >= 0 && kp_strmap_get(&by_path, s->nodes[n->parent].path, &pi))
+				if (one)
+					o->parent = n->parent;
+				else if (n->parent >= 0 && kp_strmap_get(&by_path, s->nodes[n->parent].path, &pi))
 					o->parent = (int32_t)pi;
-				if (kp_strmap_put(&by_path, n->path, oi) != 0) {
+				if (!one && kp_strmap_put(&by_path, n->path, oi) != 0) {
 					rc = kf_nomem(c->err, "%s: node '%s'", w->files[fi].path, n->path);
 					break;
 				}
