@@ -1026,7 +1026,7 @@ int kc_cmd_clean(int argc, char **argv)
 		closedir(d);
 	/* the state goes too (the log would describe outputs that are gone); the lock file stays
 	 * while we hold it */
-	static const char *state[] = {"log", "stat", "entries"};
+	static const char *state[] = {"log", "stat", "entries", "plan", "plan.d", "flat", "scenes"};
 	for (size_t k = 0; k < sizeof state / sizeof state[0]; k++) {
 		char p[4096];
 		snprintf(p, sizeof p, "%s/.kiln/%s", out_dir, state[k]);

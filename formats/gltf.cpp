@@ -89,6 +89,7 @@ struct Ctx {
 	std::vector<int> image_map;   /* glTF image -> kf image, -1 unused */
 	std::vector<int> image_order; /* kf image -> glTF image */
 	std::vector<std::string> sides; /* the files read besides the scene, resolved, in order */
+	std::vector<std::string> opened; /* the same, as opened */
 };
 
 [[noreturn]] __attribute__((format(printf, 3, 4))) void fail(Ctx &c, kf_error_id id,
@@ -1227,8 +1228,10 @@ bool read_side(Ctx &c, std::vector<unsigned char> *out, std::string *err, const 
 	}
 	if (!tinygltf::ReadWholeFile(out, err, path, nullptr))
 		return false;
-	if (found && std::find(c.sides.begin(), c.sides.end(), real) == c.sides.end())
+	if (found && std::find(c.sides.begin(), c.sides.end(), real) == c.sides.end()) {
 		c.sides.push_back(real);
+		c.opened.push_back(path);
+	}
 	return true;
 }
 
@@ -1494,8 +1497,11 @@ void load(Ctx &c)
 	load_nodes(c);
 	warn_unused(c);
 	c.out->files = alloc_array<char *>(c.sides.size());
-	for (const std::string &f : c.sides)
-		c.out->files[c.out->file_count++] = dupstr(f);
+	c.out->opened = alloc_array<char *>(c.sides.size());
+	for (size_t i = 0; i < c.sides.size(); i++) {
+		c.out->files[c.out->file_count++] = dupstr(c.sides[i]); /* counted: freed on a throw */
+		c.out->opened[i] = dupstr(c.opened[i]);
+	}
 }
 
 } // namespace

@@ -220,7 +220,7 @@ static void test_sample_world(void)
 /* A quad (two triangles) whose positions and indices live in dir/art.bin, listed either way
  * round; a light, a spot, a camera, kiln extras, GPU instances and a skipped primitive (a
  * warning) in art.gltf, which stays byte for byte the same either way. */
-static void write_art_bin(const char *dir, bool reversed)
+static void write_bin(const char *dir, const char *name, bool reversed)
 {
 	uint8_t bin[84];
 	float pos[12] = {0, 0, 0, 1, 0, 0, 1, 0, 1, 0, 0, 1};
@@ -229,10 +229,15 @@ static void write_art_bin(const char *dir, bool reversed)
 	memcpy(bin, pos, 48);
 	memcpy(bin + 48, reversed ? rev : idx, 12);
 	memcpy(bin + 60, inst, 24);
-	FILE *f = fopen(fx_path(dir, "art.bin"), "r+b");
+	FILE *f = fopen(fx_path(dir, name), "r+b");
 	if (!f)
-		f = fopen(fx_path(dir, "art.bin"), "wb");
+		f = fopen(fx_path(dir, name), "wb");
 	REQUIRE(f && fwrite(bin, 1, sizeof bin, f) == sizeof bin && fclose(f) == 0); /* in place */
+}
+
+static void write_art_bin(const char *dir, bool reversed)
+{
+	write_bin(dir, "art.bin", reversed);
 }
 
 static void write_art(const char *dir)
@@ -276,8 +281,12 @@ static const char *art_world(void)
 	fx_write(dir, "kiln.project", "");
 	write_art(dir);
 	fx_gltf(dir, "prop.gltf", "[{\"name\": \"tri\", \"mesh\": 0}]", "[0]");
+	/* the shortest names a node can have: its entry is all fixed-size fields */
+	fx_gltf(dir, "tiny.gltf", "[{\"name\": \"a\", \"children\": [1, 2, 3, 4, 5, 6, 7, 8, 9]}, {\"name\": \"b\"}, "
+		"{\"name\": \"c\"}, {\"name\": \"d\"}, {\"name\": \"e\"}, {\"name\": \"f\"}, {\"name\": \"g\"}, "
+		"{\"name\": \"h\"}, {\"name\": \"i\"}, {\"name\": \"j\", \"mesh\": 0, \"translation\": [0, 0.1, 0]}]", "[0]");
 	fx_write(dir, "w.wad.json",
-		"{\"name\": \"w\", \"layers\": [\"art.gltf\"],\n"
+		"{\"name\": \"w\", \"layers\": [\"art.gltf\", \"tiny.gltf\"],\n"
 		" \"refnodes\": [{\"name\": \"p\", \"ref\": \"prop.gltf\", \"translation\": [0.5, 0.2, 0.5]}],\n"
 		" \"gi_volumes\": [{\"name\": \"v\", \"translation\": [0.5, 0.5, 0.5], \"scale\": [2, 2, 2], \"voxel_size\": 1}]}\n");
 	return dir;
@@ -311,10 +320,10 @@ static void test_side_file(void)
 		as->file_count == 1 && a.light_count == 2 && a.volume_count == 2);
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
 	REQUIRE(kp_world_scene_cache_save(&b, &err) == 0);
-	CHECK(entries(cache) == 2);
+	CHECK(entries(cache) == 3);
 	kp_world_free(&b);
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
-	CHECK(summaries(&b) == 2);
+	CHECK(summaries(&b) == 3);
 	check_world_same(&a, &b);
 	/* art.bin rewritten in place (same size, the triangles the other way round): art.gltf's
 	 * bytes and stat are as they were, its summary no longer holds */
@@ -329,7 +338,7 @@ static void test_side_file(void)
 	REQUIRE(load(manifest, cache, &c, &err) == 0);
 	int32_t ca = file_named(&c, "art.gltf");
 	REQUIRE(ca >= 0);
-	CHECK(!c.files[ca].summary && summaries(&c) == 1); /* prop.gltf's still holds */
+	CHECK(!c.files[ca].summary && summaries(&c) == 2); /* prop.gltf's and tiny.gltf's still hold */
 	CHECK(!kp_hash_eq(&c.files[ca].mesh_hashes[0], &a.files[art].mesh_hashes[0]));
 	CHECK(kp_hash_eq(&c.files[ca].hash, &a.files[art].hash)); /* the .gltf's bytes: the same */
 	REQUIRE(load(manifest, NULL, &d, &err) == 0);
@@ -338,18 +347,22 @@ static void test_side_file(void)
 	REQUIRE(kp_world_scene_cache_save(&c, &err) == 0);
 	kp_world_free(&c);
 	REQUIRE(load(manifest, cache, &c, &err) == 0);
-	CHECK(summaries(&c) == 2);
+	CHECK(summaries(&c) == 3);
 	check_world_same(&d, &c);
 	/* planned from the summary, then art.bin changes: the bake's read is refused */
 	kp_world_free(&c);
 	REQUIRE(load(manifest, cache, &c, &err) == 0);
-	CHECK(summaries(&c) == 2);
+	CHECK(summaries(&c) == 3);
 	write_art_bin(dir, false);
 	kf_error e2 = {0};
 	ca = file_named(&c, "art.gltf");
 	CHECK(kp_world_scene_data(&c, (uint32_t)ca, &e2) == NULL && e2.id == KF_ERR_IO);
 	CHECK_CONTAINS(e2.msg, "changed while kiln was running");
 	CHECK_CONTAINS(e2.msg, "art.gltf");
+	CHECK(entries(cache) == 2); /* its summary is dropped: the next build reads the file */
+	kf_error e3 = {0};
+	CHECK(kp_world_scene_data(&c, (uint32_t)ca, &e3) == NULL && e3.id == KF_ERR_IO &&
+		strcmp(e3.msg, e2.msg) == 0); /* the same answer, remembered */
 	kp_index ix;
 	REQUIRE(kp_index_build(&c, &ix, &err) == 0);
 	kp_bake_scene sc;
@@ -359,6 +372,40 @@ static void test_side_file(void)
 	kp_world_free(&b);
 	kp_world_free(&c);
 	kp_world_free(&d);
+}
+
+/* art.bin a link: pointed at another file, the scene is another scene, though neither
+ * art.gltf nor the file the link first led to changed. */
+static void test_link(void)
+{
+	const char *dir = art_world(), *cache = fx_tmpdir();
+	char manifest[4096];
+	snprintf(manifest, sizeof manifest, "%s/w.wad.json", dir);
+	write_bin(dir, "art_a.bin", false);
+	write_bin(dir, "art_b.bin", true);
+	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_a.bin", fx_path(dir, "art.bin")) == 0);
+	pause_past_settle();
+	kp_world a, b, c;
+	kf_error err = {0};
+	REQUIRE(load(manifest, NULL, &a, &err) == 0);
+	REQUIRE(load(manifest, cache, &b, &err) == 0);
+	REQUIRE(kp_world_scene_cache_save(&b, &err) == 0);
+	kp_world_free(&b);
+	REQUIRE(load(manifest, cache, &b, &err) == 0);
+	CHECK(summaries(&b) == 3);
+	check_world_same(&a, &b);
+	kp_world_free(&a);
+	kp_world_free(&b);
+	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_b.bin", fx_path(dir, "art.bin")) == 0);
+	pause_past_settle();
+	REQUIRE(load(manifest, NULL, &a, &err) == 0);
+	REQUIRE(load(manifest, cache, &c, &err) == 0);
+	int32_t ca = file_named(&c, "art.gltf");
+	REQUIRE(ca >= 0);
+	CHECK(!c.files[ca].summary && summaries(&c) == 2);
+	check_world_same(&a, &c);
+	kp_world_free(&a);
+	kp_world_free(&c);
 }
 
 /* Damaged, truncated or foreign entries are misses, never errors; the load is still right. */
@@ -398,7 +445,7 @@ static void test_damaged(void)
 	CHECK(summaries(&b) == 0);
 	kp_world_free(&b);
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
-	CHECK(summaries(&b) == 2);
+	CHECK(summaries(&b) == 3);
 	check_world_same(&a, &b);
 	kp_world_free(&b);
 	kp_world_free(&a);
@@ -423,7 +470,7 @@ static void test_settle(void)
 	pause_past_settle();
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
 	REQUIRE(kp_world_scene_cache_save(&b, &err) == 0);
-	CHECK(entries(cache) == 2);
+	CHECK(entries(cache) == 3);
 	kp_world_free(&b);
 	fx_write(dir, "w.wad.json",
 		"{\"name\": \"w\", \"layers\": [\"art.gltf\"],\n"
@@ -440,6 +487,7 @@ int main(void)
 {
 	test_sample_world();
 	test_side_file();
+	test_link();
 	test_damaged();
 	test_settle();
 	return test_finish();

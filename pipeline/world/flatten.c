@@ -1729,6 +1729,7 @@ void kp_world_free(kp_world *w)
 			kf_scene_free(f->data);
 			free(f->data);
 		}
+		free(f->data_error);
 		free(f->path);
 		free(f->abs);
 	}
@@ -1869,6 +1870,7 @@ static kf_scene *read_data(const kp_world *w, const kp_file *f, kf_error *err)
 	uint64_t *mt = NULL;
 	bool ok = kf_scene_load_in(f->abs, f->root_limited ? w->root : NULL, s, err) == 0 &&
 		scene_hashes(s, f->path, &mh, &mt, err) == 0;
+	bool loaded = ok;
 	if (ok && s->mesh_count != f->scene->mesh_count) {
 		kf_fail(err, KF_ERR_IO, "%s: changed while kiln was running (%u meshes now, %u when the "
 			"build planned): build again", f->path, s->mesh_count, f->scene->mesh_count);
@@ -1880,6 +1882,9 @@ static kf_scene *read_data(const kp_world *w, const kp_file *f, kf_error *err)
 				"the build planned with): build again", f->path, s->meshes[i].name);
 			ok = false;
 		}
+	const world_internal *in = w->internal;
+	if (loaded && !ok && in->scene_dir) /* the summary is not the file: the next build reads it */
+		kp_scene_cache_drop(in->scene_dir, &in->scene_salt, f->abs, f->root_limited ? w->root : "");
 	free(mh);
 	free(mt);
 	if (!ok) {
@@ -1901,8 +1906,20 @@ const kf_scene *kp_world_scene_data(const kp_world *w, uint32_t fi, kf_error *er
 	world_internal *in = w->internal;
 	pthread_mutex_lock(&in->data_lock);
 	d = f->data;
-	if (!d && (d = read_data(w, f, err)) != NULL)
-		__atomic_store_n(&f->data, d, __ATOMIC_RELEASE);
+	if (!d && f->data_error) {
+		if (err)
+			*err = *f->data_error; /* failed once: not read again by every bake that asks */
+	} else if (!d) {
+		kf_error e = {0};
+		if ((d = read_data(w, f, &e)) != NULL)
+			__atomic_store_n(&f->data, d, __ATOMIC_RELEASE);
+		else {
+			if (e.id != KF_ERR_NOMEM && (f->data_error = kf_malloc(sizeof e)) != NULL)
+				*f->data_error = e;
+			if (err)
+				*err = e;
+		}
+	}
 	pthread_mutex_unlock(&in->data_lock);
 	return d;
 }

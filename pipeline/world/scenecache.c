@@ -7,6 +7,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
@@ -58,6 +59,13 @@ static void entry_path(const char *dir, const kp_hash *salt, const char *abs, co
 	snprintf(out, n, "%s/%s", dir, hex);
 }
 
+void kp_scene_cache_drop(const char *dir, const kp_hash *salt, const char *abs, const char *root)
+{
+	char path[4096], hex[65];
+	entry_path(dir, salt, abs, root, path, sizeof path, hex);
+	unlink(path);
+}
+
 /* ---- writing ---- */
 
 static void put64(kp_buf *b, uint64_t v) { kp_buf_put(b, &v, 8); }
@@ -95,6 +103,7 @@ static void serialize(const kp_file *f, const char *root, const kp_hash *salt,
 	kp_buf_put32(o, s->file_count);
 	for (uint32_t i = 0; i < s->file_count; i++) {
 		put_str(o, s->files[i]);
+		put_str(o, s->opened[i]);
 		put_stamp(o, &side[i]);
 	}
 	kp_buf_put(o, f->hash.b, sizeof f->hash.b);
@@ -184,9 +193,14 @@ int kp_scene_cache_save(const kp_world *w, const char *dir, const kp_hash *salt,
 			rc = kf_nomem(err, "%s: the stats of %u files", f->path, s->file_count);
 			break;
 		}
-		bool settled = true;
-		for (uint32_t i = 0; i < s->file_count && settled; i++)
-			settled = kp_file_stamp_take(s->files[i], &side[i]) == 0 && side[i].ctime_ns < by;
+		/* each side file stamped through the path it was opened by (a link retargeted later
+		 * shows), and that path still leads to the file that was read */
+		bool settled = s->opened != NULL;
+		for (uint32_t i = 0; i < s->file_count && settled; i++) {
+			kp_file_stamp real;
+			settled = kp_file_stamp_take(s->opened[i], &side[i]) == 0 && side[i].ctime_ns < by &&
+				kp_file_stamp_take(s->files[i], &real) == 0 && stamp_same(&side[i], &real);
+		}
 		if (settled) {
 			const char *root = f->root_limited ? w->root : "";
 			entry_path(dir, salt, f->abs, root, path, sizeof path, hex);
@@ -308,10 +322,12 @@ static void *arr(rd *r, size_t n, size_t size)
 static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64_t **mt)
 {
 	get(r, hash->b, sizeof hash->b);
-	s->mesh_count = get_count(r, 4 + sizeof(kf_aabb) + 32 + 8);
-	s->meshes = arr(r, s->mesh_count, sizeof *s->meshes);
-	*mh = arr(r, s->mesh_count, sizeof **mh);
-	*mt = arr(r, s->mesh_count, sizeof **mt);
+	uint32_t meshes = get_count(r, 4 + sizeof(kf_aabb) + 32 + 8);
+	s->meshes = arr(r, meshes, sizeof *s->meshes);
+	*mh = arr(r, meshes, sizeof **mh);
+	*mt = arr(r, meshes, sizeof **mt);
+	if (!r->bad)
+		s->mesh_count = meshes; /* counted once the arrays are there: kf_scene_free walks them */
 	for (uint32_t i = 0; i < s->mesh_count && !r->bad; i++) {
 		kf_mesh *m = &s->meshes[i];
 		m->name = get_str(r);
@@ -320,7 +336,8 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 		(*mt)[i] = get64(r);
 		r->bad |= !m->name;
 	}
-	uint32_t nodes = get_count(r, 4 * 8 + 128 + 12 + 9);
+	/* ten 4-byte fields (string lengths, indices, the instance count), the transform, 9 flags */
+	uint32_t nodes = get_count(r, 10 * 4 + sizeof(kf_mat4) + 9);
 	s->nodes = arr(r, nodes, sizeof *s->nodes);
 	for (uint32_t i = 0; i < nodes && !r->bad; i++) {
 		kf_node *n = &s->nodes[i];
@@ -443,22 +460,28 @@ int kp_scene_cache_get(const char *dir, const kp_hash *salt, const char *root, k
 		rc = kf_nomem(err, "%s: its summary", f->path);
 		goto out;
 	}
-	uint32_t nf = get_count(&r, 4 + 32);
+	uint32_t nf = get_count(&r, 4 + 4 + 32);
 	s->files = arr(&r, nf, sizeof *s->files);
+	s->opened = arr(&r, nf, sizeof *s->opened);
 	for (uint32_t i = 0; i < nf && !r.bad; i++) {
 		s->files[i] = get_str(&r);
+		s->opened[i] = get_str(&r);
 		s->file_count = i + 1;
 		kp_file_stamp ws, ns;
 		get_stamp(&r, &ws);
-		if (!s->files[i] || r.bad || kp_file_stamp_take(s->files[i], &ns) != 0 || !stamp_same(&ws, &ns))
+		/* through the path it was opened by: a link since pointed elsewhere is another file */
+		if (!s->files[i] || !s->opened[i] || r.bad || kp_file_stamp_take(s->opened[i], &ns) != 0 ||
+			!stamp_same(&ws, &ns))
 			r.bad = true;
 	}
 	kp_hash hash;
-	if (r.bad || !read_summary(&r, s, &hash, &mh, &mt) || !(s->path = kf_strdup(f->abs))) {
-		if (r.nomem || (!r.bad && !s->path))
-			rc = kf_nomem(err, "%s: its summary", f->path);
+	bool whole = !r.bad && read_summary(&r, s, &hash, &mh, &mt);
+	if (r.nomem || (whole && !(s->path = kf_strdup(f->abs)))) {
+		rc = kf_nomem(err, "%s: its summary", f->path);
 		goto out;
 	}
+	if (!whole)
+		goto out; /* damaged, or another layout: a miss */
 	f->scene = s;
 	f->hash = hash;
 	f->mesh_hashes = mh;

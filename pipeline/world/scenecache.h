@@ -3,9 +3,9 @@
  *
  * One file a scene, named by the SHA-256 of the salt, the scene's absolute path and the root its
  * files must stay in (empty when they may leave it). It holds the stamp the scene file had
- * before it was read and the stat of every buffer and image it read, and is trusted only while
- * all of them still stat the same (size, mtime, ctime, inode): a file that changed since has a
- * new ctime. The scene's summary follows: the SHA-256 of its bytes; per mesh its name, bounds,
+ * before it was read and the stat of every buffer and image it read (through the path it was
+ * opened by, so a link pointed elsewhere is a change), and is trusted only while all of them
+ * still stat the same (size, mtime, ctime, inode): a file that changed since has a new ctime. The scene's summary follows: the SHA-256 of its bytes; per mesh its name, bounds,
  * content hash and triangle count; its nodes whole (names, paths, parents, transforms, mesh,
  * light and camera indices, GPU instances, kiln extras); its lights, cameras, warnings and
  * ignored extensions. A CRC-32C of everything before it ends the file:
@@ -27,6 +27,9 @@ int kp_file_stamp_take(const char *path, kp_file_stamp *st);
  * 0 when there is none or it does not hold (f untouched); -1 with err when out of memory. */
 int kp_scene_cache_get(const char *dir, const kp_hash *salt, const char *root, kp_file *f,
 	kf_error *err);
+
+/* Removes abs's entry from dir (one found not to hold what its scene now holds). */
+void kp_scene_cache_drop(const char *dir, const kp_hash *salt, const char *abs, const char *root);
 
 /* kp_world_scene_cache_save's work, with its settings: dir, salt, settle_ns (0 =
  * KP_SCENE_SETTLE_NS, at least KP_SCENE_SETTLE_MIN_NS). */

@@ -60,6 +60,7 @@ typedef struct kp_file {
 	                          false: not taken), and when it was read */
 	kf_scene *data;        /* KP_FILE_SCENE with summary: the scene read in full by
 	                          kp_world_scene_data, or NULL (owned) */
+	kf_error *data_error;  /* why kp_world_scene_data could not, once it failed (owned) */
 } kp_file;
 
 typedef struct kp_edge {
@@ -173,9 +174,12 @@ typedef struct kp_world_options {
 } kp_world_options;
 
 /* How long a file must have stood unchanged before it was read for its summary to be kept:
- * long past any filesystem's timestamp granularity, so an edit after the read shows in its
- * stat (git's "racily clean" entries). 1 s; tests may ask for down to 20 ms. */
-#define KP_SCENE_SETTLE_NS 1000000000ll
+ * at least the filesystem's timestamp step (2 s on FAT, nanoseconds on ext4, xfs, btrfs,
+ * tmpfs), so an edit after the read shows in its stat (git's "racily clean" entries). It
+ * assumes the files' timestamps come from this machine's clock (a network filesystem whose
+ * server clock lags it by more than this can defeat it). 2 s; tests may ask for down to
+ * 20 ms. */
+#define KP_SCENE_SETTLE_NS 2000000000ll
 #define KP_SCENE_SETTLE_MIN_NS 20000000ll
 
 /* The default instance limit: 10 million, about 1.1 GB of instances (kp_instance). */

@@ -85,8 +85,12 @@ grep -q "^kiln gc: out/.kiln/cache: .* files removed" "$TMP/gc.err" || fail "gc 
 build_ok world.wad.json
 check_noop
 # clean
+check_exist out/.kiln/plan out/.kiln/flat out/.kiln/scenes
 kiln clean -o out
 check_not_exist out/w/a.kvol out/w/index.json
+# and the state, every part of it (the next build starts from nothing but the cache)
+check_not_exist out/.kiln/log out/.kiln/stat out/.kiln/entries out/.kiln/plan out/.kiln/plan.d \
+	out/.kiln/flat out/.kiln/scenes
 check_exist out/.kiln/cache/ac
 build_ok world.wad.json
 check_rebaked
