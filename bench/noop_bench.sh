@@ -46,7 +46,7 @@ for n in 1 10 100 1000; do
 	out=$(python3 -c 'import json, sys
 d = [json.loads(l) for l in open(sys.argv[1]) if "\"done\"" in l]
 d = d[-1] if d else {}
-print("%s baked, %s keys computed, %s wads read back, %s wads not read" % tuple(d.get(k, "-")
-      for k in ("baked", "keyed", "wads_read", "wads_untouched")))' events.json)
+print("%s baked, %s keys computed, %s wads read back, %s wads not read, %s scenes summarised" % tuple(d.get(k, "-")
+      for k in ("baked", "keyed", "wads_read", "wads_untouched", "scenes_summarised")))' events.json)
 	echo "edit of prefab edit_$n: $(( (t1 - t0) / 1000000 )) ms: $out"
 done

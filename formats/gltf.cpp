@@ -89,7 +89,8 @@ struct Ctx {
 	std::vector<int> image_map;   /* glTF image -> kf image, -1 unused */
 	std::vector<int> image_order; /* kf image -> glTF image */
 	std::vector<std::string> sides; /* the files read besides the scene, resolved, in order */
-	std::vector<std::string> opened; /* the same, as opened */
+	std::vector<std::string> opened; /* every path they were opened by, once */
+	std::vector<uint32_t> opened_side; /* the side each led to */
 };
 
 [[noreturn]] __attribute__((format(printf, 3, 4))) void fail(Ctx &c, kf_error_id id,
@@ -1228,9 +1229,15 @@ bool read_side(Ctx &c, std::vector<unsigned char> *out, std::string *err, const 
 	}
 	if (!tinygltf::ReadWholeFile(out, err, path, nullptr))
 		return false;
-	if (found && std::find(c.sides.begin(), c.sides.end(), real) == c.sides.end()) {
-		c.sides.push_back(real);
-		c.opened.push_back(path);
+	if (found) {
+		auto it = std::find(c.sides.begin(), c.sides.end(), real);
+		uint32_t side = (uint32_t)(it - c.sides.begin());
+		if (it == c.sides.end())
+			c.sides.push_back(real);
+		if (std::find(c.opened.begin(), c.opened.end(), path) == c.opened.end()) {
+			c.opened.push_back(path);
+			c.opened_side.push_back(side);
+		}
 	}
 	return true;
 }
@@ -1497,10 +1504,13 @@ void load(Ctx &c)
 	load_nodes(c);
 	warn_unused(c);
 	c.out->files = alloc_array<char *>(c.sides.size());
-	c.out->opened = alloc_array<char *>(c.sides.size());
-	for (size_t i = 0; i < c.sides.size(); i++) {
-		c.out->files[c.out->file_count++] = dupstr(c.sides[i]); /* counted: freed on a throw */
-		c.out->opened[i] = dupstr(c.opened[i]);
+	for (const std::string &f : c.sides)
+		c.out->files[c.out->file_count++] = dupstr(f);
+	c.out->opened_file = alloc_array<uint32_t>(c.opened.size());
+	c.out->opened = alloc_array<char *>(c.opened.size());
+	for (size_t i = 0; i < c.opened.size(); i++) {
+		c.out->opened_file[i] = c.opened_side[i];
+		c.out->opened[c.out->opened_count++] = dupstr(c.opened[i]);
 	}
 }
 

@@ -22,13 +22,13 @@ void kf_scene_free(kf_scene *scene)
 	if (!scene)
 		return;
 	free(scene->path);
-	for (uint32_t i = 0; i < scene->file_count; i++) {
+	for (uint32_t i = 0; i < scene->file_count; i++)
 		free(scene->files[i]);
-		if (scene->opened)
-			free(scene->opened[i]);
-	}
 	free(scene->files);
+	for (uint32_t i = 0; i < scene->opened_count; i++)
+		free(scene->opened[i]);
 	free(scene->opened);
+	free(scene->opened_file);
 	for (uint32_t i = 0; i < scene->ignored_count; i++)
 		free(scene->ignored[i]);
 	free(scene->ignored);

@@ -150,8 +150,9 @@ typedef struct kf_scene {
 	                                           warned, listed by kiln check --verbose */
 	char **files; uint32_t file_count; /* the files it read besides itself (external buffers
 	                                      and images), absolute and resolved, in order */
-	char **opened;     /* the same files as opened (the URI joined to the scene's folder, links
-	                      not resolved): file_count of them */
+	char **opened; uint32_t opened_count; /* every path it opened those by (a URI joined to
+	                                         the scene's folder, links not resolved), once */
+	uint32_t *opened_file; /* opened[i] led to files[opened_file[i]] when it was read */
 } kf_scene;
 
 /* Loads a .gltf or .glb file (with its buffers and images) into *out. Returns 0, or -1 with

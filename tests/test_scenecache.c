@@ -220,12 +220,12 @@ static void test_sample_world(void)
 /* A quad (two triangles) whose positions and indices live in dir/art.bin, listed either way
  * round; a light, a spot, a camera, kiln extras, GPU instances and a skipped primitive (a
  * warning) in art.gltf, which stays byte for byte the same either way. */
-static void write_bin(const char *dir, const char *name, bool reversed)
+static void write_bin(const char *dir, const char *name, bool reversed, float shift)
 {
 	uint8_t bin[84];
 	float pos[12] = {0, 0, 0, 1, 0, 0, 1, 0, 1, 0, 0, 1};
 	uint16_t idx[6] = {0, 1, 2, 0, 2, 3}, rev[6] = {0, 2, 3, 0, 1, 2};
-	float inst[6] = {0, 0, 0, 2, 0, 0};
+	float inst[6] = {0, 0, 0, 2 + shift, 0, 0};
 	memcpy(bin, pos, 48);
 	memcpy(bin + 48, reversed ? rev : idx, 12);
 	memcpy(bin + 60, inst, 24);
@@ -237,12 +237,14 @@ static void write_bin(const char *dir, const char *name, bool reversed)
 
 static void write_art_bin(const char *dir, bool reversed)
 {
-	write_bin(dir, "art.bin", reversed);
+	write_bin(dir, "art.bin", reversed, 0);
 }
 
+/* art.gltf reads its triangles from art.bin and its GPU instances from art2.bin (a copy). */
 static void write_art(const char *dir)
 {
 	write_art_bin(dir, false);
+	write_bin(dir, "art2.bin", false, 0);
 	fx_write(dir, "art.gltf",
 		"{\"asset\":{\"version\":\"2.0\"},\n"
 		"\"extensionsUsed\":[\"KHR_lights_punctual\",\"EXT_mesh_gpu_instancing\",\"KHR_materials_ior\"],\n"
@@ -250,9 +252,9 @@ static void write_art(const char *dir)
 		"{\"type\":\"point\",\"name\":\"bulb\",\"color\":[1,0.5,0.25],\"intensity\":20},"
 		"{\"type\":\"spot\",\"name\":\"cone\",\"intensity\":5,\"range\":12,"
 		"\"spot\":{\"innerConeAngle\":0.2,\"outerConeAngle\":0.6}}]}},\n"
-		"\"buffers\":[{\"byteLength\":84,\"uri\":\"art.bin\"}],\n"
+		"\"buffers\":[{\"byteLength\":84,\"uri\":\"art.bin\"},{\"byteLength\":84,\"uri\":\"art2.bin\"}],\n"
 		"\"bufferViews\":[{\"buffer\":0,\"byteOffset\":0,\"byteLength\":48},"
-		"{\"buffer\":0,\"byteOffset\":48,\"byteLength\":12},{\"buffer\":0,\"byteOffset\":60,\"byteLength\":24}],\n"
+		"{\"buffer\":0,\"byteOffset\":48,\"byteLength\":12},{\"buffer\":1,\"byteOffset\":60,\"byteLength\":24}],\n"
 		"\"accessors\":["
 		"{\"bufferView\":0,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\",\"min\":[0,0,0],\"max\":[1,0,1]},"
 		"{\"bufferView\":1,\"componentType\":5123,\"count\":6,\"type\":\"SCALAR\"},"
@@ -317,7 +319,7 @@ static void test_side_file(void)
 	const kf_scene *as = a.files[art].scene;
 	/* what the summary must carry is there to carry */
 	CHECK(as->light_count == 2 && as->camera_count == 1 && as->warning_count >= 1 && as->ignored_count >= 1 &&
-		as->file_count == 1 && a.light_count == 2 && a.volume_count == 2);
+		as->file_count == 2 && a.light_count == 2 && a.volume_count == 2);
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
 	REQUIRE(kp_world_scene_cache_save(&b, &err) == 0);
 	CHECK(entries(cache) == 3);
@@ -375,15 +377,19 @@ static void test_side_file(void)
 }
 
 /* art.bin a link: pointed at another file, the scene is another scene, though neither
- * art.gltf nor the file the link first led to changed. */
+ * art.gltf nor the file the link first led to changed; and art2.bin a second link to the same
+ * file, pointed elsewhere alone (the file read through art.bin is as it was). */
 static void test_link(void)
 {
 	const char *dir = art_world(), *cache = fx_tmpdir();
 	char manifest[4096];
 	snprintf(manifest, sizeof manifest, "%s/w.wad.json", dir);
-	write_bin(dir, "art_a.bin", false);
-	write_bin(dir, "art_b.bin", true);
+	write_bin(dir, "art_a.bin", false, 0);
+	write_bin(dir, "art_b.bin", true, 0);
+	write_bin(dir, "art_c.bin", false, 3);
+	/* both links to one file: it is read once, through two paths */
 	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_a.bin", fx_path(dir, "art.bin")) == 0);
+	REQUIRE(unlink(fx_path(dir, "art2.bin")) == 0 && symlink("art_a.bin", fx_path(dir, "art2.bin")) == 0);
 	pause_past_settle();
 	kp_world a, b, c;
 	kf_error err = {0};
@@ -396,11 +402,27 @@ static void test_link(void)
 	check_world_same(&a, &b);
 	kp_world_free(&a);
 	kp_world_free(&b);
-	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_b.bin", fx_path(dir, "art.bin")) == 0);
+	REQUIRE(unlink(fx_path(dir, "art2.bin")) == 0 && symlink("art_c.bin", fx_path(dir, "art2.bin")) == 0);
 	pause_past_settle();
 	REQUIRE(load(manifest, NULL, &a, &err) == 0);
 	REQUIRE(load(manifest, cache, &c, &err) == 0);
 	int32_t ca = file_named(&c, "art.gltf");
+	REQUIRE(ca >= 0);
+	CHECK(!c.files[ca].summary && summaries(&c) == 2);
+	check_world_same(&a, &c);
+	REQUIRE(kp_world_scene_cache_save(&c, &err) == 0);
+	kp_world_free(&a);
+	kp_world_free(&c);
+	/* then art.bin pointed at art_b.bin (the triangles listed the other way) */
+	pause_past_settle();
+	REQUIRE(load(manifest, cache, &c, &err) == 0);
+	CHECK(summaries(&c) == 3);
+	kp_world_free(&c);
+	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_b.bin", fx_path(dir, "art.bin")) == 0);
+	pause_past_settle();
+	REQUIRE(load(manifest, NULL, &a, &err) == 0);
+	REQUIRE(load(manifest, cache, &c, &err) == 0);
+	ca = file_named(&c, "art.gltf");
 	REQUIRE(ca >= 0);
 	CHECK(!c.files[ca].summary && summaries(&c) == 2);
 	check_world_same(&a, &c);

@@ -2,6 +2,7 @@
 #include "pipeline/world/scenecache.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -101,9 +102,12 @@ static void serialize(const kp_file *f, const char *root, const kp_hash *salt,
 	put_str(o, root);
 	put_stamp(o, &f->stamp);
 	kp_buf_put32(o, s->file_count);
-	for (uint32_t i = 0; i < s->file_count; i++) {
+	for (uint32_t i = 0; i < s->file_count; i++)
 		put_str(o, s->files[i]);
+	kp_buf_put32(o, s->opened_count);
+	for (uint32_t i = 0; i < s->opened_count; i++) {
 		put_str(o, s->opened[i]);
+		kp_buf_put32(o, s->opened_file[i]);
 		put_stamp(o, &side[i]);
 	}
 	kp_buf_put(o, f->hash.b, sizeof f->hash.b);
@@ -188,18 +192,21 @@ int kp_scene_cache_save(const kp_world *w, const char *dir, const kp_hash *salt,
 		int64_t by = f->stamp.read_ns - settle;
 		if (f->stamp.ctime_ns >= by)
 			continue;
-		kp_file_stamp *side = kf_calloc((size_t)s->file_count + 1, sizeof *side);
+		kp_file_stamp *side = kf_calloc((size_t)s->opened_count + 1, sizeof *side);
 		if (!side) {
-			rc = kf_nomem(err, "%s: the stats of %u files", f->path, s->file_count);
+			rc = kf_nomem(err, "%s: the stats of %u files", f->path, s->opened_count);
 			break;
 		}
-		/* each side file stamped through the path it was opened by (a link retargeted later
-		 * shows), and that path still leads to the file that was read */
-		bool settled = s->opened != NULL;
-		for (uint32_t i = 0; i < s->file_count && settled; i++) {
+		/* each side file stamped through every path it was opened by (a link retargeted
+		 * later shows), each path still leading to the file that was read through it */
+		bool settled = true;
+		for (uint32_t i = 0; i < s->opened_count && settled; i++) {
 			kp_file_stamp real;
-			settled = kp_file_stamp_take(s->opened[i], &side[i]) == 0 && side[i].ctime_ns < by &&
-				kp_file_stamp_take(s->files[i], &real) == 0 && stamp_same(&side[i], &real);
+			char rp[PATH_MAX];
+			settled = s->opened_file[i] < s->file_count && realpath(s->opened[i], rp) &&
+				strcmp(rp, s->files[s->opened_file[i]]) == 0 &&
+				kp_file_stamp_take(s->opened[i], &side[i]) == 0 && side[i].ctime_ns < by &&
+				kp_file_stamp_take(rp, &real) == 0 && stamp_same(&side[i], &real);
 		}
 		if (settled) {
 			const char *root = f->root_limited ? w->root : "";
@@ -460,18 +467,25 @@ int kp_scene_cache_get(const char *dir, const kp_hash *salt, const char *root, k
 		rc = kf_nomem(err, "%s: its summary", f->path);
 		goto out;
 	}
-	uint32_t nf = get_count(&r, 4 + 4 + 32);
+	uint32_t nf = get_count(&r, 4);
 	s->files = arr(&r, nf, sizeof *s->files);
-	s->opened = arr(&r, nf, sizeof *s->opened);
 	for (uint32_t i = 0; i < nf && !r.bad; i++) {
 		s->files[i] = get_str(&r);
-		s->opened[i] = get_str(&r);
 		s->file_count = i + 1;
+		r.bad |= !s->files[i];
+	}
+	uint32_t no = get_count(&r, 4 + 4 + 32);
+	s->opened = arr(&r, no, sizeof *s->opened);
+	s->opened_file = arr(&r, no, sizeof *s->opened_file);
+	for (uint32_t i = 0; i < no && !r.bad; i++) {
+		s->opened[i] = get_str(&r);
+		s->opened_count = i + 1;
+		s->opened_file[i] = get32(&r);
 		kp_file_stamp ws, ns;
 		get_stamp(&r, &ws);
 		/* through the path it was opened by: a link since pointed elsewhere is another file */
-		if (!s->files[i] || !s->opened[i] || r.bad || kp_file_stamp_take(s->opened[i], &ns) != 0 ||
-			!stamp_same(&ws, &ns))
+		if (!s->opened[i] || r.bad || s->opened_file[i] >= s->file_count ||
+			kp_file_stamp_take(s->opened[i], &ns) != 0 || !stamp_same(&ws, &ns))
 			r.bad = true;
 	}
 	kp_hash hash;

@@ -3,9 +3,10 @@
  *
  * One file a scene, named by the SHA-256 of the salt, the scene's absolute path and the root its
  * files must stay in (empty when they may leave it). It holds the stamp the scene file had
- * before it was read and the stat of every buffer and image it read (through the path it was
- * opened by, so a link pointed elsewhere is a change), and is trusted only while all of them
- * still stat the same (size, mtime, ctime, inode): a file that changed since has a new ctime. The scene's summary follows: the SHA-256 of its bytes; per mesh its name, bounds,
+ * before it was read, the buffers and images it read (resolved), and the stat of each through
+ * every path it was opened by (so a link pointed elsewhere is a change), and is trusted only
+ * while all of them still stat the same (size, mtime, ctime, inode): a file that changed since
+ * has a new ctime. The scene's summary follows: the SHA-256 of its bytes; per mesh its name, bounds,
  * content hash and triangle count; its nodes whole (names, paths, parents, transforms, mesh,
  * light and camera indices, GPU instances, kiln extras); its lights, cameras, warnings and
  * ignored extensions. A CRC-32C of everything before it ends the file:
