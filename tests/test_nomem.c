@@ -20,12 +20,15 @@
 #include <ftw.h>
 #include <stdint.h>
 #include <sys/stat.h>
+#include <time.h>
 
 #include "test.h"
 #include "world_fixture.h"
 
 #include "formats/alloc.h"
+#include "pipeline/bake/gather.h"
 #include "pipeline/build/build.h"
+#include "pipeline/world/index.h"
 #include "pipeline/world/world.h"
 
 /* ---- the world: a closed room lit by a lamp, a prefab placed twice, two overlapping
@@ -277,6 +280,78 @@ int main(void)
 	}
 	CHECKF(load_bad == 0, "%d of %llu loads mishandled a failed allocation", load_bad,
 		(unsigned long long)load_calls);
+
+	/* loading from scene summaries (pipeline/world/scenecache.h), and the triangles a gather
+	 * reads from the files then (kp_world_scene_data): every N; a failed read is not
+	 * remembered, so the gather after it, nothing failing, succeeds */
+	static char scenes[256];
+	snprintf(scenes, sizeof scenes, "%s/scenes", dir);
+	REQUIRE(mkdir(scenes, 0777) == 0);
+	struct timespec settle = {0, 60000000};
+	nanosleep(&settle, NULL);
+	kp_world_options sopt = {.root = dir, .scene_cache = scenes, .scene_settle_ns = 20000000};
+	{
+		kp_world sw;
+		REQUIRE(kp_world_load(m, 1, &sopt, &sw, &err) == 0 && kp_world_scene_cache_save(&sw, &err) == 0);
+		kp_world_free(&sw);
+	}
+	int sum_bad = 0, gather_bad = 0;
+	uint64_t sum_tried = 0, gather_tried = 0;
+	for (uint64_t n = 1;; n++) {
+		kp_world lw;
+		kf_error e = {0};
+		kf_alloc_fail_nth(n);
+		int lrc = kp_world_load(m, 1, &sopt, &lw, &e);
+		bool fired = kf_alloc_fired();
+		kf_alloc_fail_nth(0);
+		if (!fired) {
+			uint32_t summarised = 0;
+			for (uint32_t i = 0; i < lw.file_count; i++)
+				summarised += lw.files[i].summary;
+			CHECKF(lrc == 0 && summarised >= 3, "load from summaries: rc %d, %u summarised: %s", lrc,
+				summarised, e.msg);
+			kp_world_free(&lw);
+			break;
+		}
+		sum_tried++;
+		kp_world_free(&lw);
+		if ((lrc == 0 || e.id != KF_ERR_NOMEM || !strstr(e.msg, "out of memory")) && sum_bad++ < 20)
+			fprintf(stderr, "load from summaries N=%llu: rc %d, error '%s'\n", (unsigned long long)n, lrc, e.msg);
+	}
+	for (uint64_t n = 1;; n++) {
+		kp_world lw;
+		kp_index ix;
+		kf_error e = {0};
+		REQUIRE(kp_world_load(m, 1, &sopt, &lw, &e) == 0 && kp_index_build(&lw, &ix, &e) == 0);
+		kp_bake_scene sc;
+		kf_alloc_fail_nth(n);
+		int grc = kp_gather_scene(&lw, &ix, 0, &sc, &e);
+		bool fired = kf_alloc_fired();
+		kf_alloc_fail_nth(0);
+		if (grc == 0)
+			kp_bake_scene_free(&sc);
+		if (fired) {
+			gather_tried++;
+			kf_error e2 = {0};
+			int again = kp_gather_scene(&lw, &ix, 0, &sc, &e2);
+			if (again == 0)
+				kp_bake_scene_free(&sc);
+			if ((grc == 0 || e.id != KF_ERR_NOMEM || again != 0) && gather_bad++ < 20)
+				fprintf(stderr, "gather from summaries N=%llu: rc %d '%s', again %d '%s'\n",
+					(unsigned long long)n, grc, e.msg, again, e2.msg);
+		} else
+			CHECKF(grc == 0, "gather from summaries: %s", e.msg);
+		kp_index_free(&ix);
+		kp_world_free(&lw);
+		if (!fired)
+			break;
+	}
+	printf("from summaries: %llu failed allocations in the load, %llu in the gather\n",
+		(unsigned long long)sum_tried, (unsigned long long)gather_tried);
+	CHECKF(sum_bad == 0 && sum_tried > 0, "load from summaries: %d of %llu mishandled", sum_bad,
+		(unsigned long long)sum_tried);
+	CHECKF(gather_bad == 0 && gather_tried > 0, "gather from summaries: %d of %llu mishandled",
+		gather_bad, (unsigned long long)gather_tried);
 
 	/* building (a bake into an empty OUT, then from the reference's cache): every N */
 	for (int phase = 0; phase < 2; phase++) {
