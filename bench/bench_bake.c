@@ -13,7 +13,12 @@
  * until its own error is <= e_k; its time per probe times the volume's voxel count is the
  * time it would need for the whole volume.
  *
- * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--spacing FRACTION...] */
+ * With --dense, one more volume: a box over the middle of the clearing, 20 x 10 x 20 m at
+ * 0.3125 m voxels (64 x 32 x 64 = 131,072 voxels), baked with the clearing's settings (its
+ * surfel spacing as authored, not a quarter of the finer voxel): where kiln's cost (per surfel
+ * and direction) and the path tracer's (per voxel) part ways.
+ *
+ * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--spacing FRACTION...] */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -80,16 +85,18 @@ int main(int argc, char **argv)
 	const char *src = argc > 1 ? argv[1] : ".";
 	const char *only = NULL;
 	double fr[16];
-	int nf = 0, sweep = 0;
+	int nf = 0, sweep = 0, dense = 0;
 	for (int i = 2; i < argc; i++) {
 		if (strcmp(argv[i], "--volume") == 0 && i + 1 < argc)
 			only = argv[++i];
 		else if (strcmp(argv[i], "--spacing") == 0)
 			sweep = 1;
+		else if (strcmp(argv[i], "--dense") == 0)
+			dense = 1;
 		else if (sweep && nf < 16)
 			fr[nf++] = atof(argv[i]);
 		else {
-			fprintf(stderr, "usage: bench_bake [SOURCE_DIR] [--volume NAME] [--spacing FRACTION...]\n");
+			fprintf(stderr, "usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--spacing FRACTION...]\n");
 			return 2;
 		}
 	}
@@ -109,12 +116,36 @@ int main(int argc, char **argv)
 	else
 		printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs",
 			"bake s", "upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
-	for (uint32_t v = 0; v < w.volume_count; v++) {
-		const kp_volume *vol = &w.volumes[v];
-		if (only && strcmp(only, vol->name) != 0)
+	for (uint32_t v = 0; v < w.volume_count + (uint32_t)dense; v++) {
+		bool is_dense = v == w.volume_count;
+		uint32_t vi = v;
+		double dense_spacing = 0;
+		if (is_dense) {
+			/* the clearing, narrowed to 20 x 10 x 20 m about its centre at 0.3125 m voxels */
+			for (vi = 0; vi < w.volume_count && strcmp(w.volumes[vi].name, "clearing") != 0; vi++)
+				;
+			if (vi == w.volume_count) {
+				fprintf(stderr, "bench_bake: --dense: no volume 'clearing' in the sample world\n");
+				return 1;
+			}
+			kp_volume *cv = &w.volumes[vi];
+			dense_spacing = kp_volume_bake_options(cv).surfel_spacing;
+			double half[3] = {10, 5, 10};
+			for (int c = 0; c < 3; c++) {
+				double l = sqrt(cv->def.transform.m[4 * c] * cv->def.transform.m[4 * c] +
+					cv->def.transform.m[4 * c + 1] * cv->def.transform.m[4 * c + 1] +
+					cv->def.transform.m[4 * c + 2] * cv->def.transform.m[4 * c + 2]);
+				for (int r = 0; r < 3; r++)
+					cv->def.transform.m[4 * c + r] *= half[c] / l;
+			}
+			cv->def.voxel_size = 0.3125;
+			cv->def.memory_budget = 64u << 20;
+		}
+		const kp_volume *vol = &w.volumes[vi];
+		if (only && !is_dense && strcmp(only, vol->name) != 0)
 			continue;
 		kp_bake_scene scene;
-		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
+		if (kp_gather_scene(&w, &ix, vi, &scene, &err) != 0)
 			return 1;
 		uint32_t dims[3];
 		kp_volume_grid(vol, dims);
@@ -131,13 +162,15 @@ int main(int argc, char **argv)
 		if (kp_oracle_sh(&scene, pp, n, &ro, ref, &err) != 0)
 			return 1;
 		char id[256];
-		snprintf(id, sizeof id, "%s/%s", w.wads[vol->wad].name, vol->name);
+		snprintf(id, sizeof id, "%s/%s%s", w.wads[vol->wad].name, vol->name, is_dense ? "-dense" : "");
 		if (sweep) {
 			if (spacing_rows(&scene, vol, id, pts, total, idx, n, ref, fr, nf) != 0)
 				return 1;
 		} else {
 			float *sh = malloc(sizeof(float) * 16 * total);
 			kp_bake_options bo = kp_volume_bake_options(vol);
+			if (is_dense)
+				bo.surfel_spacing = dense_spacing;
 			kp_bake_stats st = {0};
 			double t0 = now();
 			if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {

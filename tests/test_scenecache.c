@@ -376,6 +376,26 @@ static void test_side_file(void)
 	kp_world_free(&d);
 }
 
+/* dir/link pointed at target: art.gltf's summary no longer holds (the other two do), and the
+ * world is the one read from the files; the new summary is saved. */
+static void relink_misses(const char *dir, const char *manifest, const char *cache, const char *link,
+	const char *target)
+{
+	REQUIRE(unlink(fx_path(dir, link)) == 0 && symlink(target, fx_path(dir, link)) == 0);
+	pause_past_settle();
+	kp_world a, c;
+	kf_error err = {0};
+	REQUIRE(load(manifest, NULL, &a, &err) == 0);
+	REQUIRE(load(manifest, cache, &c, &err) == 0);
+	int32_t ca = file_named(&c, "art.gltf");
+	REQUIRE(ca >= 0);
+	CHECKF(!c.files[ca].summary && summaries(&c) == 2, "%s -> %s", link, target);
+	check_world_same(&a, &c);
+	REQUIRE(kp_world_scene_cache_save(&c, &err) == 0);
+	kp_world_free(&a);
+	kp_world_free(&c);
+}
+
 /* art.bin a link: pointed at another file, the scene is another scene, though neither
  * art.gltf nor the file the link first led to changed; and art2.bin a second link to the same
  * file, pointed elsewhere alone (the file read through art.bin is as it was). */
@@ -402,32 +422,13 @@ static void test_link(void)
 	check_world_same(&a, &b);
 	kp_world_free(&a);
 	kp_world_free(&b);
-	REQUIRE(unlink(fx_path(dir, "art2.bin")) == 0 && symlink("art_c.bin", fx_path(dir, "art2.bin")) == 0);
-	pause_past_settle();
-	REQUIRE(load(manifest, NULL, &a, &err) == 0);
-	REQUIRE(load(manifest, cache, &c, &err) == 0);
-	int32_t ca = file_named(&c, "art.gltf");
-	REQUIRE(ca >= 0);
-	CHECK(!c.files[ca].summary && summaries(&c) == 2);
-	check_world_same(&a, &c);
-	REQUIRE(kp_world_scene_cache_save(&c, &err) == 0);
-	kp_world_free(&a);
-	kp_world_free(&c);
+	relink_misses(dir, manifest, cache, "art2.bin", "art_c.bin");
 	/* then art.bin pointed at art_b.bin (the triangles listed the other way) */
 	pause_past_settle();
 	REQUIRE(load(manifest, cache, &c, &err) == 0);
 	CHECK(summaries(&c) == 3);
 	kp_world_free(&c);
-	REQUIRE(unlink(fx_path(dir, "art.bin")) == 0 && symlink("art_b.bin", fx_path(dir, "art.bin")) == 0);
-	pause_past_settle();
-	REQUIRE(load(manifest, NULL, &a, &err) == 0);
-	REQUIRE(load(manifest, cache, &c, &err) == 0);
-	ca = file_named(&c, "art.gltf");
-	REQUIRE(ca >= 0);
-	CHECK(!c.files[ca].summary && summaries(&c) == 2);
-	check_world_same(&a, &c);
-	kp_world_free(&a);
-	kp_world_free(&c);
+	relink_misses(dir, manifest, cache, "art.bin", "art_b.bin");
 }
 
 /* Damaged, truncated or foreign entries are misses, never errors; the load is still right. */
