@@ -429,6 +429,10 @@ int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over,
 		base->light_cutoff_lux = over->light_cutoff_lux;
 		base->has_light_cutoff_lux = true;
 	}
+	if (over->has_target_error) {
+		base->target_error = over->target_error;
+		base->has_target_error = true;
+	}
 	if (over->has_sky) {
 		char *sky = over->sky ? kf_strdup(over->sky) : NULL;
 		if (!sky && over->sky)
@@ -454,10 +458,10 @@ int kf_bake_settings_merge(kf_bake_settings *base, const kf_bake_settings *over,
 
 static const char *const bake_keys[] = {
 	"rays", "final_gather_rays", "surfel_spacing", "margin", "bounces", "seed", "sky",
-	"exclude_categories", "light_cutoff_lux",
+	"exclude_categories", "light_cutoff_lux", "target_error",
 };
 enum { BK_RAYS, BK_FINAL_GATHER_RAYS, BK_SPACING, BK_MARGIN, BK_BOUNCES, BK_SEED, BK_SKY, BK_EXCLUDE,
-	BK_LIGHT_CUTOFF, BK_COUNT };
+	BK_LIGHT_CUTOFF, BK_TARGET_ERROR, BK_COUNT };
 
 /* Reads a "bake" object into b (already defaulted), setting has_ for each key present. */
 static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
@@ -542,6 +546,16 @@ static int parse_bake(ctx *c, const kf_json *o, kf_bake_settings *b)
 				goto out;
 			}
 			b->has_light_cutoff_lux = true;
+			break;
+		case BK_TARGET_ERROR:
+			if (read_num(c, v, "target_error", 0, true, &b->target_error))
+				goto out;
+			if (!(b->target_error <= 1)) {
+				FAIL_AT(c, v, KF_ERR_SCHEMA, "'target_error' is a relative error: at most 1, got %g",
+					b->target_error);
+				goto out;
+			}
+			b->has_target_error = true;
 			break;
 		default:
 			goto out;

@@ -48,8 +48,12 @@ typedef struct kf_bake_settings {
 	double light_cutoff_lux;  /* illuminance (lux) below which a point or spot light without a
 	                             range is taken to end: its reach is sqrt(I x max colour / this)
 	                             (pipeline/world/world.h kp_light_range), default 0.1 */
+	double target_error;      /* the final gather stops once its estimate of the volume's band-0
+	                             relative error is at most this (docs/baker.md, "A final gather
+	                             that stops"): 0 (the default) gathers every final_gather_rays
+	                             direction; at most 1 */
 	bool has_rays, has_final_gather_rays, has_surfel_spacing, has_margin, has_bounces, has_seed, has_sky,
-		has_exclude_categories, has_light_cutoff_lux;
+		has_exclude_categories, has_light_cutoff_lux, has_target_error;
 } kf_bake_settings;
 
 /* The default light_cutoff_lux: 0.1 lux, about a full moon's illuminance (manifests/README.md

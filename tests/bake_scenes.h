@@ -133,6 +133,34 @@ static inline double bs_solid_angle_rect(double x0, double x1, double z0, double
 		bs_solid_angle_corner(x1 - px, pz - z0, c) + bs_solid_angle_corner(px - x0, pz - z0, c);
 }
 
+/* A busy room: an inward box open to the sky at +z, a thin two-sided panel, an emissive quad
+ * under the ceiling, a point, a spot and a sun (the determinism and gather-stop tests' scene). */
+static inline void bs_busy_scene(kp_bake_scene *s)
+{
+	memset(s, 0, sizeof *s);
+	uint32_t wall = bs_material(s, 0.7f, 0.5f, 0.3f, 0, 0, 0, false);
+	uint32_t thin = bs_material(s, 0.2f, 0.8f, 0.4f, 0, 0, 0, true);
+	uint32_t lamp = bs_material(s, 0.1f, 0.1f, 0.1f, 3, 2, 1, false);
+	double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+	bs_box_inward(s, lo, hi, wall);
+	s->tri_count -= 2; /* open the +z face to the sky and the sun */
+	double c[3] = { -0.6, -0.3, -0.5 }, e1[3] = { 1.1, 0.3, 0.2 }, e2[3] = { 0.1, 0.9, 0.4 };
+	bs_quad(s, c, e1, e2, thin, 0);
+	double c2[3] = { -0.3, 0.98, -0.3 }, e3[3] = { 0.6, 0, 0 }, e4[3] = { 0, 0, 0.6 };
+	bs_quad(s, c2, e3, e4, lamp, 0); /* faces down from just under the ceiling */
+	kp_bake_light *p = bs_light(s, KF_LIGHT_POINT);
+	p->position[0] = 0.5; p->position[1] = 0.5; p->position[2] = 0.2;
+	p->intensity = 4; p->range = 3;
+	kp_bake_light *sp = bs_light(s, KF_LIGHT_SPOT);
+	sp->position[0] = -0.5; sp->position[1] = 0.8; sp->position[2] = 0.5;
+	sp->direction[1] = -1;
+	sp->intensity = 10; sp->cos_inner = 0.9f; sp->cos_outer = 0.7f;
+	kp_bake_light *sun = bs_light(s, KF_LIGHT_DIRECTIONAL);
+	sun->direction[0] = 0.3; sun->direction[1] = -0.5; sun->direction[2] = -0.81;
+	sun->intensity = 5;
+	bs_region(s, -1.2, -1.2, -1.2, 1.2, 1.2, 1.2);
+}
+
 /* True when the test runs under AddressSanitizer (smaller parameters, same assertions). */
 static inline bool bs_sanitized(void)
 {

@@ -245,36 +245,10 @@ static void two_sided_plate(void)
 
 /* ---- determinism ---- */
 
-static void busy_scene(kp_bake_scene *s)
-{
-	memset(s, 0, sizeof *s);
-	uint32_t wall = bs_material(s, 0.7f, 0.5f, 0.3f, 0, 0, 0, false);
-	uint32_t thin = bs_material(s, 0.2f, 0.8f, 0.4f, 0, 0, 0, true);
-	uint32_t lamp = bs_material(s, 0.1f, 0.1f, 0.1f, 3, 2, 1, false);
-	double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
-	bs_box_inward(s, lo, hi, wall);
-	s->tri_count -= 2; /* open the +z face to the sky and the sun */
-	double c[3] = { -0.6, -0.3, -0.5 }, e1[3] = { 1.1, 0.3, 0.2 }, e2[3] = { 0.1, 0.9, 0.4 };
-	bs_quad(s, c, e1, e2, thin, 0);
-	double c2[3] = { -0.3, 0.98, -0.3 }, e3[3] = { 0.6, 0, 0 }, e4[3] = { 0, 0, 0.6 };
-	bs_quad(s, c2, e3, e4, lamp, 0); /* faces down from just under the ceiling */
-	kp_bake_light *p = bs_light(s, KF_LIGHT_POINT);
-	p->position[0] = 0.5; p->position[1] = 0.5; p->position[2] = 0.2;
-	p->intensity = 4; p->range = 3;
-	kp_bake_light *sp = bs_light(s, KF_LIGHT_SPOT);
-	sp->position[0] = -0.5; sp->position[1] = 0.8; sp->position[2] = 0.5;
-	sp->direction[1] = -1;
-	sp->intensity = 10; sp->cos_inner = 0.9f; sp->cos_outer = 0.7f;
-	kp_bake_light *sun = bs_light(s, KF_LIGHT_DIRECTIONAL);
-	sun->direction[0] = 0.3; sun->direction[1] = -0.5; sun->direction[2] = -0.81;
-	sun->intensity = 5;
-	bs_region(s, -1.2, -1.2, -1.2, 1.2, 1.2, 1.2);
-}
-
 static void determinism(void)
 {
 	kp_bake_scene s;
-	busy_scene(&s);
+	bs_busy_scene(&s);
 	double pts[27 * 3];
 	for (int i = 0; i < 27; i++) {
 		pts[i * 3] = -0.6 + 0.6 * (i % 3);
@@ -331,7 +305,7 @@ static void cancel_in_bounce(void *user, const char *stage, uint64_t done, uint6
 static void cancellation(void)
 {
 	kp_bake_scene s;
-	busy_scene(&s);
+	bs_busy_scene(&s);
 	double pts[3] = { 0, 0, 0 };
 	float sh[16];
 	int reached_resolve = 0;
@@ -437,6 +411,83 @@ static void closed_room_off_grid(double off)
 	kp_bake_scene_free(&s);
 }
 
+/* band-0 relative RMS of a against ref, RGB and A together (tests/oracle/compare.h's metric) */
+static double band0_rel(const float *a, const float *ref, uint32_t n)
+{
+	double num = 0, den = 0;
+	for (uint32_t p = 0; p < n; p++)
+		for (int c = 0; c < 4; c++) {
+			double d = (double)a[p * 16 + c] - ref[p * 16 + c];
+			num += d * d;
+			den += (double)ref[p * 16 + c] * ref[p * 16 + c];
+		}
+	return sqrt(num / den);
+}
+
+/* bake.target_error: the final gather stops where its estimate reaches the target, the same
+ * bytes for any thread count and link path; the estimate against the gather's real error (an
+ * 8,192-direction gather of the same surfel light) */
+static void gather_stops(void)
+{
+	kp_bake_scene s;
+	bs_busy_scene(&s);
+	double pts[27 * 3];
+	for (int i = 0; i < 27; i++) {
+		pts[i * 3] = -0.7 + 0.7 * (i % 3);
+		pts[i * 3 + 1] = -0.7 + 0.7 * (i / 3 % 3);
+		pts[i * 3 + 2] = -0.7 + 0.7 * (i / 9);
+	}
+	kp_bake_options o = { .rays = 64, .resolve_rays = 8192, .surfel_spacing = 0.08, .bounces = 3,
+		.seed = 7, .threads = 2 };
+	float *truth = bake(&s, pts, 27, &o, NULL, NULL);
+	o.resolve_rays = 1024; /* 64 + 60 rounds of 16 */
+	const double targets[] = { 0.5, 0.03, 0.015, 1e-9 };
+	uint64_t last_dirs = 0;
+	for (int t = 0; t < 4; t++) {
+		o.target_error = targets[t];
+		o.threads = 2;
+		kp_bake_stats st;
+		float *sh = bake(&s, pts, 27, &o, NULL, &st);
+		double real = band0_rel(sh, truth, 27);
+		printf("target %g: stopped at %llu directions, estimate %.4f, error against 8192 %.4f\n",
+			targets[t], (unsigned long long)st.gather_directions, st.gather_error, real);
+		/* the earliest stop is round 0 and two rounds; the last, every round */
+		if (t == 0)
+			CHECK(st.gather_directions == 64 + 2 * 16);
+		else if (t == 3)
+			CHECK(st.gather_directions == 1024 && st.gather_error > 1e-9);
+		else
+			CHECKF(st.gather_directions > 96 && st.gather_directions < 1024 && st.gather_error <= targets[t],
+				"target %g: %llu directions, estimate %g", targets[t],
+				(unsigned long long)st.gather_directions, st.gather_error);
+		CHECKF(st.gather_directions >= last_dirs, "a tighter target stopped sooner");
+		last_dirs = st.gather_directions;
+		/* the estimate is the error's size: the real error is within 2x of it either way
+		 * (Fibonacci sets are stratified, so it is usually lower) */
+		if (t == 1 || t == 2)
+			CHECKF(real <= 2 * st.gather_error && real >= st.gather_error / 20,
+				"target %g: real error %g, estimate %g", targets[t], real, st.gather_error);
+		for (uint32_t th = 1; th <= 3; th += 2) {
+			o.threads = th;
+			float *b = bake(&s, pts, 27, &o, NULL, NULL);
+			CHECKF(memcmp(sh, b, 27 * 16 * sizeof(float)) == 0, "target %g: threads=%u differs", targets[t], th);
+			free(b);
+		}
+		kp_bake_cpu_tuning tight = { .link_budget = 5 * 4 * 6000 };
+		float *b = bake(&s, pts, 27, &o, &tight, NULL);
+		CHECKF(memcmp(sh, b, 27 * 16 * sizeof(float)) == 0, "target %g: rebuilt-lists path differs", targets[t]);
+		free(b);
+		free(sh);
+	}
+	/* unset, the gather is every resolve_rays direction, as it always was */
+	o.target_error = 0;
+	kp_bake_stats st;
+	free(bake(&s, pts, 27, &o, NULL, &st));
+	CHECK(st.gather_directions == 1024 && st.gather_error == 0);
+	free(truth);
+	kp_bake_scene_free(&s);
+}
+
 int main(void)
 {
 	furnace(0.0, KP_BOUNCES_NONE, 1e-5);
@@ -451,6 +502,7 @@ int main(void)
 	closed_room_off_grid(0.037);
 	closed_room_off_grid(0.071);
 	determinism();
+	gather_stops();
 	cancellation();
 	furnace_lattice();
 	return test_finish();

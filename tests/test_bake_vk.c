@@ -419,6 +419,39 @@ static void cancel_and_limits(void)
 	kp_bake_scene_free(&s);
 }
 
+/* bake.target_error on the device: the same rounds, the same stop and the same light as the
+ * CPU's (settings.h kp_gather_rounds: the estimate is the host's, from the device's sums) */
+static void gather_stops(void)
+{
+	kp_bake_scene s;
+	bs_busy_scene(&s);
+	double pts[27 * 3];
+	for (int i = 0; i < 27; i++) {
+		pts[i * 3] = -0.7 + 0.7 * (i % 3);
+		pts[i * 3 + 1] = -0.7 + 0.7 * (i / 3 % 3);
+		pts[i * 3 + 2] = -0.7 + 0.7 * (i / 9);
+	}
+	kp_bake_options o = { .rays = 64, .resolve_rays = 1024, .surfel_spacing = 0.08, .bounces = 3,
+		.seed = 7, .threads = 2, .target_error = 0.015 };
+	kp_bake_stats sc = { 0 }, sv = { 0 };
+	float *cpu = bake_cpu(&s, pts, 27, &o, &sc);
+	float *vk = bake_vk(&s, pts, 27, &o, &sv);
+	double rel[4];
+	compare(vk, cpu, 27, rel);
+	printf("gather stops at 0.015: cpu %llu directions (estimate %.4f), vulkan %llu (%.4f); band 0 "
+		"RGB %.4f%% A %.4f%%\n", (unsigned long long)sc.gather_directions, sc.gather_error,
+		(unsigned long long)sv.gather_directions, sv.gather_error, 100 * rel[0], 100 * rel[2]);
+	CHECK(sc.gather_directions > 96 && sc.gather_directions < 1024);
+	CHECKF(sv.gather_directions == sc.gather_directions && fabs(sv.gather_error - sc.gather_error) < 1e-4,
+		"vulkan stopped at %llu, the cpu at %llu", (unsigned long long)sv.gather_directions,
+		(unsigned long long)sc.gather_directions);
+	CHECKF(rel[0] <= TOL_B0 && rel[2] <= TOL_B0 && rel[1] <= TOL_B1 && rel[3] <= TOL_B1,
+		"band 0 %.4f%% / %.4f%%, band 1 %.4f%% / %.4f%%", 100 * rel[0], 100 * rel[2], 100 * rel[1], 100 * rel[3]);
+	free(cpu);
+	free(vk);
+	kp_bake_scene_free(&s);
+}
+
 int main(void)
 {
 	vk_keep_loaded();
@@ -434,6 +467,7 @@ int main(void)
 	/* lavapipe is always installed here: no device is a failure, not a skip */
 	REQUIRE(kp_bake_vk_available(NULL, 0));
 	furnace();
+	gather_stops();
 	tessellated();
 	cutouts();
 	cancel_and_limits();

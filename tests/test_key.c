@@ -214,6 +214,32 @@ int main(void)
 			vol->bake.margin = m0;
 			vol->def.transform.m[13] = t13;
 		}
+		/* target_error is in the key only when set (keys without it stay as they were), and
+		 * then by its value */
+		{
+			kp_volume *vol = &w.volumes[v];
+			CHECK(!has_field(f, nf, "target_error"));
+			vol->bake.target_error = 0.25;
+			kp_hash a, b;
+			char *ra, *rb;
+			key_and_record(&p, "cpu", &a, &ra);
+			uint32_t n2 = fields_of(&w, v, f);
+			CHECK(has_field(f, n2, "target_error") && strstr(ra, "S target_error 0.25\n") != NULL);
+			vol->bake.target_error = 0.125;
+			key_and_record(&p, "cpu", &b, &rb);
+			CHECKF(memcmp(k0.b, a.b, 32) != 0 && memcmp(a.b, b.b, 32) != 0, "%s: target_error not keyed",
+				vol->name);
+			char *why = kp_explain_diff(ra, rb);
+			CHECKF(why && strstr(why, "setting target_error: 0.25 -> 0.125") != NULL, "explained as:\n%s", why);
+			free(why);
+			free(ra);
+			free(rb);
+			vol->bake.target_error = 0;
+			key_and_record(&p, "cpu", &b, &rb);
+			CHECK(memcmp(k0.b, b.b, 32) == 0);
+			free(rb);
+			nf = fields_of(&w, v, f);
+		}
 		/* final_gather_rays follows rays while it is left at its default */
 		if (w.volumes[v].bake.final_gather_rays == 0) {
 			uint32_t n2 = fields_of(&w, v, f);

@@ -72,6 +72,7 @@ static void check_defaults(const kf_bake_settings *b)
 {
 	CHECK(b->rays == 512 && b->bounces == 8 && b->seed == 1);
 	CHECK(b->final_gather_rays == 0 && !b->has_final_gather_rays); /* 0: 2 x rays */
+	CHECK(b->target_error == 0 && !b->has_target_error); /* 0: every final_gather_rays direction */
 	CHECK(b->surfel_spacing == 0.1 && b->margin == 2.0);
 	CHECK(b->sky == NULL && b->exclude_categories == NULL && b->exclude_category_count == 0);
 	CHECK(!b->has_rays && !b->has_surfel_spacing && !b->has_margin && !b->has_bounces &&
@@ -153,11 +154,11 @@ static void make_full_text(void)
 		"     \"priority\": -3, \"voxel_size\": 0.5, \"memory_budget\": 1048576,\n"
 		"     \"variable_resolution\": true, \"compression\": false, \"band0_float32\": true,\n"
 		"     \"indirection_cell\": 2.5, \"max_block\": 5,\n"
-		"     \"bake\": {\"rays\": 256, \"margin\": 1.5, \"sky\": \"sky/night.exr\"}},\n"
+		"     \"bake\": {\"rays\": 256, \"margin\": 1.5, \"sky\": \"sky/night.exr\", \"target_error\": 0.01}},\n"
 		"    {\"name\": \"cave\", \"memory_budget_mib\": 2.5}\n"
 		"  ],\n"
 		"  \"bake\": {\"rays\": 1024, \"final_gather_rays\": 3000, \"surfel_spacing\": 0.05, \"margin\": 3,\n"
-		"           \"bounces\": 2,\n"
+		"           \"bounces\": 2, \"target_error\": 0.02,\n"
 		"           \"seed\": 9007199254740993, \"sky\": \"sky/day.exr\",\n"
 		"           \"exclude_categories\": [\"fx\", \"cinematic\"]},\n"
 		"  \"allow_outside_root\": true\n"
@@ -233,6 +234,7 @@ static void test_full(void)
 	const kf_bake_settings *b = &m.bake;
 	CHECK(b->rays == 1024 && b->surfel_spacing == 0.05 && b->margin == 3.0 && b->bounces == 2);
 	CHECK(b->final_gather_rays == 3000 && b->has_final_gather_rays);
+	CHECK(b->target_error == 0.02 && b->has_target_error);
 	CHECK(b->seed == UINT64_C(9007199254740993)); /* beyond double precision: kept exact */
 	CHECK(b->sky && !strcmp(b->sky, "sky/day.exr"));
 	LOC_IS(b->sky_loc, text, NULL, "\"sky/day.exr\"");
@@ -250,6 +252,7 @@ static void test_full(void)
 	CHECK(s.rays == 256 && s.margin == 1.5);                 /* the volume's */
 	CHECK(s.surfel_spacing == 0.05 && s.bounces == 2);       /* the wad's */
 	CHECK(s.final_gather_rays == 3000);                      /* the wad's, though rays is the volume's */
+	CHECK(s.target_error == 0.01 && s.has_target_error);     /* the volume's */
 	CHECK(s.seed == UINT64_C(9007199254740993));
 	CHECK(s.sky && !strcmp(s.sky, "sky/night.exr") && s.sky != v->bake.sky);
 	CHECK(s.sky_loc.line == v->bake.sky_loc.line);
@@ -360,6 +363,12 @@ static void test_rejects(void)
 		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 0", "");
 	reject(HEAD "  \"bake\": {\"final_gather_rays\": 131073}\n}", KF_ERR_SCHEMA,
 		"w.wad.json:4:33: 'final_gather_rays' must be in 1..131072, got 131073", "");
+	reject(HEAD "  \"bake\": {\"target_error\": 0}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:28: 'target_error' must be > 0, got 0", "");
+	reject(HEAD "  \"bake\": {\"target_error\": 1.5}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:28: 'target_error' is a relative error: at most 1, got 1.5", "");
+	reject(HEAD "  \"bake\": {\"target_error\": \"2%\"}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:28: 'target_error' must be a number", "");
 	/* a budget past 1 GiB (2^62 crashed the bake: #21) */
 	reject(HEAD "  \"gi_volumes\": [{\"name\": \"v\", \"memory_budget\": 4611686018427387904}]\n}",
 		KF_ERR_SCHEMA, "'memory_budget' must be in 1..1073741824, got 4611686018427387904", "");

@@ -105,6 +105,9 @@ typedef struct kp_bake_options {
 	uint32_t bounces;        /* surfel bounce passes before the final gather, 0 = default 8;
 	                            use KP_BOUNCES_NONE for direct light only */
 	uint64_t seed;           /* direction rotation and jitter, 0 = 1 */
+	double target_error;     /* > 0: the final gather runs in rounds and stops once its estimate
+	                            of the band-0 relative error over the points is at most this
+	                            (settings.h kp_gather_rounds); 0: every resolve_rays direction */
 	uint32_t threads;        /* 0 = all cores; the result does not depend on it */
 	/* Called from the baking thread as work completes (may be NULL). */
 	void (*progress)(void *user, const char *stage, uint64_t done, uint64_t total);
@@ -118,6 +121,8 @@ typedef struct kp_bake_options {
 
 typedef struct kp_bake_stats {
 	uint64_t surfels, directions, points;
+	uint64_t gather_directions; /* the final gather's directions (where target_error stopped it) */
+	double gather_error;        /* its error estimate then (target_error set), else 0 */
 	uint64_t surfel_direction_updates; /* surfels x directions x passes */
 	double seconds;
 } kp_bake_stats;

@@ -2,7 +2,10 @@
 #include "pipeline/bake/settings.h"
 
 #include <math.h>
+#include <stdlib.h>
+#include <string.h>
 
+#include "formats/alloc.h"
 #include "formats/manifest.h"
 #include "pipeline/bake/lists.h"
 
@@ -94,4 +97,88 @@ void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float
 			if (d1 > 0)
 				*lo = (float)(*lo + gain[ch] * d1);
 		}
+}
+
+/* ---- a final gather that stops ---- */
+
+static uint32_t round_step(uint32_t rays)
+{
+	uint32_t s = rays / KP_GATHER_ROUND_DIV;
+	return s > KP_GATHER_ROUND_MIN ? s : KP_GATHER_ROUND_MIN;
+}
+
+bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target)
+{
+	return target > 0 && resolve_rays >= rays && (resolve_rays - rays) / round_step(rays) >= 2;
+}
+
+int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t rays,
+	uint32_t resolve_rays, double target, kf_error *err)
+{
+	memset(r, 0, sizeof *r);
+	r->points = point_count;
+	r->rays = rays;
+	r->step = round_step(rays);
+	r->max_dirs = rays + (resolve_rays - rays) / r->step * r->step;
+	r->target = target;
+	r->error = INFINITY;
+	size_t n = (size_t)(point_count ? point_count : 1) * 4;
+	r->last = kf_calloc(n, sizeof *r->last);
+	r->sum = kf_calloc(n, sizeof *r->sum);
+	r->sumsq = kf_calloc(n, sizeof *r->sumsq);
+	if (!r->last || !r->sum || !r->sumsq) {
+		kp_gather_rounds_free(r);
+		return kf_nomem(err, "the final gather's rounds (%u points)", point_count);
+	}
+	return 0;
+}
+
+void kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs)
+{
+	kp_directions(r->rays, seed, dirs);
+	uint32_t rounds = (r->max_dirs - r->rays) / r->step;
+	for (uint32_t k = 0; k < rounds; k++) {
+		/* each round rotated on its own (the same mix as kp_resolve_directions' second set,
+		 * stepped by the golden ratio's 64-bit fraction) */
+		uint64_t rs = seed ^ (0x5E7C0FFEE0DDBA11ull + (uint64_t)(k + 1) * 0x9E3779B97F4A7C15ull);
+		kp_directions(r->step, rs, dirs + ((size_t)r->rays + (size_t)k * r->step) * 3);
+	}
+}
+
+bool kp_gather_rounds_end(kp_gather_rounds *r, uint32_t n, const double *band0, size_t stride)
+{
+	bool later = r->dirs_done >= r->rays;
+	r->dirs_done += n;
+	double var = 0, sq = 0;
+	if (later)
+		r->later++;
+	for (uint32_t p = 0; p < r->points; p++) {
+		const double *b = band0 + (size_t)p * stride;
+		double *last = r->last + (size_t)p * 4, *sum = r->sum + (size_t)p * 4, *ssq = r->sumsq + (size_t)p * 4;
+		for (int c = 0; c < 4; c++) {
+			if (later) {
+				double x = (b[c] - last[c]) / n; /* this round's mean */
+				sum[c] += x;
+				ssq[c] += x * x;
+			}
+			last[c] = b[c];
+			if (r->later >= 2) {
+				double k = r->later, s2 = (ssq[c] - sum[c] * sum[c] / k) / (k - 1);
+				double m = b[c] / r->dirs_done;
+				var += (s2 > 0 ? s2 : 0) * r->step / r->dirs_done;
+				sq += m * m;
+			}
+		}
+	}
+	if (r->later >= 2)
+		r->error = sq > 0 ? sqrt(var / sq) : 0;
+	return r->dirs_done >= r->max_dirs || (r->later >= 2 && r->error <= r->target);
+}
+
+void kp_gather_rounds_free(kp_gather_rounds *r)
+{
+	free(r->last);
+	free(r->sum);
+	free(r->sumsq);
+	r->last = r->sum = r->sumsq = NULL;
 }

@@ -6,6 +6,8 @@
 #ifndef KILN_BAKE_SETTINGS_H
 #define KILN_BAKE_SETTINGS_H
 
+#include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "pipeline/bake/bake.h"
@@ -76,6 +78,52 @@ void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, 
  * surfel's last change in place by the cloud-wide area-weighted ratio r: r / (1 - r). */
 void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
 	const float *lprev1);
+
+/* A final gather that stops (bake.target_error, docs/baker.md): it runs in rounds, round 0
+ * the bounce passes' rays directions (their point links come with theirs), each later round
+ * `step` = max(KP_GATHER_ROUND_MIN, rays / KP_GATHER_ROUND_DIV) directions, a spherical
+ * Fibonacci set rotated by a seed of its own, as many whole rounds as resolve_rays holds.
+ * After each later round from the second on, the error of every point's band-0 mean (RGB and A)
+ * is estimated from the spread of the later rounds' own means (each round an independent
+ * estimate from `step` directions: a direction's variance is step x the rounds' variance),
+ * and the volume's estimate is their root sum over the root sum of the means squared, the
+ * band-0 relative RMS the benchmarks measure. The gather stops when that is at most the
+ * target, or when every round is done. Serial over the points in their order: the stop
+ * depends on the data only, never on threads, chunks or time. */
+#define KP_GATHER_ROUND_MIN 16u
+#define KP_GATHER_ROUND_DIV 4u
+
+typedef struct kp_gather_rounds {
+	uint32_t points;
+	uint32_t rays, step;  /* round 0's directions; each later round's */
+	uint32_t max_dirs;    /* every round's */
+	uint32_t dirs_done;   /* gathered so far */
+	uint32_t later;       /* later rounds done */
+	double target;
+	double error;         /* the estimate after the last round; INFINITY before two later rounds */
+	double *last;         /* 4 per point: the band-0 sums when the last round ended */
+	double *sum, *sumsq;  /* 4 per point: the later rounds' band-0 means, and their squares */
+} kp_gather_rounds;
+
+/* Rounds for point_count points, rays bounce directions, resolve_rays at most, target > 0; the
+ * caller gathers in rounds only when resolve_rays holds round 0 and two later rounds
+ * (kp_gather_rounds_apply). 0, or -1 with err when out of memory. */
+int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t rays,
+	uint32_t resolve_rays, double target, kf_error *err);
+
+/* Whether a bake with these settings gathers in rounds. */
+bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target);
+
+/* Every round's directions in order, r->max_dirs of them (3 doubles each); the first r->rays
+ * are kp_directions(rays, seed), the bounce passes' own. */
+void kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs);
+
+/* The round that gathered directions [r->dirs_done, r->dirs_done + n) has ended; band0 points
+ * at point 0's band-0 sums over every direction so far (4 doubles: the sums of Y0 (L(d) +
+ * L(-d)) per channel), each next point `stride` doubles on. True when the gather stops here. */
+bool kp_gather_rounds_end(kp_gather_rounds *r, uint32_t n, const double *band0, size_t stride);
+
+void kp_gather_rounds_free(kp_gather_rounds *r);
 
 #ifdef __cplusplus
 }

@@ -452,9 +452,14 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 			snprintf(pv, sizeof pv, "PREVIEW (%u directions, final gather %u, %u bounces, surfels at "
 				"%g m; kiln build bakes the volume's own settings): ", bo.rays, bo.resolve_rays,
 				bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces, bo.surfel_spacing);
-		snprintf(summary, KP_SUMMARY_MAX, "%s%s, %llu surfels, %llu directions, %.2f s; SH %llu -> %llu bytes "
+		char ge[128] = "";
+		if (bo.target_error > 0 && vb.stats.gather_error > 0)
+			snprintf(ge, sizeof ge, " (final gather stopped at %llu directions, error estimate %.3g%%, "
+				"target %.3g%%)", (unsigned long long)vb.stats.gather_directions,
+				100 * vb.stats.gather_error, 100 * bo.target_error);
+		snprintf(summary, KP_SUMMARY_MAX, "%s%s, %llu surfels, %llu directions%s, %.2f s; SH %llu -> %llu bytes "
 			"(%.1f%%), irradiance error max %.4g rms %.4g (max %.4g)", pv, res,
-			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions,
+			(unsigned long long)vb.stats.surfels, (unsigned long long)vb.stats.directions, ge,
 			vb.stats.seconds, (unsigned long long)vs.bytes_float, (unsigned long long)vs.bytes_stored,
 			vs.bytes_float ? 100.0 * (double)vs.bytes_stored / (double)vs.bytes_float : 0.0,
 			vs.max_error, vs.rms_error, vs.max_irradiance);

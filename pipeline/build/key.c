@@ -67,6 +67,8 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	put(&o, "margin", "%.17g", unsigned_zero(v->bake.margin)); /* gather's, not the baker's */
 	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
 	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
+	if (bo->target_error > 0) /* only then: keys of volumes without it stay as they were */
+		put(&o, "target_error", "%.17g", bo->target_error);
 	/* the gather's and the dependencies' (kp_light_range): how far a light without a range
 	 * reaches, so which lights are inputs and the range the bakers window them with */
 	put(&o, "light_cutoff_lux", "%.17g", v->bake.light_cutoff_lux);

@@ -43,6 +43,7 @@ kp_bake_options kp_volume_bake_options(const kp_volume *v)
 	kp_bake_options o = {
 		.rays = v->bake.rays,
 		.resolve_rays = v->bake.final_gather_rays,
+		.target_error = v->bake.target_error,
 		.surfel_spacing = kp_volume_surfel_spacing(v),
 		.bounces = v->bake.bounces ? v->bake.bounces : KP_BOUNCES_NONE,
 		.seed = v->bake.seed,

@@ -561,7 +561,50 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	/* 5. resolve at the points along resolve_rays directions (bake.h): the bounce passes'
 	 * (their point links came with the surfel links when those are kept) and then the extra
 	 * set, in lists of the point texels alone (kp_resolve_directions) */
-	if (point_count) {
+	uint64_t gathered = resolve_rays;
+	double gather_error = 0;
+	if (point_count && kp_gather_rounds_apply(rays, resolve_rays, b.opt->target_error)) {
+		/* in rounds, until the error estimate reaches the target (settings.h) */
+		kp_gather_rounds gr;
+		double *all = NULL;
+		if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b.opt->target_error, err) != 0 ||
+			!(all = kf_mallocarray(3 * (size_t)gr.max_dirs, sizeof(double)))) {
+			if (all == NULL && gr.last)
+				kf_nomem(err, "%u final gather directions", gr.max_dirs);
+			kp_gather_rounds_free(&gr);
+			bake_free(&b);
+			return -1;
+		}
+		kp_gather_rounds_directions(&gr, b.opt->seed, all);
+		free(b.dirs);
+		b.dirs = all;
+		b.n = gr.max_dirs;
+		if (!cached) {
+			b.want_s = 0;
+			b.want_p = 1;
+		}
+		rc = pass(&b, 1, cached, &built, batch, "resolve", 0, rays, err);
+		bool stop = rc == 0 && kp_gather_rounds_end(&gr, rays, b.shacc, 16);
+		b.want_s = 0;
+		b.want_p = 1;
+		uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
+		uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
+		while (rc == 0 && !stop) {
+			uint32_t d0 = gr.dirs_done;
+			rc = pass(&b, 1, 0, &built, pb, "resolve", d0, d0 + gr.step, err);
+			stop = rc == 0 && kp_gather_rounds_end(&gr, gr.step, b.shacc, 16);
+		}
+		gathered = gr.dirs_done;
+		gather_error = gr.error;
+		kp_gather_rounds_free(&gr);
+		if (rc) {
+			bake_free(&b);
+			return rc < 0 ? -1 : cancelled(err);
+		}
+		b.weight = 4.0 * KF_PI / (2.0 * (double)gathered);
+		for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
+			sh_out[i] = (float)(b.shacc[i] * b.weight);
+	} else if (point_count) {
 		double *all = kf_mallocarray(3 * (size_t)resolve_rays, sizeof(double));
 		if (!all) {
 			bake_free(&b);
@@ -601,6 +644,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		stats->directions = rays;
 		stats->points = point_count;
 		stats->surfel_direction_updates = (uint64_t)S * rays * bounces;
+		stats->gather_directions = point_count ? gathered : 0;
+		stats->gather_error = gather_error;
 		stats->seconds = kp_now_seconds() - t_start;
 	}
 	if (keep) {

@@ -675,6 +675,94 @@ static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_ou
 	return 0;
 }
 
+/* Directions [d0, d1) of b->dirs gathered at points [p0, p0 + b->P), added into acc (16
+ * doubles a point, from point 0): one round of a final gather that stops (settings.h). */
+static int gather_range(vkb *b, const double *points, uint32_t p0, uint32_t d0, uint32_t d1, double *acc,
+	uint64_t done_before, uint64_t total, kf_error *err)
+{
+	float *pt = b->buf[B_POINTS].map;
+	for (uint32_t p = 0; p < b->P; p++)
+		for (int k = 0; k < 3; k++)
+			pt[p * 4 + k] = (float)points[(size_t)(p0 + p) * 3 + k];
+	if (kp_vk_begin(&b->vk, err))
+		return -1;
+	fill_zero(b, B_SHACC, 0);
+	if (kp_vk_submit_wait(&b->vk, err))
+		return -1;
+	for (uint32_t d = d0; d < d1; d++) {
+		push pc;
+		memset(&pc, 0, sizeof pc);
+		grid_push(b, d, &pc);
+		if (build_lists(b, &pc, err) || kp_vk_begin(&b->vk, err))
+			return -1;
+		pc.slot = 0;
+		dispatch(b, P_LINK_P, &pc, b->P);
+		pc.d0 = d;
+		pc.dcount = 1;
+		dispatch(b, P_GATHER_P, &pc, b->P);
+		if (kp_vk_submit_wait(&b->vk, err))
+			return -1;
+		progress(b, "resolve", done_before + (d - d0) + 1, total);
+		if (is_cancelled(b))
+			return cancelled(err);
+	}
+	const float *a = b->buf[B_SHACC].map;
+	for (uint64_t i = 0; i < (uint64_t)b->P * 16; i++)
+		acc[(uint64_t)p0 * 16 + i] += a[i];
+	return 0;
+}
+
+/* The final gather in rounds until its error estimate reaches opt->target_error (settings.h
+ * kp_gather_rounds, as on the CPU), over points in chunks of `chunk`: every chunk gathers a
+ * round before the estimate is taken, so where it stops does not depend on the chunks. */
+static int gather_rounds(vkb *b, const double *points, uint32_t point_count, uint32_t rays,
+	uint32_t resolve_rays, uint64_t chunk, float *sh_out, kp_bake_stats *gstats, kf_error *err)
+{
+	kp_gather_rounds gr;
+	if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b->opt->target_error, err))
+		return -1;
+	double *acc = kf_calloc((size_t)point_count * 16, sizeof *acc);
+	free(b->dirs);
+	b->dirs = kf_mallocarray(3 * (size_t)gr.max_dirs, sizeof(double));
+	int rc = -1;
+	if (!acc || !b->dirs) {
+		kf_nomem(err, "the final gather of %u points along %u directions", point_count, gr.max_dirs);
+		goto out;
+	}
+	kp_gather_rounds_directions(&gr, b->opt->seed, b->dirs);
+	b->rays = gr.max_dirs;
+	if (ensure(b, B_DIRS, (uint64_t)gr.max_dirs * 16, "directions", err))
+		goto out;
+	float *dv = b->buf[B_DIRS].map;
+	for (uint32_t d = 0; d < gr.max_dirs; d++)
+		for (int k = 0; k < 3; k++)
+			dv[d * 4 + k] = (float)b->dirs[d * 3 + k];
+	uint32_t chunks = (uint32_t)((point_count + chunk - 1) / chunk);
+	uint64_t total = (uint64_t)chunks * gr.max_dirs;
+	bool stop = false;
+	while (!stop) {
+		uint32_t d0 = gr.dirs_done, n = d0 == 0 ? rays : gr.step;
+		for (uint32_t c = 0; c < chunks; c++) {
+			uint32_t p0 = (uint32_t)(c * chunk);
+			b->P = (uint32_t)(point_count - p0 < chunk ? point_count - p0 : chunk);
+			if (gather_range(b, points, p0, d0, d0 + n, acc, (uint64_t)d0 * chunks + (uint64_t)c * n,
+					total, err))
+				goto out;
+		}
+		stop = kp_gather_rounds_end(&gr, n, acc, 16);
+	}
+	double w = 4.0 * KF_PI / (2.0 * (double)gr.dirs_done);
+	for (uint64_t i = 0; i < (uint64_t)point_count * 16; i++)
+		sh_out[i] = (float)(acc[i] * w);
+	gstats->gather_directions = gr.dirs_done;
+	gstats->gather_error = gr.error;
+	rc = 0;
+out:
+	free(acc);
+	kp_gather_rounds_free(&gr);
+	return rc;
+}
+
 /* The n directions of kp_resolve_directions(rays, n) (n = rays: the bounce passes' set) into
  * b->dirs and B_DIRS, with the weight of each: what the passes that follow walk along. */
 static int set_directions(vkb *b, uint32_t rays, uint32_t n, kf_error *err)
@@ -793,8 +881,11 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	if (tail)
 		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
 
-	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU */
-	if (point_count && resolve_rays != rays && set_directions(b, rays, resolve_rays, err))
+	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU, or in
+	 * rounds that stop at the target error */
+	bool rounds = point_count && kp_gather_rounds_apply(rays, resolve_rays, opt->target_error);
+	kp_bake_stats gst = {.gather_directions = point_count ? resolve_rays : 0};
+	if (point_count && !rounds && resolve_rays != rays && set_directions(b, rays, resolve_rays, err))
 		return -1;
 	/* points in chunks that fit the buffers: 64 bytes of SH, 16 of position, 8 of links */
 	if (point_count) {
@@ -807,7 +898,9 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 			ensure(b, B_PLINKS, (uint64_t)first * 8, "point links", err) ||
 			ensure(b, B_SHACC, (uint64_t)first * 64, "point SH", err))
 			return -1;
-		for (uint32_t c = 0; c < chunks; c++) {
+		if (rounds && gather_rounds(b, points, point_count, rays, resolve_rays, chunk, sh_out, &gst, err))
+			return -1;
+		for (uint32_t c = 0; c < chunks && !rounds; c++) {
 			uint32_t p0 = (uint32_t)(c * chunk);
 			b->P = (uint32_t)(point_count - p0 < chunk ? point_count - p0 : chunk);
 			if (resolve_chunk(b, points, p0, sh_out, (uint64_t)c * b->rays, (uint64_t)chunks * b->rays, err))
@@ -820,6 +913,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		stats->directions = rays;
 		stats->points = point_count;
 		stats->surfel_direction_updates = (uint64_t)b->S * rays * bounces;
+		stats->gather_directions = gst.gather_directions;
+		stats->gather_error = gst.gather_error;
 		stats->seconds = kp_now_seconds() - t_start;
 	}
 	return 0;
