@@ -18,7 +18,10 @@
  * surfel spacing as authored, not a quarter of the finer voxel): where kiln's cost (per surfel
  * and direction) and the path tracer's (per voxel) part ways.
  *
- * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--spacing FRACTION...] */
+ * With --target E, every bake's final gather stops at error estimate E (bake.target_error,
+ * docs/baker.md); the row says where ("dirs" then reads rays/gathered).
+ *
+ * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--target E] [--spacing FRACTION...] */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -86,6 +89,7 @@ int main(int argc, char **argv)
 	const char *only = NULL;
 	double fr[16];
 	int nf = 0, sweep = 0, dense = 0;
+	double target = 0;
 	for (int i = 2; i < argc; i++) {
 		if (strcmp(argv[i], "--volume") == 0 && i + 1 < argc)
 			only = argv[++i];
@@ -93,10 +97,12 @@ int main(int argc, char **argv)
 			sweep = 1;
 		else if (strcmp(argv[i], "--dense") == 0)
 			dense = 1;
+		else if (strcmp(argv[i], "--target") == 0 && i + 1 < argc)
+			target = atof(argv[++i]);
 		else if (sweep && nf < 16)
 			fr[nf++] = atof(argv[i]);
 		else {
-			fprintf(stderr, "usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--spacing FRACTION...]\n");
+			fprintf(stderr, "usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--target E] [--spacing FRACTION...]\n");
 			return 2;
 		}
 	}
@@ -114,7 +120,7 @@ int main(int argc, char **argv)
 		printf("%-18s %7s %9s %9s %9s %8s %9s\n", "volume", "voxel m", "spacing m", "fraction", "surfels",
 			"bake s", "b0 err");
 	else
-		printf("%-18s %8s %8s %6s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs",
+		printf("%-18s %8s %8s %9s %9s %12s %9s %10s %12s %8s\n", "volume", "surfels", "voxels", "dirs",
 			"bake s", "upd/s", "kiln err", "pt spp", "pt s (vol)", "ratio");
 	for (uint32_t v = 0; v < w.volume_count + (uint32_t)dense; v++) {
 		bool is_dense = v == w.volume_count;
@@ -171,6 +177,7 @@ int main(int argc, char **argv)
 			kp_bake_options bo = kp_volume_bake_options(vol);
 			if (is_dense)
 				bo.surfel_spacing = dense_spacing;
+			bo.target_error = target;
 			kp_bake_stats st = {0};
 			double t0 = now();
 			if (kp_bake_cpu(&scene, pts, total, &bo, sh, &st, &err) != 0) {
@@ -192,8 +199,13 @@ int main(int argc, char **argv)
 				if (ept <= ek)
 					break;
 			}
-			printf("%-18s %8llu %8u %6u %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id,
-				(unsigned long long)st.surfels, total, bo.rays, tb, (double)st.surfel_direction_updates / tb,
+			char dirs[32];
+			if (target > 0)
+				snprintf(dirs, sizeof dirs, "%u/%llu", bo.rays, (unsigned long long)st.gather_directions);
+			else
+				snprintf(dirs, sizeof dirs, "%u", bo.rays);
+			printf("%-18s %8llu %8u %9s %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id,
+				(unsigned long long)st.surfels, total, dirs, tb, (double)st.surfel_direction_updates / tb,
 				100 * ek, spp, tpt, tpt / tb);
 			fflush(stdout);
 			free(sh);
