@@ -443,6 +443,7 @@ static void gather_stops(void)
 	o.resolve_rays = 1024; /* 64 + 60 rounds of 16 */
 	const double targets[] = { 0.5, 0.03, 0.015, 1e-9 };
 	uint64_t last_dirs = 0;
+	float *full = NULL;
 	for (int t = 0; t < 4; t++) {
 		o.target_error = targets[t];
 		o.threads = 2;
@@ -467,6 +468,10 @@ static void gather_stops(void)
 		if (t == 1 || t == 2)
 			CHECKF(real <= 2 * st.gather_error && real >= st.gather_error / 20,
 				"target %g: real error %g, estimate %g", targets[t], real, st.gather_error);
+		if (t == 0 || t == 2) { /* the same bytes: checked at an early stop and at the full gather */
+			free(sh);
+			continue;
+		}
 		for (uint32_t th = 1; th <= 3; th += 2) {
 			o.threads = th;
 			float *b = bake(&s, pts, 27, &o, NULL, NULL);
@@ -477,13 +482,24 @@ static void gather_stops(void)
 		float *b = bake(&s, pts, 27, &o, &tight, NULL);
 		CHECKF(memcmp(sh, b, 27 * 16 * sizeof(float)) == 0, "target %g: rebuilt-lists path differs", targets[t]);
 		free(b);
-		free(sh);
+		if (t == 3)
+			full = sh;
+		else
+			free(sh);
 	}
-	/* unset, the gather is every resolve_rays direction, as it always was */
+	/* unset, the gather is every resolve_rays direction, as it always was; a gather that runs
+	 * every round is that gather, its sums taken in another order */
 	o.target_error = 0;
+	o.threads = 2;
 	kp_bake_stats st;
-	free(bake(&s, pts, 27, &o, NULL, &st));
+	float *plain = bake(&s, pts, 27, &o, NULL, &st);
 	CHECK(st.gather_directions == 1024 && st.gather_error == 0);
+	double worst = 0;
+	for (uint32_t i = 0; i < 27 * 16; i++)
+		worst = fmax(worst, fabs((double)full[i] - plain[i]) / (fabs((double)plain[i]) + 1e-3));
+	CHECKF(worst < 1e-5, "every round against no target: %g", worst);
+	free(plain);
+	free(full);
 	free(truth);
 	kp_bake_scene_free(&s);
 }

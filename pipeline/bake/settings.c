@@ -109,7 +109,23 @@ static uint32_t round_step(uint32_t rays)
 
 bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target)
 {
-	return target > 0 && resolve_rays >= rays && (resolve_rays - rays) / round_step(rays) >= 2;
+	return target > 0 && resolve_rays > rays && (resolve_rays - rays) / round_step(rays) >= 2;
+}
+
+/* The residue of later round k (0-based) among `rounds`: bit-reversed order, so the first 2^j
+ * rounds together are every (rounds / 2^j)-th direction of the set, spread over all of it. */
+static uint32_t round_residue(uint32_t k, uint32_t rounds)
+{
+	uint32_t bits = 0;
+	while ((1u << bits) < rounds)
+		bits++;
+	for (uint32_t v = 0, seen = 0;; v++) {
+		uint32_t r = 0;
+		for (uint32_t b = 0; b < bits; b++)
+			r |= ((v >> b) & 1u) << (bits - 1 - b);
+		if (r < rounds && seen++ == k)
+			return r;
+	}
 }
 
 int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t rays,
@@ -118,8 +134,9 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 	memset(r, 0, sizeof *r);
 	r->points = point_count;
 	r->rays = rays;
-	r->step = round_step(rays);
-	r->max_dirs = rays + (resolve_rays - rays) / r->step * r->step;
+	r->max_dirs = resolve_rays;
+	r->rounds = (resolve_rays - rays) / round_step(rays);
+	r->step = (resolve_rays - rays) / r->rounds;
 	r->target = target;
 	r->error = INFINITY;
 	size_t n = (size_t)(point_count ? point_count : 1) * 4;
@@ -133,16 +150,30 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 	return 0;
 }
 
-void kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs)
+uint32_t kp_gather_rounds_next(const kp_gather_rounds *r)
 {
-	kp_directions(r->rays, seed, dirs);
-	uint32_t rounds = (r->max_dirs - r->rays) / r->step;
-	for (uint32_t k = 0; k < rounds; k++) {
-		/* each round rotated on its own (the same mix as kp_resolve_directions' second set,
-		 * stepped by the golden ratio's 64-bit fraction) */
-		uint64_t rs = seed ^ (0x5E7C0FFEE0DDBA11ull + (uint64_t)(k + 1) * 0x9E3779B97F4A7C15ull);
-		kp_directions(r->step, rs, dirs + ((size_t)r->rays + (size_t)k * r->step) * 3);
-	}
+	if (r->dirs_done == 0)
+		return r->rays;
+	uint32_t m = r->max_dirs - r->rays, res = round_residue(r->later, r->rounds);
+	return m / r->rounds + (res < m % r->rounds ? 1 : 0);
+}
+
+int kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs, kf_error *err)
+{
+	/* kp_resolve_directions' set, its extra part dealt into the rounds: every round-th
+	 * direction from the round's residue on */
+	kp_resolve_directions(r->rays, r->max_dirs, seed, dirs);
+	uint32_t m = r->max_dirs - r->rays;
+	double *extra = kf_mallocarray(3 * (size_t)m, sizeof *extra);
+	if (!extra)
+		return kf_nomem(err, "%u final gather directions", m);
+	memcpy(extra, dirs + (size_t)r->rays * 3, sizeof *extra * 3 * (size_t)m);
+	double *o = dirs + (size_t)r->rays * 3;
+	for (uint32_t k = 0; k < r->rounds; k++)
+		for (uint32_t i = round_residue(k, r->rounds); i < m; i += r->rounds, o += 3)
+			memcpy(o, extra + (size_t)i * 3, sizeof *o * 3);
+	free(extra);
+	return 0;
 }
 
 bool kp_gather_rounds_end(kp_gather_rounds *r, uint32_t n, const double *band0, size_t stride)

@@ -79,10 +79,13 @@ void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, 
 void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
 	const float *lprev1);
 
-/* A final gather that stops (bake.target_error, docs/baker.md): it runs in rounds, round 0
- * the bounce passes' rays directions (their point links come with theirs), each later round
- * `step` = max(KP_GATHER_ROUND_MIN, rays / KP_GATHER_ROUND_DIV) directions, a spherical
- * Fibonacci set rotated by a seed of its own, as many whole rounds as resolve_rays holds.
+/* A final gather that stops (bake.target_error, docs/baker.md): it runs in rounds over
+ * kp_resolve_directions' own set, round 0 the bounce passes' rays directions (their point
+ * links come with theirs), the rest of the set dealt into `rounds` later rounds of about
+ * max(KP_GATHER_ROUND_MIN, rays / KP_GATHER_ROUND_DIV) directions, round k every rounds-th
+ * direction of the spherical Fibonacci set from a residue in bit-reversed order (each round
+ * spread over the whole sphere, and so is every prefix of them): a gather that runs every
+ * round is the gather without a target, up to the order of its sums.
  * After each later round from the second on, the error of every point's band-0 mean (RGB and A)
  * is estimated from the spread of the later rounds' own means (each round an independent
  * estimate from `step` directions: a direction's variance is step x the rounds' variance),
@@ -95,8 +98,9 @@ void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float
 
 typedef struct kp_gather_rounds {
 	uint32_t points;
-	uint32_t rays, step;  /* round 0's directions; each later round's */
-	uint32_t max_dirs;    /* every round's */
+	uint32_t rays, step;  /* round 0's directions; a later round's (the last may hold more) */
+	uint32_t rounds;      /* later rounds */
+	uint32_t max_dirs;    /* every round's: resolve_rays */
 	uint32_t dirs_done;   /* gathered so far */
 	uint32_t later;       /* later rounds done */
 	double target;
@@ -114,9 +118,13 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 /* Whether a bake with these settings gathers in rounds. */
 bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target);
 
-/* Every round's directions in order, r->max_dirs of them (3 doubles each); the first r->rays
- * are kp_directions(rays, seed), the bounce passes' own. */
-void kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs);
+/* Every round's directions in order, r->max_dirs of them (3 doubles each): the first r->rays
+ * are kp_directions(rays, seed), the bounce passes' own; then the later rounds one after
+ * another. 0, or -1 with err when out of memory. */
+int kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double *dirs, kf_error *err);
+
+/* How many directions the next round holds (it starts at r->dirs_done). */
+uint32_t kp_gather_rounds_next(const kp_gather_rounds *r);
 
 /* The round that gathered directions [r->dirs_done, r->dirs_done + n) has ended; band0 points
  * at point 0's band-0 sums over every direction so far (4 doubles: the sums of Y0 (L(d) +

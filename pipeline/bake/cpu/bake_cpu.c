@@ -568,14 +568,15 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		kp_gather_rounds gr;
 		double *all = NULL;
 		if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b.opt->target_error, err) != 0 ||
-			!(all = kf_mallocarray(3 * (size_t)gr.max_dirs, sizeof(double)))) {
+			!(all = kf_mallocarray(3 * (size_t)gr.max_dirs, sizeof(double))) ||
+			kp_gather_rounds_directions(&gr, b.opt->seed, all, err) != 0) {
 			if (all == NULL && gr.last)
 				kf_nomem(err, "%u final gather directions", gr.max_dirs);
+			free(all);
 			kp_gather_rounds_free(&gr);
 			bake_free(&b);
 			return -1;
 		}
-		kp_gather_rounds_directions(&gr, b.opt->seed, all);
 		free(b.dirs);
 		b.dirs = all;
 		b.n = gr.max_dirs;
@@ -590,9 +591,9 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
 		uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
 		while (rc == 0 && !stop) {
-			uint32_t d0 = gr.dirs_done;
-			rc = pass(&b, 1, 0, &built, pb, "resolve", d0, d0 + gr.step, err);
-			stop = rc == 0 && kp_gather_rounds_end(&gr, gr.step, b.shacc, 16);
+			uint32_t d0 = gr.dirs_done, n = kp_gather_rounds_next(&gr);
+			rc = pass(&b, 1, 0, &built, pb, "resolve", d0, d0 + n, err);
+			stop = rc == 0 && kp_gather_rounds_end(&gr, n, b.shacc, 16);
 		}
 		gathered = gr.dirs_done;
 		gather_error = gr.error;

@@ -729,7 +729,8 @@ static int gather_rounds(vkb *b, const double *points, uint32_t point_count, uin
 		kf_nomem(err, "the final gather of %u points along %u directions", point_count, gr.max_dirs);
 		goto out;
 	}
-	kp_gather_rounds_directions(&gr, b->opt->seed, b->dirs);
+	if (kp_gather_rounds_directions(&gr, b->opt->seed, b->dirs, err))
+		goto out;
 	b->rays = gr.max_dirs;
 	if (ensure(b, B_DIRS, (uint64_t)gr.max_dirs * 16, "directions", err))
 		goto out;
@@ -741,7 +742,7 @@ static int gather_rounds(vkb *b, const double *points, uint32_t point_count, uin
 	uint64_t total = (uint64_t)chunks * gr.max_dirs;
 	bool stop = false;
 	while (!stop) {
-		uint32_t d0 = gr.dirs_done, n = d0 == 0 ? rays : gr.step;
+		uint32_t d0 = gr.dirs_done, n = kp_gather_rounds_next(&gr);
 		for (uint32_t c = 0; c < chunks; c++) {
 			uint32_t p0 = (uint32_t)(c * chunk);
 			b->P = (uint32_t)(point_count - p0 < chunk ? point_count - p0 : chunk);
