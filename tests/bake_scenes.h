@@ -161,6 +161,16 @@ static inline void bs_busy_scene(kp_bake_scene *s)
 	bs_region(s, -1.2, -1.2, -1.2, 1.2, 1.2, 1.2);
 }
 
+/* 27 points on a 3 x 3 x 3 lattice of pitch 0.7 m about the busy room's centre (81 doubles). */
+static inline void bs_busy_points(double *pts)
+{
+	for (int i = 0; i < 27; i++) {
+		pts[i * 3] = -0.7 + 0.7 * (i % 3);
+		pts[i * 3 + 1] = -0.7 + 0.7 * (i / 3 % 3);
+		pts[i * 3 + 2] = -0.7 + 0.7 * (i / 9);
+	}
+}
+
 /* True when the test runs under AddressSanitizer (smaller parameters, same assertions). */
 static inline bool bs_sanitized(void)
 {

@@ -432,11 +432,7 @@ static void gather_stops(void)
 	kp_bake_scene s;
 	bs_busy_scene(&s);
 	double pts[27 * 3];
-	for (int i = 0; i < 27; i++) {
-		pts[i * 3] = -0.7 + 0.7 * (i % 3);
-		pts[i * 3 + 1] = -0.7 + 0.7 * (i / 3 % 3);
-		pts[i * 3 + 2] = -0.7 + 0.7 * (i / 9);
-	}
+	bs_busy_points(pts);
 	kp_bake_options o = { .rays = 64, .resolve_rays = 8192, .surfel_spacing = 0.08, .bounces = 3,
 		.seed = 7, .threads = 2 };
 	float *truth = bake(&s, pts, 27, &o, NULL, NULL);

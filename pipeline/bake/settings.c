@@ -180,30 +180,41 @@ bool kp_gather_rounds_end(kp_gather_rounds *r, uint32_t n, const double *band0, 
 {
 	bool later = r->dirs_done >= r->rays;
 	r->dirs_done += n;
-	double var = 0, sq = 0;
-	if (later)
-		r->later++;
-	for (uint32_t p = 0; p < r->points; p++) {
-		const double *b = band0 + (size_t)p * stride;
-		double *last = r->last + (size_t)p * 4, *sum = r->sum + (size_t)p * 4, *ssq = r->sumsq + (size_t)p * 4;
-		for (int c = 0; c < 4; c++) {
-			if (later) {
-				double x = (b[c] - last[c]) / n; /* this round's mean */
-				sum[c] += x;
-				ssq[c] += x * x;
-			}
-			last[c] = b[c];
-			if (r->later >= 2) {
-				double k = r->later, s2 = (ssq[c] - sum[c] * sum[c] / k) / (k - 1);
+	if (!later) { /* round 0: where the later rounds' sums start */
+		for (uint32_t p = 0; p < r->points; p++)
+			memcpy(r->last + (size_t)p * 4, band0 + (size_t)p * stride, 4 * sizeof(double));
+		return r->dirs_done >= r->max_dirs;
+	}
+	r->later++;
+	/* at 2^j later rounds (bit-reversed residues: the first 2^(j-1) and the next 2^(j-1) are
+	 * two equally stratified halves of them), the error of the later directions' mean is about
+	 * half the difference of the halves' means; spread over every direction gathered */
+	bool check = (r->later & (r->later - 1)) == 0 && r->later >= 2;
+	if (check) {
+		uint32_t L = r->dirs_done - r->rays, na = r->half_dirs[0], nb = L - na;
+		double var = 0, sq = 0;
+		for (uint32_t p = 0; p < r->points; p++) {
+			const double *b = band0 + (size_t)p * stride;
+			const double *z = r->last + (size_t)p * 4;
+			double *snap = r->sum + (size_t)p * 4; /* the later sums at the last check */
+			for (int c = 0; c < 4; c++) {
+				double all = b[c] - z[c];
+				double d = 0.5 * (snap[c] / na - (all - snap[c]) / nb);
 				double m = b[c] / r->dirs_done;
-				var += (s2 > 0 ? s2 : 0) * r->step / r->dirs_done;
+				var += d * d * ((double)L / r->dirs_done);
 				sq += m * m;
+				snap[c] = all;
 			}
 		}
-	}
-	if (r->later >= 2)
 		r->error = sq > 0 ? sqrt(var / sq) : 0;
-	return r->dirs_done >= r->max_dirs || (r->later >= 2 && r->error <= r->target);
+		r->half_dirs[0] = L;
+	} else if (r->later == 1) {
+		for (uint32_t p = 0; p < r->points; p++)
+			for (int c = 0; c < 4; c++)
+				r->sum[(size_t)p * 4 + c] = band0[(size_t)p * stride + c] - r->last[(size_t)p * 4 + c];
+		r->half_dirs[0] = n;
+	}
+	return r->dirs_done >= r->max_dirs || (check && r->error <= r->target);
 }
 
 void kp_gather_rounds_free(kp_gather_rounds *r)

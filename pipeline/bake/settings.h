@@ -86,11 +86,12 @@ void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float
  * direction of the spherical Fibonacci set from a residue in bit-reversed order (each round
  * spread over the whole sphere, and so is every prefix of them): a gather that runs every
  * round is the gather without a target, up to the order of its sums.
- * After each later round from the second on, the error of every point's band-0 mean (RGB and A)
- * is estimated from the spread of the later rounds' own means (each round an independent
- * estimate from `step` directions: a direction's variance is step x the rounds' variance),
- * and the volume's estimate is their root sum over the root sum of the means squared, the
- * band-0 relative RMS the benchmarks measure. The gather stops when that is at most the
+ * Each time the later rounds double (2, 4, 8, ...), the error of every point's band-0 mean (RGB
+ * and A) is estimated from the two halves of them (the first and the second half of the
+ * rounds: in bit-reversed order, equally stratified): half the difference of their means,
+ * scaled by the later directions' share of all gathered; the volume's estimate is the root sum
+ * of those squared over the root sum of the means squared, the band-0 relative RMS the
+ * benchmarks measure. The gather stops when that is at most the
  * target, or when every round is done. Serial over the points in their order: the stop
  * depends on the data only, never on threads, chunks or time. */
 #define KP_GATHER_ROUND_MIN 16u
@@ -105,8 +106,10 @@ typedef struct kp_gather_rounds {
 	uint32_t later;       /* later rounds done */
 	double target;
 	double error;         /* the estimate after the last round; INFINITY before two later rounds */
-	double *last;         /* 4 per point: the band-0 sums when the last round ended */
-	double *sum, *sumsq;  /* 4 per point: the later rounds' band-0 means, and their squares */
+	double *last;         /* 4 per point: the band-0 sums after round 0 */
+	double *sum, *sumsq;  /* sum: 4 per point, the later rounds' band-0 sums at the last check
+	                         (sumsq: unused) */
+	uint32_t half_dirs[2]; /* [0]: the later directions at the last check */
 } kp_gather_rounds;
 
 /* Rounds for point_count points, rays bounce directions, resolve_rays at most, target > 0; the

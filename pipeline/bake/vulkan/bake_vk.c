@@ -639,45 +639,9 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err
 	return kp_vk_submit_wait(&b->vk, err);
 }
 
-/* The resolve of points [p0, p0 + P) into sh_out. */
-static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_out, uint64_t done_before,
-	uint64_t total, kf_error *err)
-{
-	float *pt = b->buf[B_POINTS].map;
-	for (uint32_t p = 0; p < b->P; p++)
-		for (int k = 0; k < 3; k++)
-			pt[p * 4 + k] = (float)points[(size_t)(p0 + p) * 3 + k];
-	if (kp_vk_begin(&b->vk, err))
-		return -1;
-	fill_zero(b, B_SHACC, 0);
-	if (kp_vk_submit_wait(&b->vk, err))
-		return -1;
-	for (uint32_t d = 0; d < b->rays; d++) {
-		push pc;
-		memset(&pc, 0, sizeof pc);
-		grid_push(b, d, &pc);
-		if (build_lists(b, &pc, err) || kp_vk_begin(&b->vk, err))
-			return -1;
-		pc.slot = 0;
-		dispatch(b, P_LINK_P, &pc, b->P);
-		pc.d0 = d;
-		pc.dcount = 1;
-		dispatch(b, P_GATHER_P, &pc, b->P);
-		if (kp_vk_submit_wait(&b->vk, err))
-			return -1;
-		progress(b, "resolve", done_before + d + 1, total);
-		if (is_cancelled(b))
-			return cancelled(err);
-	}
-	const float *acc = b->buf[B_SHACC].map;
-	for (uint64_t i = 0; i < (uint64_t)b->P * 16; i++)
-		sh_out[(uint64_t)p0 * 16 + i] = acc[i] * b->weight;
-	return 0;
-}
-
-/* Directions [d0, d1) of b->dirs gathered at points [p0, p0 + b->P), added into acc (16
- * doubles a point, from point 0): one round of a final gather that stops (settings.h). */
-static int gather_range(vkb *b, const double *points, uint32_t p0, uint32_t d0, uint32_t d1, double *acc,
+/* Directions [d0, d1) of b->dirs gathered at points [p0, p0 + b->P) into B_SHACC, zeroed
+ * first (the device's sums, not yet weighted). */
+static int gather_dirs(vkb *b, const double *points, uint32_t p0, uint32_t d0, uint32_t d1,
 	uint64_t done_before, uint64_t total, kf_error *err)
 {
 	float *pt = b->buf[B_POINTS].map;
@@ -706,6 +670,28 @@ static int gather_range(vkb *b, const double *points, uint32_t p0, uint32_t d0, 
 		if (is_cancelled(b))
 			return cancelled(err);
 	}
+	return 0;
+}
+
+/* The resolve of points [p0, p0 + P) into sh_out. */
+static int resolve_chunk(vkb *b, const double *points, uint32_t p0, float *sh_out, uint64_t done_before,
+	uint64_t total, kf_error *err)
+{
+	if (gather_dirs(b, points, p0, 0, b->rays, done_before, total, err))
+		return -1;
+	const float *acc = b->buf[B_SHACC].map;
+	for (uint64_t i = 0; i < (uint64_t)b->P * 16; i++)
+		sh_out[(uint64_t)p0 * 16 + i] = acc[i] * b->weight;
+	return 0;
+}
+
+/* Directions [d0, d1) of b->dirs gathered at points [p0, p0 + b->P), added into acc (16
+ * doubles a point, from point 0): one round of a final gather that stops (settings.h). */
+static int gather_range(vkb *b, const double *points, uint32_t p0, uint32_t d0, uint32_t d1, double *acc,
+	uint64_t done_before, uint64_t total, kf_error *err)
+{
+	if (gather_dirs(b, points, p0, d0, d1, done_before, total, err))
+		return -1;
 	const float *a = b->buf[B_SHACC].map;
 	for (uint64_t i = 0; i < (uint64_t)b->P * 16; i++)
 		acc[(uint64_t)p0 * 16 + i] += a[i];
