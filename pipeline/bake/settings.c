@@ -112,19 +112,19 @@ bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target)
 	return target > 0 && resolve_rays > rays && (resolve_rays - rays) / round_step(rays) >= 2;
 }
 
-/* The residue of later round k (0-based) among `rounds`: bit-reversed order, so the first 2^j
+/* The residues of the later rounds among `rounds`, in order: bit-reversed, so the first 2^j
  * rounds together are every (rounds / 2^j)-th direction of the set, spread over all of it. */
-static uint32_t round_residue(uint32_t k, uint32_t rounds)
+static void round_residues(uint32_t rounds, uint32_t *out)
 {
 	uint32_t bits = 0;
 	while ((1u << bits) < rounds)
 		bits++;
-	for (uint32_t v = 0, seen = 0;; v++) {
+	for (uint32_t v = 0, n = 0; n < rounds; v++) {
 		uint32_t r = 0;
 		for (uint32_t b = 0; b < bits; b++)
 			r |= ((v >> b) & 1u) << (bits - 1 - b);
-		if (r < rounds && seen++ == k)
-			return r;
+		if (r < rounds)
+			out[n++] = r;
 	}
 }
 
@@ -143,7 +143,10 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 	r->last = kf_calloc(n, sizeof *r->last);
 	r->sum = kf_calloc(n, sizeof *r->sum);
 	r->sumsq = kf_calloc(n, sizeof *r->sumsq);
-	if (!r->last || !r->sum || !r->sumsq) {
+	r->residue = kf_calloc((size_t)r->rounds + 1, sizeof *r->residue);
+	if (r->residue)
+		round_residues(r->rounds, r->residue);
+	if (!r->last || !r->sum || !r->sumsq || !r->residue) {
 		kp_gather_rounds_free(r);
 		return kf_nomem(err, "the final gather's rounds (%u points)", point_count);
 	}
@@ -154,7 +157,7 @@ uint32_t kp_gather_rounds_next(const kp_gather_rounds *r)
 {
 	if (r->dirs_done == 0)
 		return r->rays;
-	uint32_t m = r->max_dirs - r->rays, res = round_residue(r->later, r->rounds);
+	uint32_t m = r->max_dirs - r->rays, res = r->residue[r->later];
 	return m / r->rounds + (res < m % r->rounds ? 1 : 0);
 }
 
@@ -170,7 +173,7 @@ int kp_gather_rounds_directions(const kp_gather_rounds *r, uint64_t seed, double
 	memcpy(extra, dirs + (size_t)r->rays * 3, sizeof *extra * 3 * (size_t)m);
 	double *o = dirs + (size_t)r->rays * 3;
 	for (uint32_t k = 0; k < r->rounds; k++)
-		for (uint32_t i = round_residue(k, r->rounds); i < m; i += r->rounds, o += 3)
+		for (uint32_t i = r->residue[k]; i < m; i += r->rounds, o += 3)
 			memcpy(o, extra + (size_t)i * 3, sizeof *o * 3);
 	free(extra);
 	return 0;
@@ -222,5 +225,7 @@ void kp_gather_rounds_free(kp_gather_rounds *r)
 	free(r->last);
 	free(r->sum);
 	free(r->sumsq);
+	free(r->residue);
 	r->last = r->sum = r->sumsq = NULL;
+	r->residue = NULL;
 }

@@ -110,6 +110,7 @@ typedef struct kp_gather_rounds {
 	double *sum, *sumsq;  /* sum: 4 per point, the later rounds' band-0 sums at the last check
 	                         (sumsq: unused) */
 	uint32_t half_dirs[2]; /* [0]: the later directions at the last check */
+	uint32_t *residue;    /* rounds: each later round's residue, in order */
 } kp_gather_rounds;
 
 /* Rounds for point_count points, rays bounce directions, resolve_rays at most, target > 0; the
