@@ -142,11 +142,10 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 	size_t n = (size_t)(point_count ? point_count : 1) * 4;
 	r->last = kf_calloc(n, sizeof *r->last);
 	r->sum = kf_calloc(n, sizeof *r->sum);
-	r->sumsq = kf_calloc(n, sizeof *r->sumsq);
 	r->residue = kf_calloc((size_t)r->rounds + 1, sizeof *r->residue);
 	if (r->residue)
 		round_residues(r->rounds, r->residue);
-	if (!r->last || !r->sum || !r->sumsq || !r->residue) {
+	if (!r->last || !r->sum || !r->residue) {
 		kp_gather_rounds_free(r);
 		return kf_nomem(err, "the final gather's rounds (%u points)", point_count);
 	}
@@ -224,8 +223,7 @@ void kp_gather_rounds_free(kp_gather_rounds *r)
 {
 	free(r->last);
 	free(r->sum);
-	free(r->sumsq);
 	free(r->residue);
-	r->last = r->sum = r->sumsq = NULL;
+	r->last = r->sum = NULL;
 	r->residue = NULL;
 }

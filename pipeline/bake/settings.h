@@ -107,8 +107,7 @@ typedef struct kp_gather_rounds {
 	double target;
 	double error;         /* the estimate after the last round; INFINITY before two later rounds */
 	double *last;         /* 4 per point: the band-0 sums after round 0 */
-	double *sum, *sumsq;  /* sum: 4 per point, the later rounds' band-0 sums at the last check
-	                         (sumsq: unused) */
+	double *sum;          /* 4 per point: the later rounds' band-0 sums at the last check */
 	uint32_t half_dirs[2]; /* [0]: the later directions at the last check */
 	uint32_t *residue;    /* rounds: each later round's residue, in order */
 } kp_gather_rounds;
