@@ -426,15 +426,17 @@ static double band0_rel(const float *a, const float *ref, uint32_t n)
 
 /* bake.target_error: the final gather stops where its estimate reaches the target, the same
  * bytes for any thread count and link path; the estimate against the gather's real error (an
- * 8,192-direction gather of the same surfel light) */
+ * 8,192-direction gather of the same surfel light; 4,096 under the sanitizers, which also check
+ * the same bytes at the one early stop, not again at the full gather) */
 static void gather_stops(void)
 {
 	kp_bake_scene s;
 	bs_busy_scene(&s);
 	double pts[27 * 3];
 	bs_busy_points(pts);
-	kp_bake_options o = { .rays = 64, .resolve_rays = 8192, .surfel_spacing = 0.08, .bounces = 3,
-		.seed = 7, .threads = 2 };
+	const bool slow = bs_sanitized();
+	kp_bake_options o = { .rays = 64, .resolve_rays = slow ? 4096 : 8192, .surfel_spacing = 0.08,
+		.bounces = 3, .seed = 7, .threads = 2 };
 	float *truth = bake(&s, pts, 27, &o, NULL, NULL);
 	o.resolve_rays = 1024; /* 64 + 60 rounds of 16 */
 	const double targets[] = { 0.5, 0.03, 0.015, 1e-9 };
@@ -446,8 +448,9 @@ static void gather_stops(void)
 		kp_bake_stats st;
 		float *sh = bake(&s, pts, 27, &o, NULL, &st);
 		double real = band0_rel(sh, truth, 27);
-		printf("target %g: stopped at %llu directions, estimate %.4f, error against 8192 %.4f\n",
-			targets[t], (unsigned long long)st.gather_directions, st.gather_error, real);
+		printf("target %g: stopped at %llu directions, estimate %.4f, error against %u %.4f\n",
+			targets[t], (unsigned long long)st.gather_directions, st.gather_error,
+			slow ? 4096u : 8192u, real);
 		/* the earliest stop is round 0 and two rounds; the last, every round */
 		if (t == 0)
 			CHECK(st.gather_directions == 64 + 2 * 16);
@@ -464,8 +467,12 @@ static void gather_stops(void)
 		if (t == 1 || t == 2)
 			CHECKF(real <= 2 * st.gather_error && real >= st.gather_error / 20,
 				"target %g: real error %g, estimate %g", targets[t], real, st.gather_error);
-		if (t == 0 || t == 2) { /* the same bytes: checked at an early stop and at the full gather */
-			free(sh);
+		/* the same bytes: checked at an early stop and at the full gather */
+		if (t == 0 || t == 2 || (slow && t == 3)) {
+			if (t == 3)
+				full = sh;
+			else
+				free(sh);
 			continue;
 		}
 		for (uint32_t th = 1; th <= 3; th += 2) {

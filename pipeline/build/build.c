@@ -453,7 +453,7 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 				"%g m; kiln build bakes the volume's own settings): ", bo.rays, bo.resolve_rays,
 				bo.bounces == KP_BOUNCES_NONE ? 0 : bo.bounces, bo.surfel_spacing);
 		char ge[128] = "";
-		if (bo.target_error > 0 && vb.stats.gather_error > 0)
+		if (bo.target_error > 0 && vb.stats.gather_directions > 0)
 			snprintf(ge, sizeof ge, " (final gather stopped at %llu directions, error estimate %.3g%%, "
 				"target %.3g%%)", (unsigned long long)vb.stats.gather_directions,
 				100 * vb.stats.gather_error, 100 * bo.target_error);

@@ -324,6 +324,19 @@ static void *arr(rd *r, size_t n, size_t size)
 	return p;
 }
 
+/* A count and that many strings (none NULL) into *out and *count (how many were read, for the
+ * caller's free when one is bad). */
+static void get_strs(rd *r, char ***out, uint32_t *count)
+{
+	uint32_t n = get_count(r, 4);
+	*out = arr(r, n, sizeof **out);
+	for (uint32_t i = 0; i < n && !r->bad; i++) {
+		(*out)[i] = get_str(r);
+		*count = i + 1;
+		r->bad |= !(*out)[i];
+	}
+}
+
 /* The summary in r into *s and f's hashes; false when bad (what was read is left in s and f,
  * freed by the caller). */
 static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64_t **mt)
@@ -410,20 +423,8 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 	for (uint32_t i = 0; i < s->node_count && !r->bad; i++)
 		r->bad |= (s->nodes[i].light >= 0 && (uint32_t)s->nodes[i].light >= s->light_count) ||
 			(s->nodes[i].camera >= 0 && (uint32_t)s->nodes[i].camera >= s->camera_count);
-	uint32_t nw = get_count(r, 4);
-	s->warnings = arr(r, nw, sizeof *s->warnings);
-	for (uint32_t i = 0; i < nw && !r->bad; i++) {
-		s->warnings[i] = get_str(r);
-		s->warning_count = i + 1;
-		r->bad |= !s->warnings[i];
-	}
-	uint32_t ig = get_count(r, 4);
-	s->ignored = arr(r, ig, sizeof *s->ignored);
-	for (uint32_t i = 0; i < ig && !r->bad; i++) {
-		s->ignored[i] = get_str(r);
-		s->ignored_count = i + 1;
-		r->bad |= !s->ignored[i];
-	}
+	get_strs(r, &s->warnings, &s->warning_count);
+	get_strs(r, &s->ignored, &s->ignored_count);
 	return !r->bad && r->p == r->end;
 }
 
