@@ -10,6 +10,8 @@
 
 #include "formats/alloc.h"
 #include "formats/atomic_write.h"
+#include "formats/compress.h"
+#include <math.h>
 
 #ifndef KILN_VERSION
 #define KILN_VERSION "0"
@@ -167,7 +169,7 @@ static size_t kv_entry_bytes(const kv_pair *kv)
 }
 
 typedef struct layout {
-	uint32_t vk_format, kind, channels, type_size, texel_bytes;
+	uint32_t vk_format, kind, channels, type_size, texel_bytes, faces;
 	uint32_t dims[3];
 	size_t texels, dfd_bytes, kvd_offset, kvd_length, level_offset, level_length, total;
 	kv_pair kv[MAX_KV];
@@ -201,6 +203,7 @@ static int plan(const kf_volume *v, int t, layout *L, kf_error *err)
 		L->kind = t == KF_KTX2_INDIRECTION ? KIND_UINT : KIND_SFLOAT;
 		L->texels = (size_t)cell_count(v) * (t == KF_KTX2_BLOCKS ? 6 : 1);
 	}
+	L->faces = 1;
 	L->type_size = L->texel_bytes / L->channels; /* one channel's size: 1, 2 or 4 */
 	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
 	L->kv_count = make_kv(v, t, L->kv);
@@ -274,16 +277,13 @@ static void write_texels(uint8_t *p, const kf_volume *v, int t, size_t n)
 	}
 }
 
-int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_error *err)
+/* The header, level index, DFD and key/value data of L into p (L.total bytes, zeroed first:
+ * all padding is zero-filled, align() in the spec); the texels are the caller's, at
+ * p + L.level_offset. */
+static void write_head(uint8_t *p, const layout *Lp)
 {
-	layout L;
-	if (plan(v, t, &L, err) != 0)
-		return -1;
-	if (cap < L.total)
-		return kf_fail(err, KF_ERR_LIMIT, "ktx2: buffer of %zu bytes, file needs %zu", cap,
-			L.total);
-	uint8_t *p = buf;
-	memset(p, 0, L.total); /* all padding is zero-filled (align() in the spec) */
+	const layout L = *Lp;
+	memset(p, 0, L.total);
 	memcpy(p, ktx2_identifier, 12);
 	put_u32(p + 12, L.vk_format);
 	put_u32(p + 16, L.type_size);
@@ -291,7 +291,7 @@ int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_erro
 	put_u32(p + 24, L.dims[1]);              /* pixelHeight */
 	put_u32(p + 28, L.dims[2]);              /* pixelDepth: 0 for a 2D texture */
 	put_u32(p + 32, 0);                      /* layerCount: not an array */
-	put_u32(p + 36, 1);                      /* faceCount */
+	put_u32(p + 36, L.faces);                /* faceCount: 6 for a cube map */
 	put_u32(p + 40, 1);                      /* levelCount: the base level only */
 	put_u32(p + 44, 0);                      /* supercompressionScheme: none */
 	put_u32(p + 48, HEADER_BYTES + LEVEL_INDEX_BYTES); /* dfdByteOffset */
@@ -312,7 +312,18 @@ int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_erro
 		memcpy(k + 4 + kl + 1, L.kv[i].value, vl + 1);
 		k += align_up(kv_entry_bytes(&L.kv[i]), 4);
 	}
-	write_texels(p + L.level_offset, v, t, L.texels);
+}
+
+int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_error *err)
+{
+	layout L;
+	if (plan(v, t, &L, err) != 0)
+		return -1;
+	if (cap < L.total)
+		return kf_fail(err, KF_ERR_LIMIT, "ktx2: buffer of %zu bytes, file needs %zu", cap,
+			L.total);
+	write_head(buf, &L);
+	write_texels((uint8_t *)buf + L.level_offset, v, t, L.texels);
 	return (int64_t)L.total;
 }
 
@@ -330,6 +341,100 @@ int64_t kf_ktx2_write(const char *path, const kf_volume *v, int t, kf_error *err
 		return kf_nomem(err, "%s: KTX2 image", path);
 	int64_t n = kf_ktx2_encode(v, t, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
+		free(buf);
+		return -1;
+	}
+	free(buf);
+	return n;
+}
+
+/* ---- reflection-probe cube maps ---- */
+
+static int plan_cube(uint32_t edge, const char *const *kv, layout *L, kf_error *err)
+{
+	memset(L, 0, sizeof *L);
+	if (edge == 0 || edge > 16384)
+		return kf_fail(err, KF_ERR_INTERNAL, "ktx2: a cube map of %u texels a side", edge);
+	L->vk_format = KF_VK_FORMAT_R16G16B16A16_SFLOAT;
+	L->kind = KIND_SFLOAT;
+	L->channels = 4;
+	L->texel_bytes = 8;
+	L->type_size = 2;
+	L->faces = 6;
+	L->dims[0] = L->dims[1] = edge;
+	L->dims[2] = 0;
+	L->texels = (size_t)6 * edge * edge;
+	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
+	snprintf(L->kv[0].key, sizeof L->kv[0].key, "KTXwriter");
+	snprintf(L->kv[0].value, sizeof L->kv[0].value, "kiln %s", KILN_VERSION);
+	L->kv_count = 1;
+	for (uint32_t i = 0; kv && kv[2 * i]; i++) {
+		if (L->kv_count == MAX_KV || strlen(kv[2 * i]) >= sizeof L->kv[0].key ||
+			strlen(kv[2 * i + 1]) >= sizeof L->kv[0].value)
+			return kf_fail(err, KF_ERR_INTERNAL, "ktx2: key/value '%s' does not fit", kv[2 * i]);
+		snprintf(L->kv[L->kv_count].key, sizeof L->kv[0].key, "%s", kv[2 * i]);
+		snprintf(L->kv[L->kv_count].value, sizeof L->kv[0].value, "%s", kv[2 * i + 1]);
+		L->kv_count++;
+	}
+	qsort(L->kv, L->kv_count, sizeof L->kv[0], kv_cmp);
+	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + L->dfd_bytes;
+	for (uint32_t i = 0; i < L->kv_count; i++)
+		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
+	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
+	/* a cube map's level is its six faces one after the other, no padding between them (the
+	 * face images are multiples of 4 bytes) */
+	L->level_length = L->texels * L->texel_bytes;
+	L->total = L->level_offset + L->level_length;
+	return 0;
+}
+
+size_t kf_ktx2_cube_size(uint32_t edge, const char *const *kv)
+{
+	layout L;
+	return plan_cube(edge, kv, &L, NULL) == 0 ? L.total : 0;
+}
+
+int64_t kf_ktx2_encode_cube(uint32_t edge, const float *rgba, const char *const *kv, void *buf,
+	size_t cap, kf_error *err)
+{
+	layout L;
+	if (plan_cube(edge, kv, &L, err) != 0)
+		return -1;
+	if (cap < L.total)
+		return kf_fail(err, KF_ERR_LIMIT, "ktx2: buffer of %zu bytes, file needs %zu", cap,
+			L.total);
+	for (size_t i = 0; i < L.texels * 4; i++)
+		if (!(fabsf(rgba[i]) <= 65504.0f))
+			return kf_fail(err, KF_ERR_LIMIT, "ktx2: cube map texel %zu channel %zu is %g, "
+				"past the half-float range", i / 4, i % 4, (double)rgba[i]);
+	uint8_t *p = buf;
+	write_head(p, &L);
+	uint8_t *q = p + L.level_offset;
+	for (size_t i = 0; i < L.texels * 4; i++) {
+		uint16_t h = kf_half_from_float(rgba[i]);
+		q[2 * i] = (uint8_t)h;
+		q[2 * i + 1] = (uint8_t)(h >> 8);
+	}
+	return (int64_t)L.total;
+}
+
+int64_t kf_ktx2_write_cube(const char *path, uint32_t edge, const float *rgba,
+	const char *const *kv, kf_error *err)
+{
+	size_t size = kf_ktx2_cube_size(edge, kv);
+	if (size == 0) {
+		layout L;
+		plan_cube(edge, kv, &L, err);
+		kf_error_prefix(err, "%s", path);
+		return -1;
+	}
+	uint8_t *buf = kf_malloc(size);
+	if (!buf)
+		return kf_nomem(err, "%s: KTX2 cube map", path);
+	int64_t n = kf_ktx2_encode_cube(edge, rgba, kv, buf, size, err);
+	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
+		if (n < 0)
+			kf_error_prefix(err, "%s", path);
 		free(buf);
 		return -1;
 	}

@@ -288,3 +288,17 @@ void kf_sampler_free(kf_sampler *s)
 	free(s->decoded);
 	memset(s, 0, sizeof *s);
 }
+
+void kf_probe_scale(const double gi[3], const float probe_sh[4][3], const double n[3],
+	double out[3])
+{
+	double m[3], e[3];
+	for (int k = 0; k < 3; k++) {
+		m[k] = KF_SH_A0 * KF_SH_Y0 * probe_sh[0][k];
+		e[k] = m[k] + KF_SH_A1 * KF_SH_Y1 * (probe_sh[1][k] * n[1] + probe_sh[2][k] * n[2] +
+			probe_sh[3][k] * n[0]);
+	}
+	double mean = 0.2126 * m[0] + 0.7152 * m[1] + 0.0722 * m[2];
+	for (int k = 0; k < 3; k++)
+		out[k] = mean > 0 ? gi[k] / fmax(e[k], KF_PROBE_FLOOR * mean) : 1.0;
+}

@@ -89,6 +89,16 @@ uint32_t kf_sampler_nearest(const kf_sampler *s, kf_vec3 view, uint32_t max, int
 int32_t kf_sampler_sample_among(const kf_sampler *s, const int32_t *ids, uint32_t n, kf_vec3 p,
 	kf_vec3 nrm, double normal_offset, uint32_t flags, const float sky_rgb[4][3], kf_gi_sample *out);
 
+/* Cubemap normalization (shaders/gi_sample.glsl gi_probe_scale, the same arithmetic): the
+ * factor a reflection probe's cubemap texels take at a receiver whose total irradiance on its
+ * normal n (unit) is gi[3] (kf_gi_sample.total): gi / E_probe(n) per channel, E_probe the
+ * irradiance of the probe's softened SH probe_sh [coef][RGB] on n, at least
+ * KF_PROBE_FLOOR x the luminance of the probe's mean irradiance (pi Y0 probe_sh[0]); 1 for a
+ * black probe. */
+#define KF_PROBE_FLOOR 0.0625
+void kf_probe_scale(const double gi[3], const float probe_sh[4][3], const double n[3],
+	double out[3]);
+
 void kf_sampler_free(kf_sampler *s);
 
 #ifdef __cplusplus

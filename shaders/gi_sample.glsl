@@ -152,6 +152,24 @@ vec3 gi_total_irradiance(vec4 sh[4], vec3 sky[4], vec3 n)
 	return gi_bounce_irradiance(sh, n) + gi_sky_irradiance(sh, sky, n);
 }
 
+// Cubemap normalization (the seed's; Lazarov 2013's): a reflection probe's cubemap shows what
+// its capture point sees, so at a receiver its texels are scaled by gi / E_probe(n): gi the
+// receiver's total irradiance (gi_total_irradiance on its normal n), E_probe the irradiance of
+// the probe's softened SH (index.json's reflection_probes[].sh, RGB, the same basis) on n,
+// each channel at least GI_PROBE_FLOOR times the luminance of the probe's mean irradiance (no
+// division by about zero where its SH is dark along n). A black probe scales by 1.
+// formats/sampler.h kf_probe_scale is the same.
+const float GI_PROBE_FLOOR = 0.0625;
+vec3 gi_probe_scale(vec3 gi, vec3 probe[4], vec3 n)
+{
+	vec3 e = GI_SH_A0 * GI_SH_Y0 * probe[0] +
+		GI_SH_A1 * GI_SH_Y1 * (probe[1] * n.y + probe[2] * n.z + probe[3] * n.x);
+	float mean = dot(GI_SH_A0 * GI_SH_Y0 * probe[0], vec3(0.2126, 0.7152, 0.0722));
+	if (!(mean > 0.0))
+		return vec3(1.0);
+	return gi / max(e, vec3(GI_PROBE_FLOOR * mean));
+}
+
 // The walk over the volumes an engine bound for the frame (formats/sampler.h
 // kf_sampler_nearest picks up to 4 nearest the view and orders them, priority highest first):
 // the first whose box contains point Q serves it. A macro, expanded with the engine's own

@@ -86,6 +86,9 @@ kiln_unit_test(test_oracle_world test_oracle_world.c oracle/pathtracer.c oracle/
 target_link_libraries(test_oracle_world PRIVATE embree)
 kiln_unit_test(test_seams test_seams.c oracle/pathtracer.c oracle/compare.c)
 target_link_libraries(test_seams PRIVATE embree)
+# tests: reflection probes and cubemap normalization (against the path tracer)
+kiln_unit_test(test_probe test_probe.c oracle/pathtracer.c oracle/scenes.c)
+target_link_libraries(test_probe PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files

@@ -217,7 +217,7 @@ static int filterable(const gpu *g, VkFormat f)
 	return (fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT) != 0;
 }
 
-enum { QUERIES = 2048, RESULT_VEC4 = 6 };
+enum { QUERIES = 2048, RESULT_VEC4 = 7 };
 
 /* std140 image of the shader's Params block */
 typedef struct params {
@@ -227,6 +227,7 @@ typedef struct params {
 	int32_t indirection[4];
 	float sky[4][4];
 	float sky_rotation[3][4]; /* mat3, std140: three columns of vec4 */
+	float probe[4][4];        /* a reflection probe's SH, RGB (gi_probe_scale) */
 	uint32_t count;
 	float normal_offset;
 	float pad[2];
@@ -432,6 +433,11 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		for (int row = 0; row < 3; row++)
 			P->sky_rotation[col][row] = (float)R[row * 3 + col];
 	kp_sky_sh_rotate(sky, R, sky);
+	/* a probe whose SH is dark along some normals (there gi_probe_scale's floor holds) */
+	const float probe[4][3] = {{1.0f, 0.8f, 0.6f}, {0.9f, 0.5f, 0.2f}, {0.1f, -0.3f, 0.2f}, {-0.2f, 0.1f, 0.4f}};
+	for (int c = 0; c < 4; c++)
+		for (int ch = 0; ch < 3; ch++)
+			P->probe[c][ch] = probe[c][ch];
 	P->count = QUERIES;
 	P->normal_offset = 0.25f;
 	buffer qb = make_buffer(g, QUERIES * 2 * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);
@@ -551,7 +557,8 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	REQUIRE(kf_sampler_add(&s, &v, &err) == 0);
 	const float *res = rb.map;
 	double wprec = ldexp(1.0, -(int)g->props.limits.subTexelPrecisionBits);
-	double worst_frac = 0, worst_b1_steps = 0, worst_b0_rel = 0, worst_irr_rel = 0;
+	double worst_frac = 0, worst_b1_steps = 0, worst_b0_rel = 0, worst_irr_rel = 0, worst_scale_rel = 0;
+	uint32_t floored = 0;
 	int bad = 0, inside_count = 0, flag_mismatch = 0;
 	for (int i = 0; i < QUERIES; i++) {
 		const float *e = q + i * 8, *r = res + i * RESULT_VEC4 * 4;
@@ -644,6 +651,18 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 			worst_irr_rel = fmax(worst_irr_rel, fmax(d1, d2));
 		}
 		worst_irr_rel = fmax(worst_irr_rel, fabs(r[23] - vis) / fmax(fabs(vis), 1e-3));
+		/* cubemap normalization from the GPU's own total irradiance */
+		{
+			double gt[3] = {r[20], r[21], r[22]}, nv[3] = {nn.x, nn.y, nn.z}, sc[3];
+			kf_probe_scale(gt, probe, nv, sc);
+			for (int ch = 0; ch < 3; ch++) {
+				double ep = KF_SH_A0 * KF_SH_Y0 * probe[0][ch] + KF_SH_A1 * KF_SH_Y1 *
+					(probe[1][ch] * nv[1] + probe[2][ch] * nv[2] + probe[3][ch] * nv[0]);
+				floored += ep < KF_PROBE_FLOOR * KF_SH_A0 * KF_SH_Y0 * (0.2126 * probe[0][0] +
+					0.7152 * probe[0][1] + 0.0722 * probe[0][2]);
+				worst_scale_rel = fmax(worst_scale_rel, fabs(r[24 + ch] - sc[ch]) / fmax(fabs(sc[ch]), 1e-3));
+			}
+		}
 	}
 	printf("case layout %d band0 %s band1 %s: %d inside of %d queries; worst error %.3f of the bound; "
 		"band 1 worst %.3f steps; band 0 worst %.2g relative; irradiance formulas %.2g\n",
@@ -653,6 +672,10 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	CHECKF(flag_mismatch == 0, "%d queries disagree on containment", flag_mismatch);
 	CHECK(inside_count > QUERIES / 2);
 	CHECK(worst_irr_rel < 1e-4);
+	printf("probe scale (gi_probe_scale vs kf_probe_scale): worst %.2g relative, %u channels on "
+		"the floor\n", worst_scale_rel, floored);
+	CHECKF(worst_scale_rel < 1e-4, "gi_probe_scale against kf_probe_scale: %g", worst_scale_rel);
+	CHECK(floored > 0 && floored < 3 * QUERIES);
 	kf_sampler_free(&s);
 
 	vkDestroyFence(dev, fence, NULL);

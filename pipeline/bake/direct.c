@@ -151,6 +151,23 @@ static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 	}
 }
 
+void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
+	const double n[3], double offset, double out[3])
+{
+	out[0] = out[1] = out[2] = 0;
+	for (uint32_t li = 0; li < scene->light_count; li++) {
+		const kp_bake_light *l = &scene->lights[li];
+		double o[3], to[3], tmax;
+		double g = light_at(l, p, n, offset, o, to, &tmax);
+		if (!(g > 0))
+			continue;
+		double T = kp_bvh_transmittance(bvh, o, to, tmax);
+		if (T > 0)
+			for (int k = 0; k < 3; k++)
+				out[k] += g * T * l->color[k];
+	}
+}
+
 int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surfels *s,
 	double offset, uint32_t threads, volatile sig_atomic_t *cancel, float *irradiance_out)
 {

@@ -46,6 +46,12 @@ uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIR
 int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surfels *s,
 	double offset, uint32_t threads, volatile sig_atomic_t *cancel, float *irradiance_out);
 
+/* The same light at one point p of a surface with unit normal n, unaveraged: the sum over the
+ * lights of max(0, n . l) x kp_light_arrival x colour where the shadow ray (from offset
+ * metres off p along n) reaches the light (RGB into out). */
+void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
+	const double n[3], double offset, double out[3]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,0 +1,215 @@
+/* probe.c - see probe.h. */
+#include "pipeline/bake/probe.h"
+
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "formats/alloc.h"
+#include "formats/cube.h"
+#include "formats/shmath.h"
+#include "pipeline/bake/direct.h"
+#include "pipeline/bake/surfel.h"
+
+/* Barycentric coordinates of point h on triangle t (h on its plane). */
+static void barycentric(const kp_bake_tri *t, const double h[3], double lam[3])
+{
+	double e1[3], e2[3], d[3];
+	for (int k = 0; k < 3; k++) {
+		e1[k] = (double)t->p[1][k] - t->p[0][k];
+		e2[k] = (double)t->p[2][k] - t->p[0][k];
+		d[k] = h[k] - t->p[0][k];
+	}
+	double d11 = 0, d12 = 0, d22 = 0, dp1 = 0, dp2 = 0;
+	for (int k = 0; k < 3; k++) {
+		d11 += e1[k] * e1[k];
+		d12 += e1[k] * e2[k];
+		d22 += e2[k] * e2[k];
+		dp1 += d[k] * e1[k];
+		dp2 += d[k] * e2[k];
+	}
+	double den = d11 * d22 - d12 * d12;
+	double b = den != 0 ? (d22 * dp1 - d12 * dp2) / den : 0;
+	double c = den != 0 ? (d11 * dp2 - d12 * dp1) / den : 0;
+	b = fmin(fmax(b, 0), 1);
+	c = fmin(fmax(c, 0), 1 - b);
+	lam[0] = 1 - b - c;
+	lam[1] = b;
+	lam[2] = c;
+}
+
+/* Fills texel x for the ray pos + s dir; *pt is the next free point slot. */
+static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
+	const double dir[3], double offset, kp_probe_texel *x, double *points, uint32_t *pt)
+{
+	float o[3] = { (float)pos[0], (float)pos[1], (float)pos[2] };
+	float d[3] = { (float)dir[0], (float)dir[1], (float)dir[2] };
+	uint32_t ti = UINT32_MAX;
+	float s = kp_bvh_closest(bvh, o, d, FLT_MAX, &ti);
+	memset(x, 0, sizeof *x);
+	if (ti == UINT32_MAX) {
+		x->point = KP_PROBE_SKY;
+		return;
+	}
+	const kp_bake_tri *t = &scene->tris[ti];
+	double e1[3], e2[3], ng[3];
+	for (int k = 0; k < 3; k++) {
+		e1[k] = (double)t->p[1][k] - t->p[0][k];
+		e2[k] = (double)t->p[2][k] - t->p[0][k];
+	}
+	ng[0] = e1[1] * e2[2] - e1[2] * e2[1];
+	ng[1] = e1[2] * e2[0] - e1[0] * e2[2];
+	ng[2] = e1[0] * e2[1] - e1[1] * e2[0];
+	double len = sqrt(ng[0] * ng[0] + ng[1] * ng[1] + ng[2] * ng[2]);
+	double side = 0;
+	for (int v = 0; v < 3; v++)
+		side += ng[0] * t->n[v][0] + ng[1] * t->n[v][1] + ng[2] * t->n[v][2];
+	double sgn = side < 0 ? -1.0 : 1.0;
+	for (int k = 0; k < 3; k++)
+		ng[k] = len > 0 ? sgn * ng[k] / len : 0;
+	double facing = ng[0] * dir[0] + ng[1] * dir[1] + ng[2] * dir[2];
+	bool two_sided = (t->flags & KP_TRI_TWO_SIDED) || scene->materials[t->material].double_sided;
+	if (facing > 0) {
+		if (!two_sided) {
+			x->point = KP_PROBE_BLACK;
+			return;
+		}
+		for (int k = 0; k < 3; k++)
+			ng[k] = -ng[k];
+	}
+	double h[3], lam[3], alb[3], emi[3], el[3], q[3];
+	for (int k = 0; k < 3; k++)
+		h[k] = pos[k] + (double)s * dir[k];
+	barycentric(t, h, lam);
+	kp_tri_shade(scene, t, lam, alb, emi, NULL);
+	kp_direct_at(scene, bvh, h, ng, offset, el);
+	for (int k = 0; k < 3; k++) {
+		x->normal[k] = (float)ng[k];
+		x->albedo[k] = (float)alb[k];
+		x->radiance[k] = (float)(emi[k] + alb[k] / KF_PI * el[k]);
+		q[k] = h[k] + ng[k] * offset;
+	}
+	x->point = (int32_t)*pt;
+	memcpy(points + 3 * (size_t)*pt, q, sizeof q);
+	(*pt)++;
+}
+
+int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
+	uint32_t edge, double offset, kp_probe_view *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	if (edge < KP_PROBE_EDGE_MIN || edge > KP_PROBE_EDGE_MAX)
+		return kf_fail(err, KF_ERR_INTERNAL, "reflection probe: %u texels a face, not in %d..%d",
+			edge, KP_PROBE_EDGE_MIN, KP_PROBE_EDGE_MAX);
+	size_t n = (size_t)KF_CUBE_FACES * edge * edge;
+	out->edge = edge;
+	out->texels = kf_calloc(n, sizeof *out->texels);
+	out->points = kf_mallocarray(n * 3, sizeof *out->points);
+	if (!out->texels || !out->points)
+		return kf_nomem(err, "reflection probe: a cube of %u texels a face", edge);
+	uint32_t pt = 0;
+	for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
+		for (uint32_t j = 0; j < edge; j++)
+			for (uint32_t i = 0; i < edge; i++) {
+				double d[3];
+				kf_cube_dir(f, i, j, edge, d);
+				trace_texel(scene, bvh, pos, d, offset, &out->texels[((size_t)f * edge + j) * edge + i],
+					out->points, &pt);
+			}
+	out->point_count = pt;
+	return 0;
+}
+
+/* The sky's radiance towards d. */
+static void sky_radiance(const kp_probe_sky *sky, const double d[3], float out[3])
+{
+	out[0] = out[1] = out[2] = 0;
+	if (!sky)
+		return;
+	if (sky->rgba && sky->w && sky->h) {
+		/* the inverse of formats/sky.c kp_sky_texel_dir: v = theta / pi from the zenith,
+		 * u - 1/2 = atan2(x, -z) / (2 pi) */
+		double v = acos(fmin(fmax(d[1], -1), 1)) / KF_PI;
+		double u = atan2(d[0], -d[2]) / (2 * KF_PI) + 0.5;
+		uint32_t x = (uint32_t)fmin(floor(u * sky->w), sky->w - 1);
+		uint32_t y = (uint32_t)fmin(floor(v * sky->h), sky->h - 1);
+		const float *px = sky->rgba + ((size_t)y * sky->w + x) * 4;
+		for (int k = 0; k < 3; k++)
+			out[k] = px[k];
+	} else if (sky->sh) {
+		double y[4];
+		kf_sh_basis(d[0], d[1], d[2], y);
+		for (int k = 0; k < 3; k++) {
+			double l = 0;
+			for (int c = 0; c < 4; c++)
+				l += sky->sh[c][k] * y[c];
+			out[k] = (float)(l > 0 ? l : 0);
+		}
+	}
+}
+
+void kp_probe_shade(const kp_probe_view *v, const float *sh, const kp_probe_sky *sky, float *rgba)
+{
+	uint32_t e = v->edge;
+	const float (*sky_sh)[3] = sky ? sky->sh : NULL;
+	for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
+		for (uint32_t j = 0; j < e; j++)
+			for (uint32_t i = 0; i < e; i++) {
+				size_t ti = ((size_t)f * e + j) * e + i;
+				const kp_probe_texel *x = &v->texels[ti];
+				float *o = rgba + 4 * ti;
+				o[3] = 1;
+				if (x->point == KP_PROBE_BLACK) {
+					o[0] = o[1] = o[2] = 0;
+				} else if (x->point == KP_PROBE_SKY) {
+					double d[3];
+					kf_cube_dir(f, i, j, e, d);
+					sky_radiance(sky, d, o);
+				} else {
+					double total[3];
+					kf_sh_irradiance_total(sh + 16 * (size_t)x->point, sky_sh, x->normal[0],
+						x->normal[1], x->normal[2], NULL, NULL, total);
+					for (int k = 0; k < 3; k++)
+						o[k] = (float)(x->radiance[k] + x->albedo[k] / KF_PI * total[k]);
+				}
+			}
+}
+
+void kp_probe_project(const float *rgba, uint32_t edge, float sh[4][3])
+{
+	double acc[4][3] = { { 0 } };
+	for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
+		for (uint32_t j = 0; j < edge; j++)
+			for (uint32_t i = 0; i < edge; i++) {
+				double d[3], y[4];
+				kf_cube_dir(f, i, j, edge, d);
+				kf_sh_basis(d[0], d[1], d[2], y);
+				double w = kf_cube_texel_solid_angle(i, j, edge);
+				const float *px = rgba + 4 * (((size_t)f * edge + j) * edge + i);
+				for (int c = 0; c < 4; c++)
+					for (int k = 0; k < 3; k++)
+						acc[c][k] += px[k] * y[c] * w;
+			}
+	for (int c = 0; c < 4; c++)
+		for (int k = 0; k < 3; k++)
+			sh[c][k] = (float)acc[c][k];
+}
+
+void kp_probe_soften(const float in[4][3], double desaturate, double directionality,
+	float out[4][3])
+{
+	for (int c = 0; c < 4; c++) {
+		double lum = 0.2126 * in[c][0] + 0.7152 * in[c][1] + 0.0722 * in[c][2];
+		double keep = c == 0 ? 1 : directionality;
+		for (int k = 0; k < 3; k++)
+			out[c][k] = (float)(keep * (lum + (1 - desaturate) * (in[c][k] - lum)));
+	}
+}
+
+void kp_probe_view_free(kp_probe_view *v)
+{
+	free(v->texels);
+	free(v->points);
+	memset(v, 0, sizeof *v);
+}
