@@ -369,9 +369,17 @@ static int plan_cube(uint32_t edge, const char *const *kv, layout *L, kf_error *
 	snprintf(L->kv[0].value, sizeof L->kv[0].value, "kiln %s", KILN_VERSION);
 	L->kv_count = 1;
 	for (uint32_t i = 0; kv && kv[2 * i]; i++) {
+		if (!kv[2 * i + 1])
+			return kf_fail(err, KF_ERR_INTERNAL, "ktx2: key '%s' has no value", kv[2 * i]);
 		if (L->kv_count == MAX_KV || strlen(kv[2 * i]) >= sizeof L->kv[0].key ||
 			strlen(kv[2 * i + 1]) >= sizeof L->kv[0].value)
 			return kf_fail(err, KF_ERR_INTERNAL, "ktx2: key/value '%s' does not fit", kv[2 * i]);
+		/* the spec reserves the "KTX" and "ktx" prefixes and allows a key once */
+		if (strncmp(kv[2 * i], "KTX", 3) == 0 || strncmp(kv[2 * i], "ktx", 3) == 0 || !kv[2 * i][0])
+			return kf_fail(err, KF_ERR_INTERNAL, "ktx2: key '%s' is reserved or empty", kv[2 * i]);
+		for (uint32_t j = 0; j < i; j++)
+			if (strcmp(kv[2 * j], kv[2 * i]) == 0)
+				return kf_fail(err, KF_ERR_INTERNAL, "ktx2: key '%s' given twice", kv[2 * i]);
 		snprintf(L->kv[L->kv_count].key, sizeof L->kv[0].key, "%s", kv[2 * i]);
 		snprintf(L->kv[L->kv_count].value, sizeof L->kv[0].value, "%s", kv[2 * i + 1]);
 		L->kv_count++;

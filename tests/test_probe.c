@@ -49,6 +49,19 @@ static void cube_convention(void)
 		kf_cube_dir_sc(f, 0, 0, d);
 		CHECK(fabs(d[0] - axes[f][0]) + fabs(d[1] - axes[f][1]) + fabs(d[2] - axes[f][2]) < 1e-12);
 	}
+	/* one off-centre point per face, (sc, tc) = (0.5, 0.25), from the Vulkan table by hand */
+	const double anchor[6][3] = { { 1, -0.25, -0.5 }, { -1, -0.25, 0.5 }, { 0.5, 1, 0.25 },
+		{ 0.5, -1, -0.25 }, { 0.5, -0.25, 1 }, { -0.5, -0.25, -1 } };
+	const double al = sqrt(1 + 0.25 * 0.25 + 0.5 * 0.5);
+	for (uint32_t f = 0; f < 6; f++) {
+		double a[3];
+		kf_cube_dir_sc(f, 0.5, 0.25, a);
+		CHECKF(fabs(a[0] - anchor[f][0] / al) + fabs(a[1] - anchor[f][1] / al) +
+			fabs(a[2] - anchor[f][2] / al) < 1e-12, "face %u: (0.5, 0.25) goes to %g %g %g", f,
+			a[0], a[1], a[2]);
+		double s, t;
+		CHECK(kf_cube_face_st(anchor[f], &s, &t) == f && fabs(s - 0.75) < 1e-12 && fabs(t - 0.625) < 1e-12);
+	}
 	double d[3];
 	kf_cube_dir_sc(0, 1, 0, d);
 	CHECK(d[2] < 0 && d[0] > 0);
@@ -170,6 +183,75 @@ static void cube_orientation(void)
 	kp_bake_scene_free(&s);
 }
 
+/* a grey floor 1 m below the probe under a sun straight down, a one-sided quad 1 m above it
+ * with its back to the probe: the floor's texels are albedo / pi x the sun's lux where the
+ * quad does not shadow them and black where it does; the quad's are black (its back); the
+ * rest is sky */
+static void cube_shading(void)
+{
+	kp_bake_scene s;
+	memset(&s, 0, sizeof s);
+	uint32_t grey = bs_material(&s, 0.5f, 0.4f, 0.3f, 0, 0, 0, false);
+	double fc[3] = { -20, -1, 20 }, fu[3] = { 40, 0, 0 }, fv[3] = { 0, 0, -40 };
+	bs_quad(&s, fc, fu, fv, grey, 0); /* front +Y */
+	double qc[3] = { -0.5, 1, 0.5 }, qu[3] = { 1, 0, 0 }, qv[3] = { 0, 0, -1 };
+	bs_quad(&s, qc, qu, qv, grey, 0); /* front +Y: the probe below sees its back */
+	kp_bake_light *sun = bs_light(&s, KF_LIGHT_DIRECTIONAL);
+	sun->direction[1] = -1;
+	sun->intensity = 2;
+	kp_bvh bvh;
+	kf_error err = { 0 };
+	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
+	kp_probe_view v;
+	double pos[3] = { 0, 0, 0 };
+	const uint32_t e = 16;
+	REQUIRE(kp_probe_view_make(&s, &bvh, pos, e, 0.05, &v, &err) == 0);
+	float *sh = calloc((size_t)v.point_count * 16 + 16, sizeof *sh);
+	float *rgba = malloc(6 * e * e * 4 * sizeof *rgba);
+	kp_probe_shade(&v, sh, NULL, rgba);
+	uint32_t lit = 0, shadowed = 0, black = 0, bad = 0;
+	for (uint32_t f = 0; f < 6; f++)
+		for (uint32_t j = 0; j < e; j++)
+			for (uint32_t i = 0; i < e; i++) {
+				size_t k = ((size_t)f * e + j) * e + i;
+				double d[3];
+				kf_cube_dir(f, i, j, e, d);
+				const float *px = rgba + 4 * k;
+				if (d[1] > 0 && fabs(d[0] / d[1]) < 0.5 && fabs(d[2] / d[1]) < 0.5) {
+					/* the quad's back */
+					black += v.texels[k].point == KP_PROBE_BLACK;
+					bad += px[0] != 0;
+				} else if (d[1] < 0 && fabs(d[0] / d[1]) < 20 && fabs(d[2] / d[1]) < 20) {
+					double hx = d[0] / -d[1], hz = d[2] / -d[1]; /* the floor point */
+					bool in_shadow = fabs(hx) < 0.5 && fabs(hz) < 0.5;
+					if (fabs(fabs(hx) - 0.5) < 0.02 || fabs(fabs(hz) - 0.5) < 0.02)
+						continue; /* the shadow's edge */
+					double want = in_shadow ? 0 : 2 / KF_PI;
+					bad += fabs(px[0] - 0.5 * want) > 1e-6 || fabs(px[2] - 0.3 * want) > 1e-6;
+					lit += !in_shadow;
+					shadowed += in_shadow;
+				} else if (d[1] >= 0) {
+					bad += v.texels[k].point != KP_PROBE_SKY;
+				}
+			}
+	printf("shading: %u lit floor texels, %u shadowed, %u of the quad's back black, %u wrong\n",
+		lit, shadowed, black, bad);
+	CHECK(bad == 0 && lit > 100 && shadowed > 50 && black > 50);
+	/* the baked irradiance at the read point adds albedo / pi x E on the normal: a uniform
+	 * band 0 of L everywhere gives E = pi L_0 Y0 x ... on any normal */
+	for (uint32_t p = 0; p < v.point_count; p++)
+		sh[16 * p] = 1; /* band 0 red: E = pi Y0 */
+	kp_probe_shade(&v, sh, NULL, rgba);
+	size_t below = ((size_t)3 * e + e / 2) * e + e / 2 - 1; /* -Y, next to the centre: shadowed */
+	CHECK(v.texels[below].point >= 0);
+	CHECKF(fabs(rgba[4 * below] - 0.5 * KF_SH_Y0) < 1e-6, "%g", (double)rgba[4 * below]);
+	free(sh);
+	free(rgba);
+	kp_probe_view_free(&v);
+	kp_bvh_free(&bvh);
+	kp_bake_scene_free(&s);
+}
+
 static uint32_t rd32(const uint8_t *p) { return p[0] | p[1] << 8 | p[2] << 16 | (uint32_t)p[3] << 24; }
 static uint64_t rd64(const uint8_t *p) { return rd32(p) | (uint64_t)rd32(p + 4) << 32; }
 
@@ -189,6 +271,8 @@ static void ktx2_cube(void)
 	CHECK(rd32(buf + 12) == KF_VK_FORMAT_R16G16B16A16_SFLOAT && rd32(buf + 16) == 2);
 	CHECK(rd32(buf + 20) == e && rd32(buf + 24) == e && rd32(buf + 28) == 0); /* 2D faces */
 	CHECK(rd32(buf + 32) == 0 && rd32(buf + 36) == 6 && rd32(buf + 40) == 1);
+	CHECK(rd32(buf + 48) == 80 + 24 && rd32(buf + 52) == 4 + 24 + 4 * 16); /* one level; RGBA */
+	CHECK(rd32(buf + 104) == 4 + 24 + 4 * 16 && rd32(buf + 104 + 4 + 16) == 8); /* bytesPlane0 */
 	uint64_t off = rd64(buf + 80), len = rd64(buf + 88);
 	CHECK(len == 6ull * e * e * 8 && off + len == size && off % 8 == 0 && rd64(buf + 96) == len);
 	/* texels: the six faces in order, each value the half of the float given */
@@ -211,6 +295,12 @@ static void ktx2_cube(void)
 	rgba[4 * 5 + 1] = 70000;
 	CHECK(kf_ktx2_encode_cube(e, rgba, kv, buf, size, &err) == -1 && err.id == KF_ERR_LIMIT &&
 		strstr(err.msg, "texel 5 channel 1"));
+	/* key/value pairs the spec forbids */
+	const char *dup[] = { "kiln.probe", "a", "kiln.probe", "b", NULL };
+	const char *reserved[] = { "KTXorientation", "rd", NULL };
+	const char *odd[] = { "kiln.probe", NULL };
+	CHECK(kf_ktx2_cube_size(e, dup) == 0 && kf_ktx2_cube_size(e, reserved) == 0 &&
+		kf_ktx2_cube_size(e, odd) == 0);
 	free(buf);
 	free(rgba);
 }
@@ -298,6 +388,28 @@ static void normalization(void)
 	/* normalization: the specular at the corner drops against the probe point by the ratio of
 	 * the irradiances; the denominator (the probe's softened SH) cancels, so the drop is the
 	 * GI's and must match the path tracer's */
+	/* with the cube's own SH as the denominator (unsoftened), the scale is 1 at the capture
+	 * point and the path tracer's irradiance ratio in the corner: the denominator from the
+	 * rendered cube, the numerator from the volume's GI */
+	for (int ni = 0; ni < 3; ni++) {
+		const double nn[3][3] = { { 0, 1, 0 }, { 1, 0, 0 }, { 0, 0, 1 } };
+		double ep[3], ec[3], tp[3], tcn[3], sp[3], sc[3];
+		kf_sh_irradiance_total(gp, NULL, nn[ni][0], nn[ni][1], nn[ni][2], NULL, NULL, ep);
+		kf_sh_irradiance_total(gc, NULL, nn[ni][0], nn[ni][1], nn[ni][2], NULL, NULL, ec);
+		kf_sh_irradiance_total(truth, NULL, nn[ni][0], nn[ni][1], nn[ni][2], NULL, NULL, tp);
+		kf_sh_irradiance_total(truth + 16, NULL, nn[ni][0], nn[ni][1], nn[ni][2], NULL, NULL, tcn);
+		kf_probe_scale(ep, cube, nn[ni], sp);
+		kf_probe_scale(ec, cube, nn[ni], sc);
+		for (int k = 0; k < 3; k++) {
+			CHECKF(fabs(sp[k] - 1) < 0.05, "normal %d channel %d: scale %g at the capture point", ni, k, sp[k]);
+			/* the two errors add: the corner's GI (the check below, 5%) and the cube's SH
+			 * at the capture point (the line above; 3.2% at most here) */
+			CHECKF(fabs(sc[k] / (tcn[k] / tp[k]) - 1) < 0.08, "normal %d channel %d: corner scale %g, "
+				"path tracer ratio %g", ni, k, sc[k], tcn[k] / tp[k]);
+		}
+		printf("unsoftened denominator, normal %d: scale %.4f at the capture point, %.4f in the "
+			"corner (path tracer's ratio %.4f)\n", ni, sp[1], sc[1], tcn[1] / tp[1]);
+	}
 	float soft[4][3];
 	kp_probe_soften(cube, 0.5, 0.5, soft);
 	const double normals[5][3] = { { 0, 1, 0 }, { 1, 0, 0 }, { -1, 0, 0 }, { 0, 0, 1 }, { 0, 0.6, 0.8 } };
@@ -349,6 +461,7 @@ int main(void)
 {
 	cube_convention();
 	cube_orientation();
+	cube_shading();
 	ktx2_cube();
 	scale_rules();
 	normalization();

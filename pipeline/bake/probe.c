@@ -10,6 +10,7 @@
 #include "formats/cube.h"
 #include "formats/shmath.h"
 #include "pipeline/bake/direct.h"
+#include "pipeline/bake/settings.h"
 #include "pipeline/bake/surfel.h"
 
 /* Barycentric coordinates of point h on triangle t (h on its plane). */
@@ -41,7 +42,7 @@ static void barycentric(const kp_bake_tri *t, const double h[3], double lam[3])
 
 /* Fills texel x for the ray pos + s dir; *pt is the next free point slot. */
 static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	const double dir[3], double offset, kp_probe_texel *x, double *points, uint32_t *pt)
+	const double dir[3], double spacing, kp_probe_texel *x, double *points, uint32_t *pt)
 {
 	float o[3] = { (float)pos[0], (float)pos[1], (float)pos[2] };
 	float d[3] = { (float)dir[0], (float)dir[1], (float)dir[2] };
@@ -83,12 +84,12 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 		h[k] = pos[k] + (double)s * dir[k];
 	barycentric(t, h, lam);
 	kp_tri_shade(scene, t, lam, alb, emi, NULL);
-	kp_direct_at(scene, bvh, h, ng, offset, el);
+	kp_direct_at(scene, bvh, h, ng, spacing * KP_BAKE_SHADOW_OFFSET, el); /* as the bakers' */
 	for (int k = 0; k < 3; k++) {
 		x->normal[k] = (float)ng[k];
 		x->albedo[k] = (float)alb[k];
 		x->radiance[k] = (float)(emi[k] + alb[k] / KF_PI * el[k]);
-		q[k] = h[k] + ng[k] * offset;
+		q[k] = h[k] + ng[k] * spacing * KP_PROBE_POINT_OFFSET;
 	}
 	x->point = (int32_t)*pt;
 	memcpy(points + 3 * (size_t)*pt, q, sizeof q);
@@ -96,7 +97,7 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 }
 
 int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	uint32_t edge, double offset, kp_probe_view *out, kf_error *err)
+	uint32_t edge, double spacing, kp_probe_view *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	if (edge < KP_PROBE_EDGE_MIN || edge > KP_PROBE_EDGE_MAX)
@@ -114,7 +115,7 @@ int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const doub
 			for (uint32_t i = 0; i < edge; i++) {
 				double d[3];
 				kf_cube_dir(f, i, j, edge, d);
-				trace_texel(scene, bvh, pos, d, offset, &out->texels[((size_t)f * edge + j) * edge + i],
+				trace_texel(scene, bvh, pos, d, spacing, &out->texels[((size_t)f * edge + j) * edge + i],
 					out->points, &pt);
 			}
 	out->point_count = pt;

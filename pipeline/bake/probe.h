@@ -10,9 +10,10 @@
  *  - the front of a surface: its outgoing radiance, Lambertian with the flat normal of the side
  *    hit (as the bakers and the path tracer shade), Le + albedo / pi (E_lights + E_baked):
  *    E_lights is the direct light of the analytic lights at the hit (the light's arrival,
- *    cosine, and a shadow ray through the BVH from `offset` metres off the surface);
- *    E_baked is the irradiance the bake gives on that normal at a point `offset` metres off
- *    the surface (kp_probe_view.points, baked by the volume's own backend with its points),
+ *    cosine, and a shadow ray through the BVH from spacing x KP_BAKE_SHADOW_OFFSET off the
+ *    surface, as the bakers start theirs); E_baked is the irradiance the bake gives on that
+ *    normal at a point spacing x KP_PROBE_POINT_OFFSET off the surface (kp_probe_view.points,
+ *    baked by the volume's own backend with its points),
  *    read as the runtime reads a volume sample (formats/shmath.h kf_sh_irradiance_total, with
  *    the sky). So the cubemap holds every bounce the volume holds, the sky's share included,
  *    and its L1 SH at the capture point is the GI there, seen through one more bounce;
@@ -40,6 +41,11 @@ enum {
 	KP_PROBE_EDGE_MIN = 4, KP_PROBE_EDGE_MAX = 256,
 };
 
+/* The read point's distance off a hit surface, in surfel spacings: half, so that it clears
+ * the surface's own surfels (a disc of about one spacing) without reaching past a slab of
+ * one spacing's thickness. */
+#define KP_PROBE_POINT_OFFSET 0.5
+
 typedef struct kp_probe_texel {
 	int32_t point;        /* index into kp_probe_view.points, or KP_PROBE_SKY / KP_PROBE_BLACK */
 	float normal[3];      /* the flat normal of the side hit (facing the capture point) */
@@ -55,12 +61,12 @@ typedef struct kp_probe_view {
 } kp_probe_view;
 
 /* Traces the cube of edge texels a side from pos through bvh (built over scene's triangles,
- * cut-outs set) and fills out (zeroed first). offset: metres off a hit surface for its
- * point and its shadow rays (kiln passes the volume's surfel spacing). 0, or -1 with err
+ * cut-outs set) and fills out (zeroed first). spacing: the bake's surfel spacing (metres),
+ * which sets the read points' and shadow rays' offsets above. 0, or -1 with err
  * (KF_ERR_NOMEM; KF_ERR_INTERNAL for an edge outside KP_PROBE_EDGE_MIN..MAX); free with
  * kp_probe_view_free either way. */
 int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	uint32_t edge, double offset, kp_probe_view *out, kf_error *err);
+	uint32_t edge, double spacing, kp_probe_view *out, kf_error *err);
 
 /* The sky the texels that meet nothing show: sh [coef][RGB] (the wad's sky.json) or NULL; the
  * equirectangular RGBA EXR it was projected from (formats/sky.h's layout, row 0 = zenith),
