@@ -19,7 +19,7 @@
  * and direction) and the path tracer's (per voxel) part ways.
  *
  * With --target E, every bake's final gather stops at error estimate E (bake.target_error,
- * docs/baker.md); the row says where ("dirs" then reads rays/gathered).
+ * docs/baker.md); the row says where ("dirs" then reads rays/gathered@estimate).
  *
  * usage: bench_bake [SOURCE_DIR] [--volume NAME] [--dense] [--target E] [--spacing FRACTION...] */
 #include <math.h>
@@ -201,7 +201,7 @@ int main(int argc, char **argv)
 			}
 			char dirs[32];
 			if (target > 0)
-				snprintf(dirs, sizeof dirs, "%u/%llu", bo.rays, (unsigned long long)st.gather_directions);
+				snprintf(dirs, sizeof dirs, "%u/%llu@%.2f%%", bo.rays, (unsigned long long)st.gather_directions, 100 * st.gather_error);
 			else
 				snprintf(dirs, sizeof dirs, "%u", bo.rays);
 			printf("%-18s %8llu %8u %9s %9.2f %12.3g %8.2f%% %10u %12.2f %7.1fx\n", id,

@@ -442,6 +442,7 @@ static void gather_stops(void)
 	const double targets[] = { 0.5, 0.03, 0.015, 1e-9 };
 	uint64_t last_dirs = 0;
 	float *full = NULL;
+	double st_full_error = 0;
 	for (int t = 0; t < 4; t++) {
 		o.target_error = targets[t];
 		o.threads = 2;
@@ -454,8 +455,10 @@ static void gather_stops(void)
 		/* the earliest stop is round 0 and two rounds; the last, every round */
 		if (t == 0)
 			CHECK(st.gather_directions == 64 + 2 * 16);
-		else if (t == 3)
+		else if (t == 3) {
 			CHECK(st.gather_directions == 1024 && st.gather_error > 1e-9);
+			st_full_error = st.gather_error;
+		}
 		else
 			CHECKF(st.gather_directions > 96 && st.gather_directions < 1024 && st.gather_error <= targets[t],
 				"target %g: %llu directions, estimate %g", targets[t],
@@ -501,6 +504,28 @@ static void gather_stops(void)
 	for (uint32_t i = 0; i < 27 * 16; i++)
 		worst = fmax(worst, fabs((double)full[i] - plain[i]) / (fabs((double)plain[i]) + 1e-3));
 	CHECKF(worst < 1e-5, "every round against no target: %g", worst);
+	/* estimate_skip: the estimate over the points not skipped is the estimate of a bake of
+	 * those points alone (a point's gather does not depend on the others) */
+	uint8_t skip[27];
+	double even[14 * 3];
+	for (uint32_t i = 0; i < 27; i++) {
+		skip[i] = i % 2;
+		if (i % 2 == 0)
+			memcpy(even + 3 * (i / 2), pts + 3 * i, 3 * sizeof *pts);
+	}
+	o.target_error = 1e-9;
+	o.estimate_skip = skip;
+	kp_bake_stats s_skip, s_even;
+	float *a = bake(&s, pts, 27, &o, NULL, &s_skip);
+	o.estimate_skip = NULL;
+	float *b = bake(&s, even, 14, &o, NULL, &s_even);
+	printf("estimate over the even points: %.6f (skipping the odd), %.6f (baked alone), %.6f (all)\n",
+		s_skip.gather_error, s_even.gather_error, st_full_error);
+	CHECKF(fabs(s_skip.gather_error - s_even.gather_error) <= 1e-9 * s_even.gather_error &&
+		s_skip.gather_error != st_full_error, "skip %g, alone %g, all %g", s_skip.gather_error,
+		s_even.gather_error, st_full_error);
+	free(a);
+	free(b);
 	free(plain);
 	free(full);
 	free(truth);

@@ -108,6 +108,9 @@ typedef struct kp_bake_options {
 	double target_error;     /* > 0: the final gather runs in rounds and stops once its estimate
 	                            of the band-0 relative error over the points is at most this
 	                            (settings.h kp_gather_rounds); 0: every resolve_rays direction */
+	const uint8_t *estimate_skip; /* NULL, or per point: nonzero where the point is left out of
+	                            target_error's estimate (a volume's samples inside geometry,
+	                            which the fill replaces: their light is never seen) */
 	uint32_t threads;        /* 0 = all cores; the result does not depend on it */
 	/* Called from the baking thread as work completes (may be NULL). */
 	void (*progress)(void *user, const char *stage, uint64_t done, uint64_t total);

@@ -129,7 +129,7 @@ static void round_residues(uint32_t rounds, uint32_t *out)
 }
 
 int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t rays,
-	uint32_t resolve_rays, double target, kf_error *err)
+	uint32_t resolve_rays, double target, const uint8_t *skip, kf_error *err)
 {
 	memset(r, 0, sizeof *r);
 	r->points = point_count;
@@ -138,6 +138,7 @@ int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t ra
 	r->rounds = (resolve_rays - rays) / round_step(rays);
 	r->step = (resolve_rays - rays) / r->rounds;
 	r->target = target;
+	r->skip = skip;
 	r->error = INFINITY;
 	size_t n = (size_t)(point_count ? point_count : 1) * 4;
 	r->last = kf_calloc(n, sizeof *r->last);
@@ -199,12 +200,15 @@ bool kp_gather_rounds_end(kp_gather_rounds *r, uint32_t n, const double *band0, 
 			const double *b = band0 + (size_t)p * stride;
 			const double *z = r->last + (size_t)p * 4;
 			double *snap = r->sum + (size_t)p * 4; /* the later sums at the last check */
+			bool count = !r->skip || !r->skip[p];
 			for (int c = 0; c < 4; c++) {
 				double all = b[c] - z[c];
 				double d = 0.5 * (snap[c] / na - (all - snap[c]) / nb);
 				double m = b[c] / r->dirs_done;
-				var += d * d * ((double)L / r->dirs_done);
-				sq += m * m;
+				if (count) {
+					var += d * d * ((double)L / r->dirs_done);
+					sq += m * m;
+				}
 				snap[c] = all;
 			}
 		}

@@ -105,6 +105,7 @@ typedef struct kp_gather_rounds {
 	uint32_t dirs_done;   /* gathered so far */
 	uint32_t later;       /* later rounds done */
 	double target;
+	const uint8_t *skip;  /* NULL, or per point: nonzero = not in the estimate (kp_bake_options) */
 	double error;         /* the estimate after the last round; INFINITY before two later rounds */
 	double *last;         /* 4 per point: the band-0 sums after round 0 */
 	double *sum;          /* 4 per point: the later rounds' band-0 sums at the last check */
@@ -112,11 +113,12 @@ typedef struct kp_gather_rounds {
 	uint32_t *residue;    /* rounds: each later round's residue, in order */
 } kp_gather_rounds;
 
-/* Rounds for point_count points, rays bounce directions, resolve_rays at most, target > 0; the
+/* Rounds for point_count points, rays bounce directions, resolve_rays at most, target > 0,
+ * the estimate over the points skip (NULL or per point, kept by pointer) does not mark; the
  * caller gathers in rounds only when resolve_rays holds round 0 and two later rounds
  * (kp_gather_rounds_apply). 0, or -1 with err when out of memory. */
 int kp_gather_rounds_init(kp_gather_rounds *r, uint32_t point_count, uint32_t rays,
-	uint32_t resolve_rays, double target, kf_error *err);
+	uint32_t resolve_rays, double target, const uint8_t *skip, kf_error *err);
 
 /* Whether a bake with these settings gathers in rounds. */
 bool kp_gather_rounds_apply(uint32_t rays, uint32_t resolve_rays, double target);

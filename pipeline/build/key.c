@@ -67,8 +67,12 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 	put(&o, "margin", "%.17g", unsigned_zero(v->bake.margin)); /* gather's, not the baker's */
 	put(&o, "bounces", "%u", bo->bounces == KP_BOUNCES_NONE ? 0 : bo->bounces);
 	put(&o, "seed", "%llu", (unsigned long long)bo->seed);
-	if (bo->target_error > 0) /* only then: keys of volumes without it stay as they were */
+	if (bo->target_error > 0) { /* only then: keys of volumes without it stay as they were */
 		put(&o, "target_error", "%.17g", bo->target_error);
+		/* what the estimate covers: since kiln-bake-6's first rounds it leaves out the
+		 * samples inside geometry (volbake.c); a key of the old estimate's bytes differs */
+		put(&o, "target_error_over", "%s", "valid samples");
+	}
 	/* the gather's and the dependencies' (kp_light_range): how far a light without a range
 	 * reaches, so which lights are inputs and the range the bakers window them with */
 	put(&o, "light_cutoff_lux", "%.17g", v->bake.light_cutoff_lux);

@@ -157,7 +157,11 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
 	}
-	if (bake(&scene, moved, (uint32_t)out->points, bo, bsh, &out->stats, err) != 0)
+	/* target_error's estimate covers the samples the volume keeps: the invalid ones are
+	 * replaced by the fill, whatever their gather gave */
+	kp_bake_options bo_est = *bo;
+	bo_est.estimate_skip = invalid;
+	if (bake(&scene, moved, (uint32_t)out->points, &bo_est, bsh, &out->stats, err) != 0)
 		goto done;
 	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
 	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */

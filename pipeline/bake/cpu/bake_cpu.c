@@ -567,7 +567,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		/* in rounds, until the error estimate reaches the target (settings.h) */
 		kp_gather_rounds gr;
 		double *all = NULL;
-		if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b.opt->target_error, err) != 0 ||
+		if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b.opt->target_error,
+			b.opt->estimate_skip, err) != 0 ||
 			!(all = kf_mallocarray(3 * (size_t)gr.max_dirs, sizeof(double))) ||
 			kp_gather_rounds_directions(&gr, b.opt->seed, all, err) != 0) {
 			if (all == NULL && gr.last)

@@ -705,7 +705,8 @@ static int gather_rounds(vkb *b, const double *points, uint32_t point_count, uin
 	uint32_t resolve_rays, uint64_t chunk, float *sh_out, kp_bake_stats *gstats, kf_error *err)
 {
 	kp_gather_rounds gr;
-	if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b->opt->target_error, err))
+	if (kp_gather_rounds_init(&gr, point_count, rays, resolve_rays, b->opt->target_error,
+		b->opt->estimate_skip, err))
 		return -1;
 	double *acc = kf_calloc((size_t)point_count * 16, sizeof *acc);
 	free(b->dirs);
