@@ -341,8 +341,10 @@ int kc_page_write(const kc_page *r, kp_world *w, const char *out_dir, const kp_b
 		count[st]++;
 		/* its outputs as they are now */
 		uint64_t bytes = 0;
-		for (uint32_t k = 0; k < kp_output_count(w, v); k++) {
-			kp_output_path(w, v, out_dir, kp_volume_output_exts[k], path, sizeof path);
+		const char *exts[KP_OUTPUT_FILES];
+		uint32_t ne = kp_output_exts(w, v, exts);
+		for (uint32_t k = 0; k < ne; k++) {
+			kp_output_path(w, v, out_dir, exts[k], path, sizeof path);
 			struct stat s;
 			if (stat(path, &s) == 0)
 				bytes += (uint64_t)s.st_size;

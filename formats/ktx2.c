@@ -169,7 +169,7 @@ static size_t kv_entry_bytes(const kv_pair *kv)
 }
 
 typedef struct layout {
-	uint32_t vk_format, kind, channels, type_size, texel_bytes, faces;
+	uint32_t vk_format, kind, channels, type_size, texel_bytes, faces, layers;
 	uint32_t dims[3];
 	size_t texels, dfd_bytes, kvd_offset, kvd_length, level_offset, level_length, total;
 	kv_pair kv[MAX_KV];
@@ -204,6 +204,7 @@ static int plan(const kf_volume *v, int t, layout *L, kf_error *err)
 		L->texels = (size_t)cell_count(v) * (t == KF_KTX2_BLOCKS ? 6 : 1);
 	}
 	L->faces = 1;
+	L->layers = 0;
 	L->type_size = L->texel_bytes / L->channels; /* one channel's size: 1, 2 or 4 */
 	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
 	L->kv_count = make_kv(v, t, L->kv);
@@ -290,7 +291,7 @@ static void write_head(uint8_t *p, const layout *Lp)
 	put_u32(p + 20, L.dims[0]);              /* pixelWidth */
 	put_u32(p + 24, L.dims[1]);              /* pixelHeight */
 	put_u32(p + 28, L.dims[2]);              /* pixelDepth: 0 for a 2D texture */
-	put_u32(p + 32, 0);                      /* layerCount: not an array */
+	put_u32(p + 32, L.layers);               /* layerCount: 0, not an array */
 	put_u32(p + 36, L.faces);                /* faceCount: 6 for a cube map */
 	put_u32(p + 40, 1);                      /* levelCount: the base level only */
 	put_u32(p + 44, 0);                      /* supercompressionScheme: none */
@@ -350,20 +351,22 @@ int64_t kf_ktx2_write(const char *path, const kf_volume *v, int t, kf_error *err
 
 /* ---- reflection-probe cube maps ---- */
 
-static int plan_cube(uint32_t edge, const char *const *kv, layout *L, kf_error *err)
+static int plan_cube(uint32_t edge, uint32_t layers, const char *const *kv, layout *L, kf_error *err)
 {
 	memset(L, 0, sizeof *L);
-	if (edge == 0 || edge > 16384)
-		return kf_fail(err, KF_ERR_INTERNAL, "ktx2: a cube map of %u texels a side", edge);
+	if (edge == 0 || edge > 16384 || layers > 65536)
+		return kf_fail(err, KF_ERR_INTERNAL, "ktx2: a cube map of %u texels a side, %u layers",
+			edge, layers);
 	L->vk_format = KF_VK_FORMAT_R16G16B16A16_SFLOAT;
 	L->kind = KIND_SFLOAT;
 	L->channels = 4;
 	L->texel_bytes = 8;
 	L->type_size = 2;
 	L->faces = 6;
+	L->layers = layers;
 	L->dims[0] = L->dims[1] = edge;
 	L->dims[2] = 0;
-	L->texels = (size_t)6 * edge * edge;
+	L->texels = (size_t)6 * edge * edge * (layers ? layers : 1);
 	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
 	snprintf(L->kv[0].key, sizeof L->kv[0].key, "KTXwriter");
 	snprintf(L->kv[0].value, sizeof L->kv[0].value, "kiln %s", KILN_VERSION);
@@ -389,24 +392,24 @@ static int plan_cube(uint32_t edge, const char *const *kv, layout *L, kf_error *
 	for (uint32_t i = 0; i < L->kv_count; i++)
 		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
 	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
-	/* a cube map's level is its six faces one after the other, no padding between them (the
-	 * face images are multiples of 4 bytes) */
+	/* a cube map's level is its six faces one after the other (of each layer in turn, for an
+	 * array), no padding between them (the face images are multiples of 4 bytes) */
 	L->level_length = L->texels * L->texel_bytes;
 	L->total = L->level_offset + L->level_length;
 	return 0;
 }
 
-size_t kf_ktx2_cube_size(uint32_t edge, const char *const *kv)
+size_t kf_ktx2_cube_size(uint32_t edge, uint32_t layers, const char *const *kv)
 {
 	layout L;
-	return plan_cube(edge, kv, &L, NULL) == 0 ? L.total : 0;
+	return plan_cube(edge, layers, kv, &L, NULL) == 0 ? L.total : 0;
 }
 
-int64_t kf_ktx2_encode_cube(uint32_t edge, const float *rgba, const char *const *kv, void *buf,
-	size_t cap, kf_error *err)
+int64_t kf_ktx2_encode_cube(uint32_t edge, uint32_t layers, const float *rgba,
+	const char *const *kv, void *buf, size_t cap, kf_error *err)
 {
 	layout L;
-	if (plan_cube(edge, kv, &L, err) != 0)
+	if (plan_cube(edge, layers, kv, &L, err) != 0)
 		return -1;
 	if (cap < L.total)
 		return kf_fail(err, KF_ERR_LIMIT, "ktx2: buffer of %zu bytes, file needs %zu", cap,
@@ -426,20 +429,20 @@ int64_t kf_ktx2_encode_cube(uint32_t edge, const float *rgba, const char *const 
 	return (int64_t)L.total;
 }
 
-int64_t kf_ktx2_write_cube(const char *path, uint32_t edge, const float *rgba,
+int64_t kf_ktx2_write_cube(const char *path, uint32_t edge, uint32_t layers, const float *rgba,
 	const char *const *kv, kf_error *err)
 {
-	size_t size = kf_ktx2_cube_size(edge, kv);
+	size_t size = kf_ktx2_cube_size(edge, layers, kv);
 	if (size == 0) {
 		layout L;
-		plan_cube(edge, kv, &L, err);
+		plan_cube(edge, layers, kv, &L, err);
 		kf_error_prefix(err, "%s", path);
 		return -1;
 	}
 	uint8_t *buf = kf_malloc(size);
 	if (!buf)
 		return kf_nomem(err, "%s: KTX2 cube map", path);
-	int64_t n = kf_ktx2_encode_cube(edge, rgba, kv, buf, size, err);
+	int64_t n = kf_ktx2_encode_cube(edge, layers, rgba, kv, buf, size, err);
 	if (n < 0 || kf_write_atomic(path, buf, size, err) != 0) {
 		if (n < 0)
 			kf_error_prefix(err, "%s", path);

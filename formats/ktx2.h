@@ -80,16 +80,18 @@ int64_t kf_ktx2_encode(const kf_volume *v, int t, void *buf, size_t cap, kf_erro
 /* Writes it to path atomically. Returns bytes written or -1. */
 int64_t kf_ktx2_write(const char *path, const kf_volume *v, int t, kf_error *err);
 
-/* A reflection probe's radiance cube map (pipeline/bake/probe.h) as a KTX2 cube: faceCount 6
+/* Reflection probes' radiance cube maps (pipeline/bake/probe.h) as a KTX2 cube: faceCount 6
  * in formats/cube.h's order (+X, -X, +Y, -Y, +Z, -Z, each edge x edge, rows top to bottom),
- * VK_FORMAT_R16G16B16A16_SFLOAT (rgba[6 edge^2 4] floats rounded to half), one level, the
- * same DFD and "KTXwriter" as above plus the text pairs kv (key, value, ..., NULL; NULL = none;
- * at most 5, keys under 32 bytes, values under 192). A texel past the half range (65504) is
- * an error (KF_ERR_LIMIT), not an infinity. */
-size_t kf_ktx2_cube_size(uint32_t edge, const char *const *kv);
-int64_t kf_ktx2_encode_cube(uint32_t edge, const float *rgba, const char *const *kv, void *buf,
-	size_t cap, kf_error *err);
-int64_t kf_ktx2_write_cube(const char *path, uint32_t edge, const float *rgba,
+ * layerCount = layers (0: one cube; n: a cube array of n, layer by layer, each its six faces),
+ * VK_FORMAT_R16G16B16A16_SFLOAT (rgba[6 edge^2 max(1, layers) 4] floats rounded to half), one
+ * level, the same DFD and "KTXwriter" as above plus the text pairs kv (key, value, ..., NULL;
+ * NULL = none; at most 5, keys under 32 bytes and not "KTX..."/"ktx...", each once, values
+ * under 192). A texel past the half range (65504) is an error (KF_ERR_LIMIT), not an
+ * infinity. */
+size_t kf_ktx2_cube_size(uint32_t edge, uint32_t layers, const char *const *kv);
+int64_t kf_ktx2_encode_cube(uint32_t edge, uint32_t layers, const float *rgba,
+	const char *const *kv, void *buf, size_t cap, kf_error *err);
+int64_t kf_ktx2_write_cube(const char *path, uint32_t edge, uint32_t layers, const float *rgba,
 	const char *const *kv, kf_error *err);
 
 #ifdef __cplusplus

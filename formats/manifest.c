@@ -726,6 +726,63 @@ int kf_gi_volume_parse_extras(const char *what, const char *json, kf_gi_volume *
 	return rc;
 }
 
+/* ---- reflection probes (glTF node extras) ---- */
+
+static const char *const probe_keys[] = {"resolution", "desaturate", "directionality", "box"};
+enum { PK_RES, PK_DESAT, PK_DIR, PK_BOX, PK_COUNT };
+
+int kf_reflection_probe_parse_extras(const char *what, const char *json, kf_reflection_probe *out,
+	kf_error *err)
+{
+	*out = (kf_reflection_probe){KF_PROBE_RESOLUTION_DEFAULT, KF_PROBE_DESATURATE_DEFAULT,
+		KF_PROBE_DIRECTIONALITY_DEFAULT, false};
+	if (!what)
+		what = "glTF extras";
+	if (!json)
+		return kf_fail(err, KF_ERR_SCHEMA, "%s: no reflection_probe extras text", what);
+	kf_json_doc doc;
+	if (kf_json_parse("extras", json, strlen(json), &doc, err)) {
+		kf_error_prefix(err, "%s", what);
+		return -1;
+	}
+	ctx c = {NULL, what, NULL, err};
+	int rc = need_type(&c, doc.root, "reflection_probe", KF_JSON_OBJECT, "an object");
+	for (uint32_t i = 0; i < doc.root->item_count && rc == 0; i++) {
+		const kf_json *v = doc.root->items[i];
+		int k = key_index(&c, v, probe_keys, PK_COUNT);
+		int64_t n;
+		double x;
+		switch (k) {
+		case PK_RES:
+			rc = read_int(&c, v, "resolution", KF_PROBE_RESOLUTION_MIN, KF_PROBE_RESOLUTION_MAX, &n);
+			if (rc == 0 && (n & (n - 1)) != 0)
+				rc = FAIL_AT(&c, v, KF_ERR_SCHEMA, "'resolution' must be a power of two (texels "
+					"a cube face side, for its mip chain), got %lld", (long long)n);
+			out->resolution = (uint32_t)n;
+			break;
+		case PK_DESAT:
+		case PK_DIR:
+			rc = need_type(&c, v, probe_keys[k], KF_JSON_NUMBER, "a number");
+			x = v->number;
+			if (rc == 0 && !(x >= 0 && x <= 1))
+				rc = FAIL_AT(&c, v, KF_ERR_SCHEMA, "'%s' must be between 0 and 1, got %g",
+					probe_keys[k], x);
+			if (k == PK_DESAT)
+				out->desaturate = x;
+			else
+				out->directionality = x;
+			break;
+		case PK_BOX:
+			rc = read_bool(&c, v, "box", &out->box);
+			break;
+		default:
+			rc = -1;
+		}
+	}
+	kf_json_doc_free(&doc);
+	return rc;
+}
+
 /* ---- manifests ---- */
 
 /* Fails at the earliest-written name that repeats an earlier one; names[i] is the value

@@ -127,6 +127,29 @@ int kf_manifest_load(const char *path, kf_manifest *out, kf_error *err);
 int kf_manifest_parse(const char *path, const char *text, size_t len, kf_manifest *out,
 	kf_error *err);
 
+/* A reflection probe, authored as a glTF node's extras {"kiln": {"reflection_probe": {...}}}:
+ * captured at the node's world position; the bake renders its radiance cubemap from the GI
+ * volume that serves that point (pipeline/bake/probe.h) and the runtime normalizes it by the
+ * GI (docs/engine.md). Keys, all optional:
+ *   resolution      texels a cube face side, a power of two in 4..256 (default 32)
+ *   desaturate      0..1: the probe SH's colour pulled towards its luminance (default 0.5)
+ *   directionality  0..1: the probe SH's band 1 kept (default 0.5)
+ *   box             true: the node's [-1,1]^3 is the probe's box for the runtime (its
+ *                   influence or parallax volume), recorded in index.json (default false) */
+enum { KF_PROBE_RESOLUTION_MIN = 4, KF_PROBE_RESOLUTION_MAX = 256, KF_PROBE_RESOLUTION_DEFAULT = 32 };
+#define KF_PROBE_DESATURATE_DEFAULT 0.5
+#define KF_PROBE_DIRECTIONALITY_DEFAULT 0.5
+typedef struct kf_reflection_probe {
+	uint32_t resolution;
+	double desaturate, directionality;
+	bool box;
+} kf_reflection_probe;
+
+/* Parses a node's reflection_probe extras (JSON text); what names the node for messages
+ * ("scene.gltf: node 'hall_probe'"). 0, or -1 with err (KF_ERR_SYNTAX, KF_ERR_SCHEMA). */
+int kf_reflection_probe_parse_extras(const char *what, const char *json, kf_reflection_probe *out,
+	kf_error *err);
+
 /* Parses a GI volume from a glTF node's extras ("gi_volume" object as JSON text), with the
  * same keys and defaults as a manifest's gi_volumes entry except that the transform comes
  * from the node (transform keys are an error there). what names the node for messages

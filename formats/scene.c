@@ -61,6 +61,7 @@ void kf_scene_free(kf_scene *scene)
 		free(n->instances);
 		free(n->kiln.ref);
 		free(n->kiln.gi_volume_json);
+		free(n->kiln.reflection_probe_json);
 		free(n->kiln.category);
 	}
 	free(scene->nodes);

@@ -262,11 +262,11 @@ static void ktx2_cube(void)
 	for (uint32_t k = 0; k < 6 * e * e * 4; k++)
 		rgba[k] = 0.25f * (float)(k % 7) - 0.5f;
 	const char *kv[] = { "kiln.probe", "hall/probe_a", "kiln.capture", "1 2 3", NULL };
-	size_t size = kf_ktx2_cube_size(e, kv);
+	size_t size = kf_ktx2_cube_size(e, 0, kv);
 	REQUIRE(size > 0);
 	uint8_t *buf = malloc(size);
 	kf_error err = { 0 };
-	REQUIRE(kf_ktx2_encode_cube(e, rgba, kv, buf, size, &err) == (int64_t)size);
+	REQUIRE(kf_ktx2_encode_cube(e, 0, rgba, kv, buf, size, &err) == (int64_t)size);
 	CHECK(buf[0] == 0xAB && buf[1] == 'K');
 	CHECK(rd32(buf + 12) == KF_VK_FORMAT_R16G16B16A16_SFLOAT && rd32(buf + 16) == 2);
 	CHECK(rd32(buf + 20) == e && rd32(buf + 24) == e && rd32(buf + 28) == 0); /* 2D faces */
@@ -293,14 +293,30 @@ static void ktx2_cube(void)
 	CHECK(k == buf + rd32(buf + 56) + rd32(buf + 60));
 	/* past the half range: an error naming the texel, nothing written */
 	rgba[4 * 5 + 1] = 70000;
-	CHECK(kf_ktx2_encode_cube(e, rgba, kv, buf, size, &err) == -1 && err.id == KF_ERR_LIMIT &&
+	CHECK(kf_ktx2_encode_cube(e, 0, rgba, kv, buf, size, &err) == -1 && err.id == KF_ERR_LIMIT &&
 		strstr(err.msg, "texel 5 channel 1"));
+	/* a cube array of 3: layerCount 3, the level three cubes long */
+	float *arr = malloc(3 * 6 * e * e * 4 * sizeof *arr);
+	for (uint32_t x = 0; x < 3 * 6 * e * e * 4; x++)
+		arr[x] = (float)(x / (6 * e * e * 4)); /* the layer's index */
+	size_t asz = kf_ktx2_cube_size(e, 3, NULL);
+	uint8_t *ab = malloc(asz);
+	REQUIRE(kf_ktx2_encode_cube(e, 3, arr, NULL, ab, asz, &err) == (int64_t)asz);
+	CHECK(rd32(ab + 32) == 3 && rd32(ab + 36) == 6 && rd64(ab + 88) == 3ull * 6 * e * e * 8);
+	uint64_t aoff = rd64(ab + 80);
+	for (uint32_t l = 0; l < 3; l++) {
+		size_t first = (size_t)l * 6 * e * e * 4; /* the layer's first value */
+		uint16_t h = (uint16_t)(ab[aoff + 2 * first] | ab[aoff + 2 * first + 1] << 8);
+		CHECK(kf_half_to_float(h) == (float)l);
+	}
+	free(ab);
+	free(arr);
 	/* key/value pairs the spec forbids */
 	const char *dup[] = { "kiln.probe", "a", "kiln.probe", "b", NULL };
 	const char *reserved[] = { "KTXorientation", "rd", NULL };
 	const char *odd[] = { "kiln.probe", NULL };
-	CHECK(kf_ktx2_cube_size(e, dup) == 0 && kf_ktx2_cube_size(e, reserved) == 0 &&
-		kf_ktx2_cube_size(e, odd) == 0);
+	CHECK(kf_ktx2_cube_size(e, 0, dup) == 0 && kf_ktx2_cube_size(e, 0, reserved) == 0 &&
+		kf_ktx2_cube_size(e, 0, odd) == 0);
 	free(buf);
 	free(rgba);
 }

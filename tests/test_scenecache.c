@@ -79,6 +79,7 @@ static void check_scene_same(const char *what, const kf_scene *a, const kf_scene
 			memcmp(x->local.m, y->local.m, sizeof x->local.m) == 0 && x->mesh == y->mesh &&
 			x->light == y->light && x->camera == y->camera && x->instance_count == y->instance_count &&
 			str_eq(x->kiln.ref, y->kiln.ref) && str_eq(x->kiln.gi_volume_json, y->kiln.gi_volume_json) &&
+			str_eq(x->kiln.reflection_probe_json, y->kiln.reflection_probe_json) &&
 			str_eq(x->kiln.category, y->kiln.category) && x->hidden == y->hidden &&
 			x->kiln.exclude_from_bake == y->kiln.exclude_from_bake && x->kiln.two_sided == y->kiln.two_sided &&
 			x->kiln.bake_only == y->kiln.bake_only && x->kiln.do_not_bake == y->kiln.do_not_bake &&
@@ -142,6 +143,13 @@ static void check_world_same(const kp_world *a, const kp_world *b)
 	for (uint32_t i = 0; i < a->light_count; i++)
 		CHECKF(strcmp(a->lights[i].name, b->lights[i].name) == 0 && kp_hash_eq(&a->lights[i].hash, &b->lights[i].hash) &&
 			str_eq(a->lights[i].category, b->lights[i].category), "light %s", a->lights[i].name);
+	REQUIRE(a->probe_count == b->probe_count);
+	for (uint32_t i = 0; i < a->probe_count; i++)
+		CHECKF(strcmp(a->probes[i].name, b->probes[i].name) == 0 && a->probes[i].volume == b->probes[i].volume &&
+			memcmp(&a->probes[i].world, &b->probes[i].world, sizeof a->probes[i].world) == 0 &&
+			a->probes[i].def.resolution == b->probes[i].def.resolution && a->probes[i].def.box == b->probes[i].def.box &&
+			a->probes[i].def.desaturate == b->probes[i].def.desaturate &&
+			a->probes[i].def.directionality == b->probes[i].def.directionality, "probe %s", a->probes[i].name);
 	for (uint32_t i = 0; i < a->volume_count; i++)
 		CHECKF(strcmp(a->volumes[i].name, b->volumes[i].name) == 0 &&
 			memcmp(&a->volumes[i].def.transform, &b->volumes[i].def.transform, sizeof a->volumes[i].def.transform) == 0,
@@ -268,7 +276,8 @@ static void write_art(const char *dir)
 		"{\"name\":\"world\",\"children\":[1,2,3,4,5,6],\"translation\":[0,0.5,0]},"
 		"{\"name\":\"lamp\",\"translation\":[1,2,0.5],\"extensions\":{\"KHR_lights_punctual\":{\"light\":0}},"
 		"\"extras\":{\"kiln\":{\"category\":\"fill\"}}},"
-		"{\"name\":\"cone\",\"rotation\":[0.5,0,0,0.8660254],\"extensions\":{\"KHR_lights_punctual\":{\"light\":1}}},"
+		"{\"name\":\"cone\",\"rotation\":[0.5,0,0,0.8660254],\"extensions\":{\"KHR_lights_punctual\":{\"light\":1}},"
+		"\"extras\":{\"kiln\":{\"reflection_probe\":{\"resolution\":8,\"box\":true}}}},"
 		"{\"name\":\"floor\",\"mesh\":0,\"extras\":{\"kiln\":{\"two_sided\":true,\"bake_only\":false}}},"
 		"{\"name\":\"room\",\"scale\":[2,1,2],\"extras\":{\"kiln\":{\"gi_volume\":{\"priority\":2,\"voxel_size\":0.5}}}},"
 		"{\"camera\":0,\"translation\":[0,1,5]},"
@@ -319,7 +328,8 @@ static void test_side_file(void)
 	const kf_scene *as = a.files[art].scene;
 	/* what the summary must carry is there to carry */
 	CHECK(as->light_count == 2 && as->camera_count == 1 && as->warning_count >= 1 && as->ignored_count >= 1 &&
-		as->file_count == 2 && a.light_count == 2 && a.volume_count == 2);
+		as->file_count == 2 && a.light_count == 2 && a.volume_count == 2 && a.probe_count == 1 &&
+		a.probes[0].def.resolution == 8 && a.probes[0].def.box);
 	REQUIRE(load(manifest, cache, &b, &err) == 0);
 	REQUIRE(kp_world_scene_cache_save(&b, &err) == 0);
 	CHECK(entries(cache) == 3);

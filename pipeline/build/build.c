@@ -384,10 +384,20 @@ static void on_progress(void *user, const char *stage, uint64_t done, uint64_t t
 	pthread_mutex_unlock(&p->c->mu);
 }
 
-static void output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096])
+/* Volume v's output paths (kp_output_exts' order) and, when exts is not NULL, their
+ * extensions; returns how many. */
+static uint32_t output_paths(const ctx *c, uint32_t v, char paths[NOUT][4096], const char **exts)
 {
-	for (int i = 0; i < NOUT; i++)
-		kp_output_path(c->w, v, c->opt->out_dir, kp_volume_output_exts[i], paths[i], 4096);
+	const char *e[NOUT];
+	uint32_t n = kp_output_exts(c->w, v, e);
+	for (uint32_t i = 0; i < n; i++) {
+		kp_output_path(c->w, v, c->opt->out_dir, e[i], paths[i], 4096);
+		if (exts)
+			exts[i] = e[i];
+	}
+	for (uint32_t i = n; i < NOUT; i++)
+		paths[i][0] = 0;
+	return n;
 }
 
 /* A bake's summary line: the preview's settings (160), the grid (256) and the figures. */
@@ -442,7 +452,7 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	free(kpp);
 	free(kp);
 	kf_volume_stats vs = {0};
-	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, c->opt->out_dir, &vs, err) < 0)
+	if (rc == 0 && kp_output_write_volume(w, v, &vb.vol, vb.sh, vb.probes, vb.probe_count, c->opt->out_dir, &vs, err) < 0)
 		rc = -1;
 	if (rc == 0) {
 		char res[256];
@@ -469,11 +479,12 @@ static int bake_target(ctx *c, target *t, char *warn, char *summary, kf_error *e
 	kp_volume_bake_free(&vb);
 	if (rc == 0 && !c->opt->no_cache) {
 		char paths[NOUT][4096];
-		output_paths(c, v, paths);
+		const char *exts[NOUT];
+		uint32_t np = output_paths(c, v, paths, exts);
 		const char *pp[NOUT];
-		for (int i = 0; i < NOUT; i++)
+		for (uint32_t i = 0; i < np; i++)
 			pp[i] = paths[i];
-		rc = kp_cache_put(&c->cache, &t->plan->key, kp_volume_output_exts, pp, kp_output_count(w, v), t->out_hash, err);
+		rc = kp_cache_put(&c->cache, &t->plan->key, exts, pp, np, t->out_hash, err);
 		t->hashed = rc == 0;
 	}
 	return rc;
@@ -508,15 +519,16 @@ static void run_target(ctx *c, target *t)
 	int rc;
 	char warn[256] = "", summary[KP_SUMMARY_MAX] = "";
 	char paths[NOUT][4096];
-	output_paths(c, t->vol, paths);
+	const char *exts[NOUT];
+	uint32_t np = output_paths(c, t->vol, paths, exts);
 	const char *pp[NOUT];
-	for (int i = 0; i < NOUT; i++)
+	for (uint32_t i = 0; i < np; i++)
 		pp[i] = paths[i];
 	if (c->opt->interrupt_volume && strcmp(c->opt->interrupt_volume, t->plan->id) == 0 && c->opt->cancel)
 		*c->opt->cancel = 1;
 	rc = kp_mkdirs_below(c->opt->out_dir, paths[0], &err);
 	int hit = rc != 0 ? -1 : c->opt->no_cache ? KP_CACHE_MISS :
-		kp_cache_get(&c->cache, &t->plan->key, kp_volume_output_exts, pp, kp_output_count(c->w, t->vol), kvol_is_of,
+		kp_cache_get(&c->cache, &t->plan->key, exts, pp, np, kvol_is_of,
 			(void *)&t->plan->key, t->out_hash, &err);
 	if (hit == KP_CACHE_HIT) {
 		t->hashed = true;
@@ -807,7 +819,7 @@ static bool up_to_date(ctx *c, const kp_buildlog *old, target *t)
 	const kp_build_options *opt = c->opt;
 	const kp_log_target *lt = kp_buildlog_target(old, t->plan->id);
 	char paths[NOUT][4096];
-	output_paths(c, t->vol, paths);
+	output_paths(c, t->vol, paths, NULL);
 	const char *pp[NOUT];
 	for (int k = 0; k < NOUT; k++)
 		pp[k] = paths[k];
@@ -956,7 +968,7 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 		if (plan.fresh[v])
 			continue;
 		char paths[NOUT][4096];
-		output_paths(&c, v, paths);
+		output_paths(&c, v, paths, NULL);
 		c.t[v].pst = pst + k;
 		c.t[v].pok = pok + k;
 		for (uint32_t j = 0; pre && j < kp_output_count(w, v); j++)
@@ -1191,8 +1203,9 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 		if (t->state != T_FAILED || t->fail_id == KF_ERR_CANCELLED)
 			continue;
 		states[v] = KP_OUTPUT_FAILED;
-		char paths[NOUT][4096];
-		output_paths(&c, v, paths);
+		char paths[NOUT][4096]; /* every file a volume can have, whatever it has now */
+		for (int k = 0; k < NOUT; k++)
+			kp_output_path(c.w, v, c.opt->out_dir, kp_volume_output_exts[k], paths[k], 4096);
 		for (int k = 0; k < NOUT; k++)
 			if (unlink(paths[k]) != 0 && errno != ENOENT && rc == 0)
 				rc = kf_fail(err, KF_ERR_IO, "%s: cannot remove the output of a failed bake: %s",
@@ -1289,7 +1302,7 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 			if (kp_buildlog_add_target(&nl, t->plan->id, &lt->key) != 0 && rc == 0)
 				rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 			char paths[NOUT][4096];
-			output_paths(&c, t->vol, paths);
+			output_paths(&c, t->vol, paths, NULL);
 			for (int k = 0; k < NOUT; k++) {
 				const kp_log_output *o = kp_buildlog_output(&old, paths[k]);
 				if (o && kp_buildlog_add_output(&nl, paths[k], &o->st, &o->hash) != 0 && rc == 0)
@@ -1302,7 +1315,7 @@ int kp_build_run(kp_world *w, const kp_build_options *opt, kp_build_result *res,
 		if (kp_buildlog_add_target(&nl, t->plan->id, &t->plan->key) != 0 && rc == 0)
 			rc = kf_nomem(err, "%s: its build log record", t->plan->id);
 		char paths[NOUT][4096];
-		output_paths(&c, t->vol, paths);
+		output_paths(&c, t->vol, paths, NULL);
 		for (uint32_t k = 0; k < kp_output_count(w, t->vol) && rc == 0; k++) {
 			const kp_log_output *o = t->state == T_UPTODATE ? kp_buildlog_output(&old, paths[k]) : NULL;
 			if (o) { /* found as the log has it by this build's check: not stat'ed again */

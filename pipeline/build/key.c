@@ -27,6 +27,12 @@ static void put(field_out *o, const char *name, const char *fmt, ...)
 	va_end(ap);
 }
 
+static int probe_cmp(const kp_world *w, const kp_probe *a, const kp_probe *b)
+{
+	int c = strcmp(w->wads[a->wad].name, w->wads[b->wad].name);
+	return c ? c : strcmp(a->name, b->name);
+}
+
 /* -0 and +0 bake the same: one text for both */
 static double unsigned_zero(double v)
 {
@@ -72,6 +78,46 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 		/* what the estimate covers: since kiln-bake-6's first rounds it leaves out the
 		 * samples inside geometry (volbake.c); a key of the old estimate's bytes differs */
 		put(&o, "target_error_over", "%s", "valid samples");
+	}
+	/* the reflection probes it bakes (only when it has any: other keys stay as they were):
+	 * each one's name, place and settings, and the sky, which a probe's cubemap shows and its
+	 * surfaces reflect (a volume's own light takes the sky at runtime) */
+	uint32_t np = kp_volume_probes(w, vi, NULL);
+	if (np) {
+		kp_hasher h;
+		kp_hasher_init(&h);
+		kp_hasher_str(&h, "probe_render", KP_PROBE_RENDER_VERSION);
+		/* in kp_volume_probes' order, found without allocating: each next is the least
+		 * (wad name, name) above the last (names are unique in a wad) */
+		const kp_probe *last = NULL;
+		for (uint32_t k = 0; k < np; k++) {
+			const kp_probe *p = NULL;
+			for (uint32_t i = 0; i < w->probe_count; i++) {
+				const kp_probe *q = &w->probes[i];
+				if (q->volume != vi || (last && probe_cmp(w, q, last) <= 0))
+					continue;
+				if (!p || probe_cmp(w, q, p) < 0)
+					p = q;
+			}
+			last = p;
+			kp_hasher_str(&h, "wad", w->wads[p->wad].name);
+			kp_hasher_str(&h, "name", p->name);
+			double xf[16];
+			for (int j = 0; j < 16; j++)
+				xf[j] = unsigned_zero(p->world.m[j]);
+			kp_hasher_field(&h, "world", xf, sizeof xf);
+			kp_hasher_u64(&h, "resolution", p->def.resolution);
+			kp_hasher_field(&h, "desaturate", &p->def.desaturate, sizeof p->def.desaturate);
+			kp_hasher_field(&h, "directionality", &p->def.directionality, sizeof p->def.directionality);
+			kp_hasher_u64(&h, "box", p->def.box);
+		}
+		int32_t sf = w->wads[v->wad].sky_file;
+		if (sf >= 0)
+			kp_hasher_hash(&h, "sky", &w->files[sf].hash);
+		kp_hash ph = kp_hasher_final(&h);
+		char hex[65];
+		kp_hash_hex(&ph, hex);
+		put(&o, "reflection_probes", "%u %s", np, hex);
 	}
 	/* the gather's and the dependencies' (kp_light_range): how far a light without a range
 	 * reaches, so which lights are inputs and the range the bakers window them with */

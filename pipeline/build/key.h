@@ -26,6 +26,9 @@
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/volume/varres.h)
  * instead, so uniform volumes keep their cache entries. */
 #define KP_BAKER_VERSION "kiln-bake-6"
+/* The reflection probes' rendering (pipeline/bake/probe.h): in the key of a volume that bakes
+ * probes, bumped when their cubemaps' bytes change. */
+#define KP_PROBE_RENDER_VERSION "kiln-probe-1"
 
 /* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
  * hashes each field's name and text, and --explain's record (pipeline/build/explain.h) prints them

@@ -16,32 +16,59 @@
 #include "formats/json.h"
 #include "formats/ktx2.h"
 #include "formats/linalg.h"
+#include "formats/read_file.h"
+#include "formats/sampler.h"
 #include "pipeline/bake/gather.h"
 #include "formats/sky.h"
 #include "pipeline/volume/varres.h"
 #include "pipeline/world/inputs.h"
 
-/* the textures the last two are (kf_ktx2_texture), in this order */
+/* 8 and 9 are the textures kf_ktx2_texture names 4 and 5, in this order */
 const char *const kp_volume_output_exts[KP_OUTPUT_FILES] = {"kvol", "sh0.ktx2", "sh1.ktx2",
 	"sh2.ktx2", "sh3.ktx2", "band0.exr", "skyvis.exr", "res.png", "indirection.ktx2",
-	"blocks.ktx2"};
+	"blocks.ktx2", "probes.ktx2", "probes.json"};
+enum { EXT_INDIRECTION = 8, EXT_BLOCKS = 9, EXT_PROBES = 10, EXT_PROBES_JSON = 11 };
+
+uint32_t kp_output_exts(const kp_world *w, uint32_t vi, const char *exts[KP_OUTPUT_FILES])
+{
+	uint32_t n = 0;
+	for (uint32_t e = 0; e < KP_OUTPUT_FILES_UNIFORM; e++)
+		exts[n++] = kp_volume_output_exts[e];
+	if (w->volumes[vi].def.variable_resolution) {
+		exts[n++] = kp_volume_output_exts[EXT_INDIRECTION];
+		exts[n++] = kp_volume_output_exts[EXT_BLOCKS];
+	}
+	if (kp_volume_probes(w, vi, NULL) > 0) {
+		exts[n++] = kp_volume_output_exts[EXT_PROBES];
+		exts[n++] = kp_volume_output_exts[EXT_PROBES_JSON];
+	}
+	return n;
+}
 
 uint32_t kp_output_count(const kp_world *w, uint32_t vi)
 {
-	return w->volumes[vi].def.variable_resolution ? KP_OUTPUT_FILES : KP_OUTPUT_FILES_UNIFORM;
+	const char *exts[KP_OUTPUT_FILES];
+	return kp_output_exts(w, vi, exts);
 }
 
-/* Removes vi's variable-resolution-only files (an earlier build's, when the volume was
- * variable then): a uniform volume has none. */
-static int remove_varres_files(const kp_world *w, uint32_t vi, const char *out_dir, kf_error *err)
+/* Removes vi's files ext[first..first+2) (an earlier build's, when the volume had them). */
+static int remove_files(const kp_world *w, uint32_t vi, const char *out_dir, uint32_t first,
+	kf_error *err)
 {
-	for (uint32_t e = KP_OUTPUT_FILES_UNIFORM; e < KP_OUTPUT_FILES; e++) {
+	for (uint32_t e = first; e < first + 2; e++) {
 		char path[4096];
 		kp_output_path(w, vi, out_dir, kp_volume_output_exts[e], path, sizeof path);
 		if (unlink(path) != 0 && errno != ENOENT)
 			return kf_fail(err, KF_ERR_IO, "%s: cannot remove: %s", path, strerror(errno));
 	}
 	return 0;
+}
+
+/* Removes vi's variable-resolution-only files (an earlier build's, when the volume was
+ * variable then): a uniform volume has none. */
+static int remove_varres_files(const kp_world *w, uint32_t vi, const char *out_dir, kf_error *err)
+{
+	return remove_files(w, vi, out_dir, EXT_INDIRECTION, err);
 }
 
 int kp_mkdirs_for(const char *path, kf_error *err)
@@ -149,8 +176,126 @@ static int write_slices(const char *path, const uint32_t d[3], const float *sh, 
 	return rc;
 }
 
+static json_t *sh_rgb(const float sh[4][3])
+{
+	json_t *a = json_array();
+	for (int c = 0; c < 4; c++)
+		json_array_append_new(a, json_pack("[f,f,f]", (double)sh[c][0], (double)sh[c][1], (double)sh[c][2]));
+	return a;
+}
+
+/* probes.json's text for vi's probes (gi: 16 floats a probe, the volume's SH at its capture
+ * point), malloc'd with its length, or NULL when out of memory. */
+static char *probes_json(const kp_world *w, uint32_t vi, const kp_probe_bake *pb, uint32_t n,
+	const float *gi, size_t *len)
+{
+	const kp_volume *v = &w->volumes[vi];
+	kf_json_init_alloc();
+	json_t *root = json_object(), *arr = json_array();
+	int bad = !root || !arr;
+	char file[2048];
+	snprintf(file, sizeof file, "%s.probes.ktx2", v->name);
+	bad |= json_object_set_new(root, "format", json_string("kiln-reflection-probes"));
+	bad |= json_object_set_new(root, "version", json_integer(1));
+	bad |= json_object_set_new(root, "volume", json_string(v->name));
+	bad |= json_object_set_new(root, "file", json_string(file));
+	for (uint32_t i = 0; i < n && !bad; i++) {
+		const kp_probe *p = &w->probes[pb[i].probe];
+		json_t *o = json_object();
+		bad |= json_object_set_new(o, "name", json_string(p->name));
+		bad |= json_object_set_new(o, "wad", json_string(w->wads[p->wad].name));
+		bad |= json_object_set_new(o, "layer", json_integer(i));
+		bad |= json_object_set_new(o, "position", json_pack("[f,f,f]", p->world.m[12], p->world.m[13],
+			p->world.m[14]));
+		if (p->def.box) {
+			json_t *m = json_array();
+			for (int k = 0; k < 16; k++)
+				bad |= json_array_append_new(m, json_real(p->world.m[k]));
+			bad |= json_object_set_new(o, "box", m);
+		} else {
+			bad |= json_object_set_new(o, "box", json_null());
+		}
+		bad |= json_object_set_new(o, "resolution", json_integer(pb[i].edge));
+		bad |= json_object_set_new(o, "desaturate", json_real(p->def.desaturate));
+		bad |= json_object_set_new(o, "directionality", json_real(p->def.directionality));
+		bad |= json_object_set_new(o, "sh", sh_rgb(pb[i].soft));
+		bad |= json_object_set_new(o, "cube_sh", sh_rgb(pb[i].sh));
+		json_t *g = json_array();
+		for (int c = 0; c < 4; c++)
+			bad |= json_array_append_new(g, json_pack("[f,f,f,f]", (double)gi[16 * i + 4 * c],
+				(double)gi[16 * i + 4 * c + 1], (double)gi[16 * i + 4 * c + 2], (double)gi[16 * i + 4 * c + 3]));
+		bad |= json_object_set_new(o, "gi_sh", g);
+		bad |= json_array_append_new(arr, o);
+	}
+	bad |= json_object_set_new(root, "probes", arr);
+	const size_t flags = JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(9);
+	size_t l = bad ? 0 : json_dumpb(root, NULL, 0, flags);
+	char *text = l ? kf_malloc(l + 1) : NULL;
+	if (text && json_dumpb(root, text, l, flags) != l) {
+		free(text);
+		text = NULL;
+	}
+	json_decref(root);
+	if (text)
+		text[l] = '\n';
+	*len = l + 1;
+	return text;
+}
+
+/* vi's probes.ktx2 (one cube array) and probes.json; the volume's SH at each capture point
+ * from its container just written, sampled as the runtime does. */
+static int64_t write_probes(const kp_world *w, uint32_t vi, const kp_probe_bake *pb, uint32_t n,
+	const char *out_dir, kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	char path[4096];
+	kp_output_path(w, vi, out_dir, "kvol", path, sizeof path);
+	const char *paths[1] = {path};
+	kf_sampler smp;
+	if (kf_sampler_load(&smp, paths, 1, err) != 0)
+		return -1;
+	uint32_t edge = pb[0].edge;
+	size_t per = (size_t)6 * edge * edge * 4;
+	float *cubes = kf_mallocarray(per * n + 1, sizeof *cubes);
+	float *gi = kf_calloc((size_t)n * 16 + 1, sizeof *gi);
+	if (!cubes || !gi) {
+		kf_sampler_free(&smp);
+		free(cubes);
+		free(gi);
+		return kf_nomem(err, "volume '%s': its reflection probes", v->name);
+	}
+	for (uint32_t i = 0; i < n; i++) {
+		const kp_probe *p = &w->probes[pb[i].probe];
+		memcpy(cubes + per * i, pb[i].rgba, per * sizeof *cubes);
+		kf_gi_sample gs;
+		kf_sampler_sample(&smp, kf_v3(p->world.m[12], p->world.m[13], p->world.m[14]),
+			kf_v3(0, 0, 0), 0, NULL, &gs);
+		memcpy(gi + 16 * i, gs.sh, sizeof gs.sh);
+	}
+	kf_sampler_free(&smp);
+	char count[32];
+	snprintf(count, sizeof count, "%u", n);
+	const char *kv[] = {"kiln.role", "reflection probes", "kiln.volume", v->name, "kiln.probes",
+		count, NULL};
+	kp_output_path(w, vi, out_dir, "probes.ktx2", path, sizeof path);
+	int64_t total = kf_ktx2_write_cube(path, edge, n, cubes, kv, err);
+	free(cubes);
+	size_t len = 0;
+	char *text = total >= 0 ? probes_json(w, vi, pb, n, gi, &len) : NULL;
+	free(gi);
+	if (total < 0)
+		return -1;
+	if (!text)
+		return kf_nomem(err, "volume '%s': probes.json", v->name);
+	kp_output_path(w, vi, out_dir, "probes.json", path, sizeof path);
+	int rc = kf_write_atomic(path, text, len, err);
+	free(text);
+	return rc == 0 ? total + (int64_t)len : -1;
+}
+
 int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *vol, const float *sh,
-	const char *out_dir, kf_volume_stats *stats, kf_error *err)
+	const kp_probe_bake *probes, uint32_t probe_count, const char *out_dir, kf_volume_stats *stats,
+	kf_error *err)
 {
 	char path[4096];
 	int64_t total = 0;
@@ -180,20 +325,25 @@ int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *
 	if (kp_volume_write_res_png(vol, path, 0, err) != 0)
 		return -1;
 	/* variable resolution: the indirection and the per-block scale and bias, for engines */
-	bool varres = kp_output_count(w, vi) == KP_OUTPUT_FILES;
+	bool varres = w->volumes[vi].def.variable_resolution;
 	if (varres != (kf_ktx2_has(vol, KF_KTX2_INDIRECTION) && kf_ktx2_has(vol, KF_KTX2_BLOCKS)))
 		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': layout %u, but %s", vol->name ?
 			vol->name : "", vol->layout, varres ? "variable resolution" : "uniform");
 	if (!varres && remove_varres_files(w, vi, out_dir, err) != 0)
 		return -1;
 	for (int t = KF_KTX2_INDIRECTION; varres && t <= KF_KTX2_BLOCKS; t++) {
-		kp_output_path(w, vi, out_dir, kp_volume_output_exts[KP_OUTPUT_FILES_UNIFORM + t -
+		kp_output_path(w, vi, out_dir, kp_volume_output_exts[EXT_INDIRECTION + t -
 			KF_KTX2_INDIRECTION], path, sizeof path);
 		n = kf_ktx2_write(path, vol, t, err);
 		if (n < 0)
 			return -1;
 		total += n;
 	}
+	if (probe_count == 0 && remove_files(w, vi, out_dir, EXT_PROBES, err) != 0)
+		return -1;
+	if (probe_count && (n = write_probes(w, vi, probes, probe_count, out_dir, err)) < 0)
+		return -1;
+	total += probe_count ? n : 0;
 	if (stats && kf_volume_stats_compute(vol, sh, stats, err) != 0)
 		return -1;
 	return total;
@@ -342,6 +492,30 @@ static int engine_entries(json_t *o, const kp_world *w, uint32_t vi, const kf_vo
 	return bad;
 }
 
+/* The "probes" array of vi's probes.json into *out (a new reference). */
+static int read_probes(const kp_world *w, uint32_t vi, const char *out_dir, json_t **out,
+	kf_error *err)
+{
+	char path[4096];
+	kp_output_path(w, vi, out_dir, "probes.json", path, sizeof path);
+	void *buf = NULL;
+	size_t len = 0;
+	if (kf_read_file_limited(path, 64u << 20, &buf, &len, err) != 0)
+		return -1;
+	json_error_t je;
+	json_t *root = json_loadb(buf, len, 0, &je);
+	free(buf);
+	json_t *arr = root ? json_object_get(root, "probes") : NULL;
+	if (!arr || !json_is_array(arr)) {
+		json_decref(root);
+		return kf_fail(err, KF_ERR_CORRUPT, "%s: not a kiln reflection-probe list (%s): build "
+			"again to rewrite it", path, root ? "no \"probes\" array" : je.text);
+	}
+	*out = json_incref(arr);
+	json_decref(root);
+	return 0;
+}
+
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
 	const char *out_dir, kf_error *err)
 {
@@ -389,9 +563,11 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 				known = have = true;
 			}
 			/* not "not built": the index would lack its grid; or a uniform volume's files of
-			 * an earlier variable-resolution build that cannot be removed */
+			 * an earlier variable-resolution build, or a volume's probe files from when it
+			 * had probes, that cannot be removed (its outputs may come from the cache) */
 			if (e2.id == KF_ERR_NOMEM || (!v->def.variable_resolution &&
-					remove_varres_files(w, vi, out_dir, &e2) != 0)) {
+					remove_varres_files(w, vi, out_dir, &e2) != 0) ||
+				(kp_volume_probes(w, vi, NULL) == 0 && remove_files(w, vi, out_dir, EXT_PROBES, &e2) != 0)) {
 				kf_volume_free(&hv);
 				json_decref(o);
 				json_decref(vols);
@@ -413,12 +589,29 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 			kp_hash_hex(&keys[vi], hex);
 			bad |= json_object_set_new(o, "key", json_string(hex));
 			json_t *files = json_object();
-			for (size_t e = 0; e < kp_output_count(w, vi); e++) {
+			const char *exts[KP_OUTPUT_FILES];
+			uint32_t ne = kp_output_exts(w, vi, exts);
+			for (uint32_t e = 0; e < ne; e++) {
 				char rel[2048];
-				snprintf(rel, sizeof rel, "%s.%s", v->name, kp_volume_output_exts[e]);
-				bad |= json_object_set_new(files, kp_volume_output_exts[e], json_string(rel));
+				snprintf(rel, sizeof rel, "%s.%s", v->name, exts[e]);
+				bad |= json_object_set_new(files, exts[e], json_string(rel));
 			}
 			bad |= json_object_set_new(o, "files", files);
+			if (ne > KP_OUTPUT_FILES_UNIFORM && strcmp(exts[ne - 1], "probes.json") == 0) {
+				/* its reflection probes, as its probes.json lists them */
+				json_t *pr = NULL;
+				kf_error e3 = {0};
+				if (read_probes(w, vi, out_dir, &pr, &e3) != 0) {
+					kf_volume_free(&hv);
+					json_decref(o);
+					json_decref(vols);
+					json_decref(root);
+					if (err)
+						*err = e3;
+					return -1;
+				}
+				bad |= json_object_set_new(o, "reflection_probes", pr);
+			}
 			if (have)
 				bad |= engine_entries(o, w, vi, &hv);
 		}

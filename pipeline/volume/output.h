@@ -12,6 +12,12 @@
  *                                     R32_UINT texture, one texel per cell (formats/ktx2.h)
  *   OUT/<wad>/<volume>.blocks.ktx2    variable resolution only: the per-block band-1 scale and
  *                                     bias as the 2D RGBA32F table gi_sample.glsl reads
+ *   OUT/<wad>/<volume>.probes.ktx2    only for a volume that bakes reflection probes: their
+ *                                     radiance cubes as a KTX2 cube array (RGBA16F, a layer
+ *                                     per probe in kp_volume_probes' order, formats/ktx2.h)
+ *   OUT/<wad>/<volume>.probes.json    the same probes: names, capture points, boxes,
+ *                                     settings, the cube's SH and its softened SH, and the
+ *                                     volume's SH at the capture point (docs/outputs.md)
  *   OUT/<wad>/index.json              the wad's volumes: boxes, priorities, files, keys, grid
  *                                     (layout, dims; indirection dims for layout 1), and per
  *                                     built volume its textures (role, file, format, dims,
@@ -31,15 +37,28 @@
 #include "pipeline/world/world.h"
 
 /* The output files of a volume, as kp_output_path extensions (kiln build caches and logs
- * these): the first KP_OUTPUT_FILES_UNIFORM for every volume, the last two ("indirection.ktx2",
- * "blocks.ktx2") only for a variable-resolution one. kp_output_count says how many of them a
- * volume has. */
-enum { KP_OUTPUT_FILES_UNIFORM = 8, KP_OUTPUT_FILES = 10 };
+ * these): the first KP_OUTPUT_FILES_UNIFORM for every volume, "indirection.ktx2" and
+ * "blocks.ktx2" for a variable-resolution one, "probes.ktx2" and "probes.json" for one that
+ * bakes reflection probes. kp_output_exts lists a volume's, in that order. */
+enum { KP_OUTPUT_FILES_UNIFORM = 8, KP_OUTPUT_FILES = 12 };
 extern const char *const kp_volume_output_exts[KP_OUTPUT_FILES];
 
-/* How many of kp_volume_output_exts volume vi writes: KP_OUTPUT_FILES for a
- * variable-resolution volume, KP_OUTPUT_FILES_UNIFORM for a uniform one. */
+/* The extensions of volume vi's output files into exts (kp_volume_output_exts' strings);
+ * returns how many. */
+uint32_t kp_output_exts(const kp_world *w, uint32_t vi, const char *exts[KP_OUTPUT_FILES]);
+
+/* How many files volume vi writes (kp_output_exts' count). */
 uint32_t kp_output_count(const kp_world *w, uint32_t vi);
+
+/* One reflection probe a volume bakes (pipeline/bake/probe.h, formats/manifest.h). */
+typedef struct kp_probe_bake {
+	uint32_t probe;        /* index into kp_world.probes */
+	uint32_t edge;         /* texels a cube face side */
+	float *rgba;           /* the cube, KF_CUBE_FACES x edge^2 RGBA, kp_probe_shade's */
+	float sh[4][3];        /* its L1 SH [coef][RGB], as rendered (kp_probe_project) */
+	float soft[4][3];      /* softened by the probe's settings: what the runtime divides by */
+} kp_probe_bake;
+
 
 /* Builds the in-memory container of volume vi from its baked SH (bake layout) and key. 0, or
  * -1 with err (KF_ERR_NOMEM, or the encoder's); free out with kf_volume_free either way. */
@@ -47,10 +66,13 @@ int kp_output_volume(const kp_world *w, uint32_t vi, const uint32_t dims[3], con
 	const kp_hash *key, kf_volume *out, kf_error *err);
 
 /* Writes the container, KTX2 textures (with the indirection and block textures for layout 1)
- * and EXR debug slices of vi under out_dir; stats (may be NULL) gets the compression figures.
- * Returns total bytes written or -1. */
+ * and EXR debug slices of vi under out_dir, and its reflection probes' files when it bakes any
+ * (probes: probe_count of them, kp_volume_probes' order; the volume's SH at each capture point
+ * is read from the written container as the runtime samples it, formats/sampler.h); stats
+ * (may be NULL) gets the compression figures. Returns total bytes written or -1. */
 int64_t kp_output_write_volume(const kp_world *w, uint32_t vi, const kf_volume *vol, const float *sh,
-	const char *out_dir, kf_volume_stats *stats, kf_error *err);
+	const kp_probe_bake *probes, uint32_t probe_count, const char *out_dir, kf_volume_stats *stats,
+	kf_error *err);
 
 /* The path of one of vi's output files: ext is "kvol", "sh0.ktx2", "band0.exr", ... */
 void kp_output_path(const kp_world *w, uint32_t vi, const char *out_dir, const char *ext,

@@ -16,6 +16,10 @@
 #include "pipeline/volume/output.h"
 #include "pipeline/volume/seam.h"
 #include "pipeline/volume/validity.h"
+#include "formats/exr.h"
+#include "formats/sky.h"
+#include "pipeline/bake/bvh.h"
+#include "pipeline/bake/probe.h"
 
 static int fail_oom(kf_error *err, const char *name, const char *what)
 {
@@ -51,6 +55,83 @@ kp_bake_options kp_volume_bake_options(const kp_volume *v)
 	return o;
 }
 
+/* The views of the probes volume vi bakes (out->probes allocated, zeroed, one per probe;
+ * *extra = their points). */
+static int probe_views(const kp_world *w, uint32_t vi, const kp_bake_scene *scene,
+	const kp_bake_options *bo, kp_volume_bake *out, kp_probe_view **views, uint64_t *extra,
+	kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	uint32_t np = kp_volume_probes(w, vi, NULL);
+	*extra = 0;
+	if (np == 0)
+		return 0;
+	uint32_t *idx = kf_mallocarray(np, sizeof *idx);
+	out->probes = kf_calloc(np, sizeof *out->probes);
+	*views = kf_calloc(np, sizeof **views);
+	if (!idx || !out->probes || !*views) {
+		free(idx);
+		return fail_oom(err, v->name, "reflection probes");
+	}
+	out->probe_count = np;
+	kp_volume_probes(w, vi, idx);
+	kp_bvh bvh;
+	int rc = kp_bvh_build(scene->tris, scene->tri_count, &bvh, err);
+	if (rc == 0)
+		rc = kp_bvh_set_cutouts(&bvh, scene, err);
+	double spacing = bo->surfel_spacing > 0 ? bo->surfel_spacing : 0.1;
+	for (uint32_t i = 0; i < np && rc == 0; i++) {
+		const kp_probe *p = &w->probes[idx[i]];
+		out->probes[i].probe = idx[i];
+		out->probes[i].edge = p->def.resolution;
+		const double pos[3] = {p->world.m[12], p->world.m[13], p->world.m[14]};
+		rc = kp_probe_view_make(scene, &bvh, pos, p->def.resolution, spacing, &(*views)[i], err);
+		if (rc != 0)
+			kf_error_prefix(err, "volume '%s': reflection probe '%s'", v->name, p->name);
+		*extra += (*views)[i].point_count;
+	}
+	kp_bvh_free(&bvh);
+	free(idx);
+	return rc;
+}
+
+/* The probes' cubes from the baked SH at their points (sh: every view's points in order), with
+ * the volume's sky. */
+static int probe_shade(const kp_world *w, uint32_t vi, const kp_probe_view *views, const float *sh,
+	kp_volume_bake *out, kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	kp_probe_sky sky = {0};
+	float sky_sh[4][3];
+	float *px = NULL;
+	uint32_t sw = 0, shh = 0;
+	if (v->sky_abs) {
+		if (kf_exr_read_rgba(v->sky_abs, &sw, &shh, &px, err) != 0 ||
+			kp_sky_project(px, sw, shh, sky_sh, err) != 0) {
+			free(px);
+			kf_error_prefix(err, "volume '%s': the sky its reflection probes show", v->name);
+			return -1;
+		}
+		sky = (kp_probe_sky){sky_sh, px, sw, shh};
+	}
+	int rc = 0;
+	for (uint32_t i = 0; i < out->probe_count; i++) {
+		kp_probe_bake *pb = &out->probes[i];
+		const kp_probe *p = &w->probes[pb->probe];
+		pb->rgba = kf_mallocarray((size_t)6 * pb->edge * pb->edge * 4 + 1, sizeof *pb->rgba);
+		if (!pb->rgba) {
+			rc = fail_oom(err, v->name, "reflection probe cubes");
+			break;
+		}
+		kp_probe_shade(&views[i], sh, v->sky_abs ? &sky : NULL, pb->rgba);
+		kp_probe_project(pb->rgba, pb->edge, pb->sh);
+		kp_probe_soften(pb->sh, p->def.desaturate, p->def.directionality, pb->soft);
+		sh += (size_t)views[i].point_count * 16;
+	}
+	free(px);
+	return rc;
+}
+
 int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
 	const kp_bake_options *bo, const char *const *blend_paths, uint32_t blend_count,
 	const kp_hash *key, kp_volume_bake *out, kf_error *err)
@@ -67,6 +148,9 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	uint8_t *invalid = NULL, *enclosed = NULL;
 	uint32_t *map = NULL;
 	double *spacing = NULL, *moved = NULL; /* each baked point's spacing, and where it is baked */
+	kp_probe_view *views = NULL; /* per probe it bakes */
+	uint64_t extra = 0;          /* their points, baked after the samples */
+	float *probe_sh = NULL;      /* the bake of samples and probe points together */
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
 	if (v->def.variable_resolution) {
@@ -157,12 +241,44 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		kf_error_prefix(err, "volume '%s'", v->name);
 		goto done;
 	}
+	/* the reflection probes it bakes: each cube's hit points are baked with the samples */
+	if (probe_views(w, vi, &scene, bo, out, &views, &extra, err) != 0)
+		goto done;
+	uint64_t all = out->points + extra;
+	if (all > UINT32_MAX) {
+		kf_fail(err, KF_ERR_LIMIT, "volume '%s': %llu points to bake", v->name, (unsigned long long)all);
+		goto done;
+	}
+	if (extra) {
+		double *mp = kf_reallocarray(moved, all * 3 + 1, sizeof *moved);
+		uint8_t *ip = mp ? kf_realloc(invalid, all + 1) : NULL;
+		if (mp)
+			moved = mp;
+		if (ip)
+			invalid = ip;
+		probe_sh = ip ? kf_mallocarray(all * 16 + 1, sizeof *probe_sh) : NULL;
+		if (!probe_sh) {
+			fail_oom(err, v->name, "reflection probes' points");
+			goto done;
+		}
+		uint64_t at = out->points;
+		for (uint32_t i = 0; i < out->probe_count; i++) {
+			memcpy(moved + at * 3, views[i].points, (size_t)views[i].point_count * 3 * sizeof *moved);
+			memset(invalid + at, 1, views[i].point_count); /* not the volume's: no estimate */
+			at += views[i].point_count;
+		}
+	}
 	/* target_error's estimate covers the samples the volume keeps: the invalid ones are
 	 * replaced by the fill, whatever their gather gave */
 	kp_bake_options bo_est = *bo;
 	bo_est.estimate_skip = invalid;
-	if (bake(&scene, moved, (uint32_t)out->points, &bo_est, bsh, &out->stats, err) != 0)
+	if (bake(&scene, moved, (uint32_t)all, &bo_est, extra ? probe_sh : bsh, &out->stats, err) != 0)
 		goto done;
+	if (extra) {
+		memcpy(bsh, probe_sh, out->points * 16 * sizeof *bsh);
+		if (probe_shade(w, vi, views, probe_sh + out->points * 16, out, err) != 0)
+			goto done;
+	}
 	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
 	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
 	for (uint64_t p = 0; p < out->points; p++)
@@ -226,6 +342,10 @@ done:
 	free(map);
 	free(spacing);
 	free(moved);
+	for (uint32_t i = 0; views && i < out->probe_count; i++)
+		kp_probe_view_free(&views[i]);
+	free(views);
+	free(probe_sh);
 	if (rc != 0)
 		kp_volume_bake_free(out);
 	return rc;
@@ -262,6 +382,9 @@ void kp_volume_bake_free(kp_volume_bake *b)
 {
 	kf_volume_free(&b->vol);
 	free(b->sh);
+	for (uint32_t i = 0; b->probes && i < b->probe_count; i++)
+		free(b->probes[i].rgba);
+	free(b->probes);
 	memset(b, 0, sizeof *b);
 }
 

@@ -29,6 +29,7 @@
 #include "pipeline/bake/bake.h"
 #include "pipeline/common/hash.h"
 #include "pipeline/world/index.h"
+#include "pipeline/volume/output.h"
 #include "pipeline/volume/varres.h"
 #include "pipeline/world/world.h"
 
@@ -58,6 +59,10 @@ typedef struct kp_volume_bake {
 	uint32_t base_k;       /* layout 1: the base level (its cells share the lattice) */
 	double waste;          /* layout 1: atlas fraction no block claims */
 	uint64_t seam_samples; /* layout 1: samples the seam fixup changed */
+	kp_probe_bake *probes; /* the reflection probes it bakes, kp_volume_probes' order: their
+	                          cubes are rendered from this bake (their points baked with the
+	                          volume's, left out of target_error's estimate) */
+	uint32_t probe_count;
 } kp_volume_bake;
 
 /* The surfel spacing where no manifest authors one, as a fraction of the volume's voxel_size:

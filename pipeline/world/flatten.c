@@ -40,7 +40,7 @@ static char *xstrdup(const char *s) { return s ? kf_strdup(s) : NULL; }
 
 /* ---- templates ---- */
 
-typedef enum item_kind { IT_MESH, IT_LIGHT, IT_REF, IT_VOLUME } item_kind;
+typedef enum item_kind { IT_MESH, IT_LIGHT, IT_REF, IT_VOLUME, IT_PROBE } item_kind;
 
 typedef struct item {
 	item_kind kind;
@@ -52,6 +52,7 @@ typedef struct item {
 	kf_loc loc;          /* ref and volume: where authored (line 0 for glTF extras) */
 	char *what;          /* "scene.gltf: node 'x'" for objects from glTF extras */
 	kf_gi_volume *vol;   /* volume definition (owned) */
+	kf_reflection_probe probe; /* IT_PROBE: its definition */
 	const kf_bake_settings *bake; /* volume: the prefab manifest's settings, or NULL */
 	uint32_t src_file;   /* the file that authored the item */
 } item;
@@ -78,6 +79,8 @@ typedef struct ctx {
 	kp_strmap file_by_path;
 	kp_u64map mesh_by_key, edge_set, chain_by_key;
 	kp_strmap volume_names;
+	kp_strmap probe_names; /* "wad:name" -> probe index */
+	uint64_t probe_cap;
 	kp_strmap defer_by_name;  /* kp_world_options.defer_wads -> index */
 	struct world_internal *in;
 	stack_entry stack[256]; uint32_t depth;
@@ -550,6 +553,7 @@ typedef struct onode {
 	uint32_t light_file; int32_t light;
 	uint32_t ref_file; const char *ref;        /* kiln.ref and the file it was written in */
 	uint32_t vol_file; const char *vol_json;
+	uint32_t probe_file; const char *probe_json;
 	const char *category;
 	kf_flags flags;
 	bool hidden;
@@ -638,6 +642,10 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			if (n->kiln.gi_volume_json) {
 				o->vol_file = fi;
 				o->vol_json = n->kiln.gi_volume_json;
+			}
+			if (n->kiln.reflection_probe_json) {
+				o->probe_file = fi;
+				o->probe_json = n->kiln.reflection_probe_json;
 			}
 			if (n->kiln.category)
 				o->category = n->kiln.category;
@@ -765,6 +773,33 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			it->what = it->name ? kf_strdup(what) : NULL;
 			if (!it->what) {
 				rc = kf_nomem(c->err, "%s: GI volume '%s'", what, vname);
+				break;
+			}
+		}
+		if (o->probe_json) {
+			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->probe_file].path, o->path);
+			kf_reflection_probe pr;
+			if (kf_reflection_probe_parse_extras(what, o->probe_json, &pr, c->err) != 0) {
+				rc = -1;
+				break;
+			}
+			if (kf_name_check(what, o->name, c->err) != 0) {
+				/* the node's name becomes the probe's, and a name in index.json */
+				kf_error_prefix(c->err, "the reflection probe takes its node's name");
+				rc = -1;
+				break;
+			}
+			item *it = item_push(c, t, IT_PROBE, o->probe_file);
+			if (!it) {
+				rc = -1;
+				break;
+			}
+			it->local = tw[i];
+			it->probe = pr;
+			it->name = kf_strdup(o->name);
+			it->what = it->name ? kf_strdup(what) : NULL;
+			if (!it->what) {
+				rc = kf_nomem(c->err, "%s: reflection probe", what);
 				break;
 			}
 		}
@@ -1045,6 +1080,87 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 	return 0;
 }
 
+static int add_probe(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad)
+{
+	kp_world *w = c->w;
+	char name[1024];
+	snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
+	char key[1100];
+	snprintf(key, sizeof key, "%u:%s", wad, name);
+	uint32_t prev;
+	if (kp_strmap_get(&c->probe_names, key, &prev))
+		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: reflection probe '%s' is already defined in "
+			"wad '%s' (at %s)", it->what, name, w->wads[wad].name, w->probes[prev].what);
+	double val;
+	int el = float_overflow(W, NULL, &val);
+	if (el >= 0)
+		return overflow_fail(c, it, it->src_file, "reflection probe", name, "", el, val);
+	if (it->probe.box && !kf_mat4_valid(W))
+		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: reflection probe '%s': its box's transform "
+			"is degenerate (zero scale or not finite)", it->what, name);
+	kp_probe *p = PUSH(c, w->probes, w->probe_count, c->probe_cap);
+	if (!p)
+		return kf_nomem(c->err, "wad '%s': reflection probe '%s'", w->wads[wad].name, name);
+	memset(p, 0, sizeof *p);
+	p->name = kf_strdup(name);
+	p->what = kf_strdup(it->what);
+	if (!p->name || !p->what)
+		return kf_nomem(c->err, "wad '%s': reflection probe '%s'", w->wads[wad].name, name);
+	p->wad = wad;
+	p->file = it->src_file;
+	p->world = *W;
+	p->def = it->probe;
+	if (kp_strmap_put(&c->probe_names, key, w->probe_count - 1) != 0)
+		return kf_nomem(c->err, "wad '%s': reflection probe '%s'", w->wads[wad].name, name);
+	return 0;
+}
+
+/* Each probe's volume: the one the runtime samples at its capture point. A probe in no
+ * volume is an error: its cubemap is rendered from a volume's bake. */
+static int assign_probes(kp_world *w, kf_error *err)
+{
+	if (w->probe_count == 0)
+		return 0;
+	kf_mat4 *inv = kf_mallocarray((size_t)w->volume_count + 1, sizeof *inv);
+	if (!inv)
+		return kf_nomem(err, "the boxes of %u GI volumes", w->volume_count);
+	for (uint32_t v = 0; v < w->volume_count; v++)
+		if (!kf_mat4_inverse_affine(&w->volumes[v].def.transform, &inv[v]))
+			memset(&inv[v], 0, sizeof inv[v]); /* degenerate: contains nothing (rejected earlier) */
+	int rc = 0;
+	for (uint32_t i = 0; i < w->probe_count && rc == 0; i++) {
+		kp_probe *p = &w->probes[i];
+		kf_vec3 q = kf_v3(p->world.m[12], p->world.m[13], p->world.m[14]);
+		int64_t best = -1;
+		for (uint32_t v = 0; v < w->volume_count; v++) {
+			kf_vec3 u = kf_mat4_point(&inv[v], q);
+			if (!(fabs(u.x) <= 1 && fabs(u.y) <= 1 && fabs(u.z) <= 1))
+				continue;
+			if (best < 0 || w->volumes[v].def.priority > w->volumes[best].def.priority)
+				best = v;
+		}
+		if (best < 0)
+			rc = kf_fail(err, KF_ERR_SCHEMA, "%s: reflection probe '%s' at (%g, %g, %g) lies in no GI "
+				"volume: its cubemap is rendered from the bake of the volume that serves its "
+				"capture point; move the probe into a volume or add one around it", p->what,
+				p->name, q.x, q.y, q.z);
+		else
+			p->volume = (uint32_t)best;
+	}
+	/* a volume's probes are one cube array: one resolution */
+	for (uint32_t i = 0; i < w->probe_count && rc == 0; i++)
+		for (uint32_t j = 0; j < i && rc == 0; j++) {
+			const kp_probe *a = &w->probes[j], *b = &w->probes[i];
+			if (a->volume == b->volume && a->def.resolution != b->def.resolution)
+				rc = kf_fail(err, KF_ERR_SCHEMA, "%s: reflection probe '%s' has resolution %u, but "
+					"'%s' (%s) in the same GI volume '%s' has %u: a volume's probes are one cube "
+					"array, of one resolution", b->what, b->name, b->def.resolution, a->name,
+					a->what, w->volumes[a->volume].name, a->def.resolution);
+		}
+	free(inv);
+	return rc;
+}
+
 static void mat_to_xf(const kf_mat4 *m, double xf[12])
 {
 	for (int col = 0; col < 4; col++)
@@ -1154,6 +1270,10 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			if (add_volume(c, it, &W, prefix, wad, chain) != 0)
 				return -1;
 			break;
+		case IT_PROBE:
+			if (add_probe(c, it, &W, prefix, wad) != 0)
+				return -1;
+			break;
 		case IT_REF: {
 			uint32_t target = it->a;
 			if (c->skip_meshes && c->tmpls[target].lv == 1)
@@ -1220,7 +1340,7 @@ static int has_lv(ctx *c, uint32_t fi, uint32_t depth, bool *out)
 	uint32_t count = c->tmpls[fi].count;
 	bool any = false;
 	for (uint32_t i = 0; i < count; i++) {
-		if (items[i].kind == IT_LIGHT || items[i].kind == IT_VOLUME)
+		if (items[i].kind == IT_LIGHT || items[i].kind == IT_VOLUME || items[i].kind == IT_PROBE)
 			any = true;
 		else if (items[i].kind == IT_REF) {
 			bool sub; /* every ref, not up to the first: each file of the wad is loaded */
@@ -1678,6 +1798,9 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	kp_u64map_free(&c.edge_set);
 	kp_u64map_free(&c.chain_by_key);
 	kp_strmap_free(&c.volume_names);
+	kp_strmap_free(&c.probe_names);
+	if (rc == 0)
+		rc = assign_probes(w, err);
 	free(c.stamp);
 	free(c.inside);
 	return rc;
@@ -1753,6 +1876,11 @@ void kp_world_free(kp_world *w)
 		kf_bake_settings_free(&w->volumes[i].bake);
 	}
 	free(w->volumes);
+	for (uint32_t i = 0; i < w->probe_count; i++) {
+		free(w->probes[i].name);
+		free(w->probes[i].what);
+	}
+	free(w->probes);
 	for (uint32_t i = 0; i < w->chain_count; i++)
 		free(w->chains[i].files);
 	free(w->chains);
@@ -1800,6 +1928,28 @@ kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst)
 {
 	kf_mat4 m = kp_instance_matrix(inst);
 	return kf_aabb_transform(&w->meshes[inst->mesh].bounds, &m);
+}
+
+static int cmp_probe(const void *a, const void *b, void *u)
+{
+	const kp_world *w = u;
+	const kp_probe *x = &w->probes[*(const uint32_t *)a], *y = &w->probes[*(const uint32_t *)b];
+	int c = strcmp(w->wads[x->wad].name, w->wads[y->wad].name);
+	return c ? c : strcmp(x->name, y->name);
+}
+
+uint32_t kp_volume_probes(const kp_world *w, uint32_t vi, uint32_t *out)
+{
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < w->probe_count; i++)
+		if (w->probes[i].volume == vi) {
+			if (out)
+				out[n] = i;
+			n++;
+		}
+	if (out && n > 1)
+		qsort_r(out, n, sizeof *out, cmp_probe, (void *)w);
+	return n;
 }
 
 kf_aabb kp_volume_bounds(const kp_volume *v)

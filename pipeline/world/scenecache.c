@@ -135,6 +135,7 @@ static void serialize(const kp_file *f, const char *root, const kp_hash *salt,
 		const kf_node_kiln *k = &n->kiln;
 		put_str(o, k->ref);
 		put_str(o, k->gi_volume_json);
+		put_str(o, k->reflection_probe_json);
 		put_str(o, k->category);
 		bool flags[9] = { k->exclude_from_bake, k->two_sided, k->bake_only, k->do_not_bake,
 			k->has_exclude_from_bake, k->has_two_sided, k->has_bake_only, k->has_do_not_bake,
@@ -356,8 +357,8 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 		(*mt)[i] = get64(r);
 		r->bad |= !m->name;
 	}
-	/* ten 4-byte fields (string lengths, indices, the instance count), the transform, 9 flags */
-	uint32_t nodes = get_count(r, 10 * 4 + sizeof(kf_mat4) + 9);
+	/* eleven 4-byte fields (string lengths, indices, the instance count), the transform, 9 flags */
+	uint32_t nodes = get_count(r, 11 * 4 + sizeof(kf_mat4) + 9);
 	s->nodes = arr(r, nodes, sizeof *s->nodes);
 	for (uint32_t i = 0; i < nodes && !r->bad; i++) {
 		kf_node *n = &s->nodes[i];
@@ -379,6 +380,7 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 		kf_node_kiln *k = &n->kiln;
 		k->ref = get_str(r);
 		k->gi_volume_json = get_str(r);
+		k->reflection_probe_json = get_str(r);
 		k->category = get_str(r);
 		k->exclude_from_bake = get_u8(r);
 		k->two_sided = get_u8(r);

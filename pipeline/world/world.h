@@ -125,6 +125,20 @@ typedef struct kp_volume {
 	char *sky_abs;     /* the wad's sky EXR (absolute path) or NULL */
 } kp_volume;
 
+/* A reflection probe (formats/manifest.h kf_reflection_probe), authored on a glTF node. */
+typedef struct kp_probe {
+	char *name;        /* the node's name, prefixed "refnode/..." like a volume's; unique in its wad */
+	uint16_t wad;
+	uint32_t file;     /* the scene that authored it */
+	char *what;        /* "scene.gltf: node 'x'", for messages */
+	kf_mat4 world;     /* the node's world transform: the capture point is its translation; the
+	                      probe's box (def.box) is it applied to [-1,1]^3 */
+	kf_reflection_probe def;
+	uint32_t volume;   /* the GI volume that serves the capture point, as the runtime picks
+	                      (formats/sampler.h kf_sampler_pick: the highest priority whose box
+	                      contains it, ties the lower index): it bakes the probe */
+} kp_probe;
+
 typedef struct kp_wad {
 	char *name;
 	uint32_t file;     /* its manifest */
@@ -200,6 +214,7 @@ typedef struct kp_world {
 	kp_instance *instances; uint64_t instance_count;
 	kp_light *lights; uint32_t light_count;
 	kp_volume *volumes; uint32_t volume_count;
+	kp_probe *probes; uint32_t probe_count; /* in load order */
 	kp_chain *chains; uint32_t chain_count;
 	uint64_t triangle_count; /* over all instances */
 	char **warnings; uint32_t warning_count;
@@ -251,6 +266,11 @@ kf_aabb kp_instance_bounds(const kp_world *w, const kp_instance *inst);
 
 /* Expands an instance's 3x4 transform to a kf_mat4. */
 kf_mat4 kp_instance_matrix(const kp_instance *inst);
+
+/* The reflection probes volume vi bakes (kp_probe.volume == vi), sorted by wad name then
+ * probe name (the order of its probe cubemaps' layers): their indices into out (NULL: only
+ * counted; else room for w->probe_count). Returns how many. */
+uint32_t kp_volume_probes(const kp_world *w, uint32_t vi, uint32_t *out);
 
 /* The world AABB of the volume's box (its transform applied to [-1,1]^3). */
 kf_aabb kp_volume_bounds(const kp_volume *v);
