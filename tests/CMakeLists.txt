@@ -111,7 +111,21 @@ add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
     ${CMAKE_CURRENT_SOURCE_DIR}/glsl_sampler_test.comp
   DEPENDS glsl_sampler_test.comp ${PROJECT_SOURCE_DIR}/shaders/gi_sample.glsl
   COMMENT "SPIR-V of shaders/gi_sample.glsl's test")
-kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h)
+# the reflection-probe cube layout check: a samplerCubeArray, and one samplerCube per layer
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/cube_array_test_spv.h
+  COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1
+    --vn cube_array_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/cube_array_test_spv.h
+    ${CMAKE_CURRENT_SOURCE_DIR}/cube_sampler_test.comp
+  DEPENDS cube_sampler_test.comp
+  COMMENT "SPIR-V of the cube map layout test (samplerCubeArray)")
+add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/cube_views_test_spv.h
+  COMMAND ${KILN_GLSLANG} -V --target-env vulkan1.1 -DKILN_CUBE_VIEWS
+    --vn cube_views_test_spv -o ${CMAKE_CURRENT_BINARY_DIR}/cube_views_test_spv.h
+    ${CMAKE_CURRENT_SOURCE_DIR}/cube_sampler_test.comp
+  DEPENDS cube_sampler_test.comp
+  COMMENT "SPIR-V of the cube map layout test (samplerCube views)")
+kiln_unit_test(test_glsl_sampler test_glsl_sampler.c ${CMAKE_CURRENT_BINARY_DIR}/gi_sample_test_spv.h
+  ${CMAKE_CURRENT_BINARY_DIR}/cube_array_test_spv.h ${CMAKE_CURRENT_BINARY_DIR}/cube_views_test_spv.h)
 target_include_directories(test_glsl_sampler PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(test_glsl_sampler PRIVATE Vulkan::Vulkan)
 set_property(TEST test_glsl_sampler APPEND PROPERTY ENVIRONMENT

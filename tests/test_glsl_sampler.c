@@ -1,6 +1,9 @@
 /* test_glsl_sampler.c - shaders/gi_sample.glsl run in a Vulkan compute shader (lavapipe here;
  * any driver elsewhere) against formats/sampler.c at random points, for the default storage
- * (half band 0, 8-bit band 1) and, where the device filters it, float storage.
+ * (half band 0, 8-bit band 1) and, where the device filters it, float storage. Then the
+ * reflection-probe cube layout: a KTX2 cube array from kf_ktx2_encode_cube sampled as a
+ * samplerCubeArray and as samplerCube views (tests/cube_sampler_test.comp) returns the texel
+ * formats/cube.h's kf_cube_face_st selects (run_cube_case).
  *
  * Tolerance, from the filtering precision the device reports: hardware trilinear filtering
  * quantises each axis's weight to subTexelPrecisionBits (Vulkan requires >= 4; lavapipe has
@@ -29,7 +32,11 @@
 
 #include <vulkan/vulkan.h>
 
+#include "cube_array_test_spv.h"
+#include "cube_views_test_spv.h"
 #include "formats/compress.h"
+#include "formats/cube.h"
+#include "formats/ktx2.h"
 #include "formats/sampler.h"
 #include "formats/sky.h"
 #include "formats/shmath.h"
@@ -67,6 +74,7 @@ typedef struct gpu {
 	VkQueue queue;
 	uint32_t family;
 	VkCommandPool pool;
+	int cube_array; /* the imageCubeArray feature, enabled where the device has it */
 } gpu;
 
 static uint32_t memory_type(const gpu *g, uint32_t bits, VkMemoryPropertyFlags want)
@@ -157,8 +165,13 @@ static void gpu_init(gpu *g)
 	float prio = 1;
 	VkDeviceQueueCreateInfo qci = {.sType = VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO,
 		.queueFamilyIndex = g->family, .queueCount = 1, .pQueuePriorities = &prio};
+	/* the reflection-probe cube check samples a samplerCubeArray where the device can */
+	VkPhysicalDeviceFeatures have, want = {0};
+	vkGetPhysicalDeviceFeatures(g->phys, &have);
+	want.imageCubeArray = have.imageCubeArray;
+	g->cube_array = have.imageCubeArray == VK_TRUE;
 	VkDeviceCreateInfo dci = {.sType = VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO,
-		.queueCreateInfoCount = 1, .pQueueCreateInfos = &qci};
+		.queueCreateInfoCount = 1, .pQueueCreateInfos = &qci, .pEnabledFeatures = &want};
 	VK(vkCreateDevice(g->phys, &dci, NULL, &g->dev));
 	vkGetDeviceQueue(g->dev, g->family, 0, &g->queue);
 	VkCommandPoolCreateInfo pci = {.sType = VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO,
@@ -699,6 +712,296 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	kf_volume_free(&v);
 }
 
+/* ---- reflection-probe cube maps (formats/cube.h, formats/ktx2.c kf_ktx2_encode_cube) ----
+ *
+ * docs/outputs.md: texture(samplerCubeArray, vec4(dir, layer)) over a probes KTX2 file returns
+ * the texel kf_cube_face_st(dir) selects in that layer. A cube array of CUBE_LAYERS cubes of
+ * CUBE_EDGE texels a side, every texel its own value in small integers (exact in half):
+ * R = face * edge + i, G = row j, B = layer, A = 1, encoded by kf_ktx2_encode_cube; the file's
+ * level bytes are uploaded as they are (so the file's byte order is what is checked) into a
+ * cube-compatible image of 6 x CUBE_LAYERS layers, sampled with nearest filtering at:
+ *   - the face centres (the major axes): s = t = 0.5 exactly, a texel corner for an even edge;
+ *     floor(0.5 edge) picks texel (edge / 2, edge / 2), and exact arithmetic on (1, 0, 0)
+ *     gives that too (sc = tc = 0), so it is checked like the rest;
+ *   - every texel centre of every face (kf_cube_dir), where kf_cube_face_st must also give
+ *     back the texel it came from;
+ *   - random directions whose s edge and t edge keep 0.1 texel from every texel boundary (the
+ *     face's edges included, so no two axes tie).
+ * As a samplerCubeArray (views 0; needs imageCubeArray) and as one samplerCube view per layer
+ * (views 1: layers 6L .. 6L+5, how an engine binds one probe). */
+enum { CUBE_EDGE = 8, CUBE_LAYERS = 2, CUBE_RANDOM = 500 };
+enum { CUBE_QUERIES = 6 * CUBE_LAYERS + 6 * CUBE_EDGE * CUBE_EDGE * CUBE_LAYERS + CUBE_RANDOM };
+
+static uint32_t get_u32(const uint8_t *p)
+{
+	return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static uint64_t get_u64(const uint8_t *p)
+{
+	return get_u32(p) | (uint64_t)get_u32(p + 4) << 32;
+}
+
+/* The texel (face, i, j) nearest filtering reads for direction d (floats, as the shader gets
+ * them), s and t with it. */
+static uint32_t cube_texel(const float d[3], uint32_t *i, uint32_t *j, double *s, double *t)
+{
+	double dd[3] = {d[0], d[1], d[2]};
+	uint32_t f = kf_cube_face_st(dd, s, t);
+	double x = floor(*s * CUBE_EDGE), y = floor(*t * CUBE_EDGE);
+	*i = x < 0 ? 0 : x > CUBE_EDGE - 1 ? CUBE_EDGE - 1 : (uint32_t)x;
+	*j = y < 0 ? 0 : y > CUBE_EDGE - 1 ? CUBE_EDGE - 1 : (uint32_t)y;
+	return f;
+}
+
+/* The query directions (xyz, w = layer) into q; returns how many texel centres kf_cube_face_st
+ * did not map back to their own texel. */
+static uint32_t cube_queries(float q[CUBE_QUERIES][4])
+{
+	uint32_t n = 0, self_bad = 0;
+	for (uint32_t l = 0; l < CUBE_LAYERS; l++)
+		for (uint32_t f = 0; f < 6; f++) {
+			double d[3];
+			kf_cube_dir_sc(f, 0, 0, d);
+			q[n][0] = (float)d[0]; q[n][1] = (float)d[1]; q[n][2] = (float)d[2]; q[n++][3] = (float)l;
+		}
+	for (uint32_t l = 0; l < CUBE_LAYERS; l++)
+		for (uint32_t f = 0; f < 6; f++)
+			for (uint32_t j = 0; j < CUBE_EDGE; j++)
+				for (uint32_t i = 0; i < CUBE_EDGE; i++) {
+					double d[3], s, t;
+					kf_cube_dir(f, i, j, CUBE_EDGE, d);
+					q[n][0] = (float)d[0]; q[n][1] = (float)d[1]; q[n][2] = (float)d[2];
+					q[n][3] = (float)l;
+					uint32_t ci, cj;
+					self_bad += cube_texel(q[n++], &ci, &cj, &s, &t) != f || ci != i || cj != j;
+				}
+	while (n < CUBE_QUERIES) {
+		double x = urand() * 2 - 1, y = urand() * 2 - 1, z = urand() * 2 - 1;
+		double r2 = x * x + y * y + z * z;
+		if (r2 > 1 || r2 < 1e-4)
+			continue; /* uniform in the ball, then on the sphere */
+		double r = sqrt(r2), s, t;
+		float *e = q[n];
+		e[0] = (float)(x / r); e[1] = (float)(y / r); e[2] = (float)(z / r);
+		e[3] = urand() < 0.5 ? 0.0f : 1.0f;
+		uint32_t ci, cj;
+		cube_texel(e, &ci, &cj, &s, &t);
+		double us = s * CUBE_EDGE, ut = t * CUBE_EDGE;
+		if (fabs(us - floor(us + 0.5)) < 0.1 || fabs(ut - floor(ut + 0.5)) < 0.1)
+			continue;
+		n++;
+	}
+	return self_bad;
+}
+
+/* Samples the cube array at the directions of cube_queries on the device and compares each
+ * texel with the C prediction. views 0: a CUBE_ARRAY view; 1: a CUBE view per layer. */
+static void run_cube_case(gpu *g, int views)
+{
+	VkDevice dev = g->dev;
+	kf_error err = {0};
+	/* the texels, and their KTX2 file */
+	enum { FACE_TEXELS = CUBE_EDGE * CUBE_EDGE, TEXELS = 6 * FACE_TEXELS * CUBE_LAYERS };
+	float *rgba = malloc((size_t)TEXELS * 4 * sizeof *rgba);
+	REQUIRE(rgba);
+	for (uint32_t l = 0; l < CUBE_LAYERS; l++)
+		for (uint32_t f = 0; f < 6; f++)
+			for (uint32_t j = 0; j < CUBE_EDGE; j++)
+				for (uint32_t i = 0; i < CUBE_EDGE; i++) {
+					float *e = rgba + (((size_t)(l * 6 + f) * CUBE_EDGE + j) * CUBE_EDGE + i) * 4;
+					e[0] = (float)(f * CUBE_EDGE + i); e[1] = (float)j; e[2] = (float)l; e[3] = 1;
+				}
+	size_t size = kf_ktx2_cube_size(CUBE_EDGE, CUBE_LAYERS, NULL);
+	REQUIRE(size > 0);
+	uint8_t *file = malloc(size);
+	REQUIRE(file);
+	CHECK(kf_ktx2_encode_cube(CUBE_EDGE, CUBE_LAYERS, rgba, NULL, file, size, &err) == (int64_t)size);
+	free(rgba);
+	/* the header fields a loader sizes the image by */
+	CHECK(get_u32(file + 12) == KF_VK_FORMAT_R16G16B16A16_SFLOAT);
+	CHECK(get_u32(file + 20) == CUBE_EDGE && get_u32(file + 24) == CUBE_EDGE && get_u32(file + 28) == 0);
+	CHECK(get_u32(file + 32) == CUBE_LAYERS && get_u32(file + 36) == 6 && get_u32(file + 40) == 1);
+	uint64_t level_offset = get_u64(file + 80), level_length = get_u64(file + 88);
+	REQUIRE(level_length == (uint64_t)TEXELS * 8 && level_offset + level_length <= size);
+
+	/* the image: 6 x CUBE_LAYERS layers, cube-compatible, the level bytes as they are (array
+	 * layer 6 layer + face, as Vulkan numbers a cube array's faces) */
+	VkImageCreateInfo ici = {.sType = VK_STRUCTURE_TYPE_IMAGE_CREATE_INFO,
+		.flags = VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT, .imageType = VK_IMAGE_TYPE_2D,
+		.format = VK_FORMAT_R16G16B16A16_SFLOAT, .extent = {CUBE_EDGE, CUBE_EDGE, 1},
+		.mipLevels = 1, .arrayLayers = 6 * CUBE_LAYERS, .samples = VK_SAMPLE_COUNT_1_BIT,
+		.tiling = VK_IMAGE_TILING_OPTIMAL,
+		.usage = VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT,
+		.sharingMode = VK_SHARING_MODE_EXCLUSIVE, .initialLayout = VK_IMAGE_LAYOUT_UNDEFINED};
+	VkImage img;
+	VK(vkCreateImage(dev, &ici, NULL, &img));
+	VkMemoryRequirements mr;
+	vkGetImageMemoryRequirements(dev, img, &mr);
+	VkMemoryAllocateInfo mai = {.sType = VK_STRUCTURE_TYPE_MEMORY_ALLOCATE_INFO,
+		.allocationSize = mr.size, .memoryTypeIndex = memory_type(g, mr.memoryTypeBits, 0)};
+	VkDeviceMemory img_mem;
+	VK(vkAllocateMemory(dev, &mai, NULL, &img_mem));
+	VK(vkBindImageMemory(dev, img, img_mem, 0));
+	uint32_t nview = views ? CUBE_LAYERS : 1;
+	VkImageView view[CUBE_LAYERS];
+	for (uint32_t c = 0; c < nview; c++) {
+		VkImageViewCreateInfo vci = {.sType = VK_STRUCTURE_TYPE_IMAGE_VIEW_CREATE_INFO,
+			.image = img, .viewType = views ? VK_IMAGE_VIEW_TYPE_CUBE : VK_IMAGE_VIEW_TYPE_CUBE_ARRAY,
+			.format = ici.format, .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1,
+				views ? 6 * c : 0, views ? 6 : 6 * CUBE_LAYERS}};
+		VK(vkCreateImageView(dev, &vci, NULL, &view[c]));
+	}
+	buffer staging = make_buffer(g, level_length, VK_BUFFER_USAGE_TRANSFER_SRC_BIT);
+	memcpy(staging.map, file + level_offset, level_length);
+	free(file);
+	VkSamplerCreateInfo sci = {.sType = VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO,
+		.magFilter = VK_FILTER_NEAREST, .minFilter = VK_FILTER_NEAREST,
+		.mipmapMode = VK_SAMPLER_MIPMAP_MODE_NEAREST,
+		.addressModeU = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
+		.addressModeV = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE,
+		.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE, .maxLod = 0};
+	VkSampler nearest;
+	VK(vkCreateSampler(dev, &sci, NULL, &nearest));
+
+	/* the directions, and room for the texels */
+	buffer qb = make_buffer(g, CUBE_QUERIES * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);
+	buffer rb = make_buffer(g, CUBE_QUERIES * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT);
+	float (*q)[4] = qb.map;
+	uint32_t self_bad = cube_queries(q);
+	CHECKF(self_bad == 0, "%u texel centres kf_cube_dir -> kf_cube_face_st do not come back", self_bad);
+
+	/* pipeline: 0 directions, 1 texels, 2 (and 3) the cube view(s) */
+	uint32_t nbind = 2 + nview;
+	VkDescriptorSetLayoutBinding bind[2 + CUBE_LAYERS];
+	for (uint32_t i = 0; i < nbind; i++)
+		bind[i] = (VkDescriptorSetLayoutBinding){.binding = i, .descriptorCount = 1,
+			.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT, .descriptorType = i < 2 ?
+				VK_DESCRIPTOR_TYPE_STORAGE_BUFFER : VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+	VkDescriptorSetLayoutCreateInfo dli = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO,
+		.bindingCount = nbind, .pBindings = bind};
+	VkDescriptorSetLayout dsl;
+	VK(vkCreateDescriptorSetLayout(dev, &dli, NULL, &dsl));
+	VkPipelineLayoutCreateInfo pli = {.sType = VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO,
+		.setLayoutCount = 1, .pSetLayouts = &dsl};
+	VkPipelineLayout pl;
+	VK(vkCreatePipelineLayout(dev, &pli, NULL, &pl));
+	VkShaderModuleCreateInfo smi = {.sType = VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO,
+		.codeSize = views ? sizeof cube_views_test_spv : sizeof cube_array_test_spv,
+		.pCode = views ? cube_views_test_spv : cube_array_test_spv};
+	VkShaderModule sm;
+	VK(vkCreateShaderModule(dev, &smi, NULL, &sm));
+	VkComputePipelineCreateInfo cpi = {.sType = VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO,
+		.stage = {.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO,
+			.stage = VK_SHADER_STAGE_COMPUTE_BIT, .module = sm, .pName = "main"},
+		.layout = pl};
+	VkPipeline pipe;
+	VK(vkCreateComputePipelines(dev, VK_NULL_HANDLE, 1, &cpi, NULL, &pipe));
+	VkDescriptorPoolSize sizes[2] = {{VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, 2},
+		{VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, nview}};
+	VkDescriptorPoolCreateInfo dpi = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO,
+		.maxSets = 1, .poolSizeCount = 2, .pPoolSizes = sizes};
+	VkDescriptorPool dp;
+	VK(vkCreateDescriptorPool(dev, &dpi, NULL, &dp));
+	VkDescriptorSetAllocateInfo dai = {.sType = VK_STRUCTURE_TYPE_DESCRIPTOR_SET_ALLOCATE_INFO,
+		.descriptorPool = dp, .descriptorSetCount = 1, .pSetLayouts = &dsl};
+	VkDescriptorSet ds;
+	VK(vkAllocateDescriptorSets(dev, &dai, &ds));
+	VkDescriptorBufferInfo bi[2] = {{qb.buf, 0, VK_WHOLE_SIZE}, {rb.buf, 0, VK_WHOLE_SIZE}};
+	VkDescriptorImageInfo ii[CUBE_LAYERS];
+	for (uint32_t c = 0; c < nview; c++)
+		ii[c] = (VkDescriptorImageInfo){nearest, view[c], VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL};
+	VkWriteDescriptorSet w[2 + CUBE_LAYERS];
+	for (uint32_t i = 0; i < nbind; i++)
+		w[i] = (VkWriteDescriptorSet){.sType = VK_STRUCTURE_TYPE_WRITE_DESCRIPTOR_SET,
+			.dstSet = ds, .dstBinding = i, .descriptorCount = 1,
+			.descriptorType = bind[i].descriptorType,
+			.pBufferInfo = i < 2 ? &bi[i] : NULL, .pImageInfo = i >= 2 ? &ii[i - 2] : NULL};
+	vkUpdateDescriptorSets(dev, nbind, w, 0, NULL);
+
+	/* upload (all layers in one copy: the buffer's layers follow each other tightly, as the
+	 * file's faces do), dispatch, read back */
+	VkCommandBufferAllocateInfo cai = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_ALLOCATE_INFO,
+		.commandPool = g->pool, .level = VK_COMMAND_BUFFER_LEVEL_PRIMARY, .commandBufferCount = 1};
+	VkCommandBuffer cb;
+	VK(vkAllocateCommandBuffers(dev, &cai, &cb));
+	VkCommandBufferBeginInfo cbi = {.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO,
+		.flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT};
+	VK(vkBeginCommandBuffer(cb, &cbi));
+	VkImageMemoryBarrier to_dst = {.sType = VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER,
+		.srcAccessMask = 0, .dstAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT,
+		.oldLayout = VK_IMAGE_LAYOUT_UNDEFINED, .newLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+		.srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED, .dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED,
+		.image = img, .subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 6 * CUBE_LAYERS}};
+	vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, VK_PIPELINE_STAGE_TRANSFER_BIT,
+		0, 0, NULL, 0, NULL, 1, &to_dst);
+	VkBufferImageCopy region = {.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 6 * CUBE_LAYERS},
+		.imageExtent = {CUBE_EDGE, CUBE_EDGE, 1}};
+	vkCmdCopyBufferToImage(cb, staging.buf, img, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, &region);
+	VkImageMemoryBarrier to_read = to_dst;
+	to_read.srcAccessMask = VK_ACCESS_TRANSFER_WRITE_BIT;
+	to_read.dstAccessMask = VK_ACCESS_SHADER_READ_BIT;
+	to_read.oldLayout = VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL;
+	to_read.newLayout = VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL;
+	vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_TRANSFER_BIT, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT,
+		0, 0, NULL, 0, NULL, 1, &to_read);
+	vkCmdBindPipeline(cb, VK_PIPELINE_BIND_POINT_COMPUTE, pipe);
+	vkCmdBindDescriptorSets(cb, VK_PIPELINE_BIND_POINT_COMPUTE, pl, 0, 1, &ds, 0, NULL);
+	vkCmdDispatch(cb, (CUBE_QUERIES + 63) / 64, 1, 1);
+	VkMemoryBarrier to_host = {.sType = VK_STRUCTURE_TYPE_MEMORY_BARRIER,
+		.srcAccessMask = VK_ACCESS_SHADER_WRITE_BIT, .dstAccessMask = VK_ACCESS_HOST_READ_BIT};
+	vkCmdPipelineBarrier(cb, VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT, VK_PIPELINE_STAGE_HOST_BIT,
+		0, 1, &to_host, 0, NULL, 0, NULL);
+	VK(vkEndCommandBuffer(cb));
+	VkFenceCreateInfo fci = {.sType = VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
+	VkFence fence;
+	VK(vkCreateFence(dev, &fci, NULL, &fence));
+	VkSubmitInfo si = {.sType = VK_STRUCTURE_TYPE_SUBMIT_INFO, .commandBufferCount = 1,
+		.pCommandBuffers = &cb};
+	VK(vkQueueSubmit(g->queue, 1, &si, fence));
+	VK(vkWaitForFences(dev, 1, &fence, VK_TRUE, UINT64_MAX));
+
+	/* every direction's texel against kf_cube_face_st's */
+	const float (*r)[4] = rb.map;
+	uint32_t matched[3] = {0}; /* face centres, texel centres, random */
+	for (uint32_t k = 0; k < CUBE_QUERIES; k++) {
+		uint32_t i, j, l = (uint32_t)q[k][3];
+		double s, t;
+		uint32_t f = cube_texel(q[k], &i, &j, &s, &t);
+		const float *e = r[k];
+		int ok = e[0] == (float)(f * CUBE_EDGE + i) && e[1] == (float)j && e[2] == (float)l &&
+			e[3] == 1.0f;
+		matched[k < 6 * CUBE_LAYERS ? 0 : k < CUBE_QUERIES - CUBE_RANDOM ? 1 : 2] += ok;
+		CHECKF(ok, "%s: direction (%.9g, %.9g, %.9g) layer %u: sampled face %d i %d j %d layer %g "
+			"(texel %g %g %g %g); kf_cube_face_st: face %u i %u j %u (s %.6f t %.6f)",
+			views ? "samplerCube views" : "samplerCubeArray", (double)q[k][0], (double)q[k][1],
+			(double)q[k][2], l, (int)e[0] / CUBE_EDGE, (int)e[0] % CUBE_EDGE, (int)e[1],
+			(double)e[2], (double)e[0], (double)e[1], (double)e[2], (double)e[3], f, i, j, s, t);
+	}
+	printf("probe cube layout (%s, KTX2 level bytes, edge %d, %d layers): %u of %d directions "
+		"sampled the texel kf_cube_face_st selects (face centres %u/%d, texel centres %u/%d, "
+		"random %u/%d)\n", views ? "a samplerCube view per layer" : "samplerCubeArray",
+		CUBE_EDGE, CUBE_LAYERS, matched[0] + matched[1] + matched[2], CUBE_QUERIES, matched[0],
+		6 * CUBE_LAYERS, matched[1], CUBE_QUERIES - CUBE_RANDOM - 6 * CUBE_LAYERS, matched[2],
+		CUBE_RANDOM);
+
+	vkDestroyFence(dev, fence, NULL);
+	vkFreeCommandBuffers(dev, g->pool, 1, &cb);
+	vkDestroyDescriptorPool(dev, dp, NULL);
+	vkDestroyPipeline(dev, pipe, NULL);
+	vkDestroyShaderModule(dev, sm, NULL);
+	vkDestroyPipelineLayout(dev, pl, NULL);
+	vkDestroyDescriptorSetLayout(dev, dsl, NULL);
+	free_buffer(g, &qb);
+	free_buffer(g, &rb);
+	free_buffer(g, &staging);
+	vkDestroySampler(dev, nearest, NULL);
+	for (uint32_t c = 0; c < nview; c++)
+		vkDestroyImageView(dev, view[c], NULL);
+	vkDestroyImage(dev, img, NULL);
+	vkFreeMemory(dev, img_mem, NULL);
+}
+
 int main(void)
 {
 	vk_keep_loaded();
@@ -708,6 +1011,11 @@ int main(void)
 	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 0);
 	run_case(&g, KF_BAND0_HALF, KF_BAND1_UNORM8, 1);
 	run_case(&g, KF_BAND0_FLOAT, KF_BAND1_FLOAT, 1);
+	if (g.cube_array)
+		run_cube_case(&g, 0);
+	else
+		printf("no imageCubeArray feature on this device: cube arrays not sampled, only cube views\n");
+	run_cube_case(&g, 1);
 	gpu_free(&g);
 	printf("%u query channels reconstruct below zero and are clamped, the same in C and GLSL; %u "
 		"characters' queries sampled without the normal offset\n", clamped, characters);
