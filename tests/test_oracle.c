@@ -402,6 +402,151 @@ static void test_scene_builders(void)
 	kp_oracle_case_free(&c);
 }
 
+/* ---- participating media (fog) ---- */
+
+static void run_medium(kp_oracle_case *c, uint32_t samples, uint64_t seed, const kp_oracle_medium *m,
+	uint32_t max_bounces)
+{
+	REQUIRE(!c->failed && c->point_count <= 8);
+	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se, .medium = m,
+		.max_bounces = max_bounces};
+	kf_error err = {0};
+	int r = kp_oracle_sh(&c->scene, c->points, c->point_count, &o, sh, &err);
+	CHECKF(r == 0, "%s", err.msg);
+}
+
+/* Distance from x along unit w to the boundary of the box [lo, hi] that contains x. */
+static double box_exit(const double x[3], const double w[3], const double lo[3], const double hi[3])
+{
+	double t = INFINITY;
+	for (int k = 0; k < 3; k++) {
+		if (w[k] > 1e-15)
+			t = fmin(t, (hi[k] - x[k]) / w[k]);
+		else if (w[k] < -1e-15)
+			t = fmin(t, (lo[k] - x[k]) / w[k]);
+	}
+	return t;
+}
+
+/* The band-0 A of a point under a white sky seen through an absorbing medium (albedo 0) with
+ * no geometry: Y0 times the integral of the transmittance over the sphere, by a midpoint rule
+ * over (cos theta, phi) done here; tau(w) is the optical depth to the box's wall along w. */
+static double absorbed_sky_l0(const double x[3], const kp_oracle_medium *m)
+{
+	const int nz = 400, np = 800;
+	double sum = 0;
+	for (int i = 0; i < nz; i++)
+		for (int j = 0; j < np; j++) {
+			double z = -1 + 2 * (i + 0.5) / nz, ph = 2 * PI * (j + 0.5) / np, r = sqrt(1 - z * z);
+			double w[3] = {r * cos(ph), z, r * sin(ph)};
+			double len = box_exit(x, w, m->lo, m->hi), tau;
+			if (m->height <= 0) {
+				tau = m->sigma_t * len;
+			} else { /* integral of sigma exp(-(y - y0) / H) along the ray, by 2000 midpoints */
+				tau = 0;
+				for (int k = 0; k < 2000; k++) {
+					double s = (k + 0.5) * len / 2000, y = x[1] + s * w[1];
+					tau += m->sigma_t * exp(-(y - m->y0) / m->height) * len / 2000;
+				}
+			}
+			sum += exp(-tau);
+		}
+	return Y0 * sum * 4 * PI / (nz * np);
+}
+
+/* No geometry, an absorbing box of fog around the point: the sky it sees is the transmittance
+ * (A), homogeneous and with a height falloff; and nothing at all without the medium. */
+static void test_medium_absorber(void)
+{
+	kp_oracle_case c = {0};
+	kp_oracle_add_point(&c, 0.3, -0.2, 0.1);
+	const kp_oracle_medium media[2] = {
+		{.sigma_t = 0.8, .albedo = {0, 0, 0}, .lo = {-1, -1.5, -2}, .hi = {2, 1, 1.5}},
+		{.sigma_t = 0.6, .albedo = {0, 0, 0}, .height = 0.7, .y0 = 0.2, .lo = {-1, -1.5, -2}, .hi = {2, 1, 1.5}},
+	};
+	for (int i = 0; i < 2; i++) {
+		run_medium(&c, 262144, 3 + i, &media[i], 0);
+		double want = absorbed_sky_l0(c.points, &media[i]);
+		printf("absorbing fog (%s): sky L0 %.5f, want %.5f (open sky %.5f), se %.2g\n",
+			i ? "height falloff" : "homogeneous", V(0, C0, 3), want, 4 * PI * Y0, S(0, C0, 3));
+		CHECK_EST(0, C0, 3, want, 0.02 * want); /* a binary estimator: noisy */
+		CHECK(want < 0.7 * 4 * PI * Y0); /* the fog matters */
+		for (int ch = 0; ch < 3; ch++)
+			CHECK(V(0, C0, ch) == 0);
+	}
+	kp_oracle_case_free(&c);
+}
+
+/* The furnace filled with conservative fog (albedo 1): scattering only redirects light, so the
+ * radiance is Le / (1 - a) everywhere still; a grey absorbing fog of albedo s instead lowers
+ * it (checked to be lower, and by more in the more reflective channel). */
+static void test_medium_furnace(void)
+{
+	kp_oracle_case c = {0};
+	float a[3] = {0.2f, 0.5f, 0.8f};
+	uint32_t m = kp_oracle_add_material(&c, a[0], a[1], a[2], 1, 1, 1, false);
+	kp_oracle_add_box(&c, (double[]){-1, -1, -1}, (double[]){1, 1, 1}, m, true);
+	kp_oracle_add_point(&c, 0, 0, 0);
+	kp_oracle_add_point(&c, 0.5, -0.3, 0.7);
+	const kp_oracle_medium fog = {.sigma_t = 1.5, .albedo = {1, 1, 1}, .height = 0.9, .y0 = -0.5,
+		.lo = {-2, -2, -2}, .hi = {2, 2, 2}};
+	run_medium(&c, 262144, 9, &fog, 0);
+	for (int p = 0; p < 2; p++)
+		for (int ch = 0; ch < 3; ch++) {
+			double want = 4 * PI * Y0 / (1 - a[ch]);
+			CHECK_EST(p, C0, ch, want, 0.012 * want);
+			for (int k = 1; k < 4; k++)
+				CHECK_EST(p, k, ch, 0, 0.012 * want);
+		}
+	printf("fog-filled furnace L0: %.4f %.4f %.4f (want %.4f %.4f %.4f)\n", V(0, 0, 0), V(0, 0, 1),
+		V(0, 0, 2), 4 * PI * Y0 / 0.8, 4 * PI * Y0 / 0.5, 4 * PI * Y0 / 0.2);
+	const kp_oracle_medium grey = {.sigma_t = 1.5, .albedo = {0.5, 0.5, 0.5}, .lo = {-2, -2, -2}, .hi = {2, 2, 2}};
+	run_medium(&c, 16384, 9, &grey, 0);
+	for (int ch = 0; ch < 3; ch++)
+		CHECK(V(0, C0, ch) < 0.9 * 4 * PI * Y0 / (1 - a[ch]));
+	kp_oracle_case_free(&c);
+}
+
+/* A sun straight down on a fog (optical depth 0.6 to 1.2 across) with no geometry, paths ended
+ * after their first collision (max_bounces 1): the light arriving at the point is the fog's
+ * single scattering of the sun, albedo sigma E / (4 pi) along each direction to the box's wall,
+ * attenuated both ways: a quadrature here over directions and distance. */
+static void test_medium_single_scatter(void)
+{
+	kp_oracle_case c = {0};
+	kp_bake_light sun = {.type = KF_LIGHT_DIRECTIONAL, .direction = {0, -1, 0}, .color = {1, 0.8f, 0.6f},
+		.intensity = 10};
+	kp_oracle_add_light(&c, &sun);
+	kp_oracle_add_point(&c, 0, 0, 0);
+	const double sig = 0.3;
+	const kp_oracle_medium fog = {.sigma_t = sig, .albedo = {0.9, 0.9, 0.9}, .lo = {-2, -2, -2}, .hi = {2, 2, 2}};
+	run_medium(&c, 262144, 5, &fog, 1);
+	const double x[3] = {0, 0, 0};
+	double l0 = 0, l1y = 0;
+	const int nz = 200, np = 200, ns = 400;
+	for (int i = 0; i < nz; i++)
+		for (int j = 0; j < np; j++) {
+			double z = -1 + 2 * (i + 0.5) / nz, ph = 2 * PI * (j + 0.5) / np, r = sqrt(1 - z * z);
+			double w[3] = {r * cos(ph), z, r * sin(ph)};
+			double len = box_exit(x, w, fog.lo, fog.hi), L = 0;
+			for (int k = 0; k < ns; k++) {
+				double s = (k + 0.5) * len / ns, y = s * w[1];
+				L += exp(-sig * s) * exp(-sig * (2 - y)) * len / ns; /* in, and up to the sun */
+			}
+			L *= 0.9 * sig * 10 / (4 * PI);
+			double dw = 4 * PI / (nz * np);
+			l0 += L * Y0 * dw;
+			l1y += L * Y1 * w[1] * dw;
+		}
+	printf("fog under a sun, single scattering: L0 %.5f (want %.5f), L1y %.5f (want %.5f), se %.2g\n",
+		V(0, C0, 0), l0, V(0, C1Y, 0), l1y, S(0, C0, 0));
+	CHECK_EST(0, C0, 0, l0, 0.02 * l0);
+	CHECK_EST(0, C0, 1, 0.8 * l0, 0.02 * 0.8 * l0);
+	CHECK_EST(0, C1Y, 0, l1y, 0.02 * l0);
+	CHECK(l1y > 0.05 * l0); /* brighter from above, where the sun lights the fog longer */
+	kp_oracle_case_free(&c);
+}
+
 int main(void)
 {
 	test_furnace();
@@ -413,5 +558,8 @@ int main(void)
 	test_point_spot();
 	test_determinism();
 	test_scene_builders();
+	test_medium_absorber();
+	test_medium_furnace();
+	test_medium_single_scatter();
 	return test_finish();
 }

@@ -39,6 +39,7 @@ typedef struct pt_ctx {
 	uint64_t seed;
 	float *sh_out, *std_error;
 	float srgb[256];          /* sRGB byte -> linear */
+	const kp_oracle_medium *medium; /* NULL: none (sigma_t 0 counts as none) */
 	atomic_uint next;         /* next point to take */
 } pt_ctx;
 
@@ -123,8 +124,102 @@ static int occluded(const pt_ctx *c, const double o[3], const double d[3], doubl
 	return rh.ray.tfar < 0.0f; /* Embree sets tfar = -inf on a hit */
 }
 
+/* ---- the medium ---- */
+
+/* The part [*ta, *tb] of the ray o + t d, 0 <= t <= tmax, inside the medium's box; false when
+ * it misses. */
+static int medium_clip(const kp_oracle_medium *m, const double o[3], const double d[3], double tmax,
+	double *ta, double *tb)
+{
+	double a = 0, b = tmax;
+	for (int k = 0; k < 3; k++) {
+		if (fabs(d[k]) < 1e-300) {
+			if (o[k] < m->lo[k] || o[k] > m->hi[k])
+				return 0;
+			continue;
+		}
+		double t1 = (m->lo[k] - o[k]) / d[k], t2 = (m->hi[k] - o[k]) / d[k];
+		if (t1 > t2) {
+			double x = t1; t1 = t2; t2 = x;
+		}
+		a = fmax(a, t1);
+		b = fmin(b, t2);
+	}
+	*ta = a;
+	*tb = b;
+	return a < b;
+}
+
+/* The density at o + t d (inside the box). */
+static double medium_density(const kp_oracle_medium *m, const double o[3], const double d[3], double t)
+{
+	if (m->height <= 0)
+		return m->sigma_t;
+	return m->sigma_t * exp(-(o[1] + t * d[1] - m->y0) / m->height);
+}
+
+/* The integral of exp(-k s) over [0, len] (len finite, or infinite with k > 0). */
+static double exp_integral(double k, double len)
+{
+	if (fabs(k) * (isfinite(len) ? len : 1) < 1e-12)
+		return len;
+	if (!isfinite(len))
+		return 1 / k;
+	return -expm1(-k * len) / k;
+}
+
+/* Optical depth of o + t d over 0 <= t <= tmax (tmax may be INFINITY). */
+static double optical_depth(const pt_ctx *c, const double o[3], const double d[3], double tmax)
+{
+	const kp_oracle_medium *m = c->medium;
+	double ta, tb;
+	if (!m || !medium_clip(m, o, d, tmax, &ta, &tb))
+		return 0;
+	if (!isfinite(tb))
+		return INFINITY; /* an unbounded box: only for a box the test made so */
+	double base = medium_density(m, o, d, ta);
+	if (m->height <= 0)
+		return base * (tb - ta);
+	return base * exp_integral(d[1] / m->height, tb - ta);
+}
+
+static double transmittance(const pt_ctx *c, const double o[3], const double d[3], double tmax)
+{
+	return c->medium ? exp(-optical_depth(c, o, d, tmax)) : 1;
+}
+
+/* A free flight from o along d before tmax: the distance of the collision for uniform u, or
+ * INFINITY when the path crosses [0, tmax] without one (probability: the transmittance). */
+static double free_flight(const pt_ctx *c, const double o[3], const double d[3], double tmax, double u)
+{
+	const kp_oracle_medium *m = c->medium;
+	double ta, tb;
+	if (!m || !medium_clip(m, o, d, tmax, &ta, &tb))
+		return INFINITY;
+	double tau = -log1p(-u); /* the optical depth it reaches */
+	double base = medium_density(m, o, d, ta);
+	if (!(base > 0))
+		return INFINITY;
+	double dt;
+	if (m->height <= 0) {
+		dt = tau / base;
+	} else {
+		double k = d[1] / m->height; /* the density goes as base exp(-k s) from ta */
+		double q = k * tau / base;
+		if (fabs(k) < 1e-12)
+			dt = tau / base;
+		else if (q >= 1)
+			return INFINITY; /* upwards: the whole column's depth is below tau */
+		else
+			dt = -log1p(-q) / k;
+	}
+	double t = ta + dt;
+	return t < tb ? t : INFINITY;
+}
+
 /* Irradiance (linear RGB, W/m^2 in kiln's units) at p with normal n from the analytic lights,
- * with shadows. */
+ * with shadows (and the medium's transmittance); n NULL: the light arriving at a point of the
+ * medium, without a cosine. */
 static void light_irradiance(const pt_ctx *c, const double p[3], const double n[3], double e[3])
 {
 	e[0] = e[1] = e[2] = 0;
@@ -161,14 +256,15 @@ static void light_irradiance(const pt_ctx *c, const double p[3], const double n[
 				scale *= t * t;
 			}
 		}
-		double cosn = dot3(n, wi);
+		double cosn = n ? dot3(n, wi) : 1;
 		if (cosn <= 0 || scale <= 0)
 			continue;
 		double tfar = isfinite(dist) ? dist * (1 - 1e-6) - 1e-5 : INFINITY;
 		if (tfar <= 0 || occluded(c, p, wi, tfar))
 			continue;
+		double tr = transmittance(c, p, wi, tfar);
 		for (int k = 0; k < 3; k++)
-			e[k] += l->color[k] * scale * cosn;
+			e[k] += l->color[k] * scale * cosn * tr;
 	}
 }
 
@@ -254,7 +350,12 @@ static int sample_emitter(const pt_ctx *c, const double x[3], double u, double r
 		return 0;
 	double mag = fmax(fabs(y[0]), fmax(fabs(y[1]), fabs(y[2])));
 	double tfar = dist * (1 - 1e-6) - (1e-5 + 4e-7 * mag);
-	return tfar > 0 && !occluded(c, x, wi, tfar);
+	if (!(tfar > 0) || occluded(c, x, wi, tfar))
+		return 0;
+	double tr = transmittance(c, x, wi, dist);
+	for (int k = 0; k < 3; k++)
+		le[k] *= tr;
+	return tr > 0;
 }
 
 /* One path from x along d, sampled with solid-angle density pdf0: adds the radiance arriving
@@ -268,6 +369,7 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 	double o[3] = {x[0], x[1], x[2]}, d[3] = {d_in[0], d_in[1], d_in[2]};
 	double thr[3] = {1, 1, 1}, thr_a = 1;
 	double pdf_dir = pdf0; /* solid-angle density of d at o */
+	int after_medium = 0;  /* the last vertex was a medium collision (no emitter sample there) */
 	rgb[0] = rgb[1] = rgb[2] = 0;
 	*a = 0;
 	for (uint32_t bounce = 0;; bounce++) {
@@ -276,7 +378,49 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 		struct RTCIntersectContext ictx;
 		rtcInitIntersectContext(&ictx);
 		rtcIntersect1(c->rtc, &ictx, &rh);
-		if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) {
+		int missed = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID;
+		if (c->medium) {
+			double tf = free_flight(c, o, d, missed ? INFINITY : (double)rh.ray.tfar, rng_unit(rng));
+			if (tf < INFINITY) {
+				/* a collision in the medium: in-scattered light of the analytic lights, then
+				 * on in a uniform direction */
+				if (bounce + 1 > c->max_bounces)
+					return;
+				const double *sa = c->medium->albedo;
+				double lum = 0.2126 * sa[0] + 0.7152 * sa[1] + 0.0722 * sa[2];
+				for (int k = 0; k < 3; k++)
+					o[k] += tf * d[k];
+				if (c->scene->light_count && (thr[0] > 0 || thr[1] > 0 || thr[2] > 0)) {
+					double e[3];
+					light_irradiance(c, o, NULL, e);
+					for (int k = 0; k < 3; k++)
+						rgb[k] += thr[k] * sa[k] * e[k] / (4 * PT_PI);
+				}
+				for (int k = 0; k < 3; k++)
+					thr[k] *= sa[k];
+				thr_a *= lum;
+				if (bounce + 1 >= c->rr_start) {
+					double q = fmax(thr_a, fmax(thr[0], fmax(thr[1], thr[2])));
+					q = q > 0.95 ? 0.95 : q;
+					if (q <= 0 || rng_unit(rng) >= q)
+						return;
+					for (int k = 0; k < 3; k++)
+						thr[k] /= q;
+					thr_a /= q;
+				} else if (thr_a <= 0 && thr[0] <= 0 && thr[1] <= 0 && thr[2] <= 0) {
+					return;
+				}
+				double z = 1 - 2 * rng_unit(rng), phi = 2 * PT_PI * rng_unit(rng);
+				double r = sqrt(fmax(0, 1 - z * z));
+				d[0] = r * cos(phi);
+				d[1] = r * sin(phi);
+				d[2] = z;
+				pdf_dir = 1 / (4 * PT_PI);
+				after_medium = 1;
+				continue;
+			}
+		}
+		if (missed) {
 			*a += thr_a; /* the sky: black for RGB, 1 for A */
 			return;
 		}
@@ -303,7 +447,7 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 		if (m->emissive[0] > 0 || m->emissive[1] > 0 || m->emissive[2] > 0) {
 			double le[3], wgt = 1;
 			tex_sample(c, m->emissive_texture, uv[0], uv[1], le);
-			if (c->emit_count && t->light_pdf > 0) {
+			if (c->emit_count && t->light_pdf > 0 && !after_medium) {
 				/* the emitter sampler could have produced this point from o too */
 				double v[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
 				wgt = power_heuristic(pdf_dir, emitter_pdf(t, dot3(v, v), fabs(cosd)));
@@ -373,6 +517,7 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 		for (int k = 0; k < 3; k++)
 			d[k] /= dl;
 		pdf_dir = fmax(0, dot3(d, n)) / PT_PI;
+		after_medium = 0;
 	}
 }
 
@@ -529,6 +674,7 @@ int kp_oracle_sh(const kp_bake_scene *scene, const double *points, uint32_t poin
 	c.seed = opt.seed ? opt.seed : 1;
 	c.sh_out = sh_out;
 	c.std_error = opt.std_error;
+	c.medium = opt.medium && opt.medium->sigma_t > 0 ? opt.medium : NULL;
 	c.nz = (uint32_t)floor(sqrt((double)samples));
 	if (c.nz < 1)
 		c.nz = 1;

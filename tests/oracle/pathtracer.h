@@ -51,6 +51,26 @@
 extern "C" {
 #endif
 
+/* A participating medium (fog) for the path tracer, its own definition (no code of the
+ * baker's): inside the box [lo, hi] only, extinction sigma_t(p) = sigma_t (homogeneous,
+ * height 0) or sigma_t exp(-(p.y - y0) / height), single-scattering albedo RGB (the A path
+ * multiplies by its Rec.709 luminance), isotropic phase function 1 / (4 pi). Paths sample
+ * free flights analytically (the optical depth of both densities has a closed form along a
+ * ray, inverted exactly); at a medium collision the analytic lights are sampled as at a
+ * surface, with the phase function instead of the cosine, and the path goes on in a uniform
+ * direction; emitters are found there by that direction alone (weight 1, no emitter sample).
+ * Every shadow ray (lights, emitter samples) carries the medium's transmittance. With a
+ * medium, what is computed at x is the radiance arriving there as above, through the medium:
+ * attenuated, plus what the medium scatters towards x (its single scattering of the analytic
+ * lights included: that light has met the medium, so it is not direct). */
+typedef struct kp_oracle_medium {
+	double sigma_t;      /* 1/m, at height y0 for a height falloff; 0 = no medium */
+	double albedo[3];    /* single-scattering albedo sigma_s / sigma_t, RGB, in [0, 1] */
+	double height;       /* > 0: the falloff's scale height H (metres); 0: homogeneous */
+	double y0;
+	double lo[3], hi[3]; /* the box it fills (world) */
+} kp_oracle_medium;
+
 /* Options; zero means the default. */
 typedef struct kp_oracle_options {
 	uint32_t samples;     /* directions per point, 0 = 4096 (rounded down to a grid
@@ -65,6 +85,7 @@ typedef struct kp_oracle_options {
 	                         neighbouring strata (slightly conservative) */
 	int no_emitter_sampling; /* nonzero: emitters are found only by the sampled directions
 	                         (the brute-force estimator, for tests of the default one) */
+	const kp_oracle_medium *medium; /* NULL, or the fog the paths cross (above) */
 } kp_oracle_options;
 
 /* Computes the L1 SH (definition above and in bake.h) at point_count world points (3 doubles
