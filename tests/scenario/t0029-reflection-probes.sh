@@ -65,6 +65,19 @@ PY
 # the same bytes at -j 1
 build_ok -j 1 world.wad.json -o o1
 cmp_tree o o1
+# the Vulkan baker (lavapipe here) bakes the probes' points as its samples: the same light,
+# within 1% of band 0 (the backends agree to that, not to the bit: tests/test_bake_vk.c)
+build_ok -j 1 --device vulkan world.wad.json -o ov
+python3 - o/w/a.probes.json ov/w/a.probes.json <<'PY' || fail "the probes baked on Vulkan differ"
+import json, sys
+a, b = (json.load(open(f))["probes"] for f in sys.argv[1:3])
+for p, q in zip(a, b):
+    for k in ("cube_sh", "gi_sh"):
+        scale = max(abs(x) for x in p[k][0])
+        for r, s in zip(p[k], q[k]):
+            for x, y in zip(r, s):
+                assert abs(x - y) <= 0.01 * scale, (p["name"], k, x, y, scale)
+PY
 # a probe's setting is its volume's input alone
 probes "0.3, 0.5, 0" '"resolution": 8, "desaturate": 1'
 build_ok -j 2 --explain world.wad.json -o o
