@@ -21,14 +21,20 @@ static float sh[16 * 8], se[16 * 8];
 
 /* Runs the oracle at the case's points with `samples` directions each (brute: without the
  * emitter sampling). */
-static void run_opt(kp_oracle_case *c, uint32_t samples, uint64_t seed, bool brute)
+static void run_full(kp_oracle_case *c, uint32_t samples, uint64_t seed, bool brute,
+	const kp_oracle_medium *m, uint32_t max_bounces)
 {
 	REQUIRE(!c->failed && c->point_count <= 8);
-	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se, .no_emitter_sampling = brute};
+	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se, .no_emitter_sampling = brute,
+		.medium = m, .max_bounces = max_bounces};
 	kf_error err = {0};
 	int r = kp_oracle_sh(&c->scene, c->points, c->point_count, &o, sh, &err);
 	CHECKF(r == 0, "%s", err.msg);
 	REQUIRE(r == 0);
+}
+static void run_opt(kp_oracle_case *c, uint32_t samples, uint64_t seed, bool brute)
+{
+	run_full(c, samples, seed, brute, NULL, 0);
 }
 static void run(kp_oracle_case *c, uint32_t samples, uint64_t seed) { run_opt(c, samples, seed, false); }
 
@@ -407,12 +413,7 @@ static void test_scene_builders(void)
 static void run_medium(kp_oracle_case *c, uint32_t samples, uint64_t seed, const kp_oracle_medium *m,
 	uint32_t max_bounces)
 {
-	REQUIRE(!c->failed && c->point_count <= 8);
-	kp_oracle_options o = {.samples = samples, .seed = seed, .std_error = se, .medium = m,
-		.max_bounces = max_bounces};
-	kf_error err = {0};
-	int r = kp_oracle_sh(&c->scene, c->points, c->point_count, &o, sh, &err);
-	CHECKF(r == 0, "%s", err.msg);
+	run_full(c, samples, seed, false, m, max_bounces);
 }
 
 /* Distance from x along unit w to the boundary of the box [lo, hi] that contains x. */

@@ -176,6 +176,27 @@ static int write_slices(const char *path, const uint32_t d[3], const float *sh, 
 	return rc;
 }
 
+/* root's text, indented, with a newline at the end, malloc'd (its length in *len), root
+ * released; NULL when bad is set or memory ran out. Into a buffer of the exact size:
+ * json_dumps grows its own as it writes, and jansson (2.14) does not check the write of an
+ * object's key, so an allocation failing there dropped the key from the text without an
+ * error. */
+static char *dump_json(json_t *root, int bad, size_t precision, size_t *len)
+{
+	const size_t flags = JSON_INDENT(2) | JSON_PRESERVE_ORDER | precision;
+	size_t l = bad || !root ? 0 : json_dumpb(root, NULL, 0, flags);
+	char *text = l ? kf_malloc(l + 1) : NULL;
+	if (text && json_dumpb(root, text, l, flags) != l) {
+		free(text);
+		text = NULL;
+	}
+	json_decref(root);
+	if (text)
+		text[l] = '\n';
+	*len = l + 1;
+	return text;
+}
+
 static json_t *sh_rgb(const float sh[4][3])
 {
 	json_t *a = json_array();
@@ -228,18 +249,7 @@ static char *probes_json(const kp_world *w, uint32_t vi, const kp_probe_bake *pb
 		bad |= json_array_append_new(arr, o);
 	}
 	bad |= json_object_set_new(root, "probes", arr);
-	const size_t flags = JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(9);
-	size_t l = bad ? 0 : json_dumpb(root, NULL, 0, flags);
-	char *text = l ? kf_malloc(l + 1) : NULL;
-	if (text && json_dumpb(root, text, l, flags) != l) {
-		free(text);
-		text = NULL;
-	}
-	json_decref(root);
-	if (text)
-		text[l] = '\n';
-	*len = l + 1;
-	return text;
+	return dump_json(root, bad, JSON_REAL_PRECISION(9), len);
 }
 
 /* vi's probes.ktx2 (one cube array) and probes.json; the volume's SH at each capture point
@@ -622,26 +632,15 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 	bad |= runtime_lists(root, w, wi);
 	if (wad->sky_file >= 0)
 		bad |= json_object_set_new(root, "sky", json_string("sky.json"));
-	/* into a buffer of the exact size: json_dumps grows its own as it writes, and jansson
-	 * (2.14) does not check the write of an object's key, so an allocation failing there
-	 * dropped the key from the text without an error */
-	const size_t flags = JSON_INDENT(2) | JSON_PRESERVE_ORDER | JSON_REAL_PRECISION(17);
-	size_t len = bad ? 0 : json_dumpb(root, NULL, 0, flags);
-	char *text = len ? kf_malloc(len + 1) : NULL;
-	if (text && json_dumpb(root, text, len, flags) != len) {
-		free(text);
-		text = NULL;
-	}
-	json_decref(root);
+	size_t len;
+	char *text = dump_json(root, bad, JSON_REAL_PRECISION(17), &len);
 	if (!text)
 		return kf_nomem(err, "wad '%s': index.json", wad->name);
 	char path[4096];
 	snprintf(path, sizeof path, "%s/%s/index.json", out_dir, wad->name);
 	int rc = kp_mkdirs_below(out_dir, path, err);
-	if (rc == 0) {
-		text[len] = '\n';
-		rc = kf_write_atomic(path, text, len + 1, err);
-	}
+	if (rc == 0)
+		rc = kf_write_atomic(path, text, len, err);
 	free(text);
 	if (rc != 0)
 		return -1;

@@ -358,6 +358,27 @@ static int sample_emitter(const pt_ctx *c, const double x[3], double u, double r
 	return tr > 0;
 }
 
+/* After a scattering vertex of albedo alb (RGB) and lum (A): the throughput times them, then
+ * Russian roulette from rr_start on. False when the path ends. */
+static int carry_on(const pt_ctx *c, uint32_t bounce, const double alb[3], double lum, double thr[3],
+	double *thr_a, uint64_t *rng)
+{
+	for (int k = 0; k < 3; k++)
+		thr[k] *= alb[k];
+	*thr_a *= lum;
+	if (bounce + 1 >= c->rr_start) {
+		double q = fmax(*thr_a, fmax(thr[0], fmax(thr[1], thr[2])));
+		q = q > 0.95 ? 0.95 : q;
+		if (q <= 0 || rng_unit(rng) >= q)
+			return 0;
+		for (int k = 0; k < 3; k++)
+			thr[k] /= q;
+		*thr_a /= q;
+		return 1;
+	}
+	return *thr_a > 0 || thr[0] > 0 || thr[1] > 0 || thr[2] > 0;
+}
+
 /* One path from x along d, sampled with solid-angle density pdf0: adds the radiance arriving
  * at x from d to rgb[3] and a[0]. With emitter sampling on, emission reached by the path is
  * weighted against the emitter sampler's density (power heuristic) at every vertex, and at
@@ -396,20 +417,8 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 					for (int k = 0; k < 3; k++)
 						rgb[k] += thr[k] * sa[k] * e[k] / (4 * PT_PI);
 				}
-				for (int k = 0; k < 3; k++)
-					thr[k] *= sa[k];
-				thr_a *= lum;
-				if (bounce + 1 >= c->rr_start) {
-					double q = fmax(thr_a, fmax(thr[0], fmax(thr[1], thr[2])));
-					q = q > 0.95 ? 0.95 : q;
-					if (q <= 0 || rng_unit(rng) >= q)
-						return;
-					for (int k = 0; k < 3; k++)
-						thr[k] /= q;
-					thr_a /= q;
-				} else if (thr_a <= 0 && thr[0] <= 0 && thr[1] <= 0 && thr[2] <= 0) {
+				if (!carry_on(c, bounce, sa, lum, thr, &thr_a, rng))
 					return;
-				}
 				double z = 1 - 2 * rng_unit(rng), phi = 2 * PT_PI * rng_unit(rng);
 				double r = sqrt(fmax(0, 1 - z * z));
 				d[0] = r * cos(phi);
@@ -491,20 +500,8 @@ static void trace_path(const pt_ctx *c, const double x[3], const double d_in[3],
 			}
 		}
 
-		for (int k = 0; k < 3; k++)
-			thr[k] *= alb[k];
-		thr_a *= lum;
-		if (bounce + 1 >= c->rr_start) {
-			double q = fmax(thr_a, fmax(thr[0], fmax(thr[1], thr[2])));
-			q = q > 0.95 ? 0.95 : q;
-			if (q <= 0 || rng_unit(rng) >= q)
-				return;
-			for (int k = 0; k < 3; k++)
-				thr[k] /= q;
-			thr_a /= q;
-		} else if (thr_a <= 0 && thr[0] <= 0 && thr[1] <= 0 && thr[2] <= 0) {
+		if (!carry_on(c, bounce, alb, lum, thr, &thr_a, rng))
 			return;
-		}
 		/* cosine-weighted continuation: pdf cos/pi cancels the BRDF's albedo/pi * cos */
 		double tt[3], bb[3];
 		basis(n, tt, bb);
