@@ -757,7 +757,8 @@ int kf_reflection_probe_parse_extras(const char *what, const char *json, kf_refl
 			rc = read_int(&c, v, "resolution", KF_PROBE_RESOLUTION_MIN, KF_PROBE_RESOLUTION_MAX, &n);
 			if (rc == 0 && (n & (n - 1)) != 0)
 				rc = FAIL_AT(&c, v, KF_ERR_SCHEMA, "'resolution' must be a power of two (texels "
-					"a cube face side, for its mip chain), got %lld", (long long)n);
+					"a cube face side: engines prefilter probe cubes into mip chains), got %lld",
+					(long long)n);
 			out->resolution = (uint32_t)n;
 			break;
 		case PK_DESAT:

@@ -11,7 +11,7 @@
 
 /* Points on a face after a round trip through the inverse transform may land a few ulps
  * outside; a containment test that flickers there would make adjacent boxes leave gaps. */
-#define CONTAIN_EPS 1e-9
+#define CONTAIN_EPS KF_SAMPLER_EPS
 
 int kf_sampler_add(kf_sampler *s, kf_volume *v, kf_error *err)
 {

@@ -33,6 +33,10 @@ extern "C" {
 
 #define KF_SAMPLE_NONE (-1)
 
+/* A box contains a point when its local coordinates are within 1 + KF_SAMPLER_EPS of the
+ * centre on every axis (points on a face belong to it despite rounding). */
+#define KF_SAMPLER_EPS 1e-9
+
 typedef struct kf_sampler {
 	kf_volume *volumes; uint32_t volume_count; /* in load order */
 	kf_mat4 *world_to_local;                   /* inverse box transforms */

@@ -33,7 +33,7 @@
 
 /* ---- the world: a closed room lit by a lamp, a prefab placed twice, two overlapping
  * volumes of different priority (so one blends with the other), one of them with variable
- * resolution ---- */
+ * resolution, a reflection probe in the first ---- */
 
 static void write_world(const char *dir)
 {
@@ -45,8 +45,9 @@ static void write_world(const char *dir)
 		" \"extensions\": {\"KHR_lights_punctual\": {\"lights\": [\n"
 		"   {\"type\": \"point\", \"color\": [1, 0.9, 0.8], \"intensity\": 30, \"range\": 6}]}},\n"
 		" \"nodes\": [{\"name\": \"lamp\", \"translation\": [0, 1.2, 0],\n"
-		"   \"extensions\": {\"KHR_lights_punctual\": {\"light\": 0}}}],\n"
-		" \"scenes\": [{\"nodes\": [0]}], \"scene\": 0}\n");
+		"   \"extensions\": {\"KHR_lights_punctual\": {\"light\": 0}}},\n"
+		"  {\"name\": \"p_hi\", \"translation\": [0.2, 0.5, 0.1], \"extras\": {\"kiln\": {\"reflection_probe\": {\"resolution\": 4, \"box\": true}}}}],\n"
+		" \"scenes\": [{\"nodes\": [0, 1]}], \"scene\": 0}\n");
 	fx_write(dir, "w.wad.json",
 		"{\n"
 		"  \"name\": \"w\",\n"

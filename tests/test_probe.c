@@ -129,7 +129,7 @@ static void cube_orientation(void)
 	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
 	kp_probe_view v;
 	double pos[3] = { 0, 0, 0 };
-	REQUIRE(kp_probe_view_make(&s, &bvh, pos, 16, 0.05, &v, &err) == 0);
+	REQUIRE(kp_probe_view_make(&s, &bvh, pos, 16, 0.05, NULL, &v, &err) == 0);
 	CHECK(v.point_count == 6 * 16 * 16); /* closed: every ray hits a front */
 	float *sh = calloc((size_t)v.point_count * 16, sizeof *sh); /* no GI: black bake */
 	float *rgba = malloc(6 * 16 * 16 * 4 * sizeof *rgba);
@@ -160,13 +160,13 @@ static void cube_orientation(void)
 	kp_bvh_free(&bvh);
 	kp_probe_view_free(&v);
 	REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
-	REQUIRE(kp_probe_view_make(&s, &bvh, pos, 16, 0.05, &v, &err) == 0);
+	float white[4][3] = { { 3.5449077f, 3.5449077f, 3.5449077f }, { 0 }, { 0 }, { 0 } };
+	kp_probe_sky ks = { white, NULL, 0, 0 };
+	REQUIRE(kp_probe_view_make(&s, &bvh, pos, 16, 0.05, &ks, &v, &err) == 0);
 	uint32_t sky = 0;
 	for (uint32_t k = 0; k < 6 * 256; k++)
 		sky += v.texels[k].point == KP_PROBE_SKY;
 	CHECKF(sky == 256, "one open face shows %u sky texels", sky);
-	float white[4][3] = { { 3.5449077f, 3.5449077f, 3.5449077f }, { 0 }, { 0 }, { 0 } };
-	kp_probe_sky ks = { white, NULL, 0, 0 };
 	kp_probe_shade(&v, sh, &ks, rgba);
 	double sky_sum = 0;
 	for (uint32_t k = 0; k < 6 * 256; k++)
@@ -178,7 +178,7 @@ static void cube_orientation(void)
 	free(rgba);
 	kp_probe_view_free(&v);
 	kp_bvh_free(&bvh);
-	CHECK(kp_probe_view_make(&s, &bvh, pos, 3, 0.05, &v, &err) == -1 && err.id == KF_ERR_INTERNAL);
+	CHECK(kp_probe_view_make(&s, &bvh, pos, 3, 0.05, NULL, &v, &err) == -1 && err.id == KF_ERR_INTERNAL);
 	kp_probe_view_free(&v);
 	kp_bake_scene_free(&s);
 }
@@ -205,7 +205,7 @@ static void cube_shading(void)
 	kp_probe_view v;
 	double pos[3] = { 0, 0, 0 };
 	const uint32_t e = 16;
-	REQUIRE(kp_probe_view_make(&s, &bvh, pos, e, 0.05, &v, &err) == 0);
+	REQUIRE(kp_probe_view_make(&s, &bvh, pos, e, 0.05, NULL, &v, &err) == 0);
 	float *sh = calloc((size_t)v.point_count * 16 + 16, sizeof *sh);
 	float *rgba = malloc(6 * e * e * 4 * sizeof *rgba);
 	kp_probe_shade(&v, sh, NULL, rgba);
@@ -362,7 +362,7 @@ static void normalization(void)
 	const double spacing = 0.08;
 	const uint32_t edge = 32;
 	kp_probe_view v;
-	REQUIRE(kp_probe_view_make(s, &bvh, hc.points, edge, spacing, &v, &err) == 0);
+	REQUIRE(kp_probe_view_make(s, &bvh, hc.points, edge, spacing, NULL, &v, &err) == 0);
 	CHECK(v.point_count == 6 * edge * edge); /* closed */
 	/* the cube's points and the two probes in one bake, as a volume's bake takes them */
 	uint32_t n = v.point_count + 2;

@@ -40,10 +40,75 @@ static void barycentric(const kp_bake_tri *t, const double h[3], double lam[3])
 	lam[2] = c;
 }
 
+/* The sky's radiance towards d. */
+static void sky_radiance(const kp_probe_sky *sky, const double d[3], float out[3])
+{
+	out[0] = out[1] = out[2] = 0;
+	if (!sky)
+		return;
+	if (sky->rgba && sky->w && sky->h) {
+		/* the inverse of formats/sky.c kp_sky_texel_dir: v = theta / pi from the zenith,
+		 * u - 1/2 = atan2(x, -z) / (2 pi) */
+		double v = acos(fmin(fmax(d[1], -1), 1)) / KF_PI;
+		double u = atan2(d[0], -d[2]) / (2 * KF_PI) + 0.5;
+		uint32_t x = (uint32_t)fmin(floor(u * sky->w), sky->w - 1);
+		uint32_t y = (uint32_t)fmin(floor(v * sky->h), sky->h - 1);
+		const float *px = sky->rgba + ((size_t)y * sky->w + x) * 4;
+		for (int k = 0; k < 3; k++)
+			out[k] = px[k];
+	} else if (sky->sh) {
+		double y[4];
+		kf_sh_basis(d[0], d[1], d[2], y);
+		for (int k = 0; k < 3; k++) {
+			double l = 0;
+			for (int c = 0; c < 4; c++)
+				l += sky->sh[c][k] * y[c];
+			out[k] = (float)(l > 0 ? l : 0);
+		}
+	}
+}
+
+/* The sky a texel whose centre ray meets nothing shows: the mean of the sky over a sub x sub
+ * grid of directions across the texel, over those that meet nothing either (a texel spans
+ * up to 1/24 of the sphere, and the sky's sun is a few of its EXR's texels). */
+static void sky_texel(const kp_bvh *bvh, const double pos[3], uint32_t f, uint32_t i, uint32_t j,
+	uint32_t edge, const kp_probe_sky *sky, float out[3])
+{
+	out[0] = out[1] = out[2] = 0;
+	if (!sky)
+		return;
+	uint32_t sub = edge >= 32 ? 2 : 64 / edge;
+	sub = sub > 16 ? 16 : sub;
+	float o[3] = { (float)pos[0], (float)pos[1], (float)pos[2] };
+	double acc[3] = { 0, 0, 0 };
+	uint32_t seen = 0;
+	for (uint32_t b = 0; b < sub; b++)
+		for (uint32_t a = 0; a < sub; a++) {
+			double d[3];
+			kf_cube_dir_sc(f, 2.0 * (i + (a + 0.5) / sub) / edge - 1.0,
+				2.0 * (j + (b + 0.5) / sub) / edge - 1.0, d);
+			float df[3] = { (float)d[0], (float)d[1], (float)d[2] };
+			uint32_t hit = UINT32_MAX;
+			kp_bvh_closest(bvh, o, df, FLT_MAX, &hit);
+			if (hit != UINT32_MAX)
+				continue;
+			float l[3];
+			sky_radiance(sky, d, l);
+			for (int k = 0; k < 3; k++)
+				acc[k] += l[k];
+			seen++;
+		}
+	for (int k = 0; k < 3; k++)
+		out[k] = seen ? (float)(acc[k] / seen) : 0;
+}
+
 /* Fills texel x for the ray pos + s dir; *pt is the next free point slot. */
 static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	const double dir[3], double spacing, kp_probe_texel *x, double *points, uint32_t *pt)
+	uint32_t f, uint32_t i, uint32_t j, uint32_t edge, const kp_probe_sky *sky, double spacing,
+	kp_probe_texel *x, double *points, uint32_t *pt)
 {
+	double dir[3];
+	kf_cube_dir(f, i, j, edge, dir);
 	float o[3] = { (float)pos[0], (float)pos[1], (float)pos[2] };
 	float d[3] = { (float)dir[0], (float)dir[1], (float)dir[2] };
 	uint32_t ti = UINT32_MAX;
@@ -51,6 +116,7 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 	memset(x, 0, sizeof *x);
 	if (ti == UINT32_MAX) {
 		x->point = KP_PROBE_SKY;
+		sky_texel(bvh, pos, f, i, j, edge, sky, x->radiance);
 		return;
 	}
 	const kp_bake_tri *t = &scene->tris[ti];
@@ -97,7 +163,7 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 }
 
 int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	uint32_t edge, double spacing, kp_probe_view *out, kf_error *err)
+	uint32_t edge, double spacing, const kp_probe_sky *sky, kp_probe_view *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	if (edge < KP_PROBE_EDGE_MIN || edge > KP_PROBE_EDGE_MAX)
@@ -112,42 +178,11 @@ int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const doub
 	uint32_t pt = 0;
 	for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
 		for (uint32_t j = 0; j < edge; j++)
-			for (uint32_t i = 0; i < edge; i++) {
-				double d[3];
-				kf_cube_dir(f, i, j, edge, d);
-				trace_texel(scene, bvh, pos, d, spacing, &out->texels[((size_t)f * edge + j) * edge + i],
-					out->points, &pt);
-			}
+			for (uint32_t i = 0; i < edge; i++)
+				trace_texel(scene, bvh, pos, f, i, j, edge, sky, spacing,
+					&out->texels[((size_t)f * edge + j) * edge + i], out->points, &pt);
 	out->point_count = pt;
 	return 0;
-}
-
-/* The sky's radiance towards d. */
-static void sky_radiance(const kp_probe_sky *sky, const double d[3], float out[3])
-{
-	out[0] = out[1] = out[2] = 0;
-	if (!sky)
-		return;
-	if (sky->rgba && sky->w && sky->h) {
-		/* the inverse of formats/sky.c kp_sky_texel_dir: v = theta / pi from the zenith,
-		 * u - 1/2 = atan2(x, -z) / (2 pi) */
-		double v = acos(fmin(fmax(d[1], -1), 1)) / KF_PI;
-		double u = atan2(d[0], -d[2]) / (2 * KF_PI) + 0.5;
-		uint32_t x = (uint32_t)fmin(floor(u * sky->w), sky->w - 1);
-		uint32_t y = (uint32_t)fmin(floor(v * sky->h), sky->h - 1);
-		const float *px = sky->rgba + ((size_t)y * sky->w + x) * 4;
-		for (int k = 0; k < 3; k++)
-			out[k] = px[k];
-	} else if (sky->sh) {
-		double y[4];
-		kf_sh_basis(d[0], d[1], d[2], y);
-		for (int k = 0; k < 3; k++) {
-			double l = 0;
-			for (int c = 0; c < 4; c++)
-				l += sky->sh[c][k] * y[c];
-			out[k] = (float)(l > 0 ? l : 0);
-		}
-	}
 }
 
 void kp_probe_shade(const kp_probe_view *v, const float *sh, const kp_probe_sky *sky, float *rgba)
@@ -164,9 +199,7 @@ void kp_probe_shade(const kp_probe_view *v, const float *sh, const kp_probe_sky 
 				if (x->point == KP_PROBE_BLACK) {
 					o[0] = o[1] = o[2] = 0;
 				} else if (x->point == KP_PROBE_SKY) {
-					double d[3];
-					kf_cube_dir(f, i, j, e, d);
-					sky_radiance(sky, d, o);
+					memcpy(o, x->radiance, 3 * sizeof *o); /* the view's mean of the sky */
 				} else {
 					double total[3];
 					kf_sh_irradiance_total(sh + 16 * (size_t)x->point, sky_sh, x->normal[0],

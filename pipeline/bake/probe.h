@@ -50,7 +50,8 @@ typedef struct kp_probe_texel {
 	int32_t point;        /* index into kp_probe_view.points, or KP_PROBE_SKY / KP_PROBE_BLACK */
 	float normal[3];      /* the flat normal of the side hit (facing the capture point) */
 	float albedo[3];      /* at the hit (kp_tri_shade) */
-	float radiance[3];    /* what is known before the bake: Le + albedo / pi E_lights */
+	float radiance[3];    /* what is known before the bake: Le + albedo / pi E_lights; for
+	                         KP_PROBE_SKY the sky across the texel */
 } kp_probe_texel;
 
 typedef struct kp_probe_view {
@@ -59,14 +60,6 @@ typedef struct kp_probe_view {
 	double *points;       /* 3 doubles a hit texel: where the bake's irradiance is needed */
 	uint32_t point_count;
 } kp_probe_view;
-
-/* Traces the cube of edge texels a side from pos through bvh (built over scene's triangles,
- * cut-outs set) and fills out (zeroed first). spacing: the bake's surfel spacing (metres),
- * which sets the read points' and shadow rays' offsets above. 0, or -1 with err
- * (KF_ERR_NOMEM; KF_ERR_INTERNAL for an edge outside KP_PROBE_EDGE_MIN..MAX); free with
- * kp_probe_view_free either way. */
-int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
-	uint32_t edge, double spacing, kp_probe_view *out, kf_error *err);
 
 /* The sky the texels that meet nothing show: sh [coef][RGB] (the wad's sky.json) or NULL; the
  * equirectangular RGBA EXR it was projected from (formats/sky.h's layout, row 0 = zenith),
@@ -77,8 +70,18 @@ typedef struct kp_probe_sky {
 	uint32_t w, h;
 } kp_probe_sky;
 
+/* Traces the cube of edge texels a side from pos through bvh (built over scene's triangles,
+ * cut-outs set) and fills out (zeroed first). spacing: the bake's surfel spacing (metres),
+ * which sets the read points' and shadow rays' offsets above; sky (may be NULL) the sky the
+ * texels that meet nothing show. 0, or -1 with err
+ * (KF_ERR_NOMEM; KF_ERR_INTERNAL for an edge outside KP_PROBE_EDGE_MIN..MAX); free with
+ * kp_probe_view_free either way. */
+int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
+	uint32_t edge, double spacing, const kp_probe_sky *sky, kp_probe_view *out, kf_error *err);
+
 /* The cubemap's texels (RGBA float, A = 1, rgba[KF_CUBE_FACES * edge^2 * 4]) from v and the
- * baked SH at v's points (sh[point_count * 16], bake layout). */
+ * baked SH at v's points (sh[point_count * 16], bake layout; NULL when it has none), the
+ * surfaces' sky share from sky's SH (sky may be NULL). */
 void kp_probe_shade(const kp_probe_view *v, const float *sh, const kp_probe_sky *sky, float *rgba);
 
 /* The L1 SH [coef][RGB] (bake.h's basis) of a cube of radiance (RGBA, edge a side): each

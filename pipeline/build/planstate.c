@@ -605,6 +605,13 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 			goto out;
 		}
 	}
+	/* reflection probes reach a volume's settings from any wad (a probe of one wad may sit in
+	 * another's volume), and the sky's content reaches those of a volume with probes: with any
+	 * wad changed, every volume's settings are computed again, and always those of a volume
+	 * with probes (cheap: a hash of its fields) */
+	bool any_dirty = false;
+	for (uint32_t wi = 0; wi < w->wad_count && !all; wi++)
+		any_dirty |= ws->w[wi].dirty;
 	for (uint32_t i = 0; i < n; i++) {
 		uint32_t v = p->order[i];
 		kp_plan_target *t = &p->t[v];
@@ -612,9 +619,13 @@ int kp_plan_state_mark(const kp_plan_state *old, kp_plan *p, kf_error *err)
 		const old_vol *o = NULL;
 		if (!all && kp_strmap_get(&old->vol_by_id, t->id, &ov))
 			o = &old->vols[ov];
-		/* a changed wad's volume: computed again when its settings changed (a clean wad's are
-		 * its files', as they were) */
-		bool fresh = all || !o || (ws->w[w->volumes[v].wad].dirty && !kp_hash_eq(&o->settings, &t->settings));
+		bool wad_dirty = ws->w[w->volumes[v].wad].dirty;
+		bool recheck = !all && !wad_dirty && (any_dirty || w->volumes[v].probe_count > 0);
+		if (recheck)
+			t->settings = kp_plan_volume_settings(p, v);
+		/* a changed wad's volume, or one rechecked: computed again when its settings changed
+		 * (a clean wad's others are its files', as they were) */
+		bool fresh = all || !o || ((wad_dirty || recheck) && !kp_hash_eq(&o->settings, &t->settings));
 		if (!fresh) {
 			kf_aabb region = kp_volume_region(&w->volumes[v]), box = kp_volume_bounds(&w->volumes[v]);
 			fresh = meets_any(&region, &changed) || meets_any(&box, &moved);

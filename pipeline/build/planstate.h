@@ -13,7 +13,9 @@
  * volume's key is computed again only when it is new or its settings hash (kp_volume_key_settings,
  * recorded per volume) changed, its region meets the old or new bounds of an entry that
  * differs, its box meets the old or new box of a volume added, removed or changed, or a volume
- * it blends with is computed again. Every other key is the
+ * it blends with is computed again. The settings of every volume are computed again when any
+ * wad changed (reflection probes reach a volume from any wad), and those of a volume with
+ * probes on every build (the sky's content, in their key, is in no fingerprint). Every other key is the
  * recorded one: the same bytes a full plan computes (tests/scenario/t0026 edits a world at
  * random and compares with builds from scratch). A changed light, another kiln, backend, set
  * of wads, root or --rays/--preview plans in full. A clean wad's runtime hash (what its

@@ -212,6 +212,7 @@ static char *probes_json(const kp_world *w, uint32_t vi, const kp_probe_bake *pb
 {
 	const kp_volume *v = &w->volumes[vi];
 	kf_json_init_alloc();
+	kf_json_alloc_reset(); /* a failed json_pack inside an append is caught at the end */
 	json_t *root = json_object(), *arr = json_array();
 	int bad = !root || !arr;
 	char file[2048];
@@ -249,7 +250,8 @@ static char *probes_json(const kp_world *w, uint32_t vi, const kp_probe_bake *pb
 		bad |= json_array_append_new(arr, o);
 	}
 	bad |= json_object_set_new(root, "probes", arr);
-	return dump_json(root, bad, JSON_REAL_PRECISION(9), len);
+	bad |= kf_json_alloc_failed();
+	return dump_json(root, bad, JSON_REAL_PRECISION(17), len);
 }
 
 /* vi's probes.ktx2 (one cube array) and probes.json; the volume's SH at each capture point
@@ -278,8 +280,14 @@ static int64_t write_probes(const kp_world *w, uint32_t vi, const kp_probe_bake 
 		const kp_probe *p = &w->probes[pb[i].probe];
 		memcpy(cubes + per * i, pb[i].rgba, per * sizeof *cubes);
 		kf_gi_sample gs;
-		kf_sampler_sample(&smp, kf_v3(p->world.m[12], p->world.m[13], p->world.m[14]),
-			kf_v3(0, 0, 0), 0, NULL, &gs);
+		if (kf_sampler_sample(&smp, kf_v3(p->world.m[12], p->world.m[13], p->world.m[14]),
+				kf_v3(0, 0, 0), 0, NULL, &gs) == KF_SAMPLE_NONE) {
+			kf_sampler_free(&smp);
+			free(cubes);
+			free(gi);
+			return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': reflection probe '%s' is outside "
+				"its box", v->name, p->name); /* assign_probes chose it for containing it */
+		}
 		memcpy(gi + 16 * i, gs.sh, sizeof gs.sh);
 	}
 	kf_sampler_free(&smp);
@@ -513,9 +521,15 @@ static int read_probes(const kp_world *w, uint32_t vi, const char *out_dir, json
 	if (kf_read_file_limited(path, 64u << 20, &buf, &len, err) != 0)
 		return -1;
 	json_error_t je;
+	kf_json_init_alloc();
+	kf_json_alloc_reset();
 	json_t *root = json_loadb(buf, len, 0, &je);
 	free(buf);
 	json_t *arr = root ? json_object_get(root, "probes") : NULL;
+	if (kf_json_alloc_failed()) {
+		json_decref(root);
+		return kf_nomem(err, "%s", path);
+	}
 	if (!arr || !json_is_array(arr)) {
 		json_decref(root);
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: not a kiln reflection-probe list (%s): build "

@@ -58,8 +58,8 @@ kp_bake_options kp_volume_bake_options(const kp_volume *v)
 /* The views of the probes volume vi bakes (out->probes allocated, zeroed, one per probe;
  * *extra = their points). */
 static int probe_views(const kp_world *w, uint32_t vi, const kp_bake_scene *scene,
-	const kp_bake_options *bo, kp_volume_bake *out, kp_probe_view **views, uint64_t *extra,
-	kf_error *err)
+	const kp_bake_options *bo, const kp_probe_sky *sky, kp_volume_bake *out, kp_probe_view **views,
+	uint64_t *extra, kf_error *err)
 {
 	const kp_volume *v = &w->volumes[vi];
 	uint32_t np = kp_volume_probes(w, vi, NULL);
@@ -85,7 +85,7 @@ static int probe_views(const kp_world *w, uint32_t vi, const kp_bake_scene *scen
 		out->probes[i].probe = idx[i];
 		out->probes[i].edge = p->def.resolution;
 		const double pos[3] = {p->world.m[12], p->world.m[13], p->world.m[14]};
-		rc = kp_probe_view_make(scene, &bvh, pos, p->def.resolution, spacing, &(*views)[i], err);
+		rc = kp_probe_view_make(scene, &bvh, pos, p->def.resolution, spacing, sky, &(*views)[i], err);
 		if (rc != 0)
 			kf_error_prefix(err, "volume '%s': reflection probe '%s'", v->name, p->name);
 		*extra += (*views)[i].point_count;
@@ -95,41 +95,45 @@ static int probe_views(const kp_world *w, uint32_t vi, const kp_bake_scene *scen
 	return rc;
 }
 
-/* The probes' cubes from the baked SH at their points (sh: every view's points in order), with
- * the volume's sky. */
-static int probe_shade(const kp_world *w, uint32_t vi, const kp_probe_view *views, const float *sh,
-	kp_volume_bake *out, kf_error *err)
+/* The sky volume vi's probes show (its wad's EXR and its SH) into *sky; *px owns the pixels
+ * (free it). Nothing (sky all NULL) without a sky. */
+static int probe_sky(const kp_volume *v, kp_probe_sky *sky, float sky_sh[4][3], float **px,
+	kf_error *err)
 {
-	const kp_volume *v = &w->volumes[vi];
-	kp_probe_sky sky = {0};
-	float sky_sh[4][3];
-	float *px = NULL;
+	*sky = (kp_probe_sky){0};
+	*px = NULL;
+	if (!v->sky_abs)
+		return 0;
 	uint32_t sw = 0, shh = 0;
-	if (v->sky_abs) {
-		if (kf_exr_read_rgba(v->sky_abs, &sw, &shh, &px, err) != 0 ||
-			kp_sky_project(px, sw, shh, sky_sh, err) != 0) {
-			free(px);
-			kf_error_prefix(err, "volume '%s': the sky its reflection probes show", v->name);
-			return -1;
-		}
-		sky = (kp_probe_sky){sky_sh, px, sw, shh};
+	if (kf_exr_read_rgba(v->sky_abs, &sw, &shh, px, err) != 0 ||
+		kp_sky_project(*px, sw, shh, sky_sh, err) != 0) {
+		free(*px);
+		*px = NULL;
+		kf_error_prefix(err, "volume '%s': the sky its reflection probes show", v->name);
+		return -1;
 	}
-	int rc = 0;
+	*sky = (kp_probe_sky){sky_sh, *px, sw, shh};
+	return 0;
+}
+
+/* The probes' cubes from the baked SH at their points (sh: every view's points in order; NULL
+ * when none has any), the surfaces' sky share from the sky's SH. */
+static int probe_shade(const kp_volume *v, const kp_world *w, const kp_probe_view *views,
+	const float *sh, const kp_probe_sky *sky, kp_volume_bake *out, kf_error *err)
+{
 	for (uint32_t i = 0; i < out->probe_count; i++) {
 		kp_probe_bake *pb = &out->probes[i];
 		const kp_probe *p = &w->probes[pb->probe];
 		pb->rgba = kf_mallocarray((size_t)6 * pb->edge * pb->edge * 4 + 1, sizeof *pb->rgba);
-		if (!pb->rgba) {
-			rc = fail_oom(err, v->name, "reflection probe cubes");
-			break;
-		}
-		kp_probe_shade(&views[i], sh, v->sky_abs ? &sky : NULL, pb->rgba);
+		if (!pb->rgba)
+			return fail_oom(err, v->name, "reflection probe cubes");
+		kp_probe_shade(&views[i], sh, sky, pb->rgba);
 		kp_probe_project(pb->rgba, pb->edge, pb->sh);
 		kp_probe_soften(pb->sh, p->def.desaturate, p->def.directionality, pb->soft);
-		sh += (size_t)views[i].point_count * 16;
+		if (sh)
+			sh += (size_t)views[i].point_count * 16;
 	}
-	free(px);
-	return rc;
+	return 0;
 }
 
 int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_baker_fn bake,
@@ -151,6 +155,8 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	kp_probe_view *views = NULL; /* per probe it bakes */
 	uint64_t extra = 0;          /* their points, baked after the samples */
 	float *probe_sh = NULL;      /* the bake of samples and probe points together */
+	kp_probe_sky psky = {0};     /* the sky they show */
+	float psky_sh[4][3], *psky_px = NULL;
 	uint64_t n = 0; /* samples: voxels, or every cell's block samples */
 	int rc = -1;
 	if (v->def.variable_resolution) {
@@ -242,7 +248,9 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 		goto done;
 	}
 	/* the reflection probes it bakes: each cube's hit points are baked with the samples */
-	if (probe_views(w, vi, &scene, bo, out, &views, &extra, err) != 0)
+	if (kp_volume_probes(w, vi, NULL) && probe_sky(v, &psky, psky_sh, &psky_px, err) != 0)
+		goto done;
+	if (probe_views(w, vi, &scene, bo, &psky, out, &views, &extra, err) != 0)
 		goto done;
 	uint64_t all = out->points + extra;
 	if (all > UINT32_MAX) {
@@ -274,11 +282,12 @@ int kp_volume_bake_run(const kp_world *w, const kp_index *ix, uint32_t vi, kp_ba
 	bo_est.estimate_skip = invalid;
 	if (bake(&scene, moved, (uint32_t)all, &bo_est, extra ? probe_sh : bsh, &out->stats, err) != 0)
 		goto done;
-	if (extra) {
+	if (extra)
 		memcpy(bsh, probe_sh, out->points * 16 * sizeof *bsh);
-		if (probe_shade(w, vi, views, probe_sh + out->points * 16, out, err) != 0)
-			goto done;
-	}
+	/* every probe's cube, also one whose rays all meet nothing (or backs): sky and black */
+	if (out->probe_count && probe_shade(v, w, views, extra ? probe_sh + out->points * 16 : NULL,
+			&psky, out, err) != 0)
+		goto done;
 	/* the sky light of the enclosed samples, as baked (before the fill and blending): a
 	 * closed room sees none, so any is a leak (kp_volume_bake_leaks) */
 	for (uint64_t p = 0; p < out->points; p++)
@@ -346,6 +355,7 @@ done:
 		kp_probe_view_free(&views[i]);
 	free(views);
 	free(probe_sh);
+	free(psky_px);
 	if (rc != 0)
 		kp_volume_bake_free(out);
 	return rc;

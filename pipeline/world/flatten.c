@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include "formats/alloc.h"
+#include "formats/sampler.h"
 #include "formats/read_file.h"
 #include "pipeline/common/map.h"
 #include "pipeline/world/flatcache.h"
@@ -1134,8 +1135,9 @@ static int assign_probes(kp_world *w, kf_error *err)
 		int64_t best = -1;
 		for (uint32_t v = 0; v < w->volume_count; v++) {
 			kf_vec3 u = kf_mat4_point(&inv[v], q);
-			if (!(fabs(u.x) <= 1 && fabs(u.y) <= 1 && fabs(u.z) <= 1))
-				continue;
+			if (!(fabs(u.x) <= 1 + KF_SAMPLER_EPS && fabs(u.y) <= 1 + KF_SAMPLER_EPS &&
+					fabs(u.z) <= 1 + KF_SAMPLER_EPS))
+				continue; /* the runtime's test (formats/sampler.c kf_sampler_pick) */
 			if (best < 0 || w->volumes[v].def.priority > w->volumes[best].def.priority)
 				best = v;
 		}
@@ -1144,8 +1146,10 @@ static int assign_probes(kp_world *w, kf_error *err)
 				"volume: its cubemap is rendered from the bake of the volume that serves its "
 				"capture point; move the probe into a volume or add one around it", p->what,
 				p->name, q.x, q.y, q.z);
-		else
+		else {
 			p->volume = (uint32_t)best;
+			w->volumes[best].probe_count++;
+		}
 	}
 	/* a volume's probes are one cube array: one resolution */
 	for (uint32_t i = 0; i < w->probe_count && rc == 0; i++)
@@ -1940,6 +1944,8 @@ static int cmp_probe(const void *a, const void *b, void *u)
 
 uint32_t kp_volume_probes(const kp_world *w, uint32_t vi, uint32_t *out)
 {
+	if (!out)
+		return w->volumes[vi].probe_count;
 	uint32_t n = 0;
 	for (uint32_t i = 0; i < w->probe_count; i++)
 		if (w->probes[i].volume == vi) {

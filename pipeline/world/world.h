@@ -123,6 +123,7 @@ typedef struct kp_volume {
 	kf_gi_volume def;  /* as authored; def.transform replaced by the world transform */
 	kf_bake_settings bake; /* defaults <- wad settings <- volume overrides, merged */
 	char *sky_abs;     /* the wad's sky EXR (absolute path) or NULL */
+	uint32_t probe_count; /* the reflection probes it bakes (kp_probe.volume == its index) */
 } kp_volume;
 
 /* A reflection probe (formats/manifest.h kf_reflection_probe), authored on a glTF node. */

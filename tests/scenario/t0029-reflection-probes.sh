@@ -99,6 +99,54 @@ sed -i 's|, "probe.gltf"\]|]|' world.wad.json
 build_ok -j 2 world.wad.json -o o
 check_not_exist o/w/a.probes.ktx2 o/w/a.probes.json o/w/b.probes.ktx2 o/w/b.probes.json
 sed -i 's|"layers": \["rock.gltf", "lamp.gltf"\]|"layers": ["rock.gltf", "lamp.gltf", "probe.gltf"]|' world.wad.json
+# a probe of another wad that sits in w's volume a, and one in an empty volume of its own (no
+# geometry in reach: a cube of sky), under a sky
+cp "$KILN_SOURCE_DIR/manifests/sky/sky_day.exr" day.exr
+cp "$KILN_SOURCE_DIR/manifests/sky/sky_dusk.exr" dusk.exr
+sed -i 's|"bake": {|"bake": {"sky": "day.exr", |' world.wad.json
+visitors()
+{
+	cat > visit.gltf <<JSON
+{"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
+ "nodes": [
+  {"name": "visitor", "translation": [$1], "extras": {"kiln": {"reflection_probe": {"resolution": 8}}}},
+  {"name": "lonely", "translation": [0, 50, 0], "extras": {"kiln": {"reflection_probe": {"resolution": 4}}}}]}
+JSON
+}
+visitors "0.2, 0.9, -0.3"
+cat > other.wad.json <<JSON
+{"name": "v", "layers": ["visit.gltf"], "bake": {"sky": "day.exr", "rays": 16, "surfel_spacing": 0.25, "bounces": 1},
+ "gi_volumes": [{"name": "up", "translation": [0, 50, 0], "voxel_size": 1.0}]}
+JSON
+build_ok -j 2 world.wad.json other.wad.json -o o
+python3 - o <<'PY' || fail "probes across wads"
+import json, sys
+w = {v["name"]: v for v in json.load(open(sys.argv[1] + "/w/index.json"))["volumes"]}
+v = {x["name"]: x for x in json.load(open(sys.argv[1] + "/v/index.json"))["volumes"]}
+a = [(p["wad"], p["name"]) for p in w["a"]["reflection_probes"]]
+assert a == [("v", "visitor"), ("w", "probe_b")], a   # wad, then name (probe_a is in b now)
+lonely = v["up"]["reflection_probes"][0]
+sky = json.load(open(sys.argv[1] + "/v/sky.json"))["sh"]
+# nothing in reach: the cube is the sky (nearest EXR texels; sky.json projects them all)
+for c in range(3):
+    assert abs(lonely["cube_sh"][0][c] - sky[0][c]) <= 0.03 * sky[0][c], (lonely["cube_sh"], sky)
+PY
+# the sky's content, overwritten in place (no manifest or scene changed): the volumes with
+# probes (a: probe_b, the visitor; b: probe_a; up: lonely) rebake, c does not
+cp dusk.exr day.exr
+build_ok -j 2 world.wad.json other.wad.json -o o
+check_rebaked w/a w/b v/up
+# the visitor moves (its wad's file alone changes) into w's volume b
+visitors "10.2, 0.9, -0.3"
+build_ok -j 2 world.wad.json other.wad.json -o o
+check_rebaked w/a w/b
+python3 -c "
+import json; v = {x['name']: x for x in json.load(open('o/w/index.json'))['volumes']}
+assert [p['name'] for p in v['b']['reflection_probes']] == ['visitor', 'probe_a'], v['b']
+assert 'visitor' not in [p['name'] for p in v['a']['reflection_probes']]" || fail "the visitor did not move"
+# the same as a build from scratch
+build_ok -j 2 world.wad.json other.wad.json -o fresh
+cmp_tree o fresh
 # refused, naming the node, nothing written
 refused()
 {
