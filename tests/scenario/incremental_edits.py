@@ -12,7 +12,7 @@ move or turn a volume, add or drop a stacked wad. Prints one
 line per edit with how many keys the incremental plan computed; exits 1 at the first
 difference, naming it.
 """
-import json, math, os, random, shutil, subprocess, sys
+import json, math, os, random, shutil, subprocess, sys, time
 
 KILN, DIR, SEED, STEPS = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -82,11 +82,36 @@ stacked = ["wads/w%d.wad.json" % i for i in range(wads)]
 write("world.wad.json", {"name": "world", "layers": [], "wads": stacked})
 layers = 0
 
+# reflection probes: wad i's probe (a layer wads/probes<i>.gltf) sits in volume vn of wad j <= i
+# (so a probe of one wad can bake in another's volume, and j outlives i: wads go from the end),
+# offset from its centre; sync_probes keeps it there as volumes move
+probes = {}
+
+def sync_probes():
+    for i in list(probes):
+        p = "wads/w%d.wad.json" % i
+        m = read(p) if i < wads else None
+        if m is None or "probes%d.gltf" % i not in m["layers"]:
+            del probes[i]
+            continue
+        j, vn, dx, dz, desat = probes[i]
+        vol = next(v for v in read("wads/w%d.wad.json" % j)["gi_volumes"] if v["name"] == vn)
+        t = vol["translation"]
+        node = {"name": "probe%d" % i, "translation": [t[0] + dx, t[1], t[2] + dz],
+                "extras": {"kiln": {"reflection_probe": {"resolution": 4, "desaturate": desat}}}}
+        write("wads/probes%d.gltf" % i, {"asset": {"version": "2.0"}, "scene": 0,
+                                         "scenes": [{"nodes": [0]}], "nodes": [node]})
+
 def edit():
     """One random edit; returns what it did."""
+    what = edit_one()
+    sync_probes()
+    return what
+
+def edit_one():
     global layers, wads
     kind = rng.choice(["move", "move", "turn", "add", "delete", "material", "layer", "light", "setting",
-                       "volume", "prefab", "wads", "exclude", "buffer"])
+                       "volume", "prefab", "wads", "exclude", "buffer", "probe", "probe"])
     i = rng.randrange(wads)
     p = "wads/w%d.wad.json" % i
     m = read(p)
@@ -185,7 +210,20 @@ def edit():
         wads += 1
         write("world.wad.json", w)
         return "added wad w%d" % (wads - 1)
-    return edit()
+    if kind == "probe":
+        lp = "probes%d.gltf" % i
+        if i in probes and rng.random() < 0.3:
+            m["layers"].remove(lp)
+            write(p, m)
+            return "removed the reflection probe of %s" % m["name"]
+        j = rng.randrange(i + 1)
+        vn = "v%d" % rng.randrange(3)
+        probes[i] = (j, vn, round(rng.uniform(-1, 1), 3), round(rng.uniform(-1, 1), 3), rng.choice([0, 0.5, 1]))
+        if lp not in m["layers"]:
+            m["layers"].append(lp)
+            write(p, m)
+        return "put the reflection probe of %s in volume w%d/%s" % (m["name"], j, vn)
+    return edit_one()
 
 def build(out, cache):
     r = subprocess.run([KILN, "build", "--json", "-o", out, "--cache", cache, "world.wad.json"], cwd=DIR,
@@ -213,6 +251,10 @@ def tree(out):
     return files, keys
 
 build("inc", "inc-cache")
+# a scene is summarised once it has stood unchanged for the settle time (2 s,
+# pipeline/world/scenecache.h): wait that out once, so the next builds find the scenes no edit
+# touched settled whatever this machine's speed (the check below needs one such build)
+time.sleep(2.2)
 partial = read_back = untouched = summarised = 0
 for step in range(STEPS):
     what = edit()
