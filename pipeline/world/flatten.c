@@ -1126,8 +1126,13 @@ static int assign_probes(kp_world *w, kf_error *err)
 	if (!inv)
 		return kf_nomem(err, "the boxes of %u GI volumes", w->volume_count);
 	for (uint32_t v = 0; v < w->volume_count; v++)
-		if (!kf_mat4_inverse_affine(&w->volumes[v].def.transform, &inv[v]))
-			memset(&inv[v], 0, sizeof inv[v]); /* degenerate: contains nothing (rejected earlier) */
+		if (!kf_mat4_inverse_affine(&w->volumes[v].def.transform, &inv[v])) {
+			/* degenerate (add_volume refuses it first): maps every point to infinity, so it
+			 * contains none */
+			memset(&inv[v], 0, sizeof inv[v]);
+			inv[v].m[12] = inv[v].m[13] = inv[v].m[14] = INFINITY;
+			inv[v].m[15] = 1;
+		}
 	int rc = 0;
 	for (uint32_t i = 0; i < w->probe_count && rc == 0; i++) {
 		kp_probe *p = &w->probes[i];
