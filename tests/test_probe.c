@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "bake_scenes.h"
+#include "seam_scenes.h"
 #include "formats/compress.h"
 #include "formats/cube.h"
 #include "formats/ktx2.h"
@@ -252,6 +253,45 @@ static void cube_shading(void)
 	kp_bake_scene_free(&s);
 }
 
+/* A closed room as artists' meshes come: every face split into many triangles (quads, random
+ * insertion slivers, fans), turned and moved off the grid: a probe inside sees no sky at all
+ * through the seams, for every tessellation, at 64 texels a side (24,576 rays) */
+static void cube_seams(void)
+{
+	const ss_tess kinds[3] = { SS_QUADS, SS_RANDOM, SS_FAN };
+	const int ks[3] = { 9, 40, 12 };
+	for (int t = 0; t < 3; t++) {
+		kp_bake_scene s;
+		memset(&s, 0, sizeof s);
+		uint32_t grey = bs_material(&s, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+		ss_xf x;
+		ss_random(&x, 17 + (uint64_t)t, 3.7);
+		const double lo[3] = { -1.3, -0.7, -2.1 }, hi[3] = { 1.9, 1.6, 1.4 };
+		ss_room(&s, &x, lo, hi, kinds[t], ks[t], 5, grey);
+		kp_bvh bvh;
+		kf_error err = { 0 };
+		REQUIRE(kp_bvh_build(s.tris, s.tri_count, &bvh, &err) == 0);
+		const double local[3] = { 0.31, 0.12, -0.47 };
+		double pos[3];
+		ss_point(&x, local, pos);
+		float white[4][3] = { { 3.5449077f, 3.5449077f, 3.5449077f }, { 0 }, { 0 }, { 0 } };
+		kp_probe_sky ks_ = { white, NULL, 0, 0 };
+		kp_probe_view v;
+		REQUIRE(kp_probe_view_make(&s, &bvh, pos, 64, 0.05, &ks_, &v, &err) == 0);
+		uint32_t sky = 0, black = 0;
+		for (uint32_t k = 0; k < 6 * 64 * 64; k++) {
+			sky += v.texels[k].point == KP_PROBE_SKY;
+			black += v.texels[k].point == KP_PROBE_BLACK;
+		}
+		printf("tessellated room (%s, %u triangles): %u sky texels, %u backs of 24576\n",
+			t == 0 ? "quads" : t == 1 ? "random slivers" : "fans", s.tri_count, sky, black);
+		CHECKF(sky == 0 && black == 0, "tessellation %d: %u texels see sky, %u a back", t, sky, black);
+		kp_probe_view_free(&v);
+		kp_bvh_free(&bvh);
+		kp_bake_scene_free(&s);
+	}
+}
+
 static uint32_t rd32(const uint8_t *p) { return p[0] | p[1] << 8 | p[2] << 16 | (uint32_t)p[3] << 24; }
 static uint64_t rd64(const uint8_t *p) { return rd32(p) | (uint64_t)rd32(p + 4) << 32; }
 
@@ -478,6 +518,7 @@ int main(void)
 	cube_convention();
 	cube_orientation();
 	cube_shading();
+	cube_seams();
 	ktx2_cube();
 	scale_rules();
 	normalization();
