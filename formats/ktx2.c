@@ -176,6 +176,21 @@ typedef struct layout {
 	uint32_t kv_count;
 } layout;
 
+/* The file's parts after the header from L's channels, texel size, texel count and key/value
+ * pairs: the DFD, the key/value data, the level and the total. */
+static void place(layout *L)
+{
+	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
+	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + L->dfd_bytes;
+	L->kvd_length = 0;
+	for (uint32_t i = 0; i < L->kv_count; i++)
+		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
+	/* mipPadding: align(lcm(texel block size, 4)); the texel sizes 4, 8, 16 are their own lcm */
+	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
+	L->level_length = L->texels * L->texel_bytes;
+	L->total = L->level_offset + L->level_length;
+}
+
 static int plan(const kf_volume *v, int t, layout *L, kf_error *err)
 {
 	if (t < 0 || t >= KF_KTX2_TEXTURE_COUNT)
@@ -206,16 +221,8 @@ static int plan(const kf_volume *v, int t, layout *L, kf_error *err)
 	L->faces = 1;
 	L->layers = 0;
 	L->type_size = L->texel_bytes / L->channels; /* one channel's size: 1, 2 or 4 */
-	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
 	L->kv_count = make_kv(v, t, L->kv);
-	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + L->dfd_bytes;
-	L->kvd_length = 0;
-	for (uint32_t i = 0; i < L->kv_count; i++)
-		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
-	/* mipPadding: align(lcm(texel block size, 4)); the texel sizes 4, 8, 16 are their own lcm */
-	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
-	L->level_length = L->texels * L->texel_bytes;
-	L->total = L->level_offset + L->level_length;
+	place(L);
 	return 0;
 }
 
@@ -367,7 +374,6 @@ static int plan_cube(uint32_t edge, uint32_t layers, const char *const *kv, layo
 	L->dims[0] = L->dims[1] = edge;
 	L->dims[2] = 0;
 	L->texels = (size_t)6 * edge * edge * (layers ? layers : 1);
-	L->dfd_bytes = 4 + DFD_BLOCK_HEADER + DFD_SAMPLE * L->channels;
 	snprintf(L->kv[0].key, sizeof L->kv[0].key, "KTXwriter");
 	snprintf(L->kv[0].value, sizeof L->kv[0].value, "kiln %s", KILN_VERSION);
 	L->kv_count = 1;
@@ -388,14 +394,9 @@ static int plan_cube(uint32_t edge, uint32_t layers, const char *const *kv, layo
 		L->kv_count++;
 	}
 	qsort(L->kv, L->kv_count, sizeof L->kv[0], kv_cmp);
-	L->kvd_offset = HEADER_BYTES + LEVEL_INDEX_BYTES + L->dfd_bytes;
-	for (uint32_t i = 0; i < L->kv_count; i++)
-		L->kvd_length += align_up(kv_entry_bytes(&L->kv[i]), 4);
-	L->level_offset = align_up(L->kvd_offset + L->kvd_length, L->texel_bytes);
 	/* a cube map's level is its six faces one after the other (of each layer in turn, for an
 	 * array), no padding between them (the face images are multiples of 4 bytes) */
-	L->level_length = L->texels * L->texel_bytes;
-	L->total = L->level_offset + L->level_length;
+	place(L);
 	return 0;
 }
 
