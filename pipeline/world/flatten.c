@@ -1156,16 +1156,27 @@ static int assign_probes(kp_world *w, kf_error *err)
 			w->volumes[best].probe_count++;
 		}
 	}
-	/* a volume's probes are one cube array: one resolution */
-	for (uint32_t i = 0; i < w->probe_count && rc == 0; i++)
-		for (uint32_t j = 0; j < i && rc == 0; j++) {
-			const kp_probe *a = &w->probes[j], *b = &w->probes[i];
-			if (a->volume == b->volume && a->def.resolution != b->def.resolution)
-				rc = kf_fail(err, KF_ERR_SCHEMA, "%s: reflection probe '%s' has resolution %u, but "
-					"'%s' (%s) in the same GI volume '%s' has %u: a volume's probes are one cube "
-					"array, of one resolution", b->what, b->name, b->def.resolution, a->name,
-					a->what, w->volumes[a->volume].name, a->def.resolution);
+	/* a volume's probes are one cube array: one resolution (its first probe's, by volume in one
+	 * pass: worlds hold thousands of probes) */
+	uint32_t *first = rc == 0 ? kf_mallocarray((size_t)w->volume_count + 1, sizeof *first) : NULL;
+	if (rc == 0 && !first)
+		rc = kf_nomem(err, "the reflection probes of %u GI volumes", w->volume_count);
+	for (uint32_t v = 0; first && v < w->volume_count; v++)
+		first[v] = UINT32_MAX;
+	for (uint32_t i = 0; first && i < w->probe_count && rc == 0; i++) {
+		const kp_probe *b = &w->probes[i];
+		if (first[b->volume] == UINT32_MAX) {
+			first[b->volume] = i;
+			continue;
 		}
+		const kp_probe *a = &w->probes[first[b->volume]];
+		if (a->def.resolution != b->def.resolution)
+			rc = kf_fail(err, KF_ERR_SCHEMA, "%s: reflection probe '%s' has resolution %u, but "
+				"'%s' (%s) in the same GI volume '%s' has %u: a volume's probes are one cube "
+				"array, of one resolution", b->what, b->name, b->def.resolution, a->name,
+				a->what, w->volumes[a->volume].name, a->def.resolution);
+	}
+	free(first);
 	free(inv);
 	return rc;
 }
