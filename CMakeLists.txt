@@ -80,6 +80,7 @@ set(KILN_BAKE_SOURCES
   pipeline/bake/surfel.c
   pipeline/bake/bvh.c
   pipeline/bake/direct.c
+  pipeline/bake/fog.c
   pipeline/bake/probe.c
   pipeline/bake/lists.c
   pipeline/bake/settings.c

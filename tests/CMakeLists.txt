@@ -89,6 +89,9 @@ target_link_libraries(test_seams PRIVATE embree)
 # tests: reflection probes and cubemap normalization (against the path tracer)
 kiln_unit_test(test_probe test_probe.c oracle/pathtracer.c oracle/scenes.c)
 target_link_libraries(test_probe PRIVATE embree)
+# tests: fog in the bake (against closed forms and the path tracer's media)
+kiln_unit_test(test_fog test_fog.c oracle/pathtracer.c oracle/scenes.c)
+target_link_libraries(test_fog PRIVATE embree)
 # tests: exr
 kiln_unit_test(test_exr test_exr.c)
 # tests: volume files

@@ -78,10 +78,27 @@ typedef struct kp_bake_light {
 	float cos_inner, cos_outer; /* spot cone, glTF's smooth attenuation between them */
 } kp_bake_light;
 
+/* A participating medium (fog, docs/baker.md "Fog"): extinction sigma_t(p) = sigma_t
+ * (homogeneous, height 0) or sigma_t exp(-(p.y - y0) / height), scattering albedo RGB (the A
+ * channel scatters with its Rec.709 luminance), isotropic phase function 1 / (4 pi); in all of
+ * space (bounded false: a wad's fog) or inside a box (a fog box: to_box maps world points to
+ * box-local ones, the box is [-1,1]^3 there). Media add up where they overlap. */
+typedef struct kp_bake_fog {
+	double sigma_t;     /* 1/m, >= 0 */
+	float albedo[3];    /* sigma_s / sigma_t, in [0, 1] */
+	double height;      /* > 0: the falloff's scale height (metres); 0: homogeneous */
+	double y0;          /* the falloff's base height */
+	bool bounded;
+	double to_box[12];  /* bounded: world -> box-local, rows of a 3x4 affine map */
+	kf_aabb bounds;     /* bounded: the box's world bounds */
+} kp_bake_fog;
+
 typedef struct kp_bake_scene {
 	kp_bake_tri *tris; uint32_t tri_count;
 	kp_bake_material *materials; uint32_t material_count;
 	kp_bake_light *lights; uint32_t light_count;
+	kp_bake_fog *fogs; uint32_t fog_count; /* media the light crosses (none: no fog, and the
+	                     bake is the fog-free one byte for byte) */
 	kf_aabb region;      /* influence region (world AABB of the box grown by the margin):
 	                        baked at full detail; the triangles given are still the whole
 	                        world (the CPU baker surfelizes what lies outside the region
@@ -136,7 +153,7 @@ typedef struct kp_bake_stats {
 int kp_bake_cpu(const kp_bake_scene *scene, const double *points, uint32_t point_count,
 	const kp_bake_options *opt, float *sh_out, kp_bake_stats *stats, kf_error *err);
 
-/* Releases what a kp_bake_scene's builder allocated (tris, materials, lights arrays). */
+/* Releases what a kp_bake_scene's builder allocated (tris, materials, lights, fogs arrays). */
 void kp_bake_scene_free(kp_bake_scene *scene);
 
 #ifdef __cplusplus

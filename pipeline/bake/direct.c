@@ -4,6 +4,7 @@
 #include <math.h>
 
 #include "pipeline/bake/bake_threads.h"
+#include "pipeline/bake/fog.h"
 
 double kp_light_arrival(const kp_bake_light *l, const double p[3], double to_light[3], double *dist)
 {
@@ -95,17 +96,18 @@ uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIR
 
 /* What light l gives at point p of a surface with normal n before shadowing (arrival times
  * cosine, colour not applied; 0 when it does not reach), and the shadow segment: origin o
- * (p offset along n), unit direction to, length tmax. */
+ * (p offset along n), unit direction to, length tmax. n NULL: a point in a medium (no cosine,
+ * no offset). */
 static double light_at(const kp_bake_light *l, const double p[3], const double n[3], double offset,
 	double o[3], double to[3], double *tmax)
 {
 	double dist;
 	double arr = kp_light_arrival(l, p, to, &dist);
-	double cosn = n[0] * to[0] + n[1] * to[1] + n[2] * to[2];
+	double cosn = n ? n[0] * to[0] + n[1] * to[1] + n[2] * to[2] : 1;
 	if (!(arr > 0) || !(cosn > 0))
 		return 0;
 	for (int k = 0; k < 3; k++)
-		o[k] = p[k] + n[k] * offset;
+		o[k] = n ? p[k] + n[k] * offset : p[k];
 	/* the segment ends just short of the light so a lamp's own glass need not be excluded by
 	 * hand; distance re-measured from the offset origin */
 	*tmax = INFINITY;
@@ -117,6 +119,17 @@ static double light_at(const kp_bake_light *l, const double p[3], const double n
 			to[k] = dd[k] / len;
 	}
 	return arr * cosn;
+}
+
+/* The share of a light's arrival that crosses the shadow segment: past the triangles, and
+ * through the fog (fog.h) when the scene has any. */
+static double shadow(const kp_bake_scene *scene, const kp_bvh *bvh, const double o[3],
+	const double to[3], double tmax)
+{
+	double T = kp_bvh_transmittance(bvh, o, to, tmax);
+	if (T > 0 && scene->fog_count)
+		T *= kp_fog_transmittance(scene->fogs, scene->fog_count, o, to, 0, tmax);
+	return T;
 }
 
 static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
@@ -140,7 +153,7 @@ static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 				double g = light_at(l, q[j], n, c->offset, o, to, &tmax);
 				if (!(g > 0))
 					continue;
-				double T = kp_bvh_transmittance(c->bvh, o, to, tmax);
+				double T = shadow(c->scene, c->bvh, o, to, tmax);
 				if (T > 0)
 					for (int k = 0; k < 3; k++)
 						acc[k] += g * T * l->color[k];
@@ -161,7 +174,7 @@ void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[
 		double g = light_at(l, p, n, offset, o, to, &tmax);
 		if (!(g > 0))
 			continue;
-		double T = kp_bvh_transmittance(bvh, o, to, tmax);
+		double T = shadow(scene, bvh, o, to, tmax);
 		if (T > 0)
 			for (int k = 0; k < 3; k++)
 				out[k] += g * T * l->color[k];

@@ -48,7 +48,10 @@ int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surf
 
 /* The same light at one point p of a surface with unit normal n, unaveraged: the sum over the
  * lights of max(0, n . l) x kp_light_arrival x colour where the shadow ray (from offset
- * metres off p along n) reaches the light (RGB into out). */
+ * metres off p along n) reaches the light (RGB into out). n NULL: the light arriving at a point
+ * of a medium, from every direction alike (no cosine, no offset).
+ * With fog in the scene (bake.h kp_bake_fog), every shadow ray here and in kp_direct_light
+ * carries its transmittance too. */
 void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
 	const double n[3], double offset, double out[3]);
 

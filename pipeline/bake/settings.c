@@ -71,7 +71,7 @@ void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, 
  * (4 passes in an emissive room of albedo 0.6-0.75: 2.4% too dark). The furnace's closed
  * box is exactly geometric: there the tail is exact. */
 void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
-	const float *lprev1)
+	const float *lprev1, double gain_out[4])
 {
 	double num[4] = { 0, 0, 0, 0 }, den[4] = { 0, 0, 0, 0 };
 	for (uint32_t i = 0; i < S; i++) {
@@ -88,6 +88,8 @@ void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float
 		double r = den[ch] > 0 ? num[ch] / den[ch] : 0;
 		r = r < 0 ? 0 : r > 0.95 ? 0.95 : r;
 		gain[ch] = r / (1 - r);
+		if (gain_out)
+			gain_out[ch] = gain[ch];
 	}
 	for (uint32_t i = 0; i < S; i++)
 		for (int ch = 0; ch < 4; ch++) {

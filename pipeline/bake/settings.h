@@ -77,7 +77,7 @@ void kp_resolve_directions(uint32_t rays, uint32_t resolve_rays, uint64_t seed, 
  * (4 per surfel, pass B), lprev0 (pass B - 1) and lprev1 (pass B - 2), extends each
  * surfel's last change in place by the cloud-wide area-weighted ratio r: r / (1 - r). */
 void kp_bake_bounce_tail(uint32_t S, const float *area, float *lout, const float *lprev0,
-	const float *lprev1);
+	const float *lprev1, double gain_out[4]);
 
 /* A final gather that stops (bake.target_error, docs/baker.md): it runs in rounds over
  * kp_resolve_directions' own set, round 0 the bounce passes' rays directions (their point

@@ -23,6 +23,7 @@
 #include "pipeline/bake/bake_threads.h"
 #include "pipeline/bake/bvh.h"
 #include "pipeline/bake/direct.h"
+#include "pipeline/bake/fog.h"
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
 
@@ -54,7 +55,18 @@ typedef struct bake {
 	int32_t *slinks, *plinks;
 	uint32_t base, span, slot_base; /* building directions [base, base + span) into slots
 	                                  slot_base.. of the link arrays */
-	int want_s, want_p;
+	int want_s, want_p, want_f;
+	/* fog (scene->fog_count, fog.h): the grid its S lives on, the nodes' positions, validity,
+	 * direct part (4 per node, A 0), the S the walks read (fsrc) and the next (fnext), the
+	 * nodes' gather and links (flinks as plinks) */
+	int fog;
+	kp_fog_grid fgrid;
+	uint32_t fn;
+	double *fnodes;
+	uint8_t *fvalid;
+	float *fdirect, *fsrc, *fnext;
+	double *fgather;
+	int32_t *flinks;
 	kp_lists *lists;       /* one per worker during a build */
 	uint8_t *list_failed;  /* one per worker: a direction's list entries did not fit */
 } bake;
@@ -87,6 +99,9 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 		if (b->want_p)
 			kp_lists_link_points(l, &g, &b->s, b->points, b->point_count, b->near_eps,
 				b->plinks + slot * 2 * (uint64_t)b->point_count);
+		if (b->want_f)
+			kp_lists_link_points(l, &g, &b->s, b->fnodes, b->fn, b->near_eps,
+				b->flinks + slot * 2 * (uint64_t)b->fn);
 	}
 }
 
@@ -140,12 +155,50 @@ typedef struct gather_ctx {
 	uint32_t slot0;   /* link slot of d0 */
 } gather_ctx;
 
+/* What link v (a surfel, the sky) brings to a receiver at o looking along w through the fog
+ * (fog.h): its end's radiance attenuated plus the in-scatter on the way. A back (BLACK) brings
+ * nothing: where it lies is not kept. */
+static void fog_link(const bake *b, int32_t v, const double o[3], const double w[3], double u,
+	float out[4])
+{
+	static const float sky[4] = { 0, 0, 0, 1 };
+	double len = INFINITY;
+	const float *end = sky;
+	if (v >= 0) {
+		const float *c = b->s.cell + (size_t)v * 3, *n = b->s.normal + (size_t)v * 3;
+		double dc[3] = { c[0] - o[0], c[1] - o[1], c[2] - o[2] };
+		double dn = n[0] * w[0] + n[1] * w[1] + n[2] * w[2];
+		double along = dc[0] * w[0] + dc[1] * w[1] + dc[2] * w[2];
+		/* the crossing of the hit's plane; grazing, its centre's depth */
+		len = fabs(dn) > 1e-3 ? (dc[0] * n[0] + dc[1] * n[1] + dc[2] * n[2]) / dn : along;
+		if (!(len > 0))
+			len = 0;
+		end = b->lout + (size_t)v * 4;
+	}
+	kp_fog_segment(b->scene->fogs, b->scene->fog_count, &b->fgrid, b->fsrc, b->fvalid, o, w, len,
+		u, end, out);
+}
+
+/* receivers' jitter streams: surfels, points and fog nodes apart */
+enum { JIT_SURFEL = 0, JIT_POINT = 1, JIT_NODE = 2 };
+
+static uint64_t jit_index(uint64_t i, int kind)
+{
+	return i * 3 + (uint64_t)kind;
+}
+
+static void gather_surfels_fog(const gather_ctx *c, uint64_t first, uint64_t end);
+
 static void gather_surfels_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 {
 	(void)worker;
 	gather_ctx *c = vctx;
 	bake *b = c->b;
 	uint32_t S = b->s.count;
+	if (b->fog) {
+		gather_surfels_fog(c, first, end);
+		return;
+	}
 	for (uint32_t d = c->d0; d < c->d1; d++) {
 		const double *dir = b->dirs + (size_t)d * 3;
 		const int32_t *links = b->slinks + (size_t)(c->slot0 + d - c->d0) * S;
@@ -169,22 +222,90 @@ static void gather_surfels_run(void *vctx, uint32_t worker, uint64_t first, uint
 	}
 }
 
+static void gather_surfels_fog(const gather_ctx *c, uint64_t first, uint64_t end)
+{
+	bake *b = c->b;
+	uint32_t S = b->s.count;
+	for (uint32_t d = c->d0; d < c->d1; d++) {
+		const double *dir = b->dirs + (size_t)d * 3;
+		const int32_t *links = b->slinks + (size_t)(c->slot0 + d - c->d0) * S;
+		for (uint64_t i = first; i < end; i++) {
+			int32_t v = links[i];
+			if (v == KP_LINK_BLACK)
+				continue;
+			const float *n = b->s.normal + i * 3, *pf = b->s.pos + i * 3;
+			double dn = n[0] * dir[0] + n[1] * dir[1] + n[2] * dir[2], cw = fabs(dn);
+			double o[3] = { pf[0], pf[1], pf[2] }, sgn = dn > 0 ? 1 : -1;
+			double w[3] = { sgn * dir[0], sgn * dir[1], sgn * dir[2] };
+			float lo[4];
+			fog_link(b, v, o, w, kp_fog_jitter(b->opt->seed, jit_index(i, JIT_SURFEL), d), lo);
+			double *acc = b->egather + i * 4;
+			for (int ch = 0; ch < 4; ch++)
+				acc[ch] += cw * lo[ch];
+		}
+	}
+}
+
+/* The light arriving at point p (of pts) from +d (lp) and from -d (lm): a link's end, or
+ * through the fog. */
+static void point_pair(const bake *b, const double *pts, uint64_t p, int kind, uint32_t d,
+	const double dir[3], int32_t vp, int32_t vm, float lp[4], float lm[4])
+{
+	static const float sky[4] = { 0, 0, 0, 1 }, black[4] = { 0, 0, 0, 0 };
+	if (!b->fog) {
+		memcpy(lp, vp >= 0 ? b->lout + (size_t)vp * 4 : vp == KP_LINK_SKY ? sky : black, 4 * sizeof *lp);
+		memcpy(lm, vm >= 0 ? b->lout + (size_t)vm * 4 : vm == KP_LINK_SKY ? sky : black, 4 * sizeof *lm);
+		return;
+	}
+	const double *o = pts + p * 3;
+	double u = kp_fog_jitter(b->opt->seed, jit_index(p, kind), d);
+	double mdir[3] = { -dir[0], -dir[1], -dir[2] };
+	if (vp == KP_LINK_BLACK)
+		memcpy(lp, black, sizeof black);
+	else
+		fog_link(b, vp, o, dir, u, lp);
+	if (vm == KP_LINK_BLACK)
+		memcpy(lm, black, sizeof black);
+	else
+		fog_link(b, vm, o, mdir, u, lm);
+}
+
+/* the fog nodes' gather: band 0 alone (their fluence), both sides of every direction */
+static void gather_nodes_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	gather_ctx *c = vctx;
+	bake *b = c->b;
+	uint64_t F = b->fn;
+	for (uint32_t d = c->d0; d < c->d1; d++) {
+		const double *dir = b->dirs + (size_t)d * 3;
+		const int32_t *links = b->flinks + (size_t)(c->slot0 + d - c->d0) * 2 * F;
+		for (uint64_t p = first; p < end; p++) {
+			if (!b->fvalid[p])
+				continue;
+			float lp[4], lm[4];
+			point_pair(b, b->fnodes, p, JIT_NODE, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
+			double *acc = b->fgather + p * 4;
+			for (int ch = 0; ch < 4; ch++)
+				acc[ch] += (double)lp[ch] + lm[ch];
+		}
+	}
+}
+
 static void gather_points_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 {
 	(void)worker;
 	gather_ctx *c = vctx;
 	bake *b = c->b;
 	uint64_t P = b->point_count;
-	static const float sky[4] = { 0, 0, 0, 1 }, black[4] = { 0, 0, 0, 0 };
 	for (uint32_t d = c->d0; d < c->d1; d++) {
 		const double *dir = b->dirs + (size_t)d * 3;
 		double y[4];
 		kf_sh_basis(dir[0], dir[1], dir[2], y); /* Y(-d) = (Y0, -Y1, -Y2, -Y3) */
 		const int32_t *links = b->plinks + (size_t)(c->slot0 + d - c->d0) * 2 * P;
 		for (uint64_t p = first; p < end; p++) {
-			int32_t vp = links[2 * p], vm = links[2 * p + 1];
-			const float *lp = vp >= 0 ? b->lout + (size_t)vp * 4 : vp == KP_LINK_SKY ? sky : black;
-			const float *lm = vm >= 0 ? b->lout + (size_t)vm * 4 : vm == KP_LINK_SKY ? sky : black;
+			float lp[4], lm[4];
+			point_pair(b, b->points, p, JIT_POINT, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
 			double *acc = b->shacc + p * 16;
 			for (int ch = 0; ch < 4; ch++) {
 				double sum = (double)lp[ch] + lm[ch], dif = (double)lp[ch] - lm[ch];
@@ -250,6 +371,8 @@ static int pass(bake *b, int points, int cached, int *built, uint32_t batch, con
 		int rc = points
 			? kp_parallel_for(b->threads, b->point_count, 64, gather_points_run, &c, b->cancel)
 			: kp_parallel_for(b->threads, S, 2048, gather_surfels_run, &c, b->cancel);
+		if (rc == 0 && !points && b->fog && b->fn)
+			rc = kp_parallel_for(b->threads, b->fn, 64, gather_nodes_run, &c, b->cancel);
 		if (rc)
 			return rc;
 		progress(b, stage, d1, b->n);
@@ -261,7 +384,16 @@ static int pass(bake *b, int points, int cached, int *built, uint32_t batch, con
 
 static void bounce_tail(bake *b)
 {
-	kp_bake_bounce_tail(b->s.count, b->s.area, b->lout, b->lprev[0], b->lprev[1]);
+	double gain[4];
+	kp_bake_bounce_tail(b->s.count, b->s.area, b->lout, b->lprev[0], b->lprev[1], gain);
+	/* the fog's S carries the same tail (the surfels and the fog are one system; its ratio is
+	 * measured on the surfels): fnext holds the S before the last pass (fog_update) */
+	if (b->fog)
+		for (size_t j = 0; j < (size_t)b->fn * 4; j++) {
+			double d1 = (double)b->fsrc[j] - b->fnext[j];
+			if (d1 > 0)
+				b->fsrc[j] = (float)(b->fsrc[j] + gain[j % 4] * d1);
+		}
 }
 
 static void bake_free(bake *b)
@@ -276,6 +408,67 @@ static void bake_free(bake *b)
 	free(b->shacc);
 	free(b->slinks);
 	free(b->plinks);
+	free(b->fnodes);
+	free(b->fvalid);
+	free(b->fdirect);
+	free(b->fsrc);
+	free(b->fnext);
+	free(b->fgather);
+	free(b->flinks);
+}
+
+/* The fog's grid over the bake's region and points (fog_grid: before the list bounds, which
+ * cover its nodes), its nodes' validity and the direct light reaching them (S before any gather: the analytic lights' single scattering). 0, 1
+ * cancelled, -1 error. */
+static void fog_grid(bake *b, double spacing)
+{
+	kf_aabb box = b->scene->region;
+	for (uint32_t p = 0; p < b->point_count; p++)
+		kf_aabb_add(&box, kf_v3(b->points[p * 3], b->points[p * 3 + 1], b->points[p * 3 + 2]));
+	kp_fog_grid_init(&b->fgrid, &box, spacing);
+}
+
+static int fog_setup(bake *b, const kp_bvh *bvh, kf_error *err)
+{
+	if (b->fgrid.count > (1u << 24))
+		return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many",
+			(unsigned long long)b->fgrid.count);
+	uint32_t F = b->fn = (uint32_t)b->fgrid.count;
+	b->fnodes = kf_mallocarray(3 * (size_t)F, sizeof *b->fnodes);
+	b->fvalid = kf_malloc(F);
+	b->fdirect = kf_calloc(4 * (size_t)F, sizeof *b->fdirect);
+	b->fsrc = kf_calloc(4 * (size_t)F, sizeof *b->fsrc);
+	b->fnext = kf_calloc(4 * (size_t)F, sizeof *b->fnext);
+	b->fgather = kf_calloc(4 * (size_t)F, sizeof *b->fgather);
+	if (!b->fnodes || !b->fvalid || !b->fdirect || !b->fsrc || !b->fnext || !b->fgather)
+		return kf_nomem(err, "a fog grid of %u nodes", F);
+	for (uint32_t j = 0; j < F; j++)
+		kp_fog_grid_node(&b->fgrid, j, b->fnodes + (size_t)j * 3);
+	if (kp_fog_node_validity(b->scene, bvh, b->fnodes, F, b->threads, b->cancel, b->fvalid))
+		return 1;
+	const double inv4pi = 1.0 / (4.0 * KF_PI);
+	for (uint32_t j = 0; j < F; j++) {
+		if (!b->fvalid[j])
+			continue;
+		double e[3];
+		kp_direct_at(b->scene, bvh, b->fnodes + (size_t)j * 3, NULL, 0, e);
+		for (int ch = 0; ch < 3; ch++)
+			b->fdirect[(size_t)j * 4 + ch] = (float)(e[ch] * inv4pi);
+	}
+	memcpy(b->fsrc, b->fdirect, sizeof(float) * 4 * F);
+	return 0;
+}
+
+/* After a bounce pass: the next S = direct + the gathered fluence / (4 pi). */
+static void fog_update(bake *b)
+{
+	double k = b->weight / (4.0 * KF_PI);
+	for (size_t j = 0; j < (size_t)b->fn; j++)
+		for (int ch = 0; ch < 4; ch++)
+			b->fnext[j * 4 + ch] = (float)(b->fdirect[j * 4 + ch] + k * b->fgather[j * 4 + ch]);
+	float *t = b->fsrc;
+	b->fsrc = b->fnext;
+	b->fnext = t;
 }
 
 static int cancelled(kf_error *err)
@@ -448,6 +641,14 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		kp_bake_cpu_bounds(scene, keep->points, keep->point_count, &b.s, &b.bounds);
 	else
 		kp_bake_cpu_bounds(scene, points, point_count, &b.s, &b.bounds);
+	b.fog = scene->fog_count > 0;
+	if (b.fog) { /* the fog nodes are gathered as points are: the grids cover them */
+		fog_grid(&b, spacing);
+		const kp_fog_grid *g = &b.fgrid;
+		kf_aabb_add(&b.bounds, kf_v3(g->lo[0], g->lo[1], g->lo[2]));
+		kf_aabb_add(&b.bounds, kf_v3(g->lo[0] + (g->n[0] - 1) * g->h, g->lo[1] + (g->n[1] - 1) * g->h,
+			g->lo[2] + (g->n[2] - 1) * g->h));
+	}
 	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
 	if (b.max_texels > (1ull << 31)) {
 		bake_free(&b);
@@ -467,7 +668,7 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		return kf_nomem(err, "%u surfels, %u points", S, point_count);
 	}
 	memset(b.edirect, 0, sizeof(float) * 3 * sn);
-	if (scene->light_count && S) {
+	if ((scene->light_count && S) || b.fog) {
 		kp_bvh bvh;
 		if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) ||
 			kp_bvh_set_cutouts(&bvh, scene, err)) {
@@ -475,11 +676,14 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 			bake_free(&b);
 			return -1;
 		}
-		rc = kp_direct_light(scene, &bvh, &b.s, shadow_offset, b.threads, b.cancel, b.edirect);
+		rc = scene->light_count && S ?
+			kp_direct_light(scene, &bvh, &b.s, shadow_offset, b.threads, b.cancel, b.edirect) : 0;
+		if (rc == 0 && b.fog)
+			rc = fog_setup(&b, &bvh, err);
 		kp_bvh_free(&bvh);
 		if (rc) {
 			bake_free(&b);
-			return cancelled(err);
+			return rc < 0 ? -1 : cancelled(err);
 		}
 	}
 	if (run_outgoing(&b, 0)) {
@@ -494,7 +698,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	kp_directions(rays, b.opt->seed, b.dirs);
 	b.want_s = bounces > 0;
 	b.want_p = point_count > 0;
-	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count);
+	b.want_f = b.fog && bounces > 0;
+	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count + (b.want_f ? 2ull * b.fn : 0));
 	int cached = per_dir * rays <= budget;
 	uint32_t batch;
 	if (cached) {
@@ -502,15 +707,20 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		size_t sl = b.want_s ? (size_t)rays * S : 1, pl = b.want_p ? (size_t)rays * 2 * point_count : 1;
 		b.slinks = kf_mallocarray(sl, sizeof(int32_t));
 		b.plinks = kf_mallocarray(pl, sizeof(int32_t));
+		if (b.want_f)
+			b.flinks = kf_mallocarray((size_t)rays * 2 * b.fn, sizeof(int32_t));
 	} else {
 		/* rebuild the lists every pass, a budget's worth of directions at a time */
-		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count);
+		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count) +
+			(b.want_f ? 8ull * b.fn : 0);
 		uint64_t fit = most ? budget / most : rays;
 		batch = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
 		b.slinks = kf_mallocarray((size_t)batch * sn, sizeof(int32_t));
 		b.plinks = kf_mallocarray((size_t)batch * 2 * (point_count ? point_count : 1), sizeof(int32_t));
+		if (b.want_f)
+			b.flinks = kf_mallocarray((size_t)batch * 2 * b.fn, sizeof(int32_t));
 	}
-	if (!b.slinks || !b.plinks) {
+	if (!b.slinks || !b.plinks || (b.want_f && !b.flinks)) {
 		bake_free(&b);
 		return kf_nomem(err, "neighbour links");
 	}
@@ -531,9 +741,12 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		char stage[32];
 		snprintf(stage, sizeof stage, "bounce %u", k);
 		memset(b.egather, 0, sizeof(double) * 4 * sn);
+		if (b.fog)
+			memset(b.fgather, 0, sizeof(double) * 4 * b.fn);
 		if (!cached) {
 			b.want_s = 1;
 			b.want_p = 0;
+			b.want_f = b.fog;
 		}
 		rc = pass(&b, 0, cached, &built, batch, stage, 0, rays, err);
 		if (rc == 0 && tail) {
@@ -544,6 +757,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		}
 		if (rc == 0)
 			rc = run_outgoing(&b, 1);
+		if (rc == 0 && b.fog)
+			fog_update(&b);
 		if (rc) {
 			bake_free(&b);
 			return rc < 0 ? -1 : cancelled(err);
@@ -583,11 +798,13 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		b.n = gr.max_dirs;
 		if (!cached) {
 			b.want_s = 0;
+			b.want_f = 0;
 			b.want_p = 1;
 		}
 		rc = pass(&b, 1, cached, &built, batch, "resolve", 0, rays, err);
 		bool stop = rc == 0 && kp_gather_rounds_end(&gr, rays, b.shacc, 16);
 		b.want_s = 0;
+		b.want_f = 0;
 		b.want_p = 1;
 		uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
 		uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
@@ -620,11 +837,13 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		bool same = resolve_rays >= rays; /* the first `rays` are the bounce directions */
 		if (!cached || !same) {
 			b.want_s = 0;
+			b.want_f = 0;
 			b.want_p = 1;
 		}
 		rc = pass(&b, 1, cached && same, &built, batch, "resolve", 0, first, err);
 		if (rc == 0 && resolve_rays > rays) {
 			b.want_s = 0;
+			b.want_f = 0;
 			b.want_p = 1;
 			/* the extra directions through the link slots from 0: cached slots hold the
 			 * bounce directions, a batch of point links fits where they were */
@@ -715,5 +934,6 @@ void kp_bake_scene_free(kp_bake_scene *scene)
 	free(scene->tris);
 	free(scene->materials);
 	free(scene->lights);
+	free(scene->fogs);
 	memset(scene, 0, sizeof *scene);
 }

@@ -867,7 +867,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 			return -1;
 	/* the bounces past the last pass (the CPU's own arithmetic on the device's radiance) */
 	if (tail)
-		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1]);
+		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1], NULL);
 
 	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU, or in
 	 * rounds that stop at the target error */

@@ -1,0 +1,310 @@
+/* fog.c - optical depth in closed form, the fog grid and a segment's transfer (fog.h). */
+#include "pipeline/bake/fog.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "pipeline/bake/bake_threads.h"
+#include "pipeline/bake/lists.h"
+#include "pipeline/bake/surfel.h"
+
+/* The part [*a, *b] of [t0, t1] inside medium f along o + t w; false when none. */
+static bool medium_interval(const kp_bake_fog *f, const double o[3], const double w[3],
+	double t0, double t1, double *a, double *b)
+{
+	double lo = t0, hi = t1;
+	if (f->bounded) {
+		const double *m = f->to_box;
+		for (int k = 0; k < 3; k++) {
+			double lp = m[4 * k] * o[0] + m[4 * k + 1] * o[1] + m[4 * k + 2] * o[2] + m[4 * k + 3];
+			double lw = m[4 * k] * w[0] + m[4 * k + 1] * w[1] + m[4 * k + 2] * w[2];
+			if (lw == 0) {
+				if (!(lp >= -1 && lp <= 1))
+					return false;
+				continue;
+			}
+			double ta = (-1 - lp) / lw, tb = (1 - lp) / lw;
+			if (ta > tb) {
+				double t = ta;
+				ta = tb;
+				tb = t;
+			}
+			if (ta > lo)
+				lo = ta;
+			if (tb < hi)
+				hi = tb;
+		}
+	}
+	*a = lo;
+	*b = hi;
+	return lo < hi;
+}
+
+/* One medium's optical depth over [a, b] (a < b, b may be INFINITY). */
+static double medium_depth(const kp_bake_fog *f, const double o[3], const double w[3], double a,
+	double b)
+{
+	if (!(f->sigma_t > 0))
+		return 0;
+	if (!(f->height > 0))
+		return isinf(b) ? INFINITY : f->sigma_t * (b - a);
+	/* sigma exp(-(y(t) - y0) / H), y(t) = o.y + t w.y: sigma e(a) (1 - exp(-k (b - a))) / k */
+	double ea = exp(-(o[1] + a * w[1] - f->y0) / f->height);
+	if (ea == 0)
+		return 0;
+	double k = w[1] / f->height;
+	if (isinf(b))
+		return k > 0 ? f->sigma_t * ea / k : INFINITY;
+	double len = b - a, x = k * len;
+	double factor = fabs(x) < 1e-12 ? len : -expm1(-x) / k;
+	return f->sigma_t * ea * factor;
+}
+
+double kp_fog_optical_depth(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double t0, double t1)
+{
+	double tau = 0;
+	for (uint32_t m = 0; m < n; m++) {
+		double a, b;
+		if (medium_interval(&f[m], o, w, t0, t1, &a, &b))
+			tau += medium_depth(&f[m], o, w, a, b);
+	}
+	return tau;
+}
+
+double kp_fog_transmittance(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double t0, double t1)
+{
+	return exp(-kp_fog_optical_depth(f, n, o, w, t0, t1));
+}
+
+void kp_fog_grid_init(kp_fog_grid *g, const kf_aabb *bounds, double spacing)
+{
+	memset(g, 0, sizeof *g);
+	const double blo[3] = { bounds->lo.x, bounds->lo.y, bounds->lo.z };
+	const double bhi[3] = { bounds->hi.x, bounds->hi.y, bounds->hi.z };
+	double e[3], longest = 0;
+	for (int k = 0; k < 3; k++) {
+		e[k] = bhi[k] - blo[k];
+		if (!(e[k] > 0))
+			e[k] = 0;
+		longest = fmax(longest, e[k]);
+	}
+	double h = fmax(longest / KP_FOG_GRID_CELLS, KP_FOG_CELL_SPACINGS * spacing);
+	if (!(h > 0))
+		h = 1;
+	g->h = h;
+	g->count = 1;
+	for (int k = 0; k < 3; k++) {
+		g->n[k] = (uint32_t)ceil(e[k] / h) + 1;
+		double mid = 0.5 * (blo[k] + bhi[k]);
+		g->lo[k] = mid - 0.5 * (g->n[k] - 1) * h;
+		g->count *= g->n[k];
+	}
+}
+
+void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3])
+{
+	uint64_t i = j % g->n[0], r = j / g->n[0];
+	uint64_t jy = r % g->n[1], k = r / g->n[1];
+	p[0] = g->lo[0] + (double)i * g->h;
+	p[1] = g->lo[1] + (double)jy * g->h;
+	p[2] = g->lo[2] + (double)k * g->h;
+}
+
+/* S at p: trilinear over the valid nodes of the cell, clamped to the grid. */
+static void sample(const kp_fog_grid *g, const float *src, const uint8_t *valid, const double p[3],
+	double s[4])
+{
+	uint32_t i0[3];
+	double f[3];
+	for (int k = 0; k < 3; k++) {
+		double x = (p[k] - g->lo[k]) / g->h, top = (double)(g->n[k] - 1);
+		x = x > 0 ? (x < top ? x : top) : 0;
+		uint32_t i = (uint32_t)x;
+		if (g->n[k] >= 2 && i > g->n[k] - 2)
+			i = g->n[k] - 2;
+		i0[k] = i;
+		f[k] = g->n[k] >= 2 ? x - i : 0;
+	}
+	s[0] = s[1] = s[2] = s[3] = 0;
+	double wsum = 0;
+	for (int c = 0; c < 8; c++) {
+		uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
+		if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+			continue;
+		double wt = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
+		uint64_t j = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
+		if (!(wt > 0) || (valid && !valid[j]))
+			continue;
+		const float *v = src + j * 4;
+		for (int ch = 0; ch < 4; ch++)
+			s[ch] += wt * v[ch];
+		wsum += wt;
+	}
+	if (wsum > 0)
+		for (int ch = 0; ch < 4; ch++)
+			s[ch] /= wsum;
+}
+
+/* Where o + t w leaves the grid's box (0 when it never is inside it ahead). */
+static double grid_exit(const kp_fog_grid *g, const double o[3], const double w[3])
+{
+	double lo = 0, hi = INFINITY;
+	for (int k = 0; k < 3; k++) {
+		double a = g->lo[k], b = g->lo[k] + (g->n[k] - 1) * g->h;
+		if (w[k] == 0) {
+			if (!(o[k] >= a && o[k] <= b))
+				return 0;
+			continue;
+		}
+		double ta = (a - o[k]) / w[k], tb = (b - o[k]) / w[k];
+		if (ta > tb) {
+			double t = ta;
+			ta = tb;
+			tb = t;
+		}
+		lo = fmax(lo, ta);
+		hi = fmin(hi, tb);
+	}
+	return lo < hi ? hi : 0;
+}
+
+/* One piece [a, b] of a segment: scales *T by its transmittance and adds its in-scatter
+ * (albedo x the transmittance it takes away x S at the tap) to acc. */
+static void piece(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
+	const uint8_t *valid, const double o[3], const double w[3], double a, double b, double tap,
+	double *T, double acc[4])
+{
+	double tau = 0, at[4] = { 0, 0, 0, 0 }, inf_alb[4] = { 0, 0, 0, 0 };
+	bool infinite = false;
+	for (uint32_t m = 0; m < n; m++) {
+		double ma, mb;
+		if (!medium_interval(&f[m], o, w, a, b, &ma, &mb))
+			continue;
+		double d = medium_depth(&f[m], o, w, ma, mb);
+		if (!(d > 0))
+			continue;
+		double al[4] = { f[m].albedo[0], f[m].albedo[1], f[m].albedo[2], kp_luminance(f[m].albedo) };
+		if (isinf(d)) {
+			if (!infinite)
+				memcpy(inf_alb, al, sizeof al);
+			infinite = true;
+			continue;
+		}
+		tau += d;
+		for (int ch = 0; ch < 4; ch++)
+			at[ch] += al[ch] * d;
+	}
+	if (!infinite && !(tau > 0))
+		return;
+	double Tn = infinite ? 0 : *T * exp(-tau), gone = *T - Tn;
+	if (gone > 0) {
+		double p[3] = { o[0] + tap * w[0], o[1] + tap * w[1], o[2] + tap * w[2] }, s[4];
+		sample(g, src, valid, p, s);
+		for (int ch = 0; ch < 4; ch++)
+			acc[ch] += (infinite ? inf_alb[ch] : at[ch] / tau) * gone * s[ch];
+	}
+	*T = Tn;
+}
+
+void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
+	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
+	const float end[4], float out[4])
+{
+	double len0 = len > 0 ? len : 0;
+	double cap = fmin(len0, grid_exit(g, o, w));
+	double T = 1, acc[4] = { 0, 0, 0, 0 };
+	uint32_t K = 0;
+	if (cap > 0) {
+		double c = ceil(cap / g->h);
+		K = c < 1 ? 1 : c > KP_FOG_TAPS ? KP_FOG_TAPS : (uint32_t)c;
+	}
+	for (uint32_t k = 0; k < K; k++) {
+		double a = cap * k / K, b = cap * (k + 1) / K;
+		piece(f, n, g, src, valid, o, w, a, b, a + u * (b - a), &T, acc);
+	}
+	if (cap < len0)
+		piece(f, n, g, src, valid, o, w, cap, len0, isinf(len0) ? cap : cap + u * (len0 - cap), &T,
+			acc);
+	for (int ch = 0; ch < 4; ch++)
+		out[ch] = (float)(T * end[ch] + acc[ch]);
+}
+
+double kp_fog_jitter(uint64_t seed, uint64_t i, uint32_t d)
+{
+	uint64_t x = seed ^ (i * 0x9E3779B97F4A7C15ull) ^ ((uint64_t)d * 0xD1B54A32D192ED03ull);
+	x ^= x >> 30;
+	x *= 0xBF58476D1CE4E5B9ull;
+	x ^= x >> 27;
+	x *= 0x94D049BB133111EBull;
+	x ^= x >> 31;
+	return (double)(x >> 11) * 0x1.0p-53;
+}
+
+/* ---- which nodes lie inside geometry ---- */
+
+typedef struct valid_ctx {
+	const kp_bake_scene *scene;
+	const kp_bvh *bvh;
+	const double *nodes;
+	const double *dirs; /* KP_FOG_VALIDITY_RAYS / 2, each with its opposite */
+	uint8_t *valid;
+} valid_ctx;
+
+/* Whether the ray along d hits the back of a one-sided triangle first. */
+static bool sees_back(const valid_ctx *c, const float o[3], const double d[3])
+{
+	float df[3] = { (float)d[0], (float)d[1], (float)d[2] };
+	uint32_t t;
+	kp_bvh_closest(c->bvh, o, df, INFINITY, &t);
+	if (t == UINT32_MAX)
+		return false;
+	const kp_bake_tri *tr = &c->scene->tris[t];
+	if ((tr->flags & KP_TRI_TWO_SIDED) ||
+		(tr->material < c->scene->material_count && c->scene->materials[tr->material].double_sided))
+		return false;
+	double e1[3], e2[3], ng[3], ns = 0, dn = 0;
+	for (int k = 0; k < 3; k++) {
+		e1[k] = tr->p[1][k] - tr->p[0][k];
+		e2[k] = tr->p[2][k] - tr->p[0][k];
+	}
+	ng[0] = e1[1] * e2[2] - e1[2] * e2[1];
+	ng[1] = e1[2] * e2[0] - e1[0] * e2[2];
+	ng[2] = e1[0] * e2[1] - e1[1] * e2[0];
+	for (int k = 0; k < 3; k++) {
+		ns += ng[k] * (tr->n[0][k] + tr->n[1][k] + tr->n[2][k]);
+		dn += ng[k] * d[k];
+	}
+	return ns < 0 ? dn < 0 : dn > 0; /* the ray travels along the front's normal: a back */
+}
+
+static void valid_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	valid_ctx *c = vctx;
+	for (uint64_t j = first; j < end; j++) {
+		const double *p = c->nodes + j * 3;
+		float o[3] = { (float)p[0], (float)p[1], (float)p[2] };
+		uint32_t backs = 0;
+		for (uint32_t r = 0; r < KP_FOG_VALIDITY_RAYS / 2; r++) {
+			const double *d = c->dirs + r * 3;
+			double m[3] = { -d[0], -d[1], -d[2] };
+			backs += sees_back(c, o, d) + sees_back(c, o, m);
+		}
+		c->valid[j] = backs * 4 <= KP_FOG_VALIDITY_RAYS; /* at most a quarter */
+	}
+}
+
+int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid)
+{
+	double dirs[KP_FOG_VALIDITY_RAYS / 2 * 3];
+	kp_directions(KP_FOG_VALIDITY_RAYS / 2, 1, dirs);
+	if (scene->tri_count == 0) {
+		memset(valid, 1, count);
+		return 0;
+	}
+	valid_ctx c = { scene, bvh, nodes, dirs, valid };
+	return kp_parallel_for(threads, count, 64, valid_run, &c, cancel);
+}

@@ -1,0 +1,81 @@
+/* fog.h - participating media in the bake (the seed: "fog participates in the bake"), the
+ * baker's side; docs/baker.md "Fog" says what is computed and why.
+ *
+ * Light crossing a medium is attenuated by its transmittance T = exp(-optical depth) and gains
+ * what the medium scatters towards the receiver: along a segment from x in direction w of
+ * length L (INFINITY: to the sky),
+ *     L_in(x, w) = T(0, L) L_end + integral_0^L T(0, t) sigma_s(x + t w) S(x + t w) dt,
+ * S(p) = the fluence at p over 4 pi (isotropic phase): the direct light reaching p through the
+ * media and past the geometry, plus the GI's band 0 there. S lives on a grid of nodes around
+ * the bake (the seed's fog scattering textures); the walks read it at a few taps per segment.
+ * Optical depth is closed form for both densities (homogeneous, exponential in height) and
+ * boxes, so what a piece of segment scatters is albedo x (T(t_i) - T(t_i+1)) x S(tap): exact
+ * for an S constant over the piece, whatever the density does inside it. */
+#ifndef KILN_FOG_H
+#define KILN_FOG_H
+
+#include <signal.h>
+#include <stdint.h>
+
+#include "pipeline/bake/bake.h"
+#include "pipeline/bake/bvh.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Taps a segment's in-scatter is read at, at most (fewer on segments under a few grid cells) */
+enum { KP_FOG_TAPS = 4 };
+
+/* Node spacing of the fog grid: the bake bounds' longest edge over this, at least
+ * KP_FOG_CELL_SPACINGS surfel spacings. */
+enum { KP_FOG_GRID_CELLS = 40 };
+#define KP_FOG_CELL_SPACINGS 2.0
+
+/* Optical depth of the n media along o + t w (w unit), t in [t0, t1] (t1 may be INFINITY; the
+ * result is then INFINITY where a medium without an upward falloff fills the rest). */
+double kp_fog_optical_depth(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double t0, double t1);
+
+/* exp(-kp_fog_optical_depth) */
+double kp_fog_transmittance(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double t0, double t1);
+
+/* The grid S is kept on: nodes lo + (i, j, k) h, i < nx fastest. */
+typedef struct kp_fog_grid {
+	double lo[3], h;
+	uint32_t n[3];
+	uint64_t count;
+} kp_fog_grid;
+
+/* The grid over bounds (kp_fog_grid_init's rule above) at surfel spacing `spacing`. */
+void kp_fog_grid_init(kp_fog_grid *g, const kf_aabb *bounds, double spacing);
+
+/* Node j's world position. */
+void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3]);
+
+/* What a segment brings to its receiver (the integral above) for the 4 channels (RGB, A),
+ * with S read from src (4 floats per node, trilinear, clamped to the grid: outside it the
+ * nearest edge's values) and weighted by valid (per node, 1 or 0: nodes inside geometry are
+ * left out of the interpolation; NULL = all valid). end: the radiance at the segment's end
+ * (a surfel's outgoing, the sky's). u in [0, 1): where inside each piece its tap sits (a
+ * per-segment jitter, so the taps of many segments cover the grid evenly). out may alias end. */
+void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
+	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
+	const float end[4], float out[4]);
+
+/* Marks the nodes inside geometry (valid 0): those whose rays, KP_FOG_VALIDITY_RAYS
+ * directions of a spherical Fibonacci set, meet the back of a one-sided triangle first more
+ * than a quarter of the time (the rule of a volume's samples, pipeline/volume/validity.h):
+ * their S would be black and darken the fog beside walls. Returns 0, 1 when cancelled. */
+enum { KP_FOG_VALIDITY_RAYS = 32 };
+int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid);
+
+/* A jitter in [0, 1) for receiver i along direction d (a hash: the same on every machine). */
+double kp_fog_jitter(uint64_t seed, uint64_t i, uint32_t d);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
