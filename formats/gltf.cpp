@@ -866,7 +866,7 @@ void load_kiln_extras(Ctx &c, const std::string &extras_json, const std::string 
 	const nlohmann::json &kv = extras["kiln"];
 	if (!kv.is_object())
 		fail(c, KF_ERR_SCHEMA, "node '%s': extras.kiln must be an object", node.c_str());
-	static const char *keys[] = {"ref", "gi_volume", "reflection_probe", "exclude_from_bake",
+	static const char *keys[] = {"ref", "gi_volume", "reflection_probe", "fog", "exclude_from_bake",
 		"two_sided", "bake_only", "do_not_bake", "category"};
 	for (auto it = kv.begin(); it != kv.end(); ++it) {
 		const std::string &key = it.key();
@@ -893,6 +893,9 @@ void load_kiln_extras(Ctx &c, const std::string &extras_json, const std::string 
 		} else if (key == "reflection_probe") {
 			need(v.is_object(), "an object");
 			k->reflection_probe_json = dupstr(v.dump());
+		} else if (key == "fog") {
+			need(v.is_object(), "an object");
+			k->fog_json = dupstr(v.dump());
 		} else if (key == "exclude_from_bake") {
 			flag(&k->exclude_from_bake, &k->has_exclude_from_bake);
 		} else if (key == "two_sided") {

@@ -784,6 +784,81 @@ int kf_reflection_probe_parse_extras(const char *what, const char *json, kf_refl
 	return rc;
 }
 
+/* ---- fog (a manifest's "fog", a node's extras) ---- */
+
+static const char *const fog_keys[] = {"density", "albedo", "falloff_height", "falloff_base"};
+enum { FK_DENSITY, FK_ALBEDO, FK_HEIGHT, FK_BASE, FK_COUNT };
+
+static int parse_fog(ctx *c, const kf_json *o, kf_fog *out)
+{
+	*out = (kf_fog){0, {1, 1, 1}, 0, 0};
+	if (need_type(c, o, "fog", KF_JSON_OBJECT, "an object"))
+		return -1;
+	bool has_density = false;
+	for (uint32_t i = 0; i < o->item_count; i++) {
+		const kf_json *v = o->items[i];
+		int k = key_index(c, v, fog_keys, FK_COUNT);
+		switch (k) {
+		case FK_DENSITY:
+			if (read_num(c, v, "density", 0, false, &out->density))
+				return -1;
+			if (out->density > KF_FOG_DENSITY_MAX)
+				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'density' must be at most %g (1/m: the mean "
+					"distance light travels in the fog is 1 / density), got %g",
+					KF_FOG_DENSITY_MAX, out->density);
+			has_density = true;
+			break;
+		case FK_ALBEDO:
+			if (read_numbers(c, v, "albedo", 3, out->albedo))
+				return -1;
+			for (int j = 0; j < 3; j++)
+				if (!(out->albedo[j] >= 0 && out->albedo[j] <= 1))
+					return FAIL_AT(c, v->items[j], KF_ERR_SCHEMA, "'albedo[%d]' must be between "
+						"0 and 1 (the share of the light the fog stops that it scatters), got %g",
+						j, out->albedo[j]);
+			break;
+		case FK_HEIGHT:
+			if (read_num(c, v, "falloff_height", 0, true, &out->falloff_height))
+				return -1;
+			if (!(out->falloff_height <= FLT_MAX))
+				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'falloff_height' is beyond a 32-bit float's "
+					"range");
+			break;
+		case FK_BASE:
+			if (need_type(c, v, "falloff_base", KF_JSON_NUMBER, "a number"))
+				return -1;
+			out->falloff_base = v->number;
+			if (!(fabs(out->falloff_base) <= FLT_MAX))
+				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'falloff_base' is beyond a 32-bit float's "
+					"range");
+			break;
+		default:
+			return -1;
+		}
+	}
+	if (!has_density)
+		return FAIL_AT(c, o, KF_ERR_SCHEMA, "fog: missing required key 'density' (extinction, 1/m)");
+	return 0;
+}
+
+int kf_fog_parse_extras(const char *what, const char *json, kf_fog *out, kf_error *err)
+{
+	*out = (kf_fog){0, {1, 1, 1}, 0, 0};
+	if (!what)
+		what = "glTF extras";
+	if (!json)
+		return kf_fail(err, KF_ERR_SCHEMA, "%s: no fog extras text", what);
+	kf_json_doc doc;
+	if (kf_json_parse("extras", json, strlen(json), &doc, err)) {
+		kf_error_prefix(err, "%s", what);
+		return -1;
+	}
+	ctx c = {NULL, what, "fog", err};
+	int rc = parse_fog(&c, doc.root, out);
+	kf_json_doc_free(&doc);
+	return rc;
+}
+
 /* ---- manifests ---- */
 
 /* Fails at the earliest-written name that repeats an earlier one; names[i] is the value
@@ -922,9 +997,9 @@ static int parse_paths(ctx *c, const kf_json *v, const char *name, int exts, kf_
 }
 
 static const char *const manifest_keys[] = {
-	"name", "layers", "refnodes", "wads", "gi_volumes", "bake", "allow_outside_root",
+	"name", "layers", "refnodes", "wads", "gi_volumes", "bake", "allow_outside_root", "fog",
 };
-enum { MK_NAME, MK_LAYERS, MK_REFNODES, MK_WADS, MK_VOLUMES, MK_BAKE, MK_OUTSIDE, MK_COUNT };
+enum { MK_NAME, MK_LAYERS, MK_REFNODES, MK_WADS, MK_VOLUMES, MK_BAKE, MK_OUTSIDE, MK_FOG, MK_COUNT };
 
 static int parse_manifest(ctx *c, const kf_json *root, kf_manifest *m)
 {
@@ -1001,6 +1076,11 @@ static int parse_manifest(ctx *c, const kf_json *root, kf_manifest *m)
 		case MK_OUTSIDE:
 			if (read_bool(c, v, "allow_outside_root", &m->allow_outside_root))
 				return -1;
+			break;
+		case MK_FOG:
+			if (parse_fog(c, v, &m->fog))
+				return -1;
+			m->has_fog = true;
 			break;
 		default:
 			return -1;

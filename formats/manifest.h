@@ -107,6 +107,29 @@ typedef struct kf_path_ref {
 	kf_loc loc;
 } kf_path_ref;
 
+/* Fog, a participating medium the light of the bake crosses (docs/baker.md, "Fog"): a wad
+ * manifest's "fog" fills all of space for the bakes of its GI volumes; a glTF node's extras
+ * {"kiln": {"fog": {...}}} make a fog box, the node's [-1,1]^3, whose density adds to the
+ * wad's inside it (for every volume whose influence region it reaches). Keys:
+ *   density         extinction sigma_t in 1/m (at falloff_base when there is a falloff),
+ *                   required, 0..KF_FOG_DENSITY_MAX
+ *   albedo          single-scattering albedo [r, g, b], each 0..1 (default [1, 1, 1]: a fog
+ *                   that scatters all it stops)
+ *   falloff_height  metres, > 0: the density is density x exp(-(y - falloff_base) /
+ *                   falloff_height), an exponential height fog; absent: homogeneous
+ *   falloff_base    metres, the height the density is given at (default 0) */
+#define KF_FOG_DENSITY_MAX 100.0
+typedef struct kf_fog {
+	double density;
+	double albedo[3];
+	double falloff_height; /* 0: homogeneous */
+	double falloff_base;
+} kf_fog;
+
+/* Parses a node's fog extras (JSON text); what names the node for messages. 0, or -1 with err
+ * (KF_ERR_SYNTAX, KF_ERR_SCHEMA). */
+int kf_fog_parse_extras(const char *what, const char *json, kf_fog *out, kf_error *err);
+
 typedef struct kf_manifest {
 	char *path;               /* as given to kf_manifest_load */
 	char *name;
@@ -117,6 +140,8 @@ typedef struct kf_manifest {
 	kf_gi_volume *volumes; uint32_t volume_count;
 	kf_bake_settings bake;
 	bool allow_outside_root;  /* "allow_outside_root": paths may leave the project root */
+	bool has_fog;             /* "fog": the wad's fog (kf_fog above) */
+	kf_fog fog;
 } kf_manifest;
 
 /* Parses the manifest at path. On error returns -1 with err = "path:line:col: what"; *out is

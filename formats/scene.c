@@ -62,6 +62,7 @@ void kf_scene_free(kf_scene *scene)
 		free(n->kiln.ref);
 		free(n->kiln.gi_volume_json);
 		free(n->kiln.reflection_probe_json);
+		free(n->kiln.fog_json);
 		free(n->kiln.category);
 	}
 	free(scene->nodes);

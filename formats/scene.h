@@ -118,6 +118,8 @@ typedef struct kf_node_kiln {
 	                          manifest's gi_volumes entry (the box is the node's [-1,1]^3) */
 	char *reflection_probe_json; /* "reflection_probe": the object as JSON text, or NULL
 	                          (formats/manifest.h kf_reflection_probe_parse_extras) */
+	char *fog_json;        /* "fog": a fog box, the object as JSON text, or NULL
+	                          (formats/manifest.h kf_fog_parse_extras) */
 	bool exclude_from_bake, two_sided, bake_only, do_not_bake;
 	bool has_exclude_from_bake, has_two_sided, has_bake_only, has_do_not_bake; /* set at all */
 	char *category;        /* a light's category ("fx", "cinematic", ...), or NULL */

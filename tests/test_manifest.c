@@ -328,7 +328,23 @@ static void test_rejects(void)
 	reject(HEAD "  \"refnodes\": [{\"name\": \"a\", \"ref\": \"a.glb\", \"tow_sided\": true}]\n}",
 		KF_ERR_SCHEMA, "w.wad.json:4:46: unknown key 'tow_sided'", "did you mean 'two_sided'?");
 	reject(HEAD "  \"zzz\": 1\n}", KF_ERR_SCHEMA, "w.wad.json:4:3: unknown key 'zzz'",
-		"(known keys: name, layers, refnodes, wads, gi_volumes, bake, allow_outside_root)");
+		"(known keys: name, layers, refnodes, wads, gi_volumes, bake, allow_outside_root, fog)");
+	/* fog: each key's rule, at its line and column */
+	reject(HEAD "  \"fog\": {\"albedo\": [1, 1, 1]}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:10: fog: missing required key 'density'", "");
+	reject(HEAD "  \"fog\": {\"densty\": 0.1}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:11: unknown key 'densty'", "(did you mean 'density'?)");
+	reject(HEAD "  \"fog\": {\"density\": -0.1}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:22: 'density' must be >= 0, got -0.1", "");
+	reject(HEAD "  \"fog\": {\"density\": 200}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:22: 'density' must be at most 100", "");
+	reject(HEAD "  \"fog\": {\"density\": 0.1, \"albedo\": [1, 1.5, 1]}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:41: 'albedo[1]' must be between 0 and 1", "got 1.5");
+	reject(HEAD "  \"fog\": {\"density\": 0.1, \"albedo\": [1, 1]}\n}", KF_ERR_TRANSFORM,
+		"w.wad.json:4:37: 'albedo' must be an array of 3 numbers, got 2", "");
+	reject(HEAD "  \"fog\": {\"density\": 0.1, \"falloff_height\": 0}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:45: 'falloff_height' must be > 0, got 0", "");
+	reject(HEAD "  \"fog\": [0.1]\n}", KF_ERR_SCHEMA, "w.wad.json:4:10: 'fog' must be an object, got array", "");
 
 	/* wrong types */
 	reject(HEAD "  \"bake\": {\"rays\": \"512\"}\n}", KF_ERR_SCHEMA,
@@ -615,6 +631,41 @@ static void test_extras(void)
 	kf_gi_volume_free(&v);
 }
 
+/* A wad's fog and a node's fog box: the values, the defaults, errors naming the node. */
+static void test_fog(void)
+{
+	const char *text = HEAD "  \"fog\": {\"density\": 0.05, \"albedo\": [0.9, 0.8, 0.7], "
+		"\"falloff_height\": 12, \"falloff_base\": -3}\n}";
+	kf_manifest m;
+	kf_error err = {0};
+	REQUIRE(kf_manifest_parse("w.wad.json", text, strlen(text), &m, &err) == 0);
+	CHECK(m.has_fog && m.fog.density == 0.05 && m.fog.albedo[0] == 0.9 && m.fog.albedo[1] == 0.8 &&
+		m.fog.albedo[2] == 0.7 && m.fog.falloff_height == 12 && m.fog.falloff_base == -3);
+	kf_manifest_free(&m);
+	text = HEAD "  \"fog\": {\"density\": 0.2}\n}";
+	REQUIRE(kf_manifest_parse("w.wad.json", text, strlen(text), &m, &err) == 0);
+	CHECK(m.has_fog && m.fog.density == 0.2 && m.fog.albedo[0] == 1 && m.fog.albedo[1] == 1 &&
+		m.fog.albedo[2] == 1 && m.fog.falloff_height == 0 && m.fog.falloff_base == 0);
+	kf_manifest_free(&m);
+	text = HEAD "  \"bake\": {}\n}";
+	REQUIRE(kf_manifest_parse("w.wad.json", text, strlen(text), &m, &err) == 0);
+	CHECK(!m.has_fog);
+	kf_manifest_free(&m);
+
+	const char *what = "scene.gltf: node 'mist'";
+	kf_fog f;
+	CHECK(kf_fog_parse_extras(what, "{\"density\": 1.5, \"falloff_height\": 0.5}", &f, &err) == 0);
+	CHECK(f.density == 1.5 && f.falloff_height == 0.5 && f.albedo[2] == 1);
+	CHECK(kf_fog_parse_extras(what, "{\"density\": 1, \"albedo\": [0, 0, 2]}", &f, &err) == -1);
+	CHECK_CONTAINS(err.msg, "scene.gltf: node 'mist': in 'fog': 'albedo[2]' must be between 0 and 1");
+	CHECK(kf_fog_parse_extras(what, "{\"denisty\": 1}", &f, &err) == -1 && err.id == KF_ERR_SCHEMA);
+	CHECK_CONTAINS(err.msg, "node 'mist': in 'fog': unknown key 'denisty' (did you mean 'density'?)");
+	CHECK(kf_fog_parse_extras(what, "{}", &f, &err) == -1);
+	CHECK_CONTAINS(err.msg, "node 'mist': in 'fog': fog: missing required key 'density'");
+	CHECK(kf_fog_parse_extras(what, "{\"density\": }", &f, &err) == -1 && err.id == KF_ERR_SYNTAX);
+	CHECK_CONTAINS(err.msg, "scene.gltf: node 'mist': extras:1:13");
+}
+
 /* Every prefix of a valid manifest, and every one-byte corruption of it, parses or fails
  * with a positioned message; under ASan this is the "no crash, no leak" check. */
 static void test_truncation(void)
@@ -727,6 +778,7 @@ int main(void)
 	test_readme_example();
 	test_sample_world();
 	test_extras();
+	test_fog();
 	test_truncation();
 	test_float_range();
 	return test_finish();

@@ -233,6 +233,53 @@ void kp_bake_light_of(const kp_world *w, const kp_light *l, double range, kp_bak
 	bl->cos_outer = cosf(sl->outer_cone);
 }
 
+/* A fog as the bakers see it: all of space (box NULL) or inside box applied to [-1,1]^3. */
+static void bake_fog_of(const kf_fog *f, const kp_fog_box *box, kp_bake_fog *out)
+{
+	memset(out, 0, sizeof *out);
+	out->sigma_t = f->density;
+	for (int k = 0; k < 3; k++)
+		out->albedo[k] = (float)f->albedo[k];
+	out->height = f->falloff_height;
+	out->y0 = f->falloff_base;
+	if (!box)
+		return;
+	const kf_mat4 inv = box->inv;
+	out->bounded = true;
+	for (int k = 0; k < 3; k++) { /* row k of the inverse (column-major) */
+		for (int j = 0; j < 3; j++)
+			out->to_box[4 * k + j] = inv.m[4 * j + k];
+		out->to_box[4 * k + 3] = inv.m[12 + k];
+	}
+	out->bounds = box->bounds;
+}
+
+/* The media of volume vi's bake: its wad's fog, then the fog boxes that reach its region
+ * (kp_volume_fog_boxes' order). 0 or -1 (out of memory). */
+static int gather_fog(const kp_world *w, uint32_t vi, kp_bake_scene *out, kf_error *err)
+{
+	const kp_volume *v = &w->volumes[vi];
+	const kp_wad *wd = &w->wads[v->wad];
+	bool wad_fog = wd->has_fog && wd->fog.density > 0;
+	uint32_t nb = kp_volume_fog_boxes(w, vi, NULL);
+	if (!wad_fog && nb == 0)
+		return 0;
+	uint32_t *idx = nb ? kf_mallocarray(nb, sizeof *idx) : NULL;
+	out->fogs = kf_calloc((size_t)nb + 1, sizeof *out->fogs);
+	if ((nb && !idx) || !out->fogs) {
+		free(idx);
+		return kf_nomem(err, "%s: its fog", v->name);
+	}
+	if (wad_fog)
+		bake_fog_of(&wd->fog, NULL, &out->fogs[out->fog_count++]);
+	if (nb)
+		kp_volume_fog_boxes(w, vi, idx);
+	for (uint32_t i = 0; i < nb; i++)
+		bake_fog_of(&w->fog_boxes[idx[i]].def, &w->fog_boxes[idx[i]], &out->fogs[out->fog_count++]);
+	free(idx);
+	return 0;
+}
+
 /* kp_gather_scene; with est, only the triangles' tally (out holds one chunk at a time, no
  * lights) */
 static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_scene *out,
@@ -297,6 +344,10 @@ static int gather(const kp_world *w, const kp_index *ix, uint32_t vi, kp_bake_sc
 		kp_bake_light_of(w, l, kp_light_range(w, l, v), &out->lights[out->light_count++]);
 	}
 	free(order);
+	if (gather_fog(w, vi, out, err) != 0) {
+		kp_bake_scene_free(out);
+		return -1;
+	}
 	return 0;
 }
 

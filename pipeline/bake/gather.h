@@ -27,8 +27,8 @@ void kp_volume_grid_spacing(const kp_volume *v, uint32_t dims[3], double *spacin
  * out of memory (the caller reports it with kf_nomem). */
 double *kp_volume_points(const kp_volume *v, const uint32_t dims[3]);
 
-/* Fills *out with the triangles of non-excluded instances and the lights that reach volume
- * vi's influence region (the instances' triangles whose bounds touch the region grown by the
+/* Fills *out with the triangles of non-excluded instances, the lights that reach volume vi's
+ * influence region and its media (its wad's fog, then world.h kp_volume_fog_boxes) (the instances' triangles whose bounds touch the region grown by the
  * bakers' far-surfel extent, KP_BAKE_FAR_EXTENT region diagonals). Texture pointers
  * borrow from w, which must outlive *out. Free with kp_bake_scene_free. Returns 0, or -1 with
  * err (KF_ERR_NOMEM when out of memory; *out is then empty). */

@@ -33,10 +33,23 @@ static int probe_cmp(const kp_world *w, const kp_probe *a, const kp_probe *b)
 	return c ? c : strcmp(a->name, b->name);
 }
 
+static int fog_cmp(const kp_world *w, const kp_fog_box *a, const kp_fog_box *b)
+{
+	int c = strcmp(w->wads[a->wad].name, w->wads[b->wad].name);
+	return c ? c : strcmp(a->name, b->name);
+}
+
 /* -0 and +0 bake the same: one text for both */
 static double unsigned_zero(double v)
 {
 	return v == 0 ? 0 : v;
+}
+
+static void hash_fog(kp_hasher *h, const char *tag, const kf_fog *f)
+{
+	double v[6] = { unsigned_zero(f->density), unsigned_zero(f->albedo[0]), unsigned_zero(f->albedo[1]),
+		unsigned_zero(f->albedo[2]), unsigned_zero(f->falloff_height), unsigned_zero(f->falloff_base) };
+	kp_hasher_field(h, tag, v, sizeof v);
 }
 
 uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backend,
@@ -118,6 +131,45 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 		char hex[65];
 		kp_hash_hex(&ph, hex);
 		put(&o, "reflection_probes", "%u %s", np, hex);
+	}
+	/* the fog its bake crosses (only when there is some: other keys stay as they were): its
+	 * wad's, then the boxes that reach its region, each one's place and definition, and how
+	 * the bakers treat fog (a stacked wad's inherited fog is its parent's values: the same) */
+	const kp_wad *wd = &w->wads[v->wad];
+	bool wad_fog = wd->has_fog && wd->fog.density > 0;
+	uint32_t nf = kp_volume_fog_boxes(w, vi, NULL);
+	if (wad_fog || nf) {
+		kp_hasher h;
+		kp_hasher_init(&h);
+		kp_hasher_str(&h, "fog_transfer", KP_FOG_VERSION);
+		if (wad_fog)
+			hash_fog(&h, "wad_fog", &wd->fog);
+		/* in kp_volume_fog_boxes' order, found without allocating (as the probes above) */
+		const kp_fog_box *last = NULL;
+		for (uint32_t k = 0; k < nf; k++) {
+			const kp_fog_box *p = NULL;
+			kf_aabb r = kp_volume_region(v);
+			for (uint32_t i = 0; i < w->fog_box_count; i++) {
+				const kp_fog_box *q = &w->fog_boxes[i];
+				if (!(q->def.density > 0) || !kf_aabb_overlap(&q->bounds, &r) ||
+					(last && fog_cmp(w, q, last) <= 0))
+					continue;
+				if (!p || fog_cmp(w, q, p) < 0)
+					p = q;
+			}
+			last = p;
+			kp_hasher_str(&h, "wad", w->wads[p->wad].name);
+			kp_hasher_str(&h, "name", p->name);
+			double xf[16];
+			for (int j = 0; j < 16; j++)
+				xf[j] = unsigned_zero(p->world.m[j]);
+			kp_hasher_field(&h, "world", xf, sizeof xf);
+			hash_fog(&h, "fog", &p->def);
+		}
+		kp_hash fh = kp_hasher_final(&h);
+		char hex[65];
+		kp_hash_hex(&fh, hex);
+		put(&o, "fog", "%s%u %s", wad_fog ? "wad + " : "", nf, hex);
 	}
 	/* the gather's and the dependencies' (kp_light_range): how far a light without a range
 	 * reaches, so which lights are inputs and the range the bakers window them with */

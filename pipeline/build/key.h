@@ -29,6 +29,9 @@
 /* The reflection probes' rendering (pipeline/bake/probe.h): in the key of a volume that bakes
  * probes, bumped when their cubemaps' bytes change. */
 #define KP_PROBE_RENDER_VERSION "kiln-probe-1"
+/* How the bakers carry light through fog (pipeline/bake/fog.h: the grid of S, its taps, the
+ * iteration): in the key field "fog" of volumes with fog only. */
+#define KP_FOG_VERSION "kiln-fog-1"
 
 /* The settings a volume's key covers, as one table of named fields: kp_volume_key_compute
  * hashes each field's name and text, and --explain's record (pipeline/build/explain.h) prints them

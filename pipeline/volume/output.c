@@ -540,6 +540,85 @@ static int read_probes(const kp_world *w, uint32_t vi, const char *out_dir, json
 	return 0;
 }
 
+/* A fog's definition as index.json records it (docs/outputs.md): what the runtime's fog reads
+ * so that it matches what the bake carried light through. */
+static json_t *fog_object(const kf_fog *f)
+{
+	json_t *o = json_object();
+	int bad = o == NULL;
+	if (o) {
+		bad |= json_object_set_new(o, "density", json_real(f->density));
+		bad |= json_object_set_new(o, "albedo", json_pack("[f,f,f]", f->albedo[0], f->albedo[1], f->albedo[2]));
+		bad |= json_object_set_new(o, "falloff_height", f->falloff_height > 0 ?
+			json_real(f->falloff_height) : json_null());
+		bad |= json_object_set_new(o, "falloff_base", json_real(f->falloff_base));
+	}
+	if (bad) {
+		json_decref(o);
+		return NULL;
+	}
+	return o;
+}
+
+/* The wad's fog and fog boxes (its own), each only when there is one (an index without fog
+ * is the one kiln wrote before fog: the same bytes). */
+static int fog_entries(json_t *root, const kp_world *w, uint32_t wi)
+{
+	const kp_wad *wad = &w->wads[wi];
+	int bad = 0;
+	if (wad->has_fog)
+		bad |= json_object_set_new(root, "fog", fog_object(&wad->fog));
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < w->fog_box_count; i++)
+		n += w->fog_boxes[i].wad == wi;
+	if (n == 0)
+		return bad;
+	json_t *boxes = json_array();
+	for (uint32_t i = 0; i < w->fog_box_count; i++) {
+		const kp_fog_box *b = &w->fog_boxes[i];
+		if (b->wad != wi)
+			continue;
+		json_t *o = fog_object(&b->def), *m = json_array();
+		bad |= o == NULL || m == NULL;
+		for (int k = 0; k < 16 && m; k++)
+			bad |= json_array_append_new(m, json_real(b->world.m[k]));
+		if (o) {
+			bad |= json_object_set_new(o, "name", json_string(b->name));
+			bad |= json_object_set_new(o, "transform", m);
+		} else {
+			json_decref(m);
+		}
+		bad |= json_array_append_new(boxes, o);
+	}
+	bad |= json_object_set_new(root, "fog_boxes", boxes);
+	return bad;
+}
+
+/* Volume vi's record of the fog its bake crossed: whether its wad's, and the boxes (wad, name)
+ * that reach it; nothing without fog. */
+static int volume_fog(json_t *o, const kp_world *w, uint32_t vi)
+{
+	const kp_wad *wad = &w->wads[w->volumes[vi].wad];
+	bool wad_fog = wad->has_fog && wad->fog.density > 0;
+	uint32_t nb = kp_volume_fog_boxes(w, vi, NULL);
+	if (!wad_fog && nb == 0)
+		return 0;
+	uint32_t *idx = kf_mallocarray(nb ? nb : 1, sizeof *idx);
+	if (!idx)
+		return 1;
+	kp_volume_fog_boxes(w, vi, idx);
+	json_t *f = json_object(), *list = json_array();
+	int bad = json_object_set_new(f, "wad_fog", json_boolean(wad_fog));
+	for (uint32_t i = 0; i < nb; i++) {
+		const kp_fog_box *b = &w->fog_boxes[idx[i]];
+		bad |= json_array_append_new(list, json_pack("[s,s]", w->wads[b->wad].name, b->name));
+	}
+	free(idx);
+	bad |= json_object_set_new(f, "boxes", list);
+	bad |= json_object_set_new(o, "fog", f);
+	return bad;
+}
+
 int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, const uint8_t *states,
 	const char *out_dir, kf_error *err)
 {
@@ -564,6 +643,7 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 			bad |= json_array_append_new(m, json_real(v->def.transform.m[i]));
 		bad |= json_object_set_new(o, "transform", m);
 		bad |= json_object_set_new(o, "priority", json_integer(v->def.priority));
+		bad |= volume_fog(o, w, vi);
 		/* the grid: from the container when it is built (a variable-resolution layout is
 		 * known only after its plan), else the uniform grid it would have */
 		uint32_t d[3], layout = 0, ind[3] = {0, 0, 0};
@@ -644,6 +724,7 @@ int kp_output_write_wad(const kp_world *w, uint32_t wi, const kp_hash *keys, con
 	}
 	bad |= json_object_set_new(root, "volumes", vols);
 	bad |= runtime_lists(root, w, wi);
+	bad |= fog_entries(root, w, wi);
 	if (wad->sky_file >= 0)
 		bad |= json_object_set_new(root, "sky", json_string("sky.json"));
 	size_t len;

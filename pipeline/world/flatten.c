@@ -41,7 +41,7 @@ static char *xstrdup(const char *s) { return s ? kf_strdup(s) : NULL; }
 
 /* ---- templates ---- */
 
-typedef enum item_kind { IT_MESH, IT_LIGHT, IT_REF, IT_VOLUME, IT_PROBE } item_kind;
+typedef enum item_kind { IT_MESH, IT_LIGHT, IT_REF, IT_VOLUME, IT_PROBE, IT_FOG } item_kind;
 
 typedef struct item {
 	item_kind kind;
@@ -54,6 +54,7 @@ typedef struct item {
 	char *what;          /* "scene.gltf: node 'x'" for objects from glTF extras */
 	kf_gi_volume *vol;   /* volume definition (owned) */
 	kf_reflection_probe probe; /* IT_PROBE: its definition */
+	kf_fog fog;          /* IT_FOG: its definition */
 	const kf_bake_settings *bake; /* volume: the prefab manifest's settings, or NULL */
 	uint32_t src_file;   /* the file that authored the item */
 } item;
@@ -82,6 +83,8 @@ typedef struct ctx {
 	kp_strmap volume_names;
 	kp_strmap probe_names; /* "wad:name" -> probe index */
 	uint64_t probe_cap;
+	kp_strmap fog_names;   /* "wad:name" -> fog box index */
+	uint64_t fog_cap;
 	kp_strmap defer_by_name;  /* kp_world_options.defer_wads -> index */
 	struct world_internal *in;
 	stack_entry stack[256]; uint32_t depth;
@@ -555,6 +558,7 @@ typedef struct onode {
 	uint32_t ref_file; const char *ref;        /* kiln.ref and the file it was written in */
 	uint32_t vol_file; const char *vol_json;
 	uint32_t probe_file; const char *probe_json;
+	uint32_t fog_file; const char *fog_json;
 	const char *category;
 	kf_flags flags;
 	bool hidden;
@@ -647,6 +651,10 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			if (n->kiln.reflection_probe_json) {
 				o->probe_file = fi;
 				o->probe_json = n->kiln.reflection_probe_json;
+			}
+			if (n->kiln.fog_json) {
+				o->fog_file = fi;
+				o->fog_json = n->kiln.fog_json;
 			}
 			if (n->kiln.category)
 				o->category = n->kiln.category;
@@ -801,6 +809,33 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 			it->what = it->name ? kf_strdup(what) : NULL;
 			if (!it->what) {
 				rc = kf_nomem(c->err, "%s: reflection probe", what);
+				break;
+			}
+		}
+		if (o->fog_json) {
+			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->fog_file].path, o->path);
+			kf_fog fg;
+			if (kf_fog_parse_extras(what, o->fog_json, &fg, c->err) != 0) {
+				rc = -1;
+				break;
+			}
+			if (kf_name_check(what, o->name, c->err) != 0) {
+				/* the node's name becomes the fog box's, and a name in index.json */
+				kf_error_prefix(c->err, "the fog box takes its node's name");
+				rc = -1;
+				break;
+			}
+			item *it = item_push(c, t, IT_FOG, o->fog_file);
+			if (!it) {
+				rc = -1;
+				break;
+			}
+			it->local = tw[i];
+			it->fog = fg;
+			it->name = kf_strdup(o->name);
+			it->what = it->name ? kf_strdup(what) : NULL;
+			if (!it->what) {
+				rc = kf_nomem(c->err, "%s: fog box", what);
 				break;
 			}
 		}
@@ -1116,6 +1151,48 @@ static int add_probe(ctx *c, const item *it, const kf_mat4 *W, const char *prefi
 	return 0;
 }
 
+static int add_fog(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad)
+{
+	kp_world *w = c->w;
+	char name[1024];
+	snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
+	char key[1100];
+	snprintf(key, sizeof key, "%u:%s", wad, name);
+	uint32_t prev;
+	if (kp_strmap_get(&c->fog_names, key, &prev))
+		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: fog box '%s' is already defined in wad '%s' "
+			"(at %s)", it->what, name, w->wads[wad].name, w->fog_boxes[prev].what);
+	double val;
+	int el = float_overflow(W, NULL, &val);
+	if (el >= 0)
+		return overflow_fail(c, it, it->src_file, "fog box", name, "", el, val);
+	kf_mat4 inv;
+	if (!kf_mat4_valid(W) || !kf_mat4_inverse_affine(W, &inv))
+		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: fog box '%s': its transform is degenerate "
+			"(zero scale or not finite): the box holds no fog", it->what, name);
+	kp_fog_box *f = PUSH(c, w->fog_boxes, w->fog_box_count, c->fog_cap);
+	if (!f)
+		return kf_nomem(c->err, "wad '%s': fog box '%s'", w->wads[wad].name, name);
+	memset(f, 0, sizeof *f);
+	f->name = kf_strdup(name);
+	f->what = kf_strdup(it->what);
+	if (!f->name || !f->what)
+		return kf_nomem(c->err, "wad '%s': fog box '%s'", w->wads[wad].name, name);
+	f->wad = wad;
+	f->file = it->src_file;
+	f->world = *W;
+	f->inv = inv;
+	f->def = it->fog;
+	f->bounds = kf_aabb_empty();
+	for (int k = 0; k < 8; k++) {
+		kf_vec3 p = kf_mat4_point(W, kf_v3(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1));
+		kf_aabb_add(&f->bounds, p);
+	}
+	if (kp_strmap_put(&c->fog_names, key, w->fog_box_count - 1) != 0)
+		return kf_nomem(c->err, "wad '%s': fog box '%s'", w->wads[wad].name, name);
+	return 0;
+}
+
 /* Each probe's volume: the one the runtime samples at its capture point. A probe in no
  * volume is an error: its cubemap is rendered from a volume's bake. */
 static int assign_probes(kp_world *w, kf_error *err)
@@ -1294,6 +1371,10 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			if (add_probe(c, it, &W, prefix, wad) != 0)
 				return -1;
 			break;
+		case IT_FOG:
+			if (add_fog(c, it, &W, prefix, wad) != 0)
+				return -1;
+			break;
 		case IT_REF: {
 			uint32_t target = it->a;
 			if (c->skip_meshes && c->tmpls[target].lv == 1)
@@ -1360,7 +1441,8 @@ static int has_lv(ctx *c, uint32_t fi, uint32_t depth, bool *out)
 	uint32_t count = c->tmpls[fi].count;
 	bool any = false;
 	for (uint32_t i = 0; i < count; i++) {
-		if (items[i].kind == IT_LIGHT || items[i].kind == IT_VOLUME || items[i].kind == IT_PROBE)
+		if (items[i].kind == IT_LIGHT || items[i].kind == IT_VOLUME || items[i].kind == IT_PROBE ||
+			items[i].kind == IT_FOG)
 			any = true;
 		else if (items[i].kind == IT_REF) {
 			bool sub; /* every ref, not up to the first: each file of the wad is loaded */
@@ -1592,6 +1674,13 @@ static int load_wad(ctx *c, uint32_t fi, int32_t parent, kf_loc loc)
 	if (kf_bake_settings_merge(&wd->bake, &m->bake, c->err) != 0)
 		return -1;
 	uint16_t wi = (uint16_t)(w->wad_count - 1);
+	if (m->has_fog) {
+		wd->has_fog = true;
+		wd->fog = m->fog;
+	} else if (parent >= 0 && w->wads[parent].has_fog) { /* as its sky: the parent's */
+		wd->has_fog = true;
+		wd->fog = w->wads[parent].fog;
+	}
 	if (m->bake.has_sky && m->bake.sky) {
 		char dir[PATH_MAX], abs[PATH_MAX];
 		path_dir(w->files[fi].abs, dir, sizeof dir);
@@ -1819,6 +1908,7 @@ int kp_world_load(const char *const *manifests, uint32_t manifest_count, const k
 	kp_u64map_free(&c.chain_by_key);
 	kp_strmap_free(&c.volume_names);
 	kp_strmap_free(&c.probe_names);
+	kp_strmap_free(&c.fog_names);
 	if (rc == 0)
 		rc = assign_probes(w, err);
 	free(c.stamp);
@@ -1901,6 +1991,11 @@ void kp_world_free(kp_world *w)
 		free(w->probes[i].what);
 	}
 	free(w->probes);
+	for (uint32_t i = 0; i < w->fog_box_count; i++) {
+		free(w->fog_boxes[i].name);
+		free(w->fog_boxes[i].what);
+	}
+	free(w->fog_boxes);
 	for (uint32_t i = 0; i < w->chain_count; i++)
 		free(w->chains[i].files);
 	free(w->chains);
@@ -1971,6 +2066,29 @@ uint32_t kp_volume_probes(const kp_world *w, uint32_t vi, uint32_t *out)
 		}
 	if (out && n > 1)
 		qsort_r(out, n, sizeof *out, cmp_probe, (void *)w);
+	return n;
+}
+
+static int cmp_fog(const void *a, const void *b, void *u)
+{
+	const kp_world *w = u;
+	const kp_fog_box *x = &w->fog_boxes[*(const uint32_t *)a], *y = &w->fog_boxes[*(const uint32_t *)b];
+	int c = strcmp(w->wads[x->wad].name, w->wads[y->wad].name);
+	return c ? c : strcmp(x->name, y->name);
+}
+
+uint32_t kp_volume_fog_boxes(const kp_world *w, uint32_t vi, uint32_t *out)
+{
+	kf_aabb r = kp_volume_region(&w->volumes[vi]);
+	uint32_t n = 0;
+	for (uint32_t i = 0; i < w->fog_box_count; i++)
+		if (w->fog_boxes[i].def.density > 0 && kf_aabb_overlap(&w->fog_boxes[i].bounds, &r)) {
+			if (out)
+				out[n] = i;
+			n++;
+		}
+	if (out && n > 1)
+		qsort_r(out, n, sizeof *out, cmp_fog, (void *)w);
 	return n;
 }
 

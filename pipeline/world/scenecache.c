@@ -18,7 +18,7 @@
 #include "pipeline/common/map.h"
 #include "pipeline/common/sweep.h"
 
-#define SCENE_MAGIC "kiln-scene 1\n\0\0\0" /* 16 bytes */
+#define SCENE_MAGIC "kiln-scene 2\n\0\0\0" /* 16 bytes */
 #define NO_STR 0xffffffffu
 /* an entry larger than this is not one kiln wrote for any scene it can flatten */
 #define MAX_ENTRY ((size_t)1 << 30)
@@ -136,6 +136,7 @@ static void serialize(const kp_file *f, const char *root, const kp_hash *salt,
 		put_str(o, k->ref);
 		put_str(o, k->gi_volume_json);
 		put_str(o, k->reflection_probe_json);
+		put_str(o, k->fog_json);
 		put_str(o, k->category);
 		bool flags[9] = { k->exclude_from_bake, k->two_sided, k->bake_only, k->do_not_bake,
 			k->has_exclude_from_bake, k->has_two_sided, k->has_bake_only, k->has_do_not_bake,
@@ -357,8 +358,8 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 		(*mt)[i] = get64(r);
 		r->bad |= !m->name;
 	}
-	/* eleven 4-byte fields (string lengths, indices, the instance count), the transform, 9 flags */
-	uint32_t nodes = get_count(r, 11 * 4 + sizeof(kf_mat4) + 9);
+	/* twelve 4-byte fields (string lengths, indices, the instance count), the transform, 9 flags */
+	uint32_t nodes = get_count(r, 12 * 4 + sizeof(kf_mat4) + 9);
 	s->nodes = arr(r, nodes, sizeof *s->nodes);
 	for (uint32_t i = 0; i < nodes && !r->bad; i++) {
 		kf_node *n = &s->nodes[i];
@@ -381,6 +382,7 @@ static bool read_summary(rd *r, kf_scene *s, kp_hash *hash, kp_hash **mh, uint64
 		k->ref = get_str(r);
 		k->gi_volume_json = get_str(r);
 		k->reflection_probe_json = get_str(r);
+		k->fog_json = get_str(r);
 		k->category = get_str(r);
 		k->exclude_from_bake = get_u8(r);
 		k->two_sided = get_u8(r);

@@ -126,6 +126,18 @@ typedef struct kp_volume {
 	uint32_t probe_count; /* the reflection probes it bakes (kp_probe.volume == its index) */
 } kp_volume;
 
+/* A fog box (formats/manifest.h kf_fog), authored on a glTF node: the node's world transform
+ * applied to [-1,1]^3 holds its fog, added to what else is there. */
+typedef struct kp_fog_box {
+	char *name;        /* the node's name, prefixed "refnode/..." like a volume's; unique in its wad */
+	uint16_t wad;
+	uint32_t file;     /* the scene that authored it */
+	char *what;        /* "scene.gltf: node 'x'", for messages */
+	kf_mat4 world, inv; /* its world transform, and that inverted (world to box-local) */
+	kf_aabb bounds;    /* the box's world bounds */
+	kf_fog def;
+} kp_fog_box;
+
 /* A reflection probe (formats/manifest.h kf_reflection_probe), authored on a glTF node. */
 typedef struct kp_probe {
 	char *name;        /* the node's name, prefixed "refnode/..." like a volume's; unique in its wad */
@@ -146,6 +158,9 @@ typedef struct kp_wad {
 	int32_t parent;    /* the wad it is stacked inside, -1 for a top-level wad */
 	kf_bake_settings bake; /* defaults <- the manifest's bake */
 	int32_t sky_file;  /* file index of its sky, -1 */
+	bool has_fog;      /* its fog fills all of space for its volumes' bakes: its manifest's
+	                      "fog", or a stacked wad's parent's when it has none */
+	kf_fog fog;
 	/* its own instances and lights (not its stacked wads'): one contiguous range each of
 	 * kp_world.instances and kp_world.lights, as a wad's content is flattened in one go */
 	uint64_t instance_first, instance_count;
@@ -216,6 +231,7 @@ typedef struct kp_world {
 	kp_light *lights; uint32_t light_count;
 	kp_volume *volumes; uint32_t volume_count;
 	kp_probe *probes; uint32_t probe_count; /* in load order */
+	kp_fog_box *fog_boxes; uint32_t fog_box_count; /* in load order */
 	kp_chain *chains; uint32_t chain_count;
 	uint64_t triangle_count; /* over all instances */
 	char **warnings; uint32_t warning_count;
@@ -272,6 +288,12 @@ kf_mat4 kp_instance_matrix(const kp_instance *inst);
  * probe name (the order of its probe cubemaps' layers): their indices into out (NULL: only
  * counted; else room for w->probe_count). Returns how many. */
 uint32_t kp_volume_probes(const kp_world *w, uint32_t vi, uint32_t *out);
+
+/* The fog boxes that reach volume vi's influence region (their bounds overlap it; a density of
+ * 0 holds no fog), any wad's, sorted by wad name then name: their indices into out (NULL: only
+ * counted; else room for w->fog_box_count). Returns how many. With its wad's fog (kp_wad
+ * has_fog) they are the media of its bake, and its key's field "fog". */
+uint32_t kp_volume_fog_boxes(const kp_world *w, uint32_t vi, uint32_t *out);
 
 /* The world AABB of the volume's box (its transform applied to [-1,1]^3). */
 kf_aabb kp_volume_bounds(const kp_volume *v);

@@ -915,6 +915,10 @@ int kp_bake_vk_on(const kp_bake_scene *scene, const double *points, uint32_t poi
 	if (!scene || (point_count && (!points || !sh_out)) || (scene->tri_count && !scene->tris) ||
 		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_vk: missing scene, points or output");
+	if (scene->fog_count) /* docs/baker.md "Fog": the CPU baker carries light through fog */
+		return kf_fail(err, KF_ERR_LIMIT, "the Vulkan baker does not bake fog (%u %s reach "
+			"this volume): bake it with --device cpu", scene->fog_count,
+			scene->fog_count == 1 ? "medium" : "media");
 	kp_bake_options defaults;
 	memset(&defaults, 0, sizeof defaults);
 	kp_bake_options o = opt ? *opt : defaults;
