@@ -289,6 +289,12 @@ void kf_sampler_free(kf_sampler *s)
 	memset(s, 0, sizeof *s);
 }
 
+void kf_fog_inscatter(const float sh[16], const float sky_rgb[4][3], double out[3])
+{
+	for (int k = 0; k < 3; k++)
+		out[k] = KF_SH_Y0 * sh[k] + (sky_rgb ? KF_SH_Y0 * KF_SH_Y0 * sh[3] * sky_rgb[0][k] : 0.0);
+}
+
 void kf_probe_scale(const double gi[3], const float probe_sh[4][3], const double n[3],
 	double out[3])
 {

@@ -100,6 +100,12 @@ int32_t kf_sampler_sample_among(const kf_sampler *s, const int32_t *ids, uint32_
  * KF_PROBE_FLOOR x the luminance of the probe's mean irradiance (pi Y0 probe_sh[0]); 1 for a
  * black probe. */
 #define KF_PROBE_FLOOR 0.0625
+
+/* A runtime fog's light from the GI (shaders/gi_sample.glsl gi_fog_inscatter, the same
+ * arithmetic; docs/engine.md section 7): the radiance a fog scatters per unit of scattering
+ * coefficient at a point whose SH is sh [coef][RGBA] (kf_gi_sample.sh), under a sky of SH
+ * sky_rgb (NULL: none): Y0 sh0.rgb + Y0^2 sh0.a sky0, RGB into out. */
+void kf_fog_inscatter(const float sh[16], const float sky_rgb[4][3], double out[3]);
 void kf_probe_scale(const double gi[3], const float probe_sh[4][3], const double n[3],
 	double out[3]);
 

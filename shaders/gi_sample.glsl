@@ -170,6 +170,16 @@ vec3 gi_probe_scale(vec3 gi, vec3 probe[4], vec3 n)
 	return gi / max(e, vec3(GI_PROBE_FLOOR * mean));
 }
 
+// A runtime fog's light from the GI (docs/engine.md section 7): the radiance the fog scatters
+// per unit of its scattering coefficient at a point, fluence / 4 pi, from the volume's SH
+// there: Y0 x band 0 for the bounce (Y0^2 = 1 / 4 pi), plus the sky's share, the A channel's
+// band 0 (a white sky's fluence x Y0) times the sky's mean radiance (Y0 x its band 0), as
+// the bake's fog nodes held it. The engine adds its direct lights. kf_fog_inscatter is the same.
+vec3 gi_fog_inscatter(vec4 sh[4], vec3 sky[4])
+{
+	return GI_SH_Y0 * sh[0].rgb + GI_SH_Y0 * GI_SH_Y0 * sh[0].a * sky[0];
+}
+
 // The walk over the volumes an engine bound for the frame (formats/sampler.h
 // kf_sampler_nearest picks up to 4 nearest the view and orders them, priority highest first):
 // the first whose box contains point Q serves it. A macro, expanded with the engine's own

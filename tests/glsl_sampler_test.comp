@@ -19,7 +19,7 @@ layout(set = 0, binding = 2) uniform sampler3D tex_sh1;
 layout(set = 0, binding = 3) uniform sampler3D tex_sh2;
 layout(set = 0, binding = 4) uniform sampler3D tex_sh3;
 layout(set = 0, binding = 5, std430) readonly buffer Queries { vec4 q[]; };  // point, normal
-layout(set = 0, binding = 6, std430) writeonly buffer Results { vec4 r[]; }; // 7 per query
+layout(set = 0, binding = 6, std430) writeonly buffer Results { vec4 r[]; }; // 8 per query
 layout(set = 0, binding = 7) uniform usampler3D tex_indirection; // layout 1 (else 1x1x1)
 layout(set = 0, binding = 8) uniform sampler2D tex_blocks;       // layout 1 (else 6x1)
 
@@ -42,10 +42,11 @@ void main()
 	vec3 sky0[4] = vec3[4](P.sky[0].rgb, P.sky[1].rgb, P.sky[2].rgb, P.sky[3].rgb), sky[4];
 	gi_sky_rotate(sky0, P.sky_rotation, sky);
 	for (int c = 0; c < 4; c++)
-		r[7 * i + c] = sh[c];
-	r[7 * i + 4] = vec4(gi_bounce_irradiance(sh, nn), inside ? 1.0 : 0.0);
+		r[8 * i + c] = sh[c];
+	r[8 * i + 4] = vec4(gi_bounce_irradiance(sh, nn), inside ? 1.0 : 0.0);
 	vec3 total = gi_total_irradiance(sh, sky, nn);
-	r[7 * i + 5] = vec4(total, gi_sky_visibility(sh, nn));
+	r[8 * i + 5] = vec4(total, gi_sky_visibility(sh, nn));
 	vec3 probe[4] = vec3[4](P.probe[0].rgb, P.probe[1].rgb, P.probe[2].rgb, P.probe[3].rgb);
-	r[7 * i + 6] = vec4(gi_probe_scale(total, probe, nn), 0.0);
+	r[8 * i + 6] = vec4(gi_probe_scale(total, probe, nn), 0.0);
+	r[8 * i + 7] = vec4(gi_fog_inscatter(sh, sky), 0.0);
 }

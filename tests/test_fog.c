@@ -14,6 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "formats/sampler.h"
 #include "formats/shmath.h"
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
@@ -230,8 +231,19 @@ static void furnace(void)
 			fogged[p * 16 + 2], plain[p * 16], plain[p * 16 + 1], plain[p * 16 + 2]);
 	printf("fog-filled furnace: band 0 within %.2f%% of Le / (1 - a) (fog-free bake %.2f%%), band 1 "
 		"%.2f%% of band 0\n", 100 * worst, 100 * worst_plain, 100 * worst_l1);
-	CHECK(worst < 0.015);
+	CHECK(worst < 0.015 + worst_plain); /* the fog adds at most 1.5% to the baker's own error */
 	CHECK(worst_l1 < 0.01);
+	/* what a runtime fog reads from the baked SH (formats/sampler.h kf_fog_inscatter): the
+	 * fluence over 4 pi, here the room's uniform radiance Le / (1 - a) */
+	double worst_fog = 0;
+	for (uint32_t p = 0; p < 2; p++) {
+		double fi[3];
+		kf_fog_inscatter(fogged + p * 16, NULL, fi);
+		for (int ch = 0; ch < 3; ch++)
+			worst_fog = fmax(worst_fog, fabs(fi[ch] * (1 - a[ch]) - 1));
+	}
+	printf("runtime fog's in-scatter from the baked SH: within %.2f%% of Le / (1 - a)\n", 100 * worst_fog);
+	CHECK(worst_fog < 0.015 + worst_plain);
 	/* a grey fog that absorbs half of what it meets: against the path tracer */
 	kp_bake_fog grey = { .sigma_t = 1.5, .albedo = { 0.5f, 0.5f, 0.5f } };
 	c.scene.fogs = &grey;

@@ -230,7 +230,7 @@ static int filterable(const gpu *g, VkFormat f)
 	return (fp.optimalTilingFeatures & VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT) != 0;
 }
 
-enum { QUERIES = 2048, RESULT_VEC4 = 7 };
+enum { QUERIES = 2048, RESULT_VEC4 = 8 };
 
 /* std140 image of the shader's Params block */
 typedef struct params {
@@ -570,8 +570,8 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 	REQUIRE(kf_sampler_add(&s, &v, &err) == 0);
 	const float *res = rb.map;
 	double wprec = ldexp(1.0, -(int)g->props.limits.subTexelPrecisionBits);
-	double worst_frac = 0, worst_b1_steps = 0, worst_b0_rel = 0, worst_irr_rel = 0, worst_scale_rel = 0;
-	uint32_t floored = 0;
+	double worst_frac = 0, worst_b1_steps = 0, worst_b0_rel = 0, worst_irr_rel = 0, worst_scale_rel = 0, worst_fog_rel = 0;
+	uint32_t floored = 0, fog_sky = 0;
 	int bad = 0, inside_count = 0, flag_mismatch = 0;
 	for (int i = 0; i < QUERIES; i++) {
 		const float *e = q + i * 8, *r = res + i * RESULT_VEC4 * 4;
@@ -676,6 +676,15 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 				worst_scale_rel = fmax(worst_scale_rel, fabs(r[24 + ch] - sc[ch]) / fmax(fabs(sc[ch]), 1e-3));
 			}
 		}
+		/* a runtime fog's light from the GPU's own SH under the turned sky */
+		{
+			double fi[3];
+			kf_fog_inscatter(gsh, sky, fi);
+			for (int ch = 0; ch < 3; ch++) {
+				worst_fog_rel = fmax(worst_fog_rel, fabs(r[28 + ch] - fi[ch]) / fmax(fabs(fi[ch]), 1e-3));
+				fog_sky += gsh[3] * sky[0][ch] != 0;
+			}
+		}
 	}
 	printf("case layout %d band0 %s band1 %s: %d inside of %d queries; worst error %.3f of the bound; "
 		"band 1 worst %.3f steps; band 0 worst %.2g relative; irradiance formulas %.2g\n",
@@ -689,6 +698,10 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		"the floor\n", worst_scale_rel, floored);
 	CHECKF(worst_scale_rel < 1e-4, "gi_probe_scale against kf_probe_scale: %g", worst_scale_rel);
 	CHECK(floored > 0 && floored < 3 * QUERIES);
+	printf("fog in-scatter (gi_fog_inscatter vs kf_fog_inscatter): worst %.2g relative, %u channels "
+		"with sky\n", worst_fog_rel, fog_sky);
+	CHECKF(worst_fog_rel < 1e-5, "gi_fog_inscatter against kf_fog_inscatter: %g", worst_fog_rel);
+	CHECK(fog_sky > 0);
 	kf_sampler_free(&s);
 
 	vkDestroyFence(dev, fence, NULL);

@@ -80,6 +80,7 @@ static void check_scene_same(const char *what, const kf_scene *a, const kf_scene
 			x->light == y->light && x->camera == y->camera && x->instance_count == y->instance_count &&
 			str_eq(x->kiln.ref, y->kiln.ref) && str_eq(x->kiln.gi_volume_json, y->kiln.gi_volume_json) &&
 			str_eq(x->kiln.reflection_probe_json, y->kiln.reflection_probe_json) &&
+			str_eq(x->kiln.fog_json, y->kiln.fog_json) &&
 			str_eq(x->kiln.category, y->kiln.category) && x->hidden == y->hidden &&
 			x->kiln.exclude_from_bake == y->kiln.exclude_from_bake && x->kiln.two_sided == y->kiln.two_sided &&
 			x->kiln.bake_only == y->kiln.bake_only && x->kiln.do_not_bake == y->kiln.do_not_bake &&
@@ -279,7 +280,8 @@ static void write_art(const char *dir)
 		"{\"name\":\"cone\",\"rotation\":[0.5,0,0,0.8660254],\"extensions\":{\"KHR_lights_punctual\":{\"light\":1}},"
 		"\"extras\":{\"kiln\":{\"reflection_probe\":{\"resolution\":8,\"box\":true}}}},"
 		"{\"name\":\"floor\",\"mesh\":0,\"extras\":{\"kiln\":{\"two_sided\":true,\"bake_only\":false}}},"
-		"{\"name\":\"room\",\"scale\":[2,1,2],\"extras\":{\"kiln\":{\"gi_volume\":{\"priority\":2,\"voxel_size\":0.5}}}},"
+		"{\"name\":\"room\",\"scale\":[2,1,2],\"extras\":{\"kiln\":{\"gi_volume\":{\"priority\":2,\"voxel_size\":0.5},"
+		"\"fog\":{\"density\":0.25,\"falloff_height\":2}}}},"
 		"{\"camera\":0,\"translation\":[0,1,5]},"
 		"{\"name\":\"tiles\",\"mesh\":0,\"translation\":[0,0,2],"
 		"\"extensions\":{\"EXT_mesh_gpu_instancing\":{\"attributes\":{\"TRANSLATION\":2}}}}],\n"
