@@ -212,3 +212,212 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, uin
 	}
 	return best;
 }
+
+// ---- fog (pipeline/bake/fog.h; bake_vk.c uploads it): the walks' transfer through media ----
+// fogbuf[0] = the fog grid's lo.xyz, node spacing h; [1] = nodes per axis xyz, media count;
+// [2] = the jitter seed (its two 32-bit halves as float bits in x, y); [3 + 5m ..] medium m:
+// (sigma_t, height, y0, bounded), (albedo rgb, its luminance), world -> box rows 0..2; then
+// the nodes' validity, 4 a vec4. fsrc: S (fluence / 4 pi, RGBA) per node. pc.pad2 = media
+// (0: no fog, the walks as before).
+layout(std430, binding = 28) readonly buffer FogBuf { vec4 fogbuf[]; };
+layout(std430, binding = 29) readonly buffer FSrc { vec4 fsrc[]; };
+const uint FOG_TAPS = 4u; // KP_FOG_TAPS
+
+float fog_inf()
+{
+	return uintBitsToFloat(0x7f800000u);
+}
+
+// The part [a, b] of [t0, t1] inside medium m along o + t w; false when none.
+bool fog_interval(uint m, vec3 o, vec3 w, float t0, float t1, out float a, out float b)
+{
+	uint base = 3u + 5u * m;
+	a = t0;
+	b = t1;
+	if (fogbuf[base].w != 0.0) {
+		for (uint k = 0u; k < 3u; k++) {
+			vec4 r = fogbuf[base + 2u + k];
+			float lp = dot(r.xyz, o) + r.w, lw = dot(r.xyz, w);
+			if (lw == 0.0) {
+				if (!(lp >= -1.0 && lp <= 1.0))
+					return false;
+				continue;
+			}
+			float ta = (-1.0 - lp) / lw, tb = (1.0 - lp) / lw;
+			a = max(a, min(ta, tb));
+			b = min(b, max(ta, tb));
+		}
+	}
+	return a < b;
+}
+
+// Medium m's optical depth over [a, b] (a < b; b may be infinite).
+float fog_depth(uint m, vec3 o, vec3 w, float a, float b)
+{
+	vec4 f = fogbuf[3u + 5u * m];
+	if (!(f.x > 0.0))
+		return 0.0;
+	if (!(f.y > 0.0))
+		return isinf(b) ? fog_inf() : f.x * (b - a);
+	float ea = exp(-(o.y + a * w.y - f.z) / f.y);
+	if (ea == 0.0)
+		return 0.0;
+	float k = w.y / f.y;
+	if (isinf(b))
+		return k > 0.0 ? f.x * ea / k : fog_inf();
+	float len = b - a, x = k * len;
+	float factor = abs(x) < 1e-4 ? len * (1.0 - 0.5 * x) : (1.0 - exp(-x)) / k;
+	return f.x * ea * factor;
+}
+
+float fog_transmittance(vec3 o, vec3 w, float t0, float t1)
+{
+	float tau = 0.0;
+	for (uint m = 0u; m < pc.pad2; m++) {
+		float a, b;
+		if (fog_interval(m, o, w, t0, t1, a, b))
+			tau += fog_depth(m, o, w, a, b);
+	}
+	return exp(-tau);
+}
+
+bool fog_node_valid(uint j)
+{
+	uint base = 3u + 5u * pc.pad2;
+	return fogbuf[base + j / 4u][j % 4u] != 0.0;
+}
+
+// S at p: trilinear over the cell's valid nodes, clamped to the grid (fog.c sample).
+vec4 fog_sample(vec3 p)
+{
+	vec3 lo = fogbuf[0].xyz;
+	float h = fogbuf[0].w;
+	uvec3 n = uvec3(fogbuf[1].xyz);
+	uvec3 i0;
+	vec3 fr;
+	for (uint k = 0u; k < 3u; k++) {
+		float top = float(n[k] - 1u);
+		float x = clamp((p[k] - lo[k]) / h, 0.0, top);
+		uint i = uint(x);
+		if (n[k] >= 2u && i > n[k] - 2u)
+			i = n[k] - 2u;
+		i0[k] = i;
+		fr[k] = n[k] >= 2u ? x - float(i) : 0.0;
+	}
+	vec4 s = vec4(0.0);
+	float wsum = 0.0;
+	for (uint c = 0u; c < 8u; c++) {
+		uvec3 ic = i0 + uvec3(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
+		if (ic.x >= n.x || ic.y >= n.y || ic.z >= n.z)
+			continue;
+		float wt = ((c & 1u) != 0u ? fr.x : 1.0 - fr.x) * ((c & 2u) != 0u ? fr.y : 1.0 - fr.y) *
+			((c & 4u) != 0u ? fr.z : 1.0 - fr.z);
+		uint j = (ic.z * n.y + ic.y) * n.x + ic.x;
+		if (!(wt > 0.0) || !fog_node_valid(j))
+			continue;
+		s += wt * fsrc[j];
+		wsum += wt;
+	}
+	return wsum > 0.0 ? s / wsum : vec4(0.0);
+}
+
+// Where o + t w leaves the grid's box (0 when it never is inside it ahead).
+float fog_grid_exit(vec3 o, vec3 w)
+{
+	vec3 lo = fogbuf[0].xyz;
+	vec3 hi = lo + (fogbuf[1].xyz - 1.0) * fogbuf[0].w;
+	float a = 0.0, b = fog_inf();
+	for (uint k = 0u; k < 3u; k++) {
+		if (w[k] == 0.0) {
+			if (!(o[k] >= lo[k] && o[k] <= hi[k]))
+				return 0.0;
+			continue;
+		}
+		float ta = (lo[k] - o[k]) / w[k], tb = (hi[k] - o[k]) / w[k];
+		a = max(a, min(ta, tb));
+		b = min(b, max(ta, tb));
+	}
+	return a < b ? b : 0.0;
+}
+
+// One piece [a, b] of a segment (fog.c piece).
+void fog_piece(vec3 o, vec3 w, float a, float b, float tap, inout float T, inout vec4 acc)
+{
+	float tau = 0.0;
+	vec4 at = vec4(0.0), inf_alb = vec4(0.0);
+	bool infinite = false;
+	for (uint m = 0u; m < pc.pad2; m++) {
+		float ma, mb;
+		if (!fog_interval(m, o, w, a, b, ma, mb))
+			continue;
+		float d = fog_depth(m, o, w, ma, mb);
+		if (!(d > 0.0))
+			continue;
+		vec4 al = fogbuf[3u + 5u * m + 1u];
+		if (isinf(d)) {
+			if (!infinite)
+				inf_alb = al;
+			infinite = true;
+			continue;
+		}
+		tau += d;
+		at += al * d;
+	}
+	if (!infinite && !(tau > 0.0))
+		return;
+	float Tn = infinite ? 0.0 : T * exp(-tau), gone = T - Tn;
+	if (gone > 0.0)
+		acc += (infinite ? inf_alb : at / tau) * gone * fog_sample(o + tap * w);
+	T = Tn;
+}
+
+// What a segment from o along w of length len (infinite: to the sky) brings: T end + the
+// in-scatter (fog.c kp_fog_segment).
+vec4 fog_segment(vec3 o, vec3 w, float len, float u, vec4 end)
+{
+	float len0 = max(len, 0.0);
+	float cap = min(len0, fog_grid_exit(o, w));
+	float T = 1.0;
+	vec4 acc = vec4(0.0);
+	uint K = 0u;
+	if (cap > 0.0)
+		K = uint(clamp(ceil(cap / fogbuf[0].w), 1.0, float(FOG_TAPS)));
+	for (uint k = 0u; k < K; k++) {
+		float a = cap * float(k) / float(K), b = cap * float(k + 1u) / float(K);
+		fog_piece(o, w, a, b, a + u * (b - a), T, acc);
+	}
+	if (cap < len0)
+		fog_piece(o, w, cap, len0, isinf(len0) ? cap : cap + u * (len0 - cap), T, acc);
+	return T * end + acc;
+}
+
+// fog.c kp_fog_jitter: the same 64-bit hash, so the same taps as the CPU's (to float).
+float fog_jitter(uint64_t i, uint d)
+{
+	uint64_t seed = (uint64_t(floatBitsToUint(fogbuf[2].y)) << 32) | uint64_t(floatBitsToUint(fogbuf[2].x));
+	uint64_t x = seed ^ (i * 0x9E3779B97F4A7C15ul) ^ (uint64_t(d) * 0xD1B54A32D192ED03ul);
+	x ^= x >> 30;
+	x *= 0xBF58476D1CE4E5B9ul;
+	x ^= x >> 27;
+	x *= 0x94D049BB133111EBul;
+	x ^= x >> 31;
+	return float(double(x >> 11) * 1.1102230246251565e-16lf);
+}
+
+// What link v brings to a receiver at o looking along w through the fog (bake_cpu.c fog_link).
+vec4 fog_link(int v, vec3 o, vec3 w, float u)
+{
+	if (v == LINK_BLACK)
+		return vec4(0.0);
+	float len = fog_inf();
+	vec4 end = vec4(0.0, 0.0, 0.0, 1.0);
+	if (v >= 0) {
+		vec3 c = spos[v].xyz, n = snrm[v].xyz, dc = c - o;
+		float dn = dot(n, w);
+		len = abs(dn) > 1e-3 ? dot(dc, n) / dn : dot(dc, w);
+		if (!(len > 0.0))
+			len = 0.0;
+		end = lout[v];
+	}
+	return fog_segment(o, w, len, u, end);
+}

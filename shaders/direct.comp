@@ -265,6 +265,8 @@ void main()
 				to = dd / len;
 			}
 			float T = transmittance(o, to, tmax);
+			if (T > 0.0 && pc.pad2 != 0u) // and through the fog (pc.pad2 media)
+				T *= fog_transmittance(o, to, 0.0, fin ? tmax : fog_inf());
 			if (!(T > 0.0))
 				continue;
 			acc += arr * cosn * T * vec3(lights[lb + 7u], lights[lb + 8u], lights[lb + 9u]);

@@ -133,6 +133,42 @@ static void oracle_scenes(void)
 	kp_oracle_case_free(&c);
 }
 
+/* Fog (pipeline/bake/fog.h) on both backends: the sun beam through a roof opening into a room
+ * of fog (a fog box), with bounces and direct light alone (the fog's single scattering), and
+ * the furnace filled with a height fog of all space (the walks' segments and the fog nodes'
+ * gather: a wad fog, a falloff, cached links). */
+static void fog(void)
+{
+	kp_oracle_case c;
+	kp_bake_fog room_fog;
+	double lo[3], hi[3];
+	REQUIRE(kp_oracle_scene_fog_room(&c, &room_fog, lo, hi) == 0);
+	c.scene.fogs = &room_fog;
+	c.scene.fog_count = 1;
+	kp_bake_options o = { .rays = 32, .surfel_spacing = 0.15, .bounces = 3, .seed = 5 };
+	both("fog room", &c.scene, c.points, c.point_count, &o, true);
+	kp_bake_options o1 = { .rays = 32, .surfel_spacing = 0.15, .bounces = KP_BOUNCES_NONE, .seed = 5 };
+	both("fog room, single scattering", &c.scene, c.points, c.point_count, &o1, false);
+	c.scene.fogs = NULL;
+	c.scene.fog_count = 0;
+	kp_oracle_case_free(&c);
+
+	kp_bake_scene s = { 0 };
+	uint32_t m = bs_material(&s, 0.5f, 0.5f, 0.5f, 1.0f, 0.5f, 0.25f, false);
+	double blo[3] = { -1, -1, -1 }, bhi[3] = { 1, 1, 1 };
+	bs_box_inward(&s, blo, bhi, m);
+	bs_region(&s, -1.05, -1.05, -1.05, 1.05, 1.05, 1.05);
+	kp_bake_fog wad_fog = { .sigma_t = 0.8, .albedo = { 1, 0.9f, 0.7f }, .height = 0.9, .y0 = -0.5 };
+	s.fogs = &wad_fog;
+	s.fog_count = 1;
+	const double pts[] = { 0, 0, 0, 0.4, -0.3, 0.2, -0.5, 0.5, 0.25 };
+	kp_bake_options of = { .rays = 32, .surfel_spacing = 0.1, .bounces = 4 };
+	both("fog-filled furnace", &s, pts, 3, &of, false);
+	s.fogs = NULL;
+	s.fog_count = 0;
+	kp_bake_scene_free(&s);
+}
+
 /* A closed two-sided box with emission: direct-free, all bounce; and no bounces at all. */
 static void furnace(void)
 {
@@ -463,6 +499,7 @@ int main(void)
 	/* lavapipe is always installed here: no device is a failure, not a skip */
 	REQUIRE(kp_bake_vk_available(NULL, 0));
 	furnace();
+	fog();
 	gather_stops();
 	tessellated();
 	cutouts();

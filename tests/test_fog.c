@@ -272,51 +272,15 @@ static void furnace(void)
 	kp_oracle_case_free(&c);
 }
 
-/* A dark room 4 x 3 x 4 m (grey one-sided walls facing in), a 2 x 2 m opening in its roof, the
- * sun through it 30 degrees off the vertical, the room full of fog (a fog box on its inside). */
-static int beam_room(kp_oracle_case *c, kp_bake_fog *fog, kp_oracle_medium *om)
-{
-	uint32_t m = kp_oracle_add_material(c, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
-	const double lo[3] = { -2, 0, -2 }, hi[3] = { 2, 3, 2 };
-	/* floor and walls, fronts inward */
-	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 0, 0, 4 }, (double[]){ 4, 0, 0 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 3, 0 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ -2, 0, 2 }, (double[]){ 0, 3, 0 }, (double[]){ 4, 0, 0 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 0, 3, 0 }, (double[]){ 0, 0, 4 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ 2, 0, -2 }, (double[]){ 0, 0, 4 }, (double[]){ 0, 3, 0 }, m, 0);
-	/* the roof, facing down, around the opening x, z in [-1.5, 0.5] x [-1, 1] */
-	const double y = 3;
-	kp_oracle_add_quad(c, (double[]){ -2, y, -2 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 0, 1 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ -2, y, 1 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 0, 1 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ -2, y, -1 }, (double[]){ 0.5, 0, 0 }, (double[]){ 0, 0, 2 }, m, 0);
-	kp_oracle_add_quad(c, (double[]){ 0.5, y, -1 }, (double[]){ 1.5, 0, 0 }, (double[]){ 0, 0, 2 }, m, 0);
-	double d[3] = { 0.5, -0.866, 0.0 };
-	kp_bake_light sun = { .type = KF_LIGHT_DIRECTIONAL, .direction = { d[0], d[1], d[2] },
-		.color = { 1, 1, 1 }, .intensity = 20 };
-	kp_oracle_add_light(c, &sun);
-	for (int i = 0; i < 3; i++)
-		for (int j = 0; j < 3; j++)
-			for (int k = 0; k < 3; k++)
-				kp_oracle_add_point(c, -1.3 + 1.3 * i, 0.6 + 0.9 * j, -1.3 + 1.3 * k);
-	kp_oracle_set_region(c, 0.5);
-	*fog = (kp_bake_fog){ .sigma_t = 0.35, .albedo = { 0.9f, 0.75f, 0.6f }, .bounded = true };
-	for (int k = 0; k < 3; k++) {
-		double half = 0.5 * (hi[k] - lo[k]), mid = 0.5 * (hi[k] + lo[k]);
-		fog->to_box[4 * k + k] = 1 / half;
-		fog->to_box[4 * k + 3] = -mid / half;
-	}
-	fog->bounds = (kf_aabb){ { lo[0], lo[1], lo[2] }, { hi[0], hi[1], hi[2] } };
-	*om = (kp_oracle_medium){ .sigma_t = 0.35, .albedo = { 0.9, 0.75, 0.6 }, .lo = { lo[0], lo[1], lo[2] },
-		.hi = { hi[0], hi[1], hi[2] } };
-	return c->failed ? -1 : 0;
-}
-
 static void sun_beam(void)
 {
 	kp_oracle_case c = { 0 };
 	kp_bake_fog fog;
-	kp_oracle_medium om;
-	REQUIRE(beam_room(&c, &fog, &om) == 0);
+	double lo[3], hi[3];
+	REQUIRE(kp_oracle_scene_fog_room(&c, &fog, lo, hi) == 0);
+	/* the path tracer's own medium: the same box and values */
+	const kp_oracle_medium om = { .sigma_t = fog.sigma_t, .albedo = { fog.albedo[0], fog.albedo[1],
+		fog.albedo[2] }, .lo = { lo[0], lo[1], lo[2] }, .hi = { hi[0], hi[1], hi[2] } };
 	kp_bake_stats st;
 	c.scene.fogs = &fog;
 	c.scene.fog_count = 1;

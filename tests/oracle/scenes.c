@@ -262,3 +262,45 @@ void kp_oracle_case_free(kp_oracle_case *c)
 	free(c->points);
 	memset(c, 0, sizeof *c);
 }
+
+int kp_oracle_scene_fog_room(kp_oracle_case *c, kp_bake_fog *fog, double lo[3], double hi[3])
+{
+	memset(c, 0, sizeof *c);
+	c->name = "fog room";
+	uint32_t m = kp_oracle_add_material(c, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	const double blo[3] = { -2, 0, -2 }, bhi[3] = { 2, 3, 2 };
+	/* floor and walls, fronts inward */
+	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 0, 0, 4 }, (double[]){ 4, 0, 0 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 3, 0 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ -2, 0, 2 }, (double[]){ 0, 3, 0 }, (double[]){ 4, 0, 0 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ -2, 0, -2 }, (double[]){ 0, 3, 0 }, (double[]){ 0, 0, 4 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ 2, 0, -2 }, (double[]){ 0, 0, 4 }, (double[]){ 0, 3, 0 }, m, 0);
+	/* the roof, facing down, around the opening x, z in [-1.5, 0.5] x [-1, 1] */
+	const double y = 3;
+	kp_oracle_add_quad(c, (double[]){ -2, y, -2 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 0, 1 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ -2, y, 1 }, (double[]){ 4, 0, 0 }, (double[]){ 0, 0, 1 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ -2, y, -1 }, (double[]){ 0.5, 0, 0 }, (double[]){ 0, 0, 2 }, m, 0);
+	kp_oracle_add_quad(c, (double[]){ 0.5, y, -1 }, (double[]){ 1.5, 0, 0 }, (double[]){ 0, 0, 2 }, m, 0);
+	kp_bake_light sun = { .type = KF_LIGHT_DIRECTIONAL, .direction = { 0.5, -0.866, 0.0 },
+		.color = { 1, 1, 1 }, .intensity = 20 };
+	kp_oracle_add_light(c, &sun);
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			for (int k = 0; k < 3; k++)
+				kp_oracle_add_point(c, -1.3 + 1.3 * i, 0.6 + 0.9 * j, -1.3 + 1.3 * k);
+	kp_oracle_set_region(c, 0.5);
+	*fog = (kp_bake_fog){ .sigma_t = 0.35, .albedo = { 0.9f, 0.75f, 0.6f }, .bounded = true };
+	for (int k = 0; k < 3; k++) {
+		double half = 0.5 * (bhi[k] - blo[k]), mid = 0.5 * (bhi[k] + blo[k]);
+		fog->to_box[4 * k + k] = 1 / half;
+		fog->to_box[4 * k + 3] = -mid / half;
+		lo[k] = blo[k];
+		hi[k] = bhi[k];
+	}
+	fog->bounds = (kf_aabb){ { blo[0], blo[1], blo[2] }, { bhi[0], bhi[1], bhi[2] } };
+	if (c->failed) {
+		kp_oracle_case_free(c);
+		return -1;
+	}
+	return 0;
+}

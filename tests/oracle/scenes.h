@@ -55,6 +55,11 @@ int kp_oracle_scene_emissive_room(kp_oracle_case *c);
  * range 8 m). Probes: 1.5 m grid, heights 0.5, 1.5, 2.5 m, at least 0.3 m from surfaces. */
 int kp_oracle_scene_sun_court(kp_oracle_case *c);
 
+/* "fog room": a dark 4 x 3 x 4 m room (grey one-sided walls facing in, albedo 0.5), a 2 x 2 m
+ * opening in its roof, a sun (20 lux) through it 30 degrees off the vertical, the room's inside
+ * [lo, hi] a fog box (*fog: extinction 0.35/m, albedo 0.9 / 0.75 / 0.6, homogeneous); the path
+ * tracer's medium takes the same values and box. Probes: 27, a 1.3 x 0.9 x 1.3 m grid. */
+int kp_oracle_scene_fog_room(kp_oracle_case *c, kp_bake_fog *fog, double lo[3], double hi[3]);
 void kp_oracle_case_free(kp_oracle_case *c);
 
 #ifdef __cplusplus

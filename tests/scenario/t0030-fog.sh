@@ -3,8 +3,8 @@
 # volumes; a node's {"kiln": {"fog": {...}}} is a fog box that reaches the volumes whose
 # influence region it overlaps, and only those rebake when it changes. index.json records the
 # fog and which media each volume's bake crossed. Fog off gives the fog-free bytes exactly.
-# The Vulkan baker refuses fog, and bad fog is refused naming the file and line or the node,
-# with nothing written.
+# The Vulkan baker bakes the same fog (within 1% of band 0), and bad fog is refused naming the
+# file and line or the node, with nothing written.
 . "$(dirname "$0")/lib.sh"
 make_world
 build_ok -j 2 world.wad.json -o clear
@@ -37,6 +37,20 @@ PY
 # the same bytes at -j 1
 build_ok -j 1 world.wad.json -o o1
 cmp_tree o o1
+# the Vulkan baker (lavapipe here) carries the light through the same fog: within 1% of band 0
+build_ok -j 1 --device vulkan world.wad.json -o ov
+python3 - <<'PY' || fail "the fog baked on Vulkan differs"
+import subprocess, os
+kiln = os.environ["KILN_BIN"]
+for x in (0.3, -0.8, 1.1):     # volume a, lit by the lamp (b and c are dark)
+    rows = []
+    for out in ("o", "ov"):
+        txt = subprocess.run([kiln, "sample", out, str(x), "0.5", "0.2"], capture_output=True, text=True, check=True).stdout
+        (row,) = [l.split() for l in txt.splitlines() if l.startswith("sh0:")]
+        rows.append([float(v) for v in row[1:4]])
+    scale = max(rows[0])
+    assert scale > 0 and all(abs(p - q) <= 0.01 * scale for p, q in zip(*rows)), (x, rows)
+PY
 
 # a fog box around crate_b (volume b's region only), with a height falloff
 cat > mist.gltf <<'JSON'
@@ -92,12 +106,10 @@ sed -i 's| "fog": {"density": 0},||' world.wad.json
 refused()
 {
 	rc=0
-	kiln build "${@:3}" world.wad.json -o bad 2> err.txt || rc=$?
+	kiln build world.wad.json -o bad 2> err.txt || rc=$?
 	[ $rc = "$1" ] || fail "$2: exit $rc, expected $1: $(cat err.txt)"
 	grep -q "$2" err.txt || fail "expected [$2]: $(cat err.txt)"
-	check_not_exist bad/w/a.kvol bad/w/b.kvol bad/w/c.kvol
-	[ "$1" = 3 ] && check_not_exist bad/w # bad input: not even an index
-	return 0
+	check_not_exist bad/w
 }
 sed -i 's|"name": "w",|"name": "w", "fog": {"density": 0.4, "albdo": [1, 1, 1]},|' world.wad.json
 refused 3 "world.wad.json:2:.*unknown key 'albdo' (did you mean 'albedo'?)"
@@ -113,8 +125,4 @@ sed -i 's|"layers": \["rock.gltf", "lamp.gltf"\]|"layers": ["rock.gltf", "lamp.g
 refused 3 "mist.gltf: node 'mist': in 'fog': 'density' must be >= 0, got -1"
 sed -i 's|"density": -1|"density": 1|; s|"translation": \[10, 0.5, 0\]|"translation": [10, 0.5, 0], "scale": [1, 0, 1]|' mist.gltf
 refused 3 "node 'mist': fog box 'mist': its transform is degenerate"
-# the Vulkan baker does not bake fog: it says so and bakes nothing (the index records the
-# failed volume, as for any failed bake)
-sed -i 's|, "scale": \[1, 0, 1\]||' mist.gltf
-refused 1 "the Vulkan baker does not bake fog" --device vulkan
 echo ok

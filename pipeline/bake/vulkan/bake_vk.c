@@ -13,6 +13,10 @@
  *     direction are kept across bounce passes when they fit the buffer range and budget (as
  *     on the CPU), else rebuilt each pass; the bytes are the same either way.
  *  4. points are resolved in chunks that fit the device's buffer range.
+ *  Fog (scene->fogs, pipeline/bake/fog.h): the host makes the grid of fog nodes, their validity
+ *  and direct light (the CPU's code), the walks and direct.comp carry the light through the
+ *  media (bake_common.glsl fog_segment), the nodes are gathered as points in the bounce passes
+ *  and the host updates their S between passes.
  * One submission per direction (or per 16 cached directions) keeps each submit short. */
 #include "pipeline/bake/vulkan/bake_vk.h"
 
@@ -27,6 +31,8 @@
 #include "pipeline/bake/settings.h"
 #include "pipeline/bake/bake_threads.h"
 #include "pipeline/bake/bvh.h"
+#include "pipeline/bake/direct.h"
+#include "pipeline/bake/fog.h"
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
 
@@ -51,7 +57,8 @@ enum { P_DIRECT, P_OUTGOING, P_PROJECT, P_SCAN, P_SCATTER, P_SORT, P_LINK_S, P_L
 /* Bindings: shaders/bake_common.glsl. */
 enum { B_SFOOT, B_FP, B_SORIG, B_ITEMS, B_SPOS, B_SNRM, B_SALB, B_SEMI,
 	B_EDIRECT, B_LOUT, B_EGATHER, B_BVH_NODES, B_BVH_TRIS, B_LIGHTS, B_DIRS, B_START, B_CURSOR,
-	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_MASKS, B_CUT, B_COUNT };
+	B_SLIST, B_KEYS, B_SLINKS, B_PLINKS, B_POINTS, B_SHACC, B_KEYTMP, B_ETEX, B_REACH, B_MASKS, B_CUT,
+	B_FOG, B_FSRC, B_COUNT };
 
 /* Globals in the texel start buffer after the texels (bake_common.glsl G_*). */
 enum { G_TOTAL = 0, G_AUX = 4 };
@@ -94,6 +101,16 @@ typedef struct vkb {
 	uint32_t big_rows;         /* row items of the surfels whose box can be big (B_ITEMS) */
 	float *area;               /* per surfel, for the bounce tail */
 	float *lprev[2];           /* outgoing radiance after the previous two passes */
+	/* fog (bake_cpu.c's, pipeline/bake/fog.h): media count (0: none), the grid of S, its
+	 * nodes' positions, validity and direct part, and the S before the last pass; during the
+	 * bounce passes the nodes are B_POINTS, their links B_PLINKS and their gather B_SHACC
+	 * (all made again for the resolve) */
+	uint32_t fog_media;
+	kp_fog_grid fgrid;
+	uint32_t fn;
+	double *fnodes;
+	uint8_t *fvalid;
+	float *fdirect, *fprev;
 } vkb;
 
 static void progress(const vkb *b, const char *stage, uint64_t done, uint64_t total)
@@ -238,6 +255,95 @@ static void teardown(vkb *b)
 	free(b->area);
 	free(b->lprev[0]);
 	free(b->lprev[1]);
+	free(b->fnodes);
+	free(b->fvalid);
+	free(b->fdirect);
+	free(b->fprev);
+}
+
+/* ---- fog ---- */
+
+/* The fog's grid and nodes (bake_cpu.c fog_grid / fog_setup: the same grid, validity and
+ * direct light, on the host), and B_FOG and B_FSRC uploaded. Before direct(), whose shadow
+ * rays read the media. */
+static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
+{
+	uint32_t F = b->fn;
+	b->fnodes = kf_mallocarray(3 * (size_t)F, sizeof *b->fnodes);
+	b->fvalid = kf_malloc(F);
+	b->fdirect = kf_calloc(4 * (size_t)F, sizeof *b->fdirect);
+	b->fprev = kf_calloc(4 * (size_t)F, sizeof *b->fprev);
+	if (!b->fnodes || !b->fvalid || !b->fdirect || !b->fprev)
+		return kf_nomem(err, "a fog grid of %u nodes", F);
+	for (uint32_t j = 0; j < F; j++)
+		kp_fog_grid_node(&b->fgrid, j, b->fnodes + (size_t)j * 3);
+	kp_bvh bvh;
+	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) || kp_bvh_set_cutouts(&bvh, scene, err)) {
+		kp_bvh_free(&bvh);
+		return -1;
+	}
+	int rc = kp_fog_node_validity(scene, &bvh, b->fnodes, F, kp_threads_resolve(b->opt->threads),
+		b->opt->cancel, b->fvalid);
+	const double inv4pi = 1.0 / (4.0 * KF_PI);
+	for (uint32_t j = 0; j < F && rc == 0; j++) {
+		if (!b->fvalid[j])
+			continue;
+		double e[3];
+		kp_direct_at(scene, &bvh, b->fnodes + (size_t)j * 3, NULL, 0, e);
+		for (int ch = 0; ch < 3; ch++)
+			b->fdirect[(size_t)j * 4 + ch] = (float)(e[ch] * inv4pi);
+	}
+	kp_bvh_free(&bvh);
+	if (rc)
+		return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+	uint32_t M = scene->fog_count, words = 3 + 5 * M + (F + 3) / 4;
+	if (ensure(b, B_FOG, (uint64_t)words * 16, "fog media", err) ||
+		ensure(b, B_FSRC, (uint64_t)F * 16, "fog source", err))
+		return -1;
+	float *f = b->buf[B_FOG].map;
+	memset(f, 0, (size_t)words * 16);
+	const kp_fog_grid *g = &b->fgrid;
+	for (int k = 0; k < 3; k++) {
+		f[k] = (float)g->lo[k];
+		f[4 + k] = (float)g->n[k];
+	}
+	f[3] = (float)g->h;
+	f[7] = (float)M;
+	uint32_t lo = (uint32_t)b->opt->seed, hi = (uint32_t)(b->opt->seed >> 32);
+	memcpy(&f[8], &lo, 4);
+	memcpy(&f[9], &hi, 4);
+	for (uint32_t m = 0; m < M; m++) {
+		const kp_bake_fog *fg = &scene->fogs[m];
+		float *o = f + 4 * (3 + 5 * m);
+		o[0] = (float)fg->sigma_t;
+		o[1] = (float)fg->height;
+		o[2] = (float)fg->y0;
+		o[3] = fg->bounded ? 1.0f : 0.0f;
+		for (int k = 0; k < 3; k++)
+			o[4 + k] = fg->albedo[k];
+		o[7] = kp_luminance(fg->albedo);
+		for (int k = 0; k < 12 && fg->bounded; k++)
+			o[8 + k] = (float)fg->to_box[k];
+	}
+	float *vd = f + 4 * (3 + 5 * M);
+	for (uint32_t j = 0; j < F; j++)
+		vd[j] = b->fvalid[j] ? 1.0f : 0.0f;
+	memcpy(b->buf[B_FSRC].map, b->fdirect, sizeof(float) * 4 * F);
+	b->fog_media = M;
+	return 0;
+}
+
+/* After a bounce pass: S = direct + the nodes' gathered fluence / 4 pi (bake_cpu.c
+ * fog_update), the S before it kept for the tail. */
+static void fog_update(vkb *b)
+{
+	float *src = b->buf[B_FSRC].map;
+	const float *acc = b->buf[B_SHACC].map;
+	memcpy(b->fprev, src, sizeof(float) * 4 * b->fn);
+	double k = (double)b->weight / (4.0 * KF_PI);
+	for (size_t j = 0; j < b->fn; j++)
+		for (int ch = 0; ch < 4; ch++)
+			src[j * 4 + ch] = (float)(b->fdirect[j * 4 + ch] + k * acc[j * 16 + ch]);
 }
 
 /* ---- 1. surfels ---- */
@@ -449,7 +555,7 @@ static int direct(vkb *b, const kp_bake_scene *scene, double shadow_offset, kf_e
 			o[13] = l->cos_outer;
 		}
 		push pc = { .w = bvh.node_count, .lights = scene->light_count, .offset = (float)shadow_offset,
-			.pad1 = cuts };
+			.pad1 = cuts, .pad2 = b->fog_media };
 		rc = kp_vk_begin(&b->vk, err);
 		if (rc == 0) {
 			dispatch(b, P_DIRECT, &pc, b->S);
@@ -484,6 +590,7 @@ static void grid_push(const vkb *b, uint32_t d, push *pc)
 	pc->slack = b->slack;
 	pc->glob = b->glob;
 	pc->cap = b->cap;
+	pc->pad2 = b->fog_media;
 }
 
 /* The row items (surfel, row) of every surfel whose footprint box can exceed BIG_BOX texels
@@ -601,6 +708,8 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err
 	if (kp_vk_begin(&b->vk, err))
 		return -1;
 	fill_zero(b, B_EGATHER, 0);
+	if (b->fog_media)
+		fill_zero(b, B_SHACC, 0);
 	if (kp_vk_submit_wait(&b->vk, err))
 		return -1;
 	bool build = !cached || k == 1;
@@ -617,9 +726,20 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err
 			return -1;
 		if (build)
 			dispatch(b, P_LINK_S, &pc, b->S);
+		if (build && b->fog_media) { /* the fog's nodes, as points */
+			pc.P = b->fn;
+			dispatch(b, P_LINK_P, &pc, b->fn);
+		}
 		pc.d0 = d0;
 		pc.dcount = dn;
 		dispatch(b, P_GATHER_S, &pc, b->S);
+		if (b->fog_media) {
+			push pn = pc;
+			pn.P = b->fn;
+			pn.mode = 1;
+			pn.pad1 = 0;
+			dispatch(b, P_GATHER_P, &pn, b->fn);
+		}
 		if (kp_vk_submit_wait(&b->vk, err))
 			return -1;
 		progress(b, stage, d0 + dn, b->rays);
@@ -636,7 +756,11 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err
 	if (kp_vk_begin(&b->vk, err))
 		return -1;
 	dispatch(b, P_OUTGOING, &po, b->S);
-	return kp_vk_submit_wait(&b->vk, err);
+	if (kp_vk_submit_wait(&b->vk, err))
+		return -1;
+	if (b->fog_media)
+		fog_update(b);
+	return 0;
 }
 
 /* Directions [d0, d1) of b->dirs gathered at points [p0, p0 + b->P) into B_SHACC, zeroed
@@ -660,6 +784,7 @@ static int gather_dirs(vkb *b, const double *points, uint32_t p0, uint32_t d0, u
 		if (build_lists(b, &pc, err) || kp_vk_begin(&b->vk, err))
 			return -1;
 		pc.slot = 0;
+		pc.pad1 = p0; /* the jitter's point index (fog) */
 		dispatch(b, P_LINK_P, &pc, b->P);
 		pc.d0 = d;
 		pc.dcount = 1;
@@ -810,6 +935,20 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		kf_aabb_add(&b->bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
 		kf_aabb_add(&b->bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
 	}
+	if (scene->fog_count) { /* the fog's nodes are gathered as points: the grids cover them */
+		kf_aabb box = *r;
+		for (uint32_t p = 0; p < point_count; p++)
+			kf_aabb_add(&box, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
+		kp_fog_grid_init(&b->fgrid, &box, spacing);
+		const kp_fog_grid *g = &b->fgrid;
+		if (g->count > (1u << 24))
+			return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many",
+				(unsigned long long)g->count);
+		b->fn = (uint32_t)g->count;
+		kf_aabb_add(&b->bounds, kf_v3(g->lo[0], g->lo[1], g->lo[2]));
+		kf_aabb_add(&b->bounds, kf_v3(g->lo[0] + (g->n[0] - 1) * g->h, g->lo[1] + (g->n[1] - 1) * g->h,
+			g->lo[2] + (g->n[2] - 1) * g->h));
+	}
 	uint64_t max_texels = kp_list_grid_max_texels(&b->bounds, b->texel);
 	b->max_texels = max_texels;
 	/* footprint box slack: the CPU's 1e-4 texel in double, plus what float projections of
@@ -833,6 +972,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		return -1;
 
 	progress(b, "direct", 0, 1);
+	if (scene->fog_count && fog_setup(b, scene, err))
+		return -1;
 	if (direct(b, scene, spacing * KP_BAKE_SHADOW_OFFSET, err))
 		return -1;
 	push po = { .mode = 0, .weight = b->weight };
@@ -850,10 +991,21 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 
 	/* surfel links of every direction kept across passes when they fit */
 	uint64_t range = b->vk.props.limits.maxStorageBufferRange;
-	uint64_t all_links = (uint64_t)rays * b->S * 4;
-	bool cached = bounces > 1 && all_links <= range && all_links <= LINK_BUDGET;
+	uint64_t all_links = (uint64_t)rays * b->S * 4, node_links = (uint64_t)rays * b->fn * 8;
+	bool cached = bounces > 1 && all_links <= range && node_links <= range &&
+		all_links + node_links <= LINK_BUDGET;
 	if (bounces > 0 && ensure(b, B_SLINKS, cached ? all_links : (uint64_t)b->S * 4, "surfel links", err))
 		return -1;
+	if (bounces > 0 && b->fog_media) { /* the nodes as points, until the resolve */
+		if (ensure(b, B_POINTS, (uint64_t)b->fn * 16, "fog nodes", err) ||
+			ensure(b, B_PLINKS, cached ? node_links : (uint64_t)b->fn * 8, "fog node links", err) ||
+			ensure(b, B_SHACC, (uint64_t)b->fn * 64, "fog node gather", err))
+			return -1;
+		float *np = b->buf[B_POINTS].map;
+		for (uint32_t j = 0; j < b->fn; j++)
+			for (int k = 0; k < 4; k++)
+				np[(size_t)j * 4 + k] = k < 3 ? (float)b->fnodes[(size_t)j * 3 + k] : 0.0f;
+	}
 	bool tail = bounces >= 2;
 	if (tail) {
 		size_t bytes = sizeof(float) * 4 * (b->S ? b->S : 1);
@@ -866,8 +1018,16 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		if (bounce_pass(b, k, cached, tail, err))
 			return -1;
 	/* the bounces past the last pass (the CPU's own arithmetic on the device's radiance) */
-	if (tail)
-		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1], NULL);
+	if (tail) {
+		double gain[4];
+		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1], gain);
+		float *src = b->buf[B_FSRC].map;
+		for (size_t j = 0; b->fog_media && j < (size_t)b->fn * 4; j++) { /* as bake_cpu.c's */
+			double d1 = (double)src[j] - b->fprev[j];
+			if (d1 > 0)
+				src[j] = (float)(src[j] + gain[j % 4] * d1);
+		}
+	}
 
 	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU, or in
 	 * rounds that stop at the target error */
@@ -915,10 +1075,6 @@ int kp_bake_vk_on(const kp_bake_scene *scene, const double *points, uint32_t poi
 	if (!scene || (point_count && (!points || !sh_out)) || (scene->tri_count && !scene->tris) ||
 		(scene->material_count && !scene->materials) || (scene->light_count && !scene->lights))
 		return kf_fail(err, KF_ERR_INTERNAL, "kp_bake_vk: missing scene, points or output");
-	if (scene->fog_count) /* docs/baker.md "Fog": the CPU baker carries light through fog */
-		return kf_fail(err, KF_ERR_LIMIT, "the Vulkan baker does not bake fog (%u %s reach "
-			"this volume): bake it with --device cpu", scene->fog_count,
-			scene->fog_count == 1 ? "medium" : "media");
 	kp_bake_options defaults;
 	memset(&defaults, 0, sizeof defaults);
 	kp_bake_options o = opt ? *opt : defaults;
