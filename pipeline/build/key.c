@@ -45,6 +45,17 @@ static double unsigned_zero(double v)
 	return v == 0 ? 0 : v;
 }
 
+/* A probe's or a fog box's wad, name and world transform */
+static void hash_place(kp_hasher *h, const char *wad, const char *name, const kf_mat4 *world)
+{
+	kp_hasher_str(h, "wad", wad);
+	kp_hasher_str(h, "name", name);
+	double xf[16];
+	for (int j = 0; j < 16; j++)
+		xf[j] = unsigned_zero(world->m[j]);
+	kp_hasher_field(h, "world", xf, sizeof xf);
+}
+
 static void hash_fog(kp_hasher *h, const char *tag, const kf_fog *f)
 {
 	double v[6] = { unsigned_zero(f->density), unsigned_zero(f->albedo[0]), unsigned_zero(f->albedo[1]),
@@ -113,12 +124,7 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 					p = q;
 			}
 			last = p;
-			kp_hasher_str(&h, "wad", w->wads[p->wad].name);
-			kp_hasher_str(&h, "name", p->name);
-			double xf[16];
-			for (int j = 0; j < 16; j++)
-				xf[j] = unsigned_zero(p->world.m[j]);
-			kp_hasher_field(&h, "world", xf, sizeof xf);
+			hash_place(&h, w->wads[p->wad].name, p->name, &p->world);
 			kp_hasher_u64(&h, "resolution", p->def.resolution);
 			kp_hasher_field(&h, "desaturate", &p->def.desaturate, sizeof p->def.desaturate);
 			kp_hasher_field(&h, "directionality", &p->def.directionality, sizeof p->def.directionality);
@@ -158,12 +164,7 @@ uint32_t kp_volume_key_fields(const kp_world *w, uint32_t vi, const char *backen
 					p = q;
 			}
 			last = p;
-			kp_hasher_str(&h, "wad", w->wads[p->wad].name);
-			kp_hasher_str(&h, "name", p->name);
-			double xf[16];
-			for (int j = 0; j < 16; j++)
-				xf[j] = unsigned_zero(p->world.m[j]);
-			kp_hasher_field(&h, "world", xf, sizeof xf);
+			hash_place(&h, w->wads[p->wad].name, p->name, &p->world);
 			hash_fog(&h, "fog", &p->def);
 		}
 		kp_hash fh = kp_hasher_final(&h);

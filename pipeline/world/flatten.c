@@ -579,6 +579,30 @@ static item *item_push(ctx *c, tmpl *t, item_kind kind, uint32_t src)
 }
 
 /* Overlays the scenes of `layers` (file indices, in order) by node path into items of t. */
+
+/* An item of a node's extras that takes the node's name (a reflection probe, a fog box: the
+ * name is theirs, and one in index.json), placed at local, named in messages by what; NULL
+ * with c->err set on a bad name or no memory. */
+static item *named_item(ctx *c, tmpl *t, item_kind kind, const onode *o, uint32_t file,
+	const kf_mat4 *local, const char *what, const char *kind_name)
+{
+	if (kf_name_check(what, o->name, c->err) != 0) {
+		kf_error_prefix(c->err, "the %s takes its node's name", kind_name);
+		return NULL;
+	}
+	item *it = item_push(c, t, kind, file);
+	if (!it)
+		return NULL;
+	it->local = *local;
+	it->name = kf_strdup(o->name);
+	it->what = it->name ? kf_strdup(what) : NULL;
+	if (!it->what) {
+		kf_nomem(c->err, "%s: %s", what, kind_name);
+		return NULL;
+	}
+	return it;
+}
+
 static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32_t layer_count,
 	bool allow_outside, tmpl *t)
 {
@@ -788,56 +812,24 @@ static int overlay_scenes(ctx *c, uint32_t owner, const uint32_t *layers, uint32
 		if (o->probe_json) {
 			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->probe_file].path, o->path);
 			kf_reflection_probe pr;
-			if (kf_reflection_probe_parse_extras(what, o->probe_json, &pr, c->err) != 0) {
+			item *it = NULL;
+			if (kf_reflection_probe_parse_extras(what, o->probe_json, &pr, c->err) != 0 ||
+				!(it = named_item(c, t, IT_PROBE, o, o->probe_file, &tw[i], what, "reflection probe"))) {
 				rc = -1;
 				break;
 			}
-			if (kf_name_check(what, o->name, c->err) != 0) {
-				/* the node's name becomes the probe's, and a name in index.json */
-				kf_error_prefix(c->err, "the reflection probe takes its node's name");
-				rc = -1;
-				break;
-			}
-			item *it = item_push(c, t, IT_PROBE, o->probe_file);
-			if (!it) {
-				rc = -1;
-				break;
-			}
-			it->local = tw[i];
 			it->probe = pr;
-			it->name = kf_strdup(o->name);
-			it->what = it->name ? kf_strdup(what) : NULL;
-			if (!it->what) {
-				rc = kf_nomem(c->err, "%s: reflection probe", what);
-				break;
-			}
 		}
 		if (o->fog_json) {
 			snprintf(what, sizeof what, "%s: node '%s'", w->files[o->fog_file].path, o->path);
 			kf_fog fg;
-			if (kf_fog_parse_extras(what, o->fog_json, &fg, c->err) != 0) {
+			item *it = NULL;
+			if (kf_fog_parse_extras(what, o->fog_json, &fg, c->err) != 0 ||
+				!(it = named_item(c, t, IT_FOG, o, o->fog_file, &tw[i], what, "fog box"))) {
 				rc = -1;
 				break;
 			}
-			if (kf_name_check(what, o->name, c->err) != 0) {
-				/* the node's name becomes the fog box's, and a name in index.json */
-				kf_error_prefix(c->err, "the fog box takes its node's name");
-				rc = -1;
-				break;
-			}
-			item *it = item_push(c, t, IT_FOG, o->fog_file);
-			if (!it) {
-				rc = -1;
-				break;
-			}
-			it->local = tw[i];
 			it->fog = fg;
-			it->name = kf_strdup(o->name);
-			it->what = it->name ? kf_strdup(what) : NULL;
-			if (!it->what) {
-				rc = kf_nomem(c->err, "%s: fog box", what);
-				break;
-			}
 		}
 	}
 	free(tw);
