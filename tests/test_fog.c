@@ -7,7 +7,9 @@
  *    is the fog-free one, Le / (1 - a); a grey fog against the path tracer;
  *  - a sun beam through a roof opening into a dark room of fog, against the path tracer (32,768
  *    paths a point): band 0 RGB within 5% at every one of 27 points, A within 7%;
- *  - determinism: the same bytes at 1 and 2 threads.
+ *  - determinism: the same bytes at 1 and 2 threads;
+ *  - a reflection probe beside the beam: its cube's band 0 against the path tracer's SH at the
+ *    capture point, within 5% (and far off shaded as if there were no fog).
  * Under the sanitizers the bakes take fewer rays and the sun beam runs for its bytes alone. */
 #include <math.h>
 #include <stdio.h>
@@ -19,7 +21,9 @@
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
 #include "bake_scenes.h"
+#include "pipeline/bake/bvh.h"
 #include "pipeline/bake/fog.h"
+#include "pipeline/bake/probe.h"
 #include "pipeline/bake/surfel.h"
 #include "test.h"
 
@@ -335,11 +339,74 @@ static void sun_beam(void)
 	kp_oracle_case_free(&c);
 }
 
+/* A reflection probe in the fog room (pipeline/bake/probe.h): its cube's band 0 against the
+ * path tracer's SH at the capture point, where the fog is most of what it sees; and the same
+ * cube shaded as if there were no fog, which is far off. */
+static void probe_in_fog(void)
+{
+	kp_oracle_case c = { 0 };
+	kp_bake_fog fog;
+	double lo[3], hi[3];
+	REQUIRE(kp_oracle_scene_fog_room(&c, &fog, lo, hi) == 0);
+	c.scene.fogs = &fog;
+	c.scene.fog_count = 1;
+	const double pos[3] = { -0.4, 1.4, 0.3 };
+	const uint32_t e = 16;
+	kp_bvh bvh;
+	kf_error err = { 0 };
+	REQUIRE(kp_bvh_build(c.scene.tris, c.scene.tri_count, &bvh, &err) == 0);
+	kp_probe_view v;
+	REQUIRE(kp_probe_view_make(&c.scene, &bvh, pos, e, 0.1, NULL, &v, &err) == 0);
+	CHECK(v.capture == (int32_t)v.point_count - 1);
+	const uint32_t rays = bs_sanitized() ? 64 : 512;
+	float *sh = malloc(sizeof(float) * 16 * v.point_count), *rgba = malloc(sizeof(float) * 4 * 6 * e * e);
+	REQUIRE(sh && rgba);
+	kp_bake_options o = { .rays = rays, .surfel_spacing = 0.1, .seed = 3 };
+	REQUIRE(kp_bake_cpu(&c.scene, v.points, v.point_count, &o, sh, NULL, &err) == 0);
+	kp_probe_shade(&v, sh, NULL, rgba);
+	float cube[4][3], clear[4][3];
+	kp_probe_project(rgba, e, cube);
+	kp_probe_view plain = v; /* the texels as if the fog were not there */
+	plain.capture = -1;
+	kp_probe_shade(&plain, sh, NULL, rgba);
+	kp_probe_project(rgba, e, clear);
+	const kp_oracle_medium om = { .sigma_t = fog.sigma_t, .albedo = { fog.albedo[0], fog.albedo[1],
+		fog.albedo[2] }, .lo = { lo[0], lo[1], lo[2] }, .hi = { hi[0], hi[1], hi[2] } };
+	kp_oracle_case one = c;
+	one.points = (double *)pos;
+	one.point_count = 1;
+	float *se = NULL, *pt = trace(&one, &om, bs_sanitized() ? 16384 : 131072, &se);
+	REQUIRE(pt);
+	double worst = 0, off = 0;
+	for (int ch = 0; ch < 3; ch++) {
+		worst = fmax(worst, fabs(cube[0][ch] - pt[ch]) / pt[ch]);
+		off = fmax(off, fabs(clear[0][ch] - pt[ch]) / pt[ch]);
+	}
+	printf("probe in fog: cube band 0 %.4f %.4f %.4f, path tracer %.4f %.4f %.4f (se %.2f%%): within "
+		"%.2f%%; the cube without the fog %.0f%% off\n", cube[0][0], cube[0][1], cube[0][2], pt[0], pt[1],
+		pt[2], 100 * se[0] / pt[0], 100 * worst, 100 * off);
+	const float *cap = sh + 16 * (size_t)v.capture;
+	printf("  the bake's own SH at the capture point: %.4f %.4f %.4f\n", cap[0], cap[1], cap[2]);
+	if (!bs_sanitized())
+		CHECK(worst < 0.05);
+	CHECK(off > 0.2);
+	free(sh);
+	free(rgba);
+	free(pt);
+	free(se);
+	kp_probe_view_free(&v);
+	kp_bvh_free(&bvh);
+	c.scene.fogs = NULL;
+	c.scene.fog_count = 0;
+	kp_oracle_case_free(&c);
+}
+
 int main(void)
 {
 	optical_depth();
 	segment_uniform();
 	furnace();
 	sun_beam();
+	probe_in_fog();
 	return test_finish();
 }

@@ -170,11 +170,11 @@ static double grid_exit(const kp_fog_grid *g, const double o[3], const double w[
 	return lo < hi ? hi : 0;
 }
 
-/* One piece [a, b] of a segment: scales *T by its transmittance and adds its in-scatter
- * (albedo x the transmittance it takes away x S at the tap) to acc. */
-static void piece(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
-	const uint8_t *valid, const double o[3], const double w[3], double a, double b, double tap,
-	double *T, double acc[4])
+/* One piece [a, b] of a segment: scales *T by its transmittance and sets wt (4 channels) to
+ * what it scatters per unit S: albedo x the transmittance it takes away. false when it takes
+ * none. */
+static inline bool piece(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3], double a,
+	double b, double *T, double wt[4])
 {
 	double tau = 0, at[4] = { 0, 0, 0, 0 }, inf_alb[4] = { 0, 0, 0, 0 };
 	bool infinite = false;
@@ -197,36 +197,57 @@ static void piece(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const 
 			at[ch] += al[ch] * d;
 	}
 	if (!infinite && !(tau > 0))
-		return;
+		return false;
 	double Tn = infinite ? 0 : *T * exp(-tau), gone = *T - Tn;
-	if (gone > 0) {
-		double p[3] = { o[0] + tap * w[0], o[1] + tap * w[1], o[2] + tap * w[2] }, s[4];
-		sample(g, src, valid, p, s);
-		for (int ch = 0; ch < 4; ch++)
-			acc[ch] += (infinite ? inf_alb[ch] : at[ch] / tau) * gone * s[ch];
-	}
 	*T = Tn;
+	if (!(gone > 0))
+		return false;
+	for (int ch = 0; ch < 4; ch++)
+		wt[ch] = (infinite ? inf_alb[ch] : at[ch] / tau) * gone;
+	return true;
+}
+
+static inline uint32_t pieces(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double len, double cap, double step, double u, double tap[KP_FOG_TAPS + 1],
+	double wt[KP_FOG_TAPS + 1][4], double *T)
+{
+	double len0 = len > 0 ? len : 0;
+	cap = fmin(len0, cap > 0 ? cap : 0);
+	*T = 1;
+	uint32_t K = 0, out = 0;
+	if (cap > 0) {
+		double c = ceil(cap / step);
+		K = c < 1 ? 1 : c > KP_FOG_TAPS ? KP_FOG_TAPS : (uint32_t)c;
+	}
+	for (uint32_t k = 0; k < K; k++) {
+		double a = cap * k / K, b = cap * (k + 1) / K;
+		if (piece(f, n, o, w, a, b, T, wt[out]))
+			tap[out++] = a + u * (b - a);
+	}
+	if (cap < len0 && piece(f, n, o, w, cap, len0, T, wt[out]))
+		tap[out++] = isinf(len0) ? cap : cap + u * (len0 - cap);
+	return out;
+}
+
+uint32_t kp_fog_pieces(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double len, double cap, double step, double u, double tap[KP_FOG_TAPS + 1],
+	double wt[KP_FOG_TAPS + 1][4], double *T)
+{
+	return pieces(f, n, o, w, len, cap, step, u, tap, wt, T);
 }
 
 void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
 	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4])
 {
-	double len0 = len > 0 ? len : 0;
-	double cap = fmin(len0, grid_exit(g, o, w));
-	double T = 1, acc[4] = { 0, 0, 0, 0 };
-	uint32_t K = 0;
-	if (cap > 0) {
-		double c = ceil(cap / g->h);
-		K = c < 1 ? 1 : c > KP_FOG_TAPS ? KP_FOG_TAPS : (uint32_t)c;
+	double tap[KP_FOG_TAPS + 1], wt[KP_FOG_TAPS + 1][4], T, acc[4] = { 0, 0, 0, 0 };
+	uint32_t np = pieces(f, n, o, w, len, grid_exit(g, o, w), g->h, u, tap, wt, &T);
+	for (uint32_t k = 0; k < np; k++) {
+		double p[3] = { o[0] + tap[k] * w[0], o[1] + tap[k] * w[1], o[2] + tap[k] * w[2] }, s[4];
+		sample(g, src, valid, p, s);
+		for (int ch = 0; ch < 4; ch++)
+			acc[ch] += wt[k][ch] * s[ch];
 	}
-	for (uint32_t k = 0; k < K; k++) {
-		double a = cap * k / K, b = cap * (k + 1) / K;
-		piece(f, n, g, src, valid, o, w, a, b, a + u * (b - a), &T, acc);
-	}
-	if (cap < len0)
-		piece(f, n, g, src, valid, o, w, cap, len0, isinf(len0) ? cap : cap + u * (len0 - cap), &T,
-			acc);
 	for (int ch = 0; ch < 4; ch++)
 		out[ch] = (float)(T * end[ch] + acc[ch]);
 }

@@ -72,6 +72,16 @@ enum { KP_FOG_VALIDITY_RAYS = 32 };
 int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
 	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid);
 
+/* The pieces kp_fog_segment reads S at, for a segment from o along w of length len
+ * (INFINITY: to the sky): [0, min(len, cap)] in up to KP_FOG_TAPS equal pieces of about step
+ * metres, and the rest as one. Each piece that takes light away gives its tap (the distance
+ * along w, u of the way in; the rest's start when it is infinite) and its weight wt: what it
+ * scatters towards o per unit S, albedo (RGB, luminance) x the transmittance it takes away.
+ * *T: the transmittance of the whole segment. Returns how many pieces were written. */
+uint32_t kp_fog_pieces(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
+	double len, double cap, double step, double u, double tap[KP_FOG_TAPS + 1],
+	double wt[KP_FOG_TAPS + 1][4], double *T);
+
 /* A jitter in [0, 1) for receiver i along direction d (a hash: the same on every machine). */
 double kp_fog_jitter(uint64_t seed, uint64_t i, uint32_t d);
 

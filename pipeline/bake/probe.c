@@ -9,7 +9,9 @@
 #include "formats/alloc.h"
 #include "formats/cube.h"
 #include "formats/shmath.h"
+#include "formats/sampler.h"
 #include "pipeline/bake/direct.h"
+#include "pipeline/bake/fog.h"
 #include "pipeline/bake/settings.h"
 #include "pipeline/bake/surfel.h"
 
@@ -162,6 +164,66 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 	(*pt)++;
 }
 
+/* The fog along texel x's ray pos + t dir, t in [0, len]: its transmittance, the lights'
+ * single scattering and the weight of the GI's S (probe.h). cap: where the equal pieces end
+ * (the scene region's far side; the rest is one piece). */
+enum { KP_PROBE_FOG_SPANS = 4 };
+static void texel_fog(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
+	const double dir[3], double len, double cap, kp_probe_texel *x)
+{
+	/* KP_PROBE_FOG_SPANS spans of KP_FOG_TAPS pieces each over [0, min(len, cap)], then the rest:
+	 * the texel's ray is one, where the walks' segments are many */
+	double dl[3] = { 0, 0, 0 }, gi[2][3] = { { 0, 0, 0 }, { 0, 0, 0 } }, Tall = 1;
+	double end = fmin(len, cap > 0 ? cap : 0);
+	for (uint32_t sp = 0; sp <= KP_PROBE_FOG_SPANS; sp++) {
+		double a = sp < KP_PROBE_FOG_SPANS ? end * sp / KP_PROBE_FOG_SPANS : end;
+		double b = sp < KP_PROBE_FOG_SPANS ? end * (sp + 1) / KP_PROBE_FOG_SPANS : len;
+		if (!(b > a))
+			continue;
+		double o[3] = { pos[0] + a * dir[0], pos[1] + a * dir[1], pos[2] + a * dir[2] };
+		double tap[KP_FOG_TAPS + 1], wt[KP_FOG_TAPS + 1][4], T;
+		bool tail = sp == KP_PROBE_FOG_SPANS;
+		uint32_t np = kp_fog_pieces(scene->fogs, scene->fog_count, o, dir, b - a, tail ? 0 : b - a,
+			(b - a) / KP_FOG_TAPS, 0.5, tap, wt, &T);
+		for (uint32_t k = 0; k < np; k++) {
+			double p[3] = { o[0] + tap[k] * dir[0], o[1] + tap[k] * dir[1], o[2] + tap[k] * dir[2] }, e[3];
+			kp_direct_at(scene, bvh, p, NULL, 0, e); /* S of the lights = E / 4 pi */
+			double f1 = isinf(len) ? 0 : fmin(1, (a + tap[k]) / len); /* how far to the hit */
+			for (int ch = 0; ch < 3; ch++) {
+				dl[ch] += Tall * wt[k][ch] * e[ch] / (4 * KF_PI);
+				gi[0][ch] += Tall * wt[k][ch] * (1 - f1);
+				gi[1][ch] += Tall * wt[k][ch] * f1;
+			}
+		}
+		Tall *= T;
+	}
+	double T = Tall;
+	x->fog_t = (float)T;
+	for (int ch = 0; ch < 3; ch++) {
+		x->fog_direct[ch] = (float)dl[ch];
+		x->fog_gi[0][ch] = (float)gi[0][ch];
+		x->fog_gi[1][ch] = (float)gi[1][ch];
+	}
+}
+
+/* Where the ray pos + t dir leaves box b (0 when pos is outside and it misses). */
+static double box_exit(const kf_aabb *b, const double pos[3], const double dir[3])
+{
+	const double lo[3] = { b->lo.x, b->lo.y, b->lo.z }, hi[3] = { b->hi.x, b->hi.y, b->hi.z };
+	double a = 0, e = INFINITY;
+	for (int k = 0; k < 3; k++) {
+		if (dir[k] == 0) {
+			if (!(pos[k] >= lo[k] && pos[k] <= hi[k]))
+				return 0;
+			continue;
+		}
+		double ta = (lo[k] - pos[k]) / dir[k], tb = (hi[k] - pos[k]) / dir[k];
+		a = fmax(a, fmin(ta, tb));
+		e = fmin(e, fmax(ta, tb));
+	}
+	return a < e ? e : 0;
+}
+
 int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
 	uint32_t edge, double spacing, const kp_probe_sky *sky, kp_probe_view *out, kf_error *err)
 {
@@ -171,8 +233,9 @@ int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const doub
 			edge, KP_PROBE_EDGE_MIN, KP_PROBE_EDGE_MAX);
 	size_t n = (size_t)KF_CUBE_FACES * edge * edge;
 	out->edge = edge;
+	out->capture = -1;
 	out->texels = kf_calloc(n, sizeof *out->texels);
-	out->points = kf_mallocarray(n * 3, sizeof *out->points);
+	out->points = kf_mallocarray(n * 3 + 3, sizeof *out->points);
 	if (!out->texels || !out->points)
 		return kf_nomem(err, "reflection probe: a cube of %u texels a face", edge);
 	uint32_t pt = 0;
@@ -181,6 +244,31 @@ int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const doub
 			for (uint32_t i = 0; i < edge; i++)
 				trace_texel(scene, bvh, pos, f, i, j, edge, sky, spacing,
 					&out->texels[((size_t)f * edge + j) * edge + i], out->points, &pt);
+	if (scene->fog_count) {
+		for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
+			for (uint32_t j = 0; j < edge; j++)
+				for (uint32_t i = 0; i < edge; i++) {
+					kp_probe_texel *x = &out->texels[((size_t)f * edge + j) * edge + i];
+					if (x->point == KP_PROBE_BLACK)
+						continue;
+					double dir[3];
+					kf_cube_dir(f, i, j, edge, dir);
+					double len = INFINITY;
+					if (x->point >= 0) {
+						const double *q = out->points + 3 * (size_t)x->point;
+						/* the hit: the read point less its offset off the surface */
+						double h[3];
+						for (int k = 0; k < 3; k++)
+							h[k] = q[k] - x->normal[k] * spacing * KP_PROBE_POINT_OFFSET;
+						len = sqrt((h[0] - pos[0]) * (h[0] - pos[0]) + (h[1] - pos[1]) * (h[1] - pos[1]) +
+							(h[2] - pos[2]) * (h[2] - pos[2]));
+					}
+					texel_fog(scene, bvh, pos, dir, len, box_exit(&scene->region, pos, dir), x);
+				}
+		out->capture = (int32_t)pt;
+		memcpy(out->points + 3 * (size_t)pt, pos, 3 * sizeof *pos);
+		pt++;
+	}
 	out->point_count = pt;
 	return 0;
 }
@@ -206,6 +294,16 @@ void kp_probe_shade(const kp_probe_view *v, const float *sh, const kp_probe_sky 
 						x->normal[1], x->normal[2], NULL, NULL, total);
 					for (int k = 0; k < 3; k++)
 						o[k] = (float)(x->radiance[k] + x->albedo[k] / KF_PI * total[k]);
+				}
+				if (v->capture >= 0 && x->point != KP_PROBE_BLACK) { /* through the fog */
+					/* the GI's S at the capture point and at the hit, the sky's share with it */
+					double s0[3], s1[3] = { 0, 0, 0 };
+					kf_fog_inscatter(sh + 16 * (size_t)v->capture, sky_sh, s0);
+					if (x->point >= 0)
+						kf_fog_inscatter(sh + 16 * (size_t)x->point, sky_sh, s1);
+					for (int k = 0; k < 3; k++)
+						o[k] = (float)(x->fog_t * o[k] + x->fog_direct[k] + x->fog_gi[0][k] * s0[k] +
+							x->fog_gi[1][k] * s1[k]);
 				}
 			}
 }

@@ -20,6 +20,12 @@
  *  - the back of a one-sided surface: black (the bakers' and the path tracer's rule);
  *  - nothing: the sky in that direction (the EXR's texel when given, else the sky's L1 SH
  *    clamped at 0; black without a sky).
+ * With fog in the scene (pipeline/bake/fog.h), what a texel shows comes through it: its
+ * transmittance along the ray times the above, plus the fog's in-scatter over the pieces of the
+ * ray (kp_fog_pieces, taps at their middles): the analytic lights' single scattering at each
+ * tap exactly (kp_direct_at with shadow rays, through the fog), and the GI's S (formats/sampler.h
+ * kf_fog_inscatter) linear along the ray from the capture point (the bake's SH there: the
+ * view's last point) to the hit's read point. A back face brings nothing, as in the bakers.
  * One ray per texel centre: a probe's texels are large and its purpose is intensity and
  * balance, not sharp reflections. Deterministic; no threads (a 32-texel cube is 6,144 rays). */
 #ifndef KILN_PROBE_H
@@ -52,13 +58,20 @@ typedef struct kp_probe_texel {
 	float albedo[3];      /* at the hit (kp_tri_shade) */
 	float radiance[3];    /* what is known before the bake: Le + albedo / pi E_lights; for
 	                         KP_PROBE_SKY the sky across the texel */
+	float fog_t;          /* fog: the ray's transmittance (1 without fog) */
+	float fog_direct[3];  /* fog: the lights' single scattering along the ray */
+	float fog_gi[2][3];   /* fog: the ray's in-scatter per unit S of the GI, S taken linear
+	                         along the ray from the capture point's [0] to the hit's [1] (the
+	                         bake's SH at both; a sky texel: the capture point's alone) */
 } kp_probe_texel;
 
 typedef struct kp_probe_view {
 	uint32_t edge;        /* texels a face side */
 	kp_probe_texel *texels; /* KF_CUBE_FACES x edge x edge: face, then row j, then column i */
-	double *points;       /* 3 doubles a hit texel: where the bake's irradiance is needed */
+	double *points;       /* 3 doubles a hit texel: where the bake's irradiance is needed; with
+	                         fog the capture point last */
 	uint32_t point_count;
+	int32_t capture;      /* fog: the capture point's index in points; -1 without fog */
 } kp_probe_view;
 
 /* The sky the texels that meet nothing show: sh [coef][RGB] (the wad's sky.json) or NULL; the
