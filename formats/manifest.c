@@ -1081,6 +1081,7 @@ static int parse_manifest(ctx *c, const kf_json *root, kf_manifest *m)
 			if (parse_fog(c, v, &m->fog))
 				return -1;
 			m->has_fog = true;
+			m->fog_loc = loc_of(c, v);
 			break;
 		default:
 			return -1;

@@ -142,6 +142,7 @@ typedef struct kf_manifest {
 	bool allow_outside_root;  /* "allow_outside_root": paths may leave the project root */
 	bool has_fog;             /* "fog": the wad's fog (kf_fog above) */
 	kf_fog fog;
+	kf_loc fog_loc;
 } kf_manifest;
 
 /* Parses the manifest at path. On error returns -1 with err = "path:line:col: what"; *out is

@@ -1369,6 +1369,14 @@ static int expand(ctx *c, uint32_t fi, const kf_mat4 *M, const kf_flags *outer, 
 			break;
 		case IT_REF: {
 			uint32_t target = it->a;
+			const kf_manifest *tm = w->files[target].manifest;
+			if (tm && tm->has_fog) { /* a wad's fog is its own volumes': a prefab has none */
+				const kf_loc *floc = &tm->fog_loc;
+				return kf_fail_at(c->err, KF_ERR_SCHEMA, floc->path, floc->line, floc->col, "'fog' fills all "
+					"of space for a wad's own GI volumes, so a prefab cannot carry one (this "
+					"manifest is placed by refnode '%s'%s%s); give the prefab a fog box node instead",
+					it->name, it->what ? " in " : "", it->what ? it->what : "");
+			}
 			if (c->skip_meshes && c->tmpls[target].lv == 1)
 				break; /* only meshes there, and they come from the cache */
 			for (uint32_t s = 0; s < c->depth; s++)

@@ -125,4 +125,12 @@ sed -i 's|"layers": \["rock.gltf", "lamp.gltf"\]|"layers": ["rock.gltf", "lamp.g
 refused 3 "mist.gltf: node 'mist': in 'fog': 'density' must be >= 0, got -1"
 sed -i 's|"density": -1|"density": 1|; s|"translation": \[10, 0.5, 0\]|"translation": [10, 0.5, 0], "scale": [1, 0, 1]|' mist.gltf
 refused 3 "node 'mist': fog box 'mist': its transform is degenerate"
+sed -i 's|, "scale": \[1, 0, 1\]||' mist.gltf
+# a prefab's manifest cannot carry a wad's fog (it would fill all of space for whoever places it)
+cat > prefabs/misty.wad.json <<'JSON'
+{"name": "misty", "layers": [],
+ "fog": {"density": 0.1}}
+JSON
+sed -i 's|"refnodes": \[|"refnodes": [{"name": "misty_a", "ref": "prefabs/misty.wad.json"},|' world.wad.json
+refused 3 "misty.wad.json:2:9: 'fog' fills all of space for a wad's own GI volumes, so a prefab cannot carry one (this manifest is placed by refnode 'misty_a')"
 echo ok
