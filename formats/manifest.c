@@ -802,6 +802,10 @@ static int parse_fog(ctx *c, const kf_json *o, kf_fog *out)
 		case FK_DENSITY:
 			if (read_num(c, v, "density", 0, false, &out->density))
 				return -1;
+			if (out->density > 0 && out->density < KF_FOG_DENSITY_MIN)
+				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'density' must be 0 (no fog) or at least %g "
+					"(1/m: a mean free path of a thousand kilometres), got %g", KF_FOG_DENSITY_MIN,
+					out->density);
 			if (out->density > KF_FOG_DENSITY_MAX)
 				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'density' must be at most %g (1/m: the mean "
 					"distance light travels in the fog is 1 / density), got %g",
@@ -818,7 +822,7 @@ static int parse_fog(ctx *c, const kf_json *o, kf_fog *out)
 						j, out->albedo[j]);
 			break;
 		case FK_HEIGHT:
-			if (read_num(c, v, "falloff_height", 0, true, &out->falloff_height))
+			if (read_num(c, v, "falloff_height", KF_FOG_FALLOFF_MIN, false, &out->falloff_height))
 				return -1;
 			if (!(out->falloff_height <= FLT_MAX))
 				return FAIL_AT(c, v, KF_ERR_SCHEMA, "'falloff_height' is beyond a 32-bit float's "

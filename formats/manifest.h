@@ -112,13 +112,15 @@ typedef struct kf_path_ref {
  * {"kiln": {"fog": {...}}} make a fog box, the node's [-1,1]^3, whose density adds to the
  * wad's inside it (for every volume whose influence region it reaches). Keys:
  *   density         extinction sigma_t in 1/m (at falloff_base when there is a falloff),
- *                   required, 0..KF_FOG_DENSITY_MAX
+ *                   required, 0 or KF_FOG_DENSITY_MIN..KF_FOG_DENSITY_MAX
  *   albedo          single-scattering albedo [r, g, b], each 0..1 (default [1, 1, 1]: a fog
  *                   that scatters all it stops)
- *   falloff_height  metres, > 0: the density is density x exp(-(y - falloff_base) /
+ *   falloff_height  metres, >= KF_FOG_FALLOFF_MIN: the density is density x exp(-(y - falloff_base) /
  *                   falloff_height), an exponential height fog; absent: homogeneous
  *   falloff_base    metres, the height the density is given at (default 0) */
 #define KF_FOG_DENSITY_MAX 100.0
+#define KF_FOG_DENSITY_MIN 1e-6  /* a density above 0 is at least this (the bakers' floats) */
+#define KF_FOG_FALLOFF_MIN 1e-3  /* metres: a thinner layer is a step, not a falloff */
 typedef struct kf_fog {
 	double density;
 	double albedo[3];

@@ -214,14 +214,16 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, uin
 }
 
 // ---- fog (pipeline/bake/fog.h; bake_vk.c uploads it): the walks' transfer through media ----
-// fogbuf[0] = the fog grid's lo.xyz, node spacing h; [1] = nodes per axis xyz, media count;
-// [2] = the jitter seed (its two 32-bit halves as float bits in x, y); [3 + 5m ..] medium m:
+// fogbuf[0] = the fog grid's lo.xyz, nominal spacing h; [1] = nodes per axis xyz, media count;
+// [2] = the jitter seed (its two 32-bit halves as float bits in x, y); [3] = the node spacing
+// per axis xyz (the nodes span the region exactly); [4 + 5m ..] medium m:
 // (sigma_t, height, y0, bounded), (albedo rgb, its luminance), world -> box rows 0..2; then
 // the nodes' validity, 4 a vec4. fsrc: S (fluence / 4 pi, RGBA) per node. pc.pad2 = media
 // (0: no fog, the walks as before).
 layout(std430, binding = 28) readonly buffer FogBuf { vec4 fogbuf[]; };
 layout(std430, binding = 29) readonly buffer FSrc { vec4 fsrc[]; };
 const uint FOG_TAPS = 4u; // KP_FOG_TAPS
+const uint FOG_MEDIA = 4u; // where the media start in fogbuf
 
 float fog_inf()
 {
@@ -231,7 +233,7 @@ float fog_inf()
 // The part [a, b] of [t0, t1] inside medium m along o + t w; false when none.
 bool fog_interval(uint m, vec3 o, vec3 w, float t0, float t1, out float a, out float b)
 {
-	uint base = 3u + 5u * m;
+	uint base = FOG_MEDIA + 5u * m;
 	a = t0;
 	b = t1;
 	if (fogbuf[base].w != 0.0) {
@@ -254,20 +256,19 @@ bool fog_interval(uint m, vec3 o, vec3 w, float t0, float t1, out float a, out f
 // Medium m's optical depth over [a, b] (a < b; b may be infinite).
 float fog_depth(uint m, vec3 o, vec3 w, float a, float b)
 {
-	vec4 f = fogbuf[3u + 5u * m];
+	vec4 f = fogbuf[FOG_MEDIA + 5u * m];
 	if (!(f.x > 0.0))
 		return 0.0;
 	if (!(f.y > 0.0))
 		return isinf(b) ? fog_inf() : f.x * (b - a);
-	float ea = exp(-(o.y + a * w.y - f.z) / f.y);
-	if (ea == 0.0)
-		return 0.0;
 	float k = w.y / f.y;
-	if (isinf(b))
-		return k > 0.0 ? f.x * ea / k : fog_inf();
-	float len = b - a, x = k * len;
-	float factor = abs(x) < 1e-4 ? len * (1.0 - 0.5 * x) : (1.0 - exp(-x)) / k;
-	return f.x * ea * factor;
+	if (isinf(b)) // to the sky: finite only upward
+		return k > 0.0 ? f.x * exp(-(o.y + a * w.y - f.z) / f.y) / k : fog_inf();
+	// from the lower end, so no exponential overflows where the depth is finite (fog.c)
+	float len = b - a, ak = abs(k), x = ak * len;
+	float ylo = min(o.y + a * w.y, o.y + b * w.y);
+	float factor = x < 0.01 ? len * (1.0 - x * (0.5 - x / 6.0)) : (1.0 - exp(-x)) / ak;
+	return f.x * exp(-(ylo - f.z) / f.y) * factor;
 }
 
 float fog_transmittance(vec3 o, vec3 w, float t0, float t1)
@@ -283,21 +284,20 @@ float fog_transmittance(vec3 o, vec3 w, float t0, float t1)
 
 bool fog_node_valid(uint j)
 {
-	uint base = 3u + 5u * pc.pad2;
+	uint base = FOG_MEDIA + 5u * pc.pad2;
 	return fogbuf[base + j / 4u][j % 4u] != 0.0;
 }
 
 // S at p: trilinear over the cell's valid nodes, clamped to the grid (fog.c sample).
 vec4 fog_sample(vec3 p)
 {
-	vec3 lo = fogbuf[0].xyz;
-	float h = fogbuf[0].w;
+	vec3 lo = fogbuf[0].xyz, dh = fogbuf[3].xyz;
 	uvec3 n = uvec3(fogbuf[1].xyz);
 	uvec3 i0;
 	vec3 fr;
 	for (uint k = 0u; k < 3u; k++) {
 		float top = float(n[k] - 1u);
-		float x = clamp((p[k] - lo[k]) / h, 0.0, top);
+		float x = dh[k] > 0.0 ? clamp((p[k] - lo[k]) / dh[k], 0.0, top) : 0.0;
 		uint i = uint(x);
 		if (n[k] >= 2u && i > n[k] - 2u)
 			i = n[k] - 2u;
@@ -325,7 +325,7 @@ vec4 fog_sample(vec3 p)
 float fog_grid_exit(vec3 o, vec3 w)
 {
 	vec3 lo = fogbuf[0].xyz;
-	vec3 hi = lo + (fogbuf[1].xyz - 1.0) * fogbuf[0].w;
+	vec3 hi = lo + (fogbuf[1].xyz - 1.0) * fogbuf[3].xyz;
 	float a = 0.0, b = fog_inf();
 	for (uint k = 0u; k < 3u; k++) {
 		if (w[k] == 0.0) {
@@ -353,7 +353,7 @@ void fog_piece(vec3 o, vec3 w, float a, float b, float tap, inout float T, inout
 		float d = fog_depth(m, o, w, ma, mb);
 		if (!(d > 0.0))
 			continue;
-		vec4 al = fogbuf[3u + 5u * m + 1u];
+		vec4 al = fogbuf[FOG_MEDIA + 5u * m + 1u];
 		if (isinf(d)) {
 			if (!infinite)
 				inf_alb = al;

@@ -343,7 +343,9 @@ static void test_rejects(void)
 	reject(HEAD "  \"fog\": {\"density\": 0.1, \"albedo\": [1, 1]}\n}", KF_ERR_TRANSFORM,
 		"w.wad.json:4:37: 'albedo' must be an array of 3 numbers, got 2", "");
 	reject(HEAD "  \"fog\": {\"density\": 0.1, \"falloff_height\": 0}\n}", KF_ERR_SCHEMA,
-		"w.wad.json:4:45: 'falloff_height' must be > 0, got 0", "");
+		"w.wad.json:4:45: 'falloff_height' must be >= 0.001, got 0", "");
+	reject(HEAD "  \"fog\": {\"density\": 1e-9}\n}", KF_ERR_SCHEMA,
+		"w.wad.json:4:22: 'density' must be 0 (no fog) or at least 1e-06", "got 1e-09");
 	reject(HEAD "  \"fog\": [0.1]\n}", KF_ERR_SCHEMA, "w.wad.json:4:10: 'fog' must be an object, got array", "");
 
 	/* wrong types */

@@ -4,7 +4,9 @@
 #include <math.h>
 #include <string.h>
 
+#include "formats/shmath.h"
 #include "pipeline/bake/bake_threads.h"
+#include "pipeline/bake/direct.h"
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
 
@@ -48,16 +50,19 @@ static double medium_depth(const kp_bake_fog *f, const double o[3], const double
 		return 0;
 	if (!(f->height > 0))
 		return isinf(b) ? INFINITY : f->sigma_t * (b - a);
-	/* sigma exp(-(y(t) - y0) / H), y(t) = o.y + t w.y: sigma e(a) (1 - exp(-k (b - a))) / k */
-	double ea = exp(-(o[1] + a * w[1] - f->y0) / f->height);
-	if (ea == 0)
-		return 0;
+	/* sigma exp(-(y(t) - y0) / H), y(t) = o.y + t w.y */
 	double k = w[1] / f->height;
-	if (isinf(b))
-		return k > 0 ? f->sigma_t * ea / k : INFINITY;
-	double len = b - a, x = k * len;
-	double factor = fabs(x) < 1e-12 ? len : -expm1(-x) / k;
-	return f->sigma_t * ea * factor;
+	if (isinf(b)) { /* to the sky: finite only upward, sigma e(a) / k */
+		if (!(k > 0))
+			return INFINITY;
+		return f->sigma_t * exp(-(o[1] + a * w[1] - f->y0) / f->height) / k;
+	}
+	/* from the lower end, so no exponential overflows where the depth is finite:
+	 * sigma e(y_lo) (1 - exp(-|k| len)) / |k| */
+	double len = b - a, ak = fabs(k), x = ak * len;
+	double ylo = fmin(o[1] + a * w[1], o[1] + b * w[1]);
+	double factor = x < 1e-12 ? len : -expm1(-x) / ak;
+	return f->sigma_t * exp(-(ylo - f->y0) / f->height) * factor;
 }
 
 double kp_fog_optical_depth(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
@@ -97,8 +102,8 @@ void kp_fog_grid_init(kp_fog_grid *g, const kf_aabb *bounds, double spacing)
 	g->count = 1;
 	for (int k = 0; k < 3; k++) {
 		g->n[k] = (uint32_t)ceil(e[k] / h) + 1;
-		double mid = 0.5 * (blo[k] + bhi[k]);
-		g->lo[k] = mid - 0.5 * (g->n[k] - 1) * h;
+		g->lo[k] = blo[k];
+		g->d[k] = g->n[k] > 1 ? e[k] / (g->n[k] - 1) : 0;
 		g->count *= g->n[k];
 	}
 }
@@ -107,9 +112,9 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3])
 {
 	uint64_t i = j % g->n[0], r = j / g->n[0];
 	uint64_t jy = r % g->n[1], k = r / g->n[1];
-	p[0] = g->lo[0] + (double)i * g->h;
-	p[1] = g->lo[1] + (double)jy * g->h;
-	p[2] = g->lo[2] + (double)k * g->h;
+	p[0] = g->lo[0] + (double)i * g->d[0];
+	p[1] = g->lo[1] + (double)jy * g->d[1];
+	p[2] = g->lo[2] + (double)k * g->d[2];
 }
 
 /* S at p: trilinear over the valid nodes of the cell, clamped to the grid. */
@@ -119,7 +124,8 @@ static void sample(const kp_fog_grid *g, const float *src, const uint8_t *valid,
 	uint32_t i0[3];
 	double f[3];
 	for (int k = 0; k < 3; k++) {
-		double x = (p[k] - g->lo[k]) / g->h, top = (double)(g->n[k] - 1);
+		double top = (double)(g->n[k] - 1);
+		double x = g->d[k] > 0 ? (p[k] - g->lo[k]) / g->d[k] : 0;
 		x = x > 0 ? (x < top ? x : top) : 0;
 		uint32_t i = (uint32_t)x;
 		if (g->n[k] >= 2 && i > g->n[k] - 2)
@@ -152,7 +158,7 @@ static double grid_exit(const kp_fog_grid *g, const double o[3], const double w[
 {
 	double lo = 0, hi = INFINITY;
 	for (int k = 0; k < 3; k++) {
-		double a = g->lo[k], b = g->lo[k] + (g->n[k] - 1) * g->h;
+		double a = g->lo[k], b = g->lo[k] + (g->n[k] - 1) * g->d[k];
 		if (w[k] == 0) {
 			if (!(o[k] >= a && o[k] <= b))
 				return 0;
@@ -261,6 +267,42 @@ double kp_fog_jitter(uint64_t seed, uint64_t i, uint32_t d)
 	x *= 0x94D049BB133111EBull;
 	x ^= x >> 31;
 	return (double)(x >> 11) * 0x1.0p-53;
+}
+
+/* ---- the lights at the nodes ---- */
+
+typedef struct light_ctx {
+	const kp_bake_scene *scene;
+	const kp_bvh *bvh;
+	const double *nodes;
+	const uint8_t *valid;
+	double min_dist;
+	float *out;
+} light_ctx;
+
+static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
+{
+	(void)worker;
+	light_ctx *c = vctx;
+	const double inv4pi = 1.0 / (4.0 * KF_PI);
+	for (uint64_t j = first; j < end; j++) {
+		float *o = c->out + j * 4;
+		o[0] = o[1] = o[2] = o[3] = 0;
+		if (!c->valid[j])
+			continue;
+		double e[3];
+		kp_direct_medium(c->scene, c->bvh, c->nodes + j * 3, c->min_dist, e);
+		for (int ch = 0; ch < 3; ch++)
+			o[ch] = (float)(e[ch] * inv4pi);
+	}
+}
+
+int kp_fog_node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+	const uint8_t *valid, uint64_t count, double h, uint32_t threads,
+	volatile sig_atomic_t *cancel, float *out)
+{
+	light_ctx c = { scene, bvh, nodes, valid, 0.5 * h, out };
+	return kp_parallel_for(threads, count, 64, light_run, &c, cancel);
 }
 
 /* ---- which nodes lie inside geometry ---- */

@@ -41,14 +41,17 @@ double kp_fog_optical_depth(const kp_bake_fog *f, uint32_t n, const double o[3],
 double kp_fog_transmittance(const kp_bake_fog *f, uint32_t n, const double o[3], const double w[3],
 	double t0, double t1);
 
-/* The grid S is kept on: nodes lo + (i, j, k) h, i < nx fastest. */
+/* The grid S is kept on: nodes lo + (i d0, j d1, k d2), i < nx fastest, spanning its bounds
+ * exactly (so the list grids, which cover the region, cover them); h the nominal spacing, each
+ * d at most h. */
 typedef struct kp_fog_grid {
-	double lo[3], h;
+	double lo[3], h, d[3];
 	uint32_t n[3];
 	uint64_t count;
 } kp_fog_grid;
 
-/* The grid over bounds (kp_fog_grid_init's rule above) at surfel spacing `spacing`. */
+/* The grid over bounds (the bake's region; kp_fog_grid_init's rule above) at surfel spacing
+ * `spacing`. */
 void kp_fog_grid_init(kp_fog_grid *g, const kf_aabb *bounds, double spacing);
 
 /* Node j's world position. */
@@ -63,6 +66,14 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3]);
 void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
 	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4]);
+
+/* The light of the analytic lights reaching each valid node (count nodes, 3 doubles each), as
+ * S: kp_direct_medium's irradiance (with the node spacing h / 2 as its nearest distance, so a
+ * node beside a lamp stands for its cell) / 4 pi, RGB into out[4 j ..], A 0; invalid nodes 0.
+ * Returns 0, 1 when cancelled. */
+int kp_fog_node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+	const uint8_t *valid, uint64_t count, double h, uint32_t threads,
+	volatile sig_atomic_t *cancel, float *out);
 
 /* Marks the nodes inside geometry (valid 0): those whose rays, KP_FOG_VALIDITY_RAYS
  * directions of a spherical Fibonacci set, meet the back of a one-sided triangle first more

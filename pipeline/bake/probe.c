@@ -187,7 +187,8 @@ static void texel_fog(const kp_bake_scene *scene, const kp_bvh *bvh, const doubl
 			(b - a) / KP_FOG_TAPS, 0.5, tap, wt, &T);
 		for (uint32_t k = 0; k < np; k++) {
 			double p[3] = { o[0] + tap[k] * dir[0], o[1] + tap[k] * dir[1], o[2] + tap[k] * dir[2] }, e[3];
-			kp_direct_at(scene, bvh, p, NULL, 0, e); /* S of the lights = E / 4 pi */
+			/* S of the lights = E / 4 pi, the tap standing for its piece */
+			kp_direct_medium(scene, bvh, p, 0.5 * end / (KP_PROBE_FOG_SPANS * KP_FOG_TAPS), e);
 			double f1 = isinf(len) ? 0 : fmin(1, (a + tap[k]) / len); /* how far to the hit */
 			for (int ch = 0; ch < 3; ch++) {
 				dl[ch] += Tall * wt[k][ch] * e[ch] / (4 * KF_PI);

@@ -417,16 +417,9 @@ static void bake_free(bake *b)
 	free(b->flinks);
 }
 
-/* The fog's grid over the bake's region and points (fog_grid: before the list bounds, which
- * cover its nodes), its nodes' validity and the direct light reaching them (S before any gather: the analytic lights' single scattering). 0, 1
+/* The fog's grid over the bake's region (its nodes span it: the list grids cover them; points
+ * beyond it, a probe's far hits, read its edge), its nodes' validity and the light reaching them (S before any gather: the analytic lights' single scattering). 0, 1
  * cancelled, -1 error. */
-static void fog_grid(bake *b, double spacing)
-{
-	kf_aabb box = b->scene->region;
-	for (uint32_t p = 0; p < b->point_count; p++)
-		kf_aabb_add(&box, kf_v3(b->points[p * 3], b->points[p * 3 + 1], b->points[p * 3 + 2]));
-	kp_fog_grid_init(&b->fgrid, &box, spacing);
-}
 
 static int fog_setup(bake *b, const kp_bvh *bvh, kf_error *err)
 {
@@ -444,17 +437,10 @@ static int fog_setup(bake *b, const kp_bvh *bvh, kf_error *err)
 		return kf_nomem(err, "a fog grid of %u nodes", F);
 	for (uint32_t j = 0; j < F; j++)
 		kp_fog_grid_node(&b->fgrid, j, b->fnodes + (size_t)j * 3);
-	if (kp_fog_node_validity(b->scene, bvh, b->fnodes, F, b->threads, b->cancel, b->fvalid))
+	if (kp_fog_node_validity(b->scene, bvh, b->fnodes, F, b->threads, b->cancel, b->fvalid) ||
+		kp_fog_node_light(b->scene, bvh, b->fnodes, b->fvalid, F, b->fgrid.h, b->threads, b->cancel,
+			b->fdirect))
 		return 1;
-	const double inv4pi = 1.0 / (4.0 * KF_PI);
-	for (uint32_t j = 0; j < F; j++) {
-		if (!b->fvalid[j])
-			continue;
-		double e[3];
-		kp_direct_at(b->scene, bvh, b->fnodes + (size_t)j * 3, NULL, 0, e);
-		for (int ch = 0; ch < 3; ch++)
-			b->fdirect[(size_t)j * 4 + ch] = (float)(e[ch] * inv4pi);
-	}
 	memcpy(b->fsrc, b->fdirect, sizeof(float) * 4 * F);
 	return 0;
 }
@@ -642,13 +628,8 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	else
 		kp_bake_cpu_bounds(scene, points, point_count, &b.s, &b.bounds);
 	b.fog = scene->fog_count > 0;
-	if (b.fog) { /* the fog nodes are gathered as points are: the grids cover them */
-		fog_grid(&b, spacing);
-		const kp_fog_grid *g = &b.fgrid;
-		kf_aabb_add(&b.bounds, kf_v3(g->lo[0], g->lo[1], g->lo[2]));
-		kf_aabb_add(&b.bounds, kf_v3(g->lo[0] + (g->n[0] - 1) * g->h, g->lo[1] + (g->n[1] - 1) * g->h,
-			g->lo[2] + (g->n[2] - 1) * g->h));
-	}
+	if (b.fog) /* its nodes span the region, which the list grids cover */
+		kp_fog_grid_init(&b.fgrid, &scene->region, spacing);
 	b.max_texels = kp_list_grid_max_texels(&b.bounds, b.texel);
 	if (b.max_texels > (1ull << 31)) {
 		bake_free(&b);

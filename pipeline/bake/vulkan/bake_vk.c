@@ -282,21 +282,15 @@ static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
 		kp_bvh_free(&bvh);
 		return -1;
 	}
-	int rc = kp_fog_node_validity(scene, &bvh, b->fnodes, F, kp_threads_resolve(b->opt->threads),
-		b->opt->cancel, b->fvalid);
-	const double inv4pi = 1.0 / (4.0 * KF_PI);
-	for (uint32_t j = 0; j < F && rc == 0; j++) {
-		if (!b->fvalid[j])
-			continue;
-		double e[3];
-		kp_direct_at(scene, &bvh, b->fnodes + (size_t)j * 3, NULL, 0, e);
-		for (int ch = 0; ch < 3; ch++)
-			b->fdirect[(size_t)j * 4 + ch] = (float)(e[ch] * inv4pi);
-	}
+	uint32_t threads = kp_threads_resolve(b->opt->threads);
+	int rc = kp_fog_node_validity(scene, &bvh, b->fnodes, F, threads, b->opt->cancel, b->fvalid);
+	if (rc == 0)
+		rc = kp_fog_node_light(scene, &bvh, b->fnodes, b->fvalid, F, b->fgrid.h, threads,
+			b->opt->cancel, b->fdirect);
 	kp_bvh_free(&bvh);
 	if (rc)
 		return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
-	uint32_t M = scene->fog_count, words = 3 + 5 * M + (F + 3) / 4;
+	uint32_t M = scene->fog_count, words = 4 + 5 * M + (F + 3) / 4;
 	if (ensure(b, B_FOG, (uint64_t)words * 16, "fog media", err) ||
 		ensure(b, B_FSRC, (uint64_t)F * 16, "fog source", err))
 		return -1;
@@ -312,9 +306,11 @@ static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
 	uint32_t lo = (uint32_t)b->opt->seed, hi = (uint32_t)(b->opt->seed >> 32);
 	memcpy(&f[8], &lo, 4);
 	memcpy(&f[9], &hi, 4);
+	for (int k = 0; k < 3; k++)
+		f[12 + k] = (float)g->d[k];
 	for (uint32_t m = 0; m < M; m++) {
 		const kp_bake_fog *fg = &scene->fogs[m];
-		float *o = f + 4 * (3 + 5 * m);
+		float *o = f + 4 * (4 + 5 * m);
 		o[0] = (float)fg->sigma_t;
 		o[1] = (float)fg->height;
 		o[2] = (float)fg->y0;
@@ -325,7 +321,7 @@ static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
 		for (int k = 0; k < 12 && fg->bounded; k++)
 			o[8 + k] = (float)fg->to_box[k];
 	}
-	float *vd = f + 4 * (3 + 5 * M);
+	float *vd = f + 4 * (4 + 5 * M);
 	for (uint32_t j = 0; j < F; j++)
 		vd[j] = b->fvalid[j] ? 1.0f : 0.0f;
 	memcpy(b->buf[B_FSRC].map, b->fdirect, sizeof(float) * 4 * F);
@@ -935,19 +931,12 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		kf_aabb_add(&b->bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
 		kf_aabb_add(&b->bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
 	}
-	if (scene->fog_count) { /* the fog's nodes are gathered as points: the grids cover them */
-		kf_aabb box = *r;
-		for (uint32_t p = 0; p < point_count; p++)
-			kf_aabb_add(&box, kf_v3(points[p * 3], points[p * 3 + 1], points[p * 3 + 2]));
-		kp_fog_grid_init(&b->fgrid, &box, spacing);
-		const kp_fog_grid *g = &b->fgrid;
-		if (g->count > (1u << 24))
+	if (scene->fog_count) { /* the fog's nodes span the region, which the list grids cover */
+		kp_fog_grid_init(&b->fgrid, r, spacing);
+		if (b->fgrid.count > (1u << 24))
 			return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many",
-				(unsigned long long)g->count);
-		b->fn = (uint32_t)g->count;
-		kf_aabb_add(&b->bounds, kf_v3(g->lo[0], g->lo[1], g->lo[2]));
-		kf_aabb_add(&b->bounds, kf_v3(g->lo[0] + (g->n[0] - 1) * g->h, g->lo[1] + (g->n[1] - 1) * g->h,
-			g->lo[2] + (g->n[2] - 1) * g->h));
+				(unsigned long long)b->fgrid.count);
+		b->fn = (uint32_t)b->fgrid.count;
 	}
 	uint64_t max_texels = kp_list_grid_max_texels(&b->bounds, b->texel);
 	b->max_texels = max_texels;
