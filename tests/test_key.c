@@ -240,6 +240,63 @@ int main(void)
 			free(rb);
 			nf = fields_of(&w, v, f);
 		}
+		/* fog: in the key only with fog (keys without stay as they were); each of the wad's fog
+		 * values and a reaching box's place and values change it; a box out of reach does not */
+		{
+			kp_volume *vol = &w.volumes[v];
+			kp_wad *wd = &w.wads[vol->wad];
+			CHECK(!has_field(f, nf, "fog") && !wd->has_fog && w.fog_box_count == 0);
+			kp_hash a, b;
+			char *ra, *rb;
+			wd->has_fog = true;
+			wd->fog = (kf_fog){0.05, {0.9, 0.8, 0.7}, 4, 1};
+			key_and_record(&p, "cpu", &a, &ra);
+			CHECKF(memcmp(k0.b, a.b, 32) != 0 && strstr(ra, "S fog wad + 0 ") != NULL, "%s: fog not keyed",
+				vol->name);
+			double *vals[] = {&wd->fog.density, &wd->fog.albedo[0], &wd->fog.albedo[1], &wd->fog.albedo[2],
+				&wd->fog.falloff_height, &wd->fog.falloff_base};
+			for (size_t i = 0; i < sizeof vals / sizeof *vals; i++) {
+				double keep = *vals[i];
+				*vals[i] = keep * 0.5 + 0.01;
+				key_and_record(&p, "cpu", &b, &rb);
+				char *why = kp_explain_diff(ra, rb);
+				CHECKF(memcmp(a.b, b.b, 32) != 0 && why && strstr(why, "setting fog:") != NULL,
+					"%s: fog value %zu not keyed:\n%s", vol->name, i, why ? why : "");
+				free(why);
+				free(rb);
+				*vals[i] = keep;
+			}
+			/* a fog box of another wad over the volume's box, then moved out of its region */
+			kp_fog_box box = {.name = "mist", .what = "test: node 'mist'", .wad = (uint16_t)((vol->wad + 1) % w.wad_count),
+				.def = {0.3, {1, 1, 1}, 0, 0}};
+			box.world = vol->def.transform;
+			box.bounds = kp_volume_bounds(vol);
+			w.fog_boxes = &box;
+			w.fog_box_count = 1;
+			key_and_record(&p, "cpu", &b, &rb);
+			CHECKF(memcmp(a.b, b.b, 32) != 0 && strstr(rb, "S fog wad + 1 ") != NULL, "%s: a fog box not keyed",
+				vol->name);
+			free(rb);
+			box.def.density = 0.4;
+			kp_hash c;
+			key_and_record(&p, "cpu", &c, &rb);
+			CHECK(memcmp(b.b, c.b, 32) != 0);
+			free(rb);
+			box.world.m[12] += 1e4;
+			box.bounds.lo.x += 1e4;
+			box.bounds.hi.x += 1e4;
+			key_and_record(&p, "cpu", &c, &rb);
+			CHECKF(memcmp(a.b, c.b, 32) == 0, "%s: a fog box out of reach is in the key", vol->name);
+			free(rb);
+			w.fog_boxes = NULL;
+			w.fog_box_count = 0;
+			wd->has_fog = false;
+			wd->fog = (kf_fog){0};
+			key_and_record(&p, "cpu", &b, &rb);
+			CHECK(memcmp(k0.b, b.b, 32) == 0);
+			free(ra);
+			free(rb);
+		}
 		/* final_gather_rays follows rays while it is left at its default */
 		if (w.volumes[v].bake.final_gather_rays == 0) {
 			uint32_t n2 = fields_of(&w, v, f);
