@@ -2,13 +2,16 @@
 #include "pipeline/bake/fog.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "formats/shmath.h"
+#include "formats/alloc.h"
 #include "pipeline/bake/bake_threads.h"
 #include "pipeline/bake/direct.h"
 #include "pipeline/bake/lists.h"
 #include "pipeline/bake/surfel.h"
+#include "pipeline/common/map.h"
 
 /* The part [*a, *b] of [t0, t1] inside medium f along o + t w; false when none. */
 static bool medium_interval(const kp_bake_fog *f, const double o[3], const double w[3],
@@ -153,27 +156,29 @@ static void sample(const kp_fog_grid *g, const float *src, const uint8_t *valid,
 			s[ch] /= wsum;
 }
 
-/* Where o + t w leaves the grid's box (0 when it never is inside it ahead). */
-static double grid_exit(const kp_fog_grid *g, const double o[3], const double w[3])
+double kp_fog_box_exit(const double lo[3], const double hi[3], const double o[3], const double w[3])
 {
-	double lo = 0, hi = INFINITY;
+	double a = 0, e = INFINITY;
 	for (int k = 0; k < 3; k++) {
-		double a = g->lo[k], b = g->lo[k] + (g->n[k] - 1) * g->d[k];
 		if (w[k] == 0) {
-			if (!(o[k] >= a && o[k] <= b))
+			if (!(o[k] >= lo[k] && o[k] <= hi[k]))
 				return 0;
 			continue;
 		}
-		double ta = (a - o[k]) / w[k], tb = (b - o[k]) / w[k];
-		if (ta > tb) {
-			double t = ta;
-			ta = tb;
-			tb = t;
-		}
-		lo = fmax(lo, ta);
-		hi = fmin(hi, tb);
+		double ta = (lo[k] - o[k]) / w[k], tb = (hi[k] - o[k]) / w[k];
+		a = fmax(a, fmin(ta, tb));
+		e = fmin(e, fmax(ta, tb));
 	}
-	return lo < hi ? hi : 0;
+	return a < e ? e : 0;
+}
+
+/* Where o + t w leaves the grid's box. */
+static double grid_exit(const kp_fog_grid *g, const double o[3], const double w[3])
+{
+	double hi[3];
+	for (int k = 0; k < 3; k++)
+		hi[k] = g->lo[k] + (g->n[k] - 1) * g->d[k];
+	return kp_fog_box_exit(g->lo, hi, o, w);
 }
 
 /* One piece [a, b] of a segment: scales *T by its transmittance and sets wt (4 channels) to
@@ -260,12 +265,7 @@ void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, cons
 
 double kp_fog_jitter(uint64_t seed, uint64_t i, uint32_t d)
 {
-	uint64_t x = seed ^ (i * 0x9E3779B97F4A7C15ull) ^ ((uint64_t)d * 0xD1B54A32D192ED03ull);
-	x ^= x >> 30;
-	x *= 0xBF58476D1CE4E5B9ull;
-	x ^= x >> 27;
-	x *= 0x94D049BB133111EBull;
-	x ^= x >> 31;
+	uint64_t x = kp_mix64(seed ^ (i * 0x9E3779B97F4A7C15ull) ^ ((uint64_t)d * 0xD1B54A32D192ED03ull));
 	return (double)(x >> 11) * 0x1.0p-53;
 }
 
@@ -297,7 +297,7 @@ static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 	}
 }
 
-int kp_fog_node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+static int node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
 	const uint8_t *valid, uint64_t count, double h, uint32_t threads,
 	volatile sig_atomic_t *cancel, float *out)
 {
@@ -359,7 +359,7 @@ static void valid_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 	}
 }
 
-int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
+static int node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
 	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid)
 {
 	double dirs[KP_FOG_VALIDITY_RAYS / 2 * 3];
@@ -370,4 +370,42 @@ int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const do
 	}
 	valid_ctx c = { scene, bvh, nodes, dirs, valid };
 	return kp_parallel_for(threads, count, 64, valid_run, &c, cancel);
+}
+
+int kp_fog_nodes_make(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_fog_grid *g,
+	uint32_t threads, volatile sig_atomic_t *cancel, kp_fog_nodes *out, kf_error *err)
+{
+	memset(out, 0, sizeof *out);
+	if (g->count > KP_FOG_MAX_NODES)
+		return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many (at most %u)",
+			(unsigned long long)g->count, (unsigned)KP_FOG_MAX_NODES);
+	uint32_t F = out->count = (uint32_t)g->count;
+	out->pos = kf_mallocarray(3 * (size_t)F, sizeof *out->pos);
+	out->valid = kf_malloc(F);
+	out->light = kf_calloc(4 * (size_t)F, sizeof *out->light);
+	if (!out->pos || !out->valid || !out->light)
+		return kf_nomem(err, "a fog grid of %u nodes", F);
+	for (uint32_t j = 0; j < F; j++)
+		kp_fog_grid_node(g, j, out->pos + (size_t)j * 3);
+	if (node_validity(scene, bvh, out->pos, F, threads, cancel, out->valid) ||
+		node_light(scene, bvh, out->pos, out->valid, F, g->h, threads, cancel, out->light))
+		return 1;
+	return 0;
+}
+
+void kp_fog_nodes_free(kp_fog_nodes *n)
+{
+	free(n->pos);
+	free(n->valid);
+	free(n->light);
+	memset(n, 0, sizeof *n);
+}
+
+void kp_fog_tail(float *src, const float *prev, uint32_t n, const double gain[4])
+{
+	for (size_t j = 0; j < (size_t)n * 4; j++) {
+		double d1 = (double)src[j] - prev[j];
+		if (d1 > 0)
+			src[j] = (float)(src[j] + gain[j % 4] * d1);
+	}
 }

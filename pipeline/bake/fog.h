@@ -17,6 +17,7 @@
 #include <signal.h>
 #include <stdint.h>
 
+#include "formats/error.h"
 #include "pipeline/bake/bake.h"
 #include "pipeline/bake/bvh.h"
 
@@ -67,21 +68,35 @@ void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, cons
 	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4]);
 
-/* The light of the analytic lights reaching each valid node (count nodes, 3 doubles each), as
- * S: kp_direct_medium's irradiance (with the node spacing h / 2 as its nearest distance, so a
- * node beside a lamp stands for its cell) / 4 pi, RGB into out[4 j ..], A 0; invalid nodes 0.
- * Returns 0, 1 when cancelled. */
-int kp_fog_node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
-	const uint8_t *valid, uint64_t count, double h, uint32_t threads,
-	volatile sig_atomic_t *cancel, float *out);
+/* A grid's nodes as both bakers gather them. valid: 0 for a node inside geometry, whose rays
+ * (KP_FOG_VALIDITY_RAYS directions of a spherical Fibonacci set) meet the back of a one-sided
+ * triangle first more than a quarter of the time (the rule of a volume's samples,
+ * pipeline/volume/validity.h): its S would be black and darken the fog beside walls. light:
+ * the analytic lights' S at each valid node, kp_direct_medium's irradiance / 4 pi (the
+ * falloff no nearer than half the node spacing: a node beside a lamp stands for its cell), RGB
+ * and A 0; 0 at the invalid ones. */
+enum { KP_FOG_VALIDITY_RAYS = 32, KP_FOG_MAX_NODES = 1 << 24 };
+typedef struct kp_fog_nodes {
+	uint32_t count;
+	double *pos;     /* 3 per node, kp_fog_grid_node's */
+	uint8_t *valid;
+	float *light;    /* 4 per node */
+} kp_fog_nodes;
 
-/* Marks the nodes inside geometry (valid 0): those whose rays, KP_FOG_VALIDITY_RAYS
- * directions of a spherical Fibonacci set, meet the back of a one-sided triangle first more
- * than a quarter of the time (the rule of a volume's samples, pipeline/volume/validity.h):
- * their S would be black and darken the fog beside walls. Returns 0, 1 when cancelled. */
-enum { KP_FOG_VALIDITY_RAYS = 32 };
-int kp_fog_node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
-	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid);
+/* The nodes of grid g over scene (bvh built over its triangles, cut-outs set). 0, 1 when
+ * cancelled, -1 with err (more than KP_FOG_MAX_NODES, out of memory); free with
+ * kp_fog_nodes_free either way. */
+int kp_fog_nodes_make(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_fog_grid *g,
+	uint32_t threads, volatile sig_atomic_t *cancel, kp_fog_nodes *out, kf_error *err);
+void kp_fog_nodes_free(kp_fog_nodes *n);
+
+/* The bounce tail (settings.h kp_bake_bounce_tail's gain, measured on the surfels) carried by
+ * the fog's S: src (4 floats a node, n nodes) gains gain x its last change from prev, where it
+ * grew. */
+void kp_fog_tail(float *src, const float *prev, uint32_t n, const double gain[4]);
+
+/* Where the ray o + t w (t >= 0) leaves the box [lo, hi]; 0 when it is never inside it. */
+double kp_fog_box_exit(const double lo[3], const double hi[3], const double o[3], const double w[3]);
 
 /* The pieces kp_fog_segment reads S at, for a segment from o along w of length len
  * (INFINITY: to the sky): [0, min(len, cap)] in up to KP_FOG_TAPS equal pieces of about step

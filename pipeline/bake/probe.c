@@ -104,10 +104,11 @@ static void sky_texel(const kp_bvh *bvh, const double pos[3], uint32_t f, uint32
 		out[k] = seen ? (float)(acc[k] / seen) : 0;
 }
 
-/* Fills texel x for the ray pos + s dir; *pt is the next free point slot. */
+/* Fills texel x for the ray pos + s dir; *pt is the next free point slot; the distance
+ * (*dist) to what the ray meets (INFINITY: the sky). */
 static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
 	uint32_t f, uint32_t i, uint32_t j, uint32_t edge, const kp_probe_sky *sky, double spacing,
-	kp_probe_texel *x, double *points, uint32_t *pt)
+	kp_probe_texel *x, double *points, uint32_t *pt, double *dist)
 {
 	double dir[3];
 	kf_cube_dir(f, i, j, edge, dir);
@@ -116,6 +117,7 @@ static void trace_texel(const kp_bake_scene *scene, const kp_bvh *bvh, const dou
 	uint32_t ti = UINT32_MAX;
 	float s = kp_bvh_closest(bvh, o, d, FLT_MAX, &ti);
 	memset(x, 0, sizeof *x);
+	*dist = ti == UINT32_MAX ? INFINITY : s;
 	if (ti == UINT32_MAX) {
 		x->point = KP_PROBE_SKY;
 		sky_texel(bvh, pos, f, i, j, edge, sky, x->radiance);
@@ -198,31 +200,12 @@ static void texel_fog(const kp_bake_scene *scene, const kp_bvh *bvh, const doubl
 		}
 		Tall *= T;
 	}
-	double T = Tall;
-	x->fog_t = (float)T;
+	x->fog_t = (float)Tall;
 	for (int ch = 0; ch < 3; ch++) {
 		x->fog_direct[ch] = (float)dl[ch];
 		x->fog_gi[0][ch] = (float)gi[0][ch];
 		x->fog_gi[1][ch] = (float)gi[1][ch];
 	}
-}
-
-/* Where the ray pos + t dir leaves box b (0 when pos is outside and it misses). */
-static double box_exit(const kf_aabb *b, const double pos[3], const double dir[3])
-{
-	const double lo[3] = { b->lo.x, b->lo.y, b->lo.z }, hi[3] = { b->hi.x, b->hi.y, b->hi.z };
-	double a = 0, e = INFINITY;
-	for (int k = 0; k < 3; k++) {
-		if (dir[k] == 0) {
-			if (!(pos[k] >= lo[k] && pos[k] <= hi[k]))
-				return 0;
-			continue;
-		}
-		double ta = (lo[k] - pos[k]) / dir[k], tb = (hi[k] - pos[k]) / dir[k];
-		a = fmax(a, fmin(ta, tb));
-		e = fmin(e, fmax(ta, tb));
-	}
-	return a < e ? e : 0;
 }
 
 int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const double pos[3],
@@ -240,32 +223,21 @@ int kp_probe_view_make(const kp_bake_scene *scene, const kp_bvh *bvh, const doub
 	if (!out->texels || !out->points)
 		return kf_nomem(err, "reflection probe: a cube of %u texels a face", edge);
 	uint32_t pt = 0;
+	const kf_aabb *r = &scene->region;
+	const double rlo[3] = { r->lo.x, r->lo.y, r->lo.z }, rhi[3] = { r->hi.x, r->hi.y, r->hi.z };
 	for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
 		for (uint32_t j = 0; j < edge; j++)
-			for (uint32_t i = 0; i < edge; i++)
-				trace_texel(scene, bvh, pos, f, i, j, edge, sky, spacing,
-					&out->texels[((size_t)f * edge + j) * edge + i], out->points, &pt);
-	if (scene->fog_count) {
-		for (uint32_t f = 0; f < KF_CUBE_FACES; f++)
-			for (uint32_t j = 0; j < edge; j++)
-				for (uint32_t i = 0; i < edge; i++) {
-					kp_probe_texel *x = &out->texels[((size_t)f * edge + j) * edge + i];
-					if (x->point == KP_PROBE_BLACK)
-						continue;
+			for (uint32_t i = 0; i < edge; i++) {
+				kp_probe_texel *x = &out->texels[((size_t)f * edge + j) * edge + i];
+				double len;
+				trace_texel(scene, bvh, pos, f, i, j, edge, sky, spacing, x, out->points, &pt, &len);
+				if (scene->fog_count && x->point != KP_PROBE_BLACK) {
 					double dir[3];
 					kf_cube_dir(f, i, j, edge, dir);
-					double len = INFINITY;
-					if (x->point >= 0) {
-						const double *q = out->points + 3 * (size_t)x->point;
-						/* the hit: the read point less its offset off the surface */
-						double h[3];
-						for (int k = 0; k < 3; k++)
-							h[k] = q[k] - x->normal[k] * spacing * KP_PROBE_POINT_OFFSET;
-						len = sqrt((h[0] - pos[0]) * (h[0] - pos[0]) + (h[1] - pos[1]) * (h[1] - pos[1]) +
-							(h[2] - pos[2]) * (h[2] - pos[2]));
-					}
-					texel_fog(scene, bvh, pos, dir, len, box_exit(&scene->region, pos, dir), x);
+					texel_fog(scene, bvh, pos, dir, len, kp_fog_box_exit(rlo, rhi, pos, dir), x);
 				}
+			}
+	if (scene->fog_count) {
 		out->capture = (int32_t)pt;
 		memcpy(out->points + 3 * (size_t)pt, pos, 3 * sizeof *pos);
 		pt++;

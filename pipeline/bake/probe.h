@@ -58,7 +58,7 @@ typedef struct kp_probe_texel {
 	float albedo[3];      /* at the hit (kp_tri_shade) */
 	float radiance[3];    /* what is known before the bake: Le + albedo / pi E_lights; for
 	                         KP_PROBE_SKY the sky across the texel */
-	float fog_t;          /* fog: the ray's transmittance (1 without fog) */
+	float fog_t;          /* fog: the ray's transmittance (read only with fog) */
 	float fog_direct[3];  /* fog: the lights' single scattering along the ray */
 	float fog_gi[2][3];   /* fog: the ray's in-scatter per unit S of the GI, S taken linear
 	                         along the ray from the capture point's [0] to the hit's [1] (the

@@ -1108,21 +1108,44 @@ static int add_volume(ctx *c, const item *it, const kf_mat4 *W, const char *pref
 	return 0;
 }
 
-static int add_probe(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad)
+/* The name of a node-named object of a wad (a reflection probe, a fog box: its refnodes'
+ * prefix and the node's name) into name[1024] and its key in names ("wad:name") into
+ * key[1100]; fails on a name the wad has (whats: the what of each object so far, by index)
+ * and on a transform no float holds. */
+static int node_object(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad,
+	const kp_strmap *names, const char *kind, const char *(*what_of)(const kp_world *, uint32_t),
+	char *name, char *key)
 {
 	kp_world *w = c->w;
-	char name[1024];
-	snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
-	char key[1100];
-	snprintf(key, sizeof key, "%u:%s", wad, name);
+	snprintf(name, 1024, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
+	snprintf(key, 1100, "%u:%s", wad, name);
 	uint32_t prev;
-	if (kp_strmap_get(&c->probe_names, key, &prev))
-		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: reflection probe '%s' is already defined in "
-			"wad '%s' (at %s)", it->what, name, w->wads[wad].name, w->probes[prev].what);
+	if (kp_strmap_get(names, key, &prev))
+		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: %s '%s' is already defined in wad '%s' (at %s)",
+			it->what, kind, name, w->wads[wad].name, what_of(w, prev));
 	double val;
 	int el = float_overflow(W, NULL, &val);
 	if (el >= 0)
-		return overflow_fail(c, it, it->src_file, "reflection probe", name, "", el, val);
+		return overflow_fail(c, it, it->src_file, kind, name, "", el, val);
+	return 0;
+}
+
+static const char *probe_what(const kp_world *w, uint32_t i)
+{
+	return w->probes[i].what;
+}
+
+static const char *fog_box_what(const kp_world *w, uint32_t i)
+{
+	return w->fog_boxes[i].what;
+}
+
+static int add_probe(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad)
+{
+	kp_world *w = c->w;
+	char name[1024], key[1100];
+	if (node_object(c, it, W, prefix, wad, &c->probe_names, "reflection probe", probe_what, name, key))
+		return -1;
 	if (it->probe.box && !kf_mat4_valid(W))
 		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: reflection probe '%s': its box's transform "
 			"is degenerate (zero scale or not finite)", it->what, name);
@@ -1146,18 +1169,9 @@ static int add_probe(ctx *c, const item *it, const kf_mat4 *W, const char *prefi
 static int add_fog(ctx *c, const item *it, const kf_mat4 *W, const char *prefix, uint16_t wad)
 {
 	kp_world *w = c->w;
-	char name[1024];
-	snprintf(name, sizeof name, "%s%s%s", prefix, prefix[0] ? "/" : "", it->name);
-	char key[1100];
-	snprintf(key, sizeof key, "%u:%s", wad, name);
-	uint32_t prev;
-	if (kp_strmap_get(&c->fog_names, key, &prev))
-		return kf_fail(c->err, KF_ERR_DUPLICATE, "%s: fog box '%s' is already defined in wad '%s' "
-			"(at %s)", it->what, name, w->wads[wad].name, w->fog_boxes[prev].what);
-	double val;
-	int el = float_overflow(W, NULL, &val);
-	if (el >= 0)
-		return overflow_fail(c, it, it->src_file, "fog box", name, "", el, val);
+	char name[1024], key[1100];
+	if (node_object(c, it, W, prefix, wad, &c->fog_names, "fog box", fog_box_what, name, key))
+		return -1;
 	kf_mat4 inv;
 	if (!kf_mat4_valid(W) || !kf_mat4_inverse_affine(W, &inv))
 		return kf_fail(c->err, KF_ERR_TRANSFORM, "%s: fog box '%s': its transform is degenerate "

@@ -56,15 +56,13 @@ typedef struct bake {
 	uint32_t base, span, slot_base; /* building directions [base, base + span) into slots
 	                                  slot_base.. of the link arrays */
 	int want_s, want_p, want_f;
-	/* fog (scene->fog_count, fog.h): the grid its S lives on, the nodes' positions, validity,
-	 * direct part (4 per node, A 0), the S the walks read (fsrc) and the next (fnext), the
-	 * nodes' gather and links (flinks as plinks) */
+	/* fog (scene->fog_count, fog.h): the grid its S lives on, its nodes (positions, validity,
+	 * the lights' S), the S the walks read (fsrc) and the next (fnext), the nodes' gather and
+	 * links (flinks as plinks) */
 	int fog;
 	kp_fog_grid fgrid;
-	uint32_t fn;
-	double *fnodes;
-	uint8_t *fvalid;
-	float *fdirect, *fsrc, *fnext;
+	kp_fog_nodes fnod;
+	float *fsrc, *fnext;
 	double *fgather;
 	int32_t *flinks;
 	kp_lists *lists;       /* one per worker during a build */
@@ -100,8 +98,8 @@ static void build_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 			kp_lists_link_points(l, &g, &b->s, b->points, b->point_count, b->near_eps,
 				b->plinks + slot * 2 * (uint64_t)b->point_count);
 		if (b->want_f)
-			kp_lists_link_points(l, &g, &b->s, b->fnodes, b->fn, b->near_eps,
-				b->flinks + slot * 2 * (uint64_t)b->fn);
+			kp_lists_link_points(l, &g, &b->s, b->fnod.pos, b->fnod.count, b->near_eps,
+				b->flinks + slot * 2 * (uint64_t)b->fnod.count);
 	}
 }
 
@@ -175,7 +173,7 @@ static void fog_link(const bake *b, int32_t v, const double o[3], const double w
 			len = 0;
 		end = b->lout + (size_t)v * 4;
 	}
-	kp_fog_segment(b->scene->fogs, b->scene->fog_count, &b->fgrid, b->fsrc, b->fvalid, o, w, len,
+	kp_fog_segment(b->scene->fogs, b->scene->fog_count, &b->fgrid, b->fsrc, b->fnod.valid, o, w, len,
 		u, end, out);
 }
 
@@ -276,15 +274,15 @@ static void gather_nodes_run(void *vctx, uint32_t worker, uint64_t first, uint64
 	(void)worker;
 	gather_ctx *c = vctx;
 	bake *b = c->b;
-	uint64_t F = b->fn;
+	uint64_t F = b->fnod.count;
 	for (uint32_t d = c->d0; d < c->d1; d++) {
 		const double *dir = b->dirs + (size_t)d * 3;
 		const int32_t *links = b->flinks + (size_t)(c->slot0 + d - c->d0) * 2 * F;
 		for (uint64_t p = first; p < end; p++) {
-			if (!b->fvalid[p])
+			if (!b->fnod.valid[p])
 				continue;
 			float lp[4], lm[4];
-			point_pair(b, b->fnodes, p, JIT_NODE, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
+			point_pair(b, b->fnod.pos, p, JIT_NODE, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
 			double *acc = b->fgather + p * 4;
 			for (int ch = 0; ch < 4; ch++)
 				acc[ch] += (double)lp[ch] + lm[ch];
@@ -371,8 +369,8 @@ static int pass(bake *b, int points, int cached, int *built, uint32_t batch, con
 		int rc = points
 			? kp_parallel_for(b->threads, b->point_count, 64, gather_points_run, &c, b->cancel)
 			: kp_parallel_for(b->threads, S, 2048, gather_surfels_run, &c, b->cancel);
-		if (rc == 0 && !points && b->fog && b->fn)
-			rc = kp_parallel_for(b->threads, b->fn, 64, gather_nodes_run, &c, b->cancel);
+		if (rc == 0 && !points && b->fog && b->fnod.count)
+			rc = kp_parallel_for(b->threads, b->fnod.count, 64, gather_nodes_run, &c, b->cancel);
 		if (rc)
 			return rc;
 		progress(b, stage, d1, b->n);
@@ -389,11 +387,7 @@ static void bounce_tail(bake *b)
 	/* the fog's S carries the same tail (the surfels and the fog are one system; its ratio is
 	 * measured on the surfels): fnext holds the S before the last pass (fog_update) */
 	if (b->fog)
-		for (size_t j = 0; j < (size_t)b->fn * 4; j++) {
-			double d1 = (double)b->fsrc[j] - b->fnext[j];
-			if (d1 > 0)
-				b->fsrc[j] = (float)(b->fsrc[j] + gain[j % 4] * d1);
-		}
+		kp_fog_tail(b->fsrc, b->fnext, b->fnod.count, gain);
 }
 
 static void bake_free(bake *b)
@@ -408,40 +402,28 @@ static void bake_free(bake *b)
 	free(b->shacc);
 	free(b->slinks);
 	free(b->plinks);
-	free(b->fnodes);
-	free(b->fvalid);
-	free(b->fdirect);
+	kp_fog_nodes_free(&b->fnod);
 	free(b->fsrc);
 	free(b->fnext);
 	free(b->fgather);
 	free(b->flinks);
 }
 
-/* The fog's grid over the bake's region (its nodes span it: the list grids cover them; points
- * beyond it, a probe's far hits, read its edge), its nodes' validity and the light reaching them (S before any gather: the analytic lights' single scattering). 0, 1
- * cancelled, -1 error. */
-
+/* The fog's nodes over its grid (fog.h kp_fog_nodes_make: the grid spans the region, which the
+ * list grids cover) and S before any gather: the lights' single scattering. 0, 1 cancelled,
+ * -1 error. */
 static int fog_setup(bake *b, const kp_bvh *bvh, kf_error *err)
 {
-	if (b->fgrid.count > (1u << 24))
-		return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many",
-			(unsigned long long)b->fgrid.count);
-	uint32_t F = b->fn = (uint32_t)b->fgrid.count;
-	b->fnodes = kf_mallocarray(3 * (size_t)F, sizeof *b->fnodes);
-	b->fvalid = kf_malloc(F);
-	b->fdirect = kf_calloc(4 * (size_t)F, sizeof *b->fdirect);
-	b->fsrc = kf_calloc(4 * (size_t)F, sizeof *b->fsrc);
+	int rc = kp_fog_nodes_make(b->scene, bvh, &b->fgrid, b->threads, b->cancel, &b->fnod, err);
+	if (rc)
+		return rc;
+	uint32_t F = b->fnod.count;
+	b->fsrc = kf_mallocarray(4 * (size_t)F, sizeof *b->fsrc);
 	b->fnext = kf_calloc(4 * (size_t)F, sizeof *b->fnext);
 	b->fgather = kf_calloc(4 * (size_t)F, sizeof *b->fgather);
-	if (!b->fnodes || !b->fvalid || !b->fdirect || !b->fsrc || !b->fnext || !b->fgather)
+	if (!b->fsrc || !b->fnext || !b->fgather)
 		return kf_nomem(err, "a fog grid of %u nodes", F);
-	for (uint32_t j = 0; j < F; j++)
-		kp_fog_grid_node(&b->fgrid, j, b->fnodes + (size_t)j * 3);
-	if (kp_fog_node_validity(b->scene, bvh, b->fnodes, F, b->threads, b->cancel, b->fvalid) ||
-		kp_fog_node_light(b->scene, bvh, b->fnodes, b->fvalid, F, b->fgrid.h, b->threads, b->cancel,
-			b->fdirect))
-		return 1;
-	memcpy(b->fsrc, b->fdirect, sizeof(float) * 4 * F);
+	memcpy(b->fsrc, b->fnod.light, sizeof(float) * 4 * F);
 	return 0;
 }
 
@@ -449,9 +431,9 @@ static int fog_setup(bake *b, const kp_bvh *bvh, kf_error *err)
 static void fog_update(bake *b)
 {
 	double k = b->weight / (4.0 * KF_PI);
-	for (size_t j = 0; j < (size_t)b->fn; j++)
+	for (size_t j = 0; j < (size_t)b->fnod.count; j++)
 		for (int ch = 0; ch < 4; ch++)
-			b->fnext[j * 4 + ch] = (float)(b->fdirect[j * 4 + ch] + k * b->fgather[j * 4 + ch]);
+			b->fnext[j * 4 + ch] = (float)(b->fnod.light[j * 4 + ch] + k * b->fgather[j * 4 + ch]);
 	float *t = b->fsrc;
 	b->fsrc = b->fnext;
 	b->fnext = t;
@@ -680,7 +662,7 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	b.want_s = bounces > 0;
 	b.want_p = point_count > 0;
 	b.want_f = b.fog && bounces > 0;
-	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count + (b.want_f ? 2ull * b.fn : 0));
+	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count + (b.want_f ? 2ull * b.fnod.count : 0));
 	int cached = per_dir * rays <= budget;
 	uint32_t batch;
 	if (cached) {
@@ -689,17 +671,17 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		b.slinks = kf_mallocarray(sl, sizeof(int32_t));
 		b.plinks = kf_mallocarray(pl, sizeof(int32_t));
 		if (b.want_f)
-			b.flinks = kf_mallocarray((size_t)rays * 2 * b.fn, sizeof(int32_t));
+			b.flinks = kf_mallocarray((size_t)rays * 2 * b.fnod.count, sizeof(int32_t));
 	} else {
 		/* rebuild the lists every pass, a budget's worth of directions at a time */
 		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count) +
-			(b.want_f ? 8ull * b.fn : 0);
+			(b.want_f ? 8ull * b.fnod.count : 0);
 		uint64_t fit = most ? budget / most : rays;
 		batch = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
 		b.slinks = kf_mallocarray((size_t)batch * sn, sizeof(int32_t));
 		b.plinks = kf_mallocarray((size_t)batch * 2 * (point_count ? point_count : 1), sizeof(int32_t));
 		if (b.want_f)
-			b.flinks = kf_mallocarray((size_t)batch * 2 * b.fn, sizeof(int32_t));
+			b.flinks = kf_mallocarray((size_t)batch * 2 * b.fnod.count, sizeof(int32_t));
 	}
 	if (!b.slinks || !b.plinks || (b.want_f && !b.flinks)) {
 		bake_free(&b);
@@ -723,7 +705,7 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		snprintf(stage, sizeof stage, "bounce %u", k);
 		memset(b.egather, 0, sizeof(double) * 4 * sn);
 		if (b.fog)
-			memset(b.fgather, 0, sizeof(double) * 4 * b.fn);
+			memset(b.fgather, 0, sizeof(double) * 4 * b.fnod.count);
 		if (!cached) {
 			b.want_s = 1;
 			b.want_p = 0;

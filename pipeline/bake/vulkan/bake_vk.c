@@ -107,10 +107,8 @@ typedef struct vkb {
 	 * (all made again for the resolve) */
 	uint32_t fog_media;
 	kp_fog_grid fgrid;
-	uint32_t fn;
-	double *fnodes;
-	uint8_t *fvalid;
-	float *fdirect, *fprev;
+	kp_fog_nodes fnod;
+	float *fprev;
 } vkb;
 
 static void progress(const vkb *b, const char *stage, uint64_t done, uint64_t total)
@@ -255,41 +253,31 @@ static void teardown(vkb *b)
 	free(b->area);
 	free(b->lprev[0]);
 	free(b->lprev[1]);
-	free(b->fnodes);
-	free(b->fvalid);
-	free(b->fdirect);
+	kp_fog_nodes_free(&b->fnod);
 	free(b->fprev);
 }
 
 /* ---- fog ---- */
 
-/* The fog's grid and nodes (bake_cpu.c fog_grid / fog_setup: the same grid, validity and
- * direct light, on the host), and B_FOG and B_FSRC uploaded. Before direct(), whose shadow
- * rays read the media. */
-static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
+/* The fog's grid over the region and its nodes (fog.h kp_fog_nodes_make, bake_cpu.c's: the
+ * same grid, validity and lights' S, on the host), and B_FOG and B_FSRC uploaded. Before
+ * direct(), whose shadow rays read the media. */
+static int fog_setup(vkb *b, const kp_bake_scene *scene, double spacing, kf_error *err)
 {
-	uint32_t F = b->fn;
-	b->fnodes = kf_mallocarray(3 * (size_t)F, sizeof *b->fnodes);
-	b->fvalid = kf_malloc(F);
-	b->fdirect = kf_calloc(4 * (size_t)F, sizeof *b->fdirect);
-	b->fprev = kf_calloc(4 * (size_t)F, sizeof *b->fprev);
-	if (!b->fnodes || !b->fvalid || !b->fdirect || !b->fprev)
-		return kf_nomem(err, "a fog grid of %u nodes", F);
-	for (uint32_t j = 0; j < F; j++)
-		kp_fog_grid_node(&b->fgrid, j, b->fnodes + (size_t)j * 3);
+	kp_fog_grid_init(&b->fgrid, &scene->region, spacing);
 	kp_bvh bvh;
 	if (kp_bvh_build(scene->tris, scene->tri_count, &bvh, err) || kp_bvh_set_cutouts(&bvh, scene, err)) {
 		kp_bvh_free(&bvh);
 		return -1;
 	}
-	uint32_t threads = kp_threads_resolve(b->opt->threads);
-	int rc = kp_fog_node_validity(scene, &bvh, b->fnodes, F, threads, b->opt->cancel, b->fvalid);
-	if (rc == 0)
-		rc = kp_fog_node_light(scene, &bvh, b->fnodes, b->fvalid, F, b->fgrid.h, threads,
-			b->opt->cancel, b->fdirect);
+	int rc = kp_fog_nodes_make(scene, &bvh, &b->fgrid, kp_threads_resolve(b->opt->threads),
+		b->opt->cancel, &b->fnod, err);
 	kp_bvh_free(&bvh);
 	if (rc)
-		return kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+		return rc < 0 ? -1 : kf_fail(err, KF_ERR_CANCELLED, "bake cancelled");
+	uint32_t F = b->fnod.count;
+	if (!(b->fprev = kf_calloc(4 * (size_t)F, sizeof *b->fprev)))
+		return kf_nomem(err, "a fog grid of %u nodes", F);
 	uint32_t M = scene->fog_count, words = 4 + 5 * M + (F + 3) / 4;
 	if (ensure(b, B_FOG, (uint64_t)words * 16, "fog media", err) ||
 		ensure(b, B_FSRC, (uint64_t)F * 16, "fog source", err))
@@ -323,8 +311,8 @@ static int fog_setup(vkb *b, const kp_bake_scene *scene, kf_error *err)
 	}
 	float *vd = f + 4 * (4 + 5 * M);
 	for (uint32_t j = 0; j < F; j++)
-		vd[j] = b->fvalid[j] ? 1.0f : 0.0f;
-	memcpy(b->buf[B_FSRC].map, b->fdirect, sizeof(float) * 4 * F);
+		vd[j] = b->fnod.valid[j] ? 1.0f : 0.0f;
+	memcpy(b->buf[B_FSRC].map, b->fnod.light, sizeof(float) * 4 * F);
 	b->fog_media = M;
 	return 0;
 }
@@ -335,11 +323,11 @@ static void fog_update(vkb *b)
 {
 	float *src = b->buf[B_FSRC].map;
 	const float *acc = b->buf[B_SHACC].map;
-	memcpy(b->fprev, src, sizeof(float) * 4 * b->fn);
+	memcpy(b->fprev, src, sizeof(float) * 4 * b->fnod.count);
 	double k = (double)b->weight / (4.0 * KF_PI);
-	for (size_t j = 0; j < b->fn; j++)
+	for (size_t j = 0; j < b->fnod.count; j++)
 		for (int ch = 0; ch < 4; ch++)
-			src[j * 4 + ch] = (float)(b->fdirect[j * 4 + ch] + k * acc[j * 16 + ch]);
+			src[j * 4 + ch] = (float)(b->fnod.light[j * 4 + ch] + k * acc[j * 16 + ch]);
 }
 
 /* ---- 1. surfels ---- */
@@ -723,18 +711,18 @@ static int bounce_pass(vkb *b, uint32_t k, bool cached, bool tail, kf_error *err
 		if (build)
 			dispatch(b, P_LINK_S, &pc, b->S);
 		if (build && b->fog_media) { /* the fog's nodes, as points */
-			pc.P = b->fn;
-			dispatch(b, P_LINK_P, &pc, b->fn);
+			pc.P = b->fnod.count;
+			dispatch(b, P_LINK_P, &pc, b->fnod.count);
 		}
 		pc.d0 = d0;
 		pc.dcount = dn;
 		dispatch(b, P_GATHER_S, &pc, b->S);
 		if (b->fog_media) {
 			push pn = pc;
-			pn.P = b->fn;
+			pn.P = b->fnod.count;
 			pn.mode = 1;
 			pn.pad1 = 0;
-			dispatch(b, P_GATHER_P, &pn, b->fn);
+			dispatch(b, P_GATHER_P, &pn, b->fnod.count);
 		}
 		if (kp_vk_submit_wait(&b->vk, err))
 			return -1;
@@ -931,13 +919,6 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		kf_aabb_add(&b->bounds, kf_v3(q[0] - h, q[1] - h, q[2] - h));
 		kf_aabb_add(&b->bounds, kf_v3(q[0] + h, q[1] + h, q[2] + h));
 	}
-	if (scene->fog_count) { /* the fog's nodes span the region, which the list grids cover */
-		kp_fog_grid_init(&b->fgrid, r, spacing);
-		if (b->fgrid.count > (1u << 24))
-			return kf_fail(err, KF_ERR_LIMIT, "fog grid of %llu nodes: too many",
-				(unsigned long long)b->fgrid.count);
-		b->fn = (uint32_t)b->fgrid.count;
-	}
 	uint64_t max_texels = kp_list_grid_max_texels(&b->bounds, b->texel);
 	b->max_texels = max_texels;
 	/* footprint box slack: the CPU's 1e-4 texel in double, plus what float projections of
@@ -961,7 +942,7 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 		return -1;
 
 	progress(b, "direct", 0, 1);
-	if (scene->fog_count && fog_setup(b, scene, err))
+	if (scene->fog_count && fog_setup(b, scene, spacing, err))
 		return -1;
 	if (direct(b, scene, spacing * KP_BAKE_SHADOW_OFFSET, err))
 		return -1;
@@ -980,20 +961,20 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 
 	/* surfel links of every direction kept across passes when they fit */
 	uint64_t range = b->vk.props.limits.maxStorageBufferRange;
-	uint64_t all_links = (uint64_t)rays * b->S * 4, node_links = (uint64_t)rays * b->fn * 8;
+	uint64_t all_links = (uint64_t)rays * b->S * 4, node_links = (uint64_t)rays * b->fnod.count * 8;
 	bool cached = bounces > 1 && all_links <= range && node_links <= range &&
 		all_links + node_links <= LINK_BUDGET;
 	if (bounces > 0 && ensure(b, B_SLINKS, cached ? all_links : (uint64_t)b->S * 4, "surfel links", err))
 		return -1;
 	if (bounces > 0 && b->fog_media) { /* the nodes as points, until the resolve */
-		if (ensure(b, B_POINTS, (uint64_t)b->fn * 16, "fog nodes", err) ||
-			ensure(b, B_PLINKS, cached ? node_links : (uint64_t)b->fn * 8, "fog node links", err) ||
-			ensure(b, B_SHACC, (uint64_t)b->fn * 64, "fog node gather", err))
+		if (ensure(b, B_POINTS, (uint64_t)b->fnod.count * 16, "fog nodes", err) ||
+			ensure(b, B_PLINKS, cached ? node_links : (uint64_t)b->fnod.count * 8, "fog node links", err) ||
+			ensure(b, B_SHACC, (uint64_t)b->fnod.count * 64, "fog node gather", err))
 			return -1;
 		float *np = b->buf[B_POINTS].map;
-		for (uint32_t j = 0; j < b->fn; j++)
+		for (uint32_t j = 0; j < b->fnod.count; j++)
 			for (int k = 0; k < 4; k++)
-				np[(size_t)j * 4 + k] = k < 3 ? (float)b->fnodes[(size_t)j * 3 + k] : 0.0f;
+				np[(size_t)j * 4 + k] = k < 3 ? (float)b->fnod.pos[(size_t)j * 3 + k] : 0.0f;
 	}
 	bool tail = bounces >= 2;
 	if (tail) {
@@ -1010,12 +991,8 @@ static int bake(vkb *b, const kp_bake_scene *scene, const double *points, uint32
 	if (tail) {
 		double gain[4];
 		kp_bake_bounce_tail(b->S, b->area, b->buf[B_LOUT].map, b->lprev[0], b->lprev[1], gain);
-		float *src = b->buf[B_FSRC].map;
-		for (size_t j = 0; b->fog_media && j < (size_t)b->fn * 4; j++) { /* as bake_cpu.c's */
-			double d1 = (double)src[j] - b->fprev[j];
-			if (d1 > 0)
-				src[j] = (float)(src[j] + gain[j % 4] * d1);
-		}
+		if (b->fog_media)
+			kp_fog_tail(b->buf[B_FSRC].map, b->fprev, b->fnod.count, gain);
 	}
 
 	/* the final gather along its own resolve_rays directions (bake.h), as on the CPU, or in
