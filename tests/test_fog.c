@@ -4,7 +4,8 @@
  *    a 200,000-step midpoint quadrature, to the sky included;
  *  - a segment through fog of uniform S: T L_end + albedo (1 - T) S exactly;
  *  - the furnace filled with conservative fog (albedo 1, a height falloff): the bake's answer
- *    is the fog-free one, Le / (1 - a); a grey fog against the path tracer;
+ *    is the fog-free one, Le / (1 - a); the same room tessellated by random insertions, turned
+ *    and moved, with a box of fog across it too; a grey fog against the path tracer;
  *  - a sun beam through a roof opening into a dark room of fog, against the path tracer (32,768
  *    paths a point): band 0 RGB within 5% at every one of 27 points, A within 7%;
  *  - determinism: the same bytes at 1 and 2 threads;
@@ -21,6 +22,7 @@
 #include "oracle/pathtracer.h"
 #include "oracle/scenes.h"
 #include "bake_scenes.h"
+#include "seam_scenes.h"
 #include "pipeline/bake/bvh.h"
 #include "pipeline/bake/fog.h"
 #include "pipeline/bake/probe.h"
@@ -276,6 +278,62 @@ static void furnace(void)
 	kp_oracle_case_free(&c);
 }
 
+/* The fog-filled furnace as artists' meshes come: every face split by 60 random insertions
+ * (slivers and fans of all shapes), the room turned and moved off the grid, filled by a height
+ * fog of all space and a box of fog across part of it, both conservative: the answer is still
+ * Le / (1 - a), and no sky comes in through the seams or the fog. */
+static void furnace_tessellated(void)
+{
+	kp_bake_scene s = { 0 };
+	const float a[3] = { 0.3f, 0.6f, 0.8f };
+	uint32_t m = bs_material(&s, a[0], a[1], a[2], 1, 1, 1, false);
+	const double lo[3] = { -1, -1, -1 }, hi[3] = { 1, 1, 1 };
+	ss_xf x;
+	ss_random(&x, 5, 3.0);
+	ss_room(&s, &x, lo, hi, SS_RANDOM, 60, 77, m);
+	double r = sqrt(3.0) + 0.1;
+	bs_region(&s, x.t[0] - r, x.t[1] - r, x.t[2] - r, x.t[0] + r, x.t[1] + r, x.t[2] + r);
+	const double local[4][3] = { { 0, 0, 0 }, { 0.5, -0.4, 0.3 }, { -0.6, 0.2, -0.5 }, { 0.1, 0.6, 0.55 } };
+	double pts[12];
+	for (int p = 0; p < 4; p++)
+		ss_point(&x, local[p], pts + 3 * p);
+	const uint32_t rays = bs_sanitized() ? 64 : 256;
+	kp_bake_options o = { .rays = rays, .surfel_spacing = 0.1, .seed = 9 };
+	float plain[64], fogged[64];
+	kf_error err = { 0 };
+	REQUIRE(kp_bake_cpu(&s, pts, 4, &o, plain, NULL, &err) == 0);
+	kp_bake_fog fog[2] = {
+		{ .sigma_t = 0.6, .albedo = { 1, 1, 1 }, .height = 0.9, .y0 = x.t[1] - 0.5 },
+		{ .sigma_t = 0.8, .albedo = { 1, 1, 1 }, .bounded = true },
+	};
+	/* the box: half extents 0.6, centred 0.3 m off the room's centre along x, world axes */
+	for (int k = 0; k < 3; k++) {
+		double c = x.t[k] + (k == 0 ? 0.3 : 0);
+		fog[1].to_box[4 * k + k] = 1 / 0.6;
+		fog[1].to_box[4 * k + 3] = -c / 0.6;
+	}
+	s.fogs = fog;
+	s.fog_count = 2;
+	REQUIRE(kp_bake_cpu(&s, pts, 4, &o, fogged, NULL, &err) == 0);
+	double worst = 0, worst_plain = 0, sky = 0;
+	for (int p = 0; p < 4; p++) {
+		for (int ch = 0; ch < 3; ch++) {
+			double want = 4 * PI * Y0 / (1 - a[ch]);
+			worst = fmax(worst, fabs(fogged[p * 16 + ch] - want) / want);
+			worst_plain = fmax(worst_plain, fabs(plain[p * 16 + ch] - want) / want);
+		}
+		sky = fmax(sky, fabs(fogged[p * 16 + 3]) / (4 * PI * Y0));
+	}
+	printf("fog-filled furnace of %u triangles, turned and moved: band 0 within %.2f%% of Le / (1 - a) "
+		"(fog-free %.2f%%), sky %.2g of an open sky's\n", s.tri_count, 100 * worst, 100 * worst_plain, sky);
+	CHECK(s.tri_count > 600);
+	CHECK(worst < 0.015 + worst_plain);
+	CHECK(sky < 1e-3);
+	s.fogs = NULL;
+	s.fog_count = 0;
+	kp_bake_scene_free(&s);
+}
+
 static void sun_beam(void)
 {
 	kp_oracle_case c = { 0 };
@@ -406,6 +464,7 @@ int main(void)
 	optical_depth();
 	segment_uniform();
 	furnace();
+	furnace_tessellated();
 	sun_beam();
 	probe_in_fog();
 	return test_finish();

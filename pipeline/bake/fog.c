@@ -355,7 +355,7 @@ static void valid_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 			double m[3] = { -d[0], -d[1], -d[2] };
 			backs += sees_back(c, o, d) + sees_back(c, o, m);
 		}
-		c->valid[j] = backs * 4 <= KP_FOG_VALIDITY_RAYS; /* at most a quarter */
+		c->valid[j] = backs == 0; /* fog.h: no back face in any direction */
 	}
 }
 

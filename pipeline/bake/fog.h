@@ -68,10 +68,12 @@ void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, cons
 	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4]);
 
-/* A grid's nodes as both bakers gather them. valid: 0 for a node inside geometry, whose rays
- * (KP_FOG_VALIDITY_RAYS directions of a spherical Fibonacci set) meet the back of a one-sided
- * triangle first more than a quarter of the time (the rule of a volume's samples,
- * pipeline/volume/validity.h): its S would be black and darken the fog beside walls. light:
+/* A grid's nodes as both bakers gather them. valid: 0 for a node any of whose rays
+ * (KP_FOG_VALIDITY_RAYS directions of a spherical Fibonacci set) meets the back of a one-sided
+ * triangle first: inside geometry, or outside a closed room (its S, black or of the sky
+ * beyond, would leak through the walls into the room's taps by interpolation). Stricter than
+ * a volume's samples' quarter (pipeline/volume/validity.h): a tessellated furnace room,
+ * turned off the grid, took 0.18% of an open sky and 2% of its light that way. light:
  * the analytic lights' S at each valid node, kp_direct_medium's irradiance / 4 pi (the
  * falloff no nearer than half the node spacing: a node beside a lamp stands for its cell), RGB
  * and A 0; 0 at the invalid ones. */
