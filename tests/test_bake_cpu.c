@@ -256,7 +256,9 @@ static void determinism(void)
 		pts[i * 3 + 2] = -0.6 + 0.6 * (i / 9);
 	}
 	kp_bake_options o = { .rays = 96, .surfel_spacing = 0.08, .bounces = 3, .seed = 7, .threads = 1 };
-	float *ref = bake(&s, pts, 27, &o, NULL, NULL);
+	kp_bake_stats st;
+	float *ref = bake(&s, pts, 27, &o, NULL, &st);
+	CHECK(st.links_kept == 2);
 	int differ = 0;
 	for (uint32_t t = 2; t <= 3; t++) {
 		o.threads = t;
@@ -267,8 +269,15 @@ static void determinism(void)
 	/* the memory-bounded path (lists rebuilt per pass, 5 directions at a time) */
 	kp_bake_cpu_tuning tight = { .link_budget = 5 * 4 * 6000 };
 	o.threads = 3;
-	float *b = bake(&s, pts, 27, &o, &tight, NULL);
+	float *b = bake(&s, pts, 27, &o, &tight, &st);
+	CHECK(st.links_kept == 0);
 	CHECKF(memcmp(ref, b, 27 * 16 * sizeof(float)) == 0, "rebuilt-lists path differs");
+	free(b);
+	/* the surfels' links kept, the points' made in the resolve 5 directions at a time */
+	kp_bake_cpu_tuning half = { .link_budget = 4 * st.surfels * 96 + 8 * 27 * 5 };
+	b = bake(&s, pts, 27, &o, &half, &st);
+	CHECK(st.links_kept == 1);
+	CHECKF(memcmp(ref, b, 27 * 16 * sizeof(float)) == 0, "kept-surfel-links path differs");
 	free(b);
 	/* a different seed gives a different (but close) answer: the seed is used */
 	o.seed = 8;
@@ -281,7 +290,7 @@ static void determinism(void)
 		e0 += ref[i * 16];
 		e1 += b[i * 16];
 	}
-	printf("determinism: threads 1/2/3 and rebuilt lists identical; seed 7 vs 8 band-0 red sum %.4f vs %.4f\n", e0, e1);
+	printf("determinism: threads 1/2/3, rebuilt lists and kept surfel links identical; seed 7 vs 8 band-0 red sum %.4f vs %.4f\n", e0, e1);
 	CHECK(fabs(e0 / e1 - 1) < 0.05);
 	free(b);
 	free(ref);
@@ -485,8 +494,15 @@ static void gather_stops(void)
 			free(b);
 		}
 		kp_bake_cpu_tuning tight = { .link_budget = 5 * 4 * 6000 };
-		float *b = bake(&s, pts, 27, &o, &tight, NULL);
+		kp_bake_stats sb;
+		float *b = bake(&s, pts, 27, &o, &tight, &sb);
+		CHECK(sb.links_kept == 0);
 		CHECKF(memcmp(sh, b, 27 * 16 * sizeof(float)) == 0, "target %g: rebuilt-lists path differs", targets[t]);
+		free(b);
+		kp_bake_cpu_tuning half = { .link_budget = 4 * st.surfels * 64 + 8 * 27 * 5 };
+		b = bake(&s, pts, 27, &o, &half, &sb);
+		CHECK(sb.links_kept == 1);
+		CHECKF(memcmp(sh, b, 27 * 16 * sizeof(float)) == 0, "target %g: kept-surfel-links path differs", targets[t]);
 		free(b);
 		if (t == 3)
 			full = sh;

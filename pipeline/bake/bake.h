@@ -144,6 +144,9 @@ typedef struct kp_bake_stats {
 	uint64_t gather_directions; /* the final gather's directions (where target_error stopped it) */
 	double gather_error;        /* its error estimate then (target_error set), else 0 */
 	uint64_t surfel_direction_updates; /* surfels x directions x passes */
+	uint32_t links_kept;        /* CPU baker: 2 every direction's links kept across the passes,
+	                               1 the surfels' only (the points' made in the resolve), 0 none
+	                               (lists rebuilt every pass): what the link budget allowed */
 	double seconds;
 } kp_bake_stats;
 

@@ -662,27 +662,36 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 	b.want_s = bounces > 0;
 	b.want_p = point_count > 0;
 	b.want_f = b.fog && bounces > 0;
-	uint64_t per_dir = 4ull * ((b.want_s ? S : 0) + 2ull * point_count + (b.want_f ? 2ull * b.fnod.count : 0));
-	int cached = per_dir * rays <= budget;
-	uint32_t batch;
+	/* Three ways, by what fits the budget: every link kept (the points' with the first
+	 * bounce pass's lists); the surfels' and fog nodes' kept (the bounce passes walk once)
+	 * and the points' made in the resolve, a batch of directions at a time; or nothing kept,
+	 * the lists rebuilt every pass a batch at a time. The same bytes each way. */
+	uint64_t s_dir = 4ull * ((b.want_s ? S : 0) + (b.want_f ? 2ull * b.fnod.count : 0));
+	uint64_t p_dir = 8ull * point_count;
+	int cached = (s_dir + p_dir) * rays <= budget;
+	int cache_s = cached || s_dir * rays <= budget;
+	uint32_t batch, p_slots;
 	if (cached) {
 		batch = CACHED_BATCH;
-		size_t sl = b.want_s ? (size_t)rays * S : 1, pl = b.want_p ? (size_t)rays * 2 * point_count : 1;
-		b.slinks = kf_mallocarray(sl, sizeof(int32_t));
-		b.plinks = kf_mallocarray(pl, sizeof(int32_t));
-		if (b.want_f)
-			b.flinks = kf_mallocarray((size_t)rays * 2 * b.fnod.count, sizeof(int32_t));
+		p_slots = rays;
+	} else if (cache_s) {
+		batch = CACHED_BATCH;
+		uint64_t fit = p_dir ? (budget - s_dir * rays) / p_dir : rays;
+		p_slots = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
 	} else {
 		/* rebuild the lists every pass, a budget's worth of directions at a time */
 		uint64_t most = 4ull * (S > 2ull * point_count ? S : 2ull * point_count) +
 			(b.want_f ? 8ull * b.fnod.count : 0);
 		uint64_t fit = most ? budget / most : rays;
 		batch = fit < 1 ? 1 : fit > rays ? rays : (uint32_t)fit;
-		b.slinks = kf_mallocarray((size_t)batch * sn, sizeof(int32_t));
-		b.plinks = kf_mallocarray((size_t)batch * 2 * (point_count ? point_count : 1), sizeof(int32_t));
-		if (b.want_f)
-			b.flinks = kf_mallocarray((size_t)batch * 2 * b.fnod.count, sizeof(int32_t));
+		p_slots = batch;
 	}
+	uint32_t s_slots = cache_s ? rays : batch;
+	b.slinks = kf_mallocarray(b.want_s ? (size_t)s_slots * S : 1, sizeof(int32_t));
+	b.plinks = kf_mallocarray(b.want_p ? (size_t)p_slots * 2 * point_count : 1, sizeof(int32_t));
+	if (b.want_f)
+		b.flinks = kf_mallocarray((size_t)s_slots * 2 * b.fnod.count, sizeof(int32_t));
+	b.want_p = b.want_p && cached;
 	if (!b.slinks || !b.plinks || (b.want_f && !b.flinks)) {
 		bake_free(&b);
 		return kf_nomem(err, "neighbour links");
@@ -706,12 +715,12 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		memset(b.egather, 0, sizeof(double) * 4 * sn);
 		if (b.fog)
 			memset(b.fgather, 0, sizeof(double) * 4 * b.fnod.count);
-		if (!cached) {
+		if (!cache_s) {
 			b.want_s = 1;
 			b.want_p = 0;
 			b.want_f = b.fog;
 		}
-		rc = pass(&b, 0, cached, &built, batch, stage, 0, rays, err);
+		rc = pass(&b, 0, cache_s, &built, batch, stage, 0, rays, err);
 		if (rc == 0 && tail) {
 			float *t = b.lprev[1];
 			b.lprev[1] = b.lprev[0];
@@ -764,12 +773,12 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 			b.want_f = 0;
 			b.want_p = 1;
 		}
-		rc = pass(&b, 1, cached, &built, batch, "resolve", 0, rays, err);
+		rc = pass(&b, 1, cached, &built, cached ? batch : p_slots, "resolve", 0, rays, err);
 		bool stop = rc == 0 && kp_gather_rounds_end(&gr, rays, b.shacc, 16);
 		b.want_s = 0;
 		b.want_f = 0;
 		b.want_p = 1;
-		uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
+		uint64_t fit = budget / (8ull * point_count), slots = p_slots;
 		uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
 		while (rc == 0 && !stop) {
 			uint32_t d0 = gr.dirs_done, n = kp_gather_rounds_next(&gr);
@@ -803,14 +812,14 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 			b.want_f = 0;
 			b.want_p = 1;
 		}
-		rc = pass(&b, 1, cached && same, &built, batch, "resolve", 0, first, err);
+		rc = pass(&b, 1, cached && same, &built, cached && same ? batch : p_slots, "resolve", 0, first, err);
 		if (rc == 0 && resolve_rays > rays) {
 			b.want_s = 0;
 			b.want_f = 0;
 			b.want_p = 1;
 			/* the extra directions through the link slots from 0: cached slots hold the
 			 * bounce directions, a batch of point links fits where they were */
-			uint64_t fit = budget / (8ull * point_count), slots = cached ? rays : batch;
+			uint64_t fit = budget / (8ull * point_count), slots = p_slots;
 			uint32_t pb = (uint32_t)(fit < 1 ? 1 : fit < slots ? fit : slots);
 			rc = pass(&b, 1, 0, &built, pb, "resolve", rays, resolve_rays, err);
 		}
@@ -828,6 +837,7 @@ static int bake_run(const kp_bake_scene *scene, const double *points, uint32_t p
 		stats->directions = rays;
 		stats->points = point_count;
 		stats->surfel_direction_updates = (uint64_t)S * rays * bounces;
+		stats->links_kept = cached ? 2 : cache_s ? 1 : 0;
 		stats->gather_directions = point_count ? gathered : 0;
 		stats->gather_error = gather_error;
 		stats->seconds = kp_now_seconds() - t_start;
