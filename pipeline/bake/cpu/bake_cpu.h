@@ -30,7 +30,9 @@ typedef struct kp_bake_cpu_tuning {
 	int no_tail;            /* 1: stop after the bounce passes (no geometric tail for the
 	                           bounces not run): measures what B passes alone give */
 	uint64_t link_budget;   /* bytes for neighbour links kept across passes, 0 = 512 MiB;
-	                           above it the lists are rebuilt each pass in chunks (same bytes) */
+	                           above it the surfels' links alone are kept when they fit (the
+	                           points' made in the resolve in chunks), else the lists are
+	                           rebuilt each pass in chunks; the same bytes every way */
 	/* called (may be NULL) from the baking thread with every surfel's outgoing radiance (4
 	 * per surfel, as kp_bake_cpu_surfel_light.lout) after the direct light (stage "direct",
 	 * pass 0), after each bounce pass k (stage "bounce", pass k) and after the geometric tail
