@@ -218,7 +218,7 @@ int first_hit(vec3 o, vec3 w, float od, int step, uint t, int k0, uint self, uin
 // [2] = the jitter seed (its two 32-bit halves as float bits in x, y); [3] = the node spacing
 // per axis xyz (the nodes span the region exactly); [4 + 5m ..] medium m:
 // (sigma_t, height, y0, bounded), (albedo rgb, its luminance), world -> box rows 0..2; then
-// the nodes' validity, 4 a vec4. fsrc: S (fluence / 4 pi, RGBA) per node. pc.pad2 = media
+// the nodes' backs (fog.h), 4 a vec4. fsrc: S (fluence / 4 pi, RGBA) per node. pc.pad2 = media
 // (0: no fog, the walks as before).
 layout(std430, binding = 28) readonly buffer FogBuf { vec4 fogbuf[]; };
 layout(std430, binding = 29) readonly buffer FSrc { vec4 fsrc[]; };
@@ -282,13 +282,15 @@ float fog_transmittance(vec3 o, vec3 w, float t0, float t1)
 	return exp(-tau);
 }
 
-bool fog_node_valid(uint j)
+// How many of node j's validity rays meet a back face (fog.h kp_fog_nodes.backs).
+float fog_node_backs(uint j)
 {
 	uint base = FOG_MEDIA + 5u * pc.pad2;
-	return fogbuf[base + j / 4u][j % 4u] != 0.0;
+	return fogbuf[base + j / 4u][j % 4u];
 }
 
-// S at p: trilinear over the cell's valid nodes, clamped to the grid (fog.c sample).
+// S at p: trilinear over the cell's nodes with the fewest backs, clamped to the grid (fog.c
+// sample).
 vec4 fog_sample(vec3 p)
 {
 	vec3 lo = fogbuf[0].xyz, dh = fogbuf[3].xyz;
@@ -304,19 +306,28 @@ vec4 fog_sample(vec3 p)
 		i0[k] = i;
 		fr[k] = n[k] >= 2u ? x - float(i) : 0.0;
 	}
+	float wt[8];
+	uint node[8];
+	float fewest = 1e30;
+	for (uint c = 0u; c < 8u; c++) {
+		uvec3 ic = i0 + uvec3(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
+		wt[c] = 0.0;
+		node[c] = 0u;
+		if (ic.x >= n.x || ic.y >= n.y || ic.z >= n.z)
+			continue;
+		wt[c] = ((c & 1u) != 0u ? fr.x : 1.0 - fr.x) * ((c & 2u) != 0u ? fr.y : 1.0 - fr.y) *
+			((c & 4u) != 0u ? fr.z : 1.0 - fr.z);
+		node[c] = (ic.z * n.y + ic.y) * n.x + ic.x;
+		if (wt[c] > 0.0)
+			fewest = min(fewest, fog_node_backs(node[c]));
+	}
 	vec4 s = vec4(0.0);
 	float wsum = 0.0;
 	for (uint c = 0u; c < 8u; c++) {
-		uvec3 ic = i0 + uvec3(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
-		if (ic.x >= n.x || ic.y >= n.y || ic.z >= n.z)
+		if (!(wt[c] > 0.0) || fog_node_backs(node[c]) != fewest)
 			continue;
-		float wt = ((c & 1u) != 0u ? fr.x : 1.0 - fr.x) * ((c & 2u) != 0u ? fr.y : 1.0 - fr.y) *
-			((c & 4u) != 0u ? fr.z : 1.0 - fr.z);
-		uint j = (ic.z * n.y + ic.y) * n.x + ic.x;
-		if (!(wt > 0.0) || !fog_node_valid(j))
-			continue;
-		s += wt * fsrc[j];
-		wsum += wt;
+		s += wt[c] * fsrc[node[c]];
+		wsum += wt[c];
 	}
 	return wsum > 0.0 ? s / wsum : vec4(0.0);
 }

@@ -22,8 +22,6 @@ void main()
 	if (p >= pc.n)
 		return;
 	bool nodes = pc.mode == 1u;
-	if (nodes && !fog_node_valid(p))
-		return;
 	vec3 x = points[p].xyz;
 	// the jitter streams of bake_cpu.c: points 3i + 1, fog nodes 3i + 2
 	uint64_t ji = uint64_t(pc.pad1 + p) * 3ul + (nodes ? 2ul : 1ul);

@@ -459,6 +459,72 @@ static void probe_in_fog(void)
 	kp_oracle_case_free(&c);
 }
 
+/* Open-air fog beside a one-sided card seen from behind (a sign, a leaf card: glTF's default is
+ * one-sided): nearly every fog node behind it meets the card's back within its 32 rays. Where
+ * a whole cell's nodes do, S comes from the least-backed of them (fog.h); when they were left
+ * out, S there was 0 and the fog behind the card black: 76% dark in RGB, 39% in A. Against the
+ * path tracer, band 0 behind, beside and in front of the card: RGB within 10% (8.0% measured;
+ * what remains: a segment that ends on a back face brings no in-scatter, and a cell across the
+ * card reads its front's nodes for taps behind it), A within 5% (4.4%). */
+static void card(void)
+{
+	kp_oracle_case c = { 0 };
+	uint32_t m = kp_oracle_add_material(&c, 0.6f, 0.6f, 0.6f, 0, 0, 0, false);
+	/* 2 x 2 m in the x = 0 plane, its front facing +x */
+	kp_oracle_add_quad(&c, (double[]){ 0, 1, -1 }, (double[]){ 0, 2, 0 }, (double[]){ 0, 0, 2 }, m, 0);
+	kp_bake_light sun = { .type = KF_LIGHT_DIRECTIONAL, .direction = { -0.5, -0.866, 0.0 },
+		.color = { 1, 1, 1 }, .intensity = 10 };
+	kp_oracle_add_light(&c, &sun);
+	const double pts[][3] = { { -0.5, 2, 0 }, { -1.0, 1.5, 0.4 }, { -1.4, 2.5, -0.3 },
+		{ -0.7, 2.2, 0.8 }, { 0.8, 2, 0 }, { -0.8, 0.3, 0 }, { -0.6, 2, 1.6 } };
+	for (size_t i = 0; i < sizeof pts / sizeof pts[0]; i++)
+		kp_oracle_add_point(&c, pts[i][0], pts[i][1], pts[i][2]);
+	kp_oracle_set_region(&c, 2); /* x -2..2, y -1..5, z -3..3 */
+	REQUIRE(!c.failed);
+	const double lo[3] = { -2, -1, -3 }, hi[3] = { 2, 5, 3 };
+	kp_bake_fog fog = { .sigma_t = 0.3, .albedo = { 0.9f, 0.9f, 0.9f }, .bounded = true };
+	for (int k = 0; k < 3; k++) {
+		double half = 0.5 * (hi[k] - lo[k]), mid = 0.5 * (hi[k] + lo[k]);
+		fog.to_box[4 * k + k] = 1 / half;
+		fog.to_box[4 * k + 3] = -mid / half;
+	}
+	fog.bounds = (kf_aabb){ { lo[0], lo[1], lo[2] }, { hi[0], hi[1], hi[2] } };
+	const kp_oracle_medium om = { .sigma_t = fog.sigma_t, .albedo = { 0.9, 0.9, 0.9 },
+		.lo = { lo[0], lo[1], lo[2] }, .hi = { hi[0], hi[1], hi[2] } };
+	c.scene.fogs = &fog;
+	c.scene.fog_count = 1;
+	kp_bake_stats st;
+	const bool slow = bs_sanitized();
+	float *b = bake(&c, slow ? 64 : 512, 0.1, 0, &st);
+	float *se = NULL, *pt = trace(&c, &om, slow ? 2048 : 32768, &se);
+	REQUIRE(b && pt);
+	double worst = 0, worst_a = 0, worst_se = 0;
+	for (uint32_t p = 0; p < c.point_count; p++)
+		for (int ch = 0; ch < 4; ch++) {
+			double want = pt[p * 16 + ch], got = b[p * 16 + ch];
+			double e = fabs(got - want) / want;
+			if (ch == 3)
+				worst_a = fmax(worst_a, e);
+			else
+				worst = fmax(worst, e);
+			worst_se = fmax(worst_se, se[p * 16 + ch] / want);
+			if (e > 0.05)
+				printf("  point %u (%.2f %.2f %.2f) ch %d: bake %.4f, path tracer %.4f (se %.4f)\n", p,
+					c.points[p * 3], c.points[p * 3 + 1], c.points[p * 3 + 2], ch, got, want,
+					se[p * 16 + ch]);
+		}
+	printf("fog beside a one-sided card: band 0 RGB within %.2f%% of the path tracer, A within "
+		"%.2f%% (its se at most %.2f%%)\n", 100 * worst, 100 * worst_a, 100 * worst_se);
+	if (!slow) { /* the sanitizers' run: the same code, too few rays for the bound */
+		CHECK(worst < 0.10);
+		CHECK(worst_a < 0.05);
+	}
+	free(b);
+	free(pt);
+	free(se);
+	kp_oracle_case_free(&c);
+}
+
 int main(void)
 {
 	optical_depth();
@@ -467,5 +533,6 @@ int main(void)
 	furnace_tessellated();
 	sun_beam();
 	probe_in_fog();
+	card();
 	return test_finish();
 }

@@ -120,8 +120,8 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3])
 	p[2] = g->lo[2] + (double)k * g->d[2];
 }
 
-/* S at p: trilinear over the valid nodes of the cell, clamped to the grid. */
-static void sample(const kp_fog_grid *g, const float *src, const uint8_t *valid, const double p[3],
+/* S at p: trilinear over the cell's nodes with the fewest backs (fog.h), clamped to the grid. */
+static void sample(const kp_fog_grid *g, const float *src, const uint8_t *backs, const double p[3],
 	double s[4])
 {
 	uint32_t i0[3];
@@ -136,20 +136,29 @@ static void sample(const kp_fog_grid *g, const float *src, const uint8_t *valid,
 		i0[k] = i;
 		f[k] = g->n[k] >= 2 ? x - i : 0;
 	}
+	double wt[8];
+	uint64_t node[8];
+	uint32_t fewest = UINT32_MAX;
+	for (int c = 0; c < 8; c++) {
+		uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
+		wt[c] = 0;
+		if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+			continue;
+		wt[c] = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
+		node[c] = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
+		uint32_t b = backs ? backs[node[c]] : 0;
+		if (wt[c] > 0 && b < fewest)
+			fewest = b;
+	}
 	s[0] = s[1] = s[2] = s[3] = 0;
 	double wsum = 0;
 	for (int c = 0; c < 8; c++) {
-		uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
-		if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+		if (!(wt[c] > 0) || (backs && backs[node[c]] != fewest))
 			continue;
-		double wt = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
-		uint64_t j = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
-		if (!(wt > 0) || (valid && !valid[j]))
-			continue;
-		const float *v = src + j * 4;
+		const float *v = src + node[c] * 4;
 		for (int ch = 0; ch < 4; ch++)
-			s[ch] += wt * v[ch];
-		wsum += wt;
+			s[ch] += wt[c] * v[ch];
+		wsum += wt[c];
 	}
 	if (wsum > 0)
 		for (int ch = 0; ch < 4; ch++)
@@ -248,14 +257,14 @@ uint32_t kp_fog_pieces(const kp_bake_fog *f, uint32_t n, const double o[3], cons
 }
 
 void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
-	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
+	const uint8_t *backs, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4])
 {
 	double tap[KP_FOG_TAPS + 1], wt[KP_FOG_TAPS + 1][4], T, acc[4] = { 0, 0, 0, 0 };
 	uint32_t np = pieces(f, n, o, w, len, grid_exit(g, o, w), g->h, u, tap, wt, &T);
 	for (uint32_t k = 0; k < np; k++) {
 		double p[3] = { o[0] + tap[k] * w[0], o[1] + tap[k] * w[1], o[2] + tap[k] * w[2] }, s[4];
-		sample(g, src, valid, p, s);
+		sample(g, src, backs, p, s);
 		for (int ch = 0; ch < 4; ch++)
 			acc[ch] += wt[k][ch] * s[ch];
 	}
@@ -275,7 +284,6 @@ typedef struct light_ctx {
 	const kp_bake_scene *scene;
 	const kp_bvh *bvh;
 	const double *nodes;
-	const uint8_t *valid;
 	double min_dist;
 	float *out;
 } light_ctx;
@@ -288,8 +296,6 @@ static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 	for (uint64_t j = first; j < end; j++) {
 		float *o = c->out + j * 4;
 		o[0] = o[1] = o[2] = o[3] = 0;
-		if (!c->valid[j])
-			continue;
 		double e[3];
 		kp_direct_medium(c->scene, c->bvh, c->nodes + j * 3, c->min_dist, e);
 		for (int ch = 0; ch < 3; ch++)
@@ -298,21 +304,20 @@ static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 }
 
 static int node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
-	const uint8_t *valid, uint64_t count, double h, uint32_t threads,
-	volatile sig_atomic_t *cancel, float *out)
+	uint64_t count, double h, uint32_t threads, volatile sig_atomic_t *cancel, float *out)
 {
-	light_ctx c = { scene, bvh, nodes, valid, 0.5 * h, out };
+	light_ctx c = { scene, bvh, nodes, 0.5 * h, out };
 	return kp_parallel_for(threads, count, 64, light_run, &c, cancel);
 }
 
-/* ---- which nodes lie inside geometry ---- */
+/* ---- how many of a node's rays meet a back face ---- */
 
 typedef struct valid_ctx {
 	const kp_bake_scene *scene;
 	const kp_bvh *bvh;
 	const double *nodes;
 	const double *dirs; /* KP_FOG_VALIDITY_RAYS / 2, each with its opposite */
-	uint8_t *valid;
+	uint8_t *backs;
 } valid_ctx;
 
 /* Whether the ray along d hits the back of a one-sided triangle first. */
@@ -355,20 +360,20 @@ static void valid_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 			double m[3] = { -d[0], -d[1], -d[2] };
 			backs += sees_back(c, o, d) + sees_back(c, o, m);
 		}
-		c->valid[j] = backs == 0; /* fog.h: no back face in any direction */
+		c->backs[j] = (uint8_t)backs;
 	}
 }
 
 static int node_validity(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
-	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *valid)
+	uint64_t count, uint32_t threads, volatile sig_atomic_t *cancel, uint8_t *backs)
 {
 	double dirs[KP_FOG_VALIDITY_RAYS / 2 * 3];
 	kp_directions(KP_FOG_VALIDITY_RAYS / 2, 1, dirs);
 	if (scene->tri_count == 0) {
-		memset(valid, 1, count);
+		memset(backs, 0, count);
 		return 0;
 	}
-	valid_ctx c = { scene, bvh, nodes, dirs, valid };
+	valid_ctx c = { scene, bvh, nodes, dirs, backs };
 	return kp_parallel_for(threads, count, 64, valid_run, &c, cancel);
 }
 
@@ -381,14 +386,14 @@ int kp_fog_nodes_make(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_fo
 			(unsigned long long)g->count, (unsigned)KP_FOG_MAX_NODES);
 	uint32_t F = out->count = (uint32_t)g->count;
 	out->pos = kf_mallocarray(3 * (size_t)F, sizeof *out->pos);
-	out->valid = kf_malloc(F);
+	out->backs = kf_malloc(F);
 	out->light = kf_calloc(4 * (size_t)F, sizeof *out->light);
-	if (!out->pos || !out->valid || !out->light)
+	if (!out->pos || !out->backs || !out->light)
 		return kf_nomem(err, "a fog grid of %u nodes", F);
 	for (uint32_t j = 0; j < F; j++)
 		kp_fog_grid_node(g, j, out->pos + (size_t)j * 3);
-	if (node_validity(scene, bvh, out->pos, F, threads, cancel, out->valid) ||
-		node_light(scene, bvh, out->pos, out->valid, F, g->h, threads, cancel, out->light))
+	if (node_validity(scene, bvh, out->pos, F, threads, cancel, out->backs) ||
+		node_light(scene, bvh, out->pos, F, g->h, threads, cancel, out->light))
 		return 1;
 	return 0;
 }
@@ -396,7 +401,7 @@ int kp_fog_nodes_make(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_fo
 void kp_fog_nodes_free(kp_fog_nodes *n)
 {
 	free(n->pos);
-	free(n->valid);
+	free(n->backs);
 	free(n->light);
 	memset(n, 0, sizeof *n);
 }

@@ -60,28 +60,32 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3]);
 
 /* What a segment brings to its receiver (the integral above) for the 4 channels (RGB, A),
  * with S read from src (4 floats per node, trilinear, clamped to the grid: outside it the
- * nearest edge's values) and weighted by valid (per node, 1 or 0: nodes inside geometry are
- * left out of the interpolation; NULL = all valid). end: the radiance at the segment's end
+ * nearest edge's values) over the cell's nodes with the fewest backs (per node, kp_fog_nodes;
+ * NULL = none anywhere): nodes that meet a back face are left out wherever a cell has one
+ * that does not. end: the radiance at the segment's end
  * (a surfel's outgoing, the sky's). u in [0, 1): where inside each piece its tap sits (a
  * per-segment jitter, so the taps of many segments cover the grid evenly). out may alias end. */
 void kp_fog_segment(const kp_bake_fog *f, uint32_t n, const kp_fog_grid *g, const float *src,
-	const uint8_t *valid, const double o[3], const double w[3], double len, double u,
+	const uint8_t *backs, const double o[3], const double w[3], double len, double u,
 	const float end[4], float out[4]);
 
-/* A grid's nodes as both bakers gather them. valid: 0 for a node any of whose rays
- * (KP_FOG_VALIDITY_RAYS directions of a spherical Fibonacci set) meets the back of a one-sided
- * triangle first: inside geometry, or outside a closed room (its S, black or of the sky
- * beyond, would leak through the walls into the room's taps by interpolation). Stricter than
- * a volume's samples' quarter (pipeline/volume/validity.h): a tessellated furnace room,
- * turned off the grid, took 0.18% of an open sky and 2% of its light that way. light:
- * the analytic lights' S at each valid node, kp_direct_medium's irradiance / 4 pi (the
- * falloff no nearer than half the node spacing: a node beside a lamp stands for its cell), RGB
- * and A 0; 0 at the invalid ones. */
+/* A grid's nodes as both bakers gather them. backs: how many of a node's rays
+ * (KP_FOG_VALIDITY_RAYS directions of a spherical Fibonacci set) meet the back of a one-sided
+ * triangle first. A cell reads S from its nodes with the fewest: one that meets none wins over
+ * any that does, for a node inside geometry or outside a closed room holds S (black, or of the
+ * sky beyond) that would leak through the walls into the room's taps by interpolation
+ * (stricter than a volume's samples' quarter, pipeline/volume/validity.h: a tessellated
+ * furnace room, turned off the grid, took 0.18% of an open sky and 2% of its light that way).
+ * Where every node of a cell meets a back face (behind a one-sided card in the open: a sign,
+ * a leaf, glTF's default), the least-backed of them still hold the fog's light there; left out
+ * too, that fog came out black (76% dark beside a card, tests/test_fog.c). light: the analytic
+ * lights' S at each node, kp_direct_medium's irradiance / 4 pi (the falloff no nearer than
+ * half the node spacing: a node beside a lamp stands for its cell), RGB and A 0. */
 enum { KP_FOG_VALIDITY_RAYS = 32, KP_FOG_MAX_NODES = 1 << 24 };
 typedef struct kp_fog_nodes {
 	uint32_t count;
 	double *pos;     /* 3 per node, kp_fog_grid_node's */
-	uint8_t *valid;
+	uint8_t *backs;  /* per node, 0 .. KP_FOG_VALIDITY_RAYS */
 	float *light;    /* 4 per node */
 } kp_fog_nodes;
 

@@ -173,7 +173,7 @@ static void fog_link(const bake *b, int32_t v, const double o[3], const double w
 			len = 0;
 		end = b->lout + (size_t)v * 4;
 	}
-	kp_fog_segment(b->scene->fogs, b->scene->fog_count, &b->fgrid, b->fsrc, b->fnod.valid, o, w, len,
+	kp_fog_segment(b->scene->fogs, b->scene->fog_count, &b->fgrid, b->fsrc, b->fnod.backs, o, w, len,
 		u, end, out);
 }
 
@@ -279,8 +279,6 @@ static void gather_nodes_run(void *vctx, uint32_t worker, uint64_t first, uint64
 		const double *dir = b->dirs + (size_t)d * 3;
 		const int32_t *links = b->flinks + (size_t)(c->slot0 + d - c->d0) * 2 * F;
 		for (uint64_t p = first; p < end; p++) {
-			if (!b->fnod.valid[p])
-				continue;
 			float lp[4], lm[4];
 			point_pair(b, b->fnod.pos, p, JIT_NODE, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
 			double *acc = b->fgather + p * 4;
