@@ -282,15 +282,23 @@ float fog_transmittance(vec3 o, vec3 w, float t0, float t1)
 	return exp(-tau);
 }
 
-// How many of node j's validity rays meet a back face (fog.h kp_fog_nodes.backs).
+// How many of node j's validity rays meet a back face (fog.h kp_fog_nodes.backs), stored as
+// -1 - backs where no tap reads the node (kp_fog_nodes.read).
 float fog_node_backs(uint j)
 {
 	uint base = FOG_MEDIA + 5u * pc.pad2;
-	return fogbuf[base + j / 4u][j % 4u];
+	float v = fogbuf[base + j / 4u][j % 4u];
+	return v >= 0.0 ? v : -1.0 - v;
 }
 
-// S at p: trilinear over the cell's nodes with the fewest backs, clamped to the grid (fog.c
-// sample).
+bool fog_node_read(uint j)
+{
+	uint base = FOG_MEDIA + 5u * pc.pad2;
+	return fogbuf[base + j / 4u][j % 4u] >= 0.0;
+}
+
+// S at p: trilinear over the cell's nodes with the fewest backs, clamped to the grid; on a
+// face, edge or node of the cell that none of them touch, their plain mean (fog.c sample).
 vec4 fog_sample(vec3 p)
 {
 	vec3 lo = fogbuf[0].xyz, dh = fogbuf[3].xyz;
@@ -308,28 +316,33 @@ vec4 fog_sample(vec3 p)
 	}
 	float wt[8];
 	uint node[8];
+	bool in_grid[8];
 	float fewest = 1e30;
 	for (uint c = 0u; c < 8u; c++) {
 		uvec3 ic = i0 + uvec3(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
 		wt[c] = 0.0;
 		node[c] = 0u;
-		if (ic.x >= n.x || ic.y >= n.y || ic.z >= n.z)
+		in_grid[c] = !(ic.x >= n.x || ic.y >= n.y || ic.z >= n.z);
+		if (!in_grid[c])
 			continue;
 		wt[c] = ((c & 1u) != 0u ? fr.x : 1.0 - fr.x) * ((c & 2u) != 0u ? fr.y : 1.0 - fr.y) *
 			((c & 4u) != 0u ? fr.z : 1.0 - fr.z);
 		node[c] = (ic.z * n.y + ic.y) * n.x + ic.x;
-		if (wt[c] > 0.0)
-			fewest = min(fewest, fog_node_backs(node[c]));
+		fewest = min(fewest, fog_node_backs(node[c]));
+		if (!(wt[c] > 0.0))
+			wt[c] = 0.0;
 	}
-	vec4 s = vec4(0.0);
-	float wsum = 0.0;
+	vec4 s = vec4(0.0), mean = vec4(0.0);
+	float wsum = 0.0, count = 0.0;
 	for (uint c = 0u; c < 8u; c++) {
-		if (!(wt[c] > 0.0) || fog_node_backs(node[c]) != fewest)
+		if (!in_grid[c] || fog_node_backs(node[c]) != fewest)
 			continue;
 		s += wt[c] * fsrc[node[c]];
+		mean += fsrc[node[c]];
 		wsum += wt[c];
+		count += 1.0;
 	}
-	return wsum > 0.0 ? s / wsum : vec4(0.0);
+	return wsum > 0.0 ? s / wsum : count > 0.0 ? mean / count : vec4(0.0);
 }
 
 // Where o + t w leaves the grid's box (0 when it never is inside it ahead).

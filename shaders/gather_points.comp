@@ -22,6 +22,8 @@ void main()
 	if (p >= pc.n)
 		return;
 	bool nodes = pc.mode == 1u;
+	if (nodes && !fog_node_read(p))
+		return; // no tap reads it (fog.h kp_fog_nodes.read)
 	vec3 x = points[p].xyz;
 	// the jitter streams of bake_cpu.c: points 3i + 1, fog nodes 3i + 2
 	uint64_t ji = uint64_t(pc.pad1 + p) * 3ul + (nodes ? 2ul : 1ul);

@@ -494,10 +494,16 @@ static void card(void)
 	c.scene.fogs = &fog;
 	c.scene.fog_count = 1;
 	kp_bake_stats st;
-	const bool slow = bs_sanitized();
-	float *b = bake(&c, slow ? 64 : 512, 0.1, 0, &st);
-	float *se = NULL, *pt = trace(&c, &om, slow ? 2048 : 32768, &se);
-	REQUIRE(b && pt);
+	float *b = bake(&c, bs_sanitized() ? 32 : 512, 0.1, 0, &st);
+	REQUIRE(b);
+	if (bs_sanitized()) { /* the same code paths; the path tracer and the bound need 512 rays */
+		printf("fog beside a one-sided card: baked at 32 rays, not compared under the sanitizers\n");
+		free(b);
+		kp_oracle_case_free(&c);
+		return;
+	}
+	float *se = NULL, *pt = trace(&c, &om, 32768, &se);
+	REQUIRE(pt);
 	double worst = 0, worst_a = 0, worst_se = 0;
 	for (uint32_t p = 0; p < c.point_count; p++)
 		for (int ch = 0; ch < 4; ch++) {
@@ -515,10 +521,8 @@ static void card(void)
 		}
 	printf("fog beside a one-sided card: band 0 RGB within %.2f%% of the path tracer, A within "
 		"%.2f%% (its se at most %.2f%%)\n", 100 * worst, 100 * worst_a, 100 * worst_se);
-	if (!slow) { /* the sanitizers' run: the same code, too few rays for the bound */
-		CHECK(worst < 0.10);
-		CHECK(worst_a < 0.05);
-	}
+	CHECK(worst < 0.10);
+	CHECK(worst_a < 0.05);
 	free(b);
 	free(pt);
 	free(se);

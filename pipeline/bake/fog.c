@@ -120,7 +120,9 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3])
 	p[2] = g->lo[2] + (double)k * g->d[2];
 }
 
-/* S at p: trilinear over the cell's nodes with the fewest backs (fog.h), clamped to the grid. */
+/* S at p: trilinear over the cell's nodes with the fewest backs (fog.h), clamped to the grid;
+ * where p lies on a face, an edge or a node of the cell that none of them touch (a weight of
+ * 0 each), their plain mean. */
 static void sample(const kp_fog_grid *g, const float *src, const uint8_t *backs, const double p[3],
 	double s[4])
 {
@@ -136,33 +138,76 @@ static void sample(const kp_fog_grid *g, const float *src, const uint8_t *backs,
 		i0[k] = i;
 		f[k] = g->n[k] >= 2 ? x - i : 0;
 	}
-	double wt[8];
-	uint64_t node[8];
+	/* two passes over the 8 corners, scalars only (no per-call arrays: this is the fog's
+	 * innermost loop) */
 	uint32_t fewest = UINT32_MAX;
+	if (backs)
+		for (int c = 0; c < 8; c++) {
+			uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
+			if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+				continue;
+			uint32_t b = backs[((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix];
+			if (b < fewest)
+				fewest = b;
+		}
+	s[0] = s[1] = s[2] = s[3] = 0;
+	double wsum = 0, m0 = 0, m1 = 0, m2 = 0, m3 = 0, count = 0;
 	for (int c = 0; c < 8; c++) {
 		uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
-		wt[c] = 0;
 		if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
 			continue;
-		wt[c] = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
-		node[c] = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
-		uint32_t b = backs ? backs[node[c]] : 0;
-		if (wt[c] > 0 && b < fewest)
-			fewest = b;
-	}
-	s[0] = s[1] = s[2] = s[3] = 0;
-	double wsum = 0;
-	for (int c = 0; c < 8; c++) {
-		if (!(wt[c] > 0) || (backs && backs[node[c]] != fewest))
+		uint64_t j = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
+		if (backs && backs[j] != fewest)
 			continue;
-		const float *v = src + node[c] * 4;
+		double wt = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
+		if (!(wt > 0))
+			wt = 0;
+		const float *v = src + j * 4;
 		for (int ch = 0; ch < 4; ch++)
-			s[ch] += wt[c] * v[ch];
-		wsum += wt[c];
+			s[ch] += wt * v[ch];
+		m0 += v[0];
+		m1 += v[1];
+		m2 += v[2];
+		m3 += v[3];
+		wsum += wt;
+		count += 1;
 	}
-	if (wsum > 0)
+	if (wsum > 0) {
 		for (int ch = 0; ch < 4; ch++)
 			s[ch] /= wsum;
+	} else if (count > 0) {
+		s[0] = m0 / count;
+		s[1] = m1 / count;
+		s[2] = m2 / count;
+		s[3] = m3 / count;
+	}
+}
+
+/* Which nodes a tap can read (sample): those among the fewest backs of some cell of theirs. */
+static void mark_read(const kp_fog_grid *g, const uint8_t *backs, uint8_t *read)
+{
+	memset(read, 0, (size_t)g->count);
+	uint32_t m[3];
+	for (int k = 0; k < 3; k++)
+		m[k] = g->n[k] >= 2 ? g->n[k] - 1 : 1;
+	for (uint32_t z = 0; z < m[2]; z++)
+		for (uint32_t y = 0; y < m[1]; y++)
+			for (uint32_t x = 0; x < m[0]; x++) {
+				uint64_t node[8];
+				uint32_t fewest = UINT32_MAX;
+				for (int c = 0; c < 8; c++) {
+					uint32_t ix = x + (c & 1), iy = y + (c >> 1 & 1), iz = z + (c >> 2 & 1);
+					node[c] = UINT64_MAX;
+					if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+						continue;
+					node[c] = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
+					if (backs[node[c]] < fewest)
+						fewest = backs[node[c]];
+				}
+				for (int c = 0; c < 8; c++)
+					if (node[c] != UINT64_MAX && backs[node[c]] == fewest)
+						read[node[c]] = 1;
+			}
 }
 
 double kp_fog_box_exit(const double lo[3], const double hi[3], const double o[3], const double w[3])
@@ -284,6 +329,7 @@ typedef struct light_ctx {
 	const kp_bake_scene *scene;
 	const kp_bvh *bvh;
 	const double *nodes;
+	const uint8_t *read;
 	double min_dist;
 	float *out;
 } light_ctx;
@@ -296,6 +342,8 @@ static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 	for (uint64_t j = first; j < end; j++) {
 		float *o = c->out + j * 4;
 		o[0] = o[1] = o[2] = o[3] = 0;
+		if (!c->read[j])
+			continue; /* no tap reads it */
 		double e[3];
 		kp_direct_medium(c->scene, c->bvh, c->nodes + j * 3, c->min_dist, e);
 		for (int ch = 0; ch < 3; ch++)
@@ -304,9 +352,10 @@ static void light_run(void *vctx, uint32_t worker, uint64_t first, uint64_t end)
 }
 
 static int node_light(const kp_bake_scene *scene, const kp_bvh *bvh, const double *nodes,
-	uint64_t count, double h, uint32_t threads, volatile sig_atomic_t *cancel, float *out)
+	const uint8_t *read, uint64_t count, double h, uint32_t threads,
+	volatile sig_atomic_t *cancel, float *out)
 {
-	light_ctx c = { scene, bvh, nodes, 0.5 * h, out };
+	light_ctx c = { scene, bvh, nodes, read, 0.5 * h, out };
 	return kp_parallel_for(threads, count, 64, light_run, &c, cancel);
 }
 
@@ -387,13 +436,16 @@ int kp_fog_nodes_make(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_fo
 	uint32_t F = out->count = (uint32_t)g->count;
 	out->pos = kf_mallocarray(3 * (size_t)F, sizeof *out->pos);
 	out->backs = kf_malloc(F);
+	out->read = kf_malloc(F);
 	out->light = kf_calloc(4 * (size_t)F, sizeof *out->light);
-	if (!out->pos || !out->backs || !out->light)
+	if (!out->pos || !out->backs || !out->read || !out->light)
 		return kf_nomem(err, "a fog grid of %u nodes", F);
 	for (uint32_t j = 0; j < F; j++)
 		kp_fog_grid_node(g, j, out->pos + (size_t)j * 3);
-	if (node_validity(scene, bvh, out->pos, F, threads, cancel, out->backs) ||
-		node_light(scene, bvh, out->pos, F, g->h, threads, cancel, out->light))
+	if (node_validity(scene, bvh, out->pos, F, threads, cancel, out->backs))
+		return 1;
+	mark_read(g, out->backs, out->read);
+	if (node_light(scene, bvh, out->pos, out->read, F, g->h, threads, cancel, out->light))
 		return 1;
 	return 0;
 }
@@ -402,6 +454,7 @@ void kp_fog_nodes_free(kp_fog_nodes *n)
 {
 	free(n->pos);
 	free(n->backs);
+	free(n->read);
 	free(n->light);
 	memset(n, 0, sizeof *n);
 }

@@ -86,6 +86,8 @@ typedef struct kp_fog_nodes {
 	uint32_t count;
 	double *pos;     /* 3 per node, kp_fog_grid_node's */
 	uint8_t *backs;  /* per node, 0 .. KP_FOG_VALIDITY_RAYS */
+	uint8_t *read;   /* per node, 1 when a tap can read it (among some cell's fewest backs):
+	                    only those are lit and gathered, the others' S stays 0 unread */
 	float *light;    /* 4 per node */
 } kp_fog_nodes;
 

@@ -279,6 +279,8 @@ static void gather_nodes_run(void *vctx, uint32_t worker, uint64_t first, uint64
 		const double *dir = b->dirs + (size_t)d * 3;
 		const int32_t *links = b->flinks + (size_t)(c->slot0 + d - c->d0) * 2 * F;
 		for (uint64_t p = first; p < end; p++) {
+			if (!b->fnod.read[p])
+				continue; /* no tap reads it (fog.h) */
 			float lp[4], lm[4];
 			point_pair(b, b->fnod.pos, p, JIT_NODE, d, dir, links[2 * p], links[2 * p + 1], lp, lm);
 			double *acc = b->fgather + p * 4;

@@ -311,7 +311,7 @@ static int fog_setup(vkb *b, const kp_bake_scene *scene, double spacing, kf_erro
 	}
 	float *vd = f + 4 * (4 + 5 * M);
 	for (uint32_t j = 0; j < F; j++)
-		vd[j] = (float)b->fnod.backs[j];
+		vd[j] = b->fnod.read[j] ? (float)b->fnod.backs[j] : -1.0f - b->fnod.backs[j];
 	memcpy(b->buf[B_FSRC].map, b->fnod.light, sizeof(float) * 4 * F);
 	b->fog_media = M;
 	return 0;
