@@ -164,16 +164,23 @@ static void dl_run(void *vctx, uint32_t worker, uint64_t b, uint64_t e)
 	}
 }
 
-void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
-	const double n[3], double offset, double out[3])
+/* The lights at p (normal n, or NULL: a point of a medium), a point or spot light's falloff no
+ * nearer than min_dist (0: none): kp_direct_at and kp_direct_medium. */
+static void lights_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
+	const double n[3], double offset, double min_dist, double out[3])
 {
 	out[0] = out[1] = out[2] = 0;
 	for (uint32_t li = 0; li < scene->light_count; li++) {
 		const kp_bake_light *l = &scene->lights[li];
-		double o[3], to[3], tmax;
+		double o[3], to[3], tmax, dist;
 		double g = light_at(l, p, n, offset, o, to, &tmax);
 		if (!(g > 0))
 			continue;
+		if (min_dist > 0) {
+			kp_light_arrival(l, p, to, &dist);
+			if (isfinite(dist) && dist < min_dist) /* 1 / d^2 no nearer than min_dist */
+				g *= (dist / min_dist) * (dist / min_dist);
+		}
 		double T = shadow(scene, bvh, o, to, tmax);
 		if (T > 0)
 			for (int k = 0; k < 3; k++)
@@ -181,24 +188,16 @@ void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[
 	}
 }
 
+void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
+	const double n[3], double offset, double out[3])
+{
+	lights_at(scene, bvh, p, n, offset, 0, out);
+}
+
 void kp_direct_medium(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
 	double min_dist, double out[3])
 {
-	out[0] = out[1] = out[2] = 0;
-	for (uint32_t li = 0; li < scene->light_count; li++) {
-		const kp_bake_light *l = &scene->lights[li];
-		double o[3], to[3], tmax, dist;
-		double g = light_at(l, p, NULL, 0, o, to, &tmax);
-		if (!(g > 0))
-			continue;
-		kp_light_arrival(l, p, to, &dist);
-		if (isfinite(dist) && dist < min_dist) /* 1 / d^2 no nearer than min_dist */
-			g *= (dist / min_dist) * (dist / min_dist);
-		double T = shadow(scene, bvh, o, to, tmax);
-		if (T > 0)
-			for (int k = 0; k < 3; k++)
-				out[k] += g * T * l->color[k];
-	}
+	lights_at(scene, bvh, p, NULL, 0, min_dist, out);
 }
 
 int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surfels *s,

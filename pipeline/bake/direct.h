@@ -43,12 +43,6 @@ uint32_t kp_direct_subsamples(const kp_surfels *s, uint32_t i, double out[KP_DIR
  * Shadow rays start `offset` metres off the surfel along its normal (a fraction of the surfel
  * spacing: clears the surfel's own triangle without passing under walls that meet a floor).
  * Returns 0, 1 when cancelled. */
-/* kp_direct_at's light at a point of a medium (no normal, no offset), a point or spot light's
- * falloff taken no nearer than min_dist metres (the point stands for a cell of about that
- * size around it: a fog node or a tap beside a lamp would otherwise see I / d^2 blow up). */
-void kp_direct_medium(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
-	double min_dist, double out[3]);
-
 int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surfels *s,
 	double offset, uint32_t threads, volatile sig_atomic_t *cancel, float *irradiance_out);
 
@@ -60,6 +54,12 @@ int kp_direct_light(const kp_bake_scene *scene, const kp_bvh *bvh, const kp_surf
  * carries its transmittance too. */
 void kp_direct_at(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
 	const double n[3], double offset, double out[3]);
+
+/* kp_direct_at's light at a point of a medium (no normal, no offset), a point or spot light's
+ * falloff taken no nearer than min_dist metres (the point stands for a cell of about that
+ * size around it: a fog node or a tap beside a lamp would otherwise see I / d^2 blow up). */
+void kp_direct_medium(const kp_bake_scene *scene, const kp_bvh *bvh, const double p[3],
+	double min_dist, double out[3]);
 
 #ifdef __cplusplus
 }

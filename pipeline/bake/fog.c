@@ -120,6 +120,16 @@ void kp_fog_grid_node(const kp_fog_grid *g, uint64_t j, double p[3])
 	p[2] = g->lo[2] + (double)k * g->d[2];
 }
 
+/* Node index of corner c (bit 0 x, 1 y, 2 z) of the cell at (x, y, z); UINT64_MAX past the
+ * grid. */
+static inline uint64_t corner(const kp_fog_grid *g, uint32_t x, uint32_t y, uint32_t z, int c)
+{
+	uint32_t ix = x + (c & 1), iy = y + (c >> 1 & 1), iz = z + (c >> 2 & 1);
+	if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
+		return UINT64_MAX;
+	return ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
+}
+
 /* S at p: trilinear over the cell's nodes with the fewest backs (fog.h), clamped to the grid;
  * where p lies on a face, an edge or a node of the cell that none of them touch (a weight of
  * 0 each), their plain mean. */
@@ -143,21 +153,15 @@ static void sample(const kp_fog_grid *g, const float *src, const uint8_t *backs,
 	uint32_t fewest = UINT32_MAX;
 	if (backs)
 		for (int c = 0; c < 8; c++) {
-			uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
-			if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
-				continue;
-			uint32_t b = backs[((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix];
-			if (b < fewest)
-				fewest = b;
+			uint64_t j = corner(g, i0[0], i0[1], i0[2], c);
+			if (j != UINT64_MAX && backs[j] < fewest)
+				fewest = backs[j];
 		}
 	s[0] = s[1] = s[2] = s[3] = 0;
 	double wsum = 0, m0 = 0, m1 = 0, m2 = 0, m3 = 0, count = 0;
 	for (int c = 0; c < 8; c++) {
-		uint32_t ix = i0[0] + (c & 1), iy = i0[1] + (c >> 1 & 1), iz = i0[2] + (c >> 2 & 1);
-		if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
-			continue;
-		uint64_t j = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
-		if (backs && backs[j] != fewest)
+		uint64_t j = corner(g, i0[0], i0[1], i0[2], c);
+		if (j == UINT64_MAX || (backs && backs[j] != fewest))
 			continue;
 		double wt = (c & 1 ? f[0] : 1 - f[0]) * (c & 2 ? f[1] : 1 - f[1]) * (c & 4 ? f[2] : 1 - f[2]);
 		if (!(wt > 0))
@@ -193,20 +197,17 @@ static void mark_read(const kp_fog_grid *g, const uint8_t *backs, uint8_t *read)
 	for (uint32_t z = 0; z < m[2]; z++)
 		for (uint32_t y = 0; y < m[1]; y++)
 			for (uint32_t x = 0; x < m[0]; x++) {
-				uint64_t node[8];
 				uint32_t fewest = UINT32_MAX;
 				for (int c = 0; c < 8; c++) {
-					uint32_t ix = x + (c & 1), iy = y + (c >> 1 & 1), iz = z + (c >> 2 & 1);
-					node[c] = UINT64_MAX;
-					if (ix >= g->n[0] || iy >= g->n[1] || iz >= g->n[2])
-						continue;
-					node[c] = ((uint64_t)iz * g->n[1] + iy) * g->n[0] + ix;
-					if (backs[node[c]] < fewest)
-						fewest = backs[node[c]];
+					uint64_t j = corner(g, x, y, z, c);
+					if (j != UINT64_MAX && backs[j] < fewest)
+						fewest = backs[j];
 				}
-				for (int c = 0; c < 8; c++)
-					if (node[c] != UINT64_MAX && backs[node[c]] == fewest)
-						read[node[c]] = 1;
+				for (int c = 0; c < 8; c++) {
+					uint64_t j = corner(g, x, y, z, c);
+					if (j != UINT64_MAX && backs[j] == fewest)
+						read[j] = 1;
+				}
 			}
 }
 

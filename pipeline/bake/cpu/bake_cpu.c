@@ -56,8 +56,8 @@ typedef struct bake {
 	uint32_t base, span, slot_base; /* building directions [base, base + span) into slots
 	                                  slot_base.. of the link arrays */
 	int want_s, want_p, want_f;
-	/* fog (scene->fog_count, fog.h): the grid its S lives on, its nodes (positions, validity,
-	 * the lights' S), the S the walks read (fsrc) and the next (fnext), the nodes' gather and
+	/* fog (scene->fog_count, fog.h): the grid its S lives on, its nodes (positions, back counts,
+	 * which a tap reads, the lights' S), the S the walks read (fsrc) and the next (fnext), the nodes' gather and
 	 * links (flinks as plinks) */
 	int fog;
 	kp_fog_grid fgrid;

@@ -260,7 +260,7 @@ static void teardown(vkb *b)
 /* ---- fog ---- */
 
 /* The fog's grid over the region and its nodes (fog.h kp_fog_nodes_make, bake_cpu.c's: the
- * same grid, validity and lights' S, on the host), and B_FOG and B_FSRC uploaded. Before
+ * same grid, back counts, read nodes and lights' S, on the host), and B_FOG and B_FSRC uploaded. Before
  * direct(), whose shadow rays read the media. */
 static int fog_setup(vkb *b, const kp_bake_scene *scene, double spacing, kf_error *err)
 {
