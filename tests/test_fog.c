@@ -171,6 +171,78 @@ static void segment_uniform(void)
 	free(src);
 }
 
+/* Only the nodes fog.h marks read are ever read: with the unread ones' S NaN, segments in every
+ * direction from in and around a closed room and a turned one-sided card, out past the grid
+ * too (the clamp onto its faces, edges and corners), all come out as through a uniform S. */
+static void read_nodes(void)
+{
+	kp_oracle_case c = { 0 };
+	uint32_t m = kp_oracle_add_material(&c, 0.5f, 0.5f, 0.5f, 0, 0, 0, false);
+	kp_oracle_add_box(&c, (double[]){ -1.03, -0.97, -1.01 }, (double[]){ 0.98, 1.02, 1.04 }, m, true);
+	const double cs = cos(0.4), sn = sin(0.4);
+	for (int a = 0; a < 3; a++)
+		for (int b = 0; b < 3; b++) /* a 3 x 3 tessellated card, turned about y, off the grid */
+			kp_oracle_add_quad(&c, (double[]){ 2.03 + 0.5 * a * sn, -0.71 + 0.5 * b, 0.07 + 0.5 * a * cs },
+				(double[]){ 0, 0.5, 0 }, (double[]){ 0.5 * sn, 0, 0.5 * cs }, m, 0);
+	kp_oracle_set_region(&c, 0.6);
+	REQUIRE(!c.failed);
+	kp_fog_grid g;
+	kp_fog_grid_init(&g, &c.scene.region, 0.1);
+	kp_bvh bvh;
+	kf_error err = { 0 };
+	REQUIRE(kp_bvh_build(c.scene.tris, c.scene.tri_count, &bvh, &err) == 0);
+	kp_fog_nodes nd;
+	REQUIRE(kp_fog_nodes_make(&c.scene, &bvh, &g, 2, NULL, &nd, &err) == 0);
+	const float cval[4] = { 0.7f, 1.3f, 0.2f, 0.9f };
+	float *src = malloc(sizeof(float) * 4 * nd.count);
+	REQUIRE(src);
+	uint32_t unread = 0, backed_read = 0;
+	for (uint32_t j = 0; j < nd.count; j++) {
+		unread += !nd.read[j];
+		backed_read += nd.read[j] && nd.backs[j] > 0;
+		for (int ch = 0; ch < 4; ch++)
+			src[4 * j + ch] = nd.read[j] ? cval[ch] : NAN;
+	}
+	CHECK(unread > nd.count / 10); /* the room's walls and the card leave many out */
+	CHECK(backed_read > 0);        /* and some cells read only backed nodes */
+	kp_bake_fog f = { .sigma_t = 0.4, .albedo = { 0.9f, 0.5f, 0.3f } };
+	const float end[4] = { 2.0f, 0.5f, 1.0f, 0.25f };
+	uint64_t st = 77;
+	double worst = 0;
+	uint32_t bad = 0;
+	const kf_aabb *r = &c.scene.region;
+	const double rlo[3] = { r->lo.x, r->lo.y, r->lo.z }, rhi[3] = { r->hi.x, r->hi.y, r->hi.z };
+	for (int i = 0; i < 4000; i++) {
+		double o[3], w[3];
+		for (int k = 0; k < 3; k++) {
+			double lo = rlo[k] - 0.5, hi = rhi[k] + 0.5;
+			o[k] = lo + (hi - lo) * ss_unit(&st);
+			w[k] = 2 * ss_unit(&st) - 1;
+		}
+		unit(w);
+		double len = i % 4 == 0 ? INFINITY : 6 * ss_unit(&st);
+		float out[4];
+		kp_fog_segment(&f, 1, &g, src, nd.backs, o, w, len, ss_unit(&st), end, out);
+		double T = kp_fog_transmittance(&f, 1, o, w, 0, len);
+		float lum = kp_luminance(f.albedo);
+		for (int ch = 0; ch < 4; ch++) {
+			double a = ch < 3 ? f.albedo[ch] : lum;
+			double want = T * end[ch] + a * (1 - T) * cval[ch];
+			double e = fabs(out[ch] - want) / fmax(want, 1e-3);
+			if (!(e <= 1e-5))
+				bad++;
+			worst = fmax(worst, isfinite(e) ? e : INFINITY);
+		}
+	}
+	printf("read nodes: %u of %u unread (%u read ones meet a back face); 4000 segments through NaN "
+		"at the unread: worst %.2g, %u off\n", unread, nd.count, backed_read, worst, bad);
+	CHECK(bad == 0);
+	free(src);
+	kp_fog_nodes_free(&nd);
+	kp_bvh_free(&bvh);
+	kp_oracle_case_free(&c);
+}
+
 /* ---- bakes against the path tracer ---- */
 
 static float *bake(const kp_oracle_case *c, uint32_t rays, double spacing, uint32_t threads,
@@ -463,25 +535,43 @@ static void probe_in_fog(void)
  * one-sided): nearly every fog node behind it meets the card's back within its 32 rays. Where
  * a whole cell's nodes do, S comes from the least-backed of them (fog.h); when they were left
  * out, S there was 0 and the fog behind the card black: 76% dark in RGB, 39% in A. Against the
- * path tracer, band 0 behind, beside and in front of the card: RGB within 10% (8.0% measured;
- * what remains: a segment that ends on a back face brings no in-scatter, and a cell across the
- * card reads its front's nodes for taps behind it), A within 5% (4.4%). */
+ * path tracer, band 0 behind, beside, below and in front of the card: RGB within 10% (7.5%
+ * measured on the turned, tessellated card; 8.0% on one of two triangles in a grid plane; what
+ * remains: a segment that ends on a back face brings no in-scatter, and a cell across the card
+ * reads its front's nodes for taps behind it), A within 5% (4.2%). */
 static void card(void)
 {
 	kp_oracle_case c = { 0 };
 	uint32_t m = kp_oracle_add_material(&c, 0.6f, 0.6f, 0.6f, 0, 0, 0, false);
-	/* 2 x 2 m in the x = 0 plane, its front facing +x */
-	kp_oracle_add_quad(&c, (double[]){ 0, 1, -1 }, (double[]){ 0, 2, 0 }, (double[]){ 0, 0, 2 }, m, 0);
-	kp_bake_light sun = { .type = KF_LIGHT_DIRECTIONAL, .direction = { -0.5, -0.866, 0.0 },
-		.color = { 1, 1, 1 }, .intensity = 10 };
+	/* 2 x 2 m as artists' cards come: 4 x 4 quads, turned 0.35 rad about y and off the fog
+	 * grid; its front faces n. Everything below is placed in the card's frame (n, up, t). */
+	const double th = 0.35, ctr[3] = { 0.07, 2.03, -0.05 };
+	const double n[3] = { cos(th), 0, -sin(th) }, up[3] = { 0, 1, 0 }, t[3] = { sin(th), 0, cos(th) };
+#define CARD_AT(a, b, e, out) \
+	for (int k_ = 0; k_ < 3; k_++) (out)[k_] = ctr[k_] + (a) * n[k_] + (b) * up[k_] + (e) * t[k_]
+	for (int i = 0; i < 4; i++)
+		for (int j = 0; j < 4; j++) {
+			double q[3];
+			CARD_AT(0, -1 + 0.5 * i, -1 + 0.5 * j, q);
+			kp_oracle_add_quad(&c, q, (double[]){ 0, 0.5, 0 }, (double[]){ 0.5 * t[0], 0, 0.5 * t[2] }, m, 0);
+		}
+	kp_bake_light sun = { .type = KF_LIGHT_DIRECTIONAL, .color = { 1, 1, 1 }, .intensity = 10 };
+	for (int k = 0; k < 3; k++)
+		sun.direction[k] = (float)(-0.5 * n[k] - 0.866 * up[k]);
 	kp_oracle_add_light(&c, &sun);
-	const double pts[][3] = { { -0.5, 2, 0 }, { -1.0, 1.5, 0.4 }, { -1.4, 2.5, -0.3 },
-		{ -0.7, 2.2, 0.8 }, { 0.8, 2, 0 }, { -0.8, 0.3, 0 }, { -0.6, 2, 1.6 } };
-	for (size_t i = 0; i < sizeof pts / sizeof pts[0]; i++)
-		kp_oracle_add_point(&c, pts[i][0], pts[i][1], pts[i][2]);
-	kp_oracle_set_region(&c, 2); /* x -2..2, y -1..5, z -3..3 */
+	/* behind (n < 0), beside, in front, below */
+	const double pts[][3] = { { -0.5, 0, 0 }, { -1.0, -0.5, 0.4 }, { -1.4, 0.5, -0.3 },
+		{ -0.7, 0.2, 0.8 }, { 0.8, 0, 0 }, { -0.8, -1.7, 0 }, { -0.6, 0, 1.6 } };
+	for (size_t i = 0; i < sizeof pts / sizeof pts[0]; i++) {
+		double q[3];
+		CARD_AT(pts[i][0], pts[i][1], pts[i][2], q);
+		kp_oracle_add_point(&c, q[0], q[1], q[2]);
+	}
+#undef CARD_AT
+	kp_oracle_set_region(&c, 2);
 	REQUIRE(!c.failed);
-	const double lo[3] = { -2, -1, -3 }, hi[3] = { 2, 5, 3 };
+	const kf_aabb *r = &c.scene.region; /* the fog box: the region */
+	const double lo[3] = { r->lo.x, r->lo.y, r->lo.z }, hi[3] = { r->hi.x, r->hi.y, r->hi.z };
 	kp_bake_fog fog = { .sigma_t = 0.3, .albedo = { 0.9f, 0.9f, 0.9f }, .bounded = true };
 	for (int k = 0; k < 3; k++) {
 		double half = 0.5 * (hi[k] - lo[k]), mid = 0.5 * (hi[k] + lo[k]);
@@ -533,6 +623,7 @@ int main(void)
 {
 	optical_depth();
 	segment_uniform();
+	read_nodes();
 	furnace();
 	furnace_tessellated();
 	sun_beam();
