@@ -15,8 +15,9 @@
  * every triangle and not inside geometry (kp_validity_mark; a point inside the ground slab
  * is dark in the path tracer and in no engine's view).
  *
- * usage: bench_varres [SOURCE_DIR] [RAYS] [VOLUME]   (RAYS default 256; VOLUME: that one
- * only, by name) */
+ * usage: bench_varres [SOURCE_DIR] [RAYS] [VOLUME] [CELL]   (RAYS default 256; VOLUME: that
+ * one only, by name, or "all"; CELL: the variable side's indirection_cell in metres instead
+ * of the authored one) */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,7 +33,8 @@ int main(int argc, char **argv)
 {
 	const char *src = argc > 1 ? argv[1] : ".";
 	uint32_t rays = argc > 2 ? (uint32_t)atoi(argv[2]) : 256;
-	const char *only = argc > 3 ? argv[3] : NULL;
+	const char *only = argc > 3 && strcmp(argv[3], "all") != 0 ? argv[3] : NULL;
+	double cell = argc > 4 ? atof(argv[4]) : 0;
 	kp_world w;
 	kp_index ix;
 	kf_error err = {0};
@@ -50,6 +52,10 @@ int main(int argc, char **argv)
 		if (v == w.volume_count)
 			continue;
 		kp_volume *vol = &w.volumes[v];
+		if (cell > 0)
+			vol->def.indirection_cell = cell;
+		if (cell > 0)
+			vol->def.indirection_cell = cell;
 		kp_bake_scene scene;
 		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
 			return 1;

@@ -64,8 +64,10 @@ static void grid_spacing_text(const kf_volume *v, char *buf, size_t n)
 	if (v->layout == 1 && v->indirection) {
 		size_t cells = (size_t)v->indirection_dims[0] * v->indirection_dims[1] * v->indirection_dims[2];
 		double cl = 0, lo = INFINITY, hi = 0;
-		for (int a = 0; a < 3; a++)
-			cl = fmax(cl, len[a] / (v->indirection_dims[a] ? v->indirection_dims[a] : 1));
+		for (int a = 0; a < 3; a++) { /* the cells' grid: the box less the inset */
+			double nc = v->indirection_dims[a] ? v->indirection_dims[a] : 1;
+			cl = fmax(cl, len[a] * (1 - 2.0 * v->inset / nc) / nc);
+		}
 		for (size_t c = 0; c < cells; c++) {
 			double h = cl / (double)(1u << (v->indirection[c] >> 30)); /* k - 1 = 2^(entry >> 30) */
 			lo = fmin(lo, h);
@@ -364,10 +366,11 @@ int kc_cmd_inspect(int argc, char **argv)
 			}
 			free(seen);
 			printf("indirection: %ux%ux%u cells (%zu), blocks 2^3 %zu, 3^3 %zu, 5^3 %zu, 9^3 %zu; "
-				"atlas %ux%ux%u, %.1f%% unclaimed%s\n", v.indirection_dims[0], v.indirection_dims[1],
+				"atlas %ux%ux%u, %.1f%% unclaimed%s; cells inset %.6g of a cell from the box's "
+				"faces\n", v.indirection_dims[0], v.indirection_dims[1],
 				v.indirection_dims[2], cells, blocks[0], blocks[1], blocks[2], blocks[3], v.dims[0],
 				v.dims[1], v.dims[2], n ? 100.0 * (1.0 - (double)claimed / (double)n) : 0.0,
-				v.block_scale_bias ? "; band-1 scale and bias per block" : "");
+				v.block_scale_bias ? "; band-1 scale and bias per block" : "", (double)v.inset);
 		}
 		printf("key: %s\n", key);
 		printf("file size: %lld bytes\n", fsize);

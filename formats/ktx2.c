@@ -149,6 +149,8 @@ static uint32_t make_kv(const kf_volume *v, int t, kv_pair kv[MAX_KV])
 		snprintf(kv[n].key, sizeof kv[n].key, "kiln.encoding");
 		snprintf(kv[n++].value, sizeof kv[0].value, "x | y << 10 | z << 20 | log2(k - 1) << 30: "
 			"a k^3 block at atlas texel (x, y, z), samples on the cell's corners");
+		snprintf(kv[n].key, sizeof kv[n].key, "kiln.inset");
+		snprintf(kv[n++].value, sizeof kv[0].value, "%.9g", (double)v->inset);
 	}
 	if (t == KF_KTX2_BLOCKS) {
 		const uint32_t *c = v->indirection_dims;

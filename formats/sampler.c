@@ -102,9 +102,10 @@ int32_t kf_sampler_pick(const kf_sampler *s, kf_vec3 q)
 	return best;
 }
 
-/* Layout 1: the cell holding u (clamped into the box), then the continuous texel coordinate
- * inside its block, offset + t (k - 1) with t the cell-local position in [0,1]: corner-placed
- * samples, so the 8 texels blended always belong to this one block. */
+/* Layout 1: the cell holding u (clamped into the cells' grid: the box less the inset), then
+ * the continuous texel coordinate inside its block, offset + t (k - 1) with t the cell-local
+ * position in [0,1]: corner-placed samples, so the 8 texels blended always belong to this one
+ * block. */
 static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[3], double f[3],
 	uint32_t lattice[3], uint32_t *per_cell)
 {
@@ -112,7 +113,9 @@ static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[
 	uint32_t ci[3];
 	double t[3];
 	for (int a = 0; a < 3; a++) {
-		double x = (kf_v3_get(u, a) + 1) * 0.5 * nc[a];
+		/* the box spans nc + 2 inset cells of the grid, from -inset */
+		double r = v->inset;
+		double x = ((kf_v3_get(u, a) + 1) * 0.5 * nc[a] - r) * (nc[a] / (nc[a] - 2 * r));
 		x = x < 0 ? 0 : x > nc[a] ? nc[a] : x;
 		double fl = floor(x);
 		ci[a] = fl >= nc[a] ? nc[a] - 1 : (uint32_t)fl;
@@ -179,7 +182,9 @@ static int32_t sample_core(const kf_sampler *s, const int32_t *ids, uint32_t nid
 	for (int a = 0; a < 3; a++) {
 		const double *c = &v->transform.m[4 * a];
 		uint32_t cells = v->layout == 1 ? v->indirection_dims[a] * per_cell : v->dims[a];
-		out->spacing[a] = 2 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) / cells;
+		/* layout 1: the grid is the box less its inset */
+		double grid = v->layout == 1 ? 1 - 2.0 * v->inset / v->indirection_dims[a] : 1;
+		out->spacing[a] = 2 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) * grid / cells;
 	}
 	double acc[16] = {0};
 	for (int corner = 0; corner < 8; corner++) {

@@ -128,6 +128,9 @@ static int check_volume(const kf_volume *v, kf_error *err)
 		v->layout != 1))
 		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': layout %u without its indirection",
 			nm, v->layout);
+	if (!(v->inset >= 0 && v->inset < 0.5f) || (v->inset != 0 && v->layout != 1))
+		return kf_fail(err, KF_ERR_INTERNAL, "volume '%s': cell inset %g (layout %u)", nm,
+			(double)v->inset, v->layout);
 	return 0;
 }
 
@@ -176,13 +179,15 @@ static void write_head(const kf_volume *v, uint8_t *p)
 	for (int i = 0; i < 16; i++)
 		put_f64(p + 16 + 8 * i, v->transform.m[i]);
 	put_f64(p + 144, v->voxel_size);
-	put_u32(p + 152, 0); /* voxel mapping 0: cell-centred */
+	/* voxel mapping 0: cell-centred (layout 1: cells span the box); 1: layout 1's cells inset
+	 * from the box's faces by the f32 at 180 */
+	put_u32(p + 152, v->inset != 0 ? 1 : 0);
 	put_u32(p + 156, (uint32_t)v->band0);
 	put_u32(p + 160, (uint32_t)v->band1);
 	put_u32(p + 164, v->layout); /* 0: uniform grid, 1: variable resolution (atlas) */
 	for (int a = 0; a < 3; a++) /* atlas dims: the textures' size, = dims in both layouts */
 		put_u32(p + 168 + 4 * a, v->dims[a]);
-	put_u32(p + 180, 0);
+	put_f32(p + 180, v->inset != 0 ? v->inset : 0.0f); /* all bits 0 unless mapping 1 */
 	memcpy(p + 184, v->bake_key, 32);
 	for (int c = 0; c < 3; c++)
 		for (int ch = 0; ch < 4; ch++) {
@@ -317,13 +322,26 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 	v->voxel_size = get_f64(p + 144);
 	uint32_t mapping = get_u32(p + 152), b0 = get_u32(p + 156), b1 = get_u32(p + 160);
 	uint32_t layout = get_u32(p + 164);
-	if (mapping != 0)
+	if (mapping > 1)
 		return kf_fail(err, KF_ERR_VERSION, "%s: %s: voxel mapping %u is unknown to this kiln "
-			"(reads 0, cell-centred)", what, sec, mapping);
+			"(reads 0, cell-centred, and 1, inset cells)", what, sec, mapping);
 	if (layout > 1)
 		return kf_fail(err, KF_ERR_VERSION, "%s: %s: layout %u is unknown to this kiln (reads 0, "
 			"uniform, and 1, variable resolution)", what, sec, layout);
 	v->layout = layout;
+	if (mapping == 1) {
+		float r = get_f32(p + 180);
+		if (layout != 1)
+			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: voxel mapping 1 (inset cells) in layout "
+				"%u; only layout 1 (variable resolution) has cells", what, sec, layout);
+		if (!(r > 0 && r < 0.5f))
+			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: cell inset %g is outside (0, 0.5)", what,
+				sec, (double)r);
+		v->inset = r;
+	} else if (get_u32(p + 180) != 0) {
+		return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: reserved field not zero (voxel mapping 0 has "
+			"no inset)", what, sec);
+	}
 	if (b0 >= KF_BAND0_FORMAT_COUNT || b1 >= KF_BAND1_FORMAT_COUNT)
 		return kf_fail(err, KF_ERR_VERSION, "%s: %s: texture format %u/%u is unknown to this "
 			"kiln", what, sec, b0, b1);
@@ -332,8 +350,6 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 	for (int a = 0; a < 3; a++)
 		if (get_u32(p + 168 + 4 * a) != v->dims[a])
 			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: atlas dims differ from dims", what, sec);
-	if (get_u32(p + 180) != 0)
-		return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: reserved field not zero", what, sec);
 	memcpy(v->bake_key, p + 184, 32);
 	for (int c = 0; c < 3; c++)
 		for (int ch = 0; ch < 4; ch++) {

@@ -22,7 +22,7 @@
 extern "C" {
 #endif
 
-enum { KF_VOLUME_MAJOR = 1, KF_VOLUME_MINOR = 0 };
+enum { KF_VOLUME_MAJOR = 1, KF_VOLUME_MINOR = 1 }; /* 1.1: layout 1's inset (voxel mapping 1) */
 
 typedef enum kf_band0_format {
 	KF_BAND0_HALF = 0,   /* IEEE binary16 RGBA (default) */
@@ -61,6 +61,13 @@ typedef struct kf_volume {
 	 * log2(k - 1) << 30, a k^3 block (k = 2, 3, 5, 9) at atlas texel (x, y, z) whose samples sit on the cell's
 	 * corners (sample i at cell-local i / (k - 1)). */
 	uint32_t layout;          /* 0 = uniform grid, 1 = variable resolution */
+	float inset;              /* layout 1: the cells' grid is the box with inset cells cut
+	                             from each face (0 <= inset < 0.5; written as voxel mapping 1
+	                             when not 0): along box axis a the cells span local
+	                             -1 + 2 inset / n_a .. 1 - 2 inset / n_a (n_a cells), so no
+	                             sample sits on the box's faces; points between the grid and a
+	                             face read the grid's face, as a uniform grid's clamp to its
+	                             outer voxel centres. 0 elsewhere */
 	float *block_scale_bias;  /* layout 1, UNORM band 1: per cell 24 floats, band-1 scale
 	                             [3][4] then bias [3][4] for its block's texels (min/max per
 	                             block); NULL = the per-volume scale and bias (malloc'd) */

@@ -38,6 +38,8 @@ struct GiVolume {
 	vec4 band1_bias[3];
 	ivec4 dims;           // voxels per axis in xyz (layout 1: the atlas's texels); w unused
 	ivec4 indirection;    // layout 1: indirection cells per axis in xyz, w = 1; layout 0: w = 0
+	float inset;          // layout 1: the cells' grid is the box with inset cells cut from
+	                      // each face (.kvol voxel mapping 1); 0: the cells span the box
 };
 
 // The point actually sampled: p pushed along the surface normal by offset metres, so
@@ -79,7 +81,8 @@ void gi_sample_volume(GiVolume v, sampler3D sh0, sampler3D sh1, sampler3D sh2, s
 	sh[3] = v.band1_bias[2] + v.band1_scale[2] * textureLod(sh3, t, 0.0);
 }
 
-// SH of a layout-1 volume at local point u: the cell holding u (clamped into the box), its
+// SH of a layout-1 volume at local point u: the cell holding u (clamped into the cells' grid,
+// the box less the inset: a point between it and the box's face reads the grid's face), its
 // entry x | y << 10 | z << 20 | log2(k - 1) << 30, then the atlas texel coordinate
 // offset + t (k - 1) with t the cell-local position in [0,1]: block samples sit on the
 // cell's corners, so the 8 texels the hardware blends are all in this block (at t = 1 the
@@ -88,7 +91,7 @@ void gi_sample_volume_indirect(GiVolume v, usampler3D ind, sampler2D blocks, sam
 	sampler3D sh1, sampler3D sh2, sampler3D sh3, vec3 u, out vec4 sh[4])
 {
 	vec3 nc = vec3(v.indirection.xyz);
-	vec3 x = clamp((u + 1.0) * 0.5 * nc, vec3(0.0), nc);
+	vec3 x = clamp(((u + 1.0) * 0.5 * nc - v.inset) * (nc / (nc - 2.0 * v.inset)), vec3(0.0), nc);
 	ivec3 ci = min(ivec3(floor(x)), v.indirection.xyz - 1);
 	vec3 t = x - vec3(ci);
 	uint e = texelFetch(ind, ci, 0).r;

@@ -283,6 +283,7 @@ typedef struct volume {
 	double world_to_local[16];
 	float scale[3][4], bias[3][4];
 	int32_t dims[4], ind[4]; /* GiVolume.dims, GiVolume.indirection */
+	float inset;            /* GiVolume.inset */
 	double sky[4][3];
 	ktx tex[6];             /* sh0..sh3, indirection, blocks (the last two layout 1 only) */
 	uint32_t ntex;
@@ -333,6 +334,11 @@ static void load_volume(volume *V, const char *wad_dir, json_t *jv)
 	read_ints(json_object_get(g, "dims"), 4, V->dims);
 	read_ints(json_object_get(g, "indirection"), 4, V->ind);
 	bool l1 = V->ind[3] == 1;
+	json_t *ji = json_object_get(g, "inset");
+	REQUIRE(json_is_number(ji));
+	V->inset = (float)json_number_value(ji);
+	CHECKF((double)V->inset == json_number_value(ji) && V->inset >= 0 && V->inset < 0.5f &&
+		(l1 || V->inset == 0), "%s: inset %g", V->id, json_number_value(ji)); /* a float */
 	CHECK(json_integer_value(json_object_get(jv, "layout")) == (l1 ? 1 : 0));
 	/* exactly sh0..sh3, and indirection and blocks for layout 1, in that order */
 	V->ntex = (uint32_t)json_array_size(texs);
@@ -712,6 +718,7 @@ typedef struct gi_volume_std140 {
 	float world_to_local[16];
 	float scale[3][4], bias[3][4];
 	int32_t dims[4], indirection[4];
+	float inset, pad[3]; /* std140 rounds the struct to 16 bytes */
 } gi_volume_std140;
 typedef struct world_std140 {
 	gi_volume_std140 vol[MAX_VOLUMES];
@@ -768,6 +775,7 @@ static void run_shader(gpu *g, const world *W, const float *queries, uint32_t nq
 		memcpy(P->vol[v].bias, V->bias, sizeof V->bias);
 		memcpy(P->vol[v].dims, V->dims, sizeof V->dims);
 		memcpy(P->vol[v].indirection, V->ind, sizeof V->ind);
+		P->vol[v].inset = V->inset;
 		for (int c = 0; c < 4; c++)
 			for (int ch = 0; ch < 3; ch++)
 				P->sky[v * 4 + c][ch] = (float)V->sky[c][ch];
@@ -986,7 +994,9 @@ static uint32_t filter_texels(const volume *V, const double u[3], size_t texel[8
 		uint32_t ci[3];
 		double t[3];
 		for (int a = 0; a < 3; a++) {
-			double nc = V->ind[a], x = fmin(fmax((u[a] + 1) * 0.5 * nc, 0), nc);
+			/* the cells' grid: the box less the inset */
+			double nc = V->ind[a], r = V->inset;
+			double x = fmin(fmax(((u[a] + 1) * 0.5 * nc - r) * (nc / (nc - 2 * r)), 0), nc);
 			ci[a] = floor(x) >= nc ? (uint32_t)nc - 1 : (uint32_t)floor(x);
 			t[a] = x - ci[a];
 			if (x > 0 && x < nc)
@@ -1087,7 +1097,8 @@ static uint32_t make_queries(const world *W, uint32_t target, uint32_t n, float 
 			/* where no higher-priority volume serves the point instead (a few tries) */
 			for (int tries = 0; tries < 64; tries++) {
 				for (int a = 0; a < 3; a++)
-					u[a] = -1 + 2 * (ci[a] + 0.05 + 0.9 * urand()) / V->ind[a];
+					u[a] = -1 + 2 * (V->inset + (ci[a] + 0.05 + 0.9 * urand()) *
+						(1 - 2.0 * V->inset / V->ind[a])) / V->ind[a];
 				double p[3];
 				for (int a = 0; a < 3; a++)
 					p[a] = inv[a] * u[0] + inv[4 + a] * u[1] + inv[8 + a] * u[2] + inv[12 + a];

@@ -238,6 +238,7 @@ typedef struct params {
 	float scale[3][4], bias[3][4];
 	int32_t dims[4];
 	int32_t indirection[4];
+	float inset, pad0[3];     /* GiVolume rounds to 16 bytes (std140) */
 	float sky[4][4];
 	float sky_rotation[3][4]; /* mat3, std140: three columns of vec4 */
 	float probe[4][4];        /* a reflection probe's SH, RGB (gi_probe_scale) */
@@ -303,9 +304,14 @@ static uint32_t block_texels(const kf_volume *v, kf_vec3 u, size_t texel[8], dou
 	const uint32_t *nc = v->indirection_dims;
 	uint32_t ci[3], i0[3];
 	*edge = 1;
+	double gx[3]; /* u in cells of the grid (the box less the inset), clamped into it */
 	for (int a = 0; a < 3; a++) {
-		double x = (kf_v3_get(u, a) + 1) * 0.5 * nc[a];
-		x = fmin(fmax(x, 0), nc[a]);
+		double r = v->inset;
+		gx[a] = fmin(fmax(((kf_v3_get(u, a) + 1) * 0.5 * nc[a] - r) * (nc[a] / (nc[a] - 2 * r)), 0),
+			nc[a]);
+	}
+	for (int a = 0; a < 3; a++) {
+		double x = gx[a];
 		ci[a] = (uint32_t)floor(x) >= nc[a] ? nc[a] - 1 : (uint32_t)floor(x);
 		/* distance to the nearest interior cell boundary, in cells */
 		double fr = x - floor(x);
@@ -316,7 +322,7 @@ static uint32_t block_texels(const kf_volume *v, kf_vec3 u, size_t texel[8], dou
 	uint32_t e = v->indirection[cell], k = (1u << (e >> 30)) + 1;
 	uint32_t off[3] = {e & 1023u, (e >> 10) & 1023u, (e >> 20) & 1023u};
 	for (int a = 0; a < 3; a++) {
-		double x = (fmin(fmax((kf_v3_get(u, a) + 1) * 0.5 * nc[a], 0), nc[a]) - ci[a]) * (k - 1);
+		double x = (gx[a] - ci[a]) * (k - 1);
 		double fl = floor(x) > k - 2 ? k - 2 : floor(x);
 		i0[a] = off[a] + (uint32_t)fl;
 	}
@@ -429,6 +435,7 @@ static void run_case(gpu *g, kf_band0_format b0, kf_band1_format b1, int layout1
 		P->indirection[a] = layout1 ? (int32_t)v.indirection_dims[a] : 1;
 	}
 	P->indirection[3] = layout1;
+	P->inset = v.inset;
 	/* a sky more directional than L1 holds (its band 1 above band 0 x 0.87): its term goes
 	 * below zero for downward normals, where the runtime's rule clamps it */
 	float sky[4][3] = {{2.0f, 2.5f, 3.5f}, {3.0f, 3.5f, 4.5f}, {0.1f, 0.0f, -0.1f}, {0.3f, 0.2f, 0.1f}};

@@ -23,7 +23,7 @@ static uint64_t rd64(const uint8_t *p) { return rd32(p) | (uint64_t)rd32(p + 4) 
 typedef struct ktx_info {
 	uint32_t vk_format, type_size, w, h, d;
 	uint64_t level_offset, level_length;
-	char scale[128], bias[128], coefficient[64], writer[64], role[64], atlas[64], cells[64];
+	char scale[128], bias[128], coefficient[64], writer[64], role[64], atlas[64], cells[64], inset[64];
 	int kv_count;
 } ktx_info;
 
@@ -106,7 +106,8 @@ static const char *ktx_read(const uint8_t *f, size_t size, ktx_info *out)
 		char *dst = !strcmp(key, "kiln.scale") ? out->scale : !strcmp(key, "kiln.bias") ? out->bias :
 			!strcmp(key, "kiln.coefficient") ? out->coefficient : !strcmp(key, "KTXwriter") ?
 			out->writer : !strcmp(key, "kiln.role") ? out->role : !strcmp(key, "kiln.atlas") ?
-			out->atlas : !strcmp(key, "kiln.cells") ? out->cells : NULL;
+			out->atlas : !strcmp(key, "kiln.cells") ? out->cells : !strcmp(key, "kiln.inset") ?
+			out->inset : NULL;
 		if (dst) {
 			if (vl == 0 || vl > 64 || val[vl - 1] != 0)
 				return "kvd value";
@@ -227,6 +228,7 @@ static void check_tables_export(bool blocks)
 	for (uint32_t c = 0; c < nc; c++)
 		v.indirection[c] = (c % 4) | (c % 2) << 10 | 0u << 20 | 0u << 30;
 	v.indirection[5] = 2 | 1 << 10 | 1u << 30; /* log2(k - 1) = 1: a 3^3 block */
+	v.inset = 0.125f; /* the cells' grid inset from the box (kiln.inset) */
 	if (blocks) {
 		v.block_scale_bias = malloc((size_t)nc * 24 * sizeof *v.block_scale_bias);
 		for (uint32_t k = 0; k < nc * 24; k++)
@@ -247,7 +249,7 @@ static void check_tables_export(bool blocks)
 		}
 		CHECK(strncmp(info.writer, "kiln ", 5) == 0 && info.coefficient[0] == 0);
 		CHECK(strcmp(info.role, t == KF_KTX2_INDIRECTION ? "indirection" : "blocks") == 0);
-		CHECK(info.kv_count == 4);
+		CHECK(info.kv_count == (t == KF_KTX2_INDIRECTION ? 5 : 4)); /* + kiln.inset */
 		uint32_t dims[3];
 		CHECK(kf_ktx2_dims(&v, t, dims) == 0);
 		CHECK(dims[0] == info.w && dims[1] == info.h && dims[2] == info.d);
@@ -257,6 +259,7 @@ static void check_tables_export(bool blocks)
 			CHECK(info.vk_format == 98 && info.type_size == 4);
 			CHECK(info.w == cx && info.h == cy && info.d == cz);
 			CHECK(strcmp(info.atlas, "5 3 2") == 0);
+			CHECKF(strcmp(info.inset, "0.125") == 0, "kiln.inset '%s'", info.inset);
 			CHECK(info.level_length == nc * 4);
 			for (uint32_t z = 0; z < cz; z++)
 				for (uint32_t y = 0; y < cy; y++)

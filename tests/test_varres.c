@@ -362,16 +362,31 @@ static void seam_synthetic(uint32_t base_k, uint64_t budget)
 		REQUIRE(kf_volume_encode_blocks(&v, sh, &err) == 0);
 		kf_sampler smp = {0};
 		REQUIRE(kf_sampler_add(&smp, &v, &err) == 0);
+		/* the grid is the box less the inset: from -8 + 16 inset / 4 to 8 - ... along x
+		 * (half-widths 8, 6, 8; cells 4, 3, 4), and a point between it and a face reads the
+		 * field at the grid's face */
+		CHECKF(vr.inset > 0 && smp.volumes[0].inset == vr.inset, "inset %g / %g",
+			(double)vr.inset, (double)smp.volumes[0].inset);
+		const double half[3] = {8, 6, 8};
 		double worst = 0;
+		int margin = 0;
 		for (int q = 0; q < 500; q++) {
-			kf_vec3 w = kf_v3(-8 + 16 * rnd01(), -6 + 12 * rnd01(), -8 + 16 * rnd01());
+			double x[3];
+			for (int a = 0; a < 3; a++)
+				x[a] = half[a] * (-1 + 2 * rnd01());
 			kf_gi_sample gs;
-			kf_sampler_sample(&smp, w, kf_v3(0, 0, 0), 0, NULL, &gs);
+			kf_sampler_sample(&smp, kf_v3(x[0], x[1], x[2]), kf_v3(0, 0, 0), 0, NULL, &gs);
+			for (int a = 0; a < 3; a++) {
+				double g = half[a] * (1 - 2.0 * vr.inset / cells[a]);
+				margin += fabs(x[a]) > g;
+				x[a] = fmin(fmax(x[a], -g), g);
+			}
 			for (int c = 0; c < 16; c++)
-				worst = fmax(worst, fabs(gs.sh[c] - (1 + 0.1 * c + 0.3 * w.x - 0.2 * w.y +
-					0.15 * (c % 3) * w.z)));
+				worst = fmax(worst, fabs(gs.sh[c] - (1 + 0.1 * c + 0.3 * x[0] - 0.2 * x[1] +
+					0.15 * (c % 3) * x[2])));
 		}
-		CHECKF(worst < 1e-4, "affine field sampled with error %g", worst);
+		CHECKF(worst < 1e-4 && margin > 20, "affine field sampled with error %g (%d in the margin)",
+			worst, margin);
 		kf_sampler_free(&smp);
 		kf_volume_free(&v);
 	}
@@ -517,13 +532,15 @@ static void check_res_png(const kp_varres *vr, const kf_volume *vol)
 	REQUIRE(kp_volume_write_res_png(&u, p1, 4, &err) == 0);
 	a = read_png(p1, &w, &h);
 	REQUIRE(a);
-	/* 4 x 2 x 4 cells of 4 m, 1 m spacing: every cell centre the k = 5 colour */
+	/* 4 x 2 x 4 cells of 4 m, 1 m spacing: every cell centre the colour of 1 m, t = 2/3 on
+	 * the ramp: red 255 (2t - 0.5), blue 255 (1.5 - 2t), 212 - 42 (a 4 m cell at k = 5
+	 * without an inset) */
 	int one = w == 4 * (4 * 4 + 1) - 1 && h == 2 * 4;
 	for (uint32_t l = 0; l < 4 && one; l++)
 		for (uint32_t j = 0; j < 2; j++)
 			for (uint32_t i = 0; i < 4; i++) {
 				const uint8_t *px = a + ((size_t)(j * 4 + 2) * w + l * 17 + i * 4 + 2) * 3;
-				one &= (int)px[0] - (int)px[2] == (seen[5] ? warmth[5] : (int)px[0] - (int)px[2]) &&
+				one &= (int)px[0] - (int)px[2] == 170 &&
 					memcmp(px, a + ((size_t)2 * w + 2) * 3, 3) == 0;
 			}
 	CHECK(one);
@@ -693,7 +710,8 @@ static void test_bake_vs_uniform(void)
 		kf_volume back;
 		int rc = kf_volume_parse(buf, sz, "varres", &back, &err);
 		CHECKF(rc == 0, "%s", err.msg);
-		CHECK(back.layout == 1 && back.block_scale_bias && back.indirection &&
+		CHECK(back.layout == 1 && back.inset == vv.inset && vv.inset > 0 &&
+			back.block_scale_bias && back.indirection &&
 			memcmp(back.indirection, vv.indirection, 4 * vr.cell_count) == 0 &&
 			memcmp(back.block_scale_bias, vv.block_scale_bias, 96 * vr.cell_count) == 0 &&
 			memcmp(back.dims, vr.atlas.dims, 12) == 0);
@@ -726,9 +744,9 @@ static void test_bake_vs_uniform(void)
 				for (int pv = 0; pv <= 6; pv++) {
 					double u[3];
 					int a1 = (a + 1) % 3, a2 = (a + 2) % 3;
-					u[a] = -1 + 2.0 * (ci[a] + 1) / nc[a];
-					u[a1] = -1 + 2.0 * (ci[a1] + pu / 6.0) / nc[a1];
-					u[a2] = -1 + 2.0 * (ci[a2] + pv / 6.0) / nc[a2];
+					u[a] = kp_varres_local(&vr, a, ci[a] + 1); /* the grid: less the inset */
+					u[a1] = kp_varres_local(&vr, a1, ci[a1] + pu / 6.0);
+					u[a2] = kp_varres_local(&vr, a2, ci[a2] + pv / 6.0);
 					kf_vec3 w = kf_mat4_point(&f.box, kf_v3(u[0], u[1], u[2]));
 					kf_vec3 dn = kf_v3(a == 0 ? 5e-4 : 0, a == 1 ? 5e-4 : 0, a == 2 ? 5e-4 : 0);
 					kf_gi_sample s0, s1, r0, r1;
@@ -913,9 +931,55 @@ static void test_limits(void)
 	CHECK(err.id == KF_ERR_CANCELLED);
 }
 
+/* Where the samples lie: with the default inset the outer samples are a quarter of the base
+ * spacing in from the box's faces and the lattice keeps its spacing inside; with none (inset
+ * negative) they lie on the faces, voxel mapping 0. An 8 x 6 x 8 m box (half-widths 4, 3,
+ * 4) of 2 x 2 x 2 cells, every cell the same distance: the layout is the base lattice. */
+static void test_inset_positions(void)
+{
+	kf_mat4 t = box_transform(1, 2, 3, 4, 3, 4);
+	uint32_t cells[3] = {2, 2, 2};
+	float d[8] = {2, 2, 2, 2, 2, 2, 2, 2};
+	kf_error err = {0};
+	for (int none = 0; none < 2; none++) {
+		kp_varres vr;
+		kp_varres_options vo = {.base_k = 3, .inset = none ? -1 : 0};
+		REQUIRE(kp_varres_allocate(&t, cells, d, 8 * 20 * 200, 20, &vo, &vr, &err) == 0);
+		REQUIRE(vr.base_k == 3);
+		/* a quarter of the base spacing (half a cell at k = 3) is 1/8 of a cell */
+		CHECK(vr.inset == (none ? 0.0f : 0.125f));
+		uint64_t np;
+		double *p = kp_varres_points(&vr, &np);
+		REQUIRE(p);
+		const double c[3] = {1, 2, 3}, half[3] = {4, 3, 4};
+		double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+		for (uint64_t q = 0; q < np; q++)
+			for (int a = 0; a < 3; a++) {
+				lo[a] = fmin(lo[a], p[q * 3 + a]);
+				hi[a] = fmax(hi[a], p[q * 3 + a]);
+			}
+		for (int a = 0; a < 3; a++) {
+			/* base spacing: a cell (half-width) over k - 1 = 2; the margin a quarter of it */
+			double margin = none ? 0 : 0.25 * (half[a] / 2);
+			CHECKF(fabs(lo[a] - (c[a] - half[a] + margin)) < 1e-12 &&
+				fabs(hi[a] - (c[a] + half[a] - margin)) < 1e-12, "axis %d: %g .. %g", a, lo[a],
+				hi[a]);
+			/* the grid's cell: (box - 2 margin) / 2 cells */
+			CHECK_NEAR(vr.cell_len[a], (2 * half[a] - 2 * margin) / 2, 1e-12);
+		}
+		kf_volume v = {.transform = t};
+		REQUIRE(kp_varres_to_volume(&vr, &v, &err) == 0);
+		CHECK(v.inset == vr.inset);
+		kf_volume_free(&v);
+		free(p);
+		kp_varres_free(&vr);
+	}
+}
+
 int main(void)
 {
 	test_limits();
+	test_inset_positions();
 	test_atlas();
 	test_allocate();
 	seam_synthetic(2, 48 * 20 * 120);

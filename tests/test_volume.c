@@ -289,7 +289,7 @@ static void test_layout(void)
 	uint8_t *f = serialize(&v, &size);
 	static const uint8_t magic[8] = {0xAB, 'K', 'V', 'O', 'L', 0x0D, 0x0A, 0x1A};
 	CHECK(memcmp(f, magic, 8) == 0);
-	CHECK(f[8] == 1 && f[9] == 0 && f[10] == 0 && f[11] == 0); /* version 1.0 */
+	CHECK(f[8] == 1 && f[9] == 0 && f[10] == 1 && f[11] == 0); /* version 1.1 */
 	CHECK(le32(f + 12) == 5);                                  /* HEAD + 4 textures */
 	CHECK(le64(f + 16) == size);
 	static const char *tags[5] = {"HEAD", "SHC0", "SHC1", "SHC2", "SHC3"};
@@ -411,7 +411,7 @@ static void test_rejects(void)
 	memcpy(t, f, size);
 	t[8] = 2;
 	CHECK(kf_volume_parse(t, size, "x.kvol", &r, &err) == -1 && err.id == KF_ERR_VERSION);
-	CHECK_CONTAINS(err.msg, "2.0 is newer");
+	CHECK_CONTAINS(err.msg, "2.1 is newer");
 	/* a future minor version is read (the CRC covers the header, so refresh it) */
 	memcpy(t, f, size);
 	t[10] = 7;
@@ -420,6 +420,85 @@ static void test_rejects(void)
 	CHECK(kf_volume_parse(t, size, "x.kvol", &r, &err) == 0);
 	kf_volume_free(&r);
 	free(t);
+	free(f);
+	kf_volume_free(&v);
+}
+
+/* HEAD's field at off (a u32) set to val in a copy of f, the section's and the table's CRCs
+ * refreshed: a well-formed file whose header says something else. */
+static uint8_t *patch_head(const uint8_t *f, size_t size, size_t off, uint32_t val)
+{
+	uint8_t *t = malloc(size);
+	memcpy(t, f, size);
+	uint64_t h = le64(t + 32 + 8), hs = le64(t + 32 + 16);
+	for (int k = 0; k < 4; k++)
+		t[h + off + k] = (uint8_t)(val >> (8 * k));
+	uint32_t c = kf_crc32c(0, t + h, hs);
+	for (int k = 0; k < 4; k++)
+		t[32 + 24 + k] = (uint8_t)(c >> (8 * k));
+	c = kf_crc32c(kf_crc32c(0, t, 24), t + 32, 32 * (size_t)le32(t + 12));
+	for (int k = 0; k < 4; k++)
+		t[24 + k] = (uint8_t)(c >> (8 * k));
+	return t;
+}
+
+static uint32_t f32_bits(float x) { uint32_t u; memcpy(&u, &x, 4); return u; }
+
+/* Layout 1's inset (voxel mapping 1, the f32 at HEAD offset 180): written only when not 0,
+ * read back to the bit, and refused where it cannot be: in layout 0, outside (0, 0.5), a
+ * non-zero field under mapping 0; a mapping this kiln does not know is a version error. */
+static void test_inset(void)
+{
+	kf_volume v, r;
+	kf_error err;
+	kf_mat4 box = fx_box();
+	REQUIRE(fx_make(&v, "vr", 5, 3, 2, &box, KF_BAND0_HALF, KF_BAND1_FLOAT, fx_smooth, NULL,
+		&err) == 0);
+	/* a uniform volume: mapping 0, the field 0 */
+	size_t size;
+	uint8_t *f = serialize(&v, &size);
+	uint64_t h = le64(f + 32 + 8);
+	CHECK(le32(f + h + 152) == 0 && le32(f + h + 180) == 0);
+	uint8_t *t = patch_head(f, size, 180, f32_bits(0.25f));
+	CHECK(kf_volume_parse(t, size, "u.kvol", &r, &err) == -1 && err.id == KF_ERR_CORRUPT);
+	CHECK_CONTAINS(err.msg, "reserved field not zero");
+	kf_volume_free(&r);
+	free(t);
+	uint8_t *t2 = patch_head(f, size, 152, 1);
+	t = patch_head(t2, size, 180, f32_bits(0.25f));
+	CHECK(kf_volume_parse(t, size, "u.kvol", &r, &err) == -1 && err.id == KF_ERR_CORRUPT);
+	CHECK_CONTAINS(err.msg, "only layout 1");
+	kf_volume_free(&r);
+	free(t);
+	free(t2);
+	t = patch_head(f, size, 152, 2);
+	CHECK(kf_volume_parse(t, size, "u.kvol", &r, &err) == -1 && err.id == KF_ERR_VERSION);
+	CHECK_CONTAINS(err.msg, "voxel mapping 2 is unknown");
+	kf_volume_free(&r);
+	free(t);
+	free(f);
+	/* an inset on a uniform volume is the writer's caller's mistake */
+	v.inset = 0.25f;
+	CHECK(kf_volume_serialized_size(&v) == 0);
+	/* layout 1: one 2^3 block at the atlas origin, cells inset by 0.1875 */
+	v.layout = 1;
+	v.indirection_dims[0] = v.indirection_dims[1] = v.indirection_dims[2] = 1;
+	v.indirection = calloc(1, sizeof *v.indirection);
+	v.inset = 0.1875f;
+	f = serialize(&v, &size);
+	h = le64(f + 32 + 8);
+	CHECK(le32(f + h + 152) == 1 && le32(f + h + 180) == f32_bits(0.1875f));
+	CHECK(kf_volume_parse(f, size, "v.kvol", &r, &err) == 0 && r.layout == 1 && r.inset == 0.1875f);
+	kf_volume_free(&r);
+	const float bad[4] = {0.0f, 0.5f, -0.1f, NAN};
+	for (int i = 0; i < 4; i++) {
+		t = patch_head(f, size, 180, f32_bits(bad[i]));
+		CHECKF(kf_volume_parse(t, size, "v.kvol", &r, &err) == -1 && err.id == KF_ERR_CORRUPT,
+			"inset %g", (double)bad[i]);
+		CHECK_CONTAINS(err.msg, "outside (0, 0.5)");
+		kf_volume_free(&r);
+		free(t);
+	}
 	free(f);
 	kf_volume_free(&v);
 }
@@ -559,6 +638,7 @@ int main(void)
 	test_encode_rejects();
 	test_layout();
 	test_rejects();
+	test_inset();
 	test_sections();
 	test_files();
 	return test_finish();

@@ -506,6 +506,7 @@ static int engine_entries(json_t *o, const kp_world *w, uint32_t vi, const kf_vo
 	bool l1 = hv->layout == 1;
 	bad |= json_object_set_new(g, "indirection", json_pack("[i,i,i,i]", l1 ? hv->indirection_dims[0] : 1,
 		l1 ? hv->indirection_dims[1] : 1, l1 ? hv->indirection_dims[2] : 1, l1 ? 1 : 0));
+	bad |= json_object_set_new(g, "inset", json_real(l1 ? (double)hv->inset : 0));
 	bad |= json_object_set_new(o, "gi_volume", g);
 	return bad;
 }

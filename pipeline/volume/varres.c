@@ -606,8 +606,48 @@ done:
 	return rc;
 }
 
+double kp_varres_local(const kp_varres *vr, int a, double g)
+{
+	double n = vr->cells[a], r = vr->inset;
+	return -1 + 2 * (r + g * ((n - 2 * r) / n)) / n;
+}
+
+/* Cuts the inset from the chosen layout's box: a fraction of the base lattice's spacing
+ * (kp_varres_options.inset) on every face, in cells of the box's length (as the file stores
+ * it; kf_volume.inset). The layout was chosen on the whole box: the inset shortens the
+ * spacing by 2 inset / cells, which the estimate does not see. */
+static void apply_inset(kp_varres *out, const kp_varres_options *o)
+{
+	double mu = o->inset < 0 ? 0 : o->inset > 0 ? o->inset : KP_VARRES_INSET;
+	/* a base spacing is 1 / (base_k - 1) cells; below 0.5 a cell, so that the grid is not
+	 * empty even on a one-cell axis */
+	double r = mu / (out->base_k - 1);
+	out->inset = (float)(r < 0.49 ? r : 0.49);
+	for (int a = 0; a < 3; a++) {
+		const double *c = &out->transform.m[a * 4];
+		out->cell_len[a] = 2.0 * sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) *
+			(1 - 2.0 * out->inset / out->cells[a]) / out->cells[a];
+	}
+}
+
+static int allocate_layout(const kf_mat4 *transform, const uint32_t cells_in[3],
+	const float *distance, uint64_t budget, uint32_t bpv, const kp_varres_options *opt,
+	kp_varres *out, kf_error *err);
+
 int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells_in[3], const float *distance,
 	uint64_t budget, uint32_t bpv, const kp_varres_options *opt, kp_varres *out, kf_error *err)
+{
+	int rc = allocate_layout(transform, cells_in, distance, budget, bpv, opt, out, err);
+	if (rc == 0) {
+		kp_varres_options o = opt ? *opt : (kp_varres_options){0};
+		apply_inset(out, &o);
+	}
+	return rc;
+}
+
+static int allocate_layout(const kf_mat4 *transform, const uint32_t cells_in[3],
+	const float *distance, uint64_t budget, uint32_t bpv, const kp_varres_options *opt,
+	kp_varres *out, kf_error *err)
 {
 	memset(out, 0, sizeof *out);
 	kp_varres_options o = opt ? *opt : (kp_varres_options){0};
@@ -731,9 +771,9 @@ double *kp_varres_points(const kp_varres *vr, uint64_t *count)
 			for (uint32_t j = 0; j < k; j++)
 				for (uint32_t i = 0; i < k; i++) {
 					/* corner-placed: sample i at cell-local i / (k - 1) */
-					kf_vec3 u = kf_v3(-1 + 2.0 * (ci + (double)i / (k - 1)) / nc[0],
-						-1 + 2.0 * (cj + (double)j / (k - 1)) / nc[1],
-						-1 + 2.0 * (cl + (double)l / (k - 1)) / nc[2]);
+					kf_vec3 u = kf_v3(kp_varres_local(vr, 0, ci + (double)i / (k - 1)),
+						kp_varres_local(vr, 1, cj + (double)j / (k - 1)),
+						kp_varres_local(vr, 2, cl + (double)l / (k - 1)));
 					kf_vec3 w = kf_mat4_point(&vr->transform, u);
 					p[o++] = w.x;
 					p[o++] = w.y;
@@ -860,6 +900,7 @@ int kp_varres_to_volume(const kp_varres *vr, kf_volume *v, kf_error *err)
 	memcpy(v->indirection_dims, vr->cells, sizeof v->indirection_dims);
 	memcpy(v->dims, vr->atlas.dims, sizeof v->dims);
 	v->layout = 1;
+	v->inset = vr->inset;
 	return 0;
 }
 
@@ -923,7 +964,7 @@ int kp_volume_write_res_png(const kf_volume *v, const char *path, uint32_t scale
 	if (v->layout == 1 && v->indirection)
 		for (int a = 0; a < 3; a++) {
 			nc[a] = v->indirection_dims[a];
-			cl[a] = len[a] / nc[a];
+			cl[a] = len[a] * (1 - 2.0 * v->inset / nc[a]) / nc[a]; /* the grid: less the inset */
 		}
 	else /* a uniform grid shown on the indirection cells it would have */
 		kp_varres_grid(&v->transform, KP_VARRES_CELL, nc, cl);

@@ -9,6 +9,11 @@
  * also sample positions of a finer neighbour's face, which lets the seam fixup
  * (pipeline/volume/seam.h) make interpolation agree exactly across faces.
  *
+ * The inset: the cells' grid is the box less a quarter of the base level's spacing at every
+ * face (kp_varres_options.inset, kf_volume.inset), so that the outer layer of corner samples
+ * does not lie on the ground, wall or ceiling the box was laid against; between the grid and
+ * a face the runtime reads the grid's face. The layout is chosen on the whole box.
+ *
  * The base lattice: cells that are not promoted keep the base level's block edge (2, 3, 5
  * or 9) and no block of their own. Their samples are one lattice shared by every base cell,
  * cells x (base_k - 1) + 1 texels per axis, stored whole at the atlas's origin as a region
@@ -73,8 +78,9 @@
 #define KP_VARRES_CELL 4.0
 
 /* Enters variable-resolution volumes' cache keys (pipeline/build/key.c): a different planner lays
- * out different samples, so its entries must not be served. 2: the shared base lattice. */
-#define KP_VARRES_LAYOUT_VERSION "varres-2"
+ * out different samples, so its entries must not be served. 2: the shared base lattice; 3: the
+ * cells' grid inset from the box's faces. */
+#define KP_VARRES_LAYOUT_VERSION "varres-3"
 enum { KP_VARRES_MAX_K = 9, KP_VARRES_MIN_K = 2 };
 
 /* Options; zero means the default. */
@@ -102,14 +108,31 @@ typedef struct kp_varres_options {
 	                          size); base levels and the step-by-step fill still run */
 	bool gain_per_byte;    /* rank promotions by error cut per byte instead of the seed's
 	                          error cut (false) */
+	double inset;          /* base-level sample spacings between the box's faces and the
+	                          cells' grid (the outer samples), 0 = KP_VARRES_INSET; negative:
+	                          none, the grid spans the box and its outer samples lie on its
+	                          faces */
 } kp_varres_options;
+
+/* The inset by default: a quarter of the base lattice's spacing. Corner samples on the box's
+ * faces sit on the ground, walls and ceilings a box is usually laid against, where they see
+ * half the scene or none of it; a uniform grid's outer voxel centres sit half a spacing in.
+ * Measured on the sample world (bench/README, "The cells' grid inset"): a quarter gave the
+ * least error over its volumes and budgets, a half lost on the larger budgets and collapses
+ * a one-cell axis of a base-2 lattice onto one plane. */
+#define KP_VARRES_INSET 0.25
 
 /* A chosen layout. Owns k, distance, cell_err, offset and atlas (kp_varres_free). */
 typedef struct kp_varres {
 	kf_mat4 transform;     /* the box: transform applied to [-1,1]^3 */
 	uint32_t cells[3];     /* indirection cells per box axis */
 	uint32_t cell_count;
-	double cell_len[3];    /* metres per cell along each box axis */
+	double cell_len[3];    /* metres per cell along each box axis (of the grid: the box less
+	                          the inset) */
+	float inset;           /* kf_volume.inset: the grid is the box with inset cells (of the
+	                          box's length over cells) cut from each face; a float, as the file
+	                          stores it, so that the positions baked are the ones the runtime
+	                          reads */
 	uint8_t *k;            /* per cell (x fastest): block edge in samples */
 	float *distance;       /* per cell: average nearest-surface distance, metres (of merged
 	                          cells: the harmonic mean of their parts') */
@@ -151,8 +174,12 @@ int kp_varres_distances(const struct kp_bvh *bvh, const kf_mat4 *transform,
 	const uint32_t cells[3], uint32_t rays, double max_distance, float *distance,
 	volatile sig_atomic_t *cancel, kf_error *err);
 
+/* Box-local coordinate (-1..1) along axis a of grid coordinate g (0..cells[a], in cells)
+ * of vr's cells: the grid is the box less the inset at both faces. */
+double kp_varres_local(const kp_varres *vr, int a, double g);
+
 /* Greedy allocation over given per-cell distances: fills out (transform, cells, k, base_k,
- * atlas, offset, bytes) so that out->bytes <= budget. Cells grow (doubling) while no
+ * atlas, offset, bytes, inset) so that out->bytes <= budget. Cells grow (doubling) while no
  * allowed base level (or the one opt->base_k asks for) packs within the budget. Returns 0,
  * or -1 with err (KF_ERR_LIMIT; KF_ERR_NOMEM when out of memory, out then empty). */
 int kp_varres_allocate(const kf_mat4 *transform, const uint32_t cells[3], const float *distance,
