@@ -22,10 +22,11 @@
  * directions taken in golden-ratio order, pipeline/bake/lists.h kp_directions; 5: samples
  * inside geometry moved out before the bake, pipeline/volume/validity.h; 6: sliver surfels' rays
  * start at a neighbour's centroid, footprints a few ulps wider to a ray, pipeline/bake/surfel.h
- * KP_SURFEL_SLIVER and lists.h KP_FOOTPRINT_SLACK). A change
+ * KP_SURFEL_SLIVER and lists.h KP_FOOTPRINT_SLACK; 7: .kvol 1.1, whose header every volume's
+ * file carries, formats/README.md). A change
  * to variable resolution's layout alone bumps KP_VARRES_LAYOUT_VERSION (pipeline/volume/varres.h)
  * instead, so uniform volumes keep their cache entries. */
-#define KP_BAKER_VERSION "kiln-bake-6"
+#define KP_BAKER_VERSION "kiln-bake-7"
 /* The reflection probes' rendering (pipeline/bake/probe.h): in the key of a volume that bakes
  * probes, bumped when their cubemaps' bytes change. */
 #define KP_PROBE_RENDER_VERSION "kiln-probe-1"
