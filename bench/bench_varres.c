@@ -54,8 +54,6 @@ int main(int argc, char **argv)
 		kp_volume *vol = &w.volumes[v];
 		if (cell > 0)
 			vol->def.indirection_cell = cell;
-		if (cell > 0)
-			vol->def.indirection_cell = cell;
 		kp_bake_scene scene;
 		if (kp_gather_scene(&w, &ix, v, &scene, &err) != 0)
 			return 1;

@@ -113,7 +113,8 @@ static void indirect(const kf_volume *v, kf_vec3 u, uint32_t i0[3], uint32_t i1[
 	uint32_t ci[3];
 	double t[3];
 	for (int a = 0; a < 3; a++) {
-		/* the box spans nc + 2 inset cells of the grid, from -inset */
+		/* the box's inset r is in cells of the box's length (len / nc): the grid starts r
+		 * of them in and its nc cells span nc - 2r of them */
 		double r = v->inset;
 		double x = ((kf_v3_get(u, a) + 1) * 0.5 * nc[a] - r) * (nc[a] / (nc[a] - 2 * r));
 		x = x < 0 ? 0 : x > nc[a] ? nc[a] : x;

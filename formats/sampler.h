@@ -12,8 +12,9 @@
  *     x = (u + 1) / 2 * n - 1/2, clamped to [0, n - 1] (clamp to the edge voxel centres, which
  *     is what CLAMP_TO_EDGE linear filtering of the texture does); trilinear interpolation of
  *     the decoded texels (band 1 after scale and bias) gives the SH.
- *  3'. layout 1 (variable resolution, formats/README.md): x = (u + 1) / 2 * cells per axis,
- *     clamped to [0, cells]; the cell is floor(x) (the last one at the far face), t = x - cell
+ *  3'. layout 1 (variable resolution, formats/README.md): per axis of n cells with the
+ *     volume's inset r (kf_volume.inset; the cells' grid is the box less r of a cell at each
+ *     face), x = ((u + 1) / 2 * n - r) * n / (n - 2r), clamped to [0, n]; the cell is floor(x) (the last one at the far face), t = x - cell
  *     in [0,1]; its INDR entry gives a k^3 block at an atlas offset whose samples sit on the
  *     cell's corners, so the texel coordinate is offset + t (k - 1) and the 8 texels blended
  *     are all in that block (at t = 1 the last interval with weight 1); band 1 decodes with

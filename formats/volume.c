@@ -298,7 +298,7 @@ void kf_volume_free(kf_volume *v)
 	memset(v, 0, sizeof *v);
 }
 
-static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume *v,
+static int parse_head(const uint8_t *p, size_t size, uint16_t minor, const char *what, kf_volume *v,
 	kf_error *err)
 {
 	const char *sec = "section 'HEAD' (header)";
@@ -334,6 +334,9 @@ static int parse_head(const uint8_t *p, size_t size, const char *what, kf_volume
 		if (layout != 1)
 			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: voxel mapping 1 (inset cells) in layout "
 				"%u; only layout 1 (variable resolution) has cells", what, sec, layout);
+		if (minor < 1)
+			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: voxel mapping 1 (inset cells) in a "
+				"version 1.%u file; it came with 1.1", what, sec, minor);
 		if (!(r > 0 && r < 0.5f))
 			return kf_fail(err, KF_ERR_CORRUPT, "%s: %s: cell inset %g is outside (0, 0.5)", what,
 				sec, (double)r);
@@ -563,7 +566,7 @@ static int parse(const uint8_t *p, size_t size, const char *what, kf_volume *v, 
 	}
 	if (!head)
 		return kf_fail(err, KF_ERR_CORRUPT, "%s: section 'HEAD' (header) missing", what);
-	if (parse_head(p + head->offset, (size_t)head->size, what, v, err) != 0)
+	if (parse_head(p + head->offset, (size_t)head->size, minor, what, v, err) != 0)
 		return -1;
 	for (int c = 0; c < 4; c++) {
 		if (!tex[c])

@@ -7,7 +7,8 @@
  * Texel order of every texture: x fastest, then y, then z: texel (i, j, k) is at
  * (k * ny + j) * nx + i, as a 3D texture's rows and slices are laid out (KTX2, Vulkan).
  * Voxel mapping is cell-centred: voxel (i, j, k) sits at local -1 + (2i + 1) / n per axis of
- * the box's [-1,1]^3. */
+ * the box's [-1,1]^3; a variable-resolution volume's cells instead span the box less its
+ * inset (voxel mapping 1 in the file, kf_volume.inset). */
 #ifndef KILN_VOLUME_H
 #define KILN_VOLUME_H
 

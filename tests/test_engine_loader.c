@@ -30,6 +30,7 @@
 #include <jansson.h>
 #include <math.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -720,6 +721,8 @@ typedef struct gi_volume_std140 {
 	int32_t dims[4], indirection[4];
 	float inset, pad[3]; /* std140 rounds the struct to 16 bytes */
 } gi_volume_std140;
+_Static_assert(sizeof(gi_volume_std140) == 208 && offsetof(gi_volume_std140, inset) == 192,
+	"GiVolume's std140 layout (docs/engine.md)");
 typedef struct world_std140 {
 	gi_volume_std140 vol[MAX_VOLUMES];
 	float sky[MAX_VOLUMES * 4][4];

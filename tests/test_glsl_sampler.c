@@ -24,6 +24,7 @@
  * warning or error it reports fails the test. */
 #include "vk_keep_loaded.h"
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -246,6 +247,10 @@ typedef struct params {
 	float normal_offset;
 	float pad[2];
 } params;
+
+/* GiVolume is 208 bytes (std140 rounds its 196 to 16), the inset at 192 (docs/engine.md) */
+_Static_assert(offsetof(params, inset) == 192 && offsetof(params, sky) == 208,
+	"Params: GiVolume's std140 layout");
 
 static uint64_t rng = 0x2545F4914F6CDD1Dull;
 static uint32_t clamped; /* queries' channels whose L1 reconstruction was below 0 */

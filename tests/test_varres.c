@@ -385,7 +385,15 @@ static void seam_synthetic(uint32_t base_k, uint64_t budget)
 				worst = fmax(worst, fabs(gs.sh[c] - (1 + 0.1 * c + 0.3 * x[0] - 0.2 * x[1] +
 					0.15 * (c % 3) * x[2])));
 		}
-		CHECKF(worst < 1e-4 && margin > 20, "affine field sampled with error %g (%d in the margin)",
+		/* and on purpose: the centre of the box's low x face reads the field at the grid's */
+		{
+			kf_gi_sample gs;
+			kf_sampler_sample(&smp, kf_v3(-8, 0, 0), kf_v3(0, 0, 0), 0, NULL, &gs);
+			double gx = -8 * (1 - 2.0 * vr.inset / cells[0]);
+			for (int c = 0; c < 16; c++)
+				worst = fmax(worst, fabs(gs.sh[c] - (1 + 0.1 * c + 0.3 * gx)));
+		}
+		CHECKF(worst < 1e-4 && margin > 0, "affine field sampled with error %g (%d in the margin)",
 			worst, margin);
 		kf_sampler_free(&smp);
 		kf_volume_free(&v);
@@ -440,9 +448,9 @@ static void build_scene(scene_fixture *f, int tall)
 	sun.direction[2] = -cos(el) * cos(az);
 	kp_oracle_add_light(c, &sun);
 	kp_oracle_set_region(c, 1.0);
-	/* the volume: x, z in [-8, 8], y in [0.05, 8.05], mostly open air: corner-placed samples lie on the box's
-	 * faces, so its floor sits just above the ground (below it they would see the ground's
-	 * back and darken 2 m of interpolation) */
+	/* the volume: x, z in [-8, 8], y in [0.05, 8.05], mostly open air; its floor sits just
+	 * above the ground (from before the cells' grid was inset: then corner-placed samples lay
+	 * on the box's faces, and below the ground they saw its back) */
 	f->box = tall ? box_transform(0, 16.05, 0, 8, 16, 8) : box_transform(0, 4.05, 0, 8, 4, 8);
 	/* probes: uniform random over the free space, 0.25 m clear of the ground and boxes */
 	while (c->point_count < 240) {

@@ -39,7 +39,7 @@ int main(void)
 	const char *name = small ? "truck_lot" : "clearing";
 	/* measured (see the header): band 0 rel RMS of uniform / variable per budget, bounds
 	 * 1.25x; under the sanitizers one budget */
-	const double measured[2][2] = {{small ? 0.170 : 0.0689, small ? 0.170 : 0.0543},
+	const double measured[2][2] = {{small ? 0.141 : 0.0689, small ? 0.170 : 0.0543},
 		{0.1041, 0.0792}};
 	const uint32_t budgets = small ? 1 : 2;
 	const uint32_t max_probes = small ? 120 : 1200, cand = 16384;

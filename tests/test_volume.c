@@ -477,6 +477,15 @@ static void test_inset(void)
 	kf_volume_free(&r);
 	free(t);
 	free(f);
+	/* -0 is no inset: mapping 0, the field's bits all 0 */
+	v.inset = -0.0f;
+	f = serialize(&v, &size);
+	CHECK(le32(f + h + 152) == 0 && le32(f + h + 180) == 0);
+	t = patch_head(f, size, 180, 0x80000000u); /* -0 written there: not the zero mapping 0 asks */
+	CHECK(kf_volume_parse(t, size, "u.kvol", &r, &err) == -1 && err.id == KF_ERR_CORRUPT);
+	kf_volume_free(&r);
+	free(t);
+	free(f);
 	/* an inset on a uniform volume is the writer's caller's mistake */
 	v.inset = 0.25f;
 	CHECK(kf_volume_serialized_size(&v) == 0);
@@ -490,6 +499,23 @@ static void test_inset(void)
 	CHECK(le32(f + h + 152) == 1 && le32(f + h + 180) == f32_bits(0.1875f));
 	CHECK(kf_volume_parse(f, size, "v.kvol", &r, &err) == 0 && r.layout == 1 && r.inset == 0.1875f);
 	kf_volume_free(&r);
+	/* mapping 1 came with 1.1: a file that says 1.0 cannot carry it */
+	t2 = malloc(size);
+	memcpy(t2, f, size);
+	t2[10] = 0;
+	t = patch_head(t2, size, 180, f32_bits(0.1875f)); /* refreshes the header's CRC */
+	CHECK(kf_volume_parse(t, size, "v.kvol", &r, &err) == -1 && err.id == KF_ERR_CORRUPT);
+	CHECK_CONTAINS(err.msg, "version 1.0 file");
+	kf_volume_free(&r);
+	free(t);
+	free(t2);
+	/* the writer refuses what the reader would */
+	const float refused[3] = {0.5f, -0.25f, NAN};
+	for (int i = 0; i < 3; i++) {
+		v.inset = refused[i];
+		CHECKF(kf_volume_serialized_size(&v) == 0, "inset %g written", (double)refused[i]);
+	}
+	v.inset = 0.1875f;
 	const float bad[4] = {0.0f, 0.5f, -0.1f, NAN};
 	for (int i = 0; i < 4; i++) {
 		t = patch_head(f, size, 180, f32_bits(bad[i]));
