@@ -366,11 +366,14 @@ int kc_cmd_inspect(int argc, char **argv)
 			}
 			free(seen);
 			printf("indirection: %ux%ux%u cells (%zu), blocks 2^3 %zu, 3^3 %zu, 5^3 %zu, 9^3 %zu; "
-				"atlas %ux%ux%u, %.1f%% unclaimed%s; cells inset %.6g of a cell from the box's "
-				"faces\n", v.indirection_dims[0], v.indirection_dims[1],
+				"atlas %ux%ux%u, %.1f%% unclaimed%s; ", v.indirection_dims[0], v.indirection_dims[1],
 				v.indirection_dims[2], cells, blocks[0], blocks[1], blocks[2], blocks[3], v.dims[0],
 				v.dims[1], v.dims[2], n ? 100.0 * (1.0 - (double)claimed / (double)n) : 0.0,
-				v.block_scale_bias ? "; band-1 scale and bias per block" : "", (double)v.inset);
+				v.block_scale_bias ? "; band-1 scale and bias per block" : "");
+			if (v.inset != 0)
+				printf("cells inset %.6g of a cell from the box's faces\n", (double)v.inset);
+			else
+				printf("cells spanning the box (voxel mapping 0)\n");
 		}
 		printf("key: %s\n", key);
 		printf("file size: %lld bytes\n", fsize);
