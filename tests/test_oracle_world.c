@@ -50,10 +50,13 @@ int main(void)
 		kp_bake_stats st = {0};
 		rc = kp_bake_cpu(&scene, pts, n, &bo, kiln, &st, &err);
 		CHECKF(rc == 0, "bake: %s", err.msg);
-		/* the oracle's own noise stays under a fifth of the bound: 131072 directions, and
-		 * twice that in the interior, lit mostly by a small lamp's bounce (0.68% with 131072) */
-		bool interior = strcmp(vol->name, "interior") == 0;
-		kp_oracle_options oo = {.samples = interior ? 262144 : 131072, .seed = 99, .std_error = se};
+		/* the oracle's own noise stays under a fifth of the bound (checked below), with what
+		 * each volume needs for that: the interior, lit mostly by a small lamp's bounce,
+		 * 262144 directions (0.47% band 0 RGB; 0.68% with 131072); the porch 65536 (0.38%,
+		 * band 1 1.07%); truck_lot and the open clearing 32768 (at most 0.26% and 0.44%) */
+		bool interior = strcmp(vol->name, "interior") == 0, porch = strcmp(vol->name, "porch") == 0;
+		kp_oracle_options oo = {.samples = interior ? 262144 : porch ? 65536 : 32768, .seed = 99,
+			.std_error = se};
 		int ro = kp_oracle_sh(&scene, pts, n, &oo, ora, &err);
 		CHECKF(ro == 0, "oracle: %s", err.msg);
 		if (rc == 0 && ro == 0) {
