@@ -984,10 +984,95 @@ static void test_inset_positions(void)
 	}
 }
 
+/* The inset through a box as artists place them: turned about a tilted axis, scaled unevenly,
+ * off the origin, 3 x 2 x 2 cells with every block size: an affine field baked at
+ * kp_varres_points is what the runtime sampler returns anywhere in the box, exactly inside
+ * the grid and, in the margin, the field at the point moved into the grid in box-local space
+ * (the same clamp as a uniform grid's to its outer voxel centres). */
+static void test_inset_turned_box(void)
+{
+	double tr[3] = {-37.25, 4.5, 112.125}, q[4] = {0.31, -0.52, 0.18, 0.78}, sc[3] = {6.2, 3.1, 4.7};
+	double qn = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+	for (int i = 0; i < 4; i++)
+		q[i] /= qn;
+	kf_mat4 t = kf_mat4_trs(tr, q, sc), inv;
+	REQUIRE(kf_mat4_inverse_affine(&t, &inv));
+	uint32_t cells[3] = {3, 2, 2};
+	float d[12];
+	for (int c = 0; c < 12; c++)
+		d[c] = (float)(0.4 + (c * 5 % 7));
+	kp_varres vr;
+	kf_error err = {0};
+	kp_varres_options vo = {.base_k = 2, .seed_only = true};
+	REQUIRE(kp_varres_allocate(&t, cells, d, 12 * 20 * 200, 20, &vo, &vr, &err) == 0);
+	REQUIRE(vr.inset == 0.25f);
+	uint64_t np;
+	double *pts = kp_varres_points(&vr, &np);
+	float *shp = malloc(np * 16 * sizeof *shp), *sh = malloc(vr.atlas.texels * 16 * sizeof *sh);
+	REQUIRE(pts && shp && sh);
+	const double gr[3] = {0.3, -0.45, 0.2};
+#define AFFINE(c, x, y, z) (1 + 0.1 * (c) + gr[0] * (x) + gr[1] * (y) + gr[2] * (c % 4) * (z))
+	for (uint64_t p = 0; p < np; p++)
+		for (int c = 0; c < 16; c++)
+			shp[p * 16 + c] = (float)AFFINE(c, pts[p * 3], pts[p * 3 + 1], pts[p * 3 + 2]);
+	kp_varres_scatter(&vr, shp, sh);
+	kp_seam_fixup(&vr, sh);
+	kf_volume v = {.transform = t, .band1 = KF_BAND1_FLOAT, .band0 = KF_BAND0_FLOAT};
+	REQUIRE(kp_varres_to_volume(&vr, &v, &err) == 0);
+	REQUIRE(kf_volume_encode_blocks(&v, sh, &err) == 0);
+	kf_sampler smp = {0};
+	REQUIRE(kf_sampler_add(&smp, &v, &err) == 0);
+	double worst = 0;
+	int margin = 0;
+	/* an R3 sequence over the box (not rnd01: the tests after this one draw from it) */
+	const double alpha[3] = {0.8191725133961645, 0.6710436067037893, 0.5497004779019703};
+	for (int k = 0; k < 600; k++) {
+		double u[3];
+		for (int a = 0; a < 3; a++)
+			u[a] = -1 + 2 * fmod(0.5 + alpha[a] * (k + 1), 1.0);
+		kf_vec3 w = kf_mat4_point(&t, kf_v3(u[0], u[1], u[2]));
+		kf_gi_sample gs;
+		kf_sampler_sample(&smp, w, kf_v3(0, 0, 0), 0, NULL, &gs);
+		int out = 0;
+		for (int a = 0; a < 3; a++) {
+			double g = 1 - 2.0 * vr.inset / cells[a];
+			out |= fabs(u[a]) > g;
+			u[a] = fmin(fmax(u[a], -g), g);
+		}
+		margin += out;
+		kf_vec3 e = kf_mat4_point(&t, kf_v3(u[0], u[1], u[2]));
+		for (int c = 0; c < 16; c++)
+			worst = fmax(worst, fabs(gs.sh[c] - AFFINE(c, e.x, e.y, e.z)) / 40);
+	}
+#undef AFFINE
+	CHECKF(worst < 1e-5 && margin > 0, "turned box: relative error %g (%d points in the margin)",
+		worst, margin);
+	/* and the samples themselves: none on a face, the outer ones a quarter of a base spacing
+	 * (a cell at base 2) in, in box-local units 2 x 0.25 / cells */
+	double lo[3] = {1, 1, 1}, hi[3] = {-1, -1, -1};
+	for (uint64_t p = 0; p < np; p++) {
+		kf_vec3 u = kf_mat4_point(&inv, kf_v3(pts[p * 3], pts[p * 3 + 1], pts[p * 3 + 2]));
+		double uu[3] = {u.x, u.y, u.z};
+		for (int a = 0; a < 3; a++) {
+			lo[a] = fmin(lo[a], uu[a]);
+			hi[a] = fmax(hi[a], uu[a]);
+		}
+	}
+	for (int a = 0; a < 3; a++)
+		CHECKF(fabs(lo[a] + 1 - 0.5 / cells[a]) < 1e-9 && fabs(hi[a] - 1 + 0.5 / cells[a]) < 1e-9,
+			"axis %d: local %.12f .. %.12f", a, lo[a], hi[a]);
+	kf_sampler_free(&smp);
+	free(pts);
+	free(shp);
+	free(sh);
+	kp_varres_free(&vr);
+}
+
 int main(void)
 {
 	test_limits();
 	test_inset_positions();
+	test_inset_turned_box();
 	test_atlas();
 	test_allocate();
 	seam_synthetic(2, 48 * 20 * 120);
